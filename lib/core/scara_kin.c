@@ -1,0 +1,226 @@
+#include "scara_kin.h"
+
+#include <string.h>
+
+void scara_kin_fk(const scara_robot_t *robot, const scara_real_t q[], scara_real_t r[3])
+{
+    scara_real_t q12 = q[0] + q[1];
+    r[0] = robot->l1 * SCARA_COS(q[0]) + robot->l2 * SCARA_COS(q12);
+    r[1] = robot->l1 * SCARA_SIN(q[0]) + robot->l2 * SCARA_SIN(q12);
+    r[2] = robot->model == SCARA_MODEL_RRP ? -q[2] : SCARA_R(0.0);
+}
+
+void scara_kin_jacobian(const scara_robot_t *robot, const scara_real_t q[],
+                        scara_real_t jac[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS])
+{
+    scara_real_t s1 = SCARA_SIN(q[0]), c1 = SCARA_COS(q[0]);
+    scara_real_t s12 = SCARA_SIN(q[0] + q[1]), c12 = SCARA_COS(q[0] + q[1]);
+    memset(jac, 0, sizeof(scara_real_t) * SCARA_MAX_JOINTS * SCARA_MAX_JOINTS);
+    jac[0][0] = -robot->l1 * s1 - robot->l2 * s12;
+    jac[0][1] = -robot->l2 * s12;
+    jac[1][0] = robot->l1 * c1 + robot->l2 * c12;
+    jac[1][1] = robot->l2 * c12;
+    if (robot->model == SCARA_MODEL_RRP)
+    {
+        jac[2][2] = SCARA_R(-1.0);
+    }
+}
+
+void scara_kin_jacobian_dot(const scara_robot_t *robot, const scara_real_t q[],
+                            const scara_real_t qd[],
+                            scara_real_t jac_dot[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS])
+{
+    scara_real_t s1 = SCARA_SIN(q[0]), c1 = SCARA_COS(q[0]);
+    scara_real_t s12 = SCARA_SIN(q[0] + q[1]), c12 = SCARA_COS(q[0] + q[1]);
+    scara_real_t w1 = qd[0], w12 = qd[0] + qd[1];
+    memset(jac_dot, 0, sizeof(scara_real_t) * SCARA_MAX_JOINTS * SCARA_MAX_JOINTS);
+    jac_dot[0][0] = -robot->l1 * c1 * w1 - robot->l2 * c12 * w12;
+    jac_dot[0][1] = -robot->l2 * c12 * w12;
+    jac_dot[1][0] = -robot->l1 * s1 * w1 - robot->l2 * s12 * w12;
+    jac_dot[1][1] = -robot->l2 * s12 * w12;
+}
+
+/* Wraps an angle into (-pi, pi]. */
+static scara_real_t wrap_pi(scara_real_t a)
+{
+    scara_real_t two_pi = SCARA_R(2.0) * SCARA_PI;
+    a -= two_pi * SCARA_FLOOR((a + SCARA_PI) / two_pi);
+    return a <= -SCARA_PI ? a + two_pi : a;
+}
+
+scara_status_t scara_kin_ik(const scara_robot_t *robot, const scara_real_t r[3], int elbow,
+                            scara_real_t q[])
+{
+    if (robot == NULL || r == NULL || q == NULL || (elbow != 1 && elbow != -1))
+    {
+        return SCARA_E_ARG;
+    }
+    if (!isfinite(r[0]) || !isfinite(r[1]) || !isfinite(r[2]))
+    {
+        return SCARA_E_NONFINITE;
+    }
+    scara_real_t l1 = robot->l1, l2 = robot->l2;
+    scara_real_t c2 = (r[0] * r[0] + r[1] * r[1] - l1 * l1 - l2 * l2) / (SCARA_R(2.0) * l1 * l2);
+    if (c2 > SCARA_R(1.0) || c2 < SCARA_R(-1.0))
+    {
+        return SCARA_E_UNREACHABLE;
+    }
+    scara_real_t s2 = (scara_real_t)elbow * SCARA_SQRT(SCARA_R(1.0) - c2 * c2);
+    q[1] = SCARA_ATAN2(s2, c2);
+    q[0] = wrap_pi(SCARA_ATAN2(r[1], r[0]) - SCARA_ATAN2(l2 * s2, l1 + l2 * c2));
+    if (robot->model == SCARA_MODEL_RRP)
+    {
+        q[2] = -r[2];
+    }
+    return SCARA_FABS(s2) < SCARA_KIN_SINGULAR_TOL ? SCARA_E_SINGULAR : SCARA_OK;
+}
+
+/* k-th gamma-derivative (k = 1..4) of e^{i theta(gamma)} divided by e^{i theta}, from the
+ * derivatives th[1..4] of theta: returned as (re, im). The highest derivative th[k] enters
+ * only as i th[k]; callers set it to zero to get the part that does not depend on it. */
+static void phase_deriv(int k, const scara_real_t th[SCARA_PATH_ORDERS], scara_real_t *re,
+                        scara_real_t *im)
+{
+    scara_real_t a = th[1], b = th[2], c = th[3], d = th[4];
+    switch (k)
+    {
+    case 1:
+        *re = SCARA_R(0.0);
+        *im = a;
+        break;
+    case 2:
+        *re = -a * a;
+        *im = b;
+        break;
+    case 3:
+        *re = SCARA_R(-3.0) * a * b;
+        *im = c - a * a * a;
+        break;
+    default:
+        *re = a * a * a * a - SCARA_R(3.0) * b * b - SCARA_R(4.0) * a * c;
+        *im = d - SCARA_R(6.0) * a * a * b;
+        break;
+    }
+}
+
+/* k-th derivative of the planar tip position for the joint jet q[0..k] (q[k] included). */
+static void planar_deriv(const scara_robot_t *robot, int k,
+                         scara_real_t q[SCARA_PATH_ORDERS][SCARA_MAX_JOINTS], scara_real_t out[2])
+{
+    scara_real_t th1[SCARA_PATH_ORDERS], th12[SCARA_PATH_ORDERS];
+    for (int j = 0; j < SCARA_PATH_ORDERS; ++j)
+    {
+        th1[j] = j <= k ? q[j][0] : SCARA_R(0.0);
+        th12[j] = j <= k ? q[j][0] + q[j][1] : SCARA_R(0.0);
+    }
+    scara_real_t re1, im1, re12, im12;
+    phase_deriv(k, th1, &re1, &im1);
+    phase_deriv(k, th12, &re12, &im12);
+    scara_real_t c1 = SCARA_COS(th1[0]), s1 = SCARA_SIN(th1[0]);
+    scara_real_t c12 = SCARA_COS(th12[0]), s12 = SCARA_SIN(th12[0]);
+    out[0] = robot->l1 * (re1 * c1 - im1 * s1) + robot->l2 * (re12 * c12 - im12 * s12);
+    out[1] = robot->l1 * (re1 * s1 + im1 * c1) + robot->l2 * (re12 * s12 + im12 * c12);
+}
+
+/* IK plus the derivative jet q', q'', q''', q'''' at one point with known q1 branch. */
+static void joint_jet(const scara_robot_t *robot, scara_real_t r[SCARA_PATH_ORDERS][3],
+                      scara_real_t q[SCARA_PATH_ORDERS][SCARA_MAX_JOINTS], scara_real_t *sin_q2)
+{
+    scara_real_t jac[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS];
+    scara_kin_jacobian(robot, q[0], jac);
+    scara_real_t det = jac[0][0] * jac[1][1] - jac[0][1] * jac[1][0]; /* l1 l2 sin q2 */
+    *sin_q2 = SCARA_SIN(q[0][1]);
+    for (int k = 1; k < SCARA_PATH_ORDERS; ++k)
+    {
+        /* r^(k) = J q^(k) + (terms in lower derivatives): solve with q^(k) = 0 first */
+        q[k][0] = q[k][1] = SCARA_R(0.0);
+        scara_real_t rest[2];
+        planar_deriv(robot, k, q, rest);
+        scara_real_t bx = r[k][0] - rest[0], by = r[k][1] - rest[1];
+        q[k][0] = (jac[1][1] * bx - jac[0][1] * by) / det;
+        q[k][1] = (-jac[1][0] * bx + jac[0][0] * by) / det;
+        if (robot->model == SCARA_MODEL_RRP)
+        {
+            q[k][2] = -r[k][2];
+        }
+    }
+}
+
+scara_status_t scara_jpath_init(scara_jpath_t *jpath, const scara_robot_t *robot,
+                                const scara_path_t *path, scara_real_t *fail_gamma)
+{
+    if (jpath == NULL || robot == NULL || path == NULL || robot->n_joints < 2 ||
+        robot->n_joints > SCARA_MAX_JOINTS)
+    {
+        return SCARA_E_ARG;
+    }
+    memset(jpath, 0, sizeof *jpath);
+    jpath->robot = robot;
+    jpath->path = path;
+    jpath->min_abs_sin_q2 = SCARA_R(1.0);
+    jpath->min_reach = (scara_real_t)INFINITY;
+    for (unsigned k = 0; k <= SCARA_JPATH_SCAN; ++k)
+    {
+        scara_real_t gamma = path->gamma_f * (scara_real_t)k / (scara_real_t)SCARA_JPATH_SCAN;
+        scara_real_t r[SCARA_PATH_ORDERS][3], q[SCARA_MAX_JOINTS];
+        scara_path_eval(path, gamma, r);
+        scara_status_t st = scara_kin_ik(robot, r[0], path->elbow, q);
+        scara_real_t reach = SCARA_SQRT(r[0][0] * r[0][0] + r[0][1] * r[0][1]);
+        jpath->min_reach = reach < jpath->min_reach ? reach : jpath->min_reach;
+        jpath->max_reach = reach > jpath->max_reach ? reach : jpath->max_reach;
+        if (st == SCARA_OK || st == SCARA_E_SINGULAR)
+        {
+            scara_real_t s = SCARA_FABS(SCARA_SIN(q[1]));
+            if (s < jpath->min_abs_sin_q2)
+            {
+                jpath->min_abs_sin_q2 = s;
+                jpath->gamma_min_sin_q2 = gamma;
+            }
+        }
+        if (st == SCARA_OK && k > 0)
+        {
+            /* shift by the multiple of 2 pi that keeps q1 continuous */
+            scara_real_t prev = jpath->q1_scan[k - 1];
+            scara_real_t two_pi = SCARA_R(2.0) * SCARA_PI;
+            q[0] += two_pi * SCARA_FLOOR((prev - q[0]) / two_pi + SCARA_R(0.5));
+            if (SCARA_FABS(q[0] - prev) > SCARA_JPATH_MAX_STEP)
+            {
+                st = SCARA_E_PATH;
+            }
+        }
+        if (st != SCARA_OK)
+        {
+            if (fail_gamma != NULL)
+            {
+                *fail_gamma = gamma;
+            }
+            return st;
+        }
+        jpath->q1_scan[k] = q[0];
+    }
+    return SCARA_OK;
+}
+
+scara_status_t scara_jpath_eval(const scara_jpath_t *jpath, scara_real_t gamma,
+                                scara_jgeom_t *geom)
+{
+    const scara_path_t *path = jpath->path;
+    if (!isfinite(gamma))
+    {
+        return SCARA_E_NONFINITE;
+    }
+    scara_path_eval(path, gamma, geom->r);
+    scara_status_t st = scara_kin_ik(jpath->robot, geom->r[0], path->elbow, geom->q[0]);
+    if (st != SCARA_OK)
+    {
+        return st;
+    }
+    scara_real_t pos = gamma / path->gamma_f * (scara_real_t)SCARA_JPATH_SCAN;
+    pos = pos < SCARA_R(0.0) ? SCARA_R(0.0) : pos;
+    pos = pos > (scara_real_t)SCARA_JPATH_SCAN ? (scara_real_t)SCARA_JPATH_SCAN : pos;
+    scara_real_t ref = jpath->q1_scan[(unsigned)(pos + SCARA_R(0.5))];
+    scara_real_t two_pi = SCARA_R(2.0) * SCARA_PI;
+    geom->q[0][0] += two_pi * SCARA_FLOOR((ref - geom->q[0][0]) / two_pi + SCARA_R(0.5));
+    joint_jet(jpath->robot, geom->r, geom->q, &geom->sin_q2);
+    return SCARA_OK;
+}
