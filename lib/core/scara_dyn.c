@@ -250,7 +250,7 @@ static void from_dmat(scara_dmat_t d, scara_real_t m[SCARA_MAX_JOINTS][SCARA_MAX
 void scara_dyn_mass(const scara_robot_t *robot, const scara_real_t q[],
                     scara_real_t mass[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS])
 {
-    scara_dual_t qd_[SCARA_MAX_JOINTS];
+    scara_dual_t qd_[SCARA_MAX_JOINTS] = {{0}};
     scara_dmat_t m;
     to_dual(robot->n_joints, q, qd_);
     scara_dyn_mass_d(robot, qd_, m);
@@ -261,7 +261,7 @@ void scara_dyn_mass_dot(const scara_robot_t *robot, const scara_real_t q[],
                         const scara_real_t qd[],
                         scara_real_t mass_dot[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS])
 {
-    scara_dual_t dq[SCARA_MAX_JOINTS], dqd[SCARA_MAX_JOINTS];
+    scara_dual_t dq[SCARA_MAX_JOINTS] = {{0}}, dqd[SCARA_MAX_JOINTS] = {{0}};
     scara_dmat_t m;
     to_dual(robot->n_joints, q, dq);
     to_dual(robot->n_joints, qd, dqd);
@@ -273,7 +273,7 @@ void scara_dyn_coriolis(const scara_robot_t *robot, const scara_real_t q[],
                         const scara_real_t qd[],
                         scara_real_t coriolis[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS])
 {
-    scara_dual_t dq[SCARA_MAX_JOINTS], dqd[SCARA_MAX_JOINTS];
+    scara_dual_t dq[SCARA_MAX_JOINTS] = {{0}}, dqd[SCARA_MAX_JOINTS] = {{0}};
     scara_dmat_t m;
     to_dual(robot->n_joints, q, dq);
     to_dual(robot->n_joints, qd, dqd);
@@ -284,7 +284,7 @@ void scara_dyn_coriolis(const scara_robot_t *robot, const scara_real_t q[],
 void scara_dyn_bias(const scara_robot_t *robot, const scara_real_t q[], const scara_real_t qd[],
                     scara_real_t bias[])
 {
-    scara_dual_t dq[SCARA_MAX_JOINTS], dqd[SCARA_MAX_JOINTS], out[SCARA_MAX_JOINTS];
+    scara_dual_t dq[SCARA_MAX_JOINTS] = {{0}}, dqd[SCARA_MAX_JOINTS] = {{0}}, out[SCARA_MAX_JOINTS] = {{0}};
     to_dual(robot->n_joints, q, dq);
     to_dual(robot->n_joints, qd, dqd);
     scara_dyn_bias_d(robot, dq, dqd, out);
@@ -294,7 +294,7 @@ void scara_dyn_bias(const scara_robot_t *robot, const scara_real_t q[], const sc
 void scara_dyn_gravity(const scara_robot_t *robot, const scara_real_t q[], scara_real_t grav[])
 {
     (void)q; /* G is constant for both models; q stays in the contract for other arms */
-    scara_dual_t out[SCARA_MAX_JOINTS];
+    scara_dual_t out[SCARA_MAX_JOINTS] = {{0}};
     scara_dyn_gravity_d(robot, out);
     from_dual(robot->n_joints, out, grav);
 }
@@ -302,8 +302,8 @@ void scara_dyn_gravity(const scara_robot_t *robot, const scara_real_t q[], scara
 void scara_dyn_friction(const scara_robot_t *robot, const scara_real_t qd[],
                         const scara_real_t qdd[], scara_real_t tau_f[], scara_real_t tau_f_dot[])
 {
-    scara_dual_t dqd[SCARA_MAX_JOINTS], dqdd[SCARA_MAX_JOINTS];
-    scara_dual_t tf[SCARA_MAX_JOINTS], tfd[SCARA_MAX_JOINTS];
+    scara_dual_t dqd[SCARA_MAX_JOINTS] = {{0}}, dqdd[SCARA_MAX_JOINTS] = {{0}};
+    scara_dual_t tf[SCARA_MAX_JOINTS] = {{0}}, tfd[SCARA_MAX_JOINTS] = {{0}};
     to_dual(robot->n_joints, qd, dqd);
     to_dual(robot->n_joints, qdd, dqdd);
     scara_dyn_friction_d(robot, dqd, dqdd, tf, tfd);
@@ -315,8 +315,8 @@ void scara_dyn_contact(const scara_robot_t *robot, const scara_real_t q[], const
                        const scara_real_t qdd[], scara_real_t force[2], scara_real_t force_dot[2],
                        scara_real_t tau_ext[], scara_real_t tau_ext_dot[])
 {
-    scara_dual_t dq[SCARA_MAX_JOINTS], dqd[SCARA_MAX_JOINTS], dqdd[SCARA_MAX_JOINTS];
-    scara_dual_t f[2], fd[2], te[SCARA_MAX_JOINTS], ted[SCARA_MAX_JOINTS];
+    scara_dual_t dq[SCARA_MAX_JOINTS] = {{0}}, dqd[SCARA_MAX_JOINTS] = {{0}}, dqdd[SCARA_MAX_JOINTS] = {{0}};
+    scara_dual_t f[2] = {{0}}, fd[2] = {{0}}, te[SCARA_MAX_JOINTS] = {{0}}, ted[SCARA_MAX_JOINTS] = {{0}};
     to_dual(robot->n_joints, q, dq);
     to_dual(robot->n_joints, qd, dqd);
     to_dual(robot->n_joints, qdd, dqdd);
@@ -331,8 +331,8 @@ void scara_dyn_inverse(const scara_robot_t *robot, const scara_real_t q[], const
                        const scara_real_t qdd[], const scara_real_t qddd[], scara_real_t tau[],
                        scara_real_t tau_dot[])
 {
-    scara_dual_t dq[SCARA_MAX_JOINTS], dqd[SCARA_MAX_JOINTS], dqdd[SCARA_MAX_JOINTS];
-    scara_dual_t dqddd[SCARA_MAX_JOINTS], t[SCARA_MAX_JOINTS], td[SCARA_MAX_JOINTS];
+    scara_dual_t dq[SCARA_MAX_JOINTS] = {{0}}, dqd[SCARA_MAX_JOINTS] = {{0}}, dqdd[SCARA_MAX_JOINTS] = {{0}};
+    scara_dual_t dqddd[SCARA_MAX_JOINTS] = {{0}}, t[SCARA_MAX_JOINTS] = {{0}}, td[SCARA_MAX_JOINTS] = {{0}};
     to_dual(robot->n_joints, q, dq);
     to_dual(robot->n_joints, qd, dqd);
     to_dual(robot->n_joints, qdd, dqdd);
