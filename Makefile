@@ -32,8 +32,8 @@ warn_for = $(if $(filter tests/%,$(1)),$(TEST_WARN),$(WARN))
 
 # Variants: host (double, optimised), float (the MCU's precision, on the host),
 # asan (double under AddressSanitizer + UndefinedBehaviorSanitizer).
-CFLAGS_host  := $(CSTD) -O2 -g -fPIC
-CFLAGS_float := $(CSTD) -O2 -g -DSCARA_USE_FLOAT
+CFLAGS_host  := $(CSTD) -O2 -g -fPIC -fno-math-errno
+CFLAGS_float := $(CSTD) -O2 -g -fno-math-errno -DSCARA_USE_FLOAT
 CFLAGS_asan  := $(CSTD) -O1 -g -fno-omit-frame-pointer \
                 -fsanitize=address,undefined -fno-sanitize-recover=all
 LDFLAGS_asan := -fsanitize=address,undefined
@@ -44,7 +44,7 @@ HOST_LIBS := -lcjson -lm
 
 # Unity suites: every tests/unit/test_*.c; the core ones also run in float.
 UNIT_TESTS  := $(notdir $(basename $(wildcard tests/unit/test_*.c)))
-CORE_TESTS  := $(filter test_path test_kin test_dyn test_eval test_motor test_vtab,$(UNIT_TESTS))
+CORE_TESTS  := $(filter test_path test_kin test_dyn test_eval test_motor test_robot test_vtab,$(UNIT_TESTS))
 UNIT_SUPPORT := $(filter-out $(wildcard tests/unit/test_*.c),$(wildcard tests/unit/*.c))
 
 obj = $(patsubst %.c,$(BUILD)/obj/$(1)/%.o,$(2))

@@ -24,10 +24,9 @@ static void dmat_zero(scara_dmat_t m)
     }
 }
 
-void scara_dyn_mass_d(const scara_robot_t *robot, const scara_dual_t q[], scara_dmat_t mass)
+/* The pieces below take k and h (one sincos per sample) from their caller. */
+static void mass_kh(const scara_robot_t *robot, scara_dual_t k, scara_dmat_t mass)
 {
-    scara_dual_t k, h;
-    k_and_h(robot, q[1], &k, &h);
     dmat_zero(mass);
     mass[0][0] = dual_add(dual_const(robot->zz1r + robot->zz2 + robot->ia[0]), dual_scale(SCARA_R(2.0), k));
     mass[0][1] = dual_add(dual_const(robot->zz2), k);
@@ -39,11 +38,8 @@ void scara_dyn_mass_d(const scara_robot_t *robot, const scara_dual_t q[], scara_
     }
 }
 
-void scara_dyn_mass_dot_d(const scara_robot_t *robot, const scara_dual_t q[],
-                          const scara_dual_t qd[], scara_dmat_t mass_dot)
+static void mass_dot_kh(scara_dual_t h, const scara_dual_t qd[], scara_dmat_t mass_dot)
 {
-    scara_dual_t k, h;
-    k_and_h(robot, q[1], &k, &h);
     scara_dual_t kdot = dual_scale(SCARA_R(-1.0), dual_mul(h, qd[1])); /* dk/dt = -h qd2 */
     dmat_zero(mass_dot);
     mass_dot[0][0] = dual_scale(SCARA_R(2.0), kdot);
@@ -62,11 +58,8 @@ void scara_dyn_coriolis_d(const scara_robot_t *robot, const scara_dual_t q[],
     coriolis[1][0] = dual_mul(h, qd[0]);
 }
 
-void scara_dyn_bias_d(const scara_robot_t *robot, const scara_dual_t q[], const scara_dual_t qd[],
-                      scara_dual_t bias[])
+static void bias_kh(const scara_robot_t *robot, scara_dual_t h, const scara_dual_t qd[], scara_dual_t bias[])
 {
-    scara_dual_t k, h;
-    k_and_h(robot, q[1], &k, &h);
     /* c = [-h (2 qd1 qd2 + qd2^2), h qd1^2] */
     scara_dual_t w = dual_mul(qd[1], dual_axpy(qd[1], SCARA_R(2.0), qd[0]));
     bias[0] = dual_scale(SCARA_R(-1.0), dual_mul(h, w));
@@ -77,11 +70,9 @@ void scara_dyn_bias_d(const scara_robot_t *robot, const scara_dual_t q[], const 
     }
 }
 
-void scara_dyn_bias_dot_d(const scara_robot_t *robot, const scara_dual_t q[],
-                          const scara_dual_t qd[], const scara_dual_t qdd[], scara_dual_t bias_dot[])
+static void bias_dot_kh(const scara_robot_t *robot, scara_dual_t k, scara_dual_t h, const scara_dual_t qd[],
+                        const scara_dual_t qdd[], scara_dual_t bias_dot[])
 {
-    scara_dual_t k, h;
-    k_and_h(robot, q[1], &k, &h);
     scara_dual_t hdot = dual_mul(k, qd[1]); /* dh/dt = k qd2 */
     scara_dual_t w = dual_mul(qd[1], dual_axpy(qd[1], SCARA_R(2.0), qd[0]));
     /* dw/dt = 2 (qdd1 qd2 + qd1 qdd2 + qd2 qdd2) */
@@ -95,6 +86,37 @@ void scara_dyn_bias_dot_d(const scara_robot_t *robot, const scara_dual_t q[],
     {
         bias_dot[2] = dual_const(SCARA_R(0.0));
     }
+}
+
+void scara_dyn_mass_d(const scara_robot_t *robot, const scara_dual_t q[], scara_dmat_t mass)
+{
+    scara_dual_t k, h;
+    k_and_h(robot, q[1], &k, &h);
+    mass_kh(robot, k, mass);
+}
+
+void scara_dyn_mass_dot_d(const scara_robot_t *robot, const scara_dual_t q[],
+                          const scara_dual_t qd[], scara_dmat_t mass_dot)
+{
+    scara_dual_t k, h;
+    k_and_h(robot, q[1], &k, &h);
+    mass_dot_kh(h, qd, mass_dot);
+}
+
+void scara_dyn_bias_d(const scara_robot_t *robot, const scara_dual_t q[], const scara_dual_t qd[],
+                      scara_dual_t bias[])
+{
+    scara_dual_t k, h;
+    k_and_h(robot, q[1], &k, &h);
+    bias_kh(robot, h, qd, bias);
+}
+
+void scara_dyn_bias_dot_d(const scara_robot_t *robot, const scara_dual_t q[],
+                          const scara_dual_t qd[], const scara_dual_t qdd[], scara_dual_t bias_dot[])
+{
+    scara_dual_t k, h;
+    k_and_h(robot, q[1], &k, &h);
+    bias_dot_kh(robot, k, h, qd, qdd, bias_dot);
 }
 
 void scara_dyn_gravity_d(const scara_robot_t *robot, scara_dual_t grav[])
@@ -197,10 +219,12 @@ void scara_dyn_inverse_d(const scara_robot_t *robot, const scara_dual_t q[],
     scara_dual_t bias[SCARA_MAX_JOINTS], bias_dot[SCARA_MAX_JOINTS], grav[SCARA_MAX_JOINTS];
     scara_dual_t tf[SCARA_MAX_JOINTS], tf_dot[SCARA_MAX_JOINTS];
     scara_dual_t force[2], force_dot[2], text[SCARA_MAX_JOINTS], text_dot[SCARA_MAX_JOINTS];
-    scara_dyn_mass_d(robot, q, mass);
-    scara_dyn_mass_dot_d(robot, q, qd, mass_dot);
-    scara_dyn_bias_d(robot, q, qd, bias);
-    scara_dyn_bias_dot_d(robot, q, qd, qdd, bias_dot);
+    scara_dual_t k, h;
+    k_and_h(robot, q[1], &k, &h);
+    mass_kh(robot, k, mass);
+    mass_dot_kh(h, qd, mass_dot);
+    bias_kh(robot, h, qd, bias);
+    bias_dot_kh(robot, k, h, qd, qdd, bias_dot);
     scara_dyn_gravity_d(robot, grav);
     scara_dyn_friction_d(robot, qd, qdd, tf, tf_dot);
     scara_dyn_contact_d(robot, q, qd, qdd, force, force_dot, text, text_dot);

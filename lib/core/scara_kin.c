@@ -103,8 +103,14 @@ static void phase_deriv(int k, const scara_real_t th[SCARA_PATH_ORDERS], scara_r
     }
 }
 
+/* Cosine and sine of q1 and q1 + q2, computed once per point. */
+typedef struct
+{
+    scara_real_t c1, s1, c12, s12;
+} planar_trig_t;
+
 /* k-th derivative of the planar tip position for the joint jet q[0..k] (q[k] included). */
-static void planar_deriv(const scara_robot_t *robot, int k,
+static void planar_deriv(const scara_robot_t *robot, const planar_trig_t *tr, int k,
                          scara_real_t q[SCARA_PATH_ORDERS][SCARA_MAX_JOINTS], scara_real_t out[2])
 {
     scara_real_t th1[SCARA_PATH_ORDERS], th12[SCARA_PATH_ORDERS];
@@ -116,29 +122,30 @@ static void planar_deriv(const scara_robot_t *robot, int k,
     scara_real_t re1, im1, re12, im12;
     phase_deriv(k, th1, &re1, &im1);
     phase_deriv(k, th12, &re12, &im12);
-    scara_real_t c1 = SCARA_COS(th1[0]), s1 = SCARA_SIN(th1[0]);
-    scara_real_t c12 = SCARA_COS(th12[0]), s12 = SCARA_SIN(th12[0]);
-    out[0] = robot->l1 * (re1 * c1 - im1 * s1) + robot->l2 * (re12 * c12 - im12 * s12);
-    out[1] = robot->l1 * (re1 * s1 + im1 * c1) + robot->l2 * (re12 * s12 + im12 * c12);
+    out[0] = robot->l1 * (re1 * tr->c1 - im1 * tr->s1) + robot->l2 * (re12 * tr->c12 - im12 * tr->s12);
+    out[1] = robot->l1 * (re1 * tr->s1 + im1 * tr->c1) + robot->l2 * (re12 * tr->s12 + im12 * tr->c12);
 }
 
-/* IK plus the derivative jet q', q'', q''', q'''' at one point with known q1 branch. */
+/* The derivative jet q', q'', q''', q'''' at one point whose q (and q1 branch) is known. */
 static void joint_jet(const scara_robot_t *robot, scara_real_t r[SCARA_PATH_ORDERS][3],
                       scara_real_t q[SCARA_PATH_ORDERS][SCARA_MAX_JOINTS], scara_real_t *sin_q2)
 {
-    scara_real_t jac[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS];
-    scara_kin_jacobian(robot, q[0], jac);
-    scara_real_t det = jac[0][0] * jac[1][1] - jac[0][1] * jac[1][0]; /* l1 l2 sin q2 */
-    *sin_q2 = SCARA_SIN(q[0][1]);
+    const planar_trig_t tr = {SCARA_COS(q[0][0]), SCARA_SIN(q[0][0]), SCARA_COS(q[0][0] + q[0][1]),
+                              SCARA_SIN(q[0][0] + q[0][1])};
+    /* J (model.md sec. 1) from the same cosines and sines */
+    const scara_real_t j00 = -robot->l1 * tr.s1 - robot->l2 * tr.s12, j01 = -robot->l2 * tr.s12;
+    const scara_real_t j10 = robot->l1 * tr.c1 + robot->l2 * tr.c12, j11 = robot->l2 * tr.c12;
+    const scara_real_t det = j00 * j11 - j01 * j10; /* l1 l2 sin q2 */
+    *sin_q2 = det / (robot->l1 * robot->l2);
     for (int k = 1; k < SCARA_PATH_ORDERS; ++k)
     {
         /* r^(k) = J q^(k) + (terms in lower derivatives): solve with q^(k) = 0 first */
         q[k][0] = q[k][1] = SCARA_R(0.0);
         scara_real_t rest[2];
-        planar_deriv(robot, k, q, rest);
+        planar_deriv(robot, &tr, k, q, rest);
         scara_real_t bx = r[k][0] - rest[0], by = r[k][1] - rest[1];
-        q[k][0] = (jac[1][1] * bx - jac[0][1] * by) / det;
-        q[k][1] = (-jac[1][0] * bx + jac[0][0] * by) / det;
+        q[k][0] = (j11 * bx - j01 * by) / det;
+        q[k][1] = (-j10 * bx + j00 * by) / det;
         if (robot->model == SCARA_MODEL_RRP)
         {
             q[k][2] = -r[k][2];

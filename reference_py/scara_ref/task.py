@@ -191,9 +191,53 @@ def _line_column(text, pos):
     return text.count("\n", 0, pos) + 1, pos - text.rfind("\n", 0, pos)
 
 
+class _LongNumber(ValueError):
+    pass
+
+
+def _number_literal(convert):
+    """parse_int / parse_float hook: literals longer than 63 characters are invalid JSON
+    (the C reader's limit, tools/tasks/README.md)."""
+
+    def parse(literal):
+        if len(literal) > 63:
+            raise _LongNumber(literal)
+        return convert(literal)
+
+    return parse
+
+
+def _bad_string(value, path="", depth=0):
+    """The first string or key with a NUL or a lone surrogate, or a nesting depth above 512:
+    all invalid JSON for this format (tools/tasks/README.md)."""
+    if depth > 512:
+        return "nesting deeper than 512 levels"
+    if isinstance(value, str):
+        if "\x00" in value:
+            return "\\u0000 escape"
+        if any("\ud800" <= ch <= "\udfff" for ch in value):
+            return "lone surrogate escape"
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            why = _bad_string(key, path, depth) or _bad_string(item, path, depth + 1)
+            if why:
+                return why
+    elif isinstance(value, list):
+        for item in value:
+            why = _bad_string(item, path, depth + 1)
+            if why:
+                return why
+    return None
+
+
 def _parse(text):
     try:
-        return json.loads(text, object_pairs_hook=_DupDict, parse_constant=_reject_constant)
+        data = json.loads(text, object_pairs_hook=_DupDict, parse_constant=_reject_constant,
+                          parse_int=_number_literal(int), parse_float=_number_literal(float))
+    except _LongNumber as err:
+        raise _Invalid("$", f"invalid JSON: number literal longer than 63 characters ({str(err)[:20]}...)")
+    except RecursionError:
+        raise _Invalid("$", "invalid JSON: nesting too deep")
     except json.JSONDecodeError as err:
         raise _Invalid("$", f"invalid JSON (line {err.lineno}, column {err.colno}): {err.msg}")
     except _NonFinite as err:
@@ -202,6 +246,10 @@ def _parse(text):
         pos = next(m.start(1) for m in _CONSTANT.finditer(text) if m.group(1))
         line, column = _line_column(text, pos)
         raise _Invalid("$", f"invalid JSON (line {line}, column {column}): {err} is not a JSON number")
+    why = _bad_string(data)
+    if why:
+        raise _Invalid("$", f"invalid JSON: {why}")
+    return data
 
 
 def _number(value, field, check=None):
@@ -417,6 +465,8 @@ def _read_path(top, model):
     if kind == "line":
         p0 = _vector(path.get("p0"), "path.p0", model)
         p1 = _vector(path.get("p1"), "path.p1", model)
+        if len(path.get("p1")) != len(path.get("p0")):
+            raise _Invalid("path.p1", "must have as many coordinates as p0")
         length = float(np.linalg.norm(p1 - p0))
         if length == 0:
             raise _Invalid("path.p1", "must differ from p0")
@@ -454,7 +504,10 @@ def _read_planner(top):
     degree = planner.integer("degree", 5, 20, default=10)
     min_power = planner.integer("min_power", 4, 5, default=5)
     if not min_power < degree - 3:
-        raise _Invalid(planner.field("min_power"), f"must be < degree - 3 = {degree - 3}")
+        # Name a value that is in the file: degree, if min_power is its default.
+        if planner.has("min_power"):
+            raise _Invalid(planner.field("min_power"), f"must be < degree - 3 = {degree - 3}")
+        raise _Invalid(planner.field("degree"), f"must be > min_power + 3 = {min_power + 3}")
     return Planner(planner.choice("method", ("auto", "thesis"), default="auto"),
                    planner.integer("grid", 10, 200000, default=5000),
                    planner.number("table_dt", (lambda x: 0 < x <= 0.1, "must be > 0 and <= 0.1"),
@@ -473,6 +526,10 @@ def _read(text, file):
     name = top.get("name")
     if not isinstance(name, str) or not name:
         raise _Invalid("name", "must be a non-empty string")
+    if len(name.encode("utf-8")) > 63:
+        raise _Invalid("name", "must be at most 63 bytes of UTF-8")
+    if any(ord(ch) < 0x20 or ord(ch) == 0x7F for ch in name):
+        raise _Invalid("name", "must not contain control characters")
     robot_section = top.section("robot", _ROBOT_KEYS)
     model = robot_section.choice("model", tuple(JOINTS))
     motors = _read_motors(top, JOINTS[model])

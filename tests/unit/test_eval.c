@@ -46,7 +46,7 @@ static void test_eval_ShouldMatchTheIndependentGoldenSamplesOnThesisSpiral(void)
                  * and qd1 of sample 3 is 1.2e-5 only by cancellation */
                 if (!test_close(g[4 + 2 * f + j], got[f][j], TEST_GOLDEN_TOL, 1.0))
                 {
-                    char msg[96];
+                    char msg[160];
                     snprintf(msg, sizeof msg, "sample %d field %d joint %d: %.15g vs %.15g", s, f, j,
                              g[4 + 2 * f + j], (double)got[f][j]);
                     TEST_FAIL_MESSAGE(msg);

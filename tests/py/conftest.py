@@ -1,0 +1,122 @@
+"""Shared pytest fixtures: paths, the ctypes probe of the C library, the shipped tasks."""
+
+import ctypes
+import pathlib
+
+import numpy as np
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+BUILD = ROOT / "build"
+TASKS = sorted((ROOT / "tools" / "tasks").glob("*.json"))
+REPORTS = BUILD / "test-logs"
+
+
+class Probe:
+    """The C library through tests/shim/scara_probe.c (layouts documented there)."""
+
+    EVAL_FIELDS = ("r", "q", "qd", "qdd", "qddd", "tau", "tau_dot", "I", "dI", "U")
+
+    def __init__(self, lib, task_file):
+        err = ctypes.create_string_buffer(512)
+        self.lib = lib
+        self.handle = lib.probe_open(str(task_file).encode(), err, len(err))
+        if not self.handle:
+            raise ValueError(err.value.decode())
+        self.n = lib.probe_n_joints(self.handle)
+        self.gamma_f = lib.probe_gamma_f(self.handle)
+        where = ctypes.c_double()
+        self.jpath_status = lib.probe_jpath_status(self.handle, ctypes.byref(where))
+        self.fail_gamma = where.value
+
+    def close(self):
+        self.lib.probe_close(self.handle)
+
+    @staticmethod
+    def _ptr(a):
+        return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+    def eval(self, x):
+        x = np.ascontiguousarray(x, dtype=float)
+        out = np.zeros((len(x), 30))
+        status = np.zeros(len(x), dtype=np.int32)
+        self.lib.probe_eval(self.handle, len(x), self._ptr(x), self._ptr(out),
+                            status.ctypes.data_as(ctypes.POINTER(ctypes.c_int)))
+        res = {name: out[:, 3 * i:3 * i + 3][:, : (3 if name == "r" else self.n)]
+               for i, name in enumerate(self.EVAL_FIELDS)}
+        return res, status
+
+    def geom(self, gamma):
+        gamma = np.ascontiguousarray(gamma, dtype=float)
+        out = np.zeros((len(gamma), 30))
+        status = np.zeros(len(gamma), dtype=np.int32)
+        self.lib.probe_geom(self.handle, len(gamma), self._ptr(gamma), self._ptr(out),
+                            status.ctypes.data_as(ctypes.POINTER(ctypes.c_int)))
+        r = out[:, :15].reshape(-1, 5, 3).transpose(1, 0, 2)
+        q = out[:, 15:].reshape(-1, 5, 3).transpose(1, 0, 2)[:, :, : self.n]
+        return r, q, status
+
+    def joint(self, q, qd, qdd, qddd):
+        def pad(a):
+            b = np.zeros((len(a), 3))
+            b[:, : a.shape[1]] = a
+            return np.ascontiguousarray(b)
+
+        q, qd, qdd, qddd = (pad(a) for a in (q, qd, qdd, qddd))
+        out = np.zeros((len(q), 34))
+        self.lib.probe_joint(self.handle, len(q), self._ptr(q), self._ptr(qd), self._ptr(qdd),
+                             self._ptr(qddd), self._ptr(out))
+        n = self.n
+        return {
+            "tau": out[:, 0:n], "tau_dot": out[:, 3:3 + n],
+            "mass": out[:, 6:15].reshape(-1, 3, 3)[:, :n, :n], "bias": out[:, 15:15 + n],
+            "tau_f": out[:, 18:18 + n], "tau_f_dot": out[:, 21:21 + n],
+            "F": out[:, 24:26], "F_dot": out[:, 26:28],
+            "tau_ext": out[:, 28:28 + n], "tau_ext_dot": out[:, 31:31 + n],
+        }
+
+
+def load_probe_lib():
+    so = BUILD / "lib" / "libscara_probe.so"
+    if not so.exists():
+        pytest.fail(f"{so} missing: run `make test` (it builds the probe library)")
+    lib = ctypes.CDLL(str(so))
+    lib.probe_open.restype = ctypes.c_void_p
+    lib.probe_open.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_int]
+    for name in ("probe_n_joints", "probe_jpath_status", "probe_eval", "probe_grad", "probe_geom"):
+        getattr(lib, name).restype = ctypes.c_int
+    lib.probe_gamma_f.restype = ctypes.c_double
+    for name in ("probe_n_joints", "probe_gamma_f", "probe_close", "probe_jpath_status", "probe_eval",
+                 "probe_grad", "probe_geom", "probe_joint"):
+        getattr(lib, name).argtypes = None
+    lib.probe_n_joints.argtypes = [ctypes.c_void_p]
+    lib.probe_gamma_f.argtypes = [ctypes.c_void_p]
+    lib.probe_close.argtypes = [ctypes.c_void_p]
+    lib.probe_jpath_status.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double)]
+    dp = ctypes.POINTER(ctypes.c_double)
+    ip = ctypes.POINTER(ctypes.c_int)
+    lib.probe_eval.argtypes = [ctypes.c_void_p, ctypes.c_int, dp, dp, ip]
+    lib.probe_grad.argtypes = [ctypes.c_void_p, ctypes.c_int, dp, dp]
+    lib.probe_geom.argtypes = [ctypes.c_void_p, ctypes.c_int, dp, dp, ip]
+    lib.probe_joint.argtypes = [ctypes.c_void_p, ctypes.c_int, dp, dp, dp, dp, dp]
+    lib.probe_joint.restype = None
+    return lib
+
+
+@pytest.fixture(scope="session")
+def probe_lib():
+    return load_probe_lib()
+
+
+@pytest.fixture()
+def probe_factory(probe_lib):
+    opened = []
+
+    def make(task_file):
+        p = Probe(probe_lib, task_file)
+        opened.append(p)
+        return p
+
+    yield make
+    for p in opened:
+        p.close()

@@ -1,0 +1,100 @@
+/* scara-bench-eval: constraint-sample evaluations per second of the C kernel on one core.
+ *
+ * usage: scara-bench-eval TASK.json [SAMPLES]
+ * Prints one line per variant, "name samples_per_s N ns_per_sample N": values only, values
+ * with the four partials, and the partials from joint geometry computed once per gamma (what
+ * a planner on a fixed gamma grid pays). Each variant runs over the same pseudo-random
+ * samples (gamma over the path, gamma_d in [0, 1.5], gamma_dd in [-5, 5], gamma_ddd in
+ * [-50, 50]), best of 5 repetitions.
+ */
+#define _POSIX_C_SOURCE 200809L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+
+#include "scara_eval.h"
+#include "scara_task.h"
+
+static double now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static double lcg(unsigned long long *s)
+{
+    *s = *s * 6364136223846793005ull + 1442695040888963407ull;
+    return (double)(*s >> 11) / 9007199254740992.0;
+}
+
+int main(int argc, char **argv)
+{
+    if (argc < 2)
+    {
+        fprintf(stderr, "usage: scara-bench-eval TASK.json [SAMPLES]\n");
+        return 1;
+    }
+    long n = argc > 2 ? atol(argv[2]) : 200000;
+    static scara_task_t task;
+    scara_task_error_t err;
+    if (scara_task_load_file(argv[1], &task, &err) != SCARA_OK)
+    {
+        char line[512];
+        scara_task_error_format(&err, argv[1], line, sizeof line);
+        fprintf(stderr, "%s\n", line);
+        return 2;
+    }
+    scara_jpath_t jp;
+    if (scara_jpath_init(&jp, &task.robot, &task.path, NULL) != SCARA_OK)
+    {
+        fprintf(stderr, "path refused\n");
+        return 3;
+    }
+    double *x = malloc(sizeof(double) * 4 * (size_t)n);
+    scara_jgeom_t *geo = malloc(sizeof(scara_jgeom_t) * (size_t)n);
+    if (x == NULL || geo == NULL)
+    {
+        return 6;
+    }
+    unsigned long long seed = 42;
+    for (long s = 0; s < n; ++s)
+    {
+        x[4 * s] = lcg(&seed) * task.path.gamma_f;
+        x[4 * s + 1] = 1.5 * lcg(&seed);
+        x[4 * s + 2] = -5 + 10 * lcg(&seed);
+        x[4 * s + 3] = -50 + 100 * lcg(&seed);
+        scara_jpath_eval(&jp, x[4 * s], &geo[s]);
+    }
+    double sink = 0;
+    const char *names[3] = {"c_values", "c_values_and_partials", "c_partials_from_geometry"};
+    for (int variant = 0; variant < 3; ++variant)
+    {
+        double best = 1e30;
+        for (int rep = 0; rep < 5; ++rep)
+        {
+            double t0 = now();
+            for (long s = 0; s < n; ++s)
+            {
+                scara_sample_t out;
+                scara_sample_grad_t grad;
+                if (variant == 2)
+                {
+                    scara_eval_from_geom(&task.robot, task.motors, &geo[s], &x[4 * s], &out, &grad);
+                }
+                else
+                {
+                    scara_eval_sample(&jp, task.motors, &x[4 * s], &out, variant == 1 ? &grad : NULL);
+                }
+                sink += out.u[0];
+            }
+            double dt = now() - t0;
+            best = dt < best ? dt : best;
+        }
+        printf("%s samples_per_s %.0f ns_per_sample %.1f\n", names[variant], (double)n / best, 1e9 * best / (double)n);
+    }
+    fprintf(stderr, "(checksum %g)\n", sink);
+    free(x);
+    free(geo);
+    return 0;
+}

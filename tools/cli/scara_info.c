@@ -1,0 +1,146 @@
+/* scara-info: load a task, map its path to joint space and print a short model summary.
+ *
+ * The first step of the main job (make demo): it shows whether the arm can follow the path
+ * at all, how far it stays from the workspace boundary and singularities, how fast each joint
+ * turns per unit path speed, and what the motors must supply at rest.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "cli_exit.h"
+#include "scara_dyn.h"
+#include "scara_eval.h"
+#include "scara_task.h"
+
+#define SCAN 10000 /* samples of gamma for the summary */
+
+static void usage(FILE *f)
+{
+    fprintf(f, "usage: scara-info TASK.json\n"
+               "Loads a scara-task/1 file, maps the path to joint space and prints a summary.\n"
+               "exit codes: 0 ok, 1 usage, 2 invalid task file, 3 path refused (unreachable or\n"
+               "near-singular), 6 file not readable\n");
+}
+
+static const char *path_name(scara_path_kind_t kind)
+{
+    switch (kind)
+    {
+    case SCARA_PATH_SPIRAL:
+        return "spiral";
+    case SCARA_PATH_LINE:
+        return "line";
+    case SCARA_PATH_ARC:
+        return "arc";
+    case SCARA_PATH_SPLINE:
+        return "spline";
+    }
+    return "?";
+}
+
+int main(int argc, char **argv)
+{
+    if (argc == 2 && (strcmp(argv[1], "-h") == 0 || strcmp(argv[1], "--help") == 0))
+    {
+        usage(stdout);
+        return CLI_OK;
+    }
+    if (argc != 2)
+    {
+        usage(stderr);
+        return CLI_USAGE;
+    }
+    const char *file = argv[1];
+    static scara_task_t task;
+    scara_task_error_t err;
+    scara_status_t st = scara_task_load_file(file, &task, &err);
+    if (st != SCARA_OK)
+    {
+        char line[512];
+        scara_task_error_format(&err, file, line, sizeof line);
+        fprintf(stderr, "%s\n", line);
+        return st == SCARA_E_IO ? CLI_IO : CLI_INVALID_TASK;
+    }
+    const scara_robot_t *rb = &task.robot;
+    const scara_path_t *path = &task.path;
+    const unsigned n = rb->n_joints;
+    printf("task %s: %s, %u joints (%s)\n", task.name, rb->model == SCARA_MODEL_RRP ? "scara_rrp" : "scara2r",
+           n, file);
+
+    scara_jpath_t jp;
+    scara_real_t where = 0;
+    st = scara_jpath_init(&jp, rb, path, &where);
+    if (st != SCARA_OK)
+    {
+        fprintf(stderr, "%s: path refused at gamma = %.6f: %s\n", file, where, scara_status_str(st));
+        return CLI_REFUSED_PATH;
+    }
+    scara_jgeom_t g0, g1;
+    (void)scara_jpath_eval(&jp, 0, &g0);
+    (void)scara_jpath_eval(&jp, path->gamma_f, &g1);
+    printf("path: %s, gamma 0 .. %.4f, elbow %s\n", path_name(path->kind), path->gamma_f,
+           path->elbow > 0 ? "positive" : "negative");
+    printf("  start r = (%.4f, %.4f, %.4f) m, end r = (%.4f, %.4f, %.4f) m\n", g0.r[0][0], g0.r[0][1],
+           g0.r[0][2], g1.r[0][0], g1.r[0][1], g1.r[0][2]);
+
+    double qmin[3] = {INFINITY, INFINITY, INFINITY}, qmax[3] = {-INFINITY, -INFINITY, -INFINITY};
+    double dq_max[3] = {0}, min_sin = INFINITY, gamma_min_sin = 0, t_velocity = 0, prev_rate = 0;
+    for (int s = 0; s <= SCAN; ++s)
+    {
+        double gamma = path->gamma_f * s / SCAN;
+        scara_jgeom_t geo;
+        st = scara_jpath_eval(&jp, gamma, &geo);
+        if (st != SCARA_OK)
+        {
+            fprintf(stderr, "%s: path refused at gamma = %.6f: %s\n", file, gamma, scara_status_str(st));
+            return CLI_REFUSED_PATH;
+        }
+        double rate = 0; /* dt/dgamma at the joint-speed limit: max_i |q_i'| / qd_max_i */
+        for (unsigned j = 0; j < n; ++j)
+        {
+            qmin[j] = fmin(qmin[j], geo.q[0][j]);
+            qmax[j] = fmax(qmax[j], geo.q[0][j]);
+            dq_max[j] = fmax(dq_max[j], fabs(geo.q[1][j]));
+            rate = fmax(rate, fabs(geo.q[1][j]) / task.limits.qd_max[j]);
+        }
+        if (fabs(geo.sin_q2) < min_sin)
+        {
+            min_sin = fabs(geo.sin_q2);
+            gamma_min_sin = gamma;
+        }
+        if (s > 0)
+        {
+            t_velocity += 0.5 * (rate + prev_rate) * path->gamma_f / SCAN;
+        }
+        prev_rate = rate;
+    }
+    double inner = fabs(rb->l1 - rb->l2), outer = rb->l1 + rb->l2;
+    printf("reach: tip %.3f .. %.3f m from the base, workspace %.3f .. %.3f m (margins %.3f, %.3f m)\n",
+           jp.min_reach, jp.max_reach, inner, outer, jp.min_reach - inner, outer - jp.max_reach);
+    printf("  min |sin q2| = %.3f at gamma = %.4f (refused below %.2f)\n", min_sin, gamma_min_sin,
+           (double)SCARA_KIN_SINGULAR_TOL);
+    for (unsigned j = 0; j < n; ++j)
+    {
+        int prismatic = rb->model == SCARA_MODEL_RRP && j == 2;
+        double k = prismatic ? 1.0 : 180.0 / 3.14159265358979;
+        printf("joint %u: q %.3f .. %.3f %s, peak |dq/dgamma| %.4f %s per unit of gamma\n", j + 1,
+               qmin[j] * k, qmax[j] * k, prismatic ? "m" : "deg", dq_max[j], prismatic ? "m" : "rad");
+    }
+    printf("velocity limits alone: minimum time %.4f s (integral of max_i |q_i'| / qd_max_i dgamma)\n",
+           t_velocity);
+
+    /* at rest at the start: gravity only; to start moving the motors must also beat Coulomb */
+    scara_real_t zero[3] = {0, 0, 0}, tau[3], taud[3];
+    scara_dyn_inverse(rb, g0.q[0], zero, zero, zero, tau, taud);
+    for (unsigned j = 0; j < n; ++j)
+    {
+        const scara_motor_t *m = &task.motors[j];
+        double hold = tau[j], breakaway = fabs(tau[j]) + rb->fs[j];
+        double nkt = m->gear * m->kt;
+        printf("joint %u at rest: hold %.4f N m (%.3f A), breakaway %.4f N m (%.3f A, I_max %s%.3g A)\n", j + 1,
+               hold, hold / nkt, breakaway, breakaway / nkt, isfinite(task.limits.i_max[j]) ? "" : "none ",
+               isfinite(task.limits.i_max[j]) ? task.limits.i_max[j] : 0.0);
+    }
+    return CLI_OK;
+}
