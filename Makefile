@@ -23,7 +23,7 @@ ARM_SIZE := arm-none-eabi-size
 WARN := -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wdouble-promotion \
         -Wstrict-prototypes -Wmissing-prototypes -Wundef -Wcast-align -Wswitch-enum
 CSTD := -std=c11
-INC  := -Ilib/core -Ilib/vtab -Ilib/task -Itests/unit -I$(UNITY_DIR)/src
+INC  := -Ilib/core -Ilib/vtab -Ilib/task -Ilib/plan -Ilib/sim -Itools/cli -Itests/unit -I$(UNITY_DIR)/src
 UNITY_DEFS := -DUNITY_SUPPORT_64  # doubles are on in the bundled unity_config.h
 
 # Tests mix double reference arithmetic with scara_real_t on purpose: no conversion warnings.
@@ -39,8 +39,10 @@ CFLAGS_asan  := $(CSTD) -O1 -g -fno-omit-frame-pointer \
 LDFLAGS_asan := -fsanitize=address,undefined
 
 CORE_SRC := $(sort $(wildcard lib/core/*.c) $(wildcard lib/vtab/*.c))
-TASK_SRC := $(sort $(wildcard lib/task/*.c))
-HOST_LIBS := -lcjson -lm
+# Host-only modules, each with its one external library: task reader (cJSON), planner
+# (NLopt), simulator (SUNDIALS CVODE).
+TASK_SRC := $(sort $(wildcard lib/task/*.c) $(wildcard lib/plan/*.c) $(wildcard lib/sim/*.c))
+HOST_LIBS := -lnlopt -lsundials_cvode -lsundials_nvecserial -lcjson -lm
 
 # Unity suites: every tests/unit/test_*.c; the core ones also run in float.
 UNIT_TESTS  := $(notdir $(basename $(wildcard tests/unit/test_*.c)))
@@ -94,11 +96,13 @@ $(LIB_SO): $(call obj,host,$(CORE_SRC) $(TASK_SRC) tests/shim/scara_probe.c)
 	@mkdir -p $(@D)
 	$(CC) -shared -o $@ $^ $(HOST_LIBS)
 
-# Every tools/cli/scara_<name>.c is a program build/bin/scara-<name>.
+# Every tools/cli/scara_<name>.c is a program build/bin/scara-<name>; the other .c files in
+# tools/cli are helpers linked into every program.
 TOOL_SRCS := $(sort $(wildcard tools/cli/scara_*.c) $(wildcard tools/bench/scara_*.c))
+CLI_SUPPORT := $(filter-out tools/cli/scara_%.c,$(wildcard tools/cli/*.c))
 tool_bin = $(BUILD)/bin/$(subst _,-,$(notdir $(basename $(1))))
 define tool_rule
-$(call tool_bin,$(1)): $(call obj,host,$(1)) $(LIB_A)
+$(call tool_bin,$(1)): $(call obj,host,$(1) $(CLI_SUPPORT)) $(LIB_A)
 	@mkdir -p $$(@D)
 	$(CC) -o $$@ $$^ $(HOST_LIBS)
 endef

@@ -40,11 +40,14 @@ typedef struct
     int16_t max_abs[SCARA_VTAB_MAX_JOINTS];    /* largest |sample| of each joint */
 } scara_vtab_header_t;
 
-/* Total file size for a header: 64 + 2 n_joints n_samples + 4. */
+/* Total file size for a header: 64 + 2 n_joints n_samples + 4; 0 if header is NULL or
+ * n_joints or n_samples is out of range. */
 size_t scara_vtab_file_size(const scara_vtab_header_t *header);
 
-/* Header <-> 64 bytes. decode checks magic (SCARA_E_FORMAT), version (SCARA_E_VERSION), and
- * field ranges and reserved bytes being zero (SCARA_E_FORMAT). */
+/* Header <-> 64 bytes. encode writes the fields as they are (NULL: does nothing). decode
+ * checks magic (SCARA_E_FORMAT), version (SCARA_E_VERSION), and field ranges, unused joint
+ * slots and reserved bytes being zero (SCARA_E_FORMAT); a well-formed n_samples above
+ * SCARA_VTAB_MAX_SAMPLES gives SCARA_E_CAPACITY. *header is written only on success. */
 void scara_vtab_header_encode(const scara_vtab_header_t *header,
                               uint8_t out[SCARA_VTAB_HEADER_SIZE]);
 scara_status_t scara_vtab_header_decode(const uint8_t in[SCARA_VTAB_HEADER_SIZE],
@@ -52,22 +55,29 @@ scara_status_t scara_vtab_header_decode(const uint8_t in[SCARA_VTAB_HEADER_SIZE]
 
 /* Validate a whole table in memory: header, exact length (SCARA_E_TRUNCATED if shorter,
  * SCARA_E_FORMAT if longer), file CRC and every joint CRC (SCARA_E_CRC), and |sample| <=
- * max_abs (SCARA_E_FORMAT). On success *header is filled. Cost: one pass over len bytes. */
+ * max_abs (SCARA_E_FORMAT; so -32768 never passes). The order and the reasons are in
+ * README.md. On success *header is filled, on failure it is untouched. Cost: one pass over
+ * len bytes. */
 scara_status_t scara_vtab_check(const uint8_t *buf, size_t len, scara_vtab_header_t *header);
 
-/* Sample k of joint j of a checked table (little-endian int16). */
+/* Sample k of joint j of a checked table (little-endian int16). 0 for NULL arguments and for
+ * joint or k outside the table (0 V is also what the drive plays after the last sample). */
 int16_t scara_vtab_sample(const uint8_t *buf, const scara_vtab_header_t *header, unsigned joint,
                           uint32_t k);
 
-/* Round volts[k] to the nearest LSB of lsb_uv microvolts. SCARA_E_RANGE if a value does not
- * fit int16, SCARA_E_NONFINITE for NaN/inf. *max_err_v (may be NULL) receives the largest
- * |quantised - exact| in volts, at most half an LSB. */
+/* Round volts[k] to the nearest LSB of lsb_uv microvolts (ties away from zero; README.md
+ * "Quantisation"). SCARA_E_RANGE if a value does not fit -32767..32767, SCARA_E_NONFINITE for
+ * NaN/inf, SCARA_E_ARG for NULL volts/out or lsb_uv 0; on failure nothing is written.
+ * *max_err_v (may be NULL) receives the largest |quantised - exact| in volts, at most half an
+ * LSB. */
 scara_status_t scara_vtab_quantize(const double *volts, uint32_t n, uint32_t lsb_uv, int16_t *out,
                                    double *max_err_v);
 
 /* Write a complete table into out (capacity cap bytes): fills header->version, joint_crc and
  * max_abs from samples[j][0 .. n_samples-1], then encodes header, samples and CRC. *len gets
- * the size. SCARA_E_CAPACITY if cap is too small, SCARA_E_ARG for bad header fields. */
+ * the size. SCARA_E_CAPACITY if cap is too small or n_samples > SCARA_VTAB_MAX_SAMPLES,
+ * SCARA_E_ARG for NULL pointers and bad header fields (lsb_uv of unused joints must be 0),
+ * SCARA_E_RANGE for a sample of -32768. On failure *len is 0, out and *header untouched. */
 scara_status_t scara_vtab_write(scara_vtab_header_t *header, const int16_t *const samples[],
                                 uint8_t *out, size_t cap, size_t *len);
 
