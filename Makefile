@@ -7,6 +7,8 @@
 # Builds go to build/ (git-ignored). UNITY_DIR=... uses a Unity checkout from elsewhere.
 
 SHELL := /bin/bash
+# V=1 shows the full compiler command lines.
+Q := $(if $(filter 1,$(V)),,@)
 .DEFAULT_GOAL := all
 .SECONDARY:
 
@@ -76,7 +78,8 @@ $(BUILD)/obj/%/unity.o: $(UNITY_DIR)/src/unity.c
 define variant_rules
 $(BUILD)/obj/$(1)/%.o: %.c $(wildcard lib/*/*.h) $(wildcard tests/unit/*.h)
 	@mkdir -p $$(@D)
-	$(CC) $(CFLAGS_$(1)) $$(call warn_for,$$<) $(UNITY_DEFS) $(INC) -c $$< -o $$@
+	@echo "  CC [$(1)] $$<"
+	$(Q)$(CC) $(CFLAGS_$(1)) $$(call warn_for,$$<) $(UNITY_DEFS) $(INC) -c $$< -o $$@
 endef
 $(foreach v,host float asan,$(eval $(call variant_rules,$(v))))
 

@@ -1,0 +1,130 @@
+/* scara_plan.h: the offline planner: minimum time along the path under every limit.
+ *
+ * Host module (NLopt SLSQP; allocates its work arrays). model.md sec. 6-7. The motion is the
+ * path parameter as a function of normalised time s = t / tf,
+ *     gamma(t) = sum_i c_i N_i(s),
+ * with N_i a clamped B-spline basis. The two methods differ only in that basis:
+ *   - SCARA_METHOD_AUTO: degree 5 (C4), control_points coefficients on uniform knots;
+ *   - SCARA_METHOD_THESIS: one polynomial piece of the task's degree n (Bernstein basis),
+ *     which is exactly the thesis's family sum_{i=i0..n} a_i t^i with its four end conditions
+ *     solved (model.md sec. 7), written in a well-conditioned basis.
+ * The start and end conditions gamma = 0 / gamma_f, gamma_d = gamma_dd = gamma_ddd = 0 hold by
+ * construction (first four and last four coefficients fixed); the decision variables are the
+ * remaining coefficients and tf. Limits are imposed on the task's grid, then checked on a grid
+ * dense_factor times finer; a plan that fails that check is tightened and solved again, and
+ * never reported as a success.
+ */
+#ifndef SCARA_PLAN_H
+#define SCARA_PLAN_H
+
+#include "scara_eval.h"
+#include "scara_task.h"
+
+#define SCARA_PLAN_MAX_COEF 200u
+#define SCARA_PLAN_MAX_KNOTS (SCARA_PLAN_MAX_COEF + 32u)
+
+/* gamma(t) on [0, tf]: a B-spline in s = t / tf. For t outside [0, tf] the motion is at rest
+ * at the nearer end. */
+typedef struct
+{
+    unsigned degree;
+    unsigned n_coef;
+    double knots[SCARA_PLAN_MAX_KNOTS]; /* n_coef + degree + 1 values on [0, 1] */
+    double coef[SCARA_PLAN_MAX_COEF];   /* rad (or m) of gamma */
+    double tf;                          /* s */
+} scara_profile_t;
+
+/* x = (gamma, gamma_d, gamma_dd, gamma_ddd) at time t. */
+void scara_profile_eval(const scara_profile_t *profile, double t, double x[4]);
+
+/* Every limit kind the planner enforces (model.md sec. 6). */
+typedef enum
+{
+    SCARA_LIM_U = 0,
+    SCARA_LIM_I,
+    SCARA_LIM_DI,
+    SCARA_LIM_QD,
+    SCARA_LIM_QDD,
+    SCARA_LIM_QDDD,
+    SCARA_LIM_Q,
+    SCARA_LIM_I_RMS,
+    SCARA_LIM_COUNT
+} scara_limit_kind_t;
+
+/* "U", "I", "dI", "qd", "qdd", "qddd", "q", "I_rms". */
+const char *scara_limit_name(scara_limit_kind_t kind);
+
+typedef struct
+{
+    unsigned iteration;     /* objective evaluations so far */
+    unsigned round;         /* solve round (tightening restarts) */
+    double tf;              /* s */
+    double worst_violation; /* max over the grid of |value| / limit - 1 */
+} scara_plan_progress_t;
+
+typedef struct
+{
+    unsigned control_points; /* SCARA_METHOD_AUTO: number of B-spline coefficients (>= 10) */
+    unsigned dense_factor;   /* the check grid is this many times finer (>= 10) */
+    double tolerance;        /* accepted violation on the check grid, relative (1e-3 = 0.1 %) */
+    unsigned max_eval;       /* per solve round */
+    unsigned max_rounds;     /* tightening restarts */
+    unsigned adapt_rounds;   /* SCARA_METHOD_AUTO: solves on knots moved to the last solution */
+    void (*progress)(void *ctx, const scara_plan_progress_t *p); /* may be NULL */
+    void *progress_ctx;
+} scara_plan_opts_t;
+
+void scara_plan_opts_default(scara_plan_opts_t *opts);
+
+#define SCARA_PLAN_MAX_SPANS 64u
+
+/* A time span in which a limit binds (value within 1 % of it) on the check grid. */
+typedef struct
+{
+    scara_limit_kind_t limit;
+    unsigned joint;
+    double t0, t1;
+} scara_plan_span_t;
+
+typedef struct
+{
+    scara_status_t status;     /* SCARA_OK or why not */
+    char message[320];         /* one line for people: what failed and where */
+    double fail_gamma;         /* refused path or infeasible limit: where (NAN if none) */
+    scara_profile_t profile;   /* the motion (valid when status is SCARA_OK) */
+    unsigned iterations;       /* objective evaluations over all rounds */
+    unsigned rounds;
+    double wall_s;
+    unsigned grid, dense_grid; /* intervals of the optimisation and the check grid */
+    double tf_start;           /* tf of the feasible start (the scaled initial shape) */
+    double max_violation_grid, max_violation_dense;
+    scara_limit_kind_t worst_limit;
+    unsigned worst_joint;
+    double worst_t;
+    /* Per limit kind and joint, on the check grid: peak |value| (I_rms: the RMS) and the limit
+     * (SCARA_NO_LIMIT when not enforced; for q the half-width of [q_min, q_max]). */
+    double peak[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
+    double limit[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
+    unsigned n_spans;
+    scara_plan_span_t spans[SCARA_PLAN_MAX_SPANS];
+} scara_plan_result_t;
+
+/* Plan the task. Statuses: SCARA_E_UNREACHABLE / SCARA_E_SINGULAR (path refused before any
+ * optimisation, fail_gamma set), SCARA_E_INFEASIBLE (message names the limit and where),
+ * SCARA_E_NOT_CONVERGED (no plan passed the check), SCARA_E_ARG, SCARA_E_INTERNAL (NLopt or
+ * allocation failure). res is always filled. */
+scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_t *opts,
+                                scara_plan_result_t *res);
+
+/* Every limit at one time of a finished plan: value, limit and violation |v| / limit - 1 per
+ * kind and joint (I_rms excluded). For the CLI's outputs and for tests. */
+typedef struct
+{
+    scara_sample_t sample;
+    double x[4];
+} scara_plan_point_t;
+
+scara_status_t scara_plan_point(const scara_task_t *task, const scara_jpath_t *jpath,
+                                const scara_profile_t *profile, double t, scara_plan_point_t *pt);
+
+#endif /* SCARA_PLAN_H */
