@@ -34,7 +34,7 @@ warn_for = $(if $(filter tests/%,$(1)),$(TEST_WARN),$(WARN))
 
 # Variants: host (double, optimised), float (the MCU's precision, on the host),
 # asan (double under AddressSanitizer + UndefinedBehaviorSanitizer).
-CFLAGS_host  := $(CSTD) -O2 -g -fPIC -fno-math-errno
+CFLAGS_host  := $(CSTD) -O3 -g -fPIC -fno-math-errno
 CFLAGS_float := $(CSTD) -O2 -g -fno-math-errno -DSCARA_USE_FLOAT
 CFLAGS_asan  := $(CSTD) -O1 -g -fno-omit-frame-pointer \
                 -fsanitize=address,undefined -fno-sanitize-recover=all
@@ -107,7 +107,8 @@ tool_bin = $(BUILD)/bin/$(subst _,-,$(notdir $(basename $(1))))
 define tool_rule
 $(call tool_bin,$(1)): $(call obj,host,$(1) $(CLI_SUPPORT)) $(LIB_A)
 	@mkdir -p $$(@D)
-	$(CC) -o $$@ $$^ $(HOST_LIBS)
+	@echo "  LD $$@"
+	$(Q)$(CC) -o $$@ $$(filter-out %.a,$$^) $$(filter %.a,$$^) $(HOST_LIBS)
 endef
 $(foreach s,$(TOOL_SRCS),$(eval $(call tool_rule,$(s))))
 TOOLS := $(foreach s,$(TOOL_SRCS),$(call tool_bin,$(s)))

@@ -15,7 +15,6 @@
 #define MAX_P 21u    /* highest B-spline degree (thesis degree up to 20) */
 #define ORDERS 4u    /* gamma and three derivatives */
 #define AUTO_DEGREE 5u
-#define N_FIXED_END 4u /* coefficients fixed at the end: gamma, gamma', gamma'', gamma''' */
 #define BINDING 0.99 /* a limit "binds" where |value| >= 99 % of it */
 
 /* ---- B-splines ------------------------------------------------------------------------- */
@@ -120,13 +119,125 @@ static void basis_ders(unsigned span, unsigned p, const double *knots, double s,
     }
 }
 
+static void phase_x(double gamma_f, const double p[4], double w, double w1, double w2, double x[4],
+                    double d[4][3]);
+static void p7(double xi, double out[4]);
+
+/* w, w', w'' of a phase profile at xi. */
+static void profile_w(const scara_profile_t *prof, double xi, double w[3])
+{
+    double ders[ORDERS][MAX_P + 1];
+    unsigned span = find_span(prof->n_coef, prof->degree, prof->knots, xi);
+    basis_ders(span, prof->degree, prof->knots, xi, ders);
+    for (unsigned k = 0; k < 3; ++k)
+    {
+        double acc = 0.0;
+        for (unsigned j = 0; j <= prof->degree; ++j)
+        {
+            acc += ders[k][j] * prof->coef[span - prof->degree + j];
+        }
+        w[k] = acc;
+    }
+}
+
+/* Time to go from xi = a to xi = b (both in one knot interval): 8-point Gauss-Legendre of
+ * 1 / w, exact to rounding for the smooth w inside a knot interval. */
+static double phase_time(const scara_profile_t *prof, double a, double b)
+{
+    static const double node[4] = {0.1834346424956498, 0.5255324099163290, 0.7966664774136267,
+                                   0.9602898564975363};
+    static const double weight[4] = {0.3626837833783620, 0.3137066458778873, 0.2223810344533745,
+                                     0.1012285362903763};
+    double mid = 0.5 * (a + b), half = 0.5 * (b - a), acc = 0.0;
+    for (unsigned k = 0; k < 4; ++k)
+    {
+        double w1[3], w2[3];
+        profile_w(prof, mid - half * node[k], w1);
+        profile_w(prof, mid + half * node[k], w2);
+        acc += weight[k] * (1.0 / w1[0] + 1.0 / w2[0]);
+    }
+    return half * acc;
+}
+
+/* Times of a phase profile at SCARA_PLAN_SUB points per knot interval, and its tf. */
+static void phase_times(scara_profile_t *prof)
+{
+    const unsigned p = prof->degree;
+    unsigned k = 0;
+    prof->xi_sub[0] = 0.0;
+    prof->t_sub[0] = 0.0;
+    for (unsigned i = p; i < prof->n_coef; ++i)
+    {
+        const double a = prof->knots[i], b = prof->knots[i + 1];
+        if (!(b > a))
+        {
+            continue;
+        }
+        for (unsigned j = 1; j <= SCARA_PLAN_SUB; ++j, ++k)
+        {
+            double x1 = j == SCARA_PLAN_SUB ? b : a + (b - a) * j / SCARA_PLAN_SUB;
+            prof->xi_sub[k + 1] = x1;
+            prof->t_sub[k + 1] = prof->t_sub[k] + phase_time(prof, prof->xi_sub[k], x1);
+        }
+    }
+    prof->n_sub = k;
+    prof->tf = prof->t_sub[k];
+}
+
+/* xi at time t: bracket in the sub-table, then Newton on the time from the bracket start
+ * (dt/dxi = 1 / w); the sub-intervals are short, so two or three steps reach rounding. */
+static double phase_xi(const scara_profile_t *prof, double t)
+{
+    unsigned lo = 0, hi = prof->n_sub;
+    while (hi - lo > 1)
+    {
+        unsigned mid = (lo + hi) / 2;
+        if (t < prof->t_sub[mid])
+        {
+            hi = mid;
+        }
+        else
+        {
+            lo = mid;
+        }
+    }
+    const double a = prof->xi_sub[lo], b = prof->xi_sub[lo + 1], dt = t - prof->t_sub[lo];
+    const double span = prof->t_sub[lo + 1] - prof->t_sub[lo];
+    double xi = span > 0.0 ? a + (b - a) * dt / span : a;
+    for (int it = 0; it < 20; ++it)
+    {
+        double w[3];
+        profile_w(prof, xi, w);
+        double next = fmin(fmax(xi - (phase_time(prof, a, xi) - dt) * w[0], a), b);
+        if (fabs(next - xi) <= 1e-15)
+        {
+            return next;
+        }
+        xi = next;
+    }
+    return xi;
+}
+
+static void phase_eval(const scara_profile_t *prof, double t, double x[4])
+{
+    double pv[4], w[3], xi = phase_xi(prof, t);
+    p7(xi, pv);
+    profile_w(prof, xi, w);
+    phase_x(prof->gamma_f, pv, w[0], w[1], w[2], x, NULL);
+}
+
 void scara_profile_eval(const scara_profile_t *profile, double t, double x[4])
 {
     const double tf = profile->tf;
     if (t <= 0.0 || t >= tf)
     {
-        x[0] = t <= 0.0 ? profile->coef[0] : profile->coef[profile->n_coef - 1];
+        x[0] = t <= 0.0 ? 0.0 : profile->gamma_f;
         x[1] = x[2] = x[3] = 0.0;
+        return;
+    }
+    if (profile->phase)
+    {
+        phase_eval(profile, t, x);
         return;
     }
     double s = t / tf, ders[ORDERS][MAX_P + 1];
@@ -249,10 +360,9 @@ typedef struct
 {
     scara_limit_kind_t kind;
     unsigned joint;
-    double sign; /* +1: v <= b, -1: -v <= b */
-} group_t;
+} group_t; /* |v| <= bound for one limit of one joint */
 
-#define MAX_GROUPS (2u * SCARA_LIM_COUNT * SCARA_MAX_JOINTS + 1u)
+#define MAX_GROUPS (SCARA_LIM_COUNT * SCARA_MAX_JOINTS)
 
 typedef struct
 {
@@ -264,8 +374,10 @@ typedef struct
     double tighten[SCARA_LIM_COUNT][SCARA_MAX_JOINTS]; /* effective bound = bound * tighten */
     /* basis */
     unsigned p, n_coef, n_free;
-    unsigned lo; /* coefficients fixed at the start: 4 (auto) or min_power (thesis) */
-    int monotone; /* auto: gamma_d >= 0 through monotone coefficients; thesis: on the grid */
+    unsigned lo; /* coefficients fixed at the start: 1 (auto) or min_power (thesis) */
+    unsigned hi; /* coefficients fixed at the end: 0 (auto) or 4 (thesis) */
+    int phase;   /* auto: xi_dot = w(xi) / (z t_scale), gamma = gamma_f P7(xi); thesis: gamma(t / tf) */
+    double (*pv)[4]; /* phase: P7 and its three derivatives at every grid point */
     double knots[SCARA_PLAN_MAX_KNOTS];
     double coef[SCARA_PLAN_MAX_COEF]; /* current coefficients in units of gamma_f */
     double gamma_f, t_scale;
@@ -292,7 +404,15 @@ typedef struct
      * is only what met the constraints to its tolerance */
     double *cand;
     double cand_score;
+    double dense_w_prev;
+    /* screening: the (group, block) pairs given to SLSQP, those within reach of their limit at
+     * the start of a solve; all of them when select_all is set */
+    unsigned *sel, n_sel, n_pairs;
+    unsigned char *mask; /* pairs selected so far in this solve round (they stay selected) */
+    int select_all;
 } problem_t;
+
+#define SELECT_FRACTION 0.3 /* a block enters a solve when its value reaches 30 % of the limit */
 
 /* Decision vector: free coefficients (in units of gamma_f), then z = tf / t_scale. */
 static void set_coef(problem_t *pb, const double *x)
@@ -303,9 +423,70 @@ static void set_coef(problem_t *pb, const double *x)
     }
 }
 
-/* Motion at grid point m for decision x: fills pb->xs[m]. */
+/* The 7th-order smoothstep P7 and its derivatives: P7' = P7'' = P7''' = 0 at both ends, which
+ * is what makes gamma_d, gamma_dd, gamma_ddd vanish at rest whatever w is. */
+static void p7(double xi, double out[4])
+{
+    double x2 = xi * xi, x3 = x2 * xi;
+    out[0] = x2 * x2 * (35.0 - 84.0 * xi + 70.0 * x2 - 20.0 * x3);
+    out[1] = 140.0 * x3 * (1.0 - xi) * (1.0 - xi) * (1.0 - xi);
+    out[2] = 420.0 * x2 - 1680.0 * x3 + 2100.0 * x2 * x2 - 840.0 * x2 * x3;
+    out[3] = 840.0 * xi - 5040.0 * x2 + 8400.0 * x3 - 4200.0 * x2 * x2;
+}
+
+/* Phase form: (gamma, gamma_d, gamma_dd, gamma_ddd) from P7 at xi and xi_dot = w, with w' and
+ * w'' its xi-derivatives; d[k][i] = d x_k / d(w, w', w'')_i. */
+static void phase_x(double gamma_f, const double p[4], double w, double w1, double w2, double x[4],
+                    double d[4][3])
+{
+    x[0] = gamma_f * p[0];
+    x[1] = gamma_f * p[1] * w;
+    x[2] = gamma_f * (p[2] * w * w + p[1] * w * w1);
+    x[3] = gamma_f * (p[3] * w * w * w + 3.0 * p[2] * w * w * w1 + p[1] * (w * w * w2 + w * w1 * w1));
+    if (d != NULL)
+    {
+        d[0][0] = d[0][1] = d[0][2] = 0.0;
+        d[1][0] = gamma_f * p[1];
+        d[1][1] = d[1][2] = 0.0;
+        d[2][0] = gamma_f * (2.0 * p[2] * w + p[1] * w1);
+        d[2][1] = gamma_f * p[1] * w;
+        d[2][2] = 0.0;
+        d[3][0] = gamma_f * (3.0 * p[3] * w * w + 6.0 * p[2] * w * w1 + p[1] * (2.0 * w * w2 + w1 * w1));
+        d[3][1] = gamma_f * (3.0 * p[2] * w * w + 2.0 * p[1] * w * w1);
+        d[3][2] = gamma_f * p[1] * w * w;
+    }
+}
+
+/* w, w', w'' of the current coefficients at grid point m (phase form, before the time scale). */
+static void phase_w(const problem_t *pb, unsigned m, double w[3])
+{
+    const double *d = &pb->ders[(size_t)m * ORDERS * (pb->p + 1)];
+    unsigned first = pb->span[m] - pb->p;
+    for (unsigned k = 0; k < 3; ++k)
+    {
+        double acc = 0.0;
+        for (unsigned j = 0; j <= pb->p; ++j)
+        {
+            acc += d[k * (pb->p + 1) + j] * pb->coef[first + j];
+        }
+        w[k] = acc;
+    }
+}
+
+/* Motion at grid point m for decision x: fills out = (gamma, gamma_d, gamma_dd, gamma_ddd). In
+ * both forms the time scale tf = z t_scale divides the k-th derivative by tf^k. */
 static void point_x(const problem_t *pb, unsigned m, double tf, double out[4])
 {
+    if (pb->phase)
+    {
+        double w[3];
+        phase_w(pb, m, w);
+        phase_x(pb->gamma_f, pb->pv[m], w[0], w[1], w[2], out, NULL);
+        out[1] /= tf;
+        out[2] /= tf * tf;
+        out[3] /= tf * tf * tf;
+        return;
+    }
     const double *d = &pb->ders[(size_t)m * ORDERS * (pb->p + 1)];
     unsigned first = pb->span[m] - pb->p;
     double scale = pb->gamma_f;
@@ -358,11 +539,34 @@ static void chain(const problem_t *pb, unsigned m, const scara_real_t g[4], doub
     const double z = pb->x_cached[n_free], tf = z * pb->t_scale;
     const double *d = &pb->ders[(size_t)m * ORDERS * (pb->p + 1)];
     unsigned first = pb->span[m] - pb->p;
+    double dxw[4][3] = {{0}};
+    if (pb->phase)
+    {
+        double ww[3], xx[4];
+        phase_w(pb, m, ww);
+        phase_x(pb->gamma_f, pb->pv[m], ww[0], ww[1], ww[2], xx, dxw);
+    }
     for (unsigned j = 0; j <= pb->p; ++j)
     {
         unsigned c = first + j;
         if (c < pb->lo || c >= pb->lo + n_free)
         {
+            continue;
+        }
+        if (pb->phase)
+        {
+            double acc = 0.0, scale = 1.0;
+            for (unsigned k = 0; k < ORDERS; ++k)
+            {
+                double dk = 0.0;
+                for (unsigned i = 0; i < 3; ++i)
+                {
+                    dk += dxw[k][i] * d[i * (pb->p + 1) + j];
+                }
+                acc += g[k] * dk * scale;
+                scale /= tf;
+            }
+            out[c - pb->lo] += w * acc;
             continue;
         }
         double scale = pb->gamma_f, acc = 0.0;
@@ -382,12 +586,15 @@ static void chain(const problem_t *pb, unsigned m, const scara_real_t g[4], doub
     out[n_free] += w * dz;
 }
 
+static double motion_time(problem_t *pb, const double *x);
+
 static double bound_of(const problem_t *pb, scara_limit_kind_t kind, unsigned j)
 {
     return pb->lim.bound[kind][j] * pb->tighten[kind][j];
 }
 
-/* c(x) <= 0: per group and block the largest sign * v / bound - 1, then RMS, then monotone. */
+/* c(x) <= 0: per group and block the largest |v| / bound - 1, then RMS, then (time form)
+ * gamma_d >= 0. */
 static void constraints(unsigned m_con, double *result, unsigned n, const double *x, double *grad, void *data)
 {
     problem_t *pb = data;
@@ -398,18 +605,20 @@ static void constraints(unsigned m_con, double *result, unsigned n, const double
     }
     unsigned c = 0;
     double worst = -INFINITY;
-    for (unsigned gi = 0; gi < pb->n_groups; ++gi)
+    const unsigned n_use = pb->select_all ? pb->n_pairs : pb->n_sel;
+    for (unsigned q = 0; q < n_use; ++q, ++c)
     {
+        const unsigned pair = pb->select_all ? q : pb->sel[q];
+        const unsigned gi = pair / pb->n_blocks, b = pair % pb->n_blocks;
         const group_t *g = &pb->groups[gi];
         const double inv = 1.0 / bound_of(pb, g->kind, g->joint);
-        for (unsigned b = 0; b < pb->n_blocks; ++b, ++c)
         {
             unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
             unsigned arg = m0;
             double best = -INFINITY;
             for (unsigned m = m0; m < m1; ++m)
             {
-                double v = g->sign * limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint]) * inv;
+                double v = fabs(limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint])) * inv;
                 if (v > best)
                 {
                     best = v;
@@ -420,46 +629,62 @@ static void constraints(unsigned m_con, double *result, unsigned n, const double
             worst = best - 1.0 > worst ? best - 1.0 : worst;
             if (grad != NULL)
             {
-                chain(pb, arg, limit_grad(&pb->grad[arg], g->kind, g->joint), g->sign * inv, &grad[(size_t)c * n]);
+                /* |v| is smooth where it matters: a block near its limit is far from v = 0 */
+                double sign = limit_value(&pb->smp[arg], g->kind, g->joint, pb->lim.centre[g->joint]) < 0 ? -1.0 : 1.0;
+                chain(pb, arg, limit_grad(&pb->grad[arg], g->kind, g->joint), sign * inv, &grad[(size_t)c * n]);
             }
         }
     }
     for (unsigned r = 0; r < pb->n_rms; ++r, ++c)
     {
+        /* mean of I^2 over time: A / B with A = int I^2 / w dxi, B = int 1 / w dxi (phase form;
+         * w = 1 in the time form, where the grid is uniform in time) */
         unsigned j = pb->rms_joint[r];
-        double b = bound_of(pb, SCARA_LIM_I_RMS, j), inv = 1.0 / (b * b), acc = 0.0;
+        double b = bound_of(pb, SCARA_LIM_I_RMS, j), inv = 1.0 / (b * b), acc = 0.0, bsum = 0.0;
         for (unsigned m = 0; m < pb->n_pts; ++m)
         {
-            double i = pb->smp[m].i[j];
-            acc += pb->weight[m] * i * i;
-            if (grad != NULL)
+            double i = pb->smp[m].i[j], w[3] = {1.0, 0.0, 0.0};
+            if (pb->phase)
             {
-                chain(pb, m, pb->grad[m].i[j], 2.0 * pb->weight[m] * i * inv, &grad[(size_t)c * n]);
+                phase_w(pb, m, w);
             }
+            acc += pb->weight[m] * i * i / w[0];
+            bsum += pb->weight[m] / w[0];
         }
-        result[c] = acc * inv - 1.0;
-    }
-    if (pb->monotone)
-    {
-        /* gamma_d >= 0 through monotone coefficients (sufficient for a B-spline) */
-        for (unsigned i = pb->lo - 1; i < pb->lo + pb->n_free; ++i, ++c)
+        result[c] = acc / bsum * inv - 1.0;
+        if (grad != NULL)
         {
-            result[c] = pb->coef[i] - pb->coef[i + 1];
-            if (grad != NULL)
+            double *gr = &grad[(size_t)c * n];
+            for (unsigned m = 0; m < pb->n_pts; ++m)
             {
-                if (i >= pb->lo)
+                double i = pb->smp[m].i[j], w[3] = {1.0, 0.0, 0.0};
+                if (pb->phase)
                 {
-                    grad[(size_t)c * n + (i - pb->lo)] += 1.0;
+                    phase_w(pb, m, w);
                 }
-                if (i + 1 < pb->lo + pb->n_free)
+                chain(pb, m, pb->grad[m].i[j], 2.0 * pb->weight[m] * i / w[0] / bsum * inv, gr);
+                if (pb->phase)
                 {
-                    grad[(size_t)c * n + (i + 1 - pb->lo)] -= 1.0;
+                    /* through 1/w in A and B: d(A/B) = (dA - (A/B) dB) / B, dw/dc = N */
+                    const double *d = &pb->ders[(size_t)m * ORDERS * (pb->p + 1)];
+                    unsigned first = pb->span[m] - pb->p;
+                    double coeff = -pb->weight[m] / (w[0] * w[0]) * (i * i - acc / bsum) / bsum * inv;
+                    for (unsigned jj = 0; jj <= pb->p; ++jj)
+                    {
+                        unsigned ci = first + jj;
+                        if (ci >= pb->lo && ci < pb->lo + pb->n_free)
+                        {
+                            gr[ci - pb->lo] += coeff * d[jj];
+                        }
+                    }
                 }
             }
         }
     }
-    else
+    if (!pb->phase)
     {
+        /* thesis: gamma_d >= 0 on the grid (in the phase form gamma_d = gamma_f P7' w > 0 by the
+         * bounds on w) */
         /* gamma_d >= 0 on the grid, per block: max of -gamma'(s) / gamma_f <= 0 */
         for (unsigned b = 0; b < pb->n_blocks; ++b, ++c)
         {
@@ -502,7 +727,7 @@ static void constraints(unsigned m_con, double *result, unsigned n, const double
     }
     if (grad != NULL && pb->cand != NULL && pb->eval_status == SCARA_OK)
     {
-        double score = x[pb->n_free] * (1.0 + (worst > 0.0 ? worst : 0.0));
+        double score = motion_time(pb, x) * (1.0 + (worst > 0.0 ? worst : 0.0));
         if (worst < 0.05 && score < pb->cand_score)
         {
             pb->cand_score = score;
@@ -511,9 +736,43 @@ static void constraints(unsigned m_con, double *result, unsigned n, const double
     }
     if (pb->opts->progress != NULL && grad != NULL)
     {
-        scara_plan_progress_t pr = {pb->evals, pb->round, x[pb->n_free] * pb->t_scale, worst};
+        scara_plan_progress_t pr = {pb->evals, pb->round, motion_time(pb, x) * pb->t_scale, worst};
         pb->opts->progress(pb->opts->progress_ctx, &pr);
     }
+}
+
+/* Phase form: B = integral of dxi / w over [0, 1] on the grid (trapezoid), so tf = z t_scale B,
+ * and, if grad is not NULL, dB / dx for the free coefficients. */
+static double phase_b(problem_t *pb, const double *x, double *grad)
+{
+    set_coef(pb, x);
+    double b = 0.0;
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        double w[3];
+        phase_w(pb, m, w);
+        b += pb->weight[m] / w[0];
+        if (grad != NULL)
+        {
+            const double *d = &pb->ders[(size_t)m * ORDERS * (pb->p + 1)];
+            unsigned first = pb->span[m] - pb->p;
+            for (unsigned j = 0; j <= pb->p; ++j)
+            {
+                unsigned c = first + j;
+                if (c >= pb->lo && c < pb->lo + pb->n_free)
+                {
+                    grad[c - pb->lo] -= pb->weight[m] * d[j] / (w[0] * w[0]);
+                }
+            }
+        }
+    }
+    return b;
+}
+
+/* tf in units of t_scale. */
+static double motion_time(problem_t *pb, const double *x)
+{
+    return pb->phase ? x[pb->n_free] * phase_b(pb, x, NULL) : x[pb->n_free];
 }
 
 static double objective(unsigned n, const double *x, double *grad, void *data)
@@ -523,9 +782,25 @@ static double objective(unsigned n, const double *x, double *grad, void *data)
     if (grad != NULL)
     {
         memset(grad, 0, sizeof(double) * n);
-        grad[n - 1] = 1.0;
     }
-    return x[n - 1];
+    if (!pb->phase)
+    {
+        if (grad != NULL)
+        {
+            grad[n - 1] = 1.0;
+        }
+        return x[n - 1];
+    }
+    double b = phase_b(pb, x, grad);
+    if (grad != NULL)
+    {
+        for (unsigned i = 0; i + 1 < n; ++i)
+        {
+            grad[i] *= x[n - 1];
+        }
+        grad[n - 1] = b;
+    }
+    return x[n - 1] * b;
 }
 
 /* Largest violation on the optimisation grid (values only): max over groups, RMS. */
@@ -537,7 +812,9 @@ static double grid_violation(problem_t *pb, const double *x)
         return INFINITY;
     }
     pb->cache_valid = 0;
+    pb->select_all = 1;
     constraints(pb->n_con, res, pb->n_free + 1, x, NULL, pb);
+    pb->select_all = 0;
     double worst = -INFINITY;
     for (unsigned k = 0; k < pb->n_con; ++k)
     {
@@ -545,6 +822,44 @@ static double grid_violation(problem_t *pb, const double *x)
     }
     free(res);
     return worst;
+}
+
+/* Add to the selection the blocks whose value at x reaches SELECT_FRACTION of the limit. */
+static void mark_blocks(problem_t *pb, const double *x)
+{
+    evaluate(pb, x, 0);
+    for (unsigned pair = 0; pair < pb->n_pairs; ++pair)
+    {
+        const unsigned gi = pair / pb->n_blocks, b = pair % pb->n_blocks;
+        const group_t *g = &pb->groups[gi];
+        const double inv = 1.0 / bound_of(pb, g->kind, g->joint);
+        unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
+        double best = -INFINITY;
+        for (unsigned m = m0; m < m1; ++m)
+        {
+            best = fmax(best, fabs(limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint])) * inv);
+        }
+        if (best >= SELECT_FRACTION)
+        {
+            pb->mask[pair] = 1;
+        }
+    }
+}
+
+/* The blocks for the next solve: those marked at x or before in this round. Returns the
+ * constraint count SLSQP will see. */
+static unsigned select_blocks(problem_t *pb, const double *x)
+{
+    mark_blocks(pb, x);
+    pb->n_sel = 0;
+    for (unsigned pair = 0; pair < pb->n_pairs; ++pair)
+    {
+        if (pb->mask[pair])
+        {
+            pb->sel[pb->n_sel++] = pair;
+        }
+    }
+    return pb->n_sel + pb->n_rms + (pb->phase ? 0 : pb->n_blocks);
 }
 
 /* ---- set-up ---------------------------------------------------------------------------- */
@@ -692,7 +1007,7 @@ static void grid_basis(problem_t *pb)
  * knots equidistribute |gamma^(6)|^(1/6) (de Boor's criterion for splines of order 6), with
  * gamma^(6) estimated from the jumps of the piecewise-constant fifth derivative, plus a floor
  * so that smooth stretches keep some knots. Then refit the solution to the new basis (least
- * squares, end coefficients fixed, kept monotone) so the next solve starts from it. */
+ * squares, w(0) fixed, w kept positive) so the next solve starts from it. */
 static void adapt_knots(problem_t *pb, double *x)
 {
     const unsigned p = pb->p, n = pb->n_coef, inner = n - p - 1;
@@ -738,6 +1053,16 @@ static void adapt_knots(problem_t *pb, double *x)
             ++j;
         }
         pb->knots[p + k] = old_knots[p + j] + (target - acc) / rho[j];
+    }
+    /* keep the old knots if the density was degenerate (a flat or non-finite solution) */
+    for (unsigned k = p; k <= p + inner; ++k)
+    {
+        if (!isfinite(pb->knots[k + 1]) || !(pb->knots[k + 1] > pb->knots[k]))
+        {
+            if (getenv("SCARA_PLAN_DEBUG")) fprintf(stderr, "adapt: degenerate knots, kept\n");
+            memcpy(pb->knots, old_knots, sizeof(double) * (n + p + 1));
+            return;
+        }
     }
     /* refit: min sum (new(s) - old(s))^2 over the free coefficients, normal equations */
     const unsigned nf = pb->n_free, ns = 8 * n;
@@ -817,15 +1142,68 @@ static void adapt_knots(problem_t *pb, double *x)
         }
         atb[i] = sum / ata[(size_t)i * nf + i];
     }
-    double prev = 0.0;
     for (unsigned i = 0; i < nf; ++i)
     {
-        x[i] = fmin(fmax(atb[i], prev), 1.0); /* monotone, within [0, 1] */
-        prev = x[i];
+        x[i] = fmax(atb[i], 1e-3);
     }
     free(ata);
     free(atb);
     grid_basis(pb);
+}
+
+static void problem_free_grid(problem_t *pb)
+{
+    free(pb->span);
+    free(pb->ders);
+    free(pb->weight);
+    free(pb->smp);
+    free(pb->grad);
+    free(pb->xs);
+    free(pb->pv);
+    pb->span = NULL;
+    pb->ders = pb->weight = NULL;
+    pb->smp = NULL;
+    pb->grad = NULL;
+    pb->xs = pb->pv = NULL;
+}
+
+/* (Re)build the constraint grid of `grid` intervals: basis, weights, constraint layout. The
+ * thesis method treats every grid point as its own constraint (as the thesis does); auto takes
+ * the largest value per block of points, three blocks per coefficient, which keeps SLSQP's dense
+ * subproblem small. */
+static scara_status_t set_grid(problem_t *pb, unsigned grid)
+{
+    problem_free_grid(pb);
+    pb->grid = grid;
+    pb->n_pts = grid + 1;
+    pb->span = malloc(sizeof(unsigned) * pb->n_pts);
+    pb->ders = malloc(sizeof(double) * pb->n_pts * ORDERS * (pb->p + 1));
+    pb->weight = malloc(sizeof(double) * pb->n_pts);
+    pb->smp = malloc(sizeof(scara_sample_t) * pb->n_pts);
+    pb->grad = malloc(sizeof(scara_sample_grad_t) * pb->n_pts);
+    pb->xs = malloc(sizeof(double[4]) * pb->n_pts);
+    pb->pv = malloc(sizeof(double[4]) * pb->n_pts);
+    if (!pb->span || !pb->ders || !pb->weight || !pb->smp || !pb->grad || !pb->xs || !pb->pv)
+    {
+        return SCARA_E_INTERNAL;
+    }
+    grid_basis(pb);
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        pb->weight[m] = (m == 0 || m == grid ? 0.5 : 1.0) / (double)grid;
+        p7((double)m / (double)grid, pb->pv[m]);
+    }
+    pb->block = pb->phase ? (pb->n_pts + 3 * pb->n_coef - 1) / (3 * pb->n_coef) : 1u;
+    pb->block = pb->block == 0 ? 1 : pb->block;
+    pb->n_blocks = (pb->n_pts + pb->block - 1) / pb->block;
+    pb->n_pairs = pb->n_groups * pb->n_blocks;
+    pb->n_con = pb->n_pairs + pb->n_rms + (pb->phase ? 0 : pb->n_blocks);
+    free(pb->sel);
+    free(pb->mask);
+    pb->sel = malloc(sizeof(unsigned) * (pb->n_pairs + 1));
+    pb->mask = calloc(pb->n_pairs + 1, 1);
+    pb->cache_valid = 0;
+    return pb->sel != NULL && pb->mask != NULL ? SCARA_OK : SCARA_E_INTERNAL;
 }
 
 static scara_status_t setup(problem_t *pb)
@@ -848,7 +1226,8 @@ static scara_status_t setup(problem_t *pb)
         pb->p = task->planner.degree;
         pb->n_coef = pb->p + 1;
         pb->lo = task->planner.min_power;
-        pb->monotone = 0;
+        pb->hi = 4;
+        pb->phase = 0;
         for (unsigned i = 0; i <= pb->p; ++i)
         {
             pb->knots[i] = 0.0;
@@ -859,8 +1238,9 @@ static scara_status_t setup(problem_t *pb)
     {
         pb->p = AUTO_DEGREE;
         pb->n_coef = pb->opts->control_points;
-        pb->lo = 4;
-        pb->monotone = 1;
+        pb->lo = 1; /* w(0) = 1: the time scale z carries the magnitude */
+        pb->hi = 0;
+        pb->phase = 1;
         unsigned inner = pb->n_coef - pb->p - 1;
         for (unsigned i = 0; i <= pb->p; ++i)
         {
@@ -872,34 +1252,14 @@ static scara_status_t setup(problem_t *pb)
             pb->knots[pb->p + i] = (double)i / (double)(inner + 1);
         }
     }
-    if (pb->n_coef > SCARA_PLAN_MAX_COEF || pb->p > MAX_P || pb->n_coef < pb->lo + N_FIXED_END + 1)
+    if (pb->n_coef > SCARA_PLAN_MAX_COEF || pb->p > MAX_P || pb->n_coef < pb->lo + pb->hi + 1)
     {
         fail(pb->res, SCARA_E_ARG, NAN, "planner: %u coefficients of degree %u are not usable", pb->n_coef, pb->p);
         return SCARA_E_ARG;
     }
-    pb->n_free = pb->n_coef - pb->lo - N_FIXED_END;
+    pb->n_free = pb->n_coef - pb->lo - pb->hi;
 
-    pb->grid = task->planner.grid;
-    pb->n_pts = pb->grid + 1;
-    pb->span = malloc(sizeof(unsigned) * pb->n_pts);
-    pb->ders = malloc(sizeof(double) * pb->n_pts * ORDERS * (pb->p + 1));
-    pb->weight = malloc(sizeof(double) * pb->n_pts);
-    pb->smp = malloc(sizeof(scara_sample_t) * pb->n_pts);
-    pb->grad = malloc(sizeof(scara_sample_grad_t) * pb->n_pts);
-    pb->xs = malloc(sizeof(double[4]) * pb->n_pts);
-    pb->x_cached = calloc(pb->n_free + 1, sizeof(double));
-    if (!pb->span || !pb->ders || !pb->weight || !pb->smp || !pb->grad || !pb->xs || !pb->x_cached)
-    {
-        fail(pb->res, SCARA_E_INTERNAL, NAN, "planner: out of memory");
-        return SCARA_E_INTERNAL;
-    }
-    grid_basis(pb);
-    for (unsigned m = 0; m < pb->n_pts; ++m)
-    {
-        pb->weight[m] = (m == 0 || m == pb->grid ? 0.5 : 1.0) / (double)pb->grid;
-    }
-
-    /* constraint groups: both signs of every enforced limit, RMS per joint */
+    /* constraint groups: every enforced limit of every joint, RMS per joint */
     pb->n_groups = pb->n_rms = 0;
     for (unsigned k = 0; k < SCARA_LIM_I_RMS; ++k)
     {
@@ -907,8 +1267,7 @@ static scara_status_t setup(problem_t *pb)
         {
             if (isfinite(pb->lim.bound[k][j]))
             {
-                pb->groups[pb->n_groups++] = (group_t){(scara_limit_kind_t)k, j, 1.0};
-                pb->groups[pb->n_groups++] = (group_t){(scara_limit_kind_t)k, j, -1.0};
+                pb->groups[pb->n_groups++] = (group_t){(scara_limit_kind_t)k, j};
             }
         }
     }
@@ -919,71 +1278,54 @@ static scara_status_t setup(problem_t *pb)
             pb->rms_joint[pb->n_rms++] = j;
         }
     }
-    /* thesis: every grid point is its own constraint (as in the thesis); auto: the largest
-     * value per block of points, 4 blocks per coefficient, keeps SLSQP's dense QP small */
-    pb->block = thesis ? 1u : (pb->n_pts + 4 * pb->n_coef - 1) / (4 * pb->n_coef);
-    pb->block = pb->block == 0 ? 1 : pb->block;
-    if (getenv("SCARA_PLAN_BLOCK")) pb->block = (unsigned)atoi(getenv("SCARA_PLAN_BLOCK"));
-    pb->n_blocks = (pb->n_pts + pb->block - 1) / pb->block;
-    pb->n_con = pb->n_groups * pb->n_blocks + pb->n_rms + (pb->monotone ? pb->n_free + 1 : pb->n_blocks);
+    pb->x_cached = calloc(pb->n_free + 1, sizeof(double));
+    if (pb->x_cached == NULL || set_grid(pb, task->planner.grid) != SCARA_OK)
+    {
+        fail(pb->res, SCARA_E_INTERNAL, NAN, "planner: out of memory");
+        return SCARA_E_INTERNAL;
+    }
+
     return SCARA_OK;
 }
 
 static void problem_free(problem_t *pb)
 {
-    free(pb->span);
-    free(pb->ders);
-    free(pb->weight);
-    free(pb->smp);
-    free(pb->grad);
-    free(pb->xs);
+    problem_free_grid(pb);
+    free(pb->sel);
+    free(pb->mask);
     free(pb->x_cached);
 }
 
-/* Initial shape, in units of gamma_f: auto, the 7th-order smoothstep at the Greville points;
- * thesis, the smoothstep of degree 2 i0 - 1 (in the family), degree-elevated to n. */
+/* Initial shape: auto, w = 1 (gamma = gamma_f P7(t / tf)); thesis, the smoothstep of degree
+ * 2 i0 - 1 (which is in the family), degree-elevated to n, in units of gamma_f. */
 static void initial_shape(problem_t *pb)
 {
-    if (!pb->monotone)
+    if (pb->phase)
     {
-        double b[MAX_P + 2] = {0};
-        unsigned m = 2 * pb->lo - 1;
-        for (unsigned k = pb->lo; k <= m; ++k)
+        for (unsigned i = 0; i < pb->n_coef; ++i)
         {
-            b[k] = 1.0;
+            pb->coef[i] = 1.0;
         }
-        while (m < pb->p)
-        {
-            double nb[MAX_P + 2];
-            for (unsigned k = 0; k <= m + 1; ++k)
-            {
-                double a = (double)k / (double)(m + 1);
-                nb[k] = (k > 0 ? a * b[k - 1] : 0.0) + (k <= m ? (1.0 - a) * b[k] : 0.0);
-            }
-            memcpy(b, nb, sizeof nb);
-            ++m;
-        }
-        memcpy(pb->coef, b, sizeof(double) * pb->n_coef);
         return;
     }
-    for (unsigned i = 0; i < pb->n_coef; ++i)
+    double b[MAX_P + 2] = {0};
+    unsigned m = 2 * pb->lo - 1;
+    for (unsigned k = pb->lo; k <= m; ++k)
     {
-        double xi = 0.0;
-        for (unsigned k = 1; k <= pb->p; ++k)
+        b[k] = 1.0;
+    }
+    while (m < pb->p)
+    {
+        double nb[MAX_P + 2];
+        for (unsigned k = 0; k <= m + 1; ++k)
         {
-            xi += pb->knots[i + k];
+            double a = (double)k / (double)(m + 1);
+            nb[k] = (k > 0 ? a * b[k - 1] : 0.0) + (k <= m ? (1.0 - a) * b[k] : 0.0);
         }
-        xi /= (double)pb->p;
-        pb->coef[i] = xi * xi * xi * xi * (35.0 - 84.0 * xi + 70.0 * xi * xi - 20.0 * xi * xi * xi);
+        memcpy(b, nb, sizeof nb);
+        ++m;
     }
-    for (unsigned i = 0; i < pb->lo; ++i)
-    {
-        pb->coef[i] = 0.0;
-    }
-    for (unsigned i = pb->n_coef - N_FIXED_END; i < pb->n_coef; ++i)
-    {
-        pb->coef[i] = 1.0;
-    }
+    memcpy(pb->coef, b, sizeof(double) * pb->n_coef);
 }
 
 /* Smallest z >= z_lo (to relative 1e-6) at which the current shape meets every limit on the
@@ -1010,7 +1352,7 @@ static double feasible_z(problem_t *pb, double *x, double z_lo)
         {
             return INFINITY;
         }
-        while (hi - lo > 1e-6 * hi)
+        while (hi - lo > 1e-5 * hi)
         {
             double mid = 0.5 * (lo + hi);
             x[pb->n_free] = mid;
@@ -1032,15 +1374,26 @@ static double feasible_z(problem_t *pb, double *x, double z_lo)
 
 static void profile_from(const problem_t *pb, const double *x, scara_profile_t *prof)
 {
+    memset(prof, 0, sizeof *prof);
+    prof->phase = pb->phase;
+    prof->gamma_f = pb->gamma_f;
     prof->degree = pb->p;
     prof->n_coef = pb->n_coef;
     memcpy(prof->knots, pb->knots, sizeof(double) * (pb->n_coef + pb->p + 1));
+    const double tscale = x[pb->n_free] * pb->t_scale;
     for (unsigned i = 0; i < pb->n_coef; ++i)
     {
         double c = i >= pb->lo && i < pb->lo + pb->n_free ? x[i - pb->lo] : pb->coef[i];
-        prof->coef[i] = c * pb->gamma_f;
+        prof->coef[i] = pb->phase ? c / tscale : c * pb->gamma_f;
     }
-    prof->tf = x[pb->n_free] * pb->t_scale;
+    if (pb->phase)
+    {
+        phase_times(prof);
+    }
+    else
+    {
+        prof->tf = tscale;
+    }
 }
 
 scara_status_t scara_plan_point(const scara_task_t *task, const scara_jpath_t *jpath,
@@ -1081,18 +1434,37 @@ static double check_dense(problem_t *pb, const scara_profile_t *prof, unsigned n
     {
         res->n_spans = 0;
     }
+    /* time form: uniform in t; phase form: uniform in its own coordinate xi (the optimisation
+     * grid is too), with t from the sub-table; RMS weights dt accordingly */
+    double t_prev = 0.0;
     for (unsigned m = 0; m <= n; ++m)
     {
-        double t = prof->tf * m / n;
+        double t = prof->tf * m / n, dtw = 1.0 / n;
         scara_plan_point_t pt;
-        scara_status_t st = scara_plan_point(task, &pb->jpath, prof, t, &pt);
-        if (st != SCARA_OK)
+        if (prof->phase)
+        {
+            double xi = (double)m / n, pv[4], w[3];
+            p7(xi, pv);
+            profile_w(prof, xi, w);
+            phase_x(prof->gamma_f, pv, w[0], w[1], w[2], pt.x, NULL);
+            t = m == 0 ? 0.0 : t_prev + 0.5 * (1.0 / w[0] + 1.0 / pb->dense_w_prev) / n;
+            pb->dense_w_prev = w[0];
+            dtw = 1.0 / (w[0] * n * prof->tf); /* dt / tf of this point's share */
+            t_prev = t;
+            scara_real_t xr[4] = {pt.x[0], pt.x[1], pt.x[2], pt.x[3]};
+            xr[0] = xr[0] < 0 ? 0 : (xr[0] > pb->gamma_f ? pb->gamma_f : xr[0]);
+            if (scara_eval_sample(&pb->jpath, task->motors, xr, &pt.sample, NULL) != SCARA_OK)
+            {
+                return INFINITY;
+            }
+        }
+        else if (scara_plan_point(task, &pb->jpath, prof, t, &pt) != SCARA_OK)
         {
             return INFINITY;
         }
         for (unsigned j = 0; j < nj; ++j)
         {
-            double w = (m == 0 || m == n ? 0.5 : 1.0) / n;
+            double w = (m == 0 || m == n ? 0.5 : 1.0) * dtw * n / n;
             rms[j] += w * pt.sample.i[j] * pt.sample.i[j];
             for (unsigned k = 0; k < SCARA_LIM_I_RMS; ++k)
             {
@@ -1167,13 +1539,14 @@ static double check_dense(problem_t *pb, const scara_profile_t *prof, unsigned n
 static scara_status_t run_slsqp(problem_t *pb, double *x, nlopt_result *how)
 {
     const unsigned n = pb->n_free + 1;
+    const unsigned m_con = select_blocks(pb, x);
     nlopt_opt opt = nlopt_create(NLOPT_LD_SLSQP, n);
     if (opt == NULL)
     {
         return SCARA_E_INTERNAL;
     }
     double *lb = malloc(sizeof(double) * n), *ub = malloc(sizeof(double) * n);
-    double *tol = malloc(sizeof(double) * pb->n_con);
+    double *tol = malloc(sizeof(double) * m_con);
     scara_status_t st = SCARA_OK;
     if (lb == NULL || ub == NULL || tol == NULL)
     {
@@ -1182,20 +1555,20 @@ static scara_status_t run_slsqp(problem_t *pb, double *x, nlopt_result *how)
     }
     for (unsigned i = 0; i < pb->n_free; ++i)
     {
-        lb[i] = 0.0;
-        ub[i] = 1.0;
+        lb[i] = pb->phase ? 1e-3 : 0.0;
+        ub[i] = pb->phase ? 1e3 : 1.0;
     }
     lb[pb->n_free] = 1e-3 * x[pb->n_free];
     ub[pb->n_free] = 1e3 * x[pb->n_free];
-    for (unsigned k = 0; k < pb->n_con; ++k)
+    for (unsigned k = 0; k < m_con; ++k)
     {
         tol[k] = 1e-9;
     }
     double f = 0.0;
     if (nlopt_set_lower_bounds(opt, lb) < 0 || nlopt_set_upper_bounds(opt, ub) < 0 ||
         nlopt_set_min_objective(opt, objective, pb) < 0 ||
-        nlopt_add_inequality_mconstraint(opt, pb->n_con, constraints, pb, tol) < 0 ||
-        nlopt_set_xtol_rel(opt, 1e-9) < 0 || nlopt_set_ftol_rel(opt, 1e-10) < 0 ||
+        nlopt_add_inequality_mconstraint(opt, m_con, constraints, pb, tol) < 0 ||
+        nlopt_set_xtol_rel(opt, 1e-5) < 0 || nlopt_set_ftol_rel(opt, 1e-6) < 0 ||
         nlopt_set_maxeval(opt, (int)pb->opts->max_eval) < 0)
     {
         st = SCARA_E_INTERNAL;
@@ -1204,6 +1577,7 @@ static scara_status_t run_slsqp(problem_t *pb, double *x, nlopt_result *how)
     pb->cache_valid = 0;
     pb->cand_score = INFINITY;
     *how = nlopt_optimize(opt, x, &f);
+    if (getenv("SCARA_PLAN_DEBUG")) fprintf(stderr, "slsqp: m %u n %u result %d evals %u cand %g\n", m_con, n, (int)*how, pb->evals, pb->cand_score);
 done:
     free(lb);
     free(ub);
@@ -1217,22 +1591,34 @@ done:
 static scara_status_t solve_round(problem_t *pb, double *x, double *best)
 {
     const unsigned nx = pb->n_free + 1;
-    nlopt_result how = NLOPT_SUCCESS;
-    memcpy(x, best, sizeof(double) * nx);
-    scara_status_t st = run_slsqp(pb, x, &how);
-    if (st != SCARA_OK)
+    memset(pb->mask, 0, pb->n_pairs);
+    for (unsigned pass = 0; pass < 6; ++pass)
     {
-        fail(pb->res, st, NAN, "planner: NLopt could not be set up");
-        return st;
-    }
-    (void)how; /* whatever stopped it, the iterates are judged on the grid below */
-    if (isfinite(pb->cand_score))
-    {
+        nlopt_result how = NLOPT_SUCCESS;
+        memcpy(x, best, sizeof(double) * nx);
+        scara_status_t st = run_slsqp(pb, x, &how);
+        if (st != SCARA_OK)
+        {
+            fail(pb->res, st, NAN, "planner: NLopt could not be set up");
+            return st;
+        }
+        (void)how; /* whatever stopped it, the iterates are judged on the whole grid below */
+        if (!isfinite(pb->cand_score))
+        {
+            break;
+        }
         memcpy(x, pb->cand, sizeof(double) * nx);
-        double zf = feasible_z(pb, x, x[pb->n_free]);
-        if (isfinite(zf) && zf < best[pb->n_free])
+        mark_blocks(pb, x); /* what the candidate ran into joins the next pass */
+        const double z_opt = x[pb->n_free];
+        double zf = feasible_z(pb, x, z_opt);
+        if (isfinite(zf) && motion_time(pb, x) < motion_time(pb, best))
         {
             memcpy(best, x, sizeof(double) * nx);
+        }
+        /* a large stretch means a block left out by the screening became binding: again */
+        if (!(zf > z_opt * (1.0 + 1e-3)))
+        {
+            break;
         }
     }
     return SCARA_OK;
@@ -1299,6 +1685,15 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
         st = SCARA_E_INTERNAL;
         goto out;
     }
+    /* auto: optimise on a coarse grid first (ten points per coefficient), then check and
+     * stretch on the task's grid */
+    const unsigned coarse = 10 * pb.n_coef;
+    if (pb.phase && coarse < task->planner.grid && set_grid(&pb, coarse) != SCARA_OK)
+    {
+        fail(res, SCARA_E_INTERNAL, NAN, "planner: out of memory");
+        st = SCARA_E_INTERNAL;
+        goto out;
+    }
     initial_shape(&pb);
     for (unsigned i = 0; i < pb.n_free; ++i)
     {
@@ -1324,10 +1719,11 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
         st = SCARA_E_INFEASIBLE;
         goto out;
     }
+    if (getenv("SCARA_PLAN_DEBUG")) fprintf(stderr, "t %.3f start\n", now_s() - t0);
     res->tf_start = z * pb.t_scale;
     memcpy(best, x, sizeof(double) * nx);
     /* auto: solve, move the knots to where that solution needs them, solve again */
-    const unsigned n_adapt = pb.monotone ? opts->adapt_rounds : 0;
+    const unsigned n_adapt = pb.phase ? opts->adapt_rounds : 0;
     pb.round = 0;
     for (unsigned a = 0; a <= n_adapt; ++a, ++pb.round)
     {
@@ -1350,6 +1746,26 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
             goto out;
         }
     }
+    if (getenv("SCARA_PLAN_DEBUG")) fprintf(stderr, "t %.3f adapted (%u evals)\n", now_s() - t0, pb.evals);
+    if (pb.grid != task->planner.grid)
+    {
+        if (set_grid(&pb, task->planner.grid) != SCARA_OK)
+        {
+            fail(res, SCARA_E_INTERNAL, NAN, "planner: out of memory");
+            st = SCARA_E_INTERNAL;
+            goto out;
+        }
+        memcpy(x, best, sizeof(double) * nx);
+        best[pb.n_free] = feasible_z(&pb, best, best[pb.n_free]);
+        st = isfinite(best[pb.n_free]) ? (getenv("SCARA_NOPOLISH") ? SCARA_OK : solve_round(&pb, x, best)) : SCARA_E_NOT_CONVERGED;
+        if (st != SCARA_OK)
+        {
+            fail(res, st, NAN, "not converged on the full grid");
+            goto out;
+        }
+        ++pb.round;
+    }
+    if (getenv("SCARA_PLAN_DEBUG")) fprintf(stderr, "t %.3f full grid\n", now_s() - t0);
     int accepted = 0;
     for (unsigned r = 0; r < opts->max_rounds && !accepted; ++r, ++pb.round)
     {
@@ -1385,6 +1801,7 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
             goto out;
         }
     }
+    if (getenv("SCARA_PLAN_DEBUG")) fprintf(stderr, "t %.3f checked\n", now_s() - t0);
     res->rounds = pb.round;
     res->iterations = pb.evals;
     profile_from(&pb, best, &res->profile);

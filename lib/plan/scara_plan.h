@@ -4,7 +4,8 @@
  * path parameter as a function of normalised time s = t / tf,
  *     gamma(t) = sum_i c_i N_i(s),
  * with N_i a clamped B-spline basis. The two methods differ only in that basis:
- *   - SCARA_METHOD_AUTO: degree 5 (C4), control_points coefficients on uniform knots;
+ *   - SCARA_METHOD_AUTO: the phase form of scara_profile_t, w a degree-5 B-spline with
+ *     control_points coefficients on knots that adapt to the solution;
  *   - SCARA_METHOD_THESIS: one polynomial piece of the task's degree n (Bernstein basis),
  *     which is exactly the thesis's family sum_{i=i0..n} a_i t^i with its four end conditions
  *     solved (model.md sec. 7), written in a well-conditioned basis.
@@ -22,16 +23,28 @@
 
 #define SCARA_PLAN_MAX_COEF 200u
 #define SCARA_PLAN_MAX_KNOTS (SCARA_PLAN_MAX_COEF + 32u)
+#define SCARA_PLAN_SUB 8u /* time table points per knot interval of a phase profile */
 
-/* gamma(t) on [0, tf]: a B-spline in s = t / tf. For t outside [0, tf] the motion is at rest
- * at the nearer end. */
+/* gamma(t) on [0, tf], in one of two forms (for t outside [0, tf] the motion is at rest at the
+ * nearer end):
+ *   time form (phase = 0): gamma = sum c_i N_i(t / tf), coef in rad (or m) of gamma;
+ *   phase form (phase = 1): gamma = gamma_f P7(xi) with the 7th-order smoothstep P7, whose
+ *     first three derivatives vanish at both ends, and xi_dot = w(xi) = sum c_i N_i(xi) > 0,
+ *     coef in 1/s; t_sub holds the time at xi_sub. The path speed is then a function of
+ *     the position on the path, as in time-optimal phase-plane methods, while the end
+ *     conditions hold for any w. */
 typedef struct
 {
+    int phase;
+    double gamma_f;
     unsigned degree;
     unsigned n_coef;
     double knots[SCARA_PLAN_MAX_KNOTS]; /* n_coef + degree + 1 values on [0, 1] */
-    double coef[SCARA_PLAN_MAX_COEF];   /* rad (or m) of gamma */
-    double tf;                          /* s */
+    double coef[SCARA_PLAN_MAX_COEF];
+    unsigned n_sub;                                     /* phase: table of t at xi_sub */
+    double xi_sub[SCARA_PLAN_MAX_COEF * SCARA_PLAN_SUB + 1];
+    double t_sub[SCARA_PLAN_MAX_COEF * SCARA_PLAN_SUB + 1];
+    double tf; /* s */
 } scara_profile_t;
 
 /* x = (gamma, gamma_d, gamma_dd, gamma_ddd) at time t. */
