@@ -28,7 +28,7 @@ static void usage(FILE *f)
             "Plans the minimum-time motion along the task's path under its limits and writes\n"
             "OUTDIR/plan.json, table.vtab (voltage table, lib/vtab/README.md), table.csv and\n"
             "trajectory.csv. --method and --grid override the task's planner section;\n"
-            "--control-points sets the B-spline size of the auto method (default 40).\n"
+            "--control-points sets the B-spline size of the auto method (default 60).\n"
             "exit codes: 0 planned, 1 usage, 2 invalid task file, 3 path refused (unreachable or\n"
             "near-singular), 4 infeasible limits, 5 not converged, 6 I/O error\n");
 }
