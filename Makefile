@@ -171,7 +171,7 @@ test: deps
 
 demo: deps
 	@$(MAKE) --no-print-directory all
-	$(BUILD)/bin/scara-info tools/tasks/thesis_spiral.json
+	@bash tools/demo.sh tools/tasks/thesis_spiral.json
 
 bench: deps
 	@$(MAKE) --no-print-directory all

@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# demo_stream.sh TABLE.vtab OUTDIR: stream a planned table to two drive processes over a real
+# vcan0 and print their DONE reports. Runs inside tests/vm/vcan_run.sh (real SocketCAN).
+set -u
+cd "$(dirname "$0")/.."
+table=$1
+out=${VCAN_OUT:-$2}
+mkdir -p "$out"
+# the emulated VM can stall processes for tens of ms: generous tick slack and heartbeat timeout
+for node in 1 2; do
+    build/bin/scara-drive --node "$node" --if vcan0 --log "$out/drive$node.log" \
+        --tick-slack-us 1000000 --hb-timeout-ms 1000 --exit-on-done --quiet &
+done
+sleep 0.3
+build/bin/scara-stream "$table" --if vcan0 --nodes 1,2 --report "$out/stream.json" \
+    --hb-timeout-ms 1500 --max-skew 1000
+rc=$?
+wait
+.venv/bin/python - "$out/stream.json" <<'PY'
+import json, sys
+r = json.load(open(sys.argv[1]))
+print(f"stream: {r['result']}: upload {r['upload_s']:.3f} s, {r['data_frames']} data frames "
+      f"({r['resent']} resent), start skew {r['max_skew']} ticks")
+for n in r["nodes"]:
+    same = "equals" if n["played_crc"] == n["table_crc"] else "DIFFERS FROM"
+    print(f"  node {n['node']} (joint {n['joint'] + 1}): DONE, {n['n_samples']} samples played, "
+          f"CRC 0x{n['played_crc']:08x} {same} the table's 0x{n['table_crc']:08x}")
+PY
+exit $rc
