@@ -173,9 +173,14 @@ demo: deps
 	@$(MAKE) --no-print-directory all
 	@bash tools/demo.sh tools/tasks/thesis_spiral.json
 
+# Benchmarks print ratios measured side by side in one run; they are not tests.
 bench: deps
 	@$(MAKE) --no-print-directory all
+	@echo "== model kernel: C vs NumPy"
 	@$(PY) tools/bench/bench_eval.py
+	@if [ -f tools/bench/bench_plan.py ]; then echo "== planner"; $(PY) tools/bench/bench_plan.py; fi
+	@echo "== CAN upload, firmware tick, Cortex-M4 footprint"
+	@$(PY) tools/bench/bench_can.py
 
 clean:
 	rm -rf $(BUILD)

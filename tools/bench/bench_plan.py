@@ -1,0 +1,268 @@
+#!/usr/bin/env python3
+"""Planner benchmark (prints only; not a test). Run by `make bench`, or directly:
+
+    .venv/bin/python tools/bench/bench_plan.py [--quick]
+
+1. scara-plan, methods auto and thesis, on thesis_spiral and thesis_spiral_torque: t_f and
+   wall time (the process, measured here, and the planner's own wall_s from plan.json).
+2. toppra (TOPP-RA, second order: torque and velocity limits only) on thesis_spiral_torque as
+   a peer, with N = 5000 grid intervals: the path is toppra's SplineInterpolator through the
+   joint path q(gamma) of scara_ref.model sampled at PATH_SAMPLES points, the dynamics
+   scara_ref's M(q) qdd + c(q, qd) in a JointTorqueConstraint with the task's Coulomb
+   friction as toppra's dry-friction term fs_coef * sign(q'(s)) (the task smooths it with
+   tanh(qd / 0.02), i.e. the same 0.62 / 0.17 N m away from qd = 0; there is no viscous
+   friction or contact in this task), torque limits N Kt I_max = [20, 7.5] N m, and a
+   JointVelocityConstraint of [1.5, 2.0] rad/s. Then t_f and wall ratios auto / toppra, in
+   the same run. toppra's profile is also evaluated with scara_ref's model (tanh friction)
+   at its grid points, to show how well it keeps the limits it was given.
+3. Refinement of auto on thesis_spiral: --control-points K = 20, 30, 40, 60, 80 (and the
+   default, read from the size of the default run's profile), t_f and wall per level, one run
+   at the finest K on a finer --grid, and the optimum estimated by extrapolation in 1/K:
+   t_f(K) = t_f_inf + C K^-p, with p and t_f_inf solved from the three finest levels (three
+   equations, three unknowns; least squares over all levels if those are not monotone).
+
+Everything takes ~1-3 minutes at the planner's current speed (limit: ~5 minutes).
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+PLAN = ROOT / "build" / "bin" / "scara-plan"
+TASKS = ROOT / "tools" / "tasks"
+try:
+    from scara_ref.model import Model
+    from scara_ref.task import load_task
+except ImportError:  # not installed into the venv: use the source tree
+    sys.path.insert(0, str(ROOT / "reference_py"))
+    from scara_ref.model import Model
+    from scara_ref.task import load_task
+
+TOPPRA_N = 5000  # grid intervals (5001 gridpoints)
+PATH_SAMPLES = 4001  # points of q(gamma) for the spline
+LEVELS = (20, 30, 40, 60, 80)
+PLAN_TIMEOUT = 300
+
+
+def run_plan(task, outdir, *args):
+    """(plan.json dict or None, wall seconds of the process, stderr's last line)."""
+    t0 = time.perf_counter()
+    proc = subprocess.run([str(PLAN), str(TASKS / f"{task}.json"), "-o", str(outdir), "--quiet",
+                           *map(str, args)], capture_output=True, text=True, timeout=PLAN_TIMEOUT)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        msg = (proc.stderr.strip().splitlines() or [""])[-1]
+        return None, wall, f"exit {proc.returncode}: {msg}"
+    return json.loads((Path(outdir) / "plan.json").read_text()), wall, ""
+
+
+def section(title):
+    print(f"\n== {title} " + "=" * max(0, 86 - len(title)))
+
+
+# ---- 1. scara-plan ------------------------------------------------------------------------
+
+
+def bench_methods(tmp):
+    section("scara-plan: auto and thesis")
+    print(f"{'task':22s} {'method':7s} {'t_f [s]':>10s} {'wall [s]':>9s} {'wall_s':>8s} {'iters':>6s} "
+          f"{'worst dense':>11s}")
+    results = {}
+    for task in ("thesis_spiral", "thesis_spiral_torque"):
+        for method in ("auto", "thesis"):
+            plan, wall, err = run_plan(task, tmp / f"{task}_{method}", "--method", method)
+            results[(task, method)] = (plan, wall)
+            if plan is None:
+                print(f"{task:22s} {method:7s} {'FAILED':>10s} {wall:9.2f}   {err}")
+                continue
+            print(f"{task:22s} {method:7s} {plan['tf']:10.5f} {wall:9.2f} {plan['wall_s']:8.2f} "
+                  f"{plan['iterations']:6d} {100 * plan['max_violation_dense']:+10.4f}%")
+    for task in ("thesis_spiral", "thesis_spiral_torque"):
+        a, t = results[(task, "auto")][0], results[(task, "thesis")][0]
+        if a and t:
+            print(f"{task}: t_f thesis / auto = {t['tf'] / a['tf']:.3f}")
+    return results
+
+
+# ---- 2. toppra ----------------------------------------------------------------------------
+
+
+def bench_toppra(auto_plan, auto_wall):
+    section(f"toppra on thesis_spiral_torque (N = {TOPPRA_N} intervals)")
+    try:
+        import toppra as ta
+        import toppra.algorithm as algo
+        import toppra.constraint as constraint
+    except ImportError as err:
+        print(f"toppra not available ({err}): `.venv/bin/pip install toppra`")
+        return
+    import logging
+
+    logging.getLogger("toppra").setLevel(logging.WARNING)
+    task = load_task(TASKS / "thesis_spiral_torque.json")
+    model = Model(task)
+    robot, m = task.robot, task.motors
+    assert not np.any(robot.viscous) and task.contact.model == "none", "the peer model needs these"
+    tau_max = m.gear * m.Kt * m.I_max
+    qd_max = task.limits.qd_max
+    gf = task.path.gamma_f
+
+    def inv_dyn(q, qd, qdd):
+        q, qd, qdd = (np.asarray(v, float)[None, :] for v in (q, qd, qdd))
+        return (np.einsum("nij,nj->ni", model.mass(q), qdd) + model.bias(q, qd) + model.gravity(q))[0]
+
+    t0 = time.perf_counter()
+    ss = np.linspace(0.0, gf, PATH_SAMPLES)
+    qs = model.joint_path(ss)[0]
+    t_path = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    path = ta.SplineInterpolator(ss, qs)
+    pc_vel = constraint.JointVelocityConstraint(np.column_stack([-qd_max, qd_max]))
+    pc_tau = constraint.JointTorqueConstraint(inv_dyn, np.column_stack([-tau_max, tau_max]), robot.coulomb,
+                                              discretization_scheme=constraint.DiscretizationType.Interpolation)
+    grid = np.linspace(0.0, gf, TOPPRA_N + 1)
+    instance = algo.TOPPRA([pc_vel, pc_tau], path, gridpoints=grid, solver_wrapper="seidel")
+    sdd, sd, _ = instance.compute_parameterization(0, 0)
+    t_solve = time.perf_counter() - t1
+    if sd is None:
+        print("toppra: infeasible / failed")
+        return
+    traj = instance.compute_trajectory(0, 0)
+    # t_f from the grid: each interval at constant sdd, ds = (sd_i + sd_i+1) / 2 dt
+    dt = 2 * np.diff(grid) / np.maximum(sd[1:] + sd[:-1], 1e-300)
+    tf = float(np.sum(dt))
+    print(f"path: {PATH_SAMPLES} samples of q(gamma) from scara_ref ({t_path:.2f} s), SplineInterpolator")
+    print(f"torque limits {tau_max.round(4).tolist()} N m, dry friction fs = {robot.coulomb.tolist()} N m, "
+          f"velocity limits {qd_max.tolist()} rad/s, solver seidel, Interpolation discretisation")
+    print(f"toppra: t_f = {tf:.5f} s (trajectory duration {traj.duration:.5f} s), wall {t_solve:.3f} s "
+          f"(+ {t_path:.2f} s for the path samples)")
+    # its profile, on our model (tanh friction), at the grid points
+    g_dd = np.append(sdd, sdd[-1])
+    ev = model.evaluate(grid, sd, g_dd, np.zeros_like(grid))
+    ratio = np.abs(ev["tau"]) / tau_max
+    slow = np.abs(ev["qd"]) < 3 * robot.smoothing  # where tanh(qd / eps) differs from sign(qd)
+    away = np.where(slow, 0.0, ratio).max(axis=0)
+    near = np.where(slow, ratio, 0.0).max(axis=0)
+    qd_ratio = np.max(np.abs(ev["qd"]) / qd_max, axis=0)
+    print("toppra's profile on scara_ref's model (tanh friction) at its grid points: max |tau| / limit "
+          f"{np.round(away, 5).tolist()} where |qd| >= 3 eps, {np.round(near, 5).tolist()} where |qd| < 3 eps "
+          f"(velocity reversals: toppra's sign() friction jumps by 2 fs there); max |qd| / limit "
+          f"{np.round(qd_ratio, 5).tolist()}")
+    if auto_plan is not None:
+        print(f"auto (scara-plan): t_f = {auto_plan['tf']:.5f} s, wall {auto_wall:.2f} s "
+              f"(its own wall_s {auto_plan['wall_s']:.2f} s)")
+        print(f"ratio auto / toppra: t_f {auto_plan['tf'] / tf:.4f}, wall {auto_wall / t_solve:.2f} "
+              f"(with toppra's path sampling: {auto_wall / (t_solve + t_path):.2f})")
+        print("  (toppra is second order: acceleration jumps, torque steps; scara-plan's profile is C3 with "
+              "gamma_d = gamma_dd = gamma_ddd = 0 at both ends, so its t_f cannot reach toppra's)")
+    return tf, t_solve
+
+
+# ---- 3. refinement ------------------------------------------------------------------------
+
+
+def extrapolate(ks, tfs):
+    """Model tf(K) = tf_inf + C K^-p. Returns (tf_inf, C, p, how)."""
+    ks, tfs = np.asarray(ks, float), np.asarray(tfs, float)
+    if len(ks) >= 3:
+        k3, t3 = ks[-3:], tfs[-3:]
+        d1, d2 = t3[0] - t3[1], t3[1] - t3[2]
+        if d1 > 0 and d2 > 0 and d1 > d2 * 1e-9:
+            ratio = d1 / d2
+
+            def f(p):
+                return (k3[0] ** -p - k3[1] ** -p) / (k3[1] ** -p - k3[2] ** -p) - ratio
+
+            lo, hi = 0.05, 12.0
+            if f(lo) * f(hi) < 0:
+                for _ in range(200):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (mid, hi) if f(lo) * f(mid) > 0 else (lo, mid)
+                p = 0.5 * (lo + hi)
+                C = d2 / (k3[1] ** -p - k3[2] ** -p)
+                return t3[2] - C * k3[2] ** -p, C, p, f"three finest levels K = {k3.astype(int).tolist()}"
+    # fallback: least squares over all levels with p on a grid
+    best = None
+    for p in np.linspace(0.25, 8, 311):
+        A = np.column_stack([np.ones_like(ks), ks**-p])
+        coef, *_ = np.linalg.lstsq(A, tfs, rcond=None)
+        res = float(np.sum((A @ coef - tfs) ** 2))
+        if best is None or res < best[0]:
+            best = (res, coef[0], coef[1], p)
+    return best[1], best[2], best[3], "least squares over all levels (the finest three are not monotone)"
+
+
+def bench_refinement(tmp, extra_grid, default_k):
+    section("refinement of auto on thesis_spiral (--control-points K)")
+    levels = sorted(set(LEVELS) | ({default_k} if default_k else set()))
+    print(f"{'K':>4s} {'grid':>6s} {'t_f [s]':>11s} {'wall [s]':>9s} {'iters':>6s} {'worst dense':>11s}")
+    rows = []
+    for k in levels:
+        plan, wall, err = run_plan("thesis_spiral", tmp / f"refine_{k}", "--control-points", k)
+        if plan is None:
+            print(f"{k:4d} {'':6s} {'FAILED':>11s} {wall:9.2f}  {err}")
+            continue
+        rows.append((k, plan["tf"], wall))
+        print(f"{k:4d} {plan['grid']:6d} {plan['tf']:11.6f} {wall:9.2f} {plan['iterations']:6d} "
+              f"{100 * plan['max_violation_dense']:+10.4f}%")
+    if extra_grid:
+        plan, wall, err = run_plan("thesis_spiral", tmp / "refine_grid", "--control-points", levels[-1],
+                                   "--grid", extra_grid)
+        if plan is None:
+            print(f"{levels[-1]:4d} {extra_grid:6d} {'FAILED':>11s} {wall:9.2f}  {err}")
+        else:
+            print(f"{levels[-1]:4d} {plan['grid']:6d} {plan['tf']:11.6f} {wall:9.2f} {plan['iterations']:6d} "
+                  f"{100 * plan['max_violation_dense']:+10.4f}%   (finer optimisation grid: its effect on t_f)")
+    if len(rows) < 3:
+        print("too few levels converged to extrapolate")
+        return
+    ks, tfs = [r[0] for r in rows], [r[1] for r in rows]
+    mono = all(a >= b for a, b in zip(tfs, tfs[1:]))
+    tf_inf, C, p, how = extrapolate(ks, tfs)
+    print(f"model: t_f(K) = t_f_inf + C K^-p, fitted on the {how}")
+    print(f"  t_f_inf = {tf_inf:.6f} s, C = {C:.4g}, p = {p:.2f}; t_f non-increasing in K: {'yes' if mono else 'NO'}")
+    if default_k in ks:
+        tf_def = tfs[ks.index(default_k)]
+        print(f"  default K = {default_k}: t_f = {tf_def:.6f} s, gap to the extrapolated optimum "
+              f"{tf_def - tf_inf:+.6f} s ({100 * (tf_def / tf_inf - 1):+.3f} %)")
+    print(f"  finest K = {ks[-1]}: gap {100 * (tfs[-1] / tf_inf - 1):+.3f} %")
+    if not mono:
+        print("  (t_f is not monotone in K: the levels are local optima of a non-convex problem, so the "
+              "extrapolation is only indicative)")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description="scara-plan benchmark (prints only)")
+    ap.add_argument("--quick", action="store_true", help="skip the refinement study")
+    ap.add_argument("--grid", type=int, default=10000,
+                    help="one extra refinement run at the finest K with this --grid (0: none)")
+    args = ap.parse_args(argv)
+    if not PLAN.exists():
+        print(f"{PLAN} missing: run `make all`")
+        return 1
+    start = time.perf_counter()
+    print(f"bench_plan: {PLAN} ({os.cpu_count()} CPUs), runs one at a time")
+    with tempfile.TemporaryDirectory(prefix="bench_plan_") as d:
+        tmp = Path(d)
+        results = bench_methods(tmp)
+        auto_plan, auto_wall = results[("thesis_spiral_torque", "auto")]
+        bench_toppra(auto_plan, auto_wall)
+        if not args.quick:
+            default = results[("thesis_spiral", "auto")][0]
+            # the default control-point count: the size of the default run's profile
+            default_k = len(default["profile"]["coef"]) if default else None
+            bench_refinement(tmp, args.grid, default_k)
+    print(f"\nbench_plan: {time.perf_counter() - start:.1f} s in all")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
