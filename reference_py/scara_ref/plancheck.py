@@ -27,7 +27,8 @@ What is checked (each entry of report["checks"] names one, with its value, bound
             current (trapezoid over the rows on [0, tf], the state at tf being the rest state
             of the last row) against the task's limits, from the reference's values.
   table     every sample against the mean of the reference's U over its period (Simpson:
-            rows k, k+1 and the midpoint) within half an LSB plus SIMPSON tolerance; the
+            rows k, k+1 and SUB - 1 Hermite-interpolated points between) within half an LSB
+            plus SIMPSON tolerance; the
             played voltage |sample| <= U_max (1 + LIMIT_TOL) + lsb / 2; and the rows resolve
             U (RESOLUTION_LSB), without which neither the comparison nor a zero-order hold of
             one sample per period says much about the planned voltage.
@@ -100,6 +101,7 @@ CURVATURE_SAFETY = 4.0
 RMS_SAFETY = 4.0
 STATE_TOL = 1e-9
 SIMPSON_SAFETY = 1.0
+SUB = 8  # sub-intervals of the planner's composite Simpson mean (tools/cli/scara_plan.c)
 GAMMA_D_TOL = 1e-9
 END_TOL = 1e-12
 PRINT_REL = 5e-9  # plan.json prints its numbers with %.9g: half a unit in the 9th digit
@@ -532,19 +534,24 @@ def _check_table(rep, model, task, x, ref, t, tf, dt, N, volts, lsb, info):
         s = np.asarray(states)
         return model.evaluate(np.clip(s[:, 0], 0.0, gf), s[:, 1], s[:, 2], s[:, 3])["U"]
 
-    # midpoints: Hermite from row k to row k+1; the interval containing tf from row k to the
-    # rest state at tf (the motion stops there: gamma's 4th derivative jumps)
+    # The planner's sample is the mean of U over its period by composite Simpson with SUB
+    # sub-intervals. Inner points: Hermite from row k to row k+1; in the interval containing tf
+    # from row k to the rest state at tf (the motion stops there: gamma's 4th derivative jumps),
+    # and at rest beyond tf.
     last = N - 1  # (N-1) T < tf <= N T
     xb = x[1:N + 1].copy()
     h = np.full(N, dt)
-    u = np.full(N, 0.5)
     h_last = tf - t[last]
     if h_last > 0:
-        xb[last], h[last], u[last] = rest, h_last, min(0.5 * dt / h_last, 1.0)
-    mid = hermite_state(x[:N], xb, h, u)
-    if t[last] + 0.5 * dt >= tf:
-        mid[last] = rest
-    simpson = (ref["U"][:N] + 4 * u_at(mid) + ref["U"][1:N + 1]) / 6  # (N, n)
+        xb[last], h[last] = rest, h_last
+    acc = ref["U"][:N] + ref["U"][1:N + 1]
+    for i in range(1, SUB):
+        u = np.minimum(i * dt / SUB / h, 1.0)
+        pts = hermite_state(x[:N], xb, h, u)
+        if t[last] + i * dt / SUB >= tf:
+            pts[last] = rest
+        acc = acc + (4 if i % 2 else 2) * u_at(pts)
+    simpson = acc / (3 * SUB)  # (N, n)
 
     # measured interpolation error of U at twice the step: rows k-1, k+1 -> row k
     e2 = np.zeros((N + 1, task.robot.n))
@@ -555,7 +562,7 @@ def _check_table(rep, model, task, x, ref, t, tf, dt, N, volts, lsb, info):
         e2[N - 1] = np.abs(u_at(hermite_state(x[N - 2:N - 1], rest[None], hl, dt / hl)) - ref["U"][N - 1])
         e2[0], e2[N] = e2[1], e2[N - 1]
     e2_win = _local_max(e2, 1)  # rows k-1 .. k+1
-    tol = (SIMPSON_SAFETY * (4 / 6) * np.maximum(e2_win[:N], e2_win[1:N + 1])
+    tol = (SIMPSON_SAFETY * ((3 * SUB - 2) / (3 * SUB)) * np.maximum(e2_win[:N], e2_win[1:N + 1])
            + STATE_TOL * np.max(np.abs(ref["U"]), axis=0))
     diff = np.abs(volts.T - simpson)  # (N, n)
     excess = diff - (lsb[None, :] / 2 + tol)

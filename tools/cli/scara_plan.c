@@ -212,16 +212,26 @@ int main(int argc, char **argv)
         fprintf(stderr, "%s: table of %u samples too large\n", task_file, n_samples);
         return CLI_IO;
     }
-    /* each sample is held for one period: play the mean voltage over it (Simpson's rule) */
+    /* each sample is held for one period: play the mean voltage over it (composite Simpson,
+     * 8 sub-intervals, so that a period in which the motion ramps steeply or stops is averaged
+     * correctly; after tf the motion is at rest) */
+    enum { SUB = 8 };
     for (uint32_t k = 0; k < n_samples; ++k)
     {
-        scara_plan_point_t a, m, b;
-        scara_plan_point(&task, &jp, &res.profile, k * dt, &a);
-        scara_plan_point(&task, &jp, &res.profile, (k + 0.5) * dt, &m);
-        scara_plan_point(&task, &jp, &res.profile, (k + 1.0) * dt, &b);
+        double acc[SCARA_MAX_JOINTS] = {0};
+        for (unsigned i = 0; i <= SUB; ++i)
+        {
+            scara_plan_point_t pt;
+            scara_plan_point(&task, &jp, &res.profile, (k + (double)i / SUB) * dt, &pt);
+            double w = (i == 0 || i == SUB) ? 1.0 : (i % 2 ? 4.0 : 2.0);
+            for (unsigned j = 0; j < n; ++j)
+            {
+                acc[j] += w * pt.sample.u[j];
+            }
+        }
         for (unsigned j = 0; j < n; ++j)
         {
-            volts[(size_t)j * n_samples + k] = (a.sample.u[j] + 4.0 * m.sample.u[j] + b.sample.u[j]) / 6.0;
+            volts[(size_t)j * n_samples + k] = acc[j] / (3.0 * SUB);
         }
     }
     scara_vtab_header_t hdr;
@@ -346,7 +356,8 @@ int main(int argc, char **argv)
     {
         fprintf(f, "%s%u", j ? ", " : "", hdr.joint_crc[j]);
     }
-    fprintf(f, "]},\n  \"profile\": {\"degree\": %u, \"knots\": ", res.profile.degree);
+    fprintf(f, "]},\n  \"profile\": {\"form\": \"%s\", \"gamma_f\": %.17g, \"degree\": %u, \"knots\": ",
+            res.profile.phase ? "phase" : "time", res.profile.gamma_f, res.profile.degree);
     json_array(f, res.profile.knots, res.profile.n_coef + res.profile.degree + 1);
     fprintf(f, ", \"coef\": ");
     json_array(f, res.profile.coef, res.profile.n_coef);
