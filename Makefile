@@ -144,6 +144,22 @@ FW_TEST_BINS :=
 
 unit-tests: $(UNIT_BINS) $(FW_TEST_BINS)
 
+# ---- fuzzing: the table reader (the drive's frame handling is in firmware/firmware.mk) --------
+
+VTAB_FUZZ_SRC := tests/fuzz/fuzz_vtab.c $(wildcard lib/vtab/*.c) lib/core/scara_status.c
+$(BUILD)/fuzz/fuzz_vtab: $(VTAB_FUZZ_SRC) $(wildcard lib/vtab/*.h)
+	@mkdir -p $(@D)
+	clang -std=c11 -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
+	    -Ilib/core -Ilib/vtab -o $@ $(VTAB_FUZZ_SRC) -lm
+
+.PHONY: fuzz-vtab
+fuzz-vtab: $(BUILD)/fuzz/fuzz_vtab
+	@mkdir -p $(BUILD)/fuzz/corpus-vtab
+	$(BUILD)/fuzz/fuzz_vtab -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
+	    $(BUILD)/fuzz/corpus-vtab tests/fuzz/seeds
+
+fuzz: fuzz-vtab
+
 # ---- embedded proof ---------------------------------------------------------------------
 
 ARM_FLAGS := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 $(CSTD) $(WARN) \

@@ -1,25 +1,45 @@
 /* scara_dual.h (private): forward-mode dual numbers with SCARA_N_DUAL tangents.
  *
  * A value v and its partial derivatives d[k] with respect to SCARA_N_DUAL independent
- * inputs. The dynamics are written once on these, so the values and the exact partials that
- * gradient-based planners need come from the same formulas.
+ * inputs. The dynamics are written once on these (scara_dyn_kernel.inc), so the values and the
+ * exact partials that gradient-based planners need come from the same formulas. With
+ * SCARA_N_DUAL 0 the type holds the value alone and every operation is plain arithmetic.
+ * Define SCARA_N_DUAL before the first include in a file; it defaults to 4.
  */
 #ifndef SCARA_DUAL_H
 #define SCARA_DUAL_H
 
 #include "scara_config.h"
 
+#ifndef SCARA_N_DUAL
 #define SCARA_N_DUAL 4
+#endif
 
+#if SCARA_N_DUAL > 0
 typedef struct
 {
     scara_real_t v;
     scara_real_t d[SCARA_N_DUAL];
 } scara_dual_t;
+/* r.d[k] = expr for every tangent k */
+#define DUAL_EACH(r, expr)                                                                         \
+    for (int k = 0; k < SCARA_N_DUAL; ++k)                                                         \
+    {                                                                                              \
+        (r).d[k] = (expr);                                                                         \
+    }
+#else
+typedef struct
+{
+    scara_real_t v;
+} scara_dual_t;
+#define DUAL_EACH(r, expr)
+#endif
 
 static inline scara_dual_t dual_const(scara_real_t v)
 {
-    scara_dual_t r = {v, {0}};
+    scara_dual_t r;
+    r.v = v;
+    DUAL_EACH(r, SCARA_R(0.0))
     return r;
 }
 
@@ -27,10 +47,7 @@ static inline scara_dual_t dual_add(scara_dual_t a, scara_dual_t b)
 {
     scara_dual_t r;
     r.v = a.v + b.v;
-    for (int k = 0; k < SCARA_N_DUAL; ++k)
-    {
-        r.d[k] = a.d[k] + b.d[k];
-    }
+    DUAL_EACH(r, a.d[k] + b.d[k])
     return r;
 }
 
@@ -38,10 +55,7 @@ static inline scara_dual_t dual_sub(scara_dual_t a, scara_dual_t b)
 {
     scara_dual_t r;
     r.v = a.v - b.v;
-    for (int k = 0; k < SCARA_N_DUAL; ++k)
-    {
-        r.d[k] = a.d[k] - b.d[k];
-    }
+    DUAL_EACH(r, a.d[k] - b.d[k])
     return r;
 }
 
@@ -49,10 +63,7 @@ static inline scara_dual_t dual_mul(scara_dual_t a, scara_dual_t b)
 {
     scara_dual_t r;
     r.v = a.v * b.v;
-    for (int k = 0; k < SCARA_N_DUAL; ++k)
-    {
-        r.d[k] = a.d[k] * b.v + a.v * b.d[k];
-    }
+    DUAL_EACH(r, a.d[k] * b.v + a.v * b.d[k])
     return r;
 }
 
@@ -60,10 +71,7 @@ static inline scara_dual_t dual_scale(scara_real_t s, scara_dual_t a)
 {
     scara_dual_t r;
     r.v = s * a.v;
-    for (int k = 0; k < SCARA_N_DUAL; ++k)
-    {
-        r.d[k] = s * a.d[k];
-    }
+    DUAL_EACH(r, s * a.d[k])
     return r;
 }
 
@@ -72,10 +80,7 @@ static inline scara_dual_t dual_axpy(scara_dual_t a, scara_real_t s, scara_dual_
 {
     scara_dual_t r;
     r.v = a.v + s * b.v;
-    for (int k = 0; k < SCARA_N_DUAL; ++k)
-    {
-        r.d[k] = a.d[k] + s * b.d[k];
-    }
+    DUAL_EACH(r, a.d[k] + s * b.d[k])
     return r;
 }
 
@@ -84,10 +89,9 @@ static inline scara_dual_t dual_chain(scara_dual_t a, scara_real_t f, scara_real
 {
     scara_dual_t r;
     r.v = f;
-    for (int k = 0; k < SCARA_N_DUAL; ++k)
-    {
-        r.d[k] = df * a.d[k];
-    }
+    DUAL_EACH(r, df * a.d[k])
+    (void)a;
+    (void)df;
     return r;
 }
 
@@ -96,10 +100,7 @@ static inline scara_dual_t dual_div(scara_dual_t a, scara_dual_t b)
     scara_real_t inv = SCARA_R(1.0) / b.v;
     scara_dual_t r;
     r.v = a.v * inv;
-    for (int k = 0; k < SCARA_N_DUAL; ++k)
-    {
-        r.d[k] = (a.d[k] - r.v * b.d[k]) * inv;
-    }
+    DUAL_EACH(r, (a.d[k] - r.v * b.d[k]) * inv)
     return r;
 }
 

@@ -1,6 +1,8 @@
 #include "scara_eval.h"
 
+#include "scara_dyn.h"
 #include "scara_dyn_dual.h"
+#include "scara_motor.h"
 
 static void put(scara_dual_t d, scara_real_t *value, scara_real_t grad[SCARA_N_PARTIALS])
 {
@@ -14,10 +16,43 @@ static void put(scara_dual_t d, scara_real_t *value, scara_real_t grad[SCARA_N_P
     }
 }
 
+/* Values only: the same chain rule and model without tangents. */
+static void eval_values(const scara_robot_t *robot, const scara_motor_t motors[], const scara_jgeom_t *geom,
+                        const scara_real_t x[SCARA_N_PARTIALS], scara_sample_t *out)
+{
+    const unsigned n = robot->n_joints;
+    const scara_real_t gd = x[1], gdd = x[2], gddd = x[3];
+    for (unsigned j = 0; j < n; ++j)
+    {
+        const scara_real_t q1 = geom->q[1][j], q2 = geom->q[2][j], q3 = geom->q[3][j];
+        out->q[j] = geom->q[0][j];
+        out->qd[j] = q1 * gd;
+        out->qdd[j] = q1 * gdd + q2 * gd * gd;
+        out->qddd[j] = q1 * gddd + SCARA_R(3.0) * q2 * gd * gdd + q3 * gd * gd * gd;
+    }
+    scara_dyn_inverse(robot, out->q, out->qd, out->qdd, out->qddd, out->tau, out->tau_dot);
+    for (unsigned a = 0; a < 3; ++a)
+    {
+        out->r[a] = geom->r[0][a];
+    }
+    for (unsigned j = 0; j < n; ++j)
+    {
+        scara_motor_state_t m = scara_motor_from_torque(&motors[j], out->tau[j], out->tau_dot[j], out->qd[j]);
+        out->i[j] = m.i;
+        out->di[j] = m.di;
+        out->u[j] = m.u;
+    }
+}
+
 void scara_eval_from_geom(const scara_robot_t *robot, const scara_motor_t motors[],
                           const scara_jgeom_t *geom, const scara_real_t x[SCARA_N_PARTIALS],
                           scara_sample_t *out, scara_sample_grad_t *grad)
 {
+    if (grad == NULL)
+    {
+        eval_values(robot, motors, geom, x, out);
+        return;
+    }
     const unsigned n = robot->n_joints;
     const scara_real_t gd = x[1], gdd = x[2], gddd = x[3];
     scara_dual_t q[SCARA_MAX_JOINTS], qd[SCARA_MAX_JOINTS], qdd[SCARA_MAX_JOINTS];

@@ -140,23 +140,43 @@ static void profile_w(const scara_profile_t *prof, double xi, double w[3])
     }
 }
 
-/* Time to go from xi = a to xi = b (both in one knot interval): 8-point Gauss-Legendre of
- * 1 / w, exact to rounding for the smooth w inside a knot interval. */
+/* w alone at xi (The NURBS Book, A2.2: the basis values without derivatives). */
+static double profile_w0(const scara_profile_t *prof, double xi)
+{
+    const unsigned p = prof->degree;
+    const unsigned span = find_span(prof->n_coef, p, prof->knots, xi);
+    double n[MAX_P + 1], left[MAX_P + 1], right[MAX_P + 1];
+    n[0] = 1.0;
+    for (unsigned j = 1; j <= p; ++j)
+    {
+        left[j] = xi - prof->knots[span + 1 - j];
+        right[j] = prof->knots[span + j] - xi;
+        double saved = 0.0;
+        for (unsigned r = 0; r < j; ++r)
+        {
+            double temp = n[r] / (right[r + 1] + left[j - r]);
+            n[r] = saved + right[r + 1] * temp;
+            saved = left[j - r] * temp;
+        }
+        n[j] = saved;
+    }
+    double w = 0.0;
+    for (unsigned j = 0; j <= p; ++j)
+    {
+        w += n[j] * prof->coef[span - p + j];
+    }
+    return w;
+}
+
+/* Time to go from xi = a to xi = b (within one table step of phase_times, at most an eighth
+ * of a knot interval): 3-point Gauss-Legendre of 1 / w, whose error there is far below
+ * rounding of t for the smooth w between knots. */
 static double phase_time(const scara_profile_t *prof, double a, double b)
 {
-    static const double node[4] = {0.1834346424956498, 0.5255324099163290, 0.7966664774136267,
-                                   0.9602898564975363};
-    static const double weight[4] = {0.3626837833783620, 0.3137066458778873, 0.2223810344533745,
-                                     0.1012285362903763};
-    double mid = 0.5 * (a + b), half = 0.5 * (b - a), acc = 0.0;
-    for (unsigned k = 0; k < 4; ++k)
-    {
-        double w1[3], w2[3];
-        profile_w(prof, mid - half * node[k], w1);
-        profile_w(prof, mid + half * node[k], w2);
-        acc += weight[k] * (1.0 / w1[0] + 1.0 / w2[0]);
-    }
-    return half * acc;
+    static const double node = 0.7745966692414834, w_out = 5.0 / 9.0, w_mid = 8.0 / 9.0;
+    const double mid = 0.5 * (a + b), half = 0.5 * (b - a);
+    return half * (w_mid / profile_w0(prof, mid) +
+                   w_out * (1.0 / profile_w0(prof, mid - half * node) + 1.0 / profile_w0(prof, mid + half * node)));
 }
 
 /* Times of a phase profile at SCARA_PLAN_SUB points per knot interval, and its tf. */
@@ -206,9 +226,7 @@ static double phase_xi(const scara_profile_t *prof, double t)
     double xi = span > 0.0 ? a + (b - a) * dt / span : a;
     for (int it = 0; it < 20; ++it)
     {
-        double w[3];
-        profile_w(prof, xi, w);
-        double next = fmin(fmax(xi - (phase_time(prof, a, xi) - dt) * w[0], a), b);
+        double next = fmin(fmax(xi - (phase_time(prof, a, xi) - dt) * profile_w0(prof, xi), a), b);
         if (fabs(next - xi) <= 1e-15)
         {
             return next;
@@ -1537,6 +1555,124 @@ static double check_dense(problem_t *pb, const scara_profile_t *prof, unsigned n
     return worst;
 }
 
+/* ---- the table as a drive plays it ----------------------------------------------------- */
+
+scara_status_t scara_plan_table(const scara_task_t *task, const scara_jpath_t *jpath,
+                                const scara_profile_t *profile, double period, uint32_t n_samples,
+                                double *volts)
+{
+    /* composite Simpson, SCARA_PLAN_TABLE_SUB sub-intervals: a period in which the motion
+     * ramps steeply or stops is averaged correctly; after tf the motion is at rest */
+    const unsigned n = task->robot.n_joints, sub = SCARA_PLAN_TABLE_SUB;
+    for (uint32_t k = 0; k < n_samples; ++k)
+    {
+        double acc[SCARA_MAX_JOINTS] = {0};
+        for (unsigned i = 0; i <= sub; ++i)
+        {
+            scara_plan_point_t pt;
+            scara_status_t st = scara_plan_point(task, jpath, profile, (k + (double)i / sub) * period, &pt);
+            if (st != SCARA_OK)
+            {
+                return st;
+            }
+            double w = (i == 0 || i == sub) ? 1.0 : (i % 2 ? 4.0 : 2.0);
+            for (unsigned j = 0; j < n; ++j)
+            {
+                acc[j] += w * pt.sample.u[j];
+            }
+        }
+        for (unsigned j = 0; j < n; ++j)
+        {
+            volts[(size_t)j * n_samples + k] = acc[j] / (3.0 * sub);
+        }
+    }
+    return SCARA_OK;
+}
+
+/* A drive holds each sample for a period, so the voltage steps at every sample boundary and
+ * the current rate jumps by the step over L. The armature circuit L dI/dt = U - R I - e(t),
+ * e = Kb N qd, is integrated exactly across the table (U held, e linear in each period, from
+ * the planned joint speeds), and |dI/dt| at both ends of every period must stay within dI_max
+ * too. Returns the worst |dI/dt| / dI_max - 1 (-INFINITY if nothing to check); per joint in
+ * viol[], the peak rate in peak[] (may be NULL). */
+static double check_hold(problem_t *pb, const scara_profile_t *prof, double viol[SCARA_MAX_JOINTS],
+                         double peak[SCARA_MAX_JOINTS])
+{
+    const scara_task_t *task = pb->task;
+    const unsigned n = task->robot.n_joints;
+    const double dt = task->planner.table_dt;
+    const uint32_t ns = (uint32_t)ceil(prof->tf / dt - 1e-9);
+    double worst = -INFINITY;
+    for (unsigned j = 0; j < n; ++j)
+    {
+        viol[j] = -INFINITY;
+        if (peak != NULL)
+        {
+            peak[j] = 0.0;
+        }
+    }
+    double *volts = malloc(sizeof(double) * n * (ns > 0 ? ns : 1));
+    double *emf = malloc(sizeof(double) * n * (ns + 2));
+    if (volts == NULL || emf == NULL || scara_plan_table(task, &pb->jpath, prof, dt, ns, volts) != SCARA_OK)
+    {
+        free(volts);
+        free(emf);
+        return INFINITY;
+    }
+    for (uint32_t k = 0; k <= ns + 1; ++k)
+    {
+        scara_plan_point_t pt;
+        if (scara_plan_point(task, &pb->jpath, prof, k * dt, &pt) != SCARA_OK)
+        {
+            free(volts);
+            free(emf);
+            return INFINITY;
+        }
+        for (unsigned j = 0; j < n; ++j)
+        {
+            emf[(size_t)j * (ns + 2) + k] = task->motors[j].kb * task->motors[j].gear * pt.sample.qd[j];
+        }
+    }
+    for (unsigned j = 0; j < n; ++j)
+    {
+        const scara_motor_t *m = &task->motors[j];
+        const double b = pb->lim.bound[SCARA_LIM_DI][j];
+        if (!(m->l > 0.0))
+        {
+            continue; /* no inductance: the current follows the voltage, no rate to bound */
+        }
+        const double a = m->r / m->l, decay = exp(-a * dt);
+        double i0 = 0.0, rate_max = 0.0; /* at rest before the table */
+        for (uint32_t k = 0; k <= ns; ++k)
+        {
+            /* period k (k = ns: the first period after the table, at 0 V) */
+            const double u = k < ns ? volts[(size_t)j * ns + k] : 0.0;
+            const double e0 = emf[(size_t)j * (ns + 2) + k], e1 = emf[(size_t)j * (ns + 2) + k + 1];
+            const double slope = (e1 - e0) / dt;
+            /* particular solution for linear e: ip(t) = (u - e(t)) / R + slope L / R^2 */
+            const double ip0 = (u - e0) / m->r + slope * m->l / (m->r * m->r);
+            const double ip1 = (u - e1) / m->r + slope * m->l / (m->r * m->r);
+            const double rate0 = (u - e0 - m->r * i0) / m->l;
+            const double i1 = ip1 + (i0 - ip0) * decay;
+            const double rate1 = -slope / m->r - a * (i0 - ip0) * decay;
+            rate_max = fmax(rate_max, fmax(fabs(rate0), fabs(rate1)));
+            i0 = i1;
+        }
+        if (peak != NULL)
+        {
+            peak[j] = rate_max;
+        }
+        if (isfinite(b))
+        {
+            viol[j] = rate_max / b - 1.0;
+            worst = fmax(worst, viol[j]);
+        }
+    }
+    free(volts);
+    free(emf);
+    return worst;
+}
+
 /* ---- solve ----------------------------------------------------------------------------- */
 
 static scara_status_t run_slsqp(problem_t *pb, double *x, nlopt_result *how)
@@ -1772,11 +1908,37 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
         scara_profile_t prof;
         double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
         profile_from(&pb, best, &prof);
-        double worst = check_dense(&pb, &prof, res->dense_grid, viol, 0);
-        if (worst <= opts->tolerance)
+        double hold[SCARA_MAX_JOINTS];
+        /* recorded in res: the accepted plan's check is the last one made. The cheaper hold
+         * check first: if it fails, the plan is solved again anyway */
+        double worst_hold = check_hold(&pb, &prof, hold, res->peak_di_hold);
+        double worst = -INFINITY;
+        for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
+        {
+            for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
+            {
+                viol[k][j] = -INFINITY;
+            }
+        }
+        if (worst_hold <= opts->tolerance)
+        {
+            worst = check_dense(&pb, &prof, res->dense_grid, viol, 1);
+        }
+        res->max_violation_dense = worst;
+        res->max_violation_hold = worst_hold;
+        if (worst <= opts->tolerance && worst_hold <= opts->tolerance)
         {
             accepted = 1;
             break;
+        }
+        for (unsigned j = 0; j < task->robot.n_joints; ++j)
+        {
+            /* a hold-step excess of dI is met by a tighter dI on the smooth motion; the step
+             * grows less than in proportion, so overshoot the correction by a quarter */
+            if (hold[j] > 0.5 * opts->tolerance)
+            {
+                viol[SCARA_LIM_DI][j] = fmax(viol[SCARA_LIM_DI][j], 1.25 * hold[j]);
+            }
         }
         /* tighten what the dense grid found exceeded, and solve again from the best plan */
         for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
@@ -1789,6 +1951,12 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
                 }
             }
         }
+        /* solve again from the best plan: auto on the coarse grid, then stretched on the task's */
+        const int recoarse = pb.phase && coarse < task->planner.grid;
+        if (recoarse && set_grid(&pb, coarse) != SCARA_OK)
+        {
+            break;
+        }
         memcpy(x, best, sizeof(double) * nx);
         best[pb.n_free] = feasible_z(&pb, x, best[pb.n_free]);
         if (!isfinite(best[pb.n_free]))
@@ -1800,16 +1968,26 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
         {
             goto out;
         }
+        if (recoarse)
+        {
+            if (set_grid(&pb, task->planner.grid) != SCARA_OK)
+            {
+                break;
+            }
+            memcpy(x, best, sizeof(double) * nx);
+            best[pb.n_free] = feasible_z(&pb, x, best[pb.n_free]);
+            if (!isfinite(best[pb.n_free]))
+            {
+                break;
+            }
+        }
     }
     res->rounds = pb.round;
     res->iterations = pb.evals;
     profile_from(&pb, best, &res->profile);
-    {
-        double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
-        res->max_violation_grid = grid_violation(&pb, best);
-        res->max_violation_dense = check_dense(&pb, &res->profile, res->dense_grid, viol, 1);
-    }
-    if (!accepted || !(res->max_violation_dense <= opts->tolerance))
+    res->max_violation_grid = grid_violation(&pb, best);
+    if (!accepted || !(res->max_violation_dense <= opts->tolerance) ||
+        res->max_violation_hold > opts->tolerance)
     {
         fail(res, SCARA_E_NOT_CONVERGED, NAN,
              "not converged: worst violation on the check grid %.3g %% (%s of joint %u at t = %.4g s)",

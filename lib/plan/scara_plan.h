@@ -18,6 +18,8 @@
 #ifndef SCARA_PLAN_H
 #define SCARA_PLAN_H
 
+#include <stdint.h>
+
 #include "scara_eval.h"
 #include "scara_task.h"
 
@@ -111,6 +113,10 @@ typedef struct
     unsigned grid, dense_grid; /* intervals of the optimisation and the check grid */
     double tf_start;           /* tf of the feasible start (the scaled initial shape) */
     double max_violation_grid, max_violation_dense;
+    /* |dI/dt| / dI_max - 1 at the table's sample boundaries as a drive plays it (each sample
+     * held for a period, so the voltage steps); -INFINITY when no joint has dI_max and L > 0 */
+    double max_violation_hold;
+    double peak_di_hold[SCARA_MAX_JOINTS]; /* that |dI/dt|, A/s */
     scara_limit_kind_t worst_limit;
     unsigned worst_joint;
     double worst_t;
@@ -139,5 +145,13 @@ typedef struct
 
 scara_status_t scara_plan_point(const scara_task_t *task, const scara_jpath_t *jpath,
                                 const scara_profile_t *profile, double t, scara_plan_point_t *pt);
+
+/* The voltage table of a plan: sample k of joint j, volts[j * n_samples + k], is the mean of
+ * the planned U over [k period, (k + 1) period] (composite Simpson, SCARA_PLAN_TABLE_SUB
+ * sub-intervals; after tf the motion is at rest), which a zero-order hold then plays. */
+#define SCARA_PLAN_TABLE_SUB 8u
+scara_status_t scara_plan_table(const scara_task_t *task, const scara_jpath_t *jpath,
+                                const scara_profile_t *profile, double period, uint32_t n_samples,
+                                double *volts);
 
 #endif /* SCARA_PLAN_H */

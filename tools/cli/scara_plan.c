@@ -212,27 +212,10 @@ int main(int argc, char **argv)
         fprintf(stderr, "%s: table of %u samples too large\n", task_file, n_samples);
         return CLI_IO;
     }
-    /* each sample is held for one period: play the mean voltage over it (composite Simpson,
-     * 8 sub-intervals, so that a period in which the motion ramps steeply or stops is averaged
-     * correctly; after tf the motion is at rest) */
-    enum { SUB = 8 };
-    for (uint32_t k = 0; k < n_samples; ++k)
+    if (scara_plan_table(&task, &jp, &res.profile, dt, n_samples, volts) != SCARA_OK)
     {
-        double acc[SCARA_MAX_JOINTS] = {0};
-        for (unsigned i = 0; i <= SUB; ++i)
-        {
-            scara_plan_point_t pt;
-            scara_plan_point(&task, &jp, &res.profile, (k + (double)i / SUB) * dt, &pt);
-            double w = (i == 0 || i == SUB) ? 1.0 : (i % 2 ? 4.0 : 2.0);
-            for (unsigned j = 0; j < n; ++j)
-            {
-                acc[j] += w * pt.sample.u[j];
-            }
-        }
-        for (unsigned j = 0; j < n; ++j)
-        {
-            volts[(size_t)j * n_samples + k] = acc[j] / (3.0 * SUB);
-        }
+        fprintf(stderr, "%s: could not sample the voltage table\n", task_file);
+        return CLI_IO;
     }
     scara_vtab_header_t hdr;
     memset(&hdr, 0, sizeof hdr);
@@ -326,6 +309,10 @@ int main(int argc, char **argv)
             res.wall_s, res.grid, res.dense_grid);
     fprintf(f, "  \"max_violation_grid\": %.6g,\n  \"max_violation_dense\": %.6g,\n", res.max_violation_grid,
             res.max_violation_dense);
+    fprintf(f, "  \"max_violation_hold\": %.6g,\n  \"dI_hold_peak\": ",
+            isfinite(res.max_violation_hold) ? res.max_violation_hold : -1.0);
+    json_array(f, res.peak_di_hold, n);
+    fprintf(f, ",\n");
     fprintf(f, "  \"active\": [");
     for (unsigned s = 0; s < res.n_spans; ++s)
     {
