@@ -453,6 +453,7 @@ def check_plan(task_file, outdir):
     # -- table against the Simpson mean of the reference's U ----------------------------------
     if vsamples is not None:
         _check_table(rep, model, task, x, ref, t, tf, dt, N, volts, lsb, info)
+        _check_hold(rep, task, ref, t, dt, N, volts)
 
     info["moving_rows"] = int(np.sum(moving))
     return _finish(rep, task, outdir, plan, info)
@@ -522,6 +523,42 @@ def _check_spans(rep, plan, task, ref, t, dt, between, h_dense):
               if worst != math.inf else f"{len(spans)} spans, none with rows inside")
     rep.add("plan.json", "active spans bind", not bad, None if worst == math.inf else worst, BINDING,
             detail="; ".join(bad[:3]) if bad else detail)
+
+
+def _check_hold(rep, task, ref, t, dt, N, volts):
+    """The current rate as a drive makes it: each sample held for a period, so the voltage steps
+    at every boundary. The armature circuit L dI/dt = U - R I - e(t), e = Kb N qd from the
+    reference's joint speeds at the rows, linear between rows, is stepped through the table
+    with the exact solution for a held U; |dI/dt| at both ends of every period must stay
+    within dI_max (1 + LIMIT_TOL). Written from model.md sec. 5, independently of the C."""
+    m = task.motors
+    n = task.robot.n
+    emf = m.Kb * m.gear * ref["qd"]  # (rows, n)
+    for j in range(n):
+        if not (m.L[j] > 0 and np.isfinite(m.dI_max[j])):
+            continue
+        R, L = m.R[j], m.L[j]
+        a = R / L
+        decay = math.exp(-a * dt)
+        u = np.append(volts[j, :N], 0.0)  # period N: 0 V after the table
+        e = np.append(emf[:, j], emf[-1, j])[: N + 2]
+        if len(e) < N + 2:
+            e = np.pad(e, (0, N + 2 - len(e)), mode="edge")
+        i0, peak, where = 0.0, 0.0, 0.0
+        for k in range(N + 1):
+            e0, e1 = e[k], e[k + 1]
+            slope = (e1 - e0) / dt
+            ip0 = (u[k] - e0) / R + slope * L / R ** 2
+            ip1 = (u[k] - e1) / R + slope * L / R ** 2
+            r0 = (u[k] - e0 - R * i0) / L
+            r1 = -slope / R - a * (i0 - ip0) * decay
+            i0 = ip1 + (i0 - ip0) * decay
+            if max(abs(r0), abs(r1)) > peak:
+                peak, where = max(abs(r0), abs(r1)), k * dt
+        bound = m.dI_max[j]
+        rep.add("limits", "dI as played (held table)", peak <= bound * (1 + LIMIT_TOL), peak, bound, j + 1,
+                where, detail=f"max |dI/dt| {peak:.6g} A/s at t = {where:.4f} s, limit {bound:g} "
+                f"({100 * (peak / bound - 1):+.3f} %)")
 
 
 def _check_table(rep, model, task, x, ref, t, tf, dt, N, volts, lsb, info):
