@@ -9,6 +9,7 @@
 #include <string.h>
 
 #include "cli_exit.h"
+#include "cli_task.h"
 #include "scara_dyn.h"
 #include "scara_eval.h"
 #include "scara_task.h"
@@ -53,15 +54,12 @@ int main(int argc, char **argv)
     }
     const char *file = argv[1];
     static scara_task_t task;
-    scara_task_error_t err;
-    scara_status_t st = scara_task_load_file(file, &task, &err);
-    if (st != SCARA_OK)
+    int loaded = cli_load_task(file, &task);
+    if (loaded != CLI_OK)
     {
-        char line[512];
-        scara_task_error_format(&err, file, line, sizeof line);
-        fprintf(stderr, "%s\n", line);
-        return st == SCARA_E_IO ? CLI_IO : CLI_INVALID_TASK;
+        return loaded;
     }
+    scara_status_t st = SCARA_OK;
     const scara_robot_t *rb = &task.robot;
     const scara_path_t *path = &task.path;
     const unsigned n = rb->n_joints;

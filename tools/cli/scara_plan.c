@@ -16,6 +16,7 @@
 
 #include "atomic_file.h"
 #include "cli_exit.h"
+#include "cli_task.h"
 #include "scara_plan.h"
 #include "scara_task.h"
 #include "scara_vtab.h"
@@ -144,15 +145,12 @@ int main(int argc, char **argv)
         return CLI_USAGE;
     }
     static scara_task_t task;
-    scara_task_error_t err;
-    scara_status_t st = scara_task_load_file(task_file, &task, &err);
-    if (st != SCARA_OK)
+    int loaded = cli_load_task(task_file, &task);
+    if (loaded != CLI_OK)
     {
-        char line[512];
-        scara_task_error_format(&err, task_file, line, sizeof line);
-        fprintf(stderr, "%s\n", line);
-        return st == SCARA_E_IO ? CLI_IO : CLI_INVALID_TASK;
+        return loaded;
     }
+    scara_status_t st = SCARA_OK;
     if (method != NULL)
     {
         if (strcmp(method, "auto") == 0)

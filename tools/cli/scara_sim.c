@@ -29,6 +29,7 @@
 
 #include "atomic_file.h"
 #include "cli_exit.h"
+#include "cli_task.h"
 #include "scara_kin.h"
 #include "scara_sim.h"
 #include "scara_task.h"
@@ -671,14 +672,12 @@ int main(int argc, char **argv)
 
     /* task and path */
     static scara_task_t task;
-    scara_task_error_t terr;
-    scara_status_t st = scara_task_load_file(task_file, &task, &terr);
-    if (st != SCARA_OK)
+    int loaded = cli_load_task(task_file, &task);
+    if (loaded != CLI_OK)
     {
-        scara_task_error_format(&terr, task_file, err, sizeof err);
-        fprintf(stderr, "%s\n", err);
-        return st == SCARA_E_IO ? CLI_IO : CLI_INVALID_TASK;
+        return loaded;
     }
+    scara_status_t st = SCARA_OK;
     const unsigned n = task.robot.n_joints;
     scara_jpath_t jp;
     scara_real_t where = 0;

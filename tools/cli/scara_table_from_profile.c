@@ -24,6 +24,7 @@
 
 #include "atomic_file.h"
 #include "cli_exit.h"
+#include "cli_task.h"
 #include "scara_eval.h"
 #include "scara_task.h"
 #include "scara_vtab.h"
@@ -243,15 +244,12 @@ int main(int argc, char **argv)
     }
 
     static scara_task_t task;
-    scara_task_error_t terr;
-    scara_status_t st = scara_task_load_file(task_file, &task, &terr);
-    if (st != SCARA_OK)
+    int loaded = cli_load_task(task_file, &task);
+    if (loaded != CLI_OK)
     {
-        char line[512];
-        scara_task_error_format(&terr, task_file, line, sizeof line);
-        fprintf(stderr, "%s\n", line);
-        return st == SCARA_E_IO ? CLI_IO : CLI_INVALID_TASK;
+        return loaded;
     }
+    scara_status_t st = SCARA_OK;
     const unsigned n = task.robot.n_joints;
     const scara_limits_t *lim = &task.limits;
     scara_jpath_t jp;
