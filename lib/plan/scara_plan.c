@@ -422,7 +422,6 @@ typedef struct
      * is only what met the constraints to its tolerance */
     double *cand;
     double cand_score;
-    double dense_w_prev;
     /* screening: the (group, block) pairs given to SLSQP, those within reach of their limit at
      * the start of a solve; all of them when select_all is set */
     unsigned *sel, n_sel, n_pairs;
@@ -1456,11 +1455,12 @@ static double check_dense(problem_t *pb, const scara_profile_t *prof, unsigned n
         res->n_spans = 0;
     }
     /* time form: uniform in t; phase form: uniform in its own coordinate xi (the optimisation
-     * grid is too), with t from the sub-table; RMS weights dt accordingly */
-    double t_prev = 0.0;
+     * grid is too), t accumulated by the trapezoid rule on dt = dxi / w, and each point's share
+     * of the RMS weighted by its dt / tf */
+    double t = 0.0, w_prev = 1.0;
     for (unsigned m = 0; m <= n; ++m)
     {
-        double t = prof->tf * m / n, dtw = 1.0 / n;
+        double share = 1.0 / n; /* of [0, tf] */
         scara_plan_point_t pt;
         if (prof->phase)
         {
@@ -1468,10 +1468,9 @@ static double check_dense(problem_t *pb, const scara_profile_t *prof, unsigned n
             p7(xi, pv);
             profile_w(prof, xi, w);
             phase_x(prof->gamma_f, pv, w[0], w[1], w[2], pt.x, NULL);
-            t = m == 0 ? 0.0 : t_prev + 0.5 * (1.0 / w[0] + 1.0 / pb->dense_w_prev) / n;
-            pb->dense_w_prev = w[0];
-            dtw = 1.0 / (w[0] * n * prof->tf); /* dt / tf of this point's share */
-            t_prev = t;
+            t = m == 0 ? 0.0 : t + 0.5 * (1.0 / w[0] + 1.0 / w_prev) / n;
+            w_prev = w[0];
+            share = 1.0 / (w[0] * n * prof->tf);
             scara_real_t xr[4] = {pt.x[0], pt.x[1], pt.x[2], pt.x[3]};
             xr[0] = xr[0] < 0 ? 0 : (xr[0] > pb->gamma_f ? pb->gamma_f : xr[0]);
             if (scara_eval_sample(&pb->jpath, task->motors, xr, &pt.sample, NULL) != SCARA_OK)
@@ -1479,13 +1478,17 @@ static double check_dense(problem_t *pb, const scara_profile_t *prof, unsigned n
                 return INFINITY;
             }
         }
-        else if (scara_plan_point(task, &pb->jpath, prof, t, &pt) != SCARA_OK)
+        else
         {
-            return INFINITY;
+            t = prof->tf * m / n;
+            if (scara_plan_point(task, &pb->jpath, prof, t, &pt) != SCARA_OK)
+            {
+                return INFINITY;
+            }
         }
         for (unsigned j = 0; j < nj; ++j)
         {
-            double w = (m == 0 || m == n ? 0.5 : 1.0) * dtw * n / n;
+            double w = (m == 0 || m == n ? 0.5 : 1.0) * share;
             rms[j] += w * pt.sample.i[j] * pt.sample.i[j];
             for (unsigned k = 0; k < SCARA_LIM_I_RMS; ++k)
             {
