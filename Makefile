@@ -61,7 +61,9 @@ help:
 	@echo "make deps          install Debian packages, Unity, the Python venv (idempotent)"
 	@echo "make all           build the library and the tools"
 	@echo "make lib-cortexm   cross-compile the core for Cortex-M4 (float) and print its size"
-	@echo "make bench         benchmarks (not tests): C kernel vs NumPy reference"
+	@echo "make bench         benchmarks (not tests): kernel vs NumPy, planner vs toppra, CAN upload"
+	@echo "make firmware      the Cortex-M4 drive image, with flash and RAM"
+	@echo "make fuzz          libFuzzer budgets (FUZZ_SECONDS=N) on drive frames and the table reader"
 	@echo "make clean         remove build/"
 
 deps:

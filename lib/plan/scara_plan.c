@@ -1992,10 +1992,28 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
     if (!accepted || !(res->max_violation_dense <= opts->tolerance) ||
         res->max_violation_hold > opts->tolerance)
     {
-        fail(res, SCARA_E_NOT_CONVERGED, NAN,
-             "not converged: worst violation on the check grid %.3g %% (%s of joint %u at t = %.4g s)",
-             100.0 * res->max_violation_dense, scara_limit_name(res->worst_limit), res->worst_joint + 1,
-             res->worst_t);
+        if (res->max_violation_hold > opts->tolerance)
+        {
+            unsigned jw = 0;
+            for (unsigned j = 1; j < task->robot.n_joints; ++j)
+            {
+                jw = res->peak_di_hold[j] / pb.lim.bound[SCARA_LIM_DI][j] >
+                             res->peak_di_hold[jw] / pb.lim.bound[SCARA_LIM_DI][jw]
+                         ? j
+                         : jw;
+            }
+            fail(res, SCARA_E_NOT_CONVERGED, NAN,
+                 "not converged: with each sample held for table_dt = %.4g s the current rate of joint %u "
+                 "reaches %.4g A/s, %.3g %% over dI_max (a shorter table_dt helps)",
+                 task->planner.table_dt, jw + 1, res->peak_di_hold[jw], 100.0 * res->max_violation_hold);
+        }
+        else
+        {
+            fail(res, SCARA_E_NOT_CONVERGED, NAN,
+                 "not converged: worst violation on the check grid %.3g %% (%s of joint %u at t = %.4g s)",
+                 100.0 * res->max_violation_dense, scara_limit_name(res->worst_limit), res->worst_joint + 1,
+                 res->worst_t);
+        }
         st = SCARA_E_NOT_CONVERGED;
         goto out;
     }

@@ -76,6 +76,46 @@ static FILE *open_buffer(output_t *o)
     return open_memstream(&o->data, &o->len);
 }
 
+/* mkdir -p */
+static int make_dirs(const char *path)
+{
+    char buf[4096];
+    if (snprintf(buf, sizeof buf, "%s", path) >= (int)sizeof buf)
+    {
+        errno = ENAMETOOLONG;
+        return -1;
+    }
+    for (char *p = buf + 1; *p != '\0'; ++p)
+    {
+        if (*p == '/')
+        {
+            *p = '\0';
+            if (mkdir(buf, 0777) != 0 && errno != EEXIST)
+            {
+                return -1;
+            }
+            *p = '/';
+        }
+    }
+    return mkdir(buf, 0777) != 0 && errno != EEXIST ? -1 : 0;
+}
+
+/* A JSON string: task names may hold quotes and backslashes (control characters are refused
+ * by the task reader). */
+static void json_string(FILE *f, const char *str)
+{
+    fputc('"', f);
+    for (const char *c = str; *c != '\0'; ++c)
+    {
+        if (*c == '"' || *c == '\\')
+        {
+            fputc('\\', f);
+        }
+        fputc(*c, f);
+    }
+    fputc('"', f);
+}
+
 static void json_array(FILE *f, const double *v, unsigned n)
 {
     fputc('[', f);
@@ -300,7 +340,9 @@ int main(int argc, char **argv)
     fclose(f);
 
     f = open_buffer(&out[0]);
-    fprintf(f, "{\n  \"format\": \"scara-plan/1\",\n  \"task\": \"%s\",\n  \"method\": \"%s\",\n", task.name, method_name);
+    fprintf(f, "{\n  \"format\": \"scara-plan/1\",\n  \"task\": ");
+    json_string(f, task.name);
+    fprintf(f, ",\n  \"method\": \"%s\",\n", method_name);
     fprintf(f, "  \"status\": \"ok\",\n  \"tf\": %.9g,\n  \"tf_start\": %.9g,\n  \"iterations\": %u,\n", tf,
             res.tf_start, res.iterations);
     fprintf(f, "  \"rounds\": %u,\n  \"wall_s\": %.4f,\n  \"grid\": %u,\n  \"dense_grid\": %u,\n", res.rounds,
@@ -349,7 +391,7 @@ int main(int argc, char **argv)
     fprintf(f, "}\n}\n");
     fclose(f);
 
-    if (mkdir(out_dir, 0777) != 0 && errno != EEXIST)
+    if (make_dirs(out_dir) != 0)
     {
         fprintf(stderr, "%s: cannot create: %s\n", out_dir, strerror(errno));
         return CLI_IO;
