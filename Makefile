@@ -56,7 +56,7 @@ obj = $(patsubst %.c,$(BUILD)/obj/$(1)/%.o,$(2))
 .PHONY: all help deps lib tools fw-bins unit-tests test demo bench lib-cortexm check-embedded clean
 
 help:
-	@echo "make demo          plan thesis_spiral and print the summary"
+	@echo "make demo          the main job on thesis_spiral: plan, table, plots, CVODE replay, CAN streaming"
 	@echo "make test          all tests (Unity double/float/ASan, pytest, Cortex-M build, checks)"
 	@echo "make deps          install Debian packages, Unity, the Python venv (idempotent)"
 	@echo "make all           build the library and the tools"
