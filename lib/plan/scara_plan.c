@@ -1697,8 +1697,10 @@ static scara_status_t run_slsqp(problem_t *pb, double *x, nlopt_result *how)
     }
     for (unsigned i = 0; i < pb->n_free; ++i)
     {
-        lb[i] = pb->phase ? 1e-3 : 0.0;
-        ub[i] = pb->phase ? 1e3 : 1.0;
+        /* phase: w > 0; thesis: Bernstein coefficients may leave [0, 1] (the curve stays in
+         * [0, gamma_f] through gamma_d >= 0 on the grid), so only a loose box */
+        lb[i] = pb->phase ? 1e-3 : -5.0;
+        ub[i] = pb->phase ? 1e3 : 6.0;
     }
     lb[pb->n_free] = 1e-3 * x[pb->n_free];
     ub[pb->n_free] = 1e3 * x[pb->n_free];
