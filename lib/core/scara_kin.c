@@ -40,12 +40,38 @@ void scara_kin_jacobian_dot(const scara_robot_t *robot, const scara_real_t q[],
     jac_dot[1][1] = -robot->l2 * s12 * w12;
 }
 
-/* Wraps an angle into (-pi, pi]. */
-static scara_real_t wrap_pi(scara_real_t a)
+/* Cosine and sine of q1 and q1 + q2 at one point. */
+typedef struct
 {
-    scara_real_t two_pi = SCARA_R(2.0) * SCARA_PI;
-    a -= two_pi * SCARA_FLOOR((a + SCARA_PI) / two_pi);
-    return a <= -SCARA_PI ? a + two_pi : a;
+    scara_real_t c1, s1, c12, s12;
+} planar_trig_t;
+
+/* IK without the argument checks, also giving the cosines and sines the derivative jet needs:
+ * with k1 = l1 + l2 c2, k2 = l2 s2 and |r|^2 = k1^2 + k2^2, c1 = (k1 x + k2 y) / |r|^2 and
+ * s1 = (k1 y - k2 x) / |r|^2, so one atan2 per angle and no trigonometric calls. */
+static scara_status_t ik_trig(const scara_robot_t *robot, const scara_real_t r[3], int elbow,
+                              scara_real_t q[], planar_trig_t *tr)
+{
+    const scara_real_t l1 = robot->l1, l2 = robot->l2, x = r[0], y = r[1];
+    const scara_real_t rr = x * x + y * y;
+    const scara_real_t c2 = (rr - l1 * l1 - l2 * l2) / (SCARA_R(2.0) * l1 * l2);
+    if (c2 > SCARA_R(1.0) || c2 < SCARA_R(-1.0))
+    {
+        return SCARA_E_UNREACHABLE;
+    }
+    const scara_real_t s2 = (scara_real_t)elbow * SCARA_SQRT(SCARA_R(1.0) - c2 * c2);
+    const scara_real_t k1 = l1 + l2 * c2, k2 = l2 * s2;
+    tr->c1 = rr > SCARA_R(0.0) ? (k1 * x + k2 * y) / rr : SCARA_R(1.0);
+    tr->s1 = rr > SCARA_R(0.0) ? (k1 * y - k2 * x) / rr : SCARA_R(0.0);
+    tr->c12 = tr->c1 * c2 - tr->s1 * s2;
+    tr->s12 = tr->s1 * c2 + tr->c1 * s2;
+    q[0] = SCARA_ATAN2(tr->s1, tr->c1);
+    q[1] = SCARA_ATAN2(s2, c2);
+    if (robot->model == SCARA_MODEL_RRP)
+    {
+        q[2] = -r[2];
+    }
+    return SCARA_FABS(s2) < SCARA_KIN_SINGULAR_TOL ? SCARA_E_SINGULAR : SCARA_OK;
 }
 
 scara_status_t scara_kin_ik(const scara_robot_t *robot, const scara_real_t r[3], int elbow,
@@ -59,20 +85,8 @@ scara_status_t scara_kin_ik(const scara_robot_t *robot, const scara_real_t r[3],
     {
         return SCARA_E_NONFINITE;
     }
-    scara_real_t l1 = robot->l1, l2 = robot->l2;
-    scara_real_t c2 = (r[0] * r[0] + r[1] * r[1] - l1 * l1 - l2 * l2) / (SCARA_R(2.0) * l1 * l2);
-    if (c2 > SCARA_R(1.0) || c2 < SCARA_R(-1.0))
-    {
-        return SCARA_E_UNREACHABLE;
-    }
-    scara_real_t s2 = (scara_real_t)elbow * SCARA_SQRT(SCARA_R(1.0) - c2 * c2);
-    q[1] = SCARA_ATAN2(s2, c2);
-    q[0] = wrap_pi(SCARA_ATAN2(r[1], r[0]) - SCARA_ATAN2(l2 * s2, l1 + l2 * c2));
-    if (robot->model == SCARA_MODEL_RRP)
-    {
-        q[2] = -r[2];
-    }
-    return SCARA_FABS(s2) < SCARA_KIN_SINGULAR_TOL ? SCARA_E_SINGULAR : SCARA_OK;
+    planar_trig_t tr;
+    return ik_trig(robot, r, elbow, q, &tr);
 }
 
 /* k-th gamma-derivative (k = 1..4) of e^{i theta(gamma)} divided by e^{i theta}, from the
@@ -103,12 +117,6 @@ static void phase_deriv(int k, const scara_real_t th[SCARA_PATH_ORDERS], scara_r
     }
 }
 
-/* Cosine and sine of q1 and q1 + q2, computed once per point. */
-typedef struct
-{
-    scara_real_t c1, s1, c12, s12;
-} planar_trig_t;
-
 /* k-th derivative of the planar tip position for the joint jet q[0..k] (q[k] included). */
 static void planar_deriv(const scara_robot_t *robot, const planar_trig_t *tr, int k,
                          scara_real_t q[SCARA_PATH_ORDERS][SCARA_MAX_JOINTS], scara_real_t out[2])
@@ -127,11 +135,9 @@ static void planar_deriv(const scara_robot_t *robot, const planar_trig_t *tr, in
 }
 
 /* The derivative jet q', q'', q''', q'''' at one point whose q (and q1 branch) is known. */
-static void joint_jet(const scara_robot_t *robot, scara_real_t r[SCARA_PATH_ORDERS][3],
+static void joint_jet(const scara_robot_t *robot, const planar_trig_t tr, scara_real_t r[SCARA_PATH_ORDERS][3],
                       scara_real_t q[SCARA_PATH_ORDERS][SCARA_MAX_JOINTS], scara_real_t *sin_q2)
 {
-    const planar_trig_t tr = {SCARA_COS(q[0][0]), SCARA_SIN(q[0][0]), SCARA_COS(q[0][0] + q[0][1]),
-                              SCARA_SIN(q[0][0] + q[0][1])};
     /* J (model.md sec. 1) from the same cosines and sines */
     const scara_real_t j00 = -robot->l1 * tr.s1 - robot->l2 * tr.s12, j01 = -robot->l2 * tr.s12;
     const scara_real_t j10 = robot->l1 * tr.c1 + robot->l2 * tr.c12, j11 = robot->l2 * tr.c12;
@@ -217,7 +223,8 @@ scara_status_t scara_jpath_eval(const scara_jpath_t *jpath, scara_real_t gamma,
         return SCARA_E_NONFINITE;
     }
     scara_path_eval(path, gamma, geom->r);
-    scara_status_t st = scara_kin_ik(jpath->robot, geom->r[0], path->elbow, geom->q[0]);
+    planar_trig_t tr;
+    scara_status_t st = ik_trig(jpath->robot, geom->r[0], path->elbow, geom->q[0], &tr);
     if (st != SCARA_OK)
     {
         return st;
@@ -228,6 +235,6 @@ scara_status_t scara_jpath_eval(const scara_jpath_t *jpath, scara_real_t gamma,
     scara_real_t ref = jpath->q1_scan[(unsigned)(pos + SCARA_R(0.5))];
     scara_real_t two_pi = SCARA_R(2.0) * SCARA_PI;
     geom->q[0][0] += two_pi * SCARA_FLOOR((ref - geom->q[0][0]) / two_pi + SCARA_R(0.5));
-    joint_jet(jpath->robot, geom->r, geom->q, &geom->sin_q2);
+    joint_jet(jpath->robot, tr, geom->r, geom->q, &geom->sin_q2);
     return SCARA_OK;
 }
