@@ -1,19 +1,17 @@
 /* scara_plan.h: the offline planner: minimum time along the path under every limit.
  *
- * Host module (NLopt SLSQP; allocates its work arrays). model.md sec. 6-7. The motion is the
- * path parameter as a function of normalised time s = t / tf,
- *     gamma(t) = sum_i c_i N_i(s),
- * with N_i a clamped B-spline basis. The two methods differ only in that basis:
- *   - SCARA_METHOD_AUTO: the phase form of scara_profile_t, w a degree-5 B-spline with
- *     control_points coefficients on knots that adapt to the solution;
- *   - SCARA_METHOD_THESIS: one polynomial piece of the task's degree n (Bernstein basis),
- *     which is exactly the thesis's family sum_{i=i0..n} a_i t^i with its four end conditions
- *     solved (model.md sec. 7), written in a well-conditioned basis.
- * The start and end conditions gamma = 0 / gamma_f, gamma_d = gamma_dd = gamma_ddd = 0 hold by
- * construction (first four and last four coefficients fixed); the decision variables are the
- * remaining coefficients and tf. Limits are imposed on the task's grid, then checked on a grid
- * dense_factor times finer; a plan that fails that check is tightened and solved again, and
- * never reported as a success.
+ * Host module (NLopt SLSQP with the analytic partials of scara_eval; allocates its work
+ * arrays). model.md sec. 6-7; the method is described in lib/plan/README.md.
+ *   - SCARA_METHOD_AUTO: the phase form of scara_profile_t: gamma = gamma_f P7(xi) and
+ *     xi_dot = w(xi), w a positive degree-5 B-spline with control_points coefficients on knots
+ *     that adapt to the solution. The end conditions hold for every w.
+ *   - SCARA_METHOD_THESIS: the time form: one polynomial of the task's degree n in s = t / tf
+ *     (Bernstein basis) with its first min_power and last four coefficients fixed, which is
+ *     exactly the thesis's family sum_{i=i0..n} a_i t^i with its four end conditions solved
+ *     (model.md sec. 7), written in a well-conditioned basis.
+ * Limits are imposed on the task's grid, then checked on a grid dense_factor times finer and
+ * on the table as a drive plays it (each sample held); a plan that fails a check is tightened
+ * and solved again, and never reported as a success.
  */
 #ifndef SCARA_PLAN_H
 #define SCARA_PLAN_H
