@@ -353,6 +353,28 @@ int main(int argc, char **argv)
             isfinite(res.max_violation_hold) ? res.max_violation_hold : -1.0);
     json_array(f, res.peak_di_hold, n);
     fprintf(f, ",\n");
+    /* a joint that needs voltage to stay put at the end (gravity on scara_rrp's axis 3) drops
+     * when the drive falls to 0 V after the table: say so */
+    scara_plan_point_t end;
+    scara_plan_point(&task, &jp, &res.profile, tf, &end);
+    fprintf(f, "  \"warnings\": [");
+    unsigned n_warn = 0;
+    for (unsigned j = 0; j < n; ++j)
+    {
+        if (fabs(end.sample.u[j]) > 1e-3)
+        {
+            char w[200];
+            snprintf(w, sizeof w, "joint %u needs %.3f V (%.3f A) to hold at the end; the drive plays 0 V after the "
+                     "table, so without a brake or a hold it moves", j + 1, end.sample.u[j], end.sample.i[j]);
+            fprintf(f, "%s\n    ", n_warn++ ? "," : "");
+            json_string(f, w);
+            if (!pctx.quiet)
+            {
+                fprintf(stderr, "scara-plan: warning: %s\n", w);
+            }
+        }
+    }
+    fprintf(f, "%s],\n", n_warn ? "\n  " : "");
     fprintf(f, "  \"active\": [");
     for (unsigned s = 0; s < res.n_spans; ++s)
     {
