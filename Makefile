@@ -196,7 +196,9 @@ bench: deps
 	@$(MAKE) --no-print-directory all
 	@echo "== model kernel: C vs NumPy"
 	@$(PY) tools/bench/bench_eval.py
-	@if [ -f tools/bench/bench_plan.py ]; then echo "== planner"; $(PY) tools/bench/bench_plan.py; fi
+	@echo "== planner (toppra from PyPI as the peer: installed into .venv for benchmarks only)"
+	@$(PY) -c "import toppra" 2>/dev/null || $(PY) -m pip install -q toppra
+	@$(PY) tools/bench/bench_plan.py
 	@echo "== CAN upload, firmware tick, Cortex-M4 footprint"
 	@$(PY) tools/bench/bench_can.py
 
