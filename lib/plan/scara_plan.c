@@ -340,13 +340,14 @@ typedef struct
     double centre[SCARA_MAX_JOINTS];
 } limits_t;
 
-static void task_limits(const scara_task_t *task, limits_t *lim)
+static void problem_limits(const scara_plan_problem_t *pr, limits_t *lim)
 {
-    const scara_limits_t *l = &task->limits;
+    const scara_limits_t *l = &pr->limits;
     for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
     {
-        lim->bound[SCARA_LIM_U][j] = l->u_max[j];
-        lim->bound[SCARA_LIM_I][j] = l->i_max[j];
+        /* the headroom is left to the drive's feedback loop */
+        lim->bound[SCARA_LIM_U][j] = l->u_max[j] * (1.0 - pr->settings.u_headroom);
+        lim->bound[SCARA_LIM_I][j] = l->i_max[j] * (1.0 - pr->settings.i_headroom);
         lim->bound[SCARA_LIM_DI][j] = l->di_max[j];
         lim->bound[SCARA_LIM_QD][j] = l->qd_max[j];
         lim->bound[SCARA_LIM_QDD][j] = l->qdd_max[j];
@@ -384,8 +385,8 @@ typedef struct
 
 typedef struct
 {
-    const scara_task_t *task;
-    const scara_plan_opts_t *opts;
+    const scara_plan_problem_t *pr;
+    const scara_plan_settings_t *opts;
     scara_plan_result_t *res;
     scara_jpath_t jpath;
     limits_t lim;
@@ -536,7 +537,7 @@ static void evaluate(problem_t *pb, const double *x, int want_grad)
         scara_real_t xr[4] = {pb->xs[m][0], pb->xs[m][1], pb->xs[m][2], pb->xs[m][3]};
         /* gamma may leave [0, gamma_f] by rounding at the ends or during a step */
         xr[0] = xr[0] < 0 ? 0 : (xr[0] > pb->gamma_f ? pb->gamma_f : xr[0]);
-        scara_status_t st = scara_eval_sample(&pb->jpath, pb->task->motors, xr, &pb->smp[m],
+        scara_status_t st = scara_eval_sample(&pb->jpath, pb->pr->motors, xr, &pb->smp[m],
                                               want_grad ? &pb->grad[m] : NULL);
         if (st != SCARA_OK && pb->eval_status == SCARA_OK)
         {
@@ -888,9 +889,14 @@ static double now_s(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-void scara_plan_opts_default(scara_plan_opts_t *opts)
+void scara_plan_settings_default(scara_plan_settings_t *opts)
 {
     memset(opts, 0, sizeof *opts);
+    opts->method = SCARA_METHOD_AUTO;
+    opts->grid = 5000;
+    opts->table_dt = 0.001;
+    opts->degree = 10;
+    opts->min_power = 5;
     opts->control_points = 60;
     opts->dense_factor = 10;
     opts->tolerance = 1e-3;
@@ -915,15 +921,15 @@ static void fail(scara_plan_result_t *res, scara_status_t st, double gamma, cons
 /* Refuse paths the arm cannot follow, finer than the unwrapping scan: 20 000 points. */
 static scara_status_t check_path(problem_t *pb, double *t_velocity)
 {
-    const scara_task_t *task = pb->task;
+    const scara_plan_problem_t *pr = pb->pr;
     scara_real_t where = 0;
-    scara_status_t st = scara_jpath_init(&pb->jpath, &task->robot, &task->path, &where);
+    scara_status_t st = scara_jpath_init(&pb->jpath, &pr->robot, &pr->path, &where);
     if (st != SCARA_OK)
     {
         fail(pb->res, st, where, "path refused at gamma = %.6f: %s", (double)where, scara_status_str(st));
         return st;
     }
-    const unsigned scan = 20000, n = task->robot.n_joints;
+    const unsigned scan = 20000, n = pr->robot.n_joints;
     double prev = 0.0, tv = 0.0;
     for (unsigned k = 0; k <= scan; ++k)
     {
@@ -938,7 +944,7 @@ static scara_status_t check_path(problem_t *pb, double *t_velocity)
         double rate = 0.0; /* dt/dgamma at the joint-speed limits */
         for (unsigned j = 0; j < n; ++j)
         {
-            rate = fmax(rate, fabs(geo.q[1][j]) / task->limits.qd_max[j]);
+            rate = fmax(rate, fabs(geo.q[1][j]) / pr->limits.qd_max[j]);
         }
         tv += k > 0 ? 0.5 * (rate + prev) * pb->gamma_f / scan : 0.0;
         prev = rate;
@@ -950,23 +956,24 @@ static scara_status_t check_path(problem_t *pb, double *t_velocity)
 /* Limits no motion can meet: holding against gravity, and breaking Coulomb friction loose. */
 static scara_status_t check_static(problem_t *pb)
 {
-    const scara_task_t *task = pb->task;
-    const scara_robot_t *rb = &task->robot;
+    const scara_plan_problem_t *pr = pb->pr;
+    const scara_robot_t *rb = &pr->robot;
     scara_jgeom_t g0;
     (void)scara_jpath_eval(&pb->jpath, 0.0, &g0);
     scara_real_t zero[SCARA_MAX_JOINTS] = {0}, grav[SCARA_MAX_JOINTS];
     scara_dyn_gravity(rb, g0.q[0], grav);
     for (unsigned j = 0; j < rb->n_joints; ++j)
     {
-        const scara_motor_t *m = &task->motors[j];
+        const scara_motor_t *m = &pr->motors[j];
         const double nkt = m->gear * m->kt;
         const double hold = fabs(grav[j]) / nkt, brk = (fabs(grav[j]) + rb->fs[j]) / nkt;
-        const double i_max = task->limits.i_max[j], u_max = task->limits.u_max[j];
-        if (hold > i_max || hold > task->limits.i_rms_max[j])
+        const double i_max = pr->limits.i_max[j] * (1.0 - pr->settings.i_headroom);
+        const double u_max = pr->limits.u_max[j] * (1.0 - pr->settings.u_headroom);
+        if (hold > i_max || hold > pr->limits.i_rms_max[j])
         {
             fail(pb->res, SCARA_E_INFEASIBLE, 0.0,
                  "infeasible: joint %u needs %.4g A to hold against gravity, more than %s = %.4g A", j + 1, hold,
-                 hold > i_max ? "I_max" : "I_rms_max", hold > i_max ? i_max : task->limits.i_rms_max[j]);
+                 hold > i_max ? "I_max" : "I_rms_max", hold > i_max ? i_max : pr->limits.i_rms_max[j]);
             return SCARA_E_INFEASIBLE;
         }
         /* does the joint move at all along the path? where first? */
@@ -1224,10 +1231,10 @@ static scara_status_t set_grid(problem_t *pb, unsigned grid)
 
 static scara_status_t setup(problem_t *pb)
 {
-    const scara_task_t *task = pb->task;
-    const int thesis = task->planner.method == SCARA_METHOD_THESIS;
-    pb->gamma_f = task->path.gamma_f;
-    task_limits(task, &pb->lim);
+    const scara_plan_problem_t *pr = pb->pr;
+    const int thesis = pr->settings.method == SCARA_METHOD_THESIS;
+    pb->gamma_f = pr->path.gamma_f;
+    problem_limits(pr, &pb->lim);
     for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
     {
         for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
@@ -1239,9 +1246,9 @@ static scara_status_t setup(problem_t *pb)
     {
         /* one Bernstein piece of degree n: powers below min_power vanish iff the first
          * min_power coefficients are zero */
-        pb->p = task->planner.degree;
+        pb->p = pr->settings.degree;
         pb->n_coef = pb->p + 1;
-        pb->lo = task->planner.min_power;
+        pb->lo = pr->settings.min_power;
         pb->hi = 4;
         pb->phase = 0;
         for (unsigned i = 0; i <= pb->p; ++i)
@@ -1279,7 +1286,7 @@ static scara_status_t setup(problem_t *pb)
     pb->n_groups = pb->n_rms = 0;
     for (unsigned k = 0; k < SCARA_LIM_I_RMS; ++k)
     {
-        for (unsigned j = 0; j < task->robot.n_joints; ++j)
+        for (unsigned j = 0; j < pr->robot.n_joints; ++j)
         {
             if (isfinite(pb->lim.bound[k][j]))
             {
@@ -1287,7 +1294,7 @@ static scara_status_t setup(problem_t *pb)
             }
         }
     }
-    for (unsigned j = 0; j < task->robot.n_joints; ++j)
+    for (unsigned j = 0; j < pr->robot.n_joints; ++j)
     {
         if (isfinite(pb->lim.bound[SCARA_LIM_I_RMS][j]))
         {
@@ -1295,7 +1302,7 @@ static scara_status_t setup(problem_t *pb)
         }
     }
     pb->x_cached = calloc(pb->n_free + 1, sizeof(double));
-    if (pb->x_cached == NULL || set_grid(pb, task->planner.grid) != SCARA_OK)
+    if (pb->x_cached == NULL || set_grid(pb, pr->settings.grid) != SCARA_OK)
     {
         fail(pb->res, SCARA_E_INTERNAL, NAN, "planner: out of memory");
         return SCARA_E_INTERNAL;
@@ -1416,13 +1423,13 @@ static void profile_from(const problem_t *pb, const double *x, scara_profile_t *
     }
 }
 
-scara_status_t scara_plan_point(const scara_task_t *task, const scara_jpath_t *jpath,
+scara_status_t scara_plan_point(const scara_plan_problem_t *pr, const scara_jpath_t *jpath,
                                 const scara_profile_t *profile, double t, scara_plan_point_t *pt)
 {
     scara_profile_eval(profile, t, pt->x);
     scara_real_t xr[4] = {pt->x[0], pt->x[1], pt->x[2], pt->x[3]};
-    xr[0] = xr[0] < 0 ? 0 : (xr[0] > task->path.gamma_f ? task->path.gamma_f : xr[0]);
-    return scara_eval_sample(jpath, task->motors, xr, &pt->sample, NULL);
+    xr[0] = xr[0] < 0 ? 0 : (xr[0] > pr->path.gamma_f ? pr->path.gamma_f : xr[0]);
+    return scara_eval_sample(jpath, pr->motors, xr, &pt->sample, NULL);
 }
 
 /* Peaks, worst violation and binding spans of a profile on a grid of n intervals. Returns the
@@ -1430,9 +1437,9 @@ scara_status_t scara_plan_point(const scara_task_t *task, const scara_jpath_t *j
 static double check_dense(problem_t *pb, const scara_profile_t *prof, unsigned n,
                           double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS], int record)
 {
-    const scara_task_t *task = pb->task;
+    const scara_plan_problem_t *pr = pb->pr;
     scara_plan_result_t *res = pb->res;
-    const unsigned nj = task->robot.n_joints;
+    const unsigned nj = pr->robot.n_joints;
     double rms[SCARA_MAX_JOINTS] = {0}, worst = -INFINITY;
     int open[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
     double start[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
@@ -1473,7 +1480,7 @@ static double check_dense(problem_t *pb, const scara_profile_t *prof, unsigned n
             share = 1.0 / (w[0] * n * prof->tf);
             scara_real_t xr[4] = {pt.x[0], pt.x[1], pt.x[2], pt.x[3]};
             xr[0] = xr[0] < 0 ? 0 : (xr[0] > pb->gamma_f ? pb->gamma_f : xr[0]);
-            if (scara_eval_sample(&pb->jpath, task->motors, xr, &pt.sample, NULL) != SCARA_OK)
+            if (scara_eval_sample(&pb->jpath, pr->motors, xr, &pt.sample, NULL) != SCARA_OK)
             {
                 return INFINITY;
             }
@@ -1481,7 +1488,7 @@ static double check_dense(problem_t *pb, const scara_profile_t *prof, unsigned n
         else
         {
             t = prof->tf * m / n;
-            if (scara_plan_point(task, &pb->jpath, prof, t, &pt) != SCARA_OK)
+            if (scara_plan_point(pr, &pb->jpath, prof, t, &pt) != SCARA_OK)
             {
                 return INFINITY;
             }
@@ -1560,20 +1567,20 @@ static double check_dense(problem_t *pb, const scara_profile_t *prof, unsigned n
 
 /* ---- the table as a drive plays it ----------------------------------------------------- */
 
-scara_status_t scara_plan_table(const scara_task_t *task, const scara_jpath_t *jpath,
+scara_status_t scara_plan_table(const scara_plan_problem_t *pr, const scara_jpath_t *jpath,
                                 const scara_profile_t *profile, double period, uint32_t n_samples,
                                 double *volts)
 {
     /* composite Simpson, SCARA_PLAN_TABLE_SUB sub-intervals: a period in which the motion
      * ramps steeply or stops is averaged correctly; after tf the motion is at rest */
-    const unsigned n = task->robot.n_joints, sub = SCARA_PLAN_TABLE_SUB;
+    const unsigned n = pr->robot.n_joints, sub = SCARA_PLAN_TABLE_SUB;
     for (uint32_t k = 0; k < n_samples; ++k)
     {
         double acc[SCARA_MAX_JOINTS] = {0};
         for (unsigned i = 0; i <= sub; ++i)
         {
             scara_plan_point_t pt;
-            scara_status_t st = scara_plan_point(task, jpath, profile, (k + (double)i / sub) * period, &pt);
+            scara_status_t st = scara_plan_point(pr, jpath, profile, (k + (double)i / sub) * period, &pt);
             if (st != SCARA_OK)
             {
                 return st;
@@ -1601,9 +1608,9 @@ scara_status_t scara_plan_table(const scara_task_t *task, const scara_jpath_t *j
 static double check_hold(problem_t *pb, const scara_profile_t *prof, double viol[SCARA_MAX_JOINTS],
                          double peak[SCARA_MAX_JOINTS])
 {
-    const scara_task_t *task = pb->task;
-    const unsigned n = task->robot.n_joints;
-    const double dt = task->planner.table_dt;
+    const scara_plan_problem_t *pr = pb->pr;
+    const unsigned n = pr->robot.n_joints;
+    const double dt = pr->settings.table_dt;
     const uint32_t ns = (uint32_t)ceil(prof->tf / dt - 1e-9);
     double worst = -INFINITY;
     for (unsigned j = 0; j < n; ++j)
@@ -1616,7 +1623,7 @@ static double check_hold(problem_t *pb, const scara_profile_t *prof, double viol
     }
     double *volts = malloc(sizeof(double) * n * (ns > 0 ? ns : 1));
     double *emf = malloc(sizeof(double) * n * (ns + 2));
-    if (volts == NULL || emf == NULL || scara_plan_table(task, &pb->jpath, prof, dt, ns, volts) != SCARA_OK)
+    if (volts == NULL || emf == NULL || scara_plan_table(pr, &pb->jpath, prof, dt, ns, volts) != SCARA_OK)
     {
         free(volts);
         free(emf);
@@ -1625,7 +1632,7 @@ static double check_hold(problem_t *pb, const scara_profile_t *prof, double viol
     for (uint32_t k = 0; k <= ns + 1; ++k)
     {
         scara_plan_point_t pt;
-        if (scara_plan_point(task, &pb->jpath, prof, k * dt, &pt) != SCARA_OK)
+        if (scara_plan_point(pr, &pb->jpath, prof, k * dt, &pt) != SCARA_OK)
         {
             free(volts);
             free(emf);
@@ -1633,12 +1640,12 @@ static double check_hold(problem_t *pb, const scara_profile_t *prof, double viol
         }
         for (unsigned j = 0; j < n; ++j)
         {
-            emf[(size_t)j * (ns + 2) + k] = task->motors[j].kb * task->motors[j].gear * pt.sample.qd[j];
+            emf[(size_t)j * (ns + 2) + k] = pr->motors[j].kb * pr->motors[j].gear * pt.sample.qd[j];
         }
     }
     for (unsigned j = 0; j < n; ++j)
     {
-        const scara_motor_t *m = &task->motors[j];
+        const scara_motor_t *m = &pr->motors[j];
         const double b = pb->lim.bound[SCARA_LIM_DI][j];
         if (!(m->l > 0.0))
         {
@@ -1767,25 +1774,24 @@ static scara_status_t solve_round(problem_t *pb, double *x, double *best)
     return SCARA_OK;
 }
 
-scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_t *opts,
-                                scara_plan_result_t *res)
+scara_status_t scara_plan_solve(const scara_plan_problem_t *pr, scara_plan_result_t *res)
 {
-    scara_plan_opts_t defaults;
     if (res == NULL)
     {
         return SCARA_E_ARG;
     }
     memset(res, 0, sizeof *res);
     res->fail_gamma = NAN;
-    if (task == NULL)
+    if (pr == NULL)
     {
-        fail(res, SCARA_E_ARG, NAN, "no task");
+        fail(res, SCARA_E_ARG, NAN, "no problem");
         return SCARA_E_ARG;
     }
-    if (opts == NULL)
+    const scara_plan_settings_t *opts = &pr->settings;
+    if (!(opts->u_headroom >= 0.0 && opts->u_headroom < 0.5 && opts->i_headroom >= 0.0 && opts->i_headroom < 0.5))
     {
-        scara_plan_opts_default(&defaults);
-        opts = &defaults;
+        fail(res, SCARA_E_ARG, NAN, "planner settings: headroom must be in [0, 0.5)");
+        return SCARA_E_ARG;
     }
     if (opts->dense_factor < 10 || opts->control_points < 10 || opts->control_points > SCARA_PLAN_MAX_COEF ||
         !(opts->tolerance > 0.0))
@@ -1797,10 +1803,10 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
     const double t0 = now_s();
     problem_t pb;
     memset(&pb, 0, sizeof pb);
-    pb.task = task;
+    pb.pr = pr;
     pb.opts = opts;
     pb.res = res;
-    pb.gamma_f = task->path.gamma_f;
+    pb.gamma_f = pr->path.gamma_f;
     double t_velocity = 0.0;
     scara_status_t st = check_path(&pb, &t_velocity);
     if (st == SCARA_OK)
@@ -1831,7 +1837,7 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
     /* auto: optimise on a coarse grid first (ten points per coefficient), then check and
      * stretch on the task's grid */
     const unsigned coarse = 10 * pb.n_coef;
-    if (pb.phase && coarse < task->planner.grid && set_grid(&pb, coarse) != SCARA_OK)
+    if (pb.phase && coarse < pr->settings.grid && set_grid(&pb, coarse) != SCARA_OK)
     {
         fail(res, SCARA_E_INTERNAL, NAN, "planner: out of memory");
         st = SCARA_E_INTERNAL;
@@ -1843,9 +1849,9 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
         x[i] = pb.coef[pb.lo + i];
     }
     pb.t_scale = t_velocity > 1e-3 ? t_velocity : 1e-3;
-    double z = task->planner.tf_init > 0 ? task->planner.tf_init / pb.t_scale : 1.0;
+    double z = pr->settings.tf_init > 0 ? pr->settings.tf_init / pb.t_scale : 1.0;
     x[pb.n_free] = z;
-    if (!(task->planner.tf_init > 0 && grid_violation(&pb, x) <= 0.0))
+    if (!(pr->settings.tf_init > 0 && grid_violation(&pb, x) <= 0.0))
     {
         z = feasible_z(&pb, x, 1.0);
     }
@@ -1888,9 +1894,9 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
             goto out;
         }
     }
-    if (pb.grid != task->planner.grid)
+    if (pb.grid != pr->settings.grid)
     {
-        if (set_grid(&pb, task->planner.grid) != SCARA_OK)
+        if (set_grid(&pb, pr->settings.grid) != SCARA_OK)
         {
             fail(res, SCARA_E_INTERNAL, NAN, "planner: out of memory");
             st = SCARA_E_INTERNAL;
@@ -1936,7 +1942,7 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
             accepted = 1;
             break;
         }
-        for (unsigned j = 0; j < task->robot.n_joints; ++j)
+        for (unsigned j = 0; j < pr->robot.n_joints; ++j)
         {
             /* a hold-step excess of dI is met by a tighter dI on the smooth motion; the step
              * grows less than in proportion, so overshoot the correction by a quarter */
@@ -1948,7 +1954,7 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
         /* tighten what the dense grid found exceeded, and solve again from the best plan */
         for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
         {
-            for (unsigned j = 0; j < task->robot.n_joints; ++j)
+            for (unsigned j = 0; j < pr->robot.n_joints; ++j)
             {
                 if (viol[k][j] > 0.5 * opts->tolerance)
                 {
@@ -1957,7 +1963,7 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
             }
         }
         /* solve again from the best plan: auto on the coarse grid, then stretched on the task's */
-        const int recoarse = pb.phase && coarse < task->planner.grid;
+        const int recoarse = pb.phase && coarse < pr->settings.grid;
         if (recoarse && set_grid(&pb, coarse) != SCARA_OK)
         {
             break;
@@ -1975,7 +1981,7 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
         }
         if (recoarse)
         {
-            if (set_grid(&pb, task->planner.grid) != SCARA_OK)
+            if (set_grid(&pb, pr->settings.grid) != SCARA_OK)
             {
                 break;
             }
@@ -1997,7 +2003,7 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
         if (res->max_violation_hold > opts->tolerance)
         {
             unsigned jw = 0;
-            for (unsigned j = 1; j < task->robot.n_joints; ++j)
+            for (unsigned j = 1; j < pr->robot.n_joints; ++j)
             {
                 jw = res->peak_di_hold[j] / pb.lim.bound[SCARA_LIM_DI][j] >
                              res->peak_di_hold[jw] / pb.lim.bound[SCARA_LIM_DI][jw]
@@ -2007,7 +2013,7 @@ scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_
             fail(res, SCARA_E_NOT_CONVERGED, NAN,
                  "not converged: with each sample held for table_dt = %.4g s the current rate of joint %u "
                  "reaches %.4g A/s, %.3g %% over dI_max (a shorter table_dt helps)",
-                 task->planner.table_dt, jw + 1, res->peak_di_hold[jw], 100.0 * res->max_violation_hold);
+                 pr->settings.table_dt, jw + 1, res->peak_di_hold[jw], 100.0 * res->max_violation_hold);
         }
         else
         {

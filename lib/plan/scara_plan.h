@@ -19,7 +19,8 @@
 #include <stdint.h>
 
 #include "scara_eval.h"
-#include "scara_task.h"
+#include "scara_path.h"
+#include "scara_robot.h"
 
 #define SCARA_PLAN_MAX_COEF 200u
 #define SCARA_PLAN_MAX_KNOTS (SCARA_PLAN_MAX_COEF + 32u)
@@ -75,19 +76,48 @@ typedef struct
     double worst_violation; /* max over the grid of |value| / limit - 1 */
 } scara_plan_progress_t;
 
+typedef enum
+{
+    SCARA_METHOD_AUTO = 0,  /* "auto": the phase form, the project's best method */
+    SCARA_METHOD_THESIS = 1 /* "thesis": the thesis's polynomial family (model.md sec. 7) */
+} scara_method_t;
+
+/* How to plan: the task file's "planner" section and the solver's own knobs, in one struct.
+ * scara_plan_settings_default gives the values a task file gets when it says nothing. */
 typedef struct
 {
-    unsigned control_points; /* SCARA_METHOD_AUTO: number of B-spline coefficients (>= 10) */
+    scara_method_t method;   /* default SCARA_METHOD_AUTO */
+    unsigned grid;           /* constraint intervals over the motion, 10..200000, default 5000 */
+    double table_dt;         /* voltage table period, s, (0, 0.1], default 0.001 */
+    unsigned degree;         /* thesis: highest power n, 5..20, default 10 */
+    unsigned min_power;      /* thesis: lowest power i0, 4 or 5, default 5, < degree - 3 */
+    double tf_init;          /* initial t_f guess, s; 0 = none */
+    /* Share of u_max and i_max kept free for the drive's feedback loop, [0, 0.5): the plan
+     * meets (1 - u_headroom) u_max and (1 - i_headroom) i_max. Default 0. */
+    double u_headroom;
+    double i_headroom;
+    unsigned control_points; /* auto: number of B-spline coefficients, 10..SCARA_PLAN_MAX_COEF */
     unsigned dense_factor;   /* the check grid is this many times finer (>= 10) */
     double tolerance;        /* accepted violation on the check grid, relative (1e-3 = 0.1 %) */
-    unsigned max_eval;       /* per solve round */
+    unsigned max_eval;       /* objective evaluations per solve round */
     unsigned max_rounds;     /* tightening restarts */
-    unsigned adapt_rounds;   /* SCARA_METHOD_AUTO: solves on knots moved to the last solution */
+    unsigned adapt_rounds;   /* auto: solves on knots moved to the last solution */
     void (*progress)(void *ctx, const scara_plan_progress_t *p); /* may be NULL */
     void *progress_ctx;
-} scara_plan_opts_t;
+} scara_plan_settings_t;
 
-void scara_plan_opts_default(scara_plan_opts_t *opts);
+void scara_plan_settings_default(scara_plan_settings_t *settings);
+
+/* One planning problem: the arm, its motors, the limits, the path and how to plan. Filled by
+ * lib/task from a task file, or by the caller. Joint arrays hold robot.n_joints entries. */
+typedef struct
+{
+    scara_robot_t robot;
+    scara_motor_t motors[SCARA_MAX_JOINTS];
+    scara_limits_t limits;
+    scara_path_t path;
+    scara_plan_settings_t settings;
+} scara_plan_problem_t;
 
 #define SCARA_PLAN_MAX_SPANS 64u
 
@@ -126,12 +156,16 @@ typedef struct
     scara_plan_span_t spans[SCARA_PLAN_MAX_SPANS];
 } scara_plan_result_t;
 
-/* Plan the task. Statuses: SCARA_E_UNREACHABLE / SCARA_E_SINGULAR (path refused before any
+/* Plan the problem. Statuses: SCARA_E_UNREACHABLE / SCARA_E_SINGULAR (path refused before any
  * optimisation, fail_gamma set), SCARA_E_INFEASIBLE (message names the limit and where),
  * SCARA_E_NOT_CONVERGED (no plan passed the check), SCARA_E_ARG, SCARA_E_INTERNAL (NLopt or
- * allocation failure). res is always filled. */
-scara_status_t scara_plan_solve(const scara_task_t *task, const scara_plan_opts_t *opts,
-                                scara_plan_result_t *res);
+ * allocation failure). res is always filled.
+ *
+ * Memory: scara_plan_result_t is about 30 KB (the profile's arrays): keep it off small
+ * stacks. The work arrays are allocated per call and freed before it returns.
+ * Threads: no global state; concurrent calls on different results are safe (NLopt's SLSQP
+ * keeps its state in the nlopt_opt of the call). progress runs on the calling thread. */
+scara_status_t scara_plan_solve(const scara_plan_problem_t *problem, scara_plan_result_t *res);
 
 /* Every limit at one time of a finished plan: value, limit and violation |v| / limit - 1 per
  * kind and joint (I_rms excluded). For the CLI's outputs and for tests. */
@@ -141,14 +175,14 @@ typedef struct
     double x[4];
 } scara_plan_point_t;
 
-scara_status_t scara_plan_point(const scara_task_t *task, const scara_jpath_t *jpath,
+scara_status_t scara_plan_point(const scara_plan_problem_t *problem, const scara_jpath_t *jpath,
                                 const scara_profile_t *profile, double t, scara_plan_point_t *pt);
 
 /* The voltage table of a plan: sample k of joint j, volts[j * n_samples + k], is the mean of
  * the planned U over [k period, (k + 1) period] (composite Simpson, SCARA_PLAN_TABLE_SUB
  * sub-intervals; after tf the motion is at rest), which a zero-order hold then plays. */
 #define SCARA_PLAN_TABLE_SUB 8u
-scara_status_t scara_plan_table(const scara_task_t *task, const scara_jpath_t *jpath,
+scara_status_t scara_plan_table(const scara_plan_problem_t *problem, const scara_jpath_t *jpath,
                                 const scara_profile_t *profile, double period, uint32_t n_samples,
                                 double *volts);
 

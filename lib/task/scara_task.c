@@ -1042,8 +1042,8 @@ static scara_status_t read_motors(ctx_t *c, const cJSON *root, scara_task_t *t)
     }
     for (e = motors->child; e != NULL; e = e->next, ++i)
     {
-        scara_motor_t *m = &t->motors[i];
-        scara_limits_t *l = &t->limits;
+        scara_motor_t *m = &t->problem.motors[i];
+        scara_limits_t *l = &t->problem.limits;
         path_index(path, "motors", i);
         if (!cJSON_IsObject(e))
         {
@@ -1298,7 +1298,7 @@ static scara_status_t read_path(ctx_t *c, const cJSON *root, scara_path_t *path)
     return st;
 }
 
-static scara_status_t read_planner(ctx_t *c, const cJSON *root, scara_planner_opts_t *o)
+static scara_status_t read_planner(ctx_t *c, const cJSON *root, scara_plan_settings_t *o)
 {
     static const char *const keys[] = {"method", "grid", "table_dt", "degree",
                                        "min_power", "tf_init", NULL};
@@ -1307,12 +1307,7 @@ static scara_status_t read_planner(ctx_t *c, const cJSON *root, scara_planner_op
     unsigned method = 0;
     int has_degree = 0, has_min_power = 0, present = 0;
 
-    o->method = SCARA_METHOD_AUTO;
-    o->grid = 5000;
-    o->table_dt = SCARA_R(0.001);
-    o->degree = 10;
-    o->min_power = 5;
-    o->tf_init = SCARA_R(0.0);
+    scara_plan_settings_default(o);
     TRY(get_object(c, root, "", "planner", 0, &pl));
     if (pl == NULL)
     {
@@ -1399,8 +1394,8 @@ static scara_status_t read_task(ctx_t *c, const cJSON *root, scara_task_t *t)
         return fail(c, "format", "unsupported format (this reader knows \"scara-task/1\")");
     }
     TRY(read_name(c, root, t->name));
-    TRY(read_robot(c, root, &t->robot, &extra));
-    scara_limits_clear(&t->limits);
+    TRY(read_robot(c, root, &t->problem.robot, &extra));
+    scara_limits_clear(&t->problem.limits);
     TRY(read_motors(c, root, t));
     if (extra.has_links)
     {
@@ -1409,9 +1404,9 @@ static scara_status_t read_task(ctx_t *c, const cJSON *root, scara_task_t *t)
         scara_status_t st;
         for (i = 0; i < c->n; ++i)
         {
-            gears[i] = t->motors[i].gear;
+            gears[i] = t->problem.motors[i].gear;
         }
-        st = scara_robot_from_links(&t->robot, extra.links,
+        st = scara_robot_from_links(&t->problem.robot, extra.links,
                                     extra.has_rotor_inertia ? extra.rotor_inertia : NULL, gears);
         if (st != SCARA_OK)
         {
@@ -1420,10 +1415,10 @@ static scara_status_t read_task(ctx_t *c, const cJSON *root, scara_task_t *t)
             return st;
         }
     }
-    TRY(read_limits(c, root, &t->limits));
-    TRY(read_contact(c, root, &t->robot));
-    TRY(read_path(c, root, &t->path));
-    return read_planner(c, root, &t->planner);
+    TRY(read_limits(c, root, &t->problem.limits));
+    TRY(read_contact(c, root, &t->problem.robot));
+    TRY(read_path(c, root, &t->problem.path));
+    return read_planner(c, root, &t->problem.settings);
 }
 
 /* ------------------------------------------------------------------------------------ */

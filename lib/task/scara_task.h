@@ -26,8 +26,7 @@
 #include <stddef.h>
 
 #include "scara_config.h"
-#include "scara_path.h"
-#include "scara_robot.h"
+#include "scara_plan.h"
 #include "scara_status.h"
 
 /* Longest task name in bytes (UTF-8), without the terminating NUL. */
@@ -37,39 +36,20 @@
 /* Most points of a spline path in a task file (task format, not a build option). */
 #define SCARA_TASK_SPLINE_MAX_POINTS 32u
 
-typedef enum
-{
-    SCARA_METHOD_AUTO = 0,  /* "auto": the project's best method */
-    SCARA_METHOD_THESIS = 1 /* "thesis": the thesis's polynomial method (model.md sec. 7) */
-} scara_method_t;
-
-/* Planner options; absent keys get the defaults shown. */
+/* One task file: a name and the planning problem it describes. Joint arrays of the problem
+ * hold robot.n_joints valid entries; the rest are zero (limits: "not enforced").
+ *   problem.robot     model, lengths, base parameters (computed from "links" if the file gives
+ *                     links), Ia, m3 and g (scara_rrp; 0 for scara2r), friction, tip contact
+ *                     (SCARA_CONTACT_NONE with mu = fn = eps_t = 0 when the file has none)
+ *   problem.limits    motor limits (absent or null: SCARA_NO_LIMIT) and joint limits (absent:
+ *                     SCARA_NO_LIMIT, q_min: -SCARA_NO_LIMIT)
+ *   problem.path      set up by scara_path_init_*; 2-vector points have z = 0
+ *   problem.settings  the "planner" section; keys it does not have, and the solver's own
+ *                     knobs, as scara_plan_settings_default gives them */
 typedef struct
 {
-    scara_method_t method;  /* default SCARA_METHOD_AUTO */
-    unsigned grid;          /* constraint samples over [0, tf], 10..200000, default 5000 */
-    scara_real_t table_dt;  /* voltage table period, s, (0, 0.1], default 0.001 */
-    unsigned degree;        /* thesis method: highest power n, 5..20, default 10 */
-    unsigned min_power;     /* thesis method: lowest power i0, 4 or 5, default 5, < degree - 3 */
-    scara_real_t tf_init;   /* initial t_f guess, s, > 0; 0 = not given */
-} scara_planner_opts_t;
-
-/* One planning problem. Joint arrays hold robot.n_joints valid entries; the rest are zero
- * (limits: "not enforced"). */
-typedef struct
-{
-    char name[SCARA_TASK_NAME_MAX + 1];   /* NUL-terminated UTF-8, 1..63 bytes */
-    /* Model, lengths, base parameters (computed from "links" if the file gives links), Ia,
-     * m3 and g (scara_rrp; 0 for scara2r), friction, and tip contact (SCARA_CONTACT_NONE
-     * with mu = fn = eps_t = 0 when the file has no "contact"). */
-    scara_robot_t robot;
-    scara_motor_t motors[SCARA_MAX_JOINTS];
-    /* Motor limits (absent or null: SCARA_NO_LIMIT) and joint limits (absent: SCARA_NO_LIMIT,
-     * q_min: -SCARA_NO_LIMIT). */
-    scara_limits_t limits;
-    /* Set up by scara_path_init_*; 2-vector points have z = 0. */
-    scara_path_t path;
-    scara_planner_opts_t planner;
+    char name[SCARA_TASK_NAME_MAX + 1]; /* NUL-terminated UTF-8, 1..63 bytes */
+    scara_plan_problem_t problem;
 } scara_task_t;
 
 /* Where and why a file was rejected. field is the JSON path of the offending value

@@ -55,7 +55,7 @@ void *probe_open(const char *file, char *err, int errlen)
         return NULL;
     }
     scara_real_t fg = 0;
-    p->jpath_status = scara_jpath_init(&p->jpath, &p->task.robot, &p->task.path, &fg);
+    p->jpath_status = scara_jpath_init(&p->jpath, &p->task.problem.robot, &p->task.problem.path, &fg);
     p->fail_gamma = fg;
     return p;
 }
@@ -69,12 +69,12 @@ int probe_jpath_status(const void *h, double *fail_gamma)
 
 int probe_n_joints(const void *h)
 {
-    return (int)((const probe_t *)h)->task.robot.n_joints;
+    return (int)((const probe_t *)h)->task.problem.robot.n_joints;
 }
 
 double probe_gamma_f(const void *h)
 {
-    return ((const probe_t *)h)->task.path.gamma_f;
+    return ((const probe_t *)h)->task.problem.path.gamma_f;
 }
 
 void probe_close(void *h)
@@ -98,7 +98,7 @@ int probe_eval(const void *h, int n, const double *x, double *out, int *status)
     {
         scara_sample_t smp;
         memset(&smp, 0, sizeof smp);
-        status[s] = scara_eval_sample(&p->jpath, p->task.motors, &x[4 * s], &smp, NULL);
+        status[s] = scara_eval_sample(&p->jpath, p->task.problem.motors, &x[4 * s], &smp, NULL);
         failures += status[s] != SCARA_OK;
         double *o = &out[PROBE_EVAL * s];
         put3(&o, smp.r);
@@ -135,7 +135,7 @@ int probe_grad(const void *h, int n, const double *x, double *out)
         scara_sample_t smp;
         scara_sample_grad_t g;
         memset(&g, 0, sizeof g);
-        failures += scara_eval_sample(&p->jpath, p->task.motors, &x[4 * s], &smp, &g) != SCARA_OK;
+        failures += scara_eval_sample(&p->jpath, p->task.problem.motors, &x[4 * s], &smp, &g) != SCARA_OK;
         double *o = &out[PROBE_EVAL * SCARA_N_PARTIALS * s];
         put3g(&o, g.r);
         put3g(&o, g.q);
@@ -178,7 +178,7 @@ void probe_joint(const void *h, int n, const double *q, const double *qd, const 
                  const double *qddd, double *out)
 {
     const probe_t *p = h;
-    const scara_robot_t *rb = &p->task.robot;
+    const scara_robot_t *rb = &p->task.problem.robot;
     for (int s = 0; s < n; ++s)
     {
         scara_real_t tau[3] = {0}, taud[3] = {0}, m[3][3], bias[3] = {0}, tf[3] = {0}, tfd[3] = {0};

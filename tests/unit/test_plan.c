@@ -4,6 +4,7 @@
 #include <string.h>
 
 #include "scara_plan.h"
+#include "scara_task.h"
 #include "unity.h"
 
 void setUp(void) {}
@@ -23,13 +24,13 @@ static void load(const char *name)
  * same limits and RMS as the planner, and gamma_d >= 0). */
 static double worst_violation(const scara_jpath_t *jp, const scara_profile_t *prof)
 {
-    const scara_limits_t *l = &g_task.limits;
-    const unsigned n = g_task.robot.n_joints, m = g_task.planner.grid;
+    const scara_limits_t *l = &g_task.problem.limits;
+    const unsigned n = g_task.problem.robot.n_joints, m = g_task.problem.settings.grid;
     double worst = -INFINITY, rms[SCARA_MAX_JOINTS] = {0};
     for (unsigned k = 0; k <= m; ++k)
     {
         scara_plan_point_t pt;
-        if (scara_plan_point(&g_task, jp, prof, prof->tf * k / m, &pt) != SCARA_OK)
+        if (scara_plan_point(&g_task.problem, jp, prof, prof->tf * k / m, &pt) != SCARA_OK)
         {
             return INFINITY;
         }
@@ -85,16 +86,14 @@ static void test_plan_thesis_ShouldReachTheBestOfItsFamilyFoundByAScan(void)
      * bound of the family's optimum that SLSQP must match (to its 1e-5 time resolution plus
      * the scan's 1e-4 bisection). */
     load("thesis_spiral");
-    g_task.planner.method = SCARA_METHOD_THESIS;
-    g_task.planner.grid = 800; /* the same grid for the planner and the scan; keeps it quick */
-    scara_plan_opts_t opts;
-    scara_plan_opts_default(&opts);
+    g_task.problem.settings.method = SCARA_METHOD_THESIS;
+    g_task.problem.settings.grid = 800; /* the same grid for the planner and the scan; keeps it quick */
     static scara_plan_result_t res;
-    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task, &opts, &res), res.message);
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
     TEST_ASSERT_EQUAL_UINT(10, res.profile.degree);
 
     scara_jpath_t jp;
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_init(&jp, &g_task.robot, &g_task.path, NULL));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_init(&jp, &g_task.problem.robot, &g_task.problem.path, NULL));
     static scara_profile_t member;
     member = res.profile;
     double best = INFINITY;
@@ -102,8 +101,8 @@ static void test_plan_thesis_ShouldReachTheBestOfItsFamilyFoundByAScan(void)
     {
         for (int b = 0; b <= 12; ++b)
         {
-            member.coef[5] = g_task.path.gamma_f * (-0.5 + 2.0 * a / 12.0);
-            member.coef[6] = g_task.path.gamma_f * (-0.5 + 2.0 * b / 12.0);
+            member.coef[5] = g_task.problem.path.gamma_f * (-0.5 + 2.0 * a / 12.0);
+            member.coef[6] = g_task.problem.path.gamma_f * (-0.5 + 2.0 * b / 12.0);
             best = fmin(best, shortest_tf(&jp, &member));
         }
     }
@@ -119,9 +118,9 @@ static void test_plan_ShouldRefuseAnUnreachablePathNamingGamma(void)
 {
     load("line");
     const scara_real_t p0[3] = {SCARA_R(0.3), 0, 0}, p1[3] = {SCARA_R(0.6), 0, 0};
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_path_init_line(&g_task.path, p0, p1, 1));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_path_init_line(&g_task.problem.path, p0, p1, 1));
     static scara_plan_result_t res;
-    TEST_ASSERT_EQUAL_INT(SCARA_E_UNREACHABLE, scara_plan_solve(&g_task, NULL, &res));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_UNREACHABLE, scara_plan_solve(&g_task.problem, &res));
     /* the arm reaches 0.51 m: 0.21 m along the line from 0.3 m */
     TEST_ASSERT_DOUBLE_WITHIN(2e-3, 0.21, res.fail_gamma);
     TEST_ASSERT_NOT_NULL(strstr(res.message, "gamma"));
@@ -130,9 +129,9 @@ static void test_plan_ShouldRefuseAnUnreachablePathNamingGamma(void)
 static void test_plan_ShouldCallTooSmallACurrentLimitInfeasibleNamingIt(void)
 {
     load("thesis_spiral");
-    g_task.limits.i_max[0] = SCARA_R(0.1); /* Coulomb breakaway of joint 1 needs 0.129 A */
+    g_task.problem.limits.i_max[0] = SCARA_R(0.1); /* Coulomb breakaway of joint 1 needs 0.129 A */
     static scara_plan_result_t res;
-    TEST_ASSERT_EQUAL_INT(SCARA_E_INFEASIBLE, scara_plan_solve(&g_task, NULL, &res));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_INFEASIBLE, scara_plan_solve(&g_task.problem, &res));
     TEST_ASSERT_NOT_NULL(strstr(res.message, "I_max"));
     TEST_ASSERT_NOT_NULL(strstr(res.message, "joint 1"));
 }
@@ -141,7 +140,7 @@ static void test_plan_profile_ShouldBeAtRestAtBothEndsAndMonotone(void)
 {
     load("arc");
     static scara_plan_result_t res;
-    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task, NULL, &res), res.message);
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
     double x[4], prev = -1.0;
     scara_profile_eval(&res.profile, 0.0, x);
     TEST_ASSERT_DOUBLE_WITHIN(1e-12, 0.0, x[0]);
@@ -150,7 +149,7 @@ static void test_plan_profile_ShouldBeAtRestAtBothEndsAndMonotone(void)
         TEST_ASSERT_DOUBLE_WITHIN(1e-9, 0.0, x[k]);
     }
     scara_profile_eval(&res.profile, res.profile.tf, x);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-9, g_task.path.gamma_f, x[0]);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-9, g_task.problem.path.gamma_f, x[0]);
     for (int s = 0; s <= 1000; ++s)
     {
         scara_profile_eval(&res.profile, res.profile.tf * s / 1000.0, x);

@@ -75,66 +75,66 @@ static void test_task_load_ShouldFillThesisSpiralValues(void)
     const scara_task_t *t = &g_task;
     load_ok("tools/tasks/thesis_spiral.json");
     TEST_ASSERT_EQUAL_STRING("thesis_spiral", t->name);
-    TEST_ASSERT_EQUAL_INT(SCARA_MODEL_2R, t->robot.model);
-    TEST_ASSERT_EQUAL_UINT(2, t->robot.n_joints);
-    TEST_ASSERT_EQUAL_DOUBLE(0.21, t->robot.l1);
-    TEST_ASSERT_EQUAL_DOUBLE(0.30, t->robot.l2);
-    TEST_ASSERT_EQUAL_DOUBLE(3.70, t->robot.zz1r);
-    TEST_ASSERT_EQUAL_DOUBLE(0.08, t->robot.zz2);
-    TEST_ASSERT_EQUAL_DOUBLE(0.136, t->robot.l1mx2);
-    TEST_ASSERT_EQUAL_DOUBLE(-0.011, t->robot.l1my2);
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->robot.ia[0]);
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->robot.ia[1]);
-    TEST_ASSERT_EQUAL_DOUBLE(0.07, t->robot.fv[0]);
-    TEST_ASSERT_EQUAL_DOUBLE(0.013, t->robot.fv[1]);
-    TEST_ASSERT_EQUAL_DOUBLE(0.62, t->robot.fs[0]);
-    TEST_ASSERT_EQUAL_DOUBLE(0.17, t->robot.fs[1]);
-    TEST_ASSERT_EQUAL_DOUBLE(0.02, t->robot.eps_v);
-    TEST_ASSERT_EQUAL_INT(SCARA_CONTACT_COULOMB, t->robot.contact);
-    TEST_ASSERT_EQUAL_DOUBLE(0.2, t->robot.mu);
-    TEST_ASSERT_EQUAL_DOUBLE(0.1, t->robot.fn);
-    TEST_ASSERT_EQUAL_DOUBLE(0.001, t->robot.eps_t);
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->robot.m3);
+    TEST_ASSERT_EQUAL_INT(SCARA_MODEL_2R, t->problem.robot.model);
+    TEST_ASSERT_EQUAL_UINT(2, t->problem.robot.n_joints);
+    TEST_ASSERT_EQUAL_DOUBLE(0.21, t->problem.robot.l1);
+    TEST_ASSERT_EQUAL_DOUBLE(0.30, t->problem.robot.l2);
+    TEST_ASSERT_EQUAL_DOUBLE(3.70, t->problem.robot.zz1r);
+    TEST_ASSERT_EQUAL_DOUBLE(0.08, t->problem.robot.zz2);
+    TEST_ASSERT_EQUAL_DOUBLE(0.136, t->problem.robot.l1mx2);
+    TEST_ASSERT_EQUAL_DOUBLE(-0.011, t->problem.robot.l1my2);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->problem.robot.ia[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->problem.robot.ia[1]);
+    TEST_ASSERT_EQUAL_DOUBLE(0.07, t->problem.robot.fv[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(0.013, t->problem.robot.fv[1]);
+    TEST_ASSERT_EQUAL_DOUBLE(0.62, t->problem.robot.fs[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(0.17, t->problem.robot.fs[1]);
+    TEST_ASSERT_EQUAL_DOUBLE(0.02, t->problem.robot.eps_v);
+    TEST_ASSERT_EQUAL_INT(SCARA_CONTACT_COULOMB, t->problem.robot.contact);
+    TEST_ASSERT_EQUAL_DOUBLE(0.2, t->problem.robot.mu);
+    TEST_ASSERT_EQUAL_DOUBLE(0.1, t->problem.robot.fn);
+    TEST_ASSERT_EQUAL_DOUBLE(0.001, t->problem.robot.eps_t);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->problem.robot.m3);
 
-    TEST_ASSERT_EQUAL_DOUBLE(3.0, t->motors[0].r);
-    TEST_ASSERT_EQUAL_DOUBLE(0.005, t->motors[0].l);
-    TEST_ASSERT_EQUAL_DOUBLE(0.08, t->motors[0].kt);
-    TEST_ASSERT_EQUAL_DOUBLE(0.08, t->motors[0].kb);
-    TEST_ASSERT_EQUAL_DOUBLE(60.0, t->motors[0].gear);
-    TEST_ASSERT_EQUAL_DOUBLE(4.0, t->motors[1].r);
-    TEST_ASSERT_EQUAL_DOUBLE(0.005, t->motors[1].l);
-    TEST_ASSERT_EQUAL_DOUBLE(0.06, t->motors[1].kt);
-    TEST_ASSERT_EQUAL_DOUBLE(0.06, t->motors[1].kb);
-    TEST_ASSERT_EQUAL_DOUBLE(30.0, t->motors[1].gear);
+    TEST_ASSERT_EQUAL_DOUBLE(3.0, t->problem.motors[0].r);
+    TEST_ASSERT_EQUAL_DOUBLE(0.005, t->problem.motors[0].l);
+    TEST_ASSERT_EQUAL_DOUBLE(0.08, t->problem.motors[0].kt);
+    TEST_ASSERT_EQUAL_DOUBLE(0.08, t->problem.motors[0].kb);
+    TEST_ASSERT_EQUAL_DOUBLE(60.0, t->problem.motors[0].gear);
+    TEST_ASSERT_EQUAL_DOUBLE(4.0, t->problem.motors[1].r);
+    TEST_ASSERT_EQUAL_DOUBLE(0.005, t->problem.motors[1].l);
+    TEST_ASSERT_EQUAL_DOUBLE(0.06, t->problem.motors[1].kt);
+    TEST_ASSERT_EQUAL_DOUBLE(0.06, t->problem.motors[1].kb);
+    TEST_ASSERT_EQUAL_DOUBLE(30.0, t->problem.motors[1].gear);
 
-    TEST_ASSERT_EQUAL_DOUBLE(20.0, t->limits.u_max[0]);
-    TEST_ASSERT_EQUAL_DOUBLE(20.0, t->limits.u_max[1]);
-    TEST_ASSERT_EQUAL_DOUBLE(5.0, t->limits.i_max[0]);
-    TEST_ASSERT_EQUAL_DOUBLE(4.0, t->limits.i_max[1]);
-    TEST_ASSERT_EQUAL_DOUBLE(2000.0, t->limits.di_max[0]);
-    TEST_ASSERT_EQUAL_DOUBLE(2000.0, t->limits.di_max[1]);
-    TEST_ASSERT_EQUAL_DOUBLE(3.0, t->limits.i_rms_max[0]);
-    TEST_ASSERT_EQUAL_DOUBLE(2.5, t->limits.i_rms_max[1]);
-    TEST_ASSERT_EQUAL_DOUBLE(1.5, t->limits.qd_max[0]);
-    TEST_ASSERT_EQUAL_DOUBLE(2.0, t->limits.qd_max[1]);
+    TEST_ASSERT_EQUAL_DOUBLE(20.0, t->problem.limits.u_max[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(20.0, t->problem.limits.u_max[1]);
+    TEST_ASSERT_EQUAL_DOUBLE(5.0, t->problem.limits.i_max[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(4.0, t->problem.limits.i_max[1]);
+    TEST_ASSERT_EQUAL_DOUBLE(2000.0, t->problem.limits.di_max[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(2000.0, t->problem.limits.di_max[1]);
+    TEST_ASSERT_EQUAL_DOUBLE(3.0, t->problem.limits.i_rms_max[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(2.5, t->problem.limits.i_rms_max[1]);
+    TEST_ASSERT_EQUAL_DOUBLE(1.5, t->problem.limits.qd_max[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(2.0, t->problem.limits.qd_max[1]);
     for (int i = 0; i < 2; ++i)
     {
-        TEST_ASSERT_EQUAL_DOUBLE(-SCARA_NO_LIMIT, t->limits.q_min[i]);
-        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->limits.q_max[i]);
-        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->limits.qdd_max[i]);
-        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->limits.qddd_max[i]);
+        TEST_ASSERT_EQUAL_DOUBLE(-SCARA_NO_LIMIT, t->problem.limits.q_min[i]);
+        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->problem.limits.q_max[i]);
+        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->problem.limits.qdd_max[i]);
+        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->problem.limits.qddd_max[i]);
     }
 
-    TEST_ASSERT_EQUAL_INT(SCARA_PATH_SPIRAL, t->path.kind);
-    TEST_ASSERT_EQUAL_DOUBLE(200.0 * 3.14159265358979323846 / 180.0, t->path.gamma_f);
-    TEST_ASSERT_EQUAL_INT(1, t->path.elbow);
+    TEST_ASSERT_EQUAL_INT(SCARA_PATH_SPIRAL, t->problem.path.kind);
+    TEST_ASSERT_EQUAL_DOUBLE(200.0 * 3.14159265358979323846 / 180.0, t->problem.path.gamma_f);
+    TEST_ASSERT_EQUAL_INT(1, t->problem.path.elbow);
 
-    TEST_ASSERT_EQUAL_INT(SCARA_METHOD_AUTO, t->planner.method);
-    TEST_ASSERT_EQUAL_UINT(5000, t->planner.grid);
-    TEST_ASSERT_EQUAL_DOUBLE(0.001, t->planner.table_dt);
-    TEST_ASSERT_EQUAL_UINT(10, t->planner.degree);
-    TEST_ASSERT_EQUAL_UINT(5, t->planner.min_power);
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->planner.tf_init);
+    TEST_ASSERT_EQUAL_INT(SCARA_METHOD_AUTO, t->problem.settings.method);
+    TEST_ASSERT_EQUAL_UINT(5000, t->problem.settings.grid);
+    TEST_ASSERT_EQUAL_DOUBLE(0.001, t->problem.settings.table_dt);
+    TEST_ASSERT_EQUAL_UINT(10, t->problem.settings.degree);
+    TEST_ASSERT_EQUAL_UINT(5, t->problem.settings.min_power);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->problem.settings.tf_init);
 }
 
 static void test_task_load_ShouldGiveTheTorqueVariantOnlyCurrentLimitsOfTwentyAndSevenPointFiveNm(void)
@@ -143,20 +143,20 @@ static void test_task_load_ShouldGiveTheTorqueVariantOnlyCurrentLimitsOfTwentyAn
     load_ok("tools/tasks/thesis_spiral_torque.json");
     TEST_ASSERT_EQUAL_STRING("thesis_spiral_torque", t->name);
     /* tau_max = N Kt I_max: 60 * 0.08 * I = 20 N m, 30 * 0.06 * I = 7.5 N m */
-    TEST_ASSERT_DOUBLE_WITHIN(1e-12, 20.0, t->motors[0].gear * t->motors[0].kt * t->limits.i_max[0]);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-12, 7.5, t->motors[1].gear * t->motors[1].kt * t->limits.i_max[1]);
-    TEST_ASSERT_EQUAL_DOUBLE(20.0 / 4.8, t->limits.i_max[0]);
-    TEST_ASSERT_EQUAL_DOUBLE(7.5 / 1.8, t->limits.i_max[1]);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-12, 20.0, t->problem.motors[0].gear * t->problem.motors[0].kt * t->problem.limits.i_max[0]);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-12, 7.5, t->problem.motors[1].gear * t->problem.motors[1].kt * t->problem.limits.i_max[1]);
+    TEST_ASSERT_EQUAL_DOUBLE(20.0 / 4.8, t->problem.limits.i_max[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(7.5 / 1.8, t->problem.limits.i_max[1]);
     for (int i = 0; i < 2; ++i)
     {
-        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->limits.u_max[i]);
-        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->limits.di_max[i]);
-        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->limits.i_rms_max[i]);
-        TEST_ASSERT_EQUAL_DOUBLE(0.0, t->robot.fv[i]);
+        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->problem.limits.u_max[i]);
+        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->problem.limits.di_max[i]);
+        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->problem.limits.i_rms_max[i]);
+        TEST_ASSERT_EQUAL_DOUBLE(0.0, t->problem.robot.fv[i]);
     }
-    TEST_ASSERT_EQUAL_INT(SCARA_CONTACT_NONE, t->robot.contact);
-    TEST_ASSERT_EQUAL_DOUBLE(0.62, t->robot.fs[0]);
-    TEST_ASSERT_EQUAL_DOUBLE(3.490658503988659, t->path.gamma_f);
+    TEST_ASSERT_EQUAL_INT(SCARA_CONTACT_NONE, t->problem.robot.contact);
+    TEST_ASSERT_EQUAL_DOUBLE(0.62, t->problem.robot.fs[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(3.490658503988659, t->problem.path.gamma_f);
 }
 
 static void test_task_load_ShouldComputeRrpBaseParametersFromPhysicalLinks(void)
@@ -165,28 +165,28 @@ static void test_task_load_ShouldComputeRrpBaseParametersFromPhysicalLinks(void)
     const double izz = 1.0 / 12.0;
     const scara_task_t *t = &g_task;
     load_ok("tools/tasks/thesis_rrp.json");
-    TEST_ASSERT_EQUAL_INT(SCARA_MODEL_RRP, t->robot.model);
-    TEST_ASSERT_EQUAL_UINT(3, t->robot.n_joints);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-15, izz + 0.25 + 1.0 + 1.0, t->robot.zz1r);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-15, izz + 0.25 + 1.0, t->robot.zz2);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-15, 0.5 + 1.0, t->robot.l1mx2);
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->robot.l1my2);
-    TEST_ASSERT_EQUAL_DOUBLE(1.0, t->robot.m3);
-    TEST_ASSERT_EQUAL_DOUBLE(9.81, t->robot.g);
+    TEST_ASSERT_EQUAL_INT(SCARA_MODEL_RRP, t->problem.robot.model);
+    TEST_ASSERT_EQUAL_UINT(3, t->problem.robot.n_joints);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-15, izz + 0.25 + 1.0 + 1.0, t->problem.robot.zz1r);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-15, izz + 0.25 + 1.0, t->problem.robot.zz2);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-15, 0.5 + 1.0, t->problem.robot.l1mx2);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->problem.robot.l1my2);
+    TEST_ASSERT_EQUAL_DOUBLE(1.0, t->problem.robot.m3);
+    TEST_ASSERT_EQUAL_DOUBLE(9.81, t->problem.robot.g);
     for (int i = 0; i < 3; ++i)
     {
-        TEST_ASSERT_EQUAL_DOUBLE(0.0, t->robot.ia[i]);
+        TEST_ASSERT_EQUAL_DOUBLE(0.0, t->problem.robot.ia[i]);
         /* every limit of the RRP task is given */
-        TEST_ASSERT_TRUE(isfinite(t->limits.u_max[i]) && isfinite(t->limits.i_max[i]));
-        TEST_ASSERT_TRUE(isfinite(t->limits.di_max[i]) && isfinite(t->limits.i_rms_max[i]));
-        TEST_ASSERT_TRUE(isfinite(t->limits.qd_max[i]) && isfinite(t->limits.qdd_max[i]));
-        TEST_ASSERT_TRUE(isfinite(t->limits.qddd_max[i]));
-        TEST_ASSERT_TRUE(t->limits.q_min[i] < t->limits.q_max[i]);
+        TEST_ASSERT_TRUE(isfinite(t->problem.limits.u_max[i]) && isfinite(t->problem.limits.i_max[i]));
+        TEST_ASSERT_TRUE(isfinite(t->problem.limits.di_max[i]) && isfinite(t->problem.limits.i_rms_max[i]));
+        TEST_ASSERT_TRUE(isfinite(t->problem.limits.qd_max[i]) && isfinite(t->problem.limits.qdd_max[i]));
+        TEST_ASSERT_TRUE(isfinite(t->problem.limits.qddd_max[i]));
+        TEST_ASSERT_TRUE(t->problem.limits.q_min[i] < t->problem.limits.q_max[i]);
     }
     /* joint 3 is a ball screw of 10 mm lead: 2 pi motor radians per 0.01 m */
-    TEST_ASSERT_DOUBLE_WITHIN(1e-12, 2.0 * 3.14159265358979323846 / 0.01, t->motors[2].gear);
-    TEST_ASSERT_EQUAL_INT(SCARA_PATH_SPLINE, t->path.kind);
-    TEST_ASSERT_EQUAL_UINT(7, t->path.n_points);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-12, 2.0 * 3.14159265358979323846 / 0.01, t->problem.motors[2].gear);
+    TEST_ASSERT_EQUAL_INT(SCARA_PATH_SPLINE, t->problem.path.kind);
+    TEST_ASSERT_EQUAL_UINT(7, t->problem.path.n_points);
 }
 
 /* The spline goes through the file's points at its knots: the reader hands lib/core the
@@ -207,41 +207,41 @@ static void test_task_load_ShouldPassRrpSplinePointsWithTheirHeights(void)
                    dz = pts[i][2] - pts[i - 1][2];
             knot += sqrt(dx * dx + dy * dy + dz * dz);
         }
-        TEST_ASSERT_DOUBLE_WITHIN(1e-12, knot, g_task.path.knots[i]);
-        scara_path_eval(&g_task.path, g_task.path.knots[i], r);
+        TEST_ASSERT_DOUBLE_WITHIN(1e-12, knot, g_task.problem.path.knots[i]);
+        scara_path_eval(&g_task.problem.path, g_task.problem.path.knots[i], r);
         for (int a = 0; a < 3; ++a)
         {
             TEST_ASSERT_DOUBLE_WITHIN(1e-12, pts[i][a], r[0][a]);
         }
     }
-    TEST_ASSERT_DOUBLE_WITHIN(1e-12, knot, g_task.path.gamma_f);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-12, knot, g_task.problem.path.gamma_f);
 }
 
 static void test_task_load_ShouldSetUpLineAndArcByArcLength(void)
 {
     const scara_task_t *t = &g_task;
     load_ok("tools/tasks/line.json");
-    TEST_ASSERT_EQUAL_INT(SCARA_PATH_LINE, t->path.kind);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-15, sqrt(0.25 * 0.25 + 0.45 * 0.45), t->path.gamma_f);
-    TEST_ASSERT_EQUAL_DOUBLE(0.40, t->path.p0[0]);
-    TEST_ASSERT_EQUAL_DOUBLE(-0.10, t->path.p0[1]);
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->path.p0[2]);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-15, -0.25 / t->path.gamma_f, t->path.u[0]);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-15, 0.45 / t->path.gamma_f, t->path.u[1]);
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->path.u[2]);
+    TEST_ASSERT_EQUAL_INT(SCARA_PATH_LINE, t->problem.path.kind);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-15, sqrt(0.25 * 0.25 + 0.45 * 0.45), t->problem.path.gamma_f);
+    TEST_ASSERT_EQUAL_DOUBLE(0.40, t->problem.path.p0[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(-0.10, t->problem.path.p0[1]);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->problem.path.p0[2]);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-15, -0.25 / t->problem.path.gamma_f, t->problem.path.u[0]);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-15, 0.45 / t->problem.path.gamma_f, t->problem.path.u[1]);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->problem.path.u[2]);
     /* same robot and motors as the thesis task */
-    TEST_ASSERT_EQUAL_DOUBLE(3.70, t->robot.zz1r);
-    TEST_ASSERT_EQUAL_DOUBLE(60.0, t->motors[0].gear);
+    TEST_ASSERT_EQUAL_DOUBLE(3.70, t->problem.robot.zz1r);
+    TEST_ASSERT_EQUAL_DOUBLE(60.0, t->problem.motors[0].gear);
 
     load_ok("tools/tasks/arc.json");
-    TEST_ASSERT_EQUAL_INT(SCARA_PATH_ARC, t->path.kind);
-    TEST_ASSERT_EQUAL_DOUBLE(0.2, t->path.centre[0]);
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->path.centre[1]);
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->path.centre[2]);
-    TEST_ASSERT_EQUAL_DOUBLE(0.15, t->path.radius);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-15, -3.14159265358979323846 / 2.0, t->path.theta0);
-    TEST_ASSERT_EQUAL_DOUBLE(1.0, t->path.sense);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-15, 0.15 * 3.14159265358979323846, t->path.gamma_f);
+    TEST_ASSERT_EQUAL_INT(SCARA_PATH_ARC, t->problem.path.kind);
+    TEST_ASSERT_EQUAL_DOUBLE(0.2, t->problem.path.centre[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->problem.path.centre[1]);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->problem.path.centre[2]);
+    TEST_ASSERT_EQUAL_DOUBLE(0.15, t->problem.path.radius);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-15, -3.14159265358979323846 / 2.0, t->problem.path.theta0);
+    TEST_ASSERT_EQUAL_DOUBLE(1.0, t->problem.path.sense);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-15, 0.15 * 3.14159265358979323846, t->problem.path.gamma_f);
 }
 
 /* Every file of a folder that ends in .json, sorted. Returns the count; names are malloc'd. */
@@ -369,63 +369,63 @@ static void test_task_parse_ShouldApplyTheDefaultsOfAbsentOptionalKeys(void)
 {
     const scara_task_t *t = &g_task;
     load_ok("tests/data/tasks/good/minimal.json");
-    TEST_ASSERT_EQUAL_INT(SCARA_CONTACT_NONE, t->robot.contact);
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->robot.mu);
+    TEST_ASSERT_EQUAL_INT(SCARA_CONTACT_NONE, t->problem.robot.contact);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->problem.robot.mu);
     for (int i = 0; i < 2; ++i)
     {
-        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->limits.u_max[i]);
-        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->limits.i_max[i]);
-        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->limits.di_max[i]);
-        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->limits.i_rms_max[i]);
+        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->problem.limits.u_max[i]);
+        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->problem.limits.i_max[i]);
+        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->problem.limits.di_max[i]);
+        TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->problem.limits.i_rms_max[i]);
     }
-    TEST_ASSERT_EQUAL_INT(SCARA_METHOD_AUTO, t->planner.method);
-    TEST_ASSERT_EQUAL_UINT(5000, t->planner.grid);
-    TEST_ASSERT_EQUAL_DOUBLE(0.001, t->planner.table_dt);
-    TEST_ASSERT_EQUAL_UINT(10, t->planner.degree);
-    TEST_ASSERT_EQUAL_UINT(5, t->planner.min_power);
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->planner.tf_init);
+    TEST_ASSERT_EQUAL_INT(SCARA_METHOD_AUTO, t->problem.settings.method);
+    TEST_ASSERT_EQUAL_UINT(5000, t->problem.settings.grid);
+    TEST_ASSERT_EQUAL_DOUBLE(0.001, t->problem.settings.table_dt);
+    TEST_ASSERT_EQUAL_UINT(10, t->problem.settings.degree);
+    TEST_ASSERT_EQUAL_UINT(5, t->problem.settings.min_power);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->problem.settings.tf_init);
 
     load_ok("tests/data/tasks/good/contact_defaults.json");
-    TEST_ASSERT_EQUAL_INT(SCARA_CONTACT_COULOMB, t->robot.contact);
-    TEST_ASSERT_EQUAL_DOUBLE(0.001, t->robot.eps_t);
+    TEST_ASSERT_EQUAL_INT(SCARA_CONTACT_COULOMB, t->problem.robot.contact);
+    TEST_ASSERT_EQUAL_DOUBLE(0.001, t->problem.robot.eps_t);
     load_ok("tests/data/tasks/good/spiral_default_elbow.json");
-    TEST_ASSERT_EQUAL_INT(1, t->path.elbow);
+    TEST_ASSERT_EQUAL_INT(1, t->problem.path.elbow);
     load_ok("tests/data/tasks/good/rrp_line_3d_default_g.json");
-    TEST_ASSERT_EQUAL_DOUBLE(9.81, t->robot.g);
+    TEST_ASSERT_EQUAL_DOUBLE(9.81, t->problem.robot.g);
     /* joints beyond n_joints stay "not enforced" */
     load_ok("tools/tasks/thesis_spiral.json");
-    TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->limits.qd_max[2]);
-    TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->limits.u_max[2]);
+    TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->problem.limits.qd_max[2]);
+    TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->problem.limits.u_max[2]);
 }
 
 static void test_task_parse_ShouldReadOptionalValuesWhereTheyAreGiven(void)
 {
     const scara_task_t *t = &g_task;
     load_ok("tests/data/tasks/good/viscous_contact.json");
-    TEST_ASSERT_EQUAL_INT(SCARA_CONTACT_VISCOUS, t->robot.contact);
-    TEST_ASSERT_EQUAL_DOUBLE(0.2, t->robot.mu);
+    TEST_ASSERT_EQUAL_INT(SCARA_CONTACT_VISCOUS, t->problem.robot.contact);
+    TEST_ASSERT_EQUAL_DOUBLE(0.2, t->problem.robot.mu);
 
     load_ok("tests/data/tasks/good/all_joint_limits.json");
-    TEST_ASSERT_EQUAL_DOUBLE(-3.2, t->limits.q_min[0]);
-    TEST_ASSERT_EQUAL_DOUBLE(3.0, t->limits.q_max[1]);
-    TEST_ASSERT_EQUAL_DOUBLE(40.0, t->limits.qdd_max[1]);
-    TEST_ASSERT_EQUAL_DOUBLE(500.0, t->limits.qddd_max[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(-3.2, t->problem.limits.q_min[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(3.0, t->problem.limits.q_max[1]);
+    TEST_ASSERT_EQUAL_DOUBLE(40.0, t->problem.limits.qdd_max[1]);
+    TEST_ASSERT_EQUAL_DOUBLE(500.0, t->problem.limits.qddd_max[0]);
 
     load_ok("tests/data/tasks/good/null_motor_limits.json");
-    TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->limits.u_max[0]);
-    TEST_ASSERT_EQUAL_DOUBLE(5.0, t->limits.i_max[0]);
-    TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->limits.di_max[0]);
-    TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->limits.i_max[1]);
+    TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->problem.limits.u_max[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(5.0, t->problem.limits.i_max[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->problem.limits.di_max[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(SCARA_NO_LIMIT, t->problem.limits.i_max[1]);
 
     load_ok("tests/data/tasks/good/spiral_negative_elbow.json");
-    TEST_ASSERT_EQUAL_INT(-1, t->path.elbow);
+    TEST_ASSERT_EQUAL_INT(-1, t->problem.path.elbow);
 
     load_ok("tests/data/tasks/good/arc_clockwise.json");
-    TEST_ASSERT_EQUAL_DOUBLE(-1.0, t->path.sense);
+    TEST_ASSERT_EQUAL_DOUBLE(-1.0, t->problem.path.sense);
 
     load_ok("tests/data/tasks/good/rrp_base_params_ia.json");
-    TEST_ASSERT_EQUAL_DOUBLE(0.4, t->robot.ia[2]);
-    TEST_ASSERT_EQUAL_DOUBLE(2.3333333333333335, t->robot.zz1r);
+    TEST_ASSERT_EQUAL_DOUBLE(0.4, t->problem.robot.ia[2]);
+    TEST_ASSERT_EQUAL_DOUBLE(2.3333333333333335, t->problem.robot.zz1r);
 }
 
 static void test_task_parse_ShouldAddRotorInertiaTimesGearSquaredToIa(void)
@@ -433,45 +433,45 @@ static void test_task_parse_ShouldAddRotorInertiaTimesGearSquaredToIa(void)
     const scara_task_t *t = &g_task;
     load_ok("tests/data/tasks/good/links_with_rotor_inertia.json");
     /* links: m1 8 kg at 0.1 m, izz1 0.05; m2 2.5 kg at 0.15 m, izz2 0.02; l1 0.21 */
-    TEST_ASSERT_DOUBLE_WITHIN(1e-15, 0.05 + 8.0 * 0.01 + 2.5 * 0.21 * 0.21, t->robot.zz1r);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-15, 0.02 + 2.5 * 0.15 * 0.15, t->robot.zz2);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-15, 0.21 * 2.5 * 0.15, t->robot.l1mx2);
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->robot.l1my2);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-15, 1.2e-5 * 60.0 * 60.0, t->robot.ia[0]);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-15, 8e-6 * 30.0 * 30.0, t->robot.ia[1]);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-15, 0.05 + 8.0 * 0.01 + 2.5 * 0.21 * 0.21, t->problem.robot.zz1r);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-15, 0.02 + 2.5 * 0.15 * 0.15, t->problem.robot.zz2);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-15, 0.21 * 2.5 * 0.15, t->problem.robot.l1mx2);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->problem.robot.l1my2);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-15, 1.2e-5 * 60.0 * 60.0, t->problem.robot.ia[0]);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-15, 8e-6 * 30.0 * 30.0, t->problem.robot.ia[1]);
 
     load_ok("tests/data/tasks/good/links_instead_of_base_params.json");
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->robot.ia[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, t->problem.robot.ia[0]);
 }
 
 static void test_task_parse_ShouldAcceptIntegralFloatsForIntegerOptions(void)
 {
     const scara_task_t *t = &g_task;
     load_ok("tests/data/tasks/good/integral_floats.json");
-    TEST_ASSERT_EQUAL_INT(SCARA_METHOD_THESIS, t->planner.method);
-    TEST_ASSERT_EQUAL_UINT(5000, t->planner.grid);
-    TEST_ASSERT_EQUAL_UINT(12, t->planner.degree);
-    TEST_ASSERT_EQUAL_UINT(4, t->planner.min_power);
-    TEST_ASSERT_EQUAL_DOUBLE(17.0, t->planner.tf_init);
+    TEST_ASSERT_EQUAL_INT(SCARA_METHOD_THESIS, t->problem.settings.method);
+    TEST_ASSERT_EQUAL_UINT(5000, t->problem.settings.grid);
+    TEST_ASSERT_EQUAL_UINT(12, t->problem.settings.degree);
+    TEST_ASSERT_EQUAL_UINT(4, t->problem.settings.min_power);
+    TEST_ASSERT_EQUAL_DOUBLE(17.0, t->problem.settings.tf_init);
     load_ok("tests/data/tasks/good/number_forms.json");
-    TEST_ASSERT_EQUAL_UINT(5000, t->planner.grid); /* 5e3 */
-    TEST_ASSERT_EQUAL_DOUBLE(0.21, t->robot.l1);   /* 2.1e-1 */
+    TEST_ASSERT_EQUAL_UINT(5000, t->problem.settings.grid); /* 5e3 */
+    TEST_ASSERT_EQUAL_DOUBLE(0.21, t->problem.robot.l1);   /* 2.1e-1 */
 }
 
 static void test_task_parse_ShouldTreatTwoCoordinatePointsAsZeroHeight(void)
 {
     scara_real_t r[SCARA_PATH_ORDERS][3];
     load_ok("tests/data/tasks/good/rrp_spline_2d_points.json");
-    TEST_ASSERT_EQUAL_UINT(3, g_task.robot.n_joints);
-    for (unsigned i = 0; i < g_task.path.n_points; ++i)
+    TEST_ASSERT_EQUAL_UINT(3, g_task.problem.robot.n_joints);
+    for (unsigned i = 0; i < g_task.problem.path.n_points; ++i)
     {
-        scara_path_eval(&g_task.path, g_task.path.knots[i], r);
+        scara_path_eval(&g_task.problem.path, g_task.problem.path.knots[i], r);
         TEST_ASSERT_DOUBLE_WITHIN(1e-12, 0.0, r[0][2]);
     }
     load_ok("tests/data/tasks/good/rrp_arc_2d_points_mean_z0.json");
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, g_task.path.centre[2]);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, g_task.problem.path.centre[2]);
     load_ok("tests/data/tasks/good/line_3d_points_z0.json");
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, g_task.path.p0[2]);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, g_task.problem.path.p0[2]);
 }
 
 static void test_task_parse_ShouldKeepUtf8NamesAndCountTheirBytes(void)

@@ -46,7 +46,7 @@ int main(int argc, char **argv)
         return 2;
     }
     scara_jpath_t jp;
-    if (scara_jpath_init(&jp, &task.robot, &task.path, NULL) != SCARA_OK)
+    if (scara_jpath_init(&jp, &task.problem.robot, &task.problem.path, NULL) != SCARA_OK)
     {
         fprintf(stderr, "path refused\n");
         return 3;
@@ -60,7 +60,7 @@ int main(int argc, char **argv)
     unsigned long long seed = 42;
     for (long s = 0; s < n; ++s)
     {
-        x[4 * s] = lcg(&seed) * task.path.gamma_f;
+        x[4 * s] = lcg(&seed) * task.problem.path.gamma_f;
         x[4 * s + 1] = 1.5 * lcg(&seed);
         x[4 * s + 2] = -5 + 10 * lcg(&seed);
         x[4 * s + 3] = -50 + 100 * lcg(&seed);
@@ -80,11 +80,11 @@ int main(int argc, char **argv)
                 scara_sample_grad_t grad;
                 if (variant == 2)
                 {
-                    scara_eval_from_geom(&task.robot, task.motors, &geo[s], &x[4 * s], &out, &grad);
+                    scara_eval_from_geom(&task.problem.robot, task.problem.motors, &geo[s], &x[4 * s], &out, &grad);
                 }
                 else
                 {
-                    scara_eval_sample(&jp, task.motors, &x[4 * s], &out, variant == 1 ? &grad : NULL);
+                    scara_eval_sample(&jp, task.problem.motors, &x[4 * s], &out, variant == 1 ? &grad : NULL);
                 }
                 sink += out.u[0];
             }

@@ -60,8 +60,8 @@ int main(int argc, char **argv)
         return loaded;
     }
     scara_status_t st = SCARA_OK;
-    const scara_robot_t *rb = &task.robot;
-    const scara_path_t *path = &task.path;
+    const scara_robot_t *rb = &task.problem.robot;
+    const scara_path_t *path = &task.problem.path;
     const unsigned n = rb->n_joints;
     printf("task %s: %s, %u joints (%s)\n", task.name, rb->model == SCARA_MODEL_RRP ? "scara_rrp" : "scara2r",
            n, file);
@@ -100,7 +100,7 @@ int main(int argc, char **argv)
             qmin[j] = fmin(qmin[j], geo.q[0][j]);
             qmax[j] = fmax(qmax[j], geo.q[0][j]);
             dq_max[j] = fmax(dq_max[j], fabs(geo.q[1][j]));
-            rate = fmax(rate, fabs(geo.q[1][j]) / task.limits.qd_max[j]);
+            rate = fmax(rate, fabs(geo.q[1][j]) / task.problem.limits.qd_max[j]);
         }
         if (fabs(geo.sin_q2) < min_sin)
         {
@@ -133,12 +133,12 @@ int main(int argc, char **argv)
     scara_dyn_inverse(rb, g0.q[0], zero, zero, zero, tau, taud);
     for (unsigned j = 0; j < n; ++j)
     {
-        const scara_motor_t *m = &task.motors[j];
+        const scara_motor_t *m = &task.problem.motors[j];
         double hold = tau[j], breakaway = fabs(tau[j]) + rb->fs[j];
         double nkt = m->gear * m->kt;
         printf("joint %u at rest: hold %.4f N m (%.3f A), breakaway %.4f N m (%.3f A, I_max %s%.3g A)\n", j + 1,
-               hold, hold / nkt, breakaway, breakaway / nkt, isfinite(task.limits.i_max[j]) ? "" : "none ",
-               isfinite(task.limits.i_max[j]) ? task.limits.i_max[j] : 0.0);
+               hold, hold / nkt, breakaway, breakaway / nkt, isfinite(task.problem.limits.i_max[j]) ? "" : "none ",
+               isfinite(task.problem.limits.i_max[j]) ? task.problem.limits.i_max[j] : 0.0);
     }
     return CLI_OK;
 }

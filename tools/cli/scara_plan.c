@@ -137,8 +137,7 @@ int main(int argc, char **argv)
 {
     const char *task_file = NULL, *out_dir = NULL, *method = NULL;
     long grid = 0;
-    scara_plan_opts_t opts;
-    scara_plan_opts_default(&opts);
+    long control_points = -1;
     progress_ctx_t pctx = {0, 0};
     for (int i = 1; i < argc; ++i)
     {
@@ -162,7 +161,7 @@ int main(int argc, char **argv)
         }
         else if (strcmp(a, "--control-points") == 0 && i + 1 < argc)
         {
-            opts.control_points = (unsigned)strtoul(argv[++i], NULL, 10);
+            control_points = strtol(argv[++i], NULL, 10);
         }
         else if (strcmp(a, "--quiet") == 0)
         {
@@ -191,15 +190,21 @@ int main(int argc, char **argv)
         return loaded;
     }
     scara_status_t st = SCARA_OK;
+    scara_plan_problem_t *pr = &task.problem;
+    scara_plan_settings_t *opts = &pr->settings;
+    if (control_points >= 0)
+    {
+        opts->control_points = control_points > SCARA_PLAN_MAX_COEF ? 0u : (unsigned)control_points;
+    }
     if (method != NULL)
     {
         if (strcmp(method, "auto") == 0)
         {
-            task.planner.method = SCARA_METHOD_AUTO;
+            opts->method = SCARA_METHOD_AUTO;
         }
         else if (strcmp(method, "thesis") == 0)
         {
-            task.planner.method = SCARA_METHOD_THESIS;
+            opts->method = SCARA_METHOD_THESIS;
         }
         else
         {
@@ -214,23 +219,23 @@ int main(int argc, char **argv)
             fprintf(stderr, "scara-plan: --grid must be in 10..200000\n");
             return CLI_USAGE;
         }
-        task.planner.grid = (unsigned)grid;
+        opts->grid = (unsigned)grid;
     }
-    if (opts.control_points < 10 || opts.control_points > SCARA_PLAN_MAX_COEF)
+    if (opts->control_points < 10 || opts->control_points > SCARA_PLAN_MAX_COEF)
     {
         fprintf(stderr, "scara-plan: --control-points must be in 10..%u\n", SCARA_PLAN_MAX_COEF);
         return CLI_USAGE;
     }
-    opts.progress = progress;
-    opts.progress_ctx = &pctx;
-    const char *method_name = task.planner.method == SCARA_METHOD_THESIS ? "thesis" : "auto";
+    opts->progress = progress;
+    opts->progress_ctx = &pctx;
+    const char *method_name = opts->method == SCARA_METHOD_THESIS ? "thesis" : "auto";
     if (!pctx.quiet)
     {
         fprintf(stderr, "scara-plan: %s: method %s, grid %u, check grid x%u\n", task.name, method_name,
-                task.planner.grid, opts.dense_factor);
+                opts->grid, opts->dense_factor);
     }
     static scara_plan_result_t res;
-    st = scara_plan_solve(&task, &opts, &res);
+    st = scara_plan_solve(pr, &res);
     if (st != SCARA_OK)
     {
         fprintf(stderr, "%s: %s\n", task_file, res.message);
@@ -238,11 +243,11 @@ int main(int argc, char **argv)
     }
 
     /* ---- outputs, all in memory first ---- */
-    const unsigned n = task.robot.n_joints;
-    const double dt = task.planner.table_dt, tf = res.profile.tf;
+    const unsigned n = pr->robot.n_joints;
+    const double dt = opts->table_dt, tf = res.profile.tf;
     const uint32_t n_samples = (uint32_t)ceil(tf / dt - 1e-9);
     scara_jpath_t jp;
-    (void)scara_jpath_init(&jp, &task.robot, &task.path, NULL);
+    (void)scara_jpath_init(&jp, &pr->robot, &pr->path, NULL);
     double *volts = malloc(sizeof(double) * n_samples * n);
     int16_t *codes = malloc(sizeof(int16_t) * n_samples * n);
     if (volts == NULL || codes == NULL || n_samples > SCARA_VTAB_MAX_SAMPLES)
@@ -250,7 +255,7 @@ int main(int argc, char **argv)
         fprintf(stderr, "%s: table of %u samples too large\n", task_file, n_samples);
         return CLI_IO;
     }
-    if (scara_plan_table(&task, &jp, &res.profile, dt, n_samples, volts) != SCARA_OK)
+    if (scara_plan_table(pr, &jp, &res.profile, dt, n_samples, volts) != SCARA_OK)
     {
         fprintf(stderr, "%s: could not sample the voltage table\n", task_file);
         return CLI_IO;
@@ -325,7 +330,7 @@ int main(int argc, char **argv)
     for (uint32_t k = 0; k <= n_samples; ++k)
     {
         scara_plan_point_t p;
-        scara_plan_point(&task, &jp, &res.profile, k * dt, &p);
+        scara_plan_point(pr, &jp, &res.profile, k * dt, &p);
         fprintf(f, "%.6f,%.17g,%.17g,%.17g,%.17g", k * dt, p.x[0], p.x[1], p.x[2], p.x[3]);
         const scara_real_t *vals[5] = {p.sample.q, p.sample.qd, p.sample.qdd, p.sample.u, p.sample.i};
         for (unsigned c = 0; c < 5; ++c)
@@ -356,7 +361,7 @@ int main(int argc, char **argv)
     /* a joint that needs voltage to stay put at the end (gravity on scara_rrp's axis 3) drops
      * when the drive falls to 0 V after the table: say so */
     scara_plan_point_t end;
-    scara_plan_point(&task, &jp, &res.profile, tf, &end);
+    scara_plan_point(pr, &jp, &res.profile, tf, &end);
     fprintf(f, "  \"warnings\": [");
     unsigned n_warn = 0;
     for (unsigned j = 0; j < n; ++j)

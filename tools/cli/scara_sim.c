@@ -393,7 +393,7 @@ typedef struct
 static void tip_of(const obs_t *o, const double q[], double r[3])
 {
     scara_real_t rr[3];
-    scara_kin_fk(&o->task->robot, q, rr);
+    scara_kin_fk(&o->task->problem.robot, q, rr);
     r[0] = rr[0];
     r[1] = rr[1];
     r[2] = o->planar ? 0.0 : rr[2];
@@ -405,7 +405,7 @@ static int observe(const scara_sim_point_t *p, void *user)
     const unsigned n = o->n;
     double tip[3];
     tip_of(o, p->q, tip);
-    double dist = scara_sim_path_nearest(&o->task->path, o->planar, tip, &o->gamma_near);
+    double dist = scara_sim_path_nearest(&o->task->problem.path, o->planar, tip, &o->gamma_near);
     if (p->phase == SCARA_SIM_PHASE_MOTION)
     {
         if (dist > o->dist_max)
@@ -445,7 +445,7 @@ static int observe(const scara_sim_point_t *p, void *user)
         if (o->plan_idx < pl->rows && fabs(pl->t[o->plan_idx] - p->t) <= MATCH_EPS)
         {
             scara_real_t r[SCARA_PATH_ORDERS][3];
-            scara_path_eval(&o->task->path, pl->gamma[o->plan_idx], r);
+            scara_path_eval(&o->task->problem.path, pl->gamma[o->plan_idx], r);
             double e2 = 0;
             for (unsigned k = 0; k < (o->planar ? 2u : 3u); ++k)
             {
@@ -678,10 +678,10 @@ int main(int argc, char **argv)
         return loaded;
     }
     scara_status_t st = SCARA_OK;
-    const unsigned n = task.robot.n_joints;
+    const unsigned n = task.problem.robot.n_joints;
     scara_jpath_t jp;
     scara_real_t where = 0;
-    st = scara_jpath_init(&jp, &task.robot, &task.path, &where);
+    st = scara_jpath_init(&jp, &task.problem.robot, &task.problem.path, &where);
     scara_jgeom_t g0, g1;
     if (st == SCARA_OK)
     {
@@ -689,8 +689,8 @@ int main(int argc, char **argv)
     }
     if (st == SCARA_OK)
     {
-        st = scara_jpath_eval(&jp, task.path.gamma_f, &g1);
-        where = task.path.gamma_f;
+        st = scara_jpath_eval(&jp, task.problem.path.gamma_f, &g1);
+        where = task.problem.path.gamma_f;
     }
     if (st != SCARA_OK)
     {
@@ -759,7 +759,7 @@ int main(int argc, char **argv)
     }
 
     /* the simulated plant: the task's, perturbed; the arm starts at rest on the path */
-    const int rrp = task.robot.model == SCARA_MODEL_RRP;
+    const int rrp = task.problem.robot.model == SCARA_MODEL_RRP;
     /* settle: auto = 0 V (the drive) on every joint but scara_rrp's joint 3, which carries
      * gravity and keeps its last sample (a reporting aid) */
     int held = 0;
@@ -770,9 +770,9 @@ int main(int argc, char **argv)
         opts.settle[j] = last ? SCARA_SIM_SETTLE_HOLD_LAST : SCARA_SIM_SETTLE_ZERO;
         held += last;
     }
-    scara_robot_t plant = task.robot;
+    scara_robot_t plant = task.problem.robot;
     scara_motor_t motors[SCARA_MAX_JOINTS];
-    memcpy(motors, task.motors, sizeof motors);
+    memcpy(motors, task.problem.motors, sizeof motors);
     scara_sim_perturb_apply(&perturb, &plant, motors);
     scara_real_t i0[SCARA_MAX_JOINTS] = {0};
     scara_sim_rest_current(&plant, motors, g0.q[0], i0);
@@ -892,7 +892,7 @@ int main(int argc, char **argv)
     add_num(jd, "rms_m", obs.t_prev > 0 ? sqrt(obs.dist_sq_int / obs.t_prev) : 0.0);
     add_num(jd, "at_tf_m", obs.dist_at_tf);
     add_num(jd, "gamma_nearest_at_tf", obs.gamma_at_tf);
-    add_num(jd, "gamma_f", task.path.gamma_f);
+    add_num(jd, "gamma_f", task.problem.path.gamma_f);
 
     cJSON *jf = cJSON_AddObjectToObject(root, "final");
     add_vec(jf, "target", target, 3);
@@ -927,16 +927,16 @@ int main(int argc, char **argv)
 
     cJSON *jk = cJSON_AddObjectToObject(root, "peaks");
     cJSON_AddStringToObject(jk, "over", "[0, t_f]; U and dI include both one-sided limits at every sample boundary");
-    add_peak(jk, "U", obs.pk_u, task.limits.u_max, n);
-    add_peak(jk, "I", obs.pk_i, task.limits.i_max, n);
-    add_peak(jk, "dI", obs.pk_di, task.limits.di_max, n);
-    add_peak(jk, "qd", obs.pk_qd, task.limits.qd_max, n);
+    add_peak(jk, "U", obs.pk_u, task.problem.limits.u_max, n);
+    add_peak(jk, "I", obs.pk_i, task.problem.limits.i_max, n);
+    add_peak(jk, "dI", obs.pk_di, task.problem.limits.di_max, n);
+    add_peak(jk, "qd", obs.pk_qd, task.problem.limits.qd_max, n);
     double irms[SCARA_MAX_JOINTS];
     for (unsigned j = 0; j < n; ++j)
     {
         irms[j] = sqrt(res.end_motion.i2_int[j] / tf);
     }
-    add_peak(jk, "I_rms", irms, task.limits.i_rms_max, n);
+    add_peak(jk, "I_rms", irms, task.problem.limits.i_rms_max, n);
     add_vec(jk, "q_min", obs.q_lo, n);
     add_vec(jk, "q_max", obs.q_hi, n);
 

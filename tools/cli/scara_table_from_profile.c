@@ -250,17 +250,17 @@ int main(int argc, char **argv)
         return loaded;
     }
     scara_status_t st = SCARA_OK;
-    const unsigned n = task.robot.n_joints;
-    const scara_limits_t *lim = &task.limits;
+    const unsigned n = task.problem.robot.n_joints;
+    const scara_limits_t *lim = &task.problem.limits;
     scara_jpath_t jp;
     scara_real_t where = 0;
-    st = scara_jpath_init(&jp, &task.robot, &task.path, &where);
+    st = scara_jpath_init(&jp, &task.problem.robot, &task.problem.path, &where);
     if (st != SCARA_OK)
     {
         fprintf(stderr, "%s: path refused at gamma = %.6f: %s\n", task_file, where, scara_status_str(st));
         return CLI_REFUSED_PATH;
     }
-    const double gf = task.path.gamma_f, dt = task.planner.table_dt;
+    const double gf = task.problem.path.gamma_f, dt = task.problem.settings.table_dt;
 
     /* velocity-only minimum time */
     double t_vel = 0, prev = 0;
@@ -295,7 +295,7 @@ int main(int argc, char **argv)
         fprintf(stderr, "scara-table-from-profile: %lu samples: out of range\n", n_samp);
         return CLI_USAGE;
     }
-    profile_t pr = {&jp, task.motors, gf, (double)n_samp * dt};
+    profile_t pr = {&jp, task.problem.motors, gf, (double)n_samp * dt};
 
     /* the limit check on a finer grid; with the default duration, lengthen T until the peak
      * joint speed is at most QD_MARGIN of its limit (P7's peak speed is 35/16 of its mean) */
