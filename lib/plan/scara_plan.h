@@ -186,4 +186,47 @@ scara_status_t scara_plan_table(const scara_plan_problem_t *problem, const scara
                                 const scara_profile_t *profile, double period, uint32_t n_samples,
                                 double *volts);
 
+/* ---- output files ---------------------------------------------------------------------- */
+
+/* A finished plan as the files scara-plan writes (README.md, "Outputs"), in memory: plan.json,
+ * table.vtab, table.csv, trajectory.csv, in the order of scara_plan_file_index_t. Every writer
+ * of plan outputs (the CLI, the Python binding) renders them here, so all write the same
+ * bytes; where and how they reach the disk is the caller's business. */
+typedef enum
+{
+    SCARA_PLAN_FILE_JSON = 0,
+    SCARA_PLAN_FILE_VTAB,
+    SCARA_PLAN_FILE_TABLE_CSV,
+    SCARA_PLAN_FILE_TRAJECTORY_CSV,
+    SCARA_PLAN_N_FILES
+} scara_plan_file_index_t;
+
+#define SCARA_PLAN_MAX_WARNINGS 4u
+
+typedef struct
+{
+    const char *name; /* "plan.json", ... (static) */
+    char *data;       /* heap, freed by scara_plan_files_free */
+    size_t len;
+} scara_plan_file_t;
+
+typedef struct
+{
+    scara_plan_file_t file[SCARA_PLAN_N_FILES];
+    uint32_t n_samples;                          /* table samples per joint */
+    double quantisation_error[SCARA_MAX_JOINTS]; /* largest |table - exact|, V */
+    unsigned n_warnings;                         /* also in plan.json "warnings" */
+    char warnings[SCARA_PLAN_MAX_WARNINGS][200];
+    char message[160]; /* why rendering failed */
+} scara_plan_files_t;
+
+/* Render the outputs of a successful plan res of problem (name: the task's, for plan.json).
+ * SCARA_E_ARG if res is not a success, SCARA_E_CAPACITY if the table would exceed
+ * SCARA_VTAB_MAX_SAMPLES, SCARA_E_RANGE if a voltage does not fit the table's int16,
+ * SCARA_E_INTERNAL out of memory; on failure no buffer is left allocated and message says
+ * what failed. Release with scara_plan_files_free (safe on a failed or zeroed struct). */
+scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *problem,
+                                 const scara_plan_result_t *res, scara_plan_files_t *files);
+void scara_plan_files_free(scara_plan_files_t *files);
+
 #endif /* SCARA_PLAN_H */

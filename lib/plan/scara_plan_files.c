@@ -1,0 +1,337 @@
+/* scara_plan_files.c: a finished plan as the files scara-plan writes (lib/plan/README.md,
+ * "Outputs"), rendered in memory so that every caller (the CLI, the Python binding) writes the
+ * same bytes. */
+#define _POSIX_C_SOURCE 200809L
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "scara_plan.h"
+#include "scara_vtab.h"
+
+/* A JSON string: task names may hold quotes and backslashes (control characters are refused
+ * by the task reader). */
+static void json_string(FILE *f, const char *str)
+{
+    fputc('"', f);
+    for (const char *c = str; *c != '\0'; ++c)
+    {
+        if (*c == '"' || *c == '\\')
+        {
+            fputc('\\', f);
+        }
+        fputc(*c, f);
+    }
+    fputc('"', f);
+}
+
+static void json_array(FILE *f, const double *v, unsigned n)
+{
+    fputc('[', f);
+    for (unsigned j = 0; j < n; ++j)
+    {
+        if (isfinite(v[j]))
+        {
+            fprintf(f, "%s%.9g", j ? ", " : "", v[j]);
+        }
+        else
+        {
+            fprintf(f, "%snull", j ? ", " : "");
+        }
+    }
+    fputc(']', f);
+}
+
+void scara_plan_files_free(scara_plan_files_t *files)
+{
+    if (files == NULL)
+    {
+        return;
+    }
+    for (unsigned i = 0; i < SCARA_PLAN_N_FILES; ++i)
+    {
+        free(files->file[i].data);
+        files->file[i].data = NULL;
+        files->file[i].len = 0;
+    }
+}
+
+static scara_status_t fail(scara_plan_files_t *files, scara_status_t st, const char *what)
+{
+    scara_plan_files_free(files);
+    snprintf(files->message, sizeof files->message, "%s: %s", what, scara_status_str(st));
+    return st;
+}
+
+/* The voltage table: each joint quantised at 1 mV per LSB unless its peak needs a coarser
+ * step to fit int16. */
+static scara_status_t render_vtab(const scara_plan_problem_t *pr, const double *volts, uint32_t ns,
+                                  scara_plan_files_t *files, int16_t *codes, scara_vtab_header_t *hdr)
+{
+    const unsigned n = pr->robot.n_joints;
+    memset(hdr, 0, sizeof *hdr);
+    hdr->n_joints = (uint8_t)n;
+    hdr->n_samples = ns;
+    hdr->period_ns = (uint32_t)llround(pr->settings.table_dt * 1e9);
+    const int16_t *cols[SCARA_MAX_JOINTS];
+    for (unsigned j = 0; j < n; ++j)
+    {
+        double peak = 0.0;
+        for (uint32_t k = 0; k < ns; ++k)
+        {
+            peak = fmax(peak, fabs(volts[(size_t)j * ns + k]));
+        }
+        hdr->lsb_uv[j] = peak * 1e6 / 32000.0 > 1000.0 ? (uint32_t)ceil(peak * 1e6 / 32000.0) : 1000u;
+        scara_status_t st = scara_vtab_quantize(&volts[(size_t)j * ns], ns, hdr->lsb_uv[j], &codes[(size_t)j * ns],
+                                                &files->quantisation_error[j]);
+        if (st != SCARA_OK)
+        {
+            return st;
+        }
+        cols[j] = &codes[(size_t)j * ns];
+    }
+    size_t cap = SCARA_VTAB_HEADER_SIZE + 2u * n * ns + SCARA_VTAB_CRC_SIZE, len = 0;
+    uint8_t *buf = malloc(cap);
+    if (buf == NULL)
+    {
+        return SCARA_E_INTERNAL;
+    }
+    scara_status_t st = scara_vtab_write(hdr, cols, buf, cap, &len);
+    if (st != SCARA_OK)
+    {
+        free(buf);
+        return st;
+    }
+    files->file[SCARA_PLAN_FILE_VTAB].data = (char *)buf;
+    files->file[SCARA_PLAN_FILE_VTAB].len = len;
+    return SCARA_OK;
+}
+
+static void render_table_csv(FILE *f, unsigned n, uint32_t ns, double dt, const int16_t *codes,
+                             const scara_vtab_header_t *hdr)
+{
+    fprintf(f, "t");
+    for (unsigned j = 0; j < n; ++j)
+    {
+        fprintf(f, ",U%u", j + 1);
+    }
+    fputc('\n', f);
+    for (uint32_t k = 0; k < ns; ++k)
+    {
+        fprintf(f, "%.6f", k * dt);
+        for (unsigned j = 0; j < n; ++j)
+        {
+            fprintf(f, ",%.6f", codes[(size_t)j * ns + k] * (hdr->lsb_uv[j] * 1e-6));
+        }
+        fputc('\n', f);
+    }
+}
+
+static void render_trajectory_csv(FILE *f, const scara_plan_problem_t *pr, const scara_jpath_t *jp,
+                                  const scara_profile_t *prof, uint32_t ns)
+{
+    const unsigned n = pr->robot.n_joints;
+    const double dt = pr->settings.table_dt;
+    static const char *const names[5] = {"q", "qd", "qdd", "U", "I"};
+    fprintf(f, "t,gamma,gamma_d,gamma_dd,gamma_ddd");
+    for (unsigned c = 0; c < 5; ++c)
+    {
+        for (unsigned j = 0; j < n; ++j)
+        {
+            fprintf(f, ",%s%u", names[c], j + 1);
+        }
+    }
+    fputc('\n', f);
+    for (uint32_t k = 0; k <= ns; ++k)
+    {
+        scara_plan_point_t p;
+        scara_plan_point(pr, jp, prof, k * dt, &p);
+        fprintf(f, "%.6f,%.17g,%.17g,%.17g,%.17g", k * dt, p.x[0], p.x[1], p.x[2], p.x[3]);
+        const scara_real_t *vals[5] = {p.sample.q, p.sample.qd, p.sample.qdd, p.sample.u, p.sample.i};
+        for (unsigned c = 0; c < 5; ++c)
+        {
+            for (unsigned j = 0; j < n; ++j)
+            {
+                fprintf(f, ",%.12g", vals[c][j]);
+            }
+        }
+        fputc('\n', f);
+    }
+}
+
+/* A joint that needs voltage to stay put at the end (gravity on scara_rrp's axis 3) drops when
+ * the drive falls to 0 V after the table: say so. */
+static void find_warnings(const scara_plan_problem_t *pr, const scara_jpath_t *jp, const scara_profile_t *prof,
+                          scara_plan_files_t *files)
+{
+    scara_plan_point_t end;
+    scara_plan_point(pr, jp, prof, prof->tf, &end);
+    files->n_warnings = 0;
+    for (unsigned j = 0; j < pr->robot.n_joints && files->n_warnings < SCARA_PLAN_MAX_WARNINGS; ++j)
+    {
+        if (fabs(end.sample.u[j]) > 1e-3)
+        {
+            snprintf(files->warnings[files->n_warnings++], sizeof files->warnings[0],
+                     "joint %u needs %.3f V (%.3f A) to hold at the end; the drive plays 0 V after the "
+                     "table, so without a brake or a hold it moves",
+                     j + 1, end.sample.u[j], end.sample.i[j]);
+        }
+    }
+}
+
+static void render_plan_json(FILE *f, const char *name, const scara_plan_problem_t *pr,
+                             const scara_plan_result_t *res, const scara_plan_files_t *files,
+                             const scara_vtab_header_t *hdr)
+{
+    const unsigned n = pr->robot.n_joints;
+    const double dt = pr->settings.table_dt;
+    fprintf(f, "{\n  \"format\": \"scara-plan/1\",\n  \"task\": ");
+    json_string(f, name);
+    fprintf(f, ",\n  \"method\": \"%s\",\n", pr->settings.method == SCARA_METHOD_THESIS ? "thesis" : "auto");
+    fprintf(f, "  \"status\": \"ok\",\n  \"tf\": %.9g,\n  \"tf_start\": %.9g,\n  \"iterations\": %u,\n",
+            res->profile.tf, res->tf_start, res->iterations);
+    fprintf(f, "  \"rounds\": %u,\n  \"wall_s\": %.4f,\n  \"grid\": %u,\n  \"dense_grid\": %u,\n", res->rounds,
+            res->wall_s, res->grid, res->dense_grid);
+    fprintf(f, "  \"max_violation_grid\": %.6g,\n  \"max_violation_dense\": %.6g,\n", res->max_violation_grid,
+            res->max_violation_dense);
+    fprintf(f, "  \"max_violation_hold\": %.6g,\n  \"dI_hold_peak\": ",
+            isfinite(res->max_violation_hold) ? res->max_violation_hold : -1.0);
+    json_array(f, res->peak_di_hold, n);
+    fprintf(f, ",\n  \"warnings\": [");
+    for (unsigned w = 0; w < files->n_warnings; ++w)
+    {
+        fprintf(f, "%s\n    ", w ? "," : "");
+        json_string(f, files->warnings[w]);
+    }
+    fprintf(f, "%s],\n", files->n_warnings ? "\n  " : "");
+    fprintf(f, "  \"active\": [");
+    for (unsigned s = 0; s < res->n_spans; ++s)
+    {
+        fprintf(f, "%s\n    {\"limit\": \"%s\", \"joint\": %u, \"t0\": %.6g, \"t1\": %.6g}", s ? "," : "",
+                scara_limit_name(res->spans[s].limit), res->spans[s].joint + 1, res->spans[s].t0,
+                res->spans[s].t1);
+    }
+    fprintf(f, "%s],\n  \"peaks\": {", res->n_spans ? "\n  " : "");
+    for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
+    {
+        fprintf(f, "%s\n    \"%s\": ", k ? "," : "", scara_limit_name((scara_limit_kind_t)k));
+        json_array(f, res->peak[k], n);
+    }
+    fprintf(f, "\n  },\n  \"limits\": {");
+    for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
+    {
+        fprintf(f, "%s\n    \"%s\": ", k ? "," : "", scara_limit_name((scara_limit_kind_t)k));
+        json_array(f, res->limit[k], n);
+    }
+    fprintf(f, "\n  },\n  \"table\": {\"period_s\": %.9g, \"samples\": %u, \"lsb_uV\": [", dt, hdr->n_samples);
+    for (unsigned j = 0; j < n; ++j)
+    {
+        fprintf(f, "%s%u", j ? ", " : "", hdr->lsb_uv[j]);
+    }
+    fprintf(f, "], \"quantisation_error_V\": ");
+    json_array(f, files->quantisation_error, n);
+    fprintf(f, ", \"crc32c\": [");
+    for (unsigned j = 0; j < n; ++j)
+    {
+        fprintf(f, "%s%u", j ? ", " : "", hdr->joint_crc[j]);
+    }
+    fprintf(f, "]},\n  \"profile\": {\"form\": \"%s\", \"gamma_f\": %.17g, \"degree\": %u, \"knots\": ",
+            res->profile.phase ? "phase" : "time", res->profile.gamma_f, res->profile.degree);
+    json_array(f, res->profile.knots, res->profile.n_coef + res->profile.degree + 1);
+    fprintf(f, ", \"coef\": ");
+    json_array(f, res->profile.coef, res->profile.n_coef);
+    fprintf(f, "}\n}\n");
+}
+
+scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *pr, const scara_plan_result_t *res,
+                                 scara_plan_files_t *files)
+{
+    static const char *const names[SCARA_PLAN_N_FILES] = {"plan.json", "table.vtab", "table.csv",
+                                                          "trajectory.csv"};
+    if (files == NULL)
+    {
+        return SCARA_E_ARG;
+    }
+    memset(files, 0, sizeof *files);
+    for (unsigned i = 0; i < SCARA_PLAN_N_FILES; ++i)
+    {
+        files->file[i].name = names[i];
+    }
+    if (name == NULL || pr == NULL || res == NULL || res->status != SCARA_OK)
+    {
+        return fail(files, SCARA_E_ARG, "no finished plan to render");
+    }
+    const unsigned n = pr->robot.n_joints;
+    const double dt = pr->settings.table_dt;
+    const double n_real = ceil(res->profile.tf / dt - 1e-9);
+    if (!(n_real >= 1.0 && n_real <= (double)SCARA_VTAB_MAX_SAMPLES))
+    {
+        return fail(files, SCARA_E_CAPACITY, "the table would need more samples than a table holds");
+    }
+    const uint32_t ns = (uint32_t)n_real;
+    scara_jpath_t jp;
+    scara_status_t st = scara_jpath_init(&jp, &pr->robot, &pr->path, NULL);
+    if (st != SCARA_OK)
+    {
+        return fail(files, st, "path set-up");
+    }
+    double *volts = malloc(sizeof(double) * ns * n);
+    int16_t *codes = malloc(sizeof(int16_t) * ns * n);
+    if (volts == NULL || codes == NULL)
+    {
+        free(volts);
+        free(codes);
+        return fail(files, SCARA_E_INTERNAL, "out of memory");
+    }
+    scara_vtab_header_t hdr;
+    st = scara_plan_table(pr, &jp, &res->profile, dt, ns, volts);
+    if (st != SCARA_OK)
+    {
+        free(volts);
+        free(codes);
+        return fail(files, st, "sampling the voltage table");
+    }
+    st = render_vtab(pr, volts, ns, files, codes, &hdr);
+    free(volts);
+    if (st != SCARA_OK)
+    {
+        free(codes);
+        return fail(files, st, "encoding the voltage table");
+    }
+    find_warnings(pr, &jp, &res->profile, files);
+    files->n_samples = ns;
+    for (unsigned i = 0; i < SCARA_PLAN_N_FILES; ++i)
+    {
+        if (i == SCARA_PLAN_FILE_VTAB)
+        {
+            continue;
+        }
+        scara_plan_file_t *o = &files->file[i];
+        FILE *f = open_memstream(&o->data, &o->len);
+        if (f == NULL)
+        {
+            free(codes);
+            return fail(files, SCARA_E_INTERNAL, "out of memory");
+        }
+        if (i == SCARA_PLAN_FILE_JSON)
+        {
+            render_plan_json(f, name, pr, res, files, &hdr);
+        }
+        else if (i == SCARA_PLAN_FILE_TABLE_CSV)
+        {
+            render_table_csv(f, n, ns, dt, codes, &hdr);
+        }
+        else
+        {
+            render_trajectory_csv(f, pr, &jp, &res->profile, ns);
+        }
+        if (fclose(f) != 0 || o->data == NULL)
+        {
+            free(codes);
+            return fail(files, SCARA_E_INTERNAL, "out of memory");
+        }
+    }
+    free(codes);
+    return SCARA_OK;
+}
