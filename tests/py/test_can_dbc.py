@@ -49,8 +49,9 @@ def test_can_dbc_every_message_round_trips():
                 sig.update({s.name: 1 for s in m.signals if not s.multiplexer_ids and s.name != name})
                 assert m.decode(m.encode(sig), decode_choices=False) == sig
         else:
-            sig = {s.name: (1 << s.length) - 1 for s in m.signals}
-            assert m.decode(m.encode(sig), decode_choices=False) == sig
+            # the extreme raw value of each signal, negative for signed ones
+            sig = {s.name: -(1 << (s.length - 1)) if s.is_signed else (1 << s.length) - 1 for s in m.signals}
+            assert m.decode(m.encode(sig, scaling=False), decode_choices=False, scaling=False) == sig
 
 
 def test_can_dbc_golden_frames_match_c():

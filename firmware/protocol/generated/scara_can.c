@@ -272,6 +272,10 @@ int scara_can_ctrl_all_pack(
     case 24:
         break;
 
+    case 25:
+        dst_p[2] |= pack_left_shift_u8(src_p->log_decimation, 0u, 0xffu);
+        break;
+
     default:
         break;
     }
@@ -337,6 +341,10 @@ int scara_can_ctrl_all_unpack(
         break;
 
     case 24:
+        break;
+
+    case 25:
+        dst_p->log_decimation = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
         break;
 
     default:
@@ -435,6 +443,18 @@ bool scara_can_ctrl_all_query_what_is_in_range(uint8_t value)
 }
 
 bool scara_can_ctrl_all_query_what_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
+}
+
+bool scara_can_ctrl_all_log_decimation_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_ctrl_all_log_decimation_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 255.0));
 }
@@ -1238,6 +1258,10 @@ int scara_can_ctrl_n1_pack(
     case 24:
         break;
 
+    case 25:
+        dst_p[2] |= pack_left_shift_u8(src_p->log_decimation, 0u, 0xffu);
+        break;
+
     default:
         break;
     }
@@ -1303,6 +1327,10 @@ int scara_can_ctrl_n1_unpack(
         break;
 
     case 24:
+        break;
+
+    case 25:
+        dst_p->log_decimation = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
         break;
 
     default:
@@ -1401,6 +1429,18 @@ bool scara_can_ctrl_n1_query_what_is_in_range(uint8_t value)
 }
 
 bool scara_can_ctrl_n1_query_what_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
+}
+
+bool scara_can_ctrl_n1_log_decimation_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_ctrl_n1_log_decimation_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 255.0));
 }
@@ -2333,6 +2373,10 @@ int scara_can_ctrl_n2_pack(
     case 24:
         break;
 
+    case 25:
+        dst_p[2] |= pack_left_shift_u8(src_p->log_decimation, 0u, 0xffu);
+        break;
+
     default:
         break;
     }
@@ -2398,6 +2442,10 @@ int scara_can_ctrl_n2_unpack(
         break;
 
     case 24:
+        break;
+
+    case 25:
+        dst_p->log_decimation = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
         break;
 
     default:
@@ -2496,6 +2544,18 @@ bool scara_can_ctrl_n2_query_what_is_in_range(uint8_t value)
 }
 
 bool scara_can_ctrl_n2_query_what_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
+}
+
+bool scara_can_ctrl_n2_log_decimation_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_ctrl_n2_log_decimation_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 255.0));
 }
@@ -3428,6 +3488,10 @@ int scara_can_ctrl_n3_pack(
     case 24:
         break;
 
+    case 25:
+        dst_p[2] |= pack_left_shift_u8(src_p->log_decimation, 0u, 0xffu);
+        break;
+
     default:
         break;
     }
@@ -3493,6 +3557,10 @@ int scara_can_ctrl_n3_unpack(
         break;
 
     case 24:
+        break;
+
+    case 25:
+        dst_p->log_decimation = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
         break;
 
     default:
@@ -3591,6 +3659,18 @@ bool scara_can_ctrl_n3_query_what_is_in_range(uint8_t value)
 }
 
 bool scara_can_ctrl_n3_query_what_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
+}
+
+bool scara_can_ctrl_n3_log_decimation_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_ctrl_n3_log_decimation_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 255.0));
 }
@@ -4523,6 +4603,10 @@ int scara_can_ctrl_n4_pack(
     case 24:
         break;
 
+    case 25:
+        dst_p[2] |= pack_left_shift_u8(src_p->log_decimation, 0u, 0xffu);
+        break;
+
     default:
         break;
     }
@@ -4588,6 +4672,10 @@ int scara_can_ctrl_n4_unpack(
         break;
 
     case 24:
+        break;
+
+    case 25:
+        dst_p->log_decimation = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
         break;
 
     default:
@@ -4686,6 +4774,18 @@ bool scara_can_ctrl_n4_query_what_is_in_range(uint8_t value)
 }
 
 bool scara_can_ctrl_n4_query_what_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
+}
+
+bool scara_can_ctrl_n4_log_decimation_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_ctrl_n4_log_decimation_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 255.0));
 }
@@ -4918,4 +5018,476 @@ bool scara_can_hb_n4_fault_is_in_range(uint16_t value)
 bool scara_can_hb_n4_fault_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 65535.0));
+}
+
+int scara_can_log_n1_pack(
+    uint8_t *dst_p,
+    const struct scara_can_log_n1_t *src_p,
+    size_t size)
+{
+    uint16_t log_curr;
+    uint16_t log_volt;
+    uint32_t log_pos;
+
+    if (size < 8u) {
+        return (-EINVAL);
+    }
+
+    memset(&dst_p[0], 0, 8);
+
+    dst_p[0] |= pack_left_shift_u8(src_p->log_seq, 0u, 0xffu);
+    log_pos = (uint32_t)src_p->log_pos;
+    dst_p[1] |= pack_left_shift_u32(log_pos, 0u, 0xffu);
+    dst_p[2] |= pack_right_shift_u32(log_pos, 8u, 0xffu);
+    dst_p[3] |= pack_right_shift_u32(log_pos, 16u, 0xffu);
+    log_volt = (uint16_t)src_p->log_volt;
+    dst_p[4] |= pack_left_shift_u16(log_volt, 0u, 0xffu);
+    dst_p[5] |= pack_right_shift_u16(log_volt, 8u, 0xffu);
+    log_curr = (uint16_t)src_p->log_curr;
+    dst_p[6] |= pack_left_shift_u16(log_curr, 0u, 0xffu);
+    dst_p[7] |= pack_right_shift_u16(log_curr, 8u, 0xffu);
+
+    return (8);
+}
+
+int scara_can_log_n1_unpack(
+    struct scara_can_log_n1_t *dst_p,
+    const uint8_t *src_p,
+    size_t size)
+{
+    uint16_t log_curr;
+    uint16_t log_volt;
+    uint32_t log_pos;
+
+    if (size < 8u) {
+        return (-EINVAL);
+    }
+
+    dst_p->log_seq = unpack_right_shift_u8(src_p[0], 0u, 0xffu);
+    log_pos = unpack_right_shift_u32(src_p[1], 0u, 0xffu);
+    log_pos |= unpack_left_shift_u32(src_p[2], 8u, 0xffu);
+    log_pos |= unpack_left_shift_u32(src_p[3], 16u, 0xffu);
+
+    if ((log_pos & (1u << 23)) != 0u) {
+        log_pos |= 0xff000000u;
+    }
+
+    dst_p->log_pos = (int32_t)log_pos;
+    log_volt = unpack_right_shift_u16(src_p[4], 0u, 0xffu);
+    log_volt |= unpack_left_shift_u16(src_p[5], 8u, 0xffu);
+    dst_p->log_volt = (int16_t)log_volt;
+    log_curr = unpack_right_shift_u16(src_p[6], 0u, 0xffu);
+    log_curr |= unpack_left_shift_u16(src_p[7], 8u, 0xffu);
+    dst_p->log_curr = (int16_t)log_curr;
+
+    return (0);
+}
+
+int scara_can_log_n1_init(struct scara_can_log_n1_t *msg_p)
+{
+    if (msg_p == NULL) return -1;
+
+    memset(msg_p, 0, sizeof(struct scara_can_log_n1_t));
+
+    return 0;
+}
+
+bool scara_can_log_n1_log_seq_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_log_n1_log_seq_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
+}
+
+bool scara_can_log_n1_log_pos_is_in_range(int32_t value)
+{
+    return ((value >= -8388608) && (value <= 8388607));
+}
+
+bool scara_can_log_n1_log_pos_is_in_phys_range(double value)
+{
+    return ((value >= -8388608.0) && (value <= 8388607.0));
+}
+
+bool scara_can_log_n1_log_volt_is_in_range(int16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_log_n1_log_volt_is_in_phys_range(double value)
+{
+    return ((value >= -32.768) && (value <= 32.767));
+}
+
+bool scara_can_log_n1_log_curr_is_in_range(int16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_log_n1_log_curr_is_in_phys_range(double value)
+{
+    return ((value >= -32.768) && (value <= 32.767));
+}
+
+int scara_can_log_n2_pack(
+    uint8_t *dst_p,
+    const struct scara_can_log_n2_t *src_p,
+    size_t size)
+{
+    uint16_t log_curr;
+    uint16_t log_volt;
+    uint32_t log_pos;
+
+    if (size < 8u) {
+        return (-EINVAL);
+    }
+
+    memset(&dst_p[0], 0, 8);
+
+    dst_p[0] |= pack_left_shift_u8(src_p->log_seq, 0u, 0xffu);
+    log_pos = (uint32_t)src_p->log_pos;
+    dst_p[1] |= pack_left_shift_u32(log_pos, 0u, 0xffu);
+    dst_p[2] |= pack_right_shift_u32(log_pos, 8u, 0xffu);
+    dst_p[3] |= pack_right_shift_u32(log_pos, 16u, 0xffu);
+    log_volt = (uint16_t)src_p->log_volt;
+    dst_p[4] |= pack_left_shift_u16(log_volt, 0u, 0xffu);
+    dst_p[5] |= pack_right_shift_u16(log_volt, 8u, 0xffu);
+    log_curr = (uint16_t)src_p->log_curr;
+    dst_p[6] |= pack_left_shift_u16(log_curr, 0u, 0xffu);
+    dst_p[7] |= pack_right_shift_u16(log_curr, 8u, 0xffu);
+
+    return (8);
+}
+
+int scara_can_log_n2_unpack(
+    struct scara_can_log_n2_t *dst_p,
+    const uint8_t *src_p,
+    size_t size)
+{
+    uint16_t log_curr;
+    uint16_t log_volt;
+    uint32_t log_pos;
+
+    if (size < 8u) {
+        return (-EINVAL);
+    }
+
+    dst_p->log_seq = unpack_right_shift_u8(src_p[0], 0u, 0xffu);
+    log_pos = unpack_right_shift_u32(src_p[1], 0u, 0xffu);
+    log_pos |= unpack_left_shift_u32(src_p[2], 8u, 0xffu);
+    log_pos |= unpack_left_shift_u32(src_p[3], 16u, 0xffu);
+
+    if ((log_pos & (1u << 23)) != 0u) {
+        log_pos |= 0xff000000u;
+    }
+
+    dst_p->log_pos = (int32_t)log_pos;
+    log_volt = unpack_right_shift_u16(src_p[4], 0u, 0xffu);
+    log_volt |= unpack_left_shift_u16(src_p[5], 8u, 0xffu);
+    dst_p->log_volt = (int16_t)log_volt;
+    log_curr = unpack_right_shift_u16(src_p[6], 0u, 0xffu);
+    log_curr |= unpack_left_shift_u16(src_p[7], 8u, 0xffu);
+    dst_p->log_curr = (int16_t)log_curr;
+
+    return (0);
+}
+
+int scara_can_log_n2_init(struct scara_can_log_n2_t *msg_p)
+{
+    if (msg_p == NULL) return -1;
+
+    memset(msg_p, 0, sizeof(struct scara_can_log_n2_t));
+
+    return 0;
+}
+
+bool scara_can_log_n2_log_seq_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_log_n2_log_seq_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
+}
+
+bool scara_can_log_n2_log_pos_is_in_range(int32_t value)
+{
+    return ((value >= -8388608) && (value <= 8388607));
+}
+
+bool scara_can_log_n2_log_pos_is_in_phys_range(double value)
+{
+    return ((value >= -8388608.0) && (value <= 8388607.0));
+}
+
+bool scara_can_log_n2_log_volt_is_in_range(int16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_log_n2_log_volt_is_in_phys_range(double value)
+{
+    return ((value >= -32.768) && (value <= 32.767));
+}
+
+bool scara_can_log_n2_log_curr_is_in_range(int16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_log_n2_log_curr_is_in_phys_range(double value)
+{
+    return ((value >= -32.768) && (value <= 32.767));
+}
+
+int scara_can_log_n3_pack(
+    uint8_t *dst_p,
+    const struct scara_can_log_n3_t *src_p,
+    size_t size)
+{
+    uint16_t log_curr;
+    uint16_t log_volt;
+    uint32_t log_pos;
+
+    if (size < 8u) {
+        return (-EINVAL);
+    }
+
+    memset(&dst_p[0], 0, 8);
+
+    dst_p[0] |= pack_left_shift_u8(src_p->log_seq, 0u, 0xffu);
+    log_pos = (uint32_t)src_p->log_pos;
+    dst_p[1] |= pack_left_shift_u32(log_pos, 0u, 0xffu);
+    dst_p[2] |= pack_right_shift_u32(log_pos, 8u, 0xffu);
+    dst_p[3] |= pack_right_shift_u32(log_pos, 16u, 0xffu);
+    log_volt = (uint16_t)src_p->log_volt;
+    dst_p[4] |= pack_left_shift_u16(log_volt, 0u, 0xffu);
+    dst_p[5] |= pack_right_shift_u16(log_volt, 8u, 0xffu);
+    log_curr = (uint16_t)src_p->log_curr;
+    dst_p[6] |= pack_left_shift_u16(log_curr, 0u, 0xffu);
+    dst_p[7] |= pack_right_shift_u16(log_curr, 8u, 0xffu);
+
+    return (8);
+}
+
+int scara_can_log_n3_unpack(
+    struct scara_can_log_n3_t *dst_p,
+    const uint8_t *src_p,
+    size_t size)
+{
+    uint16_t log_curr;
+    uint16_t log_volt;
+    uint32_t log_pos;
+
+    if (size < 8u) {
+        return (-EINVAL);
+    }
+
+    dst_p->log_seq = unpack_right_shift_u8(src_p[0], 0u, 0xffu);
+    log_pos = unpack_right_shift_u32(src_p[1], 0u, 0xffu);
+    log_pos |= unpack_left_shift_u32(src_p[2], 8u, 0xffu);
+    log_pos |= unpack_left_shift_u32(src_p[3], 16u, 0xffu);
+
+    if ((log_pos & (1u << 23)) != 0u) {
+        log_pos |= 0xff000000u;
+    }
+
+    dst_p->log_pos = (int32_t)log_pos;
+    log_volt = unpack_right_shift_u16(src_p[4], 0u, 0xffu);
+    log_volt |= unpack_left_shift_u16(src_p[5], 8u, 0xffu);
+    dst_p->log_volt = (int16_t)log_volt;
+    log_curr = unpack_right_shift_u16(src_p[6], 0u, 0xffu);
+    log_curr |= unpack_left_shift_u16(src_p[7], 8u, 0xffu);
+    dst_p->log_curr = (int16_t)log_curr;
+
+    return (0);
+}
+
+int scara_can_log_n3_init(struct scara_can_log_n3_t *msg_p)
+{
+    if (msg_p == NULL) return -1;
+
+    memset(msg_p, 0, sizeof(struct scara_can_log_n3_t));
+
+    return 0;
+}
+
+bool scara_can_log_n3_log_seq_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_log_n3_log_seq_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
+}
+
+bool scara_can_log_n3_log_pos_is_in_range(int32_t value)
+{
+    return ((value >= -8388608) && (value <= 8388607));
+}
+
+bool scara_can_log_n3_log_pos_is_in_phys_range(double value)
+{
+    return ((value >= -8388608.0) && (value <= 8388607.0));
+}
+
+bool scara_can_log_n3_log_volt_is_in_range(int16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_log_n3_log_volt_is_in_phys_range(double value)
+{
+    return ((value >= -32.768) && (value <= 32.767));
+}
+
+bool scara_can_log_n3_log_curr_is_in_range(int16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_log_n3_log_curr_is_in_phys_range(double value)
+{
+    return ((value >= -32.768) && (value <= 32.767));
+}
+
+int scara_can_log_n4_pack(
+    uint8_t *dst_p,
+    const struct scara_can_log_n4_t *src_p,
+    size_t size)
+{
+    uint16_t log_curr;
+    uint16_t log_volt;
+    uint32_t log_pos;
+
+    if (size < 8u) {
+        return (-EINVAL);
+    }
+
+    memset(&dst_p[0], 0, 8);
+
+    dst_p[0] |= pack_left_shift_u8(src_p->log_seq, 0u, 0xffu);
+    log_pos = (uint32_t)src_p->log_pos;
+    dst_p[1] |= pack_left_shift_u32(log_pos, 0u, 0xffu);
+    dst_p[2] |= pack_right_shift_u32(log_pos, 8u, 0xffu);
+    dst_p[3] |= pack_right_shift_u32(log_pos, 16u, 0xffu);
+    log_volt = (uint16_t)src_p->log_volt;
+    dst_p[4] |= pack_left_shift_u16(log_volt, 0u, 0xffu);
+    dst_p[5] |= pack_right_shift_u16(log_volt, 8u, 0xffu);
+    log_curr = (uint16_t)src_p->log_curr;
+    dst_p[6] |= pack_left_shift_u16(log_curr, 0u, 0xffu);
+    dst_p[7] |= pack_right_shift_u16(log_curr, 8u, 0xffu);
+
+    return (8);
+}
+
+int scara_can_log_n4_unpack(
+    struct scara_can_log_n4_t *dst_p,
+    const uint8_t *src_p,
+    size_t size)
+{
+    uint16_t log_curr;
+    uint16_t log_volt;
+    uint32_t log_pos;
+
+    if (size < 8u) {
+        return (-EINVAL);
+    }
+
+    dst_p->log_seq = unpack_right_shift_u8(src_p[0], 0u, 0xffu);
+    log_pos = unpack_right_shift_u32(src_p[1], 0u, 0xffu);
+    log_pos |= unpack_left_shift_u32(src_p[2], 8u, 0xffu);
+    log_pos |= unpack_left_shift_u32(src_p[3], 16u, 0xffu);
+
+    if ((log_pos & (1u << 23)) != 0u) {
+        log_pos |= 0xff000000u;
+    }
+
+    dst_p->log_pos = (int32_t)log_pos;
+    log_volt = unpack_right_shift_u16(src_p[4], 0u, 0xffu);
+    log_volt |= unpack_left_shift_u16(src_p[5], 8u, 0xffu);
+    dst_p->log_volt = (int16_t)log_volt;
+    log_curr = unpack_right_shift_u16(src_p[6], 0u, 0xffu);
+    log_curr |= unpack_left_shift_u16(src_p[7], 8u, 0xffu);
+    dst_p->log_curr = (int16_t)log_curr;
+
+    return (0);
+}
+
+int scara_can_log_n4_init(struct scara_can_log_n4_t *msg_p)
+{
+    if (msg_p == NULL) return -1;
+
+    memset(msg_p, 0, sizeof(struct scara_can_log_n4_t));
+
+    return 0;
+}
+
+bool scara_can_log_n4_log_seq_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_log_n4_log_seq_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
+}
+
+bool scara_can_log_n4_log_pos_is_in_range(int32_t value)
+{
+    return ((value >= -8388608) && (value <= 8388607));
+}
+
+bool scara_can_log_n4_log_pos_is_in_phys_range(double value)
+{
+    return ((value >= -8388608.0) && (value <= 8388607.0));
+}
+
+bool scara_can_log_n4_log_volt_is_in_range(int16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_log_n4_log_volt_is_in_phys_range(double value)
+{
+    return ((value >= -32.768) && (value <= 32.767));
+}
+
+bool scara_can_log_n4_log_curr_is_in_range(int16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_log_n4_log_curr_is_in_phys_range(double value)
+{
+    return ((value >= -32.768) && (value <= 32.767));
 }

@@ -68,6 +68,10 @@ extern "C" {
 #define SCARA_CAN_CTRL_N4_FRAME_ID (0x204u)
 #define SCARA_CAN_DATA_N4_FRAME_ID (0x284u)
 #define SCARA_CAN_HB_N4_FRAME_ID (0x704u)
+#define SCARA_CAN_LOG_N1_FRAME_ID (0x381u)
+#define SCARA_CAN_LOG_N2_FRAME_ID (0x382u)
+#define SCARA_CAN_LOG_N3_FRAME_ID (0x383u)
+#define SCARA_CAN_LOG_N4_FRAME_ID (0x384u)
 
 /* Frame lengths in bytes. */
 #define SCARA_CAN_NMT_LENGTH (2u)
@@ -93,6 +97,10 @@ extern "C" {
 #define SCARA_CAN_CTRL_N4_LENGTH (8u)
 #define SCARA_CAN_DATA_N4_LENGTH (8u)
 #define SCARA_CAN_HB_N4_LENGTH (6u)
+#define SCARA_CAN_LOG_N1_LENGTH (8u)
+#define SCARA_CAN_LOG_N2_LENGTH (8u)
+#define SCARA_CAN_LOG_N3_LENGTH (8u)
+#define SCARA_CAN_LOG_N4_LENGTH (8u)
 
 /* Extended or standard frame types. */
 #define SCARA_CAN_NMT_IS_EXTENDED (0)
@@ -118,6 +126,10 @@ extern "C" {
 #define SCARA_CAN_CTRL_N4_IS_EXTENDED (0)
 #define SCARA_CAN_DATA_N4_IS_EXTENDED (0)
 #define SCARA_CAN_HB_N4_IS_EXTENDED (0)
+#define SCARA_CAN_LOG_N1_IS_EXTENDED (0)
+#define SCARA_CAN_LOG_N2_IS_EXTENDED (0)
+#define SCARA_CAN_LOG_N3_IS_EXTENDED (0)
+#define SCARA_CAN_LOG_N4_IS_EXTENDED (0)
 
 /* Frame cycle times in milliseconds. */
 
@@ -135,6 +147,7 @@ extern "C" {
 #define SCARA_CAN_CTRL_ALL_OPCODE_QUERY_CHOICE (22u)
 #define SCARA_CAN_CTRL_ALL_OPCODE_ACK_REQ_CHOICE (23u)
 #define SCARA_CAN_CTRL_ALL_OPCODE_CANCEL_CHOICE (24u)
+#define SCARA_CAN_CTRL_ALL_OPCODE_LOG_CHOICE (25u)
 
 #define SCARA_CAN_EMCY_N1_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_EMCY_N1_STATE_IDLE_CHOICE (1u)
@@ -230,6 +243,7 @@ extern "C" {
 #define SCARA_CAN_CTRL_N1_OPCODE_QUERY_CHOICE (22u)
 #define SCARA_CAN_CTRL_N1_OPCODE_ACK_REQ_CHOICE (23u)
 #define SCARA_CAN_CTRL_N1_OPCODE_CANCEL_CHOICE (24u)
+#define SCARA_CAN_CTRL_N1_OPCODE_LOG_CHOICE (25u)
 
 #define SCARA_CAN_HB_N1_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_HB_N1_STATE_IDLE_CHOICE (1u)
@@ -334,6 +348,7 @@ extern "C" {
 #define SCARA_CAN_CTRL_N2_OPCODE_QUERY_CHOICE (22u)
 #define SCARA_CAN_CTRL_N2_OPCODE_ACK_REQ_CHOICE (23u)
 #define SCARA_CAN_CTRL_N2_OPCODE_CANCEL_CHOICE (24u)
+#define SCARA_CAN_CTRL_N2_OPCODE_LOG_CHOICE (25u)
 
 #define SCARA_CAN_HB_N2_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_HB_N2_STATE_IDLE_CHOICE (1u)
@@ -438,6 +453,7 @@ extern "C" {
 #define SCARA_CAN_CTRL_N3_OPCODE_QUERY_CHOICE (22u)
 #define SCARA_CAN_CTRL_N3_OPCODE_ACK_REQ_CHOICE (23u)
 #define SCARA_CAN_CTRL_N3_OPCODE_CANCEL_CHOICE (24u)
+#define SCARA_CAN_CTRL_N3_OPCODE_LOG_CHOICE (25u)
 
 #define SCARA_CAN_HB_N3_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_HB_N3_STATE_IDLE_CHOICE (1u)
@@ -542,6 +558,7 @@ extern "C" {
 #define SCARA_CAN_CTRL_N4_OPCODE_QUERY_CHOICE (22u)
 #define SCARA_CAN_CTRL_N4_OPCODE_ACK_REQ_CHOICE (23u)
 #define SCARA_CAN_CTRL_N4_OPCODE_CANCEL_CHOICE (24u)
+#define SCARA_CAN_CTRL_N4_OPCODE_LOG_CHOICE (25u)
 
 #define SCARA_CAN_HB_N4_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_HB_N4_STATE_IDLE_CHOICE (1u)
@@ -576,6 +593,10 @@ extern "C" {
 #define SCARA_CAN_CTRL_N4_NAME "CTRL_N4"
 #define SCARA_CAN_DATA_N4_NAME "DATA_N4"
 #define SCARA_CAN_HB_N4_NAME "HB_N4"
+#define SCARA_CAN_LOG_N1_NAME "LOG_N1"
+#define SCARA_CAN_LOG_N2_NAME "LOG_N2"
+#define SCARA_CAN_LOG_N3_NAME "LOG_N3"
+#define SCARA_CAN_LOG_N4_NAME "LOG_N4"
 
 /* Signal Names. */
 #define SCARA_CAN_NMT_NMT_CMD_NAME "NmtCmd"
@@ -587,6 +608,7 @@ extern "C" {
 #define SCARA_CAN_CTRL_ALL_ARM_CRC_NAME "ArmCrc"
 #define SCARA_CAN_CTRL_ALL_START_TOKEN_NAME "StartToken"
 #define SCARA_CAN_CTRL_ALL_QUERY_WHAT_NAME "QueryWhat"
+#define SCARA_CAN_CTRL_ALL_LOG_DECIMATION_NAME "LogDecimation"
 #define SCARA_CAN_CTRL_ALL_START_DELAY_NAME "StartDelay"
 #define SCARA_CAN_CTRL_ALL_BEGIN_WINDOW_NAME "BeginWindow"
 #define SCARA_CAN_CTRL_ALL_BEGIN_JOINT_NAME "BeginJoint"
@@ -632,6 +654,7 @@ extern "C" {
 #define SCARA_CAN_CTRL_N1_ARM_CRC_NAME "ArmCrc"
 #define SCARA_CAN_CTRL_N1_START_TOKEN_NAME "StartToken"
 #define SCARA_CAN_CTRL_N1_QUERY_WHAT_NAME "QueryWhat"
+#define SCARA_CAN_CTRL_N1_LOG_DECIMATION_NAME "LogDecimation"
 #define SCARA_CAN_CTRL_N1_START_DELAY_NAME "StartDelay"
 #define SCARA_CAN_CTRL_N1_BEGIN_WINDOW_NAME "BeginWindow"
 #define SCARA_CAN_CTRL_N1_BEGIN_JOINT_NAME "BeginJoint"
@@ -683,6 +706,7 @@ extern "C" {
 #define SCARA_CAN_CTRL_N2_ARM_CRC_NAME "ArmCrc"
 #define SCARA_CAN_CTRL_N2_START_TOKEN_NAME "StartToken"
 #define SCARA_CAN_CTRL_N2_QUERY_WHAT_NAME "QueryWhat"
+#define SCARA_CAN_CTRL_N2_LOG_DECIMATION_NAME "LogDecimation"
 #define SCARA_CAN_CTRL_N2_START_DELAY_NAME "StartDelay"
 #define SCARA_CAN_CTRL_N2_BEGIN_WINDOW_NAME "BeginWindow"
 #define SCARA_CAN_CTRL_N2_BEGIN_JOINT_NAME "BeginJoint"
@@ -734,6 +758,7 @@ extern "C" {
 #define SCARA_CAN_CTRL_N3_ARM_CRC_NAME "ArmCrc"
 #define SCARA_CAN_CTRL_N3_START_TOKEN_NAME "StartToken"
 #define SCARA_CAN_CTRL_N3_QUERY_WHAT_NAME "QueryWhat"
+#define SCARA_CAN_CTRL_N3_LOG_DECIMATION_NAME "LogDecimation"
 #define SCARA_CAN_CTRL_N3_START_DELAY_NAME "StartDelay"
 #define SCARA_CAN_CTRL_N3_BEGIN_WINDOW_NAME "BeginWindow"
 #define SCARA_CAN_CTRL_N3_BEGIN_JOINT_NAME "BeginJoint"
@@ -785,6 +810,7 @@ extern "C" {
 #define SCARA_CAN_CTRL_N4_ARM_CRC_NAME "ArmCrc"
 #define SCARA_CAN_CTRL_N4_START_TOKEN_NAME "StartToken"
 #define SCARA_CAN_CTRL_N4_QUERY_WHAT_NAME "QueryWhat"
+#define SCARA_CAN_CTRL_N4_LOG_DECIMATION_NAME "LogDecimation"
 #define SCARA_CAN_CTRL_N4_START_DELAY_NAME "StartDelay"
 #define SCARA_CAN_CTRL_N4_BEGIN_WINDOW_NAME "BeginWindow"
 #define SCARA_CAN_CTRL_N4_BEGIN_JOINT_NAME "BeginJoint"
@@ -796,6 +822,22 @@ extern "C" {
 #define SCARA_CAN_HB_N4_PROTO_NAME "Proto"
 #define SCARA_CAN_HB_N4_FLAGS_NAME "Flags"
 #define SCARA_CAN_HB_N4_FAULT_NAME "Fault"
+#define SCARA_CAN_LOG_N1_LOG_SEQ_NAME "LogSeq"
+#define SCARA_CAN_LOG_N1_LOG_POS_NAME "LogPos"
+#define SCARA_CAN_LOG_N1_LOG_VOLT_NAME "LogVolt"
+#define SCARA_CAN_LOG_N1_LOG_CURR_NAME "LogCurr"
+#define SCARA_CAN_LOG_N2_LOG_SEQ_NAME "LogSeq"
+#define SCARA_CAN_LOG_N2_LOG_POS_NAME "LogPos"
+#define SCARA_CAN_LOG_N2_LOG_VOLT_NAME "LogVolt"
+#define SCARA_CAN_LOG_N2_LOG_CURR_NAME "LogCurr"
+#define SCARA_CAN_LOG_N3_LOG_SEQ_NAME "LogSeq"
+#define SCARA_CAN_LOG_N3_LOG_POS_NAME "LogPos"
+#define SCARA_CAN_LOG_N3_LOG_VOLT_NAME "LogVolt"
+#define SCARA_CAN_LOG_N3_LOG_CURR_NAME "LogCurr"
+#define SCARA_CAN_LOG_N4_LOG_SEQ_NAME "LogSeq"
+#define SCARA_CAN_LOG_N4_LOG_POS_NAME "LogPos"
+#define SCARA_CAN_LOG_N4_LOG_VOLT_NAME "LogVolt"
+#define SCARA_CAN_LOG_N4_LOG_CURR_NAME "LogCurr"
 
 /**
  * Signals in message NMT.
@@ -876,6 +918,13 @@ struct scara_can_ctrl_all_t {
      * Offset: 0
      */
     uint8_t query_what;
+
+    /**
+     * Range: 0..255 (0..255 tick)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t log_decimation;
 
     /**
      * Range: 0..65535 (0..65535 tick)
@@ -1227,6 +1276,13 @@ struct scara_can_ctrl_n1_t {
      * Offset: 0
      */
     uint8_t query_what;
+
+    /**
+     * Range: 0..255 (0..255 tick)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t log_decimation;
 
     /**
      * Range: 0..65535 (0..65535 tick)
@@ -1631,6 +1687,13 @@ struct scara_can_ctrl_n2_t {
     uint8_t query_what;
 
     /**
+     * Range: 0..255 (0..255 tick)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t log_decimation;
+
+    /**
      * Range: 0..65535 (0..65535 tick)
      * Scale: 1
      * Offset: 0
@@ -2031,6 +2094,13 @@ struct scara_can_ctrl_n3_t {
      * Offset: 0
      */
     uint8_t query_what;
+
+    /**
+     * Range: 0..255 (0..255 tick)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t log_decimation;
 
     /**
      * Range: 0..65535 (0..65535 tick)
@@ -2435,6 +2505,13 @@ struct scara_can_ctrl_n4_t {
     uint8_t query_what;
 
     /**
+     * Range: 0..255 (0..255 tick)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t log_decimation;
+
+    /**
      * Range: 0..65535 (0..65535 tick)
      * Scale: 1
      * Offset: 0
@@ -2528,6 +2605,154 @@ struct scara_can_hb_n4_t {
      * Offset: 0
      */
     uint16_t fault;
+};
+
+/**
+ * Signals in message LOG_N1.
+ *
+ * Drive 1 log record, one per LogDecimation ticks while logging: LogSeq = tick index / decimation mod 256 (gaps show lost frames), LogPos = encoder counts (motor side, wraps at 24 bits), LogVolt = applied voltage, LogCurr = measured armature current.
+ *
+ * All signal values are as on the CAN bus.
+ */
+struct scara_can_log_n1_t {
+    /**
+     * Range: 0..255 (0..255 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t log_seq;
+
+    /**
+     * Range: -8388608..8388607 (-8388608..8388607 count)
+     * Scale: 1
+     * Offset: 0
+     */
+    int32_t log_pos;
+
+    /**
+     * Range: -32768..32767 (-32.768..32.767 V)
+     * Scale: 0.001
+     * Offset: 0
+     */
+    int16_t log_volt;
+
+    /**
+     * Range: -32768..32767 (-32.768..32.767 A)
+     * Scale: 0.001
+     * Offset: 0
+     */
+    int16_t log_curr;
+};
+
+/**
+ * Signals in message LOG_N2.
+ *
+ * Drive 2 log record, one per LogDecimation ticks while logging: LogSeq = tick index / decimation mod 256 (gaps show lost frames), LogPos = encoder counts (motor side, wraps at 24 bits), LogVolt = applied voltage, LogCurr = measured armature current.
+ *
+ * All signal values are as on the CAN bus.
+ */
+struct scara_can_log_n2_t {
+    /**
+     * Range: 0..255 (0..255 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t log_seq;
+
+    /**
+     * Range: -8388608..8388607 (-8388608..8388607 count)
+     * Scale: 1
+     * Offset: 0
+     */
+    int32_t log_pos;
+
+    /**
+     * Range: -32768..32767 (-32.768..32.767 V)
+     * Scale: 0.001
+     * Offset: 0
+     */
+    int16_t log_volt;
+
+    /**
+     * Range: -32768..32767 (-32.768..32.767 A)
+     * Scale: 0.001
+     * Offset: 0
+     */
+    int16_t log_curr;
+};
+
+/**
+ * Signals in message LOG_N3.
+ *
+ * Drive 3 log record, one per LogDecimation ticks while logging: LogSeq = tick index / decimation mod 256 (gaps show lost frames), LogPos = encoder counts (motor side, wraps at 24 bits), LogVolt = applied voltage, LogCurr = measured armature current.
+ *
+ * All signal values are as on the CAN bus.
+ */
+struct scara_can_log_n3_t {
+    /**
+     * Range: 0..255 (0..255 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t log_seq;
+
+    /**
+     * Range: -8388608..8388607 (-8388608..8388607 count)
+     * Scale: 1
+     * Offset: 0
+     */
+    int32_t log_pos;
+
+    /**
+     * Range: -32768..32767 (-32.768..32.767 V)
+     * Scale: 0.001
+     * Offset: 0
+     */
+    int16_t log_volt;
+
+    /**
+     * Range: -32768..32767 (-32.768..32.767 A)
+     * Scale: 0.001
+     * Offset: 0
+     */
+    int16_t log_curr;
+};
+
+/**
+ * Signals in message LOG_N4.
+ *
+ * Drive 4 log record, one per LogDecimation ticks while logging: LogSeq = tick index / decimation mod 256 (gaps show lost frames), LogPos = encoder counts (motor side, wraps at 24 bits), LogVolt = applied voltage, LogCurr = measured armature current.
+ *
+ * All signal values are as on the CAN bus.
+ */
+struct scara_can_log_n4_t {
+    /**
+     * Range: 0..255 (0..255 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t log_seq;
+
+    /**
+     * Range: -8388608..8388607 (-8388608..8388607 count)
+     * Scale: 1
+     * Offset: 0
+     */
+    int32_t log_pos;
+
+    /**
+     * Range: -32768..32767 (-32.768..32.767 V)
+     * Scale: 0.001
+     * Offset: 0
+     */
+    int16_t log_volt;
+
+    /**
+     * Range: -32768..32767 (-32.768..32.767 A)
+     * Scale: 0.001
+     * Offset: 0
+     */
+    int16_t log_curr;
 };
 
 /**
@@ -2801,6 +3026,28 @@ bool scara_can_ctrl_all_query_what_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool scara_can_ctrl_all_query_what_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_all_log_decimation_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_all_log_decimation_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -3939,6 +4186,28 @@ bool scara_can_ctrl_n1_query_what_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool scara_can_ctrl_n1_query_what_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n1_log_decimation_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n1_log_decimation_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -5254,6 +5523,28 @@ bool scara_can_ctrl_n2_query_what_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
+bool scara_can_ctrl_n2_log_decimation_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n2_log_decimation_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
 bool scara_can_ctrl_n2_start_delay_is_in_range(uint16_t value);
 
 /**
@@ -6553,6 +6844,28 @@ bool scara_can_ctrl_n3_query_what_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool scara_can_ctrl_n3_query_what_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n3_log_decimation_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n3_log_decimation_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -7868,6 +8181,28 @@ bool scara_can_ctrl_n4_query_what_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
+bool scara_can_ctrl_n4_log_decimation_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n4_log_decimation_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
 bool scara_can_ctrl_n4_start_delay_is_in_range(uint16_t value);
 
 /**
@@ -8176,6 +8511,506 @@ bool scara_can_hb_n4_fault_is_in_range(uint16_t value);
  * @return true if in range, false otherwise.
  */
 bool scara_can_hb_n4_fault_is_in_phys_range(double value);
+
+/**
+ * Pack message LOG_N1.
+ *
+ * @param[out] dst_p Buffer to pack the message into.
+ * @param[in] src_p Data to pack.
+ * @param[in] size Size of dst_p.
+ *
+ * @return Size of packed data, or negative error code.
+ */
+int scara_can_log_n1_pack(
+    uint8_t *dst_p,
+    const struct scara_can_log_n1_t *src_p,
+    size_t size);
+
+/**
+ * Unpack message LOG_N1.
+ *
+ * @param[out] dst_p Object to unpack the message into.
+ * @param[in] src_p Message to unpack.
+ * @param[in] size Size of src_p.
+ *
+ * @return zero(0) or negative error code.
+ */
+int scara_can_log_n1_unpack(
+    struct scara_can_log_n1_t *dst_p,
+    const uint8_t *src_p,
+    size_t size);
+
+/**
+ * Init message fields to default values from LOG_N1.
+ *
+ * @param[in] msg_p Message to init.
+ *
+ * @return zero(0) on success or (-1) in case of nullptr argument.
+ */
+int scara_can_log_n1_init(struct scara_can_log_n1_t *msg_p);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n1_log_seq_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n1_log_seq_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n1_log_pos_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n1_log_pos_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n1_log_volt_is_in_range(int16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n1_log_volt_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n1_log_curr_is_in_range(int16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n1_log_curr_is_in_phys_range(double value);
+
+/**
+ * Pack message LOG_N2.
+ *
+ * @param[out] dst_p Buffer to pack the message into.
+ * @param[in] src_p Data to pack.
+ * @param[in] size Size of dst_p.
+ *
+ * @return Size of packed data, or negative error code.
+ */
+int scara_can_log_n2_pack(
+    uint8_t *dst_p,
+    const struct scara_can_log_n2_t *src_p,
+    size_t size);
+
+/**
+ * Unpack message LOG_N2.
+ *
+ * @param[out] dst_p Object to unpack the message into.
+ * @param[in] src_p Message to unpack.
+ * @param[in] size Size of src_p.
+ *
+ * @return zero(0) or negative error code.
+ */
+int scara_can_log_n2_unpack(
+    struct scara_can_log_n2_t *dst_p,
+    const uint8_t *src_p,
+    size_t size);
+
+/**
+ * Init message fields to default values from LOG_N2.
+ *
+ * @param[in] msg_p Message to init.
+ *
+ * @return zero(0) on success or (-1) in case of nullptr argument.
+ */
+int scara_can_log_n2_init(struct scara_can_log_n2_t *msg_p);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n2_log_seq_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n2_log_seq_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n2_log_pos_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n2_log_pos_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n2_log_volt_is_in_range(int16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n2_log_volt_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n2_log_curr_is_in_range(int16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n2_log_curr_is_in_phys_range(double value);
+
+/**
+ * Pack message LOG_N3.
+ *
+ * @param[out] dst_p Buffer to pack the message into.
+ * @param[in] src_p Data to pack.
+ * @param[in] size Size of dst_p.
+ *
+ * @return Size of packed data, or negative error code.
+ */
+int scara_can_log_n3_pack(
+    uint8_t *dst_p,
+    const struct scara_can_log_n3_t *src_p,
+    size_t size);
+
+/**
+ * Unpack message LOG_N3.
+ *
+ * @param[out] dst_p Object to unpack the message into.
+ * @param[in] src_p Message to unpack.
+ * @param[in] size Size of src_p.
+ *
+ * @return zero(0) or negative error code.
+ */
+int scara_can_log_n3_unpack(
+    struct scara_can_log_n3_t *dst_p,
+    const uint8_t *src_p,
+    size_t size);
+
+/**
+ * Init message fields to default values from LOG_N3.
+ *
+ * @param[in] msg_p Message to init.
+ *
+ * @return zero(0) on success or (-1) in case of nullptr argument.
+ */
+int scara_can_log_n3_init(struct scara_can_log_n3_t *msg_p);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n3_log_seq_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n3_log_seq_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n3_log_pos_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n3_log_pos_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n3_log_volt_is_in_range(int16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n3_log_volt_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n3_log_curr_is_in_range(int16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n3_log_curr_is_in_phys_range(double value);
+
+/**
+ * Pack message LOG_N4.
+ *
+ * @param[out] dst_p Buffer to pack the message into.
+ * @param[in] src_p Data to pack.
+ * @param[in] size Size of dst_p.
+ *
+ * @return Size of packed data, or negative error code.
+ */
+int scara_can_log_n4_pack(
+    uint8_t *dst_p,
+    const struct scara_can_log_n4_t *src_p,
+    size_t size);
+
+/**
+ * Unpack message LOG_N4.
+ *
+ * @param[out] dst_p Object to unpack the message into.
+ * @param[in] src_p Message to unpack.
+ * @param[in] size Size of src_p.
+ *
+ * @return zero(0) or negative error code.
+ */
+int scara_can_log_n4_unpack(
+    struct scara_can_log_n4_t *dst_p,
+    const uint8_t *src_p,
+    size_t size);
+
+/**
+ * Init message fields to default values from LOG_N4.
+ *
+ * @param[in] msg_p Message to init.
+ *
+ * @return zero(0) on success or (-1) in case of nullptr argument.
+ */
+int scara_can_log_n4_init(struct scara_can_log_n4_t *msg_p);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n4_log_seq_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n4_log_seq_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n4_log_pos_is_in_range(int32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n4_log_pos_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n4_log_volt_is_in_range(int16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n4_log_volt_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n4_log_curr_is_in_range(int16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_log_n4_log_curr_is_in_phys_range(double value);
 
 
 #ifdef __cplusplus
