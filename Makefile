@@ -25,7 +25,10 @@ ARM_SIZE := arm-none-eabi-size
 WARN := -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wdouble-promotion \
         -Wstrict-prototypes -Wmissing-prototypes -Wundef -Wcast-align -Wswitch-enum
 CSTD := -std=c11
-INC  := -Ilib/core -Ilib/vtab -Ilib/task -Ilib/plan -Ilib/sim -Itools/cli -Itests/unit -I$(UNITY_DIR)/src
+INC  := -Ilib/core -Ilib/vtab -Ilib/task -Ilib/plan -Ilib/sim -Itools/cli
+# Only test sources see the test support headers and Unity (never a library object).
+TEST_INC := -Itests/unit -I$(UNITY_DIR)/src
+inc_for = $(INC) $(if $(filter tests/%,$(1)),$(TEST_INC))
 UNITY_DEFS := -DUNITY_SUPPORT_64  # doubles are on in the bundled unity_config.h
 
 # Tests mix double reference arithmetic with scara_real_t on purpose: no conversion warnings.
@@ -81,7 +84,7 @@ define variant_rules
 $(BUILD)/obj/$(1)/%.o: %.c $(wildcard lib/*/*.h) $(wildcard tests/unit/*.h)
 	@mkdir -p $$(@D)
 	@echo "  CC [$(1)] $$<"
-	$(Q)$(CC) $(CFLAGS_$(1)) $$(call warn_for,$$<) $(UNITY_DEFS) $(INC) -c $$< -o $$@
+	$(Q)$(CC) $(CFLAGS_$(1)) $$(call warn_for,$$<) $(UNITY_DEFS) $$(call inc_for,$$<) $$(EXTRA_INC) -c $$< -o $$@
 endef
 $(foreach v,host float asan,$(eval $(call variant_rules,$(v))))
 

@@ -8,49 +8,62 @@
 #   build/fuzz/fuzz_drive_frames       libFuzzer harness, `make fuzz [FUZZ_SECONDS=N]`
 #   build/fwbench/tick_bench           host build of the core for callgrind (tools/bench)
 
-FW_INC   := -Ifirmware/core -Ifirmware/protocol -Ifirmware/protocol/generated -Itools/can \
-            -Itests/firmware -Ilib/core -Ilib/vtab
+# Include paths by layer: the drive core and the Cortex-M image see only the protocol, the core
+# and the table format; the host engine and the Linux port add their folders; only the test
+# sources see tests/firmware and Unity.
+FW_CORE_INC := -Ifirmware/core -Ifirmware/protocol -Ifirmware/protocol/generated -Ilib/core \
+               -Ilib/vtab
+FW_HOST_INC := $(FW_CORE_INC) -Ifirmware/host -Ifirmware/port/linux
+FW_TEST_INC := $(FW_HOST_INC) -Itests/firmware -I$(UNITY_DIR)/src
 FW_HDRS  := $(wildcard firmware/core/*.h firmware/protocol/*.h firmware/protocol/generated/*.h \
-              tools/can/*.h tests/firmware/*.h lib/vtab/*.h lib/core/scara_status.h)
-FW_CFLAGS := $(CSTD) $(WARN) -O2 -g $(FW_INC)
-FW_PORT_CFLAGS := $(FW_CFLAGS) -D_GNU_SOURCE
+              firmware/host/*.h firmware/port/linux/*.h tests/firmware/*.h lib/vtab/*.h \
+              lib/core/scara_status.h)
+FW_CFLAGS := $(CSTD) $(WARN) -O2 -g
 
 # the drive core and what it shares with the host: generated pack/unpack, table format, CRC
 FW_CORE_SRC := firmware/core/scara_drive.c firmware/protocol/generated/scara_can.c \
                lib/vtab/scara_vtab.c lib/vtab/scara_crc32c.c
 FW_CORE_OBJS := $(patsubst %.c,$(BUILD)/obj/fw/%.o,$(FW_CORE_SRC))
-FW_ENGINE_OBJS := $(BUILD)/obj/fw/tools/can/stream_engine.o
+# the host protocol engine (firmware/host) and the Linux SocketCAN socket (firmware/port/linux)
+FW_HOST_OBJS := $(BUILD)/obj/fw/firmware/host/scara_host.o
+FW_SOCKETCAN_OBJS := $(BUILD)/obj/fw/firmware/port/linux/scara_socketcan.o
 
 $(BUILD)/obj/fw/%.o: %.c $(FW_HDRS)
 	@mkdir -p $(@D)
-	$(CC) $(FW_CFLAGS) -c $< -o $@
+	$(CC) $(FW_CFLAGS) $(FW_CORE_INC) -c $< -o $@
+
+$(BUILD)/obj/fw/firmware/host/%.o: firmware/host/%.c $(FW_HDRS)
+	@mkdir -p $(@D)
+	$(CC) $(FW_CFLAGS) $(FW_HOST_INC) -c $< -o $@
 
 $(BUILD)/obj/fw/firmware/port/linux/%.o: firmware/port/linux/%.c $(FW_HDRS)
 	@mkdir -p $(@D)
-	$(CC) $(FW_PORT_CFLAGS) -c $< -o $@
+	$(CC) $(FW_CFLAGS) -D_GNU_SOURCE $(FW_HOST_INC) -c $< -o $@
 
 $(BUILD)/obj/fwunity/%.o: %.c $(FW_HDRS)
 	@mkdir -p $(@D)
-	$(CC) $(FW_CFLAGS) $(UNITY_DEFS) -I$(UNITY_DIR)/src -c $< -o $@
+	$(CC) $(FW_CFLAGS) $(UNITY_DEFS) $(FW_TEST_INC) -c $< -o $@
 
 # ---- Linux sim-drive --------------------------------------------------------------------
 
-$(BUILD)/bin/scara-drive: $(BUILD)/obj/fw/firmware/port/linux/main.o $(FW_CORE_OBJS)
+$(BUILD)/bin/scara-drive: $(BUILD)/obj/fw/firmware/port/linux/main.o $(FW_SOCKETCAN_OBJS) \
+                          $(FW_CORE_OBJS)
 	@mkdir -p $(@D)
 	$(CC) -o $@ $^ -lm
 
 FW_BINS += $(BUILD)/bin/scara-drive
 
 # ---- scara-stream: the top Makefile builds it from tools/cli/scara_stream.c + libscara.a;
-# these objects go in front of the library on its link line.
-STREAM_EXTRA_OBJS := $(BUILD)/obj/host/tools/can/stream_engine.o \
-                     $(BUILD)/obj/host/firmware/protocol/generated/scara_can.o \
-                     $(BUILD)/obj/host/lib/vtab/scara_vtab.o $(BUILD)/obj/host/lib/vtab/scara_crc32c.o
+# the host engine, the socket and the generated pack/unpack go in front of the library.
+STREAM_EXTRA_OBJS := $(FW_HOST_OBJS) $(FW_SOCKETCAN_OBJS) \
+                     $(BUILD)/obj/fw/firmware/protocol/generated/scara_can.o
 $(BUILD)/bin/scara-stream: $(STREAM_EXTRA_OBJS)
+$(foreach v,host float asan,$(BUILD)/obj/$(v)/tools/cli/scara_stream.o): EXTRA_INC := $(FW_HOST_INC)
+$(foreach v,host float asan,$(BUILD)/obj/$(v)/tools/cli/scara_stream.o): $(FW_HDRS)
 
 # ---- Unity suites -----------------------------------------------------------------------
 
-FW_TEST_SUPPORT := $(BUILD)/obj/fwunity/tests/firmware/fw_sim.o $(FW_ENGINE_OBJS) $(FW_CORE_OBJS) \
+FW_TEST_SUPPORT := $(BUILD)/obj/fwunity/tests/firmware/fw_sim.o $(FW_HOST_OBJS) $(FW_CORE_OBJS) \
                    $(BUILD)/obj/host/unity.o
 
 $(BUILD)/tests/firmware/test_fw_%: $(BUILD)/obj/fwunity/tests/firmware/test_fw_%.o $(FW_TEST_SUPPORT)
@@ -68,7 +81,7 @@ $(BUILD)/fwbench/tick_bench: $(BUILD)/obj/fw/firmware/bench/tick_bench.o $(FW_CO
 # ---- Cortex-M4 image -------------------------------------------------------------------
 
 FW_ARM_FLAGS := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 $(CSTD) $(WARN) -Os \
-                -ffunction-sections -fdata-sections -DSCARA_USE_FLOAT $(FW_INC)
+                -ffunction-sections -fdata-sections -DSCARA_USE_FLOAT $(FW_CORE_INC)
 FW_ARM_SRC := $(FW_CORE_SRC) firmware/port/cortexm/main.c firmware/port/cortexm/startup.c
 FW_ARM_OBJS := $(patsubst %.c,$(BUILD)/cortexm-fw/%.o,$(FW_ARM_SRC))
 FW_ELF := $(BUILD)/cortexm-fw/scara-drive.elf
@@ -95,7 +108,7 @@ FUZZ_SRC := tests/fuzz/fuzz_drive_frames.c $(FW_CORE_SRC)
 $(BUILD)/fuzz/fuzz_drive_frames: $(FUZZ_SRC) $(FW_HDRS)
 	@mkdir -p $(@D)
 	$(FUZZ_CC) -std=c11 -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
-	    $(FW_INC) -DSCARA_DRIVE_MAX_SAMPLES=512u -Itests/fuzz -o $@ $(FUZZ_SRC) -lm
+	    $(FW_CORE_INC) -DSCARA_DRIVE_MAX_SAMPLES=512u -Itests/fuzz -o $@ $(FUZZ_SRC) -lm
 
 fuzz: $(BUILD)/fuzz/fuzz_drive_frames
 	@mkdir -p $(BUILD)/fuzz/corpus

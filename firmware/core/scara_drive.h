@@ -25,6 +25,7 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "scara_frame.h"
 #include "scara_vtab.h"
 
 /* Largest table a drive holds (samples of its one joint). RAM = 64 + 2 * this bytes. */
@@ -46,18 +47,6 @@ _Static_assert(SCARA_DRIVE_MAX_SAMPLES >= 1u && SCARA_DRIVE_MAX_SAMPLES <= 49000
 _Static_assert((SCARA_DRIVE_TXQ & (SCARA_DRIVE_TXQ - 1u)) == 0u, "TXQ must be a power of two");
 _Static_assert(SCARA_DRIVE_MAX_WINDOW >= 2u && SCARA_DRIVE_MAX_WINDOW <= 255u, "window range");
 
-/* A classic CAN frame as the port hands it over. */
-#define SCARA_FRAME_EFF 0x01u /* 29-bit identifier */
-#define SCARA_FRAME_RTR 0x02u /* remote request */
-#define SCARA_FRAME_ERR 0x04u /* controller error frame (Linux); ignored by the core */
-typedef struct
-{
-    uint32_t id;     /* 11-bit (or 29-bit with SCARA_FRAME_EFF) identifier */
-    uint8_t len;     /* payload bytes, 0..8 */
-    uint8_t flags;   /* SCARA_FRAME_* */
-    uint8_t data[8];
-    uint32_t ts_us;  /* receive time on the port's clock; 0 = unknown (the core uses now) */
-} scara_frame_t;
 
 typedef enum
 {

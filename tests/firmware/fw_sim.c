@@ -152,9 +152,9 @@ void sim_reboot(sim_t *s, int i)
     (void)scara_drive_init(&sd->drv, &cfg, &port);
 }
 
-void sim_start_host(sim_t *s, const se_opts_t *opt)
+void sim_start_host(sim_t *s, const scara_host_opts_t *opt)
 {
-    se_node_cfg_t nodes[SIM_MAX_DRIVES];
+    scara_host_node_cfg_t nodes[SIM_MAX_DRIVES];
     for (int i = 0; i < s->n_drives; i++) {
         const scara_drive_config_t *cfg = &s->d[i].drv.cfg;
         uint32_t period_us = 0;
@@ -164,11 +164,11 @@ void sim_start_host(sim_t *s, const se_opts_t *opt)
         nodes[i].node = cfg->node;
         nodes[i].joint = cfg->joint;
         nodes[i].blob = blobs[i];
-        nodes[i].len = se_make_blob(s->table, s->table_len, cfg->joint, blobs[i],
+        nodes[i].len = scara_host_make_blob(s->table, s->table_len, cfg->joint, blobs[i],
                                     SCARA_DRIVE_BLOB_MAX, &nodes[i].table_crc,
                                     &nodes[i].n_samples, &period_us);
     }
-    se_init(&s->host, opt, nodes, (unsigned)s->n_drives, host_send, s, s->t);
+    scara_host_init(&s->host, opt, nodes, (unsigned)s->n_drives, host_send, s, s->t);
     s->host_active = true;
     s->host_started = true;
 }
@@ -227,7 +227,7 @@ static void deliver(sim_t *s, int sender, int receiver, const scara_frame_t *f0)
         scara_frame_t h = *g;
         if (receiver == SIM_HOST) {
             if (s->host_active) {
-                se_rx(&s->host, &h, s->t);
+                scara_host_rx(&s->host, &h, s->t);
             }
         } else {
             sim_drive_t *sd = &s->d[receiver];
@@ -289,10 +289,10 @@ static bool any_tx(const sim_t *s)
     return false;
 }
 
-se_result_t sim_run(sim_t *s, uint64_t t_end_us, bool stop_on_result)
+scara_host_result_t sim_run(sim_t *s, uint64_t t_end_us, bool stop_on_result)
 {
     uint64_t next_poll = s->t;
-    se_result_t r = s->host_started ? s->host.result : SE_PENDING;
+    scara_host_result_t r = s->host_started ? s->host.result : SCARA_HOST_PENDING;
     while (s->t < t_end_us) {
         /* events at time t */
         if (s->t >= s->bus_free_us && any_tx(s)) {
@@ -316,9 +316,9 @@ se_result_t sim_run(sim_t *s, uint64_t t_end_us, bool stop_on_result)
             }
         }
         if (s->host_started && s->host_active && s->t >= next_poll) {
-            r = se_poll(&s->host, s->t);
+            r = scara_host_poll(&s->host, s->t);
             next_poll = s->t + s->host_poll_us;
-            if (stop_on_result && r != SE_PENDING) {
+            if (stop_on_result && r != SCARA_HOST_PENDING) {
                 /* let the last frames (ABORT) reach the drives */
                 const uint64_t tail = s->t + 5000u;
                 while (s->t < tail) {

@@ -1,6 +1,6 @@
 /* fw_sim.h: a deterministic in-process CAN bus for the firmware tests.
  *
- * One host engine (tools/can/stream_engine) and up to four drive cores share a simulated
+ * One host engine (firmware/host/scara_host) and up to four drive cores share a simulated
  * classic-CAN bus at 1 Mbit/s: frames wait in per-node queues, the lowest identifier wins
  * arbitration, each frame occupies the bus for its worst-case stuffed length (55 + 10 n bits),
  * and a fault hook decides per receiver whether a frame is delivered, dropped, duplicated,
@@ -15,7 +15,7 @@
 #include <stdint.h>
 
 #include "scara_drive.h"
-#include "stream_engine.h"
+#include "scara_host.h"
 
 #define SIM_MAX_DRIVES 4
 #define SIM_QCAP 256
@@ -60,7 +60,7 @@ typedef struct
 typedef struct sim
 {
     uint64_t t;
-    se_t host;
+    scara_host_t host;
     bool host_active;     /* polled and receiving (false = dead or stopped) */
     bool host_started;
     sim_queue_t host_txq;
@@ -88,9 +88,9 @@ uint32_t sim_make_table(uint8_t *buf, uint32_t cap, unsigned n_joints, uint32_t 
 /* Set up drives 1..n (node i+1, joint i) and the host engine (not started yet). */
 void sim_init(sim_t *s, int n_drives, const uint8_t *table, uint32_t table_len);
 /* Start the host engine with opts over all drives (blobs built from the table). */
-void sim_start_host(sim_t *s, const se_opts_t *opt);
+void sim_start_host(sim_t *s, const scara_host_opts_t *opt);
 /* Advance simulated time to t_end or until the host finishes (if stop_on_result). */
-se_result_t sim_run(sim_t *s, uint64_t t_end_us, bool stop_on_result);
+scara_host_result_t sim_run(sim_t *s, uint64_t t_end_us, bool stop_on_result);
 /* A deterministic pseudo-random number in [0, 1e6). */
 uint32_t sim_rand(sim_t *s);
 /* Compare drive i's applied samples with the table, bit for bit; true if all n match. */

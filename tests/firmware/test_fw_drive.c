@@ -6,7 +6,7 @@
 #include "scara_drive.h"
 #include "scara_proto.h"
 #include "scara_vtab.h"
-#include "stream_engine.h"
+#include "scara_host.h"
 #include "unity.h"
 
 /* ---- fake port --------------------------------------------------------------------------- */
@@ -139,7 +139,7 @@ static void make(uint32_t n)
     uint32_t per = 0;
     table_len = sim_make_table(table, sizeof table, 2, n);
     TEST_ASSERT_TRUE(table_len > 0);
-    blob_len = se_make_blob(table, table_len, 0, blob, sizeof blob, &blob_crc_joint, &n_samp, &per);
+    blob_len = scara_host_make_blob(table, table_len, 0, blob, sizeof blob, &blob_crc_joint, &n_samp, &per);
     TEST_ASSERT_EQUAL_UINT32(64u + 2u * n, blob_len);
 }
 

@@ -19,7 +19,7 @@
 static uint8_t table[4 * 32768 + 256];
 static uint32_t table_len;
 static sim_t sim;
-static se_opts_t opt;
+static scara_host_opts_t opt;
 
 /* fault plan state */
 static uint32_t hits;
@@ -52,22 +52,22 @@ static void setup(int n_drives, uint32_t n_samples, sim_fault_fn hook)
     TEST_ASSERT_TRUE(table_len > 0u);
     sim_init(&sim, n_drives, table, table_len);
     sim.fault = hook;
-    se_default_opts(&opt);
+    scara_host_default_opts(&opt);
     opt.sid_seed = 0x31;
 }
 
-static se_result_t go(uint64_t budget_us)
+static scara_host_result_t go(uint64_t budget_us)
 {
     sim_start_host(&sim, &opt);
     return sim_run(&sim, sim.t + budget_us, true);
 }
 
-static void check(se_result_t r)
+static void check(scara_host_result_t r)
 {
     for (int i = 0; i < sim.n_drives; i++) {
         sim_drive_t *sd = &sim.d[i];
         TEST_ASSERT_EQUAL_UINT32_MESSAGE(0, sd->violations, "I1: output outside RUNNING");
-        if (r == SE_OK) {
+        if (r == SCARA_HOST_OK) {
             TEST_ASSERT_TRUE_MESSAGE(sim_played_matches(&sim, i), "I2: played != table");
             TEST_ASSERT_EQUAL_HEX32(sim.host.node[i].cfg.table_crc, sim.host.node[i].played_crc);
             TEST_ASSERT_EQUAL(SCARA_DRV_DONE, scara_drive_state(&sd->drv));
@@ -85,10 +85,10 @@ static void check(se_result_t r)
 }
 
 /* run until drive 0 has played `k` samples (or the host finished) */
-static se_result_t run_until_index(uint32_t k)
+static scara_host_result_t run_until_index(uint32_t k)
 {
-    se_result_t r = SE_PENDING;
-    while (r == SE_PENDING && scara_drive_index(&sim.d[0].drv) < k) {
+    scara_host_result_t r = SCARA_HOST_PENDING;
+    while (r == SCARA_HOST_PENDING && scara_drive_index(&sim.d[0].drv) < k) {
         r = sim_run(&sim, sim.t + 1000u, true);
     }
     return r;
@@ -103,7 +103,7 @@ static sim_action_t watch_upload(sim_t *s, int sender, int receiver, scara_frame
 {
     (void)sender;
     (void)f;
-    if (receiver == SIM_HOST && s->host.phase != SE_PH_UPLOAD && upload_frames == 0u) {
+    if (receiver == SIM_HOST && s->host.phase != SCARA_HOST_PH_UPLOAD && upload_frames == 0u) {
         upload_frames = s->frames;
         upload_bits = (uint32_t)s->bus_bits;
         upload_end_us = s->t;
@@ -116,8 +116,8 @@ static void test_fw_faults_CleanTwoJoints15000BitExact(void)
     setup(2, 15000u, watch_upload);
     upload_frames = 0;
     upload_start_us = sim.t;
-    se_result_t r = go(30000000u);
-    TEST_ASSERT_EQUAL(SE_OK, r);
+    scara_host_result_t r = go(30000000u);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
     check(r);
     data_frames = sim.host.node[0].data_frames + sim.host.node[1].data_frames;
     const uint32_t segs = sim.host.node[0].n_segs + sim.host.node[1].n_segs;
@@ -159,8 +159,8 @@ static void test_fw_faults_D1_DropOneDataMidWindow(void)
 {
     setup(2, 2000u, drop_one_data);
     param = 37;
-    se_result_t r = go(10000000u);
-    TEST_ASSERT_EQUAL(SE_OK, r);
+    scara_host_result_t r = go(10000000u);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
     check(r);
     TEST_ASSERT_TRUE(sim.host.node[0].nacks >= 1u);
     TEST_ASSERT_TRUE(sim.host.node[0].resent >= 1u);
@@ -171,8 +171,8 @@ static void test_fw_faults_D2_DropLastData(void)
 {
     setup(2, 2000u, drop_one_data);
     param = (64u + 4000u + 5u) / 6u - 1u;
-    se_result_t r = go(10000000u);
-    TEST_ASSERT_EQUAL(SE_OK, r);
+    scara_host_result_t r = go(10000000u);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
     check(r);
     TEST_ASSERT_TRUE(sim.host.node[0].ack_reqs >= 1u);
 }
@@ -195,8 +195,8 @@ static sim_action_t drop_begin_and_ack(sim_t *s, int sender, int receiver, scara
 static void test_fw_faults_D3_DropBeginThenItsAck(void)
 {
     setup(2, 1000u, drop_begin_and_ack);
-    se_result_t r = go(10000000u);
-    TEST_ASSERT_EQUAL(SE_OK, r);
+    scara_host_result_t r = go(10000000u);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
     check(r);
     TEST_ASSERT_EQUAL_UINT32(2, hits);
     TEST_ASSERT_TRUE(scara_drive_counter(&sim.d[0].drv, SCARA_CNT_CTRL_DUP) >= 1u);
@@ -218,8 +218,8 @@ static void test_fw_faults_D4_DropAcksForThreeWindows(void)
 {
     setup(2, 3000u, drop_acks);
     param = 6; /* acknowledgements come every half window */
-    se_result_t r = go(10000000u);
-    TEST_ASSERT_EQUAL(SE_OK, r);
+    scara_host_result_t r = go(10000000u);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
     check(r);
     TEST_ASSERT_TRUE(sim.host.node[0].ack_reqs >= 1u);
 }
@@ -229,8 +229,8 @@ static void test_fw_faults_D4_AllAcksLostFailsInBoundedTime(void)
     setup(2, 3000u, drop_acks);
     param = 1000000;
     const uint64_t t0 = sim.t;
-    se_result_t r = go(20000000u);
-    TEST_ASSERT_EQUAL(SE_E_TIMEOUT, r);
+    scara_host_result_t r = go(20000000u);
+    TEST_ASSERT_EQUAL(SCARA_HOST_E_TIMEOUT, r);
     check(r);
     TEST_ASSERT_TRUE(sim.t - t0 < 3000000u);
 }
@@ -248,8 +248,8 @@ static sim_action_t drop_loaded(sim_t *s, int sender, int receiver, scara_frame_
 static void test_fw_faults_D5_DropLoadedReply(void)
 {
     setup(2, 1000u, drop_loaded);
-    se_result_t r = go(10000000u);
-    TEST_ASSERT_EQUAL(SE_OK, r);
+    scara_host_result_t r = go(10000000u);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
     check(r);
     TEST_ASSERT_TRUE(scara_drive_counter(&sim.d[1].drv, SCARA_CNT_CTRL_DUP) >= 1u);
 }
@@ -267,18 +267,18 @@ static void random_loss(uint32_t ppm, uint32_t seed)
     setup(2, 2000u, drop_random);
     param = ppm;
     sim.rng = seed;
-    se_result_t r = go(30000000u);
+    scara_host_result_t r = go(30000000u);
     check(r); /* completes, or fails cleanly; never a wrong LOADED or DONE */
     printf("random loss %.0f %% seed %u: %s (%u DATA frames, %u resent)\n", ppm / 1e4, seed,
-           se_result_str(r), sim.host.node[0].data_frames + sim.host.node[1].data_frames,
+           scara_host_result_str(r), sim.host.node[0].data_frames + sim.host.node[1].data_frames,
            sim.host.node[0].resent + sim.host.node[1].resent);
-    TEST_ASSERT_TRUE(r == SE_OK || r == SE_E_TIMEOUT || r == SE_E_FAULT || r == SE_E_UPLOAD);
+    TEST_ASSERT_TRUE(r == SCARA_HOST_OK || r == SCARA_HOST_E_TIMEOUT || r == SCARA_HOST_E_FAULT || r == SCARA_HOST_E_UPLOAD);
 }
 
 static void test_fw_faults_D6_RandomLoss1Percent(void)
 {
     random_loss(10000u, 1u);
-    TEST_ASSERT_EQUAL(SE_OK, sim.host.result);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, sim.host.result);
 }
 static void test_fw_faults_D6_RandomLoss10Percent(void) { random_loss(100000u, 2u); }
 static void test_fw_faults_D6_RandomLoss30Percent(void) { random_loss(300000u, 3u); }
@@ -295,8 +295,8 @@ static sim_action_t drop_start_to_1(sim_t *s, int sender, int receiver, scara_fr
 static void test_fw_faults_D7_StartLostToOneNode(void)
 {
     setup(2, 2000u, drop_start_to_1);
-    se_result_t r = go(10000000u);
-    TEST_ASSERT_EQUAL(SE_E_TIMEOUT, r);
+    scara_host_result_t r = go(10000000u);
+    TEST_ASSERT_EQUAL(SCARA_HOST_E_TIMEOUT, r);
     check(r);
     TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&sim.d[0].drv)); /* ABORTed */
     TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&sim.d[1].drv));
@@ -318,11 +318,11 @@ static void test_fw_faults_D8_PartitionDuringRun(void)
 {
     setup(2, 5000u, partition_host);
     sim_start_host(&sim, &opt);
-    TEST_ASSERT_EQUAL(SE_PENDING, run_until_index(1000u));
+    TEST_ASSERT_EQUAL(SCARA_HOST_PENDING, run_until_index(1000u));
     param = 1; /* from now on no host frame reaches a drive */
     const uint64_t cut = sim.t;
-    se_result_t r = sim_run(&sim, sim.t + 2000000u, true);
-    TEST_ASSERT_NOT_EQUAL(SE_OK, r);
+    scara_host_result_t r = sim_run(&sim, sim.t + 2000000u, true);
+    TEST_ASSERT_NOT_EQUAL(SCARA_HOST_OK, r);
     check(r);
     for (int i = 0; i < 2; i++) {
         TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&sim.d[i].drv));
@@ -347,11 +347,11 @@ static void test_fw_faults_D9_DriveReportsLost(void)
 {
     setup(2, 5000u, drop_drive_reports);
     sim_start_host(&sim, &opt);
-    TEST_ASSERT_EQUAL(SE_PENDING, run_until_index(500u));
+    TEST_ASSERT_EQUAL(SCARA_HOST_PENDING, run_until_index(500u));
     param = 1;
     const uint64_t cut = sim.t;
-    se_result_t r = sim_run(&sim, sim.t + 2000000u, true);
-    TEST_ASSERT_EQUAL(SE_E_TIMEOUT, r);
+    scara_host_result_t r = sim_run(&sim, sim.t + 2000000u, true);
+    TEST_ASSERT_EQUAL(SCARA_HOST_E_TIMEOUT, r);
     check(r);
     TEST_ASSERT_TRUE(sim.t - cut < 300000u);
     TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_ABORT, scara_drive_fault(&sim.d[0].drv));
@@ -369,8 +369,8 @@ static sim_action_t dup_data(sim_t *s, int sender, int receiver, scara_frame_t *
 static void test_fw_faults_U1_EveryDataTwice(void)
 {
     setup(2, 2000u, dup_data);
-    se_result_t r = go(10000000u);
-    TEST_ASSERT_EQUAL(SE_OK, r);
+    scara_host_result_t r = go(10000000u);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
     check(r);
     TEST_ASSERT_TRUE(scara_drive_counter(&sim.d[0].drv, SCARA_CNT_SEG_DUP) >= 600u);
 }
@@ -386,8 +386,8 @@ static sim_action_t dup_start(sim_t *s, int sender, int receiver, scara_frame_t 
 static void test_fw_faults_U3_StartTwice(void)
 {
     setup(2, 2000u, dup_start);
-    se_result_t r = go(10000000u);
-    TEST_ASSERT_EQUAL(SE_OK, r);
+    scara_host_result_t r = go(10000000u);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
     check(r);
     TEST_ASSERT_EQUAL_UINT32(1, scara_drive_counter(&sim.d[0].drv, SCARA_CNT_CTRL_DUP));
 }
@@ -408,8 +408,8 @@ static sim_action_t swap_data(sim_t *s, int sender, int receiver, scara_frame_t 
 static void test_fw_faults_R1_SwapNeighbouringData(void)
 {
     setup(2, 2000u, swap_data);
-    se_result_t r = go(10000000u);
-    TEST_ASSERT_EQUAL(SE_OK, r);
+    scara_host_result_t r = go(10000000u);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
     check(r);
     TEST_ASSERT_TRUE(sim.host.node[0].nacks >= 1u);
 }
@@ -427,8 +427,8 @@ static sim_action_t late_ack(sim_t *s, int sender, int receiver, scara_frame_t *
 static void test_fw_faults_R2_StaleAckDeliveredLate(void)
 {
     setup(2, 2000u, late_ack);
-    se_result_t r = go(10000000u);
-    TEST_ASSERT_EQUAL(SE_OK, r);
+    scara_host_result_t r = go(10000000u);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
     check(r);
 }
 
@@ -449,8 +449,8 @@ static sim_action_t flip_data(sim_t *s, int sender, int receiver, scara_frame_t 
 static void test_fw_faults_C1_BitFlipInData(void)
 {
     setup(2, 2000u, flip_data);
-    se_result_t r = go(10000000u);
-    TEST_ASSERT_EQUAL(SE_OK, r);
+    scara_host_result_t r = go(10000000u);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
     check(r);
     TEST_ASSERT_EQUAL_UINT32(1, scara_drive_counter(&sim.d[1].drv, SCARA_CNT_CRC_ERRORS));
     TEST_ASSERT_EQUAL_UINT32(2, sim.host.node[1].uploads);
@@ -460,8 +460,8 @@ static void test_fw_faults_C4_OverLimitTableRejected(void)
 {
     setup(2, 500u, NULL);
     sim.d[0].drv.cfg.v_limit_uv = 10000000; /* 10 V drive, table reaches 20 V */
-    se_result_t r = go(10000000u);
-    TEST_ASSERT_EQUAL(SE_E_UPLOAD, r);
+    scara_host_result_t r = go(10000000u);
+    TEST_ASSERT_EQUAL(SCARA_HOST_E_UPLOAD, r);
     check(r);
     TEST_ASSERT_EQUAL_UINT32(0, sim.d[0].nonzero_outputs);
 }
@@ -471,8 +471,8 @@ static void test_fw_faults_N2_WrongJointConfigured(void)
     setup(2, 500u, NULL);
     sim_start_host(&sim, &opt);
     sim.d[1].drv.cfg.joint = 0; /* node 2 thinks it is joint 0 */
-    se_result_t r = sim_run(&sim, sim.t + 10000000u, true);
-    TEST_ASSERT_EQUAL(SE_E_UPLOAD, r);
+    scara_host_result_t r = sim_run(&sim, sim.t + 10000000u, true);
+    TEST_ASSERT_EQUAL(SCARA_HOST_E_UPLOAD, r);
     check(r);
 }
 
@@ -490,8 +490,8 @@ static void test_fw_faults_S1_HostPausesMidUpload(void)
     TEST_ASSERT_EQUAL(SCARA_DRV_IDLE, scara_drive_state(&sim.d[0].drv));
     TEST_ASSERT_EQUAL_UINT32(1, scara_drive_counter(&sim.d[0].drv, SCARA_CNT_UPLOAD_TIMEOUTS));
     sim.host_active = true; /* SIGCONT: the host restarts the upload with a new session */
-    se_result_t r = sim_run(&sim, sim.t + 20000000u, true);
-    TEST_ASSERT_EQUAL(SE_OK, r);
+    scara_host_result_t r = sim_run(&sim, sim.t + 20000000u, true);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
     check(r);
 }
 
@@ -499,7 +499,7 @@ static void test_fw_faults_S2_S3_HostDiesMidRunThenNewHostClears(void)
 {
     setup(2, 5000u, NULL);
     sim_start_host(&sim, &opt);
-    TEST_ASSERT_EQUAL(SE_PENDING, run_until_index(2000u));
+    TEST_ASSERT_EQUAL(SCARA_HOST_PENDING, run_until_index(2000u));
     sim.host_active = false; /* SIGKILL: nothing more from the host, not even heartbeats */
     sim.host.txq_count = 0;
     sim.host_txq.count = 0;
@@ -516,7 +516,7 @@ static void test_fw_faults_S2_S3_HostDiesMidRunThenNewHostClears(void)
     /* S3: a restarted host without --clear-faults refuses; with it, the run succeeds */
     opt.sid_seed = 0x40;
     sim_start_host(&sim, &opt);
-    TEST_ASSERT_EQUAL(SE_E_FAULT, sim_run(&sim, sim.t + 2000000u, true));
+    TEST_ASSERT_EQUAL(SCARA_HOST_E_FAULT, sim_run(&sim, sim.t + 2000000u, true));
     opt.clear_faults = true;
     opt.sid_seed = 0x50;
     for (int i = 0; i < 2; i++) {
@@ -524,8 +524,8 @@ static void test_fw_faults_S2_S3_HostDiesMidRunThenNewHostClears(void)
         sim.d[i].fault_us = 0;
     }
     sim_start_host(&sim, &opt);
-    se_result_t r = sim_run(&sim, sim.t + 20000000u, true);
-    TEST_ASSERT_EQUAL(SE_OK, r);
+    scara_host_result_t r = sim_run(&sim, sim.t + 20000000u, true);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
     check(r);
 }
 
@@ -533,10 +533,10 @@ static void test_fw_faults_S7_MissedTick(void)
 {
     setup(2, 3000u, NULL);
     sim_start_host(&sim, &opt);
-    TEST_ASSERT_EQUAL(SE_PENDING, run_until_index(1000u));
+    TEST_ASSERT_EQUAL(SCARA_HOST_PENDING, run_until_index(1000u));
     sim.d[1].skip_ticks = 1; /* one late tick on drive 2 */
-    se_result_t r = sim_run(&sim, sim.t + 2000000u, true);
-    TEST_ASSERT_EQUAL(SE_E_FAULT, r);
+    scara_host_result_t r = sim_run(&sim, sim.t + 2000000u, true);
+    TEST_ASSERT_EQUAL(SCARA_HOST_E_FAULT, r);
     check(r);
     TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_MISSED_TICK, scara_drive_fault(&sim.d[1].drv));
     TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_ABORT, scara_drive_fault(&sim.d[0].drv));
@@ -548,14 +548,14 @@ static void test_fw_faults_B3_DriveBusOffDuringRun(void)
 {
     setup(2, 3000u, NULL);
     sim_start_host(&sim, &opt);
-    TEST_ASSERT_EQUAL(SE_PENDING, run_until_index(800u));
+    TEST_ASSERT_EQUAL(SCARA_HOST_PENDING, run_until_index(800u));
     scara_drive_bus_event(&sim.d[0].drv, SCARA_BUS_OFF);
     const uint64_t t_off = sim.t;
     sim.d[0].txq.count = 0; /* a bus-off controller sends nothing */
     sim_run(&sim, sim.t + 20000u, false);
     scara_drive_bus_event(&sim.d[0].drv, SCARA_BUS_ACTIVE); /* recovery: EMCY 0x8140 */
-    se_result_t r = sim_run(&sim, sim.t + 2000000u, true);
-    TEST_ASSERT_EQUAL(SE_E_FAULT, r);
+    scara_host_result_t r = sim_run(&sim, sim.t + 2000000u, true);
+    TEST_ASSERT_EQUAL(SCARA_HOST_E_FAULT, r);
     check(r);
     TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&sim.d[0].drv));
     TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_BUS_OFF, scara_drive_fault(&sim.d[0].drv));
@@ -567,10 +567,10 @@ static void test_fw_faults_B1_HostBusOffAborts(void)
 {
     setup(2, 3000u, NULL);
     sim_start_host(&sim, &opt);
-    TEST_ASSERT_EQUAL(SE_PENDING, run_until_index(300u));
-    se_bus_fault(&sim.host, "bus-off", sim.t);
-    se_result_t r = sim_run(&sim, sim.t + 100000u, true);
-    TEST_ASSERT_EQUAL(SE_E_BUS, r);
+    TEST_ASSERT_EQUAL(SCARA_HOST_PENDING, run_until_index(300u));
+    scara_host_bus_fault(&sim.host, "bus-off", sim.t);
+    scara_host_result_t r = sim_run(&sim, sim.t + 100000u, true);
+    TEST_ASSERT_EQUAL(SCARA_HOST_E_BUS, r);
     check(r);
 }
 
@@ -582,8 +582,8 @@ static void test_fw_faults_P1_DriveRebootsMidUpload(void)
         sim_run(&sim, sim.t + 1000u, true);
     }
     sim_reboot(&sim, 1);
-    se_result_t r = sim_run(&sim, sim.t + 20000000u, true);
-    TEST_ASSERT_EQUAL(SE_OK, r);
+    scara_host_result_t r = sim_run(&sim, sim.t + 20000000u, true);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
     check(r);
     TEST_ASSERT_TRUE(sim.host.node[1].uploads >= 2u);
 }
@@ -592,10 +592,10 @@ static void test_fw_faults_P1_DriveRebootsMidRun(void)
 {
     setup(2, 3000u, NULL);
     sim_start_host(&sim, &opt);
-    TEST_ASSERT_EQUAL(SE_PENDING, run_until_index(1000u));
+    TEST_ASSERT_EQUAL(SCARA_HOST_PENDING, run_until_index(1000u));
     sim_reboot(&sim, 1);
-    se_result_t r = sim_run(&sim, sim.t + 2000000u, true);
-    TEST_ASSERT_EQUAL(SE_E_FAULT, r);
+    scara_host_result_t r = sim_run(&sim, sim.t + 2000000u, true);
+    TEST_ASSERT_EQUAL(SCARA_HOST_E_FAULT, r);
     check(r);
 }
 
@@ -606,9 +606,9 @@ static void test_fw_faults_N3_DuplicateNodeIdRefused(void)
     sim.d[2].drv.cfg.joint = 0;
     sim_start_host(&sim, &opt);
     sim.host.n = 2; /* the host knows nodes 1 and 2 */
-    se_result_t r = sim_run(&sim, sim.t + 20000000u, true);
-    printf("duplicate node id: %s (%s)\n", se_result_str(r), sim.host.why ? sim.host.why : "");
-    TEST_ASSERT_NOT_EQUAL(SE_OK, r);
+    scara_host_result_t r = sim_run(&sim, sim.t + 20000000u, true);
+    printf("duplicate node id: %s (%s)\n", scara_host_result_str(r), sim.host.why ? sim.host.why : "");
+    TEST_ASSERT_NOT_EQUAL(SCARA_HOST_OK, r);
     for (int i = 0; i < 3; i++) {
         TEST_ASSERT_EQUAL_UINT32(0, sim.d[i].violations);
     }

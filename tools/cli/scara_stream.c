@@ -5,7 +5,7 @@
  *                [--timeout S] [--report FILE.json] [--quiet]
  *
  * Node i of --nodes plays joint i (or the --joints list). The protocol engine is
- * tools/can/stream_engine.c (the same code the firmware tests run against simulated drives);
+ * firmware/host/scara_host.c (the same code the firmware tests run against simulated drives);
  * this file is the Linux I/O around it: a raw CAN socket with kernel filters, error frames,
  * ENOBUFS back-pressure (a refused write is retried after a short wait, never dropped),
  * a 1 ms poll loop that also produces the host heartbeat, progress on stderr and a report.
@@ -17,28 +17,22 @@
 #define _GNU_SOURCE /* POSIX clocks, sigaction, SocketCAN ioctls under -std=c11 */
 #include <errno.h>
 #include <inttypes.h>
-#include <linux/can.h>
-#include <linux/can/error.h>
-#include <linux/can/raw.h>
-#include <net/if.h>
 #include <poll.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/ioctl.h>
-#include <sys/socket.h>
 #include <time.h>
-#include <unistd.h>
 
-#include "../can/stream_engine.h"
+#include "scara_host.h"
+#include "scara_proto.h"
+#include "scara_socketcan.h"
 
 typedef struct
 {
-    int sock;
+    scara_socketcan_t can;
     uint64_t enobufs;
     uint64_t other_tx_errors;
-    uint64_t err_frames;
 } io_t;
 
 static volatile sig_atomic_t interrupted;
@@ -51,23 +45,17 @@ static void on_signal(int sig)
 
 static uint64_t mono_us(void)
 {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (uint64_t)ts.tv_sec * 1000000u + (uint64_t)ts.tv_nsec / 1000u;
+    return scara_socketcan_mono_us();
 }
 
 static bool io_send(void *user, const scara_frame_t *f)
 {
     io_t *io = user;
-    struct can_frame cf;
-    memset(&cf, 0, sizeof cf);
-    cf.can_id = f->id & CAN_SFF_MASK;
-    cf.len = f->len;
-    memcpy(cf.data, f->data, f->len);
-    if (write(io->sock, &cf, sizeof cf) == (ssize_t)sizeof cf) {
+    const int e = scara_socketcan_send(&io->can, f);
+    if (e == 0) {
         return true;
     }
-    if (errno == ENOBUFS || errno == EAGAIN) {
+    if (e == ENOBUFS || e == EAGAIN) {
         io->enobufs++; /* queue full: the engine keeps the frame; we wait a little */
     } else {
         io->other_tx_errors++;
@@ -75,41 +63,20 @@ static bool io_send(void *user, const scara_frame_t *f)
     return false;
 }
 
-static int open_can(const char *ifname)
+static int open_can(io_t *io, const char *ifname)
 {
-    const int s = socket(PF_CAN, SOCK_RAW, CAN_RAW);
-    if (s < 0) {
-        perror("scara-stream: socket(PF_CAN)");
-        return -1;
-    }
-    struct ifreq ifr;
-    memset(&ifr, 0, sizeof ifr);
-    snprintf(ifr.ifr_name, sizeof ifr.ifr_name, "%s", ifname);
-    if (ioctl(s, SIOCGIFINDEX, &ifr) < 0) {
-        fprintf(stderr, "scara-stream: no interface %s: %s\n", ifname, strerror(errno));
-        close(s);
-        return -1;
-    }
     /* drive -> host functions only: EMCY 0x080+n, STATUS 0x180+n, HB 0x700+n */
-    const canid_t m = 0x780u | CAN_EFF_FLAG | CAN_RTR_FLAG;
-    struct can_filter flt[3] = {{0x080u, m}, {0x180u, m}, {0x700u, m}};
-    (void)setsockopt(s, SOL_CAN_RAW, CAN_RAW_FILTER, flt, sizeof flt);
-    can_err_mask_t em = CAN_ERR_TX_TIMEOUT | CAN_ERR_CRTL | CAN_ERR_ACK | CAN_ERR_BUSOFF |
-                        CAN_ERR_RESTARTED;
-    (void)setsockopt(s, SOL_CAN_RAW, CAN_RAW_ERR_FILTER, &em, sizeof em);
-    int rcv = 1 << 20, one = 1;
-    (void)setsockopt(s, SOL_SOCKET, SO_RCVBUF, &rcv, sizeof rcv);
-    (void)setsockopt(s, SOL_SOCKET, SO_TIMESTAMPNS, &one, sizeof one); /* for the skew check */
-    struct sockaddr_can addr;
-    memset(&addr, 0, sizeof addr);
-    addr.can_family = AF_CAN;
-    addr.can_ifindex = ifr.ifr_ifindex;
-    if (bind(s, (struct sockaddr *)&addr, sizeof addr) < 0) {
-        perror("scara-stream: bind");
-        close(s);
+    const scara_socketcan_filter_t flt[3] = {
+        {SCARA_PROTO_FN_EMCY, SCARA_PROTO_FN_MASK},
+        {SCARA_PROTO_FN_STATUS, SCARA_PROTO_FN_MASK},
+        {SCARA_PROTO_FN_HB, SCARA_PROTO_FN_MASK},
+    };
+    char err[256];
+    if (scara_socketcan_open(&io->can, ifname, flt, 3u, false, err, sizeof err) != 0) {
+        fprintf(stderr, "scara-stream: %s\n", err);
         return -1;
     }
-    return s;
+    return 0;
 }
 
 static int parse_list(const char *s, long *out, int max)
@@ -161,29 +128,28 @@ static uint8_t *read_file(const char *path, uint32_t *len)
     return buf;
 }
 
-static void on_error_frame(se_t *e, io_t *io, const struct can_frame *cf, uint64_t t)
+static void on_events(scara_host_t *e, unsigned ev, uint64_t t)
 {
-    io->err_frames++;
-    if ((cf->can_id & CAN_ERR_BUSOFF) != 0u) {
+    if ((ev & SCARA_SOCKETCAN_EV_BUS_OFF) != 0u) {
         fprintf(stderr, "scara-stream: controller is bus-off\n");
-        se_bus_fault(e, "bus-off", t);
-    } else if ((cf->can_id & CAN_ERR_ACK) != 0u) {
+        scara_host_bus_fault(e, "bus-off", t);
+    } else if ((ev & SCARA_SOCKETCAN_EV_NO_ACK) != 0u) {
         fprintf(stderr, "scara-stream: no node acknowledges our frames (drives powered?)\n");
-    } else if ((cf->can_id & CAN_ERR_RESTARTED) != 0u) {
+    } else if ((ev & SCARA_SOCKETCAN_EV_RESTARTED) != 0u) {
         fprintf(stderr, "scara-stream: controller restarted\n");
-    } else if ((cf->can_id & CAN_ERR_CRTL) != 0u) {
-        fprintf(stderr, "scara-stream: controller warning (data[1]=0x%02x)\n", cf->data[1]);
-    } else if ((cf->can_id & CAN_ERR_TX_TIMEOUT) != 0u) {
+    } else if ((ev & SCARA_SOCKETCAN_EV_TX_TIMEOUT) != 0u) {
         fprintf(stderr, "scara-stream: transmit timeout\n");
+    } else if ((ev & (SCARA_SOCKETCAN_EV_PASSIVE | SCARA_SOCKETCAN_EV_WARNING)) != 0u) {
+        fprintf(stderr, "scara-stream: controller reports errors (warning or passive)\n");
     }
 }
 
-static void report(FILE *out, const se_t *e, const io_t *io, double wall_s, bool json)
+static void report(FILE *out, const scara_host_t *e, const io_t *io, double wall_s, bool json)
 {
     uint64_t t0 = UINT64_MAX, t1 = 0;
     uint32_t data = 0, resent = 0;
     for (unsigned i = 0; i < e->n; i++) {
-        const se_node_t *n = &e->node[i];
+        const scara_host_node_t *n = &e->node[i];
         if (n->upload_t0_us != 0u && n->upload_t0_us < t0) {
             t0 = n->upload_t0_us;
         }
@@ -195,7 +161,7 @@ static void report(FILE *out, const se_t *e, const io_t *io, double wall_s, bool
     }
     const double up_s = t1 > t0 ? (double)(t1 - t0) / 1e6 : 0.0;
     if (!json) {
-        fprintf(out, "scara-stream: %s%s%s (exit %d)\n", se_result_str(e->result),
+        fprintf(out, "scara-stream: %s%s%s (exit %d)\n", scara_host_result_str(e->result),
                 e->why != NULL ? ": " : "", e->why != NULL ? e->why : "", (int)e->result);
         if (e->why_node != 0) {
             fprintf(out, "  concerning node %d\n", e->why_node);
@@ -204,9 +170,9 @@ static void report(FILE *out, const se_t *e, const io_t *io, double wall_s, bool
                      "%" PRIu64 " ENOBUFS waits, %" PRIu64 " error frames; max skew %u samples; "
                      "wall %.3f s\n",
                 up_s, data, resent, up_s > 0 ? data / up_s : 0.0, e->frames_sent, io->enobufs,
-                io->err_frames, e->max_skew_seen, wall_s);
+                io->can.err_frames, e->max_skew_seen, wall_s);
         for (unsigned i = 0; i < e->n; i++) {
-            const se_node_t *n = &e->node[i];
+            const scara_host_node_t *n = &e->node[i];
             fprintf(out, "  node %u joint %u: table crc 0x%08" PRIx32 ", played crc 0x%08" PRIx32
                          " %s; %u uploads, %u nacks, %u ack requests, %u acks, %u errors\n",
                     n->cfg.node, n->cfg.joint, n->cfg.table_crc, n->played_crc,
@@ -219,11 +185,11 @@ static void report(FILE *out, const se_t *e, const io_t *io, double wall_s, bool
                  "\"upload_s\": %.6f, \"data_frames\": %u, \"resent\": %u, \"frames_sent\": %u, "
                  "\"enobufs\": %" PRIu64 ", \"error_frames\": %" PRIu64 ", \"max_skew\": %u, "
                  "\"wall_s\": %.6f, \"nodes\": [",
-            se_result_str(e->result), (int)e->result, e->why != NULL ? e->why : "", e->why_node,
-            up_s, data, resent, e->frames_sent, io->enobufs, io->err_frames, e->max_skew_seen,
+            scara_host_result_str(e->result), (int)e->result, e->why != NULL ? e->why : "", e->why_node,
+            up_s, data, resent, e->frames_sent, io->enobufs, io->can.err_frames, e->max_skew_seen,
             wall_s);
     for (unsigned i = 0; i < e->n; i++) {
-        const se_node_t *n = &e->node[i];
+        const scara_host_node_t *n = &e->node[i];
         fprintf(out, "%s{\"node\": %u, \"joint\": %u, \"n_samples\": %" PRIu32
                      ", \"segments\": %u, \"table_crc\": %" PRIu32 ", \"played_crc\": %" PRIu32
                      ", \"uploads\": %u, \"data_frames\": %u, \"resent\": %u, \"nacks\": %u, "
@@ -240,18 +206,18 @@ static void report(FILE *out, const se_t *e, const io_t *io, double wall_s, bool
 int main(int argc, char **argv)
 {
     const char *path = NULL, *ifname = NULL, *report_path = NULL;
-    long nodes[SE_MAX_NODES], joints[SE_MAX_NODES];
+    long nodes[SCARA_HOST_MAX_NODES], joints[SCARA_HOST_MAX_NODES];
     int n_nodes = 0, n_joints = 0;
-    se_opts_t opt;
-    se_default_opts(&opt);
+    scara_host_opts_t opt;
+    scara_host_default_opts(&opt);
     double timeout_s = 0;
     bool quiet = false;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         const char *v = i + 1 < argc ? argv[i + 1] : NULL;
         if (strcmp(a, "--if") == 0 && v) { ifname = v; i++; }
-        else if (strcmp(a, "--nodes") == 0 && v) { n_nodes = parse_list(v, nodes, SE_MAX_NODES); i++; }
-        else if (strcmp(a, "--joints") == 0 && v) { n_joints = parse_list(v, joints, SE_MAX_NODES); i++; }
+        else if (strcmp(a, "--nodes") == 0 && v) { n_nodes = parse_list(v, nodes, SCARA_HOST_MAX_NODES); i++; }
+        else if (strcmp(a, "--joints") == 0 && v) { n_joints = parse_list(v, joints, SCARA_HOST_MAX_NODES); i++; }
         else if (strcmp(a, "--window") == 0 && v) { opt.window = (uint8_t)strtol(v, NULL, 0); i++; }
         else if (strcmp(a, "--start-delay") == 0 && v) { opt.start_delay_ticks = (uint16_t)strtol(v, NULL, 0); i++; }
         else if (strcmp(a, "--max-skew") == 0 && v) { opt.max_skew = (uint32_t)strtol(v, NULL, 0); i++; }
@@ -275,8 +241,8 @@ int main(int argc, char **argv)
         fprintf(stderr, "scara-stream: cannot read %s\n", path);
         return 2;
     }
-    se_node_cfg_t cfg[SE_MAX_NODES];
-    uint8_t *blobs[SE_MAX_NODES] = {NULL};
+    scara_host_node_cfg_t cfg[SCARA_HOST_MAX_NODES];
+    uint8_t *blobs[SCARA_HOST_MAX_NODES] = {NULL};
     uint32_t period_us = 1000u, max_n = 0;
     for (int i = 0; i < n_nodes; i++) {
         const long j = n_joints ? joints[i] : i;
@@ -289,7 +255,7 @@ int main(int argc, char **argv)
         cfg[i].joint = (uint8_t)j;
         cfg[i].blob = blobs[i];
         cfg[i].len = blobs[i] == NULL ? 0u
-                                      : se_make_blob(table, table_len, (unsigned)j, blobs[i], table_len,
+                                      : scara_host_make_blob(table, table_len, (unsigned)j, blobs[i], table_len,
                                                      &cfg[i].table_crc, &cfg[i].n_samples, &period_us);
         if (cfg[i].len == 0u) {
             fprintf(stderr, "scara-stream: %s is not a valid table with joint %ld\n", path, j);
@@ -308,8 +274,7 @@ int main(int argc, char **argv)
     }
     io_t io;
     memset(&io, 0, sizeof io);
-    io.sock = open_can(ifname);
-    if (io.sock < 0) {
+    if (open_can(&io, ifname) != 0) {
         return 2;
     }
     struct sigaction sa;
@@ -318,80 +283,48 @@ int main(int argc, char **argv)
     sigaction(SIGINT, &sa, NULL);
     sigaction(SIGTERM, &sa, NULL);
 
-    static se_t engine;
+    static scara_host_t engine;
     const uint64_t t_begin = mono_us();
-    se_init(&engine, &opt, cfg, (unsigned)n_nodes, io_send, &io, t_begin);
+    scara_host_init(&engine, &opt, cfg, (unsigned)n_nodes, io_send, &io, t_begin);
     uint64_t next_progress = t_begin + 250000u;
-    se_result_t r = SE_PENDING;
-    while (r == SE_PENDING) {
-        const uint64_t busy_before = engine.tx_busy;
-        r = se_poll(&engine, mono_us());
-        if (r != SE_PENDING) {
+    scara_host_result_t r = SCARA_HOST_PENDING;
+    while (r == SCARA_HOST_PENDING) {
+        r = scara_host_poll(&engine, mono_us());
+        if (r != SCARA_HOST_PENDING) {
             break;
         }
-        struct pollfd pf = {io.sock, POLLIN, 0};
-        /* 1 ms cadence; after a refused write wait briefly for the queue to drain */
-        const int wait_ms = engine.tx_busy != busy_before ? 1 : 1;
-        if (poll(&pf, 1, wait_ms) > 0 && (pf.revents & POLLIN) != 0) {
-            for (;;) {
-                struct can_frame cf;
-                char ctrl[CMSG_SPACE(sizeof(struct timespec)) + 64];
-                struct iovec iov = {&cf, sizeof cf};
-                struct msghdr msg;
-                memset(&msg, 0, sizeof msg);
-                msg.msg_iov = &iov;
-                msg.msg_iovlen = 1;
-                msg.msg_control = ctrl;
-                msg.msg_controllen = sizeof ctrl;
-                const ssize_t n = recvmsg(io.sock, &msg, MSG_DONTWAIT);
-                if (n != (ssize_t)sizeof cf) {
-                    break;
+        struct pollfd pf = {io.can.fd, POLLIN, 0};
+        if (poll(&pf, 1, 1) > 0 && (pf.revents & POLLIN) != 0) { /* 1 ms cadence */
+            scara_frame_t f;
+            uint64_t t;
+            unsigned ev;
+            while (scara_socketcan_recv(&io.can, &f, &t, &ev) == 1) {
+                if (ev != 0u) {
+                    on_events(&engine, ev, t);
                 }
-                uint64_t t = mono_us();
-                for (struct cmsghdr *cm = CMSG_FIRSTHDR(&msg); cm; cm = CMSG_NXTHDR(&msg, cm)) {
-                    if (cm->cmsg_level == SOL_SOCKET && cm->cmsg_type == SCM_TIMESTAMPNS) {
-                        struct timespec rt, now_rt;
-                        memcpy(&rt, CMSG_DATA(cm), sizeof rt);
-                        clock_gettime(CLOCK_REALTIME, &now_rt);
-                        const int64_t age = ((int64_t)now_rt.tv_sec - (int64_t)rt.tv_sec) * 1000000 +
-                                            ((int64_t)now_rt.tv_nsec - (int64_t)rt.tv_nsec) / 1000;
-                        if (age > 0 && age < 1000000) {
-                            t -= (uint64_t)age; /* kernel receive time on the monotonic clock */
-                        }
-                    }
+                if ((f.flags & SCARA_FRAME_ERR) == 0u) {
+                    scara_host_rx(&engine, &f, t);
                 }
-                if ((cf.can_id & CAN_ERR_FLAG) != 0u) {
-                    on_error_frame(&engine, &io, &cf, t);
-                    continue;
-                }
-                scara_frame_t f;
-                memset(&f, 0, sizeof f);
-                f.id = cf.can_id & CAN_SFF_MASK;
-                f.flags = (uint8_t)(((cf.can_id & CAN_EFF_FLAG) ? SCARA_FRAME_EFF : 0u) |
-                                    ((cf.can_id & CAN_RTR_FLAG) ? SCARA_FRAME_RTR : 0u));
-                f.len = cf.len > 8u ? 8u : cf.len;
-                memcpy(f.data, cf.data, f.len);
-                se_rx(&engine, &f, t);
             }
         }
         const uint64_t now = mono_us();
         if (interrupted) {
-            se_abort(&engine, "interrupted", now);
+            scara_host_abort(&engine, "interrupted", now);
         } else if ((double)(now - t_begin) / 1e6 > timeout_s) {
-            se_abort(&engine, "overall timeout", now);
-            engine.result = SE_E_TIMEOUT;
+            scara_host_abort(&engine, "overall timeout", now);
+            engine.result = SCARA_HOST_E_TIMEOUT;
         }
         if (io.other_tx_errors > 1000u) {
-            se_bus_fault(&engine, "persistent transmit errors (interface down?)", now);
+            scara_host_bus_fault(&engine, "persistent transmit errors (interface down?)", now);
         }
         if (!quiet && now >= next_progress) {
             next_progress = now + 250000u;
             fprintf(stderr, "scara-stream: %-6s",
-                    engine.phase == SE_PH_UPLOAD ? "upload" : engine.phase == SE_PH_ARM ? "arm"
+                    engine.phase == SCARA_HOST_PH_UPLOAD ? "upload" : engine.phase == SCARA_HOST_PH_ARM ? "arm"
                                                                                         : "run");
             for (unsigned i = 0; i < engine.n; i++) {
-                const se_node_t *n = &engine.node[i];
-                if (engine.phase == SE_PH_UPLOAD) {
+                const scara_host_node_t *n = &engine.node[i];
+                if (engine.phase == SCARA_HOST_PH_UPLOAD) {
                     fprintf(stderr, "  node %u %3u%%", n->cfg.node, 100u * n->acked / n->n_segs);
                 } else {
                     fprintf(stderr, "  node %u k=%" PRIu32, n->cfg.node, n->run_index);
@@ -402,7 +335,7 @@ int main(int argc, char **argv)
     }
     /* flush what the engine still has queued (ABORT on failure) */
     for (int i = 0; i < 50 && engine.txq_count > 0u; i++) {
-        (void)se_poll(&engine, mono_us());
+        (void)scara_host_poll(&engine, mono_us());
         struct timespec ms = {0, 1000000L};
         nanosleep(&ms, NULL);
     }
@@ -415,7 +348,7 @@ int main(int argc, char **argv)
             fclose(f);
         }
     }
-    close(io.sock);
+    scara_socketcan_close(&io.can);
     for (int i = 0; i < n_nodes; i++) {
         free(blobs[i]);
     }

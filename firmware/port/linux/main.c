@@ -17,36 +17,29 @@
  * ended in FAULT with --exit-on-done, 2 on usage or socket errors.
  */
 #include <errno.h>
-#include <fcntl.h>
 #include <inttypes.h>
-#include <linux/can.h>
-#include <linux/can/error.h>
-#include <linux/can/raw.h>
-#include <net/if.h>
 #include <poll.h>
 #include <sched.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/ioctl.h>
-#include <sys/socket.h>
 #include <sys/timerfd.h>
 #include <time.h>
 #include <unistd.h>
 
 #include "scara_drive.h"
 #include "scara_proto.h"
+#include "scara_socketcan.h"
 
 typedef struct
 {
-    int sock;
+    scara_socketcan_t can;
     int tfd;
     FILE *log;
     scara_drive_t *drv;
     uint32_t period_us;
     uint64_t tx_busy;
-    uint32_t last_drops;
 } port_ctx_t;
 
 static volatile sig_atomic_t stop_flag;
@@ -60,9 +53,7 @@ static void on_signal(int sig)
 
 static uint64_t mono_us(void)
 {
-    struct timespec ts;
-    clock_gettime(CLOCK_MONOTONIC, &ts);
-    return (uint64_t)ts.tv_sec * 1000000u + (uint64_t)ts.tv_nsec / 1000u;
+    return scara_socketcan_mono_us();
 }
 
 static uint32_t p_now(void *user)
@@ -74,13 +65,7 @@ static uint32_t p_now(void *user)
 static bool p_send(void *user, const scara_frame_t *f)
 {
     port_ctx_t *c = user;
-    struct can_frame cf;
-    memset(&cf, 0, sizeof cf);
-    cf.can_id = f->id & CAN_SFF_MASK;
-    cf.len = f->len;
-    memcpy(cf.data, f->data, f->len);
-    const ssize_t n = write(c->sock, &cf, sizeof cf);
-    if (n != (ssize_t)sizeof cf) {
+    if (scara_socketcan_send(&c->can, f) != 0) {
         c->tx_busy++; /* ENOBUFS / EAGAIN: the core keeps the frame and retries */
         return false;
     }
@@ -120,126 +105,52 @@ static void usage(void)
                     "       [--exit-on-done] [--rt] [--quiet]\n");
 }
 
-static int open_can(const char *ifname, uint8_t node)
+static int open_can(port_ctx_t *c, const char *ifname, uint8_t node)
 {
-    const int s = socket(PF_CAN, SOCK_RAW, CAN_RAW);
-    if (s < 0) {
-        perror("scara-drive: socket(PF_CAN)");
-        return -1;
-    }
-    struct ifreq ifr;
-    memset(&ifr, 0, sizeof ifr);
-    snprintf(ifr.ifr_name, sizeof ifr.ifr_name, "%s", ifname);
-    if (ioctl(s, SIOCGIFINDEX, &ifr) < 0) {
-        fprintf(stderr, "scara-drive: no interface %s: %s\n", ifname, strerror(errno));
-        close(s);
-        return -1;
-    }
-    /* exact-id filters (kernel fast path): only what this node must see */
-    const canid_t mask = CAN_SFF_MASK | CAN_EFF_FLAG | CAN_RTR_FLAG;
-    struct can_filter flt[5] = {
-        {SCARA_PROTO_ID_NMT, mask},
-        {SCARA_PROTO_ID_CTRL_ALL, mask},
-        {SCARA_PROTO_ID_HOST_HB, mask},
-        {SCARA_PROTO_FN_CTRL | node, mask},
-        {SCARA_PROTO_FN_DATA | node, mask},
+    /* exact identifiers (the kernel's fast path): only what this node must see */
+    const uint32_t exact = 0x7FFu;
+    const scara_socketcan_filter_t flt[5] = {
+        {SCARA_PROTO_ID_NMT, exact},
+        {SCARA_PROTO_ID_CTRL_ALL, exact},
+        {SCARA_PROTO_ID_HOST_HB, exact},
+        {SCARA_PROTO_FN_CTRL | node, exact},
+        {SCARA_PROTO_FN_DATA | node, exact},
     };
-    (void)setsockopt(s, SOL_CAN_RAW, CAN_RAW_FILTER, flt, sizeof flt);
-    can_err_mask_t em = CAN_ERR_BUSOFF | CAN_ERR_CRTL | CAN_ERR_RESTARTED;
-    (void)setsockopt(s, SOL_CAN_RAW, CAN_RAW_ERR_FILTER, &em, sizeof em);
-    int one = 1;
-    (void)setsockopt(s, SOL_SOCKET, SO_RXQ_OVFL, &one, sizeof one);
-    /* kernel receive timestamps: every drive sees the same stamp for one broadcast frame,
-     * whatever its own wake-up latency, which is what aligns their START */
-    (void)setsockopt(s, SOL_SOCKET, SO_TIMESTAMPNS, &one, sizeof one);
-    int rcv = 1 << 20;
-    (void)setsockopt(s, SOL_SOCKET, SO_RCVBUF, &rcv, sizeof rcv);
-    struct sockaddr_can addr;
-    memset(&addr, 0, sizeof addr);
-    addr.can_family = AF_CAN;
-    addr.can_ifindex = ifr.ifr_ifindex;
-    if (bind(s, (struct sockaddr *)&addr, sizeof addr) < 0) {
-        perror("scara-drive: bind");
-        close(s);
+    char err[256];
+    if (scara_socketcan_open(&c->can, ifname, flt, 5u, true, err, sizeof err) != 0) {
+        fprintf(stderr, "scara-drive: %s\n", err);
         return -1;
     }
-    (void)fcntl(s, F_SETFL, O_NONBLOCK);
-    return s;
+    return 0;
 }
 
-static void on_error_frame(port_ctx_t *c, const struct can_frame *cf)
+static void on_events(port_ctx_t *c, unsigned ev)
 {
-    if ((cf->can_id & CAN_ERR_BUSOFF) != 0u) {
+    if ((ev & SCARA_SOCKETCAN_EV_BUS_OFF) != 0u) {
         scara_drive_bus_event(c->drv, SCARA_BUS_OFF);
     }
-    if ((cf->can_id & CAN_ERR_RESTARTED) != 0u) {
+    if ((ev & (SCARA_SOCKETCAN_EV_RESTARTED | SCARA_SOCKETCAN_EV_ACTIVE)) != 0u) {
         scara_drive_bus_event(c->drv, SCARA_BUS_ACTIVE);
     }
-    if ((cf->can_id & CAN_ERR_CRTL) != 0u) {
-        const uint8_t d1 = cf->data[1];
-        if ((d1 & (CAN_ERR_CRTL_RX_OVERFLOW | CAN_ERR_CRTL_TX_OVERFLOW)) != 0u) {
-            scara_drive_bus_event(c->drv, SCARA_BUS_RX_OVERFLOW);
-        }
-        if ((d1 & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE)) != 0u) {
-            scara_drive_bus_event(c->drv, SCARA_BUS_PASSIVE);
-        }
-#ifdef CAN_ERR_CRTL_ACTIVE
-        if ((d1 & CAN_ERR_CRTL_ACTIVE) != 0u) {
-            scara_drive_bus_event(c->drv, SCARA_BUS_ACTIVE);
-        }
-#endif
+    if ((ev & SCARA_SOCKETCAN_EV_RX_OVERFLOW) != 0u) {
+        scara_drive_bus_event(c->drv, SCARA_BUS_RX_OVERFLOW);
+    }
+    if ((ev & SCARA_SOCKETCAN_EV_PASSIVE) != 0u) {
+        scara_drive_bus_event(c->drv, SCARA_BUS_PASSIVE);
     }
 }
 
 static void drain_socket(port_ctx_t *c)
 {
-    for (;;) {
-        struct can_frame cf;
-        char ctrl[CMSG_SPACE(sizeof(uint32_t)) + CMSG_SPACE(sizeof(struct timespec)) + 64];
-        uint32_t ts_us = 0;
-        struct iovec iov = {&cf, sizeof cf};
-        struct msghdr msg;
-        memset(&msg, 0, sizeof msg);
-        msg.msg_iov = &iov;
-        msg.msg_iovlen = 1;
-        msg.msg_control = ctrl;
-        msg.msg_controllen = sizeof ctrl;
-        const ssize_t n = recvmsg(c->sock, &msg, MSG_DONTWAIT);
-        if (n < (ssize_t)sizeof cf) {
-            return;
-        }
-        for (struct cmsghdr *cm = CMSG_FIRSTHDR(&msg); cm != NULL; cm = CMSG_NXTHDR(&msg, cm)) {
-            if (cm->cmsg_level == SOL_SOCKET && cm->cmsg_type == SO_RXQ_OVFL) {
-                uint32_t drops;
-                memcpy(&drops, CMSG_DATA(cm), sizeof drops);
-                if (drops != c->last_drops) {
-                    c->last_drops = drops;
-                    scara_drive_bus_event(c->drv, SCARA_BUS_RX_OVERFLOW);
-                }
-            } else if (cm->cmsg_level == SOL_SOCKET && cm->cmsg_type == SCM_TIMESTAMPNS) {
-                struct timespec rt, now_rt;
-                memcpy(&rt, CMSG_DATA(cm), sizeof rt);
-                clock_gettime(CLOCK_REALTIME, &now_rt);
-                const uint64_t mono = mono_us();
-                const int64_t age = ((int64_t)now_rt.tv_sec - (int64_t)rt.tv_sec) * 1000000 +
-                                    ((int64_t)now_rt.tv_nsec - (int64_t)rt.tv_nsec) / 1000;
-                if (age >= 0 && age < 1000000) {
-                    ts_us = (uint32_t)(mono - (uint64_t)age);
-                }
-            }
-        }
-        if ((cf.can_id & CAN_ERR_FLAG) != 0u) {
-            on_error_frame(c, &cf);
+    scara_frame_t f;
+    uint64_t t;
+    unsigned ev;
+    while (scara_socketcan_recv(&c->can, &f, &t, &ev) == 1) {
+        on_events(c, ev);
+        if ((f.flags & SCARA_FRAME_ERR) != 0u) {
             continue;
         }
-        scara_frame_t f;
-        memset(&f, 0, sizeof f);
-        f.id = cf.can_id & ((cf.can_id & CAN_EFF_FLAG) != 0u ? CAN_EFF_MASK : CAN_SFF_MASK);
-        f.flags = (uint8_t)(((cf.can_id & CAN_EFF_FLAG) != 0u ? SCARA_FRAME_EFF : 0u) |
-                            ((cf.can_id & CAN_RTR_FLAG) != 0u ? SCARA_FRAME_RTR : 0u));
-        f.len = cf.len > 8u ? 8u : cf.len;
-        memcpy(f.data, cf.data, f.len);
-        f.ts_us = ts_us != 0u ? ts_us : p_now(c);
+        f.ts_us = (uint32_t)t;
         scara_drive_rx(c->drv, &f);
     }
 }
@@ -249,7 +160,7 @@ static void summary(FILE *out, const scara_drive_t *d, const port_ctx_t *c)
     fprintf(out, "END node=%u state=%s fault=0x%04x k=%" PRIu32 " played_crc=0x%08" PRIx32
                  " tx_busy=%" PRIu64 " rx_drops=%" PRIu32,
             d->cfg.node, scara_drive_state_str(scara_drive_state(d)), scara_drive_fault(d),
-            scara_drive_index(d), scara_drive_played_crc(d), c->tx_busy, c->last_drops);
+            scara_drive_index(d), scara_drive_played_crc(d), c->tx_busy, c->can.rx_drops);
     static const char *const names[SCARA_CNT_LAST] = {
         "rx_frames", "rx_bad", "rx_foreign", "seg_dup", "seg_gap", "seg_stale", "seg_range",
         "seq_conflict", "crc_errors", "hb_timeouts", "hb_seq_gaps", "bus_off", "bus_passive",
@@ -300,8 +211,7 @@ int main(int argc, char **argv)
     memset(&ctx, 0, sizeof ctx);
     ctx.period_us = cfg.period_us;
     ctx.drv = &drive;
-    ctx.sock = open_can(ifname, (uint8_t)node);
-    if (ctx.sock < 0) {
+    if (open_can(&ctx, ifname, (uint8_t)node) != 0) {
         return 2;
     }
     if (log_path != NULL) {
@@ -347,7 +257,7 @@ int main(int argc, char **argv)
     int rc = 0;
     uint64_t end_at = 0;
     while (!stop_flag) {
-        struct pollfd pf[2] = {{ctx.sock, POLLIN, 0}, {ctx.tfd, POLLIN, 0}};
+        struct pollfd pf[2] = {{ctx.can.fd, POLLIN, 0}, {ctx.tfd, POLLIN, 0}};
         if (poll(pf, 2, 100) < 0 && errno != EINTR) {
             perror("scara-drive: poll");
             rc = 2;
@@ -382,7 +292,7 @@ int main(int argc, char **argv)
     if (!quiet) {
         summary(stderr, &drive, &ctx);
     }
-    close(ctx.sock);
+    scara_socketcan_close(&ctx.can);
     close(ctx.tfd);
     return rc;
 }

@@ -1,8 +1,8 @@
-/* stream_engine.h: the host side of the drive CAN protocol (upload, arm, start, supervise).
+/* scara_host.h: the host side of the drive CAN protocol (upload, arm, start, supervise).
  *
  * A pure protocol engine with the same discipline as the drive core: no I/O of its own, time
- * passed in, frames out through one send callback, frames in through se_rx. scara-stream
- * wraps it around a SocketCAN socket; the firmware tests run it in-process against drive
+ * passed in, frames out through one send callback, frames in through scara_host_rx. scara-stream
+ * (tools/cli) wraps it around a SocketCAN socket; the firmware tests run it in-process against drive
  * cores over a simulated, fault-injecting bus. Host code (may use 64-bit time), no heap.
  *
  * Sequence per run: QUERY/INFO (protocol version, state; CLEAR_FAULT if allowed) -> BEGIN ->
@@ -11,29 +11,29 @@
  * heartbeats, RUN status, index skew) and finally DONE(played crc) == table crc for every node.
  * Any fault after ARM makes the engine broadcast ABORT (NMT, the highest-priority frame).
  */
-#ifndef STREAM_ENGINE_H
-#define STREAM_ENGINE_H
+#ifndef SCARA_HOST_H
+#define SCARA_HOST_H
 
 #include <stdbool.h>
 #include <stdint.h>
 
-#include "../../firmware/core/scara_drive.h" /* scara_frame_t */
+#include "scara_frame.h"
 
-#define SE_MAX_NODES 4u
-#define SE_TXQ 64u
+#define SCARA_HOST_MAX_NODES 4u
+#define SCARA_HOST_TXQ 64u
 
 /* Results; the values are scara-stream's exit codes. */
 typedef enum
 {
-    SE_OK = 0,
-    SE_PENDING = 1,    /* still running */
-    SE_E_NO_NODE = 3,  /* a node never answered QUERY, or speaks another protocol version */
-    SE_E_UPLOAD = 4,   /* the drive rejected the table (header, joint, limit, size) or retries ran out */
-    SE_E_TIMEOUT = 5,  /* a step timed out (ACKs, ARM, START, DONE, drive heartbeats) */
-    SE_E_BUS = 6,      /* bus-off or persistent transmit failure */
-    SE_E_FAULT = 7,    /* a drive reported a fault or rejected a run step */
-    SE_E_CRC = 8       /* DONE's played CRC (or LOADED's CRC) differs from the table's */
-} se_result_t;
+    SCARA_HOST_OK = 0,
+    SCARA_HOST_PENDING = 1,    /* still running */
+    SCARA_HOST_E_NO_NODE = 3,  /* a node never answered QUERY, or speaks another protocol version */
+    SCARA_HOST_E_UPLOAD = 4,   /* the drive rejected the table (header, joint, limit, size) or retries ran out */
+    SCARA_HOST_E_TIMEOUT = 5,  /* a step timed out (ACKs, ARM, START, DONE, drive heartbeats) */
+    SCARA_HOST_E_BUS = 6,      /* bus-off or persistent transmit failure */
+    SCARA_HOST_E_FAULT = 7,    /* a drive reported a fault or rejected a run step */
+    SCARA_HOST_E_CRC = 8       /* DONE's played CRC (or LOADED's CRC) differs from the table's */
+} scara_host_result_t;
 
 typedef struct
 {
@@ -43,7 +43,7 @@ typedef struct
     uint32_t len;
     uint32_t table_crc;  /* header joint_crc[joint] == CRC-32C of the sample bytes */
     uint32_t n_samples;
-} se_node_cfg_t;
+} scara_host_node_cfg_t;
 
 typedef struct
 {
@@ -61,18 +61,18 @@ typedef struct
     uint32_t max_skew;           /* |k_i - k_j| in samples that aborts a run (4) */
     bool clear_faults;           /* CLEAR_FAULT a drive found in FAULT (else fail) */
     uint8_t sid_seed;            /* first session id (non-zero; e.g. from the clock) */
-} se_opts_t;
+} scara_host_opts_t;
 
 typedef enum
 {
-    SE_N_QUERY = 0, SE_N_CLEAR, SE_N_BEGIN, SE_N_UPLOAD, SE_N_COMMIT, SE_N_LOADED,
-    SE_N_ARM, SE_N_ARMED, SE_N_RUN, SE_N_DONE
-} se_node_phase_t;
+    SCARA_HOST_N_QUERY = 0, SCARA_HOST_N_CLEAR, SCARA_HOST_N_BEGIN, SCARA_HOST_N_UPLOAD, SCARA_HOST_N_COMMIT, SCARA_HOST_N_LOADED,
+    SCARA_HOST_N_ARM, SCARA_HOST_N_ARMED, SCARA_HOST_N_RUN, SCARA_HOST_N_DONE
+} scara_host_node_phase_t;
 
 typedef struct
 {
-    se_node_cfg_t cfg;
-    se_node_phase_t phase;
+    scara_host_node_cfg_t cfg;
+    scara_host_node_phase_t phase;
     uint8_t sid;
     uint16_t n_segs;
     uint16_t next_send;
@@ -105,19 +105,19 @@ typedef struct
     uint32_t errs;
     uint64_t upload_t0_us, upload_t1_us;
     uint16_t high_water;    /* highest segment sent so far in this session */
-} se_node_t;
+} scara_host_node_t;
 
-typedef enum { SE_PH_UPLOAD = 0, SE_PH_ARM, SE_PH_RUN, SE_PH_END } se_phase_t;
+typedef enum { SCARA_HOST_PH_UPLOAD = 0, SCARA_HOST_PH_ARM, SCARA_HOST_PH_RUN, SCARA_HOST_PH_END } scara_host_phase_t;
 
 typedef struct
 {
-    se_opts_t opt;
+    scara_host_opts_t opt;
     void *user;
     bool (*send)(void *user, const scara_frame_t *frame);
     unsigned n;
-    se_node_t node[SE_MAX_NODES];
-    se_phase_t phase;
-    se_result_t result;
+    scara_host_node_t node[SCARA_HOST_MAX_NODES];
+    scara_host_phase_t phase;
+    scara_host_result_t result;
     const char *why;        /* static text for a failure (NULL while OK) */
     int why_node;           /* node id the failure concerns, 0 if none */
     uint8_t host_seq;
@@ -128,35 +128,35 @@ typedef struct
     uint32_t max_skew_seen;
     uint32_t tx_busy;       /* send callback refusals (ENOBUFS and the like) */
     uint32_t frames_sent;
-    scara_frame_t txq[SE_TXQ];
+    scara_frame_t txq[SCARA_HOST_TXQ];
     unsigned txq_head, txq_count;
-} se_t;
+} scara_host_t;
 
-void se_default_opts(se_opts_t *o);
+void scara_host_default_opts(scara_host_opts_t *o);
 
-/* Start a run over n nodes (1..SE_MAX_NODES); the blobs must outlive the engine. */
-void se_init(se_t *e, const se_opts_t *opt, const se_node_cfg_t *nodes, unsigned n,
+/* Start a run over n nodes (1..SCARA_HOST_MAX_NODES); the blobs must outlive the engine. */
+void scara_host_init(scara_host_t *e, const scara_host_opts_t *opt, const scara_host_node_cfg_t *nodes, unsigned n,
              bool (*send)(void *user, const scara_frame_t *frame), void *user, uint64_t now_us);
 
 /* One received frame (any identifier). */
-void se_rx(se_t *e, const scara_frame_t *f, uint64_t now_us);
+void scara_host_rx(scara_host_t *e, const scara_frame_t *f, uint64_t now_us);
 
 /* Run timers and transmit; call often (at least every millisecond during an upload).
- * Returns the current result (SE_PENDING until the run ends). */
-se_result_t se_poll(se_t *e, uint64_t now_us);
+ * Returns the current result (SCARA_HOST_PENDING until the run ends). */
+scara_host_result_t scara_host_poll(scara_host_t *e, uint64_t now_us);
 
-/* The controller went bus-off or reported a fatal TX error: abort and fail (SE_E_BUS). */
-void se_bus_fault(se_t *e, const char *why, uint64_t now_us);
+/* The controller went bus-off or reported a fatal TX error: abort and fail (SCARA_HOST_E_BUS). */
+void scara_host_bus_fault(scara_host_t *e, const char *why, uint64_t now_us);
 
-/* Abort a run from outside (e.g. SIGINT): broadcast ABORT, result SE_E_FAULT. */
-void se_abort(se_t *e, const char *why, uint64_t now_us);
+/* Abort a run from outside (e.g. SIGINT): broadcast ABORT, result SCARA_HOST_E_FAULT. */
+void scara_host_abort(scara_host_t *e, const char *why, uint64_t now_us);
 
 /* Build a node's upload blob: the table file's 64-byte header followed by joint j's samples.
  * out must hold 64 + 2 n_samples bytes. Returns the length, 0 on a bad table or joint. */
-uint32_t se_make_blob(const uint8_t *table, uint32_t table_len, unsigned joint, uint8_t *out,
+uint32_t scara_host_make_blob(const uint8_t *table, uint32_t table_len, unsigned joint, uint8_t *out,
                       uint32_t cap, uint32_t *table_crc, uint32_t *n_samples,
                       uint32_t *period_us);
 
-const char *se_result_str(se_result_t r);
+const char *scara_host_result_str(scara_host_result_t r);
 
-#endif /* STREAM_ENGINE_H */
+#endif /* SCARA_HOST_H */

@@ -1,15 +1,15 @@
-/* stream_engine.c: host protocol engine. See stream_engine.h and firmware/protocol/README.md. */
-#include "stream_engine.h"
+/* scara_host.c: host protocol engine. See scara_host.h and firmware/protocol/README.md. */
+#include "scara_host.h"
 
 #include <string.h>
 
 #include "scara_crc32c.h"
-#include "../../firmware/protocol/scara_proto.h"
+#include "scara_proto.h"
 #include "scara_vtab.h"
 
 /* ---- transmit ---------------------------------------------------------------------------- */
 
-static void flush(se_t *e)
+static void flush(scara_host_t *e)
 {
     while (e->txq_count > 0u) {
         if (!e->send(e->user, &e->txq[e->txq_head])) {
@@ -17,18 +17,18 @@ static void flush(se_t *e)
             return;
         }
         e->frames_sent++;
-        e->txq_head = (e->txq_head + 1u) % SE_TXQ;
+        e->txq_head = (e->txq_head + 1u) % SCARA_HOST_TXQ;
         e->txq_count--;
     }
 }
 
-static void queue(se_t *e, uint32_t id, const uint8_t *data, uint8_t len)
+static void queue(scara_host_t *e, uint32_t id, const uint8_t *data, uint8_t len)
 {
-    if (e->txq_count >= SE_TXQ) {
+    if (e->txq_count >= SCARA_HOST_TXQ) {
         e->tx_busy++;
         return; /* control frames are all retried by their timers */
     }
-    scara_frame_t *f = &e->txq[(e->txq_head + e->txq_count) % SE_TXQ];
+    scara_frame_t *f = &e->txq[(e->txq_head + e->txq_count) % SCARA_HOST_TXQ];
     memset(f, 0, sizeof *f);
     f->id = id;
     f->len = len;
@@ -37,7 +37,7 @@ static void queue(se_t *e, uint32_t id, const uint8_t *data, uint8_t len)
     flush(e);
 }
 
-static void send_ctrl(se_t *e, uint8_t node, const scara_proto_ctrl_t *c)
+static void send_ctrl(scara_host_t *e, uint8_t node, const scara_proto_ctrl_t *c)
 {
     uint8_t b[8];
     (void)scara_proto_ctrl_pack(b, c, sizeof b);
@@ -45,7 +45,7 @@ static void send_ctrl(se_t *e, uint8_t node, const scara_proto_ctrl_t *c)
           SCARA_PROTO_LEN_CTRL);
 }
 
-static void ctrl_simple(se_t *e, se_node_t *n, uint8_t op, uint8_t what)
+static void ctrl_simple(scara_host_t *e, scara_host_node_t *n, uint8_t op, uint8_t what)
 {
     scara_proto_ctrl_t c;
     memset(&c, 0, sizeof c);
@@ -55,7 +55,7 @@ static void ctrl_simple(se_t *e, se_node_t *n, uint8_t op, uint8_t what)
     send_ctrl(e, n->cfg.node, &c);
 }
 
-static void send_abort(se_t *e)
+static void send_abort(scara_host_t *e)
 {
     scara_proto_nmt_t m;
     uint8_t b[8];
@@ -65,7 +65,7 @@ static void send_abort(se_t *e)
     queue(e, SCARA_PROTO_ID_NMT, b, SCARA_PROTO_LEN_NMT);
 }
 
-static void send_host_hb(se_t *e, uint64_t t)
+static void send_host_hb(scara_host_t *e, uint64_t t)
 {
     scara_proto_host_hb_t hb;
     uint8_t b[8];
@@ -76,7 +76,7 @@ static void send_host_hb(se_t *e, uint64_t t)
     queue(e, SCARA_PROTO_ID_HOST_HB, b, SCARA_PROTO_LEN_HOST_HB);
 }
 
-static bool send_data(se_t *e, se_node_t *n, uint16_t seg)
+static bool send_data(scara_host_t *e, scara_host_node_t *n, uint16_t seg)
 {
     scara_proto_data_t m;
     scara_frame_t f;
@@ -107,27 +107,27 @@ static bool send_data(se_t *e, se_node_t *n, uint16_t seg)
 
 /* ---- failure ----------------------------------------------------------------------------- */
 
-static void fail(se_t *e, se_result_t r, const char *why, int node)
+static void fail(scara_host_t *e, scara_host_result_t r, const char *why, int node)
 {
-    if (e->phase == SE_PH_END) {
+    if (e->phase == SCARA_HOST_PH_END) {
         return;
     }
-    if (e->phase == SE_PH_ARM || e->phase == SE_PH_RUN) {
+    if (e->phase == SCARA_HOST_PH_ARM || e->phase == SCARA_HOST_PH_RUN) {
         send_abort(e); /* something may be armed or moving */
     } else {
         for (unsigned i = 0; i < e->n; i++) {
-            if (e->node[i].phase == SE_N_UPLOAD || e->node[i].phase == SE_N_COMMIT) {
+            if (e->node[i].phase == SCARA_HOST_N_UPLOAD || e->node[i].phase == SCARA_HOST_N_COMMIT) {
                 ctrl_simple(e, &e->node[i], SCARA_OP_CANCEL, 0u);
             }
         }
     }
-    e->phase = SE_PH_END;
+    e->phase = SCARA_HOST_PH_END;
     e->result = r;
     e->why = why;
     e->why_node = node;
 }
 
-static void next_sid(se_node_t *n)
+static void next_sid(scara_host_node_t *n)
 {
     n->sid = (uint8_t)(n->sid + 1u);
     if (n->sid == 0u) {
@@ -135,14 +135,14 @@ static void next_sid(se_node_t *n)
     }
 }
 
-static void restart_upload(se_t *e, se_node_t *n, uint64_t t, const char *why)
+static void restart_upload(scara_host_t *e, scara_host_node_t *n, uint64_t t, const char *why)
 {
     if (n->uploads >= e->opt.max_uploads) {
-        fail(e, SE_E_UPLOAD, why, n->cfg.node);
+        fail(e, SCARA_HOST_E_UPLOAD, why, n->cfg.node);
         return;
     }
     next_sid(n);
-    n->phase = SE_N_BEGIN;
+    n->phase = SCARA_HOST_N_BEGIN;
     n->ctrl_tries = 0u;
     n->last_ctrl_us = t - e->opt.ctrl_retry_us; /* send at once */
     n->acked = 0u;
@@ -152,7 +152,7 @@ static void restart_upload(se_t *e, se_node_t *n, uint64_t t, const char *why)
 
 /* ---- receive ----------------------------------------------------------------------------- */
 
-static se_node_t *find(se_t *e, uint32_t node)
+static scara_host_node_t *find(scara_host_t *e, uint32_t node)
 {
     for (unsigned i = 0; i < e->n; i++) {
         if (e->node[i].cfg.node == node) {
@@ -162,14 +162,14 @@ static se_node_t *find(se_t *e, uint32_t node)
     return NULL;
 }
 
-static void on_ack(se_t *e, se_node_t *n, const scara_proto_status_t *s, uint64_t t)
+static void on_ack(scara_host_t *e, scara_host_node_t *n, const scara_proto_status_t *s, uint64_t t)
 {
-    if (s->ack_sid != n->sid || (n->phase != SE_N_BEGIN && n->phase != SE_N_UPLOAD)) {
+    if (s->ack_sid != n->sid || (n->phase != SCARA_HOST_N_BEGIN && n->phase != SCARA_HOST_N_UPLOAD)) {
         return;
     }
     n->acks++;
-    if (n->phase == SE_N_BEGIN) {
-        n->phase = SE_N_UPLOAD;
+    if (n->phase == SCARA_HOST_N_BEGIN) {
+        n->phase = SCARA_HOST_N_UPLOAD;
         n->upload_t0_us = t;
         n->acked = s->ack_next_seg;
         n->next_send = s->ack_next_seg;
@@ -191,7 +191,7 @@ static void on_ack(se_t *e, se_node_t *n, const scara_proto_status_t *s, uint64_
         n->next_send = n->acked; /* go back to the first missing segment */
     }
     if (n->acked >= n->n_segs) {
-        n->phase = SE_N_COMMIT;
+        n->phase = SCARA_HOST_N_COMMIT;
         n->upload_t1_us = t;
         n->ctrl_tries = 0u;
         n->last_ctrl_us = t - e->opt.ctrl_retry_us;
@@ -199,15 +199,15 @@ static void on_ack(se_t *e, se_node_t *n, const scara_proto_status_t *s, uint64_
     (void)e;
 }
 
-static void on_err(se_t *e, se_node_t *n, const scara_proto_status_t *s, uint64_t t)
+static void on_err(scara_host_t *e, scara_host_node_t *n, const scara_proto_status_t *s, uint64_t t)
 {
     n->errs++;
     switch (s->err_code) {
     case SCARA_ERR_NOT_ALIVE:
         return; /* the drive has not seen our heartbeat yet: the retry timer resends */
     case SCARA_ERR_INCOMPLETE:
-        if (n->phase == SE_N_COMMIT && s->err_sid == n->sid) {
-            n->phase = SE_N_UPLOAD;
+        if (n->phase == SCARA_HOST_N_COMMIT && s->err_sid == n->sid) {
+            n->phase = SCARA_HOST_N_UPLOAD;
             n->acked = (uint16_t)s->err_detail;
             n->next_send = (uint16_t)s->err_detail;
             n->last_progress_us = t;
@@ -217,7 +217,7 @@ static void on_err(se_t *e, se_node_t *n, const scara_proto_status_t *s, uint64_
     case SCARA_ERR_CONFLICTING_DUP:
     case SCARA_ERR_TIMEOUT:
     case SCARA_ERR_BAD_SID:
-        if (e->phase == SE_PH_UPLOAD && n->phase >= SE_N_BEGIN && n->phase <= SE_N_COMMIT) {
+        if (e->phase == SCARA_HOST_PH_UPLOAD && n->phase >= SCARA_HOST_N_BEGIN && n->phase <= SCARA_HOST_N_COMMIT) {
             restart_upload(e, n, t, "upload kept failing (CRC, sequence or timeout)");
         }
         return;
@@ -225,28 +225,28 @@ static void on_err(se_t *e, se_node_t *n, const scara_proto_status_t *s, uint64_
     case SCARA_ERR_WRONG_JOINT:
     case SCARA_ERR_LIMIT:
     case SCARA_ERR_TOO_BIG:
-        fail(e, SE_E_UPLOAD, "drive rejected the table (header, joint, limit or size)",
+        fail(e, SCARA_HOST_E_UPLOAD, "drive rejected the table (header, joint, limit or size)",
              n->cfg.node);
         return;
     case SCARA_ERR_BAD_CRC:
-        fail(e, SE_E_CRC, "drive's CRC of the table differs", n->cfg.node);
+        fail(e, SCARA_HOST_E_CRC, "drive's CRC of the table differs", n->cfg.node);
         return;
     case SCARA_ERR_FAULTED:
-        fail(e, SE_E_FAULT, "drive is in FAULT", n->cfg.node);
+        fail(e, SCARA_HOST_E_FAULT, "drive is in FAULT", n->cfg.node);
         return;
     case SCARA_ERR_BAD_STATE:
     default:
-        if (e->phase == SE_PH_UPLOAD && (n->phase == SE_N_UPLOAD || n->phase == SE_N_COMMIT)) {
+        if (e->phase == SCARA_HOST_PH_UPLOAD && (n->phase == SCARA_HOST_N_UPLOAD || n->phase == SCARA_HOST_N_COMMIT)) {
             /* the drive dropped our session (e.g. its upload timeout while we were stopped) */
             restart_upload(e, n, t, "drive keeps dropping the upload session");
-        } else if (e->phase == SE_PH_ARM || e->phase == SE_PH_RUN) {
-            fail(e, SE_E_FAULT, "drive refused a run step (bad state)", n->cfg.node);
+        } else if (e->phase == SCARA_HOST_PH_ARM || e->phase == SCARA_HOST_PH_RUN) {
+            fail(e, SCARA_HOST_E_FAULT, "drive refused a run step (bad state)", n->cfg.node);
         }
         return;
     }
 }
 
-static void on_status(se_t *e, se_node_t *n, const scara_frame_t *f, uint64_t t)
+static void on_status(scara_host_t *e, scara_host_node_t *n, const scara_frame_t *f, uint64_t t)
 {
     scara_proto_status_t s;
     (void)scara_proto_status_unpack(&s, f->data, f->len);
@@ -255,57 +255,57 @@ static void on_status(se_t *e, se_node_t *n, const scara_frame_t *f, uint64_t t)
         on_ack(e, n, &s, t);
         break;
     case SCARA_KIND_INFO:
-        if (n->phase == SE_N_QUERY || n->phase == SE_N_CLEAR) {
+        if (n->phase == SCARA_HOST_N_QUERY || n->phase == SCARA_HOST_N_CLEAR) {
             if (s.info_proto != SCARA_PROTO_VERSION) {
-                fail(e, SE_E_NO_NODE, "drive speaks another protocol version", n->cfg.node);
+                fail(e, SCARA_HOST_E_NO_NODE, "drive speaks another protocol version", n->cfg.node);
             } else if (s.info_joint != n->cfg.joint) {
-                fail(e, SE_E_UPLOAD, "drive is configured for another joint", n->cfg.node);
+                fail(e, SCARA_HOST_E_UPLOAD, "drive is configured for another joint", n->cfg.node);
             } else if (s.info_capacity < n->cfg.n_samples) {
-                fail(e, SE_E_UPLOAD, "table longer than the drive's buffer", n->cfg.node);
+                fail(e, SCARA_HOST_E_UPLOAD, "table longer than the drive's buffer", n->cfg.node);
             } else if (s.info_state == SCARA_ST_FAULT) {
                 if (!e->opt.clear_faults) {
-                    fail(e, SE_E_FAULT, "drive is in FAULT (use --clear-faults)", n->cfg.node);
-                } else if (n->phase == SE_N_QUERY) {
-                    n->phase = SE_N_CLEAR;
+                    fail(e, SCARA_HOST_E_FAULT, "drive is in FAULT (use --clear-faults)", n->cfg.node);
+                } else if (n->phase == SCARA_HOST_N_QUERY) {
+                    n->phase = SCARA_HOST_N_CLEAR;
                     n->ctrl_tries = 0u;
                     n->last_ctrl_us = t - e->opt.ctrl_retry_us;
                 }
             } else if (s.info_state == SCARA_ST_ARMED || s.info_state == SCARA_ST_RUNNING) {
-                fail(e, SE_E_FAULT, "drive is armed or running another table", n->cfg.node);
+                fail(e, SCARA_HOST_E_FAULT, "drive is armed or running another table", n->cfg.node);
             } else {
                 restart_upload(e, n, t, "upload restarted too often (drive reboots?)");
             }
         }
         break;
     case SCARA_KIND_LOADED:
-        if (n->phase == SE_N_COMMIT && s.ld_sid == n->sid) {
+        if (n->phase == SCARA_HOST_N_COMMIT && s.ld_sid == n->sid) {
             if (s.ld_crc != n->cfg.table_crc) {
-                fail(e, SE_E_CRC, "LOADED CRC differs from the table's", n->cfg.node);
+                fail(e, SCARA_HOST_E_CRC, "LOADED CRC differs from the table's", n->cfg.node);
             } else {
                 n->loaded_crc = s.ld_crc;
-                n->phase = SE_N_LOADED;
+                n->phase = SCARA_HOST_N_LOADED;
             }
         }
         break;
     case SCARA_KIND_RUN:
-        if (n->phase == SE_N_ARM && s.run_state == SCARA_ST_ARMED) {
-            n->phase = SE_N_ARMED;
-        } else if (n->phase == SE_N_RUN) {
+        if (n->phase == SCARA_HOST_N_ARM && s.run_state == SCARA_ST_ARMED) {
+            n->phase = SCARA_HOST_N_ARMED;
+        } else if (n->phase == SCARA_HOST_N_RUN) {
             if (s.run_state == SCARA_ST_RUNNING) {
                 n->running_seen = true;
                 n->run_index = s.run_index;
                 n->run_rx_us = t;
             } else if (s.run_state != SCARA_ST_DONE) {
-                fail(e, SE_E_FAULT, "drive left RUNNING", n->cfg.node);
+                fail(e, SCARA_HOST_E_FAULT, "drive left RUNNING", n->cfg.node);
             }
-        } else if (n->phase == SE_N_ARMED && s.run_state == SCARA_ST_LOADED) {
-            fail(e, SE_E_TIMEOUT, "drive disarmed (ARM timeout) before START", n->cfg.node);
+        } else if (n->phase == SCARA_HOST_N_ARMED && s.run_state == SCARA_ST_LOADED) {
+            fail(e, SCARA_HOST_E_TIMEOUT, "drive disarmed (ARM timeout) before START", n->cfg.node);
         }
         break;
     case SCARA_KIND_DONE:
-        if (n->phase == SE_N_RUN) {
+        if (n->phase == SCARA_HOST_N_RUN) {
             n->played_crc = s.done_played_crc;
-            n->phase = SE_N_DONE;
+            n->phase = SCARA_HOST_N_DONE;
         }
         break;
     case SCARA_KIND_ERR:
@@ -316,7 +316,7 @@ static void on_status(se_t *e, se_node_t *n, const scara_frame_t *f, uint64_t t)
     }
 }
 
-static void on_hb(se_t *e, se_node_t *n, const scara_frame_t *f, uint64_t t)
+static void on_hb(scara_host_t *e, scara_host_node_t *n, const scara_frame_t *f, uint64_t t)
 {
     scara_proto_hb_t hb;
     (void)scara_proto_hb_unpack(&hb, f->data, f->len);
@@ -324,12 +324,12 @@ static void on_hb(se_t *e, se_node_t *n, const scara_frame_t *f, uint64_t t)
     if (n->hb_seen && hb.state != SCARA_ST_BOOT && (delta == 0u || delta > 128u)) {
         /* a counter that repeats or runs backwards: two drives share this node id (lost
          * heartbeats only make it jump forwards) */
-        if (++n->hb_seq_errors >= 2u && e->phase != SE_PH_RUN) {
-            fail(e, SE_E_NO_NODE, "heartbeat sequence interleaves: duplicate node id?",
+        if (++n->hb_seq_errors >= 2u && e->phase != SCARA_HOST_PH_RUN) {
+            fail(e, SCARA_HOST_E_NO_NODE, "heartbeat sequence interleaves: duplicate node id?",
                  n->cfg.node);
         }
     }
-    if (hb.state == SCARA_ST_ARMED && n->phase == SE_N_ARMED) {
+    if (hb.state == SCARA_ST_ARMED && n->phase == SCARA_HOST_N_ARMED) {
         n->armed_hbs++;
     }
     n->hb_seen = true;
@@ -339,27 +339,27 @@ static void on_hb(se_t *e, se_node_t *n, const scara_frame_t *f, uint64_t t)
     n->last_hb_us = t;
     if (hb.state == SCARA_ST_BOOT) {
         /* the drive rebooted: an upload restarts cleanly, a run cannot continue */
-        if (e->phase == SE_PH_UPLOAD && n->phase > SE_N_QUERY) {
-            n->phase = SE_N_QUERY;
+        if (e->phase == SCARA_HOST_PH_UPLOAD && n->phase > SCARA_HOST_N_QUERY) {
+            n->phase = SCARA_HOST_N_QUERY;
             n->ctrl_tries = 0u;
             n->last_ctrl_us = t - e->opt.ctrl_retry_us;
-        } else if (e->phase == SE_PH_ARM || e->phase == SE_PH_RUN) {
-            fail(e, SE_E_FAULT, "drive rebooted during the run", n->cfg.node);
+        } else if (e->phase == SCARA_HOST_PH_ARM || e->phase == SCARA_HOST_PH_RUN) {
+            fail(e, SCARA_HOST_E_FAULT, "drive rebooted during the run", n->cfg.node);
         }
-    } else if (hb.state == SCARA_ST_FAULT && n->phase != SE_N_QUERY && n->phase != SE_N_CLEAR) {
-        fail(e, SE_E_FAULT, "drive entered FAULT", n->cfg.node);
+    } else if (hb.state == SCARA_ST_FAULT && n->phase != SCARA_HOST_N_QUERY && n->phase != SCARA_HOST_N_CLEAR) {
+        fail(e, SCARA_HOST_E_FAULT, "drive entered FAULT", n->cfg.node);
     }
 }
 
-void se_rx(se_t *e, const scara_frame_t *f, uint64_t now_us)
+void scara_host_rx(scara_host_t *e, const scara_frame_t *f, uint64_t now_us)
 {
     if ((f->flags & (SCARA_FRAME_EFF | SCARA_FRAME_RTR | SCARA_FRAME_ERR)) != 0u) {
         return;
     }
     const uint32_t id = f->id & 0x7FFu;
     const uint32_t fn = id & SCARA_PROTO_FN_MASK;
-    se_node_t *n = find(e, id & SCARA_PROTO_NODE_MASK);
-    if (n == NULL || e->phase == SE_PH_END) {
+    scara_host_node_t *n = find(e, id & SCARA_PROTO_NODE_MASK);
+    if (n == NULL || e->phase == SCARA_HOST_PH_END) {
         return;
     }
     if (fn == SCARA_PROTO_FN_STATUS && f->len == SCARA_PROTO_LEN_STATUS) {
@@ -372,9 +372,9 @@ void se_rx(se_t *e, const scara_frame_t *f, uint64_t now_us)
         (void)scara_proto_emcy_unpack(&m, f->data, f->len);
         if (m.code != SCARA_EMCY_NONE && m.code != SCARA_EMCY_ERROR_PASSIVE &&
             m.code != SCARA_EMCY_BAD_LENGTH && !(m.code == SCARA_EMCY_BUS_OFF && m.detail == 1u) &&
-            n->phase != SE_N_QUERY && n->phase != SE_N_CLEAR) {
+            n->phase != SCARA_HOST_N_QUERY && n->phase != SCARA_HOST_N_CLEAR) {
             n->fault = m.code;
-            fail(e, SE_E_FAULT, "drive sent an emergency", n->cfg.node);
+            fail(e, SCARA_HOST_E_FAULT, "drive sent an emergency", n->cfg.node);
         }
     }
     flush(e);
@@ -382,14 +382,14 @@ void se_rx(se_t *e, const scara_frame_t *f, uint64_t now_us)
 
 /* ---- timers ------------------------------------------------------------------------------ */
 
-static bool retry_due(se_t *e, se_node_t *n, uint64_t t)
+static bool retry_due(scara_host_t *e, scara_host_node_t *n, uint64_t t)
 {
     if (t - n->last_ctrl_us < e->opt.ctrl_retry_us) {
         return false;
     }
     if (n->ctrl_tries >= e->opt.max_ctrl_tries) {
-        fail(e, n->phase == SE_N_QUERY ? SE_E_NO_NODE : SE_E_TIMEOUT,
-             n->phase == SE_N_QUERY ? "no answer to QUERY" : "no answer to a command",
+        fail(e, n->phase == SCARA_HOST_N_QUERY ? SCARA_HOST_E_NO_NODE : SCARA_HOST_E_TIMEOUT,
+             n->phase == SCARA_HOST_N_QUERY ? "no answer to QUERY" : "no answer to a command",
              n->cfg.node);
         return false;
     }
@@ -398,28 +398,28 @@ static bool retry_due(se_t *e, se_node_t *n, uint64_t t)
     return true;
 }
 
-static void poll_upload(se_t *e, uint64_t t)
+static void poll_upload(scara_host_t *e, uint64_t t)
 {
     bool all_loaded = true;
-    for (unsigned i = 0; i < e->n && e->phase == SE_PH_UPLOAD; i++) {
-        se_node_t *n = &e->node[i];
+    for (unsigned i = 0; i < e->n && e->phase == SCARA_HOST_PH_UPLOAD; i++) {
+        scara_host_node_t *n = &e->node[i];
         scara_proto_ctrl_t c;
         memset(&c, 0, sizeof c);
         c.sid = n->sid;
         switch (n->phase) {
-        case SE_N_QUERY:
+        case SCARA_HOST_N_QUERY:
             if (retry_due(e, n, t)) {
                 ctrl_simple(e, n, SCARA_OP_QUERY, SCARA_QUERY_INFO);
             }
             break;
-        case SE_N_CLEAR:
+        case SCARA_HOST_N_CLEAR:
             if (retry_due(e, n, t)) {
                 ctrl_simple(e, n, SCARA_OP_CLEAR_FAULT, 0u);
-                n->phase = SE_N_QUERY; /* the INFO answer decides what comes next */
+                n->phase = SCARA_HOST_N_QUERY; /* the INFO answer decides what comes next */
                 n->last_ctrl_us = t;
             }
             break;
-        case SE_N_BEGIN:
+        case SCARA_HOST_N_BEGIN:
             if (retry_due(e, n, t)) {
                 if (n->ctrl_tries == 1u) {
                     n->uploads++;
@@ -432,10 +432,10 @@ static void poll_upload(se_t *e, uint64_t t)
                 n->last_progress_us = t;
             }
             break;
-        case SE_N_UPLOAD:
+        case SCARA_HOST_N_UPLOAD:
             if (t - n->last_progress_us >= e->opt.ack_timeout_us) {
                 if (++n->ack_timeouts > e->opt.max_ack_timeouts) {
-                    fail(e, SE_E_TIMEOUT, "upload acknowledgements stopped", n->cfg.node);
+                    fail(e, SCARA_HOST_E_TIMEOUT, "upload acknowledgements stopped", n->cfg.node);
                     break;
                 }
                 n->ack_reqs++;
@@ -443,26 +443,26 @@ static void poll_upload(se_t *e, uint64_t t)
                 ctrl_simple(e, n, SCARA_OP_ACK_REQ, 0u);
             }
             break;
-        case SE_N_COMMIT:
+        case SCARA_HOST_N_COMMIT:
             if (retry_due(e, n, t)) {
                 c.opcode = SCARA_OP_COMMIT;
                 c.commit_crc = scara_crc32c(0u, n->cfg.blob, n->cfg.len);
                 send_ctrl(e, n->cfg.node, &c);
             }
             break;
-        case SE_N_LOADED:
-        case SE_N_ARM:
-        case SE_N_ARMED:
-        case SE_N_RUN:
-        case SE_N_DONE:
+        case SCARA_HOST_N_LOADED:
+        case SCARA_HOST_N_ARM:
+        case SCARA_HOST_N_ARMED:
+        case SCARA_HOST_N_RUN:
+        case SCARA_HOST_N_DONE:
         default:
             break;
         }
-        if (n->phase != SE_N_LOADED) {
+        if (n->phase != SCARA_HOST_N_LOADED) {
             all_loaded = false;
         }
     }
-    if (e->phase != SE_PH_UPLOAD) {
+    if (e->phase != SCARA_HOST_PH_UPLOAD) {
         return;
     }
     /* DATA: round robin over the nodes, one frame each per pass, while windows allow */
@@ -470,8 +470,8 @@ static void poll_upload(se_t *e, uint64_t t)
     while (sent && e->txq_count == 0u) {
         sent = false;
         for (unsigned i = 0; i < e->n; i++) {
-            se_node_t *n = &e->node[i];
-            if (n->phase != SE_N_UPLOAD || n->next_send >= n->n_segs ||
+            scara_host_node_t *n = &e->node[i];
+            if (n->phase != SCARA_HOST_N_UPLOAD || n->next_send >= n->n_segs ||
                 (uint32_t)(n->next_send - n->acked) >= n->credits) {
                 continue;
             }
@@ -483,21 +483,21 @@ static void poll_upload(se_t *e, uint64_t t)
         }
     }
     if (all_loaded) {
-        e->phase = SE_PH_ARM;
+        e->phase = SCARA_HOST_PH_ARM;
         for (unsigned i = 0; i < e->n; i++) {
-            e->node[i].phase = SE_N_ARM;
+            e->node[i].phase = SCARA_HOST_N_ARM;
             e->node[i].ctrl_tries = 0u;
             e->node[i].last_ctrl_us = t - e->opt.ctrl_retry_us;
         }
     }
 }
 
-static void poll_arm(se_t *e, uint64_t t)
+static void poll_arm(scara_host_t *e, uint64_t t)
 {
     bool all = true;
-    for (unsigned i = 0; i < e->n && e->phase == SE_PH_ARM; i++) {
-        se_node_t *n = &e->node[i];
-        if (n->phase == SE_N_ARM) {
+    for (unsigned i = 0; i < e->n && e->phase == SCARA_HOST_PH_ARM; i++) {
+        scara_host_node_t *n = &e->node[i];
+        if (n->phase == SCARA_HOST_N_ARM) {
             all = false;
             if (retry_due(e, n, t)) {
                 scara_proto_ctrl_t c;
@@ -514,7 +514,7 @@ static void poll_arm(se_t *e, uint64_t t)
          * as an interleaved counter before anything moves */
         all = e->node[i].armed_hbs >= 2u;
     }
-    if (all && e->phase == SE_PH_ARM) {
+    if (all && e->phase == SCARA_HOST_PH_ARM) {
         scara_proto_ctrl_t c;
         memset(&c, 0, sizeof c);
         c.opcode = SCARA_OP_START;
@@ -522,44 +522,44 @@ static void poll_arm(se_t *e, uint64_t t)
         c.start_delay = e->opt.start_delay_ticks;
         send_ctrl(e, 0u, &c); /* one broadcast frame: every drive sees it at the same bit */
         e->start_us = t;
-        e->phase = SE_PH_RUN;
+        e->phase = SCARA_HOST_PH_RUN;
         for (unsigned i = 0; i < e->n; i++) {
-            e->node[i].phase = SE_N_RUN;
+            e->node[i].phase = SCARA_HOST_N_RUN;
             e->node[i].ctrl_tries = 0u;
             e->node[i].last_ctrl_us = t;
         }
     }
 }
 
-static void poll_run(se_t *e, uint64_t t)
+static void poll_run(scara_host_t *e, uint64_t t)
 {
     bool all_done = true;
     const uint64_t span = (uint64_t)e->opt.period_us *
                           ((uint64_t)e->opt.start_delay_ticks + e->node[0].cfg.n_samples);
-    for (unsigned i = 0; i < e->n && e->phase == SE_PH_RUN; i++) {
-        se_node_t *n = &e->node[i];
-        if (n->phase == SE_N_DONE) {
+    for (unsigned i = 0; i < e->n && e->phase == SCARA_HOST_PH_RUN; i++) {
+        scara_host_node_t *n = &e->node[i];
+        if (n->phase == SCARA_HOST_N_DONE) {
             continue;
         }
         all_done = false;
         if (!n->running_seen && t - e->start_us > e->opt.run_confirm_us +
                                                   (uint64_t)e->opt.period_us * e->opt.start_delay_ticks) {
-            fail(e, SE_E_TIMEOUT, "drive did not confirm START", n->cfg.node);
+            fail(e, SCARA_HOST_E_TIMEOUT, "drive did not confirm START", n->cfg.node);
         } else if (t - n->last_hb_us > e->opt.drive_hb_timeout_us) {
-            fail(e, SE_E_TIMEOUT, "drive heartbeat lost during the run", n->cfg.node);
+            fail(e, SCARA_HOST_E_TIMEOUT, "drive heartbeat lost during the run", n->cfg.node);
         } else if (t - e->start_us > span + 200000u && retry_due(e, n, t)) {
             ctrl_simple(e, n, SCARA_OP_QUERY, SCARA_QUERY_RESULT); /* DONE lost? ask again */
         }
     }
-    if (e->phase != SE_PH_RUN) {
+    if (e->phase != SCARA_HOST_PH_RUN) {
         return;
     }
     /* index skew: extrapolate each drive's last RUN index to now */
     uint64_t lo = UINT64_MAX, hi = 0u;
     unsigned m = 0u;
     for (unsigned i = 0; i < e->n; i++) {
-        se_node_t *n = &e->node[i];
-        if (n->phase == SE_N_RUN && n->running_seen && n->run_index > 0u &&
+        scara_host_node_t *n = &e->node[i];
+        if (n->phase == SCARA_HOST_N_RUN && n->running_seen && n->run_index > 0u &&
             n->run_index < n->cfg.n_samples) {
             const uint64_t k = n->run_index + (t - n->run_rx_us) / e->opt.period_us;
             lo = k < lo ? k : lo;
@@ -573,16 +573,16 @@ static void poll_run(se_t *e, uint64_t t)
             e->max_skew_seen = skew;
         }
         if (skew > e->opt.max_skew) {
-            fail(e, SE_E_FAULT, "drives drifted apart", 0);
+            fail(e, SCARA_HOST_E_FAULT, "drives drifted apart", 0);
             return;
         }
     }
     if (all_done) {
-        e->phase = SE_PH_END;
-        e->result = SE_OK;
+        e->phase = SCARA_HOST_PH_END;
+        e->result = SCARA_HOST_OK;
         for (unsigned i = 0; i < e->n; i++) {
             if (e->node[i].played_crc != e->node[i].cfg.table_crc) {
-                e->result = SE_E_CRC;
+                e->result = SCARA_HOST_E_CRC;
                 e->why = "played CRC differs from the table's";
                 e->why_node = e->node[i].cfg.node;
             }
@@ -590,47 +590,47 @@ static void poll_run(se_t *e, uint64_t t)
     }
 }
 
-se_result_t se_poll(se_t *e, uint64_t now_us)
+scara_host_result_t scara_host_poll(scara_host_t *e, uint64_t now_us)
 {
-    if (e->phase != SE_PH_END && now_us - e->last_hb_us >= e->opt.hb_period_us) {
+    if (e->phase != SCARA_HOST_PH_END && now_us - e->last_hb_us >= e->opt.hb_period_us) {
         send_host_hb(e, now_us);
     }
     switch (e->phase) {
-    case SE_PH_UPLOAD:
+    case SCARA_HOST_PH_UPLOAD:
         poll_upload(e, now_us);
         break;
-    case SE_PH_ARM:
+    case SCARA_HOST_PH_ARM:
         poll_arm(e, now_us);
         break;
-    case SE_PH_RUN:
+    case SCARA_HOST_PH_RUN:
         poll_run(e, now_us);
         break;
-    case SE_PH_END:
+    case SCARA_HOST_PH_END:
     default:
         break;
     }
     flush(e);
-    return e->phase == SE_PH_END ? e->result : SE_PENDING;
+    return e->phase == SCARA_HOST_PH_END ? e->result : SCARA_HOST_PENDING;
 }
 
-void se_bus_fault(se_t *e, const char *why, uint64_t now_us)
+void scara_host_bus_fault(scara_host_t *e, const char *why, uint64_t now_us)
 {
     (void)now_us;
-    fail(e, SE_E_BUS, why, 0);
+    fail(e, SCARA_HOST_E_BUS, why, 0);
 }
 
-void se_abort(se_t *e, const char *why, uint64_t now_us)
+void scara_host_abort(scara_host_t *e, const char *why, uint64_t now_us)
 {
     (void)now_us;
-    if (e->phase != SE_PH_END) {
+    if (e->phase != SCARA_HOST_PH_END) {
         send_abort(e);
     }
-    fail(e, SE_E_FAULT, why, 0);
+    fail(e, SCARA_HOST_E_FAULT, why, 0);
 }
 
 /* ---- setup ------------------------------------------------------------------------------- */
 
-void se_default_opts(se_opts_t *o)
+void scara_host_default_opts(scara_host_opts_t *o)
 {
     memset(o, 0, sizeof *o);
     o->period_us = 1000u;
@@ -648,22 +648,22 @@ void se_default_opts(se_opts_t *o)
     o->sid_seed = 1u;
 }
 
-void se_init(se_t *e, const se_opts_t *opt, const se_node_cfg_t *nodes, unsigned n,
+void scara_host_init(scara_host_t *e, const scara_host_opts_t *opt, const scara_host_node_cfg_t *nodes, unsigned n,
              bool (*send)(void *user, const scara_frame_t *frame), void *user, uint64_t now_us)
 {
     memset(e, 0, sizeof *e);
     e->opt = *opt;
     e->send = send;
     e->user = user;
-    e->n = n > SE_MAX_NODES ? SE_MAX_NODES : n;
+    e->n = n > SCARA_HOST_MAX_NODES ? SCARA_HOST_MAX_NODES : n;
     e->t0_us = now_us;
     e->last_hb_us = now_us - opt->hb_period_us;
-    e->result = SE_PENDING;
+    e->result = SCARA_HOST_PENDING;
     e->token = (uint16_t)(0x5A00u | opt->sid_seed);
     for (unsigned i = 0; i < e->n; i++) {
-        se_node_t *nd = &e->node[i];
+        scara_host_node_t *nd = &e->node[i];
         nd->cfg = nodes[i];
-        nd->phase = SE_N_QUERY;
+        nd->phase = SCARA_HOST_N_QUERY;
         nd->sid = (uint8_t)(opt->sid_seed == 0u ? 1u : opt->sid_seed);
         nd->n_segs = (uint16_t)((nodes[i].len + SCARA_PROTO_SEG_BYTES - 1u) / SCARA_PROTO_SEG_BYTES);
         nd->credits = 2u;
@@ -672,7 +672,7 @@ void se_init(se_t *e, const se_opts_t *opt, const se_node_cfg_t *nodes, unsigned
     }
 }
 
-uint32_t se_make_blob(const uint8_t *table, uint32_t table_len, unsigned joint, uint8_t *out,
+uint32_t scara_host_make_blob(const uint8_t *table, uint32_t table_len, unsigned joint, uint8_t *out,
                       uint32_t cap, uint32_t *table_crc, uint32_t *n_samples, uint32_t *period_us)
 {
     scara_vtab_header_t h;
@@ -692,17 +692,17 @@ uint32_t se_make_blob(const uint8_t *table, uint32_t table_len, unsigned joint, 
     return len;
 }
 
-const char *se_result_str(se_result_t r)
+const char *scara_host_result_str(scara_host_result_t r)
 {
     switch (r) {
-    case SE_OK: return "ok";
-    case SE_PENDING: return "pending";
-    case SE_E_NO_NODE: return "no node / protocol mismatch";
-    case SE_E_UPLOAD: return "upload rejected";
-    case SE_E_TIMEOUT: return "timeout";
-    case SE_E_BUS: return "bus error";
-    case SE_E_FAULT: return "drive fault";
-    case SE_E_CRC: return "CRC mismatch";
+    case SCARA_HOST_OK: return "ok";
+    case SCARA_HOST_PENDING: return "pending";
+    case SCARA_HOST_E_NO_NODE: return "no node / protocol mismatch";
+    case SCARA_HOST_E_UPLOAD: return "upload rejected";
+    case SCARA_HOST_E_TIMEOUT: return "timeout";
+    case SCARA_HOST_E_BUS: return "bus error";
+    case SCARA_HOST_E_FAULT: return "drive fault";
+    case SCARA_HOST_E_CRC: return "CRC mismatch";
     default: return "unknown";
     }
 }
