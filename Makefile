@@ -134,6 +134,10 @@ $(BUILD)/tests/asan/%: $(BUILD)/obj/asan/tests/unit/%.o $(call obj,asan,$(CORE_S
 	@mkdir -p $(@D)
 	$(CC) $(LDFLAGS_asan) -o $@ $^ $(HOST_LIBS)
 
+# test_cli tests the command-line layer of the programs (tools/cli/cli.c).
+$(BUILD)/tests/host/test_cli: $(BUILD)/obj/host/tools/cli/cli.o
+$(BUILD)/tests/asan/test_cli: $(BUILD)/obj/asan/tools/cli/cli.o
+
 UNIT_BINS := $(addprefix $(BUILD)/tests/host/,$(UNIT_TESTS)) \
              $(addprefix $(BUILD)/tests/float/,$(CORE_TESTS)) \
              $(addprefix $(BUILD)/tests/asan/,$(UNIT_TESTS))

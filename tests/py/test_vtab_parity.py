@@ -160,7 +160,7 @@ def tool(build_dir):
         return str(shipped)
     exe = build_dir / "scara-vtab-tool"
     r = run([CC, *WARN, "-O2", *INC, str(ROOT / "tools/cli/scara_vtab_tool.c"),
-             str(ROOT / "tools/cli/atomic_file.c"), *LIB_SRC, "-lm", "-o", str(exe)])
+             str(ROOT / "tools/cli/cli.c"), *LIB_SRC, "-lm", "-o", str(exe)])
     assert r.returncode == 0, r.stderr
     return str(exe)
 
