@@ -444,9 +444,10 @@ def test_tool_ShouldLeaveNothingBehindOnFailure(tool, tmp_path):
     r = run([tool, "export-c", str(good), "-o", str(tmp_path / "adir"), "--name", "t"])
     assert r.returncode == 1 and "adir" in r.stderr
     (tmp_path / "adir").rmdir()
-    r = run([tool, "csv", str(good), "-o", str(tmp_path / "missing" / "x.csv")])
-    assert r.returncode == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == before
+    # -o creates the folders it needs (as every program does)
+    r = run([tool, "csv", str(good), "-o", str(tmp_path / "missing" / "x.csv")])
+    assert r.returncode == 0 and (tmp_path / "missing" / "x.csv").read_text().startswith("t")
 
 
 def test_write_vtab_ShouldLeaveNothingBehindOnFailure(tmp_path, monkeypatch):
