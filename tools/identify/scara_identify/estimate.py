@@ -171,17 +171,18 @@ def run_rows(run, task, reg, settings):
     Y = reg.Y(qf, qd, qdd)
     n = reg.n
     gear = task.motors.gear[:n]
-    # electrical: one row per tick interval, I_k+1 against I_k, U_k and -N (q_k+1 - q_k) / T
+    # electrical: one row per tick, U_k against the mean current, its rate, the mean speed
     v = np.diff(run.q, axis=0) / T
-    E = np.stack([run.I[:-1], run.U[:-1], -gear * v], axis=-1)  # (K-1, n, 3)
-    Inext = run.I[1:]
+    E = np.stack([0.5 * (run.I[1:] + run.I[:-1]), np.diff(run.I, axis=0) / T, gear * v], axis=-1)
+    Ue = run.U[:-1]
+    acc = gear * 0.5 * (qdd[1:] + qdd[:-1])  # motor acceleration at mid-tick
     decim = max(1, int(np.floor(1.0 / (2.5 * settings.f_par * T))))
     edge = _edge(T, settings)
     par = lambda a: _lowpass(a, settings.f_par, T)[edge:-edge:decim]  # noqa: E731
     K = len(run.t)
     return {
         "Y": par(Y.reshape(K, -1)).reshape(-1, n, Y.shape[2]), "I": par(run.I),
-        "E": par(E.reshape(K - 1, -1)).reshape(-1, n, 3), "Inext": par(Inext),
+        "E": par(E.reshape(K - 1, -1)).reshape(-1, n, 3), "Ue": par(Ue), "acc": par(acc),
         "full": {"t": run.t, "q": qf, "qd": qd, "qdd": qdd, "I": run.I, "U": run.U, "Y": Y},
         "decimation": decim, "edge": edge,
     }
@@ -214,21 +215,30 @@ def identify(runs, task, settings=Settings()):
     Y = np.concatenate([r["Y"] for r in rows])
     I = np.concatenate([r["I"] for r in rows])
     E = np.concatenate([r["E"] for r in rows])
-    Inext = np.concatenate([r["Inext"] for r in rows])
+    Ue = np.concatenate([r["Ue"] for r in rows])
+    acc = np.concatenate([r["acc"] for r in rows])
     if len({r.period for r in runs}) != 1:
         raise IdentifyError("the logs have different periods: " + ", ".join(
             f"{r.file}: {r.period * 1e3:.3f} ms" for r in runs))
     gear = task.motors.gear[:n]
 
-    # ---- electrical, per joint: I_k+1 = a I_k + b U_k - c N v_k (module docstring)
+    # ---- electrical, per joint (module docstring)
     el_names, el_nom, el_val, el_std, el_sigma, el_cond = [], [], [], [], [], []
     nominal_el = np.stack([task.motors.R[:n], task.motors.L[:n], task.motors.Kb[:n]], axis=1)
     T = runs[0].period
     for j in range(n):
-        A = E[:, j, :]
-        x, res, C = _solve(A, Inext[:, j])
+        kappa = 0.0
+        for _ in range(4):  # the current's shape within a tick depends on L / R
+            A = E[:, j, :].copy()
+            A[:, 2] -= kappa * acc[:, j]
+            x, res, C = _solve(A, Ue[:, j])
+            value = np.array([x[0], x[1] + kappa * x[0], x[2]])
+            jac = np.array([[1.0, 0.0, 0.0], [kappa, 1.0, 0.0], [0.0, 0.0, 1.0]])
+            if not (value[0] > 0 and np.isfinite(value).all()):
+                raise IdentifyError(f"joint {j + 1}: the electrical equation does not fit these logs "
+                                    f"(R = {value[0]:.4g} ohm): is the logged current the armature current?")
+            kappa = _kappa(value[1] / value[0], T)
         s2 = res @ res / (len(res) - 3)
-        value, jac = _electrical_params(x, T)
         cov = jac @ (s2 * C) @ jac.T
         el_names += [f"{p}{j + 1}" for p in ELECTRICAL_NAMES]
         el_nom += list(nominal_el[j])
@@ -274,21 +284,17 @@ def identify(runs, task, settings=Settings()):
     return elec, mech, diag
 
 
-def _electrical_params(x, T):
-    """R, L, Kb from the exact one-tick map of L dI/dt = U - R I - Kb N qd with U held:
-    I_k+1 = a I_k + b (U_k - Kb N v_k), a = exp(-R T / L), b = (1 - a) / R (v_k is the mean
-    speed over the tick; L = 0 gives a = 0). Returns the values and their Jacobian d/dx."""
-    a, b, c = x
-    if not (0 < a < 1 and b > 0):
-        raise IdentifyError(f"the electrical equation does not fit these logs (one-tick pole {a:.4g}, "
-                            f"gain {b:.4g}): is the logged current the armature current?")
-    R = (1 - a) / b
-    L = -R * T / np.log(a)
-    Kb = c / b
-    dR = np.array([-1 / b, -(1 - a) / b**2, 0.0])
-    dL = -T * (dR / np.log(a) - R * np.array([1 / a, 0.0, 0.0]) / np.log(a) ** 2)
-    dKb = np.array([0.0, -c / b**2, 1 / b])
-    return np.array([R, L, Kb]), np.stack([dR, dL, dKb])
+def _kappa(tau, T):
+    """Within tick k the current relaxes with time constant tau = L / R towards a target that
+    drifts with the back-EMF, so its integral over the tick is not the trapezoid's: exactly
+    (U held, speed linear in time) int I dt / T = (I_k + I_k+1)/2 - kappa (dI/T - g1), g1 the
+    target's slope -Kb N qdd / R, with kappa = tau - T / (1 - exp(-T / tau)) + T/2 (0 for
+    tau >> T: the trapezoid; -T/2 for tau = 0: the current at the tick's end). Put into
+    U T = R int I + L dI + Kb N dq, the row keeps its form with L - R kappa in place of L and
+    the speed shifted by -kappa qdd."""
+    if tau <= 1e-3 * T:
+        return -T / 2
+    return tau - T / -np.expm1(-T / tau) + T / 2
 
 
 def _flag(est, settings):

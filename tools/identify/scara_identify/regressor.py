@@ -104,7 +104,3 @@ class Regressor:
 
 ELECTRICAL_NAMES = ("R", "L", "Kb")
 
-
-def electrical_columns(I, dI, qd, gear):
-    """Columns of U = R I + L dI/dt + Kb N qd for one joint: (N, 3)."""
-    return np.stack([I, dI, gear * qd], axis=-1)
