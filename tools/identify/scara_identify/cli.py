@@ -165,11 +165,14 @@ def main_simlog(argv=None):
 
 
 def main(argv=None):
-    """python -m scara_identify {identify|excite|truth|simlog} ..."""
+    """python -m scara_identify {identify|excite|truth|simlog|validate} ..."""
     argv = sys.argv[1:] if argv is None else argv
-    progs = {"identify": main_identify, "excite": main_excite, "truth": main_truth, "simlog": main_simlog}
+    from . import validate
+
+    progs = {"identify": main_identify, "excite": main_excite, "truth": main_truth, "simlog": main_simlog,
+             "validate": validate.main}
     if not argv or argv[0] not in progs:
-        print("usage: python -m scara_identify {identify|excite|truth|simlog} ARGS (each has --help)",
+        print("usage: python -m scara_identify {identify|excite|truth|simlog|validate} ARGS (each has --help)",
               file=sys.stderr)
         return 1
     return progs[argv[0]](argv[1:])

@@ -181,11 +181,28 @@ def run_rows(run, task, reg, settings):
     par = lambda a: _lowpass(a, settings.f_par, T)[edge:-edge:decim]  # noqa: E731
     K = len(run.t)
     return {
-        "Y": par(Y.reshape(K, -1)).reshape(-1, n, Y.shape[2]), "I": par(run.I),
         "E": par(E.reshape(K - 1, -1)).reshape(-1, n, 3), "Ue": par(Ue), "acc": par(acc),
         "full": {"t": run.t, "q": qf, "qd": qd, "qdd": qdd, "I": run.I, "U": run.U, "Y": Y},
-        "decimation": decim, "edge": edge,
+        "decimation": decim, "edge": edge, "par": par,
     }
+
+
+def mechanical_rows(row, T, kappa, motor_acc_gain):
+    """Rows of N Kt Ibar = Ybar theta, one per tick: Ibar the current's mean over the tick
+    (the exact formula of _kappa, with the identified L / R), Ybar the regressor at mid-tick.
+    The sampled current is not what the sampled positions see: the voltage steps every tick
+    and the current relaxes within it, a ripple that sampling at the ticks turns into a bias
+    proportional to the voltage's rate; the mean current over the tick and the acceleration
+    from positions sampled at the ticks are the same average."""
+    f = row["full"]
+    I, Y, qdd = f["I"], f["Y"], f["qdd"]
+    dI = np.diff(I, axis=0) / T
+    g1 = motor_acc_gain * 0.5 * (qdd[1:] + qdd[:-1])  # -slope of the current's target
+    Ibar = 0.5 * (I[1:] + I[:-1]) - kappa * (dI + g1)
+    Ybar = 0.5 * (Y[1:] + Y[:-1])
+    K, n, p = Ybar.shape
+    par = row["par"]
+    return par(Ybar.reshape(K, -1)).reshape(-1, n, p), par(Ibar)
 
 
 def _solve(A, b):
@@ -212,8 +229,6 @@ def identify(runs, task, settings=Settings()):
             raise IdentifyError(f"joint {j + 1} never moves in any log (peak speed {peak[j]:.3g} < "
                                 f"5 eps_v = {5 * task.robot.smoothing:g}): its friction and inertia "
                                 f"cannot be identified; log a motion that moves every joint")
-    Y = np.concatenate([r["Y"] for r in rows])
-    I = np.concatenate([r["I"] for r in rows])
     E = np.concatenate([r["E"] for r in rows])
     Ue = np.concatenate([r["Ue"] for r in rows])
     acc = np.concatenate([r["acc"] for r in rows])
@@ -251,6 +266,11 @@ def identify(runs, task, settings=Settings()):
                           [""] * (3 * n)), settings)
     Kb = el_val[2::3]
     Kb_std = el_std[2::3]
+    R_hat, L_hat = el_val[0::3], el_val[1::3]
+    kappa = np.array([_kappa(L_hat[j] / R_hat[j], T) for j in range(n)])
+    mech_rows = [mechanical_rows(r, T, kappa, Kb * gear / R_hat) for r in rows]
+    Y = np.concatenate([m[0] for m in mech_rows])
+    I = np.concatenate([m[1] for m in mech_rows])
     ratio = task.motors.Kt[:n] / task.motors.Kb[:n]
     Kt, Kt_std = Kb * ratio, Kb_std * ratio
 
