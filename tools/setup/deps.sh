@@ -24,9 +24,9 @@ APT_PACKAGES=(
     clang libclang-rt-14-dev valgrind
     can-utils qemu-system-x86 linux-image-amd64 busybox-static kmod iproute2
 )
-# pip name -> import name: numpy pytest python-can(can) cantools matplotlib
-PIP_PACKAGES=(numpy pytest python-can cantools matplotlib)
-PIP_IMPORTS="numpy, pytest, can, cantools, matplotlib"
+# pip name -> import name: numpy pytest python-can(can) cantools matplotlib scipy
+PIP_PACKAGES=(numpy pytest python-can cantools matplotlib scipy)
+PIP_IMPORTS="numpy, pytest, can, cantools, matplotlib, scipy"
 
 CJSON_ORIG="cjson_1.7.15.orig.tar.gz"
 CJSON_ORIG_SHA256="5308fd4bd90cef7aa060558514de6a1a4a0819974a26e6ed13973c5f624c24b2"
@@ -294,6 +294,25 @@ else
             die "reference_py installed but 'import scara_ref' fails"
         echo "$want_sum" >"$STAMP"
         say "scara_ref installed (editable, from reference_py)"
+    fi
+fi
+
+# tools/identify (scara-identify and its companions), editable like scara_ref
+ID_PYPROJECT="$REPO/tools/identify/pyproject.toml"
+ID_STAMP="$VENV/.scara_identify.pyproject.sha256"
+if [[ -f "$ID_PYPROJECT" ]]; then
+    want_sum="$(sha256sum "$ID_PYPROJECT" | cut -d' ' -f1)"
+    have_sum="$(cat "$ID_STAMP" 2>/dev/null || true)"
+    if "$VPY" -I -c 'import scara_identify' >/dev/null 2>&1 && [[ -x "$VENV/bin/scara-identify" ]] &&
+        [[ "$have_sum" == "$want_sum" ]]; then
+        say "scara_identify present (editable)"
+    else
+        env -u PYTHONPATH "$VPY" -m pip install -q -e "$REPO/tools/identify" ||
+            die "pip install -e tools/identify failed"
+        "$VPY" -I -c 'import scara_identify' ||
+            die "tools/identify installed but 'import scara_identify' fails"
+        echo "$want_sum" >"$ID_STAMP"
+        say "scara_identify installed (editable, from tools/identify)"
     fi
 fi
 

@@ -232,7 +232,7 @@ def identify(runs, task, settings=Settings()):
     E = np.concatenate([r["E"] for r in rows])
     Ue = np.concatenate([r["Ue"] for r in rows])
     acc = np.concatenate([r["acc"] for r in rows])
-    if len({r.period for r in runs}) != 1:
+    if any(abs(r.period - runs[0].period) > 1e-6 * runs[0].period for r in runs):
         raise IdentifyError("the logs have different periods: " + ", ".join(
             f"{r.file}: {r.period * 1e3:.3f} ms" for r in runs))
     gear = task.motors.gear[:n]

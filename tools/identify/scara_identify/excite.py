@@ -30,11 +30,11 @@ from scara_ref.task import load_task
 import scara_canlog  # noqa: E402
 
 HEADROOM = 0.10  # fraction of U_max and I_max kept free during excitation
-SIN_Q2_MIN = 0.35
+DRAWS = 20  # spline draws per candidate until the arm can follow one
 
 
 def _joint_box(task):
-    """Per-joint sampling range: the task's q limits with a 5 % margin where given; q1 otherwise
+    """Per-joint sampling range: the task's q limits with a 15 % margin where given; q1 otherwise
     free; q2 on the elbow's side, between 0.7 and 2.4 rad from the stretched-out arm (the spline
     overshoots its points a little, and must stay reachable and non-singular)."""
     n = task.robot.n
@@ -43,21 +43,22 @@ def _joint_box(task):
     lo[1], hi[1] = (0.7, 2.4) if task.path.elbow > 0 else (-2.4, -0.7)
     for j in range(n):
         if np.isfinite(lim.q_min[j]) and np.isfinite(lim.q_max[j]):
-            m = 0.05 * (lim.q_max[j] - lim.q_min[j])
+            m = 0.15 * (lim.q_max[j] - lim.q_min[j])  # the spline overshoots its points
             lo[j], hi[j] = max(lo[j], lim.q_min[j] + m), min(hi[j], lim.q_max[j] - m)
     return lo, hi
 
 
 def candidate_points(task, rng, points):
-    """Joint configurations by a random walk: q1 steps of 0.4 to 1.2 rad of random sign (kept
-    inside its range), q2 (and d) uniform in their ranges; returned as Cartesian points."""
+    """Joint configurations by a random walk: q1 steps of 0.4 to 1.2 rad of random sign (scaled
+    down where q1's range is below 3 rad; kept inside it), q2 (and d) uniform in their ranges; returned as Cartesian points."""
     lo, hi = _joint_box(task)
     n = task.robot.n
     q = np.empty((points, n))
     q[0, 0] = rng.uniform(max(lo[0], -np.pi), min(hi[0], np.pi))
     for i in range(points):
         if i:
-            step = rng.uniform(0.4, 1.2) * rng.choice((-1.0, 1.0))
+            span = min(hi[0] - lo[0], 2 * np.pi)
+            step = rng.uniform(0.4, 1.2) * min(1.0, span / 3) * rng.choice((-1.0, 1.0))
             if not lo[0] <= q[i - 1, 0] + step <= hi[0]:
                 step = -step
             q[i, 0] = np.clip(q[i - 1, 0] + step, lo[0], hi[0])
@@ -137,13 +138,15 @@ def generate(nominal_path, outdir, runs=3, candidates=8, points=8, seed=0, headr
     with tempfile.TemporaryDirectory(dir=outdir) as tmp:
         tmp = Path(tmp)
         for c in range(candidates):
-            pts = candidate_points(task, rng, points)
             name = f"{doc['name'][:40]}_excite{c}"
-            cdoc = excitation_doc(doc, task, pts, name, headroom)
             tfile = tmp / f"cand{c}.json"
-            write_task(tfile, cdoc)
-            if not followable(tfile):
-                log(f"candidate {c}: skipped, the arm cannot follow its spline")
+            for attempt in range(DRAWS):
+                cdoc = excitation_doc(doc, task, candidate_points(task, rng, points), name, headroom)
+                write_task(tfile, cdoc)
+                if followable(tfile):
+                    break
+            else:
+                log(f"candidate {c}: skipped, the arm could not follow {DRAWS} splines drawn")
                 continue
             status, err = plan(tfile, tmp / f"cand{c}")
             if status != 0:
