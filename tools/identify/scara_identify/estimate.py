@@ -372,8 +372,8 @@ def identified_doc(doc, task, elec, mech, diag):
     """The nominal task document with the identified values (robot as base parameters, with
     Ia1 regrouped into ZZ1R; motors R, L, Kb, Kt; contact mu = mu fn / f_n); path, limits and
     planner unchanged. Returns (document, notes): a value outside the task format's range
-    (e.g. a friction slightly below 0 when the truth is 0) is written at the range's bound, and
-    noted."""
+    (e.g. an inertia slightly below 0 when the truth is 0) is not written: the nominal value is
+    kept, and noted."""
     from .taskio import base_params_doc
 
     out = base_params_doc(doc, task)
@@ -393,17 +393,18 @@ def identified_doc(doc, task, elec, mech, diag):
         x = at_least(k, v[k], 0.0, strict=True)
         bp[k] = x if x is not None else bp[k]
     bp["l1MX2"], bp["l1MY2"] = float(v["l1MX2"]), float(v["l1MY2"])
-    bp["ZZ1R"] = bp["ZZ1R"] if "ZZ1R" not in v else bp["ZZ1R"]
-    Ia = [0.0] + [v.get(f"Ia{j + 1}", 0.0) for j in range(1, n)]
-    bp["Ia"] = [at_least(f"Ia{j + 1}", a, 0.0) if at_least(f"Ia{j + 1}", a, 0.0) is not None
-                else float(task.robot.Ia[j]) for j, a in enumerate(Ia)]
+    bp["Ia"] = [0.0]  # regrouped into ZZ1R
+    for j in range(1, n):
+        x = at_least(f"Ia{j + 1}", v[f"Ia{j + 1}"], 0.0)
+        bp["Ia"].append(x if x is not None else float(task.robot.Ia[j]))
     if n == 3:
         x = at_least("m3", v["m3"], 0.0, strict=True)
         robot["m3"] = x if x is not None else robot["m3"]
     fr = robot["friction"]
     for key, p in (("viscous", "Fv"), ("coulomb", "Fs")):
-        fr[key] = [at_least(f"{p}{j + 1}", v[f"{p}{j + 1}"], 0.0) if v[f"{p}{j + 1}"] >= 0
-                   else fr[key][j] for j in range(n)]
+        for j in range(n):
+            x = at_least(f"{p}{j + 1}", v[f"{p}{j + 1}"], 0.0)
+            fr[key][j] = x if x is not None else fr[key][j]
     if "mu_fn" in v and "contact" in out:
         fn = out["contact"]["normal_force"]
         if fn > 0:
