@@ -47,7 +47,17 @@ CORE_SRC := $(sort $(wildcard lib/core/*.c) $(wildcard lib/vtab/*.c))
 # Host-only modules, each with its one external library: task reader (cJSON), planner
 # (NLopt), simulator (SUNDIALS CVODE).
 TASK_SRC := $(sort $(wildcard lib/task/*.c) $(wildcard lib/plan/*.c) $(wildcard lib/sim/*.c))
-HOST_LIBS := -lnlopt -lsundials_cvode -lsundials_nvecserial -lcjson -lm
+# The host modules' libraries through pkg-config (Debian 12 ships nlopt.pc and libcjson.pc);
+# SUNDIALS 6.4 on Debian 12 has no .pc file (CMake config only), so its two libraries are
+# named here unless a sundials-cvode.pc appears.
+PKG_CONFIG ?= pkg-config
+pc_or = $(shell $(PKG_CONFIG) --exists $(1) 2>/dev/null && $(PKG_CONFIG) --$(2) $(1) || echo $(3))
+DEP_CFLAGS := $(call pc_or,nlopt libcjson,cflags,)
+NLOPT_LIBS := $(call pc_or,nlopt,libs,-lnlopt)
+CJSON_LIBS := $(call pc_or,libcjson,libs,-lcjson)
+SUNDIALS_LIBS := $(call pc_or,sundials-cvode sundials-nvecserial,libs,-lsundials_cvode -lsundials_nvecserial)
+HOST_LIBS := $(NLOPT_LIBS) $(SUNDIALS_LIBS) $(CJSON_LIBS) -lm
+INC += $(DEP_CFLAGS)
 
 # Unity suites: every tests/unit/test_*.c; the core ones also run in float.
 UNIT_TESTS  := $(notdir $(basename $(wildcard tests/unit/test_*.c)))
@@ -104,19 +114,38 @@ $(LIB_SO): $(call obj,host,$(CORE_SRC) $(TASK_SRC) tests/shim/scara_probe.c)
 	@mkdir -p $(@D)
 	$(CC) -shared -o $@ $^ $(HOST_LIBS)
 
-# Every tools/cli/scara_<name>.c is a program build/bin/scara-<name>; the other .c files in
-# tools/cli are helpers linked into every program.
-TOOL_SRCS := $(sort $(wildcard tools/cli/scara_*.c) $(wildcard tools/bench/scara_*.c))
+# Every tools/cli/scara_<name>.c is a program build/bin/scara-<name> (installed by `make
+# install`), every tools/bench/scara_<name>.c a benchmark program build/bench/scara-<name>
+# (not installed); the other .c files in tools/cli are helpers linked into every program.
+# Each program also has an ASan + UBSan build, build/asan/bin/scara-<name>, on which the tests
+# run the programs' error paths (a leak there would turn a documented exit code into 1).
+TOOL_SRCS := $(sort $(wildcard tools/cli/scara_*.c))
+BENCH_SRCS := $(sort $(wildcard tools/bench/scara_*.c))
 CLI_SUPPORT := $(filter-out tools/cli/scara_%.c,$(wildcard tools/cli/*.c))
-tool_bin = $(BUILD)/bin/$(subst _,-,$(notdir $(basename $(1))))
+LIB_A_asan := $(BUILD)/lib/asan/libscara.a
+prog_name = $(subst _,-,$(notdir $(basename $(1))))
+tool_bin = $(BUILD)/bin/$(call prog_name,$(1))
+# $(1) source, $(2) program, $(3) variant, $(4) library archive
 define tool_rule
-$(call tool_bin,$(1)): $(call obj,host,$(1) $(CLI_SUPPORT)) $(LIB_A)
+$(2): $(call obj,$(3),$(1) $(CLI_SUPPORT)) $(4)
 	@mkdir -p $$(@D)
 	@echo "  LD $$@"
-	$(Q)$(CC) -o $$@ $$(filter-out %.a,$$^) $$(filter %.a,$$^) $(HOST_LIBS)
+	$(Q)$(CC) $(LDFLAGS_$(3)) -o $$@ $$(filter-out %.a,$$^) $$(filter %.a,$$^) $(HOST_LIBS)
 endef
-$(foreach s,$(TOOL_SRCS),$(eval $(call tool_rule,$(s))))
+$(foreach s,$(TOOL_SRCS),$(eval $(call tool_rule,$(s),$(call tool_bin,$(s)),host,$(LIB_A))))
+$(foreach s,$(TOOL_SRCS),$(eval $(call tool_rule,$(s),$(BUILD)/asan/bin/$(call prog_name,$(s)),asan,$(LIB_A_asan))))
+$(foreach s,$(BENCH_SRCS),$(eval $(call tool_rule,$(s),$(BUILD)/bench/$(call prog_name,$(s)),host,$(LIB_A))))
 TOOLS := $(foreach s,$(TOOL_SRCS),$(call tool_bin,$(s)))
+ASAN_TOOLS := $(foreach s,$(TOOL_SRCS),$(BUILD)/asan/bin/$(call prog_name,$(s)))
+BENCH_BINS := $(foreach s,$(BENCH_SRCS),$(BUILD)/bench/$(call prog_name,$(s)))
+
+$(LIB_A_asan): $(call obj,asan,$(CORE_SRC) $(TASK_SRC))
+	@mkdir -p $(@D)
+	rm -f $@ && ar rcs $@ $^
+
+.PHONY: asan-tools bench-bins
+asan-tools: $(ASAN_TOOLS)
+bench-bins: $(BENCH_BINS)
 
 tools: $(TOOLS)
 
@@ -150,6 +179,8 @@ UNIT_BINS := $(addprefix $(BUILD)/tests/host/,$(UNIT_TESTS)) \
 FW_BINS :=
 FW_TEST_BINS :=
 -include firmware/firmware.mk
+# the ASan build of scara-stream takes the same extra objects as its host build
+$(BUILD)/asan/bin/scara-stream: $(subst /obj/host/,/obj/asan/,$(STREAM_EXTRA_OBJS))
 
 unit-tests: $(UNIT_BINS) $(FW_TEST_BINS)
 
@@ -200,7 +231,7 @@ demo: deps
 
 # Benchmarks print ratios measured side by side in one run; they are not tests.
 bench: deps
-	@$(MAKE) --no-print-directory all
+	@$(MAKE) --no-print-directory all bench-bins
 	@echo "== model kernel: C vs NumPy"
 	@$(PY) tools/bench/bench_eval.py
 	@echo "== planner (toppra from PyPI as the peer: installed into .venv for benchmarks only)"

@@ -10,7 +10,7 @@ echo "== model summary"
 build/bin/scara-info "$task"
 echo
 echo "== plan (auto) -> $out"
-build/bin/scara-plan "$task" -o "$out" --quiet
+build/bin/scara-plan "$task" -o "$out"
 .venv/bin/python -m scara_ref.plancheck "$task" "$out" | tail -n 3 || echo "demo: the reference re-check reported a violation (see above)"
 if [ -f tools/plot_plan.py ]; then
     .venv/bin/python tools/plot_plan.py "$out" --task "$task" >/dev/null && echo "plots: $out/plots/"

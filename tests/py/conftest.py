@@ -1,7 +1,9 @@
-"""Shared pytest fixtures: paths, the ctypes probe of the C library, the shipped tasks."""
+"""Shared pytest fixtures: paths, the ctypes probe of the C library, the shipped tasks, and
+the plans of the shipped tasks (each planned once per pytest run, shared by every test)."""
 
 import ctypes
 import pathlib
+import subprocess
 
 import numpy as np
 import pytest
@@ -10,6 +12,51 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 BUILD = ROOT / "build"
 TASKS = sorted((ROOT / "tools" / "tasks").glob("*.json"))
 REPORTS = BUILD / "test-logs"
+TASK_DIR = ROOT / "tools" / "tasks"
+PLAN = BUILD / "bin" / "scara-plan"
+PLAN_TIMEOUT = 600  # s per planning: a hung optimiser fails the test instead of the session
+
+
+def run_plan(task_file, outdir, *args):
+    """scara-plan TASK -o OUTDIR --quiet ARGS..., as a CompletedProcess."""
+    if not PLAN.exists():
+        pytest.fail(f"{PLAN} missing: run `make all`")
+    return subprocess.run([str(PLAN), str(task_file), "-o", str(outdir), "--quiet", *map(str, args)],
+                          capture_output=True, text=True, timeout=PLAN_TIMEOUT)
+
+
+class PlanCache:
+    """Plans made once per pytest run: get(task_name, *args) -> (outdir, CompletedProcess).
+    The folders are shared: a test that writes beside a plan copies it first."""
+
+    def __init__(self, root):
+        self.root, self.made = root, {}
+
+    def get(self, name, *args):
+        key = (name, *map(str, args))
+        if key not in self.made:
+            outdir = self.root / "_".join([name, *(str(a).strip("-") for a in args)])
+            self.made[key] = (outdir, run_plan(TASK_DIR / f"{name}.json", outdir, *args))
+        return self.made[key]
+
+
+@pytest.fixture(scope="session")
+def plans(tmp_path_factory):
+    """plans(name, *args) -> (outdir, CompletedProcess): scara-plan of tools/tasks/NAME.json."""
+    cache = PlanCache(tmp_path_factory.mktemp("plans"))
+    return cache.get
+
+
+@pytest.fixture(scope="session")
+def planned(plans):
+    """planned(name, *args) -> outdir of a plan that succeeded (the test fails otherwise)."""
+
+    def get(name, *args):
+        outdir, proc = plans(name, *args)
+        assert proc.returncode == 0, f"scara-plan {name} {' '.join(map(str, args))} exited {proc.returncode}: {proc.stderr}"
+        return outdir
+
+    return get
 
 
 class Probe:

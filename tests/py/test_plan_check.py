@@ -3,8 +3,8 @@ independent check scara_ref.plancheck; the thesis method plans thesis_spiral, pa
 slower than auto; refused, infeasible, invalid and malformed invocations exit with the codes
 of tools/cli/cli_exit.h and write nothing; and the checker itself catches broken plans.
 
-Each planning runs once per test session (PLANS caches it under a session temp dir); the
-planner takes seconds per task. The tolerances are plancheck's (named and justified in its
+Each planning runs once per pytest run (the session fixture `plans` of conftest.py, shared
+with the other suites that need plans); the planner takes seconds per task. The tolerances are plancheck's (named and justified in its
 docstring): LIMIT_TOL 0.1 % beyond a limit plus the between-grid-points bound, STATE_TOL 1e-9
 against the reference, half an LSB plus the measured interpolation error for the table.
 """
@@ -20,7 +20,7 @@ import warnings
 import numpy as np
 import pytest
 
-from conftest import BUILD, ROOT, TASKS
+from conftest import PLAN, ROOT, TASK_DIR, TASKS, run_plan
 
 try:
     from scara_ref import plancheck
@@ -31,48 +31,8 @@ from scara_ref.model import KinematicsError, Model
 from scara_ref.task import load_task
 from scara_ref.vtab import decode_vtab, encode_vtab, quantize
 
-PLAN = BUILD / "bin" / "scara-plan"
-TASK_DIR = ROOT / "tools" / "tasks"
 # tools/cli/cli_exit.h
 CLI_OK, CLI_USAGE, CLI_INVALID_TASK, CLI_REFUSED_PATH, CLI_INFEASIBLE = 0, 1, 2, 3, 4
-PLAN_TIMEOUT = 600  # s per planning: a hung optimiser fails the test instead of the session
-
-
-def run_plan(task_file, outdir, *args):
-    if not PLAN.exists():
-        pytest.fail(f"{PLAN} missing: run `make all`")
-    return subprocess.run([str(PLAN), str(task_file), "-o", str(outdir), "--quiet", *map(str, args)],
-                          capture_output=True, text=True, timeout=PLAN_TIMEOUT)
-
-
-class PlanCache:
-    """Plans made once per session: get(task_name, *args) -> (outdir, CompletedProcess)."""
-
-    def __init__(self):
-        self.root, self.made = None, {}
-
-    def get(self, tmp_path_factory, name, *args):
-        key = (name, *args)
-        if key not in self.made:
-            if self.root is None:
-                self.root = tmp_path_factory.mktemp("plans")
-            outdir = self.root / "_".join([name, *(str(a).strip("-") for a in args)])
-            self.made[key] = (outdir, run_plan(TASK_DIR / f"{name}.json", outdir, *args))
-        return self.made[key]
-
-
-PLANS = PlanCache()  # shared with test_plan_plot.py
-
-
-@pytest.fixture(scope="module")
-def plans(tmp_path_factory):
-    return lambda name, *args: PLANS.get(tmp_path_factory, name, *args)
-
-
-def planned(plans, name, *args):
-    outdir, proc = plans(name, *args)
-    assert proc.returncode == CLI_OK, f"scara-plan {name} {' '.join(args)} exited {proc.returncode}: {proc.stderr}"
-    return outdir
 
 
 def assert_passes(task_file, outdir):
@@ -92,8 +52,8 @@ class PlanWarning(UserWarning):
 
 
 @pytest.mark.parametrize("task_file", TASKS, ids=lambda p: p.stem)
-def test_shipped_task_plans_and_passes_the_check(task_file, plans):
-    outdir = planned(plans, task_file.stem)
+def test_shipped_task_plans_and_passes_the_check(task_file, planned):
+    outdir = planned(task_file.stem)
     assert sorted(os.listdir(outdir)) == ["plan.json", "table.csv", "table.vtab", "trajectory.csv"]
     report = assert_passes(task_file, outdir)
     assert report["method"] == "auto"
@@ -101,12 +61,12 @@ def test_shipped_task_plans_and_passes_the_check(task_file, plans):
     assert limits, "no limit was checked"
 
 
-def test_thesis_method_plans_passes_and_is_slower_than_auto(plans):
+def test_thesis_method_plans_passes_and_is_slower_than_auto(planned):
     task = TASK_DIR / "thesis_spiral.json"
-    thesis = planned(plans, "thesis_spiral", "--method", "thesis")
+    thesis = planned("thesis_spiral", "--method", "thesis")
     report = assert_passes(task, thesis)
     assert report["method"] == "thesis"
-    auto = planned(plans, "thesis_spiral")
+    auto = planned("thesis_spiral")
     tf_auto = json.loads((auto / "plan.json").read_text())["tf"]
     tf_thesis = json.loads((thesis / "plan.json").read_text())["tf"]
     assert tf_auto < tf_thesis, f"auto {tf_auto} s is not faster than the thesis method {tf_thesis} s"

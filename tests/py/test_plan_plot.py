@@ -1,7 +1,9 @@
-"""tools/plot_plan.py on one real plan (thesis_spiral, auto; planned once per session and
-shared with test_plan_check.py): every figure is written into OUTDIR/plots/ and is a real
-picture (a PNG of plausible size whose pixels are not all one colour)."""
+"""tools/plot_plan.py on one real plan (thesis_spiral, auto; planned once per pytest run by
+conftest.py's `planned`, and copied here so that the shared plan folder stays as planned):
+every figure is written into OUTDIR/plots/ and is a real picture (a PNG of plausible size
+whose pixels are not all one colour)."""
 
+import shutil
 import subprocess
 import sys
 
@@ -9,15 +11,15 @@ import matplotlib.image as mpimg
 import numpy as np
 
 from conftest import ROOT
-from test_plan_check import PLANS, planned
 
 PLOT = ROOT / "tools" / "plot_plan.py"
 FIGURES = ("path.png", "gamma.png", "joints.png", "tip.png", "torques.png", "currents.png",
            "voltages.png", "voltage_ends.png")
 
 
-def test_plot_plan_writes_every_figure(tmp_path_factory):
-    outdir = planned(lambda name, *args: PLANS.get(tmp_path_factory, name, *args), "thesis_spiral")
+def test_plot_plan_writes_every_figure(planned, tmp_path):
+    outdir = tmp_path / "plan"
+    shutil.copytree(planned("thesis_spiral"), outdir)
     proc = subprocess.run([sys.executable, str(PLOT), str(outdir), "--task",
                            str(ROOT / "tools" / "tasks" / "thesis_spiral.json")],
                           capture_output=True, text=True, timeout=300)

@@ -18,19 +18,18 @@ LIMIT_TOL = 2e-3
 
 
 @pytest.fixture(scope="module")
-def replays(tmp_path_factory):
+def replays(tmp_path_factory, planned):
+    """Each task's plan (planned once per pytest run, conftest.py) replayed by scara-sim."""
     out = {}
     for task in TASKS:
         d = tmp_path_factory.mktemp(task.stem)
-        plan = subprocess.run([str(BUILD / "bin" / "scara-plan"), str(task), "-o", str(d / "plan"), "--quiet"],
-                              capture_output=True, text=True)
-        assert plan.returncode == 0, plan.stderr
-        sim = subprocess.run([str(BUILD / "bin" / "scara-sim"), str(task), str(d / "plan" / "table.vtab"), "-o",
-                              str(d / "sim"), "--plan", str(d / "plan" / "trajectory.csv")],
-                             capture_output=True, text=True)
+        plan = planned(task.stem)
+        sim = subprocess.run([str(BUILD / "bin" / "scara-sim"), str(task), str(plan / "table.vtab"), "-o",
+                              str(d / "sim"), "--plan", str(plan / "trajectory.csv")],
+                             capture_output=True, text=True, timeout=600)
         assert sim.returncode == 0, sim.stderr
         out[task.stem] = (json.loads((d / "sim" / "sim.json").read_text()),
-                          json.loads((d / "plan" / "plan.json").read_text()))
+                          json.loads((plan / "plan.json").read_text()))
     return out
 
 

@@ -326,14 +326,14 @@ def test_python_table_ShouldBeReadByTheTool(tool, tmp_path):
     rows = [line.split() for line in r.stdout.splitlines()[-3:]]
     for j, row in enumerate(rows):
         uv = samples[j].astype(np.int64) * lsb[j]
-        assert row == [str(j), str(lsb[j]), str(header["max_abs"][j]), exact(uv.min(), 6),
+        assert row == [str(j + 1), str(lsb[j]), str(header["max_abs"][j]), exact(uv.min(), 6),
                        exact(uv.max(), 6), f"0x{header['joint_crc'][j]:08X}"]
     assert f"file CRC   0x{header['file_crc']:08X}" in r.stdout
 
     out = tmp_path / "py.csv"
     r = run([tool, "csv", str(path), "-o", str(out)])
     assert r.returncode == 0, r.stderr
-    expected = ["t_s,u0_V,u1_V,u2_V"] + [
+    expected = ["t_s,U1_V,U2_V,U3_V"] + [
         ",".join([exact(k * 1_000_000, 9)] + [exact(int(samples[j, k]) * lsb[j], 6)
                                              for j in range(3)])
         for k in range(500)]
@@ -436,18 +436,26 @@ def test_tool_ShouldLeaveNothingBehindOnFailure(tool, tmp_path):
     bad = tmp_path / "bad.vtab"
     bad.write_bytes(readme_example()[:70])
     (tmp_path / "old.csv").write_text("old\n")
+    (tmp_path / "blocker").write_text("a file where a folder is needed\n")
     before = sorted(p.name for p in tmp_path.iterdir())
 
     assert run([tool, "csv", str(bad), "-o", str(tmp_path / "old.csv")]).returncode == 2
     assert (tmp_path / "old.csv").read_text() == "old\n"
     (tmp_path / "adir").mkdir()
     r = run([tool, "export-c", str(good), "-o", str(tmp_path / "adir"), "--name", "t"])
-    assert r.returncode == 1 and "adir" in r.stderr
+    assert r.returncode == 6 and "adir: is a directory" in r.stderr  # tools/cli/cli_exit.h: CLI_IO
     (tmp_path / "adir").rmdir()
+    r = run([tool, "csv", str(good), "-o", str(tmp_path / "blocker" / "x.csv")])
+    assert r.returncode == 6 and "cannot create the folder" in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == before
-    # -o creates the folders it needs (as every program does)
+
+
+def test_tool_ShouldCreateTheParentFolders(tool, tmp_path):
+    good = tmp_path / "good.vtab"
+    good.write_bytes(readme_example())
     r = run([tool, "csv", str(good), "-o", str(tmp_path / "missing" / "x.csv")])
-    assert r.returncode == 0 and (tmp_path / "missing" / "x.csv").read_text().startswith("t")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "missing" / "x.csv").read_text().startswith("t_s,U1_V,U2_V\n")
 
 
 def test_write_vtab_ShouldLeaveNothingBehindOnFailure(tmp_path, monkeypatch):

@@ -13,6 +13,7 @@
 #include <sys/mount.h>
 #include <sys/resource.h>
 #include <sys/stat.h>
+#include <sys/sysmacros.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -440,29 +441,48 @@ void test_write_set_ShouldKeepTheOldSet_WhenAWriteFailsPartWay(void)
 
 /* ---- special files and links ------------------------------------------------------------- */
 
+/* A character device to write into: as root a private node (mknod) in the test's folder, so
+ * that a writer that renamed over its target would break only that node and never the
+ * system's /dev/null; otherwise the system's device, which a user cannot replace. */
+static const char *device(const char *name, unsigned minor)
+{
+    static char path[2][512];
+    char *p = path[minor == 7];
+    snprintf(p, sizeof path[0], "%s/%s", root, name);
+    if (geteuid() != 0 || mknod(p, S_IFCHR | 0666, makedev(1, minor)) != 0)
+    {
+        snprintf(p, sizeof path[0], "/dev/%s", name);
+    }
+    return p;
+}
+
+static int is_device(const char *path, unsigned minor)
+{
+    struct stat st;
+    return lstat(path, &st) == 0 && S_ISCHR(st.st_mode) && major(st.st_rdev) == 1 && minor(st.st_rdev) == minor;
+}
+
 void test_write_set_ShouldWriteIntoDevNull_AndNeverReplaceIt(void)
 {
-    cli_file_t f[2] = {{at("a"), "new a", 5}, {"/dev/null", "into the void", 13}};
+    const char *null = device("null", 3);
+    cli_file_t f[2] = {{at("a"), "new a", 5}, {null, "into the void", 13}};
     TEST_ASSERT_EQUAL_INT(CLI_OK, cli_write_set("test", f, 2));
-    struct stat st;
-    TEST_ASSERT_EQUAL_INT(0, stat("/dev/null", &st));
-    TEST_ASSERT_TRUE(S_ISCHR(st.st_mode));
+    TEST_ASSERT_TRUE(is_device(null, 3));
     TEST_ASSERT_EQUAL_STRING("new a", content(at("a")));
-    TEST_ASSERT_EQUAL_INT(0, leftovers("/dev"));
+    TEST_ASSERT_EQUAL_INT(0, leftovers(root));
 }
 
 void test_write_set_ShouldReportDevFull_AndLeaveTheRegularFilesOld(void)
 {
     put(at("a"), "old a");
-    cli_file_t f[2] = {{at("a"), "new a", 5}, {"/dev/full", "nowhere", 7}};
+    const char *full = device("full", 7);
+    cli_file_t f[2] = {{at("a"), "new a", 5}, {full, "nowhere", 7}};
     cli_set_t s;
     TEST_ASSERT_EQUAL_INT(0, cli_set_stage(&s, f, 2));
     TEST_ASSERT_EQUAL_INT(-1, cli_set_commit(&s));
-    TEST_ASSERT_NOT_NULL_MESSAGE(strstr(s.err, "/dev/full: cannot write: No space left on device"), s.err);
+    TEST_ASSERT_NOT_NULL_MESSAGE(strstr(s.err, "full: cannot write: No space left on device"), s.err);
     TEST_ASSERT_EQUAL_STRING("old a", content(at("a")));
-    struct stat st;
-    TEST_ASSERT_EQUAL_INT(0, stat("/dev/full", &st));
-    TEST_ASSERT_TRUE(S_ISCHR(st.st_mode));
+    TEST_ASSERT_TRUE(is_device(full, 7));
     TEST_ASSERT_EQUAL_INT(0, leftovers(root));
 }
 

@@ -35,7 +35,7 @@ def numpy_rate():
 
 
 def main():
-    out = subprocess.run([str(ROOT / "build" / "bin" / "scara-bench-eval"), str(TASK), str(N)],
+    out = subprocess.run([str(ROOT / "build" / "bench" / "scara-bench-eval"), str(TASK), str(N)],
                          capture_output=True, text=True, check=True).stdout
     rates = {line.split()[0]: float(line.split()[2]) for line in out.splitlines()}
     py = numpy_rate()

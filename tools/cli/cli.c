@@ -164,7 +164,7 @@ int cli_parse_real(const char *text, double min, double max, int min_open, doubl
 /* ---- arguments --------------------------------------------------------------------------- */
 
 #define MAX_OPTS 48
-#define HELP_COLUMN 26
+#define HELP_COLUMN 28
 
 static void opt_label(const cli_opt_t *o, char *buf, size_t n)
 {
@@ -225,7 +225,7 @@ static void print_help(const cli_spec_t *s, FILE *f)
                                        NULL, 0, 0, 0, NULL, 0, NULL};
         const cli_opt_t *o = i < s->n_opts ? &s->opts[i] : &help;
         char left[96], extra[160] = "";
-        int k = snprintf(left, sizeof left, "  %s%c%s%s%s%s%s", o->short_name ? "-" : "  ",
+        int k = snprintf(left, sizeof left, "  %s%c%s%s%s%s%s", o->short_name ? "-" : " ",
                          o->short_name ? o->short_name : ' ', o->short_name && o->name ? "," : " ",
                          o->name ? " --" : "", o->name ? o->name : "", o->metavar ? " " : "",
                          o->metavar ? o->metavar : "");

@@ -15,5 +15,5 @@ int cli_load_task(const char *file, scara_task_t *task)
     char line[512];
     scara_task_error_format(&err, file, line, sizeof line);
     fprintf(stderr, "%s\n", line);
-    return st == SCARA_E_IO ? CLI_IO : CLI_INVALID_TASK;
+    return cli_exit_from_status(st);
 }

@@ -8,23 +8,16 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "cli_exit.h"
+#include "cli.h"
 #include "cli_task.h"
 #include "scara_dyn.h"
 #include "scara_eval.h"
+#include "scara_kin.h"
 #include "scara_task.h"
 
 #define SCAN 10000 /* samples of gamma for the summary */
 
-static void usage(FILE *f)
-{
-    fprintf(f, "usage: scara-info TASK.json\n"
-               "Loads a scara-task/1 file, maps the path to joint space and prints a summary.\n"
-               "exit codes: 0 ok, 1 usage, 2 invalid task file, 3 path refused (unreachable or\n"
-               "near-singular), 6 file not readable\n");
-}
-
-static const char *path_name(scara_path_kind_t kind)
+static const char *path_kind_str(scara_path_kind_t kind)
 {
     switch (kind)
     {
@@ -40,19 +33,48 @@ static const char *path_name(scara_path_kind_t kind)
     return "?";
 }
 
+/* "FILE: path refused at gamma = G: reason: the measure and its bound" on stderr. */
+static int refuse(const char *file, const scara_robot_t *rb, const scara_path_t *path, double gamma, scara_status_t st)
+{
+    scara_real_t r[SCARA_PATH_ORDERS][3], q[SCARA_MAX_JOINTS] = {0, 0, 0};
+    scara_path_eval(path, (scara_real_t)gamma, r);
+    double reach = hypot(r[0][0], r[0][1]);
+    char why[200] = "";
+    if (st == SCARA_E_SINGULAR)
+    {
+        (void)scara_kin_ik(rb, r[0], path->elbow, q);
+        snprintf(why, sizeof why, ": |sin q2| = %.4f, refused below %.2f (SCARA_KIN_SINGULAR_TOL)", fabs(sin(q[1])),
+                 (double)SCARA_KIN_SINGULAR_TOL);
+    }
+    else if (st == SCARA_E_UNREACHABLE)
+    {
+        snprintf(why, sizeof why, ": the tip is %.4f m from the base, the arm reaches %.4f .. %.4f m", reach,
+                 fabs(rb->l1 - rb->l2), rb->l1 + rb->l2);
+    }
+    fprintf(stderr, "%s: path refused at gamma = %.6f: %s%s\n", file, gamma, scara_status_str(st), why);
+    return CLI_REFUSED_PATH;
+}
+
+static const char *const operands[] = {"TASK.json"};
+static const int exit_codes[] = {CLI_OK, CLI_USAGE, CLI_INVALID_INPUT, CLI_REFUSED_PATH, CLI_IO, -1};
+
 int main(int argc, char **argv)
 {
-    if (argc == 2 && (strcmp(argv[1], "-h") == 0 || strcmp(argv[1], "--help") == 0))
+    const cli_spec_t spec = {
+        "scara-info", "TASK.json",
+        "Loads a scara-task/1 file, maps the path to joint space and prints a summary on stdout:\n"
+        "reach margins, the distance from singularities (|sin q2|), joint ranges, the\n"
+        "velocity-only minimum time and the currents needed at rest. A path the planner would\n"
+        "refuse (unreachable or near-singular) is refused here too, with the measure and its bound.\n",
+        NULL, 0, operands, 1, 1, exit_codes};
+    char **ops = NULL;
+    int n_ops = 0;
+    int parsed = cli_parse(&spec, argc, argv, &ops, &n_ops);
+    if (parsed != CLI_CONTINUE)
     {
-        usage(stdout);
-        return CLI_OK;
+        return parsed;
     }
-    if (argc != 2)
-    {
-        usage(stderr);
-        return CLI_USAGE;
-    }
-    const char *file = argv[1];
+    const char *file = ops[0];
     static scara_task_t task;
     int loaded = cli_load_task(file, &task);
     if (loaded != CLI_OK)
@@ -71,13 +93,12 @@ int main(int argc, char **argv)
     st = scara_jpath_init(&jp, rb, path, &where);
     if (st != SCARA_OK)
     {
-        fprintf(stderr, "%s: path refused at gamma = %.6f: %s\n", file, where, scara_status_str(st));
-        return CLI_REFUSED_PATH;
+        return refuse(file, rb, path, where, st);
     }
     scara_jgeom_t g0, g1;
     (void)scara_jpath_eval(&jp, 0, &g0);
     (void)scara_jpath_eval(&jp, path->gamma_f, &g1);
-    printf("path: %s, gamma 0 .. %.4f, elbow %s\n", path_name(path->kind), path->gamma_f,
+    printf("path: %s, gamma 0 .. %.4f, elbow %s\n", path_kind_str(path->kind), path->gamma_f,
            path->elbow > 0 ? "positive" : "negative");
     printf("  start r = (%.4f, %.4f, %.4f) m, end r = (%.4f, %.4f, %.4f) m\n", g0.r[0][0], g0.r[0][1],
            g0.r[0][2], g1.r[0][0], g1.r[0][1], g1.r[0][2]);
@@ -91,8 +112,7 @@ int main(int argc, char **argv)
         st = scara_jpath_eval(&jp, gamma, &geo);
         if (st != SCARA_OK)
         {
-            fprintf(stderr, "%s: path refused at gamma = %.6f: %s\n", file, gamma, scara_status_str(st));
-            return CLI_REFUSED_PATH;
+            return refuse(file, rb, path, gamma, st);
         }
         double rate = 0; /* dt/dgamma at the joint-speed limit: max_i |q_i'| / qd_max_i */
         for (unsigned j = 0; j < n; ++j)

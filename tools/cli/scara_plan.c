@@ -2,37 +2,16 @@
  *
  * usage: scara-plan TASK.json -o OUTDIR [--method auto|thesis] [--grid M] [--control-points K]
  *                   [--quiet]
- * Writes OUTDIR/plan.json, table.vtab, table.csv, trajectory.csv (each replaced atomically;
- * nothing is written unless planning succeeded). Progress goes to stderr.
+ * Writes OUTDIR/plan.json, table.vtab, table.csv, trajectory.csv as one set (cli.h: all four
+ * replaced, or none; nothing is written unless planning succeeded). Progress goes to stderr.
  */
-#define _POSIX_C_SOURCE 200809L
-#include <errno.h>
-#include <math.h>
 #include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-#include <sys/stat.h>
-#include <unistd.h>
 
-#include "atomic_file.h"
-#include "cli_exit.h"
+#include "cli.h"
 #include "cli_task.h"
 #include "scara_plan.h"
 #include "scara_task.h"
 #include "scara_vtab.h"
-
-static void usage(FILE *f)
-{
-    fprintf(f,
-            "usage: scara-plan TASK.json -o OUTDIR [--method auto|thesis] [--grid M]\n"
-            "                  [--control-points K] [--quiet]\n"
-            "Plans the minimum-time motion along the task's path under its limits and writes\n"
-            "OUTDIR/plan.json, table.vtab (voltage table, lib/vtab/README.md), table.csv and\n"
-            "trajectory.csv. --method and --grid override the task's planner section;\n"
-            "--control-points sets the B-spline size of the auto method (default 60).\n"
-            "exit codes: 0 planned, 1 usage, 2 invalid task file, 3 path refused (unreachable or\n"
-            "near-singular), 4 infeasible limits, 5 not converged, 6 I/O error\n");
-}
 
 typedef struct
 {
@@ -52,146 +31,76 @@ static void progress(void *ctx, const scara_plan_progress_t *p)
             p->round + 1, p->tf, p->worst_violation);
 }
 
-static int exit_code(scara_status_t st)
-{
-    if (st == SCARA_E_UNREACHABLE || st == SCARA_E_SINGULAR || st == SCARA_E_PATH)
-    {
-        return CLI_REFUSED_PATH;
-    }
-    return st == SCARA_E_INFEASIBLE ? CLI_INFEASIBLE : CLI_NOT_CONVERGED;
-}
-
-/* mkdir -p */
-static int make_dirs(const char *path)
-{
-    char buf[4096];
-    if (snprintf(buf, sizeof buf, "%s", path) >= (int)sizeof buf)
-    {
-        errno = ENAMETOOLONG;
-        return -1;
-    }
-    for (char *p = buf + 1; *p != '\0'; ++p)
-    {
-        if (*p == '/')
-        {
-            *p = '\0';
-            if (mkdir(buf, 0777) != 0 && errno != EEXIST)
-            {
-                return -1;
-            }
-            *p = '/';
-        }
-    }
-    return mkdir(buf, 0777) != 0 && errno != EEXIST ? -1 : 0;
-}
+static const char *const methods[] = {"auto", "thesis", NULL};
+static const char *const operands[] = {"TASK.json"};
+static const int exit_codes[] = {CLI_OK, CLI_USAGE, CLI_INVALID_INPUT, CLI_REFUSED_PATH, CLI_INFEASIBLE,
+                                 CLI_NOT_CONVERGED, CLI_IO, CLI_INTERNAL, -1};
 
 int main(int argc, char **argv)
 {
-    const char *task_file = NULL, *out_dir = NULL, *method = NULL;
-    long grid = 0;
-    long control_points = -1;
-    progress_ctx_t pctx = {0, 0};
-    for (int i = 1; i < argc; ++i)
+    const char *out_dir = NULL;
+    long grid = 0, control_points = 0;
+    int method = -1, quiet = 0, cp_given = 0;
+    const cli_opt_t opts[] = {
+        {"output", 'o', CLI_ARG_STRING, "OUTDIR", "the folder for the four files (created if missing)", &out_dir,
+         0, 0, 0, NULL, 1, NULL},
+        {"method", 0, CLI_ARG_CHOICE, "METHOD", "overrides the task's planner.method", &method, 0, 0, 0, methods,
+         0, NULL},
+        {"grid", 0, CLI_ARG_INT, "M", "overrides the task's planner.grid", &grid, 10, 200000, 0, NULL, 0, NULL},
+        {"control-points", 0, CLI_ARG_INT, "K", "B-spline size of the auto method (default 60)", &control_points,
+         10, SCARA_PLAN_MAX_COEF, 0, NULL, 0, &cp_given},
+        {"quiet", 'q', CLI_ARG_FLAG, NULL, "print nothing but errors", &quiet, 0, 0, 0, NULL, 0, NULL},
+    };
+    const cli_spec_t spec = {
+        "scara-plan", "TASK.json -o OUTDIR [options]",
+        "Plans the minimum-time motion along the task's path under its limits and writes\n"
+        "OUTDIR/plan.json, table.vtab (voltage table, lib/vtab/README.md), table.csv and\n"
+        "trajectory.csv: all four replaced together or, on any failure, none (tools/cli/cli.h).\n"
+        "Progress goes to stderr, the summary line to stdout.\n",
+        opts, sizeof opts / sizeof opts[0], operands, 1, 1, exit_codes};
+    char **ops = NULL;
+    int n_ops = 0;
+    int parsed = cli_parse(&spec, argc, argv, &ops, &n_ops);
+    if (parsed != CLI_CONTINUE)
     {
-        const char *a = argv[i];
-        if (strcmp(a, "-h") == 0 || strcmp(a, "--help") == 0)
-        {
-            usage(stdout);
-            return CLI_OK;
-        }
-        else if (strcmp(a, "-o") == 0 && i + 1 < argc)
-        {
-            out_dir = argv[++i];
-        }
-        else if (strcmp(a, "--method") == 0 && i + 1 < argc)
-        {
-            method = argv[++i];
-        }
-        else if (strcmp(a, "--grid") == 0 && i + 1 < argc)
-        {
-            grid = strtol(argv[++i], NULL, 10);
-        }
-        else if (strcmp(a, "--control-points") == 0 && i + 1 < argc)
-        {
-            control_points = strtol(argv[++i], NULL, 10);
-        }
-        else if (strcmp(a, "--quiet") == 0)
-        {
-            pctx.quiet = 1;
-        }
-        else if (a[0] != '-' && task_file == NULL)
-        {
-            task_file = a;
-        }
-        else
-        {
-            fprintf(stderr, "scara-plan: unexpected argument '%s'\n", a);
-            usage(stderr);
-            return CLI_USAGE;
-        }
+        return parsed;
     }
-    if (task_file == NULL || out_dir == NULL)
-    {
-        usage(stderr);
-        return CLI_USAGE;
-    }
+    const char *task_file = ops[0];
+    progress_ctx_t pctx = {quiet, 0};
     static scara_task_t task;
     int loaded = cli_load_task(task_file, &task);
     if (loaded != CLI_OK)
     {
         return loaded;
     }
-    scara_status_t st = SCARA_OK;
     scara_plan_problem_t *pr = &task.problem;
-    scara_plan_settings_t *opts = &pr->settings;
-    if (control_points >= 0)
+    scara_plan_settings_t *opt = &pr->settings;
+    if (cp_given)
     {
-        opts->control_points = control_points > SCARA_PLAN_MAX_COEF ? 0u : (unsigned)control_points;
+        opt->control_points = (unsigned)control_points;
     }
-    if (method != NULL)
+    if (method >= 0)
     {
-        if (strcmp(method, "auto") == 0)
-        {
-            opts->method = SCARA_METHOD_AUTO;
-        }
-        else if (strcmp(method, "thesis") == 0)
-        {
-            opts->method = SCARA_METHOD_THESIS;
-        }
-        else
-        {
-            fprintf(stderr, "scara-plan: --method must be auto or thesis\n");
-            return CLI_USAGE;
-        }
+        opt->method = method == 1 ? SCARA_METHOD_THESIS : SCARA_METHOD_AUTO;
     }
     if (grid != 0)
     {
-        if (grid < 10 || grid > 200000)
-        {
-            fprintf(stderr, "scara-plan: --grid must be in 10..200000\n");
-            return CLI_USAGE;
-        }
-        opts->grid = (unsigned)grid;
+        opt->grid = (unsigned)grid;
     }
-    if (opts->control_points < 10 || opts->control_points > SCARA_PLAN_MAX_COEF)
+    opt->progress = progress;
+    opt->progress_ctx = &pctx;
+    const char *method_name = opt->method == SCARA_METHOD_THESIS ? "thesis" : "auto";
+    if (!quiet)
     {
-        fprintf(stderr, "scara-plan: --control-points must be in 10..%u\n", SCARA_PLAN_MAX_COEF);
-        return CLI_USAGE;
-    }
-    opts->progress = progress;
-    opts->progress_ctx = &pctx;
-    const char *method_name = opts->method == SCARA_METHOD_THESIS ? "thesis" : "auto";
-    if (!pctx.quiet)
-    {
-        fprintf(stderr, "scara-plan: %s: method %s, grid %u, check grid x%u\n", task.name, method_name,
-                opts->grid, opts->dense_factor);
+        fprintf(stderr, "scara-plan: %s: method %s, grid %u, check grid x%u\n", task.name, method_name, opt->grid,
+                opt->dense_factor);
     }
     static scara_plan_result_t res;
-    st = scara_plan_solve(pr, &res);
+    scara_status_t st = scara_plan_solve(pr, &res);
     if (st != SCARA_OK)
     {
         fprintf(stderr, "%s: %s\n", task_file, res.message);
-        return exit_code(st);
+        return cli_exit_from_status(st);
     }
 
     static scara_plan_files_t files;
@@ -199,43 +108,38 @@ int main(int argc, char **argv)
     if (st != SCARA_OK)
     {
         fprintf(stderr, "%s: %s\n", task_file, files.message);
-        return CLI_IO;
+        scara_plan_files_free(&files);
+        return cli_exit_from_status(st);
     }
-    for (unsigned w = 0; w < files.n_warnings && !pctx.quiet; ++w)
+    for (unsigned w = 0; w < files.n_warnings && !quiet; ++w)
     {
         fprintf(stderr, "scara-plan: warning: %s\n", files.warnings[w]);
     }
-    const unsigned n = pr->robot.n_joints;
-    const double dt = opts->table_dt, tf = res.profile.tf;
-    if (make_dirs(out_dir) != 0)
-    {
-        fprintf(stderr, "%s: cannot create: %s\n", out_dir, strerror(errno));
-        return CLI_IO;
-    }
+    /* the four files as one set: a failure on any leaves the previous plan as it was */
+    cli_file_t set[SCARA_PLAN_N_FILES];
+    char paths[SCARA_PLAN_N_FILES][4096];
     int code = CLI_OK;
-    for (unsigned i = 0; i < SCARA_PLAN_N_FILES; ++i)
+    for (unsigned i = 0; i < SCARA_PLAN_N_FILES && code == CLI_OK; ++i)
     {
-        char path[4096], msg[512];
-        snprintf(path, sizeof path, "%s/%s", out_dir, files.file[i].name);
-        if (code == CLI_OK && atomic_write_file(path, files.file[i].data, files.file[i].len, msg, sizeof msg) != 0)
+        if (snprintf(paths[i], sizeof paths[i], "%s/%s", out_dir, files.file[i].name) >= (int)sizeof paths[i])
         {
-            fprintf(stderr, "scara-plan: %s\n", msg);
-            /* nothing half-written stays: remove what this run already wrote */
-            for (unsigned k = 0; k < i; ++k)
-            {
-                snprintf(path, sizeof path, "%s/%s", out_dir, files.file[k].name);
-                unlink(path);
-            }
+            cli_error("scara-plan", "%s: path too long", out_dir);
             code = CLI_IO;
         }
+        set[i] = (cli_file_t){paths[i], files.file[i].data, files.file[i].len};
     }
-    scara_plan_files_free(&files);
     if (code == CLI_OK)
+    {
+        code = cli_write_set("scara-plan", set, SCARA_PLAN_N_FILES);
+    }
+    const uint32_t n_samples = files.n_samples;
+    scara_plan_files_free(&files);
+    if (code == CLI_OK && !quiet)
     {
         printf("%s: %s: tf = %.4f s (start %.4f s), %u iterations, %.3f s; check grid %u: worst %+.3f %%; "
                "table %u x %u samples at %.4g s\n",
-               task.name, method_name, tf, res.tf_start, res.iterations, res.wall_s, res.dense_grid,
-               100.0 * res.max_violation_dense, n, files.n_samples, dt);
+               task.name, method_name, res.profile.tf, res.tf_start, res.iterations, res.wall_s, res.dense_grid,
+               100.0 * res.max_violation_dense, pr->robot.n_joints, n_samples, opt->table_dt);
     }
     return code;
 }

@@ -17,13 +17,11 @@
  * I per joint), one row per table sample boundary.
  */
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "atomic_file.h"
-#include "cli_exit.h"
+#include "cli.h"
 #include "cli_task.h"
 #include "scara_eval.h"
 #include "scara_task.h"
@@ -32,19 +30,6 @@
 #define SCAN 10000          /* gamma samples for the velocity-only bound */
 #define CHECK_PER_SAMPLE 10 /* limit check points per table period */
 #define QD_MARGIN 0.8       /* default duration: peak |qd| at most this fraction of qd_max */
-
-static void usage(FILE *f)
-{
-    fprintf(f,
-            "usage: scara-table-from-profile TASK.json -o OUT.vtab [--slow F | --duration T]\n"
-            "         [--sampling mean|start|mid] [--plan PLAN.csv] [--scale S] [--shift K]\n"
-            "         [--lsb-uv L]\n"
-            "A table for gamma(t) = gamma_f P7(t/T) (a septic rest-to-rest profile) along the task's\n"
-            "path, at the task's table period. T = F (default 3) x the velocity-only minimum time,\n"
-            "or T given; rounded up to a whole number of periods. Prints T and the worst limit ratio.\n"
-            "exit codes: 0 ok, 1 usage, 2 invalid task, 3 path refused, 4 a limit is exceeded by the\n"
-            "profile (the table is still written), 6 i/o\n");
-}
 
 static void p7(double s, double d[4])
 {
@@ -72,47 +57,6 @@ static scara_status_t eval_at(const profile_t *pr, double t, scara_sample_t *out
     x[2] = pr->gamma_f * d[2] / (pr->duration * pr->duration);
     x[3] = pr->gamma_f * d[3] / (pr->duration * pr->duration * pr->duration);
     return scara_eval_sample(pr->jp, pr->motors, x, out, NULL);
-}
-
-/* Growable text buffer for the plan CSV. */
-typedef struct
-{
-    char *p;
-    size_t len, cap;
-} buf_t;
-
-static int buf_printf(buf_t *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-
-static int buf_printf(buf_t *b, const char *fmt, ...)
-{
-    for (;;)
-    {
-        va_list ap;
-        va_start(ap, fmt);
-        int k = vsnprintf(b->p == NULL ? NULL : b->p + b->len, b->cap - b->len, fmt, ap);
-        va_end(ap);
-        if (k < 0)
-        {
-            return -1;
-        }
-        if (b->len + (size_t)k < b->cap)
-        {
-            b->len += (size_t)k;
-            return 0;
-        }
-        size_t cap = b->cap == 0 ? 65536 : 2 * b->cap;
-        while (cap <= b->len + (size_t)k)
-        {
-            cap *= 2;
-        }
-        char *np = realloc(b->p, cap);
-        if (np == NULL)
-        {
-            return -1;
-        }
-        b->p = np;
-        b->cap = cap;
-    }
 }
 
 /* Worst ratio |quantity| / limit of the profile on a grid of CHECK_PER_SAMPLE points per table
@@ -172,76 +116,90 @@ static double check_limits(const profile_t *pr, const scara_limits_t *lim, unsig
     return worst;
 }
 
+static const char *const samplings[] = {"mean", "start", "mid", NULL};
+static const char *const operands[] = {"TASK.json"};
+static const int exit_codes[] = {CLI_OK,  CLI_USAGE,        CLI_INVALID_INPUT, CLI_REFUSED_PATH,
+                                 CLI_IO,  CLI_CHECK_FAILED, CLI_INTERNAL,      -1};
+
+#define PROG "scara-table-from-profile"
+
+/* The nominal motion in the planner's trajectory.csv layout, one row per sample boundary. */
+static void render_plan(cli_buf_t *b, const profile_t *pr, unsigned n, double dt, unsigned long n_samp)
+{
+    cli_buf_printf(b, "t,gamma,gamma_d,gamma_dd,gamma_ddd");
+    static const char *const cols[] = {"q", "qd", "qdd", "U", "I"};
+    for (size_t c = 0; c < 5; ++c)
+    {
+        for (unsigned j = 0; j < n; ++j)
+        {
+            cli_buf_printf(b, ",%s%u", cols[c], j + 1);
+        }
+    }
+    cli_buf_printf(b, "\n");
+    for (unsigned long k = 0; k <= n_samp && !b->failed; ++k)
+    {
+        double t = (double)k * dt, x[4];
+        scara_sample_t s;
+        (void)eval_at(pr, t, &s, x);
+        cli_buf_printf(b, "%.9f,%.17g,%.17g,%.17g,%.17g", t, x[0], x[1], x[2], x[3]);
+        const double *fields[] = {s.q, s.qd, s.qdd, s.u, s.i};
+        for (size_t c = 0; c < 5; ++c)
+        {
+            for (unsigned j = 0; j < n; ++j)
+            {
+                cli_buf_printf(b, ",%.17g", fields[c][j]);
+            }
+        }
+        cli_buf_printf(b, "\n");
+    }
+}
+
 int main(int argc, char **argv)
 {
-    const char *task_file = NULL, *out_file = NULL, *plan_file = NULL, *sampling = "mean";
+    const char *out_file = NULL, *plan_file = NULL;
     double slow = 3.0, duration = 0, scale = 1.0;
     long shift = 0, lsb_opt = 0;
-    for (int a = 1; a < argc; ++a)
+    int sampling = 0, quiet = 0, slow_given = 0, duration_given = 0;
+    const cli_opt_t opts[] = {
+        {"output", 'o', CLI_ARG_STRING, "OUT.vtab", "the table to write", &out_file, 0, 0, 0, NULL, 1, NULL},
+        {"slow", 0, CLI_ARG_REAL, "F", "T = F x the velocity-only minimum time (default 3)", &slow, 0, 1e6, 1, NULL,
+         0, &slow_given},
+        {"duration", 0, CLI_ARG_REAL, "T", "the motion's duration in seconds instead", &duration, 0, 1e6, 1, NULL, 0,
+         &duration_given},
+        {"sampling", 0, CLI_ARG_CHOICE, "HOW", "sample k: interval mean (Simpson), U at its start, U at its middle",
+         &sampling, 0, 0, 0, samplings, 0, NULL},
+        {"plan", 0, CLI_ARG_STRING, "PLAN.csv", "also write the nominal motion (trajectory.csv layout)", &plan_file,
+         0, 0, 0, NULL, 0, NULL},
+        {"scale", 0, CLI_ARG_REAL, "S", "multiply every voltage by S (a wrong table on purpose)", &scale, 0, 1e3, 1,
+         NULL, 0, NULL},
+        {"shift", 0, CLI_ARG_INT, "K", "delay (K > 0) or advance (K < 0) the table by |K| samples", &shift, -1000000,
+         1000000, 0, NULL, 0, NULL},
+        {"lsb-uv", 0, CLI_ARG_INT, "L", "microvolts per table step (default 1000, or coarser to fit)", &lsb_opt, 1,
+         1000000, 0, NULL, 0, NULL},
+        {"quiet", 'q', CLI_ARG_FLAG, NULL, "print nothing but errors", &quiet, 0, 0, 0, NULL, 0, NULL},
+    };
+    const cli_spec_t spec = {
+        PROG, "TASK.json -o OUT.vtab [options]",
+        "A test fixture: a table for gamma(t) = gamma_f P7(t/T) (a septic rest-to-rest profile) along\n"
+        "the task's path, at the task's table period. T = F x the velocity-only minimum time, or T\n"
+        "given; rounded up to a whole number of periods, and lengthened with the default so that the\n"
+        "peak joint speed is at most 80 % of its limit. Prints T and the worst limit ratio. The table\n"
+        "and --plan are written as one set (tools/cli/cli.h); exit 7 when the profile exceeds a limit\n"
+        "(both are still written).\n",
+        opts, sizeof opts / sizeof opts[0], operands, 1, 1, exit_codes};
+    char **ops = NULL;
+    int n_ops = 0;
+    int parsed = cli_parse(&spec, argc, argv, &ops, &n_ops);
+    if (parsed != CLI_CONTINUE)
     {
-        const char *arg = argv[a];
-        const int has_value = a + 1 < argc;
-        char *end = NULL;
-        if (strcmp(arg, "-h") == 0 || strcmp(arg, "--help") == 0)
-        {
-            usage(stdout);
-            return CLI_OK;
-        }
-        else if (strcmp(arg, "-o") == 0 && has_value)
-        {
-            out_file = argv[++a];
-        }
-        else if (strcmp(arg, "--plan") == 0 && has_value)
-        {
-            plan_file = argv[++a];
-        }
-        else if (strcmp(arg, "--sampling") == 0 && has_value)
-        {
-            sampling = argv[++a];
-            if (strcmp(sampling, "mean") != 0 && strcmp(sampling, "start") != 0 &&
-                strcmp(sampling, "mid") != 0)
-            {
-                fprintf(stderr, "scara-table-from-profile: --sampling: mean, start or mid\n");
-                return CLI_USAGE;
-            }
-        }
-        else if ((strcmp(arg, "--slow") == 0 || strcmp(arg, "--duration") == 0 ||
-                  strcmp(arg, "--scale") == 0) && has_value)
-        {
-            double v = strtod(argv[++a], &end);
-            if (*end != '\0' || !isfinite(v) || v <= 0)
-            {
-                fprintf(stderr, "scara-table-from-profile: %s needs a positive number\n", arg);
-                return CLI_USAGE;
-            }
-            *(strcmp(arg, "--slow") == 0 ? &slow : strcmp(arg, "--duration") == 0 ? &duration : &scale) = v;
-        }
-        else if ((strcmp(arg, "--shift") == 0 || strcmp(arg, "--lsb-uv") == 0) && has_value)
-        {
-            long v = strtol(argv[++a], &end, 10);
-            if (*end != '\0' || (strcmp(arg, "--lsb-uv") == 0 && (v < 1 || v > 1000000)) ||
-                v < -1000000 || v > 1000000)
-            {
-                fprintf(stderr, "scara-table-from-profile: %s: bad integer\n", arg);
-                return CLI_USAGE;
-            }
-            *(strcmp(arg, "--shift") == 0 ? &shift : &lsb_opt) = v;
-        }
-        else if (arg[0] != '-' && task_file == NULL)
-        {
-            task_file = arg;
-        }
-        else
-        {
-            usage(stderr);
-            return CLI_USAGE;
-        }
+        return parsed;
     }
-    if (task_file == NULL || out_file == NULL)
+    if (slow_given && duration_given)
     {
-        usage(stderr);
+        cli_error(PROG, "give --slow or --duration, not both");
         return CLI_USAGE;
     }
+    const char *task_file = ops[0];
 
     static scara_task_t task;
     int loaded = cli_load_task(task_file, &task);
@@ -249,16 +207,15 @@ int main(int argc, char **argv)
     {
         return loaded;
     }
-    scara_status_t st = SCARA_OK;
     const unsigned n = task.problem.robot.n_joints;
     const scara_limits_t *lim = &task.problem.limits;
     scara_jpath_t jp;
     scara_real_t where = 0;
-    st = scara_jpath_init(&jp, &task.problem.robot, &task.problem.path, &where);
+    scara_status_t st = scara_jpath_init(&jp, &task.problem.robot, &task.problem.path, &where);
     if (st != SCARA_OK)
     {
         fprintf(stderr, "%s: path refused at gamma = %.6f: %s\n", task_file, where, scara_status_str(st));
-        return CLI_REFUSED_PATH;
+        return cli_exit_from_status(st);
     }
     const double gf = task.problem.path.gamma_f, dt = task.problem.settings.table_dt;
 
@@ -267,10 +224,11 @@ int main(int argc, char **argv)
     for (int s = 0; s <= SCAN; ++s)
     {
         scara_jgeom_t geo;
-        if (scara_jpath_eval(&jp, gf * s / SCAN, &geo) != SCARA_OK)
+        st = scara_jpath_eval(&jp, gf * s / SCAN, &geo);
+        if (st != SCARA_OK)
         {
-            fprintf(stderr, "%s: path refused at gamma = %.6f\n", task_file, gf * s / SCAN);
-            return CLI_REFUSED_PATH;
+            fprintf(stderr, "%s: path refused at gamma = %.6f: %s\n", task_file, gf * s / SCAN, scara_status_str(st));
+            return cli_exit_from_status(st);
         }
         double rate = 0;
         for (unsigned j = 0; j < n; ++j)
@@ -283,16 +241,16 @@ int main(int argc, char **argv)
         t_vel += s > 0 ? 0.5 * (rate + prev) * gf / SCAN : 0.0;
         prev = rate;
     }
-    double want = duration > 0 ? duration : slow * t_vel;
+    double want = duration_given ? duration : slow * t_vel;
     if (!(want > 0))
     {
-        fprintf(stderr, "scara-table-from-profile: no velocity limit: give --duration\n");
+        cli_error(PROG, "the task has no joint-speed limit: give --duration");
         return CLI_USAGE;
     }
     unsigned long n_samp = (unsigned long)ceil(want / dt - 1e-9);
     if (n_samp < 2 || n_samp + (unsigned long)labs(shift) > SCARA_VTAB_MAX_SAMPLES)
     {
-        fprintf(stderr, "scara-table-from-profile: %lu samples: out of range\n", n_samp);
+        cli_error(PROG, "%lu samples (with --shift %ld): a table holds 2..%u", n_samp, shift, SCARA_VTAB_MAX_SAMPLES);
         return CLI_USAGE;
     }
     profile_t pr = {&jp, task.problem.motors, gf, (double)n_samp * dt};
@@ -303,7 +261,7 @@ int main(int argc, char **argv)
     unsigned worst_joint = 0;
     double qd_ratio = 0;
     double worst = check_limits(&pr, lim, n, dt, n_samp, &worst_what, &worst_joint, &qd_ratio);
-    if (duration == 0 && worst >= 0 && qd_ratio > QD_MARGIN)
+    if (!duration_given && worst >= 0 && qd_ratio > QD_MARGIN)
     {
         n_samp = (unsigned long)ceil(pr.duration * qd_ratio / QD_MARGIN / dt - 1e-9);
         pr.duration = (double)n_samp * dt;
@@ -311,22 +269,41 @@ int main(int argc, char **argv)
     }
     if (worst < 0)
     {
-        fprintf(stderr, "scara-table-from-profile: model evaluation failed\n");
+        cli_error(PROG, "the model cannot be evaluated along the profile");
         return CLI_REFUSED_PATH;
     }
     if (n_samp + (unsigned long)labs(shift) > SCARA_VTAB_MAX_SAMPLES)
     {
-        fprintf(stderr, "scara-table-from-profile: %lu samples: out of range\n", n_samp);
+        cli_error(PROG, "%lu samples (with --shift %ld): a table holds 2..%u", n_samp, shift, SCARA_VTAB_MAX_SAMPLES);
         return CLI_USAGE;
     }
+    if (shift < 0 && (unsigned long)(-shift) >= n_samp)
+    {
+        cli_error(PROG, "--shift %ld drops every one of the %lu samples", shift, n_samp);
+        return CLI_USAGE;
+    }
+    const unsigned long n_out = shift >= 0 ? n_samp + (unsigned long)shift : n_samp - (unsigned long)(-shift);
+
+    /* from here on every exit goes through done: nothing leaks on an error path */
+    int code = CLI_OK;
     double *volts[SCARA_MAX_JOINTS] = {NULL, NULL, NULL};
+    int16_t *samples[SCARA_MAX_JOINTS] = {NULL, NULL, NULL};
+    double *shifted = calloc(n_out, sizeof(double));
+    uint8_t *bytes = NULL;
+    cli_buf_t plan = CLI_BUF_INIT;
+    if (shifted == NULL)
+    {
+        code = CLI_INTERNAL;
+        goto done;
+    }
     for (unsigned j = 0; j < n; ++j)
     {
         volts[j] = calloc(n_samp, sizeof(double));
-        if (volts[j] == NULL)
+        samples[j] = calloc(n_out, sizeof(int16_t));
+        if (volts[j] == NULL || samples[j] == NULL)
         {
-            fprintf(stderr, "scara-table-from-profile: out of memory\n");
-            return CLI_IO;
+            code = CLI_INTERNAL;
+            goto done;
         }
     }
     for (unsigned long k = 0; k < n_samp; ++k)
@@ -336,36 +313,22 @@ int main(int argc, char **argv)
         if (eval_at(&pr, t0, &a, x) != SCARA_OK || eval_at(&pr, t0 + 0.5 * dt, &b, x) != SCARA_OK ||
             eval_at(&pr, t0 + dt, &c, x) != SCARA_OK)
         {
-            fprintf(stderr, "scara-table-from-profile: model evaluation failed\n");
-            return CLI_REFUSED_PATH;
+            cli_error(PROG, "the model cannot be evaluated at t = %.6f s", t0);
+            code = CLI_REFUSED_PATH;
+            goto done;
         }
         for (unsigned j = 0; j < n; ++j)
         {
-            volts[j][k] = strcmp(sampling, "mean") == 0    ? (a.u[j] + 4 * b.u[j] + c.u[j]) / 6
-                          : strcmp(sampling, "start") == 0 ? a.u[j]
-                                                           : b.u[j];
+            volts[j][k] = sampling == 0 ? (a.u[j] + 4 * b.u[j] + c.u[j]) / 6 : sampling == 1 ? a.u[j] : b.u[j];
         }
     }
 
     /* wrong on purpose: scale and shift */
-    const unsigned long n_out = shift >= 0 ? n_samp + (unsigned long)shift : n_samp - (unsigned long)(-shift);
-    if (shift < 0 && (unsigned long)(-shift) >= n_samp)
-    {
-        fprintf(stderr, "scara-table-from-profile: --shift %ld drops every sample\n", shift);
-        return CLI_USAGE;
-    }
-    int16_t *samples[SCARA_MAX_JOINTS] = {NULL, NULL, NULL};
     scara_vtab_header_t hdr;
     memset(&hdr, 0, sizeof hdr);
     hdr.n_joints = (uint8_t)n;
     hdr.n_samples = (uint32_t)n_out;
     hdr.period_ns = (uint32_t)llround(dt * 1e9);
-    double *shifted = calloc(n_out, sizeof(double));
-    if (shifted == NULL)
-    {
-        fprintf(stderr, "scara-table-from-profile: out of memory\n");
-        return CLI_IO;
-    }
     for (unsigned j = 0; j < n; ++j)
     {
         double vmax = 0;
@@ -382,76 +345,72 @@ int main(int argc, char **argv)
             lsb = (uint32_t)ceil(vmax * 1e6 / 32767.0);
         }
         hdr.lsb_uv[j] = lsb;
-        samples[j] = calloc(n_out, sizeof(int16_t));
         double qerr = 0;
-        if (samples[j] == NULL ||
-            scara_vtab_quantize(shifted, (uint32_t)n_out, lsb, samples[j], &qerr) != SCARA_OK)
+        if (scara_vtab_quantize(shifted, (uint32_t)n_out, lsb, samples[j], &qerr) != SCARA_OK)
         {
-            fprintf(stderr, "scara-table-from-profile: joint %u: voltages do not fit the table\n", j + 1);
-            return CLI_USAGE;
+            cli_error(PROG, "joint %u: %.6g V does not fit the table at %u uV per step (--lsb-uv)", j + 1, vmax, lsb);
+            code = CLI_USAGE;
+            goto done;
         }
     }
     size_t cap = scara_vtab_file_size(&hdr), len = 0;
-    uint8_t *bytes = malloc(cap);
-    if (bytes == NULL || scara_vtab_write(&hdr, (const int16_t *const *)samples, bytes, cap, &len) != SCARA_OK)
+    bytes = malloc(cap);
+    if (bytes == NULL)
     {
-        fprintf(stderr, "scara-table-from-profile: table could not be encoded\n");
-        return CLI_IO;
+        code = CLI_INTERNAL;
+        goto done;
     }
-    char err[512];
-    if (atomic_write_file(out_file, bytes, len, err, sizeof err) != 0)
+    st = scara_vtab_write(&hdr, (const int16_t *const *)samples, bytes, cap, &len);
+    if (st != SCARA_OK)
     {
-        fprintf(stderr, "%s\n", err);
-        return CLI_IO;
+        cli_error(PROG, "the table could not be encoded: %s", scara_status_str(st));
+        code = CLI_INTERNAL;
+        goto done;
     }
-
+    cli_file_t set[2] = {{out_file, bytes, len}, {plan_file, NULL, 0}};
     if (plan_file != NULL)
     {
-        buf_t b = {NULL, 0, 0};
-        int bad = buf_printf(&b, "t,gamma,gamma_d,gamma_dd,gamma_ddd");
-        static const char *const cols[] = {"q", "qd", "qdd", "U", "I"};
-        for (size_t c = 0; c < 5; ++c)
+        render_plan(&plan, &pr, n, dt, n_samp);
+        if (plan.failed)
         {
-            for (unsigned j = 0; j < n; ++j)
-            {
-                bad |= buf_printf(&b, ",%s%u", cols[c], j + 1);
-            }
+            code = CLI_INTERNAL;
+            goto done;
         }
-        bad |= buf_printf(&b, "\n");
-        for (unsigned long k = 0; k <= n_samp && bad == 0; ++k)
-        {
-            double t = (double)k * dt, x[4];
-            scara_sample_t s;
-            (void)eval_at(&pr, t, &s, x);
-            bad |= buf_printf(&b, "%.9f,%.17g,%.17g,%.17g,%.17g", t, x[0], x[1], x[2], x[3]);
-            const double *fields[] = {s.q, s.qd, s.qdd, s.u, s.i};
-            for (size_t c = 0; c < 5; ++c)
-            {
-                for (unsigned j = 0; j < n; ++j)
-                {
-                    bad |= buf_printf(&b, ",%.17g", fields[c][j]);
-                }
-            }
-            bad |= buf_printf(&b, "\n");
-        }
-        if (bad != 0 || atomic_write_file(plan_file, b.p, b.len, err, sizeof err) != 0)
-        {
-            fprintf(stderr, "%s\n", bad != 0 ? "scara-table-from-profile: out of memory" : err);
-            return CLI_IO;
-        }
-        free(b.p);
+        set[1].data = plan.p;
+        set[1].len = plan.len;
     }
-    printf("profile: P7, T = %.6f s (%lu samples of %.6g s; velocity-only bound %.6f s), sampling %s\n",
-           pr.duration, n_samp, dt, t_vel, sampling);
-    printf("table: %s, %lu samples, scale %.6g, shift %ld\n", out_file, n_out, scale, shift);
-    printf("limits: worst ratio %.4f (%s, joint %u)%s\n", worst, worst_what, worst_joint + 1,
-           worst > 1 ? ": EXCEEDED" : "");
-    for (unsigned j = 0; j < n; ++j)
+    code = cli_write_set(PROG, set, plan_file != NULL ? 2u : 1u);
+    if (code != CLI_OK)
+    {
+        goto done;
+    }
+    if (!quiet)
+    {
+        printf("profile: P7, T = %.6f s (%lu samples of %.6g s; velocity-only bound %.6f s), sampling %s\n",
+               pr.duration, n_samp, dt, t_vel, samplings[sampling]);
+        printf("table: %s, %lu samples, scale %.6g, shift %ld\n", out_file, n_out, scale, shift);
+        printf("limits: worst ratio %.4f (%s, joint %u)%s\n", worst, worst_what, worst_joint + 1,
+               worst > 1 ? ": EXCEEDED" : "");
+    }
+    code = CLI_OK;
+    if (worst > 1)
+    {
+        cli_error(PROG, "the profile exceeds a limit: %s of joint %u reaches %.4f x its limit (written anyway)",
+                  worst_what, worst_joint + 1, worst);
+        code = CLI_CHECK_FAILED;
+    }
+done:
+    if (code == CLI_INTERNAL)
+    {
+        cli_error(PROG, "out of memory");
+    }
+    for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
     {
         free(volts[j]);
         free(samples[j]);
     }
     free(shifted);
     free(bytes);
-    return worst > 1 ? CLI_INFEASIBLE : CLI_OK;
+    cli_buf_free(&plan);
+    return code;
 }

@@ -4,71 +4,62 @@
  * line with the Python reference's.
  */
 #include <stdio.h>
-#include <string.h>
 
+#include "cli.h"
 #include "scara_task.h"
 
-static void usage(FILE *out)
-{
-    fputs("usage: scara-task-check [--help] [--] FILE...\n"
-          "\n"
-          "Reads each task file (format scara-task/1, see tools/tasks/README.md) and prints\n"
-          "one line per file on stdout:\n"
-          "  FILE: ok                 the file is a valid task\n"
-          "  FILE: FIELD: reason      the first error found; FIELD is the JSON path of the\n"
-          "                           offending value (e.g. motors[1].R), or $ for errors of\n"
-          "                           the whole file (unreadable, empty, invalid JSON)\n"
-          "\n"
-          "Exit status: 0 if every file is valid, 2 if any file was rejected,\n"
-          "1 for a usage error (no FILE, unknown option).\n",
-          out);
-}
+static const char *const operands[] = {"FILE"};
+static const int exit_codes[] = {CLI_OK, CLI_USAGE, CLI_INVALID_INPUT, CLI_IO, -1};
 
 int main(int argc, char **argv)
 {
-    int i, first = 1, rejected = 0, files = 0;
+    const cli_spec_t spec = {
+        "scara-task-check", "FILE...",
+        "Reads each task file (format scara-task/1, see tools/tasks/README.md) and prints\n"
+        "one line per file on stdout:\n"
+        "  FILE: ok                 the file is a valid task\n"
+        "  FILE: FIELD: reason      the first error found; FIELD is the JSON path of the\n"
+        "                           offending value (e.g. motors[1].R), or $ for errors of\n"
+        "                           the whole file (unreadable, empty, invalid JSON)\n"
+        "Exit status: 6 if a file could not be read, else 2 if a file is invalid, else 0.\n"
+        "A FILE that starts with '-' goes after \"--\".\n",
+        NULL, 0, operands, 1, CLI_MANY, exit_codes};
+    char **files = NULL;
+    int n = 0;
+    int parsed = cli_parse(&spec, argc, argv, &files, &n);
+    if (parsed != CLI_CONTINUE)
+    {
+        return parsed;
+    }
     /* Static: scara_task_t holds a spline's coefficient table (a few kB). */
     static scara_task_t task;
-
-    for (; first < argc; ++first)
-    {
-        if (strcmp(argv[first], "--help") == 0 || strcmp(argv[first], "-h") == 0)
-        {
-            usage(stdout);
-            return 0;
-        }
-        if (strcmp(argv[first], "--") == 0)
-        {
-            ++first;
-            break;
-        }
-        if (argv[first][0] != '-' || argv[first][1] == '\0')
-        {
-            break; /* a file name ("-" is a file name here, not stdin) */
-        }
-        fprintf(stderr, "scara-task-check: unknown option %s\n", argv[first]);
-        usage(stderr);
-        return 1;
-    }
-    for (i = first; i < argc; ++i)
+    int invalid = 0, unreadable = 0;
+    for (int i = 0; i < n; ++i)
     {
         scara_task_error_t err;
         char line[sizeof err.field + sizeof err.reason + 4]; /* "FIELD: reason" always fits */
-        ++files;
-        if (scara_task_load_file(argv[i], &task, &err) == SCARA_OK)
+        scara_status_t st = scara_task_load_file(files[i], &task, &err);
+        if (st == SCARA_OK)
         {
-            printf("%s: ok\n", argv[i]);
+            printf("%s: ok\n", files[i]);
             continue;
         }
-        ++rejected;
+        if (cli_exit_from_status(st) == CLI_IO)
+        {
+            unreadable = 1;
+        }
+        else
+        {
+            invalid = 1;
+        }
         /* The file name is printed apart so that no length of it can cut the message. */
         scara_task_error_format(&err, NULL, line, sizeof line);
-        printf("%s: %s\n", argv[i], line);
+        printf("%s: %s\n", files[i], line);
     }
-    if (files == 0)
+    if (fflush(stdout) != 0 || ferror(stdout))
     {
-        usage(stderr);
-        return 1;
+        cli_error("scara-task-check", "cannot write to standard output");
+        return CLI_IO;
     }
-    return rejected > 0 ? 2 : 0;
+    return unreadable ? CLI_IO : invalid ? CLI_INVALID_INPUT : CLI_OK;
 }

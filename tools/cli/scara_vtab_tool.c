@@ -5,9 +5,10 @@
  *   scara-vtab-tool export-c TABLE.vtab -o OUT.h --name NAME
  *   scara-vtab-tool csv TABLE.vtab -o OUT.csv
  *
- * Exit status: 0 done; 1 usage or i/o error; 2 TABLE.vtab is not a valid table (one line
- * "TABLE.vtab: reason" on stderr). Outputs are written atomically (atomic_file.h): on any
- * failure nothing is left at OUT.
+ * Exit codes (cli_exit.h): 0 done, 1 usage, 2 TABLE.vtab is not a valid table (one line
+ * "TABLE.vtab: reason" on stderr), 6 a file could not be read or written. Outputs follow
+ * cli.h: replaced whole or not at all, special files written into, "-o -" for stdout.
+ * Joints are numbered from 1 in every message and column.
  */
 #define _POSIX_C_SOURCE 200809L
 
@@ -19,80 +20,12 @@
 #include <string.h>
 #include <sys/stat.h>
 
-#include "atomic_file.h"
+#include "cli.h"
 #include "scara_crc32c.h"
 #include "scara_status.h"
 #include "scara_vtab.h"
 
-#define EXIT_USAGE 1
-#define EXIT_IO 1
-#define EXIT_BAD_TABLE 2
-
-static const char usage_text[] =
-    "usage: scara-vtab-tool info TABLE.vtab\n"
-    "       scara-vtab-tool export-c TABLE.vtab -o OUT.h --name NAME\n"
-    "       scara-vtab-tool csv TABLE.vtab -o OUT.csv\n";
-
-static int usage_error(const char *fmt, ...)
-{
-    va_list ap;
-    va_start(ap, fmt);
-    fputs("scara-vtab-tool: ", stderr);
-    vfprintf(stderr, fmt, ap);
-    fputs("\n", stderr);
-    va_end(ap);
-    fputs(usage_text, stderr);
-    return EXIT_USAGE;
-}
-
-/* ---- a growing text buffer --------------------------------------------------------------- */
-
-typedef struct
-{
-    char *p;
-    size_t len;
-    size_t cap;
-    int failed; /* out of memory: later appends do nothing */
-} text_t;
-
-static void text_printf(text_t *t, const char *fmt, ...)
-{
-    if (t->failed)
-    {
-        return;
-    }
-    for (;;)
-    {
-        va_list ap;
-        va_start(ap, fmt);
-        size_t room = t->cap - t->len;
-        int n = vsnprintf(t->p == NULL ? NULL : t->p + t->len, room, fmt, ap);
-        va_end(ap);
-        if (n < 0)
-        {
-            t->failed = 1;
-            return;
-        }
-        if ((size_t)n < room)
-        {
-            t->len += (size_t)n;
-            return;
-        }
-        size_t cap = t->cap == 0 ? 4096u : t->cap;
-        while (cap - t->len <= (size_t)n)
-        {
-            cap *= 2u;
-        }
-        char *p = realloc(t->p, cap);
-        if (p == NULL)
-        {
-            t->failed = 1;
-            return;
-        }
-        t->p = p;
-        t->cap = cap;
-    }
-}
+#define PROG "scara-vtab-tool"
 
 /* ---- numbers printed exactly ------------------------------------------------------------- */
 
@@ -175,12 +108,12 @@ static void header_fault(const uint8_t *b, char *out, size_t n)
         if (j < nj && (lsb == 0u || max_abs >= 0x8000u))
         {
             (void)snprintf(out, n, "malformed header: %s of joint %u",
-                           lsb == 0u ? "zero lsb_uv" : "negative max_abs", j);
+                           lsb == 0u ? "zero lsb_uv" : "negative max_abs", j + 1u);
             return;
         }
         if (j >= nj && (lsb != 0u || crc != 0u || max_abs != 0u))
         {
-            (void)snprintf(out, n, "malformed header: the slot of unused joint %u is not zero", j);
+            (void)snprintf(out, n, "malformed header: the slot of unused joint %u is not zero", j + 1u);
             return;
         }
     }
@@ -240,7 +173,7 @@ static void explain(const uint8_t *b, size_t len, scara_status_t status, char *o
                 (void)snprintf(out, n,
                                "checksum mismatch: joint %u samples have CRC-32C 0x%08" PRIX32
                                ", the header says 0x%08" PRIX32,
-                               j, computed, h.joint_crc[j]);
+                               j + 1u, computed, h.joint_crc[j]);
                 return;
             }
         }
@@ -274,7 +207,7 @@ static void explain(const uint8_t *b, size_t len, scara_status_t status, char *o
                     (void)snprintf(out, n,
                                    "joint %u sample %" PRIu32 " is %" PRId32
                                    ", beyond max_abs %d",
-                                   j, k, s, h.max_abs[j]);
+                                   j + 1u, k, s, h.max_abs[j]);
                     return;
                 }
             }
@@ -306,14 +239,14 @@ static int load_table(const char *path, table_t *t)
     if (f == NULL)
     {
         fprintf(stderr, "%s: cannot open: %s\n", path, strerror(errno));
-        return EXIT_IO;
+        return CLI_IO;
     }
     struct stat st;
     if (fstat(fileno(f), &st) != 0 || !S_ISREG(st.st_mode))
     {
         fprintf(stderr, "%s: not a regular file\n", path);
         fclose(f);
-        return EXIT_IO;
+        return CLI_IO;
     }
     scara_vtab_header_t largest;
     memset(&largest, 0, sizeof largest);
@@ -325,7 +258,7 @@ static int load_table(const char *path, table_t *t)
         fprintf(stderr, "%s: %jd bytes, larger than any table (at most %zu bytes)\n", path,
                 (intmax_t)st.st_size, max_size);
         fclose(f);
-        return EXIT_BAD_TABLE;
+        return CLI_INVALID_INPUT;
     }
     size_t len = (size_t)st.st_size;
     t->buf = malloc(len == 0 ? 1u : len);
@@ -333,7 +266,7 @@ static int load_table(const char *path, table_t *t)
     {
         fprintf(stderr, "%s: out of memory\n", path);
         fclose(f);
-        return EXIT_IO;
+        return CLI_INTERNAL;
     }
     size_t got = fread(t->buf, 1, len, f);
     int read_failed = ferror(f) || got != len;
@@ -343,7 +276,7 @@ static int load_table(const char *path, table_t *t)
         fprintf(stderr, "%s: cannot read\n", path);
         free(t->buf);
         t->buf = NULL;
-        return EXIT_IO;
+        return CLI_IO;
     }
     t->len = len;
     scara_status_t status = scara_vtab_check(t->buf, len, &t->h);
@@ -354,28 +287,25 @@ static int load_table(const char *path, table_t *t)
         fprintf(stderr, "%s: %s\n", path, why);
         free(t->buf);
         t->buf = NULL;
-        return EXIT_BAD_TABLE;
+        return CLI_INVALID_INPUT;
     }
     return 0;
 }
 
-static int save_text(const char *path, text_t *t)
+static int save_text(const char *path, cli_buf_t *t)
 {
+    int rc = CLI_OK;
     if (t->failed)
     {
-        fprintf(stderr, "%s: out of memory\n", path);
-        free(t->p);
-        return EXIT_IO;
+        cli_error(PROG, "%s: out of memory", path);
+        rc = CLI_INTERNAL;
     }
-    char err[512];
-    int rc = atomic_write_file(path, t->p, t->len, err, sizeof err);
-    free(t->p);
-    if (rc != 0)
+    else
     {
-        fprintf(stderr, "%s\n", err);
-        return EXIT_IO;
+        rc = cli_write_file(PROG, path, t->p, t->len);
     }
-    return 0;
+    cli_buf_free(t);
+    return rc;
 }
 
 /* ---- commands ---------------------------------------------------------------------------- */
@@ -413,29 +343,71 @@ static int cmd_info(const char *path)
         char vhi[FIXED_LEN];
         format_volts(vlo, sizeof vlo, lo, h->lsb_uv[j]);
         format_volts(vhi, sizeof vhi, hi, h->lsb_uv[j]);
-        printf("  %-5u  %-10" PRIu32 "  %-7d  %-15s  %-15s  0x%08" PRIX32 "\n", j, h->lsb_uv[j],
+        printf("  %-5u  %-10" PRIu32 "  %-7d  %-15s  %-15s  0x%08" PRIX32 "\n", j + 1u, h->lsb_uv[j],
                h->max_abs[j], vlo, vhi, h->joint_crc[j]);
     }
     free(t.buf);
     return 0;
 }
 
-static int is_identifier(const char *s)
+/* The C keywords of C11 and C23: a table name must not be one. */
+static const char *const c_keywords[] = {
+    "alignas", "alignof", "auto", "bool", "break", "case", "char", "const", "constexpr", "continue",
+    "default", "do", "double", "else", "enum", "extern", "false", "float", "for", "goto", "if", "inline",
+    "int", "long", "nullptr", "register", "restrict", "return", "short", "signed", "sizeof", "static",
+    "static_assert", "struct", "switch", "thread_local", "true", "typedef", "typeof", "typeof_unqual",
+    "union", "unsigned", "void", "volatile", "while", NULL};
+
+/* NULL if name can be the table's array in the generated header, else why not. Besides the
+ * keywords this refuses what the header's own context reserves: a leading underscore (the
+ * implementation's, and every _Keyword), a "_t" suffix (POSIX types, e.g. uint8_t of
+ * <stdint.h>), names without a lowercase letter (the macro style of <stdint.h>: INT8_MAX), main. */
+static const char *identifier_fault(const char *s)
 {
-    if (s == NULL || !((s[0] >= 'A' && s[0] <= 'Z') || (s[0] >= 'a' && s[0] <= 'z') || s[0] == '_'))
+    static const char not_ident[] = "is not a C identifier (a letter first, then letters, digits or _)";
+    if (!((s[0] >= 'A' && s[0] <= 'Z') || (s[0] >= 'a' && s[0] <= 'z') || s[0] == '_'))
     {
-        return 0;
+        return not_ident;
     }
+    int lower = 0;
     for (const char *p = s; *p != '\0'; p++)
     {
         char c = *p;
-        if (!((c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') ||
-              c == '_'))
+        if (!((c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_'))
         {
-            return 0;
+            return not_ident;
+        }
+        lower |= c >= 'a' && c <= 'z';
+    }
+    size_t n = strlen(s);
+    if (n > 200u)
+    {
+        return "is longer than 200 characters";
+    }
+    for (const char *const *k = c_keywords; *k != NULL; k++)
+    {
+        if (strcmp(s, *k) == 0)
+        {
+            return "is a C keyword";
         }
     }
-    return strlen(s) <= 200u;
+    if (s[0] == '_')
+    {
+        return "starts with an underscore (reserved for the C implementation)";
+    }
+    if (n >= 2u && strcmp(s + n - 2u, "_t") == 0)
+    {
+        return "ends in _t (reserved for types, e.g. uint8_t of <stdint.h>)";
+    }
+    if (!lower)
+    {
+        return "has no lowercase letter (the macro names of <stdint.h> look like that)";
+    }
+    if (strcmp(s, "main") == 0)
+    {
+        return "is main (the program's entry point)";
+    }
+    return NULL;
 }
 
 static void upper(char *dst, const char *src)
@@ -458,27 +430,27 @@ static int cmd_export_c(const char *path, const char *out, const char *name)
     const scara_vtab_header_t *h = &t.h;
     char macro[256];
     upper(macro, name);
-    text_t s = {NULL, 0, 0, 0};
-    text_printf(&s,
+    cli_buf_t s = CLI_BUF_INIT;
+    cli_buf_printf(&s,
                 "/* %s.h: generated by scara-vtab-tool export-c; do not edit.\n"
                 " * The voltage table %s: ",
                 name, path);
-    text_printf(&s,
+    cli_buf_printf(&s,
                 "%u joint(s) x %" PRIu32 " samples, period %" PRIu32
                 " ns, file CRC-32C 0x%08" PRIX32 ".\n",
                 (unsigned)h->n_joints, h->n_samples, h->period_ns, le32(t.buf + t.len - 4u));
-    text_printf(&s, " * Format: lib/vtab/README.md. Check it with scara_vtab_check() before use.\n"
+    cli_buf_printf(&s, " * Format: lib/vtab/README.md. Check it with scara_vtab_check() before use.\n"
                     " * Defines a static array: include this header in one .c file only.\n"
                     " */\n");
-    text_printf(&s, "#ifndef %s_H\n#define %s_H\n\n#include <stdint.h>\n\n", macro, macro);
-    text_printf(&s, "#define %s_SIZE %zuu\n\n", macro, t.len);
-    text_printf(&s, "static const uint8_t %s[%s_SIZE] = {\n", name, macro);
+    cli_buf_printf(&s, "#ifndef %s_H\n#define %s_H\n\n#include <stdint.h>\n\n", macro, macro);
+    cli_buf_printf(&s, "#define %s_SIZE %zuu\n\n", macro, t.len);
+    cli_buf_printf(&s, "static const uint8_t %s[%s_SIZE] = {\n", name, macro);
     for (size_t i = 0; i < t.len; i++)
     {
-        text_printf(&s, "%s0x%02X,%s", i % 12u == 0 ? "    " : "", t.buf[i],
+        cli_buf_printf(&s, "%s0x%02X,%s", i % 12u == 0 ? "    " : "", t.buf[i],
                     (i % 12u == 11u || i + 1u == t.len) ? "\n" : " ");
     }
-    text_printf(&s, "};\n\n#endif /* %s_H */\n", macro);
+    cli_buf_printf(&s, "};\n\n#endif /* %s_H */\n", macro);
     free(t.buf);
     return save_text(out, &s);
 }
@@ -492,24 +464,24 @@ static int cmd_csv(const char *path, const char *out)
         return rc;
     }
     const scara_vtab_header_t *h = &t.h;
-    text_t s = {NULL, 0, 0, 0};
-    text_printf(&s, "t_s");
+    cli_buf_t s = CLI_BUF_INIT;
+    cli_buf_printf(&s, "t_s");
     for (unsigned j = 0; j < h->n_joints; j++)
     {
-        text_printf(&s, ",u%u_V", j);
+        cli_buf_printf(&s, ",U%u_V", j + 1u); /* cli.h's header style: quantity, joint, unit */
     }
-    text_printf(&s, "\n");
+    cli_buf_printf(&s, "\n");
     for (uint32_t k = 0; k < h->n_samples && !s.failed; k++)
     {
         char field[FIXED_LEN];
         format_fixed(field, sizeof field, (int64_t)((uint64_t)k * h->period_ns), 9);
-        text_printf(&s, "%s", field);
+        cli_buf_printf(&s, "%s", field);
         for (unsigned j = 0; j < h->n_joints; j++)
         {
             format_volts(field, sizeof field, scara_vtab_sample(t.buf, h, j, k), h->lsb_uv[j]);
-            text_printf(&s, ",%s", field);
+            cli_buf_printf(&s, ",%s", field);
         }
-        text_printf(&s, "\n");
+        cli_buf_printf(&s, "\n");
     }
     free(t.buf);
     return save_text(out, &s);
@@ -517,61 +489,42 @@ static int cmd_csv(const char *path, const char *out)
 
 /* ---- main -------------------------------------------------------------------------------- */
 
+static const char *const operands[] = {"COMMAND", "TABLE.vtab"};
+static const int exit_codes[] = {CLI_OK, CLI_USAGE, CLI_INVALID_INPUT, CLI_IO, CLI_INTERNAL, -1};
+
 int main(int argc, char **argv)
 {
-    if (argc >= 2 && (strcmp(argv[1], "-h") == 0 || strcmp(argv[1], "--help") == 0))
+    const char *out = NULL, *name = NULL;
+    const cli_opt_t opts[] = {
+        {"output", 'o', CLI_ARG_STRING, "OUT", "export-c, csv: the file to write (- for stdout)", &out, 0, 0, 0,
+         NULL, 0, NULL},
+        {"name", 0, CLI_ARG_STRING, "NAME", "export-c: the array's name (a C identifier)", &name, 0, 0, 0, NULL, 0,
+         NULL},
+    };
+    const cli_spec_t spec = {
+        PROG,
+        "info TABLE.vtab\n"
+        "       " PROG " export-c TABLE.vtab -o OUT.h --name NAME\n"
+        "       " PROG " csv TABLE.vtab -o OUT.csv",
+        "info      the header, per-joint volts and CRCs on stdout\n"
+        "export-c  a C header with the file's bytes as static const uint8_t NAME[NAME_SIZE]\n"
+        "csv       one row per sample: t_s,U1_V,U2_V,... (exact decimal renderings)\n"
+        "Outputs are replaced whole or not at all (tools/cli/cli.h). Format: lib/vtab/README.md.\n",
+        opts, sizeof opts / sizeof opts[0], operands, 2, 2, exit_codes};
+    char **ops = NULL;
+    int n_ops = 0;
+    int parsed = cli_parse(&spec, argc, argv, &ops, &n_ops);
+    if (parsed != CLI_CONTINUE)
     {
-        fputs(usage_text, stdout);
-        return 0;
+        return parsed;
     }
-    if (argc < 3)
-    {
-        return usage_error("missing %s", argc < 2 ? "command" : "TABLE.vtab");
-    }
-    const char *cmd = argv[1];
-    const char *table = NULL;
-    const char *out = NULL;
-    const char *name = NULL;
-    for (int i = 2; i < argc; i++)
-    {
-        const char *a = argv[i];
-        if (strcmp(a, "-o") == 0 || strcmp(a, "--name") == 0)
-        {
-            if (i + 1 >= argc)
-            {
-                return usage_error("%s needs a value", a);
-            }
-            if (a[1] == 'o')
-            {
-                out = argv[++i];
-            }
-            else
-            {
-                name = argv[++i];
-            }
-        }
-        else if (a[0] == '-' && a[1] != '\0')
-        {
-            return usage_error("unknown option %s", a);
-        }
-        else if (table == NULL)
-        {
-            table = a;
-        }
-        else
-        {
-            return usage_error("unexpected argument %s", a);
-        }
-    }
-    if (table == NULL)
-    {
-        return usage_error("missing TABLE.vtab");
-    }
+    const char *cmd = ops[0], *table = ops[1];
     if (strcmp(cmd, "info") == 0)
     {
         if (out != NULL || name != NULL)
         {
-            return usage_error("info takes no -o or --name");
+            cli_error(PROG, "info takes no -o or --name");
+            return CLI_USAGE;
         }
         return cmd_info(table);
     }
@@ -579,11 +532,14 @@ int main(int argc, char **argv)
     {
         if (out == NULL || name == NULL)
         {
-            return usage_error("export-c needs -o OUT.h and --name NAME");
+            cli_error(PROG, "export-c: missing %s", out == NULL ? "-o OUT.h" : "--name NAME");
+            return CLI_USAGE;
         }
-        if (!is_identifier(name))
+        const char *why = identifier_fault(name);
+        if (why != NULL)
         {
-            return usage_error("--name %s is not a C identifier", name);
+            cli_error(PROG, "--name: '%s' %s", name, why);
+            return CLI_USAGE;
         }
         return cmd_export_c(table, out, name);
     }
@@ -591,9 +547,11 @@ int main(int argc, char **argv)
     {
         if (out == NULL || name != NULL)
         {
-            return usage_error("csv needs -o OUT.csv (and no --name)");
+            cli_error(PROG, "%s", out == NULL ? "csv: missing -o OUT.csv" : "csv takes no --name");
+            return CLI_USAGE;
         }
         return cmd_csv(table, out);
     }
-    return usage_error("unknown command %s", cmd);
+    cli_error(PROG, "unknown command '%s' (info, export-c or csv)", cmd);
+    return CLI_USAGE;
 }
