@@ -276,7 +276,7 @@ void scara_profile_eval(const scara_profile_t *profile, double t, double x[4])
 
 /* ---- limits ---------------------------------------------------------------------------- */
 
-const char *scara_limit_name(scara_limit_kind_t kind)
+const char *scara_limit_str(scara_limit_kind_t kind)
 {
     static const char *const names[SCARA_LIM_COUNT] = {"U", "I", "dI", "qd", "qdd", "qddd", "q", "I_rms"};
     return (unsigned)kind < SCARA_LIM_COUNT ? names[kind] : "?";
@@ -1864,7 +1864,7 @@ scara_status_t scara_plan_solve(const scara_plan_problem_t *pr, scara_plan_resul
         (void)check_dense(&pb, &prof, pb.grid, viol, 1);
         fail(res, SCARA_E_INFEASIBLE, NAN,
              "infeasible: even %.3g s is too fast for %s of joint %u (at t = %.4g s)", prof.tf,
-             scara_limit_name(res->worst_limit), res->worst_joint + 1, res->worst_t);
+             scara_limit_str(res->worst_limit), res->worst_joint + 1, res->worst_t);
         st = SCARA_E_INFEASIBLE;
         goto out;
     }
@@ -2019,7 +2019,7 @@ scara_status_t scara_plan_solve(const scara_plan_problem_t *pr, scara_plan_resul
         {
             fail(res, SCARA_E_NOT_CONVERGED, NAN,
                  "not converged: worst violation on the check grid %.3g %% (%s of joint %u at t = %.4g s)",
-                 100.0 * res->max_violation_dense, scara_limit_name(res->worst_limit), res->worst_joint + 1,
+                 100.0 * res->max_violation_dense, scara_limit_str(res->worst_limit), res->worst_joint + 1,
                  res->worst_t);
         }
         st = SCARA_E_NOT_CONVERGED;

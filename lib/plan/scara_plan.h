@@ -66,7 +66,7 @@ typedef enum
 } scara_limit_kind_t;
 
 /* "U", "I", "dI", "qd", "qdd", "qddd", "q", "I_rms". */
-const char *scara_limit_name(scara_limit_kind_t kind);
+const char *scara_limit_str(scara_limit_kind_t kind);
 
 typedef struct
 {

@@ -209,19 +209,19 @@ static void render_plan_json(FILE *f, const char *name, const scara_plan_problem
     for (unsigned s = 0; s < res->n_spans; ++s)
     {
         fprintf(f, "%s\n    {\"limit\": \"%s\", \"joint\": %u, \"t0\": %.6g, \"t1\": %.6g}", s ? "," : "",
-                scara_limit_name(res->spans[s].limit), res->spans[s].joint + 1, res->spans[s].t0,
+                scara_limit_str(res->spans[s].limit), res->spans[s].joint + 1, res->spans[s].t0,
                 res->spans[s].t1);
     }
     fprintf(f, "%s],\n  \"peaks\": {", res->n_spans ? "\n  " : "");
     for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
     {
-        fprintf(f, "%s\n    \"%s\": ", k ? "," : "", scara_limit_name((scara_limit_kind_t)k));
+        fprintf(f, "%s\n    \"%s\": ", k ? "," : "", scara_limit_str((scara_limit_kind_t)k));
         json_array(f, res->peak[k], n);
     }
     fprintf(f, "\n  },\n  \"limits\": {");
     for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
     {
-        fprintf(f, "%s\n    \"%s\": ", k ? "," : "", scara_limit_name((scara_limit_kind_t)k));
+        fprintf(f, "%s\n    \"%s\": ", k ? "," : "", scara_limit_str((scara_limit_kind_t)k));
         json_array(f, res->limit[k], n);
     }
     fprintf(f, "\n  },\n  \"table\": {\"period_s\": %.9g, \"samples\": %u, \"lsb_uV\": [", dt, hdr->n_samples);

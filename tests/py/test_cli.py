@@ -363,14 +363,16 @@ def test_output_parents_are_created(table, tmp_path):
 def test_dash_writes_stdout_the_same_bytes(cmd, table, tmp_path):
     out = tmp_path / "file"
     assert run("scara-vtab-tool", cmd[0], table, "-o", out, *cmd[1:]).returncode == OK
-    proc = run("scara-vtab-tool", cmd[0], table, "-o", "-", *cmd[1:], stdout=subprocess.PIPE)
+    # in tmp_path: a writer that took "-" for a file name would leave it there, not in the tree
+    proc = run("scara-vtab-tool", cmd[0], table, "-o", "-", *cmd[1:], stdout=subprocess.PIPE, cwd=tmp_path)
     assert proc.returncode == OK
     assert proc.stdout == out.read_bytes()
+    assert sorted(os.listdir(tmp_path)) == ["file"]
 
 
 def test_dash_into_a_full_stdout_is_an_error(table):
     with open("/dev/full", "wb") as full:
-        proc = run("scara-vtab-tool", "csv", table, "-o", "-", stdout=full)
+        proc = run("scara-vtab-tool", "csv", table, "-o", "-", stdout=full, cwd=table.parent)
     assert proc.returncode == IO
     assert b"No space left on device" in proc.stderr
 
