@@ -77,6 +77,8 @@ help:
 	@echo "make bench         benchmarks (not tests): kernel vs NumPy, planner vs toppra, CAN upload"
 	@echo "make firmware      the Cortex-M4 drive image, with flash and RAM"
 	@echo "make fuzz          libFuzzer budgets (FUZZ_SECONDS=N) on drive frames and the table reader"
+	@echo "make install       libraries, headers, programs, pkg-config files, the Python reference"
+	@echo "                   (PREFIX=/usr/local, DESTDIR= for a staging folder)"
 	@echo "make clean         remove build/"
 
 deps:
@@ -218,6 +220,73 @@ lib-cortexm: $(ARM_OBJS)
 # what the cross-compiled objects link against.
 check-embedded: $(ARM_OBJS)
 	@bash tests/check_embedded.sh $(ARM_OBJS)
+
+# ---- install ------------------------------------------------------------------------------
+# make install [PREFIX=/usr/local] [DESTDIR=/staging]:
+#   $(LIBDIR)/libscara_core.a  lib/core + lib/vtab: libm only, no heap         pkg-config scara-core
+#   $(LIBDIR)/libscara.a       the host library (task, plan, sim) with the core  pkg-config scara
+#   $(INCLUDEDIR)/scara/*.h    the public headers of lib/ (Cflags: -I.../include/scara)
+#   $(BINDIR)/scara-*          the programs (tools/cli) and the Linux sim-drive; not the benchmarks
+#   $(PYTHON_SITE)/scara_ref   the NumPy reference, with the console scripts scara-ref-plancheck
+#                              and scara-ref-task in $(BINDIR), run by INSTALL_PYTHON (numpy needed)
+# The archives are static, so scara.pc lists what they need on the link line (nlopt and cJSON by
+# Requires, SUNDIALS by name: Debian 12 has no .pc for it).
+PREFIX ?= /usr/local
+DESTDIR ?=
+BINDIR ?= $(PREFIX)/bin
+LIBDIR ?= $(PREFIX)/lib
+INCLUDEDIR ?= $(PREFIX)/include
+PKGCONFIGDIR ?= $(LIBDIR)/pkgconfig
+INSTALL_PYTHON ?= /usr/bin/python3
+PYTHON_SITE ?= $(LIBDIR)/python$(shell $(INSTALL_PYTHON) -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null)/dist-packages
+SCARA_VERSION := 0.1.0
+LIB_CORE_A := $(BUILD)/lib/libscara_core.a
+PUBLIC_HEADERS := $(sort $(wildcard lib/core/*.h lib/vtab/*.h lib/task/*.h lib/plan/*.h lib/sim/*.h))
+PC_REQUIRES := $(shell for p in nlopt libcjson; do $(PKG_CONFIG) --exists $$p 2>/dev/null && printf '%s ' $$p; done)
+PC_LIBS := $(if $(findstring nlopt,$(PC_REQUIRES)),,-lnlopt) $(if $(findstring libcjson,$(PC_REQUIRES)),,-lcjson) \
+           $(SUNDIALS_LIBS) -lm
+
+$(LIB_CORE_A): $(call obj,host,$(CORE_SRC))
+	@mkdir -p $(@D)
+	rm -f $@ && ar rcs $@ $^
+
+# the wheel is built from a copy, so that setuptools' build/ stays out of the source tree
+$(BUILD)/wheel/scara_ref-$(SCARA_VERSION)-py3-none-any.whl: $(wildcard reference_py/pyproject.toml reference_py/scara_ref/*.py)
+	@rm -rf $(BUILD)/wheel $(BUILD)/pysrc && mkdir -p $(BUILD)/wheel $(BUILD)/pysrc
+	cp -r reference_py/pyproject.toml reference_py/scara_ref $(BUILD)/pysrc/
+	rm -rf $(BUILD)/pysrc/scara_ref/__pycache__
+	$(PY) -m pip wheel -q --no-deps --no-build-isolation -w $(BUILD)/wheel $(BUILD)/pysrc
+
+define pc_file
+prefix=$(PREFIX)
+libdir=$(LIBDIR)
+includedir=$(INCLUDEDIR)
+
+Name: $(1)
+Description: $(2)
+Version: $(SCARA_VERSION)
+$(if $(3),Requires: $(3))
+Cflags: -I$${includedir}/scara
+Libs: -L$${libdir} $(4)
+endef
+export PC_CORE := $(call pc_file,scara-core,scara-mtp model core and voltage-table format (libm only),,-lscara_core -lm)
+export PC_HOST := $(call pc_file,scara,scara-mtp host library: task reader (cJSON) planner (NLopt) simulation (SUNDIALS CVODE),$(PC_REQUIRES),-lscara $(PC_LIBS))
+
+.PHONY: install
+install: lib $(LIB_CORE_A) tools fw-bins $(BUILD)/wheel/scara_ref-$(SCARA_VERSION)-py3-none-any.whl
+	install -d $(DESTDIR)$(BINDIR) $(DESTDIR)$(LIBDIR) $(DESTDIR)$(INCLUDEDIR)/scara $(DESTDIR)$(PKGCONFIGDIR) \
+	    $(DESTDIR)$(PYTHON_SITE)
+	install -m 644 $(LIB_A) $(LIB_CORE_A) $(DESTDIR)$(LIBDIR)/
+	install -m 644 $(PUBLIC_HEADERS) $(DESTDIR)$(INCLUDEDIR)/scara/
+	install -m 755 $(TOOLS) $(FW_BINS) $(DESTDIR)$(BINDIR)/
+	printf '%s\n' "$$PC_CORE" > $(DESTDIR)$(PKGCONFIGDIR)/scara-core.pc
+	printf '%s\n' "$$PC_HOST" > $(DESTDIR)$(PKGCONFIGDIR)/scara.pc
+	$(PY) -m pip --python $(INSTALL_PYTHON) install -q --no-deps --no-index --upgrade \
+	    --target $(DESTDIR)$(PYTHON_SITE) $(BUILD)/wheel/scara_ref-$(SCARA_VERSION)-py3-none-any.whl
+	install -m 755 $(DESTDIR)$(PYTHON_SITE)/bin/scara-ref-* $(DESTDIR)$(BINDIR)/
+	rm -rf $(DESTDIR)$(PYTHON_SITE)/bin
+	@echo "installed into $(DESTDIR)$(PREFIX): $(notdir $(TOOLS) $(FW_BINS)) scara-ref-plancheck scara-ref-task,"
+	@echo "  libscara.a libscara_core.a, $(words $(PUBLIC_HEADERS)) headers, scara.pc scara-core.pc"
 
 # ---- the two README commands ------------------------------------------------------------
 

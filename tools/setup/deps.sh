@@ -24,9 +24,9 @@ APT_PACKAGES=(
     clang libclang-rt-14-dev valgrind
     can-utils qemu-system-x86 linux-image-amd64 busybox-static kmod iproute2
 )
-# pip name -> import name: numpy pytest python-can(can) cantools matplotlib scipy
-PIP_PACKAGES=(numpy pytest python-can cantools matplotlib scipy)
-PIP_IMPORTS="numpy, pytest, can, cantools, matplotlib, scipy"
+# pip name -> import name: numpy pytest python-can(can) cantools matplotlib scipy wheel (make install)
+PIP_PACKAGES=(numpy pytest python-can cantools matplotlib scipy wheel)
+PIP_IMPORTS="numpy, pytest, can, cantools, matplotlib, scipy, wheel"
 
 CJSON_ORIG="cjson_1.7.15.orig.tar.gz"
 CJSON_ORIG_SHA256="5308fd4bd90cef7aa060558514de6a1a4a0819974a26e6ed13973c5f624c24b2"
