@@ -291,8 +291,13 @@ install: lib $(LIB_CORE_A) tools fw-bins $(BUILD)/wheel/scara_ref-$(SCARA_VERSIO
 # ---- the two README commands ------------------------------------------------------------
 
 test: deps
-	@$(MAKE) --no-print-directory all unit-tests $(LIB_SO)
+	@$(MAKE) --no-print-directory all unit-tests asan-tools $(LIB_SO)
 	@bash tests/run_tests.sh
+
+# The Unity suites run_tests.sh runs: exactly what the rules above build from the sources.
+.PHONY: print-test-bins
+print-test-bins:
+	@echo $(UNIT_BINS) $(FW_TEST_BINS)
 
 demo: deps
 	@$(MAKE) --no-print-directory all
