@@ -181,8 +181,8 @@ UNIT_BINS := $(addprefix $(BUILD)/tests/host/,$(UNIT_TESTS)) \
 FW_BINS :=
 FW_TEST_BINS :=
 -include firmware/firmware.mk
-# the ASan build of scara-stream takes the same extra objects as its host build
-$(BUILD)/asan/bin/scara-stream: $(subst /obj/host/,/obj/asan/,$(STREAM_EXTRA_OBJS))
+# the ASan build of scara-stream links the same extra objects (firmware/firmware.mk) as its host build
+$(BUILD)/asan/bin/scara-stream: $(STREAM_EXTRA_OBJS)
 
 unit-tests: $(UNIT_BINS) $(FW_TEST_BINS)
 
