@@ -93,7 +93,7 @@ $(BUILD)/obj/%/unity.o: $(UNITY_DIR)/src/unity.c
 	$(CC) $(CSTD) -O1 -g $(UNITY_DEFS) $(if $(filter asan,$*),$(LDFLAGS_asan)) -c $< -o $@
 
 define variant_rules
-$(BUILD)/obj/$(1)/%.o: %.c $(wildcard lib/*/*.h) $(wildcard tests/unit/*.h)
+$(BUILD)/obj/$(1)/%.o: %.c $(wildcard lib/*/*.h tests/unit/*.h tools/cli/*.h)
 	@mkdir -p $$(@D)
 	@echo "  CC [$(1)] $$<"
 	$(Q)$(CC) $(CFLAGS_$(1)) $$(call warn_for,$$<) $(UNITY_DEFS) $$(call inc_for,$$<) $$(EXTRA_INC) -c $$< -o $$@

@@ -1,8 +1,10 @@
 /* cli_exit.h: the exit codes of every scara-* program: one code per cause, the same in all.
  *
  * A program's --help prints the rows it can return (cli_print_exit_codes in cli.h). Library
- * statuses map onto these codes in one place, cli_exit_from_status; the CAN stream engine's
- * results map onto CLI_NO_NODE .. CLI_MISMATCH. A code is never reused for another cause:
+ * statuses map onto these codes in one place, cli_exit_from_status; the CAN host engine's
+ * results (firmware/host) map onto CLI_NO_NODE .. CLI_MISMATCH: no node -> CLI_NO_NODE, upload
+ * rejected -> CLI_REJECTED, timeout -> CLI_TIMEOUT, bus-off or socket -> CLI_BUS, drive fault or
+ * abort -> CLI_FAULT, played CRC differs -> CLI_MISMATCH. A code is never reused for another cause:
  * a script can test `$? -eq 6` for "a file could not be read or written" whatever program ran.
  */
 #ifndef CLI_EXIT_H
