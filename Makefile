@@ -77,6 +77,7 @@ help:
 	@echo "make bench         benchmarks (not tests): kernel vs NumPy, planner vs toppra, CAN upload"
 	@echo "make firmware      the Cortex-M4 drive image, with flash and RAM"
 	@echo "make fuzz          libFuzzer budgets (FUZZ_SECONDS=N) on drive frames and the table reader"
+	@echo "make asan-tools    the programs built with ASan + UBSan in build/asan/bin (make test runs them)"
 	@echo "make install       libraries, headers, programs, pkg-config files, the Python reference"
 	@echo "                   (PREFIX=/usr/local, DESTDIR= for a staging folder)"
 	@echo "make clean         remove build/"

@@ -10,7 +10,8 @@ part way (RLIMIT_FSIZE), --quiet quiet, 1-based joints and unit-suffixed CSV col
 
 The error paths run on both builds: build/bin (host) and build/asan/bin (AddressSanitizer +
 LeakSanitizer + UBSan), where a leak on an error exit would turn the documented exit code
-into 1. SCARA_CLI_BIN=DIR runs the host cases on other binaries (e.g. an older build).
+into 1. SCARA_CLI_BIN=DIR and SCARA_CLI_ASAN_BIN=DIR run the cases on other binaries (e.g. an
+older build).
 """
 
 import hashlib
@@ -26,9 +27,10 @@ import threading
 
 import pytest
 
-from conftest import BUILD, ROOT, TASK_DIR
+from conftest import BUILD, TASK_DIR
 
-BIN = {"host": os.environ.get("SCARA_CLI_BIN", str(BUILD / "bin")), "asan": str(BUILD / "asan" / "bin")}
+BIN = {"host": os.environ.get("SCARA_CLI_BIN", str(BUILD / "bin")),
+       "asan": os.environ.get("SCARA_CLI_ASAN_BIN", str(BUILD / "asan" / "bin"))}
 VARIANTS = ["host", "asan"]
 ASAN_ENV = {"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0", "UBSAN_OPTIONS": "halt_on_error=1"}
 # tools/cli/cli_exit.h
