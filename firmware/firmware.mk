@@ -70,6 +70,16 @@ $(BUILD)/tests/firmware/test_fw_%: $(BUILD)/obj/fwunity/tests/firmware/test_fw_%
 	@mkdir -p $(@D)
 	$(CC) -o $@ $^ -lm
 
+# the Cortex-M port's pure parts (clock, watchdog policy) on the host, with the real core
+FW_PORT_HOST_OBJS := $(BUILD)/obj/fw/firmware/port/cortexm/cm_clock.o \
+                     $(BUILD)/obj/fw/firmware/port/cortexm/cm_wdg.o
+$(BUILD)/obj/fwunity/tests/firmware/test_fw_cortexm.o: FW_CFLAGS += -Ifirmware/port/cortexm
+$(BUILD)/obj/fw/firmware/port/cortexm/%.o: FW_CFLAGS += -Ifirmware/port/cortexm
+$(BUILD)/tests/firmware/test_fw_cortexm: $(BUILD)/obj/fwunity/tests/firmware/test_fw_cortexm.o \
+        $(FW_PORT_HOST_OBJS) $(FW_CORE_OBJS) $(BUILD)/obj/host/unity.o
+	@mkdir -p $(@D)
+	$(CC) -o $@ $^ -lm
+
 FW_TEST_BINS += $(patsubst tests/firmware/%.c,$(BUILD)/tests/firmware/%,$(wildcard tests/firmware/test_fw_*.c))
 
 # ---- callgrind bench build (host, -O2, no sanitizers) ------------------------------------
@@ -82,23 +92,52 @@ $(BUILD)/fwbench/tick_bench: $(BUILD)/obj/fw/firmware/bench/tick_bench.o $(FW_CO
 
 FW_ARM_FLAGS := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 $(CSTD) $(WARN) -Os \
                 -ffunction-sections -fdata-sections -DSCARA_USE_FLOAT $(FW_CORE_INC)
-FW_ARM_SRC := $(FW_CORE_SRC) firmware/port/cortexm/main.c firmware/port/cortexm/startup.c
+FW_ARM_LDFLAGS := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -nostartfiles \
+                  --specs=nano.specs -Wl,--gc-sections -T firmware/port/cortexm/stm32f4.ld
+FW_PORT_SRC := $(addprefix firmware/port/cortexm/,main.c startup.c board.c cm_clock.c cm_wdg.c)
+FW_PORT_HDRS := $(wildcard firmware/port/cortexm/*.h)
+FW_ARM_SRC := $(FW_CORE_SRC) $(FW_PORT_SRC)
 FW_ARM_OBJS := $(patsubst %.c,$(BUILD)/cortexm-fw/%.o,$(FW_ARM_SRC))
+FW_ARM_CORE_OBJS := $(patsubst %.c,$(BUILD)/cortexm-fw/%.o,$(FW_CORE_SRC))
 FW_ELF := $(BUILD)/cortexm-fw/scara-drive.elf
 
-$(BUILD)/cortexm-fw/%.o: %.c $(FW_HDRS) $(wildcard firmware/port/cortexm/*.h)
+$(BUILD)/cortexm-fw/%.o: %.c $(FW_HDRS) $(FW_PORT_HDRS)
 	@mkdir -p $(@D)
 	$(ARM_CC) $(FW_ARM_FLAGS) -c $< -o $@
 
 $(FW_ELF): $(FW_ARM_OBJS) firmware/port/cortexm/stm32f4.ld
-	$(ARM_CC) -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16 -nostartfiles \
-	    --specs=nano.specs -Wl,--gc-sections -Wl,-Map=$(BUILD)/cortexm-fw/scara-drive.map \
-	    -T firmware/port/cortexm/stm32f4.ld -o $@ $(FW_ARM_OBJS)
+	$(ARM_CC) $(FW_ARM_LDFLAGS) -Wl,-Map=$(BUILD)/cortexm-fw/scara-drive.map -o $@ $(FW_ARM_OBJS)
 
-.PHONY: firmware fuzz fw-regen-check
+.PHONY: firmware firmware-qemu fuzz fw-regen-check
 firmware: $(FW_ELF)
 	@$(ARM_SIZE) $(FW_ELF)
 	@bash firmware/port/cortexm/size_report.sh $(FW_ELF)
+
+# ---- the same image for QEMU's netduinoplus2 (STM32F405), playing an embedded table --------
+#   make firmware-qemu FW_QEMU_TABLE=OUT/table.vtab [FW_QEMU_NODE=1] [FW_QEMU_DIR=DIR]
+# builds DIR/scara-drive-selftest.elf (SCARA_FW_SELFTEST: selftest.c stands in for the CAN
+# bus, which QEMU does not model); firmware/port/cortexm/qemu_run.sh runs it.
+FW_QEMU_NODE ?= 1
+FW_QEMU_DIR ?= $(BUILD)/cortexm-qemu/n$(FW_QEMU_NODE)
+FW_QEMU_ELF := $(FW_QEMU_DIR)/scara-drive-selftest.elf
+FW_QEMU_OBJS := $(patsubst firmware/port/cortexm/%.c,$(FW_QEMU_DIR)/%.o,\
+                  $(FW_PORT_SRC) firmware/port/cortexm/selftest.c)
+
+$(FW_QEMU_DIR)/selftest_table.h: $(FW_QEMU_TABLE) $(BUILD)/bin/scara-vtab-tool
+	@[ -n "$(FW_QEMU_TABLE)" ] || { echo "firmware-qemu: set FW_QEMU_TABLE=TABLE.vtab" >&2; exit 1; }
+	@mkdir -p $(@D)
+	$(BUILD)/bin/scara-vtab-tool export-c $(FW_QEMU_TABLE) -o $@ --name selftest_table
+
+$(FW_QEMU_DIR)/%.o: firmware/port/cortexm/%.c $(FW_QEMU_DIR)/selftest_table.h $(FW_HDRS) $(FW_PORT_HDRS)
+	$(ARM_CC) $(FW_ARM_FLAGS) -DSCARA_FW_SELFTEST -DDRIVE_NODE=$(FW_QEMU_NODE)u -I$(FW_QEMU_DIR) \
+	    -c $< -o $@
+
+$(FW_QEMU_ELF): $(FW_QEMU_OBJS) $(FW_ARM_CORE_OBJS) firmware/port/cortexm/stm32f4.ld
+	$(ARM_CC) $(FW_ARM_LDFLAGS) -Wl,-Map=$(FW_QEMU_DIR)/scara-drive-selftest.map -o $@ \
+	    $(FW_QEMU_OBJS) $(FW_ARM_CORE_OBJS)
+
+firmware-qemu: $(FW_QEMU_ELF)
+	@$(ARM_SIZE) $(FW_QEMU_ELF)
 
 # ---- libFuzzer ---------------------------------------------------------------------------
 

@@ -1,4 +1,10 @@
-/* startup.c: vector table and reset handler for the Cortex-M4 port (no libc start files). */
+/* startup.c: vector table and reset handler for the Cortex-M4 port (no libc start files).
+ *
+ * Every reset (power-on, IWDG, SYSRESETREQ; the CAN NMT reset is a soft reset inside the
+ * core) enters reset_handler, which drives the bridge to 0 V before anything else: a
+ * watchdog reset of a hung main loop means 0 V, and the voltage stays 0 until the drive core
+ * is RUNNING again.
+ */
 #include <stdint.h>
 #include <string.h>
 
@@ -11,10 +17,12 @@ void default_handler(void);
 
 void reset_handler(void)
 {
+    board_outputs_off_at_reset(); /* first: no RAM, no clocks beyond the GPIO ports */
     memcpy(&_sdata, &_sidata, (size_t)((uintptr_t)&_edata - (uintptr_t)&_sdata));
     memset(&_sbss, 0, (size_t)((uintptr_t)&_ebss - (uintptr_t)&_sbss));
     /* CP10/CP11 full access: the FPU is on before any float instruction */
     *(volatile uint32_t *)0xE000ED88u |= (0xFu << 20);
+    __asm volatile("dsb\n\tisb" ::: "memory");
     (void)main();
     for (;;) {
     }
@@ -22,7 +30,7 @@ void reset_handler(void)
 
 void default_handler(void)
 {
-    board_safe_output(); /* any unexpected exception: 0 V, then wait for the watchdog */
+    board_safe_output(); /* any unexpected exception: 0 V, then the watchdog resets */
     for (;;) {
     }
 }

@@ -5,7 +5,9 @@ MEMORY
     FLASH (rx)  : ORIGIN = 0x08000000, LENGTH = 1024K
     RAM   (rwx) : ORIGIN = 0x20000000, LENGTH = 128K
 }
-_stack_size = 768; /* measured need is far lower: no recursion, small frames */
+/* Measured: see firmware/README.md ("Stack") for the high-water mark under QEMU and the
+ * interrupt frames added to it. */
+_stack_size = 768;
 SECTIONS
 {
     .isr_vector : { KEEP(*(.isr_vector)) } > FLASH
@@ -14,6 +16,8 @@ SECTIONS
     _sidata = LOADADDR(.data);
     .data : { _sdata = .; *(.data*) . = ALIGN(4); _edata = .; } > RAM AT > FLASH
     .bss (NOLOAD) : { _sbss = .; *(.bss*) *(COMMON) . = ALIGN(4); _ebss = .; } > RAM
-    .stack (NOLOAD) : { . = ALIGN(8); . = . + _stack_size; _estack = .; } > RAM
+    /* kept across a warm reset (neither copied nor zeroed): the QEMU selftest's boot count */
+    .noinit (NOLOAD) : { *(.noinit*) . = ALIGN(4); } > RAM
+    .stack (NOLOAD) : { . = ALIGN(8); _sstack = .; . = . + _stack_size; _estack = .; } > RAM
     /DISCARD/ : { *(.ARM.attributes) }
 }
