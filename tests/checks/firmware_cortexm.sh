@@ -4,4 +4,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 make --no-print-directory firmware
-bash tests/check_embedded.sh $(ls build/cortexm-fw/firmware/core/*.o build/cortexm-fw/firmware/protocol/generated/*.o)
+bash tests/check_embedded.sh $(ls build/cortexm-fw/firmware/core/*.o build/cortexm-fw/firmware/protocol/generated/*.o \
+    build/cortexm-fw/firmware/port/cortexm/*.o)

@@ -186,8 +186,12 @@ void selftest_begin(scara_drive_t *d, bool can_ok)
     if (boot_count >= 2u) {
         finish(true, "");
     }
-    if (scara_vtab_check(selftest_table, SELFTEST_TABLE_SIZE, &st.hdr) != SCARA_OK) {
-        finish(false, "embedded table fails scara_vtab_check");
+    /* the header only: the drive checks its joint's samples against the header's CRC as they
+     * arrive, and a whole-file CRC here (200 KB: ~10 ms) would outlast the IWDG */
+    if (SELFTEST_TABLE_SIZE < SCARA_VTAB_HEADER_SIZE ||
+        scara_vtab_header_decode(selftest_table, &st.hdr) != SCARA_OK ||
+        st.joint >= st.hdr.n_joints) {
+        finish(false, "embedded table: bad header or no such joint");
     }
     st.blob_len = SCARA_VTAB_HEADER_SIZE + 2u * st.hdr.n_samples;
     st.n_segs = (uint16_t)((st.blob_len + SCARA_PROTO_SEG_BYTES - 1u) / SCARA_PROTO_SEG_BYTES);
