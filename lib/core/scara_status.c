@@ -20,6 +20,9 @@ const char *scara_status_str(scara_status_t status)
         "not converged",
         "internal error",
     };
+    /* one string per status, SCARA_OK down to the last before the sentinel */
+    _Static_assert(sizeof names / sizeof names[0] == (unsigned)-SCARA_STATUS_LAST,
+                   "scara_status_str: a status without its string, or a string too many");
     int index = -(int)status;
     if (index < 0 || index >= (int)(sizeof names / sizeof names[0]))
     {

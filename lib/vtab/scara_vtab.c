@@ -2,6 +2,7 @@
 
 #include <math.h>
 
+#include "scara_config.h"
 #include "scara_crc32c.h"
 
 /* Byte offsets of the version-1 header (README.md, "Header"). */
@@ -17,6 +18,15 @@
 #define OFF_JOINT_CRC 32u /* u32[3] */
 #define OFF_MAX_ABS 44u   /* i16[3] */
 #define OFF_RESERVED 50u  /* 14 zero bytes up to the end of the header */
+
+/* A table has a column for every joint a model can have, and the version-1 header has a slot
+ * for each of them in every per-joint field. */
+_Static_assert(SCARA_VTAB_MAX_JOINTS == SCARA_MAX_JOINTS,
+               "SCARA_VTAB_MAX_JOINTS must equal the model's SCARA_MAX_JOINTS");
+_Static_assert(OFF_JOINT_CRC - OFF_LSB_UV == 4u * SCARA_VTAB_MAX_JOINTS &&
+                   OFF_MAX_ABS - OFF_JOINT_CRC == 4u * SCARA_VTAB_MAX_JOINTS &&
+                   OFF_RESERVED - OFF_MAX_ABS == 2u * SCARA_VTAB_MAX_JOINTS,
+               "the header's per-joint fields hold SCARA_VTAB_MAX_JOINTS entries");
 
 #define SAMPLE_FORMAT_INT16 1u
 /* Samples are symmetric: -32768 is not a valid sample, so that every |sample| fits max_abs. */

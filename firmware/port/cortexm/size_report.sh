@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# size_report.sh ELF: flash and RAM of the Cortex-M4 image against its budgets
+# size_report.sh ELF: flash and RAM of the Cortex-M4 image against its budgets:
 # flash <= 16 KiB, RAM beyond the table buffer <= 2 KiB.
 set -euo pipefail
 elf=$1
