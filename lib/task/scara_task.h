@@ -1,8 +1,8 @@
 /* scara_task.h: reader of task files (format "scara-task/1").
  *
  * A task file is JSON that describes one planning problem: robot, motors, limits, path and
- * planner options. The format is ../../../shared/spec/task-format.md; the exact keys, ranges,
- * defaults and error paths are pinned down in ../../tools/tasks/README.md, which this reader
+ * planner options. The format is tools/tasks/task-format.md; the exact keys, ranges,
+ * defaults and error paths are pinned down in tools/tasks/README.md, which this reader
  * follows to the letter (the Python reference in reference_py/ accepts and rejects the same
  * files and names the same field).
  *

@@ -1,4 +1,4 @@
-"""Independent NumPy reference of scara-mtp's model (shared/spec/model.md) and task format,
+"""Independent NumPy reference of scara-mtp's model (lib/core/model.md) and task format,
 written from the spec only, to catch misreadings of it in the C implementation.
 
     from scara_ref import load_task, Model

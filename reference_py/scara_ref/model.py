@@ -1,4 +1,4 @@
-"""The model of shared/spec/model.md §1-§5, vectorised over N samples.
+"""The model of lib/core/model.md §1-§5, vectorised over N samples.
 
 Shapes: gamma (N,); q, qd, ... (N, n); r (N, 3); J (N, n, n). Joint 3 of scara_rrp is the
 prismatic axis d = -z. Tip contact acts in the plane only (lib/core/README.md).

@@ -1,4 +1,4 @@
-"""Forward simulation of the plant of shared/spec/model.md §2-§5 by fixed-step RK4: an
+"""Forward simulation of the plant of lib/core/model.md §2-§5 by fixed-step RK4: an
 independent check of lib/sim (which integrates the same equations with CVODE's BDF).
 
     M(q) qdd = N Kt I - c(q, qd) - G(q) - tau_f(qd) + J^T F(q, qd)

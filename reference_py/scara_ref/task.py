@@ -1,4 +1,4 @@
-"""Reader of task files `scara-task/1` (shared/spec/task-format.md, tools/tasks/README.md).
+"""Reader of task files `scara-task/1` (tools/tasks/task-format.md, tools/tasks/README.md).
 
 It must accept and reject exactly the files the C reader does, and name the same
 field, so every rule of tools/tasks/README.md is checked here explicitly.

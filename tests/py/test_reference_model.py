@@ -140,16 +140,17 @@ def test_winding_arc_unwraps_q1():
 
 
 def test_spiral_matches_model_md_section_8():
-    """r(0) = [0, 0.2]; r(200 deg) = [-0.248996, -0.342055] by the formula (model.md prints
-    ~ [-0.2491, -0.3420], 1.1e-4 off in x: loose rounding, hence 2e-4 for that check);
-    and r''' with the corrected rho''' = 0.3 cos g - 0.1 g sin g, written out independently."""
+    """r(0) = [0, 0.2]; r(200 deg) = [-0.248996, -0.342055] by the formula, which model.md
+    sec. 8 prints to five places as [-0.24900, -0.34205] (so within half a unit in the fifth
+    place, 5e-6); and r''' with the corrected rho''' = 0.3 cos g - 0.1 g sin g, written
+    out independently."""
     model = Model(load_task(ROOT / "tests" / "data" / "reference" / "thesis_spiral.json"))
     r = model.path_derivs([0.0, np.radians(200.0)])[0]
     np.testing.assert_allclose(r[0], [0.0, 0.2, 0.0], rtol=0, atol=1e-15)
     g = np.radians(200.0)
     rho = 0.4 - 0.1 * g * np.cos(g)
     np.testing.assert_allclose(r[1], [rho * np.sin(g), 0.5 * rho * np.cos(g), 0.0], rtol=0, atol=1e-15)
-    np.testing.assert_allclose(r[1], [-0.2491, -0.3420, 0.0], rtol=0, atol=2e-4)
+    np.testing.assert_allclose(r[1], [-0.24900, -0.34205, 0.0], rtol=0, atol=5e-6)
     g = np.linspace(-1.0, 4.0, 11)
     c, s = np.cos(g), np.sin(g)
     rho = 0.4 - 0.1 * g * c
