@@ -1,23 +1,31 @@
 #!/usr/bin/env python3
-"""Figures of a finished plan, after the thesis's figures 5.2-5.12, as PNGs in OUTDIR/plots/.
+"""Figures of a finished plan, as PNGs in OUTDIR/plots/ (after the thesis's figures 5.2-5.12).
 
     .venv/bin/python tools/plot_plan.py OUTDIR [--task TASK.json]
 
 OUTDIR is scara-plan's output directory (plan.json, trajectory.csv, table.vtab). The task is
-found from plan.json's "task" name in tools/tasks/ unless --task is given. Torques, their rates,
-qddd, dI and the tip's motion are recomputed with scara_ref.model from the trajectory's gamma
-columns; q, qd, qdd, U, I are the trajectory's own columns. Limits are dashed lines.
+found from plan.json's "task" name in tools/tasks/ unless --task is given. q, qd, qdd, U, I
+are the trajectory's own columns; torques, their rates, qddd, dI and the tip's motion are
+recomputed with scara_ref.model from its gamma columns; the current rate of the held table
+(each sample held for a period, as the drive plays it) is integrated here from the table.
 
-Writes: path.png (x-y with start, end and the reachable annulus), gamma.png (gamma and its
-three derivatives), joints.png (q, qd, qdd, qddd), tip.png (tip x, y, their velocity and
-acceleration), torques.png (tau, tau_dot), currents.png (I, dI), voltages.png (U and the
-table's quantised steps), voltage_ends.png (the first and last 25 ms of U and of the table).
+Every figure against time has three panels per row: the whole motion, and the first and the
+last 30 ms on their own scales (the end transients: the start and stop of the C3 profile,
+the table's first and last steps), shaded in the whole-motion panel. Units follow the joint
+(rad for a revolute joint; m for the prismatic joint 3 of scara_rrp, in its own row) and the
+path parameter (rad for the spiral, m of arc or chord length otherwise). Dashed: a limit;
+dotted: the limit plus the plan's acceptance tolerance; the legend, above the panels, gives
+each limit's peak use. Writes: path.png, gamma.png, joints.png, tip.png, torques.png,
+currents.png (I; dI/dt planned and as the held table makes it), voltages.png (U and the
+table's steps), voltage_ends.png (U and the held dI/dt over the first and last 30 ms, large).
 """
 
 import argparse
 import json
 import math
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -25,21 +33,37 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 try:
+    from scara_ref import plancheck
     from scara_ref.model import Model
     from scara_ref.task import load_task
     from scara_ref.vtab import read_vtab
 except ImportError:  # not installed into the venv: use the source tree
     sys.path.insert(0, str(ROOT / "reference_py"))
+    from scara_ref import plancheck
     from scara_ref.model import Model
     from scara_ref.task import load_task
     from scara_ref.vtab import read_vtab
 
-LIMIT_STYLE = dict(color="0.25", linestyle="--", linewidth=1.0)
 JOINT_COLORS = ("tab:blue", "tab:orange", "tab:green")
+LIMIT_STYLE = dict(linestyle="--", linewidth=1.0)
+TOL_STYLE = dict(linestyle=":", linewidth=1.0)
+END_WINDOW = 0.030  # s: the first and last 30 ms get their own panels
+END_SHADE = "0.92"
 DPI = 110
+UNITS = {  # per joint kind
+    "revolute": {"q": "rad", "qd": "rad/s", "qdd": "rad/s²", "qddd": "rad/s³", "tau": "N·m",
+                 "tau_dot": "N·m/s"},
+    "prismatic": {"q": "m", "qd": "m/s", "qdd": "m/s²", "qddd": "m/s³", "tau": "N", "tau_dot": "N/s"},
+}
+FIGURES = ("path.png", "gamma.png", "joints.png", "tip.png", "torques.png", "currents.png",
+           "voltages.png", "voltage_ends.png")
+
+
+# ---- data --------------------------------------------------------------------------------
 
 
 def load(outdir, task_file=None):
@@ -70,235 +94,471 @@ def derived(task, cols):
     return model, ref
 
 
+def held_current_rate(task, qd_rows, header, volts, sub=6):
+    """dI/dt of each armature as the drive makes it: sample k held on [kT, (k+1)T), 0 V after
+    the table; L dI/dt = U - R I - Kb N qd with the back-EMF linear between the rows (at kT),
+    solved exactly per period from I = 0 at t = 0 (the same model as scara_ref.plancheck's
+    held-table check). Returns t (sub + 1 points per period, both ends included, so the
+    jump at every boundary shows) and the rate (len(t), n); joints without L or dI_max: NaN."""
+    m, n = task.motors, task.robot.n
+    T = header["period_ns"] * 1e-9
+    N = header["n_samples"]
+    s = np.linspace(0.0, T, sub + 1)
+    t = (np.arange(N + 1)[:, None] * T + s[None, :]).ravel()
+    rate = np.full((len(t), n), np.nan)
+    emf = m.Kb * m.gear * qd_rows
+    for j in range(n):
+        if not m.L[j] > 0:
+            continue
+        R, L = m.R[j], m.L[j]
+        a = R / L
+        u = np.append(volts[j, :N], 0.0)
+        e = np.append(emf[:, j], emf[-1, j])[: N + 2]
+        e = np.pad(e, (0, max(0, N + 2 - len(e))), mode="edge")
+        i0, out = 0.0, np.empty((N + 1, sub + 1))
+        for k in range(N + 1):
+            slope = (e[k + 1] - e[k]) / T
+            ip0 = (u[k] - e[k]) / R + slope * L / R**2
+            ip1 = (u[k] - e[k + 1]) / R + slope * L / R**2
+            out[k] = -slope / R - a * (i0 - ip0) * np.exp(-a * s)
+            i0 = ip1 + (i0 - ip0) * math.exp(-a * T)
+        rate[:, j] = out.ravel()
+    return t, rate
+
+
+def acceptance_tolerance(plan):
+    """Relative tolerance a plan is accepted with beyond a limit: plan.json's if it states one,
+    else the independent check's (scara_ref.plancheck.LIMIT_TOL, the same 0.1 %)."""
+    tol = plan.get("tolerance")
+    return float(tol) if isinstance(tol, (int, float)) else plancheck.LIMIT_TOL
+
+
+def joint_kinds(task):
+    return ["revolute", "revolute"] + (["prismatic"] if task.robot.model == "scara_rrp" else [])
+
+
+def joint_groups(task):
+    """[(kind, [joints])]: the joints that share units, in order."""
+    groups = []
+    for j, kind in enumerate(joint_kinds(task)[: task.robot.n]):
+        if groups and groups[-1][0] == kind:
+            groups[-1][1].append(j)
+        else:
+            groups.append((kind, [j]))
+    return groups
+
+
+def gamma_unit(task):
+    return "rad" if task.path.type == "spiral" else "m"
+
+
 def joint_series(cols, prefix, n):
     return np.column_stack([cols[f"{prefix}{j + 1}"] for j in range(n)])
 
 
-def limit_lines(ax, values, symmetric=True, label="limit"):
-    """Dashed lines at +-value (per joint, coloured as the joint if they differ)."""
-    finite = [(j, v) for j, v in enumerate(values) if v is not None and math.isfinite(v)]
-    same = len({v for _, v in finite}) == 1
-    for i, (j, v) in enumerate(finite):
-        style = dict(LIMIT_STYLE)
-        if not same:
-            style["color"] = JOINT_COLORS[j]
-        lab = label if i == 0 else None
-        if not same:
-            lab = f"{label} {j + 1}"
-        ax.axhline(v, label=lab, **style)
-        if symmetric:
-            ax.axhline(-v, **style)
-        if same:
-            break
+# ---- layout: rows of [first 30 ms | whole motion | last 30 ms] ----------------------------
 
 
-def per_joint(ax, t, y, name, unit, limits=None, symmetric=True):
-    for j in range(y.shape[1]):
-        ax.plot(t, y[:, j], color=JOINT_COLORS[j], linewidth=1.3, label=f"{name}{j + 1}")
-    if limits is not None:
-        limit_lines(ax, limits, symmetric)
-    ax.set_ylabel(f"{name} [{unit}]")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8, ncol=2)
+class TimeRows:
+    """A figure whose rows share time; each row is a whole-motion panel between two narrow
+    panels for the ends, each on its own y scale."""
+
+    def __init__(self, n_rows, tf, title, row_height=2.0, width=10.5, tol=None, t_end=None, after=None):
+        """tf: the end of the motion; t_end: where the whole-motion panel ends (default tf);
+        after: how far past tf the end panel reaches (default a tenth of its window)."""
+        self.tf = tf
+        self.tol = tol
+        self.w = min(END_WINDOW, tf / 4)
+        self.t_end = tf if t_end is None else t_end
+        self.after = 0.1 * self.w if after is None else after
+        self.fig = plt.figure(figsize=(width, 1.2 + row_height * n_rows), layout="constrained")
+        gs = self.fig.add_gridspec(n_rows, 3, width_ratios=[1.15, 5, 1.15])
+        self.rows = []
+        for r in range(n_rows):
+            main = self.fig.add_subplot(gs[r, 1], sharex=self.rows[0][1] if self.rows else None)
+            start = self.fig.add_subplot(gs[r, 0], sharex=self.rows[0][0] if self.rows else None)
+            end = self.fig.add_subplot(gs[r, 2], sharex=self.rows[0][2] if self.rows else None)
+            self.rows.append((start, main, end))
+        self.fig.suptitle(title, fontsize=11)
+        self.limits = [[] for _ in range(n_rows)]  # (value, style) per row
+
+    def axes(self, r):
+        return self.rows[r]
+
+    def plot(self, r, t, y, method="plot", ends=None, **kw):
+        """Draw on the row's three panels; ends: extra keywords for the two end panels."""
+        for i, ax in enumerate(self.rows[r]):
+            getattr(ax, method)(t, y, **({**kw, **(ends or {}), "label": None} if i != 1 else kw))
+
+    def limit(self, r, value, color, label, tol=None):
+        """Dashed +-value (and dotted +-value (1 + tol)) on all three panels of row r."""
+        if value is None or not math.isfinite(value):
+            return
+        for i, ax in enumerate(self.rows[r]):
+            for sgn in (1, -1):
+                ax.axhline(sgn * value, color=color, label=label if (i == 1 and sgn == 1) else None,
+                           **LIMIT_STYLE)
+                if tol is not None:
+                    ax.axhline(sgn * value * (1 + tol), color=color, **TOL_STYLE)
+        self.limits[r] += [value * (1 + (tol or 0.0)), -value * (1 + (tol or 0.0))]
+
+    def finish_row(self, r, ylabel, ends_share_scale=False):
+        """Labels, shading and y ranges of row r. ends_share_scale: the end panels take the
+        whole-motion panel's y range (for slow quantities, e.g. positions, that barely move in
+        30 ms: their own scale would only magnify rounding)."""
+        start, main, end = self.rows[r]
+        tf, w = self.tf, self.w
+        main.set_ylabel(ylabel)
+        main.set_xlim(0.0, self.t_end)
+        start.set_xlim(0.0, w)
+        end.set_xlim(tf - w, tf + self.after)
+        main.axvspan(0.0, w, color=END_SHADE, zorder=0, lw=0)
+        main.axvspan(tf - w, tf + self.after, color=END_SHADE, zorder=0, lw=0)
+        for ax in (start, end):
+            ax.set_facecolor("0.97")
+        end.yaxis.tick_right()
+        for ax in (start, main, end):
+            ax.grid(True, alpha=0.3)
+        if ends_share_scale:
+            fit_ylim(main, [(0.0, self.t_end)], self.limits[r])
+            start.set_ylim(main.get_ylim())
+            end.set_ylim(main.get_ylim())
+            return
+        fit_ylim(start, [(0.0, w)], self.limits[r])
+        fit_ylim(main, [(w, tf - w), (tf + self.after, self.t_end)], self.limits[r])
+        fit_ylim(end, [(tf - w, tf + self.after)], self.limits[r])
+
+    def close_layout(self):
+        """Axis labels, tick formats, end-panel titles and the figure's legend."""
+        tf = self.tf
+        last = self.rows[-1]
+        last[1].set_xlabel("t [s]")
+        last[0].set_xlabel("t [ms]")
+        last[2].set_xlabel("t − t_f [ms]")
+        step = 10e-3 if self.w > 15e-3 else self.w / 3
+        ticks = np.arange(0.0, self.w + 1e-12, step)
+        for r, (start, main, end) in enumerate(self.rows):
+            start.set_xticks(ticks)
+            end.set_xticks(tf + (np.array([-self.w, 0.0, self.after]) if self.after > self.w / 2
+                                 else np.arange(-self.w, self.after + 1e-12, step)))
+            start.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{1e3 * x:.0f}"))
+            end.xaxis.set_major_formatter(FuncFormatter(lambda x, _, tf=tf: f"{1e3 * (x - tf):.0f}"))
+            if r < len(self.rows) - 1:
+                for ax in (start, main, end):
+                    ax.tick_params(labelbottom=False)
+        self.rows[0][0].set_title(f"first {1e3 * self.w:.0f} ms", fontsize=9)
+        self.rows[0][2].set_title(f"last {1e3 * self.w:.0f} ms", fontsize=9)
+        legend_outside(self.fig, [ax for row in self.rows for ax in row], tol=self.tol)
+        return self.fig
 
 
-def finish(fig, axes, path, title):
-    axes = np.atleast_1d(axes).ravel()
+def fit_ylim(ax, spans, limits=()):
+    """y range of a panel: its own data over the time spans [(a, b), ...], and the limit lines
+    (y values) that lie within twice the data's range of it (a limit far off the data would
+    flatten it; the legend still gives its value and use)."""
+    ranges = [r for r in (_data_range(ax, a, b) for a, b in spans if b > a) if r[0] is not None]
+    if not ranges:
+        return
+    lo, hi = min(r[0] for r in ranges), max(r[1] for r in ranges)
+    rng = max(hi - lo, 1e-12)
+    near = [v for v in limits if lo - 2 * rng <= v <= hi + 2 * rng]
+    lo, hi = min([lo, *near]), max([hi, *near])
+    pad = 0.08 * max(hi - lo, 1e-12)
+    ax.set_ylim(lo - pad, hi + pad)
+
+
+def _data_range(ax, a, b):
+    """y range of the lines and collections drawn in ax over a <= x <= b (limit lines are
+    horizontal Line2Ds spanning the axes: excluded, they are added by the caller)."""
+    lo, hi = math.inf, -math.inf
+    for line in ax.get_lines():
+        x, y = (np.asarray(v, float) for v in line.get_data())
+        if len(x) == 2 and x[0] == 0 and x[1] == 1:  # axhline
+            continue
+        sel = (x >= a) & (x <= b) & np.isfinite(y)
+        if sel.any():
+            lo, hi = min(lo, float(y[sel].min())), max(hi, float(y[sel].max()))
+    return (None, None) if lo > hi else (lo, hi)
+
+
+def legend_outside(fig, axes, ncol=None, tol=None):
+    """One legend for the figure, below its panels (never over the data); with tol, one grey
+    entry for every dotted acceptance line."""
+    handles, labels, seen = [], [], set()
     for ax in axes:
-        ax.margins(x=0)
-    axes[-1].set_xlabel("t [s]")
-    fig.suptitle(title, fontsize=11)
-    fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab and not lab.startswith("_") and lab not in seen:
+                seen.add(lab)
+                handles.append(h)
+                labels.append(lab)
+    if tol is not None and any(l.get_linestyle() == ":" for ax in axes for l in ax.get_lines()):
+        handles.append(plt.Line2D([], [], color="0.3", **TOL_STYLE))
+        labels.append(f"limit + {100 * tol:g} % (the plan's acceptance tolerance)")
+    if handles:
+        fig.legend(handles, labels, loc="outside lower center", fontsize=8,
+                   ncol=ncol or min(len(labels), 4), frameon=False)
+
+
+def save(fig, path):
+    """Write the PNG atomically (a figure is replaced whole or not at all)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp.", suffix=".png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=DPI)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
     return path
 
 
-def fig_path(out, task, model, cols, ref, title):
-    fig, ax = plt.subplots(figsize=(6.4, 6.0))
+def peak_label(name, j, value, unit, peak):
+    use = f", peak {100 * peak / value:.2f} %" if value > 0 else ""
+    return f"{name}{j + 1} limit {value:g} {unit}{use}"
+
+
+def per_joint_rows(rows, r, t, y, joints, name, unit, limits=None, tol=None, method="plot", **kw):
+    for j in joints:
+        rows.plot(r, t, y[:, j], method=method, color=JOINT_COLORS[j], linewidth=1.3,
+                  label=f"joint {j + 1}", **kw)
+        if limits is not None and math.isfinite(limits[j]):
+            rows.limit(r, limits[j], JOINT_COLORS[j],
+                       peak_label(name, j, limits[j], unit, float(np.nanmax(np.abs(y[:, j])))), tol)
+    rows.finish_row(r, f"{name} [{unit}]")
+
+
+# ---- figures ------------------------------------------------------------------------------
+
+
+def fig_path(task, model, cols, ref, title):
+    fig, ax = plt.subplots(figsize=(7.6, 6.2), layout="constrained")
     l1, l2 = task.robot.l1, task.robot.l2
     phi = np.linspace(0, 2 * np.pi, 400)
     r_out, r_in = l1 + l2, abs(l1 - l2)
     ax.fill(r_out * np.cos(phi), r_out * np.sin(phi), color="0.93", zorder=0, label="reachable annulus")
     ax.fill(r_in * np.cos(phi), r_in * np.sin(phi), color="white", zorder=0)
-    ax.plot(r_out * np.cos(phi), r_out * np.sin(phi), **LIMIT_STYLE)
-    ax.plot(r_in * np.cos(phi), r_in * np.sin(phi), **LIMIT_STYLE)
+    ax.plot(r_out * np.cos(phi), r_out * np.sin(phi), color="0.25", label="reach limits", **LIMIT_STYLE)
+    ax.plot(r_in * np.cos(phi), r_in * np.sin(phi), color="0.25", **LIMIT_STYLE)
     gamma = np.linspace(0.0, task.path.gamma_f, 600)
     r = model.path_derivs(gamma)[0]
-    ax.plot(r[:, 0], r[:, 1], color="tab:blue", linewidth=2, label="path r(gamma)")
+    ax.plot(r[:, 0], r[:, 1], color="tab:blue", linewidth=2, label="path r(γ)")
     ax.plot(*r[0, :2], "o", color="tab:green", markersize=9, label="start")
     ax.plot(*r[-1, :2], "s", color="tab:red", markersize=9, label="end")
-    # the arm at start and end
-    for k, colr in ((0, "tab:green"), (-1, "tab:red")):
+    for k, colr in ((0, "tab:green"), (-1, "tab:red")):  # the arm at start and end
         q1, q2 = cols["q1"][k], cols["q2"][k]
         elbow = np.array([l1 * np.cos(q1), l1 * np.sin(q1)])
         tip = elbow + [l2 * np.cos(q1 + q2), l2 * np.sin(q1 + q2)]
         ax.plot([0, elbow[0], tip[0]], [0, elbow[1], tip[1]], "-", color=colr, alpha=0.5, linewidth=3)
     ax.plot(0, 0, "k+", markersize=10)
-    # time ticks along the path: where the tip is every 10 % of tf
     tf = cols["t"][-1]
-    for frac in np.linspace(0.1, 0.9, 9):
+    for i, frac in enumerate(np.linspace(0.1, 0.9, 9)):  # where the tip is every 10 % of tf
         k = int(np.searchsorted(cols["t"], frac * tf))
-        ax.plot(*ref["r"][k, :2], ".", color="k", markersize=5)
+        ax.plot(*ref["r"][k, :2], ".", color="k", markersize=5, label="tip at t [s]" if i == 0 else None)
         ax.annotate(f"{cols['t'][k]:.2f}", ref["r"][k, :2], fontsize=7, xytext=(3, 3),
                     textcoords="offset points")
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
-    ax.set_title(f"{title}\npath in the plane (dots: tip position at t in s)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(out / "path.png", dpi=DPI)
-    plt.close(fig)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
+    ax.set_title(f"{title}\npath in the plane", fontsize=10)
+    return fig
 
 
-def fig_gamma(out, cols, title):
+def fig_gamma(cols, task, title):
+    t, u = cols["t"], gamma_unit(task)
+    rows = TimeRows(4, float(t[-1]), f"{title}: path parameter and its derivatives")
+    for r, (key, lab) in enumerate(zip(("gamma", "gamma_d", "gamma_dd", "gamma_ddd"),
+                                       (f"γ [{u}]", f"γ̇ [{u}/s]", f"γ̈ [{u}/s²]", f"γ⃛ [{u}/s³]"))):
+        rows.plot(r, t, cols[key], color="tab:purple", linewidth=1.3)
+        rows.finish_row(r, lab, ends_share_scale=key == "gamma")
+    return rows
+
+
+def fig_joints(task, cols, ref, tol, title):
+    t, n, lim = cols["t"], task.robot.n, task.limits
+    groups = joint_groups(task)
+    rows = TimeRows(4 * len(groups), float(t[-1]), f"{title}: joint motion", row_height=1.75, tol=tol)
+    series = (("q", joint_series(cols, "q", n), None), ("qd", joint_series(cols, "qd", n), lim.qd_max),
+              ("qdd", joint_series(cols, "qdd", n), lim.qdd_max), ("qddd", ref["qddd"], lim.qddd_max))
+    names = {"q": "q", "qd": "q̇", "qdd": "q̈", "qddd": "q⃛"}
+    r = 0
+    for key, y, limits in series:
+        for kind, joints in groups:
+            unit = UNITS[kind][key]
+            if key == "q":  # a position range: lines at q_min and q_max, not +-
+                for j in joints:
+                    rows.plot(r, t, y[:, j], color=JOINT_COLORS[j], linewidth=1.3, label=f"joint {j + 1}")
+                    for v, side in ((lim.q_min[j], "min"), (lim.q_max[j], "max")):
+                        if math.isfinite(v):
+                            for i, ax in enumerate(rows.axes(r)):
+                                ax.axhline(v, color=JOINT_COLORS[j], label=(f"q{j + 1} {side} {v:g} {unit}"
+                                                                            if i == 1 else None), **LIMIT_STYLE)
+                            rows.limits[r].append(v)
+                rows.finish_row(r, f"q [{unit}]", ends_share_scale=True)
+            else:
+                per_joint_rows(rows, r, t, y, joints, names[key], unit, limits, tol)
+            r += 1
+    return rows
+
+
+def fig_tip(cols, ref, title):
     t = cols["t"]
-    fig, axes = plt.subplots(4, 1, figsize=(7.5, 8.5), sharex=True)
-    for ax, key, lab in zip(axes, ("gamma", "gamma_d", "gamma_dd", "gamma_ddd"),
-                            ("γ [rad]", "γ̇ [rad/s]", "γ̈ [rad/s²]", "γ⃛ [rad/s³]")):
-        ax.plot(t, cols[key], color="tab:purple", linewidth=1.3)
-        ax.set_ylabel(lab)
-        ax.grid(True, alpha=0.3)
-    return finish(fig, axes, out / "gamma.png", f"{title}: path parameter and its derivatives")
-
-
-def fig_joints(out, task, cols, ref, title):
-    t, n = cols["t"], task.robot.n
-    fig, axes = plt.subplots(4, 1, figsize=(7.5, 9.5), sharex=True)
-    lim = task.limits
-    q = joint_series(cols, "q", n)
-    per_joint(axes[0], t, q, "q", "rad (m)")
-    for j in range(n):
-        for v in (lim.q_min[j], lim.q_max[j]):
-            if math.isfinite(v):
-                axes[0].axhline(v, **{**LIMIT_STYLE, "color": JOINT_COLORS[j]})
-    per_joint(axes[1], t, joint_series(cols, "qd", n), "q̇", "rad/s", lim.qd_max)
-    per_joint(axes[2], t, joint_series(cols, "qdd", n), "q̈", "rad/s²", lim.qdd_max)
-    per_joint(axes[3], t, ref["qddd"], "q⃛", "rad/s³", lim.qddd_max)
-    return finish(fig, axes, out / "joints.png", f"{title}: joint motion (dashed: limits)")
-
-
-def fig_tip(out, cols, ref, title):
-    t = cols["t"]
-    fig, axes = plt.subplots(3, 1, figsize=(7.5, 7.5), sharex=True)
-    for ax, key, lab in zip(axes, ("r", "tip_v", "tip_a"), ("position [m]", "velocity [m/s]", "acceleration [m/s²]")):
-        ax.plot(t, ref[key][:, 0], color="tab:blue", label="x")
-        ax.plot(t, ref[key][:, 1], color="tab:red", label="y")
-        if np.any(ref[key][:, 2] != 0):
-            ax.plot(t, ref[key][:, 2], color="tab:green", label="z")
+    rows = TimeRows(3, float(t[-1]), f"{title}: tip motion")
+    for r, (key, lab) in enumerate(zip(("r", "tip_v", "tip_a"),
+                                       ("position [m]", "velocity [m/s]", "acceleration [m/s²]"))):
+        for a, (axis, colr) in enumerate((("x", "tab:blue"), ("y", "tab:red"), ("z", "tab:green"))):
+            if axis != "z" or np.any(ref[key][:, 2] != 0):
+                rows.plot(r, t, ref[key][:, a], color=colr, linewidth=1.2, label=axis)
         if key != "r":
-            speed = np.linalg.norm(ref[key], axis=1)
-            ax.plot(t, speed, color="0.4", linewidth=0.9, label="|·|")
-        ax.set_ylabel(lab)
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8, ncol=4)
-    return finish(fig, axes, out / "tip.png", f"{title}: tip motion")
+            rows.plot(r, t, np.linalg.norm(ref[key], axis=1), color="0.4", linewidth=0.9, label="|·|")
+        rows.finish_row(r, lab, ends_share_scale=key == "r")
+    return rows
 
 
-def fig_torques(out, task, cols, ref, title):
-    t = cols["t"]
-    m = task.motors
-    fig, axes = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
-    per_joint(axes[0], t, ref["tau"], "τ", "N·m (N)", m.I_max * m.gear * m.Kt)
-    per_joint(axes[1], t, ref["tau_dot"], "τ̇", "N·m/s", m.dI_max * m.gear * m.Kt)
-    return finish(fig, axes, out / "torques.png",
-                  f"{title}: joint torques (dashed: N·Kt·I_max, N·Kt·dI_max)")
+def fig_torques(task, cols, ref, tol, title):
+    t, m = cols["t"], task.motors
+    groups = joint_groups(task)
+    rows = TimeRows(2 * len(groups), float(t[-1]), f"{title}: joint torques (limits N·Kt·I_max, N·Kt·dI_max)",
+                    tol=tol)
+    r = 0
+    for key, name, bound in (("tau", "τ", m.I_max * m.gear * m.Kt), ("tau_dot", "τ̇", m.dI_max * m.gear * m.Kt)):
+        for kind, joints in groups:
+            per_joint_rows(rows, r, t, ref[key], joints, name, UNITS[kind][key], bound, tol)
+            r += 1
+    return rows
 
 
-def fig_currents(out, task, cols, ref, plan, title):
-    t, n = cols["t"], task.robot.n
-    m = task.motors
-    fig, axes = plt.subplots(2, 1, figsize=(7.5, 6.5), sharex=True)
-    I = joint_series(cols, "I", n)
-    per_joint(axes[0], t, I, "I", "A", m.I_max)
+def fig_currents(task, cols, ref, plan, held, tol, title):
+    t, n, m = cols["t"], task.robot.n, task.motors
+    th, rate = held
     rms = plan.get("peaks", {}).get("I_rms", [None] * n)
-    text = ", ".join(f"I_rms{j + 1} = {r:.3f} A" + (f" (max {m.I_rms_max[j]:g})" if math.isfinite(m.I_rms_max[j]) else "")
-                     for j, r in enumerate(rms) if r is not None)
-    if text:
-        axes[0].set_title(text, fontsize=8)
-    per_joint(axes[1], t, ref["dI"], "İ", "A/s", m.dI_max)
-    return finish(fig, axes, out / "currents.png", f"{title}: armature currents (dashed: limits)")
+    text = ", ".join(f"I_rms{j + 1} = {v:.3f} A" + (f" (limit {m.I_rms_max[j]:g} A)"
+                                                     if math.isfinite(m.I_rms_max[j]) else "")
+                     for j, v in enumerate(rms) if v is not None)
+    rows = TimeRows(2, float(t[-1]), f"{title}: armature currents; İ as the held table makes it (it"
+                    " jumps by ΔU/L at every sample)" + (f"\n{text}" if text else ""),
+                    row_height=2.6, tol=tol)
+    per_joint_rows(rows, 0, t, joint_series(cols, "I", n), range(n), "I", "A", m.I_max, tol)
+    for j in range(n):
+        rows.plot(1, th, rate[:, j], color=JOINT_COLORS[j], linewidth=0.9, label=f"joint {j + 1}")
+        rows.plot(1, t, ref["dI"][:, j], color="0.2", linewidth=0.8, linestyle=(0, (4, 2)),
+                  label="İ planned (smooth U)" if j == 0 else None)
+        if math.isfinite(m.dI_max[j]):
+            rows.limit(1, m.dI_max[j], JOINT_COLORS[j],
+                       peak_label("İ", j, m.dI_max[j], "A/s", float(np.nanmax(np.abs(rate[:, j])))), tol)
+    rows.finish_row(1, "İ as played [A/s]")
+    return rows
 
 
-def table_steps(ax, header, volts, n, window=None):
-    style = {"lw": 0.8, "ls": ":"} if window is None else {"lw": 1.6, "ls": "-"}
+def table_steps(rows_or_axes, header, volts, n, r=0):
+    """The table as the drive holds it: sample k on [kT, (k+1)T), 0 V after the last."""
     T = header["period_ns"] * 1e-9
     N = header["n_samples"]
-    edges = np.arange(N + 1) * T
+    x = np.arange(N + 2) * T
     for j in range(n):
-        lo, hi = 0, N
-        if window is not None:
-            lo, hi = max(int(window[0] / T) - 1, 0), min(int(np.ceil(window[1] / T)) + 1, N)
-        # hold sample k on [kT, (k+1)T), then 0 V after the table (lib/vtab/README.md)
-        x = np.append(edges[lo:hi + 1], edges[hi] + (T if hi == N else 0))
-        y = np.append(volts[j, lo:hi], [0.0 if hi == N else volts[j, hi - 1]] * 2)
-        ax.step(x, y, where="post", color=JOINT_COLORS[j], alpha=0.7, linewidth=style["lw"],
-                linestyle=style["ls"], label=f"table {j + 1}")
+        y = np.append(volts[j], [0.0, 0.0])
+        kw = dict(color=JOINT_COLORS[j], linewidth=1.3, label=f"joint {j + 1}")
+        if isinstance(rows_or_axes, TimeRows):
+            rows_or_axes.plot(r, x, y, method="step", where="post", **kw)
+        else:
+            for i, ax in enumerate(rows_or_axes):
+                ax.step(x, y, where="post", **({**kw, "label": None} if i else kw))
 
 
-def fig_voltages(out, task, cols, header, volts, title):
-    t, n = cols["t"], task.robot.n
+def fig_voltages(task, cols, header, volts, tol, title):
+    t, n, m = cols["t"], task.robot.n, task.motors
     U = joint_series(cols, "U", n)
-    fig, ax = plt.subplots(1, 1, figsize=(7.5, 4.5))
-    per_joint(ax, t, U, "U", "V", task.motors.U_max)
-    table_steps(ax, header, volts, n)
-    ax.legend(loc="best", fontsize=8, ncol=3)
-    finish(fig, ax, out / "voltages.png", f"{title}: motor voltages (dotted: table, dashed: U_max)")
+    rows = TimeRows(1, float(t[-1]), f"{title}: motor voltages\n(solid steps: the table as the drive holds"
+                    " each sample; dashed: the planned U)", row_height=3.6, tol=tol)
+    table_steps(rows, header, volts, n)
+    for j in range(n):
+        rows.plot(0, t, U[:, j], color="0.2", linewidth=0.6, linestyle=(0, (4, 2)), zorder=3,
+                  ends=dict(marker=".", markersize=3), label="U planned (trajectory rows; dots at the ends)"
+                  if j == 0 else None)
+        if math.isfinite(m.U_max[j]):
+            rows.limit(0, m.U_max[j], JOINT_COLORS[j],
+                       peak_label("U", j, m.U_max[j], "V", float(np.max(np.abs(volts[j])))), tol)
+    rows.finish_row(0, "U [V]")
+    return rows
 
-    # the two ends, where the table's zero-order hold shows
+
+def fig_voltage_ends(task, cols, header, volts, held, tol, title):
+    """U and the held dI/dt over the first and last 30 ms, large: every table step shows."""
+    t, n, m = cols["t"], task.robot.n, task.motors
     tf = float(t[-1])
-    span = min(0.025, tf / 2)
-    fig, axes = plt.subplots(1, 2, figsize=(9.5, 4.0), sharey=True)
-    for ax, (a, b), name in zip(axes, ((0.0, span), (tf - span, tf + 0.003)), ("start", "end")):
-        sel = (t >= a) & (t <= b)
+    w = min(END_WINDOW, tf / 4)
+    th, rate = held
+    U = joint_series(cols, "U", n)
+    fig, axes = plt.subplots(2, 2, figsize=(10.5, 7.0), sharex="col", layout="constrained")
+    windows = ((0.0, w), (tf - w, tf + 0.1 * w))
+    table_steps(axes[0], header, volts, n)
+    for c, (a, b) in enumerate(windows):
+        top, bottom = axes[0][c], axes[1][c]
         for j in range(n):
-            ax.plot(t[sel], U[sel, j], "o--", color=JOINT_COLORS[j], markersize=3.5, linewidth=0.8,
-                    label=f"U{j + 1} (trajectory rows)")
-        table_steps(ax, header, volts, n, window=(a, b))
-        ax.set_xlim(a, b)
-        ax.set_title(f"{name}", fontsize=9)
-        ax.grid(True, alpha=0.3)
-        ax.set_xlabel("t [s]")
-    # scale to the data (and the limits only if they are near it)
-    lo = min(ax.dataLim.y0 for ax in axes)
-    hi = max(ax.dataLim.y1 for ax in axes)
-    pad = 0.12 * max(hi - lo, 0.1)
-    umax = [v for v in task.motors.U_max if math.isfinite(v)]
-    if umax and max(umax) <= max(abs(lo), abs(hi)) * 1.3:
-        limit_lines(axes[0], task.motors.U_max)
-        limit_lines(axes[1], task.motors.U_max)
-        lo, hi = min(lo, -max(umax)), max(hi, max(umax))
-    axes[0].set_ylim(lo - pad, hi + pad)
-    axes[0].set_ylabel("U [V]")
-    axes[0].legend(loc="best", fontsize=7)
-    fig.suptitle(f"{title}: voltage at the ends (steps: table samples; after the table 0 V)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(out / "voltage_ends.png", dpi=DPI)
-    plt.close(fig)
+            top.plot(t, U[:, j], "o", color=JOINT_COLORS[j], markersize=3, mfc="none",
+                     label="U planned (trajectory rows)" if c == 0 and j == 0 else None)
+            bottom.plot(th, rate[:, j], color=JOINT_COLORS[j], linewidth=1.2)
+            for ax, v, name, unit in ((top, m.U_max[j], "U", "V"), (bottom, m.dI_max[j], "İ", "A/s")):
+                if math.isfinite(v):
+                    for sgn in (1, -1):
+                        ax.axhline(sgn * v, color=JOINT_COLORS[j], **LIMIT_STYLE,
+                                   label=f"{name}{j + 1} limit {v:g} {unit}" if (c == 0 and sgn > 0) else None)
+                        ax.axhline(sgn * v * (1 + tol), color=JOINT_COLORS[j], **TOL_STYLE)
+        for ax, lims in ((top, m.U_max), (bottom, m.dI_max)):
+            ax.set_xlim(a, b)
+            ax.grid(True, alpha=0.3)
+            fit_ylim(ax, [(a, b)], [s * v * (1 + tol) for v in lims[:n] if math.isfinite(v) for s in (1, -1)])
+        ticks = np.arange(0.0, w + 1e-12, 5e-3)
+        bottom.set_xticks(ticks if c == 0 else tf - ticks[::-1])
+        top.set_title(("first" if c == 0 else "last") + f" {1e3 * w:.0f} ms", fontsize=9)
+    axes[0][0].set_ylabel("U [V]")
+    axes[1][0].set_ylabel("İ as played [A/s]")
+    axes[1][0].set_xlabel("t [ms]")
+    axes[1][1].set_xlabel("t − t_f [ms]")
+    axes[1][0].xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{1e3 * x:.0f}"))
+    axes[1][1].xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{1e3 * (x - tf):.0f}"))
+    fig.suptitle(f"{title}: the ends as the drive plays them\n(steps: the table's samples, 0 V after"
+                 " the last; İ: the armature current rate they make)", fontsize=10)
+    legend_outside(fig, axes.ravel(), tol=tol)
+    return fig
 
 
-FIGURES = ("path.png", "gamma.png", "joints.png", "tip.png", "torques.png", "currents.png",
-           "voltages.png", "voltage_ends.png")
+# ---- driver -------------------------------------------------------------------------------
+
+
+def figures(outdir, task_file=None):
+    """Every figure, drawn and not yet saved: {file name: Figure}."""
+    plan, task, cols, header, volts = load(outdir, task_file)
+    model, ref = derived(task, cols)
+    held = held_current_rate(task, ref["qd"], header, volts)
+    tol = acceptance_tolerance(plan)
+    title = f"{task.name} ({plan.get('method')}, t_f = {plan.get('tf'):.4f} s)"
+    figs = {
+        "path.png": fig_path(task, model, cols, ref, title),
+        "gamma.png": fig_gamma(cols, task, title),
+        "joints.png": fig_joints(task, cols, ref, tol, title),
+        "tip.png": fig_tip(cols, ref, title),
+        "torques.png": fig_torques(task, cols, ref, tol, title),
+        "currents.png": fig_currents(task, cols, ref, plan, held, tol, title),
+        "voltages.png": fig_voltages(task, cols, header, volts, tol, title),
+        "voltage_ends.png": fig_voltage_ends(task, cols, header, volts, held, tol, title),
+    }
+    return {name: f.close_layout() if isinstance(f, TimeRows) else f for name, f in figs.items()}
 
 
 def plot_plan(outdir, task_file=None):
     """Write every figure into outdir/plots/; returns their paths."""
     outdir = Path(outdir)
-    plan, task, cols, header, volts = load(outdir, task_file)
-    model, ref = derived(task, cols)
+    figs = figures(outdir, task_file)
     out = outdir / "plots"
     out.mkdir(exist_ok=True)
-    title = f"{task.name} ({plan.get('method')}, tf = {plan.get('tf'):.4f} s)"
-    fig_path(out, task, model, cols, ref, title)
-    fig_gamma(out, cols, title)
-    fig_joints(out, task, cols, ref, title)
-    fig_tip(out, cols, ref, title)
-    fig_torques(out, task, cols, ref, title)
-    fig_currents(out, task, cols, ref, plan, title)
-    fig_voltages(out, task, cols, header, volts, title)
-    return [out / f for f in FIGURES]
+    paths = []
+    for name in FIGURES:
+        paths.append(save(figs[name], out / name))
+        plt.close(figs[name])
+    return paths
 
 
 def main(argv=None):

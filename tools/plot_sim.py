@@ -6,40 +6,126 @@
 Reads OUTDIR/sim.csv and OUTDIR/sim.json (the task file is taken from sim.json unless --task
 is given) and writes, atomically, into PNGDIR (default OUTDIR):
   sim_tip.png      the path curve, the simulated tip and (with --plan) the planned tip
-  sim_joints.png   q, qd, I, U per joint against time, simulation solid, plan dashed
-  sim_error.png    distance of the tip from the path curve (and the time-aligned error)
+  sim_joints.png   per joint against time, simulation solid, plan dashed: q and q̇ (rad for
+                   revolute joints, m for scara_rrp's prismatic joint 3, each in its own row),
+                   the current I, its rate İ as the replayed table makes it (both one-sided
+                   values at every sample boundary, where the held voltage steps), and U
+                   (the table as held); limits dashed, limit plus the plan's acceptance
+                   tolerance dotted; the first 30 ms and the 30 ms either side of the end of
+                   the table in panels of their own (tools/plot_plan.py's layout)
+  sim_error.png    distance of the tip from the path curve (and the time-aligned error), with
+                   the verdict's tolerance
 """
 
 import argparse
 import json
-import os
+import math
 import pathlib
 import sys
-import tempfile
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-
-def _save(fig, path):
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp.", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.replace(tmp, path)
-    except BaseException:
-        pathlib.Path(tmp).unlink(missing_ok=True)
-        raise
-    finally:
-        plt.close(fig)
+# the layout, units and limit lines of tools/plot_plan.py (this script's own folder)
+from plot_plan import (JOINT_COLORS, LIMIT_STYLE, UNITS, TimeRows, acceptance_tolerance, derived,
+                       joint_groups, legend_outside, peak_label, plt, save)
 
 
 def _read_csv(path):
     data = np.genfromtxt(path, delimiter=",", names=True)
     return {name: data[name] for name in data.dtype.names}
+
+
+def replay_current_rate(task, sim, n):
+    """İ of the replay at every output time (the sample boundaries): (U - R I - Kb N qd) / L
+    with the voltage before and after the step, so both one-sided rates. Returns t (each time
+    twice) and the rate (2 len(t), n); NaN for a joint without inductance."""
+    m = task.motors
+    t = np.repeat(sim["t"], 2)
+    rate = np.full((len(t), n), np.nan)
+    for j in range(n):
+        if not m.L[j] > 0:
+            continue
+        u_after = sim[f"U{j + 1}"]
+        u_before = np.concatenate([[0.0], u_after[:-1]])
+        base = m.R[j] * sim[f"I{j + 1}"] + m.Kb[j] * m.gear[j] * sim[f"qd{j + 1}"]
+        rate[0::2, j] = (u_before - base) / m.L[j]
+        rate[1::2, j] = (u_after - base) / m.L[j]
+    return t, rate
+
+
+def fig_joints(task, meta, sim, plan, plan_ref, tol, n):
+    tf = meta["table"]["duration_s"]
+    m, lim = task.motors, task.limits
+    groups = joint_groups(task)
+    rows = TimeRows(2 * len(groups) + 3, tf, f"{meta['task']}: joints as replayed (solid: simulation; "
+                    f"dashed: plan)", row_height=1.7, tol=tol, t_end=float(sim["t"][-1]),
+                    after=min(0.030, tf / 4))
+    t = sim["t"]
+    r = 0
+    for key, name, bound in (("q", "q", None), ("qd", "q̇", lim.qd_max)):
+        for kind, joints in groups:
+            for j in joints:
+                rows.plot(r, t, sim[f"{key}{j + 1}"], color=JOINT_COLORS[j], linewidth=1.2, label=f"joint {j + 1}")
+                if plan is not None:
+                    rows.plot(r, plan["t"], plan[f"{key}{j + 1}"], color="0.2", linewidth=0.8,
+                              linestyle=(0, (4, 2)), label="plan")
+                if bound is not None and math.isfinite(bound[j]):
+                    peak = float(np.max(np.abs(sim[f"{key}{j + 1}"])))
+                    rows.limit(r, bound[j], JOINT_COLORS[j], peak_label(name, j, bound[j], UNITS[kind][key], peak), tol)
+            rows.finish_row(r, f"{name} [{UNITS[kind][key]}]", ends_share_scale=key == "q")
+            r += 1
+    th, rate = replay_current_rate(task, sim, n)
+    for j in range(n):
+        rows.plot(r, t, sim[f"I{j + 1}"], color=JOINT_COLORS[j], linewidth=1.2, label=f"joint {j + 1}")
+        rows.plot(r + 1, th, rate[:, j], color=JOINT_COLORS[j], linewidth=0.9)
+        rows.plot(r + 2, t, sim[f"U{j + 1}"], method="step", where="post", color=JOINT_COLORS[j], linewidth=1.2)
+        if plan is not None:
+            rows.plot(r, plan["t"], plan[f"I{j + 1}"], color="0.2", linewidth=0.8, linestyle=(0, (4, 2)))
+            rows.plot(r + 1, plan["t"], plan_ref["dI"][:, j], color="0.2", linewidth=0.8, linestyle=(0, (4, 2)))
+            rows.plot(r + 2, plan["t"], plan[f"U{j + 1}"], color="0.2", linewidth=0.8, linestyle=(0, (4, 2)))
+        for row, bound, name, unit, y in ((r, m.I_max, "I", "A", sim[f"I{j + 1}"]),
+                                          (r + 1, m.dI_max, "İ", "A/s", rate[:, j]),
+                                          (r + 2, m.U_max, "U", "V", sim[f"U{j + 1}"])):
+            if math.isfinite(bound[j]):
+                rows.limit(row, bound[j], JOINT_COLORS[j],
+                           peak_label(name, j, bound[j], unit, float(np.nanmax(np.abs(y)))), tol)
+    rows.finish_row(r, "I [A]")
+    rows.finish_row(r + 1, "İ as replayed [A/s]")
+    rows.finish_row(r + 2, "U, table [V]")
+    for start, main, end in rows.rows:
+        for ax in (main, end):
+            ax.axvline(tf, color="0.5", linewidth=0.8, label="end of the table" if ax is main else None)
+    return rows.close_layout()
+
+
+def fig_error(meta, model, sim, plan, planar, tf):
+    """The tip's distance from the path curve (and, with a plan, the time-aligned error)
+    against the verdict's tolerance, log scale."""
+    fig, ax = plt.subplots(figsize=(9, 4.2), layout="constrained")
+    ax.plot(sim["t"], sim["dist"] * 1e3, color="C0", lw=1, label="distance to the path curve")
+    if plan is not None:
+        t_sim = sim["t"]
+        tip = model.path_derivs(plan["gamma"])[0]
+        keep = (plan["t"] >= t_sim[0]) & (plan["t"] <= t_sim[-1])
+        xs = np.interp(plan["t"][keep], t_sim, sim["x"])
+        ys = np.interp(plan["t"][keep], t_sim, sim["y"])
+        zs = np.interp(plan["t"][keep], t_sim, sim["z"])
+        d = np.stack([xs, ys, zs], axis=1) - tip[keep]
+        if planar:
+            d[:, 2] = 0.0
+        ax.plot(plan["t"][keep], np.linalg.norm(d, axis=1) * 1e3, color="C1", lw=1,
+                label="time-aligned error (interpolated)")
+    tol_mm = meta["verdict"]["tolerance_m"] * 1e3
+    ax.axhline(tol_mm, color="C3", **LIMIT_STYLE, label=f"verdict tolerance {tol_mm:g} mm")
+    ax.axvline(tf, color="0.5", lw=0.8, label="end of the table")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("error [mm]")
+    ax.set_yscale("symlog", linthresh=1e-4)
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.set_title(meta["verdict"]["line"], fontsize=8)
+    legend_outside(fig, [ax])
+    return fig
 
 
 def main(argv=None):
@@ -59,76 +145,40 @@ def main(argv=None):
 
     from scara_ref import Model, load_task
 
-    model = Model(load_task(args.task or meta["task_file"]))
+    task = load_task(args.task or meta["task_file"])
+    model = Model(task)
     gamma_f = meta["path_distance"]["gamma_f"]
     curve = model.path_derivs(np.linspace(0.0, gamma_f, 2001))[0]
     planar = n == 2
+    plan_ref = derived(task, plan)[1] if plan is not None else None
+    tol = acceptance_tolerance({})
 
     # tip
-    fig, ax = plt.subplots(figsize=(6.5, 6))
+    fig, ax = plt.subplots(figsize=(7.8, 6), layout="constrained")
     ax.plot(curve[:, 0], curve[:, 1], color="0.7", lw=4, label="path r(γ)")
     ax.plot(sim["x"], sim["y"], color="C0", lw=1.2, label="simulated tip")
     if plan is not None:
         tip = model.path_derivs(plan["gamma"])[0]
         ax.plot(tip[:, 0], tip[:, 1], "--", color="C1", lw=1, label="planned tip r(γ(t))")
-    ax.plot(*curve[0, :2], "o", color="k", ms=4)
-    ax.plot(*curve[-1, :2], "s", color="k", ms=4)
+    ax.plot(*curve[0, :2], "o", color="k", ms=4, label="start")
+    ax.plot(*curve[-1, :2], "s", color="k", ms=4, label="end")
     ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title(f"{meta['task']}: max distance to path {meta['path_distance']['max_m'] * 1e3:.4f} mm"
-                 + ("" if planar else " (3-D)"))
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    _save(fig, png / "sim_tip.png")
-
-    # joints
-    fig, axes = plt.subplots(4, n, figsize=(4.2 * n, 9), sharex=True, squeeze=False)
-    for j in range(n):
-        for row, (key, unit) in enumerate((("q", "rad"), ("qd", "rad/s"), ("I", "A"), ("U", "V"))):
-            ax = axes[row][j]
-            if key == "U":
-                ax.step(sim["t"], sim[f"U{j + 1}"], where="post", color="C0", lw=0.8, label="table (ZOH)")
-            else:
-                ax.plot(sim["t"], sim[f"{key}{j + 1}"], color="C0", lw=1, label="simulation")
-            name = f"{key}{j + 1}"
-            if plan is not None and name in plan:
-                ax.plot(plan["t"], plan[name], "--", color="C1", lw=1, label="plan")
-            ax.axvline(tf, color="0.6", lw=0.6)
-            ax.set_ylabel(f"{name} ({'m' if (key == 'q' and j == 2) else unit})")
-            ax.grid(alpha=0.3)
-        axes[-1][j].set_xlabel("t (s)")
-    axes[0][0].legend(fontsize=8)
-    fig.suptitle(f"{meta['task']}: joints (plan dashed; grey line: end of table)")
-    fig.tight_layout()
-    _save(fig, png / "sim_joints.png")
-
-    # errors
-    fig, ax = plt.subplots(figsize=(8, 3.6))
-    ax.plot(sim["t"], sim["dist"] * 1e3, color="C0", lw=1, label="distance to path curve")
-    if plan is not None:
-        t_sim = sim["t"]
-        tip = model.path_derivs(plan["gamma"])[0]
-        keep = (plan["t"] >= t_sim[0]) & (plan["t"] <= t_sim[-1])
-        xs = np.interp(plan["t"][keep], t_sim, sim["x"])
-        ys = np.interp(plan["t"][keep], t_sim, sim["y"])
-        zs = np.interp(plan["t"][keep], t_sim, sim["z"])
-        d = np.stack([xs, ys, zs], axis=1) - tip[keep]
-        if planar:
-            d[:, 2] = 0.0
-        ax.plot(plan["t"][keep], np.linalg.norm(d, axis=1) * 1e3, color="C1", lw=1,
-                label="time-aligned error (interpolated)")
-    ax.axhline(meta["verdict"]["tolerance_m"] * 1e3, color="C3", lw=0.8, ls=":", label="tolerance")
-    ax.axvline(tf, color="0.6", lw=0.6)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("mm")
-    ax.set_yscale("symlog", linthresh=1e-4)
-    ax.set_ylim(bottom=0)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(meta["verdict"]["line"], fontsize=8)
-    fig.tight_layout()
-    _save(fig, png / "sim_error.png")
+    ax.set_title(f"{meta['task']}: max distance to path {meta['path_distance']['max_m'] * 1e3:.4f} mm"
+                 + ("" if planar else " (3-D; the plane shown)"), fontsize=10)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
+    save(fig, png / "sim_tip.png")
+    plt.close(fig)
+
+    fig = fig_joints(task, meta, sim, plan, plan_ref, tol, n)
+    save(fig, png / "sim_joints.png")
+    plt.close(fig)
+
+    fig = fig_error(meta, model, sim, plan, planar, tf)
+    save(fig, png / "sim_error.png")
+    plt.close(fig)
     print(f"plots: {png / 'sim_tip.png'}, {png / 'sim_joints.png'}, {png / 'sim_error.png'}")
     return 0
 

@@ -25,7 +25,6 @@ import pytest
 
 from conftest import ROOT
 from scara_ref.vtab import crc32c, decode_vtab, encode_vtab
-from test_plan_check import PLANS, planned
 
 RUN = ROOT / "firmware" / "port" / "cortexm" / "qemu_run.sh"
 BUILD_TIMEOUT = 300  # s: compiles six files and links; a wedged make fails the test
@@ -154,8 +153,8 @@ def check_run(table_file, node, workdir):
 
 
 @pytest.mark.parametrize("node", [1, 2])
-def test_cortexm_image_plays_the_planned_thesis_table_in_qemu(node, tmp_path_factory, tmp_path):
-    outdir = planned(lambda name, *args: PLANS.get(tmp_path_factory, name, *args), "thesis_spiral")
+def test_cortexm_image_plays_the_planned_thesis_table_in_qemu(node, planned, tmp_path):
+    outdir = planned("thesis_spiral")
     check_run(outdir / "table.vtab", node, tmp_path)
 
 
