@@ -35,7 +35,7 @@ static scara_drive_t drive;
 int main(void)
 {
     scara_drive_config_t cfg;
-    const scara_drive_port_t port = {NULL, board_now_us, PORT_SEND, PORT_OUTPUT, NULL};
+    const scara_drive_port_t port = {.now_us = board_now_us, .send = PORT_SEND, .output = PORT_OUTPUT};
     cm_wdg_t wdg;
     board_init();
     const bool can_ok = board_can_init();
