@@ -199,43 +199,52 @@ static void test_cm_clock_ShouldNotCountAReloadTwice_WhenTheHandlerRunsDuringThe
 
 /* ---- the watchdog policy on synthetic ticks ---------------------------------------------- */
 
+static cm_wdg_view_t view(scara_drive_state_t s, uint32_t k, uint32_t n)
+{
+    const cm_wdg_view_t v = {s, k, n};
+    return v;
+}
+
+static bool judge(cm_wdg_view_t before, cm_wdg_view_t after, uint32_t backlog)
+{
+    return cm_wdg_healthy_tick(&before, &after, backlog);
+}
+
 static void test_cm_wdg_ShouldFeed_WhenTheLoopKeepsUpOutsideRunning(void)
 {
-    cm_wdg_t w;
-    cm_wdg_init(&w);
     const scara_drive_state_t states[] = {SCARA_DRV_BOOT, SCARA_DRV_IDLE, SCARA_DRV_LOADING,
                                           SCARA_DRV_LOADED, SCARA_DRV_ARMED, SCARA_DRV_DONE,
                                           SCARA_DRV_FAULT};
     for (unsigned i = 0; i < sizeof states / sizeof states[0]; i++) {
-        for (unsigned k = 0; k < 3u; k++) {
-            TEST_ASSERT_TRUE(cm_wdg_healthy_tick(&w, states[i], 17u, 0u));
-            TEST_ASSERT_TRUE(cm_wdg_healthy_tick(&w, states[i], 17u, CM_WDG_MAX_BACKLOG));
-        }
+        TEST_ASSERT_TRUE(judge(view(states[i], 17u, 100u), view(states[i], 17u, 100u), 0u));
+        TEST_ASSERT_TRUE(judge(view(states[i], 17u, 100u), view(states[i], 17u, 100u), CM_WDG_MAX_BACKLOG));
     }
 }
 
 static void test_cm_wdg_ShouldNotFeed_WhenTheLoopFallsBehind(void)
 {
-    cm_wdg_t w;
-    cm_wdg_init(&w);
-    TEST_ASSERT_FALSE(cm_wdg_healthy_tick(&w, SCARA_DRV_IDLE, 0u, CM_WDG_MAX_BACKLOG + 1u));
-    TEST_ASSERT_FALSE(cm_wdg_healthy_tick(&w, SCARA_DRV_RUNNING, 5u, 50u));
-    TEST_ASSERT_TRUE(cm_wdg_healthy_tick(&w, SCARA_DRV_RUNNING, 6u, 0u)); /* caught up */
+    TEST_ASSERT_FALSE(judge(view(SCARA_DRV_IDLE, 0u, 0u), view(SCARA_DRV_IDLE, 0u, 0u), CM_WDG_MAX_BACKLOG + 1u));
+    TEST_ASSERT_FALSE(judge(view(SCARA_DRV_RUNNING, 5u, 100u), view(SCARA_DRV_RUNNING, 6u, 100u), 50u));
+    TEST_ASSERT_TRUE(judge(view(SCARA_DRV_RUNNING, 6u, 100u), view(SCARA_DRV_RUNNING, 7u, 100u), 0u));
 }
 
-static void test_cm_wdg_ShouldNotFeed_WhenPlaybackHoldsOneSample(void)
+static void test_cm_wdg_ShouldNotFeed_WhenATickDoesNotPlayItsSample(void)
 {
-    cm_wdg_t w;
-    cm_wdg_init(&w);
-    TEST_ASSERT_TRUE(cm_wdg_healthy_tick(&w, SCARA_DRV_ARMED, 0u, 0u));
-    for (unsigned i = 0; i < 3u; i++) { /* RUNNING, waiting for sample 0: 0 V, fine */
-        TEST_ASSERT_TRUE(cm_wdg_healthy_tick(&w, SCARA_DRV_RUNNING, 0u, 0u));
-    }
-    TEST_ASSERT_TRUE(cm_wdg_healthy_tick(&w, SCARA_DRV_RUNNING, 1u, 0u));
-    TEST_ASSERT_TRUE(cm_wdg_healthy_tick(&w, SCARA_DRV_RUNNING, 2u, 0u));
-    TEST_ASSERT_FALSE(cm_wdg_healthy_tick(&w, SCARA_DRV_RUNNING, 2u, 0u)); /* stuck at 2 */
-    TEST_ASSERT_FALSE(cm_wdg_healthy_tick(&w, SCARA_DRV_RUNNING, 2u, 0u));
-    TEST_ASSERT_TRUE(cm_wdg_healthy_tick(&w, SCARA_DRV_FAULT, 2u, 0u)); /* 0 V again */
+    /* mid-table: the index must advance by one, or the drive leave RUNNING */
+    TEST_ASSERT_TRUE(judge(view(SCARA_DRV_RUNNING, 1u, 100u), view(SCARA_DRV_RUNNING, 2u, 100u), 0u));
+    TEST_ASSERT_FALSE(judge(view(SCARA_DRV_RUNNING, 2u, 100u), view(SCARA_DRV_RUNNING, 2u, 100u), 0u));
+    TEST_ASSERT_FALSE(judge(view(SCARA_DRV_RUNNING, 2u, 100u), view(SCARA_DRV_RUNNING, 4u, 100u), 0u));
+    TEST_ASSERT_TRUE(judge(view(SCARA_DRV_RUNNING, 2u, 100u), view(SCARA_DRV_FAULT, 2u, 100u), 0u));
+    TEST_ASSERT_TRUE(judge(view(SCARA_DRV_RUNNING, 99u, 100u), view(SCARA_DRV_RUNNING, 100u, 100u), 0u));
+}
+
+static void test_cm_wdg_ShouldFeed_WhenRunningWithNothingDue(void)
+{
+    /* waiting for sample 0 after START, and holding the last reference past the end (a
+     * version-2 table): RUNNING, the index stays */
+    TEST_ASSERT_TRUE(judge(view(SCARA_DRV_RUNNING, 0u, 100u), view(SCARA_DRV_RUNNING, 0u, 100u), 0u));
+    TEST_ASSERT_TRUE(judge(view(SCARA_DRV_RUNNING, 0u, 100u), view(SCARA_DRV_RUNNING, 1u, 100u), 0u));
+    TEST_ASSERT_TRUE(judge(view(SCARA_DRV_RUNNING, 100u, 100u), view(SCARA_DRV_RUNNING, 100u, 100u), 0u));
 }
 
 /* ---- the watchdog policy on the real drive core ------------------------------------------ */
@@ -354,8 +363,6 @@ static void start_playing(void)
 
 static void test_cm_wdg_ShouldFeedEveryTick_WhenTheCorePlaysATableToTheEnd(void)
 {
-    cm_wdg_t w;
-    cm_wdg_init(&w);
     start_playing();
     unsigned ticks = 0, unfed = 0;
     for (uint8_t seq = 1; scara_drive_state(&drv) == SCARA_DRV_RUNNING && ticks < 2u * N_SAMPLES; ticks++) {
@@ -363,8 +370,10 @@ static void test_cm_wdg_ShouldFeedEveryTick_WhenTheCorePlaysATableToTheEnd(void)
             host_hb(seq++);
         }
         clk += 1000u;
+        const cm_wdg_view_t before = cm_wdg_view(&drv);
         scara_drive_tick(&drv);
-        unfed += cm_wdg_healthy_tick(&w, scara_drive_state(&drv), scara_drive_index(&drv), 0u) ? 0u : 1u;
+        const cm_wdg_view_t after = cm_wdg_view(&drv);
+        unfed += cm_wdg_healthy_tick(&before, &after, 0u) ? 0u : 1u;
     }
     TEST_ASSERT_EQUAL(SCARA_DRV_DONE, scara_drive_state(&drv));
     TEST_ASSERT_EQUAL_UINT32(N_SAMPLES, scara_drive_index(&drv));
@@ -372,28 +381,30 @@ static void test_cm_wdg_ShouldFeedEveryTick_WhenTheCorePlaysATableToTheEnd(void)
     TEST_ASSERT_TRUE(ticks > N_SAMPLES); /* the wait for sample 0 and DONE were judged too */
 }
 
+static bool tick_and_judge(uint32_t advance_us, uint32_t backlog)
+{
+    clk += advance_us;
+    const cm_wdg_view_t before = cm_wdg_view(&drv);
+    scara_drive_tick(&drv);
+    const cm_wdg_view_t after = cm_wdg_view(&drv);
+    return cm_wdg_healthy_tick(&before, &after, backlog);
+}
+
 static void test_cm_wdg_ShouldStopFeeding_WhenTheMainLoopStallsMidRun(void)
 {
-    cm_wdg_t w;
-    cm_wdg_init(&w);
     start_playing();
     for (unsigned i = 0; i < 100u; i++) {
         if (i % 20u == 0u) {
             host_hb((uint8_t)(1u + i / 20u));
         }
-        clk += 1000u;
-        scara_drive_tick(&drv);
-        TEST_ASSERT_TRUE(cm_wdg_healthy_tick(&w, scara_drive_state(&drv), scara_drive_index(&drv), 0u));
+        TEST_ASSERT_TRUE(tick_and_judge(1000u, 0u));
     }
+    TEST_ASSERT_TRUE(scara_drive_index(&drv) > 0u);
     /* the loop was away for 3 periods: SysTick counted them, the next pass finds a backlog */
-    clk += 3000u;
-    scara_drive_tick(&drv);
-    TEST_ASSERT_FALSE(cm_wdg_healthy_tick(&w, scara_drive_state(&drv), scara_drive_index(&drv), 2u));
+    TEST_ASSERT_FALSE(tick_and_judge(3000u, 2u));
     /* the core saw the late tick too: FAULT, 0 V; a loop that keeps up again may feed */
     TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&drv));
-    clk += 1000u;
-    scara_drive_tick(&drv);
-    TEST_ASSERT_TRUE(cm_wdg_healthy_tick(&w, scara_drive_state(&drv), scara_drive_index(&drv), 0u));
+    TEST_ASSERT_TRUE(tick_and_judge(1000u, 0u));
 }
 
 int main(void)
@@ -405,7 +416,8 @@ int main(void)
     RUN_TEST(test_cm_clock_ShouldNotCountAReloadTwice_WhenTheHandlerRunsDuringTheRead);
     RUN_TEST(test_cm_wdg_ShouldFeed_WhenTheLoopKeepsUpOutsideRunning);
     RUN_TEST(test_cm_wdg_ShouldNotFeed_WhenTheLoopFallsBehind);
-    RUN_TEST(test_cm_wdg_ShouldNotFeed_WhenPlaybackHoldsOneSample);
+    RUN_TEST(test_cm_wdg_ShouldNotFeed_WhenATickDoesNotPlayItsSample);
+    RUN_TEST(test_cm_wdg_ShouldFeed_WhenRunningWithNothingDue);
     RUN_TEST(test_cm_wdg_ShouldFeedEveryTick_WhenTheCorePlaysATableToTheEnd);
     RUN_TEST(test_cm_wdg_ShouldStopFeeding_WhenTheMainLoopStallsMidRun);
     return UNITY_END();

@@ -1,19 +1,16 @@
 /* cm_wdg.c: the watchdog feeding policy (cm_wdg.h). */
 #include "cm_wdg.h"
 
-void cm_wdg_init(cm_wdg_t *w)
+cm_wdg_view_t cm_wdg_view(const scara_drive_t *d)
 {
-    w->running = false;
-    w->index = 0u;
+    const cm_wdg_view_t v = {scara_drive_state(d), scara_drive_index(d), d->n_samples};
+    return v;
 }
 
-bool cm_wdg_healthy_tick(cm_wdg_t *w, scara_drive_state_t state, uint32_t index,
-                         uint32_t backlog)
+bool cm_wdg_healthy_tick(const cm_wdg_view_t *before, const cm_wdg_view_t *after, uint32_t backlog)
 {
-    const bool running = state == SCARA_DRV_RUNNING;
-    /* RUNNING before and after, past sample 0, and the index did not move: stuck */
-    const bool stalled = running && w->running && w->index > 0u && index == w->index;
-    w->running = running;
-    w->index = index;
-    return !stalled && backlog <= CM_WDG_MAX_BACKLOG;
+    const bool due = before->state == SCARA_DRV_RUNNING && before->index > 0u &&
+                     before->index < before->n_samples;
+    const bool played = after->state != SCARA_DRV_RUNNING || after->index == before->index + 1u;
+    return (!due || played) && backlog <= CM_WDG_MAX_BACKLOG;
 }

@@ -36,10 +36,8 @@ int main(void)
 {
     scara_drive_config_t cfg;
     const scara_drive_port_t port = {.now_us = board_now_us, .send = PORT_SEND, .output = PORT_OUTPUT};
-    cm_wdg_t wdg;
     board_init();
     const bool can_ok = board_can_init();
-    cm_wdg_init(&wdg);
     scara_drive_default_config(&cfg, DRIVE_NODE);
     (void)scara_drive_init(&drive, &cfg, &port);
 #if defined(SCARA_FW_SELFTEST)
@@ -71,9 +69,10 @@ int main(void)
         }
         uint32_t backlog;
         while (board_take_tick(&backlog)) {
+            const cm_wdg_view_t before = cm_wdg_view(&drive);
             scara_drive_tick(&drive);
-            const bool healthy = cm_wdg_healthy_tick(&wdg, scara_drive_state(&drive),
-                                                     scara_drive_index(&drive), backlog);
+            const cm_wdg_view_t after = cm_wdg_view(&drive);
+            const bool healthy = cm_wdg_healthy_tick(&before, &after, backlog);
             if (healthy) {
                 board_wdg_feed();
             }
