@@ -1,4 +1,4 @@
-"""The inverse dynamic model of shared/spec/model.md, written linear in the base parameters.
+"""The inverse dynamic model of lib/core/model.md, written linear in the base parameters.
 
     tau = Y(q, qd, qdd) theta                     (mechanical, per joint, model.md §2-§4)
     U   = R I + L dI/dt + Kb N qd                 (electrical, per joint, model.md §5)
