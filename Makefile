@@ -76,7 +76,8 @@ help:
 	@echo "make lib-cortexm   cross-compile the core for Cortex-M4 (float) and print its size"
 	@echo "make bench         benchmarks (not tests): kernel vs NumPy, planner vs toppra, CAN upload"
 	@echo "make firmware      the Cortex-M4 drive image, with flash and RAM"
-	@echo "make fuzz          libFuzzer budgets (FUZZ_SECONDS=N) on drive frames and the table reader"
+	@echo "make fuzz          libFuzzer on drive frames and the table reader: FUZZ_SECONDS=N each,"
+	@echo "                   or FUZZ_RUNS=N executions each over FUZZ_JOBS=J parallel jobs"
 	@echo "make asan-tools    the programs built with ASan + UBSan in build/asan/bin (make test runs them)"
 	@echo "make install       libraries, headers, programs, pkg-config files, the Python reference"
 	@echo "                   (PREFIX=/usr/local, DESTDIR= for a staging folder)"
@@ -182,8 +183,9 @@ UNIT_BINS := $(addprefix $(BUILD)/tests/host/,$(UNIT_TESTS)) \
 FW_BINS :=
 FW_TEST_BINS :=
 -include firmware/firmware.mk
-# the ASan build of scara-stream links the same extra objects (firmware/firmware.mk) as its host build
-$(BUILD)/asan/bin/scara-stream: $(STREAM_EXTRA_OBJS)
+# the ASan build of scara-stream links the sanitized builds of the same extra objects
+# (firmware/firmware.mk): the host engine and the socket are checked too
+$(BUILD)/asan/bin/scara-stream: $(STREAM_EXTRA_OBJS_asan)
 
 unit-tests: $(UNIT_BINS) $(FW_TEST_BINS)
 
@@ -197,9 +199,8 @@ $(BUILD)/fuzz/fuzz_vtab: $(VTAB_FUZZ_SRC) $(wildcard lib/vtab/*.h)
 
 .PHONY: fuzz-vtab
 fuzz-vtab: $(BUILD)/fuzz/fuzz_vtab
-	@mkdir -p $(BUILD)/fuzz/corpus-vtab
-	$(BUILD)/fuzz/fuzz_vtab -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
-	    $(BUILD)/fuzz/corpus-vtab tests/fuzz/seeds
+	@bash tests/fuzz/run_budget.sh $(BUILD)/fuzz/fuzz_vtab "$(FUZZ_SECONDS)" "$(FUZZ_RUNS)" \
+	    "$(FUZZ_JOBS)" $(BUILD)/fuzz/corpus-vtab tests/fuzz/seeds
 
 fuzz: fuzz-vtab
 

@@ -61,6 +61,26 @@ $(BUILD)/bin/scara-stream: $(STREAM_EXTRA_OBJS)
 $(foreach v,host float asan,$(BUILD)/obj/$(v)/tools/cli/scara_stream.o): EXTRA_INC := $(FW_HOST_INC)
 $(foreach v,host float asan,$(BUILD)/obj/$(v)/tools/cli/scara_stream.o): $(FW_HDRS)
 
+# ---- the CAN programs under AddressSanitizer + UBSan (leak checks on), engine and socket
+# sanitized too: build/asan/bin/scara-stream (the top Makefile's rule, these extra objects) and
+# build/asan/bin/scara-drive, both part of `make asan-tools`; tests/py/test_can_cli.py runs
+# their error paths, where a leak would turn a documented exit code into 1.
+FW_ASAN_CFLAGS := $(CFLAGS_asan) $(WARN) -D_GNU_SOURCE
+$(BUILD)/obj/fwasan/%.o: %.c $(FW_HDRS)
+	@mkdir -p $(@D)
+	$(CC) $(FW_ASAN_CFLAGS) $(FW_HOST_INC) -c $< -o $@
+
+fwasan = $(patsubst %.c,$(BUILD)/obj/fwasan/%.o,$(1))
+STREAM_EXTRA_OBJS_asan := $(call fwasan,firmware/host/scara_host.c \
+                            firmware/port/linux/scara_socketcan.c \
+                            firmware/protocol/generated/scara_can.c)
+$(BUILD)/asan/bin/scara-drive: $(call fwasan,firmware/port/linux/main.c \
+                                 firmware/port/linux/scara_socketcan.c $(FW_CORE_SRC)) \
+                               $(BUILD)/obj/asan/tools/cli/cli.o
+	@mkdir -p $(@D)
+	$(CC) $(LDFLAGS_asan) -o $@ $^ -lm
+asan-tools: $(BUILD)/asan/bin/scara-drive
+
 # ---- Unity suites -----------------------------------------------------------------------
 
 FW_TEST_SUPPORT := $(BUILD)/obj/fwunity/tests/firmware/fw_sim.o $(FW_HOST_OBJS) $(FW_CORE_OBJS) \
@@ -140,8 +160,13 @@ firmware-qemu: $(FW_QEMU_ELF)
 	@$(ARM_SIZE) $(FW_QEMU_ELF)
 
 # ---- libFuzzer ---------------------------------------------------------------------------
+# make fuzz-drive [FUZZ_SECONDS=N | FUZZ_RUNS=N] [FUZZ_JOBS=J]: a time or an execution budget
+# (FUZZ_RUNS is the total over J parallel jobs); the seeds are tests/fuzz/seeds-drive, new
+# units go to build/fuzz/corpus-drive. The last line is the total of executions.
 
 FUZZ_SECONDS ?= 60
+FUZZ_RUNS ?=
+FUZZ_JOBS ?= 1
 FUZZ_CC ?= clang
 FUZZ_SRC := tests/fuzz/fuzz_drive_frames.c $(FW_CORE_SRC)
 $(BUILD)/fuzz/fuzz_drive_frames: $(FUZZ_SRC) $(FW_HDRS)
@@ -149,10 +174,13 @@ $(BUILD)/fuzz/fuzz_drive_frames: $(FUZZ_SRC) $(FW_HDRS)
 	$(FUZZ_CC) -std=c11 -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all \
 	    $(FW_CORE_INC) -DSCARA_DRIVE_MAX_SAMPLES=512u -Itests/fuzz -o $@ $(FUZZ_SRC) -lm
 
-fuzz: $(BUILD)/fuzz/fuzz_drive_frames
-	@mkdir -p $(BUILD)/fuzz/corpus
-	$(BUILD)/fuzz/fuzz_drive_frames -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
-	    -max_len=4096 $(BUILD)/fuzz/corpus
+.PHONY: fuzz-drive
+fuzz-drive: $(BUILD)/fuzz/fuzz_drive_frames
+	@bash tests/fuzz/run_budget.sh $(BUILD)/fuzz/fuzz_drive_frames "$(FUZZ_SECONDS)" \
+	    "$(FUZZ_RUNS)" "$(FUZZ_JOBS)" $(BUILD)/fuzz/corpus-drive tests/fuzz/seeds-drive -- \
+	    -max_len=1024
+
+fuzz: fuzz-drive
 
 fw-regen-check:
 	@bash firmware/protocol/regen.sh --check

@@ -59,8 +59,8 @@ int main(void)
     scara_drive_default_config(&cfg, 1);
     scara_drive_init(&drv, &cfg, &port);
     scara_drive_tick(&drv);
-    uint8_t hb[2] = {0, 0};
-    rx(SCARA_PROTO_ID_HOST_HB, hb, 2);
+    uint8_t hb[SCARA_PROTO_LEN_HOST_HB] = {0, 0, 1, 0}; /* HostToken 1 */
+    rx(SCARA_PROTO_ID_HOST_HB, hb, SCARA_PROTO_LEN_HOST_HB);
     scara_proto_ctrl_t c;
     memset(&c, 0, sizeof c);
     c.opcode = SCARA_OP_BEGIN; c.sid = 1; c.begin_len = sizeof blob; c.begin_window = 64;
@@ -76,14 +76,14 @@ int main(void)
         rx(SCARA_PROTO_FN_DATA | 1u, b, 8);
     }
     c.opcode = SCARA_OP_COMMIT; c.commit_crc = scara_crc32c(0, blob, sizeof blob); ctrl(&c);
-    c.opcode = SCARA_OP_ARM; c.arm_crc = h.joint_crc[0]; ctrl(&c);
-    c.opcode = SCARA_OP_START; c.start_token = 1; c.start_delay = 1; ctrl(&c);
+    c.opcode = SCARA_OP_ARM; c.arm_crc = h.joint_crc[0]; c.arm_token = 1; ctrl(&c);
+    c.opcode = SCARA_OP_START; c.start_token = 1; c.start_delay_us = 1000; ctrl(&c);
     unsigned ticks = 0;
     while (scara_drive_state(&drv) == SCARA_DRV_RUNNING) {
         clk += 1000u;
         if ((ticks % 20u) == 0u) {
             hb[1]++;
-            rx(SCARA_PROTO_ID_HOST_HB, hb, 2);
+            rx(SCARA_PROTO_ID_HOST_HB, hb, SCARA_PROTO_LEN_HOST_HB);
         }
         scara_drive_tick(&drv);
         ticks++;

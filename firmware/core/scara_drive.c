@@ -7,6 +7,24 @@
 #include "scara_crc32c.h"
 #include "scara_proto.h"
 
+/* No number written twice: the states and counters are the DBC's value tables. */
+_Static_assert(SCARA_DRV_BOOT == SCARA_ST_BOOT && SCARA_DRV_IDLE == SCARA_ST_IDLE &&
+                   SCARA_DRV_LOADING == SCARA_ST_LOADING && SCARA_DRV_LOADED == SCARA_ST_LOADED &&
+                   SCARA_DRV_ARMED == SCARA_ST_ARMED && SCARA_DRV_RUNNING == SCARA_ST_RUNNING &&
+                   SCARA_DRV_DONE == SCARA_ST_DONE && SCARA_DRV_FAULT == SCARA_ST_FAULT,
+               "scara_drive_state_t must match the DBC's State values");
+_Static_assert(SCARA_CNT_RX_FRAMES == SCARA_CAN_STATUS_N1_CNT_INDEX_RX_FRAMES_CHOICE &&
+                   SCARA_CNT_CRC_ERRORS == SCARA_CAN_STATUS_N1_CNT_INDEX_CRC_ERRORS_CHOICE &&
+                   SCARA_CNT_HB_SEQ_GAPS == SCARA_CAN_STATUS_N1_CNT_INDEX_HB_SEQ_GAPS_CHOICE &&
+                   SCARA_CNT_MISSED_TICKS == SCARA_CAN_STATUS_N1_CNT_INDEX_MISSED_TICKS_CHOICE &&
+                   SCARA_CNT_CTRL_REJECTED == SCARA_CAN_STATUS_N1_CNT_INDEX_CTRL_REJECTED_CHOICE &&
+                   SCARA_CNT_HB_FOREIGN == SCARA_CAN_STATUS_N1_CNT_INDEX_HB_FOREIGN_CHOICE &&
+                   SCARA_CNT_LAST == SCARA_CAN_STATUS_N1_CNT_INDEX_HB_FOREIGN_CHOICE + 1u,
+               "scara_drive_counter_t must match the DBC's CntIndex values");
+
+/* Longest START delay accepted: sample 0 is never scheduled further out than this. */
+#define MAX_START_DELAY_US 10000000u
+
 /* ---- small helpers ----------------------------------------------------------------------- */
 
 static uint32_t now(const scara_drive_t *d)
@@ -32,7 +50,13 @@ static void count(scara_drive_t *d, scara_drive_counter_t c)
 static void txq_drain(scara_drive_t *d)
 {
     while (d->txq.count > 0u) {
-        if (!d->port.send(d->port.user, &d->txq.q[d->txq.head])) {
+        const scara_drive_txq_entry_t *e = &d->txq.q[d->txq.head];
+        scara_frame_t f;
+        memset(&f, 0, sizeof f);
+        f.id = e->id;
+        f.len = e->len;
+        memcpy(f.data, e->data, sizeof f.data);
+        if (!d->port.send(d->port.user, &f)) {
             return;
         }
         d->txq.head = (uint8_t)((d->txq.head + 1u) & (SCARA_DRIVE_TXQ - 1u));
@@ -42,8 +66,8 @@ static void txq_drain(scara_drive_t *d)
 
 static void tx(scara_drive_t *d, uint32_t fn, const uint8_t *data, uint8_t len)
 {
-    scara_frame_t f;
     if (d->txq.count == 0u) {
+        scara_frame_t f;
         memset(&f, 0, sizeof f);
         f.id = fn | d->cfg.node;
         f.len = len;
@@ -56,9 +80,9 @@ static void tx(scara_drive_t *d, uint32_t fn, const uint8_t *data, uint8_t len)
         count(d, SCARA_CNT_TX_DROPPED);
         return;
     }
-    scara_frame_t *q = &d->txq.q[(d->txq.head + d->txq.count) & (SCARA_DRIVE_TXQ - 1u)];
+    scara_drive_txq_entry_t *q = &d->txq.q[(d->txq.head + d->txq.count) & (SCARA_DRIVE_TXQ - 1u)];
     memset(q, 0, sizeof *q);
-    q->id = fn | d->cfg.node;
+    q->id = (uint16_t)(fn | d->cfg.node);
     q->len = len;
     memcpy(q->data, data, len);
     d->txq.count++;
@@ -84,6 +108,9 @@ static void send_err(scara_drive_t *d, uint8_t code, uint32_t detail)
     send_status(d, &st);
 }
 
+#define ACK_NACK 0x01u  /* AckNack: a gap was seen, resend from AckNextSeg (go-back-N) */
+#define ACK_REPLY 0x04u /* AckReply: answer to ACK_REQ or to a repeated BEGIN */
+
 static void send_ack(scara_drive_t *d, uint8_t flags)
 {
     scara_proto_status_t st;
@@ -92,7 +119,9 @@ static void send_ack(scara_drive_t *d, uint8_t flags)
     st.ack_sid = d->sid;
     st.ack_next_seg = d->next_seg;
     st.ack_credits = d->window;
-    st.ack_flags = (uint8_t)(flags | (d->next_seg == d->n_segs ? SCARA_ACK_F_COMPLETE : 0u));
+    st.ack_nack = (flags & ACK_NACK) != 0u ? 1u : 0u;
+    st.ack_complete = d->next_seg == d->n_segs ? 1u : 0u;
+    st.ack_reply = (flags & ACK_REPLY) != 0u ? 1u : 0u;
     st.ack_state = (uint8_t)d->state;
     st.ack_dup = (uint8_t)(d->cnt[SCARA_CNT_SEG_DUP] & 0xFFu);
     send_status(d, &st);
@@ -105,7 +134,7 @@ static void send_run(scara_drive_t *d)
     st.kind = SCARA_KIND_RUN;
     st.run_token = (uint8_t)(d->token & 0xFFu);
     st.run_state = (uint8_t)d->state;
-    st.run_flags = d->fault != 0u ? SCARA_HB_F_FAULT : 0u;
+    st.run_fault = d->fault != 0u ? 1u : 0u;
     st.run_index = d->k;
     d->last_run_status_us = now(d);
     send_status(d, &st);
@@ -167,10 +196,10 @@ static void send_hb(scara_drive_t *d)
     hb.seq = d->hb_seq;
     d->hb_seq = (uint8_t)(d->hb_seq + 1u);
     hb.proto = SCARA_PROTO_VERSION;
-    hb.flags = (uint8_t)((d->fault != 0u ? SCARA_HB_F_FAULT : 0u) |
-                         (d->host_alive ? SCARA_HB_F_HOST_ALIVE : 0u) |
-                         (d->loaded ? SCARA_HB_F_LOADED : 0u) |
-                         (d->bus_passive_seen ? SCARA_HB_F_BUS_ERR : 0u));
+    hb.flag_fault = d->fault != 0u ? 1u : 0u;
+    hb.flag_host_alive = d->host_alive ? 1u : 0u;
+    hb.flag_loaded = d->loaded ? 1u : 0u;
+    hb.flag_bus_err = d->bus_passive_seen ? 1u : 0u;
     hb.fault = d->fault;
     (void)scara_proto_hb_pack(b, &hb, sizeof b);
     d->last_hb_us = now(d);
@@ -191,6 +220,7 @@ static void send_emcy(scara_drive_t *d, uint16_t code, uint32_t detail)
 
 static void safe_output(scara_drive_t *d)
 {
+    d->out_uv = 0;
     d->port.output(d->port.user, 0, 0);
 }
 
@@ -285,7 +315,7 @@ static void on_begin(scara_drive_t *d, const scara_proto_ctrl_t *c)
     if (d->state == SCARA_DRV_LOADING && c->sid == d->sid && c->begin_len == d->total_len) {
         count(d, SCARA_CNT_CTRL_DUP); /* repeated BEGIN: re-acknowledge, never reset */
         d->last_upload_us = now(d);
-        send_ack(d, SCARA_ACK_F_REPLY);
+        send_ack(d, ACK_REPLY);
         return;
     }
     if (c->sid == 0u) {
@@ -318,7 +348,7 @@ static void on_begin(scara_drive_t *d, const scara_proto_ctrl_t *c)
     d->max_abs_seen = 0;
     d->last_upload_us = now(d);
     enter(d, SCARA_DRV_LOADING);
-    send_ack(d, SCARA_ACK_F_REPLY);
+    send_ack(d, ACK_REPLY);
 }
 
 static void on_data(scara_drive_t *d, const scara_frame_t *f)
@@ -358,7 +388,7 @@ static void on_data(scara_drive_t *d, const scara_frame_t *f)
         count(d, SCARA_CNT_SEG_GAP);
         if (!d->nack_sent) {
             d->nack_sent = true; /* once per missing segment: go-back-N */
-            send_ack(d, SCARA_ACK_F_NACK);
+            send_ack(d, ACK_NACK);
         }
         return;
     }
@@ -436,7 +466,8 @@ static void on_commit(scara_drive_t *d, const scara_proto_ctrl_t *c)
 
 static void on_arm(scara_drive_t *d, const scara_proto_ctrl_t *c)
 {
-    if (d->state == SCARA_DRV_ARMED && c->arm_crc == d->table_crc) {
+    if (d->state == SCARA_DRV_ARMED && c->arm_crc == d->table_crc &&
+        c->arm_token == d->run_token) {
         count(d, SCARA_CNT_CTRL_DUP);
         send_run(d);
         return;
@@ -451,17 +482,27 @@ static void on_arm(scara_drive_t *d, const scara_proto_ctrl_t *c)
         send_err(d, SCARA_ERR_BAD_CRC, d->table_crc); /* stays LOADED */
         return;
     }
-    if (!d->host_alive) {
-        send_err(d, SCARA_ERR_NOT_ALIVE, 0u);
+    if (c->arm_token == 0u) {
+        send_err(d, SCARA_ERR_BAD_TOKEN, 0u);
         return;
     }
+    /* the arming host must be the one whose heartbeat the drive hears */
+    if (!d->host_alive || d->host_token != c->arm_token) {
+        send_err(d, SCARA_ERR_NOT_ALIVE, d->host_token);
+        return;
+    }
+    d->run_token = c->arm_token;
+    d->last_result_kind = SCARA_KIND_LOADED; /* a DONE of an earlier run says nothing now */
     d->armed_us = now(d);
+    d->host_hb_us = d->armed_us; /* the ARM itself is a sign of life of that host run */
     d->k = 0u;
     d->played_crc = 0u;
     enter(d, SCARA_DRV_ARMED);
     send_run(d);
 }
 
+/* START names sample 0's instant relative to its own receipt; repeated copies (same token)
+ * name the same instant, and only the first one received counts. */
 static void on_start(scara_drive_t *d, const scara_proto_ctrl_t *c, uint32_t t_rx)
 {
     if ((d->state == SCARA_DRV_RUNNING || d->state == SCARA_DRV_DONE) &&
@@ -473,9 +514,17 @@ static void on_start(scara_drive_t *d, const scara_proto_ctrl_t *c, uint32_t t_r
         send_err(d, SCARA_ERR_BAD_STATE, SCARA_OP_START);
         return;
     }
-    const uint32_t delay = c->start_delay == 0u ? 1u : c->start_delay;
+    if (c->start_token != d->run_token) {
+        send_err(d, SCARA_ERR_BAD_TOKEN, c->start_token); /* stays ARMED */
+        return;
+    }
+    if (c->start_delay_us > MAX_START_DELAY_US) {
+        send_err(d, SCARA_ERR_BAD_STATE, c->start_delay_us);
+        return;
+    }
+    const uint32_t delay = c->start_delay_us == 0u ? d->cfg.period_us : c->start_delay_us;
     d->token = c->start_token;
-    d->start_us = t_rx + delay * d->cfg.period_us;
+    d->start_us = t_rx + delay;
     d->k = 0u;
     d->played_crc = 0u;
     d->tick_valid = false;
@@ -507,6 +556,42 @@ static void on_clear(scara_drive_t *d)
     enter(d, SCARA_DRV_IDLE);
     send_emcy(d, SCARA_EMCY_NONE, 0u);
     send_info(d);
+}
+
+/* ---- log records (identification) --------------------------------------------------------- */
+
+/* CTRL LOG: LogDecimation 0 switches the records off; LogAlways extends them to every state.
+ * Answered with INFO so the host sees it took effect. */
+static void on_log(scara_drive_t *d, const scara_proto_ctrl_t *c)
+{
+    d->log_decimation = c->log_decimation;
+    d->log_always = c->log_always != 0u;
+    d->log_ticks = 0u;
+    send_info(d);
+}
+
+/* One LOG record at this tick if it is due: in RUNNING for every log_decimation-th sample
+ * (LogSeq counts those samples, so a record names the sample it was taken with); outside
+ * RUNNING (log_always) every log_decimation-th tick. */
+static void log_tick(scara_drive_t *d, uint32_t k_applied, bool running)
+{
+    const uint32_t n = running ? k_applied : d->log_ticks++;
+    if (d->log_decimation == 0u || (!running && !d->log_always) || n % d->log_decimation != 0u) {
+        return;
+    }
+    scara_proto_log_t m;
+    uint8_t b[8];
+    const scara_drive_sensors_t *in = &d->sensors;
+    const int32_t pos = in->encoder_counts != NULL ? in->encoder_counts(d->port.user) : 0;
+    const int32_t ma = in->current_ma != NULL ? in->current_ma(d->port.user) : 0;
+    const int32_t mv = d->out_uv / 1000;
+    m.log_seq = (uint8_t)((n / d->log_decimation) & 0xFFu);
+    /* the low 24 bits, as a signed 24-bit value: the reader unwraps them */
+    m.log_pos = (int32_t)((uint32_t)pos << 8) / 256;
+    m.log_volt = (int16_t)(mv > INT16_MAX ? INT16_MAX : mv < -INT16_MAX ? -INT16_MAX : mv);
+    m.log_curr = (int16_t)(ma > INT16_MAX ? INT16_MAX : ma < -INT16_MAX ? -INT16_MAX : ma);
+    (void)scara_proto_log_pack(b, &m, sizeof b);
+    tx(d, SCARA_PROTO_FN_LOG, b, SCARA_PROTO_LEN_LOG);
 }
 
 static void on_ctrl(scara_drive_t *d, const scara_frame_t *f, bool broadcast)
@@ -556,10 +641,13 @@ static void on_ctrl(scara_drive_t *d, const scara_frame_t *f, bool broadcast)
     case SCARA_OP_ACK_REQ:
         if (d->state == SCARA_DRV_LOADING && c.sid == d->sid) {
             d->last_upload_us = now(d);
-            send_ack(d, SCARA_ACK_F_REPLY | (d->nack_sent ? SCARA_ACK_F_NACK : 0u));
+            send_ack(d, (uint8_t)(ACK_REPLY | (d->nack_sent ? ACK_NACK : 0u)));
         } else {
             send_err(d, SCARA_ERR_BAD_STATE, SCARA_OP_ACK_REQ);
         }
+        break;
+    case SCARA_OP_LOG:
+        on_log(d, &c);
         break;
     case SCARA_OP_CANCEL:
         if (d->state == SCARA_DRV_LOADING && c.sid == d->sid) {
@@ -576,25 +664,29 @@ static void on_ctrl(scara_drive_t *d, const scara_frame_t *f, bool broadcast)
     }
 }
 
+/* Only time supervises the host: a heartbeat refreshes it; a gap in the sequence is counted
+ * (lost frames) but is no fault. Armed or running, only the arming run's heartbeats count. */
 static void on_host_hb(scara_drive_t *d, const scara_frame_t *f)
 {
     scara_proto_host_hb_t hb;
     (void)scara_proto_host_hb_unpack(&hb, f->data, f->len);
-    if (d->host_seen) {
+    if (active_state(d->state) && hb.host_token != d->run_token) {
+        count(d, SCARA_CNT_HB_FOREIGN);
+        return;
+    }
+    if (d->host_seen && hb.host_token == d->host_token) {
         const uint8_t gap = (uint8_t)(hb.host_seq - (uint8_t)(d->host_seq + 1u));
         if (gap == 0xFFu) {
             return; /* the same heartbeat twice */
         }
         if (gap != 0u) {
             count(d, SCARA_CNT_HB_SEQ_GAPS);
-            if (gap >= 2u && active_state(d->state)) {
-                fault(d, SCARA_EMCY_HB_SEQUENCE, gap);
-            }
         }
     }
     d->host_seen = true;
     d->host_alive = true;
     d->host_seq = hb.host_seq;
+    d->host_token = hb.host_token;
     d->host_hb_us = now(d);
 }
 
@@ -614,9 +706,11 @@ static void on_nmt(scara_drive_t *d, const scara_frame_t *f)
         uint32_t keep[SCARA_CNT_LAST];
         const scara_drive_config_t cfg = d->cfg;
         const scara_drive_port_t port = d->port;
+        const scara_drive_sensors_t sensors = d->sensors;
         memcpy(keep, d->cnt, sizeof keep);
         (void)scara_drive_init(d, &cfg, &port);
         memcpy(d->cnt, keep, sizeof keep);
+        d->sensors = sensors;
     } else {
         count(d, SCARA_CNT_RX_BAD);
     }
@@ -635,7 +729,7 @@ void scara_drive_default_config(scara_drive_config_t *cfg, uint8_t node)
     cfg->alive_timeout_us = 1000000u;
     cfg->upload_timeout_us = 1000000u;
     cfg->arm_timeout_us = 5000000u;
-    cfg->hb_idle_us = 100000u;
+    cfg->hb_idle_us = SCARA_PROTO_HB_IDLE_PERIOD_US;
     cfg->hb_active_us = 20000u;
     cfg->run_status_us = 10000u;
     cfg->v_limit_uv = 24000000;
@@ -658,6 +752,15 @@ bool scara_drive_init(scara_drive_t *d, const scara_drive_config_t *cfg,
     safe_output(d);
     send_hb(d); /* boot-up heartbeat */
     return true;
+}
+
+void scara_drive_set_sensors(scara_drive_t *d, const scara_drive_sensors_t *sensors)
+{
+    if (sensors != NULL) {
+        d->sensors = *sensors;
+    } else {
+        memset(&d->sensors, 0, sizeof d->sensors);
+    }
 }
 
 void scara_drive_rx(scara_drive_t *d, const scara_frame_t *f)
@@ -718,8 +821,10 @@ static void play(scara_drive_t *d, uint32_t t)
     if (d->k < d->n_samples) {
         const uint8_t *p = &d->blob[SCARA_VTAB_HEADER_SIZE + 2u * d->k];
         const int16_t s = (int16_t)(uint16_t)(p[0] | (uint16_t)(p[1] << 8));
-        d->port.output(d->port.user, s, (int32_t)s * d->lsb_uv);
+        d->out_uv = (int32_t)s * d->lsb_uv;
+        d->port.output(d->port.user, s, d->out_uv);
         d->played_crc = scara_crc32c(d->played_crc, p, 2u);
+        log_tick(d, d->k, true);
         d->k++;
         if (elapsed(t, d->last_run_status_us, d->cfg.run_status_us)) {
             send_run(d);
@@ -737,8 +842,11 @@ void scara_drive_tick(scara_drive_t *d)
     const scara_drive_state_t s = d->state;
     if (s == SCARA_DRV_RUNNING) {
         play(d, t);
-    } else if (s == SCARA_DRV_BOOT) {
-        enter(d, SCARA_DRV_IDLE);
+    } else {
+        if (s == SCARA_DRV_BOOT) {
+            enter(d, SCARA_DRV_IDLE);
+        }
+        log_tick(d, 0u, false);
     }
     /* supervision */
     if (d->host_alive) {
@@ -798,6 +906,12 @@ void scara_drive_bus_event(scara_drive_t *d, scara_bus_event_t ev)
     default:
         break;
     }
+    txq_drain(d);
+}
+
+void scara_drive_halt(scara_drive_t *d, uint32_t detail)
+{
+    fault(d, SCARA_EMCY_HALT, detail); /* 0 V first; already FAULT: 0 V again, cause kept */
     txq_drain(d);
 }
 

@@ -12,6 +12,11 @@
  *                      +-- BEGIN -+  +-STOP-+--------+   ARM (replay)
  *   any state -> FAULT (latched; CLEAR_FAULT -> IDLE once the cause is gone)
  *
+ * Host supervision: ARM binds the drive to one host run (ArmToken); from then on only that
+ * run's heartbeats (HOST_HB HostToken) and START (StartToken) count. The host is judged by the
+ * time since its last heartbeat (cfg.hb_timeout_us), never by gaps in its sequence numbers,
+ * so lost heartbeats cost nothing until they add up to a real silence.
+ *
  * The output is non-zero only in RUNNING; every other state, and every transition out of
  * RUNNING, drives 0 V (coast) through port.output before the call that caused it returns.
  *
@@ -70,7 +75,8 @@ typedef enum
 } scara_bus_event_t;
 
 /* Monotonic diagnostic counters (never decremented, wrap at 2^32), readable over CAN with
- * QUERY COUNTERS in this order (CntIndex). */
+ * QUERY COUNTERS in this order (CntIndex; the DBC's value table names them, and
+ * scara_drive.c checks the two agree). */
 typedef enum
 {
     SCARA_CNT_RX_FRAMES = 0,   /* frames handed to scara_drive_rx */
@@ -83,7 +89,7 @@ typedef enum
     SCARA_CNT_SEQ_CONFLICT,    /* DATA segment re-sent with different bytes */
     SCARA_CNT_CRC_ERRORS,      /* COMMIT/ARM CRC or table joint CRC mismatch */
     SCARA_CNT_HB_TIMEOUTS,     /* host heartbeat lost */
-    SCARA_CNT_HB_SEQ_GAPS,     /* host heartbeat sequence jumps */
+    SCARA_CNT_HB_SEQ_GAPS,     /* host heartbeat sequence jumps (lost heartbeats; not a fault) */
     SCARA_CNT_BUS_OFF,
     SCARA_CNT_BUS_PASSIVE,
     SCARA_CNT_RX_OVERFLOW,
@@ -94,6 +100,7 @@ typedef enum
     SCARA_CNT_UPLOAD_TIMEOUTS,
     SCARA_CNT_CTRL_DUP,        /* repeated commands answered idempotently */
     SCARA_CNT_CTRL_REJECTED,   /* commands answered with ERR */
+    SCARA_CNT_HB_FOREIGN,      /* host heartbeats of another host run while armed or running */
     SCARA_CNT_LAST
 } scara_drive_counter_t;
 
@@ -112,6 +119,16 @@ typedef struct
     void (*align_tick)(void *user, uint32_t t_us);
 } scara_drive_port_t;
 
+/* The port's measuring inputs, optional (set with scara_drive_set_sensors; a NULL one reads as
+ * 0), read with port.user once per log record: the joint's encoder position in counts (any
+ * origin; a record keeps its low 24 bits) and the measured armature current in milliamperes.
+ * Kept apart from scara_drive_port_t so that a port without sensors needs no change. */
+typedef struct
+{
+    int32_t (*encoder_counts)(void *user);
+    int32_t (*current_ma)(void *user);
+} scara_drive_sensors_t;
+
 typedef struct
 {
     uint8_t node;               /* CAN node 1..126 */
@@ -128,9 +145,18 @@ typedef struct
     int32_t v_limit_uv;         /* hardware limit: max_abs * lsb_uv must not exceed it */
 } scara_drive_config_t;
 
+/* A queued frame without what only received frames need (flags, time stamp): 12 bytes a slot
+ * instead of 20, which the Cortex-M RAM budget notices. */
 typedef struct
 {
-    scara_frame_t q[SCARA_DRIVE_TXQ];
+    uint16_t id;
+    uint8_t len;
+    uint8_t data[8];
+} scara_drive_txq_entry_t;
+
+typedef struct
+{
+    scara_drive_txq_entry_t q[SCARA_DRIVE_TXQ];
     uint8_t head;
     uint8_t count;
 } scara_drive_txq_t;
@@ -139,6 +165,7 @@ typedef struct
 {
     scara_drive_config_t cfg;
     scara_drive_port_t port;
+    scara_drive_sensors_t sensors;
     scara_drive_state_t state;
     uint16_t fault;              /* latched EMCY code, 0 if none */
     uint32_t cnt[SCARA_CNT_LAST];
@@ -172,10 +199,13 @@ typedef struct
     uint32_t armed_us;
     uint32_t last_run_status_us;
 
-    /* supervision */
+    /* supervision: the host run that armed the drive (its token) is the only one whose
+     * heartbeats keep it ARMED or RUNNING */
     bool host_seen;
     bool host_alive;
     uint8_t host_seq;
+    uint16_t host_token;         /* HostToken of the last heartbeat accepted */
+    uint16_t run_token;          /* ArmToken of the run armed (ARMED/RUNNING only) */
     uint32_t host_hb_us;
     uint8_t hb_seq;
     uint32_t last_hb_us;
@@ -183,6 +213,12 @@ typedef struct
     bool bus_passive_seen;
     bool bad_len_reported;
     uint8_t last_result_kind;    /* SCARA_KIND_LOADED or _DONE, 0 if none */
+
+    /* log records (CTRL LOG): one LOG frame every log_decimation ticks, 0 = off */
+    uint8_t log_decimation;
+    bool log_always;             /* also outside RUNNING */
+    uint32_t log_ticks;          /* ticks since logging was switched on (outside RUNNING) */
+    int32_t out_uv;              /* the voltage applied now */
 
     scara_drive_txq_t txq;
     uint8_t blob[SCARA_DRIVE_BLOB_MAX];
@@ -197,6 +233,10 @@ void scara_drive_default_config(scara_drive_config_t *cfg, uint8_t node);
 bool scara_drive_init(scara_drive_t *d, const scara_drive_config_t *cfg,
                       const scara_drive_port_t *port);
 
+/* Give the drive its measuring inputs (copied; survives an NMT reset, not scara_drive_init).
+ * NULL clears them. */
+void scara_drive_set_sensors(scara_drive_t *d, const scara_drive_sensors_t *sensors);
+
 /* One received frame (any identifier; frames for others are counted and ignored). */
 void scara_drive_rx(scara_drive_t *d, const scara_frame_t *frame);
 
@@ -206,6 +246,11 @@ void scara_drive_tick(scara_drive_t *d);
 
 /* A controller event (bus-off, error passive, recovery, RX overflow). */
 void scara_drive_bus_event(scara_drive_t *d, scara_bus_event_t ev);
+
+/* The port itself stops the drive (a signal, a shutdown, a local stop input): 0 V at once,
+ * FAULT latched with EMCY SCARA_EMCY_HALT (detail passed through), announced on the bus.
+ * Safe to call in any state and more than once. */
+void scara_drive_halt(scara_drive_t *d, uint32_t detail);
 
 /* Read-only accessors. */
 scara_drive_state_t scara_drive_state(const scara_drive_t *d);

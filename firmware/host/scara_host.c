@@ -7,6 +7,13 @@
 #include "scara_proto.h"
 #include "scara_vtab.h"
 
+_Static_assert(SCARA_HOST_PH_UPLOAD == SCARA_HOST_ST_UPLOAD && SCARA_HOST_PH_ARM == SCARA_HOST_ST_ARM &&
+                   SCARA_HOST_PH_RUN == SCARA_HOST_ST_RUN && SCARA_HOST_PH_END == SCARA_HOST_ST_END,
+               "scara_host_phase_t must match the DBC's HostState values");
+
+/* ABORT goes out this many times: one lost copy must not leave a drive to its timeout. */
+#define ABORT_COPIES 3u
+
 /* ---- transmit ---------------------------------------------------------------------------- */
 
 static void flush(scara_host_t *e)
@@ -62,7 +69,9 @@ static void send_abort(scara_host_t *e)
     m.nmt_cmd = SCARA_NMT_ABORT;
     m.nmt_node = 0u; /* every node */
     (void)scara_proto_nmt_pack(b, &m, sizeof b);
-    queue(e, SCARA_PROTO_ID_NMT, b, SCARA_PROTO_LEN_NMT);
+    for (unsigned i = 0; i < ABORT_COPIES; i++) {
+        queue(e, SCARA_PROTO_ID_NMT, b, SCARA_PROTO_LEN_NMT);
+    }
 }
 
 static void send_host_hb(scara_host_t *e, uint64_t t)
@@ -71,6 +80,7 @@ static void send_host_hb(scara_host_t *e, uint64_t t)
     uint8_t b[8];
     hb.host_state = (uint8_t)e->phase;
     hb.host_seq = e->host_seq++;
+    hb.host_token = e->token;
     (void)scara_proto_host_hb_pack(b, &hb, sizeof b);
     e->last_hb_us = t;
     queue(e, SCARA_PROTO_ID_HOST_HB, b, SCARA_PROTO_LEN_HOST_HB);
@@ -112,7 +122,9 @@ static void fail(scara_host_t *e, scara_host_result_t r, const char *why, int no
     if (e->phase == SCARA_HOST_PH_END) {
         return;
     }
-    if (e->phase == SCARA_HOST_PH_ARM || e->phase == SCARA_HOST_PH_RUN) {
+    if (r == SCARA_HOST_E_BUS) {
+        e->txq_count = 0u; /* a bus-off controller sends nothing, not even ABORT */
+    } else if (e->phase == SCARA_HOST_PH_ARM || e->phase == SCARA_HOST_PH_RUN) {
         send_abort(e); /* something may be armed or moving */
     } else {
         for (unsigned i = 0; i < e->n; i++) {
@@ -178,14 +190,13 @@ static void on_ack(scara_host_t *e, scara_host_node_t *n, const scara_proto_stat
     if (s->ack_next_seg < n->acked) {
         return; /* a stale, late acknowledgement: acknowledgements only move forward */
     }
-    if (s->ack_next_seg > n->acked || (s->ack_flags & SCARA_ACK_F_REPLY) != 0u) {
+    if (s->ack_next_seg > n->acked || s->ack_reply != 0u) {
         n->last_progress_us = t;
         n->ack_timeouts = 0u;
     }
     n->acked = s->ack_next_seg;
-    if ((s->ack_flags & (SCARA_ACK_F_NACK | SCARA_ACK_F_REPLY)) != 0u ||
-        n->next_send < n->acked) {
-        if ((s->ack_flags & SCARA_ACK_F_NACK) != 0u) {
+    if (s->ack_nack != 0u || s->ack_reply != 0u || n->next_send < n->acked) {
+        if (s->ack_nack != 0u) {
             n->nacks++;
         }
         n->next_send = n->acked; /* go back to the first missing segment */
@@ -230,6 +241,10 @@ static void on_err(scara_host_t *e, scara_host_node_t *n, const scara_proto_stat
         return;
     case SCARA_ERR_BAD_CRC:
         fail(e, SCARA_HOST_E_CRC, "drive's CRC of the table differs", n->cfg.node);
+        return;
+    case SCARA_ERR_BAD_TOKEN:
+        fail(e, SCARA_HOST_E_FAULT, "drive refused the run token (armed by another host?)",
+             n->cfg.node);
         return;
     case SCARA_ERR_FAULTED:
         fail(e, SCARA_HOST_E_FAULT, "drive is in FAULT", n->cfg.node);
@@ -329,8 +344,15 @@ static void on_hb(scara_host_t *e, scara_host_node_t *n, const scara_frame_t *f,
                  n->cfg.node);
         }
     }
+    if (hb.state == SCARA_ST_DONE && n->phase == SCARA_HOST_N_RUN && n->hb_state != SCARA_ST_DONE) {
+        n->last_ctrl_us = t - e->opt.ctrl_retry_us; /* DONE report lost? ask at once */
+    }
     if (hb.state == SCARA_ST_ARMED && n->phase == SCARA_HOST_N_ARMED) {
         n->armed_hbs++;
+    }
+    if ((hb.state == SCARA_ST_RUNNING || hb.state == SCARA_ST_DONE) &&
+        n->phase == SCARA_HOST_N_RUN) {
+        n->running_seen = true; /* START confirmed, even if every RUN status was lost */
     }
     n->hb_seen = true;
     n->hb_seq = hb.seq;
@@ -492,6 +514,29 @@ static void poll_upload(scara_host_t *e, uint64_t t)
     }
 }
 
+/* START is one broadcast frame, so that every drive sees it at one bit time; a lost copy
+ * would leave a drive ARMED, so copies follow every start_copy_gap_us. Each names the same
+ * instant (sample 0 at start_us + start_delay_us): its delay is shortened by its own lateness.
+ * A drive takes the first copy it gets and ignores the others (same token). */
+static void send_start_copies(scara_host_t *e, uint64_t t)
+{
+    while (e->start_sent < e->opt.start_copies &&
+           t - e->start_us >= (uint64_t)e->start_sent * e->opt.start_copy_gap_us) {
+        const uint64_t late = e->start_sent == 0u ? 0u : t - e->start_us;
+        e->start_sent++;
+        if (late != 0u && late + e->opt.period_us >= e->opt.start_delay_us) {
+            e->start_sent = e->opt.start_copies; /* too close to sample 0 for another copy */
+            return;
+        }
+        scara_proto_ctrl_t c;
+        memset(&c, 0, sizeof c);
+        c.opcode = SCARA_OP_START;
+        c.start_token = e->token;
+        c.start_delay_us = (uint32_t)(e->opt.start_delay_us - late);
+        send_ctrl(e, 0u, &c);
+    }
+}
+
 static void poll_arm(scara_host_t *e, uint64_t t)
 {
     bool all = true;
@@ -502,9 +547,18 @@ static void poll_arm(scara_host_t *e, uint64_t t)
             if (retry_due(e, n, t)) {
                 scara_proto_ctrl_t c;
                 memset(&c, 0, sizeof c);
+                if (e->opt.log_decimation != 0u) {
+                    /* before every ARM attempt, so that the run it arms is logged */
+                    c.opcode = SCARA_OP_LOG;
+                    c.sid = n->sid;
+                    c.log_decimation = e->opt.log_decimation;
+                    send_ctrl(e, n->cfg.node, &c);
+                    memset(&c, 0, sizeof c);
+                }
                 c.opcode = SCARA_OP_ARM;
                 c.sid = n->sid;
                 c.arm_crc = n->cfg.table_crc;
+                c.arm_token = e->token;
                 send_ctrl(e, n->cfg.node, &c);
             }
         }
@@ -515,40 +569,48 @@ static void poll_arm(scara_host_t *e, uint64_t t)
         all = e->node[i].armed_hbs >= 2u;
     }
     if (all && e->phase == SCARA_HOST_PH_ARM) {
-        scara_proto_ctrl_t c;
-        memset(&c, 0, sizeof c);
-        c.opcode = SCARA_OP_START;
-        c.start_token = e->token;
-        c.start_delay = e->opt.start_delay_ticks;
-        send_ctrl(e, 0u, &c); /* one broadcast frame: every drive sees it at the same bit */
         e->start_us = t;
+        e->start_sent = 0u;
         e->phase = SCARA_HOST_PH_RUN;
         for (unsigned i = 0; i < e->n; i++) {
             e->node[i].phase = SCARA_HOST_N_RUN;
             e->node[i].ctrl_tries = 0u;
             e->node[i].last_ctrl_us = t;
         }
+        send_start_copies(e, t);
     }
+}
+
+/* Drive heartbeat silence that fails a run: a drive past its table (DONE) beats at the idle
+ * rate, so a lost DONE report must not look like a dead drive. */
+static uint64_t drive_hb_limit(const scara_host_t *e, const scara_host_node_t *n)
+{
+    if (n->hb_state == SCARA_ST_ARMED || n->hb_state == SCARA_ST_RUNNING) {
+        return e->opt.drive_hb_timeout_us;
+    }
+    return (uint64_t)e->opt.drive_hb_timeout_us + 3u * SCARA_PROTO_HB_IDLE_PERIOD_US;
 }
 
 static void poll_run(scara_host_t *e, uint64_t t)
 {
     bool all_done = true;
-    const uint64_t span = (uint64_t)e->opt.period_us *
-                          ((uint64_t)e->opt.start_delay_ticks + e->node[0].cfg.n_samples);
+    send_start_copies(e, t);
+    const uint64_t span = (uint64_t)e->opt.start_delay_us +
+                          (uint64_t)e->opt.period_us * e->node[0].cfg.n_samples;
     for (unsigned i = 0; i < e->n && e->phase == SCARA_HOST_PH_RUN; i++) {
         scara_host_node_t *n = &e->node[i];
         if (n->phase == SCARA_HOST_N_DONE) {
             continue;
         }
         all_done = false;
-        if (!n->running_seen && t - e->start_us > e->opt.run_confirm_us +
-                                                  (uint64_t)e->opt.period_us * e->opt.start_delay_ticks) {
+        if (!n->running_seen &&
+            t - e->start_us > (uint64_t)e->opt.run_confirm_us + e->opt.start_delay_us) {
             fail(e, SCARA_HOST_E_TIMEOUT, "drive did not confirm START", n->cfg.node);
-        } else if (t - n->last_hb_us > e->opt.drive_hb_timeout_us) {
+        } else if (t - n->last_hb_us > drive_hb_limit(e, n)) {
             fail(e, SCARA_HOST_E_TIMEOUT, "drive heartbeat lost during the run", n->cfg.node);
-        } else if (t - e->start_us > span + 200000u && retry_due(e, n, t)) {
-            ctrl_simple(e, n, SCARA_OP_QUERY, SCARA_QUERY_RESULT); /* DONE lost? ask again */
+        } else if ((n->hb_state == SCARA_ST_DONE || t - e->start_us > span + 200000u) &&
+                   retry_due(e, n, t)) {
+            ctrl_simple(e, n, SCARA_OP_QUERY, SCARA_QUERY_RESULT); /* DONE lost: ask again */
         }
     }
     if (e->phase != SCARA_HOST_PH_RUN) {
@@ -590,11 +652,29 @@ static void poll_run(scara_host_t *e, uint64_t t)
     }
 }
 
+/* The host heartbeat: every hb_period_us once something is armed or moving (it is what keeps
+ * a drive going); during the upload, where it only tells the drives a host exists, every
+ * UPLOAD_HB_FACTOR periods, to leave the bus to the DATA frames. A change of phase sends one
+ * at once, so an armed drive never waits a slow period for it. */
+#define UPLOAD_HB_FACTOR 5u
+
+static void poll_host_hb(scara_host_t *e, uint64_t t)
+{
+    if (e->phase == SCARA_HOST_PH_END) {
+        return;
+    }
+    const uint64_t period = e->phase == SCARA_HOST_PH_UPLOAD
+                                ? (uint64_t)UPLOAD_HB_FACTOR * e->opt.hb_period_us
+                                : e->opt.hb_period_us;
+    if (t - e->last_hb_us >= period || e->phase != e->hb_phase) {
+        e->hb_phase = e->phase;
+        send_host_hb(e, t);
+    }
+}
+
 scara_host_result_t scara_host_poll(scara_host_t *e, uint64_t now_us)
 {
-    if (e->phase != SCARA_HOST_PH_END && now_us - e->last_hb_us >= e->opt.hb_period_us) {
-        send_host_hb(e, now_us);
-    }
+    poll_host_hb(e, now_us);
     switch (e->phase) {
     case SCARA_HOST_PH_UPLOAD:
         poll_upload(e, now_us);
@@ -622,8 +702,8 @@ void scara_host_bus_fault(scara_host_t *e, const char *why, uint64_t now_us)
 void scara_host_abort(scara_host_t *e, const char *why, uint64_t now_us)
 {
     (void)now_us;
-    if (e->phase != SCARA_HOST_PH_END) {
-        send_abort(e);
+    if (e->phase == SCARA_HOST_PH_UPLOAD) {
+        send_abort(e); /* fail() only aborts once something may be armed */
     }
     fail(e, SCARA_HOST_E_FAULT, why, 0);
 }
@@ -634,14 +714,16 @@ void scara_host_default_opts(scara_host_opts_t *o)
 {
     memset(o, 0, sizeof *o);
     o->period_us = 1000u;
-    o->hb_period_us = 20000u;
+    o->hb_period_us = SCARA_PROTO_HOST_HB_PERIOD_US;
     o->window = 64u;
     o->ack_timeout_us = 30000u;
     o->max_ack_timeouts = 20u;
     o->ctrl_retry_us = 100000u;
     o->max_ctrl_tries = 20u;
     o->max_uploads = 4u;
-    o->start_delay_ticks = 50u;
+    o->start_delay_us = 50000u;
+    o->start_copies = 5u;
+    o->start_copy_gap_us = 2000u;
     o->drive_hb_timeout_us = 200000u;
     o->run_confirm_us = 100000u;
     o->max_skew = 4u;
@@ -657,9 +739,10 @@ void scara_host_init(scara_host_t *e, const scara_host_opts_t *opt, const scara_
     e->user = user;
     e->n = n > SCARA_HOST_MAX_NODES ? SCARA_HOST_MAX_NODES : n;
     e->t0_us = now_us;
-    e->last_hb_us = now_us - opt->hb_period_us;
+    e->last_hb_us = now_us;
+    e->hb_phase = SCARA_HOST_PH_END; /* the first poll sends a heartbeat */
     e->result = SCARA_HOST_PENDING;
-    e->token = (uint16_t)(0x5A00u | opt->sid_seed);
+    e->token = opt->run_token != 0u ? opt->run_token : (uint16_t)(0x5A00u | opt->sid_seed);
     for (unsigned i = 0; i < e->n; i++) {
         scara_host_node_t *nd = &e->node[i];
         nd->cfg = nodes[i];

@@ -33,6 +33,7 @@
 #define SCARA_PROTO_FN_STATUS (SCARA_CAN_STATUS_N1_FRAME_ID - 1u) /* 0x180 + n */
 #define SCARA_PROTO_FN_CTRL (SCARA_CAN_CTRL_N1_FRAME_ID - 1u)     /* 0x200 + n */
 #define SCARA_PROTO_FN_DATA (SCARA_CAN_DATA_N1_FRAME_ID - 1u)     /* 0x280 + n */
+#define SCARA_PROTO_FN_LOG (SCARA_CAN_LOG_N1_FRAME_ID - 1u)       /* 0x380 + n */
 #define SCARA_PROTO_FN_HB (SCARA_CAN_HB_N1_FRAME_ID - 1u)         /* 0x700 + n */
 #define SCARA_PROTO_NODE_MASK 0x7Fu
 #define SCARA_PROTO_FN_MASK 0x780u
@@ -45,6 +46,11 @@
 #define SCARA_PROTO_LEN_STATUS SCARA_CAN_STATUS_N1_LENGTH
 #define SCARA_PROTO_LEN_EMCY SCARA_CAN_EMCY_N1_LENGTH
 #define SCARA_PROTO_LEN_HB SCARA_CAN_HB_N1_LENGTH
+#define SCARA_PROTO_LEN_LOG SCARA_CAN_LOG_N1_LENGTH
+
+/* Periods of the cyclic frames (the DBC's GenMsgCycleTime, in microseconds). */
+#define SCARA_PROTO_HOST_HB_PERIOD_US (1000u * SCARA_CAN_HOST_HB_CYCLE_TIME_MS)
+#define SCARA_PROTO_HB_IDLE_PERIOD_US (1000u * SCARA_CAN_HB_N1_CYCLE_TIME_MS)
 
 /* Bytes of upload blob per DATA frame (Data:48 in the DBC). */
 #define SCARA_PROTO_SEG_BYTES 6u
@@ -59,6 +65,7 @@ typedef struct scara_can_data_n1_t scara_proto_data_t;
 typedef struct scara_can_status_n1_t scara_proto_status_t;
 typedef struct scara_can_emcy_n1_t scara_proto_emcy_t;
 typedef struct scara_can_hb_n1_t scara_proto_hb_t;
+typedef struct scara_can_log_n1_t scara_proto_log_t;
 #define scara_proto_nmt_pack scara_can_nmt_pack
 #define scara_proto_nmt_unpack scara_can_nmt_unpack
 #define scara_proto_host_hb_pack scara_can_host_hb_pack
@@ -73,6 +80,8 @@ typedef struct scara_can_hb_n1_t scara_proto_hb_t;
 #define scara_proto_emcy_unpack scara_can_emcy_n1_unpack
 #define scara_proto_hb_pack scara_can_hb_n1_pack
 #define scara_proto_hb_unpack scara_can_hb_n1_unpack
+#define scara_proto_log_pack scara_can_log_n1_pack
+#define scara_proto_log_unpack scara_can_log_n1_unpack
 
 /* ---- named values (DBC VAL_ tables) ------------------------------------------------------ */
 #define SCARA_NMT_ABORT SCARA_CAN_NMT_NMT_CMD_ABORT_CHOICE
@@ -87,6 +96,7 @@ typedef struct scara_can_hb_n1_t scara_proto_hb_t;
 #define SCARA_OP_QUERY SCARA_CAN_CTRL_N1_OPCODE_QUERY_CHOICE
 #define SCARA_OP_ACK_REQ SCARA_CAN_CTRL_N1_OPCODE_ACK_REQ_CHOICE
 #define SCARA_OP_CANCEL SCARA_CAN_CTRL_N1_OPCODE_CANCEL_CHOICE
+#define SCARA_OP_LOG SCARA_CAN_CTRL_N1_OPCODE_LOG_CHOICE
 
 #define SCARA_KIND_UPLOAD_ACK SCARA_CAN_STATUS_N1_KIND_UPLOAD_ACK_CHOICE
 #define SCARA_KIND_LOADED SCARA_CAN_STATUS_N1_KIND_LOADED_CHOICE
@@ -120,32 +130,28 @@ typedef struct scara_can_hb_n1_t scara_proto_hb_t;
 #define SCARA_ERR_NOT_ALIVE SCARA_CAN_STATUS_N1_ERR_CODE_NOT_ALIVE_CHOICE
 #define SCARA_ERR_FAULTED SCARA_CAN_STATUS_N1_ERR_CODE_FAULTED_CHOICE
 #define SCARA_ERR_BAD_CRC SCARA_CAN_STATUS_N1_ERR_CODE_BAD_CRC_CHOICE
+#define SCARA_ERR_BAD_TOKEN SCARA_CAN_STATUS_N1_ERR_CODE_BAD_TOKEN_CHOICE
 
-/* UPLOAD_ACK AckFlags bits. */
-#define SCARA_ACK_F_NACK 0x01u     /* a gap was seen: resend from AckNextSeg (go-back-N) */
-#define SCARA_ACK_F_COMPLETE 0x02u /* every segment is in */
-#define SCARA_ACK_F_REPLY 0x04u    /* answer to ACK_REQ or to a repeated BEGIN */
-
-/* HB Flags bits. */
-#define SCARA_HB_F_FAULT 0x01u      /* a fault is latched (Fault = its code) */
-#define SCARA_HB_F_HOST_ALIVE 0x02u /* the host heartbeat is being received */
-#define SCARA_HB_F_LOADED 0x04u     /* a verified table is in RAM */
-#define SCARA_HB_F_BUS_ERR 0x08u    /* the controller reported error passive since boot */
+/* Host states (HOST_HB HostState). */
+#define SCARA_HOST_ST_UPLOAD SCARA_CAN_HOST_HB_HOST_STATE_UPLOAD_CHOICE
+#define SCARA_HOST_ST_ARM SCARA_CAN_HOST_HB_HOST_STATE_ARM_CHOICE
+#define SCARA_HOST_ST_RUN SCARA_CAN_HOST_HB_HOST_STATE_RUN_CHOICE
+#define SCARA_HOST_ST_END SCARA_CAN_HOST_HB_HOST_STATE_END_CHOICE
 
 /* QUERY QueryWhat values. */
 #define SCARA_QUERY_INFO 0u
 #define SCARA_QUERY_COUNTERS 1u
 #define SCARA_QUERY_RESULT 2u /* repeat the last LOADED or DONE */
 
-/* Emergency codes (EMCY Code, HB Fault): CiA 301 classes where one fits. */
-#define SCARA_EMCY_NONE 0x0000u
-#define SCARA_EMCY_RX_OVERFLOW 0x8110u
-#define SCARA_EMCY_ERROR_PASSIVE 0x8120u /* reported, not latched */
-#define SCARA_EMCY_HB_LOST 0x8130u
-#define SCARA_EMCY_BUS_OFF 0x8140u       /* sent again when the bus has recovered */
-#define SCARA_EMCY_BAD_LENGTH 0x8210u    /* reported once per fault-free period */
-#define SCARA_EMCY_MISSED_TICK 0xFF05u
-#define SCARA_EMCY_ABORT 0xFF07u
-#define SCARA_EMCY_HB_SEQUENCE 0xFF08u   /* host heartbeats lost (sequence gap) while active */
+/* Emergency codes (EMCY Code, HB Fault; CiA 301 classes where one fits). */
+#define SCARA_EMCY_NONE SCARA_CAN_EMCY_N1_CODE_NONE_CHOICE
+#define SCARA_EMCY_RX_OVERFLOW SCARA_CAN_EMCY_N1_CODE_RX_OVERFLOW_CHOICE     /* 0x8110 */
+#define SCARA_EMCY_ERROR_PASSIVE SCARA_CAN_EMCY_N1_CODE_ERROR_PASSIVE_CHOICE /* 0x8120, reported only */
+#define SCARA_EMCY_HB_LOST SCARA_CAN_EMCY_N1_CODE_HB_LOST_CHOICE             /* 0x8130 */
+#define SCARA_EMCY_BUS_OFF SCARA_CAN_EMCY_N1_CODE_BUS_OFF_CHOICE /* 0x8140, again on recovery */
+#define SCARA_EMCY_BAD_LENGTH SCARA_CAN_EMCY_N1_CODE_BAD_LENGTH_CHOICE /* 0x8210, once per period */
+#define SCARA_EMCY_MISSED_TICK SCARA_CAN_EMCY_N1_CODE_MISSED_TICK_CHOICE /* 0xFF05 */
+#define SCARA_EMCY_ABORT SCARA_CAN_EMCY_N1_CODE_ABORT_CHOICE             /* 0xFF07 */
+#define SCARA_EMCY_HALT SCARA_CAN_EMCY_N1_CODE_HALT_CHOICE /* 0xFF09, stopped by its own port */
 
 #endif /* SCARA_PROTO_H */

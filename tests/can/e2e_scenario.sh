@@ -3,10 +3,14 @@
 #
 #   1. scara-stream uploads a 2 x 15000-sample table to two scara-drive processes and plays
 #      it; candump -L logs the whole bus (decoded later with the DBC).
-#   2. the python-can streamer (tools/can/stream.py) drives a C drive (interop), while the
-#      python logger writes .asc and .blf.
-#   3. the C streamer is run again with --clear-faults against a drive left in FAULT by a
-#      host killed mid-run (S3 on a real socket).
+#   2. the python-can streamer (scara-can-stream) drives a C drive (interop), while python-can's
+#      own logger records the bus as .asc (converted to .blf with python-can's logconvert).
+#   3. the host is killed mid-run while an impostor goes on with its heartbeats (issue 12
+#      item 2): the drive faults anyway; then the C streamer runs again with --clear-faults.
+#   4. a drive playing is sent SIGTERM: it applies 0 V before it exits (issue 12 item 6).
+#   5. a logged run (--log-decimation 4, the sim-drive's --motor model) recorded with
+#      `python -m can.logger` as a candump .log; its report goes to /dev/full, which must
+#      fail loudly and stay a device (issue 12 item 8).
 # Results go to $VCAN_OUT (or build/can-e2e); tests/py/test_can_e2e.py checks them.
 # Usage: e2e_scenario.sh [--bench]   (--bench: step 1 only)
 set -u
@@ -15,11 +19,11 @@ OUT=${VCAN_OUT:-build/can-e2e}
 mkdir -p "$OUT"
 PY=.venv/bin/python
 IF=vcan0
-# The VM is emulated (TCG): processes can stall for tens of milliseconds, so the sim-drives
-# get generous tick slack and heartbeat timeouts here; the real-time limits are tested
-# deterministically in tests/firmware/test_fw_faults.c.
-SLACK=${E2E_TICK_SLACK_US:-1000000}
-HBMS=${E2E_HB_TIMEOUT_MS:-1000}
+# The VM is emulated (TCG): processes can stall, for over a second when other VMs share the
+# two cores, so the sim-drives get generous tick slack and heartbeat timeouts here; the
+# real-time limits are tested deterministically in tests/firmware/test_fw_faults.c.
+SLACK=${E2E_TICK_SLACK_US:-3000000}
+HBMS=${E2E_HB_TIMEOUT_MS:-3000}
 bench=0
 [ "${1:-}" = "--bench" ] && bench=1
 echo "mode=${VCAN_MODE:-?} kernel=$(uname -r)" >"$OUT/env.txt"
@@ -30,6 +34,22 @@ $PY tests/can/make_table.py "$OUT/small.vtab" --joints 1 --samples 2000
 candump -L -r 16777216 "$IF" >"$OUT/run.log" 2>"$OUT/candump.err" &
 dump=$!
 sleep 0.3
+# python-can's own logger, stoppable with SIGINT although a background job of a script (which
+# starts with SIGINT ignored, and then Python would not turn it into KeyboardInterrupt). exec:
+# $! is then python itself.
+can_logger() {
+    exec $PY -c 'import runpy, signal
+signal.signal(signal.SIGINT, signal.default_int_handler)
+runpy.run_module("can.logger", run_name="__main__", alter_sys=True)' "$@"
+}
+wait_for() { # FILE: until it exists (at most 60 s)
+    local i
+    for ((i = 0; i < 600; i++)); do
+        [ -e "$1" ] && return 0
+        sleep 0.1
+    done
+    echo "e2e: $1 did not appear" >&2
+}
 drive() { # node log extra...
     local n=$1 log=$2
     shift 2
@@ -44,41 +64,73 @@ drive 2 "$OUT/drive2.log" --exit-on-done
 d2=$!
 sleep 0.3
 build/bin/scara-stream "$OUT/table.vtab" --if "$IF" --nodes 1,2 --report "$OUT/stream.json" \
-    --hb-timeout-ms 1500 --max-skew 1000 2>"$OUT/stream.err"
+    --hb-timeout-ms 4500 --max-skew 5000 2>"$OUT/stream.err"
 echo $? >"$OUT/stream.rc"
 wait $d1; echo $? >"$OUT/drive1.rc"
 wait $d2; echo $? >"$OUT/drive2.rc"
 
 if [ "$bench" = 0 ]; then
-    # ---- 2: python-can streamer -> C drive, python logger in .asc and .blf -----------------
-    $PY tools/can/logger.py --if "$IF" -o "$OUT/py.asc" -o "$OUT/py.blf" --duration 8 \
+    # ---- 2: python-can streamer -> C drive, python-can's logger in .asc (and .blf) ---------
+    can_logger -i socketcan -c "$IF" -f "$OUT/py.asc" >"$OUT/logger.out" \
         2>"$OUT/logger.err" &
     lg=$!
-    sleep 0.5
+    wait_for "$OUT/py.asc" # python starts slowly under emulation
     drive 1 "$OUT/drive_py.log" --exit-on-done
     d1=$!
     sleep 0.3
-    $PY tools/can/stream.py "$OUT/small.vtab" --if "$IF" --nodes 1 --report "$OUT/pystream.json" \
-        2>"$OUT/pystream.err"
+    .venv/bin/scara-can-stream "$OUT/small.vtab" -i socketcan -c "$IF" --nodes 1 \
+        --report "$OUT/pystream.json" 2>"$OUT/pystream.err"
     echo $? >"$OUT/pystream.rc"
     wait $d1; echo $? >"$OUT/drive_py.rc"
-    wait $lg; echo $? >"$OUT/logger.rc"
+    kill -INT $lg; wait $lg; echo $? >"$OUT/logger.rc"
+    $PY -m can.logconvert "$OUT/py.asc" "$OUT/py.blf" >"$OUT/logconvert.out" 2>&1
+    echo $? >"$OUT/logconvert.rc"
 
-    # ---- 3: host killed mid-run, drive goes safe; a new host clears and runs ---------------
+    # ---- 3: host killed mid-run, an impostor keeps beating; the drive goes safe anyway; a
+    #         new host clears and runs ---------------------------------------------------------
     drive 1 "$OUT/drive_kill.log"
     d1=$!
-    sleep 0.3
+    $PY tests/can/impostor.py -c "$IF" --seconds 6 --ready "$OUT/impostor.ready" \
+        >"$OUT/impostor.out" 2>&1 &
+    imp=$!
+    wait_for "$OUT/impostor.ready"
     build/bin/scara-stream "$OUT/table.vtab" --if "$IF" --nodes 1 --quiet 2>"$OUT/kill1.err" &
     s=$!
     sleep 4 # upload (< 2 s even under emulation), then a few seconds into the 15 s run
     kill -KILL $s 2>/dev/null
     wait $s 2>/dev/null
-    sleep 1.5 # > the drive's heartbeat timeout
+    wait $imp; echo $? >"$OUT/impostor.rc" # 6 s of its heartbeats > the drive's timeout
     build/bin/scara-stream "$OUT/small.vtab" --if "$IF" --nodes 1 --clear-faults \
         --report "$OUT/kill2.json" 2>"$OUT/kill2.err"
     echo $? >"$OUT/kill2.rc"
     sleep 0.3
     kill -TERM $d1; wait $d1
+
+    # ---- 4: SIGTERM to a drive that is playing: 0 V before it exits ------------------------
+    drive 1 "$OUT/drive_term.log"
+    d1=$!
+    sleep 0.3
+    build/bin/scara-stream "$OUT/table.vtab" --if "$IF" --nodes 1 --quiet 2>"$OUT/term.err" &
+    s=$!
+    sleep 5 # upload, then about three seconds into the 15 s run
+    kill -TERM $d1; wait $d1; echo $? >"$OUT/drive_term.rc"
+    wait $s; echo $? >"$OUT/term.rc"
+
+    # ---- 5: a logged run recorded by python-can; the report into /dev/full ------------------
+    can_logger -i socketcan -c "$IF" -f "$OUT/ident.log" >"$OUT/ident_logger.out" \
+        2>"$OUT/ident_logger.err" &
+    lg=$!
+    wait_for "$OUT/ident.log"
+    drive 1 "$OUT/drive_ident.log" --exit-on-done --motor
+    d1=$!
+    sleep 0.3
+    build/bin/scara-stream "$OUT/small.vtab" --if "$IF" --nodes 1 --log-decimation 4 \
+        --report /dev/full --quiet 2>"$OUT/ident.err"
+    echo $? >"$OUT/ident.rc"
+    wait $d1; echo $? >"$OUT/drive_ident.rc"
+    sleep 0.3
+    kill -INT $lg; wait $lg; echo $? >"$OUT/ident_logger.rc"
+    stat -c %F /dev/full >"$OUT/devfull.type"
 fi
 sleep 0.3
 kill -INT $dump 2>/dev/null

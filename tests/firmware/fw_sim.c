@@ -83,6 +83,10 @@ static void drv_align(void *user, uint32_t t_us)
 static bool host_send(void *user, const scara_frame_t *f)
 {
     sim_t *s = user;
+    if (s->host_bus_off) {
+        s->host_tx_while_off++;
+        return false; /* a bus-off controller transmits nothing */
+    }
     if (q_full(&s->host_txq) || s->host_txq.count >= 64u) {
         return false; /* back-pressure, like ENOBUFS */
     }
@@ -186,6 +190,21 @@ void sim_host_inject(sim_t *s, const scara_frame_t *f)
     q_push(&s->host_txq, f);
 }
 
+bool sim_played_prefix_matches(const sim_t *s, int i)
+{
+    const sim_drive_t *sd = &s->d[i];
+    scara_vtab_header_t h;
+    if (scara_vtab_check(s->table, s->table_len, &h) != SCARA_OK || sd->played_n > h.n_samples) {
+        return false;
+    }
+    for (uint32_t k = 0; k < sd->played_n; k++) {
+        if (sd->played[k] != scara_vtab_sample(s->table, &h, sd->drv.cfg.joint, k)) {
+            return false;
+        }
+    }
+    return true;
+}
+
 bool sim_played_matches(const sim_t *s, int i)
 {
     const sim_drive_t *sd = &s->d[i];
@@ -265,6 +284,9 @@ static void bus_step(sim_t *s)
     s->bus_bits += bits;
     s->frames++;
     s->frames_by_fn[(f.id >> 7) & 15u]++;
+    if (f.id == SCARA_PROTO_ID_CTRL_ALL && f.data[0] == SCARA_OP_START) {
+        s->start_frames++;
+    }
     s->bus_free_us = s->t + bits; /* 1 bit = 1 us at 1 Mbit/s */
     if (winner != SIM_HOST) {
         deliver(s, winner, SIM_HOST, &f);

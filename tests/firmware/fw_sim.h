@@ -63,6 +63,8 @@ typedef struct sim
     scara_host_t host;
     bool host_active;     /* polled and receiving (false = dead or stopped) */
     bool host_started;
+    bool host_bus_off;    /* the host's controller is bus-off: nothing it sends reaches the bus */
+    uint32_t host_tx_while_off; /* send attempts while bus-off */
     sim_queue_t host_txq;
     scara_frame_t host_held;
     bool host_has_held;
@@ -77,6 +79,7 @@ typedef struct sim
     uint64_t bus_bits;        /* worst-case bits of every frame put on the bus */
     uint32_t frames;          /* frames put on the bus */
     uint32_t frames_by_fn[16];
+    uint32_t start_frames;    /* broadcast START frames put on the bus */
     const uint8_t *table;     /* the .vtab being played (for the bit-exact check) */
     uint32_t table_len;
 } sim_t;
@@ -95,6 +98,9 @@ scara_host_result_t sim_run(sim_t *s, uint64_t t_end_us, bool stop_on_result);
 uint32_t sim_rand(sim_t *s);
 /* Compare drive i's applied samples with the table, bit for bit; true if all n match. */
 bool sim_played_matches(const sim_t *s, int i);
+/* Compare what drive i applied so far (samples 0 .. played_n-1) with the table: true if every
+ * applied sample equals the table's (a failed run must still never play a wrong sample). */
+bool sim_played_prefix_matches(const sim_t *s, int i);
 /* Reboot drive i (power cycle: counters too). */
 void sim_reboot(sim_t *s, int i);
 /* Inject a frame as if sent by the host (goes through the bus and the fault hook). */

@@ -79,12 +79,23 @@ static void rx(uint32_t id, const uint8_t *b, uint8_t len)
     scara_drive_rx(&drv, &f);
 }
 
+/* the token of "our" host run in these tests */
+#define TOKEN 0x4242u
+
+static void host_hb_tok(uint8_t seq, uint16_t token)
+{
+    scara_proto_host_hb_t hb;
+    uint8_t b[8];
+    memset(&hb, 0, sizeof hb);
+    hb.host_seq = seq;
+    hb.host_token = token;
+    scara_proto_host_hb_pack(b, &hb, 8);
+    rx(SCARA_PROTO_ID_HOST_HB, b, SCARA_PROTO_LEN_HOST_HB);
+}
+
 static void host_hb(uint8_t seq)
 {
-    scara_proto_host_hb_t hb = {0, seq};
-    uint8_t b[8];
-    scara_proto_host_hb_pack(b, &hb, 8);
-    rx(SCARA_PROTO_ID_HOST_HB, b, 2);
+    host_hb_tok(seq, TOKEN);
 }
 
 static void ctrl(uint8_t node, scara_proto_ctrl_t *c)
@@ -102,9 +113,10 @@ static void op(uint8_t node, uint8_t opcode, uint8_t sid, uint32_t arg32)
     c.sid = sid;
     c.commit_crc = arg32;
     c.arm_crc = arg32;
+    c.arm_token = TOKEN;
     c.query_what = (uint8_t)arg32;
     c.start_token = (uint16_t)arg32;
-    c.start_delay = 2;
+    c.start_delay_us = 2000u;
     ctrl(node, &c);
 }
 
@@ -203,7 +215,7 @@ static void test_fw_drive_CleanRunPlaysTableBitForBit(void)
     TEST_ASSERT_NOT_NULL(ld);
     op(1, SCARA_OP_ARM, 7, blob_crc_joint);
     TEST_ASSERT_EQUAL(SCARA_DRV_ARMED, scara_drive_state(&drv));
-    op(0, SCARA_OP_START, 0, 0x1234);
+    op(0, SCARA_OP_START, 0, TOKEN);
     TEST_ASSERT_EQUAL(SCARA_DRV_RUNNING, scara_drive_state(&drv));
     for (unsigned i = 0; i < 3010u; i++) {
         if ((i % 20u) == 0u) {
@@ -275,7 +287,7 @@ static void test_fw_drive_GapAnswersOneNack(void)
     scara_proto_status_unpack(&st, txlog[ntx - 1].data, 8);
     TEST_ASSERT_EQUAL_UINT8(SCARA_KIND_UPLOAD_ACK, st.kind);
     TEST_ASSERT_EQUAL_UINT16(1, st.ack_next_seg);
-    TEST_ASSERT_TRUE((st.ack_flags & SCARA_ACK_F_NACK) != 0);
+    TEST_ASSERT_EQUAL_UINT8(1, st.ack_nack);
     TEST_ASSERT_EQUAL_UINT32(3, scara_drive_counter(&drv, SCARA_CNT_SEG_GAP));
 }
 
@@ -316,11 +328,11 @@ static void test_fw_drive_RepeatedCommandsAreIdempotent(void)
     op(1, SCARA_OP_ARM, 7, blob_crc_joint);
     op(1, SCARA_OP_ARM, 7, blob_crc_joint);
     TEST_ASSERT_EQUAL(SCARA_DRV_ARMED, scara_drive_state(&drv));
-    op(0, SCARA_OP_START, 0, 77);
+    op(0, SCARA_OP_START, 0, TOKEN);
     tick(10);
     const uint32_t k = scara_drive_index(&drv);
-    op(0, SCARA_OP_START, 0, 77); /* U3: START x3 never restarts */
-    op(0, SCARA_OP_START, 0, 77);
+    op(0, SCARA_OP_START, 0, TOKEN); /* U3: START x3 never restarts */
+    op(0, SCARA_OP_START, 0, TOKEN);
     tick(1);
     TEST_ASSERT_EQUAL_UINT32(k + 1u, scara_drive_index(&drv));
     uint8_t nmt[2] = {SCARA_NMT_ABORT, 0};
@@ -341,7 +353,8 @@ static void test_fw_drive_WrongLengthFramesCountedNoStateChange(void)
 {
     const uint32_t ids[] = {SCARA_PROTO_ID_NMT, SCARA_PROTO_ID_HOST_HB, SCARA_PROTO_ID_CTRL_ALL,
                             SCARA_PROTO_FN_CTRL | 1u, SCARA_PROTO_FN_DATA | 1u};
-    const uint8_t good[] = {2, 2, 8, 8, 8};
+    const uint8_t good[] = {SCARA_PROTO_LEN_NMT, SCARA_PROTO_LEN_HOST_HB, SCARA_PROTO_LEN_CTRL,
+                            SCARA_PROTO_LEN_CTRL, SCARA_PROTO_LEN_DATA};
     uint8_t b[8] = {SCARA_NMT_ABORT, 0, 0, 0, 0, 0, 0, 0};
     to_loaded(100);
     uint32_t bad = 0;
@@ -494,7 +507,7 @@ static void test_fw_drive_HeartbeatLossFaultsWithinOneTick(void)
 {
     to_loaded(3000);
     op(1, SCARA_OP_ARM, 7, blob_crc_joint);
-    op(0, SCARA_OP_START, 0, 5);
+    op(0, SCARA_OP_START, 0, TOKEN);
     const uint32_t last_hb = clk;
     unsigned ticks = 0;
     while (scara_drive_state(&drv) == SCARA_DRV_RUNNING && ticks < 1000u) {
@@ -509,24 +522,169 @@ static void test_fw_drive_HeartbeatLossFaultsWithinOneTick(void)
     TEST_ASSERT_EQUAL_UINT32(SCARA_PROTO_FN_EMCY | 1u, f->id);
 }
 
-static void test_fw_drive_HostHeartbeatSequenceGapFaults(void)
+/* Issue 12 item 7: lost host heartbeats are no fault while the silence stays short. */
+static void test_fw_drive_HostHeartbeatGapsCountedNotFaulted(void)
 {
     to_loaded(3000);
     op(1, SCARA_OP_ARM, 7, blob_crc_joint);
-    op(0, SCARA_OP_START, 0, 5);
+    op(0, SCARA_OP_START, 0, TOKEN);
     tick(10);
     host_hb(1);
     host_hb(2);
-    host_hb(5); /* two heartbeats missing */
+    tick(40);
+    host_hb(5); /* two heartbeats lost: 40 ms of silence, below the 60 ms timeout */
+    tick(40);
+    host_hb(9);
+    tick(10);
+    TEST_ASSERT_EQUAL(SCARA_DRV_RUNNING, scara_drive_state(&drv));
+    TEST_ASSERT_EQUAL_UINT32(2, scara_drive_counter(&drv, SCARA_CNT_HB_SEQ_GAPS));
+}
+
+/* Issue 12 item 2: once armed, only the arming run's heartbeats keep the drive going. */
+static void test_fw_drive_ForeignHostHeartbeatsDoNotKeepRunDrive(void)
+{
+    to_loaded(3000);
+    op(1, SCARA_OP_ARM, 7, blob_crc_joint);
+    op(0, SCARA_OP_START, 0, TOKEN);
+    tick(5);
+    host_hb(1);
+    const uint32_t last = clk;
+    for (uint8_t i = 0; i < 20u && scara_drive_state(&drv) == SCARA_DRV_RUNNING; i++) {
+        host_hb_tok((uint8_t)(2u + i), TOKEN + 1u); /* the next numbers, another host run */
+        tick(10);
+    }
     TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&drv));
-    TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_HB_SEQUENCE, scara_drive_fault(&drv));
+    TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_HB_LOST, scara_drive_fault(&drv));
+    TEST_ASSERT_TRUE(clk - last <= 60000u + 10000u);
+    TEST_ASSERT_TRUE(scara_drive_counter(&drv, SCARA_CNT_HB_FOREIGN) >= 5u);
+    TEST_ASSERT_EQUAL_UINT32(0, nonzero_outside_running);
+}
+
+static void test_fw_drive_ArmRequiresTheArmingHostsHeartbeat(void)
+{
+    to_loaded(100);
+    host_hb_tok(3, TOKEN + 7u); /* the last heartbeat heard is another host's */
+    op(1, SCARA_OP_ARM, 7, blob_crc_joint);
+    TEST_ASSERT_EQUAL(SCARA_DRV_LOADED, scara_drive_state(&drv));
+    TEST_ASSERT_EQUAL_UINT8(SCARA_ERR_NOT_ALIVE, last_err_code());
+    host_hb(4);
+    op(1, SCARA_OP_ARM, 7, blob_crc_joint);
+    TEST_ASSERT_EQUAL(SCARA_DRV_ARMED, scara_drive_state(&drv));
+}
+
+static void test_fw_drive_StartWithAnotherTokenRefused(void)
+{
+    to_loaded(100);
+    op(1, SCARA_OP_ARM, 7, blob_crc_joint);
+    op(0, SCARA_OP_START, 0, TOKEN ^ 0x0100u);
+    TEST_ASSERT_EQUAL(SCARA_DRV_ARMED, scara_drive_state(&drv));
+    TEST_ASSERT_EQUAL_UINT8(SCARA_ERR_BAD_TOKEN, last_err_code());
+    op(0, SCARA_OP_START, 0, TOKEN);
+    TEST_ASSERT_EQUAL(SCARA_DRV_RUNNING, scara_drive_state(&drv));
+}
+
+/* START copies: each names the same instant; the first one received counts. */
+static void test_fw_drive_LaterStartCopyNamesTheSameInstant(void)
+{
+    to_loaded(100);
+    op(1, SCARA_OP_ARM, 7, blob_crc_joint);
+    scara_proto_ctrl_t c;
+    memset(&c, 0, sizeof c);
+    c.opcode = SCARA_OP_START;
+    c.start_token = TOKEN;
+    clk += 4000u; /* copy 0 (delay 50 ms) was lost; copy 2 comes 4 ms later with 46 ms */
+    const uint32_t due = clk + 46000u;
+    c.start_delay_us = 46000u;
+    ctrl(0, &c);
+    TEST_ASSERT_EQUAL(SCARA_DRV_RUNNING, scara_drive_state(&drv));
+    TEST_ASSERT_EQUAL_UINT32(due, drv.start_us);
+    c.start_delay_us = 44000u; /* copy 3: ignored */
+    clk += 2000u;
+    ctrl(0, &c);
+    TEST_ASSERT_EQUAL_UINT32(due, drv.start_us);
+    TEST_ASSERT_EQUAL_UINT32(1, scara_drive_counter(&drv, SCARA_CNT_CTRL_DUP));
+}
+
+static void test_fw_drive_RxOverflowFaultsOnlyWhenActive(void)
+{
+    to_loaded(3000);
+    scara_drive_bus_event(&drv, SCARA_BUS_RX_OVERFLOW); /* LOADED: counted, no fault */
+    TEST_ASSERT_EQUAL(SCARA_DRV_LOADED, scara_drive_state(&drv));
+    op(1, SCARA_OP_ARM, 7, blob_crc_joint);
+    op(0, SCARA_OP_START, 0, TOKEN);
+    tick(20);
+    host_hb(1);
+    TEST_ASSERT_TRUE(nout > 10u);
+    const unsigned played = nout;
+    scara_drive_bus_event(&drv, SCARA_BUS_RX_OVERFLOW); /* RUNNING: a command may be lost */
+    TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&drv));
+    TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_RX_OVERFLOW, scara_drive_fault(&drv));
+    TEST_ASSERT_EQUAL_UINT32(2, scara_drive_counter(&drv, SCARA_CNT_RX_OVERFLOW));
+    scara_proto_emcy_t e;
+    scara_proto_emcy_unpack(&e, txlog[ntx - 1].data, 8);
+    TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_RX_OVERFLOW, e.code);
+    tick(10);
+    TEST_ASSERT_EQUAL_UINT(played, nout); /* nothing more played */
+    TEST_ASSERT_EQUAL_UINT32(0, nonzero_outside_running);
+}
+
+static void test_fw_drive_ErrorPassiveReportedOnceNotAFault(void)
+{
+    to_loaded(3000);
+    op(1, SCARA_OP_ARM, 7, blob_crc_joint);
+    op(0, SCARA_OP_START, 0, TOKEN);
+    tick(5);
+    host_hb(1);
+    const unsigned before = ntx;
+    scara_drive_bus_event(&drv, SCARA_BUS_PASSIVE);
+    scara_drive_bus_event(&drv, SCARA_BUS_PASSIVE);
+    TEST_ASSERT_EQUAL(SCARA_DRV_RUNNING, scara_drive_state(&drv));
+    TEST_ASSERT_EQUAL_UINT(before + 1u, ntx); /* one EMCY for both */
+    scara_proto_emcy_t e;
+    scara_proto_emcy_unpack(&e, txlog[ntx - 1].data, 8);
+    TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_ERROR_PASSIVE, e.code);
+    TEST_ASSERT_EQUAL_UINT32(2, scara_drive_counter(&drv, SCARA_CNT_BUS_PASSIVE));
+    tick(20); /* the heartbeat now carries FlagBusErr */
+    scara_proto_hb_t hb;
+    for (unsigned i = ntx; i-- > 0;) {
+        if (txlog[i].id == (SCARA_PROTO_FN_HB | 1u)) {
+            scara_proto_hb_unpack(&hb, txlog[i].data, 8);
+            break;
+        }
+    }
+    TEST_ASSERT_EQUAL_UINT8(1, hb.flag_bus_err);
+    TEST_ASSERT_EQUAL_UINT8(SCARA_ST_RUNNING, hb.state);
+    host_hb(2);
+    tick(10);
+    TEST_ASSERT_EQUAL(SCARA_DRV_RUNNING, scara_drive_state(&drv));
+}
+
+/* Issue 12 item 6: the port stops the drive (SIGTERM): 0 V at once, FAULT, EMCY HALT. */
+static void test_fw_drive_HaltAppliesZeroVoltsAndLatches(void)
+{
+    to_loaded(3000);
+    op(1, SCARA_OP_ARM, 7, blob_crc_joint);
+    op(0, SCARA_OP_START, 0, TOKEN);
+    tick(30);
+    host_hb(1);
+    TEST_ASSERT_TRUE(drv.out_uv != 0);
+    scara_drive_halt(&drv, 15u);
+    TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&drv));
+    TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_HALT, scara_drive_fault(&drv));
+    TEST_ASSERT_EQUAL_INT32(0, drv.out_uv);
+    scara_proto_emcy_t e;
+    scara_proto_emcy_unpack(&e, txlog[ntx - 1].data, 8);
+    TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_HALT, e.code);
+    TEST_ASSERT_EQUAL_UINT32(15, e.detail);
+    scara_drive_halt(&drv, 15u); /* twice: still 0 V, the cause kept */
+    TEST_ASSERT_EQUAL_UINT32(1, scara_drive_counter(&drv, SCARA_CNT_FAULTS));
 }
 
 static void test_fw_drive_BusOffFaultsAndReportsRecovery(void)
 {
     to_loaded(3000);
     op(1, SCARA_OP_ARM, 7, blob_crc_joint);
-    op(0, SCARA_OP_START, 0, 5);
+    op(0, SCARA_OP_START, 0, TOKEN);
     tick(10);
     host_hb(1);
     scara_drive_bus_event(&drv, SCARA_BUS_OFF);
@@ -548,7 +706,7 @@ static void test_fw_drive_MissedTickFaults(void)
 {
     to_loaded(3000);
     op(1, SCARA_OP_ARM, 7, blob_crc_joint);
-    op(0, SCARA_OP_START, 0, 5);
+    op(0, SCARA_OP_START, 0, TOKEN);
     tick(10);
     host_hb(1);
     clk += 1600u; /* one tick 1.6 ms late */
@@ -655,7 +813,13 @@ static void test_fw_proto_GoldenFrames(void)
     scara_proto_data_pack(b, &d, 8);
     const uint8_t data_bytes[8] = {0x34, 0x92, 0x11, 0x22, 0x33, 0x44, 0x55, 0x66};
     TEST_ASSERT_EQUAL_HEX8_ARRAY(data_bytes, b, 8);
-    scara_proto_hb_t hb = {SCARA_ST_RUNNING, 9, 1, SCARA_HB_F_HOST_ALIVE, 0xFF05};
+    scara_proto_hb_t hb;
+    memset(&hb, 0, sizeof hb);
+    hb.state = SCARA_ST_RUNNING;
+    hb.seq = 9;
+    hb.proto = 1;
+    hb.flag_host_alive = 1;
+    hb.fault = 0xFF05;
     scara_proto_hb_pack(b, &hb, 8);
     const uint8_t hb_bytes[6] = {0x05, 0x09, 0x01, 0x02, 0x05, 0xFF};
     TEST_ASSERT_EQUAL_HEX8_ARRAY(hb_bytes, b, 6);
@@ -686,7 +850,14 @@ int main(void)
     RUN_TEST(test_fw_drive_ArmRequiresHostHeartbeat);
     RUN_TEST(test_fw_drive_ArmTimeoutReturnsToLoaded);
     RUN_TEST(test_fw_drive_HeartbeatLossFaultsWithinOneTick);
-    RUN_TEST(test_fw_drive_HostHeartbeatSequenceGapFaults);
+    RUN_TEST(test_fw_drive_HostHeartbeatGapsCountedNotFaulted);
+    RUN_TEST(test_fw_drive_ForeignHostHeartbeatsDoNotKeepRunDrive);
+    RUN_TEST(test_fw_drive_ArmRequiresTheArmingHostsHeartbeat);
+    RUN_TEST(test_fw_drive_StartWithAnotherTokenRefused);
+    RUN_TEST(test_fw_drive_LaterStartCopyNamesTheSameInstant);
+    RUN_TEST(test_fw_drive_RxOverflowFaultsOnlyWhenActive);
+    RUN_TEST(test_fw_drive_ErrorPassiveReportedOnceNotAFault);
+    RUN_TEST(test_fw_drive_HaltAppliesZeroVoltsAndLatches);
     RUN_TEST(test_fw_drive_BusOffFaultsAndReportsRecovery);
     RUN_TEST(test_fw_drive_MissedTickFaults);
     RUN_TEST(test_fw_drive_OtherNodesFramesIgnored);

@@ -73,6 +73,8 @@ static void check(scara_host_result_t r)
             TEST_ASSERT_EQUAL(SCARA_DRV_DONE, scara_drive_state(&sd->drv));
         } else {
             TEST_ASSERT_NOT_EQUAL(SCARA_DRV_RUNNING, scara_drive_state(&sd->drv));
+            TEST_ASSERT_TRUE_MESSAGE(sim_played_prefix_matches(&sim, i),
+                                     "I2: a failed run played a sample that is not the table's");
             if (sd->fault_us != 0u && sd->nonzero_outputs > 0u) {
                 TEST_ASSERT_TRUE_MESSAGE(sd->last_nonzero_us <= sd->fault_us + 2000u,
                                          "I3: output not safe within 2 ticks");
@@ -132,12 +134,15 @@ static void test_fw_faults_CleanTwoJoints15000BitExact(void)
     TEST_ASSERT_TRUE(sim.host.max_skew_seen <= 1u);
     for (int i = 0; i < 2; i++) {
         for (int c = SCARA_CNT_RX_BAD; c < SCARA_CNT_LAST; c++) {
-            if (c == SCARA_CNT_RX_FOREIGN) {
+            if (c == SCARA_CNT_RX_FOREIGN || c == SCARA_CNT_CTRL_DUP) {
                 continue;
             }
             TEST_ASSERT_EQUAL_UINT32_MESSAGE(0, scara_drive_counter(&sim.d[i].drv, c),
                                              "error counter on a clean bus");
         }
+        /* the START copies after the first are the only repeated commands */
+        TEST_ASSERT_EQUAL_UINT32(opt.start_copies - 1u,
+                                 scara_drive_counter(&sim.d[i].drv, SCARA_CNT_CTRL_DUP));
     }
 }
 
@@ -262,26 +267,60 @@ static sim_action_t drop_random(sim_t *s, int sender, int receiver, scara_frame_
     return sim_rand(s) < param ? SIM_DROP : SIM_DELIVER;
 }
 
-static void random_loss(uint32_t ppm, uint32_t seed)
+/* One whole run (upload, arm, start, 2 x n_samples played, DONE) with every frame lost with
+ * probability ppm / 1e6, independently per receiver (harsher than a loss at the sender, which
+ * every receiver shares), within the streamer's default overall budget (30 s + the table). */
+static scara_host_result_t random_loss_run(uint32_t ppm, uint32_t seed, uint32_t n_samples)
 {
-    setup(2, 2000u, drop_random);
+    setup(2, n_samples, drop_random);
     param = ppm;
     sim.rng = seed;
-    scara_host_result_t r = go(30000000u);
-    check(r); /* completes, or fails cleanly; never a wrong LOADED or DONE */
-    printf("random loss %.0f %% seed %u: %s (%u DATA frames, %u resent)\n", ppm / 1e4, seed,
-           scara_host_result_str(r), sim.host.node[0].data_frames + sim.host.node[1].data_frames,
-           sim.host.node[0].resent + sim.host.node[1].resent);
-    TEST_ASSERT_TRUE(r == SCARA_HOST_OK || r == SCARA_HOST_E_TIMEOUT || r == SCARA_HOST_E_FAULT || r == SCARA_HOST_E_UPLOAD);
+    opt.sid_seed = (uint8_t)(seed % 250u + 1u);
+    const scara_host_result_t r = go(30000000u + 1000u * n_samples);
+    check(r); /* completes, or fails cleanly; never a wrong sample, LOADED or DONE */
+    return r;
+}
+
+/* Issue 12 item 7: whole runs at 5 % and 10 % loss, 40 seeds each. */
+static void random_loss_seeds(uint32_t ppm, unsigned seeds, unsigned need)
+{
+    unsigned ok = 0;
+    for (unsigned seed = 1; seed <= seeds; seed++) {
+        const scara_host_result_t r = random_loss_run(ppm, 1000u * ppm / 10000u + seed, 15000u);
+        if (r == SCARA_HOST_OK) {
+            ok++;
+        } else {
+            printf("random loss %.0f %% seed %u: %s (%s, node %d)\n", ppm / 1e4, seed,
+                   scara_host_result_str(r), sim.host.why ? sim.host.why : "", sim.host.why_node);
+        }
+        sim_free(&sim);
+    }
+    printf("random loss %.0f %%: %u of %u whole runs (2 x 15000 samples) succeeded\n", ppm / 1e4,
+           ok, seeds);
+    TEST_ASSERT_TRUE_MESSAGE(ok >= need, "too few whole runs succeeded");
 }
 
 static void test_fw_faults_D6_RandomLoss1Percent(void)
 {
-    random_loss(10000u, 1u);
-    TEST_ASSERT_EQUAL(SCARA_HOST_OK, sim.host.result);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, random_loss_run(10000u, 1u, 2000u));
 }
-static void test_fw_faults_D6_RandomLoss10Percent(void) { random_loss(100000u, 2u); }
-static void test_fw_faults_D6_RandomLoss30Percent(void) { random_loss(300000u, 3u); }
+static void test_fw_faults_D6_WholeRunsSucceedAt5PercentLoss(void)
+{
+    random_loss_seeds(50000u, 40u, 39u);
+}
+static void test_fw_faults_D6_WholeRunsSucceedAt10PercentLoss(void)
+{
+    random_loss_seeds(100000u, 40u, 35u);
+}
+static void test_fw_faults_D6_RandomLoss30PercentFailsCleanly(void)
+{
+    for (uint32_t seed = 1; seed <= 4u; seed++) {
+        const scara_host_result_t r = random_loss_run(300000u, seed, 2000u);
+        TEST_ASSERT_TRUE(r == SCARA_HOST_OK || r == SCARA_HOST_E_TIMEOUT ||
+                         r == SCARA_HOST_E_FAULT || r == SCARA_HOST_E_UPLOAD);
+        sim_free(&sim);
+    }
+}
 
 static sim_action_t drop_start_to_1(sim_t *s, int sender, int receiver, scara_frame_t *f)
 {
@@ -389,7 +428,9 @@ static void test_fw_faults_U3_StartTwice(void)
     scara_host_result_t r = go(10000000u);
     TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
     check(r);
-    TEST_ASSERT_EQUAL_UINT32(1, scara_drive_counter(&sim.d[0].drv, SCARA_CNT_CTRL_DUP));
+    /* every copy arrives twice; only the first starts playback */
+    TEST_ASSERT_EQUAL_UINT32(2u * opt.start_copies - 1u,
+                             scara_drive_counter(&sim.d[0].drv, SCARA_CNT_CTRL_DUP));
 }
 
 static sim_action_t swap_data(sim_t *s, int sender, int receiver, scara_frame_t *f)
@@ -563,15 +604,66 @@ static void test_fw_faults_B3_DriveBusOffDuringRun(void)
     TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&sim.d[1].drv)); /* host ABORTed it */
 }
 
-static void test_fw_faults_B1_HostBusOffAborts(void)
+/* The host's controller goes bus-off mid-run: it can send nothing (no ABORT reaches the bus),
+ * so the drives must stop on their own, by the host heartbeat timeout. */
+static void test_fw_faults_B1_HostBusOffSendsNothingDrivesStopByTimeout(void)
 {
     setup(2, 3000u, NULL);
     sim_start_host(&sim, &opt);
     TEST_ASSERT_EQUAL(SCARA_HOST_PENDING, run_until_index(300u));
+    const uint64_t t_off = sim.t;
+    sim.host_bus_off = true;
+    sim.host_txq.count = 0; /* what was waiting in the controller is gone with bus-off */
     scara_host_bus_fault(&sim.host, "bus-off", sim.t);
-    scara_host_result_t r = sim_run(&sim, sim.t + 100000u, true);
+    const scara_host_result_t r = sim_run(&sim, sim.t + 100000u, true);
     TEST_ASSERT_EQUAL(SCARA_HOST_E_BUS, r);
+    sim_run(&sim, sim.t + 100000u, false);
     check(r);
+    TEST_ASSERT_EQUAL_UINT32_MESSAGE(0, sim.host_tx_while_off, "a bus-off host kept sending");
+    for (int i = 0; i < 2; i++) {
+        TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&sim.d[i].drv));
+        TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_HB_LOST, scara_drive_fault(&sim.d[i].drv));
+        /* the last heartbeat left at most one host period before the bus-off */
+        TEST_ASSERT_TRUE(sim.d[i].fault_us <= t_off + 60000u + 2000u);
+    }
+}
+
+/* Issue 12 item 2: the host dies mid-run while another node keeps sending host heartbeats
+ * with the next sequence numbers. Only the host run that armed the drives may keep them
+ * running: they must stop within the heartbeat timeout. */
+static void test_fw_faults_S4_ForeignHeartbeatsDoNotKeepDrivesRunning(void)
+{
+    setup(2, 5000u, NULL);
+    sim_start_host(&sim, &opt);
+    TEST_ASSERT_EQUAL(SCARA_HOST_PENDING, run_until_index(1000u));
+    sim.host_active = false; /* SIGKILL */
+    sim.host.txq_count = 0;
+    sim.host_txq.count = 0;
+    const uint64_t death = sim.t;
+    uint8_t seq = sim.host.host_seq;
+    for (int n = 0; n < 200; n++) { /* 2 s of an impostor's heartbeats, every 10 ms */
+        scara_proto_host_hb_t hb;
+        scara_frame_t f;
+        memset(&hb, 0, sizeof hb);
+        memset(&f, 0, sizeof f);
+        hb.host_seq = seq++;
+        f.id = SCARA_PROTO_ID_HOST_HB;
+        f.len = SCARA_PROTO_LEN_HOST_HB;
+        (void)scara_proto_host_hb_pack(f.data, &hb, sizeof f.data);
+        sim_host_inject(&sim, &f);
+        sim_run(&sim, sim.t + 10000u, false);
+    }
+    for (int i = 0; i < 2; i++) {
+        sim_drive_t *sd = &sim.d[i];
+        printf("S4 drive %d: %s, fault 0x%04x, played %u of 5000\n", i + 1,
+               scara_drive_state_str(scara_drive_state(&sd->drv)), scara_drive_fault(&sd->drv),
+               sd->played_n);
+        TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&sd->drv));
+        TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_HB_LOST, scara_drive_fault(&sd->drv));
+        TEST_ASSERT_TRUE(sd->fault_us <= death + 60000u + 2000u);
+        TEST_ASSERT_TRUE(sd->last_nonzero_us <= sd->fault_us + 2000u);
+        TEST_ASSERT_TRUE(sim_played_prefix_matches(&sim, i));
+    }
 }
 
 static void test_fw_faults_P1_DriveRebootsMidUpload(void)
@@ -599,7 +691,7 @@ static void test_fw_faults_P1_DriveRebootsMidRun(void)
     check(r);
 }
 
-static void test_fw_faults_N3_DuplicateNodeIdRefused(void)
+static void test_fw_faults_N3_DuplicateNodeIdRefusedBeforeStart(void)
 {
     setup(3, 1000u, NULL);
     sim.d[2].drv.cfg.node = 1; /* a third drive also answers as node 1 */
@@ -608,9 +700,82 @@ static void test_fw_faults_N3_DuplicateNodeIdRefused(void)
     sim.host.n = 2; /* the host knows nodes 1 and 2 */
     scara_host_result_t r = sim_run(&sim, sim.t + 20000000u, true);
     printf("duplicate node id: %s (%s)\n", scara_host_result_str(r), sim.host.why ? sim.host.why : "");
-    TEST_ASSERT_NOT_EQUAL(SCARA_HOST_OK, r);
+    TEST_ASSERT_EQUAL(SCARA_HOST_E_NO_NODE, r);
+    TEST_ASSERT_EQUAL_UINT32_MESSAGE(0, sim.start_frames, "START was sent");
     for (int i = 0; i < 3; i++) {
         TEST_ASSERT_EQUAL_UINT32(0, sim.d[i].violations);
+        TEST_ASSERT_EQUAL_UINT32_MESSAGE(0, sim.d[i].nonzero_outputs, "a drive moved");
+        TEST_ASSERT_EQUAL_UINT32(0, sim.d[i].played_n);
+        TEST_ASSERT_NOT_EQUAL(SCARA_DRV_RUNNING, scara_drive_state(&sim.d[i].drv));
+    }
+}
+
+/* ---- drive log records (issue 11 item 1) -------------------------------------------------- */
+
+static uint32_t log_count[2], log_bad[2], run_frames, run_bits, run_log_frames;
+static uint32_t log_dec;
+static uint64_t run_t0, run_t1;
+
+static sim_action_t watch_log(sim_t *s, int sender, int receiver, scara_frame_t *f)
+{
+    if (receiver != (sender == SIM_HOST ? 0 : SIM_HOST)) {
+        return SIM_DELIVER; /* count each frame once, at its first receiver */
+    }
+    if (s->host.phase == SCARA_HOST_PH_RUN) {
+        run_t0 = run_frames == 0u ? s->t : run_t0;
+        run_t1 = s->t;
+        run_frames++;
+        run_bits += 55u + 10u * f->len;
+    }
+    if ((f->id & SCARA_PROTO_FN_MASK) == SCARA_PROTO_FN_LOG && sender >= 0 && sender < 2) {
+        scara_proto_log_t m;
+        scara_vtab_header_t h;
+        (void)scara_proto_log_unpack(&m, f->data, f->len);
+        (void)scara_vtab_check(s->table, s->table_len, &h);
+        const uint32_t k = log_count[sender] * log_dec; /* the n-th record is sample n * dec */
+        const int16_t want = k < h.n_samples ? scara_vtab_sample(s->table, &h, (unsigned)sender, k) : 0;
+        if (log_dec == 0u || m.log_seq != (uint8_t)(k / log_dec) || m.log_volt != want ||
+            m.log_pos != 0 ||
+            m.log_curr != 0) {
+            log_bad[sender]++;
+        }
+        log_count[sender]++;
+        run_log_frames++;
+    }
+    return SIM_DELIVER;
+}
+
+/* With logging on, every record of both drives arrives in order, names its sample and carries
+ * the applied voltage (1 mV per LSB in this table: LogVolt == the sample); the bus load while
+ * playing is printed for the bus budget in firmware/protocol/README.md. */
+static void test_fw_faults_L1_LogRecordsOfTwoDrivesWithinTheBusBudget(void)
+{
+    static const uint8_t decs[] = {0u, 1u, 2u, 5u};
+    for (unsigned i = 0; i < 4u; i++) {
+        const uint32_t n = 3000u;
+        setup(2, n, watch_log);
+        log_dec = decs[i];
+        log_count[0] = log_count[1] = log_bad[0] = log_bad[1] = 0u;
+        run_frames = run_bits = run_log_frames = 0u;
+        opt.log_decimation = decs[i];
+        const scara_host_result_t r = go(30000000u);
+        TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
+        check(r);
+        for (int d = 0; d < 2; d++) {
+            TEST_ASSERT_EQUAL_UINT32(decs[i] == 0u ? 0u : (n + decs[i] - 1u) / decs[i],
+                                     log_count[d]);
+            TEST_ASSERT_EQUAL_UINT32(0, log_bad[d]);
+            TEST_ASSERT_EQUAL_UINT32(0, scara_drive_counter(&sim.d[d].drv, SCARA_CNT_TX_DROPPED));
+        }
+        /* the run phase: from START to the last DONE */
+        const double secs = (double)(run_t1 - run_t0) * 1e-6;
+        const double load = (double)run_bits / 1e6 / secs;
+        printf("log budget, 2 drives, decimation %u: %.0f LOG frames/s, %.0f frames/s in all, "
+               "bus load %.1f %% at 1 Mbit/s (worst-case stuffing)\n", decs[i],
+               run_log_frames / secs, run_frames / secs, 100.0 * load);
+        /* a budget with room for the upload of the next table and for faults to get through */
+        TEST_ASSERT_TRUE(load < 0.40);
+        sim_free(&sim);
     }
 }
 
@@ -625,8 +790,9 @@ int main(void)
     RUN_TEST(test_fw_faults_D4_AllAcksLostFailsInBoundedTime);
     RUN_TEST(test_fw_faults_D5_DropLoadedReply);
     RUN_TEST(test_fw_faults_D6_RandomLoss1Percent);
-    RUN_TEST(test_fw_faults_D6_RandomLoss10Percent);
-    RUN_TEST(test_fw_faults_D6_RandomLoss30Percent);
+    RUN_TEST(test_fw_faults_D6_WholeRunsSucceedAt5PercentLoss);
+    RUN_TEST(test_fw_faults_D6_WholeRunsSucceedAt10PercentLoss);
+    RUN_TEST(test_fw_faults_D6_RandomLoss30PercentFailsCleanly);
     RUN_TEST(test_fw_faults_D7_StartLostToOneNode);
     RUN_TEST(test_fw_faults_D8_PartitionDuringRun);
     RUN_TEST(test_fw_faults_D9_DriveReportsLost);
@@ -639,11 +805,13 @@ int main(void)
     RUN_TEST(test_fw_faults_N2_WrongJointConfigured);
     RUN_TEST(test_fw_faults_S1_HostPausesMidUpload);
     RUN_TEST(test_fw_faults_S2_S3_HostDiesMidRunThenNewHostClears);
+    RUN_TEST(test_fw_faults_S4_ForeignHeartbeatsDoNotKeepDrivesRunning);
     RUN_TEST(test_fw_faults_S7_MissedTick);
     RUN_TEST(test_fw_faults_B3_DriveBusOffDuringRun);
-    RUN_TEST(test_fw_faults_B1_HostBusOffAborts);
+    RUN_TEST(test_fw_faults_B1_HostBusOffSendsNothingDrivesStopByTimeout);
     RUN_TEST(test_fw_faults_P1_DriveRebootsMidUpload);
     RUN_TEST(test_fw_faults_P1_DriveRebootsMidRun);
-    RUN_TEST(test_fw_faults_N3_DuplicateNodeIdRefused);
+    RUN_TEST(test_fw_faults_N3_DuplicateNodeIdRefusedBeforeStart);
+    RUN_TEST(test_fw_faults_L1_LogRecordsOfTwoDrivesWithinTheBusBudget);
     return UNITY_END();
 }

@@ -1,19 +1,18 @@
 """The DBC is the single source of truth: per-node copies agree, every message round-trips,
 the committed C code is what cantools generates from it, and golden frames match the C
 test (tests/firmware/test_fw_drive.c, test_fw_proto_GoldenFrames)."""
+import re
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+import scara_can
+from scara_can.protocol import crc32c
 
 REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO / "tools" / "can"))
-import scara_canlib as lib  # noqa: E402
-
-DB = lib.load_dbc()
-PER_NODE = ["EMCY", "STATUS", "CTRL", "DATA", "HB"]
-BASE = {"EMCY": 0x080, "STATUS": 0x180, "CTRL": 0x200, "DATA": 0x280, "HB": 0x700}
+DB = scara_can.load_dbc()
+PER_NODE = ["EMCY", "STATUS", "CTRL", "DATA", "LOG", "HB"]
+BASE = {"EMCY": 0x080, "STATUS": 0x180, "CTRL": 0x200, "DATA": 0x280, "LOG": 0x380, "HB": 0x700}
 
 
 def layout(m):
@@ -62,12 +61,52 @@ def test_can_dbc_golden_frames_match_c():
     assert d.encode({"Seg": 0x1234, "Tag": 2, "Data": 0x665544332211}) == \
         bytes([0x34, 0x92, 0x11, 0x22, 0x33, 0x44, 0x55, 0x66])
     h = DB.get_message_by_name("HB_N1")
-    assert h.encode({"State": 5, "Seq": 9, "Proto": 1, "Flags": 2, "Fault": 0xFF05}) == \
+    assert h.encode({"State": 5, "Seq": 9, "Proto": 1, "FlagFault": 0, "FlagHostAlive": 1,
+                     "FlagLoaded": 0, "FlagBusErr": 0, "Fault": 0xFF05}) == \
         bytes([5, 9, 1, 2, 5, 0xFF])
-    assert lib.crc32c(b"123456789") == 0xE3069283
+    assert crc32c(b"123456789") == 0xE3069283
 
 
 def test_can_dbc_generated_c_is_up_to_date():
     r = subprocess.run(["bash", "firmware/protocol/regen.sh", "--check"], cwd=REPO,
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_can_dbc_shipped_in_the_package_is_the_protocols_one_file():
+    assert scara_can.DBC_PATH.resolve() == (REPO / "firmware/protocol/scara_can.dbc").resolve()
+
+
+def test_can_dbc_periodic_frames_carry_their_cycle_times():
+    assert DB.get_message_by_name("HOST_HB").cycle_time == 10
+    for n in range(1, 5):
+        assert DB.get_message_by_name(f"HB_N{n}").cycle_time == 100
+        assert DB.get_message_by_name(f"LOG_N{n}").cycle_time == 1
+
+
+def test_can_dbc_emergency_codes_are_a_value_table_shared_by_emcy_and_heartbeat():
+    for n in range(1, 5):
+        code = DB.get_message_by_name(f"EMCY_N{n}").get_signal_by_name("Code").choices
+        fault = DB.get_message_by_name(f"HB_N{n}").get_signal_by_name("Fault").choices
+        assert {k: str(v) for k, v in code.items()} == {k: str(v) for k, v in fault.items()}
+    assert str(code[0x8130]) == "HB_LOST" and str(code[0xFF09]) == "HALT"
+
+
+def test_can_dbc_flag_bytes_are_bit_signals():
+    hb = DB.get_message_by_name("HB_N1")
+    flags = [s for s in hb.signals if s.name.startswith("Flag")]
+    assert [(s.name, s.start, s.length) for s in flags] == [
+        ("FlagFault", 24, 1), ("FlagHostAlive", 25, 1), ("FlagLoaded", 26, 1), ("FlagBusErr", 27, 1)]
+    st = DB.get_message_by_name("STATUS_N1")
+    assert {s.name: s.start for s in st.signals if s.name.startswith("Ack") and s.length == 1} == {
+        "AckNack": 40, "AckComplete": 41, "AckReply": 42}
+
+
+def test_can_dbc_counter_names_of_the_linux_drive_are_the_dbcs():
+    """scara-drive's END line names the counters; they are the DBC's CntIndex values, in order
+    (the C enum is checked against the same table at compile time)."""
+    choices = DB.get_message_by_name("STATUS_N1").get_signal_by_name("CntIndex").choices
+    want = [str(choices[i]).lower() for i in sorted(choices)]
+    src = (REPO / "firmware/port/linux/main.c").read_text()
+    block = re.search(r"names\[SCARA_CNT_LAST\] = \{(.*?)\};", src, re.S).group(1)
+    assert re.findall(r'"(\w+)"', block) == want

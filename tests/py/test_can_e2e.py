@@ -1,18 +1,20 @@
 """End to end over a real Linux vcan (tests/vm/vcan_run.sh, one boot for the whole module):
 scara-stream -> two scara-drive processes, python-can streamer -> C drive, host killed
-mid-run, and the candump log of it all decoded with the DBC. The scenario itself is
+mid-run while an impostor keeps beating, a drive stopped by SIGTERM, a logged run recorded by
+python-can, and the candump log of it all decoded with the DBC. The scenario itself is
 tests/can/e2e_scenario.sh; this file only runs it once and checks what it left behind."""
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import can
+import numpy as np
 import pytest
+import scara_can
+from scara_ref import vtab
 
 REPO = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(REPO / "tools" / "can"))
-import scara_canlib as lib  # noqa: E402
+VENV_BIN = REPO / ".venv" / "bin"
 
 OUT = REPO / "build" / "can-e2e"
 HARNESS = REPO / "tests" / "vm" / "vcan_run.sh"
@@ -62,7 +64,7 @@ def end_line(log):
 def test_can_e2e_c_streamer_two_drives_done_crcs_equal_table(run):
     assert rc(run, "stream") == 0, (run / "stream.err").read_text()[-2000:]
     rep = json.loads((run / "stream.json").read_text())
-    hdr, cols = lib.read_vtab(run / "table.vtab")
+    hdr, cols = vtab.read_vtab(run / "table.vtab")
     for nd in rep["nodes"]:
         assert nd["played_crc"] == nd["table_crc"] == hdr["joint_crc"][nd["joint"]]
     print(f"\nupload {rep['upload_s']:.3f} s, {rep['data_frames']} DATA frames, "
@@ -71,49 +73,136 @@ def test_can_e2e_c_streamer_two_drives_done_crcs_equal_table(run):
 
 @pytest.mark.parametrize("node", [1, 2])
 def test_can_e2e_applied_samples_equal_table_bit_for_bit(run, node):
-    hdr, cols = lib.read_vtab(run / "table.vtab")
+    hdr, cols = vtab.read_vtab(run / "table.vtab")
     samples, outside = played(run / f"drive{node}.log")
     assert outside == 0
-    assert [samples.get(k) for k in range(hdr["n_samples"])] == cols[node - 1]
+    assert [samples.get(k) for k in range(hdr["n_samples"])] == cols[node - 1].tolist()
     e = end_line(run / f"drive{node}.log")
     assert e["state"] == "DONE" and int(e["played_crc"], 16) == hdr["joint_crc"][node - 1]
     assert rc(run, f"drive{node}") == 0
 
 
 def test_can_e2e_drives_start_together(run):
-    t = []
+    """Both drives schedule sample 0 for the instant the broadcast START names (from the
+    kernel receive time stamp of one frame); the applied times add the VM's scheduling."""
+    due, applied = [], []
     for node in (1, 2):
-        for line in (run / f"drive{node}.log").read_text().splitlines():
-            p = line.split()
-            if p[0] == "O" and p[2] == "RUNNING" and p[3] == "0":
-                t.append(int(p[1]))
-                break
-    print(f"\nsample 0 applied {abs(t[0] - t[1])} us apart")
-    assert abs(t[0] - t[1]) < 5000
+        lines = [ln.split() for ln in (run / f"drive{node}.log").read_text().splitlines()]
+        due.append(next(int(p[1]) for p in lines if p[0] == "A"))
+        applied.append(next(int(p[1]) for p in lines if p[0] == "O" and p[2] == "RUNNING"
+                            and p[3] == "0"))
+    print(f"\nsample 0 due {abs(due[0] - due[1])} us apart, applied {abs(applied[0] - applied[1])}"
+          f" us apart")
+    # same clock, one frame's time stamp: only a lost first copy of START (then the host's
+    # estimate of a later copy's lateness) can part them, by its send jitter
+    assert abs(due[0] - due[1]) <= 2000
+    assert abs(applied[0] - applied[1]) < 100000  # the emulated VM's scheduling on top
 
 
 def test_can_e2e_python_streamer_interoperates_with_c_drive(run):
     assert rc(run, "pystream") == 0, (run / "pystream.err").read_text()[-2000:]
-    hdr, cols = lib.read_vtab(run / "small.vtab")
+    hdr, cols = vtab.read_vtab(run / "small.vtab")
     samples, outside = played(run / "drive_py.log")
     assert outside == 0
-    assert [samples.get(k) for k in range(hdr["n_samples"])] == cols[0]
+    assert [samples.get(k) for k in range(hdr["n_samples"])] == cols[0].tolist()
 
 
-def test_can_e2e_host_killed_mid_run_drive_safe_then_cleared(run):
+def test_can_e2e_host_killed_mid_run_drive_safe_despite_impostor_then_cleared(run):
+    """Issue 12 item 2: after the host is killed, another node goes on with its heartbeats
+    (the next sequence numbers); the drive, bound to the run that armed it, faults anyway."""
+    imp = (run / "impostor.out").read_text()
+    assert rc(run, "impostor") == 0, imp
+    assert int(imp.split()[1]) >= 100, imp  # >= 1 s of the impostor's heartbeats
     lines = (run / "drive_kill.log").read_text().splitlines()
-    states = [ln.split()[2] for ln in lines if ln.startswith("O ")]
+    outs = [ln.split() for ln in lines if ln.startswith("O ")]
+    states = [o[2] for o in outs]
     assert "RUNNING" in states and "FAULT" in states
     i = states.index("FAULT")
-    assert all(int(ln.split()[4]) == 0 for ln in [x for x in lines if x.startswith("O ")][i:]
-               if ln.split()[2] != "RUNNING")
-    assert rc(run, "kill2") == 0, (run / "kill2.err").read_text()[-2000:]
+    assert all(int(o[4]) == 0 for o in outs[i:] if o[2] != "RUNNING")
+    k_played = max(int(o[3]) for o in outs if o[2] == "RUNNING")
+    assert k_played < 14000, "the drive played on with nobody but the impostor"
     e = end_line(run / "drive_kill.log")
     assert int(e["hb_timeouts"]) >= 1 and int(e["faults"]) >= 1
+    assert int(e["hb_foreign"]) >= 50  # the impostor's, ignored
+    assert rc(run, "kill2") == 0, (run / "kill2.err").read_text()[-2000:]
+
+
+def test_can_e2e_sigterm_to_a_playing_drive_applies_zero_volts_first(run):
+    """Issue 12 item 6: the log of a drive stopped by SIGTERM ends on 0 V, in FAULT (HALT)."""
+    outs = [ln.split() for ln in (run / "drive_term.log").read_text().splitlines()
+            if ln.startswith("O ")]
+    running = [o for o in outs if o[2] == "RUNNING"]
+    assert sum(int(o[4]) != 0 for o in running) > 500, "the drive was not playing yet"
+    assert outs[-1][2] == "FAULT" and outs[-1][4] == "0" and outs[-1][5] == "0", outs[-1]
+    e = end_line(run / "drive_term.log")
+    assert e["state"] == "FAULT" and int(e["fault"], 16) == 0xFF09
+    assert rc(run, "drive_term") == 0
+    assert rc(run, "term") == 7, (run / "term.err").read_text()[-2000:]
+
+
+def test_can_e2e_report_into_dev_full_fails_loudly_and_stays_a_device(run):
+    """Issue 12 item 8: a report that cannot be written is an error, with a message; a
+    special file is written into, never replaced."""
+    err = (run / "ident.err").read_text()
+    assert rc(run, "ident") == 2, err
+    assert "/dev/full" in err and "No space left on device" in err, err
+    assert (run / "devfull.type").read_text().strip() == "character special file"
+    hdr, _ = vtab.read_vtab(run / "small.vtab")
+    e = end_line(run / "drive_ident.log")  # the run itself went well
+    assert e["state"] == "DONE" and int(e["played_crc"], 16) == hdr["joint_crc"][0]
+
+
+def motor_model(volts, ks, period=1e-3):
+    """The DC motor of scara-drive --motor: R 2 ohm, L 2 mH, K 0.05, J 2e-5, b 1e-5, 4096
+    counts/rev, explicit Euler in 50 us steps; (amps, counts) at the ticks ks."""
+    R, L, K, J, B, h = 2.0, 2e-3, 0.05, 2e-5, 1e-5, 50e-6
+    i = w = rad = 0.0
+    out_i, out_c = {}, {}
+    want = set(int(k) for k in ks)
+    for k in range(int(max(ks)) + 1):
+        if k in want:
+            out_i[k], out_c[k] = round(i * 1000) / 1000, round(rad * 4096 / 6.283185307179586)
+        v = volts[k]
+        for _ in range(int(round(period / h))):
+            di = (v - R * i - K * w) / L
+            dw = (K * i - B * w) / J
+            i += h * di
+            rad += h * w
+            w += h * dw
+    return np.array([out_i[int(k)] for k in ks]), np.array([out_c[int(k)] for k in ks])
+
+
+def test_can_e2e_logged_run_recorded_by_python_can_reads_into_arrays(run):
+    """Issue 11 item 1: the drive's LOG records of a run (decimation 4), recorded with
+    python -m can.logger as a candump .log, read back per joint by scara_can.read_log."""
+    assert rc(run, "ident_logger") == 0, (run / "ident_logger.err").read_text()[-2000:]
+    hdr, cols = vtab.read_vtab(run / "small.vtab")
+    logs = scara_can.read_log(run / "ident.log")
+    assert set(logs) == {0}
+    j = logs[0]
+    assert j["node"] == 1 and j["decimation"] == 4  # from the CTRL LOG frame in the log
+    k = j["k"]
+    assert np.all(k % 4 == 0) and np.all(np.diff(k) > 0) and k[-1] < hdr["n_samples"]
+    # every record received, plus every one reported missing, covers the run
+    assert len(k) + j["missing"] == (k[-1] - k[0]) // 4 + 1
+    # python's logger in the emulated VM drops frames when the guest stalls (the drive sent
+    # every record: its tx_dropped is 0); at least half must arrive for the checks below
+    assert int(end_line(run / "drive_ident.log")["tx_dropped"]) == 0
+    assert len(k) >= 0.5 * hdr["n_samples"] / 4, f"{len(k)} records, {j['missing']} missing"
+    # LogVolt is the applied sample (1 mV per LSB in this table): exact
+    assert np.array_equal(np.round(j["volts"] * 1000).astype(int), cols[0][k].astype(int))
+    np.testing.assert_allclose(j["t"], k * 1e-3)
+    # the sim-drive's --motor model (firmware/port/linux/main.c), restated: record k carries
+    # the state after samples 0..k-1 were each applied for one tick
+    amps, counts = motor_model(cols[0].astype(float) * 1e-3, k)
+    assert np.max(np.abs(j["amps"] - amps)) <= 0.0011  # 1 mA fields, rounded twice
+    assert np.max(np.abs(j["counts"] - j["counts"][0] - (counts - counts[0]))) <= 1
+    assert np.ptp(j["counts"]) > 100
+    print(f"\n{len(k)} records, {j['missing']} missing in {len(j['gaps'])} gaps")
 
 
 def test_can_e2e_candump_log_decodes_completely_with_dbc(run):
-    r = subprocess.run([sys.executable, "tools/can/monitor.py", "--log", str(run / "run.log"),
+    r = subprocess.run([str(VENV_BIN / "scara-can-monitor"), "--log", str(run / "run.log"),
                         "--strict", "--quiet"], cwd=REPO, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert " 0 undecoded" in r.stderr
@@ -121,10 +210,10 @@ def test_can_e2e_candump_log_decodes_completely_with_dbc(run):
 
 
 @pytest.mark.parametrize("ext", ["asc", "blf"])
-def test_can_e2e_python_logger_writes_asc_and_blf(run, ext):
-    assert rc(run, "logger") == 0
+def test_can_e2e_python_can_logger_writes_asc_and_logconvert_blf(run, ext):
+    assert rc(run, "logger") == 0, (run / "logger.err").read_text()[-2000:]
+    assert rc(run, "logconvert") == 0, (run / "logconvert.out").read_text()[-2000:]
     msgs = list(can.LogReader(str(run / f"py.{ext}")))
     assert len(msgs) > 100
-    db = lib.load_dbc()
-    ids = {m.frame_id for m in db.messages}
+    ids = {m.frame_id for m in scara_can.load_dbc().messages}
     assert all(m.arbitration_id in ids for m in msgs if not m.is_error_frame)

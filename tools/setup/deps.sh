@@ -277,25 +277,30 @@ else
     say "python packages installed: ${PIP_PACKAGES[*]}"
 fi
 
-PYPROJECT="$REPO/reference_py/pyproject.toml"
-STAMP="$VENV/.scara_ref.pyproject.sha256"
-if [[ ! -f "$PYPROJECT" ]]; then
-    say "scara_ref: no reference_py/pyproject.toml yet, skipped"
-else
-    want_sum="$(sha256sum "$PYPROJECT" | cut -d' ' -f1)"
-    have_sum="$(cat "$STAMP" 2>/dev/null || true)"
-    # Reinstall when the import fails, or when pyproject.toml changed (new deps).
-    if "$VPY" -I -c 'import scara_ref' >/dev/null 2>&1 && [[ "$have_sum" == "$want_sum" ]]; then
-        say "scara_ref present (editable)"
-    else
-        env -u PYTHONPATH "$VPY" -m pip install -q -e "$REPO/reference_py" ||
-            die "pip install -e reference_py failed"
-        "$VPY" -I -c 'import scara_ref' ||
-            die "reference_py installed but 'import scara_ref' fails"
-        echo "$want_sum" >"$STAMP"
-        say "scara_ref installed (editable, from reference_py)"
+# The project's own Python packages, editable: reference_py (scara_ref) first, which
+# tools/can (scara_can) depends on. Reinstalled when the import fails or pyproject.toml changed.
+install_editable() { # DIR IMPORT
+    local dir="$1" import="$2" pyproject="$REPO/$1/pyproject.toml"
+    local stamp="$VENV/.$2.pyproject.sha256"
+    if [[ ! -f "$pyproject" ]]; then
+        say "$import: no $dir/pyproject.toml yet, skipped"
+        return 0
     fi
-fi
+    local want_sum have_sum
+    want_sum="$(sha256sum "$pyproject" | cut -d' ' -f1)"
+    have_sum="$(cat "$stamp" 2>/dev/null || true)"
+    if "$VPY" -I -c "import $import" >/dev/null 2>&1 && [[ "$have_sum" == "$want_sum" ]]; then
+        say "$import present (editable)"
+    else
+        env -u PYTHONPATH "$VPY" -m pip install -q -e "$REPO/$dir" ||
+            die "pip install -e $dir failed"
+        "$VPY" -I -c "import $import" || die "$dir installed but 'import $import' fails"
+        echo "$want_sum" >"$stamp"
+        say "$import installed (editable, from $dir)"
+    fi
+}
+install_editable reference_py scara_ref
+install_editable tools/can scara_can
 
 # tools/identify (scara-identify and its companions), editable like scara_ref
 ID_PYPROJECT="$REPO/tools/identify/pyproject.toml"

@@ -7,17 +7,21 @@
  * tick (re-phased to the broadcast START, so drives on one machine tick together). The
  * "motor output" is a log: every applied voltage is one line
  *     O <t_us> <state> <k> <sample> <microvolts>
- * and the last line is "END ..." with the final state, fault and counters.
+ * the instant START names for sample 0 is a line "A <t_us>", and the last line is "END ..."
+ * with the final state, fault and counters.
  *
  * Controller events: CAN error frames (bus-off, restarted, controller warnings) and the
  * socket's SO_RXQ_OVFL drop counter become scara_drive_bus_event() calls.
  * --tick-slack-us sets how late a tick may be before it is a missed-tick fault; ticks that a
  * late wake-up skipped are caught up at once (timerfd counts them), so the playback index
- * stays tied to the clock. Exit: 0 on SIGINT/SIGTERM or DONE (--exit-on-done), 3 if it
- * ended in FAULT with --exit-on-done, 2 on usage or socket errors.
+ * stays tied to the clock. SIGINT/SIGTERM stop the drive through scara_drive_halt (0 V, EMCY
+ * HALT) before the process ends. Exit: 0 on SIGINT/SIGTERM or DONE (--exit-on-done), 1 on
+ * usage errors, 2 on socket, log or timer errors, 3 if it ended in FAULT with --exit-on-done.
  */
 #include <errno.h>
+#include <getopt.h>
 #include <inttypes.h>
+#include <math.h>
 #include <poll.h>
 #include <sched.h>
 #include <signal.h>
@@ -40,15 +44,54 @@ typedef struct
     scara_drive_t *drv;
     uint32_t period_us;
     uint64_t tx_busy;
+    bool motor;    /* --motor: the DC motor model below is on the output */
+    double volts;  /* applied now */
+    double amps, rad_s, rad;
 } port_ctx_t;
+
+/* --motor: a small DC motor on the output, so that the drive's log records carry a plausible
+ * encoder position and current (the sim-drive has no hardware). Armature R = 2 ohm,
+ * L = 2 mH, Kt = Kb = 0.05 N m/A; rotor J = 2e-5 kg m^2, viscous b = 1e-5 N m s; encoder
+ * 4096 counts per revolution. Integrated with explicit Euler in 50 us steps (the electrical
+ * time constant is 1 ms). */
+#define MOTOR_R 2.0
+#define MOTOR_L 2e-3
+#define MOTOR_K 0.05
+#define MOTOR_J 2e-5
+#define MOTOR_B 1e-5
+#define MOTOR_COUNTS_PER_RAD (4096.0 / 6.283185307179586)
+#define MOTOR_STEP_S 50e-6
+
+static void motor_advance(port_ctx_t *c, double dt)
+{
+    for (double t = 0.0; t < dt - 1e-12; t += MOTOR_STEP_S) {
+        const double h = dt - t < MOTOR_STEP_S ? dt - t : MOTOR_STEP_S;
+        const double di = (c->volts - MOTOR_R * c->amps - MOTOR_K * c->rad_s) / MOTOR_L;
+        const double dw = (MOTOR_K * c->amps - MOTOR_B * c->rad_s) / MOTOR_J;
+        c->amps += h * di;
+        c->rad += h * c->rad_s;
+        c->rad_s += h * dw;
+    }
+}
+
+static int32_t p_encoder(void *user)
+{
+    const port_ctx_t *c = user;
+    return (int32_t)lround(fmod(c->rad * MOTOR_COUNTS_PER_RAD, 2147483648.0));
+}
+
+static int32_t p_current(void *user)
+{
+    const port_ctx_t *c = user;
+    return (int32_t)lround(c->amps * 1000.0);
+}
 
 static volatile sig_atomic_t stop_flag;
 static scara_drive_t drive; /* the one drive of this process (a .bss object, as on the MCU) */
 
 static void on_signal(int sig)
 {
-    (void)sig;
-    stop_flag = 1;
+    stop_flag = sig;
 }
 
 static uint64_t mono_us(void)
@@ -75,6 +118,7 @@ static bool p_send(void *user, const scara_frame_t *f)
 static void p_output(void *user, int16_t sample, int32_t uv)
 {
     port_ctx_t *c = user;
+    c->volts = (double)uv * 1e-6;
     if (c->log != NULL) {
         fprintf(c->log, "O %" PRIu64 " %s %" PRIu32 " %d %" PRId32 "\n", mono_us(),
                 scara_drive_state_str(scara_drive_state(c->drv)), scara_drive_index(c->drv),
@@ -87,6 +131,9 @@ static void p_align(void *user, uint32_t t_us)
     port_ctx_t *c = user;
     const uint64_t now = mono_us();
     const uint64_t at = now + (uint64_t)(int64_t)(int32_t)(t_us - (uint32_t)now);
+    if (c->log != NULL) {
+        fprintf(c->log, "A %" PRIu64 "\n", at); /* when sample 0 is due (START's instant) */
+    }
     struct itimerspec its;
     memset(&its, 0, sizeof its);
     its.it_value.tv_sec = (time_t)(at / 1000000u);
@@ -98,11 +145,16 @@ static void p_align(void *user, uint32_t t_us)
     (void)timerfd_settime(c->tfd, TFD_TIMER_ABSTIME, &its, NULL);
 }
 
-static void usage(void)
+static void usage(FILE *out)
 {
-    fprintf(stderr, "usage: scara-drive --node N --if IFACE [--log FILE] [--joint J]\n"
-                    "       [--period-us US] [--tick-slack-us US] [--hb-timeout-ms MS]\n"
-                    "       [--exit-on-done] [--rt] [--quiet]\n");
+    fprintf(out, "usage: scara-drive --node N --if IFACE [--log FILE] [--joint J]\n"
+                 "       [--period-us US] [--tick-slack-us US] [--hb-timeout-ms MS]\n"
+                 "       [--motor] [--exit-on-done] [--rt] [--quiet]\n"
+                 "One drive (CAN node N, 1..126) on a SocketCAN interface; plays table joint J\n"
+                 "(0..2, default N-1). --log writes every applied voltage; --motor puts a DC\n"
+                 "motor model on the output, whose encoder and current the log records carry.\n"
+                 "exit: 0 on SIGINT/SIGTERM (0 V applied first) or DONE, 1 usage, 2 socket,\n"
+                 "      log or timer error, 3 ended in FAULT with --exit-on-done\n");
 }
 
 static int open_can(port_ctx_t *c, const char *ifname, uint8_t node)
@@ -165,38 +217,116 @@ static void summary(FILE *out, const scara_drive_t *d, const port_ctx_t *c)
         "rx_frames", "rx_bad", "rx_foreign", "seg_dup", "seg_gap", "seg_stale", "seg_range",
         "seq_conflict", "crc_errors", "hb_timeouts", "hb_seq_gaps", "bus_off", "bus_passive",
         "rx_overflow", "missed_ticks", "aborts", "faults", "tx_dropped", "upload_timeouts",
-        "ctrl_dup", "ctrl_rejected"};
+        "ctrl_dup", "ctrl_rejected", "hb_foreign"};
     for (int i = 0; i < SCARA_CNT_LAST; i++) {
         fprintf(out, " %s=%" PRIu32, names[i], scara_drive_counter(d, (scara_drive_counter_t)i));
     }
     fprintf(out, "\n");
 }
 
+/* A whole decimal number in lo..hi, or a message naming the option. */
+static bool arg_long(const char *opt, const char *v, long lo, long hi, long *out)
+{
+    char *end = NULL;
+    errno = 0;
+    const long x = strtol(v, &end, 10);
+    if (v[0] == '\0' || *end != '\0' || errno == ERANGE) {
+        fprintf(stderr, "scara-drive: %s '%s': not a whole number\n", opt, v);
+        return false;
+    }
+    if (x < lo || x > hi) {
+        fprintf(stderr, "scara-drive: %s %ld: out of range %ld..%ld\n", opt, x, lo, hi);
+        return false;
+    }
+    *out = x;
+    return true;
+}
+
 int main(int argc, char **argv)
 {
     long node = -1, joint = -1, period = 1000, slack = -1, hb_ms = 60;
     const char *ifname = NULL, *log_path = NULL;
-    bool exit_on_done = false, quiet = false, rt = false;
-    for (int i = 1; i < argc; i++) {
-        const char *a = argv[i];
-        const char *v = i + 1 < argc ? argv[i + 1] : NULL;
-        if (strcmp(a, "--node") == 0 && v) { node = strtol(v, NULL, 0); i++; }
-        else if (strcmp(a, "--if") == 0 && v) { ifname = v; i++; }
-        else if (strcmp(a, "--log") == 0 && v) { log_path = v; i++; }
-        else if (strcmp(a, "--joint") == 0 && v) { joint = strtol(v, NULL, 0); i++; }
-        else if (strcmp(a, "--period-us") == 0 && v) { period = strtol(v, NULL, 0); i++; }
-        else if (strcmp(a, "--tick-slack-us") == 0 && v) { slack = strtol(v, NULL, 0); i++; }
-        else if (strcmp(a, "--hb-timeout-ms") == 0 && v) { hb_ms = strtol(v, NULL, 0); i++; }
-        else if (strcmp(a, "--exit-on-done") == 0) { exit_on_done = true; }
-        else if (strcmp(a, "--quiet") == 0) { quiet = true; }
-        else if (strcmp(a, "--rt") == 0) { rt = true; }
-        else if (strcmp(a, "-h") == 0 || strcmp(a, "--help") == 0) { usage(); return 0; }
-        else { usage(); return 2; }
+    bool exit_on_done = false, quiet = false, rt = false, motor = false;
+    enum { O_NODE = 256, O_IF, O_LOG, O_JOINT, O_PERIOD, O_SLACK, O_HB, O_EXIT, O_QUIET, O_RT,
+           O_MOTOR, O_HELP };
+    static const struct option longopts[] = {
+        {"node", required_argument, NULL, O_NODE},
+        {"if", required_argument, NULL, O_IF},
+        {"log", required_argument, NULL, O_LOG},
+        {"joint", required_argument, NULL, O_JOINT},
+        {"period-us", required_argument, NULL, O_PERIOD},
+        {"tick-slack-us", required_argument, NULL, O_SLACK},
+        {"hb-timeout-ms", required_argument, NULL, O_HB},
+        {"exit-on-done", no_argument, NULL, O_EXIT},
+        {"quiet", no_argument, NULL, O_QUIET},
+        {"rt", no_argument, NULL, O_RT},
+        {"motor", no_argument, NULL, O_MOTOR},
+        {"help", no_argument, NULL, O_HELP},
+        {NULL, 0, NULL, 0},
+    };
+    opterr = 0;
+    int c;
+    bool ok = true;
+    while (ok && (c = getopt_long(argc, argv, ":h", longopts, NULL)) != -1) {
+        switch (c) {
+        case O_NODE:
+            ok = arg_long("--node", optarg, 1, (long)SCARA_PROTO_MAX_NODE, &node);
+            break;
+        case O_IF:
+            ifname = optarg;
+            break;
+        case O_LOG:
+            log_path = optarg;
+            break;
+        case O_JOINT:
+            ok = arg_long("--joint", optarg, 0, (long)SCARA_VTAB_MAX_JOINTS - 1, &joint);
+            break;
+        case O_PERIOD:
+            ok = arg_long("--period-us", optarg, 100, 1000000, &period);
+            break;
+        case O_SLACK:
+            ok = arg_long("--tick-slack-us", optarg, 0, 10000000, &slack);
+            break;
+        case O_HB:
+            ok = arg_long("--hb-timeout-ms", optarg, 1, 60000, &hb_ms);
+            break;
+        case O_EXIT:
+            exit_on_done = true;
+            break;
+        case O_QUIET:
+            quiet = true;
+            break;
+        case O_RT:
+            rt = true;
+            break;
+        case O_MOTOR:
+            motor = true;
+            break;
+        case 'h':
+        case O_HELP:
+            usage(stdout);
+            return 0;
+        case ':':
+            fprintf(stderr, "scara-drive: %s needs a value\n", argv[optind - 1]);
+            ok = false;
+            break;
+        case '?':
+        default:
+            fprintf(stderr, "scara-drive: unknown option '%s'\n", argv[optind - 1]);
+            ok = false;
+            break;
+        }
     }
-    if (node < 1 || node > (long)SCARA_PROTO_MAX_NODE || ifname == NULL || period < 100 ||
-        hb_ms < 1) {
-        usage();
-        return 2;
+    if (ok && optind < argc) {
+        fprintf(stderr, "scara-drive: unexpected argument '%s'\n", argv[optind]);
+        ok = false;
+    }
+    if (ok && (node < 0 || ifname == NULL)) {
+        fprintf(stderr, "scara-drive: missing %s (see --help)\n", node < 0 ? "--node N" : "--if IFACE");
+        ok = false;
+    }
+    if (!ok) {
+        return 1;
     }
     scara_drive_config_t cfg;
     scara_drive_default_config(&cfg, (uint8_t)node);
@@ -207,18 +337,20 @@ int main(int argc, char **argv)
     cfg.late_us = slack >= 0 ? (uint32_t)slack : (uint32_t)period / 2u;
     cfg.hb_timeout_us = (uint32_t)hb_ms * 1000u;
 
-    port_ctx_t ctx;
-    memset(&ctx, 0, sizeof ctx);
+    static port_ctx_t ctx;
+    int rc = 2;
     ctx.period_us = cfg.period_us;
     ctx.drv = &drive;
+    ctx.can.fd = -1;
+    ctx.tfd = -1;
     if (open_can(&ctx, ifname, (uint8_t)node) != 0) {
-        return 2;
+        goto out;
     }
     if (log_path != NULL) {
         ctx.log = fopen(log_path, "w");
         if (ctx.log == NULL) {
-            perror("scara-drive: log");
-            return 2;
+            fprintf(stderr, "scara-drive: --log %s: %s\n", log_path, strerror(errno));
+            goto out;
         }
         /* a large buffer: the log must not make the tick loop wait for slow file systems */
         static char logbuf[4 << 20];
@@ -230,8 +362,8 @@ int main(int argc, char **argv)
     its.it_value.tv_nsec = (long)cfg.period_us * 1000L;
     its.it_interval.tv_nsec = (long)cfg.period_us * 1000L;
     if (ctx.tfd < 0 || timerfd_settime(ctx.tfd, 0, &its, NULL) < 0) {
-        perror("scara-drive: timerfd");
-        return 2;
+        fprintf(stderr, "scara-drive: timerfd: %s\n", strerror(errno));
+        goto out;
     }
     struct sigaction sa;
     memset(&sa, 0, sizeof sa);
@@ -248,14 +380,20 @@ int main(int argc, char **argv)
     scara_drive_port_t port = {&ctx, p_now, p_send, p_output, p_align};
     if (!scara_drive_init(&drive, &cfg, &port)) {
         fprintf(stderr, "scara-drive: bad configuration\n");
-        return 2;
+        goto out;
+    }
+    if (motor) {
+        const scara_drive_sensors_t sensors = {p_encoder, p_current};
+        ctx.motor = true;
+        scara_drive_set_sensors(&drive, &sensors);
     }
     if (!quiet) {
         fprintf(stderr, "scara-drive: node %ld joint %u on %s, tick %ld us\n", node, cfg.joint,
                 ifname, period);
     }
-    int rc = 0;
+    rc = 0;
     uint64_t end_at = 0;
+    bool finished = false;
     while (!stop_flag) {
         struct pollfd pf[2] = {{ctx.can.fd, POLLIN, 0}, {ctx.tfd, POLLIN, 0}};
         if (poll(pf, 2, 100) < 0 && errno != EINTR) {
@@ -270,6 +408,9 @@ int main(int argc, char **argv)
             uint64_t n = 0;
             if (read(ctx.tfd, &n, sizeof n) == (ssize_t)sizeof n) {
                 for (uint64_t i = 0; i < n && i < 1000u; i++) {
+                    if (ctx.motor) {
+                        motor_advance(&ctx, (double)cfg.period_us * 1e-6);
+                    }
                     scara_drive_tick(&drive);
                 }
             }
@@ -281,18 +422,29 @@ int main(int argc, char **argv)
             }
             if (end_at != 0u && mono_us() >= end_at) {
                 rc = scara_drive_state(&drive) == SCARA_DRV_FAULT ? 3 : 0;
+                finished = true;
                 break;
             }
         }
     }
+    if (!finished) {
+        /* a signal (or an error) ends the process: the motor must not keep its last voltage */
+        scara_drive_halt(&drive, (uint32_t)stop_flag);
+    }
     if (ctx.log != NULL) {
         summary(ctx.log, &drive, &ctx);
-        fclose(ctx.log);
     }
     if (!quiet) {
         summary(stderr, &drive, &ctx);
     }
+out:
+    if (ctx.log != NULL && fclose(ctx.log) != 0 && rc == 0) {
+        fprintf(stderr, "scara-drive: --log %s: %s\n", log_path, strerror(errno));
+        rc = 2;
+    }
     scara_socketcan_close(&ctx.can);
-    close(ctx.tfd);
+    if (ctx.tfd >= 0) {
+        close(ctx.tfd);
+    }
     return rc;
 }

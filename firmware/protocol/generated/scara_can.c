@@ -247,13 +247,17 @@ int scara_can_ctrl_all_pack(
         dst_p[3] |= pack_right_shift_u32(src_p->arm_crc, 8u, 0xffu);
         dst_p[4] |= pack_right_shift_u32(src_p->arm_crc, 16u, 0xffu);
         dst_p[5] |= pack_right_shift_u32(src_p->arm_crc, 24u, 0xffu);
+        dst_p[6] |= pack_left_shift_u16(src_p->arm_token, 0u, 0xffu);
+        dst_p[7] |= pack_right_shift_u16(src_p->arm_token, 8u, 0xffu);
         break;
 
     case 19:
         dst_p[2] |= pack_left_shift_u16(src_p->start_token, 0u, 0xffu);
         dst_p[3] |= pack_right_shift_u16(src_p->start_token, 8u, 0xffu);
-        dst_p[4] |= pack_left_shift_u16(src_p->start_delay, 0u, 0xffu);
-        dst_p[5] |= pack_right_shift_u16(src_p->start_delay, 8u, 0xffu);
+        dst_p[4] |= pack_left_shift_u32(src_p->start_delay_us, 0u, 0xffu);
+        dst_p[5] |= pack_right_shift_u32(src_p->start_delay_us, 8u, 0xffu);
+        dst_p[6] |= pack_right_shift_u32(src_p->start_delay_us, 16u, 0xffu);
+        dst_p[7] |= pack_right_shift_u32(src_p->start_delay_us, 24u, 0xffu);
         break;
 
     case 20:
@@ -274,6 +278,7 @@ int scara_can_ctrl_all_pack(
 
     case 25:
         dst_p[2] |= pack_left_shift_u8(src_p->log_decimation, 0u, 0xffu);
+        dst_p[3] |= pack_left_shift_u8(src_p->log_always, 0u, 0x01u);
         break;
 
     default:
@@ -318,13 +323,17 @@ int scara_can_ctrl_all_unpack(
         dst_p->arm_crc |= unpack_left_shift_u32(src_p[3], 8u, 0xffu);
         dst_p->arm_crc |= unpack_left_shift_u32(src_p[4], 16u, 0xffu);
         dst_p->arm_crc |= unpack_left_shift_u32(src_p[5], 24u, 0xffu);
+        dst_p->arm_token = unpack_right_shift_u16(src_p[6], 0u, 0xffu);
+        dst_p->arm_token |= unpack_left_shift_u16(src_p[7], 8u, 0xffu);
         break;
 
     case 19:
         dst_p->start_token = unpack_right_shift_u16(src_p[2], 0u, 0xffu);
         dst_p->start_token |= unpack_left_shift_u16(src_p[3], 8u, 0xffu);
-        dst_p->start_delay = unpack_right_shift_u16(src_p[4], 0u, 0xffu);
-        dst_p->start_delay |= unpack_left_shift_u16(src_p[5], 8u, 0xffu);
+        dst_p->start_delay_us = unpack_right_shift_u32(src_p[4], 0u, 0xffu);
+        dst_p->start_delay_us |= unpack_left_shift_u32(src_p[5], 8u, 0xffu);
+        dst_p->start_delay_us |= unpack_left_shift_u32(src_p[6], 16u, 0xffu);
+        dst_p->start_delay_us |= unpack_left_shift_u32(src_p[7], 24u, 0xffu);
         break;
 
     case 20:
@@ -345,6 +354,7 @@ int scara_can_ctrl_all_unpack(
 
     case 25:
         dst_p->log_decimation = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
+        dst_p->log_always = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
         break;
 
     default:
@@ -459,16 +469,26 @@ bool scara_can_ctrl_all_log_decimation_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 255.0));
 }
 
-bool scara_can_ctrl_all_start_delay_is_in_range(uint16_t value)
+bool scara_can_ctrl_all_log_always_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_ctrl_all_log_always_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_ctrl_all_start_delay_us_is_in_range(uint32_t value)
 {
     (void)value;
 
     return (true);
 }
 
-bool scara_can_ctrl_all_start_delay_is_in_phys_range(double value)
+bool scara_can_ctrl_all_start_delay_us_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 65535.0));
+    return ((value >= 0.0) && (value <= 4294967295.0));
 }
 
 bool scara_can_ctrl_all_begin_window_is_in_range(uint8_t value)
@@ -481,6 +501,18 @@ bool scara_can_ctrl_all_begin_window_is_in_range(uint8_t value)
 bool scara_can_ctrl_all_begin_window_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 255.0));
+}
+
+bool scara_can_ctrl_all_arm_token_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_ctrl_all_arm_token_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
 }
 
 bool scara_can_ctrl_all_begin_joint_is_in_range(uint8_t value)
@@ -500,16 +532,18 @@ int scara_can_host_hb_pack(
     const struct scara_can_host_hb_t *src_p,
     size_t size)
 {
-    if (size < 2u) {
+    if (size < 4u) {
         return (-EINVAL);
     }
 
-    memset(&dst_p[0], 0, 2);
+    memset(&dst_p[0], 0, 4);
 
     dst_p[0] |= pack_left_shift_u8(src_p->host_state, 0u, 0xffu);
     dst_p[1] |= pack_left_shift_u8(src_p->host_seq, 0u, 0xffu);
+    dst_p[2] |= pack_left_shift_u16(src_p->host_token, 0u, 0xffu);
+    dst_p[3] |= pack_right_shift_u16(src_p->host_token, 8u, 0xffu);
 
-    return (2);
+    return (4);
 }
 
 int scara_can_host_hb_unpack(
@@ -517,12 +551,14 @@ int scara_can_host_hb_unpack(
     const uint8_t *src_p,
     size_t size)
 {
-    if (size < 2u) {
+    if (size < 4u) {
         return (-EINVAL);
     }
 
     dst_p->host_state = unpack_right_shift_u8(src_p[0], 0u, 0xffu);
     dst_p->host_seq = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
+    dst_p->host_token = unpack_right_shift_u16(src_p[2], 0u, 0xffu);
+    dst_p->host_token |= unpack_left_shift_u16(src_p[3], 8u, 0xffu);
 
     return (0);
 }
@@ -558,6 +594,18 @@ bool scara_can_host_hb_host_seq_is_in_range(uint8_t value)
 bool scara_can_host_hb_host_seq_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 255.0));
+}
+
+bool scara_can_host_hb_host_token_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_host_hb_host_token_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
 }
 
 int scara_can_emcy_n1_pack(
@@ -681,7 +729,9 @@ int scara_can_status_n1_pack(
         dst_p[2] |= pack_left_shift_u16(src_p->ack_next_seg, 0u, 0xffu);
         dst_p[3] |= pack_right_shift_u16(src_p->ack_next_seg, 8u, 0xffu);
         dst_p[4] |= pack_left_shift_u8(src_p->ack_credits, 0u, 0xffu);
-        dst_p[5] |= pack_left_shift_u8(src_p->ack_flags, 0u, 0xffu);
+        dst_p[5] |= pack_left_shift_u8(src_p->ack_nack, 0u, 0x01u);
+        dst_p[5] |= pack_left_shift_u8(src_p->ack_complete, 1u, 0x02u);
+        dst_p[5] |= pack_left_shift_u8(src_p->ack_reply, 2u, 0x04u);
         dst_p[6] |= pack_left_shift_u8(src_p->ack_state, 0u, 0xffu);
         dst_p[7] |= pack_left_shift_u8(src_p->ack_dup, 0u, 0xffu);
         break;
@@ -699,7 +749,7 @@ int scara_can_status_n1_pack(
     case 3:
         dst_p[1] |= pack_left_shift_u8(src_p->run_token, 0u, 0xffu);
         dst_p[2] |= pack_left_shift_u8(src_p->run_state, 0u, 0xffu);
-        dst_p[3] |= pack_left_shift_u8(src_p->run_flags, 0u, 0xffu);
+        dst_p[3] |= pack_left_shift_u8(src_p->run_fault, 0u, 0x01u);
         dst_p[4] |= pack_left_shift_u32(src_p->run_index, 0u, 0xffu);
         dst_p[5] |= pack_right_shift_u32(src_p->run_index, 8u, 0xffu);
         dst_p[6] |= pack_right_shift_u32(src_p->run_index, 16u, 0xffu);
@@ -769,7 +819,9 @@ int scara_can_status_n1_unpack(
         dst_p->ack_next_seg = unpack_right_shift_u16(src_p[2], 0u, 0xffu);
         dst_p->ack_next_seg |= unpack_left_shift_u16(src_p[3], 8u, 0xffu);
         dst_p->ack_credits = unpack_right_shift_u8(src_p[4], 0u, 0xffu);
-        dst_p->ack_flags = unpack_right_shift_u8(src_p[5], 0u, 0xffu);
+        dst_p->ack_nack = unpack_right_shift_u8(src_p[5], 0u, 0x01u);
+        dst_p->ack_complete = unpack_right_shift_u8(src_p[5], 1u, 0x02u);
+        dst_p->ack_reply = unpack_right_shift_u8(src_p[5], 2u, 0x04u);
         dst_p->ack_state = unpack_right_shift_u8(src_p[6], 0u, 0xffu);
         dst_p->ack_dup = unpack_right_shift_u8(src_p[7], 0u, 0xffu);
         break;
@@ -787,7 +839,7 @@ int scara_can_status_n1_unpack(
     case 3:
         dst_p->run_token = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
         dst_p->run_state = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
-        dst_p->run_flags = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        dst_p->run_fault = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
         dst_p->run_index = unpack_right_shift_u32(src_p[4], 0u, 0xffu);
         dst_p->run_index |= unpack_left_shift_u32(src_p[5], 8u, 0xffu);
         dst_p->run_index |= unpack_left_shift_u32(src_p[6], 16u, 0xffu);
@@ -1028,16 +1080,14 @@ bool scara_can_status_n1_ld_joint_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 255.0));
 }
 
-bool scara_can_status_n1_run_flags_is_in_range(uint8_t value)
+bool scara_can_status_n1_run_fault_is_in_range(uint8_t value)
 {
-    (void)value;
-
-    return (true);
+    return (value <= 1u);
 }
 
-bool scara_can_status_n1_run_flags_is_in_phys_range(double value)
+bool scara_can_status_n1_run_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 255.0));
+    return ((value >= 0.0) && (value <= 1.0));
 }
 
 bool scara_can_status_n1_done_joint_is_in_range(uint8_t value)
@@ -1160,16 +1210,34 @@ bool scara_can_status_n1_err_detail_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 4294967295.0));
 }
 
-bool scara_can_status_n1_ack_flags_is_in_range(uint8_t value)
+bool scara_can_status_n1_ack_nack_is_in_range(uint8_t value)
 {
-    (void)value;
-
-    return (true);
+    return (value <= 1u);
 }
 
-bool scara_can_status_n1_ack_flags_is_in_phys_range(double value)
+bool scara_can_status_n1_ack_nack_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 255.0));
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_status_n1_ack_complete_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_status_n1_ack_complete_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_status_n1_ack_reply_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_status_n1_ack_reply_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
 }
 
 bool scara_can_status_n1_ack_state_is_in_range(uint8_t value)
@@ -1233,13 +1301,17 @@ int scara_can_ctrl_n1_pack(
         dst_p[3] |= pack_right_shift_u32(src_p->arm_crc, 8u, 0xffu);
         dst_p[4] |= pack_right_shift_u32(src_p->arm_crc, 16u, 0xffu);
         dst_p[5] |= pack_right_shift_u32(src_p->arm_crc, 24u, 0xffu);
+        dst_p[6] |= pack_left_shift_u16(src_p->arm_token, 0u, 0xffu);
+        dst_p[7] |= pack_right_shift_u16(src_p->arm_token, 8u, 0xffu);
         break;
 
     case 19:
         dst_p[2] |= pack_left_shift_u16(src_p->start_token, 0u, 0xffu);
         dst_p[3] |= pack_right_shift_u16(src_p->start_token, 8u, 0xffu);
-        dst_p[4] |= pack_left_shift_u16(src_p->start_delay, 0u, 0xffu);
-        dst_p[5] |= pack_right_shift_u16(src_p->start_delay, 8u, 0xffu);
+        dst_p[4] |= pack_left_shift_u32(src_p->start_delay_us, 0u, 0xffu);
+        dst_p[5] |= pack_right_shift_u32(src_p->start_delay_us, 8u, 0xffu);
+        dst_p[6] |= pack_right_shift_u32(src_p->start_delay_us, 16u, 0xffu);
+        dst_p[7] |= pack_right_shift_u32(src_p->start_delay_us, 24u, 0xffu);
         break;
 
     case 20:
@@ -1260,6 +1332,7 @@ int scara_can_ctrl_n1_pack(
 
     case 25:
         dst_p[2] |= pack_left_shift_u8(src_p->log_decimation, 0u, 0xffu);
+        dst_p[3] |= pack_left_shift_u8(src_p->log_always, 0u, 0x01u);
         break;
 
     default:
@@ -1304,13 +1377,17 @@ int scara_can_ctrl_n1_unpack(
         dst_p->arm_crc |= unpack_left_shift_u32(src_p[3], 8u, 0xffu);
         dst_p->arm_crc |= unpack_left_shift_u32(src_p[4], 16u, 0xffu);
         dst_p->arm_crc |= unpack_left_shift_u32(src_p[5], 24u, 0xffu);
+        dst_p->arm_token = unpack_right_shift_u16(src_p[6], 0u, 0xffu);
+        dst_p->arm_token |= unpack_left_shift_u16(src_p[7], 8u, 0xffu);
         break;
 
     case 19:
         dst_p->start_token = unpack_right_shift_u16(src_p[2], 0u, 0xffu);
         dst_p->start_token |= unpack_left_shift_u16(src_p[3], 8u, 0xffu);
-        dst_p->start_delay = unpack_right_shift_u16(src_p[4], 0u, 0xffu);
-        dst_p->start_delay |= unpack_left_shift_u16(src_p[5], 8u, 0xffu);
+        dst_p->start_delay_us = unpack_right_shift_u32(src_p[4], 0u, 0xffu);
+        dst_p->start_delay_us |= unpack_left_shift_u32(src_p[5], 8u, 0xffu);
+        dst_p->start_delay_us |= unpack_left_shift_u32(src_p[6], 16u, 0xffu);
+        dst_p->start_delay_us |= unpack_left_shift_u32(src_p[7], 24u, 0xffu);
         break;
 
     case 20:
@@ -1331,6 +1408,7 @@ int scara_can_ctrl_n1_unpack(
 
     case 25:
         dst_p->log_decimation = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
+        dst_p->log_always = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
         break;
 
     default:
@@ -1445,16 +1523,26 @@ bool scara_can_ctrl_n1_log_decimation_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 255.0));
 }
 
-bool scara_can_ctrl_n1_start_delay_is_in_range(uint16_t value)
+bool scara_can_ctrl_n1_log_always_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_ctrl_n1_log_always_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_ctrl_n1_start_delay_us_is_in_range(uint32_t value)
 {
     (void)value;
 
     return (true);
 }
 
-bool scara_can_ctrl_n1_start_delay_is_in_phys_range(double value)
+bool scara_can_ctrl_n1_start_delay_us_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 65535.0));
+    return ((value >= 0.0) && (value <= 4294967295.0));
 }
 
 bool scara_can_ctrl_n1_begin_window_is_in_range(uint8_t value)
@@ -1467,6 +1555,18 @@ bool scara_can_ctrl_n1_begin_window_is_in_range(uint8_t value)
 bool scara_can_ctrl_n1_begin_window_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 255.0));
+}
+
+bool scara_can_ctrl_n1_arm_token_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_ctrl_n1_arm_token_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
 }
 
 bool scara_can_ctrl_n1_begin_joint_is_in_range(uint8_t value)
@@ -1580,7 +1680,10 @@ int scara_can_hb_n1_pack(
     dst_p[0] |= pack_left_shift_u8(src_p->state, 0u, 0xffu);
     dst_p[1] |= pack_left_shift_u8(src_p->seq, 0u, 0xffu);
     dst_p[2] |= pack_left_shift_u8(src_p->proto, 0u, 0xffu);
-    dst_p[3] |= pack_left_shift_u8(src_p->flags, 0u, 0xffu);
+    dst_p[3] |= pack_left_shift_u8(src_p->flag_fault, 0u, 0x01u);
+    dst_p[3] |= pack_left_shift_u8(src_p->flag_host_alive, 1u, 0x02u);
+    dst_p[3] |= pack_left_shift_u8(src_p->flag_loaded, 2u, 0x04u);
+    dst_p[3] |= pack_left_shift_u8(src_p->flag_bus_err, 3u, 0x08u);
     dst_p[4] |= pack_left_shift_u16(src_p->fault, 0u, 0xffu);
     dst_p[5] |= pack_right_shift_u16(src_p->fault, 8u, 0xffu);
 
@@ -1599,7 +1702,10 @@ int scara_can_hb_n1_unpack(
     dst_p->state = unpack_right_shift_u8(src_p[0], 0u, 0xffu);
     dst_p->seq = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
     dst_p->proto = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
-    dst_p->flags = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+    dst_p->flag_fault = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
+    dst_p->flag_host_alive = unpack_right_shift_u8(src_p[3], 1u, 0x02u);
+    dst_p->flag_loaded = unpack_right_shift_u8(src_p[3], 2u, 0x04u);
+    dst_p->flag_bus_err = unpack_right_shift_u8(src_p[3], 3u, 0x08u);
     dst_p->fault = unpack_right_shift_u16(src_p[4], 0u, 0xffu);
     dst_p->fault |= unpack_left_shift_u16(src_p[5], 8u, 0xffu);
 
@@ -1651,16 +1757,44 @@ bool scara_can_hb_n1_proto_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 255.0));
 }
 
-bool scara_can_hb_n1_flags_is_in_range(uint8_t value)
+bool scara_can_hb_n1_flag_fault_is_in_range(uint8_t value)
 {
-    (void)value;
-
-    return (true);
+    return (value <= 1u);
 }
 
-bool scara_can_hb_n1_flags_is_in_phys_range(double value)
+bool scara_can_hb_n1_flag_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 255.0));
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_hb_n1_flag_host_alive_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_hb_n1_flag_host_alive_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_hb_n1_flag_loaded_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_hb_n1_flag_loaded_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_hb_n1_flag_bus_err_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_hb_n1_flag_bus_err_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
 }
 
 bool scara_can_hb_n1_fault_is_in_range(uint16_t value)
@@ -1796,7 +1930,9 @@ int scara_can_status_n2_pack(
         dst_p[2] |= pack_left_shift_u16(src_p->ack_next_seg, 0u, 0xffu);
         dst_p[3] |= pack_right_shift_u16(src_p->ack_next_seg, 8u, 0xffu);
         dst_p[4] |= pack_left_shift_u8(src_p->ack_credits, 0u, 0xffu);
-        dst_p[5] |= pack_left_shift_u8(src_p->ack_flags, 0u, 0xffu);
+        dst_p[5] |= pack_left_shift_u8(src_p->ack_nack, 0u, 0x01u);
+        dst_p[5] |= pack_left_shift_u8(src_p->ack_complete, 1u, 0x02u);
+        dst_p[5] |= pack_left_shift_u8(src_p->ack_reply, 2u, 0x04u);
         dst_p[6] |= pack_left_shift_u8(src_p->ack_state, 0u, 0xffu);
         dst_p[7] |= pack_left_shift_u8(src_p->ack_dup, 0u, 0xffu);
         break;
@@ -1814,7 +1950,7 @@ int scara_can_status_n2_pack(
     case 3:
         dst_p[1] |= pack_left_shift_u8(src_p->run_token, 0u, 0xffu);
         dst_p[2] |= pack_left_shift_u8(src_p->run_state, 0u, 0xffu);
-        dst_p[3] |= pack_left_shift_u8(src_p->run_flags, 0u, 0xffu);
+        dst_p[3] |= pack_left_shift_u8(src_p->run_fault, 0u, 0x01u);
         dst_p[4] |= pack_left_shift_u32(src_p->run_index, 0u, 0xffu);
         dst_p[5] |= pack_right_shift_u32(src_p->run_index, 8u, 0xffu);
         dst_p[6] |= pack_right_shift_u32(src_p->run_index, 16u, 0xffu);
@@ -1884,7 +2020,9 @@ int scara_can_status_n2_unpack(
         dst_p->ack_next_seg = unpack_right_shift_u16(src_p[2], 0u, 0xffu);
         dst_p->ack_next_seg |= unpack_left_shift_u16(src_p[3], 8u, 0xffu);
         dst_p->ack_credits = unpack_right_shift_u8(src_p[4], 0u, 0xffu);
-        dst_p->ack_flags = unpack_right_shift_u8(src_p[5], 0u, 0xffu);
+        dst_p->ack_nack = unpack_right_shift_u8(src_p[5], 0u, 0x01u);
+        dst_p->ack_complete = unpack_right_shift_u8(src_p[5], 1u, 0x02u);
+        dst_p->ack_reply = unpack_right_shift_u8(src_p[5], 2u, 0x04u);
         dst_p->ack_state = unpack_right_shift_u8(src_p[6], 0u, 0xffu);
         dst_p->ack_dup = unpack_right_shift_u8(src_p[7], 0u, 0xffu);
         break;
@@ -1902,7 +2040,7 @@ int scara_can_status_n2_unpack(
     case 3:
         dst_p->run_token = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
         dst_p->run_state = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
-        dst_p->run_flags = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        dst_p->run_fault = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
         dst_p->run_index = unpack_right_shift_u32(src_p[4], 0u, 0xffu);
         dst_p->run_index |= unpack_left_shift_u32(src_p[5], 8u, 0xffu);
         dst_p->run_index |= unpack_left_shift_u32(src_p[6], 16u, 0xffu);
@@ -2143,16 +2281,14 @@ bool scara_can_status_n2_ld_joint_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 255.0));
 }
 
-bool scara_can_status_n2_run_flags_is_in_range(uint8_t value)
+bool scara_can_status_n2_run_fault_is_in_range(uint8_t value)
 {
-    (void)value;
-
-    return (true);
+    return (value <= 1u);
 }
 
-bool scara_can_status_n2_run_flags_is_in_phys_range(double value)
+bool scara_can_status_n2_run_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 255.0));
+    return ((value >= 0.0) && (value <= 1.0));
 }
 
 bool scara_can_status_n2_done_joint_is_in_range(uint8_t value)
@@ -2275,16 +2411,34 @@ bool scara_can_status_n2_err_detail_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 4294967295.0));
 }
 
-bool scara_can_status_n2_ack_flags_is_in_range(uint8_t value)
+bool scara_can_status_n2_ack_nack_is_in_range(uint8_t value)
 {
-    (void)value;
-
-    return (true);
+    return (value <= 1u);
 }
 
-bool scara_can_status_n2_ack_flags_is_in_phys_range(double value)
+bool scara_can_status_n2_ack_nack_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 255.0));
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_status_n2_ack_complete_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_status_n2_ack_complete_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_status_n2_ack_reply_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_status_n2_ack_reply_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
 }
 
 bool scara_can_status_n2_ack_state_is_in_range(uint8_t value)
@@ -2348,13 +2502,17 @@ int scara_can_ctrl_n2_pack(
         dst_p[3] |= pack_right_shift_u32(src_p->arm_crc, 8u, 0xffu);
         dst_p[4] |= pack_right_shift_u32(src_p->arm_crc, 16u, 0xffu);
         dst_p[5] |= pack_right_shift_u32(src_p->arm_crc, 24u, 0xffu);
+        dst_p[6] |= pack_left_shift_u16(src_p->arm_token, 0u, 0xffu);
+        dst_p[7] |= pack_right_shift_u16(src_p->arm_token, 8u, 0xffu);
         break;
 
     case 19:
         dst_p[2] |= pack_left_shift_u16(src_p->start_token, 0u, 0xffu);
         dst_p[3] |= pack_right_shift_u16(src_p->start_token, 8u, 0xffu);
-        dst_p[4] |= pack_left_shift_u16(src_p->start_delay, 0u, 0xffu);
-        dst_p[5] |= pack_right_shift_u16(src_p->start_delay, 8u, 0xffu);
+        dst_p[4] |= pack_left_shift_u32(src_p->start_delay_us, 0u, 0xffu);
+        dst_p[5] |= pack_right_shift_u32(src_p->start_delay_us, 8u, 0xffu);
+        dst_p[6] |= pack_right_shift_u32(src_p->start_delay_us, 16u, 0xffu);
+        dst_p[7] |= pack_right_shift_u32(src_p->start_delay_us, 24u, 0xffu);
         break;
 
     case 20:
@@ -2375,6 +2533,7 @@ int scara_can_ctrl_n2_pack(
 
     case 25:
         dst_p[2] |= pack_left_shift_u8(src_p->log_decimation, 0u, 0xffu);
+        dst_p[3] |= pack_left_shift_u8(src_p->log_always, 0u, 0x01u);
         break;
 
     default:
@@ -2419,13 +2578,17 @@ int scara_can_ctrl_n2_unpack(
         dst_p->arm_crc |= unpack_left_shift_u32(src_p[3], 8u, 0xffu);
         dst_p->arm_crc |= unpack_left_shift_u32(src_p[4], 16u, 0xffu);
         dst_p->arm_crc |= unpack_left_shift_u32(src_p[5], 24u, 0xffu);
+        dst_p->arm_token = unpack_right_shift_u16(src_p[6], 0u, 0xffu);
+        dst_p->arm_token |= unpack_left_shift_u16(src_p[7], 8u, 0xffu);
         break;
 
     case 19:
         dst_p->start_token = unpack_right_shift_u16(src_p[2], 0u, 0xffu);
         dst_p->start_token |= unpack_left_shift_u16(src_p[3], 8u, 0xffu);
-        dst_p->start_delay = unpack_right_shift_u16(src_p[4], 0u, 0xffu);
-        dst_p->start_delay |= unpack_left_shift_u16(src_p[5], 8u, 0xffu);
+        dst_p->start_delay_us = unpack_right_shift_u32(src_p[4], 0u, 0xffu);
+        dst_p->start_delay_us |= unpack_left_shift_u32(src_p[5], 8u, 0xffu);
+        dst_p->start_delay_us |= unpack_left_shift_u32(src_p[6], 16u, 0xffu);
+        dst_p->start_delay_us |= unpack_left_shift_u32(src_p[7], 24u, 0xffu);
         break;
 
     case 20:
@@ -2446,6 +2609,7 @@ int scara_can_ctrl_n2_unpack(
 
     case 25:
         dst_p->log_decimation = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
+        dst_p->log_always = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
         break;
 
     default:
@@ -2560,16 +2724,26 @@ bool scara_can_ctrl_n2_log_decimation_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 255.0));
 }
 
-bool scara_can_ctrl_n2_start_delay_is_in_range(uint16_t value)
+bool scara_can_ctrl_n2_log_always_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_ctrl_n2_log_always_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_ctrl_n2_start_delay_us_is_in_range(uint32_t value)
 {
     (void)value;
 
     return (true);
 }
 
-bool scara_can_ctrl_n2_start_delay_is_in_phys_range(double value)
+bool scara_can_ctrl_n2_start_delay_us_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 65535.0));
+    return ((value >= 0.0) && (value <= 4294967295.0));
 }
 
 bool scara_can_ctrl_n2_begin_window_is_in_range(uint8_t value)
@@ -2582,6 +2756,18 @@ bool scara_can_ctrl_n2_begin_window_is_in_range(uint8_t value)
 bool scara_can_ctrl_n2_begin_window_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 255.0));
+}
+
+bool scara_can_ctrl_n2_arm_token_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_ctrl_n2_arm_token_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
 }
 
 bool scara_can_ctrl_n2_begin_joint_is_in_range(uint8_t value)
@@ -2695,7 +2881,10 @@ int scara_can_hb_n2_pack(
     dst_p[0] |= pack_left_shift_u8(src_p->state, 0u, 0xffu);
     dst_p[1] |= pack_left_shift_u8(src_p->seq, 0u, 0xffu);
     dst_p[2] |= pack_left_shift_u8(src_p->proto, 0u, 0xffu);
-    dst_p[3] |= pack_left_shift_u8(src_p->flags, 0u, 0xffu);
+    dst_p[3] |= pack_left_shift_u8(src_p->flag_fault, 0u, 0x01u);
+    dst_p[3] |= pack_left_shift_u8(src_p->flag_host_alive, 1u, 0x02u);
+    dst_p[3] |= pack_left_shift_u8(src_p->flag_loaded, 2u, 0x04u);
+    dst_p[3] |= pack_left_shift_u8(src_p->flag_bus_err, 3u, 0x08u);
     dst_p[4] |= pack_left_shift_u16(src_p->fault, 0u, 0xffu);
     dst_p[5] |= pack_right_shift_u16(src_p->fault, 8u, 0xffu);
 
@@ -2714,7 +2903,10 @@ int scara_can_hb_n2_unpack(
     dst_p->state = unpack_right_shift_u8(src_p[0], 0u, 0xffu);
     dst_p->seq = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
     dst_p->proto = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
-    dst_p->flags = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+    dst_p->flag_fault = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
+    dst_p->flag_host_alive = unpack_right_shift_u8(src_p[3], 1u, 0x02u);
+    dst_p->flag_loaded = unpack_right_shift_u8(src_p[3], 2u, 0x04u);
+    dst_p->flag_bus_err = unpack_right_shift_u8(src_p[3], 3u, 0x08u);
     dst_p->fault = unpack_right_shift_u16(src_p[4], 0u, 0xffu);
     dst_p->fault |= unpack_left_shift_u16(src_p[5], 8u, 0xffu);
 
@@ -2766,16 +2958,44 @@ bool scara_can_hb_n2_proto_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 255.0));
 }
 
-bool scara_can_hb_n2_flags_is_in_range(uint8_t value)
+bool scara_can_hb_n2_flag_fault_is_in_range(uint8_t value)
 {
-    (void)value;
-
-    return (true);
+    return (value <= 1u);
 }
 
-bool scara_can_hb_n2_flags_is_in_phys_range(double value)
+bool scara_can_hb_n2_flag_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 255.0));
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_hb_n2_flag_host_alive_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_hb_n2_flag_host_alive_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_hb_n2_flag_loaded_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_hb_n2_flag_loaded_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_hb_n2_flag_bus_err_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_hb_n2_flag_bus_err_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
 }
 
 bool scara_can_hb_n2_fault_is_in_range(uint16_t value)
@@ -2911,7 +3131,9 @@ int scara_can_status_n3_pack(
         dst_p[2] |= pack_left_shift_u16(src_p->ack_next_seg, 0u, 0xffu);
         dst_p[3] |= pack_right_shift_u16(src_p->ack_next_seg, 8u, 0xffu);
         dst_p[4] |= pack_left_shift_u8(src_p->ack_credits, 0u, 0xffu);
-        dst_p[5] |= pack_left_shift_u8(src_p->ack_flags, 0u, 0xffu);
+        dst_p[5] |= pack_left_shift_u8(src_p->ack_nack, 0u, 0x01u);
+        dst_p[5] |= pack_left_shift_u8(src_p->ack_complete, 1u, 0x02u);
+        dst_p[5] |= pack_left_shift_u8(src_p->ack_reply, 2u, 0x04u);
         dst_p[6] |= pack_left_shift_u8(src_p->ack_state, 0u, 0xffu);
         dst_p[7] |= pack_left_shift_u8(src_p->ack_dup, 0u, 0xffu);
         break;
@@ -2929,7 +3151,7 @@ int scara_can_status_n3_pack(
     case 3:
         dst_p[1] |= pack_left_shift_u8(src_p->run_token, 0u, 0xffu);
         dst_p[2] |= pack_left_shift_u8(src_p->run_state, 0u, 0xffu);
-        dst_p[3] |= pack_left_shift_u8(src_p->run_flags, 0u, 0xffu);
+        dst_p[3] |= pack_left_shift_u8(src_p->run_fault, 0u, 0x01u);
         dst_p[4] |= pack_left_shift_u32(src_p->run_index, 0u, 0xffu);
         dst_p[5] |= pack_right_shift_u32(src_p->run_index, 8u, 0xffu);
         dst_p[6] |= pack_right_shift_u32(src_p->run_index, 16u, 0xffu);
@@ -2999,7 +3221,9 @@ int scara_can_status_n3_unpack(
         dst_p->ack_next_seg = unpack_right_shift_u16(src_p[2], 0u, 0xffu);
         dst_p->ack_next_seg |= unpack_left_shift_u16(src_p[3], 8u, 0xffu);
         dst_p->ack_credits = unpack_right_shift_u8(src_p[4], 0u, 0xffu);
-        dst_p->ack_flags = unpack_right_shift_u8(src_p[5], 0u, 0xffu);
+        dst_p->ack_nack = unpack_right_shift_u8(src_p[5], 0u, 0x01u);
+        dst_p->ack_complete = unpack_right_shift_u8(src_p[5], 1u, 0x02u);
+        dst_p->ack_reply = unpack_right_shift_u8(src_p[5], 2u, 0x04u);
         dst_p->ack_state = unpack_right_shift_u8(src_p[6], 0u, 0xffu);
         dst_p->ack_dup = unpack_right_shift_u8(src_p[7], 0u, 0xffu);
         break;
@@ -3017,7 +3241,7 @@ int scara_can_status_n3_unpack(
     case 3:
         dst_p->run_token = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
         dst_p->run_state = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
-        dst_p->run_flags = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        dst_p->run_fault = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
         dst_p->run_index = unpack_right_shift_u32(src_p[4], 0u, 0xffu);
         dst_p->run_index |= unpack_left_shift_u32(src_p[5], 8u, 0xffu);
         dst_p->run_index |= unpack_left_shift_u32(src_p[6], 16u, 0xffu);
@@ -3258,16 +3482,14 @@ bool scara_can_status_n3_ld_joint_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 255.0));
 }
 
-bool scara_can_status_n3_run_flags_is_in_range(uint8_t value)
+bool scara_can_status_n3_run_fault_is_in_range(uint8_t value)
 {
-    (void)value;
-
-    return (true);
+    return (value <= 1u);
 }
 
-bool scara_can_status_n3_run_flags_is_in_phys_range(double value)
+bool scara_can_status_n3_run_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 255.0));
+    return ((value >= 0.0) && (value <= 1.0));
 }
 
 bool scara_can_status_n3_done_joint_is_in_range(uint8_t value)
@@ -3390,16 +3612,34 @@ bool scara_can_status_n3_err_detail_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 4294967295.0));
 }
 
-bool scara_can_status_n3_ack_flags_is_in_range(uint8_t value)
+bool scara_can_status_n3_ack_nack_is_in_range(uint8_t value)
 {
-    (void)value;
-
-    return (true);
+    return (value <= 1u);
 }
 
-bool scara_can_status_n3_ack_flags_is_in_phys_range(double value)
+bool scara_can_status_n3_ack_nack_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 255.0));
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_status_n3_ack_complete_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_status_n3_ack_complete_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_status_n3_ack_reply_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_status_n3_ack_reply_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
 }
 
 bool scara_can_status_n3_ack_state_is_in_range(uint8_t value)
@@ -3463,13 +3703,17 @@ int scara_can_ctrl_n3_pack(
         dst_p[3] |= pack_right_shift_u32(src_p->arm_crc, 8u, 0xffu);
         dst_p[4] |= pack_right_shift_u32(src_p->arm_crc, 16u, 0xffu);
         dst_p[5] |= pack_right_shift_u32(src_p->arm_crc, 24u, 0xffu);
+        dst_p[6] |= pack_left_shift_u16(src_p->arm_token, 0u, 0xffu);
+        dst_p[7] |= pack_right_shift_u16(src_p->arm_token, 8u, 0xffu);
         break;
 
     case 19:
         dst_p[2] |= pack_left_shift_u16(src_p->start_token, 0u, 0xffu);
         dst_p[3] |= pack_right_shift_u16(src_p->start_token, 8u, 0xffu);
-        dst_p[4] |= pack_left_shift_u16(src_p->start_delay, 0u, 0xffu);
-        dst_p[5] |= pack_right_shift_u16(src_p->start_delay, 8u, 0xffu);
+        dst_p[4] |= pack_left_shift_u32(src_p->start_delay_us, 0u, 0xffu);
+        dst_p[5] |= pack_right_shift_u32(src_p->start_delay_us, 8u, 0xffu);
+        dst_p[6] |= pack_right_shift_u32(src_p->start_delay_us, 16u, 0xffu);
+        dst_p[7] |= pack_right_shift_u32(src_p->start_delay_us, 24u, 0xffu);
         break;
 
     case 20:
@@ -3490,6 +3734,7 @@ int scara_can_ctrl_n3_pack(
 
     case 25:
         dst_p[2] |= pack_left_shift_u8(src_p->log_decimation, 0u, 0xffu);
+        dst_p[3] |= pack_left_shift_u8(src_p->log_always, 0u, 0x01u);
         break;
 
     default:
@@ -3534,13 +3779,17 @@ int scara_can_ctrl_n3_unpack(
         dst_p->arm_crc |= unpack_left_shift_u32(src_p[3], 8u, 0xffu);
         dst_p->arm_crc |= unpack_left_shift_u32(src_p[4], 16u, 0xffu);
         dst_p->arm_crc |= unpack_left_shift_u32(src_p[5], 24u, 0xffu);
+        dst_p->arm_token = unpack_right_shift_u16(src_p[6], 0u, 0xffu);
+        dst_p->arm_token |= unpack_left_shift_u16(src_p[7], 8u, 0xffu);
         break;
 
     case 19:
         dst_p->start_token = unpack_right_shift_u16(src_p[2], 0u, 0xffu);
         dst_p->start_token |= unpack_left_shift_u16(src_p[3], 8u, 0xffu);
-        dst_p->start_delay = unpack_right_shift_u16(src_p[4], 0u, 0xffu);
-        dst_p->start_delay |= unpack_left_shift_u16(src_p[5], 8u, 0xffu);
+        dst_p->start_delay_us = unpack_right_shift_u32(src_p[4], 0u, 0xffu);
+        dst_p->start_delay_us |= unpack_left_shift_u32(src_p[5], 8u, 0xffu);
+        dst_p->start_delay_us |= unpack_left_shift_u32(src_p[6], 16u, 0xffu);
+        dst_p->start_delay_us |= unpack_left_shift_u32(src_p[7], 24u, 0xffu);
         break;
 
     case 20:
@@ -3561,6 +3810,7 @@ int scara_can_ctrl_n3_unpack(
 
     case 25:
         dst_p->log_decimation = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
+        dst_p->log_always = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
         break;
 
     default:
@@ -3675,16 +3925,26 @@ bool scara_can_ctrl_n3_log_decimation_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 255.0));
 }
 
-bool scara_can_ctrl_n3_start_delay_is_in_range(uint16_t value)
+bool scara_can_ctrl_n3_log_always_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_ctrl_n3_log_always_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_ctrl_n3_start_delay_us_is_in_range(uint32_t value)
 {
     (void)value;
 
     return (true);
 }
 
-bool scara_can_ctrl_n3_start_delay_is_in_phys_range(double value)
+bool scara_can_ctrl_n3_start_delay_us_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 65535.0));
+    return ((value >= 0.0) && (value <= 4294967295.0));
 }
 
 bool scara_can_ctrl_n3_begin_window_is_in_range(uint8_t value)
@@ -3697,6 +3957,18 @@ bool scara_can_ctrl_n3_begin_window_is_in_range(uint8_t value)
 bool scara_can_ctrl_n3_begin_window_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 255.0));
+}
+
+bool scara_can_ctrl_n3_arm_token_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_ctrl_n3_arm_token_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
 }
 
 bool scara_can_ctrl_n3_begin_joint_is_in_range(uint8_t value)
@@ -3810,7 +4082,10 @@ int scara_can_hb_n3_pack(
     dst_p[0] |= pack_left_shift_u8(src_p->state, 0u, 0xffu);
     dst_p[1] |= pack_left_shift_u8(src_p->seq, 0u, 0xffu);
     dst_p[2] |= pack_left_shift_u8(src_p->proto, 0u, 0xffu);
-    dst_p[3] |= pack_left_shift_u8(src_p->flags, 0u, 0xffu);
+    dst_p[3] |= pack_left_shift_u8(src_p->flag_fault, 0u, 0x01u);
+    dst_p[3] |= pack_left_shift_u8(src_p->flag_host_alive, 1u, 0x02u);
+    dst_p[3] |= pack_left_shift_u8(src_p->flag_loaded, 2u, 0x04u);
+    dst_p[3] |= pack_left_shift_u8(src_p->flag_bus_err, 3u, 0x08u);
     dst_p[4] |= pack_left_shift_u16(src_p->fault, 0u, 0xffu);
     dst_p[5] |= pack_right_shift_u16(src_p->fault, 8u, 0xffu);
 
@@ -3829,7 +4104,10 @@ int scara_can_hb_n3_unpack(
     dst_p->state = unpack_right_shift_u8(src_p[0], 0u, 0xffu);
     dst_p->seq = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
     dst_p->proto = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
-    dst_p->flags = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+    dst_p->flag_fault = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
+    dst_p->flag_host_alive = unpack_right_shift_u8(src_p[3], 1u, 0x02u);
+    dst_p->flag_loaded = unpack_right_shift_u8(src_p[3], 2u, 0x04u);
+    dst_p->flag_bus_err = unpack_right_shift_u8(src_p[3], 3u, 0x08u);
     dst_p->fault = unpack_right_shift_u16(src_p[4], 0u, 0xffu);
     dst_p->fault |= unpack_left_shift_u16(src_p[5], 8u, 0xffu);
 
@@ -3881,16 +4159,44 @@ bool scara_can_hb_n3_proto_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 255.0));
 }
 
-bool scara_can_hb_n3_flags_is_in_range(uint8_t value)
+bool scara_can_hb_n3_flag_fault_is_in_range(uint8_t value)
 {
-    (void)value;
-
-    return (true);
+    return (value <= 1u);
 }
 
-bool scara_can_hb_n3_flags_is_in_phys_range(double value)
+bool scara_can_hb_n3_flag_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 255.0));
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_hb_n3_flag_host_alive_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_hb_n3_flag_host_alive_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_hb_n3_flag_loaded_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_hb_n3_flag_loaded_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_hb_n3_flag_bus_err_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_hb_n3_flag_bus_err_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
 }
 
 bool scara_can_hb_n3_fault_is_in_range(uint16_t value)
@@ -4026,7 +4332,9 @@ int scara_can_status_n4_pack(
         dst_p[2] |= pack_left_shift_u16(src_p->ack_next_seg, 0u, 0xffu);
         dst_p[3] |= pack_right_shift_u16(src_p->ack_next_seg, 8u, 0xffu);
         dst_p[4] |= pack_left_shift_u8(src_p->ack_credits, 0u, 0xffu);
-        dst_p[5] |= pack_left_shift_u8(src_p->ack_flags, 0u, 0xffu);
+        dst_p[5] |= pack_left_shift_u8(src_p->ack_nack, 0u, 0x01u);
+        dst_p[5] |= pack_left_shift_u8(src_p->ack_complete, 1u, 0x02u);
+        dst_p[5] |= pack_left_shift_u8(src_p->ack_reply, 2u, 0x04u);
         dst_p[6] |= pack_left_shift_u8(src_p->ack_state, 0u, 0xffu);
         dst_p[7] |= pack_left_shift_u8(src_p->ack_dup, 0u, 0xffu);
         break;
@@ -4044,7 +4352,7 @@ int scara_can_status_n4_pack(
     case 3:
         dst_p[1] |= pack_left_shift_u8(src_p->run_token, 0u, 0xffu);
         dst_p[2] |= pack_left_shift_u8(src_p->run_state, 0u, 0xffu);
-        dst_p[3] |= pack_left_shift_u8(src_p->run_flags, 0u, 0xffu);
+        dst_p[3] |= pack_left_shift_u8(src_p->run_fault, 0u, 0x01u);
         dst_p[4] |= pack_left_shift_u32(src_p->run_index, 0u, 0xffu);
         dst_p[5] |= pack_right_shift_u32(src_p->run_index, 8u, 0xffu);
         dst_p[6] |= pack_right_shift_u32(src_p->run_index, 16u, 0xffu);
@@ -4114,7 +4422,9 @@ int scara_can_status_n4_unpack(
         dst_p->ack_next_seg = unpack_right_shift_u16(src_p[2], 0u, 0xffu);
         dst_p->ack_next_seg |= unpack_left_shift_u16(src_p[3], 8u, 0xffu);
         dst_p->ack_credits = unpack_right_shift_u8(src_p[4], 0u, 0xffu);
-        dst_p->ack_flags = unpack_right_shift_u8(src_p[5], 0u, 0xffu);
+        dst_p->ack_nack = unpack_right_shift_u8(src_p[5], 0u, 0x01u);
+        dst_p->ack_complete = unpack_right_shift_u8(src_p[5], 1u, 0x02u);
+        dst_p->ack_reply = unpack_right_shift_u8(src_p[5], 2u, 0x04u);
         dst_p->ack_state = unpack_right_shift_u8(src_p[6], 0u, 0xffu);
         dst_p->ack_dup = unpack_right_shift_u8(src_p[7], 0u, 0xffu);
         break;
@@ -4132,7 +4442,7 @@ int scara_can_status_n4_unpack(
     case 3:
         dst_p->run_token = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
         dst_p->run_state = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
-        dst_p->run_flags = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+        dst_p->run_fault = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
         dst_p->run_index = unpack_right_shift_u32(src_p[4], 0u, 0xffu);
         dst_p->run_index |= unpack_left_shift_u32(src_p[5], 8u, 0xffu);
         dst_p->run_index |= unpack_left_shift_u32(src_p[6], 16u, 0xffu);
@@ -4373,16 +4683,14 @@ bool scara_can_status_n4_ld_joint_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 255.0));
 }
 
-bool scara_can_status_n4_run_flags_is_in_range(uint8_t value)
+bool scara_can_status_n4_run_fault_is_in_range(uint8_t value)
 {
-    (void)value;
-
-    return (true);
+    return (value <= 1u);
 }
 
-bool scara_can_status_n4_run_flags_is_in_phys_range(double value)
+bool scara_can_status_n4_run_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 255.0));
+    return ((value >= 0.0) && (value <= 1.0));
 }
 
 bool scara_can_status_n4_done_joint_is_in_range(uint8_t value)
@@ -4505,16 +4813,34 @@ bool scara_can_status_n4_err_detail_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 4294967295.0));
 }
 
-bool scara_can_status_n4_ack_flags_is_in_range(uint8_t value)
+bool scara_can_status_n4_ack_nack_is_in_range(uint8_t value)
 {
-    (void)value;
-
-    return (true);
+    return (value <= 1u);
 }
 
-bool scara_can_status_n4_ack_flags_is_in_phys_range(double value)
+bool scara_can_status_n4_ack_nack_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 255.0));
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_status_n4_ack_complete_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_status_n4_ack_complete_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_status_n4_ack_reply_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_status_n4_ack_reply_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
 }
 
 bool scara_can_status_n4_ack_state_is_in_range(uint8_t value)
@@ -4578,13 +4904,17 @@ int scara_can_ctrl_n4_pack(
         dst_p[3] |= pack_right_shift_u32(src_p->arm_crc, 8u, 0xffu);
         dst_p[4] |= pack_right_shift_u32(src_p->arm_crc, 16u, 0xffu);
         dst_p[5] |= pack_right_shift_u32(src_p->arm_crc, 24u, 0xffu);
+        dst_p[6] |= pack_left_shift_u16(src_p->arm_token, 0u, 0xffu);
+        dst_p[7] |= pack_right_shift_u16(src_p->arm_token, 8u, 0xffu);
         break;
 
     case 19:
         dst_p[2] |= pack_left_shift_u16(src_p->start_token, 0u, 0xffu);
         dst_p[3] |= pack_right_shift_u16(src_p->start_token, 8u, 0xffu);
-        dst_p[4] |= pack_left_shift_u16(src_p->start_delay, 0u, 0xffu);
-        dst_p[5] |= pack_right_shift_u16(src_p->start_delay, 8u, 0xffu);
+        dst_p[4] |= pack_left_shift_u32(src_p->start_delay_us, 0u, 0xffu);
+        dst_p[5] |= pack_right_shift_u32(src_p->start_delay_us, 8u, 0xffu);
+        dst_p[6] |= pack_right_shift_u32(src_p->start_delay_us, 16u, 0xffu);
+        dst_p[7] |= pack_right_shift_u32(src_p->start_delay_us, 24u, 0xffu);
         break;
 
     case 20:
@@ -4605,6 +4935,7 @@ int scara_can_ctrl_n4_pack(
 
     case 25:
         dst_p[2] |= pack_left_shift_u8(src_p->log_decimation, 0u, 0xffu);
+        dst_p[3] |= pack_left_shift_u8(src_p->log_always, 0u, 0x01u);
         break;
 
     default:
@@ -4649,13 +4980,17 @@ int scara_can_ctrl_n4_unpack(
         dst_p->arm_crc |= unpack_left_shift_u32(src_p[3], 8u, 0xffu);
         dst_p->arm_crc |= unpack_left_shift_u32(src_p[4], 16u, 0xffu);
         dst_p->arm_crc |= unpack_left_shift_u32(src_p[5], 24u, 0xffu);
+        dst_p->arm_token = unpack_right_shift_u16(src_p[6], 0u, 0xffu);
+        dst_p->arm_token |= unpack_left_shift_u16(src_p[7], 8u, 0xffu);
         break;
 
     case 19:
         dst_p->start_token = unpack_right_shift_u16(src_p[2], 0u, 0xffu);
         dst_p->start_token |= unpack_left_shift_u16(src_p[3], 8u, 0xffu);
-        dst_p->start_delay = unpack_right_shift_u16(src_p[4], 0u, 0xffu);
-        dst_p->start_delay |= unpack_left_shift_u16(src_p[5], 8u, 0xffu);
+        dst_p->start_delay_us = unpack_right_shift_u32(src_p[4], 0u, 0xffu);
+        dst_p->start_delay_us |= unpack_left_shift_u32(src_p[5], 8u, 0xffu);
+        dst_p->start_delay_us |= unpack_left_shift_u32(src_p[6], 16u, 0xffu);
+        dst_p->start_delay_us |= unpack_left_shift_u32(src_p[7], 24u, 0xffu);
         break;
 
     case 20:
@@ -4676,6 +5011,7 @@ int scara_can_ctrl_n4_unpack(
 
     case 25:
         dst_p->log_decimation = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
+        dst_p->log_always = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
         break;
 
     default:
@@ -4790,16 +5126,26 @@ bool scara_can_ctrl_n4_log_decimation_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 255.0));
 }
 
-bool scara_can_ctrl_n4_start_delay_is_in_range(uint16_t value)
+bool scara_can_ctrl_n4_log_always_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_ctrl_n4_log_always_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_ctrl_n4_start_delay_us_is_in_range(uint32_t value)
 {
     (void)value;
 
     return (true);
 }
 
-bool scara_can_ctrl_n4_start_delay_is_in_phys_range(double value)
+bool scara_can_ctrl_n4_start_delay_us_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 65535.0));
+    return ((value >= 0.0) && (value <= 4294967295.0));
 }
 
 bool scara_can_ctrl_n4_begin_window_is_in_range(uint8_t value)
@@ -4812,6 +5158,18 @@ bool scara_can_ctrl_n4_begin_window_is_in_range(uint8_t value)
 bool scara_can_ctrl_n4_begin_window_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 255.0));
+}
+
+bool scara_can_ctrl_n4_arm_token_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool scara_can_ctrl_n4_arm_token_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
 }
 
 bool scara_can_ctrl_n4_begin_joint_is_in_range(uint8_t value)
@@ -4925,7 +5283,10 @@ int scara_can_hb_n4_pack(
     dst_p[0] |= pack_left_shift_u8(src_p->state, 0u, 0xffu);
     dst_p[1] |= pack_left_shift_u8(src_p->seq, 0u, 0xffu);
     dst_p[2] |= pack_left_shift_u8(src_p->proto, 0u, 0xffu);
-    dst_p[3] |= pack_left_shift_u8(src_p->flags, 0u, 0xffu);
+    dst_p[3] |= pack_left_shift_u8(src_p->flag_fault, 0u, 0x01u);
+    dst_p[3] |= pack_left_shift_u8(src_p->flag_host_alive, 1u, 0x02u);
+    dst_p[3] |= pack_left_shift_u8(src_p->flag_loaded, 2u, 0x04u);
+    dst_p[3] |= pack_left_shift_u8(src_p->flag_bus_err, 3u, 0x08u);
     dst_p[4] |= pack_left_shift_u16(src_p->fault, 0u, 0xffu);
     dst_p[5] |= pack_right_shift_u16(src_p->fault, 8u, 0xffu);
 
@@ -4944,7 +5305,10 @@ int scara_can_hb_n4_unpack(
     dst_p->state = unpack_right_shift_u8(src_p[0], 0u, 0xffu);
     dst_p->seq = unpack_right_shift_u8(src_p[1], 0u, 0xffu);
     dst_p->proto = unpack_right_shift_u8(src_p[2], 0u, 0xffu);
-    dst_p->flags = unpack_right_shift_u8(src_p[3], 0u, 0xffu);
+    dst_p->flag_fault = unpack_right_shift_u8(src_p[3], 0u, 0x01u);
+    dst_p->flag_host_alive = unpack_right_shift_u8(src_p[3], 1u, 0x02u);
+    dst_p->flag_loaded = unpack_right_shift_u8(src_p[3], 2u, 0x04u);
+    dst_p->flag_bus_err = unpack_right_shift_u8(src_p[3], 3u, 0x08u);
     dst_p->fault = unpack_right_shift_u16(src_p[4], 0u, 0xffu);
     dst_p->fault |= unpack_left_shift_u16(src_p[5], 8u, 0xffu);
 
@@ -4996,16 +5360,44 @@ bool scara_can_hb_n4_proto_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 255.0));
 }
 
-bool scara_can_hb_n4_flags_is_in_range(uint8_t value)
+bool scara_can_hb_n4_flag_fault_is_in_range(uint8_t value)
 {
-    (void)value;
-
-    return (true);
+    return (value <= 1u);
 }
 
-bool scara_can_hb_n4_flags_is_in_phys_range(double value)
+bool scara_can_hb_n4_flag_fault_is_in_phys_range(double value)
 {
-    return ((value >= 0.0) && (value <= 255.0));
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_hb_n4_flag_host_alive_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_hb_n4_flag_host_alive_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_hb_n4_flag_loaded_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_hb_n4_flag_loaded_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+bool scara_can_hb_n4_flag_bus_err_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool scara_can_hb_n4_flag_bus_err_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
 }
 
 bool scara_can_hb_n4_fault_is_in_range(uint16_t value)

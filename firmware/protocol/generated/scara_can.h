@@ -76,7 +76,7 @@ extern "C" {
 /* Frame lengths in bytes. */
 #define SCARA_CAN_NMT_LENGTH (2u)
 #define SCARA_CAN_CTRL_ALL_LENGTH (8u)
-#define SCARA_CAN_HOST_HB_LENGTH (2u)
+#define SCARA_CAN_HOST_HB_LENGTH (4u)
 #define SCARA_CAN_EMCY_N1_LENGTH (8u)
 #define SCARA_CAN_STATUS_N1_LENGTH (8u)
 #define SCARA_CAN_CTRL_N1_LENGTH (8u)
@@ -132,7 +132,15 @@ extern "C" {
 #define SCARA_CAN_LOG_N4_IS_EXTENDED (0)
 
 /* Frame cycle times in milliseconds. */
-
+#define SCARA_CAN_HOST_HB_CYCLE_TIME_MS (10u)
+#define SCARA_CAN_HB_N1_CYCLE_TIME_MS (100u)
+#define SCARA_CAN_HB_N2_CYCLE_TIME_MS (100u)
+#define SCARA_CAN_HB_N3_CYCLE_TIME_MS (100u)
+#define SCARA_CAN_HB_N4_CYCLE_TIME_MS (100u)
+#define SCARA_CAN_LOG_N1_CYCLE_TIME_MS (1u)
+#define SCARA_CAN_LOG_N2_CYCLE_TIME_MS (1u)
+#define SCARA_CAN_LOG_N3_CYCLE_TIME_MS (1u)
+#define SCARA_CAN_LOG_N4_CYCLE_TIME_MS (1u)
 
 /* Signal choices. */
 #define SCARA_CAN_NMT_NMT_CMD_ABORT_CHOICE (2u)
@@ -148,6 +156,21 @@ extern "C" {
 #define SCARA_CAN_CTRL_ALL_OPCODE_ACK_REQ_CHOICE (23u)
 #define SCARA_CAN_CTRL_ALL_OPCODE_CANCEL_CHOICE (24u)
 #define SCARA_CAN_CTRL_ALL_OPCODE_LOG_CHOICE (25u)
+
+#define SCARA_CAN_HOST_HB_HOST_STATE_UPLOAD_CHOICE (0u)
+#define SCARA_CAN_HOST_HB_HOST_STATE_ARM_CHOICE (1u)
+#define SCARA_CAN_HOST_HB_HOST_STATE_RUN_CHOICE (2u)
+#define SCARA_CAN_HOST_HB_HOST_STATE_END_CHOICE (3u)
+
+#define SCARA_CAN_EMCY_N1_CODE_NONE_CHOICE (0u)
+#define SCARA_CAN_EMCY_N1_CODE_RX_OVERFLOW_CHOICE (33040u)
+#define SCARA_CAN_EMCY_N1_CODE_ERROR_PASSIVE_CHOICE (33056u)
+#define SCARA_CAN_EMCY_N1_CODE_HB_LOST_CHOICE (33072u)
+#define SCARA_CAN_EMCY_N1_CODE_BUS_OFF_CHOICE (33088u)
+#define SCARA_CAN_EMCY_N1_CODE_BAD_LENGTH_CHOICE (33296u)
+#define SCARA_CAN_EMCY_N1_CODE_MISSED_TICK_CHOICE (65285u)
+#define SCARA_CAN_EMCY_N1_CODE_ABORT_CHOICE (65287u)
+#define SCARA_CAN_EMCY_N1_CODE_HALT_CHOICE (65289u)
 
 #define SCARA_CAN_EMCY_N1_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_EMCY_N1_STATE_IDLE_CHOICE (1u)
@@ -165,6 +188,29 @@ extern "C" {
 #define SCARA_CAN_STATUS_N1_KIND_INFO_CHOICE (5u)
 #define SCARA_CAN_STATUS_N1_KIND_COUNTER_CHOICE (6u)
 #define SCARA_CAN_STATUS_N1_KIND_ERR_CHOICE (126u)
+
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_RX_FRAMES_CHOICE (0u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_RX_BAD_CHOICE (1u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_RX_FOREIGN_CHOICE (2u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_SEG_DUP_CHOICE (3u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_SEG_GAP_CHOICE (4u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_SEG_STALE_CHOICE (5u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_SEG_RANGE_CHOICE (6u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_SEQ_CONFLICT_CHOICE (7u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_CRC_ERRORS_CHOICE (8u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_HB_TIMEOUTS_CHOICE (9u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_HB_SEQ_GAPS_CHOICE (10u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_BUS_OFF_CHOICE (11u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_BUS_PASSIVE_CHOICE (12u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_RX_OVERFLOW_CHOICE (13u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_MISSED_TICKS_CHOICE (14u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_ABORTS_CHOICE (15u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_FAULTS_CHOICE (16u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_TX_DROPPED_CHOICE (17u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_UPLOAD_TIMEOUTS_CHOICE (18u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_CTRL_DUP_CHOICE (19u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_CTRL_REJECTED_CHOICE (20u)
+#define SCARA_CAN_STATUS_N1_CNT_INDEX_HB_FOREIGN_CHOICE (21u)
 
 #define SCARA_CAN_STATUS_N1_LD_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_STATUS_N1_LD_STATE_IDLE_CHOICE (1u)
@@ -224,6 +270,7 @@ extern "C" {
 #define SCARA_CAN_STATUS_N1_ERR_CODE_NOT_ALIVE_CHOICE (11u)
 #define SCARA_CAN_STATUS_N1_ERR_CODE_FAULTED_CHOICE (12u)
 #define SCARA_CAN_STATUS_N1_ERR_CODE_BAD_CRC_CHOICE (13u)
+#define SCARA_CAN_STATUS_N1_ERR_CODE_BAD_TOKEN_CHOICE (14u)
 
 #define SCARA_CAN_STATUS_N1_ACK_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_STATUS_N1_ACK_STATE_IDLE_CHOICE (1u)
@@ -254,6 +301,26 @@ extern "C" {
 #define SCARA_CAN_HB_N1_STATE_DONE_CHOICE (6u)
 #define SCARA_CAN_HB_N1_STATE_FAULT_CHOICE (7u)
 
+#define SCARA_CAN_HB_N1_FAULT_NONE_CHOICE (0u)
+#define SCARA_CAN_HB_N1_FAULT_RX_OVERFLOW_CHOICE (33040u)
+#define SCARA_CAN_HB_N1_FAULT_ERROR_PASSIVE_CHOICE (33056u)
+#define SCARA_CAN_HB_N1_FAULT_HB_LOST_CHOICE (33072u)
+#define SCARA_CAN_HB_N1_FAULT_BUS_OFF_CHOICE (33088u)
+#define SCARA_CAN_HB_N1_FAULT_BAD_LENGTH_CHOICE (33296u)
+#define SCARA_CAN_HB_N1_FAULT_MISSED_TICK_CHOICE (65285u)
+#define SCARA_CAN_HB_N1_FAULT_ABORT_CHOICE (65287u)
+#define SCARA_CAN_HB_N1_FAULT_HALT_CHOICE (65289u)
+
+#define SCARA_CAN_EMCY_N2_CODE_NONE_CHOICE (0u)
+#define SCARA_CAN_EMCY_N2_CODE_RX_OVERFLOW_CHOICE (33040u)
+#define SCARA_CAN_EMCY_N2_CODE_ERROR_PASSIVE_CHOICE (33056u)
+#define SCARA_CAN_EMCY_N2_CODE_HB_LOST_CHOICE (33072u)
+#define SCARA_CAN_EMCY_N2_CODE_BUS_OFF_CHOICE (33088u)
+#define SCARA_CAN_EMCY_N2_CODE_BAD_LENGTH_CHOICE (33296u)
+#define SCARA_CAN_EMCY_N2_CODE_MISSED_TICK_CHOICE (65285u)
+#define SCARA_CAN_EMCY_N2_CODE_ABORT_CHOICE (65287u)
+#define SCARA_CAN_EMCY_N2_CODE_HALT_CHOICE (65289u)
+
 #define SCARA_CAN_EMCY_N2_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_EMCY_N2_STATE_IDLE_CHOICE (1u)
 #define SCARA_CAN_EMCY_N2_STATE_LOADING_CHOICE (2u)
@@ -270,6 +337,29 @@ extern "C" {
 #define SCARA_CAN_STATUS_N2_KIND_INFO_CHOICE (5u)
 #define SCARA_CAN_STATUS_N2_KIND_COUNTER_CHOICE (6u)
 #define SCARA_CAN_STATUS_N2_KIND_ERR_CHOICE (126u)
+
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_RX_FRAMES_CHOICE (0u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_RX_BAD_CHOICE (1u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_RX_FOREIGN_CHOICE (2u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_SEG_DUP_CHOICE (3u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_SEG_GAP_CHOICE (4u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_SEG_STALE_CHOICE (5u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_SEG_RANGE_CHOICE (6u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_SEQ_CONFLICT_CHOICE (7u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_CRC_ERRORS_CHOICE (8u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_HB_TIMEOUTS_CHOICE (9u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_HB_SEQ_GAPS_CHOICE (10u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_BUS_OFF_CHOICE (11u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_BUS_PASSIVE_CHOICE (12u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_RX_OVERFLOW_CHOICE (13u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_MISSED_TICKS_CHOICE (14u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_ABORTS_CHOICE (15u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_FAULTS_CHOICE (16u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_TX_DROPPED_CHOICE (17u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_UPLOAD_TIMEOUTS_CHOICE (18u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_CTRL_DUP_CHOICE (19u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_CTRL_REJECTED_CHOICE (20u)
+#define SCARA_CAN_STATUS_N2_CNT_INDEX_HB_FOREIGN_CHOICE (21u)
 
 #define SCARA_CAN_STATUS_N2_LD_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_STATUS_N2_LD_STATE_IDLE_CHOICE (1u)
@@ -329,6 +419,7 @@ extern "C" {
 #define SCARA_CAN_STATUS_N2_ERR_CODE_NOT_ALIVE_CHOICE (11u)
 #define SCARA_CAN_STATUS_N2_ERR_CODE_FAULTED_CHOICE (12u)
 #define SCARA_CAN_STATUS_N2_ERR_CODE_BAD_CRC_CHOICE (13u)
+#define SCARA_CAN_STATUS_N2_ERR_CODE_BAD_TOKEN_CHOICE (14u)
 
 #define SCARA_CAN_STATUS_N2_ACK_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_STATUS_N2_ACK_STATE_IDLE_CHOICE (1u)
@@ -359,6 +450,26 @@ extern "C" {
 #define SCARA_CAN_HB_N2_STATE_DONE_CHOICE (6u)
 #define SCARA_CAN_HB_N2_STATE_FAULT_CHOICE (7u)
 
+#define SCARA_CAN_HB_N2_FAULT_NONE_CHOICE (0u)
+#define SCARA_CAN_HB_N2_FAULT_RX_OVERFLOW_CHOICE (33040u)
+#define SCARA_CAN_HB_N2_FAULT_ERROR_PASSIVE_CHOICE (33056u)
+#define SCARA_CAN_HB_N2_FAULT_HB_LOST_CHOICE (33072u)
+#define SCARA_CAN_HB_N2_FAULT_BUS_OFF_CHOICE (33088u)
+#define SCARA_CAN_HB_N2_FAULT_BAD_LENGTH_CHOICE (33296u)
+#define SCARA_CAN_HB_N2_FAULT_MISSED_TICK_CHOICE (65285u)
+#define SCARA_CAN_HB_N2_FAULT_ABORT_CHOICE (65287u)
+#define SCARA_CAN_HB_N2_FAULT_HALT_CHOICE (65289u)
+
+#define SCARA_CAN_EMCY_N3_CODE_NONE_CHOICE (0u)
+#define SCARA_CAN_EMCY_N3_CODE_RX_OVERFLOW_CHOICE (33040u)
+#define SCARA_CAN_EMCY_N3_CODE_ERROR_PASSIVE_CHOICE (33056u)
+#define SCARA_CAN_EMCY_N3_CODE_HB_LOST_CHOICE (33072u)
+#define SCARA_CAN_EMCY_N3_CODE_BUS_OFF_CHOICE (33088u)
+#define SCARA_CAN_EMCY_N3_CODE_BAD_LENGTH_CHOICE (33296u)
+#define SCARA_CAN_EMCY_N3_CODE_MISSED_TICK_CHOICE (65285u)
+#define SCARA_CAN_EMCY_N3_CODE_ABORT_CHOICE (65287u)
+#define SCARA_CAN_EMCY_N3_CODE_HALT_CHOICE (65289u)
+
 #define SCARA_CAN_EMCY_N3_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_EMCY_N3_STATE_IDLE_CHOICE (1u)
 #define SCARA_CAN_EMCY_N3_STATE_LOADING_CHOICE (2u)
@@ -375,6 +486,29 @@ extern "C" {
 #define SCARA_CAN_STATUS_N3_KIND_INFO_CHOICE (5u)
 #define SCARA_CAN_STATUS_N3_KIND_COUNTER_CHOICE (6u)
 #define SCARA_CAN_STATUS_N3_KIND_ERR_CHOICE (126u)
+
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_RX_FRAMES_CHOICE (0u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_RX_BAD_CHOICE (1u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_RX_FOREIGN_CHOICE (2u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_SEG_DUP_CHOICE (3u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_SEG_GAP_CHOICE (4u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_SEG_STALE_CHOICE (5u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_SEG_RANGE_CHOICE (6u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_SEQ_CONFLICT_CHOICE (7u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_CRC_ERRORS_CHOICE (8u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_HB_TIMEOUTS_CHOICE (9u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_HB_SEQ_GAPS_CHOICE (10u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_BUS_OFF_CHOICE (11u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_BUS_PASSIVE_CHOICE (12u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_RX_OVERFLOW_CHOICE (13u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_MISSED_TICKS_CHOICE (14u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_ABORTS_CHOICE (15u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_FAULTS_CHOICE (16u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_TX_DROPPED_CHOICE (17u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_UPLOAD_TIMEOUTS_CHOICE (18u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_CTRL_DUP_CHOICE (19u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_CTRL_REJECTED_CHOICE (20u)
+#define SCARA_CAN_STATUS_N3_CNT_INDEX_HB_FOREIGN_CHOICE (21u)
 
 #define SCARA_CAN_STATUS_N3_LD_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_STATUS_N3_LD_STATE_IDLE_CHOICE (1u)
@@ -434,6 +568,7 @@ extern "C" {
 #define SCARA_CAN_STATUS_N3_ERR_CODE_NOT_ALIVE_CHOICE (11u)
 #define SCARA_CAN_STATUS_N3_ERR_CODE_FAULTED_CHOICE (12u)
 #define SCARA_CAN_STATUS_N3_ERR_CODE_BAD_CRC_CHOICE (13u)
+#define SCARA_CAN_STATUS_N3_ERR_CODE_BAD_TOKEN_CHOICE (14u)
 
 #define SCARA_CAN_STATUS_N3_ACK_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_STATUS_N3_ACK_STATE_IDLE_CHOICE (1u)
@@ -464,6 +599,26 @@ extern "C" {
 #define SCARA_CAN_HB_N3_STATE_DONE_CHOICE (6u)
 #define SCARA_CAN_HB_N3_STATE_FAULT_CHOICE (7u)
 
+#define SCARA_CAN_HB_N3_FAULT_NONE_CHOICE (0u)
+#define SCARA_CAN_HB_N3_FAULT_RX_OVERFLOW_CHOICE (33040u)
+#define SCARA_CAN_HB_N3_FAULT_ERROR_PASSIVE_CHOICE (33056u)
+#define SCARA_CAN_HB_N3_FAULT_HB_LOST_CHOICE (33072u)
+#define SCARA_CAN_HB_N3_FAULT_BUS_OFF_CHOICE (33088u)
+#define SCARA_CAN_HB_N3_FAULT_BAD_LENGTH_CHOICE (33296u)
+#define SCARA_CAN_HB_N3_FAULT_MISSED_TICK_CHOICE (65285u)
+#define SCARA_CAN_HB_N3_FAULT_ABORT_CHOICE (65287u)
+#define SCARA_CAN_HB_N3_FAULT_HALT_CHOICE (65289u)
+
+#define SCARA_CAN_EMCY_N4_CODE_NONE_CHOICE (0u)
+#define SCARA_CAN_EMCY_N4_CODE_RX_OVERFLOW_CHOICE (33040u)
+#define SCARA_CAN_EMCY_N4_CODE_ERROR_PASSIVE_CHOICE (33056u)
+#define SCARA_CAN_EMCY_N4_CODE_HB_LOST_CHOICE (33072u)
+#define SCARA_CAN_EMCY_N4_CODE_BUS_OFF_CHOICE (33088u)
+#define SCARA_CAN_EMCY_N4_CODE_BAD_LENGTH_CHOICE (33296u)
+#define SCARA_CAN_EMCY_N4_CODE_MISSED_TICK_CHOICE (65285u)
+#define SCARA_CAN_EMCY_N4_CODE_ABORT_CHOICE (65287u)
+#define SCARA_CAN_EMCY_N4_CODE_HALT_CHOICE (65289u)
+
 #define SCARA_CAN_EMCY_N4_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_EMCY_N4_STATE_IDLE_CHOICE (1u)
 #define SCARA_CAN_EMCY_N4_STATE_LOADING_CHOICE (2u)
@@ -480,6 +635,29 @@ extern "C" {
 #define SCARA_CAN_STATUS_N4_KIND_INFO_CHOICE (5u)
 #define SCARA_CAN_STATUS_N4_KIND_COUNTER_CHOICE (6u)
 #define SCARA_CAN_STATUS_N4_KIND_ERR_CHOICE (126u)
+
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_RX_FRAMES_CHOICE (0u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_RX_BAD_CHOICE (1u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_RX_FOREIGN_CHOICE (2u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_SEG_DUP_CHOICE (3u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_SEG_GAP_CHOICE (4u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_SEG_STALE_CHOICE (5u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_SEG_RANGE_CHOICE (6u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_SEQ_CONFLICT_CHOICE (7u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_CRC_ERRORS_CHOICE (8u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_HB_TIMEOUTS_CHOICE (9u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_HB_SEQ_GAPS_CHOICE (10u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_BUS_OFF_CHOICE (11u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_BUS_PASSIVE_CHOICE (12u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_RX_OVERFLOW_CHOICE (13u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_MISSED_TICKS_CHOICE (14u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_ABORTS_CHOICE (15u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_FAULTS_CHOICE (16u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_TX_DROPPED_CHOICE (17u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_UPLOAD_TIMEOUTS_CHOICE (18u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_CTRL_DUP_CHOICE (19u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_CTRL_REJECTED_CHOICE (20u)
+#define SCARA_CAN_STATUS_N4_CNT_INDEX_HB_FOREIGN_CHOICE (21u)
 
 #define SCARA_CAN_STATUS_N4_LD_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_STATUS_N4_LD_STATE_IDLE_CHOICE (1u)
@@ -539,6 +717,7 @@ extern "C" {
 #define SCARA_CAN_STATUS_N4_ERR_CODE_NOT_ALIVE_CHOICE (11u)
 #define SCARA_CAN_STATUS_N4_ERR_CODE_FAULTED_CHOICE (12u)
 #define SCARA_CAN_STATUS_N4_ERR_CODE_BAD_CRC_CHOICE (13u)
+#define SCARA_CAN_STATUS_N4_ERR_CODE_BAD_TOKEN_CHOICE (14u)
 
 #define SCARA_CAN_STATUS_N4_ACK_STATE_BOOT_CHOICE (0u)
 #define SCARA_CAN_STATUS_N4_ACK_STATE_IDLE_CHOICE (1u)
@@ -568,6 +747,16 @@ extern "C" {
 #define SCARA_CAN_HB_N4_STATE_RUNNING_CHOICE (5u)
 #define SCARA_CAN_HB_N4_STATE_DONE_CHOICE (6u)
 #define SCARA_CAN_HB_N4_STATE_FAULT_CHOICE (7u)
+
+#define SCARA_CAN_HB_N4_FAULT_NONE_CHOICE (0u)
+#define SCARA_CAN_HB_N4_FAULT_RX_OVERFLOW_CHOICE (33040u)
+#define SCARA_CAN_HB_N4_FAULT_ERROR_PASSIVE_CHOICE (33056u)
+#define SCARA_CAN_HB_N4_FAULT_HB_LOST_CHOICE (33072u)
+#define SCARA_CAN_HB_N4_FAULT_BUS_OFF_CHOICE (33088u)
+#define SCARA_CAN_HB_N4_FAULT_BAD_LENGTH_CHOICE (33296u)
+#define SCARA_CAN_HB_N4_FAULT_MISSED_TICK_CHOICE (65285u)
+#define SCARA_CAN_HB_N4_FAULT_ABORT_CHOICE (65287u)
+#define SCARA_CAN_HB_N4_FAULT_HALT_CHOICE (65289u)
 
 /* Frame Names. */
 #define SCARA_CAN_NMT_NAME "NMT"
@@ -609,11 +798,14 @@ extern "C" {
 #define SCARA_CAN_CTRL_ALL_START_TOKEN_NAME "StartToken"
 #define SCARA_CAN_CTRL_ALL_QUERY_WHAT_NAME "QueryWhat"
 #define SCARA_CAN_CTRL_ALL_LOG_DECIMATION_NAME "LogDecimation"
-#define SCARA_CAN_CTRL_ALL_START_DELAY_NAME "StartDelay"
+#define SCARA_CAN_CTRL_ALL_LOG_ALWAYS_NAME "LogAlways"
+#define SCARA_CAN_CTRL_ALL_START_DELAY_US_NAME "StartDelayUs"
 #define SCARA_CAN_CTRL_ALL_BEGIN_WINDOW_NAME "BeginWindow"
+#define SCARA_CAN_CTRL_ALL_ARM_TOKEN_NAME "ArmToken"
 #define SCARA_CAN_CTRL_ALL_BEGIN_JOINT_NAME "BeginJoint"
 #define SCARA_CAN_HOST_HB_HOST_STATE_NAME "HostState"
 #define SCARA_CAN_HOST_HB_HOST_SEQ_NAME "HostSeq"
+#define SCARA_CAN_HOST_HB_HOST_TOKEN_NAME "HostToken"
 #define SCARA_CAN_EMCY_N1_CODE_NAME "Code"
 #define SCARA_CAN_EMCY_N1_ERR_REG_NAME "ErrReg"
 #define SCARA_CAN_EMCY_N1_STATE_NAME "State"
@@ -633,7 +825,7 @@ extern "C" {
 #define SCARA_CAN_STATUS_N1_INFO_STATE_NAME "InfoState"
 #define SCARA_CAN_STATUS_N1_ERR_STATE_NAME "ErrState"
 #define SCARA_CAN_STATUS_N1_LD_JOINT_NAME "LdJoint"
-#define SCARA_CAN_STATUS_N1_RUN_FLAGS_NAME "RunFlags"
+#define SCARA_CAN_STATUS_N1_RUN_FAULT_NAME "RunFault"
 #define SCARA_CAN_STATUS_N1_DONE_JOINT_NAME "DoneJoint"
 #define SCARA_CAN_STATUS_N1_INFO_JOINT_NAME "InfoJoint"
 #define SCARA_CAN_STATUS_N1_ERR_CODE_NAME "ErrCode"
@@ -644,7 +836,9 @@ extern "C" {
 #define SCARA_CAN_STATUS_N1_INFO_CAPACITY_NAME "InfoCapacity"
 #define SCARA_CAN_STATUS_N1_CNT_VALUE_NAME "CntValue"
 #define SCARA_CAN_STATUS_N1_ERR_DETAIL_NAME "ErrDetail"
-#define SCARA_CAN_STATUS_N1_ACK_FLAGS_NAME "AckFlags"
+#define SCARA_CAN_STATUS_N1_ACK_NACK_NAME "AckNack"
+#define SCARA_CAN_STATUS_N1_ACK_COMPLETE_NAME "AckComplete"
+#define SCARA_CAN_STATUS_N1_ACK_REPLY_NAME "AckReply"
 #define SCARA_CAN_STATUS_N1_ACK_STATE_NAME "AckState"
 #define SCARA_CAN_STATUS_N1_ACK_DUP_NAME "AckDup"
 #define SCARA_CAN_CTRL_N1_OPCODE_NAME "Opcode"
@@ -655,8 +849,10 @@ extern "C" {
 #define SCARA_CAN_CTRL_N1_START_TOKEN_NAME "StartToken"
 #define SCARA_CAN_CTRL_N1_QUERY_WHAT_NAME "QueryWhat"
 #define SCARA_CAN_CTRL_N1_LOG_DECIMATION_NAME "LogDecimation"
-#define SCARA_CAN_CTRL_N1_START_DELAY_NAME "StartDelay"
+#define SCARA_CAN_CTRL_N1_LOG_ALWAYS_NAME "LogAlways"
+#define SCARA_CAN_CTRL_N1_START_DELAY_US_NAME "StartDelayUs"
 #define SCARA_CAN_CTRL_N1_BEGIN_WINDOW_NAME "BeginWindow"
+#define SCARA_CAN_CTRL_N1_ARM_TOKEN_NAME "ArmToken"
 #define SCARA_CAN_CTRL_N1_BEGIN_JOINT_NAME "BeginJoint"
 #define SCARA_CAN_DATA_N1_SEG_NAME "Seg"
 #define SCARA_CAN_DATA_N1_TAG_NAME "Tag"
@@ -664,7 +860,10 @@ extern "C" {
 #define SCARA_CAN_HB_N1_STATE_NAME "State"
 #define SCARA_CAN_HB_N1_SEQ_NAME "Seq"
 #define SCARA_CAN_HB_N1_PROTO_NAME "Proto"
-#define SCARA_CAN_HB_N1_FLAGS_NAME "Flags"
+#define SCARA_CAN_HB_N1_FLAG_FAULT_NAME "FlagFault"
+#define SCARA_CAN_HB_N1_FLAG_HOST_ALIVE_NAME "FlagHostAlive"
+#define SCARA_CAN_HB_N1_FLAG_LOADED_NAME "FlagLoaded"
+#define SCARA_CAN_HB_N1_FLAG_BUS_ERR_NAME "FlagBusErr"
 #define SCARA_CAN_HB_N1_FAULT_NAME "Fault"
 #define SCARA_CAN_EMCY_N2_CODE_NAME "Code"
 #define SCARA_CAN_EMCY_N2_ERR_REG_NAME "ErrReg"
@@ -685,7 +884,7 @@ extern "C" {
 #define SCARA_CAN_STATUS_N2_INFO_STATE_NAME "InfoState"
 #define SCARA_CAN_STATUS_N2_ERR_STATE_NAME "ErrState"
 #define SCARA_CAN_STATUS_N2_LD_JOINT_NAME "LdJoint"
-#define SCARA_CAN_STATUS_N2_RUN_FLAGS_NAME "RunFlags"
+#define SCARA_CAN_STATUS_N2_RUN_FAULT_NAME "RunFault"
 #define SCARA_CAN_STATUS_N2_DONE_JOINT_NAME "DoneJoint"
 #define SCARA_CAN_STATUS_N2_INFO_JOINT_NAME "InfoJoint"
 #define SCARA_CAN_STATUS_N2_ERR_CODE_NAME "ErrCode"
@@ -696,7 +895,9 @@ extern "C" {
 #define SCARA_CAN_STATUS_N2_INFO_CAPACITY_NAME "InfoCapacity"
 #define SCARA_CAN_STATUS_N2_CNT_VALUE_NAME "CntValue"
 #define SCARA_CAN_STATUS_N2_ERR_DETAIL_NAME "ErrDetail"
-#define SCARA_CAN_STATUS_N2_ACK_FLAGS_NAME "AckFlags"
+#define SCARA_CAN_STATUS_N2_ACK_NACK_NAME "AckNack"
+#define SCARA_CAN_STATUS_N2_ACK_COMPLETE_NAME "AckComplete"
+#define SCARA_CAN_STATUS_N2_ACK_REPLY_NAME "AckReply"
 #define SCARA_CAN_STATUS_N2_ACK_STATE_NAME "AckState"
 #define SCARA_CAN_STATUS_N2_ACK_DUP_NAME "AckDup"
 #define SCARA_CAN_CTRL_N2_OPCODE_NAME "Opcode"
@@ -707,8 +908,10 @@ extern "C" {
 #define SCARA_CAN_CTRL_N2_START_TOKEN_NAME "StartToken"
 #define SCARA_CAN_CTRL_N2_QUERY_WHAT_NAME "QueryWhat"
 #define SCARA_CAN_CTRL_N2_LOG_DECIMATION_NAME "LogDecimation"
-#define SCARA_CAN_CTRL_N2_START_DELAY_NAME "StartDelay"
+#define SCARA_CAN_CTRL_N2_LOG_ALWAYS_NAME "LogAlways"
+#define SCARA_CAN_CTRL_N2_START_DELAY_US_NAME "StartDelayUs"
 #define SCARA_CAN_CTRL_N2_BEGIN_WINDOW_NAME "BeginWindow"
+#define SCARA_CAN_CTRL_N2_ARM_TOKEN_NAME "ArmToken"
 #define SCARA_CAN_CTRL_N2_BEGIN_JOINT_NAME "BeginJoint"
 #define SCARA_CAN_DATA_N2_SEG_NAME "Seg"
 #define SCARA_CAN_DATA_N2_TAG_NAME "Tag"
@@ -716,7 +919,10 @@ extern "C" {
 #define SCARA_CAN_HB_N2_STATE_NAME "State"
 #define SCARA_CAN_HB_N2_SEQ_NAME "Seq"
 #define SCARA_CAN_HB_N2_PROTO_NAME "Proto"
-#define SCARA_CAN_HB_N2_FLAGS_NAME "Flags"
+#define SCARA_CAN_HB_N2_FLAG_FAULT_NAME "FlagFault"
+#define SCARA_CAN_HB_N2_FLAG_HOST_ALIVE_NAME "FlagHostAlive"
+#define SCARA_CAN_HB_N2_FLAG_LOADED_NAME "FlagLoaded"
+#define SCARA_CAN_HB_N2_FLAG_BUS_ERR_NAME "FlagBusErr"
 #define SCARA_CAN_HB_N2_FAULT_NAME "Fault"
 #define SCARA_CAN_EMCY_N3_CODE_NAME "Code"
 #define SCARA_CAN_EMCY_N3_ERR_REG_NAME "ErrReg"
@@ -737,7 +943,7 @@ extern "C" {
 #define SCARA_CAN_STATUS_N3_INFO_STATE_NAME "InfoState"
 #define SCARA_CAN_STATUS_N3_ERR_STATE_NAME "ErrState"
 #define SCARA_CAN_STATUS_N3_LD_JOINT_NAME "LdJoint"
-#define SCARA_CAN_STATUS_N3_RUN_FLAGS_NAME "RunFlags"
+#define SCARA_CAN_STATUS_N3_RUN_FAULT_NAME "RunFault"
 #define SCARA_CAN_STATUS_N3_DONE_JOINT_NAME "DoneJoint"
 #define SCARA_CAN_STATUS_N3_INFO_JOINT_NAME "InfoJoint"
 #define SCARA_CAN_STATUS_N3_ERR_CODE_NAME "ErrCode"
@@ -748,7 +954,9 @@ extern "C" {
 #define SCARA_CAN_STATUS_N3_INFO_CAPACITY_NAME "InfoCapacity"
 #define SCARA_CAN_STATUS_N3_CNT_VALUE_NAME "CntValue"
 #define SCARA_CAN_STATUS_N3_ERR_DETAIL_NAME "ErrDetail"
-#define SCARA_CAN_STATUS_N3_ACK_FLAGS_NAME "AckFlags"
+#define SCARA_CAN_STATUS_N3_ACK_NACK_NAME "AckNack"
+#define SCARA_CAN_STATUS_N3_ACK_COMPLETE_NAME "AckComplete"
+#define SCARA_CAN_STATUS_N3_ACK_REPLY_NAME "AckReply"
 #define SCARA_CAN_STATUS_N3_ACK_STATE_NAME "AckState"
 #define SCARA_CAN_STATUS_N3_ACK_DUP_NAME "AckDup"
 #define SCARA_CAN_CTRL_N3_OPCODE_NAME "Opcode"
@@ -759,8 +967,10 @@ extern "C" {
 #define SCARA_CAN_CTRL_N3_START_TOKEN_NAME "StartToken"
 #define SCARA_CAN_CTRL_N3_QUERY_WHAT_NAME "QueryWhat"
 #define SCARA_CAN_CTRL_N3_LOG_DECIMATION_NAME "LogDecimation"
-#define SCARA_CAN_CTRL_N3_START_DELAY_NAME "StartDelay"
+#define SCARA_CAN_CTRL_N3_LOG_ALWAYS_NAME "LogAlways"
+#define SCARA_CAN_CTRL_N3_START_DELAY_US_NAME "StartDelayUs"
 #define SCARA_CAN_CTRL_N3_BEGIN_WINDOW_NAME "BeginWindow"
+#define SCARA_CAN_CTRL_N3_ARM_TOKEN_NAME "ArmToken"
 #define SCARA_CAN_CTRL_N3_BEGIN_JOINT_NAME "BeginJoint"
 #define SCARA_CAN_DATA_N3_SEG_NAME "Seg"
 #define SCARA_CAN_DATA_N3_TAG_NAME "Tag"
@@ -768,7 +978,10 @@ extern "C" {
 #define SCARA_CAN_HB_N3_STATE_NAME "State"
 #define SCARA_CAN_HB_N3_SEQ_NAME "Seq"
 #define SCARA_CAN_HB_N3_PROTO_NAME "Proto"
-#define SCARA_CAN_HB_N3_FLAGS_NAME "Flags"
+#define SCARA_CAN_HB_N3_FLAG_FAULT_NAME "FlagFault"
+#define SCARA_CAN_HB_N3_FLAG_HOST_ALIVE_NAME "FlagHostAlive"
+#define SCARA_CAN_HB_N3_FLAG_LOADED_NAME "FlagLoaded"
+#define SCARA_CAN_HB_N3_FLAG_BUS_ERR_NAME "FlagBusErr"
 #define SCARA_CAN_HB_N3_FAULT_NAME "Fault"
 #define SCARA_CAN_EMCY_N4_CODE_NAME "Code"
 #define SCARA_CAN_EMCY_N4_ERR_REG_NAME "ErrReg"
@@ -789,7 +1002,7 @@ extern "C" {
 #define SCARA_CAN_STATUS_N4_INFO_STATE_NAME "InfoState"
 #define SCARA_CAN_STATUS_N4_ERR_STATE_NAME "ErrState"
 #define SCARA_CAN_STATUS_N4_LD_JOINT_NAME "LdJoint"
-#define SCARA_CAN_STATUS_N4_RUN_FLAGS_NAME "RunFlags"
+#define SCARA_CAN_STATUS_N4_RUN_FAULT_NAME "RunFault"
 #define SCARA_CAN_STATUS_N4_DONE_JOINT_NAME "DoneJoint"
 #define SCARA_CAN_STATUS_N4_INFO_JOINT_NAME "InfoJoint"
 #define SCARA_CAN_STATUS_N4_ERR_CODE_NAME "ErrCode"
@@ -800,7 +1013,9 @@ extern "C" {
 #define SCARA_CAN_STATUS_N4_INFO_CAPACITY_NAME "InfoCapacity"
 #define SCARA_CAN_STATUS_N4_CNT_VALUE_NAME "CntValue"
 #define SCARA_CAN_STATUS_N4_ERR_DETAIL_NAME "ErrDetail"
-#define SCARA_CAN_STATUS_N4_ACK_FLAGS_NAME "AckFlags"
+#define SCARA_CAN_STATUS_N4_ACK_NACK_NAME "AckNack"
+#define SCARA_CAN_STATUS_N4_ACK_COMPLETE_NAME "AckComplete"
+#define SCARA_CAN_STATUS_N4_ACK_REPLY_NAME "AckReply"
 #define SCARA_CAN_STATUS_N4_ACK_STATE_NAME "AckState"
 #define SCARA_CAN_STATUS_N4_ACK_DUP_NAME "AckDup"
 #define SCARA_CAN_CTRL_N4_OPCODE_NAME "Opcode"
@@ -811,8 +1026,10 @@ extern "C" {
 #define SCARA_CAN_CTRL_N4_START_TOKEN_NAME "StartToken"
 #define SCARA_CAN_CTRL_N4_QUERY_WHAT_NAME "QueryWhat"
 #define SCARA_CAN_CTRL_N4_LOG_DECIMATION_NAME "LogDecimation"
-#define SCARA_CAN_CTRL_N4_START_DELAY_NAME "StartDelay"
+#define SCARA_CAN_CTRL_N4_LOG_ALWAYS_NAME "LogAlways"
+#define SCARA_CAN_CTRL_N4_START_DELAY_US_NAME "StartDelayUs"
 #define SCARA_CAN_CTRL_N4_BEGIN_WINDOW_NAME "BeginWindow"
+#define SCARA_CAN_CTRL_N4_ARM_TOKEN_NAME "ArmToken"
 #define SCARA_CAN_CTRL_N4_BEGIN_JOINT_NAME "BeginJoint"
 #define SCARA_CAN_DATA_N4_SEG_NAME "Seg"
 #define SCARA_CAN_DATA_N4_TAG_NAME "Tag"
@@ -820,7 +1037,10 @@ extern "C" {
 #define SCARA_CAN_HB_N4_STATE_NAME "State"
 #define SCARA_CAN_HB_N4_SEQ_NAME "Seq"
 #define SCARA_CAN_HB_N4_PROTO_NAME "Proto"
-#define SCARA_CAN_HB_N4_FLAGS_NAME "Flags"
+#define SCARA_CAN_HB_N4_FLAG_FAULT_NAME "FlagFault"
+#define SCARA_CAN_HB_N4_FLAG_HOST_ALIVE_NAME "FlagHostAlive"
+#define SCARA_CAN_HB_N4_FLAG_LOADED_NAME "FlagLoaded"
+#define SCARA_CAN_HB_N4_FLAG_BUS_ERR_NAME "FlagBusErr"
 #define SCARA_CAN_HB_N4_FAULT_NAME "Fault"
 #define SCARA_CAN_LOG_N1_LOG_SEQ_NAME "LogSeq"
 #define SCARA_CAN_LOG_N1_LOG_POS_NAME "LogPos"
@@ -927,11 +1147,18 @@ struct scara_can_ctrl_all_t {
     uint8_t log_decimation;
 
     /**
-     * Range: 0..65535 (0..65535 tick)
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint16_t start_delay;
+    uint8_t log_always;
+
+    /**
+     * Range: 0..4294967295 (0..4294967295 us)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t start_delay_us;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -939,6 +1166,13 @@ struct scara_can_ctrl_all_t {
      * Offset: 0
      */
     uint8_t begin_window;
+
+    /**
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t arm_token;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -951,7 +1185,7 @@ struct scara_can_ctrl_all_t {
 /**
  * Signals in message HOST_HB.
  *
- * Host heartbeat every 20 ms, generated by the streamer protocol loop (never by BCM).
+ * Host heartbeat every 10 ms, generated by the streamer protocol loop (never by BCM). HostToken = the token of this host run: a drive armed with it (ARM ArmToken) is kept running only by heartbeats that carry it.
  *
  * All signal values are as on the CAN bus.
  */
@@ -969,6 +1203,13 @@ struct scara_can_host_hb_t {
      * Offset: 0
      */
     uint8_t host_seq;
+
+    /**
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t host_token;
 };
 
 /**
@@ -1122,11 +1363,11 @@ struct scara_can_status_n1_t {
     uint8_t ld_joint;
 
     /**
-     * Range: 0..255 (0..255 -)
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint8_t run_flags;
+    uint8_t run_fault;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -1199,11 +1440,25 @@ struct scara_can_status_n1_t {
     uint32_t err_detail;
 
     /**
-     * Range: 0..255 (0..255 -)
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint8_t ack_flags;
+    uint8_t ack_nack;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ack_complete;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ack_reply;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -1285,11 +1540,22 @@ struct scara_can_ctrl_n1_t {
     uint8_t log_decimation;
 
     /**
-     * Range: 0..65535 (0..65535 tick)
+     * 1: log records also outside RUNNING (on demand, e.g. an arm moved by hand); 0: only while RUNNING.
+     *
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint16_t start_delay;
+    uint8_t log_always;
+
+    /**
+     * Sample 0 is due this long after the frame's receipt. A repeated START carries the same token and a delay shortened by the time since the first copy, so every copy names the same instant.
+     *
+     * Range: 0..4294967295 (0..4294967295 us)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t start_delay_us;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -1297,6 +1563,15 @@ struct scara_can_ctrl_n1_t {
      * Offset: 0
      */
     uint8_t begin_window;
+
+    /**
+     * The host run's token (non-zero): from ARM on, only HOST_HB frames with this HostToken supervise the drive, and only a START with this token starts it.
+     *
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t arm_token;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -1366,11 +1641,36 @@ struct scara_can_hb_n1_t {
     uint8_t proto;
 
     /**
-     * Range: 0..255 (0..255 -)
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint8_t flags;
+    uint8_t flag_fault;
+
+    /**
+     * The host heartbeat is being received (of the run's token while armed or running).
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_host_alive;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_loaded;
+
+    /**
+     * The controller reported error passive since boot.
+     *
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_bus_err;
 
     /**
      * Range: 0..65535 (0..65535 -)
@@ -1531,11 +1831,11 @@ struct scara_can_status_n2_t {
     uint8_t ld_joint;
 
     /**
-     * Range: 0..255 (0..255 -)
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint8_t run_flags;
+    uint8_t run_fault;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -1608,11 +1908,25 @@ struct scara_can_status_n2_t {
     uint32_t err_detail;
 
     /**
-     * Range: 0..255 (0..255 -)
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint8_t ack_flags;
+    uint8_t ack_nack;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ack_complete;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ack_reply;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -1694,11 +2008,18 @@ struct scara_can_ctrl_n2_t {
     uint8_t log_decimation;
 
     /**
-     * Range: 0..65535 (0..65535 tick)
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint16_t start_delay;
+    uint8_t log_always;
+
+    /**
+     * Range: 0..4294967295 (0..4294967295 us)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t start_delay_us;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -1706,6 +2027,13 @@ struct scara_can_ctrl_n2_t {
      * Offset: 0
      */
     uint8_t begin_window;
+
+    /**
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t arm_token;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -1775,11 +2103,32 @@ struct scara_can_hb_n2_t {
     uint8_t proto;
 
     /**
-     * Range: 0..255 (0..255 -)
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint8_t flags;
+    uint8_t flag_fault;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_host_alive;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_loaded;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_bus_err;
 
     /**
      * Range: 0..65535 (0..65535 -)
@@ -1940,11 +2289,11 @@ struct scara_can_status_n3_t {
     uint8_t ld_joint;
 
     /**
-     * Range: 0..255 (0..255 -)
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint8_t run_flags;
+    uint8_t run_fault;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -2017,11 +2366,25 @@ struct scara_can_status_n3_t {
     uint32_t err_detail;
 
     /**
-     * Range: 0..255 (0..255 -)
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint8_t ack_flags;
+    uint8_t ack_nack;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ack_complete;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ack_reply;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -2103,11 +2466,18 @@ struct scara_can_ctrl_n3_t {
     uint8_t log_decimation;
 
     /**
-     * Range: 0..65535 (0..65535 tick)
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint16_t start_delay;
+    uint8_t log_always;
+
+    /**
+     * Range: 0..4294967295 (0..4294967295 us)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t start_delay_us;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -2115,6 +2485,13 @@ struct scara_can_ctrl_n3_t {
      * Offset: 0
      */
     uint8_t begin_window;
+
+    /**
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t arm_token;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -2184,11 +2561,32 @@ struct scara_can_hb_n3_t {
     uint8_t proto;
 
     /**
-     * Range: 0..255 (0..255 -)
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint8_t flags;
+    uint8_t flag_fault;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_host_alive;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_loaded;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_bus_err;
 
     /**
      * Range: 0..65535 (0..65535 -)
@@ -2349,11 +2747,11 @@ struct scara_can_status_n4_t {
     uint8_t ld_joint;
 
     /**
-     * Range: 0..255 (0..255 -)
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint8_t run_flags;
+    uint8_t run_fault;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -2426,11 +2824,25 @@ struct scara_can_status_n4_t {
     uint32_t err_detail;
 
     /**
-     * Range: 0..255 (0..255 -)
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint8_t ack_flags;
+    uint8_t ack_nack;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ack_complete;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t ack_reply;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -2512,11 +2924,18 @@ struct scara_can_ctrl_n4_t {
     uint8_t log_decimation;
 
     /**
-     * Range: 0..65535 (0..65535 tick)
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint16_t start_delay;
+    uint8_t log_always;
+
+    /**
+     * Range: 0..4294967295 (0..4294967295 us)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t start_delay_us;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -2524,6 +2943,13 @@ struct scara_can_ctrl_n4_t {
      * Offset: 0
      */
     uint8_t begin_window;
+
+    /**
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t arm_token;
 
     /**
      * Range: 0..255 (0..255 -)
@@ -2593,11 +3019,32 @@ struct scara_can_hb_n4_t {
     uint8_t proto;
 
     /**
-     * Range: 0..255 (0..255 -)
+     * Range: 0..1 (0..1 -)
      * Scale: 1
      * Offset: 0
      */
-    uint8_t flags;
+    uint8_t flag_fault;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_host_alive;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_loaded;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t flag_bus_err;
 
     /**
      * Range: 0..65535 (0..65535 -)
@@ -3056,7 +3503,7 @@ bool scara_can_ctrl_all_log_decimation_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_ctrl_all_start_delay_is_in_range(uint16_t value);
+bool scara_can_ctrl_all_log_always_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -3069,7 +3516,29 @@ bool scara_can_ctrl_all_start_delay_is_in_range(uint16_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_ctrl_all_start_delay_is_in_phys_range(double value);
+bool scara_can_ctrl_all_log_always_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_all_start_delay_us_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_all_start_delay_us_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -3092,6 +3561,28 @@ bool scara_can_ctrl_all_begin_window_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool scara_can_ctrl_all_begin_window_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_all_arm_token_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_all_arm_token_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -3195,6 +3686,28 @@ bool scara_can_host_hb_host_seq_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool scara_can_host_hb_host_seq_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_host_hb_host_token_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_host_hb_host_token_is_in_phys_range(double value);
 
 /**
  * Pack message EMCY_N1.
@@ -3695,7 +4208,7 @@ bool scara_can_status_n1_ld_joint_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_status_n1_run_flags_is_in_range(uint8_t value);
+bool scara_can_status_n1_run_fault_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -3708,7 +4221,7 @@ bool scara_can_status_n1_run_flags_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_status_n1_run_flags_is_in_phys_range(double value);
+bool scara_can_status_n1_run_fault_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -3937,7 +4450,7 @@ bool scara_can_status_n1_err_detail_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_status_n1_ack_flags_is_in_range(uint8_t value);
+bool scara_can_status_n1_ack_nack_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -3950,7 +4463,51 @@ bool scara_can_status_n1_ack_flags_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_status_n1_ack_flags_is_in_phys_range(double value);
+bool scara_can_status_n1_ack_nack_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_status_n1_ack_complete_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_status_n1_ack_complete_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_status_n1_ack_reply_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_status_n1_ack_reply_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -4216,7 +4773,7 @@ bool scara_can_ctrl_n1_log_decimation_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_ctrl_n1_start_delay_is_in_range(uint16_t value);
+bool scara_can_ctrl_n1_log_always_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -4229,7 +4786,29 @@ bool scara_can_ctrl_n1_start_delay_is_in_range(uint16_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_ctrl_n1_start_delay_is_in_phys_range(double value);
+bool scara_can_ctrl_n1_log_always_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n1_start_delay_us_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n1_start_delay_us_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -4252,6 +4831,28 @@ bool scara_can_ctrl_n1_begin_window_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool scara_can_ctrl_n1_begin_window_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n1_arm_token_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n1_arm_token_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -4488,7 +5089,7 @@ bool scara_can_hb_n1_proto_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_hb_n1_flags_is_in_range(uint8_t value);
+bool scara_can_hb_n1_flag_fault_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -4501,7 +5102,73 @@ bool scara_can_hb_n1_flags_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_hb_n1_flags_is_in_phys_range(double value);
+bool scara_can_hb_n1_flag_fault_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n1_flag_host_alive_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n1_flag_host_alive_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n1_flag_loaded_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n1_flag_loaded_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n1_flag_bus_err_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n1_flag_bus_err_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -5024,7 +5691,7 @@ bool scara_can_status_n2_ld_joint_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_status_n2_run_flags_is_in_range(uint8_t value);
+bool scara_can_status_n2_run_fault_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -5037,7 +5704,7 @@ bool scara_can_status_n2_run_flags_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_status_n2_run_flags_is_in_phys_range(double value);
+bool scara_can_status_n2_run_fault_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -5266,7 +5933,7 @@ bool scara_can_status_n2_err_detail_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_status_n2_ack_flags_is_in_range(uint8_t value);
+bool scara_can_status_n2_ack_nack_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -5279,7 +5946,51 @@ bool scara_can_status_n2_ack_flags_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_status_n2_ack_flags_is_in_phys_range(double value);
+bool scara_can_status_n2_ack_nack_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_status_n2_ack_complete_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_status_n2_ack_complete_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_status_n2_ack_reply_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_status_n2_ack_reply_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -5545,7 +6256,7 @@ bool scara_can_ctrl_n2_log_decimation_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_ctrl_n2_start_delay_is_in_range(uint16_t value);
+bool scara_can_ctrl_n2_log_always_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -5558,7 +6269,29 @@ bool scara_can_ctrl_n2_start_delay_is_in_range(uint16_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_ctrl_n2_start_delay_is_in_phys_range(double value);
+bool scara_can_ctrl_n2_log_always_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n2_start_delay_us_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n2_start_delay_us_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -5581,6 +6314,28 @@ bool scara_can_ctrl_n2_begin_window_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool scara_can_ctrl_n2_begin_window_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n2_arm_token_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n2_arm_token_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -5817,7 +6572,7 @@ bool scara_can_hb_n2_proto_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_hb_n2_flags_is_in_range(uint8_t value);
+bool scara_can_hb_n2_flag_fault_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -5830,7 +6585,73 @@ bool scara_can_hb_n2_flags_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_hb_n2_flags_is_in_phys_range(double value);
+bool scara_can_hb_n2_flag_fault_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n2_flag_host_alive_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n2_flag_host_alive_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n2_flag_loaded_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n2_flag_loaded_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n2_flag_bus_err_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n2_flag_bus_err_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -6353,7 +7174,7 @@ bool scara_can_status_n3_ld_joint_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_status_n3_run_flags_is_in_range(uint8_t value);
+bool scara_can_status_n3_run_fault_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -6366,7 +7187,7 @@ bool scara_can_status_n3_run_flags_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_status_n3_run_flags_is_in_phys_range(double value);
+bool scara_can_status_n3_run_fault_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -6595,7 +7416,7 @@ bool scara_can_status_n3_err_detail_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_status_n3_ack_flags_is_in_range(uint8_t value);
+bool scara_can_status_n3_ack_nack_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -6608,7 +7429,51 @@ bool scara_can_status_n3_ack_flags_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_status_n3_ack_flags_is_in_phys_range(double value);
+bool scara_can_status_n3_ack_nack_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_status_n3_ack_complete_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_status_n3_ack_complete_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_status_n3_ack_reply_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_status_n3_ack_reply_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -6874,7 +7739,7 @@ bool scara_can_ctrl_n3_log_decimation_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_ctrl_n3_start_delay_is_in_range(uint16_t value);
+bool scara_can_ctrl_n3_log_always_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -6887,7 +7752,29 @@ bool scara_can_ctrl_n3_start_delay_is_in_range(uint16_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_ctrl_n3_start_delay_is_in_phys_range(double value);
+bool scara_can_ctrl_n3_log_always_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n3_start_delay_us_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n3_start_delay_us_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -6910,6 +7797,28 @@ bool scara_can_ctrl_n3_begin_window_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool scara_can_ctrl_n3_begin_window_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n3_arm_token_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n3_arm_token_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -7146,7 +8055,7 @@ bool scara_can_hb_n3_proto_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_hb_n3_flags_is_in_range(uint8_t value);
+bool scara_can_hb_n3_flag_fault_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -7159,7 +8068,73 @@ bool scara_can_hb_n3_flags_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_hb_n3_flags_is_in_phys_range(double value);
+bool scara_can_hb_n3_flag_fault_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n3_flag_host_alive_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n3_flag_host_alive_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n3_flag_loaded_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n3_flag_loaded_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n3_flag_bus_err_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n3_flag_bus_err_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -7682,7 +8657,7 @@ bool scara_can_status_n4_ld_joint_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_status_n4_run_flags_is_in_range(uint8_t value);
+bool scara_can_status_n4_run_fault_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -7695,7 +8670,7 @@ bool scara_can_status_n4_run_flags_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_status_n4_run_flags_is_in_phys_range(double value);
+bool scara_can_status_n4_run_fault_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -7924,7 +8899,7 @@ bool scara_can_status_n4_err_detail_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_status_n4_ack_flags_is_in_range(uint8_t value);
+bool scara_can_status_n4_ack_nack_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -7937,7 +8912,51 @@ bool scara_can_status_n4_ack_flags_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_status_n4_ack_flags_is_in_phys_range(double value);
+bool scara_can_status_n4_ack_nack_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_status_n4_ack_complete_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_status_n4_ack_complete_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_status_n4_ack_reply_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_status_n4_ack_reply_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -8203,7 +9222,7 @@ bool scara_can_ctrl_n4_log_decimation_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_ctrl_n4_start_delay_is_in_range(uint16_t value);
+bool scara_can_ctrl_n4_log_always_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -8216,7 +9235,29 @@ bool scara_can_ctrl_n4_start_delay_is_in_range(uint16_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_ctrl_n4_start_delay_is_in_phys_range(double value);
+bool scara_can_ctrl_n4_log_always_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n4_start_delay_us_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n4_start_delay_us_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -8239,6 +9280,28 @@ bool scara_can_ctrl_n4_begin_window_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool scara_can_ctrl_n4_begin_window_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n4_arm_token_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_ctrl_n4_arm_token_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.
@@ -8475,7 +9538,7 @@ bool scara_can_hb_n4_proto_is_in_phys_range(double value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_hb_n4_flags_is_in_range(uint8_t value);
+bool scara_can_hb_n4_flag_fault_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -8488,7 +9551,73 @@ bool scara_can_hb_n4_flags_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool scara_can_hb_n4_flags_is_in_phys_range(double value);
+bool scara_can_hb_n4_flag_fault_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n4_flag_host_alive_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n4_flag_host_alive_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n4_flag_loaded_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n4_flag_loaded_is_in_phys_range(double value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n4_flag_bus_err_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool scara_can_hb_n4_flag_bus_err_is_in_phys_range(double value);
 
 /**
  * Check that given signal is in allowed range.

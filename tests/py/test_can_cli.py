@@ -1,0 +1,255 @@
+"""The CAN programs at their edges, without a CAN bus (on a kernel without AF_CAN, or with no
+such interface, opening the bus fails, which is one of the error paths checked here):
+
+- issue 12 item 9: every number is checked and a bad one is refused with a message naming
+  the option (scara-stream --nodes 1,2,3,4,5 / --nodes 1,1 / --window 300, scara-drive
+  --joint 256 ...);
+- issue 12 item 8: the report is written whole or not at all, into a special file (never
+  renamed over it), and a report that cannot be written is an error with a message;
+- issue 12 item 10: the error exits run under AddressSanitizer with leak checks (the
+  build/asan/bin programs), where a leak would turn the documented exit code into 1;
+- the Python tools say what is wrong in one line (no traceback), read the table before they
+  open the bus, and take python-can's --interface/--channel configuration.
+"""
+
+import json
+import os
+import stat
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from scara_ref import vtab
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "tests" / "can"))
+from make_table import pattern_columns  # noqa: E402
+
+ASAN_ENV = dict(os.environ, ASAN_OPTIONS="detect_leaks=1:abort_on_error=0",
+                UBSAN_OPTIONS="halt_on_error=1")
+# an interface no test machine has: opening it fails whether or not the kernel has AF_CAN
+NO_IF = "scaranone0"
+
+
+@pytest.fixture(scope="module")
+def table(tmp_path_factory):
+    p = tmp_path_factory.mktemp("can_cli") / "t.vtab"
+    p.write_bytes(vtab.encode_vtab(pattern_columns(2, 300), 1_000_000, [1000, 1000]))
+    return p
+
+
+def prog(name, asan):
+    p = REPO / "build" / ("asan/bin" if asan else "bin") / name
+    if not p.exists():
+        pytest.fail(f"{p} missing (make test builds it)")
+    return str(p)
+
+
+def run(args, env=None, timeout=60):
+    return subprocess.run(args, capture_output=True, text=True, env=env, timeout=timeout,
+                          stdin=subprocess.DEVNULL)
+
+
+# ---- issue 12 item 9: bad arguments refused, naming the argument --------------------------
+
+STREAM_BAD = [
+    (["--nodes", "1,2,3,4,5"], "--nodes"),
+    (["--nodes", "1,1"], "--nodes"),
+    (["--nodes", "1", "--window", "300"], "--window"),
+    (["--nodes", "1", "--window", "1"], "--window"),
+    (["--nodes", "0"], "--nodes"),
+    (["--nodes", "127"], "--nodes"),
+    (["--nodes", "1,x"], "--nodes"),
+    (["--nodes", "1,,2"], "--nodes"),
+    (["--nodes", "1", "--joints", "3"], "--joints"),
+    (["--nodes", "1,2", "--joints", "0"], "--joints"),
+    (["--nodes", "1,2", "--joints", "1,1"], "--joints"),
+    (["--nodes", "1", "--start-delay", "0"], "--start-delay"),
+    (["--nodes", "1", "--max-skew", "-1"], "--max-skew"),
+    (["--nodes", "1", "--timeout", "abc"], "--timeout"),
+    (["--nodes", "1", "--log-decimation", "256"], "--log-decimation"),
+    (["--nodes", "1", "--bogus"], "--bogus"),
+    (["--nodes", "1", "--window"], "--window"),
+    (["--if"], "--if"),
+]
+
+
+@pytest.mark.parametrize("asan", [False, True], ids=["host", "asan"])
+@pytest.mark.parametrize("args,named", STREAM_BAD, ids=[" ".join(a) for a, _ in STREAM_BAD])
+def test_scara_stream_refuses_bad_argument_naming_it(table, asan, args, named):
+    r = run([prog("scara-stream", asan), str(table), "--if", NO_IF, *args],
+            env=ASAN_ENV if asan else None)
+    assert r.returncode == 1, r.stderr
+    assert named in r.stderr, r.stderr
+    assert "Sanitizer" not in r.stderr
+
+
+def test_scara_stream_names_what_is_missing(table):
+    for args, missing in (([], "TABLE"), ([str(table)], "--if"), ([str(table), "--if", NO_IF],
+                                                                   "--nodes")):
+        r = run([prog("scara-stream", False), *args])
+        assert r.returncode == 1 and f"missing {missing}" in r.stderr, r.stderr
+
+
+def test_scara_stream_refuses_a_joint_the_table_does_not_have(table):
+    r = run([prog("scara-stream", False), str(table), "--if", NO_IF, "--nodes", "1,2,3"])
+    assert r.returncode == 1 and "no joint 2" in r.stderr, r.stderr
+
+
+DRIVE_BAD = [
+    (["--node", "1", "--if", NO_IF, "--joint", "256"], "--joint"),
+    (["--node", "1", "--if", NO_IF, "--joint", "3"], "--joint"),
+    (["--node", "0", "--if", NO_IF], "--node"),
+    (["--node", "127", "--if", NO_IF], "--node"),
+    (["--node", "1x", "--if", NO_IF], "--node"),
+    (["--node", "1", "--if", NO_IF, "--period-us", "50"], "--period-us"),
+    (["--node", "1", "--if", NO_IF, "--hb-timeout-ms", "0"], "--hb-timeout-ms"),
+    (["--node", "1", "--if", NO_IF, "--tick-slack-us", "-5"], "--tick-slack-us"),
+    (["--node", "1", "--if", NO_IF, "--bogus"], "--bogus"),
+    (["--node", "1", "--if", NO_IF, "stray"], "stray"),
+    (["--node", "1"], "--if"),
+]
+
+
+@pytest.mark.parametrize("asan", [False, True], ids=["host", "asan"])
+@pytest.mark.parametrize("args,named", DRIVE_BAD, ids=[" ".join(a) for a, _ in DRIVE_BAD])
+def test_scara_drive_refuses_bad_argument_naming_it(asan, args, named):
+    r = run([prog("scara-drive", asan), *args], env=ASAN_ENV if asan else None)
+    assert r.returncode == 1, r.stderr
+    assert named in r.stderr, r.stderr
+    assert "Sanitizer" not in r.stderr
+
+
+def test_scara_drive_and_stream_help_go_to_stdout_with_exit_codes():
+    for name in ("scara-drive", "scara-stream"):
+        r = run([prog(name, False), "--help"])
+        assert r.returncode == 0 and "usage:" in r.stdout and "exit:" in r.stdout, r
+
+
+# ---- issue 12 item 10: error exits keep their codes under ASan (no leaks) -----------------
+
+@pytest.mark.parametrize("case", ["missing table", "invalid table", "no bus", "no bus, report",
+                                  "report folder missing", "report is a folder"])
+def test_scara_stream_error_exits_keep_their_code_under_asan(table, tmp_path, case):
+    bad = tmp_path / "bad.vtab"
+    bad.write_bytes(table.read_bytes()[:-1] + b"\x00")  # file CRC wrong
+    args = {
+        "missing table": [str(tmp_path / "none.vtab")],
+        "invalid table": [str(bad)],
+        "no bus": [str(table)],
+        "no bus, report": [str(table), "--report", str(tmp_path / "r.json")],
+        "report folder missing": [str(table), "--report", str(tmp_path / "no" / "r.json")],
+        "report is a folder": [str(table), "--report", str(tmp_path)],
+    }[case]
+    r = run([prog("scara-stream", True), *args, "--if", NO_IF, "--nodes", "1"], env=ASAN_ENV)
+    assert r.returncode == 2, r.stderr
+    assert "Sanitizer" not in r.stderr and "runtime error" not in r.stderr, r.stderr
+    assert "scara-stream:" in r.stderr
+
+
+def test_scara_drive_error_exits_keep_their_code_under_asan(tmp_path):
+    for args in (["--node", "1", "--if", NO_IF],
+                 ["--node", "1", "--if", NO_IF, "--log", str(tmp_path / "d.log")]):
+        r = run([prog("scara-drive", True), *args], env=ASAN_ENV)
+        assert r.returncode == 2, r.stderr
+        assert "Sanitizer" not in r.stderr and NO_IF in r.stderr, r.stderr
+
+
+# ---- issue 12 item 8: the report -----------------------------------------------------------
+
+def test_scara_stream_report_replaces_a_regular_file_whole(table, tmp_path):
+    out = tmp_path / "r.json"
+    out.write_text("old")
+    r = run([prog("scara-stream", False), str(table), "--if", NO_IF, "--nodes", "1,2",
+             "--report", str(out)])
+    assert r.returncode == 2  # the bus could not be opened: the report says so
+    rep = json.loads(out.read_text())
+    assert rep["exit"] == 2 and NO_IF in rep["why"] and len(rep["nodes"]) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]  # no temporary left
+
+
+def test_scara_stream_report_checked_before_the_run(table, tmp_path):
+    """A report path that cannot be written is refused before anything is sent."""
+    r = run([prog("scara-stream", False), str(table), "--if", NO_IF, "--nodes", "1",
+             "--report", str(tmp_path / "missing" / "r.json")])
+    assert r.returncode == 2 and "--report" in r.stderr and "missing" in r.stderr, r.stderr
+    assert NO_IF not in r.stderr  # refused before the bus was even opened
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="replacing /dev/null needs root to go wrong")
+def test_scara_stream_report_into_dev_null_leaves_it_a_device(table):
+    r = run([prog("scara-stream", False), str(table), "--if", NO_IF, "--nodes", "1",
+             "--report", "/dev/null"])
+    assert r.returncode == 2
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+
+
+def test_scara_stream_report_into_dev_full_is_an_error_with_a_message(table):
+    r = run([prog("scara-stream", True), str(table), "--if", NO_IF, "--nodes", "1",
+             "--report", "/dev/full"], env=ASAN_ENV)
+    assert r.returncode == 2
+    assert "/dev/full" in r.stderr and "No space left on device" in r.stderr, r.stderr
+    assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
+
+
+def test_scara_stream_report_into_a_fifo_is_written_into(table, tmp_path):
+    fifo = tmp_path / "report.fifo"
+    os.mkfifo(fifo)
+    reader = subprocess.Popen(["cat", str(fifo)], stdout=subprocess.PIPE, text=True)
+    r = run([prog("scara-stream", False), str(table), "--if", NO_IF, "--nodes", "1",
+             "--report", str(fifo)])
+    out, _ = reader.communicate(timeout=30)
+    assert r.returncode == 2
+    assert json.loads(out)["exit"] == 2
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode)
+
+
+def test_scara_stream_report_dash_is_stdout(table):
+    r = run([prog("scara-stream", False), str(table), "--if", NO_IF, "--nodes", "1",
+             "--report", "-", "--quiet"])
+    assert json.loads(r.stdout)["nodes"][0]["n_samples"] == 300
+
+
+# ---- the Python tools ------------------------------------------------------------------------
+
+def pytool(name, *args):
+    exe = REPO / ".venv" / "bin" / name
+    if not exe.exists():
+        pytest.fail(f"{exe} missing (make deps installs tools/can)")
+    return run([str(exe), *args])
+
+
+def test_python_streamer_reads_the_table_before_opening_the_bus(table, tmp_path):
+    bad = tmp_path / "bad.vtab"
+    bad.write_bytes(table.read_bytes()[:-1] + b"\x00")
+    r = pytool("scara-can-stream", str(bad), "-i", "socketcan", "-c", NO_IF)
+    assert r.returncode == 2, r.stderr
+    assert "checksum mismatch" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert "bus" not in r.stderr
+
+
+def test_python_streamer_says_why_the_bus_did_not_open(table):
+    r = pytool("scara-can-stream", str(table), "-i", "socketcan", "-c", NO_IF)
+    assert r.returncode == 2, r.stderr
+    assert "cannot open the CAN bus" in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_python_streamer_takes_python_cans_interface_option(table):
+    """-i virtual opens python-can's in-process bus (no socketcan hard-coded): nobody answers
+    there, so the streamer times out waiting for the drive's INFO (exit 3)."""
+    r = pytool("scara-can-stream", str(table), "-i", "virtual", "-c", "scara-test", "--nodes", "1")
+    assert r.returncode == 3, r.stderr
+    assert "timeout waiting for info" in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("args", [["--nodes", "1,1"], ["--nodes", "0"], ["--window", "300"]])
+def test_python_streamer_refuses_bad_arguments_with_exit_1(table, args):
+    r = pytool("scara-can-stream", str(table), "-i", "virtual", "-c", "x", *args)
+    assert r.returncode == 1, r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_python_monitor_missing_log_is_one_line(tmp_path):
+    r = pytool("scara-can-monitor", "--log", str(tmp_path / "none.log"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr

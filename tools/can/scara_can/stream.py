@@ -1,0 +1,295 @@
+"""scara-can-stream: the Python streamer (python-can Bus API, the DBC through cantools).
+
+    scara-can-stream TABLE.vtab -i socketcan -c vcan0 --nodes 1[,2] [--window 32]
+                     [--log-decimation N] [--report FILE.json]
+
+Speaks the protocol of scara-stream (firmware/protocol/README.md) by the DBC's names, so a C
+drive can be driven from Python: QUERY -> BEGIN -> windowed DATA (go-back-N on NACK, ACK_REQ on
+silence) -> COMMIT/LOADED -> ARM(crc, run token) -> broadcast START (copies naming one
+instant) -> DONE(played CRC) == table CRC. The host heartbeat carries the run token and comes
+from this loop (never BCM); ENOBUFS is caught and retried. The table is read and checked
+before the bus is opened. Exit codes as scara-stream: 0 ok, 1 usage, 2 table or bus, 3 no
+node, 4 rejected, 5 timeout, 6 bus error, 7 fault, 8 CRC.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import sys
+import time
+
+import can
+from scara_ref.vtab import VtabError
+
+from . import cli
+from .cli import Fail
+from .protocol import crc32c, cycle_time_s, joint_blob, kind_of, load_dbc, node_of
+
+PROG = "scara-can-stream"
+START_COPIES = 5  # as scara_host_default_opts
+START_COPY_GAP_S = 0.002
+START_DELAY_S = 0.05
+FINAL_ERRORS = {"BAD_HEADER": 4, "WRONG_JOINT": 4, "LIMIT": 4, "TOO_BIG": 4, "BAD_CRC": 8}
+
+
+class Streamer:
+    def __init__(self, bus, db, nodes, joints, table, window=32, log_decimation=0):
+        self.bus, self.db, self.window, self.log_decimation = bus, db, window, log_decimation
+        self.token = (os.getpid() * 7919 + int(time.monotonic() * 1e6)) % 0xFFFF + 1
+        self.nodes = []
+        for n, j in zip(nodes, joints):
+            blob, crc, hdr = joint_blob(table, j)
+            self.nodes.append(dict(node=n, joint=j, blob=blob, crc=crc, n=hdr["n_samples"],
+                                   segs=(len(blob) + 5) // 6, sid=(self.token + n) % 200 + 1,
+                                   acked=0, next=0, credits=2, state=None, played=None,
+                                   data_frames=0, resent=0))
+        self.period = hdr["period_ns"] / 1e9
+        self.hb_period = cycle_time_s(db, "HOST_HB")
+        self.host_state = "UPLOAD"
+        self.seq = 0
+        self.last_hb = 0.0
+        self.enobufs = 0
+
+    # -- sending --------------------------------------------------------------------------
+    def send(self, name, **sig):
+        m = self.db.get_message_by_name(name)
+        data = m.encode(sig, strict=True, padding=True)
+        msg = can.Message(arbitration_id=m.frame_id, data=data, is_extended_id=False)
+        deadline = time.monotonic() + 1.0
+        while True:
+            try:
+                self.bus.send(msg, timeout=0.01)
+                return
+            except can.CanOperationError as e:  # python-can #2004: ENOBUFS is not retried
+                if e.error_code != errno.ENOBUFS or time.monotonic() > deadline:
+                    raise Fail(6, f"send failed: {e}") from None
+                self.enobufs += 1
+                time.sleep(0.0005)
+
+    def ctrl(self, nd, op, **sig):
+        base = dict(Opcode=op, Sid=nd["sid"] if nd else 0)
+        base.update(sig)
+        self.send(f"CTRL_N{nd['node']}" if nd else "CTRL_ALL", **base)
+
+    def heartbeat(self, force=False):
+        now = time.monotonic()
+        if force or now - self.last_hb >= self.hb_period:
+            self.send("HOST_HB", HostState=self.host_state, HostSeq=self.seq & 0xFF,
+                      HostToken=self.token)
+            self.seq += 1
+            self.last_hb = now
+
+    # -- receiving ------------------------------------------------------------------------
+    def pump(self, timeout=0.001):
+        """Receive for up to timeout s; return decoded (node, kind, signals) tuples (named
+        values as the DBC names them)."""
+        self.heartbeat()
+        out = []
+        msg = self.bus.recv(timeout)
+        while msg is not None:
+            if msg.is_error_frame:
+                if msg.arbitration_id & 0x40:  # CAN_ERR_BUSOFF
+                    raise Fail(6, "bus-off")
+            elif not (msg.is_remote_frame or msg.is_extended_id):
+                try:
+                    m = self.db.get_message_by_frame_id(msg.arbitration_id)
+                    sig = m.decode(msg.data, decode_choices=True, allow_excess=False)
+                    out.append((node_of(msg.arbitration_id), kind_of(m), sig))
+                except (KeyError, ValueError):
+                    pass
+            msg = self.bus.recv(0)
+        return out
+
+    def node(self, n):
+        return next((x for x in self.nodes if x["node"] == n), None)
+
+    def wait(self, pred, timeout, what, code=5):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for n, kind, sig in self.pump():
+                nd = self.node(n)
+                if nd is None:
+                    continue
+                if kind == "HB":
+                    nd["state"] = str(sig["State"])
+                    if sig["State"] == "FAULT" and what != "info":
+                        raise Fail(7, f"node {n} in FAULT {sig['Fault']}")
+                if kind == "STATUS" and sig["Kind"] == "ERR" and what != "info":
+                    err = str(sig["ErrCode"])
+                    if err != "NOT_ALIVE":  # the heartbeat was not heard yet: retried
+                        raise Fail(FINAL_ERRORS.get(err, 7),
+                                   f"node {n} ERR {err} detail {sig['ErrDetail']}")
+                if pred(nd, kind, sig):
+                    return nd, sig
+        raise Fail(code, f"timeout waiting for {what}")
+
+    @staticmethod
+    def status(nd, kind_name):
+        return lambda x, k, s: x is nd and k == "STATUS" and s["Kind"] == kind_name
+
+    # -- protocol -------------------------------------------------------------------------
+    def upload(self, nd):
+        self.ctrl(nd, "BEGIN", BeginLen=len(nd["blob"]), BeginWindow=self.window,
+                  BeginJoint=nd["joint"])
+        _, sig = self.wait(lambda x, k, s: self.status(nd, "UPLOAD_ACK")(x, k, s)
+                           and s["AckSid"] == nd["sid"], 0.5, "BEGIN ack")
+        nd["credits"] = max(2, sig["AckCredits"])
+        last_progress, high = time.monotonic(), 0
+        while nd["acked"] < nd["segs"]:
+            while nd["next"] < nd["segs"] and nd["next"] - nd["acked"] < nd["credits"]:
+                s = nd["next"]
+                chunk = nd["blob"][6 * s:6 * s + 6].ljust(6, b"\0")
+                self.send(f"DATA_N{nd['node']}", Seg=s, Tag=nd["sid"] & 3,
+                          Data=int.from_bytes(chunk, "little"))
+                nd["data_frames"] += 1
+                nd["resent"] += s < high
+                high = max(high, s + 1)
+                nd["next"] += 1
+            for n, kind, sig in self.pump():
+                if (n != nd["node"] or kind != "STATUS" or sig["Kind"] != "UPLOAD_ACK"
+                        or sig["AckSid"] != nd["sid"]):
+                    continue
+                seg = sig["AckNextSeg"]
+                if seg < nd["acked"]:
+                    continue  # a stale acknowledgement
+                if seg > nd["acked"] or sig["AckReply"]:
+                    last_progress = time.monotonic()
+                nd["acked"] = seg
+                if sig["AckNack"] or sig["AckReply"] or nd["next"] < seg:
+                    nd["next"] = seg  # go-back-N
+            if time.monotonic() - last_progress > 0.05:
+                self.ctrl(nd, "ACK_REQ")
+                last_progress = time.monotonic()
+        self.ctrl(nd, "COMMIT", CommitCrc=crc32c(nd["blob"]))
+        _, sig = self.wait(self.status(nd, "LOADED"), 1.0, "LOADED")
+        if sig["LdCrc"] != nd["crc"]:
+            raise Fail(8, f"node {nd['node']}: LOADED crc differs")
+
+    def arm(self, nd):
+        for _ in range(20):
+            if self.log_decimation:
+                self.ctrl(nd, "LOG", LogDecimation=self.log_decimation, LogAlways=0)
+            self.ctrl(nd, "ARM", ArmCrc=nd["crc"], ArmToken=self.token)
+            try:
+                self.wait(lambda x, k, s: self.status(nd, "RUN")(x, k, s)
+                          and s["RunState"] == "ARMED", 0.1, "ARMED")
+                return
+            except Fail as f:
+                if f.code != 5:
+                    raise
+        raise Fail(5, f"node {nd['node']} never armed")
+
+    def start(self):
+        """START copies every START_COPY_GAP_S, each naming the instant of the first."""
+        t0 = time.monotonic()
+        for i in range(START_COPIES):
+            late = time.monotonic() - t0 if i else 0.0
+            if late + self.period >= START_DELAY_S:
+                break
+            self.ctrl(None, "START", StartToken=self.token,
+                      StartDelayUs=int(round((START_DELAY_S - late) * 1e6)))
+            while time.monotonic() - t0 < (i + 1) * START_COPY_GAP_S:
+                self.pump(0.0005)
+
+    def run(self):
+        t0 = time.monotonic()
+        self.heartbeat(force=True)
+        for nd in self.nodes:
+            self.ctrl(nd, "QUERY", QueryWhat=0)
+            _, sig = self.wait(self.status(nd, "INFO"), 1.0, "info", code=3)
+            if sig["InfoProto"] != 1 or sig["InfoJoint"] != nd["joint"]:
+                raise Fail(3, f"node {nd['node']}: protocol {sig['InfoProto']} "
+                              f"joint {sig['InfoJoint']}")
+            if sig["InfoState"] == "FAULT":
+                raise Fail(7, f"node {nd['node']} is in FAULT")
+        for nd in self.nodes:
+            self.upload(nd)
+        t_up = time.monotonic() - t0
+        self.host_state = "ARM"
+        self.heartbeat(force=True)
+        for nd in self.nodes:
+            self.arm(nd)
+        self.host_state = "RUN"
+        self.start()
+        left = {nd["node"] for nd in self.nodes}
+        end = time.monotonic() + 10 + self.nodes[0]["n"] * self.period
+        while left and time.monotonic() < end:
+            nd, sig = self.wait(lambda x, k, s: k == "STATUS" and s["Kind"] == "DONE",
+                                end - time.monotonic(), "DONE")
+            nd["played"] = sig["DonePlayedCrc"]
+            left.discard(nd["node"])
+        bad = [nd["node"] for nd in self.nodes if nd["played"] != nd["crc"]]
+        if bad:
+            raise Fail(8, f"played CRC differs on nodes {bad}")
+        return t_up
+
+
+def parse_nodes(text, what, lo, hi):
+    try:
+        values = [int(x) for x in text.split(",")]
+    except ValueError:
+        raise Fail(cli.EXIT_USAGE, f"{what} '{text}': not a list of whole numbers") from None
+    bad = [v for v in values if not lo <= v <= hi]
+    if bad or len(set(values)) != len(values) or not 1 <= len(values) <= 4:
+        raise Fail(cli.EXIT_USAGE, f"{what} '{text}': 1..4 distinct values in {lo}..{hi}")
+    return values
+
+
+def main(argv=None):
+    ap = cli.Parser(prog=PROG, description=__doc__.splitlines()[0])
+    ap.add_argument("table")
+    ap.add_argument("--nodes", default="1")
+    ap.add_argument("--joints")
+    ap.add_argument("--window", type=int, default=32, choices=range(2, 129), metavar="2..128")
+    ap.add_argument("--log-decimation", type=int, default=0, choices=range(0, 256),
+                    metavar="0..255", help="drive log records every N samples (0: off)")
+    ap.add_argument("--report")
+    cli.add_bus_arguments(ap)
+    a = ap.parse_args(argv)
+
+    def go():
+        nodes = parse_nodes(a.nodes, "--nodes", 1, 126)
+        joints = (parse_nodes(a.joints, "--joints", 0, 2) if a.joints
+                  else list(range(len(nodes))))
+        if len(joints) != len(nodes):
+            raise Fail(cli.EXIT_USAGE, f"--joints has {len(joints)} entries, --nodes {len(nodes)}")
+        try:  # the table is read and checked before the bus is opened
+            for j in joints:
+                joint_blob(a.table, j)
+        except (VtabError, ValueError, OSError) as e:
+            raise Fail(cli.EXIT_IO, str(e)) from None
+        db = load_dbc()
+        flt = [{"can_id": (db.get_message_by_name(f"{k}_N1").frame_id - 1), "can_mask": 0x780}
+               for k in ("EMCY", "STATUS", "HB")]
+        code, why, t_up = 0, "ok", 0.0
+        with cli.open_bus(PROG, a, can_filters=flt) as bus:
+            s = Streamer(bus, db, nodes, joints, a.table, a.window, a.log_decimation)
+            try:
+                t_up = s.run()
+            except (Fail, KeyboardInterrupt) as f:
+                code = f.code if isinstance(f, Fail) else 7
+                why = str(f) if isinstance(f, Fail) else "interrupted"
+                try:
+                    s.send("NMT", NmtCmd="ABORT", NmtNode=0)  # everyone stops
+                except Fail:
+                    pass
+        rep = dict(exit=code, why=why, upload_s=t_up, enobufs=s.enobufs,
+                   nodes=[dict(node=n["node"], table_crc=n["crc"], played_crc=n["played"],
+                               data_frames=n["data_frames"], resent=n["resent"])
+                          for n in s.nodes])
+        print(f"{PROG}: {why} (exit {code}), upload {t_up:.3f} s", file=sys.stderr)
+        if a.report:
+            try:
+                cli.write_output(a.report, json.dumps(rep) + "\n")
+            except Fail as f:
+                print(f"{PROG}: --report {f}", file=sys.stderr)
+                return code or f.code
+        return code
+
+    return cli.run(PROG, go)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
