@@ -46,8 +46,11 @@ $(BUILD)/obj/fwunity/%.o: %.c $(FW_HDRS)
 
 # ---- Linux sim-drive --------------------------------------------------------------------
 
+# scara-drive is a program of the CLI layer too (tools/cli/cli.c: arguments, exit codes)
+$(BUILD)/obj/fw/firmware/port/linux/main.o: FW_HOST_INC += -Itools/cli
+$(BUILD)/obj/fwasan/firmware/port/linux/main.o: FW_HOST_INC += -Itools/cli
 $(BUILD)/bin/scara-drive: $(BUILD)/obj/fw/firmware/port/linux/main.o $(FW_SOCKETCAN_OBJS) \
-                          $(FW_CORE_OBJS)
+                          $(FW_CORE_OBJS) $(BUILD)/obj/host/tools/cli/cli.o
 	@mkdir -p $(@D)
 	$(CC) -o $@ $^ -lm
 

@@ -228,7 +228,8 @@ static void on_err(scara_host_t *e, scara_host_node_t *n, const scara_proto_stat
     case SCARA_ERR_CONFLICTING_DUP:
     case SCARA_ERR_TIMEOUT:
     case SCARA_ERR_BAD_SID:
-        if (e->phase == SCARA_HOST_PH_UPLOAD && n->phase >= SCARA_HOST_N_BEGIN && n->phase <= SCARA_HOST_N_COMMIT) {
+        if (e->phase == SCARA_HOST_PH_UPLOAD && n->phase >= SCARA_HOST_N_BEGIN &&
+            n->phase <= SCARA_HOST_N_COMMIT) {
             restart_upload(e, n, t, "upload kept failing (CRC, sequence or timeout)");
         }
         return;
@@ -251,7 +252,8 @@ static void on_err(scara_host_t *e, scara_host_node_t *n, const scara_proto_stat
         return;
     case SCARA_ERR_BAD_STATE:
     default:
-        if (e->phase == SCARA_HOST_PH_UPLOAD && (n->phase == SCARA_HOST_N_UPLOAD || n->phase == SCARA_HOST_N_COMMIT)) {
+        if (e->phase == SCARA_HOST_PH_UPLOAD &&
+            (n->phase == SCARA_HOST_N_UPLOAD || n->phase == SCARA_HOST_N_COMMIT)) {
             /* the drive dropped our session (e.g. its upload timeout while we were stopped) */
             restart_upload(e, n, t, "drive keeps dropping the upload session");
         } else if (e->phase == SCARA_HOST_PH_ARM || e->phase == SCARA_HOST_PH_RUN) {
@@ -368,7 +370,8 @@ static void on_hb(scara_host_t *e, scara_host_node_t *n, const scara_frame_t *f,
         } else if (e->phase == SCARA_HOST_PH_ARM || e->phase == SCARA_HOST_PH_RUN) {
             fail(e, SCARA_HOST_E_FAULT, "drive rebooted during the run", n->cfg.node);
         }
-    } else if (hb.state == SCARA_ST_FAULT && n->phase != SCARA_HOST_N_QUERY && n->phase != SCARA_HOST_N_CLEAR) {
+    } else if (hb.state == SCARA_ST_FAULT && n->phase != SCARA_HOST_N_QUERY &&
+               n->phase != SCARA_HOST_N_CLEAR) {
         fail(e, SCARA_HOST_E_FAULT, "drive entered FAULT", n->cfg.node);
     }
 }
@@ -730,8 +733,10 @@ void scara_host_default_opts(scara_host_opts_t *o)
     o->sid_seed = 1u;
 }
 
-void scara_host_init(scara_host_t *e, const scara_host_opts_t *opt, const scara_host_node_cfg_t *nodes, unsigned n,
-             bool (*send)(void *user, const scara_frame_t *frame), void *user, uint64_t now_us)
+void scara_host_init(scara_host_t *e, const scara_host_opts_t *opt,
+                     const scara_host_node_cfg_t *nodes, unsigned n,
+                     bool (*send)(void *user, const scara_frame_t *frame), void *user,
+                     uint64_t now_us)
 {
     memset(e, 0, sizeof *e);
     e->opt = *opt;
@@ -755,8 +760,11 @@ void scara_host_init(scara_host_t *e, const scara_host_opts_t *opt, const scara_
     }
 }
 
-uint32_t scara_host_make_blob(const uint8_t *table, uint32_t table_len, unsigned joint, uint8_t *out,
-                      uint32_t cap, uint32_t *table_crc, uint32_t *n_samples, uint32_t *period_us)
+/* The one place where a table is cut into a drive's upload blob (scara-stream and the fault
+ * matrix both use it). */
+uint32_t scara_host_make_blob(const uint8_t *table, uint32_t table_len, unsigned joint,
+                              uint8_t *out, uint32_t cap, uint32_t *table_crc,
+                              uint32_t *n_samples, uint32_t *period_us)
 {
     scara_vtab_header_t h;
     if (scara_vtab_check(table, table_len, &h) != SCARA_OK || joint >= h.n_joints) {

@@ -26,7 +26,7 @@
 #define SCARA_HOST_MAX_NODES 4u
 #define SCARA_HOST_TXQ 64u
 
-/* Results; the values are scara-stream's exit codes. */
+/* Results (scara-stream maps them onto the exit codes of tools/cli/cli_exit.h). */
 typedef enum
 {
     SCARA_HOST_OK = 0,

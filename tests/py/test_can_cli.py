@@ -14,6 +14,7 @@ such interface, opening the bus fails, which is one of the error paths checked h
 
 import json
 import os
+import re
 import stat
 import subprocess
 import sys
@@ -62,7 +63,8 @@ STREAM_BAD = [
     (["--nodes", "127"], "--nodes"),
     (["--nodes", "1,x"], "--nodes"),
     (["--nodes", "1,,2"], "--nodes"),
-    (["--nodes", "1", "--joints", "3"], "--joints"),
+    (["--nodes", "1", "--joints", "4"], "--joints"),
+    (["--nodes", "1", "--joints", "0"], "--joints"),
     (["--nodes", "1,2", "--joints", "0"], "--joints"),
     (["--nodes", "1,2", "--joints", "1,1"], "--joints"),
     (["--nodes", "1", "--start-delay", "0"], "--start-delay"),
@@ -94,12 +96,13 @@ def test_scara_stream_names_what_is_missing(table):
 
 def test_scara_stream_refuses_a_joint_the_table_does_not_have(table):
     r = run([prog("scara-stream", False), str(table), "--if", NO_IF, "--nodes", "1,2,3"])
-    assert r.returncode == 1 and "no joint 2" in r.stderr, r.stderr
+    assert r.returncode == 1 and "no joint 3 for node 3" in r.stderr, r.stderr  # 1-based
 
 
 DRIVE_BAD = [
     (["--node", "1", "--if", NO_IF, "--joint", "256"], "--joint"),
-    (["--node", "1", "--if", NO_IF, "--joint", "3"], "--joint"),
+    (["--node", "1", "--if", NO_IF, "--joint", "4"], "--joint"),
+    (["--node", "1", "--if", NO_IF, "--joint", "0"], "--joint"),
     (["--node", "0", "--if", NO_IF], "--node"),
     (["--node", "127", "--if", NO_IF], "--node"),
     (["--node", "1x", "--if", NO_IF], "--node"),
@@ -108,6 +111,7 @@ DRIVE_BAD = [
     (["--node", "1", "--if", NO_IF, "--tick-slack-us", "-5"], "--tick-slack-us"),
     (["--node", "1", "--if", NO_IF, "--bogus"], "--bogus"),
     (["--node", "1", "--if", NO_IF, "stray"], "stray"),
+    (["--node", "1", "--if", NO_IF, "--if"], "--if"),
     (["--node", "1"], "--if"),
 ]
 
@@ -124,26 +128,43 @@ def test_scara_drive_refuses_bad_argument_naming_it(asan, args, named):
 def test_scara_drive_and_stream_help_go_to_stdout_with_exit_codes():
     for name in ("scara-drive", "scara-stream"):
         r = run([prog(name, False), "--help"])
-        assert r.returncode == 0 and "usage:" in r.stdout and "exit:" in r.stdout, r
+        assert r.returncode == 0 and "usage:" in r.stdout and "exit codes:" in r.stdout, r
 
 
 # ---- issue 12 item 10: error exits keep their codes under ASan (no leaks) -----------------
 
-@pytest.mark.parametrize("case", ["missing table", "invalid table", "no bus", "no bus, report",
-                                  "report folder missing", "report is a folder"])
-def test_scara_stream_error_exits_keep_their_code_under_asan(table, tmp_path, case):
+# the exit codes of tools/cli/cli_exit.h
+CLI = {name: int(v) for name, v in re.findall(r"\b(CLI_[A-Z_]+) = (\d+)",
+                                              (REPO / "tools/cli/cli_exit.h").read_text())}
+
+
+def test_python_tools_use_the_exit_codes_of_cli_exit_h():
+    from scara_can import cli as pycli
+    for name, value in CLI.items():
+        if hasattr(pycli, "EXIT_" + name[4:]):
+            assert getattr(pycli, "EXIT_" + name[4:]) == value, name
+    assert pycli.EXIT_BUS == CLI["CLI_BUS"] and pycli.EXIT_IO == CLI["CLI_IO"]
+
+
+@pytest.mark.parametrize("case,code", [
+    ("missing table", "CLI_IO"), ("invalid table", "CLI_INVALID_INPUT"), ("no bus", "CLI_BUS"),
+    ("no bus, report", "CLI_BUS"), ("report under a file", "CLI_IO"),
+    ("report is a folder", "CLI_IO")])
+def test_scara_stream_error_exits_keep_their_code_under_asan(table, tmp_path, case, code):
     bad = tmp_path / "bad.vtab"
     bad.write_bytes(table.read_bytes()[:-1] + b"\x00")  # file CRC wrong
+    afile = tmp_path / "afile"
+    afile.write_text("x")
     args = {
         "missing table": [str(tmp_path / "none.vtab")],
         "invalid table": [str(bad)],
         "no bus": [str(table)],
         "no bus, report": [str(table), "--report", str(tmp_path / "r.json")],
-        "report folder missing": [str(table), "--report", str(tmp_path / "no" / "r.json")],
+        "report under a file": [str(table), "--report", str(afile / "r.json")],
         "report is a folder": [str(table), "--report", str(tmp_path)],
     }[case]
     r = run([prog("scara-stream", True), *args, "--if", NO_IF, "--nodes", "1"], env=ASAN_ENV)
-    assert r.returncode == 2, r.stderr
+    assert r.returncode == CLI[code], r.stderr
     assert "Sanitizer" not in r.stderr and "runtime error" not in r.stderr, r.stderr
     assert "scara-stream:" in r.stderr
 
@@ -152,7 +173,7 @@ def test_scara_drive_error_exits_keep_their_code_under_asan(tmp_path):
     for args in (["--node", "1", "--if", NO_IF],
                  ["--node", "1", "--if", NO_IF, "--log", str(tmp_path / "d.log")]):
         r = run([prog("scara-drive", True), *args], env=ASAN_ENV)
-        assert r.returncode == 2, r.stderr
+        assert r.returncode == CLI["CLI_BUS"], r.stderr
         assert "Sanitizer" not in r.stderr and NO_IF in r.stderr, r.stderr
 
 
@@ -163,32 +184,42 @@ def test_scara_stream_report_replaces_a_regular_file_whole(table, tmp_path):
     out.write_text("old")
     r = run([prog("scara-stream", False), str(table), "--if", NO_IF, "--nodes", "1,2",
              "--report", str(out)])
-    assert r.returncode == 2  # the bus could not be opened: the report says so
+    assert r.returncode == CLI["CLI_BUS"]  # the bus could not be opened: the report says so
     rep = json.loads(out.read_text())
-    assert rep["exit"] == 2 and NO_IF in rep["why"] and len(rep["nodes"]) == 2
+    assert rep["exit"] == CLI["CLI_BUS"] and NO_IF in rep["why"] and len(rep["nodes"]) == 2
+    assert [n["joint"] for n in rep["nodes"]] == [1, 2]  # 1-based, as everywhere
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]  # no temporary left
 
 
 def test_scara_stream_report_checked_before_the_run(table, tmp_path):
     """A report path that cannot be written is refused before anything is sent."""
+    afile = tmp_path / "afile"
+    afile.write_text("x")
     r = run([prog("scara-stream", False), str(table), "--if", NO_IF, "--nodes", "1",
-             "--report", str(tmp_path / "missing" / "r.json")])
-    assert r.returncode == 2 and "--report" in r.stderr and "missing" in r.stderr, r.stderr
+             "--report", str(afile / "r.json")])
+    assert r.returncode == CLI["CLI_IO"] and "--report" in r.stderr and "afile" in r.stderr, r.stderr
     assert NO_IF not in r.stderr  # refused before the bus was even opened
+
+
+def test_scara_stream_report_creates_missing_folders(table, tmp_path):
+    out = tmp_path / "a" / "b" / "r.json"
+    r = run([prog("scara-stream", False), str(table), "--if", NO_IF, "--nodes", "1",
+             "--report", str(out)])
+    assert r.returncode == CLI["CLI_BUS"] and json.loads(out.read_text())["nodes"][0]["node"] == 1
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="replacing /dev/null needs root to go wrong")
 def test_scara_stream_report_into_dev_null_leaves_it_a_device(table):
     r = run([prog("scara-stream", False), str(table), "--if", NO_IF, "--nodes", "1",
              "--report", "/dev/null"])
-    assert r.returncode == 2
+    assert r.returncode == CLI["CLI_BUS"]
     assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
 
 
 def test_scara_stream_report_into_dev_full_is_an_error_with_a_message(table):
     r = run([prog("scara-stream", True), str(table), "--if", NO_IF, "--nodes", "1",
              "--report", "/dev/full"], env=ASAN_ENV)
-    assert r.returncode == 2
+    assert r.returncode == CLI["CLI_BUS"]  # the run's own code (the report failed as well)
     assert "/dev/full" in r.stderr and "No space left on device" in r.stderr, r.stderr
     assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
 
@@ -200,8 +231,8 @@ def test_scara_stream_report_into_a_fifo_is_written_into(table, tmp_path):
     r = run([prog("scara-stream", False), str(table), "--if", NO_IF, "--nodes", "1",
              "--report", str(fifo)])
     out, _ = reader.communicate(timeout=30)
-    assert r.returncode == 2
-    assert json.loads(out)["exit"] == 2
+    assert r.returncode == CLI["CLI_BUS"]
+    assert json.loads(out)["exit"] == CLI["CLI_BUS"]
     assert stat.S_ISFIFO(os.stat(fifo).st_mode)
 
 
@@ -224,22 +255,22 @@ def test_python_streamer_reads_the_table_before_opening_the_bus(table, tmp_path)
     bad = tmp_path / "bad.vtab"
     bad.write_bytes(table.read_bytes()[:-1] + b"\x00")
     r = pytool("scara-can-stream", str(bad), "-i", "socketcan", "-c", NO_IF)
-    assert r.returncode == 2, r.stderr
+    assert r.returncode == CLI["CLI_INVALID_INPUT"], r.stderr
     assert "checksum mismatch" in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert "bus" not in r.stderr
 
 
 def test_python_streamer_says_why_the_bus_did_not_open(table):
     r = pytool("scara-can-stream", str(table), "-i", "socketcan", "-c", NO_IF)
-    assert r.returncode == 2, r.stderr
+    assert r.returncode == CLI["CLI_BUS"], r.stderr
     assert "cannot open the CAN bus" in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
 def test_python_streamer_takes_python_cans_interface_option(table):
     """-i virtual opens python-can's in-process bus (no socketcan hard-coded): nobody answers
-    there, so the streamer times out waiting for the drive's INFO (exit 3)."""
+    there, so the streamer times out waiting for the drive's INFO (no node)."""
     r = pytool("scara-can-stream", str(table), "-i", "virtual", "-c", "scara-test", "--nodes", "1")
-    assert r.returncode == 3, r.stderr
+    assert r.returncode == CLI["CLI_NO_NODE"], r.stderr
     assert "timeout waiting for info" in r.stderr and "Traceback" not in r.stderr, r.stderr
 
 
@@ -252,4 +283,4 @@ def test_python_streamer_refuses_bad_arguments_with_exit_1(table, args):
 
 def test_python_monitor_missing_log_is_one_line(tmp_path):
     r = pytool("scara-can-monitor", "--log", str(tmp_path / "none.log"))
-    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert r.returncode == CLI["CLI_IO"] and "Traceback" not in r.stderr, r.stderr

@@ -124,7 +124,7 @@ def test_read_log_without_joint_reports_maps_node_n_to_joint_n_minus_1(tmp_path)
 def test_read_log_unknown_decimation_is_refused_unless_given(tmp_path):
     msgs, kept = run_frames(n=200, dec=4, ctrl=False)
     write_log(tmp_path / "run.log", msgs)
-    with pytest.raises(ValueError, match="decimation"):
+    with pytest.raises(scara_can.LogError, match="decimation"):
         scara_can.read_log(tmp_path / "run.log")
     j = scara_can.read_log(tmp_path / "run.log", decimation=4)[0]
     assert np.array_equal(j["k"], [k for k, *_ in kept])
@@ -134,7 +134,7 @@ def test_read_log_without_records_says_so(tmp_path):
     msgs, _ = run_frames(n=0)
     write_log(tmp_path / "run.log", msgs + [frame("HOST_HB", 1.0, HostState="RUN", HostSeq=1,
                                                   HostToken=5)])
-    with pytest.raises(ValueError, match="no drive log records"):
+    with pytest.raises(scara_can.LogError, match="no drive log records"):
         scara_can.read_log(tmp_path / "run.log")
 
 
@@ -142,7 +142,7 @@ def test_read_log_two_nodes_on_one_joint_is_refused(tmp_path):
     a, _ = run_frames(node=1, joint=0, n=50)
     b, _ = run_frames(node=2, joint=0, n=50)
     write_log(tmp_path / "run.log", a + b)
-    with pytest.raises(ValueError, match="both play joint 0"):
+    with pytest.raises(scara_can.LogError, match="both play joint 0"):
         scara_can.read_log(tmp_path / "run.log")
 
 
@@ -150,12 +150,21 @@ def test_scara_can_log_writes_npz_and_summarises(tmp_path):
     msgs, kept = run_frames(n=400, drop={100})
     write_log(tmp_path / "run.log", msgs)
     out = tmp_path / "run.npz"
-    r = subprocess.run([str(REPO / ".venv/bin/scara-can-log"), str(tmp_path / "run.log"), "-o",
-                        str(out)], capture_output=True, text=True)
+    exe = str(REPO / ".venv/bin/scara-can-log")
+    r = subprocess.run([exe, str(tmp_path / "run.log")], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    assert "joint 0 (node 1): 399 records" in r.stdout and "1 missing in 1 gaps" in r.stdout
+    assert "joint 1 (node 1): 399 records" in r.stdout and "1 missing in 1 gaps" in r.stdout
+    # the aligned run for identification needs every record: refused, with the reason
+    r = subprocess.run([exe, str(tmp_path / "run.log"), "-o", str(out)], capture_output=True,
+                       text=True)
+    assert r.returncode == 2 and "records lost" in r.stderr and not out.exists(), r.stderr
+    msgs, kept = run_frames(n=400)
+    write_log(tmp_path / "full.log", msgs)
+    r = subprocess.run([exe, str(tmp_path / "full.log"), "-o", str(out)], capture_output=True,
+                       text=True)
+    assert r.returncode == 0, r.stderr
     z = np.load(out)
-    assert np.array_equal(z["j0_k"], [k for k, *_ in kept])
-    r = subprocess.run([str(REPO / ".venv/bin/scara-can-log"), str(tmp_path / "none.log")],
-                       capture_output=True, text=True)
-    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert len(z["t"]) == 400 and z["counts"].shape == (400, 1)
+    assert np.array_equal(z["counts"][:, 0], [c for _, c, *_ in kept])
+    r = subprocess.run([exe, str(tmp_path / "none.log")], capture_output=True, text=True)
+    assert r.returncode == 6 and "Traceback" not in r.stderr, r.stderr  # CLI_IO

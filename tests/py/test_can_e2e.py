@@ -4,6 +4,7 @@ mid-run while an impostor keeps beating, a drive stopped by SIGTERM, a logged ru
 python-can, and the candump log of it all decoded with the DBC. The scenario itself is
 tests/can/e2e_scenario.sh; this file only runs it once and checks what it left behind."""
 import json
+import re
 import subprocess
 from pathlib import Path
 
@@ -15,6 +16,9 @@ from scara_ref import vtab
 
 REPO = Path(__file__).resolve().parents[2]
 VENV_BIN = REPO / ".venv" / "bin"
+# the exit codes of tools/cli/cli_exit.h
+CLI = {name: int(v) for name, v in re.findall(r"\b(CLI_[A-Z_]+) = (\d+)",
+                                              (REPO / "tools/cli/cli_exit.h").read_text())}
 
 OUT = REPO / "build" / "can-e2e"
 HARNESS = REPO / "tests" / "vm" / "vcan_run.sh"
@@ -65,8 +69,8 @@ def test_can_e2e_c_streamer_two_drives_done_crcs_equal_table(run):
     assert rc(run, "stream") == 0, (run / "stream.err").read_text()[-2000:]
     rep = json.loads((run / "stream.json").read_text())
     hdr, cols = vtab.read_vtab(run / "table.vtab")
-    for nd in rep["nodes"]:
-        assert nd["played_crc"] == nd["table_crc"] == hdr["joint_crc"][nd["joint"]]
+    for nd in rep["nodes"]:  # "joint" is 1-based, as in every program
+        assert nd["played_crc"] == nd["table_crc"] == hdr["joint_crc"][nd["joint"] - 1]
     print(f"\nupload {rep['upload_s']:.3f} s, {rep['data_frames']} DATA frames, "
           f"{rep['data_frames'] / rep['upload_s']:.0f} frames/s, resent {rep['resent']}")
 
@@ -136,15 +140,15 @@ def test_can_e2e_sigterm_to_a_playing_drive_applies_zero_volts_first(run):
     assert outs[-1][2] == "FAULT" and outs[-1][4] == "0" and outs[-1][5] == "0", outs[-1]
     e = end_line(run / "drive_term.log")
     assert e["state"] == "FAULT" and int(e["fault"], 16) == 0xFF09
-    assert rc(run, "drive_term") == 0
-    assert rc(run, "term") == 7, (run / "term.err").read_text()[-2000:]
+    assert rc(run, "drive_term") == CLI["CLI_INTERRUPTED"]
+    assert rc(run, "term") == CLI["CLI_FAULT"], (run / "term.err").read_text()[-2000:]
 
 
 def test_can_e2e_report_into_dev_full_fails_loudly_and_stays_a_device(run):
     """Issue 12 item 8: a report that cannot be written is an error, with a message; a
     special file is written into, never replaced."""
     err = (run / "ident.err").read_text()
-    assert rc(run, "ident") == 2, err
+    assert rc(run, "ident") == CLI["CLI_IO"], err
     assert "/dev/full" in err and "No space left on device" in err, err
     assert (run / "devfull.type").read_text().strip() == "character special file"
     hdr, _ = vtab.read_vtab(run / "small.vtab")

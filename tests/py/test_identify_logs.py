@@ -1,4 +1,4 @@
-"""Drive logs for identification: the LOG_Nn codec (tools/can/scara_canlog.py, layout from the
+"""Drive logs for identification: the LOG_Nn codec (scara_can.drivelog, tools/can, layout from the
 DBC through cantools), the simulated plant's records (scara_identify.simlog) and the refusals of
 scara-identify: a bad log gives a clear error naming what is missing and writes nothing."""
 import json
@@ -11,8 +11,7 @@ import pytest
 from conftest import BUILD, ROOT
 
 sys.path.insert(0, str(ROOT / "tools" / "identify"))
-sys.path.insert(0, str(ROOT / "tools" / "can"))
-import scara_canlog  # noqa: E402
+from scara_can import drivelog as scara_canlog  # noqa: E402
 from scara_identify import estimate, excite, simlog  # noqa: E402
 from scara_identify.taskio import read_doc, write_task  # noqa: E402
 
@@ -54,7 +53,7 @@ def run_identify(tmp_path, *logs):
 @pytest.mark.parametrize("suffix", [".log", ".asc", ".blf"])
 def test_canlog_round_trip_gives_the_records_back_quantised_by_the_dbc(tmp_path, records, suffix):
     (t, counts, volts, amps), _ = records
-    run = scara_canlog.read_log(write(tmp_path / f"run{suffix}", (t, counts, volts, amps)), 2)
+    run = scara_canlog.read_run(write(tmp_path / f"run{suffix}", (t, counts, volts, amps)), 2)
     np.testing.assert_array_equal(run.counts, counts)
     # LogVolt and LogCurr are 1 mV / 1 mA fields: the round trip is within half an LSB
     assert np.max(np.abs(run.volts - volts)) <= 0.0005 + 1e-12
@@ -66,7 +65,7 @@ def test_canlog_round_trip_gives_the_records_back_quantised_by_the_dbc(tmp_path,
 def test_canlog_unwraps_the_24_bit_position_counter(tmp_path, records):
     (t, counts, volts, amps), _ = records
     shifted = counts + (1 << 23) - 1 - counts[0]  # starts at the field's maximum: wraps at once
-    run = scara_canlog.read_log(write(tmp_path / "wrap.log", (t, shifted, volts, amps)), 2)
+    run = scara_canlog.read_run(write(tmp_path / "wrap.log", (t, shifted, volts, amps)), 2)
     assert np.ptp(shifted[:, 0]) > 1000
     np.testing.assert_array_equal(run.counts - run.counts[0], shifted - shifted[0])
 
@@ -164,7 +163,7 @@ def test_canlog_converter_writes_arrays_that_identify_reads(tmp_path, records):
     rec, _ = records
     log = write(tmp_path / "run.log", rec)
     npz = tmp_path / "run.npz"
-    res = subprocess.run([sys.executable, str(ROOT / "tools" / "can" / "scara_canlog.py"), str(log), "-o", str(npz)],
+    res = subprocess.run([str(ROOT / ".venv" / "bin" / "scara-can-log"), str(log), "-o", str(npz)],
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     _, task = read_doc(NOMINAL)

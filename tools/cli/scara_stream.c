@@ -1,23 +1,21 @@
 /* scara-stream: upload a voltage table to the joint drives over SocketCAN and play it.
  *
- *   scara-stream TABLE.vtab --if vcan0 --nodes 1,2 [--joints 0,1] [--window 64]
+ *   scara-stream TABLE.vtab --if vcan0 --nodes 1,2 [--joints 1,2] [--window 64]
  *                [--clear-faults] [--start-delay MS] [--max-skew N] [--hb-timeout-ms MS]
  *                [--timeout S] [--log-decimation N] [--report FILE.json|-] [--quiet]
  *
- * Node i of --nodes plays joint i (or the --joints list). The protocol engine is
+ * Node i of --nodes plays table joint i (1-based), or the i-th of --joints. The command line,
+ * the exit codes and the report file go through the CLI layer (tools/cli/cli.h). The protocol engine is
  * firmware/host/scara_host.c (the same code the firmware tests run against simulated drives);
  * this file is the Linux I/O around it: the SocketCAN socket (firmware/port/linux), ENOBUFS
  * back-pressure (a refused write is retried after a short wait, never dropped), a 1 ms poll
  * loop that also produces the host heartbeat, progress on stderr and a report.
  *
- * The report (--report) is JSON, written whole or not at all: a regular file is replaced
- * atomically; a special file (/dev/null, a FIFO, a terminal) is written into, never replaced;
- * "-" is stdout. Its folder is checked before the run, so a 15 s run is not wasted on a path
- * that cannot be written; a write that fails at the end is reported and changes the exit code.
- *
- * Exit codes: 0 ok (every DONE CRC equals the table's), 1 usage, 2 table, socket or report
- * file error, 3 no node / protocol mismatch, 4 upload rejected, 5 timeout, 6 bus-off / bus
- * error, 7 drive fault or abort, 8 CRC mismatch.
+ * The report (--report) is JSON, written whole or not at all by cli_write_file: a regular
+ * file is replaced atomically; a special file (/dev/null, a FIFO, a terminal) is written into,
+ * never replaced; "-" is stdout. Its destination is checked before the run, so a 15 s run is
+ * not wasted on a path that cannot be written; a write that fails at the end is reported and
+ * makes the exit code CLI_IO. Exit codes: cli_exit.h (the run's result mapped by exit_of).
  */
 #define _GNU_SOURCE /* POSIX clocks, sigaction, getopt_long, open_memstream under -std=c11 */
 #include <errno.h>
@@ -34,15 +32,13 @@
 #include <time.h>
 #include <unistd.h>
 
-#include "atomic_file.h"
+#include "cli.h"
 #include "scara_host.h"
 #include "scara_proto.h"
 #include "scara_socketcan.h"
 #include "scara_vtab.h"
 
 #define PROG "scara-stream"
-#define EXIT_USAGE 1
-#define EXIT_IO 2 /* table, socket or report file; the engine's results are 0 and 3..8 */
 
 typedef struct
 {
@@ -56,14 +52,28 @@ typedef struct
     const char *table;
     const char *ifname;
     const char *report;
-    unsigned n_nodes;
-    long nodes[SCARA_HOST_MAX_NODES];
-    unsigned n_joints;
-    long joints[SCARA_HOST_MAX_NODES];
+    cli_list_t nodes;
+    cli_list_t joints; /* 1-based */
     scara_host_opts_t opt;
     double timeout_s;
-    bool quiet;
+    int quiet;
 } args_t;
+
+/* The engine's result as this program's exit code (cli_exit.h). */
+static int exit_of(scara_host_result_t r, bool interrupted_run)
+{
+    switch (r) {
+    case SCARA_HOST_OK: return CLI_OK;
+    case SCARA_HOST_E_NO_NODE: return CLI_NO_NODE;
+    case SCARA_HOST_E_UPLOAD: return CLI_REJECTED;
+    case SCARA_HOST_E_TIMEOUT: return CLI_TIMEOUT;
+    case SCARA_HOST_E_BUS: return CLI_BUS;
+    case SCARA_HOST_E_FAULT: return interrupted_run ? CLI_INTERRUPTED : CLI_FAULT;
+    case SCARA_HOST_E_CRC: return CLI_MISMATCH;
+    case SCARA_HOST_PENDING:
+    default: return CLI_INTERNAL;
+    }
+}
 
 static volatile sig_atomic_t interrupted;
 
@@ -80,211 +90,72 @@ static uint64_t mono_us(void)
 
 /* ---- arguments --------------------------------------------------------------------------- */
 
-static void usage(FILE *out)
-{
-    fprintf(out,
-            "usage: " PROG " TABLE.vtab --if IFACE --nodes 1,2 [--joints 0,1] [--window W]\n"
-            "       [--clear-faults] [--start-delay MS] [--max-skew N] [--hb-timeout-ms MS]\n"
-            "       [--timeout S] [--log-decimation N] [--report FILE.json|-] [--quiet]\n"
-            "Upload TABLE to the drives (node i plays joint i, or --joints) and play it.\n"
-            "  --nodes      1..%u distinct CAN node ids, 1..%u\n"
-            "  --joints     one distinct table joint (0-based) per node\n"
-            "  --window     upload window in segments, 2..%u (64)\n"
-            "  --start-delay  START to sample 0, 1..10000 ms (50)\n"
-            "  --max-skew   largest index difference between drives, 1..100000 samples (4)\n"
-            "  --hb-timeout-ms  drive heartbeat silence that fails the run, 10..60000 (200)\n"
-            "  --timeout    overall limit in seconds (30 + the table's duration)\n"
-            "  --log-decimation  drive log records (LOG_Nn) every N samples while playing,\n"
-            "               0..255 (0: off); record them with python -m can.logger\n"
-            "  --report     write a JSON report (regular files are replaced atomically)\n"
-            "exit: 0 ok, 1 usage, 2 table/socket/report file, 3 no node, 4 upload rejected,\n"
-            "      5 timeout, 6 bus error, 7 drive fault, 8 CRC mismatch\n",
-            SCARA_HOST_MAX_NODES, SCARA_PROTO_MAX_NODE, 128u);
-}
-
-/* A whole decimal number in lo..hi, or a message naming the option. */
-static bool arg_long(const char *opt, const char *v, long lo, long hi, long *out)
-{
-    char *end = NULL;
-    errno = 0;
-    const long x = strtol(v, &end, 10);
-    if (v[0] == '\0' || *end != '\0' || errno == ERANGE) {
-        fprintf(stderr, PROG ": %s '%s': not a whole number\n", opt, v);
-        return false;
-    }
-    if (x < lo || x > hi) {
-        fprintf(stderr, PROG ": %s %ld: out of range %ld..%ld\n", opt, x, lo, hi);
-        return false;
-    }
-    *out = x;
-    return true;
-}
-
-/* A comma-separated list of 1..max distinct whole numbers in lo..hi. */
-static bool arg_list(const char *opt, const char *v, long lo, long hi, long *out, unsigned max,
-                     unsigned *n)
-{
-    char buf[256];
-    if (strlen(v) >= sizeof buf) {
-        fprintf(stderr, PROG ": %s: list too long\n", opt);
-        return false;
-    }
-    memcpy(buf, v, strlen(v) + 1u);
-    *n = 0u;
-    char *save = NULL;
-    const char *sep = ",";
-    if (buf[0] == '\0' || buf[0] == ',' || buf[strlen(buf) - 1u] == ',' || strstr(buf, ",,")) {
-        fprintf(stderr, PROG ": %s '%s': empty entry\n", opt, v);
-        return false;
-    }
-    for (char *tok = strtok_r(buf, sep, &save); tok != NULL; tok = strtok_r(NULL, sep, &save)) {
-        if (*n >= max) {
-            fprintf(stderr, PROG ": %s '%s': at most %u entries\n", opt, v, max);
-            return false;
-        }
-        long x;
-        if (!arg_long(opt, tok, lo, hi, &x)) {
-            return false;
-        }
-        for (unsigned i = 0; i < *n; i++) {
-            if (out[i] == x) {
-                fprintf(stderr, PROG ": %s '%s': %ld given twice\n", opt, v, x);
-                return false;
-            }
-        }
-        out[(*n)++] = x;
-    }
-    return true;
-}
-
-/* 0 ok, 1 usage error (message printed), -1 --help was printed. */
+/* CLI_CONTINUE, or the exit code (after --help or a message). */
 static int parse_args(int argc, char **argv, args_t *a)
 {
-    enum { O_IF = 256, O_NODES, O_JOINTS, O_WINDOW, O_START_DELAY, O_MAX_SKEW, O_HB, O_TIMEOUT,
-           O_REPORT, O_LOG, O_CLEAR, O_QUIET, O_HELP };
-    static const struct option longopts[] = {
-        {"if", required_argument, NULL, O_IF},
-        {"nodes", required_argument, NULL, O_NODES},
-        {"joints", required_argument, NULL, O_JOINTS},
-        {"window", required_argument, NULL, O_WINDOW},
-        {"start-delay", required_argument, NULL, O_START_DELAY},
-        {"max-skew", required_argument, NULL, O_MAX_SKEW},
-        {"hb-timeout-ms", required_argument, NULL, O_HB},
-        {"timeout", required_argument, NULL, O_TIMEOUT},
-        {"report", required_argument, NULL, O_REPORT},
-        {"log-decimation", required_argument, NULL, O_LOG},
-        {"clear-faults", no_argument, NULL, O_CLEAR},
-        {"quiet", no_argument, NULL, O_QUIET},
-        {"help", no_argument, NULL, O_HELP},
-        {NULL, 0, NULL, 0},
-    };
+    static const char *const operands[] = {"TABLE.vtab"};
+    static const int codes[] = {CLI_OK, CLI_USAGE, CLI_INVALID_INPUT, CLI_IO, CLI_NO_NODE,
+                                CLI_TIMEOUT, CLI_BUS, CLI_REJECTED, CLI_FAULT, CLI_MISMATCH,
+                                CLI_INTERRUPTED, -1};
+    long window = 64, start_ms = 50, skew = 4, hb_ms = 200, log_dec = 0;
+    int clear = 0;
     memset(a, 0, sizeof *a);
+    a->nodes.max_n = SCARA_HOST_MAX_NODES;
+    a->nodes.unique = 1;
+    a->joints.max_n = SCARA_HOST_MAX_NODES;
+    a->joints.unique = 1;
+    const cli_opt_t opts[] = {
+        {"if", 0, CLI_ARG_STRING, "IFACE", "SocketCAN interface", &a->ifname, 0, 0, 0, NULL, 1,
+         NULL},
+        {"nodes", 0, CLI_ARG_LIST, "N,...", "the drives' CAN node ids", &a->nodes, 1,
+         SCARA_PROTO_MAX_NODE, 0, NULL, 1, NULL},
+        {"joints", 0, CLI_ARG_LIST, "J,...", "the table joint each node plays (default 1, 2, ...)",
+         &a->joints, 1, SCARA_VTAB_MAX_JOINTS, 0, NULL, 0, NULL},
+        {"window", 0, CLI_ARG_INT, "W", "upload window in segments (64)", &window, 2, 128, 0,
+         NULL, 0, NULL},
+        {"start-delay", 0, CLI_ARG_INT, "MS", "START to sample 0 (50 ms)", &start_ms, 1, 10000,
+         0, NULL, 0, NULL},
+        {"max-skew", 0, CLI_ARG_INT, "N", "largest index difference between drives (4)", &skew,
+         1, 100000, 0, NULL, 0, NULL},
+        {"hb-timeout-ms", 0, CLI_ARG_INT, "MS", "drive heartbeat silence that fails the run (200)",
+         &hb_ms, 10, 60000, 0, NULL, 0, NULL},
+        {"timeout", 0, CLI_ARG_REAL, "S", "overall limit (30 s + the table's duration)",
+         &a->timeout_s, 0, 86400, 1, NULL, 0, NULL},
+        {"log-decimation", 0, CLI_ARG_INT, "N",
+         "drive log records (LOG_Nn) every N samples while playing\n(0: off); record them with "
+         "python -m can.logger", &log_dec, 0, 255, 0, NULL, 0, NULL},
+        {"report", 0, CLI_ARG_STRING, "FILE.json|-", "write a JSON report (replaced whole)",
+         &a->report, 0, 0, 0, NULL, 0, NULL},
+        {"clear-faults", 0, CLI_ARG_FLAG, NULL, "clear a drive found in FAULT", &clear, 0, 0, 0,
+         NULL, 0, NULL},
+        {"quiet", 'q', CLI_ARG_FLAG, NULL, "no progress; the summary only on failure", &a->quiet,
+         0, 0, 0, NULL, 0, NULL},
+    };
+    const cli_spec_t spec = {
+        PROG, "TABLE.vtab --if IFACE --nodes N,... [options]",
+        "Upload a voltage table to the joint drives over SocketCAN and play it: node i plays\n"
+        "table joint i (or the i-th of --joints); success means every drive played the table\n"
+        "bit for bit (its DONE CRC equals the table's).\n",
+        opts, sizeof opts / sizeof opts[0], operands, 1, 1, codes};
     scara_host_default_opts(&a->opt);
-    opterr = 0;
-    optind = 1;
-    int c;
-    long x;
-    while ((c = getopt_long(argc, argv, ":h", longopts, NULL)) != -1) {
-        switch (c) {
-        case O_IF:
-            a->ifname = optarg;
-            break;
-        case O_NODES:
-            if (!arg_list("--nodes", optarg, 1, (long)SCARA_PROTO_MAX_NODE, a->nodes,
-                          SCARA_HOST_MAX_NODES, &a->n_nodes)) {
-                return 1;
-            }
-            break;
-        case O_JOINTS:
-            if (!arg_list("--joints", optarg, 0, (long)SCARA_VTAB_MAX_JOINTS - 1, a->joints,
-                          SCARA_HOST_MAX_NODES, &a->n_joints)) {
-                return 1;
-            }
-            break;
-        case O_WINDOW:
-            if (!arg_long("--window", optarg, 2, 128, &x)) {
-                return 1;
-            }
-            a->opt.window = (uint8_t)x;
-            break;
-        case O_START_DELAY:
-            if (!arg_long("--start-delay", optarg, 1, 10000, &x)) {
-                return 1;
-            }
-            a->opt.start_delay_us = 1000u * (uint32_t)x;
-            break;
-        case O_MAX_SKEW:
-            if (!arg_long("--max-skew", optarg, 1, 100000, &x)) {
-                return 1;
-            }
-            a->opt.max_skew = (uint32_t)x;
-            break;
-        case O_HB:
-            if (!arg_long("--hb-timeout-ms", optarg, 10, 60000, &x)) {
-                return 1;
-            }
-            a->opt.drive_hb_timeout_us = 1000u * (uint32_t)x;
-            break;
-        case O_TIMEOUT: {
-            char *end = NULL;
-            a->timeout_s = strtod(optarg, &end);
-            if (optarg[0] == '\0' || *end != '\0' || !isfinite(a->timeout_s) ||
-                a->timeout_s <= 0.0 || a->timeout_s > 86400.0) {
-                fprintf(stderr, PROG ": --timeout '%s': not a number of seconds in (0, 86400]\n",
-                        optarg);
-                return 1;
-            }
-            break;
-        }
-        case O_REPORT:
-            a->report = optarg;
-            break;
-        case O_LOG:
-            if (!arg_long("--log-decimation", optarg, 0, 255, &x)) {
-                return 1;
-            }
-            a->opt.log_decimation = (uint8_t)x;
-            break;
-        case O_CLEAR:
-            a->opt.clear_faults = true;
-            break;
-        case O_QUIET:
-            a->quiet = true;
-            break;
-        case 'h':
-        case O_HELP:
-            usage(stdout);
-            return -1;
-        case ':':
-            fprintf(stderr, PROG ": %s needs a value\n", argv[optind - 1]);
-            return 1;
-        case '?':
-        default:
-            fprintf(stderr, PROG ": unknown option '%s'\n", argv[optind - 1]);
-            return 1;
-        }
+    char **ops = NULL;
+    int n_ops = 0;
+    const int rc = cli_parse(&spec, argc, argv, &ops, &n_ops);
+    if (rc != CLI_CONTINUE) {
+        return rc;
     }
-    for (int i = optind; i < argc; i++) {
-        if (a->table != NULL) {
-            fprintf(stderr, PROG ": more than one table given ('%s' and '%s')\n", a->table,
-                    argv[i]);
-            return 1;
-        }
-        a->table = argv[i];
+    a->table = ops[0];
+    a->opt.clear_faults = clear != 0;
+    a->opt.window = (uint8_t)window;
+    a->opt.start_delay_us = 1000u * (uint32_t)start_ms;
+    a->opt.max_skew = (uint32_t)skew;
+    a->opt.drive_hb_timeout_us = 1000u * (uint32_t)hb_ms;
+    a->opt.log_decimation = (uint8_t)log_dec;
+    if (a->joints.n != 0u && a->joints.n != a->nodes.n) {
+        cli_error(PROG, "--joints has %u entries, --nodes %u", a->joints.n, a->nodes.n);
+        return CLI_USAGE;
     }
-    const char *missing = a->table == NULL     ? "TABLE.vtab"
-                          : a->ifname == NULL  ? "--if IFACE"
-                          : a->n_nodes == 0u   ? "--nodes"
-                                               : NULL;
-    if (missing != NULL) {
-        fprintf(stderr, PROG ": missing %s (see --help)\n", missing);
-        return 1;
-    }
-    if (a->n_joints != 0u && a->n_joints != a->n_nodes) {
-        fprintf(stderr, PROG ": --joints has %u entries, --nodes %u\n", a->n_joints, a->n_nodes);
-        return 1;
-    }
-    return 0;
+    return CLI_CONTINUE;
 }
 
 /* ---- the table --------------------------------------------------------------------------- */
@@ -355,7 +226,8 @@ static void json_str(FILE *out, const char *s)
 }
 
 /* The report's destination, checked before the run: false (and a message) if it cannot be
- * written. A special file is only written into, so there is nothing to check beforehand. */
+ * written. cli_write_file creates missing folders, so the nearest existing one must be a
+ * writable folder; a special file is only written into, so there is nothing to check. */
 static bool report_writable(const char *path)
 {
     struct stat st;
@@ -364,63 +236,31 @@ static bool report_writable(const char *path)
     }
     if (stat(path, &st) == 0) {
         if (S_ISDIR(st.st_mode)) {
-            fprintf(stderr, PROG ": --report %s: is a folder\n", path);
+            cli_error(PROG, "--report %s: is a folder", path);
             return false;
         }
         if (!S_ISREG(st.st_mode)) {
             return true;
         }
-    } else if (errno != ENOENT) {
-        fprintf(stderr, PROG ": --report %s: %s\n", path, strerror(errno));
-        return false;
     }
     char *copy = strdup(path);
     if (copy == NULL) {
-        fprintf(stderr, PROG ": out of memory\n");
+        cli_error(PROG, "out of memory");
         return false;
     }
-    const char *dir = dirname(copy);
-    const bool ok = access(dir, W_OK) == 0;
+    char *dir = dirname(copy);
+    while (stat(dir, &st) != 0 && strcmp(dir, "/") != 0 && strcmp(dir, ".") != 0) {
+        dir = dirname(dir); /* a folder cli_write_file will create */
+    }
+    bool ok = stat(dir, &st) == 0 && S_ISDIR(st.st_mode);
     if (!ok) {
-        fprintf(stderr, PROG ": --report %s: cannot write into %s: %s\n", path, dir,
-                strerror(errno));
+        cli_error(PROG, "--report %s: %s is not a folder", path, dir);
+    } else if (access(dir, W_OK) != 0) {
+        cli_error(PROG, "--report %s: cannot write into %s: %s", path, dir, strerror(errno));
+        ok = false;
     }
     free(copy);
     return ok;
-}
-
-static int write_into(FILE *f, const char *path, const char *buf, size_t len, bool close_it)
-{
-    const bool ok = fwrite(buf, 1, len, f) == len;
-    const bool flushed = close_it ? fclose(f) == 0 : fflush(f) == 0;
-    if (!ok || !flushed) {
-        fprintf(stderr, PROG ": --report %s: write failed: %s\n", path, strerror(errno));
-        return -1;
-    }
-    return 0;
-}
-
-/* Replace a regular file atomically; write into a special file; "-" is stdout. */
-static int write_report_file(const char *path, const char *buf, size_t len)
-{
-    struct stat st;
-    if (strcmp(path, "-") == 0) {
-        return write_into(stdout, "-", buf, len, false);
-    }
-    if (stat(path, &st) == 0 && !S_ISREG(st.st_mode)) {
-        FILE *f = fopen(path, "w");
-        if (f == NULL) {
-            fprintf(stderr, PROG ": --report %s: %s\n", path, strerror(errno));
-            return -1;
-        }
-        return write_into(f, path, buf, len, true);
-    }
-    char err[512];
-    if (atomic_write_file(path, buf, len, err, sizeof err) != 0) {
-        fprintf(stderr, PROG ": --report %s\n", err);
-        return -1;
-    }
-    return 0;
 }
 
 typedef struct
@@ -448,17 +288,16 @@ static totals_t totals(const scara_host_t *e)
     return t;
 }
 
-static void summary(FILE *out, const scara_host_t *e, int code, const char *why, const io_t *io,
-                    double wall_s)
+static void summary(FILE *out, const scara_host_t *e, bool ran, int code, const char *why,
+                    const io_t *io, double wall_s)
 {
     const totals_t t = totals(e);
-    fprintf(out, PROG ": %s%s%s (exit %d)\n",
-            code == EXIT_IO ? "not run" : scara_host_result_str(e->result),
+    fprintf(out, PROG ": %s%s%s (exit %d)\n", ran ? scara_host_result_str(e->result) : "not run",
             why != NULL ? ": " : "", why != NULL ? why : "", code);
     if (e->why_node != 0) {
         fprintf(out, "  concerning node %d\n", e->why_node);
     }
-    if (code == EXIT_IO) {
+    if (!ran) {
         return;
     }
     fprintf(out, "  upload %.3f s, %" PRIu32 " DATA frames (%" PRIu32 " resent), %.0f frames/s; "
@@ -471,18 +310,19 @@ static void summary(FILE *out, const scara_host_t *e, int code, const char *why,
         fprintf(out, "  node %u joint %u: table crc 0x%08" PRIx32 ", played crc 0x%08" PRIx32
                      " %s; %" PRIu32 " uploads, %" PRIu32 " nacks, %" PRIu32 " ack requests, %" PRIu32
                      " acks, %" PRIu32 " errors\n",
-                n->cfg.node, n->cfg.joint, n->cfg.table_crc, n->played_crc,
+                n->cfg.node, n->cfg.joint + 1u, n->cfg.table_crc, n->played_crc,
                 n->played_crc == n->cfg.table_crc ? "(match)" : "(MISMATCH)", n->uploads,
                 n->nacks, n->ack_reqs, n->acks, n->errs);
     }
 }
 
-static void report_json(FILE *out, const scara_host_t *e, int code, const char *why,
+/* The report; "joint" is 1-based, as everywhere in the programs. */
+static void report_json(FILE *out, const scara_host_t *e, bool ran, int code, const char *why,
                         const io_t *io, double wall_s)
 {
     const totals_t t = totals(e);
     fprintf(out, "{\"result\": ");
-    json_str(out, code == EXIT_IO ? "not run" : scara_host_result_str(e->result));
+    json_str(out, ran ? scara_host_result_str(e->result) : "not run");
     fprintf(out, ", \"exit\": %d, \"why\": ", code);
     json_str(out, why);
     fprintf(out, ", \"why_node\": %d, \"upload_s\": %.6f, \"data_frames\": %" PRIu32
@@ -498,7 +338,7 @@ static void report_json(FILE *out, const scara_host_t *e, int code, const char *
                      ", \"uploads\": %" PRIu32 ", \"data_frames\": %" PRIu32 ", \"resent\": %" PRIu32
                      ", \"nacks\": %" PRIu32 ", \"ack_reqs\": %" PRIu32 ", \"acks\": %" PRIu32
                      ", \"errors\": %" PRIu32 ", \"upload_s\": %.6f}",
-                i ? ", " : "", n->cfg.node, n->cfg.joint, n->cfg.n_samples, n->n_segs,
+                i ? ", " : "", n->cfg.node, n->cfg.joint + 1u, n->cfg.n_samples, n->n_segs,
                 n->cfg.table_crc, n->played_crc, n->uploads, n->data_frames, n->resent, n->nacks,
                 n->ack_reqs, n->acks, n->errs,
                 n->upload_t1_us > n->upload_t0_us
@@ -509,24 +349,24 @@ static void report_json(FILE *out, const scara_host_t *e, int code, const char *
 }
 
 /* 0, or -1 with a message printed. */
-static int write_report(const char *path, const scara_host_t *e, int code, const char *why,
-                        const io_t *io, double wall_s)
+static int write_report(const char *path, const scara_host_t *e, bool ran, int code,
+                        const char *why, const io_t *io, double wall_s)
 {
     char *buf = NULL;
     size_t len = 0;
     FILE *m = open_memstream(&buf, &len);
     if (m == NULL) {
-        fprintf(stderr, PROG ": --report %s: %s\n", path, strerror(errno));
+        cli_error(PROG, "--report %s: %s", path, strerror(errno));
         return -1;
     }
-    report_json(m, e, code, why, io, wall_s);
+    report_json(m, e, ran, code, why, io, wall_s);
     const bool ok = fclose(m) == 0;
-    const int rc = ok ? write_report_file(path, buf, len) : -1;
+    const int rc = ok ? cli_write_file(PROG, path, buf, len) : CLI_INTERNAL;
     if (!ok) {
-        fprintf(stderr, PROG ": --report %s: out of memory\n", path);
+        cli_error(PROG, "--report %s: out of memory", path);
     }
     free(buf);
-    return rc;
+    return rc == CLI_OK ? 0 : -1;
 }
 
 /* ---- the run ----------------------------------------------------------------------------- */
@@ -629,10 +469,11 @@ int main(int argc, char **argv)
     static args_t a;
     static scara_host_t engine;
     const int pa = parse_args(argc, argv, &a);
-    if (pa != 0) {
-        return pa < 0 ? 0 : EXIT_USAGE;
+    if (pa != CLI_CONTINUE) {
+        return pa;
     }
-    int code = EXIT_IO;
+    int code = CLI_IO;
+    bool ran = false;
     const char *why = NULL;
     char why_buf[300];
     uint8_t *table = NULL;
@@ -650,7 +491,8 @@ int main(int argc, char **argv)
     }
     const scara_status_t st = scara_vtab_check(table, table_len, &h);
     if (st != SCARA_OK) {
-        fprintf(stderr, PROG ": %s is not a valid table: %s\n", a.table, scara_status_str(st));
+        cli_error(PROG, "%s is not a valid table: %s", a.table, scara_status_str(st));
+        code = CLI_INVALID_INPUT;
         goto out;
     }
     if (a.report != NULL && !report_writable(a.report)) {
@@ -658,30 +500,32 @@ int main(int argc, char **argv)
     }
     scara_host_node_cfg_t cfg[SCARA_HOST_MAX_NODES];
     uint32_t period_us = 1000u, max_n = 0;
-    for (unsigned i = 0; i < a.n_nodes; i++) {
-        const long j = a.n_joints != 0u ? a.joints[i] : (long)i;
-        if (j >= (long)h.n_joints) {
-            fprintf(stderr, PROG ": %s has %u joint%s: no joint %ld for node %ld%s\n", a.table,
-                    h.n_joints, h.n_joints == 1u ? "" : "s", j, a.nodes[i],
-                    a.n_joints != 0u ? " (--joints)" : " (give --joints)");
-            code = EXIT_USAGE;
+    for (unsigned i = 0; i < a.nodes.n; i++) {
+        const long j = a.joints.n != 0u ? a.joints.v[i] : (long)i + 1; /* 1-based */
+        if (j > (long)h.n_joints) {
+            cli_error(PROG, "%s has %u joint%s: no joint %ld for node %ld%s", a.table, h.n_joints,
+                      h.n_joints == 1u ? "" : "s", j, a.nodes.v[i],
+                      a.joints.n != 0u ? " (--joints)" : " (give --joints)");
+            code = CLI_USAGE;
             goto out;
         }
         const uint32_t cap = SCARA_VTAB_HEADER_SIZE + 2u * h.n_samples;
         if (cap > SCARA_VTAB_HEADER_SIZE + SCARA_PROTO_SEG_BYTES * SCARA_PROTO_MAX_SEGS) {
-            fprintf(stderr, PROG ": %s: %" PRIu32 " samples per joint, more than one upload "
-                            "can carry\n", a.table, h.n_samples);
+            cli_error(PROG, "%s: %" PRIu32 " samples per joint, more than one upload can carry",
+                      a.table, h.n_samples);
+            code = CLI_INVALID_INPUT;
             goto out;
         }
         blobs[i] = malloc(cap);
         if (blobs[i] == NULL) {
-            fprintf(stderr, PROG ": out of memory\n");
+            cli_error(PROG, "out of memory");
+            code = CLI_INTERNAL;
             goto out;
         }
-        cfg[i].node = (uint8_t)a.nodes[i];
-        cfg[i].joint = (uint8_t)j;
+        cfg[i].node = (uint8_t)a.nodes.v[i];
+        cfg[i].joint = (uint8_t)(j - 1);
         cfg[i].blob = blobs[i];
-        cfg[i].len = scara_host_make_blob(table, table_len, (unsigned)j, blobs[i], cap,
+        cfg[i].len = scara_host_make_blob(table, table_len, (unsigned)(j - 1), blobs[i], cap,
                                           &cfg[i].table_crc, &cfg[i].n_samples, &period_us);
         max_n = cfg[i].n_samples > max_n ? cfg[i].n_samples : max_n;
     }
@@ -699,10 +543,10 @@ int main(int argc, char **argv)
         {SCARA_PROTO_FN_STATUS, SCARA_PROTO_FN_MASK},
         {SCARA_PROTO_FN_HB, SCARA_PROTO_FN_MASK},
     };
-    scara_host_init(&engine, &a.opt, cfg, a.n_nodes, io_send, &io, t_begin);
+    scara_host_init(&engine, &a.opt, cfg, a.nodes.n, io_send, &io, t_begin);
     if (scara_socketcan_open(&io.can, a.ifname, flt, 3u, false, why_buf, sizeof why_buf) != 0) {
         why = why_buf; /* said by the summary below */
-        code = EXIT_IO;
+        code = CLI_BUS;
     } else {
         struct sigaction sa;
         memset(&sa, 0, sizeof sa);
@@ -710,16 +554,17 @@ int main(int argc, char **argv)
         sigaction(SIGINT, &sa, NULL);
         sigaction(SIGTERM, &sa, NULL);
         run(&engine, &io, &a, t_begin);
-        code = (int)engine.result;
+        ran = true;
+        code = exit_of(engine.result, interrupted != 0);
         why = engine.why;
     }
     const double wall = (double)(mono_us() - t_begin) / 1e6;
-    if (!a.quiet || code != 0) {
-        summary(stderr, &engine, code, why, &io, wall);
+    if (!a.quiet || code != CLI_OK) {
+        summary(stderr, &engine, ran, code, why, &io, wall);
     }
-    if (a.report != NULL && write_report(a.report, &engine, code, why, &io, wall) != 0 &&
-        code == 0) {
-        code = EXIT_IO; /* the run went well but its record is missing: say so */
+    if (a.report != NULL && write_report(a.report, &engine, ran, code, why, &io, wall) != 0 &&
+        code == CLI_OK) {
+        code = CLI_IO; /* the run went well but its record is missing: say so */
     }
 out:
     scara_socketcan_close(&io.can);

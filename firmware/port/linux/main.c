@@ -1,6 +1,6 @@
 /* scara-drive: the drive core on Linux ("sim-drive"): SocketCAN raw socket + timerfd.
  *
- *   scara-drive --node N --if vcan0 [--log FILE] [--joint J] [--period-us 1000]
+ *   scara-drive --node N --if vcan0 [--log FILE] [--joint J] [--period-us 1000] [--motor]
  *               [--tick-slack-us 500] [--hb-timeout-ms 60] [--exit-on-done] [--rt] [--quiet]
  *
  * One process is one drive: it plays its joint of an uploaded table on its own 1 kHz timerfd
@@ -15,11 +15,11 @@
  * --tick-slack-us sets how late a tick may be before it is a missed-tick fault; ticks that a
  * late wake-up skipped are caught up at once (timerfd counts them), so the playback index
  * stays tied to the clock. SIGINT/SIGTERM stop the drive through scara_drive_halt (0 V, EMCY
- * HALT) before the process ends. Exit: 0 on SIGINT/SIGTERM or DONE (--exit-on-done), 1 on
- * usage errors, 2 on socket, log or timer errors, 3 if it ended in FAULT with --exit-on-done.
+ * HALT) before the process ends. The command line and the exit codes are the CLI layer's
+ * (tools/cli/cli.h, cli_exit.h): 0 after DONE (--exit-on-done), 1 usage, 6 log file, 10 the
+ * CAN socket, 12 ended in FAULT (--exit-on-done), 14 timer, 130 stopped by SIGINT/SIGTERM.
  */
 #include <errno.h>
-#include <getopt.h>
 #include <inttypes.h>
 #include <math.h>
 #include <poll.h>
@@ -32,6 +32,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "cli.h"
 #include "scara_drive.h"
 #include "scara_proto.h"
 #include "scara_socketcan.h"
@@ -145,18 +146,6 @@ static void p_align(void *user, uint32_t t_us)
     (void)timerfd_settime(c->tfd, TFD_TIMER_ABSTIME, &its, NULL);
 }
 
-static void usage(FILE *out)
-{
-    fprintf(out, "usage: scara-drive --node N --if IFACE [--log FILE] [--joint J]\n"
-                 "       [--period-us US] [--tick-slack-us US] [--hb-timeout-ms MS]\n"
-                 "       [--motor] [--exit-on-done] [--rt] [--quiet]\n"
-                 "One drive (CAN node N, 1..126) on a SocketCAN interface; plays table joint J\n"
-                 "(0..2, default N-1). --log writes every applied voltage; --motor puts a DC\n"
-                 "motor model on the output, whose encoder and current the log records carry.\n"
-                 "exit: 0 on SIGINT/SIGTERM (0 V applied first) or DONE, 1 usage, 2 socket,\n"
-                 "      log or timer error, 3 ended in FAULT with --exit-on-done\n");
-}
-
 static int open_can(port_ctx_t *c, const char *ifname, uint8_t node)
 {
     /* exact identifiers (the kernel's fast path): only what this node must see */
@@ -224,121 +213,58 @@ static void summary(FILE *out, const scara_drive_t *d, const port_ctx_t *c)
     fprintf(out, "\n");
 }
 
-/* A whole decimal number in lo..hi, or a message naming the option. */
-static bool arg_long(const char *opt, const char *v, long lo, long hi, long *out)
-{
-    char *end = NULL;
-    errno = 0;
-    const long x = strtol(v, &end, 10);
-    if (v[0] == '\0' || *end != '\0' || errno == ERANGE) {
-        fprintf(stderr, "scara-drive: %s '%s': not a whole number\n", opt, v);
-        return false;
-    }
-    if (x < lo || x > hi) {
-        fprintf(stderr, "scara-drive: %s %ld: out of range %ld..%ld\n", opt, x, lo, hi);
-        return false;
-    }
-    *out = x;
-    return true;
-}
-
 int main(int argc, char **argv)
 {
-    long node = -1, joint = -1, period = 1000, slack = -1, hb_ms = 60;
+    static const int codes[] = {CLI_OK, CLI_USAGE, CLI_IO, CLI_BUS, CLI_FAULT, CLI_INTERNAL,
+                                CLI_INTERRUPTED, -1};
+    long node = 0, joint = 0, period = 1000, slack = -1, hb_ms = 60;
     const char *ifname = NULL, *log_path = NULL;
-    bool exit_on_done = false, quiet = false, rt = false, motor = false;
-    enum { O_NODE = 256, O_IF, O_LOG, O_JOINT, O_PERIOD, O_SLACK, O_HB, O_EXIT, O_QUIET, O_RT,
-           O_MOTOR, O_HELP };
-    static const struct option longopts[] = {
-        {"node", required_argument, NULL, O_NODE},
-        {"if", required_argument, NULL, O_IF},
-        {"log", required_argument, NULL, O_LOG},
-        {"joint", required_argument, NULL, O_JOINT},
-        {"period-us", required_argument, NULL, O_PERIOD},
-        {"tick-slack-us", required_argument, NULL, O_SLACK},
-        {"hb-timeout-ms", required_argument, NULL, O_HB},
-        {"exit-on-done", no_argument, NULL, O_EXIT},
-        {"quiet", no_argument, NULL, O_QUIET},
-        {"rt", no_argument, NULL, O_RT},
-        {"motor", no_argument, NULL, O_MOTOR},
-        {"help", no_argument, NULL, O_HELP},
-        {NULL, 0, NULL, 0},
+    int exit_on_done = 0, quiet = 0, rt = 0, motor = 0;
+    const cli_opt_t opts[] = {
+        {"node", 0, CLI_ARG_INT, "N", "CAN node id", &node, 1, SCARA_PROTO_MAX_NODE, 0, NULL, 1,
+         NULL},
+        {"if", 0, CLI_ARG_STRING, "IFACE", "SocketCAN interface", &ifname, 0, 0, 0, NULL, 1, NULL},
+        {"joint", 0, CLI_ARG_INT, "J", "the table joint it plays (default: N)", &joint, 1,
+         SCARA_VTAB_MAX_JOINTS, 0, NULL, 0, NULL},
+        {"log", 0, CLI_ARG_STRING, "FILE", "write every applied voltage (O lines) and the end",
+         &log_path, 0, 0, 0, NULL, 0, NULL},
+        {"period-us", 0, CLI_ARG_INT, "US", "tick period (1000)", &period, 100, 1000000, 0, NULL,
+         0, NULL},
+        {"tick-slack-us", 0, CLI_ARG_INT, "US", "how late a tick may be (half a period)", &slack,
+         0, 10000000, 0, NULL, 0, NULL},
+        {"hb-timeout-ms", 0, CLI_ARG_INT, "MS", "host heartbeat silence that faults a run (60)",
+         &hb_ms, 1, 60000, 0, NULL, 0, NULL},
+        {"motor", 0, CLI_ARG_FLAG, NULL, "a DC motor model on the output, for log records",
+         &motor, 0, 0, 0, NULL, 0, NULL},
+        {"exit-on-done", 0, CLI_ARG_FLAG, NULL, "exit after DONE or a fault", &exit_on_done, 0, 0,
+         0, NULL, 0, NULL},
+        {"rt", 0, CLI_ARG_FLAG, NULL, "real-time priority for the tick loop (best effort)", &rt,
+         0, 0, 0, NULL, 0, NULL},
+        {"quiet", 'q', CLI_ARG_FLAG, NULL, "no start line and no summary on stderr", &quiet, 0, 0,
+         0, NULL, 0, NULL},
     };
-    opterr = 0;
-    int c;
-    bool ok = true;
-    while (ok && (c = getopt_long(argc, argv, ":h", longopts, NULL)) != -1) {
-        switch (c) {
-        case O_NODE:
-            ok = arg_long("--node", optarg, 1, (long)SCARA_PROTO_MAX_NODE, &node);
-            break;
-        case O_IF:
-            ifname = optarg;
-            break;
-        case O_LOG:
-            log_path = optarg;
-            break;
-        case O_JOINT:
-            ok = arg_long("--joint", optarg, 0, (long)SCARA_VTAB_MAX_JOINTS - 1, &joint);
-            break;
-        case O_PERIOD:
-            ok = arg_long("--period-us", optarg, 100, 1000000, &period);
-            break;
-        case O_SLACK:
-            ok = arg_long("--tick-slack-us", optarg, 0, 10000000, &slack);
-            break;
-        case O_HB:
-            ok = arg_long("--hb-timeout-ms", optarg, 1, 60000, &hb_ms);
-            break;
-        case O_EXIT:
-            exit_on_done = true;
-            break;
-        case O_QUIET:
-            quiet = true;
-            break;
-        case O_RT:
-            rt = true;
-            break;
-        case O_MOTOR:
-            motor = true;
-            break;
-        case 'h':
-        case O_HELP:
-            usage(stdout);
-            return 0;
-        case ':':
-            fprintf(stderr, "scara-drive: %s needs a value\n", argv[optind - 1]);
-            ok = false;
-            break;
-        case '?':
-        default:
-            fprintf(stderr, "scara-drive: unknown option '%s'\n", argv[optind - 1]);
-            ok = false;
-            break;
-        }
-    }
-    if (ok && optind < argc) {
-        fprintf(stderr, "scara-drive: unexpected argument '%s'\n", argv[optind]);
-        ok = false;
-    }
-    if (ok && (node < 0 || ifname == NULL)) {
-        fprintf(stderr, "scara-drive: missing %s (see --help)\n", node < 0 ? "--node N" : "--if IFACE");
-        ok = false;
-    }
-    if (!ok) {
-        return 1;
+    const cli_spec_t spec = {
+        "scara-drive", "--node N --if IFACE [options]",
+        "One drive (a CAN node) on a SocketCAN interface: it takes an uploaded table and plays\n"
+        "its joint on its own 1 kHz tick. SIGINT/SIGTERM stop it at 0 V (EMCY HALT).\n",
+        opts, sizeof opts / sizeof opts[0], NULL, 0, 0, codes};
+    char **ops = NULL;
+    int n_ops = 0;
+    const int pa = cli_parse(&spec, argc, argv, &ops, &n_ops);
+    if (pa != CLI_CONTINUE) {
+        return pa;
     }
     scara_drive_config_t cfg;
     scara_drive_default_config(&cfg, (uint8_t)node);
-    if (joint >= 0) {
-        cfg.joint = (uint8_t)joint;
+    if (joint > 0) {
+        cfg.joint = (uint8_t)(joint - 1); /* 1-based on the command line, 0-based in the table */
     }
     cfg.period_us = (uint32_t)period;
     cfg.late_us = slack >= 0 ? (uint32_t)slack : (uint32_t)period / 2u;
     cfg.hb_timeout_us = (uint32_t)hb_ms * 1000u;
 
     static port_ctx_t ctx;
-    int rc = 2;
+    int rc = CLI_BUS;
     ctx.period_us = cfg.period_us;
     ctx.drv = &drive;
     ctx.can.fd = -1;
@@ -350,6 +276,7 @@ int main(int argc, char **argv)
         ctx.log = fopen(log_path, "w");
         if (ctx.log == NULL) {
             fprintf(stderr, "scara-drive: --log %s: %s\n", log_path, strerror(errno));
+            rc = CLI_IO;
             goto out;
         }
         /* a large buffer: the log must not make the tick loop wait for slow file systems */
@@ -363,6 +290,7 @@ int main(int argc, char **argv)
     its.it_interval.tv_nsec = (long)cfg.period_us * 1000L;
     if (ctx.tfd < 0 || timerfd_settime(ctx.tfd, 0, &its, NULL) < 0) {
         fprintf(stderr, "scara-drive: timerfd: %s\n", strerror(errno));
+        rc = CLI_INTERNAL;
         goto out;
     }
     struct sigaction sa;
@@ -380,6 +308,7 @@ int main(int argc, char **argv)
     scara_drive_port_t port = {&ctx, p_now, p_send, p_output, p_align};
     if (!scara_drive_init(&drive, &cfg, &port)) {
         fprintf(stderr, "scara-drive: bad configuration\n");
+        rc = CLI_INTERNAL;
         goto out;
     }
     if (motor) {
@@ -391,14 +320,14 @@ int main(int argc, char **argv)
         fprintf(stderr, "scara-drive: node %ld joint %u on %s, tick %ld us\n", node, cfg.joint,
                 ifname, period);
     }
-    rc = 0;
+    rc = CLI_OK;
     uint64_t end_at = 0;
     bool finished = false;
     while (!stop_flag) {
         struct pollfd pf[2] = {{ctx.can.fd, POLLIN, 0}, {ctx.tfd, POLLIN, 0}};
         if (poll(pf, 2, 100) < 0 && errno != EINTR) {
             perror("scara-drive: poll");
-            rc = 2;
+            rc = CLI_INTERNAL;
             break;
         }
         if ((pf[0].revents & POLLIN) != 0) {
@@ -421,7 +350,7 @@ int main(int argc, char **argv)
                 end_at = mono_us() + 200000u; /* let DONE/EMCY and heartbeats go out */
             }
             if (end_at != 0u && mono_us() >= end_at) {
-                rc = scara_drive_state(&drive) == SCARA_DRV_FAULT ? 3 : 0;
+                rc = scara_drive_state(&drive) == SCARA_DRV_FAULT ? CLI_FAULT : CLI_OK;
                 finished = true;
                 break;
             }
@@ -430,6 +359,9 @@ int main(int argc, char **argv)
     if (!finished) {
         /* a signal (or an error) ends the process: the motor must not keep its last voltage */
         scara_drive_halt(&drive, (uint32_t)stop_flag);
+        if (stop_flag != 0) {
+            rc = CLI_INTERRUPTED;
+        }
     }
     if (ctx.log != NULL) {
         summary(ctx.log, &drive, &ctx);
@@ -438,9 +370,9 @@ int main(int argc, char **argv)
         summary(stderr, &drive, &ctx);
     }
 out:
-    if (ctx.log != NULL && fclose(ctx.log) != 0 && rc == 0) {
+    if (ctx.log != NULL && fclose(ctx.log) != 0 && (rc == CLI_OK || rc == CLI_INTERRUPTED)) {
         fprintf(stderr, "scara-drive: --log %s: %s\n", log_path, strerror(errno));
-        rc = 2;
+        rc = CLI_IO;
     }
     scara_socketcan_close(&ctx.can);
     if (ctx.tfd >= 0) {

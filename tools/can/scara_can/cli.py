@@ -13,8 +13,19 @@ from pathlib import Path
 import can
 import can.cli
 
+# The exit codes of every scara-* program (tools/cli/cli_exit.h; tests/py/test_can_cli.py
+# checks these are its values).
+EXIT_OK = 0
 EXIT_USAGE = 1
-EXIT_IO = 2  # a file or the bus could not be opened
+EXIT_INVALID_INPUT = 2  # a table is invalid
+EXIT_IO = 6             # a file could not be read or written
+EXIT_NO_NODE = 8
+EXIT_TIMEOUT = 9
+EXIT_BUS = 10           # the CAN interface or bus (no interface, bus-off, TX failure)
+EXIT_REJECTED = 11
+EXIT_FAULT = 12
+EXIT_MISMATCH = 13
+EXIT_INTERRUPTED = 130
 
 
 class Fail(Exception):
@@ -26,7 +37,7 @@ class Fail(Exception):
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse, but a bad command line exits 1 (2 means a file or bus error here)."""
+    """argparse, but a bad command line exits 1 (argparse's 2 means an invalid input here)."""
 
     def error(self, message):
         self.print_usage(sys.stderr)
@@ -41,16 +52,16 @@ def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def open_bus(prog: str, ns: argparse.Namespace, **kwargs) -> can.BusABC:
-    """The bus the options name, or Fail(EXIT_IO) saying why it could not be opened."""
+    """The bus the options name, or Fail(EXIT_BUS) saying why it could not be opened."""
     try:
         return can.cli.create_bus_from_namespace(ns, **kwargs)
     except argparse.ArgumentError as e:
         cause = e.__cause__ if e.__cause__ is not None else e
         where = ", ".join(f"{k} {getattr(ns, k)}" for k in ("interface", "channel") if k in ns)
-        raise Fail(EXIT_IO, f"cannot open the CAN bus ({where or 'python-can configuration'}): "
-                            f"{cause}") from None
+        raise Fail(EXIT_BUS, f"cannot open the CAN bus ({where or 'python-can configuration'}): "
+                             f"{cause}") from None
     except (can.CanError, OSError, ValueError) as e:
-        raise Fail(EXIT_IO, f"cannot open the CAN bus: {e}") from None
+        raise Fail(EXIT_BUS, f"cannot open the CAN bus: {e}") from None
 
 
 def run(prog: str, main_fn) -> int:
@@ -63,7 +74,7 @@ def run(prog: str, main_fn) -> int:
         return f.code
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except OSError as e:
         print(f"{prog}: {e}", file=sys.stderr)
         return EXIT_IO

@@ -8,8 +8,9 @@ drive can be driven from Python: QUERY -> BEGIN -> windowed DATA (go-back-N on N
 silence) -> COMMIT/LOADED -> ARM(crc, run token) -> broadcast START (copies naming one
 instant) -> DONE(played CRC) == table CRC. The host heartbeat carries the run token and comes
 from this loop (never BCM); ENOBUFS is caught and retried. The table is read and checked
-before the bus is opened. Exit codes as scara-stream: 0 ok, 1 usage, 2 table or bus, 3 no
-node, 4 rejected, 5 timeout, 6 bus error, 7 fault, 8 CRC.
+before the bus is opened. Exit codes as every scara-* program (tools/cli/cli_exit.h): 0 ok,
+1 usage, 2 invalid table, 6 unreadable file, 8 no node, 9 timeout, 10 bus, 11 rejected,
+12 fault, 13 CRC mismatch, 130 interrupted.
 """
 
 from __future__ import annotations
@@ -24,14 +25,16 @@ import can
 from scara_ref.vtab import VtabError
 
 from . import cli
-from .cli import Fail
+from .cli import (EXIT_BUS, EXIT_FAULT, EXIT_INTERRUPTED, EXIT_INVALID_INPUT, EXIT_IO,
+                  EXIT_MISMATCH, EXIT_NO_NODE, EXIT_REJECTED, EXIT_TIMEOUT, Fail)
 from .protocol import crc32c, cycle_time_s, joint_blob, kind_of, load_dbc, node_of
 
 PROG = "scara-can-stream"
 START_COPIES = 5  # as scara_host_default_opts
 START_COPY_GAP_S = 0.002
 START_DELAY_S = 0.05
-FINAL_ERRORS = {"BAD_HEADER": 4, "WRONG_JOINT": 4, "LIMIT": 4, "TOO_BIG": 4, "BAD_CRC": 8}
+FINAL_ERRORS = {"BAD_HEADER": EXIT_REJECTED, "WRONG_JOINT": EXIT_REJECTED, "LIMIT": EXIT_REJECTED,
+                "TOO_BIG": EXIT_REJECTED, "BAD_CRC": EXIT_MISMATCH}
 
 
 class Streamer:
@@ -64,7 +67,7 @@ class Streamer:
                 return
             except can.CanOperationError as e:  # python-can #2004: ENOBUFS is not retried
                 if e.error_code != errno.ENOBUFS or time.monotonic() > deadline:
-                    raise Fail(6, f"send failed: {e}") from None
+                    raise Fail(EXIT_BUS, f"send failed: {e}") from None
                 self.enobufs += 1
                 time.sleep(0.0005)
 
@@ -91,7 +94,7 @@ class Streamer:
         while msg is not None:
             if msg.is_error_frame:
                 if msg.arbitration_id & 0x40:  # CAN_ERR_BUSOFF
-                    raise Fail(6, "bus-off")
+                    raise Fail(EXIT_BUS, "bus-off")
             elif not (msg.is_remote_frame or msg.is_extended_id):
                 try:
                     m = self.db.get_message_by_frame_id(msg.arbitration_id)
@@ -105,7 +108,7 @@ class Streamer:
     def node(self, n):
         return next((x for x in self.nodes if x["node"] == n), None)
 
-    def wait(self, pred, timeout, what, code=5):
+    def wait(self, pred, timeout, what, code=EXIT_TIMEOUT):
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             for n, kind, sig in self.pump():
@@ -115,11 +118,11 @@ class Streamer:
                 if kind == "HB":
                     nd["state"] = str(sig["State"])
                     if sig["State"] == "FAULT" and what != "info":
-                        raise Fail(7, f"node {n} in FAULT {sig['Fault']}")
+                        raise Fail(EXIT_FAULT, f"node {n} in FAULT {sig['Fault']}")
                 if kind == "STATUS" and sig["Kind"] == "ERR" and what != "info":
                     err = str(sig["ErrCode"])
                     if err != "NOT_ALIVE":  # the heartbeat was not heard yet: retried
-                        raise Fail(FINAL_ERRORS.get(err, 7),
+                        raise Fail(FINAL_ERRORS.get(err, EXIT_FAULT),
                                    f"node {n} ERR {err} detail {sig['ErrDetail']}")
                 if pred(nd, kind, sig):
                     return nd, sig
@@ -165,7 +168,7 @@ class Streamer:
         self.ctrl(nd, "COMMIT", CommitCrc=crc32c(nd["blob"]))
         _, sig = self.wait(self.status(nd, "LOADED"), 1.0, "LOADED")
         if sig["LdCrc"] != nd["crc"]:
-            raise Fail(8, f"node {nd['node']}: LOADED crc differs")
+            raise Fail(EXIT_MISMATCH, f"node {nd['node']}: LOADED crc differs")
 
     def arm(self, nd):
         for _ in range(20):
@@ -177,9 +180,9 @@ class Streamer:
                           and s["RunState"] == "ARMED", 0.1, "ARMED")
                 return
             except Fail as f:
-                if f.code != 5:
+                if f.code != EXIT_TIMEOUT:
                     raise
-        raise Fail(5, f"node {nd['node']} never armed")
+        raise Fail(EXIT_TIMEOUT, f"node {nd['node']} never armed")
 
     def start(self):
         """START copies every START_COPY_GAP_S, each naming the instant of the first."""
@@ -198,12 +201,12 @@ class Streamer:
         self.heartbeat(force=True)
         for nd in self.nodes:
             self.ctrl(nd, "QUERY", QueryWhat=0)
-            _, sig = self.wait(self.status(nd, "INFO"), 1.0, "info", code=3)
+            _, sig = self.wait(self.status(nd, "INFO"), 1.0, "info", code=EXIT_NO_NODE)
             if sig["InfoProto"] != 1 or sig["InfoJoint"] != nd["joint"]:
-                raise Fail(3, f"node {nd['node']}: protocol {sig['InfoProto']} "
-                              f"joint {sig['InfoJoint']}")
+                raise Fail(EXIT_NO_NODE, f"node {nd['node']}: protocol {sig['InfoProto']} "
+                                         f"joint {sig['InfoJoint'] + 1}")
             if sig["InfoState"] == "FAULT":
-                raise Fail(7, f"node {nd['node']} is in FAULT")
+                raise Fail(EXIT_FAULT, f"node {nd['node']} is in FAULT")
         for nd in self.nodes:
             self.upload(nd)
         t_up = time.monotonic() - t0
@@ -222,7 +225,7 @@ class Streamer:
             left.discard(nd["node"])
         bad = [nd["node"] for nd in self.nodes if nd["played"] != nd["crc"]]
         if bad:
-            raise Fail(8, f"played CRC differs on nodes {bad}")
+            raise Fail(EXIT_MISMATCH, f"played CRC differs on nodes {bad}")
         return t_up
 
 
@@ -241,7 +244,7 @@ def main(argv=None):
     ap = cli.Parser(prog=PROG, description=__doc__.splitlines()[0])
     ap.add_argument("table")
     ap.add_argument("--nodes", default="1")
-    ap.add_argument("--joints")
+    ap.add_argument("--joints", help="the table joint (1-based) each node plays")
     ap.add_argument("--window", type=int, default=32, choices=range(2, 129), metavar="2..128")
     ap.add_argument("--log-decimation", type=int, default=0, choices=range(0, 256),
                     metavar="0..255", help="drive log records every N samples (0: off)")
@@ -251,15 +254,17 @@ def main(argv=None):
 
     def go():
         nodes = parse_nodes(a.nodes, "--nodes", 1, 126)
-        joints = (parse_nodes(a.joints, "--joints", 0, 2) if a.joints
+        joints = ([j - 1 for j in parse_nodes(a.joints, "--joints", 1, 3)] if a.joints
                   else list(range(len(nodes))))
         if len(joints) != len(nodes):
             raise Fail(cli.EXIT_USAGE, f"--joints has {len(joints)} entries, --nodes {len(nodes)}")
         try:  # the table is read and checked before the bus is opened
             for j in joints:
                 joint_blob(a.table, j)
-        except (VtabError, ValueError, OSError) as e:
-            raise Fail(cli.EXIT_IO, str(e)) from None
+        except OSError as e:
+            raise Fail(EXIT_IO, f"{a.table}: {e.strerror or e}") from None
+        except (VtabError, ValueError) as e:
+            raise Fail(EXIT_INVALID_INPUT, str(e)) from None
         db = load_dbc()
         flt = [{"can_id": (db.get_message_by_name(f"{k}_N1").frame_id - 1), "can_mask": 0x780}
                for k in ("EMCY", "STATUS", "HB")]
@@ -269,14 +274,15 @@ def main(argv=None):
             try:
                 t_up = s.run()
             except (Fail, KeyboardInterrupt) as f:
-                code = f.code if isinstance(f, Fail) else 7
+                code = f.code if isinstance(f, Fail) else EXIT_INTERRUPTED
                 why = str(f) if isinstance(f, Fail) else "interrupted"
                 try:
                     s.send("NMT", NmtCmd="ABORT", NmtNode=0)  # everyone stops
                 except Fail:
                     pass
         rep = dict(exit=code, why=why, upload_s=t_up, enobufs=s.enobufs,
-                   nodes=[dict(node=n["node"], table_crc=n["crc"], played_crc=n["played"],
+                   nodes=[dict(node=n["node"], joint=n["joint"] + 1, table_crc=n["crc"],
+                               played_crc=n["played"],
                                data_frames=n["data_frames"], resent=n["resent"])
                           for n in s.nodes])
         print(f"{PROG}: {why} (exit {code}), upload {t_up:.3f} s", file=sys.stderr)

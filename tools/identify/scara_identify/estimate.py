@@ -29,10 +29,9 @@ from pathlib import Path
 import numpy as np
 from scipy import signal
 
-from . import _paths  # noqa: F401  (puts tools/can on sys.path)
 from .regressor import ELECTRICAL_NAMES, Regressor
 
-import scara_canlog  # noqa: E402
+from scara_can import drivelog  # the LOG record codec (tools/can)
 
 CPR = 16384
 F_DIFF = 40.0  # Hz: differentiation low-pass (far above the motion, far below 500 Hz)
@@ -87,8 +86,8 @@ class Estimate:
 
 
 def load_run(path, task, settings):
-    """A Run from a CAN log (.log, .asc, .blf: tools/can/scara_canlog.read_log) or from arrays
-    (.npz with t, counts, volts, amps, period: what `scara_canlog.py RUN.log -o RUN.npz` writes)."""
+    """A Run from a CAN log (.log, .asc, .blf: scara_can.read_run) or from arrays
+    (.npz with t, counts, volts, amps, period: what `scara-can-log RUN.log -o RUN.npz` writes)."""
     n, gear = task.robot.n, task.motors.gear[:task.robot.n]
     path = str(path)
     if path.endswith(".npz"):
@@ -101,11 +100,11 @@ def load_run(path, task, settings):
         u_field = np.inf
     else:
         try:
-            r = scara_canlog.read_log(path, n)
-        except scara_canlog.LogError as err:
+            r = drivelog.read_run(path, n)
+        except drivelog.LogError as err:
             raise IdentifyError(str(err)) from None
         t, counts, volts, amps, period = r.t, r.counts.astype(float), r.volts, r.amps, r.period
-        u_field = scara_canlog.field_range(signal="LogVolt")[1]
+        u_field = drivelog.field_range(signal="LogVolt")[1]
     for name, a in (("t", t), ("counts", counts), ("volts", volts), ("amps", amps)):
         if a.shape[0] != t.shape[0] or (a.ndim == 2 and a.shape[1] != n):
             raise IdentifyError(f"{path}: {name} has shape {a.shape}, expected ({len(t)}, {n})")

@@ -27,7 +27,7 @@ from .taskio import read_doc, write_task
 from scara_ref.model import KinematicsError, Model
 from scara_ref.task import load_task
 
-import scara_canlog  # noqa: E402
+from scara_can import drivelog  # the LOG record codec (tools/can)
 
 HEADROOM = 0.10  # fraction of U_max and I_max kept free during excitation
 DRAWS = 20  # spline draws per candidate until the arm can follow one
@@ -90,8 +90,8 @@ def excitation_doc(doc, task, pts, name, headroom=HEADROOM):
     out["name"] = name
     out["path"] = {"type": "spline", "points": pts,
                    "elbow": "positive" if task.path.elbow > 0 else "negative"}
-    vmax = scara_canlog.field_range(signal="LogVolt")[1]
-    amax = scara_canlog.field_range(signal="LogCurr")[1]
+    vmax = drivelog.field_range(signal="LogVolt")[1]
+    amax = drivelog.field_range(signal="LogCurr")[1]
     for j, m in enumerate(out["motors"]):
         u = task.motors.U_max[j]
         m["U_max"] = float(min(u if np.isfinite(u) else vmax, vmax) * (1 - headroom))

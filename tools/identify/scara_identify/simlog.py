@@ -1,7 +1,7 @@
 """The simulated plant as the drives log it: a "true" arm drawn around a nominal task, and a
 scara-sim (CVODE) run of a voltage table on it turned into LOG_Nn records (candump .log).
 
-Drive log model (what tools/can/scara_canlog.py and firmware/protocol/README.md describe):
+Drive log model (what scara_can.drivelog (tools/can) and firmware/protocol/README.md describe):
 one record per tick T (the table period) and joint, from t = 0 (START) through the settle
 phase; LogPos = floor(N q cpr / 2 pi) counts of a homed incremental encoder on the motor
 (cpr = 4096 lines x 4 = 16384 by default; zero at q = 0); LogVolt = the voltage applied over
@@ -20,7 +20,7 @@ import numpy as np
 from . import _paths
 from .taskio import base_params_doc, read_doc, write_task
 
-import scara_canlog  # noqa: E402  (tools/can, via _paths)
+from scara_can import drivelog  # the LOG record codec (tools/can)
 
 CPR = 16384
 SIGMA_U = 0.01  # V
@@ -125,5 +125,5 @@ def simulate_log(true_path, excite_path, table_path, out_log, seed, cpr=CPR, sig
         _, task = read_doc(task_file)
         sim = run_sim(task_file, table_path, keep_sim or Path(d) / "sim", settle)
     t, counts, volts, amps = sim_to_records(sim, task, seed, cpr, sigma_u, sigma_i)
-    scara_canlog.write_log(out_log, scara_canlog.encode_run(t, counts, volts, amps))
+    drivelog.write_log(out_log, drivelog.encode_run(t, counts, volts, amps))
     return len(t)
