@@ -6,14 +6,15 @@ cd "$(dirname "$0")/.."
 table=$1
 out=${VCAN_OUT:-$2}
 mkdir -p "$out"
-# the emulated VM can stall processes for tens of ms: generous tick slack and heartbeat timeout
+# the emulated VM can stall processes, for over a second when other VMs share the cores:
+# generous tick slack and heartbeat timeouts (the real-time limits: tests/firmware)
 for node in 1 2; do
     build/bin/scara-drive --node "$node" --if vcan0 --log "$out/drive$node.log" \
-        --tick-slack-us 1000000 --hb-timeout-ms 1000 --exit-on-done --quiet &
+        --tick-slack-us 3000000 --hb-timeout-ms 3000 --exit-on-done --quiet &
 done
 sleep 0.3
 build/bin/scara-stream "$table" --if vcan0 --nodes 1,2 --report "$out/stream.json" \
-    --hb-timeout-ms 1500 --max-skew 1000
+    --hb-timeout-ms 4500 --max-skew 5000
 rc=$?
 wait
 .venv/bin/python - "$out/stream.json" <<'PY'
@@ -23,7 +24,7 @@ print(f"stream: {r['result']}: upload {r['upload_s']:.3f} s, {r['data_frames']} 
       f"({r['resent']} resent), start skew {r['max_skew']} ticks")
 for n in r["nodes"]:
     same = "equals" if n["played_crc"] == n["table_crc"] else "DIFFERS FROM"
-    print(f"  node {n['node']} (joint {n['joint'] + 1}): DONE, {n['n_samples']} samples played, "
+    print(f"  node {n['node']} (joint {n['joint']}): DONE, {n['n_samples']} samples played, "
           f"CRC 0x{n['played_crc']:08x} {same} the table's 0x{n['table_crc']:08x}")
 PY
 exit $rc

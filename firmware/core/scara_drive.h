@@ -52,7 +52,6 @@ _Static_assert(SCARA_DRIVE_MAX_SAMPLES >= 1u && SCARA_DRIVE_MAX_SAMPLES <= 49000
 _Static_assert((SCARA_DRIVE_TXQ & (SCARA_DRIVE_TXQ - 1u)) == 0u, "TXQ must be a power of two");
 _Static_assert(SCARA_DRIVE_MAX_WINDOW >= 2u && SCARA_DRIVE_MAX_WINDOW <= 255u, "window range");
 
-
 typedef enum
 {
     SCARA_DRV_BOOT = 0,

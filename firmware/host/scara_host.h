@@ -13,7 +13,8 @@
  * carries the run token: it is what keeps the armed drives going, and it stops when the run
  * ends. Any fault after ARM makes the engine broadcast ABORT (NMT, the highest-priority frame).
  *
- * Thread safety: none; one engine per thread. Size: about 3 KB (the TX queue).
+ * Thread safety: none; one engine per thread. Size: 2.2 KB (sizeof scara_host_t on x86-64,
+ * most of it the TX queue).
  */
 #ifndef SCARA_HOST_H
 #define SCARA_HOST_H

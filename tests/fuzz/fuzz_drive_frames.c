@@ -237,8 +237,10 @@ static void corrupt_run(uint8_t kind, uint8_t p)
     const scara_drive_state_t after = scara_drive_state(&drv);
     check(drv.table_crc == table_before); /* nothing new was loaded */
     if (!accepts_begin || kind % 8u == 6u) {
-        /* BEGIN refused (state, or joint): the drive is as it was, its table included */
-        check(after == before);
+        /* BEGIN refused (state, or joint): the drive is as it was, its table included; except
+         * that an upload in progress whose session tag (2 bits) the refused session's DATA
+         * happens to share takes those frames, and fails (its CRC or header check) */
+        check(after == before || (before == SCARA_DRV_LOADING && after == SCARA_DRV_IDLE));
     } else {
         check(after == SCARA_DRV_IDLE && !drv.loaded); /* the upload was discarded */
     }

@@ -36,6 +36,10 @@ SEEDS = {
     # the first upload has session id 2 (tag 2): segment 0 again, with other bytes
     "conflicting_duplicate": bytes([TICK, VALID, 0x40])
     + frame(DATA1, [0x00, 0x80, 1, 2, 3, 4, 5, 6]),
+    # found by the fuzzer: an upload in progress (session 34, tag 2) takes the DATA of a BEGIN
+    # refused for its joint (session 2, tag 2 too), and fails its header check (length 162)
+    "refused_begin_shares_the_tag": bytes([TICK]) + frame(CTRL1, [16, 34, 162, 0, 0, 0, 16, 0])
+    + bytes([CORRUPT, 6, 0]),
     "host_heartbeat_lost_while_armed": PLAYED + ARM_AGAIN + bytes([TICK]) * 80,
     "halt_while_running": bytes([TICK, VALID, 0xFF, PLAY, BUS | (4 << 4), PLAY]),
     "abort_while_running": bytes([TICK, VALID, 0xFF, PLAY]) + frame(NMT, [2, 0]) + bytes([PLAY]),

@@ -8,11 +8,15 @@
      frame list between the first BEGIN and the last LOADED; table bytes per DATA frame and
      the share of non-DATA frames;
   3. drive tick cost in instructions (valgrind --tool=callgrind on a host build of the core);
-  4. Cortex-M4 flash and RAM (make firmware).
+  4. Cortex-M4 flash and RAM (make firmware);
+  5. whole runs under random frame loss on a real vcan (netem, tests/can/loss_runs.sh): 5 %
+     and 10 %, BENCH_LOSS_RUNS runs each (default 5; the many-seed statistics are the
+     in-process test D6 of build/tests/firmware/test_fw_faults).
 Usage: bench_can.py [--reuse DIR]  (DIR: results of an earlier e2e_scenario.sh run)
 """
 import argparse
 import json
+import os
 import re
 import subprocess
 import sys
@@ -94,6 +98,13 @@ def main():
     r = sh(["make", "--no-print-directory", "firmware"])
     line = [ln for ln in r.stdout.splitlines() if ln.startswith("cortex-m4")]
     print("[size] " + (line[0] if line else r.stdout[-500:] + r.stderr[-500:]))
+    runs = int(os.environ.get("BENCH_LOSS_RUNS", "5"))
+    for pct in (5, 10):
+        out = REPO / "build" / f"can-loss-{pct}"
+        r = sh(["tests/vm/vcan_run.sh", "--timeout", str(120 + 90 * runs), "--out", str(out), "--",
+                "bash", "tests/can/loss_runs.sh", str(pct), str(runs)])
+        last = [ln for ln in r.stdout.splitlines() if ln.startswith("netem loss")]
+        print("[loss] " + (last[0] if last else f"vcan run failed: {r.stderr[-800:]}"))
 
 
 if __name__ == "__main__":
