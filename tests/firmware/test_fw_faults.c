@@ -267,12 +267,25 @@ static sim_action_t drop_random(sim_t *s, int sender, int receiver, scara_frame_
     return sim_rand(s) < param ? SIM_DROP : SIM_DELIVER;
 }
 
+/* Loss at the sender, as netem on a real vcan does: a frame is lost for every receiver. */
+static bool shared_drop;
+static sim_action_t drop_shared(sim_t *s, int sender, int receiver, scara_frame_t *f)
+{
+    (void)f;
+    if (receiver == (sender == SIM_HOST ? 0 : SIM_HOST)) {
+        shared_drop = sim_rand(s) < param; /* decided at the frame's first receiver */
+    }
+    return shared_drop ? SIM_DROP : SIM_DELIVER;
+}
+
 /* One whole run (upload, arm, start, 2 x n_samples played, DONE) with every frame lost with
  * probability ppm / 1e6, independently per receiver (harsher than a loss at the sender, which
  * every receiver shares), within the streamer's default overall budget (30 s + the table). */
+static sim_fault_fn loss_model = drop_random;
+
 static scara_host_result_t random_loss_run(uint32_t ppm, uint32_t seed, uint32_t n_samples)
 {
-    setup(2, n_samples, drop_random);
+    setup(2, n_samples, loss_model);
     param = ppm;
     sim.rng = seed;
     opt.sid_seed = (uint8_t)(seed % 250u + 1u);
@@ -295,8 +308,8 @@ static void random_loss_seeds(uint32_t ppm, unsigned seeds, unsigned need)
         }
         sim_free(&sim);
     }
-    printf("random loss %.0f %%: %u of %u whole runs (2 x 15000 samples) succeeded\n", ppm / 1e4,
-           ok, seeds);
+    printf("random loss %.0f %% (%s): %u of %u whole runs (2 x 15000 samples) succeeded\n",
+           ppm / 1e4, loss_model == drop_shared ? "at the sender" : "per receiver", ok, seeds);
     TEST_ASSERT_TRUE_MESSAGE(ok >= need, "too few whole runs succeeded");
 }
 
@@ -311,6 +324,12 @@ static void test_fw_faults_D6_WholeRunsSucceedAt5PercentLoss(void)
 static void test_fw_faults_D6_WholeRunsSucceedAt10PercentLoss(void)
 {
     random_loss_seeds(100000u, 40u, 35u);
+}
+static void test_fw_faults_D6_WholeRunsSucceedAt10PercentLossAtTheSender(void)
+{
+    loss_model = drop_shared;
+    random_loss_seeds(100000u, 40u, 35u);
+    loss_model = drop_random;
 }
 static void test_fw_faults_D6_RandomLoss30PercentFailsCleanly(void)
 {
@@ -792,6 +811,7 @@ int main(void)
     RUN_TEST(test_fw_faults_D6_RandomLoss1Percent);
     RUN_TEST(test_fw_faults_D6_WholeRunsSucceedAt5PercentLoss);
     RUN_TEST(test_fw_faults_D6_WholeRunsSucceedAt10PercentLoss);
+    RUN_TEST(test_fw_faults_D6_WholeRunsSucceedAt10PercentLossAtTheSender);
     RUN_TEST(test_fw_faults_D6_RandomLoss30PercentFailsCleanly);
     RUN_TEST(test_fw_faults_D7_StartLostToOneNode);
     RUN_TEST(test_fw_faults_D8_PartitionDuringRun);
