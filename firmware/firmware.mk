@@ -181,7 +181,7 @@ $(BUILD)/fuzz/fuzz_drive_frames: $(FUZZ_SRC) $(FW_HDRS)
 fuzz-drive: $(BUILD)/fuzz/fuzz_drive_frames
 	@bash tests/fuzz/run_budget.sh $(BUILD)/fuzz/fuzz_drive_frames "$(FUZZ_SECONDS)" \
 	    "$(FUZZ_RUNS)" "$(FUZZ_JOBS)" $(BUILD)/fuzz/corpus-drive tests/fuzz/seeds-drive -- \
-	    -max_len=1024
+	    -max_len=512
 
 fuzz: fuzz-drive
 

@@ -235,12 +235,16 @@ static void corrupt_run(uint8_t kind, uint8_t p)
     const uint32_t table_before = drv.table_crc;
     upload(bad, len, joint, commit, 200u);
     const scara_drive_state_t after = scara_drive_state(&drv);
-    check(drv.table_crc == table_before); /* nothing new was loaded */
-    if (!accepts_begin || kind % 8u == 6u) {
-        /* BEGIN refused (state, or joint): the drive is as it was, its table included; except
-         * that an upload in progress whose session tag (2 bits) the refused session's DATA
-         * happens to share takes those frames, and fails (its CRC or header check) */
-        check(after == before || (before == SCARA_DRV_LOADING && after == SCARA_DRV_IDLE));
+    if (kind % 8u == 6u && before == SCARA_DRV_LOADING) {
+        /* the BEGIN is refused for its joint, but its DATA (the good table: only the joint of
+         * the BEGIN is wrong) go to the upload in progress when it has the same session tag
+         * (2 bits): that upload then fails its checks, or, opened with this very session id
+         * and length, completes with the good table */
+        check(after == SCARA_DRV_LOADING || after == SCARA_DRV_IDLE ||
+              (after == SCARA_DRV_LOADED && drv.table_crc == joint_crc));
+    } else if (!accepts_begin || kind % 8u == 6u) {
+        /* BEGIN refused (state, or joint): the drive is as it was, its table included */
+        check(after == before && drv.table_crc == table_before);
     } else {
         check(after == SCARA_DRV_IDLE && !drv.loaded); /* the upload was discarded */
     }

@@ -40,6 +40,10 @@ SEEDS = {
     # refused for its joint (session 2, tag 2 too), and fails its header check (length 162)
     "refused_begin_shares_the_tag": bytes([TICK]) + frame(CTRL1, [16, 34, 162, 0, 0, 0, 16, 0])
     + bytes([CORRUPT, 6, 0]),
+    # found by the fuzzer: the same, the upload in progress opened with the session id (2) and
+    # length of the refused BEGIN's: it takes the good table and loads it
+    "refused_begin_same_session_loads": bytes([TICK]) + frame(CTRL1, [16, 2, 160, 0, 0, 0, 16, 0])
+    + bytes([CORRUPT, 6, 0]),
     "host_heartbeat_lost_while_armed": PLAYED + ARM_AGAIN + bytes([TICK]) * 80,
     "halt_while_running": bytes([TICK, VALID, 0xFF, PLAY, BUS | (4 << 4), PLAY]),
     "abort_while_running": bytes([TICK, VALID, 0xFF, PLAY]) + frame(NMT, [2, 0]) + bytes([PLAY]),
