@@ -50,7 +50,7 @@ static void count(scara_drive_t *d, scara_drive_counter_t c)
 static void txq_drain(scara_drive_t *d)
 {
     while (d->txq.count > 0u) {
-        const scara_drive_txq_entry_t *e = &d->txq.q[d->txq.head];
+        const scara_drive_txf_t *e = &d->txq.q[d->txq.head];
         scara_frame_t f;
         memset(&f, 0, sizeof f);
         f.id = e->id;
@@ -80,7 +80,7 @@ static void tx(scara_drive_t *d, uint32_t fn, const uint8_t *data, uint8_t len)
         count(d, SCARA_CNT_TX_DROPPED);
         return;
     }
-    scara_drive_txq_entry_t *q = &d->txq.q[(d->txq.head + d->txq.count) & (SCARA_DRIVE_TXQ - 1u)];
+    scara_drive_txf_t *q = &d->txq.q[(d->txq.head + d->txq.count) & (SCARA_DRIVE_TXQ - 1u)];
     memset(q, 0, sizeof *q);
     q->id = (uint16_t)(fn | d->cfg.node);
     q->len = len;
@@ -570,6 +570,12 @@ static void on_log(scara_drive_t *d, const scara_proto_ctrl_t *c)
     send_info(d);
 }
 
+/* The position a log record carries (the one place that reads it for logging). */
+static int32_t log_counts(const scara_drive_t *d)
+{
+    return d->sensors.encoder_counts != NULL ? d->sensors.encoder_counts(d->port.user) : 0;
+}
+
 /* One LOG record at this tick if it is due: in RUNNING for every log_decimation-th sample
  * (LogSeq counts those samples, so a record names the sample it was taken with); outside
  * RUNNING (log_always) every log_decimation-th tick. */
@@ -581,9 +587,8 @@ static void log_tick(scara_drive_t *d, uint32_t k_applied, bool running)
     }
     scara_proto_log_t m;
     uint8_t b[8];
-    const scara_drive_sensors_t *in = &d->sensors;
-    const int32_t pos = in->encoder_counts != NULL ? in->encoder_counts(d->port.user) : 0;
-    const int32_t ma = in->current_ma != NULL ? in->current_ma(d->port.user) : 0;
+    const int32_t pos = log_counts(d);
+    const int32_t ma = d->sensors.current_ma != NULL ? d->sensors.current_ma(d->port.user) : 0;
     const int32_t mv = d->out_uv / 1000;
     m.log_seq = (uint8_t)((n / d->log_decimation) & 0xFFu);
     /* the low 24 bits, as a signed 24-bit value: the reader unwraps them */

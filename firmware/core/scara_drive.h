@@ -151,11 +151,11 @@ typedef struct
     uint16_t id;
     uint8_t len;
     uint8_t data[8];
-} scara_drive_txq_entry_t;
+} scara_drive_txf_t;
 
 typedef struct
 {
-    scara_drive_txq_entry_t q[SCARA_DRIVE_TXQ];
+    scara_drive_txf_t q[SCARA_DRIVE_TXQ];
     uint8_t head;
     uint8_t count;
 } scara_drive_txq_t;

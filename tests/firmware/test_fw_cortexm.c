@@ -290,12 +290,17 @@ static void ctrl(scara_proto_ctrl_t *c)
     rx(SCARA_PROTO_FN_CTRL | 1u, b, 8);
 }
 
+#define RUN_TOKEN 9u /* the host run of these tests (HOST_HB, ARM, START) */
+
 static void host_hb(uint8_t seq)
 {
-    scara_proto_host_hb_t hb = {0, seq};
+    scara_proto_host_hb_t hb;
     uint8_t b[8];
+    memset(&hb, 0, sizeof hb);
+    hb.host_seq = seq;
+    hb.host_token = RUN_TOKEN;
     scara_proto_host_hb_pack(b, &hb, 8);
-    rx(SCARA_PROTO_ID_HOST_HB, b, 2);
+    rx(SCARA_PROTO_ID_HOST_HB, b, SCARA_PROTO_LEN_HOST_HB);
 }
 
 /* A drive with a 2-joint, N_SAMPLES table loaded, armed and started (joint 0). */
@@ -352,11 +357,12 @@ static void start_playing(void)
     c.opcode = SCARA_OP_ARM;
     c.sid = 3;
     c.arm_crc = h.joint_crc[0];
+    c.arm_token = RUN_TOKEN;
     ctrl(&c);
     memset(&c, 0, sizeof c);
     c.opcode = SCARA_OP_START;
-    c.start_token = 9;
-    c.start_delay = 3;
+    c.start_token = RUN_TOKEN;
+    c.start_delay_us = 3000u;
     ctrl(&c);
     TEST_ASSERT_EQUAL(SCARA_DRV_RUNNING, scara_drive_state(&drv));
 }

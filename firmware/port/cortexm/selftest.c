@@ -10,7 +10,7 @@
 #include "selftest_table.h"
 
 #define FRAMES_PER_POLL 8u  /* a 1 Mbit/s bus carries ~8 DATA frames per millisecond */
-#define HOST_HB_US 20000u   /* the host heartbeat period of firmware/protocol/README.md */
+#define HOST_HB_US SCARA_PROTO_HOST_HB_PERIOD_US /* the host heartbeat period (the DBC's) */
 #define START_DELAY 2u      /* periods between START and sample 0 */
 #define SID 1u
 #define TOKEN 0x5A17u
@@ -97,8 +97,11 @@ static void ctrl(scara_drive_t *d, const scara_proto_ctrl_t *c)
 
 static void host_hb(scara_drive_t *d)
 {
-    scara_proto_host_hb_t hb = {0u, st.hb_seq};
+    scara_proto_host_hb_t hb;
     uint8_t b[8];
+    memset(&hb, 0, sizeof hb);
+    hb.host_seq = st.hb_seq;
+    hb.host_token = TOKEN; /* the run token: the drive obeys only this host run once armed */
     st.hb_seq = (uint8_t)(st.hb_seq + 1u);
     st.last_hb_us = board_now_us(NULL);
     st.hb_started = true;
@@ -270,6 +273,7 @@ void selftest_poll(scara_drive_t *d)
             c.opcode = SCARA_OP_ARM;
             c.sid = SID;
             c.arm_crc = st.hdr.joint_crc[st.joint];
+            c.arm_token = TOKEN;
             ctrl(d, &c);
             if (scara_drive_state(d) != SCARA_DRV_ARMED) {
                 finish(false, "ARM refused");
@@ -277,7 +281,7 @@ void selftest_poll(scara_drive_t *d)
             memset(&c, 0, sizeof c);
             c.opcode = SCARA_OP_START;
             c.start_token = TOKEN;
-            c.start_delay = START_DELAY;
+            c.start_delay_us = START_DELAY * st.drive->cfg.period_us;
             ctrl(d, &c);
             if (scara_drive_state(d) != SCARA_DRV_RUNNING) {
                 finish(false, "START refused");
