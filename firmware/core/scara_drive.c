@@ -312,7 +312,8 @@ static void on_begin(scara_drive_t *d, const scara_proto_ctrl_t *c)
         send_err(d, SCARA_ERR_BAD_STATE, SCARA_OP_BEGIN);
         return;
     }
-    if (d->state == SCARA_DRV_LOADING && c->sid == d->sid && c->begin_len == d->total_len) {
+    if (d->state == SCARA_DRV_LOADING && c->sid == d->sid && c->begin_len == d->total_len &&
+        c->begin_joint == d->cfg.joint) {
         count(d, SCARA_CNT_CTRL_DUP); /* repeated BEGIN: re-acknowledge, never reset */
         d->last_upload_us = now(d);
         send_ack(d, ACK_REPLY);

@@ -312,7 +312,9 @@ static void on_status(scara_host_t *e, scara_host_node_t *n, const scara_frame_t
                 n->running_seen = true;
                 n->run_index = s.run_index;
                 n->run_rx_us = t;
-            } else if (s.run_state != SCARA_ST_DONE) {
+            } else if (s.run_state != SCARA_ST_DONE && s.run_state != SCARA_ST_ARMED) {
+                /* (ARMED: a report from before START reached the drive; the START
+                 * confirmation timeout decides about that drive) */
                 fail(e, SCARA_HOST_E_FAULT, "drive left RUNNING", n->cfg.node);
             }
         } else if (n->phase == SCARA_HOST_N_ARMED && s.run_state == SCARA_ST_LOADED) {

@@ -251,6 +251,24 @@ static void test_fw_drive_DuplicateBeginDoesNotReset(void)
     TEST_ASSERT_EQUAL_UINT32(1, scara_drive_counter(&drv, SCARA_CNT_CTRL_DUP));
 }
 
+/* Found by the fuzzer: a BEGIN with the session's id and length but another joint is no
+ * repeat: it is refused (WRONG_JOINT) and the upload in progress goes on. */
+static void test_fw_drive_RepeatedBeginForAnotherJointIsRefused(void)
+{
+    start_drive(1);
+    make(1000);
+    tick(1);
+    begin(1, 9, blob_len, 0);
+    for (uint16_t s = 0; s < 100; s++) {
+        data(1, 9, s, blob, blob_len);
+    }
+    begin(1, 9, blob_len, 1);
+    TEST_ASSERT_EQUAL_UINT8(SCARA_ERR_WRONG_JOINT, last_err_code());
+    TEST_ASSERT_EQUAL(SCARA_DRV_LOADING, scara_drive_state(&drv));
+    TEST_ASSERT_EQUAL_UINT16(100, drv.next_seg);
+    TEST_ASSERT_EQUAL_UINT32(0, scara_drive_counter(&drv, SCARA_CNT_CTRL_DUP));
+}
+
 static void test_fw_drive_ConflictingDuplicateAbortsUpload(void)
 {
     uint8_t other[SCARA_DRIVE_BLOB_MAX];
@@ -834,6 +852,7 @@ int main(void)
     RUN_TEST(test_fw_drive_BootsToIdleWithBootHeartbeat);
     RUN_TEST(test_fw_drive_CleanRunPlaysTableBitForBit);
     RUN_TEST(test_fw_drive_DuplicateBeginDoesNotReset);
+    RUN_TEST(test_fw_drive_RepeatedBeginForAnotherJointIsRefused);
     RUN_TEST(test_fw_drive_ConflictingDuplicateAbortsUpload);
     RUN_TEST(test_fw_drive_GapAnswersOneNack);
     RUN_TEST(test_fw_drive_OldSessionDataIsStale);

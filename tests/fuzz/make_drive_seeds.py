@@ -44,6 +44,11 @@ SEEDS = {
     # length of the refused BEGIN's: it takes the good table and loads it
     "refused_begin_same_session_loads": bytes([TICK]) + frame(CTRL1, [16, 2, 160, 0, 0, 0, 16, 0])
     + bytes([CORRUPT, 6, 0]),
+    # found by the fuzzer (a drive defect, fixed): that refused BEGIN, having the session's id
+    # and length, was taken for a repeat and never answered WRONG_JOINT (the jump makes the
+    # harness's p_send accept, so the answer is checked)
+    "begin_for_another_joint_is_no_repeat": bytes([TICK, JUMP, 1])
+    + frame(CTRL1, [16, 2, 160, 0, 0, 0, 16, 0]) + bytes([CORRUPT, 6, 0]),
     "host_heartbeat_lost_while_armed": PLAYED + ARM_AGAIN + bytes([TICK]) * 80,
     "halt_while_running": bytes([TICK, VALID, 0xFF, PLAY, BUS | (4 << 4), PLAY]),
     "abort_while_running": bytes([TICK, VALID, 0xFF, PLAY]) + frame(NMT, [2, 0]) + bytes([PLAY]),
