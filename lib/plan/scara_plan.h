@@ -129,6 +129,19 @@ typedef struct
     double t0, t1;
 } scara_plan_span_t;
 
+/* One SLSQP run as NLopt reported it. */
+typedef struct
+{
+    int nlopt_result;     /* nlopt_optimize's return code (nlopt_result: > 0 success, < 0 failure) */
+    unsigned evaluations; /* nlopt_get_numevals: objective evaluations of this run */
+    unsigned round;       /* solve round (scara_plan_progress_t.round) */
+    unsigned grid;        /* intervals of the grid it optimised on */
+    unsigned constraints; /* constraints it saw (after screening) */
+    double tf;            /* s, at NLopt's returned point (before any stretch to feasibility) */
+} scara_plan_solve_record_t;
+
+#define SCARA_PLAN_MAX_SOLVES 32u
+
 typedef struct
 {
     scara_status_t status;     /* SCARA_OK or why not */
@@ -154,6 +167,8 @@ typedef struct
     double limit[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
     unsigned n_spans;
     scara_plan_span_t spans[SCARA_PLAN_MAX_SPANS];
+    unsigned n_solves; /* SLSQP runs, in order (the first SCARA_PLAN_MAX_SOLVES are recorded) */
+    scara_plan_solve_record_t solves[SCARA_PLAN_MAX_SOLVES];
 } scara_plan_result_t;
 
 /* Plan the problem. Statuses: SCARA_E_UNREACHABLE / SCARA_E_SINGULAR (path refused before any
@@ -166,6 +181,53 @@ typedef struct
  * Threads: no global state; concurrent calls on different results are safe (NLopt's SLSQP
  * keeps its state in the nlopt_opt of the call). progress runs on the calling thread. */
 scara_status_t scara_plan_solve(const scara_plan_problem_t *problem, scara_plan_result_t *res);
+
+/* ---- before planning: the path in joint space and what no motion can meet ---------------- */
+
+/* The path analysed on n_scan + 1 uniform gamma points (scara_plan_path_analyse). */
+typedef struct
+{
+    scara_status_t status;  /* SCARA_OK, or SCARA_E_UNREACHABLE / SCARA_E_SINGULAR / SCARA_E_PATH */
+    double fail_gamma;      /* the first refused gamma (NAN when status is SCARA_OK) */
+    char message[160];      /* "path refused at gamma = ...: ..." when refused */
+    unsigned n_scan;
+    double q_min[SCARA_MAX_JOINTS], q_max[SCARA_MAX_JOINTS]; /* joint range over the path */
+    double dq_max[SCARA_MAX_JOINTS];       /* peak |dq/dgamma| */
+    double first_move[SCARA_MAX_JOINTS];   /* first scanned gamma where |dq/dgamma| > 1e-6; NAN: never */
+    double min_abs_sin_q2, gamma_min_sin_q2; /* distance from the singularities, and where */
+    double min_reach, max_reach;           /* planar distance of the tip from the base, m */
+    /* velocity limits alone: the integral of max_i |q_i'| / qd_max_i over gamma (trapezoid on the
+     * scan), the shortest time any motion can take; 0 without velocity limits. s */
+    double t_velocity;
+} scara_plan_path_info_t;
+
+#define SCARA_PLAN_PATH_SCAN 20000u /* the planner's scan */
+
+/* Set up jpath for the problem's robot and path (scara_jpath_init) and scan the path at
+ * n_scan + 1 uniform gamma points (n_scan >= 2); the one path analysis of the planner,
+ * scara-info and scara-table-from-profile. jpath keeps pointers into problem. Returns
+ * info->status (SCARA_E_ARG for NULL arguments or n_scan < 2). */
+scara_status_t scara_plan_path_analyse(const scara_plan_problem_t *problem, unsigned n_scan,
+                                       scara_jpath_t *jpath, scara_plan_path_info_t *info);
+
+/* At rest on the path (gravity: scara_rrp's axis 3), per joint. */
+typedef struct
+{
+    scara_status_t status;  /* SCARA_OK or SCARA_E_INFEASIBLE */
+    char message[200];      /* which joint, which limit, where */
+    double fail_gamma;      /* 0 for holding, the joint's first move for breakaway; NAN if feasible */
+    double hold_torque[SCARA_MAX_JOINTS];       /* G at the start, N m (N), signed */
+    double hold_current[SCARA_MAX_JOINTS];      /* |G| / (N Kt), A */
+    double breakaway_torque[SCARA_MAX_JOINTS];  /* |G| + Fs: to start moving, N m (N) */
+    double breakaway_current[SCARA_MAX_JOINTS]; /* A */
+} scara_plan_static_t;
+
+/* Limits no motion can meet, before any optimisation: a joint that must hold against gravity
+ * beyond I_max or I_rms_max, or that must move (info->first_move) but whose Coulomb friction
+ * needs more than I_max, or more than U_max through R (I_max and U_max less the settings'
+ * headroom). jpath and info from scara_plan_path_analyse. Returns out->status. */
+scara_status_t scara_plan_static_check(const scara_plan_problem_t *problem, const scara_jpath_t *jpath,
+                                       const scara_plan_path_info_t *info, scara_plan_static_t *out);
 
 /* Every limit at one time of a finished plan: value, limit and violation |v| / limit - 1 per
  * kind and joint (I_rms excluded). For the CLI's outputs and for tests. */

@@ -10,8 +10,7 @@
 
 #include "cli_exit.h"
 #include "cli_task.h"
-#include "scara_dyn.h"
-#include "scara_eval.h"
+#include "scara_plan.h"
 #include "scara_task.h"
 
 #define SCAN 10000 /* samples of gamma for the summary */
@@ -67,11 +66,11 @@ int main(int argc, char **argv)
            n, file);
 
     scara_jpath_t jp;
-    scara_real_t where = 0;
-    st = scara_jpath_init(&jp, rb, path, &where);
+    scara_plan_path_info_t info;
+    st = scara_plan_path_analyse(&task.problem, SCAN, &jp, &info);
     if (st != SCARA_OK)
     {
-        fprintf(stderr, "%s: path refused at gamma = %.6f: %s\n", file, where, scara_status_str(st));
+        fprintf(stderr, "%s: %s\n", file, info.message);
         return CLI_REFUSED_PATH;
     }
     scara_jgeom_t g0, g1;
@@ -82,62 +81,29 @@ int main(int argc, char **argv)
     printf("  start r = (%.4f, %.4f, %.4f) m, end r = (%.4f, %.4f, %.4f) m\n", g0.r[0][0], g0.r[0][1],
            g0.r[0][2], g1.r[0][0], g1.r[0][1], g1.r[0][2]);
 
-    double qmin[3] = {INFINITY, INFINITY, INFINITY}, qmax[3] = {-INFINITY, -INFINITY, -INFINITY};
-    double dq_max[3] = {0}, min_sin = INFINITY, gamma_min_sin = 0, t_velocity = 0, prev_rate = 0;
-    for (int s = 0; s <= SCAN; ++s)
-    {
-        double gamma = path->gamma_f * s / SCAN;
-        scara_jgeom_t geo;
-        st = scara_jpath_eval(&jp, gamma, &geo);
-        if (st != SCARA_OK)
-        {
-            fprintf(stderr, "%s: path refused at gamma = %.6f: %s\n", file, gamma, scara_status_str(st));
-            return CLI_REFUSED_PATH;
-        }
-        double rate = 0; /* dt/dgamma at the joint-speed limit: max_i |q_i'| / qd_max_i */
-        for (unsigned j = 0; j < n; ++j)
-        {
-            qmin[j] = fmin(qmin[j], geo.q[0][j]);
-            qmax[j] = fmax(qmax[j], geo.q[0][j]);
-            dq_max[j] = fmax(dq_max[j], fabs(geo.q[1][j]));
-            rate = fmax(rate, fabs(geo.q[1][j]) / task.problem.limits.qd_max[j]);
-        }
-        if (fabs(geo.sin_q2) < min_sin)
-        {
-            min_sin = fabs(geo.sin_q2);
-            gamma_min_sin = gamma;
-        }
-        if (s > 0)
-        {
-            t_velocity += 0.5 * (rate + prev_rate) * path->gamma_f / SCAN;
-        }
-        prev_rate = rate;
-    }
     double inner = fabs(rb->l1 - rb->l2), outer = rb->l1 + rb->l2;
     printf("reach: tip %.3f .. %.3f m from the base, workspace %.3f .. %.3f m (margins %.3f, %.3f m)\n",
-           jp.min_reach, jp.max_reach, inner, outer, jp.min_reach - inner, outer - jp.max_reach);
-    printf("  min |sin q2| = %.3f at gamma = %.4f (refused below %.2f)\n", min_sin, gamma_min_sin,
+           info.min_reach, info.max_reach, inner, outer, info.min_reach - inner, outer - info.max_reach);
+    printf("  min |sin q2| = %.3f at gamma = %.4f (refused below %.2f)\n", info.min_abs_sin_q2, info.gamma_min_sin_q2,
            (double)SCARA_KIN_SINGULAR_TOL);
     for (unsigned j = 0; j < n; ++j)
     {
         int prismatic = rb->model == SCARA_MODEL_RRP && j == 2;
         double k = prismatic ? 1.0 : 180.0 / 3.14159265358979;
         printf("joint %u: q %.3f .. %.3f %s, peak |dq/dgamma| %.4f %s per unit of gamma\n", j + 1,
-               qmin[j] * k, qmax[j] * k, prismatic ? "m" : "deg", dq_max[j], prismatic ? "m" : "rad");
+               info.q_min[j] * k, info.q_max[j] * k, prismatic ? "m" : "deg", info.dq_max[j], prismatic ? "m" : "rad");
     }
     printf("velocity limits alone: minimum time %.4f s (integral of max_i |q_i'| / qd_max_i dgamma)\n",
-           t_velocity);
+           info.t_velocity);
 
     /* at rest at the start: gravity only; to start moving the motors must also beat Coulomb */
-    scara_real_t zero[3] = {0, 0, 0}, tau[3], taud[3];
-    scara_dyn_inverse(rb, g0.q[0], zero, zero, zero, tau, taud);
+    scara_plan_static_t rest;
+    (void)scara_plan_static_check(&task.problem, &jp, &info, &rest);
     for (unsigned j = 0; j < n; ++j)
     {
-        const scara_motor_t *m = &task.problem.motors[j];
-        double hold = tau[j], breakaway = fabs(tau[j]) + rb->fs[j];
-        double nkt = m->gear * m->kt;
         printf("joint %u at rest: hold %.4f N m (%.3f A), breakaway %.4f N m (%.3f A, I_max %s%.3g A)\n", j + 1,
-               hold, hold / nkt, breakaway, breakaway / nkt, isfinite(task.problem.limits.i_max[j]) ? "" : "none ",
+               rest.hold_torque[j], rest.hold_torque[j] / (task.problem.motors[j].gear * task.problem.motors[j].kt),
+               rest.breakaway_torque[j], rest.breakaway_current[j], isfinite(task.problem.limits.i_max[j]) ? "" : "none ",
                isfinite(task.problem.limits.i_max[j]) ? task.problem.limits.i_max[j] : 0.0);
     }
     return CLI_OK;

@@ -26,6 +26,7 @@
 #include "cli_exit.h"
 #include "cli_task.h"
 #include "scara_eval.h"
+#include "scara_plan.h"
 #include "scara_task.h"
 #include "scara_vtab.h"
 
@@ -253,36 +254,15 @@ int main(int argc, char **argv)
     const unsigned n = task.problem.robot.n_joints;
     const scara_limits_t *lim = &task.problem.limits;
     scara_jpath_t jp;
-    scara_real_t where = 0;
-    st = scara_jpath_init(&jp, &task.problem.robot, &task.problem.path, &where);
+    scara_plan_path_info_t info;
+    st = scara_plan_path_analyse(&task.problem, SCAN, &jp, &info);
     if (st != SCARA_OK)
     {
-        fprintf(stderr, "%s: path refused at gamma = %.6f: %s\n", task_file, where, scara_status_str(st));
+        fprintf(stderr, "%s: %s\n", task_file, info.message);
         return CLI_REFUSED_PATH;
     }
     const double gf = task.problem.path.gamma_f, dt = task.problem.settings.table_dt;
-
-    /* velocity-only minimum time */
-    double t_vel = 0, prev = 0;
-    for (int s = 0; s <= SCAN; ++s)
-    {
-        scara_jgeom_t geo;
-        if (scara_jpath_eval(&jp, gf * s / SCAN, &geo) != SCARA_OK)
-        {
-            fprintf(stderr, "%s: path refused at gamma = %.6f\n", task_file, gf * s / SCAN);
-            return CLI_REFUSED_PATH;
-        }
-        double rate = 0;
-        for (unsigned j = 0; j < n; ++j)
-        {
-            if (isfinite(lim->qd_max[j]))
-            {
-                rate = fmax(rate, fabs(geo.q[1][j]) / lim->qd_max[j]);
-            }
-        }
-        t_vel += s > 0 ? 0.5 * (rate + prev) * gf / SCAN : 0.0;
-        prev = rate;
-    }
+    const double t_vel = info.t_velocity; /* velocity-only minimum time */
     double want = duration > 0 ? duration : slow * t_vel;
     if (!(want > 0))
     {

@@ -1,0 +1,121 @@
+/* plan_bspline.c: B-spline spans and basis functions (The NURBS Book, A2.1-A2.3). */
+#include "plan_internal.h"
+
+unsigned plan_find_span(unsigned n_coef, unsigned p, const double *knots, double s)
+{
+    if (s >= knots[n_coef])
+    {
+        return n_coef - 1;
+    }
+    if (s <= knots[p])
+    {
+        return p;
+    }
+    unsigned lo = p, hi = n_coef;
+    while (hi - lo > 1)
+    {
+        unsigned mid = (lo + hi) / 2;
+        if (s < knots[mid])
+        {
+            hi = mid;
+        }
+        else
+        {
+            lo = mid;
+        }
+    }
+    return lo;
+}
+
+/* Non-zero basis functions N_{span-p..span} and their first three derivatives at s
+ * (The NURBS Book, algorithm A2.3). ders[k][j] = d^k N_{span-p+j} / ds^k. */
+void plan_basis_ders(unsigned span, unsigned p, const double *knots, double s,
+                     double ders[PLAN_ORDERS][PLAN_MAX_P + 1])
+{
+    double ndu[PLAN_MAX_P + 1][PLAN_MAX_P + 1], left[PLAN_MAX_P + 1], right[PLAN_MAX_P + 1], a[2][PLAN_MAX_P + 1];
+    ndu[0][0] = 1.0;
+    for (unsigned j = 1; j <= p; ++j)
+    {
+        left[j] = s - knots[span + 1 - j];
+        right[j] = knots[span + j] - s;
+        double saved = 0.0;
+        for (unsigned r = 0; r < j; ++r)
+        {
+            ndu[j][r] = right[r + 1] + left[j - r];
+            double temp = ndu[r][j - 1] / ndu[j][r];
+            ndu[r][j] = saved + right[r + 1] * temp;
+            saved = left[j - r] * temp;
+        }
+        ndu[j][j] = saved;
+    }
+    for (unsigned j = 0; j <= p; ++j)
+    {
+        ders[0][j] = ndu[j][p];
+    }
+    for (unsigned k = 1; k < PLAN_ORDERS; ++k)
+    {
+        for (unsigned j = 0; j <= p; ++j)
+        {
+            ders[k][j] = 0.0;
+        }
+    }
+    for (int r = 0; r <= (int)p; ++r)
+    {
+        int s1 = 0, s2 = 1;
+        a[0][0] = 1.0;
+        for (int k = 1; k < (int)PLAN_ORDERS && k <= (int)p; ++k)
+        {
+            double d = 0.0;
+            int rk = r - k, pk = (int)p - k;
+            if (r >= k)
+            {
+                a[s2][0] = a[s1][0] / ndu[pk + 1][rk];
+                d = a[s2][0] * ndu[rk][pk];
+            }
+            int j1 = rk >= -1 ? 1 : -rk;
+            int j2 = r - 1 <= pk ? k - 1 : (int)p - r;
+            for (int j = j1; j <= j2; ++j)
+            {
+                a[s2][j] = (a[s1][j] - a[s1][j - 1]) / ndu[pk + 1][rk + j];
+                d += a[s2][j] * ndu[rk + j][pk];
+            }
+            if (r <= pk)
+            {
+                a[s2][k] = -a[s1][k - 1] / ndu[pk + 1][r];
+                d += a[s2][k] * ndu[r][pk];
+            }
+            ders[k][r] = d;
+            int t = s1;
+            s1 = s2;
+            s2 = t;
+        }
+    }
+    double f = (double)p;
+    for (unsigned k = 1; k < PLAN_ORDERS; ++k)
+    {
+        for (unsigned j = 0; j <= p; ++j)
+        {
+            ders[k][j] *= f;
+        }
+        f *= (double)(p - k);
+    }
+}
+
+void plan_basis_vals(unsigned span, unsigned p, const double *knots, double s, double n[PLAN_MAX_P + 1])
+{
+    double left[PLAN_MAX_P + 1], right[PLAN_MAX_P + 1];
+    n[0] = 1.0;
+    for (unsigned j = 1; j <= p; ++j)
+    {
+        left[j] = s - knots[span + 1 - j];
+        right[j] = knots[span + j] - s;
+        double saved = 0.0;
+        for (unsigned r = 0; r < j; ++r)
+        {
+            double temp = n[r] / (right[r + 1] + left[j - r]);
+            n[r] = saved + right[r + 1] * temp;
+            saved = left[j - r] * temp;
+        }
+        n[j] = saved;
+    }
+}

@@ -1,0 +1,289 @@
+/* plan_check.c: what decides success: every limit on a grid dense_factor times finer than the
+ * task's, and the table as a drive plays it (each sample held for a period). */
+#include "plan_internal.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+void plan_profile_from(const plan_t *pb, const double *x, scara_profile_t *prof)
+{
+    memset(prof, 0, sizeof *prof);
+    prof->phase = pb->phase;
+    prof->gamma_f = pb->gamma_f;
+    prof->degree = pb->p;
+    prof->n_coef = pb->n_coef;
+    memcpy(prof->knots, pb->knots, sizeof(double) * (pb->n_coef + pb->p + 1));
+    const double tscale = x[pb->n_free] * pb->t_scale;
+    for (unsigned i = 0; i < pb->n_coef; ++i)
+    {
+        double c = i >= pb->lo && i < pb->lo + pb->n_free ? x[i - pb->lo] : pb->coef[i];
+        prof->coef[i] = pb->phase ? c / tscale : c * pb->gamma_f;
+    }
+    if (pb->phase)
+    {
+        plan_phase_times(prof);
+    }
+    else
+    {
+        prof->tf = tscale;
+    }
+}
+
+scara_status_t scara_plan_point(const scara_plan_problem_t *pr, const scara_jpath_t *jpath,
+                                const scara_profile_t *profile, double t, scara_plan_point_t *pt)
+{
+    scara_profile_eval(profile, t, pt->x);
+    scara_real_t xr[4] = {pt->x[0], pt->x[1], pt->x[2], pt->x[3]};
+    xr[0] = xr[0] < 0 ? 0 : (xr[0] > pr->path.gamma_f ? pr->path.gamma_f : xr[0]);
+    return scara_eval_sample(jpath, pr->motors, xr, &pt->sample, NULL);
+}
+
+/* Peaks, worst violation and binding spans of a profile on a grid of n intervals. Returns the
+ * worst violation (|v| / limit - 1) over all limits; per-kind worst in viol[][]. */
+double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
+                          double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS], int record)
+{
+    const scara_plan_problem_t *pr = pb->pr;
+    scara_plan_result_t *res = pb->res;
+    const unsigned nj = pr->robot.n_joints;
+    double rms[SCARA_MAX_JOINTS] = {0}, worst = -INFINITY;
+    int open[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
+    double start[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
+    for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
+    {
+        for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
+        {
+            viol[k][j] = -INFINITY;
+            open[k][j] = 0;
+            start[k][j] = 0.0;
+            if (record)
+            {
+                res->peak[k][j] = 0.0;
+                res->limit[k][j] = j < nj ? pb->lim.bound[k][j] : SCARA_NO_LIMIT;
+            }
+        }
+    }
+    if (record)
+    {
+        res->n_spans = 0;
+    }
+    /* time form: uniform in t; phase form: uniform in its own coordinate xi (the optimisation
+     * grid is too), t accumulated by the trapezoid rule on dt = dxi / w, and each point's share
+     * of the RMS weighted by its dt / tf */
+    double t = 0.0, w_prev = 1.0;
+    for (unsigned m = 0; m <= n; ++m)
+    {
+        double share = 1.0 / n; /* of [0, tf] */
+        scara_plan_point_t pt;
+        if (prof->phase)
+        {
+            double xi = (double)m / n, pv[4], w[3];
+            plan_p7(xi, pv);
+            plan_profile_w(prof, xi, w);
+            plan_phase_x(prof->gamma_f, pv, w[0], w[1], w[2], pt.x, NULL);
+            t = m == 0 ? 0.0 : t + 0.5 * (1.0 / w[0] + 1.0 / w_prev) / n;
+            w_prev = w[0];
+            share = 1.0 / (w[0] * n * prof->tf);
+            scara_real_t xr[4] = {pt.x[0], pt.x[1], pt.x[2], pt.x[3]};
+            xr[0] = xr[0] < 0 ? 0 : (xr[0] > pb->gamma_f ? pb->gamma_f : xr[0]);
+            if (scara_eval_sample(&pb->jpath, pr->motors, xr, &pt.sample, NULL) != SCARA_OK)
+            {
+                return INFINITY;
+            }
+        }
+        else
+        {
+            t = prof->tf * m / n;
+            if (scara_plan_point(pr, &pb->jpath, prof, t, &pt) != SCARA_OK)
+            {
+                return INFINITY;
+            }
+        }
+        for (unsigned j = 0; j < nj; ++j)
+        {
+            double w = (m == 0 || m == n ? 0.5 : 1.0) * share;
+            rms[j] += w * pt.sample.i[j] * pt.sample.i[j];
+            for (unsigned k = 0; k < SCARA_LIM_I_RMS; ++k)
+            {
+                double v = fabs(plan_limit_value(&pt.sample, (scara_limit_kind_t)k, j, pb->lim.centre[j]));
+                double b = pb->lim.bound[k][j];
+                if (record)
+                {
+                    res->peak[k][j] = fmax(res->peak[k][j], k == SCARA_LIM_Q ? fabs(pt.sample.q[j]) : v);
+                }
+                if (!isfinite(b))
+                {
+                    continue;
+                }
+                double r = v / b - 1.0;
+                if (r > viol[k][j])
+                {
+                    viol[k][j] = r;
+                    if (record && r > worst)
+                    {
+                        res->worst_limit = (scara_limit_kind_t)k;
+                        res->worst_joint = j;
+                        res->worst_t = t;
+                    }
+                }
+                worst = fmax(worst, r);
+                if (!record)
+                {
+                    continue;
+                }
+                int binding = v >= PLAN_BINDING * b;
+                if (binding && !open[k][j])
+                {
+                    open[k][j] = 1;
+                    start[k][j] = t;
+                }
+                if (open[k][j] && (!binding || m == n))
+                {
+                    open[k][j] = 0;
+                    if (res->n_spans < SCARA_PLAN_MAX_SPANS)
+                    {
+                        res->spans[res->n_spans++] = (scara_plan_span_t){(scara_limit_kind_t)k, j, start[k][j], t};
+                    }
+                }
+            }
+        }
+    }
+    for (unsigned j = 0; j < nj; ++j)
+    {
+        double b = pb->lim.bound[SCARA_LIM_I_RMS][j];
+        if (record)
+        {
+            res->peak[SCARA_LIM_I_RMS][j] = sqrt(rms[j]);
+        }
+        if (isfinite(b))
+        {
+            double r = sqrt(rms[j]) / b - 1.0;
+            viol[SCARA_LIM_I_RMS][j] = r;
+            if (record && r > worst)
+            {
+                res->worst_limit = SCARA_LIM_I_RMS;
+                res->worst_joint = j;
+                res->worst_t = NAN;
+            }
+            worst = fmax(worst, r);
+        }
+    }
+    return worst;
+}
+
+scara_status_t scara_plan_table(const scara_plan_problem_t *pr, const scara_jpath_t *jpath,
+                                const scara_profile_t *profile, double period, uint32_t n_samples,
+                                double *volts)
+{
+    /* composite Simpson, SCARA_PLAN_TABLE_SUB sub-intervals: a period in which the motion
+     * ramps steeply or stops is averaged correctly; after tf the motion is at rest */
+    const unsigned n = pr->robot.n_joints, sub = SCARA_PLAN_TABLE_SUB;
+    for (uint32_t k = 0; k < n_samples; ++k)
+    {
+        double acc[SCARA_MAX_JOINTS] = {0};
+        for (unsigned i = 0; i <= sub; ++i)
+        {
+            scara_plan_point_t pt;
+            scara_status_t st = scara_plan_point(pr, jpath, profile, (k + (double)i / sub) * period, &pt);
+            if (st != SCARA_OK)
+            {
+                return st;
+            }
+            double w = (i == 0 || i == sub) ? 1.0 : (i % 2 ? 4.0 : 2.0);
+            for (unsigned j = 0; j < n; ++j)
+            {
+                acc[j] += w * pt.sample.u[j];
+            }
+        }
+        for (unsigned j = 0; j < n; ++j)
+        {
+            volts[(size_t)j * n_samples + k] = acc[j] / (3.0 * sub);
+        }
+    }
+    return SCARA_OK;
+}
+
+/* A drive holds each sample for a period, so the voltage steps at every sample boundary and
+ * the current rate jumps by the step over L. The armature circuit L dI/dt = U - R I - e(t),
+ * e = Kb N qd, is integrated exactly across the table (U held, e linear in each period, from
+ * the planned joint speeds), and |dI/dt| at both ends of every period must stay within dI_max
+ * too. Returns the worst |dI/dt| / dI_max - 1 (-INFINITY if nothing to check); per joint in
+ * viol[], the peak rate in peak[] (may be NULL). */
+double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCARA_MAX_JOINTS],
+                         double peak[SCARA_MAX_JOINTS])
+{
+    const scara_plan_problem_t *pr = pb->pr;
+    const unsigned n = pr->robot.n_joints;
+    const double dt = pr->settings.table_dt;
+    const uint32_t ns = (uint32_t)ceil(prof->tf / dt - 1e-9);
+    double worst = -INFINITY;
+    for (unsigned j = 0; j < n; ++j)
+    {
+        viol[j] = -INFINITY;
+        if (peak != NULL)
+        {
+            peak[j] = 0.0;
+        }
+    }
+    double *volts = malloc(sizeof(double) * n * (ns > 0 ? ns : 1));
+    double *emf = malloc(sizeof(double) * n * (ns + 2));
+    if (volts == NULL || emf == NULL || scara_plan_table(pr, &pb->jpath, prof, dt, ns, volts) != SCARA_OK)
+    {
+        free(volts);
+        free(emf);
+        return INFINITY;
+    }
+    for (uint32_t k = 0; k <= ns + 1; ++k)
+    {
+        scara_plan_point_t pt;
+        if (scara_plan_point(pr, &pb->jpath, prof, k * dt, &pt) != SCARA_OK)
+        {
+            free(volts);
+            free(emf);
+            return INFINITY;
+        }
+        for (unsigned j = 0; j < n; ++j)
+        {
+            emf[(size_t)j * (ns + 2) + k] = pr->motors[j].kb * pr->motors[j].gear * pt.sample.qd[j];
+        }
+    }
+    for (unsigned j = 0; j < n; ++j)
+    {
+        const scara_motor_t *m = &pr->motors[j];
+        const double b = pb->lim.bound[SCARA_LIM_DI][j];
+        if (!(m->l > 0.0))
+        {
+            continue; /* no inductance: the current follows the voltage, no rate to bound */
+        }
+        const double a = m->r / m->l, decay = exp(-a * dt);
+        double i0 = 0.0, rate_max = 0.0; /* at rest before the table */
+        for (uint32_t k = 0; k <= ns; ++k)
+        {
+            /* period k (k = ns: the first period after the table, at 0 V) */
+            const double u = k < ns ? volts[(size_t)j * ns + k] : 0.0;
+            const double e0 = emf[(size_t)j * (ns + 2) + k], e1 = emf[(size_t)j * (ns + 2) + k + 1];
+            const double slope = (e1 - e0) / dt;
+            /* particular solution for linear e: ip(t) = (u - e(t)) / R + slope L / R^2 */
+            const double ip0 = (u - e0) / m->r + slope * m->l / (m->r * m->r);
+            const double ip1 = (u - e1) / m->r + slope * m->l / (m->r * m->r);
+            const double rate0 = (u - e0 - m->r * i0) / m->l;
+            const double i1 = ip1 + (i0 - ip0) * decay;
+            const double rate1 = -slope / m->r - a * (i0 - ip0) * decay;
+            rate_max = fmax(rate_max, fmax(fabs(rate0), fabs(rate1)));
+            i0 = i1;
+        }
+        if (peak != NULL)
+        {
+            peak[j] = rate_max;
+        }
+        if (isfinite(b))
+        {
+            viol[j] = rate_max / b - 1.0;
+            worst = fmax(worst, viol[j]);
+        }
+    }
+    free(volts);
+    free(emf);
+    return worst;
+}

@@ -1,0 +1,157 @@
+/* plan_internal.h (private to lib/plan): the planner's working state and the functions its
+ * files share. The public contract is scara_plan.h; nothing here is installed.
+ *
+ *   plan_bspline.c   B-spline spans and basis functions
+ *   plan_profile.c   the two profile forms: P7, the phase map, time tables, evaluation
+ *   plan_limits.c    limit kinds, bounds, values
+ *   plan_problem.c   the NLP SLSQP sees: evaluation, constraints, objective, screening
+ *   plan_setup.c     settings, path analysis, static feasibility, grids, knots, start shape
+ *   plan_check.c     the dense check, the table, the held-table check
+ *   plan_solve.c     SLSQP rounds and scara_plan_solve
+ */
+#ifndef PLAN_INTERNAL_H
+#define PLAN_INTERNAL_H
+
+#include <nlopt.h>
+
+#include "scara_plan.h"
+
+#define PLAN_MAX_P 21u    /* highest B-spline degree (thesis degree up to 20) */
+#define PLAN_ORDERS 4u    /* gamma and three derivatives */
+#define PLAN_AUTO_DEGREE 5u
+#define PLAN_BINDING 0.99 /* a limit "binds" where |value| >= 99 % of it */
+#define PLAN_SELECT_FRACTION 0.3 /* a block enters a solve when its value reaches 30 % of the limit */
+
+/* ---- B-splines (plan_bspline.c) ---- */
+
+unsigned plan_find_span(unsigned n_coef, unsigned p, const double *knots, double s);
+/* ders[k][j] = d^k N_{span-p+j} / ds^k, k < PLAN_ORDERS (The NURBS Book, A2.3). */
+void plan_basis_ders(unsigned span, unsigned p, const double *knots, double s,
+                     double ders[PLAN_ORDERS][PLAN_MAX_P + 1]);
+/* Values only (A2.2). */
+void plan_basis_vals(unsigned span, unsigned p, const double *knots, double s, double n[PLAN_MAX_P + 1]);
+
+/* ---- profiles (plan_profile.c) ---- */
+
+/* The 7th-order smoothstep P7 and its three derivatives. */
+void plan_p7(double xi, double out[4]);
+/* (gamma, gamma_d, gamma_dd, gamma_ddd) from P7 at xi and xi_dot = w with w', w''; d (may be
+ * NULL) receives d x_k / d(w, w', w'')_i. */
+void plan_phase_x(double gamma_f, const double p[4], double w, double w1, double w2, double x[4],
+                  double d[4][3]);
+/* w, w', w'' of a phase profile at xi; w alone. */
+void plan_profile_w(const scara_profile_t *prof, double xi, double w[3]);
+double plan_profile_w0(const scara_profile_t *prof, double xi);
+/* Fill t_sub / xi_sub and tf of a phase profile. */
+void plan_phase_times(scara_profile_t *prof);
+
+/* ---- limits (plan_limits.c) ---- */
+
+/* bound and centre of each limit (bound = SCARA_NO_LIMIT when not enforced) */
+typedef struct
+{
+    double bound[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
+    double centre[SCARA_MAX_JOINTS];
+} plan_limits_t;
+
+void plan_problem_limits(const scara_plan_problem_t *pr, plan_limits_t *lim);
+/* The value a limit applies to, centred so that the limit reads |v| <= bound. */
+double plan_limit_value(const scara_sample_t *smp, scara_limit_kind_t kind, unsigned j, double centre);
+const scara_real_t *plan_limit_grad(const scara_sample_grad_t *g, scara_limit_kind_t kind, unsigned j);
+
+/* ---- the problem (plan_problem.c) ---- */
+
+typedef struct
+{
+    scara_limit_kind_t kind;
+    unsigned joint;
+} plan_group_t; /* |v| <= bound for one limit of one joint */
+
+#define PLAN_MAX_GROUPS (SCARA_LIM_COUNT * SCARA_MAX_JOINTS)
+
+typedef struct
+{
+    const scara_plan_problem_t *pr;
+    const scara_plan_settings_t *opts;
+    scara_plan_result_t *res;
+    scara_jpath_t jpath;
+    plan_limits_t lim;
+    double tighten[SCARA_LIM_COUNT][SCARA_MAX_JOINTS]; /* effective bound = bound * tighten */
+    /* basis */
+    unsigned p, n_coef, n_free;
+    unsigned lo; /* coefficients fixed at the start: 1 (auto) or min_power (thesis) */
+    unsigned hi; /* coefficients fixed at the end: 0 (auto) or 4 (thesis) */
+    int phase;   /* auto: xi_dot = w(xi) / (z t_scale), gamma = gamma_f P7(xi); thesis: gamma(t / tf) */
+    double (*pv)[4]; /* phase: P7 and its three derivatives at every grid point */
+    double knots[SCARA_PLAN_MAX_KNOTS];
+    double coef[SCARA_PLAN_MAX_COEF]; /* current coefficients in units of gamma_f */
+    double gamma_f, t_scale;
+    /* grid: points s_m = m / grid, m = 0..grid, and their basis */
+    unsigned grid, n_pts;
+    unsigned *span;
+    double *ders;   /* n_pts x PLAN_ORDERS x (p + 1) */
+    double *weight; /* trapezoid weights for the RMS integral, sum 1 */
+    /* constraint layout */
+    unsigned n_groups, block, n_blocks, n_rms, n_con;
+    plan_group_t groups[PLAN_MAX_GROUPS];
+    unsigned rms_joint[SCARA_MAX_JOINTS];
+    /* per-point results of the last evaluation */
+    scara_sample_t *smp;
+    scara_sample_grad_t *grad;
+    double (*xs)[4];
+    scara_status_t eval_status;
+    double eval_fail_gamma;
+    double *x_cached;
+    int cache_valid;
+    unsigned evals;
+    unsigned round;
+    /* the iterate with the smallest tf * (1 + violation) seen in this round: SLSQP's own best
+     * is only what met the constraints to its tolerance */
+    double *cand;
+    double cand_score;
+    /* screening: the (group, block) pairs given to SLSQP, those within reach of their limit at
+     * the start of a solve; all of them when select_all is set */
+    unsigned *sel, n_sel, n_pairs;
+    unsigned char *mask; /* pairs selected so far in this solve round (they stay selected) */
+    int select_all;
+} plan_t;
+
+/* Decision vector: free coefficients (in units of gamma_f), then z = tf / t_scale. */
+void plan_set_coef(plan_t *pb, const double *x);
+void plan_constraints(unsigned m_con, double *result, unsigned n, const double *x, double *grad, void *data);
+double plan_objective(unsigned n, const double *x, double *grad, void *data);
+/* tf in units of t_scale. */
+double plan_motion_time(plan_t *pb, const double *x);
+/* Largest violation on the current grid (values only, every block). */
+double plan_grid_violation(plan_t *pb, const double *x);
+/* Add to the selection the blocks whose value at x reaches PLAN_SELECT_FRACTION of the limit. */
+void plan_mark_blocks(plan_t *pb, const double *x);
+/* The blocks for the next solve; returns the constraint count SLSQP will see. */
+unsigned plan_select_blocks(plan_t *pb, const double *x);
+
+/* ---- set-up (plan_setup.c) ---- */
+
+double plan_now_s(void);
+void plan_fail(scara_plan_result_t *res, scara_status_t st, double gamma, const char *fmt, ...)
+    __attribute__((format(printf, 4, 5)));
+scara_status_t plan_setup(plan_t *pb);
+void plan_free(plan_t *pb);
+/* (Re)build the constraint grid of `grid` intervals. */
+scara_status_t plan_set_grid(plan_t *pb, unsigned grid);
+void plan_adapt_knots(plan_t *pb, double *x);
+void plan_initial_shape(plan_t *pb);
+/* Smallest z >= z_lo at which the current shape meets every limit on the grid; INFINITY if
+ * even 2^24 z_lo does not. */
+double plan_feasible_z(plan_t *pb, double *x, double z_lo);
+
+/* ---- checks (plan_check.c) ---- */
+
+void plan_profile_from(const plan_t *pb, const double *x, scara_profile_t *prof);
+/* Peaks, worst violation and binding spans of a profile on a grid of n intervals. */
+double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
+                        double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS], int record);
+/* The held-table current-rate check. */
+double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCARA_MAX_JOINTS],
+                       double peak[SCARA_MAX_JOINTS]);
+
+#endif /* PLAN_INTERNAL_H */

@@ -1,0 +1,421 @@
+/* plan_problem.c: the nonlinear program SLSQP sees. Decision vector x: the free B-spline
+ * coefficients (in units of gamma_f), then z = tf / t_scale. Constraints c(x) <= 0: per
+ * (limit, joint) group and block of grid points the largest |value| / bound - 1, the RMS
+ * currents, and (time form) gamma_d >= 0. */
+#include "plan_internal.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Decision vector: free coefficients (in units of gamma_f), then z = tf / t_scale. */
+void plan_set_coef(plan_t *pb, const double *x)
+{
+    for (unsigned i = 0; i < pb->n_free; ++i)
+    {
+        pb->coef[pb->lo + i] = x[i];
+    }
+}
+
+/* w, w', w'' of the current coefficients at grid point m (phase form, before the time scale). */
+static void phase_w(const plan_t *pb, unsigned m, double w[3])
+{
+    const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
+    unsigned first = pb->span[m] - pb->p;
+    for (unsigned k = 0; k < 3; ++k)
+    {
+        double acc = 0.0;
+        for (unsigned j = 0; j <= pb->p; ++j)
+        {
+            acc += d[k * (pb->p + 1) + j] * pb->coef[first + j];
+        }
+        w[k] = acc;
+    }
+}
+
+/* Motion at grid point m for decision x: fills out = (gamma, gamma_d, gamma_dd, gamma_ddd). In
+ * both forms the time scale tf = z t_scale divides the k-th derivative by tf^k. */
+static void point_x(const plan_t *pb, unsigned m, double tf, double out[4])
+{
+    if (pb->phase)
+    {
+        double w[3];
+        phase_w(pb, m, w);
+        plan_phase_x(pb->gamma_f, pb->pv[m], w[0], w[1], w[2], out, NULL);
+        out[1] /= tf;
+        out[2] /= tf * tf;
+        out[3] /= tf * tf * tf;
+        return;
+    }
+    const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
+    unsigned first = pb->span[m] - pb->p;
+    double scale = pb->gamma_f;
+    for (unsigned k = 0; k < PLAN_ORDERS; ++k)
+    {
+        double acc = 0.0;
+        for (unsigned j = 0; j <= pb->p; ++j)
+        {
+            acc += d[k * (pb->p + 1) + j] * pb->coef[first + j];
+        }
+        out[k] = acc * scale;
+        scale /= tf;
+    }
+}
+
+/* Evaluate every grid point at x (values and, if want_grad, partials). */
+static void evaluate(plan_t *pb, const double *x, int want_grad)
+{
+    const unsigned nx = pb->n_free + 1;
+    if (pb->cache_valid >= (want_grad ? 2 : 1) && memcmp(pb->x_cached, x, sizeof(double) * nx) == 0)
+    {
+        return;
+    }
+    plan_set_coef(pb, x);
+    double tf = x[pb->n_free] * pb->t_scale;
+    pb->eval_status = SCARA_OK;
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        point_x(pb, m, tf, pb->xs[m]);
+        scara_real_t xr[4] = {pb->xs[m][0], pb->xs[m][1], pb->xs[m][2], pb->xs[m][3]};
+        /* gamma may leave [0, gamma_f] by rounding at the ends or during a step */
+        xr[0] = xr[0] < 0 ? 0 : (xr[0] > pb->gamma_f ? pb->gamma_f : xr[0]);
+        scara_status_t st = scara_eval_sample(&pb->jpath, pb->pr->motors, xr, &pb->smp[m],
+                                              want_grad ? &pb->grad[m] : NULL);
+        if (st != SCARA_OK && pb->eval_status == SCARA_OK)
+        {
+            pb->eval_status = st;
+            pb->eval_fail_gamma = xr[0];
+        }
+    }
+    memcpy(pb->x_cached, x, sizeof(double) * nx);
+    pb->cache_valid = want_grad ? 2 : 1;
+}
+
+/* d(quantity)/dx from its partials g[4] w.r.t. (gamma, gamma_d, gamma_dd, gamma_ddd) at grid
+ * point m, added to out (length n_free + 1) times w. */
+static void chain(const plan_t *pb, unsigned m, const scara_real_t g[4], double w, double *out)
+{
+    const unsigned n_free = pb->n_free;
+    const double z = pb->x_cached[n_free], tf = z * pb->t_scale;
+    const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
+    unsigned first = pb->span[m] - pb->p;
+    double dxw[4][3] = {{0}};
+    if (pb->phase)
+    {
+        double ww[3], xx[4];
+        phase_w(pb, m, ww);
+        plan_phase_x(pb->gamma_f, pb->pv[m], ww[0], ww[1], ww[2], xx, dxw);
+    }
+    for (unsigned j = 0; j <= pb->p; ++j)
+    {
+        unsigned c = first + j;
+        if (c < pb->lo || c >= pb->lo + n_free)
+        {
+            continue;
+        }
+        if (pb->phase)
+        {
+            double acc = 0.0, scale = 1.0;
+            for (unsigned k = 0; k < PLAN_ORDERS; ++k)
+            {
+                double dk = 0.0;
+                for (unsigned i = 0; i < 3; ++i)
+                {
+                    dk += dxw[k][i] * d[i * (pb->p + 1) + j];
+                }
+                acc += g[k] * dk * scale;
+                scale /= tf;
+            }
+            out[c - pb->lo] += w * acc;
+            continue;
+        }
+        double scale = pb->gamma_f, acc = 0.0;
+        for (unsigned k = 0; k < PLAN_ORDERS; ++k)
+        {
+            acc += g[k] * d[k * (pb->p + 1) + j] * scale;
+            scale /= tf;
+        }
+        out[c - pb->lo] += w * acc;
+    }
+    /* d x_k / dz = -k x_k / z */
+    double dz = 0.0;
+    for (unsigned k = 1; k < PLAN_ORDERS; ++k)
+    {
+        dz -= g[k] * (double)k * pb->xs[m][k] / z;
+    }
+    out[n_free] += w * dz;
+}
+
+static double bound_of(const plan_t *pb, scara_limit_kind_t kind, unsigned j)
+{
+    return pb->lim.bound[kind][j] * pb->tighten[kind][j];
+}
+
+/* c(x) <= 0: per group and block the largest |v| / bound - 1, then RMS, then (time form)
+ * gamma_d >= 0. */
+void plan_constraints(unsigned m_con, double *result, unsigned n, const double *x, double *grad, void *data)
+{
+    plan_t *pb = data;
+    evaluate(pb, x, grad != NULL);
+    if (grad != NULL)
+    {
+        memset(grad, 0, sizeof(double) * m_con * n);
+    }
+    unsigned c = 0;
+    double worst = -INFINITY;
+    const unsigned n_use = pb->select_all ? pb->n_pairs : pb->n_sel;
+    for (unsigned q = 0; q < n_use; ++q, ++c)
+    {
+        const unsigned pair = pb->select_all ? q : pb->sel[q];
+        const unsigned gi = pair / pb->n_blocks, b = pair % pb->n_blocks;
+        const plan_group_t *g = &pb->groups[gi];
+        const double inv = 1.0 / bound_of(pb, g->kind, g->joint);
+        {
+            unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
+            unsigned arg = m0;
+            double best = -INFINITY;
+            for (unsigned m = m0; m < m1; ++m)
+            {
+                double v = fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint])) * inv;
+                if (v > best)
+                {
+                    best = v;
+                    arg = m;
+                }
+            }
+            result[c] = best - 1.0;
+            worst = best - 1.0 > worst ? best - 1.0 : worst;
+            if (grad != NULL)
+            {
+                /* |v| is smooth where it matters: a block near its limit is far from v = 0 */
+                double sign = plan_limit_value(&pb->smp[arg], g->kind, g->joint, pb->lim.centre[g->joint]) < 0 ? -1.0 : 1.0;
+                chain(pb, arg, plan_limit_grad(&pb->grad[arg], g->kind, g->joint), sign * inv, &grad[(size_t)c * n]);
+            }
+        }
+    }
+    for (unsigned r = 0; r < pb->n_rms; ++r, ++c)
+    {
+        /* mean of I^2 over time: A / B with A = int I^2 / w dxi, B = int 1 / w dxi (phase form;
+         * w = 1 in the time form, where the grid is uniform in time) */
+        unsigned j = pb->rms_joint[r];
+        double b = bound_of(pb, SCARA_LIM_I_RMS, j), inv = 1.0 / (b * b), acc = 0.0, bsum = 0.0;
+        for (unsigned m = 0; m < pb->n_pts; ++m)
+        {
+            double i = pb->smp[m].i[j], w[3] = {1.0, 0.0, 0.0};
+            if (pb->phase)
+            {
+                phase_w(pb, m, w);
+            }
+            acc += pb->weight[m] * i * i / w[0];
+            bsum += pb->weight[m] / w[0];
+        }
+        result[c] = acc / bsum * inv - 1.0;
+        if (grad != NULL)
+        {
+            double *gr = &grad[(size_t)c * n];
+            for (unsigned m = 0; m < pb->n_pts; ++m)
+            {
+                double i = pb->smp[m].i[j], w[3] = {1.0, 0.0, 0.0};
+                if (pb->phase)
+                {
+                    phase_w(pb, m, w);
+                }
+                chain(pb, m, pb->grad[m].i[j], 2.0 * pb->weight[m] * i / w[0] / bsum * inv, gr);
+                if (pb->phase)
+                {
+                    /* through 1/w in A and B: d(A/B) = (dA - (A/B) dB) / B, dw/dc = N */
+                    const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
+                    unsigned first = pb->span[m] - pb->p;
+                    double coeff = -pb->weight[m] / (w[0] * w[0]) * (i * i - acc / bsum) / bsum * inv;
+                    for (unsigned jj = 0; jj <= pb->p; ++jj)
+                    {
+                        unsigned ci = first + jj;
+                        if (ci >= pb->lo && ci < pb->lo + pb->n_free)
+                        {
+                            gr[ci - pb->lo] += coeff * d[jj];
+                        }
+                    }
+                }
+            }
+        }
+    }
+    if (!pb->phase)
+    {
+        /* thesis: gamma_d >= 0 on the grid (in the phase form gamma_d = gamma_f P7' w > 0 by the
+         * bounds on w) */
+        /* gamma_d >= 0 on the grid, per block: max of -gamma'(s) / gamma_f <= 0 */
+        for (unsigned b = 0; b < pb->n_blocks; ++b, ++c)
+        {
+            unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
+            unsigned arg = m0;
+            double best = -INFINITY;
+            for (unsigned m = m0; m < m1; ++m)
+            {
+                double v = -pb->xs[m][1] * x[pb->n_free] * pb->t_scale / pb->gamma_f;
+                if (v > best)
+                {
+                    best = v;
+                    arg = m;
+                }
+            }
+            result[c] = best;
+            if (grad != NULL)
+            {
+                const double *d = &pb->ders[(size_t)arg * PLAN_ORDERS * (pb->p + 1)];
+                unsigned first = pb->span[arg] - pb->p;
+                for (unsigned j = 0; j <= pb->p; ++j)
+                {
+                    unsigned ci = first + j;
+                    if (ci >= pb->lo && ci < pb->lo + pb->n_free)
+                    {
+                        grad[(size_t)c * n + (ci - pb->lo)] -= d[(pb->p + 1) + j];
+                    }
+                }
+            }
+        }
+    }
+    (void)m_con;
+    if (pb->eval_status != SCARA_OK)
+    {
+        /* a step left the reachable path: make every constraint violated */
+        for (unsigned k = 0; k < c; ++k)
+        {
+            result[k] = fmax(result[k], 1.0);
+        }
+    }
+    if (grad != NULL && pb->cand != NULL && pb->eval_status == SCARA_OK)
+    {
+        double score = plan_motion_time(pb, x) * (1.0 + (worst > 0.0 ? worst : 0.0));
+        if (worst < 0.05 && score < pb->cand_score)
+        {
+            pb->cand_score = score;
+            memcpy(pb->cand, x, sizeof(double) * n);
+        }
+    }
+    if (pb->opts->progress != NULL && grad != NULL)
+    {
+        scara_plan_progress_t pr = {pb->evals, pb->round, plan_motion_time(pb, x) * pb->t_scale, worst};
+        pb->opts->progress(pb->opts->progress_ctx, &pr);
+    }
+}
+
+/* Phase form: B = integral of dxi / w over [0, 1] on the grid (trapezoid), so tf = z t_scale B,
+ * and, if grad is not NULL, dB / dx for the free coefficients. */
+static double phase_b(plan_t *pb, const double *x, double *grad)
+{
+    plan_set_coef(pb, x);
+    double b = 0.0;
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        double w[3];
+        phase_w(pb, m, w);
+        b += pb->weight[m] / w[0];
+        if (grad != NULL)
+        {
+            const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
+            unsigned first = pb->span[m] - pb->p;
+            for (unsigned j = 0; j <= pb->p; ++j)
+            {
+                unsigned c = first + j;
+                if (c >= pb->lo && c < pb->lo + pb->n_free)
+                {
+                    grad[c - pb->lo] -= pb->weight[m] * d[j] / (w[0] * w[0]);
+                }
+            }
+        }
+    }
+    return b;
+}
+
+/* tf in units of t_scale. */
+double plan_motion_time(plan_t *pb, const double *x)
+{
+    return pb->phase ? x[pb->n_free] * phase_b(pb, x, NULL) : x[pb->n_free];
+}
+
+double plan_objective(unsigned n, const double *x, double *grad, void *data)
+{
+    plan_t *pb = data;
+    pb->evals++;
+    if (grad != NULL)
+    {
+        memset(grad, 0, sizeof(double) * n);
+    }
+    if (!pb->phase)
+    {
+        if (grad != NULL)
+        {
+            grad[n - 1] = 1.0;
+        }
+        return x[n - 1];
+    }
+    double b = phase_b(pb, x, grad);
+    if (grad != NULL)
+    {
+        for (unsigned i = 0; i + 1 < n; ++i)
+        {
+            grad[i] *= x[n - 1];
+        }
+        grad[n - 1] = b;
+    }
+    return x[n - 1] * b;
+}
+
+/* Largest violation on the optimisation grid (values only): max over groups, RMS. */
+double plan_grid_violation(plan_t *pb, const double *x)
+{
+    double *res = malloc(sizeof(double) * pb->n_con);
+    if (res == NULL)
+    {
+        return INFINITY;
+    }
+    pb->cache_valid = 0;
+    pb->select_all = 1;
+    plan_constraints(pb->n_con, res, pb->n_free + 1, x, NULL, pb);
+    pb->select_all = 0;
+    double worst = -INFINITY;
+    for (unsigned k = 0; k < pb->n_con; ++k)
+    {
+        worst = res[k] > worst ? res[k] : worst;
+    }
+    free(res);
+    return worst;
+}
+
+/* Add to the selection the blocks whose value at x reaches PLAN_SELECT_FRACTION of the limit. */
+void plan_mark_blocks(plan_t *pb, const double *x)
+{
+    evaluate(pb, x, 0);
+    for (unsigned pair = 0; pair < pb->n_pairs; ++pair)
+    {
+        const unsigned gi = pair / pb->n_blocks, b = pair % pb->n_blocks;
+        const plan_group_t *g = &pb->groups[gi];
+        const double inv = 1.0 / bound_of(pb, g->kind, g->joint);
+        unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
+        double best = -INFINITY;
+        for (unsigned m = m0; m < m1; ++m)
+        {
+            best = fmax(best, fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint])) * inv);
+        }
+        if (best >= PLAN_SELECT_FRACTION)
+        {
+            pb->mask[pair] = 1;
+        }
+    }
+}
+
+/* The blocks for the next solve: those marked at x or before in this round. Returns the
+ * constraint count SLSQP will see. */
+unsigned plan_select_blocks(plan_t *pb, const double *x)
+{
+    plan_mark_blocks(pb, x);
+    pb->n_sel = 0;
+    for (unsigned pair = 0; pair < pb->n_pairs; ++pair)
+    {
+        if (pb->mask[pair])
+        {
+            pb->sel[pb->n_sel++] = pair;
+        }
+    }
+    return pb->n_sel + pb->n_rms + (pb->phase ? 0 : pb->n_blocks);
+}

@@ -1,0 +1,175 @@
+/* plan_profile.c: the two forms of scara_profile_t (scara_plan.h): the phase map of the auto
+ * method (gamma = gamma_f P7(xi), xi_dot = w(xi)) with its time table, and the time form. */
+#include "plan_internal.h"
+
+#include <math.h>
+
+/* The 7th-order smoothstep P7 and its derivatives: P7' = P7'' = P7''' = 0 at both ends, which
+ * is what makes gamma_d, gamma_dd, gamma_ddd vanish at rest whatever w is. */
+void plan_p7(double xi, double out[4])
+{
+    double x2 = xi * xi, x3 = x2 * xi;
+    out[0] = x2 * x2 * (35.0 - 84.0 * xi + 70.0 * x2 - 20.0 * x3);
+    out[1] = 140.0 * x3 * (1.0 - xi) * (1.0 - xi) * (1.0 - xi);
+    out[2] = 420.0 * x2 - 1680.0 * x3 + 2100.0 * x2 * x2 - 840.0 * x2 * x3;
+    out[3] = 840.0 * xi - 5040.0 * x2 + 8400.0 * x3 - 4200.0 * x2 * x2;
+}
+
+/* Phase form: (gamma, gamma_d, gamma_dd, gamma_ddd) from P7 at xi and xi_dot = w, with w' and
+ * w'' its xi-derivatives; d[k][i] = d x_k / d(w, w', w'')_i. */
+void plan_phase_x(double gamma_f, const double p[4], double w, double w1, double w2, double x[4], double d[4][3])
+{
+    x[0] = gamma_f * p[0];
+    x[1] = gamma_f * p[1] * w;
+    x[2] = gamma_f * (p[2] * w * w + p[1] * w * w1);
+    x[3] = gamma_f * (p[3] * w * w * w + 3.0 * p[2] * w * w * w1 + p[1] * (w * w * w2 + w * w1 * w1));
+    if (d != NULL)
+    {
+        d[0][0] = d[0][1] = d[0][2] = 0.0;
+        d[1][0] = gamma_f * p[1];
+        d[1][1] = d[1][2] = 0.0;
+        d[2][0] = gamma_f * (2.0 * p[2] * w + p[1] * w1);
+        d[2][1] = gamma_f * p[1] * w;
+        d[2][2] = 0.0;
+        d[3][0] = gamma_f * (3.0 * p[3] * w * w + 6.0 * p[2] * w * w1 + p[1] * (2.0 * w * w2 + w1 * w1));
+        d[3][1] = gamma_f * (3.0 * p[2] * w * w + 2.0 * p[1] * w * w1);
+        d[3][2] = gamma_f * p[1] * w * w;
+    }
+}
+
+void plan_profile_w(const scara_profile_t *prof, double xi, double w[3])
+{
+    double ders[PLAN_ORDERS][PLAN_MAX_P + 1];
+    unsigned span = plan_find_span(prof->n_coef, prof->degree, prof->knots, xi);
+    plan_basis_ders(span, prof->degree, prof->knots, xi, ders);
+    for (unsigned k = 0; k < 3; ++k)
+    {
+        double acc = 0.0;
+        for (unsigned j = 0; j <= prof->degree; ++j)
+        {
+            acc += ders[k][j] * prof->coef[span - prof->degree + j];
+        }
+        w[k] = acc;
+    }
+}
+
+double plan_profile_w0(const scara_profile_t *prof, double xi)
+{
+    const unsigned p = prof->degree;
+    const unsigned span = plan_find_span(prof->n_coef, p, prof->knots, xi);
+    double n[PLAN_MAX_P + 1];
+    plan_basis_vals(span, p, prof->knots, xi, n);
+    double w = 0.0;
+    for (unsigned j = 0; j <= p; ++j)
+    {
+        w += n[j] * prof->coef[span - p + j];
+    }
+    return w;
+}
+
+/* Time to go from xi = a to xi = b (within one table step of phase_times, at most an eighth
+ * of a knot interval): 3-point Gauss-Legendre of 1 / w, whose error there is far below
+ * rounding of t for the smooth w between knots. */
+static double phase_time(const scara_profile_t *prof, double a, double b)
+{
+    static const double node = 0.7745966692414834, w_out = 5.0 / 9.0, w_mid = 8.0 / 9.0;
+    const double mid = 0.5 * (a + b), half = 0.5 * (b - a);
+    return half * (w_mid / plan_profile_w0(prof, mid) +
+                   w_out * (1.0 / plan_profile_w0(prof, mid - half * node) +
+                            1.0 / plan_profile_w0(prof, mid + half * node)));
+}
+
+/* Times of a phase profile at SCARA_PLAN_SUB points per knot interval, and its tf. */
+void plan_phase_times(scara_profile_t *prof)
+{
+    const unsigned p = prof->degree;
+    unsigned k = 0;
+    prof->xi_sub[0] = 0.0;
+    prof->t_sub[0] = 0.0;
+    for (unsigned i = p; i < prof->n_coef; ++i)
+    {
+        const double a = prof->knots[i], b = prof->knots[i + 1];
+        if (!(b > a))
+        {
+            continue;
+        }
+        for (unsigned j = 1; j <= SCARA_PLAN_SUB; ++j, ++k)
+        {
+            double x1 = j == SCARA_PLAN_SUB ? b : a + (b - a) * j / SCARA_PLAN_SUB;
+            prof->xi_sub[k + 1] = x1;
+            prof->t_sub[k + 1] = prof->t_sub[k] + phase_time(prof, prof->xi_sub[k], x1);
+        }
+    }
+    prof->n_sub = k;
+    prof->tf = prof->t_sub[k];
+}
+
+/* xi at time t: bracket in the sub-table, then Newton on the time from the bracket start
+ * (dt/dxi = 1 / w); the sub-intervals are short, so two or three steps reach rounding. */
+static double phase_xi(const scara_profile_t *prof, double t)
+{
+    unsigned lo = 0, hi = prof->n_sub;
+    while (hi - lo > 1)
+    {
+        unsigned mid = (lo + hi) / 2;
+        if (t < prof->t_sub[mid])
+        {
+            hi = mid;
+        }
+        else
+        {
+            lo = mid;
+        }
+    }
+    const double a = prof->xi_sub[lo], b = prof->xi_sub[lo + 1], dt = t - prof->t_sub[lo];
+    const double span = prof->t_sub[lo + 1] - prof->t_sub[lo];
+    double xi = span > 0.0 ? a + (b - a) * dt / span : a;
+    for (int it = 0; it < 20; ++it)
+    {
+        double next = fmin(fmax(xi - (phase_time(prof, a, xi) - dt) * plan_profile_w0(prof, xi), a), b);
+        if (fabs(next - xi) <= 1e-15)
+        {
+            return next;
+        }
+        xi = next;
+    }
+    return xi;
+}
+
+static void phase_eval(const scara_profile_t *prof, double t, double x[4])
+{
+    double pv[4], w[3], xi = phase_xi(prof, t);
+    plan_p7(xi, pv);
+    plan_profile_w(prof, xi, w);
+    plan_phase_x(prof->gamma_f, pv, w[0], w[1], w[2], x, NULL);
+}
+
+void scara_profile_eval(const scara_profile_t *profile, double t, double x[4])
+{
+    const double tf = profile->tf;
+    if (t <= 0.0 || t >= tf)
+    {
+        x[0] = t <= 0.0 ? 0.0 : profile->gamma_f;
+        x[1] = x[2] = x[3] = 0.0;
+        return;
+    }
+    if (profile->phase)
+    {
+        phase_eval(profile, t, x);
+        return;
+    }
+    double s = t / tf, ders[PLAN_ORDERS][PLAN_MAX_P + 1];
+    unsigned span = plan_find_span(profile->n_coef, profile->degree, profile->knots, s);
+    plan_basis_ders(span, profile->degree, profile->knots, s, ders);
+    double scale = 1.0;
+    for (unsigned k = 0; k < PLAN_ORDERS; ++k)
+    {
+        double acc = 0.0;
+        for (unsigned j = 0; j <= profile->degree; ++j)
+        {
+            acc += ders[k][j] * profile->coef[span - profile->degree + j];
+        }
+        x[k] = acc * scale;
+        scale /= tf;
+    }
+}

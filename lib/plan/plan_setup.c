@@ -1,0 +1,432 @@
+/* plan_setup.c: settings, the path and static checks made before optimising, the grids and
+ * basis, the knot adaptation, the start shape and the time stretch to feasibility. */
+#define _POSIX_C_SOURCE 200809L
+#include "plan_internal.h"
+
+#include "scara_dyn.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+double plan_now_s(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+void scara_plan_settings_default(scara_plan_settings_t *opts)
+{
+    memset(opts, 0, sizeof *opts);
+    opts->method = SCARA_METHOD_AUTO;
+    opts->grid = 5000;
+    opts->table_dt = 0.001;
+    opts->degree = 10;
+    opts->min_power = 5;
+    opts->control_points = 60;
+    opts->dense_factor = 10;
+    opts->tolerance = 1e-3;
+    opts->max_eval = 400;
+    opts->max_rounds = 6;
+    opts->adapt_rounds = 1;
+}
+
+void plan_fail(scara_plan_result_t *res, scara_status_t st, double gamma, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(res->message, sizeof res->message, fmt, ap);
+    va_end(ap);
+    res->status = st;
+    res->fail_gamma = gamma;
+}
+
+/* The basis functions and their derivatives at every grid point, for the current knots. */
+static void grid_basis(plan_t *pb)
+{
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        double s = (double)m / (double)pb->grid, d[PLAN_ORDERS][PLAN_MAX_P + 1];
+        pb->span[m] = plan_find_span(pb->n_coef, pb->p, pb->knots, s);
+        plan_basis_ders(pb->span[m], pb->p, pb->knots, s, d);
+        for (unsigned k = 0; k < PLAN_ORDERS; ++k)
+        {
+            memcpy(&pb->ders[((size_t)m * PLAN_ORDERS + k) * (pb->p + 1)], d[k], sizeof(double) * (pb->p + 1));
+        }
+    }
+    pb->cache_valid = 0;
+}
+
+/* Move the inner knots of the auto method to where the last solution needs resolution: the
+ * knots equidistribute |gamma^(6)|^(1/6) (de Boor's criterion for splines of order 6), with
+ * gamma^(6) estimated from the jumps of the piecewise-constant fifth derivative, plus a floor
+ * so that smooth stretches keep some knots. Then refit the solution to the new basis (least
+ * squares, w(0) fixed, w kept positive) so the next solve starts from it. */
+void plan_adapt_knots(plan_t *pb, double *x)
+{
+    const unsigned p = pb->p, n = pb->n_coef, inner = n - p - 1;
+    double c[SCARA_PLAN_MAX_COEF], old_knots[SCARA_PLAN_MAX_KNOTS];
+    plan_set_coef(pb, x);
+    memcpy(c, pb->coef, sizeof(double) * n);
+    memcpy(old_knots, pb->knots, sizeof(double) * (n + p + 1));
+    /* fifth derivative: difference the coefficients p times */
+    double d[SCARA_PLAN_MAX_COEF];
+    memcpy(d, c, sizeof(double) * n);
+    for (unsigned k = 0; k < p; ++k)
+    {
+        for (unsigned i = 0; i + 1 + k < n; ++i)
+        {
+            double w = old_knots[i + p + 1] - old_knots[i + 1 + k];
+            d[i] = w > 0.0 ? (double)(p - k) * (d[i + 1] - d[i]) / w : 0.0;
+        }
+    }
+    /* interval j = [knots[p + j], knots[p + j + 1]], j = 0..inner; fifth derivative d[j] */
+    double rho[SCARA_PLAN_MAX_COEF], mean = 0.0;
+    for (unsigned j = 0; j <= inner; ++j)
+    {
+        double h = old_knots[p + j + 1] - old_knots[p + j];
+        double jl = j > 0 ? fabs(d[j] - d[j - 1]) : 0.0, jr = j < inner ? fabs(d[j + 1] - d[j]) : 0.0;
+        rho[j] = pow(0.5 * (jl + jr) / h, 1.0 / 6.0);
+        mean += rho[j] * h;
+    }
+    double total = 0.0;
+    for (unsigned j = 0; j <= inner; ++j)
+    {
+        rho[j] += 0.5 * mean; /* floor: half the average density */
+        total += rho[j] * (old_knots[p + j + 1] - old_knots[p + j]);
+    }
+    /* invert the cumulative density at equal steps */
+    double acc = 0.0;
+    unsigned j = 0;
+    for (unsigned k = 1; k <= inner; ++k)
+    {
+        double target = total * (double)k / (double)(inner + 1);
+        while (j < inner && acc + rho[j] * (old_knots[p + j + 1] - old_knots[p + j]) < target)
+        {
+            acc += rho[j] * (old_knots[p + j + 1] - old_knots[p + j]);
+            ++j;
+        }
+        pb->knots[p + k] = old_knots[p + j] + (target - acc) / rho[j];
+    }
+    /* keep the old knots if the density was degenerate (a flat or non-finite solution) */
+    for (unsigned k = p; k <= p + inner; ++k)
+    {
+        if (!isfinite(pb->knots[k + 1]) || !(pb->knots[k + 1] > pb->knots[k]))
+        {
+            memcpy(pb->knots, old_knots, sizeof(double) * (n + p + 1));
+            return;
+        }
+    }
+    /* refit: min sum (new(s) - old(s))^2 over the free coefficients, normal equations */
+    const unsigned nf = pb->n_free, ns = 8 * n;
+    double *ata = calloc((size_t)nf * nf, sizeof(double)), *atb = calloc(nf, sizeof(double));
+    if (ata == NULL || atb == NULL)
+    {
+        free(ata);
+        free(atb);
+        memcpy(pb->knots, old_knots, sizeof(double) * (n + p + 1));
+        return;
+    }
+    for (unsigned m = 0; m <= ns; ++m)
+    {
+        double sv = (double)m / ns, bo[PLAN_ORDERS][PLAN_MAX_P + 1], bn[PLAN_ORDERS][PLAN_MAX_P + 1];
+        unsigned so = plan_find_span(n, p, old_knots, sv), sn = plan_find_span(n, p, pb->knots, sv);
+        plan_basis_ders(so, p, old_knots, sv, bo);
+        plan_basis_ders(sn, p, pb->knots, sv, bn);
+        double target = 0.0;
+        for (unsigned i = 0; i <= p; ++i)
+        {
+            target += bo[0][i] * c[so - p + i];
+        }
+        for (unsigned i = 0; i <= p; ++i)
+        {
+            unsigned ci = sn - p + i;
+            if (ci < pb->lo || ci >= pb->lo + nf)
+            {
+                target -= bn[0][i] * pb->coef[ci]; /* fixed coefficients move to the right side */
+            }
+        }
+        for (unsigned a = 0; a <= p; ++a)
+        {
+            unsigned ca = sn - p + a;
+            if (ca < pb->lo || ca >= pb->lo + nf)
+            {
+                continue;
+            }
+            atb[ca - pb->lo] += bn[0][a] * target;
+            for (unsigned b = 0; b <= p; ++b)
+            {
+                unsigned cb = sn - p + b;
+                if (cb >= pb->lo && cb < pb->lo + nf)
+                {
+                    ata[(size_t)(ca - pb->lo) * nf + (cb - pb->lo)] += bn[0][a] * bn[0][b];
+                }
+            }
+        }
+    }
+    /* Cholesky (the Gram matrix of a B-spline basis is positive definite) */
+    for (unsigned i = 0; i < nf; ++i)
+    {
+        for (unsigned k = 0; k <= i; ++k)
+        {
+            double sum = ata[(size_t)i * nf + k];
+            for (unsigned l = 0; l < k; ++l)
+            {
+                sum -= ata[(size_t)i * nf + l] * ata[(size_t)k * nf + l];
+            }
+            ata[(size_t)i * nf + k] = i == k ? sqrt(fmax(sum, 1e-300)) : sum / ata[(size_t)k * nf + k];
+        }
+    }
+    for (unsigned i = 0; i < nf; ++i)
+    {
+        double sum = atb[i];
+        for (unsigned l = 0; l < i; ++l)
+        {
+            sum -= ata[(size_t)i * nf + l] * atb[l];
+        }
+        atb[i] = sum / ata[(size_t)i * nf + i];
+    }
+    for (unsigned i = nf; i-- > 0;)
+    {
+        double sum = atb[i];
+        for (unsigned l = i + 1; l < nf; ++l)
+        {
+            sum -= ata[(size_t)l * nf + i] * atb[l];
+        }
+        atb[i] = sum / ata[(size_t)i * nf + i];
+    }
+    for (unsigned i = 0; i < nf; ++i)
+    {
+        x[i] = fmax(atb[i], 1e-3);
+    }
+    free(ata);
+    free(atb);
+    grid_basis(pb);
+}
+
+static void problem_free_grid(plan_t *pb)
+{
+    free(pb->span);
+    free(pb->ders);
+    free(pb->weight);
+    free(pb->smp);
+    free(pb->grad);
+    free(pb->xs);
+    free(pb->pv);
+    pb->span = NULL;
+    pb->ders = pb->weight = NULL;
+    pb->smp = NULL;
+    pb->grad = NULL;
+    pb->xs = pb->pv = NULL;
+}
+
+/* (Re)build the constraint grid of `grid` intervals: basis, weights, constraint layout. The
+ * thesis method treats every grid point as its own constraint (as the thesis does); auto takes
+ * the largest value per block of points, three blocks per coefficient, which keeps SLSQP's dense
+ * subproblem small. */
+scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
+{
+    problem_free_grid(pb);
+    pb->grid = grid;
+    pb->n_pts = grid + 1;
+    pb->span = malloc(sizeof(unsigned) * pb->n_pts);
+    pb->ders = malloc(sizeof(double) * pb->n_pts * PLAN_ORDERS * (pb->p + 1));
+    pb->weight = malloc(sizeof(double) * pb->n_pts);
+    pb->smp = malloc(sizeof(scara_sample_t) * pb->n_pts);
+    pb->grad = malloc(sizeof(scara_sample_grad_t) * pb->n_pts);
+    pb->xs = malloc(sizeof(double[4]) * pb->n_pts);
+    pb->pv = malloc(sizeof(double[4]) * pb->n_pts);
+    if (!pb->span || !pb->ders || !pb->weight || !pb->smp || !pb->grad || !pb->xs || !pb->pv)
+    {
+        return SCARA_E_INTERNAL;
+    }
+    grid_basis(pb);
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        pb->weight[m] = (m == 0 || m == grid ? 0.5 : 1.0) / (double)grid;
+        plan_p7((double)m / (double)grid, pb->pv[m]);
+    }
+    pb->block = pb->phase ? (pb->n_pts + 3 * pb->n_coef - 1) / (3 * pb->n_coef) : 1u;
+    pb->block = pb->block == 0 ? 1 : pb->block;
+    pb->n_blocks = (pb->n_pts + pb->block - 1) / pb->block;
+    pb->n_pairs = pb->n_groups * pb->n_blocks;
+    pb->n_con = pb->n_pairs + pb->n_rms + (pb->phase ? 0 : pb->n_blocks);
+    free(pb->sel);
+    free(pb->mask);
+    pb->sel = malloc(sizeof(unsigned) * (pb->n_pairs + 1));
+    pb->mask = calloc(pb->n_pairs + 1, 1);
+    pb->cache_valid = 0;
+    return pb->sel != NULL && pb->mask != NULL ? SCARA_OK : SCARA_E_INTERNAL;
+}
+
+scara_status_t plan_setup(plan_t *pb)
+{
+    const scara_plan_problem_t *pr = pb->pr;
+    const int thesis = pr->settings.method == SCARA_METHOD_THESIS;
+    pb->gamma_f = pr->path.gamma_f;
+    plan_problem_limits(pr, &pb->lim);
+    for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
+    {
+        for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
+        {
+            pb->tighten[k][j] = 1.0;
+        }
+    }
+    if (thesis)
+    {
+        /* one Bernstein piece of degree n: powers below min_power vanish iff the first
+         * min_power coefficients are zero */
+        pb->p = pr->settings.degree;
+        pb->n_coef = pb->p + 1;
+        pb->lo = pr->settings.min_power;
+        pb->hi = 4;
+        pb->phase = 0;
+        for (unsigned i = 0; i <= pb->p; ++i)
+        {
+            pb->knots[i] = 0.0;
+            pb->knots[pb->p + 1 + i] = 1.0;
+        }
+    }
+    else
+    {
+        pb->p = PLAN_AUTO_DEGREE;
+        pb->n_coef = pb->opts->control_points;
+        pb->lo = 1; /* w(0) = 1: the time scale z carries the magnitude */
+        pb->hi = 0;
+        pb->phase = 1;
+        unsigned inner = pb->n_coef - pb->p - 1;
+        for (unsigned i = 0; i <= pb->p; ++i)
+        {
+            pb->knots[i] = 0.0;
+            pb->knots[pb->n_coef + i] = 1.0;
+        }
+        for (unsigned i = 1; i <= inner; ++i)
+        {
+            pb->knots[pb->p + i] = (double)i / (double)(inner + 1);
+        }
+    }
+    if (pb->n_coef > SCARA_PLAN_MAX_COEF || pb->p > PLAN_MAX_P || pb->n_coef < pb->lo + pb->hi + 1)
+    {
+        plan_fail(pb->res, SCARA_E_ARG, NAN, "planner: %u coefficients of degree %u are not usable", pb->n_coef, pb->p);
+        return SCARA_E_ARG;
+    }
+    pb->n_free = pb->n_coef - pb->lo - pb->hi;
+
+    /* constraint groups: every enforced limit of every joint, RMS per joint */
+    pb->n_groups = pb->n_rms = 0;
+    for (unsigned k = 0; k < SCARA_LIM_I_RMS; ++k)
+    {
+        for (unsigned j = 0; j < pr->robot.n_joints; ++j)
+        {
+            if (isfinite(pb->lim.bound[k][j]))
+            {
+                pb->groups[pb->n_groups++] = (plan_group_t){(scara_limit_kind_t)k, j};
+            }
+        }
+    }
+    for (unsigned j = 0; j < pr->robot.n_joints; ++j)
+    {
+        if (isfinite(pb->lim.bound[SCARA_LIM_I_RMS][j]))
+        {
+            pb->rms_joint[pb->n_rms++] = j;
+        }
+    }
+    pb->x_cached = calloc(pb->n_free + 1, sizeof(double));
+    if (pb->x_cached == NULL || plan_set_grid(pb, pr->settings.grid) != SCARA_OK)
+    {
+        plan_fail(pb->res, SCARA_E_INTERNAL, NAN, "planner: out of memory");
+        return SCARA_E_INTERNAL;
+    }
+
+    return SCARA_OK;
+}
+
+void plan_free(plan_t *pb)
+{
+    problem_free_grid(pb);
+    free(pb->sel);
+    free(pb->mask);
+    free(pb->x_cached);
+}
+
+/* Initial shape: auto, w = 1 (gamma = gamma_f P7(t / tf)); thesis, the smoothstep of degree
+ * 2 i0 - 1 (which is in the family), degree-elevated to n, in units of gamma_f. */
+void plan_initial_shape(plan_t *pb)
+{
+    if (pb->phase)
+    {
+        for (unsigned i = 0; i < pb->n_coef; ++i)
+        {
+            pb->coef[i] = 1.0;
+        }
+        return;
+    }
+    double b[PLAN_MAX_P + 2] = {0};
+    unsigned m = 2 * pb->lo - 1;
+    for (unsigned k = pb->lo; k <= m; ++k)
+    {
+        b[k] = 1.0;
+    }
+    while (m < pb->p)
+    {
+        double nb[PLAN_MAX_P + 2];
+        for (unsigned k = 0; k <= m + 1; ++k)
+        {
+            double a = (double)k / (double)(m + 1);
+            nb[k] = (k > 0 ? a * b[k - 1] : 0.0) + (k <= m ? (1.0 - a) * b[k] : 0.0);
+        }
+        memcpy(b, nb, sizeof nb);
+        ++m;
+    }
+    memcpy(pb->coef, b, sizeof(double) * pb->n_coef);
+}
+
+/* Smallest z >= z_lo (to relative 1e-6) at which the current shape meets every limit on the
+ * grid, by doubling then bisection. Returns INFINITY if even 2^24 z_lo does not. */
+double plan_feasible_z(plan_t *pb, double *x, double z_lo)
+{
+    double lo = z_lo, hi = z_lo;
+    x[pb->n_free] = hi;
+    double v = plan_grid_violation(pb, x);
+    if (v > 0.0)
+    {
+        /* a small violation needs a small stretch: try that bracket before doubling */
+        double step = v < 0.25 ? 1.0 + 2.0 * v + 1e-4 : 2.0;
+        int k = 0;
+        while (k < 24)
+        {
+            lo = hi;
+            hi *= step;
+            step = 2.0;
+            x[pb->n_free] = hi;
+            if (plan_grid_violation(pb, x) <= 0.0)
+            {
+                break;
+            }
+            ++k;
+        }
+        if (k == 24)
+        {
+            return INFINITY;
+        }
+        while (hi - lo > 1e-5 * hi)
+        {
+            double mid = 0.5 * (lo + hi);
+            x[pb->n_free] = mid;
+            if (plan_grid_violation(pb, x) <= 0.0)
+            {
+                hi = mid;
+            }
+            else
+            {
+                lo = mid;
+            }
+        }
+    }
+    x[pb->n_free] = hi;
+    return hi;
+}

@@ -1,0 +1,441 @@
+/* plan_solve.c: SLSQP runs and rounds, and scara_plan_solve as a sequence of steps. */
+#include "plan_internal.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* One SLSQP run from x (overwritten with NLopt's result); recorded in res->solves. */
+static scara_status_t run_slsqp(plan_t *pb, double *x)
+{
+    const unsigned n = pb->n_free + 1;
+    const unsigned m_con = plan_select_blocks(pb, x);
+    nlopt_opt opt = nlopt_create(NLOPT_LD_SLSQP, n);
+    if (opt == NULL)
+    {
+        return SCARA_E_INTERNAL;
+    }
+    double *lb = malloc(sizeof(double) * n), *ub = malloc(sizeof(double) * n);
+    double *tol = malloc(sizeof(double) * m_con);
+    scara_status_t st = SCARA_OK;
+    if (lb == NULL || ub == NULL || tol == NULL)
+    {
+        st = SCARA_E_INTERNAL;
+        goto done;
+    }
+    for (unsigned i = 0; i < pb->n_free; ++i)
+    {
+        /* phase: w > 0; thesis: Bernstein coefficients may leave [0, 1] (the curve stays in
+         * [0, gamma_f] through gamma_d >= 0 on the grid), so only a loose box */
+        lb[i] = pb->phase ? 1e-3 : -5.0;
+        ub[i] = pb->phase ? 1e3 : 6.0;
+    }
+    lb[pb->n_free] = 1e-3 * x[pb->n_free];
+    ub[pb->n_free] = 1e3 * x[pb->n_free];
+    for (unsigned k = 0; k < m_con; ++k)
+    {
+        tol[k] = 1e-9;
+    }
+    double f = 0.0;
+    if (nlopt_set_lower_bounds(opt, lb) < 0 || nlopt_set_upper_bounds(opt, ub) < 0 ||
+        nlopt_set_min_objective(opt, plan_objective, pb) < 0 ||
+        nlopt_add_inequality_mconstraint(opt, m_con, plan_constraints, pb, tol) < 0 ||
+        nlopt_set_xtol_rel(opt, 1e-5) < 0 || nlopt_set_ftol_rel(opt, 1e-6) < 0 ||
+        nlopt_set_maxeval(opt, (int)pb->opts->max_eval) < 0)
+    {
+        st = SCARA_E_INTERNAL;
+        goto done;
+    }
+    pb->cache_valid = 0;
+    pb->cand_score = INFINITY;
+    nlopt_result how = nlopt_optimize(opt, x, &f);
+    scara_plan_result_t *res = pb->res;
+    if (res->n_solves < SCARA_PLAN_MAX_SOLVES)
+    {
+        res->solves[res->n_solves] = (scara_plan_solve_record_t){
+            (int)how, (unsigned)nlopt_get_numevals(opt), pb->round, pb->grid, m_con,
+            plan_motion_time(pb, x) * pb->t_scale};
+    }
+    res->n_solves++;
+done:
+    free(lb);
+    free(ub);
+    free(tol);
+    nlopt_destroy(opt);
+    return st;
+}
+
+/* One solve round from best: SLSQP, then its best iterate stretched in time until the grid
+ * holds replaces best if it is faster; again (up to 6 passes) while the stretch shows that a
+ * block left out by the screening became binding. */
+static scara_status_t solve_round(plan_t *pb, double *x, double *best)
+{
+    const unsigned nx = pb->n_free + 1;
+    memset(pb->mask, 0, pb->n_pairs);
+    for (unsigned pass = 0; pass < 6; ++pass)
+    {
+        memcpy(x, best, sizeof(double) * nx);
+        scara_status_t st = run_slsqp(pb, x);
+        if (st != SCARA_OK)
+        {
+            plan_fail(pb->res, st, NAN, "planner: NLopt could not be set up");
+            return st;
+        }
+        /* whatever stopped NLopt, the iterates are judged on the whole grid below */
+        if (!isfinite(pb->cand_score))
+        {
+            break;
+        }
+        memcpy(x, pb->cand, sizeof(double) * nx);
+        plan_mark_blocks(pb, x); /* what the candidate ran into joins the next pass */
+        const double z_opt = x[pb->n_free];
+        double zf = plan_feasible_z(pb, x, z_opt);
+        if (isfinite(zf) && plan_motion_time(pb, x) < plan_motion_time(pb, best))
+        {
+            memcpy(best, x, sizeof(double) * nx);
+        }
+        if (!(zf > z_opt * (1.0 + 1e-3)))
+        {
+            break;
+        }
+    }
+    return SCARA_OK;
+}
+
+/* The state of one scara_plan_solve call. */
+typedef struct
+{
+    plan_t pb;
+    double *x, *best; /* working point and best feasible point, n_free + 1 each */
+    unsigned coarse;  /* auto: the optimisation grid (ten points per coefficient) */
+} solve_t;
+
+static scara_status_t check_settings(const scara_plan_settings_t *opts, scara_plan_result_t *res)
+{
+    if (!(opts->u_headroom >= 0.0 && opts->u_headroom < 0.5 && opts->i_headroom >= 0.0 && opts->i_headroom < 0.5))
+    {
+        plan_fail(res, SCARA_E_ARG, NAN, "planner settings: headroom must be in [0, 0.5)");
+        return SCARA_E_ARG;
+    }
+    if (opts->dense_factor < 10 || opts->control_points < 10 || opts->control_points > SCARA_PLAN_MAX_COEF ||
+        !(opts->tolerance > 0.0))
+    {
+        plan_fail(res, SCARA_E_ARG, NAN, "planner options out of range (dense factor >= 10, 10..%u control points)",
+                  SCARA_PLAN_MAX_COEF);
+        return SCARA_E_ARG;
+    }
+    return SCARA_OK;
+}
+
+static scara_status_t out_of_memory(plan_t *pb)
+{
+    plan_fail(pb->res, SCARA_E_INTERNAL, NAN, "planner: out of memory");
+    return SCARA_E_INTERNAL;
+}
+
+/* Path, static limits, basis and grids; the work arrays. */
+static scara_status_t prepare(solve_t *s, double *t_velocity)
+{
+    plan_t *pb = &s->pb;
+    scara_plan_path_info_t info;
+    scara_plan_static_t stat;
+    if (scara_plan_path_analyse(pb->pr, SCARA_PLAN_PATH_SCAN, &pb->jpath, &info) != SCARA_OK)
+    {
+        plan_fail(pb->res, info.status, info.fail_gamma, "%s", info.message);
+        return info.status;
+    }
+    if (scara_plan_static_check(pb->pr, &pb->jpath, &info, &stat) != SCARA_OK)
+    {
+        plan_fail(pb->res, stat.status, stat.fail_gamma, "%s", stat.message);
+        return stat.status;
+    }
+    *t_velocity = info.t_velocity;
+    scara_status_t st = plan_setup(pb);
+    if (st != SCARA_OK)
+    {
+        return st;
+    }
+    const unsigned nx = pb->n_free + 1;
+    s->x = malloc(sizeof(double) * nx);
+    s->best = malloc(sizeof(double) * nx);
+    pb->cand = malloc(sizeof(double) * nx);
+    if (s->x == NULL || s->best == NULL || pb->cand == NULL)
+    {
+        return out_of_memory(pb);
+    }
+    s->coarse = pb->phase && 10 * pb->n_coef < pb->pr->settings.grid ? 10 * pb->n_coef : pb->pr->settings.grid;
+    return SCARA_OK;
+}
+
+/* The start: the initial shape stretched in time until it meets every limit on the
+ * optimisation grid (or tf_init if that is feasible). */
+static scara_status_t start(solve_t *s, double t_velocity)
+{
+    plan_t *pb = &s->pb;
+    const scara_plan_settings_t *opts = pb->opts;
+    if (s->coarse != pb->grid && plan_set_grid(pb, s->coarse) != SCARA_OK)
+    {
+        return out_of_memory(pb);
+    }
+    plan_initial_shape(pb);
+    for (unsigned i = 0; i < pb->n_free; ++i)
+    {
+        s->x[i] = pb->coef[pb->lo + i];
+    }
+    pb->t_scale = t_velocity > 1e-3 ? t_velocity : 1e-3;
+    double z = opts->tf_init > 0 ? opts->tf_init / pb->t_scale : 1.0;
+    s->x[pb->n_free] = z;
+    if (!(opts->tf_init > 0 && plan_grid_violation(pb, s->x) <= 0.0))
+    {
+        z = plan_feasible_z(pb, s->x, 1.0);
+    }
+    if (!isfinite(z))
+    {
+        double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
+        scara_profile_t prof;
+        s->x[pb->n_free] = 16777216.0;
+        plan_profile_from(pb, s->x, &prof);
+        (void)plan_check_dense(pb, &prof, pb->grid, viol, 1);
+        plan_fail(pb->res, SCARA_E_INFEASIBLE, NAN, "infeasible: even %.3g s is too fast for %s of joint %u (at t = %.4g s)",
+                  prof.tf, scara_limit_name(pb->res->worst_limit), pb->res->worst_joint + 1, pb->res->worst_t);
+        return SCARA_E_INFEASIBLE;
+    }
+    pb->res->tf_start = z * pb->t_scale;
+    memcpy(s->best, s->x, sizeof(double) * (pb->n_free + 1));
+    return SCARA_OK;
+}
+
+/* auto: solve, move the knots to where that solution needs them, solve again; thesis: solve. */
+static scara_status_t optimise(solve_t *s)
+{
+    plan_t *pb = &s->pb;
+    const unsigned nx = pb->n_free + 1;
+    const unsigned n_adapt = pb->phase ? pb->opts->adapt_rounds : 0;
+    for (unsigned a = 0; a <= n_adapt; ++a, ++pb->round)
+    {
+        if (a > 0)
+        {
+            memcpy(s->x, s->best, sizeof(double) * nx);
+            plan_adapt_knots(pb, s->x);
+            if (!isfinite(plan_feasible_z(pb, s->x, s->best[pb->n_free] * 0.98)))
+            {
+                plan_fail(pb->res, SCARA_E_NOT_CONVERGED, NAN, "not converged: refitting to new knots failed");
+                return SCARA_E_NOT_CONVERGED;
+            }
+            memcpy(s->best, s->x, sizeof(double) * nx);
+        }
+        scara_status_t st = solve_round(pb, s->x, s->best);
+        if (st != SCARA_OK)
+        {
+            return st;
+        }
+    }
+    return SCARA_OK;
+}
+
+/* Move best to the task's grid (when it was optimised on a coarser one) and stretch it in time
+ * until that grid holds. 0 if no stretch is feasible. */
+static int to_task_grid(solve_t *s)
+{
+    plan_t *pb = &s->pb;
+    if (pb->grid != pb->pr->settings.grid)
+    {
+        if (plan_set_grid(pb, pb->pr->settings.grid) != SCARA_OK)
+        {
+            return 0;
+        }
+        memcpy(s->x, s->best, sizeof(double) * (pb->n_free + 1));
+        s->best[pb->n_free] = plan_feasible_z(pb, s->best, s->best[pb->n_free]);
+    }
+    return isfinite(s->best[pb->n_free]);
+}
+
+/* The checks of one round on best: the held table first (cheaper; if it fails the plan is
+ * solved again anyway), then the dense grid, both recorded in res. 1 if both pass; otherwise
+ * the per-limit excesses in viol (the held-table dI folded into dI). */
+static int check_best(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS])
+{
+    plan_t *pb = &s->pb;
+    scara_plan_result_t *res = pb->res;
+    const double tol = pb->opts->tolerance;
+    scara_profile_t prof;
+    double hold[SCARA_MAX_JOINTS];
+    plan_profile_from(pb, s->best, &prof);
+    double worst_hold = plan_check_hold(pb, &prof, hold, res->peak_di_hold);
+    double worst = -INFINITY;
+    for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
+    {
+        for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
+        {
+            viol[k][j] = -INFINITY;
+        }
+    }
+    if (worst_hold <= tol)
+    {
+        worst = plan_check_dense(pb, &prof, res->dense_grid, viol, 1);
+    }
+    res->max_violation_dense = worst;
+    res->max_violation_hold = worst_hold;
+    if (worst <= tol && worst_hold <= tol)
+    {
+        return 1;
+    }
+    for (unsigned j = 0; j < pb->pr->robot.n_joints; ++j)
+    {
+        /* a hold-step excess of dI is met by a tighter dI on the smooth motion; the step grows
+         * less than in proportion, so overshoot the correction by a quarter */
+        if (hold[j] > 0.5 * tol)
+        {
+            viol[SCARA_LIM_DI][j] = fmax(viol[SCARA_LIM_DI][j], 1.25 * hold[j]);
+        }
+    }
+    return 0;
+}
+
+/* Tighten what the checks found exceeded and solve again from best (auto: on the coarse grid,
+ * then stretched on the task's). 0 if no feasible stretch remains. */
+static int tighten_and_resolve(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS], scara_status_t *st)
+{
+    plan_t *pb = &s->pb;
+    const double tol = pb->opts->tolerance;
+    for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
+    {
+        for (unsigned j = 0; j < pb->pr->robot.n_joints; ++j)
+        {
+            if (viol[k][j] > 0.5 * tol)
+            {
+                pb->tighten[k][j] /= 1.0 + viol[k][j] + 0.5 * tol;
+            }
+        }
+    }
+    if (s->coarse != pb->grid && plan_set_grid(pb, s->coarse) != SCARA_OK)
+    {
+        return 0;
+    }
+    memcpy(s->x, s->best, sizeof(double) * (pb->n_free + 1));
+    s->best[pb->n_free] = plan_feasible_z(pb, s->x, s->best[pb->n_free]);
+    if (!isfinite(s->best[pb->n_free]))
+    {
+        return 0;
+    }
+    *st = solve_round(pb, s->x, s->best);
+    return *st == SCARA_OK && to_task_grid(s);
+}
+
+/* Why no plan passed: the held table, or the worst limit of the dense grid. */
+static scara_status_t not_converged(const solve_t *s)
+{
+    const plan_t *pb = &s->pb;
+    scara_plan_result_t *res = pb->res;
+    const scara_plan_problem_t *pr = pb->pr;
+    if (res->max_violation_hold > pb->opts->tolerance)
+    {
+        unsigned jw = 0;
+        for (unsigned j = 1; j < pr->robot.n_joints; ++j)
+        {
+            jw = res->peak_di_hold[j] / pb->lim.bound[SCARA_LIM_DI][j] >
+                         res->peak_di_hold[jw] / pb->lim.bound[SCARA_LIM_DI][jw]
+                     ? j
+                     : jw;
+        }
+        plan_fail(res, SCARA_E_NOT_CONVERGED, NAN,
+                  "not converged: with each sample held for table_dt = %.4g s the current rate of joint %u "
+                  "reaches %.4g A/s, %.3g %% over dI_max (a shorter table_dt helps)",
+                  pr->settings.table_dt, jw + 1, res->peak_di_hold[jw], 100.0 * res->max_violation_hold);
+    }
+    else
+    {
+        plan_fail(res, SCARA_E_NOT_CONVERGED, NAN,
+                  "not converged: worst violation on the check grid %.3g %% (%s of joint %u at t = %.4g s)",
+                  100.0 * res->max_violation_dense, scara_limit_name(res->worst_limit), res->worst_joint + 1,
+                  res->worst_t);
+    }
+    return SCARA_E_NOT_CONVERGED;
+}
+
+static scara_status_t solve_steps(solve_t *s)
+{
+    plan_t *pb = &s->pb;
+    scara_plan_result_t *res = pb->res;
+    const scara_plan_settings_t *opts = pb->opts;
+    double t_velocity = 0.0;
+    scara_status_t st = prepare(s, &t_velocity);
+    if (st != SCARA_OK)
+    {
+        return st;
+    }
+    res->grid = opts->grid;
+    res->dense_grid = opts->grid * opts->dense_factor;
+    if ((st = start(s, t_velocity)) != SCARA_OK || (st = optimise(s)) != SCARA_OK)
+    {
+        return st;
+    }
+    if (!to_task_grid(s))
+    {
+        /* the coarse optimum, stretched in time until the task's grid holds (a further solve on
+         * the full grid gains < 0.1 % of tf here and costs more than the rest together) */
+        plan_fail(res, SCARA_E_NOT_CONVERGED, NAN, "not converged: no feasible stretch on the task's grid");
+        return SCARA_E_NOT_CONVERGED;
+    }
+    int accepted = 0;
+    for (unsigned r = 0; r < opts->max_rounds && !accepted; ++r, ++pb->round)
+    {
+        double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
+        accepted = check_best(s, viol);
+        if (!accepted && !tighten_and_resolve(s, viol, &st))
+        {
+            if (st != SCARA_OK)
+            {
+                return st;
+            }
+            break;
+        }
+    }
+    res->rounds = pb->round;
+    res->iterations = pb->evals;
+    plan_profile_from(pb, s->best, &res->profile);
+    res->max_violation_grid = plan_grid_violation(pb, s->best);
+    if (!accepted)
+    {
+        return not_converged(s);
+    }
+    res->status = SCARA_OK;
+    snprintf(res->message, sizeof res->message, "tf = %.6f s, worst violation on the check grid %.3g %%",
+             res->profile.tf, 100.0 * res->max_violation_dense);
+    return SCARA_OK;
+}
+
+scara_status_t scara_plan_solve(const scara_plan_problem_t *pr, scara_plan_result_t *res)
+{
+    if (res == NULL)
+    {
+        return SCARA_E_ARG;
+    }
+    memset(res, 0, sizeof *res);
+    res->fail_gamma = NAN;
+    if (pr == NULL)
+    {
+        plan_fail(res, SCARA_E_ARG, NAN, "no problem");
+        return SCARA_E_ARG;
+    }
+    scara_status_t st = check_settings(&pr->settings, res);
+    if (st != SCARA_OK)
+    {
+        return st;
+    }
+    const double t0 = plan_now_s();
+    solve_t s;
+    memset(&s, 0, sizeof s);
+    s.pb.pr = pr;
+    s.pb.opts = &pr->settings;
+    s.pb.res = res;
+    s.pb.gamma_f = pr->path.gamma_f;
+    st = solve_steps(&s);
+    res->wall_s = plan_now_s() - t0;
+    free(s.x);
+    free(s.best);
+    free(s.pb.cand);
+    plan_free(&s.pb);
+    return st;
+}
