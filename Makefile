@@ -48,7 +48,7 @@ HOST_LIBS := -lnlopt -lsundials_cvode -lsundials_nvecserial -lcjson -lm
 
 # Unity suites: every tests/unit/test_*.c; the core ones also run in float.
 UNIT_TESTS  := $(notdir $(basename $(wildcard tests/unit/test_*.c)))
-CORE_TESTS  := $(filter test_path test_kin test_dyn test_eval test_motor test_robot test_vtab,$(UNIT_TESTS))
+CORE_TESTS  := $(filter test_path test_kin test_dyn test_eval test_proj test_motor test_robot test_vtab,$(UNIT_TESTS))
 UNIT_SUPPORT := $(filter-out $(wildcard tests/unit/test_*.c),$(wildcard tests/unit/*.c))
 
 obj = $(patsubst %.c,$(BUILD)/obj/$(1)/%.o,$(2))

@@ -1,9 +1,13 @@
 /* scara-bench-eval: constraint-sample evaluations per second of the C kernel on one core.
  *
  * usage: scara-bench-eval TASK.json [SAMPLES]
- * Prints one line per variant, "name samples_per_s N ns_per_sample N": values only, values
- * with the four partials, and the partials from joint geometry computed once per gamma (what
- * a planner on a fixed gamma grid pays). Each variant runs over the same pseudo-random
+ * Prints one line per variant, "name samples_per_s N ns_per_sample N": the full kernel
+ * (scara_eval_sample) with values only and with the four partials, the partials from joint
+ * geometry computed once per gamma, and the path-projected model (scara_proj.h) with values only
+ * and with the four partials; then the cost of tabulating the coefficients (geometry included).
+ * The projected variants evaluate, as the planner does, a grid of GRID gammas (coefficients
+ * tabulated once, untimed; 400 KB, the size of the planner's optimisation grid) at sample s's
+ * state on grid point s mod GRID. Each variant runs over the same pseudo-random
  * samples (gamma over the path, gamma_d in [0, 1.5], gamma_dd in [-5, 5], gamma_ddd in
  * [-50, 50]), best of 5 repetitions.
  */
@@ -13,7 +17,10 @@
 #include <time.h>
 
 #include "scara_eval.h"
+#include "scara_proj.h"
 #include "scara_task.h"
+
+#define GRID 1000 /* projected variants: points of the tabulated grid */
 
 static double now(void)
 {
@@ -53,7 +60,8 @@ int main(int argc, char **argv)
     }
     double *x = malloc(sizeof(double) * 4 * (size_t)n);
     scara_jgeom_t *geo = malloc(sizeof(scara_jgeom_t) * (size_t)n);
-    if (x == NULL || geo == NULL)
+    scara_proj_point_t *pts = malloc(sizeof(scara_proj_point_t) * GRID);
+    if (x == NULL || geo == NULL || pts == NULL)
     {
         return 6;
     }
@@ -66,9 +74,17 @@ int main(int argc, char **argv)
         x[4 * s + 3] = -50 + 100 * lcg(&seed);
         scara_jpath_eval(&jp, x[4 * s], &geo[s]);
     }
+    for (long s = 0; s < GRID; ++s)
+    {
+        scara_real_t gamma = task.problem.path.gamma_f * (double)s / (GRID - 1);
+        scara_proj_points(&jp, &gamma, 1, &pts[s], NULL);
+    }
+    scara_proj_model_t md;
+    scara_proj_model(&task.problem.robot, task.problem.motors, &md);
     double sink = 0;
-    const char *names[3] = {"c_values", "c_values_and_partials", "c_partials_from_geometry"};
-    for (int variant = 0; variant < 3; ++variant)
+    const char *names[6] = {"c_values", "c_values_and_partials", "c_partials_from_geometry",
+                            "c_projected_values", "c_projected_values_and_partials", "c_projected_tabulation"};
+    for (int variant = 0; variant < 6; ++variant)
     {
         double best = 1e30;
         for (int rep = 0; rep < 5; ++rep)
@@ -78,7 +94,18 @@ int main(int argc, char **argv)
             {
                 scara_sample_t out;
                 scara_sample_grad_t grad;
-                if (variant == 2)
+                if (variant == 3 || variant == 4)
+                {
+                    scara_proj_eval(&md, &pts[s % GRID], x[4 * s + 1], x[4 * s + 2], x[4 * s + 3], &out,
+                                    variant == 4 ? &grad : NULL);
+                }
+                else if (variant == 5)
+                {
+                    scara_proj_point_t pt;
+                    scara_proj_points(&jp, &x[4 * s], 1, &pt, NULL);
+                    out.u[0] = pt.a[0][0];
+                }
+                else if (variant == 2)
                 {
                     scara_eval_from_geom(&task.problem.robot, task.problem.motors, &geo[s], &x[4 * s], &out, &grad);
                 }
@@ -96,5 +123,6 @@ int main(int argc, char **argv)
     fprintf(stderr, "(checksum %g)\n", sink);
     free(x);
     free(geo);
+    free(pts);
     return 0;
 }
