@@ -3,6 +3,7 @@
 #include "plan_internal.h"
 
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -17,8 +18,9 @@ void plan_profile_from(const plan_t *pb, const double *x, scara_profile_t *prof)
     const double tscale = x[pb->n_free] * pb->t_scale;
     for (unsigned i = 0; i < pb->n_coef; ++i)
     {
+        /* phase: v in 1/s^2; time: gamma in its own unit */
         double c = i >= pb->lo && i < pb->lo + pb->n_free ? x[i - pb->lo] : pb->coef[i];
-        prof->coef[i] = pb->phase ? c / tscale : c * pb->gamma_f;
+        prof->coef[i] = pb->phase ? c / (tscale * tscale) : c * pb->gamma_f;
     }
     if (pb->phase)
     {
@@ -85,12 +87,13 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             t = m == 0 ? 0.0 : t + 0.5 * (1.0 / w[0] + 1.0 / w_prev) / n;
             w_prev = w[0];
             share = 1.0 / (w[0] * n * prof->tf);
-            scara_real_t xr[4] = {pt.x[0], pt.x[1], pt.x[2], pt.x[3]};
-            xr[0] = xr[0] < 0 ? 0 : (xr[0] > pb->gamma_f ? pb->gamma_f : xr[0]);
-            if (scara_eval_sample(&pb->jpath, pr->motors, xr, &pt.sample, NULL) != SCARA_OK)
+            scara_real_t gamma = pt.x[0] < 0 ? 0 : (pt.x[0] > pb->gamma_f ? pb->gamma_f : pt.x[0]);
+            scara_proj_point_t pp;
+            if (scara_proj_points(&pb->jpath, &gamma, 1, &pp, NULL) != SCARA_OK)
             {
                 return INFINITY;
             }
+            scara_proj_eval(&pb->pm, &pp, pt.x[1], pt.x[2], pt.x[3], &pt.sample, NULL);
         }
         else
         {
@@ -211,8 +214,12 @@ scara_status_t scara_plan_table(const scara_plan_problem_t *pr, const scara_jpat
  * too. Returns the worst |dI/dt| / dI_max - 1 (-INFINITY if nothing to check); per joint in
  * viol[], the peak rate in peak[] (may be NULL). */
 double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCARA_MAX_JOINTS],
-                         double peak[SCARA_MAX_JOINTS])
+                       double peak[SCARA_MAX_JOINTS], plan_hold_hits_t *hits)
 {
+    if (hits != NULL)
+    {
+        hits->n = 0;
+    }
     const scara_plan_problem_t *pr = pb->pr;
     const unsigned n = pr->robot.n_joints;
     const double dt = pr->settings.table_dt;
@@ -270,7 +277,14 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
             const double rate0 = (u - e0 - m->r * i0) / m->l;
             const double i1 = ip1 + (i0 - ip0) * decay;
             const double rate1 = -slope / m->r - a * (i0 - ip0) * decay;
-            rate_max = fmax(rate_max, fmax(fabs(rate0), fabs(rate1)));
+            const double rate = fmax(fabs(rate0), fabs(rate1));
+            if (hits != NULL && rate > b && hits->n < PLAN_MAX_HOLD_HITS)
+            {
+                hits->t[hits->n] = k * dt;
+                hits->joint[hits->n] = j;
+                hits->excess[hits->n++] = rate / b - 1.0;
+            }
+            rate_max = fmax(rate_max, rate);
             i0 = i1;
         }
         if (peak != NULL)

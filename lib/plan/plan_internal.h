@@ -15,11 +15,13 @@
 #include <nlopt.h>
 
 #include "scara_plan.h"
+#include "scara_proj.h"
 
 #define PLAN_MAX_P 21u    /* highest B-spline degree (thesis degree up to 20) */
 #define PLAN_ORDERS 4u    /* gamma and three derivatives */
 #define PLAN_AUTO_DEGREE 5u
 #define PLAN_BINDING 0.99 /* a limit "binds" where |value| >= 99 % of it */
+#define PLAN_V_MIN 1e-6 /* phase: lower bound of v's coefficients (v > 0 on [0, 1]) */
 #define PLAN_SELECT_FRACTION 0.3 /* a block enters a solve when its value reaches 30 % of the limit */
 
 /* ---- B-splines (plan_bspline.c) ---- */
@@ -81,11 +83,16 @@ typedef struct
     unsigned p, n_coef, n_free;
     unsigned lo; /* coefficients fixed at the start: 1 (auto) or min_power (thesis) */
     unsigned hi; /* coefficients fixed at the end: 0 (auto) or 4 (thesis) */
-    int phase;   /* auto: xi_dot = w(xi) / (z t_scale), gamma = gamma_f P7(xi); thesis: gamma(t / tf) */
+    int phase;   /* auto: xi_dot = sqrt(v(xi)) / (z t_scale), gamma = gamma_f P7(xi); thesis: gamma(t / tf) */
     double (*pv)[4]; /* phase: P7 and its three derivatives at every grid point */
     double knots[SCARA_PLAN_MAX_KNOTS];
     double coef[SCARA_PLAN_MAX_COEF]; /* current coefficients in units of gamma_f */
     double gamma_f, t_scale;
+    double z_fixed;  /* phase: z during an SLSQP run, which sees the coefficients only */
+    double *x_full;  /* phase: the run's point with z appended (n_free + 1) */
+    double *g_full;  /* phase: gradients with the z column, m x (n_free + 1) */
+    double x_scale[SCARA_PLAN_MAX_COEF + 1]; /* SLSQP's variables are x / x_scale */
+    double f_scale; /* and its objective tf * f_scale */
     /* grid: points s_m = m / grid, m = 0..grid, and their basis */
     unsigned grid, n_pts;
     unsigned *span;
@@ -95,6 +102,15 @@ typedef struct
     unsigned n_groups, block, n_blocks, n_rms, n_con;
     plan_group_t groups[PLAN_MAX_GROUPS];
     unsigned rms_joint[SCARA_MAX_JOINTS];
+    /* phase form: the model projected on the path at the grid's gammas (gamma = gamma_f P7(xi)
+     * is fixed per grid point), one table per grid size used so far */
+    scara_proj_model_t pm;
+    scara_proj_point_t *proj;
+    struct
+    {
+        unsigned grid;
+        scara_proj_point_t *pts;
+    } proj_cache[2];
     /* per-point results of the last evaluation */
     scara_sample_t *smp;
     scara_sample_grad_t *grad;
@@ -112,10 +128,31 @@ typedef struct
     /* screening: the (group, block) pairs given to SLSQP, those within reach of their limit at
      * the start of a solve; all of them when select_all is set */
     unsigned *sel, n_sel, n_pairs;
+    unsigned *sel_pt;    /* per selected pair: the grid point that stands for its block in a run */
+    int fixed_points;    /* a run's blocks are their points (sel_pt), not their maxima */
+    /* phase form (plan_exchange.c): the limits SLSQP sees, at points (group set_g[k], point
+     * set_m[k]); need[] the points to evaluate (the sub-sample first, n_sub of them) */
+    unsigned *set_g, *set_m, n_set, set_cap;
+    unsigned char *set_mark, *need_mark;
+    unsigned *need, n_need, n_sub;
+    double *di_local[SCARA_MAX_JOINTS]; /* per grid point: factor on dI's bound (held-table caps) */
     unsigned char *mask; /* pairs selected so far in this solve round (they stay selected) */
     int select_all;
 } plan_t;
 
+/* w = sqrt(v), w', w'' from v, v', v'' (phase form); jac (may be NULL): d(w, w', w'') / d(v, v', v''). */
+void plan_w_from_v(const double v[3], double w[3], double jac[3][3]);
+/* Phase form: w, w', w'' at grid point m from the current coefficients (jac as plan_w_from_v). */
+void plan_phase_w(const plan_t *pb, unsigned m, double w[3], double jac[3][3]);
+/* (gamma, gamma_d, gamma_dd, gamma_ddd) at grid point m for the current coefficients and tf. */
+void plan_point_x(const plan_t *pb, unsigned m, double tf, double out[4]);
+/* out += w * d(quantity)/dx, from its partials g by (gamma, gamma_d, gamma_dd, gamma_ddd) at grid
+ * point m (the phase form's out has the coefficients only). */
+void plan_chain(const plan_t *pb, unsigned m, double tf, const scara_real_t g[4], double w, double *out);
+/* ... and at grid point m (dI may be capped locally, where the held table needs it). */
+double plan_point_bound(const plan_t *pb, scara_limit_kind_t kind, unsigned j, unsigned m);
+/* The bound a limit is held to now (with the tightening of earlier rounds). */
+double plan_bound(const plan_t *pb, scara_limit_kind_t kind, unsigned j);
 /* Decision vector: free coefficients (in units of gamma_f), then z = tf / t_scale. */
 void plan_set_coef(plan_t *pb, const double *x);
 void plan_constraints(unsigned m_con, double *result, unsigned n, const double *x, double *grad, void *data);
@@ -129,6 +166,18 @@ void plan_mark_blocks(plan_t *pb, const double *x);
 /* The blocks for the next solve; returns the constraint count SLSQP will see. */
 unsigned plan_select_blocks(plan_t *pb, const double *x);
 
+void plan_debug_violations(plan_t *pb, const double *x);
+
+/* ---- the phase form's exchange solve (plan_exchange.c) ---- */
+
+scara_status_t plan_set_alloc(plan_t *pb);
+void plan_set_free(plan_t *pb);
+/* One solve round from best (feasible): SLSQP runs on growing point sets; best is replaced by
+ * the fastest stretched result. */
+scara_status_t plan_exchange_round(plan_t *pb, double *x, double *best);
+/* Record an SLSQP run in res->solves (x: its result, coefficients then z). */
+void plan_record_run(plan_t *pb, int code, unsigned evaluations, unsigned constraints, const double *x);
+
 /* ---- set-up (plan_setup.c) ---- */
 
 double plan_now_s(void);
@@ -139,12 +188,33 @@ void plan_free(plan_t *pb);
 /* (Re)build the constraint grid of `grid` intervals. */
 scara_status_t plan_set_grid(plan_t *pb, unsigned grid);
 void plan_adapt_knots(plan_t *pb, double *x);
+/* Least-squares fit of a phase B-spline on pb->knots to (xi[k], target[k]) with weights (NULL:
+ * 1): coefficients first..n_coef-1 free, the others kept from pb->coef; all n_coef in coef.
+ * 0 if the fit failed (memory, or a basis function without samples). */
+int plan_fit_spline(const plan_t *pb, unsigned n_samples, const double *xi, const double *target,
+                    const double *weight, unsigned first, double *coef);
 void plan_initial_shape(plan_t *pb);
 /* Smallest z >= z_lo at which the current shape meets every limit on the grid; INFINITY if
  * even 2^24 z_lo does not. */
 double plan_feasible_z(plan_t *pb, double *x, double z_lo);
 
+/* ---- the phase-plane start (plan_phase.c) ---- */
+
+/* x (free coefficients, z) from the fastest second-order motion on the current grid, fitted by
+ * the phase B-spline (not yet stretched to feasibility). 0 if it cannot be had. */
+int plan_phase_start(plan_t *pb, double *x, unsigned stride);
+
 /* ---- checks (plan_check.c) ---- */
+
+/* The table boundaries where the held-table check found dI over its limit. */
+#define PLAN_MAX_HOLD_HITS 64u
+typedef struct
+{
+    unsigned n;
+    double t[PLAN_MAX_HOLD_HITS];
+    unsigned joint[PLAN_MAX_HOLD_HITS];
+    double excess[PLAN_MAX_HOLD_HITS]; /* rate / dI_max - 1 */
+} plan_hold_hits_t;
 
 void plan_profile_from(const plan_t *pb, const double *x, scara_profile_t *prof);
 /* Peaks, worst violation and binding spans of a profile on a grid of n intervals. */
@@ -152,6 +222,9 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
                         double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS], int record);
 /* The held-table current-rate check. */
 double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCARA_MAX_JOINTS],
-                       double peak[SCARA_MAX_JOINTS]);
+                       double peak[SCARA_MAX_JOINTS], plan_hold_hits_t *hits);
+/* Phase form: cap dI's bound locally (di_local) at the grid points near each hit, below the
+ * value x has there. */
+void plan_cap_di(plan_t *pb, const double *x, const plan_hold_hits_t *hits, double dt);
 
 #endif /* PLAN_INTERNAL_H */

@@ -5,6 +5,7 @@
 #include "plan_internal.h"
 
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -17,11 +18,37 @@ void plan_set_coef(plan_t *pb, const double *x)
     }
 }
 
-/* w, w', w'' of the current coefficients at grid point m (phase form, before the time scale). */
-static void phase_w(const plan_t *pb, unsigned m, double w[3])
+/* The phase form's speed: the B-spline is v = xi_dot^2 (before the time scale), so that
+ * gamma_d^2 and gamma_dd are linear in its coefficients (gamma_d^2 = (gamma_f P7')^2 v,
+ * gamma_dd = gamma_f (P7'' v + P7' v' / 2)) and the second-order limits nearly so.
+ * w = sqrt(v) and its xi-derivatives from v, v', v''; jac (may be NULL) receives
+ * d(w, w', w'') / d(v, v', v''). */
+void plan_w_from_v(const double v[3], double w[3], double jac[3][3])
+{
+    const double r = sqrt(v[0]), inv = 1.0 / r, inv3 = inv * inv * inv;
+    w[0] = r;
+    w[1] = 0.5 * v[1] * inv;
+    w[2] = 0.5 * v[2] * inv - 0.25 * v[1] * v[1] * inv3;
+    if (jac != NULL)
+    {
+        jac[0][0] = 0.5 * inv;
+        jac[0][1] = jac[0][2] = 0.0;
+        jac[1][0] = -0.25 * v[1] * inv3;
+        jac[1][1] = 0.5 * inv;
+        jac[1][2] = 0.0;
+        jac[2][0] = -0.25 * v[2] * inv3 + 0.375 * v[1] * v[1] * inv3 * inv * inv;
+        jac[2][1] = -0.5 * v[1] * inv3;
+        jac[2][2] = 0.5 * inv;
+    }
+}
+
+/* w, w', w'' of the current coefficients at grid point m (phase form, before the time scale),
+ * and (jac not NULL) their derivatives by v, v', v''. */
+void plan_phase_w(const plan_t *pb, unsigned m, double w[3], double jac[3][3])
 {
     const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
     unsigned first = pb->span[m] - pb->p;
+    double v[3];
     for (unsigned k = 0; k < 3; ++k)
     {
         double acc = 0.0;
@@ -29,18 +56,19 @@ static void phase_w(const plan_t *pb, unsigned m, double w[3])
         {
             acc += d[k * (pb->p + 1) + j] * pb->coef[first + j];
         }
-        w[k] = acc;
+        v[k] = acc;
     }
+    plan_w_from_v(v, w, jac);
 }
 
 /* Motion at grid point m for decision x: fills out = (gamma, gamma_d, gamma_dd, gamma_ddd). In
  * both forms the time scale tf = z t_scale divides the k-th derivative by tf^k. */
-static void point_x(const plan_t *pb, unsigned m, double tf, double out[4])
+void plan_point_x(const plan_t *pb, unsigned m, double tf, double out[4])
 {
     if (pb->phase)
     {
         double w[3];
-        phase_w(pb, m, w);
+        plan_phase_w(pb, m, w, NULL);
         plan_phase_x(pb->gamma_f, pb->pv[m], w[0], w[1], w[2], out, NULL);
         out[1] /= tf;
         out[2] /= tf * tf;
@@ -75,7 +103,14 @@ static void evaluate(plan_t *pb, const double *x, int want_grad)
     pb->eval_status = SCARA_OK;
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
-        point_x(pb, m, tf, pb->xs[m]);
+        plan_point_x(pb, m, tf, pb->xs[m]);
+        if (pb->phase)
+        {
+            /* gamma is fixed per grid point: the projected model */
+            scara_proj_eval(&pb->pm, &pb->proj[m], pb->xs[m][1], pb->xs[m][2], pb->xs[m][3], &pb->smp[m],
+                            want_grad ? &pb->grad[m] : NULL);
+            continue;
+        }
         scara_real_t xr[4] = {pb->xs[m][0], pb->xs[m][1], pb->xs[m][2], pb->xs[m][3]};
         /* gamma may leave [0, gamma_f] by rounding at the ends or during a step */
         xr[0] = xr[0] < 0 ? 0 : (xr[0] > pb->gamma_f ? pb->gamma_f : xr[0]);
@@ -93,18 +128,25 @@ static void evaluate(plan_t *pb, const double *x, int want_grad)
 
 /* d(quantity)/dx from its partials g[4] w.r.t. (gamma, gamma_d, gamma_dd, gamma_ddd) at grid
  * point m, added to out (length n_free + 1) times w. */
-static void chain(const plan_t *pb, unsigned m, const scara_real_t g[4], double w, double *out)
+void plan_chain(const plan_t *pb, unsigned m, double tf, const scara_real_t g[4], double w, double *out)
 {
     const unsigned n_free = pb->n_free;
-    const double z = pb->x_cached[n_free], tf = z * pb->t_scale;
+    const double z = tf / pb->t_scale;
     const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
     unsigned first = pb->span[m] - pb->p;
-    double dxw[4][3] = {{0}};
+    double dxv[4][3] = {{0}}; /* phase: d x_k / d(v, v', v'') */
     if (pb->phase)
     {
-        double ww[3], xx[4];
-        phase_w(pb, m, ww);
+        double ww[3], xx[4], dxw[4][3], jac[3][3];
+        plan_phase_w(pb, m, ww, jac);
         plan_phase_x(pb->gamma_f, pb->pv[m], ww[0], ww[1], ww[2], xx, dxw);
+        for (unsigned k = 0; k < PLAN_ORDERS; ++k)
+        {
+            for (unsigned l = 0; l < 3; ++l)
+            {
+                dxv[k][l] = dxw[k][0] * jac[0][l] + dxw[k][1] * jac[1][l] + dxw[k][2] * jac[2][l];
+            }
+        }
     }
     for (unsigned j = 0; j <= pb->p; ++j)
     {
@@ -121,7 +163,7 @@ static void chain(const plan_t *pb, unsigned m, const scara_real_t g[4], double 
                 double dk = 0.0;
                 for (unsigned i = 0; i < 3; ++i)
                 {
-                    dk += dxw[k][i] * d[i * (pb->p + 1) + j];
+                    dk += dxv[k][i] * d[i * (pb->p + 1) + j];
                 }
                 acc += g[k] * dk * scale;
                 scale /= tf;
@@ -137,6 +179,10 @@ static void chain(const plan_t *pb, unsigned m, const scara_real_t g[4], double 
         }
         out[c - pb->lo] += w * acc;
     }
+    if (pb->phase)
+    {
+        return; /* the phase form's SLSQP runs hold z (the coefficients carry the scale) */
+    }
     /* d x_k / dz = -k x_k / z */
     double dz = 0.0;
     for (unsigned k = 1; k < PLAN_ORDERS; ++k)
@@ -146,9 +192,15 @@ static void chain(const plan_t *pb, unsigned m, const scara_real_t g[4], double 
     out[n_free] += w * dz;
 }
 
-static double bound_of(const plan_t *pb, scara_limit_kind_t kind, unsigned j)
+double plan_bound(const plan_t *pb, scara_limit_kind_t kind, unsigned j)
 {
     return pb->lim.bound[kind][j] * pb->tighten[kind][j];
+}
+
+double plan_point_bound(const plan_t *pb, scara_limit_kind_t kind, unsigned j, unsigned m)
+{
+    const double b = plan_bound(pb, kind, j);
+    return kind == SCARA_LIM_DI && pb->di_local[j] != NULL ? b * pb->di_local[j][m] : b;
 }
 
 /* c(x) <= 0: per group and block the largest |v| / bound - 1, then RMS, then (time form)
@@ -169,27 +221,35 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
         const unsigned pair = pb->select_all ? q : pb->sel[q];
         const unsigned gi = pair / pb->n_blocks, b = pair % pb->n_blocks;
         const plan_group_t *g = &pb->groups[gi];
-        const double inv = 1.0 / bound_of(pb, g->kind, g->joint);
         {
             unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
+            if (pb->fixed_points && !pb->select_all)
+            {
+                /* during a run each block is its point of largest value at the run's start: a
+                 * smooth constraint */
+                m0 = pb->sel_pt[q];
+                m1 = m0 + 1;
+            }
             unsigned arg = m0;
             double best = -INFINITY;
             for (unsigned m = m0; m < m1; ++m)
             {
-                double v = fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint])) * inv;
+                double v = fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint])) /
+                           plan_point_bound(pb, g->kind, g->joint, m);
                 if (v > best)
                 {
                     best = v;
                     arg = m;
                 }
             }
+            const double inv = 1.0 / plan_point_bound(pb, g->kind, g->joint, arg);
             result[c] = best - 1.0;
             worst = best - 1.0 > worst ? best - 1.0 : worst;
             if (grad != NULL)
             {
                 /* |v| is smooth where it matters: a block near its limit is far from v = 0 */
                 double sign = plan_limit_value(&pb->smp[arg], g->kind, g->joint, pb->lim.centre[g->joint]) < 0 ? -1.0 : 1.0;
-                chain(pb, arg, plan_limit_grad(&pb->grad[arg], g->kind, g->joint), sign * inv, &grad[(size_t)c * n]);
+                plan_chain(pb, arg, pb->x_cached[pb->n_free] * pb->t_scale, plan_limit_grad(&pb->grad[arg], g->kind, g->joint), sign * inv, &grad[(size_t)c * n]);
             }
         }
     }
@@ -198,13 +258,13 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
         /* mean of I^2 over time: A / B with A = int I^2 / w dxi, B = int 1 / w dxi (phase form;
          * w = 1 in the time form, where the grid is uniform in time) */
         unsigned j = pb->rms_joint[r];
-        double b = bound_of(pb, SCARA_LIM_I_RMS, j), inv = 1.0 / (b * b), acc = 0.0, bsum = 0.0;
+        double b = plan_bound(pb, SCARA_LIM_I_RMS, j), inv = 1.0 / (b * b), acc = 0.0, bsum = 0.0;
         for (unsigned m = 0; m < pb->n_pts; ++m)
         {
             double i = pb->smp[m].i[j], w[3] = {1.0, 0.0, 0.0};
             if (pb->phase)
             {
-                phase_w(pb, m, w);
+                plan_phase_w(pb, m, w, NULL);
             }
             acc += pb->weight[m] * i * i / w[0];
             bsum += pb->weight[m] / w[0];
@@ -218,15 +278,15 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
                 double i = pb->smp[m].i[j], w[3] = {1.0, 0.0, 0.0};
                 if (pb->phase)
                 {
-                    phase_w(pb, m, w);
+                    plan_phase_w(pb, m, w, NULL);
                 }
-                chain(pb, m, pb->grad[m].i[j], 2.0 * pb->weight[m] * i / w[0] / bsum * inv, gr);
+                plan_chain(pb, m, pb->x_cached[pb->n_free] * pb->t_scale, pb->grad[m].i[j], 2.0 * pb->weight[m] * i / w[0] / bsum * inv, gr);
                 if (pb->phase)
                 {
-                    /* through 1/w in A and B: d(A/B) = (dA - (A/B) dB) / B, dw/dc = N */
+                    /* through 1/w in A and B: d(A/B) = (dA - (A/B) dB) / B, dw/dc = N / (2 w) */
                     const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
                     unsigned first = pb->span[m] - pb->p;
-                    double coeff = -pb->weight[m] / (w[0] * w[0]) * (i * i - acc / bsum) / bsum * inv;
+                    double coeff = -pb->weight[m] / (2.0 * w[0] * w[0] * w[0]) * (i * i - acc / bsum) / bsum * inv;
                     for (unsigned jj = 0; jj <= pb->p; ++jj)
                     {
                         unsigned ci = first + jj;
@@ -292,6 +352,10 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
             memcpy(pb->cand, x, sizeof(double) * n);
         }
     }
+    if (getenv("PLAN_TRACE") != NULL)
+    {
+        fprintf(stderr, "trace %u %d %.6f %+.3e\n", pb->evals, grad != NULL, plan_motion_time(pb, x) * pb->t_scale, worst);
+    }
     if (pb->opts->progress != NULL && grad != NULL)
     {
         scara_plan_progress_t pr = {pb->evals, pb->round, plan_motion_time(pb, x) * pb->t_scale, worst};
@@ -308,7 +372,7 @@ static double phase_b(plan_t *pb, const double *x, double *grad)
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
         double w[3];
-        phase_w(pb, m, w);
+        plan_phase_w(pb, m, w, NULL);
         b += pb->weight[m] / w[0];
         if (grad != NULL)
         {
@@ -319,7 +383,7 @@ static double phase_b(plan_t *pb, const double *x, double *grad)
                 unsigned c = first + j;
                 if (c >= pb->lo && c < pb->lo + pb->n_free)
                 {
-                    grad[c - pb->lo] -= pb->weight[m] * d[j] / (w[0] * w[0]);
+                    grad[c - pb->lo] -= 0.5 * pb->weight[m] * d[j] / (w[0] * w[0] * w[0]);
                 }
             }
         }
@@ -390,14 +454,14 @@ void plan_mark_blocks(plan_t *pb, const double *x)
     {
         const unsigned gi = pair / pb->n_blocks, b = pair % pb->n_blocks;
         const plan_group_t *g = &pb->groups[gi];
-        const double inv = 1.0 / bound_of(pb, g->kind, g->joint);
         unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
         double best = -INFINITY;
         for (unsigned m = m0; m < m1; ++m)
         {
-            best = fmax(best, fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint])) * inv);
+            best = fmax(best, fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint])) /
+                                  plan_point_bound(pb, g->kind, g->joint, m));
         }
-        if (best >= PLAN_SELECT_FRACTION)
+        if (best >= (getenv("PLAN_SEL") ? atof(getenv("PLAN_SEL")) : PLAN_SELECT_FRACTION))
         {
             pb->mask[pair] = 1;
         }
@@ -414,8 +478,39 @@ unsigned plan_select_blocks(plan_t *pb, const double *x)
     {
         if (pb->mask[pair])
         {
+            const unsigned gi = pair / pb->n_blocks, b = pair % pb->n_blocks;
+            const plan_group_t *g = &pb->groups[gi];
+            unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts, arg = m0;
+            double best = -INFINITY;
+            for (unsigned m = m0; m < m1; ++m)
+            {
+                const double v = fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint]));
+                if (v > best)
+                {
+                    best = v;
+                    arg = m;
+                }
+            }
+            pb->sel_pt[pb->n_sel] = arg;
             pb->sel[pb->n_sel++] = pair;
         }
     }
     return pb->n_sel + pb->n_rms + (pb->phase ? 0 : pb->n_blocks);
+}
+
+void plan_debug_violations(plan_t *pb, const double *x)
+{
+    pb->cache_valid = 0;
+    evaluate(pb, x, 0);
+    for (unsigned m = 0; m < pb->n_pts; m += 1)
+    {
+        double worst = -1; unsigned wk = 0, wj = 0;
+        for (unsigned g = 0; g < pb->n_groups; ++g)
+        {
+            const plan_group_t *gr = &pb->groups[g];
+            double v = fabs(plan_limit_value(&pb->smp[m], gr->kind, gr->joint, pb->lim.centre[gr->joint])) / plan_point_bound(pb, gr->kind, gr->joint, m) - 1;
+            if (v > worst) { worst = v; wk = gr->kind; wj = gr->joint; }
+        }
+        if (worst > 0.001) fprintf(stderr, "viol m=%u xi=%.4f %s%u %+.3f  x=(%.4g %.4g %.4g %.4g)\n", m, (double)m / pb->grid, scara_limit_name((scara_limit_kind_t)wk), wj + 1, worst, pb->xs[m][0], pb->xs[m][1], pb->xs[m][2], pb->xs[m][3]);
+    }
 }

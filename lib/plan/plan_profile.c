@@ -1,5 +1,6 @@
 /* plan_profile.c: the two forms of scara_profile_t (scara_plan.h): the phase map of the auto
- * method (gamma = gamma_f P7(xi), xi_dot = w(xi)) with its time table, and the time form. */
+ * method (gamma = gamma_f P7(xi), xi_dot = w(xi) = sqrt(v(xi))) with its time table, and the
+ * time form. */
 #include "plan_internal.h"
 
 #include <math.h>
@@ -39,7 +40,7 @@ void plan_phase_x(double gamma_f, const double p[4], double w, double w1, double
 
 void plan_profile_w(const scara_profile_t *prof, double xi, double w[3])
 {
-    double ders[PLAN_ORDERS][PLAN_MAX_P + 1];
+    double ders[PLAN_ORDERS][PLAN_MAX_P + 1], v[3];
     unsigned span = plan_find_span(prof->n_coef, prof->degree, prof->knots, xi);
     plan_basis_ders(span, prof->degree, prof->knots, xi, ders);
     for (unsigned k = 0; k < 3; ++k)
@@ -49,8 +50,9 @@ void plan_profile_w(const scara_profile_t *prof, double xi, double w[3])
         {
             acc += ders[k][j] * prof->coef[span - prof->degree + j];
         }
-        w[k] = acc;
+        v[k] = acc;
     }
+    plan_w_from_v(v, w, NULL);
 }
 
 double plan_profile_w0(const scara_profile_t *prof, double xi)
@@ -59,12 +61,12 @@ double plan_profile_w0(const scara_profile_t *prof, double xi)
     const unsigned span = plan_find_span(prof->n_coef, p, prof->knots, xi);
     double n[PLAN_MAX_P + 1];
     plan_basis_vals(span, p, prof->knots, xi, n);
-    double w = 0.0;
+    double v = 0.0;
     for (unsigned j = 0; j <= p; ++j)
     {
-        w += n[j] * prof->coef[span - p + j];
+        v += n[j] * prof->coef[span - p + j];
     }
-    return w;
+    return sqrt(v);
 }
 
 /* Time to go from xi = a to xi = b (within one table step of phase_times, at most an eighth

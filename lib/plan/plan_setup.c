@@ -121,49 +121,80 @@ void plan_adapt_knots(plan_t *pb, double *x)
             return;
         }
     }
-    /* refit: min sum (new(s) - old(s))^2 over the free coefficients, normal equations */
-    const unsigned nf = pb->n_free, ns = 8 * n;
-    double *ata = calloc((size_t)nf * nf, sizeof(double)), *atb = calloc(nf, sizeof(double));
-    if (ata == NULL || atb == NULL)
+    /* refit: min sum (new(s) - old(s))^2 over the free coefficients */
+    const unsigned ns = 8 * n;
+    double *sx = malloc(sizeof(double) * 2 * (ns + 1)), coef[SCARA_PLAN_MAX_COEF];
+    if (sx == NULL)
     {
-        free(ata);
-        free(atb);
         memcpy(pb->knots, old_knots, sizeof(double) * (n + p + 1));
         return;
     }
+    double *sy = sx + ns + 1;
     for (unsigned m = 0; m <= ns; ++m)
     {
-        double sv = (double)m / ns, bo[PLAN_ORDERS][PLAN_MAX_P + 1], bn[PLAN_ORDERS][PLAN_MAX_P + 1];
-        unsigned so = plan_find_span(n, p, old_knots, sv), sn = plan_find_span(n, p, pb->knots, sv);
-        plan_basis_ders(so, p, old_knots, sv, bo);
-        plan_basis_ders(sn, p, pb->knots, sv, bn);
-        double target = 0.0;
+        double sv = (double)m / ns, bo[PLAN_MAX_P + 1];
+        unsigned so = plan_find_span(n, p, old_knots, sv);
+        plan_basis_vals(so, p, old_knots, sv, bo);
+        sx[m] = sv;
+        sy[m] = 0.0;
         for (unsigned i = 0; i <= p; ++i)
         {
-            target += bo[0][i] * c[so - p + i];
+            sy[m] += bo[i] * c[so - p + i];
         }
+    }
+    if (!plan_fit_spline(pb, ns + 1, sx, sy, NULL, pb->lo, coef))
+    {
+        free(sx);
+        memcpy(pb->knots, old_knots, sizeof(double) * (n + p + 1));
+        return;
+    }
+    free(sx);
+    for (unsigned i = 0; i < pb->n_free; ++i)
+    {
+        x[i] = fmax(coef[pb->lo + i], PLAN_V_MIN);
+    }
+    grid_basis(pb);
+}
+
+int plan_fit_spline(const plan_t *pb, unsigned n_samples, const double *xi, const double *target,
+                    const double *weight, unsigned first, double *coef)
+{
+    const unsigned p = pb->p, n = pb->n_coef, nf = n - first;
+    double *ata = calloc((size_t)nf * nf + nf, sizeof(double));
+    if (ata == NULL)
+    {
+        return 0;
+    }
+    double *atb = ata + (size_t)nf * nf;
+    memcpy(coef, pb->coef, sizeof(double) * n);
+    for (unsigned m = 0; m < n_samples; ++m)
+    {
+        double bn[PLAN_MAX_P + 1];
+        const unsigned sn = plan_find_span(n, p, pb->knots, xi[m]);
+        plan_basis_vals(sn, p, pb->knots, xi[m], bn);
+        const double wt = weight != NULL ? weight[m] : 1.0;
+        double y = target[m];
         for (unsigned i = 0; i <= p; ++i)
         {
-            unsigned ci = sn - p + i;
-            if (ci < pb->lo || ci >= pb->lo + nf)
+            if (sn - p + i < first)
             {
-                target -= bn[0][i] * pb->coef[ci]; /* fixed coefficients move to the right side */
+                y -= bn[i] * coef[sn - p + i]; /* fixed coefficients move to the right side */
             }
         }
         for (unsigned a = 0; a <= p; ++a)
         {
-            unsigned ca = sn - p + a;
-            if (ca < pb->lo || ca >= pb->lo + nf)
+            const unsigned ca = sn - p + a;
+            if (ca < first)
             {
                 continue;
             }
-            atb[ca - pb->lo] += bn[0][a] * target;
+            atb[ca - first] += wt * bn[a] * y;
             for (unsigned b = 0; b <= p; ++b)
             {
-                unsigned cb = sn - p + b;
-                if (cb >= pb->lo && cb < pb->lo + nf)
+                const unsigned cb = sn - p + b;
+                if (cb >= first)
                 {
-                    ata[(size_t)(ca - pb->lo) * nf + (cb - pb->lo)] += bn[0][a] * bn[0][b];
+                    ata[(size_t)(ca - first) * nf + (cb - first)] += wt * bn[a] * bn[b];
                 }
             }
         }
@@ -199,13 +230,14 @@ void plan_adapt_knots(plan_t *pb, double *x)
         }
         atb[i] = sum / ata[(size_t)i * nf + i];
     }
+    int ok = 1;
     for (unsigned i = 0; i < nf; ++i)
     {
-        x[i] = fmax(atb[i], 1e-3);
+        coef[first + i] = atb[i];
+        ok = ok && isfinite(atb[i]);
     }
     free(ata);
-    free(atb);
-    grid_basis(pb);
+    return ok;
 }
 
 static void problem_free_grid(plan_t *pb)
@@ -222,6 +254,49 @@ static void problem_free_grid(plan_t *pb)
     pb->smp = NULL;
     pb->grad = NULL;
     pb->xs = pb->pv = NULL;
+}
+
+/* The projected coefficients at the phase grid's gammas: from the cache, or built into its
+ * older slot. */
+static scara_status_t grid_proj(plan_t *pb)
+{
+    for (unsigned c = 0; c < 2; ++c)
+    {
+        if (pb->proj_cache[c].pts != NULL && pb->proj_cache[c].grid == pb->grid)
+        {
+            pb->proj = pb->proj_cache[c].pts;
+            return SCARA_OK;
+        }
+    }
+    const unsigned c = pb->proj_cache[0].pts == NULL ? 0u : 1u;
+    /* slot 1 is the newer: move it to 0 and rebuild 1 */
+    if (c == 1 && pb->proj_cache[1].pts != NULL)
+    {
+        free(pb->proj_cache[0].pts);
+        pb->proj_cache[0] = pb->proj_cache[1];
+        pb->proj_cache[1].pts = NULL;
+    }
+    scara_proj_point_t *pts = malloc(sizeof(scara_proj_point_t) * pb->n_pts);
+    if (pts == NULL)
+    {
+        return SCARA_E_INTERNAL;
+    }
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        /* gamma may leave [0, gamma_f] by rounding at the ends */
+        const double g = fmin(fmax(pb->gamma_f * pb->pv[m][0], 0.0), pb->gamma_f);
+        scara_real_t gamma = g;
+        scara_status_t st = scara_proj_points(&pb->jpath, &gamma, 1, &pts[m], NULL);
+        if (st != SCARA_OK)
+        {
+            free(pts);
+            return st;
+        }
+    }
+    pb->proj_cache[c].grid = pb->grid;
+    pb->proj_cache[c].pts = pts;
+    pb->proj = pts;
+    return SCARA_OK;
 }
 
 /* (Re)build the constraint grid of `grid` intervals: basis, weights, constraint layout. The
@@ -250,7 +325,32 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
         pb->weight[m] = (m == 0 || m == grid ? 0.5 : 1.0) / (double)grid;
         plan_p7((double)m / (double)grid, pb->pv[m]);
     }
+    if (pb->phase && (grid_proj(pb) != SCARA_OK || plan_set_alloc(pb) != SCARA_OK))
+    {
+        return SCARA_E_INTERNAL;
+    }
+    for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
+    {
+        free(pb->di_local[j]);
+        pb->di_local[j] = NULL;
+        if (pb->phase && j < pb->pr->robot.n_joints)
+        {
+            pb->di_local[j] = malloc(sizeof(double) * pb->n_pts);
+            if (pb->di_local[j] == NULL)
+            {
+                return SCARA_E_INTERNAL;
+            }
+            for (unsigned m = 0; m < pb->n_pts; ++m)
+            {
+                pb->di_local[j][m] = 1.0;
+            }
+        }
+    }
     pb->block = pb->phase ? (pb->n_pts + 3 * pb->n_coef - 1) / (3 * pb->n_coef) : 1u;
+    if (getenv("PLAN_BLOCK") != NULL && pb->phase)
+    {
+        pb->block = (unsigned)atoi(getenv("PLAN_BLOCK"));
+    }
     pb->block = pb->block == 0 ? 1 : pb->block;
     pb->n_blocks = (pb->n_pts + pb->block - 1) / pb->block;
     pb->n_pairs = pb->n_groups * pb->n_blocks;
@@ -258,9 +358,12 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
     free(pb->sel);
     free(pb->mask);
     pb->sel = malloc(sizeof(unsigned) * (pb->n_pairs + 1));
+    free(pb->sel_pt);
+    pb->sel_pt = malloc(sizeof(unsigned) * (pb->n_pairs + 1));
+    pb->fixed_points = getenv("PLAN_FIXED") != NULL;
     pb->mask = calloc(pb->n_pairs + 1, 1);
     pb->cache_valid = 0;
-    return pb->sel != NULL && pb->mask != NULL ? SCARA_OK : SCARA_E_INTERNAL;
+    return pb->sel != NULL && pb->mask != NULL && pb->sel_pt != NULL ? SCARA_OK : SCARA_E_INTERNAL;
 }
 
 scara_status_t plan_setup(plan_t *pb)
@@ -269,6 +372,7 @@ scara_status_t plan_setup(plan_t *pb)
     const int thesis = pr->settings.method == SCARA_METHOD_THESIS;
     pb->gamma_f = pr->path.gamma_f;
     plan_problem_limits(pr, &pb->lim);
+    scara_proj_model(&pr->robot, pr->motors, &pb->pm);
     for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
     {
         for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
@@ -295,7 +399,7 @@ scara_status_t plan_setup(plan_t *pb)
     {
         pb->p = PLAN_AUTO_DEGREE;
         pb->n_coef = pb->opts->control_points;
-        pb->lo = 1; /* w(0) = 1: the time scale z carries the magnitude */
+        pb->lo = 0; /* every coefficient of v free: they carry the scale during a solve */
         pb->hi = 0;
         pb->phase = 1;
         unsigned inner = pb->n_coef - pb->p - 1;
@@ -336,7 +440,8 @@ scara_status_t plan_setup(plan_t *pb)
         }
     }
     pb->x_cached = calloc(pb->n_free + 1, sizeof(double));
-    if (pb->x_cached == NULL || plan_set_grid(pb, pr->settings.grid) != SCARA_OK)
+    pb->x_full = calloc(pb->n_free + 1, sizeof(double));
+    if (pb->x_cached == NULL || pb->x_full == NULL || plan_set_grid(pb, pr->settings.grid) != SCARA_OK)
     {
         plan_fail(pb->res, SCARA_E_INTERNAL, NAN, "planner: out of memory");
         return SCARA_E_INTERNAL;
@@ -349,8 +454,18 @@ void plan_free(plan_t *pb)
 {
     problem_free_grid(pb);
     free(pb->sel);
+    free(pb->sel_pt);
     free(pb->mask);
+    plan_set_free(pb);
+    for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
+    {
+        free(pb->di_local[j]);
+    }
     free(pb->x_cached);
+    free(pb->x_full);
+    free(pb->g_full);
+    free(pb->proj_cache[0].pts);
+    free(pb->proj_cache[1].pts);
 }
 
 /* Initial shape: auto, w = 1 (gamma = gamma_f P7(t / tf)); thesis, the smoothstep of degree

@@ -6,10 +6,65 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* The phase form's runs see the coefficients only (z held): its callbacks append z and drop
+ * the z column of the gradients. */
+static double objective_phase(unsigned n, const double *y, double *grad, void *data)
+{
+    plan_t *pb = data;
+    for (unsigned i = 0; i < n; ++i)
+    {
+        pb->x_full[i] = y[i] * pb->x_scale[i];
+    }
+    pb->x_full[n] = pb->z_fixed;
+    double gz[SCARA_PLAN_MAX_COEF + 1];
+    double f = plan_objective(n + 1, pb->x_full, grad != NULL ? gz : NULL, data);
+    for (unsigned i = 0; grad != NULL && i < n; ++i)
+    {
+        grad[i] = gz[i] * pb->x_scale[i] * pb->f_scale;
+    }
+    return f * pb->f_scale;
+}
+
+static void constraints_phase(unsigned m_con, double *result, unsigned n, const double *y, double *grad, void *data)
+{
+    plan_t *pb = data;
+    for (unsigned i = 0; i < n; ++i)
+    {
+        pb->x_full[i] = y[i] * pb->x_scale[i];
+    }
+    pb->x_full[n] = pb->z_fixed;
+    plan_constraints(m_con, result, n + 1, pb->x_full, grad != NULL ? pb->g_full : NULL, data);
+    for (unsigned c = 0; grad != NULL && c < m_con; ++c)
+    {
+        for (unsigned i = 0; i < n; ++i)
+        {
+            grad[(size_t)c * n + i] = pb->g_full[(size_t)c * (n + 1) + i] * pb->x_scale[i];
+        }
+    }
+}
+
+void plan_record_run(plan_t *pb, int code, unsigned evaluations, unsigned constraints, const double *x)
+{
+    scara_plan_result_t *res = pb->res;
+    if (res->n_solves < SCARA_PLAN_MAX_SOLVES)
+    {
+        res->solves[res->n_solves] = (scara_plan_solve_record_t){
+            code, evaluations, pb->round, pb->grid, constraints, plan_motion_time(pb, x) * pb->t_scale};
+    }
+    res->n_solves++;
+    if (getenv("PLAN_TRACE2"))
+    {
+        const double n = pb->n_free;
+        fprintf(stderr, "run: round %u grid %u m %u n %u evals %u -> %s work %.3g\n", pb->round, pb->grid, constraints,
+                pb->n_free, evaluations, nlopt_result_to_string((nlopt_result)code), evaluations * n * n * constraints);
+    }
+}
+
 /* One SLSQP run from x (overwritten with NLopt's result); recorded in res->solves. */
 static scara_status_t run_slsqp(plan_t *pb, double *x)
 {
-    const unsigned n = pb->n_free + 1;
+    /* the phase form's coefficients carry the time scale (z held); the time form's z is free */
+    const unsigned n = pb->phase ? pb->n_free : pb->n_free + 1;
     const unsigned m_con = plan_select_blocks(pb, x);
     nlopt_opt opt = nlopt_create(NLOPT_LD_SLSQP, n);
     if (opt == NULL)
@@ -19,28 +74,44 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
     double *lb = malloc(sizeof(double) * n), *ub = malloc(sizeof(double) * n);
     double *tol = malloc(sizeof(double) * m_con);
     scara_status_t st = SCARA_OK;
-    if (lb == NULL || ub == NULL || tol == NULL)
+    free(pb->g_full);
+    pb->g_full = pb->phase ? malloc(sizeof(double) * m_con * (pb->n_free + 1)) : NULL;
+    if (lb == NULL || ub == NULL || tol == NULL || (pb->phase && pb->g_full == NULL))
     {
         st = SCARA_E_INTERNAL;
         goto done;
     }
     for (unsigned i = 0; i < pb->n_free; ++i)
     {
-        /* phase: w > 0; thesis: Bernstein coefficients may leave [0, 1] (the curve stays in
+        /* phase: v > 0; thesis: Bernstein coefficients may leave [0, 1] (the curve stays in
          * [0, gamma_f] through gamma_d >= 0 on the grid), so only a loose box */
-        lb[i] = pb->phase ? 1e-3 : -5.0;
-        ub[i] = pb->phase ? 1e3 : 6.0;
+        lb[i] = pb->phase ? PLAN_V_MIN : -5.0;
+        ub[i] = pb->phase ? 1e6 : 6.0;
     }
-    lb[pb->n_free] = 1e-3 * x[pb->n_free];
-    ub[pb->n_free] = 1e3 * x[pb->n_free];
+    if (!pb->phase)
+    {
+        lb[pb->n_free] = 1e-3 * x[pb->n_free];
+        ub[pb->n_free] = 1e3 * x[pb->n_free];
+    }
+    pb->z_fixed = x[pb->n_free];
+    pb->f_scale = getenv("PLAN_FSCALE") != NULL ? atof(getenv("PLAN_FSCALE")) / plan_motion_time(pb, x) : 1.0;
+    /* phase: SLSQP sees y = x / x_scale, every coefficient in units of its start value */
+    double y[SCARA_PLAN_MAX_COEF + 1];
+    for (unsigned i = 0; i < n; ++i)
+    {
+        pb->x_scale[i] = pb->phase && getenv("PLAN_SCALE") != NULL ? fmax(x[i], 1e-3) : 1.0;
+        y[i] = x[i] / pb->x_scale[i];
+        lb[i] /= pb->x_scale[i];
+        ub[i] /= pb->x_scale[i];
+    }
     for (unsigned k = 0; k < m_con; ++k)
     {
         tol[k] = 1e-9;
     }
     double f = 0.0;
     if (nlopt_set_lower_bounds(opt, lb) < 0 || nlopt_set_upper_bounds(opt, ub) < 0 ||
-        nlopt_set_min_objective(opt, plan_objective, pb) < 0 ||
-        nlopt_add_inequality_mconstraint(opt, m_con, plan_constraints, pb, tol) < 0 ||
+        nlopt_set_min_objective(opt, pb->phase ? objective_phase : plan_objective, pb) < 0 ||
+        nlopt_add_inequality_mconstraint(opt, m_con, pb->phase ? constraints_phase : plan_constraints, pb, tol) < 0 ||
         nlopt_set_xtol_rel(opt, 1e-5) < 0 || nlopt_set_ftol_rel(opt, 1e-6) < 0 ||
         nlopt_set_maxeval(opt, (int)pb->opts->max_eval) < 0)
     {
@@ -49,15 +120,12 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
     }
     pb->cache_valid = 0;
     pb->cand_score = INFINITY;
-    nlopt_result how = nlopt_optimize(opt, x, &f);
-    scara_plan_result_t *res = pb->res;
-    if (res->n_solves < SCARA_PLAN_MAX_SOLVES)
+    nlopt_result how = nlopt_optimize(opt, y, &f);
+    for (unsigned i = 0; i < n; ++i)
     {
-        res->solves[res->n_solves] = (scara_plan_solve_record_t){
-            (int)how, (unsigned)nlopt_get_numevals(opt), pb->round, pb->grid, m_con,
-            plan_motion_time(pb, x) * pb->t_scale};
+        x[i] = y[i] * pb->x_scale[i];
     }
-    res->n_solves++;
+    plan_record_run(pb, (int)how, (unsigned)nlopt_get_numevals(opt), m_con, x);
 done:
     free(lb);
     free(ub);
@@ -91,6 +159,11 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best)
         plan_mark_blocks(pb, x); /* what the candidate ran into joins the next pass */
         const double z_opt = x[pb->n_free];
         double zf = plan_feasible_z(pb, x, z_opt);
+        if (getenv("PLAN_TRACE2"))
+        {
+            fprintf(stderr, "  cand %.5f stretched %.5f (best %.5f)\n", z_opt / zf * plan_motion_time(pb, x) * pb->t_scale,
+                    plan_motion_time(pb, x) * pb->t_scale, plan_motion_time(pb, best) * pb->t_scale);
+        }
         if (isfinite(zf) && plan_motion_time(pb, x) < plan_motion_time(pb, best))
         {
             memcpy(best, x, sizeof(double) * nx);
@@ -108,7 +181,8 @@ typedef struct
 {
     plan_t pb;
     double *x, *best; /* working point and best feasible point, n_free + 1 each */
-    unsigned coarse;  /* auto: the optimisation grid (ten points per coefficient) */
+    unsigned coarse;  /* the optimisation grid */
+    plan_hold_hits_t hits; /* where the last held-table check failed */
 } solve_t;
 
 static scara_status_t check_settings(const scara_plan_settings_t *opts, scara_plan_result_t *res)
@@ -164,7 +238,7 @@ static scara_status_t prepare(solve_t *s, double *t_velocity)
     {
         return out_of_memory(pb);
     }
-    s->coarse = pb->phase && 10 * pb->n_coef < pb->pr->settings.grid ? 10 * pb->n_coef : pb->pr->settings.grid;
+    s->coarse = pb->pr->settings.grid; /* both methods optimise on the task's grid */
     return SCARA_OK;
 }
 
@@ -186,7 +260,16 @@ static scara_status_t start(solve_t *s, double t_velocity)
     pb->t_scale = t_velocity > 1e-3 ? t_velocity : 1e-3;
     double z = opts->tf_init > 0 ? opts->tf_init / pb->t_scale : 1.0;
     s->x[pb->n_free] = z;
-    if (!(opts->tf_init > 0 && plan_grid_violation(pb, s->x) <= 0.0))
+    if (pb->phase && !(opts->tf_init > 0) && getenv("PLAN_NO_PP") == NULL && plan_phase_start(pb, s->x, 8))
+    {
+        if (getenv("PLAN_TRACE") != NULL)
+        {
+            plan_debug_violations(pb, s->x);
+        }
+        /* the phase-plane profile is (nearly) an upper bound of the speed: stretch from just below */
+        z = plan_feasible_z(pb, s->x, 0.98 * s->x[pb->n_free]);
+    }
+    else if (!(opts->tf_init > 0 && plan_grid_violation(pb, s->x) <= 0.0))
     {
         z = plan_feasible_z(pb, s->x, 1.0);
     }
@@ -201,7 +284,8 @@ static scara_status_t start(solve_t *s, double t_velocity)
                   prof.tf, scara_limit_name(pb->res->worst_limit), pb->res->worst_joint + 1, pb->res->worst_t);
         return SCARA_E_INFEASIBLE;
     }
-    pb->res->tf_start = z * pb->t_scale;
+    s->x[pb->n_free] = z;
+    pb->res->tf_start = plan_motion_time(pb, s->x) * pb->t_scale;
     memcpy(s->best, s->x, sizeof(double) * (pb->n_free + 1));
     return SCARA_OK;
 }
@@ -211,7 +295,7 @@ static scara_status_t optimise(solve_t *s)
 {
     plan_t *pb = &s->pb;
     const unsigned nx = pb->n_free + 1;
-    const unsigned n_adapt = pb->phase ? pb->opts->adapt_rounds : 0;
+    const unsigned n_adapt = pb->phase ? (getenv("PLAN_ADAPT") ? (unsigned)atoi(getenv("PLAN_ADAPT")) : pb->opts->adapt_rounds) : 0;
     for (unsigned a = 0; a <= n_adapt; ++a, ++pb->round)
     {
         if (a > 0)
@@ -225,7 +309,7 @@ static scara_status_t optimise(solve_t *s)
             }
             memcpy(s->best, s->x, sizeof(double) * nx);
         }
-        scara_status_t st = solve_round(pb, s->x, s->best);
+        scara_status_t st = pb->phase ? plan_exchange_round(pb, s->x, s->best) : solve_round(pb, s->x, s->best);
         if (st != SCARA_OK)
         {
             return st;
@@ -262,7 +346,7 @@ static int check_best(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS]
     scara_profile_t prof;
     double hold[SCARA_MAX_JOINTS];
     plan_profile_from(pb, s->best, &prof);
-    double worst_hold = plan_check_hold(pb, &prof, hold, res->peak_di_hold);
+    double worst_hold = plan_check_hold(pb, &prof, hold, res->peak_di_hold, &s->hits);
     double worst = -INFINITY;
     for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
     {
@@ -280,6 +364,12 @@ static int check_best(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS]
     if (worst <= tol && worst_hold <= tol)
     {
         return 1;
+    }
+    if (pb->phase && s->hits.n > 0)
+    {
+        /* a held-table excess of dI follows the smooth dI near it: cap that there */
+        plan_cap_di(pb, s->best, &s->hits, pb->opts->table_dt);
+        return 0;
     }
     for (unsigned j = 0; j < pb->pr->robot.n_joints; ++j)
     {
@@ -319,7 +409,7 @@ static int tighten_and_resolve(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MA
     {
         return 0;
     }
-    *st = solve_round(pb, s->x, s->best);
+    *st = pb->phase ? plan_exchange_round(pb, s->x, s->best) : solve_round(pb, s->x, s->best);
     return *st == SCARA_OK && to_task_grid(s);
 }
 

@@ -3,6 +3,7 @@
  * same bytes. */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
+#include <nlopt.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -205,6 +206,18 @@ static void render_plan_json(FILE *f, const char *name, const scara_plan_problem
         json_string(f, files->warnings[w]);
     }
     fprintf(f, "%s],\n", files->n_warnings ? "\n  " : "");
+    /* NLopt's own account of every SLSQP run */
+    fprintf(f, "  \"nlopt\": {\"algorithm\": \"%s\", \"runs\": [", nlopt_algorithm_name(NLOPT_LD_SLSQP));
+    const unsigned n_rec = res->n_solves < SCARA_PLAN_MAX_SOLVES ? res->n_solves : SCARA_PLAN_MAX_SOLVES;
+    for (unsigned r = 0; r < n_rec; ++r)
+    {
+        const scara_plan_solve_record_t *rec = &res->solves[r];
+        fprintf(f, "%s\n    {\"round\": %u, \"grid\": %u, \"constraints\": %u, \"evaluations\": %u, "
+                   "\"result\": \"%s\", \"code\": %d, \"tf\": %.9g}",
+                r ? "," : "", rec->round, rec->grid, rec->constraints, rec->evaluations,
+                nlopt_result_to_string((nlopt_result)rec->nlopt_result), rec->nlopt_result, rec->tf);
+    }
+    fprintf(f, "%s], \"runs_total\": %u},\n", n_rec ? "\n  " : "", res->n_solves);
     fprintf(f, "  \"active\": [");
     for (unsigned s = 0; s < res->n_spans; ++s)
     {
