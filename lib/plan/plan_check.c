@@ -152,6 +152,13 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             }
         }
     }
+    for (unsigned k = 0; record && k < SCARA_LIM_COUNT; ++k)
+    {
+        for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
+        {
+            res->excess[k][j] = viol[k][j];
+        }
+    }
     for (unsigned j = 0; j < nj; ++j)
     {
         double b = pb->lim.bound[SCARA_LIM_I_RMS][j];
@@ -163,6 +170,10 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
         {
             double r = sqrt(rms[j]) / b - 1.0;
             viol[SCARA_LIM_I_RMS][j] = r;
+            if (record)
+            {
+                res->excess[SCARA_LIM_I_RMS][j] = r;
+            }
             if (record && r > worst)
             {
                 res->worst_limit = SCARA_LIM_I_RMS;
@@ -300,4 +311,82 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
     free(volts);
     free(emf);
     return worst;
+}
+
+/* ---- caps on the smooth dI where the held table needs them (phase form) ---- */
+
+void plan_apply_caps(plan_t *pb)
+{
+    for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
+    {
+        if (pb->di_local[j] == NULL)
+        {
+            continue;
+        }
+        for (unsigned m = 0; m < pb->n_pts; ++m)
+        {
+            pb->di_local[j][m] = 1.0;
+        }
+    }
+    for (unsigned c = 0; c < pb->n_caps; ++c)
+    {
+        double *loc = pb->di_local[pb->caps[c].joint];
+        if (loc == NULL)
+        {
+            continue;
+        }
+        const unsigned m0 = (unsigned)floor(pb->caps[c].xi0 * pb->grid), m1 = (unsigned)ceil(pb->caps[c].xi1 * pb->grid);
+        for (unsigned m = m0; m <= m1 && m < pb->n_pts; ++m)
+        {
+            loc[m] = fmin(loc[m], pb->caps[c].factor);
+        }
+    }
+}
+
+void plan_cap_di(plan_t *pb, const double *x, const plan_hold_hits_t *hits, double dt)
+{
+    const double tol = pb->opts->tolerance;
+    (void)plan_grid_violation(pb, x); /* dI at every grid point */
+    /* time at every grid point: trapezoid on dt = dxi / w */
+    double *t = malloc(sizeof(double) * pb->n_pts);
+    if (t == NULL)
+    {
+        return;
+    }
+    plan_set_coef(pb, x);
+    const double tscale = x[pb->n_free] * pb->t_scale;
+    double w_prev = 0.0;
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        double w[3];
+        plan_phase_w(pb, m, w, NULL);
+        t[m] = m == 0 ? 0.0 : t[m - 1] + 0.5 * (tscale / w[0] + tscale / w_prev) / pb->grid;
+        w_prev = w[0];
+    }
+    for (unsigned h = 0; h < hits->n && pb->n_caps < PLAN_MAX_CAPS; ++h)
+    {
+        /* the held rate follows the smooth dI around the boundary (within a period or so): cap
+         * dI there, flat, below its present peak by the excess and a quarter more; the cap is
+         * kept in xi, so that every grid sees it */
+        const unsigned j = hits->joint[h];
+        const double b = plan_bound(pb, SCARA_LIM_DI, j);
+        double peak = 0.0, xi0 = 2.0, xi1 = -1.0;
+        for (unsigned m = 0; m < pb->n_pts; ++m)
+        {
+            if (fabs(t[m] - hits->t[h]) <= 1.5 * dt)
+            {
+                peak = fmax(peak, fabs(pb->smp[m].di[j]) / plan_point_bound(pb, SCARA_LIM_DI, j, m) *
+                                      plan_point_bound(pb, SCARA_LIM_DI, j, m) / b);
+                xi0 = fmin(xi0, (double)m / pb->grid);
+                xi1 = fmax(xi1, (double)m / pb->grid);
+            }
+        }
+        if (!(xi1 >= xi0))
+        {
+            continue;
+        }
+        pb->caps[pb->n_caps++] = (plan_cap_t){j, xi0, xi1, fmax(0.2, peak / (1.0 + 1.25 * hits->excess[h] + 0.5 * tol))};
+    }
+    free(t);
+    plan_apply_caps(pb);
 }

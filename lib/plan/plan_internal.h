@@ -7,6 +7,9 @@
  *   plan_problem.c   the NLP SLSQP sees: evaluation, constraints, objective, screening
  *   plan_setup.c     settings, path analysis, static feasibility, grids, knots, start shape
  *   plan_check.c     the dense check, the table, the held-table check
+ *   plan_phase.c     the phase-plane start of the auto method
+ *   plan_path.c      the path analysis and the static check (public, shared with the CLIs)
+ *   plan_gap.c       the gap to the K -> infinity extrapolation
  *   plan_solve.c     SLSQP rounds and scara_plan_solve
  */
 #ifndef PLAN_INTERNAL_H
@@ -23,6 +26,10 @@
 #define PLAN_BINDING 0.99 /* a limit "binds" where |value| >= 99 % of it */
 #define PLAN_V_MIN 1e-6 /* phase: lower bound of v's coefficients (v > 0 on [0, 1]) */
 #define PLAN_SELECT_FRACTION 0.3 /* a block enters a solve when its value reaches 30 % of the limit */
+/* phase form: SLSQP starts its quasi-Newton matrix at the identity; with tf of a few seconds
+ * and gradients of order tf / K per coefficient its first steps would be K times too short, so
+ * its objective is tf scaled to this at each run's start */
+#define PLAN_F_SCALE 100.0
 
 /* ---- B-splines (plan_bspline.c) ---- */
 
@@ -67,7 +74,15 @@ typedef struct
 {
     scara_limit_kind_t kind;
     unsigned joint;
-} plan_group_t; /* |v| <= bound for one limit of one joint */
+} plan_group_t;
+
+/* dI's bound times factor on [xi0, xi1] (where the held table needs a lower smooth dI). */
+#define PLAN_MAX_CAPS 128u
+typedef struct
+{
+    unsigned joint;
+    double xi0, xi1, factor;
+} plan_cap_t; /* |v| <= bound for one limit of one joint */
 
 #define PLAN_MAX_GROUPS (SCARA_LIM_COUNT * SCARA_MAX_JOINTS)
 
@@ -91,8 +106,7 @@ typedef struct
     double z_fixed;  /* phase: z during an SLSQP run, which sees the coefficients only */
     double *x_full;  /* phase: the run's point with z appended (n_free + 1) */
     double *g_full;  /* phase: gradients with the z column, m x (n_free + 1) */
-    double x_scale[SCARA_PLAN_MAX_COEF + 1]; /* SLSQP's variables are x / x_scale */
-    double f_scale; /* and its objective tf * f_scale */
+    double f_scale;  /* phase: SLSQP's objective is tf * f_scale (PLAN_F_SCALE at a run's start) */
     /* grid: points s_m = m / grid, m = 0..grid, and their basis */
     unsigned grid, n_pts;
     unsigned *span;
@@ -128,14 +142,9 @@ typedef struct
     /* screening: the (group, block) pairs given to SLSQP, those within reach of their limit at
      * the start of a solve; all of them when select_all is set */
     unsigned *sel, n_sel, n_pairs;
-    unsigned *sel_pt;    /* per selected pair: the grid point that stands for its block in a run */
-    int fixed_points;    /* a run's blocks are their points (sel_pt), not their maxima */
-    /* phase form (plan_exchange.c): the limits SLSQP sees, at points (group set_g[k], point
-     * set_m[k]); need[] the points to evaluate (the sub-sample first, n_sub of them) */
-    unsigned *set_g, *set_m, n_set, set_cap;
-    unsigned char *set_mark, *need_mark;
-    unsigned *need, n_need, n_sub;
     double *di_local[SCARA_MAX_JOINTS]; /* per grid point: factor on dI's bound (held-table caps) */
+    unsigned n_caps;
+    plan_cap_t caps[PLAN_MAX_CAPS];     /* those caps in xi (every grid applies them) */
     unsigned char *mask; /* pairs selected so far in this solve round (they stay selected) */
     int select_all;
 } plan_t;
@@ -166,15 +175,6 @@ void plan_mark_blocks(plan_t *pb, const double *x);
 /* The blocks for the next solve; returns the constraint count SLSQP will see. */
 unsigned plan_select_blocks(plan_t *pb, const double *x);
 
-void plan_debug_violations(plan_t *pb, const double *x);
-
-/* ---- the phase form's exchange solve (plan_exchange.c) ---- */
-
-scara_status_t plan_set_alloc(plan_t *pb);
-void plan_set_free(plan_t *pb);
-/* One solve round from best (feasible): SLSQP runs on growing point sets; best is replaced by
- * the fastest stretched result. */
-scara_status_t plan_exchange_round(plan_t *pb, double *x, double *best);
 /* Record an SLSQP run in res->solves (x: its result, coefficients then z). */
 void plan_record_run(plan_t *pb, int code, unsigned evaluations, unsigned constraints, const double *x);
 
@@ -226,5 +226,7 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
 /* Phase form: cap dI's bound locally (di_local) at the grid points near each hit, below the
  * value x has there. */
 void plan_cap_di(plan_t *pb, const double *x, const plan_hold_hits_t *hits, double dt);
+/* Fill di_local of the current grid from the caps. */
+void plan_apply_caps(plan_t *pb);
 
 #endif /* PLAN_INTERNAL_H */

@@ -12,16 +12,17 @@
 #include "plan_internal.h"
 
 #include <math.h>
-#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #define END_CAP_INTERVALS 2.0 /* the cap near the ends reaches this many knot intervals in */
 #define U_TOL 1e-4            /* relative resolution of the maximum-velocity curve */
+#define START_PASSES 4u       /* profile and fit, with the limits lowered where the fit exceeds them */
+#define START_DONE 0.02       /* a fit within 2 % of every limit is kept as it is */
 
-/* The interval [lo, hi] of gamma_dd that meets every limit at grid point m moving at gd
- * (gamma_ddd = 0; the joint range and the RMS are not in it). 0 if it is empty. */
-static int accel_bounds(const plan_t *pb, unsigned m, double gd, double *lo, double *hi)
+/* The interval [lo, hi] of gamma_dd that meets every limit, each scaled by f, at grid point m
+ * moving at gd (gamma_ddd = 0; the joint range and the RMS are not in it). 0 if empty. */
+static int accel_bounds(const plan_t *pb, unsigned m, double gd, double f, double *lo, double *hi)
 {
     scara_sample_t s0, s1;
     scara_proj_eval(&pb->pm, &pb->proj[m], gd, 0.0, 0.0, &s0, NULL);
@@ -35,7 +36,7 @@ static int accel_bounds(const plan_t *pb, unsigned m, double gd, double *lo, dou
         {
             continue;
         }
-        const double b = plan_bound(pb, kind, j);
+        const double b = f * plan_point_bound(pb, kind, j, m);
         const double v0 = plan_limit_value(&s0, kind, j, 0.0);
         const double a = plan_limit_value(&s1, kind, j, 0.0) - v0;
         if (fabs(a) <= 1e-12 * (fabs(v0) + b))
@@ -63,15 +64,15 @@ static int accel_bounds(const plan_t *pb, unsigned m, double gd, double *lo, dou
 
 /* The largest u = gamma_d^2 at grid point m for which some gamma_dd meets every limit
  * (bisection; the feasible speeds are taken to be an interval from rest). */
-static double max_velocity_sq(const plan_t *pb, unsigned m, double u_guess)
+static double max_velocity_sq(const plan_t *pb, unsigned m, double f, double u_guess)
 {
-    double lo, hi, a, b;
-    if (!accel_bounds(pb, m, 0.0, &a, &b))
+    double lo, hi;
+    if (!accel_bounds(pb, m, 0.0, f, &lo, &hi))
     {
         return 0.0;
     }
     double u_lo = 0.0, u_hi = u_guess > 0.0 ? u_guess : 1.0;
-    while (accel_bounds(pb, m, sqrt(u_hi), &lo, &hi))
+    while (accel_bounds(pb, m, sqrt(u_hi), f, &lo, &hi))
     {
         u_lo = u_hi;
         u_hi *= 4.0;
@@ -83,7 +84,7 @@ static double max_velocity_sq(const plan_t *pb, unsigned m, double u_guess)
     while (u_hi - u_lo > U_TOL * u_hi)
     {
         const double mid = 0.5 * (u_lo + u_hi);
-        if (accel_bounds(pb, m, sqrt(mid), &lo, &hi))
+        if (accel_bounds(pb, m, sqrt(mid), f, &lo, &hi))
         {
             u_lo = mid;
         }
@@ -95,116 +96,183 @@ static double max_velocity_sq(const plan_t *pb, unsigned m, double u_guess)
     return u_lo;
 }
 
-/* Fill x (free coefficients and z) with the phase-plane start on the current grid. 0 if the
- * profile is degenerate (no speed anywhere) or the fit fails; the caller keeps its shape. */
+typedef struct
+{
+    unsigned n;            /* points of the pass: every stride-th grid point and the last */
+    unsigned *pt;          /* their grid indices */
+    double *s, *xi, *u, *mvc, *target, *f, *r;
+} pass_t;
+
+/* The velocity-squared profile under the limits scaled by f: the maximum-velocity curve, then
+ * forward at the largest acceleration and backward at the smallest, both under the curve. */
+static void topp(const plan_t *pb, pass_t *ps)
+{
+    const unsigned n = ps->n;
+    double guess = 1.0;
+    for (unsigned k = 0; k < n; ++k)
+    {
+        ps->mvc[k] = max_velocity_sq(pb, ps->pt[k], ps->f[k], guess);
+        guess = ps->mvc[k] > 0.0 ? ps->mvc[k] : guess;
+    }
+    ps->u[0] = 0.0;
+    for (unsigned k = 0; k + 1 < n; ++k)
+    {
+        double lo, hi;
+        const double ds = ps->s[k + 1] - ps->s[k];
+        const double acc = accel_bounds(pb, ps->pt[k], sqrt(ps->u[k]), ps->f[k], &lo, &hi) ? hi : 0.0;
+        ps->u[k + 1] = fmin(ps->mvc[k + 1], fmax(0.0, ps->u[k] + 2.0 * ds * acc));
+    }
+    ps->u[n - 1] = 0.0;
+    for (unsigned k = n - 1; k-- > 0;)
+    {
+        double lo, hi;
+        const double ds = ps->s[k + 1] - ps->s[k];
+        const double dec = accel_bounds(pb, ps->pt[k + 1], sqrt(ps->u[k + 1]), ps->f[k + 1], &lo, &hi) ? lo : 0.0;
+        ps->u[k] = fmin(ps->u[k], fmax(0.0, ps->u[k + 1] - 2.0 * ds * dec));
+    }
+}
+
+/* v = xi_dot^2 = (gamma_d / (gamma_f P7'))^2 of the profile, capped near the ends (a ramp
+ * from a quarter of the value END_CAP_INTERVALS knot intervals in), fitted by the B-spline into
+ * coef. 0 if degenerate. */
+static int fit_profile(plan_t *pb, pass_t *ps, double *coef)
+{
+    const unsigned n = ps->n;
+    const double xc = END_CAP_INTERVALS / (double)(pb->n_coef - pb->p);
+    unsigned kc = 0;
+    while (kc < n && ps->xi[kc] < xc)
+    {
+        ++kc;
+    }
+    double peak = 0.0;
+    for (unsigned k = 0; k < n; ++k)
+    {
+        const double dp = pb->gamma_f * pb->pv[ps->pt[k]][1];
+        ps->target[k] = dp > 0.0 ? ps->u[k] / (dp * dp) : 0.0;
+        peak = fmax(peak, ps->target[k]);
+    }
+    if (!(peak > 0.0) || kc == 0 || 2 * kc >= n)
+    {
+        return 0;
+    }
+    const double v_start = ps->target[kc], v_end = ps->target[n - 1 - kc];
+    for (unsigned k = 0; k < kc; ++k)
+    {
+        const double r = ps->xi[k] / xc;
+        ps->target[k] = v_start * (0.25 + 0.75 * r);
+        ps->target[n - 1 - k] = v_end * (0.25 + 0.75 * r);
+    }
+    return plan_fit_spline(pb, n, ps->xi, ps->target, NULL, 0, coef) && coef[0] > 0.0;
+}
+
+/* x (coefficients, z) from fitted coefficients: v in units of its first one, z carrying that
+ * scale (xi_dot = sqrt(v) / (z t_scale)). */
+static void to_decision(plan_t *pb, const double *coef, double *x)
+{
+    const double c0 = coef[0];
+    for (unsigned i = 0; i < pb->n_coef; ++i)
+    {
+        pb->coef[i] = fmax(coef[i] / c0, PLAN_V_MIN);
+    }
+    for (unsigned i = 0; i < pb->n_free; ++i)
+    {
+        x[i] = pb->coef[pb->lo + i];
+    }
+    x[pb->n_free] = 1.0 / (sqrt(c0) * pb->t_scale);
+}
+
+/* Largest |value| / bound of x over the limits at each pass point, into ps->r; the maximum. */
+static double ratios(plan_t *pb, pass_t *ps, const double *x)
+{
+    plan_set_coef(pb, x);
+    const double tf = x[pb->n_free] * pb->t_scale;
+    double worst = 0.0;
+    for (unsigned k = 0; k < ps->n; ++k)
+    {
+        const unsigned m = ps->pt[k];
+        double xm[4];
+        scara_sample_t smp;
+        plan_point_x(pb, m, tf, xm);
+        scara_proj_eval(&pb->pm, &pb->proj[m], xm[1], xm[2], xm[3], &smp, NULL);
+        ps->r[k] = 0.0;
+        for (unsigned g = 0; g < pb->n_groups; ++g)
+        {
+            const scara_limit_kind_t kind = pb->groups[g].kind;
+            const unsigned j = pb->groups[g].joint;
+            if (kind != SCARA_LIM_Q)
+            {
+                ps->r[k] = fmax(ps->r[k], fabs(plan_limit_value(&smp, kind, j, 0.0)) / plan_point_bound(pb, kind, j, m));
+            }
+        }
+        worst = fmax(worst, ps->r[k]);
+    }
+    return worst;
+}
+
 int plan_phase_start(plan_t *pb, double *x, unsigned stride)
 {
-    /* every stride-th grid point, and the last */
-    const unsigned n = (pb->n_pts - 1 + stride - 1) / stride + 1;
-    double *mem = malloc(sizeof(double) * 5 * n);
-    unsigned *pt = malloc(sizeof(unsigned) * n);
-    if (mem == NULL || pt == NULL)
+    pass_t ps;
+    ps.n = (pb->n_pts - 1 + stride - 1) / stride + 1;
+    double *mem = malloc(sizeof(double) * 7 * ps.n);
+    ps.pt = malloc(sizeof(unsigned) * ps.n);
+    if (mem == NULL || ps.pt == NULL)
     {
         free(mem);
-        free(pt);
+        free(ps.pt);
         return 0;
     }
-    double *s = mem, *mvc = mem + n, *u = mem + 2 * n, *xi = mem + 3 * n, *target = mem + 4 * n;
-    for (unsigned m = 0; m < n; ++m)
+    ps.s = mem;
+    ps.xi = mem + ps.n;
+    ps.u = mem + 2 * ps.n;
+    ps.mvc = mem + 3 * ps.n;
+    ps.target = mem + 4 * ps.n;
+    ps.f = mem + 5 * ps.n;
+    ps.r = mem + 6 * ps.n;
+    for (unsigned k = 0; k < ps.n; ++k)
     {
-        pt[m] = m + 1 < n ? m * stride : pb->n_pts - 1;
-        s[m] = pb->gamma_f * pb->pv[pt[m]][0];
-        xi[m] = (double)pt[m] / (double)pb->grid;
+        ps.pt[k] = k + 1 < ps.n ? k * stride : pb->n_pts - 1;
+        ps.s[k] = pb->gamma_f * pb->pv[ps.pt[k]][0];
+        ps.xi[k] = (double)ps.pt[k] / (double)pb->grid;
+        ps.f[k] = 1.0;
     }
-    /* the maximum-velocity curve, each point bracketed from its neighbour's value */
-    double guess = 1.0;
-    for (unsigned m = 0; m < n; ++m)
-    {
-        mvc[m] = max_velocity_sq(pb, pt[m], guess);
-        guess = mvc[m] > 0.0 ? mvc[m] : guess;
-    }
-    /* forward at the largest acceleration, backward at the smallest, both under the curve */
-    u[0] = 0.0;
-    for (unsigned m = 0; m + 1 < n; ++m)
-    {
-        double lo, hi;
-        const double ds = s[m + 1] - s[m];
-        const double acc = accel_bounds(pb, pt[m], sqrt(u[m]), &lo, &hi) ? hi : 0.0;
-        u[m + 1] = fmin(mvc[m + 1], fmax(0.0, u[m] + 2.0 * ds * acc));
-    }
-    u[n - 1] = 0.0;
-    for (unsigned m = n - 1; m-- > 0;)
-    {
-        double lo, hi;
-        const double ds = s[m + 1] - s[m];
-        const double dec = accel_bounds(pb, pt[m + 1], sqrt(u[m + 1]), &lo, &hi) ? lo : 0.0;
-        u[m] = fmin(u[m], fmax(0.0, u[m + 1] - 2.0 * ds * dec));
-    }
-    /* xi_dot = gamma_d / (gamma_f P7'), capped near the ends */
-    const double h = 1.0 / (double)(pb->n_coef - pb->p); /* a knot interval (uniform knots) */
-    const double xc = END_CAP_INTERVALS * h;
-    const unsigned mc = (unsigned)ceil(xc * pb->grid / stride);
-    double peak = 0.0;
-    for (unsigned m = 0; m < n; ++m)
-    {
-        const double dp = pb->gamma_f * pb->pv[pt[m]][1];
-        target[m] = dp > 0.0 ? u[m] / (dp * dp) : 0.0; /* v = xi_dot^2 */
-        peak = fmax(peak, target[m]);
-    }
-    if (!(peak > 0.0) || mc == 0 || 2 * mc >= n)
-    {
-        free(mem);
-        free(pt);
-        return 0;
-    }
-    const double w_start = target[mc], w_end = target[n - 1 - mc];
-    for (unsigned m = 0; m < mc; ++m)
-    {
-        /* a ramp from a quarter of the capped value: the start needs some speed to be had */
-        const double r = xi[m] / xc;
-        target[m] = w_start * (0.25 + 0.75 * r);
-        target[n - 1 - m] = w_end * (0.25 + 0.75 * r);
-    }
+    /* the smooth fit overshoots the profile near its corners (where the limiting acceleration
+     * switches) and ignores gamma_ddd: lower the limits locally by what the fit exceeds, over a
+     * knot interval around it, and again */
+    const unsigned half = (unsigned)ceil((double)pb->grid / (double)(pb->n_coef - pb->p) / stride);
     double coef[SCARA_PLAN_MAX_COEF];
-    int ok = plan_fit_spline(pb, n, xi, target, NULL, 0, coef);
-    if (getenv("PLAN_TRACE") != NULL)
+    int ok = 0;
+    for (unsigned it = 0; it < START_PASSES; ++it)
     {
-        double t = 0.0;
-        for (unsigned m = 0; m + 1 < n; ++m)
+        topp(pb, &ps);
+        if (!fit_profile(pb, &ps, coef))
         {
-            t += 2.0 * (s[m + 1] - s[m]) / fmax(sqrt(u[m]) + sqrt(u[m + 1]), 1e-300);
+            break;
         }
-        fprintf(stderr, "pp: topp time %.5f\n", t);
-        FILE *f = fopen("/tmp/pp_trace.txt", "w");
-        for (unsigned m = 0; m < n; ++m)
+        ok = 1;
+        to_decision(pb, coef, x);
+        const double worst = ratios(pb, &ps, x);
+        if (worst <= 1.0 + START_DONE || it + 1 == START_PASSES)
         {
-            double v = 0.0, bn[PLAN_MAX_P + 1];
-            unsigned sp = plan_find_span(pb->n_coef, pb->p, pb->knots, xi[m]);
-            plan_basis_vals(sp, pb->p, pb->knots, xi[m], bn);
-            for (unsigned i = 0; i <= pb->p; ++i) v += bn[i] * coef[sp - pb->p + i];
-            fprintf(f, "%g %g %g %g %g\n", xi[m], s[m], u[m], target[m], v);
+            break;
         }
-        fclose(f);
-    }
-    if (ok)
-    {
-        /* v in units of its first coefficient; z carries that scale: xi_dot = sqrt(v) / (z t_scale) */
-        const double c0 = coef[0];
-        ok = c0 > 0.0;
-        for (unsigned i = 0; ok && i < pb->n_coef; ++i)
+        for (unsigned k = 0; k < ps.n; ++k)
         {
-            pb->coef[i] = fmax(coef[i] / c0, PLAN_V_MIN);
-        }
-        if (ok)
-        {
-            for (unsigned i = 0; i < pb->n_free; ++i)
+            double need = 1.0;
+            const unsigned k0 = k > half ? k - half : 0, k1 = k + half < ps.n ? k + half : ps.n - 1;
+            for (unsigned q = k0; q <= k1; ++q)
             {
-                x[i] = pb->coef[pb->lo + i];
+                need = fmax(need, ps.r[q]);
             }
-            x[pb->n_free] = 1.0 / (sqrt(c0) * pb->t_scale);
+            /* a third-order excess r needs the speed lower by r^(1/3), the second-order limits
+             * the profile follows by r^(2/3): the milder of the two for a first try */
+            ps.target[k] = ps.f[k] / pow(need, 2.0 / 3.0); /* scratch: the new factors */
+        }
+        for (unsigned k = 0; k < ps.n; ++k)
+        {
+            ps.f[k] = fmax(ps.target[k], 0.2);
         }
     }
     free(mem);
-    free(pt);
+    free(ps.pt);
     return ok;
 }

@@ -5,7 +5,6 @@
 #include "plan_internal.h"
 
 #include <math.h>
-#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -223,13 +222,6 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
         const plan_group_t *g = &pb->groups[gi];
         {
             unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
-            if (pb->fixed_points && !pb->select_all)
-            {
-                /* during a run each block is its point of largest value at the run's start: a
-                 * smooth constraint */
-                m0 = pb->sel_pt[q];
-                m1 = m0 + 1;
-            }
             unsigned arg = m0;
             double best = -INFINITY;
             for (unsigned m = m0; m < m1; ++m)
@@ -352,10 +344,6 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
             memcpy(pb->cand, x, sizeof(double) * n);
         }
     }
-    if (getenv("PLAN_TRACE") != NULL)
-    {
-        fprintf(stderr, "trace %u %d %.6f %+.3e\n", pb->evals, grad != NULL, plan_motion_time(pb, x) * pb->t_scale, worst);
-    }
     if (pb->opts->progress != NULL && grad != NULL)
     {
         scara_plan_progress_t pr = {pb->evals, pb->round, plan_motion_time(pb, x) * pb->t_scale, worst};
@@ -461,7 +449,7 @@ void plan_mark_blocks(plan_t *pb, const double *x)
             best = fmax(best, fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint])) /
                                   plan_point_bound(pb, g->kind, g->joint, m));
         }
-        if (best >= (getenv("PLAN_SEL") ? atof(getenv("PLAN_SEL")) : PLAN_SELECT_FRACTION))
+        if (best >= PLAN_SELECT_FRACTION)
         {
             pb->mask[pair] = 1;
         }
@@ -478,39 +466,8 @@ unsigned plan_select_blocks(plan_t *pb, const double *x)
     {
         if (pb->mask[pair])
         {
-            const unsigned gi = pair / pb->n_blocks, b = pair % pb->n_blocks;
-            const plan_group_t *g = &pb->groups[gi];
-            unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts, arg = m0;
-            double best = -INFINITY;
-            for (unsigned m = m0; m < m1; ++m)
-            {
-                const double v = fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint]));
-                if (v > best)
-                {
-                    best = v;
-                    arg = m;
-                }
-            }
-            pb->sel_pt[pb->n_sel] = arg;
             pb->sel[pb->n_sel++] = pair;
         }
     }
     return pb->n_sel + pb->n_rms + (pb->phase ? 0 : pb->n_blocks);
-}
-
-void plan_debug_violations(plan_t *pb, const double *x)
-{
-    pb->cache_valid = 0;
-    evaluate(pb, x, 0);
-    for (unsigned m = 0; m < pb->n_pts; m += 1)
-    {
-        double worst = -1; unsigned wk = 0, wj = 0;
-        for (unsigned g = 0; g < pb->n_groups; ++g)
-        {
-            const plan_group_t *gr = &pb->groups[g];
-            double v = fabs(plan_limit_value(&pb->smp[m], gr->kind, gr->joint, pb->lim.centre[gr->joint])) / plan_point_bound(pb, gr->kind, gr->joint, m) - 1;
-            if (v > worst) { worst = v; wk = gr->kind; wj = gr->joint; }
-        }
-        if (worst > 0.001) fprintf(stderr, "viol m=%u xi=%.4f %s%u %+.3f  x=(%.4g %.4g %.4g %.4g)\n", m, (double)m / pb->grid, scara_limit_name((scara_limit_kind_t)wk), wj + 1, worst, pb->xs[m][0], pb->xs[m][1], pb->xs[m][2], pb->xs[m][3]);
-    }
 }

@@ -29,10 +29,10 @@ void scara_plan_settings_default(scara_plan_settings_t *opts)
     opts->min_power = 5;
     opts->control_points = 60;
     opts->dense_factor = 10;
-    opts->tolerance = 1e-3;
+    opts->tolerance = SCARA_PLAN_TOLERANCE;
     opts->max_eval = 400;
     opts->max_rounds = 6;
-    opts->adapt_rounds = 1;
+    opts->adapt_rounds = 0;
 }
 
 void plan_fail(scara_plan_result_t *res, scara_status_t st, double gamma, const char *fmt, ...)
@@ -325,7 +325,7 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
         pb->weight[m] = (m == 0 || m == grid ? 0.5 : 1.0) / (double)grid;
         plan_p7((double)m / (double)grid, pb->pv[m]);
     }
-    if (pb->phase && (grid_proj(pb) != SCARA_OK || plan_set_alloc(pb) != SCARA_OK))
+    if (pb->phase && grid_proj(pb) != SCARA_OK)
     {
         return SCARA_E_INTERNAL;
     }
@@ -340,17 +340,10 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
             {
                 return SCARA_E_INTERNAL;
             }
-            for (unsigned m = 0; m < pb->n_pts; ++m)
-            {
-                pb->di_local[j][m] = 1.0;
-            }
         }
     }
+    plan_apply_caps(pb);
     pb->block = pb->phase ? (pb->n_pts + 3 * pb->n_coef - 1) / (3 * pb->n_coef) : 1u;
-    if (getenv("PLAN_BLOCK") != NULL && pb->phase)
-    {
-        pb->block = (unsigned)atoi(getenv("PLAN_BLOCK"));
-    }
     pb->block = pb->block == 0 ? 1 : pb->block;
     pb->n_blocks = (pb->n_pts + pb->block - 1) / pb->block;
     pb->n_pairs = pb->n_groups * pb->n_blocks;
@@ -358,12 +351,9 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
     free(pb->sel);
     free(pb->mask);
     pb->sel = malloc(sizeof(unsigned) * (pb->n_pairs + 1));
-    free(pb->sel_pt);
-    pb->sel_pt = malloc(sizeof(unsigned) * (pb->n_pairs + 1));
-    pb->fixed_points = getenv("PLAN_FIXED") != NULL;
     pb->mask = calloc(pb->n_pairs + 1, 1);
     pb->cache_valid = 0;
-    return pb->sel != NULL && pb->mask != NULL && pb->sel_pt != NULL ? SCARA_OK : SCARA_E_INTERNAL;
+    return pb->sel != NULL && pb->mask != NULL ? SCARA_OK : SCARA_E_INTERNAL;
 }
 
 scara_status_t plan_setup(plan_t *pb)
@@ -454,9 +444,7 @@ void plan_free(plan_t *pb)
 {
     problem_free_grid(pb);
     free(pb->sel);
-    free(pb->sel_pt);
     free(pb->mask);
-    plan_set_free(pb);
     for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
     {
         free(pb->di_local[j]);

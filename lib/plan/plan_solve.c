@@ -6,21 +6,18 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* The phase form's runs see the coefficients only (z held): its callbacks append z and drop
- * the z column of the gradients. */
+/* The phase form's runs see the coefficients only (z held, the coefficients carry the scale):
+ * its callbacks append z, drop the z column of the gradients and scale the objective. */
 static double objective_phase(unsigned n, const double *y, double *grad, void *data)
 {
     plan_t *pb = data;
-    for (unsigned i = 0; i < n; ++i)
-    {
-        pb->x_full[i] = y[i] * pb->x_scale[i];
-    }
+    memcpy(pb->x_full, y, sizeof(double) * n);
     pb->x_full[n] = pb->z_fixed;
     double gz[SCARA_PLAN_MAX_COEF + 1];
     double f = plan_objective(n + 1, pb->x_full, grad != NULL ? gz : NULL, data);
     for (unsigned i = 0; grad != NULL && i < n; ++i)
     {
-        grad[i] = gz[i] * pb->x_scale[i] * pb->f_scale;
+        grad[i] = gz[i] * pb->f_scale;
     }
     return f * pb->f_scale;
 }
@@ -28,18 +25,12 @@ static double objective_phase(unsigned n, const double *y, double *grad, void *d
 static void constraints_phase(unsigned m_con, double *result, unsigned n, const double *y, double *grad, void *data)
 {
     plan_t *pb = data;
-    for (unsigned i = 0; i < n; ++i)
-    {
-        pb->x_full[i] = y[i] * pb->x_scale[i];
-    }
+    memcpy(pb->x_full, y, sizeof(double) * n);
     pb->x_full[n] = pb->z_fixed;
     plan_constraints(m_con, result, n + 1, pb->x_full, grad != NULL ? pb->g_full : NULL, data);
     for (unsigned c = 0; grad != NULL && c < m_con; ++c)
     {
-        for (unsigned i = 0; i < n; ++i)
-        {
-            grad[(size_t)c * n + i] = pb->g_full[(size_t)c * (n + 1) + i] * pb->x_scale[i];
-        }
+        memcpy(&grad[(size_t)c * n], &pb->g_full[(size_t)c * (n + 1)], sizeof(double) * n);
     }
 }
 
@@ -52,12 +43,6 @@ void plan_record_run(plan_t *pb, int code, unsigned evaluations, unsigned constr
             code, evaluations, pb->round, pb->grid, constraints, plan_motion_time(pb, x) * pb->t_scale};
     }
     res->n_solves++;
-    if (getenv("PLAN_TRACE2"))
-    {
-        const double n = pb->n_free;
-        fprintf(stderr, "run: round %u grid %u m %u n %u evals %u -> %s work %.3g\n", pb->round, pb->grid, constraints,
-                pb->n_free, evaluations, nlopt_result_to_string((nlopt_result)code), evaluations * n * n * constraints);
-    }
 }
 
 /* One SLSQP run from x (overwritten with NLopt's result); recorded in res->solves. */
@@ -94,16 +79,7 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
         ub[pb->n_free] = 1e3 * x[pb->n_free];
     }
     pb->z_fixed = x[pb->n_free];
-    pb->f_scale = getenv("PLAN_FSCALE") != NULL ? atof(getenv("PLAN_FSCALE")) / plan_motion_time(pb, x) : 1.0;
-    /* phase: SLSQP sees y = x / x_scale, every coefficient in units of its start value */
-    double y[SCARA_PLAN_MAX_COEF + 1];
-    for (unsigned i = 0; i < n; ++i)
-    {
-        pb->x_scale[i] = pb->phase && getenv("PLAN_SCALE") != NULL ? fmax(x[i], 1e-3) : 1.0;
-        y[i] = x[i] / pb->x_scale[i];
-        lb[i] /= pb->x_scale[i];
-        ub[i] /= pb->x_scale[i];
-    }
+    pb->f_scale = PLAN_F_SCALE / plan_motion_time(pb, x);
     for (unsigned k = 0; k < m_con; ++k)
     {
         tol[k] = 1e-9;
@@ -120,11 +96,7 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
     }
     pb->cache_valid = 0;
     pb->cand_score = INFINITY;
-    nlopt_result how = nlopt_optimize(opt, y, &f);
-    for (unsigned i = 0; i < n; ++i)
-    {
-        x[i] = y[i] * pb->x_scale[i];
-    }
+    nlopt_result how = nlopt_optimize(opt, x, &f);
     plan_record_run(pb, (int)how, (unsigned)nlopt_get_numevals(opt), m_con, x);
 done:
     free(lb);
@@ -159,11 +131,6 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best)
         plan_mark_blocks(pb, x); /* what the candidate ran into joins the next pass */
         const double z_opt = x[pb->n_free];
         double zf = plan_feasible_z(pb, x, z_opt);
-        if (getenv("PLAN_TRACE2"))
-        {
-            fprintf(stderr, "  cand %.5f stretched %.5f (best %.5f)\n", z_opt / zf * plan_motion_time(pb, x) * pb->t_scale,
-                    plan_motion_time(pb, x) * pb->t_scale, plan_motion_time(pb, best) * pb->t_scale);
-        }
         if (isfinite(zf) && plan_motion_time(pb, x) < plan_motion_time(pb, best))
         {
             memcpy(best, x, sizeof(double) * nx);
@@ -238,7 +205,9 @@ static scara_status_t prepare(solve_t *s, double *t_velocity)
     {
         return out_of_memory(pb);
     }
-    s->coarse = pb->pr->settings.grid; /* both methods optimise on the task's grid */
+    /* auto: optimise on a coarse grid first (ten points per coefficient), then check and
+     * stretch on the task's grid */
+    s->coarse = pb->phase && 10 * pb->n_coef < pb->pr->settings.grid ? 10 * pb->n_coef : pb->pr->settings.grid;
     return SCARA_OK;
 }
 
@@ -260,18 +229,27 @@ static scara_status_t start(solve_t *s, double t_velocity)
     pb->t_scale = t_velocity > 1e-3 ? t_velocity : 1e-3;
     double z = opts->tf_init > 0 ? opts->tf_init / pb->t_scale : 1.0;
     s->x[pb->n_free] = z;
-    if (pb->phase && !(opts->tf_init > 0) && getenv("PLAN_NO_PP") == NULL && plan_phase_start(pb, s->x, 8))
-    {
-        if (getenv("PLAN_TRACE") != NULL)
-        {
-            plan_debug_violations(pb, s->x);
-        }
-        /* the phase-plane profile is (nearly) an upper bound of the speed: stretch from just below */
-        z = plan_feasible_z(pb, s->x, 0.98 * s->x[pb->n_free]);
-    }
-    else if (!(opts->tf_init > 0 && plan_grid_violation(pb, s->x) <= 0.0))
+    if (!(opts->tf_init > 0 && plan_grid_violation(pb, s->x) <= 0.0))
     {
         z = plan_feasible_z(pb, s->x, 1.0);
+    }
+    if (pb->phase && !(opts->tf_init > 0))
+    {
+        /* the phase-plane start, stretched from just below its own scale (it is nearly an upper
+         * bound of the speed), if it is faster than the smoothstep stretched */
+        double *y = pb->cand;
+        memcpy(y, s->x, sizeof(double) * (pb->n_free + 1));
+        if (plan_phase_start(pb, y, 8))
+        {
+            const double zy = plan_feasible_z(pb, y, 0.98 * y[pb->n_free]);
+            s->x[pb->n_free] = z;
+            if (isfinite(zy) && (!isfinite(z) || plan_motion_time(pb, y) < plan_motion_time(pb, s->x)))
+            {
+                memcpy(s->x, y, sizeof(double) * (pb->n_free + 1));
+                z = zy;
+            }
+        }
+        plan_set_coef(pb, s->x);
     }
     if (!isfinite(z))
     {
@@ -295,7 +273,7 @@ static scara_status_t optimise(solve_t *s)
 {
     plan_t *pb = &s->pb;
     const unsigned nx = pb->n_free + 1;
-    const unsigned n_adapt = pb->phase ? (getenv("PLAN_ADAPT") ? (unsigned)atoi(getenv("PLAN_ADAPT")) : pb->opts->adapt_rounds) : 0;
+    const unsigned n_adapt = pb->phase ? pb->opts->adapt_rounds : 0;
     for (unsigned a = 0; a <= n_adapt; ++a, ++pb->round)
     {
         if (a > 0)
@@ -309,7 +287,7 @@ static scara_status_t optimise(solve_t *s)
             }
             memcpy(s->best, s->x, sizeof(double) * nx);
         }
-        scara_status_t st = pb->phase ? plan_exchange_round(pb, s->x, s->best) : solve_round(pb, s->x, s->best);
+        scara_status_t st = solve_round(pb, s->x, s->best);
         if (st != SCARA_OK)
         {
             return st;
@@ -409,7 +387,7 @@ static int tighten_and_resolve(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MA
     {
         return 0;
     }
-    *st = pb->phase ? plan_exchange_round(pb, s->x, s->best) : solve_round(pb, s->x, s->best);
+    *st = solve_round(pb, s->x, s->best);
     return *st == SCARA_OK && to_task_grid(s);
 }
 

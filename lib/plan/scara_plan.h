@@ -82,6 +82,13 @@ typedef enum
     SCARA_METHOD_THESIS = 1 /* "thesis": the thesis's polynomial family (model.md sec. 7) */
 } scara_method_t;
 
+/* The one tolerance on every limit (relative, 1e-3 = 0.1 %): a plan is accepted when no limit
+ * is exceeded by more than this on the check grid and on the held table, and an accepted plan
+ * that exceeds one by less says so in its warnings (plan.json and scara-plan's stderr). The
+ * default of scara_plan_settings_t.tolerance; the simulator's verdict on a replayed plan uses
+ * the same constant. */
+#define SCARA_PLAN_TOLERANCE 1e-3
+
 /* How to plan: the task file's "planner" section and the solver's own knobs, in one struct.
  * scara_plan_settings_default gives the values a task file gets when it says nothing. */
 typedef struct
@@ -98,7 +105,7 @@ typedef struct
     double i_headroom;
     unsigned control_points; /* auto: number of B-spline coefficients, 10..SCARA_PLAN_MAX_COEF */
     unsigned dense_factor;   /* the check grid is this many times finer (>= 10) */
-    double tolerance;        /* accepted violation on the check grid, relative (1e-3 = 0.1 %) */
+    double tolerance;        /* accepted violation, relative; default SCARA_PLAN_TOLERANCE */
     unsigned max_eval;       /* objective evaluations per solve round */
     unsigned max_rounds;     /* tightening restarts */
     unsigned adapt_rounds;   /* auto: solves on knots moved to the last solution */
@@ -165,6 +172,10 @@ typedef struct
      * (SCARA_NO_LIMIT when not enforced; for q the half-width of [q_min, q_max]). */
     double peak[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
     double limit[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
+    /* Per limit kind and joint, on the check grid: the worst |value| / limit - 1 (q: against
+     * [q_min, q_max]; I_rms: the RMS); -INFINITY when not enforced. Positive up to the
+     * tolerance in an accepted plan, which then warns. */
+    double excess[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
     unsigned n_spans;
     scara_plan_span_t spans[SCARA_PLAN_MAX_SPANS];
     unsigned n_solves; /* SLSQP runs, in order (the first SCARA_PLAN_MAX_SOLVES are recorded) */
@@ -229,6 +240,31 @@ typedef struct
 scara_status_t scara_plan_static_check(const scara_plan_problem_t *problem, const scara_jpath_t *jpath,
                                        const scara_plan_path_info_t *info, scara_plan_static_t *out);
 
+/* ---- how far from its own optimum: refinement in the number of coefficients ------------- */
+
+#define SCARA_PLAN_GAP_LEVELS 3u
+
+/* A plan's gap to its own K -> infinity extrapolation (auto method): the problem planned with
+ * K = control_points and with 4/3 and 5/3 of it coefficients, and t_f(K) = tf_inf + C K^-p
+ * through the three (p and tf_inf from the three equations). */
+typedef struct
+{
+    scara_status_t status;                 /* SCARA_OK, or the first level's failure */
+    char message[360];
+    unsigned k[SCARA_PLAN_GAP_LEVELS];     /* coefficients per level, the settings' first */
+    double tf[SCARA_PLAN_GAP_LEVELS];      /* s */
+    double wall_s[SCARA_PLAN_GAP_LEVELS];
+    int monotone;    /* tf decreases with K: the model fits; otherwise tf_inf is the smallest tf */
+    double tf_inf;   /* s */
+    double p, c;
+    double gap;      /* tf[0] / tf_inf - 1 */
+} scara_plan_gap_t;
+
+/* Plan the problem at the three levels and extrapolate. The settings' method must be
+ * SCARA_METHOD_AUTO (else SCARA_E_ARG). Costs three plans (the finer ones slower); work arrays
+ * as scara_plan_solve, plus one result (about 30 KB) on the heap. */
+scara_status_t scara_plan_gap(const scara_plan_problem_t *problem, scara_plan_gap_t *gap);
+
 /* Every limit at one time of a finished plan: value, limit and violation |v| / limit - 1 per
  * kind and joint (I_rms excluded). For the CLI's outputs and for tests. */
 typedef struct
@@ -263,7 +299,7 @@ typedef enum
     SCARA_PLAN_N_FILES
 } scara_plan_file_index_t;
 
-#define SCARA_PLAN_MAX_WARNINGS 4u
+#define SCARA_PLAN_MAX_WARNINGS 8u
 
 typedef struct
 {

@@ -161,14 +161,68 @@ static void render_trajectory_csv(FILE *f, const scara_plan_problem_t *pr, const
     }
 }
 
+/* The unit of a limit of joint j (scara_rrp's joint 3 is prismatic). */
+static const char *unit(const scara_plan_problem_t *pr, scara_limit_kind_t k, unsigned j)
+{
+    static const char *const rev[SCARA_LIM_COUNT] = {"V", "A", "A/s", "rad/s", "rad/s^2", "rad/s^3", "rad", "A"};
+    static const char *const lin[SCARA_LIM_COUNT] = {"V", "A", "A/s", "m/s", "m/s^2", "m/s^3", "m", "A"};
+    return pr->robot.model == SCARA_MODEL_RRP && j == 2 ? lin[k] : rev[k];
+}
+
+/* An accepted plan may exceed a limit by up to the tolerance (check grid or held table): say
+ * which, for which joint, and by how much. */
+static void tolerance_warnings(const scara_plan_problem_t *pr, const scara_plan_result_t *res,
+                               scara_plan_files_t *files)
+{
+    const double tol = pr->settings.tolerance;
+    for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
+    {
+        for (unsigned j = 0; j < pr->robot.n_joints && files->n_warnings < SCARA_PLAN_MAX_WARNINGS; ++j)
+        {
+            const double e = res->excess[k][j];
+            if (!(e > 0.0 && isfinite(e)))
+            {
+                continue;
+            }
+            if (k == SCARA_LIM_Q)
+            {
+                snprintf(files->warnings[files->n_warnings++], sizeof files->warnings[0],
+                         "q of joint %u leaves [q_min, q_max] by %.3g %% of its half-width on the check grid, "
+                         "within the tolerance of %.3g %%",
+                         j + 1, 100.0 * e, 100.0 * tol);
+                continue;
+            }
+            const char *u = unit(pr, (scara_limit_kind_t)k, j);
+            snprintf(files->warnings[files->n_warnings++], sizeof files->warnings[0],
+                     "%s of joint %u exceeds its limit by %.3g %% on the check grid (peak %.6g %s, limit %.6g %s), "
+                     "within the tolerance of %.3g %%",
+                     scara_limit_name((scara_limit_kind_t)k), j + 1, 100.0 * e, res->peak[k][j], u, res->limit[k][j],
+                     u, 100.0 * tol);
+        }
+    }
+    for (unsigned j = 0; j < pr->robot.n_joints && files->n_warnings < SCARA_PLAN_MAX_WARNINGS; ++j)
+    {
+        const double b = res->limit[SCARA_LIM_DI][j];
+        if (isfinite(b) && b > 0.0 && res->peak_di_hold[j] > b)
+        {
+            snprintf(files->warnings[files->n_warnings++], sizeof files->warnings[0],
+                     "dI of joint %u exceeds its limit by %.3g %% on the held table (%.6g A/s, limit %.6g A/s), "
+                     "within the tolerance of %.3g %%",
+                     j + 1, 100.0 * (res->peak_di_hold[j] / b - 1.0), res->peak_di_hold[j], b, 100.0 * tol);
+        }
+    }
+}
+
 /* A joint that needs voltage to stay put at the end (gravity on scara_rrp's axis 3) drops when
  * the drive falls to 0 V after the table: say so. */
-static void find_warnings(const scara_plan_problem_t *pr, const scara_jpath_t *jp, const scara_profile_t *prof,
+static void find_warnings(const scara_plan_problem_t *pr, const scara_jpath_t *jp, const scara_plan_result_t *res,
                           scara_plan_files_t *files)
 {
+    const scara_profile_t *prof = &res->profile;
     scara_plan_point_t end;
     scara_plan_point(pr, jp, prof, prof->tf, &end);
     files->n_warnings = 0;
+    tolerance_warnings(pr, res, files);
     for (unsigned j = 0; j < pr->robot.n_joints && files->n_warnings < SCARA_PLAN_MAX_WARNINGS; ++j)
     {
         if (fabs(end.sample.u[j]) > 1e-3)
@@ -312,7 +366,7 @@ scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *p
         free(codes);
         return fail(files, st, "encoding the voltage table");
     }
-    find_warnings(pr, &jp, &res->profile, files);
+    find_warnings(pr, &jp, res, files);
     files->n_samples = ns;
     for (unsigned i = 0; i < SCARA_PLAN_N_FILES; ++i)
     {
