@@ -107,13 +107,16 @@ done:
 }
 
 /* One solve round from best: SLSQP, then its best iterate stretched in time until the grid
- * holds replaces best if it is faster; again (up to 6 passes) while the stretch shows that a
- * block left out by the screening became binding. */
-static scara_status_t solve_round(plan_t *pb, double *x, double *best)
+ * holds replaces best if it is faster; again (up to passes) while the stretch shows that a
+ * block left out by the screening became binding. A round after a tightening starts near its
+ * optimum: PLAN_PASSES_TIGHTEN passes (more gain little and cost as much as the first round). */
+#define PLAN_PASSES 6u
+#define PLAN_PASSES_TIGHTEN 4u
+static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned passes)
 {
     const unsigned nx = pb->n_free + 1;
     memset(pb->mask, 0, pb->n_pairs);
-    for (unsigned pass = 0; pass < 6; ++pass)
+    for (unsigned pass = 0; pass < passes; ++pass)
     {
         memcpy(x, best, sizeof(double) * nx);
         scara_status_t st = run_slsqp(pb, x);
@@ -287,7 +290,7 @@ static scara_status_t optimise(solve_t *s)
             }
             memcpy(s->best, s->x, sizeof(double) * nx);
         }
-        scara_status_t st = solve_round(pb, s->x, s->best);
+        scara_status_t st = solve_round(pb, s->x, s->best, PLAN_PASSES);
         if (st != SCARA_OK)
         {
             return st;
@@ -387,7 +390,7 @@ static int tighten_and_resolve(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MA
     {
         return 0;
     }
-    *st = solve_round(pb, s->x, s->best);
+    *st = solve_round(pb, s->x, s->best, PLAN_PASSES_TIGHTEN);
     return *st == SCARA_OK && to_task_grid(s);
 }
 
@@ -420,6 +423,55 @@ static scara_status_t not_converged(const solve_t *s)
                   res->worst_t);
     }
     return SCARA_E_NOT_CONVERGED;
+}
+
+/* Both checks of best, values only: 1 if each is within half the tolerance. */
+static int checks_pass(solve_t *s, scara_profile_t *prof)
+{
+    plan_t *pb = &s->pb;
+    double hold[SCARA_MAX_JOINTS], viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
+    plan_profile_from(pb, s->best, prof);
+    return plan_check_hold(pb, prof, hold, NULL, NULL) <= 0.5 * pb->opts->tolerance &&
+           plan_check_dense(pb, prof, pb->res->dense_grid, viol, 0) <= 0.5 * pb->opts->tolerance;
+}
+
+/* Last resort when the rounds could not make the held table (or the check grid) hold: stretch
+ * best in time until both do (a slower motion steps its voltage less between samples). 1 if a
+ * stretch up to 2^10 passes. */
+static int stretch_for_hold(solve_t *s)
+{
+    plan_t *pb = &s->pb;
+    const double z0 = s->best[pb->n_free];
+    double lo = z0, hi = z0;
+    scara_profile_t *prof = malloc(sizeof *prof);
+    if (prof == NULL)
+    {
+        return 0;
+    }
+    int ok = 0;
+    for (unsigned k = 0; k < 10 && !ok; ++k)
+    {
+        lo = hi;
+        hi *= 2.0;
+        s->best[pb->n_free] = hi;
+        ok = checks_pass(s, prof);
+    }
+    for (unsigned it = 0; ok && it < 12; ++it)
+    {
+        const double mid = 0.5 * (lo + hi);
+        s->best[pb->n_free] = mid;
+        if (checks_pass(s, prof))
+        {
+            hi = mid;
+        }
+        else
+        {
+            lo = mid;
+        }
+    }
+    s->best[pb->n_free] = ok ? hi : z0;
+    free(prof);
+    return ok;
 }
 
 static scara_status_t solve_steps(solve_t *s)
@@ -459,6 +511,11 @@ static scara_status_t solve_steps(solve_t *s)
             }
             break;
         }
+    }
+    if (!accepted && stretch_for_hold(s))
+    {
+        double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
+        accepted = check_best(s, viol);
     }
     res->rounds = pb->round;
     res->iterations = pb->evals;
