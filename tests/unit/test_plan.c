@@ -161,6 +161,109 @@ static void test_plan_profile_ShouldBeAtRestAtBothEndsAndMonotone(void)
     TEST_ASSERT_TRUE(fabs(x[1]) < 1e-9 && fabs(x[2]) < 1e-5);
 }
 
+
+static void test_plan_ShouldRecordEveryNloptRunAndItsEvaluations(void)
+{
+    load("thesis_spiral_torque");
+    static scara_plan_result_t res;
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
+    TEST_ASSERT_TRUE(res.n_solves >= 1 && res.n_solves <= SCARA_PLAN_MAX_SOLVES);
+    unsigned sum = 0;
+    for (unsigned r = 0; r < res.n_solves; ++r)
+    {
+        /* NLopt's own codes: > 0 is a success of some kind (a stop on ftol, xtol or maxeval) */
+        TEST_ASSERT_TRUE(res.solves[r].nlopt_result > 0);
+        TEST_ASSERT_TRUE(res.solves[r].evaluations > 0 && res.solves[r].constraints > 0);
+        sum += res.solves[r].evaluations;
+    }
+    /* every objective evaluation the planner counts is one NLopt counted */
+    TEST_ASSERT_EQUAL_UINT(res.iterations, sum);
+    static scara_plan_files_t files;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_render("t", &g_task.problem, &res, &files));
+    TEST_ASSERT_NOT_NULL(strstr(files.file[SCARA_PLAN_FILE_JSON].data, "\"nlopt\": {\"algorithm\""));
+    TEST_ASSERT_NOT_NULL(strstr(files.file[SCARA_PLAN_FILE_JSON].data, "\"evaluations\": "));
+    scara_plan_files_free(&files);
+}
+
+static void test_plan_render_ShouldWarnWhenAnAcceptedPlanExceedsALimitWithinTheTolerance(void)
+{
+    load("thesis_spiral_torque");
+    static scara_plan_result_t res;
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
+    TEST_ASSERT_EQUAL_DOUBLE(SCARA_PLAN_TOLERANCE, g_task.problem.settings.tolerance);
+    static scara_plan_files_t files;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_render("t", &g_task.problem, &res, &files));
+    for (unsigned w = 0; w < files.n_warnings; ++w)
+    {
+        /* an accepted plan within every limit says nothing about limits */
+        TEST_ASSERT_NULL(strstr(files.warnings[w], "exceeds"));
+    }
+    scara_plan_files_free(&files);
+    /* the same plan had it peaked 0.05 % over I_max of joint 2 (still within the tolerance) */
+    res.excess[SCARA_LIM_I][1] = 0.5 * SCARA_PLAN_TOLERANCE;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_render("t", &g_task.problem, &res, &files));
+    int found = 0;
+    for (unsigned w = 0; w < files.n_warnings; ++w)
+    {
+        found |= strstr(files.warnings[w], "I of joint 2 exceeds its limit by 0.05 %") != NULL;
+    }
+    TEST_ASSERT_TRUE_MESSAGE(found, files.n_warnings ? files.warnings[0] : "no warning");
+    TEST_ASSERT_NOT_NULL(strstr(files.file[SCARA_PLAN_FILE_JSON].data, "I of joint 2 exceeds"));
+    scara_plan_files_free(&files);
+}
+
+static void test_plan_path_analyse_ShouldGiveTheHoldCurrentOfTheVerticalAxis(void)
+{
+    load("thesis_rrp");
+    scara_jpath_t jp;
+    scara_plan_path_info_t info;
+    scara_plan_static_t rest;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_path_analyse(&g_task.problem, 2000, &jp, &info));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_static_check(&g_task.problem, &jp, &info, &rest));
+    /* joint 3 holds m3 g through its gear: I = m3 g / (N Kt); joints 1 and 2 need nothing */
+    const scara_robot_t *rb = &g_task.problem.robot;
+    const scara_motor_t *m3 = &g_task.problem.motors[2];
+    TEST_ASSERT_DOUBLE_WITHIN(1e-12, rb->m3 * rb->g / (m3->gear * m3->kt), rest.hold_current[2]);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-12, 0.0, rest.hold_current[0]);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-12, (rb->m3 * rb->g + rb->fs[2]) / (m3->gear * m3->kt), rest.breakaway_current[2]);
+    /* the velocity-only time converges with the scan: 2000 and 20000 intervals agree to 1e-5 */
+    scara_plan_path_info_t fine;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_path_analyse(&g_task.problem, 20000, &jp, &fine));
+    TEST_ASSERT_DOUBLE_WITHIN(1e-5 * fine.t_velocity, fine.t_velocity, info.t_velocity);
+    TEST_ASSERT_TRUE(info.t_velocity > 0.0 && info.min_abs_sin_q2 > 0.05);
+}
+
+static void test_plan_path_analyse_ShouldRefuseAnUnreachablePathNamingGamma(void)
+{
+    load("line");
+    const scara_real_t p0[3] = {SCARA_R(0.3), 0, 0}, p1[3] = {SCARA_R(0.6), 0, 0};
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_path_init_line(&g_task.problem.path, p0, p1, 1));
+    scara_jpath_t jp;
+    scara_plan_path_info_t info;
+    TEST_ASSERT_EQUAL_INT(SCARA_E_UNREACHABLE, scara_plan_path_analyse(&g_task.problem, 1000, &jp, &info));
+    TEST_ASSERT_DOUBLE_WITHIN(2e-3, 0.21, info.fail_gamma);
+    TEST_ASSERT_NOT_NULL(strstr(info.message, "gamma"));
+}
+
+static void test_plan_gap_ShouldExtrapolateBelowEveryLevel(void)
+{
+    load("thesis_spiral_torque");
+    static scara_plan_gap_t gap;
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_gap(&g_task.problem, &gap), gap.message);
+    TEST_ASSERT_EQUAL_UINT(60, gap.k[0]);
+    TEST_ASSERT_EQUAL_UINT(80, gap.k[1]);
+    TEST_ASSERT_EQUAL_UINT(100, gap.k[2]);
+    for (unsigned l = 0; l < SCARA_PLAN_GAP_LEVELS; ++l)
+    {
+        TEST_ASSERT_TRUE(gap.tf_inf <= gap.tf[l] * (1.0 + 1e-12));
+    }
+    TEST_ASSERT_DOUBLE_WITHIN(1e-12, gap.tf[0] / gap.tf_inf - 1.0, gap.gap);
+    printf("thesis_spiral_torque: gap %+.3f %% (t_f %.6f %.6f %.6f s, monotone %d)\n", 100.0 * gap.gap, gap.tf[0],
+           gap.tf[1], gap.tf[2], gap.monotone);
+    g_task.problem.settings.method = SCARA_METHOD_THESIS;
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_plan_gap(&g_task.problem, &gap));
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -168,5 +271,10 @@ int main(void)
     RUN_TEST(test_plan_ShouldRefuseAnUnreachablePathNamingGamma);
     RUN_TEST(test_plan_ShouldCallTooSmallACurrentLimitInfeasibleNamingIt);
     RUN_TEST(test_plan_profile_ShouldBeAtRestAtBothEndsAndMonotone);
+    RUN_TEST(test_plan_ShouldRecordEveryNloptRunAndItsEvaluations);
+    RUN_TEST(test_plan_render_ShouldWarnWhenAnAcceptedPlanExceedsALimitWithinTheTolerance);
+    RUN_TEST(test_plan_path_analyse_ShouldGiveTheHoldCurrentOfTheVerticalAxis);
+    RUN_TEST(test_plan_path_analyse_ShouldRefuseAnUnreachablePathNamingGamma);
+    RUN_TEST(test_plan_gap_ShouldExtrapolateBelowEveryLevel);
     return UNITY_END();
 }

@@ -1,7 +1,7 @@
 /* scara-plan: plan the fastest motion along a task's path and write the voltage table.
  *
  * usage: scara-plan TASK.json -o OUTDIR [--method auto|thesis] [--grid M] [--control-points K]
- *                   [--quiet]
+ *                   [--quiet] [--gap]
  * Writes OUTDIR/plan.json, table.vtab, table.csv, trajectory.csv (each replaced atomically;
  * nothing is written unless planning succeeded). Progress goes to stderr.
  */
@@ -25,11 +25,13 @@ static void usage(FILE *f)
 {
     fprintf(f,
             "usage: scara-plan TASK.json -o OUTDIR [--method auto|thesis] [--grid M]\n"
-            "                  [--control-points K] [--quiet]\n"
+            "                  [--control-points K] [--quiet] [--gap]\n"
             "Plans the minimum-time motion along the task's path under its limits and writes\n"
             "OUTDIR/plan.json, table.vtab (voltage table, lib/vtab/README.md), table.csv and\n"
             "trajectory.csv. --method and --grid override the task's planner section;\n"
             "--control-points sets the B-spline size of the auto method (default 60).\n"
+            "--gap also plans with 4/3 and 5/3 of the coefficients and prints the plan's gap to\n"
+            "its own K -> infinity extrapolation (auto method; three plans).\n"
             "exit codes: 0 planned, 1 usage, 2 invalid task file, 3 path refused (unreachable or\n"
             "near-singular), 4 infeasible limits, 5 not converged, 6 I/O error\n");
 }
@@ -91,6 +93,7 @@ int main(int argc, char **argv)
     long grid = 0;
     long control_points = -1;
     progress_ctx_t pctx = {0, 0};
+    int want_gap = 0;
     for (int i = 1; i < argc; ++i)
     {
         const char *a = argv[i];
@@ -118,6 +121,10 @@ int main(int argc, char **argv)
         else if (strcmp(a, "--quiet") == 0)
         {
             pctx.quiet = 1;
+        }
+        else if (strcmp(a, "--gap") == 0)
+        {
+            want_gap = 1;
         }
         else if (a[0] != '-' && task_file == NULL)
         {
@@ -236,6 +243,22 @@ int main(int argc, char **argv)
                "table %u x %u samples at %.4g s\n",
                task.name, method_name, tf, res.tf_start, res.iterations, res.wall_s, res.dense_grid,
                100.0 * res.max_violation_dense, n, files.n_samples, dt);
+    }
+    if (code == CLI_OK && want_gap)
+    {
+        static scara_plan_gap_t gap;
+        opts->progress = NULL;
+        if (scara_plan_gap(pr, &gap) != SCARA_OK)
+        {
+            fprintf(stderr, "scara-plan: --gap: %s\n", gap.message);
+            code = exit_code(gap.status);
+        }
+        else
+        {
+            printf("%s: gap %+.3f %% to t_f(K -> inf) = %.6f s (K = %u, %u, %u: t_f = %.6f, %.6f, %.6f s; %s)\n",
+                   task.name, 100.0 * gap.gap, gap.tf_inf, gap.k[0], gap.k[1], gap.k[2], gap.tf[0], gap.tf[1],
+                   gap.tf[2], gap.monotone ? "power law" : "not a power law in K: the shortest level");
+        }
     }
     return code;
 }
