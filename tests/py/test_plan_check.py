@@ -101,6 +101,19 @@ def test_shipped_task_plans_and_passes_the_check(task_file, plans):
     assert limits, "no limit was checked"
 
 
+CORPUS_GOOD = sorted((ROOT / "tests" / "data" / "tasks" / "good").glob("*.json"))
+
+
+@pytest.mark.parametrize("task_file", CORPUS_GOOD, ids=lambda p: p.stem)
+def test_corpus_task_plans_and_passes_the_check(task_file, tmp_path):
+    """Every valid task of the corpus plans (its checks passing: exit 0) and its outputs pass
+    the independent check, whatever the method and settings it asks for."""
+    outdir = tmp_path / "out"
+    proc = run_plan(task_file, outdir)
+    assert proc.returncode == CLI_OK, f"{task_file.name}: exit {proc.returncode}: {proc.stderr}"
+    assert_passes(task_file, outdir)
+
+
 def test_thesis_method_plans_passes_and_is_slower_than_auto(plans):
     task = TASK_DIR / "thesis_spiral.json"
     thesis = planned(plans, "thesis_spiral", "--method", "thesis")

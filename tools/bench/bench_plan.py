@@ -21,11 +21,22 @@
    t_f(K) = t_f_inf + C K^-p, with p and t_f_inf solved from the three finest levels (three
    equations, three unknowns; least squares over all levels if those are not monotone).
 
-Everything takes ~1-3 minutes at the planner's current speed (limit: ~5 minutes).
+4. Old and new side by side (--old REV, default OLD_REV: the planner before the projected model
+   and the phase-plane start): REV's scara-plan is built from `git archive` into
+   build/bench/old-REV, then per shipped task both plan alternately, best of BEST_OF wall times
+   each, t_f and the ratio; with --callgrind also the instruction counts of both on
+   thesis_spiral (valgrind --tool=callgrind, the figure that does not depend on the machine's
+   load).
+5. The gap sweep: `scara-plan --gap` (t_f at K = 60, 80, 100 and t_f(K) = t_f_inf + C K^-p)
+   on every shipped and corpus task (tests/data/tasks/good), the gap of the default to its own
+   extrapolation, and the worst.
+
+Everything takes ~5-10 minutes (--quick: sections 1, 2 and 4 only).
 """
 
 import argparse
 import json
+import re
 import os
 import subprocess
 import sys
@@ -47,6 +58,12 @@ except ImportError:  # not installed into the venv: use the source tree
     from scara_ref.task import load_task
 
 TOPPRA_N = 5000  # grid intervals (5001 gridpoints)
+OLD_REV = "b4c4fe2"  # the planner before issue 9 (scara_eval in its loops, smoothstep start)
+BEST_OF = 3
+CORPUS = ROOT / "tests" / "data" / "tasks" / "good"
+# scara-plan --gap's line (tools/cli/scara_plan.c)
+GAP_LINE = re.compile(r"gap ([+-][\d.]+) % to t_f\(K -> inf\) = ([\d.]+) s \(K = (\d+), (\d+), (\d+): "
+                      r"t_f = ([\d.]+), ([\d.]+), ([\d.]+) s; (.*)\)")
 PATH_SAMPLES = 4001  # points of q(gamma) for the spline
 LEVELS = (20, 30, 40, 60, 80)
 PLAN_TIMEOUT = 300
@@ -239,9 +256,111 @@ def bench_refinement(tmp, extra_grid, default_k):
               "extrapolation is only indicative)")
 
 
+# ---- 4. old and new side by side ----------------------------------------------------------
+
+
+def build_old(rev):
+    """scara-plan of git revision rev, built once into build/bench/old-<rev>; its path or None."""
+    where = ROOT / "build" / "bench" / f"old-{rev}"
+    binary = where / "build" / "bin" / "scara-plan"
+    if binary.exists():
+        return binary
+    where.mkdir(parents=True, exist_ok=True)
+    try:
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(where)], input=archive, check=True)
+        subprocess.run(["make", "-s", "-C", str(where), "build/bin/scara-plan"], capture_output=True, check=True,
+                       timeout=900)
+    except (subprocess.CalledProcessError, subprocess.TimeoutExpired, FileNotFoundError) as err:
+        print(f"could not build {rev}: {err}")
+        return None
+    return binary
+
+
+def plan_with(binary, task_file, outdir, *args):
+    t0 = time.perf_counter()
+    proc = subprocess.run([str(binary), str(task_file), "-o", str(outdir), "--quiet", *map(str, args)],
+                          capture_output=True, text=True, timeout=PLAN_TIMEOUT)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        return None, wall
+    return json.loads((Path(outdir) / "plan.json").read_text()), wall
+
+
+def instructions(binary, task_file, outdir):
+    """Instructions executed by one plan (callgrind), or None without valgrind."""
+    out = Path(outdir) / "callgrind.out"
+    try:
+        proc = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", str(binary),
+                               str(task_file), "-o", str(outdir), "--quiet"], capture_output=True, text=True,
+                              timeout=1800)
+    except FileNotFoundError:
+        return None
+    for line in proc.stderr.splitlines():
+        if "refs:" in line:
+            return int(line.split()[-1].replace(",", ""))
+    return None
+
+
+def bench_old_new(tmp, rev, callgrind):
+    section(f"old ({rev}) and new side by side: best of {BEST_OF}, alternating")
+    old = build_old(rev)
+    if old is None:
+        return
+    print(f"{'task':22s} {'t_f old':>9s} {'t_f new':>9s} {'d t_f':>8s} {'wall old':>9s} {'wall new':>9s} "
+          f"{'old/new':>8s} {'planner old/new':>16s}")
+    for task_file in sorted(TASKS.glob("*.json")):
+        best = {"old": (None, np.inf, np.inf), "new": (None, np.inf, np.inf)}
+        for _ in range(BEST_OF):
+            for name, binary in (("old", old), ("new", PLAN)):
+                plan, wall = plan_with(binary, task_file, tmp / f"on_{name}")
+                if plan is not None and wall < best[name][1]:
+                    best[name] = (plan, wall, min(best[name][2], plan["wall_s"]))
+        po, pn = best["old"][0], best["new"][0]
+        if po is None or pn is None:
+            print(f"{task_file.stem:22s} {'FAILED' if po is None else po['tf']:>9} {'FAILED' if pn is None else pn['tf']:>9}")
+            continue
+        print(f"{task_file.stem:22s} {po['tf']:9.5f} {pn['tf']:9.5f} {100 * (pn['tf'] / po['tf'] - 1):+7.3f}% "
+              f"{best['old'][1]:9.3f} {best['new'][1]:9.3f} {best['old'][1] / best['new'][1]:8.2f} "
+              f"{best['old'][2] / best['new'][2]:16.2f}")
+    if callgrind:
+        task_file = TASKS / "thesis_spiral.json"
+        io, inew = instructions(old, task_file, tmp / "cg_old"), instructions(PLAN, task_file, tmp / "cg_new")
+        if io and inew:
+            print(f"thesis_spiral instructions (callgrind, the whole scara-plan process): old {io / 1e9:.3f} G, "
+                  f"new {inew / 1e9:.3f} G, ratio {io / inew:.2f}")
+
+
+# ---- 5. the gap sweep ---------------------------------------------------------------------
+
+
+def bench_gap_sweep(tmp):
+    section("gap of the default (K = 60) to its own K -> infinity extrapolation, every shipped and corpus task")
+    files = sorted(TASKS.glob("*.json")) + sorted(CORPUS.glob("*.json"))
+    worst = (None, -np.inf)
+    print(f"{'task':32s} {'t_f(60)':>9s} {'t_f(80)':>9s} {'t_f(100)':>9s} {'t_f inf':>9s} {'gap':>8s}  fit")
+    for task_file in files:
+        proc = subprocess.run([str(PLAN), str(task_file), "-o", str(tmp / "gap"), "--quiet", "--gap"],
+                              capture_output=True, text=True, timeout=3 * PLAN_TIMEOUT)
+        line = next((ln for ln in proc.stdout.splitlines() if ": gap " in ln), None)
+        if proc.returncode != 0 or line is None:
+            msg = (proc.stderr.strip().splitlines() or [""])[-1]
+            print(f"{task_file.stem:32s} {'not planned':>9s}  ({msg})")
+            continue
+        m = GAP_LINE.search(line)
+        gap, tf_inf, tfs = float(m.group(1)), float(m.group(2)), [float(m.group(k)) for k in (6, 7, 8)]
+        fit = "power law" if m.group(9) == "power law" else "shortest level"
+        print(f"{task_file.stem:32s} {tfs[0]:9.5f} {tfs[1]:9.5f} {tfs[2]:9.5f} {tf_inf:9.5f} {gap:+7.3f}%  {fit}")
+        if gap > worst[1]:
+            worst = (task_file.stem, gap)
+    print(f"worst gap: {worst[1]:+.3f} % ({worst[0]})")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description="scara-plan benchmark (prints only)")
-    ap.add_argument("--quick", action="store_true", help="skip the refinement study")
+    ap.add_argument("--quick", action="store_true", help="skip the refinement study and the gap sweep")
+    ap.add_argument("--old", default=OLD_REV, help="the revision to compare with (default %(default)s)")
+    ap.add_argument("--callgrind", action="store_true", help="instruction counts of old and new (slow)")
     ap.add_argument("--grid", type=int, default=10000,
                     help="one extra refinement run at the finest K with this --grid (0: none)")
     args = ap.parse_args(argv)
@@ -255,11 +374,13 @@ def main(argv=None):
         results = bench_methods(tmp)
         auto_plan, auto_wall = results[("thesis_spiral_torque", "auto")]
         bench_toppra(auto_plan, auto_wall)
+        bench_old_new(tmp, args.old, args.callgrind)
         if not args.quick:
             default = results[("thesis_spiral", "auto")][0]
             # the default control-point count: the size of the default run's profile
             default_k = len(default["profile"]["coef"]) if default else None
             bench_refinement(tmp, args.grid, default_k)
+            bench_gap_sweep(tmp)
     print(f"\nbench_plan: {time.perf_counter() - start:.1f} s in all")
     return 0
 
