@@ -25,7 +25,10 @@ ARM_SIZE := arm-none-eabi-size
 WARN := -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wdouble-promotion \
         -Wstrict-prototypes -Wmissing-prototypes -Wundef -Wcast-align -Wswitch-enum
 CSTD := -std=c11
-INC  := -Ilib/core -Ilib/vtab -Ilib/task -Ilib/plan -Ilib/sim -Itools/cli -Itests/unit -I$(UNITY_DIR)/src
+INC  := -Ilib/core -Ilib/vtab -Ilib/task -Ilib/plan -Ilib/sim -Itools/cli
+# Only test sources see the test support headers and Unity (never a library object).
+TEST_INC := -Itests/unit -I$(UNITY_DIR)/src
+inc_for = $(INC) $(if $(filter tests/%,$(1)),$(TEST_INC))
 UNITY_DEFS := -DUNITY_SUPPORT_64  # doubles are on in the bundled unity_config.h
 
 # Tests mix double reference arithmetic with scara_real_t on purpose: no conversion warnings.
@@ -44,7 +47,17 @@ CORE_SRC := $(sort $(wildcard lib/core/*.c) $(wildcard lib/vtab/*.c))
 # Host-only modules, each with its one external library: task reader (cJSON), planner
 # (NLopt), simulator (SUNDIALS CVODE).
 TASK_SRC := $(sort $(wildcard lib/task/*.c) $(wildcard lib/plan/*.c) $(wildcard lib/sim/*.c))
-HOST_LIBS := -lnlopt -lsundials_cvode -lsundials_nvecserial -lcjson -lm
+# The host modules' libraries through pkg-config (Debian 12 ships nlopt.pc and libcjson.pc);
+# SUNDIALS 6.4 on Debian 12 has no .pc file (CMake config only), so its two libraries are
+# named here unless a sundials-cvode.pc appears.
+PKG_CONFIG ?= pkg-config
+pc_or = $(shell $(PKG_CONFIG) --exists $(1) 2>/dev/null && $(PKG_CONFIG) --$(2) $(1) || echo $(3))
+DEP_CFLAGS := $(call pc_or,nlopt libcjson,cflags,)
+NLOPT_LIBS := $(call pc_or,nlopt,libs,-lnlopt)
+CJSON_LIBS := $(call pc_or,libcjson,libs,-lcjson)
+SUNDIALS_LIBS := $(call pc_or,sundials-cvode sundials-nvecserial,libs,-lsundials_cvode -lsundials_nvecserial)
+HOST_LIBS := $(NLOPT_LIBS) $(SUNDIALS_LIBS) $(CJSON_LIBS) -lm
+INC += $(DEP_CFLAGS)
 
 # Unity suites: every tests/unit/test_*.c; the core ones also run in float.
 UNIT_TESTS  := $(notdir $(basename $(wildcard tests/unit/test_*.c)))
@@ -64,6 +77,9 @@ help:
 	@echo "make bench         benchmarks (not tests): kernel vs NumPy, planner vs toppra, CAN upload"
 	@echo "make firmware      the Cortex-M4 drive image, with flash and RAM"
 	@echo "make fuzz          libFuzzer budgets (FUZZ_SECONDS=N) on drive frames and the table reader"
+	@echo "make asan-tools    the programs built with ASan + UBSan in build/asan/bin (make test runs them)"
+	@echo "make install       libraries, headers, programs, pkg-config files, the Python reference"
+	@echo "                   (PREFIX=/usr/local, DESTDIR= for a staging folder)"
 	@echo "make clean         remove build/"
 
 deps:
@@ -78,10 +94,10 @@ $(BUILD)/obj/%/unity.o: $(UNITY_DIR)/src/unity.c
 	$(CC) $(CSTD) -O1 -g $(UNITY_DEFS) $(if $(filter asan,$*),$(LDFLAGS_asan)) -c $< -o $@
 
 define variant_rules
-$(BUILD)/obj/$(1)/%.o: %.c $(wildcard lib/*/*.h) $(wildcard tests/unit/*.h)
+$(BUILD)/obj/$(1)/%.o: %.c $(wildcard lib/*/*.h tests/unit/*.h tools/cli/*.h)
 	@mkdir -p $$(@D)
 	@echo "  CC [$(1)] $$<"
-	$(Q)$(CC) $(CFLAGS_$(1)) $$(call warn_for,$$<) $(UNITY_DEFS) $(INC) -c $$< -o $$@
+	$(Q)$(CC) $(CFLAGS_$(1)) $$(call warn_for,$$<) $(UNITY_DEFS) $$(call inc_for,$$<) $$(EXTRA_INC) -c $$< -o $$@
 endef
 $(foreach v,host float asan,$(eval $(call variant_rules,$(v))))
 
@@ -101,19 +117,38 @@ $(LIB_SO): $(call obj,host,$(CORE_SRC) $(TASK_SRC) tests/shim/scara_probe.c)
 	@mkdir -p $(@D)
 	$(CC) -shared -o $@ $^ $(HOST_LIBS)
 
-# Every tools/cli/scara_<name>.c is a program build/bin/scara-<name>; the other .c files in
-# tools/cli are helpers linked into every program.
-TOOL_SRCS := $(sort $(wildcard tools/cli/scara_*.c) $(wildcard tools/bench/scara_*.c))
+# Every tools/cli/scara_<name>.c is a program build/bin/scara-<name> (installed by `make
+# install`), every tools/bench/scara_<name>.c a benchmark program build/bench/scara-<name>
+# (not installed); the other .c files in tools/cli are helpers linked into every program.
+# Each program also has an ASan + UBSan build, build/asan/bin/scara-<name>, on which the tests
+# run the programs' error paths (a leak there would turn a documented exit code into 1).
+TOOL_SRCS := $(sort $(wildcard tools/cli/scara_*.c))
+BENCH_SRCS := $(sort $(wildcard tools/bench/scara_*.c))
 CLI_SUPPORT := $(filter-out tools/cli/scara_%.c,$(wildcard tools/cli/*.c))
-tool_bin = $(BUILD)/bin/$(subst _,-,$(notdir $(basename $(1))))
+LIB_A_asan := $(BUILD)/lib/asan/libscara.a
+prog_name = $(subst _,-,$(notdir $(basename $(1))))
+tool_bin = $(BUILD)/bin/$(call prog_name,$(1))
+# $(1) source, $(2) program, $(3) variant, $(4) library archive
 define tool_rule
-$(call tool_bin,$(1)): $(call obj,host,$(1) $(CLI_SUPPORT)) $(LIB_A)
+$(2): $(call obj,$(3),$(1) $(CLI_SUPPORT)) $(4)
 	@mkdir -p $$(@D)
 	@echo "  LD $$@"
-	$(Q)$(CC) -o $$@ $$(filter-out %.a,$$^) $$(filter %.a,$$^) $(HOST_LIBS)
+	$(Q)$(CC) $(LDFLAGS_$(3)) -o $$@ $$(filter-out %.a,$$^) $$(filter %.a,$$^) $(HOST_LIBS)
 endef
-$(foreach s,$(TOOL_SRCS),$(eval $(call tool_rule,$(s))))
+$(foreach s,$(TOOL_SRCS),$(eval $(call tool_rule,$(s),$(call tool_bin,$(s)),host,$(LIB_A))))
+$(foreach s,$(TOOL_SRCS),$(eval $(call tool_rule,$(s),$(BUILD)/asan/bin/$(call prog_name,$(s)),asan,$(LIB_A_asan))))
+$(foreach s,$(BENCH_SRCS),$(eval $(call tool_rule,$(s),$(BUILD)/bench/$(call prog_name,$(s)),host,$(LIB_A))))
 TOOLS := $(foreach s,$(TOOL_SRCS),$(call tool_bin,$(s)))
+ASAN_TOOLS := $(foreach s,$(TOOL_SRCS),$(BUILD)/asan/bin/$(call prog_name,$(s)))
+BENCH_BINS := $(foreach s,$(BENCH_SRCS),$(BUILD)/bench/$(call prog_name,$(s)))
+
+$(LIB_A_asan): $(call obj,asan,$(CORE_SRC) $(TASK_SRC))
+	@mkdir -p $(@D)
+	rm -f $@ && ar rcs $@ $^
+
+.PHONY: asan-tools bench-bins
+asan-tools: $(ASAN_TOOLS)
+bench-bins: $(BENCH_BINS)
 
 tools: $(TOOLS)
 
@@ -134,6 +169,10 @@ $(BUILD)/tests/asan/%: $(BUILD)/obj/asan/tests/unit/%.o $(call obj,asan,$(CORE_S
 	@mkdir -p $(@D)
 	$(CC) $(LDFLAGS_asan) -o $@ $^ $(HOST_LIBS)
 
+# test_cli tests the command-line layer of the programs (tools/cli/cli.c).
+$(BUILD)/tests/host/test_cli: $(BUILD)/obj/host/tools/cli/cli.o
+$(BUILD)/tests/asan/test_cli: $(BUILD)/obj/asan/tools/cli/cli.o
+
 UNIT_BINS := $(addprefix $(BUILD)/tests/host/,$(UNIT_TESTS)) \
              $(addprefix $(BUILD)/tests/float/,$(CORE_TESTS)) \
              $(addprefix $(BUILD)/tests/asan/,$(UNIT_TESTS))
@@ -143,6 +182,8 @@ UNIT_BINS := $(addprefix $(BUILD)/tests/host/,$(UNIT_TESTS)) \
 FW_BINS :=
 FW_TEST_BINS :=
 -include firmware/firmware.mk
+# the ASan build of scara-stream links the same extra objects (firmware/firmware.mk) as its host build
+$(BUILD)/asan/bin/scara-stream: $(STREAM_EXTRA_OBJS)
 
 unit-tests: $(UNIT_BINS) $(FW_TEST_BINS)
 
@@ -181,11 +222,83 @@ lib-cortexm: $(ARM_OBJS)
 check-embedded: $(ARM_OBJS)
 	@bash tests/check_embedded.sh $(ARM_OBJS)
 
+# ---- install ------------------------------------------------------------------------------
+# make install [PREFIX=/usr/local] [DESTDIR=/staging]:
+#   $(LIBDIR)/libscara_core.a  lib/core + lib/vtab: libm only, no heap         pkg-config scara-core
+#   $(LIBDIR)/libscara.a       the host library (task, plan, sim) with the core  pkg-config scara
+#   $(INCLUDEDIR)/scara/*.h    the public headers of lib/ (Cflags: -I.../include/scara)
+#   $(BINDIR)/scara-*          the programs (tools/cli) and the Linux sim-drive; not the benchmarks
+#   $(PYTHON_SITE)/scara_ref   the NumPy reference, with the console scripts scara-ref-plancheck
+#                              and scara-ref-task in $(BINDIR), run by INSTALL_PYTHON (numpy needed)
+# The archives are static, so scara.pc lists what they need on the link line (nlopt and cJSON by
+# Requires, SUNDIALS by name: Debian 12 has no .pc for it).
+PREFIX ?= /usr/local
+DESTDIR ?=
+BINDIR ?= $(PREFIX)/bin
+LIBDIR ?= $(PREFIX)/lib
+INCLUDEDIR ?= $(PREFIX)/include
+PKGCONFIGDIR ?= $(LIBDIR)/pkgconfig
+INSTALL_PYTHON ?= /usr/bin/python3
+PYTHON_SITE ?= $(LIBDIR)/python$(shell $(INSTALL_PYTHON) -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null)/dist-packages
+SCARA_VERSION := 0.1.0
+LIB_CORE_A := $(BUILD)/lib/libscara_core.a
+PUBLIC_HEADERS := $(sort $(wildcard lib/core/*.h lib/vtab/*.h lib/task/*.h lib/plan/*.h lib/sim/*.h))
+PC_REQUIRES := $(shell for p in nlopt libcjson; do $(PKG_CONFIG) --exists $$p 2>/dev/null && printf '%s ' $$p; done)
+PC_LIBS := $(if $(findstring nlopt,$(PC_REQUIRES)),,-lnlopt) $(if $(findstring libcjson,$(PC_REQUIRES)),,-lcjson) \
+           $(SUNDIALS_LIBS) -lm
+
+$(LIB_CORE_A): $(call obj,host,$(CORE_SRC))
+	@mkdir -p $(@D)
+	rm -f $@ && ar rcs $@ $^
+
+# the wheel is built from a copy, so that setuptools' build/ stays out of the source tree
+$(BUILD)/wheel/scara_ref-$(SCARA_VERSION)-py3-none-any.whl: $(wildcard reference_py/pyproject.toml reference_py/scara_ref/*.py)
+	@rm -rf $(BUILD)/wheel $(BUILD)/pysrc && mkdir -p $(BUILD)/wheel $(BUILD)/pysrc
+	cp -r reference_py/pyproject.toml reference_py/scara_ref $(BUILD)/pysrc/
+	rm -rf $(BUILD)/pysrc/scara_ref/__pycache__
+	$(PY) -m pip wheel -q --no-deps --no-build-isolation -w $(BUILD)/wheel $(BUILD)/pysrc
+
+define pc_file
+prefix=$(PREFIX)
+libdir=$(LIBDIR)
+includedir=$(INCLUDEDIR)
+
+Name: $(1)
+Description: $(2)
+Version: $(SCARA_VERSION)
+$(if $(3),Requires: $(3))
+Cflags: -I$${includedir}/scara
+Libs: -L$${libdir} $(4)
+endef
+export PC_CORE := $(call pc_file,scara-core,scara-mtp model core and voltage-table format (libm only),,-lscara_core -lm)
+export PC_HOST := $(call pc_file,scara,scara-mtp host library: task reader (cJSON) planner (NLopt) simulation (SUNDIALS CVODE),$(PC_REQUIRES),-lscara $(PC_LIBS))
+
+.PHONY: install
+install: lib $(LIB_CORE_A) tools fw-bins $(BUILD)/wheel/scara_ref-$(SCARA_VERSION)-py3-none-any.whl
+	install -d $(DESTDIR)$(BINDIR) $(DESTDIR)$(LIBDIR) $(DESTDIR)$(INCLUDEDIR)/scara $(DESTDIR)$(PKGCONFIGDIR) \
+	    $(DESTDIR)$(PYTHON_SITE)
+	install -m 644 $(LIB_A) $(LIB_CORE_A) $(DESTDIR)$(LIBDIR)/
+	install -m 644 $(PUBLIC_HEADERS) $(DESTDIR)$(INCLUDEDIR)/scara/
+	install -m 755 $(TOOLS) $(FW_BINS) $(DESTDIR)$(BINDIR)/
+	printf '%s\n' "$$PC_CORE" > $(DESTDIR)$(PKGCONFIGDIR)/scara-core.pc
+	printf '%s\n' "$$PC_HOST" > $(DESTDIR)$(PKGCONFIGDIR)/scara.pc
+	$(PY) -m pip --python $(INSTALL_PYTHON) install -q --no-deps --no-index --upgrade \
+	    --target $(DESTDIR)$(PYTHON_SITE) $(BUILD)/wheel/scara_ref-$(SCARA_VERSION)-py3-none-any.whl
+	install -m 755 $(DESTDIR)$(PYTHON_SITE)/bin/scara-ref-* $(DESTDIR)$(BINDIR)/
+	rm -rf $(DESTDIR)$(PYTHON_SITE)/bin
+	@echo "installed into $(DESTDIR)$(PREFIX): $(notdir $(TOOLS) $(FW_BINS)) scara-ref-plancheck scara-ref-task,"
+	@echo "  libscara.a libscara_core.a, $(words $(PUBLIC_HEADERS)) headers, scara.pc scara-core.pc"
+
 # ---- the two README commands ------------------------------------------------------------
 
 test: deps
-	@$(MAKE) --no-print-directory all unit-tests $(LIB_SO)
+	@$(MAKE) --no-print-directory all unit-tests asan-tools $(LIB_SO)
 	@bash tests/run_tests.sh
+
+# The Unity suites run_tests.sh runs: exactly what the rules above build from the sources.
+.PHONY: print-test-bins
+print-test-bins:
+	@echo $(UNIT_BINS) $(FW_TEST_BINS)
 
 demo: deps
 	@$(MAKE) --no-print-directory all
@@ -193,7 +306,7 @@ demo: deps
 
 # Benchmarks print ratios measured side by side in one run; they are not tests.
 bench: deps
-	@$(MAKE) --no-print-directory all
+	@$(MAKE) --no-print-directory all bench-bins
 	@echo "== model kernel: C vs NumPy"
 	@$(PY) tools/bench/bench_eval.py
 	@echo "== planner (toppra from PyPI as the peer: installed into .venv for benchmarks only)"

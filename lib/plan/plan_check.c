@@ -135,7 +135,9 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
                 {
                     continue;
                 }
-                int binding = v >= PLAN_BINDING * b;
+                /* a one-sided joint range is held as |q - c| <= 1e6 with c far away: no span */
+                const int one_sided = k == SCARA_LIM_Q && !(isfinite(pr->limits.q_min[j]) && isfinite(pr->limits.q_max[j]));
+                int binding = v >= PLAN_BINDING * b && !one_sided;
                 if (binding && !open[k][j])
                 {
                     open[k][j] = 1;

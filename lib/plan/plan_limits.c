@@ -4,7 +4,7 @@
 
 #include <math.h>
 
-const char *scara_limit_name(scara_limit_kind_t kind)
+const char *scara_limit_str(scara_limit_kind_t kind)
 {
     static const char *const names[SCARA_LIM_COUNT] = {"U", "I", "dI", "qd", "qdd", "qddd", "q", "I_rms"};
     return (unsigned)kind < SCARA_LIM_COUNT ? names[kind] : "?";

@@ -262,7 +262,7 @@ static scara_status_t start(solve_t *s, double t_velocity)
         plan_profile_from(pb, s->x, &prof);
         (void)plan_check_dense(pb, &prof, pb->grid, viol, 1);
         plan_fail(pb->res, SCARA_E_INFEASIBLE, NAN, "infeasible: even %.3g s is too fast for %s of joint %u (at t = %.4g s)",
-                  prof.tf, scara_limit_name(pb->res->worst_limit), pb->res->worst_joint + 1, pb->res->worst_t);
+                  prof.tf, scara_limit_str(pb->res->worst_limit), pb->res->worst_joint + 1, pb->res->worst_t);
         return SCARA_E_INFEASIBLE;
     }
     s->x[pb->n_free] = z;
@@ -419,7 +419,7 @@ static scara_status_t not_converged(const solve_t *s)
     {
         plan_fail(res, SCARA_E_NOT_CONVERGED, NAN,
                   "not converged: worst violation on the check grid %.3g %% (%s of joint %u at t = %.4g s)",
-                  100.0 * res->max_violation_dense, scara_limit_name(res->worst_limit), res->worst_joint + 1,
+                  100.0 * res->max_violation_dense, scara_limit_str(res->worst_limit), res->worst_joint + 1,
                   res->worst_t);
     }
     return SCARA_E_NOT_CONVERGED;

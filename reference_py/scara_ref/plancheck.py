@@ -466,7 +466,10 @@ def _check_peak(rep, name, j, absv, curv, peaks, plan_limits, bound, t):
     p = p[j] if j < len(p) else None
     if p is None:
         return
-    over = absv - (p * (1 + PRINT_REL) + curv + STATE_TOL * np.max(absv) + 1e-15)
+    # the floor: 1e-12 of the limit (or of 1 without one), rounding noise of a quantity that is
+    # zero (a joint that does not move), where the planner's and the rows' roundings differ
+    floor = 1e-12 * (bound if math.isfinite(bound) and bound > 0 else 1.0)
+    over = absv - (p * (1 + PRINT_REL) + curv + STATE_TOL * np.max(absv) + floor)
     k = int(np.argmax(over))
     rep.add("plan.json", f"peaks.{name} >= rows", over[k] <= 0, float(np.max(absv)), p, j + 1, t[k],
             detail=f"rows max {np.max(absv):.9g}, plan.json {p:.9g}")
