@@ -167,7 +167,10 @@ def test_plot_shows_the_held_table_current_rate_the_planner_limits(drawn, task):
         assert len(ys) == 1
         peak = float(np.nanmax(ys[0]))
         assert abs(peak - plan["dI_hold_peak"][j]) <= tol * t.motors.dI_max[j], (j, peak, plan["dI_hold_peak"])
-        assert peak > 1.05 * plan["peaks"]["dI"][j], "the held rate should exceed the smooth one"
+        # and it is the held curve, not the smooth one (whichever is larger: a plan may hold the
+        # smooth dI at its limit while the held table stays below it, or the other way round)
+        smooth = plan["peaks"]["dI"][j]
+        assert abs(peak - smooth) > 0.05 * smooth, ("the held rate is the smooth one", peak, smooth)
     # the start panel of that row draws every dI_max at +-limit and +-limit (1 + tol)
     start = figs["currents.png"].axes[figs["currents.png"].axes.index(main) + 1]
     want = sorted(v * s * f for v in set(t.motors.dI_max) for s in (1, -1) for f in (1, 1 + tol))
