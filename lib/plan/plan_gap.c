@@ -6,6 +6,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#define PLAN_GAP_MIN_ORDER 1.0 /* the smallest order p taken for a power law */
+
 /* (K0^-p - K1^-p) / (K1^-p - K2^-p): the ratio of successive differences of the model. */
 static double diff_ratio(const unsigned k[3], double p)
 {
@@ -85,6 +87,9 @@ scara_status_t scara_plan_gap(const scara_plan_problem_t *problem, scara_plan_ga
             gap->p = 0.5 * (lo + hi);
             gap->c = d2 / (pow(gap->k[1], -gap->p) - pow(gap->k[2], -gap->p));
             gap->tf_inf = gap->tf[2] - gap->c * pow(gap->k[2], -gap->p);
+            /* slower than 1 / K is not convergence of a smooth basis but noise of the solver
+             * between nearly equal levels: no extrapolation from it */
+            gap->monotone = gap->p >= PLAN_GAP_MIN_ORDER;
         }
         else
         {

@@ -254,7 +254,8 @@ typedef struct
     unsigned k[SCARA_PLAN_GAP_LEVELS];     /* coefficients per level, the settings' first */
     double tf[SCARA_PLAN_GAP_LEVELS];      /* s */
     double wall_s[SCARA_PLAN_GAP_LEVELS];
-    int monotone;    /* tf decreases with K: the model fits; otherwise tf_inf is the smallest tf */
+    int monotone;    /* tf decreases with K with an order p >= 1: the model fits; otherwise
+                      * tf_inf is the smallest tf (the gap is then a lower bound) */
     double tf_inf;   /* s */
     double p, c;
     double gap;      /* tf[0] / tf_inf - 1 */

@@ -289,6 +289,7 @@ def plan_with(binary, task_file, outdir, *args):
 
 def instructions(binary, task_file, outdir):
     """Instructions executed by one plan (callgrind), or None without valgrind."""
+    Path(outdir).mkdir(parents=True, exist_ok=True)
     out = Path(outdir) / "callgrind.out"
     try:
         proc = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", str(binary),
