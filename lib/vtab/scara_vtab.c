@@ -1,11 +1,12 @@
 #include "scara_vtab.h"
 
 #include <math.h>
+#include <string.h>
 
 #include "scara_config.h"
 #include "scara_crc32c.h"
 
-/* Byte offsets of the version-1 header (README.md, "Header"). */
+/* Byte offsets of the version-1 header (README.md, "Header"). Version 2 keeps 0 .. 19. */
 #define OFF_MAGIC 0u
 #define OFF_VERSION 4u
 #define OFF_HEADER_SIZE 6u
@@ -28,15 +29,45 @@ _Static_assert(OFF_JOINT_CRC - OFF_LSB_UV == 4u * SCARA_VTAB_MAX_JOINTS &&
                    OFF_RESERVED - OFF_MAX_ABS == 2u * SCARA_VTAB_MAX_JOINTS,
                "the header's per-joint fields hold SCARA_VTAB_MAX_JOINTS entries");
 
-#define SAMPLE_FORMAT_INT16 1u
+/* Version 2 (README.md, "Version 2"): reserved 20 .. 31, a 48-byte slot per joint from 32,
+ * reserved 176 .. 187, the header CRC at 188. */
+#define V2_OFF_RESERVED_A 20u
+#define V2_OFF_SLOTS 32u
+#define V2_SLOT_SIZE 48u
+#define V2_OFF_RESERVED_B 176u
+#define V2_OFF_HEADER_CRC 188u
+/* within a slot */
+#define S_LSB_UV 0u
+#define S_JOINT_CRC 4u
+#define S_MAX_ABS 8u
+#define S_U_HOLD 10u
+#define S_U_SAT_UV 12u
+#define S_Q_LSB 16u
+#define S_Q0 20u
+#define S_KP 24u
+#define S_KI 28u
+#define S_KD 32u
+#define S_TAU_D 36u
+#define S_E_MAX 40u
+#define S_SAFE 44u
+#define S_RESERVED 45u /* 3 zero bytes */
+
+#define SAMPLE_FORMAT_INT16 1u      /* version 1: int16 voltage */
+#define SAMPLE_FORMAT_INT16_DQ 2u   /* version 2: int16 voltage, int16 position step */
 /* Samples are symmetric: -32768 is not a valid sample, so that every |sample| fits max_abs. */
 #define SAMPLE_MAX 32767
-/* check() reads the samples in chunks of this many bytes (even: no sample is split). */
+/* Positions are symmetric too: |q| <= 2^31 - 1. */
+#define POSITION_MAX 2147483647
+/* check() reads the records in chunks of this many bytes (a multiple of 4: no record is split). */
 #define CHECK_CHUNK 64u
 
-#if SCARA_VTAB_MAX_SAMPLES < 1 || SCARA_VTAB_MAX_SAMPLES > 715827870
-#error "SCARA_VTAB_MAX_SAMPLES must be in 1..715827870 (the file size must fit 32 bits)"
+#if SCARA_VTAB_MAX_SAMPLES < 1 || SCARA_VTAB_MAX_SAMPLES > 357913940
+#error "SCARA_VTAB_MAX_SAMPLES must be in 1..357913940 (the file size must fit 32 bits)"
 #endif
+_Static_assert(sizeof(float) == 4u, "the version-2 gains are IEEE-754 binary32");
+_Static_assert(V2_OFF_SLOTS + SCARA_VTAB_MAX_JOINTS * V2_SLOT_SIZE == V2_OFF_RESERVED_B,
+               "version-2 slots end where the second reserved block starts");
+_Static_assert(V2_OFF_HEADER_CRC + 4u == SCARA_VTAB_V2_HEADER_SIZE, "header CRC last");
 
 static const uint8_t magic[4] = {SCARA_VTAB_MAGIC_0, SCARA_VTAB_MAGIC_1, SCARA_VTAB_MAGIC_2,
                                  SCARA_VTAB_MAGIC_3};
@@ -60,6 +91,21 @@ static int16_t get_i16(const uint8_t *p)
     return (int16_t)(u >= 0x8000 ? u - 0x10000 : u); /* no implementation-defined cast */
 }
 
+static int32_t get_i32(const uint8_t *p)
+{
+    uint32_t u = get_u32(p);
+    /* two's complement without an implementation-defined conversion */
+    return u >= 0x80000000u ? (int32_t)(u - 0x80000000u) - 0x7FFFFFFF - 1 : (int32_t)u;
+}
+
+static float get_f32(const uint8_t *p)
+{
+    uint32_t u = get_u32(p);
+    float f;
+    memcpy(&f, &u, sizeof f);
+    return f;
+}
+
 static void put_u16(uint8_t *p, uint16_t v)
 {
     p[0] = (uint8_t)(v & 0xFFu);
@@ -79,6 +125,31 @@ static void put_i16(uint8_t *p, int16_t v)
     put_u16(p, (uint16_t)v); /* conversion to unsigned is defined: v mod 2^16 */
 }
 
+static void put_i32(uint8_t *p, int32_t v)
+{
+    put_u32(p, (uint32_t)v);
+}
+
+static void put_f32(uint8_t *p, float f)
+{
+    uint32_t u;
+    memcpy(&u, &f, sizeof u);
+    put_u32(p, u);
+}
+
+/* Finite and >= 0 (-0.0 included), judged on the bits: no libm on the drive. */
+static int f32_bits_nonneg_finite(uint32_t u)
+{
+    return (u & 0x7F800000u) != 0x7F800000u && (u == 0x80000000u || (u & 0x80000000u) == 0u);
+}
+
+static int f32_nonneg_finite(float f)
+{
+    uint32_t u;
+    memcpy(&u, &f, sizeof u);
+    return f32_bits_nonneg_finite(u);
+}
+
 static int joints_ok(uint32_t n_joints)
 {
     return n_joints >= 1u && n_joints <= SCARA_VTAB_MAX_JOINTS;
@@ -89,36 +160,76 @@ static int samples_ok(uint32_t n_samples)
     return n_samples >= 1u && n_samples <= SCARA_VTAB_MAX_SAMPLES;
 }
 
+static int magic_ok(const uint8_t *in, size_t len)
+{
+    for (size_t i = 0; i < 4u && i < len; i++)
+    {
+        if (in[OFF_MAGIC + i] != magic[i])
+        {
+            return 0;
+        }
+    }
+    return 1;
+}
+
 /* ---- header ------------------------------------------------------------------------------ */
+
+size_t scara_vtab_header_size_of(uint16_t version)
+{
+    return version == SCARA_VTAB_VERSION     ? (size_t)SCARA_VTAB_HEADER_SIZE
+           : version == SCARA_VTAB_VERSION_2 ? (size_t)SCARA_VTAB_V2_HEADER_SIZE
+                                             : 0u;
+}
+
+size_t scara_vtab_record_size(uint16_t version)
+{
+    return version == SCARA_VTAB_VERSION ? 2u : version == SCARA_VTAB_VERSION_2 ? 4u : 0u;
+}
 
 size_t scara_vtab_file_size(const scara_vtab_header_t *header)
 {
-    if (header == NULL || !joints_ok(header->n_joints) || !samples_ok(header->n_samples))
+    if (header == NULL || !joints_ok(header->n_joints) || !samples_ok(header->n_samples) ||
+        scara_vtab_record_size(header->version) == 0u)
     {
         return 0;
     }
-    return (size_t)SCARA_VTAB_HEADER_SIZE + 2u * (size_t)header->n_joints * header->n_samples +
-           SCARA_VTAB_CRC_SIZE;
+    return scara_vtab_header_size_of(header->version) + scara_vtab_joint_bytes(header) *
+           header->n_joints + SCARA_VTAB_CRC_SIZE;
 }
 
-void scara_vtab_header_encode(const scara_vtab_header_t *header,
-                              uint8_t out[SCARA_VTAB_HEADER_SIZE])
+size_t scara_vtab_joint_bytes(const scara_vtab_header_t *header)
 {
-    if (header == NULL || out == NULL)
+    if (header == NULL || !samples_ok(header->n_samples))
     {
-        return;
+        return 0;
     }
-    for (unsigned i = 0; i < 4u; i++)
+    return scara_vtab_record_size(header->version) * (size_t)header->n_samples;
+}
+
+size_t scara_vtab_joint_offset(const scara_vtab_header_t *header, unsigned joint)
+{
+    if (header == NULL || !joints_ok(header->n_joints) || joint >= header->n_joints ||
+        scara_vtab_joint_bytes(header) == 0u)
     {
-        out[OFF_MAGIC + i] = magic[i];
+        return 0;
     }
-    put_u16(out + OFF_VERSION, header->version);
+    return scara_vtab_header_size_of(header->version) + joint * scara_vtab_joint_bytes(header);
+}
+
+size_t scara_vtab_header_size_needed(const uint8_t *in, size_t len)
+{
+    if (in == NULL || len < 6u || !magic_ok(in, len))
+    {
+        return SCARA_VTAB_HEADER_SIZE;
+    }
+    size_t size = scara_vtab_header_size_of(get_u16(in + OFF_VERSION));
+    return size != 0u ? size : SCARA_VTAB_HEADER_SIZE;
+}
+
+static void encode_v1(const scara_vtab_header_t *header, uint8_t *out)
+{
     put_u16(out + OFF_HEADER_SIZE, (uint16_t)SCARA_VTAB_HEADER_SIZE);
-    out[OFF_N_JOINTS] = header->n_joints;
     out[OFF_SAMPLE_FORMAT] = (uint8_t)SAMPLE_FORMAT_INT16;
-    put_u16(out + OFF_FLAGS, 0u);
-    put_u32(out + OFF_N_SAMPLES, header->n_samples);
-    put_u32(out + OFF_PERIOD_NS, header->period_ns);
     for (unsigned j = 0; j < SCARA_VTAB_MAX_JOINTS; j++)
     {
         put_u32(out + OFF_LSB_UV + 4u * j, header->lsb_uv[j]);
@@ -131,47 +242,90 @@ void scara_vtab_header_encode(const scara_vtab_header_t *header,
     }
 }
 
-scara_status_t scara_vtab_header_decode(const uint8_t in[SCARA_VTAB_HEADER_SIZE],
-                                        scara_vtab_header_t *header)
+static void encode_v2(const scara_vtab_header_t *header, uint8_t *out)
 {
-    if (in == NULL || header == NULL)
+    put_u16(out + OFF_HEADER_SIZE, (uint16_t)SCARA_VTAB_V2_HEADER_SIZE);
+    out[OFF_SAMPLE_FORMAT] = (uint8_t)SAMPLE_FORMAT_INT16_DQ;
+    for (unsigned i = V2_OFF_RESERVED_A; i < V2_OFF_SLOTS; i++)
     {
-        return SCARA_E_ARG;
+        out[i] = 0u;
+    }
+    for (unsigned j = 0; j < SCARA_VTAB_MAX_JOINTS; j++)
+    {
+        uint8_t *s = out + V2_OFF_SLOTS + V2_SLOT_SIZE * j;
+        const scara_vtab_loop_t *l = &header->loop[j];
+        put_u32(s + S_LSB_UV, header->lsb_uv[j]);
+        put_u32(s + S_JOINT_CRC, header->joint_crc[j]);
+        put_i16(s + S_MAX_ABS, header->max_abs[j]);
+        put_i16(s + S_U_HOLD, l->u_hold);
+        put_u32(s + S_U_SAT_UV, l->u_sat_uv);
+        put_u32(s + S_Q_LSB, l->q_lsb_p);
+        put_i32(s + S_Q0, l->q0);
+        put_f32(s + S_KP, l->kp);
+        put_f32(s + S_KI, l->ki);
+        put_f32(s + S_KD, l->kd);
+        put_f32(s + S_TAU_D, l->tau_d);
+        put_f32(s + S_E_MAX, l->e_max);
+        s[S_SAFE] = l->safe_state;
+        s[S_RESERVED] = 0u;
+        s[S_RESERVED + 1u] = 0u;
+        s[S_RESERVED + 2u] = 0u;
+    }
+    for (unsigned i = V2_OFF_RESERVED_B; i < V2_OFF_HEADER_CRC; i++)
+    {
+        out[i] = 0u;
+    }
+    put_u32(out + V2_OFF_HEADER_CRC, scara_crc32c(0u, out, V2_OFF_HEADER_CRC));
+}
+
+void scara_vtab_header_encode(const scara_vtab_header_t *header, uint8_t *out)
+{
+    if (header == NULL || out == NULL || scara_vtab_header_size_of(header->version) == 0u)
+    {
+        return;
     }
     for (unsigned i = 0; i < 4u; i++)
     {
-        if (in[OFF_MAGIC + i] != magic[i])
-        {
-            return SCARA_E_FORMAT;
-        }
+        out[OFF_MAGIC + i] = magic[i];
     }
-    /* The version comes before every other field: a later version may lay them out anew. */
-    scara_vtab_header_t h;
-    h.version = get_u16(in + OFF_VERSION);
-    if (h.version != SCARA_VTAB_VERSION)
+    put_u16(out + OFF_VERSION, header->version);
+    out[OFF_N_JOINTS] = header->n_joints;
+    put_u16(out + OFF_FLAGS, 0u);
+    put_u32(out + OFF_N_SAMPLES, header->n_samples);
+    put_u32(out + OFF_PERIOD_NS, header->period_ns);
+    if (header->version == SCARA_VTAB_VERSION)
     {
-        return SCARA_E_VERSION;
+        encode_v1(header, out);
     }
+    else
+    {
+        encode_v2(header, out); /* last: the header CRC covers everything before it */
+    }
+}
+
+/* Version 1 fields after the version (rules 5-9 of README.md). */
+static scara_status_t decode_v1(const uint8_t *in, scara_vtab_header_t *h)
+{
     if (get_u16(in + OFF_HEADER_SIZE) != SCARA_VTAB_HEADER_SIZE ||
         in[OFF_SAMPLE_FORMAT] != SAMPLE_FORMAT_INT16 || get_u16(in + OFF_FLAGS) != 0u)
     {
         return SCARA_E_FORMAT;
     }
-    h.n_joints = in[OFF_N_JOINTS];
-    h.n_samples = get_u32(in + OFF_N_SAMPLES);
-    h.period_ns = get_u32(in + OFF_PERIOD_NS);
-    if (!joints_ok(h.n_joints) || h.n_samples == 0u || h.period_ns == 0u)
+    h->n_joints = in[OFF_N_JOINTS];
+    h->n_samples = get_u32(in + OFF_N_SAMPLES);
+    h->period_ns = get_u32(in + OFF_PERIOD_NS);
+    if (!joints_ok(h->n_joints) || h->n_samples == 0u || h->period_ns == 0u)
     {
         return SCARA_E_FORMAT;
     }
     for (unsigned j = 0; j < SCARA_VTAB_MAX_JOINTS; j++)
     {
-        h.lsb_uv[j] = get_u32(in + OFF_LSB_UV + 4u * j);
-        h.joint_crc[j] = get_u32(in + OFF_JOINT_CRC + 4u * j);
-        h.max_abs[j] = get_i16(in + OFF_MAX_ABS + 2u * j);
-        int used = j < h.n_joints;
-        if (used ? (h.lsb_uv[j] == 0u || h.max_abs[j] < 0)
-                 : (h.lsb_uv[j] != 0u || h.joint_crc[j] != 0u || h.max_abs[j] != 0))
+        h->lsb_uv[j] = get_u32(in + OFF_LSB_UV + 4u * j);
+        h->joint_crc[j] = get_u32(in + OFF_JOINT_CRC + 4u * j);
+        h->max_abs[j] = get_i16(in + OFF_MAX_ABS + 2u * j);
+        int used = j < h->n_joints;
+        if (used ? (h->lsb_uv[j] == 0u || h->max_abs[j] < 0)
+                 : (h->lsb_uv[j] != 0u || h->joint_crc[j] != 0u || h->max_abs[j] != 0))
         {
             return SCARA_E_FORMAT;
         }
@@ -183,6 +337,147 @@ scara_status_t scara_vtab_header_decode(const uint8_t in[SCARA_VTAB_HEADER_SIZE]
             return SCARA_E_FORMAT;
         }
     }
+    return SCARA_OK;
+}
+
+/* One used version-2 slot: every field in its range (README.md, "Version 2", rule 9). */
+static int slot_v2_ok(const uint8_t *s)
+{
+    const uint64_t lsb = get_u32(s + S_LSB_UV);
+    const int32_t max_abs = get_i16(s + S_MAX_ABS);
+    const int32_t hold = get_i16(s + S_U_HOLD);
+    const uint64_t sat = get_u32(s + S_U_SAT_UV);
+    const uint32_t e_max = get_u32(s + S_E_MAX);
+    int ok = lsb >= 1u && max_abs >= 0 && hold != -32768 && sat >= 1u &&
+             get_u32(s + S_Q_LSB) >= 1u && get_i32(s + S_Q0) != INT32_MIN &&
+             s[S_SAFE] <= SCARA_VTAB_SAFE_HOLD && s[S_RESERVED] == 0u &&
+             s[S_RESERVED + 1u] == 0u && s[S_RESERVED + 2u] == 0u;
+    for (unsigned g = S_KP; g <= S_TAU_D; g += 4u)
+    {
+        ok = ok && f32_bits_nonneg_finite(get_u32(s + g));
+    }
+    /* e_max > 0: non-negative finite and not +0 or -0 */
+    ok = ok && f32_bits_nonneg_finite(e_max) && (e_max & 0x7FFFFFFFu) != 0u;
+    /* the feed-forward alone must fit the loop's voltage */
+    const uint64_t hold_abs = (uint64_t)(hold < 0 ? -hold : hold);
+    ok = ok && (uint64_t)max_abs * lsb <= sat && hold_abs * lsb <= sat;
+    return ok;
+}
+
+/* Version 2 fields after the version and the header CRC (rules 7v-10v of README.md). */
+static scara_status_t decode_v2(const uint8_t *in, scara_vtab_header_t *h)
+{
+    if (get_u16(in + OFF_HEADER_SIZE) != SCARA_VTAB_V2_HEADER_SIZE ||
+        in[OFF_SAMPLE_FORMAT] != SAMPLE_FORMAT_INT16_DQ || get_u16(in + OFF_FLAGS) != 0u)
+    {
+        return SCARA_E_FORMAT;
+    }
+    h->n_joints = in[OFF_N_JOINTS];
+    h->n_samples = get_u32(in + OFF_N_SAMPLES);
+    h->period_ns = get_u32(in + OFF_PERIOD_NS);
+    if (!joints_ok(h->n_joints) || h->n_samples == 0u || h->period_ns == 0u)
+    {
+        return SCARA_E_FORMAT;
+    }
+    for (unsigned j = 0; j < SCARA_VTAB_MAX_JOINTS; j++)
+    {
+        const uint8_t *s = in + V2_OFF_SLOTS + V2_SLOT_SIZE * j;
+        if (j < h->n_joints)
+        {
+            if (!slot_v2_ok(s))
+            {
+                return SCARA_E_FORMAT;
+            }
+        }
+        else
+        {
+            for (unsigned i = 0; i < V2_SLOT_SIZE; i++)
+            {
+                if (s[i] != 0u)
+                {
+                    return SCARA_E_FORMAT;
+                }
+            }
+        }
+        scara_vtab_loop_t *l = &h->loop[j];
+        h->lsb_uv[j] = get_u32(s + S_LSB_UV);
+        h->joint_crc[j] = get_u32(s + S_JOINT_CRC);
+        h->max_abs[j] = get_i16(s + S_MAX_ABS);
+        l->u_hold = get_i16(s + S_U_HOLD);
+        l->u_sat_uv = get_u32(s + S_U_SAT_UV);
+        l->q_lsb_p = get_u32(s + S_Q_LSB);
+        l->q0 = get_i32(s + S_Q0);
+        l->kp = get_f32(s + S_KP);
+        l->ki = get_f32(s + S_KI);
+        l->kd = get_f32(s + S_KD);
+        l->tau_d = get_f32(s + S_TAU_D);
+        l->e_max = get_f32(s + S_E_MAX);
+        l->safe_state = s[S_SAFE];
+    }
+    for (unsigned i = V2_OFF_RESERVED_A; i < V2_OFF_SLOTS; i++)
+    {
+        if (in[i] != 0u)
+        {
+            return SCARA_E_FORMAT;
+        }
+    }
+    for (unsigned i = V2_OFF_RESERVED_B; i < V2_OFF_HEADER_CRC; i++)
+    {
+        if (in[i] != 0u)
+        {
+            return SCARA_E_FORMAT;
+        }
+    }
+    h->header_crc = get_u32(in + V2_OFF_HEADER_CRC);
+    return SCARA_OK;
+}
+
+scara_status_t scara_vtab_header_decode_len(const uint8_t *in, size_t len,
+                                            scara_vtab_header_t *header)
+{
+    if (in == NULL || header == NULL)
+    {
+        return SCARA_E_ARG;
+    }
+    if (!magic_ok(in, len))
+    {
+        return SCARA_E_FORMAT;
+    }
+    if (len < SCARA_VTAB_HEADER_SIZE)
+    {
+        return SCARA_E_TRUNCATED;
+    }
+    /* The version comes before every other field: a later version may lay them out anew. */
+    scara_vtab_header_t h;
+    memset(&h, 0, sizeof h);
+    h.version = get_u16(in + OFF_VERSION);
+    const size_t size = scara_vtab_header_size_of(h.version);
+    if (size == 0u)
+    {
+        return SCARA_E_VERSION;
+    }
+    if (len < size)
+    {
+        return SCARA_E_TRUNCATED;
+    }
+    scara_status_t status;
+    if (h.version == SCARA_VTAB_VERSION)
+    {
+        status = decode_v1(in, &h);
+    }
+    else if (scara_crc32c(0u, in, V2_OFF_HEADER_CRC) != get_u32(in + V2_OFF_HEADER_CRC))
+    {
+        /* the header has its own CRC: a damaged field is corruption, not a bad writer */
+        status = SCARA_E_CRC;
+    }
+    else
+    {
+        status = decode_v2(in, &h);
+    }
+    if (status != SCARA_OK)
+    {
+        return status;
+    }
     /* Well formed, but longer than this build accepts (the maximum is a build option). */
     if (!samples_ok(h.n_samples))
     {
@@ -190,6 +485,12 @@ scara_status_t scara_vtab_header_decode(const uint8_t in[SCARA_VTAB_HEADER_SIZE]
     }
     *header = h;
     return SCARA_OK;
+}
+
+scara_status_t scara_vtab_header_decode(const uint8_t in[SCARA_VTAB_HEADER_SIZE],
+                                        scara_vtab_header_t *header)
+{
+    return scara_vtab_header_decode_len(in, SCARA_VTAB_HEADER_SIZE, header);
 }
 
 /* ---- whole table ------------------------------------------------------------------------- */
@@ -201,20 +502,9 @@ scara_status_t scara_vtab_check(const uint8_t *buf, size_t len, scara_vtab_heade
         return SCARA_E_ARG;
     }
     /* A short file that does not even start like a table is not a table: say so, rather than
-     * "truncated". */
-    for (size_t i = 0; i < 4u && i < len; i++)
-    {
-        if (buf[OFF_MAGIC + i] != magic[i])
-        {
-            return SCARA_E_FORMAT;
-        }
-    }
-    if (len < SCARA_VTAB_HEADER_SIZE)
-    {
-        return SCARA_E_TRUNCATED;
-    }
+     * "truncated" (decode_len checks the magic before the length). */
     scara_vtab_header_t h;
-    scara_status_t status = scara_vtab_header_decode(buf, &h);
+    scara_status_t status = scara_vtab_header_decode_len(buf, len, &h);
     if (status != SCARA_OK)
     {
         return status;
@@ -229,25 +519,34 @@ scara_status_t scara_vtab_check(const uint8_t *buf, size_t len, scara_vtab_heade
         return SCARA_E_FORMAT;
     }
 
-    /* One pass: each chunk of a joint's samples feeds the file CRC, the joint CRC and the
-     * |sample| maximum while it is in cache. */
-    uint32_t file_crc = scara_crc32c(0u, buf, SCARA_VTAB_HEADER_SIZE);
+    /* One pass: each chunk of a joint's records feeds the file CRC, the joint CRC, the
+     * |sample| maximum and (version 2) the position range while it is in cache. */
+    const size_t hs = scara_vtab_header_size_of(h.version);
+    const size_t rec = scara_vtab_record_size(h.version);
+    uint32_t file_crc = scara_crc32c(0u, buf, hs);
     uint32_t joint_crc[SCARA_VTAB_MAX_JOINTS] = {0u, 0u, 0u};
     int32_t joint_max[SCARA_VTAB_MAX_JOINTS] = {0, 0, 0};
-    const size_t joint_bytes = 2u * (size_t)h.n_samples;
+    int q_ok = 1;
+    const size_t joint_bytes = scara_vtab_joint_bytes(&h);
     for (unsigned j = 0; j < h.n_joints; j++)
     {
-        const uint8_t *p = buf + SCARA_VTAB_HEADER_SIZE + j * joint_bytes;
+        const uint8_t *p = buf + hs + j * joint_bytes;
+        int64_t q = h.loop[j].q0;
         for (size_t off = 0; off < joint_bytes; off += CHECK_CHUNK)
         {
             size_t n = joint_bytes - off < CHECK_CHUNK ? joint_bytes - off : CHECK_CHUNK;
             joint_crc[j] = scara_crc32c(joint_crc[j], p + off, n);
             file_crc = scara_crc32c(file_crc, p + off, n);
-            for (size_t i = 0; i < n; i += 2u)
+            for (size_t i = 0; i < n; i += rec)
             {
                 int32_t s = get_i16(p + off + i);
                 int32_t a = s < 0 ? -s : s;
                 joint_max[j] = a > joint_max[j] ? a : joint_max[j];
+                if (rec == 4u)
+                {
+                    q += get_i16(p + off + i + 2u);
+                    q_ok = q_ok && q >= -POSITION_MAX && q <= POSITION_MAX;
+                }
             }
         }
     }
@@ -262,7 +561,8 @@ scara_status_t scara_vtab_check(const uint8_t *buf, size_t len, scara_vtab_heade
             return SCARA_E_CRC;
         }
     }
-    /* Both CRCs agree, so the writer itself broke the max_abs promise (or wrote -32768). */
+    /* Both CRCs agree, so the writer itself broke the max_abs promise (or wrote -32768), or
+     * wrote steps that leave the position range. */
     for (unsigned j = 0; j < h.n_joints; j++)
     {
         if (joint_max[j] > h.max_abs[j])
@@ -270,30 +570,95 @@ scara_status_t scara_vtab_check(const uint8_t *buf, size_t len, scara_vtab_heade
             return SCARA_E_FORMAT;
         }
     }
+    if (!q_ok)
+    {
+        return SCARA_E_FORMAT;
+    }
     *header = h;
     return SCARA_OK;
+}
+
+/* Byte offset of record k of joint j, or 0 if there is none. The range checks also keep the
+ * offset from overflowing for a header that was never checked. */
+static size_t record_offset(const uint8_t *buf, const scara_vtab_header_t *header, unsigned joint,
+                            uint32_t k)
+{
+    if (buf == NULL || header == NULL || !joints_ok(header->n_joints) ||
+        !samples_ok(header->n_samples) || joint >= header->n_joints || k >= header->n_samples ||
+        scara_vtab_record_size(header->version) == 0u)
+    {
+        return 0;
+    }
+    return scara_vtab_joint_offset(header, joint) + scara_vtab_record_size(header->version) * k;
 }
 
 int16_t scara_vtab_sample(const uint8_t *buf, const scara_vtab_header_t *header, unsigned joint,
                           uint32_t k)
 {
-    /* 0 V is the safe answer for anything outside the table, and matches playback: after the
-     * last sample the drive outputs 0 V. The range checks also keep the offset from
-     * overflowing for a header that was never checked. */
-    if (buf == NULL || header == NULL || !joints_ok(header->n_joints) ||
-        !samples_ok(header->n_samples) || joint >= header->n_joints || k >= header->n_samples)
+    /* 0 V is the safe answer for anything outside the table. */
+    const size_t off = record_offset(buf, header, joint, k);
+    return off != 0u ? get_i16(buf + off) : 0;
+}
+
+int16_t scara_vtab_dq(const uint8_t *buf, const scara_vtab_header_t *header, unsigned joint,
+                      uint32_t k)
+{
+    const size_t off = record_offset(buf, header, joint, k);
+    return off != 0u && header->version == SCARA_VTAB_VERSION_2 ? get_i16(buf + off + 2u) : 0;
+}
+
+/* ---- one joint's blob -------------------------------------------------------------------- */
+
+size_t scara_vtab_blob_size(const scara_vtab_header_t *header)
+{
+    const size_t bytes = scara_vtab_joint_bytes(header);
+    return bytes == 0u ? 0u : scara_vtab_header_size_of(header->version) + bytes;
+}
+
+scara_status_t scara_vtab_blob(const uint8_t *table, size_t table_len, unsigned joint,
+                               uint8_t *out, size_t cap, size_t *len,
+                               scara_vtab_header_t *header)
+{
+    if (len != NULL)
     {
-        return 0;
+        *len = 0;
     }
-    size_t index = (size_t)joint * header->n_samples + k;
-    return get_i16(buf + SCARA_VTAB_HEADER_SIZE + 2u * index);
+    if (table == NULL || out == NULL || len == NULL)
+    {
+        return SCARA_E_ARG;
+    }
+    scara_vtab_header_t h;
+    scara_status_t status = scara_vtab_check(table, table_len, &h);
+    if (status != SCARA_OK)
+    {
+        return status;
+    }
+    if (joint >= h.n_joints)
+    {
+        return SCARA_E_ARG;
+    }
+    const size_t hs = scara_vtab_header_size_of(h.version);
+    const size_t size = scara_vtab_blob_size(&h);
+    if (cap < size)
+    {
+        return SCARA_E_CAPACITY;
+    }
+    memcpy(out, table, hs);
+    memcpy(out + hs, table + scara_vtab_joint_offset(&h, joint), size - hs);
+    *len = size;
+    if (header != NULL)
+    {
+        *header = h;
+    }
+    return SCARA_OK;
 }
 
 /* ---- writer ------------------------------------------------------------------------------ */
 
-/* The quantisation of README.md "Quantisation": x = (v * 1e6) / lsb_uv in IEEE double, rounded
- * to nearest with ties away from zero. Returns the status for v, and the step in *q. */
-static scara_status_t quantize_one(double v, double lsb, double *x, double *q)
+/* The quantisation of README.md "Quantisation": x = (v * scale) / lsb in IEEE double, rounded
+ * to nearest with ties away from zero; |q| <= max. Returns the status for v, the step in *q. */
+static scara_status_t quantize_one(double v, double scale, double lsb, double max, double *x,
+                                   double *q)
 {
     *x = 0.0;
     *q = 0.0;
@@ -301,9 +666,9 @@ static scara_status_t quantize_one(double v, double lsb, double *x, double *q)
     {
         return SCARA_E_NONFINITE;
     }
-    *x = v * 1.0e6 / lsb;
-    *q = round(*x); /* infinite when v * 1e6 overflowed; then out of range below */
-    if (!(*q >= -(double)SAMPLE_MAX && *q <= (double)SAMPLE_MAX))
+    *x = v * scale / lsb;
+    *q = round(*x); /* infinite when v * scale overflowed; then out of range below */
+    if (!(*q >= -max && *q <= max))
     {
         return SCARA_E_RANGE;
     }
@@ -323,7 +688,7 @@ scara_status_t scara_vtab_quantize(const double *volts, uint32_t n, uint32_t lsb
     /* Validate everything first, so that a failure leaves out[] untouched. */
     for (uint32_t k = 0; k < n; k++)
     {
-        scara_status_t status = quantize_one(volts[k], lsb, &x, &q);
+        scara_status_t status = quantize_one(volts[k], 1.0e6, lsb, (double)SAMPLE_MAX, &x, &q);
         if (status != SCARA_OK)
         {
             return status;
@@ -332,7 +697,7 @@ scara_status_t scara_vtab_quantize(const double *volts, uint32_t n, uint32_t lsb
     double worst = 0.0;
     for (uint32_t k = 0; k < n; k++)
     {
-        (void)quantize_one(volts[k], lsb, &x, &q);
+        (void)quantize_one(volts[k], 1.0e6, lsb, (double)SAMPLE_MAX, &x, &q);
         out[k] = (int16_t)q;
         double err = fabs(q - x);
         worst = err > worst ? err : worst;
@@ -344,14 +709,45 @@ scara_status_t scara_vtab_quantize(const double *volts, uint32_t n, uint32_t lsb
     return SCARA_OK;
 }
 
-scara_status_t scara_vtab_write(scara_vtab_header_t *header, const int16_t *const samples[],
-                                uint8_t *out, size_t cap, size_t *len)
+scara_status_t scara_vtab_quantize_position(const double *q_in, uint32_t n, uint32_t q_lsb_p,
+                                            int32_t *out, double *max_err)
 {
-    if (len != NULL)
+    if (q_in == NULL || out == NULL || q_lsb_p == 0u)
     {
-        *len = 0;
+        return SCARA_E_ARG;
     }
-    if (header == NULL || samples == NULL || out == NULL || len == NULL ||
+    const double lsb = (double)q_lsb_p;
+    double x = 0.0;
+    double q = 0.0;
+    for (uint32_t k = 0; k < n; k++)
+    {
+        scara_status_t status = quantize_one(q_in[k], 1.0e12, lsb, (double)POSITION_MAX, &x, &q);
+        if (status != SCARA_OK)
+        {
+            return status;
+        }
+    }
+    double worst = 0.0;
+    for (uint32_t k = 0; k < n; k++)
+    {
+        (void)quantize_one(q_in[k], 1.0e12, lsb, (double)POSITION_MAX, &x, &q);
+        out[k] = (int32_t)q;
+        double err = fabs(q - x);
+        worst = err > worst ? err : worst;
+    }
+    if (max_err != NULL)
+    {
+        *max_err = worst * lsb * 1.0e-12;
+    }
+    return SCARA_OK;
+}
+
+/* Arguments shared by both writers: pointers, joint count, sample count, period, LSBs; rows[j]
+ * (and rows2[j] when rows2 is not NULL) must be given for every used joint. */
+static scara_status_t check_write_args(const scara_vtab_header_t *header, const uint8_t *out,
+                                       const size_t *len, int rows_given)
+{
+    if (header == NULL || !rows_given || out == NULL || len == NULL ||
         !joints_ok(header->n_joints) || header->n_samples == 0u || header->period_ns == 0u)
     {
         return SCARA_E_ARG;
@@ -359,47 +755,74 @@ scara_status_t scara_vtab_write(scara_vtab_header_t *header, const int16_t *cons
     for (unsigned j = 0; j < SCARA_VTAB_MAX_JOINTS; j++)
     {
         int used = j < header->n_joints;
-        if (used ? (header->lsb_uv[j] == 0u || samples[j] == NULL) : header->lsb_uv[j] != 0u)
+        if (used ? header->lsb_uv[j] == 0u : header->lsb_uv[j] != 0u)
         {
             return SCARA_E_ARG;
         }
     }
-    if (!samples_ok(header->n_samples))
+    return samples_ok(header->n_samples) ? SCARA_OK : SCARA_E_CAPACITY;
+}
+
+/* The exact max |sample| of one joint; SCARA_E_RANGE for -32768. */
+static scara_status_t max_abs_of(const int16_t *u, uint32_t n, int16_t *max_abs)
+{
+    int32_t max = 0;
+    for (uint32_t k = 0; k < n; k++)
     {
-        return SCARA_E_CAPACITY;
+        int32_t s = u[k];
+        if (s < -SAMPLE_MAX)
+        {
+            return SCARA_E_RANGE; /* -32768: its magnitude would not fit max_abs */
+        }
+        int32_t a = s < 0 ? -s : s;
+        max = a > max ? a : max;
     }
-    const size_t size = scara_vtab_file_size(header);
+    *max_abs = (int16_t)max;
+    return SCARA_OK;
+}
+
+scara_status_t scara_vtab_write(scara_vtab_header_t *header, const int16_t *const samples[],
+                                uint8_t *out, size_t cap, size_t *len)
+{
+    if (len != NULL)
+    {
+        *len = 0;
+    }
+    int given = samples != NULL;
+    for (unsigned j = 0; given && header != NULL && joints_ok(header->n_joints) && j < header->n_joints; j++)
+    {
+        given = samples[j] != NULL;
+    }
+    scara_status_t status = check_write_args(header, out, len, given);
+    if (status != SCARA_OK)
+    {
+        return status;
+    }
+    scara_vtab_header_t h;
+    memset(&h, 0, sizeof h);
+    h.version = (uint16_t)SCARA_VTAB_VERSION;
+    h.n_joints = header->n_joints;
+    h.n_samples = header->n_samples;
+    h.period_ns = header->period_ns;
+    memcpy(h.lsb_uv, header->lsb_uv, sizeof h.lsb_uv);
+    const size_t size = scara_vtab_file_size(&h);
     if (cap < size)
     {
         return SCARA_E_CAPACITY;
     }
 
     /* Pass 1: the range and max_abs of every joint, before anything is written. */
-    scara_vtab_header_t h = *header;
-    h.version = (uint16_t)SCARA_VTAB_VERSION;
-    for (unsigned j = 0; j < SCARA_VTAB_MAX_JOINTS; j++)
-    {
-        h.joint_crc[j] = 0u;
-        h.max_abs[j] = 0;
-    }
     for (unsigned j = 0; j < h.n_joints; j++)
     {
-        int32_t max = 0;
-        for (uint32_t k = 0; k < h.n_samples; k++)
+        status = max_abs_of(samples[j], h.n_samples, &h.max_abs[j]);
+        if (status != SCARA_OK)
         {
-            int32_t s = samples[j][k];
-            if (s < -SAMPLE_MAX)
-            {
-                return SCARA_E_RANGE; /* -32768: its magnitude would not fit max_abs */
-            }
-            int32_t a = s < 0 ? -s : s;
-            max = a > max ? a : max;
+            return status;
         }
-        h.max_abs[j] = (int16_t)max;
     }
 
     /* Pass 2: samples, their CRCs, the header, the file CRC. */
-    const size_t joint_bytes = 2u * (size_t)h.n_samples;
+    const size_t joint_bytes = scara_vtab_joint_bytes(&h);
     for (unsigned j = 0; j < h.n_joints; j++)
     {
         uint8_t *p = out + SCARA_VTAB_HEADER_SIZE + j * joint_bytes;
@@ -410,6 +833,103 @@ scara_status_t scara_vtab_write(scara_vtab_header_t *header, const int16_t *cons
         h.joint_crc[j] = scara_crc32c(0u, p, joint_bytes);
     }
     scara_vtab_header_encode(&h, out);
+    put_u32(out + size - SCARA_VTAB_CRC_SIZE,
+            scara_crc32c(0u, out, size - SCARA_VTAB_CRC_SIZE));
+    *header = h;
+    *len = size;
+    return SCARA_OK;
+}
+
+static int loop_fields_ok(const scara_vtab_loop_t *l)
+{
+    return l->q_lsb_p >= 1u && l->u_sat_uv >= 1u && l->q0 != INT32_MIN &&
+           l->safe_state <= SCARA_VTAB_SAFE_HOLD && f32_nonneg_finite(l->kp) &&
+           f32_nonneg_finite(l->ki) && f32_nonneg_finite(l->kd) && f32_nonneg_finite(l->tau_d) &&
+           f32_nonneg_finite(l->e_max) && l->e_max > 0.0f;
+}
+
+scara_status_t scara_vtab_write_v2(scara_vtab_header_t *header, const int16_t *const u[],
+                                   const int32_t *const q[], uint8_t *out, size_t cap,
+                                   size_t *len)
+{
+    if (len != NULL)
+    {
+        *len = 0;
+    }
+    int given = u != NULL && q != NULL;
+    for (unsigned j = 0; given && header != NULL && joints_ok(header->n_joints) && j < header->n_joints; j++)
+    {
+        given = u[j] != NULL && q[j] != NULL;
+    }
+    scara_status_t status = check_write_args(header, out, len, given);
+    if (status != SCARA_OK)
+    {
+        return status;
+    }
+    scara_vtab_header_t h;
+    memset(&h, 0, sizeof h);
+    h.version = (uint16_t)SCARA_VTAB_VERSION_2;
+    h.n_joints = header->n_joints;
+    h.n_samples = header->n_samples;
+    h.period_ns = header->period_ns;
+    for (unsigned j = 0; j < h.n_joints; j++)
+    {
+        if (!loop_fields_ok(&header->loop[j]))
+        {
+            return SCARA_E_ARG;
+        }
+        h.lsb_uv[j] = header->lsb_uv[j];
+        h.loop[j] = header->loop[j]; /* unused slots stay zero */
+    }
+    const size_t size = scara_vtab_file_size(&h);
+    if (cap < size)
+    {
+        return SCARA_E_CAPACITY;
+    }
+
+    /* Pass 1: ranges, max_abs, steps, before anything is written. */
+    for (unsigned j = 0; j < h.n_joints; j++)
+    {
+        const scara_vtab_loop_t *l = &h.loop[j];
+        status = max_abs_of(u[j], h.n_samples, &h.max_abs[j]);
+        if (status != SCARA_OK)
+        {
+            return status;
+        }
+        const int32_t hold = l->u_hold;
+        if (hold < -SAMPLE_MAX || (uint64_t)h.max_abs[j] * h.lsb_uv[j] > l->u_sat_uv ||
+            (uint64_t)(hold < 0 ? -hold : hold) * h.lsb_uv[j] > l->u_sat_uv)
+        {
+            return SCARA_E_RANGE;
+        }
+        int64_t prev = l->q0;
+        for (uint32_t k = 0; k < h.n_samples; k++)
+        {
+            const int64_t step = (int64_t)q[j][k] - prev;
+            if (q[j][k] == INT32_MIN || step < INT16_MIN || step > INT16_MAX)
+            {
+                return SCARA_E_RANGE;
+            }
+            prev = q[j][k];
+        }
+    }
+
+    /* Pass 2: records, their CRCs, the header (with its CRC), the file CRC. */
+    const size_t joint_bytes = scara_vtab_joint_bytes(&h);
+    for (unsigned j = 0; j < h.n_joints; j++)
+    {
+        uint8_t *p = out + SCARA_VTAB_V2_HEADER_SIZE + j * joint_bytes;
+        int32_t prev = h.loop[j].q0;
+        for (uint32_t k = 0; k < h.n_samples; k++)
+        {
+            put_i16(p + 4u * (size_t)k, u[j][k]);
+            put_i16(p + 4u * (size_t)k + 2u, (int16_t)(q[j][k] - prev));
+            prev = q[j][k];
+        }
+        h.joint_crc[j] = scara_crc32c(0u, p, joint_bytes);
+    }
+    scara_vtab_header_encode(&h, out);
+    h.header_crc = get_u32(out + V2_OFF_HEADER_CRC);
     put_u32(out + size - SCARA_VTAB_CRC_SIZE,
             scara_crc32c(0u, out, size - SCARA_VTAB_CRC_SIZE));
     *header = h;

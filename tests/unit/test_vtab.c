@@ -62,6 +62,7 @@ static scara_vtab_header_t golden_header(void)
     h.lsb_uv[0] = 1000u;
     h.lsb_uv[1] = 500u;
     h.lsb_uv[2] = 0u;
+    h.version = SCARA_VTAB_VERSION; /* file_size needs it; write() sets it anyway */
     return h;
 }
 
@@ -441,8 +442,10 @@ static void test_vtab_check_ShouldRejectWrongMagic(void)
 static void test_vtab_check_ShouldRejectWrongVersion(void)
 {
     TEST_ASSERT_EQUAL_INT(SCARA_E_VERSION, check_with_field(4, 0u, 2));
-    TEST_ASSERT_EQUAL_INT(SCARA_E_VERSION, check_with_field(4, 2u, 2));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_VERSION, check_with_field(4, 3u, 2));
     TEST_ASSERT_EQUAL_INT(SCARA_E_VERSION, check_with_field(4, 0x0100u, 2)); /* big-endian 1 */
+    /* version 2 is known: an 80-byte file cannot hold its 192-byte header */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_TRUNCATED, check_with_field(4, 2u, 2));
 }
 
 static void test_vtab_check_ShouldRejectWrongHeaderSizeFormatOrFlags(void)
@@ -719,6 +722,369 @@ static void test_vtab_write_ShouldRejectBadArgumentsOneAtATime(void)
     TEST_ASSERT_EQUAL_MEMORY(&before, &h, sizeof h); /* header untouched on failure */
 }
 
+
+/* ---- version 2 ----------------------------------------------------------------------------- */
+
+/* README "Version 2, worked example": 2 joints, 3 samples, 1 ms. Written byte by byte from the
+ * spec by an independent script (struct packing, bitwise CRC-32C), not by this library. */
+static const uint8_t golden2[220] = {
+    0x56, 0x54, 0x41, 0x42, 0x02, 0x00, 0xC0, 0x00, 0x02, 0x02, 0x00, 0x00,
+    0x03, 0x00, 0x00, 0x00, 0x40, 0x42, 0x0F, 0x00, 0x00, 0x00, 0x00, 0x00,
+    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0xE8, 0x03, 0x00, 0x00,
+    0x9E, 0x24, 0xF0, 0xA9, 0xDC, 0x05, 0x00, 0x00, 0x00, 0x2D, 0x31, 0x01,
+    0xE8, 0x03, 0x00, 0x00, 0x20, 0xA1, 0x07, 0x00, 0x00, 0x00, 0x7A, 0x44,
+    0x00, 0x40, 0x9C, 0x45, 0x00, 0x00, 0xA0, 0x41, 0x6F, 0x12, 0x03, 0x3A,
+    0x0A, 0xD7, 0x23, 0x3C, 0x00, 0x00, 0x00, 0x00, 0xF4, 0x01, 0x00, 0x00,
+    0xB6, 0x3B, 0xC1, 0x20, 0xFF, 0x7F, 0x10, 0x04, 0x00, 0x36, 0x6E, 0x01,
+    0x40, 0x42, 0x0F, 0x00, 0xC0, 0xF2, 0xFC, 0xFF, 0x00, 0x50, 0xC3, 0x46,
+    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x16, 0x43, 0x6F, 0x12, 0x83, 0x39,
+    0x0A, 0xD7, 0xA3, 0x3B, 0x01, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
+    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
+    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
+    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
+    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
+    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0xC0, 0xE4, 0xD6, 0x55,
+    0xDC, 0x05, 0x64, 0x00, 0x06, 0xFF, 0xC8, 0x00, 0x00, 0x00, 0x00, 0x00,
+    0xC0, 0x5D, 0x00, 0x80, 0x01, 0x80, 0xFF, 0x7F, 0x01, 0x00, 0x05, 0x00,
+    0xB6, 0xBB, 0xFC, 0x93,
+};
+static const int16_t g2_u0[3] = {1500, -250, 0};
+static const int16_t g2_u1[3] = {24000, -32767, 1};
+static const int32_t g2_q0[3] = {500100, 500300, 500300};
+static const int32_t g2_q1[3] = {-232768, -200001, -199996};
+static const int16_t g2_dq0[3] = {100, 200, 0};
+static const int16_t g2_dq1[3] = {-32768, 32767, 5};
+
+static scara_vtab_header_t golden2_header(void)
+{
+    scara_vtab_header_t h;
+    memset(&h, 0, sizeof h);
+    h.n_joints = 2;
+    h.n_samples = 3;
+    h.period_ns = 1000000u;
+    h.lsb_uv[0] = 1000u;
+    h.lsb_uv[1] = 500u;
+    h.loop[0] = (scara_vtab_loop_t){.q_lsb_p = 1000u, .q0 = 500000, .u_sat_uv = 20000000u,
+                                    .u_hold = 0, .safe_state = SCARA_VTAB_SAFE_COAST,
+                                    .kp = 1000.0f, .ki = 5000.0f, .kd = 20.0f, .tau_d = 0.0005f,
+                                    .e_max = 0.01f};
+    h.loop[1] = (scara_vtab_loop_t){.q_lsb_p = 1000000u, .q0 = -200000, .u_sat_uv = 24000000u,
+                                    .u_hold = 1040, .safe_state = SCARA_VTAB_SAFE_HOLD,
+                                    .kp = 25000.0f, .ki = 0.0f, .kd = 150.0f, .tau_d = 0.00025f,
+                                    .e_max = 0.005f};
+    return h;
+}
+
+static uint8_t work2[sizeof golden2 + 8];
+
+/* Recompute the joint CRCs (optional), the header CRC and the file CRC of work2, so that a test
+ * sees only the fault it planted. */
+static void reseal2(int joint_crcs)
+{
+    const uint32_t n = 3u;
+    if (joint_crcs)
+    {
+        for (unsigned j = 0; j < 2u; j++)
+        {
+            put_le(work2 + 32u + 48u * j + 4u, scara_crc32c(0u, work2 + 192u + 4u * n * j, 4u * n), 4);
+        }
+    }
+    put_le(work2 + 188u, scara_crc32c(0u, work2, 188u), 4);
+    reseal(work2, sizeof golden2);
+}
+
+/* Plant a field (offset in the header), reseal every CRC, check. */
+static scara_status_t check2_with_field(unsigned offset, uint32_t value, unsigned n)
+{
+    scara_vtab_header_t h;
+    memcpy(work2, golden2, sizeof golden2);
+    put_le(work2 + offset, value, n);
+    reseal2(1);
+    return scara_vtab_check(work2, sizeof golden2, &h);
+}
+
+static uint32_t f32_bits(float f)
+{
+    uint32_t u;
+    memcpy(&u, &f, sizeof u);
+    return u;
+}
+
+static void test_vtab_write_v2_ShouldProduceTheGoldenBytes(void)
+{
+    scara_vtab_header_t h = golden2_header();
+    const int16_t *const u[] = {g2_u0, g2_u1};
+    const int32_t *const q[] = {g2_q0, g2_q1};
+    uint8_t out[sizeof golden2];
+    size_t len = 0;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_write_v2(&h, u, q, out, sizeof out, &len));
+    ASSERT_EQUAL_SIZE(sizeof golden2, len);
+    TEST_ASSERT_EQUAL_HEX8_ARRAY(golden2, out, sizeof golden2);
+    TEST_ASSERT_EQUAL_UINT16(2, h.version);
+    TEST_ASSERT_EQUAL_HEX32(0xA9F0249Eu, h.joint_crc[0]);
+    TEST_ASSERT_EQUAL_HEX32(0x20C13BB6u, h.joint_crc[1]);
+    TEST_ASSERT_EQUAL_HEX32(0x55D6E4C0u, h.header_crc);
+    TEST_ASSERT_EQUAL_INT16(1500, h.max_abs[0]);
+    TEST_ASSERT_EQUAL_INT16(32767, h.max_abs[1]);
+    ASSERT_EQUAL_SIZE(220, scara_vtab_file_size(&h));
+}
+
+static void test_vtab_check_v2_ShouldAcceptTheGoldenTable(void)
+{
+    scara_vtab_header_t h;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_check(golden2, sizeof golden2, &h));
+    const scara_vtab_header_t want = golden2_header();
+    TEST_ASSERT_EQUAL_UINT16(2, h.version);
+    TEST_ASSERT_EQUAL_UINT8(2, h.n_joints);
+    TEST_ASSERT_EQUAL_UINT32(3, h.n_samples);
+    TEST_ASSERT_EQUAL_UINT32_ARRAY(want.lsb_uv, h.lsb_uv, 3);
+    TEST_ASSERT_EQUAL_HEX32(0x55D6E4C0u, h.header_crc);
+    for (unsigned j = 0; j < 2u; j++)
+    {
+        TEST_ASSERT_EQUAL_UINT32(want.loop[j].q_lsb_p, h.loop[j].q_lsb_p);
+        TEST_ASSERT_EQUAL_INT32(want.loop[j].q0, h.loop[j].q0);
+        TEST_ASSERT_EQUAL_UINT32(want.loop[j].u_sat_uv, h.loop[j].u_sat_uv);
+        TEST_ASSERT_EQUAL_INT16(want.loop[j].u_hold, h.loop[j].u_hold);
+        TEST_ASSERT_EQUAL_UINT8(want.loop[j].safe_state, h.loop[j].safe_state);
+        TEST_ASSERT_EQUAL_HEX32(f32_bits(want.loop[j].kp), f32_bits(h.loop[j].kp));
+        TEST_ASSERT_EQUAL_HEX32(f32_bits(want.loop[j].ki), f32_bits(h.loop[j].ki));
+        TEST_ASSERT_EQUAL_HEX32(f32_bits(want.loop[j].kd), f32_bits(h.loop[j].kd));
+        TEST_ASSERT_EQUAL_HEX32(f32_bits(want.loop[j].tau_d), f32_bits(h.loop[j].tau_d));
+        TEST_ASSERT_EQUAL_HEX32(f32_bits(want.loop[j].e_max), f32_bits(h.loop[j].e_max));
+    }
+    for (uint32_t k = 0; k < 3u; k++)
+    {
+        TEST_ASSERT_EQUAL_INT16(g2_u0[k], scara_vtab_sample(golden2, &h, 0, k));
+        TEST_ASSERT_EQUAL_INT16(g2_u1[k], scara_vtab_sample(golden2, &h, 1, k));
+        TEST_ASSERT_EQUAL_INT16(g2_dq0[k], scara_vtab_dq(golden2, &h, 0, k));
+        TEST_ASSERT_EQUAL_INT16(g2_dq1[k], scara_vtab_dq(golden2, &h, 1, k));
+    }
+    TEST_ASSERT_EQUAL_INT16(0, scara_vtab_dq(golden2, &h, 0, 3));
+    TEST_ASSERT_EQUAL_INT16(0, scara_vtab_dq(golden2, &h, 2, 0));
+    /* a version-1 table has no steps */
+    scara_vtab_header_t h1;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_check(golden, sizeof golden, &h1));
+    TEST_ASSERT_EQUAL_INT16(0, scara_vtab_dq(golden, &h1, 0, 0));
+    TEST_ASSERT_EQUAL_UINT32(0u, h1.loop[0].q_lsb_p);
+}
+
+static void test_vtab_check_v2_ShouldRejectEverySingleBitFlip(void)
+{
+    scara_vtab_header_t h;
+    for (size_t bit = 0; bit < 8u * sizeof golden2; bit++)
+    {
+        memcpy(work2, golden2, sizeof golden2);
+        work2[bit / 8u] ^= (uint8_t)(1u << (bit % 8u));
+        if (scara_vtab_check(work2, sizeof golden2, &h) == SCARA_OK)
+        {
+            TEST_FAIL_MESSAGE("a single bit flip was accepted");
+        }
+    }
+}
+
+static void test_vtab_check_v2_ShouldRejectTruncatedFiles(void)
+{
+    scara_vtab_header_t h;
+    for (size_t len = 0; len < sizeof golden2; len++)
+    {
+        TEST_ASSERT_EQUAL_INT(SCARA_E_TRUNCATED, scara_vtab_check(golden2, len, &h));
+    }
+    memcpy(work2, golden2, sizeof golden2);
+    work2[sizeof golden2] = 0;
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, scara_vtab_check(work2, sizeof golden2 + 1u, &h));
+}
+
+/* The header has its own CRC: a damaged field is SCARA_E_CRC even when the file CRC is right. */
+static void test_vtab_check_v2_ShouldRejectAWrongHeaderCrc(void)
+{
+    scara_vtab_header_t h;
+    memcpy(work2, golden2, sizeof golden2);
+    work2[16] ^= 1u; /* period_ns */
+    reseal(work2, sizeof golden2);
+    TEST_ASSERT_EQUAL_INT(SCARA_E_CRC, scara_vtab_check(work2, sizeof golden2, &h));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_CRC, scara_vtab_header_decode_len(work2, 192u, &h));
+}
+
+/* The gap an audit found in the table fuzzer: the file CRC is right, a joint CRC is wrong. */
+static void test_vtab_check_v2_ShouldRejectAWrongJointCrcUnderARightFileCrc(void)
+{
+    scara_vtab_header_t h;
+    /* a record changed, header and file CRCs resealed, joint CRC left as it was */
+    memcpy(work2, golden2, sizeof golden2);
+    work2[192u + 4u] ^= 0x10u;
+    reseal2(0);
+    TEST_ASSERT_EQUAL_INT(SCARA_E_CRC, scara_vtab_check(work2, sizeof golden2, &h));
+    /* a joint CRC field changed, header and file CRCs resealed */
+    memcpy(work2, golden2, sizeof golden2);
+    put_le(work2 + 32u + 4u, 0x12345678u, 4);
+    reseal2(0);
+    TEST_ASSERT_EQUAL_INT(SCARA_E_CRC, scara_vtab_check(work2, sizeof golden2, &h));
+}
+
+static void test_vtab_check_v2_ShouldRejectEachBadField(void)
+{
+    const unsigned s0 = 32u, s1 = 32u + 48u, s2 = 32u + 96u;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, check2_with_field(s0 + 44u, 0u, 1));   /* reseal is clean */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(6u, 64u, 2));  /* header_size */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(9u, 1u, 1));   /* sample_format */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(10u, 1u, 2));  /* flags */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(8u, 4u, 1));   /* n_joints */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(12u, 0u, 4));  /* n_samples */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(16u, 0u, 4));  /* period_ns */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(20u, 1u, 1));  /* reserved A */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(180u, 1u, 1)); /* reserved B */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s2 + 20u, 1u, 1)); /* unused slot */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 0u, 0u, 4));  /* lsb_uv 0 */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 8u, 0x8000u, 2)); /* max_abs < 0 */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 10u, 0x8000u, 2)); /* hold -32768 */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 12u, 0u, 4)); /* u_sat 0 */
+    /* the feed-forward must fit the loop's limit: 1500 mV > 1.499 V */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 12u, 1499999u, 4));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, check2_with_field(s0 + 12u, 1500000u, 4));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s1 + 12u, 519999u, 4)); /* hold 0.52 V */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 16u, 0u, 4)); /* q_lsb 0 */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 20u, 0x80000000u, 4)); /* q0 */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 24u, f32_bits(-1.0f), 4)); /* kp */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 28u, 0x7FC00000u, 4)); /* ki NaN */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 32u, 0x7F800000u, 4)); /* kd inf */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 36u, f32_bits(-1e-3f), 4));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, check2_with_field(s0 + 24u, 0x80000000u, 4)); /* kp -0 ok */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 40u, 0u, 4));  /* e_max 0 */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 40u, 0x80000000u, 4));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 44u, 2u, 1));  /* safe_state */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 45u, 1u, 1));  /* slot reserved */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_CAPACITY, check2_with_field(12u, SCARA_VTAB_MAX_SAMPLES + 1u, 4));
+}
+
+static void test_vtab_check_v2_ShouldRejectAPositionOutsideInt32(void)
+{
+    /* q0 = 2^31 - 1 - 99: joint 0's first step (+100) leaves the range */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(32u + 20u, 2147483647u - 99u, 4));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, check2_with_field(32u + 20u, 2147483647u - 300u, 4));
+    /* joint 1 at q0 = -2^31 + 1 + 32767: its first step (-32768) reaches -2^31 */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT,
+                          check2_with_field(32u + 48u + 20u, (uint32_t)(-2147483647 + 32767), 4));
+}
+
+static void test_vtab_check_v2_ShouldRejectASampleAboveMaxAbs(void)
+{
+    scara_vtab_header_t h;
+    memcpy(work2, golden2, sizeof golden2);
+    put_le(work2 + 192u + 4u, 1501u, 2); /* joint 0 sample 1 */
+    reseal2(1);
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, scara_vtab_check(work2, sizeof golden2, &h));
+    memcpy(work2, golden2, sizeof golden2);
+    put_le(work2 + 192u + 12u + 4u, 0x8000u, 2); /* joint 1 sample 1: -32768 */
+    reseal2(1);
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, scara_vtab_check(work2, sizeof golden2, &h));
+}
+
+static void test_vtab_header_decode_len_ShouldNeedTheWholeVersion2Header(void)
+{
+    scara_vtab_header_t h;
+    ASSERT_EQUAL_SIZE(192, scara_vtab_header_size_needed(golden2, 6));
+    ASSERT_EQUAL_SIZE(64, scara_vtab_header_size_needed(golden2, 5));
+    ASSERT_EQUAL_SIZE(64, scara_vtab_header_size_needed(golden, sizeof golden));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_TRUNCATED, scara_vtab_header_decode(golden2, &h));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_TRUNCATED, scara_vtab_header_decode_len(golden2, 191u, &h));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_header_decode_len(golden2, 192u, &h));
+    TEST_ASSERT_EQUAL_UINT16(2, h.version);
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_header_decode_len(golden, 64u, &h));
+    TEST_ASSERT_EQUAL_UINT16(1, h.version);
+    uint8_t enc[192];
+    scara_vtab_header_t g = golden2_header();
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_check(golden2, sizeof golden2, &g));
+    scara_vtab_header_encode(&g, enc);
+    TEST_ASSERT_EQUAL_HEX8_ARRAY(golden2, enc, 192);
+}
+
+static void test_vtab_blob_ShouldBeTheHeaderAndOneJointsRecords(void)
+{
+    uint8_t out[256];
+    size_t len = 7;
+    scara_vtab_header_t h;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_blob(golden2, sizeof golden2, 1, out, sizeof out,
+                                                    &len, &h));
+    ASSERT_EQUAL_SIZE(192u + 12u, len);
+    ASSERT_EQUAL_SIZE(len, scara_vtab_blob_size(&h));
+    TEST_ASSERT_EQUAL_HEX8_ARRAY(golden2, out, 192);
+    TEST_ASSERT_EQUAL_HEX8_ARRAY(golden2 + 204, out + 192, 12);
+    TEST_ASSERT_EQUAL_HEX32(h.joint_crc[1], scara_crc32c(0u, out + 192, 12));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_blob(golden, sizeof golden, 0, out, sizeof out,
+                                                    &len, NULL));
+    ASSERT_EQUAL_SIZE(70, len);
+    TEST_ASSERT_EQUAL_HEX8_ARRAY(golden, out, 70);
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_vtab_blob(golden, sizeof golden, 2, out, sizeof out,
+                                                       &len, NULL));
+    ASSERT_EQUAL_SIZE(0, len);
+    TEST_ASSERT_EQUAL_INT(SCARA_E_CAPACITY, scara_vtab_blob(golden2, sizeof golden2, 0, out, 203u,
+                                                            &len, NULL));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_TRUNCATED, scara_vtab_blob(golden2, sizeof golden2 - 1u, 0, out,
+                                                             sizeof out, &len, NULL));
+}
+
+static void test_vtab_quantize_position_ShouldRoundToTheLsbAndRefuseOverflow(void)
+{
+    const double q[5] = {0.0, 1.5e-9, -1.5e-9, 2.4999e-9, -0.123456789};
+    int32_t out[5] = {9, 9, 9, 9, 9};
+    double err = -1.0;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_quantize_position(q, 5, 1000u, out, &err));
+    TEST_ASSERT_EQUAL_INT32(0, out[0]);
+    TEST_ASSERT_EQUAL_INT32(2, out[1]);  /* 1.5 LSB: ties away from zero */
+    TEST_ASSERT_EQUAL_INT32(-2, out[2]);
+    TEST_ASSERT_EQUAL_INT32(2, out[3]);
+    TEST_ASSERT_EQUAL_INT32(-123456789, out[4]);
+    TEST_ASSERT_TRUE(err >= 0.0 && err <= 0.5e-9 * (1.0 + 1e-9));
+    const double big[1] = {2.2};                 /* 2.2e9 LSB of 1 nrad: beyond int32 */
+    int32_t keep[1] = {7};
+    TEST_ASSERT_EQUAL_INT(SCARA_E_RANGE, scara_vtab_quantize_position(big, 1, 1000u, keep, NULL));
+    TEST_ASSERT_EQUAL_INT32(7, keep[0]);
+    const double nan[1] = {NAN};
+    TEST_ASSERT_EQUAL_INT(SCARA_E_NONFINITE, scara_vtab_quantize_position(nan, 1, 1000u, keep, NULL));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_vtab_quantize_position(q, 1, 0u, keep, NULL));
+}
+
+static void test_vtab_write_v2_ShouldRejectBadArgumentsOneAtATime(void)
+{
+    const int16_t *const u[] = {g2_u0, g2_u1};
+    const int32_t *const q[] = {g2_q0, g2_q1};
+    const int32_t *const q_missing[] = {g2_q0, NULL};
+    uint8_t out[sizeof golden2];
+    size_t len = 99;
+    scara_vtab_header_t h = golden2_header();
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_vtab_write_v2(&h, u, NULL, out, sizeof out, &len));
+    ASSERT_EQUAL_SIZE(0, len);
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_vtab_write_v2(&h, u, q_missing, out, sizeof out, &len));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_CAPACITY, scara_vtab_write_v2(&h, u, q, out, sizeof out - 1u, &len));
+    h.loop[0].q_lsb_p = 0;
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_vtab_write_v2(&h, u, q, out, sizeof out, &len));
+    h = golden2_header();
+    h.loop[1].safe_state = 2;
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_vtab_write_v2(&h, u, q, out, sizeof out, &len));
+    h = golden2_header();
+    h.loop[0].kd = -1.0f;
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_vtab_write_v2(&h, u, q, out, sizeof out, &len));
+    h = golden2_header();
+    h.loop[0].tau_d = (float)NAN;
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_vtab_write_v2(&h, u, q, out, sizeof out, &len));
+    h = golden2_header();
+    h.loop[0].e_max = 0.0f;
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_vtab_write_v2(&h, u, q, out, sizeof out, &len));
+    h = golden2_header();
+    h.loop[0].u_sat_uv = 1499999u; /* below max_abs * lsb */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_RANGE, scara_vtab_write_v2(&h, u, q, out, sizeof out, &len));
+    h = golden2_header();
+    h.loop[1].u_hold = -32767 - 1;
+    TEST_ASSERT_EQUAL_INT(SCARA_E_RANGE, scara_vtab_write_v2(&h, u, q, out, sizeof out, &len));
+    h = golden2_header();
+    const int32_t jump[3] = {500000 + 32768, 500300, 500300}; /* first step one past int16 */
+    const int32_t *const q_jump[] = {jump, g2_q1};
+    scara_vtab_header_t before = h;
+    TEST_ASSERT_EQUAL_INT(SCARA_E_RANGE, scara_vtab_write_v2(&h, u, q_jump, out, sizeof out, &len));
+    TEST_ASSERT_EQUAL_MEMORY(&before, &h, sizeof h);
+    ASSERT_EQUAL_SIZE(0, len);
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -763,5 +1129,18 @@ int main(void)
     RUN_TEST(test_vtab_quantize_ShouldRejectBadArguments);
     RUN_TEST(test_vtab_write_ShouldRefuseTooSmallBuffer);
     RUN_TEST(test_vtab_write_ShouldRejectBadArgumentsOneAtATime);
+    RUN_TEST(test_vtab_write_v2_ShouldProduceTheGoldenBytes);
+    RUN_TEST(test_vtab_check_v2_ShouldAcceptTheGoldenTable);
+    RUN_TEST(test_vtab_check_v2_ShouldRejectEverySingleBitFlip);
+    RUN_TEST(test_vtab_check_v2_ShouldRejectTruncatedFiles);
+    RUN_TEST(test_vtab_check_v2_ShouldRejectAWrongHeaderCrc);
+    RUN_TEST(test_vtab_check_v2_ShouldRejectAWrongJointCrcUnderARightFileCrc);
+    RUN_TEST(test_vtab_check_v2_ShouldRejectEachBadField);
+    RUN_TEST(test_vtab_check_v2_ShouldRejectAPositionOutsideInt32);
+    RUN_TEST(test_vtab_check_v2_ShouldRejectASampleAboveMaxAbs);
+    RUN_TEST(test_vtab_header_decode_len_ShouldNeedTheWholeVersion2Header);
+    RUN_TEST(test_vtab_blob_ShouldBeTheHeaderAndOneJointsRecords);
+    RUN_TEST(test_vtab_quantize_position_ShouldRoundToTheLsbAndRefuseOverflow);
+    RUN_TEST(test_vtab_write_v2_ShouldRejectBadArgumentsOneAtATime);
     return UNITY_END();
 }
