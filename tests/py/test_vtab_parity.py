@@ -52,6 +52,22 @@ def run(cmd, **kw):
 # ---- the C side ----------------------------------------------------------------------------
 
 
+class Loop(ctypes.Structure):
+    """scara_vtab_loop_t"""
+    _fields_ = [
+        ("q_lsb_p", ctypes.c_uint32),
+        ("q0", ctypes.c_int32),
+        ("u_sat_uv", ctypes.c_uint32),
+        ("u_hold", ctypes.c_int16),
+        ("safe_state", ctypes.c_uint8),
+        ("kp", ctypes.c_float),
+        ("ki", ctypes.c_float),
+        ("kd", ctypes.c_float),
+        ("tau_d", ctypes.c_float),
+        ("e_max", ctypes.c_float),
+    ]
+
+
 class Header(ctypes.Structure):
     _fields_ = [
         ("version", ctypes.c_uint16),
@@ -61,7 +77,13 @@ class Header(ctypes.Structure):
         ("lsb_uv", ctypes.c_uint32 * 3),
         ("joint_crc", ctypes.c_uint32 * 3),
         ("max_abs", ctypes.c_int16 * 3),
+        ("header_crc", ctypes.c_uint32),
+        ("loop", Loop * 3),
     ]
+
+
+LOOP_KEYS = ("q_lsb_p", "q0", "u_sat_uv", "u_hold", "safe_state", "kp", "ki", "kd", "tau_d",
+             "e_max")
 
 
 class CVtab:
@@ -85,7 +107,59 @@ class CVtab:
         lib.scara_vtab_write.argtypes = [
             ctypes.POINTER(Header), ctypes.POINTER(ctypes.POINTER(ctypes.c_int16)), u8p,
             ctypes.c_size_t, ctypes.POINTER(ctypes.c_size_t)]
+        lib.scara_vtab_write_v2.restype = ctypes.c_int
+        lib.scara_vtab_write_v2.argtypes = [
+            ctypes.POINTER(Header), ctypes.POINTER(ctypes.POINTER(ctypes.c_int16)),
+            ctypes.POINTER(ctypes.POINTER(ctypes.c_int32)), u8p, ctypes.c_size_t,
+            ctypes.POINTER(ctypes.c_size_t)]
+        lib.scara_vtab_quantize_position.restype = ctypes.c_int
+        lib.scara_vtab_quantize_position.argtypes = [
+            ctypes.POINTER(ctypes.c_double), ctypes.c_uint32, ctypes.c_uint32,
+            ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_double)]
+        lib.scara_vtab_dq.restype = ctypes.c_int16
+        lib.scara_vtab_dq.argtypes = [
+            ctypes.c_char_p, ctypes.POINTER(Header), ctypes.c_uint, ctypes.c_uint32]
+        lib.scara_vtab_blob.restype = ctypes.c_int
+        lib.scara_vtab_blob.argtypes = [
+            ctypes.c_char_p, ctypes.c_size_t, ctypes.c_uint, u8p, ctypes.c_size_t,
+            ctypes.POINTER(ctypes.c_size_t), ctypes.POINTER(Header)]
         self.lib = lib
+
+    def quantize_position(self, q, q_lsb_p):
+        v = np.ascontiguousarray(q, dtype=np.float64)
+        out = np.zeros(v.size, dtype=np.int32)
+        err = ctypes.c_double(-1.0)
+        st = self.lib.scara_vtab_quantize_position(
+            v.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), v.size, q_lsb_p,
+            out.ctypes.data_as(ctypes.POINTER(ctypes.c_int32)), ctypes.byref(err))
+        return st, out, err.value
+
+    def write_v2(self, samples, q, period_ns, lsb_uv, loop):
+        s = [np.ascontiguousarray(row, dtype=np.int16) for row in samples]
+        qq = [np.ascontiguousarray(row, dtype=np.int32) for row in q]
+        h = Header()
+        h.n_joints, h.n_samples, h.period_ns = len(s), len(s[0]), period_ns
+        for j, lsb in enumerate(lsb_uv):
+            h.lsb_uv[j] = lsb
+            for k in LOOP_KEYS:
+                setattr(h.loop[j], k, loop[j][k])
+        up = (ctypes.POINTER(ctypes.c_int16) * 3)(
+            *[row.ctypes.data_as(ctypes.POINTER(ctypes.c_int16)) for row in s])
+        qp = (ctypes.POINTER(ctypes.c_int32) * 3)(
+            *[row.ctypes.data_as(ctypes.POINTER(ctypes.c_int32)) for row in qq])
+        cap = 192 + 4 * len(s) * len(s[0]) + 4
+        out = (ctypes.c_uint8 * cap)()
+        n = ctypes.c_size_t(0)
+        st = self.lib.scara_vtab_write_v2(ctypes.byref(h), up, qp, out, cap, ctypes.byref(n))
+        return st, bytes(out)[: n.value]
+
+    def blob(self, data, joint):
+        data = bytes(data)
+        out = (ctypes.c_uint8 * len(data))()
+        n = ctypes.c_size_t(0)
+        st = self.lib.scara_vtab_blob(data, len(data), joint, out, len(data), ctypes.byref(n),
+                                      None)
+        return st, bytes(out)[: n.value]
 
     def crc32c(self, data, crc=0):
         return self.lib.scara_crc32c(crc, bytes(data), len(data))
@@ -165,9 +239,9 @@ def tool(build_dir):
     return str(exe)
 
 
-def readme_example():
+def readme_example(which="## Worked example"):
     text = (ROOT / "lib/vtab/README.md").read_text()
-    section = text.split("## Worked example", 1)[1]
+    section = text.split(which, 1)[1].split("\n## ", 1)[0]
     rows = re.findall(r"^    ([0-9a-f]{4}): ((?:[0-9a-f]{2} ?)+)$", section, re.M)
     data = b"".join(bytes.fromhex(hexes) for _, hexes in rows)
     assert [int(off, 16) for off, _ in rows] == list(range(0, len(data), 16))
@@ -474,3 +548,194 @@ def test_write_vtab_ShouldLeaveNothingBehindOnFailure(tmp_path, monkeypatch):
         vtab.write_vtab(path, [[0.0, 1.0]], 1e-3)
     assert path.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["t.vtab"]
+
+
+# ---- version 2 -------------------------------------------------------------------------------
+
+EXAMPLE2_U = np.array([[1500, -250, 0], [24000, -32767, 1]], dtype=np.int16)
+EXAMPLE2_Q = np.array([[500100, 500300, 500300], [-232768, -200001, -199996]], dtype=np.int64)
+EXAMPLE2_LSB = [1000, 500]
+EXAMPLE2_LOOP = [
+    dict(q_lsb_p=1000, q0=500000, u_sat_uv=20_000_000, u_hold=0, safe_state=0, kp=1000.0,
+         ki=5000.0, kd=20.0, tau_d=0.0005, e_max=0.01),
+    dict(q_lsb_p=1_000_000, q0=-200000, u_sat_uv=24_000_000, u_hold=1040, safe_state=1,
+         kp=25000.0, ki=0.0, kd=150.0, tau_d=0.00025, e_max=0.005),
+]
+
+
+def readme_example2():
+    return readme_example("### Worked example (version 2)")
+
+
+def reseal2(data, joint_crcs=True):
+    """Recompute (optionally) the joint CRCs, then the header CRC and the file CRC."""
+    b = bytearray(data)
+    n_joints, n = b[8], struct.unpack_from("<I", b, 12)[0]
+    if joint_crcs and len(b) == 192 + 4 * n_joints * n + 4:
+        for j in range(n_joints):
+            block = bytes(b[192 + 4 * n * j : 192 + 4 * n * (j + 1)])
+            struct.pack_into("<I", b, 32 + 48 * j + 4, vtab.crc32c(block))
+    struct.pack_into("<I", b, 188, vtab.crc32c(bytes(b[:188])))
+    return reseal(b)
+
+
+def planted2(data, offset, fmt, value, joint_crcs=True):
+    b = bytearray(data)
+    struct.pack_into("<" + fmt, b, offset, value)
+    return reseal2(b, joint_crcs)
+
+
+def test_readme_example2_ShouldBeWhatBothWritersProduce(c):
+    data = readme_example2()
+    assert len(data) == 220
+    assert vtab.encode_vtab2(EXAMPLE2_U, EXAMPLE2_Q, 1_000_000, EXAMPLE2_LSB, EXAMPLE2_LOOP) == data
+    st, data_c = c.write_v2(EXAMPLE2_U, EXAMPLE2_Q, 1_000_000, EXAMPLE2_LSB, EXAMPLE2_LOOP)
+    assert st == SCARA_OK and data_c == data
+    header, samples = vtab.decode_vtab(data)
+    assert header["version"] == 2 and header["header_crc"] == 0x55D6E4C0
+    assert header["joint_crc"] == [0xA9F0249E, 0x20C13BB6] and header["file_crc"] == 0x93FCBBB6
+    np.testing.assert_array_equal(samples, EXAMPLE2_U)
+    np.testing.assert_array_equal(header["q"], EXAMPLE2_Q)
+    np.testing.assert_array_equal(header["dq"], [[100, 200, 0], [-32768, 32767, 5]])
+
+
+def random_v2(rng, n_joints, n):
+    """Feed-forward samples, absolute positions with steps up to the int16 extremes, loops."""
+    u = rng.integers(-32767, 32768, (n_joints, n)).astype(np.int16)
+    q0 = rng.integers(-2**30, 2**30, n_joints)
+    steps = rng.integers(-32768, 32768, (n_joints, n))
+    steps[:, :2] = [-32768, 32767][: min(n, 2)] if n >= 2 else steps[:, :1]
+    q = q0[:, None] + np.cumsum(steps, axis=1)
+    lsb = [int(x) for x in rng.integers(1, 5000, n_joints)]
+    loop = []
+    for j in range(n_joints):
+        loop.append(dict(q_lsb_p=int(rng.integers(1, 10**7)), q0=int(q0[j]),
+                         u_sat_uv=32767 * lsb[j] + int(rng.integers(0, 1000)),
+                         u_hold=int(rng.integers(-32767, 32768)), safe_state=int(j % 2),
+                         kp=float(rng.uniform(0, 1e5)), ki=float(rng.uniform(0, 1e6)),
+                         kd=float(rng.uniform(0, 1e3)), tau_d=float(rng.uniform(0, 1e-2)),
+                         e_max=float(rng.uniform(1e-6, 1.0))))
+    return u, q, lsb, loop
+
+
+@pytest.mark.parametrize("n_joints, n, period_ns", [(1, 1, 1), (2, 7, 1_000_000),
+                                                    (3, 5000, 250_000)])
+def test_write_v2_ShouldBeByteIdenticalInCAndPython(c, n_joints, n, period_ns):
+    rng = np.random.default_rng(100 + n)
+    u, q, lsb, loop = random_v2(rng, n_joints, n)
+    data_py = vtab.encode_vtab2(u, q, period_ns, lsb, loop)
+    st, data_c = c.write_v2(u, q, period_ns, lsb, loop)
+    assert st == SCARA_OK
+    assert data_c == data_py
+    # each reads the other's, and C's accessors agree with Python's accumulation
+    header, samples = vtab.decode_vtab(data_c)
+    st, h, samples_c = c.check(data_py)
+    assert st == SCARA_OK and h.version == 2
+    np.testing.assert_array_equal(samples, samples_c)
+    np.testing.assert_array_equal(header["q"], q)
+    for j in range(n_joints):
+        dq = [c.lib.scara_vtab_dq(data_py, ctypes.byref(h), j, k) for k in range(n)]
+        np.testing.assert_array_equal(dq, header["dq"][j])
+        for key in LOOP_KEYS:
+            assert getattr(h.loop[j], key) == header["loop"][j][key], key
+        assert h.header_crc == header["header_crc"]
+
+
+def test_quantize_position_ShouldAgreeOnEveryValueAndError(c):
+    rng = np.random.default_rng(7)
+    for lsb in [1, 1000, 123_456, 10**7]:
+        scale = lsb * 1e-12
+        q = rng.uniform(-2e9, 2e9, 4000) * scale
+        q[:6] = np.array([0.0, -0.0, 0.5, -0.5, 2.5, -2.5]) * scale
+        st, q_c, err_c = c.quantize_position(q, lsb)
+        q_py, err_py = vtab.quantize_position(q, lsb)
+        assert st == SCARA_OK
+        np.testing.assert_array_equal(q_c, q_py)
+        assert err_c == err_py and err_py <= 0.5 * scale * (1 + 1e-12)
+    st, _, _ = c.quantize_position([2.2], 1000)
+    assert st == SCARA_E_RANGE
+    with pytest.raises(ValueError):
+        vtab.quantize_position([2.2], 1000)
+
+
+def test_blob_ShouldBeTheSameInCAndPython(c):
+    rng = np.random.default_rng(5)
+    u, q, lsb, loop = random_v2(rng, 3, 301)
+    v2 = vtab.encode_vtab2(u, q, 1_000_000, lsb, loop)
+    v1 = vtab.encode_vtab(u, 1_000_000, lsb)
+    for data, hs, rec in [(v2, 192, 4), (v1, 64, 2)]:
+        for j in range(3):
+            st, blob_c = c.blob(data, j)
+            assert st == SCARA_OK
+            assert blob_c == vtab.joint_blob(data, j)
+            assert blob_c[:hs] == data[:hs] and len(blob_c) == hs + rec * 301
+            header, _ = vtab.decode_vtab(data)
+            assert vtab.crc32c(blob_c[hs:]) == header["joint_crc"][j]
+
+
+def corrupt_variants2():
+    good = readme_example2()
+    out = []
+    for bit in range(8 * len(good)):
+        b = bytearray(good)
+        b[bit // 8] ^= 1 << (bit % 8)
+        out.append((f"bit {bit} flipped", bytes(b)))
+    out += [(f"cut to {n} bytes", good[:n]) for n in range(len(good))]
+    out += [(f"{n} extra bytes", good + bytes(n)) for n in (1, 4)]
+    s0, s1, s2 = 32, 80, 128
+    out += [
+        ("header crc only", reseal(bytearray(good[:16]) + bytes([good[16] ^ 1]) + good[17:])),
+        ("version 3", planted2(good, 4, "H", 3)),
+        ("header_size 64", planted2(good, 6, "H", 64)),
+        ("sample_format 1", planted2(good, 9, "B", 1)),
+        ("flags", planted2(good, 10, "H", 2)),
+        ("4 joints", planted2(good, 8, "B", 4)),
+        ("0 samples", planted2(good, 12, "I", 0)),
+        ("period 0", planted2(good, 16, "I", 0)),
+        ("too many samples", planted2(good, 12, "I", vtab.MAX_SAMPLES + 1)),
+        ("reserved A", planted2(good, 25, "B", 1)),
+        ("reserved B", planted2(good, 187, "B", 1)),
+        ("unused slot", planted2(good, s2 + 44, "B", 1)),
+        ("lsb 0", planted2(good, s0, "I", 0)),
+        ("max_abs negative", planted2(good, s0 + 8, "h", -1)),
+        ("max_abs too low", planted2(good, s0 + 8, "h", 1499)),
+        ("hold -32768", planted2(good, s1 + 10, "h", -32768)),
+        ("u_sat 0", planted2(good, s0 + 12, "I", 0)),
+        ("u_sat below max_abs", planted2(good, s0 + 12, "I", 1_499_999)),
+        ("u_sat below hold", planted2(good, s1 + 12, "I", 519_999)),
+        ("q_lsb 0", planted2(good, s1 + 16, "I", 0)),
+        ("q0 int32 min", planted2(good, s0 + 20, "i", -(2**31))),
+        ("kp negative", planted2(good, s0 + 24, "f", -1.0)),
+        ("ki nan", planted2(good, s0 + 28, "I", 0x7FC00000)),
+        ("kd inf", planted2(good, s1 + 32, "I", 0x7F800000)),
+        ("tau negative", planted2(good, s1 + 36, "f", -1e-4)),
+        ("e_max zero", planted2(good, s0 + 40, "f", 0.0)),
+        ("e_max -0", planted2(good, s0 + 40, "I", 0x80000000)),
+        ("safe 2", planted2(good, s1 + 44, "B", 2)),
+        ("slot reserved", planted2(good, s0 + 46, "B", 1)),
+        ("position overflow", planted2(good, s0 + 20, "i", 2**31 - 1 - 99)),
+        # the gap an audit found in the C fuzzer: file CRC right, joint CRC wrong
+        ("joint crc", planted2(good, s1 + 4, "I", 0x20C13BB7, joint_crcs=False)),
+        ("changed record", planted2(good, 192 + 2, "h", 101, joint_crcs=False)),
+        ("sample -32768", planted2(good, 204 + 4, "h", -32768)),
+    ]
+    return out
+
+
+def test_corrupt_v2_tables_ShouldBeRejectedByBothForTheSameReason(c):
+    for what, data in corrupt_variants2():
+        st, _, _ = c.check(data)
+        assert st != SCARA_OK, what
+        with pytest.raises(vtab.VtabError) as e:
+            vtab.decode_vtab(data)
+        assert e.value.kind == KIND[st], f"{what}: C {st}, Python {e.value}"
+
+
+def test_valid_v2_edge_values_ShouldBeAcceptedByBoth(c):
+    good = readme_example2()
+    for what, data in [("kp -0", planted2(good, 56, "I", 0x80000000)),
+                       ("u_sat exactly max_abs", planted2(good, 44, "I", 1_500_000)),
+                       ("q0 near the top", planted2(good, 52, "i", 2**31 - 1 - 300))]:
+        st, _, _ = c.check(data)
+        assert st == SCARA_OK, what
+        vtab.decode_vtab(data)
