@@ -125,15 +125,16 @@ static void header_fault(const uint8_t *b, char *out, size_t n)
 static void explain(const uint8_t *b, size_t len, scara_status_t status, char *out, size_t n)
 {
     scara_vtab_header_t h;
-    int have_header = len >= SCARA_VTAB_HEADER_SIZE && scara_vtab_header_decode(b, &h) == SCARA_OK;
+    int have_header = scara_vtab_header_decode_len(b, len, &h) == SCARA_OK;
     size_t size = have_header ? scara_vtab_file_size(&h) : 0;
+    const int v2 = len >= 6u && le16(b + 4) == SCARA_VTAB_VERSION_2;
     switch (status)
     {
     case SCARA_E_TRUNCATED:
         if (!have_header)
         {
             (void)snprintf(out, n, "truncated: %zu bytes, shorter than the %u-byte header", len,
-                           SCARA_VTAB_HEADER_SIZE);
+                           v2 ? SCARA_VTAB_V2_HEADER_SIZE : SCARA_VTAB_HEADER_SIZE);
         }
         else
         {
@@ -141,8 +142,8 @@ static void explain(const uint8_t *b, size_t len, scara_status_t status, char *o
         }
         return;
     case SCARA_E_VERSION:
-        (void)snprintf(out, n, "unsupported version %u (this reader knows version %u)",
-                       le16(b + 4), SCARA_VTAB_VERSION);
+        (void)snprintf(out, n, "unsupported version %u (this reader knows versions %u and %u)",
+                       le16(b + 4), SCARA_VTAB_VERSION, SCARA_VTAB_VERSION_2);
         return;
     case SCARA_E_CAPACITY:
         (void)snprintf(out, n, "%" PRIu32 " samples per joint, more than this build's maximum %u",
@@ -152,6 +153,14 @@ static void explain(const uint8_t *b, size_t len, scara_status_t status, char *o
     {
         if (!have_header)
         {
+            if (v2 && len >= SCARA_VTAB_V2_HEADER_SIZE)
+            {
+                (void)snprintf(out, n,
+                               "checksum mismatch: header CRC-32C is 0x%08" PRIX32
+                               ", the header says 0x%08" PRIX32,
+                               scara_crc32c(0u, b, 188u), le32(b + 188));
+                return;
+            }
             break;
         }
         uint32_t stored = le32(b + size - 4u);
@@ -166,8 +175,8 @@ static void explain(const uint8_t *b, size_t len, scara_status_t status, char *o
         }
         for (unsigned j = 0; j < h.n_joints; j++)
         {
-            computed = scara_crc32c(0u, b + 64u + 2u * (size_t)j * h.n_samples,
-                                    2u * (size_t)h.n_samples);
+            computed = scara_crc32c(0u, b + scara_vtab_joint_offset(&h, j),
+                                    scara_vtab_joint_bytes(&h));
             if (computed != h.joint_crc[j])
             {
                 (void)snprintf(out, n,
@@ -184,6 +193,11 @@ static void explain(const uint8_t *b, size_t len, scara_status_t status, char *o
         if (len < 4u || memcmp(b, "VTAB", 4) != 0)
         {
             (void)snprintf(out, n, "not a voltage table (it does not start with \"VTAB\")");
+            return;
+        }
+        if (!have_header && v2)
+        {
+            (void)snprintf(out, n, "malformed version-2 header (lib/vtab/README.md, rules 7v-10v)");
             return;
         }
         if (!have_header)
@@ -211,6 +225,11 @@ static void explain(const uint8_t *b, size_t len, scara_status_t status, char *o
                     return;
                 }
             }
+        }
+        if (v2)
+        {
+            (void)snprintf(out, n, "a position reference leaves the int32 range");
+            return;
         }
         break;
     }
@@ -250,6 +269,7 @@ static int load_table(const char *path, table_t *t)
     }
     scara_vtab_header_t largest;
     memset(&largest, 0, sizeof largest);
+    largest.version = SCARA_VTAB_VERSION_2;
     largest.n_joints = SCARA_VTAB_MAX_JOINTS;
     largest.n_samples = SCARA_VTAB_MAX_SAMPLES;
     size_t max_size = scara_vtab_file_size(&largest);
@@ -326,7 +346,8 @@ static int cmd_info(const char *path)
     printf("  joints     %u\n", (unsigned)h->n_joints);
     printf("  samples    %" PRIu32 " per joint\n", h->n_samples);
     printf("  period     %" PRIu32 " ns (%.6g Hz)\n", h->period_ns, 1e9 / (double)h->period_ns);
-    printf("  duration   %s s, then 0 V\n", duration);
+    printf("  duration   %s s, then %s\n", duration,
+           h->version == SCARA_VTAB_VERSION_2 ? "the last reference held (closed loop)" : "0 V");
     printf("  file CRC   0x%08" PRIX32 "\n", le32(t.buf + t.len - 4u));
     printf("  joint  lsb_uv      max_abs  min_V            max_V            CRC-32C\n");
     for (unsigned j = 0; j < h->n_joints; j++)
@@ -345,6 +366,25 @@ static int cmd_info(const char *path)
         format_volts(vhi, sizeof vhi, hi, h->lsb_uv[j]);
         printf("  %-5u  %-10" PRIu32 "  %-7d  %-15s  %-15s  0x%08" PRIX32 "\n", j + 1u, h->lsb_uv[j],
                h->max_abs[j], vlo, vhi, h->joint_crc[j]);
+    }
+    if (h->version == SCARA_VTAB_VERSION_2)
+    {
+        printf("  header CRC 0x%08" PRIX32 "\n", h->header_crc);
+        printf("  joint  q_lsb_p     q0           kp          ki          kd          tau_d_s     "
+               "e_max       u_sat_V     u_hold_V    safe\n");
+        for (unsigned j = 0; j < h->n_joints; j++)
+        {
+            const scara_vtab_loop_t *l = &h->loop[j];
+            char sat[FIXED_LEN];
+            char hold[FIXED_LEN];
+            format_fixed(sat, sizeof sat, (int64_t)l->u_sat_uv, 6);
+            format_volts(hold, sizeof hold, l->u_hold, h->lsb_uv[j]);
+            printf("  %-5u  %-10" PRIu32 "  %-11" PRId32 "  %-10.6g  %-10.6g  %-10.6g  %-10.6g  "
+                   "%-10.6g  %-10s  %-10s  %s\n",
+                   j + 1u, l->q_lsb_p, l->q0, (double)l->kp, (double)l->ki, (double)l->kd,
+                   (double)l->tau_d, (double)l->e_max, sat, hold,
+                   l->safe_state == SCARA_VTAB_SAFE_HOLD ? "hold" : "coast");
+        }
     }
     free(t.buf);
     return 0;
@@ -466,11 +506,23 @@ static int cmd_csv(const char *path, const char *out)
     const scara_vtab_header_t *h = &t.h;
     cli_buf_t s = CLI_BUF_INIT;
     cli_buf_printf(&s, "t_s");
+    const int v2 = h->version == SCARA_VTAB_VERSION_2;
     for (unsigned j = 0; j < h->n_joints; j++)
     {
         cli_buf_printf(&s, ",U%u_V", j + 1u); /* cli.h's header style: quantity, joint, unit */
     }
+    /* version 2: q_ref[k], the reference at the end of sample k's interval, exact decimals of
+     * q LSB * 1e-12 (rad, or m on a prismatic joint: the unit is the joint's) */
+    for (unsigned j = 0; v2 && j < h->n_joints; j++)
+    {
+        cli_buf_printf(&s, ",qref%u", j + 1u);
+    }
     cli_buf_printf(&s, "\n");
+    int64_t q[SCARA_VTAB_MAX_JOINTS];
+    for (unsigned j = 0; j < SCARA_VTAB_MAX_JOINTS; j++)
+    {
+        q[j] = h->loop[j].q0;
+    }
     for (uint32_t k = 0; k < h->n_samples && !s.failed; k++)
     {
         char field[FIXED_LEN];
@@ -479,6 +531,12 @@ static int cmd_csv(const char *path, const char *out)
         for (unsigned j = 0; j < h->n_joints; j++)
         {
             format_volts(field, sizeof field, scara_vtab_sample(t.buf, h, j, k), h->lsb_uv[j]);
+            cli_buf_printf(&s, ",%s", field);
+        }
+        for (unsigned j = 0; v2 && j < h->n_joints; j++)
+        {
+            q[j] += scara_vtab_dq(t.buf, h, j, k);
+            format_fixed(field, sizeof field, q[j] * (int64_t)h->loop[j].q_lsb_p, 12);
             cli_buf_printf(&s, ",%s", field);
         }
         cli_buf_printf(&s, "\n");
