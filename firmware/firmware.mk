@@ -21,7 +21,7 @@ FW_HDRS  := $(wildcard firmware/core/*.h firmware/protocol/*.h firmware/protocol
 FW_CFLAGS := $(CSTD) $(WARN) -O2 -g
 
 # the drive core and what it shares with the host: generated pack/unpack, table format, CRC
-FW_CORE_SRC := firmware/core/scara_drive.c firmware/protocol/generated/scara_can.c \
+FW_CORE_SRC := firmware/core/scara_drive.c firmware/core/scara_ctrl.c firmware/protocol/generated/scara_can.c \
                lib/vtab/scara_vtab.c lib/vtab/scara_crc32c.c
 FW_CORE_OBJS := $(patsubst %.c,$(BUILD)/obj/fw/%.o,$(FW_CORE_SRC))
 # the host protocol engine (firmware/host) and the Linux SocketCAN socket (firmware/port/linux)

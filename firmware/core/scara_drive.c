@@ -32,7 +32,13 @@ static void count(scara_drive_t *d, scara_drive_counter_t c)
 static void txq_drain(scara_drive_t *d)
 {
     while (d->txq.count > 0u) {
-        if (!d->port.send(d->port.user, &d->txq.q[d->txq.head])) {
+        const scara_drive_txf_t *c = &d->txq.q[d->txq.head];
+        scara_frame_t f;
+        memset(&f, 0, sizeof f);
+        f.id = c->id;
+        f.len = c->len;
+        memcpy(f.data, c->data, sizeof f.data);
+        if (!d->port.send(d->port.user, &f)) {
             return;
         }
         d->txq.head = (uint8_t)((d->txq.head + 1u) & (SCARA_DRIVE_TXQ - 1u));
@@ -56,9 +62,9 @@ static void tx(scara_drive_t *d, uint32_t fn, const uint8_t *data, uint8_t len)
         count(d, SCARA_CNT_TX_DROPPED);
         return;
     }
-    scara_frame_t *q = &d->txq.q[(d->txq.head + d->txq.count) & (SCARA_DRIVE_TXQ - 1u)];
+    scara_drive_txf_t *q = &d->txq.q[(d->txq.head + d->txq.count) & (SCARA_DRIVE_TXQ - 1u)];
     memset(q, 0, sizeof *q);
-    q->id = fn | d->cfg.node;
+    q->id = (uint16_t)(fn | d->cfg.node);
     q->len = len;
     memcpy(q->data, data, len);
     d->txq.count++;
@@ -194,29 +200,43 @@ static void safe_output(scara_drive_t *d)
     d->port.output(d->port.user, 0, 0);
 }
 
-/* Every transition goes through here: outputs are zeroed unless entering RUNNING, and the
- * heartbeat announces the new state at once. */
+/* Every transition goes through here: outputs are zeroed unless entering RUNNING (or FAULT
+ * with the hold safe state, decided by the caller), and the heartbeat announces the new state
+ * at once. */
 static void enter(scara_drive_t *d, scara_drive_state_t s)
 {
     const bool changed = s != d->state;
     d->state = s;
     if (s != SCARA_DRV_RUNNING) {
-        safe_output(d); /* the output never outlives RUNNING */
+        d->loop.holding = false;
+    }
+    if (s != SCARA_DRV_FAULT) {
+        d->loop.fault_hold = false;
+    }
+    if (s != SCARA_DRV_RUNNING && !d->loop.fault_hold) {
+        safe_output(d); /* the output never outlives RUNNING, but for a gravity hold */
     }
     if (changed) {
         send_hb(d);
     }
 }
 
+static bool loop_fault_holds(scara_drive_t *d, uint16_t code);
+
 static void fault(scara_drive_t *d, uint16_t code, uint32_t detail)
 {
     if (d->state == SCARA_DRV_FAULT) {
-        safe_output(d);
+        if (!d->loop.fault_hold) {
+            safe_output(d);
+        }
         return; /* the first cause stays latched */
     }
     count(d, SCARA_CNT_FAULTS);
     d->fault = code;
-    d->tick_valid = false;
+    d->loop.fault_hold = loop_fault_holds(d, code);
+    if (!d->loop.fault_hold) {
+        d->tick_valid = false;
+    }
     enter(d, SCARA_DRV_FAULT);
     send_emcy(d, code, detail);
 }
@@ -224,6 +244,7 @@ static void fault(scara_drive_t *d, uint16_t code, uint32_t detail)
 static void drop_upload(scara_drive_t *d)
 {
     d->loaded = false;
+    d->loop.active = false;
     d->header_ok = false;
     d->n_segs = 0u;
     d->next_seg = 0u;
@@ -241,25 +262,64 @@ static void fail_upload(scara_drive_t *d, uint8_t code, uint32_t detail)
 
 /* ---- upload ------------------------------------------------------------------------------ */
 
+/* The drive's own conditions on a well-formed table header (for an upload and for a table
+ * loaded from memory): 0 if it can play joint cfg.joint, else an ERR code with its detail. */
+static uint8_t header_refusal(const scara_drive_t *d, const scara_vtab_header_t *h,
+                              uint32_t *detail)
+{
+    const unsigned j = d->cfg.joint;
+    const bool v2 = h->version == SCARA_VTAB_VERSION_2;
+    const uint32_t cap = v2 ? SCARA_DRIVE_MAX_SAMPLES_V2 : SCARA_DRIVE_MAX_SAMPLES;
+    const uint64_t limit = (uint64_t)d->cfg.v_limit_uv;
+    if (h->n_joints <= j) {
+        *detail = h->n_joints;
+        return SCARA_ERR_WRONG_JOINT;
+    }
+    if (h->n_samples > cap) {
+        *detail = h->n_samples;
+        return SCARA_ERR_TOO_BIG;
+    }
+    if (h->period_ns != 1000u * d->cfg.period_us) {
+        *detail = 3u;
+        return SCARA_ERR_BAD_HEADER;
+    }
+    if (v2 && (d->port.encoder == NULL || d->loop.enc_scale <= 0.0f)) {
+        *detail = 4u; /* a version-2 table needs the encoder */
+        return SCARA_ERR_BAD_HEADER;
+    }
+    if (h->lsb_uv[j] == 0u || h->lsb_uv[j] > limit || h->max_abs[j] < 0 ||
+        (uint64_t)(uint16_t)h->max_abs[j] * h->lsb_uv[j] > limit ||
+        (v2 && h->loop[j].u_sat_uv > limit)) {
+        *detail = h->lsb_uv[j];
+        return SCARA_ERR_LIMIT;
+    }
+    *detail = 0u;
+    return 0u;
+}
+
+static bool loop_setup(scara_drive_t *d, const scara_vtab_header_t *h);
+
 static void check_header(scara_drive_t *d)
 {
-    scara_vtab_header_t *h = &d->header;
+    scara_vtab_header_t h; /* on the stack: the drive keeps only its joint's fields */
+    const size_t hs = scara_vtab_header_size_needed(d->blob, SCARA_VTAB_HEADER_SIZE);
     const unsigned j = d->cfg.joint;
-    if (scara_vtab_header_decode(d->blob, h) != SCARA_OK) {
+    uint32_t detail = 0u;
+    uint8_t why = 0u;
+    if (scara_vtab_header_decode_len(d->blob, hs, &h) != SCARA_OK) {
         fail_upload(d, SCARA_ERR_BAD_HEADER, 1u);
-    } else if (h->n_joints <= j) {
-        fail_upload(d, SCARA_ERR_WRONG_JOINT, h->n_joints);
-    } else if (h->n_samples > SCARA_DRIVE_MAX_SAMPLES) {
-        fail_upload(d, SCARA_ERR_TOO_BIG, h->n_samples);
-    } else if (SCARA_VTAB_HEADER_SIZE + 2u * h->n_samples != d->total_len) {
+    } else if ((why = header_refusal(d, &h, &detail)) != 0u) {
+        fail_upload(d, why, detail);
+    } else if (scara_vtab_blob_size(&h) != d->total_len) {
         fail_upload(d, SCARA_ERR_BAD_HEADER, 2u);
-    } else if (h->period_ns != 1000u * d->cfg.period_us) {
-        fail_upload(d, SCARA_ERR_BAD_HEADER, 3u);
-    } else if (h->lsb_uv[j] == 0u || h->lsb_uv[j] > (uint32_t)d->cfg.v_limit_uv ||
-               h->max_abs[j] < 0 ||
-               (uint64_t)(uint16_t)h->max_abs[j] * h->lsb_uv[j] > (uint64_t)d->cfg.v_limit_uv) {
-        fail_upload(d, SCARA_ERR_LIMIT, h->lsb_uv[j]);
+    } else if (!loop_setup(d, &h)) {
+        fail_upload(d, SCARA_ERR_BAD_HEADER, 5u);
     } else {
+        d->up_version = h.version;
+        d->up_max_abs = h.max_abs[j];
+        d->up_joint_crc = h.joint_crc[j];
+        d->up_n_samples = h.n_samples;
+        d->up_lsb_uv = h.lsb_uv[j];
         d->header_ok = true;
     }
 }
@@ -365,20 +425,27 @@ static void on_data(scara_drive_t *d, const scara_frame_t *f)
     /* in order: store, extend the CRCs and the limit check */
     memcpy(&d->blob[off], bytes, nb);
     d->blob_crc = scara_crc32c(d->blob_crc, bytes, nb);
+    /* the version (bytes 4..5, in segment 0) says where the records start and how long they
+     * are: 64 and 2 (version 1), 192 and 4 (version 2, whose voltage is a record's first half) */
+    const uint32_t hs = (uint32_t)scara_vtab_header_size_needed(d->blob, off + nb);
+    const uint32_t rec = hs == SCARA_VTAB_V2_HEADER_SIZE ? 4u : 2u;
     for (uint32_t i = 0; i < nb; i += 2u) {
         const uint32_t at = off + i;
-        if (at >= SCARA_VTAB_HEADER_SIZE) {
-            const int16_t s = (int16_t)(uint16_t)(d->blob[at] | (uint16_t)(d->blob[at + 1u] << 8));
-            const int32_t a = s < 0 ? -(int32_t)s : (int32_t)s;
-            if (a > d->max_abs_seen) {
-                d->max_abs_seen = a;
+        if (at >= hs) {
+            if ((at - hs) % rec == 0u) {
+                const int16_t s =
+                    (int16_t)(uint16_t)(d->blob[at] | (uint16_t)(d->blob[at + 1u] << 8));
+                const int32_t a = s < 0 ? -(int32_t)s : (int32_t)s;
+                if (a > d->max_abs_seen) {
+                    d->max_abs_seen = a;
+                }
             }
             d->sample_crc = scara_crc32c(d->sample_crc, &d->blob[at], 2u);
         }
     }
     d->next_seg++;
     d->nack_sent = false;
-    if (!d->header_ok && off + nb >= SCARA_VTAB_HEADER_SIZE) {
+    if (!d->header_ok && off + nb >= hs) {
         check_header(d);
         if (d->state != SCARA_DRV_LOADING) {
             return;
@@ -387,6 +454,185 @@ static void on_data(scara_drive_t *d, const scara_frame_t *f)
     if (d->next_seg == d->n_segs || (d->next_seg % d->ack_every) == 0u) {
         send_ack(d, 0u);
     }
+}
+
+/* ---- closed loop (version-2 tables; scara_ctrl.h, lib/vtab/README.md "Version 2") ----------- */
+
+static int16_t rec_i16(const uint8_t *p)
+{
+    return (int16_t)(uint16_t)(p[0] | (uint16_t)(p[1] << 8));
+}
+
+/* The loop's constants from a checked header (false: gains the controller refuses, which the
+ * table format already excludes). They take effect when the table is ready (loop.active). */
+static bool loop_setup(scara_drive_t *d, const scara_vtab_header_t *h)
+{
+    const unsigned j = d->cfg.joint;
+    const scara_vtab_loop_t *l = &h->loop[j];
+    scara_drive_loop_t *lp = &d->loop;
+    lp->active = false;
+    if (h->version != SCARA_VTAB_VERSION_2) {
+        return true;
+    }
+    const float period = (float)d->cfg.period_us * 1e-6f;
+    if (!scara_ctrl_init(&lp->gains, l->kp, l->ki, l->kd, l->tau_d, period,
+                         (float)l->u_sat_uv * 1e-6f)) {
+        return false;
+    }
+    lp->q_lsb = (float)l->q_lsb_p * 1e-12f;
+    lp->lsb_v = (float)h->lsb_uv[j] * 1e-6f;
+    lp->e_max = l->e_max;
+    lp->u_hold = (float)l->u_hold * lp->lsb_v;
+    lp->q0 = l->q0;
+    lp->safe_state = l->safe_state;
+    return true;
+}
+
+/* A verified table becomes the one to play: records at tab (in blob, or in place); the loop's
+ * constants were set by loop_setup. */
+static void table_ready(scara_drive_t *d, uint16_t version, uint32_t n_samples, uint32_t crc,
+                        uint32_t lsb_uv, const uint8_t *tab)
+{
+    d->tab = tab;
+    d->n_samples = n_samples;
+    d->table_crc = crc;
+    d->lsb_uv = (int32_t)lsb_uv;
+    d->loop.active = version == SCARA_VTAB_VERSION_2;
+    d->loaded = true;
+    d->last_result_kind = SCARA_KIND_LOADED;
+    enter(d, SCARA_DRV_LOADED);
+}
+
+static bool read_position(scara_drive_t *d, float *q)
+{
+    int32_t counts = 0;
+    if (d->port.encoder == NULL || !d->port.encoder(d->port.user, &counts)) {
+        return false;
+    }
+    *q = (float)counts * d->loop.enc_scale;
+    return true;
+}
+
+/* Apply volts: the port gets them in microvolts and in table LSB (rounded, for its log). */
+static void output_volts(scara_drive_t *d, float u)
+{
+    const float uv = u * 1e6f;
+    const int32_t micro = (int32_t)(uv >= 0.0f ? uv + 0.5f : uv - 0.5f);
+    const int32_t lsb = d->lsb_uv > 0 ? d->lsb_uv : 1;
+    int32_t sample = (micro >= 0 ? micro + lsb / 2 : micro - lsb / 2) / lsb;
+    sample = sample > 32767 ? 32767 : sample < -32767 ? -32767 : sample;
+    d->port.output(d->port.user, (int16_t)sample, micro);
+}
+
+/* START: the reference starts at q0, the first tick plays U_ff[0] alone. */
+static void loop_start(scara_drive_t *d)
+{
+    scara_drive_loop_t *lp = &d->loop;
+    scara_ctrl_reset(&lp->st);
+    lp->q_acc = lp->q0;
+    lp->holding = false;
+    lp->e_last = 0.0f;
+    lp->e_peak = 0.0f;
+    lp->sat_ticks = 0u;
+    const float u0 = (float)rec_i16(d->tab) * lp->lsb_v;
+    const float lim = lp->gains.u_sat;
+    lp->u_next = u0 > lim ? lim : u0 < -lim ? -lim : u0;
+}
+
+/* Measure, judge the following error, compute the next tick's voltage. false: a fault was
+ * raised (encoder or following error). */
+static bool loop_update(scara_drive_t *d, float r, float u_ff_next)
+{
+    scara_drive_loop_t *lp = &d->loop;
+    float q = 0.0f;
+    if (!read_position(d, &q)) {
+        fault(d, SCARA_EMCY_ENCODER, d->k);
+        return false;
+    }
+    const float e = r - q;
+    const float e_abs = e < 0.0f ? -e : e;
+    lp->e_last = e;
+    lp->e_peak = e_abs > lp->e_peak ? e_abs : lp->e_peak;
+    if (!(e_abs <= lp->e_max)) {
+        fault(d, SCARA_EMCY_FOLLOWING, d->k);
+        return false;
+    }
+    bool sat = false;
+    lp->u_next = scara_ctrl_step(&lp->gains, &lp->st, e, u_ff_next, &sat);
+    lp->sat_ticks += sat ? 1u : 0u;
+    return true;
+}
+
+/* One RUNNING tick of a version-2 table (sample k, or the hold after the end). */
+static void play_loop(scara_drive_t *d, uint32_t t)
+{
+    scara_drive_loop_t *lp = &d->loop;
+    output_volts(d, lp->u_next);
+    const float r = (float)lp->q_acc * lp->q_lsb; /* the reference for this instant */
+    if (d->k < d->n_samples) {
+        const uint8_t *p = d->tab + 4u * d->k;
+        d->played_crc = scara_crc32c(d->played_crc, p, 4u);
+        const float u_ff_next = d->k + 1u < d->n_samples
+                                    ? (float)rec_i16(p + 4) * lp->lsb_v
+                                    : lp->u_hold;
+        if (!loop_update(d, r, u_ff_next)) {
+            return;
+        }
+        lp->q_acc += rec_i16(p + 2);
+        d->k++;
+        if (elapsed(t, d->last_run_status_us, d->cfg.run_status_us)) {
+            send_run(d);
+        }
+        return;
+    }
+    if (!lp->holding) {
+        lp->holding = true; /* the table has ended: DONE, and hold its last reference */
+        d->last_result_kind = SCARA_KIND_DONE;
+        send_done(d);
+    }
+    if (loop_update(d, r, lp->u_hold) && elapsed(t, d->last_run_status_us, d->cfg.run_status_us)) {
+        send_run(d);
+    }
+}
+
+/* Entering FAULT: does this joint keep holding? Only with a version-2 table that asks for it,
+ * while it was playing, and never for a fault of the loop itself (encoder, following error,
+ * late tick: the loop cannot be trusted then). */
+static bool loop_fault_holds(scara_drive_t *d, uint16_t code)
+{
+    scara_drive_loop_t *lp = &d->loop;
+    float q = 0.0f;
+    if (!lp->active || lp->safe_state != SCARA_VTAB_SAFE_HOLD || d->state != SCARA_DRV_RUNNING ||
+        code == SCARA_EMCY_ENCODER || code == SCARA_EMCY_FOLLOWING ||
+        code == SCARA_EMCY_MISSED_TICK || !read_position(d, &q)) {
+        return false;
+    }
+    lp->r_hold = q;
+    return true;
+}
+
+/* A FAULT tick while holding: as the hold after the end, around the position of the fault. */
+static void loop_fault_tick(scara_drive_t *d, uint32_t t)
+{
+    scara_drive_loop_t *lp = &d->loop;
+    float q = 0.0f;
+    const bool late = d->tick_valid && (uint32_t)(t - d->last_tick_us) > d->cfg.period_us +
+                                                                             d->cfg.late_us;
+    d->last_tick_us = t;
+    d->tick_valid = true;
+    if (late || !read_position(d, &q)) {
+        lp->fault_hold = false; /* the loop cannot be trusted any more: coast */
+        safe_output(d);
+        return;
+    }
+    output_volts(d, lp->u_next);
+    const float e = lp->r_hold - q;
+    if (!((e < 0.0f ? -e : e) <= lp->e_max)) {
+        lp->fault_hold = false;
+        safe_output(d);
+        return;
+    }
+    lp->u_next = scara_ctrl_step(&lp->gains, &lp->st, e, lp->u_hold, NULL);
 }
 
 static void on_commit(scara_drive_t *d, const scara_proto_ctrl_t *c)
@@ -413,22 +659,17 @@ static void on_commit(scara_drive_t *d, const scara_proto_ctrl_t *c)
         fail_upload(d, SCARA_ERR_CRC_MISMATCH, d->blob_crc);
         return;
     }
-    const unsigned j = d->cfg.joint;
-    if (d->sample_crc != d->header.joint_crc[j]) {
+    if (d->sample_crc != d->up_joint_crc) {
         count(d, SCARA_CNT_CRC_ERRORS);
         fail_upload(d, SCARA_ERR_BAD_CRC, d->sample_crc);
         return;
     }
-    if (d->max_abs_seen > (int32_t)d->header.max_abs[j]) {
+    if (d->max_abs_seen > (int32_t)d->up_max_abs) {
         fail_upload(d, SCARA_ERR_LIMIT, (uint32_t)d->max_abs_seen);
         return;
     }
-    d->n_samples = d->header.n_samples;
-    d->table_crc = d->sample_crc;
-    d->lsb_uv = (int32_t)d->header.lsb_uv[j];
-    d->loaded = true;
-    d->last_result_kind = SCARA_KIND_LOADED;
-    enter(d, SCARA_DRV_LOADED);
+    table_ready(d, d->up_version, d->up_n_samples, d->sample_crc, d->up_lsb_uv,
+                &d->blob[scara_vtab_header_size_of(d->up_version)]);
     send_loaded(d);
 }
 
@@ -479,6 +720,9 @@ static void on_start(scara_drive_t *d, const scara_proto_ctrl_t *c, uint32_t t_r
     d->k = 0u;
     d->played_crc = 0u;
     d->tick_valid = false;
+    if (d->loop.active) {
+        loop_start(d);
+    }
     if (d->port.align_tick != NULL) {
         d->port.align_tick(d->port.user, d->start_us);
     }
@@ -535,6 +779,9 @@ static void on_ctrl(scara_drive_t *d, const scara_frame_t *f, bool broadcast)
         if (active_state(d->state)) {
             enter(d, SCARA_DRV_LOADED);
             send_run(d);
+        } else if (d->state == SCARA_DRV_FAULT && d->loop.fault_hold) {
+            d->loop.fault_hold = false; /* the host releases a gravity hold: 0 V, stays FAULT */
+            safe_output(d);
         } else {
             count(d, SCARA_CNT_CTRL_DUP);
         }
@@ -650,10 +897,18 @@ bool scara_drive_init(scara_drive_t *d, const scara_drive_config_t *cfg,
         cfg->period_us == 0u || cfg->v_limit_uv <= 0) {
         return false;
     }
+    if (port->encoder != NULL && (port->counts_per_rev == 0u || !(port->gear > 0.0f) ||
+                                  !(port->gear < 1e30f))) {
+        return false;
+    }
     /* the table buffer is not cleared: it is only read after a verified upload */
     memset(d, 0, offsetof(scara_drive_t, blob));
     d->cfg = *cfg;
     d->port = *port;
+    if (port->encoder != NULL) {
+        /* 2 pi / (counts per motor turn * gear): rad (m) per count */
+        d->loop.enc_scale = 6.283185307f / ((float)port->counts_per_rev * port->gear);
+    }
     d->state = SCARA_DRV_BOOT;
     safe_output(d);
     send_hb(d); /* boot-up heartbeat */
@@ -715,8 +970,12 @@ static void play(scara_drive_t *d, uint32_t t)
         return;
     }
     d->last_tick_us = t;
+    if (d->loop.active) {
+        play_loop(d, t);
+        return;
+    }
     if (d->k < d->n_samples) {
-        const uint8_t *p = &d->blob[SCARA_VTAB_HEADER_SIZE + 2u * d->k];
+        const uint8_t *p = d->tab + 2u * d->k;
         const int16_t s = (int16_t)(uint16_t)(p[0] | (uint16_t)(p[1] << 8));
         d->port.output(d->port.user, s, (int32_t)s * d->lsb_uv);
         d->played_crc = scara_crc32c(d->played_crc, p, 2u);
@@ -737,6 +996,8 @@ void scara_drive_tick(scara_drive_t *d)
     const scara_drive_state_t s = d->state;
     if (s == SCARA_DRV_RUNNING) {
         play(d, t);
+    } else if (s == SCARA_DRV_FAULT && d->loop.fault_hold) {
+        loop_fault_tick(d, t);
     } else if (s == SCARA_DRV_BOOT) {
         enter(d, SCARA_DRV_IDLE);
     }
@@ -824,6 +1085,49 @@ uint32_t scara_drive_index(const scara_drive_t *d)
 uint32_t scara_drive_played_crc(const scara_drive_t *d)
 {
     return d->played_crc;
+}
+
+bool scara_drive_holding(const scara_drive_t *d)
+{
+    return d->state == SCARA_DRV_RUNNING && d->loop.holding;
+}
+
+const scara_drive_loop_t *scara_drive_loop(const scara_drive_t *d)
+{
+    return d->loop.active ? &d->loop : NULL;
+}
+
+scara_status_t scara_drive_load_table(scara_drive_t *d, const uint8_t *table, size_t len)
+{
+    if (d == NULL || table == NULL ||
+        (d->state != SCARA_DRV_IDLE && d->state != SCARA_DRV_LOADED &&
+         d->state != SCARA_DRV_DONE)) {
+        return SCARA_E_ARG;
+    }
+    scara_vtab_header_t h;
+    const scara_status_t st = scara_vtab_check(table, len, &h);
+    if (st != SCARA_OK) {
+        return st;
+    }
+    uint32_t detail = 0u;
+    switch (header_refusal(d, &h, &detail)) {
+    case 0u:
+        break;
+    case SCARA_ERR_TOO_BIG:
+        return SCARA_E_CAPACITY;
+    case SCARA_ERR_LIMIT:
+        return SCARA_E_RANGE;
+    case SCARA_ERR_BAD_HEADER:
+        return detail == 4u ? SCARA_E_ARG : SCARA_E_FORMAT;
+    default:
+        return SCARA_E_ARG;
+    }
+    drop_upload(d);
+    const unsigned j = d->cfg.joint;
+    (void)loop_setup(d, &h);
+    table_ready(d, h.version, h.n_samples, h.joint_crc[j], h.lsb_uv[j],
+                table + scara_vtab_joint_offset(&h, j));
+    return SCARA_OK;
 }
 
 const char *scara_drive_state_str(scara_drive_state_t s)

@@ -12,8 +12,21 @@
  *                      +-- BEGIN -+  +-STOP-+--------+   ARM (replay)
  *   any state -> FAULT (latched; CLEAR_FAULT -> IDLE once the cause is gone)
  *
- * The output is non-zero only in RUNNING; every other state, and every transition out of
- * RUNNING, drives 0 V (coast) through port.output before the call that caused it returns.
+ * The output is non-zero only in RUNNING, and in FAULT on a joint whose version-2 table asks
+ * for the hold safe state; every other state, and every transition out of RUNNING, drives 0 V
+ * (coast) through port.output before the call that caused it returns.
+ *
+ * Tables: version 1 plays open loop, sample k at tick k, then DONE at 0 V. Version 2 closes a
+ * position loop on the encoder (scara_ctrl.h; lib/vtab/README.md "Version 2"): at tick k it
+ * applies sat(U_ff[k] + feedback computed at tick k-1), reads the encoder, and computes the
+ * feedback for tick k+1 from the reference of that instant. At the end it sends DONE but stays
+ * RUNNING, holding the last reference with the table's u_hold as feed-forward, until STOP,
+ * ABORT or a host timeout (scara_drive_holding()). A following error beyond the table's e_max
+ * or an encoder read failure is a fault. On any fault a joint whose table says
+ * SCARA_VTAB_SAFE_HOLD keeps regulating the position measured at the fault (its gravity load
+ * must not fall) as long as its encoder reads, its ticks come on time and the error stays
+ * within e_max; STOP, CLEAR_FAULT or an NMT reset releases it to 0 V. Every other joint
+ * coasts.
  *
  * Calling contract: the port serialises all calls (e.g. a main loop that drains an RX ring
  * filled by the CAN ISR, and calls scara_drive_tick once per timer period). Every call is
@@ -25,14 +38,17 @@
 #include <stdbool.h>
 #include <stdint.h>
 
+#include "scara_ctrl.h"
 #include "scara_frame.h"
 #include "scara_vtab.h"
 
-/* Largest table a drive holds (samples of its one joint). RAM = 64 + 2 * this bytes. */
+/* Largest version-1 table a drive holds (samples of its one joint). RAM = 64 + 2 * this bytes;
+ * a version-2 table (192-byte header, 4 bytes a sample) fits SCARA_DRIVE_MAX_SAMPLES_V2. */
 #ifndef SCARA_DRIVE_MAX_SAMPLES
 #define SCARA_DRIVE_MAX_SAMPLES 32768u
 #endif
 #define SCARA_DRIVE_BLOB_MAX (SCARA_VTAB_HEADER_SIZE + 2u * SCARA_DRIVE_MAX_SAMPLES)
+#define SCARA_DRIVE_MAX_SAMPLES_V2 ((SCARA_DRIVE_BLOB_MAX - SCARA_VTAB_V2_HEADER_SIZE) / 4u)
 /* Largest upload window (segments in flight) the drive grants. */
 #ifndef SCARA_DRIVE_MAX_WINDOW
 #define SCARA_DRIVE_MAX_WINDOW 128u
@@ -42,7 +58,7 @@
 #define SCARA_DRIVE_TXQ 32u
 #endif
 
-_Static_assert(SCARA_DRIVE_MAX_SAMPLES >= 1u && SCARA_DRIVE_MAX_SAMPLES <= 49000u,
+_Static_assert(SCARA_DRIVE_MAX_SAMPLES >= 64u && SCARA_DRIVE_MAX_SAMPLES <= 49000u,
                "the 14-bit segment index caps an upload at 98304 bytes");
 _Static_assert((SCARA_DRIVE_TXQ & (SCARA_DRIVE_TXQ - 1u)) == 0u, "TXQ must be a power of two");
 _Static_assert(SCARA_DRIVE_MAX_WINDOW >= 2u && SCARA_DRIVE_MAX_WINDOW <= 255u, "window range");
@@ -110,7 +126,38 @@ typedef struct
     /* Optional (may be NULL): make the next tick happen at t_us and then every period, so
      * that all drives playing after one broadcast START tick in phase. */
     void (*align_tick)(void *user, uint32_t t_us);
+    /* Optional (NULL: version-2 tables are refused): the joint's position encoder, read at the
+     * tick. Writes the counts (signed, growing with the joint position; 0 = joint position 0)
+     * and returns true, or false when it cannot read (a fault). The joint position is
+     * counts * 2 pi / (counts_per_rev * gear) rad (m for a prismatic joint, gear in rad/m). */
+    bool (*encoder)(void *user, int32_t *counts);
+    uint32_t counts_per_rev; /* encoder counts per motor revolution (e.g. 4 x 4096 lines) */
+    float gear;              /* motor rad per joint rad (or per m), > 0 */
 } scara_drive_port_t;
+
+/* Closed-loop playback of a version-2 table (scara_ctrl.h), part of scara_drive_t. */
+typedef struct
+{
+    bool active;          /* the loaded table is version 2 */
+    bool holding;         /* RUNNING past the table's end, holding its last reference */
+    bool fault_hold;      /* FAULT with the hold safe state: regulating r_hold */
+    uint8_t safe_state;   /* SCARA_VTAB_SAFE_* of the loaded table */
+    scara_ctrl_gains_t gains;
+    scara_ctrl_state_t st;
+    float q_lsb;          /* rad (m) per position LSB */
+    float enc_scale;      /* rad (m) per encoder count */
+    float lsb_v;          /* V per table LSB */
+    float e_max;          /* following-error limit */
+    float u_hold;         /* feed-forward after the end, V */
+    int32_t q0;           /* start reference, position LSB */
+    int32_t q_acc;        /* reference for the next measurement, position LSB */
+    float r_hold;         /* fault hold reference, rad (m) */
+    float u_next;         /* voltage of the next tick, V */
+    /* this run (since START) */
+    float e_last;         /* last error, rad (m) */
+    float e_peak;         /* largest |error| */
+    uint32_t sat_ticks;   /* ticks whose output was clipped at u_sat */
+} scara_drive_loop_t;
 
 typedef struct
 {
@@ -128,9 +175,18 @@ typedef struct
     int32_t v_limit_uv;         /* hardware limit: max_abs * lsb_uv must not exceed it */
 } scara_drive_config_t;
 
+/* A queued frame: the drive only sends 11-bit data frames, so 12 bytes instead of a whole
+ * scara_frame_t (this keeps the RAM beside the table within 2 KiB on the Cortex-M4). */
 typedef struct
 {
-    scara_frame_t q[SCARA_DRIVE_TXQ];
+    uint16_t id;
+    uint8_t len;
+    uint8_t data[8];
+} scara_drive_txf_t;
+
+typedef struct
+{
+    scara_drive_txf_t q[SCARA_DRIVE_TXQ];
     uint8_t head;
     uint8_t count;
 } scara_drive_txq_t;
@@ -156,10 +212,16 @@ typedef struct
     uint32_t blob_crc;           /* CRC-32C of blob[0 .. 6 next_seg) */
     uint32_t sample_crc;         /* CRC-32C of the sample bytes received so far */
     int32_t max_abs_seen;        /* largest |sample| received */
-    scara_vtab_header_t header;  /* decoded once 64 bytes are in */
+    /* this joint's part of the upload's header, decoded once it is in (64 or 192 bytes) */
+    uint16_t up_version;
+    int16_t up_max_abs;
+    uint32_t up_joint_crc;
+    uint32_t up_n_samples;
+    uint32_t up_lsb_uv;
     uint32_t last_upload_us;
 
     /* playback */
+    const uint8_t *tab;          /* the joint's records: in blob, or a caller's table */
     uint32_t n_samples;
     uint32_t table_crc;          /* header.joint_crc[joint], verified */
     int32_t lsb_uv;
@@ -184,6 +246,8 @@ typedef struct
     bool bad_len_reported;
     uint8_t last_result_kind;    /* SCARA_KIND_LOADED or _DONE, 0 if none */
 
+    scara_drive_loop_t loop;
+
     scara_drive_txq_t txq;
     uint8_t blob[SCARA_DRIVE_BLOB_MAX];
 } scara_drive_t;
@@ -196,6 +260,18 @@ void scara_drive_default_config(scara_drive_config_t *cfg, uint8_t node);
  * drive in FAULT-free BOOT doing nothing) if cfg or port is unusable. */
 bool scara_drive_init(scara_drive_t *d, const scara_drive_config_t *cfg,
                       const scara_drive_port_t *port);
+
+/* Load a whole table file (lib/vtab/README.md, e.g. embedded with scara-vtab-tool export-c)
+ * from memory, with the checks an upload gets (scara_vtab_check, then this drive's joint,
+ * capacity, period, voltage limit, encoder for version 2): the drive is then LOADED as after a
+ * COMMIT, and ARM (crc = the joint's CRC) and START play it. The table is used in place, not
+ * copied: it must stay unchanged while loaded (until the next BEGIN, load, CLEAR_FAULT or
+ * reset). Allowed in IDLE, LOADED and DONE. Statuses: SCARA_OK; SCARA_E_ARG (NULL, another
+ * state, the table has no joint for this drive, version 2 without an encoder); the statuses
+ * of scara_vtab_check; SCARA_E_CAPACITY (more samples than this drive holds); SCARA_E_FORMAT
+ * (period differs from the tick); SCARA_E_RANGE (voltage above cfg.v_limit_uv). On failure
+ * nothing changes. Cost: one pass over the table (the one call that is not O(1)). */
+scara_status_t scara_drive_load_table(scara_drive_t *d, const uint8_t *table, size_t len);
 
 /* One received frame (any identifier; frames for others are counted and ignored). */
 void scara_drive_rx(scara_drive_t *d, const scara_frame_t *frame);
@@ -213,8 +289,13 @@ uint16_t scara_drive_fault(const scara_drive_t *d);
 uint32_t scara_drive_counter(const scara_drive_t *d, scara_drive_counter_t c);
 /* Sample index that the next RUNNING tick plays (== n_samples after DONE). */
 uint32_t scara_drive_index(const scara_drive_t *d);
-/* CRC-32C of the samples applied so far in this run. */
+/* CRC-32C of the table records played so far in this run (version 1: the applied samples;
+ * version 2: the records consumed, so both equal the joint CRC at the end). */
 uint32_t scara_drive_played_crc(const scara_drive_t *d);
+/* Version 2: RUNNING past the end of the table, holding its last reference. */
+bool scara_drive_holding(const scara_drive_t *d);
+/* Version 2: the loop's state (NULL for a version-1 table). */
+const scara_drive_loop_t *scara_drive_loop(const scara_drive_t *d);
 /* Short name of a state, never NULL. */
 const char *scara_drive_state_str(scara_drive_state_t s);
 

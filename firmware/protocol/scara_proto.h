@@ -147,5 +147,7 @@ typedef struct scara_can_hb_n1_t scara_proto_hb_t;
 #define SCARA_EMCY_MISSED_TICK 0xFF05u
 #define SCARA_EMCY_ABORT 0xFF07u
 #define SCARA_EMCY_HB_SEQUENCE 0xFF08u   /* host heartbeats lost (sequence gap) while active */
+#define SCARA_EMCY_ENCODER 0x7305u       /* version-2 loop: the encoder cannot be read (CiA 402) */
+#define SCARA_EMCY_FOLLOWING 0x8611u     /* version-2 loop: |reference - position| > e_max (CiA 402) */
 
 #endif /* SCARA_PROTO_H */

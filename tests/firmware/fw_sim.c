@@ -132,7 +132,7 @@ void sim_init(sim_t *s, int n_drives, const uint8_t *table, uint32_t table_len)
     for (int i = 0; i < n_drives; i++) {
         sim_drive_t *sd = &s->d[i];
         scara_drive_config_t cfg;
-        scara_drive_port_t port = {sd, drv_now, drv_send, drv_output, drv_align};
+        scara_drive_port_t port = {.user = sd, .now_us = drv_now, .send = drv_send, .output = drv_output, .align_tick = drv_align};
         sd->sim = s;
         sd->idx = i;
         sd->clock_offset_us = 7777 * (i + 1); /* unrelated clocks */

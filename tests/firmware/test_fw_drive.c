@@ -52,7 +52,7 @@ static void p_out(void *u, int16_t s, int32_t uv)
 static void start_drive(uint8_t node)
 {
     scara_drive_config_t cfg;
-    scara_drive_port_t port = {NULL, p_now, p_send, p_out, NULL};
+    scara_drive_port_t port = {.user = NULL, .now_us = p_now, .send = p_send, .output = p_out, .align_tick = NULL};
     scara_drive_default_config(&cfg, node);
     clk = 5000000u;
     ntx = 0;

@@ -159,7 +159,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
                                    SCARA_PROTO_FN_DATA | 2u, 0x181u};
     setup_once();
     scara_drive_config_t cfg;
-    scara_drive_port_t port = {NULL, p_now, p_send, p_out, NULL};
+    scara_drive_port_t port = {.user = NULL, .now_us = p_now, .send = p_send, .output = p_out, .align_tick = NULL};
     scara_drive_default_config(&cfg, 1);
     clk = 0xFFFF0000u; /* near the wrap of the 32-bit clock */
     hb_seq = 0;

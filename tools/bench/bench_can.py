@@ -82,15 +82,17 @@ def main():
     # tick cost
     sh(["make", "--no-print-directory", "build/fwbench/tick_bench"])
     cg = REPO / "build" / "fwbench" / "callgrind.out"
-    r = sh(["valgrind", "--tool=callgrind", f"--callgrind-out-file={cg}",
-            "--toggle-collect=scara_drive_tick", "build/fwbench/tick_bench"])
-    m = re.search(r"Collected : (\d+)", r.stderr)
-    t = re.search(r"ticks (\d+)", r.stdout)
-    if m and t:
-        print(f"[tick] {int(m[1]) / int(t[1]):.0f} instructions per drive tick (x86-64 -O2, "
-              f"inclusive, over {t[1]} ticks of a 15000-sample run; target <= 300)")
-    else:
-        print("[tick] callgrind failed:", r.stderr[-500:])
+    for mode, what in [([], "version 1, open loop, 15000-sample run"),
+                       (["v2"], "version 2, closed loop, 15000 samples + 2000 hold ticks")]:
+        r = sh(["valgrind", "--tool=callgrind", f"--callgrind-out-file={cg}",
+                "--toggle-collect=scara_drive_tick", "build/fwbench/tick_bench", *mode])
+        m = re.search(r"Collected : (\d+)", r.stderr)
+        t = re.search(r"ticks (\d+)", r.stdout)
+        if m and t:
+            print(f"[tick] {int(m[1]) / int(t[1]):.0f} instructions per drive tick (x86-64 -O2, "
+                  f"inclusive, over {t[1]} ticks; {what}; target <= 300)")
+        else:
+            print("[tick] callgrind failed:", r.stderr[-500:])
     r = sh(["make", "--no-print-directory", "firmware"])
     line = [ln for ln in r.stdout.splitlines() if ln.startswith("cortex-m4")]
     print("[size] " + (line[0] if line else r.stdout[-500:] + r.stderr[-500:]))

@@ -245,7 +245,7 @@ int main(int argc, char **argv)
             perror("scara-drive: SCHED_FIFO (continuing without)");
         }
     }
-    scara_drive_port_t port = {&ctx, p_now, p_send, p_output, p_align};
+    scara_drive_port_t port = {.user = &ctx, .now_us = p_now, .send = p_send, .output = p_output, .align_tick = p_align};
     if (!scara_drive_init(&drive, &cfg, &port)) {
         fprintf(stderr, "scara-drive: bad configuration\n");
         return 2;
