@@ -469,36 +469,31 @@ static int positive_finite(double x)
     return isfinite(x) && x > 0;
 }
 
-static scara_status_t check_inputs(const scara_robot_t *robot, const scara_motor_t motors[],
-                                   const scara_real_t q0[], const scara_real_t i0[],
-                                   const scara_sim_drive_t *d, const scara_sim_opts_t *o)
+/* The plant, start state and integrator options (shared by scara_sim_run and the stepper). */
+static scara_status_t check_plant(const scara_robot_t *robot, const scara_motor_t motors[],
+                                  const scara_real_t q0[], const scara_real_t i0[],
+                                  const scara_sim_opts_t *o)
 {
-    if (robot == NULL || motors == NULL || q0 == NULL || i0 == NULL || d == NULL || o == NULL)
+    if (robot == NULL || motors == NULL || q0 == NULL || i0 == NULL || o == NULL)
     {
         return SCARA_E_ARG;
     }
     const unsigned n = robot->n_joints;
-    if (n < 2 || n > SCARA_MAX_JOINTS || d->n_joints != n || d->n_samples == 0 ||
-        !positive_finite(d->period))
+    if (n < 2 || n > SCARA_MAX_JOINTS)
     {
         return SCARA_E_ARG;
     }
-    if ((o->hold != SCARA_SIM_HOLD_ZOH && o->hold != SCARA_SIM_HOLD_LINEAR) ||
-        !(isfinite(o->settle_time) && o->settle_time >= 0) || !positive_finite(o->rtol) ||
-        !positive_finite(o->atol_q) || !positive_finite(o->atol_qd) ||
+    if (!positive_finite(o->rtol) || !positive_finite(o->atol_q) || !positive_finite(o->atol_qd) ||
         !positive_finite(o->atol_i) || !positive_finite(o->atol_energy) || o->max_steps <= 0 ||
-        !(isfinite(o->max_step) && o->max_step >= 0) || !(isfinite(o->out_dt) && o->out_dt >= 0) ||
-        (o->n_extra > 0 && o->extra_times == NULL))
+        !(isfinite(o->max_step) && o->max_step >= 0))
     {
         return SCARA_E_ARG;
     }
     for (unsigned j = 0; j < n; ++j)
     {
         const scara_motor_t *m = &motors[j];
-        if (d->volts[j] == NULL ||
-            (o->settle[j] != SCARA_SIM_SETTLE_ZERO && o->settle[j] != SCARA_SIM_SETTLE_HOLD_LAST) ||
-            !positive_finite(m->r) || !(isfinite(m->l) && m->l >= 0) ||
-            !positive_finite(m->kt) || !(isfinite(m->kb) && m->kb >= 0) || !positive_finite(m->gear))
+        if (!positive_finite(m->r) || !(isfinite(m->l) && m->l >= 0) || !positive_finite(m->kt) ||
+            !(isfinite(m->kb) && m->kb >= 0) || !positive_finite(m->gear))
         {
             return SCARA_E_ARG;
         }
@@ -506,6 +501,48 @@ static scara_status_t check_inputs(const scara_robot_t *robot, const scara_motor
         {
             return SCARA_E_NONFINITE;
         }
+    }
+    return SCARA_OK;
+}
+
+static scara_status_t check_inputs(const scara_robot_t *robot, const scara_motor_t motors[],
+                                   const scara_real_t q0[], const scara_real_t i0[],
+                                   const scara_sim_drive_t *d, const scara_sim_opts_t *o)
+{
+    if (d == NULL)
+    {
+        return SCARA_E_ARG;
+    }
+    scara_status_t st = check_plant(robot, motors, q0, i0, o);
+    if (st == SCARA_E_ARG)
+    {
+        return st;
+    }
+    const unsigned n = robot->n_joints;
+    if (d->n_joints != n || d->n_samples == 0 || !positive_finite(d->period))
+    {
+        return SCARA_E_ARG;
+    }
+    if ((o->hold != SCARA_SIM_HOLD_ZOH && o->hold != SCARA_SIM_HOLD_LINEAR) ||
+        !(isfinite(o->settle_time) && o->settle_time >= 0) ||
+        !(isfinite(o->out_dt) && o->out_dt >= 0) || (o->n_extra > 0 && o->extra_times == NULL))
+    {
+        return SCARA_E_ARG;
+    }
+    for (unsigned j = 0; j < n; ++j)
+    {
+        if (d->volts[j] == NULL ||
+            (o->settle[j] != SCARA_SIM_SETTLE_ZERO && o->settle[j] != SCARA_SIM_SETTLE_HOLD_LAST))
+        {
+            return SCARA_E_ARG;
+        }
+    }
+    if (st != SCARA_OK)
+    {
+        return st;
+    }
+    for (unsigned j = 0; j < n; ++j)
+    {
         for (uint32_t k = 0; k < d->n_samples; ++k)
         {
             if (!isfinite(d->volts[j][k]))
@@ -532,6 +569,138 @@ static scara_status_t fail(scara_sim_result_t *res, const sim_ctx_t *c, const ch
     return status;
 }
 
+/* The SUNDIALS objects of one integration (freed by cvode_close, safe on a partial set). */
+typedef struct
+{
+    SUNContext sunctx;
+    N_Vector y, abstol;
+    SUNMatrix a;
+    SUNLinearSolver ls;
+    void *mem;
+} cvode_t;
+
+static void ctx_init(sim_ctx_t *ctx, const scara_robot_t *robot, const scara_motor_t motors[])
+{
+    memset(ctx, 0, sizeof *ctx);
+    ctx->robot = robot;
+    ctx->motors = motors;
+    ctx->n = robot->n_joints;
+    unsigned next = 2 * ctx->n;
+    for (unsigned j = 0; j < ctx->n; ++j)
+    {
+        ctx->has_l[j] = motors[j].l > 0;
+        if (ctx->has_l[j])
+        {
+            ctx->i_index[j] = next++;
+        }
+    }
+    ctx->n_dyn = next;
+    ctx->e_index = next;
+    ctx->n_state = next + N_ENERGY + ctx->n;
+}
+
+static void cvode_close(cvode_t *cv)
+{
+    if (cv->mem != NULL)
+    {
+        CVodeFree(&cv->mem);
+    }
+    if (cv->ls != NULL)
+    {
+        (void)SUNLinSolFree(cv->ls);
+    }
+    if (cv->a != NULL)
+    {
+        SUNMatDestroy(cv->a);
+    }
+    if (cv->abstol != NULL)
+    {
+        N_VDestroy(cv->abstol);
+    }
+    if (cv->y != NULL)
+    {
+        N_VDestroy(cv->y);
+    }
+    if (cv->sunctx != NULL)
+    {
+        (void)SUNContext_Free(&cv->sunctx);
+    }
+    memset(cv, 0, sizeof *cv);
+}
+
+/* CVODE at t = 0 from rest at q0 with currents i0, integrating ctx->seg (set by the caller). On
+ * failure everything is freed and result names the call. */
+static scara_status_t cvode_open(sim_ctx_t *ctx, const scara_sim_opts_t *opts,
+                                 const scara_real_t q0[], const scara_real_t i0[], cvode_t *cv,
+                                 scara_sim_result_t *result)
+{
+    memset(cv, 0, sizeof *cv);
+    const unsigned n = ctx->n;
+    int flag = 0;
+    scara_status_t st = SCARA_OK;
+    if (SUNContext_Create(NULL, &cv->sunctx) != 0)
+    {
+        cv->sunctx = NULL;
+        return fail(result, ctx, "SUNContext_Create", 0, 0, SCARA_E_INTERNAL);
+    }
+    cv->y = N_VNew_Serial((sunindextype)ctx->n_state, cv->sunctx);
+    cv->abstol = N_VNew_Serial((sunindextype)ctx->n_state, cv->sunctx);
+    cv->a = SUNDenseMatrix((sunindextype)ctx->n_state, (sunindextype)ctx->n_state, cv->sunctx);
+    if (cv->y == NULL || cv->abstol == NULL || cv->a == NULL)
+    {
+        cvode_close(cv);
+        return fail(result, ctx, "N_VNew_Serial/SUNDenseMatrix", 0, 0, SCARA_E_INTERNAL);
+    }
+    cv->ls = SUNLinSol_Dense(cv->y, cv->a, cv->sunctx);
+    cv->mem = CVodeCreate(CV_BDF, cv->sunctx);
+    if (cv->ls == NULL || cv->mem == NULL)
+    {
+        cvode_close(cv);
+        return fail(result, ctx, "SUNLinSol_Dense/CVodeCreate", 0, 0, SCARA_E_INTERNAL);
+    }
+    double *yd = N_VGetArrayPointer(cv->y), *ad = N_VGetArrayPointer(cv->abstol);
+    memset(yd, 0, ctx->n_state * sizeof *yd);
+    for (unsigned j = 0; j < n; ++j)
+    {
+        yd[j] = q0[j];
+        ad[j] = opts->atol_q;
+        ad[n + j] = opts->atol_qd;
+        if (ctx->has_l[j])
+        {
+            yd[ctx->i_index[j]] = i0[j];
+            ad[ctx->i_index[j]] = opts->atol_i;
+        }
+    }
+    for (unsigned k = ctx->e_index; k < ctx->n_state; ++k)
+    {
+        ad[k] = opts->atol_energy; /* J, and A^2 s for the I^2 integrals: of the same order here */
+    }
+#define OPEN_CHECK(call, expr)                                                                    \
+    do                                                                                            \
+    {                                                                                             \
+        flag = (expr);                                                                            \
+        if (flag < 0)                                                                             \
+        {                                                                                         \
+            st = fail(result, ctx, call, flag, 0.0, SCARA_E_INTERNAL);                            \
+            cvode_close(cv);                                                                      \
+            return st;                                                                            \
+        }                                                                                         \
+    } while (0)
+    OPEN_CHECK("CVodeInit", CVodeInit(cv->mem, rhs, 0.0, cv->y));
+    OPEN_CHECK("CVodeSetUserData", CVodeSetUserData(cv->mem, ctx));
+    OPEN_CHECK("CVodeSetErrHandlerFn", CVodeSetErrHandlerFn(cv->mem, error_handler, ctx));
+    OPEN_CHECK("CVodeSVtolerances", CVodeSVtolerances(cv->mem, opts->rtol, cv->abstol));
+    OPEN_CHECK("CVodeSetLinearSolver", CVodeSetLinearSolver(cv->mem, cv->ls, cv->a));
+    OPEN_CHECK("CVodeSetJacFn", CVodeSetJacFn(cv->mem, jacobian));
+    OPEN_CHECK("CVodeSetMaxNumSteps", CVodeSetMaxNumSteps(cv->mem, opts->max_steps));
+    if (opts->max_step > 0)
+    {
+        OPEN_CHECK("CVodeSetMaxStep", CVodeSetMaxStep(cv->mem, opts->max_step));
+    }
+#undef OPEN_CHECK
+    return SCARA_OK;
+}
+
 scara_status_t scara_sim_run(const scara_robot_t *robot, const scara_motor_t motors[],
                              const scara_real_t q0[], const scara_real_t i0[],
                              const scara_sim_drive_t *drive, const scara_sim_opts_t *opts,
@@ -550,80 +719,23 @@ scara_status_t scara_sim_run(const scara_robot_t *robot, const scara_motor_t mot
     }
     const double wall0 = monotonic_seconds();
     sim_ctx_t ctx;
-    memset(&ctx, 0, sizeof ctx);
-    ctx.robot = robot;
-    ctx.motors = motors;
-    ctx.n = robot->n_joints;
-    const unsigned n = ctx.n;
-    unsigned next = 2 * n;
-    for (unsigned j = 0; j < n; ++j)
-    {
-        ctx.has_l[j] = motors[j].l > 0;
-        if (ctx.has_l[j])
-        {
-            ctx.i_index[j] = next++;
-        }
-    }
-    ctx.n_dyn = next;
-    ctx.e_index = next;
-    ctx.n_state = next + N_ENERGY + n;
-
+    cvode_t cv;
+    const unsigned n = robot->n_joints;
     const unsigned n_motion = motion_segments(drive, opts->hold);
     const unsigned n_seg = n_motion + (opts->settle_time > 0 ? 1u : 0u);
     const double out_dt = opts->out_dt > 0 ? opts->out_dt : drive->period;
-
-    SUNContext sunctx = NULL;
-    N_Vector y = NULL, abstol = NULL;
-    SUNMatrix a = NULL;
-    SUNLinearSolver ls = NULL;
     void *mem = NULL;
     int flag = 0;
     double t = 0;
-
-    if (SUNContext_Create(NULL, &sunctx) != 0)
-    {
-        st = fail(result, &ctx, "SUNContext_Create", 0, 0, SCARA_E_INTERNAL);
-        goto done;
-    }
-    y = N_VNew_Serial((sunindextype)ctx.n_state, sunctx);
-    abstol = N_VNew_Serial((sunindextype)ctx.n_state, sunctx);
-    a = SUNDenseMatrix((sunindextype)ctx.n_state, (sunindextype)ctx.n_state, sunctx);
-    if (y == NULL || abstol == NULL || a == NULL)
-    {
-        st = fail(result, &ctx, "N_VNew_Serial/SUNDenseMatrix", 0, 0, SCARA_E_INTERNAL);
-        goto done;
-    }
-    ls = SUNLinSol_Dense(y, a, sunctx);
-    mem = CVodeCreate(CV_BDF, sunctx);
-    if (ls == NULL || mem == NULL)
-    {
-        st = fail(result, &ctx, "SUNLinSol_Dense/CVodeCreate", 0, 0, SCARA_E_INTERNAL);
-        goto done;
-    }
-
-    double *yd = N_VGetArrayPointer(y), *ad = N_VGetArrayPointer(abstol);
-    memset(yd, 0, ctx.n_state * sizeof *yd);
-    for (unsigned j = 0; j < n; ++j)
-    {
-        yd[j] = q0[j];
-        ad[j] = opts->atol_q;
-        ad[n + j] = opts->atol_qd;
-        if (ctx.has_l[j])
-        {
-            yd[ctx.i_index[j]] = i0[j];
-            ad[ctx.i_index[j]] = opts->atol_i;
-        }
-    }
-    for (unsigned k = ctx.e_index; k < ctx.n_state; ++k)
-    {
-        ad[k] = opts->atol_energy;
-    }
-    for (unsigned k = ctx.e_index + N_ENERGY; k < ctx.n_state; ++k)
-    {
-        ad[k] = opts->atol_energy; /* A^2 s: of the same order as J here */
-    }
-
+    ctx_init(&ctx, robot, motors);
     get_segment(&ctx, drive, opts, 0, &ctx.seg);
+    st = cvode_open(&ctx, opts, q0, i0, &cv, result);
+    mem = cv.mem;
+    if (st != SCARA_OK)
+    {
+        goto done;
+    }
+    double *yd = N_VGetArrayPointer(cv.y);
 #define CHECK(call, expr)                                                                         \
     do                                                                                            \
     {                                                                                             \
@@ -634,17 +746,6 @@ scara_status_t scara_sim_run(const scara_robot_t *robot, const scara_motor_t mot
             goto done;                                                                            \
         }                                                                                         \
     } while (0)
-    CHECK("CVodeInit", CVodeInit(mem, rhs, 0.0, y));
-    CHECK("CVodeSetUserData", CVodeSetUserData(mem, &ctx));
-    CHECK("CVodeSetErrHandlerFn", CVodeSetErrHandlerFn(mem, error_handler, &ctx));
-    CHECK("CVodeSVtolerances", CVodeSVtolerances(mem, opts->rtol, abstol));
-    CHECK("CVodeSetLinearSolver", CVodeSetLinearSolver(mem, ls, a));
-    CHECK("CVodeSetJacFn", CVodeSetJacFn(mem, jacobian));
-    CHECK("CVodeSetMaxNumSteps", CVodeSetMaxNumSteps(mem, opts->max_steps));
-    if (opts->max_step > 0)
-    {
-        CHECK("CVodeSetMaxStep", CVodeSetMaxStep(mem, opts->max_step));
-    }
 
     make_point(&ctx, 0.0, yd, NULL, &ctx.seg, 1, &result->start);
     result->end_motion = result->start;
@@ -662,7 +763,7 @@ scara_status_t scara_sim_run(const scara_robot_t *robot, const scara_motor_t mot
         if (s > 0 && segments_differ(n, &ctx.seg, &seg))
         {
             add_stats(mem, &result->stats);
-            CHECK("CVodeReInit", CVodeReInit(mem, seg.t0, y));
+            CHECK("CVodeReInit", CVodeReInit(mem, seg.t0, cv.y));
             result->stats.restarts++;
         }
         ctx.seg = seg;
@@ -690,7 +791,7 @@ scara_status_t scara_sim_run(const scara_robot_t *robot, const scara_motor_t mot
                 tout = seg.t1;
             }
             double tret = t;
-            flag = CVode(mem, tout, y, &tret, CV_NORMAL);
+            flag = CVode(mem, tout, cv.y, &tret, CV_NORMAL);
             if (flag < 0)
             {
                 add_stats(mem, &result->stats);
@@ -743,32 +844,187 @@ scara_status_t scara_sim_run(const scara_robot_t *robot, const scara_motor_t mot
 done:
     result->stats.rhs_evals += ctx.jac_rhs_evals;
     result->stats.sim_time = t;
-    if (mem != NULL)
-    {
-        CVodeFree(&mem);
-    }
-    if (ls != NULL)
-    {
-        (void)SUNLinSolFree(ls);
-    }
-    if (a != NULL)
-    {
-        SUNMatDestroy(a);
-    }
-    if (abstol != NULL)
-    {
-        N_VDestroy(abstol);
-    }
-    if (y != NULL)
-    {
-        N_VDestroy(y);
-    }
-    if (sunctx != NULL)
-    {
-        (void)SUNContext_Free(&sunctx);
-    }
+    cvode_close(&cv);
     result->stats.wall_time = monotonic_seconds() - wall0;
     return st;
+}
+
+/* ---- stepping ----------------------------------------------------------------------------- */
+
+struct scara_sim_stepper
+{
+    sim_ctx_t ctx;
+    cvode_t cv;
+    scara_robot_t robot; /* copies: the caller's may go away */
+    scara_motor_t motors[SCARA_MAX_JOINTS];
+    double t;
+    int started;         /* a step has been taken since the last (re)initialisation */
+    scara_sim_stats_t banked; /* statistics of closed integration spans (before ReInit) */
+    scara_sim_result_t result;
+    double wall0;
+};
+
+scara_status_t scara_sim_stepper_create(const scara_robot_t *robot, const scara_motor_t motors[],
+                                        const scara_real_t q0[], const scara_real_t i0[],
+                                        const scara_sim_opts_t *opts,
+                                        scara_sim_stepper_t **stepper)
+{
+    if (stepper == NULL)
+    {
+        return SCARA_E_ARG;
+    }
+    *stepper = NULL;
+    scara_status_t st = check_plant(robot, motors, q0, i0, opts);
+    if (st != SCARA_OK)
+    {
+        return st;
+    }
+    scara_sim_stepper_t *s = calloc(1, sizeof *s);
+    if (s == NULL)
+    {
+        return SCARA_E_INTERNAL;
+    }
+    s->wall0 = monotonic_seconds();
+    s->robot = *robot;
+    memcpy(s->motors, motors, sizeof(scara_motor_t) * robot->n_joints);
+    ctx_init(&s->ctx, &s->robot, s->motors);
+    s->ctx.seg.t0 = 0.0;
+    s->ctx.seg.t1 = 0.0;
+    s->ctx.seg.phase = SCARA_SIM_PHASE_MOTION;
+    st = cvode_open(&s->ctx, opts, q0, i0, &s->cv, &s->result);
+    if (st != SCARA_OK)
+    {
+        free(s);
+        return st;
+    }
+    *stepper = s;
+    return SCARA_OK;
+}
+
+static void stepper_segment(const scara_sim_stepper_t *s, const double u[], double t1, segment_t *seg)
+{
+    memset(seg, 0, sizeof *seg);
+    seg->t0 = s->t;
+    seg->t1 = t1;
+    seg->phase = SCARA_SIM_PHASE_MOTION;
+    for (unsigned j = 0; j < s->ctx.n; ++j)
+    {
+        seg->u0[j] = u[j];
+    }
+}
+
+double scara_sim_stepper_time(const scara_sim_stepper_t *s)
+{
+    return s != NULL ? s->t : 0.0;
+}
+
+scara_status_t scara_sim_stepper_point(scara_sim_stepper_t *s, const double u_next[],
+                                       scara_sim_point_t *p)
+{
+    if (s == NULL || u_next == NULL || p == NULL)
+    {
+        return SCARA_E_ARG;
+    }
+    for (unsigned j = 0; j < s->ctx.n; ++j)
+    {
+        if (!isfinite(u_next[j]))
+        {
+            return SCARA_E_NONFINITE;
+        }
+    }
+    segment_t right;
+    stepper_segment(s, u_next, s->t, &right);
+    segment_t left = s->ctx.seg; /* the voltage applied until now (0 V before the first step) */
+    left.t1 = s->t;
+    make_point(&s->ctx, s->t, N_VGetArrayPointer(s->cv.y), s->started || s->t > 0 ? &left : NULL,
+               &right, 1, p);
+    return SCARA_OK;
+}
+
+scara_status_t scara_sim_stepper_step(scara_sim_stepper_t *s, const double u[], double t1,
+                                      scara_sim_point_t *end)
+{
+    if (s == NULL || u == NULL || !(isfinite(t1) && t1 > s->t))
+    {
+        return SCARA_E_ARG;
+    }
+    for (unsigned j = 0; j < s->ctx.n; ++j)
+    {
+        if (!isfinite(u[j]))
+        {
+            return SCARA_E_NONFINITE;
+        }
+    }
+    segment_t seg;
+    stepper_segment(s, u, t1, &seg);
+    int flag = 0;
+    if (s->started && segments_differ(s->ctx.n, &s->ctx.seg, &seg))
+    {
+        add_stats(s->cv.mem, &s->banked);
+        flag = CVodeReInit(s->cv.mem, s->t, s->cv.y);
+        if (flag < 0)
+        {
+            return fail(&s->result, &s->ctx, "CVodeReInit", flag, s->t, SCARA_E_INTERNAL);
+        }
+        s->banked.restarts++;
+    }
+    else if (!s->started && s->t > 0)
+    {
+        /* never happens: the first step starts at t = 0 */
+        return SCARA_E_INTERNAL;
+    }
+    s->ctx.seg = seg;
+    s->started = 1;
+    flag = CVodeSetStopTime(s->cv.mem, t1);
+    if (flag < 0)
+    {
+        return fail(&s->result, &s->ctx, "CVodeSetStopTime", flag, s->t, SCARA_E_INTERNAL);
+    }
+    s->banked.segments++;
+    double tret = s->t;
+    flag = CVode(s->cv.mem, t1, s->cv.y, &tret, CV_NORMAL);
+    if (flag < 0)
+    {
+        return fail(&s->result, &s->ctx, "CVode", flag, tret, SCARA_E_NOT_CONVERGED);
+    }
+    s->t = t1;
+    if (end != NULL)
+    {
+        make_point(&s->ctx, t1, N_VGetArrayPointer(s->cv.y), &seg, &seg, 1, end);
+    }
+    return SCARA_OK;
+}
+
+scara_status_t scara_sim_stepper_stats(const scara_sim_stepper_t *s, scara_sim_stats_t *stats)
+{
+    if (s == NULL || stats == NULL)
+    {
+        return SCARA_E_ARG;
+    }
+    *stats = s->banked;
+    if (s->started)
+    {
+        add_stats(s->cv.mem, stats);
+    }
+    stats->rhs_evals += s->ctx.jac_rhs_evals;
+    stats->sim_time = s->t;
+    stats->wall_time = monotonic_seconds() - s->wall0;
+    return SCARA_OK;
+}
+
+const scara_sim_result_t *scara_sim_stepper_failure(const scara_sim_stepper_t *s)
+{
+    return s != NULL ? &s->result : NULL;
+}
+
+void scara_sim_stepper_free(scara_sim_stepper_t *s)
+{
+    if (s == NULL)
+    {
+        return;
+    }
+    cvode_close(&s->cv);
+    free(s);
 }
 
 /* ---- helpers ------------------------------------------------------------------------------ */

@@ -155,6 +155,44 @@ scara_status_t scara_sim_run(const scara_robot_t *robot, const scara_motor_t mot
                              scara_sim_observer_t observer, void *user,
                              scara_sim_result_t *result);
 
+/* ---- stepping: the plant advanced one interval at a time (co-simulation with a drive) ---- */
+
+/* A plant being stepped: created at rest (qd = 0) at q0 with currents i0 at t = 0, it is
+ * advanced by scara_sim_stepper_step over [t, t1] with a voltage held constant, as a drive's
+ * tick holds its output. The voltage may change at every step (CVODE is restarted there, as
+ * scara_sim_run restarts at every sample), so a controller can decide each interval's voltage
+ * from the state at its start. The model, tolerances and energy integrals are those of
+ * scara_sim_run; of opts only rtol, atol_*, max_steps and max_step are used. Opaque, heap
+ * (SUNDIALS's own memory too): release with scara_sim_stepper_free. Not thread-safe per
+ * object; separate objects are independent. */
+typedef struct scara_sim_stepper scara_sim_stepper_t;
+
+/* Statuses: SCARA_OK; SCARA_E_ARG (NULL, bad plant or options); SCARA_E_NONFINITE (q0, i0);
+ * SCARA_E_INTERNAL (a SUNDIALS constructor or allocation failed; *stepper stays NULL). robot
+ * and motors are copied. */
+scara_status_t scara_sim_stepper_create(const scara_robot_t *robot, const scara_motor_t motors[],
+                                        const scara_real_t q0[], const scara_real_t i0[],
+                                        const scara_sim_opts_t *opts,
+                                        scara_sim_stepper_t **stepper);
+
+/* Integrate from the current time to t1 (> it) with u[j] volts on joint j; *end (may be NULL)
+ * receives the state at t1 (u and u_left both the voltage of this step). SCARA_E_NOT_CONVERGED
+ * when CVODE fails (scara_sim_stepper_failure names the flag; the stepper cannot continue). */
+scara_status_t scara_sim_stepper_step(scara_sim_stepper_t *stepper, const double u[], double t1,
+                                      scara_sim_point_t *end);
+
+/* The state at the current time as a boundary point: u_left, di_left under the voltage of the
+ * last step (0 V before the first), u, di under u_next (the voltage about to be applied). */
+scara_status_t scara_sim_stepper_point(scara_sim_stepper_t *stepper, const double u_next[],
+                                       scara_sim_point_t *point);
+
+double scara_sim_stepper_time(const scara_sim_stepper_t *stepper);
+/* Statistics so far (summed over restarts, wall time since creation). */
+scara_status_t scara_sim_stepper_stats(const scara_sim_stepper_t *stepper, scara_sim_stats_t *stats);
+/* After a failed step: the call, CVODE's flag and message (a scara_sim_result_t's fields). */
+const scara_sim_result_t *scara_sim_stepper_failure(const scara_sim_stepper_t *stepper);
+void scara_sim_stepper_free(scara_sim_stepper_t *stepper);
+
 /* Armature currents that hold the arm at rest at q: I = G(q) / (N Kt) (friction and contact
  * vanish at rest). i0 has n_joints entries. */
 void scara_sim_rest_current(const scara_robot_t *robot, const scara_motor_t motors[],

@@ -326,6 +326,81 @@ static void test_sim_ShouldParseAndApplyPerturbations(void)
     TEST_ASSERT_DOUBLE_WITHIN(1e-12, 1.05 * kt, m[1].kt);
 }
 
+
+/* The stepping API, one sample a step, is the same integration as scara_sim_run (same restarts,
+ * same stop times): the two agree to rounding, far below the integrator's tolerance. */
+typedef struct
+{
+    scara_sim_point_t pts[N_SAMP + 1];
+    unsigned n;
+} run_points_t;
+
+static int keep_boundaries(const scara_sim_point_t *p, void *user)
+{
+    run_points_t *r = user;
+    if (p->boundary && p->phase == SCARA_SIM_PHASE_MOTION && r->n <= N_SAMP)
+    {
+        r->pts[r->n++] = *p;
+    }
+    return 0;
+}
+
+static void test_sim_stepper_ShouldReproduceTheRunSampleBySample(void)
+{
+    scara_robot_t rb;
+    scara_motor_t m[3];
+    fixture_thesis_robot(&rb, m);
+    fill_chirp(2, 6.0);
+    scara_sim_drive_t d = drive_of(2);
+    scara_sim_opts_t o;
+    scara_sim_opts_default(&o);
+    o.settle_time = 0.0;
+    scara_real_t q0[3], i0[3] = {0};
+    start_q(&rb, q0);
+    static run_points_t ref;
+    ref.n = 0;
+    static scara_sim_result_t res;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_sim_run(&rb, m, q0, i0, &d, &o, keep_boundaries, &ref, &res));
+    TEST_ASSERT_EQUAL_UINT(N_SAMP + 1u, ref.n);
+    scara_sim_stepper_t *st = NULL;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_sim_stepper_create(&rb, m, q0, i0, &o, &st));
+    double worst = 0.0;
+    for (unsigned k = 0; k < N_SAMP; ++k)
+    {
+        const double u[2] = {volts_buf[0][k], volts_buf[1][k]};
+        scara_sim_point_t p;
+        TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_sim_stepper_point(st, u, &p));
+        TEST_ASSERT_EQUAL_DOUBLE(ref.pts[k].t, p.t);
+        for (unsigned j = 0; j < 2u; ++j)
+        {
+            worst = fmax(worst, fabs(p.q[j] - ref.pts[k].q[j]));
+            TEST_ASSERT_EQUAL_DOUBLE(ref.pts[k].u[j], p.u[j]);
+            TEST_ASSERT_EQUAL_DOUBLE(ref.pts[k].u_left[j], p.u_left[j]);
+            TEST_ASSERT_DOUBLE_WITHIN(1e-9, ref.pts[k].di_left[j], p.di_left[j]);
+        }
+        TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_sim_stepper_step(st, u, (k + 1) * PERIOD, NULL));
+    }
+    /* same steps and restarts: identical up to rounding (1e-12 rad is 100x below atol_q) */
+    TEST_ASSERT_TRUE(worst <= 1e-12);
+    scara_sim_stats_t stats;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_sim_stepper_stats(st, &stats));
+    TEST_ASSERT_EQUAL_INT32((int32_t)res.stats.restarts, (int32_t)stats.restarts);
+    scara_sim_point_t end;
+    const double u_last[2] = {volts_buf[0][N_SAMP - 1], volts_buf[1][N_SAMP - 1]};
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_sim_stepper_point(st, u_last, &end));
+    TEST_ASSERT_DOUBLE_WITHIN(SIM_ENERGY_REL * energy_scale(&end), 0.0,
+                              scara_sim_energy_residual(&ref.pts[0], &end));
+    /* refusals */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_sim_stepper_step(st, u_last, end.t, NULL));
+    const double bad[2] = {NAN, 0.0};
+    TEST_ASSERT_EQUAL_INT(SCARA_E_NONFINITE, scara_sim_stepper_step(st, bad, end.t + PERIOD, NULL));
+    scara_sim_stepper_free(st);
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_sim_stepper_create(&rb, m, q0, i0, &o, NULL));
+    o.rtol = 0.0;
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_sim_stepper_create(&rb, m, q0, i0, &o, &st));
+    TEST_ASSERT_NULL(st);
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -339,5 +414,6 @@ int main(void)
     RUN_TEST(test_sim_ShouldRefuseBadArguments);
     RUN_TEST(test_sim_ShouldFindTheNearestPointOfThePath);
     RUN_TEST(test_sim_ShouldParseAndApplyPerturbations);
+    RUN_TEST(test_sim_stepper_ShouldReproduceTheRunSampleBySample);
     return UNITY_END();
 }
