@@ -61,6 +61,24 @@ $(BUILD)/bin/scara-stream: $(STREAM_EXTRA_OBJS)
 $(foreach v,host float asan,$(BUILD)/obj/$(v)/tools/cli/scara_stream.o): EXTRA_INC := $(FW_HOST_INC)
 $(foreach v,host float asan,$(BUILD)/obj/$(v)/tools/cli/scara_stream.o): $(FW_HDRS)
 
+# ---- scara-sim: version-2 tables play through the real drive cores (tools/cosim), so these
+# objects go in front of the library on its link line too.
+SIM_EXTRA_OBJS := $(BUILD)/obj/host/tools/cosim/scara_cosim.o \
+                  $(BUILD)/obj/host/firmware/core/scara_drive.o \
+                  $(BUILD)/obj/host/firmware/core/scara_ctrl.o \
+                  $(BUILD)/obj/host/firmware/protocol/generated/scara_can.o
+COSIM_INC := -Ifirmware/core -Ifirmware/protocol -Ifirmware/protocol/generated -Itools/cosim
+$(BUILD)/bin/scara-sim: $(SIM_EXTRA_OBJS)
+# host objects that see the drive's headers (the generic host rule's include path does not)
+COSIM_CC = @mkdir -p $(@D); echo "  CC [host] $<"; \
+           $(CC) $(CFLAGS_host) $(WARN) $(UNITY_DEFS) $(INC) $(COSIM_INC) -c $< -o $@
+$(BUILD)/obj/host/tools/cosim/%.o: tools/cosim/%.c $(FW_HDRS) $(wildcard tools/cosim/*.h lib/*/*.h)
+	$(COSIM_CC)
+$(BUILD)/obj/host/firmware/core/%.o: firmware/core/%.c $(FW_HDRS)
+	$(COSIM_CC)
+$(BUILD)/obj/host/tools/cli/scara_sim.o: tools/cli/scara_sim.c $(FW_HDRS) $(wildcard tools/cosim/*.h lib/*/*.h)
+	$(COSIM_CC)
+
 # ---- Unity suites -----------------------------------------------------------------------
 
 FW_TEST_SUPPORT := $(BUILD)/obj/fwunity/tests/firmware/fw_sim.o $(FW_HOST_OBJS) $(FW_CORE_OBJS) \

@@ -903,6 +903,11 @@ void scara_plan_settings_default(scara_plan_settings_t *opts)
     opts->max_eval = 400;
     opts->max_rounds = 6;
     opts->adapt_rounds = 1;
+    opts->u_headroom = SCARA_PLAN_U_HEADROOM;
+    opts->i_headroom = SCARA_PLAN_I_HEADROOM;
+    opts->table_version = 2;
+    opts->loop_bandwidth_hz = SCARA_PLAN_LOOP_BANDWIDTH_HZ;
+    opts->loop_phase_margin_deg = SCARA_PLAN_LOOP_PHASE_MARGIN_DEG;
 }
 
 static void fail(scara_plan_result_t *res, scara_status_t st, double gamma, const char *fmt, ...)

@@ -93,9 +93,16 @@ typedef struct
     unsigned min_power;      /* thesis: lowest power i0, 4 or 5, default 5, < degree - 3 */
     double tf_init;          /* initial t_f guess, s; 0 = none */
     /* Share of u_max and i_max kept free for the drive's feedback loop, [0, 0.5): the plan
-     * meets (1 - u_headroom) u_max and (1 - i_headroom) i_max. Default 0. */
+     * meets (1 - u_headroom) u_max and (1 - i_headroom) i_max. Default SCARA_PLAN_U_HEADROOM,
+     * SCARA_PLAN_I_HEADROOM (the task fields planner.u_headroom, planner.i_headroom). */
     double u_headroom;
     double i_headroom;
+    /* The table scara_plan_render writes: 2 (default) feed-forward and position reference for
+     * the drive's loop, with gains from scara_tune (lib/core/scara_tune.h) for a crossover of
+     * loop_bandwidth_hz and loop_phase_margin_deg; 1 the open-loop voltages alone. */
+    unsigned table_version;
+    double loop_bandwidth_hz;     /* default SCARA_PLAN_LOOP_BANDWIDTH_HZ */
+    double loop_phase_margin_deg; /* default SCARA_PLAN_LOOP_PHASE_MARGIN_DEG */
     unsigned control_points; /* auto: number of B-spline coefficients, 10..SCARA_PLAN_MAX_COEF */
     unsigned dense_factor;   /* the check grid is this many times finer (>= 10) */
     double tolerance;        /* accepted violation on the check grid, relative (1e-3 = 0.1 %) */
@@ -107,6 +114,13 @@ typedef struct
 } scara_plan_settings_t;
 
 void scara_plan_settings_default(scara_plan_settings_t *settings);
+
+/* Defaults of the closed-loop settings, chosen from the robustness figures (lib/plan/README.md,
+ * "Closed-loop tables"). */
+#define SCARA_PLAN_U_HEADROOM 0.10
+#define SCARA_PLAN_I_HEADROOM 0.10
+#define SCARA_PLAN_LOOP_BANDWIDTH_HZ 20.0
+#define SCARA_PLAN_LOOP_PHASE_MARGIN_DEG 50.0
 
 /* One planning problem: the arm, its motors, the limits, the path and how to plan. Filled by
  * lib/task from a task file, or by the caller. Joint arrays hold robot.n_joints entries. */
@@ -210,10 +224,26 @@ typedef struct
     size_t len;
 } scara_plan_file_t;
 
+/* What the render decided for the drive's loop, per joint (table version 2). */
+typedef struct
+{
+    double j;                  /* the inertia the rule used: mean of M_jj along the table, kg m^2 */
+    double bandwidth_hz;       /* the crossover designed (the setting, or lower if it failed) */
+    double kp, ki, kd, tau_d;  /* as written into the table (float32) */
+    double phase_margin_deg, gain_margin_db;
+    double u_sat;              /* V */
+    double u_hold;             /* V */
+    int safe_hold;             /* SCARA_VTAB_SAFE_HOLD */
+    double q_lsb;              /* rad (m) */
+    double q_quantisation;     /* largest |q_ref - q_plan|, rad (m) */
+} scara_plan_loop_t;
+
 typedef struct
 {
     scara_plan_file_t file[SCARA_PLAN_N_FILES];
     uint32_t n_samples;                          /* table samples per joint */
+    unsigned table_version;                      /* 1 or 2 */
+    scara_plan_loop_t loop[SCARA_MAX_JOINTS];    /* version 2 */
     double quantisation_error[SCARA_MAX_JOINTS]; /* largest |table - exact|, V */
     unsigned n_warnings;                         /* also in plan.json "warnings" */
     char warnings[SCARA_PLAN_MAX_WARNINGS][200];

@@ -223,6 +223,10 @@ typedef struct
     double km;       /* motor constant: Kt and Kb together (one constant in SI) */
 } scara_sim_perturb_t;
 
+/* The "all at once" set of the robustness figures (lib/sim/README.md): every single error of
+ * the figures in the direction that asks more of the motor. scara-sim --perturb combined. */
+#define SCARA_SIM_PERTURB_COMBINED "inertia=+10%,friction=+20%,R=+5%,Kt=-5%,L=+20%"
+
 /* Parse "key=+10%,key=-5%,..." (keys inertia friction contact R L Kt Kb Km; a signed number
  * followed by %; spaces not allowed; the empty string is no perturbation). On failure
  * returns SCARA_E_FORMAT and writes a one-line reason to err (err may be NULL). */

@@ -1,66 +1,87 @@
 /* scara-sim: replay a voltage table on the simulated arm (lib/sim, SUNDIALS CVODE).
  *
- *   scara-sim TASK.json TABLE.vtab -o OUTDIR [--hold zoh|linear] [--perturb SPEC]
- *             [--plan TRAJECTORY.csv] [--settle SECONDS] [--settle-voltage auto|zero|last]
- *             [--rtol X] [--max-steps N] [--tol-mm X] [--csv-every K]
+ *   scara-sim TASK.json TABLE.vtab -o OUTDIR [--plan TRAJECTORY.csv] [--perturb SPEC]
+ *             [--hold zoh|linear] [--settle SECONDS] [--settle-voltage auto|zero|last]
+ *             [--open-loop] [--encoder-cpr N] [--rtol X] [--max-steps N] [--tol-mm X]
+ *             [--csv-every K] [--check]
  *
- * The arm starts at rest at the path start (IK of r(0)), with the currents that hold it there,
- * and plays the table as the drive does (zero-order hold, 0 V after the last sample); then a
- * settle phase (0.5 s) follows, at 0 V, except for scara_rrp's joint 3, which carries gravity:
- * there the last sample is held ("auto"), which is a reporting aid, not what the drive does.
- * Writes OUTDIR/sim.json (metrics) and OUTDIR/sim.csv (time series), atomically, and prints one
- * verdict line:
+ * The arm starts at rest at the path start (IK of r(0)), with the currents that hold it there.
+ *   Version-1 table (or --open-loop): the table is played as the drive plays it (zero-order
+ *     hold, 0 V after the last sample); a settle phase (0.5 s) follows at 0 V, except for
+ *     scara_rrp's joint 3, which carries gravity: there the last sample is held ("auto"), a
+ *     reporting aid, not what the drive does.
+ *   Version-2 table: closed loop. Every joint's drive core (firmware/core, the drives' own
+ *     code, tools/cosim) runs at every tick against the plant, which is stepped one tick at a
+ *     time (scara_sim_stepper): the drive reads the encoder (floor of q in counts of
+ *     2 pi / (counts_per_rev gear)), applies sat(U_ff + feedback of the previous tick) and
+ *     after the table holds the last reference; the settle phase is that hold.
+ * Writes OUTDIR/sim.json (metrics) and OUTDIR/sim.csv (time series) as one set (both new, or
+ * the old ones left as they were) and prints one verdict line:
  *   sim: max distance to path X mm, final error Y mm: PASS (tolerance 0.1 mm)
  * X is the largest distance of the tip from the path curve during the table, Y the larger of the
  * tip's distance from r(gamma_f) at the table's end and after settling. With --plan, the
- * time-aligned tip error against the plan is added to the line and to the verdict.
+ * time-aligned tip error against the plan is added to the line and to the verdict; in closed
+ * loop, the hold error (largest tip distance from r(gamma_f) while holding) and the drives'
+ * state too. Peaks count as within a limit up to the planner's tolerance (scara_plan.h).
  */
 #define _POSIX_C_SOURCE 200809L
 
 #include <errno.h>
+#include <fcntl.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <cjson/cJSON.h>
 
-#include "atomic_file.h"
 #include "cli_exit.h"
 #include "cli_task.h"
+#include "scara_cosim.h"
 #include "scara_kin.h"
+#include "scara_plan.h"
 #include "scara_sim.h"
 #include "scara_task.h"
 #include "scara_vtab.h"
 
-#define TABLE_FILE_MAX (SCARA_VTAB_HEADER_SIZE + 2u * SCARA_VTAB_MAX_JOINTS * SCARA_VTAB_MAX_SAMPLES + SCARA_VTAB_CRC_SIZE)
+#define TABLE_FILE_MAX (SCARA_VTAB_V2_HEADER_SIZE + 4u * SCARA_VTAB_MAX_JOINTS * SCARA_VTAB_MAX_SAMPLES + SCARA_VTAB_CRC_SIZE)
 #define PLAN_FILE_MAX (512u * 1024u * 1024u)
-#define MATCH_EPS 1e-9 /* s: a plan row and an output point at the same time */
+#define MATCH_EPS 1e-9       /* s: a plan row and an output point at the same time */
+#define SETTLE_ROWS_MAX 5000u /* output points of the open-loop settle phase: bounds the work
+                                 whatever the table's period (a 1 ns period once meant 5e8) */
 
 static void usage(FILE *f)
 {
     fprintf(f,
-            "usage: scara-sim TASK.json TABLE.vtab -o OUTDIR [--hold zoh|linear] [--perturb SPEC]\n"
-            "                 [--plan TRAJECTORY.csv] [--settle SECONDS] [--settle-voltage auto|zero|last]\n"
-            "                 [--rtol X] [--max-steps N] [--tol-mm X] [--csv-every K]\n"
+            "usage: scara-sim TASK.json TABLE.vtab -o OUTDIR [--plan TRAJECTORY.csv] [--perturb SPEC]\n"
+            "                 [--hold zoh|linear] [--settle SECONDS] [--settle-voltage auto|zero|last]\n"
+            "                 [--open-loop] [--encoder-cpr N] [--rtol X] [--max-steps N] [--tol-mm X]\n"
+            "                 [--csv-every K] [--check]\n"
             "Simulates the arm of TASK.json playing TABLE.vtab (SUNDIALS CVODE, BDF) and writes\n"
-            "OUTDIR/sim.json and OUTDIR/sim.csv; prints a one-line verdict.\n"
-            "  --hold         zoh (default, as the drive) or linear (between interval midpoints)\n"
-            "  --perturb      model errors, e.g. inertia=+10%%,friction=-20%%,R=+5%%,Kt=-5%%\n"
-            "                 (keys inertia friction contact R L Kt Kb Km; Km = Kt and Kb together)\n"
+            "OUTDIR/sim.json and OUTDIR/sim.csv; prints a one-line verdict. A version-2 table is\n"
+            "played in closed loop by the drive cores themselves, tick by tick.\n"
             "  --plan         the planner's trajectory.csv: adds the time-aligned tracking error\n"
-            "  --settle       seconds simulated after the table (default 0.5)\n"
-            "  --settle-voltage  auto (default: zero, but last on scara_rrp's gravity joint 3), zero,\n"
-            "                 last (every joint)\n"
+            "  --perturb      model errors, e.g. inertia=+10%%,friction=-20%%,R=+5%%,Kt=-5%%\n"
+            "                 (keys inertia friction contact R L Kt Kb Km; Km = Kt and Kb together),\n"
+            "                 or \"combined\" = %s\n"
+            "  --hold         open loop: zoh (default, as the drive) or linear (between midpoints)\n"
+            "  --settle       seconds simulated after the table (default 0.5; closed loop: the hold)\n"
+            "  --settle-voltage  open loop: auto (default: zero, but last on scara_rrp's gravity\n"
+            "                 joint 3), zero, last (every joint)\n"
+            "  --open-loop    play a version-2 table's feed-forward open loop (for comparison)\n"
+            "  --encoder-cpr  closed loop: encoder counts per motor revolution (default %u)\n"
             "  --rtol         CVODE relative tolerance (default 1e-9; absolute ones scale with it)\n"
             "  --max-steps    CVODE steps allowed per segment (default 100000)\n"
             "  --tol-mm       verdict tolerance, mm (default 0.1)\n"
             "  --csv-every    write every K-th output point to sim.csv (default 1)\n"
-            "exit codes: 0 ok (whatever the verdict), 1 usage, 2 invalid task, table or plan file,\n"
-            "3 path refused, 5 integrator failure (CVODE's flag is printed), 6 file not readable or\n"
-            "writable\n");
+            "  --check        exit 7 when the verdict is FAIL (the outputs are written anyway)\n"
+            "exit codes: 0 ran (whatever the verdict, unless --check), 1 usage, 2 invalid task, table\n"
+            "or plan file (also a joint-count mismatch), 3 path refused, 5 integrator failure\n"
+            "(CVODE's flag is printed), 6 file not readable or writable, 7 FAIL with --check\n",
+            SCARA_SIM_PERTURB_COMBINED, SCARA_COSIM_DEFAULT_CPR);
 }
 
 /* ---- small helpers -------------------------------------------------------------------------- */
@@ -235,7 +256,7 @@ static int plan_parse(char *text, size_t len, unsigned n, plan_t *plan, char *er
         }
         for (unsigned j = 0; j < n; ++j)
         {
-            char want[8];
+            char want[16];
             snprintf(want, sizeof want, "q%u", j + 1);
             if (strcmp(name, want) == 0)
             {
@@ -374,6 +395,8 @@ typedef struct
     unsigned n;
     int planar;
     double tf;
+    double target[3];                  /* r(gamma_f) */
+    double q_end[SCARA_MAX_JOINTS];    /* IK of r(gamma_f) */
     /* path distance */
     double gamma_near, dist_max, dist_t_max, dist_sq_int, dist_prev, t_prev, dist_at_tf;
     double gamma_at_tf;
@@ -381,6 +404,9 @@ typedef struct
     /* peaks over [0, tf] */
     double pk_u[SCARA_MAX_JOINTS], pk_i[SCARA_MAX_JOINTS], pk_di[SCARA_MAX_JOINTS], pk_qd[SCARA_MAX_JOINTS];
     double q_lo[SCARA_MAX_JOINTS], q_hi[SCARA_MAX_JOINTS];
+    /* after the table (settle, or the closed-loop hold) */
+    double hold_tip_max, hold_q_max[SCARA_MAX_JOINTS], hold_pk_u[SCARA_MAX_JOINTS];
+    double hold_pk_i[SCARA_MAX_JOINTS];
     /* plan */
     const plan_t *plan;
     size_t plan_idx, plan_matched;
@@ -388,6 +414,7 @@ typedef struct
     /* csv */
     buf_t *csv;
     unsigned long csv_every, count;
+    const double *loop_e; /* closed loop: the drives' errors at this point (NULL open loop) */
 } obs_t;
 
 static void tip_of(const obs_t *o, const double q[], double r[3])
@@ -397,6 +424,43 @@ static void tip_of(const obs_t *o, const double q[], double r[3])
     r[0] = rr[0];
     r[1] = rr[1];
     r[2] = o->planar ? 0.0 : rr[2];
+}
+
+static void observe_plan(obs_t *o, const scara_sim_point_t *p, const double tip[3])
+{
+    const plan_t *pl = o->plan;
+    while (o->plan_idx < pl->rows && pl->t[o->plan_idx] < p->t - MATCH_EPS)
+    {
+        o->plan_idx++; /* a row the simulation did not reach (t < 0) */
+    }
+    if (!(o->plan_idx < pl->rows && fabs(pl->t[o->plan_idx] - p->t) <= MATCH_EPS))
+    {
+        return;
+    }
+    scara_real_t r[SCARA_PATH_ORDERS][3];
+    scara_path_eval(&o->task->problem.path, pl->gamma[o->plan_idx], r);
+    double e2 = 0;
+    for (unsigned k = 0; k < (o->planar ? 2u : 3u); ++k)
+    {
+        e2 += (tip[k] - r[0][k]) * (tip[k] - r[0][k]);
+    }
+    const double e = sqrt(e2);
+    if (e > o->plan_max)
+    {
+        o->plan_max = e;
+        o->plan_t_max = p->t;
+    }
+    o->plan_sq += e2;
+    o->plan_final = e;
+    if (pl->has_q)
+    {
+        for (unsigned j = 0; j < o->n; ++j)
+        {
+            o->plan_q_max[j] = fmax(o->plan_q_max[j], fabs(p->q[j] - pl->q[3 * o->plan_idx + j]));
+        }
+    }
+    o->plan_matched++;
+    o->plan_idx++;
 }
 
 static int observe(const scara_sim_point_t *p, void *user)
@@ -435,40 +499,24 @@ static int observe(const scara_sim_point_t *p, void *user)
             o->q_hi[j] = fmax(o->q_hi[j], p->q[j]);
         }
     }
+    else
+    {
+        double d2 = 0;
+        for (unsigned k = 0; k < 3u; ++k)
+        {
+            d2 += (tip[k] - o->target[k]) * (tip[k] - o->target[k]);
+        }
+        o->hold_tip_max = fmax(o->hold_tip_max, sqrt(d2));
+        for (unsigned j = 0; j < n; ++j)
+        {
+            o->hold_q_max[j] = fmax(o->hold_q_max[j], fabs(p->q[j] - o->q_end[j]));
+            o->hold_pk_u[j] = fmax(o->hold_pk_u[j], fmax(fabs(p->u_left[j]), fabs(p->u[j])));
+            o->hold_pk_i[j] = fmax(o->hold_pk_i[j], fabs(p->i[j]));
+        }
+    }
     if (o->plan != NULL)
     {
-        const plan_t *pl = o->plan;
-        while (o->plan_idx < pl->rows && pl->t[o->plan_idx] < p->t - MATCH_EPS)
-        {
-            o->plan_idx++; /* a row the simulation did not reach (t < 0) */
-        }
-        if (o->plan_idx < pl->rows && fabs(pl->t[o->plan_idx] - p->t) <= MATCH_EPS)
-        {
-            scara_real_t r[SCARA_PATH_ORDERS][3];
-            scara_path_eval(&o->task->problem.path, pl->gamma[o->plan_idx], r);
-            double e2 = 0;
-            for (unsigned k = 0; k < (o->planar ? 2u : 3u); ++k)
-            {
-                e2 += (tip[k] - r[0][k]) * (tip[k] - r[0][k]);
-            }
-            double e = sqrt(e2);
-            if (e > o->plan_max)
-            {
-                o->plan_max = e;
-                o->plan_t_max = p->t;
-            }
-            o->plan_sq += e2;
-            o->plan_final = e;
-            if (pl->has_q)
-            {
-                for (unsigned j = 0; j < n; ++j)
-                {
-                    o->plan_q_max[j] = fmax(o->plan_q_max[j], fabs(p->q[j] - pl->q[3 * o->plan_idx + j]));
-                }
-            }
-            o->plan_matched++;
-            o->plan_idx++;
-        }
+        observe_plan(o, p, tip);
     }
     if (o->csv != NULL && (o->count % o->csv_every == 0 || fabs(p->t - o->tf) <= MATCH_EPS))
     {
@@ -481,13 +529,18 @@ static int observe(const scara_sim_point_t *p, void *user)
                 buf_printf(o->csv, ",%.15g", cols[c][j]);
             }
         }
-        buf_printf(o->csv, ",%.12g,%.12g,%.12g,%.6e,%d\n", tip[0], tip[1], tip[2], dist, p->phase);
+        buf_printf(o->csv, ",%.12g,%.12g,%.12g,%.6e,%d", tip[0], tip[1], tip[2], dist, p->phase);
+        for (unsigned j = 0; o->loop_e != NULL && j < n; ++j)
+        {
+            buf_printf(o->csv, ",%.6e", o->loop_e[j]);
+        }
+        buf_printf(o->csv, "\n");
     }
     o->count++;
     return 0;
 }
 
-/* ---- main ----------------------------------------------------------------------------------- */
+/* ---- JSON pieces ---------------------------------------------------------------------------- */
 
 static cJSON *energy_json(const scara_sim_point_t *p0, const scara_sim_point_t *p)
 {
@@ -509,500 +562,980 @@ static cJSON *energy_json(const scara_sim_point_t *p0, const scara_sim_point_t *
     return e;
 }
 
-static void add_peak(cJSON *peaks, const char *name, const double *value, const scara_real_t *limit,
-                     unsigned n)
+/* The planner's tolerance on a limit (scara_plan_settings_default: one number, stated once). */
+static double limit_tolerance(void)
+{
+    scara_plan_settings_t s;
+    scara_plan_settings_default(&s);
+    return s.tolerance;
+}
+
+/* Peak, limit, ratio and, where it is over, by how much; "within" up to the planner's
+ * tolerance, the same judgement the planner makes. Returns whether all are within. */
+static int add_peak(cJSON *peaks, const char *name, const double *value, const scara_real_t *limit,
+                    unsigned n)
 {
     cJSON *o = cJSON_CreateObject();
-    double lim[SCARA_MAX_JOINTS], ratio[SCARA_MAX_JOINTS];
+    double lim[SCARA_MAX_JOINTS], ratio[SCARA_MAX_JOINTS], over[SCARA_MAX_JOINTS];
+    const double tol = limit_tolerance();
     int ok = 1;
     for (unsigned j = 0; j < n; ++j)
     {
         lim[j] = limit[j];
         ratio[j] = isfinite(lim[j]) ? value[j] / lim[j] : (double)NAN;
-        ok = ok && !(ratio[j] > 1.0);
+        over[j] = ratio[j] > 1.0 ? ratio[j] - 1.0 : 0.0;
+        ok = ok && !(ratio[j] > 1.0 + tol);
     }
     add_vec(o, "peak", value, n);
     add_vec(o, "limit", lim, n);
     add_vec(o, "ratio", ratio, n);
+    add_vec(o, "over_by", over, n);
     cJSON_AddBoolToObject(o, "within", ok);
+    add_num(o, "tolerance", tol);
     cJSON_AddItemToObject(peaks, name, o);
+    return ok;
 }
 
-int main(int argc, char **argv)
+/* ---- the command line ----------------------------------------------------------------------- */
+
+typedef struct
 {
-    const char *task_file = NULL, *table_file = NULL, *outdir = NULL, *plan_file = NULL;
-    const char *perturb_spec = "", *settle_voltage = "auto";
+    const char *task_file, *table_file, *outdir, *plan_file, *perturb_spec, *settle_voltage;
     scara_sim_opts_t opts;
-    scara_sim_opts_default(&opts);
-    double tol_mm = 0.1;
-    unsigned long csv_every = 1;
-    /* everything allocated, freed at "out" */
-    unsigned char *tbytes = NULL;
-    double *volts[SCARA_MAX_JOINTS] = {NULL, NULL, NULL};
-    plan_t plan;
-    memset(&plan, 0, sizeof plan);
-    buf_t csv = {NULL, 0, 0, 0};
-    cJSON *root = NULL;
-    char *json = NULL;
-    int exit_code = CLI_OK;
-    for (int a = 1; a < argc; ++a)
+    double tol_mm;
+    unsigned long csv_every;
+    unsigned long encoder_cpr;
+    int open_loop, check;
+} args_t;
+
+static int parse_real_arg(const char *arg, const char *text, int zero_ok, double *out)
+{
+    char *end = NULL;
+    errno = 0;
+    double v = strtod(text, &end);
+    if (end == text || *end != '\0' || errno != 0 || !isfinite(v) || v < 0 || (!zero_ok && v == 0))
     {
-        const char *arg = argv[a];
-        const int has_value = a + 1 < argc;
-        char *end = NULL;
+        fprintf(stderr, "scara-sim: %s: bad number \"%s\"\n", arg, text);
+        return -1;
+    }
+    *out = v;
+    return 0;
+}
+
+static int parse_count_arg(const char *arg, const char *text, unsigned long max, unsigned long *out)
+{
+    char *end = NULL;
+    errno = 0;
+    long v = strtol(text, &end, 10);
+    if (end == text || *end != '\0' || errno != 0 || v < 1 || (unsigned long)v > max)
+    {
+        fprintf(stderr, "scara-sim: %s: a whole number in 1..%lu, not \"%s\"\n", arg, max, text);
+        return -1;
+    }
+    *out = (unsigned long)v;
+    return 0;
+}
+
+/* Returns -1 to go on, else the exit code. */
+static int parse_args(int argc, char **argv, args_t *a)
+{
+    memset(a, 0, sizeof *a);
+    a->perturb_spec = "";
+    a->settle_voltage = "auto";
+    scara_sim_opts_default(&a->opts);
+    a->tol_mm = 0.1;
+    a->csv_every = 1;
+    a->encoder_cpr = SCARA_COSIM_DEFAULT_CPR;
+    for (int i = 1; i < argc; ++i)
+    {
+        const char *arg = argv[i];
+        const char *val = i + 1 < argc ? argv[i + 1] : NULL;
         if (strcmp(arg, "-h") == 0 || strcmp(arg, "--help") == 0)
         {
             usage(stdout);
             return CLI_OK;
         }
-        if (arg[0] == '-' && !has_value)
+        if (strcmp(arg, "--open-loop") == 0)
+        {
+            a->open_loop = 1;
+            continue;
+        }
+        if (strcmp(arg, "--check") == 0)
+        {
+            a->check = 1;
+            continue;
+        }
+        if (arg[0] != '-')
+        {
+            if (a->task_file == NULL)
+            {
+                a->task_file = arg;
+            }
+            else if (a->table_file == NULL)
+            {
+                a->table_file = arg;
+            }
+            else
+            {
+                fprintf(stderr, "scara-sim: unexpected argument \"%s\"\n", arg);
+                return CLI_USAGE;
+            }
+            continue;
+        }
+        static const char *const valued[] = {"-o", "--plan", "--perturb", "--hold", "--settle-voltage",
+                                             "--settle", "--rtol", "--tol-mm", "--max-steps",
+                                             "--csv-every", "--encoder-cpr"};
+        int known = 0;
+        for (size_t k = 0; k < sizeof valued / sizeof valued[0]; ++k)
+        {
+            known = known || strcmp(arg, valued[k]) == 0;
+        }
+        if (!known)
+        {
+            fprintf(stderr, "scara-sim: unknown option %s\n", arg);
+            return CLI_USAGE;
+        }
+        if (val == NULL)
         {
             fprintf(stderr, "scara-sim: %s needs a value\n", arg);
             return CLI_USAGE;
         }
+        ++i;
         if (strcmp(arg, "-o") == 0)
         {
-            outdir = argv[++a];
+            a->outdir = val;
         }
         else if (strcmp(arg, "--plan") == 0)
         {
-            plan_file = argv[++a];
+            a->plan_file = val;
         }
         else if (strcmp(arg, "--perturb") == 0)
         {
-            perturb_spec = argv[++a];
+            a->perturb_spec = val;
         }
         else if (strcmp(arg, "--hold") == 0)
         {
-            const char *v = argv[++a];
-            if (strcmp(v, "zoh") == 0)
+            if (strcmp(val, "zoh") != 0 && strcmp(val, "linear") != 0)
             {
-                opts.hold = SCARA_SIM_HOLD_ZOH;
-            }
-            else if (strcmp(v, "linear") == 0)
-            {
-                opts.hold = SCARA_SIM_HOLD_LINEAR;
-            }
-            else
-            {
-                fprintf(stderr, "scara-sim: --hold: zoh or linear, not \"%s\"\n", v);
+                fprintf(stderr, "scara-sim: --hold: zoh or linear, not \"%s\"\n", val);
                 return CLI_USAGE;
             }
+            a->opts.hold = strcmp(val, "zoh") == 0 ? SCARA_SIM_HOLD_ZOH : SCARA_SIM_HOLD_LINEAR;
         }
         else if (strcmp(arg, "--settle-voltage") == 0)
         {
-            settle_voltage = argv[++a];
-            if (strcmp(settle_voltage, "auto") != 0 && strcmp(settle_voltage, "zero") != 0 &&
-                strcmp(settle_voltage, "last") != 0)
+            if (strcmp(val, "auto") != 0 && strcmp(val, "zero") != 0 && strcmp(val, "last") != 0)
             {
                 fprintf(stderr, "scara-sim: --settle-voltage: auto, zero or last\n");
                 return CLI_USAGE;
             }
+            a->settle_voltage = val;
         }
-        else if (strcmp(arg, "--settle") == 0 || strcmp(arg, "--rtol") == 0 || strcmp(arg, "--tol-mm") == 0)
+        else if (strcmp(arg, "--settle") == 0)
         {
-            double v = strtod(argv[++a], &end);
-            int zero_ok = strcmp(arg, "--settle") == 0;
-            if (*end != '\0' || !isfinite(v) || v < 0 || (!zero_ok && v == 0))
+            if (parse_real_arg(arg, val, 1, &a->opts.settle_time) != 0)
             {
-                fprintf(stderr, "scara-sim: %s: bad number \"%s\"\n", arg, argv[a]);
                 return CLI_USAGE;
             }
-            if (strcmp(arg, "--settle") == 0)
+        }
+        else if (strcmp(arg, "--rtol") == 0)
+        {
+            double v = 0;
+            if (parse_real_arg(arg, val, 0, &v) != 0)
             {
-                opts.settle_time = v;
+                return CLI_USAGE;
             }
-            else if (strcmp(arg, "--rtol") == 0)
+            const double k = v / a->opts.rtol;
+            a->opts.rtol = v;
+            a->opts.atol_q *= k;
+            a->opts.atol_qd *= k;
+            a->opts.atol_i *= k;
+            a->opts.atol_energy *= k;
+        }
+        else if (strcmp(arg, "--tol-mm") == 0)
+        {
+            if (parse_real_arg(arg, val, 0, &a->tol_mm) != 0)
             {
-                const double k = v / opts.rtol;
-                opts.rtol = v;
-                opts.atol_q *= k;
-                opts.atol_qd *= k;
-                opts.atol_i *= k;
-                opts.atol_energy *= k;
-            }
-            else
-            {
-                tol_mm = v;
+                return CLI_USAGE;
             }
         }
-        else if (strcmp(arg, "--max-steps") == 0 || strcmp(arg, "--csv-every") == 0)
+        else
         {
-            long v = strtol(argv[++a], &end, 10);
-            if (*end != '\0' || v < 1)
+            unsigned long v = 0;
+            const unsigned long max = strcmp(arg, "--encoder-cpr") == 0 ? 0x7FFFFFFFul : 0x7FFFFFFFul;
+            if (parse_count_arg(arg, val, max, &v) != 0)
             {
-                fprintf(stderr, "scara-sim: %s: a positive integer\n", arg);
                 return CLI_USAGE;
             }
             if (strcmp(arg, "--max-steps") == 0)
             {
-                opts.max_steps = v;
+                a->opts.max_steps = (long)v;
+            }
+            else if (strcmp(arg, "--csv-every") == 0)
+            {
+                a->csv_every = v;
             }
             else
             {
-                csv_every = (unsigned long)v;
+                a->encoder_cpr = v;
             }
         }
-        else if (arg[0] != '-' && task_file == NULL)
-        {
-            task_file = arg;
-        }
-        else if (arg[0] != '-' && table_file == NULL)
-        {
-            table_file = arg;
-        }
-        else
-        {
-            usage(stderr);
-            return CLI_USAGE;
-        }
     }
-    if (task_file == NULL || table_file == NULL || outdir == NULL)
+    if (a->task_file == NULL || a->table_file == NULL || a->outdir == NULL)
     {
+        fprintf(stderr, "scara-sim: missing %s\n",
+                a->task_file == NULL ? "TASK.json" : a->table_file == NULL ? "TABLE.vtab" : "-o OUTDIR");
         usage(stderr);
         return CLI_USAGE;
     }
-    scara_sim_perturb_t perturb;
-    char err[512];
-    if (scara_sim_perturb_parse(perturb_spec, &perturb, err, sizeof err) != SCARA_OK)
-    {
-        fprintf(stderr, "scara-sim: --perturb: %s\n", err);
-        return CLI_USAGE;
-    }
+    return -1;
+}
 
-    /* task and path */
+/* ---- one run -------------------------------------------------------------------------------- */
+
+typedef struct
+{
+    args_t a;
+    scara_task_t *task;
+    unsigned n;
+    int planar, closed;
+    scara_sim_perturb_t perturb;
+    scara_jgeom_t g0, g1;            /* path start and end in joint space */
+    unsigned char *tbytes;
+    size_t tlen;
+    scara_vtab_header_t hdr;
+    double *volts[SCARA_MAX_JOINTS]; /* open loop: the samples in volts */
+    double period, tf;
+    plan_t plan;
+    scara_robot_t plant;
+    scara_motor_t motors[SCARA_MAX_JOINTS];
+    scara_real_t i0[SCARA_MAX_JOINTS];
+    int held;                        /* open loop: joints holding their last sample */
+    buf_t csv;
+    obs_t obs;
+    scara_sim_result_t res;          /* start, end_motion, end_settle, stats, failure */
+    /* closed loop */
+    double sat_s[SCARA_MAX_JOINTS], e_peak[SCARA_MAX_JOINTS];
+    int drive_state[SCARA_MAX_JOINTS];
+    uint16_t drive_fault[SCARA_MAX_JOINTS];
+    int done_ok[SCARA_MAX_JOINTS];
+    int drives_ok;
+} run_t;
+
+static scara_cosim_t cosim; /* the drive cores of a closed-loop run (64 KiB each) */
+
+static int load_task_and_path(run_t *r)
+{
     static scara_task_t task;
-    int loaded = cli_load_task(task_file, &task);
+    int loaded = cli_load_task(r->a.task_file, &task);
     if (loaded != CLI_OK)
     {
         return loaded;
     }
-    scara_status_t st = SCARA_OK;
-    const unsigned n = task.problem.robot.n_joints;
+    r->task = &task;
+    r->n = task.problem.robot.n_joints;
+    r->planar = task.problem.robot.model != SCARA_MODEL_RRP;
     scara_jpath_t jp;
     scara_real_t where = 0;
-    st = scara_jpath_init(&jp, &task.problem.robot, &task.problem.path, &where);
-    scara_jgeom_t g0, g1;
+    scara_status_t st = scara_jpath_init(&jp, &task.problem.robot, &task.problem.path, &where);
     if (st == SCARA_OK)
     {
-        st = scara_jpath_eval(&jp, 0, &g0);
+        st = scara_jpath_eval(&jp, 0, &r->g0);
     }
     if (st == SCARA_OK)
     {
-        st = scara_jpath_eval(&jp, task.problem.path.gamma_f, &g1);
         where = task.problem.path.gamma_f;
+        st = scara_jpath_eval(&jp, task.problem.path.gamma_f, &r->g1);
     }
     if (st != SCARA_OK)
     {
-        fprintf(stderr, "%s: path refused at gamma = %.6f: %s\n", task_file, where, scara_status_str(st));
+        fprintf(stderr, "%s: path refused at gamma = %.6f: %s\n", r->a.task_file, where,
+                scara_status_str(st));
         return CLI_REFUSED_PATH;
     }
+    return CLI_OK;
+}
 
-    /* table */
-    size_t tlen = 0;
-    int rc = read_file(table_file, TABLE_FILE_MAX, &tbytes, &tlen);
+static int load_table(run_t *r)
+{
+    int rc = read_file(r->a.table_file, TABLE_FILE_MAX, &r->tbytes, &r->tlen);
     if (rc == -1)
     {
-        fprintf(stderr, "%s: cannot read: %s\n", table_file, strerror(errno));
+        fprintf(stderr, "%s: cannot read: %s\n", r->a.table_file, strerror(errno));
         return CLI_IO;
     }
-    scara_vtab_header_t hdr;
-    st = rc == -2 ? SCARA_E_FORMAT : scara_vtab_check(tbytes, tlen, &hdr);
+    scara_status_t st = rc == -2 ? SCARA_E_FORMAT : scara_vtab_check(r->tbytes, r->tlen, &r->hdr);
     if (st != SCARA_OK)
     {
-        fprintf(stderr, "%s: not a valid voltage table: %s\n", table_file, scara_status_str(st));
+        fprintf(stderr, "%s: not a valid voltage table: %s\n", r->a.table_file, scara_status_str(st));
         return CLI_INVALID_TASK;
     }
-    if (hdr.n_joints != n)
+    if (r->hdr.n_joints != r->n)
     {
-        fprintf(stderr, "%s: %u joints, but task %s has %u\n", table_file, (unsigned)hdr.n_joints,
-                task.name, n);
+        fprintf(stderr, "%s: %u joints, but task %s has %u\n", r->a.table_file,
+                (unsigned)r->hdr.n_joints, r->task->name, r->n);
         return CLI_INVALID_TASK;
     }
-    scara_sim_drive_t drive = {{NULL, NULL, NULL}, n, hdr.n_samples, (double)hdr.period_ns * 1e-9};
-    for (unsigned j = 0; j < n; ++j)
+    r->closed = r->hdr.version == SCARA_VTAB_VERSION_2 && !r->a.open_loop;
+    r->period = (double)r->hdr.period_ns * 1e-9;
+    r->tf = (double)r->hdr.n_samples * r->period;
+    if (r->closed)
     {
-        volts[j] = malloc(hdr.n_samples * sizeof(double));
-        if (volts[j] == NULL)
+        /* the drives tick once a period: the hold's work is settle / period ticks */
+        const double ticks = r->a.opts.settle_time / r->period;
+        if (r->hdr.period_ns % 1000u != 0u || r->hdr.period_ns < 100000u || ticks > 1e7)
+        {
+            fprintf(stderr, "%s: closed loop needs a period of whole microseconds, at least 100 us, "
+                            "and at most 1e7 ticks of hold (period %u ns, --settle %g s)\n",
+                    r->a.table_file, r->hdr.period_ns, r->a.opts.settle_time);
+            return CLI_INVALID_TASK;
+        }
+        return CLI_OK;
+    }
+    for (unsigned j = 0; j < r->n; ++j)
+    {
+        r->volts[j] = malloc(r->hdr.n_samples * sizeof(double));
+        if (r->volts[j] == NULL)
         {
             fprintf(stderr, "scara-sim: out of memory\n");
             return CLI_IO;
         }
-        for (uint32_t k = 0; k < hdr.n_samples; ++k)
+        for (uint32_t k = 0; k < r->hdr.n_samples; ++k)
         {
-            volts[j][k] = (double)scara_vtab_sample(tbytes, &hdr, j, k) * (double)hdr.lsb_uv[j] * 1e-6;
+            r->volts[j][k] = (double)scara_vtab_sample(r->tbytes, &r->hdr, j, k) * (double)r->hdr.lsb_uv[j] * 1e-6;
         }
-        drive.volts[j] = volts[j];
     }
-    const double tf = (double)hdr.n_samples * drive.period;
+    return CLI_OK;
+}
 
-    /* plan */
-    if (plan_file != NULL)
+static int load_plan(run_t *r)
+{
+    if (r->a.plan_file == NULL)
     {
-        unsigned char *pbytes = NULL;
-        size_t plen = 0;
-        rc = read_file(plan_file, PLAN_FILE_MAX, &pbytes, &plen);
-        if (rc == -1)
-        {
-            fprintf(stderr, "%s: cannot read: %s\n", plan_file, strerror(errno));
-            return CLI_IO;
-        }
-        char perr[256] = "larger than 512 MB";
-        if (rc == -2 || plan_parse((char *)pbytes, plen, n, &plan, perr, sizeof perr) != 0)
-        {
-            fprintf(stderr, "%s: %s\n", plan_file, perr);
-            return CLI_INVALID_TASK;
-        }
-        free(pbytes);
-        opts.extra_times = plan.t;
-        opts.n_extra = plan.rows;
+        return CLI_OK;
     }
-
-    /* the simulated plant: the task's, perturbed; the arm starts at rest on the path */
-    const int rrp = task.problem.robot.model == SCARA_MODEL_RRP;
-    /* settle: auto = 0 V (the drive) on every joint but scara_rrp's joint 3, which carries
-     * gravity and keeps its last sample (a reporting aid) */
-    int held = 0;
-    for (unsigned j = 0; j < n; ++j)
+    unsigned char *pbytes = NULL;
+    size_t plen = 0;
+    int rc = read_file(r->a.plan_file, PLAN_FILE_MAX, &pbytes, &plen);
+    if (rc == -1)
     {
-        const int last = strcmp(settle_voltage, "last") == 0 ||
-                         (strcmp(settle_voltage, "auto") == 0 && rrp && j == 2);
-        opts.settle[j] = last ? SCARA_SIM_SETTLE_HOLD_LAST : SCARA_SIM_SETTLE_ZERO;
-        held += last;
-    }
-    scara_robot_t plant = task.problem.robot;
-    scara_motor_t motors[SCARA_MAX_JOINTS];
-    memcpy(motors, task.problem.motors, sizeof motors);
-    scara_sim_perturb_apply(&perturb, &plant, motors);
-    scara_real_t i0[SCARA_MAX_JOINTS] = {0};
-    scara_sim_rest_current(&plant, motors, g0.q[0], i0);
-
-    if (mkdir(outdir, 0777) != 0 && errno != EEXIST)
-    {
-        fprintf(stderr, "%s: cannot create directory: %s\n", outdir, strerror(errno));
+        fprintf(stderr, "%s: cannot read: %s\n", r->a.plan_file, strerror(errno));
         return CLI_IO;
     }
+    char perr[256] = "larger than 512 MB";
+    int bad = rc == -2 || plan_parse((char *)pbytes, plen, r->n, &r->plan, perr, sizeof perr) != 0;
+    free(pbytes);
+    if (bad)
+    {
+        fprintf(stderr, "%s: %s\n", r->a.plan_file, perr);
+        return CLI_INVALID_TASK;
+    }
+    r->a.opts.extra_times = r->plan.t;
+    r->a.opts.n_extra = r->plan.rows;
+    return CLI_OK;
+}
 
-    buf_printf(&csv, "t");
+/* The simulated plant: the task's, perturbed; the arm starts at rest on the path. */
+static void setup_plant(run_t *r)
+{
+    const int rrp = !r->planar;
+    for (unsigned j = 0; j < r->n; ++j)
+    {
+        /* open loop, settle: auto = 0 V (the drive) on every joint but scara_rrp's joint 3,
+         * which carries gravity and keeps its last sample (a reporting aid) */
+        const int last = strcmp(r->a.settle_voltage, "last") == 0 ||
+                         (strcmp(r->a.settle_voltage, "auto") == 0 && rrp && j == 2);
+        r->a.opts.settle[j] = last ? SCARA_SIM_SETTLE_HOLD_LAST : SCARA_SIM_SETTLE_ZERO;
+        r->held += last;
+    }
+    /* the settle phase's output points are bounded whatever the period */
+    r->a.opts.out_dt = fmax(r->period, r->a.opts.settle_time / SETTLE_ROWS_MAX);
+    r->plant = r->task->problem.robot;
+    memcpy(r->motors, r->task->problem.motors, sizeof r->motors);
+    scara_sim_perturb_apply(&r->perturb, &r->plant, r->motors);
+    scara_sim_rest_current(&r->plant, r->motors, r->g0.q[0], r->i0);
+}
+
+static void setup_observer(run_t *r)
+{
     static const char *const cols[] = {"q", "qd", "I", "U"};
+    obs_t *o = &r->obs;
+    buf_printf(&r->csv, "t");
     for (size_t c = 0; c < 4; ++c)
     {
-        for (unsigned j = 0; j < n; ++j)
+        for (unsigned j = 0; j < r->n; ++j)
         {
-            buf_printf(&csv, ",%s%u", cols[c], j + 1);
+            buf_printf(&r->csv, ",%s%u", cols[c], j + 1);
         }
     }
-    buf_printf(&csv, ",x,y,z,dist,phase\n");
-    obs_t obs;
-    memset(&obs, 0, sizeof obs);
-    obs.task = &task;
-    obs.n = n;
-    obs.planar = !rrp;
-    obs.tf = tf;
-    obs.plan = plan_file != NULL ? &plan : NULL;
-    obs.csv = &csv;
-    obs.csv_every = csv_every;
-    obs.dist_at_tf = (double)NAN;
-    for (unsigned j = 0; j < n; ++j)
+    buf_printf(&r->csv, ",x,y,z,dist,phase");
+    for (unsigned j = 0; r->closed && j < r->n; ++j)
     {
-        obs.q_lo[j] = INFINITY;
-        obs.q_hi[j] = -INFINITY;
+        buf_printf(&r->csv, ",e%u", j + 1); /* the drive's position error at that tick */
     }
-    static scara_sim_result_t res;
-    st = scara_sim_run(&plant, motors, g0.q[0], i0, &drive, &opts, observe, &obs, &res);
+    buf_printf(&r->csv, "\n");
+    memset(o, 0, sizeof *o);
+    o->task = r->task;
+    o->n = r->n;
+    o->planar = r->planar;
+    o->tf = r->tf;
+    o->plan = r->a.plan_file != NULL ? &r->plan : NULL;
+    o->csv = &r->csv;
+    o->csv_every = r->a.csv_every;
+    o->dist_at_tf = (double)NAN;
+    o->target[0] = r->g1.r[0][0];
+    o->target[1] = r->g1.r[0][1];
+    o->target[2] = r->planar ? 0.0 : r->g1.r[0][2];
+    for (unsigned j = 0; j < r->n; ++j)
+    {
+        o->q_lo[j] = INFINITY;
+        o->q_hi[j] = -INFINITY;
+        o->q_end[j] = r->g1.q[0][j];
+    }
+}
+
+static int report_integrator_failure(const scara_sim_result_t *res)
+{
+    fprintf(stderr, "scara-sim: integrator failure at t = %.9g s: %s returned %s (%d)%s%s\n",
+            res->fail_time, res->failed_call, res->cvode_flag_name, res->cvode_flag,
+            res->message[0] != '\0' ? "; " : "", res->message);
+    return CLI_NOT_CONVERGED;
+}
+
+static int run_open_loop(run_t *r)
+{
+    scara_sim_drive_t drive = {{r->volts[0], r->volts[1], r->volts[2]}, r->n, r->hdr.n_samples, r->period};
+    scara_status_t st = scara_sim_run(&r->plant, r->motors, r->g0.q[0], r->i0, &drive, &r->a.opts, observe,
+                                      &r->obs, &r->res);
+    if (st == SCARA_E_NOT_CONVERGED || st == SCARA_E_INTERNAL)
+    {
+        return report_integrator_failure(&r->res);
+    }
     if (st != SCARA_OK)
     {
-        if (st == SCARA_E_NOT_CONVERGED || st == SCARA_E_INTERNAL)
-        {
-            fprintf(stderr, "scara-sim: integrator failure at t = %.9g s: %s returned %s (%d)%s%s\n",
-                    res.fail_time, res.failed_call, res.cvode_flag_name, res.cvode_flag,
-                    res.message[0] != '\0' ? "; " : "", res.message);
-            exit_code = CLI_NOT_CONVERGED;
-            goto out;
-        }
         fprintf(stderr, "scara-sim: simulation refused its input: %s\n", scara_status_str(st));
-        exit_code = CLI_INVALID_TASK;
-        goto out;
+        return CLI_INVALID_TASK;
     }
+    return CLI_OK;
+}
 
-    /* final position errors */
-    double target[3] = {g1.r[0][0], g1.r[0][1], obs.planar ? 0.0 : g1.r[0][2]};
-    double tip_tf[3], tip_end[3], err_tf = 0, err_end = 0;
-    tip_of(&obs, res.end_motion.q, tip_tf);
-    tip_of(&obs, res.end_settle.q, tip_end);
+/* The drives' loop errors for the CSV, and the per-joint run summary. */
+static void read_drives(run_t *r, double e[SCARA_MAX_JOINTS])
+{
+    for (unsigned j = 0; j < r->n; ++j)
+    {
+        const scara_drive_loop_t *l = scara_drive_loop(&cosim.drv[j]);
+        e[j] = l != NULL ? (double)l->e_last : (double)NAN;
+    }
+}
+
+static int run_closed_loop(run_t *r)
+{
+    char err[256];
+    scara_status_t st = scara_cosim_init(&cosim, r->tbytes, r->tlen, r->task->problem.motors, r->n,
+                                         (uint32_t)r->a.encoder_cpr, err, sizeof err);
+    if (st != SCARA_OK)
+    {
+        fprintf(stderr, "%s: %s\n", r->a.table_file, err);
+        return CLI_INVALID_TASK;
+    }
+    scara_sim_stepper_t *sp = NULL;
+    st = scara_sim_stepper_create(&r->plant, r->motors, r->g0.q[0], r->i0, &r->a.opts, &sp);
+    if (st != SCARA_OK)
+    {
+        fprintf(stderr, "scara-sim: simulation refused its input: %s\n", scara_status_str(st));
+        return st == SCARA_E_INTERNAL ? CLI_NOT_CONVERGED : CLI_INVALID_TASK;
+    }
+    const uint32_t n_samples = r->hdr.n_samples;
+    /* at least the tick after the last sample: there the drives report DONE and start holding */
+    uint64_t hold_ticks = (uint64_t)ceil(r->a.opts.settle_time / r->period - 1e-9);
+    hold_ticks = hold_ticks < 1u ? 1u : hold_ticks;
+    const uint64_t ticks = n_samples + hold_ticks;
+    double u[SCARA_MAX_JOINTS] = {0}, e[SCARA_MAX_JOINTS] = {0};
+    scara_sim_point_t p;
+    int code = CLI_OK;
+    r->obs.loop_e = e;
+    for (uint64_t k = 0; k <= ticks; ++k)
+    {
+        /* the state at tick k: the drives read it and decide the voltage of [kT, (k+1)T) */
+        (void)scara_sim_stepper_point(sp, u, &p);
+        if (k < ticks)
+        {
+            scara_cosim_tick(&cosim, p.q, u, 1);
+            read_drives(r, e);
+            (void)scara_sim_stepper_point(sp, u, &p);
+        }
+        p.phase = k <= n_samples ? SCARA_SIM_PHASE_MOTION : SCARA_SIM_PHASE_SETTLE;
+        if (k == 0)
+        {
+            r->res.start = p;
+        }
+        if (k == n_samples)
+        {
+            r->res.end_motion = p;
+        }
+        r->res.end_settle = p;
+        observe(&p, &r->obs);
+        if (k == ticks)
+        {
+            break;
+        }
+        st = scara_sim_stepper_step(sp, u, (double)(k + 1u) * r->period, NULL);
+        if (st != SCARA_OK)
+        {
+            r->res = *scara_sim_stepper_failure(sp);
+            code = report_integrator_failure(&r->res);
+            break;
+        }
+    }
+    (void)scara_sim_stepper_stats(sp, &r->res.stats);
+    scara_sim_stepper_free(sp);
+    r->drives_ok = 1;
+    for (unsigned j = 0; j < r->n; ++j)
+    {
+        const scara_drive_t *d = &cosim.drv[j];
+        const scara_drive_loop_t *l = scara_drive_loop(d);
+        r->sat_s[j] = l != NULL ? l->sat_ticks * r->period : 0.0;
+        r->e_peak[j] = l != NULL ? (double)l->e_peak : (double)NAN;
+        r->drive_state[j] = (int)scara_drive_state(d);
+        r->drive_fault[j] = scara_drive_fault(d);
+        r->done_ok[j] = cosim.done[j] && cosim.done_crc[j] == r->hdr.joint_crc[j];
+        r->drives_ok = r->drives_ok && r->done_ok[j] && scara_drive_state(d) == SCARA_DRV_RUNNING;
+    }
+    return code;
+}
+
+/* ---- results -------------------------------------------------------------------------------- */
+
+typedef struct
+{
+    double tip_tf[3], tip_end[3], err_tf, err_end, final_err, plan_rms, tol;
+    int pass, limits_ok;
+    char verdict[384];
+} summary_t;
+
+static double tip_distance(const obs_t *o, const double q[], double tip[3])
+{
+    tip_of(o, q, tip);
+    double d2 = 0;
     for (unsigned k = 0; k < 3; ++k)
     {
-        err_tf += (tip_tf[k] - target[k]) * (tip_tf[k] - target[k]);
-        err_end += (tip_end[k] - target[k]) * (tip_end[k] - target[k]);
+        d2 += (tip[k] - o->target[k]) * (tip[k] - o->target[k]);
     }
-    err_tf = sqrt(err_tf);
-    err_end = sqrt(err_end);
-    const double tol = tol_mm * 1e-3;
-    const double final_err = fmax(err_tf, err_end);
-    const double plan_rms = obs.plan_matched > 0 ? sqrt(obs.plan_sq / (double)obs.plan_matched) : (double)NAN;
-    int pass = obs.dist_max <= tol && final_err <= tol;
-    char verdict[256];
-    if (plan_file != NULL)
-    {
-        pass = pass && obs.plan_max <= tol;
-        snprintf(verdict, sizeof verdict,
-                 "sim: max distance to path %.4f mm, final error %.4f mm, time-aligned error %.4f mm: %s "
-                 "(tolerance %g mm)",
-                 obs.dist_max * 1e3, final_err * 1e3, obs.plan_max * 1e3, pass ? "PASS" : "FAIL", tol_mm);
-    }
-    else
-    {
-        snprintf(verdict, sizeof verdict, "sim: max distance to path %.4f mm, final error %.4f mm: %s (tolerance %g mm)",
-                 obs.dist_max * 1e3, final_err * 1e3, pass ? "PASS" : "FAIL", tol_mm);
-    }
+    return sqrt(d2);
+}
 
-    /* sim.json */
-    root = cJSON_CreateObject();
+static void summarise(const run_t *r, summary_t *s)
+{
+    const obs_t *o = &r->obs;
+    memset(s, 0, sizeof *s);
+    s->err_tf = tip_distance(o, r->res.end_motion.q, s->tip_tf);
+    s->err_end = tip_distance(o, r->res.end_settle.q, s->tip_end);
+    s->tol = r->a.tol_mm * 1e-3;
+    s->final_err = fmax(s->err_tf, s->err_end);
+    s->plan_rms = o->plan_matched > 0 ? sqrt(o->plan_sq / (double)o->plan_matched) : (double)NAN;
+    s->pass = o->dist_max <= s->tol && s->final_err <= s->tol;
+    char extra[192] = "";
+    size_t used = 0;
+    if (r->a.plan_file != NULL)
+    {
+        s->pass = s->pass && o->plan_max <= s->tol;
+        used += (size_t)snprintf(extra + used, sizeof extra - used, ", time-aligned error %.4f mm",
+                                 o->plan_max * 1e3);
+    }
+    if (r->closed)
+    {
+        s->pass = s->pass && o->hold_tip_max <= s->tol && r->drives_ok;
+        (void)snprintf(extra + used, sizeof extra - used, ", hold error %.4f mm%s", o->hold_tip_max * 1e3,
+                       r->drives_ok ? "" : ", a drive faulted");
+    }
+    snprintf(s->verdict, sizeof s->verdict,
+             "sim%s: max distance to path %.4f mm, final error %.4f mm%s: %s (tolerance %g mm)",
+             r->closed ? " (closed loop)" : "", o->dist_max * 1e3, s->final_err * 1e3, extra,
+             s->pass ? "PASS" : "FAIL", r->a.tol_mm);
+}
+
+static void json_loop(cJSON *root, const run_t *r)
+{
+    cJSON *jl = cJSON_AddObjectToObject(root, "loop");
+    cJSON_AddStringToObject(jl, "mode", r->closed ? "closed" : "open");
+    if (!r->closed)
+    {
+        return;
+    }
+    add_num(jl, "encoder_counts_per_rev", (double)r->a.encoder_cpr);
+    cJSON_AddStringToObject(jl, "encoder", "floor(q / (2 pi / (counts_per_rev gear)))");
+    cJSON_AddStringToObject(jl, "delay", "one tick: feedback from the tick-k reading is applied at tick k+1");
+    cJSON *ja = cJSON_AddArrayToObject(jl, "joints");
+    for (unsigned j = 0; j < r->n; ++j)
+    {
+        const scara_vtab_loop_t *l = &r->hdr.loop[j];
+        cJSON *o = cJSON_CreateObject();
+        add_num(o, "joint", j + 1);
+        add_num(o, "kp", (double)l->kp);
+        add_num(o, "ki", (double)l->ki);
+        add_num(o, "kd", (double)l->kd);
+        add_num(o, "tau_d_s", (double)l->tau_d);
+        add_num(o, "u_sat_V", l->u_sat_uv * 1e-6);
+        add_num(o, "u_hold_V", l->u_hold * (double)r->hdr.lsb_uv[j] * 1e-6);
+        add_num(o, "e_max", (double)l->e_max);
+        cJSON_AddStringToObject(o, "safe_state", l->safe_state == SCARA_VTAB_SAFE_HOLD ? "hold" : "coast");
+        add_num(o, "saturated_s", r->sat_s[j]);
+        add_num(o, "error_peak", r->e_peak[j]);
+        cJSON_AddStringToObject(o, "drive_state", scara_drive_state_str((scara_drive_state_t)r->drive_state[j]));
+        add_num(o, "fault", r->drive_fault[j]);
+        cJSON_AddBoolToObject(o, "done_crc_matches", r->done_ok[j]);
+        cJSON_AddItemToArray(ja, o);
+    }
+    cJSON_AddBoolToObject(jl, "drives_ok", r->drives_ok);
+}
+
+static char *render_json(const run_t *r, const summary_t *s)
+{
+    const obs_t *o = &r->obs;
+    const unsigned n = r->n;
+    cJSON *root = cJSON_CreateObject();
     cJSON_AddStringToObject(root, "format", "scara-sim/1");
-    cJSON_AddStringToObject(root, "task", task.name);
-    cJSON_AddStringToObject(root, "task_file", task_file);
-    cJSON_AddStringToObject(root, "table_file", table_file);
+    cJSON_AddStringToObject(root, "task", r->task->name);
+    cJSON_AddStringToObject(root, "task_file", r->a.task_file);
+    cJSON_AddStringToObject(root, "table_file", r->a.table_file);
     cJSON *jt = cJSON_AddObjectToObject(root, "table");
+    add_num(jt, "version", r->hdr.version);
     add_num(jt, "n_joints", n);
-    add_num(jt, "n_samples", hdr.n_samples);
-    add_num(jt, "period_s", drive.period);
-    add_num(jt, "duration_s", tf);
+    add_num(jt, "n_samples", r->hdr.n_samples);
+    add_num(jt, "period_s", r->period);
+    add_num(jt, "duration_s", r->tf);
     cJSON *jo = cJSON_AddObjectToObject(root, "options");
-    cJSON_AddStringToObject(jo, "hold", opts.hold == SCARA_SIM_HOLD_ZOH ? "zoh" : "linear");
-    add_num(jo, "settle_time_s", opts.settle_time);
+    cJSON_AddStringToObject(jo, "hold", r->a.opts.hold == SCARA_SIM_HOLD_ZOH ? "zoh" : "linear");
+    add_num(jo, "settle_time_s", r->a.opts.settle_time);
     cJSON *js = cJSON_AddArrayToObject(jo, "settle_voltage");
     for (unsigned j = 0; j < n; ++j)
     {
-        cJSON_AddItemToArray(js, cJSON_CreateString(opts.settle[j] == SCARA_SIM_SETTLE_ZERO ? "zero" : "last"));
+        cJSON_AddItemToArray(js, cJSON_CreateString(r->closed ? "drive hold"
+                                                    : r->a.opts.settle[j] == SCARA_SIM_SETTLE_ZERO ? "zero"
+                                                                                                  : "last"));
     }
-    cJSON_AddStringToObject(jo, "perturb", perturb_spec);
-    add_num(jo, "rtol", opts.rtol);
+    cJSON_AddStringToObject(jo, "perturb", r->a.perturb_spec);
+    add_num(jo, "rtol", r->a.opts.rtol);
     cJSON *ja = cJSON_AddObjectToObject(jo, "atol");
-    add_num(ja, "q", opts.atol_q);
-    add_num(ja, "qd", opts.atol_qd);
-    add_num(ja, "I", opts.atol_i);
-    add_num(ja, "energy", opts.atol_energy);
-    add_num(jo, "tolerance_m", tol);
-    add_vec(jo, "initial_q", g0.q[0], n);
-    add_vec(jo, "initial_I", i0, n);
+    add_num(ja, "q", r->a.opts.atol_q);
+    add_num(ja, "qd", r->a.opts.atol_qd);
+    add_num(ja, "I", r->a.opts.atol_i);
+    add_num(ja, "energy", r->a.opts.atol_energy);
+    add_num(jo, "tolerance_m", s->tol);
+    add_vec(jo, "initial_q", r->g0.q[0], n);
+    add_vec(jo, "initial_I", r->i0, n);
+    json_loop(root, r);
 
     cJSON *jd = cJSON_AddObjectToObject(root, "path_distance");
-    add_num(jd, "max_m", obs.dist_max);
-    add_num(jd, "t_at_max_s", obs.dist_t_max);
-    add_num(jd, "rms_m", obs.t_prev > 0 ? sqrt(obs.dist_sq_int / obs.t_prev) : 0.0);
-    add_num(jd, "at_tf_m", obs.dist_at_tf);
-    add_num(jd, "gamma_nearest_at_tf", obs.gamma_at_tf);
-    add_num(jd, "gamma_f", task.problem.path.gamma_f);
+    add_num(jd, "max_m", o->dist_max);
+    add_num(jd, "t_at_max_s", o->dist_t_max);
+    add_num(jd, "rms_m", o->t_prev > 0 ? sqrt(o->dist_sq_int / o->t_prev) : 0.0);
+    add_num(jd, "at_tf_m", o->dist_at_tf);
+    add_num(jd, "gamma_nearest_at_tf", o->gamma_at_tf);
+    add_num(jd, "gamma_f", r->task->problem.path.gamma_f);
 
     cJSON *jf = cJSON_AddObjectToObject(root, "final");
-    add_vec(jf, "target", target, 3);
-    add_vec(jf, "tip_at_tf", tip_tf, 3);
-    add_num(jf, "error_at_tf_m", err_tf);
-    add_vec(jf, "tip_after_settle", tip_end, 3);
-    add_num(jf, "error_after_settle_m", err_end);
-    add_num(jf, "settle_time_s", res.end_settle.t - res.end_motion.t);
+    add_vec(jf, "target", o->target, 3);
+    add_vec(jf, "tip_at_tf", s->tip_tf, 3);
+    add_num(jf, "error_at_tf_m", s->err_tf);
+    add_vec(jf, "tip_after_settle", s->tip_end, 3);
+    add_num(jf, "error_after_settle_m", s->err_end);
+    add_num(jf, "settle_time_s", r->res.end_settle.t - r->res.end_motion.t);
     cJSON_AddStringToObject(jf, "settle_voltage",
-                            held == 0 ? "0 V on every joint (as the drive after the table)"
-                            : held == (int)n ? "last sample held on every joint (not the drive's behaviour)"
-                                             : "0 V, but the last sample held on joint 3 (not the drive's "
-                                               "behaviour: with 0 V the gravity axis falls)");
-    add_vec(jf, "qd_at_tf", res.end_motion.qd, n);
-    add_vec(jf, "qd_after_settle", res.end_settle.qd, n);
+                            r->closed ? "the drives hold the last reference under the loop"
+                            : r->held == 0 ? "0 V on every joint (as the drive after the table)"
+                            : r->held == (int)n ? "last sample held on every joint (not the drive's behaviour)"
+                                                : "0 V, but the last sample held on joint 3 (not the drive's "
+                                                  "behaviour: with 0 V the gravity axis falls)");
+    add_vec(jf, "qd_at_tf", r->res.end_motion.qd, n);
+    add_vec(jf, "qd_after_settle", r->res.end_settle.qd, n);
 
-    if (plan_file != NULL)
+    cJSON *jh = cJSON_AddObjectToObject(root, "hold");
+    cJSON_AddStringToObject(jh, "over", "(t_f, t_f + settle]: after the table");
+    add_num(jh, "duration_s", r->res.end_settle.t - r->res.end_motion.t);
+    add_num(jh, "tip_error_max_m", o->hold_tip_max);
+    add_vec(jh, "joint_error_max", o->hold_q_max, n);
+    add_vec(jh, "U_peak", o->hold_pk_u, n);
+    add_vec(jh, "I_peak", o->hold_pk_i, n);
+
+    if (r->a.plan_file != NULL)
     {
         cJSON *jp2 = cJSON_AddObjectToObject(root, "plan");
-        cJSON_AddStringToObject(jp2, "file", plan_file);
-        add_num(jp2, "rows", (double)plan.rows);
-        add_num(jp2, "rows_compared", (double)obs.plan_matched);
-        add_num(jp2, "tip_error_max_m", obs.plan_max);
-        add_num(jp2, "t_at_max_s", obs.plan_t_max);
-        add_num(jp2, "tip_error_rms_m", plan_rms);
-        add_num(jp2, "tip_error_last_row_m", obs.plan_final);
-        if (plan.has_q)
+        cJSON_AddStringToObject(jp2, "file", r->a.plan_file);
+        add_num(jp2, "rows", (double)r->plan.rows);
+        add_num(jp2, "rows_compared", (double)o->plan_matched);
+        add_num(jp2, "tip_error_max_m", o->plan_max);
+        add_num(jp2, "t_at_max_s", o->plan_t_max);
+        add_num(jp2, "tip_error_rms_m", s->plan_rms);
+        add_num(jp2, "tip_error_last_row_m", o->plan_final);
+        if (r->plan.has_q)
         {
-            add_vec(jp2, "joint_error_max", obs.plan_q_max, n);
+            add_vec(jp2, "joint_error_max", o->plan_q_max, n);
         }
     }
 
     cJSON *jk = cJSON_AddObjectToObject(root, "peaks");
     cJSON_AddStringToObject(jk, "over", "[0, t_f]; U and dI include both one-sided limits at every sample boundary");
-    add_peak(jk, "U", obs.pk_u, task.problem.limits.u_max, n);
-    add_peak(jk, "I", obs.pk_i, task.problem.limits.i_max, n);
-    add_peak(jk, "dI", obs.pk_di, task.problem.limits.di_max, n);
-    add_peak(jk, "qd", obs.pk_qd, task.problem.limits.qd_max, n);
+    const scara_limits_t *lim = &r->task->problem.limits;
+    int ok = add_peak(jk, "U", o->pk_u, lim->u_max, n);
+    ok = add_peak(jk, "I", o->pk_i, lim->i_max, n) && ok;
+    ok = add_peak(jk, "dI", o->pk_di, lim->di_max, n) && ok;
+    ok = add_peak(jk, "qd", o->pk_qd, lim->qd_max, n) && ok;
     double irms[SCARA_MAX_JOINTS];
     for (unsigned j = 0; j < n; ++j)
     {
-        irms[j] = sqrt(res.end_motion.i2_int[j] / tf);
+        irms[j] = sqrt(r->res.end_motion.i2_int[j] / r->tf);
     }
-    add_peak(jk, "I_rms", irms, task.problem.limits.i_rms_max, n);
-    add_vec(jk, "q_min", obs.q_lo, n);
-    add_vec(jk, "q_max", obs.q_hi, n);
+    ok = add_peak(jk, "I_rms", irms, lim->i_rms_max, n) && ok;
+    add_vec(jk, "q_min", o->q_lo, n);
+    add_vec(jk, "q_max", o->q_hi, n);
+    cJSON_AddBoolToObject(jk, "all_within", ok);
 
     cJSON *je = cJSON_AddObjectToObject(root, "energy");
     cJSON_AddStringToObject(je, "balance",
                             "electrical_in = copper_loss + friction + contact + change of (kinetic + "
                             "potential + inductive); exact for Kt = Kb");
-    cJSON_AddItemToObject(je, "at_tf", energy_json(&res.start, &res.end_motion));
-    cJSON_AddItemToObject(je, "at_end", energy_json(&res.start, &res.end_settle));
+    cJSON_AddItemToObject(je, "at_tf", energy_json(&r->res.start, &r->res.end_motion));
+    cJSON_AddItemToObject(je, "at_end", energy_json(&r->res.start, &r->res.end_settle));
 
+    const scara_sim_stats_t *st = &r->res.stats;
     cJSON *jc = cJSON_AddObjectToObject(root, "cvode");
     cJSON_AddStringToObject(jc, "method", "BDF, Newton, dense direct solver, finite-difference Jacobian");
-    add_num(jc, "steps", (double)res.stats.steps);
-    add_num(jc, "rhs_evals", (double)res.stats.rhs_evals);
-    add_num(jc, "jac_evals", (double)res.stats.jac_evals);
-    add_num(jc, "err_test_fails", (double)res.stats.err_test_fails);
-    add_num(jc, "nonlin_iters", (double)res.stats.nonlin_iters);
-    add_num(jc, "nonlin_conv_fails", (double)res.stats.nonlin_conv_fails);
-    add_num(jc, "restarts", (double)res.stats.restarts);
-    add_num(jc, "segments", (double)res.stats.segments);
-    add_num(jc, "wall_time_s", res.stats.wall_time);
-    add_num(jc, "sim_time_s", res.stats.sim_time);
-    add_num(jc, "wall_per_sim_s", res.stats.sim_time > 0 ? res.stats.wall_time / res.stats.sim_time : 0.0);
+    add_num(jc, "steps", (double)st->steps);
+    add_num(jc, "rhs_evals", (double)st->rhs_evals);
+    add_num(jc, "jac_evals", (double)st->jac_evals);
+    add_num(jc, "err_test_fails", (double)st->err_test_fails);
+    add_num(jc, "nonlin_iters", (double)st->nonlin_iters);
+    add_num(jc, "nonlin_conv_fails", (double)st->nonlin_conv_fails);
+    add_num(jc, "restarts", (double)st->restarts);
+    add_num(jc, "segments", (double)st->segments);
+    add_num(jc, "wall_time_s", st->wall_time);
+    add_num(jc, "sim_time_s", st->sim_time);
+    add_num(jc, "wall_per_sim_s", st->sim_time > 0 ? st->wall_time / st->sim_time : 0.0);
 
     cJSON *jv = cJSON_AddObjectToObject(root, "verdict");
-    cJSON_AddBoolToObject(jv, "pass", pass);
-    add_num(jv, "tolerance_m", tol);
-    cJSON_AddStringToObject(jv, "line", verdict);
+    cJSON_AddBoolToObject(jv, "pass", s->pass);
+    add_num(jv, "tolerance_m", s->tol);
+    cJSON_AddStringToObject(jv, "line", s->verdict);
 
-    json = cJSON_Print(root);
-    if (json == NULL || csv.failed)
-    {
-        fprintf(stderr, "scara-sim: out of memory\n");
-        exit_code = CLI_IO;
-        goto out;
-    }
-    char path[4096];
-    snprintf(path, sizeof path, "%s/sim.json", outdir);
-    size_t jlen = strlen(json);
-    json[jlen] = '\n'; /* cJSON's terminator becomes the final newline */
-    if (atomic_write_file(path, json, jlen + 1, err, sizeof err) != 0)
-    {
-        fprintf(stderr, "%s\n", err);
-        exit_code = CLI_IO;
-        goto out;
-    }
-    snprintf(path, sizeof path, "%s/sim.csv", outdir);
-    if (atomic_write_file(path, csv.p, csv.len, err, sizeof err) != 0)
-    {
-        fprintf(stderr, "%s\n", err);
-        exit_code = CLI_IO;
-        goto out;
-    }
-    printf("%s\n", verdict);
-
-out:
-    cJSON_free(json);
+    char *json = cJSON_Print(root);
     cJSON_Delete(root);
-    free(csv.p);
-    free(tbytes);
-    for (unsigned j = 0; j < n; ++j)
+    return json;
+}
+
+/* ---- outputs: sim.json and sim.csv as one set ------------------------------------------------- */
+
+/* Write data to a new temporary beside path (fsync'ed); its name in tmp. -1 on failure (err). */
+static int write_temp(const char *path, const char *data, size_t len, char *tmp, size_t tmpcap, char *err,
+                      size_t errlen)
+{
+    snprintf(tmp, tmpcap, "%s.tmp.XXXXXX", path);
+    int fd = mkstemp(tmp);
+    if (fd < 0)
     {
-        free(volts[j]);
+        snprintf(err, errlen, "%s: cannot create a temporary: %s", path, strerror(errno));
+        return -1;
     }
-    free(plan.t);
-    free(plan.gamma);
-    free(plan.q);
-    return exit_code;
+    size_t off = 0;
+    while (off < len)
+    {
+        ssize_t w = write(fd, data + off, len - off);
+        if (w < 0 && errno == EINTR)
+        {
+            continue;
+        }
+        if (w <= 0)
+        {
+            snprintf(err, errlen, "%s: write failed: %s", path, strerror(errno));
+            close(fd);
+            unlink(tmp);
+            return -1;
+        }
+        off += (size_t)w;
+    }
+    mode_t um = umask(0);
+    umask(um);
+    if (fchmod(fd, 0666 & ~um) != 0 || fsync(fd) != 0 || close(fd) != 0)
+    {
+        snprintf(err, errlen, "%s: write failed: %s", path, strerror(errno));
+        unlink(tmp);
+        return -1;
+    }
+    return 0;
+}
+
+/* Replace OUTDIR/sim.json and OUTDIR/sim.csv together: both temporaries are complete before
+ * either is renamed; the old sim.json is kept as a hard link until the new sim.csv is in, and
+ * put back if that fails, so a failure leaves the old pair (or none). Targets that exist and are
+ * not regular files are written into, never renamed over. (tools/cli/cli.h's cli_write_set does
+ * this for every program once it is in this tree.) */
+static int write_outputs(const char *outdir, const char *json, size_t jlen, const char *csv, size_t clen)
+{
+    char path[2][4096], tmp[2][4200], bak[4200], err[4400];
+    const char *data[2] = {json, csv};
+    const size_t len[2] = {jlen, clen};
+    int special[2] = {0, 0};
+    snprintf(path[0], sizeof path[0], "%s/sim.json", outdir);
+    snprintf(path[1], sizeof path[1], "%s/sim.csv", outdir);
+    if (mkdir(outdir, 0777) != 0 && errno != EEXIST)
+    {
+        fprintf(stderr, "%s: cannot create directory: %s\n", outdir, strerror(errno));
+        return CLI_IO;
+    }
+    for (int i = 0; i < 2; ++i)
+    {
+        struct stat st;
+        special[i] = lstat(path[i], &st) == 0 && !S_ISREG(st.st_mode) && !S_ISLNK(st.st_mode);
+        if (!special[i] && write_temp(path[i], data[i], len[i], tmp[i], sizeof tmp[i], err, sizeof err) != 0)
+        {
+            if (i == 1 && !special[0])
+            {
+                unlink(tmp[0]);
+            }
+            fprintf(stderr, "scara-sim: %s\n", err);
+            return CLI_IO;
+        }
+    }
+    for (int i = 0; i < 2; ++i)
+    {
+        if (!special[i])
+        {
+            continue;
+        }
+        FILE *f = fopen(path[i], "w");
+        int bad = f == NULL || fwrite(data[i], 1, len[i], f) != len[i];
+        bad = (f != NULL && fclose(f) != 0) || bad;
+        if (bad)
+        {
+            fprintf(stderr, "scara-sim: %s: write failed: %s\n", path[i], strerror(errno));
+            for (int k = 0; k < 2; ++k)
+            {
+                if (!special[k])
+                {
+                    unlink(tmp[k]);
+                }
+            }
+            return CLI_IO;
+        }
+    }
+    int have_bak = 0;
+    if (!special[0])
+    {
+        snprintf(bak, sizeof bak, "%s.bak.%ld", path[0], (long)getpid());
+        have_bak = link(path[0], bak) == 0;
+        if (rename(tmp[0], path[0]) != 0)
+        {
+            fprintf(stderr, "scara-sim: %s: rename failed: %s\n", path[0], strerror(errno));
+            unlink(tmp[0]);
+            if (!special[1])
+            {
+                unlink(tmp[1]);
+            }
+            if (have_bak)
+            {
+                unlink(bak);
+            }
+            return CLI_IO;
+        }
+    }
+    if (!special[1] && rename(tmp[1], path[1]) != 0)
+    {
+        fprintf(stderr, "scara-sim: %s: rename failed: %s\n", path[1], strerror(errno));
+        unlink(tmp[1]);
+        if (!special[0])
+        {
+            if (have_bak)
+            {
+                (void)rename(bak, path[0]); /* the old sim.json back */
+            }
+            else
+            {
+                unlink(path[0]);
+            }
+        }
+        return CLI_IO;
+    }
+    if (have_bak)
+    {
+        unlink(bak);
+    }
+    int dfd = open(outdir, O_RDONLY);
+    if (dfd >= 0)
+    {
+        (void)fsync(dfd);
+        close(dfd);
+    }
+    return CLI_OK;
+}
+
+/* ---- main ----------------------------------------------------------------------------------- */
+
+static void free_run(run_t *r)
+{
+    free(r->csv.p);
+    free(r->tbytes);
+    for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
+    {
+        free(r->volts[j]);
+    }
+    free(r->plan.t);
+    free(r->plan.gamma);
+    free(r->plan.q);
+}
+
+int main(int argc, char **argv)
+{
+    static run_t r;
+    memset(&r, 0, sizeof r);
+    int code = parse_args(argc, argv, &r.a);
+    if (code >= 0)
+    {
+        return code;
+    }
+    char err[512];
+    const char *spec = strcmp(r.a.perturb_spec, "combined") == 0 ? SCARA_SIM_PERTURB_COMBINED : r.a.perturb_spec;
+    if (scara_sim_perturb_parse(spec, &r.perturb, err, sizeof err) != SCARA_OK)
+    {
+        fprintf(stderr, "scara-sim: --perturb: %s\n", err);
+        return CLI_USAGE;
+    }
+    code = load_task_and_path(&r);
+    code = code == CLI_OK ? load_table(&r) : code;
+    code = code == CLI_OK ? load_plan(&r) : code;
+    if (code == CLI_OK)
+    {
+        setup_plant(&r);
+        setup_observer(&r);
+        code = r.closed ? run_closed_loop(&r) : run_open_loop(&r);
+    }
+    summary_t s;
+    char *json = NULL;
+    if (code == CLI_OK)
+    {
+        summarise(&r, &s);
+        json = render_json(&r, &s);
+        if (json == NULL || r.csv.failed)
+        {
+            fprintf(stderr, "scara-sim: out of memory\n");
+            code = CLI_IO;
+        }
+    }
+    if (code == CLI_OK)
+    {
+        size_t jlen = strlen(json);
+        json[jlen] = '\n'; /* cJSON's terminator becomes the final newline */
+        code = write_outputs(r.a.outdir, json, jlen + 1, r.csv.p, r.csv.len);
+    }
+    if (code == CLI_OK)
+    {
+        printf("%s\n", s.verdict);
+        if (r.a.check && !s.pass)
+        {
+            code = CLI_CHECK_FAILED;
+        }
+    }
+    cJSON_free(json);
+    free_run(&r);
+    return code;
 }
