@@ -297,10 +297,10 @@ void scara_tune_spec_default(scara_tune_spec_t *spec)
     {
         return;
     }
-    spec->bandwidth_hz = 20.0;
-    spec->phase_margin_deg = 50.0;
-    spec->integral_ratio = 0.1;
-    spec->filter_ratio = 8.0;
+    spec->bandwidth_hz = 30.0;
+    spec->phase_margin_deg = 40.0;
+    spec->integral_ratio = 0.5;
+    spec->filter_ratio = 12.0;
 }
 
 /* The closed loop's response to a reference pulse, simulated as the drive runs it (the output

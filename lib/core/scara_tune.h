@@ -61,7 +61,7 @@ typedef struct
     double stiffness_v_per_rad;    /* |C| at 1 rad/s: how hard a slow load error is resisted */
 } scara_tune_gains_t;
 
-/* Defaults: 20 Hz, 50 deg, integral_ratio 0.1, filter_ratio 8 (lib/plan/README.md says why). */
+/* Defaults: 30 Hz, 40 deg, integral_ratio 0.5, filter_ratio 12 (lib/plan/README.md says why). */
 void scara_tune_spec_default(scara_tune_spec_t *spec);
 
 /* Design the gains. SCARA_OK; SCARA_E_ARG for NULL or a value out of range;

@@ -117,10 +117,10 @@ void scara_plan_settings_default(scara_plan_settings_t *settings);
 
 /* Defaults of the closed-loop settings, chosen from the robustness figures (lib/plan/README.md,
  * "Closed-loop tables"). */
-#define SCARA_PLAN_U_HEADROOM 0.10
-#define SCARA_PLAN_I_HEADROOM 0.10
-#define SCARA_PLAN_LOOP_BANDWIDTH_HZ 20.0
-#define SCARA_PLAN_LOOP_PHASE_MARGIN_DEG 50.0
+#define SCARA_PLAN_U_HEADROOM 0.15
+#define SCARA_PLAN_I_HEADROOM 0.20
+#define SCARA_PLAN_LOOP_BANDWIDTH_HZ 30.0
+#define SCARA_PLAN_LOOP_PHASE_MARGIN_DEG 40.0
 
 /* One planning problem: the arm, its motors, the limits, the path and how to plan. Filled by
  * lib/task from a task file, or by the caller. Joint arrays hold robot.n_joints entries. */
