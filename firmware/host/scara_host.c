@@ -260,7 +260,8 @@ static void on_status(scara_host_t *e, scara_host_node_t *n, const scara_frame_t
                 fail(e, SCARA_HOST_E_NO_NODE, "drive speaks another protocol version", n->cfg.node);
             } else if (s.info_joint != n->cfg.joint) {
                 fail(e, SCARA_HOST_E_UPLOAD, "drive is configured for another joint", n->cfg.node);
-            } else if (s.info_capacity < n->cfg.n_samples) {
+            } else if (64u + 2u * (uint64_t)s.info_capacity < n->cfg.len) {
+                /* capacity counts version-1 samples: a 64 + 2 capacity byte buffer */
                 fail(e, SCARA_HOST_E_UPLOAD, "table longer than the drive's buffer", n->cfg.node);
             } else if (s.info_state == SCARA_ST_FAULT) {
                 if (!e->opt.clear_faults) {
@@ -675,21 +676,16 @@ void scara_host_init(scara_host_t *e, const scara_host_opts_t *opt, const scara_
 uint32_t scara_host_make_blob(const uint8_t *table, uint32_t table_len, unsigned joint, uint8_t *out,
                       uint32_t cap, uint32_t *table_crc, uint32_t *n_samples, uint32_t *period_us)
 {
+    /* the blob is lib/vtab's definition (scara_vtab_blob), shared with the drive */
     scara_vtab_header_t h;
-    if (scara_vtab_check(table, table_len, &h) != SCARA_OK || joint >= h.n_joints) {
+    size_t len = 0;
+    if (scara_vtab_blob(table, table_len, joint, out, cap, &len, &h) != SCARA_OK) {
         return 0u;
     }
-    const uint32_t len = SCARA_VTAB_HEADER_SIZE + 2u * h.n_samples;
-    if (len > cap) {
-        return 0u;
-    }
-    memcpy(out, table, SCARA_VTAB_HEADER_SIZE);
-    memcpy(out + SCARA_VTAB_HEADER_SIZE, table + SCARA_VTAB_HEADER_SIZE + 2u * h.n_samples * joint,
-           2u * h.n_samples);
     *table_crc = h.joint_crc[joint];
     *n_samples = h.n_samples;
     *period_us = h.period_ns / 1000u;
-    return len;
+    return (uint32_t)len;
 }
 
 const char *scara_host_result_str(scara_host_result_t r)

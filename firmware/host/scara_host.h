@@ -151,8 +151,8 @@ void scara_host_bus_fault(scara_host_t *e, const char *why, uint64_t now_us);
 /* Abort a run from outside (e.g. SIGINT): broadcast ABORT, result SCARA_HOST_E_FAULT. */
 void scara_host_abort(scara_host_t *e, const char *why, uint64_t now_us);
 
-/* Build a node's upload blob: the table file's 64-byte header followed by joint j's samples.
- * out must hold 64 + 2 n_samples bytes. Returns the length, 0 on a bad table or joint. */
+/* Build a node's upload blob (scara_vtab_blob: the table file's header, 64 or 192 bytes, then
+ * joint j's records). Returns the length, 0 on a bad table, joint or a cap too small. */
 uint32_t scara_host_make_blob(const uint8_t *table, uint32_t table_len, unsigned joint, uint8_t *out,
                       uint32_t cap, uint32_t *table_crc, uint32_t *n_samples,
                       uint32_t *period_us);

@@ -27,18 +27,14 @@
 #define _POSIX_C_SOURCE 200809L
 
 #include <errno.h>
-#include <fcntl.h>
 #include <math.h>
-#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
-#include <unistd.h>
 
 #include <cjson/cJSON.h>
 
-#include "cli_exit.h"
+#include "cli.h"
 #include "cli_task.h"
 #include "scara_cosim.h"
 #include "scara_kin.h"
@@ -52,82 +48,6 @@
 #define MATCH_EPS 1e-9       /* s: a plan row and an output point at the same time */
 #define SETTLE_ROWS_MAX 5000u /* output points of the open-loop settle phase: bounds the work
                                  whatever the table's period (a 1 ns period once meant 5e8) */
-
-static void usage(FILE *f)
-{
-    fprintf(f,
-            "usage: scara-sim TASK.json TABLE.vtab -o OUTDIR [--plan TRAJECTORY.csv] [--perturb SPEC]\n"
-            "                 [--hold zoh|linear] [--settle SECONDS] [--settle-voltage auto|zero|last]\n"
-            "                 [--open-loop] [--encoder-cpr N] [--rtol X] [--max-steps N] [--tol-mm X]\n"
-            "                 [--csv-every K] [--check]\n"
-            "Simulates the arm of TASK.json playing TABLE.vtab (SUNDIALS CVODE, BDF) and writes\n"
-            "OUTDIR/sim.json and OUTDIR/sim.csv; prints a one-line verdict. A version-2 table is\n"
-            "played in closed loop by the drive cores themselves, tick by tick.\n"
-            "  --plan         the planner's trajectory.csv: adds the time-aligned tracking error\n"
-            "  --perturb      model errors, e.g. inertia=+10%%,friction=-20%%,R=+5%%,Kt=-5%%\n"
-            "                 (keys inertia friction contact R L Kt Kb Km; Km = Kt and Kb together),\n"
-            "                 or \"combined\" = %s\n"
-            "  --hold         open loop: zoh (default, as the drive) or linear (between midpoints)\n"
-            "  --settle       seconds simulated after the table (default 0.5; closed loop: the hold)\n"
-            "  --settle-voltage  open loop: auto (default: zero, but last on scara_rrp's gravity\n"
-            "                 joint 3), zero, last (every joint)\n"
-            "  --open-loop    play a version-2 table's feed-forward open loop (for comparison)\n"
-            "  --encoder-cpr  closed loop: encoder counts per motor revolution (default %u)\n"
-            "  --rtol         CVODE relative tolerance (default 1e-9; absolute ones scale with it)\n"
-            "  --max-steps    CVODE steps allowed per segment (default 100000)\n"
-            "  --tol-mm       verdict tolerance, mm (default 0.1)\n"
-            "  --csv-every    write every K-th output point to sim.csv (default 1)\n"
-            "  --check        exit 7 when the verdict is FAIL (the outputs are written anyway)\n"
-            "exit codes: 0 ran (whatever the verdict, unless --check), 1 usage, 2 invalid task, table\n"
-            "or plan file (also a joint-count mismatch), 3 path refused, 5 integrator failure\n"
-            "(CVODE's flag is printed), 6 file not readable or writable, 7 FAIL with --check\n",
-            SCARA_SIM_PERTURB_COMBINED, SCARA_COSIM_DEFAULT_CPR);
-}
-
-/* ---- small helpers -------------------------------------------------------------------------- */
-
-typedef struct
-{
-    char *p;
-    size_t len, cap;
-    int failed;
-} buf_t;
-
-static void buf_printf(buf_t *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-
-static void buf_printf(buf_t *b, const char *fmt, ...)
-{
-    while (!b->failed)
-    {
-        va_list ap;
-        va_start(ap, fmt);
-        int k = vsnprintf(b->p == NULL ? NULL : b->p + b->len, b->cap - b->len, fmt, ap);
-        va_end(ap);
-        if (k < 0)
-        {
-            b->failed = 1;
-            return;
-        }
-        if (b->len + (size_t)k < b->cap)
-        {
-            b->len += (size_t)k;
-            return;
-        }
-        size_t cap = b->cap == 0 ? 1u << 20 : 2 * b->cap;
-        while (cap <= b->len + (size_t)k)
-        {
-            cap *= 2;
-        }
-        char *np = realloc(b->p, cap);
-        if (np == NULL)
-        {
-            b->failed = 1;
-            return;
-        }
-        b->p = np;
-        b->cap = cap;
-    }
-}
 
 /* Read a whole file (at most max bytes; more is an error). Returns 0, -1 (i/o, errno), -2 (too big). */
 static int read_file(const char *path, size_t max, unsigned char **data, size_t *len)
@@ -412,7 +332,7 @@ typedef struct
     size_t plan_idx, plan_matched;
     double plan_max, plan_t_max, plan_sq, plan_final, plan_q_max[SCARA_MAX_JOINTS];
     /* csv */
-    buf_t *csv;
+    cli_buf_t *csv;
     unsigned long csv_every, count;
     const double *loop_e; /* closed loop: the drives' errors at this point (NULL open loop) */
 } obs_t;
@@ -520,21 +440,21 @@ static int observe(const scara_sim_point_t *p, void *user)
     }
     if (o->csv != NULL && (o->count % o->csv_every == 0 || fabs(p->t - o->tf) <= MATCH_EPS))
     {
-        buf_printf(o->csv, "%.9f", p->t);
+        cli_buf_printf(o->csv, "%.9f", p->t);
         const double *cols[] = {p->q, p->qd, p->i, p->u};
         for (size_t c = 0; c < 4; ++c)
         {
             for (unsigned j = 0; j < n; ++j)
             {
-                buf_printf(o->csv, ",%.15g", cols[c][j]);
+                cli_buf_printf(o->csv, ",%.15g", cols[c][j]);
             }
         }
-        buf_printf(o->csv, ",%.12g,%.12g,%.12g,%.6e,%d", tip[0], tip[1], tip[2], dist, p->phase);
+        cli_buf_printf(o->csv, ",%.12g,%.12g,%.12g,%.6e,%d", tip[0], tip[1], tip[2], dist, p->phase);
         for (unsigned j = 0; o->loop_e != NULL && j < n; ++j)
         {
-            buf_printf(o->csv, ",%.6e", o->loop_e[j]);
+            cli_buf_printf(o->csv, ",%.6e", o->loop_e[j]);
         }
-        buf_printf(o->csv, "\n");
+        cli_buf_printf(o->csv, "\n");
     }
     o->count++;
     return 0;
@@ -608,187 +528,81 @@ typedef struct
     int open_loop, check;
 } args_t;
 
-static int parse_real_arg(const char *arg, const char *text, int zero_ok, double *out)
-{
-    char *end = NULL;
-    errno = 0;
-    double v = strtod(text, &end);
-    if (end == text || *end != '\0' || errno != 0 || !isfinite(v) || v < 0 || (!zero_ok && v == 0))
-    {
-        fprintf(stderr, "scara-sim: %s: bad number \"%s\"\n", arg, text);
-        return -1;
-    }
-    *out = v;
-    return 0;
-}
-
-static int parse_count_arg(const char *arg, const char *text, unsigned long max, unsigned long *out)
-{
-    char *end = NULL;
-    errno = 0;
-    long v = strtol(text, &end, 10);
-    if (end == text || *end != '\0' || errno != 0 || v < 1 || (unsigned long)v > max)
-    {
-        fprintf(stderr, "scara-sim: %s: a whole number in 1..%lu, not \"%s\"\n", arg, max, text);
-        return -1;
-    }
-    *out = (unsigned long)v;
-    return 0;
-}
-
-/* Returns -1 to go on, else the exit code. */
+/* Returns CLI_CONTINUE to go on, else the exit code (--help, usage errors). */
 static int parse_args(int argc, char **argv, args_t *a)
 {
+    static const char *const holds[] = {"zoh", "linear", NULL};
+    static const char *const settles[] = {"auto", "zero", "last", NULL};
+    static const char *const operands[] = {"TASK.json", "TABLE.vtab"};
+    static const int codes[] = {CLI_OK, CLI_USAGE, CLI_INVALID_INPUT, CLI_REFUSED_PATH, CLI_NOT_CONVERGED, CLI_IO,
+                                CLI_CHECK_FAILED, CLI_INTERNAL, -1};
+    int hold = 0, settle = 0;
+    long max_steps = 100000, csv_every = 1, cpr = SCARA_COSIM_DEFAULT_CPR;
+    double settle_time = 0.5, rtol = 1e-9, tol_mm = 0.1;
     memset(a, 0, sizeof *a);
     a->perturb_spec = "";
-    a->settle_voltage = "auto";
+    const cli_opt_t opts[] = {
+        {"out", 'o', CLI_ARG_STRING, "OUTDIR", "the folder for sim.json and sim.csv (created)", &a->outdir, 0, 0, 0,
+         NULL, 1, NULL},
+        {"plan", 0, CLI_ARG_STRING, "TRAJECTORY.csv", "the planner's trajectory.csv: adds the time-aligned error",
+         &a->plan_file, 0, 0, 0, NULL, 0, NULL},
+        {"perturb", 0, CLI_ARG_STRING, "SPEC",
+         "model errors, e.g. inertia=+10%,friction=-20%,R=+5%,Kt=-5% (keys inertia\n"
+         "friction contact R L Kt Kb Km; Km = Kt and Kb together), or combined =\n" SCARA_SIM_PERTURB_COMBINED,
+         &a->perturb_spec, 0, 0, 0, NULL, 0, NULL},
+        {"hold", 0, CLI_ARG_CHOICE, "MODE", "open loop: zoh as the drive (default), or linear between midpoints",
+         &hold, 0, 0, 0, holds, 0, NULL},
+        {"settle", 0, CLI_ARG_REAL, "SECONDS", "simulated after the table (default 0.5; closed loop: the hold)",
+         &settle_time, 0, 1e4, 0, NULL, 0, NULL},
+        {"settle-voltage", 0, CLI_ARG_CHOICE, "WHICH",
+         "open loop: auto (default: 0 V, but the last sample on scara_rrp's\ngravity joint 3), zero, or last on every "
+         "joint",
+         &settle, 0, 0, 0, settles, 0, NULL},
+        {"open-loop", 0, CLI_ARG_FLAG, NULL, "play a version-2 table's feed-forward open loop (for comparison)",
+         &a->open_loop, 0, 0, 0, NULL, 0, NULL},
+        {"encoder-cpr", 0, CLI_ARG_INT, "N", "closed loop: encoder counts per motor revolution (default 16384)", &cpr, 1,
+         2147483647.0, 0, NULL, 0, NULL},
+        {"rtol", 0, CLI_ARG_REAL, "X", "CVODE relative tolerance (default 1e-9; the absolute ones scale with it)",
+         &rtol, 0, 1e-2, 1, NULL, 0, NULL},
+        {"max-steps", 0, CLI_ARG_INT, "N", "CVODE steps allowed per segment (default 100000)", &max_steps, 1, 1e9, 0,
+         NULL, 0, NULL},
+        {"tol-mm", 0, CLI_ARG_REAL, "X", "verdict tolerance, mm (default 0.1)", &tol_mm, 0, 1e6, 1, NULL, 0, NULL},
+        {"csv-every", 0, CLI_ARG_INT, "K", "write every K-th output point to sim.csv (default 1)", &csv_every, 1,
+         1e9, 0, NULL, 0, NULL},
+        {"check", 0, CLI_ARG_FLAG, NULL, "exit 7 when the verdict is FAIL (the outputs are written anyway)",
+         &a->check, 0, 0, 0, NULL, 0, NULL},
+    };
+    const cli_spec_t spec = {
+        "scara-sim", "TASK.json TABLE.vtab -o OUTDIR [options]",
+        "Simulates the arm of TASK.json playing TABLE.vtab (SUNDIALS CVODE, BDF) and writes\n"
+        "OUTDIR/sim.json and OUTDIR/sim.csv as one set; prints a one-line verdict. A version-1\n"
+        "table plays open loop as the drive plays it; a version-2 table plays in closed loop\n"
+        "through the drive cores themselves, tick by tick, against the plant (lib/sim/README.md).\n",
+        opts, (unsigned)(sizeof opts / sizeof opts[0]), operands, 2, 2, codes};
+    char **ops = NULL;
+    int n_ops = 0;
+    int rc = cli_parse(&spec, argc, argv, &ops, &n_ops);
+    if (rc != CLI_CONTINUE)
+    {
+        return rc;
+    }
+    a->task_file = ops[0];
+    a->table_file = ops[1];
+    a->settle_voltage = settles[settle];
     scara_sim_opts_default(&a->opts);
-    a->tol_mm = 0.1;
-    a->csv_every = 1;
-    a->encoder_cpr = SCARA_COSIM_DEFAULT_CPR;
-    for (int i = 1; i < argc; ++i)
-    {
-        const char *arg = argv[i];
-        const char *val = i + 1 < argc ? argv[i + 1] : NULL;
-        if (strcmp(arg, "-h") == 0 || strcmp(arg, "--help") == 0)
-        {
-            usage(stdout);
-            return CLI_OK;
-        }
-        if (strcmp(arg, "--open-loop") == 0)
-        {
-            a->open_loop = 1;
-            continue;
-        }
-        if (strcmp(arg, "--check") == 0)
-        {
-            a->check = 1;
-            continue;
-        }
-        if (arg[0] != '-')
-        {
-            if (a->task_file == NULL)
-            {
-                a->task_file = arg;
-            }
-            else if (a->table_file == NULL)
-            {
-                a->table_file = arg;
-            }
-            else
-            {
-                fprintf(stderr, "scara-sim: unexpected argument \"%s\"\n", arg);
-                return CLI_USAGE;
-            }
-            continue;
-        }
-        static const char *const valued[] = {"-o", "--plan", "--perturb", "--hold", "--settle-voltage",
-                                             "--settle", "--rtol", "--tol-mm", "--max-steps",
-                                             "--csv-every", "--encoder-cpr"};
-        int known = 0;
-        for (size_t k = 0; k < sizeof valued / sizeof valued[0]; ++k)
-        {
-            known = known || strcmp(arg, valued[k]) == 0;
-        }
-        if (!known)
-        {
-            fprintf(stderr, "scara-sim: unknown option %s\n", arg);
-            return CLI_USAGE;
-        }
-        if (val == NULL)
-        {
-            fprintf(stderr, "scara-sim: %s needs a value\n", arg);
-            return CLI_USAGE;
-        }
-        ++i;
-        if (strcmp(arg, "-o") == 0)
-        {
-            a->outdir = val;
-        }
-        else if (strcmp(arg, "--plan") == 0)
-        {
-            a->plan_file = val;
-        }
-        else if (strcmp(arg, "--perturb") == 0)
-        {
-            a->perturb_spec = val;
-        }
-        else if (strcmp(arg, "--hold") == 0)
-        {
-            if (strcmp(val, "zoh") != 0 && strcmp(val, "linear") != 0)
-            {
-                fprintf(stderr, "scara-sim: --hold: zoh or linear, not \"%s\"\n", val);
-                return CLI_USAGE;
-            }
-            a->opts.hold = strcmp(val, "zoh") == 0 ? SCARA_SIM_HOLD_ZOH : SCARA_SIM_HOLD_LINEAR;
-        }
-        else if (strcmp(arg, "--settle-voltage") == 0)
-        {
-            if (strcmp(val, "auto") != 0 && strcmp(val, "zero") != 0 && strcmp(val, "last") != 0)
-            {
-                fprintf(stderr, "scara-sim: --settle-voltage: auto, zero or last\n");
-                return CLI_USAGE;
-            }
-            a->settle_voltage = val;
-        }
-        else if (strcmp(arg, "--settle") == 0)
-        {
-            if (parse_real_arg(arg, val, 1, &a->opts.settle_time) != 0)
-            {
-                return CLI_USAGE;
-            }
-        }
-        else if (strcmp(arg, "--rtol") == 0)
-        {
-            double v = 0;
-            if (parse_real_arg(arg, val, 0, &v) != 0)
-            {
-                return CLI_USAGE;
-            }
-            const double k = v / a->opts.rtol;
-            a->opts.rtol = v;
-            a->opts.atol_q *= k;
-            a->opts.atol_qd *= k;
-            a->opts.atol_i *= k;
-            a->opts.atol_energy *= k;
-        }
-        else if (strcmp(arg, "--tol-mm") == 0)
-        {
-            if (parse_real_arg(arg, val, 0, &a->tol_mm) != 0)
-            {
-                return CLI_USAGE;
-            }
-        }
-        else
-        {
-            unsigned long v = 0;
-            const unsigned long max = strcmp(arg, "--encoder-cpr") == 0 ? 0x7FFFFFFFul : 0x7FFFFFFFul;
-            if (parse_count_arg(arg, val, max, &v) != 0)
-            {
-                return CLI_USAGE;
-            }
-            if (strcmp(arg, "--max-steps") == 0)
-            {
-                a->opts.max_steps = (long)v;
-            }
-            else if (strcmp(arg, "--csv-every") == 0)
-            {
-                a->csv_every = v;
-            }
-            else
-            {
-                a->encoder_cpr = v;
-            }
-        }
-    }
-    if (a->task_file == NULL || a->table_file == NULL || a->outdir == NULL)
-    {
-        fprintf(stderr, "scara-sim: missing %s\n",
-                a->task_file == NULL ? "TASK.json" : a->table_file == NULL ? "TABLE.vtab" : "-o OUTDIR");
-        usage(stderr);
-        return CLI_USAGE;
-    }
-    return -1;
+    a->opts.hold = hold == 0 ? SCARA_SIM_HOLD_ZOH : SCARA_SIM_HOLD_LINEAR;
+    a->opts.settle_time = settle_time;
+    const double k = rtol / a->opts.rtol;
+    a->opts.rtol = rtol;
+    a->opts.atol_q *= k;
+    a->opts.atol_qd *= k;
+    a->opts.atol_i *= k;
+    a->opts.atol_energy *= k;
+    a->opts.max_steps = max_steps;
+    a->tol_mm = tol_mm;
+    a->csv_every = (unsigned long)csv_every;
+    a->encoder_cpr = (unsigned long)cpr;
+    return CLI_CONTINUE;
 }
 
 /* ---- one run -------------------------------------------------------------------------------- */
@@ -811,7 +625,7 @@ typedef struct
     scara_motor_t motors[SCARA_MAX_JOINTS];
     scara_real_t i0[SCARA_MAX_JOINTS];
     int held;                        /* open loop: joints holding their last sample */
-    buf_t csv;
+    cli_buf_t csv;
     obs_t obs;
     scara_sim_result_t res;          /* start, end_motion, end_settle, stats, failure */
     /* closed loop */
@@ -868,13 +682,13 @@ static int load_table(run_t *r)
     if (st != SCARA_OK)
     {
         fprintf(stderr, "%s: not a valid voltage table: %s\n", r->a.table_file, scara_status_str(st));
-        return CLI_INVALID_TASK;
+        return CLI_INVALID_INPUT;
     }
     if (r->hdr.n_joints != r->n)
     {
         fprintf(stderr, "%s: %u joints, but task %s has %u\n", r->a.table_file,
                 (unsigned)r->hdr.n_joints, r->task->name, r->n);
-        return CLI_INVALID_TASK;
+        return CLI_INVALID_INPUT;
     }
     r->closed = r->hdr.version == SCARA_VTAB_VERSION_2 && !r->a.open_loop;
     r->period = (double)r->hdr.period_ns * 1e-9;
@@ -888,7 +702,7 @@ static int load_table(run_t *r)
             fprintf(stderr, "%s: closed loop needs a period of whole microseconds, at least 100 us, "
                             "and at most 1e7 ticks of hold (period %u ns, --settle %g s)\n",
                     r->a.table_file, r->hdr.period_ns, r->a.opts.settle_time);
-            return CLI_INVALID_TASK;
+            return CLI_INVALID_INPUT;
         }
         return CLI_OK;
     }
@@ -928,7 +742,7 @@ static int load_plan(run_t *r)
     if (bad)
     {
         fprintf(stderr, "%s: %s\n", r->a.plan_file, perr);
-        return CLI_INVALID_TASK;
+        return CLI_INVALID_INPUT;
     }
     r->a.opts.extra_times = r->plan.t;
     r->a.opts.n_extra = r->plan.rows;
@@ -960,20 +774,20 @@ static void setup_observer(run_t *r)
 {
     static const char *const cols[] = {"q", "qd", "I", "U"};
     obs_t *o = &r->obs;
-    buf_printf(&r->csv, "t");
+    cli_buf_printf(&r->csv, "t");
     for (size_t c = 0; c < 4; ++c)
     {
         for (unsigned j = 0; j < r->n; ++j)
         {
-            buf_printf(&r->csv, ",%s%u", cols[c], j + 1);
+            cli_buf_printf(&r->csv, ",%s%u", cols[c], j + 1);
         }
     }
-    buf_printf(&r->csv, ",x,y,z,dist,phase");
+    cli_buf_printf(&r->csv, ",x,y,z,dist,phase");
     for (unsigned j = 0; r->closed && j < r->n; ++j)
     {
-        buf_printf(&r->csv, ",e%u", j + 1); /* the drive's position error at that tick */
+        cli_buf_printf(&r->csv, ",e%u", j + 1); /* the drive's position error at that tick */
     }
-    buf_printf(&r->csv, "\n");
+    cli_buf_printf(&r->csv, "\n");
     memset(o, 0, sizeof *o);
     o->task = r->task;
     o->n = r->n;
@@ -1014,7 +828,7 @@ static int run_open_loop(run_t *r)
     if (st != SCARA_OK)
     {
         fprintf(stderr, "scara-sim: simulation refused its input: %s\n", scara_status_str(st));
-        return CLI_INVALID_TASK;
+        return CLI_INVALID_INPUT;
     }
     return CLI_OK;
 }
@@ -1037,14 +851,14 @@ static int run_closed_loop(run_t *r)
     if (st != SCARA_OK)
     {
         fprintf(stderr, "%s: %s\n", r->a.table_file, err);
-        return CLI_INVALID_TASK;
+        return CLI_INVALID_INPUT;
     }
     scara_sim_stepper_t *sp = NULL;
     st = scara_sim_stepper_create(&r->plant, r->motors, r->g0.q[0], r->i0, &r->a.opts, &sp);
     if (st != SCARA_OK)
     {
         fprintf(stderr, "scara-sim: simulation refused its input: %s\n", scara_status_str(st));
-        return st == SCARA_E_INTERNAL ? CLI_NOT_CONVERGED : CLI_INVALID_TASK;
+        return st == SCARA_E_INTERNAL ? CLI_NOT_CONVERGED : CLI_INVALID_INPUT;
     }
     const uint32_t n_samples = r->hdr.n_samples;
     /* at least the tick after the last sample: there the drives report DONE and start holding */
@@ -1324,156 +1138,22 @@ static char *render_json(const run_t *r, const summary_t *s)
     return json;
 }
 
-/* ---- outputs: sim.json and sim.csv as one set ------------------------------------------------- */
+/* ---- outputs: sim.json and sim.csv as one set (cli.h: both new, or the old pair left) ---- */
 
-/* Write data to a new temporary beside path (fsync'ed); its name in tmp. -1 on failure (err). */
-static int write_temp(const char *path, const char *data, size_t len, char *tmp, size_t tmpcap, char *err,
-                      size_t errlen)
-{
-    snprintf(tmp, tmpcap, "%s.tmp.XXXXXX", path);
-    int fd = mkstemp(tmp);
-    if (fd < 0)
-    {
-        snprintf(err, errlen, "%s: cannot create a temporary: %s", path, strerror(errno));
-        return -1;
-    }
-    size_t off = 0;
-    while (off < len)
-    {
-        ssize_t w = write(fd, data + off, len - off);
-        if (w < 0 && errno == EINTR)
-        {
-            continue;
-        }
-        if (w <= 0)
-        {
-            snprintf(err, errlen, "%s: write failed: %s", path, strerror(errno));
-            close(fd);
-            unlink(tmp);
-            return -1;
-        }
-        off += (size_t)w;
-    }
-    mode_t um = umask(0);
-    umask(um);
-    if (fchmod(fd, 0666 & ~um) != 0 || fsync(fd) != 0 || close(fd) != 0)
-    {
-        snprintf(err, errlen, "%s: write failed: %s", path, strerror(errno));
-        unlink(tmp);
-        return -1;
-    }
-    return 0;
-}
-
-/* Replace OUTDIR/sim.json and OUTDIR/sim.csv together: both temporaries are complete before
- * either is renamed; the old sim.json is kept as a hard link until the new sim.csv is in, and
- * put back if that fails, so a failure leaves the old pair (or none). Targets that exist and are
- * not regular files are written into, never renamed over. (tools/cli/cli.h's cli_write_set does
- * this for every program once it is in this tree.) */
 static int write_outputs(const char *outdir, const char *json, size_t jlen, const char *csv, size_t clen)
 {
-    char path[2][4096], tmp[2][4200], bak[4200], err[4400];
-    const char *data[2] = {json, csv};
-    const size_t len[2] = {jlen, clen};
-    int special[2] = {0, 0};
+    char path[2][4096];
     snprintf(path[0], sizeof path[0], "%s/sim.json", outdir);
     snprintf(path[1], sizeof path[1], "%s/sim.csv", outdir);
-    if (mkdir(outdir, 0777) != 0 && errno != EEXIST)
-    {
-        fprintf(stderr, "%s: cannot create directory: %s\n", outdir, strerror(errno));
-        return CLI_IO;
-    }
-    for (int i = 0; i < 2; ++i)
-    {
-        struct stat st;
-        special[i] = lstat(path[i], &st) == 0 && !S_ISREG(st.st_mode) && !S_ISLNK(st.st_mode);
-        if (!special[i] && write_temp(path[i], data[i], len[i], tmp[i], sizeof tmp[i], err, sizeof err) != 0)
-        {
-            if (i == 1 && !special[0])
-            {
-                unlink(tmp[0]);
-            }
-            fprintf(stderr, "scara-sim: %s\n", err);
-            return CLI_IO;
-        }
-    }
-    for (int i = 0; i < 2; ++i)
-    {
-        if (!special[i])
-        {
-            continue;
-        }
-        FILE *f = fopen(path[i], "w");
-        int bad = f == NULL || fwrite(data[i], 1, len[i], f) != len[i];
-        bad = (f != NULL && fclose(f) != 0) || bad;
-        if (bad)
-        {
-            fprintf(stderr, "scara-sim: %s: write failed: %s\n", path[i], strerror(errno));
-            for (int k = 0; k < 2; ++k)
-            {
-                if (!special[k])
-                {
-                    unlink(tmp[k]);
-                }
-            }
-            return CLI_IO;
-        }
-    }
-    int have_bak = 0;
-    if (!special[0])
-    {
-        snprintf(bak, sizeof bak, "%s.bak.%ld", path[0], (long)getpid());
-        have_bak = link(path[0], bak) == 0;
-        if (rename(tmp[0], path[0]) != 0)
-        {
-            fprintf(stderr, "scara-sim: %s: rename failed: %s\n", path[0], strerror(errno));
-            unlink(tmp[0]);
-            if (!special[1])
-            {
-                unlink(tmp[1]);
-            }
-            if (have_bak)
-            {
-                unlink(bak);
-            }
-            return CLI_IO;
-        }
-    }
-    if (!special[1] && rename(tmp[1], path[1]) != 0)
-    {
-        fprintf(stderr, "scara-sim: %s: rename failed: %s\n", path[1], strerror(errno));
-        unlink(tmp[1]);
-        if (!special[0])
-        {
-            if (have_bak)
-            {
-                (void)rename(bak, path[0]); /* the old sim.json back */
-            }
-            else
-            {
-                unlink(path[0]);
-            }
-        }
-        return CLI_IO;
-    }
-    if (have_bak)
-    {
-        unlink(bak);
-    }
-    int dfd = open(outdir, O_RDONLY);
-    if (dfd >= 0)
-    {
-        (void)fsync(dfd);
-        close(dfd);
-    }
-    return CLI_OK;
+    const cli_file_t files[2] = {{path[0], json, jlen}, {path[1], csv, clen}};
+    return cli_write_set("scara-sim", files, 2);
 }
 
 /* ---- main ----------------------------------------------------------------------------------- */
 
 static void free_run(run_t *r)
 {
-    free(r->csv.p);
+    cli_buf_free(&r->csv);
     free(r->tbytes);
     for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
     {
@@ -1489,7 +1169,7 @@ int main(int argc, char **argv)
     static run_t r;
     memset(&r, 0, sizeof r);
     int code = parse_args(argc, argv, &r.a);
-    if (code >= 0)
+    if (code != CLI_CONTINUE)
     {
         return code;
     }
@@ -1518,14 +1198,14 @@ int main(int argc, char **argv)
         if (json == NULL || r.csv.failed)
         {
             fprintf(stderr, "scara-sim: out of memory\n");
-            code = CLI_IO;
+            code = CLI_INTERNAL;
         }
     }
     if (code == CLI_OK)
     {
         size_t jlen = strlen(json);
         json[jlen] = '\n'; /* cJSON's terminator becomes the final newline */
-        code = write_outputs(r.a.outdir, json, jlen + 1, r.csv.p, r.csv.len);
+        code = write_outputs(r.a.outdir, json, jlen + 1, r.csv.len > 0 ? r.csv.p : "", r.csv.len);
     }
     if (code == CLI_OK)
     {
