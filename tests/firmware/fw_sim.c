@@ -8,6 +8,7 @@
 #include "scara_vtab.h"
 
 static uint8_t *blobs[SIM_MAX_DRIVES];
+unsigned sim_table_version = 1u;
 
 static void q_push(sim_queue_t *q, const scara_frame_t *f)
 {
@@ -60,6 +61,9 @@ static void drv_output(void *user, int16_t sample, int32_t uv)
         return;
     }
     const uint32_t k = scara_drive_index(&sd->drv);
+    if (k >= sd->sim->table_samples) {
+        return; /* a version-2 drive holding after the table: not a played sample */
+    }
     if (k < sd->played_cap) {
         if (k + 1u > sd->played_n) {
             sd->played_n = k + 1u;
@@ -69,6 +73,13 @@ static void drv_output(void *user, int16_t sample, int32_t uv)
         sd->played[k] = sample;
     }
     sd->last_sample = sample;
+}
+
+static bool drv_encoder(void *user, int32_t *counts)
+{
+    (void)user;
+    *counts = 0; /* the fault matrix plays with zero gains: the position does not matter */
+    return true;
 }
 
 static void drv_align(void *user, uint32_t t_us)
@@ -114,6 +125,24 @@ uint32_t sim_make_table(uint8_t *buf, uint32_t cap, unsigned n_joints, uint32_t 
         }
         cols[j] = col[j];
     }
+    if (sim_table_version == 2u) {
+        static int32_t q[SCARA_VTAB_MAX_JOINTS][40000];
+        const int32_t *qcols[SCARA_VTAB_MAX_JOINTS];
+        for (unsigned j = 0; j < n_joints; j++) {
+            for (uint32_t k = 0; k < n_samples; k++) {
+                q[j][k] = (int32_t)k + 1;
+            }
+            qcols[j] = q[j];
+            h.loop[j] = (scara_vtab_loop_t){.q_lsb_p = 1000u, .q0 = 0, .u_sat_uv = 24000000u,
+                                            .u_hold = 0, .safe_state = SCARA_VTAB_SAFE_COAST,
+                                            .kp = 0.0f, .ki = 0.0f, .kd = 0.0f, .tau_d = 0.0f,
+                                            .e_max = 1.0f};
+        }
+        if (scara_vtab_write_v2(&h, cols, qcols, buf, cap, &len) != SCARA_OK) {
+            return 0u;
+        }
+        return (uint32_t)len;
+    }
     if (scara_vtab_write(&h, cols, buf, cap, &len) != SCARA_OK) {
         return 0u;
     }
@@ -128,11 +157,14 @@ void sim_init(sim_t *s, int n_drives, const uint8_t *table, uint32_t table_len)
     s->rng = 12345u;
     s->table = table;
     s->table_len = table_len;
+    scara_vtab_header_t th;
+    s->table_samples = scara_vtab_check(table, table_len, &th) == SCARA_OK ? th.n_samples : 0u;
     s->t = 1000000u; /* start at 1 s so that "time 0" is never special */
     for (int i = 0; i < n_drives; i++) {
         sim_drive_t *sd = &s->d[i];
         scara_drive_config_t cfg;
-        scara_drive_port_t port = {.user = sd, .now_us = drv_now, .send = drv_send, .output = drv_output, .align_tick = drv_align};
+        scara_drive_port_t port = {.user = sd, .now_us = drv_now, .send = drv_send, .output = drv_output, .align_tick = drv_align,
+                                   .encoder = drv_encoder, .counts_per_rev = 16384u, .gear = 60.0f};
         sd->sim = s;
         sd->idx = i;
         sd->clock_offset_us = 7777 * (i + 1); /* unrelated clocks */

@@ -79,10 +79,14 @@ typedef struct sim
     uint32_t frames_by_fn[16];
     const uint8_t *table;     /* the .vtab being played (for the bit-exact check) */
     uint32_t table_len;
+    uint32_t table_samples;   /* its n_samples (a version-2 drive keeps outputting after them) */
 } sim_t;
 
 /* A two-joint (or n-joint) table in a static buffer: sample k of joint j is a deterministic
- * pattern with |v| <= 20000 LSB of 1 mV. Returns the table length. */
+ * pattern with |v| <= 20000 LSB of 1 mV. Returns the table length. In version sim_table_version
+ * (1 by default; 2: the same voltages as feed-forward, a position reference moving 1 nrad a
+ * tick, loop gains 0 so that the drive applies exactly the feed-forward, coast on faults). */
+extern unsigned sim_table_version;
 uint32_t sim_make_table(uint8_t *buf, uint32_t cap, unsigned n_joints, uint32_t n_samples);
 
 /* Set up drives 1..n (node i+1, joint i) and the host engine (not started yet). */

@@ -70,7 +70,12 @@ static void check(scara_host_result_t r)
         if (r == SCARA_HOST_OK) {
             TEST_ASSERT_TRUE_MESSAGE(sim_played_matches(&sim, i), "I2: played != table");
             TEST_ASSERT_EQUAL_HEX32(sim.host.node[i].cfg.table_crc, sim.host.node[i].played_crc);
-            TEST_ASSERT_EQUAL(SCARA_DRV_DONE, scara_drive_state(&sd->drv));
+            if (sim_table_version == 2u) {
+                /* version 2: DONE sent, and the drive holds the last reference */
+                TEST_ASSERT_TRUE(scara_drive_holding(&sd->drv));
+            } else {
+                TEST_ASSERT_EQUAL(SCARA_DRV_DONE, scara_drive_state(&sd->drv));
+            }
         } else {
             TEST_ASSERT_NOT_EQUAL(SCARA_DRV_RUNNING, scara_drive_state(&sd->drv));
             if (sd->fault_us != 0u && sd->nonzero_outputs > 0u) {
@@ -128,7 +133,8 @@ static void test_fw_faults_CleanTwoJoints15000BitExact(void)
            upload_frames, data_frames, 100.0 * extra, upload_bits / 1e6,
            (double)(upload_end_us - upload_start_us) / 1e6, sim.host.max_skew_seen);
     TEST_ASSERT_TRUE(extra <= 0.05);
-    TEST_ASSERT_TRUE(upload_bits <= 1500000u);
+    /* a version-2 record is 4 bytes, twice version 1's: the same framing takes twice the time */
+    TEST_ASSERT_TRUE(upload_bits <= 1500000u * sim_table_version);
     TEST_ASSERT_TRUE(sim.host.max_skew_seen <= 1u);
     for (int i = 0; i < 2; i++) {
         for (int c = SCARA_CNT_RX_BAD; c < SCARA_CNT_LAST; c++) {
@@ -170,7 +176,7 @@ static void test_fw_faults_D1_DropOneDataMidWindow(void)
 static void test_fw_faults_D2_DropLastData(void)
 {
     setup(2, 2000u, drop_one_data);
-    param = (64u + 4000u + 5u) / 6u - 1u;
+    param = sim_table_version == 2u ? (192u + 8000u + 5u) / 6u - 1u : (64u + 4000u + 5u) / 6u - 1u;
     scara_host_result_t r = go(10000000u);
     TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
     check(r);
@@ -614,9 +620,10 @@ static void test_fw_faults_N3_DuplicateNodeIdRefused(void)
     }
 }
 
-int main(void)
+/* The whole matrix, once with version-1 tables (open loop) and once with version-2 tables
+ * (closed loop with zero gains, so that every applied voltage is still the table's). */
+static void run_matrix(void)
 {
-    UNITY_BEGIN();
     RUN_TEST(test_fw_faults_CleanTwoJoints15000BitExact);
     RUN_TEST(test_fw_faults_D1_DropOneDataMidWindow);
     RUN_TEST(test_fw_faults_D2_DropLastData);
@@ -645,5 +652,15 @@ int main(void)
     RUN_TEST(test_fw_faults_P1_DriveRebootsMidUpload);
     RUN_TEST(test_fw_faults_P1_DriveRebootsMidRun);
     RUN_TEST(test_fw_faults_N3_DuplicateNodeIdRefused);
+}
+
+int main(void)
+{
+    UNITY_BEGIN();
+    sim_table_version = 1u;
+    run_matrix();
+    printf("-- the same matrix with version-2 tables --\n");
+    sim_table_version = 2u;
+    run_matrix();
     return UNITY_END();
 }
