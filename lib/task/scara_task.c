@@ -1300,8 +1300,8 @@ static scara_status_t read_path(ctx_t *c, const cJSON *root, scara_path_t *path)
 
 static scara_status_t read_planner(ctx_t *c, const cJSON *root, scara_plan_settings_t *o)
 {
-    static const char *const keys[] = {"method", "grid", "table_dt", "degree",
-                                       "min_power", "tf_init", NULL};
+    static const char *const keys[] = {"method", "grid", "table_dt", "degree", "min_power",
+                                       "tf_init", "u_headroom", "i_headroom", NULL};
     static const char *const methods[] = {"auto", "thesis", NULL};
     const cJSON *pl;
     unsigned method = 0;
@@ -1335,6 +1335,17 @@ static scara_status_t read_planner(ctx_t *c, const cJSON *root, scara_plan_setti
                     o->min_power);
     }
     TRY(get_number(c, pl, "planner", "tf_init", NUM_GT0, 0, &o->tf_init, NULL));
+    /* the share of U_max and I_max left to the drive's loop */
+    TRY(get_number(c, pl, "planner", "u_headroom", NUM_GE0, 0, &o->u_headroom, NULL));
+    if (!(o->u_headroom < 0.5))
+    {
+        return fail(c, "planner.u_headroom", "must be < 0.5");
+    }
+    TRY(get_number(c, pl, "planner", "i_headroom", NUM_GE0, 0, &o->i_headroom, NULL));
+    if (!(o->i_headroom < 0.5))
+    {
+        return fail(c, "planner.i_headroom", "must be < 0.5");
+    }
     return SCARA_OK;
 }
 

@@ -33,7 +33,11 @@ _PATH_KEYS = {
     "arc": {"type", "center", "radius", "theta0", "theta1", "elbow"},
     "spline": {"type", "points", "elbow"},
 }
-_PLANNER_KEYS = {"method", "grid", "table_dt", "degree", "min_power", "tf_init"}
+_PLANNER_KEYS = {"method", "grid", "table_dt", "degree", "min_power", "tf_init", "u_headroom",
+                 "i_headroom"}
+# Defaults of planner.u_headroom / planner.i_headroom (tools/tasks/README.md)
+U_HEADROOM, I_HEADROOM = 0.15, 0.20
+HEADROOM = (lambda x: 0 <= x < 0.5, "must be >= 0 and < 0.5")
 
 # Range checks: (predicate, reason). None means any finite value.
 POSITIVE = (lambda x: x > 0, "must be > 0")
@@ -134,6 +138,8 @@ class Planner:
     degree: int
     min_power: int
     tf_init: float | None
+    u_headroom: float = U_HEADROOM
+    i_headroom: float = I_HEADROOM
 
 
 @dataclass
@@ -512,7 +518,9 @@ def _read_planner(top):
                    planner.integer("grid", 10, 200000, default=5000),
                    planner.number("table_dt", (lambda x: 0 < x <= 0.1, "must be > 0 and <= 0.1"),
                                   default=0.001),
-                   degree, min_power, planner.number("tf_init", POSITIVE, default=None))
+                   degree, min_power, planner.number("tf_init", POSITIVE, default=None),
+                   planner.number("u_headroom", HEADROOM, default=U_HEADROOM),
+                   planner.number("i_headroom", HEADROOM, default=I_HEADROOM))
 
 
 def _read(text, file):

@@ -318,7 +318,8 @@ def test_defaults_and_absent_limits(tmp_path):
     t = load_task(write(tmp_path, task))
     assert (t.contact.model, t.contact.mu, t.contact.normal_force) == ("none", 0.0, 0.0)
     assert vars(t.planner) == {"method": "auto", "grid": 5000, "table_dt": 0.001, "degree": 10,
-                               "min_power": 5, "tf_init": None}
+                               "min_power": 5, "tf_init": None, "u_headroom": 0.15,
+                               "i_headroom": 0.20}
     assert t.motors.U_max[1] == math.inf and t.motors.I_max[0] == math.inf
     assert np.all(t.limits.q_min == -math.inf) and np.all(t.limits.q_max == math.inf)
     assert np.all(t.limits.qdd_max == math.inf) and np.all(t.limits.qddd_max == math.inf)

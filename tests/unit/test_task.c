@@ -135,6 +135,19 @@ static void test_task_load_ShouldFillThesisSpiralValues(void)
     TEST_ASSERT_EQUAL_UINT(10, t->problem.settings.degree);
     TEST_ASSERT_EQUAL_UINT(5, t->problem.settings.min_power);
     TEST_ASSERT_EQUAL_DOUBLE(0.0, t->problem.settings.tf_init);
+    /* a file without headroom gets the documented defaults (tools/tasks/README.md) */
+    TEST_ASSERT_EQUAL_DOUBLE(0.15, t->problem.settings.u_headroom);
+    TEST_ASSERT_EQUAL_DOUBLE(0.20, t->problem.settings.i_headroom);
+}
+
+static void test_task_load_ShouldReadTheHeadroomFields(void)
+{
+    scara_task_error_t err;
+    load_ok("tests/data/tasks/good/headroom_bounds.json");
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, g_task.problem.settings.u_headroom);
+    TEST_ASSERT_EQUAL_DOUBLE(0.49, g_task.problem.settings.i_headroom);
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, load("tests/data/tasks/bad/u_headroom_half.json", &err));
+    TEST_ASSERT_EQUAL_STRING("planner.u_headroom", err.field);
 }
 
 static void test_task_load_ShouldGiveTheTorqueVariantOnlyCurrentLimitsOfTwentyAndSevenPointFiveNm(void)
@@ -645,5 +658,6 @@ int main(int argc, char **argv)
     RUN_TEST(test_task_error_format_ShouldWriteFileFieldAndReasonOnOneLine);
     RUN_TEST(test_task_parse_ShouldShowControlCharactersOfUnknownKeysAsQuestionMarks);
     RUN_TEST(test_task_parse_ShouldCutOverlongFieldPathsWithoutOverflow);
+    RUN_TEST(test_task_load_ShouldReadTheHeadroomFields);
     return UNITY_END();
 }
