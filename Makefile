@@ -314,6 +314,8 @@ bench: deps
 	@$(PY) tools/bench/bench_plan.py
 	@echo "== CAN upload, firmware tick, Cortex-M4 footprint"
 	@$(PY) tools/bench/bench_can.py
+	@echo "== closed loop: open vs closed loop under model errors (thesis_spiral, thesis_rrp)"
+	@$(PY) tools/bench/bench_loop.py
 
 clean:
 	rm -rf $(BUILD)

@@ -509,7 +509,9 @@ static bool read_position(scara_drive_t *d, float *q)
     if (d->port.encoder == NULL || !d->port.encoder(d->port.user, &counts)) {
         return false;
     }
-    *q = (float)counts * d->loop.enc_scale;
+    /* count c covers [c, c + 1) counts of position (a quadrature counter's floor): its middle
+     * is the estimate, so the quantisation adds no bias */
+    *q = ((float)counts + 0.5f) * d->loop.enc_scale;
     return true;
 }
 

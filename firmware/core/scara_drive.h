@@ -127,9 +127,11 @@ typedef struct
      * that all drives playing after one broadcast START tick in phase. */
     void (*align_tick)(void *user, uint32_t t_us);
     /* Optional (NULL: version-2 tables are refused): the joint's position encoder, read at the
-     * tick. Writes the counts (signed, growing with the joint position; 0 = joint position 0)
-     * and returns true, or false when it cannot read (a fault). The joint position is
-     * counts * 2 pi / (counts_per_rev * gear) rad (m for a prismatic joint, gear in rad/m). */
+     * tick. Writes the counts (signed, growing with the joint position) and returns true, or
+     * false when it cannot read (a fault). Count c means a joint position in
+     * [c, c + 1) * 2 pi / (counts_per_rev * gear) rad (m for a prismatic joint, gear in rad/m):
+     * floor(position / scale), as a quadrature counter homed at joint position 0 gives; the
+     * drive takes the middle of that interval. */
     bool (*encoder)(void *user, int32_t *counts);
     uint32_t counts_per_rev; /* encoder counts per motor revolution (e.g. 4 x 4096 lines) */
     float gear;              /* motor rad per joint rad (or per m), > 0 */
