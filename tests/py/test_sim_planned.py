@@ -24,8 +24,10 @@ def replays(tmp_path_factory, planned):
     for task in TASKS:
         d = tmp_path_factory.mktemp(task.stem)
         plan = planned(task.stem)
+        # --open-loop: the table's voltages as a drive plays them, without the loop's corrections
+        # (tests/py/test_sim_closed_loop.py plays the same tables closed loop)
         sim = subprocess.run([str(BUILD / "bin" / "scara-sim"), str(task), str(plan / "table.vtab"), "-o",
-                              str(d / "sim"), "--plan", str(plan / "trajectory.csv")],
+                              str(d / "sim"), "--plan", str(plan / "trajectory.csv"), "--open-loop"],
                              capture_output=True, text=True, timeout=600)
         assert sim.returncode == 0, sim.stderr
         out[task.stem] = (json.loads((d / "sim" / "sim.json").read_text()),
