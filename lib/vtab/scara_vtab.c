@@ -186,14 +186,21 @@ size_t scara_vtab_record_size(uint16_t version)
     return version == SCARA_VTAB_VERSION ? 2u : version == SCARA_VTAB_VERSION_2 ? 4u : 0u;
 }
 
+/* The version a header struct describes: 0 (a struct filled by hand, as before version 2
+ * existed) counts as 1. Only for sizes; a file's version 0 is still rejected. */
+static uint16_t struct_version(const scara_vtab_header_t *header)
+{
+    return header->version == 0u ? (uint16_t)SCARA_VTAB_VERSION : header->version;
+}
+
 size_t scara_vtab_file_size(const scara_vtab_header_t *header)
 {
     if (header == NULL || !joints_ok(header->n_joints) || !samples_ok(header->n_samples) ||
-        scara_vtab_record_size(header->version) == 0u)
+        scara_vtab_record_size(struct_version(header)) == 0u)
     {
         return 0;
     }
-    return scara_vtab_header_size_of(header->version) + scara_vtab_joint_bytes(header) *
+    return scara_vtab_header_size_of(struct_version(header)) + scara_vtab_joint_bytes(header) *
            header->n_joints + SCARA_VTAB_CRC_SIZE;
 }
 
@@ -203,7 +210,7 @@ size_t scara_vtab_joint_bytes(const scara_vtab_header_t *header)
     {
         return 0;
     }
-    return scara_vtab_record_size(header->version) * (size_t)header->n_samples;
+    return scara_vtab_record_size(struct_version(header)) * (size_t)header->n_samples;
 }
 
 size_t scara_vtab_joint_offset(const scara_vtab_header_t *header, unsigned joint)
@@ -213,7 +220,7 @@ size_t scara_vtab_joint_offset(const scara_vtab_header_t *header, unsigned joint
     {
         return 0;
     }
-    return scara_vtab_header_size_of(header->version) + joint * scara_vtab_joint_bytes(header);
+    return scara_vtab_header_size_of(struct_version(header)) + joint * scara_vtab_joint_bytes(header);
 }
 
 size_t scara_vtab_header_size_needed(const uint8_t *in, size_t len)
@@ -585,11 +592,11 @@ static size_t record_offset(const uint8_t *buf, const scara_vtab_header_t *heade
 {
     if (buf == NULL || header == NULL || !joints_ok(header->n_joints) ||
         !samples_ok(header->n_samples) || joint >= header->n_joints || k >= header->n_samples ||
-        scara_vtab_record_size(header->version) == 0u)
+        scara_vtab_record_size(struct_version(header)) == 0u)
     {
         return 0;
     }
-    return scara_vtab_joint_offset(header, joint) + scara_vtab_record_size(header->version) * k;
+    return scara_vtab_joint_offset(header, joint) + scara_vtab_record_size(struct_version(header)) * k;
 }
 
 int16_t scara_vtab_sample(const uint8_t *buf, const scara_vtab_header_t *header, unsigned joint,
@@ -612,7 +619,7 @@ int16_t scara_vtab_dq(const uint8_t *buf, const scara_vtab_header_t *header, uns
 size_t scara_vtab_blob_size(const scara_vtab_header_t *header)
 {
     const size_t bytes = scara_vtab_joint_bytes(header);
-    return bytes == 0u ? 0u : scara_vtab_header_size_of(header->version) + bytes;
+    return bytes == 0u ? 0u : scara_vtab_header_size_of(struct_version(header)) + bytes;
 }
 
 scara_status_t scara_vtab_blob(const uint8_t *table, size_t table_len, unsigned joint,

@@ -79,7 +79,8 @@ size_t scara_vtab_header_size_of(uint16_t version);
 size_t scara_vtab_record_size(uint16_t version);
 
 /* Total file size for a header: header_size + record_size n_joints n_samples + 4; 0 if header
- * is NULL, or its version, n_joints or n_samples is out of range. */
+ * is NULL, or its version, n_joints or n_samples is out of range. Here (and in the joint and
+ * blob sizes below) a version of 0, a struct filled by hand, counts as version 1. */
 size_t scara_vtab_file_size(const scara_vtab_header_t *header);
 
 /* Header <-> bytes. encode writes header_size_of(version) bytes (64 or 192) of the fields as
