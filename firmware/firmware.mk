@@ -46,7 +46,8 @@ $(BUILD)/obj/fwunity/%.o: %.c $(FW_HDRS)
 
 # ---- Linux sim-drive --------------------------------------------------------------------
 
-$(BUILD)/bin/scara-drive: $(BUILD)/obj/fw/firmware/port/linux/main.o $(FW_SOCKETCAN_OBJS) \
+$(BUILD)/bin/scara-drive: $(BUILD)/obj/fw/firmware/port/linux/main.o $(BUILD)/obj/fw/firmware/port/linux/sim_plant.o \
+                          $(FW_SOCKETCAN_OBJS) \
                           $(FW_CORE_OBJS)
 	@mkdir -p $(@D)
 	$(CC) -o $@ $^ -lm

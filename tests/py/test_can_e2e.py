@@ -1,6 +1,7 @@
 """End to end over a real Linux vcan (tests/vm/vcan_run.sh, one boot for the whole module):
 scara-stream -> two scara-drive processes, python-can streamer -> C drive, host killed
-mid-run, and the candump log of it all decoded with the DBC. The scenario itself is
+mid-run, a version-2 table in closed loop against simulated joints, and the candump log of it
+all decoded with the DBC. The scenario itself is
 tests/can/e2e_scenario.sh; this file only runs it once and checks what it left behind."""
 import json
 import subprocess
@@ -8,6 +9,7 @@ import sys
 from pathlib import Path
 
 import can
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
@@ -128,3 +130,62 @@ def test_can_e2e_python_logger_writes_asc_and_blf(run, ext):
     db = lib.load_dbc()
     ids = {m.frame_id for m in db.messages}
     assert all(m.arbitration_id in ids for m in msgs if not m.is_error_frame)
+
+
+# ---- version 2: closed loop against simulated joints (scenario step 4) -----------------------
+
+# 1 mrad: the drives' plants are decoupled single joints (tests/can/plant_args.py) while the
+# feed-forward carries the arm's coupling torques, a model error the loop has to correct;
+# measured 1.5e-4 (joint 1) and 3.5e-4 rad (joint 2) under QEMU. Open loop the same table
+# leaves such a plant centimetres off within a second.
+V2_TRACK_TOL = 1e-3
+
+
+def v2_table(run):
+    sys.path.insert(0, str(REPO / "reference_py"))
+    from scara_ref import vtab
+
+    return vtab.decode_vtab((run / "v2plan" / "table.vtab").read_bytes())
+
+
+def test_can_e2e_v2_table_uploads_and_plays_with_done_crcs_equal_table(run):
+    assert rc(run, "stream_v2") == 0, (run / "stream_v2.err").read_text()[-2000:]
+    hdr, _ = v2_table(run)
+    assert hdr["version"] == 2
+    rep = json.loads((run / "stream_v2.json").read_text())
+    for nd in rep["nodes"]:
+        assert nd["played_crc"] == nd["table_crc"] == hdr["joint_crc"][nd["joint"]]
+    for node in (1, 2):
+        assert rc(run, f"drive_v2_{node}") == 0
+        e = end_line(run / f"drive_v2_{node}.log")
+        # after DONE the drive holds the last reference: still RUNNING, no fault
+        assert e["state"] == "RUNNING" and e["fault"] == "0x0000"
+        assert int(e["k"]) == hdr["n_samples"]
+        assert int(e["played_crc"], 16) == hdr["joint_crc"][node - 1]
+
+
+@pytest.mark.parametrize("node", [1, 2])
+def test_can_e2e_v2_loop_closes_on_the_simulated_encoder(run, node):
+    hdr, samples = v2_table(run)
+    j = node - 1
+    lp = hdr["loop"][j]
+    lsb = lp["q_lsb_p"] * 1e-12
+    ref = np.concatenate(([lp["q0"]], hdr["q"][j])) * lsb  # r[k]: the reference at tick k
+    ks, qs = [], []
+    applied = {}
+    for line in (run / f"drive_v2_{node}.log").read_text().splitlines():
+        p = line.split()
+        if p[0] == "P":
+            ks.append(int(p[2]))
+            qs.append(float(p[3]))
+        elif p[0] == "O" and p[2] == "RUNNING":
+            applied.setdefault(int(p[3]), int(p[4]))
+    ks, qs = np.array(ks), np.array(qs)
+    assert ks.max() == hdr["n_samples"] and np.all(np.diff(ks) >= 0)
+    err = np.abs(qs - ref[ks])
+    print(f"\njoint {node}: largest tracking error {err.max():.3g} rad over {len(ks)} ticks")
+    assert err.max() <= V2_TRACK_TOL
+    # the loop acts: the applied voltages are not the feed-forward alone
+    ff = samples[j]
+    differ = sum(1 for k, s in applied.items() if k < hdr["n_samples"] and s != ff[k])
+    assert differ > hdr["n_samples"] // 2

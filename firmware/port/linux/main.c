@@ -31,6 +31,7 @@
 #include "scara_drive.h"
 #include "scara_proto.h"
 #include "scara_socketcan.h"
+#include "sim_plant.h"
 
 typedef struct
 {
@@ -40,6 +41,8 @@ typedef struct
     scara_drive_t *drv;
     uint32_t period_us;
     uint64_t tx_busy;
+    sim_plant_t plant; /* --plant: a simulated joint behind the encoder */
+    int has_plant;
 } port_ctx_t;
 
 static volatile sig_atomic_t stop_flag;
@@ -75,11 +78,32 @@ static bool p_send(void *user, const scara_frame_t *f)
 static void p_output(void *user, int16_t sample, int32_t uv)
 {
     port_ctx_t *c = user;
+    if (c->has_plant && scara_drive_state(c->drv) == SCARA_DRV_RUNNING) {
+        /* a tick: the plant has run one period under the previous voltage; then the new one */
+        if (!c->plant.started) {
+            const scara_drive_loop_t *l = scara_drive_loop(c->drv);
+            sim_plant_start(&c->plant, l != NULL ? (double)l->q0 * (double)l->q_lsb : 0.0);
+        } else {
+            sim_plant_step(&c->plant, (double)c->period_us * 1e-6);
+        }
+        c->plant.u = (double)uv * 1e-6;
+    }
     if (c->log != NULL) {
         fprintf(c->log, "O %" PRIu64 " %s %" PRIu32 " %d %" PRId32 "\n", mono_us(),
                 scara_drive_state_str(scara_drive_state(c->drv)), scara_drive_index(c->drv),
                 (int)sample, uv);
     }
+}
+
+static bool p_encoder(void *user, int32_t *counts)
+{
+    port_ctx_t *c = user;
+    *counts = sim_plant_counts(&c->plant);
+    if (c->log != NULL) {
+        fprintf(c->log, "P %" PRIu64 " %" PRIu32 " %.12g %" PRId32 "\n", mono_us(),
+                scara_drive_index(c->drv), c->plant.q, *counts);
+    }
+    return true;
 }
 
 static void p_align(void *user, uint32_t t_us)
@@ -102,7 +126,10 @@ static void usage(void)
 {
     fprintf(stderr, "usage: scara-drive --node N --if IFACE [--log FILE] [--joint J]\n"
                     "       [--period-us US] [--tick-slack-us US] [--hb-timeout-ms MS]\n"
-                    "       [--exit-on-done] [--rt] [--quiet]\n");
+                    "       [--exit-on-done] [--rt] [--quiet] [--plant SPEC [--encoder-cpr N]]\n"
+                    "  --plant J=..,Fv=..,Fs=..,eps=..,R=..,L=..,Kt=..,Kb=..,N=..,G=..: a simulated\n"
+                    "  joint behind an encoder (firmware/port/linux/sim_plant.h), for version-2\n"
+                    "  tables; its position is logged as 'P t k q counts' lines\n");
 }
 
 static int open_can(port_ctx_t *c, const char *ifname, uint8_t node)
@@ -175,7 +202,8 @@ static void summary(FILE *out, const scara_drive_t *d, const port_ctx_t *c)
 int main(int argc, char **argv)
 {
     long node = -1, joint = -1, period = 1000, slack = -1, hb_ms = 60;
-    const char *ifname = NULL, *log_path = NULL;
+    const char *ifname = NULL, *log_path = NULL, *plant_spec = NULL;
+    long cpr = 16384;
     bool exit_on_done = false, quiet = false, rt = false;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -187,6 +215,8 @@ int main(int argc, char **argv)
         else if (strcmp(a, "--period-us") == 0 && v) { period = strtol(v, NULL, 0); i++; }
         else if (strcmp(a, "--tick-slack-us") == 0 && v) { slack = strtol(v, NULL, 0); i++; }
         else if (strcmp(a, "--hb-timeout-ms") == 0 && v) { hb_ms = strtol(v, NULL, 0); i++; }
+        else if (strcmp(a, "--plant") == 0 && v) { plant_spec = v; i++; }
+        else if (strcmp(a, "--encoder-cpr") == 0 && v) { cpr = strtol(v, NULL, 0); i++; }
         else if (strcmp(a, "--exit-on-done") == 0) { exit_on_done = true; }
         else if (strcmp(a, "--quiet") == 0) { quiet = true; }
         else if (strcmp(a, "--rt") == 0) { rt = true; }
@@ -211,6 +241,15 @@ int main(int argc, char **argv)
     memset(&ctx, 0, sizeof ctx);
     ctx.period_us = cfg.period_us;
     ctx.drv = &drive;
+    if (plant_spec != NULL) {
+        char perr[256];
+        if (cpr < 1 || cpr > 0x7FFFFFFFL ||
+            sim_plant_parse(plant_spec, (uint32_t)cpr, &ctx.plant, perr, sizeof perr) != 0) {
+            fprintf(stderr, "scara-drive: %s\n", cpr < 1 ? "--encoder-cpr must be >= 1" : perr);
+            return 2;
+        }
+        ctx.has_plant = 1;
+    }
     if (open_can(&ctx, ifname, (uint8_t)node) != 0) {
         return 2;
     }
@@ -245,7 +284,9 @@ int main(int argc, char **argv)
             perror("scara-drive: SCHED_FIFO (continuing without)");
         }
     }
-    scara_drive_port_t port = {.user = &ctx, .now_us = p_now, .send = p_send, .output = p_output, .align_tick = p_align};
+    scara_drive_port_t port = {.user = &ctx, .now_us = p_now, .send = p_send, .output = p_output,
+                               .align_tick = p_align, .encoder = ctx.has_plant ? p_encoder : NULL,
+                               .counts_per_rev = (uint32_t)cpr, .gear = (float)ctx.plant.n};
     if (!scara_drive_init(&drive, &cfg, &port)) {
         fprintf(stderr, "scara-drive: bad configuration\n");
         return 2;
@@ -276,7 +317,8 @@ int main(int argc, char **argv)
         }
         if (exit_on_done) {
             const scara_drive_state_t st = scara_drive_state(&drive);
-            if ((st == SCARA_DRV_DONE || st == SCARA_DRV_FAULT) && end_at == 0u) {
+            if ((st == SCARA_DRV_DONE || st == SCARA_DRV_FAULT || scara_drive_holding(&drive)) &&
+                end_at == 0u) {
                 end_at = mono_us() + 200000u; /* let DONE/EMCY and heartbeats go out */
             }
             if (end_at != 0u && mono_us() >= end_at) {
