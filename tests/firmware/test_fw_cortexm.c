@@ -319,7 +319,8 @@ static void start_playing(void)
     memcpy(blob + 64u, table + 64u, 2u * N_SAMPLES);
 
     scara_drive_config_t cfg;
-    const scara_drive_port_t port = {NULL, p_now, p_send, p_out, NULL};
+    const scara_drive_port_t port = {.user = NULL, .now_us = p_now, .send = p_send, .output = p_out,
+                                     .align_tick = NULL};
     scara_drive_default_config(&cfg, 1u);
     clk = 1000000u;
     TEST_ASSERT_TRUE(scara_drive_init(&drv, &cfg, &port));
