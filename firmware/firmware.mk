@@ -63,22 +63,16 @@ $(foreach v,host float asan,$(BUILD)/obj/$(v)/tools/cli/scara_stream.o): EXTRA_I
 $(foreach v,host float asan,$(BUILD)/obj/$(v)/tools/cli/scara_stream.o): $(FW_HDRS)
 
 # ---- scara-sim: version-2 tables play through the real drive cores (tools/cosim), so these
-# objects go in front of the library on its link line too.
-SIM_EXTRA_OBJS := $(BUILD)/obj/host/tools/cosim/scara_cosim.o \
-                  $(BUILD)/obj/host/firmware/core/scara_drive.o \
-                  $(BUILD)/obj/host/firmware/core/scara_ctrl.o \
-                  $(BUILD)/obj/host/firmware/protocol/generated/scara_can.o
-COSIM_INC := -Ifirmware/core -Ifirmware/protocol -Ifirmware/protocol/generated -Itools/cosim
-$(BUILD)/bin/scara-sim: $(SIM_EXTRA_OBJS)
-# host objects that see the drive's headers (the generic host rule's include path does not)
-COSIM_CC = @mkdir -p $(@D); echo "  CC [host] $<"; \
-           $(CC) $(CFLAGS_host) $(WARN) $(UNITY_DEFS) $(INC) $(COSIM_INC) -c $< -o $@
-$(BUILD)/obj/host/tools/cosim/%.o: tools/cosim/%.c $(FW_HDRS) $(wildcard tools/cosim/*.h lib/*/*.h)
-	$(COSIM_CC)
-$(BUILD)/obj/host/firmware/core/%.o: firmware/core/%.c $(FW_HDRS)
-	$(COSIM_CC)
-$(BUILD)/obj/host/tools/cli/scara_sim.o: tools/cli/scara_sim.c $(FW_HDRS) $(wildcard tools/cosim/*.h lib/*/*.h)
-	$(COSIM_CC)
+# objects (built by the generic host/asan rules, with the drive's headers on their include
+# path) go in front of the library on its link line, in the host and the ASan build.
+COSIM_INC := $(FW_CORE_INC) -Itools/cosim
+sim_extra_objs = $(BUILD)/obj/$(1)/tools/cosim/scara_cosim.o $(BUILD)/obj/$(1)/firmware/core/scara_drive.o \
+                 $(BUILD)/obj/$(1)/firmware/core/scara_ctrl.o \
+                 $(BUILD)/obj/$(1)/firmware/protocol/generated/scara_can.o
+$(BUILD)/bin/scara-sim: $(call sim_extra_objs,host)
+$(BUILD)/asan/bin/scara-sim: $(call sim_extra_objs,asan)
+$(foreach v,host asan,$(BUILD)/obj/$(v)/tools/cli/scara_sim.o $(call sim_extra_objs,$(v))): EXTRA_INC := $(COSIM_INC)
+$(foreach v,host asan,$(BUILD)/obj/$(v)/tools/cli/scara_sim.o $(call sim_extra_objs,$(v))): $(FW_HDRS) $(wildcard tools/cosim/*.h)
 
 # ---- Unity suites -----------------------------------------------------------------------
 
