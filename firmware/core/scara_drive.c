@@ -301,25 +301,19 @@ static bool loop_setup(scara_drive_t *d, const scara_vtab_header_t *h);
 
 static void check_header(scara_drive_t *d)
 {
-    scara_vtab_header_t h; /* on the stack: the drive keeps only its joint's fields */
+    scara_vtab_header_t *h = &d->header;
     const size_t hs = scara_vtab_header_size_needed(d->blob, SCARA_VTAB_HEADER_SIZE);
-    const unsigned j = d->cfg.joint;
     uint32_t detail = 0u;
     uint8_t why = 0u;
-    if (scara_vtab_header_decode_len(d->blob, hs, &h) != SCARA_OK) {
+    if (scara_vtab_header_decode_len(d->blob, hs, h) != SCARA_OK) {
         fail_upload(d, SCARA_ERR_BAD_HEADER, 1u);
-    } else if ((why = header_refusal(d, &h, &detail)) != 0u) {
+    } else if ((why = header_refusal(d, h, &detail)) != 0u) {
         fail_upload(d, why, detail);
-    } else if (scara_vtab_blob_size(&h) != d->total_len) {
+    } else if (scara_vtab_blob_size(h) != d->total_len) {
         fail_upload(d, SCARA_ERR_BAD_HEADER, 2u);
-    } else if (!loop_setup(d, &h)) {
+    } else if (!loop_setup(d, h)) {
         fail_upload(d, SCARA_ERR_BAD_HEADER, 5u);
     } else {
-        d->up_version = h.version;
-        d->up_max_abs = h.max_abs[j];
-        d->up_joint_crc = h.joint_crc[j];
-        d->up_n_samples = h.n_samples;
-        d->up_lsb_uv = h.lsb_uv[j];
         d->header_ok = true;
     }
 }
@@ -661,17 +655,18 @@ static void on_commit(scara_drive_t *d, const scara_proto_ctrl_t *c)
         fail_upload(d, SCARA_ERR_CRC_MISMATCH, d->blob_crc);
         return;
     }
-    if (d->sample_crc != d->up_joint_crc) {
+    const unsigned j = d->cfg.joint;
+    if (d->sample_crc != d->header.joint_crc[j]) {
         count(d, SCARA_CNT_CRC_ERRORS);
         fail_upload(d, SCARA_ERR_BAD_CRC, d->sample_crc);
         return;
     }
-    if (d->max_abs_seen > (int32_t)d->up_max_abs) {
+    if (d->max_abs_seen > (int32_t)d->header.max_abs[j]) {
         fail_upload(d, SCARA_ERR_LIMIT, (uint32_t)d->max_abs_seen);
         return;
     }
-    table_ready(d, d->up_version, d->up_n_samples, d->sample_crc, d->up_lsb_uv,
-                &d->blob[scara_vtab_header_size_of(d->up_version)]);
+    table_ready(d, d->header.version, d->header.n_samples, d->sample_crc, d->header.lsb_uv[j],
+                &d->blob[scara_vtab_header_size_of(d->header.version)]);
     send_loaded(d);
 }
 

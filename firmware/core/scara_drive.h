@@ -214,12 +214,8 @@ typedef struct
     uint32_t blob_crc;           /* CRC-32C of blob[0 .. 6 next_seg) */
     uint32_t sample_crc;         /* CRC-32C of the sample bytes received so far */
     int32_t max_abs_seen;        /* largest |sample| received */
-    /* this joint's part of the upload's header, decoded once it is in (64 or 192 bytes) */
-    uint16_t up_version;
-    int16_t up_max_abs;
-    uint32_t up_joint_crc;
-    uint32_t up_n_samples;
-    uint32_t up_lsb_uv;
+    scara_vtab_header_t header;  /* the upload's, decoded once it is in (64 or 192 bytes); kept
+                                    here, not on the stack: the receive path runs deep */
     uint32_t last_upload_us;
 
     /* playback */

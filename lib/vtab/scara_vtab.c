@@ -310,7 +310,9 @@ void scara_vtab_header_encode(const scara_vtab_header_t *header, uint8_t *out)
     }
 }
 
-/* Version 1 fields after the version (rules 5-9 of README.md). */
+/* Version 1 fields after the version (rules 5-9 of README.md). h NULL: judge only; else (only
+ * called on a header already judged good) fill it. No header struct on the stack: the drive
+ * decodes deep in its receive path on a 768-byte stack. */
 static scara_status_t decode_v1(const uint8_t *in, scara_vtab_header_t *h)
 {
     if (get_u16(in + OFF_HEADER_SIZE) != SCARA_VTAB_HEADER_SIZE ||
@@ -318,23 +320,26 @@ static scara_status_t decode_v1(const uint8_t *in, scara_vtab_header_t *h)
     {
         return SCARA_E_FORMAT;
     }
-    h->n_joints = in[OFF_N_JOINTS];
-    h->n_samples = get_u32(in + OFF_N_SAMPLES);
-    h->period_ns = get_u32(in + OFF_PERIOD_NS);
-    if (!joints_ok(h->n_joints) || h->n_samples == 0u || h->period_ns == 0u)
+    const uint8_t n_joints = in[OFF_N_JOINTS];
+    if (!joints_ok(n_joints) || get_u32(in + OFF_N_SAMPLES) == 0u || get_u32(in + OFF_PERIOD_NS) == 0u)
     {
         return SCARA_E_FORMAT;
     }
     for (unsigned j = 0; j < SCARA_VTAB_MAX_JOINTS; j++)
     {
-        h->lsb_uv[j] = get_u32(in + OFF_LSB_UV + 4u * j);
-        h->joint_crc[j] = get_u32(in + OFF_JOINT_CRC + 4u * j);
-        h->max_abs[j] = get_i16(in + OFF_MAX_ABS + 2u * j);
-        int used = j < h->n_joints;
-        if (used ? (h->lsb_uv[j] == 0u || h->max_abs[j] < 0)
-                 : (h->lsb_uv[j] != 0u || h->joint_crc[j] != 0u || h->max_abs[j] != 0))
+        const uint32_t lsb = get_u32(in + OFF_LSB_UV + 4u * j);
+        const uint32_t crc = get_u32(in + OFF_JOINT_CRC + 4u * j);
+        const int16_t max_abs = get_i16(in + OFF_MAX_ABS + 2u * j);
+        int used = j < n_joints;
+        if (used ? (lsb == 0u || max_abs < 0) : (lsb != 0u || crc != 0u || max_abs != 0))
         {
             return SCARA_E_FORMAT;
+        }
+        if (h != NULL)
+        {
+            h->lsb_uv[j] = lsb;
+            h->joint_crc[j] = crc;
+            h->max_abs[j] = max_abs;
         }
     }
     for (unsigned i = OFF_RESERVED; i < SCARA_VTAB_HEADER_SIZE; i++)
@@ -343,6 +348,12 @@ static scara_status_t decode_v1(const uint8_t *in, scara_vtab_header_t *h)
         {
             return SCARA_E_FORMAT;
         }
+    }
+    if (h != NULL)
+    {
+        h->n_joints = n_joints;
+        h->n_samples = get_u32(in + OFF_N_SAMPLES);
+        h->period_ns = get_u32(in + OFF_PERIOD_NS);
     }
     return SCARA_OK;
 }
@@ -371,7 +382,8 @@ static int slot_v2_ok(const uint8_t *s)
     return ok;
 }
 
-/* Version 2 fields after the version and the header CRC (rules 7v-10v of README.md). */
+/* Version 2 fields after the version and the header CRC (rules 7v-10v of README.md); h as in
+ * decode_v1. */
 static scara_status_t decode_v2(const uint8_t *in, scara_vtab_header_t *h)
 {
     if (get_u16(in + OFF_HEADER_SIZE) != SCARA_VTAB_V2_HEADER_SIZE ||
@@ -379,17 +391,15 @@ static scara_status_t decode_v2(const uint8_t *in, scara_vtab_header_t *h)
     {
         return SCARA_E_FORMAT;
     }
-    h->n_joints = in[OFF_N_JOINTS];
-    h->n_samples = get_u32(in + OFF_N_SAMPLES);
-    h->period_ns = get_u32(in + OFF_PERIOD_NS);
-    if (!joints_ok(h->n_joints) || h->n_samples == 0u || h->period_ns == 0u)
+    const uint8_t n_joints = in[OFF_N_JOINTS];
+    if (!joints_ok(n_joints) || get_u32(in + OFF_N_SAMPLES) == 0u || get_u32(in + OFF_PERIOD_NS) == 0u)
     {
         return SCARA_E_FORMAT;
     }
     for (unsigned j = 0; j < SCARA_VTAB_MAX_JOINTS; j++)
     {
         const uint8_t *s = in + V2_OFF_SLOTS + V2_SLOT_SIZE * j;
-        if (j < h->n_joints)
+        if (j < n_joints)
         {
             if (!slot_v2_ok(s))
             {
@@ -405,6 +415,10 @@ static scara_status_t decode_v2(const uint8_t *in, scara_vtab_header_t *h)
                     return SCARA_E_FORMAT;
                 }
             }
+        }
+        if (h == NULL)
+        {
+            continue;
         }
         scara_vtab_loop_t *l = &h->loop[j];
         h->lsb_uv[j] = get_u32(s + S_LSB_UV);
@@ -435,7 +449,13 @@ static scara_status_t decode_v2(const uint8_t *in, scara_vtab_header_t *h)
             return SCARA_E_FORMAT;
         }
     }
-    h->header_crc = get_u32(in + V2_OFF_HEADER_CRC);
+    if (h != NULL)
+    {
+        h->n_joints = n_joints;
+        h->n_samples = get_u32(in + OFF_N_SAMPLES);
+        h->period_ns = get_u32(in + OFF_PERIOD_NS);
+        h->header_crc = get_u32(in + V2_OFF_HEADER_CRC);
+    }
     return SCARA_OK;
 }
 
@@ -455,10 +475,8 @@ scara_status_t scara_vtab_header_decode_len(const uint8_t *in, size_t len,
         return SCARA_E_TRUNCATED;
     }
     /* The version comes before every other field: a later version may lay them out anew. */
-    scara_vtab_header_t h;
-    memset(&h, 0, sizeof h);
-    h.version = get_u16(in + OFF_VERSION);
-    const size_t size = scara_vtab_header_size_of(h.version);
+    const uint16_t version = get_u16(in + OFF_VERSION);
+    const size_t size = scara_vtab_header_size_of(version);
     if (size == 0u)
     {
         return SCARA_E_VERSION;
@@ -468,9 +486,9 @@ scara_status_t scara_vtab_header_decode_len(const uint8_t *in, size_t len,
         return SCARA_E_TRUNCATED;
     }
     scara_status_t status;
-    if (h.version == SCARA_VTAB_VERSION)
+    if (version == SCARA_VTAB_VERSION)
     {
-        status = decode_v1(in, &h);
+        status = decode_v1(in, NULL);
     }
     else if (scara_crc32c(0u, in, V2_OFF_HEADER_CRC) != get_u32(in + V2_OFF_HEADER_CRC))
     {
@@ -479,19 +497,21 @@ scara_status_t scara_vtab_header_decode_len(const uint8_t *in, size_t len,
     }
     else
     {
-        status = decode_v2(in, &h);
+        status = decode_v2(in, NULL);
     }
     if (status != SCARA_OK)
     {
         return status;
     }
     /* Well formed, but longer than this build accepts (the maximum is a build option). */
-    if (!samples_ok(h.n_samples))
+    if (!samples_ok(get_u32(in + OFF_N_SAMPLES)))
     {
         return SCARA_E_CAPACITY;
     }
-    *header = h;
-    return SCARA_OK;
+    /* judged good: now fill the caller's header (untouched on every failure above) */
+    memset(header, 0, sizeof *header);
+    header->version = version;
+    return version == SCARA_VTAB_VERSION ? decode_v1(in, header) : decode_v2(in, header);
 }
 
 scara_status_t scara_vtab_header_decode(const uint8_t in[SCARA_VTAB_HEADER_SIZE],

@@ -115,6 +115,14 @@ POINT_LIMITS = (("U", "U", ("motors", "U_max")), ("I", "I", ("motors", "I_max"))
 STATE_COLUMNS = ("q", "qd", "qdd", "U", "I")
 
 
+def _bound(task, name, section, attr):
+    """The limit the plan must meet: the task's, less the headroom the task leaves to the
+    drive's loop for U and I (planner.u_headroom, planner.i_headroom; tools/tasks/README.md)."""
+    b = np.asarray(getattr(getattr(task, section), attr), dtype=float)
+    share = {"U": task.planner.u_headroom, "I": task.planner.i_headroom}.get(name, 0.0)
+    return b * (1.0 - share)
+
+
 class PlanFilesError(ValueError):
     """A plan directory that cannot be read at all (a missing or malformed file)."""
 
@@ -394,7 +402,7 @@ def check_plan(task_file, outdir):
     plan_limits = plan.get("limits", {})
     moving = t <= tf  # rows of the motion (the last row is the rest state after tf)
     for name, key, (section, attr) in POINT_LIMITS:
-        bound = getattr(getattr(task, section), attr)
+        bound = _bound(task, name, section, attr)
         for j in range(n):
             v = ref[key][:, j]
             curv = between * _local_max(_second_diff(v, dt))
@@ -441,7 +449,7 @@ def check_plan(task_file, outdir):
 
     # plan.json's own summary
     for name, _, (section, attr) in POINT_LIMITS + (("I_rms", None, ("motors", "I_rms_max")),):
-        bound = getattr(getattr(task, section), attr)
+        bound = _bound(task, name, section, attr)
         stated = [math.inf if v is None else v for v in plan_limits.get(name, [None] * n)]
         rep.add("plan.json", f"limits.{name} = task", np.allclose(stated, bound, rtol=1e-8, atol=0)
                 or np.array_equal(stated, bound), detail=f"{plan_limits.get(name)} vs {bound.tolist()}")
@@ -485,7 +493,7 @@ def _check_spans(rep, plan, task, ref, t, dt, between, h_dense):
     grid at >= 99 % of the limit, t1 the first one below again (or tf), so the rows in
     (t0, t1 - h) lie between binding grid points: at >= 99 % of the limit, less the
     between-points bound. The times are printed with 6 digits: the window is shrunk by that."""
-    bounds = {name: getattr(getattr(task, s), a) for name, _, (s, a) in POINT_LIMITS}
+    bounds = {name: _bound(task, name, s, a) for name, _, (s, a) in POINT_LIMITS}
     lo, hi = task.limits.q_min, task.limits.q_max
     keys = {name: key for name, key, _ in POINT_LIMITS}
     spans = plan.get("active", [])
@@ -630,7 +638,7 @@ def _check_table(rep, model, task, x, ref, t, tf, dt, N, volts, lsb, info):
     info["simpson_tol_max_V"] = float(np.max(tol))
     info["table_first_V"] = volts[:, 0].tolist()
     info["table_last_V"] = volts[:, -1].tolist()
-    umax = task.motors.U_max
+    umax = _bound(task, "U", "motors", "U_max")  # the headroom is the loop's, not the table's
     for j in range(task.robot.n):
         if math.isfinite(umax[j]):
             v = np.abs(volts[j])

@@ -154,7 +154,9 @@ def check_run(table_file, node, workdir):
 
 @pytest.mark.parametrize("node", [1, 2])
 def test_cortexm_image_plays_the_planned_thesis_table_in_qemu(node, planned, tmp_path):
-    outdir = planned("thesis_spiral")
+    # a version-1 table: this image's port has no encoder, and a drive without one refuses a
+    # version-2 (closed-loop) table (firmware/protocol/README.md, "Upload")
+    outdir = planned("thesis_spiral", "--table-version", "1")
     check_run(outdir / "table.vtab", node, tmp_path)
 
 

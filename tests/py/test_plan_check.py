@@ -200,7 +200,9 @@ def write_synthetic_plan(task_file, outdir, tf, dense_factor=10):
     dense = task.planner.grid * dense_factor
     _, d = evaluate(tf * np.arange(dense + 1) / dense)
     lo, hi = task.limits.q_min, task.limits.q_max
-    limits = {"U": task.motors.U_max, "I": task.motors.I_max, "dI": task.motors.dI_max,
+    # the limits a plan meets: U and I less the headroom left to the drive's loop
+    limits = {"U": task.motors.U_max * (1 - task.planner.u_headroom),
+              "I": task.motors.I_max * (1 - task.planner.i_headroom), "dI": task.motors.dI_max,
               "qd": task.limits.qd_max, "qdd": task.limits.qdd_max, "qddd": task.limits.qddd_max,
               "q": 0.5 * (hi - lo), "I_rms": task.motors.I_rms_max}
     peaks = {k: np.max(np.abs(d[k]), axis=0) for k in ("U", "I", "dI", "qd", "qdd", "qddd", "q")}

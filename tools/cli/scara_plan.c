@@ -1,6 +1,7 @@
 /* scara-plan: plan the fastest motion along a task's path and write the voltage table.
  *
  * usage: scara-plan TASK.json -o OUTDIR [--method auto|thesis] [--grid M] [--control-points K]
+ *                   [--table-version 1|2] [--loop-bandwidth HZ]
  *                   [--quiet]
  * Writes OUTDIR/plan.json, table.vtab, table.csv, trajectory.csv as one set (cli.h: all four
  * replaced, or none; nothing is written unless planning succeeded). Progress goes to stderr.
@@ -39,8 +40,9 @@ static const int exit_codes[] = {CLI_OK, CLI_USAGE, CLI_INVALID_INPUT, CLI_REFUS
 int main(int argc, char **argv)
 {
     const char *out_dir = NULL;
-    long grid = 0, control_points = 0;
-    int method = -1, quiet = 0, cp_given = 0;
+    long grid = 0, control_points = 0, table_version = 2;
+    double loop_bw = SCARA_PLAN_LOOP_BANDWIDTH_HZ;
+    int method = -1, quiet = 0, cp_given = 0, bw_given = 0;
     const cli_opt_t opts[] = {
         {"output", 'o', CLI_ARG_STRING, "OUTDIR", "the folder for the four files (created if missing)", &out_dir,
          0, 0, 0, NULL, 1, NULL},
@@ -49,6 +51,12 @@ int main(int argc, char **argv)
         {"grid", 0, CLI_ARG_INT, "M", "overrides the task's planner.grid", &grid, 10, 200000, 0, NULL, 0, NULL},
         {"control-points", 0, CLI_ARG_INT, "K", "B-spline size of the auto method (default 60)", &control_points,
          10, SCARA_PLAN_MAX_COEF, 0, NULL, 0, &cp_given},
+        {"table-version", 0, CLI_ARG_INT, "V",
+         "2 (default): feed-forward and position reference for the drive's loop;\n"
+         "1: the voltages alone, for drives without an encoder (lib/vtab/README.md)",
+         &table_version, 1, 2, 0, NULL, 0, NULL},
+        {"loop-bandwidth", 0, CLI_ARG_REAL, "HZ", "version 2: the loop's crossover (default 30 Hz, lib/plan/README.md)",
+         &loop_bw, 0.5, 100.0, 0, NULL, 0, &bw_given},
         {"quiet", 'q', CLI_ARG_FLAG, NULL, "print nothing but errors", &quiet, 0, 0, 0, NULL, 0, NULL},
     };
     const cli_spec_t spec = {
@@ -86,6 +94,11 @@ int main(int argc, char **argv)
     if (grid != 0)
     {
         opt->grid = (unsigned)grid;
+    }
+    opt->table_version = (unsigned)table_version;
+    if (bw_given)
+    {
+        opt->loop_bandwidth_hz = loop_bw;
     }
     opt->progress = progress;
     opt->progress_ctx = &pctx;

@@ -87,8 +87,10 @@ def arm_on_path(arm_doc, path_doc):
 
 def run_sim(task_path, table_path, outdir, settle=0.5):
     """scara-sim TASK TABLE -o OUTDIR; returns the columns of OUTDIR/sim.csv as arrays."""
+    # --open-loop: the table's voltages as they are (a version-2 table would otherwise play in
+    # closed loop through the drive cores, and the log would show the loop's corrections)
     cmd = [_paths.program("scara-sim"), str(task_path), str(table_path), "-o", str(outdir),
-           "--settle", repr(float(settle))]
+           "--settle", repr(float(settle)), "--open-loop"]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed ({res.returncode}): {res.stderr.strip()}")

@@ -24,7 +24,8 @@ MOTOR = ("R", "Kt")
 
 def _sim(task, plan_dir, out):
     res = subprocess.run([_paths.program("scara-sim"), str(task), str(plan_dir / "table.vtab"), "-o", str(out),
-                          "--plan", str(plan_dir / "trajectory.csv")], capture_output=True, text=True)
+                          "--plan", str(plan_dir / "trajectory.csv"), "--open-loop"],  # the table alone
+                         capture_output=True, text=True)
     if res.returncode != 0:
         raise RuntimeError(f"scara-sim failed: {res.stderr.strip()}")
     return json.loads((out / "sim.json").read_text())
