@@ -4,6 +4,7 @@ mid-run, a version-2 table in closed loop against simulated joints, and the cand
 all decoded with the DBC. The scenario itself is
 tests/can/e2e_scenario.sh; this file only runs it once and checks what it left behind."""
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -29,7 +30,7 @@ def run():
             pytest.fail(f"build/bin/{b} missing (make all)")
     if OUT.exists():
         for p in OUT.iterdir():
-            p.unlink()
+            shutil.rmtree(p) if p.is_dir() else p.unlink()  # v2plan/ is a folder
     r = subprocess.run([str(HARNESS), "--timeout", "400", "--out", str(OUT), "--",
                         "bash", "tests/can/e2e_scenario.sh"], cwd=REPO,
                        capture_output=True, text=True, timeout=460)
