@@ -121,7 +121,12 @@ static scara_status_t design_loop(const scara_plan_problem_t *pr, unsigned j, do
     spec.phase_margin_deg = pr->settings.loop_phase_margin_deg;
     scara_tune_gains_t g;
     scara_status_t st = SCARA_E_INFEASIBLE;
-    for (double bw = pr->settings.loop_bandwidth_hz; bw >= 1.0 && st == SCARA_E_INFEASIBLE; bw *= 0.8)
+    /* the rule needs the crossover below a fifth of the Nyquist frequency: a slow table (e.g.
+     * 0.1 s) gets the fastest loop its rate allows; plan.json reports the crossover used */
+    const double bw_rate = 0.099 / pr->settings.table_dt;
+    const double bw_low = fmin(1.0, 0.1 * bw_rate);
+    for (double bw = fmin(pr->settings.loop_bandwidth_hz, bw_rate); bw >= bw_low && st == SCARA_E_INFEASIBLE;
+         bw *= 0.8)
     {
         spec.bandwidth_hz = bw;
         st = scara_tune_design(&plant, &spec, &g);

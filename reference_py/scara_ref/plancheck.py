@@ -51,9 +51,12 @@ Tolerances, and why:
     differences show). With h ~ 60 us this term is ~1e-9 s^2 |f''|: tiny, but it makes the
     bound a bound. A coarser grid cannot show more than the finer one otherwise: sampling
     only lowers a maximum.
-  RMS: the trapezoid over the rows has an error estimated by Richardson from the same
-    trapezoid on every second row, |T_h - T_2h| / 3; RMS_SAFETY = 4 times that (in the RMS)
-    is added to LIMIT_TOL. (The planner's own RMS is a trapezoid on its 10x grid.)
+  RMS: the trapezoid over the rows has an error estimated from the same trapezoid on every
+    second row, |T_h - T_2h|; RMS_SAFETY = 4 times that (in the RMS) is added to LIMIT_TOL.
+    Richardson's |T_h - T_2h| / 3 would hold in the asymptotic regime only, and a plan that
+    starts or stops within a few periods is not in it at 1 ms (T_4h, T_2h, T_h then scatter
+    by more than a factor 4 per halving: measured on the shipped arc task). (The planner's own
+    RMS is a trapezoid on its 10x grid, far more accurate than ours.)
   STATE_TOL = 1e-9: the C and the reference compute the same formulas in double (measured
     ~1e-13 of each quantity's range); the CSV prints 12 significant digits (5e-13). Error
     measure |c - p| / max(|p|, 1e-3 max|p|) per column, as in test_c_vs_reference.py. Any
@@ -435,7 +438,7 @@ def check_plan(task_file, outdir):
         ms_h = trapezoid(tt, I2[:, j]) / tf
         ms_2h = trapezoid(tt2, I2_2[:, j]) / tf
         rms = math.sqrt(ms_h)
-        err = RMS_SAFETY * abs(ms_h - ms_2h) / 3 / (2 * max(rms, 1e-300))  # d sqrt(m) = dm / 2 sqrt(m)
+        err = RMS_SAFETY * abs(ms_h - ms_2h) / (2 * max(rms, 1e-300))  # d sqrt(m) = dm / 2 sqrt(m)
         bound = task.motors.I_rms_max[j]
         if math.isfinite(bound):
             rep.add("limits", "I_rms", rms <= bound * (1 + LIMIT_TOL) + err, rms, bound, j + 1,

@@ -74,6 +74,20 @@ def test_corpus_task_plans_and_passes_the_check(task_file, tmp_path):
     assert_passes(task_file, outdir)
 
 
+def test_slow_table_gets_the_fastest_loop_its_rate_allows(tmp_path):
+    """planner_bounds plays at table_dt = 0.1 s: the default 30 Hz crossover is beyond what a
+    10 Hz loop can have (the gain rule wants it below a fifth of Nyquist, 1 Hz here), so the
+    version-2 table gets a slower loop instead of a refusal, and plan.json says which."""
+    task_file = ROOT / "tests" / "data" / "tasks" / "good" / "planner_bounds.json"
+    proc = run_plan(task_file, tmp_path)
+    assert proc.returncode == CLI_OK, proc.stderr
+    table = json.loads((tmp_path / "plan.json").read_text())["table"]
+    assert table["version"] == 2
+    nyquist = 0.5 / table["period_s"]
+    for loop in table["loop"]:
+        assert 0 < loop["bandwidth_hz"] < nyquist / 5, loop
+
+
 def test_thesis_method_plans_passes_and_is_slower_than_auto(planned):
     task = TASK_DIR / "thesis_spiral.json"
     thesis = planned("thesis_spiral", "--method", "thesis")
