@@ -61,7 +61,7 @@ INC += $(DEP_CFLAGS)
 
 # Unity suites: every tests/unit/test_*.c; the core ones also run in float.
 UNIT_TESTS  := $(notdir $(basename $(wildcard tests/unit/test_*.c)))
-CORE_TESTS  := $(filter test_path test_kin test_dyn test_eval test_motor test_robot test_vtab,$(UNIT_TESTS))
+CORE_TESTS  := $(filter test_path test_kin test_dyn test_eval test_proj test_motor test_robot test_vtab,$(UNIT_TESTS))
 UNIT_SUPPORT := $(filter-out $(wildcard tests/unit/test_*.c),$(wildcard tests/unit/*.c))
 
 obj = $(patsubst %.c,$(BUILD)/obj/$(1)/%.o,$(2))
@@ -315,6 +315,8 @@ bench: deps
 	@$(PY) tools/bench/bench_plan.py
 	@echo "== CAN upload, firmware tick, Cortex-M4 footprint"
 	@$(PY) tools/bench/bench_can.py
+	@echo "== closed loop: open vs closed loop under model errors (thesis_spiral, thesis_rrp)"
+	@$(PY) tools/bench/bench_loop.py
 
 clean:
 	rm -rf $(BUILD)

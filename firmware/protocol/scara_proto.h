@@ -153,5 +153,7 @@ typedef struct scara_can_log_n1_t scara_proto_log_t;
 #define SCARA_EMCY_MISSED_TICK SCARA_CAN_EMCY_N1_CODE_MISSED_TICK_CHOICE /* 0xFF05 */
 #define SCARA_EMCY_ABORT SCARA_CAN_EMCY_N1_CODE_ABORT_CHOICE             /* 0xFF07 */
 #define SCARA_EMCY_HALT SCARA_CAN_EMCY_N1_CODE_HALT_CHOICE /* 0xFF09, stopped by its own port */
+#define SCARA_EMCY_ENCODER SCARA_CAN_EMCY_N1_CODE_ENCODER_CHOICE /* 0x7305, v2 loop: no reading */
+#define SCARA_EMCY_FOLLOWING SCARA_CAN_EMCY_N1_CODE_FOLLOWING_CHOICE /* 0x8611, v2: |e| > e_max */
 
 #endif /* SCARA_PROTO_H */

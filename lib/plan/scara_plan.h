@@ -82,6 +82,13 @@ typedef enum
     SCARA_METHOD_THESIS = 1 /* "thesis": the thesis's polynomial family (model.md sec. 7) */
 } scara_method_t;
 
+/* The one tolerance on every limit (relative, 1e-3 = 0.1 %): a plan is accepted when no limit
+ * is exceeded by more than this on the check grid and on the held table, and an accepted plan
+ * that exceeds one by less says so in its warnings (plan.json and scara-plan's stderr). The
+ * default of scara_plan_settings_t.tolerance; the simulator's verdict on a replayed plan uses
+ * the same constant. */
+#define SCARA_PLAN_TOLERANCE 1e-3
+
 /* How to plan: the task file's "planner" section and the solver's own knobs, in one struct.
  * scara_plan_settings_default gives the values a task file gets when it says nothing. */
 typedef struct
@@ -93,12 +100,19 @@ typedef struct
     unsigned min_power;      /* thesis: lowest power i0, 4 or 5, default 5, < degree - 3 */
     double tf_init;          /* initial t_f guess, s; 0 = none */
     /* Share of u_max and i_max kept free for the drive's feedback loop, [0, 0.5): the plan
-     * meets (1 - u_headroom) u_max and (1 - i_headroom) i_max. Default 0. */
+     * meets (1 - u_headroom) u_max and (1 - i_headroom) i_max. Default SCARA_PLAN_U_HEADROOM,
+     * SCARA_PLAN_I_HEADROOM (the task fields planner.u_headroom, planner.i_headroom). */
     double u_headroom;
     double i_headroom;
+    /* The table scara_plan_render writes: 2 (default) feed-forward and position reference for
+     * the drive's loop, with gains from scara_tune (lib/core/scara_tune.h) for a crossover of
+     * loop_bandwidth_hz and loop_phase_margin_deg; 1 the open-loop voltages alone. */
+    unsigned table_version;
+    double loop_bandwidth_hz;     /* default SCARA_PLAN_LOOP_BANDWIDTH_HZ */
+    double loop_phase_margin_deg; /* default SCARA_PLAN_LOOP_PHASE_MARGIN_DEG */
     unsigned control_points; /* auto: number of B-spline coefficients, 10..SCARA_PLAN_MAX_COEF */
     unsigned dense_factor;   /* the check grid is this many times finer (>= 10) */
-    double tolerance;        /* accepted violation on the check grid, relative (1e-3 = 0.1 %) */
+    double tolerance;        /* accepted violation, relative; default SCARA_PLAN_TOLERANCE */
     unsigned max_eval;       /* objective evaluations per solve round */
     unsigned max_rounds;     /* tightening restarts */
     unsigned adapt_rounds;   /* auto: solves on knots moved to the last solution */
@@ -107,6 +121,13 @@ typedef struct
 } scara_plan_settings_t;
 
 void scara_plan_settings_default(scara_plan_settings_t *settings);
+
+/* Defaults of the closed-loop settings, chosen from the robustness figures (lib/plan/README.md,
+ * "Closed-loop tables"). */
+#define SCARA_PLAN_U_HEADROOM 0.15
+#define SCARA_PLAN_I_HEADROOM 0.20
+#define SCARA_PLAN_LOOP_BANDWIDTH_HZ 30.0
+#define SCARA_PLAN_LOOP_PHASE_MARGIN_DEG 40.0
 
 /* One planning problem: the arm, its motors, the limits, the path and how to plan. Filled by
  * lib/task from a task file, or by the caller. Joint arrays hold robot.n_joints entries. */
@@ -128,6 +149,19 @@ typedef struct
     unsigned joint;
     double t0, t1;
 } scara_plan_span_t;
+
+/* One SLSQP run as NLopt reported it. */
+typedef struct
+{
+    int nlopt_result;     /* nlopt_optimize's return code (nlopt_result: > 0 success, < 0 failure) */
+    unsigned evaluations; /* nlopt_get_numevals: objective evaluations of this run */
+    unsigned round;       /* solve round (scara_plan_progress_t.round) */
+    unsigned grid;        /* intervals of the grid it optimised on */
+    unsigned constraints; /* constraints it saw (after screening) */
+    double tf;            /* s, at NLopt's returned point (before any stretch to feasibility) */
+} scara_plan_solve_record_t;
+
+#define SCARA_PLAN_MAX_SOLVES 32u
 
 typedef struct
 {
@@ -152,8 +186,14 @@ typedef struct
      * (SCARA_NO_LIMIT when not enforced; for q the half-width of [q_min, q_max]). */
     double peak[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
     double limit[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
+    /* Per limit kind and joint, on the check grid: the worst |value| / limit - 1 (q: against
+     * [q_min, q_max]; I_rms: the RMS); -INFINITY when not enforced. Positive up to the
+     * tolerance in an accepted plan, which then warns. */
+    double excess[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
     unsigned n_spans;
     scara_plan_span_t spans[SCARA_PLAN_MAX_SPANS];
+    unsigned n_solves; /* SLSQP runs, in order (the first SCARA_PLAN_MAX_SOLVES are recorded) */
+    scara_plan_solve_record_t solves[SCARA_PLAN_MAX_SOLVES];
 } scara_plan_result_t;
 
 /* Plan the problem. Statuses: SCARA_E_UNREACHABLE / SCARA_E_SINGULAR (path refused before any
@@ -166,6 +206,79 @@ typedef struct
  * Threads: no global state; concurrent calls on different results are safe (NLopt's SLSQP
  * keeps its state in the nlopt_opt of the call). progress runs on the calling thread. */
 scara_status_t scara_plan_solve(const scara_plan_problem_t *problem, scara_plan_result_t *res);
+
+/* ---- before planning: the path in joint space and what no motion can meet ---------------- */
+
+/* The path analysed on n_scan + 1 uniform gamma points (scara_plan_path_analyse). */
+typedef struct
+{
+    scara_status_t status;  /* SCARA_OK, or SCARA_E_UNREACHABLE / SCARA_E_SINGULAR / SCARA_E_PATH */
+    double fail_gamma;      /* the first refused gamma (NAN when status is SCARA_OK) */
+    char message[160];      /* "path refused at gamma = ...: ..." when refused */
+    unsigned n_scan;
+    double q_min[SCARA_MAX_JOINTS], q_max[SCARA_MAX_JOINTS]; /* joint range over the path */
+    double dq_max[SCARA_MAX_JOINTS];       /* peak |dq/dgamma| */
+    double first_move[SCARA_MAX_JOINTS];   /* first scanned gamma where |dq/dgamma| > 1e-6; NAN: never */
+    double min_abs_sin_q2, gamma_min_sin_q2; /* distance from the singularities, and where */
+    double min_reach, max_reach;           /* planar distance of the tip from the base, m */
+    /* velocity limits alone: the integral of max_i |q_i'| / qd_max_i over gamma (trapezoid on the
+     * scan), the shortest time any motion can take; 0 without velocity limits. s */
+    double t_velocity;
+} scara_plan_path_info_t;
+
+#define SCARA_PLAN_PATH_SCAN 20000u /* the planner's scan */
+
+/* Set up jpath for the problem's robot and path (scara_jpath_init) and scan the path at
+ * n_scan + 1 uniform gamma points (n_scan >= 2); the one path analysis of the planner,
+ * scara-info and scara-table-from-profile. jpath keeps pointers into problem. Returns
+ * info->status (SCARA_E_ARG for NULL arguments or n_scan < 2). */
+scara_status_t scara_plan_path_analyse(const scara_plan_problem_t *problem, unsigned n_scan,
+                                       scara_jpath_t *jpath, scara_plan_path_info_t *info);
+
+/* At rest on the path (gravity: scara_rrp's axis 3), per joint. */
+typedef struct
+{
+    scara_status_t status;  /* SCARA_OK or SCARA_E_INFEASIBLE */
+    char message[200];      /* which joint, which limit, where */
+    double fail_gamma;      /* 0 for holding, the joint's first move for breakaway; NAN if feasible */
+    double hold_torque[SCARA_MAX_JOINTS];       /* G at the start, N m (N), signed */
+    double hold_current[SCARA_MAX_JOINTS];      /* |G| / (N Kt), A */
+    double breakaway_torque[SCARA_MAX_JOINTS];  /* |G| + Fs: to start moving, N m (N) */
+    double breakaway_current[SCARA_MAX_JOINTS]; /* A */
+} scara_plan_static_t;
+
+/* Limits no motion can meet, before any optimisation: a joint that must hold against gravity
+ * beyond I_max or I_rms_max, or that must move (info->first_move) but whose Coulomb friction
+ * needs more than I_max, or more than U_max through R (I_max and U_max less the settings'
+ * headroom). jpath and info from scara_plan_path_analyse. Returns out->status. */
+scara_status_t scara_plan_static_check(const scara_plan_problem_t *problem, const scara_jpath_t *jpath,
+                                       const scara_plan_path_info_t *info, scara_plan_static_t *out);
+
+/* ---- how far from its own optimum: refinement in the number of coefficients ------------- */
+
+#define SCARA_PLAN_GAP_LEVELS 3u
+
+/* A plan's gap to its own K -> infinity extrapolation (auto method): the problem planned with
+ * K = control_points and with 4/3 and 5/3 of it coefficients, and t_f(K) = tf_inf + C K^-p
+ * through the three (p and tf_inf from the three equations). */
+typedef struct
+{
+    scara_status_t status;                 /* SCARA_OK, or the first level's failure */
+    char message[360];
+    unsigned k[SCARA_PLAN_GAP_LEVELS];     /* coefficients per level, the settings' first */
+    double tf[SCARA_PLAN_GAP_LEVELS];      /* s */
+    double wall_s[SCARA_PLAN_GAP_LEVELS];
+    int monotone;    /* tf decreases with K with an order p >= 1: the model fits; otherwise
+                      * tf_inf is the smallest tf (the gap is then a lower bound) */
+    double tf_inf;   /* s */
+    double p, c;
+    double gap;      /* tf[0] / tf_inf - 1 */
+} scara_plan_gap_t;
+
+/* Plan the problem at the three levels and extrapolate. The settings' method must be
+ * SCARA_METHOD_AUTO (else SCARA_E_ARG). Costs three plans (the finer ones slower); work arrays
+ * as scara_plan_solve, plus one result (about 30 KB) on the heap. */
+scara_status_t scara_plan_gap(const scara_plan_problem_t *problem, scara_plan_gap_t *gap);
 
 /* Every limit at one time of a finished plan: value, limit and violation |v| / limit - 1 per
  * kind and joint (I_rms excluded). For the CLI's outputs and for tests. */
@@ -201,7 +314,7 @@ typedef enum
     SCARA_PLAN_N_FILES
 } scara_plan_file_index_t;
 
-#define SCARA_PLAN_MAX_WARNINGS 4u
+#define SCARA_PLAN_MAX_WARNINGS 8u
 
 typedef struct
 {
@@ -210,10 +323,26 @@ typedef struct
     size_t len;
 } scara_plan_file_t;
 
+/* What the render decided for the drive's loop, per joint (table version 2). */
+typedef struct
+{
+    double j;                  /* the inertia the rule used: mean of M_jj along the table, kg m^2 */
+    double bandwidth_hz;       /* the crossover designed (the setting, or lower if it failed) */
+    double kp, ki, kd, tau_d;  /* as written into the table (float32) */
+    double phase_margin_deg, gain_margin_db;
+    double u_sat;              /* V */
+    double u_hold;             /* V */
+    int safe_hold;             /* SCARA_VTAB_SAFE_HOLD */
+    double q_lsb;              /* rad (m) */
+    double q_quantisation;     /* largest |q_ref - q_plan|, rad (m) */
+} scara_plan_loop_t;
+
 typedef struct
 {
     scara_plan_file_t file[SCARA_PLAN_N_FILES];
     uint32_t n_samples;                          /* table samples per joint */
+    unsigned table_version;                      /* 1 or 2 */
+    scara_plan_loop_t loop[SCARA_MAX_JOINTS];    /* version 2 */
     double quantisation_error[SCARA_MAX_JOINTS]; /* largest |table - exact|, V */
     unsigned n_warnings;                         /* also in plan.json "warnings" */
     char warnings[SCARA_PLAN_MAX_WARNINGS][200];

@@ -51,9 +51,12 @@ Tolerances, and why:
     differences show). With h ~ 60 us this term is ~1e-9 s^2 |f''|: tiny, but it makes the
     bound a bound. A coarser grid cannot show more than the finer one otherwise: sampling
     only lowers a maximum.
-  RMS: the trapezoid over the rows has an error estimated by Richardson from the same
-    trapezoid on every second row, |T_h - T_2h| / 3; RMS_SAFETY = 4 times that (in the RMS)
-    is added to LIMIT_TOL. (The planner's own RMS is a trapezoid on its 10x grid.)
+  RMS: the trapezoid over the rows has an error estimated from the same trapezoid on every
+    second row, |T_h - T_2h|; RMS_SAFETY = 4 times that (in the RMS) is added to LIMIT_TOL.
+    Richardson's |T_h - T_2h| / 3 would hold in the asymptotic regime only, and a plan that
+    starts or stops within a few periods is not in it at 1 ms (T_4h, T_2h, T_h then scatter
+    by more than a factor 4 per halving: measured on the shipped arc task). (The planner's own
+    RMS is a trapezoid on its 10x grid, far more accurate than ours.)
   STATE_TOL = 1e-9: the C and the reference compute the same formulas in double (measured
     ~1e-13 of each quantity's range); the CSV prints 12 significant digits (5e-13). Error
     measure |c - p| / max(|p|, 1e-3 max|p|) per column, as in test_c_vs_reference.py. Any
@@ -113,6 +116,14 @@ POINT_LIMITS = (("U", "U", ("motors", "U_max")), ("I", "I", ("motors", "I_max"))
                 ("dI", "dI", ("motors", "dI_max")), ("qd", "qd", ("limits", "qd_max")),
                 ("qdd", "qdd", ("limits", "qdd_max")), ("qddd", "qddd", ("limits", "qddd_max")))
 STATE_COLUMNS = ("q", "qd", "qdd", "U", "I")
+
+
+def _bound(task, name, section, attr):
+    """The limit the plan must meet: the task's, less the headroom the task leaves to the
+    drive's loop for U and I (planner.u_headroom, planner.i_headroom; tools/tasks/README.md)."""
+    b = np.asarray(getattr(getattr(task, section), attr), dtype=float)
+    share = {"U": task.planner.u_headroom, "I": task.planner.i_headroom}.get(name, 0.0)
+    return b * (1.0 - share)
 
 
 class PlanFilesError(ValueError):
@@ -394,7 +405,7 @@ def check_plan(task_file, outdir):
     plan_limits = plan.get("limits", {})
     moving = t <= tf  # rows of the motion (the last row is the rest state after tf)
     for name, key, (section, attr) in POINT_LIMITS:
-        bound = getattr(getattr(task, section), attr)
+        bound = _bound(task, name, section, attr)
         for j in range(n):
             v = ref[key][:, j]
             curv = between * _local_max(_second_diff(v, dt))
@@ -427,7 +438,7 @@ def check_plan(task_file, outdir):
         ms_h = trapezoid(tt, I2[:, j]) / tf
         ms_2h = trapezoid(tt2, I2_2[:, j]) / tf
         rms = math.sqrt(ms_h)
-        err = RMS_SAFETY * abs(ms_h - ms_2h) / 3 / (2 * max(rms, 1e-300))  # d sqrt(m) = dm / 2 sqrt(m)
+        err = RMS_SAFETY * abs(ms_h - ms_2h) / (2 * max(rms, 1e-300))  # d sqrt(m) = dm / 2 sqrt(m)
         bound = task.motors.I_rms_max[j]
         if math.isfinite(bound):
             rep.add("limits", "I_rms", rms <= bound * (1 + LIMIT_TOL) + err, rms, bound, j + 1,
@@ -441,7 +452,7 @@ def check_plan(task_file, outdir):
 
     # plan.json's own summary
     for name, _, (section, attr) in POINT_LIMITS + (("I_rms", None, ("motors", "I_rms_max")),):
-        bound = getattr(getattr(task, section), attr)
+        bound = _bound(task, name, section, attr)
         stated = [math.inf if v is None else v for v in plan_limits.get(name, [None] * n)]
         rep.add("plan.json", f"limits.{name} = task", np.allclose(stated, bound, rtol=1e-8, atol=0)
                 or np.array_equal(stated, bound), detail=f"{plan_limits.get(name)} vs {bound.tolist()}")
@@ -466,7 +477,10 @@ def _check_peak(rep, name, j, absv, curv, peaks, plan_limits, bound, t):
     p = p[j] if j < len(p) else None
     if p is None:
         return
-    over = absv - (p * (1 + PRINT_REL) + curv + STATE_TOL * np.max(absv) + 1e-15)
+    # the floor: 1e-12 of the limit (or of 1 without one), rounding noise of a quantity that is
+    # zero (a joint that does not move), where the planner's and the rows' roundings differ
+    floor = 1e-12 * (bound if math.isfinite(bound) and bound > 0 else 1.0)
+    over = absv - (p * (1 + PRINT_REL) + curv + STATE_TOL * np.max(absv) + floor)
     k = int(np.argmax(over))
     rep.add("plan.json", f"peaks.{name} >= rows", over[k] <= 0, float(np.max(absv)), p, j + 1, t[k],
             detail=f"rows max {np.max(absv):.9g}, plan.json {p:.9g}")
@@ -485,7 +499,7 @@ def _check_spans(rep, plan, task, ref, t, dt, between, h_dense):
     grid at >= 99 % of the limit, t1 the first one below again (or tf), so the rows in
     (t0, t1 - h) lie between binding grid points: at >= 99 % of the limit, less the
     between-points bound. The times are printed with 6 digits: the window is shrunk by that."""
-    bounds = {name: getattr(getattr(task, s), a) for name, _, (s, a) in POINT_LIMITS}
+    bounds = {name: _bound(task, name, s, a) for name, _, (s, a) in POINT_LIMITS}
     lo, hi = task.limits.q_min, task.limits.q_max
     keys = {name: key for name, key, _ in POINT_LIMITS}
     spans = plan.get("active", [])
@@ -630,7 +644,7 @@ def _check_table(rep, model, task, x, ref, t, tf, dt, N, volts, lsb, info):
     info["simpson_tol_max_V"] = float(np.max(tol))
     info["table_first_V"] = volts[:, 0].tolist()
     info["table_last_V"] = volts[:, -1].tolist()
-    umax = task.motors.U_max
+    umax = _bound(task, "U", "motors", "U_max")  # the headroom is the loop's, not the table's
     for j in range(task.robot.n):
         if math.isfinite(umax[j]):
             v = np.abs(volts[j])

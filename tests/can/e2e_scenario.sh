@@ -8,11 +8,14 @@
 #   3. the host is killed mid-run while an impostor goes on with its heartbeats (issue 12
 #      item 2): the drive faults anyway; then the C streamer runs again with --clear-faults.
 #   4. a drive playing is sent SIGTERM: it applies 0 V before it exits (issue 12 item 6).
-#   5. a logged run (--log-decimation 4, the sim-drive's --motor model) recorded with
+#   5. a logged run (--log-decimation 4, a simulated joint behind the drive: --plant) recorded with
 #      `python -m can.logger` as a candump .log; its report goes to /dev/full, which must
 #      fail loudly and stay a device (issue 12 item 8).
+#   6. a version-2 table (scara-plan, thesis_spiral) uploads to two drives and plays in closed
+#      loop, each drive's encoder reading a simulated joint (scara-drive --plant, in the
+#      drive's tick time); the drives log the joint position every tick ('P' lines).
 # Results go to $VCAN_OUT (or build/can-e2e); tests/py/test_can_e2e.py checks them.
-# Usage: e2e_scenario.sh [--bench]   (--bench: step 1 only)
+# Usage: e2e_scenario.sh [--bench|--v2]   (--bench: step 1 only; --v2: step 6 only)
 set -u
 cd "$(dirname "$0")/../.."
 OUT=${VCAN_OUT:-build/can-e2e}
@@ -25,11 +28,19 @@ IF=vcan0
 SLACK=${E2E_TICK_SLACK_US:-3000000}
 HBMS=${E2E_HB_TIMEOUT_MS:-3000}
 bench=0
+v2only=0
 [ "${1:-}" = "--bench" ] && bench=1
+[ "${1:-}" = "--v2" ] && v2only=1
 echo "mode=${VCAN_MODE:-?} kernel=$(uname -r)" >"$OUT/env.txt"
 
 $PY tests/can/make_table.py "$OUT/table.vtab" --joints 2 --samples 15000
 $PY tests/can/make_table.py "$OUT/small.vtab" --joints 1 --samples 2000
+# the closed-loop table, planned on the host before anything runs on the bus
+build/bin/scara-plan tools/tasks/thesis_spiral.json -o "$OUT/v2plan" --quiet >"$OUT/v2plan.out" 2>&1
+PLANT1=$($PY tests/can/plant_args.py tools/tasks/thesis_spiral.json "$OUT/v2plan/plan.json" 1)
+PLANT2=$($PY tests/can/plant_args.py tools/tasks/thesis_spiral.json "$OUT/v2plan/plan.json" 2)
+# the joint behind the logged run (step 5); tests/py/test_can_e2e.py integrates it again
+LOG_PLANT="J=0.01,Fv=0.01,R=2,L=0.002,Kt=0.05,Kb=0.05,N=10"
 
 candump -L -r 16777216 "$IF" >"$OUT/run.log" 2>"$OUT/candump.err" &
 dump=$!
@@ -56,6 +67,29 @@ drive() { # node log extra...
     build/bin/scara-drive --node "$n" --if "$IF" --log "$log" --tick-slack-us "$SLACK" \
         --hb-timeout-ms "$HBMS" --quiet "$@" &
 }
+
+closed_loop() {
+    # ---- 6: a version-2 table in closed loop against simulated joints ----------------------
+    drive 1 "$OUT/drive_v2_1.log" --exit-on-done --plant "$PLANT1"
+    local v1=$!
+    drive 2 "$OUT/drive_v2_2.log" --exit-on-done --plant "$PLANT2"
+    local v2=$!
+    sleep 0.3
+    build/bin/scara-stream "$OUT/v2plan/table.vtab" --if "$IF" --nodes 1,2 --report "$OUT/stream_v2.json" \
+        --hb-timeout-ms 4500 --max-skew 5000 2>"$OUT/stream_v2.err"
+    echo $? >"$OUT/stream_v2.rc"
+    wait $v1; echo $? >"$OUT/drive_v2_1.rc"
+    wait $v2; echo $? >"$OUT/drive_v2_2.rc"
+}
+
+if [ "$v2only" = 1 ]; then
+    closed_loop
+    sleep 0.3
+    kill -INT $dump 2>/dev/null
+    wait $dump 2>/dev/null
+    echo done >"$OUT/finished"
+    exit 0
+fi
 
 # ---- 1: C streamer, two C drives -----------------------------------------------------------
 drive 1 "$OUT/drive1.log" --exit-on-done
@@ -121,7 +155,7 @@ if [ "$bench" = 0 ]; then
         2>"$OUT/ident_logger.err" &
     lg=$!
     wait_for "$OUT/ident.log"
-    drive 1 "$OUT/drive_ident.log" --exit-on-done --motor
+    drive 1 "$OUT/drive_ident.log" --exit-on-done --plant "$LOG_PLANT" --encoder-cpr 4096
     d1=$!
     sleep 0.3
     build/bin/scara-stream "$OUT/small.vtab" --if "$IF" --nodes 1 --log-decimation 4 \
@@ -131,6 +165,8 @@ if [ "$bench" = 0 ]; then
     sleep 0.3
     kill -INT $lg; wait $lg; echo $? >"$OUT/ident_logger.rc"
     stat -c %F /dev/full >"$OUT/devfull.type"
+
+    closed_loop
 fi
 sleep 0.3
 kill -INT $dump 2>/dev/null

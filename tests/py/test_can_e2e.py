@@ -1,10 +1,13 @@
 """End to end over a real Linux vcan (tests/vm/vcan_run.sh, one boot for the whole module):
 scara-stream -> two scara-drive processes, python-can streamer -> C drive, host killed
 mid-run while an impostor keeps beating, a drive stopped by SIGTERM, a logged run recorded by
-python-can, and the candump log of it all decoded with the DBC. The scenario itself is
-tests/can/e2e_scenario.sh; this file only runs it once and checks what it left behind."""
+python-can, a version-2 table in closed loop against simulated joints, and the candump log of
+it all decoded with the DBC. The scenario itself is tests/can/e2e_scenario.sh; this file only
+runs it once and checks what it left behind."""
 import json
+import math
 import re
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -33,7 +36,7 @@ def run():
             pytest.fail(f"build/bin/{b} missing (make all)")
     if OUT.exists():
         for p in OUT.iterdir():
-            p.unlink()
+            shutil.rmtree(p) if p.is_dir() else p.unlink()  # v2plan/ is a folder
     r = subprocess.run([str(HARNESS), "--timeout", "400", "--out", str(OUT), "--",
                         "bash", "tests/can/e2e_scenario.sh"], cwd=REPO,
                        capture_output=True, text=True, timeout=460)
@@ -156,24 +159,32 @@ def test_can_e2e_report_into_dev_full_fails_loudly_and_stays_a_device(run):
     assert e["state"] == "DONE" and int(e["played_crc"], 16) == hdr["joint_crc"][0]
 
 
-def motor_model(volts, ks, period=1e-3):
-    """The DC motor of scara-drive --motor: R 2 ohm, L 2 mH, K 0.05, J 2e-5, b 1e-5, 4096
-    counts/rev, explicit Euler in 50 us steps; (amps, counts) at the ticks ks."""
-    R, L, K, J, B, h = 2.0, 2e-3, 0.05, 2e-5, 1e-5, 50e-6
-    i = w = rad = 0.0
-    out_i, out_c = {}, {}
+def plant_model(volts, ks, period=1e-3):
+    """The joint behind the logged run (e2e_scenario.sh LOG_PLANT, scara-drive --plant
+    --encoder-cpr 4096: firmware/port/linux/sim_plant.c), integrated again here the same way:
+    RK4, 20 steps a tick, from rest at 0; (amps, counts) at the ticks ks."""
+    J, Fv, R, L, Kt, Kb, N = 0.01, 0.01, 2.0, 0.002, 0.05, 0.05, 10.0
+    scale = 2.0 * math.pi / (4096 * N)
+    h = period / 20
+
+    def deriv(x, u):
+        tau = N * Kt * x[2] - Fv * x[1]  # Fs = G = 0
+        return (x[1], tau / J, (u - R * x[2] - Kb * N * x[1]) / L)
+
+    x = [0.0, 0.0, 0.0]
     want = set(int(k) for k in ks)
+    out = {}
     for k in range(int(max(ks)) + 1):
         if k in want:
-            out_i[k], out_c[k] = round(i * 1000) / 1000, round(rad * 4096 / 6.283185307179586)
-        v = volts[k]
-        for _ in range(int(round(period / h))):
-            di = (v - R * i - K * w) / L
-            dw = (K * i - B * w) / J
-            i += h * di
-            rad += h * w
-            w += h * dw
-    return np.array([out_i[int(k)] for k in ks]), np.array([out_c[int(k)] for k in ks])
+            out[k] = (round(x[2] * 1000) / 1000, math.floor(x[0] / scale))
+        u = volts[k]
+        for _ in range(20):
+            k1 = deriv(x, u)
+            k2 = deriv([x[i] + 0.5 * h * k1[i] for i in range(3)], u)
+            k3 = deriv([x[i] + 0.5 * h * k2[i] for i in range(3)], u)
+            k4 = deriv([x[i] + h * k3[i] for i in range(3)], u)
+            x = [x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]) for i in range(3)]
+    return np.array([out[int(k)][0] for k in ks]), np.array([out[int(k)][1] for k in ks])
 
 
 def test_can_e2e_logged_run_recorded_by_python_can_reads_into_arrays(run):
@@ -196,9 +207,9 @@ def test_can_e2e_logged_run_recorded_by_python_can_reads_into_arrays(run):
     # LogVolt is the applied sample (1 mV per LSB in this table): exact
     assert np.array_equal(np.round(j["volts"] * 1000).astype(int), cols[0][k].astype(int))
     np.testing.assert_allclose(j["t"], k * 1e-3)
-    # the sim-drive's --motor model (firmware/port/linux/main.c), restated: record k carries
-    # the state after samples 0..k-1 were each applied for one tick
-    amps, counts = motor_model(cols[0].astype(float) * 1e-3, k)
+    # the simulated joint, integrated again: record k carries the state after samples
+    # 0..k-1 were each applied for one tick (the encoder and the current of the drive's port)
+    amps, counts = plant_model(cols[0].astype(float) * 1e-3, k)
     assert np.max(np.abs(j["amps"] - amps)) <= 0.0011  # 1 mA fields, rounded twice
     assert np.max(np.abs(j["counts"] - j["counts"][0] - (counts - counts[0]))) <= 1
     assert np.ptp(j["counts"]) > 100
@@ -221,3 +232,59 @@ def test_can_e2e_python_can_logger_writes_asc_and_logconvert_blf(run, ext):
     assert len(msgs) > 100
     ids = {m.frame_id for m in scara_can.load_dbc().messages}
     assert all(m.arbitration_id in ids for m in msgs if not m.is_error_frame)
+
+
+# ---- version 2: closed loop against simulated joints (scenario step 4) -----------------------
+
+# 1 mrad: the drives' plants are decoupled single joints (tests/can/plant_args.py) while the
+# feed-forward carries the arm's coupling torques, a model error the loop has to correct;
+# measured 1.5e-4 (joint 1) and 3.5e-4 rad (joint 2) under QEMU. Open loop the same table
+# leaves such a plant centimetres off within a second.
+V2_TRACK_TOL = 1e-3
+
+
+def v2_table(run):
+    return vtab.decode_vtab((run / "v2plan" / "table.vtab").read_bytes())
+
+
+def test_can_e2e_v2_table_uploads_and_plays_with_done_crcs_equal_table(run):
+    assert rc(run, "stream_v2") == 0, (run / "stream_v2.err").read_text()[-2000:]
+    hdr, _ = v2_table(run)
+    assert hdr["version"] == 2
+    rep = json.loads((run / "stream_v2.json").read_text())
+    for nd in rep["nodes"]:  # "joint" is 1-based, as in every program
+        assert nd["played_crc"] == nd["table_crc"] == hdr["joint_crc"][nd["joint"] - 1]
+    for node in (1, 2):
+        assert rc(run, f"drive_v2_{node}") == 0
+        e = end_line(run / f"drive_v2_{node}.log")
+        # after DONE the drive holds the last reference: still RUNNING, no fault
+        assert e["state"] == "RUNNING" and e["fault"] == "0x0000"
+        assert int(e["k"]) == hdr["n_samples"]
+        assert int(e["played_crc"], 16) == hdr["joint_crc"][node - 1]
+
+
+@pytest.mark.parametrize("node", [1, 2])
+def test_can_e2e_v2_loop_closes_on_the_simulated_encoder(run, node):
+    hdr, samples = v2_table(run)
+    j = node - 1
+    lp = hdr["loop"][j]
+    lsb = lp["q_lsb_p"] * 1e-12
+    ref = np.concatenate(([lp["q0"]], hdr["q"][j])) * lsb  # r[k]: the reference at tick k
+    ks, qs = [], []
+    applied = {}
+    for line in (run / f"drive_v2_{node}.log").read_text().splitlines():
+        p = line.split()
+        if p[0] == "P":
+            ks.append(int(p[2]))
+            qs.append(float(p[3]))
+        elif p[0] == "O" and p[2] == "RUNNING":
+            applied.setdefault(int(p[3]), int(p[4]))
+    ks, qs = np.array(ks), np.array(qs)
+    assert ks.max() == hdr["n_samples"] and np.all(np.diff(ks) >= 0)
+    err = np.abs(qs - ref[ks])
+    print(f"\njoint {node}: largest tracking error {err.max():.3g} rad over {len(ks)} ticks")
+    assert err.max() <= V2_TRACK_TOL
+    # the loop acts: the applied voltages are not the feed-forward alone
+    ff = samples[j]
+    differ = sum(1 for k, s in applied.items() if k < hdr["n_samples"] and s != ff[k])
+    assert differ > hdr["n_samples"] // 2

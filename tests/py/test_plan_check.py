@@ -61,6 +61,33 @@ def test_shipped_task_plans_and_passes_the_check(task_file, planned):
     assert limits, "no limit was checked"
 
 
+CORPUS_GOOD = sorted((ROOT / "tests" / "data" / "tasks" / "good").glob("*.json"))
+
+
+@pytest.mark.parametrize("task_file", CORPUS_GOOD, ids=lambda p: p.stem)
+def test_corpus_task_plans_and_passes_the_check(task_file, tmp_path):
+    """Every valid task of the corpus plans (its checks passing: exit 0) and its outputs pass
+    the independent check, whatever the method and settings it asks for."""
+    outdir = tmp_path / "out"
+    proc = run_plan(task_file, outdir)
+    assert proc.returncode == CLI_OK, f"{task_file.name}: exit {proc.returncode}: {proc.stderr}"
+    assert_passes(task_file, outdir)
+
+
+def test_slow_table_gets_the_fastest_loop_its_rate_allows(tmp_path):
+    """planner_bounds plays at table_dt = 0.1 s: the default 30 Hz crossover is beyond what a
+    10 Hz loop can have (the gain rule wants it below a fifth of Nyquist, 1 Hz here), so the
+    version-2 table gets a slower loop instead of a refusal, and plan.json says which."""
+    task_file = ROOT / "tests" / "data" / "tasks" / "good" / "planner_bounds.json"
+    proc = run_plan(task_file, tmp_path)
+    assert proc.returncode == CLI_OK, proc.stderr
+    table = json.loads((tmp_path / "plan.json").read_text())["table"]
+    assert table["version"] == 2
+    nyquist = 0.5 / table["period_s"]
+    for loop in table["loop"]:
+        assert 0 < loop["bandwidth_hz"] < nyquist / 5, loop
+
+
 def test_thesis_method_plans_passes_and_is_slower_than_auto(planned):
     task = TASK_DIR / "thesis_spiral.json"
     thesis = planned("thesis_spiral", "--method", "thesis")
@@ -200,7 +227,9 @@ def write_synthetic_plan(task_file, outdir, tf, dense_factor=10):
     dense = task.planner.grid * dense_factor
     _, d = evaluate(tf * np.arange(dense + 1) / dense)
     lo, hi = task.limits.q_min, task.limits.q_max
-    limits = {"U": task.motors.U_max, "I": task.motors.I_max, "dI": task.motors.dI_max,
+    # the limits a plan meets: U and I less the headroom left to the drive's loop
+    limits = {"U": task.motors.U_max * (1 - task.planner.u_headroom),
+              "I": task.motors.I_max * (1 - task.planner.i_headroom), "dI": task.motors.dI_max,
               "qd": task.limits.qd_max, "qdd": task.limits.qdd_max, "qddd": task.limits.qddd_max,
               "q": 0.5 * (hi - lo), "I_rms": task.motors.I_rms_max}
     peaks = {k: np.max(np.abs(d[k]), axis=0) for k in ("U", "I", "dI", "qd", "qdd", "qddd", "q")}

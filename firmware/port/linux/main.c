@@ -1,6 +1,7 @@
 /* scara-drive: the drive core on Linux ("sim-drive"): SocketCAN raw socket + timerfd.
  *
- *   scara-drive --node N --if vcan0 [--log FILE] [--joint J] [--period-us 1000] [--motor]
+ *   scara-drive --node N --if vcan0 [--log FILE] [--joint J] [--period-us 1000]
+ *               [--plant SPEC [--encoder-cpr N]]
  *               [--tick-slack-us 500] [--hb-timeout-ms 60] [--exit-on-done] [--rt] [--quiet]
  *
  * One process is one drive: it plays its joint of an uploaded table on its own 1 kHz timerfd
@@ -36,6 +37,7 @@
 #include "scara_drive.h"
 #include "scara_proto.h"
 #include "scara_socketcan.h"
+#include "sim_plant.h"
 
 typedef struct
 {
@@ -45,47 +47,9 @@ typedef struct
     scara_drive_t *drv;
     uint32_t period_us;
     uint64_t tx_busy;
-    bool motor;    /* --motor: the DC motor model below is on the output */
-    double volts;  /* applied now */
-    double amps, rad_s, rad;
+    sim_plant_t plant; /* --plant: a simulated joint behind the encoder */
+    int has_plant;
 } port_ctx_t;
-
-/* --motor: a small DC motor on the output, so that the drive's log records carry a plausible
- * encoder position and current (the sim-drive has no hardware). Armature R = 2 ohm,
- * L = 2 mH, Kt = Kb = 0.05 N m/A; rotor J = 2e-5 kg m^2, viscous b = 1e-5 N m s; encoder
- * 4096 counts per revolution. Integrated with explicit Euler in 50 us steps (the electrical
- * time constant is 1 ms). */
-#define MOTOR_R 2.0
-#define MOTOR_L 2e-3
-#define MOTOR_K 0.05
-#define MOTOR_J 2e-5
-#define MOTOR_B 1e-5
-#define MOTOR_COUNTS_PER_RAD (4096.0 / 6.283185307179586)
-#define MOTOR_STEP_S 50e-6
-
-static void motor_advance(port_ctx_t *c, double dt)
-{
-    for (double t = 0.0; t < dt - 1e-12; t += MOTOR_STEP_S) {
-        const double h = dt - t < MOTOR_STEP_S ? dt - t : MOTOR_STEP_S;
-        const double di = (c->volts - MOTOR_R * c->amps - MOTOR_K * c->rad_s) / MOTOR_L;
-        const double dw = (MOTOR_K * c->amps - MOTOR_B * c->rad_s) / MOTOR_J;
-        c->amps += h * di;
-        c->rad += h * c->rad_s;
-        c->rad_s += h * dw;
-    }
-}
-
-static int32_t p_encoder(void *user)
-{
-    const port_ctx_t *c = user;
-    return (int32_t)lround(fmod(c->rad * MOTOR_COUNTS_PER_RAD, 2147483648.0));
-}
-
-static int32_t p_current(void *user)
-{
-    const port_ctx_t *c = user;
-    return (int32_t)lround(c->amps * 1000.0);
-}
 
 static volatile sig_atomic_t stop_flag;
 static scara_drive_t drive; /* the one drive of this process (a .bss object, as on the MCU) */
@@ -119,12 +83,39 @@ static bool p_send(void *user, const scara_frame_t *f)
 static void p_output(void *user, int16_t sample, int32_t uv)
 {
     port_ctx_t *c = user;
-    c->volts = (double)uv * 1e-6;
+    if (c->has_plant && scara_drive_state(c->drv) == SCARA_DRV_RUNNING) {
+        /* a tick: the plant has run one period under the previous voltage; then the new one */
+        if (!c->plant.started) {
+            const scara_drive_loop_t *l = scara_drive_loop(c->drv);
+            sim_plant_start(&c->plant, l != NULL ? (double)l->q0 * (double)l->q_lsb : 0.0);
+        } else {
+            sim_plant_step(&c->plant, (double)c->period_us * 1e-6);
+        }
+        c->plant.u = (double)uv * 1e-6;
+    }
     if (c->log != NULL) {
         fprintf(c->log, "O %" PRIu64 " %s %" PRIu32 " %d %" PRId32 "\n", mono_us(),
                 scara_drive_state_str(scara_drive_state(c->drv)), scara_drive_index(c->drv),
                 (int)sample, uv);
     }
+}
+
+static bool p_encoder(void *user, int32_t *counts)
+{
+    port_ctx_t *c = user;
+    *counts = sim_plant_counts(&c->plant);
+    if (c->log != NULL) {
+        fprintf(c->log, "P %" PRIu64 " %" PRIu32 " %.12g %" PRId32 "\n", mono_us(),
+                scara_drive_index(c->drv), c->plant.q, *counts);
+    }
+    return true;
+}
+
+/* The plant's armature current, for the drive's log records (mA). */
+static int32_t p_current(void *user)
+{
+    const port_ctx_t *c = user;
+    return (int32_t)lround(c->plant.i * 1000.0);
 }
 
 static void p_align(void *user, uint32_t t_us)
@@ -219,7 +210,9 @@ int main(int argc, char **argv)
                                 CLI_INTERRUPTED, -1};
     long node = 0, joint = 0, period = 1000, slack = -1, hb_ms = 60;
     const char *ifname = NULL, *log_path = NULL;
-    int exit_on_done = 0, quiet = 0, rt = 0, motor = 0;
+    const char *plant_spec = NULL;
+    long cpr = 16384;
+    int exit_on_done = 0, quiet = 0, rt = 0;
     const cli_opt_t opts[] = {
         {"node", 0, CLI_ARG_INT, "N", "CAN node id", &node, 1, SCARA_PROTO_MAX_NODE, 0, NULL, 1,
          NULL},
@@ -234,8 +227,12 @@ int main(int argc, char **argv)
          0, 10000000, 0, NULL, 0, NULL},
         {"hb-timeout-ms", 0, CLI_ARG_INT, "MS", "host heartbeat silence that faults a run (60)",
          &hb_ms, 1, 60000, 0, NULL, 0, NULL},
-        {"motor", 0, CLI_ARG_FLAG, NULL, "a DC motor model on the output, for log records",
-         &motor, 0, 0, 0, NULL, 0, NULL},
+        {"plant", 0, CLI_ARG_STRING, "SPEC",
+         "a simulated joint behind the encoder (sim_plant.h):\nJ=..,Fv=..,Fs=..,eps=..,R=..,L=..,"
+         "Kt=..,Kb=..,N=..,G=..; its position is\nlogged as 'P t k q counts' lines, its current "
+         "goes in\nlog records", &plant_spec, 0, 0, 0, NULL, 0, NULL},
+        {"encoder-cpr", 0, CLI_ARG_INT, "N", "the plant's encoder counts per motor turn (16384)",
+         &cpr, 1, 0x7FFFFFFF, 0, NULL, 0, NULL},
         {"exit-on-done", 0, CLI_ARG_FLAG, NULL, "exit after DONE or a fault", &exit_on_done, 0, 0,
          0, NULL, 0, NULL},
         {"rt", 0, CLI_ARG_FLAG, NULL, "real-time priority for the tick loop (best effort)", &rt,
@@ -269,6 +266,15 @@ int main(int argc, char **argv)
     ctx.drv = &drive;
     ctx.can.fd = -1;
     ctx.tfd = -1;
+    if (plant_spec != NULL) {
+        char perr[256];
+        if (cpr < 1 || cpr > 0x7FFFFFFFL ||
+            sim_plant_parse(plant_spec, (uint32_t)cpr, &ctx.plant, perr, sizeof perr) != 0) {
+            fprintf(stderr, "scara-drive: %s\n", perr);
+            return CLI_USAGE;
+        }
+        ctx.has_plant = 1;
+    }
     if (open_can(&ctx, ifname, (uint8_t)node) != 0) {
         goto out;
     }
@@ -305,19 +311,20 @@ int main(int argc, char **argv)
             perror("scara-drive: SCHED_FIFO (continuing without)");
         }
     }
-    scara_drive_port_t port = {&ctx, p_now, p_send, p_output, p_align};
+    scara_drive_port_t port = {.user = &ctx, .now_us = p_now, .send = p_send, .output = p_output,
+                               .align_tick = p_align, .encoder = ctx.has_plant ? p_encoder : NULL,
+                               .counts_per_rev = (uint32_t)cpr, .gear = (float)ctx.plant.n};
     if (!scara_drive_init(&drive, &cfg, &port)) {
         fprintf(stderr, "scara-drive: bad configuration\n");
         rc = CLI_INTERNAL;
         goto out;
     }
-    if (motor) {
-        const scara_drive_sensors_t sensors = {p_encoder, p_current};
-        ctx.motor = true;
-        scara_drive_set_sensors(&drive, &sensors);
+    if (ctx.has_plant) {
+        const scara_drive_sensors_t sensors = {p_current};
+        scara_drive_set_sensors(&drive, &sensors); /* the plant's current in log records */
     }
     if (!quiet) {
-        fprintf(stderr, "scara-drive: node %ld joint %u on %s, tick %ld us\n", node, cfg.joint,
+        fprintf(stderr, "scara-drive: node %ld joint %u on %s, tick %ld us\n", node, cfg.joint + 1u,
                 ifname, period);
     }
     rc = CLI_OK;
@@ -337,16 +344,14 @@ int main(int argc, char **argv)
             uint64_t n = 0;
             if (read(ctx.tfd, &n, sizeof n) == (ssize_t)sizeof n) {
                 for (uint64_t i = 0; i < n && i < 1000u; i++) {
-                    if (ctx.motor) {
-                        motor_advance(&ctx, (double)cfg.period_us * 1e-6);
-                    }
                     scara_drive_tick(&drive);
                 }
             }
         }
         if (exit_on_done) {
             const scara_drive_state_t st = scara_drive_state(&drive);
-            if ((st == SCARA_DRV_DONE || st == SCARA_DRV_FAULT) && end_at == 0u) {
+            if ((st == SCARA_DRV_DONE || st == SCARA_DRV_FAULT || scara_drive_holding(&drive)) &&
+                end_at == 0u) {
                 end_at = mono_us() + 200000u; /* let DONE/EMCY and heartbeats go out */
             }
             if (end_at != 0u && mono_us() >= end_at) {

@@ -1,0 +1,235 @@
+/* plan_internal.h (private to lib/plan): the planner's working state and the functions its
+ * files share. The public contract is scara_plan.h; nothing here is installed.
+ *
+ *   plan_bspline.c   B-spline spans and basis functions
+ *   plan_profile.c   the two profile forms: P7, the phase map, time tables, evaluation
+ *   plan_limits.c    limit kinds, bounds, values
+ *   plan_problem.c   the NLP SLSQP sees: evaluation, constraints, objective, screening
+ *   plan_setup.c     settings, path analysis, static feasibility, grids, knots, start shape
+ *   plan_check.c     the dense check, the table, the held-table check
+ *   plan_phase.c     the phase-plane start of the auto method
+ *   plan_path.c      the path analysis and the static check (public, shared with the CLIs)
+ *   plan_gap.c       the gap to the K -> infinity extrapolation
+ *   plan_solve.c     SLSQP rounds and scara_plan_solve
+ */
+#ifndef PLAN_INTERNAL_H
+#define PLAN_INTERNAL_H
+
+#include <nlopt.h>
+
+#include "scara_plan.h"
+#include "scara_proj.h"
+
+#define PLAN_MAX_P 21u    /* highest B-spline degree (thesis degree up to 20) */
+#define PLAN_ORDERS 4u    /* gamma and three derivatives */
+#define PLAN_AUTO_DEGREE 5u
+#define PLAN_BINDING 0.99 /* a limit "binds" where |value| >= 99 % of it */
+#define PLAN_V_MIN 1e-6 /* phase: lower bound of v's coefficients (v > 0 on [0, 1]) */
+#define PLAN_SELECT_FRACTION 0.3 /* a block enters a solve when its value reaches 30 % of the limit */
+#ifndef PLAN_BLOCKS_PER_COEF
+#define PLAN_BLOCKS_PER_COEF 2u /* auto: constraint blocks per coefficient (the largest value of each) */
+#endif
+/* phase form: SLSQP starts its quasi-Newton matrix at the identity; with tf of a few seconds
+ * and gradients of order tf / K per coefficient its first steps would be K times too short, so
+ * its objective is tf scaled to this at each run's start */
+#define PLAN_F_SCALE 100.0
+
+/* ---- B-splines (plan_bspline.c) ---- */
+
+unsigned plan_find_span(unsigned n_coef, unsigned p, const double *knots, double s);
+/* ders[k][j] = d^k N_{span-p+j} / ds^k, k < PLAN_ORDERS (The NURBS Book, A2.3). */
+void plan_basis_ders(unsigned span, unsigned p, const double *knots, double s,
+                     double ders[PLAN_ORDERS][PLAN_MAX_P + 1]);
+/* Values only (A2.2). */
+void plan_basis_vals(unsigned span, unsigned p, const double *knots, double s, double n[PLAN_MAX_P + 1]);
+
+/* ---- profiles (plan_profile.c) ---- */
+
+/* The 7th-order smoothstep P7 and its three derivatives. */
+void plan_p7(double xi, double out[4]);
+/* (gamma, gamma_d, gamma_dd, gamma_ddd) from P7 at xi and xi_dot = w with w', w''; d (may be
+ * NULL) receives d x_k / d(w, w', w'')_i. */
+void plan_phase_x(double gamma_f, const double p[4], double w, double w1, double w2, double x[4],
+                  double d[4][3]);
+/* w, w', w'' of a phase profile at xi; w alone. */
+void plan_profile_w(const scara_profile_t *prof, double xi, double w[3]);
+double plan_profile_w0(const scara_profile_t *prof, double xi);
+/* Fill t_sub / xi_sub and tf of a phase profile. */
+void plan_phase_times(scara_profile_t *prof);
+
+/* ---- limits (plan_limits.c) ---- */
+
+/* bound and centre of each limit (bound = SCARA_NO_LIMIT when not enforced) */
+typedef struct
+{
+    double bound[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
+    double centre[SCARA_MAX_JOINTS];
+} plan_limits_t;
+
+void plan_problem_limits(const scara_plan_problem_t *pr, plan_limits_t *lim);
+/* The value a limit applies to, centred so that the limit reads |v| <= bound. */
+double plan_limit_value(const scara_sample_t *smp, scara_limit_kind_t kind, unsigned j, double centre);
+const scara_real_t *plan_limit_grad(const scara_sample_grad_t *g, scara_limit_kind_t kind, unsigned j);
+
+/* ---- the problem (plan_problem.c) ---- */
+
+typedef struct
+{
+    scara_limit_kind_t kind;
+    unsigned joint;
+} plan_group_t;
+
+/* dI's bound times factor on [xi0, xi1] (where the held table needs a lower smooth dI). */
+#define PLAN_MAX_CAPS 128u
+typedef struct
+{
+    unsigned joint;
+    double xi0, xi1, factor;
+} plan_cap_t; /* |v| <= bound for one limit of one joint */
+
+#define PLAN_MAX_GROUPS (SCARA_LIM_COUNT * SCARA_MAX_JOINTS)
+
+typedef struct
+{
+    const scara_plan_problem_t *pr;
+    const scara_plan_settings_t *opts;
+    scara_plan_result_t *res;
+    scara_jpath_t jpath;
+    plan_limits_t lim;
+    double tighten[SCARA_LIM_COUNT][SCARA_MAX_JOINTS]; /* effective bound = bound * tighten */
+    /* basis */
+    unsigned p, n_coef, n_free;
+    unsigned lo; /* coefficients fixed at the start: 1 (auto) or min_power (thesis) */
+    unsigned hi; /* coefficients fixed at the end: 0 (auto) or 4 (thesis) */
+    int phase;   /* auto: xi_dot = sqrt(v(xi)) / (z t_scale), gamma = gamma_f P7(xi); thesis: gamma(t / tf) */
+    double (*pv)[4]; /* phase: P7 and its three derivatives at every grid point */
+    double knots[SCARA_PLAN_MAX_KNOTS];
+    double coef[SCARA_PLAN_MAX_COEF]; /* current coefficients in units of gamma_f */
+    double gamma_f, t_scale;
+    double z_fixed;  /* phase: z during an SLSQP run, which sees the coefficients only */
+    double *x_full;  /* phase: the run's point with z appended (n_free + 1) */
+    double *g_full;  /* phase: gradients with the z column, m x (n_free + 1) */
+    double f_scale;  /* phase: SLSQP's objective is tf * f_scale (PLAN_F_SCALE at a run's start) */
+    /* grid: points s_m = m / grid, m = 0..grid, and their basis */
+    unsigned grid, n_pts;
+    unsigned *span;
+    double *ders;   /* n_pts x PLAN_ORDERS x (p + 1) */
+    double *weight; /* trapezoid weights for the RMS integral, sum 1 */
+    /* constraint layout */
+    unsigned n_groups, block, n_blocks, n_rms, n_con;
+    plan_group_t groups[PLAN_MAX_GROUPS];
+    unsigned rms_joint[SCARA_MAX_JOINTS];
+    /* phase form: the model projected on the path at the grid's gammas (gamma = gamma_f P7(xi)
+     * is fixed per grid point), one table per grid size used so far */
+    scara_proj_model_t pm;
+    scara_proj_point_t *proj;
+    struct
+    {
+        unsigned grid;
+        scara_proj_point_t *pts;
+    } proj_cache[2];
+    /* per-point results of the last evaluation */
+    scara_sample_t *smp;
+    scara_sample_grad_t *grad;
+    double (*xs)[4];
+    scara_status_t eval_status;
+    double eval_fail_gamma;
+    double *x_cached;
+    int cache_valid;
+    unsigned evals;
+    unsigned round;
+    /* the iterate with the smallest tf * (1 + violation) seen in this round: SLSQP's own best
+     * is only what met the constraints to its tolerance */
+    double *cand;
+    double cand_score;
+    /* screening: the (group, block) pairs given to SLSQP, those within reach of their limit at
+     * the start of a solve; all of them when select_all is set */
+    unsigned *sel, n_sel, n_pairs;
+    double *di_local[SCARA_MAX_JOINTS]; /* per grid point: factor on dI's bound (held-table caps) */
+    unsigned n_caps;
+    plan_cap_t caps[PLAN_MAX_CAPS];     /* those caps in xi (every grid applies them) */
+    unsigned char *mask; /* pairs selected so far in this solve round (they stay selected) */
+    int select_all;
+} plan_t;
+
+/* w = sqrt(v), w', w'' from v, v', v'' (phase form); jac (may be NULL): d(w, w', w'') / d(v, v', v''). */
+void plan_w_from_v(const double v[3], double w[3], double jac[3][3]);
+/* Phase form: w, w', w'' at grid point m from the current coefficients (jac as plan_w_from_v). */
+void plan_phase_w(const plan_t *pb, unsigned m, double w[3], double jac[3][3]);
+/* (gamma, gamma_d, gamma_dd, gamma_ddd) at grid point m for the current coefficients and tf. */
+void plan_point_x(const plan_t *pb, unsigned m, double tf, double out[4]);
+/* out += w * d(quantity)/dx, from its partials g by (gamma, gamma_d, gamma_dd, gamma_ddd) at grid
+ * point m (the phase form's out has the coefficients only). */
+void plan_chain(const plan_t *pb, unsigned m, double tf, const scara_real_t g[4], double w, double *out);
+/* ... and at grid point m (dI may be capped locally, where the held table needs it). */
+double plan_point_bound(const plan_t *pb, scara_limit_kind_t kind, unsigned j, unsigned m);
+/* The bound a limit is held to now (with the tightening of earlier rounds). */
+double plan_bound(const plan_t *pb, scara_limit_kind_t kind, unsigned j);
+/* Decision vector: free coefficients (in units of gamma_f), then z = tf / t_scale. */
+void plan_set_coef(plan_t *pb, const double *x);
+void plan_constraints(unsigned m_con, double *result, unsigned n, const double *x, double *grad, void *data);
+double plan_objective(unsigned n, const double *x, double *grad, void *data);
+/* tf in units of t_scale. */
+double plan_motion_time(plan_t *pb, const double *x);
+/* Largest violation on the current grid (values only, every block). */
+double plan_grid_violation(plan_t *pb, const double *x);
+/* Add to the selection the blocks whose value at x reaches PLAN_SELECT_FRACTION of the limit. */
+void plan_mark_blocks(plan_t *pb, const double *x);
+/* The blocks for the next solve; returns the constraint count SLSQP will see. */
+unsigned plan_select_blocks(plan_t *pb, const double *x);
+
+/* Record an SLSQP run in res->solves (x: its result, coefficients then z). */
+void plan_record_run(plan_t *pb, int code, unsigned evaluations, unsigned constraints, const double *x);
+
+/* ---- set-up (plan_setup.c) ---- */
+
+double plan_now_s(void);
+void plan_fail(scara_plan_result_t *res, scara_status_t st, double gamma, const char *fmt, ...)
+    __attribute__((format(printf, 4, 5)));
+scara_status_t plan_setup(plan_t *pb);
+void plan_free(plan_t *pb);
+/* (Re)build the constraint grid of `grid` intervals. */
+scara_status_t plan_set_grid(plan_t *pb, unsigned grid);
+void plan_adapt_knots(plan_t *pb, double *x);
+/* Least-squares fit of a phase B-spline on pb->knots to (xi[k], target[k]) with weights (NULL:
+ * 1): coefficients first..n_coef-1 free, the others kept from pb->coef; all n_coef in coef.
+ * 0 if the fit failed (memory, or a basis function without samples). */
+int plan_fit_spline(const plan_t *pb, unsigned n_samples, const double *xi, const double *target,
+                    const double *weight, unsigned first, double *coef);
+void plan_initial_shape(plan_t *pb);
+/* Smallest z >= z_lo at which the current shape meets every limit on the grid; INFINITY if
+ * even 2^24 z_lo does not. */
+double plan_feasible_z(plan_t *pb, double *x, double z_lo);
+
+/* ---- the phase-plane start (plan_phase.c) ---- */
+
+/* x (free coefficients, z) from the fastest second-order motion on the current grid, fitted by
+ * the phase B-spline (not yet stretched to feasibility). 0 if it cannot be had. */
+int plan_phase_start(plan_t *pb, double *x, unsigned stride);
+
+/* ---- checks (plan_check.c) ---- */
+
+/* The table boundaries where the held-table check found dI over its limit. */
+#define PLAN_MAX_HOLD_HITS 64u
+typedef struct
+{
+    unsigned n;
+    double t[PLAN_MAX_HOLD_HITS];
+    unsigned joint[PLAN_MAX_HOLD_HITS];
+    double excess[PLAN_MAX_HOLD_HITS]; /* rate / dI_max - 1 */
+} plan_hold_hits_t;
+
+void plan_profile_from(const plan_t *pb, const double *x, scara_profile_t *prof);
+/* Peaks, worst violation and binding spans of a profile on a grid of n intervals. */
+double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
+                        double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS], int record);
+/* The held-table current-rate check. */
+double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCARA_MAX_JOINTS],
+                       double peak[SCARA_MAX_JOINTS], plan_hold_hits_t *hits);
+/* Phase form: cap dI's bound locally (di_local) at the grid points near each hit, below the
+ * value x has there. */
+void plan_cap_di(plan_t *pb, const double *x, const plan_hold_hits_t *hits, double dt);
+/* Fill di_local of the current grid from the caps. */
+void plan_apply_caps(plan_t *pb);
+
+#endif /* PLAN_INTERNAL_H */

@@ -1,0 +1,289 @@
+/* plan_phase.c: the phase-plane start of the auto method.
+ *
+ * On the optimisation grid (gamma_m = gamma_f P7(xi_m)), with gamma_ddd set to 0, every limited
+ * quantity is affine in gamma_dd at a given gamma_d (scara_proj.h), so each limit bounds
+ * gamma_dd to an interval. The fastest motion under those second-order limits follows from
+ * the velocity-squared profile u = gamma_d^2 (Pham 2014; Verscheure et al. 2009): its upper
+ * bound (the maximum-velocity curve, where the interval closes), a forward pass at the
+ * largest gamma_dd and a backward pass at the smallest. That profile becomes xi_dot^2 =
+ * (gamma_d / (gamma_f P7'))^2, capped near both ends where it grows like 1/xi (there the
+ * third-order limits decide: gamma_dd cannot jump), and its square v is fitted in least squares
+ * by the degree-5 B-spline. The stretch in time that makes it feasible follows in the caller. */
+#include "plan_internal.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define END_CAP_INTERVALS 2.0 /* the cap near the ends reaches this many knot intervals in */
+#define U_TOL 1e-4            /* relative resolution of the maximum-velocity curve */
+#define START_PASSES 4u       /* profile and fit, with the limits lowered where the fit exceeds them */
+#define START_DONE 0.02       /* a fit within 2 % of every limit is kept as it is */
+
+/* The interval [lo, hi] of gamma_dd that meets every limit, each scaled by f, at grid point m
+ * moving at gd (gamma_ddd = 0; the joint range and the RMS are not in it). 0 if empty. */
+static int accel_bounds(const plan_t *pb, unsigned m, double gd, double f, double *lo, double *hi)
+{
+    scara_sample_t s0, s1;
+    scara_proj_eval(&pb->pm, &pb->proj[m], gd, 0.0, 0.0, &s0, NULL);
+    scara_proj_eval(&pb->pm, &pb->proj[m], gd, 1.0, 0.0, &s1, NULL);
+    double l = -INFINITY, h = INFINITY;
+    for (unsigned g = 0; g < pb->n_groups; ++g)
+    {
+        const scara_limit_kind_t kind = pb->groups[g].kind;
+        const unsigned j = pb->groups[g].joint;
+        if (kind == SCARA_LIM_Q)
+        {
+            continue;
+        }
+        const double b = f * plan_point_bound(pb, kind, j, m);
+        const double v0 = plan_limit_value(&s0, kind, j, 0.0);
+        const double a = plan_limit_value(&s1, kind, j, 0.0) - v0;
+        if (fabs(a) <= 1e-12 * (fabs(v0) + b))
+        {
+            if (fabs(v0) > b)
+            {
+                return 0;
+            }
+            continue;
+        }
+        double x0 = (-b - v0) / a, x1 = (b - v0) / a;
+        if (a < 0.0)
+        {
+            const double t = x0;
+            x0 = x1;
+            x1 = t;
+        }
+        l = fmax(l, x0);
+        h = fmin(h, x1);
+    }
+    *lo = l;
+    *hi = h;
+    return l <= h;
+}
+
+/* The largest u = gamma_d^2 at grid point m for which some gamma_dd meets every limit
+ * (bisection; the feasible speeds are taken to be an interval from rest). */
+static double max_velocity_sq(const plan_t *pb, unsigned m, double f, double u_guess)
+{
+    double lo, hi;
+    if (!accel_bounds(pb, m, 0.0, f, &lo, &hi))
+    {
+        return 0.0;
+    }
+    double u_lo = 0.0, u_hi = u_guess > 0.0 ? u_guess : 1.0;
+    while (accel_bounds(pb, m, sqrt(u_hi), f, &lo, &hi))
+    {
+        u_lo = u_hi;
+        u_hi *= 4.0;
+        if (u_hi > 1e12)
+        {
+            return u_hi;
+        }
+    }
+    while (u_hi - u_lo > U_TOL * u_hi)
+    {
+        const double mid = 0.5 * (u_lo + u_hi);
+        if (accel_bounds(pb, m, sqrt(mid), f, &lo, &hi))
+        {
+            u_lo = mid;
+        }
+        else
+        {
+            u_hi = mid;
+        }
+    }
+    return u_lo;
+}
+
+typedef struct
+{
+    unsigned n;            /* points of the pass: every stride-th grid point and the last */
+    unsigned *pt;          /* their grid indices */
+    double *s, *xi, *u, *mvc, *target, *f, *r;
+} pass_t;
+
+/* The velocity-squared profile under the limits scaled by f: the maximum-velocity curve, then
+ * forward at the largest acceleration and backward at the smallest, both under the curve. */
+static void topp(const plan_t *pb, pass_t *ps)
+{
+    const unsigned n = ps->n;
+    double guess = 1.0;
+    for (unsigned k = 0; k < n; ++k)
+    {
+        ps->mvc[k] = max_velocity_sq(pb, ps->pt[k], ps->f[k], guess);
+        guess = ps->mvc[k] > 0.0 ? ps->mvc[k] : guess;
+    }
+    ps->u[0] = 0.0;
+    for (unsigned k = 0; k + 1 < n; ++k)
+    {
+        double lo, hi;
+        const double ds = ps->s[k + 1] - ps->s[k];
+        const double acc = accel_bounds(pb, ps->pt[k], sqrt(ps->u[k]), ps->f[k], &lo, &hi) ? hi : 0.0;
+        ps->u[k + 1] = fmin(ps->mvc[k + 1], fmax(0.0, ps->u[k] + 2.0 * ds * acc));
+    }
+    ps->u[n - 1] = 0.0;
+    for (unsigned k = n - 1; k-- > 0;)
+    {
+        double lo, hi;
+        const double ds = ps->s[k + 1] - ps->s[k];
+        const double dec = accel_bounds(pb, ps->pt[k + 1], sqrt(ps->u[k + 1]), ps->f[k + 1], &lo, &hi) ? lo : 0.0;
+        ps->u[k] = fmin(ps->u[k], fmax(0.0, ps->u[k + 1] - 2.0 * ds * dec));
+    }
+}
+
+/* v = xi_dot^2 = (gamma_d / (gamma_f P7'))^2 of the profile, capped near the ends (a ramp
+ * from a quarter of the value END_CAP_INTERVALS knot intervals in), fitted by the B-spline into
+ * coef. 0 if degenerate. */
+static int fit_profile(plan_t *pb, pass_t *ps, double *coef)
+{
+    const unsigned n = ps->n;
+    const double xc = END_CAP_INTERVALS / (double)(pb->n_coef - pb->p);
+    unsigned kc = 0;
+    while (kc < n && ps->xi[kc] < xc)
+    {
+        ++kc;
+    }
+    double peak = 0.0;
+    for (unsigned k = 0; k < n; ++k)
+    {
+        const double dp = pb->gamma_f * pb->pv[ps->pt[k]][1];
+        ps->target[k] = dp > 0.0 ? ps->u[k] / (dp * dp) : 0.0;
+        peak = fmax(peak, ps->target[k]);
+    }
+    if (!(peak > 0.0) || kc == 0 || 2 * kc >= n)
+    {
+        return 0;
+    }
+    const double v_start = ps->target[kc], v_end = ps->target[n - 1 - kc];
+    for (unsigned k = 0; k < kc; ++k)
+    {
+        const double r = ps->xi[k] / xc;
+        ps->target[k] = v_start * (0.25 + 0.75 * r);
+        ps->target[n - 1 - k] = v_end * (0.25 + 0.75 * r);
+    }
+    return plan_fit_spline(pb, n, ps->xi, ps->target, NULL, 0, coef) && coef[0] > 0.0;
+}
+
+/* x (coefficients, z) from fitted coefficients: v in units of its first one, z carrying that
+ * scale (xi_dot = sqrt(v) / (z t_scale)). */
+static void to_decision(plan_t *pb, const double *coef, double *x)
+{
+    const double c0 = coef[0];
+    for (unsigned i = 0; i < pb->n_coef; ++i)
+    {
+        pb->coef[i] = fmax(coef[i] / c0, PLAN_V_MIN);
+    }
+    for (unsigned i = 0; i < pb->n_free; ++i)
+    {
+        x[i] = pb->coef[pb->lo + i];
+    }
+    x[pb->n_free] = 1.0 / (sqrt(c0) * pb->t_scale);
+}
+
+/* Largest |value| / bound of x over the limits at each pass point, into ps->r; the maximum. */
+static double ratios(plan_t *pb, pass_t *ps, const double *x)
+{
+    plan_set_coef(pb, x);
+    const double tf = x[pb->n_free] * pb->t_scale;
+    double worst = 0.0;
+    for (unsigned k = 0; k < ps->n; ++k)
+    {
+        const unsigned m = ps->pt[k];
+        double xm[4];
+        scara_sample_t smp;
+        plan_point_x(pb, m, tf, xm);
+        scara_proj_eval(&pb->pm, &pb->proj[m], xm[1], xm[2], xm[3], &smp, NULL);
+        ps->r[k] = 0.0;
+        for (unsigned g = 0; g < pb->n_groups; ++g)
+        {
+            const scara_limit_kind_t kind = pb->groups[g].kind;
+            const unsigned j = pb->groups[g].joint;
+            if (kind != SCARA_LIM_Q)
+            {
+                ps->r[k] = fmax(ps->r[k], fabs(plan_limit_value(&smp, kind, j, 0.0)) / plan_point_bound(pb, kind, j, m));
+            }
+        }
+        worst = fmax(worst, ps->r[k]);
+    }
+    return worst;
+}
+
+int plan_phase_start(plan_t *pb, double *x, unsigned stride)
+{
+    /* with joint speeds (and ranges) as the only limits nothing bounds the acceleration: the
+     * profile would jump to the speed limits at both ends, a useless start */
+    int bounded = 0;
+    for (unsigned g = 0; g < pb->n_groups; ++g)
+    {
+        bounded |= pb->groups[g].kind != SCARA_LIM_QD && pb->groups[g].kind != SCARA_LIM_Q;
+    }
+    if (!bounded)
+    {
+        return 0;
+    }
+    pass_t ps;
+    ps.n = (pb->n_pts - 1 + stride - 1) / stride + 1;
+    double *mem = malloc(sizeof(double) * 7 * ps.n);
+    ps.pt = malloc(sizeof(unsigned) * ps.n);
+    if (mem == NULL || ps.pt == NULL)
+    {
+        free(mem);
+        free(ps.pt);
+        return 0;
+    }
+    ps.s = mem;
+    ps.xi = mem + ps.n;
+    ps.u = mem + 2 * ps.n;
+    ps.mvc = mem + 3 * ps.n;
+    ps.target = mem + 4 * ps.n;
+    ps.f = mem + 5 * ps.n;
+    ps.r = mem + 6 * ps.n;
+    for (unsigned k = 0; k < ps.n; ++k)
+    {
+        ps.pt[k] = k + 1 < ps.n ? k * stride : pb->n_pts - 1;
+        ps.s[k] = pb->gamma_f * pb->pv[ps.pt[k]][0];
+        ps.xi[k] = (double)ps.pt[k] / (double)pb->grid;
+        ps.f[k] = 1.0;
+    }
+    /* the smooth fit overshoots the profile near its corners (where the limiting acceleration
+     * switches) and ignores gamma_ddd: lower the limits locally by what the fit exceeds, over a
+     * knot interval around it, and again */
+    const unsigned half = (unsigned)ceil((double)pb->grid / (double)(pb->n_coef - pb->p) / stride);
+    double coef[SCARA_PLAN_MAX_COEF];
+    int ok = 0;
+    for (unsigned it = 0; it < START_PASSES; ++it)
+    {
+        topp(pb, &ps);
+        if (!fit_profile(pb, &ps, coef))
+        {
+            break;
+        }
+        ok = 1;
+        to_decision(pb, coef, x);
+        const double worst = ratios(pb, &ps, x);
+        if (worst <= 1.0 + START_DONE || it + 1 == START_PASSES)
+        {
+            break;
+        }
+        for (unsigned k = 0; k < ps.n; ++k)
+        {
+            double need = 1.0;
+            const unsigned k0 = k > half ? k - half : 0, k1 = k + half < ps.n ? k + half : ps.n - 1;
+            for (unsigned q = k0; q <= k1; ++q)
+            {
+                need = fmax(need, ps.r[q]);
+            }
+            /* a third-order excess r needs the speed lower by r^(1/3), the second-order limits
+             * the profile follows by r^(2/3): the milder of the two for a first try */
+            ps.target[k] = ps.f[k] / pow(need, 2.0 / 3.0); /* scratch: the new factors */
+        }
+        for (unsigned k = 0; k < ps.n; ++k)
+        {
+            ps.f[k] = fmax(ps.target[k], 0.2);
+        }
+    }
+    free(mem);
+    free(ps.pt);
+    return ok;
+}
