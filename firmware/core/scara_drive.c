@@ -585,7 +585,15 @@ static bool loop_update(scara_drive_t *d, float r, float u_ff_next)
     return true;
 }
 
-static void log_tick(scara_drive_t *d, uint32_t k_applied, bool running);
+static void log_emit(scara_drive_t *d, uint32_t k_applied, bool running);
+
+/* Logging off costs one test per tick: the record itself is built out of line. */
+static inline void log_tick(scara_drive_t *d, uint32_t k_applied, bool running)
+{
+    if (d->log_decimation != 0u) {
+        log_emit(d, k_applied, running);
+    }
+}
 
 /* One RUNNING tick of a version-2 table (sample k, or the hold after the end). */
 static void play_loop(scara_drive_t *d, uint32_t t)
@@ -824,10 +832,10 @@ static int32_t log_counts(const scara_drive_t *d)
 /* One LOG record at this tick if it is due: in RUNNING for every log_decimation-th sample
  * (LogSeq counts those samples, so a record names the sample it was taken with); outside
  * RUNNING (log_always) every log_decimation-th tick. */
-static void log_tick(scara_drive_t *d, uint32_t k_applied, bool running)
+static void log_emit(scara_drive_t *d, uint32_t k_applied, bool running)
 {
     const uint32_t n = running ? k_applied : d->log_ticks++;
-    if (d->log_decimation == 0u || (!running && !d->log_always) || n % d->log_decimation != 0u) {
+    if ((!running && !d->log_always) || n % d->log_decimation != 0u) {
         return;
     }
     scara_proto_log_t m;
