@@ -155,6 +155,30 @@ tools: $(TOOLS)
 .SECONDEXPANSION:
 fw-bins: $$(FW_BINS)
 
+# ---- Python binding (tools/scara_mtp) -----------------------------------------------------
+# libscara.so: the core and the host modules as one shared library, which the cffi extension
+# links (rpath) and which an installed libscara provides elsewhere. Written to a temporary
+# name and renamed, so that processes that have the old one mapped keep it.
+LIBSCARA_SO := $(BUILD)/lib/libscara.so
+$(LIBSCARA_SO): $(call obj,host,$(CORE_SRC) $(TASK_SRC))
+	@mkdir -p $(@D)
+	@echo "  LD $@"
+	$(Q)$(CC) -shared -Wl,-soname,libscara.so -o $@.tmp $^ $(HOST_LIBS) && mv -f $@.tmp $@
+
+# The extension module, built in place in tools/scara_mtp/scara_mtp/ (the venv has the package
+# installed editable, `make deps`); rebuilt when a header it compiles against changes.
+PY_EXT_STAMP := $(BUILD)/py/scara_mtp.stamp
+PY_EXT_DEPS  := $(LIBSCARA_SO) $(wildcard lib/*/*.h) $(wildcard tools/scara_mtp/src/*) \
+                tools/scara_mtp/scara_mtp/_build.py
+$(PY_EXT_STAMP): $(PY_EXT_DEPS)
+	@mkdir -p $(@D)
+	@echo "  CFFI tools/scara_mtp"
+	$(Q)$(PY) tools/scara_mtp/scara_mtp/_build.py --inplace
+	@touch $@
+
+.PHONY: py
+py: $(PY_EXT_STAMP)
+
 # ---- Unity suites -----------------------------------------------------------------------
 
 $(BUILD)/tests/host/%: $(BUILD)/obj/host/tests/unit/%.o $(call obj,host,$(CORE_SRC) $(TASK_SRC) $(UNIT_SUPPORT)) $(BUILD)/obj/host/unity.o
@@ -292,7 +316,7 @@ install: lib $(LIB_CORE_A) tools fw-bins $(BUILD)/wheel/scara_ref-$(SCARA_VERSIO
 # ---- the two README commands ------------------------------------------------------------
 
 test: deps
-	@$(MAKE) --no-print-directory all unit-tests asan-tools $(LIB_SO)
+	@$(MAKE) --no-print-directory all unit-tests asan-tools $(LIB_SO) py
 	@bash tests/run_tests.sh
 
 # The Unity suites run_tests.sh runs: exactly what the rules above build from the sources.
@@ -301,12 +325,12 @@ print-test-bins:
 	@echo $(UNIT_BINS) $(FW_TEST_BINS)
 
 demo: deps
-	@$(MAKE) --no-print-directory all
+	@$(MAKE) --no-print-directory all py
 	@bash tools/demo.sh tools/tasks/thesis_spiral.json
 
 # Benchmarks print ratios measured side by side in one run; they are not tests.
 bench: deps
-	@$(MAKE) --no-print-directory all bench-bins
+	@$(MAKE) --no-print-directory all bench-bins py
 	@echo "== model kernel: C vs NumPy"
 	@$(PY) tools/bench/bench_eval.py
 	@echo "== planner (toppra from PyPI as the peer: installed into .venv for benchmarks only)"

@@ -24,9 +24,12 @@ APT_PACKAGES=(
     clang libclang-rt-14-dev valgrind
     can-utils qemu-system-x86 qemu-system-arm linux-image-amd64 busybox-static kmod iproute2
 )
-# pip name -> import name: numpy pytest python-can(can) cantools matplotlib scipy wheel (make install)
-PIP_PACKAGES=(numpy pytest python-can cantools matplotlib scipy wheel)
-PIP_IMPORTS="numpy, pytest, can, cantools, matplotlib, scipy, wheel"
+# pip name -> import name: numpy pytest python-can(can) cantools matplotlib scipy wheel (make install;
+# also setuptools 66 builds the editable scara_mtp with it); for the Python binding
+# (tools/scara_mtp): cffi, dask[distributed](dask, distributed), pyarrow, bokeh (the Dask
+# dashboard), tqdm
+PIP_PACKAGES=(numpy pytest python-can cantools matplotlib scipy wheel cffi "dask[distributed]" pyarrow bokeh tqdm)
+PIP_IMPORTS="numpy, pytest, can, cantools, matplotlib, scipy, wheel, cffi, dask, distributed, pyarrow, bokeh, tqdm"
 
 CJSON_ORIG="cjson_1.7.15.orig.tar.gz"
 CJSON_ORIG_SHA256="5308fd4bd90cef7aa060558514de6a1a4a0819974a26e6ed13973c5f624c24b2"
@@ -313,6 +316,27 @@ if [[ -f "$ID_PYPROJECT" ]]; then
             die "tools/identify installed but 'import scara_identify' fails"
         echo "$want_sum" >"$ID_STAMP"
         say "scara_identify installed (editable, from tools/identify)"
+    fi
+fi
+
+# The Python binding, editable: its extension links build/lib/libscara.so, which its build makes
+# (make build/lib/libscara.so); `make py` rebuilds the extension when a header changes.
+MTP="$REPO/tools/scara_mtp"
+MTP_STAMP="$VENV/.scara_mtp.pyproject.sha256"
+if [[ ! -f "$MTP/pyproject.toml" ]]; then
+    say "scara_mtp: no tools/scara_mtp/pyproject.toml yet, skipped"
+else
+    want_sum="$(cat "$MTP/pyproject.toml" "$MTP/setup.py" | sha256sum | cut -d' ' -f1)"
+    have_sum="$(cat "$MTP_STAMP" 2>/dev/null || true)"
+    if "$VPY" -I -c 'import scara_mtp' >/dev/null 2>&1 && [[ "$have_sum" == "$want_sum" ]]; then
+        say "scara_mtp present (editable)"
+    else
+        run_logged "pip install -e tools/scara_mtp" \
+            env -u PYTHONPATH "$VPY" -m pip install -q --no-build-isolation --no-deps -e "$MTP"
+        "$VPY" -I -c 'import scara_mtp' ||
+            die "tools/scara_mtp installed but 'import scara_mtp' fails"
+        echo "$want_sum" >"$MTP_STAMP"
+        say "scara_mtp installed (editable, from tools/scara_mtp)"
     fi
 fi
 

@@ -1,0 +1,661 @@
+"""The planner, the plant simulation and the independent re-check, from Python.
+
+Every call goes through the C library (libscara: lib/task, lib/plan, lib/sim) by cffi; the GIL
+is released while C runs (cffi releases it around every call of the extension), so plans in
+threads run in parallel. Errors are exceptions carrying the C status and message
+(scara_mtp.errors).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Any, NamedTuple, Union
+
+import numpy as np
+
+from . import files as _files
+from ._native import cstr, ffi, lib, status_name
+from .errors import (InfeasibleError, NotConvergedError, PathRefusedError, PlanError, ScaraError,
+                     SimulationError, TaskError)
+
+TaskLike = Union[str, "os.PathLike[str]", Mapping[str, Any], "Task"]
+"""A task: a scara-task/1 file's path, the same content as a dict, or a loaded Task."""
+
+METHODS = {"auto": lib.SCARA_METHOD_AUTO, "thesis": lib.SCARA_METHOD_THESIS}
+LIMIT_NAMES = tuple(ffi.string(lib.scara_limit_name(k)).decode() for k in range(lib.SCARA_LIM_COUNT))
+PLAN_FILES = ("plan.json", "table.vtab", "table.csv", "trajectory.csv")
+GRID_RANGE = (10, 200000)  # as scara-plan --grid
+MATCH_EPS = 1e-9  # s: a plan row and a simulation output point at the same time (as scara-sim)
+
+
+def _jsonable(obj: Any) -> Any:
+    """json.dumps fallback: NumPy scalars and arrays, as notebooks produce them."""
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+
+class Task:
+    """A task read and validated by the C task reader (lib/task, scara_task_load_file or
+    scara_task_parse): exactly what scara-plan reads. Immutable from Python."""
+
+    def __init__(self, c: Any, source: str, path: Path | None, text: bytes | None):
+        self._c = c
+        self.source = source
+        """The file name, or "<dict>"."""
+        self.path = path
+        """The file, when the task was read from one."""
+        self._text = text
+
+    @property
+    def name(self) -> str:
+        return cstr(self._c.name)
+
+    @property
+    def n_joints(self) -> int:
+        return int(self._c.problem.robot.n_joints)
+
+    @property
+    def model(self) -> str:
+        """"scara2r" or "scara_rrp"."""
+        return "scara_rrp" if self._c.problem.robot.model == lib.SCARA_MODEL_RRP else "scara2r"
+
+    @property
+    def gamma_f(self) -> float:
+        return float(self._c.problem.path.gamma_f)
+
+    @property
+    def method(self) -> str:
+        """The planner section's method."""
+        return "thesis" if self._c.problem.settings.method == lib.SCARA_METHOD_THESIS else "auto"
+
+    @property
+    def text(self) -> bytes:
+        """The JSON text the task was read from."""
+        if self._text is None:
+            assert self.path is not None
+            self._text = self.path.read_bytes()
+        return self._text
+
+    def _copy(self) -> Any:
+        c = ffi.new("scara_task_t *")
+        c[0] = self._c[0]
+        return c
+
+    def __repr__(self) -> str:
+        return f"Task({self.name!r}, {self.model}, source={self.source!r})"
+
+
+def _task_error(st: int, err: Any, file: str | None) -> TaskError:
+    buf = ffi.new("char[]", 512)
+    lib.scara_task_error_format(err, file.encode() if file is not None else ffi.NULL, buf, len(buf))
+    return TaskError(status_name(st), st, ffi.string(buf).decode("utf-8", "replace"),
+                     file=file if file is not None else "<dict>", field=cstr(err.field),
+                     reason=cstr(err.reason))
+
+
+def load_task(task: TaskLike) -> Task:
+    """Read and validate a task: a path (scara_task_load_file, as the CLIs) or a dict in the
+    scara-task/1 form (serialised to JSON and read by scara_task_parse, the same reader).
+    Raises TaskError with the field path and reason."""
+    if isinstance(task, Task):
+        return task
+    if isinstance(task, Mapping):
+        return load_task_text(json.dumps(task, default=_jsonable).encode())
+    if isinstance(task, (str, os.PathLike)):
+        c = ffi.new("scara_task_t *")
+        err = ffi.new("scara_task_error_t *")
+        path = os.fspath(task)
+        st = lib.scara_task_load_file(os.fsencode(path), c, err)
+        if st != lib.SCARA_OK:
+            raise _task_error(st, err, path)
+        return Task(c, path, Path(path), None)
+    raise TypeError(f"a task is a path, a dict or a Task, not {type(task).__name__}")
+
+
+def load_task_text(text: bytes | str, source: str | None = None) -> Task:
+    """Read a task from its JSON text (scara_task_parse, the reader of task files); source
+    names the file in the error message (None: "FIELD: reason"). Raises TaskError."""
+    data = text.encode() if isinstance(text, str) else bytes(text)
+    c = ffi.new("scara_task_t *")
+    err = ffi.new("scara_task_error_t *")
+    st = lib.scara_task_parse(data, len(data), c, err)
+    if st != lib.SCARA_OK:
+        raise _task_error(st, err, source)
+    return Task(c, source if source is not None else "<dict>", None, data)
+
+
+class Progress(NamedTuple):
+    """The planner's progress report (scara_plan_progress_t)."""
+    iteration: int
+    round: int
+    tf: float
+    worst_violation: float
+
+
+class _ProgressHolder:
+    def __init__(self, callback: Callable[[Progress], Any]):
+        self.callback = callback
+        self.error: BaseException | None = None
+
+
+@ffi.def_extern()
+def _scara_py_progress(ctx: Any, p: Any) -> None:
+    holder = ffi.from_handle(ctx)
+    if holder.error is not None:
+        return
+    try:
+        holder.callback(Progress(int(p.iteration), int(p.round), float(p.tf), float(p.worst_violation)))
+    except BaseException as exc:  # noqa: BLE001 - kept and raised after the solve returns
+        holder.error = exc
+
+
+_PLAN_ERRORS = {
+    lib.SCARA_E_UNREACHABLE: PathRefusedError, lib.SCARA_E_SINGULAR: PathRefusedError,
+    lib.SCARA_E_PATH: PathRefusedError, lib.SCARA_E_INFEASIBLE: InfeasibleError,
+    lib.SCARA_E_NOT_CONVERGED: NotConvergedError,
+}
+
+_SETTINGS = ("table_dt", "degree", "min_power", "tf_init", "u_headroom", "i_headroom",
+             "dense_factor", "tolerance", "max_eval", "max_rounds", "adapt_rounds")
+
+
+def _apply_settings(s: Any, method: str | None, grid: int | None, control_points: int | None,
+                    extra: Mapping[str, Any]) -> None:
+    if method is not None:
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, not {method!r}")
+        s.method = METHODS[method]
+    if grid is not None:
+        if not (isinstance(grid, int) and GRID_RANGE[0] <= grid <= GRID_RANGE[1]):
+            raise ValueError(f"grid must be an integer in {GRID_RANGE[0]}..{GRID_RANGE[1]}, not {grid!r}")
+        s.grid = grid
+    if control_points is not None:
+        if not (isinstance(control_points, int) and 10 <= control_points <= lib.SCARA_PLAN_MAX_COEF):
+            raise ValueError(f"control_points must be an integer in 10..{lib.SCARA_PLAN_MAX_COEF}")
+        s.control_points = control_points
+    for key, value in extra.items():
+        if key not in _SETTINGS:
+            raise TypeError(f"plan() got an unexpected keyword argument {key!r}")
+        if value is not None:
+            setattr(s, key, value)
+
+
+def plan(task: TaskLike, method: str | None = None, *, grid: int | None = None,
+         control_points: int | None = None, progress: Callable[[Progress], Any] | None = None,
+         **settings: Any) -> "Plan":
+    """Plan the minimum-time motion along the task's path (scara_plan_solve) and render its
+    files (scara_plan_render).
+
+    method ("auto" or "thesis"), grid and control_points override the task as scara-plan's
+    --method, --grid and --control-points do (same ranges); further keywords set the
+    scara_plan_settings_t field of that name: table_dt, degree, min_power, tf_init,
+    u_headroom, i_headroom, dense_factor, tolerance, max_eval, max_rounds, adapt_rounds.
+    progress(Progress) is called on this thread during the solve (it takes the GIL each
+    time; without it the solve runs entirely without the GIL); an exception it raises is
+    raised after the solve.
+
+    Raises TaskError (invalid task), PathRefusedError, InfeasibleError, NotConvergedError
+    (each a PlanError with the planner's message and fail_gamma), ScaraError (other
+    statuses, rendering), ValueError / TypeError (bad arguments).
+    """
+    t = load_task(task)
+    c = t._copy()
+    s = c.problem.settings
+    _apply_settings(s, method, grid, control_points, settings)
+    holder = None
+    if progress is not None:
+        holder = _ProgressHolder(progress)
+        handle = ffi.new_handle(holder)
+        s.progress = lib._scara_py_progress
+        s.progress_ctx = handle
+    res = ffi.new("scara_plan_result_t *")
+    t0 = time.monotonic()
+    st = lib.scara_plan_solve(ffi.addressof(c, "problem"), res)
+    t1 = time.monotonic()
+    s.progress = ffi.NULL
+    s.progress_ctx = ffi.NULL
+    if holder is not None and holder.error is not None:
+        raise holder.error
+    if st != lib.SCARA_OK:
+        cls = _PLAN_ERRORS.get(st, PlanError)
+        raise cls(status_name(st), st, cstr(res.message), fail_gamma=float(res.fail_gamma))
+    fs = ffi.new("scara_plan_files_t *")
+    st = lib.scara_plan_render(c.name, ffi.addressof(c, "problem"), res, fs)
+    try:
+        if st != lib.SCARA_OK:
+            raise ScaraError(status_name(st), st, cstr(fs.message))
+        data = {ffi.string(fs.file[i].name).decode(): ffi.unpack(fs.file[i].data, fs.file[i].len)
+                for i in range(lib.SCARA_PLAN_N_FILES)}
+        warnings = [cstr(fs.warnings[w]) for w in range(fs.n_warnings)]
+        qerr = np.array([fs.quantisation_error[j] for j in range(c.problem.robot.n_joints)])
+    finally:
+        lib.scara_plan_files_free(fs)
+    return Plan(Task(c, t.source, t.path, t._text), res, data, warnings, qerr, (t0, t1))
+
+
+class Plan:
+    """A finished plan: the planner's figures, its files (as scara-plan writes them) and the
+    trajectory and table as NumPy arrays.
+
+    Attributes (SI units): tf, tf_start, method, status ("ok"), iterations, rounds, wall_s
+    (the planner's own), grid and dense_grid (intervals of the optimisation and the check
+    grid), max_violation_grid / max_violation_dense / max_violation_hold (|value| / limit - 1,
+    worst over the grid, the check grid and the held table; -inf when nothing is limited),
+    worst (limit, joint from 1, t), peaks and limits (limit name -> per-joint array, as in
+    plan.json), peak_di_hold, spans (binding limits), warnings, quantisation_error (V per
+    joint), files (name -> bytes), solve_interval (time.monotonic() at entry to and return
+    from scara_plan_solve).
+    """
+
+    def __init__(self, task: Task, res: Any, data: dict[str, bytes], warnings: list[str],
+                 quantisation_error: np.ndarray, solve_interval: tuple[float, float]):
+        n = task.n_joints
+        self.task = task
+        self.files = data
+        self.status = "ok"
+        self.method = task.method
+        self.tf = float(res.profile.tf)
+        self.tf_start = float(res.tf_start)
+        self.iterations = int(res.iterations)
+        self.rounds = int(res.rounds)
+        self.wall_s = float(res.wall_s)
+        self.grid = int(res.grid)
+        self.dense_grid = int(res.dense_grid)
+        self.max_violation_grid = float(res.max_violation_grid)
+        self.max_violation_dense = float(res.max_violation_dense)
+        self.max_violation_hold = float(res.max_violation_hold)
+        self.peak_di_hold = np.array([res.peak_di_hold[j] for j in range(n)])
+        self.worst = {"limit": LIMIT_NAMES[res.worst_limit], "joint": int(res.worst_joint) + 1,
+                      "t": float(res.worst_t)}
+        self.peaks = {LIMIT_NAMES[k]: np.array([res.peak[k][j] for j in range(n)])
+                      for k in range(lib.SCARA_LIM_COUNT)}
+        self.limits = {LIMIT_NAMES[k]: np.array([res.limit[k][j] for j in range(n)])
+                       for k in range(lib.SCARA_LIM_COUNT)}
+        self.spans = [{"limit": LIMIT_NAMES[sp.limit], "joint": int(sp.joint) + 1,
+                       "t0": float(sp.t0), "t1": float(sp.t1)}
+                      for sp in (res.spans[i] for i in range(res.n_spans))]
+        self.warnings = warnings
+        self.quantisation_error = quantisation_error
+        self.solve_interval = solve_interval
+
+    @cached_property
+    def table_period(self) -> float:
+        """The table's sample period, s."""
+        return _vtab_header(self.files["table.vtab"]).period_ns * 1e-9
+
+    @cached_property
+    def table(self) -> np.ndarray:
+        """The voltage table as the drive plays it: volts[joint, sample] (n_joints x n_samples;
+        sample k held during [k T, (k + 1) T)), decoded from table.vtab."""
+        return vtab_volts(self.files["table.vtab"])[0]
+
+    @cached_property
+    def trajectory(self) -> np.ndarray:
+        """trajectory.csv as a structured array: fields t, gamma, gamma_d, gamma_dd,
+        gamma_ddd, q1.., qd1.., qdd1.., U1.., I1.. (one row per table period, t = 0 .. N T)."""
+        return _csv_array(self.files["trajectory.csv"])
+
+    def save(self, outdir: str | os.PathLike[str]) -> Path:
+        """Write plan.json, table.vtab, table.csv and trajectory.csv into outdir, the same bytes
+        scara-plan writes (both render with scara_plan_render). The four are replaced as one
+        set (scara_mtp.files): afterwards outdir holds all four new files or, on failure, what
+        it held before; its other entries are kept. Returns the directory."""
+        return _files.write_file_set(outdir, self.files, keep_others=True)
+
+    def summary(self) -> str:
+        """One line, as scara-plan prints it."""
+        return (f"{self.task.name}: {self.method}: tf = {self.tf:.4f} s (start {self.tf_start:.4f} s), "
+                f"{self.iterations} iterations, {self.wall_s:.3f} s; check grid {self.dense_grid}: "
+                f"worst {100 * self.max_violation_dense:+.3f} %; table {self.task.n_joints} x "
+                f"{self.table.shape[1]} samples at {self.table_period:.4g} s")
+
+    def __repr__(self) -> str:
+        return f"<Plan {self.task.name} {self.method} tf={self.tf:.6g} s>"
+
+
+def _csv_array(text: bytes) -> np.ndarray:
+    header = text[: text.index(b"\n")].decode().split(",")
+    data = np.loadtxt(io.BytesIO(text), delimiter=",", skiprows=1, ndmin=2)
+    return np.ascontiguousarray(data).view(np.dtype([(h, "f8") for h in header]))[:, 0]
+
+
+def _vtab_header(data: bytes) -> Any:
+    hdr = ffi.new("scara_vtab_header_t *")
+    st = lib.scara_vtab_check(ffi.from_buffer("uint8_t[]", data), len(data), hdr)
+    if st != lib.SCARA_OK:
+        raise ScaraError(status_name(st), st, f"not a valid voltage table: {ffi.string(lib.scara_status_str(st)).decode()}")
+    return hdr
+
+
+def vtab_volts(data: bytes) -> tuple[np.ndarray, float]:
+    """A .vtab file's content (checked by scara_vtab_check) as (volts[joint, sample], period
+    in s). Raises ScaraError for a table the reader refuses."""
+    hdr = _vtab_header(data)
+    volts = np.empty((hdr.n_joints, hdr.n_samples))
+    lib.scara_py_vtab_volts(ffi.from_buffer("uint8_t[]", data), hdr, ffi.from_buffer("double[]", volts))
+    return volts, hdr.period_ns * 1e-9
+
+
+def path_margins(task: TaskLike) -> dict[str, Any]:
+    """Whether the arm can follow the task's path, as lib/core's scara_jpath_init sees it (IK at
+    257 points along the path; the planner scans 20 000 more before it plans): ok, status,
+    fail_gamma (where it fails, NaN if it does not), min_abs_sin_q2 (distance from the
+    singularity, the planner refuses < 0.05) and min_reach / max_reach (planar distance of the
+    tip from the base, m; the annulus of scara2r is |l1 - l2| .. l1 + l2)."""
+    t = load_task(task)
+    pr = t._c.problem
+    jp = ffi.new("scara_jpath_t *")
+    where = ffi.new("scara_real_t *", math.nan)
+    st = lib.scara_jpath_init(jp, ffi.addressof(pr, "robot"), ffi.addressof(pr, "path"), where)
+    ok = st == lib.SCARA_OK
+    return {"ok": ok, "status": status_name(st), "fail_gamma": math.nan if ok else float(where[0]),
+            "min_abs_sin_q2": float(jp.min_abs_sin_q2) if ok else math.nan,
+            "min_reach": float(jp.min_reach) if ok else math.nan,
+            "max_reach": float(jp.max_reach) if ok else math.nan}
+
+
+# ---- simulation ------------------------------------------------------------------------------
+
+def _point_dtype() -> np.dtype:
+    fields = [("t", "f8", ()), ("phase", "i4", ()), ("boundary", "i4", ())]
+    fields += [(n, "f8", (3,)) for n in ("q", "qd", "qdd", "i", "di", "di_left", "u", "u_left", "i2_int")]
+    fields += [(n, "f8", ()) for n in ("e_in", "e_copper", "e_friction", "e_contact", "e_kin", "e_pot", "e_ind")]
+    return np.dtype({"names": [f[0] for f in fields],
+                     "formats": [np.dtype((f[1], f[2])) for f in fields],
+                     "offsets": [ffi.offsetof("scara_sim_point_t", f[0]) for f in fields],
+                     "itemsize": ffi.sizeof("scara_sim_point_t")})
+
+
+POINT_DTYPE = _point_dtype()
+_PERTURB_KEYS = {"inertia": "inertia", "friction": "friction", "contact": "contact", "r": "r",
+                 "l": "l", "kt": "kt", "kb": "kb", "km": "km"}
+TableLike = Union["Plan", str, "os.PathLike[str]", bytes, tuple]
+
+
+def _perturb(spec: str | Mapping[str, float] | None) -> Any:
+    p = ffi.new("scara_sim_perturb_t *")
+    if spec is None or spec == "":
+        return p
+    if isinstance(spec, str):
+        err = ffi.new("char[]", 256)
+        st = lib.scara_sim_perturb_parse(spec.encode(), p, err, len(err))
+        if st != lib.SCARA_OK:
+            raise ValueError(f"perturb: {ffi.string(err).decode()}")
+        return p
+    for key, value in spec.items():
+        field = _PERTURB_KEYS.get(key.lower())
+        if field is None:
+            raise ValueError(f"perturb: unknown key {key!r} (inertia friction contact R L Kt Kb Km)")
+        if not math.isfinite(value) or value <= -1:
+            raise ValueError(f"perturb: {key} = {value!r}: a relative change > -1 (0.1 = +10 %)")
+        setattr(p, field, float(value))
+    return p
+
+
+@dataclass(frozen=True, eq=False)
+class Simulation:
+    """The table replayed on the plant (lib/sim, CVODE), with scara-sim's metrics.
+
+    Time series (one entry per output point; joint arrays n_points x n_joints): t, phase (0
+    during the table, 1 while settling), q, qd, qdd, i, di, u (right limits at t), tip (x, y,
+    z; z = 0 for scara2r), dist (distance of the tip from the path curve), energy (name ->
+    array, J: e_in, e_copper, e_friction, e_contact, e_kin, e_pot, e_ind).
+    Metrics (m): max_path_distance (during the table) at t_max_distance, error_at_tf and
+    error_after_settle (tip against the path's end), final_error (the larger),
+    tracking_error and tracking_rms (time-aligned tip error against the plan's rows; None
+    without a plan), energy_residual (J, at the end; scara_sim_energy_residual), stats
+    (CVODE's counters and wall time).
+    """
+
+    task: Task
+    t: np.ndarray
+    phase: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    i: np.ndarray
+    di: np.ndarray
+    u: np.ndarray
+    tip: np.ndarray
+    dist: np.ndarray
+    energy: dict[str, np.ndarray]
+    table_duration: float
+    max_path_distance: float
+    t_max_distance: float
+    error_at_tf: float
+    error_after_settle: float
+    final_error: float
+    tracking_error: float | None
+    tracking_rms: float | None
+    energy_residual: float
+    stats: dict[str, float]
+
+    def passed(self, tol_mm: float = 0.1) -> bool:
+        """scara-sim's verdict: every distance within tol_mm."""
+        tol = tol_mm * 1e-3
+        ok = self.max_path_distance <= tol and self.final_error <= tol
+        return bool(ok and (self.tracking_error is None or self.tracking_error <= tol))
+
+    def __repr__(self) -> str:
+        return (f"<Simulation {len(self.t)} points, max distance {self.max_path_distance * 1e3:.4f} mm, "
+                f"final error {self.final_error * 1e3:.4f} mm>")
+
+
+def _table_of(table: TableLike) -> tuple[np.ndarray, float, Plan | None]:
+    if isinstance(table, Plan):
+        return table.table, table.table_period, table
+    if isinstance(table, (bytes, bytearray, memoryview)):
+        v, period = vtab_volts(bytes(table))
+        return v, period, None
+    if isinstance(table, (str, os.PathLike)):
+        v, period = vtab_volts(Path(table).read_bytes())
+        return v, period, None
+    if isinstance(table, tuple) and len(table) == 2:
+        volts = np.array(table[0], dtype=float, ndmin=2)
+        period = float(table[1])
+        if not (period > 0 and math.isfinite(period)) or volts.shape[1] < 1:
+            raise ValueError("a table (volts, period) needs period > 0 and at least one sample")
+        return volts, period, None
+    raise TypeError("a table is a Plan, a .vtab path or its bytes, or (volts[joint, sample], period)")
+
+
+def simulate(task: TaskLike, table: TableLike, *, perturb: str | Mapping[str, float] | None = None,
+             plan: Plan | None = None, hold: str = "zoh", settle_time: float = 0.5,
+             settle_voltage: str = "auto", rtol: float | None = None, max_steps: int | None = None,
+             out_dt: float = 0.0) -> Simulation:
+    """Play a voltage table on the task's plant from rest at the path's start, as scara-sim does:
+    zero-order hold (hold="linear": between interval midpoints), then settle_time at 0 V
+    (settle_voltage "auto": 0 V, but the last sample held on scara_rrp's gravity joint 3;
+    "zero"; "last"). The arm starts at the IK of r(0) with the currents that hold it there.
+
+    table: a Plan (its table.vtab as played), a .vtab path or its bytes, or (volts, period).
+    perturb: model errors, scara-sim's spec ("inertia=+10%,R=+5%") or a dict of relative
+    changes ({"inertia": 0.1}); keys inertia friction contact R L Kt Kb Km.
+    plan: the plan to compare with in time (default: table, when it is a Plan).
+    rtol scales CVODE's absolute tolerances with it (scara-sim --rtol); max_steps per segment;
+    out_dt: output spacing (0: the table period).
+    Raises TaskError, PathRefusedError (path start or end not reachable), SimulationError
+    (CVODE failed), ValueError (bad table or options).
+    """
+    t = load_task(task)
+    volts, period, table_plan = _table_of(table)
+    plan = plan if plan is not None else table_plan
+    n = t.n_joints
+    if volts.shape[0] != n:
+        raise ValueError(f"the table has {volts.shape[0]} joints, but task {t.name} has {n}")
+    volts = np.ascontiguousarray(volts, dtype=float)
+    if not np.all(np.isfinite(volts)):
+        raise ValueError("the table holds a non-finite voltage")
+    pert = _perturb(perturb)
+    pr = t._c.problem
+    jp = ffi.new("scara_jpath_t *")
+    where = ffi.new("scara_real_t *")
+    st = lib.scara_jpath_init(jp, ffi.addressof(pr, "robot"), ffi.addressof(pr, "path"), where)
+    g0 = ffi.new("scara_jgeom_t *")
+    g1 = ffi.new("scara_jgeom_t *")
+    if st == lib.SCARA_OK:
+        where[0] = 0.0
+        st = lib.scara_jpath_eval(jp, 0.0, g0)
+    if st == lib.SCARA_OK:
+        where[0] = pr.path.gamma_f
+        st = lib.scara_jpath_eval(jp, pr.path.gamma_f, g1)
+    if st != lib.SCARA_OK:
+        raise PathRefusedError(status_name(st), st,
+                               f"path refused at gamma = {where[0]:.6f}: {cstr(lib.scara_status_str(st))}",
+                               fail_gamma=float(where[0]))
+
+    opts = ffi.new("scara_sim_opts_t *")
+    lib.scara_sim_opts_default(opts)
+    if hold not in ("zoh", "linear"):
+        raise ValueError(f"hold: zoh or linear, not {hold!r}")
+    opts.hold = lib.SCARA_SIM_HOLD_ZOH if hold == "zoh" else lib.SCARA_SIM_HOLD_LINEAR
+    if settle_voltage not in ("auto", "zero", "last"):
+        raise ValueError(f"settle_voltage: auto, zero or last, not {settle_voltage!r}")
+    rrp = t.model == "scara_rrp"
+    for j in range(n):
+        last = settle_voltage == "last" or (settle_voltage == "auto" and rrp and j == 2)
+        opts.settle[j] = lib.SCARA_SIM_SETTLE_HOLD_LAST if last else lib.SCARA_SIM_SETTLE_ZERO
+    opts.settle_time = settle_time
+    if rtol is not None:
+        k = rtol / opts.rtol
+        opts.rtol = rtol
+        opts.atol_q *= k
+        opts.atol_qd *= k
+        opts.atol_i *= k
+        opts.atol_energy *= k
+    if max_steps is not None:
+        opts.max_steps = max_steps
+    opts.out_dt = out_dt
+    plan_t = None
+    if plan is not None:
+        rows = plan.trajectory
+        plan_t = np.ascontiguousarray(rows["t"])
+        opts.extra_times = ffi.from_buffer("double[]", plan_t)
+        opts.n_extra = len(plan_t)
+
+    robot = ffi.new("scara_robot_t *")
+    robot[0] = pr.robot
+    motors = ffi.new("scara_motor_t[]", lib.SCARA_MAX_JOINTS)
+    for j in range(lib.SCARA_MAX_JOINTS):
+        motors[j] = pr.motors[j]
+    lib.scara_sim_perturb_apply(pert, robot, motors)
+    i0 = ffi.new("scara_real_t[]", lib.SCARA_MAX_JOINTS)
+    lib.scara_sim_rest_current(robot, motors, g0.q[0], i0)
+    drive = ffi.new("scara_sim_drive_t *")
+    rows_c = [ffi.from_buffer("double[]", volts[j]) for j in range(n)]
+    for j in range(n):
+        drive.volts[j] = rows_c[j]
+    drive.n_joints = n
+    drive.n_samples = volts.shape[1]
+    drive.period = period
+    col = ffi.new("scara_py_collect_t *")
+    col.robot = ffi.addressof(pr, "robot")
+    col.path = ffi.addressof(pr, "path")
+    col.planar = 0 if rrp else 1
+    res = ffi.new("scara_sim_result_t *")
+    try:
+        st = lib.scara_sim_run(robot, motors, g0.q[0], i0, drive, opts,
+                               ffi.addressof(lib, "scara_py_sim_observe"), col, res)
+        if col.out_of_memory:
+            raise MemoryError("scara_mtp.simulate: out of memory collecting the output points")
+        if st != lib.SCARA_OK:
+            if st in (lib.SCARA_E_NOT_CONVERGED, lib.SCARA_E_INTERNAL):
+                msg = (f"integrator failure at t = {res.fail_time:.9g} s: {cstr(res.failed_call)} returned "
+                       f"{cstr(res.cvode_flag_name)} ({res.cvode_flag})"
+                       + (f"; {cstr(res.message)}" if res.message[0] != b"\0" else ""))
+                raise SimulationError(status_name(st), st, msg, failed_call=cstr(res.failed_call),
+                                      cvode_flag=int(res.cvode_flag),
+                                      cvode_flag_name=cstr(res.cvode_flag_name), fail_time=float(res.fail_time))
+            raise SimulationError(status_name(st), st,
+                                  f"simulation refused its input: {cstr(lib.scara_status_str(st))}")
+        m = col.n
+        pts = np.frombuffer(ffi.buffer(col.points, m * POINT_DTYPE.itemsize), dtype=POINT_DTYPE).copy()
+        tip = np.frombuffer(ffi.buffer(col.tip, 3 * m * 8), dtype=float).reshape(m, 3).copy()
+        dist = np.frombuffer(ffi.buffer(col.dist, m * 8), dtype=float).copy()
+    finally:
+        lib.scara_py_collect_free(col)
+    return _metrics(t, pts, tip, dist, res, g1, volts.shape[1] * period, plan, rrp)
+
+
+def _metrics(t: Task, pts: np.ndarray, tip: np.ndarray, dist: np.ndarray, res: Any, g1: Any,
+             tf: float, plan: Plan | None, rrp: bool) -> Simulation:
+    n = t.n_joints
+    motion = pts["phase"] == lib.SCARA_SIM_PHASE_MOTION
+    dm = np.where(motion, dist, -np.inf)
+    k = int(np.argmax(dm))
+    planar = not rrp
+    target = np.array([g1.r[0][0], g1.r[0][1], 0.0 if planar else g1.r[0][2]])
+    robot = ffi.addressof(t._c.problem, "robot")
+
+    def tip_of(q: Any) -> np.ndarray:
+        r = ffi.new("scara_real_t[3]")
+        lib.scara_kin_fk(robot, q, r)
+        return np.array([r[0], r[1], 0.0 if planar else r[2]])
+
+    err_tf = float(np.sqrt(np.sum((tip_of(res.end_motion.q) - target) ** 2)))
+    err_end = float(np.sqrt(np.sum((tip_of(res.end_settle.q) - target) ** 2)))
+    tracking = tracking_rms = None
+    if plan is not None:
+        rows = plan.trajectory
+        idx = np.searchsorted(pts["t"], rows["t"] - MATCH_EPS)
+        idx = np.minimum(idx, len(pts) - 1)
+        hit = np.abs(pts["t"][idx] - rows["t"]) <= MATCH_EPS
+        r = ffi.new("scara_real_t[5][3]")
+        path = ffi.addressof(t._c.problem, "path")
+        ref = np.empty((int(hit.sum()), 3))
+        for row, g in enumerate(rows["gamma"][hit]):
+            lib.scara_path_eval(path, float(g), r)
+            ref[row] = (r[0][0], r[0][1], r[0][2])
+        d = tip[idx[hit]] - ref
+        e = np.sqrt(np.sum(d[:, :2 if planar else 3] ** 2, axis=1))
+        tracking = float(e.max()) if len(e) else math.nan
+        tracking_rms = float(np.sqrt(np.mean(e ** 2))) if len(e) else math.nan
+    st = res.stats
+    return Simulation(
+        task=t, t=pts["t"], phase=pts["phase"], q=pts["q"][:, :n], qd=pts["qd"][:, :n],
+        qdd=pts["qdd"][:, :n], i=pts["i"][:, :n], di=pts["di"][:, :n], u=pts["u"][:, :n],
+        tip=tip, dist=dist,
+        energy={e: pts[e] for e in ("e_in", "e_copper", "e_friction", "e_contact", "e_kin", "e_pot", "e_ind")},
+        table_duration=tf, max_path_distance=float(dist[k]) if np.isfinite(dm[k]) else 0.0,
+        t_max_distance=float(pts["t"][k]), error_at_tf=err_tf, error_after_settle=err_end,
+        final_error=max(err_tf, err_end), tracking_error=tracking, tracking_rms=tracking_rms,
+        energy_residual=float(lib.scara_sim_energy_residual(ffi.addressof(res, "start"),
+                                                             ffi.addressof(res, "end_settle"))),
+        stats={"steps": int(st.steps), "rhs_evals": int(st.rhs_evals), "jac_evals": int(st.jac_evals),
+               "err_test_fails": int(st.err_test_fails), "nonlin_iters": int(st.nonlin_iters),
+               "nonlin_conv_fails": int(st.nonlin_conv_fails), "restarts": int(st.restarts),
+               "segments": int(st.segments), "wall_time": float(st.wall_time),
+               "sim_time": float(st.sim_time)})
+
+
+# ---- the independent re-check ----------------------------------------------------------------
+
+def check(task: TaskLike, plan: Plan | str | os.PathLike[str]) -> dict[str, Any]:
+    """The reference's independent re-check of a plan (scara_ref.plancheck.check_plan, NumPy
+    only, never the C): report["ok"] is the verdict, report["violations"] the failed checks.
+    plan: a Plan or a plan directory. Needs scara_ref (reference_py) installed."""
+    try:
+        from scara_ref.plancheck import check_plan
+    except ImportError as err:
+        raise ImportError("scara_mtp.check needs scara_ref: pip install reference_py") from err
+    t = load_task(task)
+    with tempfile.TemporaryDirectory(prefix="scara-check-") as tmp:
+        if t.path is not None:
+            task_file = t.path
+        else:
+            task_file = Path(tmp) / "task.json"
+            task_file.write_bytes(t.text)
+        outdir = plan.save(Path(tmp) / "plan") if isinstance(plan, Plan) else Path(plan)
+        return check_plan(str(task_file), str(outdir))
