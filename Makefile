@@ -340,6 +340,8 @@ bench: deps
 	@$(PY) tools/bench/bench_can.py
 	@echo "== closed loop: open vs closed loop under model errors (thesis_spiral, thesis_rrp)"
 	@$(PY) tools/bench/bench_loop.py
+	@echo "== batches on Dask: CLI vs Python vs Dask per task, 1 vs 2 workers (tools/scara_mtp)"
+	@$(PY) tools/bench/bench_batch.py
 
 clean:
 	rm -rf $(BUILD)

@@ -60,6 +60,16 @@ MANIFEST_COLUMNS = ("task", "name", "folder", "hash", "status", "tf", "wall", "w
 worst_violation (plan's worst |value| / limit - 1 on the check grid), both NaN unless ok;
 wall (s, on the worker: read, plan, render, write); finished (UTC, ISO 8601)."""
 _SAFE = re.compile(r"[^A-Za-z0-9._-]")
+LOCAL_CLUSTER_CONFIG = {
+    # The LocalCluster run_batch starts runs long CPU-bound tasks: Dask's defaults for
+    # interactive work cost CPU that the plans then lack (measured on this machine: the
+    # scheduler and client process used 0.05 CPU-s per second of batch, 0.02 with these; a
+    # worker's own threads ~0.012 s per task, ~0.009 with these; tools/bench/bench_batch.py).
+    "distributed.worker.profile.enabled": False,  # a sampling profiler every 10 ms
+    "distributed.admin.tick.interval": "1s",  # the event-loop watchdog, every 20 ms
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 
 
 @dataclass(frozen=True)
@@ -76,13 +86,14 @@ class Job:
 @dataclass
 class BatchResult:
     """What run_batch did: rows (the manifest, one dict per task, MANIFEST_COLUMNS), the
-    counts of this run (planned, skipped, failed), wall (s, from submitting to the manifest),
-    workers (how many the cluster had), dashboard (its address, "" if none) and the
-    manifest files."""
+    counts of this run (planned, skipped, failed), startup (s, to start the cluster or
+    connect), wall (s, from submitting the first task to the manifest written), workers (how
+    many the cluster had), dashboard (its address, "" if none) and the manifest files."""
     rows: list[dict[str, Any]]
     planned: int
     skipped: int
     failed: int
+    startup: float
     wall: float
     workers: int
     dashboard: str
@@ -163,6 +174,7 @@ def plan_job(job: Job, outdir: str, overrides: Mapping[str, Any]) -> dict[str, A
     """Plan one job and write its folder (runs on a worker). Never raises for a task that
     fails: the failure is the result."""
     t0 = time.monotonic()
+    c0 = time.thread_time()
     files: dict[str, bytes] = {"task.json": job.text}
     name = ""
     if job.read_error:
@@ -186,6 +198,7 @@ def plan_job(job: Job, outdir: str, overrides: Mapping[str, Any]) -> dict[str, A
             rec = _record(job, "error", f"{job.task}: {type(exc).__name__}: {exc}", name=name)
     rec["worker"] = _worker_name()
     rec["wall"] = time.monotonic() - t0  # written into the folder below, so measured first
+    rec["cpu"] = time.thread_time() - c0
     files[RESULT] = _dump(rec)
     write_file_set(Path(outdir) / job.folder, files, keep_others=False)
     return rec
@@ -265,6 +278,17 @@ def write_manifest(rows: Sequence[Mapping[str, Any]], outdir: Path) -> tuple[Pat
     return csv_path, pq_path
 
 
+def local_cluster(workers: int, **kwargs: Any) -> Any:
+    """The LocalCluster run_batch starts: ``workers`` processes of one thread each, the
+    dashboard on a free port, LOCAL_CLUSTER_CONFIG (the workers get it when they start)."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                            **kwargs)
+
+
 def _validate_overrides(overrides: Mapping[str, Any]) -> None:
     m = overrides.get("method")
     if m is not None and m not in METHODS:
@@ -286,7 +310,7 @@ def run_batch(tasks: Iterable[str | os.PathLike[str] | Mapping[str, Any]], outdi
     on this thread for every task as it finishes. Raises ValueError (two tasks, one folder;
     bad overrides) and RuntimeError (another batch holds OUTDIR) before anything runs.
     """
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
     from tqdm import tqdm
 
     out = Path(os.path.abspath(outdir))
@@ -306,7 +330,7 @@ def run_batch(tasks: Iterable[str | os.PathLike[str] | Mapping[str, Any]], outdi
                 done = False
             if not done:
                 todo.append(j)
-        t0 = time.monotonic()
+        t0 = t_ready = time.monotonic()
         own_cluster = own_client = None
         n_workers = 0
         dashboard = ""
@@ -317,11 +341,10 @@ def run_batch(tasks: Iterable[str | os.PathLike[str] | Mapping[str, Any]], outdi
                     if scheduler:
                         client = own_client = Client(scheduler)
                     else:
-                        own_cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
-                                                   threads_per_worker=1, processes=True,
-                                                   dashboard_address=":0")
+                        own_cluster = local_cluster(workers or os.cpu_count() or 1)
                         client = own_client = Client(own_cluster)
                 n_workers = len(client.scheduler_info().get("workers", {}))
+                t_ready = time.monotonic()
                 dashboard = client.dashboard_link or ""
                 say(f"scara-batch: {len(jobs)} tasks, {len(jobs) - len(todo)} already done; "
                     f"{n_workers} workers; dashboard {dashboard or '(none: install bokeh)'}")
@@ -356,11 +379,11 @@ def run_batch(tasks: Iterable[str | os.PathLike[str] | Mapping[str, Any]], outdi
             _clean_staging(out)
             rows = manifest_rows(jobs, out)
             csv_path, pq_path = write_manifest(rows, out)
-        wall = time.monotonic() - t0
+        wall = time.monotonic() - t_ready
     failed = sum(v for k, v in counts.items() if k != "ok")
     status_counts = dict(Counter(r["status"] for r in rows))
-    res = BatchResult(rows, sum(counts.values()), len(jobs) - len(todo), failed, wall, n_workers, dashboard,
-                      csv_path, pq_path, status_counts)
+    res = BatchResult(rows, sum(counts.values()), len(jobs) - len(todo), failed, t_ready - t0, wall, n_workers,
+                      dashboard, csv_path, pq_path, status_counts)
     say(f"scara-batch: {len(jobs)} tasks: {res.planned} planned, {res.skipped} skipped, {failed} failed"
         f" this run; manifest: " + ", ".join(f"{v} {k}" for k, v in sorted(status_counts.items()))
         + f"; {wall:.1f} s; {csv_path}, {pq_path.name}")

@@ -1,0 +1,411 @@
+"""The Python binding (tools/scara_mtp): the same plans, files, errors and simulations as the
+CLIs, with the GIL released while C runs.
+
+The CLIs are the oracle: scara-plan and scara-sim call the same library through their own C
+code, so equal results mean the binding passes the task, the settings and the table through
+unchanged. Comparisons are exact (file bytes; sim.json's numbers within cJSON's printing, see
+CJSON_REL) because both sides run the same double arithmetic on the same inputs; plan.json
+differs only in its wall_s line (the planner's own timing).
+"""
+
+import json
+import math
+import os
+import shutil
+import stat
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import BUILD, ROOT, TASKS
+
+import scara_mtp as sm
+from scara_mtp import files as sm_files
+
+PLAN = BUILD / "bin" / "scara-plan"
+SIM = BUILD / "bin" / "scara-sim"
+BAD = ROOT / "tests" / "data" / "tasks" / "bad"
+LINE = ROOT / "tools" / "tasks" / "line.json"
+RRP = ROOT / "tools" / "tasks" / "thesis_rrp.json"
+FILES = ("plan.json", "table.vtab", "table.csv", "trajectory.csv")
+TIMEOUT = 600
+# sim.json is printed by cJSON, which prints 15 digits when they read back within
+# DBL_EPSILON x the value (its compare_double), so a printed number may be 1 ulp off the
+# double computed: the same computation agrees within 2 ulp
+CJSON_REL = 2 * 2.220446049250313e-16
+
+
+def cli_plan(task, outdir, *args):
+    return subprocess.run([str(PLAN), str(task), "-o", str(outdir), "--quiet", *map(str, args)],
+                          capture_output=True, text=True, timeout=TIMEOUT)
+
+
+def without_wall(text: bytes) -> list[bytes]:
+    return [line for line in text.splitlines() if not line.lstrip().startswith(b'"wall_s"')]
+
+
+@pytest.fixture(scope="module")
+def line_plan():
+    return sm.plan(LINE)
+
+
+@pytest.mark.parametrize("task", TASKS, ids=lambda p: p.stem)
+def test_plan_gives_the_clis_tf_and_bytes_on_every_shipped_task(task, tmp_path):
+    proc = cli_plan(task, tmp_path / "cli")
+    assert proc.returncode == 0, proc.stderr
+    p = sm.plan(task)
+    cli_json = json.loads((tmp_path / "cli" / "plan.json").read_text())
+    assert f"{p.tf:.9g}" == f"{cli_json['tf']:.9g}"  # plan.json prints %.9g
+    p.save(tmp_path / "py")
+    for name in ("table.vtab", "table.csv", "trajectory.csv"):
+        assert (tmp_path / "py" / name).read_bytes() == (tmp_path / "cli" / name).read_bytes(), name
+    assert without_wall((tmp_path / "py" / "plan.json").read_bytes()) == \
+        without_wall((tmp_path / "cli" / "plan.json").read_bytes())
+    # the arrays are the files' content
+    assert p.table.shape == (p.task.n_joints, cli_json["table"]["samples"])
+    assert p.trajectory["t"][-1] == pytest.approx(p.table.shape[1] * p.table_period, abs=1e-6)
+    assert p.max_violation_dense == pytest.approx(cli_json["max_violation_dense"], rel=1e-5)  # %.6g
+
+
+def test_plan_of_a_dict_is_the_plan_of_its_file(line_plan):
+    task = json.loads(LINE.read_text())
+    p = sm.plan(task)
+    assert p.files["table.vtab"] == line_plan.files["table.vtab"]
+    assert p.task.source == "<dict>"
+
+
+def test_plan_overrides_act_as_the_cli_flags(tmp_path):
+    proc = cli_plan(LINE, tmp_path / "cli", "--method", "thesis", "--grid", "800")
+    assert proc.returncode == 0, proc.stderr
+    p = sm.plan(LINE, method="thesis", grid=800)
+    assert p.method == "thesis" and p.grid == 800
+    assert p.files["table.vtab"] == (tmp_path / "cli" / "table.vtab").read_bytes()
+
+
+@pytest.mark.parametrize("kwargs", [{"method": "fast"}, {"grid": 5}, {"grid": 2.5}, {"control_points": 9},
+                                    {"control_points": 10_000}])
+def test_plan_refuses_bad_overrides_before_planning(kwargs):
+    with pytest.raises(ValueError):
+        sm.plan(LINE, **kwargs)
+
+
+def test_plan_refuses_an_unknown_keyword():
+    with pytest.raises(TypeError, match="colour"):
+        sm.plan(LINE, colour="red")
+
+
+def _bad_files():
+    rows = [line.split("\t") for line in (BAD / "EXPECTED.tsv").read_text().splitlines()
+            if line and not line.startswith("#")]
+    return [(BAD / f, field) for f, field in rows]
+
+
+def test_task_errors_carry_the_c_field_path_and_the_clis_line():
+    bad = _bad_files()
+    assert len(bad) > 100
+    proc = subprocess.run([str(BUILD / "bin" / "scara-task-check"), *[str(f) for f, _ in bad]],
+                          capture_output=True, text=True, timeout=TIMEOUT)
+    cli_lines = {line.split(": ", 1)[0]: line for line in (proc.stdout + proc.stderr).splitlines()}
+    for f, field in bad:
+        with pytest.raises(sm.TaskError) as ei:
+            sm.load_task(f)
+        err = ei.value
+        assert err.field == field, f.name
+        assert err.status == "SCARA_E_FORMAT" and err.file == str(f)
+        assert str(err) == cli_lines[str(f)], f.name
+        assert str(err) == f"{f}: {err.field}: {err.reason}"
+
+
+def test_task_error_of_a_dict_names_the_field():
+    task = json.loads(LINE.read_text())
+    task["motors"][1]["R"] = -1.0
+    with pytest.raises(sm.TaskError) as ei:
+        sm.plan(task)
+    assert ei.value.field == "motors[1].R" and ei.value.file == "<dict>"
+    assert str(ei.value).startswith("motors[1].R: ")
+
+
+def test_unreadable_task_file_is_a_task_error_at_dollar(tmp_path):
+    with pytest.raises(sm.TaskError) as ei:
+        sm.load_task(tmp_path / "missing.json")
+    assert ei.value.status == "SCARA_E_IO" and ei.value.field == "$"
+
+
+def _variant(**changes):
+    t = json.loads(LINE.read_text())
+    for path, value in changes.items():
+        obj = t
+        keys = path.split(".")
+        for k in keys[:-1]:
+            obj = obj[int(k)] if k.isdigit() else obj[k]
+        obj[int(keys[-1]) if keys[-1].isdigit() else keys[-1]] = value
+    return t
+
+
+@pytest.mark.parametrize("change,exc,code", [
+    ({"path.p1": [0.7, 0.0]}, sm.PathRefusedError, 3),      # beyond l1 + l2 = 0.51 m
+    ({"motors.0.I_max": 0.01}, sm.InfeasibleError, 4),       # below the Coulomb friction's current
+])
+def test_planner_failures_raise_what_the_cli_exits_with(change, exc, code, tmp_path):
+    task = _variant(**change)
+    (tmp_path / "t.json").write_text(json.dumps(task))
+    proc = cli_plan(tmp_path / "t.json", tmp_path / "out")
+    assert proc.returncode == code
+    with pytest.raises(exc) as ei:
+        sm.plan(task)
+    assert isinstance(ei.value, sm.PlanError)
+    assert ei.value.message in proc.stderr  # the planner's own message, as the CLI prints it
+    if exc is sm.PathRefusedError:
+        assert 0 < ei.value.fail_gamma < task_gamma_f(task)
+
+
+def task_gamma_f(task):
+    return math.dist(task["path"]["p0"], task["path"]["p1"])
+
+
+def test_progress_callback_sees_the_solve_and_its_exception_is_raised():
+    seen = []
+    p = sm.plan(LINE, grid=500, control_points=15, progress=seen.append)
+    assert seen and all(isinstance(s, sm.Progress) for s in seen)
+    assert [s.iteration for s in seen] == sorted(s.iteration for s in seen)
+    assert seen[-1].iteration <= p.iterations
+
+    def boom(_):
+        raise RuntimeError("stop")
+
+    with pytest.raises(RuntimeError, match="stop"):
+        sm.plan(LINE, grid=500, control_points=15, progress=boom)
+
+
+def test_plan_releases_the_gil_two_plans_overlap_in_threads():
+    """Two plans in two threads: their C solves (Plan.solve_interval, taken right around the
+    call) overlap, and a third Python thread keeps running meanwhile. Were the GIL held in C,
+    the ticker would stall for a whole solve (~1 s) and the solves would be disjoint."""
+    ticks = []
+    stop = threading.Event()
+
+    def ticker():
+        while not stop.is_set():
+            ticks.append(time.monotonic())
+            time.sleep(0.001)
+
+    barrier = threading.Barrier(2)
+    plans = [None, None]
+
+    def run(k):
+        barrier.wait()
+        plans[k] = sm.plan(LINE)
+
+    th = [threading.Thread(target=run, args=(k,)) for k in range(2)]
+    tt = threading.Thread(target=ticker)
+    tt.start()
+    for t in th:
+        t.start()
+    for t in th:
+        t.join()
+    stop.set()
+    tt.join()
+    (a0, a1), (b0, b1) = plans[0].solve_interval, plans[1].solve_interval
+    shortest = min(a1 - a0, b1 - b0)
+    overlap = min(a1, b1) - max(a0, b0)
+    assert shortest > 0.2  # long enough for the checks below to mean something
+    assert overlap > 0.5 * shortest
+    inside = np.array([t for t in ticks if max(a0, b0) <= t <= min(a1, b1)])
+    # the ticker sleeps 1 ms; on 2 shared cores with two solves running it may wait a few
+    # scheduler slices, never a solve's length
+    assert len(inside) > 10
+    assert np.max(np.diff(inside)) < 0.25 * shortest
+
+
+def _cli_sim(task, plan_dir, out, *args):
+    proc = subprocess.run([str(SIM), str(task), str(plan_dir / "table.vtab"), "-o", str(out), "--plan",
+                           str(plan_dir / "trajectory.csv"), *args], capture_output=True, text=True,
+                          timeout=TIMEOUT)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads((out / "sim.json").read_text())
+
+
+@pytest.mark.parametrize("task,perturb", [(LINE, ""), (LINE, "inertia=+10%,R=+5%"), (RRP, "")],
+                         ids=["line", "line-perturbed", "thesis_rrp"])
+def test_simulate_gives_the_clis_figures(task, perturb, tmp_path, line_plan):
+    p = line_plan if task == LINE else sm.plan(task)
+    p.save(tmp_path / "plan")
+    ref = _cli_sim(task, tmp_path / "plan", tmp_path / "sim", *(["--perturb", perturb] if perturb else []))
+    s = sm.simulate(task, p, perturb=perturb)
+    def same(a, b):
+        return a == pytest.approx(b, rel=CJSON_REL, abs=0)
+
+    assert same(s.max_path_distance, ref["path_distance"]["max_m"])
+    assert same(s.t_max_distance, ref["path_distance"]["t_at_max_s"])
+    assert same(s.error_at_tf, ref["final"]["error_at_tf_m"])
+    assert same(s.error_after_settle, ref["final"]["error_after_settle_m"])
+    assert same(s.tracking_error, ref["plan"]["tip_error_max_m"])
+    assert same(s.energy_residual, ref["energy"]["at_end"]["residual_J"])
+    assert s.stats["steps"] == ref["cvode"]["steps"]
+    assert s.passed() == ref["verdict"]["pass"]
+    if perturb:  # a model error shows: centimetres rather than micrometres (README's table)
+        assert s.max_path_distance > 1e-3
+
+
+def test_simulate_takes_a_vtab_file_or_volts(tmp_path, line_plan):
+    line_plan.save(tmp_path)
+    a = sm.simulate(LINE, tmp_path / "table.vtab")
+    b = sm.simulate(LINE, (line_plan.table, line_plan.table_period))
+    assert a.tracking_error is None and a.max_path_distance == b.max_path_distance
+    with pytest.raises(ValueError, match="joints"):
+        sm.simulate(RRP, line_plan)
+    with pytest.raises(ValueError, match="perturb"):
+        sm.simulate(LINE, line_plan, perturb="mass=+10%")
+
+
+def test_check_runs_the_reference_recheck(line_plan, tmp_path):
+    report = sm.check(LINE, line_plan)
+    assert report["ok"] and not report["violations"]
+    assert report["tf"] == pytest.approx(line_plan.tf, rel=1e-8)
+    # a plan whose table no longer matches its trajectory fails the re-check
+    line_plan.save(tmp_path)
+    tab = bytearray((tmp_path / "table.csv").read_bytes())
+    lines = tab.decode().splitlines()
+    cols = lines[400].split(",")
+    cols[1] = f"{float(cols[1]) + 0.5:.6f}"
+    lines[400] = ",".join(cols)
+    (tmp_path / "table.csv").write_text("\n".join(lines) + "\n")
+    assert not sm.check(LINE, tmp_path)["ok"]
+
+
+# ---- Plan.save: the set is replaced whole or not at all ----------------------------------------
+
+def test_save_replaces_the_four_files_and_keeps_the_rest(line_plan, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    for n in FILES:
+        (out / n).write_text("old")
+    (out / "notes.txt").write_text("mine")
+    (out / "sim").mkdir()
+    (out / "sim" / "sim.json").write_text("{}")
+    line_plan.save(out)
+    for n in FILES:
+        assert (out / n).read_bytes() == line_plan.files[n]
+    assert (out / "notes.txt").read_text() == "mine"
+    assert (out / "sim" / "sim.json").read_text() == "{}"
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging left
+
+
+def test_save_that_fails_midway_leaves_the_old_set(line_plan, tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    out.mkdir()
+    for n in FILES:
+        (out / n).write_text("old")
+    real = sm_files._write_new
+    calls = []
+
+    def failing(path, data):
+        calls.append(path)
+        if len(calls) == 3:
+            raise OSError(28, "No space left on device")
+        real(path, data)
+
+    monkeypatch.setattr(sm_files, "_write_new", failing)
+    with pytest.raises(OSError):
+        line_plan.save(out)
+    assert len(calls) == 3
+    assert all((out / n).read_text() == "old" for n in FILES)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_save_writes_into_a_special_file_instead_of_renaming_over_it(line_plan, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    os.symlink("/dev/null", out / "trajectory.csv")
+    line_plan.save(out)
+    assert os.readlink(out / "trajectory.csv") == "/dev/null"
+    assert (out / "table.vtab").read_bytes() == line_plan.files["table.vtab"]
+
+
+def test_save_refuses_a_file_in_place_of_the_directory(line_plan, tmp_path):
+    f = tmp_path / "out"
+    f.write_text("a file")
+    with pytest.raises(NotADirectoryError):
+        line_plan.save(f)
+    assert f.read_text() == "a file"
+    with pytest.raises(OSError):
+        line_plan.save("/dev/null")
+
+
+def test_save_creates_a_new_directory_with_the_umask_mode(line_plan, tmp_path):
+    old = os.umask(0o027)
+    try:
+        line_plan.save(tmp_path / "a" / "b")
+    finally:
+        os.umask(old)
+    mode = stat.S_IMODE(os.stat(tmp_path / "a" / "b").st_mode)
+    assert mode == 0o750
+    assert stat.S_IMODE(os.stat(tmp_path / "a" / "b" / "plan.json").st_mode) == 0o640
+
+
+# ---- the build ---------------------------------------------------------------------------------
+
+def _load_builder():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("scara_mtp_build", ROOT / "tools/scara_mtp/scara_mtp/_build.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("old,new", [
+    ("    unsigned grid;\n    double table_dt;", "    double grid;\n    double table_dt;"),
+    ("scara_status_t scara_plan_solve(const scara_plan_problem_t *problem, scara_plan_result_t *res);",
+     "scara_status_t scara_plan_solve(const scara_plan_problem_t *problem, scara_robot_t *res);"),
+], ids=["field-type", "prototype"])
+def test_a_declaration_that_differs_from_the_header_fails_the_build(old, new, tmp_path):
+    """The cdef is checked against the real headers: the binding cannot silently read a field
+    or call a function with another layout than the C library's."""
+    b = _load_builder()
+    assert old in b.CDEF
+    b.CDEF = b.CDEF.replace(old, new)
+    ffi = b.make_ffi(absolute_sources=True)
+    with pytest.raises(Exception, match="CompileError|VerificationError|failed"):
+        ffi.compile(tmpdir=str(tmp_path))
+
+
+def test_pip_builds_the_package_against_an_installed_libscara(tmp_path):
+    """pip wheel of a copy of tools/scara_mtp outside the repository, with SCARA_PREFIX naming
+    an installed libscara (lib/libscara.so, include/scara/*.h): the wheel's extension loads
+    that library and plans."""
+    prefix = tmp_path / "prefix"
+    (prefix / "lib").mkdir(parents=True)
+    (prefix / "include" / "scara").mkdir(parents=True)
+    shutil.copy2(BUILD / "lib" / "libscara.so", prefix / "lib")
+    for h in ROOT.glob("lib/*/*.h"):
+        shutil.copy2(h, prefix / "include" / "scara")
+    src = tmp_path / "src"
+    shutil.copytree(ROOT / "tools" / "scara_mtp", src,
+                    ignore=shutil.ignore_patterns("build", "*.so", "__pycache__", "*.egg-info"))
+    env = {**os.environ, "SCARA_PREFIX": str(prefix)}
+    env.pop("PYTHONPATH", None)
+    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-build-isolation", "--no-deps",
+                           "-w", str(tmp_path / "wheels"), str(src)], capture_output=True, text=True,
+                          env=env, timeout=TIMEOUT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (wheel,) = (tmp_path / "wheels").glob("scara_mtp-*.whl")
+    site = tmp_path / "site"
+    zipfile.ZipFile(wheel).extractall(site)
+    code = ("import scara_mtp, sys; p = scara_mtp.plan(sys.argv[1], grid=500, control_points=15); "
+            "maps = open('/proc/self/maps').read(); "
+            "print(scara_mtp.__file__); print([l.split()[-1] for l in maps.splitlines() if 'libscara' in l][0]); "
+            "print(p.tf)")
+    run = subprocess.run([sys.executable, "-c", code, str(LINE)], capture_output=True, text=True,
+                         env={**env, "PYTHONPATH": str(site)}, timeout=TIMEOUT, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    file, lib, tf = run.stdout.split()
+    assert Path(file).is_relative_to(site)
+    assert Path(lib) == prefix / "lib" / "libscara.so"
+    assert float(tf) > 0
