@@ -220,6 +220,43 @@ def test_killed_worker_loses_and_duplicates_nothing(cell_files, tmp_path):
     assert not list(out.glob(".*.tmp"))
 
 
+def test_scara_batch_runs_on_a_running_scheduler_as_the_readme_says(cell_files, tmp_path):
+    """README's cluster command on this machine (loopback): `dask scheduler`, `dask worker`,
+    then `scara-batch --scheduler ADDR`."""
+    sched_file = tmp_path / "scheduler.json"
+    procs = [subprocess.Popen([str(VENV_BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
+                               "--dashboard-address", "127.0.0.1:0", "--scheduler-file", str(sched_file)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)]
+    try:
+        deadline = time.monotonic() + 120
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        addr = json.loads(sched_file.read_text())["address"]
+        procs.append(subprocess.Popen([str(VENV_BIN / "dask"), "worker", addr, "--nworkers", "2", "--nthreads", "1"],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
+        from distributed import Client
+        with Client(addr, timeout=120) as c:
+            c.wait_for_workers(2, timeout=120)
+        tasks = [str(f) for f in cell_files[:6]]
+        proc = subprocess.run([str(VENV_BIN / "scara-batch"), *tasks, "-o", str(tmp_path / "out"), "--scheduler",
+                               addr, "--control-points", str(K), "--no-progress"],
+                              capture_output=True, text=True, timeout=TIMEOUT)
+        assert proc.returncode in (0, 2), proc.stderr
+        assert "2 workers" in proc.stderr
+        rows = pq.read_table(tmp_path / "out" / "manifest.parquet").to_pylist()
+        assert [r["task"] for r in rows] == tasks
+        assert not [r for r in rows if r["status"] in ("missing", "error")]
+    finally:
+        for p in reversed(procs):
+            os.killpg(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+
+
 def test_batch_refuses_two_tasks_with_one_folder(tmp_path):
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()

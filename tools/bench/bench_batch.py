@@ -18,11 +18,16 @@ tasks' own 5000 / 60, which take ~1.5 s a plan, so that the benchmark stays with
 2. Throughput: the whole batch on a running LocalCluster of 1 and of 2 worker processes (one
    thread each), in the order 1, 2, 2, 1 (a linear drift of the machine's load cancels);
    tasks/s from the mean wall per cluster, speed-up = wall(1) / wall(2). The clusters'
-   start-up is printed apart.
+   start-up is printed apart; so is the CPU time per task of the plans (result.json "cpu"),
+   of the rest of the worker processes, and of this process (scheduler and client).
+   --dask-defaults runs the clusters with Dask's own configuration instead of
+   scara_mtp.batch.LOCAL_CLUSTER_CONFIG, to see what that costs.
 The machine is shared: the load average is printed as it goes; rerun when it is high.
 """
 import argparse
+import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -41,6 +46,11 @@ def loadavg() -> str:
     return " ".join(Path("/proc/loadavg").read_text().split()[:3])
 
 
+def cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
 def pick(tasks, n):
     """n tasks spread evenly over the list (the cell lists its lines, then its arcs)."""
     if n >= len(tasks):
@@ -57,6 +67,7 @@ def main() -> int:
     ap.add_argument("--grid", type=int, default=2000)
     ap.add_argument("--control-points", type=int, default=30)
     ap.add_argument("--full", action="store_true", help="the tasks' own planner settings (slow)")
+    ap.add_argument("--dask-defaults", action="store_true", help="clusters with Dask's default configuration")
     args = ap.parse_args()
     over = {} if args.full else {"grid": args.grid, "control_points": args.control_points}
     flags = [] if args.full else ["--grid", str(args.grid), "--control-points", str(args.control_points)]
@@ -70,9 +81,16 @@ def main() -> int:
         tmp = Path(tmp)
         files = cell.write_tasks(tasks, tmp / "tasks")
         t0 = time.perf_counter()
-        c1 = batch.local_cluster(1)  # what run_batch starts
+        if args.dask_defaults:
+            from distributed import LocalCluster
+
+            def start(w):
+                return LocalCluster(n_workers=w, threads_per_worker=1, processes=True, dashboard_address=":0")
+        else:
+            start = batch.local_cluster  # what run_batch starts
+        c1 = start(1)
         t1 = time.perf_counter()
-        c2 = batch.local_cluster(2)
+        c2 = start(2)
         t2 = time.perf_counter()
         clients = {1: Client(c1), 2: Client(c2)}
         print(f"LocalCluster start-up: {t1 - t0:.1f} s (1 worker), {t2 - t1:.1f} s (2 workers)")
@@ -129,11 +147,19 @@ def main() -> int:
             walls = {1: [], 2: []}
             last = None
             for k, w in enumerate((1, 2, 2, 1)):
-                r = batch.run_batch(files, tmp / f"dask-{k}", client=clients[w], progress=False, log=None, **over)
+                cl = clients[w]
+                w0, m0 = cl.run(cpu_s), cpu_s()
+                r = batch.run_batch(files, tmp / f"dask-{k}", client=cl, progress=False, log=None, **over)
+                w1, m1 = cl.run(cpu_s), cpu_s()
+                plan_cpu = sum(json.loads((tmp / f"dask-{k}" / row["folder"] / "result.json").read_text())["cpu"]
+                               for row in r.rows)
+                worker_cpu = sum(w1[a] - w0[a] for a in w1)
                 walls[w].append(r.wall)
                 last = r
                 print(f"  batch of {n} on {w} worker{'s' * (w > 1)}: {r.wall:.1f} s, {n / r.wall:.2f} tasks/s "
-                      f"({r.status_counts}); load average {loadavg()}")
+                      f"({r.status_counts}); CPU per task: plans {1e3 * plan_cpu / n:.1f} ms, rest of the workers "
+                      f"{1e3 * (worker_cpu - plan_cpu) / n:.1f} ms, scheduler and client {1e3 * (m1 - m0) / n:.1f} ms "
+                      f"({(m1 - m0) / r.wall:.3f} CPU-s per s); load average {loadavg()}")
             w1, w2 = (sum(walls[w]) / len(walls[w]) for w in (1, 2))
             speedup = w1 / w2
             print(f"throughput: {n / w1:.2f} tasks/s on 1 worker, {n / w2:.2f} tasks/s on 2 workers; "

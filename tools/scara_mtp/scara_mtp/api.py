@@ -369,7 +369,7 @@ def path_margins(task: TaskLike) -> dict[str, Any]:
 # ---- simulation ------------------------------------------------------------------------------
 
 def _point_dtype() -> np.dtype:
-    fields = [("t", "f8", ()), ("phase", "i4", ()), ("boundary", "i4", ())]
+    fields: list[tuple[str, str, tuple[int, ...]]] = [("t", "f8", ()), ("phase", "i4", ()), ("boundary", "i4", ())]
     fields += [(n, "f8", (3,)) for n in ("q", "qd", "qdd", "i", "di", "di_left", "u", "u_left", "i2_int")]
     fields += [(n, "f8", ()) for n in ("e_in", "e_copper", "e_friction", "e_contact", "e_kin", "e_pot", "e_ind")]
     return np.dtype({"names": [f[0] for f in fields],
@@ -538,11 +538,11 @@ def simulate(task: TaskLike, table: TableLike, *, perturb: str | Mapping[str, fl
     if max_steps is not None:
         opts.max_steps = max_steps
     opts.out_dt = out_dt
-    plan_t = None
+    keep = []  # what C points into during the run
     if plan is not None:
-        rows = plan.trajectory
-        plan_t = np.ascontiguousarray(rows["t"])
-        opts.extra_times = ffi.from_buffer("double[]", plan_t)
+        plan_t = np.ascontiguousarray(plan.trajectory["t"])
+        keep.append(ffi.from_buffer("double[]", plan_t))
+        opts.extra_times = keep[-1]
         opts.n_extra = len(plan_t)
 
     robot = ffi.new("scara_robot_t *")
@@ -554,9 +554,9 @@ def simulate(task: TaskLike, table: TableLike, *, perturb: str | Mapping[str, fl
     i0 = ffi.new("scara_real_t[]", lib.SCARA_MAX_JOINTS)
     lib.scara_sim_rest_current(robot, motors, g0.q[0], i0)
     drive = ffi.new("scara_sim_drive_t *")
-    rows_c = [ffi.from_buffer("double[]", volts[j]) for j in range(n)]
+    keep += [ffi.from_buffer("double[]", volts[j]) for j in range(n)]
     for j in range(n):
-        drive.volts[j] = rows_c[j]
+        drive.volts[j] = keep[-n + j]
     drive.n_joints = n
     drive.n_samples = volts.shape[1]
     drive.period = period

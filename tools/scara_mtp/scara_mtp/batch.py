@@ -325,9 +325,8 @@ def run_batch(tasks: Iterable[str | os.PathLike[str] | Mapping[str, Any]], outdi
         todo: list[Job] = []
         for j in jobs:
             rec = read_result(out / j.folder)
-            done = rec is not None and rec.get("hash") == j.hash and rec.get("status") != "error"
-            if done and retry_failed and rec.get("status") != "ok":
-                done = False
+            status = rec.get("status") if rec is not None and rec.get("hash") == j.hash else None
+            done = status is not None and status != "error" and (status == "ok" or not retry_failed)
             if not done:
                 todo.append(j)
         t0 = t_ready = time.monotonic()

@@ -223,7 +223,8 @@ def _generate(spec: dict[str, Any], base: Path | None) -> list[dict[str, Any]]:
     planner = spec.get("planner", {})
     if not isinstance(planner, Mapping):
         raise CellError("planner", "an object (keys of the task's planner section)")
-    tpath = template.get("path") if isinstance(template.get("path"), Mapping) else {}
+    tp = template.get("path")
+    tpath: Mapping[str, Any] = tp if isinstance(tp, Mapping) else {}
     elbow = spec.get("elbow", tpath.get("elbow"))
     if elbow is not None and elbow not in ("positive", "negative"):
         raise CellError("elbow", "positive or negative")

@@ -54,6 +54,10 @@ def batch_main(argv: list[str] | None = None) -> int:
     except (RuntimeError, OSError) as err:
         print(f"scara-batch: {err}", file=sys.stderr)
         return EXIT_IO
+    except KeyboardInterrupt:
+        print("scara-batch: interrupted; the manifest lists what is missing, and a re-run plans only that",
+              file=sys.stderr)
+        return 130
     return EXIT_OK if res.ok else EXIT_FAILED
 
 
