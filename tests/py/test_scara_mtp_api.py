@@ -329,6 +329,28 @@ def test_save_writes_into_a_special_file_instead_of_renaming_over_it(line_plan, 
     assert (out / "table.vtab").read_bytes() == line_plan.files["table.vtab"]
 
 
+def test_save_writes_through_a_symlink_and_keeps_modes_as_the_cli(line_plan, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    elsewhere = tmp_path / "drive" / "current.vtab"
+    elsewhere.parent.mkdir()
+    elsewhere.write_bytes(b"old table")
+    os.symlink(os.path.relpath(elsewhere, out), out / "table.vtab")
+    (out / "plan.json").write_text("old")
+    os.chmod(out / "plan.json", 0o600)
+    line_plan.save(out)
+    assert (out / "table.vtab").is_symlink()
+    assert elsewhere.read_bytes() == line_plan.files["table.vtab"]
+    assert stat.S_IMODE(os.stat(out / "plan.json").st_mode) == 0o600
+    assert (out / "plan.json").read_bytes() == line_plan.files["plan.json"]
+    assert not [p for p in elsewhere.parent.iterdir() if p.name.startswith(".")]
+    (out / "table.csv").unlink()
+    (out / "table.csv").mkdir()
+    with pytest.raises(IsADirectoryError):
+        line_plan.save(out)
+    assert (out / "plan.json").read_bytes() == line_plan.files["plan.json"]
+
+
 def test_save_refuses_a_file_in_place_of_the_directory(line_plan, tmp_path):
     f = tmp_path / "out"
     f.write_text("a file")

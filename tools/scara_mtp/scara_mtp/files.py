@@ -4,7 +4,8 @@ The new files are written (and fsync'ed) into a fresh sibling directory, which t
 target's place in one step: ``rename`` when the target does not exist, else an atomic swap of
 the two directories (Linux ``renameat2(RENAME_EXCHANGE)``, through the extension). A crash or
 a kill at any point leaves the target either as it was or with the complete new set; at most a
-hidden ``.NAME.*.tmp`` sibling is left behind, which the next write does not reuse.
+hidden ``.NAME.*.tmp`` sibling is left behind, which the next write does not reuse. A file
+that replaces an old one keeps the old one's mode; new files get 0666 & ~umask.
 
 With ``keep_others`` (what ``Plan.save`` does), entries of the old directory that are not in
 the set are carried into the new one before the swap (files as hard links, symbolic links
@@ -13,9 +14,12 @@ from the target. Where the file system cannot swap (EINVAL), the old directory i
 aside first and the new one renamed in: the one case with an instant in which the target is
 missing (ext4, xfs, btrfs and tmpfs swap).
 
-Special files are written into, never renamed over: a set member whose current entry is a
-FIFO, a device (``/dev/null``) or a symbolic link to one stays in place and receives the bytes
-after the swap.
+Members that are not plain files follow the CLI layer's rules (tools/cli/cli.h): a special
+file (a FIFO, a device such as ``/dev/null``, or a link to one) is written into, never renamed
+over; a symbolic link is written through (the file it finally points to is replaced, by a
+temporary renamed over it, and the link stays a link); a directory in a member's place is an
+error. Those targets are written once the new set is complete and before the swap, so they are
+not part of the one-step replacement.
 """
 
 from __future__ import annotations
@@ -85,14 +89,42 @@ def _exchange(a: Path, b: Path) -> bool:
     raise OSError(err, os.strerror(err), str(b))
 
 
+def _classify(path: Path) -> tuple[str, Path]:
+    """("new" | "file" | "special" | "link", the path to write)."""
+    if path.is_symlink():
+        final = Path(os.path.realpath(path))
+        if final.is_dir():
+            raise IsADirectoryError(errno.EISDIR, "is a directory", str(path))
+        return ("special" if _is_special(final) else "link"), final
+    if not path.exists():
+        return "new", path
+    if path.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "is a directory", str(path))
+    return ("special" if _is_special(path) else "file"), path
+
+
+def _replace_through(final: Path, data: bytes) -> None:
+    """Replace the file a link points to: a temporary beside it, renamed over it."""
+    tmp = final.with_name(f".{final.name}.{secrets.token_hex(6)}.tmp")
+    try:
+        _write_new(tmp, data)
+        if final.exists():
+            os.chmod(tmp, stat.S_IMODE(os.stat(final).st_mode))
+        os.replace(tmp, final)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def write_file_set(target: str | os.PathLike[str], files: Mapping[str, bytes], *,
                    keep_others: bool) -> Path:
     """Make directory ``target`` hold ``files`` (name -> bytes; plain names, no slashes).
 
     keep_others: keep the entries of an existing target that are not in ``files``; otherwise
-    the target afterwards holds exactly ``files``. Creates missing parent directories.
-    Returns the target path. Raises OSError (NotADirectoryError when target is not a
-    directory), with nothing changed.
+    the target afterwards holds exactly ``files`` (and the links and special files among
+    them). Creates missing parent directories. Returns the target path. Raises OSError
+    (NotADirectoryError when target is not a directory, IsADirectoryError when a member is),
+    with nothing changed.
     """
     for name in files:
         if not name or "/" in name or name in (".", ".."):
@@ -103,22 +135,26 @@ def write_file_set(target: str | os.PathLike[str], files: Mapping[str, bytes], *
     target = Path(os.path.abspath(target))
     if target.exists() and not target.is_dir():
         raise NotADirectoryError(errno.ENOTDIR, "not a directory", str(target))
+    kinds = {n: _classify(target / n) for n in files}
+    outside = {n for n, (k, _) in kinds.items() if k in ("special", "link")}
     parent = target.parent
     parent.mkdir(parents=True, exist_ok=True)
     staging = _staging_dir(parent, target.name)
     try:
-        special = {n: d for n, d in files.items() if _is_special(target / n)}
         for name, data in files.items():
-            if name not in special:
+            kind, path = kinds[name]
+            if kind in ("new", "file"):
                 _write_new(staging / name, data)
+                if kind == "file":
+                    os.chmod(staging / name, stat.S_IMODE(os.stat(path).st_mode))
         later: list[str] = []
         existed = target.is_dir()
         if existed:
             os.chmod(staging, stat.S_IMODE(os.stat(target).st_mode))
             for entry in os.scandir(target):
-                if entry.name in files and entry.name not in special:
+                if entry.name in files and entry.name not in outside:
                     continue
-                if not keep_others and entry.name not in special:
+                if not keep_others and entry.name not in outside:
                     continue
                 if entry.is_dir(follow_symlinks=False):
                     later.append(entry.name)
@@ -127,6 +163,13 @@ def write_file_set(target: str | os.PathLike[str], files: Mapping[str, bytes], *
                 else:
                     os.link(entry.path, staging / entry.name, follow_symlinks=False)
         _fsync_dir(staging)
+        for name in sorted(outside):
+            kind, path = kinds[name]
+            if kind == "special":
+                with open(path, "wb") as f:
+                    f.write(files[name])
+            else:
+                _replace_through(path, files[name])
         if not existed:
             try:
                 os.rename(staging, target)
@@ -145,9 +188,6 @@ def write_file_set(target: str | os.PathLike[str], files: Mapping[str, bytes], *
         if staging is not None:
             for name in later:  # staging now holds the old directory
                 os.rename(staging / name, target / name)
-        for name, data in special.items():
-            with open(target / name, "wb") as f:
-                f.write(data)
         return target
     finally:
         if staging is not None:
