@@ -372,6 +372,23 @@ def test_save_creates_a_new_directory_with_the_umask_mode(line_plan, tmp_path):
     assert stat.S_IMODE(os.stat(tmp_path / "a" / "b" / "plan.json").st_mode) == 0o640
 
 
+@pytest.mark.parametrize("readme", ["README.md", "tools/scara_mtp/README.md"])
+def test_readme_notebook_example_runs(readme):
+    text = (ROOT / readme).read_text()
+    start = text.index("```python\nimport scara_mtp as sm\n")
+    code = text[start + len("```python\n"):text.index("```", start + 10)]
+    assert len(code.strip().splitlines()) == 5  # the five lines the README promises
+    out = ROOT / "build" / "out" / "line"
+    shutil.rmtree(out, ignore_errors=True)
+    cwd = os.getcwd()
+    os.chdir(ROOT)
+    try:
+        exec(compile(code, readme, "exec"), {})
+    finally:
+        os.chdir(cwd)
+    assert sorted(p.name for p in out.iterdir()) == sorted(FILES)
+
+
 # ---- the build ---------------------------------------------------------------------------------
 
 def _load_builder():

@@ -53,8 +53,8 @@ def loadavg() -> str:
     return " ".join(Path("/proc/loadavg").read_text().split()[:3])
 
 
-def cpu_s() -> float:
-    r = resource.getrusage(resource.RUSAGE_SELF)
+def cpu_s(who: int = resource.RUSAGE_SELF) -> float:
+    r = resource.getrusage(who)
     return r.ru_utime + r.ru_stime
 
 
@@ -64,26 +64,34 @@ def pick(items, n):
 
 
 def overhead(files, tmp, client):
-    """Part 1: the tasks' own settings; returns per-task ms of cli, py, dask."""
+    """Part 1: the tasks' own settings; per-task wall and CPU (ms) of cli, py, dask."""
     tot = {"cli": 0.0, "py": 0.0, "dask": 0.0}
+    cpu = {"cli": 0.0, "py": 0.0, "dask": 0.0, "dask-main": 0.0}
 
     def run_cli(chunk):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), cpu_s(resource.RUSAGE_CHILDREN)
         for f in chunk:
             subprocess.run([str(PLAN), str(f), "-o", str(tmp / "cli" / f.stem), "--quiet"], capture_output=True)
+        cpu["cli"] += cpu_s(resource.RUSAGE_CHILDREN) - c
         return time.perf_counter() - t
 
     def run_py(chunk):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()  # the plans run on this thread
         for f in chunk:
             try:
                 sm.plan(f).save(tmp / "py" / f.stem)
             except sm.ScaraError:
                 pass
+        cpu["py"] += time.thread_time() - c
         return time.perf_counter() - t
 
     def run_dask(chunk):
-        return batch.run_batch(chunk, tmp / "dask-overhead", client=client, progress=False, log=None).wall
+        w0, m0 = client.run(cpu_s), cpu_s()
+        wall = batch.run_batch(chunk, tmp / "dask-overhead", client=client, progress=False, log=None).wall
+        w1, m1 = client.run(cpu_s), cpu_s()
+        cpu["dask"] += sum(w1[a] - w0[a] for a in w1)
+        cpu["dask-main"] += m1 - m0  # scheduler and client (and the idle 2-worker cluster's scheduler)
+        return wall
 
     runs = {"cli": run_cli, "py": run_py, "dask": run_dask}
     order = list(runs)
@@ -97,7 +105,7 @@ def overhead(files, tmp, client):
             tabs = [tmp / d / f.stem / "table.vtab" for d in ("cli", "py", "dask-overhead")]
             same += all(t.exists() for t in tabs) and len({t.read_bytes() for t in tabs}) == 1
     n = len(files)
-    return {k: 1e3 * v / n for k, v in tot.items()}, same
+    return {k: 1e3 * v / n for k, v in tot.items()}, {k: 1e3 * v / n for k, v in cpu.items()}, same
 
 
 def main() -> int:
@@ -131,12 +139,16 @@ def main() -> int:
         print(f"LocalCluster start-up: {t1 - t0:.1f} s (1 worker), {t2 - t1:.1f} s (2 workers)")
         try:
             sub = pick(files, args.overhead_tasks)
-            ms, same = overhead(sub, tmp, clients[1])
+            ms, cpu, same = overhead(sub, tmp, clients[1])
             cli, py, d1 = ms["cli"], ms["py"], ms["dask"]
             m = len(sub)
             print(f"per task, side by side over {m} tasks, their own planner settings (load average {loadavg()}): "
                   f"bare CLI {cli:.1f} ms, Python path {py:.1f} ms, Dask 1 worker {d1:.1f} ms; "
                   f"identical tables {same}/{m}")
+            dc = cpu["dask"] + cpu["dask-main"]
+            print(f"CPU per task (what the load does not change): bare CLI {cpu['cli']:.1f} ms, Python path "
+                  f"{cpu['py']:.1f} ms, Dask {dc:.1f} ms (worker {cpu['dask']:.1f}, scheduler and client "
+                  f"{cpu['dask-main']:.1f}): Dask {100 * (dc - cpu['cli']) / cpu['cli']:+.1f} % of the CLI's CPU")
             print(f"Python path overhead against the bare CLI: {py - cli:+.1f} ms per task, {100 * (py - cli) / cli:+.1f} %")
             ovh = (d1 - cli) / cli
             print(f"Dask overhead against the bare CLI: {d1 - cli:+.1f} ms per task, {100 * ovh:+.1f} % "
