@@ -89,6 +89,7 @@ def test_batch_on_two_workers_accounts_for_every_task_once(mixed, bad_files):
     files, out, res, log = mixed
     assert res.workers == 2 and res.planned == len(files) and res.skipped == 0
     assert [r["task"] for r in res.rows] == [str(f) for f in files]  # in order, each once
+    assert {r["status"] for r in res.rows} <= set(batch.STATUSES)
     by_task = {r["task"]: r for r in res.rows}
     for f, status, text in bad_files.values():
         r = by_task[str(f)]
@@ -160,6 +161,19 @@ def test_rerun_skips_done_tasks_and_replans_a_changed_one(mixed):
     assert third.planned == 1 and third.skipped == len(files) - 1
     row = next(r for r in third.rows if r["task"] == str(changed))
     assert row["status"] == "ok" and row["hash"] == batch.task_hash(changed.read_bytes(), {"control_points": K})
+
+
+def test_a_cell_planned_from_its_files_is_done_for_the_cell_itself(mixed):
+    """scara-cell's files and scara-batch --cell give each move the same text, so the same
+    hash: a batch of the cell skips what a batch of its files planned."""
+    files, out, res, _ = mixed
+    tasks = cell.generate(SMALL)
+    by_name = {f.stem: f for f in files}
+    # (another test may have edited one of the files since)
+    unchanged = [t for t in tasks if sm.task_json(t) == by_name[t["name"]].read_bytes()]
+    assert len(unchanged) >= 25
+    again = batch.run_batch(tasks, out, control_points=K, progress=False, log=None)
+    assert again.skipped == len(unchanged) and again.planned == len(tasks) - len(unchanged)
 
 
 def _results(out):

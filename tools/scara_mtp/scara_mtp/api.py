@@ -32,7 +32,6 @@ TaskLike = Union[str, "os.PathLike[str]", Mapping[str, Any], "Task"]
 
 METHODS = {"auto": lib.SCARA_METHOD_AUTO, "thesis": lib.SCARA_METHOD_THESIS}
 LIMIT_NAMES = tuple(ffi.string(lib.scara_limit_name(k)).decode() for k in range(lib.SCARA_LIM_COUNT))
-PLAN_FILES = ("plan.json", "table.vtab", "table.csv", "trajectory.csv")
 GRID_RANGE = (10, 200000)  # as scara-plan --grid
 MATCH_EPS = 1e-9  # s: a plan row and a simulation output point at the same time (as scara-sim)
 
@@ -44,6 +43,12 @@ def _jsonable(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         return obj.tolist()
     raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+
+def task_json(task: Mapping[str, Any]) -> bytes:
+    """The JSON text of a task dict, as plan(), scara-batch and scara-cell write it (indented,
+    one final newline), so that a task has one text, and one batch hash, however it came."""
+    return (json.dumps(task, indent=1, default=_jsonable) + "\n").encode()
 
 
 class Task:
@@ -112,7 +117,7 @@ def load_task(task: TaskLike) -> Task:
     if isinstance(task, Task):
         return task
     if isinstance(task, Mapping):
-        return load_task_text(json.dumps(task, default=_jsonable).encode())
+        return load_task_text(task_json(task))
     if isinstance(task, (str, os.PathLike)):
         c = ffi.new("scara_task_t *")
         err = ffi.new("scara_task_error_t *")

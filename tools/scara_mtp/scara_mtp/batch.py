@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, Iterator
 
-from .api import METHODS, _jsonable, load_task_text, plan
+from .api import METHODS, load_task_text, plan, task_json
 from .errors import InfeasibleError, NotConvergedError, PathRefusedError, TaskError
 from .files import write_file_set
 
@@ -130,7 +130,7 @@ def make_jobs(tasks: Iterable[str | os.PathLike[str] | Mapping[str, Any]],
         err = ""
         if isinstance(t, Mapping):
             label = str(t.get("name") or f"task{i + 1}")
-            text = json.dumps(t, default=_jsonable).encode()
+            text = task_json(t)
         else:
             label = os.fspath(t)
             try:

@@ -268,9 +268,10 @@ def _generate(spec: dict[str, Any], base: Path | None) -> list[dict[str, Any]]:
 def write_tasks(tasks: list[dict[str, Any]], outdir: str | os.PathLike[str]) -> list[Path]:
     """Write each task as OUTDIR/NAME.json; the folder is replaced as one set (it afterwards
     holds exactly these files). Returns the files, in the tasks' order."""
+    from .api import task_json
     from .files import write_file_set
 
-    files = {f"{t['name']}.json": (json.dumps(t, indent=1) + "\n").encode() for t in tasks}
+    files = {f"{t['name']}.json": task_json(t) for t in tasks}
     out = write_file_set(outdir, files, keep_others=False)
     return [out / n for n in files]
 
