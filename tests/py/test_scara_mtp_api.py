@@ -414,16 +414,26 @@ def test_a_declaration_that_differs_from_the_header_fails_the_build(old, new, tm
         ffi.compile(tmpdir=str(tmp_path))
 
 
-def test_pip_builds_the_package_against_an_installed_libscara(tmp_path):
+@pytest.mark.parametrize("kind", ["shared", "make-install"])
+def test_pip_builds_the_package_against_an_installed_libscara(kind, tmp_path):
     """pip wheel of a copy of tools/scara_mtp outside the repository, with SCARA_PREFIX naming
-    an installed libscara (lib/libscara.so, include/scara/*.h): the wheel's extension loads
-    that library and plans."""
-    prefix = tmp_path / "prefix"
-    (prefix / "lib").mkdir(parents=True)
-    (prefix / "include" / "scara").mkdir(parents=True)
-    shutil.copy2(BUILD / "lib" / "libscara.so", prefix / "lib")
-    for h in ROOT.glob("lib/*/*.h"):
-        shutil.copy2(h, prefix / "include" / "scara")
+    an installed libscara: a libscara.so with its headers (linked, the run path), or what
+    `make install` installs (the static libscara.a, linked in with the libraries of scara.pc).
+    The wheel's extension loads and plans, with the C library from there."""
+    if kind == "shared":
+        prefix = tmp_path / "prefix"
+        (prefix / "lib").mkdir(parents=True)
+        (prefix / "include" / "scara").mkdir(parents=True)
+        shutil.copy2(BUILD / "lib" / "libscara.so", prefix / "lib")
+        for h in ROOT.glob("lib/*/*.h"):
+            shutil.copy2(h, prefix / "include" / "scara")
+    else:
+        stage = tmp_path / "stage"
+        proc = subprocess.run(["make", "-s", "-C", str(ROOT), "install", f"DESTDIR={stage}", "PREFIX=/opt/scara"],
+                              capture_output=True, text=True, timeout=TIMEOUT)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        prefix = stage / "opt" / "scara"
+        assert (prefix / "lib" / "libscara.a").exists() and not (prefix / "lib" / "libscara.so").exists()
     src = tmp_path / "src"
     shutil.copytree(ROOT / "tools" / "scara_mtp", src,
                     ignore=shutil.ignore_patterns("build", "*.so", "__pycache__", "*.egg-info"))
@@ -438,12 +448,17 @@ def test_pip_builds_the_package_against_an_installed_libscara(tmp_path):
     zipfile.ZipFile(wheel).extractall(site)
     code = ("import scara_mtp, sys; p = scara_mtp.plan(sys.argv[1], grid=500, control_points=15); "
             "maps = open('/proc/self/maps').read(); "
-            "print(scara_mtp.__file__); print([l.split()[-1] for l in maps.splitlines() if 'libscara' in l][0]); "
+            "print(scara_mtp.__file__); print(sorted({l.split()[-1] for l in maps.splitlines() if 'scara' in l})); "
             "print(p.tf)")
     run = subprocess.run([sys.executable, "-c", code, str(LINE)], capture_output=True, text=True,
                          env={**env, "PYTHONPATH": str(site)}, timeout=TIMEOUT, cwd=tmp_path)
     assert run.returncode == 0, run.stderr
-    file, lib, tf = run.stdout.split()
+    file, libs, tf = run.stdout.splitlines()
     assert Path(file).is_relative_to(site)
-    assert Path(lib) == prefix / "lib" / "libscara.so"
+    mapped = [Path(x) for x in eval(libs)]  # the files of this process with "scara" in the name
+    if kind == "shared":
+        assert prefix / "lib" / "libscara.so" in mapped
+    else:  # linked in: no libscara.so at all, the extension from the wheel
+        assert not [m for m in mapped if m.name.startswith("libscara")]
+    assert all(m.is_relative_to(tmp_path) for m in mapped)  # nothing from the repository's build
     assert float(tf) > 0

@@ -195,7 +195,7 @@ def test_interrupted_batch_resumes_without_redoing_or_losing_tasks(cell_files, t
     before = _results(out)
     assert 6 <= len(before) < len(cell_files)
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=TIMEOUT)
-    assert done.returncode in (0, 2), done.stderr
+    assert done.returncode in (0, 7), done.stderr
     summary = [line for line in done.stderr.splitlines() if " planned, " in line][-1]
     assert f"{len(cell_files) - len(before)} planned, {len(before)} skipped" in summary
     after = _results(out)
@@ -255,7 +255,7 @@ def test_scara_batch_runs_on_a_running_scheduler_as_the_readme_says(cell_files, 
         proc = subprocess.run([str(VENV_BIN / "scara-batch"), *tasks, "-o", str(tmp_path / "out"), "--scheduler",
                                addr, "--control-points", str(K), "--no-progress"],
                               capture_output=True, text=True, timeout=TIMEOUT)
-        assert proc.returncode in (0, 2), proc.stderr
+        assert proc.returncode in (0, 7), proc.stderr
         assert "2 workers" in proc.stderr
         rows = pq.read_table(tmp_path / "out" / "manifest.parquet").to_pylist()
         assert [r["task"] for r in rows] == tasks
@@ -269,6 +269,22 @@ def test_scara_batch_runs_on_a_running_scheduler_as_the_readme_says(cell_files, 
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
+
+
+def test_scara_batch_exit_codes_follow_the_cli_scheme(bad_files, tmp_path):
+    """7: ran and wrote the manifest, some tasks failed; 2: an invalid cell file; 1: usage."""
+    f, _, _ = bad_files["bad_field"]
+    proc = subprocess.run([str(VENV_BIN / "scara-batch"), str(f), "-o", str(tmp_path / "out"), "--workers", "1",
+                           "--no-progress"], capture_output=True, text=True, timeout=TIMEOUT)
+    assert proc.returncode == 7, proc.stderr
+    (row,) = pq.read_table(tmp_path / "out" / "manifest.parquet").to_pylist()
+    assert row["status"] == "invalid" and "motors[0].R" in row["message"]
+    (tmp_path / "cell.json").write_text('{"format": "scara-cell/1"}')
+    proc = subprocess.run([str(VENV_BIN / "scara-batch"), "--cell", str(tmp_path / "cell.json"), "-o",
+                           str(tmp_path / "out2")], capture_output=True, text=True, timeout=TIMEOUT)
+    assert proc.returncode == 2 and "name" in proc.stderr
+    proc = subprocess.run([str(VENV_BIN / "scara-batch"), str(f)], capture_output=True, text=True, timeout=TIMEOUT)
+    assert proc.returncode == 1
 
 
 def test_batch_refuses_two_tasks_with_one_folder(tmp_path):

@@ -6,11 +6,14 @@ whose prototype differs, fails the build instead of reading wrong memory. Fields
 ``...;`` and arrays as ``[...]`` take their layout and sizes from the headers.
 
 Where the C library comes from, in this order:
-  1. ``SCARA_PREFIX``: an installed libscara (``$SCARA_PREFIX/lib/libscara.so``, headers in
-     ``$SCARA_PREFIX/include/scara`` or ``$SCARA_PREFIX/include``).
+  1. ``SCARA_PREFIX``: an installed libscara, headers in ``$SCARA_PREFIX/include/scara`` (or
+     ``include``), and either ``lib/libscara.so`` (linked, its folder the extension's run path)
+     or ``make install``'s static ``lib/libscara.a`` (linked into the extension, with the
+     libraries ``lib/pkgconfig/scara.pc`` names, or NLopt, SUNDIALS and cJSON by name without
+     pkg-config).
   2. The repository this file sits in (tools/scara_mtp/scara_mtp/_build.py): its headers and
-     ``build/lib/libscara.so``, which is made first (``make build/lib/libscara.so``).
-The extension records the library's directory as its run path.
+     ``build/lib/libscara.so``, which is made first (``make build/lib/libscara.so``), the
+     extension's run path.
 
 Used by setup.py (``cffi_modules``) for ``pip install``, and by the Makefile as
 ``python tools/scara_mtp/scara_mtp/_build.py --inplace`` (builds into the package folder).
@@ -94,7 +97,7 @@ typedef enum {
     SCARA_LIM_U, SCARA_LIM_I, SCARA_LIM_DI, SCARA_LIM_QD, SCARA_LIM_QDD, SCARA_LIM_QDDD,
     SCARA_LIM_Q, SCARA_LIM_I_RMS, SCARA_LIM_COUNT, ...
 } scara_limit_kind_t;
-const char *scara_limit_name(scara_limit_kind_t kind);
+const char *scara_limit_str(scara_limit_kind_t kind);
 typedef struct {
     int phase;
     double gamma_f;
@@ -313,15 +316,35 @@ STRICT = ["-Werror=incompatible-pointer-types", "-Werror=implicit-function-decla
           "-Werror=int-conversion", "-Werror=discarded-qualifiers"]
 
 
-def _locate():
-    """(include dirs, library dir) of the C library, building the repository's if needed."""
+STATIC_LIBS = ["nlopt", "sundials_cvode", "sundials_nvecserial", "cjson", "m"]  # without pkg-config
+
+
+def _static_libs(libdir: Path) -> list[str]:
+    """The -l libraries scara.pc lists besides libscara itself."""
+    env = {**os.environ, "PKG_CONFIG_PATH": str(libdir / "pkgconfig")}
+    try:
+        out = subprocess.run(["pkg-config", "--libs", "scara"], capture_output=True, text=True, env=env, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return STATIC_LIBS
+    return [t[2:] for t in out.stdout.split() if t.startswith("-l") and t != "-lscara"]
+
+
+def _locate() -> dict:
+    """The extension's compile and link arguments for the C library (building the repository's
+    when that is where it comes from)."""
     prefix = os.environ.get("SCARA_PREFIX")
     if prefix:
         p = Path(prefix).resolve()
         incs = [d for d in (p / "include" / "scara", p / "include") if (d / "scara_plan.h").is_file()]
-        if not incs or not (p / "lib" / "libscara.so").exists():
-            raise SystemExit(f"SCARA_PREFIX={prefix}: needs lib/libscara.so and include[/scara]/scara_plan.h")
-        return [str(incs[0])], str(p / "lib")
+        lib = p / "lib"
+        if incs and (lib / "libscara.so").exists():
+            return {"include_dirs": [str(incs[0])], "libraries": ["scara"], "library_dirs": [str(lib)],
+                    "runtime_library_dirs": [str(lib)]}
+        if incs and (lib / "libscara.a").exists():
+            return {"include_dirs": [str(incs[0])], "extra_objects": [str(lib / "libscara.a")],
+                    "libraries": _static_libs(lib)}
+        raise SystemExit(f"SCARA_PREFIX={prefix}: needs include[/scara]/scara_plan.h and lib/libscara.so or "
+                         "lib/libscara.a")
     if not (REPO / "lib" / "plan" / "scara_plan.h").is_file():
         raise SystemExit("scara_mtp: not inside the scara-mtp repository and SCARA_PREFIX is not set: "
                          "set SCARA_PREFIX to where libscara is installed")
@@ -329,11 +352,12 @@ def _locate():
     make = ["make", "-s", "-C", str(REPO), "--no-print-directory", "build/lib/libscara.so"]
     if subprocess.run(make, stdout=sys.stderr).returncode != 0 or not so.exists():
         raise SystemExit(f"scara_mtp: `{' '.join(make)}` failed")
-    return [str(REPO / "lib" / m) for m in MODULES], str(so.parent)
+    return {"include_dirs": [str(REPO / "lib" / m) for m in MODULES], "libraries": ["scara"],
+            "library_dirs": [str(so.parent)], "runtime_library_dirs": [str(so.parent)]}
 
 
 def make_ffi(absolute_sources: bool = False):
-    incs, libdir = _locate()
+    where = _locate()
     glue = PKG_ROOT / "src" / "scara_py.c"
     ffi = FFI()
     ffi.cdef(CDEF)
@@ -343,10 +367,8 @@ def make_ffi(absolute_sources: bool = False):
         # setuptools refuses absolute source paths (it lists them in the sdist); ffi.compile
         # builds in another folder, so it needs one
         sources=[str(glue) if absolute_sources else os.path.relpath(glue)],
-        include_dirs=incs + [str(PKG_ROOT / "src")],
-        libraries=["scara"],
-        library_dirs=[libdir],
-        runtime_library_dirs=[libdir],
+        include_dirs=where.pop("include_dirs") + [str(PKG_ROOT / "src")],
+        **where,
         extra_compile_args=["-std=c11", "-O2"] + STRICT,
         py_limited_api=True,  # one file name (_scara.abi3.so) for setuptools and --inplace
     )

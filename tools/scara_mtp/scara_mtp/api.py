@@ -31,7 +31,7 @@ TaskLike = Union[str, "os.PathLike[str]", Mapping[str, Any], "Task"]
 """A task: a scara-task/1 file's path, the same content as a dict, or a loaded Task."""
 
 METHODS = {"auto": lib.SCARA_METHOD_AUTO, "thesis": lib.SCARA_METHOD_THESIS}
-LIMIT_NAMES = tuple(ffi.string(lib.scara_limit_name(k)).decode() for k in range(lib.SCARA_LIM_COUNT))
+LIMIT_NAMES = tuple(ffi.string(lib.scara_limit_str(k)).decode() for k in range(lib.SCARA_LIM_COUNT))
 GRID_RANGE = (10, 200000)  # as scara-plan --grid
 MATCH_EPS = 1e-9  # s: a plan row and a simulation output point at the same time (as scara-sim)
 

@@ -1,4 +1,5 @@
-"""The programs scara-batch and scara-cell (entry points of the package)."""
+"""The programs scara-batch and scara-cell (entry points of the package). Exit codes follow the
+scheme of the C programs (tools/cli/cli_exit.h)."""
 
 from __future__ import annotations
 
@@ -6,17 +7,26 @@ import argparse
 import sys
 from pathlib import Path
 
-EXIT_OK, EXIT_USAGE, EXIT_FAILED, EXIT_IO = 0, 1, 2, 6
+EXIT_OK, EXIT_USAGE, EXIT_INVALID, EXIT_REFUSED, EXIT_IO, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 6, 7, 130
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the scheme's usage code (argparse's own is 2, "invalid input" here)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_USAGE, f"{self.prog}: {message}\n")
 
 
 def batch_main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
+    ap = _Parser(
         prog="scara-batch",
         description="Plan many tasks in parallel on Dask: one folder per task in OUTDIR (the plan's files, "
         "task.json, result.json) and OUTDIR/manifest.csv and manifest.parquet (task, hash, status, tf, wall, "
         "worst violation, message). A re-run skips the tasks already planned from the same task text.",
-        epilog="exit codes: 0 every task planned, 1 usage or bad cell, 2 some tasks failed (their status and "
-        "message are in the manifest), 6 OUTDIR not writable or in use by another batch")
+        epilog="exit codes (tools/cli/cli_exit.h): 0 every task planned, 1 usage, 2 invalid cell file, 6 OUTDIR "
+        "not writable or in use by another batch, 7 the batch ran and wrote its manifest but some tasks did not "
+        "plan (their status and message are in it), 130 interrupted")
     ap.add_argument("tasks", nargs="*", metavar="TASK.json", help="scara-task/1 files")
     ap.add_argument("-o", "--outdir", required=True, metavar="OUTDIR")
     ap.add_argument("--cell", action="append", default=[], metavar="CELL.json",
@@ -41,7 +51,7 @@ def batch_main(argv: list[str] | None = None) -> int:
             tasks += generate(c)
     except CellError as err:
         print(f"scara-batch: {err}", file=sys.stderr)
-        return EXIT_USAGE
+        return EXIT_INVALID
     if not tasks:
         ap.error("no tasks (give TASK.json files or --cell)")
     try:
@@ -57,17 +67,17 @@ def batch_main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("scara-batch: interrupted; the manifest lists what is missing, and a re-run plans only that",
               file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     return EXIT_OK if res.ok else EXIT_FAILED
 
 
 def cell_main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
+    ap = _Parser(
         prog="scara-cell",
         description="Write the scara-task/1 tasks of every move of a workcell (scara-cell/1, tools/cells/README.md) "
         "into TASKDIR (replaced as one set), one NAME.json per move.",
-        epilog="exit codes: 0 written, 1 usage or bad cell, 3 --check found a path the arm cannot follow, "
-        "6 TASKDIR not writable")
+        epilog="exit codes (tools/cli/cli_exit.h): 0 written, 1 usage, 2 invalid cell file, 3 --check found a "
+        "path the arm cannot follow, 6 TASKDIR not writable")
     ap.add_argument("cell", metavar="CELL.json")
     ap.add_argument("-o", "--outdir", metavar="TASKDIR", help="where to write the tasks (omit with --check to "
                     "only check)")
@@ -80,7 +90,7 @@ def cell_main(argv: list[str] | None = None) -> int:
         tasks = generate(args.cell)
     except CellError as err:
         print(f"scara-cell: {err}", file=sys.stderr)
-        return EXIT_USAGE
+        return EXIT_INVALID
     code = EXIT_OK
     if args.check:
         margins = [reach(t) for t in tasks]
@@ -93,7 +103,7 @@ def cell_main(argv: list[str] | None = None) -> int:
             print(f"scara-cell: {len(good)} of {len(tasks)} paths followable; min |sin q2| "
                   f"{min(m['min_abs_sin_q2'] for m in good):.3f}, reach {min(m['min_reach'] for m in good):.3f} .. "
                   f"{max(m['max_reach'] for m in good):.3f} m")
-        code = 3 if bad else EXIT_OK
+        code = EXIT_REFUSED if bad else EXIT_OK
     if args.outdir:
         try:
             files = write_tasks(tasks, args.outdir)
