@@ -112,7 +112,7 @@ def main() -> int:
     from distributed import Client
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--overhead-tasks", type=int, default=30, help="tasks of part 1 (own settings)")
+    ap.add_argument("--overhead-tasks", type=int, default=30, help="tasks of part 1 (own settings); 0 skips it")
     ap.add_argument("--tasks", type=int, default=200, help="tasks of the throughput batch")
     ap.add_argument("--grid", type=int, default=2000, help="throughput batch: planner grid")
     ap.add_argument("--control-points", type=int, default=30, help="throughput batch: B-spline size")
@@ -138,22 +138,23 @@ def main() -> int:
         clients = {1: Client(c1), 2: Client(c2)}
         print(f"LocalCluster start-up: {t1 - t0:.1f} s (1 worker), {t2 - t1:.1f} s (2 workers)")
         try:
-            sub = pick(files, args.overhead_tasks)
-            ms, cpu, same = overhead(sub, tmp, clients[1])
-            cli, py, d1 = ms["cli"], ms["py"], ms["dask"]
-            m = len(sub)
-            print(f"per task, side by side over {m} tasks, their own planner settings (load average {loadavg()}): "
-                  f"bare CLI {cli:.1f} ms, Python path {py:.1f} ms, Dask 1 worker {d1:.1f} ms; "
-                  f"identical tables {same}/{m}")
-            dc = cpu["dask"] + cpu["dask-main"]
-            print(f"CPU per task (what the load does not change): bare CLI {cpu['cli']:.1f} ms, Python path "
-                  f"{cpu['py']:.1f} ms, Dask {dc:.1f} ms (worker {cpu['dask']:.1f}, scheduler and client "
-                  f"{cpu['dask-main']:.1f}): Dask {100 * (dc - cpu['cli']) / cpu['cli']:+.1f} % of the CLI's CPU")
-            print(f"Python path overhead against the bare CLI: {py - cli:+.1f} ms per task, {100 * (py - cli) / cli:+.1f} %")
-            ovh = (d1 - cli) / cli
-            print(f"Dask overhead against the bare CLI: {d1 - cli:+.1f} ms per task, {100 * ovh:+.1f} % "
-                  f"(target <= 5 %: {'met' if ovh <= 0.05 else 'NOT met'}); against the Python path a worker "
-                  f"runs: {d1 - py:+.1f} ms, {100 * (d1 - py) / py:+.1f} %")
+            sub = pick(files, args.overhead_tasks) if args.overhead_tasks > 0 else []
+            ms, cpu, same = overhead(sub, tmp, clients[1]) if sub else ({}, {}, 0)
+            if sub:
+                cli, py, d1 = ms["cli"], ms["py"], ms["dask"]
+                m = len(sub)
+                print(f"per task, side by side over {m} tasks, their own planner settings (load average {loadavg()}): "
+                      f"bare CLI {cli:.1f} ms, Python path {py:.1f} ms, Dask 1 worker {d1:.1f} ms; "
+                      f"identical tables {same}/{m}")
+                dc = cpu["dask"] + cpu["dask-main"]
+                print(f"CPU per task (what the load does not change): bare CLI {cpu['cli']:.1f} ms, Python path "
+                      f"{cpu['py']:.1f} ms, Dask {dc:.1f} ms (worker {cpu['dask']:.1f}, scheduler and client "
+                      f"{cpu['dask-main']:.1f}): Dask {100 * (dc - cpu['cli']) / cpu['cli']:+.1f} % of the CLI's CPU")
+                print(f"Python path overhead against the bare CLI: {py - cli:+.1f} ms per task, {100 * (py - cli) / cli:+.1f} %")
+                ovh = (d1 - cli) / cli
+                print(f"Dask overhead against the bare CLI: {d1 - cli:+.1f} ms per task, {100 * ovh:+.1f} % "
+                      f"(target <= 5 %: {'met' if ovh <= 0.05 else 'NOT met'}); against the Python path a worker "
+                      f"runs: {d1 - py:+.1f} ms, {100 * (d1 - py) / py:+.1f} %")
 
             n = len(files)
             over = {"grid": args.grid, "control_points": args.control_points}
