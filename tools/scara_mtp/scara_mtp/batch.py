@@ -62,9 +62,9 @@ wall (s, on the worker: read, plan, render, write); finished (UTC, ISO 8601)."""
 _SAFE = re.compile(r"[^A-Za-z0-9._-]")
 LOCAL_CLUSTER_CONFIG = {
     # The LocalCluster run_batch starts runs long CPU-bound tasks: Dask's defaults for
-    # interactive work cost CPU that the plans then lack (measured on this machine: the
-    # scheduler and client process used 0.05 CPU-s per second of batch, 0.02 with these; a
-    # worker's own threads ~0.012 s per task, ~0.009 with these; tools/bench/bench_batch.py).
+    # interactive work cost CPU that the plans then lack (tools/bench/bench_batch.py
+    # --dask-defaults: the scheduler and client process 0.06 CPU-s per second of batch, 0.03-0.04
+    # with these; the workers besides their plans 14-23 ms a task, 9-13 ms with these).
     "distributed.worker.profile.enabled": False,  # a sampling profiler every 10 ms
     "distributed.admin.tick.interval": "1s",  # the event-loop watchdog, every 20 ms
     "distributed.admin.system-monitor.interval": "2s",
