@@ -169,6 +169,34 @@ def task_gamma_f(task):
     return math.dist(task["path"]["p0"], task["path"]["p1"])
 
 
+def test_path_margins_and_plan_gap_say_what_scara_info_and_scara_plan_gap_print(tmp_path):
+    """The planner's path analysis, static check and gap (lib/plan), through the binding, as
+    the CLIs print them (they print 3 to 6 digits: compared at that precision)."""
+    info = subprocess.run([str(BUILD / "bin" / "scara-info"), str(LINE)], capture_output=True, text=True,
+                          timeout=TIMEOUT).stdout
+    m = sm.path_margins(LINE)
+    assert m["ok"] and m["static"]["ok"]
+    assert f"min |sin q2| = {m['min_abs_sin_q2']:.3f}" in info
+    assert f"tip {m['min_reach']:.3f} .. {m['max_reach']:.3f} m" in info
+    assert f"minimum time {m['t_velocity']:.4f} s" in info
+    assert f"({m['static']['breakaway_current'][0]:.3f} A, I_max" in info
+    far = _variant(**{"path.p1": [0.7, 0.0]})
+    assert not sm.path_margins(far)["ok"] and "gamma" in sm.path_margins(far)["message"]
+    proc = cli_plan(LINE, tmp_path / "g", "--gap", "--grid", "500", "--control-points", "15")
+    assert proc.returncode == 0, proc.stderr
+    g = sm.plan_gap(LINE, grid=500, control_points=15)
+    assert g["k"] == [15, 20, 25]
+    assert f"gap {100 * g['gap']:+.3f} % to t_f(K -> inf) = {g['tf_inf']:.6f} s" in proc.stdout
+    assert ", ".join(f"{t:.6f}" for t in g["tf"]) in proc.stdout
+
+
+def test_plan_exposes_nlopts_records_and_the_excess_per_limit(line_plan):
+    assert line_plan.solves and all(r["evaluations"] > 0 and r["grid"] > 0 for r in line_plan.solves)
+    assert sum(r["evaluations"] for r in line_plan.solves) <= line_plan.iterations
+    worst = max(float(np.max(v)) for v in line_plan.excess.values())
+    assert worst == pytest.approx(line_plan.max_violation_dense, abs=1e-12)
+
+
 def test_progress_callback_sees_the_solve_and_its_exception_is_raised():
     seen = []
     p = sm.plan(LINE, grid=500, control_points=15, progress=seen.append)

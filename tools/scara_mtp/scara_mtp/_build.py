@@ -40,6 +40,9 @@ CDEF = r"""
 #define SCARA_PLAN_MAX_SPANS ...
 #define SCARA_PLAN_MAX_WARNINGS ...
 #define SCARA_VTAB_HEADER_SIZE ...
+#define SCARA_PLAN_MAX_SOLVES ...
+#define SCARA_PLAN_PATH_SCAN ...
+#define SCARA_PLAN_GAP_LEVELS ...
 
 typedef double scara_real_t;
 
@@ -149,6 +152,14 @@ typedef struct {
     double t0, t1;
 } scara_plan_span_t;
 typedef struct {
+    int nlopt_result;
+    unsigned evaluations;
+    unsigned round;
+    unsigned grid;
+    unsigned constraints;
+    double tf;
+} scara_plan_solve_record_t;
+typedef struct {
     scara_status_t status;
     char message[...];
     double fail_gamma;
@@ -168,9 +179,52 @@ typedef struct {
     double limit[8][3];
     unsigned n_spans;
     scara_plan_span_t spans[...];
+    double excess[8][3];
+    unsigned n_solves;
+    scara_plan_solve_record_t solves[...];
     ...;
 } scara_plan_result_t;
 scara_status_t scara_plan_solve(const scara_plan_problem_t *problem, scara_plan_result_t *res);
+typedef struct {
+    scara_status_t status;
+    double fail_gamma;
+    char message[...];
+    unsigned n_scan;
+    double q_min[3], q_max[3];
+    double dq_max[3];
+    double first_move[3];
+    double min_abs_sin_q2, gamma_min_sin_q2;
+    double min_reach, max_reach;
+    double t_velocity;
+    ...;
+} scara_plan_path_info_t;
+scara_status_t scara_plan_path_analyse(const scara_plan_problem_t *problem, unsigned n_scan,
+                                       scara_jpath_t *jpath, scara_plan_path_info_t *info);
+typedef struct {
+    scara_status_t status;
+    char message[...];
+    double fail_gamma;
+    double hold_torque[3];
+    double hold_current[3];
+    double breakaway_torque[3];
+    double breakaway_current[3];
+    ...;
+} scara_plan_static_t;
+scara_status_t scara_plan_static_check(const scara_plan_problem_t *problem, const scara_jpath_t *jpath,
+                                       const scara_plan_path_info_t *info, scara_plan_static_t *out);
+typedef struct {
+    scara_status_t status;
+    char message[...];
+    unsigned k[...];
+    double tf[...];
+    double wall_s[...];
+    int monotone;
+    double tf_inf;
+    double p, c;
+    double gap;
+    ...;
+} scara_plan_gap_t;
+scara_status_t scara_plan_gap(const scara_plan_problem_t *problem, scara_plan_gap_t *gap);
 typedef enum {
     SCARA_PLAN_FILE_JSON, SCARA_PLAN_FILE_VTAB, SCARA_PLAN_FILE_TABLE_CSV,
     SCARA_PLAN_FILE_TRAJECTORY_CSV, SCARA_PLAN_N_FILES, ...

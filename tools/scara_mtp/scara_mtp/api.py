@@ -259,8 +259,10 @@ class Plan:
     grid), max_violation_grid / max_violation_dense / max_violation_hold (|value| / limit - 1,
     worst over the grid, the check grid and the held table; -inf when nothing is limited),
     worst (limit, joint from 1, t), peaks and limits (limit name -> per-joint array, as in
-    plan.json), peak_di_hold, spans (binding limits), warnings, quantisation_error (V per
-    joint), files (name -> bytes), solve_interval (time.monotonic() at entry to and return
+    plan.json), excess (limit name -> per-joint worst |value| / limit - 1 on the check grid,
+    -inf when not enforced), solves (NLopt's record of every SLSQP run: nlopt_result,
+    evaluations, round, grid, constraints, tf), peak_di_hold, spans (binding limits),
+    warnings, quantisation_error (V per joint), files (name -> bytes), solve_interval (time.monotonic() at entry to and return
     from scara_plan_solve).
     """
 
@@ -288,6 +290,12 @@ class Plan:
                       for k in range(lib.SCARA_LIM_COUNT)}
         self.limits = {LIMIT_NAMES[k]: np.array([res.limit[k][j] for j in range(n)])
                        for k in range(lib.SCARA_LIM_COUNT)}
+        self.excess = {LIMIT_NAMES[k]: np.array([res.excess[k][j] for j in range(n)])
+                       for k in range(lib.SCARA_LIM_COUNT)}
+        self.solves = [{"nlopt_result": int(r.nlopt_result), "evaluations": int(r.evaluations),
+                        "round": int(r.round), "grid": int(r.grid), "constraints": int(r.constraints),
+                        "tf": float(r.tf)}
+                       for r in (res.solves[i] for i in range(min(res.n_solves, lib.SCARA_PLAN_MAX_SOLVES)))]
         self.spans = [{"limit": LIMIT_NAMES[sp.limit], "joint": int(sp.joint) + 1,
                        "t0": float(sp.t0), "t1": float(sp.t1)}
                       for sp in (res.spans[i] for i in range(res.n_spans))]
@@ -353,22 +361,54 @@ def vtab_volts(data: bytes) -> tuple[np.ndarray, float]:
     return volts, hdr.period_ns * 1e-9
 
 
-def path_margins(task: TaskLike) -> dict[str, Any]:
-    """Whether the arm can follow the task's path, as lib/core's scara_jpath_init sees it (IK at
-    257 points along the path; the planner scans 20 000 more before it plans): ok, status,
-    fail_gamma (where it fails, NaN if it does not), min_abs_sin_q2 (distance from the
-    singularity, the planner refuses < 0.05) and min_reach / max_reach (planar distance of the
-    tip from the base, m; the annulus of scara2r is |l1 - l2| .. l1 + l2)."""
+def path_margins(task: TaskLike, n_scan: int | None = None) -> dict[str, Any]:
+    """The planner's own look at the task before it optimises (scara_plan_path_analyse on
+    n_scan + 1 points, default SCARA_PLAN_PATH_SCAN = the planner's scan, then
+    scara_plan_static_check): ok (the path is followable), status, fail_gamma and message
+    (where and why it is refused), min_abs_sin_q2 (distance from the singularity; the planner
+    refuses < 0.05), min_reach / max_reach (planar distance of the tip from the base, m),
+    q_min / q_max (joint ranges over the path), t_velocity (the shortest time the velocity
+    limits allow, s), and static (whether holding and breakaway fit the current and voltage
+    limits: ok, message, hold_current, breakaway_current in A)."""
     t = load_task(task)
-    pr = t._c.problem
+    pr = ffi.addressof(t._c, "problem")
+    n = t.n_joints
     jp = ffi.new("scara_jpath_t *")
-    where = ffi.new("scara_real_t *", math.nan)
-    st = lib.scara_jpath_init(jp, ffi.addressof(pr, "robot"), ffi.addressof(pr, "path"), where)
+    info = ffi.new("scara_plan_path_info_t *")
+    st = lib.scara_plan_path_analyse(pr, n_scan or lib.SCARA_PLAN_PATH_SCAN, jp, info)
     ok = st == lib.SCARA_OK
-    return {"ok": ok, "status": status_name(st), "fail_gamma": math.nan if ok else float(where[0]),
-            "min_abs_sin_q2": float(jp.min_abs_sin_q2) if ok else math.nan,
-            "min_reach": float(jp.min_reach) if ok else math.nan,
-            "max_reach": float(jp.max_reach) if ok else math.nan}
+    out: dict[str, Any] = {"ok": ok, "status": status_name(st), "fail_gamma": float(info.fail_gamma),
+                           "message": cstr(info.message)}
+    if not ok:
+        return out
+    stat_ = ffi.new("scara_plan_static_t *")
+    sst = lib.scara_plan_static_check(pr, jp, info, stat_)
+    out.update({"min_abs_sin_q2": float(info.min_abs_sin_q2), "min_reach": float(info.min_reach),
+                "max_reach": float(info.max_reach), "q_min": [info.q_min[j] for j in range(n)],
+                "q_max": [info.q_max[j] for j in range(n)], "t_velocity": float(info.t_velocity),
+                "static": {"ok": sst == lib.SCARA_OK, "message": cstr(stat_.message),
+                           "hold_current": [stat_.hold_current[j] for j in range(n)],
+                           "breakaway_current": [stat_.breakaway_current[j] for j in range(n)]}})
+    return out
+
+
+def plan_gap(task: TaskLike, *, control_points: int | None = None, **settings: Any) -> dict[str, Any]:
+    """How far a plan (auto method) is from its own K -> infinity extrapolation
+    (scara_plan_gap: plans with K, 4/3 K and 5/3 K coefficients, t_f(K) = tf_inf + C K^-p):
+    k, tf, wall_s per level, tf_inf, p, c, monotone (the model fits) and gap = tf[0] / tf_inf - 1.
+    Costs three plans. Raises as plan() does."""
+    t = load_task(task)
+    c = t._copy()
+    _apply_settings(c.problem.settings, None, settings.pop("grid", None), control_points, settings)
+    g = ffi.new("scara_plan_gap_t *")
+    st = lib.scara_plan_gap(ffi.addressof(c, "problem"), g)
+    if st != lib.SCARA_OK:
+        cls = _PLAN_ERRORS.get(st, PlanError)
+        raise cls(status_name(st), st, cstr(g.message))
+    levels = range(lib.SCARA_PLAN_GAP_LEVELS)
+    return {"k": [int(g.k[i]) for i in levels], "tf": [float(g.tf[i]) for i in levels],
+            "wall_s": [float(g.wall_s[i]) for i in levels], "monotone": bool(g.monotone),
+            "tf_inf": float(g.tf_inf), "p": float(g.p), "c": float(g.c), "gap": float(g.gap)}
 
 
 # ---- simulation ------------------------------------------------------------------------------
