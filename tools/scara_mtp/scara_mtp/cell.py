@@ -277,9 +277,10 @@ def write_tasks(tasks: list[dict[str, Any]], outdir: str | os.PathLike[str]) -> 
 
 
 def reach(task: Mapping[str, Any]) -> dict[str, Any]:
-    """Whether the task's arm can follow its path, by the C library (scara_jpath_init: 257
-    IK solutions along the path): ok, status, fail_gamma, min |sin q2| and the planar reach
-    range (m). Raises TaskError for a task the reader refuses."""
+    """Whether the task's arm can follow its path, by the planner's own path analysis
+    (scara_plan_path_analyse, IK at 20 001 points; scara_mtp.path_margins): ok, status,
+    fail_gamma, min |sin q2|, the planar reach range (m), ... Raises TaskError for a task the
+    reader refuses."""
     from .api import path_margins
 
     return path_margins(task)
