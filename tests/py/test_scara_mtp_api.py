@@ -252,8 +252,9 @@ def test_plan_releases_the_gil_two_plans_overlap_in_threads():
 
 
 def _cli_sim(task, plan_dir, out, *args):
+    # simulate() plays the table open loop (a version-2 table's feed-forward): scara-sim --open-loop
     proc = subprocess.run([str(SIM), str(task), str(plan_dir / "table.vtab"), "-o", str(out), "--plan",
-                           str(plan_dir / "trajectory.csv"), *args], capture_output=True, text=True,
+                           str(plan_dir / "trajectory.csv"), "--open-loop", *args], capture_output=True, text=True,
                           timeout=TIMEOUT)
     assert proc.returncode == 0, proc.stderr
     return json.loads((out / "sim.json").read_text())

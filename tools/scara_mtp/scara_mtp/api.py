@@ -520,8 +520,10 @@ def simulate(task: TaskLike, table: TableLike, *, perturb: str | Mapping[str, fl
              plan: Plan | None = None, hold: str = "zoh", settle_time: float = 0.5,
              settle_voltage: str = "auto", rtol: float | None = None, max_steps: int | None = None,
              out_dt: float = 0.0) -> Simulation:
-    """Play a voltage table on the task's plant from rest at the path's start, as scara-sim does:
-    zero-order hold (hold="linear": between interval midpoints), then settle_time at 0 V
+    """Play a voltage table open loop on the task's plant from rest at the path's start, as
+    scara-sim does for a version-1 table and with --open-loop for a version-2 one (its
+    feed-forward; scara-sim's closed-loop co-simulation through the drive cores is not
+    wrapped here): zero-order hold (hold="linear": between interval midpoints), then settle_time at 0 V
     (settle_voltage "auto": 0 V, but the last sample held on scara_rrp's gravity joint 3;
     "zero"; "last"). The arm starts at the IK of r(0) with the currents that hold it there.
 
