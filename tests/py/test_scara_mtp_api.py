@@ -88,6 +88,18 @@ def test_plan_overrides_act_as_the_cli_flags(tmp_path):
     assert p.files["table.vtab"] == (tmp_path / "cli" / "table.vtab").read_bytes()
 
 
+def test_table_version_and_loop_as_scara_plan_writes_them(tmp_path):
+    """--table-version 1 (open-loop voltages) is the setting table_version=1; the default
+    version-2 plan carries the loop the render designed."""
+    proc = cli_plan(LINE, tmp_path / "v1", "--table-version", "1", "--grid", "500", "--control-points", "15")
+    assert proc.returncode == 0, proc.stderr
+    p1 = sm.plan(LINE, grid=500, control_points=15, table_version=1)
+    assert p1.table_version == 1 and p1.loop == []
+    assert p1.files["table.vtab"] == (tmp_path / "v1" / "table.vtab").read_bytes()
+    p2 = sm.plan(LINE, grid=500, control_points=15)
+    assert p2.table_version == 2 and len(p2.loop) == 2 and all(lp["kp"] > 0 for lp in p2.loop)
+
+
 @pytest.mark.parametrize("kwargs", [{"method": "fast"}, {"grid": 5}, {"grid": 2.5}, {"control_points": 9},
                                     {"control_points": 10_000}])
 def test_plan_refuses_bad_overrides_before_planning(kwargs):

@@ -127,6 +127,9 @@ typedef struct {
     double tf_init;
     double u_headroom;
     double i_headroom;
+    unsigned table_version;
+    double loop_bandwidth_hz;
+    double loop_phase_margin_deg;
     unsigned control_points;
     unsigned dense_factor;
     double tolerance;
@@ -235,8 +238,21 @@ typedef struct {
     size_t len;
 } scara_plan_file_t;
 typedef struct {
+    double j;
+    double bandwidth_hz;
+    double kp, ki, kd, tau_d;
+    double phase_margin_deg, gain_margin_db;
+    double u_sat;
+    double u_hold;
+    int safe_hold;
+    double q_lsb;
+    double q_quantisation;
+} scara_plan_loop_t;
+typedef struct {
     scara_plan_file_t file[...];
     uint32_t n_samples;
+    unsigned table_version;
+    scara_plan_loop_t loop[...];
     double quantisation_error[...];
     unsigned n_warnings;
     char warnings[...][200];

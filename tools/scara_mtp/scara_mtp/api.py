@@ -172,7 +172,8 @@ _PLAN_ERRORS = {
     lib.SCARA_E_NOT_CONVERGED: NotConvergedError,
 }
 
-_SETTINGS = ("table_dt", "degree", "min_power", "tf_init", "u_headroom", "i_headroom",
+_SETTINGS = ("table_dt", "degree", "min_power", "tf_init", "u_headroom", "i_headroom", "table_version",
+             "loop_bandwidth_hz", "loop_phase_margin_deg",
              "dense_factor", "tolerance", "max_eval", "max_rounds", "adapt_rounds")
 
 
@@ -206,7 +207,8 @@ def plan(task: TaskLike, method: str | None = None, *, grid: int | None = None,
     method ("auto" or "thesis"), grid and control_points override the task as scara-plan's
     --method, --grid and --control-points do (same ranges); further keywords set the
     scara_plan_settings_t field of that name: table_dt, degree, min_power, tf_init,
-    u_headroom, i_headroom, dense_factor, tolerance, max_eval, max_rounds, adapt_rounds.
+    u_headroom, i_headroom, table_version, loop_bandwidth_hz, loop_phase_margin_deg,
+    dense_factor, tolerance, max_eval, max_rounds, adapt_rounds.
     progress(Progress) is called on this thread during the solve (it takes the GIL each
     time; without it the solve runs entirely without the GIL); an exception it raises is
     raised after the solve.
@@ -245,9 +247,17 @@ def plan(task: TaskLike, method: str | None = None, *, grid: int | None = None,
                 for i in range(lib.SCARA_PLAN_N_FILES)}
         warnings = [cstr(fs.warnings[w]) for w in range(fs.n_warnings)]
         qerr = np.array([fs.quantisation_error[j] for j in range(c.problem.robot.n_joints)])
+        loop_fields = ("j", "bandwidth_hz", "kp", "ki", "kd", "tau_d", "phase_margin_deg", "gain_margin_db",
+                       "u_sat", "u_hold", "safe_hold", "q_lsb", "q_quantisation")
+        loop = ([{k: getattr(fs.loop[j], k) for k in loop_fields} for j in range(c.problem.robot.n_joints)]
+                if fs.table_version == 2 else [])
+        table_version = int(fs.table_version)
     finally:
         lib.scara_plan_files_free(fs)
-    return Plan(Task(c, t.source, t.path, t._text), res, data, warnings, qerr, (t0, t1))
+    p = Plan(Task(c, t.source, t.path, t._text), res, data, warnings, qerr, (t0, t1))
+    p.table_version = table_version
+    p.loop = loop
+    return p
 
 
 class Plan:
@@ -262,7 +272,10 @@ class Plan:
     plan.json), excess (limit name -> per-joint worst |value| / limit - 1 on the check grid,
     -inf when not enforced), solves (NLopt's record of every SLSQP run: nlopt_result,
     evaluations, round, grid, constraints, tf), peak_di_hold, spans (binding limits),
-    warnings, quantisation_error (V per joint), files (name -> bytes), solve_interval (time.monotonic() at entry to and return
+    warnings, quantisation_error (V per joint), table_version (1 or 2), loop (version 2: per
+    joint the drive loop the render designed: j, bandwidth_hz, kp, ki, kd, tau_d,
+    phase_margin_deg, gain_margin_db, u_sat, u_hold, safe_hold, q_lsb, q_quantisation), files
+    (name -> bytes), solve_interval (time.monotonic() at entry to and return
     from scara_plan_solve).
     """
 
