@@ -27,6 +27,12 @@ IF=vcan0
 # real-time limits are tested deterministically in tests/firmware/test_fw_faults.c.
 SLACK=${E2E_TICK_SLACK_US:-3000000}
 HBMS=${E2E_HB_TIMEOUT_MS:-3000}
+# The host's side of the same allowance, for every scara-stream below: by default a drive
+# heartbeat silent for 200 ms fails the run (test D9 of test_fw_faults checks that limit), and
+# under emulation a drive process was seen to get no CPU for 213 ms (step 5, load average 7),
+# for 137 ms in step 1. The skew check (4 samples by default) is relaxed for the same reason;
+# the deterministic clean run of test_fw_faults measures a skew of at most 1 sample.
+HOST_VM=(--hb-timeout-ms "${E2E_HOST_HB_TIMEOUT_MS:-4500}" --max-skew 5000)
 bench=0
 v2only=0
 [ "${1:-}" = "--bench" ] && bench=1
@@ -42,6 +48,15 @@ PLANT2=$($PY tests/can/plant_args.py tools/tasks/thesis_spiral.json "$OUT/v2plan
 # the joint behind the logged run (step 5); tests/py/test_can_e2e.py integrates it again
 LOG_PLANT="J=0.01,Fv=0.01,R=2,L=0.002,Kt=0.05,Kb=0.05,N=10"
 
+# python-can's logger cannot size its socket's receive buffer (candump: -r), and the default
+# (about 200 kB, a few hundred CAN frames) overflows when the emulated guest stalls the logger
+# during an upload burst: raise the default for the sockets opened from now on. Only in the
+# throw-away guest: in host mode these sysctls may be the machine's own (not per namespace).
+if [ "${VCAN_MODE:-}" = vm ]; then
+    { echo 16777216 >/proc/sys/net/core/rmem_max && echo 8388608 >/proc/sys/net/core/rmem_default; } \
+        2>/dev/null || echo "e2e: could not raise net.core.rmem_default" >&2
+fi
+echo "rmem_default=$(cat /proc/sys/net/core/rmem_default 2>/dev/null)" >>"$OUT/env.txt"
 candump -L -r 16777216 "$IF" >"$OUT/run.log" 2>"$OUT/candump.err" &
 dump=$!
 sleep 0.3
@@ -76,7 +91,7 @@ closed_loop() {
     local v2=$!
     sleep 0.3
     build/bin/scara-stream "$OUT/v2plan/table.vtab" --if "$IF" --nodes 1,2 --report "$OUT/stream_v2.json" \
-        --hb-timeout-ms 4500 --max-skew 5000 2>"$OUT/stream_v2.err"
+        "${HOST_VM[@]}" 2>"$OUT/stream_v2.err"
     echo $? >"$OUT/stream_v2.rc"
     wait $v1; echo $? >"$OUT/drive_v2_1.rc"
     wait $v2; echo $? >"$OUT/drive_v2_2.rc"
@@ -98,7 +113,7 @@ drive 2 "$OUT/drive2.log" --exit-on-done
 d2=$!
 sleep 0.3
 build/bin/scara-stream "$OUT/table.vtab" --if "$IF" --nodes 1,2 --report "$OUT/stream.json" \
-    --hb-timeout-ms 4500 --max-skew 5000 2>"$OUT/stream.err"
+    "${HOST_VM[@]}" 2>"$OUT/stream.err"
 echo $? >"$OUT/stream.rc"
 wait $d1; echo $? >"$OUT/drive1.rc"
 wait $d2; echo $? >"$OUT/drive2.rc"
@@ -128,14 +143,14 @@ if [ "$bench" = 0 ]; then
         >"$OUT/impostor.out" 2>&1 &
     imp=$!
     wait_for "$OUT/impostor.ready"
-    build/bin/scara-stream "$OUT/table.vtab" --if "$IF" --nodes 1 --quiet 2>"$OUT/kill1.err" &
+    build/bin/scara-stream "$OUT/table.vtab" --if "$IF" --nodes 1 --quiet "${HOST_VM[@]}" 2>"$OUT/kill1.err" &
     s=$!
     sleep 4 # upload (< 2 s even under emulation), then a few seconds into the 15 s run
     kill -KILL $s 2>/dev/null
     wait $s 2>/dev/null
     wait $imp; echo $? >"$OUT/impostor.rc" # 6 s of its heartbeats > the drive's timeout
     build/bin/scara-stream "$OUT/small.vtab" --if "$IF" --nodes 1 --clear-faults \
-        --report "$OUT/kill2.json" 2>"$OUT/kill2.err"
+        --report "$OUT/kill2.json" "${HOST_VM[@]}" 2>"$OUT/kill2.err"
     echo $? >"$OUT/kill2.rc"
     sleep 0.3
     kill -TERM $d1; wait $d1
@@ -144,7 +159,7 @@ if [ "$bench" = 0 ]; then
     drive 1 "$OUT/drive_term.log"
     d1=$!
     sleep 0.3
-    build/bin/scara-stream "$OUT/table.vtab" --if "$IF" --nodes 1 --quiet 2>"$OUT/term.err" &
+    build/bin/scara-stream "$OUT/table.vtab" --if "$IF" --nodes 1 --quiet "${HOST_VM[@]}" 2>"$OUT/term.err" &
     s=$!
     sleep 5 # upload, then about three seconds into the 15 s run
     kill -TERM $d1; wait $d1; echo $? >"$OUT/drive_term.rc"
@@ -159,7 +174,7 @@ if [ "$bench" = 0 ]; then
     d1=$!
     sleep 0.3
     build/bin/scara-stream "$OUT/small.vtab" --if "$IF" --nodes 1 --log-decimation 4 \
-        --report /dev/full --quiet 2>"$OUT/ident.err"
+        --report /dev/full --quiet "${HOST_VM[@]}" 2>"$OUT/ident.err"
     echo $? >"$OUT/ident.rc"
     wait $d1; echo $? >"$OUT/drive_ident.rc"
     sleep 0.3

@@ -20,6 +20,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from scara_ref import vtab
 
@@ -242,6 +243,56 @@ def test_scara_stream_report_dash_is_stdout(table):
     assert json.loads(r.stdout)["nodes"][0]["n_samples"] == 300
 
 
+# ---- the upload blob of either table version --------------------------------------------
+
+SEG_BYTES = 6          # Data:48 in the DBC (SCARA_PROTO_SEG_BYTES)
+UPLOAD_MAX = 6 * 16384  # the 14-bit segment index: bytes one upload carries, header included
+LOOP = dict(q_lsb_p=1000, q0=0, u_sat_uv=24_000_000, u_hold=0, safe_state=0, kp=1.0, ki=0.0,
+            kd=0.0, tau_d=0.0, e_max=0.1)
+
+
+def v1_table(n):
+    return vtab.encode_vtab(pattern_columns(2, n), 1_000_000, [1000, 1000])
+
+
+def v2_table(n):
+    q = np.cumsum(np.ones((2, n), dtype=np.int64), axis=1)
+    return vtab.encode_vtab2(pattern_columns(2, n), q, 1_000_000, [1000, 1000], [LOOP, LOOP])
+
+
+@pytest.mark.parametrize("make", [v1_table, v2_table], ids=["v1", "v2"])
+def test_scara_stream_cuts_the_blob_of_either_version(tmp_path, make):
+    """The engine is given each joint's whole blob (the reference's joint_blob: header + that
+    joint's records, 2 or 4 bytes each), seen in the report's segments and table_crc."""
+    data = make(300)
+    t = tmp_path / "t.vtab"
+    t.write_bytes(data)
+    r = run([prog("scara-stream", True), str(t), "--if", NO_IF, "--nodes", "1,2",
+             "--report", "-", "--quiet"], env=ASAN_ENV)
+    assert r.returncode == CLI["CLI_BUS"], r.stderr
+    header, _ = vtab.decode_vtab(data)
+    for j, node in enumerate(json.loads(r.stdout)["nodes"]):
+        blob = vtab.joint_blob(data, j)
+        assert node["segments"] == -(-len(blob) // SEG_BYTES), (j, len(blob))
+        assert node["table_crc"] == header["joint_crc"][j] and node["n_samples"] == 300
+
+
+@pytest.mark.parametrize("make,fits", [(v1_table, (UPLOAD_MAX - 64) // 2),
+                                       (v2_table, (UPLOAD_MAX - 192) // 4)], ids=["v1", "v2"])
+def test_scara_stream_refuses_a_table_one_upload_cannot_carry(tmp_path, make, fits):
+    """The largest table whose blob fits one upload is streamed (here: the bus is missing);
+    one sample more is refused as invalid input before the bus is opened."""
+    t = tmp_path / "t.vtab"
+    t.write_bytes(make(fits))
+    r = run([prog("scara-stream", False), str(t), "--if", NO_IF, "--nodes", "1"])
+    assert r.returncode == CLI["CLI_BUS"], r.stderr
+    t.write_bytes(make(fits + 1))
+    r = run([prog("scara-stream", False), str(t), "--if", NO_IF, "--nodes", "1"])
+    assert r.returncode == CLI["CLI_INVALID_INPUT"], r.stderr
+    assert f"{fits + 1} samples per joint" in r.stderr and str(UPLOAD_MAX) in r.stderr, r.stderr
+    assert NO_IF not in r.stderr
+
+
 # ---- the Python tools ------------------------------------------------------------------------
 
 def pytool(name, *args):
@@ -279,6 +330,31 @@ def test_python_streamer_refuses_bad_arguments_with_exit_1(table, args):
     r = pytool("scara-can-stream", str(table), "-i", "virtual", "-c", "x", *args)
     assert r.returncode == 1, r.stderr
     assert "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("make,hs,rec", [(v1_table, 64, 2), (v2_table, 192, 4)], ids=["v1", "v2"])
+def test_python_joint_blob_is_the_whole_header_and_the_joints_records(make, hs, rec):
+    import scara_can
+    data = make(301)
+    header, _ = vtab.decode_vtab(data)
+    for j in range(2):
+        blob, crc, _ = scara_can.joint_blob(data, j)
+        assert blob[:hs] == data[:hs] and len(blob) == hs + rec * 301
+        assert blob[hs:] == data[hs + j * rec * 301:hs + (j + 1) * rec * 301]
+        assert crc == header["joint_crc"][j] == vtab.crc32c(blob[hs:])
+
+
+@pytest.mark.parametrize("make,fits", [(v1_table, (UPLOAD_MAX - 64) // 2),
+                                       (v2_table, (UPLOAD_MAX - 192) // 4)], ids=["v1", "v2"])
+def test_python_streamer_refuses_a_table_one_upload_cannot_carry(tmp_path, make, fits):
+    t = tmp_path / "t.vtab"
+    t.write_bytes(make(fits))
+    r = pytool("scara-can-stream", str(t), "-i", "socketcan", "-c", NO_IF)
+    assert r.returncode == CLI["CLI_BUS"], r.stderr
+    t.write_bytes(make(fits + 1))
+    r = pytool("scara-can-stream", str(t), "-i", "socketcan", "-c", NO_IF)
+    assert r.returncode == CLI["CLI_INVALID_INPUT"], r.stderr
+    assert str(UPLOAD_MAX) in r.stderr and NO_IF not in r.stderr, r.stderr
 
 
 def test_python_monitor_missing_log_is_one_line(tmp_path):

@@ -89,21 +89,31 @@ def test_can_e2e_applied_samples_equal_table_bit_for_bit(run, node):
     assert rc(run, f"drive{node}") == 0
 
 
+# the drives' tick slack in e2e_scenario.sh (E2E_TICK_SLACK_US): a tick later than this faults
+# the drive (MISSED_TICK), so no sample of a run that finished is applied later than this
+E2E_TICK_SLACK_US = 3_000_000
+
+
 def test_can_e2e_drives_start_together(run):
     """Both drives schedule sample 0 for the instant the broadcast START names (from the
-    kernel receive time stamp of one frame); the applied times add the VM's scheduling."""
+    kernel receive time stamp of one frame); each applies it at that instant or later, by
+    its process's scheduling (in the emulated VM, under load, up to hundreds of ms)."""
     due, applied = [], []
     for node in (1, 2):
         lines = [ln.split() for ln in (run / f"drive{node}.log").read_text().splitlines()]
         due.append(next(int(p[1]) for p in lines if p[0] == "A"))
         applied.append(next(int(p[1]) for p in lines if p[0] == "O" and p[2] == "RUNNING"
                             and p[3] == "0"))
-    print(f"\nsample 0 due {abs(due[0] - due[1])} us apart, applied {abs(applied[0] - applied[1])}"
-          f" us apart")
+    late = [a - d for a, d in zip(applied, due)]
+    print(f"\nsample 0 due {abs(due[0] - due[1])} us apart, applied {late[0]} / {late[1]} us "
+          f"after it ({abs(applied[0] - applied[1])} us apart)")
     # same clock, one frame's time stamp: only a lost first copy of START (then the host's
     # estimate of a later copy's lateness) can part them, by its send jitter
     assert abs(due[0] - due[1]) <= 2000
-    assert abs(applied[0] - applied[1]) < 100000  # the emulated VM's scheduling on top
+    # never early (the tick timer is armed for that instant); how late is the VM's scheduling,
+    # which the spread of the applied instants measures, not the protocol: bounded only by
+    # the slack within which the drive would not have faulted
+    assert all(0 <= x <= E2E_TICK_SLACK_US for x in late), late
 
 
 def test_can_e2e_python_streamer_interoperates_with_c_drive(run):

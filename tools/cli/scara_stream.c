@@ -509,10 +509,13 @@ int main(int argc, char **argv)
             code = CLI_USAGE;
             goto out;
         }
-        const uint32_t cap = SCARA_VTAB_HEADER_SIZE + 2u * h.n_samples;
-        if (cap > SCARA_VTAB_HEADER_SIZE + SCARA_PROTO_SEG_BYTES * SCARA_PROTO_MAX_SEGS) {
-            cli_error(PROG, "%s: %" PRIu32 " samples per joint, more than one upload can carry",
-                      a.table, h.n_samples);
+        /* the blob's size is lib/vtab's (header + records of either version); the segment
+         * index bounds the whole blob, header included */
+        const size_t cap = scara_vtab_blob_size(&h);
+        if (cap > (size_t)SCARA_PROTO_SEG_BYTES * SCARA_PROTO_MAX_SEGS) {
+            cli_error(PROG, "%s: %" PRIu32 " samples per joint, a %zu-byte upload (one upload "
+                      "carries at most %u bytes)", a.table, h.n_samples, cap,
+                      SCARA_PROTO_SEG_BYTES * SCARA_PROTO_MAX_SEGS);
             code = CLI_INVALID_INPUT;
             goto out;
         }
@@ -525,8 +528,14 @@ int main(int argc, char **argv)
         cfg[i].node = (uint8_t)a.nodes.v[i];
         cfg[i].joint = (uint8_t)(j - 1);
         cfg[i].blob = blobs[i];
-        cfg[i].len = scara_host_make_blob(table, table_len, (unsigned)(j - 1), blobs[i], cap,
-                                          &cfg[i].table_crc, &cfg[i].n_samples, &period_us);
+        cfg[i].len = scara_host_make_blob(table, table_len, (unsigned)(j - 1), blobs[i],
+                                          (uint32_t)cap, &cfg[i].table_crc, &cfg[i].n_samples,
+                                          &period_us);
+        if (cfg[i].len == 0u) { /* never upload an empty blob: the table was checked above */
+            cli_error(PROG, "%s: joint %ld's upload could not be cut from the table", a.table, j);
+            code = CLI_INTERNAL;
+            goto out;
+        }
         max_n = cfg[i].n_samples > max_n ? cfg[i].n_samples : max_n;
     }
     a.opt.period_us = period_us;

@@ -5,7 +5,7 @@ package); everything here reads it through cantools, by name. Tables are read wi
 Python table reader, scara_ref.vtab (reference_py).
 
     scara_can.load_dbc()                  the DBC as a cantools database
-    scara_can.joint_blob(table, joint)    the upload blob of one joint (header + samples)
+    scara_can.joint_blob(table, joint)    the upload blob of one joint (header + its records)
     scara_can.read_log(path)              drive log records (LOG_Nn) of a recorded run -> arrays
     scara_can.read_run(path, n)           the same, aligned across nodes, every record required
 

@@ -70,9 +70,17 @@ def cycle_time_s(db, message: str) -> float:
     return ms / 1000.0
 
 
+def upload_max_bytes(db) -> int:
+    """The largest blob one upload carries, header included: 2^Seg segments of Data bytes
+    (the DBC's DATA_N1 layout: 16384 x 6 = 98304)."""
+    m = db.get_message_by_name("DATA_N1")
+    return (1 << m.get_signal_by_name("Seg").length) * (m.get_signal_by_name("Data").length // 8)
+
+
 def joint_blob(table, joint: int):
-    """The upload blob of one joint: the table's 64-byte header followed by that joint's
-    samples (the one place where a table is sliced for a drive).
+    """The upload blob of one joint: the table's whole header (64 bytes in version 1, 192 in
+    version 2) followed by that joint's block of records (2 or 4 bytes a sample), as
+    scara_vtab_blob cuts it (scara_ref.vtab.joint_blob, checked against the C there).
 
     table: a path or the bytes of a .vtab file, checked whole by scara_ref.vtab (a VtabError,
     which is a ValueError, names what is wrong). Returns (blob, joint_crc, header)."""
@@ -80,11 +88,10 @@ def joint_blob(table, joint: int):
         data, name = bytes(table), "<bytes>"
     else:
         data, name = Path(table).read_bytes(), str(table)
-    header, samples = vtab.decode_vtab(data, name)
+    header, _ = vtab.decode_vtab(data, name)
     if not 0 <= joint < header["n_joints"]:
-        raise ValueError(f"{name}: no joint {joint} (the table has {header['n_joints']})")
-    blob = data[: vtab.HEADER_SIZE] + samples[joint].astype("<i2").tobytes()
-    return blob, header["joint_crc"][joint], header
+        raise ValueError(f"{name}: no joint {joint + 1} (the table has {header['n_joints']})")
+    return vtab.joint_blob(data, joint), header["joint_crc"][joint], header
 
 
 crc32c = vtab.crc32c

@@ -27,7 +27,8 @@ from scara_ref.vtab import VtabError
 from . import cli
 from .cli import (EXIT_BUS, EXIT_FAULT, EXIT_INTERRUPTED, EXIT_INVALID_INPUT, EXIT_IO,
                   EXIT_MISMATCH, EXIT_NO_NODE, EXIT_REJECTED, EXIT_TIMEOUT, Fail)
-from .protocol import crc32c, cycle_time_s, joint_blob, kind_of, load_dbc, node_of
+from .protocol import (SEG_BYTES, crc32c, cycle_time_s, joint_blob, kind_of, load_dbc, node_of,
+                       upload_max_bytes)
 
 PROG = "scara-can-stream"
 START_COPIES = 5  # as scara_host_default_opts
@@ -45,7 +46,7 @@ class Streamer:
         for n, j in zip(nodes, joints):
             blob, crc, hdr = joint_blob(table, j)
             self.nodes.append(dict(node=n, joint=j, blob=blob, crc=crc, n=hdr["n_samples"],
-                                   segs=(len(blob) + 5) // 6, sid=(self.token + n) % 200 + 1,
+                                   segs=-(-len(blob) // SEG_BYTES), sid=(self.token + n) % 200 + 1,
                                    acked=0, next=0, credits=2, state=None, played=None,
                                    data_frames=0, resent=0))
         self.period = hdr["period_ns"] / 1e9
@@ -143,7 +144,7 @@ class Streamer:
         while nd["acked"] < nd["segs"]:
             while nd["next"] < nd["segs"] and nd["next"] - nd["acked"] < nd["credits"]:
                 s = nd["next"]
-                chunk = nd["blob"][6 * s:6 * s + 6].ljust(6, b"\0")
+                chunk = nd["blob"][SEG_BYTES * s:SEG_BYTES * (s + 1)].ljust(SEG_BYTES, b"\0")
                 self.send(f"DATA_N{nd['node']}", Seg=s, Tag=nd["sid"] & 3,
                           Data=int.from_bytes(chunk, "little"))
                 nd["data_frames"] += 1
@@ -258,14 +259,16 @@ def main(argv=None):
                   else list(range(len(nodes))))
         if len(joints) != len(nodes):
             raise Fail(cli.EXIT_USAGE, f"--joints has {len(joints)} entries, --nodes {len(nodes)}")
+        db = load_dbc()
         try:  # the table is read and checked before the bus is opened
-            for j in joints:
-                joint_blob(a.table, j)
+            blobs = [joint_blob(a.table, j)[0] for j in joints]
         except OSError as e:
             raise Fail(EXIT_IO, f"{a.table}: {e.strerror or e}") from None
         except (VtabError, ValueError) as e:
             raise Fail(EXIT_INVALID_INPUT, str(e)) from None
-        db = load_dbc()
+        if len(blobs[0]) > upload_max_bytes(db):  # every joint's blob has one size
+            raise Fail(EXIT_INVALID_INPUT, f"{a.table}: a {len(blobs[0])}-byte upload (one "
+                                           f"upload carries at most {upload_max_bytes(db)} bytes)")
         flt = [{"can_id": (db.get_message_by_name(f"{k}_N1").frame_id - 1), "can_mask": 0x780}
                for k in ("EMCY", "STATUS", "HB")]
         code, why, t_up = 0, "ok", 0.0
