@@ -177,7 +177,9 @@ def test_a_cell_planned_from_its_files_is_done_for_the_cell_itself(mixed):
 
 
 def _results(out):
-    return {p.parent.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in out.glob("*/result.json")}
+    """folder -> (inode, mtime, status) of each result.json: a rewritten result shows."""
+    return {p.parent.name: (p.stat().st_ino, p.stat().st_mtime_ns, json.loads(p.read_text())["status"])
+            for p in out.glob("*/result.json")}
 
 
 def test_interrupted_batch_resumes_without_redoing_or_losing_tasks(cell_files, tmp_path):
@@ -197,9 +199,11 @@ def test_interrupted_batch_resumes_without_redoing_or_losing_tasks(cell_files, t
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=TIMEOUT)
     assert done.returncode in (0, 7), done.stderr
     summary = [line for line in done.stderr.splitlines() if " planned, " in line][-1]
-    assert f"{len(cell_files) - len(before)} planned, {len(before)} skipped" in summary
+    # an "error" result (a worker lost under load before the kill) is planned again by design
+    kept = {k: v for k, v in before.items() if v[2] != "error"}
+    assert f"{len(cell_files) - len(kept)} planned, {len(kept)} skipped" in summary
     after = _results(out)
-    assert {k: after[k] for k in before} == before  # what was done was not redone
+    assert {k: after[k] for k in kept} == kept  # what was done was not redone
     rows = pq.read_table(out / "manifest.parquet").to_pylist()
     assert [r["task"] for r in rows] == [str(f) for f in cell_files]
     assert not [r for r in rows if r["status"] in ("missing", "error")]
