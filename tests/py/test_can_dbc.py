@@ -110,3 +110,31 @@ def test_can_dbc_counter_names_of_the_linux_drive_are_the_dbcs():
     src = (REPO / "firmware/port/linux/main.c").read_text()
     block = re.search(r"names\[SCARA_CNT_LAST\] = \{(.*?)\};", src, re.S).group(1)
     assert re.findall(r'"(\w+)"', block) == want
+
+
+def test_can_dbc_every_emergency_code_is_the_drives_and_the_readmes():
+    """The drive raises the DBC's codes by name (scara_proto.h's SCARA_EMCY_* are the generated
+    *_CHOICE macros, so a code missing from the DBC does not compile); this checks the other
+    direction and the places a number is written again for the reader: every DBC code has its
+    alias and is raised by the drive core, the hex in the alias comments is the DBC's, and the
+    protocol README's fault table lists exactly the DBC's codes with their names."""
+    code = {int(v): str(n) for v, n in
+            DB.get_message_by_name("EMCY_N1").get_signal_by_name("Code").choices.items()}
+    assert code[0x8611] == "FOLLOWING" and code[0x7305] == "ENCODER"  # the closed loop's
+    proto = (REPO / "firmware/protocol/scara_proto.h").read_text()
+    alias = re.findall(r"#define SCARA_EMCY_(\w+) SCARA_CAN_EMCY_N1_CODE_(\w+)_CHOICE"
+                       r"[ \t]*(?:/\* (0x[0-9A-Fa-f]{4}))?", proto)
+    assert all(a == c for a, c, _ in alias), alias
+    assert sorted(a for a, _, _ in alias) == sorted(code.values())
+    names = {n: v for v, n in code.items()}
+    for a, _, hexv in alias:
+        assert not hexv or int(hexv, 16) == names[a], (a, hexv)
+    core = (REPO / "firmware/core/scara_drive.c").read_text()
+    raised = set(re.findall(r"(?:fault|send_emcy)\(d, SCARA_EMCY_(\w+)", core))
+    assert raised == set(code.values()), raised  # NONE too: Code 0 when cleared
+    readme = (REPO / "firmware/protocol/README.md").read_text()
+    table = readme[readme.index("| cause | detection | EMCY code"):]
+    table = table[:table.index("\n\n")]
+    rows = re.findall(r"\| (0x[0-9A-F]{4}) (\w+)", table)
+    assert sorted((int(h, 16), n) for h, n in rows) == sorted(
+        (v, n) for v, n in code.items() if v != 0)
