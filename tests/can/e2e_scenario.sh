@@ -4,7 +4,8 @@
 #   1. scara-stream uploads a 2 x 15000-sample table to two scara-drive processes and plays
 #      it; candump -L logs the whole bus (decoded later with the DBC).
 #   2. the python-can streamer (scara-can-stream) drives a C drive (interop), while python-can's
-#      own logger records the bus as .asc (converted to .blf with python-can's logconvert).
+#      own logger records the bus as .asc (converted to .blf with python-can's logconvert);
+#      then it plays the version-2 table of step 6 on a C drive in closed loop.
 #   3. the host is killed mid-run while an impostor goes on with its heartbeats (issue 12
 #      item 2): the drive faults anyway; then the C streamer runs again with --clear-faults.
 #   4. a drive playing is sent SIGTERM: it applies 0 V before it exits (issue 12 item 6).
@@ -134,6 +135,15 @@ if [ "$bench" = 0 ]; then
     kill -INT $lg; wait $lg; echo $? >"$OUT/logger.rc"
     $PY -m can.logconvert "$OUT/py.asc" "$OUT/py.blf" >"$OUT/logconvert.out" 2>&1
     echo $? >"$OUT/logconvert.rc"
+    # the python-can streamer with the version-2 table: its blob (192-byte header, 4-byte
+    # records) plays in closed loop on a C drive reading a simulated joint
+    drive 1 "$OUT/drive_pyv2.log" --exit-on-done --plant "$PLANT1"
+    d1=$!
+    sleep 0.3
+    .venv/bin/scara-can-stream "$OUT/v2plan/table.vtab" -i socketcan -c "$IF" --nodes 1 \
+        --report "$OUT/pystream_v2.json" 2>"$OUT/pystream_v2.err"
+    echo $? >"$OUT/pystream_v2.rc"
+    wait $d1; echo $? >"$OUT/drive_pyv2.rc"
 
     # ---- 3: host killed mid-run, an impostor keeps beating; the drive goes safe anyway; a
     #         new host clears and runs ---------------------------------------------------------

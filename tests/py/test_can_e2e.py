@@ -1,8 +1,8 @@
 """End to end over a real Linux vcan (tests/vm/vcan_run.sh, one boot for the whole module):
-scara-stream -> two scara-drive processes, python-can streamer -> C drive, host killed
-mid-run while an impostor keeps beating, a drive stopped by SIGTERM, a logged run recorded by
-python-can, a version-2 table in closed loop against simulated joints, and the candump log of
-it all decoded with the DBC. The scenario itself is tests/can/e2e_scenario.sh; this file only
+scara-stream -> two scara-drive processes, python-can streamer -> C drive (a version-1 and a
+version-2 table), host killed mid-run while an impostor keeps beating, a drive stopped by
+SIGTERM, a logged run recorded by python-can, a version-2 table in closed loop against
+simulated joints, and the candump log of it all decoded with the DBC. The scenario itself is tests/can/e2e_scenario.sh; this file only
 runs it once and checks what it left behind."""
 import json
 import math
@@ -122,6 +122,21 @@ def test_can_e2e_python_streamer_interoperates_with_c_drive(run):
     samples, outside = played(run / "drive_py.log")
     assert outside == 0
     assert [samples.get(k) for k in range(hdr["n_samples"])] == cols[0].tolist()
+
+
+def test_can_e2e_python_streamer_plays_a_v2_table_on_a_c_drive(run):
+    """The Python streamer's blob of a version-2 table (whole header, 4-byte records) is the
+    one the C drive checks: loaded, played in closed loop, DONE with the table's CRC."""
+    assert rc(run, "pystream_v2") == 0, (run / "pystream_v2.err").read_text()[-2000:]
+    hdr, _ = vtab.decode_vtab((run / "v2plan" / "table.vtab").read_bytes())
+    assert hdr["version"] == 2
+    nd = json.loads((run / "pystream_v2.json").read_text())["nodes"][0]
+    assert nd["played_crc"] == nd["table_crc"] == hdr["joint_crc"][0]
+    assert nd["data_frames"] >= -(-(192 + 4 * hdr["n_samples"]) // 6)  # every segment sent
+    e = end_line(run / "drive_pyv2.log")
+    assert int(e["k"]) == hdr["n_samples"] and e["fault"] == "0x0000"
+    assert int(e["played_crc"], 16) == hdr["joint_crc"][0]
+    assert rc(run, "drive_pyv2") == 0
 
 
 def test_can_e2e_host_killed_mid_run_drive_safe_despite_impostor_then_cleared(run):
