@@ -628,15 +628,8 @@ typedef struct
     cli_buf_t csv;
     obs_t obs;
     scara_sim_result_t res;          /* start, end_motion, end_settle, stats, failure */
-    /* closed loop */
-    double sat_s[SCARA_MAX_JOINTS], e_peak[SCARA_MAX_JOINTS];
-    int drive_state[SCARA_MAX_JOINTS];
-    uint16_t drive_fault[SCARA_MAX_JOINTS];
-    int done_ok[SCARA_MAX_JOINTS];
-    int drives_ok;
+    scara_cosim_report_t drives;     /* closed loop: the drives' summary */
 } run_t;
-
-static scara_cosim_t cosim; /* the drive cores of a closed-loop run (64 KiB each) */
 
 static int load_task_and_path(run_t *r)
 {
@@ -695,16 +688,7 @@ static int load_table(run_t *r)
     r->tf = (double)r->hdr.n_samples * r->period;
     if (r->closed)
     {
-        /* the drives tick once a period: the hold's work is settle / period ticks */
-        const double ticks = r->a.opts.settle_time / r->period;
-        if (r->hdr.period_ns % 1000u != 0u || r->hdr.period_ns < 100000u || ticks > 1e7)
-        {
-            fprintf(stderr, "%s: closed loop needs a period of whole microseconds, at least 100 us, "
-                            "and at most 1e7 ticks of hold (period %u ns, --settle %g s)\n",
-                    r->a.table_file, r->hdr.period_ns, r->a.opts.settle_time);
-            return CLI_INVALID_INPUT;
-        }
-        return CLI_OK;
+        return CLI_OK; /* scara_cosim_run checks what the drives can play */
     }
     for (unsigned j = 0; j < r->n; ++j)
     {
@@ -833,90 +817,27 @@ static int run_open_loop(run_t *r)
     return CLI_OK;
 }
 
-/* The drives' loop errors for the CSV, and the per-joint run summary. */
-static void read_drives(run_t *r, double e[SCARA_MAX_JOINTS])
-{
-    for (unsigned j = 0; j < r->n; ++j)
-    {
-        const scara_drive_loop_t *l = scara_drive_loop(&cosim.drv[j]);
-        e[j] = l != NULL ? (double)l->e_last : (double)NAN;
-    }
-}
-
 static int run_closed_loop(run_t *r)
 {
-    char err[256];
-    scara_status_t st = scara_cosim_init(&cosim, r->tbytes, r->tlen, r->task->problem.motors, r->n,
-                                         (uint32_t)r->a.encoder_cpr, err, sizeof err);
+    r->obs.loop_e = r->drives.e; /* the drives' errors at each point, for the CSV */
+    scara_status_t st = scara_cosim_run(r->tbytes, r->tlen, &r->plant, r->motors, r->task->problem.motors,
+                                        r->g0.q[0], r->i0, (uint32_t)r->a.encoder_cpr, &r->a.opts, observe,
+                                        &r->obs, &r->res, &r->drives);
+    if (st == SCARA_E_NOT_CONVERGED)
+    {
+        return report_integrator_failure(&r->res);
+    }
+    if (st == SCARA_E_INTERNAL)
+    {
+        fprintf(stderr, "scara-sim: %s\n", r->drives.message);
+        return CLI_NOT_CONVERGED;
+    }
     if (st != SCARA_OK)
     {
-        fprintf(stderr, "%s: %s\n", r->a.table_file, err);
+        fprintf(stderr, "%s: %s\n", r->a.table_file, r->drives.message);
         return CLI_INVALID_INPUT;
     }
-    scara_sim_stepper_t *sp = NULL;
-    st = scara_sim_stepper_create(&r->plant, r->motors, r->g0.q[0], r->i0, &r->a.opts, &sp);
-    if (st != SCARA_OK)
-    {
-        fprintf(stderr, "scara-sim: simulation refused its input: %s\n", scara_status_str(st));
-        return st == SCARA_E_INTERNAL ? CLI_NOT_CONVERGED : CLI_INVALID_INPUT;
-    }
-    const uint32_t n_samples = r->hdr.n_samples;
-    /* at least the tick after the last sample: there the drives report DONE and start holding */
-    uint64_t hold_ticks = (uint64_t)ceil(r->a.opts.settle_time / r->period - 1e-9);
-    hold_ticks = hold_ticks < 1u ? 1u : hold_ticks;
-    const uint64_t ticks = n_samples + hold_ticks;
-    double u[SCARA_MAX_JOINTS] = {0}, e[SCARA_MAX_JOINTS] = {0};
-    scara_sim_point_t p;
-    int code = CLI_OK;
-    r->obs.loop_e = e;
-    for (uint64_t k = 0; k <= ticks; ++k)
-    {
-        /* the state at tick k: the drives read it and decide the voltage of [kT, (k+1)T) */
-        (void)scara_sim_stepper_point(sp, u, &p);
-        if (k < ticks)
-        {
-            scara_cosim_tick(&cosim, p.q, u, 1);
-            read_drives(r, e);
-            (void)scara_sim_stepper_point(sp, u, &p);
-        }
-        p.phase = k <= n_samples ? SCARA_SIM_PHASE_MOTION : SCARA_SIM_PHASE_SETTLE;
-        if (k == 0)
-        {
-            r->res.start = p;
-        }
-        if (k == n_samples)
-        {
-            r->res.end_motion = p;
-        }
-        r->res.end_settle = p;
-        observe(&p, &r->obs);
-        if (k == ticks)
-        {
-            break;
-        }
-        st = scara_sim_stepper_step(sp, u, (double)(k + 1u) * r->period, NULL);
-        if (st != SCARA_OK)
-        {
-            r->res = *scara_sim_stepper_failure(sp);
-            code = report_integrator_failure(&r->res);
-            break;
-        }
-    }
-    (void)scara_sim_stepper_stats(sp, &r->res.stats);
-    scara_sim_stepper_free(sp);
-    r->drives_ok = 1;
-    for (unsigned j = 0; j < r->n; ++j)
-    {
-        const scara_drive_t *d = &cosim.drv[j];
-        const scara_drive_loop_t *l = scara_drive_loop(d);
-        r->sat_s[j] = l != NULL ? l->sat_ticks * r->period : 0.0;
-        r->e_peak[j] = l != NULL ? (double)l->e_peak : (double)NAN;
-        r->drive_state[j] = (int)scara_drive_state(d);
-        r->drive_fault[j] = scara_drive_fault(d);
-        r->done_ok[j] = cosim.done[j] && cosim.done_crc[j] == r->hdr.joint_crc[j];
-        r->drives_ok = r->drives_ok && r->done_ok[j] && scara_drive_state(d) == SCARA_DRV_RUNNING;
-    }
-    return code;
+    return CLI_OK;
 }
 
 /* ---- results -------------------------------------------------------------------------------- */
@@ -959,9 +880,9 @@ static void summarise(const run_t *r, summary_t *s)
     }
     if (r->closed)
     {
-        s->pass = s->pass && o->hold_tip_max <= s->tol && r->drives_ok;
+        s->pass = s->pass && o->hold_tip_max <= s->tol && r->drives.drives_ok;
         (void)snprintf(extra + used, sizeof extra - used, ", hold error %.4f mm%s", o->hold_tip_max * 1e3,
-                       r->drives_ok ? "" : ", a drive faulted");
+                       r->drives.drives_ok ? "" : ", a drive faulted");
     }
     snprintf(s->verdict, sizeof s->verdict,
              "sim%s: max distance to path %.4f mm, final error %.4f mm%s: %s (tolerance %g mm)",
@@ -994,14 +915,15 @@ static void json_loop(cJSON *root, const run_t *r)
         add_num(o, "u_hold_V", l->u_hold * (double)r->hdr.lsb_uv[j] * 1e-6);
         add_num(o, "e_max", (double)l->e_max);
         cJSON_AddStringToObject(o, "safe_state", l->safe_state == SCARA_VTAB_SAFE_HOLD ? "hold" : "coast");
-        add_num(o, "saturated_s", r->sat_s[j]);
-        add_num(o, "error_peak", r->e_peak[j]);
-        cJSON_AddStringToObject(o, "drive_state", scara_drive_state_str((scara_drive_state_t)r->drive_state[j]));
-        add_num(o, "fault", r->drive_fault[j]);
-        cJSON_AddBoolToObject(o, "done_crc_matches", r->done_ok[j]);
+        const scara_cosim_joint_t *d = &r->drives.joint[j];
+        add_num(o, "saturated_s", d->saturated_s);
+        add_num(o, "error_peak", d->error_peak);
+        cJSON_AddStringToObject(o, "drive_state", d->state);
+        add_num(o, "fault", d->fault);
+        cJSON_AddBoolToObject(o, "done_crc_matches", d->done_crc_ok);
         cJSON_AddItemToArray(ja, o);
     }
-    cJSON_AddBoolToObject(jl, "drives_ok", r->drives_ok);
+    cJSON_AddBoolToObject(jl, "drives_ok", r->drives.drives_ok);
 }
 
 static char *render_json(const run_t *r, const summary_t *s)
