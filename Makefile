@@ -13,6 +13,11 @@ Q := $(if $(filter 1,$(V)),,@)
 .SECONDARY:
 
 BUILD     := build
+# The release, from lib/core/scara_version.h; for 0.x every minor release may change the ABI
+# (the shared libraries' soname is MAJOR.MINOR).
+SCARA_VERSION   := $(shell sed -n 's/^\#define SCARA_VERSION "\(.*\)"$$/\1/p' lib/core/scara_version.h)
+SCARA_SOVERSION := $(basename $(SCARA_VERSION))
+comma := ,
 UNITY_DIR ?= $(BUILD)/deps/unity
 VENV      := .venv
 PY        := $(VENV)/bin/python
@@ -59,6 +64,27 @@ SUNDIALS_LIBS := $(call pc_or,sundials-cvode sundials-nvecserial,libs,-lsundials
 HOST_LIBS := $(NLOPT_LIBS) $(SUNDIALS_LIBS) $(CJSON_LIBS) -lm
 INC += $(DEP_CFLAGS)
 
+# The build identity compiled into scara_version_str() (lib/core/scara_version.h,
+# tools/setup/build_id.sh): the sources and headers of lib/, the compiler, the host flags and
+# the external libraries' versions. build/gen/build_id changes only when the identity does, and
+# scara_version.o is rebuilt then.
+BUILD_ID_FILES := $(sort $(wildcard lib/*/*.c lib/*/*.h lib/*/*.inc))
+BUILD_ID := $(shell { $(CC) --version | head -n1; echo '$(CFLAGS_host)'; \
+    $(PKG_CONFIG) --modversion nlopt libcjson 2>/dev/null; \
+    printf '\#include <sundials/sundials_config.h>\n' | $(CC) -E -dM -x c - 2>/dev/null | grep '^\#define SUNDIALS_VERSION '; \
+    } | bash tools/setup/build_id.sh $(BUILD_ID_FILES))
+BUILD_ID_FILE := $(BUILD)/gen/build_id
+$(BUILD_ID_FILE): FORCE
+	@mkdir -p $(@D)
+	@echo '$(BUILD_ID)' | cmp -s - $@ || echo '$(BUILD_ID)' > $@
+.PHONY: FORCE print-build-id
+FORCE:
+print-build-id:
+	@echo $(SCARA_VERSION)+$(BUILD_ID)
+VERSION_OBJS := $(foreach v,host float asan,$(BUILD)/obj/$(v)/lib/core/scara_version.o) $(BUILD)/cortexm/lib/core/scara_version.o
+$(VERSION_OBJS): $(BUILD_ID_FILE)
+$(VERSION_OBJS): EXTRA_DEFS := -DSCARA_BUILD_ID='"$(BUILD_ID)"'
+
 # Unity suites: every tests/unit/test_*.c; the core ones also run in float.
 UNIT_TESTS  := $(notdir $(basename $(wildcard tests/unit/test_*.c)))
 CORE_TESTS  := $(filter test_path test_kin test_dyn test_eval test_proj test_motor test_robot test_vtab,$(UNIT_TESTS))
@@ -97,7 +123,7 @@ define variant_rules
 $(BUILD)/obj/$(1)/%.o: %.c $(wildcard lib/*/*.h tests/unit/*.h tools/cli/*.h)
 	@mkdir -p $$(@D)
 	@echo "  CC [$(1)] $$<"
-	$(Q)$(CC) $(CFLAGS_$(1)) $$(call warn_for,$$<) $(UNITY_DEFS) $$(call inc_for,$$<) $$(EXTRA_INC) -c $$< -o $$@
+	$(Q)$(CC) $(CFLAGS_$(1)) $$(call warn_for,$$<) $(UNITY_DEFS) $$(EXTRA_DEFS) $$(call inc_for,$$<) $$(EXTRA_INC) -c $$< -o $$@
 endef
 $(foreach v,host float asan,$(eval $(call variant_rules,$(v))))
 
@@ -155,30 +181,6 @@ tools: $(TOOLS)
 .SECONDEXPANSION:
 fw-bins: $$(FW_BINS)
 
-# ---- Python binding (tools/scara_mtp) -----------------------------------------------------
-# libscara.so: the core and the host modules as one shared library, which the cffi extension
-# links (rpath) and which an installed libscara provides elsewhere. Written to a temporary
-# name and renamed, so that processes that have the old one mapped keep it.
-LIBSCARA_SO := $(BUILD)/lib/libscara.so
-$(LIBSCARA_SO): $(call obj,host,$(CORE_SRC) $(TASK_SRC))
-	@mkdir -p $(@D)
-	@echo "  LD $@"
-	$(Q)$(CC) -shared -Wl,-soname,libscara.so -o $@.tmp $^ $(HOST_LIBS) && mv -f $@.tmp $@
-
-# The extension module, built in place in tools/scara_mtp/scara_mtp/ (the venv has the package
-# installed editable, `make deps`); rebuilt when a header it compiles against changes.
-PY_EXT_STAMP := $(BUILD)/py/scara_mtp.stamp
-PY_EXT_DEPS  := $(LIBSCARA_SO) $(wildcard lib/*/*.h) $(wildcard tools/scara_mtp/src/*) \
-                tools/scara_mtp/scara_mtp/_build.py
-$(PY_EXT_STAMP): $(PY_EXT_DEPS)
-	@mkdir -p $(@D)
-	@echo "  CFFI tools/scara_mtp"
-	$(Q)$(PY) tools/scara_mtp/scara_mtp/_build.py --inplace
-	@touch $@
-
-.PHONY: py
-py: $(PY_EXT_STAMP)
-
 # ---- Unity suites -----------------------------------------------------------------------
 
 $(BUILD)/tests/host/%: $(BUILD)/obj/host/tests/unit/%.o $(call obj,host,$(CORE_SRC) $(TASK_SRC) $(UNIT_SUPPORT)) $(BUILD)/obj/host/unity.o
@@ -211,6 +213,50 @@ $(BUILD)/asan/bin/scara-stream: $(STREAM_EXTRA_OBJS)
 
 unit-tests: $(UNIT_BINS) $(FW_TEST_BINS)
 
+# ---- shared libraries and the Python binding (tools/scara_mtp) ------------------------------
+# libscara.so: the core and the host modules as one shared library; libscara_cosim.so: the
+# closed-loop co-simulation (tools/cosim with the drive cores it runs: firmware/core and the
+# generated CAN pack/unpack; the same objects as scara-sim's), on libscara.so. The cffi
+# extension links both (run path), an installed prefix provides them elsewhere (`make
+# install`). Each is libNAME.so.$(SCARA_VERSION) with the soname libNAME.so.$(SCARA_SOVERSION)
+# and the links libNAME.so.$(SCARA_SOVERSION) and libNAME.so; written to a temporary name and
+# renamed, so that processes that have the old one mapped keep it.
+LIBSCARA_SO := $(BUILD)/lib/libscara.so
+LIBCOSIM_SO := $(BUILD)/lib/libscara_cosim.so
+LIBCOSIM_A  := $(BUILD)/lib/libscara_cosim.a
+COSIM_OBJS  := $(call sim_extra_objs,host)
+# $(1) the library (libNAME.so), $(2) link arguments after the objects
+define shared_lib
+@mkdir -p $(@D)
+@echo "  LD $(1)"
+$(Q)$(CC) -shared -Wl,-soname,$(notdir $(1)).$(SCARA_SOVERSION) -o $(1).$(SCARA_VERSION).tmp $(filter %.o,$^) $(2)
+$(Q)mv -f $(1).$(SCARA_VERSION).tmp $(1).$(SCARA_VERSION)
+$(Q)ln -sfn $(notdir $(1)).$(SCARA_VERSION) $(1).$(SCARA_SOVERSION) && ln -sfn $(notdir $(1)).$(SCARA_SOVERSION) $(1)
+endef
+$(LIBSCARA_SO): $(call obj,host,$(CORE_SRC) $(TASK_SRC))
+	$(call shared_lib,$@,$(HOST_LIBS))
+# $ORIGIN: it finds libscara.so beside it, here and where both are installed
+$(LIBCOSIM_SO): $(COSIM_OBJS) $(LIBSCARA_SO)
+	$(call shared_lib,$@,-Wl$(comma)-rpath$(comma)'$$ORIGIN' -L$(BUILD)/lib -lscara -lm)
+$(LIBCOSIM_A): $(COSIM_OBJS)
+	@mkdir -p $(@D)
+	rm -f $@ && ar rcs $@ $^
+
+# The extension module, built in place in tools/scara_mtp/scara_mtp/ (the venv has the package
+# installed editable, `make deps`); rebuilt when a header it compiles against changes.
+PY_EXT_STAMP := $(BUILD)/py/scara_mtp.stamp
+PY_EXT_DEPS  := $(LIBSCARA_SO) $(LIBCOSIM_SO) $(wildcard lib/*/*.h tools/cosim/*.h) $(wildcard tools/scara_mtp/src/*) \
+                tools/scara_mtp/scara_mtp/_build.py
+$(PY_EXT_STAMP): $(PY_EXT_DEPS)
+	@mkdir -p $(@D)
+	@echo "  CFFI tools/scara_mtp"
+	$(Q)$(PY) tools/scara_mtp/scara_mtp/_build.py --inplace
+	@touch $@
+
+.PHONY: py
+py: $(PY_EXT_STAMP)
+
+
 # ---- fuzzing: the table reader (the drive's frame handling is in firmware/firmware.mk) --------
 
 VTAB_FUZZ_SRC := tests/fuzz/fuzz_vtab.c $(wildcard lib/vtab/*.c) lib/core/scara_status.c
@@ -235,7 +281,7 @@ ARM_OBJS  := $(patsubst %.c,$(BUILD)/cortexm/%.o,$(CORE_SRC))
 
 $(BUILD)/cortexm/%.o: %.c $(wildcard lib/*/*.h)
 	@mkdir -p $(@D)
-	$(ARM_CC) $(ARM_FLAGS) -c $< -o $@
+	$(ARM_CC) $(ARM_FLAGS) $(EXTRA_DEFS) -c $< -o $@
 
 lib-cortexm: $(ARM_OBJS)
 	@rm -f $(BUILD)/cortexm/libscara_core.a && arm-none-eabi-ar rcs $(BUILD)/cortexm/libscara_core.a $(ARM_OBJS)
@@ -250,12 +296,17 @@ check-embedded: $(ARM_OBJS)
 # make install [PREFIX=/usr/local] [DESTDIR=/staging]:
 #   $(LIBDIR)/libscara_core.a  lib/core + lib/vtab: libm only, no heap         pkg-config scara-core
 #   $(LIBDIR)/libscara.a       the host library (task, plan, sim) with the core  pkg-config scara
-#   $(INCLUDEDIR)/scara/*.h    the public headers of lib/ (Cflags: -I.../include/scara)
+#   $(LIBDIR)/libscara.so      the same, shared: libscara.so.$(SCARA_VERSION), soname libscara.so.MAJOR.MINOR
+#   $(LIBDIR)/libscara_cosim.{so,a}  the closed-loop co-simulation (tools/cosim, with the drive
+#                              cores), on libscara; what the Python binding links (scara_mtp's
+#                              SCARA_PREFIX), its header scara_cosim.h beside lib/'s
+#   $(INCLUDEDIR)/scara/*.h    the public headers of lib/ and scara_cosim.h (Cflags: -I.../include/scara)
 #   $(BINDIR)/scara-*          the programs (tools/cli) and the Linux sim-drive; not the benchmarks
 #   $(PYTHON_SITE)/scara_ref   the NumPy reference, with the console scripts scara-ref-plancheck
 #                              and scara-ref-task in $(BINDIR), run by INSTALL_PYTHON (numpy needed)
-# The archives are static, so scara.pc lists what they need on the link line (nlopt and cJSON by
-# Requires, SUNDIALS by name: Debian 12 has no .pc for it).
+# scara.pc lists what libscara needs on the link line (nlopt and cJSON by Requires, SUNDIALS by
+# name: Debian 12 has no .pc for it), so that it serves the archive too; with both installed
+# the linker takes libscara.so (run it with $(LIBDIR) on the loader's path).
 PREFIX ?= /usr/local
 DESTDIR ?=
 BINDIR ?= $(PREFIX)/bin
@@ -264,9 +315,8 @@ INCLUDEDIR ?= $(PREFIX)/include
 PKGCONFIGDIR ?= $(LIBDIR)/pkgconfig
 INSTALL_PYTHON ?= /usr/bin/python3
 PYTHON_SITE ?= $(LIBDIR)/python$(shell $(INSTALL_PYTHON) -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null)/dist-packages
-SCARA_VERSION := 0.1.0
 LIB_CORE_A := $(BUILD)/lib/libscara_core.a
-PUBLIC_HEADERS := $(sort $(wildcard lib/core/*.h lib/vtab/*.h lib/task/*.h lib/plan/*.h lib/sim/*.h))
+PUBLIC_HEADERS := $(sort $(wildcard lib/core/*.h lib/vtab/*.h lib/task/*.h lib/plan/*.h lib/sim/*.h) tools/cosim/scara_cosim.h)
 PC_REQUIRES := $(shell for p in nlopt libcjson; do $(PKG_CONFIG) --exists $$p 2>/dev/null && printf '%s ' $$p; done)
 PC_LIBS := $(if $(findstring nlopt,$(PC_REQUIRES)),,-lnlopt) $(if $(findstring libcjson,$(PC_REQUIRES)),,-lcjson) \
            $(SUNDIALS_LIBS) -lm
@@ -298,10 +348,17 @@ export PC_CORE := $(call pc_file,scara-core,scara-mtp model core and voltage-tab
 export PC_HOST := $(call pc_file,scara,scara-mtp host library: task reader (cJSON) planner (NLopt) simulation (SUNDIALS CVODE),$(PC_REQUIRES),-lscara $(PC_LIBS))
 
 .PHONY: install
-install: lib $(LIB_CORE_A) tools fw-bins $(BUILD)/wheel/scara_ref-$(SCARA_VERSION)-py3-none-any.whl
+install: lib $(LIB_CORE_A) $(LIBSCARA_SO) $(LIBCOSIM_SO) $(LIBCOSIM_A) tools fw-bins \
+         $(BUILD)/wheel/scara_ref-$(SCARA_VERSION)-py3-none-any.whl
 	install -d $(DESTDIR)$(BINDIR) $(DESTDIR)$(LIBDIR) $(DESTDIR)$(INCLUDEDIR)/scara $(DESTDIR)$(PKGCONFIGDIR) \
 	    $(DESTDIR)$(PYTHON_SITE)
-	install -m 644 $(LIB_A) $(LIB_CORE_A) $(DESTDIR)$(LIBDIR)/
+	install -m 644 $(LIB_A) $(LIB_CORE_A) $(LIBCOSIM_A) $(DESTDIR)$(LIBDIR)/
+	for so in $(LIBSCARA_SO) $(LIBCOSIM_SO); do \
+	    n=$$(basename $$so); \
+	    install -m 755 $$so.$(SCARA_VERSION) $(DESTDIR)$(LIBDIR)/ && \
+	    ln -sfn $$n.$(SCARA_VERSION) $(DESTDIR)$(LIBDIR)/$$n.$(SCARA_SOVERSION) && \
+	    ln -sfn $$n.$(SCARA_SOVERSION) $(DESTDIR)$(LIBDIR)/$$n || exit 1; \
+	done
 	install -m 644 $(PUBLIC_HEADERS) $(DESTDIR)$(INCLUDEDIR)/scara/
 	install -m 755 $(TOOLS) $(FW_BINS) $(DESTDIR)$(BINDIR)/
 	printf '%s\n' "$$PC_CORE" > $(DESTDIR)$(PKGCONFIGDIR)/scara-core.pc
@@ -311,7 +368,8 @@ install: lib $(LIB_CORE_A) tools fw-bins $(BUILD)/wheel/scara_ref-$(SCARA_VERSIO
 	install -m 755 $(DESTDIR)$(PYTHON_SITE)/bin/scara-ref-* $(DESTDIR)$(BINDIR)/
 	rm -rf $(DESTDIR)$(PYTHON_SITE)/bin
 	@echo "installed into $(DESTDIR)$(PREFIX): $(notdir $(TOOLS) $(FW_BINS)) scara-ref-plancheck scara-ref-task,"
-	@echo "  libscara.a libscara_core.a, $(words $(PUBLIC_HEADERS)) headers, scara.pc scara-core.pc"
+	@echo "  libscara.a libscara.so libscara_cosim.a libscara_cosim.so libscara_core.a, $(words $(PUBLIC_HEADERS)) headers,"
+	@echo "  scara.pc scara-core.pc"
 
 # ---- the two README commands ------------------------------------------------------------
 

@@ -6,7 +6,10 @@ a staged install): one on the core alone (scara-core: libm only) and one on the 
 (scara: task reader, planner, simulation). They run and print values checked here against
 independent figures: CRC-32C("123456789") = 0xE3069283 (the check value of the Castagnoli
 CRC, RFC 3720), and the line task's path length |p1 - p0| computed in Python. The installed
-Python reference's console script re-checks a real plan.
+Python reference's console script re-checks a real plan. The shared libraries (libscara.so,
+libscara_cosim.so: what the Python binding links) are installed with their soname links, and a
+program linked against them loads them from the install and reports the build that was made
+(scara_version_str, the Makefile's print-build-id).
 """
 
 import json
@@ -78,6 +81,10 @@ def pkg_config(staged, *args):
     return proc.stdout.split()
 
 
+def libdir(staged):
+    return staged / PREFIX.lstrip("/") / "lib"
+
+
 def build_and_run(staged, tmp_path, source, package, *args):
     src = tmp_path / "prog.c"
     src.write_text(source)
@@ -86,17 +93,21 @@ def build_and_run(staged, tmp_path, source, package, *args):
     cc = subprocess.run(["gcc", "-std=c11", "-Wall", "-Wextra", "-Werror", str(src), "-o", str(exe), *flags],
                         capture_output=True, text=True)
     assert cc.returncode == 0, f"{' '.join(flags)}\n{cc.stderr}"
-    run = subprocess.run([str(exe), *map(str, args)], capture_output=True, text=True, timeout=60)
+    # with libscara.so installed beside libscara.a the linker takes the shared one: the staged
+    # lib/ on the loader's path, as for an install into a folder the loader does not search
+    run = subprocess.run([str(exe), *map(str, args)], capture_output=True, text=True, timeout=60,
+                         env=dict(os.environ, LD_LIBRARY_PATH=str(libdir(staged))))
     assert run.returncode == 0, run.stderr
     return run.stdout.split(" ", 1) if package == "scara-core" else run.stdout.split()
 
 
 def test_install_puts_libraries_headers_programs_and_pc_files_in_place(staged):
     root = staged / PREFIX.lstrip("/")
-    assert {p.name for p in (root / "lib").glob("*.a")} == {"libscara.a", "libscara_core.a"}
+    assert {p.name for p in (root / "lib").glob("*.a")} == {"libscara.a", "libscara_core.a", "libscara_cosim.a"}
     assert {p.name for p in (root / "lib" / "pkgconfig").iterdir()} == {"scara.pc", "scara-core.pc"}
     headers = {p.name for p in (root / "include" / "scara").iterdir()}
-    assert {"scara_status.h", "scara_kin.h", "scara_vtab.h", "scara_task.h", "scara_plan.h", "scara_sim.h"} <= headers
+    assert {"scara_status.h", "scara_kin.h", "scara_vtab.h", "scara_task.h", "scara_plan.h", "scara_sim.h",
+            "scara_version.h", "scara_cosim.h"} <= headers
     programs = {p.name for p in (root / "bin").iterdir()}
     assert {"scara-plan", "scara-info", "scara-sim", "scara-vtab-tool", "scara-task-check",
             "scara-ref-plancheck", "scara-ref-task"} <= programs
@@ -139,3 +150,55 @@ def test_installed_reference_checks_a_real_plan(staged, planned):
     found = subprocess.run([sys.executable, "-c", "import scara_ref; print(scara_ref.__file__)"],
                            capture_output=True, text=True, env=env, cwd=staged)
     assert found.stdout.startswith(str(site)), found.stdout
+
+
+VERSION_PROGRAM = r"""
+#include <stdio.h>
+#include "scara_cosim.h"
+#include "scara_version.h"
+int main(void)
+{
+    /* the co-simulation linked in: libscara_cosim.so and, through it, libscara.so resolve */
+    void (*volatile run)(void) = (void (*)(void))scara_cosim_run;
+    printf("%s %d\n", scara_version_str(), run != NULL);
+    return 0;
+}
+"""
+
+
+def _make_var(target):
+    proc = subprocess.run(["make", "-s", "--no-print-directory", target], cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout.strip()
+
+
+def test_install_puts_the_shared_libraries_with_their_soname_links(staged):
+    release = _make_var("print-build-id").split("+")[0]
+    major_minor = release.rsplit(".", 1)[0]
+    for name in ("libscara", "libscara_cosim"):
+        real = libdir(staged) / f"{name}.so.{release}"
+        assert real.is_file() and not real.is_symlink() and os.access(real, os.X_OK)
+        assert os.readlink(libdir(staged) / f"{name}.so.{major_minor}") == real.name
+        assert os.readlink(libdir(staged) / f"{name}.so") == f"{name}.so.{major_minor}"
+        dyn = subprocess.run(["readelf", "-d", str(real)], capture_output=True, text=True, check=True).stdout
+        assert f"Library soname: [{name}.so.{major_minor}]" in dyn
+    cosim = subprocess.run(["readelf", "-d", str(libdir(staged) / "libscara_cosim.so")], capture_output=True,
+                           text=True, check=True).stdout
+    assert "Shared library: [libscara.so." + major_minor + "]" in cosim and "[$ORIGIN]" in cosim
+
+
+def test_a_program_on_the_installed_shared_libraries_reports_this_build(staged, tmp_path):
+    src, exe = tmp_path / "prog.c", tmp_path / "prog"
+    src.write_text(VERSION_PROGRAM)
+    flags = pkg_config(staged, "--cflags", "--libs", "scara")
+    cc = subprocess.run(["gcc", "-std=c11", "-Wall", "-Wextra", "-Werror", str(src), "-o", str(exe),
+                         f"-L{libdir(staged)}", "-lscara_cosim", *flags], capture_output=True, text=True)
+    assert cc.returncode == 0, cc.stderr
+    env = dict(os.environ, LD_LIBRARY_PATH=str(libdir(staged)))
+    run = subprocess.run([str(exe)], capture_output=True, text=True, env=env, timeout=60)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.split() == [_make_var("print-build-id"), "1"]
+    ldd = subprocess.run(["ldd", str(exe)], capture_output=True, text=True, env=env, check=True).stdout
+    for name in ("libscara.so", "libscara_cosim.so"):
+        (line,) = [ln for ln in ldd.splitlines() if ln.strip().startswith(name)]
+        assert str(libdir(staged)) in line, ldd

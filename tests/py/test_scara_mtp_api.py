@@ -263,46 +263,190 @@ def test_plan_releases_the_gil_two_plans_overlap_in_threads():
     assert np.max(np.diff(inside)) < 0.25 * shortest
 
 
+@pytest.fixture(scope="module")
+def py_plans():
+    """sm.plan of a shipped task, made once per module: plans[task]."""
+    made = {}
+
+    class Plans:
+        def __getitem__(self, task):
+            if task not in made:
+                made[task] = sm.plan(task)
+            return made[task]
+
+    return Plans()
+
+
 def _cli_sim(task, plan_dir, out, *args):
-    # simulate() plays the table open loop (a version-2 table's feed-forward): scara-sim --open-loop
     proc = subprocess.run([str(SIM), str(task), str(plan_dir / "table.vtab"), "-o", str(out), "--plan",
-                           str(plan_dir / "trajectory.csv"), "--open-loop", *args], capture_output=True, text=True,
-                          timeout=TIMEOUT)
+                           str(plan_dir / "trajectory.csv"), *args], capture_output=True, text=True, timeout=TIMEOUT)
     assert proc.returncode == 0, proc.stderr
     return json.loads((out / "sim.json").read_text())
 
 
-@pytest.mark.parametrize("task,perturb", [(LINE, ""), (LINE, "inertia=+10%,R=+5%"), (RRP, "")],
-                         ids=["line", "line-perturbed", "thesis_rrp"])
-def test_simulate_gives_the_clis_figures(task, perturb, tmp_path, line_plan):
-    p = line_plan if task == LINE else sm.plan(task)
-    p.save(tmp_path / "plan")
-    ref = _cli_sim(task, tmp_path / "plan", tmp_path / "sim", *(["--perturb", perturb] if perturb else []))
-    s = sm.simulate(task, p, perturb=perturb)
-    def same(a, b):
-        return a == pytest.approx(b, rel=CJSON_REL, abs=0)
+def _same(a, b):
+    """Equal to scara-sim's printed double (cJSON, CJSON_REL); None is JSON's null (scara-sim
+    prints a non-finite number, e.g. an unlimited quantity's limit, as null)."""
+    if b is None:
+        return a is None or not math.isfinite(a)
+    return a == pytest.approx(b, rel=CJSON_REL, abs=0)
 
-    assert same(s.max_path_distance, ref["path_distance"]["max_m"])
-    assert same(s.t_max_distance, ref["path_distance"]["t_at_max_s"])
-    assert same(s.error_at_tf, ref["final"]["error_at_tf_m"])
-    assert same(s.error_after_settle, ref["final"]["error_after_settle_m"])
-    assert same(s.tracking_error, ref["plan"]["tip_error_max_m"])
-    assert same(s.energy_residual, ref["energy"]["at_end"]["residual_J"])
-    assert s.stats["steps"] == ref["cvode"]["steps"]
+
+def assert_same_figures(s, ref):
+    """Every figure of sim.json (tools/cli/scara_sim.c) against the Simulation's."""
+    assert s.loop == ref["loop"]["mode"]
+    assert s.table_version == ref["table"]["version"]
+    d, f, h = ref["path_distance"], ref["final"], ref["hold"]
+    pairs = {"max_path_distance": (s.max_path_distance, d["max_m"]), "t_max_distance": (s.t_max_distance, d["t_at_max_s"]),
+             "path_rms": (s.path_rms, d["rms_m"]), "distance_at_tf": (s.distance_at_tf, d["at_tf_m"]),
+             "error_at_tf": (s.error_at_tf, f["error_at_tf_m"]),
+             "error_after_settle": (s.error_after_settle, f["error_after_settle_m"]),
+             "tracking_error": (s.tracking_error, ref["plan"]["tip_error_max_m"]),
+             "tracking_rms": (s.tracking_rms, ref["plan"]["tip_error_rms_m"]),
+             "hold_duration": (s.hold_duration, h["duration_s"]), "hold_error": (s.hold_error, h["tip_error_max_m"]),
+             "energy_residual": (s.energy_residual, ref["energy"]["at_end"]["residual_J"])}
+    for j in range(s.task.n_joints):
+        for name in sm.api.PEAK_NAMES:
+            for key in ("peak", "limit", "ratio", "over_by"):
+                pairs[f"peaks[{name}][{key}][{j}]"] = (s.peaks[name][key][j], ref["peaks"][name][key][j])
+        pairs[f"q_min[{j}]"] = (s.q_min[j], ref["peaks"]["q_min"][j])
+        pairs[f"q_max[{j}]"] = (s.q_max[j], ref["peaks"]["q_max"][j])
+        pairs[f"hold_joint_error[{j}]"] = (s.hold_joint_error[j], h["joint_error_max"][j])
+        pairs[f"hold_u_peak[{j}]"] = (s.hold_u_peak[j], h["U_peak"][j])
+        pairs[f"hold_i_peak[{j}]"] = (s.hold_i_peak[j], h["I_peak"][j])
+        if s.loop == "closed":
+            rj, dj = ref["loop"]["joints"][j], s.drives[j]
+            pairs[f"saturated_s[{j}]"] = (s.saturated_s[j], rj["saturated_s"])
+            pairs[f"error_peak[{j}]"] = (dj["error_peak"], rj["error_peak"])
+            assert (dj["state"], dj["fault"], dj["done_crc_ok"]) == (rj["drive_state"], rj["fault"], rj["done_crc_matches"])
+    wrong = {k: v for k, v in pairs.items() if not _same(*v)}
+    assert not wrong, wrong
+    assert {n: s.peaks[n]["within"] for n in sm.api.PEAK_NAMES} == {n: ref["peaks"][n]["within"] for n in sm.api.PEAK_NAMES}
+    assert s.peaks_within == ref["peaks"]["all_within"]
+    assert s.stats["steps"] == ref["cvode"]["steps"] and s.stats["restarts"] == ref["cvode"]["restarts"]
+    assert s.drives_ok == (ref["loop"]["drives_ok"] if s.loop == "closed" else None)
     assert s.passed() == ref["verdict"]["pass"]
-    if perturb:  # a model error shows: centimetres rather than micrometres (README's table)
-        assert s.max_path_distance > 1e-3
+
+
+MODES = {"closed": ([], {}), "open-loop": (["--open-loop"], {"open_loop": True}),
+         "closed-perturbed": (["--perturb", "inertia=+10%,R=+5%"], {"perturb": "inertia=+10%,R=+5%"})}
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("task", TASKS, ids=lambda p: p.stem)
+def test_simulate_gives_scara_sims_figures_closed_and_open_loop(task, mode, tmp_path, py_plans):
+    """A version-2 table (scara-plan's default) closed loop through the drive cores, its
+    feed-forward alone (--open-loop), and closed loop under model errors: every figure
+    scara-sim prints in sim.json, the same double (both run tools/cosim and lib/sim on the
+    same inputs; the figures are computed from the same points in the same order)."""
+    args, kwargs = MODES[mode]
+    p = py_plans[task]
+    assert p.table_version == 2
+    p.save(tmp_path / "plan")
+    ref = _cli_sim(task, tmp_path / "plan", tmp_path / "sim", *args)
+    s = sm.simulate(task, p, **kwargs)
+    assert s.loop == ("open" if mode == "open-loop" else "closed")
+    assert_same_figures(s, ref)
+    if s.loop == "closed":
+        # one point a tick, with each drive's error of that tick: sim.csv's e1.. columns
+        assert s.loop_error.shape == (len(s.t), s.task.n_joints)
+        rows = np.loadtxt(tmp_path / "sim" / "sim.csv", delimiter=",", skiprows=1, ndmin=2)
+        assert rows.shape[0] == len(s.t)
+        np.testing.assert_allclose(rows[:, -s.task.n_joints:], s.loop_error, rtol=1e-6, atol=0)  # %.6e in the CSV
+        # the default settle, 0.5 s, of drive ticks holding the last reference (times k T: rounding)
+        assert s.hold_duration == pytest.approx(0.5, abs=1e-12)
+
+
+def test_simulate_a_version1_table_and_perturbation_sets_as_scara_sim(tmp_path, py_plans):
+    """A version-1 table plays open loop whatever open_loop says; perturb="combined" is
+    scara-sim's combined set."""
+    p1 = sm.plan(LINE, table_version=1)
+    p1.save(tmp_path / "plan")
+    ref = _cli_sim(LINE, tmp_path / "plan", tmp_path / "sim", "--perturb", "combined")
+    s = sm.simulate(LINE, p1, perturb="combined")
+    assert s.loop == "open" and s.table_version == 1 and s.drives is None and s.loop_error is None
+    assert_same_figures(s, ref)
+    assert s.max_path_distance > 1e-3  # open loop a model error costs millimetres (README's table)
+    closed = sm.simulate(LINE, py_plans[LINE], perturb="combined")
+    assert closed.max_path_distance < 0.1 * s.max_path_distance  # the loop is what keeps the tip
 
 
 def test_simulate_takes_a_vtab_file_or_volts(tmp_path, line_plan):
     line_plan.save(tmp_path)
     a = sm.simulate(LINE, tmp_path / "table.vtab")
-    b = sm.simulate(LINE, (line_plan.table, line_plan.table_period))
-    assert a.tracking_error is None and a.max_path_distance == b.max_path_distance
+    assert a.loop == "closed" and a.tracking_error is None
+    assert a.max_path_distance == sm.simulate(LINE, line_plan).max_path_distance
+    b = sm.simulate(LINE, (line_plan.table, line_plan.table_period))  # volts only: open loop
+    c = sm.simulate(LINE, (tmp_path / "table.vtab").read_bytes(), open_loop=True)
+    assert b.loop == c.loop == "open" and b.max_path_distance == c.max_path_distance
     with pytest.raises(ValueError, match="joints"):
         sm.simulate(RRP, line_plan)
     with pytest.raises(ValueError, match="perturb"):
         sm.simulate(LINE, line_plan, perturb="mass=+10%")
+    with pytest.raises(ValueError, match="open-loop options"):
+        sm.simulate(LINE, line_plan, hold="linear")
+    with pytest.raises(ValueError, match="encoder_cpr"):
+        sm.simulate(LINE, line_plan, encoder_cpr=0)
+
+
+def test_simulate_refuses_a_version2_table_the_drives_cannot_tick_with_the_reason(tmp_path):
+    """As scara-sim: a period that is not whole microseconds cannot be played closed loop."""
+    sys.path.insert(0, str(ROOT / "reference_py"))
+    from scara_ref import vtab
+    loop = [dict(q_lsb_p=1000, q0=0, u_sat_uv=20_000_000, u_hold=0, safe_state=0, kp=1.0, ki=0.0,
+                 kd=0.0, tau_d=0.0, e_max=1.0)] * 2
+    data = vtab.encode_vtab2(np.zeros((2, 10), dtype=np.int16), np.zeros((2, 10), dtype=np.int64), 1500,
+                             [1000, 1000], loop)
+    with pytest.raises(sm.SimulationError, match="whole microseconds") as exc:
+        sm.simulate(LINE, data)
+    assert exc.value.status == "SCARA_E_FORMAT"
+    assert sm.simulate(LINE, data, open_loop=True).loop == "open"  # its feed-forward still plays
+
+
+def test_closed_loop_simulations_release_the_gil_and_run_independently_in_threads(py_plans):
+    """Two closed-loop runs in two threads overlap in time, a third Python thread keeps
+    ticking meanwhile, and each gives the figures of the same run alone (the drive cores and
+    their ports belong to the run: nothing is shared)."""
+    spiral = TASKS[[t.stem for t in TASKS].index("thesis_spiral")]
+    jobs = [(spiral, py_plans[spiral], "inertia=+10%"), (RRP, py_plans[RRP], "")]
+    alone = [sm.simulate(t, p, perturb=x) for t, p, x in jobs]
+    ticks, out, spans = [], [None, None], [None, None]
+    stop = threading.Event()
+
+    def ticker():
+        while not stop.is_set():
+            ticks.append(time.monotonic())
+            time.sleep(0.001)
+
+    barrier = threading.Barrier(2)
+
+    def run(k):
+        barrier.wait()
+        t0 = time.monotonic()
+        out[k] = sm.simulate(jobs[k][0], jobs[k][1], perturb=jobs[k][2])
+        spans[k] = (t0, time.monotonic())
+
+    th = [threading.Thread(target=run, args=(k,)) for k in range(2)]
+    tt = threading.Thread(target=ticker)
+    tt.start()
+    for t in th:
+        t.start()
+    for t in th:
+        t.join()
+    stop.set()
+    tt.join()
+    for a, b in zip(alone, out):
+        assert b.loop == "closed"
+        assert np.array_equal(a.q, b.q) and np.array_equal(a.u, b.u) and np.array_equal(a.loop_error, b.loop_error)
+    (a0, a1), (b0, b1) = spans
+    c_wall = min(s.stats["wall_time"] for s in out)  # the C run alone, without the Python around it
+    overlap = min(a1, b1) - max(a0, b0)
+    assert c_wall > 0.2  # long enough for the checks below to mean something
+    assert overlap > 0.5 * c_wall
+    inside = np.array([t for t in ticks if max(a0, b0) <= t <= min(a1, b1)])
+    # the ticker sleeps 1 ms; on 2 shared cores it may wait a few scheduler slices, never a run's length
+    assert len(inside) > 10
+    assert np.max(np.diff(inside)) < 0.25 * c_wall
 
 
 def test_check_runs_the_reference_recheck(line_plan, tmp_path):
@@ -455,26 +599,31 @@ def test_a_declaration_that_differs_from_the_header_fails_the_build(old, new, tm
         ffi.compile(tmpdir=str(tmp_path))
 
 
-@pytest.mark.parametrize("kind", ["shared", "make-install"])
-def test_pip_builds_the_package_against_an_installed_libscara(kind, tmp_path):
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory):
+    """`make install` into a staging folder: the prefix (libscara.{a,so}, libscara_cosim.{a,so},
+    the headers, scara.pc)."""
+    stage = tmp_path_factory.mktemp("stage")
+    proc = subprocess.run(["make", "-s", "-C", str(ROOT), "install", f"DESTDIR={stage}", "PREFIX=/opt/scara"],
+                          capture_output=True, text=True, timeout=TIMEOUT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return stage / "opt" / "scara"
+
+
+@pytest.mark.parametrize("kind", ["shared", "static"])
+def test_pip_builds_the_package_against_an_installed_libscara(kind, installed, tmp_path):
     """pip wheel of a copy of tools/scara_mtp outside the repository, with SCARA_PREFIX naming
-    an installed libscara: a libscara.so with its headers (linked, the run path), or what
-    `make install` installs (the static libscara.a, linked in with the libraries of scara.pc).
-    The wheel's extension loads and plans, with the C library from there."""
+    what `make install` installs: its libscara.so and libscara_cosim.so (linked, the run path),
+    or, in a prefix that has only the archives, the static libscara.a and libscara_cosim.a
+    (linked in with the libraries of scara.pc). The wheel's extension loads and plans, with the
+    C library from there."""
     if kind == "shared":
-        prefix = tmp_path / "prefix"
-        (prefix / "lib").mkdir(parents=True)
-        (prefix / "include" / "scara").mkdir(parents=True)
-        shutil.copy2(BUILD / "lib" / "libscara.so", prefix / "lib")
-        for h in ROOT.glob("lib/*/*.h"):
-            shutil.copy2(h, prefix / "include" / "scara")
+        prefix = installed
+        assert (prefix / "lib" / "libscara.so").exists() and (prefix / "lib" / "libscara_cosim.so").exists()
     else:
-        stage = tmp_path / "stage"
-        proc = subprocess.run(["make", "-s", "-C", str(ROOT), "install", f"DESTDIR={stage}", "PREFIX=/opt/scara"],
-                              capture_output=True, text=True, timeout=TIMEOUT)
-        assert proc.returncode == 0, proc.stderr[-3000:]
-        prefix = stage / "opt" / "scara"
-        assert (prefix / "lib" / "libscara.a").exists() and not (prefix / "lib" / "libscara.so").exists()
+        prefix = tmp_path / "prefix"
+        shutil.copytree(installed, prefix, symlinks=True, ignore=shutil.ignore_patterns("*.so", "*.so.*"))
+        assert (prefix / "lib" / "libscara.a").exists() and not list((prefix / "lib").glob("*.so*"))
     src = tmp_path / "src"
     shutil.copytree(ROOT / "tools" / "scara_mtp", src,
                     ignore=shutil.ignore_patterns("build", "*.so", "__pycache__", "*.egg-info"))
@@ -498,8 +647,10 @@ def test_pip_builds_the_package_against_an_installed_libscara(kind, tmp_path):
     assert Path(file).is_relative_to(site)
     mapped = [Path(x) for x in eval(libs)]  # the files of this process with "scara" in the name
     if kind == "shared":
-        assert prefix / "lib" / "libscara.so" in mapped
+        assert {m.name for m in mapped if m.is_relative_to(prefix / "lib")} >= {"libscara.so.0.1.0",
+                                                                               "libscara_cosim.so.0.1.0"}
     else:  # linked in: no libscara.so at all, the extension from the wheel
         assert not [m for m in mapped if m.name.startswith("libscara")]
-    assert all(m.is_relative_to(tmp_path) for m in mapped)  # nothing from the repository's build
+    # nothing from the repository's build: the wheel's extension and the prefix's libraries
+    assert all(m.is_relative_to(tmp_path) or m.is_relative_to(prefix) for m in mapped), mapped
     assert float(tf) > 0

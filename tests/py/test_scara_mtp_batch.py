@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -234,9 +235,10 @@ def test_killed_worker_loses_and_duplicates_nothing(cell_files, tmp_path):
     assert not list(out.glob(".*.tmp"))
 
 
-def test_scara_batch_runs_on_a_running_scheduler_as_the_readme_says(cell_files, tmp_path):
-    """README's cluster command on this machine (loopback): `dask scheduler`, `dask worker`,
-    then `scara-batch --scheduler ADDR`."""
+@contextmanager
+def dask_cluster(tmp_path, nworkers, env=None):
+    """`dask scheduler` and `dask worker` processes on loopback (README's cluster command); the
+    workers with env added to theirs. Yields the scheduler's address once the workers are up."""
     sched_file = tmp_path / "scheduler.json"
     procs = [subprocess.Popen([str(VENV_BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", "0",
                                "--dashboard-address", "127.0.0.1:0", "--scheduler-file", str(sched_file)],
@@ -246,20 +248,13 @@ def test_scara_batch_runs_on_a_running_scheduler_as_the_readme_says(cell_files, 
         while not sched_file.exists() and time.monotonic() < deadline:
             time.sleep(0.1)
         addr = json.loads(sched_file.read_text())["address"]
-        procs.append(subprocess.Popen([str(VENV_BIN / "dask"), "worker", addr, "--nworkers", "2", "--nthreads", "1"],
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
+        procs.append(subprocess.Popen([str(VENV_BIN / "dask"), "worker", addr, "--nworkers", str(nworkers),
+                                       "--nthreads", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                      start_new_session=True, env={**os.environ, **(env or {})}))
         from distributed import Client
         with Client(addr, timeout=120) as c:
-            c.wait_for_workers(2, timeout=120)
-        tasks = [str(f) for f in cell_files[:6]]
-        proc = subprocess.run([str(VENV_BIN / "scara-batch"), *tasks, "-o", str(tmp_path / "out"), "--scheduler",
-                               addr, "--control-points", str(K), "--no-progress"],
-                              capture_output=True, text=True, timeout=TIMEOUT)
-        assert proc.returncode in (0, 7), proc.stderr
-        assert "2 workers" in proc.stderr
-        rows = pq.read_table(tmp_path / "out" / "manifest.parquet").to_pylist()
-        assert [r["task"] for r in rows] == tasks
-        assert not [r for r in rows if r["status"] in ("missing", "error")]
+            c.wait_for_workers(nworkers, timeout=120)
+        yield addr
     finally:
         for p in reversed(procs):
             os.killpg(p.pid, signal.SIGTERM)
@@ -269,6 +264,91 @@ def test_scara_batch_runs_on_a_running_scheduler_as_the_readme_says(cell_files, 
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
+
+
+def test_scara_batch_runs_on_a_running_scheduler_as_the_readme_says(cell_files, tmp_path):
+    """README's cluster command on this machine (loopback): `dask scheduler`, `dask worker`,
+    then `scara-batch --scheduler ADDR`."""
+    with dask_cluster(tmp_path, 2) as addr:
+        tasks = [str(f) for f in cell_files[:6]]
+        proc = subprocess.run([str(VENV_BIN / "scara-batch"), *tasks, "-o", str(tmp_path / "out"), "--scheduler",
+                               addr, "--control-points", str(K), "--no-progress"],
+                              capture_output=True, text=True, timeout=TIMEOUT)
+        assert proc.returncode in (0, 7), proc.stderr
+        assert "2 workers" in proc.stderr
+        rows = pq.read_table(tmp_path / "out" / "manifest.parquet").to_pylist()
+        assert [r["task"] for r in rows] == tasks
+        assert not [r for r in rows if r["status"] in ("missing", "error")]
+        assert {r["planner"] for r in rows} == {sm.library_version()}
+
+
+VARIANT_ID = "0123456789abcdef"
+
+
+@pytest.fixture(scope="module")
+def rebuilt_libscara(tmp_path_factory):
+    """A folder with libscara.so.0.1 rebuilt as another build of the planner: the objects of
+    build/lib/libscara.so with scara_version.c compiled with another SCARA_BUILD_ID, linked
+    with the libraries the real one needs. Put first on LD_LIBRARY_PATH, it is the library
+    a new process's extension loads (LD_LIBRARY_PATH comes before the extension's RUNPATH)."""
+    d = tmp_path_factory.mktemp("rebuilt")
+    objs = [o for o in sorted((BUILD / "obj" / "host" / "lib").rglob("*.o")) if o.name != "scara_version.o"]
+    version_o = d / "scara_version.o"
+    cc = subprocess.run(["gcc", "-std=c11", "-O2", "-fPIC", f"-DSCARA_BUILD_ID=\"{VARIANT_ID}\"", "-I",
+                         str(ROOT / "lib" / "core"), "-c", str(ROOT / "lib" / "core" / "scara_version.c"), "-o",
+                         str(version_o)], capture_output=True, text=True)
+    assert cc.returncode == 0, cc.stderr
+    real = (BUILD / "lib" / "libscara.so").resolve()
+    dyn = subprocess.run(["readelf", "-d", str(real)], capture_output=True, text=True, check=True).stdout
+    soname = dyn.split("Library soname: [", 1)[1].split("]", 1)[0]
+    needed = [line.split("[", 1)[1].rstrip("]") for line in dyn.splitlines() if "(NEEDED)" in line]
+    ld = subprocess.run(["gcc", "-shared", f"-Wl,-soname,{soname}", "-o", str(d / soname), *map(str, objs),
+                         str(version_o), *(f"-l:{n}" for n in needed)], capture_output=True, text=True)
+    assert ld.returncode == 0, ld.stderr
+    return d
+
+
+def _scara_batch(tasks, out, env=None):
+    proc = subprocess.run([str(VENV_BIN / "scara-batch"), *map(str, tasks), "-o", str(out), "--workers", "1",
+                           "--control-points", str(K), "--no-progress"], capture_output=True, text=True,
+                          timeout=TIMEOUT, env={**os.environ, **(env or {})})
+    assert proc.returncode in (0, 7), proc.stderr
+    summary = [line for line in proc.stderr.splitlines() if " planned, " in line][-1]
+    return summary, pq.read_table(out / "manifest.parquet").to_pylist()
+
+
+def test_a_rebuilt_planner_replans_every_task_and_the_old_build_its_own(cell_files, rebuilt_libscara, tmp_path):
+    """The task hash holds the planner's build (library_version()): a re-run with the same
+    build skips; with another build (here: libscara rebuilt with another identity) it plans
+    everything again, and result.json and the manifest say which build planned."""
+    tasks, out = cell_files[:4], tmp_path / "out"
+    mine = sm.library_version()
+    other = f"{mine.split('+')[0]}+{VARIANT_ID}"
+    assert mine != other
+    first, rows1 = _scara_batch(tasks, out)
+    assert "4 planned, 0 skipped" in first and {r["planner"] for r in rows1} == {mine}
+    again, _ = _scara_batch(tasks, out)
+    assert "0 planned, 4 skipped" in again
+    rebuilt = {"LD_LIBRARY_PATH": str(rebuilt_libscara)}
+    third, rows3 = _scara_batch(tasks, out, rebuilt)
+    assert "4 planned, 0 skipped" in third
+    assert {r["planner"] for r in rows3} == {other}
+    assert not {r["hash"] for r in rows3} & {r["hash"] for r in rows1}
+    assert all(json.loads((out / r["folder"] / "result.json").read_text())["planner"] == other for r in rows3)
+    back, rows4 = _scara_batch(tasks, out)  # the other build's plans are not this build's
+    assert "4 planned, 0 skipped" in back and [r["hash"] for r in rows4] == [r["hash"] for r in rows1]
+
+
+def test_a_worker_with_another_build_records_errors_instead_of_planning(cell_files, rebuilt_libscara, tmp_path):
+    """A cluster whose worker runs another build than the client: its plans would not be what
+    the hash says, so each task is an error naming both builds (and a re-run retries it)."""
+    tasks = cell_files[:3]
+    with dask_cluster(tmp_path, 1, {"LD_LIBRARY_PATH": str(rebuilt_libscara)}) as addr:
+        res = batch.run_batch(tasks, tmp_path / "out", scheduler=addr, control_points=K, progress=False, log=None)
+    assert [r["status"] for r in res.rows] == ["error"] * 3
+    for r in res.rows:
+        assert VARIANT_ID in r["message"] and sm.library_version() in r["message"], r["message"]
+        assert r["planner"].endswith(VARIANT_ID) and not (tmp_path / "out" / r["folder"] / "table.vtab").exists()
 
 
 def test_scara_batch_exit_codes_follow_the_cli_scheme(bad_files, tmp_path):

@@ -11,14 +11,14 @@ Batches: scara_mtp.batch.run_batch (the `scara-batch` program); workcells:
 scara_mtp.cell (the `scara-cell` program).
 """
 
-from .api import (METHODS, Plan, Progress, Simulation, Task, TaskLike, check, load_task,
+from .api import (METHODS, Plan, Progress, Simulation, Task, TaskLike, check, library_version, load_task,
                   load_task_text, path_margins, plan, plan_gap, simulate, task_json, vtab_volts)
 from .errors import (InfeasibleError, NotConvergedError, PathRefusedError, PlanError, ScaraError,
                      SimulationError, TaskError)
 
 __version__ = "0.1.0"
 
-__all__ = ["METHODS", "Plan", "Progress", "Simulation", "Task", "TaskLike", "check", "load_task",
+__all__ = ["METHODS", "Plan", "Progress", "Simulation", "Task", "TaskLike", "check", "library_version", "load_task",
            "load_task_text", "path_margins", "plan", "plan_gap", "simulate", "task_json", "vtab_volts", "InfeasibleError",
            "NotConvergedError", "PathRefusedError", "PlanError", "ScaraError", "SimulationError",
            "TaskError", "__version__"]

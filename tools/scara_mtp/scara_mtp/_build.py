@@ -5,15 +5,18 @@ declaration below is checked by the compiler: a field that is not in the header,
 whose prototype differs, fails the build instead of reading wrong memory. Fields written as
 ``...;`` and arrays as ``[...]`` take their layout and sizes from the headers.
 
-Where the C library comes from, in this order:
-  1. ``SCARA_PREFIX``: an installed libscara, headers in ``$SCARA_PREFIX/include/scara`` (or
-     ``include``), and either ``lib/libscara.so`` (linked, its folder the extension's run path)
-     or ``make install``'s static ``lib/libscara.a`` (linked into the extension, with the
+The extension links two C libraries: libscara (lib/: the task reader, planner, simulation)
+and libscara_cosim (tools/cosim: the closed-loop replay through the drive cores, which lib/
+must not contain). Where they come from, in this order:
+  1. ``SCARA_PREFIX``: an installed libscara (``make install PREFIX=...``), headers in
+     ``$SCARA_PREFIX/include/scara`` (or ``include``), and either ``lib/libscara.so`` and
+     ``lib/libscara_cosim.so`` (linked, their folder the extension's run path) or the static
+     ``lib/libscara.a`` and ``lib/libscara_cosim.a`` (linked into the extension, with the
      libraries ``lib/pkgconfig/scara.pc`` names, or NLopt, SUNDIALS and cJSON by name without
      pkg-config).
   2. The repository this file sits in (tools/scara_mtp/scara_mtp/_build.py): its headers and
-     ``build/lib/libscara.so``, which is made first (``make build/lib/libscara.so``), the
-     extension's run path.
+     ``build/lib/libscara.so`` and ``build/lib/libscara_cosim.so``, which are made first
+     (``make build/lib/libscara.so build/lib/libscara_cosim.so``), the extension's run path.
 
 Used by setup.py (``cffi_modules``) for ``pip install``, and by the Makefile as
 ``python tools/scara_mtp/scara_mtp/_build.py --inplace`` (builds into the package folder).
@@ -31,7 +34,7 @@ from cffi import FFI
 HERE = Path(__file__).resolve().parent
 PKG_ROOT = HERE.parent  # tools/scara_mtp
 REPO = PKG_ROOT.parent.parent
-MODULES = ("core", "vtab", "task", "plan", "sim")
+MODULES = ("lib/core", "lib/vtab", "lib/task", "lib/plan", "lib/sim", "tools/cosim")
 
 CDEF = r"""
 #define SCARA_MAX_JOINTS ...
@@ -53,6 +56,7 @@ typedef enum {
     SCARA_E_INTERNAL, ...
 } scara_status_t;
 const char *scara_status_str(scara_status_t status);
+const char *scara_version_str(void);
 
 /* lib/core */
 typedef enum { SCARA_MODEL_2R, SCARA_MODEL_RRP, ... } scara_model_t;
@@ -279,6 +283,7 @@ int scara_task_error_format(const scara_task_error_t *err, const char *file, cha
 
 /* lib/vtab */
 typedef struct {
+    uint16_t version;
     uint8_t n_joints;
     uint32_t n_samples;
     uint32_t period_ns;
@@ -360,6 +365,35 @@ scara_status_t scara_sim_perturb_parse(const char *spec, scara_sim_perturb_t *pe
 void scara_sim_perturb_apply(const scara_sim_perturb_t *perturb, scara_robot_t *robot,
                              scara_motor_t motors[]);
 
+/* tools/cosim */
+#define SCARA_COSIM_DEFAULT_CPR ...
+#define SCARA_COSIM_MAX_TICKS ...
+typedef struct {
+    double saturated_s;
+    double error_peak;
+    char state[...];
+    int running;
+    uint16_t fault;
+    uint16_t emcy;
+    int done;
+    uint32_t done_crc;
+    int done_crc_ok;
+} scara_cosim_joint_t;
+typedef struct {
+    double e[...];
+    uint32_t n_samples;
+    uint64_t hold_ticks;
+    uint64_t ticks;
+    scara_cosim_joint_t joint[...];
+    int drives_ok;
+    char message[...];
+} scara_cosim_report_t;
+scara_status_t scara_cosim_run(const uint8_t *table, size_t len, const scara_robot_t *robot,
+                               const scara_motor_t plant_motors[], const scara_motor_t drive_motors[],
+                               const scara_real_t q0[], const scara_real_t i0[], uint32_t counts_per_rev,
+                               const scara_sim_opts_t *opts, scara_sim_observer_t observer, void *user,
+                               scara_sim_result_t *result, scara_cosim_report_t *report);
+
 /* tools/scara_mtp/src/scara_py.h */
 typedef struct {
     const scara_robot_t *robot;
@@ -370,12 +404,15 @@ typedef struct {
     scara_sim_point_t *points;
     double *tip;
     double *dist;
+    const double *loop_e;
+    double *e;
     int out_of_memory;
 } scara_py_collect_t;
 int scara_py_sim_observe(const scara_sim_point_t *point, void *user);
 void scara_py_collect_free(scara_py_collect_t *c);
 void scara_py_vtab_volts(const uint8_t *buf, const scara_vtab_header_t *header, double *volts);
 int scara_py_exchange(const char *a, const char *b);
+const char *scara_py_perturb_combined(void);
 
 /* planner progress, back into Python (takes the GIL only while it runs) */
 extern "Python" void _scara_py_progress(void *ctx, const scara_plan_progress_t *p);
@@ -387,13 +424,14 @@ STRICT = ["-Werror=incompatible-pointer-types", "-Werror=implicit-function-decla
 
 
 STATIC_LIBS = ["nlopt", "sundials_cvode", "sundials_nvecserial", "cjson", "m"]  # without pkg-config
+LIBS = ("scara_cosim", "scara")  # in link order: libscara_cosim uses libscara
 
 
 def _static_libs(libdir: Path) -> list[str]:
-    """The -l libraries scara.pc lists besides libscara itself."""
+    """The -l libraries scara.pc lists besides libscara itself, for a static link."""
     env = {**os.environ, "PKG_CONFIG_PATH": str(libdir / "pkgconfig")}
     try:
-        out = subprocess.run(["pkg-config", "--libs", "scara"], capture_output=True, text=True, env=env, check=True)
+        out = subprocess.run(["pkg-config", "--static", "--libs", "scara"], capture_output=True, text=True, env=env, check=True)
     except (OSError, subprocess.CalledProcessError):
         return STATIC_LIBS
     return [t[2:] for t in out.stdout.split() if t.startswith("-l") and t != "-lscara"]
@@ -405,25 +443,28 @@ def _locate() -> dict:
     prefix = os.environ.get("SCARA_PREFIX")
     if prefix:
         p = Path(prefix).resolve()
-        incs = [d for d in (p / "include" / "scara", p / "include") if (d / "scara_plan.h").is_file()]
+        incs = [d for d in (p / "include" / "scara", p / "include")
+                if (d / "scara_plan.h").is_file() and (d / "scara_cosim.h").is_file()]
         lib = p / "lib"
-        if incs and (lib / "libscara.so").exists():
-            return {"include_dirs": [str(incs[0])], "libraries": ["scara"], "library_dirs": [str(lib)],
+        if incs and all((lib / f"lib{n}.so").exists() for n in LIBS):
+            return {"include_dirs": [str(incs[0])], "libraries": list(LIBS), "library_dirs": [str(lib)],
                     "runtime_library_dirs": [str(lib)]}
-        if incs and (lib / "libscara.a").exists():
-            return {"include_dirs": [str(incs[0])], "extra_objects": [str(lib / "libscara.a")],
+        if incs and all((lib / f"lib{n}.a").exists() for n in LIBS):
+            return {"include_dirs": [str(incs[0])], "extra_objects": [str(lib / f"lib{n}.a") for n in LIBS],
                     "libraries": _static_libs(lib)}
-        raise SystemExit(f"SCARA_PREFIX={prefix}: needs include[/scara]/scara_plan.h and lib/libscara.so or "
-                         "lib/libscara.a")
+        raise SystemExit(f"SCARA_PREFIX={prefix}: needs include[/scara]/scara_plan.h and scara_cosim.h, and "
+                         "lib/libscara.so and lib/libscara_cosim.so, or lib/libscara.a and lib/libscara_cosim.a "
+                         "(what `make install PREFIX=...` installs)")
     if not (REPO / "lib" / "plan" / "scara_plan.h").is_file():
         raise SystemExit("scara_mtp: not inside the scara-mtp repository and SCARA_PREFIX is not set: "
                          "set SCARA_PREFIX to where libscara is installed")
-    so = REPO / "build" / "lib" / "libscara.so"
-    make = ["make", "-s", "-C", str(REPO), "--no-print-directory", "build/lib/libscara.so"]
-    if subprocess.run(make, stdout=sys.stderr).returncode != 0 or not so.exists():
+    libdir = REPO / "build" / "lib"
+    targets = [f"build/lib/lib{n}.so" for n in LIBS]
+    make = ["make", "-s", "-C", str(REPO), "--no-print-directory", *targets]
+    if subprocess.run(make, stdout=sys.stderr).returncode != 0 or not all((REPO / t).exists() for t in targets):
         raise SystemExit(f"scara_mtp: `{' '.join(make)}` failed")
-    return {"include_dirs": [str(REPO / "lib" / m) for m in MODULES], "libraries": ["scara"],
-            "library_dirs": [str(so.parent)], "runtime_library_dirs": [str(so.parent)]}
+    return {"include_dirs": [str(REPO / m) for m in MODULES], "libraries": list(LIBS),
+            "library_dirs": [str(libdir)], "runtime_library_dirs": [str(libdir)]}
 
 
 def make_ffi(absolute_sources: bool = False):

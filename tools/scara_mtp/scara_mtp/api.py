@@ -36,6 +36,13 @@ GRID_RANGE = (10, 200000)  # as scara-plan --grid
 MATCH_EPS = 1e-9  # s: a plan row and a simulation output point at the same time (as scara-sim)
 
 
+def library_version() -> str:
+    """The C library this process runs: "0.1.0+3f5c0e2a9b7d41c6", its release and its build
+    identity (scara_version_str, lib/core/scara_version.h: a hash of lib/'s sources, the
+    compiler, the flags and the external libraries' versions)."""
+    return ffi.string(lib.scara_version_str()).decode()
+
+
 def _jsonable(obj: Any) -> Any:
     """json.dumps fallback: NumPy scalars and arrays, as notebooks produce them."""
     if isinstance(obj, np.generic):
@@ -447,8 +454,9 @@ def _perturb(spec: str | Mapping[str, float] | None) -> Any:
     if spec is None or spec == "":
         return p
     if isinstance(spec, str):
+        text = ffi.string(lib.scara_py_perturb_combined()) if spec == "combined" else spec.encode()
         err = ffi.new("char[]", 256)
-        st = lib.scara_sim_perturb_parse(spec.encode(), p, err, len(err))
+        st = lib.scara_sim_perturb_parse(text, p, err, len(err))
         if st != lib.SCARA_OK:
             raise ValueError(f"perturb: {ffi.string(err).decode()}")
         return p
@@ -462,22 +470,45 @@ def _perturb(spec: str | Mapping[str, float] | None) -> Any:
     return p
 
 
+PEAK_NAMES = ("U", "I", "dI", "qd", "I_rms")
+"""The peaks of Simulation.peaks, as sim.json's: over [0, t_f], against the task's u_max,
+i_max, di_max, qd_max, i_rms_max."""
+
+
 @dataclass(frozen=True, eq=False)
 class Simulation:
-    """The table replayed on the plant (lib/sim, CVODE), with scara-sim's metrics.
+    """The table replayed on the plant (lib/sim, CVODE), open loop or in closed loop through
+    the drive cores (tools/cosim), with scara-sim's figures (sim.json).
 
-    Time series (one entry per output point; joint arrays n_points x n_joints): t, phase (0
-    during the table, 1 while settling), q, qd, qdd, i, di, u (right limits at t), tip (x, y,
-    z; z = 0 for scara2r), dist (distance of the tip from the path curve), energy (name ->
-    array, J: e_in, e_copper, e_friction, e_contact, e_kin, e_pot, e_ind).
-    Metrics (m): max_path_distance (during the table) at t_max_distance, error_at_tf and
-    error_after_settle (tip against the path's end), final_error (the larger),
+    loop: "open" or "closed"; table_version (1, 2; None for a (volts, period) table);
+    encoder_cpr (closed loop: counts per motor turn, else None).
+    Time series (one entry per output point; joint arrays n_points x n_joints; closed loop:
+    one point per drive tick): t, phase (0 during the table, 1 after it: the settle phase
+    open loop, the drives' hold closed loop), q, qd, qdd, i, di, u (right limits at t), tip
+    (x, y, z; z = 0 for scara2r), dist (distance of the tip from the path curve), energy
+    (name -> array, J: e_in, e_copper, e_friction, e_contact, e_kin, e_pot, e_ind),
+    loop_error (closed loop: each drive's position error q_ref - q computed at that tick,
+    rad or m; None open loop).
+    Figures (m, s, V, A): max_path_distance (during the table) at t_max_distance, path_rms
+    (RMS over time of the distance during the table), distance_at_tf; error_at_tf and
+    error_after_settle (tip against the path's end), final_error (the larger);
     tracking_error and tracking_rms (time-aligned tip error against the plan's rows; None
-    without a plan), energy_residual (J, at the end; scara_sim_energy_residual), stats
-    (CVODE's counters and wall time).
+    without a plan); peaks (PEAK_NAMES -> {"peak", "limit", "ratio", "over_by"} per-joint
+    arrays, "within": no ratio beyond 1 + the planner's tolerance; U and dI count both one-sided
+    limits at every boundary), peaks_within (all of them), q_min / q_max (joint ranges during
+    the table); after the table (settle or hold): hold_duration, hold_error (largest tip
+    distance from the path's end), hold_joint_error, hold_u_peak, hold_i_peak (per joint);
+    closed loop: saturated_s (per joint: time the drive's output was clipped at the table's
+    u_sat), drives (per joint: saturated_s, error_peak, state, fault, emcy, done_crc_ok) and
+    drives_ok (every drive sent DONE with its CRC and holds), None open loop;
+    energy_residual (J, at the end; scara_sim_energy_residual), stats (CVODE's counters and
+    wall time).
     """
 
     task: Task
+    loop: str
+    table_version: int | None
+    encoder_cpr: int | None
     t: np.ndarray
     phase: np.ndarray
     q: np.ndarray
@@ -489,75 +520,125 @@ class Simulation:
     tip: np.ndarray
     dist: np.ndarray
     energy: dict[str, np.ndarray]
+    loop_error: np.ndarray | None
     table_duration: float
     max_path_distance: float
     t_max_distance: float
+    path_rms: float
+    distance_at_tf: float
     error_at_tf: float
     error_after_settle: float
     final_error: float
     tracking_error: float | None
     tracking_rms: float | None
+    peaks: dict[str, dict[str, Any]]
+    peaks_within: bool
+    q_min: np.ndarray
+    q_max: np.ndarray
+    hold_duration: float
+    hold_error: float
+    hold_joint_error: np.ndarray
+    hold_u_peak: np.ndarray
+    hold_i_peak: np.ndarray
+    saturated_s: np.ndarray | None
+    drives: list[dict[str, Any]] | None
+    drives_ok: bool | None
     energy_residual: float
     stats: dict[str, float]
 
     def passed(self, tol_mm: float = 0.1) -> bool:
-        """scara-sim's verdict: every distance within tol_mm."""
+        """scara-sim's verdict: every distance within tol_mm (the path, the end, the plan when
+        there is one, and closed loop the hold), and closed loop no drive faulted."""
         tol = tol_mm * 1e-3
         ok = self.max_path_distance <= tol and self.final_error <= tol
-        return bool(ok and (self.tracking_error is None or self.tracking_error <= tol))
+        ok = ok and (self.tracking_error is None or self.tracking_error <= tol)
+        if self.loop == "closed":
+            ok = ok and self.hold_error <= tol and bool(self.drives_ok)
+        return bool(ok)
 
     def __repr__(self) -> str:
-        return (f"<Simulation {len(self.t)} points, max distance {self.max_path_distance * 1e3:.4f} mm, "
-                f"final error {self.final_error * 1e3:.4f} mm>")
+        return (f"<Simulation {self.loop} loop, {len(self.t)} points, max distance "
+                f"{self.max_path_distance * 1e3:.4f} mm, final error {self.final_error * 1e3:.4f} mm>")
 
 
-def _table_of(table: TableLike) -> tuple[np.ndarray, float, Plan | None]:
+class _Table(NamedTuple):
+    volts: np.ndarray
+    period: float
+    plan: "Plan | None"
+    data: bytes | None  # the .vtab bytes (None for volts given as an array)
+    version: int | None
+
+
+def _table_of(table: TableLike) -> _Table:
     if isinstance(table, Plan):
-        return table.table, table.table_period, table
-    if isinstance(table, (bytes, bytearray, memoryview)):
-        v, period = vtab_volts(bytes(table))
-        return v, period, None
-    if isinstance(table, (str, os.PathLike)):
-        v, period = vtab_volts(Path(table).read_bytes())
-        return v, period, None
+        data = table.files["table.vtab"]
+        return _Table(table.table, table.table_period, table, data, int(_vtab_header(data).version))
+    if isinstance(table, (bytes, bytearray, memoryview, str, os.PathLike)):
+        data = bytes(table) if not isinstance(table, (str, os.PathLike)) else Path(table).read_bytes()
+        v, period = vtab_volts(data)
+        return _Table(v, period, None, data, int(_vtab_header(data).version))
     if isinstance(table, tuple) and len(table) == 2:
         volts = np.array(table[0], dtype=float, ndmin=2)
         period = float(table[1])
         if not (period > 0 and math.isfinite(period)) or volts.shape[1] < 1:
             raise ValueError("a table (volts, period) needs period > 0 and at least one sample")
-        return volts, period, None
+        return _Table(volts, period, None, None, None)
     raise TypeError("a table is a Plan, a .vtab path or its bytes, or (volts[joint, sample], period)")
 
 
-def simulate(task: TaskLike, table: TableLike, *, perturb: str | Mapping[str, float] | None = None,
-             plan: Plan | None = None, hold: str = "zoh", settle_time: float = 0.5,
-             settle_voltage: str = "auto", rtol: float | None = None, max_steps: int | None = None,
-             out_dt: float = 0.0) -> Simulation:
-    """Play a voltage table open loop on the task's plant from rest at the path's start, as
-    scara-sim does for a version-1 table and with --open-loop for a version-2 one (its
-    feed-forward; scara-sim's closed-loop co-simulation through the drive cores is not
-    wrapped here): zero-order hold (hold="linear": between interval midpoints), then settle_time at 0 V
-    (settle_voltage "auto": 0 V, but the last sample held on scara_rrp's gravity joint 3;
-    "zero"; "last"). The arm starts at the IK of r(0) with the currents that hold it there.
+SETTLE_ROWS_MAX = 5000  # open loop: output points of the settle phase at most (as scara-sim)
+CPR_RANGE = (1, 2147483647)  # as scara-sim --encoder-cpr
 
-    table: a Plan (its table.vtab as played), a .vtab path or its bytes, or (volts, period).
-    perturb: model errors, scara-sim's spec ("inertia=+10%,R=+5%") or a dict of relative
-    changes ({"inertia": 0.1}); keys inertia friction contact R L Kt Kb Km.
+
+def simulate(task: TaskLike, table: TableLike, *, perturb: str | Mapping[str, float] | None = None,
+             plan: Plan | None = None, open_loop: bool = False, encoder_cpr: int = 16384,
+             hold: str = "zoh", settle_time: float = 0.5, settle_voltage: str = "auto",
+             rtol: float | None = None, max_steps: int | None = None, out_dt: float | None = None) -> Simulation:
+    """Play a voltage table on the task's plant from rest at the path's start, as scara-sim does
+    (the same C code: the same figures, to the last digit scara-sim prints).
+
+    A version-2 table (scara-plan's default) plays in closed loop: every joint's drive core
+    (firmware/core, the drives' code; tools/cosim) runs once a period against the plant,
+    which is integrated one tick at a time: it reads the encoder (encoder_cpr counts per motor
+    turn, quantised), applies sat(U_ff + the feedback computed at the previous tick) and
+    after the table holds the last reference for settle_time (the hold). open_loop=True plays
+    its feed-forward alone (scara-sim --open-loop). A version-1 table, or volts given as an
+    array, plays open loop: hold="zoh" as the drive (hold="linear": between interval
+    midpoints), then settle_time at 0 V (settle_voltage "auto": 0 V, but the last sample held
+    on scara_rrp's gravity joint 3; "zero"; "last"). The arm starts at the IK of r(0) with the
+    currents that hold it there.
+
+    table: a Plan (its table.vtab), a .vtab path or its bytes, or (volts, period) (open loop).
+    perturb: model errors, scara-sim's spec ("inertia=+10%,R=+5%", or "combined": every error
+    of the robustness figures at once) or a dict of relative changes ({"inertia": 0.1}); keys
+    inertia friction contact R L Kt Kb Km.
     plan: the plan to compare with in time (default: table, when it is a Plan).
     rtol scales CVODE's absolute tolerances with it (scara-sim --rtol); max_steps per segment;
-    out_dt: output spacing (0: the table period).
+    out_dt (open loop): output spacing (None: scara-sim's, the table period but at most 5000
+    points of settling).
+    The GIL is released for the whole run (the observer that collects the points is C).
     Raises TaskError, PathRefusedError (path start or end not reachable), SimulationError
-    (CVODE failed), ValueError (bad table or options).
+    (CVODE failed, or the drives refused the table: the message says why), ValueError (bad
+    table or options: hold and settle_voltage are open-loop options).
     """
     t = load_task(task)
-    volts, period, table_plan = _table_of(table)
-    plan = plan if plan is not None else table_plan
+    tab = _table_of(table)
+    plan = plan if plan is not None else tab.plan
     n = t.n_joints
-    if volts.shape[0] != n:
-        raise ValueError(f"the table has {volts.shape[0]} joints, but task {t.name} has {n}")
-    volts = np.ascontiguousarray(volts, dtype=float)
+    if tab.volts.shape[0] != n:
+        raise ValueError(f"the table has {tab.volts.shape[0]} joints, but task {t.name} has {n}")
+    closed = tab.version == 2 and not open_loop
+    if closed:
+        if hold != "zoh" or settle_voltage != "auto":
+            raise ValueError("hold and settle_voltage are open-loop options: a version-2 table plays in closed "
+                             "loop (the drives hold the last reference); pass open_loop=True")
+        if not (isinstance(encoder_cpr, int) and CPR_RANGE[0] <= encoder_cpr <= CPR_RANGE[1]):
+            raise ValueError(f"encoder_cpr must be an integer in {CPR_RANGE[0]}..{CPR_RANGE[1]}, not {encoder_cpr!r}")
+    volts = np.ascontiguousarray(tab.volts, dtype=float)
     if not np.all(np.isfinite(volts)):
         raise ValueError("the table holds a non-finite voltage")
+    if not (math.isfinite(settle_time) and 0 <= settle_time <= 1e4):
+        raise ValueError(f"settle_time must be in 0..1e4 s, not {settle_time!r}")
     pert = _perturb(perturb)
     pr = t._c.problem
     jp = ffi.new("scara_jpath_t *")
@@ -597,7 +678,7 @@ def simulate(task: TaskLike, table: TableLike, *, perturb: str | Mapping[str, fl
         opts.atol_energy *= k
     if max_steps is not None:
         opts.max_steps = max_steps
-    opts.out_dt = out_dt
+    opts.out_dt = out_dt if out_dt is not None else max(tab.period, settle_time / SETTLE_ROWS_MAX)
     keep = []  # what C points into during the run
     if plan is not None:
         plan_t = np.ascontiguousarray(plan.trajectory["t"])
@@ -613,44 +694,72 @@ def simulate(task: TaskLike, table: TableLike, *, perturb: str | Mapping[str, fl
     lib.scara_sim_perturb_apply(pert, robot, motors)
     i0 = ffi.new("scara_real_t[]", lib.SCARA_MAX_JOINTS)
     lib.scara_sim_rest_current(robot, motors, g0.q[0], i0)
-    drive = ffi.new("scara_sim_drive_t *")
-    keep += [ffi.from_buffer("double[]", volts[j]) for j in range(n)]
-    for j in range(n):
-        drive.volts[j] = keep[-n + j]
-    drive.n_joints = n
-    drive.n_samples = volts.shape[1]
-    drive.period = period
     col = ffi.new("scara_py_collect_t *")
     col.robot = ffi.addressof(pr, "robot")
     col.path = ffi.addressof(pr, "path")
     col.planar = 0 if rrp else 1
     res = ffi.new("scara_sim_result_t *")
+    rep = ffi.new("scara_cosim_report_t *") if closed else None
+    observe = ffi.addressof(lib, "scara_py_sim_observe")
     try:
-        st = lib.scara_sim_run(robot, motors, g0.q[0], i0, drive, opts,
-                               ffi.addressof(lib, "scara_py_sim_observe"), col, res)
+        if closed:
+            assert tab.data is not None
+            col.loop_e = rep.e
+            data = ffi.from_buffer("uint8_t[]", tab.data)
+            st = lib.scara_cosim_run(data, len(tab.data), robot, motors, pr.motors, g0.q[0], i0, encoder_cpr, opts,
+                                     observe, col, res, rep)
+        else:
+            drive = ffi.new("scara_sim_drive_t *")
+            keep += [ffi.from_buffer("double[]", volts[j]) for j in range(n)]
+            for j in range(n):
+                drive.volts[j] = keep[-n + j]
+            drive.n_joints = n
+            drive.n_samples = volts.shape[1]
+            drive.period = tab.period
+            st = lib.scara_sim_run(robot, motors, g0.q[0], i0, drive, opts, observe, col, res)
         if col.out_of_memory:
             raise MemoryError("scara_mtp.simulate: out of memory collecting the output points")
         if st != lib.SCARA_OK:
-            if st in (lib.SCARA_E_NOT_CONVERGED, lib.SCARA_E_INTERNAL):
+            if st == lib.SCARA_E_NOT_CONVERGED or (st == lib.SCARA_E_INTERNAL and not closed):
                 msg = (f"integrator failure at t = {res.fail_time:.9g} s: {cstr(res.failed_call)} returned "
                        f"{cstr(res.cvode_flag_name)} ({res.cvode_flag})"
                        + (f"; {cstr(res.message)}" if res.message[0] != b"\0" else ""))
                 raise SimulationError(status_name(st), st, msg, failed_call=cstr(res.failed_call),
                                       cvode_flag=int(res.cvode_flag),
                                       cvode_flag_name=cstr(res.cvode_flag_name), fail_time=float(res.fail_time))
-            raise SimulationError(status_name(st), st,
-                                  f"simulation refused its input: {cstr(lib.scara_status_str(st))}")
+            why = cstr(rep.message) if closed else cstr(lib.scara_status_str(st))
+            raise SimulationError(status_name(st), st, f"simulation refused its input: {why}")
         m = col.n
         pts = np.frombuffer(ffi.buffer(col.points, m * POINT_DTYPE.itemsize), dtype=POINT_DTYPE).copy()
         tip = np.frombuffer(ffi.buffer(col.tip, 3 * m * 8), dtype=float).reshape(m, 3).copy()
         dist = np.frombuffer(ffi.buffer(col.dist, m * 8), dtype=float).copy()
+        e = (np.frombuffer(ffi.buffer(col.e, lib.SCARA_MAX_JOINTS * m * 8), dtype=float)
+             .reshape(m, lib.SCARA_MAX_JOINTS)[:, :n].copy() if closed else None)
     finally:
         lib.scara_py_collect_free(col)
-    return _metrics(t, pts, tip, dist, res, g1, volts.shape[1] * period, plan, rrp)
+    return _metrics(t, pts, tip, dist, e, res, rep, g1, volts.shape[1] * tab.period, plan, rrp,
+                    tab.version, encoder_cpr if closed else None)
 
 
-def _metrics(t: Task, pts: np.ndarray, tip: np.ndarray, dist: np.ndarray, res: Any, g1: Any,
-             tf: float, plan: Plan | None, rrp: bool) -> Simulation:
+def _limit_tolerance() -> float:
+    """The planner's tolerance on a limit, with which scara-sim judges a peak "within"."""
+    s = ffi.new("scara_plan_settings_t *")
+    lib.scara_plan_settings_default(s)
+    return float(s.tolerance)
+
+
+def _peak(value: np.ndarray, limit: np.ndarray, tol: float) -> dict[str, Any]:
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.where(np.isfinite(limit), value / limit, np.nan)
+    over = np.where(ratio > 1.0, ratio - 1.0, 0.0)
+    return {"peak": value, "limit": limit, "ratio": ratio, "over_by": over,
+            "within": bool(not np.any(ratio > 1.0 + tol))}
+
+
+def _metrics(t: Task, pts: np.ndarray, tip: np.ndarray, dist: np.ndarray, e: np.ndarray | None, res: Any,
+             rep: Any, g1: Any, tf: float, plan: Plan | None, rrp: bool, version: int | None,
+             cpr: int | None) -> Simulation:
+    """scara-sim's figures (tools/cli/scara_sim.c, observe and summarise) from the points."""
     n = t.n_joints
     motion = pts["phase"] == lib.SCARA_SIM_PHASE_MOTION
     dm = np.where(motion, dist, -np.inf)
@@ -679,18 +788,65 @@ def _metrics(t: Task, pts: np.ndarray, tip: np.ndarray, dist: np.ndarray, res: A
             lib.scara_path_eval(path, float(g), r)
             ref[row] = (r[0][0], r[0][1], r[0][2])
         d = tip[idx[hit]] - ref
-        e = np.sqrt(np.sum(d[:, :2 if planar else 3] ** 2, axis=1))
-        tracking = float(e.max()) if len(e) else math.nan
-        tracking_rms = float(np.sqrt(np.mean(e ** 2))) if len(e) else math.nan
+        e2 = np.sum(d[:, :2 if planar else 3] ** 2, axis=1)
+        tracking = float(np.sqrt(e2).max()) if len(e2) else math.nan
+        # summed in order (cumsum), as scara-sim sums: the same double
+        tracking_rms = float(np.sqrt(np.cumsum(e2)[-1] / len(e2))) if len(e2) else math.nan
+
+    # during the table: the distance's time RMS (trapezoids, summed in order as scara-sim) and
+    # the peaks; a one-sided limit after t_f belongs to the hold, not to the table
+    tm, dmo = pts["t"][motion], dist[motion]
+    terms = 0.5 * (dmo[1:] * dmo[1:] + dmo[:-1] * dmo[:-1]) * (tm[1:] - tm[:-1])
+    path_rms = math.sqrt(np.cumsum(terms)[-1] / tm[-1]) if len(terms) and tm[-1] > 0 else 0.0
+    at_tf = np.nonzero(motion & (np.abs(pts["t"] - tf) <= MATCH_EPS))[0]
+    mp = pts[motion]
+    before = (mp["t"] < tf - MATCH_EPS)[:, None]
+    zero = np.zeros(n)
+
+    def peak(a: np.ndarray) -> np.ndarray:
+        return np.max(np.abs(a), axis=0, initial=0.0) if len(a) else zero
+
+    pk_u = np.maximum(peak(mp["u_left"][:, :n]), peak(np.where(before, mp["u"][:, :n], 0.0)))
+    pk_di = np.maximum(peak(mp["di_left"][:, :n]), peak(np.where(before, mp["di"][:, :n], 0.0)))
+    lim = t._c.problem.limits
+
+    def limit(name: str) -> np.ndarray:
+        return np.array([getattr(lim, name)[j] for j in range(n)], dtype=float)
+
+    i_rms = np.sqrt(np.array([res.end_motion.i2_int[j] for j in range(n)]) / tf)
+    tol = _limit_tolerance()
+    peaks = {"U": _peak(pk_u, limit("u_max"), tol), "I": _peak(peak(mp["i"][:, :n]), limit("i_max"), tol),
+             "dI": _peak(pk_di, limit("di_max"), tol), "qd": _peak(peak(mp["qd"][:, :n]), limit("qd_max"), tol),
+             "I_rms": _peak(i_rms, limit("i_rms_max"), tol)}
+    hp = pts[~motion]
+    q_end = np.array([g1.q[0][j] for j in range(n)])
+    hold_error = float(np.max(np.sqrt(np.sum((tip[~motion] - target) ** 2, axis=1)), initial=0.0))
     st = res.stats
+    drives = saturated = drives_ok = None
+    if rep is not None:
+        drives = [{"saturated_s": float(d.saturated_s), "error_peak": float(d.error_peak), "state": cstr(d.state),
+                   "fault": int(d.fault), "emcy": int(d.emcy), "done_crc_ok": bool(d.done_crc_ok)}
+                  for d in (rep.joint[j] for j in range(n))]
+        saturated = np.array([d["saturated_s"] for d in drives])
+        drives_ok = bool(rep.drives_ok)
     return Simulation(
-        task=t, t=pts["t"], phase=pts["phase"], q=pts["q"][:, :n], qd=pts["qd"][:, :n],
+        task=t, loop="closed" if rep is not None else "open", table_version=version, encoder_cpr=cpr,
+        t=pts["t"], phase=pts["phase"], q=pts["q"][:, :n], qd=pts["qd"][:, :n],
         qdd=pts["qdd"][:, :n], i=pts["i"][:, :n], di=pts["di"][:, :n], u=pts["u"][:, :n],
         tip=tip, dist=dist,
-        energy={e: pts[e] for e in ("e_in", "e_copper", "e_friction", "e_contact", "e_kin", "e_pot", "e_ind")},
-        table_duration=tf, max_path_distance=float(dist[k]) if np.isfinite(dm[k]) else 0.0,
-        t_max_distance=float(pts["t"][k]), error_at_tf=err_tf, error_after_settle=err_end,
+        energy={name: pts[name] for name in ("e_in", "e_copper", "e_friction", "e_contact", "e_kin", "e_pot", "e_ind")},
+        loop_error=e, table_duration=tf, max_path_distance=float(dist[k]) if np.isfinite(dm[k]) else 0.0,
+        t_max_distance=float(pts["t"][k]), path_rms=path_rms,
+        distance_at_tf=float(dist[at_tf[-1]]) if len(at_tf) else math.nan,
+        error_at_tf=err_tf, error_after_settle=err_end,
         final_error=max(err_tf, err_end), tracking_error=tracking, tracking_rms=tracking_rms,
+        peaks=peaks, peaks_within=all(p["within"] for p in peaks.values()),
+        q_min=np.min(mp["q"][:, :n], axis=0, initial=np.inf), q_max=np.max(mp["q"][:, :n], axis=0, initial=-np.inf),
+        hold_duration=float(res.end_settle.t - res.end_motion.t), hold_error=hold_error,
+        hold_joint_error=np.max(np.abs(hp["q"][:, :n] - q_end), axis=0, initial=0.0),
+        hold_u_peak=np.maximum(peak(hp["u_left"][:, :n]), peak(hp["u"][:, :n])),
+        hold_i_peak=peak(hp["i"][:, :n]),
+        saturated_s=saturated, drives=drives, drives_ok=drives_ok,
         energy_residual=float(lib.scara_sim_energy_residual(ffi.addressof(res, "start"),
                                                              ffi.addressof(res, "end_settle"))),
         stats={"steps": int(st.steps), "rhs_evals": int(st.rhs_evals), "jac_evals": int(st.jac_evals),

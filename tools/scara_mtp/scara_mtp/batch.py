@@ -14,8 +14,12 @@ is made from the folders at the end, not from messages, so that a worker that di
 costs nothing: its task runs again elsewhere (Dask reschedules it; after
 distributed.scheduler.allowed-failures deaths it is recorded as an error) and its folder,
 written whole or not at all, exists once. A re-run skips every task whose folder holds a
-result for the same task hash (sha256 of the task text and the batch's planner overrides)
-unless that result is an error (or, with retry_failed, any failure).
+result for the same task hash (sha256 of the task text, the batch's planner overrides and the
+planner's build, scara_mtp.library_version(): a rebuilt C library with other sources, flags,
+compiler or NLopt, SUNDIALS or cJSON is another build, and its re-run plans everything again)
+unless that result is an error (or, with retry_failed, any failure). A worker whose C library is
+not the client's build records its tasks as errors instead of planning them with other code
+than the hash says.
 
 The workers write OUTDIR themselves: on a cluster it must be the same path on every worker
 (a shared file system). One batch at a time per OUTDIR (a lock file says so).
@@ -44,7 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, Iterator
 
-from .api import METHODS, load_task_text, plan, task_json
+from .api import METHODS, library_version, load_task_text, plan, task_json
 from .errors import InfeasibleError, NotConvergedError, PathRefusedError, TaskError
 from .files import write_file_set
 
@@ -54,9 +58,10 @@ LOCK = ".scara-batch.lock"
 STATUSES = ("ok", "invalid", "refused", "infeasible", "not_converged", "error")
 """ok; invalid (the task reader refused it); refused (path unreachable or near-singular);
 infeasible; not_converged; error (anything else: internal, I/O, a worker that kept dying)."""
-MANIFEST_COLUMNS = ("task", "name", "folder", "hash", "status", "tf", "wall", "worst_violation",
+MANIFEST_COLUMNS = ("task", "name", "folder", "hash", "planner", "status", "tf", "wall", "worst_violation",
                     "message", "worker", "finished")
-"""task: as given (path or name); name: the task's own name (empty if unreadable); tf (s),
+"""task: as given (path or name); name: the task's own name (empty if unreadable); planner: the
+C library's build that planned it (library_version(); empty if no worker ran it); tf (s),
 worst_violation (plan's worst |value| / limit - 1 on the check grid), both NaN unless ok;
 wall (s, on the worker: read, plan, render, write); finished (UTC, ISO 8601)."""
 _SAFE = re.compile(r"[^A-Za-z0-9._-]")
@@ -80,6 +85,7 @@ class Job:
     folder: str    # OUTDIR/folder
     text: bytes    # the JSON text to plan (b"" when it could not be read)
     hash: str
+    planner: str   # the client's library_version(), part of the hash
     read_error: str = ""
 
 
@@ -107,9 +113,16 @@ class BatchResult:
         return all(r["status"] == "ok" for r in self.rows)
 
 
-def task_hash(text: bytes, overrides: Mapping[str, Any]) -> str:
-    """sha256 over the task's text and the batch's planner overrides."""
-    h = hashlib.sha256(b"scara-batch/1\n")
+def planner_identity() -> str:
+    """The build of the C library that plans here (scara_mtp.library_version())."""
+    return library_version()
+
+
+def task_hash(text: bytes, overrides: Mapping[str, Any], planner: str | None = None) -> str:
+    """sha256 over the planner's build (default: this process's, planner_identity()), the
+    batch's planner overrides and the task's text."""
+    h = hashlib.sha256(b"scara-batch/2\n")
+    h.update((planner if planner is not None else planner_identity()).encode() + b"\n")
     h.update(json.dumps(dict(overrides), sort_keys=True).encode() + b"\n")
     h.update(text)
     return h.hexdigest()
@@ -126,6 +139,7 @@ def make_jobs(tasks: Iterable[str | os.PathLike[str] | Mapping[str, Any]],
     serialised. Raises ValueError when two tasks would share a folder."""
     jobs: list[Job] = []
     owner: dict[str, str] = {}
+    planner = planner_identity()
     for i, t in enumerate(tasks):
         err = ""
         if isinstance(t, Mapping):
@@ -142,7 +156,7 @@ def make_jobs(tasks: Iterable[str | os.PathLike[str] | Mapping[str, Any]],
         if folder in owner:
             raise ValueError(f"tasks {owner[folder]!r} and {label!r} would share the output folder {folder!r}")
         owner[folder] = label
-        jobs.append(Job(i, label, folder, text, task_hash(text, overrides), err))
+        jobs.append(Job(i, label, folder, text, task_hash(text, overrides, planner), planner, err))
     return jobs
 
 
@@ -161,7 +175,7 @@ def _worker_name() -> str:
 def _record(job: Job, status: str, message: str, *, name: str = "", tf: float = math.nan,
             worst: float = math.nan, wall: float = math.nan, worker: str = "") -> dict[str, Any]:
     return {"format": RESULT_FORMAT, "task": job.task, "name": name, "folder": job.folder,
-            "hash": job.hash, "status": status, "tf": tf, "wall": wall, "worst_violation": worst,
+            "hash": job.hash, "planner": "", "status": status, "tf": tf, "wall": wall, "worst_violation": worst,
             "message": message, "worker": worker, "finished": _now()}
 
 
@@ -177,7 +191,11 @@ def plan_job(job: Job, outdir: str, overrides: Mapping[str, Any]) -> dict[str, A
     c0 = time.thread_time()
     files: dict[str, bytes] = {"task.json": job.text}
     name = ""
-    if job.read_error:
+    mine = planner_identity()
+    if mine != job.planner:  # its plan would not be what the hash says
+        rec = _record(job, "error", f"{job.task}: this worker's C library is build {mine}, the client's "
+                                    f"{job.planner}: every machine of a batch needs the same build")
+    elif job.read_error:
         rec = _record(job, "invalid", job.read_error)
     else:
         try:
@@ -196,6 +214,7 @@ def plan_job(job: Job, outdir: str, overrides: Mapping[str, Any]) -> dict[str, A
             rec = _record(job, "not_converged", f"{job.task}: {exc}", name=name)
         except Exception as exc:  # noqa: BLE001 - recorded, never stops the batch
             rec = _record(job, "error", f"{job.task}: {type(exc).__name__}: {exc}", name=name)
+    rec["planner"] = mine
     rec["worker"] = _worker_name()
     rec["wall"] = time.monotonic() - t0  # written into the folder below, so measured first
     rec["cpu"] = time.thread_time() - c0

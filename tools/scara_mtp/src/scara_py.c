@@ -28,7 +28,16 @@ static int grow(scara_py_collect_t *c)
     {
         c->dist = dist;
     }
-    if (p == NULL || tip == NULL || dist == NULL)
+    double *e = c->e;
+    if (c->loop_e != NULL)
+    {
+        e = realloc(c->e, SCARA_MAX_JOINTS * cap * sizeof *e);
+        if (e != NULL)
+        {
+            c->e = e;
+        }
+    }
+    if (p == NULL || tip == NULL || dist == NULL || (c->loop_e != NULL && e == NULL))
     {
         return -1;
     }
@@ -52,6 +61,10 @@ int scara_py_sim_observe(const scara_sim_point_t *point, void *user)
     tip[2] = c->planar ? 0.0 : r[2];
     c->dist[c->n] = scara_sim_path_nearest(c->path, c->planar, tip, &c->gamma_near);
     c->points[c->n] = *point;
+    if (c->loop_e != NULL)
+    {
+        memcpy(c->e + SCARA_MAX_JOINTS * c->n, c->loop_e, SCARA_MAX_JOINTS * sizeof *c->e);
+    }
     c->n++;
     return 0;
 }
@@ -65,9 +78,11 @@ void scara_py_collect_free(scara_py_collect_t *c)
     free(c->points);
     free(c->tip);
     free(c->dist);
+    free(c->e);
     c->points = NULL;
     c->tip = NULL;
     c->dist = NULL;
+    c->e = NULL;
     c->n = c->cap = 0;
 }
 
@@ -87,4 +102,9 @@ void scara_py_vtab_volts(const uint8_t *buf, const scara_vtab_header_t *header, 
 int scara_py_exchange(const char *a, const char *b)
 {
     return renameat2(AT_FDCWD, a, AT_FDCWD, b, RENAME_EXCHANGE) == 0 ? 0 : errno;
+}
+
+const char *scara_py_perturb_combined(void)
+{
+    return SCARA_SIM_PERTURB_COMBINED;
 }
