@@ -12,14 +12,8 @@ echo
 echo "== plan (auto) -> $out"
 build/bin/scara-plan "$task" -o "$out"
 .venv/bin/python -m scara_ref.plancheck "$task" "$out" | tail -n 3 || echo "demo: the reference re-check reported a violation (see above)"
-# the same plan from Python (tools/scara_mtp, cffi): one line
-.venv/bin/python - "$task" "$out" <<'PY'
-import sys, scara_mtp as sm
-p = sm.plan(sys.argv[1])
-same = p.files["table.vtab"] == open(f"{sys.argv[2]}/table.vtab", "rb").read()
-print(f"python: scara_mtp.plan({sys.argv[1]!r}): tf = {p.tf:.4f} s, worst {100 * p.max_violation_dense:+.3f} %, "
-      f"table {p.table.shape[0]} x {p.table.shape[1]} samples, byte-identical to scara-plan's: {same}")
-PY
+# the same plan from Python (tools/scara_mtp, cffi), and simulated: one line
+.venv/bin/python -m scara_mtp.demo "$task" "$out" || echo "demo: the Python line reported a difference (see above)"
 if [ -f tools/plot_plan.py ]; then
     .venv/bin/python tools/plot_plan.py "$out" --task "$task" >/dev/null && echo "plots: $out/plots/"
 fi

@@ -573,6 +573,30 @@ def test_readme_notebook_example_runs(readme):
     assert sorted(p.name for p in out.iterdir()) == sorted(FILES)
 
 
+def _demo(task, plan_dir):
+    return subprocess.run([sys.executable, "-m", "scara_mtp.demo", str(task), str(plan_dir)], capture_output=True,
+                          text=True, timeout=TIMEOUT, cwd=ROOT)
+
+
+def test_demo_line_shows_the_python_plan_identical_to_the_clis_and_its_closed_loop_run(tmp_path):
+    """make demo's Python line (tools/demo.sh: python -m scara_mtp.demo TASK OUT after
+    scara-plan TASK -o OUT): one line, the CLI's t_f, the table byte-identical, closed loop."""
+    assert cli_plan(LINE, tmp_path / "cli").returncode == 0
+    proc = _demo(LINE, tmp_path / "cli")
+    assert proc.returncode == 0, proc.stderr
+    (line,) = proc.stdout.splitlines()
+    tf = json.loads((tmp_path / "cli" / "plan.json").read_text())["tf"]
+    assert line.startswith(f"python ({sm.library_version()}): scara_mtp.plan(")
+    assert f"tf = {tf:.4f} s" in line and "byte-identical to scara-plan's: True" in line
+    assert "simulate (closed loop)" in line and line.endswith("PASS")
+
+
+def test_demo_line_says_so_when_the_clis_table_differs(tmp_path):
+    assert cli_plan(LINE, tmp_path / "cli", "--grid", 500).returncode == 0  # another plan than the default's
+    proc = _demo(LINE, tmp_path / "cli")
+    assert proc.returncode == 1 and "byte-identical to scara-plan's: False" in proc.stdout
+
+
 # ---- the build ---------------------------------------------------------------------------------
 
 def _load_builder():
@@ -597,6 +621,41 @@ def test_a_declaration_that_differs_from_the_header_fails_the_build(old, new, tm
     ffi = b.make_ffi(absolute_sources=True)
     with pytest.raises(Exception, match="CompileError|VerificationError|failed"):
         ffi.compile(tmpdir=str(tmp_path))
+
+
+def test_library_version_is_the_build_the_makefile_made():
+    proc = subprocess.run(["make", "-s", "--no-print-directory", "print-build-id"], cwd=ROOT, capture_output=True,
+                          text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert sm.library_version() == proc.stdout.strip()
+
+
+def _build_id(context, *files):
+    proc = subprocess.run(["bash", str(ROOT / "tools/setup/build_id.sh"), *map(str, files)], input=context,
+                          capture_output=True, text=True, check=True)
+    return proc.stdout.strip()
+
+
+def test_build_id_changes_with_any_byte_of_a_source_or_of_the_context_and_only_then(tmp_path):
+    """tools/setup/build_id.sh, what the task hash's planner identity is made of."""
+    a, b = tmp_path / "a.c", tmp_path / "b.h"
+    a.write_bytes(b"int f(void) { return 1; }\n")
+    b.write_bytes(b"#define N 4\n")
+    ctx = "gcc (Debian 12.2.0-14) 12.2.0\n-O2\n2.7.1\n"
+    first = _build_id(ctx, a, b)
+    assert len(first) == 16 and all(c in "0123456789abcdef" for c in first)
+    assert _build_id(ctx, a, b) == first  # the same inputs, the same identity
+    ids = {first}
+    a.write_bytes(b"int f(void) { return 2; }\n")
+    ids.add(_build_id(ctx, a, b))
+    ids.add(_build_id(ctx.replace("-O2", "-O3"), a, b))
+    b.write_bytes(b"#define N 5\n")
+    ids.add(_build_id(ctx, a, b))
+    # the boundary between two files counts: moving a byte from one to the next is another build
+    a.write_bytes(b"int f(void) { return 2; }\n#")
+    b.write_bytes(b"define N 5\n")
+    ids.add(_build_id(ctx, a, b))
+    assert len(ids) == 5
 
 
 @pytest.fixture(scope="module")

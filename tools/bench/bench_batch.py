@@ -5,6 +5,8 @@
                                                 [--grid 2000] [--control-points 30]
                                                 [--dask-defaults]
 
+(the throughput part alone, 200 tasks: --overhead-tasks 0)
+
 The tasks are moves of the example workcell (tools/cells/pallet.json), taken evenly over its
 lines and arcs.
 
@@ -17,17 +19,30 @@ lines and arcs.
    rotating from chunk to chunk so that the three share whatever else the machine is doing.
    Overhead = mean per-task time minus the CLI's, relative to the CLI's.
 2. Throughput: a --tasks batch with --grid / --control-points (coarser than the tasks' own,
-   ~0.2 s a plan, so that four batches of 200 stay within minutes) on a running LocalCluster
-   of 1 and of 2 worker processes (one thread each), in the order 1, 2, 2, 1 (a linear drift
-   of the machine's load cancels); tasks/s from the mean wall per cluster, speed-up =
-   wall(1) / wall(2). Printed apart: the clusters' start-up, and the CPU time per task of the
-   plans (result.json "cpu"), of the rest of the worker processes and of this process
-   (scheduler and client). --dask-defaults starts the clusters with Dask's own configuration
-   instead of scara_mtp.batch.LOCAL_CLUSTER_CONFIG, to see what that costs.
+   ~0.2 s a plan, so that the batches stay within minutes), run three ways side by side in
+   the order serial, 1, 2, 2, 1, serial (a linear drift of the machine's load cancels):
+   serial (batch.plan_job on every task in this process: the workers' own work, no Dask), a
+   batch on a running LocalCluster of 1 and of 2 worker processes (one thread each). For each
+   run: the wall, the CPU time used (plans, result.json "cpu"; the rest of the worker
+   processes; this process: client, and the LocalCluster's scheduler) and the cores it
+   obtained (CPU used / wall). Then, from the means per mode:
+     - measured speed-up: wall(1 worker) / wall(2 workers), and serial / 2 workers;
+     - cores obtained by each mode: on a machine whose other users take CPU the 2 workers get
+       fewer than 2, whatever the batch does;
+     - CPU cost of parallelism: CPU(2 workers) / CPU(1 worker), all processes;
+     - the idle-machine estimate: each worker's busy time replaced by its plans' CPU time, the
+       gaps between its tasks (scheduling, start, tail: measured, so under load pessimistic)
+       kept, and no run shorter than its total CPU time over the 2 cores:
+         wall_idle = max(max_w (cpu_plans_w + gap_w), cpu_all / 2),
+       speed-up = wall_idle(1) / wall_idle(2). This is a model of the run on 2 idle cores, not
+       a measurement; the measured ratio on a quiet machine is the figure that counts (the
+       command at the end reprints it there).
+   Printed apart: the clusters' start-up. --dask-defaults starts the clusters with Dask's own
+   configuration instead of scara_mtp.batch.LOCAL_CLUSTER_CONFIG, to see what that costs.
 
-The machine is shared: the load average is printed as it goes; a speed-up needs two idle cores
-(with a competing job, the kernel shares the cores between sessions, not between processes),
-so rerun when the load is high.
+The machine is shared: the load average is printed as it goes; a measured speed-up needs two
+idle cores (with a competing job, the kernel shares the cores between sessions, not between
+processes), so rerun when the load is high.
 """
 
 import argparse
@@ -108,6 +123,90 @@ def overhead(files, tmp, client):
     return {k: 1e3 * v / n for k, v in tot.items()}, {k: 1e3 * v / n for k, v in cpu.items()}, same
 
 
+def run_serial(files, out, over):
+    """The workers' work (batch.plan_job) on every task in this thread, no Dask."""
+    jobs = batch.make_jobs(files, over)
+    t, c = time.perf_counter(), cpu_s()
+    recs = [batch.plan_job(j, str(out), over) for j in jobs]
+    wall, cpu = time.perf_counter() - t, cpu_s() - c
+    plan_cpu = sum(r["cpu"] for r in recs)
+    return {"wall": wall, "plans": plan_cpu, "workers": 0.0, "main": cpu - plan_cpu, "statuses": _counts(recs),
+            "per_worker": {"this process": (wall - sum(r["wall"] for r in recs), plan_cpu)}, "rows": recs}
+
+
+def _counts(recs):
+    out = {}
+    for r in recs:
+        out[r["status"]] = out.get(r["status"], 0) + 1
+    return out
+
+
+def run_dask(files, out, client, over):
+    w0, m0 = client.run(cpu_s), cpu_s()
+    r = batch.run_batch(files, out, client=client, progress=False, log=None, **over)
+    w1, m1 = client.run(cpu_s), cpu_s()
+    recs = [json.loads((out / row["folder"] / "result.json").read_text()) for row in r.rows]
+    plan_cpu = sum(x["cpu"] for x in recs)
+    per_worker = {}
+    for w in w1:  # every worker, also one that got no task (its gap is the whole wall)
+        mine = [x for x in recs if x["worker"] == w]
+        per_worker[w] = (r.wall - sum(x["wall"] for x in mine), sum(x["cpu"] for x in mine))
+    return {"wall": r.wall, "plans": plan_cpu, "workers": sum(w1[a] - w0[a] for a in w1) - plan_cpu,
+            "main": m1 - m0, "statuses": r.status_counts, "per_worker": per_worker, "rows": r.rows}
+
+
+def idle_wall(run, cores=2):
+    """The run on `cores` idle cores (module doc): each worker busy for its plans' CPU plus the
+    gaps measured between its tasks, and no shorter than all its CPU over the cores."""
+    cpu_all = run["plans"] + run["workers"] + run["main"]
+    return max(max(gap + cpu for gap, cpu in run["per_worker"].values()), cpu_all / cores)
+
+
+def throughput(files, tmp, clients, over):
+    n = len(files)
+    print(f"throughput: {n} tasks ({sum('-line' in f.stem for f in files)} lines, "
+          f"{sum('-arc' in f.stem for f in files)} arcs), grid {over['grid']}, control points {over['control_points']}; "
+          f"order serial, 1, 2, 2, 1, serial")
+    runs = {"serial": [], 1: [], 2: []}
+    label = {"serial": "serial  ", 1: "1 worker", 2: "2 workers"}
+    last = None
+    for k, mode in enumerate(("serial", 1, 2, 2, 1, "serial")):
+        out = tmp / f"throughput-{k}"
+        r = run_serial(files, out, over) if mode == "serial" else run_dask(files, out, clients[mode], over)
+        cpu_all = r["plans"] + r["workers"] + r["main"]
+        runs[mode].append(r)
+        if mode != "serial":
+            last = r
+        print(f"  {label[mode]}: wall {r['wall']:6.1f} s, {n / r['wall']:.2f} tasks/s ({r['statuses']}); CPU used "
+              f"{cpu_all:.1f} s (plans {r['plans']:.1f}, rest of the workers {r['workers']:.1f}, this process "
+              f"{r['main']:.1f}): {cpu_all / r['wall']:.2f} cores obtained; load average {loadavg()}")
+
+    def mean(mode, f):
+        return sum(f(r) for r in runs[mode]) / len(runs[mode])
+
+    wall = {m: mean(m, lambda r: r["wall"]) for m in runs}
+    cpu = {m: mean(m, lambda r: r["plans"] + r["workers"] + r["main"]) for m in runs}
+    idle = {m: mean(m, idle_wall) for m in runs}
+    s12, ss2 = wall[1] / wall[2], wall["serial"] / wall[2]
+    print("throughput, means per mode, side by side:")
+    print(f"  {'':10s} {'serial':>9s} {'1 worker':>9s} {'2 workers':>9s}")
+    print(f"  {'wall s':10s} {wall['serial']:9.1f} {wall[1]:9.1f} {wall[2]:9.1f}")
+    print(f"  {'tasks/s':10s} {n / wall['serial']:9.2f} {n / wall[1]:9.2f} {n / wall[2]:9.2f}")
+    print(f"  {'CPU s':10s} {cpu['serial']:9.1f} {cpu[1]:9.1f} {cpu[2]:9.1f}")
+    print(f"  {'cores got':10s} {cpu['serial'] / wall['serial']:9.2f} {cpu[1] / wall[1]:9.2f} {cpu[2] / wall[2]:9.2f}")
+    print(f"  {'idle est s':10s} {idle['serial']:9.1f} {idle[1]:9.1f} {idle[2]:9.1f}")
+    print(f"measured speed-up on 2 workers: {s12:.2f}x against 1 worker, {ss2:.2f}x against serial "
+          f"(target >= 1.8x: {'met' if s12 >= 1.8 else 'NOT met'} here, with {cpu[2] / wall[2]:.2f} cores obtained "
+          f"of 2; load average {loadavg()})")
+    print(f"CPU cost of parallelism: CPU(2 workers) / CPU(1 worker) = {cpu[2] / cpu[1]:.3f}; "
+          f"idle-machine estimate (a model, module doc): {idle[1] / idle[2]:.2f}x against 1 worker, "
+          f"{idle['serial'] / idle[2]:.2f}x against serial")
+    print(f"manifest: {len(last['rows'])} rows for {n} tasks, each task once: "
+          f"{sorted(r['task'] for r in last['rows']) == sorted(map(str, files))}")
+    print(f"rerun on a quiet machine: .venv/bin/python tools/bench/bench_batch.py --overhead-tasks 0 --tasks {n} "
+          f"--grid {over['grid']} --control-points {over['control_points']}")
+
+
 def main() -> int:
     from distributed import Client
 
@@ -156,32 +255,7 @@ def main() -> int:
                       f"(target <= 5 %: {'met' if ovh <= 0.05 else 'NOT met'}); against the Python path a worker "
                       f"runs: {d1 - py:+.1f} ms, {100 * (d1 - py) / py:+.1f} %")
 
-            n = len(files)
-            over = {"grid": args.grid, "control_points": args.control_points}
-            print(f"throughput: {n} tasks ({sum('-line' in f.stem for f in files)} lines, "
-                  f"{sum('-arc' in f.stem for f in files)} arcs), grid {args.grid}, control points {args.control_points}")
-            walls = {1: [], 2: []}
-            last = None
-            for k, w in enumerate((1, 2, 2, 1)):
-                cl = clients[w]
-                w0, m0 = cl.run(cpu_s), cpu_s()
-                r = batch.run_batch(files, tmp / f"dask-{k}", client=cl, progress=False, log=None, **over)
-                w1, m1 = cl.run(cpu_s), cpu_s()
-                plan_cpu = sum(json.loads((tmp / f"dask-{k}" / row["folder"] / "result.json").read_text())["cpu"]
-                               for row in r.rows)
-                worker_cpu = sum(w1[a] - w0[a] for a in w1)
-                walls[w].append(r.wall)
-                last = r
-                print(f"  {w} worker{'s' * (w > 1)}: {r.wall:.1f} s, {n / r.wall:.2f} tasks/s ({r.status_counts}); "
-                      f"CPU per task: plans {1e3 * plan_cpu / n:.1f} ms, rest of the workers "
-                      f"{1e3 * (worker_cpu - plan_cpu) / n:.1f} ms, scheduler and client {1e3 * (m1 - m0) / n:.1f} ms "
-                      f"({(m1 - m0) / r.wall:.3f} CPU-s per s); load average {loadavg()}")
-            w1_, w2_ = (sum(walls[w]) / len(walls[w]) for w in (1, 2))
-            speedup = w1_ / w2_
-            print(f"throughput: {n / w1_:.2f} tasks/s on 1 worker, {n / w2_:.2f} tasks/s on 2 workers; "
-                  f"speed-up {speedup:.2f}x (target >= 1.8x: {'met' if speedup >= 1.8 else 'NOT met'})")
-            print(f"manifest: {len(last.rows)} rows for {n} tasks, each task once: "
-                  f"{sorted(r['task'] for r in last.rows) == sorted(map(str, files))}")
+            throughput(files, tmp, clients, {"grid": args.grid, "control_points": args.control_points})
         finally:
             for c in clients.values():
                 c.close()
