@@ -5,7 +5,7 @@
                                                 [--grid 2000] [--control-points 30]
                                                 [--dask-defaults]
 
-(the throughput part alone, 200 tasks: --overhead-tasks 0)
+(the throughput part alone, 200 tasks: --overhead-tasks 0; the overhead part alone: --tasks 0)
 
 The tasks are moves of the example workcell (tools/cells/pallet.json), taken evenly over its
 lines and arcs.
@@ -212,7 +212,7 @@ def main() -> int:
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--overhead-tasks", type=int, default=30, help="tasks of part 1 (own settings); 0 skips it")
-    ap.add_argument("--tasks", type=int, default=200, help="tasks of the throughput batch")
+    ap.add_argument("--tasks", type=int, default=200, help="tasks of the throughput batch; 0 skips it")
     ap.add_argument("--grid", type=int, default=2000, help="throughput batch: planner grid")
     ap.add_argument("--control-points", type=int, default=30, help="throughput batch: B-spline size")
     ap.add_argument("--dask-defaults", action="store_true", help="clusters with Dask's default configuration")
@@ -221,7 +221,8 @@ def main() -> int:
     print(f"{len(moves)} moves in {CELL.relative_to(ROOT)}; load average {loadavg()}")
     with tempfile.TemporaryDirectory(prefix="bench-batch-") as tmp:
         tmp = Path(tmp)
-        files = cell.write_tasks(pick(moves, args.tasks), tmp / "tasks")
+        # the overhead part's tasks are taken from the throughput batch's (from the cell without one)
+        files = cell.write_tasks(pick(moves, args.tasks if args.tasks > 0 else args.overhead_tasks), tmp / "tasks")
         if args.dask_defaults:
             from distributed import LocalCluster
 
@@ -255,7 +256,8 @@ def main() -> int:
                       f"(target <= 5 %: {'met' if ovh <= 0.05 else 'NOT met'}); against the Python path a worker "
                       f"runs: {d1 - py:+.1f} ms, {100 * (d1 - py) / py:+.1f} %")
 
-            throughput(files, tmp, clients, {"grid": args.grid, "control_points": args.control_points})
+            if args.tasks > 0:
+                throughput(files, tmp, clients, {"grid": args.grid, "control_points": args.control_points})
         finally:
             for c in clients.values():
                 c.close()
