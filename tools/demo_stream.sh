@@ -1,15 +1,26 @@
 #!/usr/bin/env bash
-# demo_stream.sh TABLE.vtab OUTDIR: stream a planned table to two drive processes over a real
-# vcan0 and print their DONE reports. Runs inside tests/vm/vcan_run.sh (real SocketCAN).
+# demo_stream.sh TABLE.vtab OUTDIR [TASK.json]: stream a planned table to two drive processes over
+# a real vcan0 and print their DONE reports. Runs inside tests/vm/vcan_run.sh (real SocketCAN).
+# A version-2 table plays in closed loop, so each drive needs an encoder: with TASK (and the
+# plan.json beside TABLE) each drive reads a simulated joint (scara-drive --plant, the spec of
+# tests/can/plant_args.py, as the CAN end-to-end test does); a drive without one refuses it.
 set -u
 cd "$(dirname "$0")/.."
 table=$1
 out=${VCAN_OUT:-$2}
+task=${3:-}
 mkdir -p "$out"
+plant=(); plant2=()
+if [ -n "$task" ] && build/bin/scara-vtab-tool info "$table" | grep -q "voltage table version 2"; then
+    plan=$(dirname "$table")/plan.json
+    plant=(--plant "$(.venv/bin/python tests/can/plant_args.py "$task" "$plan" 1)") || exit 1
+    plant2=(--plant "$(.venv/bin/python tests/can/plant_args.py "$task" "$plan" 2)") || exit 1
+fi
 # the emulated VM can stall processes for tens of ms: generous tick slack and heartbeat timeout
 for node in 1 2; do
+    if [ "$node" = 1 ]; then args=("${plant[@]}"); else args=("${plant2[@]}"); fi
     build/bin/scara-drive --node "$node" --if vcan0 --log "$out/drive$node.log" \
-        --tick-slack-us 1000000 --hb-timeout-ms 1000 --exit-on-done --quiet &
+        --tick-slack-us 1000000 --hb-timeout-ms 1000 --exit-on-done --quiet "${args[@]}" &
 done
 sleep 0.3
 build/bin/scara-stream "$table" --if vcan0 --nodes 1,2 --report "$out/stream.json" \
