@@ -23,9 +23,8 @@ table's steps), voltage_ends.png (U and the held dI/dt over the first and last 3
 import argparse
 import json
 import math
-import os
+import io
 import sys
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -38,12 +37,14 @@ from matplotlib.ticker import FuncFormatter  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 try:
     from scara_ref import plancheck
+    from scara_ref.fileio import write_set
     from scara_ref.model import Model
     from scara_ref.task import load_task
     from scara_ref.vtab import read_vtab
 except ImportError:  # not installed into the venv: use the source tree
     sys.path.insert(0, str(ROOT / "reference_py"))
     from scara_ref import plancheck
+    from scara_ref.fileio import write_set
     from scara_ref.model import Model
     from scara_ref.task import load_task
     from scara_ref.vtab import read_vtab
@@ -299,18 +300,18 @@ def legend_outside(fig, axes, ncol=None, tol=None):
                    ncol=ncol or min(len(labels), 4), frameon=False)
 
 
-def save(fig, path):
-    """Write the PNG atomically (a figure is replaced whole or not at all)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp.", suffix=".png")
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=DPI)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+def png_bytes(fig):
+    """The figure as PNG bytes (rendered in memory: nothing is written until the set is)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=DPI, format="png")
+    return buf.getvalue()
+
+
+def save_all(figs):
+    """Write {path: figure} as one set of PNGs: all new, or all as they were (scara_ref.fileio).
+    Returns the paths."""
+    write_set([(path, png_bytes(fig)) for path, fig in figs.items()])
+    return [Path(p) for p in figs]
 
 
 def peak_label(name, j, value, unit, peak):
@@ -549,16 +550,16 @@ def figures(outdir, task_file=None):
 
 
 def plot_plan(outdir, task_file=None):
-    """Write every figure into outdir/plots/; returns their paths."""
+    """Write every figure into outdir/plots/ as one set (all new, or all as they were);
+    returns their paths."""
     outdir = Path(outdir)
     figs = figures(outdir, task_file)
     out = outdir / "plots"
-    out.mkdir(exist_ok=True)
-    paths = []
-    for name in FIGURES:
-        paths.append(save(figs[name], out / name))
-        plt.close(figs[name])
-    return paths
+    try:
+        return save_all({out / name: figs[name] for name in FIGURES})
+    finally:
+        for f in figs.values():
+            plt.close(f)
 
 
 def main(argv=None):

@@ -27,7 +27,7 @@ import numpy as np
 
 # the layout, units and limit lines of tools/plot_plan.py (this script's own folder)
 from plot_plan import (JOINT_COLORS, LIMIT_STYLE, UNITS, TimeRows, acceptance_tolerance, derived,
-                       joint_groups, legend_outside, peak_label, plt, save)
+                       joint_groups, legend_outside, peak_label, plt, save_all)
 
 
 def _read_csv(path):
@@ -139,7 +139,6 @@ def main(argv=None):
     sim = _read_csv(args.outdir / "sim.csv")
     plan = _read_csv(args.plan) if args.plan else None
     png = args.png_dir or args.outdir
-    png.mkdir(parents=True, exist_ok=True)
     n = int(meta["table"]["n_joints"])
     tf = meta["table"]["duration_s"]
 
@@ -169,16 +168,14 @@ def main(argv=None):
     ax.set_title(f"{meta['task']}: max distance to path {meta['path_distance']['max_m'] * 1e3:.4f} mm"
                  + ("" if planar else " (3-D; the plane shown)"), fontsize=10)
     ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
-    save(fig, png / "sim_tip.png")
-    plt.close(fig)
-
-    fig = fig_joints(task, meta, sim, plan, plan_ref, tol, n)
-    save(fig, png / "sim_joints.png")
-    plt.close(fig)
-
-    fig = fig_error(meta, model, sim, plan, planar, tf)
-    save(fig, png / "sim_error.png")
-    plt.close(fig)
+    figs = {png / "sim_tip.png": fig,
+            png / "sim_joints.png": fig_joints(task, meta, sim, plan, plan_ref, tol, n),
+            png / "sim_error.png": fig_error(meta, model, sim, plan, planar, tf)}
+    try:
+        save_all(figs)  # the three as one set (scara_ref.fileio): all new, or all as they were
+    finally:
+        for f in figs.values():
+            plt.close(f)
     print(f"plots: {png / 'sim_tip.png'}, {png / 'sim_joints.png'}, {png / 'sim_error.png'}")
     return 0
 

@@ -14,12 +14,12 @@ returns the same (header, samples) with header["loop"] (one dict per joint), hea
 encode_vtab2 / write_vtab2 write one.
 """
 
-import os
 import struct
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from .fileio import write_file
 
 MAGIC = b"VTAB"
 VERSION = 1
@@ -523,7 +523,8 @@ def read_vtab(path):
 
 def write_vtab(path, volts, period_s, lsb_uv=1000):
     """Quantise `volts` (n_joints, N) in V and write the table to `path` atomically (a
-    temporary file beside it, fsync, rename; nothing is left behind on failure).
+    temporary file beside it, fsync, rename; nothing is left behind on failure; a special file
+    such as /dev/null or a FIFO is written into, never renamed over: scara_ref.fileio).
 
     period_s is the sample period in seconds, rounded to whole nanoseconds. lsb_uv is the
     step in microvolts, one integer for all joints or one per joint. Returns the header
@@ -553,19 +554,5 @@ def write_vtab(path, volts, period_s, lsb_uv=1000):
 
 
 def _atomic_write(path, data):
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".tmp.")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    # whole or not at all; a special file (/dev/null, a FIFO) is written into (fileio.py)
+    write_file(path, data)

@@ -543,7 +543,7 @@ def test_write_vtab_ShouldLeaveNothingBehindOnFailure(tmp_path, monkeypatch):
     def broken_replace(src, dst):
         raise OSError("disk gone")
 
-    monkeypatch.setattr(vtab.os, "replace", broken_replace)
+    monkeypatch.setattr(os, "replace", broken_replace)  # scara_ref.fileio renames with it
     with pytest.raises(OSError, match="disk gone"):
         vtab.write_vtab(path, [[0.0, 1.0]], 1e-3)
     assert path.read_bytes() == b"old"

@@ -45,12 +45,14 @@ def main_identify(argv=None):
     ap.add_argument("--f-par", type=float, default=estimate.F_PAR, help="parallel (decimation) filter, Hz")
     ap.add_argument("--max-rsd", type=float, default=estimate.MAX_RSD,
                     help="relative standard deviation above which a parameter is not identified (0.10)")
+    ap.add_argument("--p-model", type=float, default=estimate.P_MODEL,
+                    help="significance at which a free fit of the tick-mean current's lag refuses L (0.001)")
     ap.add_argument("--truth", help="the true task, for a simulated run: adds the errors to the report")
     ap.add_argument("--no-plots", action="store_true")
     a = ap.parse_args(argv)
-    if not (a.cpr > 0 and 0 < a.f_par < a.f_diff and a.max_rsd > 0):
-        return _err(prog, "need --cpr > 0, 0 < --f-par < --f-diff, --max-rsd > 0", 1)
-    settings = estimate.Settings(a.cpr, a.f_diff, a.f_par, a.max_rsd)
+    if not (a.cpr > 0 and 0 < a.f_par < a.f_diff and a.max_rsd > 0 and 0 <= a.p_model < 1):
+        return _err(prog, "need --cpr > 0, 0 < --f-par < --f-diff, --max-rsd > 0, 0 <= --p-model < 1", 1)
+    settings = estimate.Settings(a.cpr, a.f_diff, a.f_par, a.max_rsd, p_model=a.p_model)
     try:
         doc, task = read_doc(a.task)
         truth = truth_values(read_doc(a.truth)[1]) if a.truth else None
@@ -73,8 +75,11 @@ def main_identify(argv=None):
     except OSError as err:
         return _err(prog, f"{err.filename or a.out}: {err.strerror}", 6)
     print(report.table_text(rows))
+    arm = elec.extra["armature"]
     print(f"mechanical: {mech.extra['rows']} rows x {len(mech.names)} parameters, cond {mech.extra['cond']:.3g}; "
-          f"electrical: cond {', '.join(f'{c:.3g}' for c in elec.extra['cond'])}")
+          f"electrical: cond {', '.join(f'{c:.3g}' for c in elec.extra['cond'])}; L/R "
+          f"{', '.join(f'{x:.3g}' for x in (a['tau'] * 1e3 for a in arm))} ms (tick {runs[0].period * 1e3:.3g} ms), "
+          f"held-voltage model check p {', '.join(f'{x:.2g}' for x in (a['p'] for a in arm))}")
     for f, p in zip(a.logs, preds):
         print(f"{f}: rms prediction error U {', '.join(f'{x:.3g}' for x in p['rms_U'])} V, "
               f"I {', '.join(f'{x:.3g}' for x in p['rms_I'])} A")
@@ -96,12 +101,17 @@ def main_excite(argv=None):
     ap.add_argument("--points", type=int, default=8, help="spline points per candidate (3..32)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--headroom", type=float, default=excite.HEADROOM, help="fraction of U_max, I_max kept free")
+    ap.add_argument("--loop-bandwidth", type=float, default=excite.EXCITE_LOOP_HZ,
+                    help="the excitation tables' loop crossover, Hz (10: lower than the product's 30 Hz, whose "
+                         "quantisation dither smears the friction the estimator models)")
     a = ap.parse_args(argv)
-    if not (1 <= a.runs <= a.candidates and 3 <= a.points <= 32 and 0 <= a.headroom < 1):
-        return _err(prog, "need 1 <= --runs <= --candidates, 3 <= --points <= 32, 0 <= --headroom < 1", 1)
+    if not (1 <= a.runs <= a.candidates and 3 <= a.points <= 32 and 0 <= a.headroom < 1
+            and 0.5 <= a.loop_bandwidth <= 100):
+        return _err(prog, "need 1 <= --runs <= --candidates, 3 <= --points <= 32, 0 <= --headroom < 1, "
+                    "0.5 <= --loop-bandwidth <= 100", 1)
     try:
         excite.generate(a.task, a.out, a.runs, a.candidates, a.points, a.seed, a.headroom,
-                        log=lambda m: print(f"{prog}: {m}", file=sys.stderr))
+                        log=lambda m: print(f"{prog}: {m}", file=sys.stderr), loop_bandwidth=a.loop_bandwidth)
     except TaskError as err:
         return _err(prog, str(err), 2)
     except RuntimeError as err:
@@ -148,12 +158,15 @@ def main_simlog(argv=None):
     ap.add_argument("--sigma-i", type=float, default=simlog.SIGMA_I, help="current noise, A (0.005)")
     ap.add_argument("--settle", type=float, default=0.5, help="seconds logged after the table")
     ap.add_argument("--sim-dir", help="keep scara-sim's output here")
+    ap.add_argument("--open-loop", action="store_true",
+                    help="play a version-2 table's feed-forward alone (default: closed loop through the drive cores, "
+                         "as the drives play it; the log has the applied voltage, feedback included)")
     a = ap.parse_args(argv)
     if not (a.cpr > 0 and a.sigma_u >= 0 and a.sigma_i >= 0 and a.settle >= 0):
         return _err(prog, "need --cpr > 0 and non-negative noise and settle", 1)
     try:
         k = simlog.simulate_log(a.arm, a.excite, a.table, a.out, a.seed, a.cpr, a.sigma_u, a.sigma_i,
-                                a.settle, a.sim_dir)
+                                a.settle, a.sim_dir, closed_loop=not a.open_loop)
     except TaskError as err:
         return _err(prog, str(err), 2)
     except RuntimeError as err:

@@ -7,10 +7,15 @@ and "parallel filtered": every column and the measured side go through the same 
 low-pass (cutoff f_par < f_diff) and are decimated, so the equations stay exact for the
 linear parts while noise and the differentiation's errors above f_par are removed.
 
-Electrical equation per joint, over each tick [kT, (k+1)T) on which the drive holds U_k:
-    U_k = R (I_k + I_k+1)/2 + L (I_k+1 - I_k)/T + Kb N (q_k+1 - q_k)/T
-(the integral of L dI/dt + R I + Kb N qd = U over the tick; only the current's integral is
-approximated, by the trapezoid). Ordinary least squares per joint gives R, L, Kb.
+Electrical equation per joint, over each tick [kT, (k+1)T) on which the drive holds U_k, exact
+for the held voltage (fit_armature):
+    U_k = R Ibar_k + (L - R kappa) (I_k+1 - I_k)/T + Kb N ((q_k+1 - q_k)/T - kappa qdd_k),
+    Ibar_k = (I_k + I_k+1)/2, kappa = kappa(L / R, T)  (_kappa: the mean current over the tick)
+nonlinear in tau = L / R alone: the residual is profiled over tau (R and Kb linear for each tau)
+and minimised; L's standard deviation comes from the Jacobian in (R, tau, Kb). L is "not
+identifiable at this sampling" (nominal kept, the reason says so, with L/R against the tick)
+when its relative standard deviation exceeds max_rsd or when a free fit of kappa explains the
+rows better (F test at p_model): _flag_inductance.
 
 Mechanical equation: N Kt I = Y(q, qd, qdd) theta, every joint's rows stacked, each joint's
 rows weighted by 1/sigma_j (sigma_j from a first unweighted solve: Gautier's WLS). Kt is not
@@ -39,6 +44,7 @@ F_DIFF = 40.0  # Hz: differentiation low-pass (far above the motion, far below 5
 F_PAR = 12.0  # Hz: parallel (decimation) filter
 MAX_RSD = 0.10  # relative standard deviation above which a parameter is "not identified"
 MIN_RECORDS = 500  # per run: well above the filters' edge transients
+P_MODEL = 1e-3  # armature model consistency: a free kappa fitting better at this significance refuses L
 
 
 class IdentifyError(ValueError):
@@ -66,6 +72,7 @@ class Settings:
     f_par: float = F_PAR
     max_rsd: float = MAX_RSD
     min_records: int = MIN_RECORDS
+    p_model: float = P_MODEL
 
 
 @dataclass
@@ -237,37 +244,33 @@ def identify(runs, task, settings=Settings()):
             f"{r.file}: {r.period * 1e3:.3f} ms" for r in runs))
     gear = task.motors.gear[:n]
 
-    # ---- electrical, per joint (module docstring)
-    el_names, el_nom, el_val, el_std, el_sigma, el_cond = [], [], [], [], [], []
+    # ---- electrical, per joint (module docstring): the armature model exact for the held voltage
+    el_names, el_nom, el_val, el_std, el_sigma, el_cond, el_fit = [], [], [], [], [], [], []
     nominal_el = np.stack([task.motors.R[:n], task.motors.L[:n], task.motors.Kb[:n]], axis=1)
     T = runs[0].period
     for j in range(n):
-        kappa = 0.0
-        for _ in range(4):  # the current's shape within a tick depends on L / R
-            A = E[:, j, :].copy()
-            A[:, 2] -= kappa * acc[:, j]
-            x, res, C = _solve(A, Ue[:, j])
-            value = np.array([x[0], x[1] + kappa * x[0], x[2]])
-            jac = np.array([[1.0, 0.0, 0.0], [kappa, 1.0, 0.0], [0.0, 0.0, 1.0]])
-            if not (value[0] > 0 and np.isfinite(value).all()):
-                raise IdentifyError(f"joint {j + 1}: the electrical equation does not fit these logs "
-                                    f"(R = {value[0]:.4g} ohm): is the logged current the armature current?")
-            kappa = _kappa(value[1] / value[0], T)
-        s2 = res @ res / (len(res) - 3)
-        cov = jac @ (s2 * C) @ jac.T
+        fit = fit_armature(E[:, j, :], Ue[:, j], acc[:, j], T)
+        if not (fit["value"][0] > 0 and np.isfinite(fit["value"]).all()):
+            raise IdentifyError(f"joint {j + 1}: the electrical equation does not fit these logs "
+                                f"(R = {fit['value'][0]:.4g} ohm): is the logged current the armature current?")
         el_names += [f"{p}{j + 1}" for p in ELECTRICAL_NAMES]
         el_nom += list(nominal_el[j])
-        el_val += list(value)
-        el_std += list(np.sqrt(np.diag(cov)))
-        el_sigma.append(np.sqrt(s2))
-        el_cond.append(_cond(A))
+        el_val += list(fit["value"])
+        el_std += list(np.sqrt(np.diag(fit["cov"])))
+        el_sigma.append(fit["sigma"])
+        el_cond.append(fit["cond"])
+        el_fit.append(fit)
     el_val, el_std = np.array(el_val), np.array(el_std)
-    elec = _flag(Estimate(el_names, np.array(el_nom), el_val, el_std, np.ones(3 * n, bool),
-                          [""] * (3 * n)), settings)
+    elec = Estimate(el_names, np.array(el_nom), el_val.copy(), el_std, np.ones(3 * n, bool), [""] * (3 * n))
+    _flag(elec, settings)
+    for j, fit in enumerate(el_fit):
+        _flag_inductance(elec, j, fit, T, settings)
     Kb = el_val[2::3]
     Kb_std = el_std[2::3]
-    R_hat, L_hat = el_val[0::3], el_val[1::3]
-    kappa = np.array([_kappa(L_hat[j] / R_hat[j], T) for j in range(n)])
+    R_hat = el_val[0::3]
+    # the tick-mean current needs L / R: the fitted one, also where L is not identified (its
+    # effect on the mean current is then below the noise, whatever value is used)
+    kappa = np.array([_kappa(f["tau"], T) for f in el_fit])
     mech_rows = [mechanical_rows(r, T, kappa, Kb * gear / R_hat) for r in rows]
     Y = np.concatenate([m[0] for m in mech_rows])
     I = np.concatenate([m[1] for m in mech_rows])
@@ -297,9 +300,11 @@ def identify(runs, task, settings=Settings()):
     for i, (v, s) in fixed_at.items():
         std_kt[i] = s  # a fixed parameter keeps the standard deviation it was refused with
     mech = Estimate(list(names), nominal, value, std_kt, free.copy(), reason)
-    mech.extra["refused_estimate"] = {names[i]: v for i, (v, _) in fixed_at.items()}
+    mech.extra["refused_estimate"] = {names[i]: float(v) for i, (v, _) in fixed_at.items()}
     mech.extra.update(sigma=sigma, cond=cond, rows=int(Y.shape[0]))
-    elec.extra.update(sigma=el_sigma, cond=el_cond, rows=int(E.shape[0]))
+    elec.extra.update(sigma=el_sigma, cond=el_cond, rows=int(E.shape[0]),
+                      armature=[{k: f[k] for k in ("tau", "F", "p", "rss", "rss_free", "kappa_free", "kappa_free_std")}
+                                for f in el_fit])
     diag = {"Kt": Kt, "Kt_std": Kt_std, "Kt_over_Kb": ratio, "rows": rows, "peak_speed": peak}
     return elec, mech, diag
 
@@ -309,12 +314,79 @@ def _kappa(tau, T):
     drifts with the back-EMF, so its integral over the tick is not the trapezoid's: exactly
     (U held, speed linear in time) int I dt / T = (I_k + I_k+1)/2 - kappa (dI/T - g1), g1 the
     target's slope -Kb N qdd / R, with kappa = tau - T / (1 - exp(-T / tau)) + T/2 (0 for
-    tau >> T: the trapezoid; -T/2 for tau = 0: the current at the tick's end). Put into
-    U T = R int I + L dI + Kb N dq, the row keeps its form with L - R kappa in place of L and
-    the speed shifted by -kappa qdd."""
-    if tau <= 1e-3 * T:
+    tau >> T: the trapezoid; tau - T/2 for tau << T: the current at the tick's end, lagging
+    its target by tau). Put into U T = R int I + L dI + Kb N dq, the row keeps its form with
+    L - R kappa in place of L and the speed shifted by -kappa qdd."""
+    if tau <= 0:
         return -T / 2
     return tau - T / -np.expm1(-T / tau) + T / 2
+
+
+def _dkappa(tau, T):
+    """d kappa / d tau = 1 - (x/2 / sinh(x/2))^2, x = T / tau (0 for tau >> T, 1 for tau << T)."""
+    x = T / tau
+    if x > 1400:  # sinh overflows; the square is 0 to double precision long before
+        return 1.0
+    return 1.0 - (0.5 * x / np.sinh(0.5 * x)) ** 2
+
+
+TAU_GRID = np.logspace(-3, 3, 241)  # tau / T searched: from a thousandth of a tick to 1000 ticks
+
+
+def fit_armature(E, U, acc, T):
+    """One joint's armature circuit from its rows: U = R Ibar + (L - R kappa) dI/T + Kb N (v - kappa qdd),
+    E the columns (Ibar, dI/T, N v), acc = N qdd, kappa = _kappa(L / R, T): the model is exact
+    for the held voltage (and a speed linear over the tick), with tau = L / R in it twice, in
+    the current's rate and through kappa in the speed (the shift of the mean current by the
+    back-EMF's drift, which for tau < T carries most of what the rows know about tau).
+
+    Nonlinear in tau alone: for each tau the rows are linear in R and Kb, so the residual is
+    profiled over a grid of tau (TAU_GRID, logarithmic) and its minimum refined; a fixed-point
+    iteration on kappa (estimate L, recompute kappa, again) converges where the rows do not fit
+    best when tau < T (it gave L 3.9 x the truth on thesis_rrp joint 3, tau = 0.38 ms).
+    Covariance from the Jacobian in (R, tau, Kb), then L = R tau.
+
+    The consistency check: the same rows with kappa free, as a fourth linear parameter
+    (coefficient -Kb kappa of acc); an F test of the constrained against the free fit says
+    whether the held-voltage model explains how the rows depend on the acceleration
+    (F, p). Returns a dict: value (R, L, Kb), cov (3 x 3), tau, sigma, rss, cond, the free
+    fit's kappa and its standard deviation, rss_free, F, p."""
+    from scipy import optimize, stats
+
+    def profile(tau):
+        k = _kappa(tau, T)
+        A = np.stack([E[:, 0] + (tau - k) * E[:, 1], E[:, 2] - k * acc], axis=1)
+        x, *_ = np.linalg.lstsq(A, U, rcond=None)
+        r = U - A @ x
+        return float(r @ r), x
+
+    grid = TAU_GRID * T
+    rss = np.array([profile(t)[0] for t in grid])
+    i = int(np.argmin(rss))
+    lo, hi = np.log(grid[max(i - 1, 0)]), np.log(grid[min(i + 1, len(grid) - 1)])
+    best = optimize.minimize_scalar(lambda lt: profile(np.exp(lt))[0], bounds=(lo, hi), method="bounded",
+                                    options={"xatol": 1e-7})
+    tau = float(np.exp(best.x)) if best.fun <= rss[i] else float(grid[i])
+    rss_c, (R, Kb) = profile(tau)
+    k, dk = _kappa(tau, T), _dkappa(tau, T)
+    # Jacobian of the prediction in (R, tau, Kb)
+    J = np.stack([E[:, 0] + (tau - k) * E[:, 1], R * (1 - dk) * E[:, 1] - Kb * dk * acc, E[:, 2] - k * acc], axis=1)
+    m = len(U)
+    s2 = rss_c / (m - 3)
+    C = s2 * np.linalg.pinv(J.T @ J)
+    G = np.array([[1.0, 0.0, 0.0], [tau, R, 0.0], [0.0, 0.0, 1.0]])  # (R, tau, Kb) -> (R, L, Kb)
+    A4 = np.stack([E[:, 0], E[:, 1], E[:, 2], acc], axis=1)
+    x4, r4, C4 = _solve(A4, U)
+    rss_f = float(r4 @ r4)
+    s2f = rss_f / (m - 4)
+    F = max(rss_c - rss_f, 0.0) / s2f if s2f > 0 else 0.0
+    kf = -x4[3] / x4[2]
+    # kappa_free = -c / Kb: first-order propagation of (Kb, c)
+    gk = np.array([0.0, 0.0, x4[3] / x4[2] ** 2, -1.0 / x4[2]])
+    return {"value": np.array([R, R * tau, Kb]), "cov": G @ C @ G.T, "tau": tau, "sigma": float(np.sqrt(s2)),
+            "rss": rss_c, "cond": _cond(J), "kappa": k, "kappa_free": float(kf),
+            "kappa_free_std": float(np.sqrt(gk @ (s2f * C4) @ gk)), "rss_free": rss_f, "F": float(F),
+            "p": float(stats.f.sf(F, 1, m - 4))}
 
 
 def _flag(est, settings):
@@ -323,8 +395,39 @@ def _flag(est, settings):
         if r > settings.max_rsd:
             est.identified[i] = False
             est.reason[i] = f"relative standard deviation {r * 100:.3g} % > {settings.max_rsd * 100:g} %"
+            est.extra.setdefault("refused_estimate", {})[name] = float(est.value[i])
             est.value[i] = est.nominal[i]
     return est
+
+
+def _flag_inductance(elec, j, fit, T, settings):
+    """Joint j's L is not identifiable at this sampling when its relative standard deviation
+    exceeds max_rsd (its effect on the sampled currents is below the noise: with L / R far
+    below the tick the current has settled within each tick and shows tau only as the lag
+    tau - T/2 of its mean), or when the held-voltage model does not explain the rows (the
+    free fit of kappa is better at p < settings.p_model: a current sensor that filters or
+    lags, a voltage not held over the tick...). Either way the nominal L is kept and the
+    reason says why, with L / R against the tick."""
+    i = 3 * j + 1
+    est_L, std_L = fit["value"][1], np.sqrt(fit["cov"][1, 1])
+    rsd = std_L / abs(est_L) if est_L != 0 else np.inf
+    ratio = f"L/R = {fit['tau'] * 1e3:.3g} ms against the {T * 1e3:.3g} ms tick"
+    why = None
+    if rsd > settings.max_rsd:
+        why = (f"not identifiable at this sampling ({ratio}): relative standard deviation "
+               f"{rsd * 100:.3g} % > {settings.max_rsd * 100:g} % (estimate {est_L:.4g} +- {std_L:.2g} H)")
+    elif fit["p"] < settings.p_model:
+        why = (f"not identifiable at this sampling ({ratio}): the held-voltage armature model does not explain "
+               f"the rows (kappa fitted freely {fit['kappa_free'] * 1e3:.4g} +- {fit['kappa_free_std'] * 1e3:.2g} ms, "
+               f"from L/R {fit['kappa'] * 1e3:.4g} ms; F = {fit['F']:.3g}, p = {fit['p']:.2g} < {settings.p_model:g}; "
+               f"estimate {est_L:.4g} +- {std_L:.2g} H)")
+    if why:
+        elec.identified[i] = False
+        elec.extra.setdefault("refused_estimate", {})[elec.names[i]] = float(est_L)
+        elec.value[i] = elec.nominal[i]
+        elec.std[i] = std_L
+        elec.reason[i] = why
+    return elec
 
 
 def _cond(A):

@@ -30,6 +30,15 @@ from scara_ref.task import load_task
 import scara_canlog  # noqa: E402
 
 HEADROOM = 0.10  # fraction of U_max and I_max kept free during excitation
+# The excitation tables' loop crossover (scara-plan --loop-bandwidth). The runs play in closed
+# loop, as the drives play version-2 tables, so that the arm follows the excitation it was
+# planned for (open loop on an arm 30 % off its model it leaves the path by tens of mm); but
+# the product's 30 Hz loop turns the encoder's quantisation into 0.8-1.7 V rms of voltage
+# change from tick to tick on thesis_spiral, whose speed dither (0.06 rad/s rms, 3 eps_v)
+# smears the Coulomb friction the regressor models (Fv2 +15.6 % on draw 2). At 10 Hz the arm
+# stays within 0.2 mm of the excitation path and the estimates are as good as open loop
+# (tools/identify/README.md, "Closed-loop excitation").
+EXCITE_LOOP_HZ = 10.0
 DRAWS = 20  # spline draws per candidate until the arm can follow one
 
 
@@ -100,10 +109,13 @@ def excitation_doc(doc, task, pts, name, headroom=HEADROOM):
     return out
 
 
-def plan(task_path, outdir):
-    """scara-plan TASK -o OUTDIR; returns the exit status (0 planned, 3 path refused, ...)."""
-    res = subprocess.run([_paths.program("scara-plan"), str(task_path), "-o", str(outdir), "--quiet"],
-                         capture_output=True, text=True)
+def plan(task_path, outdir, loop_bandwidth=None):
+    """scara-plan TASK -o OUTDIR [--loop-bandwidth HZ]; returns (exit status, stderr): 0 planned,
+    3 path refused, ..."""
+    cmd = [_paths.program("scara-plan"), str(task_path), "-o", str(outdir), "--quiet"]
+    if loop_bandwidth is not None:
+        cmd += ["--loop-bandwidth", repr(float(loop_bandwidth))]
+    res = subprocess.run(cmd, capture_output=True, text=True)
     return res.returncode, res.stderr.strip()
 
 
@@ -125,10 +137,11 @@ def cond(Y):
     return float(s[0] / s[-1])
 
 
-def generate(nominal_path, outdir, runs=3, candidates=8, points=8, seed=0, headroom=HEADROOM, log=print):
-    """Write OUTDIR/excite_K.json and OUTDIR/excite_K/ (its plan) for the `runs` chosen
-    candidates, and OUTDIR/excite.json (the choice, every candidate's condition number).
-    Returns that summary."""
+def generate(nominal_path, outdir, runs=3, candidates=8, points=8, seed=0, headroom=HEADROOM, log=print,
+             loop_bandwidth=EXCITE_LOOP_HZ):
+    """Write OUTDIR/excite_K.json and OUTDIR/excite_K/ (its plan, a version-2 table whose loop
+    has the crossover loop_bandwidth) for the `runs` chosen candidates, and OUTDIR/excite.json
+    (the choice, every candidate's condition number). Returns that summary."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     doc, task = read_doc(nominal_path)
@@ -148,7 +161,7 @@ def generate(nominal_path, outdir, runs=3, candidates=8, points=8, seed=0, headr
             else:
                 log(f"candidate {c}: skipped, the arm could not follow {DRAWS} splines drawn")
                 continue
-            status, err = plan(tfile, tmp / f"cand{c}")
+            status, err = plan(tfile, tmp / f"cand{c}", loop_bandwidth)
             if status != 0:
                 log(f"candidate {c}: not planned ({status}: {err.splitlines()[-1] if err else ''})")
                 continue
@@ -164,7 +177,7 @@ def generate(nominal_path, outdir, runs=3, candidates=8, points=8, seed=0, headr
             best = min((p for p in pool if p not in chosen),
                        key=lambda p: cond(np.concatenate([c["Y"] for c in chosen] + [p["Y"]])))
             chosen.append(best)
-        summary = {"nominal": str(nominal_path), "seed": seed, "headroom": headroom,
+        summary = {"nominal": str(nominal_path), "seed": seed, "headroom": headroom, "loop_bandwidth_hz": loop_bandwidth,
                    "candidates": [{"candidate": p["candidate"], "tf": p["tf"], "cond": p["cond"]} for p in pool],
                    "runs": [], "cond_stacked": cond(np.concatenate([c["Y"] for c in chosen]))}
         for k, p in enumerate(chosen, start=1):

@@ -37,10 +37,16 @@ def param_rows(elec, mech, diag, truth=None):
     rows = []
     for est in (mech, elec):
         rsd = est.rsd()
+        refused = est.extra.get("refused_estimate", {})
         for i, name in enumerate(est.names):
+            r = rsd[i]
+            if name in refused:  # the relative deviation of the estimate refused, not of the nominal kept
+                r = est.std[i] / abs(refused[name]) if refused[name] != 0 else np.inf
             row = {"name": name, "nominal": float(est.nominal[i]), "value": float(est.value[i]),
-                   "std": float(est.std[i]), "rsd": float(rsd[i]) if np.isfinite(rsd[i]) else None,
+                   "std": float(est.std[i]), "rsd": float(r) if np.isfinite(r) else None,
                    "identified": bool(est.identified[i]), "note": est.reason[i]}
+            if name in refused:
+                row["refused_estimate"] = refused[name]
             if truth is not None and name in truth:
                 row["true"] = float(truth[name])
                 row["error"] = (float((est.value[i] - truth[name]) / truth[name]) if truth[name] != 0
@@ -116,7 +122,9 @@ def report_json(rows, preds, files, elec, mech, diag, settings, notes):
         "mechanical": {"rows": mech.extra["rows"], "cond": mech.extra["cond"],
                        "sigma_tau": [float(s) for s in mech.extra["sigma"]]},
         "electrical": {"rows": elec.extra["rows"], "cond": [float(c) for c in elec.extra["cond"]],
-                       "sigma_U": [float(s) for s in elec.extra["sigma"]]},
+                       "sigma_U": [float(s) for s in elec.extra["sigma"]],
+                       # per joint: the fitted L/R (s) and the held-voltage model's check (estimate.fit_armature)
+                       "armature": [{k: float(v) for k, v in a.items()} for a in elec.extra["armature"]]},
         "settings": {"cpr": settings.cpr, "f_diff": settings.f_diff, "f_par": settings.f_par,
                      "max_rsd": settings.max_rsd, "min_records": settings.min_records},
         "notes": notes,

@@ -85,12 +85,17 @@ def arm_on_path(arm_doc, path_doc):
     return out
 
 
-def run_sim(task_path, table_path, outdir, settle=0.5):
-    """scara-sim TASK TABLE -o OUTDIR; returns the columns of OUTDIR/sim.csv as arrays."""
-    # --open-loop: the table's voltages as they are (a version-2 table would otherwise play in
-    # closed loop through the drive cores, and the log would show the loop's corrections)
+def run_sim(task_path, table_path, outdir, settle=0.5, closed_loop=True):
+    """scara-sim TASK TABLE -o OUTDIR; returns the columns of OUTDIR/sim.csv as arrays, at the
+    ticks only (rows at t = k T, k = 0, 1, ...: scara-sim adds none in between without --plan).
+
+    closed_loop: a version-2 table plays through the drive cores (the feedback the drive adds
+    is in the applied voltage U, which is what a drive logs); False plays its feed-forward
+    alone (--open-loop), as a version-1 drive would."""
     cmd = [_paths.program("scara-sim"), str(task_path), str(table_path), "-o", str(outdir),
-           "--settle", repr(float(settle)), "--open-loop"]
+           "--settle", repr(float(settle))]
+    if not closed_loop:
+        cmd.append("--open-loop")
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed ({res.returncode}): {res.stderr.strip()}")
@@ -115,9 +120,10 @@ def sim_to_records(sim, task, seed, cpr=CPR, sigma_u=SIGMA_U, sigma_i=SIGMA_I):
 
 
 def simulate_log(true_path, excite_path, table_path, out_log, seed, cpr=CPR, sigma_u=SIGMA_U,
-                 sigma_i=SIGMA_I, settle=0.5, keep_sim=None):
-    """Play TABLE (planned for the excitation task) on the true arm with scara-sim and write the
-    drive log OUT_LOG (suffix .log / .asc / .blf). Returns the number of records per node."""
+                 sigma_i=SIGMA_I, settle=0.5, keep_sim=None, closed_loop=True):
+    """Play TABLE (planned for the excitation task) on the true arm with scara-sim, in closed
+    loop through the drive cores unless closed_loop is False, and write the drive log OUT_LOG
+    (suffix .log / .asc / .blf). Returns the number of records per node."""
     true_doc, _ = read_doc(true_path)
     excite_doc, _ = read_doc(excite_path)
     doc = arm_on_path(true_doc, excite_doc)
@@ -125,7 +131,7 @@ def simulate_log(true_path, excite_path, table_path, out_log, seed, cpr=CPR, sig
         task_file = Path(d) / "task.json"
         write_task(task_file, doc)
         _, task = read_doc(task_file)
-        sim = run_sim(task_file, table_path, keep_sim or Path(d) / "sim", settle)
+        sim = run_sim(task_file, table_path, keep_sim or Path(d) / "sim", settle, closed_loop)
     t, counts, volts, amps = sim_to_records(sim, task, seed, cpr, sigma_u, sigma_i)
     scara_canlog.write_log(out_log, scara_canlog.encode_run(t, counts, volts, amps))
     return len(t)
