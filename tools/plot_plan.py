@@ -567,7 +567,12 @@ def main(argv=None):
     ap.add_argument("outdir", help="scara-plan's OUTDIR")
     ap.add_argument("--task", help="TASK.json (default: tools/tasks/<plan.json task>.json)")
     args = ap.parse_args(argv)
-    for path in plot_plan(args.outdir, args.task):
+    try:
+        paths = plot_plan(args.outdir, args.task)
+    except OSError as err:  # the figures are one set: none was written
+        print(f"plot_plan: {err}: nothing written", file=sys.stderr)
+        return 6
+    for path in paths:
         print(path)
     return 0
 

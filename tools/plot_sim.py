@@ -173,6 +173,9 @@ def main(argv=None):
             png / "sim_error.png": fig_error(meta, model, sim, plan, planar, tf)}
     try:
         save_all(figs)  # the three as one set (scara_ref.fileio): all new, or all as they were
+    except OSError as err:
+        print(f"plot_sim: {err}: nothing written", file=sys.stderr)
+        return 6
     finally:
         for f in figs.values():
             plt.close(f)

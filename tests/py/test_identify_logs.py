@@ -2,6 +2,8 @@
 DBC through cantools), the simulated plant's records (scara_identify.simlog) and the refusals of
 scara-identify: a bad log gives a clear error naming what is missing and writes nothing."""
 import json
+import os
+import stat
 import subprocess
 import sys
 
@@ -172,3 +174,32 @@ def test_canlog_converter_writes_arrays_that_identify_reads(tmp_path, records):
     b = estimate.load_run(npz, task, estimate.Settings())
     np.testing.assert_array_equal(a.q, b.q)
     np.testing.assert_array_equal(a.U, b.U)
+
+
+def test_identify_writes_into_a_device_and_its_report_beside_it(tmp_path, records):
+    """The identified task, the report and its plots are one output set (scara_ref.fileio): a
+    device as the task file is written into, never renamed over (a private node as root)."""
+    rec, _ = records
+    log = write(tmp_path / "good.log", rec)
+    if os.geteuid() == 0:
+        null = tmp_path / "null"
+        os.mknod(null, 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+    else:
+        null = "/dev/null"
+    res = subprocess.run(IDENTIFY + [str(log), "--task", str(NOMINAL), "-o", str(null), "--report",
+                                     str(tmp_path / "rep" / "r")],
+                         capture_output=True, text=True, cwd=ROOT / "tools" / "identify")
+    assert res.returncode == 0, res.stderr
+    st = os.lstat(null)
+    assert stat.S_ISCHR(st.st_mode) and os.minor(st.st_rdev) == 3
+    assert sorted(p.name for p in (tmp_path / "rep").iterdir()) == ["r.json", "r_I.png", "r_U.png"]
+    assert json.loads((tmp_path / "rep" / "r.json").read_text())["format"] == "scara-identify/1"
+
+
+def test_simlog_refuses_an_unknown_log_format_before_simulating(tmp_path):
+    d = tmp_path
+    res = subprocess.run([sys.executable, "-m", "scara_identify", "simlog", str(NOMINAL), str(NOMINAL),
+                          str(d / "missing.vtab"), "-o", str(d / "run.txt"), "--seed", "1"],
+                         capture_output=True, text=True, cwd=ROOT / "tools" / "identify")
+    assert res.returncode == 1 and "unknown log format '.txt'" in res.stderr and "Traceback" not in res.stderr
+    assert sorted(p.name for p in d.iterdir()) == []

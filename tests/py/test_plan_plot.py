@@ -105,6 +105,51 @@ def test_plot_plan_writes_every_figure(planned, tmp_path):
         str(outdir / "plots" / n) for n in FIGURES)
 
 
+def test_plot_plan_writes_into_a_fifo_among_its_figures(planned, tmp_path):
+    """A special file among the outputs is written into, never renamed over (plot_plan writes
+    its figures as one set through scara_ref.fileio)."""
+    import os
+    import stat
+    import threading
+
+    outdir = tmp_path / "plan"
+    shutil.copytree(planned("thesis_spiral"), outdir)
+    (outdir / "plots").mkdir(exist_ok=True)
+    fifo = outdir / "plots" / "joints.png"
+    os.mkfifo(fifo)
+    got = {}
+    reader = threading.Thread(target=lambda: got.update(data=fifo.read_bytes()), daemon=True)
+    reader.start()
+    paths = plot_plan.plot_plan(outdir, TASKS / "thesis_spiral.json")
+    reader.join(timeout=120)
+    assert got["data"].startswith(b"\x89PNG") and stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    assert sorted(p.name for p in (outdir / "plots").iterdir()) == sorted(FIGURES) == sorted(p.name for p in paths)
+    assert all((outdir / "plots" / n).read_bytes().startswith(b"\x89PNG") for n in FIGURES if n != "joints.png")
+
+
+def test_plot_plan_figures_are_one_set_when_a_write_fails(drawn, tmp_path, monkeypatch):
+    """A failure while the figures are swapped in leaves the old ones, and no temporaries."""
+    import os
+
+    _, _, figs = drawn["thesis_spiral"]
+    for name in FIGURES:
+        (tmp_path / name).write_text("old")
+    real, calls = os.replace, []
+
+    def fail_fourth(src, dst):
+        calls.append(dst)
+        if len(calls) == 4:
+            raise OSError(28, "No space left on device")
+        return real(src, dst)
+
+    monkeypatch.setattr(os, "replace", fail_fourth)
+    with pytest.raises(OSError):
+        plot_plan.save_all({tmp_path / name: figs[name] for name in FIGURES})
+    monkeypatch.setattr(os, "replace", real)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(FIGURES)
+    assert all((tmp_path / name).read_text() == "old" for name in FIGURES)
+
+
 def test_plot_units_follow_the_joint_kind_on_a_2r_arm(drawn):
     _, _, figs = drawn["thesis_spiral"]
     labels = ylabels(figs["joints.png"]) + ylabels(figs["torques.png"])

@@ -112,6 +112,38 @@ def test_sim_plot_writes_every_figure(replays, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sim_error.png", "sim_joints.png", "sim_tip.png"]
 
 
+def test_sim_plot_writes_into_a_fifo_and_keeps_the_old_set_when_it_fails(replays, tmp_path):
+    """The three figures are one set (scara_ref.fileio): a FIFO among them is written into,
+    never renamed over; a set that cannot be written whole leaves the old files."""
+    import os
+    import stat
+    import threading
+
+    _, _, sim_dir, plan_dir, _ = replays["thesis_rrp"]
+    fifo = tmp_path / "sim_joints.png"
+    os.mkfifo(fifo)
+    got = {}
+    reader = threading.Thread(target=lambda: got.update(data=fifo.read_bytes()), daemon=True)
+    reader.start()
+    proc = subprocess.run([sys.executable, str(TOOLS / "plot_sim.py"), str(sim_dir), "-o", str(tmp_path)],
+                          capture_output=True, text=True, timeout=300)
+    reader.join(timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert got["data"][:8] == b"\x89PNG\r\n\x1a\n" and stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sim_error.png", "sim_joints.png", "sim_tip.png"]
+    # a folder where sim_error.png should go: nothing of the set is replaced
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "sim_tip.png").write_text("old")
+    (old / "sim_joints.png").write_text("old")
+    (old / "sim_error.png").mkdir()
+    proc = subprocess.run([sys.executable, str(TOOLS / "plot_sim.py"), str(sim_dir), "-o", str(old)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 6 and "is a directory: nothing written" in proc.stderr and "Traceback" not in proc.stderr
+    assert (old / "sim_tip.png").read_text() == "old" and (old / "sim_joints.png").read_text() == "old"
+    assert sorted(p.name for p in old.iterdir()) == ["sim_error.png", "sim_joints.png", "sim_tip.png"]
+
+
 @pytest.mark.parametrize("name", ["thesis_spiral", "thesis_rrp"])
 def test_sim_error_plot_draws_the_verdict_tolerance(replays, name):
     task, meta, sim_dir, plan_dir, _ = replays[name]

@@ -11,8 +11,9 @@ import numpy as np
 
 from . import estimate, excite, report, simlog
 from .regressor import Regressor
-from .taskio import read_doc, write_atomic, write_task
+from .taskio import read_doc, task_text, write_task
 
+from scara_ref import fileio
 from scara_ref.task import TaskError
 
 
@@ -68,12 +69,16 @@ def main_identify(argv=None):
     preds = report.predictions(diag["rows"], task, elec, mech, diag)
     prefix = a.report or str(Path(a.out).with_suffix("")) + "_report"
     try:
-        write_task(a.out, out_doc)
-        Path(prefix).parent.mkdir(parents=True, exist_ok=True)
-        write_atomic(prefix + ".json", report.report_json(rows, preds, a.logs, elec, mech, diag, settings, notes))
-        plots = [] if a.no_plots else report.plot(preds, a.logs, prefix)
+        files = [(a.out, task_text(out_doc)),
+                 (prefix + ".json", report.report_json(rows, preds, a.logs, elec, mech, diag, settings, notes))]
+        plots = {} if a.no_plots else report.plot(preds, a.logs, prefix)
+        fileio.write_set(files + list(plots.items()))  # the task, the report and its plots: one set
+    except TaskError as err:
+        return _err(prog, f"the identified task is not valid: {err}", 2)
+    except ValueError as err:
+        return _err(prog, str(err), 1)
     except OSError as err:
-        return _err(prog, f"{err.filename or a.out}: {err.strerror}", 6)
+        return _err(prog, f"{err.filename or a.out}: {err.strerror or err}", 6)
     print(report.table_text(rows))
     arm = elec.extra["armature"]
     print(f"mechanical: {mech.extra['rows']} rows x {len(mech.names)} parameters, cond {mech.extra['cond']:.3g}; "
@@ -164,6 +169,10 @@ def main_simlog(argv=None):
     a = ap.parse_args(argv)
     if not (a.cpr > 0 and a.sigma_u >= 0 and a.sigma_i >= 0 and a.settle >= 0):
         return _err(prog, "need --cpr > 0 and non-negative noise and settle", 1)
+    try:
+        simlog.log_format(a.out)  # before the simulation, not after
+    except ValueError as err:
+        return _err(prog, str(err), 1)
     try:
         k = simlog.simulate_log(a.arm, a.excite, a.table, a.out, a.seed, a.cpr, a.sigma_u, a.sigma_i,
                                 a.settle, a.sim_dir, closed_loop=not a.open_loop)

@@ -24,6 +24,7 @@ import numpy as np
 from . import _paths
 from .regressor import Regressor
 from .taskio import read_doc, write_task
+from scara_ref.fileio import write_file
 from scara_ref.model import KinematicsError, Model
 from scara_ref.task import load_task
 
@@ -191,6 +192,6 @@ def generate(nominal_path, outdir, runs=3, candidates=8, points=8, seed=0, headr
             write_task(outdir / f"excite_{k}.json", p["doc"])
             summary["runs"].append({"task": f"excite_{k}.json", "plan": f"excite_{k}",
                                     "candidate": p["candidate"], "tf": p["tf"], "cond": p["cond"]})
-    (outdir / "excite.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_file(outdir / "excite.json", json.dumps(summary, indent=2) + "\n")
     log(f"chosen: {[p['candidate'] for p in chosen]}, stacked cond {summary['cond_stacked']:.3g}")
     return summary

@@ -84,13 +84,16 @@ def table_text(rows):
 
 
 def plot(preds, files, prefix):
-    """prefix_U.png and prefix_I.png: measured (grey) and predicted per run and joint."""
+    """{prefix_U.png: PNG bytes, prefix_I.png: ...}: measured (grey) and predicted voltage and
+    current per run and joint, rendered in memory (the caller writes them with the rest)."""
+    import io
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    written = []
+    written = {}
     for key, unit in (("U", "V"), ("I", "A")):
         n = preds[0][key].shape[1]
         fig, axes = plt.subplots(len(preds), n, figsize=(5 * n, 2.4 * len(preds)), squeeze=False)
@@ -106,10 +109,10 @@ def plot(preds, files, prefix):
                 ax.tick_params(labelsize=7)
         axes[0][0].legend(fontsize=7)
         fig.tight_layout()
-        path = f"{prefix}_{key}.png"
-        fig.savefig(path, dpi=90)
+        buf = io.BytesIO()
+        fig.savefig(buf, dpi=90, format="png")
         plt.close(fig)
-        written.append(path)
+        written[f"{prefix}_{key}.png"] = buf.getvalue()
     return written
 
 

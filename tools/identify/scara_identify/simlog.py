@@ -11,14 +11,17 @@ drawn from numpy's default_rng(seed).
 """
 import copy
 import csv
+import os
 import subprocess
 import tempfile
 from pathlib import Path
 
+import can
 import numpy as np
 
 from . import _paths
 from .taskio import base_params_doc, read_doc, write_task
+from scara_ref.fileio import write_file
 
 import scara_canlog  # noqa: E402  (tools/can, via _paths)
 
@@ -133,5 +136,32 @@ def simulate_log(true_path, excite_path, table_path, out_log, seed, cpr=CPR, sig
         _, task = read_doc(task_file)
         sim = run_sim(task_file, table_path, keep_sim or Path(d) / "sim", settle, closed_loop)
     t, counts, volts, amps = sim_to_records(sim, task, seed, cpr, sigma_u, sigma_i)
-    scara_canlog.write_log(out_log, scara_canlog.encode_run(t, counts, volts, amps))
+    write_log(out_log, scara_canlog.encode_run(t, counts, volts, amps))
     return len(t)
+
+
+LOG_SUFFIXES = (".log", ".asc", ".blf")  # python-can's candump, Vector ASC and BLF writers
+
+
+def log_format(path):
+    """The log format python-can writes for path: its suffix; a special file (/dev/null, a FIFO)
+    without one of them gets candump .log. ValueError for a regular file with another suffix."""
+    path = Path(path)
+    if path.suffix in LOG_SUFFIXES:
+        return path.suffix
+    if path.exists() and not Path(os.path.realpath(path)).is_file():
+        return ".log"
+    raise ValueError(f"{path}: unknown log format {path.suffix!r}: name it .log (candump), .asc or .blf")
+
+
+def write_log(path, messages):
+    """Write messages as a drive log, whole or not at all (scara_ref.fileio: a special file is
+    written into): python-can's writer for the format (log_format) renders them in a private
+    temporary folder first."""
+    suffix = log_format(path)
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d) / f"run{suffix}"
+        with can.Logger(str(tmp)) as writer:
+            for m in messages:
+                writer.on_message_received(m)
+        write_file(path, tmp.read_bytes())

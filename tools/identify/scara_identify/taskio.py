@@ -1,10 +1,11 @@
-"""Task files as JSON documents: read (validated by scara_ref.task), edit, write atomically."""
+"""Task files as JSON documents: read (validated by scara_ref.task), edit, write whole or not at
+all (scara_ref.fileio)."""
 import copy
 import json
-import os
 import tempfile
 from pathlib import Path
 
+from scara_ref.fileio import write_file
 from scara_ref.task import load_task
 
 
@@ -29,33 +30,17 @@ def base_params_doc(doc, task):
     return doc
 
 
-def write_atomic(path, text):
-    """Write text whole or not at all: a temporary file beside the target, renamed over it; a
-    special file (FIFO, /dev/null) is written into instead."""
-    path = Path(path)
-    if path.exists() and not path.is_file():
-        with open(path, "w", encoding="utf-8") as f:
-            f.write(text)
-        return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # as open() would create it, not mkstemp's 0600
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
-def write_task(path, doc):
-    """Write a task document after checking it with the reference reader (same rules as C)."""
+def task_text(doc):
+    """The task document as the file's text, after checking it with the reference reader (same
+    rules as C); raises TaskError naming the field."""
     text = json.dumps(doc, indent=2) + "\n"
     with tempfile.TemporaryDirectory() as d:
         probe = Path(d) / "task.json"
         probe.write_text(text, encoding="utf-8")
         load_task(probe)
-    write_atomic(path, text)
+    return text
+
+
+def write_task(path, doc):
+    """Write a task document after checking it (task_text), whole or not at all."""
+    write_file(path, task_text(doc))
