@@ -340,6 +340,8 @@ bench: deps
 	@$(PY) tools/bench/bench_can.py
 	@echo "== closed loop: open vs closed loop under model errors (thesis_spiral, thesis_rrp)"
 	@$(PY) tools/bench/bench_loop.py
+	@echo "== identification on simulated true arms (thesis_spiral 3 draws, thesis_rrp 1; closed-loop comparison)"
+	@$(PY) tools/bench/bench_identify.py
 	@echo "== batches on Dask: CLI vs Python vs Dask per task, 1 vs 2 workers (tools/scara_mtp)"
 	@$(PY) tools/bench/bench_batch.py
 

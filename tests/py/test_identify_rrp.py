@@ -7,7 +7,7 @@ gravity axis's mass m3 and rotor inertia Ia3, which the tick-mean current depend
 must be right or reported too.
 
 One true arm (seed 1, every parameter off by up to +-30 %), the exciting motions (seed 0) played
-in closed loop and logged as the drives log; then the same arm with joint 3's L/R at a fiftieth
+in closed loop and logged as the drives log; then the same arm with joint 3's L/R at a two-hundredth
 of the tick, whose L no log can show. Figures to build/test-logs/identify_rrp.txt. About 60 s."""
 import json
 import sys
@@ -26,7 +26,7 @@ BOUND = {"inertial": 0.01, "friction": 0.05, "motor": 0.02}
 # noise); 10 % is three of them. (The fixed-point estimator of before gave +302 %.)
 L3_BOUND = 0.10
 SIGMAS = 5  # an identified estimate further than this from the truth would be a hidden bias
-TINY_TAU = 1e-3 / 50  # s: joint 3's L/R on the second arm, a fiftieth of the tick
+TINY_TAU = 1e-3 / 200  # s: joint 3's L/R on the second arm, a two-hundredth of the tick
 
 
 def params(report):
@@ -39,7 +39,7 @@ def rrp(tmp_path_factory):
     lines = []
     res = validate.run(NOMINAL, work, (SEED,), log=lines.append, closed_draws=set())
     draw = res["draws"][0]
-    # the same arm, joint 3's inductance a fiftieth of a tick's worth
+    # the same arm, joint 3's L/R a two-hundredth of the tick
     d = work / f"draw{SEED}"
     doc = json.loads((d / "true.json").read_text())
     doc["motors"][2]["L"] = doc["motors"][2]["R"] * TINY_TAU

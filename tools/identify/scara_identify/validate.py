@@ -20,8 +20,10 @@ Prints one or two lines per draw.
     python -m scara_identify validate tools/tasks/thesis_spiral.json --draws 1,2,3 [-o DIR]
 """
 import argparse
+import contextlib
 import copy
 import csv
+import io
 import json
 import subprocess
 import sys
@@ -126,6 +128,19 @@ def loop_use(sim_dir, plan_dir, task):
     }
 
 
+def tick_dither(sim_dir):
+    """The largest over the joints of the rms change of the applied voltage from one tick to
+    the next during the table (sim.csv rows of phase 0, one per tick without --plan): what the
+    loop's response to the encoder's quantisation adds to a smooth feed-forward."""
+    with open(Path(sim_dir) / "sim.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    col = {h: i for i, h in enumerate(rows[0])}
+    body = np.array(rows[1:], dtype=float)
+    body = body[body[:, col["phase"]] == 0]
+    n = sum(1 for h in col if h.startswith("U"))
+    return float(max(np.sqrt(np.mean(np.diff(body[:, col[f"U{j + 1}"]]) ** 2)) for j in range(n)))
+
+
 def group_of(name):
     base = name.rstrip("0123456789")
     if name in INERTIAL:
@@ -147,15 +162,16 @@ def with_headroom(task_path, out_path, u, i):
 
 
 def run(nominal, workdir, draws, excite_seed=0, candidates=8, log=print, closed_draws=None,
-        reduced=None, log_loop="closed"):
+        reduced=None, log_loop="closed", excite_loop_hz=excite.EXCITE_LOOP_HZ):
     """Returns {"excite": summary, "draws": [per-draw dict]}; every file stays in workdir.
     closed_draws: the seeds whose closed-loop comparison is run (None: every draw);
     reduced: (u, i) headroom of the last replan (None: headroom_from_use of the replanned
     table's closed-loop run); log_loop: how the excitation runs play for the logs, "closed"
-    or "open"."""
+    or "open"; excite_loop_hz: the excitation tables' loop crossover."""
     workdir = Path(workdir)
     ex = workdir / "excite"
-    summary = excite.generate(nominal, ex, 3, candidates, 8, excite_seed, log=lambda m: None)
+    summary = excite.generate(nominal, ex, 3, candidates, 8, excite_seed, log=lambda m: None,
+                              loop_bandwidth=excite_loop_hz)
     _plan(nominal, workdir / "nominal_plan")
     out = {"excite": summary, "draws": [], "log_loop": log_loop}
     for seed in draws:
@@ -163,15 +179,17 @@ def run(nominal, workdir, draws, excite_seed=0, candidates=8, log=print, closed_
         d.mkdir(parents=True, exist_ok=True)
         true = d / "true.json"
         assert cli.main_truth([str(nominal), "--seed", str(seed), "-o", str(true)]) == 0
-        logs, excite_mm = [], []
+        logs, excite_mm, excite_du = [], [], []
         for k, r in enumerate(summary["runs"], start=1):
             logs.append(d / f"run{k}.log")
             simlog.simulate_log(true, ex / r["task"], ex / r["plan"] / "table.vtab", logs[-1], 1000 * seed + k,
                                 keep_sim=d / f"excite_sim{k}", closed_loop=log_loop == "closed")
             excite_mm.append(json.loads((d / f"excite_sim{k}" / "sim.json").read_text())["path_distance"]["max_m"] * 1e3)
+            excite_du.append(tick_dither(d / f"excite_sim{k}"))
         ident = d / "identified.json"
-        code = cli.main_identify([str(p) for p in logs] + ["--task", str(nominal), "-o", str(ident),
-                                                           "--truth", str(true)])
+        with contextlib.redirect_stdout(io.StringIO()):  # its table is in the report (identified_report.json)
+            code = cli.main_identify([str(p) for p in logs] + ["--task", str(nominal), "-o", str(ident),
+                                                               "--truth", str(true)])
         if code != 0:
             raise RuntimeError(f"scara-identify failed ({code})")
         rep = json.loads((d / "identified_report.json").read_text())
@@ -185,7 +203,7 @@ def run(nominal, workdir, draws, excite_seed=0, candidates=8, log=print, closed_
                 if abs(p["error"]) > abs(worst.get(g, (None, 0))[1]):
                     worst[g] = (p["name"], p["error"])
         res = {
-            "seed": seed, "report": rep, "worst": worst, "excite_path_mm": excite_mm,
+            "seed": seed, "report": rep, "worst": worst, "excite_path_mm": excite_mm, "excite_du_rms": excite_du,
             "identified_max_mm": replanned["path_distance"]["max_m"] * 1e3,
             "nominal_max_mm": nominal_sim["path_distance"]["max_m"] * 1e3,
             "tf_identified": tf_identified,
@@ -218,7 +236,8 @@ def lines(r, log_loop="closed", excite_hz=None):
     cell = lambda g: f"{w[g][0]} {w[g][1] * 100:+.3f}%" if g in w else "-"  # noqa: E731
     how = f"closed loop, {excite_hz:g} Hz" if log_loop == "closed" and excite_hz else log_loop + " loop"
     out = [(f"draw {r['seed']}: worst inertial {cell('inertial')}, friction {cell('friction')}, "
-            f"motor {cell('motor')} (logs {how}: excitation within {max(r['excite_path_mm']):.3f} mm of its path); "
+            f"motor {cell('motor')} (logs {how}: excitation within {max(r['excite_path_mm']):.3f} mm of its path, "
+            f"voltage change per tick {max(r['excite_du_rms']):.3f} V rms); "
             f"open loop on the true arm: replanned {r['identified_max_mm']:.3f} mm, "
             f"nominal {r['nominal_max_mm']:.1f} mm from the path")]
     if "closed" in r:
@@ -248,6 +267,8 @@ def main(argv=None):
     ap.add_argument("--excite-seed", type=int, default=0)
     ap.add_argument("--log-loop", choices=("closed", "open"), default="closed",
                     help="how the excitation runs play for the logs (closed: through the drive cores)")
+    ap.add_argument("--excite-loop-hz", type=float, default=excite.EXCITE_LOOP_HZ,
+                    help="the excitation tables' loop crossover, Hz (10)")
     ap.add_argument("--no-closed-loop", action="store_true", help="skip the closed-loop comparison")
     ap.add_argument("--headroom", help="U,I: the lower headroom the identified task is replanned with "
                     "(default: 1.5 x what the loop used on the replanned table)")
@@ -262,7 +283,8 @@ def main(argv=None):
         print("scara_identify validate: --draws is a list of integers, --headroom two numbers in [0, 0.5)",
               file=sys.stderr)
         return 1
-    kw = dict(closed_draws=set() if a.no_closed_loop else None, reduced=reduced, log_loop=a.log_loop)
+    kw = dict(closed_draws=set() if a.no_closed_loop else None, reduced=reduced, log_loop=a.log_loop,
+              excite_loop_hz=a.excite_loop_hz)
     if a.out:
         res = run(a.task, a.out, draws, a.excite_seed, **kw)
     else:
