@@ -8,13 +8,13 @@ open loop on the true arm, stays on the path.
 Bounds are the issue's: inertial parameters within 1 %, friction within 5 %, R and Kt within
 2 %, the replanned table within 0.5 mm of the path while the nominal table is >= 10 mm off.
 
-Closed loop (issue 11's "the closed-loop table's headroom use falls accordingly", draw 1 only,
-to keep make test short; make bench runs every draw): on the true arm the loop's correction of
+Closed loop (issue 11's "the closed-loop table's headroom use falls accordingly", on the same
+three draws): on the true arm the loop's correction of
 the nominal table's model error takes the whole voltage headroom, the replanned table's a few
 per cent of it; replanned with the headroom the loop was seen to use, the table is faster and
 the closed loop stays within U_max and I_max.
 
-The figures go to build/test-logs/identify_truth.txt. About 90 s."""
+The figures go to build/test-logs/identify_truth.txt. About 60 s on a quiet machine."""
 import json
 import sys
 
@@ -28,7 +28,6 @@ from scara_identify import validate  # noqa: E402
 NOMINAL = ROOT / "tools" / "tasks" / "thesis_spiral.json"
 BOUND = {"inertial": 0.01, "friction": 0.05, "motor": 0.02}
 DRAWS = (1, 2, 3)
-CLOSED = 1  # the draw whose closed-loop comparison runs here
 # scara-sim's peaks are judged as the planner judges its own: within 0.1 % of a limit is on it
 LIMIT_TOL = 1e-3
 
@@ -36,7 +35,7 @@ LIMIT_TOL = 1e-3
 @pytest.fixture(scope="module")
 def loop(tmp_path_factory):
     lines = []
-    res = validate.run(NOMINAL, tmp_path_factory.mktemp("truth"), DRAWS, log=lines.append, closed_draws={CLOSED})
+    res = validate.run(NOMINAL, tmp_path_factory.mktemp("truth"), DRAWS, log=lines.append, closed_draws=None)
     REPORTS.mkdir(parents=True, exist_ok=True)
     (REPORTS / "identify_truth.txt").write_text("\n".join(lines) + "\n")
     return {r["seed"]: r for r in res["draws"]}
@@ -82,21 +81,24 @@ def test_identify_estimates_are_within_a_few_standard_deviations(loop):
                 assert abs(p["value"] - p["true"]) <= 5 * p["std"] + 1e-12, (r["seed"], p)
 
 
-def test_identify_closed_loop_correction_of_the_model_error_falls_with_the_identified_model(loop):
+@pytest.mark.parametrize("seed", DRAWS)
+def test_identify_closed_loop_correction_of_the_model_error_falls_with_the_identified_model(loop, seed):
     """The loop's correction below 10 Hz (the model error's share; the encoder's quantisation
     dither above it is the same for any model): the nominal table on the true arm takes at
-    least half of the voltage headroom (measured 101 %), the replanned table under a tenth of
-    what the nominal one takes (measured 1.4 %), and stays on the path closed loop as the
-    nominal model does on the nominal arm (README: 0.0017 mm; 0.01 mm bound)."""
-    c = loop[CLOSED]["closed"]
+    least half of the voltage headroom (measured 101 / 187 / 143 %), the replanned table under
+    a tenth of what the nominal one takes (measured 1.4 / 0.7 / 4.2 %), and stays on the path
+    closed loop as the nominal model does on the nominal arm (README: 0.0017 mm; 0.01 mm
+    bound)."""
+    c = loop[seed]["closed"]
     assert c["nominal"]["du_low_share"] >= 0.5
     assert c["identified"]["du_low_share"] <= 0.1 * c["nominal"]["du_low_share"]
     assert c["identified"]["du_share"] < c["nominal"]["du_share"]
     assert c["identified"]["path_mm"] <= 0.01 and c["identified"]["drives_ok"]
 
 
-def test_identify_replan_with_the_headroom_the_loop_used_is_faster_and_within_the_limits(loop):
-    c = loop[CLOSED]["closed"]
+@pytest.mark.parametrize("seed", DRAWS)
+def test_identify_replan_with_the_headroom_the_loop_used_is_faster_and_within_the_limits(loop, seed):
+    c = loop[seed]["closed"]
     lo, ident = c["low_headroom"], c["identified"]
     assert lo["headroom"][0] <= ident["headroom"][0] and lo["headroom"][1] < ident["headroom"][1]
     assert lo["tf"] < ident["tf"]
