@@ -134,6 +134,31 @@ def test_identify_refuses_lost_records(tmp_path, records):
     assert not out.exists()
 
 
+def test_identify_refuses_a_pause_in_the_timestamps_with_the_sequence_intact(tmp_path, records):
+    """A drive that stops logging for 20 ms and resumes with the next LogSeq (no record counted
+    as lost): the gap is in the timestamps alone, and it is refused as records lost."""
+    (t, counts, volts, amps), _ = records
+    paused = t.copy()
+    paused[2000:] += 0.020
+    res, out = run_identify(tmp_path, write(tmp_path / "pause.log", (paused, counts, volts, amps)))
+    assert res.returncode == 2, res.stderr
+    assert "node 1: records lost after record 1999" in res.stderr and "gap 21.000 ms" in res.stderr
+    assert "pause.log" in res.stderr and not out.exists()
+
+
+def test_identify_refuses_a_gap_in_arrays(tmp_path, records):
+    """The same pause in .npz arrays (no LogSeq there: the timestamps are all there is)."""
+    (t, counts, volts, amps), _ = records
+    t = t.copy()
+    t[2000:] += 0.020
+    npz = tmp_path / "gap.npz"
+    np.savez(npz, t=t, counts=counts, volts=volts, amps=amps, period=0.001)
+    res, out = run_identify(tmp_path, npz)
+    assert res.returncode == 2
+    assert "gap.npz: records missing between t = " in res.stderr and "a gap cannot be differentiated" in res.stderr
+    assert not out.exists()
+
+
 def test_identify_refuses_a_log_without_a_joint(tmp_path, records):
     rec, _ = records
     log = write(tmp_path / "one.log", rec, keep=lambda m: m.arbitration_id == 0x381)
