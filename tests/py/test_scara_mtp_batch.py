@@ -296,7 +296,10 @@ def rebuilt_libscara(tmp_path_factory):
     with the libraries the real one needs. Put first on LD_LIBRARY_PATH, it is the library
     a new process's extension loads (LD_LIBRARY_PATH comes before the extension's RUNPATH)."""
     d = tmp_path_factory.mktemp("rebuilt")
-    objs = [o for o in sorted((BUILD / "obj" / "host" / "lib").rglob("*.o")) if o.name != "scara_version.o"]
+    # the objects of today's sources only: build/ may keep one of a source since removed (e.g.
+    # lib/plan/scara_plan.o from before the planner's split), which would define symbols twice
+    objs = [o for o in sorted((BUILD / "obj" / "host" / "lib").rglob("*.o")) if o.name != "scara_version.o"
+            and (ROOT / o.relative_to(BUILD / "obj" / "host").with_suffix(".c")).exists()]
     version_o = d / "scara_version.o"
     cc = subprocess.run(["gcc", "-std=c11", "-O2", "-fPIC", f"-DSCARA_BUILD_ID=\"{VARIANT_ID}\"", "-I",
                          str(ROOT / "lib" / "core"), "-c", str(ROOT / "lib" / "core" / "scara_version.c"), "-o",
