@@ -178,9 +178,11 @@ def test_a_cell_planned_from_its_files_is_done_for_the_cell_itself(mixed):
 
 
 def _results(out):
-    """folder -> (inode, mtime, status) of each result.json: a rewritten result shows."""
+    """folder -> (inode, mtime, status) of each task folder's result.json: a rewritten result
+    shows. pathlib's "*" also matches the hidden staging folders (.NAME.*.tmp) of a set being
+    written, which are not results: a kill leaves one per worker, and the re-run removes them."""
     return {p.parent.name: (p.stat().st_ino, p.stat().st_mtime_ns, json.loads(p.read_text())["status"])
-            for p in out.glob("*/result.json")}
+            for p in out.glob("*/result.json") if not p.parent.name.startswith(".")}
 
 
 def test_interrupted_batch_resumes_without_redoing_or_losing_tasks(cell_files, tmp_path):
