@@ -233,6 +233,12 @@ static void corrupt_run(uint8_t kind, uint8_t p)
     const uint32_t commit = kind % 8u == 4u ? blob_crc ^ (1u + p) : scara_crc32c(0, bad, len);
     errs_seen = 0u;
     const uint32_t table_before = drv.table_crc;
+    /* the BEGIN repeats the upload in progress when that one has this session's id, length and
+     * joint (the fuzzer opens such uploads with its own frames): the drive then keeps the
+     * segments it has, and a corrupt segment that disagrees with one of them is refused as a
+     * conflicting duplicate before the defect itself is seen; either way nothing is loaded */
+    const bool repeat = before == SCARA_DRV_LOADING && drv.sid == (uint8_t)(sid % 250u + 1u) &&
+                        drv.total_len == len && drv.cfg.joint == joint;
     upload(bad, len, joint, commit, 200u);
     const scara_drive_state_t after = scara_drive_state(&drv);
     if (kind % 8u == 6u && before == SCARA_DRV_LOADING) {
@@ -250,7 +256,8 @@ static void corrupt_run(uint8_t kind, uint8_t p)
     }
     if (accepts_begin && (clk & 7u) != 0u) {
         /* (when p_send refuses, the ERR waits in the TX queue) */
-        check((errs_seen & (1u << want)) != 0u);
+        check((errs_seen & (1u << want)) != 0u ||
+              (repeat && (errs_seen & (1u << SCARA_ERR_CONFLICTING_DUP)) != 0u));
     }
 }
 
