@@ -74,23 +74,35 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
      * grid is too), t accumulated by the trapezoid rule on dt = dxi / w, and each point's share
      * of the RMS weighted by its dt / tf */
     double t = 0.0, w_prev = 1.0;
+    double *xis = prof->phase ? malloc(sizeof(double) * (n + 1)) : NULL;
+    if (prof->phase && xis == NULL)
+    {
+        return INFINITY;
+    }
+    if (prof->phase)
+    {
+        plan_grid_xi(prof->n_coef, prof->degree, prof->knots, n, xis);
+    }
     for (unsigned m = 0; m <= n; ++m)
     {
-        double share = 1.0 / n; /* of [0, tf] */
+        double share = 1.0 / n; /* of [0, tf], before the trapezoid's half at the ends */
         scara_plan_point_t pt;
         if (prof->phase)
         {
-            double xi = (double)m / n, pv[4], w[3];
+            const double xi = xis[m];
+            const double dxi = 0.5 * ((m < n ? xis[m + 1] : xi) - (m > 0 ? xis[m - 1] : xi)) * (m == 0 || m == n ? 2.0 : 1.0);
+            double pv[4], w[3];
             plan_p7(xi, pv);
             plan_profile_w(prof, xi, w);
             plan_phase_x(prof->gamma_f, pv, w[0], w[1], w[2], pt.x, NULL);
-            t = m == 0 ? 0.0 : t + 0.5 * (1.0 / w[0] + 1.0 / w_prev) / n;
+            t = m == 0 ? 0.0 : t + 0.5 * (1.0 / w[0] + 1.0 / w_prev) * (xi - xis[m - 1]);
             w_prev = w[0];
-            share = 1.0 / (w[0] * n * prof->tf);
+            share = dxi / (w[0] * prof->tf);
             scara_real_t gamma = pt.x[0] < 0 ? 0 : (pt.x[0] > pb->gamma_f ? pb->gamma_f : pt.x[0]);
             scara_proj_point_t pp;
             if (scara_proj_points(&pb->jpath, &gamma, 1, &pp, NULL) != SCARA_OK)
             {
+                free(xis);
                 return INFINITY;
             }
             scara_proj_eval(&pb->pm, &pp, pt.x[1], pt.x[2], pt.x[3], &pt.sample, NULL);
@@ -100,6 +112,7 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             t = prof->tf * m / n;
             if (scara_plan_point(pr, &pb->jpath, prof, t, &pt) != SCARA_OK)
             {
+                free(xis);
                 return INFINITY;
             }
         }
@@ -154,6 +167,7 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             }
         }
     }
+    free(xis);
     for (unsigned k = 0; record && k < SCARA_LIM_COUNT; ++k)
     {
         for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
@@ -201,7 +215,7 @@ scara_status_t scara_plan_table(const scara_plan_problem_t *pr, const scara_jpat
         for (unsigned i = 0; i <= sub; ++i)
         {
             scara_plan_point_t pt;
-            scara_status_t st = scara_plan_point(pr, jpath, profile, (k + (double)i / sub) * period, &pt);
+            scara_status_t st = scara_plan_point(pr, jpath, profile, (k + (double)i / sub) * period - plan_knob("PHI", 0.0), &pt);
             if (st != SCARA_OK)
             {
                 return st;
@@ -236,7 +250,7 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
     const scara_plan_problem_t *pr = pb->pr;
     const unsigned n = pr->robot.n_joints;
     const double dt = pr->settings.table_dt;
-    const uint32_t ns = (uint32_t)ceil(prof->tf / dt - 1e-9);
+    const uint32_t ns = (uint32_t)ceil((prof->tf + plan_knob("PHI", 0.0)) / dt - 1e-9);
     double worst = -INFINITY;
     for (unsigned j = 0; j < n; ++j)
     {
@@ -257,7 +271,7 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
     for (uint32_t k = 0; k <= ns + 1; ++k)
     {
         scara_plan_point_t pt;
-        if (scara_plan_point(pr, &pb->jpath, prof, k * dt, &pt) != SCARA_OK)
+        if (scara_plan_point(pr, &pb->jpath, prof, k * dt - plan_knob("PHI", 0.0), &pt) != SCARA_OK)
         {
             free(volts);
             free(emf);
@@ -291,6 +305,12 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
             const double i1 = ip1 + (i0 - ip0) * decay;
             const double rate1 = -slope / m->r - a * (i0 - ip0) * decay;
             const double rate = fmax(fabs(rate0), fabs(rate1));
+            if (plan_knob("HDUMP", 0) != 0 && j == 0 && (k * dt > prof->tf - 0.02 || k * dt < 0.01))
+            {
+                scara_plan_point_t p0;
+                (void)scara_plan_point(pr, &pb->jpath, prof, k * dt, &p0);
+                fprintf(stderr, "HD t %.4f u %.3f U(t) %.3f dI(t) %.1f rate0 %.1f rate1 %.1f i0-I %.4f\n", k * dt, u, p0.sample.u[j], p0.sample.di[j], rate0, rate1, i0 - p0.sample.i[j]);
+            }
             if (hits != NULL && rate > b && hits->n < PLAN_MAX_HOLD_HITS)
             {
                 hits->t[hits->n] = k * dt;
@@ -337,8 +357,8 @@ void plan_apply_caps(plan_t *pb)
         {
             continue;
         }
-        const unsigned m0 = (unsigned)floor(pb->caps[c].xi0 * pb->grid), m1 = (unsigned)ceil(pb->caps[c].xi1 * pb->grid);
-        for (unsigned m = m0; m <= m1 && m < pb->n_pts; ++m)
+        const unsigned m0 = plan_grid_index(pb, pb->caps[c].xi0), m1 = plan_grid_index(pb, pb->caps[c].xi1);
+        for (unsigned m = m0 > 0 ? m0 - 1 : 0; m <= m1 && m < pb->n_pts; ++m)
         {
             loc[m] = fmin(loc[m], pb->caps[c].factor);
         }
@@ -348,47 +368,33 @@ void plan_apply_caps(plan_t *pb)
 void plan_cap_di(plan_t *pb, const double *x, const plan_hold_hits_t *hits, double dt)
 {
     const double tol = pb->opts->tolerance;
-    (void)plan_grid_violation(pb, x); /* dI at every grid point */
-    /* time at every grid point: trapezoid on dt = dxi / w */
-    double *t = malloc(sizeof(double) * pb->n_pts);
-    if (t == NULL)
-    {
-        return;
-    }
-    plan_set_coef(pb, x);
-    const double tscale = x[pb->n_free] * pb->t_scale;
-    double w_prev = 0.0;
-    for (unsigned m = 0; m < pb->n_pts; ++m)
-    {
-        double w[3];
-        plan_phase_w(pb, m, w, NULL);
-        t[m] = m == 0 ? 0.0 : t[m - 1] + 0.5 * (tscale / w[0] + tscale / w_prev) / pb->grid;
-        w_prev = w[0];
-    }
+    (void)plan_grid_violation(pb, x); /* the held rates and times at every grid point */
     for (unsigned h = 0; h < hits->n && pb->n_caps < PLAN_MAX_CAPS; ++h)
     {
-        /* the held rate follows the smooth dI around the boundary (within a period or so): cap
-         * dI there, flat, below its present peak by the excess and a quarter more; the cap is
+        /* the grid's held rate near the boundary (within a period or so) missed the table's by
+         * the excess: cap it there, flat, below its present peak by that excess; the cap is
          * kept in xi, so that every grid sees it */
         const unsigned j = hits->joint[h];
+        if (pb->hold_a[j] == NULL)
+        {
+            continue;
+        }
         const double b = plan_bound(pb, SCARA_LIM_DI, j);
         double peak = 0.0, xi0 = 2.0, xi1 = -1.0;
         for (unsigned m = 0; m < pb->n_pts; ++m)
         {
-            if (fabs(t[m] - hits->t[h]) <= 1.5 * dt)
+            if (fabs(pb->tm[m] - hits->t[h]) <= 1.5 * dt)
             {
-                peak = fmax(peak, fabs(pb->smp[m].di[j]) / plan_point_bound(pb, SCARA_LIM_DI, j, m) *
-                                      plan_point_bound(pb, SCARA_LIM_DI, j, m) / b);
-                xi0 = fmin(xi0, (double)m / pb->grid);
-                xi1 = fmax(xi1, (double)m / pb->grid);
+                peak = fmax(peak, fmax(fabs(pb->hold_a[j][m]), fabs(pb->hold_b[j][m])) / b);
+                xi0 = fmin(xi0, pb->xi[m]);
+                xi1 = fmax(xi1, pb->xi[m]);
             }
         }
         if (!(xi1 >= xi0))
         {
             continue;
         }
-        pb->caps[pb->n_caps++] = (plan_cap_t){j, xi0, xi1, fmax(0.2, peak / (1.0 + 1.25 * hits->excess[h] + 0.5 * tol))};
+        pb->caps[pb->n_caps++] = (plan_cap_t){j, xi0, xi1, fmax(0.2, fmin(peak, 1.0) / (1.0 + hits->excess[h] + 0.5 * tol))};
     }
-    free(t);
     plan_apply_caps(pb);
 }

@@ -73,10 +73,18 @@ const scara_real_t *plan_limit_grad(const scara_sample_grad_t *g, scara_limit_ki
 
 /* ---- the problem (plan_problem.c) ---- */
 
+/* A constrained quantity of one joint: a limit kind, or (hold set, kind SCARA_LIM_DI) the current
+ * rate as a drive playing the table at table_dt makes it: the voltage is held over each period
+ * at its mean, so where a period starts at t the rate is dI(t) + (mean of U over [t, t + T] -
+ * U(t)) / L, and where one ends at t, the same with [t - T, t] (the current follows the plan
+ * at the period boundaries to first order). The phase form bounds both at every grid point (a
+ * boundary may fall anywhere), U linear in time between the points; the held-table check then
+ * judges the table itself. */
 typedef struct
 {
     scara_limit_kind_t kind;
     unsigned joint;
+    int hold;
 } plan_group_t;
 
 /* dI's bound times factor on [xi0, xi1] (where the held table needs a lower smooth dI). */
@@ -87,7 +95,7 @@ typedef struct
     double xi0, xi1, factor;
 } plan_cap_t; /* |v| <= bound for one limit of one joint */
 
-#define PLAN_MAX_GROUPS (SCARA_LIM_COUNT * SCARA_MAX_JOINTS)
+#define PLAN_MAX_GROUPS ((SCARA_LIM_COUNT + 1) * SCARA_MAX_JOINTS)
 
 typedef struct
 {
@@ -108,10 +116,14 @@ typedef struct
     double gamma_f, t_scale;
     double z_fixed;  /* phase: z during an SLSQP run, which sees the coefficients only */
     double *x_full;  /* phase: the run's point with z appended (n_free + 1) */
+    double x_scale[SCARA_PLAN_MAX_COEF]; /* phase: SLSQP sees coefficient i divided by this */
     double *g_full;  /* phase: gradients with the z column, m x (n_free + 1) */
     double f_scale;  /* phase: SLSQP's objective is tf * f_scale (PLAN_F_SCALE at a run's start) */
-    /* grid: points s_m = m / grid, m = 0..grid, and their basis */
+    /* grid: points xi[m], m = 0..grid (phase form: the same number in every knot interval, evenly
+     * spaced within it; time form: m / grid), and their basis */
     unsigned grid, n_pts;
+    double *xi;
+    unsigned knot_gen; /* bumped whenever the knots move (the projected tables follow the grid) */
     unsigned *span;
     double *ders;   /* n_pts x PLAN_ORDERS x (p + 1) */
     double *weight; /* trapezoid weights for the RMS integral, sum 1 */
@@ -125,10 +137,17 @@ typedef struct
     scara_proj_point_t *proj;
     struct
     {
-        unsigned grid;
+        unsigned grid, knot_gen;
         scara_proj_point_t *pts;
     } proj_cache[2];
     /* per-point results of the last evaluation */
+    double *tm;                      /* time at each point (trapezoid on dt = tf dxi / w), s */
+    double *seg;                     /* tm[m + 1] - tm[m], s */
+    unsigned char *hold_on;          /* the held rate applies at m (near the start: only at the
+                                      * points nearest to the table's boundaries k table_dt) */
+    double *hold_a[SCARA_MAX_JOINTS];   /* held-rate groups: the rate with a period starting at m, A/s */
+    double *hold_b[SCARA_MAX_JOINTS];   /* ... and with a period ending at m */
+    double hold_il[SCARA_MAX_JOINTS];   /* 1 / L */
     scara_sample_t *smp;
     scara_sample_grad_t *grad;
     double (*xs)[4];
@@ -145,7 +164,7 @@ typedef struct
     /* screening: the (group, block) pairs given to SLSQP, those within reach of their limit at
      * the start of a solve; all of them when select_all is set */
     unsigned *sel, n_sel, n_pairs;
-    double *di_local[SCARA_MAX_JOINTS]; /* per grid point: factor on dI's bound (held-table caps) */
+    double *di_local[SCARA_MAX_JOINTS]; /* per grid point: factor on the held rate's bound (caps) */
     unsigned n_caps;
     plan_cap_t caps[PLAN_MAX_CAPS];     /* those caps in xi (every grid applies them) */
     unsigned char *mask; /* pairs selected so far in this solve round (they stay selected) */
@@ -161,8 +180,9 @@ void plan_point_x(const plan_t *pb, unsigned m, double tf, double out[4]);
 /* out += w * d(quantity)/dx, from its partials g by (gamma, gamma_d, gamma_dd, gamma_ddd) at grid
  * point m (the phase form's out has the coefficients only). */
 void plan_chain(const plan_t *pb, unsigned m, double tf, const scara_real_t g[4], double w, double *out);
-/* ... and at grid point m (dI may be capped locally, where the held table needs it). */
-double plan_point_bound(const plan_t *pb, scara_limit_kind_t kind, unsigned j, unsigned m);
+/* ... of group g at grid point m (the held rate may be capped locally, where the held table
+ * needs it). */
+double plan_point_bound(const plan_t *pb, const plan_group_t *g, unsigned m);
 /* The bound a limit is held to now (with the tightening of earlier rounds). */
 double plan_bound(const plan_t *pb, scara_limit_kind_t kind, unsigned j);
 /* Decision vector: free coefficients (in units of gamma_f), then z = tf / t_scale. */
@@ -183,6 +203,9 @@ void plan_record_run(plan_t *pb, int code, unsigned evaluations, unsigned constr
 
 /* ---- set-up (plan_setup.c) ---- */
 
+/* TEMPORARY experiment knob: the environment variable name as a number, or def */
+double plan_knob(const char *name, double def);
+
 double plan_now_s(void);
 void plan_fail(scara_plan_result_t *res, scara_status_t st, double gamma, const char *fmt, ...)
     __attribute__((format(printf, 4, 5)));
@@ -190,7 +213,18 @@ scara_status_t plan_setup(plan_t *pb);
 void plan_free(plan_t *pb);
 /* (Re)build the constraint grid of `grid` intervals. */
 scara_status_t plan_set_grid(plan_t *pb, unsigned grid);
+/* The points of a grid of n intervals on knots (phase form): n_int = the nonzero knot intervals,
+ * interval i holds floor((i + 1) n / n_int) - floor(i n / n_int) of them, evenly spaced; xi
+ * has n + 1 entries. */
+void plan_grid_xi(unsigned n_coef, unsigned p, const double *knots, unsigned n, double *xi);
+/* The first grid point at or after x (binary search in pb->xi). */
+unsigned plan_grid_index(const plan_t *pb, double x);
 void plan_adapt_knots(plan_t *pb, double *x);
+/* Inner knots (phase form) equidistributing a density rho > 0 given at n increasing samples xi
+ * on [0, 1] (linear between them). */
+void plan_knots_from_density(plan_t *pb, unsigned n, const double *xi, const double *rho);
+/* The default knots: denser towards both ends (geometrically), uniform in the middle. */
+void plan_grade_knots(plan_t *pb);
 /* Least-squares fit of a phase B-spline on pb->knots to (xi[k], target[k]) with weights (NULL:
  * 1): coefficients first..n_coef-1 free, the others kept from pb->coef; all n_coef in coef.
  * 0 if the fit failed (memory, or a basis function without samples). */

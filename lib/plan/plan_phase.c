@@ -32,11 +32,11 @@ static int accel_bounds(const plan_t *pb, unsigned m, double gd, double f, doubl
     {
         const scara_limit_kind_t kind = pb->groups[g].kind;
         const unsigned j = pb->groups[g].joint;
-        if (kind == SCARA_LIM_Q)
+        if (kind == SCARA_LIM_Q || pb->groups[g].hold)
         {
             continue;
         }
-        const double b = f * plan_point_bound(pb, kind, j, m);
+        const double b = f * plan_point_bound(pb, &pb->groups[g], m);
         const double v0 = plan_limit_value(&s0, kind, j, 0.0);
         const double a = plan_limit_value(&s1, kind, j, 0.0) - v0;
         if (fabs(a) <= 1e-12 * (fabs(v0) + b))
@@ -199,9 +199,9 @@ static double ratios(plan_t *pb, pass_t *ps, const double *x)
         {
             const scara_limit_kind_t kind = pb->groups[g].kind;
             const unsigned j = pb->groups[g].joint;
-            if (kind != SCARA_LIM_Q)
+            if (kind != SCARA_LIM_Q && !pb->groups[g].hold)
             {
-                ps->r[k] = fmax(ps->r[k], fabs(plan_limit_value(&smp, kind, j, 0.0)) / plan_point_bound(pb, kind, j, m));
+                ps->r[k] = fmax(ps->r[k], fabs(plan_limit_value(&smp, kind, j, 0.0)) / plan_point_bound(pb, &pb->groups[g], m));
             }
         }
         worst = fmax(worst, ps->r[k]);
@@ -243,7 +243,7 @@ int plan_phase_start(plan_t *pb, double *x, unsigned stride)
     {
         ps.pt[k] = k + 1 < ps.n ? k * stride : pb->n_pts - 1;
         ps.s[k] = pb->gamma_f * pb->pv[ps.pt[k]][0];
-        ps.xi[k] = (double)ps.pt[k] / (double)pb->grid;
+        ps.xi[k] = pb->xi[ps.pt[k]];
         ps.f[k] = 1.0;
     }
     /* the smooth fit overshoots the profile near its corners (where the limiting acceleration

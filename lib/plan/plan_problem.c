@@ -89,6 +89,134 @@ void plan_point_x(const plan_t *pb, unsigned m, double tf, double out[4])
     }
 }
 
+/* out += f * d(seg[i]) / dx, seg[i] = tf (xi[i + 1] - xi[i]) (1 / w_i + 1 / w_i+1) / 2 and
+ * d(1 / w) / dc = -N / (2 w^3). */
+static void seg_grad(const plan_t *pb, unsigned i, double tf, double f, double *out)
+{
+    const double h = 0.5 * tf * (pb->xi[i + 1] - pb->xi[i]) * f;
+    for (unsigned k = i; k <= i + 1; ++k)
+    {
+        double w[3];
+        plan_phase_w(pb, k, w, NULL);
+        const double fac = -0.5 * h / (w[0] * w[0] * w[0]);
+        const double *d = &pb->ders[(size_t)k * PLAN_ORDERS * (pb->p + 1)];
+        const unsigned first = pb->span[k] - pb->p;
+        for (unsigned jj = 0; jj <= pb->p; ++jj)
+        {
+            const unsigned ci = first + jj;
+            if (ci >= pb->lo && ci < pb->lo + pb->n_free)
+            {
+                out[ci - pb->lo] += fac * d[jj];
+            }
+        }
+    }
+}
+
+/* Integral of U of joint j over a table period from grid point m forward (dir > 0) or backward
+ * (dir < 0), U linear in time between the points and at rest (U of the end point) beyond the
+ * ends. With gu not NULL, out += gu * its gradient (through U at the points it covers and the
+ * segments' durations). */
+static double window_int(const plan_t *pb, unsigned j, unsigned m, int dir, double gu, double *out)
+{
+    const unsigned last = pb->n_pts - 1;
+    double tau = pb->opts->table_dt, acc = 0.0;
+    unsigned k = m;
+    /* whole segments */
+    while (dir > 0 ? (k < last && pb->seg[k] <= tau) : (k > 0 && pb->seg[k - 1] <= tau))
+    {
+        const unsigned i = dir > 0 ? k : k - 1;
+        acc += 0.5 * pb->seg[i] * (pb->smp[i].u[j] + pb->smp[i + 1].u[j]);
+        tau -= pb->seg[i];
+        k = dir > 0 ? k + 1 : k - 1;
+    }
+    /* the partial segment from k (or the rest beyond an end) */
+    const int inside = dir > 0 ? k < last : k > 0;
+    const unsigned kn = inside ? (dir > 0 ? k + 1 : k - 1) : k; /* the segment's other end */
+    const double s = inside ? pb->seg[dir > 0 ? k : k - 1] : 1.0;
+    const double uk = pb->smp[k].u[j], un = pb->smp[kn].u[j];
+    const double frac = inside ? tau / s : 0.0;
+    const double ux = uk + frac * (un - uk); /* U at the window's far end */
+    acc += tau * uk + 0.5 * tau * frac * (un - uk);
+    if (out == NULL)
+    {
+        return acc;
+    }
+    const double tf = pb->x_cached[pb->n_free] * pb->t_scale;
+    /* d/dU: the whole segments' trapezoids, the partial one */
+    for (unsigned q = m; q != k; q = dir > 0 ? q + 1 : q - 1)
+    {
+        const unsigned i = dir > 0 ? q : q - 1;
+        plan_chain(pb, i, tf, pb->grad[i].u[j], 0.5 * gu * pb->seg[i], out);
+        plan_chain(pb, i + 1, tf, pb->grad[i + 1].u[j], 0.5 * gu * pb->seg[i], out);
+        /* d/d(segment duration): its mean U, less U at the far end (where the window moves to) */
+        seg_grad(pb, i, tf, gu * (0.5 * (pb->smp[i].u[j] + pb->smp[i + 1].u[j]) - ux), out);
+    }
+    plan_chain(pb, k, tf, pb->grad[k].u[j], gu * (tau - 0.5 * tau * frac), out);
+    if (inside)
+    {
+        plan_chain(pb, kn, tf, pb->grad[kn].u[j], gu * 0.5 * tau * frac, out);
+        seg_grad(pb, dir > 0 ? k : k - 1, tf, -gu * 0.5 * frac * frac * (un - uk), out);
+    }
+    return acc;
+}
+
+/* Phase form, after the samples: the time of every point and, for the held-rate groups, the
+ * rates with a period starting or ending at each point. */
+static void hold_rates(plan_t *pb, double tf)
+{
+    int any = 0;
+    for (unsigned g = 0; g < pb->n_groups; ++g)
+    {
+        any |= pb->groups[g].hold;
+    }
+    if (!any)
+    {
+        return;
+    }
+    double inv_prev = 0.0;
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        double w[3];
+        plan_phase_w(pb, m, w, NULL);
+        const double inv = 1.0 / w[0];
+        if (m > 0)
+        {
+            pb->seg[m - 1] = 0.5 * tf * (pb->xi[m] - pb->xi[m - 1]) * (inv + inv_prev);
+        }
+        pb->tm[m] = m > 0 ? pb->tm[m - 1] + pb->seg[m - 1] : 0.0;
+        inv_prev = inv;
+    }
+    const double inv_t = 1.0 / pb->opts->table_dt, dt = pb->opts->table_dt;
+    /* the table's first boundaries are at k dt from the start of the motion, whatever the
+     * plan: there the held rate applies only at the points nearest to them (a period boundary
+     * cannot fall between); later, where a change of the plan moves them, everywhere */
+    const double t_pin = plan_knob("PIN", 4.0) * dt;
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        if (pb->tm[m] >= t_pin)
+        {
+            pb->hold_on[m] = 1;
+            continue;
+        }
+        const double tb = round(pb->tm[m] / dt) * dt, d = fabs(pb->tm[m] - tb);
+        pb->hold_on[m] = (m == 0 || fabs(pb->tm[m - 1] - tb) > d) && (m + 1 == pb->n_pts || fabs(pb->tm[m + 1] - tb) >= d);
+    }
+    for (unsigned g = 0; g < pb->n_groups; ++g)
+    {
+        if (!pb->groups[g].hold)
+        {
+            continue;
+        }
+        const unsigned j = pb->groups[g].joint;
+        for (unsigned m = 0; m < pb->n_pts; ++m)
+        {
+            const double u = pb->smp[m].u[j], di = pb->smp[m].di[j];
+            pb->hold_a[j][m] = di + (window_int(pb, j, m, 1, 0.0, NULL) * inv_t - u) * pb->hold_il[j];
+            pb->hold_b[j][m] = di + (window_int(pb, j, m, -1, 0.0, NULL) * inv_t - u) * pb->hold_il[j];
+        }
+    }
+}
+
 /* Evaluate every grid point at x (values and, if want_grad, partials). */
 static void evaluate(plan_t *pb, const double *x, int want_grad)
 {
@@ -120,6 +248,10 @@ static void evaluate(plan_t *pb, const double *x, int want_grad)
             pb->eval_status = st;
             pb->eval_fail_gamma = xr[0];
         }
+    }
+    if (pb->phase)
+    {
+        hold_rates(pb, tf);
     }
     memcpy(pb->x_cached, x, sizeof(double) * nx);
     pb->cache_valid = want_grad ? 2 : 1;
@@ -196,10 +328,48 @@ double plan_bound(const plan_t *pb, scara_limit_kind_t kind, unsigned j)
     return pb->lim.bound[kind][j] * pb->tighten[kind][j];
 }
 
-double plan_point_bound(const plan_t *pb, scara_limit_kind_t kind, unsigned j, unsigned m)
+double plan_point_bound(const plan_t *pb, const plan_group_t *g, unsigned m)
 {
-    const double b = plan_bound(pb, kind, j);
-    return kind == SCARA_LIM_DI && pb->di_local[j] != NULL ? b * pb->di_local[j][m] : b;
+    const double b = plan_bound(pb, g->kind, g->joint);
+    return g->hold && pb->di_local[g->joint] != NULL ? b * pb->di_local[g->joint][m] : b;
+}
+
+/* |value| / bound of group g at grid point m (from the last evaluation). */
+static double ratio(const plan_t *pb, const plan_group_t *g, unsigned m)
+{
+    if (g->hold && plan_knob("NOHOLD", 0) != 0)
+    {
+        return 0.0;
+    }
+    if (g->hold && !pb->hold_on[m])
+    {
+        return 0.0;
+    }
+    const double v = g->hold ? fmax(fabs(pb->hold_a[g->joint][m]), fabs(pb->hold_b[g->joint][m]))
+                             : fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint]));
+    return v / plan_point_bound(pb, g, m);
+}
+
+/* out += wt * d(ratio of g at m) / dx. */
+static void ratio_grad(const plan_t *pb, const plan_group_t *g, unsigned m, double wt, double *out)
+{
+    const double tf = pb->x_cached[pb->n_free] * pb->t_scale;
+    const unsigned j = g->joint;
+    const double inv = wt / plan_point_bound(pb, g, m);
+    if (!g->hold)
+    {
+        /* |v| is smooth where it matters: a block near its limit is far from v = 0 */
+        const double sign = plan_limit_value(&pb->smp[m], g->kind, j, pb->lim.centre[j]) < 0 ? -1.0 : 1.0;
+        plan_chain(pb, m, tf, plan_limit_grad(&pb->grad[m], g->kind, j), sign * inv, out);
+        return;
+    }
+    /* the larger of the two held rates: dI + (int U / T - U) / L */
+    const int fwd = fabs(pb->hold_a[j][m]) >= fabs(pb->hold_b[j][m]);
+    const double val = fwd ? pb->hold_a[j][m] : pb->hold_b[j][m];
+    const double sg = (val < 0 ? -1.0 : 1.0) * inv;
+    plan_chain(pb, m, tf, pb->grad[m].di[j], sg, out);
+    plan_chain(pb, m, tf, pb->grad[m].u[j], -sg * pb->hold_il[j], out);
+    (void)window_int(pb, j, m, fwd ? 1 : -1, sg * pb->hold_il[j] / pb->opts->table_dt, out);
 }
 
 /* c(x) <= 0: per group and block the largest |v| / bound - 1, then RMS, then (time form)
@@ -226,22 +396,40 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
             double best = -INFINITY;
             for (unsigned m = m0; m < m1; ++m)
             {
-                double v = fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint])) /
-                           plan_point_bound(pb, g->kind, g->joint, m);
+                const double v = ratio(pb, g, m);
                 if (v > best)
                 {
                     best = v;
                     arg = m;
                 }
             }
-            const double inv = 1.0 / plan_point_bound(pb, g->kind, g->joint, arg);
+            /* phase form: the block's peak from the parabola through the largest point and its
+             * neighbours, so that the constraint follows the continuous maximum between grid
+             * points and changes smoothly when the largest point moves to a neighbour; its
+             * gradient is the parabola's (Lagrange) weights at the vertex on the three points'
+             * gradients (at the vertex the parabola's slope is zero) */
+            double lw[3] = {0.0, 1.0, 0.0};
+            if (pb->phase && arg > 0 && arg + 1 < pb->n_pts)
+            {
+                const double rm = ratio(pb, g, arg - 1), rp = ratio(pb, g, arg + 1);
+                const double b1 = 0.5 * (rp - rm), c2 = 0.5 * (rp + rm) - best;
+                if (c2 < 0.0 && rm <= best && rp <= best)
+                {
+                    const double sv = -b1 / (2.0 * c2); /* in [-1/2, 1/2] */
+                    best -= b1 * b1 / (4.0 * c2);
+                    lw[0] = 0.5 * sv * (sv - 1.0);
+                    lw[1] = 1.0 - sv * sv;
+                    lw[2] = 0.5 * sv * (sv + 1.0);
+                }
+            }
             result[c] = best - 1.0;
             worst = best - 1.0 > worst ? best - 1.0 : worst;
-            if (grad != NULL)
+            for (unsigned k = 0; grad != NULL && k < 3; ++k)
             {
-                /* |v| is smooth where it matters: a block near its limit is far from v = 0 */
-                double sign = plan_limit_value(&pb->smp[arg], g->kind, g->joint, pb->lim.centre[g->joint]) < 0 ? -1.0 : 1.0;
-                plan_chain(pb, arg, pb->x_cached[pb->n_free] * pb->t_scale, plan_limit_grad(&pb->grad[arg], g->kind, g->joint), sign * inv, &grad[(size_t)c * n]);
+                if (lw[k] != 0.0)
+                {
+                    ratio_grad(pb, g, arg + k - 1, lw[k], &grad[(size_t)c * n]);
+                }
             }
         }
     }
@@ -446,8 +634,7 @@ void plan_mark_blocks(plan_t *pb, const double *x)
         double best = -INFINITY;
         for (unsigned m = m0; m < m1; ++m)
         {
-            best = fmax(best, fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint])) /
-                                  plan_point_bound(pb, g->kind, g->joint, m));
+            best = fmax(best, ratio(pb, g, m));
         }
         if (best >= PLAN_SELECT_FRACTION)
         {

@@ -12,6 +12,12 @@
 #include <string.h>
 #include <time.h>
 
+double plan_knob(const char *name, double def)
+{
+    const char *e = getenv(name);
+    return e != NULL ? atof(e) : def;
+}
+
 double plan_now_s(void)
 {
     struct timespec ts;
@@ -50,7 +56,7 @@ static void grid_basis(plan_t *pb)
 {
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
-        double s = (double)m / (double)pb->grid, d[PLAN_ORDERS][PLAN_MAX_P + 1];
+        double s = pb->xi[m], d[PLAN_ORDERS][PLAN_MAX_P + 1];
         pb->span[m] = plan_find_span(pb->n_coef, pb->p, pb->knots, s);
         plan_basis_ders(pb->span[m], pb->p, pb->knots, s, d);
         for (unsigned k = 0; k < PLAN_ORDERS; ++k)
@@ -59,6 +65,63 @@ static void grid_basis(plan_t *pb)
         }
     }
     pb->cache_valid = 0;
+}
+
+void plan_knots_from_density(plan_t *pb, unsigned n, const double *xi, const double *rho)
+{
+    const unsigned p = pb->p, inner = pb->n_coef - p - 1;
+    double total = 0.0;
+    for (unsigned k = 0; k + 1 < n; ++k)
+    {
+        total += 0.5 * (rho[k] + rho[k + 1]) * (xi[k + 1] - xi[k]);
+    }
+    double acc = 0.0;
+    unsigned k = 0;
+    for (unsigned i = 1; i <= inner; ++i)
+    {
+        const double target = total * (double)i / (double)(inner + 1);
+        double piece = 0.5 * (rho[k] + rho[k + 1]) * (xi[k + 1] - xi[k]);
+        while (k + 2 < n && acc + piece < target)
+        {
+            acc += piece;
+            ++k;
+            piece = 0.5 * (rho[k] + rho[k + 1]) * (xi[k + 1] - xi[k]);
+        }
+        /* within [xi_k, xi_k+1] the density is linear: solve its quadratic cumulative, or take
+         * the mean density where it is flat */
+        const double h = xi[k + 1] - xi[k], need = target - acc, a = rho[k], b = (rho[k + 1] - rho[k]) / h;
+        double d = fabs(b) > 1e-12 * (a + 1.0) ? (-a + sqrt(fmax(a * a + 2.0 * b * need, 0.0))) / b : need / a;
+        d = fmin(fmax(d, 0.0), h);
+        pb->knots[p + i] = xi[k] + d;
+    }
+    for (unsigned i = 1; i <= inner; ++i)
+    {
+        /* keep them strictly increasing (a density of zero somewhere would merge knots) */
+        const double lo = pb->knots[p + i - 1] + 1e-9;
+        pb->knots[p + i] = fmax(pb->knots[p + i], lo);
+    }
+}
+
+void plan_grade_knots(plan_t *pb)
+{
+    /* the ends: the motion starts and stops within a few ms, a few hundredths of xi (gamma ~
+     * xi^4 there), where the held table's first and last periods, the current's ramp and the
+     * C3 start happen; density 1 + beta h / (d + h0) with d the distance to the nearer end,
+     * h the uniform spacing: geometric near the ends, from h0 up to h */
+    enum
+    {
+        N = 2001
+    };
+    static double xi[N], rho[N];
+    const unsigned n_int = pb->n_coef - pb->p;
+    const double h = 1.0 / n_int, beta = plan_knob("KBETA", 1.0), h0 = plan_knob("KH0", 0.25) * h;
+    for (unsigned k = 0; k < N; ++k)
+    {
+        xi[k] = (double)k / (N - 1);
+        const double d = fmin(xi[k], 1.0 - xi[k]);
+        rho[k] = 1.0 + beta * h / (d + h0);
+    }
+    plan_knots_from_density(pb, N, xi, rho);
 }
 
 /* Move the inner knots of the auto method to where the last solution needs resolution: the
@@ -153,7 +216,8 @@ void plan_adapt_knots(plan_t *pb, double *x)
     {
         x[i] = fmax(coef[pb->lo + i], PLAN_V_MIN);
     }
-    grid_basis(pb);
+    pb->knot_gen++;
+    (void)plan_set_grid(pb, pb->grid); /* the grid follows the knots */
 }
 
 int plan_fit_spline(const plan_t *pb, unsigned n_samples, const double *xi, const double *target,
@@ -243,6 +307,18 @@ int plan_fit_spline(const plan_t *pb, unsigned n_samples, const double *xi, cons
 static void problem_free_grid(plan_t *pb)
 {
     free(pb->span);
+    free(pb->xi);
+    free(pb->seg);
+    free(pb->tm);
+    free(pb->hold_on);
+    pb->hold_on = NULL;
+    pb->seg = pb->tm = NULL;
+    for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
+    {
+        free(pb->hold_a[j]);
+        free(pb->hold_b[j]);
+        pb->hold_a[j] = pb->hold_b[j] = NULL;
+    }
     free(pb->ders);
     free(pb->weight);
     free(pb->smp);
@@ -250,10 +326,55 @@ static void problem_free_grid(plan_t *pb)
     free(pb->xs);
     free(pb->pv);
     pb->span = NULL;
-    pb->ders = pb->weight = NULL;
+    pb->ders = pb->weight = pb->xi = NULL;
     pb->smp = NULL;
     pb->grad = NULL;
     pb->xs = pb->pv = NULL;
+}
+
+void plan_grid_xi(unsigned n_coef, unsigned p, const double *knots, unsigned n, double *xi)
+{
+    unsigned n_int = 0;
+    for (unsigned i = p; i < n_coef; ++i)
+    {
+        n_int += knots[i + 1] > knots[i];
+    }
+    unsigned m = 0, k = 0;
+    xi[0] = 0.0;
+    for (unsigned i = p; i < n_coef; ++i)
+    {
+        const double a = knots[i], b = knots[i + 1];
+        if (!(b > a))
+        {
+            continue;
+        }
+        const unsigned cnt = (unsigned)(((unsigned long)(k + 1) * n) / n_int - ((unsigned long)k * n) / n_int);
+        for (unsigned j = 1; j <= cnt; ++j)
+        {
+            xi[m + j] = j == cnt ? b : a + (b - a) * (double)j / (double)cnt;
+        }
+        m += cnt;
+        ++k;
+    }
+    xi[n] = 1.0;
+}
+
+unsigned plan_grid_index(const plan_t *pb, double x)
+{
+    unsigned lo = 0, hi = pb->n_pts;
+    while (lo < hi)
+    {
+        const unsigned mid = (lo + hi) / 2;
+        if (pb->xi[mid] < x)
+        {
+            lo = mid + 1;
+        }
+        else
+        {
+            hi = mid;
+        }
+    }
+    return lo;
 }
 
 /* The projected coefficients at the phase grid's gammas: from the cache, or built into its
@@ -262,7 +383,8 @@ static scara_status_t grid_proj(plan_t *pb)
 {
     for (unsigned c = 0; c < 2; ++c)
     {
-        if (pb->proj_cache[c].pts != NULL && pb->proj_cache[c].grid == pb->grid)
+        if (pb->proj_cache[c].pts != NULL && pb->proj_cache[c].grid == pb->grid &&
+            pb->proj_cache[c].knot_gen == pb->knot_gen)
         {
             pb->proj = pb->proj_cache[c].pts;
             return SCARA_OK;
@@ -294,6 +416,7 @@ static scara_status_t grid_proj(plan_t *pb)
         }
     }
     pb->proj_cache[c].grid = pb->grid;
+    pb->proj_cache[c].knot_gen = pb->knot_gen;
     pb->proj_cache[c].pts = pts;
     pb->proj = pts;
     return SCARA_OK;
@@ -309,21 +432,51 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
     pb->grid = grid;
     pb->n_pts = grid + 1;
     pb->span = malloc(sizeof(unsigned) * pb->n_pts);
+    pb->xi = malloc(sizeof(double) * pb->n_pts);
+    pb->seg = malloc(sizeof(double) * pb->n_pts);
+    pb->tm = malloc(sizeof(double) * pb->n_pts);
+    pb->hold_on = malloc(pb->n_pts);
+    for (unsigned g = 0; g < pb->n_groups; ++g)
+    {
+        const unsigned j = pb->groups[g].joint;
+        if (pb->groups[g].hold)
+        {
+            pb->hold_a[j] = malloc(sizeof(double) * pb->n_pts);
+            pb->hold_b[j] = malloc(sizeof(double) * pb->n_pts);
+            if (pb->hold_a[j] == NULL || pb->hold_b[j] == NULL)
+            {
+                return SCARA_E_INTERNAL;
+            }
+        }
+    }
     pb->ders = malloc(sizeof(double) * pb->n_pts * PLAN_ORDERS * (pb->p + 1));
     pb->weight = malloc(sizeof(double) * pb->n_pts);
     pb->smp = malloc(sizeof(scara_sample_t) * pb->n_pts);
     pb->grad = malloc(sizeof(scara_sample_grad_t) * pb->n_pts);
     pb->xs = malloc(sizeof(double[4]) * pb->n_pts);
     pb->pv = malloc(sizeof(double[4]) * pb->n_pts);
-    if (!pb->span || !pb->ders || !pb->weight || !pb->smp || !pb->grad || !pb->xs || !pb->pv)
+    if (!pb->span || !pb->xi || !pb->seg || !pb->tm || !pb->hold_on || !pb->ders || !pb->weight || !pb->smp || !pb->grad || !pb->xs || !pb->pv)
     {
         return SCARA_E_INTERNAL;
+    }
+    if (pb->phase)
+    {
+        plan_grid_xi(pb->n_coef, pb->p, pb->knots, grid, pb->xi);
+    }
+    else
+    {
+        for (unsigned m = 0; m < pb->n_pts; ++m)
+        {
+            pb->xi[m] = (double)m / (double)grid;
+        }
     }
     grid_basis(pb);
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
-        pb->weight[m] = (m == 0 || m == grid ? 0.5 : 1.0) / (double)grid;
-        plan_p7((double)m / (double)grid, pb->pv[m]);
+        /* trapezoid weights of the (possibly uneven) points, summing to 1 */
+        const double lo = m > 0 ? pb->xi[m - 1] : pb->xi[0], hi = m < grid ? pb->xi[m + 1] : pb->xi[grid];
+        pb->weight[m] = 0.5 * (hi - lo);
+        plan_p7(pb->xi[m], pb->pv[m]);
     }
     if (pb->phase && grid_proj(pb) != SCARA_OK)
     {
@@ -392,16 +545,12 @@ scara_status_t plan_setup(plan_t *pb)
         pb->lo = 0; /* every coefficient of v free: they carry the scale during a solve */
         pb->hi = 0;
         pb->phase = 1;
-        unsigned inner = pb->n_coef - pb->p - 1;
         for (unsigned i = 0; i <= pb->p; ++i)
         {
             pb->knots[i] = 0.0;
             pb->knots[pb->n_coef + i] = 1.0;
         }
-        for (unsigned i = 1; i <= inner; ++i)
-        {
-            pb->knots[pb->p + i] = (double)i / (double)(inner + 1);
-        }
+        plan_grade_knots(pb);
     }
     if (pb->n_coef > SCARA_PLAN_MAX_COEF || pb->p > PLAN_MAX_P || pb->n_coef < pb->lo + pb->hi + 1)
     {
@@ -418,8 +567,17 @@ scara_status_t plan_setup(plan_t *pb)
         {
             if (isfinite(pb->lim.bound[k][j]))
             {
-                pb->groups[pb->n_groups++] = (plan_group_t){(scara_limit_kind_t)k, j};
+                pb->groups[pb->n_groups++] = (plan_group_t){(scara_limit_kind_t)k, j, 0};
             }
+        }
+    }
+    for (unsigned j = 0; !thesis && j < pr->robot.n_joints; ++j)
+    {
+        /* the held table's current rate, where there is an inductance to hold it against */
+        pb->hold_il[j] = pr->motors[j].l > 0.0 ? 1.0 / pr->motors[j].l : 0.0;
+        if (isfinite(pb->lim.bound[SCARA_LIM_DI][j]) && pb->hold_il[j] > 0.0)
+        {
+            pb->groups[pb->n_groups++] = (plan_group_t){SCARA_LIM_DI, j, 1};
         }
     }
     for (unsigned j = 0; j < pr->robot.n_joints; ++j)

@@ -1,4 +1,5 @@
 /* plan_solve.c: SLSQP runs and rounds, and scara_plan_solve as a sequence of steps. */
+#define _POSIX_C_SOURCE 200809L
 #include "plan_internal.h"
 
 #include <math.h>
@@ -11,13 +12,16 @@
 static double objective_phase(unsigned n, const double *y, double *grad, void *data)
 {
     plan_t *pb = data;
-    memcpy(pb->x_full, y, sizeof(double) * n);
+    for (unsigned i = 0; i < n; ++i)
+    {
+        pb->x_full[i] = y[i] * pb->x_scale[i];
+    }
     pb->x_full[n] = pb->z_fixed;
     double gz[SCARA_PLAN_MAX_COEF + 1];
     double f = plan_objective(n + 1, pb->x_full, grad != NULL ? gz : NULL, data);
     for (unsigned i = 0; grad != NULL && i < n; ++i)
     {
-        grad[i] = gz[i] * pb->f_scale;
+        grad[i] = gz[i] * pb->f_scale * pb->x_scale[i];
     }
     return f * pb->f_scale;
 }
@@ -25,12 +29,18 @@ static double objective_phase(unsigned n, const double *y, double *grad, void *d
 static void constraints_phase(unsigned m_con, double *result, unsigned n, const double *y, double *grad, void *data)
 {
     plan_t *pb = data;
-    memcpy(pb->x_full, y, sizeof(double) * n);
+    for (unsigned i = 0; i < n; ++i)
+    {
+        pb->x_full[i] = y[i] * pb->x_scale[i];
+    }
     pb->x_full[n] = pb->z_fixed;
     plan_constraints(m_con, result, n + 1, pb->x_full, grad != NULL ? pb->g_full : NULL, data);
     for (unsigned c = 0; grad != NULL && c < m_con; ++c)
     {
-        memcpy(&grad[(size_t)c * n], &pb->g_full[(size_t)c * (n + 1)], sizeof(double) * n);
+        for (unsigned i = 0; i < n; ++i)
+        {
+            grad[(size_t)c * n + i] = pb->g_full[(size_t)c * (n + 1) + i] * pb->x_scale[i];
+        }
     }
 }
 
@@ -43,6 +53,31 @@ void plan_record_run(plan_t *pb, int code, unsigned evaluations, unsigned constr
             code, evaluations, pb->round, pb->grid, constraints, plan_motion_time(pb, x) * pb->t_scale};
     }
     res->n_solves++;
+}
+
+/* Phase form: SLSQP sees coefficient i divided by this, 1 / sqrt of the second derivative of
+ * its (scaled) objective by that coefficient at x: SLSQP starts its quasi-Newton matrix at the
+ * identity, which is then the objective's own curvature on the diagonal. The coefficients of
+ * v span four decades (v grows like 1 / xi^2 near the ends) and so does that curvature. */
+static double coef_scale(plan_t *pb, const double *x, unsigned i)
+{
+    plan_set_coef(pb, x);
+    double h = 0.0;
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        const unsigned first = pb->span[m] - pb->p;
+        if (i < first || i > first + pb->p)
+        {
+            continue;
+        }
+        double w[3];
+        plan_phase_w(pb, m, w, NULL);
+        /* t = z int 1 / sqrt(v): d2t / dc_i^2 = 3/4 z int N_i^2 v^(-5/2) */
+        const double nb = pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1) + (i - first)];
+        h += 0.75 * pb->weight[m] * nb * nb / (w[0] * w[0] * w[0] * w[0] * w[0]);
+    }
+    h *= x[pb->n_free] * pb->f_scale * plan_knob("HS", 1.0);
+    return h > 0.0 ? 1.0 / sqrt(h) : 1.0;
 }
 
 /* One SLSQP run from x (overwritten with NLopt's result); recorded in res->solves. */
@@ -80,6 +115,13 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
     }
     pb->z_fixed = x[pb->n_free];
     pb->f_scale = PLAN_F_SCALE / plan_motion_time(pb, x);
+    for (unsigned i = 0; pb->phase && i < pb->n_free; ++i)
+    {
+        pb->x_scale[i] = coef_scale(pb, x, i);
+        x[i] /= pb->x_scale[i];
+        lb[i] /= pb->x_scale[i];
+        ub[i] /= pb->x_scale[i];
+    }
     for (unsigned k = 0; k < m_con; ++k)
     {
         tol[k] = 1e-9;
@@ -88,15 +130,50 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
     if (nlopt_set_lower_bounds(opt, lb) < 0 || nlopt_set_upper_bounds(opt, ub) < 0 ||
         nlopt_set_min_objective(opt, pb->phase ? objective_phase : plan_objective, pb) < 0 ||
         nlopt_add_inequality_mconstraint(opt, m_con, pb->phase ? constraints_phase : plan_constraints, pb, tol) < 0 ||
-        nlopt_set_xtol_rel(opt, 1e-5) < 0 || nlopt_set_ftol_rel(opt, 1e-6) < 0 ||
-        nlopt_set_maxeval(opt, (int)pb->opts->max_eval) < 0)
+        nlopt_set_xtol_rel(opt, plan_knob("XTOL", 1e-5)) < 0 || nlopt_set_ftol_rel(opt, plan_knob("FTOL", 1e-6)) < 0 ||
+        nlopt_set_maxeval(opt, (int)plan_knob("MAXEVAL", pb->opts->max_eval)) < 0)
     {
         st = SCARA_E_INTERNAL;
         goto done;
     }
     pb->cache_valid = 0;
     pb->cand_score = INFINITY;
+    if (plan_knob("GRADCHECK", 0) != 0 && pb->phase)
+    {
+        double *r0 = malloc(sizeof(double) * m_con), *r1 = malloc(sizeof(double) * m_con), *gg = malloc(sizeof(double) * m_con * n);
+        double *y = malloc(sizeof(double) * n);
+        memcpy(y, x, sizeof(double) * n);
+        constraints_phase(m_con, r0, n, y, gg, pb);
+        double worst = 0; unsigned wc = 0, wi = 0;
+        for (unsigned i = 0; i < n; i += (unsigned)plan_knob("GCSTEP", 3))
+        {
+            const double h = plan_knob("GCH", 1e-6) * fabs(y[i]) + 1e-12;
+            y[i] += h;
+            pb->cache_valid = 0;
+            constraints_phase(m_con, r1, n, y, NULL, pb);
+            y[i] -= h;
+            for (unsigned c = 0; c < m_con; ++c)
+            {
+                if (plan_knob("GCHOLD", 0) != 0 && !(c < pb->n_sel && pb->groups[pb->sel[c] / pb->n_blocks].hold))
+                {
+                    continue;
+                }
+                double fd = (r1[c] - r0[c]) / h, an = gg[(size_t)c * n + i];
+                double e = fabs(fd - an) / (fabs(fd) + fabs(an) + 1e-3);
+                if (e > worst) { worst = e; wc = c; wi = i; }
+            }
+        }
+        const plan_group_t *gw = wc < pb->n_sel ? &pb->groups[pb->sel[wc] / pb->n_blocks] : NULL;
+        fprintf(stderr, "GRADCHECK worst rel %.3e at con %u (of %u, %u sel) coef %u group %s%u hold %d block %u\n", worst, wc, m_con, pb->n_sel, wi,
+                gw ? scara_limit_str(gw->kind) : "rms", gw ? gw->joint + 1 : 0, gw ? gw->hold : 0, wc < pb->n_sel ? pb->sel[wc] % pb->n_blocks : 0);
+        pb->cache_valid = 0;
+        free(r0); free(r1); free(gg); free(y);
+    }
     nlopt_result how = nlopt_optimize(opt, x, &f);
+    for (unsigned i = 0; pb->phase && i < pb->n_free; ++i)
+    {
+        x[i] *= pb->x_scale[i];
+    }
     plan_record_run(pb, (int)how, (unsigned)nlopt_get_numevals(opt), m_con, x);
 done:
     free(lb);
@@ -313,6 +390,37 @@ static int to_task_grid(solve_t *s)
         memcpy(s->x, s->best, sizeof(double) * (pb->n_free + 1));
         s->best[pb->n_free] = plan_feasible_z(pb, s->best, s->best[pb->n_free]);
     }
+    if (plan_knob("TRACE2", 0) != 0)
+    {
+        (void)plan_grid_violation(pb, s->best);
+        for (unsigned gi = 0; gi < pb->n_groups; ++gi)
+        {
+            const plan_group_t *g = &pb->groups[gi];
+            double best = -1; unsigned arg = 0;
+            for (unsigned m = 0; m < pb->n_pts; ++m)
+            {
+                double v = g->hold ? (pb->hold_on[m] ? fmax(fabs(pb->hold_a[g->joint][m]), fabs(pb->hold_b[g->joint][m])) : 0) : fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint]));
+                v /= plan_point_bound(pb, g, m);
+                if (v > best) { best = v; arg = m; }
+            }
+            fprintf(stderr, "  %s%u%s worst %.5f at xi %.5f t %.5f\n", scara_limit_str(g->kind), g->joint + 1, g->hold ? "h" : "", best, pb->xi[arg], pb->tm[arg]);
+        }
+        for (unsigned j = 0; j < pb->pr->robot.n_joints; ++j)
+        {
+            double hv = 0; unsigned am = 0;
+            for (unsigned m = 0; pb->hold_a[j] && m < pb->n_pts; ++m)
+            {
+                double h = fmax(fabs(pb->hold_a[j][m]), fabs(pb->hold_b[j][m]));
+                if (h > hv) { hv = h; am = m; }
+            }
+            for (unsigned m = 0; plan_knob("SGDUMP", 0) != 0 && pb->hold_a[j] && m < pb->n_pts; m += 1)
+            {
+                double h = fmax(fabs(pb->hold_a[j][m]), fabs(pb->hold_b[j][m])) / pb->lim.bound[SCARA_LIM_DI][j];
+                if (h > 0.97) fprintf(stderr, "SG %u xi %.5f t %.5f held %.4f dI %.4f\n", j + 1, pb->xi[m], pb->tm[m], h, fabs(pb->smp[m].di[j]) / pb->lim.bound[SCARA_LIM_DI][j]);
+            }
+            fprintf(stderr, "task grid: tf %.6f joint %u surrogate held %.2f at xi %.5f t %.5f\n", plan_motion_time(pb, s->best) * pb->t_scale, j + 1, hv, pb->xi[am], pb->tm[am]);
+        }
+    }
     return isfinite(s->best[pb->n_free]);
 }
 
@@ -341,6 +449,10 @@ static int check_best(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS]
         worst = plan_check_dense(pb, &prof, res->dense_grid, viol, 1);
     }
     res->max_violation_dense = worst;
+    if (plan_knob("TRACE2", 0) != 0)
+    {
+        fprintf(stderr, "check: tf %.6f dense %+.3e hold %+.3e peaks %.2f %.2f\n", prof.tf, worst, worst_hold, res->peak_di_hold[0], res->peak_di_hold[1]);
+    }
     res->max_violation_hold = worst_hold;
     if (worst <= tol && worst_hold <= tol)
     {
@@ -349,6 +461,13 @@ static int check_best(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS]
     if (pb->phase && s->hits.n > 0)
     {
         /* a held-table excess of dI follows the smooth dI near it: cap that there */
+        if (plan_knob("TRACE2", 0) != 0)
+        {
+            for (unsigned h = 0; h < s->hits.n; ++h)
+            {
+                fprintf(stderr, "  hit t %.4f joint %u excess %.4f\n", s->hits.t[h], s->hits.joint[h] + 1, s->hits.excess[h]);
+            }
+        }
         plan_cap_di(pb, s->best, &s->hits, pb->opts->table_dt);
         return 0;
     }
@@ -524,6 +643,23 @@ static scara_status_t solve_steps(solve_t *s)
     if (!accepted)
     {
         return not_converged(s);
+    }
+    if (plan_knob("PHSCAN", 0) != 0)
+    {
+        scara_profile_t *pf = malloc(sizeof *pf);
+        plan_profile_from(pb, s->best, pf);
+        for (int k = 0; k < 20; ++k)
+        {
+            char buf[32];
+            snprintf(buf, sizeof buf, "%.8f", k * pb->opts->table_dt / 20.0);
+            setenv("PHI", buf, 1);
+            double hv[SCARA_MAX_JOINTS], pk[SCARA_MAX_JOINTS];
+            plan_hold_hits_t hh;
+            double wv = plan_check_hold(pb, pf, hv, pk, &hh);
+            fprintf(stderr, "phase %s: held worst %+.4f peaks %.1f %.1f first hit t %.4f\n", buf, wv, pk[0], pk[1], hh.n ? hh.t[0] : -1.0);
+        }
+        unsetenv("PHI");
+        free(pf);
     }
     res->status = SCARA_OK;
     snprintf(res->message, sizeof res->message, "tf = %.6f s, worst violation on the check grid %.3g %%",
