@@ -148,6 +148,8 @@ typedef struct
     double *hold_a[SCARA_MAX_JOINTS];   /* held-rate groups: the rate with a period starting at m, A/s */
     double *hold_b[SCARA_MAX_JOINTS];   /* ... and with a period ending at m */
     double hold_il[SCARA_MAX_JOINTS];   /* 1 / L */
+    double hold_k[SCARA_MAX_JOINTS];    /* kappa: the period-start jump's factor (2 - kappa at the end) */
+    double hold_a_rl[SCARA_MAX_JOINTS]; /* R / L, 1/s */
     scara_sample_t *smp;
     scara_sample_grad_t *grad;
     double (*xs)[4];
@@ -193,6 +195,9 @@ double plan_objective(unsigned n, const double *x, double *grad, void *data);
 double plan_motion_time(plan_t *pb, const double *x);
 /* Largest violation on the current grid (values only, every block). */
 double plan_grid_violation(plan_t *pb, const double *x);
+/* Per grid point of x the largest |value| / bound over the groups (not the RMS) and how it
+ * scales with v there (r / v^alpha is about constant). */
+void plan_point_worst(plan_t *pb, const double *x, double *r, double *alpha);
 /* Add to the selection the blocks whose value at x reaches PLAN_SELECT_FRACTION of the limit. */
 void plan_mark_blocks(plan_t *pb, const double *x);
 /* The blocks for the next solve; returns the constraint count SLSQP will see. */
@@ -234,6 +239,10 @@ void plan_initial_shape(plan_t *pb);
 /* Smallest z >= z_lo at which the current shape meets every limit on the grid; INFINITY if
  * even 2^24 z_lo does not. */
 double plan_feasible_z(plan_t *pb, double *x, double z_lo);
+/* Phase form: lower v locally (the coefficients under each point over a limit) until every
+ * point of the grid meets its limits, then the smallest z (smaller or larger than x's) at which
+ * the grid holds. Returns that z (in x too), INFINITY if none. */
+double plan_repair(plan_t *pb, double *x);
 
 /* ---- the phase-plane start (plan_phase.c) ---- */
 

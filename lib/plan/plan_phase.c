@@ -211,17 +211,6 @@ static double ratios(plan_t *pb, pass_t *ps, const double *x)
 
 int plan_phase_start(plan_t *pb, double *x, unsigned stride)
 {
-    /* with joint speeds (and ranges) as the only limits nothing bounds the acceleration: the
-     * profile would jump to the speed limits at both ends, a useless start */
-    int bounded = 0;
-    for (unsigned g = 0; g < pb->n_groups; ++g)
-    {
-        bounded |= pb->groups[g].kind != SCARA_LIM_QD && pb->groups[g].kind != SCARA_LIM_Q;
-    }
-    if (!bounded)
-    {
-        return 0;
-    }
     pass_t ps;
     ps.n = (pb->n_pts - 1 + stride - 1) / stride + 1;
     double *mem = malloc(sizeof(double) * 7 * ps.n);

@@ -160,6 +160,13 @@ static double window_int(const plan_t *pb, unsigned j, unsigned m, int dir, doub
     return acc;
 }
 
+/* kappa at grid point m: the table starts at rest with the current on the plan, and the lag
+ * that makes kappa builds up like 1 - exp(-R t / L). */
+static double hold_kappa(const plan_t *pb, unsigned j, unsigned m)
+{
+    return 1.0 + (pb->hold_k[j] - 1.0) * -expm1(-pb->hold_a_rl[j] * pb->tm[m]);
+}
+
 /* Phase form, after the samples: the time of every point and, for the held-rate groups, the
  * rates with a period starting or ending at each point. */
 static void hold_rates(plan_t *pb, double tf)
@@ -211,8 +218,9 @@ static void hold_rates(plan_t *pb, double tf)
         for (unsigned m = 0; m < pb->n_pts; ++m)
         {
             const double u = pb->smp[m].u[j], di = pb->smp[m].di[j];
-            pb->hold_a[j][m] = di + (window_int(pb, j, m, 1, 0.0, NULL) * inv_t - u) * pb->hold_il[j];
-            pb->hold_b[j][m] = di + (window_int(pb, j, m, -1, 0.0, NULL) * inv_t - u) * pb->hold_il[j];
+            const double kap = hold_kappa(pb, j, m);
+            pb->hold_a[j][m] = di + kap * (window_int(pb, j, m, 1, 0.0, NULL) * inv_t - u) * pb->hold_il[j];
+            pb->hold_b[j][m] = di + (2.0 - kap) * (window_int(pb, j, m, -1, 0.0, NULL) * inv_t - u) * pb->hold_il[j];
         }
     }
 }
@@ -367,9 +375,10 @@ static void ratio_grad(const plan_t *pb, const plan_group_t *g, unsigned m, doub
     const int fwd = fabs(pb->hold_a[j][m]) >= fabs(pb->hold_b[j][m]);
     const double val = fwd ? pb->hold_a[j][m] : pb->hold_b[j][m];
     const double sg = (val < 0 ? -1.0 : 1.0) * inv;
+    const double kap = fwd ? hold_kappa(pb, j, m) : 2.0 - hold_kappa(pb, j, m);
     plan_chain(pb, m, tf, pb->grad[m].di[j], sg, out);
-    plan_chain(pb, m, tf, pb->grad[m].u[j], -sg * pb->hold_il[j], out);
-    (void)window_int(pb, j, m, fwd ? 1 : -1, sg * pb->hold_il[j] / pb->opts->table_dt, out);
+    plan_chain(pb, m, tf, pb->grad[m].u[j], -sg * kap * pb->hold_il[j], out);
+    (void)window_int(pb, j, m, fwd ? 1 : -1, sg * kap * pb->hold_il[j] / pb->opts->table_dt, out);
 }
 
 /* c(x) <= 0: per group and block the largest |v| / bound - 1, then RMS, then (time form)
@@ -620,6 +629,49 @@ double plan_grid_violation(plan_t *pb, const double *x)
     }
     free(res);
     return worst;
+}
+
+/* How a quantity scales with v at a point when v is scaled there (gamma_d ~ v^(1/2), gamma_dd
+ * ~ v, gamma_ddd ~ v^(3/2)): the exponent that undoes an excess r by v / r^alpha. */
+static double group_alpha(const plan_group_t *g)
+{
+    switch (g->kind)
+    {
+    case SCARA_LIM_QD:
+        return 2.0;
+    case SCARA_LIM_DI:
+    case SCARA_LIM_QDDD:
+        return 2.0 / 3.0;
+    case SCARA_LIM_Q:
+        return 0.0;
+    case SCARA_LIM_U: /* mostly R I where it binds */
+    case SCARA_LIM_I:
+    case SCARA_LIM_QDD:
+    case SCARA_LIM_I_RMS:
+    case SCARA_LIM_COUNT:
+        break;
+    }
+    return 1.0;
+}
+
+void plan_point_worst(plan_t *pb, const double *x, double *r, double *alpha)
+{
+    pb->cache_valid = 0;
+    evaluate(pb, x, 0);
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        r[m] = 0.0;
+        alpha[m] = 1.0;
+        for (unsigned gi = 0; gi < pb->n_groups; ++gi)
+        {
+            const double v = ratio(pb, &pb->groups[gi], m);
+            if (v > r[m])
+            {
+                r[m] = v;
+                alpha[m] = group_alpha(&pb->groups[gi]);
+            }
+        }
+    }
 }
 
 /* Add to the selection the blocks whose value at x reaches PLAN_SELECT_FRACTION of the limit. */

@@ -575,6 +575,14 @@ scara_status_t plan_setup(plan_t *pb)
     {
         /* the held table's current rate, where there is an inductance to hold it against */
         pb->hold_il[j] = pr->motors[j].l > 0.0 ? 1.0 / pr->motors[j].l : 0.0;
+        /* the current lags the held voltage through R / L: with U rising at a steady rate the
+         * current at the period boundaries settles below the plan's by a fixed amount, so the
+         * rate jumps by kappa U' T / (2 L) at a period's start and (2 - kappa) U' T / (2 L) at
+         * its end, kappa = 2 / (1 - exp(-aT)) - 2 / (aT), a = R / L (1 + aT / 6 for small aT) */
+        const double at = pr->motors[j].l > 0.0 ? pr->motors[j].r / pr->motors[j].l * pr->settings.table_dt : 0.0;
+        pb->hold_k[j] = at > 1e-4 ? 2.0 / (-expm1(-at)) - 2.0 / at : 1.0 + at / 6.0;
+        if (plan_knob("NOKAPPA", 0) != 0) pb->hold_k[j] = 1.0;
+        pb->hold_a_rl[j] = pr->motors[j].l > 0.0 ? pr->motors[j].r / pr->motors[j].l : 0.0;
         if (isfinite(pb->lim.bound[SCARA_LIM_DI][j]) && pb->hold_il[j] > 0.0)
         {
             pb->groups[pb->n_groups++] = (plan_group_t){SCARA_LIM_DI, j, 1};
@@ -686,6 +694,87 @@ double plan_feasible_z(plan_t *pb, double *x, double z_lo)
             {
                 lo = mid;
             }
+        }
+    }
+    x[pb->n_free] = hi;
+    return hi;
+}
+
+double plan_repair(plan_t *pb, double *x)
+{
+    double *r = malloc(sizeof(double) * 2 * pb->n_pts);
+    if (r == NULL)
+    {
+        return plan_feasible_z(pb, x, x[pb->n_free]);
+    }
+    double *alpha = r + pb->n_pts;
+    const unsigned iters = (unsigned)plan_knob("REPAIR", 12);
+    for (unsigned it = 0; it < iters; ++it)
+    {
+        plan_point_worst(pb, x, r, alpha);
+        double fac[SCARA_PLAN_MAX_COEF];
+        int any = 0;
+        for (unsigned i = 0; i < pb->n_coef; ++i)
+        {
+            fac[i] = 1.0;
+        }
+        for (unsigned m = 0; m < pb->n_pts; ++m)
+        {
+            if (!(r[m] > 1.0) || alpha[m] == 0.0)
+            {
+                continue;
+            }
+            /* a little beyond the excess: the static and friction parts do not scale */
+            const double f = pow(r[m], -alpha[m]) * (1.0 - 1e-4);
+            const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
+            const unsigned first = pb->span[m] - pb->p;
+            for (unsigned j = 0; j <= pb->p; ++j)
+            {
+                if (d[j] > 0.05)
+                {
+                    fac[first + j] = fmin(fac[first + j], f);
+                    any = 1;
+                }
+            }
+        }
+        if (!any)
+        {
+            break;
+        }
+        for (unsigned i = 0; i < pb->n_free; ++i)
+        {
+            x[i] = fmax(x[i] * fac[pb->lo + i], PLAN_V_MIN);
+        }
+    }
+    free(r);
+    /* then the tightest uniform time scale: compress while the grid holds, or stretch */
+    double z = x[pb->n_free];
+    if (plan_grid_violation(pb, x) > 0.0)
+    {
+        return plan_feasible_z(pb, x, z);
+    }
+    double lo = z, hi = z;
+    for (unsigned k = 0; k < 20; ++k)
+    {
+        lo = hi * 0.995;
+        x[pb->n_free] = lo;
+        if (plan_grid_violation(pb, x) > 0.0)
+        {
+            break;
+        }
+        hi = lo;
+    }
+    while (hi - lo > 1e-6 * hi)
+    {
+        const double mid = 0.5 * (lo + hi);
+        x[pb->n_free] = mid;
+        if (plan_grid_violation(pb, x) <= 0.0)
+        {
+            hi = mid;
+        }
+        else
+        {
+            lo = mid;
         }
     }
     x[pb->n_free] = hi;

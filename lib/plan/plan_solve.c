@@ -388,7 +388,7 @@ static int to_task_grid(solve_t *s)
             return 0;
         }
         memcpy(s->x, s->best, sizeof(double) * (pb->n_free + 1));
-        s->best[pb->n_free] = plan_feasible_z(pb, s->best, s->best[pb->n_free]);
+        s->best[pb->n_free] = pb->phase && plan_knob("NOREPAIR", 0) == 0 ? plan_repair(pb, s->best) : plan_feasible_z(pb, s->best, s->best[pb->n_free]);
     }
     if (plan_knob("TRACE2", 0) != 0)
     {
