@@ -163,9 +163,14 @@ typedef struct
      * is only what met the constraints to its tolerance */
     double *cand;
     double cand_score;
+    double stall_ref;   /* the candidate's score at its last significant improvement */
+    unsigned stall_eval; /* ... and the evaluation count then */
+    nlopt_opt opt;       /* the running SLSQP (to stop it when it stalls) */
+    unsigned dbg_worst_g, dbg_worst_m;
     /* screening: the (group, block) pairs given to SLSQP, those within reach of their limit at
      * the start of a solve; all of them when select_all is set */
     unsigned *sel, n_sel, n_pairs;
+    unsigned *center; /* phase: per selected block, the grid point its constraint is centred on */
     double *di_local[SCARA_MAX_JOINTS]; /* per grid point: factor on the held rate's bound (caps) */
     unsigned n_caps;
     plan_cap_t caps[PLAN_MAX_CAPS];     /* those caps in xi (every grid applies them) */

@@ -7,6 +7,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <stdio.h>
 
 /* Decision vector: free coefficients (in units of gamma_f), then z = tf / t_scale. */
 void plan_set_coef(plan_t *pb, const double *x)
@@ -403,6 +404,12 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
             unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
             unsigned arg = m0;
             double best = -INFINITY;
+            const int fixed = pb->phase && !pb->select_all && pb->center != NULL;
+            if (fixed)
+            {
+                m0 = pb->center[q];
+                m1 = m0 + 1;
+            }
             for (unsigned m = m0; m < m1; ++m)
             {
                 const double v = ratio(pb, g, m);
@@ -418,7 +425,27 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
              * gradient is the parabola's (Lagrange) weights at the vertex on the three points'
              * gradients (at the vertex the parabola's slope is zero) */
             double lw[3] = {0.0, 1.0, 0.0};
-            if (pb->phase && arg > 0 && arg + 1 < pb->n_pts)
+            if (fixed && arg > 0 && arg + 1 < pb->n_pts)
+            {
+                /* a fixed centre: the parabola's largest value on [-1, 1] around it */
+                const double rm = ratio(pb, g, arg - 1), rp = ratio(pb, g, arg + 1);
+                const double b1 = 0.5 * (rp - rm), c2 = 0.5 * (rp + rm) - best;
+                const double sv = c2 < 0.0 ? -b1 / (2.0 * c2) : (rp > rm ? 1.0 : -1.0);
+                if (fabs(sv) < 1.0)
+                {
+                    best -= b1 * b1 / (4.0 * c2);
+                    lw[0] = 0.5 * sv * (sv - 1.0);
+                    lw[1] = 1.0 - sv * sv;
+                    lw[2] = 0.5 * sv * (sv + 1.0);
+                }
+                else if (fmax(rm, rp) > best)
+                {
+                    best = fmax(rm, rp);
+                    lw[1] = 0.0;
+                    lw[rp > rm ? 2 : 0] = 1.0;
+                }
+            }
+            else if (pb->phase && arg > 0 && arg + 1 < pb->n_pts)
             {
                 const double rm = ratio(pb, g, arg - 1), rp = ratio(pb, g, arg + 1);
                 const double b1 = 0.5 * (rp - rm), c2 = 0.5 * (rp + rm) - best;
@@ -432,7 +459,12 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
                 }
             }
             result[c] = best - 1.0;
-            worst = best - 1.0 > worst ? best - 1.0 : worst;
+            if (best - 1.0 > worst)
+            {
+                worst = best - 1.0;
+                pb->dbg_worst_g = gi;
+                pb->dbg_worst_m = arg;
+            }
             for (unsigned k = 0; grad != NULL && k < 3; ++k)
             {
                 if (lw[k] != 0.0)
@@ -539,7 +571,17 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
         {
             pb->cand_score = score;
             memcpy(pb->cand, x, sizeof(double) * n);
+            if (score < pb->stall_ref * (1.0 - plan_knob("STALL_EPS", 1e-5)))
+            {
+                pb->stall_ref = score;
+                pb->stall_eval = pb->evals;
+            }
         }
+    }
+    if (plan_knob("TRACE", 0) != 0 && grad != NULL)
+    {
+        fprintf(stderr, "TR %u %u %.6f %+.3e %s%u%s %.4f\n", pb->round, pb->evals, plan_motion_time(pb, x) * pb->t_scale, worst,
+                scara_limit_str(pb->groups[pb->dbg_worst_g].kind), pb->groups[pb->dbg_worst_g].joint + 1, pb->groups[pb->dbg_worst_g].hold ? "h" : "", pb->xi[pb->dbg_worst_m]);
     }
     if (pb->opts->progress != NULL && grad != NULL)
     {
@@ -706,6 +748,31 @@ unsigned plan_select_blocks(plan_t *pb, const double *x)
         if (pb->mask[pair])
         {
             pb->sel[pb->n_sel++] = pair;
+        }
+    }
+    free(pb->center);
+    pb->center = NULL;
+    if (pb->phase && plan_knob("FIXC", 0) != 0)
+    {
+        /* each block's constraint follows the peak near its largest point at x */
+        pb->center = malloc(sizeof(unsigned) * (pb->n_sel + 1));
+        for (unsigned q = 0; pb->center != NULL && q < pb->n_sel; ++q)
+        {
+            const unsigned pair = pb->sel[q];
+            const plan_group_t *g = &pb->groups[pair / pb->n_blocks];
+            const unsigned b = pair % pb->n_blocks;
+            const unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
+            double best = -INFINITY;
+            pb->center[q] = m0;
+            for (unsigned m = m0; m < m1; ++m)
+            {
+                const double v = ratio(pb, g, m);
+                if (v > best)
+                {
+                    best = v;
+                    pb->center[q] = m;
+                }
+            }
         }
     }
     return pb->n_sel + pb->n_rms + (pb->phase ? 0 : pb->n_blocks);

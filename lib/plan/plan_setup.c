@@ -503,6 +503,8 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
     pb->n_con = pb->n_pairs + pb->n_rms + (pb->phase ? 0 : pb->n_blocks);
     free(pb->sel);
     free(pb->mask);
+    free(pb->center);
+    pb->center = NULL;
     pb->sel = malloc(sizeof(unsigned) * (pb->n_pairs + 1));
     pb->mask = calloc(pb->n_pairs + 1, 1);
     pb->cache_valid = 0;
@@ -611,6 +613,7 @@ void plan_free(plan_t *pb)
     problem_free_grid(pb);
     free(pb->sel);
     free(pb->mask);
+    free(pb->center);
     for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
     {
         free(pb->di_local[j]);
@@ -712,6 +715,12 @@ double plan_repair(plan_t *pb, double *x)
     for (unsigned it = 0; it < iters; ++it)
     {
         plan_point_worst(pb, x, r, alpha);
+        if (plan_knob("TRACE3", 0) != 0)
+        {
+            double mx = 0; unsigned cnt = 0, am = 0;
+            for (unsigned m = 0; m < pb->n_pts; ++m) { if (r[m] > mx) { mx = r[m]; am = m; } cnt += r[m] > 1.0; }
+            fprintf(stderr, "repair it %u: grid %u max r %.4f at xi %.4f alpha %.2f, %u points over, tf %.6f\n", it, pb->grid, mx, pb->xi[am], alpha[am], cnt, plan_motion_time(pb, x) * pb->t_scale);
+        }
         double fac[SCARA_PLAN_MAX_COEF];
         int any = 0;
         for (unsigned i = 0; i < pb->n_coef; ++i)
@@ -741,9 +750,25 @@ double plan_repair(plan_t *pb, double *x)
         {
             break;
         }
+        /* spread each reduction over the neighbours, fading over H coefficients (in log): a
+         * lone lowered coefficient bends v, and the rates (dI, qddd: v'') would rise beside it */
+        double lf[SCARA_PLAN_MAX_COEF];
+        const int hw = (int)plan_knob("RSPREAD", 3);
+        for (unsigned i = 0; i < pb->n_coef; ++i)
+        {
+            lf[i] = 0.0;
+            for (int d = -hw; d <= hw; ++d)
+            {
+                const int k = (int)i + d;
+                if (k >= 0 && k < (int)pb->n_coef)
+                {
+                    lf[i] = fmin(lf[i], log(fac[k]) * (1.0 - fabs((double)d) / (hw + 1)));
+                }
+            }
+        }
         for (unsigned i = 0; i < pb->n_free; ++i)
         {
-            x[i] = fmax(x[i] * fac[pb->lo + i], PLAN_V_MIN);
+            x[i] = fmax(x[i] * exp(fmax(lf[pb->lo + i], log(0.5))), PLAN_V_MIN);
         }
     }
     free(r);

@@ -23,6 +23,10 @@ static double objective_phase(unsigned n, const double *y, double *grad, void *d
     {
         grad[i] = gz[i] * pb->f_scale * pb->x_scale[i];
     }
+    if (pb->opt != NULL && plan_knob("STALL_W", 0) > 0 && pb->evals > pb->stall_eval + (unsigned)plan_knob("STALL_W", 0))
+    {
+        nlopt_force_stop(pb->opt);
+    }
     return f * pb->f_scale;
 }
 
@@ -121,6 +125,13 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
         x[i] /= pb->x_scale[i];
         lb[i] /= pb->x_scale[i];
         ub[i] /= pb->x_scale[i];
+        const double trb = plan_knob("TRB", 0.0);
+        if (trb > 1.0)
+        {
+            /* a trust region: one run moves each coefficient by at most this factor */
+            lb[i] = fmax(lb[i], x[i] / trb);
+            ub[i] = fmin(ub[i], x[i] * trb);
+        }
     }
     for (unsigned k = 0; k < m_con; ++k)
     {
@@ -138,6 +149,9 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
     }
     pb->cache_valid = 0;
     pb->cand_score = INFINITY;
+    pb->stall_ref = INFINITY;
+    pb->stall_eval = pb->evals;
+    pb->opt = opt;
     if (plan_knob("GRADCHECK", 0) != 0 && pb->phase)
     {
         double *r0 = malloc(sizeof(double) * m_con), *r1 = malloc(sizeof(double) * m_con), *gg = malloc(sizeof(double) * m_con * n);
@@ -170,6 +184,7 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
         free(r0); free(r1); free(gg); free(y);
     }
     nlopt_result how = nlopt_optimize(opt, x, &f);
+    pb->opt = NULL;
     for (unsigned i = 0; pb->phase && i < pb->n_free; ++i)
     {
         x[i] *= pb->x_scale[i];
@@ -193,12 +208,19 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
 {
     const unsigned nx = pb->n_free + 1;
     memset(pb->mask, 0, pb->n_pairs);
+    double *from = malloc(sizeof(double) * nx);
+    if (from == NULL)
+    {
+        return SCARA_E_INTERNAL;
+    }
+    memcpy(from, best, sizeof(double) * nx);
     for (unsigned pass = 0; pass < passes; ++pass)
     {
-        memcpy(x, best, sizeof(double) * nx);
+        memcpy(x, from, sizeof(double) * nx);
         scara_status_t st = run_slsqp(pb, x);
         if (st != SCARA_OK)
         {
+            free(from);
             plan_fail(pb->res, st, NAN, "planner: NLopt could not be set up");
             return st;
         }
@@ -208,10 +230,29 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
             break;
         }
         memcpy(x, pb->cand, sizeof(double) * nx);
+        if (plan_knob("FROMCAND", 0) != 0)
+        {
+            memcpy(from, pb->cand, sizeof(double) * nx); /* a next pass continues from it */
+        }
         plan_mark_blocks(pb, x); /* what the candidate ran into joins the next pass */
-        const double z_opt = x[pb->n_free];
-        double zf = plan_feasible_z(pb, x, z_opt);
-        if (isfinite(zf) && plan_motion_time(pb, x) < plan_motion_time(pb, best))
+        const double z_opt = x[pb->n_free], t_opt = plan_motion_time(pb, x);
+        double zf;
+        if (pb->phase && plan_knob("NOREPAIR", 0) == 0)
+        {
+            /* what the grid between the constraints' centres shows over the limits, lowered
+             * locally; another pass if that cost more than 0.1 % */
+            zf = plan_repair(pb, x);
+            zf = isfinite(zf) && plan_motion_time(pb, x) > t_opt * (1.0 + plan_knob("PASS_TOL", 1e-3)) ? 2.0 * z_opt : z_opt;
+        }
+        else
+        {
+            zf = plan_feasible_z(pb, x, z_opt);
+        }
+        if (plan_knob("TRACE2", 0) != 0)
+        {
+            fprintf(stderr, "pass %u: cand %.6f -> %.6f (best %.6f)\n", pass, t_opt * pb->t_scale, plan_motion_time(pb, x) * pb->t_scale, plan_motion_time(pb, best) * pb->t_scale);
+        }
+        if (isfinite(x[pb->n_free]) && plan_motion_time(pb, x) < plan_motion_time(pb, best))
         {
             memcpy(best, x, sizeof(double) * nx);
         }
@@ -219,7 +260,12 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
         {
             break;
         }
+        if (plan_knob("FROMCAND", 0) == 0)
+        {
+            memcpy(from, best, sizeof(double) * nx);
+        }
     }
+    free(from);
     return SCARA_OK;
 }
 
