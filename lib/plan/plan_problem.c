@@ -4,6 +4,7 @@
  * currents, and (time form) gamma_d >= 0. */
 #include "plan_internal.h"
 
+#include <limits.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -404,7 +405,7 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
             unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
             unsigned arg = m0;
             double best = -INFINITY;
-            const int fixed = pb->phase && !pb->select_all && pb->center != NULL;
+            const int fixed = pb->phase && !pb->select_all && pb->center != NULL && pb->center[q] != UINT_MAX;
             if (fixed)
             {
                 m0 = pb->center[q];
@@ -730,7 +731,7 @@ void plan_mark_blocks(plan_t *pb, const double *x)
         {
             best = fmax(best, ratio(pb, g, m));
         }
-        if (best >= PLAN_SELECT_FRACTION)
+        if (best >= plan_knob("SELF", PLAN_SELECT_FRACTION))
         {
             pb->mask[pair] = 1;
         }
@@ -772,6 +773,10 @@ unsigned plan_select_blocks(plan_t *pb, const double *x)
                     best = v;
                     pb->center[q] = m;
                 }
+            }
+            if (best < plan_knob("FIXT", 0.0))
+            {
+                pb->center[q] = UINT_MAX; /* far from its limit: the block's largest point */
             }
         }
     }

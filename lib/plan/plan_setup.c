@@ -496,7 +496,8 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
         }
     }
     plan_apply_caps(pb);
-    pb->block = pb->phase ? (pb->n_pts + PLAN_BLOCKS_PER_COEF * pb->n_coef - 1) / (PLAN_BLOCKS_PER_COEF * pb->n_coef) : 1u;
+    const double bpc = plan_knob("BPC", PLAN_BLOCKS_PER_COEF);
+    pb->block = pb->phase ? (unsigned)ceil((double)pb->n_pts / (bpc * pb->n_coef)) : 1u;
     pb->block = pb->block == 0 ? 1 : pb->block;
     pb->n_blocks = (pb->n_pts + pb->block - 1) / pb->block;
     pb->n_pairs = pb->n_groups * pb->n_blocks;
