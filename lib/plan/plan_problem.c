@@ -731,7 +731,11 @@ void plan_mark_blocks(plan_t *pb, const double *x)
         {
             best = fmax(best, ratio(pb, g, m));
         }
-        if (best >= plan_knob("SELF", PLAN_SELECT_FRACTION))
+        /* near the ends the start is least like the optimum (it rises there from a cap, and
+         * the current's ramp decides): every limit applies from the start */
+        const double end = plan_knob("ENDSEL", 0.0);
+        const int at_end = pb->phase && g->kind != SCARA_LIM_Q && (pb->xi[m0] < end || pb->xi[m1 - 1] > 1.0 - end);
+        if (best >= plan_knob("SELF", PLAN_SELECT_FRACTION) || (at_end && best > 0.0))
         {
             pb->mask[pair] = 1;
         }

@@ -14,8 +14,28 @@
 
 double plan_knob(const char *name, double def)
 {
+    static struct
+    {
+        const char *name;
+        double def, v;
+    } cache[64];
+    static unsigned n;
+    for (unsigned i = 0; i < n; ++i)
+    {
+        if (cache[i].name == name && cache[i].def == def)
+        {
+            return cache[i].v;
+        }
+    }
     const char *e = getenv(name);
-    return e != NULL ? atof(e) : def;
+    const double v = e != NULL ? atof(e) : def;
+    if (n < 64 && strcmp(name, "PHI") != 0)
+    {
+        cache[n].name = name;
+        cache[n].def = def;
+        cache[n++].v = v;
+    }
+    return v;
 }
 
 double plan_now_s(void)

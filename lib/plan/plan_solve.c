@@ -234,6 +234,22 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
         {
             memcpy(from, pb->cand, sizeof(double) * nx); /* a next pass continues from it */
         }
+        if (plan_knob("TRACE2", 0) != 0)
+        {
+            unsigned char *was = malloc(pb->n_pairs);
+            memcpy(was, pb->mask, pb->n_pairs);
+            plan_mark_blocks(pb, x);
+            for (unsigned pr2 = 0; pr2 < pb->n_pairs; ++pr2)
+            {
+                if (pb->mask[pr2] && !was[pr2])
+                {
+                    const plan_group_t *g = &pb->groups[pr2 / pb->n_blocks];
+                    fprintf(stderr, "  new block %s%u%s at xi %.4f\n", scara_limit_str(g->kind), g->joint + 1, g->hold ? "h" : "", pb->xi[(pr2 % pb->n_blocks) * pb->block]);
+                }
+            }
+            memcpy(pb->mask, was, pb->n_pairs);
+            free(was);
+        }
         plan_mark_blocks(pb, x); /* what the candidate ran into joins the next pass */
         const double z_opt = x[pb->n_free], t_opt = plan_motion_time(pb, x);
         double zf;
@@ -545,11 +561,24 @@ static int tighten_and_resolve(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MA
             }
         }
     }
+    const unsigned nx = pb->n_free + 1;
+    if (pb->phase && pb->grid == pb->pr->settings.grid)
+    {
+        /* first the local fix on the task's grid (a held-table cap or a tightened limit moves
+         * the plan only near where it was exceeded); solved again only if that costs more */
+        memcpy(s->x, s->best, sizeof(double) * nx);
+        const double t0 = plan_motion_time(pb, s->best);
+        if (isfinite(plan_repair(pb, s->x)) && plan_motion_time(pb, s->x) <= t0 * (1.0 + plan_knob("REPAIR_OK", 2e-3)))
+        {
+            memcpy(s->best, s->x, sizeof(double) * nx);
+            return 1;
+        }
+    }
     if (s->coarse != pb->grid && plan_set_grid(pb, s->coarse) != SCARA_OK)
     {
         return 0;
     }
-    memcpy(s->x, s->best, sizeof(double) * (pb->n_free + 1));
+    memcpy(s->x, s->best, sizeof(double) * nx);
     s->best[pb->n_free] = plan_feasible_z(pb, s->x, s->best[pb->n_free]);
     if (!isfinite(s->best[pb->n_free]))
     {
