@@ -385,7 +385,10 @@ void plan_cap_di(plan_t *pb, const double *x, const plan_hold_hits_t *hits, doub
         {
             if (fabs(pb->tm[m] - hits->t[h]) <= 1.5 * dt)
             {
-                peak = fmax(peak, fmax(fabs(pb->hold_a[j][m]), fabs(pb->hold_b[j][m])) / b);
+                if (pb->hold_on[m])
+                {
+                    peak = fmax(peak, fmax(fabs(pb->hold_a[j][m]), fabs(pb->hold_b[j][m])) / b);
+                }
                 xi0 = fmin(xi0, pb->xi[m]);
                 xi1 = fmax(xi1, pb->xi[m]);
             }

@@ -58,7 +58,7 @@ void scara_plan_settings_default(scara_plan_settings_t *opts)
     opts->tolerance = SCARA_PLAN_TOLERANCE;
     opts->max_eval = 400;
     opts->max_rounds = 6;
-    opts->adapt_rounds = 0;
+    opts->adapt_rounds = (unsigned)plan_knob("ADAPT", 0);
 }
 
 void plan_fail(scara_plan_result_t *res, scara_status_t st, double gamma, const char *fmt, ...)
