@@ -119,3 +119,51 @@ void plan_basis_vals(unsigned span, unsigned p, const double *knots, double s, d
         n[j] = saved;
     }
 }
+
+void plan_pp_form(unsigned n_coef, unsigned p, const double *knots, const double *coef, double *pp)
+{
+    /* derivatives of every order at each nonzero interval's left end, from values at p + 1
+     * points by divided differences would lose digits; instead the spline's derivative
+     * coefficients (The NURBS Book, eq. 3.8) evaluated there */
+    double d[PLAN_MAX_P + 1][SCARA_PLAN_MAX_COEF];
+    for (unsigned i = 0; i < n_coef; ++i)
+    {
+        d[0][i] = coef[i];
+    }
+    for (unsigned k = 1; k <= p; ++k)
+    {
+        for (unsigned i = 0; i + k < n_coef; ++i)
+        {
+            const double h = knots[i + p + 1] - knots[i + k];
+            d[k][i] = h > 0.0 ? (double)(p - k + 1) * (d[k - 1][i + 1] - d[k - 1][i]) / h : 0.0;
+        }
+    }
+    unsigned q = 0;
+    for (unsigned span = p; span < n_coef; ++span)
+    {
+        const double a = knots[span];
+        if (!(knots[span + 1] > a))
+        {
+            continue;
+        }
+        /* the k-th derivative is a spline of degree p - k with coefficients d[k][span - p ..
+         * span - k]; at the left end of the span only its value there is needed */
+        double fact = 1.0;
+        for (unsigned k = 0; k <= p; ++k)
+        {
+            const unsigned pk = p - k;
+            double nb[PLAN_MAX_P + 1];
+            /* basis of degree pk on the knots shifted by k (the derivative's knot vector is
+             * the original without its first and last k) */
+            plan_basis_vals(span, pk, knots, a, nb);
+            double v = 0.0;
+            for (unsigned j = 0; j <= pk; ++j)
+            {
+                v += nb[j] * d[k][span - pk + j - k];
+            }
+            fact *= k > 0 ? (double)k : 1.0;
+            pp[q * (p + 1) + k] = v / fact; /* Taylor coefficient */
+        }
+        ++q;
+    }
+}

@@ -41,6 +41,16 @@ scara_status_t scara_plan_point(const scara_plan_problem_t *pr, const scara_jpat
     return scara_eval_sample(jpath, pr->motors, xr, &pt->sample, NULL);
 }
 
+/* scara_plan_point at increasing times through a cursor. */
+static scara_status_t plan_point_at(const scara_plan_problem_t *pr, const scara_jpath_t *jpath, plan_cursor_t *cur,
+                                    double t, scara_plan_point_t *pt)
+{
+    plan_cursor_eval(cur, t, pt->x);
+    scara_real_t xr[4] = {pt->x[0], pt->x[1], pt->x[2], pt->x[3]};
+    xr[0] = xr[0] < 0 ? 0 : (xr[0] > pr->path.gamma_f ? pr->path.gamma_f : xr[0]);
+    return scara_eval_sample(jpath, pr->motors, xr, &pt->sample, NULL);
+}
+
 /* Peaks, worst violation and binding spans of a profile on a grid of n intervals. Returns the
  * worst violation (|v| / limit - 1) over all limits; per-kind worst in viol[][]. */
 double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
@@ -209,28 +219,43 @@ scara_status_t scara_plan_table(const scara_plan_problem_t *pr, const scara_jpat
     /* composite Simpson, SCARA_PLAN_TABLE_SUB sub-intervals: a period in which the motion
      * ramps steeply or stops is averaged correctly; after tf the motion is at rest */
     const unsigned n = pr->robot.n_joints, sub = SCARA_PLAN_TABLE_SUB;
+    plan_cursor_t cur;
+    plan_cursor_init(&cur, profile);
+    double u_end[SCARA_MAX_JOINTS] = {0}; /* U at the end of the last period: the next one's start */
     for (uint32_t k = 0; k < n_samples; ++k)
     {
         double acc[SCARA_MAX_JOINTS] = {0};
         for (unsigned i = 0; i <= sub; ++i)
         {
+            double w = (i == 0 || i == sub) ? 1.0 : (i % 2 ? 4.0 : 2.0);
+            if (i == 0 && k > 0)
+            {
+                for (unsigned j = 0; j < n; ++j)
+                {
+                    acc[j] += w * u_end[j];
+                }
+                continue;
+            }
             scara_plan_point_t pt;
-            scara_status_t st = scara_plan_point(pr, jpath, profile, (k + (double)i / sub) * period - plan_knob("PHI", 0.0), &pt);
+            scara_status_t st = plan_point_at(pr, jpath, &cur, (k + (double)i / sub) * period - plan_knob("PHI", 0.0), &pt);
             if (st != SCARA_OK)
             {
+                plan_cursor_free(&cur);
                 return st;
             }
-            double w = (i == 0 || i == sub) ? 1.0 : (i % 2 ? 4.0 : 2.0);
             for (unsigned j = 0; j < n; ++j)
             {
                 acc[j] += w * pt.sample.u[j];
+                u_end[j] = pt.sample.u[j];
             }
         }
+
         for (unsigned j = 0; j < n; ++j)
         {
             volts[(size_t)j * n_samples + k] = acc[j] / (3.0 * sub);
         }
     }
+    plan_cursor_free(&cur);
     return SCARA_OK;
 }
 
@@ -268,11 +293,14 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
         free(emf);
         return INFINITY;
     }
+    plan_cursor_t cur;
+    plan_cursor_init(&cur, prof);
     for (uint32_t k = 0; k <= ns + 1; ++k)
     {
         scara_plan_point_t pt;
-        if (scara_plan_point(pr, &pb->jpath, prof, k * dt - plan_knob("PHI", 0.0), &pt) != SCARA_OK)
+        if (plan_point_at(pr, &pb->jpath, &cur, k * dt - plan_knob("PHI", 0.0), &pt) != SCARA_OK)
         {
+            plan_cursor_free(&cur);
             free(volts);
             free(emf);
             return INFINITY;
@@ -282,6 +310,7 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
             emf[(size_t)j * (ns + 2) + k] = pr->motors[j].kb * pr->motors[j].gear * pt.sample.qd[j];
         }
     }
+    plan_cursor_free(&cur);
     for (unsigned j = 0; j < n; ++j)
     {
         const scara_motor_t *m = &pr->motors[j];

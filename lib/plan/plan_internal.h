@@ -16,6 +16,7 @@
 #define PLAN_INTERNAL_H
 
 #include <nlopt.h>
+#include <stdint.h>
 
 #include "scara_plan.h"
 #include "scara_proj.h"
@@ -56,6 +57,22 @@ void plan_profile_w(const scara_profile_t *prof, double xi, double w[3]);
 double plan_profile_w0(const scara_profile_t *prof, double xi);
 /* Fill t_sub / xi_sub and tf of a phase profile. */
 void plan_phase_times(scara_profile_t *prof);
+/* xi at time t within sub-table interval lo (Newton from guess; NAN: interpolated). */
+double plan_cursor_xi_of(const scara_profile_t *prof, unsigned lo, double t, double guess);
+/* Evaluation at increasing times (the table's): each from the last, as scara_profile_eval. */
+typedef struct
+{
+    const scara_profile_t *prof;
+    unsigned lo;
+    double t_prev, xi_prev, w_prev;
+    double *pp; /* phase: v on each nonzero knot interval in Taylor form (NULL: stateless) */
+} plan_cursor_t;
+void plan_cursor_init(plan_cursor_t *c, const scara_profile_t *prof);
+void plan_cursor_eval(plan_cursor_t *c, double t, double x[4]);
+void plan_cursor_free(plan_cursor_t *c);
+/* The B-spline (degree p, n_coef coefficients) on each nonzero knot interval in Taylor form
+ * about its left end: pp[q (p + 1) + k] = v^(k)(a_q) / k! (pp holds n_coef (p + 1)). */
+void plan_pp_form(unsigned n_coef, unsigned p, const double *knots, const double *coef, double *pp);
 
 /* ---- limits (plan_limits.c) ---- */
 
@@ -171,6 +188,8 @@ typedef struct
      * the start of a solve; all of them when select_all is set */
     unsigned *sel, n_sel, n_pairs;
     unsigned *center; /* phase: per selected block, the grid point its constraint is centred on */
+    uint32_t *blk_mask; /* aggregated: per block, the selected groups (bit gi) */
+    unsigned *sel_blk, n_sel_blk; /* aggregated: the blocks with any group selected */
     double *di_local[SCARA_MAX_JOINTS]; /* per grid point: factor on the held rate's bound (caps) */
     unsigned n_caps;
     plan_cap_t caps[PLAN_MAX_CAPS];     /* those caps in xi (every grid applies them) */

@@ -6,6 +6,7 @@
 
 #include <limits.h>
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 #include <stdio.h>
@@ -383,6 +384,71 @@ static void ratio_grad(const plan_t *pb, const plan_group_t *g, unsigned m, doub
     (void)window_int(pb, j, m, fwd ? 1 : -1, sg * kap * pb->hold_il[j] / pb->opts->table_dt, out);
 }
 
+/* The peak of group g's ratio in block b (its largest point arg; phase form: the parabola
+ * through it and its neighbours, so that the constraint follows the continuous maximum between
+ * grid points and changes smoothly when the largest point moves to a neighbour; lw the
+ * parabola's (Lagrange) weights at the vertex on the points arg - 1, arg, arg + 1, whose
+ * gradients so combined are the peak's: at the vertex the parabola's slope is zero). With a
+ * centre (not UINT_MAX): the parabola around it, its largest value on [-1, 1]. */
+static double block_peak(const plan_t *pb, const plan_group_t *g, unsigned b, unsigned centre, unsigned *arg_out,
+                         double lw[3])
+{
+    unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
+    const int fixed = pb->phase && centre != UINT_MAX;
+    if (fixed)
+    {
+        m0 = centre;
+        m1 = m0 + 1;
+    }
+    unsigned arg = m0;
+    double best = -INFINITY;
+    for (unsigned m = m0; m < m1; ++m)
+    {
+        const double v = ratio(pb, g, m);
+        if (v > best)
+        {
+            best = v;
+            arg = m;
+        }
+    }
+    lw[0] = lw[2] = 0.0;
+    lw[1] = 1.0;
+    *arg_out = arg;
+    if (!pb->phase || arg == 0 || arg + 1 >= pb->n_pts)
+    {
+        return best;
+    }
+    const double rm = ratio(pb, g, arg - 1), rp = ratio(pb, g, arg + 1);
+    const double b1 = 0.5 * (rp - rm), c2 = 0.5 * (rp + rm) - best;
+    if (fixed)
+    {
+        const double sv = c2 < 0.0 ? -b1 / (2.0 * c2) : (rp > rm ? 1.0 : -1.0);
+        if (fabs(sv) < 1.0)
+        {
+            lw[0] = 0.5 * sv * (sv - 1.0);
+            lw[1] = 1.0 - sv * sv;
+            lw[2] = 0.5 * sv * (sv + 1.0);
+            return best - b1 * b1 / (4.0 * c2);
+        }
+        if (fmax(rm, rp) > best)
+        {
+            lw[1] = 0.0;
+            lw[rp > rm ? 2 : 0] = 1.0;
+            return fmax(rm, rp);
+        }
+        return best;
+    }
+    if (c2 < 0.0 && rm <= best && rp <= best)
+    {
+        const double sv = -b1 / (2.0 * c2); /* in [-1/2, 1/2] */
+        lw[0] = 0.5 * sv * (sv - 1.0);
+        lw[1] = 1.0 - sv * sv;
+        lw[2] = 0.5 * sv * (sv + 1.0);
+        return best - b1 * b1 / (4.0 * c2);
+    }
+    return best;
+}
+
 /* c(x) <= 0: per group and block the largest |v| / bound - 1, then RMS, then (time form)
  * gamma_d >= 0. */
 void plan_constraints(unsigned m_con, double *result, unsigned n, const double *x, double *grad, void *data)
@@ -395,83 +461,45 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
     }
     unsigned c = 0;
     double worst = -INFINITY;
-    const unsigned n_use = pb->select_all ? pb->n_pairs : pb->n_sel;
+    const int agg = pb->phase && !pb->select_all && pb->blk_mask != NULL;
+    const unsigned n_use = agg ? pb->n_sel_blk : pb->select_all ? pb->n_pairs : pb->n_sel;
     for (unsigned q = 0; q < n_use; ++q, ++c)
     {
-        const unsigned pair = pb->select_all ? q : pb->sel[q];
-        const unsigned gi = pair / pb->n_blocks, b = pair % pb->n_blocks;
-        const plan_group_t *g = &pb->groups[gi];
+        /* one (group, block) pair, or (aggregated) the largest of the selected groups' peaks
+         * in one block */
+        unsigned gi_best = 0, arg_best = 0;
+        double best = -INFINITY, lw_best[3] = {0.0, 1.0, 0.0};
+        const unsigned b = agg ? pb->sel_blk[q] : (pb->select_all ? q : pb->sel[q]) % pb->n_blocks;
+        for (unsigned gi = 0; gi < pb->n_groups; ++gi)
         {
-            unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
-            unsigned arg = m0;
-            double best = -INFINITY;
-            const int fixed = pb->phase && !pb->select_all && pb->center != NULL && pb->center[q] != UINT_MAX;
-            if (fixed)
+            if (agg ? !(pb->blk_mask[b] >> gi & 1u) : gi != (pb->select_all ? q : pb->sel[q]) / pb->n_blocks)
             {
-                m0 = pb->center[q];
-                m1 = m0 + 1;
+                continue;
             }
-            for (unsigned m = m0; m < m1; ++m)
+            const plan_group_t *g = &pb->groups[gi];
+            unsigned arg;
+            double lw[3];
+            const double v = block_peak(pb, g, b, pb->center != NULL && !pb->select_all && !agg ? pb->center[q] : UINT_MAX, &arg, lw);
+            if (v > best)
             {
-                const double v = ratio(pb, g, m);
-                if (v > best)
-                {
-                    best = v;
-                    arg = m;
-                }
+                best = v;
+                gi_best = gi;
+                arg_best = arg;
+                memcpy(lw_best, lw, sizeof lw);
             }
-            /* phase form: the block's peak from the parabola through the largest point and its
-             * neighbours, so that the constraint follows the continuous maximum between grid
-             * points and changes smoothly when the largest point moves to a neighbour; its
-             * gradient is the parabola's (Lagrange) weights at the vertex on the three points'
-             * gradients (at the vertex the parabola's slope is zero) */
-            double lw[3] = {0.0, 1.0, 0.0};
-            if (fixed && arg > 0 && arg + 1 < pb->n_pts)
+        }
+        result[c] = best - 1.0;
+        if (best - 1.0 > worst)
+        {
+            worst = best - 1.0;
+            pb->dbg_worst_g = gi_best;
+            pb->dbg_worst_m = arg_best;
+        }
+        for (unsigned k = 0; grad != NULL && k < 3; ++k)
+        {
+            if (lw_best[k] != 0.0)
             {
-                /* a fixed centre: the parabola's largest value on [-1, 1] around it */
-                const double rm = ratio(pb, g, arg - 1), rp = ratio(pb, g, arg + 1);
-                const double b1 = 0.5 * (rp - rm), c2 = 0.5 * (rp + rm) - best;
-                const double sv = c2 < 0.0 ? -b1 / (2.0 * c2) : (rp > rm ? 1.0 : -1.0);
-                if (fabs(sv) < 1.0)
-                {
-                    best -= b1 * b1 / (4.0 * c2);
-                    lw[0] = 0.5 * sv * (sv - 1.0);
-                    lw[1] = 1.0 - sv * sv;
-                    lw[2] = 0.5 * sv * (sv + 1.0);
-                }
-                else if (fmax(rm, rp) > best)
-                {
-                    best = fmax(rm, rp);
-                    lw[1] = 0.0;
-                    lw[rp > rm ? 2 : 0] = 1.0;
-                }
-            }
-            else if (pb->phase && arg > 0 && arg + 1 < pb->n_pts)
-            {
-                const double rm = ratio(pb, g, arg - 1), rp = ratio(pb, g, arg + 1);
-                const double b1 = 0.5 * (rp - rm), c2 = 0.5 * (rp + rm) - best;
-                if (c2 < 0.0 && rm <= best && rp <= best)
-                {
-                    const double sv = -b1 / (2.0 * c2); /* in [-1/2, 1/2] */
-                    best -= b1 * b1 / (4.0 * c2);
-                    lw[0] = 0.5 * sv * (sv - 1.0);
-                    lw[1] = 1.0 - sv * sv;
-                    lw[2] = 0.5 * sv * (sv + 1.0);
-                }
-            }
-            result[c] = best - 1.0;
-            if (best - 1.0 > worst)
-            {
-                worst = best - 1.0;
-                pb->dbg_worst_g = gi;
-                pb->dbg_worst_m = arg;
-            }
-            for (unsigned k = 0; grad != NULL && k < 3; ++k)
-            {
-                if (lw[k] != 0.0)
-                {
-                    ratio_grad(pb, g, arg + k - 1, lw[k], &grad[(size_t)c * n]);
-                }
+                ratio_grad(pb, &pb->groups[gi_best], arg_best + k - 1, lw_best[k], &grad[(size_t)c * n]);
             }
         }
     }
@@ -754,6 +782,28 @@ unsigned plan_select_blocks(plan_t *pb, const double *x)
         {
             pb->sel[pb->n_sel++] = pair;
         }
+    }
+    free(pb->blk_mask);
+    free(pb->sel_blk);
+    pb->blk_mask = NULL;
+    pb->sel_blk = NULL;
+    pb->n_sel_blk = 0;
+    if (pb->phase && plan_knob("AGG", 0) != 0)
+    {
+        pb->blk_mask = calloc(pb->n_blocks, sizeof(uint32_t));
+        pb->sel_blk = malloc(sizeof(unsigned) * pb->n_blocks);
+        for (unsigned q = 0; pb->blk_mask != NULL && pb->sel_blk != NULL && q < pb->n_sel; ++q)
+        {
+            pb->blk_mask[pb->sel[q] % pb->n_blocks] |= 1u << (pb->sel[q] / pb->n_blocks);
+        }
+        for (unsigned b = 0; pb->blk_mask != NULL && pb->sel_blk != NULL && b < pb->n_blocks; ++b)
+        {
+            if (pb->blk_mask[b] != 0)
+            {
+                pb->sel_blk[pb->n_sel_blk++] = b;
+            }
+        }
+        return pb->n_sel_blk + pb->n_rms;
     }
     free(pb->center);
     pb->center = NULL;

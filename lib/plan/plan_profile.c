@@ -4,6 +4,7 @@
 #include "plan_internal.h"
 
 #include <math.h>
+#include <stdlib.h>
 
 /* The 7th-order smoothstep P7 and its derivatives: P7' = P7'' = P7''' = 0 at both ends, which
  * is what makes gamma_d, gamma_dd, gamma_ddd vanish at rest whatever w is. */
@@ -106,6 +107,26 @@ void plan_phase_times(scara_profile_t *prof)
     prof->tf = prof->t_sub[k];
 }
 
+double plan_cursor_xi_of(const scara_profile_t *prof, unsigned lo, double t, double guess)
+{
+    const double a = prof->xi_sub[lo], b = prof->xi_sub[lo + 1], dt = t - prof->t_sub[lo];
+    const double span = prof->t_sub[lo + 1] - prof->t_sub[lo];
+    double xi = isfinite(guess) ? guess : (span > 0.0 ? a + (b - a) * dt / span : a);
+    xi = fmin(fmax(xi, a), b);
+    for (int it = 0; it < 20; ++it)
+    {
+        const double next = fmin(fmax(xi - (phase_time(prof, a, xi) - dt) * plan_profile_w0(prof, xi), a), b);
+        /* Newton converges quadratically: after a step below 1e-9 of the sub-interval the next
+         * would be below rounding */
+        if (fabs(next - xi) <= 1e-9 * (b - a) || fabs(next - xi) <= 1e-15)
+        {
+            return next;
+        }
+        xi = next;
+    }
+    return xi;
+}
+
 /* xi at time t: bracket in the sub-table, then Newton on the time from the bracket start
  * (dt/dxi = 1 / w); the sub-intervals are short, so two or three steps reach rounding. */
 static double phase_xi(const scara_profile_t *prof, double t)
@@ -123,19 +144,123 @@ static double phase_xi(const scara_profile_t *prof, double t)
             lo = mid;
         }
     }
+    return plan_cursor_xi_of(prof, lo, t, NAN);
+}
+
+void plan_cursor_init(plan_cursor_t *c, const scara_profile_t *prof)
+{
+    c->prof = prof;
+    c->lo = 0;
+    c->t_prev = -1.0;
+    c->xi_prev = 0.0;
+    c->w_prev = 0.0;
+    c->pp = prof->phase ? malloc(sizeof(double) * prof->n_coef * (prof->degree + 1)) : NULL;
+    if (c->pp != NULL)
+    {
+        plan_pp_form(prof->n_coef, prof->degree, prof->knots, prof->coef, c->pp);
+    }
+}
+
+void plan_cursor_free(plan_cursor_t *c)
+{
+    free(c->pp);
+    c->pp = NULL;
+}
+
+/* v, v', v'' at xi in knot interval q (its left end a) from the Taylor form. */
+static void pp_v(const plan_cursor_t *c, unsigned q, double a, double xi, double v[3])
+{
+    const unsigned p = c->prof->degree;
+    const double *t = &c->pp[q * (p + 1)], h = xi - a;
+    double v0 = t[p], v1 = 0.0, v2 = 0.0;
+    for (unsigned k = p; k-- > 0;)
+    {
+        v2 = v2 * h + 2.0 * v1;
+        v1 = v1 * h + v0;
+        v0 = v0 * h + t[k];
+    }
+    v[0] = v0;
+    v[1] = v1;
+    v[2] = v2;
+}
+
+static double pp_w0(const plan_cursor_t *c, unsigned q, double a, double xi)
+{
+    const unsigned p = c->prof->degree;
+    const double *t = &c->pp[q * (p + 1)], h = xi - a;
+    double v = t[p];
+    for (unsigned k = p; k-- > 0;)
+    {
+        v = v * h + t[k];
+    }
+    return sqrt(v);
+}
+
+void plan_cursor_eval(plan_cursor_t *c, double t, double x[4])
+{
+    const scara_profile_t *prof = c->prof;
+    if (!prof->phase || c->pp == NULL || t <= 0.0 || t >= prof->tf)
+    {
+        scara_profile_eval(prof, t, x);
+        return;
+    }
+    if (!(t >= c->t_prev))
+    {
+        /* the first call or a step back: bracket in the sub-table */
+        unsigned lo = 0, hi = prof->n_sub;
+        while (hi - lo > 1)
+        {
+            const unsigned mid = (lo + hi) / 2;
+            if (t < prof->t_sub[mid])
+            {
+                hi = mid;
+            }
+            else
+            {
+                lo = mid;
+            }
+        }
+        c->lo = lo;
+        c->t_prev = prof->t_sub[lo];
+        c->xi_prev = prof->xi_sub[lo];
+        c->w_prev = 0.0;
+    }
+    while (c->lo + 1 < prof->n_sub && t >= prof->t_sub[c->lo + 1])
+    {
+        ++c->lo;
+    }
+    /* the sub-table has SCARA_PLAN_SUB points per nonzero knot interval */
+    const unsigned q = c->lo / SCARA_PLAN_SUB, lo = c->lo;
+    const double ka = prof->xi_sub[q * SCARA_PLAN_SUB];
     const double a = prof->xi_sub[lo], b = prof->xi_sub[lo + 1], dt = t - prof->t_sub[lo];
     const double span = prof->t_sub[lo + 1] - prof->t_sub[lo];
-    double xi = span > 0.0 ? a + (b - a) * dt / span : a;
+    /* from the last point: xi moves at w, off by about w' w dt^2 / 2, so one or two Newton
+     * steps on the time from a (3-point Gauss-Legendre, as plan_phase_times) reach rounding */
+    double xi = c->w_prev > 0.0 && c->xi_prev >= a ? c->xi_prev + c->w_prev * (t - c->t_prev)
+                                                   : (span > 0.0 ? a + (b - a) * dt / span : a);
+    xi = fmin(fmax(xi, a), b);
+    static const double node = 0.7745966692414834, w_out = 5.0 / 9.0, w_mid = 8.0 / 9.0;
     for (int it = 0; it < 20; ++it)
     {
-        double next = fmin(fmax(xi - (phase_time(prof, a, xi) - dt) * plan_profile_w0(prof, xi), a), b);
-        if (fabs(next - xi) <= 1e-15)
-        {
-            return next;
-        }
+        const double mid = 0.5 * (a + xi), half = 0.5 * (xi - a);
+        const double tt = half * (w_mid / pp_w0(c, q, ka, mid) + w_out * (1.0 / pp_w0(c, q, ka, mid - half * node) +
+                                                                      1.0 / pp_w0(c, q, ka, mid + half * node)));
+        const double next = fmin(fmax(xi - (tt - dt) * pp_w0(c, q, ka, xi), a), b);
+        const int done = fabs(next - xi) <= 1e-9 * (b - a) || fabs(next - xi) <= 1e-15;
         xi = next;
+        if (done)
+        {
+            break;
+        }
     }
-    return xi;
+    double pv[4], v[3], w[3];
+    plan_p7(xi, pv);
+    pp_v(c, q, ka, xi, v);
+    plan_w_from_v(v, w, NULL);
+    plan_phase_x(prof->gamma_f, pv, w[0], w[1], w[2], x, NULL);
+    c->t_prev = t;
+    c->xi_prev = xi;
+    c->w_prev = w[0];
 }
 
 static void phase_eval(const scara_profile_t *prof, double t, double x[4])

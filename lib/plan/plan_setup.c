@@ -525,7 +525,11 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
     free(pb->sel);
     free(pb->mask);
     free(pb->center);
+    free(pb->blk_mask);
+    free(pb->sel_blk);
     pb->center = NULL;
+    pb->blk_mask = NULL;
+    pb->sel_blk = NULL;
     pb->sel = malloc(sizeof(unsigned) * (pb->n_pairs + 1));
     pb->mask = calloc(pb->n_pairs + 1, 1);
     pb->cache_valid = 0;
@@ -635,6 +639,8 @@ void plan_free(plan_t *pb)
     free(pb->sel);
     free(pb->mask);
     free(pb->center);
+    free(pb->blk_mask);
+    free(pb->sel_blk);
     for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
     {
         free(pb->di_local[j]);
