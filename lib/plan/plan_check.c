@@ -89,6 +89,8 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
     {
         return INFINITY;
     }
+    plan_cursor_t cur;
+    plan_cursor_init(&cur, prof);
     if (prof->phase)
     {
         plan_grid_xi(prof->n_coef, prof->degree, prof->knots, n, xis);
@@ -103,7 +105,7 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             const double dxi = 0.5 * ((m < n ? xis[m + 1] : xi) - (m > 0 ? xis[m - 1] : xi)) * (m == 0 || m == n ? 2.0 : 1.0);
             double pv[4], w[3];
             plan_p7(xi, pv);
-            plan_profile_w(prof, xi, w);
+            plan_cursor_w(&cur, xi, w);
             plan_phase_x(prof->gamma_f, pv, w[0], w[1], w[2], pt.x, NULL);
             t = m == 0 ? 0.0 : t + 0.5 * (1.0 / w[0] + 1.0 / w_prev) * (xi - xis[m - 1]);
             w_prev = w[0];
@@ -113,6 +115,7 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             if (scara_proj_points(&pb->jpath, &gamma, 1, &pp, NULL) != SCARA_OK)
             {
                 free(xis);
+                plan_cursor_free(&cur);
                 return INFINITY;
             }
             scara_proj_eval(&pb->pm, &pp, pt.x[1], pt.x[2], pt.x[3], &pt.sample, NULL);
@@ -123,6 +126,7 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             if (scara_plan_point(pr, &pb->jpath, prof, t, &pt) != SCARA_OK)
             {
                 free(xis);
+                plan_cursor_free(&cur);
                 return INFINITY;
             }
         }
@@ -178,6 +182,7 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
         }
     }
     free(xis);
+    plan_cursor_free(&cur);
     for (unsigned k = 0; record && k < SCARA_LIM_COUNT; ++k)
     {
         for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)

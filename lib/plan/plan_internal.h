@@ -70,6 +70,8 @@ typedef struct
 void plan_cursor_init(plan_cursor_t *c, const scara_profile_t *prof);
 void plan_cursor_eval(plan_cursor_t *c, double t, double x[4]);
 void plan_cursor_free(plan_cursor_t *c);
+/* w, w', w'' at xi (phase form), as plan_profile_w; increasing xi walk forward. */
+void plan_cursor_w(plan_cursor_t *c, double xi, double w[3]);
 /* The B-spline (degree p, n_coef coefficients) on each nonzero knot interval in Taylor form
  * about its left end: pp[q (p + 1) + k] = v^(k)(a_q) / k! (pp holds n_coef (p + 1)). */
 void plan_pp_form(unsigned n_coef, unsigned p, const double *knots, const double *coef, double *pp);
@@ -190,6 +192,7 @@ typedef struct
     unsigned *center; /* phase: per selected block, the grid point its constraint is centred on */
     uint32_t *blk_mask; /* aggregated: per block, the selected groups (bit gi) */
     unsigned *sel_blk, n_sel_blk; /* aggregated: the blocks with any group selected */
+    int guard; /* aggregated: one more constraint, the largest ratio outside the selection */
     double *di_local[SCARA_MAX_JOINTS]; /* per grid point: factor on the held rate's bound (caps) */
     unsigned n_caps;
     plan_cap_t caps[PLAN_MAX_CAPS];     /* those caps in xi (every grid applies them) */

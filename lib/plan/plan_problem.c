@@ -503,6 +503,41 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
             }
         }
     }
+    if (agg && pb->guard)
+    {
+        /* the guard: the largest ratio of every group at every point outside the selected
+         * blocks, so that a step cannot run far into what the screening left out */
+        unsigned gi_best = 0, m_best = 0;
+        double best = -INFINITY;
+        for (unsigned b = 0; b < pb->n_blocks; ++b)
+        {
+            const unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
+            for (unsigned gi = 0; gi < pb->n_groups; ++gi)
+            {
+                if (pb->blk_mask[b] >> gi & 1u || pb->groups[gi].kind == SCARA_LIM_Q)
+                {
+                    continue;
+                }
+                for (unsigned m = m0; m < m1; ++m)
+                {
+                    const double v = ratio(pb, &pb->groups[gi], m);
+                    if (v > best)
+                    {
+                        best = v;
+                        gi_best = gi;
+                        m_best = m;
+                    }
+                }
+            }
+        }
+        result[c] = isfinite(best) ? best - 1.0 : -1.0;
+        worst = fmax(worst, result[c]);
+        if (grad != NULL && isfinite(best))
+        {
+            ratio_grad(pb, &pb->groups[gi_best], m_best, 1.0, &grad[(size_t)c * n]);
+        }
+        ++c;
+    }
     for (unsigned r = 0; r < pb->n_rms; ++r, ++c)
     {
         /* mean of I^2 over time: A / B with A = int I^2 / w dxi, B = int 1 / w dxi (phase form;
@@ -803,7 +838,8 @@ unsigned plan_select_blocks(plan_t *pb, const double *x)
                 pb->sel_blk[pb->n_sel_blk++] = b;
             }
         }
-        return pb->n_sel_blk + pb->n_rms;
+        pb->guard = plan_knob("GUARD", 0) != 0;
+        return pb->n_sel_blk + (pb->guard ? 1u : 0u) + pb->n_rms;
     }
     free(pb->center);
     pb->center = NULL;

@@ -196,6 +196,32 @@ static double pp_w0(const plan_cursor_t *c, unsigned q, double a, double xi)
     return sqrt(v);
 }
 
+void plan_cursor_w(plan_cursor_t *c, double xi, double w[3])
+{
+    const scara_profile_t *prof = c->prof;
+    if (c->pp == NULL)
+    {
+        plan_profile_w(prof, xi, w);
+        return;
+    }
+    /* knot interval q from the sub-table's knot points (every SCARA_PLAN_SUB-th), walking
+     * forward from the last one (the dense grid is in increasing xi) */
+    const unsigned n_int = prof->n_sub / SCARA_PLAN_SUB;
+    unsigned q = c->lo / SCARA_PLAN_SUB;
+    if (q >= n_int || xi < prof->xi_sub[q * SCARA_PLAN_SUB])
+    {
+        q = 0;
+    }
+    while (q + 1 < n_int && xi >= prof->xi_sub[(q + 1) * SCARA_PLAN_SUB])
+    {
+        ++q;
+    }
+    c->lo = q * SCARA_PLAN_SUB;
+    double v[3];
+    pp_v(c, q, prof->xi_sub[q * SCARA_PLAN_SUB], xi, v);
+    plan_w_from_v(v, w, NULL);
+}
+
 void plan_cursor_eval(plan_cursor_t *c, double t, double x[4])
 {
     const scara_profile_t *prof = c->prof;

@@ -686,11 +686,48 @@ void plan_initial_shape(plan_t *pb)
 
 /* Smallest z >= z_lo (to relative 1e-6) at which the current shape meets every limit on the
  * grid, by doubling then bisection. Returns INFINITY if even 2^24 z_lo does not. */
+/* Between lo (violated, g_lo > 0) and hi (feasible, g_hi <= 0): the smallest feasible z to
+ * relative 1e-6, by regula falsi with the Illinois step (the violation is smooth in z between
+ * changes of the worst point, so it takes a few evaluations where bisection takes twenty). */
+static double refine_z(plan_t *pb, double *x, double lo, double g_lo, double hi, double g_hi)
+{
+    int side = 0;
+    for (unsigned it = 0; it < 60 && hi - lo > 1e-6 * hi; ++it)
+    {
+        double z = hi - g_hi * (hi - lo) / (g_hi - g_lo);
+        /* keep inside, and off the ends so that the bracket shrinks */
+        const double margin = 0.05 * (hi - lo);
+        z = fmin(fmax(z, lo + margin), hi - margin);
+        if (hi - lo < 4e-6 * hi)
+        {
+            z = 0.5 * (lo + hi);
+        }
+        x[pb->n_free] = z;
+        const double g = plan_grid_violation(pb, x);
+        if (g <= 0.0)
+        {
+            hi = z;
+            g_hi = g;
+            g_lo *= side == 1 ? 0.5 : 1.0; /* Illinois: the end kept twice is halved */
+            side = 1;
+        }
+        else
+        {
+            lo = z;
+            g_lo = g;
+            g_hi *= side == -1 ? 0.5 : 1.0;
+            side = -1;
+        }
+    }
+    x[pb->n_free] = hi;
+    return hi;
+}
+
 double plan_feasible_z(plan_t *pb, double *x, double z_lo)
 {
     double lo = z_lo, hi = z_lo;
     x[pb->n_free] = hi;
-    double v = plan_grid_violation(pb, x);
+    double v = plan_grid_violation(pb, x), g_lo = v, g_hi = v;
     if (v > 0.0)
     {
         /* a small violation needs a small stretch: try that bracket before doubling */
@@ -699,10 +736,12 @@ double plan_feasible_z(plan_t *pb, double *x, double z_lo)
         while (k < 24)
         {
             lo = hi;
+            g_lo = g_hi;
             hi *= step;
             step = 2.0;
             x[pb->n_free] = hi;
-            if (plan_grid_violation(pb, x) <= 0.0)
+            g_hi = plan_grid_violation(pb, x);
+            if (g_hi <= 0.0)
             {
                 break;
             }
@@ -712,19 +751,34 @@ double plan_feasible_z(plan_t *pb, double *x, double z_lo)
         {
             return INFINITY;
         }
-        while (hi - lo > 1e-5 * hi)
+        return refine_z(pb, x, lo, g_lo, hi, g_hi);
+    }
+    x[pb->n_free] = hi;
+    return hi;
+}
+
+/* The smallest feasible z of x, smaller or larger than its own. */
+static double tight_z(plan_t *pb, double *x)
+{
+    const double z = x[pb->n_free];
+    const double g = plan_grid_violation(pb, x);
+    if (g > 0.0)
+    {
+        return plan_feasible_z(pb, x, z);
+    }
+    /* slack: a limit scaling like z^-1 .. z^-3 meets it about (1 + g) z; find a violated lo */
+    double hi = z, g_hi = g, lo = z * fmax(1.0 + 1.05 * g, 0.5) - 1e-7 * z;
+    for (unsigned k = 0; k < 20; ++k)
+    {
+        x[pb->n_free] = lo;
+        const double g_lo = plan_grid_violation(pb, x);
+        if (g_lo > 0.0)
         {
-            double mid = 0.5 * (lo + hi);
-            x[pb->n_free] = mid;
-            if (plan_grid_violation(pb, x) <= 0.0)
-            {
-                hi = mid;
-            }
-            else
-            {
-                lo = mid;
-            }
+            return refine_z(pb, x, lo, g_lo, hi, g_hi);
         }
+        hi = lo;
+        g_hi = g_lo;
+        lo = hi * 0.99;
     }
     x[pb->n_free] = hi;
     return hi;
@@ -800,35 +854,5 @@ double plan_repair(plan_t *pb, double *x)
     }
     free(r);
     /* then the tightest uniform time scale: compress while the grid holds, or stretch */
-    double z = x[pb->n_free];
-    if (plan_grid_violation(pb, x) > 0.0)
-    {
-        return plan_feasible_z(pb, x, z);
-    }
-    double lo = z, hi = z;
-    for (unsigned k = 0; k < 20; ++k)
-    {
-        lo = hi * 0.995;
-        x[pb->n_free] = lo;
-        if (plan_grid_violation(pb, x) > 0.0)
-        {
-            break;
-        }
-        hi = lo;
-    }
-    while (hi - lo > 1e-6 * hi)
-    {
-        const double mid = 0.5 * (lo + hi);
-        x[pb->n_free] = mid;
-        if (plan_grid_violation(pb, x) <= 0.0)
-        {
-            hi = mid;
-        }
-        else
-        {
-            lo = mid;
-        }
-    }
-    x[pb->n_free] = hi;
-    return hi;
+    return tight_z(pb, x);
 }

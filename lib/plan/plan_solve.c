@@ -125,12 +125,18 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
         x[i] /= pb->x_scale[i];
         lb[i] /= pb->x_scale[i];
         ub[i] /= pb->x_scale[i];
-        const double trb = plan_knob("TRB", 0.0);
+        const double trb = plan_knob("TRB", 0.0), tru = plan_knob("TRU", 0.0);
         if (trb > 1.0)
         {
             /* a trust region: one run moves each coefficient by at most this factor */
             lb[i] = fmax(lb[i], x[i] / trb);
             ub[i] = fmin(ub[i], x[i] * trb);
+        }
+        if (tru > 1.0)
+        {
+            /* one run raises a coefficient at most this much: where the screening left the
+             * limits out a step cannot run away (the next pass sees them) */
+            ub[i] = fmin(ub[i], x[i] * tru);
         }
     }
     for (unsigned k = 0; k < m_con; ++k)
@@ -276,8 +282,11 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
         {
             break;
         }
-        if (plan_knob("FROMCAND", 0) == 0)
+        if (plan_knob("FROMCAND", 0) == 0 && plan_motion_time(pb, x) <= t_opt * (1.0 + plan_knob("RESTART", 0.05)))
         {
+            /* the next pass from the best so far; but not from a candidate the repair had to
+             * lower by much (it ran into what the screening left out: its repaired shape is
+             * a poor start), then again from this pass's start with those blocks selected */
             memcpy(from, best, sizeof(double) * nx);
         }
     }
