@@ -276,6 +276,10 @@ double plan_repair(plan_t *pb, double *x);
 /* x (free coefficients, z) from the fastest second-order motion on the current grid, fitted by
  * the phase B-spline (not yet stretched to feasibility). 0 if it cannot be had. */
 int plan_phase_start(plan_t *pb, double *x, unsigned stride);
+/* The knots from the fastest second-order motion on n + 1 uniform xi points: graded towards
+ * the ends, and denser where that profile bends (where the limit that decides switches). 0 if
+ * the path could not be evaluated (the knots are kept). */
+int plan_topp_knots(plan_t *pb, unsigned n);
 
 /* ---- checks (plan_check.c) ---- */
 

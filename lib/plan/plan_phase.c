@@ -22,11 +22,11 @@
 
 /* The interval [lo, hi] of gamma_dd that meets every limit, each scaled by f, at grid point m
  * moving at gd (gamma_ddd = 0; the joint range and the RMS are not in it). 0 if empty. */
-static int accel_bounds(const plan_t *pb, unsigned m, double gd, double f, double *lo, double *hi)
+static int accel_bounds(const plan_t *pb, const scara_proj_point_t *pp, double gd, double f, double *lo, double *hi)
 {
     scara_sample_t s0, s1;
-    scara_proj_eval(&pb->pm, &pb->proj[m], gd, 0.0, 0.0, &s0, NULL);
-    scara_proj_eval(&pb->pm, &pb->proj[m], gd, 1.0, 0.0, &s1, NULL);
+    scara_proj_eval(&pb->pm, pp, gd, 0.0, 0.0, &s0, NULL);
+    scara_proj_eval(&pb->pm, pp, gd, 1.0, 0.0, &s1, NULL);
     double l = -INFINITY, h = INFINITY;
     for (unsigned g = 0; g < pb->n_groups; ++g)
     {
@@ -36,7 +36,7 @@ static int accel_bounds(const plan_t *pb, unsigned m, double gd, double f, doubl
         {
             continue;
         }
-        const double b = f * plan_point_bound(pb, &pb->groups[g], m);
+        const double b = f * plan_bound(pb, kind, j);
         const double v0 = plan_limit_value(&s0, kind, j, 0.0);
         const double a = plan_limit_value(&s1, kind, j, 0.0) - v0;
         if (fabs(a) <= 1e-12 * (fabs(v0) + b))
@@ -64,7 +64,7 @@ static int accel_bounds(const plan_t *pb, unsigned m, double gd, double f, doubl
 
 /* The largest u = gamma_d^2 at grid point m for which some gamma_dd meets every limit
  * (bisection; the feasible speeds are taken to be an interval from rest). */
-static double max_velocity_sq(const plan_t *pb, unsigned m, double f, double u_guess)
+static double max_velocity_sq(const plan_t *pb, const scara_proj_point_t *m, double f, double u_guess)
 {
     double lo, hi;
     if (!accel_bounds(pb, m, 0.0, f, &lo, &hi))
@@ -100,6 +100,7 @@ typedef struct
 {
     unsigned n;            /* points of the pass: every stride-th grid point and the last */
     unsigned *pt;          /* their grid indices */
+    const scara_proj_point_t **pp; /* their projected coefficients */
     double *s, *xi, *u, *mvc, *target, *f, *r;
 } pass_t;
 
@@ -111,7 +112,7 @@ static void topp(const plan_t *pb, pass_t *ps)
     double guess = 1.0;
     for (unsigned k = 0; k < n; ++k)
     {
-        ps->mvc[k] = max_velocity_sq(pb, ps->pt[k], ps->f[k], guess);
+        ps->mvc[k] = max_velocity_sq(pb, ps->pp[k], ps->f[k], guess);
         guess = ps->mvc[k] > 0.0 ? ps->mvc[k] : guess;
     }
     ps->u[0] = 0.0;
@@ -119,7 +120,7 @@ static void topp(const plan_t *pb, pass_t *ps)
     {
         double lo, hi;
         const double ds = ps->s[k + 1] - ps->s[k];
-        const double acc = accel_bounds(pb, ps->pt[k], sqrt(ps->u[k]), ps->f[k], &lo, &hi) ? hi : 0.0;
+        const double acc = accel_bounds(pb, ps->pp[k], sqrt(ps->u[k]), ps->f[k], &lo, &hi) ? hi : 0.0;
         ps->u[k + 1] = fmin(ps->mvc[k + 1], fmax(0.0, ps->u[k] + 2.0 * ds * acc));
     }
     ps->u[n - 1] = 0.0;
@@ -127,7 +128,7 @@ static void topp(const plan_t *pb, pass_t *ps)
     {
         double lo, hi;
         const double ds = ps->s[k + 1] - ps->s[k];
-        const double dec = accel_bounds(pb, ps->pt[k + 1], sqrt(ps->u[k + 1]), ps->f[k + 1], &lo, &hi) ? lo : 0.0;
+        const double dec = accel_bounds(pb, ps->pp[k + 1], sqrt(ps->u[k + 1]), ps->f[k + 1], &lo, &hi) ? lo : 0.0;
         ps->u[k] = fmin(ps->u[k], fmax(0.0, ps->u[k + 1] - 2.0 * ds * dec));
     }
 }
@@ -215,10 +216,12 @@ int plan_phase_start(plan_t *pb, double *x, unsigned stride)
     ps.n = (pb->n_pts - 1 + stride - 1) / stride + 1;
     double *mem = malloc(sizeof(double) * 7 * ps.n);
     ps.pt = malloc(sizeof(unsigned) * ps.n);
-    if (mem == NULL || ps.pt == NULL)
+    ps.pp = malloc(sizeof(*ps.pp) * ps.n);
+    if (mem == NULL || ps.pt == NULL || ps.pp == NULL)
     {
         free(mem);
         free(ps.pt);
+        free(ps.pp);
         return 0;
     }
     ps.s = mem;
@@ -231,6 +234,7 @@ int plan_phase_start(plan_t *pb, double *x, unsigned stride)
     for (unsigned k = 0; k < ps.n; ++k)
     {
         ps.pt[k] = k + 1 < ps.n ? k * stride : pb->n_pts - 1;
+        ps.pp[k] = &pb->proj[ps.pt[k]];
         ps.s[k] = pb->gamma_f * pb->pv[ps.pt[k]][0];
         ps.xi[k] = pb->xi[ps.pt[k]];
         ps.f[k] = 1.0;
@@ -274,5 +278,92 @@ int plan_phase_start(plan_t *pb, double *x, unsigned stride)
     }
     free(mem);
     free(ps.pt);
+    free(ps.pp);
+    return ok;
+}
+
+int plan_topp_knots(plan_t *pb, unsigned n)
+{
+    pass_t ps;
+    ps.n = n + 1;
+    double *mem = malloc(sizeof(double) * 8 * ps.n);
+    ps.pt = NULL;
+    ps.pp = malloc(sizeof(*ps.pp) * ps.n);
+    scara_proj_point_t *proj = malloc(sizeof(scara_proj_point_t) * ps.n);
+    int ok = mem != NULL && ps.pp != NULL && proj != NULL;
+    if (ok)
+    {
+        ps.s = mem;
+        ps.xi = mem + ps.n;
+        ps.u = mem + 2 * ps.n;
+        ps.mvc = mem + 3 * ps.n;
+        ps.target = mem + 4 * ps.n;
+        ps.f = mem + 5 * ps.n;
+        ps.r = mem + 6 * ps.n;
+        double *rho = mem + 7 * ps.n;
+        for (unsigned k = 0; ok && k < ps.n; ++k)
+        {
+            double pv[4];
+            ps.xi[k] = (double)k / n;
+            plan_p7(ps.xi[k], pv);
+            ps.s[k] = pb->gamma_f * pv[0];
+            ps.f[k] = 1.0;
+            scara_real_t g = fmin(fmax(ps.s[k], 0.0), pb->gamma_f);
+            ok = scara_proj_points(&pb->jpath, &g, 1, &proj[k], NULL) == SCARA_OK;
+            ps.pp[k] = &proj[k];
+        }
+        if (ok)
+        {
+            topp(pb, &ps);
+            /* log v of the profile; kinks where the limiting acceleration switches (or the
+             * profile meets the maximum-velocity curve) show as jumps of its slope */
+            for (unsigned k = 0; k < ps.n; ++k)
+            {
+                double pv[4];
+                plan_p7(ps.xi[k], pv);
+                const double dp = pb->gamma_f * pv[1];
+                ps.target[k] = dp > 0.0 && ps.u[k] > 0.0 ? log(ps.u[k] / (dp * dp)) : (double)NAN;
+            }
+            const unsigned n_int = pb->n_coef - pb->p;
+            const double h = 1.0 / n_int, beta = plan_knob("KBETA", 1.0), h0 = plan_knob("KH0", 0.25) * h;
+            /* the kink monitor: |second difference| of log v, spread over a knot interval */
+            double msum = 0.0;
+            for (unsigned k = 0; k < ps.n; ++k)
+            {
+                ps.r[k] = 0.0;
+                if (k > 0 && k + 1 < ps.n && isfinite(ps.target[k - 1]) && isfinite(ps.target[k]) && isfinite(ps.target[k + 1]))
+                {
+                    ps.r[k] = fabs(ps.target[k + 1] - 2.0 * ps.target[k] + ps.target[k - 1]);
+                }
+            }
+            const int half = (int)ceil(0.5 * h * n * plan_knob("KWIDTH", 1.0));
+            for (unsigned k = 0; k < ps.n; ++k)
+            {
+                double m = 0.0;
+                for (int d = -half; d <= half; ++d)
+                {
+                    const int q = (int)k + d;
+                    if (q >= 0 && q < (int)ps.n)
+                    {
+                        m = fmax(m, ps.r[q]);
+                    }
+                }
+                ps.mvc[k] = pow(m, plan_knob("KPOW", 0.5));
+                msum += ps.mvc[k] / n;
+            }
+            const double share = plan_knob("KSHARE", 0.5);
+            for (unsigned k = 0; k < ps.n; ++k)
+            {
+                const double d = fmin(ps.xi[k], 1.0 - ps.xi[k]);
+                const double base = 1.0 + beta * h / (d + h0);
+                /* the kink part takes about `share` of the knots */
+                rho[k] = base + (msum > 0.0 ? share / (1.0 - share) * ps.mvc[k] / msum * 1.17 : 0.0);
+            }
+            plan_knots_from_density(pb, ps.n, ps.xi, rho);
+        }
+    }
+    free(mem);
+    free(ps.pp);
+    free(proj);
     return ok;
 }

@@ -823,7 +823,7 @@ unsigned plan_select_blocks(plan_t *pb, const double *x)
     pb->blk_mask = NULL;
     pb->sel_blk = NULL;
     pb->n_sel_blk = 0;
-    if (pb->phase && plan_knob("AGG", 0) != 0)
+    if (pb->phase && plan_knob("AGG", 1) != 0)
     {
         pb->blk_mask = calloc(pb->n_blocks, sizeof(uint32_t));
         pb->sel_blk = malloc(sizeof(unsigned) * pb->n_blocks);

@@ -622,6 +622,17 @@ scara_status_t plan_setup(plan_t *pb)
             pb->rms_joint[pb->n_rms++] = j;
         }
     }
+    /* auto: knots where the fastest second-order motion bends, when something bounds the
+     * acceleration (with joint speeds alone that motion jumps at the ends: the graded knots) */
+    int bounded = 0;
+    for (unsigned g = 0; g < pb->n_groups; ++g)
+    {
+        bounded |= pb->groups[g].kind != SCARA_LIM_QD && pb->groups[g].kind != SCARA_LIM_Q;
+    }
+    if (!thesis && bounded && plan_knob("TOPPK", 1) != 0)
+    {
+        (void)plan_topp_knots(pb, (unsigned)plan_knob("TOPPN", 1200));
+    }
     pb->x_cached = calloc(pb->n_free + 1, sizeof(double));
     pb->x_full = calloc(pb->n_free + 1, sizeof(double));
     if (pb->x_cached == NULL || pb->x_full == NULL || plan_set_grid(pb, pr->settings.grid) != SCARA_OK)
