@@ -223,7 +223,28 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
     for (unsigned pass = 0; pass < passes; ++pass)
     {
         memcpy(x, from, sizeof(double) * nx);
+        const unsigned ev0 = pb->evals;
         scara_status_t st = run_slsqp(pb, x);
+        if (st == SCARA_OK && pb->phase && pb->evals - ev0 < (unsigned)plan_knob("MINEV", 30) && isfinite(pb->cand_score))
+        {
+            /* SLSQP's own test stops it when one step gains little, which early on is often
+             * a step it had to shorten: once more from its best, with a fresh quasi-Newton
+             * matrix */
+            memcpy(x, pb->cand, sizeof(double) * nx);
+            const double keep = pb->cand_score;
+            double *kept = malloc(sizeof(double) * nx);
+            if (kept != NULL)
+            {
+                memcpy(kept, pb->cand, sizeof(double) * nx);
+            }
+            st = run_slsqp(pb, x);
+            if (kept != NULL && !(pb->cand_score < keep))
+            {
+                memcpy(pb->cand, kept, sizeof(double) * nx);
+                pb->cand_score = keep;
+            }
+            free(kept);
+        }
         if (st != SCARA_OK)
         {
             free(from);
