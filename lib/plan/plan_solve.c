@@ -225,7 +225,7 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
         memcpy(x, from, sizeof(double) * nx);
         const unsigned ev0 = pb->evals;
         scara_status_t st = run_slsqp(pb, x);
-        if (st == SCARA_OK && pb->phase && pb->evals - ev0 < (unsigned)plan_knob("MINEV", 30) && isfinite(pb->cand_score))
+        if (st == SCARA_OK && pb->phase && pb->evals - ev0 < (unsigned)plan_knob("MINEV", 45) && isfinite(pb->cand_score))
         {
             /* SLSQP's own test stops it when one step gains little, which early on is often
              * a step it had to shorten: once more from its best, with a fresh quasi-Newton
