@@ -242,7 +242,7 @@ scara_status_t scara_plan_table(const scara_plan_problem_t *pr, const scara_jpat
                 continue;
             }
             scara_plan_point_t pt;
-            scara_status_t st = plan_point_at(pr, jpath, &cur, (k + (double)i / sub) * period - plan_knob("PHI", 0.0), &pt);
+            scara_status_t st = plan_point_at(pr, jpath, &cur, (k + (double)i / sub) * period, &pt);
             if (st != SCARA_OK)
             {
                 plan_cursor_free(&cur);
@@ -280,7 +280,7 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
     const scara_plan_problem_t *pr = pb->pr;
     const unsigned n = pr->robot.n_joints;
     const double dt = pr->settings.table_dt;
-    const uint32_t ns = (uint32_t)ceil((prof->tf + plan_knob("PHI", 0.0)) / dt - 1e-9);
+    const uint32_t ns = (uint32_t)ceil(prof->tf / dt - 1e-9);
     double worst = -INFINITY;
     for (unsigned j = 0; j < n; ++j)
     {
@@ -303,7 +303,7 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
     for (uint32_t k = 0; k <= ns + 1; ++k)
     {
         scara_plan_point_t pt;
-        if (plan_point_at(pr, &pb->jpath, &cur, k * dt - plan_knob("PHI", 0.0), &pt) != SCARA_OK)
+        if (plan_point_at(pr, &pb->jpath, &cur, k * dt, &pt) != SCARA_OK)
         {
             plan_cursor_free(&cur);
             free(volts);
@@ -339,12 +339,6 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
             const double i1 = ip1 + (i0 - ip0) * decay;
             const double rate1 = -slope / m->r - a * (i0 - ip0) * decay;
             const double rate = fmax(fabs(rate0), fabs(rate1));
-            if (plan_knob("HDUMP", 0) != 0 && j == 0 && (k * dt > prof->tf - 0.02 || k * dt < 0.01))
-            {
-                scara_plan_point_t p0;
-                (void)scara_plan_point(pr, &pb->jpath, prof, k * dt, &p0);
-                fprintf(stderr, "HD t %.4f u %.3f U(t) %.3f dI(t) %.1f rate0 %.1f rate1 %.1f i0-I %.4f\n", k * dt, u, p0.sample.u[j], p0.sample.di[j], rate0, rate1, i0 - p0.sample.i[j]);
-            }
             if (hits != NULL && rate > b && hits->n < PLAN_MAX_HOLD_HITS)
             {
                 hits->t[hits->n] = k * dt;

@@ -30,6 +30,39 @@
 #ifndef PLAN_BLOCKS_PER_COEF
 #define PLAN_BLOCKS_PER_COEF 2u /* auto: constraint blocks per coefficient (the largest value of each) */
 #endif
+/* phase form: the knots. Graded towards both ends, density 1 + h / (d + h0) with d the
+ * distance to the nearer end and h the uniform spacing (the motion starts and stops within a
+ * few ms, a few hundredths of xi, where the current's ramp, the C3 start and the held table's
+ * first and last periods are); where something bounds the acceleration, also denser where
+ * the fastest second-order motion bends (where the limit that decides switches: the spline
+ * rounds those corners, at a cost of order h^2 each). */
+#define PLAN_KNOT_END_H0 0.25     /* h0 / h */
+#define PLAN_KNOT_BASE_MASS 1.17  /* integral of the graded density for K = 60 (1 + 2 h ln(1 / (2 h0))) */
+#define PLAN_KNOT_BEND_SHARE 0.5  /* share of the knots that go to the bends */
+#define PLAN_TOPP_KNOT_POINTS 1200u /* points of the second-order motion the bends are found on */
+/* the held rate near the start: the table's first boundaries are at k table_dt from the start
+ * of the motion, whatever the plan, for this many periods */
+#define PLAN_HOLD_PIN_PERIODS 4.0
+/* the blocks within this share of xi of either end are constrained from the first run on: the
+ * start is least like the optimum there */
+#define PLAN_END_SELECT 0.03
+/* SLSQP: its own stopping tests (relative change of x and of the objective) */
+#define PLAN_XTOL 1e-5
+#define PLAN_FTOL 1e-6
+/* a run that stops within this many evaluations is run once more from its best (early on,
+ * SLSQP's test stops it when one shortened step gains little) */
+#define PLAN_MIN_EVALS 45u
+/* repair: lowering v locally, at most this many sweeps, each reduction spread over this many
+ * coefficients on either side (fading) and at most halving v per sweep */
+#define PLAN_REPAIR_SWEEPS 12u
+#define PLAN_REPAIR_SPREAD 3
+/* a pass whose candidate the repair lowered by more than this share of tf is followed by
+ * another pass; by more than PLAN_RESTART, the next pass starts again from this pass's start */
+#define PLAN_PASS_TOL 1e-3
+#define PLAN_RESTART 0.05
+/* after a failed check, a repair that costs at most this share of tf is taken instead of a
+ * new solve */
+#define PLAN_REPAIR_ACCEPT 2e-3
 /* phase form: SLSQP starts its quasi-Newton matrix at the identity; with tf of a few seconds
  * and gradients of order tf / K per coefficient its first steps would be K times too short, so
  * its objective is tf scaled to this at each run's start */
@@ -182,17 +215,11 @@ typedef struct
      * is only what met the constraints to its tolerance */
     double *cand;
     double cand_score;
-    double stall_ref;   /* the candidate's score at its last significant improvement */
-    unsigned stall_eval; /* ... and the evaluation count then */
-    nlopt_opt opt;       /* the running SLSQP (to stop it when it stalls) */
-    unsigned dbg_worst_g, dbg_worst_m;
     /* screening: the (group, block) pairs given to SLSQP, those within reach of their limit at
      * the start of a solve; all of them when select_all is set */
     unsigned *sel, n_sel, n_pairs;
-    unsigned *center; /* phase: per selected block, the grid point its constraint is centred on */
     uint32_t *blk_mask; /* aggregated: per block, the selected groups (bit gi) */
     unsigned *sel_blk, n_sel_blk; /* aggregated: the blocks with any group selected */
-    int guard; /* aggregated: one more constraint, the largest ratio outside the selection */
     double *di_local[SCARA_MAX_JOINTS]; /* per grid point: factor on the held rate's bound (caps) */
     unsigned n_caps;
     plan_cap_t caps[PLAN_MAX_CAPS];     /* those caps in xi (every grid applies them) */
@@ -235,8 +262,6 @@ void plan_record_run(plan_t *pb, int code, unsigned evaluations, unsigned constr
 
 /* ---- set-up (plan_setup.c) ---- */
 
-/* TEMPORARY experiment knob: the environment variable name as a number, or def */
-double plan_knob(const char *name, double def);
 
 double plan_now_s(void);
 void plan_fail(scara_plan_result_t *res, scara_status_t st, double gamma, const char *fmt, ...)

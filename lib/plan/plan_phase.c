@@ -325,7 +325,7 @@ int plan_topp_knots(plan_t *pb, unsigned n)
                 ps.target[k] = dp > 0.0 && ps.u[k] > 0.0 ? log(ps.u[k] / (dp * dp)) : (double)NAN;
             }
             const unsigned n_int = pb->n_coef - pb->p;
-            const double h = 1.0 / n_int, beta = plan_knob("KBETA", 1.0), h0 = plan_knob("KH0", 0.25) * h;
+            const double h = 1.0 / n_int, h0 = PLAN_KNOT_END_H0 * h;
             /* the kink monitor: |second difference| of log v, spread over a knot interval */
             double msum = 0.0;
             for (unsigned k = 0; k < ps.n; ++k)
@@ -336,7 +336,7 @@ int plan_topp_knots(plan_t *pb, unsigned n)
                     ps.r[k] = fabs(ps.target[k + 1] - 2.0 * ps.target[k] + ps.target[k - 1]);
                 }
             }
-            const int half = (int)ceil(0.5 * h * n * plan_knob("KWIDTH", 1.0));
+            const int half = (int)ceil(0.5 * h * n);
             for (unsigned k = 0; k < ps.n; ++k)
             {
                 double m = 0.0;
@@ -348,16 +348,17 @@ int plan_topp_knots(plan_t *pb, unsigned n)
                         m = fmax(m, ps.r[q]);
                     }
                 }
-                ps.mvc[k] = pow(m, plan_knob("KPOW", 0.5));
+                ps.mvc[k] = sqrt(m);
                 msum += ps.mvc[k] / n;
             }
-            const double share = plan_knob("KSHARE", 0.5);
+            const double share = PLAN_KNOT_BEND_SHARE;
             for (unsigned k = 0; k < ps.n; ++k)
             {
                 const double d = fmin(ps.xi[k], 1.0 - ps.xi[k]);
-                const double base = 1.0 + beta * h / (d + h0);
-                /* the kink part takes about `share` of the knots */
-                rho[k] = base + (msum > 0.0 ? share / (1.0 - share) * ps.mvc[k] / msum * 1.17 : 0.0);
+                const double base = 1.0 + h / (d + h0);
+                /* the bend part takes about `share` of the knots (the graded base integrates to
+                 * about PLAN_KNOT_BASE_MASS) */
+                rho[k] = base + (msum > 0.0 ? share / (1.0 - share) * ps.mvc[k] / msum * PLAN_KNOT_BASE_MASS : 0.0);
             }
             plan_knots_from_density(pb, ps.n, ps.xi, rho);
         }

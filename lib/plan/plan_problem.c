@@ -200,7 +200,7 @@ static void hold_rates(plan_t *pb, double tf)
     /* the table's first boundaries are at k dt from the start of the motion, whatever the
      * plan: there the held rate applies only at the points nearest to them (a period boundary
      * cannot fall between); later, where a change of the plan moves them, everywhere */
-    const double t_pin = plan_knob("PIN", 4.0) * dt;
+    const double t_pin = PLAN_HOLD_PIN_PERIODS * dt;
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
         if (pb->tm[m] >= t_pin)
@@ -348,10 +348,6 @@ double plan_point_bound(const plan_t *pb, const plan_group_t *g, unsigned m)
 /* |value| / bound of group g at grid point m (from the last evaluation). */
 static double ratio(const plan_t *pb, const plan_group_t *g, unsigned m)
 {
-    if (g->hold && plan_knob("NOHOLD", 0) != 0)
-    {
-        return 0.0;
-    }
     if (g->hold && !pb->hold_on[m])
     {
         return 0.0;
@@ -384,22 +380,14 @@ static void ratio_grad(const plan_t *pb, const plan_group_t *g, unsigned m, doub
     (void)window_int(pb, j, m, fwd ? 1 : -1, sg * kap * pb->hold_il[j] / pb->opts->table_dt, out);
 }
 
-/* The peak of group g's ratio in block b (its largest point arg; phase form: the parabola
+/* The peak of group g's ratio in block b: its largest point arg and (phase form) the parabola
  * through it and its neighbours, so that the constraint follows the continuous maximum between
- * grid points and changes smoothly when the largest point moves to a neighbour; lw the
- * parabola's (Lagrange) weights at the vertex on the points arg - 1, arg, arg + 1, whose
- * gradients so combined are the peak's: at the vertex the parabola's slope is zero). With a
- * centre (not UINT_MAX): the parabola around it, its largest value on [-1, 1]. */
-static double block_peak(const plan_t *pb, const plan_group_t *g, unsigned b, unsigned centre, unsigned *arg_out,
-                         double lw[3])
+ * grid points and changes smoothly when the largest point moves to a neighbour; lw receives
+ * the parabola's (Lagrange) weights at the vertex on the points arg - 1, arg, arg + 1, whose
+ * gradients so combined are the peak's (at the vertex the parabola's slope is zero). */
+static double block_peak(const plan_t *pb, const plan_group_t *g, unsigned b, unsigned *arg_out, double lw[3])
 {
-    unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
-    const int fixed = pb->phase && centre != UINT_MAX;
-    if (fixed)
-    {
-        m0 = centre;
-        m1 = m0 + 1;
-    }
+    const unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
     unsigned arg = m0;
     double best = -INFINITY;
     for (unsigned m = m0; m < m1; ++m)
@@ -420,24 +408,6 @@ static double block_peak(const plan_t *pb, const plan_group_t *g, unsigned b, un
     }
     const double rm = ratio(pb, g, arg - 1), rp = ratio(pb, g, arg + 1);
     const double b1 = 0.5 * (rp - rm), c2 = 0.5 * (rp + rm) - best;
-    if (fixed)
-    {
-        const double sv = c2 < 0.0 ? -b1 / (2.0 * c2) : (rp > rm ? 1.0 : -1.0);
-        if (fabs(sv) < 1.0)
-        {
-            lw[0] = 0.5 * sv * (sv - 1.0);
-            lw[1] = 1.0 - sv * sv;
-            lw[2] = 0.5 * sv * (sv + 1.0);
-            return best - b1 * b1 / (4.0 * c2);
-        }
-        if (fmax(rm, rp) > best)
-        {
-            lw[1] = 0.0;
-            lw[rp > rm ? 2 : 0] = 1.0;
-            return fmax(rm, rp);
-        }
-        return best;
-    }
     if (c2 < 0.0 && rm <= best && rp <= best)
     {
         const double sv = -b1 / (2.0 * c2); /* in [-1/2, 1/2] */
@@ -479,7 +449,7 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
             const plan_group_t *g = &pb->groups[gi];
             unsigned arg;
             double lw[3];
-            const double v = block_peak(pb, g, b, pb->center != NULL && !pb->select_all && !agg ? pb->center[q] : UINT_MAX, &arg, lw);
+            const double v = block_peak(pb, g, b, &arg, lw);
             if (v > best)
             {
                 best = v;
@@ -489,12 +459,7 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
             }
         }
         result[c] = best - 1.0;
-        if (best - 1.0 > worst)
-        {
-            worst = best - 1.0;
-            pb->dbg_worst_g = gi_best;
-            pb->dbg_worst_m = arg_best;
-        }
+        worst = fmax(worst, best - 1.0);
         for (unsigned k = 0; grad != NULL && k < 3; ++k)
         {
             if (lw_best[k] != 0.0)
@@ -502,41 +467,6 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
                 ratio_grad(pb, &pb->groups[gi_best], arg_best + k - 1, lw_best[k], &grad[(size_t)c * n]);
             }
         }
-    }
-    if (agg && pb->guard)
-    {
-        /* the guard: the largest ratio of every group at every point outside the selected
-         * blocks, so that a step cannot run far into what the screening left out */
-        unsigned gi_best = 0, m_best = 0;
-        double best = -INFINITY;
-        for (unsigned b = 0; b < pb->n_blocks; ++b)
-        {
-            const unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
-            for (unsigned gi = 0; gi < pb->n_groups; ++gi)
-            {
-                if (pb->blk_mask[b] >> gi & 1u || pb->groups[gi].kind == SCARA_LIM_Q)
-                {
-                    continue;
-                }
-                for (unsigned m = m0; m < m1; ++m)
-                {
-                    const double v = ratio(pb, &pb->groups[gi], m);
-                    if (v > best)
-                    {
-                        best = v;
-                        gi_best = gi;
-                        m_best = m;
-                    }
-                }
-            }
-        }
-        result[c] = isfinite(best) ? best - 1.0 : -1.0;
-        worst = fmax(worst, result[c]);
-        if (grad != NULL && isfinite(best))
-        {
-            ratio_grad(pb, &pb->groups[gi_best], m_best, 1.0, &grad[(size_t)c * n]);
-        }
-        ++c;
     }
     for (unsigned r = 0; r < pb->n_rms; ++r, ++c)
     {
@@ -635,17 +565,7 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
         {
             pb->cand_score = score;
             memcpy(pb->cand, x, sizeof(double) * n);
-            if (score < pb->stall_ref * (1.0 - plan_knob("STALL_EPS", 1e-5)))
-            {
-                pb->stall_ref = score;
-                pb->stall_eval = pb->evals;
-            }
         }
-    }
-    if (plan_knob("TRACE", 0) != 0 && grad != NULL)
-    {
-        fprintf(stderr, "TR %u %u %.6f %+.3e %s%u%s %.4f\n", pb->round, pb->evals, plan_motion_time(pb, x) * pb->t_scale, worst,
-                scara_limit_str(pb->groups[pb->dbg_worst_g].kind), pb->groups[pb->dbg_worst_g].joint + 1, pb->groups[pb->dbg_worst_g].hold ? "h" : "", pb->xi[pb->dbg_worst_m]);
     }
     if (pb->opts->progress != NULL && grad != NULL)
     {
@@ -796,9 +716,9 @@ void plan_mark_blocks(plan_t *pb, const double *x)
         }
         /* near the ends the start is least like the optimum (it rises there from a cap, and
          * the current's ramp decides): every limit applies from the start */
-        const double end = plan_knob("ENDSEL", 0.03);
+        const double end = PLAN_END_SELECT;
         const int at_end = pb->phase && g->kind != SCARA_LIM_Q && (pb->xi[m0] < end || pb->xi[m1 - 1] > 1.0 - end);
-        if (best >= plan_knob("SELF", PLAN_SELECT_FRACTION) || (at_end && best > 0.0))
+        if (best >= PLAN_SELECT_FRACTION || (at_end && best > 0.0))
         {
             pb->mask[pair] = 1;
         }
@@ -823,52 +743,33 @@ unsigned plan_select_blocks(plan_t *pb, const double *x)
     pb->blk_mask = NULL;
     pb->sel_blk = NULL;
     pb->n_sel_blk = 0;
-    if (pb->phase && plan_knob("AGG", 1) != 0)
+    if (pb->phase)
     {
+        /* one constraint per block: the largest of its selected groups' peaks (the optimum has
+         * about one active constraint per coefficient; per (group, block) SLSQP's subproblem
+         * would be several times larger for the same information) */
         pb->blk_mask = calloc(pb->n_blocks, sizeof(uint32_t));
         pb->sel_blk = malloc(sizeof(unsigned) * pb->n_blocks);
-        for (unsigned q = 0; pb->blk_mask != NULL && pb->sel_blk != NULL && q < pb->n_sel; ++q)
+        if (pb->blk_mask == NULL || pb->sel_blk == NULL)
+        {
+            free(pb->blk_mask);
+            free(pb->sel_blk);
+            pb->blk_mask = NULL;
+            pb->sel_blk = NULL;
+            return pb->n_sel + pb->n_rms;
+        }
+        for (unsigned q = 0; q < pb->n_sel; ++q)
         {
             pb->blk_mask[pb->sel[q] % pb->n_blocks] |= 1u << (pb->sel[q] / pb->n_blocks);
         }
-        for (unsigned b = 0; pb->blk_mask != NULL && pb->sel_blk != NULL && b < pb->n_blocks; ++b)
+        for (unsigned b = 0; b < pb->n_blocks; ++b)
         {
             if (pb->blk_mask[b] != 0)
             {
                 pb->sel_blk[pb->n_sel_blk++] = b;
             }
         }
-        pb->guard = plan_knob("GUARD", 0) != 0;
-        return pb->n_sel_blk + (pb->guard ? 1u : 0u) + pb->n_rms;
-    }
-    free(pb->center);
-    pb->center = NULL;
-    if (pb->phase && plan_knob("FIXC", 0) != 0)
-    {
-        /* each block's constraint follows the peak near its largest point at x */
-        pb->center = malloc(sizeof(unsigned) * (pb->n_sel + 1));
-        for (unsigned q = 0; pb->center != NULL && q < pb->n_sel; ++q)
-        {
-            const unsigned pair = pb->sel[q];
-            const plan_group_t *g = &pb->groups[pair / pb->n_blocks];
-            const unsigned b = pair % pb->n_blocks;
-            const unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
-            double best = -INFINITY;
-            pb->center[q] = m0;
-            for (unsigned m = m0; m < m1; ++m)
-            {
-                const double v = ratio(pb, g, m);
-                if (v > best)
-                {
-                    best = v;
-                    pb->center[q] = m;
-                }
-            }
-            if (best < plan_knob("FIXT", 0.0))
-            {
-                pb->center[q] = UINT_MAX; /* far from its limit: the block's largest point */
-            }
-        }
+        return pb->n_sel_blk + pb->n_rms;
     }
     return pb->n_sel + pb->n_rms + (pb->phase ? 0 : pb->n_blocks);
 }

@@ -12,32 +12,6 @@
 #include <string.h>
 #include <time.h>
 
-double plan_knob(const char *name, double def)
-{
-    static struct
-    {
-        const char *name;
-        double def, v;
-    } cache[64];
-    static unsigned n;
-    for (unsigned i = 0; i < n; ++i)
-    {
-        if (cache[i].name == name && cache[i].def == def)
-        {
-            return cache[i].v;
-        }
-    }
-    const char *e = getenv(name);
-    const double v = e != NULL ? atof(e) : def;
-    if (n < 64 && strcmp(name, "PHI") != 0)
-    {
-        cache[n].name = name;
-        cache[n].def = def;
-        cache[n++].v = v;
-    }
-    return v;
-}
-
 double plan_now_s(void)
 {
     struct timespec ts;
@@ -58,7 +32,7 @@ void scara_plan_settings_default(scara_plan_settings_t *opts)
     opts->tolerance = SCARA_PLAN_TOLERANCE;
     opts->max_eval = 400;
     opts->max_rounds = 6;
-    opts->adapt_rounds = (unsigned)plan_knob("ADAPT", 0);
+    opts->adapt_rounds = 0;
 }
 
 void plan_fail(scara_plan_result_t *res, scara_status_t st, double gamma, const char *fmt, ...)
@@ -124,24 +98,32 @@ void plan_knots_from_density(plan_t *pb, unsigned n, const double *xi, const dou
 
 void plan_grade_knots(plan_t *pb)
 {
-    /* the ends: the motion starts and stops within a few ms, a few hundredths of xi (gamma ~
-     * xi^4 there), where the held table's first and last periods, the current's ramp and the
-     * C3 start happen; density 1 + beta h / (d + h0) with d the distance to the nearer end,
-     * h the uniform spacing: geometric near the ends, from h0 up to h */
+    /* PLAN_KNOT_END_H0: geometric near the ends, from h0 up to h, uniform in the middle */
     enum
     {
         N = 2001
     };
-    static double xi[N], rho[N];
+    double *xi = malloc(sizeof(double) * 2 * N);
+    const unsigned p = pb->p, inner = pb->n_coef - p - 1;
+    if (xi == NULL)
+    {
+        for (unsigned i = 1; i <= inner; ++i)
+        {
+            pb->knots[p + i] = (double)i / (double)(inner + 1);
+        }
+        return;
+    }
+    double *rho = xi + N;
     const unsigned n_int = pb->n_coef - pb->p;
-    const double h = 1.0 / n_int, beta = plan_knob("KBETA", 1.0), h0 = plan_knob("KH0", 0.25) * h;
+    const double h = 1.0 / n_int, h0 = PLAN_KNOT_END_H0 * h;
     for (unsigned k = 0; k < N; ++k)
     {
         xi[k] = (double)k / (N - 1);
         const double d = fmin(xi[k], 1.0 - xi[k]);
-        rho[k] = 1.0 + beta * h / (d + h0);
+        rho[k] = 1.0 + h / (d + h0);
     }
     plan_knots_from_density(pb, N, xi, rho);
+    free(xi);
 }
 
 /* Move the inner knots of the auto method to where the last solution needs resolution: the
@@ -516,18 +498,15 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
         }
     }
     plan_apply_caps(pb);
-    const double bpc = plan_knob("BPC", PLAN_BLOCKS_PER_COEF);
-    pb->block = pb->phase ? (unsigned)ceil((double)pb->n_pts / (bpc * pb->n_coef)) : 1u;
+    pb->block = pb->phase ? (pb->n_pts + PLAN_BLOCKS_PER_COEF * pb->n_coef - 1) / (PLAN_BLOCKS_PER_COEF * pb->n_coef) : 1u;
     pb->block = pb->block == 0 ? 1 : pb->block;
     pb->n_blocks = (pb->n_pts + pb->block - 1) / pb->block;
     pb->n_pairs = pb->n_groups * pb->n_blocks;
     pb->n_con = pb->n_pairs + pb->n_rms + (pb->phase ? 0 : pb->n_blocks);
     free(pb->sel);
     free(pb->mask);
-    free(pb->center);
     free(pb->blk_mask);
     free(pb->sel_blk);
-    pb->center = NULL;
     pb->blk_mask = NULL;
     pb->sel_blk = NULL;
     pb->sel = malloc(sizeof(unsigned) * (pb->n_pairs + 1));
@@ -608,7 +587,6 @@ scara_status_t plan_setup(plan_t *pb)
          * its end, kappa = 2 / (1 - exp(-aT)) - 2 / (aT), a = R / L (1 + aT / 6 for small aT) */
         const double at = pr->motors[j].l > 0.0 ? pr->motors[j].r / pr->motors[j].l * pr->settings.table_dt : 0.0;
         pb->hold_k[j] = at > 1e-4 ? 2.0 / (-expm1(-at)) - 2.0 / at : 1.0 + at / 6.0;
-        if (plan_knob("NOKAPPA", 0) != 0) pb->hold_k[j] = 1.0;
         pb->hold_a_rl[j] = pr->motors[j].l > 0.0 ? pr->motors[j].r / pr->motors[j].l : 0.0;
         if (isfinite(pb->lim.bound[SCARA_LIM_DI][j]) && pb->hold_il[j] > 0.0)
         {
@@ -629,9 +607,9 @@ scara_status_t plan_setup(plan_t *pb)
     {
         bounded |= pb->groups[g].kind != SCARA_LIM_QD && pb->groups[g].kind != SCARA_LIM_Q;
     }
-    if (!thesis && bounded && plan_knob("TOPPK", 1) != 0)
+    if (!thesis && bounded)
     {
-        (void)plan_topp_knots(pb, (unsigned)plan_knob("TOPPN", 1200));
+        (void)plan_topp_knots(pb, PLAN_TOPP_KNOT_POINTS);
     }
     pb->x_cached = calloc(pb->n_free + 1, sizeof(double));
     pb->x_full = calloc(pb->n_free + 1, sizeof(double));
@@ -649,7 +627,6 @@ void plan_free(plan_t *pb)
     problem_free_grid(pb);
     free(pb->sel);
     free(pb->mask);
-    free(pb->center);
     free(pb->blk_mask);
     free(pb->sel_blk);
     for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
@@ -803,16 +780,9 @@ double plan_repair(plan_t *pb, double *x)
         return plan_feasible_z(pb, x, x[pb->n_free]);
     }
     double *alpha = r + pb->n_pts;
-    const unsigned iters = (unsigned)plan_knob("REPAIR", 12);
-    for (unsigned it = 0; it < iters; ++it)
+    for (unsigned it = 0; it < PLAN_REPAIR_SWEEPS; ++it)
     {
         plan_point_worst(pb, x, r, alpha);
-        if (plan_knob("TRACE3", 0) != 0)
-        {
-            double mx = 0; unsigned cnt = 0, am = 0;
-            for (unsigned m = 0; m < pb->n_pts; ++m) { if (r[m] > mx) { mx = r[m]; am = m; } cnt += r[m] > 1.0; }
-            fprintf(stderr, "repair it %u: grid %u max r %.4f at xi %.4f alpha %.2f, %u points over, tf %.6f\n", it, pb->grid, mx, pb->xi[am], alpha[am], cnt, plan_motion_time(pb, x) * pb->t_scale);
-        }
         double fac[SCARA_PLAN_MAX_COEF];
         int any = 0;
         for (unsigned i = 0; i < pb->n_coef; ++i)
@@ -845,7 +815,7 @@ double plan_repair(plan_t *pb, double *x)
         /* spread each reduction over the neighbours, fading over H coefficients (in log): a
          * lone lowered coefficient bends v, and the rates (dI, qddd: v'') would rise beside it */
         double lf[SCARA_PLAN_MAX_COEF];
-        const int hw = (int)plan_knob("RSPREAD", 3);
+        const int hw = PLAN_REPAIR_SPREAD;
         for (unsigned i = 0; i < pb->n_coef; ++i)
         {
             lf[i] = 0.0;

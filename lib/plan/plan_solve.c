@@ -1,5 +1,4 @@
 /* plan_solve.c: SLSQP runs and rounds, and scara_plan_solve as a sequence of steps. */
-#define _POSIX_C_SOURCE 200809L
 #include "plan_internal.h"
 
 #include <math.h>
@@ -22,10 +21,6 @@ static double objective_phase(unsigned n, const double *y, double *grad, void *d
     for (unsigned i = 0; grad != NULL && i < n; ++i)
     {
         grad[i] = gz[i] * pb->f_scale * pb->x_scale[i];
-    }
-    if (pb->opt != NULL && plan_knob("STALL_W", 0) > 0 && pb->evals > pb->stall_eval + (unsigned)plan_knob("STALL_W", 0))
-    {
-        nlopt_force_stop(pb->opt);
     }
     return f * pb->f_scale;
 }
@@ -80,7 +75,7 @@ static double coef_scale(plan_t *pb, const double *x, unsigned i)
         const double nb = pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1) + (i - first)];
         h += 0.75 * pb->weight[m] * nb * nb / (w[0] * w[0] * w[0] * w[0] * w[0]);
     }
-    h *= x[pb->n_free] * pb->f_scale * plan_knob("HS", 1.0);
+    h *= x[pb->n_free] * pb->f_scale;
     return h > 0.0 ? 1.0 / sqrt(h) : 1.0;
 }
 
@@ -125,19 +120,6 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
         x[i] /= pb->x_scale[i];
         lb[i] /= pb->x_scale[i];
         ub[i] /= pb->x_scale[i];
-        const double trb = plan_knob("TRB", 0.0), tru = plan_knob("TRU", 0.0);
-        if (trb > 1.0)
-        {
-            /* a trust region: one run moves each coefficient by at most this factor */
-            lb[i] = fmax(lb[i], x[i] / trb);
-            ub[i] = fmin(ub[i], x[i] * trb);
-        }
-        if (tru > 1.0)
-        {
-            /* one run raises a coefficient at most this much: where the screening left the
-             * limits out a step cannot run away (the next pass sees them) */
-            ub[i] = fmin(ub[i], x[i] * tru);
-        }
     }
     for (unsigned k = 0; k < m_con; ++k)
     {
@@ -147,50 +129,15 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
     if (nlopt_set_lower_bounds(opt, lb) < 0 || nlopt_set_upper_bounds(opt, ub) < 0 ||
         nlopt_set_min_objective(opt, pb->phase ? objective_phase : plan_objective, pb) < 0 ||
         nlopt_add_inequality_mconstraint(opt, m_con, pb->phase ? constraints_phase : plan_constraints, pb, tol) < 0 ||
-        nlopt_set_xtol_rel(opt, plan_knob("XTOL", 1e-5)) < 0 || nlopt_set_ftol_rel(opt, plan_knob("FTOL", 1e-6)) < 0 ||
-        nlopt_set_maxeval(opt, (int)plan_knob("MAXEVAL", pb->opts->max_eval)) < 0)
+        nlopt_set_xtol_rel(opt, PLAN_XTOL) < 0 || nlopt_set_ftol_rel(opt, PLAN_FTOL) < 0 ||
+        nlopt_set_maxeval(opt, (int)pb->opts->max_eval) < 0)
     {
         st = SCARA_E_INTERNAL;
         goto done;
     }
     pb->cache_valid = 0;
     pb->cand_score = INFINITY;
-    pb->stall_ref = INFINITY;
-    pb->stall_eval = pb->evals;
-    pb->opt = opt;
-    if (plan_knob("GRADCHECK", 0) != 0 && pb->phase)
-    {
-        double *r0 = malloc(sizeof(double) * m_con), *r1 = malloc(sizeof(double) * m_con), *gg = malloc(sizeof(double) * m_con * n);
-        double *y = malloc(sizeof(double) * n);
-        memcpy(y, x, sizeof(double) * n);
-        constraints_phase(m_con, r0, n, y, gg, pb);
-        double worst = 0; unsigned wc = 0, wi = 0;
-        for (unsigned i = 0; i < n; i += (unsigned)plan_knob("GCSTEP", 3))
-        {
-            const double h = plan_knob("GCH", 1e-6) * fabs(y[i]) + 1e-12;
-            y[i] += h;
-            pb->cache_valid = 0;
-            constraints_phase(m_con, r1, n, y, NULL, pb);
-            y[i] -= h;
-            for (unsigned c = 0; c < m_con; ++c)
-            {
-                if (plan_knob("GCHOLD", 0) != 0 && !(c < pb->n_sel && pb->groups[pb->sel[c] / pb->n_blocks].hold))
-                {
-                    continue;
-                }
-                double fd = (r1[c] - r0[c]) / h, an = gg[(size_t)c * n + i];
-                double e = fabs(fd - an) / (fabs(fd) + fabs(an) + 1e-3);
-                if (e > worst) { worst = e; wc = c; wi = i; }
-            }
-        }
-        const plan_group_t *gw = wc < pb->n_sel ? &pb->groups[pb->sel[wc] / pb->n_blocks] : NULL;
-        fprintf(stderr, "GRADCHECK worst rel %.3e at con %u (of %u, %u sel) coef %u group %s%u hold %d block %u\n", worst, wc, m_con, pb->n_sel, wi,
-                gw ? scara_limit_str(gw->kind) : "rms", gw ? gw->joint + 1 : 0, gw ? gw->hold : 0, wc < pb->n_sel ? pb->sel[wc] % pb->n_blocks : 0);
-        pb->cache_valid = 0;
-        free(r0); free(r1); free(gg); free(y);
-    }
     nlopt_result how = nlopt_optimize(opt, x, &f);
-    pb->opt = NULL;
     for (unsigned i = 0; pb->phase && i < pb->n_free; ++i)
     {
         x[i] *= pb->x_scale[i];
@@ -225,7 +172,7 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
         memcpy(x, from, sizeof(double) * nx);
         const unsigned ev0 = pb->evals;
         scara_status_t st = run_slsqp(pb, x);
-        if (st == SCARA_OK && pb->phase && pb->evals - ev0 < (unsigned)plan_knob("MINEV", 45) && isfinite(pb->cand_score))
+        if (st == SCARA_OK && pb->phase && pb->evals - ev0 < PLAN_MIN_EVALS && isfinite(pb->cand_score))
         {
             /* SLSQP's own test stops it when one step gains little, which early on is often
              * a step it had to shorten: once more from its best, with a fresh quasi-Newton
@@ -257,43 +204,19 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
             break;
         }
         memcpy(x, pb->cand, sizeof(double) * nx);
-        if (plan_knob("FROMCAND", 0) != 0)
-        {
-            memcpy(from, pb->cand, sizeof(double) * nx); /* a next pass continues from it */
-        }
-        if (plan_knob("TRACE2", 0) != 0)
-        {
-            unsigned char *was = malloc(pb->n_pairs);
-            memcpy(was, pb->mask, pb->n_pairs);
-            plan_mark_blocks(pb, x);
-            for (unsigned pr2 = 0; pr2 < pb->n_pairs; ++pr2)
-            {
-                if (pb->mask[pr2] && !was[pr2])
-                {
-                    const plan_group_t *g = &pb->groups[pr2 / pb->n_blocks];
-                    fprintf(stderr, "  new block %s%u%s at xi %.4f\n", scara_limit_str(g->kind), g->joint + 1, g->hold ? "h" : "", pb->xi[(pr2 % pb->n_blocks) * pb->block]);
-                }
-            }
-            memcpy(pb->mask, was, pb->n_pairs);
-            free(was);
-        }
         plan_mark_blocks(pb, x); /* what the candidate ran into joins the next pass */
         const double z_opt = x[pb->n_free], t_opt = plan_motion_time(pb, x);
         double zf;
-        if (pb->phase && plan_knob("NOREPAIR", 0) == 0)
+        if (pb->phase)
         {
             /* what the grid between the constraints' centres shows over the limits, lowered
              * locally; another pass if that cost more than 0.1 % */
             zf = plan_repair(pb, x);
-            zf = isfinite(zf) && plan_motion_time(pb, x) > t_opt * (1.0 + plan_knob("PASS_TOL", 1e-3)) ? 2.0 * z_opt : z_opt;
+            zf = isfinite(zf) && plan_motion_time(pb, x) > t_opt * (1.0 + PLAN_PASS_TOL) ? 2.0 * z_opt : z_opt;
         }
         else
         {
             zf = plan_feasible_z(pb, x, z_opt);
-        }
-        if (plan_knob("TRACE2", 0) != 0)
-        {
-            fprintf(stderr, "pass %u: cand %.6f -> %.6f (best %.6f)\n", pass, t_opt * pb->t_scale, plan_motion_time(pb, x) * pb->t_scale, plan_motion_time(pb, best) * pb->t_scale);
         }
         if (isfinite(x[pb->n_free]) && plan_motion_time(pb, x) < plan_motion_time(pb, best))
         {
@@ -303,7 +226,7 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
         {
             break;
         }
-        if (plan_knob("FROMCAND", 0) == 0 && plan_motion_time(pb, x) <= t_opt * (1.0 + plan_knob("RESTART", 0.05)))
+        if (plan_motion_time(pb, x) <= t_opt * (1.0 + PLAN_RESTART))
         {
             /* the next pass from the best so far; but not from a candidate the repair had to
              * lower by much (it ran into what the screening left out: its repaired shape is
@@ -480,38 +403,7 @@ static int to_task_grid(solve_t *s)
             return 0;
         }
         memcpy(s->x, s->best, sizeof(double) * (pb->n_free + 1));
-        s->best[pb->n_free] = pb->phase && plan_knob("NOREPAIR", 0) == 0 ? plan_repair(pb, s->best) : plan_feasible_z(pb, s->best, s->best[pb->n_free]);
-    }
-    if (plan_knob("TRACE2", 0) != 0)
-    {
-        (void)plan_grid_violation(pb, s->best);
-        for (unsigned gi = 0; gi < pb->n_groups; ++gi)
-        {
-            const plan_group_t *g = &pb->groups[gi];
-            double best = -1; unsigned arg = 0;
-            for (unsigned m = 0; m < pb->n_pts; ++m)
-            {
-                double v = g->hold ? (pb->hold_on[m] ? fmax(fabs(pb->hold_a[g->joint][m]), fabs(pb->hold_b[g->joint][m])) : 0) : fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint]));
-                v /= plan_point_bound(pb, g, m);
-                if (v > best) { best = v; arg = m; }
-            }
-            fprintf(stderr, "  %s%u%s worst %.5f at xi %.5f t %.5f\n", scara_limit_str(g->kind), g->joint + 1, g->hold ? "h" : "", best, pb->xi[arg], pb->tm[arg]);
-        }
-        for (unsigned j = 0; j < pb->pr->robot.n_joints; ++j)
-        {
-            double hv = 0; unsigned am = 0;
-            for (unsigned m = 0; pb->hold_a[j] && m < pb->n_pts; ++m)
-            {
-                double h = fmax(fabs(pb->hold_a[j][m]), fabs(pb->hold_b[j][m]));
-                if (h > hv) { hv = h; am = m; }
-            }
-            for (unsigned m = 0; plan_knob("SGDUMP", 0) != 0 && pb->hold_a[j] && m < pb->n_pts; m += 1)
-            {
-                double h = fmax(fabs(pb->hold_a[j][m]), fabs(pb->hold_b[j][m])) / pb->lim.bound[SCARA_LIM_DI][j];
-                if (h > 0.97) fprintf(stderr, "SG %u xi %.5f t %.5f held %.4f dI %.4f\n", j + 1, pb->xi[m], pb->tm[m], h, fabs(pb->smp[m].di[j]) / pb->lim.bound[SCARA_LIM_DI][j]);
-            }
-            fprintf(stderr, "task grid: tf %.6f joint %u surrogate held %.2f at xi %.5f t %.5f\n", plan_motion_time(pb, s->best) * pb->t_scale, j + 1, hv, pb->xi[am], pb->tm[am]);
-        }
+        s->best[pb->n_free] = pb->phase ? plan_repair(pb, s->best) : plan_feasible_z(pb, s->best, s->best[pb->n_free]);
     }
     return isfinite(s->best[pb->n_free]);
 }
@@ -541,10 +433,6 @@ static int check_best(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS]
         worst = plan_check_dense(pb, &prof, res->dense_grid, viol, 1);
     }
     res->max_violation_dense = worst;
-    if (plan_knob("TRACE2", 0) != 0)
-    {
-        fprintf(stderr, "check: tf %.6f dense %+.3e hold %+.3e peaks %.2f %.2f\n", prof.tf, worst, worst_hold, res->peak_di_hold[0], res->peak_di_hold[1]);
-    }
     res->max_violation_hold = worst_hold;
     if (worst <= tol && worst_hold <= tol)
     {
@@ -553,13 +441,6 @@ static int check_best(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS]
     if (pb->phase && s->hits.n > 0)
     {
         /* a held-table excess of dI follows the smooth dI near it: cap that there */
-        if (plan_knob("TRACE2", 0) != 0)
-        {
-            for (unsigned h = 0; h < s->hits.n; ++h)
-            {
-                fprintf(stderr, "  hit t %.4f joint %u excess %.4f\n", s->hits.t[h], s->hits.joint[h] + 1, s->hits.excess[h]);
-            }
-        }
         plan_cap_di(pb, s->best, &s->hits, pb->opts->table_dt);
         return 0;
     }
@@ -598,7 +479,7 @@ static int tighten_and_resolve(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MA
          * the plan only near where it was exceeded); solved again only if that costs more */
         memcpy(s->x, s->best, sizeof(double) * nx);
         const double t0 = plan_motion_time(pb, s->best);
-        if (isfinite(plan_repair(pb, s->x)) && plan_motion_time(pb, s->x) <= t0 * (1.0 + plan_knob("REPAIR_OK", 2e-3)))
+        if (isfinite(plan_repair(pb, s->x)) && plan_motion_time(pb, s->x) <= t0 * (1.0 + PLAN_REPAIR_ACCEPT))
         {
             memcpy(s->best, s->x, sizeof(double) * nx);
             return 1;
@@ -748,23 +629,6 @@ static scara_status_t solve_steps(solve_t *s)
     if (!accepted)
     {
         return not_converged(s);
-    }
-    if (plan_knob("PHSCAN", 0) != 0)
-    {
-        scara_profile_t *pf = malloc(sizeof *pf);
-        plan_profile_from(pb, s->best, pf);
-        for (int k = 0; k < 20; ++k)
-        {
-            char buf[32];
-            snprintf(buf, sizeof buf, "%.8f", k * pb->opts->table_dt / 20.0);
-            setenv("PHI", buf, 1);
-            double hv[SCARA_MAX_JOINTS], pk[SCARA_MAX_JOINTS];
-            plan_hold_hits_t hh;
-            double wv = plan_check_hold(pb, pf, hv, pk, &hh);
-            fprintf(stderr, "phase %s: held worst %+.4f peaks %.1f %.1f first hit t %.4f\n", buf, wv, pk[0], pk[1], hh.n ? hh.t[0] : -1.0);
-        }
-        unsetenv("PHI");
-        free(pf);
     }
     res->status = SCARA_OK;
     snprintf(res->message, sizeof res->message, "tf = %.6f s, worst violation on the check grid %.3g %%",
