@@ -4,12 +4,10 @@
  * currents, and (time form) gamma_d >= 0. */
 #include "plan_internal.h"
 
-#include <limits.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
-#include <stdio.h>
 
 /* Decision vector: free coefficients (in units of gamma_f), then z = tf / t_scale. */
 void plan_set_coef(plan_t *pb, const double *x)

@@ -206,31 +206,25 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
         memcpy(x, pb->cand, sizeof(double) * nx);
         plan_mark_blocks(pb, x); /* what the candidate ran into joins the next pass */
         const double z_opt = x[pb->n_free], t_opt = plan_motion_time(pb, x);
-        double zf;
-        if (pb->phase)
-        {
-            /* what the grid between the constraints' centres shows over the limits, lowered
-             * locally; another pass if that cost more than 0.1 % */
-            zf = plan_repair(pb, x);
-            zf = isfinite(zf) && plan_motion_time(pb, x) > t_opt * (1.0 + PLAN_PASS_TOL) ? 2.0 * z_opt : z_opt;
-        }
-        else
-        {
-            zf = plan_feasible_z(pb, x, z_opt);
-        }
-        if (isfinite(x[pb->n_free]) && plan_motion_time(pb, x) < plan_motion_time(pb, best))
+        /* phase form: what the grid shows over the limits between the blocks' peaks, lowered
+         * locally; time form: the candidate stretched in time */
+        const int ok = isfinite(pb->phase ? plan_repair(pb, x) : plan_feasible_z(pb, x, z_opt));
+        const double t_new = plan_motion_time(pb, x);
+        if (ok && t_new < plan_motion_time(pb, best))
         {
             memcpy(best, x, sizeof(double) * nx);
         }
-        if (!(zf > z_opt * (1.0 + 1e-3)))
+        /* another pass when that cost more than PLAN_PASS_TOL (a block the screening left out
+         * became binding: it is selected now) */
+        if (ok && !(t_new > t_opt * (1.0 + PLAN_PASS_TOL)))
         {
             break;
         }
-        if (plan_motion_time(pb, x) <= t_opt * (1.0 + PLAN_RESTART))
+        if (ok && t_new <= t_opt * (1.0 + PLAN_RESTART))
         {
             /* the next pass from the best so far; but not from a candidate the repair had to
-             * lower by much (it ran into what the screening left out: its repaired shape is
-             * a poor start), then again from this pass's start with those blocks selected */
+             * lower by much (its repaired shape is a poor start): then again from this
+             * pass's start, with those blocks selected */
             memcpy(from, best, sizeof(double) * nx);
         }
     }
