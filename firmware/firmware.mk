@@ -21,7 +21,7 @@ FW_HDRS  := $(wildcard firmware/core/*.h firmware/protocol/*.h firmware/protocol
 FW_CFLAGS := $(CSTD) $(WARN) -O2 -g
 
 # the drive core and what it shares with the host: generated pack/unpack, table format, CRC
-FW_CORE_SRC := firmware/core/scara_drive.c firmware/protocol/generated/scara_can.c \
+FW_CORE_SRC := firmware/core/scara_drive.c firmware/core/scara_ctrl.c firmware/protocol/generated/scara_can.c \
                lib/vtab/scara_vtab.c lib/vtab/scara_crc32c.c
 FW_CORE_OBJS := $(patsubst %.c,$(BUILD)/obj/fw/%.o,$(FW_CORE_SRC))
 # the host protocol engine (firmware/host) and the Linux SocketCAN socket (firmware/port/linux)
@@ -46,7 +46,8 @@ $(BUILD)/obj/fwunity/%.o: %.c $(FW_HDRS)
 
 # ---- Linux sim-drive --------------------------------------------------------------------
 
-$(BUILD)/bin/scara-drive: $(BUILD)/obj/fw/firmware/port/linux/main.o $(FW_SOCKETCAN_OBJS) \
+$(BUILD)/bin/scara-drive: $(BUILD)/obj/fw/firmware/port/linux/main.o $(BUILD)/obj/fw/firmware/port/linux/sim_plant.o \
+                          $(FW_SOCKETCAN_OBJS) \
                           $(FW_CORE_OBJS)
 	@mkdir -p $(@D)
 	$(CC) -o $@ $^ -lm
@@ -60,6 +61,18 @@ STREAM_EXTRA_OBJS := $(FW_HOST_OBJS) $(FW_SOCKETCAN_OBJS) \
 $(BUILD)/bin/scara-stream: $(STREAM_EXTRA_OBJS)
 $(foreach v,host float asan,$(BUILD)/obj/$(v)/tools/cli/scara_stream.o): EXTRA_INC := $(FW_HOST_INC)
 $(foreach v,host float asan,$(BUILD)/obj/$(v)/tools/cli/scara_stream.o): $(FW_HDRS)
+
+# ---- scara-sim: version-2 tables play through the real drive cores (tools/cosim), so these
+# objects (built by the generic host/asan rules, with the drive's headers on their include
+# path) go in front of the library on its link line, in the host and the ASan build.
+COSIM_INC := $(FW_CORE_INC) -Itools/cosim
+sim_extra_objs = $(BUILD)/obj/$(1)/tools/cosim/scara_cosim.o $(BUILD)/obj/$(1)/firmware/core/scara_drive.o \
+                 $(BUILD)/obj/$(1)/firmware/core/scara_ctrl.o \
+                 $(BUILD)/obj/$(1)/firmware/protocol/generated/scara_can.o
+$(BUILD)/bin/scara-sim: $(call sim_extra_objs,host)
+$(BUILD)/asan/bin/scara-sim: $(call sim_extra_objs,asan)
+$(foreach v,host asan,$(BUILD)/obj/$(v)/tools/cli/scara_sim.o $(call sim_extra_objs,$(v))): EXTRA_INC := $(COSIM_INC)
+$(foreach v,host asan,$(BUILD)/obj/$(v)/tools/cli/scara_sim.o $(call sim_extra_objs,$(v))): $(FW_HDRS) $(wildcard tools/cosim/*.h)
 
 # ---- Unity suites -----------------------------------------------------------------------
 
