@@ -254,7 +254,6 @@ scara_status_t scara_plan_table(const scara_plan_problem_t *pr, const scara_jpat
                 u_end[j] = pt.sample.u[j];
             }
         }
-
         for (unsigned j = 0; j < n; ++j)
         {
             volts[(size_t)j * n_samples + k] = acc[j] / (3.0 * sub);
@@ -413,10 +412,7 @@ void plan_cap_di(plan_t *pb, const double *x, const plan_hold_hits_t *hits, doub
         {
             if (fabs(pb->tm[m] - hits->t[h]) <= 1.5 * dt)
             {
-                if (pb->hold_on[m])
-                {
-                    peak = fmax(peak, fmax(fabs(pb->hold_a[j][m]), fabs(pb->hold_b[j][m])) / b);
-                }
+                peak = fmax(peak, fmax(fabs(pb->hold_a[j][m]), fabs(pb->hold_b[j][m])) / b);
                 xi0 = fmin(xi0, pb->xi[m]);
                 xi1 = fmax(xi1, pb->xi[m]);
             }

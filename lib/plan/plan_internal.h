@@ -40,9 +40,6 @@
 #define PLAN_KNOT_BASE_MASS 1.17  /* integral of the graded density for K = 60 (1 + 2 h ln(1 / (2 h0))) */
 #define PLAN_KNOT_BEND_SHARE 0.5  /* share of the knots that go to the bends */
 #define PLAN_TOPP_KNOT_POINTS 1200u /* points of the second-order motion the bends are found on */
-/* the held rate near the start: the table's first boundaries are at k table_dt from the start
- * of the motion, whatever the plan, for this many periods */
-#define PLAN_HOLD_PIN_PERIODS 4.0
 /* the blocks within this share of xi of either end are constrained from the first run on: the
  * start is least like the optimum there */
 #define PLAN_END_SELECT 0.03
@@ -161,6 +158,7 @@ typedef struct
     unsigned p, n_coef, n_free;
     unsigned lo; /* coefficients fixed at the start: 1 (auto) or min_power (thesis) */
     unsigned hi; /* coefficients fixed at the end: 0 (auto) or 4 (thesis) */
+    int bounded; /* some limit bounds the acceleration (not joint speeds and ranges alone) */
     int phase;   /* auto: xi_dot = sqrt(v(xi)) / (z t_scale), gamma = gamma_f P7(xi); thesis: gamma(t / tf) */
     double (*pv)[4]; /* phase: P7 and its three derivatives at every grid point */
     double knots[SCARA_PLAN_MAX_KNOTS];
@@ -195,8 +193,6 @@ typedef struct
     /* per-point results of the last evaluation */
     double *tm;                      /* time at each point (trapezoid on dt = tf dxi / w), s */
     double *seg;                     /* tm[m + 1] - tm[m], s */
-    unsigned char *hold_on;          /* the held rate applies at m (near the start: only at the
-                                      * points nearest to the table's boundaries k table_dt) */
     double *hold_a[SCARA_MAX_JOINTS];   /* held-rate groups: the rate with a period starting at m, A/s */
     double *hold_b[SCARA_MAX_JOINTS];   /* ... and with a period ending at m */
     double hold_il[SCARA_MAX_JOINTS];   /* 1 / L */
@@ -261,7 +257,6 @@ unsigned plan_select_blocks(plan_t *pb, const double *x);
 void plan_record_run(plan_t *pb, int code, unsigned evaluations, unsigned constraints, const double *x);
 
 /* ---- set-up (plan_setup.c) ---- */
-
 
 double plan_now_s(void);
 void plan_fail(scara_plan_result_t *res, scara_status_t st, double gamma, const char *fmt, ...)

@@ -194,21 +194,12 @@ static void hold_rates(plan_t *pb, double tf)
         pb->tm[m] = m > 0 ? pb->tm[m - 1] + pb->seg[m - 1] : 0.0;
         inv_prev = inv;
     }
-    const double inv_t = 1.0 / pb->opts->table_dt, dt = pb->opts->table_dt;
-    /* the table's first boundaries are at k dt from the start of the motion, whatever the
-     * plan: there the held rate applies only at the points nearest to them (a period boundary
-     * cannot fall between); later, where a change of the plan moves them, everywhere */
-    const double t_pin = PLAN_HOLD_PIN_PERIODS * dt;
-    for (unsigned m = 0; m < pb->n_pts; ++m)
-    {
-        if (pb->tm[m] >= t_pin)
-        {
-            pb->hold_on[m] = 1;
-            continue;
-        }
-        const double tb = round(pb->tm[m] / dt) * dt, d = fabs(pb->tm[m] - tb);
-        pb->hold_on[m] = (m == 0 || fabs(pb->tm[m - 1] - tb) > d) && (m + 1 == pb->n_pts || fabs(pb->tm[m + 1] - tb) >= d);
-    }
+    /* a period boundary may fall at any point (where the plan changes, the table's boundaries
+     * move along it): the held rate is bounded at every point. (Bounding it near the start only
+     * at the points nearest to k table_dt, where the boundaries are whatever the plan, was
+     * tried: 0.05 % shorter at most, but a start so abrupt within the first period that the
+     * independent check of the table's first sample no longer holds.) */
+    const double inv_t = 1.0 / pb->opts->table_dt;
     for (unsigned g = 0; g < pb->n_groups; ++g)
     {
         if (!pb->groups[g].hold)
@@ -346,10 +337,6 @@ double plan_point_bound(const plan_t *pb, const plan_group_t *g, unsigned m)
 /* |value| / bound of group g at grid point m (from the last evaluation). */
 static double ratio(const plan_t *pb, const plan_group_t *g, unsigned m)
 {
-    if (g->hold && !pb->hold_on[m])
-    {
-        return 0.0;
-    }
     const double v = g->hold ? fmax(fabs(pb->hold_a[g->joint][m]), fabs(pb->hold_b[g->joint][m]))
                              : fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint]));
     return v / plan_point_bound(pb, g, m);

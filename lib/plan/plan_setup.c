@@ -317,8 +317,6 @@ static void problem_free_grid(plan_t *pb)
     free(pb->xi);
     free(pb->seg);
     free(pb->tm);
-    free(pb->hold_on);
-    pb->hold_on = NULL;
     pb->seg = pb->tm = NULL;
     for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
     {
@@ -442,7 +440,6 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
     pb->xi = malloc(sizeof(double) * pb->n_pts);
     pb->seg = malloc(sizeof(double) * pb->n_pts);
     pb->tm = malloc(sizeof(double) * pb->n_pts);
-    pb->hold_on = malloc(pb->n_pts);
     for (unsigned g = 0; g < pb->n_groups; ++g)
     {
         const unsigned j = pb->groups[g].joint;
@@ -462,7 +459,7 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
     pb->grad = malloc(sizeof(scara_sample_grad_t) * pb->n_pts);
     pb->xs = malloc(sizeof(double[4]) * pb->n_pts);
     pb->pv = malloc(sizeof(double[4]) * pb->n_pts);
-    if (!pb->span || !pb->xi || !pb->seg || !pb->tm || !pb->hold_on || !pb->ders || !pb->weight || !pb->smp || !pb->grad || !pb->xs || !pb->pv)
+    if (!pb->span || !pb->xi || !pb->seg || !pb->tm || !pb->ders || !pb->weight || !pb->smp || !pb->grad || !pb->xs || !pb->pv)
     {
         return SCARA_E_INTERNAL;
     }
@@ -606,13 +603,14 @@ scara_status_t plan_setup(plan_t *pb)
         }
     }
     /* auto: knots where the fastest second-order motion bends, when something bounds the
-     * acceleration (with joint speeds alone that motion jumps at the ends: the graded knots) */
-    int bounded = 0;
+     * acceleration (with joint speeds and ranges alone that motion jumps at the ends: the
+     * graded knots, and no phase-plane start) */
+    pb->bounded = 0;
     for (unsigned g = 0; g < pb->n_groups; ++g)
     {
-        bounded |= pb->groups[g].kind != SCARA_LIM_QD && pb->groups[g].kind != SCARA_LIM_Q;
+        pb->bounded |= pb->groups[g].kind != SCARA_LIM_QD && pb->groups[g].kind != SCARA_LIM_Q;
     }
-    if (!thesis && bounded)
+    if (!thesis && pb->bounded)
     {
         (void)plan_topp_knots(pb, PLAN_TOPP_KNOT_POINTS);
     }
@@ -677,8 +675,6 @@ void plan_initial_shape(plan_t *pb)
     memcpy(pb->coef, b, sizeof(double) * pb->n_coef);
 }
 
-/* Smallest z >= z_lo (to relative 1e-6) at which the current shape meets every limit on the
- * grid, by doubling then bisection. Returns INFINITY if even 2^24 z_lo does not. */
 /* Between lo (violated, g_lo > 0) and hi (feasible, g_hi <= 0): the smallest feasible z to
  * relative 1e-6, by regula falsi with the Illinois step (the violation is smooth in z between
  * changes of the worst point, so it takes a few evaluations where bisection takes twenty). */
@@ -716,6 +712,8 @@ static double refine_z(plan_t *pb, double *x, double lo, double g_lo, double hi,
     return hi;
 }
 
+/* Smallest z >= z_lo (to relative 1e-6) at which the current shape meets every limit on the
+ * grid: a bracket by doubling, then refine_z. Returns INFINITY if even 2^24 z_lo does not. */
 double plan_feasible_z(plan_t *pb, double *x, double z_lo)
 {
     double lo = z_lo, hi = z_lo;

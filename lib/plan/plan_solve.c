@@ -325,10 +325,13 @@ static scara_status_t start(solve_t *s, double t_velocity)
     if (pb->phase && !(opts->tf_init > 0))
     {
         /* the phase-plane start, stretched from just below its own scale (it is nearly an upper
-         * bound of the speed), if it is faster than the smoothstep stretched */
+         * bound of the speed), if it is faster than the smoothstep stretched. Not where nothing
+         * bounds the acceleration: that profile jumps to the speed limits at both ends, and
+         * SLSQP from it keeps kilovolts and jerks of 1e7 rad/s^3 near the ends (corpus task
+         * minimal: a table whose voltage cannot be encoded) */
         double *y = pb->cand;
         memcpy(y, s->x, sizeof(double) * (pb->n_free + 1));
-        if (plan_phase_start(pb, y, 8))
+        if (pb->bounded && plan_phase_start(pb, y, 8))
         {
             const double zy = plan_feasible_z(pb, y, 0.98 * y[pb->n_free]);
             s->x[pb->n_free] = z;

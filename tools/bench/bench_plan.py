@@ -23,13 +23,18 @@
 
 4. Old and new side by side (--old REV, default OLD_REV: the planner before the projected model
    and the phase-plane start): REV's scara-plan is built from `git archive` into
-   build/bench/old-REV, then per shipped task both plan alternately, best of BEST_OF wall times
-   each, t_f and the ratio; with --callgrind also the instruction counts of both on
-   thesis_spiral (valgrind --tool=callgrind, the figure that does not depend on the machine's
-   load).
+   build/bench/old-COMMIT, then per shipped task (with --corpus also every corpus task) both
+   plan alternately, best of BEST_OF wall times each, t_f and the ratio, and the largest t_f
+   increase; with --callgrind also the instruction counts of both on thesis_spiral and
+   thesis_spiral_torque (valgrind --tool=callgrind, the figure that does not depend on the
+   machine's load).
 5. The gap sweep: `scara-plan --gap` (t_f at K = 60, 80, 100 and t_f(K) = t_f_inf + C K^-p)
    on every shipped and corpus task (tests/data/tasks/good), the gap of the default to its own
    extrapolation, and the worst.
+
+--headroom H runs every section on copies of the tasks with planner.u_headroom = i_headroom = H
+(H = 0: the limits themselves, as before the loop headroom existed and as toppra is given them;
+a revision older than the headroom fields rejects such a copy).
 
 Everything takes ~5-10 minutes (--quick: sections 1, 2 and 4 only).
 """
@@ -67,12 +72,26 @@ GAP_LINE = re.compile(r"gap ([+-][\d.]+) % to t_f\(K -> inf\) = ([\d.]+) s \(K =
 PATH_SAMPLES = 4001  # points of q(gamma) for the spline
 LEVELS = (20, 30, 40, 60, 80)
 PLAN_TIMEOUT = 300
+HEADROOM = None  # --headroom: the planner.u_headroom / i_headroom every task is run with (None: its own)
+HEADROOM_DIR = None  # where the copies are written
+
+
+def task_file(task):
+    """The file to plan: tools/tasks/TASK.json or the path given, or its copy with --headroom."""
+    src = Path(task) if isinstance(task, Path) else TASKS / f"{task}.json"
+    if HEADROOM is None:
+        return src
+    doc = json.loads(src.read_text())
+    doc.setdefault("planner", {}).update({"u_headroom": HEADROOM, "i_headroom": HEADROOM})
+    dst = HEADROOM_DIR / f"{src.parent.name}_{src.name}"
+    dst.write_text(json.dumps(doc))
+    return dst
 
 
 def run_plan(task, outdir, *args):
     """(plan.json dict or None, wall seconds of the process, stderr's last line)."""
     t0 = time.perf_counter()
-    proc = subprocess.run([str(PLAN), str(TASKS / f"{task}.json"), "-o", str(outdir), "--quiet",
+    proc = subprocess.run([str(PLAN), str(task_file(task)), "-o", str(outdir), "--quiet",
                            *map(str, args)], capture_output=True, text=True, timeout=PLAN_TIMEOUT)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
@@ -260,14 +279,20 @@ def bench_refinement(tmp, extra_grid, default_k):
 
 
 def build_old(rev):
-    """scara-plan of git revision rev, built once into build/bench/old-<rev>; its path or None."""
-    where = ROOT / "build" / "bench" / f"old-{rev}"
+    """scara-plan of git revision rev, built once into build/bench/old-<its commit>; its path or None."""
+    try:
+        commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", rev], capture_output=True,
+                                text=True, check=True).stdout.strip()
+    except subprocess.CalledProcessError as err:
+        print(f"unknown revision {rev}: {err}")
+        return None
+    where = ROOT / "build" / "bench" / f"old-{commit}"
     binary = where / "build" / "bin" / "scara-plan"
     if binary.exists():
         return binary
     where.mkdir(parents=True, exist_ok=True)
     try:
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True, check=True).stdout
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", commit], capture_output=True, check=True).stdout
         subprocess.run(["tar", "-x", "-C", str(where)], input=archive, check=True)
         subprocess.run(["make", "-s", "-C", str(where), "build/bin/scara-plan"], capture_output=True, check=True,
                        timeout=900)
@@ -277,9 +302,9 @@ def build_old(rev):
     return binary
 
 
-def plan_with(binary, task_file, outdir, *args):
+def plan_with(binary, path, outdir, *args):
     t0 = time.perf_counter()
-    proc = subprocess.run([str(binary), str(task_file), "-o", str(outdir), "--quiet", *map(str, args)],
+    proc = subprocess.run([str(binary), str(path), "-o", str(outdir), "--quiet", *map(str, args)],
                           capture_output=True, text=True, timeout=PLAN_TIMEOUT)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
@@ -287,13 +312,13 @@ def plan_with(binary, task_file, outdir, *args):
     return json.loads((Path(outdir) / "plan.json").read_text()), wall
 
 
-def instructions(binary, task_file, outdir):
+def instructions(binary, path, outdir):
     """Instructions executed by one plan (callgrind), or None without valgrind."""
     Path(outdir).mkdir(parents=True, exist_ok=True)
     out = Path(outdir) / "callgrind.out"
     try:
         proc = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}", str(binary),
-                               str(task_file), "-o", str(outdir), "--quiet"], capture_output=True, text=True,
+                               str(path), "-o", str(outdir), "--quiet"], capture_output=True, text=True,
                               timeout=1800)
     except FileNotFoundError:
         return None
@@ -303,33 +328,41 @@ def instructions(binary, task_file, outdir):
     return None
 
 
-def bench_old_new(tmp, rev, callgrind):
+def bench_old_new(tmp, rev, callgrind, corpus):
     section(f"old ({rev}) and new side by side: best of {BEST_OF}, alternating")
     old = build_old(rev)
     if old is None:
         return
-    print(f"{'task':22s} {'t_f old':>9s} {'t_f new':>9s} {'d t_f':>8s} {'wall old':>9s} {'wall new':>9s} "
+    print(f"{'task':32s} {'t_f old':>9s} {'t_f new':>9s} {'d t_f':>8s} {'wall old':>9s} {'wall new':>9s} "
           f"{'old/new':>8s} {'planner old/new':>16s}")
-    for task_file in sorted(TASKS.glob("*.json")):
+    files = sorted(TASKS.glob("*.json")) + (sorted(CORPUS.glob("*.json")) if corpus else [])
+    worst = (None, -np.inf)
+    for src in files:
+        path = task_file(src)
         best = {"old": (None, np.inf, np.inf), "new": (None, np.inf, np.inf)}
         for _ in range(BEST_OF):
             for name, binary in (("old", old), ("new", PLAN)):
-                plan, wall = plan_with(binary, task_file, tmp / f"on_{name}")
+                plan, wall = plan_with(binary, path, tmp / f"on_{name}")
                 if plan is not None and wall < best[name][1]:
                     best[name] = (plan, wall, min(best[name][2], plan["wall_s"]))
         po, pn = best["old"][0], best["new"][0]
         if po is None or pn is None:
-            print(f"{task_file.stem:22s} {'FAILED' if po is None else po['tf']:>9} {'FAILED' if pn is None else pn['tf']:>9}")
+            print(f"{src.stem:32s} {'FAILED' if po is None else po['tf']:>9} {'FAILED' if pn is None else pn['tf']:>9}")
             continue
-        print(f"{task_file.stem:22s} {po['tf']:9.5f} {pn['tf']:9.5f} {100 * (pn['tf'] / po['tf'] - 1):+7.3f}% "
+        d_tf = 100 * (pn["tf"] / po["tf"] - 1)
+        if d_tf > worst[1]:
+            worst = (src.stem, d_tf)
+        print(f"{src.stem:32s} {po['tf']:9.5f} {pn['tf']:9.5f} {d_tf:+7.3f}% "
               f"{best['old'][1]:9.3f} {best['new'][1]:9.3f} {best['old'][1] / best['new'][1]:8.2f} "
               f"{best['old'][2] / best['new'][2]:16.2f}")
+    print(f"largest t_f increase new vs old: {worst[1]:+.3f} % ({worst[0]})")
     if callgrind:
-        task_file = TASKS / "thesis_spiral.json"
-        io, inew = instructions(old, task_file, tmp / "cg_old"), instructions(PLAN, task_file, tmp / "cg_new")
-        if io and inew:
-            print(f"thesis_spiral instructions (callgrind, the whole scara-plan process): old {io / 1e9:.3f} G, "
-                  f"new {inew / 1e9:.3f} G, ratio {io / inew:.2f}")
+        for task in ("thesis_spiral", "thesis_spiral_torque"):
+            path = task_file(task)
+            io, inew = instructions(old, path, tmp / "cg_old"), instructions(PLAN, path, tmp / "cg_new")
+            if io and inew:
+                print(f"{task} instructions (callgrind, the whole scara-plan process): old {io / 1e9:.3f} G, "
+                      f"new {inew / 1e9:.3f} G, ratio {io / inew:.2f}")
 
 
 # ---- 5. the gap sweep ---------------------------------------------------------------------
@@ -340,20 +373,20 @@ def bench_gap_sweep(tmp):
     files = sorted(TASKS.glob("*.json")) + sorted(CORPUS.glob("*.json"))
     worst = (None, -np.inf)
     print(f"{'task':32s} {'t_f(60)':>9s} {'t_f(80)':>9s} {'t_f(100)':>9s} {'t_f inf':>9s} {'gap':>8s}  fit")
-    for task_file in files:
-        proc = subprocess.run([str(PLAN), str(task_file), "-o", str(tmp / "gap"), "--quiet", "--gap"],
+    for src in files:
+        proc = subprocess.run([str(PLAN), str(task_file(src)), "-o", str(tmp / "gap"), "--quiet", "--gap"],
                               capture_output=True, text=True, timeout=3 * PLAN_TIMEOUT)
         line = next((ln for ln in proc.stdout.splitlines() if ": gap " in ln), None)
         if proc.returncode != 0 or line is None:
             msg = (proc.stderr.strip().splitlines() or [""])[-1]
-            print(f"{task_file.stem:32s} {'not planned':>9s}  ({msg})")
+            print(f"{src.stem:32s} {'not planned':>9s}  ({msg})")
             continue
         m = GAP_LINE.search(line)
         gap, tf_inf, tfs = float(m.group(1)), float(m.group(2)), [float(m.group(k)) for k in (6, 7, 8)]
         fit = "power law" if m.group(9) == "power law" else "shortest level"
-        print(f"{task_file.stem:32s} {tfs[0]:9.5f} {tfs[1]:9.5f} {tfs[2]:9.5f} {tf_inf:9.5f} {gap:+7.3f}%  {fit}")
+        print(f"{src.stem:32s} {tfs[0]:9.5f} {tfs[1]:9.5f} {tfs[2]:9.5f} {tf_inf:9.5f} {gap:+7.3f}%  {fit}")
         if gap > worst[1]:
-            worst = (task_file.stem, gap)
+            worst = (src.stem, gap)
     print(f"worst gap: {worst[1]:+.3f} % ({worst[0]})")
 
 
@@ -364,7 +397,14 @@ def main(argv=None):
     ap.add_argument("--callgrind", action="store_true", help="instruction counts of old and new (slow)")
     ap.add_argument("--grid", type=int, default=10000,
                     help="one extra refinement run at the finest K with this --grid (0: none)")
+    ap.add_argument("--corpus", action="store_true", help="old and new also on every corpus task")
+    ap.add_argument("--headroom", type=float, default=None,
+                    help="run every task with planner.u_headroom = i_headroom = this (default: the task's own)")
+    ap.add_argument("--only", choices=("methods", "old-new", "refinement", "gap"), default=None,
+                    help="run one section only (methods includes toppra)")
     args = ap.parse_args(argv)
+    global HEADROOM, HEADROOM_DIR
+    HEADROOM = args.headroom
     if not PLAN.exists():
         print(f"{PLAN} missing: run `make all`")
         return 1
@@ -372,15 +412,24 @@ def main(argv=None):
     print(f"bench_plan: {PLAN} ({os.cpu_count()} CPUs), runs one at a time")
     with tempfile.TemporaryDirectory(prefix="bench_plan_") as d:
         tmp = Path(d)
-        results = bench_methods(tmp)
-        auto_plan, auto_wall = results[("thesis_spiral_torque", "auto")]
-        bench_toppra(auto_plan, auto_wall)
-        bench_old_new(tmp, args.old, args.callgrind)
-        if not args.quick:
+        HEADROOM_DIR = tmp
+        if HEADROOM is not None:
+            print(f"every task with planner.u_headroom = i_headroom = {HEADROOM}")
+        want = (lambda name: args.only in (None, name))
+        results = {}
+        if want("methods") or want("refinement"):
+            results = bench_methods(tmp)
+        if want("methods"):
+            auto_plan, auto_wall = results[("thesis_spiral_torque", "auto")]
+            bench_toppra(auto_plan, auto_wall)
+        if want("old-new"):
+            bench_old_new(tmp, args.old, args.callgrind, args.corpus)
+        if not args.quick and want("refinement"):
             default = results[("thesis_spiral", "auto")][0]
             # the default control-point count: the size of the default run's profile
             default_k = len(default["profile"]["coef"]) if default else None
             bench_refinement(tmp, args.grid, default_k)
+        if not args.quick and want("gap"):
             bench_gap_sweep(tmp)
     print(f"\nbench_plan: {time.perf_counter() - start:.1f} s in all")
     return 0
