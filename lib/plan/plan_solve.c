@@ -151,9 +151,9 @@ done:
     return st;
 }
 
-/* One solve round from best: SLSQP, then its best iterate stretched in time until the grid
- * holds replaces best if it is faster; again (up to passes) while the stretch shows that a
- * block left out by the screening became binding. A round after a tightening starts near its
+/* One solve round from best: SLSQP, then its best iterate made to hold on the grid (phase
+ * form: plan_repair; time form: stretched in time) replaces best if it is faster; again (up to
+ * passes) while that fix shows that a block left out by the screening became binding. A round after a tightening starts near its
  * optimum: PLAN_PASSES_TIGHTEN passes (more gain little and cost as much as the first round). */
 #define PLAN_PASSES 6u
 #define PLAN_PASSES_TIGHTEN 4u
