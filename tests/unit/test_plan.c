@@ -1,5 +1,6 @@
 /* The planner: the thesis method reaches the optimum of its own family; the refusals. */
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -162,6 +163,47 @@ static void test_plan_profile_ShouldBeAtRestAtBothEndsAndMonotone(void)
 }
 
 
+/* The table walks the profile forward (a cursor on the Taylor form of v, each xi from the last);
+ * it must give what the stateless evaluation gives at the same Simpson points. */
+static void test_plan_table_ShouldBeTheSimpsonMeanOfTheStatelessEvaluation(void)
+{
+    /* both solve t(xi) = t by Newton to 1e-9 of a sub-interval of xi, and evaluate v by two
+     * forms (Taylor / de Boor) that agree to rounding: far below the 1 mV LSB */
+    const double tol_v = 1e-6;
+    load("thesis_spiral");
+    static scara_plan_result_t res;
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
+    scara_jpath_t jp;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_init(&jp, &g_task.problem.robot, &g_task.problem.path, NULL));
+    const double T = g_task.problem.settings.table_dt;
+    const uint32_t ns = (uint32_t)ceil(res.profile.tf / T) + 2u;
+    const unsigned n = g_task.problem.robot.n_joints, sub = SCARA_PLAN_TABLE_SUB;
+    static double volts[SCARA_MAX_JOINTS * 4000];
+    TEST_ASSERT_TRUE(n * ns <= sizeof volts / sizeof volts[0]);
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_table(&g_task.problem, &jp, &res.profile, T, ns, volts));
+    double worst = 0.0;
+    for (uint32_t k = 0; k < ns; ++k)
+    {
+        double acc[SCARA_MAX_JOINTS] = {0};
+        for (unsigned i = 0; i <= sub; ++i)
+        {
+            scara_plan_point_t pt;
+            TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_point(&g_task.problem, &jp, &res.profile,
+                                                             (k + (double)i / sub) * T, &pt));
+            const double w = (i == 0 || i == sub) ? 1.0 : (i % 2 ? 4.0 : 2.0);
+            for (unsigned j = 0; j < n; ++j)
+            {
+                acc[j] += w * pt.sample.u[j];
+            }
+        }
+        for (unsigned j = 0; j < n; ++j)
+        {
+            worst = fmax(worst, fabs(volts[(size_t)j * ns + k] - acc[j] / (3.0 * sub)));
+        }
+    }
+    TEST_ASSERT_TRUE_MESSAGE(worst <= tol_v, "table differs from the stateless Simpson mean");
+}
+
 static void test_plan_ShouldRecordEveryNloptRunAndItsEvaluations(void)
 {
     load("thesis_spiral_torque");
@@ -271,6 +313,7 @@ int main(void)
     RUN_TEST(test_plan_ShouldRefuseAnUnreachablePathNamingGamma);
     RUN_TEST(test_plan_ShouldCallTooSmallACurrentLimitInfeasibleNamingIt);
     RUN_TEST(test_plan_profile_ShouldBeAtRestAtBothEndsAndMonotone);
+    RUN_TEST(test_plan_table_ShouldBeTheSimpsonMeanOfTheStatelessEvaluation);
     RUN_TEST(test_plan_ShouldRecordEveryNloptRunAndItsEvaluations);
     RUN_TEST(test_plan_render_ShouldWarnWhenAnAcceptedPlanExceedsALimitWithinTheTolerance);
     RUN_TEST(test_plan_path_analyse_ShouldGiveTheHoldCurrentOfTheVerticalAxis);
