@@ -87,8 +87,6 @@ void plan_profile_w(const scara_profile_t *prof, double xi, double w[3]);
 double plan_profile_w0(const scara_profile_t *prof, double xi);
 /* Fill t_sub / xi_sub and tf of a phase profile. */
 void plan_phase_times(scara_profile_t *prof);
-/* xi at time t within sub-table interval lo (Newton from guess; NAN: interpolated). */
-double plan_cursor_xi_of(const scara_profile_t *prof, unsigned lo, double t, double guess);
 /* Evaluation at increasing times (the table's): each from the last, as scara_profile_eval. */
 typedef struct
 {
@@ -275,8 +273,6 @@ void plan_adapt_knots(plan_t *pb, double *x);
 /* Inner knots (phase form) equidistributing a density rho > 0 given at n increasing samples xi
  * on [0, 1] (linear between them). */
 void plan_knots_from_density(plan_t *pb, unsigned n, const double *xi, const double *rho);
-/* The default knots: denser towards both ends (geometrically), uniform in the middle. */
-void plan_grade_knots(plan_t *pb);
 /* Least-squares fit of a phase B-spline on pb->knots to (xi[k], target[k]) with weights (NULL:
  * 1): coefficients first..n_coef-1 free, the others kept from pb->coef; all n_coef in coef.
  * 0 if the fit failed (memory, or a basis function without samples). */

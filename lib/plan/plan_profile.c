@@ -107,11 +107,12 @@ void plan_phase_times(scara_profile_t *prof)
     prof->tf = prof->t_sub[k];
 }
 
-double plan_cursor_xi_of(const scara_profile_t *prof, unsigned lo, double t, double guess)
+/* xi at time t within sub-table interval lo: Newton from the linear interpolation. */
+static double xi_in_sub(const scara_profile_t *prof, unsigned lo, double t)
 {
     const double a = prof->xi_sub[lo], b = prof->xi_sub[lo + 1], dt = t - prof->t_sub[lo];
     const double span = prof->t_sub[lo + 1] - prof->t_sub[lo];
-    double xi = isfinite(guess) ? guess : (span > 0.0 ? a + (b - a) * dt / span : a);
+    double xi = span > 0.0 ? a + (b - a) * dt / span : a;
     xi = fmin(fmax(xi, a), b);
     for (int it = 0; it < 20; ++it)
     {
@@ -144,7 +145,7 @@ static double phase_xi(const scara_profile_t *prof, double t)
             lo = mid;
         }
     }
-    return plan_cursor_xi_of(prof, lo, t, NAN);
+    return xi_in_sub(prof, lo, t);
 }
 
 void plan_cursor_init(plan_cursor_t *c, const scara_profile_t *prof)

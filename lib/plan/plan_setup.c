@@ -101,7 +101,8 @@ void plan_knots_from_density(plan_t *pb, unsigned n, const double *xi, const dou
     }
 }
 
-void plan_grade_knots(plan_t *pb)
+/* The default knots (phase form): denser towards both ends, uniform in the middle. */
+static void grade_knots(plan_t *pb)
 {
     /* PLAN_KNOT_END_H0: geometric near the ends, from h0 up to h, uniform in the middle */
     enum
@@ -558,7 +559,7 @@ scara_status_t plan_setup(plan_t *pb)
             pb->knots[i] = 0.0;
             pb->knots[pb->n_coef + i] = 1.0;
         }
-        plan_grade_knots(pb);
+        grade_knots(pb);
     }
     if (pb->n_coef > SCARA_PLAN_MAX_COEF || pb->p > PLAN_MAX_P || pb->n_coef < pb->lo + pb->hi + 1)
     {
