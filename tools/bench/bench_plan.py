@@ -25,9 +25,8 @@
    and the phase-plane start): REV's scara-plan is built from `git archive` into
    build/bench/old-COMMIT, then per shipped task (with --corpus also every corpus task) both
    plan alternately, best of BEST_OF wall times each, t_f and the ratio, and the largest t_f
-   increase; with --callgrind also the instruction counts of both on thesis_spiral and
-   thesis_spiral_torque (valgrind --tool=callgrind, the figure that does not depend on the
-   machine's load).
+   increase; with --callgrind also the instruction counts of both on every shipped task
+   (valgrind --tool=callgrind, the figure that does not depend on the machine's load).
 5. The gap sweep: `scara-plan --gap` (t_f at K = 60, 80, 100 and t_f(K) = t_f_inf + C K^-p)
    on every shipped and corpus task (tests/data/tasks/good), the gap of the default to its own
    extrapolation, and the worst.
@@ -357,7 +356,7 @@ def bench_old_new(tmp, rev, callgrind, corpus):
               f"{best['old'][2] / best['new'][2]:16.2f}")
     print(f"largest t_f increase new vs old: {worst[1]:+.3f} % ({worst[0]})")
     if callgrind:
-        for task in ("thesis_spiral", "thesis_spiral_torque"):
+        for task in sorted(f.stem for f in TASKS.glob("*.json")):
             path = task_file(task)
             io, inew = instructions(old, path, tmp / "cg_old"), instructions(PLAN, path, tmp / "cg_new")
             if io and inew:
