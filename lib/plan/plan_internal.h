@@ -26,7 +26,7 @@
 #define PLAN_AUTO_DEGREE 5u
 #define PLAN_BINDING 0.99 /* a limit "binds" where |value| >= 99 % of it */
 #define PLAN_V_MIN 1e-6 /* phase: lower bound of v's coefficients (v > 0 on [0, 1]) */
-#define PLAN_SELECT_FRACTION 0.3 /* a block enters a solve when its value reaches 30 % of the limit */
+#define PLAN_SELECT_FRACTION 0.6 /* a block enters a solve when its value reaches 60 % of the limit */
 #ifndef PLAN_BLOCKS_PER_COEF
 #define PLAN_BLOCKS_PER_COEF 2u /* auto: constraint blocks per coefficient (the largest value of each) */
 #endif

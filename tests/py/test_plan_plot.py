@@ -162,15 +162,24 @@ def test_plot_shows_the_held_table_current_rate_the_planner_limits(drawn, task):
     held_axes = axes_labelled(figs["currents.png"], "İ as played [A/s]")
     assert len(held_axes) == 1
     main = held_axes[0]
+    lines = data_lines(main)
     for j in range(t.robot.n):
-        ys = [np.abs(ln.get_ydata()) for ln in data_lines(main) if ln.get_color() == plot_plan.JOINT_COLORS[j]]
-        assert len(ys) == 1
-        peak = float(np.nanmax(ys[0]))
+        held = [k for k, ln in enumerate(lines) if ln.get_color() == plot_plan.JOINT_COLORS[j]]
+        assert len(held) == 1
+        ys = np.abs(lines[held[0]].get_ydata())
+        peak = float(np.nanmax(ys))
         assert abs(peak - plan["dI_hold_peak"][j]) <= tol * t.motors.dI_max[j], (j, peak, plan["dI_hold_peak"])
-        # and it is the held curve, not the smooth one (whichever is larger: a plan may hold the
-        # smooth dI at its limit while the held table stays below it, or the other way round)
-        smooth = plan["peaks"]["dI"][j]
-        assert abs(peak - smooth) > 0.05 * smooth, ("the held rate is the smooth one", peak, smooth)
+        # and it is the held curve, not the smooth one drawn after it (grey): the held rate
+        # jumps by dU/L at every sample, so the two differ by far more than the tolerance
+        # somewhere, even where a plan holds both peaks at the limit (their peaks then agree
+        # to a few %, and comparing peaks would not tell them apart)
+        smooth = lines[held[0] + 1]
+        assert smooth.get_color() == "0.2"
+        sx, sy = np.asarray(smooth.get_xdata(), float), np.asarray(smooth.get_ydata(), float)
+        hx, hy = np.asarray(lines[held[0]].get_xdata(), float), np.asarray(lines[held[0]].get_ydata(), float)
+        ok = np.isfinite(hy)
+        gap = float(np.max(np.abs(hy[ok] - np.interp(hx[ok], sx, sy))))
+        assert gap > 0.05 * float(np.max(np.abs(sy))), ("the held rate is the smooth one", j, gap)
     # the start panel of that row draws every dI_max at +-limit and +-limit (1 + tol)
     start = figs["currents.png"].axes[figs["currents.png"].axes.index(main) + 1]
     want = sorted(v * s * f for v in set(t.motors.dI_max) for s in (1, -1) for f in (1, 1 + tol))
