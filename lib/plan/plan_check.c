@@ -41,6 +41,16 @@ scara_status_t scara_plan_point(const scara_plan_problem_t *pr, const scara_jpat
     return scara_eval_sample(jpath, pr->motors, xr, &pt->sample, NULL);
 }
 
+/* scara_plan_point at increasing times through a cursor. */
+static scara_status_t plan_point_at(const scara_plan_problem_t *pr, const scara_jpath_t *jpath, plan_cursor_t *cur,
+                                    double t, scara_plan_point_t *pt)
+{
+    plan_cursor_eval(cur, t, pt->x);
+    scara_real_t xr[4] = {pt->x[0], pt->x[1], pt->x[2], pt->x[3]};
+    xr[0] = xr[0] < 0 ? 0 : (xr[0] > pr->path.gamma_f ? pr->path.gamma_f : xr[0]);
+    return scara_eval_sample(jpath, pr->motors, xr, &pt->sample, NULL);
+}
+
 /* Peaks, worst violation and binding spans of a profile on a grid of n intervals. Returns the
  * worst violation (|v| / limit - 1) over all limits; per-kind worst in viol[][]. */
 double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
@@ -74,23 +84,38 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
      * grid is too), t accumulated by the trapezoid rule on dt = dxi / w, and each point's share
      * of the RMS weighted by its dt / tf */
     double t = 0.0, w_prev = 1.0;
+    double *xis = prof->phase ? malloc(sizeof(double) * (n + 1)) : NULL;
+    if (prof->phase && xis == NULL)
+    {
+        return INFINITY;
+    }
+    plan_cursor_t cur;
+    plan_cursor_init(&cur, prof);
+    if (prof->phase)
+    {
+        plan_grid_xi(prof->n_coef, prof->degree, prof->knots, n, xis);
+    }
     for (unsigned m = 0; m <= n; ++m)
     {
-        double share = 1.0 / n; /* of [0, tf] */
+        double share = 1.0 / n; /* of [0, tf], before the trapezoid's half at the ends */
         scara_plan_point_t pt;
         if (prof->phase)
         {
-            double xi = (double)m / n, pv[4], w[3];
+            const double xi = xis[m];
+            const double dxi = 0.5 * ((m < n ? xis[m + 1] : xi) - (m > 0 ? xis[m - 1] : xi)) * (m == 0 || m == n ? 2.0 : 1.0);
+            double pv[4], w[3];
             plan_p7(xi, pv);
-            plan_profile_w(prof, xi, w);
+            plan_cursor_w(&cur, xi, w);
             plan_phase_x(prof->gamma_f, pv, w[0], w[1], w[2], pt.x, NULL);
-            t = m == 0 ? 0.0 : t + 0.5 * (1.0 / w[0] + 1.0 / w_prev) / n;
+            t = m == 0 ? 0.0 : t + 0.5 * (1.0 / w[0] + 1.0 / w_prev) * (xi - xis[m - 1]);
             w_prev = w[0];
-            share = 1.0 / (w[0] * n * prof->tf);
+            share = dxi / (w[0] * prof->tf);
             scara_real_t gamma = pt.x[0] < 0 ? 0 : (pt.x[0] > pb->gamma_f ? pb->gamma_f : pt.x[0]);
             scara_proj_point_t pp;
             if (scara_proj_points(&pb->jpath, &gamma, 1, &pp, NULL) != SCARA_OK)
             {
+                free(xis);
+                plan_cursor_free(&cur);
                 return INFINITY;
             }
             scara_proj_eval(&pb->pm, &pp, pt.x[1], pt.x[2], pt.x[3], &pt.sample, NULL);
@@ -100,6 +125,8 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             t = prof->tf * m / n;
             if (scara_plan_point(pr, &pb->jpath, prof, t, &pt) != SCARA_OK)
             {
+                free(xis);
+                plan_cursor_free(&cur);
                 return INFINITY;
             }
         }
@@ -154,6 +181,8 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             }
         }
     }
+    free(xis);
+    plan_cursor_free(&cur);
     for (unsigned k = 0; record && k < SCARA_LIM_COUNT; ++k)
     {
         for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
@@ -195,21 +224,34 @@ scara_status_t scara_plan_table(const scara_plan_problem_t *pr, const scara_jpat
     /* composite Simpson, SCARA_PLAN_TABLE_SUB sub-intervals: a period in which the motion
      * ramps steeply or stops is averaged correctly; after tf the motion is at rest */
     const unsigned n = pr->robot.n_joints, sub = SCARA_PLAN_TABLE_SUB;
+    plan_cursor_t cur;
+    plan_cursor_init(&cur, profile);
+    double u_end[SCARA_MAX_JOINTS] = {0}; /* U at the end of the last period: the next one's start */
     for (uint32_t k = 0; k < n_samples; ++k)
     {
         double acc[SCARA_MAX_JOINTS] = {0};
         for (unsigned i = 0; i <= sub; ++i)
         {
+            double w = (i == 0 || i == sub) ? 1.0 : (i % 2 ? 4.0 : 2.0);
+            if (i == 0 && k > 0)
+            {
+                for (unsigned j = 0; j < n; ++j)
+                {
+                    acc[j] += w * u_end[j];
+                }
+                continue;
+            }
             scara_plan_point_t pt;
-            scara_status_t st = scara_plan_point(pr, jpath, profile, (k + (double)i / sub) * period, &pt);
+            scara_status_t st = plan_point_at(pr, jpath, &cur, (k + (double)i / sub) * period, &pt);
             if (st != SCARA_OK)
             {
+                plan_cursor_free(&cur);
                 return st;
             }
-            double w = (i == 0 || i == sub) ? 1.0 : (i % 2 ? 4.0 : 2.0);
             for (unsigned j = 0; j < n; ++j)
             {
                 acc[j] += w * pt.sample.u[j];
+                u_end[j] = pt.sample.u[j];
             }
         }
         for (unsigned j = 0; j < n; ++j)
@@ -217,6 +259,7 @@ scara_status_t scara_plan_table(const scara_plan_problem_t *pr, const scara_jpat
             volts[(size_t)j * n_samples + k] = acc[j] / (3.0 * sub);
         }
     }
+    plan_cursor_free(&cur);
     return SCARA_OK;
 }
 
@@ -254,11 +297,14 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
         free(emf);
         return INFINITY;
     }
+    plan_cursor_t cur;
+    plan_cursor_init(&cur, prof);
     for (uint32_t k = 0; k <= ns + 1; ++k)
     {
         scara_plan_point_t pt;
-        if (scara_plan_point(pr, &pb->jpath, prof, k * dt, &pt) != SCARA_OK)
+        if (plan_point_at(pr, &pb->jpath, &cur, k * dt, &pt) != SCARA_OK)
         {
+            plan_cursor_free(&cur);
             free(volts);
             free(emf);
             return INFINITY;
@@ -268,6 +314,7 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
             emf[(size_t)j * (ns + 2) + k] = pr->motors[j].kb * pr->motors[j].gear * pt.sample.qd[j];
         }
     }
+    plan_cursor_free(&cur);
     for (unsigned j = 0; j < n; ++j)
     {
         const scara_motor_t *m = &pr->motors[j];
@@ -337,8 +384,8 @@ void plan_apply_caps(plan_t *pb)
         {
             continue;
         }
-        const unsigned m0 = (unsigned)floor(pb->caps[c].xi0 * pb->grid), m1 = (unsigned)ceil(pb->caps[c].xi1 * pb->grid);
-        for (unsigned m = m0; m <= m1 && m < pb->n_pts; ++m)
+        const unsigned m0 = plan_grid_index(pb, pb->caps[c].xi0), m1 = plan_grid_index(pb, pb->caps[c].xi1);
+        for (unsigned m = m0 > 0 ? m0 - 1 : 0; m <= m1 && m < pb->n_pts; ++m)
         {
             loc[m] = fmin(loc[m], pb->caps[c].factor);
         }
@@ -348,47 +395,33 @@ void plan_apply_caps(plan_t *pb)
 void plan_cap_di(plan_t *pb, const double *x, const plan_hold_hits_t *hits, double dt)
 {
     const double tol = pb->opts->tolerance;
-    (void)plan_grid_violation(pb, x); /* dI at every grid point */
-    /* time at every grid point: trapezoid on dt = dxi / w */
-    double *t = malloc(sizeof(double) * pb->n_pts);
-    if (t == NULL)
-    {
-        return;
-    }
-    plan_set_coef(pb, x);
-    const double tscale = x[pb->n_free] * pb->t_scale;
-    double w_prev = 0.0;
-    for (unsigned m = 0; m < pb->n_pts; ++m)
-    {
-        double w[3];
-        plan_phase_w(pb, m, w, NULL);
-        t[m] = m == 0 ? 0.0 : t[m - 1] + 0.5 * (tscale / w[0] + tscale / w_prev) / pb->grid;
-        w_prev = w[0];
-    }
+    (void)plan_grid_violation(pb, x); /* the held rates and times at every grid point */
     for (unsigned h = 0; h < hits->n && pb->n_caps < PLAN_MAX_CAPS; ++h)
     {
-        /* the held rate follows the smooth dI around the boundary (within a period or so): cap
-         * dI there, flat, below its present peak by the excess and a quarter more; the cap is
+        /* the grid's held rate near the boundary (within a period or so) missed the table's by
+         * the excess: cap it there, flat, below its present peak by that excess; the cap is
          * kept in xi, so that every grid sees it */
         const unsigned j = hits->joint[h];
+        if (pb->hold_a[j] == NULL)
+        {
+            continue;
+        }
         const double b = plan_bound(pb, SCARA_LIM_DI, j);
         double peak = 0.0, xi0 = 2.0, xi1 = -1.0;
         for (unsigned m = 0; m < pb->n_pts; ++m)
         {
-            if (fabs(t[m] - hits->t[h]) <= 1.5 * dt)
+            if (fabs(pb->tm[m] - hits->t[h]) <= 1.5 * dt)
             {
-                peak = fmax(peak, fabs(pb->smp[m].di[j]) / plan_point_bound(pb, SCARA_LIM_DI, j, m) *
-                                      plan_point_bound(pb, SCARA_LIM_DI, j, m) / b);
-                xi0 = fmin(xi0, (double)m / pb->grid);
-                xi1 = fmax(xi1, (double)m / pb->grid);
+                peak = fmax(peak, fmax(fabs(pb->hold_a[j][m]), fabs(pb->hold_b[j][m])) / b);
+                xi0 = fmin(xi0, pb->xi[m]);
+                xi1 = fmax(xi1, pb->xi[m]);
             }
         }
         if (!(xi1 >= xi0))
         {
             continue;
         }
-        pb->caps[pb->n_caps++] = (plan_cap_t){j, xi0, xi1, fmax(0.2, peak / (1.0 + 1.25 * hits->excess[h] + 0.5 * tol))};
+        pb->caps[pb->n_caps++] = (plan_cap_t){j, xi0, xi1, fmax(0.2, fmin(peak, 1.0) / (1.0 + hits->excess[h] + 0.5 * tol))};
     }
-    free(t);
     plan_apply_caps(pb);
 }

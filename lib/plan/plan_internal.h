@@ -16,6 +16,7 @@
 #define PLAN_INTERNAL_H
 
 #include <nlopt.h>
+#include <stdint.h>
 
 #include "scara_plan.h"
 #include "scara_proj.h"
@@ -25,10 +26,40 @@
 #define PLAN_AUTO_DEGREE 5u
 #define PLAN_BINDING 0.99 /* a limit "binds" where |value| >= 99 % of it */
 #define PLAN_V_MIN 1e-6 /* phase: lower bound of v's coefficients (v > 0 on [0, 1]) */
-#define PLAN_SELECT_FRACTION 0.3 /* a block enters a solve when its value reaches 30 % of the limit */
+#define PLAN_SELECT_FRACTION 0.6 /* a block enters a solve when its value reaches 60 % of the limit */
 #ifndef PLAN_BLOCKS_PER_COEF
 #define PLAN_BLOCKS_PER_COEF 2u /* auto: constraint blocks per coefficient (the largest value of each) */
 #endif
+/* phase form: the knots. Graded towards both ends, density 1 + h / (d + h0) with d the
+ * distance to the nearer end and h the uniform spacing (the motion starts and stops within a
+ * few ms, a few hundredths of xi, where the current's ramp, the C3 start and the held table's
+ * first and last periods are); where something bounds the acceleration, also denser where
+ * the fastest second-order motion bends (where the limit that decides switches: the spline
+ * rounds those corners, at a cost of order h^2 each). */
+#define PLAN_KNOT_END_H0 0.25     /* h0 / h */
+#define PLAN_KNOT_BASE_MASS 1.17  /* integral of the graded density for K = 60 (1 + 2 h ln(1 / (2 h0))) */
+#define PLAN_KNOT_BEND_SHARE 0.5  /* share of the knots that go to the bends */
+#define PLAN_TOPP_KNOT_POINTS 1200u /* points of the second-order motion the bends are found on */
+/* the blocks within this share of xi of either end are constrained from the first run on: the
+ * start is least like the optimum there */
+#define PLAN_END_SELECT 0.03
+/* SLSQP: its own stopping tests (relative change of x and of the objective) */
+#define PLAN_XTOL 1e-5
+#define PLAN_FTOL 1e-6
+/* a run that stops within this many evaluations is run once more from its best (early on,
+ * SLSQP's test stops it when one shortened step gains little) */
+#define PLAN_MIN_EVALS 45u
+/* repair: lowering v locally, at most this many sweeps, each reduction spread over this many
+ * coefficients on either side (fading) and at most halving v per sweep */
+#define PLAN_REPAIR_SWEEPS 12u
+#define PLAN_REPAIR_SPREAD 3
+/* a pass whose candidate the repair lowered by more than this share of tf is followed by
+ * another pass; by more than PLAN_RESTART, the next pass starts again from this pass's start */
+#define PLAN_PASS_TOL 1e-3
+#define PLAN_RESTART 0.05
+/* after a failed check, a repair that costs at most this share of tf is taken instead of a
+ * new solve */
+#define PLAN_REPAIR_ACCEPT 2e-3
 /* phase form: SLSQP starts its quasi-Newton matrix at the identity; with tf of a few seconds
  * and gradients of order tf / K per coefficient its first steps would be K times too short, so
  * its objective is tf scaled to this at each run's start */
@@ -56,6 +87,22 @@ void plan_profile_w(const scara_profile_t *prof, double xi, double w[3]);
 double plan_profile_w0(const scara_profile_t *prof, double xi);
 /* Fill t_sub / xi_sub and tf of a phase profile. */
 void plan_phase_times(scara_profile_t *prof);
+/* Evaluation at increasing times (the table's): each from the last, as scara_profile_eval. */
+typedef struct
+{
+    const scara_profile_t *prof;
+    unsigned lo;
+    double t_prev, xi_prev, w_prev;
+    double *pp; /* phase: v on each nonzero knot interval in Taylor form (NULL: stateless) */
+} plan_cursor_t;
+void plan_cursor_init(plan_cursor_t *c, const scara_profile_t *prof);
+void plan_cursor_eval(plan_cursor_t *c, double t, double x[4]);
+void plan_cursor_free(plan_cursor_t *c);
+/* w, w', w'' at xi (phase form), as plan_profile_w; increasing xi walk forward. */
+void plan_cursor_w(plan_cursor_t *c, double xi, double w[3]);
+/* The B-spline (degree p, n_coef coefficients) on each nonzero knot interval in Taylor form
+ * about its left end: pp[q (p + 1) + k] = v^(k)(a_q) / k! (pp holds n_coef (p + 1)). */
+void plan_pp_form(unsigned n_coef, unsigned p, const double *knots, const double *coef, double *pp);
 
 /* ---- limits (plan_limits.c) ---- */
 
@@ -73,10 +120,18 @@ const scara_real_t *plan_limit_grad(const scara_sample_grad_t *g, scara_limit_ki
 
 /* ---- the problem (plan_problem.c) ---- */
 
+/* A constrained quantity of one joint: a limit kind, or (hold set, kind SCARA_LIM_DI) the current
+ * rate as a drive playing the table at table_dt makes it: the voltage is held over each period
+ * at its mean, so where a period starts at t the rate is dI(t) + (mean of U over [t, t + T] -
+ * U(t)) / L, and where one ends at t, the same with [t - T, t] (the current follows the plan
+ * at the period boundaries to first order). The phase form bounds both at every grid point (a
+ * boundary may fall anywhere), U linear in time between the points; the held-table check then
+ * judges the table itself. */
 typedef struct
 {
     scara_limit_kind_t kind;
     unsigned joint;
+    int hold;
 } plan_group_t;
 
 /* dI's bound times factor on [xi0, xi1] (where the held table needs a lower smooth dI). */
@@ -87,7 +142,7 @@ typedef struct
     double xi0, xi1, factor;
 } plan_cap_t; /* |v| <= bound for one limit of one joint */
 
-#define PLAN_MAX_GROUPS (SCARA_LIM_COUNT * SCARA_MAX_JOINTS)
+#define PLAN_MAX_GROUPS ((SCARA_LIM_COUNT + 1) * SCARA_MAX_JOINTS)
 
 typedef struct
 {
@@ -101,6 +156,7 @@ typedef struct
     unsigned p, n_coef, n_free;
     unsigned lo; /* coefficients fixed at the start: 1 (auto) or min_power (thesis) */
     unsigned hi; /* coefficients fixed at the end: 0 (auto) or 4 (thesis) */
+    int bounded; /* some limit bounds the acceleration (not joint speeds and ranges alone) */
     int phase;   /* auto: xi_dot = sqrt(v(xi)) / (z t_scale), gamma = gamma_f P7(xi); thesis: gamma(t / tf) */
     double (*pv)[4]; /* phase: P7 and its three derivatives at every grid point */
     double knots[SCARA_PLAN_MAX_KNOTS];
@@ -108,10 +164,14 @@ typedef struct
     double gamma_f, t_scale;
     double z_fixed;  /* phase: z during an SLSQP run, which sees the coefficients only */
     double *x_full;  /* phase: the run's point with z appended (n_free + 1) */
+    double x_scale[SCARA_PLAN_MAX_COEF]; /* phase: SLSQP sees coefficient i divided by this */
     double *g_full;  /* phase: gradients with the z column, m x (n_free + 1) */
     double f_scale;  /* phase: SLSQP's objective is tf * f_scale (PLAN_F_SCALE at a run's start) */
-    /* grid: points s_m = m / grid, m = 0..grid, and their basis */
+    /* grid: points xi[m], m = 0..grid (phase form: the same number in every knot interval, evenly
+     * spaced within it; time form: m / grid), and their basis */
     unsigned grid, n_pts;
+    double *xi;
+    unsigned knot_gen; /* bumped whenever the knots move (the projected tables follow the grid) */
     unsigned *span;
     double *ders;   /* n_pts x PLAN_ORDERS x (p + 1) */
     double *weight; /* trapezoid weights for the RMS integral, sum 1 */
@@ -125,10 +185,17 @@ typedef struct
     scara_proj_point_t *proj;
     struct
     {
-        unsigned grid;
+        unsigned grid, knot_gen;
         scara_proj_point_t *pts;
     } proj_cache[2];
     /* per-point results of the last evaluation */
+    double *tm;                      /* time at each point (trapezoid on dt = tf dxi / w), s */
+    double *seg;                     /* tm[m + 1] - tm[m], s */
+    double *hold_a[SCARA_MAX_JOINTS];   /* held-rate groups: the rate with a period starting at m, A/s */
+    double *hold_b[SCARA_MAX_JOINTS];   /* ... and with a period ending at m */
+    double hold_il[SCARA_MAX_JOINTS];   /* 1 / L */
+    double hold_k[SCARA_MAX_JOINTS];    /* kappa: the period-start jump's factor (2 - kappa at the end) */
+    double hold_a_rl[SCARA_MAX_JOINTS]; /* R / L, 1/s */
     scara_sample_t *smp;
     scara_sample_grad_t *grad;
     double (*xs)[4];
@@ -145,7 +212,9 @@ typedef struct
     /* screening: the (group, block) pairs given to SLSQP, those within reach of their limit at
      * the start of a solve; all of them when select_all is set */
     unsigned *sel, n_sel, n_pairs;
-    double *di_local[SCARA_MAX_JOINTS]; /* per grid point: factor on dI's bound (held-table caps) */
+    uint32_t *blk_mask; /* aggregated: per block, the selected groups (bit gi) */
+    unsigned *sel_blk, n_sel_blk; /* aggregated: the blocks with any group selected */
+    double *di_local[SCARA_MAX_JOINTS]; /* per grid point: factor on the held rate's bound (caps) */
     unsigned n_caps;
     plan_cap_t caps[PLAN_MAX_CAPS];     /* those caps in xi (every grid applies them) */
     unsigned char *mask; /* pairs selected so far in this solve round (they stay selected) */
@@ -161,8 +230,9 @@ void plan_point_x(const plan_t *pb, unsigned m, double tf, double out[4]);
 /* out += w * d(quantity)/dx, from its partials g by (gamma, gamma_d, gamma_dd, gamma_ddd) at grid
  * point m (the phase form's out has the coefficients only). */
 void plan_chain(const plan_t *pb, unsigned m, double tf, const scara_real_t g[4], double w, double *out);
-/* ... and at grid point m (dI may be capped locally, where the held table needs it). */
-double plan_point_bound(const plan_t *pb, scara_limit_kind_t kind, unsigned j, unsigned m);
+/* ... of group g at grid point m (the held rate may be capped locally, where the held table
+ * needs it). */
+double plan_point_bound(const plan_t *pb, const plan_group_t *g, unsigned m);
 /* The bound a limit is held to now (with the tightening of earlier rounds). */
 double plan_bound(const plan_t *pb, scara_limit_kind_t kind, unsigned j);
 /* Decision vector: free coefficients (in units of gamma_f), then z = tf / t_scale. */
@@ -173,6 +243,9 @@ double plan_objective(unsigned n, const double *x, double *grad, void *data);
 double plan_motion_time(plan_t *pb, const double *x);
 /* Largest violation on the current grid (values only, every block). */
 double plan_grid_violation(plan_t *pb, const double *x);
+/* Per grid point of x the largest |value| / bound over the groups (not the RMS) and how it
+ * scales with v there (r / v^alpha is about constant). */
+void plan_point_worst(plan_t *pb, const double *x, double *r, double *alpha);
 /* Add to the selection the blocks whose value at x reaches PLAN_SELECT_FRACTION of the limit. */
 void plan_mark_blocks(plan_t *pb, const double *x);
 /* The blocks for the next solve; returns the constraint count SLSQP will see. */
@@ -190,7 +263,16 @@ scara_status_t plan_setup(plan_t *pb);
 void plan_free(plan_t *pb);
 /* (Re)build the constraint grid of `grid` intervals. */
 scara_status_t plan_set_grid(plan_t *pb, unsigned grid);
+/* The points of a grid of n intervals on knots (phase form): n_int = the nonzero knot intervals,
+ * interval i holds floor((i + 1) n / n_int) - floor(i n / n_int) of them, evenly spaced; xi
+ * has n + 1 entries. */
+void plan_grid_xi(unsigned n_coef, unsigned p, const double *knots, unsigned n, double *xi);
+/* The first grid point at or after x (binary search in pb->xi). */
+unsigned plan_grid_index(const plan_t *pb, double x);
 void plan_adapt_knots(plan_t *pb, double *x);
+/* Inner knots (phase form) equidistributing a density rho > 0 given at n increasing samples xi
+ * on [0, 1] (linear between them). */
+void plan_knots_from_density(plan_t *pb, unsigned n, const double *xi, const double *rho);
 /* Least-squares fit of a phase B-spline on pb->knots to (xi[k], target[k]) with weights (NULL:
  * 1): coefficients first..n_coef-1 free, the others kept from pb->coef; all n_coef in coef.
  * 0 if the fit failed (memory, or a basis function without samples). */
@@ -200,12 +282,20 @@ void plan_initial_shape(plan_t *pb);
 /* Smallest z >= z_lo at which the current shape meets every limit on the grid; INFINITY if
  * even 2^24 z_lo does not. */
 double plan_feasible_z(plan_t *pb, double *x, double z_lo);
+/* Phase form: lower v locally (the coefficients under each point over a limit) until every
+ * point of the grid meets its limits, then the smallest z (smaller or larger than x's) at which
+ * the grid holds. Returns that z (in x too), INFINITY if none. */
+double plan_repair(plan_t *pb, double *x);
 
 /* ---- the phase-plane start (plan_phase.c) ---- */
 
 /* x (free coefficients, z) from the fastest second-order motion on the current grid, fitted by
  * the phase B-spline (not yet stretched to feasibility). 0 if it cannot be had. */
 int plan_phase_start(plan_t *pb, double *x, unsigned stride);
+/* The knots from the fastest second-order motion on n + 1 uniform xi points: graded towards
+ * the ends, and denser where that profile bends (where the limit that decides switches). 0 if
+ * the path could not be evaluated (the knots are kept). */
+int plan_topp_knots(plan_t *pb, unsigned n);
 
 /* ---- checks (plan_check.c) ---- */
 

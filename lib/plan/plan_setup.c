@@ -55,7 +55,7 @@ static void grid_basis(plan_t *pb)
 {
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
-        double s = (double)m / (double)pb->grid, d[PLAN_ORDERS][PLAN_MAX_P + 1];
+        double s = pb->xi[m], d[PLAN_ORDERS][PLAN_MAX_P + 1];
         pb->span[m] = plan_find_span(pb->n_coef, pb->p, pb->knots, s);
         plan_basis_ders(pb->span[m], pb->p, pb->knots, s, d);
         for (unsigned k = 0; k < PLAN_ORDERS; ++k)
@@ -64,6 +64,72 @@ static void grid_basis(plan_t *pb)
         }
     }
     pb->cache_valid = 0;
+}
+
+void plan_knots_from_density(plan_t *pb, unsigned n, const double *xi, const double *rho)
+{
+    const unsigned p = pb->p, inner = pb->n_coef - p - 1;
+    double total = 0.0;
+    for (unsigned k = 0; k + 1 < n; ++k)
+    {
+        total += 0.5 * (rho[k] + rho[k + 1]) * (xi[k + 1] - xi[k]);
+    }
+    double acc = 0.0;
+    unsigned k = 0;
+    for (unsigned i = 1; i <= inner; ++i)
+    {
+        const double target = total * (double)i / (double)(inner + 1);
+        double piece = 0.5 * (rho[k] + rho[k + 1]) * (xi[k + 1] - xi[k]);
+        while (k + 2 < n && acc + piece < target)
+        {
+            acc += piece;
+            ++k;
+            piece = 0.5 * (rho[k] + rho[k + 1]) * (xi[k + 1] - xi[k]);
+        }
+        /* within [xi_k, xi_k+1] the density is linear: solve its quadratic cumulative, or take
+         * the mean density where it is flat */
+        const double h = xi[k + 1] - xi[k], need = target - acc, a = rho[k], b = (rho[k + 1] - rho[k]) / h;
+        double d = fabs(b) > 1e-12 * (a + 1.0) ? (-a + sqrt(fmax(a * a + 2.0 * b * need, 0.0))) / b : need / a;
+        d = fmin(fmax(d, 0.0), h);
+        pb->knots[p + i] = xi[k] + d;
+    }
+    for (unsigned i = 1; i <= inner; ++i)
+    {
+        /* keep them strictly increasing (a density of zero somewhere would merge knots) */
+        const double lo = pb->knots[p + i - 1] + 1e-9;
+        pb->knots[p + i] = fmax(pb->knots[p + i], lo);
+    }
+}
+
+/* The default knots (phase form): denser towards both ends, uniform in the middle. */
+static void grade_knots(plan_t *pb)
+{
+    /* PLAN_KNOT_END_H0: geometric near the ends, from h0 up to h, uniform in the middle */
+    enum
+    {
+        N = 2001
+    };
+    double *xi = malloc(sizeof(double) * 2 * N);
+    const unsigned p = pb->p, inner = pb->n_coef - p - 1;
+    if (xi == NULL)
+    {
+        for (unsigned i = 1; i <= inner; ++i)
+        {
+            pb->knots[p + i] = (double)i / (double)(inner + 1);
+        }
+        return;
+    }
+    double *rho = xi + N;
+    const unsigned n_int = pb->n_coef - pb->p;
+    const double h = 1.0 / n_int, h0 = PLAN_KNOT_END_H0 * h;
+    for (unsigned k = 0; k < N; ++k)
+    {
+        xi[k] = (double)k / (N - 1);
+        const double d = fmin(xi[k], 1.0 - xi[k]);
+        rho[k] = 1.0 + h / (d + h0);
+    }
+    plan_knots_from_density(pb, N, xi, rho);
+    free(xi);
 }
 
 /* Move the inner knots of the auto method to where the last solution needs resolution: the
@@ -158,7 +224,8 @@ void plan_adapt_knots(plan_t *pb, double *x)
     {
         x[i] = fmax(coef[pb->lo + i], PLAN_V_MIN);
     }
-    grid_basis(pb);
+    pb->knot_gen++;
+    (void)plan_set_grid(pb, pb->grid); /* the grid follows the knots */
 }
 
 int plan_fit_spline(const plan_t *pb, unsigned n_samples, const double *xi, const double *target,
@@ -248,6 +315,16 @@ int plan_fit_spline(const plan_t *pb, unsigned n_samples, const double *xi, cons
 static void problem_free_grid(plan_t *pb)
 {
     free(pb->span);
+    free(pb->xi);
+    free(pb->seg);
+    free(pb->tm);
+    pb->seg = pb->tm = NULL;
+    for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
+    {
+        free(pb->hold_a[j]);
+        free(pb->hold_b[j]);
+        pb->hold_a[j] = pb->hold_b[j] = NULL;
+    }
     free(pb->ders);
     free(pb->weight);
     free(pb->smp);
@@ -255,10 +332,55 @@ static void problem_free_grid(plan_t *pb)
     free(pb->xs);
     free(pb->pv);
     pb->span = NULL;
-    pb->ders = pb->weight = NULL;
+    pb->ders = pb->weight = pb->xi = NULL;
     pb->smp = NULL;
     pb->grad = NULL;
     pb->xs = pb->pv = NULL;
+}
+
+void plan_grid_xi(unsigned n_coef, unsigned p, const double *knots, unsigned n, double *xi)
+{
+    unsigned n_int = 0;
+    for (unsigned i = p; i < n_coef; ++i)
+    {
+        n_int += knots[i + 1] > knots[i];
+    }
+    unsigned m = 0, k = 0;
+    xi[0] = 0.0;
+    for (unsigned i = p; i < n_coef; ++i)
+    {
+        const double a = knots[i], b = knots[i + 1];
+        if (!(b > a))
+        {
+            continue;
+        }
+        const unsigned cnt = (unsigned)(((unsigned long)(k + 1) * n) / n_int - ((unsigned long)k * n) / n_int);
+        for (unsigned j = 1; j <= cnt; ++j)
+        {
+            xi[m + j] = j == cnt ? b : a + (b - a) * (double)j / (double)cnt;
+        }
+        m += cnt;
+        ++k;
+    }
+    xi[n] = 1.0;
+}
+
+unsigned plan_grid_index(const plan_t *pb, double x)
+{
+    unsigned lo = 0, hi = pb->n_pts;
+    while (lo < hi)
+    {
+        const unsigned mid = (lo + hi) / 2;
+        if (pb->xi[mid] < x)
+        {
+            lo = mid + 1;
+        }
+        else
+        {
+            hi = mid;
+        }
+    }
+    return lo;
 }
 
 /* The projected coefficients at the phase grid's gammas: from the cache, or built into its
@@ -267,7 +389,8 @@ static scara_status_t grid_proj(plan_t *pb)
 {
     for (unsigned c = 0; c < 2; ++c)
     {
-        if (pb->proj_cache[c].pts != NULL && pb->proj_cache[c].grid == pb->grid)
+        if (pb->proj_cache[c].pts != NULL && pb->proj_cache[c].grid == pb->grid &&
+            pb->proj_cache[c].knot_gen == pb->knot_gen)
         {
             pb->proj = pb->proj_cache[c].pts;
             return SCARA_OK;
@@ -299,6 +422,7 @@ static scara_status_t grid_proj(plan_t *pb)
         }
     }
     pb->proj_cache[c].grid = pb->grid;
+    pb->proj_cache[c].knot_gen = pb->knot_gen;
     pb->proj_cache[c].pts = pts;
     pb->proj = pts;
     return SCARA_OK;
@@ -314,21 +438,50 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
     pb->grid = grid;
     pb->n_pts = grid + 1;
     pb->span = malloc(sizeof(unsigned) * pb->n_pts);
+    pb->xi = malloc(sizeof(double) * pb->n_pts);
+    pb->seg = malloc(sizeof(double) * pb->n_pts);
+    pb->tm = malloc(sizeof(double) * pb->n_pts);
+    for (unsigned g = 0; g < pb->n_groups; ++g)
+    {
+        const unsigned j = pb->groups[g].joint;
+        if (pb->groups[g].hold)
+        {
+            pb->hold_a[j] = malloc(sizeof(double) * pb->n_pts);
+            pb->hold_b[j] = malloc(sizeof(double) * pb->n_pts);
+            if (pb->hold_a[j] == NULL || pb->hold_b[j] == NULL)
+            {
+                return SCARA_E_INTERNAL;
+            }
+        }
+    }
     pb->ders = malloc(sizeof(double) * pb->n_pts * PLAN_ORDERS * (pb->p + 1));
     pb->weight = malloc(sizeof(double) * pb->n_pts);
     pb->smp = malloc(sizeof(scara_sample_t) * pb->n_pts);
     pb->grad = malloc(sizeof(scara_sample_grad_t) * pb->n_pts);
     pb->xs = malloc(sizeof(double[4]) * pb->n_pts);
     pb->pv = malloc(sizeof(double[4]) * pb->n_pts);
-    if (!pb->span || !pb->ders || !pb->weight || !pb->smp || !pb->grad || !pb->xs || !pb->pv)
+    if (!pb->span || !pb->xi || !pb->seg || !pb->tm || !pb->ders || !pb->weight || !pb->smp || !pb->grad || !pb->xs || !pb->pv)
     {
         return SCARA_E_INTERNAL;
+    }
+    if (pb->phase)
+    {
+        plan_grid_xi(pb->n_coef, pb->p, pb->knots, grid, pb->xi);
+    }
+    else
+    {
+        for (unsigned m = 0; m < pb->n_pts; ++m)
+        {
+            pb->xi[m] = (double)m / (double)grid;
+        }
     }
     grid_basis(pb);
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
-        pb->weight[m] = (m == 0 || m == grid ? 0.5 : 1.0) / (double)grid;
-        plan_p7((double)m / (double)grid, pb->pv[m]);
+        /* trapezoid weights of the (possibly uneven) points, summing to 1 */
+        const double lo = m > 0 ? pb->xi[m - 1] : pb->xi[0], hi = m < grid ? pb->xi[m + 1] : pb->xi[grid];
+        pb->weight[m] = 0.5 * (hi - lo);
+        plan_p7(pb->xi[m], pb->pv[m]);
     }
     if (pb->phase && grid_proj(pb) != SCARA_OK)
     {
@@ -355,6 +508,10 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
     pb->n_con = pb->n_pairs + pb->n_rms + (pb->phase ? 0 : pb->n_blocks);
     free(pb->sel);
     free(pb->mask);
+    free(pb->blk_mask);
+    free(pb->sel_blk);
+    pb->blk_mask = NULL;
+    pb->sel_blk = NULL;
     pb->sel = malloc(sizeof(unsigned) * (pb->n_pairs + 1));
     pb->mask = calloc(pb->n_pairs + 1, 1);
     pb->cache_valid = 0;
@@ -397,16 +554,12 @@ scara_status_t plan_setup(plan_t *pb)
         pb->lo = 0; /* every coefficient of v free: they carry the scale during a solve */
         pb->hi = 0;
         pb->phase = 1;
-        unsigned inner = pb->n_coef - pb->p - 1;
         for (unsigned i = 0; i <= pb->p; ++i)
         {
             pb->knots[i] = 0.0;
             pb->knots[pb->n_coef + i] = 1.0;
         }
-        for (unsigned i = 1; i <= inner; ++i)
-        {
-            pb->knots[pb->p + i] = (double)i / (double)(inner + 1);
-        }
+        grade_knots(pb);
     }
     if (pb->n_coef > SCARA_PLAN_MAX_COEF || pb->p > PLAN_MAX_P || pb->n_coef < pb->lo + pb->hi + 1)
     {
@@ -423,8 +576,24 @@ scara_status_t plan_setup(plan_t *pb)
         {
             if (isfinite(pb->lim.bound[k][j]))
             {
-                pb->groups[pb->n_groups++] = (plan_group_t){(scara_limit_kind_t)k, j};
+                pb->groups[pb->n_groups++] = (plan_group_t){(scara_limit_kind_t)k, j, 0};
             }
+        }
+    }
+    for (unsigned j = 0; !thesis && j < pr->robot.n_joints; ++j)
+    {
+        /* the held table's current rate, where there is an inductance to hold it against */
+        pb->hold_il[j] = pr->motors[j].l > 0.0 ? 1.0 / pr->motors[j].l : 0.0;
+        /* the current lags the held voltage through R / L: with U rising at a steady rate the
+         * current at the period boundaries settles below the plan's by a fixed amount, so the
+         * rate jumps by kappa U' T / (2 L) at a period's start and (2 - kappa) U' T / (2 L) at
+         * its end, kappa = 2 / (1 - exp(-aT)) - 2 / (aT), a = R / L (1 + aT / 6 for small aT) */
+        const double at = pr->motors[j].l > 0.0 ? pr->motors[j].r / pr->motors[j].l * pr->settings.table_dt : 0.0;
+        pb->hold_k[j] = at > 1e-4 ? 2.0 / (-expm1(-at)) - 2.0 / at : 1.0 + at / 6.0;
+        pb->hold_a_rl[j] = pr->motors[j].l > 0.0 ? pr->motors[j].r / pr->motors[j].l : 0.0;
+        if (isfinite(pb->lim.bound[SCARA_LIM_DI][j]) && pb->hold_il[j] > 0.0)
+        {
+            pb->groups[pb->n_groups++] = (plan_group_t){SCARA_LIM_DI, j, 1};
         }
     }
     for (unsigned j = 0; j < pr->robot.n_joints; ++j)
@@ -433,6 +602,18 @@ scara_status_t plan_setup(plan_t *pb)
         {
             pb->rms_joint[pb->n_rms++] = j;
         }
+    }
+    /* auto: knots where the fastest second-order motion bends, when something bounds the
+     * acceleration (with joint speeds and ranges alone that motion jumps at the ends: the
+     * graded knots, and no phase-plane start) */
+    pb->bounded = 0;
+    for (unsigned g = 0; g < pb->n_groups; ++g)
+    {
+        pb->bounded |= pb->groups[g].kind != SCARA_LIM_QD && pb->groups[g].kind != SCARA_LIM_Q;
+    }
+    if (!thesis && pb->bounded)
+    {
+        (void)plan_topp_knots(pb, PLAN_TOPP_KNOT_POINTS);
     }
     pb->x_cached = calloc(pb->n_free + 1, sizeof(double));
     pb->x_full = calloc(pb->n_free + 1, sizeof(double));
@@ -450,6 +631,8 @@ void plan_free(plan_t *pb)
     problem_free_grid(pb);
     free(pb->sel);
     free(pb->mask);
+    free(pb->blk_mask);
+    free(pb->sel_blk);
     for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
     {
         free(pb->di_local[j]);
@@ -493,13 +676,50 @@ void plan_initial_shape(plan_t *pb)
     memcpy(pb->coef, b, sizeof(double) * pb->n_coef);
 }
 
+/* Between lo (violated, g_lo > 0) and hi (feasible, g_hi <= 0): the smallest feasible z to
+ * relative 1e-6, by regula falsi with the Illinois step (the violation is smooth in z between
+ * changes of the worst point, so it takes a few evaluations where bisection takes twenty). */
+static double refine_z(plan_t *pb, double *x, double lo, double g_lo, double hi, double g_hi)
+{
+    int side = 0;
+    for (unsigned it = 0; it < 60 && hi - lo > 1e-6 * hi; ++it)
+    {
+        double z = hi - g_hi * (hi - lo) / (g_hi - g_lo);
+        /* keep inside, and off the ends so that the bracket shrinks */
+        const double margin = 0.05 * (hi - lo);
+        z = fmin(fmax(z, lo + margin), hi - margin);
+        if (hi - lo < 4e-6 * hi)
+        {
+            z = 0.5 * (lo + hi);
+        }
+        x[pb->n_free] = z;
+        const double g = plan_grid_violation(pb, x);
+        if (g <= 0.0)
+        {
+            hi = z;
+            g_hi = g;
+            g_lo *= side == 1 ? 0.5 : 1.0; /* Illinois: the end kept twice is halved */
+            side = 1;
+        }
+        else
+        {
+            lo = z;
+            g_lo = g;
+            g_hi *= side == -1 ? 0.5 : 1.0;
+            side = -1;
+        }
+    }
+    x[pb->n_free] = hi;
+    return hi;
+}
+
 /* Smallest z >= z_lo (to relative 1e-6) at which the current shape meets every limit on the
- * grid, by doubling then bisection. Returns INFINITY if even 2^24 z_lo does not. */
+ * grid: a bracket by doubling, then refine_z. Returns INFINITY if even 2^24 z_lo does not. */
 double plan_feasible_z(plan_t *pb, double *x, double z_lo)
 {
     double lo = z_lo, hi = z_lo;
     x[pb->n_free] = hi;
-    double v = plan_grid_violation(pb, x);
+    double v = plan_grid_violation(pb, x), g_lo = v, g_hi = v;
     if (v > 0.0)
     {
         /* a small violation needs a small stretch: try that bracket before doubling */
@@ -508,10 +728,12 @@ double plan_feasible_z(plan_t *pb, double *x, double z_lo)
         while (k < 24)
         {
             lo = hi;
+            g_lo = g_hi;
             hi *= step;
             step = 2.0;
             x[pb->n_free] = hi;
-            if (plan_grid_violation(pb, x) <= 0.0)
+            g_hi = plan_grid_violation(pb, x);
+            if (g_hi <= 0.0)
             {
                 break;
             }
@@ -521,20 +743,101 @@ double plan_feasible_z(plan_t *pb, double *x, double z_lo)
         {
             return INFINITY;
         }
-        while (hi - lo > 1e-5 * hi)
-        {
-            double mid = 0.5 * (lo + hi);
-            x[pb->n_free] = mid;
-            if (plan_grid_violation(pb, x) <= 0.0)
-            {
-                hi = mid;
-            }
-            else
-            {
-                lo = mid;
-            }
-        }
+        return refine_z(pb, x, lo, g_lo, hi, g_hi);
     }
     x[pb->n_free] = hi;
     return hi;
+}
+
+/* The smallest feasible z of x, smaller or larger than its own. */
+static double tight_z(plan_t *pb, double *x)
+{
+    const double z = x[pb->n_free];
+    const double g = plan_grid_violation(pb, x);
+    if (g > 0.0)
+    {
+        return plan_feasible_z(pb, x, z);
+    }
+    /* slack: a limit scaling like z^-1 .. z^-3 meets it about (1 + g) z; find a violated lo */
+    double hi = z, g_hi = g, lo = z * fmax(1.0 + 1.05 * g, 0.5) - 1e-7 * z;
+    for (unsigned k = 0; k < 20; ++k)
+    {
+        x[pb->n_free] = lo;
+        const double g_lo = plan_grid_violation(pb, x);
+        if (g_lo > 0.0)
+        {
+            return refine_z(pb, x, lo, g_lo, hi, g_hi);
+        }
+        hi = lo;
+        g_hi = g_lo;
+        lo = hi * 0.99;
+    }
+    x[pb->n_free] = hi;
+    return hi;
+}
+
+double plan_repair(plan_t *pb, double *x)
+{
+    double *r = malloc(sizeof(double) * 2 * pb->n_pts);
+    if (r == NULL)
+    {
+        return plan_feasible_z(pb, x, x[pb->n_free]);
+    }
+    double *alpha = r + pb->n_pts;
+    for (unsigned it = 0; it < PLAN_REPAIR_SWEEPS; ++it)
+    {
+        plan_point_worst(pb, x, r, alpha);
+        double fac[SCARA_PLAN_MAX_COEF];
+        int any = 0;
+        for (unsigned i = 0; i < pb->n_coef; ++i)
+        {
+            fac[i] = 1.0;
+        }
+        for (unsigned m = 0; m < pb->n_pts; ++m)
+        {
+            if (!(r[m] > 1.0) || alpha[m] == 0.0)
+            {
+                continue;
+            }
+            /* a little beyond the excess: the static and friction parts do not scale */
+            const double f = pow(r[m], -alpha[m]) * (1.0 - 1e-4);
+            const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
+            const unsigned first = pb->span[m] - pb->p;
+            for (unsigned j = 0; j <= pb->p; ++j)
+            {
+                if (d[j] > 0.05)
+                {
+                    fac[first + j] = fmin(fac[first + j], f);
+                    any = 1;
+                }
+            }
+        }
+        if (!any)
+        {
+            break;
+        }
+        /* spread each reduction over the neighbours, fading over H coefficients (in log): a
+         * lone lowered coefficient bends v, and the rates (dI, qddd: v'') would rise beside it */
+        double lf[SCARA_PLAN_MAX_COEF];
+        const int hw = PLAN_REPAIR_SPREAD;
+        for (unsigned i = 0; i < pb->n_coef; ++i)
+        {
+            lf[i] = 0.0;
+            for (int d = -hw; d <= hw; ++d)
+            {
+                const int k = (int)i + d;
+                if (k >= 0 && k < (int)pb->n_coef)
+                {
+                    lf[i] = fmin(lf[i], log(fac[k]) * (1.0 - fabs((double)d) / (hw + 1)));
+                }
+            }
+        }
+        for (unsigned i = 0; i < pb->n_free; ++i)
+        {
+            x[i] = fmax(x[i] * exp(fmax(lf[pb->lo + i], log(0.5))), PLAN_V_MIN);
+        }
+    }
+    free(r);
+    /* then the tightest uniform time scale: compress while the grid holds, or stretch */
+    return tight_z(pb, x);
 }

@@ -11,13 +11,16 @@
 static double objective_phase(unsigned n, const double *y, double *grad, void *data)
 {
     plan_t *pb = data;
-    memcpy(pb->x_full, y, sizeof(double) * n);
+    for (unsigned i = 0; i < n; ++i)
+    {
+        pb->x_full[i] = y[i] * pb->x_scale[i];
+    }
     pb->x_full[n] = pb->z_fixed;
     double gz[SCARA_PLAN_MAX_COEF + 1];
     double f = plan_objective(n + 1, pb->x_full, grad != NULL ? gz : NULL, data);
     for (unsigned i = 0; grad != NULL && i < n; ++i)
     {
-        grad[i] = gz[i] * pb->f_scale;
+        grad[i] = gz[i] * pb->f_scale * pb->x_scale[i];
     }
     return f * pb->f_scale;
 }
@@ -25,12 +28,18 @@ static double objective_phase(unsigned n, const double *y, double *grad, void *d
 static void constraints_phase(unsigned m_con, double *result, unsigned n, const double *y, double *grad, void *data)
 {
     plan_t *pb = data;
-    memcpy(pb->x_full, y, sizeof(double) * n);
+    for (unsigned i = 0; i < n; ++i)
+    {
+        pb->x_full[i] = y[i] * pb->x_scale[i];
+    }
     pb->x_full[n] = pb->z_fixed;
     plan_constraints(m_con, result, n + 1, pb->x_full, grad != NULL ? pb->g_full : NULL, data);
     for (unsigned c = 0; grad != NULL && c < m_con; ++c)
     {
-        memcpy(&grad[(size_t)c * n], &pb->g_full[(size_t)c * (n + 1)], sizeof(double) * n);
+        for (unsigned i = 0; i < n; ++i)
+        {
+            grad[(size_t)c * n + i] = pb->g_full[(size_t)c * (n + 1) + i] * pb->x_scale[i];
+        }
     }
 }
 
@@ -43,6 +52,31 @@ void plan_record_run(plan_t *pb, int code, unsigned evaluations, unsigned constr
             code, evaluations, pb->round, pb->grid, constraints, plan_motion_time(pb, x) * pb->t_scale};
     }
     res->n_solves++;
+}
+
+/* Phase form: SLSQP sees coefficient i divided by this, 1 / sqrt of the second derivative of
+ * its (scaled) objective by that coefficient at x: SLSQP starts its quasi-Newton matrix at the
+ * identity, which is then the objective's own curvature on the diagonal. The coefficients of
+ * v span four decades (v grows like 1 / xi^2 near the ends) and so does that curvature. */
+static double coef_scale(plan_t *pb, const double *x, unsigned i)
+{
+    plan_set_coef(pb, x);
+    double h = 0.0;
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        const unsigned first = pb->span[m] - pb->p;
+        if (i < first || i > first + pb->p)
+        {
+            continue;
+        }
+        double w[3];
+        plan_phase_w(pb, m, w, NULL);
+        /* t = z int 1 / sqrt(v): d2t / dc_i^2 = 3/4 z int N_i^2 v^(-5/2) */
+        const double nb = pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1) + (i - first)];
+        h += 0.75 * pb->weight[m] * nb * nb / (w[0] * w[0] * w[0] * w[0] * w[0]);
+    }
+    h *= x[pb->n_free] * pb->f_scale;
+    return h > 0.0 ? 1.0 / sqrt(h) : 1.0;
 }
 
 /* One SLSQP run from x (overwritten with NLopt's result); recorded in res->solves. */
@@ -80,6 +114,13 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
     }
     pb->z_fixed = x[pb->n_free];
     pb->f_scale = PLAN_F_SCALE / plan_motion_time(pb, x);
+    for (unsigned i = 0; pb->phase && i < pb->n_free; ++i)
+    {
+        pb->x_scale[i] = coef_scale(pb, x, i);
+        x[i] /= pb->x_scale[i];
+        lb[i] /= pb->x_scale[i];
+        ub[i] /= pb->x_scale[i];
+    }
     for (unsigned k = 0; k < m_con; ++k)
     {
         tol[k] = 1e-9;
@@ -88,7 +129,7 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
     if (nlopt_set_lower_bounds(opt, lb) < 0 || nlopt_set_upper_bounds(opt, ub) < 0 ||
         nlopt_set_min_objective(opt, pb->phase ? objective_phase : plan_objective, pb) < 0 ||
         nlopt_add_inequality_mconstraint(opt, m_con, pb->phase ? constraints_phase : plan_constraints, pb, tol) < 0 ||
-        nlopt_set_xtol_rel(opt, 1e-5) < 0 || nlopt_set_ftol_rel(opt, 1e-6) < 0 ||
+        nlopt_set_xtol_rel(opt, PLAN_XTOL) < 0 || nlopt_set_ftol_rel(opt, PLAN_FTOL) < 0 ||
         nlopt_set_maxeval(opt, (int)pb->opts->max_eval) < 0)
     {
         st = SCARA_E_INTERNAL;
@@ -97,6 +138,10 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
     pb->cache_valid = 0;
     pb->cand_score = INFINITY;
     nlopt_result how = nlopt_optimize(opt, x, &f);
+    for (unsigned i = 0; pb->phase && i < pb->n_free; ++i)
+    {
+        x[i] *= pb->x_scale[i];
+    }
     plan_record_run(pb, (int)how, (unsigned)nlopt_get_numevals(opt), m_con, x);
 done:
     free(lb);
@@ -106,9 +151,9 @@ done:
     return st;
 }
 
-/* One solve round from best: SLSQP, then its best iterate stretched in time until the grid
- * holds replaces best if it is faster; again (up to passes) while the stretch shows that a
- * block left out by the screening became binding. A round after a tightening starts near its
+/* One solve round from best: SLSQP, then its best iterate made to hold on the grid (phase
+ * form: plan_repair; time form: stretched in time) replaces best if it is faster; again (up to
+ * passes) while that fix shows that a block left out by the screening became binding. A round after a tightening starts near its
  * optimum: PLAN_PASSES_TIGHTEN passes (more gain little and cost as much as the first round). */
 #define PLAN_PASSES 6u
 #define PLAN_PASSES_TIGHTEN 4u
@@ -116,12 +161,40 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
 {
     const unsigned nx = pb->n_free + 1;
     memset(pb->mask, 0, pb->n_pairs);
+    double *from = malloc(sizeof(double) * nx);
+    if (from == NULL)
+    {
+        return SCARA_E_INTERNAL;
+    }
+    memcpy(from, best, sizeof(double) * nx);
     for (unsigned pass = 0; pass < passes; ++pass)
     {
-        memcpy(x, best, sizeof(double) * nx);
+        memcpy(x, from, sizeof(double) * nx);
+        const unsigned ev0 = pb->evals;
         scara_status_t st = run_slsqp(pb, x);
+        if (st == SCARA_OK && pb->phase && pb->evals - ev0 < PLAN_MIN_EVALS && isfinite(pb->cand_score))
+        {
+            /* SLSQP's own test stops it when one step gains little, which early on is often
+             * a step it had to shorten: once more from its best, with a fresh quasi-Newton
+             * matrix */
+            memcpy(x, pb->cand, sizeof(double) * nx);
+            const double keep = pb->cand_score;
+            double *kept = malloc(sizeof(double) * nx);
+            if (kept != NULL)
+            {
+                memcpy(kept, pb->cand, sizeof(double) * nx);
+            }
+            st = run_slsqp(pb, x);
+            if (kept != NULL && !(pb->cand_score < keep))
+            {
+                memcpy(pb->cand, kept, sizeof(double) * nx);
+                pb->cand_score = keep;
+            }
+            free(kept);
+        }
         if (st != SCARA_OK)
         {
+            free(from);
             plan_fail(pb->res, st, NAN, "planner: NLopt could not be set up");
             return st;
         }
@@ -132,17 +205,30 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
         }
         memcpy(x, pb->cand, sizeof(double) * nx);
         plan_mark_blocks(pb, x); /* what the candidate ran into joins the next pass */
-        const double z_opt = x[pb->n_free];
-        double zf = plan_feasible_z(pb, x, z_opt);
-        if (isfinite(zf) && plan_motion_time(pb, x) < plan_motion_time(pb, best))
+        const double z_opt = x[pb->n_free], t_opt = plan_motion_time(pb, x);
+        /* phase form: what the grid shows over the limits between the blocks' peaks, lowered
+         * locally; time form: the candidate stretched in time */
+        const int ok = isfinite(pb->phase ? plan_repair(pb, x) : plan_feasible_z(pb, x, z_opt));
+        const double t_new = plan_motion_time(pb, x);
+        if (ok && t_new < plan_motion_time(pb, best))
         {
             memcpy(best, x, sizeof(double) * nx);
         }
-        if (!(zf > z_opt * (1.0 + 1e-3)))
+        /* another pass when that cost more than PLAN_PASS_TOL (a block the screening left out
+         * became binding: it is selected now) */
+        if (ok && !(t_new > t_opt * (1.0 + PLAN_PASS_TOL)))
         {
             break;
         }
+        if (ok && t_new <= t_opt * (1.0 + PLAN_RESTART))
+        {
+            /* the next pass from the best so far; but not from a candidate the repair had to
+             * lower by much (its repaired shape is a poor start): then again from this
+             * pass's start, with those blocks selected */
+            memcpy(from, best, sizeof(double) * nx);
+        }
     }
+    free(from);
     return SCARA_OK;
 }
 
@@ -239,10 +325,13 @@ static scara_status_t start(solve_t *s, double t_velocity)
     if (pb->phase && !(opts->tf_init > 0))
     {
         /* the phase-plane start, stretched from just below its own scale (it is nearly an upper
-         * bound of the speed), if it is faster than the smoothstep stretched */
+         * bound of the speed), if it is faster than the smoothstep stretched. Not where nothing
+         * bounds the acceleration: that profile jumps to the speed limits at both ends, and
+         * SLSQP from it keeps kilovolts and jerks of 1e7 rad/s^3 near the ends (corpus task
+         * minimal: a table whose voltage cannot be encoded) */
         double *y = pb->cand;
         memcpy(y, s->x, sizeof(double) * (pb->n_free + 1));
-        if (plan_phase_start(pb, y, 8))
+        if (pb->bounded && plan_phase_start(pb, y, 8))
         {
             const double zy = plan_feasible_z(pb, y, 0.98 * y[pb->n_free]);
             s->x[pb->n_free] = z;
@@ -311,7 +400,7 @@ static int to_task_grid(solve_t *s)
             return 0;
         }
         memcpy(s->x, s->best, sizeof(double) * (pb->n_free + 1));
-        s->best[pb->n_free] = plan_feasible_z(pb, s->best, s->best[pb->n_free]);
+        s->best[pb->n_free] = pb->phase ? plan_repair(pb, s->best) : plan_feasible_z(pb, s->best, s->best[pb->n_free]);
     }
     return isfinite(s->best[pb->n_free]);
 }
@@ -380,11 +469,24 @@ static int tighten_and_resolve(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MA
             }
         }
     }
+    const unsigned nx = pb->n_free + 1;
+    if (pb->phase && pb->grid == pb->pr->settings.grid)
+    {
+        /* first the local fix on the task's grid (a held-table cap or a tightened limit moves
+         * the plan only near where it was exceeded); solved again only if that costs more */
+        memcpy(s->x, s->best, sizeof(double) * nx);
+        const double t0 = plan_motion_time(pb, s->best);
+        if (isfinite(plan_repair(pb, s->x)) && plan_motion_time(pb, s->x) <= t0 * (1.0 + PLAN_REPAIR_ACCEPT))
+        {
+            memcpy(s->best, s->x, sizeof(double) * nx);
+            return 1;
+        }
+    }
     if (s->coarse != pb->grid && plan_set_grid(pb, s->coarse) != SCARA_OK)
     {
         return 0;
     }
-    memcpy(s->x, s->best, sizeof(double) * (pb->n_free + 1));
+    memcpy(s->x, s->best, sizeof(double) * nx);
     s->best[pb->n_free] = plan_feasible_z(pb, s->x, s->best[pb->n_free]);
     if (!isfinite(s->best[pb->n_free]))
     {
