@@ -19,12 +19,13 @@ static float clamp(float x, float lim)
     return x > lim ? lim : x < -lim ? -lim : x;
 }
 
-bool scara_ctrl_init(scara_ctrl_gains_t *g, float kp, float ki, float kd, float tau_d,
-                     float period_s, float u_sat)
+bool scara_ctrl_init(scara_ctrl_gains_t *g, float kp, float ki, float kd, float tau_d, float period_s,
+                     float u_sat)
 {
     if (g == NULL || !finite_f(kp) || !finite_f(ki) || !finite_f(kd) || !finite_f(tau_d) ||
-        !finite_f(period_s) || !finite_f(u_sat) || !(kp >= 0.0f) || !(ki >= 0.0f) ||
-        !(kd >= 0.0f) || !(tau_d >= 0.0f) || !(period_s > 0.0f) || !(u_sat > 0.0f)) {
+        !finite_f(period_s) || !finite_f(u_sat) || !(kp >= 0.0f) || !(ki >= 0.0f) || !(kd >= 0.0f) ||
+        !(tau_d >= 0.0f) || !(period_s > 0.0f) || !(u_sat > 0.0f))
+    {
         return false;
     }
     const float a = tau_d / (tau_d + period_s);
@@ -51,7 +52,8 @@ float scara_ctrl_step(const scara_ctrl_gains_t *g, scara_ctrl_state_t *s, float 
     float integ = clamp(s->integ + g->ki_t * e, g->u_sat);
     float v = pd + integ;
     /* conditional integration: no integration that drives a saturated output further out */
-    if ((v > g->u_sat && e > 0.0f) || (v < -g->u_sat && e < 0.0f)) {
+    if ((v > g->u_sat && e > 0.0f) || (v < -g->u_sat && e < 0.0f))
+    {
         integ = s->integ;
         v = pd + integ;
     }
@@ -59,7 +61,8 @@ float scara_ctrl_step(const scara_ctrl_gains_t *g, scara_ctrl_state_t *s, float 
     s->deriv = d;
     s->e_prev = e;
     const bool sat = v > g->u_sat || v < -g->u_sat;
-    if (saturated != NULL) {
+    if (saturated != NULL)
+    {
         *saturated = sat;
     }
     return clamp(v, g->u_sat);

@@ -49,8 +49,8 @@ typedef struct
 /* Coefficients from kp (V/rad), ki (V/(rad s)), kd (V s/rad), tau_d (s), the tick period_s and
  * u_sat (V). false (g untouched) unless every value is finite, the gains and tau_d >= 0,
  * period_s > 0 and u_sat > 0. */
-bool scara_ctrl_init(scara_ctrl_gains_t *g, float kp, float ki, float kd, float tau_d,
-                     float period_s, float u_sat);
+bool scara_ctrl_init(scara_ctrl_gains_t *g, float kp, float ki, float kd, float tau_d, float period_s,
+                     float u_sat);
 
 /* Zero initial state. */
 void scara_ctrl_reset(scara_ctrl_state_t *s);

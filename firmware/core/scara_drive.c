@@ -49,14 +49,16 @@ static void count(scara_drive_t *d, scara_drive_counter_t c)
 
 static void txq_drain(scara_drive_t *d)
 {
-    while (d->txq.count > 0u) {
+    while (d->txq.count > 0u)
+    {
         const scara_drive_txf_t *c = &d->txq.q[d->txq.head];
         scara_frame_t f;
         memset(&f, 0, sizeof f);
         f.id = c->id;
         f.len = c->len;
         memcpy(f.data, c->data, sizeof f.data);
-        if (!d->port.send(d->port.user, &f)) {
+        if (!d->port.send(d->port.user, &f))
+        {
             return;
         }
         d->txq.head = (uint8_t)((d->txq.head + 1u) & (SCARA_DRIVE_TXQ - 1u));
@@ -66,17 +68,20 @@ static void txq_drain(scara_drive_t *d)
 
 static void tx(scara_drive_t *d, uint32_t fn, const uint8_t *data, uint8_t len)
 {
-    if (d->txq.count == 0u) {
+    if (d->txq.count == 0u)
+    {
         scara_frame_t f;
         memset(&f, 0, sizeof f);
         f.id = fn | d->cfg.node;
         f.len = len;
         memcpy(f.data, data, len);
-        if (d->port.send(d->port.user, &f)) {
+        if (d->port.send(d->port.user, &f))
+        {
             return;
         }
     }
-    if (d->txq.count >= SCARA_DRIVE_TXQ) {
+    if (d->txq.count >= SCARA_DRIVE_TXQ)
+    {
         count(d, SCARA_CNT_TX_DROPPED);
         return;
     }
@@ -108,7 +113,7 @@ static void send_err(scara_drive_t *d, uint8_t code, uint32_t detail)
     send_status(d, &st);
 }
 
-#define ACK_NACK 0x01u  /* AckNack: a gap was seen, resend from AckNextSeg (go-back-N) */
+#define ACK_NACK  0x01u /* AckNack: a gap was seen, resend from AckNextSeg (go-back-N) */
 #define ACK_REPLY 0x04u /* AckReply: answer to ACK_REQ or to a repeated BEGIN */
 
 static void send_ack(scara_drive_t *d, uint8_t flags)
@@ -181,7 +186,8 @@ static void send_counters(scara_drive_t *d)
     scara_proto_status_t st;
     memset(&st, 0, sizeof st);
     st.kind = SCARA_KIND_COUNTER;
-    for (unsigned i = 0; i < (unsigned)SCARA_CNT_LAST; i++) {
+    for (unsigned i = 0; i < (unsigned)SCARA_CNT_LAST; i++)
+    {
         st.cnt_index = (uint8_t)i;
         st.cnt_value = d->cnt[i];
         send_status(d, &st);
@@ -231,16 +237,20 @@ static void enter(scara_drive_t *d, scara_drive_state_t s)
 {
     const bool changed = s != d->state;
     d->state = s;
-    if (s != SCARA_DRV_RUNNING) {
+    if (s != SCARA_DRV_RUNNING)
+    {
         d->loop.holding = false;
     }
-    if (s != SCARA_DRV_FAULT) {
+    if (s != SCARA_DRV_FAULT)
+    {
         d->loop.fault_hold = false;
     }
-    if (s != SCARA_DRV_RUNNING && !d->loop.fault_hold) {
+    if (s != SCARA_DRV_RUNNING && !d->loop.fault_hold)
+    {
         safe_output(d); /* the output never outlives RUNNING, but for a gravity hold */
     }
-    if (changed) {
+    if (changed)
+    {
         send_hb(d);
     }
 }
@@ -249,8 +259,10 @@ static bool loop_fault_holds(scara_drive_t *d, uint16_t code);
 
 static void fault(scara_drive_t *d, uint16_t code, uint32_t detail)
 {
-    if (d->state == SCARA_DRV_FAULT) {
-        if (!d->loop.fault_hold) {
+    if (d->state == SCARA_DRV_FAULT)
+    {
+        if (!d->loop.fault_hold)
+        {
             safe_output(d);
         }
         return; /* the first cause stays latched */
@@ -258,7 +270,8 @@ static void fault(scara_drive_t *d, uint16_t code, uint32_t detail)
     count(d, SCARA_CNT_FAULTS);
     d->fault = code;
     d->loop.fault_hold = loop_fault_holds(d, code);
-    if (!d->loop.fault_hold) {
+    if (!d->loop.fault_hold)
+    {
         d->tick_valid = false;
     }
     enter(d, SCARA_DRV_FAULT);
@@ -288,32 +301,35 @@ static void fail_upload(scara_drive_t *d, uint8_t code, uint32_t detail)
 
 /* The drive's own conditions on a well-formed table header (for an upload and for a table
  * loaded from memory): 0 if it can play joint cfg.joint, else an ERR code with its detail. */
-static uint8_t header_refusal(const scara_drive_t *d, const scara_vtab_header_t *h,
-                              uint32_t *detail)
+static uint8_t header_refusal(const scara_drive_t *d, const scara_vtab_header_t *h, uint32_t *detail)
 {
     const unsigned j = d->cfg.joint;
     const bool v2 = h->version == SCARA_VTAB_VERSION_2;
     const uint32_t cap = v2 ? SCARA_DRIVE_MAX_SAMPLES_V2 : SCARA_DRIVE_MAX_SAMPLES;
     const uint64_t limit = (uint64_t)d->cfg.v_limit_uv;
-    if (h->n_joints <= j) {
+    if (h->n_joints <= j)
+    {
         *detail = h->n_joints;
         return SCARA_ERR_WRONG_JOINT;
     }
-    if (h->n_samples > cap) {
+    if (h->n_samples > cap)
+    {
         *detail = h->n_samples;
         return SCARA_ERR_TOO_BIG;
     }
-    if (h->period_ns != 1000u * d->cfg.period_us) {
+    if (h->period_ns != 1000u * d->cfg.period_us)
+    {
         *detail = 3u;
         return SCARA_ERR_BAD_HEADER;
     }
-    if (v2 && (d->port.encoder == NULL || d->loop.enc_scale <= 0.0f)) {
+    if (v2 && (d->port.encoder == NULL || d->loop.enc_scale <= 0.0f))
+    {
         *detail = 4u; /* a version-2 table needs the encoder */
         return SCARA_ERR_BAD_HEADER;
     }
     if (h->lsb_uv[j] == 0u || h->lsb_uv[j] > limit || h->max_abs[j] < 0 ||
-        (uint64_t)(uint16_t)h->max_abs[j] * h->lsb_uv[j] > limit ||
-        (v2 && h->loop[j].u_sat_uv > limit)) {
+        (uint64_t)(uint16_t)h->max_abs[j] * h->lsb_uv[j] > limit || (v2 && h->loop[j].u_sat_uv > limit))
+    {
         *detail = h->lsb_uv[j];
         return SCARA_ERR_LIMIT;
     }
@@ -329,22 +345,32 @@ static void check_header(scara_drive_t *d)
     const size_t hs = scara_vtab_header_size_needed(d->blob, SCARA_VTAB_HEADER_SIZE);
     uint32_t detail = 0u;
     uint8_t why = 0u;
-    if (scara_vtab_header_decode_len(d->blob, hs, h) != SCARA_OK) {
+    if (scara_vtab_header_decode_len(d->blob, hs, h) != SCARA_OK)
+    {
         fail_upload(d, SCARA_ERR_BAD_HEADER, 1u);
-    } else if ((why = header_refusal(d, h, &detail)) != 0u) {
+    }
+    else if ((why = header_refusal(d, h, &detail)) != 0u)
+    {
         fail_upload(d, why, detail);
-    } else if (scara_vtab_blob_size(h) != d->total_len) {
+    }
+    else if (scara_vtab_blob_size(h) != d->total_len)
+    {
         fail_upload(d, SCARA_ERR_BAD_HEADER, 2u);
-    } else if (!loop_setup(d, h)) {
+    }
+    else if (!loop_setup(d, h))
+    {
         fail_upload(d, SCARA_ERR_BAD_HEADER, 5u);
-    } else {
+    }
+    else
+    {
         d->header_ok = true;
     }
 }
 
 static void on_begin(scara_drive_t *d, const scara_proto_ctrl_t *c)
 {
-    switch (d->state) {
+    switch (d->state)
+    {
     case SCARA_DRV_IDLE:
     case SCARA_DRV_LOADED:
     case SCARA_DRV_DONE:
@@ -361,25 +387,30 @@ static void on_begin(scara_drive_t *d, const scara_proto_ctrl_t *c)
         return;
     }
     if (d->state == SCARA_DRV_LOADING && c->sid == d->sid && c->begin_len == d->total_len &&
-        c->begin_joint == d->cfg.joint) {
+        c->begin_joint == d->cfg.joint)
+    {
         count(d, SCARA_CNT_CTRL_DUP); /* repeated BEGIN: re-acknowledge, never reset */
         d->last_upload_us = now(d);
         send_ack(d, ACK_REPLY);
         return;
     }
-    if (c->sid == 0u) {
+    if (c->sid == 0u)
+    {
         send_err(d, SCARA_ERR_BAD_SID, 0u);
         return;
     }
-    if (c->begin_joint != d->cfg.joint) {
+    if (c->begin_joint != d->cfg.joint)
+    {
         send_err(d, SCARA_ERR_WRONG_JOINT, c->begin_joint);
         return;
     }
-    if (c->begin_len > SCARA_DRIVE_BLOB_MAX) {
+    if (c->begin_len > SCARA_DRIVE_BLOB_MAX)
+    {
         send_err(d, SCARA_ERR_TOO_BIG, SCARA_DRIVE_BLOB_MAX);
         return;
     }
-    if (c->begin_len < SCARA_VTAB_HEADER_SIZE + 2u || (c->begin_len & 1u) != 0u) {
+    if (c->begin_len < SCARA_VTAB_HEADER_SIZE + 2u || (c->begin_len & 1u) != 0u)
+    {
         send_err(d, SCARA_ERR_BAD_HEADER, c->begin_len);
         return;
     }
@@ -387,7 +418,7 @@ static void on_begin(scara_drive_t *d, const scara_proto_ctrl_t *c)
     d->sid = c->sid;
     d->total_len = c->begin_len;
     d->n_segs = (uint16_t)((c->begin_len + SCARA_PROTO_SEG_BYTES - 1u) / SCARA_PROTO_SEG_BYTES);
-    d->window = (uint8_t)(c->begin_window < 2u ? 2u
+    d->window = (uint8_t)(c->begin_window < 2u                       ? 2u
                           : c->begin_window > SCARA_DRIVE_MAX_WINDOW ? SCARA_DRIVE_MAX_WINDOW
                                                                      : c->begin_window);
     d->ack_every = (uint8_t)(d->window / 2u);
@@ -405,37 +436,47 @@ static void on_data(scara_drive_t *d, const scara_frame_t *f)
     scara_proto_data_t m;
     uint8_t bytes[SCARA_PROTO_SEG_BYTES];
     (void)scara_proto_data_unpack(&m, f->data, f->len);
-    if (d->state != SCARA_DRV_LOADING || m.tag != (d->sid & 3u)) {
+    if (d->state != SCARA_DRV_LOADING || m.tag != (d->sid & 3u))
+    {
         count(d, SCARA_CNT_SEG_STALE);
         return;
     }
-    if (m.seg >= d->n_segs) {
+    if (m.seg >= d->n_segs)
+    {
         count(d, SCARA_CNT_SEG_RANGE);
         return;
     }
     const uint32_t off = (uint32_t)m.seg * SCARA_PROTO_SEG_BYTES;
     const uint32_t left = d->total_len - off;
     const uint32_t nb = left < SCARA_PROTO_SEG_BYTES ? left : SCARA_PROTO_SEG_BYTES;
-    for (unsigned i = 0; i < SCARA_PROTO_SEG_BYTES; i++) {
+    for (unsigned i = 0; i < SCARA_PROTO_SEG_BYTES; i++)
+    {
         bytes[i] = (uint8_t)((m.data >> (8u * i)) & 0xFFu);
     }
     d->last_upload_us = now(d);
-    if (m.seg < d->next_seg) {
-        if (memcmp(&d->blob[off], bytes, nb) == 0) {
+    if (m.seg < d->next_seg)
+    {
+        if (memcmp(&d->blob[off], bytes, nb) == 0)
+        {
             count(d, SCARA_CNT_SEG_DUP);
-        } else {
+        }
+        else
+        {
             count(d, SCARA_CNT_SEQ_CONFLICT);
             fail_upload(d, SCARA_ERR_CONFLICTING_DUP, m.seg);
         }
         return;
     }
-    if (m.seg > d->next_seg) {
-        if ((uint32_t)(m.seg - d->next_seg) >= d->window) {
+    if (m.seg > d->next_seg)
+    {
+        if ((uint32_t)(m.seg - d->next_seg) >= d->window)
+        {
             count(d, SCARA_CNT_SEG_STALE);
             return;
         }
         count(d, SCARA_CNT_SEG_GAP);
-        if (!d->nack_sent) {
+        if (!d->nack_sent)
+        {
             d->nack_sent = true; /* once per missing segment: go-back-N */
             send_ack(d, ACK_NACK);
         }
@@ -448,14 +489,17 @@ static void on_data(scara_drive_t *d, const scara_frame_t *f)
      * are: 64 and 2 (version 1), 192 and 4 (version 2, whose voltage is a record's first half) */
     const uint32_t hs = (uint32_t)scara_vtab_header_size_needed(d->blob, off + nb);
     const uint32_t rec = hs == SCARA_VTAB_V2_HEADER_SIZE ? 4u : 2u;
-    for (uint32_t i = 0; i < nb; i += 2u) {
+    for (uint32_t i = 0; i < nb; i += 2u)
+    {
         const uint32_t at = off + i;
-        if (at >= hs) {
-            if ((at - hs) % rec == 0u) {
-                const int16_t s =
-                    (int16_t)(uint16_t)(d->blob[at] | (uint16_t)(d->blob[at + 1u] << 8));
+        if (at >= hs)
+        {
+            if ((at - hs) % rec == 0u)
+            {
+                const int16_t s = (int16_t)(uint16_t)(d->blob[at] | (uint16_t)(d->blob[at + 1u] << 8));
                 const int32_t a = s < 0 ? -(int32_t)s : (int32_t)s;
-                if (a > d->max_abs_seen) {
+                if (a > d->max_abs_seen)
+                {
                     d->max_abs_seen = a;
                 }
             }
@@ -464,13 +508,16 @@ static void on_data(scara_drive_t *d, const scara_frame_t *f)
     }
     d->next_seg++;
     d->nack_sent = false;
-    if (!d->header_ok && off + nb >= hs) {
+    if (!d->header_ok && off + nb >= hs)
+    {
         check_header(d);
-        if (d->state != SCARA_DRV_LOADING) {
+        if (d->state != SCARA_DRV_LOADING)
+        {
             return;
         }
     }
-    if (d->next_seg == d->n_segs || (d->next_seg % d->ack_every) == 0u) {
+    if (d->next_seg == d->n_segs || (d->next_seg % d->ack_every) == 0u)
+    {
         send_ack(d, 0u);
     }
 }
@@ -490,12 +537,13 @@ static bool loop_setup(scara_drive_t *d, const scara_vtab_header_t *h)
     const scara_vtab_loop_t *l = &h->loop[j];
     scara_drive_loop_t *lp = &d->loop;
     lp->active = false;
-    if (h->version != SCARA_VTAB_VERSION_2) {
+    if (h->version != SCARA_VTAB_VERSION_2)
+    {
         return true;
     }
     const float period = (float)d->cfg.period_us * 1e-6f;
-    if (!scara_ctrl_init(&lp->gains, l->kp, l->ki, l->kd, l->tau_d, period,
-                         (float)l->u_sat_uv * 1e-6f)) {
+    if (!scara_ctrl_init(&lp->gains, l->kp, l->ki, l->kd, l->tau_d, period, (float)l->u_sat_uv * 1e-6f))
+    {
         return false;
     }
     lp->q_lsb = (float)l->q_lsb_p * 1e-12f;
@@ -509,8 +557,8 @@ static bool loop_setup(scara_drive_t *d, const scara_vtab_header_t *h)
 
 /* A verified table becomes the one to play: records at tab (in blob, or in place); the loop's
  * constants were set by loop_setup. */
-static void table_ready(scara_drive_t *d, uint16_t version, uint32_t n_samples, uint32_t crc,
-                        uint32_t lsb_uv, const uint8_t *tab)
+static void table_ready(scara_drive_t *d, uint16_t version, uint32_t n_samples, uint32_t crc, uint32_t lsb_uv,
+                        const uint8_t *tab)
 {
     d->tab = tab;
     d->n_samples = n_samples;
@@ -525,7 +573,8 @@ static void table_ready(scara_drive_t *d, uint16_t version, uint32_t n_samples, 
 static bool read_position(scara_drive_t *d, float *q)
 {
     int32_t counts = 0;
-    if (d->port.encoder == NULL || !d->port.encoder(d->port.user, &counts)) {
+    if (d->port.encoder == NULL || !d->port.encoder(d->port.user, &counts))
+    {
         return false;
     }
     /* count c covers [c, c + 1) counts of position (a quadrature counter's floor): its middle
@@ -567,7 +616,8 @@ static bool loop_update(scara_drive_t *d, float r, float u_ff_next)
 {
     scara_drive_loop_t *lp = &d->loop;
     float q = 0.0f;
-    if (!read_position(d, &q)) {
+    if (!read_position(d, &q))
+    {
         fault(d, SCARA_EMCY_ENCODER, d->k);
         return false;
     }
@@ -575,7 +625,8 @@ static bool loop_update(scara_drive_t *d, float r, float u_ff_next)
     const float e_abs = e < 0.0f ? -e : e;
     lp->e_last = e;
     lp->e_peak = e_abs > lp->e_peak ? e_abs : lp->e_peak;
-    if (!(e_abs <= lp->e_max)) {
+    if (!(e_abs <= lp->e_max))
+    {
         fault(d, SCARA_EMCY_FOLLOWING, d->k);
         return false;
     }
@@ -590,7 +641,8 @@ static void log_emit(scara_drive_t *d, uint32_t k_applied, bool running);
 /* Logging off costs one test per tick: the record itself is built out of line. */
 static inline void log_tick(scara_drive_t *d, uint32_t k_applied, bool running)
 {
-    if (d->log_decimation != 0u) {
+    if (d->log_decimation != 0u)
+    {
         log_emit(d, k_applied, running);
     }
 }
@@ -601,29 +653,32 @@ static void play_loop(scara_drive_t *d, uint32_t t)
     scara_drive_loop_t *lp = &d->loop;
     output_volts(d, lp->u_next);
     const float r = (float)lp->q_acc * lp->q_lsb; /* the reference for this instant */
-    if (d->k < d->n_samples) {
+    if (d->k < d->n_samples)
+    {
         const uint8_t *p = d->tab + 4u * d->k;
         d->played_crc = scara_crc32c(d->played_crc, p, 4u);
-        const float u_ff_next = d->k + 1u < d->n_samples
-                                    ? (float)rec_i16(p + 4) * lp->lsb_v
-                                    : lp->u_hold;
-        if (!loop_update(d, r, u_ff_next)) {
+        const float u_ff_next = d->k + 1u < d->n_samples ? (float)rec_i16(p + 4) * lp->lsb_v : lp->u_hold;
+        if (!loop_update(d, r, u_ff_next))
+        {
             return;
         }
         log_tick(d, d->k, true);
         lp->q_acc += rec_i16(p + 2);
         d->k++;
-        if (elapsed(t, d->last_run_status_us, d->cfg.run_status_us)) {
+        if (elapsed(t, d->last_run_status_us, d->cfg.run_status_us))
+        {
             send_run(d);
         }
         return;
     }
-    if (!lp->holding) {
+    if (!lp->holding)
+    {
         lp->holding = true; /* the table has ended: DONE, and hold its last reference */
         d->last_result_kind = SCARA_KIND_DONE;
         send_done(d);
     }
-    if (loop_update(d, r, lp->u_hold) && elapsed(t, d->last_run_status_us, d->cfg.run_status_us)) {
+    if (loop_update(d, r, lp->u_hold) && elapsed(t, d->last_run_status_us, d->cfg.run_status_us))
+    {
         send_run(d);
     }
 }
@@ -636,8 +691,9 @@ static bool loop_fault_holds(scara_drive_t *d, uint16_t code)
     scara_drive_loop_t *lp = &d->loop;
     float q = 0.0f;
     if (!lp->active || lp->safe_state != SCARA_VTAB_SAFE_HOLD || d->state != SCARA_DRV_RUNNING ||
-        code == SCARA_EMCY_ENCODER || code == SCARA_EMCY_FOLLOWING ||
-        code == SCARA_EMCY_MISSED_TICK || !read_position(d, &q)) {
+        code == SCARA_EMCY_ENCODER || code == SCARA_EMCY_FOLLOWING || code == SCARA_EMCY_MISSED_TICK ||
+        !read_position(d, &q))
+    {
         return false;
     }
     lp->r_hold = q;
@@ -649,18 +705,19 @@ static void loop_fault_tick(scara_drive_t *d, uint32_t t)
 {
     scara_drive_loop_t *lp = &d->loop;
     float q = 0.0f;
-    const bool late = d->tick_valid && (uint32_t)(t - d->last_tick_us) > d->cfg.period_us +
-                                                                             d->cfg.late_us;
+    const bool late = d->tick_valid && (uint32_t)(t - d->last_tick_us) > d->cfg.period_us + d->cfg.late_us;
     d->last_tick_us = t;
     d->tick_valid = true;
-    if (late || !read_position(d, &q)) {
+    if (late || !read_position(d, &q))
+    {
         lp->fault_hold = false; /* the loop cannot be trusted any more: coast */
         safe_output(d);
         return;
     }
     output_volts(d, lp->u_next);
     const float e = lp->r_hold - q;
-    if (!((e < 0.0f ? -e : e) <= lp->e_max)) {
+    if (!((e < 0.0f ? -e : e) <= lp->e_max))
+    {
         lp->fault_hold = false;
         safe_output(d);
         return;
@@ -670,35 +727,42 @@ static void loop_fault_tick(scara_drive_t *d, uint32_t t)
 
 static void on_commit(scara_drive_t *d, const scara_proto_ctrl_t *c)
 {
-    if (d->state == SCARA_DRV_LOADED && c->sid == d->sid) {
+    if (d->state == SCARA_DRV_LOADED && c->sid == d->sid)
+    {
         count(d, SCARA_CNT_CTRL_DUP);
         send_loaded(d); /* idempotent */
         return;
     }
-    if (d->state != SCARA_DRV_LOADING) {
+    if (d->state != SCARA_DRV_LOADING)
+    {
         send_err(d, SCARA_ERR_BAD_STATE, SCARA_OP_COMMIT);
         return;
     }
-    if (c->sid != d->sid) {
+    if (c->sid != d->sid)
+    {
         send_err(d, SCARA_ERR_BAD_SID, c->sid);
         return;
     }
-    if (d->next_seg != d->n_segs) {
+    if (d->next_seg != d->n_segs)
+    {
         send_err(d, SCARA_ERR_INCOMPLETE, d->next_seg);
         return;
     }
-    if (c->commit_crc != d->blob_crc) {
+    if (c->commit_crc != d->blob_crc)
+    {
         count(d, SCARA_CNT_CRC_ERRORS);
         fail_upload(d, SCARA_ERR_CRC_MISMATCH, d->blob_crc);
         return;
     }
     const unsigned j = d->cfg.joint;
-    if (d->sample_crc != d->header.joint_crc[j]) {
+    if (d->sample_crc != d->header.joint_crc[j])
+    {
         count(d, SCARA_CNT_CRC_ERRORS);
         fail_upload(d, SCARA_ERR_BAD_CRC, d->sample_crc);
         return;
     }
-    if (d->max_abs_seen > (int32_t)d->header.max_abs[j]) {
+    if (d->max_abs_seen > (int32_t)d->header.max_abs[j])
+    {
         fail_upload(d, SCARA_ERR_LIMIT, (uint32_t)d->max_abs_seen);
         return;
     }
@@ -711,28 +775,31 @@ static void on_commit(scara_drive_t *d, const scara_proto_ctrl_t *c)
 
 static void on_arm(scara_drive_t *d, const scara_proto_ctrl_t *c)
 {
-    if (d->state == SCARA_DRV_ARMED && c->arm_crc == d->table_crc &&
-        c->arm_token == d->run_token) {
+    if (d->state == SCARA_DRV_ARMED && c->arm_crc == d->table_crc && c->arm_token == d->run_token)
+    {
         count(d, SCARA_CNT_CTRL_DUP);
         send_run(d);
         return;
     }
-    if (d->state != SCARA_DRV_LOADED && d->state != SCARA_DRV_DONE) {
-        send_err(d, d->state == SCARA_DRV_FAULT ? SCARA_ERR_FAULTED : SCARA_ERR_BAD_STATE,
-                 SCARA_OP_ARM);
+    if (d->state != SCARA_DRV_LOADED && d->state != SCARA_DRV_DONE)
+    {
+        send_err(d, d->state == SCARA_DRV_FAULT ? SCARA_ERR_FAULTED : SCARA_ERR_BAD_STATE, SCARA_OP_ARM);
         return;
     }
-    if (c->arm_crc != d->table_crc) {
+    if (c->arm_crc != d->table_crc)
+    {
         count(d, SCARA_CNT_CRC_ERRORS);
         send_err(d, SCARA_ERR_BAD_CRC, d->table_crc); /* stays LOADED */
         return;
     }
-    if (c->arm_token == 0u) {
+    if (c->arm_token == 0u)
+    {
         send_err(d, SCARA_ERR_BAD_TOKEN, 0u);
         return;
     }
     /* the arming host must be the one whose heartbeat the drive hears */
-    if (!d->host_alive || d->host_token != c->arm_token) {
+    if (!d->host_alive || d->host_token != c->arm_token)
+    {
         send_err(d, SCARA_ERR_NOT_ALIVE, d->host_token);
         return;
     }
@@ -750,20 +817,23 @@ static void on_arm(scara_drive_t *d, const scara_proto_ctrl_t *c)
  * name the same instant, and only the first one received counts. */
 static void on_start(scara_drive_t *d, const scara_proto_ctrl_t *c, uint32_t t_rx)
 {
-    if ((d->state == SCARA_DRV_RUNNING || d->state == SCARA_DRV_DONE) &&
-        c->start_token == d->token) {
+    if ((d->state == SCARA_DRV_RUNNING || d->state == SCARA_DRV_DONE) && c->start_token == d->token)
+    {
         count(d, SCARA_CNT_CTRL_DUP); /* never restarts playback */
         return;
     }
-    if (d->state != SCARA_DRV_ARMED) {
+    if (d->state != SCARA_DRV_ARMED)
+    {
         send_err(d, SCARA_ERR_BAD_STATE, SCARA_OP_START);
         return;
     }
-    if (c->start_token != d->run_token) {
+    if (c->start_token != d->run_token)
+    {
         send_err(d, SCARA_ERR_BAD_TOKEN, c->start_token); /* stays ARMED */
         return;
     }
-    if (c->start_delay_us > MAX_START_DELAY_US) {
+    if (c->start_delay_us > MAX_START_DELAY_US)
+    {
         send_err(d, SCARA_ERR_BAD_STATE, c->start_delay_us);
         return;
     }
@@ -773,10 +843,12 @@ static void on_start(scara_drive_t *d, const scara_proto_ctrl_t *c, uint32_t t_r
     d->k = 0u;
     d->played_crc = 0u;
     d->tick_valid = false;
-    if (d->loop.active) {
+    if (d->loop.active)
+    {
         loop_start(d);
     }
-    if (d->port.align_tick != NULL) {
+    if (d->port.align_tick != NULL)
+    {
         d->port.align_tick(d->port.user, d->start_us);
     }
     enter(d, SCARA_DRV_RUNNING);
@@ -785,16 +857,19 @@ static void on_start(scara_drive_t *d, const scara_proto_ctrl_t *c, uint32_t t_r
 
 static void on_clear(scara_drive_t *d)
 {
-    if (d->state != SCARA_DRV_FAULT) {
+    if (d->state != SCARA_DRV_FAULT)
+    {
         count(d, SCARA_CNT_CTRL_DUP);
         send_info(d);
         return;
     }
-    if (d->bus_off) {
+    if (d->bus_off)
+    {
         send_err(d, SCARA_ERR_FAULTED, d->fault);
         return;
     }
-    if (!d->host_alive) {
+    if (!d->host_alive)
+    {
         send_err(d, SCARA_ERR_NOT_ALIVE, d->fault);
         return;
     }
@@ -823,7 +898,8 @@ static void on_log(scara_drive_t *d, const scara_proto_ctrl_t *c)
 static int32_t log_counts(const scara_drive_t *d)
 {
     int32_t counts = 0;
-    if (d->port.encoder != NULL && !d->port.encoder(d->port.user, &counts)) {
+    if (d->port.encoder != NULL && !d->port.encoder(d->port.user, &counts))
+    {
         counts = 0;
     }
     return counts;
@@ -835,7 +911,8 @@ static int32_t log_counts(const scara_drive_t *d)
 static void log_emit(scara_drive_t *d, uint32_t k_applied, bool running)
 {
     const uint32_t n = running ? k_applied : d->log_ticks++;
-    if ((!running && !d->log_always) || n % d->log_decimation != 0u) {
+    if ((!running && !d->log_always) || n % d->log_decimation != 0u)
+    {
         return;
     }
     scara_proto_log_t m;
@@ -856,12 +933,13 @@ static void on_ctrl(scara_drive_t *d, const scara_frame_t *f, bool broadcast)
 {
     scara_proto_ctrl_t c;
     (void)scara_proto_ctrl_unpack(&c, f->data, f->len);
-    if (broadcast && c.opcode != SCARA_OP_START && c.opcode != SCARA_OP_STOP &&
-        c.opcode != SCARA_OP_QUERY) {
+    if (broadcast && c.opcode != SCARA_OP_START && c.opcode != SCARA_OP_STOP && c.opcode != SCARA_OP_QUERY)
+    {
         count(d, SCARA_CNT_RX_FOREIGN); /* uploads are unicast only */
         return;
     }
-    switch (c.opcode) {
+    switch (c.opcode)
+    {
     case SCARA_OP_BEGIN:
         on_begin(d, &c);
         break;
@@ -875,13 +953,18 @@ static void on_ctrl(scara_drive_t *d, const scara_frame_t *f, bool broadcast)
         on_start(d, &c, f->ts_us != 0u ? f->ts_us : now(d));
         break;
     case SCARA_OP_STOP:
-        if (active_state(d->state)) {
+        if (active_state(d->state))
+        {
             enter(d, SCARA_DRV_LOADED);
             send_run(d);
-        } else if (d->state == SCARA_DRV_FAULT && d->loop.fault_hold) {
+        }
+        else if (d->state == SCARA_DRV_FAULT && d->loop.fault_hold)
+        {
             d->loop.fault_hold = false; /* the host releases a gravity hold: 0 V, stays FAULT */
             safe_output(d);
-        } else {
+        }
+        else
+        {
             count(d, SCARA_CNT_CTRL_DUP);
         }
         break;
@@ -889,21 +972,31 @@ static void on_ctrl(scara_drive_t *d, const scara_frame_t *f, bool broadcast)
         on_clear(d);
         break;
     case SCARA_OP_QUERY:
-        if (c.query_what == SCARA_QUERY_COUNTERS) {
+        if (c.query_what == SCARA_QUERY_COUNTERS)
+        {
             send_counters(d);
-        } else if (c.query_what == SCARA_QUERY_RESULT && d->last_result_kind == SCARA_KIND_DONE) {
+        }
+        else if (c.query_what == SCARA_QUERY_RESULT && d->last_result_kind == SCARA_KIND_DONE)
+        {
             send_done(d);
-        } else if (c.query_what == SCARA_QUERY_RESULT && d->last_result_kind == SCARA_KIND_LOADED) {
+        }
+        else if (c.query_what == SCARA_QUERY_RESULT && d->last_result_kind == SCARA_KIND_LOADED)
+        {
             send_loaded(d);
-        } else {
+        }
+        else
+        {
             send_info(d);
         }
         break;
     case SCARA_OP_ACK_REQ:
-        if (d->state == SCARA_DRV_LOADING && c.sid == d->sid) {
+        if (d->state == SCARA_DRV_LOADING && c.sid == d->sid)
+        {
             d->last_upload_us = now(d);
             send_ack(d, (uint8_t)(ACK_REPLY | (d->nack_sent ? ACK_NACK : 0u)));
-        } else {
+        }
+        else
+        {
             send_err(d, SCARA_ERR_BAD_STATE, SCARA_OP_ACK_REQ);
         }
         break;
@@ -911,11 +1004,14 @@ static void on_ctrl(scara_drive_t *d, const scara_frame_t *f, bool broadcast)
         on_log(d, &c);
         break;
     case SCARA_OP_CANCEL:
-        if (d->state == SCARA_DRV_LOADING && c.sid == d->sid) {
+        if (d->state == SCARA_DRV_LOADING && c.sid == d->sid)
+        {
             drop_upload(d);
             enter(d, SCARA_DRV_IDLE);
             send_info(d);
-        } else {
+        }
+        else
+        {
             send_err(d, SCARA_ERR_BAD_STATE, SCARA_OP_CANCEL);
         }
         break;
@@ -931,16 +1027,20 @@ static void on_host_hb(scara_drive_t *d, const scara_frame_t *f)
 {
     scara_proto_host_hb_t hb;
     (void)scara_proto_host_hb_unpack(&hb, f->data, f->len);
-    if (active_state(d->state) && hb.host_token != d->run_token) {
+    if (active_state(d->state) && hb.host_token != d->run_token)
+    {
         count(d, SCARA_CNT_HB_FOREIGN);
         return;
     }
-    if (d->host_seen && hb.host_token == d->host_token) {
+    if (d->host_seen && hb.host_token == d->host_token)
+    {
         const uint8_t gap = (uint8_t)(hb.host_seq - (uint8_t)(d->host_seq + 1u));
-        if (gap == 0xFFu) {
+        if (gap == 0xFFu)
+        {
             return; /* the same heartbeat twice */
         }
-        if (gap != 0u) {
+        if (gap != 0u)
+        {
             count(d, SCARA_CNT_HB_SEQ_GAPS);
         }
     }
@@ -955,14 +1055,18 @@ static void on_nmt(scara_drive_t *d, const scara_frame_t *f)
 {
     scara_proto_nmt_t m;
     (void)scara_proto_nmt_unpack(&m, f->data, f->len);
-    if (m.nmt_node != 0u && m.nmt_node != d->cfg.node) {
+    if (m.nmt_node != 0u && m.nmt_node != d->cfg.node)
+    {
         count(d, SCARA_CNT_RX_FOREIGN);
         return;
     }
-    if (m.nmt_cmd == SCARA_NMT_ABORT) {
+    if (m.nmt_cmd == SCARA_NMT_ABORT)
+    {
         count(d, SCARA_CNT_ABORTS);
         fault(d, SCARA_EMCY_ABORT, m.nmt_node);
-    } else if (m.nmt_cmd == SCARA_NMT_RESET) {
+    }
+    else if (m.nmt_cmd == SCARA_NMT_RESET)
+    {
         /* soft reset: like power-on, but the monotonic counters survive */
         uint32_t keep[SCARA_CNT_LAST];
         const scara_drive_config_t cfg = d->cfg;
@@ -972,7 +1076,9 @@ static void on_nmt(scara_drive_t *d, const scara_frame_t *f)
         (void)scara_drive_init(d, &cfg, &port);
         memcpy(d->cnt, keep, sizeof keep);
         d->sensors = sensors;
-    } else {
+    }
+    else
+    {
         count(d, SCARA_CNT_RX_BAD);
     }
 }
@@ -996,24 +1102,25 @@ void scara_drive_default_config(scara_drive_config_t *cfg, uint8_t node)
     cfg->v_limit_uv = 24000000;
 }
 
-bool scara_drive_init(scara_drive_t *d, const scara_drive_config_t *cfg,
-                      const scara_drive_port_t *port)
+bool scara_drive_init(scara_drive_t *d, const scara_drive_config_t *cfg, const scara_drive_port_t *port)
 {
-    if (d == NULL || cfg == NULL || port == NULL || port->now_us == NULL ||
-        port->send == NULL || port->output == NULL || cfg->node == 0u ||
-        cfg->node > SCARA_PROTO_MAX_NODE || cfg->joint >= SCARA_VTAB_MAX_JOINTS ||
-        cfg->period_us == 0u || cfg->v_limit_uv <= 0) {
+    if (d == NULL || cfg == NULL || port == NULL || port->now_us == NULL || port->send == NULL ||
+        port->output == NULL || cfg->node == 0u || cfg->node > SCARA_PROTO_MAX_NODE ||
+        cfg->joint >= SCARA_VTAB_MAX_JOINTS || cfg->period_us == 0u || cfg->v_limit_uv <= 0)
+    {
         return false;
     }
-    if (port->encoder != NULL && (port->counts_per_rev == 0u || !(port->gear > 0.0f) ||
-                                  !(port->gear < 1e30f))) {
+    if (port->encoder != NULL &&
+        (port->counts_per_rev == 0u || !(port->gear > 0.0f) || !(port->gear < 1e30f)))
+    {
         return false;
     }
     /* the table buffer is not cleared: it is only read after a verified upload */
     memset(d, 0, offsetof(scara_drive_t, blob));
     d->cfg = *cfg;
     d->port = *port;
-    if (port->encoder != NULL) {
+    if (port->encoder != NULL)
+    {
         /* 2 pi / (counts per motor turn * gear): rad (m) per count */
         d->loop.enc_scale = 6.283185307f / ((float)port->counts_per_rev * port->gear);
     }
@@ -1025,9 +1132,12 @@ bool scara_drive_init(scara_drive_t *d, const scara_drive_config_t *cfg,
 
 void scara_drive_set_sensors(scara_drive_t *d, const scara_drive_sensors_t *sensors)
 {
-    if (sensors != NULL) {
+    if (sensors != NULL)
+    {
         d->sensors = *sensors;
-    } else {
+    }
+    else
+    {
         memset(&d->sensors, 0, sizeof d->sensors);
     }
 }
@@ -1041,33 +1151,46 @@ void scara_drive_rx(scara_drive_t *d, const scara_frame_t *f)
                       id == SCARA_PROTO_ID_CTRL_ALL ||
                       ((fn == SCARA_PROTO_FN_CTRL || fn == SCARA_PROTO_FN_DATA) &&
                        (id & SCARA_PROTO_NODE_MASK) == d->cfg.node);
-    if (!ours || (f->flags & SCARA_FRAME_ERR) != 0u) {
+    if (!ours || (f->flags & SCARA_FRAME_ERR) != 0u)
+    {
         count(d, SCARA_CNT_RX_FOREIGN);
         txq_drain(d);
         return;
     }
     uint8_t want = SCARA_PROTO_LEN_CTRL;
-    if (id == SCARA_PROTO_ID_NMT) {
+    if (id == SCARA_PROTO_ID_NMT)
+    {
         want = SCARA_PROTO_LEN_NMT;
-    } else if (id == SCARA_PROTO_ID_HOST_HB) {
+    }
+    else if (id == SCARA_PROTO_ID_HOST_HB)
+    {
         want = SCARA_PROTO_LEN_HOST_HB;
     }
-    if ((f->flags & (SCARA_FRAME_EFF | SCARA_FRAME_RTR)) != 0u || f->len != want) {
+    if ((f->flags & (SCARA_FRAME_EFF | SCARA_FRAME_RTR)) != 0u || f->len != want)
+    {
         count(d, SCARA_CNT_RX_BAD);
-        if (!d->bad_len_reported) {
+        if (!d->bad_len_reported)
+        {
             d->bad_len_reported = true;
             send_emcy(d, SCARA_EMCY_BAD_LENGTH, id);
         }
         txq_drain(d);
         return;
     }
-    if (id == SCARA_PROTO_ID_NMT) {
+    if (id == SCARA_PROTO_ID_NMT)
+    {
         on_nmt(d, f);
-    } else if (id == SCARA_PROTO_ID_HOST_HB) {
+    }
+    else if (id == SCARA_PROTO_ID_HOST_HB)
+    {
         on_host_hb(d, f);
-    } else if (fn == SCARA_PROTO_FN_DATA) {
+    }
+    else if (fn == SCARA_PROTO_FN_DATA)
+    {
         on_data(d, f);
-    } else {
+    }
+    else
+    {
         on_ctrl(d, f, id == SCARA_PROTO_ID_CTRL_ALL);
     }
     txq_drain(d);
@@ -1075,23 +1198,29 @@ void scara_drive_rx(scara_drive_t *d, const scara_frame_t *f)
 
 static void play(scara_drive_t *d, uint32_t t)
 {
-    if (!d->tick_valid) {
+    if (!d->tick_valid)
+    {
         /* waiting for sample 0: due at start_us (half a period of tolerance either way) */
-        if ((int32_t)(t - d->start_us) < -(int32_t)(d->cfg.period_us / 2u)) {
+        if ((int32_t)(t - d->start_us) < -(int32_t)(d->cfg.period_us / 2u))
+        {
             return;
         }
         d->tick_valid = true;
-    } else if ((uint32_t)(t - d->last_tick_us) > d->cfg.period_us + d->cfg.late_us) {
+    }
+    else if ((uint32_t)(t - d->last_tick_us) > d->cfg.period_us + d->cfg.late_us)
+    {
         count(d, SCARA_CNT_MISSED_TICKS);
         fault(d, SCARA_EMCY_MISSED_TICK, d->k);
         return;
     }
     d->last_tick_us = t;
-    if (d->loop.active) {
+    if (d->loop.active)
+    {
         play_loop(d, t);
         return;
     }
-    if (d->k < d->n_samples) {
+    if (d->k < d->n_samples)
+    {
         const uint8_t *p = d->tab + 2u * d->k;
         const int16_t s = (int16_t)(uint16_t)(p[0] | (uint16_t)(p[1] << 8));
         d->out_uv = (int32_t)s * d->lsb_uv;
@@ -1099,10 +1228,13 @@ static void play(scara_drive_t *d, uint32_t t)
         d->played_crc = scara_crc32c(d->played_crc, p, 2u);
         log_tick(d, d->k, true);
         d->k++;
-        if (elapsed(t, d->last_run_status_us, d->cfg.run_status_us)) {
+        if (elapsed(t, d->last_run_status_us, d->cfg.run_status_us))
+        {
             send_run(d);
         }
-    } else {
+    }
+    else
+    {
         d->last_result_kind = SCARA_KIND_DONE;
         enter(d, SCARA_DRV_DONE);
         send_done(d);
@@ -1113,68 +1245,84 @@ void scara_drive_tick(scara_drive_t *d)
 {
     const uint32_t t = now(d);
     const scara_drive_state_t s = d->state;
-    if (s == SCARA_DRV_RUNNING) {
+    if (s == SCARA_DRV_RUNNING)
+    {
         play(d, t);
-    } else {
-        if (s == SCARA_DRV_FAULT && d->loop.fault_hold) {
+    }
+    else
+    {
+        if (s == SCARA_DRV_FAULT && d->loop.fault_hold)
+        {
             loop_fault_tick(d, t);
-        } else if (s == SCARA_DRV_BOOT) {
+        }
+        else if (s == SCARA_DRV_BOOT)
+        {
             enter(d, SCARA_DRV_IDLE);
         }
         log_tick(d, 0u, false);
     }
     /* supervision */
-    if (d->host_alive) {
-        const uint32_t limit = active_state(d->state) ? d->cfg.hb_timeout_us
-                                                      : d->cfg.alive_timeout_us;
-        if (elapsed(t, d->host_hb_us, limit + 1u)) {
+    if (d->host_alive)
+    {
+        const uint32_t limit = active_state(d->state) ? d->cfg.hb_timeout_us : d->cfg.alive_timeout_us;
+        if (elapsed(t, d->host_hb_us, limit + 1u))
+        {
             d->host_alive = false;
             count(d, SCARA_CNT_HB_TIMEOUTS);
-            if (active_state(d->state)) {
+            if (active_state(d->state))
+            {
                 fault(d, SCARA_EMCY_HB_LOST, (uint32_t)(t - d->host_hb_us));
             }
         }
     }
-    if (d->state == SCARA_DRV_LOADING && elapsed(t, d->last_upload_us, d->cfg.upload_timeout_us)) {
+    if (d->state == SCARA_DRV_LOADING && elapsed(t, d->last_upload_us, d->cfg.upload_timeout_us))
+    {
         count(d, SCARA_CNT_UPLOAD_TIMEOUTS);
         fail_upload(d, SCARA_ERR_TIMEOUT, d->next_seg);
-    } else if (d->state == SCARA_DRV_ARMED && elapsed(t, d->armed_us, d->cfg.arm_timeout_us)) {
+    }
+    else if (d->state == SCARA_DRV_ARMED && elapsed(t, d->armed_us, d->cfg.arm_timeout_us))
+    {
         enter(d, SCARA_DRV_LOADED);
         send_run(d);
     }
-    if (elapsed(t, d->last_hb_us, active_state(d->state) ? d->cfg.hb_active_us
-                                                          : d->cfg.hb_idle_us)) {
+    if (elapsed(t, d->last_hb_us, active_state(d->state) ? d->cfg.hb_active_us : d->cfg.hb_idle_us))
+    {
         send_hb(d);
     }
-    if (d->txq.count != 0u) {
+    if (d->txq.count != 0u)
+    {
         txq_drain(d);
     }
 }
 
 void scara_drive_bus_event(scara_drive_t *d, scara_bus_event_t ev)
 {
-    switch (ev) {
+    switch (ev)
+    {
     case SCARA_BUS_OFF:
         count(d, SCARA_CNT_BUS_OFF);
         d->bus_off = true;
         fault(d, SCARA_EMCY_BUS_OFF, 0u);
         break;
     case SCARA_BUS_ACTIVE:
-        if (d->bus_off) {
+        if (d->bus_off)
+        {
             d->bus_off = false;
             send_emcy(d, SCARA_EMCY_BUS_OFF, 1u); /* "recovered from bus-off" */
         }
         break;
     case SCARA_BUS_PASSIVE:
         count(d, SCARA_CNT_BUS_PASSIVE);
-        if (!d->bus_passive_seen) {
+        if (!d->bus_passive_seen)
+        {
             d->bus_passive_seen = true;
             send_emcy(d, SCARA_EMCY_ERROR_PASSIVE, 0u);
         }
         break;
     case SCARA_BUS_RX_OVERFLOW:
         count(d, SCARA_CNT_RX_OVERFLOW);
-        if (active_state(d->state)) {
+        if (active_state(d->state))
+        {
             fault(d, SCARA_EMCY_RX_OVERFLOW, 0u); /* a command may have been lost */
         }
         break;
@@ -1228,17 +1376,19 @@ const scara_drive_loop_t *scara_drive_loop(const scara_drive_t *d)
 scara_status_t scara_drive_load_table(scara_drive_t *d, const uint8_t *table, size_t len)
 {
     if (d == NULL || table == NULL ||
-        (d->state != SCARA_DRV_IDLE && d->state != SCARA_DRV_LOADED &&
-         d->state != SCARA_DRV_DONE)) {
+        (d->state != SCARA_DRV_IDLE && d->state != SCARA_DRV_LOADED && d->state != SCARA_DRV_DONE))
+    {
         return SCARA_E_ARG;
     }
     scara_vtab_header_t h;
     const scara_status_t st = scara_vtab_check(table, len, &h);
-    if (st != SCARA_OK) {
+    if (st != SCARA_OK)
+    {
         return st;
     }
     uint32_t detail = 0u;
-    switch (header_refusal(d, &h, &detail)) {
+    switch (header_refusal(d, &h, &detail))
+    {
     case 0u:
         break;
     case SCARA_ERR_TOO_BIG:
@@ -1260,7 +1410,7 @@ scara_status_t scara_drive_load_table(scara_drive_t *d, const uint8_t *table, si
 
 const char *scara_drive_state_str(scara_drive_state_t s)
 {
-    static const char *const names[] = {"BOOT",  "IDLE", "LOADING", "LOADED",
-                                        "ARMED", "RUNNING", "DONE", "FAULT"};
+    static const char *const names[] = {"BOOT",  "IDLE",    "LOADING", "LOADED",
+                                        "ARMED", "RUNNING", "DONE",    "FAULT"};
     return (unsigned)s < 8u ? names[s] : "?";
 }

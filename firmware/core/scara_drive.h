@@ -52,7 +52,7 @@
 #ifndef SCARA_DRIVE_MAX_SAMPLES
 #define SCARA_DRIVE_MAX_SAMPLES 32768u
 #endif
-#define SCARA_DRIVE_BLOB_MAX (SCARA_VTAB_HEADER_SIZE + 2u * SCARA_DRIVE_MAX_SAMPLES)
+#define SCARA_DRIVE_BLOB_MAX       (SCARA_VTAB_HEADER_SIZE + 2u * SCARA_DRIVE_MAX_SAMPLES)
 #define SCARA_DRIVE_MAX_SAMPLES_V2 ((SCARA_DRIVE_BLOB_MAX - SCARA_VTAB_V2_HEADER_SIZE) / 4u)
 /* Largest upload window (segments in flight) the drive grants. */
 #ifndef SCARA_DRIVE_MAX_WINDOW
@@ -83,10 +83,10 @@ typedef enum
 /* Controller events the port reports. */
 typedef enum
 {
-    SCARA_BUS_ACTIVE = 0,      /* error active again (after warning/passive or bus-off recovery) */
-    SCARA_BUS_PASSIVE = 1,     /* error passive: reported, not a fault */
-    SCARA_BUS_OFF = 2,         /* bus-off: latched fault */
-    SCARA_BUS_RX_OVERFLOW = 3  /* frames were lost in the receive path */
+    SCARA_BUS_ACTIVE = 0,     /* error active again (after warning/passive or bus-off recovery) */
+    SCARA_BUS_PASSIVE = 1,    /* error passive: reported, not a fault */
+    SCARA_BUS_OFF = 2,        /* bus-off: latched fault */
+    SCARA_BUS_RX_OVERFLOW = 3 /* frames were lost in the receive path */
 } scara_bus_event_t;
 
 /* Monotonic diagnostic counters (never decremented, wrap at 2^32), readable over CAN with
@@ -94,28 +94,28 @@ typedef enum
  * scara_drive.c checks the two agree). */
 typedef enum
 {
-    SCARA_CNT_RX_FRAMES = 0,   /* frames handed to scara_drive_rx */
-    SCARA_CNT_RX_BAD,          /* wrong length, RTR or EFF on one of our identifiers */
-    SCARA_CNT_RX_FOREIGN,      /* frames for other nodes or functions (ignored) */
-    SCARA_CNT_SEG_DUP,         /* DATA segment already held, same bytes */
-    SCARA_CNT_SEG_GAP,         /* DATA segment ahead of the next expected one */
-    SCARA_CNT_SEG_STALE,       /* DATA of another session, outside the window or state */
-    SCARA_CNT_SEG_RANGE,       /* DATA segment index beyond the announced length */
-    SCARA_CNT_SEQ_CONFLICT,    /* DATA segment re-sent with different bytes */
-    SCARA_CNT_CRC_ERRORS,      /* COMMIT/ARM CRC or table joint CRC mismatch */
-    SCARA_CNT_HB_TIMEOUTS,     /* host heartbeat lost */
-    SCARA_CNT_HB_SEQ_GAPS,     /* host heartbeat sequence jumps (lost heartbeats; not a fault) */
+    SCARA_CNT_RX_FRAMES = 0, /* frames handed to scara_drive_rx */
+    SCARA_CNT_RX_BAD,        /* wrong length, RTR or EFF on one of our identifiers */
+    SCARA_CNT_RX_FOREIGN,    /* frames for other nodes or functions (ignored) */
+    SCARA_CNT_SEG_DUP,       /* DATA segment already held, same bytes */
+    SCARA_CNT_SEG_GAP,       /* DATA segment ahead of the next expected one */
+    SCARA_CNT_SEG_STALE,     /* DATA of another session, outside the window or state */
+    SCARA_CNT_SEG_RANGE,     /* DATA segment index beyond the announced length */
+    SCARA_CNT_SEQ_CONFLICT,  /* DATA segment re-sent with different bytes */
+    SCARA_CNT_CRC_ERRORS,    /* COMMIT/ARM CRC or table joint CRC mismatch */
+    SCARA_CNT_HB_TIMEOUTS,   /* host heartbeat lost */
+    SCARA_CNT_HB_SEQ_GAPS,   /* host heartbeat sequence jumps (lost heartbeats; not a fault) */
     SCARA_CNT_BUS_OFF,
     SCARA_CNT_BUS_PASSIVE,
     SCARA_CNT_RX_OVERFLOW,
     SCARA_CNT_MISSED_TICKS,
     SCARA_CNT_ABORTS,
-    SCARA_CNT_FAULTS,          /* entries into FAULT */
-    SCARA_CNT_TX_DROPPED,      /* frames lost because the TX queue was full */
+    SCARA_CNT_FAULTS,     /* entries into FAULT */
+    SCARA_CNT_TX_DROPPED, /* frames lost because the TX queue was full */
     SCARA_CNT_UPLOAD_TIMEOUTS,
-    SCARA_CNT_CTRL_DUP,        /* repeated commands answered idempotently */
-    SCARA_CNT_CTRL_REJECTED,   /* commands answered with ERR */
-    SCARA_CNT_HB_FOREIGN,      /* host heartbeats of another host run while armed or running */
+    SCARA_CNT_CTRL_DUP,      /* repeated commands answered idempotently */
+    SCARA_CNT_CTRL_REJECTED, /* commands answered with ERR */
+    SCARA_CNT_HB_FOREIGN,    /* host heartbeats of another host run while armed or running */
     SCARA_CNT_LAST
 } scara_drive_counter_t;
 
@@ -155,25 +155,25 @@ typedef struct
 /* Closed-loop playback of a version-2 table (scara_ctrl.h), part of scara_drive_t. */
 typedef struct
 {
-    bool active;          /* the loaded table is version 2 */
-    bool holding;         /* RUNNING past the table's end, holding its last reference */
-    bool fault_hold;      /* FAULT with the hold safe state: regulating r_hold */
-    uint8_t safe_state;   /* SCARA_VTAB_SAFE_* of the loaded table */
+    bool active;        /* the loaded table is version 2 */
+    bool holding;       /* RUNNING past the table's end, holding its last reference */
+    bool fault_hold;    /* FAULT with the hold safe state: regulating r_hold */
+    uint8_t safe_state; /* SCARA_VTAB_SAFE_* of the loaded table */
     scara_ctrl_gains_t gains;
     scara_ctrl_state_t st;
-    float q_lsb;          /* rad (m) per position LSB */
-    float enc_scale;      /* rad (m) per encoder count */
-    float lsb_v;          /* V per table LSB */
-    float e_max;          /* following-error limit */
-    float u_hold;         /* feed-forward after the end, V */
-    int32_t q0;           /* start reference, position LSB */
-    int32_t q_acc;        /* reference for the next measurement, position LSB */
-    float r_hold;         /* fault hold reference, rad (m) */
-    float u_next;         /* voltage of the next tick, V */
+    float q_lsb;     /* rad (m) per position LSB */
+    float enc_scale; /* rad (m) per encoder count */
+    float lsb_v;     /* V per table LSB */
+    float e_max;     /* following-error limit */
+    float u_hold;    /* feed-forward after the end, V */
+    int32_t q0;      /* start reference, position LSB */
+    int32_t q_acc;   /* reference for the next measurement, position LSB */
+    float r_hold;    /* fault hold reference, rad (m) */
+    float u_next;    /* voltage of the next tick, V */
     /* this run (since START) */
-    float e_last;         /* last error, rad (m) */
-    float e_peak;         /* largest |error| */
-    uint32_t sat_ticks;   /* ticks whose output was clipped at u_sat */
+    float e_last;       /* last error, rad (m) */
+    float e_peak;       /* largest |error| */
+    uint32_t sat_ticks; /* ticks whose output was clipped at u_sat */
 } scara_drive_loop_t;
 
 typedef struct
@@ -214,7 +214,7 @@ typedef struct
     scara_drive_port_t port;
     scara_drive_sensors_t sensors;
     scara_drive_state_t state;
-    uint16_t fault;              /* latched EMCY code, 0 if none */
+    uint16_t fault; /* latched EMCY code, 0 if none */
     uint32_t cnt[SCARA_CNT_LAST];
 
     /* upload session */
@@ -223,26 +223,26 @@ typedef struct
     uint8_t ack_every;
     bool nack_sent;
     bool header_ok;
-    bool loaded;                 /* a verified table is in buf */
+    bool loaded; /* a verified table is in buf */
     uint32_t total_len;
     uint16_t n_segs;
     uint16_t next_seg;
-    uint32_t blob_crc;           /* CRC-32C of blob[0 .. 6 next_seg) */
-    uint32_t sample_crc;         /* CRC-32C of the sample bytes received so far */
-    int32_t max_abs_seen;        /* largest |sample| received */
-    scara_vtab_header_t header;  /* the upload's, decoded once it is in (64 or 192 bytes); kept
+    uint32_t blob_crc;          /* CRC-32C of blob[0 .. 6 next_seg) */
+    uint32_t sample_crc;        /* CRC-32C of the sample bytes received so far */
+    int32_t max_abs_seen;       /* largest |sample| received */
+    scara_vtab_header_t header; /* the upload's, decoded once it is in (64 or 192 bytes); kept
                                     here, not on the stack: the receive path runs deep */
     uint32_t last_upload_us;
 
     /* playback */
-    const uint8_t *tab;          /* the joint's records: in blob, or a caller's table */
+    const uint8_t *tab; /* the joint's records: in blob, or a caller's table */
     uint32_t n_samples;
-    uint32_t table_crc;          /* header.joint_crc[joint], verified */
+    uint32_t table_crc; /* header.joint_crc[joint], verified */
     int32_t lsb_uv;
-    uint32_t k;                  /* next sample to play */
+    uint32_t k; /* next sample to play */
     uint32_t played_crc;
     uint16_t token;
-    uint32_t start_us;           /* when sample 0 is due (START time + delay) */
+    uint32_t start_us; /* when sample 0 is due (START time + delay) */
     bool tick_valid;
     uint32_t last_tick_us;
     uint32_t armed_us;
@@ -253,21 +253,21 @@ typedef struct
     bool host_seen;
     bool host_alive;
     uint8_t host_seq;
-    uint16_t host_token;         /* HostToken of the last heartbeat accepted */
-    uint16_t run_token;          /* ArmToken of the run armed (ARMED/RUNNING only) */
+    uint16_t host_token; /* HostToken of the last heartbeat accepted */
+    uint16_t run_token;  /* ArmToken of the run armed (ARMED/RUNNING only) */
     uint32_t host_hb_us;
     uint8_t hb_seq;
     uint32_t last_hb_us;
     bool bus_off;
     bool bus_passive_seen;
     bool bad_len_reported;
-    uint8_t last_result_kind;    /* SCARA_KIND_LOADED or _DONE, 0 if none */
+    uint8_t last_result_kind; /* SCARA_KIND_LOADED or _DONE, 0 if none */
 
     /* log records (CTRL LOG): one LOG frame every log_decimation ticks, 0 = off */
     uint8_t log_decimation;
-    bool log_always;             /* also outside RUNNING */
-    uint32_t log_ticks;          /* ticks since logging was switched on (outside RUNNING) */
-    int32_t out_uv;              /* the voltage applied now */
+    bool log_always;    /* also outside RUNNING */
+    uint32_t log_ticks; /* ticks since logging was switched on (outside RUNNING) */
+    int32_t out_uv;     /* the voltage applied now */
 
     scara_drive_loop_t loop;
 
@@ -281,8 +281,7 @@ void scara_drive_default_config(scara_drive_config_t *cfg, uint8_t node);
 /* Initialise (power-on): state BOOT, output 0 V, boot-up heartbeat sent; the first tick moves
  * to IDLE. cfg and port are copied. Counters start at zero. Returns false (and leaves the
  * drive in FAULT-free BOOT doing nothing) if cfg or port is unusable. */
-bool scara_drive_init(scara_drive_t *d, const scara_drive_config_t *cfg,
-                      const scara_drive_port_t *port);
+bool scara_drive_init(scara_drive_t *d, const scara_drive_config_t *cfg, const scara_drive_port_t *port);
 
 /* Give the drive its measuring inputs (copied; survives an NMT reset, not scara_drive_init).
  * NULL clears them. */

@@ -18,8 +18,10 @@ _Static_assert(SCARA_HOST_PH_UPLOAD == SCARA_HOST_ST_UPLOAD && SCARA_HOST_PH_ARM
 
 static void flush(scara_host_t *e)
 {
-    while (e->txq_count > 0u) {
-        if (!e->send(e->user, &e->txq[e->txq_head])) {
+    while (e->txq_count > 0u)
+    {
+        if (!e->send(e->user, &e->txq[e->txq_head]))
+        {
             e->tx_busy++;
             return;
         }
@@ -31,7 +33,8 @@ static void flush(scara_host_t *e)
 
 static void queue(scara_host_t *e, uint32_t id, const uint8_t *data, uint8_t len)
 {
-    if (e->txq_count >= SCARA_HOST_TXQ) {
+    if (e->txq_count >= SCARA_HOST_TXQ)
+    {
         e->tx_busy++;
         return; /* control frames are all retried by their timers */
     }
@@ -48,8 +51,7 @@ static void send_ctrl(scara_host_t *e, uint8_t node, const scara_proto_ctrl_t *c
 {
     uint8_t b[8];
     (void)scara_proto_ctrl_pack(b, c, sizeof b);
-    queue(e, node == 0u ? SCARA_PROTO_ID_CTRL_ALL : (SCARA_PROTO_FN_CTRL | node), b,
-          SCARA_PROTO_LEN_CTRL);
+    queue(e, node == 0u ? SCARA_PROTO_ID_CTRL_ALL : (SCARA_PROTO_FN_CTRL | node), b, SCARA_PROTO_LEN_CTRL);
 }
 
 static void ctrl_simple(scara_host_t *e, scara_host_node_t *n, uint8_t op, uint8_t what)
@@ -69,7 +71,8 @@ static void send_abort(scara_host_t *e)
     m.nmt_cmd = SCARA_NMT_ABORT;
     m.nmt_node = 0u; /* every node */
     (void)scara_proto_nmt_pack(b, &m, sizeof b);
-    for (unsigned i = 0; i < ABORT_COPIES; i++) {
+    for (unsigned i = 0; i < ABORT_COPIES; i++)
+    {
         queue(e, SCARA_PROTO_ID_NMT, b, SCARA_PROTO_LEN_NMT);
     }
 }
@@ -94,22 +97,27 @@ static bool send_data(scara_host_t *e, scara_host_node_t *n, uint16_t seg)
     m.seg = seg;
     m.tag = (uint8_t)(n->sid & 3u);
     m.data = 0u;
-    for (uint32_t i = 0; i < SCARA_PROTO_SEG_BYTES && off + i < n->cfg.len; i++) {
+    for (uint32_t i = 0; i < SCARA_PROTO_SEG_BYTES && off + i < n->cfg.len; i++)
+    {
         m.data |= (uint64_t)n->cfg.blob[off + i] << (8u * i);
     }
     memset(&f, 0, sizeof f);
     f.id = SCARA_PROTO_FN_DATA | n->cfg.node;
     f.len = SCARA_PROTO_LEN_DATA;
     (void)scara_proto_data_pack(f.data, &m, sizeof f.data);
-    if (!e->send(e->user, &f)) {
+    if (!e->send(e->user, &f))
+    {
         e->tx_busy++;
         return false;
     }
     e->frames_sent++;
     n->data_frames++;
-    if (seg < n->high_water) {
+    if (seg < n->high_water)
+    {
         n->resent++;
-    } else {
+    }
+    else
+    {
         n->high_water = (uint16_t)(seg + 1u);
     }
     return true;
@@ -119,16 +127,24 @@ static bool send_data(scara_host_t *e, scara_host_node_t *n, uint16_t seg)
 
 static void fail(scara_host_t *e, scara_host_result_t r, const char *why, int node)
 {
-    if (e->phase == SCARA_HOST_PH_END) {
+    if (e->phase == SCARA_HOST_PH_END)
+    {
         return;
     }
-    if (r == SCARA_HOST_E_BUS) {
+    if (r == SCARA_HOST_E_BUS)
+    {
         e->txq_count = 0u; /* a bus-off controller sends nothing, not even ABORT */
-    } else if (e->phase == SCARA_HOST_PH_ARM || e->phase == SCARA_HOST_PH_RUN) {
+    }
+    else if (e->phase == SCARA_HOST_PH_ARM || e->phase == SCARA_HOST_PH_RUN)
+    {
         send_abort(e); /* something may be armed or moving */
-    } else {
-        for (unsigned i = 0; i < e->n; i++) {
-            if (e->node[i].phase == SCARA_HOST_N_UPLOAD || e->node[i].phase == SCARA_HOST_N_COMMIT) {
+    }
+    else
+    {
+        for (unsigned i = 0; i < e->n; i++)
+        {
+            if (e->node[i].phase == SCARA_HOST_N_UPLOAD || e->node[i].phase == SCARA_HOST_N_COMMIT)
+            {
                 ctrl_simple(e, &e->node[i], SCARA_OP_CANCEL, 0u);
             }
         }
@@ -142,14 +158,16 @@ static void fail(scara_host_t *e, scara_host_result_t r, const char *why, int no
 static void next_sid(scara_host_node_t *n)
 {
     n->sid = (uint8_t)(n->sid + 1u);
-    if (n->sid == 0u) {
+    if (n->sid == 0u)
+    {
         n->sid = 1u;
     }
 }
 
 static void restart_upload(scara_host_t *e, scara_host_node_t *n, uint64_t t, const char *why)
 {
-    if (n->uploads >= e->opt.max_uploads) {
+    if (n->uploads >= e->opt.max_uploads)
+    {
         fail(e, SCARA_HOST_E_UPLOAD, why, n->cfg.node);
         return;
     }
@@ -166,8 +184,10 @@ static void restart_upload(scara_host_t *e, scara_host_node_t *n, uint64_t t, co
 
 static scara_host_node_t *find(scara_host_t *e, uint32_t node)
 {
-    for (unsigned i = 0; i < e->n; i++) {
-        if (e->node[i].cfg.node == node) {
+    for (unsigned i = 0; i < e->n; i++)
+    {
+        if (e->node[i].cfg.node == node)
+        {
             return &e->node[i];
         }
     }
@@ -176,32 +196,39 @@ static scara_host_node_t *find(scara_host_t *e, uint32_t node)
 
 static void on_ack(scara_host_t *e, scara_host_node_t *n, const scara_proto_status_t *s, uint64_t t)
 {
-    if (s->ack_sid != n->sid || (n->phase != SCARA_HOST_N_BEGIN && n->phase != SCARA_HOST_N_UPLOAD)) {
+    if (s->ack_sid != n->sid || (n->phase != SCARA_HOST_N_BEGIN && n->phase != SCARA_HOST_N_UPLOAD))
+    {
         return;
     }
     n->acks++;
-    if (n->phase == SCARA_HOST_N_BEGIN) {
+    if (n->phase == SCARA_HOST_N_BEGIN)
+    {
         n->phase = SCARA_HOST_N_UPLOAD;
         n->upload_t0_us = t;
         n->acked = s->ack_next_seg;
         n->next_send = s->ack_next_seg;
     }
     n->credits = s->ack_credits < 2u ? 2u : s->ack_credits;
-    if (s->ack_next_seg < n->acked) {
+    if (s->ack_next_seg < n->acked)
+    {
         return; /* a stale, late acknowledgement: acknowledgements only move forward */
     }
-    if (s->ack_next_seg > n->acked || s->ack_reply != 0u) {
+    if (s->ack_next_seg > n->acked || s->ack_reply != 0u)
+    {
         n->last_progress_us = t;
         n->ack_timeouts = 0u;
     }
     n->acked = s->ack_next_seg;
-    if (s->ack_nack != 0u || s->ack_reply != 0u || n->next_send < n->acked) {
-        if (s->ack_nack != 0u) {
+    if (s->ack_nack != 0u || s->ack_reply != 0u || n->next_send < n->acked)
+    {
+        if (s->ack_nack != 0u)
+        {
             n->nacks++;
         }
         n->next_send = n->acked; /* go back to the first missing segment */
     }
-    if (n->acked >= n->n_segs) {
+    if (n->acked >= n->n_segs)
+    {
         n->phase = SCARA_HOST_N_COMMIT;
         n->upload_t1_us = t;
         n->ctrl_tries = 0u;
@@ -213,11 +240,13 @@ static void on_ack(scara_host_t *e, scara_host_node_t *n, const scara_proto_stat
 static void on_err(scara_host_t *e, scara_host_node_t *n, const scara_proto_status_t *s, uint64_t t)
 {
     n->errs++;
-    switch (s->err_code) {
+    switch (s->err_code)
+    {
     case SCARA_ERR_NOT_ALIVE:
         return; /* the drive has not seen our heartbeat yet: the retry timer resends */
     case SCARA_ERR_INCOMPLETE:
-        if (n->phase == SCARA_HOST_N_COMMIT && s->err_sid == n->sid) {
+        if (n->phase == SCARA_HOST_N_COMMIT && s->err_sid == n->sid)
+        {
             n->phase = SCARA_HOST_N_UPLOAD;
             n->acked = (uint16_t)s->err_detail;
             n->next_send = (uint16_t)s->err_detail;
@@ -229,7 +258,8 @@ static void on_err(scara_host_t *e, scara_host_node_t *n, const scara_proto_stat
     case SCARA_ERR_TIMEOUT:
     case SCARA_ERR_BAD_SID:
         if (e->phase == SCARA_HOST_PH_UPLOAD && n->phase >= SCARA_HOST_N_BEGIN &&
-            n->phase <= SCARA_HOST_N_COMMIT) {
+            n->phase <= SCARA_HOST_N_COMMIT)
+        {
             restart_upload(e, n, t, "upload kept failing (CRC, sequence or timeout)");
         }
         return;
@@ -237,15 +267,13 @@ static void on_err(scara_host_t *e, scara_host_node_t *n, const scara_proto_stat
     case SCARA_ERR_WRONG_JOINT:
     case SCARA_ERR_LIMIT:
     case SCARA_ERR_TOO_BIG:
-        fail(e, SCARA_HOST_E_UPLOAD, "drive rejected the table (header, joint, limit or size)",
-             n->cfg.node);
+        fail(e, SCARA_HOST_E_UPLOAD, "drive rejected the table (header, joint, limit or size)", n->cfg.node);
         return;
     case SCARA_ERR_BAD_CRC:
         fail(e, SCARA_HOST_E_CRC, "drive's CRC of the table differs", n->cfg.node);
         return;
     case SCARA_ERR_BAD_TOKEN:
-        fail(e, SCARA_HOST_E_FAULT, "drive refused the run token (armed by another host?)",
-             n->cfg.node);
+        fail(e, SCARA_HOST_E_FAULT, "drive refused the run token (armed by another host?)", n->cfg.node);
         return;
     case SCARA_ERR_FAULTED:
         fail(e, SCARA_HOST_E_FAULT, "drive is in FAULT", n->cfg.node);
@@ -253,10 +281,13 @@ static void on_err(scara_host_t *e, scara_host_node_t *n, const scara_proto_stat
     case SCARA_ERR_BAD_STATE:
     default:
         if (e->phase == SCARA_HOST_PH_UPLOAD &&
-            (n->phase == SCARA_HOST_N_UPLOAD || n->phase == SCARA_HOST_N_COMMIT)) {
+            (n->phase == SCARA_HOST_N_UPLOAD || n->phase == SCARA_HOST_N_COMMIT))
+        {
             /* the drive dropped our session (e.g. its upload timeout while we were stopped) */
             restart_upload(e, n, t, "drive keeps dropping the upload session");
-        } else if (e->phase == SCARA_HOST_PH_ARM || e->phase == SCARA_HOST_PH_RUN) {
+        }
+        else if (e->phase == SCARA_HOST_PH_ARM || e->phase == SCARA_HOST_PH_RUN)
+        {
             fail(e, SCARA_HOST_E_FAULT, "drive refused a run step (bad state)", n->cfg.node);
         }
         return;
@@ -267,63 +298,92 @@ static void on_status(scara_host_t *e, scara_host_node_t *n, const scara_frame_t
 {
     scara_proto_status_t s;
     (void)scara_proto_status_unpack(&s, f->data, f->len);
-    switch (s.kind) {
+    switch (s.kind)
+    {
     case SCARA_KIND_UPLOAD_ACK:
         on_ack(e, n, &s, t);
         break;
     case SCARA_KIND_INFO:
-        if (n->phase == SCARA_HOST_N_QUERY || n->phase == SCARA_HOST_N_CLEAR) {
-            if (s.info_proto != SCARA_PROTO_VERSION) {
+        if (n->phase == SCARA_HOST_N_QUERY || n->phase == SCARA_HOST_N_CLEAR)
+        {
+            if (s.info_proto != SCARA_PROTO_VERSION)
+            {
                 fail(e, SCARA_HOST_E_NO_NODE, "drive speaks another protocol version", n->cfg.node);
-            } else if (s.info_joint != n->cfg.joint) {
+            }
+            else if (s.info_joint != n->cfg.joint)
+            {
                 fail(e, SCARA_HOST_E_UPLOAD, "drive is configured for another joint", n->cfg.node);
-            } else if (64u + 2u * (uint64_t)s.info_capacity < n->cfg.len) {
+            }
+            else if (64u + 2u * (uint64_t)s.info_capacity < n->cfg.len)
+            {
                 /* capacity counts version-1 samples: a 64 + 2 capacity byte buffer */
                 fail(e, SCARA_HOST_E_UPLOAD, "table longer than the drive's buffer", n->cfg.node);
-            } else if (s.info_state == SCARA_ST_FAULT) {
-                if (!e->opt.clear_faults) {
+            }
+            else if (s.info_state == SCARA_ST_FAULT)
+            {
+                if (!e->opt.clear_faults)
+                {
                     fail(e, SCARA_HOST_E_FAULT, "drive is in FAULT (use --clear-faults)", n->cfg.node);
-                } else if (n->phase == SCARA_HOST_N_QUERY) {
+                }
+                else if (n->phase == SCARA_HOST_N_QUERY)
+                {
                     n->phase = SCARA_HOST_N_CLEAR;
                     n->ctrl_tries = 0u;
                     n->last_ctrl_us = t - e->opt.ctrl_retry_us;
                 }
-            } else if (s.info_state == SCARA_ST_ARMED || s.info_state == SCARA_ST_RUNNING) {
+            }
+            else if (s.info_state == SCARA_ST_ARMED || s.info_state == SCARA_ST_RUNNING)
+            {
                 fail(e, SCARA_HOST_E_FAULT, "drive is armed or running another table", n->cfg.node);
-            } else {
+            }
+            else
+            {
                 restart_upload(e, n, t, "upload restarted too often (drive reboots?)");
             }
         }
         break;
     case SCARA_KIND_LOADED:
-        if (n->phase == SCARA_HOST_N_COMMIT && s.ld_sid == n->sid) {
-            if (s.ld_crc != n->cfg.table_crc) {
+        if (n->phase == SCARA_HOST_N_COMMIT && s.ld_sid == n->sid)
+        {
+            if (s.ld_crc != n->cfg.table_crc)
+            {
                 fail(e, SCARA_HOST_E_CRC, "LOADED CRC differs from the table's", n->cfg.node);
-            } else {
+            }
+            else
+            {
                 n->loaded_crc = s.ld_crc;
                 n->phase = SCARA_HOST_N_LOADED;
             }
         }
         break;
     case SCARA_KIND_RUN:
-        if (n->phase == SCARA_HOST_N_ARM && s.run_state == SCARA_ST_ARMED) {
+        if (n->phase == SCARA_HOST_N_ARM && s.run_state == SCARA_ST_ARMED)
+        {
             n->phase = SCARA_HOST_N_ARMED;
-        } else if (n->phase == SCARA_HOST_N_RUN) {
-            if (s.run_state == SCARA_ST_RUNNING) {
+        }
+        else if (n->phase == SCARA_HOST_N_RUN)
+        {
+            if (s.run_state == SCARA_ST_RUNNING)
+            {
                 n->running_seen = true;
                 n->run_index = s.run_index;
                 n->run_rx_us = t;
-            } else if (s.run_state != SCARA_ST_DONE && s.run_state != SCARA_ST_ARMED) {
+            }
+            else if (s.run_state != SCARA_ST_DONE && s.run_state != SCARA_ST_ARMED)
+            {
                 /* (ARMED: a report from before START reached the drive; the START
                  * confirmation timeout decides about that drive) */
                 fail(e, SCARA_HOST_E_FAULT, "drive left RUNNING", n->cfg.node);
             }
-        } else if (n->phase == SCARA_HOST_N_ARMED && s.run_state == SCARA_ST_LOADED) {
+        }
+        else if (n->phase == SCARA_HOST_N_ARMED && s.run_state == SCARA_ST_LOADED)
+        {
             fail(e, SCARA_HOST_E_TIMEOUT, "drive disarmed (ARM timeout) before START", n->cfg.node);
         }
         break;
     case SCARA_KIND_DONE:
-        if (n->phase == SCARA_HOST_N_RUN) {
+        if (n->phase == SCARA_HOST_N_RUN)
+        {
             n->played_crc = s.done_played_crc;
             n->phase = SCARA_HOST_N_DONE;
         }
@@ -341,22 +401,25 @@ static void on_hb(scara_host_t *e, scara_host_node_t *n, const scara_frame_t *f,
     scara_proto_hb_t hb;
     (void)scara_proto_hb_unpack(&hb, f->data, f->len);
     const uint8_t delta = (uint8_t)(hb.seq - n->hb_seq);
-    if (n->hb_seen && hb.state != SCARA_ST_BOOT && (delta == 0u || delta > 128u)) {
+    if (n->hb_seen && hb.state != SCARA_ST_BOOT && (delta == 0u || delta > 128u))
+    {
         /* a counter that repeats or runs backwards: two drives share this node id (lost
          * heartbeats only make it jump forwards) */
-        if (++n->hb_seq_errors >= 2u && e->phase != SCARA_HOST_PH_RUN) {
-            fail(e, SCARA_HOST_E_NO_NODE, "heartbeat sequence interleaves: duplicate node id?",
-                 n->cfg.node);
+        if (++n->hb_seq_errors >= 2u && e->phase != SCARA_HOST_PH_RUN)
+        {
+            fail(e, SCARA_HOST_E_NO_NODE, "heartbeat sequence interleaves: duplicate node id?", n->cfg.node);
         }
     }
-    if (hb.state == SCARA_ST_DONE && n->phase == SCARA_HOST_N_RUN && n->hb_state != SCARA_ST_DONE) {
+    if (hb.state == SCARA_ST_DONE && n->phase == SCARA_HOST_N_RUN && n->hb_state != SCARA_ST_DONE)
+    {
         n->last_ctrl_us = t - e->opt.ctrl_retry_us; /* DONE report lost? ask at once */
     }
-    if (hb.state == SCARA_ST_ARMED && n->phase == SCARA_HOST_N_ARMED) {
+    if (hb.state == SCARA_ST_ARMED && n->phase == SCARA_HOST_N_ARMED)
+    {
         n->armed_hbs++;
     }
-    if ((hb.state == SCARA_ST_RUNNING || hb.state == SCARA_ST_DONE) &&
-        n->phase == SCARA_HOST_N_RUN) {
+    if ((hb.state == SCARA_ST_RUNNING || hb.state == SCARA_ST_DONE) && n->phase == SCARA_HOST_N_RUN)
+    {
         n->running_seen = true; /* START confirmed, even if every RUN status was lost */
     }
     n->hb_seen = true;
@@ -364,43 +427,56 @@ static void on_hb(scara_host_t *e, scara_host_node_t *n, const scara_frame_t *f,
     n->hb_state = hb.state;
     n->fault = hb.fault;
     n->last_hb_us = t;
-    if (hb.state == SCARA_ST_BOOT) {
+    if (hb.state == SCARA_ST_BOOT)
+    {
         /* the drive rebooted: an upload restarts cleanly, a run cannot continue */
-        if (e->phase == SCARA_HOST_PH_UPLOAD && n->phase > SCARA_HOST_N_QUERY) {
+        if (e->phase == SCARA_HOST_PH_UPLOAD && n->phase > SCARA_HOST_N_QUERY)
+        {
             n->phase = SCARA_HOST_N_QUERY;
             n->ctrl_tries = 0u;
             n->last_ctrl_us = t - e->opt.ctrl_retry_us;
-        } else if (e->phase == SCARA_HOST_PH_ARM || e->phase == SCARA_HOST_PH_RUN) {
+        }
+        else if (e->phase == SCARA_HOST_PH_ARM || e->phase == SCARA_HOST_PH_RUN)
+        {
             fail(e, SCARA_HOST_E_FAULT, "drive rebooted during the run", n->cfg.node);
         }
-    } else if (hb.state == SCARA_ST_FAULT && n->phase != SCARA_HOST_N_QUERY &&
-               n->phase != SCARA_HOST_N_CLEAR) {
+    }
+    else if (hb.state == SCARA_ST_FAULT && n->phase != SCARA_HOST_N_QUERY && n->phase != SCARA_HOST_N_CLEAR)
+    {
         fail(e, SCARA_HOST_E_FAULT, "drive entered FAULT", n->cfg.node);
     }
 }
 
 void scara_host_rx(scara_host_t *e, const scara_frame_t *f, uint64_t now_us)
 {
-    if ((f->flags & (SCARA_FRAME_EFF | SCARA_FRAME_RTR | SCARA_FRAME_ERR)) != 0u) {
+    if ((f->flags & (SCARA_FRAME_EFF | SCARA_FRAME_RTR | SCARA_FRAME_ERR)) != 0u)
+    {
         return;
     }
     const uint32_t id = f->id & 0x7FFu;
     const uint32_t fn = id & SCARA_PROTO_FN_MASK;
     scara_host_node_t *n = find(e, id & SCARA_PROTO_NODE_MASK);
-    if (n == NULL || e->phase == SCARA_HOST_PH_END) {
+    if (n == NULL || e->phase == SCARA_HOST_PH_END)
+    {
         return;
     }
-    if (fn == SCARA_PROTO_FN_STATUS && f->len == SCARA_PROTO_LEN_STATUS) {
+    if (fn == SCARA_PROTO_FN_STATUS && f->len == SCARA_PROTO_LEN_STATUS)
+    {
         on_status(e, n, f, now_us);
-    } else if (fn == SCARA_PROTO_FN_HB && f->len == SCARA_PROTO_LEN_HB) {
+    }
+    else if (fn == SCARA_PROTO_FN_HB && f->len == SCARA_PROTO_LEN_HB)
+    {
         on_hb(e, n, f, now_us);
-    } else if (id >= SCARA_PROTO_FN_EMCY + 1u && id <= SCARA_PROTO_FN_EMCY + SCARA_PROTO_MAX_NODE &&
-               f->len == SCARA_PROTO_LEN_EMCY) {
+    }
+    else if (id >= SCARA_PROTO_FN_EMCY + 1u && id <= SCARA_PROTO_FN_EMCY + SCARA_PROTO_MAX_NODE &&
+             f->len == SCARA_PROTO_LEN_EMCY)
+    {
         scara_proto_emcy_t m;
         (void)scara_proto_emcy_unpack(&m, f->data, f->len);
         if (m.code != SCARA_EMCY_NONE && m.code != SCARA_EMCY_ERROR_PASSIVE &&
             m.code != SCARA_EMCY_BAD_LENGTH && !(m.code == SCARA_EMCY_BUS_OFF && m.detail == 1u) &&
-            n->phase != SCARA_HOST_N_QUERY && n->phase != SCARA_HOST_N_CLEAR) {
+            n->phase != SCARA_HOST_N_QUERY && n->phase != SCARA_HOST_N_CLEAR)
+        {
             n->fault = m.code;
             fail(e, SCARA_HOST_E_FAULT, "drive sent an emergency", n->cfg.node);
         }
@@ -412,13 +488,14 @@ void scara_host_rx(scara_host_t *e, const scara_frame_t *f, uint64_t now_us)
 
 static bool retry_due(scara_host_t *e, scara_host_node_t *n, uint64_t t)
 {
-    if (t - n->last_ctrl_us < e->opt.ctrl_retry_us) {
+    if (t - n->last_ctrl_us < e->opt.ctrl_retry_us)
+    {
         return false;
     }
-    if (n->ctrl_tries >= e->opt.max_ctrl_tries) {
+    if (n->ctrl_tries >= e->opt.max_ctrl_tries)
+    {
         fail(e, n->phase == SCARA_HOST_N_QUERY ? SCARA_HOST_E_NO_NODE : SCARA_HOST_E_TIMEOUT,
-             n->phase == SCARA_HOST_N_QUERY ? "no answer to QUERY" : "no answer to a command",
-             n->cfg.node);
+             n->phase == SCARA_HOST_N_QUERY ? "no answer to QUERY" : "no answer to a command", n->cfg.node);
         return false;
     }
     n->ctrl_tries++;
@@ -429,27 +506,33 @@ static bool retry_due(scara_host_t *e, scara_host_node_t *n, uint64_t t)
 static void poll_upload(scara_host_t *e, uint64_t t)
 {
     bool all_loaded = true;
-    for (unsigned i = 0; i < e->n && e->phase == SCARA_HOST_PH_UPLOAD; i++) {
+    for (unsigned i = 0; i < e->n && e->phase == SCARA_HOST_PH_UPLOAD; i++)
+    {
         scara_host_node_t *n = &e->node[i];
         scara_proto_ctrl_t c;
         memset(&c, 0, sizeof c);
         c.sid = n->sid;
-        switch (n->phase) {
+        switch (n->phase)
+        {
         case SCARA_HOST_N_QUERY:
-            if (retry_due(e, n, t)) {
+            if (retry_due(e, n, t))
+            {
                 ctrl_simple(e, n, SCARA_OP_QUERY, SCARA_QUERY_INFO);
             }
             break;
         case SCARA_HOST_N_CLEAR:
-            if (retry_due(e, n, t)) {
+            if (retry_due(e, n, t))
+            {
                 ctrl_simple(e, n, SCARA_OP_CLEAR_FAULT, 0u);
                 n->phase = SCARA_HOST_N_QUERY; /* the INFO answer decides what comes next */
                 n->last_ctrl_us = t;
             }
             break;
         case SCARA_HOST_N_BEGIN:
-            if (retry_due(e, n, t)) {
-                if (n->ctrl_tries == 1u) {
+            if (retry_due(e, n, t))
+            {
+                if (n->ctrl_tries == 1u)
+                {
                     n->uploads++;
                 }
                 c.opcode = SCARA_OP_BEGIN;
@@ -461,8 +544,10 @@ static void poll_upload(scara_host_t *e, uint64_t t)
             }
             break;
         case SCARA_HOST_N_UPLOAD:
-            if (t - n->last_progress_us >= e->opt.ack_timeout_us) {
-                if (++n->ack_timeouts > e->opt.max_ack_timeouts) {
+            if (t - n->last_progress_us >= e->opt.ack_timeout_us)
+            {
+                if (++n->ack_timeouts > e->opt.max_ack_timeouts)
+                {
                     fail(e, SCARA_HOST_E_TIMEOUT, "upload acknowledgements stopped", n->cfg.node);
                     break;
                 }
@@ -472,7 +557,8 @@ static void poll_upload(scara_host_t *e, uint64_t t)
             }
             break;
         case SCARA_HOST_N_COMMIT:
-            if (retry_due(e, n, t)) {
+            if (retry_due(e, n, t))
+            {
                 c.opcode = SCARA_OP_COMMIT;
                 c.commit_crc = scara_crc32c(0u, n->cfg.blob, n->cfg.len);
                 send_ctrl(e, n->cfg.node, &c);
@@ -486,33 +572,41 @@ static void poll_upload(scara_host_t *e, uint64_t t)
         default:
             break;
         }
-        if (n->phase != SCARA_HOST_N_LOADED) {
+        if (n->phase != SCARA_HOST_N_LOADED)
+        {
             all_loaded = false;
         }
     }
-    if (e->phase != SCARA_HOST_PH_UPLOAD) {
+    if (e->phase != SCARA_HOST_PH_UPLOAD)
+    {
         return;
     }
     /* DATA: round robin over the nodes, one frame each per pass, while windows allow */
     bool sent = true;
-    while (sent && e->txq_count == 0u) {
+    while (sent && e->txq_count == 0u)
+    {
         sent = false;
-        for (unsigned i = 0; i < e->n; i++) {
+        for (unsigned i = 0; i < e->n; i++)
+        {
             scara_host_node_t *n = &e->node[i];
             if (n->phase != SCARA_HOST_N_UPLOAD || n->next_send >= n->n_segs ||
-                (uint32_t)(n->next_send - n->acked) >= n->credits) {
+                (uint32_t)(n->next_send - n->acked) >= n->credits)
+            {
                 continue;
             }
-            if (!send_data(e, n, n->next_send)) {
+            if (!send_data(e, n, n->next_send))
+            {
                 return; /* back-pressure: try again on the next poll */
             }
             n->next_send++;
             sent = true;
         }
     }
-    if (all_loaded) {
+    if (all_loaded)
+    {
         e->phase = SCARA_HOST_PH_ARM;
-        for (unsigned i = 0; i < e->n; i++) {
+        for (unsigned i = 0; i < e->n; i++)
+        {
             e->node[i].phase = SCARA_HOST_N_ARM;
             e->node[i].ctrl_tries = 0u;
             e->node[i].last_ctrl_us = t - e->opt.ctrl_retry_us;
@@ -527,10 +621,12 @@ static void poll_upload(scara_host_t *e, uint64_t t)
 static void send_start_copies(scara_host_t *e, uint64_t t)
 {
     while (e->start_sent < e->opt.start_copies &&
-           t - e->start_us >= (uint64_t)e->start_sent * e->opt.start_copy_gap_us) {
+           t - e->start_us >= (uint64_t)e->start_sent * e->opt.start_copy_gap_us)
+    {
         const uint64_t late = e->start_sent == 0u ? 0u : t - e->start_us;
         e->start_sent++;
-        if (late != 0u && late + e->opt.period_us >= e->opt.start_delay_us) {
+        if (late != 0u && late + e->opt.period_us >= e->opt.start_delay_us)
+        {
             e->start_sent = e->opt.start_copies; /* too close to sample 0 for another copy */
             return;
         }
@@ -546,14 +642,18 @@ static void send_start_copies(scara_host_t *e, uint64_t t)
 static void poll_arm(scara_host_t *e, uint64_t t)
 {
     bool all = true;
-    for (unsigned i = 0; i < e->n && e->phase == SCARA_HOST_PH_ARM; i++) {
+    for (unsigned i = 0; i < e->n && e->phase == SCARA_HOST_PH_ARM; i++)
+    {
         scara_host_node_t *n = &e->node[i];
-        if (n->phase == SCARA_HOST_N_ARM) {
+        if (n->phase == SCARA_HOST_N_ARM)
+        {
             all = false;
-            if (retry_due(e, n, t)) {
+            if (retry_due(e, n, t))
+            {
                 scara_proto_ctrl_t c;
                 memset(&c, 0, sizeof c);
-                if (e->opt.log_decimation != 0u) {
+                if (e->opt.log_decimation != 0u)
+                {
                     /* before every ARM attempt, so that the run it arms is logged */
                     c.opcode = SCARA_OP_LOG;
                     c.sid = n->sid;
@@ -569,16 +669,19 @@ static void poll_arm(scara_host_t *e, uint64_t t)
             }
         }
     }
-    for (unsigned i = 0; i < e->n && all; i++) {
+    for (unsigned i = 0; i < e->n && all; i++)
+    {
         /* START only after two ARMED heartbeats from every node: a duplicate node id shows up
          * as an interleaved counter before anything moves */
         all = e->node[i].armed_hbs >= 2u;
     }
-    if (all && e->phase == SCARA_HOST_PH_ARM) {
+    if (all && e->phase == SCARA_HOST_PH_ARM)
+    {
         e->start_us = t;
         e->start_sent = 0u;
         e->phase = SCARA_HOST_PH_RUN;
-        for (unsigned i = 0; i < e->n; i++) {
+        for (unsigned i = 0; i < e->n; i++)
+        {
             e->node[i].phase = SCARA_HOST_N_RUN;
             e->node[i].ctrl_tries = 0u;
             e->node[i].last_ctrl_us = t;
@@ -591,7 +694,8 @@ static void poll_arm(scara_host_t *e, uint64_t t)
  * rate, so a lost DONE report must not look like a dead drive. */
 static uint64_t drive_hb_limit(const scara_host_t *e, const scara_host_node_t *n)
 {
-    if (n->hb_state == SCARA_ST_ARMED || n->hb_state == SCARA_ST_RUNNING) {
+    if (n->hb_state == SCARA_ST_ARMED || n->hb_state == SCARA_ST_RUNNING)
+    {
         return e->opt.drive_hb_timeout_us;
     }
     return (uint64_t)e->opt.drive_hb_timeout_us + 3u * SCARA_PROTO_HB_IDLE_PERIOD_US;
@@ -601,55 +705,69 @@ static void poll_run(scara_host_t *e, uint64_t t)
 {
     bool all_done = true;
     send_start_copies(e, t);
-    const uint64_t span = (uint64_t)e->opt.start_delay_us +
-                          (uint64_t)e->opt.period_us * e->node[0].cfg.n_samples;
-    for (unsigned i = 0; i < e->n && e->phase == SCARA_HOST_PH_RUN; i++) {
+    const uint64_t span =
+        (uint64_t)e->opt.start_delay_us + (uint64_t)e->opt.period_us * e->node[0].cfg.n_samples;
+    for (unsigned i = 0; i < e->n && e->phase == SCARA_HOST_PH_RUN; i++)
+    {
         scara_host_node_t *n = &e->node[i];
-        if (n->phase == SCARA_HOST_N_DONE) {
+        if (n->phase == SCARA_HOST_N_DONE)
+        {
             continue;
         }
         all_done = false;
-        if (!n->running_seen &&
-            t - e->start_us > (uint64_t)e->opt.run_confirm_us + e->opt.start_delay_us) {
+        if (!n->running_seen && t - e->start_us > (uint64_t)e->opt.run_confirm_us + e->opt.start_delay_us)
+        {
             fail(e, SCARA_HOST_E_TIMEOUT, "drive did not confirm START", n->cfg.node);
-        } else if (t - n->last_hb_us > drive_hb_limit(e, n)) {
+        }
+        else if (t - n->last_hb_us > drive_hb_limit(e, n))
+        {
             fail(e, SCARA_HOST_E_TIMEOUT, "drive heartbeat lost during the run", n->cfg.node);
-        } else if ((n->hb_state == SCARA_ST_DONE || t - e->start_us > span + 200000u) &&
-                   retry_due(e, n, t)) {
+        }
+        else if ((n->hb_state == SCARA_ST_DONE || t - e->start_us > span + 200000u) && retry_due(e, n, t))
+        {
             ctrl_simple(e, n, SCARA_OP_QUERY, SCARA_QUERY_RESULT); /* DONE lost: ask again */
         }
     }
-    if (e->phase != SCARA_HOST_PH_RUN) {
+    if (e->phase != SCARA_HOST_PH_RUN)
+    {
         return;
     }
     /* index skew: extrapolate each drive's last RUN index to now */
     uint64_t lo = UINT64_MAX, hi = 0u;
     unsigned m = 0u;
-    for (unsigned i = 0; i < e->n; i++) {
+    for (unsigned i = 0; i < e->n; i++)
+    {
         scara_host_node_t *n = &e->node[i];
         if (n->phase == SCARA_HOST_N_RUN && n->running_seen && n->run_index > 0u &&
-            n->run_index < n->cfg.n_samples) {
+            n->run_index < n->cfg.n_samples)
+        {
             const uint64_t k = n->run_index + (t - n->run_rx_us) / e->opt.period_us;
             lo = k < lo ? k : lo;
             hi = k > hi ? k : hi;
             m++;
         }
     }
-    if (m >= 2u) {
+    if (m >= 2u)
+    {
         const uint32_t skew = (uint32_t)(hi - lo);
-        if (skew > e->max_skew_seen) {
+        if (skew > e->max_skew_seen)
+        {
             e->max_skew_seen = skew;
         }
-        if (skew > e->opt.max_skew) {
+        if (skew > e->opt.max_skew)
+        {
             fail(e, SCARA_HOST_E_FAULT, "drives drifted apart", 0);
             return;
         }
     }
-    if (all_done) {
+    if (all_done)
+    {
         e->phase = SCARA_HOST_PH_END;
         e->result = SCARA_HOST_OK;
-        for (unsigned i = 0; i < e->n; i++) {
-            if (e->node[i].played_crc != e->node[i].cfg.table_crc) {
+        for (unsigned i = 0; i < e->n; i++)
+        {
+            if (e->node[i].played_crc != e->node[i].cfg.table_crc)
+            {
                 e->result = SCARA_HOST_E_CRC;
                 e->why = "played CRC differs from the table's";
                 e->why_node = e->node[i].cfg.node;
@@ -666,13 +784,15 @@ static void poll_run(scara_host_t *e, uint64_t t)
 
 static void poll_host_hb(scara_host_t *e, uint64_t t)
 {
-    if (e->phase == SCARA_HOST_PH_END) {
+    if (e->phase == SCARA_HOST_PH_END)
+    {
         return;
     }
     const uint64_t period = e->phase == SCARA_HOST_PH_UPLOAD
                                 ? (uint64_t)UPLOAD_HB_FACTOR * e->opt.hb_period_us
                                 : e->opt.hb_period_us;
-    if (t - e->last_hb_us >= period || e->phase != e->hb_phase) {
+    if (t - e->last_hb_us >= period || e->phase != e->hb_phase)
+    {
         e->hb_phase = e->phase;
         send_host_hb(e, t);
     }
@@ -681,7 +801,8 @@ static void poll_host_hb(scara_host_t *e, uint64_t t)
 scara_host_result_t scara_host_poll(scara_host_t *e, uint64_t now_us)
 {
     poll_host_hb(e, now_us);
-    switch (e->phase) {
+    switch (e->phase)
+    {
     case SCARA_HOST_PH_UPLOAD:
         poll_upload(e, now_us);
         break;
@@ -708,7 +829,8 @@ void scara_host_bus_fault(scara_host_t *e, const char *why, uint64_t now_us)
 void scara_host_abort(scara_host_t *e, const char *why, uint64_t now_us)
 {
     (void)now_us;
-    if (e->phase == SCARA_HOST_PH_UPLOAD) {
+    if (e->phase == SCARA_HOST_PH_UPLOAD)
+    {
         send_abort(e); /* fail() only aborts once something may be armed */
     }
     fail(e, SCARA_HOST_E_FAULT, why, 0);
@@ -736,9 +858,8 @@ void scara_host_default_opts(scara_host_opts_t *o)
     o->sid_seed = 1u;
 }
 
-void scara_host_init(scara_host_t *e, const scara_host_opts_t *opt,
-                     const scara_host_node_cfg_t *nodes, unsigned n,
-                     bool (*send)(void *user, const scara_frame_t *frame), void *user,
+void scara_host_init(scara_host_t *e, const scara_host_opts_t *opt, const scara_host_node_cfg_t *nodes,
+                     unsigned n, bool (*send)(void *user, const scara_frame_t *frame), void *user,
                      uint64_t now_us)
 {
     memset(e, 0, sizeof *e);
@@ -751,7 +872,8 @@ void scara_host_init(scara_host_t *e, const scara_host_opts_t *opt,
     e->hb_phase = SCARA_HOST_PH_END; /* the first poll sends a heartbeat */
     e->result = SCARA_HOST_PENDING;
     e->token = opt->run_token != 0u ? opt->run_token : (uint16_t)(0x5A00u | opt->sid_seed);
-    for (unsigned i = 0; i < e->n; i++) {
+    for (unsigned i = 0; i < e->n; i++)
+    {
         scara_host_node_t *nd = &e->node[i];
         nd->cfg = nodes[i];
         nd->phase = SCARA_HOST_N_QUERY;
@@ -765,14 +887,14 @@ void scara_host_init(scara_host_t *e, const scara_host_opts_t *opt,
 
 /* The one place where a table is cut into a drive's upload blob (scara-stream and the fault
  * matrix both use it). */
-uint32_t scara_host_make_blob(const uint8_t *table, uint32_t table_len, unsigned joint,
-                              uint8_t *out, uint32_t cap, uint32_t *table_crc,
-                              uint32_t *n_samples, uint32_t *period_us)
+uint32_t scara_host_make_blob(const uint8_t *table, uint32_t table_len, unsigned joint, uint8_t *out,
+                              uint32_t cap, uint32_t *table_crc, uint32_t *n_samples, uint32_t *period_us)
 {
     /* the blob is lib/vtab's definition (scara_vtab_blob), shared with the drive */
     scara_vtab_header_t h;
     size_t len = 0;
-    if (scara_vtab_blob(table, table_len, joint, out, cap, &len, &h) != SCARA_OK) {
+    if (scara_vtab_blob(table, table_len, joint, out, cap, &len, &h) != SCARA_OK)
+    {
         return 0u;
     }
     *table_crc = h.joint_crc[joint];
@@ -783,15 +905,25 @@ uint32_t scara_host_make_blob(const uint8_t *table, uint32_t table_len, unsigned
 
 const char *scara_host_result_str(scara_host_result_t r)
 {
-    switch (r) {
-    case SCARA_HOST_OK: return "ok";
-    case SCARA_HOST_PENDING: return "pending";
-    case SCARA_HOST_E_NO_NODE: return "no node / protocol mismatch";
-    case SCARA_HOST_E_UPLOAD: return "upload rejected";
-    case SCARA_HOST_E_TIMEOUT: return "timeout";
-    case SCARA_HOST_E_BUS: return "bus error";
-    case SCARA_HOST_E_FAULT: return "drive fault";
-    case SCARA_HOST_E_CRC: return "CRC mismatch";
-    default: return "unknown";
+    switch (r)
+    {
+    case SCARA_HOST_OK:
+        return "ok";
+    case SCARA_HOST_PENDING:
+        return "pending";
+    case SCARA_HOST_E_NO_NODE:
+        return "no node / protocol mismatch";
+    case SCARA_HOST_E_UPLOAD:
+        return "upload rejected";
+    case SCARA_HOST_E_TIMEOUT:
+        return "timeout";
+    case SCARA_HOST_E_BUS:
+        return "bus error";
+    case SCARA_HOST_E_FAULT:
+        return "drive fault";
+    case SCARA_HOST_E_CRC:
+        return "CRC mismatch";
+    default:
+        return "unknown";
     }
 }

@@ -25,20 +25,20 @@
 #include "scara_frame.h"
 
 #define SCARA_HOST_MAX_NODES 4u
-#define SCARA_HOST_TXQ 64u
+#define SCARA_HOST_TXQ       64u
 
 /* Results (scara-stream maps them onto the exit codes of tools/cli/cli_exit.h). */
 typedef enum
 {
     SCARA_HOST_OK = 0,
-    SCARA_HOST_PENDING = 1,    /* still running */
-    SCARA_HOST_E_NO_NODE = 3,  /* a node never answered QUERY, or speaks another protocol version */
-    SCARA_HOST_E_UPLOAD = 4,   /* the drive rejected the table (header, joint, limit, size), or
+    SCARA_HOST_PENDING = 1,   /* still running */
+    SCARA_HOST_E_NO_NODE = 3, /* a node never answered QUERY, or speaks another protocol version */
+    SCARA_HOST_E_UPLOAD = 4,  /* the drive rejected the table (header, joint, limit, size), or
                                   the upload retries ran out */
-    SCARA_HOST_E_TIMEOUT = 5,  /* a step timed out (ACKs, ARM, START, DONE, drive heartbeats) */
-    SCARA_HOST_E_BUS = 6,      /* bus-off or persistent transmit failure */
-    SCARA_HOST_E_FAULT = 7,    /* a drive reported a fault or rejected a run step */
-    SCARA_HOST_E_CRC = 8       /* DONE's played CRC (or LOADED's CRC) differs from the table's */
+    SCARA_HOST_E_TIMEOUT = 5, /* a step timed out (ACKs, ARM, START, DONE, drive heartbeats) */
+    SCARA_HOST_E_BUS = 6,     /* bus-off or persistent transmit failure */
+    SCARA_HOST_E_FAULT = 7,   /* a drive reported a fault or rejected a run step */
+    SCARA_HOST_E_CRC = 8      /* DONE's played CRC (or LOADED's CRC) differs from the table's */
 } scara_host_result_t;
 
 typedef struct
@@ -47,7 +47,7 @@ typedef struct
     uint8_t joint;
     const uint8_t *blob; /* 64-byte table header + this joint's samples; caller-owned */
     uint32_t len;
-    uint32_t table_crc;  /* header joint_crc[joint] == CRC-32C of the sample bytes */
+    uint32_t table_crc; /* header joint_crc[joint] == CRC-32C of the sample bytes */
     uint32_t n_samples;
 } scara_host_node_cfg_t;
 
@@ -109,23 +109,23 @@ typedef struct
     uint8_t hb_state;
     uint8_t hb_seq;
     uint32_t hb_seq_errors;
-    uint32_t armed_hbs;     /* heartbeats seen in ARMED since ARM was acknowledged */
+    uint32_t armed_hbs; /* heartbeats seen in ARMED since ARM was acknowledged */
     uint16_t fault;
     uint64_t last_hb_us;
     uint32_t run_index;
     uint64_t run_rx_us;
-    bool running_seen;      /* RUN(RUNNING) or a RUNNING/DONE heartbeat since START */
+    bool running_seen; /* RUN(RUNNING) or a RUNNING/DONE heartbeat since START */
     uint32_t loaded_crc;
     uint32_t played_crc;
     /* statistics */
-    uint32_t data_frames;   /* DATA frames sent, resends included */
-    uint32_t resent;        /* DATA frames sent more than once */
+    uint32_t data_frames; /* DATA frames sent, resends included */
+    uint32_t resent;      /* DATA frames sent more than once */
     uint32_t nacks;
     uint32_t ack_reqs;
     uint32_t acks;
     uint32_t errs;
     uint64_t upload_t0_us, upload_t1_us;
-    uint16_t high_water;    /* highest segment sent so far in this session */
+    uint16_t high_water; /* highest segment sent so far in this session */
 } scara_host_node_t;
 
 /* Run phases; also the HostState of HOST_HB (scara_host.c checks they match the DBC). */
@@ -146,17 +146,17 @@ typedef struct
     scara_host_node_t node[SCARA_HOST_MAX_NODES];
     scara_host_phase_t phase;
     scara_host_result_t result;
-    const char *why;        /* static text for a failure (NULL while OK) */
-    int why_node;           /* node id the failure concerns, 0 if none */
+    const char *why; /* static text for a failure (NULL while OK) */
+    int why_node;    /* node id the failure concerns, 0 if none */
     uint8_t host_seq;
     scara_host_phase_t hb_phase; /* phase of the last host heartbeat */
     uint64_t t0_us;
     uint64_t last_hb_us;
-    uint64_t start_us;      /* first START copy queued */
-    uint32_t start_sent;    /* START copies queued */
-    uint16_t token;         /* the run token (HOST_HB, ARM, START) */
+    uint64_t start_us;   /* first START copy queued */
+    uint32_t start_sent; /* START copies queued */
+    uint16_t token;      /* the run token (HOST_HB, ARM, START) */
     uint32_t max_skew_seen;
-    uint32_t tx_busy;       /* send callback refusals (ENOBUFS and the like) */
+    uint32_t tx_busy; /* send callback refusals (ENOBUFS and the like) */
     uint32_t frames_sent;
     scara_frame_t txq[SCARA_HOST_TXQ];
     unsigned txq_head, txq_count;
@@ -165,9 +165,8 @@ typedef struct
 void scara_host_default_opts(scara_host_opts_t *o);
 
 /* Start a run over n nodes (1..SCARA_HOST_MAX_NODES); the blobs must outlive the engine. */
-void scara_host_init(scara_host_t *e, const scara_host_opts_t *opt,
-                     const scara_host_node_cfg_t *nodes, unsigned n,
-                     bool (*send)(void *user, const scara_frame_t *frame), void *user,
+void scara_host_init(scara_host_t *e, const scara_host_opts_t *opt, const scara_host_node_cfg_t *nodes,
+                     unsigned n, bool (*send)(void *user, const scara_frame_t *frame), void *user,
                      uint64_t now_us);
 
 /* One received frame (any identifier). */
@@ -187,9 +186,8 @@ void scara_host_abort(scara_host_t *e, const char *why, uint64_t now_us);
 
 /* Build a node's upload blob (scara_vtab_blob: the table file's header, 64 or 192 bytes, then
  * joint j's records). Returns the length, 0 on a bad table, joint or a cap too small. */
-uint32_t scara_host_make_blob(const uint8_t *table, uint32_t table_len, unsigned joint,
-                              uint8_t *out, uint32_t cap, uint32_t *table_crc,
-                              uint32_t *n_samples, uint32_t *period_us);
+uint32_t scara_host_make_blob(const uint8_t *table, uint32_t table_len, unsigned joint, uint8_t *out,
+                              uint32_t cap, uint32_t *table_crc, uint32_t *n_samples, uint32_t *period_us);
 
 const char *scara_host_result_str(scara_host_result_t r);
 

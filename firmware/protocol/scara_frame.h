@@ -15,11 +15,11 @@
 
 typedef struct
 {
-    uint32_t id;     /* 11-bit (or 29-bit with SCARA_FRAME_EFF) identifier */
-    uint8_t len;     /* payload bytes, 0..8 */
-    uint8_t flags;   /* SCARA_FRAME_* */
+    uint32_t id;   /* 11-bit (or 29-bit with SCARA_FRAME_EFF) identifier */
+    uint8_t len;   /* payload bytes, 0..8 */
+    uint8_t flags; /* SCARA_FRAME_* */
     uint8_t data[8];
-    uint32_t ts_us;  /* receive time on the receiver's clock; 0 = unknown (the core uses now) */
+    uint32_t ts_us; /* receive time on the receiver's clock; 0 = unknown (the core uses now) */
 } scara_frame_t;
 
 #endif /* SCARA_FRAME_H */

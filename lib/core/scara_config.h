@@ -42,26 +42,26 @@
 
 #ifdef SCARA_USE_FLOAT
 typedef float scara_real_t;
-#define SCARA_R(x) (x##f)
-#define SCARA_SIN sinf
-#define SCARA_COS cosf
-#define SCARA_SQRT sqrtf
+#define SCARA_R(x)  (x##f)
+#define SCARA_SIN   sinf
+#define SCARA_COS   cosf
+#define SCARA_SQRT  sqrtf
 #define SCARA_ATAN2 atan2f
-#define SCARA_TANH tanhf
-#define SCARA_FABS fabsf
+#define SCARA_TANH  tanhf
+#define SCARA_FABS  fabsf
 #define SCARA_FLOOR floorf
-#define SCARA_EPS SCARA_R(1.1920929e-7)
+#define SCARA_EPS   SCARA_R(1.1920929e-7)
 #else
 typedef double scara_real_t;
-#define SCARA_R(x) (x)
-#define SCARA_SIN sin
-#define SCARA_COS cos
-#define SCARA_SQRT sqrt
+#define SCARA_R(x)  (x)
+#define SCARA_SIN   sin
+#define SCARA_COS   cos
+#define SCARA_SQRT  sqrt
 #define SCARA_ATAN2 atan2
-#define SCARA_TANH tanh
-#define SCARA_FABS fabs
+#define SCARA_TANH  tanh
+#define SCARA_FABS  fabs
 #define SCARA_FLOOR floor
-#define SCARA_EPS SCARA_R(2.220446049250313e-16)
+#define SCARA_EPS   SCARA_R(2.220446049250313e-16)
 #endif
 
 #define SCARA_PI SCARA_R(3.14159265358979323846)

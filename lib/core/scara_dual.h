@@ -22,10 +22,10 @@ typedef struct
     scara_real_t d[SCARA_N_DUAL];
 } scara_dual_t;
 /* r.d[k] = expr for every tangent k */
-#define DUAL_EACH(r, expr)                                                                         \
-    for (int k = 0; k < SCARA_N_DUAL; ++k)                                                         \
-    {                                                                                              \
-        (r).d[k] = (expr);                                                                         \
+#define DUAL_EACH(r, expr)                                                                                   \
+    for (int k = 0; k < SCARA_N_DUAL; ++k)                                                                   \
+    {                                                                                                        \
+        (r).d[k] = (expr);                                                                                   \
     }
 #else
 typedef struct

@@ -42,8 +42,7 @@ void scara_dyn_mass(const scara_robot_t *robot, const scara_real_t q[],
     from_dmat(m, mass);
 }
 
-void scara_dyn_mass_dot(const scara_robot_t *robot, const scara_real_t q[],
-                        const scara_real_t qd[],
+void scara_dyn_mass_dot(const scara_robot_t *robot, const scara_real_t q[], const scara_real_t qd[],
                         scara_real_t mass_dot[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS])
 {
     scara_dual_t dq[SCARA_MAX_JOINTS] = {{0}}, dqd[SCARA_MAX_JOINTS] = {{0}};
@@ -54,8 +53,7 @@ void scara_dyn_mass_dot(const scara_robot_t *robot, const scara_real_t q[],
     from_dmat(m, mass_dot);
 }
 
-void scara_dyn_coriolis(const scara_robot_t *robot, const scara_real_t q[],
-                        const scara_real_t qd[],
+void scara_dyn_coriolis(const scara_robot_t *robot, const scara_real_t q[], const scara_real_t qd[],
                         scara_real_t coriolis[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS])
 {
     scara_dual_t dq[SCARA_MAX_JOINTS] = {{0}}, dqd[SCARA_MAX_JOINTS] = {{0}};
@@ -84,8 +82,8 @@ void scara_dyn_gravity(const scara_robot_t *robot, const scara_real_t q[], scara
     from_dual(robot->n_joints, out, grav);
 }
 
-void scara_dyn_friction(const scara_robot_t *robot, const scara_real_t qd[],
-                        const scara_real_t qdd[], scara_real_t tau_f[], scara_real_t tau_f_dot[])
+void scara_dyn_friction(const scara_robot_t *robot, const scara_real_t qd[], const scara_real_t qdd[],
+                        scara_real_t tau_f[], scara_real_t tau_f_dot[])
 {
     scara_dual_t dqd[SCARA_MAX_JOINTS] = {{0}}, dqdd[SCARA_MAX_JOINTS] = {{0}};
     scara_dual_t tf[SCARA_MAX_JOINTS] = {{0}}, tfd[SCARA_MAX_JOINTS] = {{0}};

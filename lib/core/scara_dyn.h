@@ -14,12 +14,10 @@
 
 void scara_dyn_mass(const scara_robot_t *robot, const scara_real_t q[],
                     scara_real_t mass[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS]);
-void scara_dyn_mass_dot(const scara_robot_t *robot, const scara_real_t q[],
-                        const scara_real_t qd[],
+void scara_dyn_mass_dot(const scara_robot_t *robot, const scara_real_t q[], const scara_real_t qd[],
                         scara_real_t mass_dot[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS]);
 /* The Christoffel C(q, qd) with c = C qd and Mdot - 2C skew-symmetric. */
-void scara_dyn_coriolis(const scara_robot_t *robot, const scara_real_t q[],
-                        const scara_real_t qd[],
+void scara_dyn_coriolis(const scara_robot_t *robot, const scara_real_t q[], const scara_real_t qd[],
                         scara_real_t coriolis[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS]);
 /* c(q, qd) = C(q, qd) qd. */
 void scara_dyn_bias(const scara_robot_t *robot, const scara_real_t q[], const scara_real_t qd[],
@@ -27,8 +25,8 @@ void scara_dyn_bias(const scara_robot_t *robot, const scara_real_t q[], const sc
 void scara_dyn_gravity(const scara_robot_t *robot, const scara_real_t q[], scara_real_t grav[]);
 
 /* Joint friction tau_f and its rate (model.md sec. 3). */
-void scara_dyn_friction(const scara_robot_t *robot, const scara_real_t qd[],
-                        const scara_real_t qdd[], scara_real_t tau_f[], scara_real_t tau_f_dot[]);
+void scara_dyn_friction(const scara_robot_t *robot, const scara_real_t qd[], const scara_real_t qdd[],
+                        scara_real_t tau_f[], scara_real_t tau_f_dot[]);
 
 /* Tip contact: planar force of the plane on the robot F = [Fx, Fy] and its rate, and the
  * joint torques tau_ext = J^T F and their rate. All zero without contact. */

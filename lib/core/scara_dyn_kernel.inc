@@ -8,7 +8,6 @@
 
 typedef scara_dual_t scara_dmat_t[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS];
 
-
 /* k = l1MX2 cos q2 - l1MY2 sin q2 and h = l1MX2 sin q2 + l1MY2 cos q2 = -dk/dq2. */
 static inline void k_and_h(const scara_robot_t *robot, scara_dual_t q2, scara_dual_t *k, scara_dual_t *h)
 {
@@ -52,8 +51,8 @@ static void mass_dot_kh(scara_dual_t h, const scara_dual_t qd[], scara_dmat_t ma
     mass_dot[1][0] = kdot;
 }
 
-static inline void k_coriolis(const scara_robot_t *robot, const scara_dual_t q[],
-                          const scara_dual_t qd[], scara_dmat_t coriolis)
+static inline void k_coriolis(const scara_robot_t *robot, const scara_dual_t q[], const scara_dual_t qd[],
+                              scara_dmat_t coriolis)
 {
     scara_dual_t k, h;
     k_and_h(robot, q[1], &k, &h);
@@ -81,9 +80,9 @@ static void bias_dot_kh(const scara_robot_t *robot, scara_dual_t k, scara_dual_t
     scara_dual_t hdot = dual_mul(k, qd[1]); /* dh/dt = k qd2 */
     scara_dual_t w = dual_mul(qd[1], dual_axpy(qd[1], SCARA_R(2.0), qd[0]));
     /* dw/dt = 2 (qdd1 qd2 + qd1 qdd2 + qd2 qdd2) */
-    scara_dual_t wdot = dual_scale(SCARA_R(2.0),
-                                   dual_add(dual_add(dual_mul(qdd[0], qd[1]), dual_mul(qd[0], qdd[1])),
-                                            dual_mul(qd[1], qdd[1])));
+    scara_dual_t wdot =
+        dual_scale(SCARA_R(2.0), dual_add(dual_add(dual_mul(qdd[0], qd[1]), dual_mul(qd[0], qdd[1])),
+                                          dual_mul(qd[1], qdd[1])));
     bias_dot[0] = dual_scale(SCARA_R(-1.0), dual_add(dual_mul(hdot, w), dual_mul(h, wdot)));
     bias_dot[1] = dual_add(dual_mul(hdot, dual_mul(qd[0], qd[0])),
                            dual_scale(SCARA_R(2.0), dual_mul(h, dual_mul(qd[0], qdd[0]))));
@@ -100,8 +99,8 @@ static inline void k_mass(const scara_robot_t *robot, const scara_dual_t q[], sc
     mass_kh(robot, k, mass);
 }
 
-static inline void k_mass_dot(const scara_robot_t *robot, const scara_dual_t q[],
-                          const scara_dual_t qd[], scara_dmat_t mass_dot)
+static inline void k_mass_dot(const scara_robot_t *robot, const scara_dual_t q[], const scara_dual_t qd[],
+                              scara_dmat_t mass_dot)
 {
     scara_dual_t k, h;
     k_and_h(robot, q[1], &k, &h);
@@ -109,15 +108,15 @@ static inline void k_mass_dot(const scara_robot_t *robot, const scara_dual_t q[]
 }
 
 static inline void k_bias(const scara_robot_t *robot, const scara_dual_t q[], const scara_dual_t qd[],
-                      scara_dual_t bias[])
+                          scara_dual_t bias[])
 {
     scara_dual_t k, h;
     k_and_h(robot, q[1], &k, &h);
     bias_kh(robot, h, qd, bias);
 }
 
-static inline void k_bias_dot(const scara_robot_t *robot, const scara_dual_t q[],
-                          const scara_dual_t qd[], const scara_dual_t qdd[], scara_dual_t bias_dot[])
+static inline void k_bias_dot(const scara_robot_t *robot, const scara_dual_t q[], const scara_dual_t qd[],
+                              const scara_dual_t qdd[], scara_dual_t bias_dot[])
 {
     scara_dual_t k, h;
     k_and_h(robot, q[1], &k, &h);
@@ -133,8 +132,8 @@ static inline void k_gravity(const scara_robot_t *robot, scara_dual_t grav[])
     }
 }
 
-static inline void k_friction(const scara_robot_t *robot, const scara_dual_t qd[],
-                          const scara_dual_t qdd[], scara_dual_t tau_f[], scara_dual_t tau_f_dot[])
+static inline void k_friction(const scara_robot_t *robot, const scara_dual_t qd[], const scara_dual_t qdd[],
+                              scara_dual_t tau_f[], scara_dual_t tau_f_dot[])
 {
     scara_real_t inv_eps = SCARA_R(1.0) / robot->eps_v;
     for (unsigned j = 0; j < robot->n_joints; ++j)
@@ -148,10 +147,9 @@ static inline void k_friction(const scara_robot_t *robot, const scara_dual_t qd[
     }
 }
 
-static inline void k_contact(const scara_robot_t *robot, const scara_dual_t q[],
-                         const scara_dual_t qd[], const scara_dual_t qdd[], scara_dual_t force[2],
-                         scara_dual_t force_dot[2], scara_dual_t tau_ext[],
-                         scara_dual_t tau_ext_dot[])
+static inline void k_contact(const scara_robot_t *robot, const scara_dual_t q[], const scara_dual_t qd[],
+                             const scara_dual_t qdd[], scara_dual_t force[2], scara_dual_t force_dot[2],
+                             scara_dual_t tau_ext[], scara_dual_t tau_ext_dot[])
 {
     for (unsigned j = 0; j < robot->n_joints; ++j)
     {
@@ -209,15 +207,15 @@ static inline void k_contact(const scara_robot_t *robot, const scara_dual_t q[],
     for (int j = 0; j < 2; ++j)
     {
         tau_ext[j] = dual_add(dual_mul(jac[0][j], force[0]), dual_mul(jac[1][j], force[1]));
-        tau_ext_dot[j] = dual_add(dual_add(dual_mul(jdot[0][j], force[0]), dual_mul(jdot[1][j], force[1])),
-                                  dual_add(dual_mul(jac[0][j], force_dot[0]),
-                                           dual_mul(jac[1][j], force_dot[1])));
+        tau_ext_dot[j] =
+            dual_add(dual_add(dual_mul(jdot[0][j], force[0]), dual_mul(jdot[1][j], force[1])),
+                     dual_add(dual_mul(jac[0][j], force_dot[0]), dual_mul(jac[1][j], force_dot[1])));
     }
 }
 
-static inline void k_inverse(const scara_robot_t *robot, const scara_dual_t q[],
-                         const scara_dual_t qd[], const scara_dual_t qdd[],
-                         const scara_dual_t qddd[], scara_dual_t tau[], scara_dual_t tau_dot[])
+static inline void k_inverse(const scara_robot_t *robot, const scara_dual_t q[], const scara_dual_t qd[],
+                             const scara_dual_t qdd[], const scara_dual_t qddd[], scara_dual_t tau[],
+                             scara_dual_t tau_dot[])
 {
     const unsigned n = robot->n_joints;
     scara_dmat_t mass, mass_dot;
@@ -246,4 +244,3 @@ static inline void k_inverse(const scara_robot_t *robot, const scara_dual_t q[],
         tau_dot[i] = td;
     }
 }
-

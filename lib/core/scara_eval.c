@@ -44,9 +44,9 @@ static void eval_values(const scara_robot_t *robot, const scara_motor_t motors[]
     }
 }
 
-void scara_eval_from_geom(const scara_robot_t *robot, const scara_motor_t motors[],
-                          const scara_jgeom_t *geom, const scara_real_t x[SCARA_N_PARTIALS],
-                          scara_sample_t *out, scara_sample_grad_t *grad)
+void scara_eval_from_geom(const scara_robot_t *robot, const scara_motor_t motors[], const scara_jgeom_t *geom,
+                          const scara_real_t x[SCARA_N_PARTIALS], scara_sample_t *out,
+                          scara_sample_grad_t *grad)
 {
     if (grad == NULL)
     {
@@ -64,12 +64,12 @@ void scara_eval_from_geom(const scara_robot_t *robot, const scara_motor_t motors
         const scara_real_t q3 = geom->q[3][j], q4 = geom->q[4][j];
         q[j] = (scara_dual_t){geom->q[0][j], {q1, 0, 0, 0}};
         qd[j] = (scara_dual_t){q1 * gd, {q2 * gd, q1, 0, 0}};
-        qdd[j] = (scara_dual_t){q1 * gdd + q2 * gd * gd,
-                                {q2 * gdd + q3 * gd * gd, SCARA_R(2.0) * q2 * gd, q1, 0}};
-        qddd[j] = (scara_dual_t){
-            q1 * gddd + SCARA_R(3.0) * q2 * gd * gdd + q3 * gd * gd * gd,
-            {q2 * gddd + SCARA_R(3.0) * q3 * gd * gdd + q4 * gd * gd * gd,
-             SCARA_R(3.0) * q2 * gdd + SCARA_R(3.0) * q3 * gd * gd, SCARA_R(3.0) * q2 * gd, q1}};
+        qdd[j] =
+            (scara_dual_t){q1 * gdd + q2 * gd * gd, {q2 * gdd + q3 * gd * gd, SCARA_R(2.0) * q2 * gd, q1, 0}};
+        qddd[j] = (scara_dual_t){q1 * gddd + SCARA_R(3.0) * q2 * gd * gdd + q3 * gd * gd * gd,
+                                 {q2 * gddd + SCARA_R(3.0) * q3 * gd * gdd + q4 * gd * gd * gd,
+                                  SCARA_R(3.0) * q2 * gdd + SCARA_R(3.0) * q3 * gd * gd,
+                                  SCARA_R(3.0) * q2 * gd, q1}};
     }
     scara_dyn_inverse_d(robot, q, qd, qdd, qddd, tau, tau_dot);
     for (unsigned a = 0; a < 3; ++a)

@@ -26,8 +26,7 @@ void scara_kin_jacobian(const scara_robot_t *robot, const scara_real_t q[],
     }
 }
 
-void scara_kin_jacobian_dot(const scara_robot_t *robot, const scara_real_t q[],
-                            const scara_real_t qd[],
+void scara_kin_jacobian_dot(const scara_robot_t *robot, const scara_real_t q[], const scara_real_t qd[],
                             scara_real_t jac_dot[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS])
 {
     scara_real_t s1 = SCARA_SIN(q[0]), c1 = SCARA_COS(q[0]);
@@ -74,8 +73,7 @@ static scara_status_t ik_trig(const scara_robot_t *robot, const scara_real_t r[3
     return SCARA_FABS(s2) < SCARA_KIN_SINGULAR_TOL ? SCARA_E_SINGULAR : SCARA_OK;
 }
 
-scara_status_t scara_kin_ik(const scara_robot_t *robot, const scara_real_t r[3], int elbow,
-                            scara_real_t q[])
+scara_status_t scara_kin_ik(const scara_robot_t *robot, const scara_real_t r[3], int elbow, scara_real_t q[])
 {
     if (robot == NULL || r == NULL || q == NULL || (elbow != 1 && elbow != -1))
     {
@@ -92,8 +90,7 @@ scara_status_t scara_kin_ik(const scara_robot_t *robot, const scara_real_t r[3],
 /* k-th gamma-derivative (k = 1..4) of e^{i theta(gamma)} divided by e^{i theta}, from the
  * derivatives th[1..4] of theta: returned as (re, im). The highest derivative th[k] enters
  * only as i th[k]; callers set it to zero to get the part that does not depend on it. */
-static void phase_deriv(int k, const scara_real_t th[SCARA_PATH_ORDERS], scara_real_t *re,
-                        scara_real_t *im)
+static void phase_deriv(int k, const scara_real_t th[SCARA_PATH_ORDERS], scara_real_t *re, scara_real_t *im)
 {
     scara_real_t a = th[1], b = th[2], c = th[3], d = th[4];
     switch (k)
@@ -135,7 +132,8 @@ static void planar_deriv(const scara_robot_t *robot, const planar_trig_t *tr, in
 }
 
 /* The derivative jet q', q'', q''', q'''' at one point whose q (and q1 branch) is known. */
-static void joint_jet(const scara_robot_t *robot, const planar_trig_t tr, scara_real_t r[SCARA_PATH_ORDERS][3],
+static void joint_jet(const scara_robot_t *robot, const planar_trig_t tr,
+                      scara_real_t r[SCARA_PATH_ORDERS][3],
                       scara_real_t q[SCARA_PATH_ORDERS][SCARA_MAX_JOINTS], scara_real_t *sin_q2)
 {
     /* J (model.md sec. 1) from the same cosines and sines */
@@ -159,8 +157,8 @@ static void joint_jet(const scara_robot_t *robot, const planar_trig_t tr, scara_
     }
 }
 
-scara_status_t scara_jpath_init(scara_jpath_t *jpath, const scara_robot_t *robot,
-                                const scara_path_t *path, scara_real_t *fail_gamma)
+scara_status_t scara_jpath_init(scara_jpath_t *jpath, const scara_robot_t *robot, const scara_path_t *path,
+                                scara_real_t *fail_gamma)
 {
     if (jpath == NULL || robot == NULL || path == NULL || robot->n_joints < 2 ||
         robot->n_joints > SCARA_MAX_JOINTS)
@@ -214,8 +212,7 @@ scara_status_t scara_jpath_init(scara_jpath_t *jpath, const scara_robot_t *robot
     return SCARA_OK;
 }
 
-scara_status_t scara_jpath_eval(const scara_jpath_t *jpath, scara_real_t gamma,
-                                scara_jgeom_t *geom)
+scara_status_t scara_jpath_eval(const scara_jpath_t *jpath, scara_real_t gamma, scara_jgeom_t *geom)
 {
     const scara_path_t *path = jpath->path;
     if (!isfinite(gamma))

@@ -23,15 +23,13 @@ void scara_kin_fk(const scara_robot_t *robot, const scara_real_t q[], scara_real
 /* Jacobian dr/dq (n x n; for 2R the planar 2 x 2 block) and its time derivative. */
 void scara_kin_jacobian(const scara_robot_t *robot, const scara_real_t q[],
                         scara_real_t jac[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS]);
-void scara_kin_jacobian_dot(const scara_robot_t *robot, const scara_real_t q[],
-                            const scara_real_t qd[],
+void scara_kin_jacobian_dot(const scara_robot_t *robot, const scara_real_t q[], const scara_real_t qd[],
                             scara_real_t jac_dot[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS]);
 
 /* Inverse kinematics with elbow sign (+1: q2 > 0). q1 is returned in (-pi, pi].
  * SCARA_E_UNREACHABLE if |c2| > 1, SCARA_E_SINGULAR if |sin q2| < SCARA_KIN_SINGULAR_TOL
  * (q is still filled in that case), SCARA_E_NONFINITE for NaN input, SCARA_E_ARG otherwise. */
-scara_status_t scara_kin_ik(const scara_robot_t *robot, const scara_real_t r[3], int elbow,
-                            scara_real_t q[]);
+scara_status_t scara_kin_ik(const scara_robot_t *robot, const scara_real_t r[3], int elbow, scara_real_t q[]);
 
 /* The path in joint space: q(gamma) and q', q'', q''', q'''' (d/dgamma).
  * Holds pointers to the robot and path, which must outlive it and stay unchanged. */
@@ -57,12 +55,11 @@ typedef struct
  * table. On SCARA_E_UNREACHABLE / SCARA_E_SINGULAR / SCARA_E_PATH (q1 turns faster than the
  * table resolves), *fail_gamma (if not NULL) receives the first failing gamma.
  * Cost: SCARA_JPATH_SCAN + 1 IK solutions. */
-scara_status_t scara_jpath_init(scara_jpath_t *jpath, const scara_robot_t *robot,
-                                const scara_path_t *path, scara_real_t *fail_gamma);
+scara_status_t scara_jpath_init(scara_jpath_t *jpath, const scara_robot_t *robot, const scara_path_t *path,
+                                scara_real_t *fail_gamma);
 
 /* Joint-space geometry at gamma (any finite value; the unwrapping branch is taken from the
  * nearest table sample, clamped to [0, gamma_f]). Same failure statuses as scara_kin_ik. */
-scara_status_t scara_jpath_eval(const scara_jpath_t *jpath, scara_real_t gamma,
-                                scara_jgeom_t *geom);
+scara_status_t scara_jpath_eval(const scara_jpath_t *jpath, scara_real_t gamma, scara_jgeom_t *geom);
 
 #endif /* SCARA_KIN_H */

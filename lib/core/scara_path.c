@@ -30,11 +30,10 @@ scara_status_t scara_path_init_spiral(scara_path_t *path, scara_real_t gamma_f, 
     return SCARA_OK;
 }
 
-scara_status_t scara_path_init_line(scara_path_t *path, const scara_real_t p0[3],
-                                    const scara_real_t p1[3], int elbow)
+scara_status_t scara_path_init_line(scara_path_t *path, const scara_real_t p0[3], const scara_real_t p1[3],
+                                    int elbow)
 {
-    if (path == NULL || p0 == NULL || p1 == NULL || !valid_elbow(elbow) || !finite3(p0) ||
-        !finite3(p1))
+    if (path == NULL || p0 == NULL || p1 == NULL || !valid_elbow(elbow) || !finite3(p0) || !finite3(p1))
     {
         return SCARA_E_ARG;
     }
@@ -54,12 +53,11 @@ scara_status_t scara_path_init_line(scara_path_t *path, const scara_real_t p0[3]
     return SCARA_OK;
 }
 
-scara_status_t scara_path_init_arc(scara_path_t *path, const scara_real_t centre[3],
-                                   scara_real_t radius, scara_real_t theta0,
-                                   scara_real_t theta1, int elbow)
+scara_status_t scara_path_init_arc(scara_path_t *path, const scara_real_t centre[3], scara_real_t radius,
+                                   scara_real_t theta0, scara_real_t theta1, int elbow)
 {
-    if (path == NULL || centre == NULL || !valid_elbow(elbow) || !finite3(centre) ||
-        !isfinite(radius) || !isfinite(theta0) || !isfinite(theta1))
+    if (path == NULL || centre == NULL || !valid_elbow(elbow) || !finite3(centre) || !isfinite(radius) ||
+        !isfinite(theta0) || !isfinite(theta1))
     {
         return SCARA_E_ARG;
     }
@@ -86,14 +84,14 @@ scara_status_t scara_path_init_arc(scara_path_t *path, const scara_real_t centre
  * fourth derivatives at inner knots and r''' = r'''' = 0 at both ends. Per segment, the
  * third derivative at its start and end, and the fourth, as coefficients on
  * (f0, f1, d0, d1, s0, s1), times h^3 (h^4):                                              */
-static const scara_real_t k_t0[6] = {-60, 60, -36, -24, -9, 3};     /* 6 c3              */
-static const scara_real_t k_t1[6] = {-60, 60, -24, -36, -3, 9};     /* 6c3 + 24c4 + 60c5 */
-static const scara_real_t k_q0[6] = {360, -360, 192, 168, 36, -24}; /* 24 c4             */
+static const scara_real_t k_t0[6] = {-60, 60, -36, -24, -9, 3};       /* 6 c3              */
+static const scara_real_t k_t1[6] = {-60, 60, -24, -36, -3, 9};       /* 6c3 + 24c4 + 60c5 */
+static const scara_real_t k_q0[6] = {360, -360, 192, 168, 36, -24};   /* 24 c4             */
 static const scara_real_t k_q1[6] = {-360, 360, -168, -192, -24, 36}; /* 24c4 + 120c5    */
 
 #define SPLINE_UNK (2 * SCARA_SPLINE_MAX_POINTS)
-#define BAND_LO 3              /* sub-diagonals of the system */
-#define BAND_W (3 * BAND_LO + 1) /* row window: BAND_LO left, 2 BAND_LO right after pivoting */
+#define BAND_LO    3                 /* sub-diagonals of the system */
+#define BAND_W     (3 * BAND_LO + 1) /* row window: BAND_LO left, 2 BAND_LO right after pivoting */
 
 typedef struct
 {
@@ -109,9 +107,8 @@ static scara_real_t *band_at(band_system_t *s, unsigned row, unsigned col)
 
 /* Adds coef * (derivative map k on segment seg) to row `row`, moving the known values to the
  * right-hand side. */
-static void add_segment_terms(band_system_t *s, unsigned row, const scara_real_t k[6],
-                              scara_real_t scale, unsigned seg, scara_real_t h,
-                              const scara_real_t points[])
+static void add_segment_terms(band_system_t *s, unsigned row, const scara_real_t k[6], scara_real_t scale,
+                              unsigned seg, scara_real_t h, const scara_real_t points[])
 {
     /* columns of d_seg, d_seg+1, s_seg, s_seg+1 and their powers of h */
     const unsigned cols[4] = {2 * seg, 2 * seg + 2, 2 * seg + 1, 2 * seg + 3};
@@ -194,8 +191,8 @@ static scara_status_t band_solve(band_system_t *s)
     return SCARA_OK;
 }
 
-scara_status_t scara_path_init_spline(scara_path_t *path, const scara_real_t points[],
-                                      unsigned n_points, int elbow)
+scara_status_t scara_path_init_spline(scara_path_t *path, const scara_real_t points[], unsigned n_points,
+                                      int elbow)
 {
     if (path == NULL || points == NULL || !valid_elbow(elbow))
     {
@@ -243,15 +240,13 @@ scara_status_t scara_path_init_spline(scara_path_t *path, const scara_real_t poi
         {
             scara_real_t h = path->knots[i + 1] - path->knots[i];
             add_segment_terms(&sys, 2 * i, k_t0, SCARA_R(1.0) / (h * h * h), i, h, points);
-            add_segment_terms(&sys, 2 * i + 1, k_q0, SCARA_R(1.0) / (h * h * h * h), i, h,
-                              points);
+            add_segment_terms(&sys, 2 * i + 1, k_q0, SCARA_R(1.0) / (h * h * h * h), i, h, points);
         }
         if (i > 0) /* segment i-1 ends here: continuity (inner knot) or zero (last knot) */
         {
             scara_real_t h = path->knots[i] - path->knots[i - 1];
             add_segment_terms(&sys, 2 * i, k_t1, SCARA_R(-1.0) / (h * h * h), i - 1, h, points);
-            add_segment_terms(&sys, 2 * i + 1, k_q1, SCARA_R(-1.0) / (h * h * h * h), i - 1, h,
-                              points);
+            add_segment_terms(&sys, 2 * i + 1, k_q1, SCARA_R(-1.0) / (h * h * h * h), i - 1, h, points);
         }
     }
     scara_status_t st = band_solve(&sys);
@@ -273,12 +268,11 @@ scara_status_t scara_path_init_spline(scara_path_t *path, const scara_real_t poi
             c[0] = points[3 * seg + axis];
             c[1] = d0;
             c[2] = SCARA_R(0.5) * s0;
-            c[3] = SCARA_R(10.0) * df - SCARA_R(6.0) * d0 - SCARA_R(4.0) * d1 -
-                   SCARA_R(1.5) * s0 + SCARA_R(0.5) * s1;
-            c[4] = SCARA_R(-15.0) * df + SCARA_R(8.0) * d0 + SCARA_R(7.0) * d1 +
-                   SCARA_R(1.5) * s0 - s1;
-            c[5] = SCARA_R(6.0) * df - SCARA_R(3.0) * d0 - SCARA_R(3.0) * d1 -
-                   SCARA_R(0.5) * s0 + SCARA_R(0.5) * s1;
+            c[3] = SCARA_R(10.0) * df - SCARA_R(6.0) * d0 - SCARA_R(4.0) * d1 - SCARA_R(1.5) * s0 +
+                   SCARA_R(0.5) * s1;
+            c[4] = SCARA_R(-15.0) * df + SCARA_R(8.0) * d0 + SCARA_R(7.0) * d1 + SCARA_R(1.5) * s0 - s1;
+            c[5] = SCARA_R(6.0) * df - SCARA_R(3.0) * d0 - SCARA_R(3.0) * d1 - SCARA_R(0.5) * s0 +
+                   SCARA_R(0.5) * s1;
             scara_real_t hk = SCARA_R(1.0);
             for (unsigned k = 0; k < 6; ++k)
             {
@@ -376,8 +370,7 @@ static void eval_spline(const scara_path_t *p, scara_real_t g, scara_real_t r[SC
     }
 }
 
-void scara_path_eval(const scara_path_t *path, scara_real_t gamma,
-                     scara_real_t r[SCARA_PATH_ORDERS][3])
+void scara_path_eval(const scara_path_t *path, scara_real_t gamma, scara_real_t r[SCARA_PATH_ORDERS][3])
 {
     switch (path->kind)
     {

@@ -36,7 +36,8 @@ static scara_real_t dot2(const scara_real_t a[2], const scara_real_t b[2])
 /* Contact coefficients: the Jacobian's columns and their gamma-derivatives from the elbow
  * vector A = l1 (c1, s1) and the forearm B = l2 (c12, s12): col1 = rot(A + B), col2 = rot(B)
  * with rot(x, y) = (-y, x); then u = J q' and e = J^T u. */
-static void contact_coefficients(const scara_robot_t *robot, const scara_jgeom_t *geom, scara_proj_point_t *pt)
+static void contact_coefficients(const scara_robot_t *robot, const scara_jgeom_t *geom,
+                                 scara_proj_point_t *pt)
 {
     const scara_real_t q1 = geom->q[0][0], q12 = geom->q[0][0] + geom->q[0][1];
     const scara_real_t t1[3] = {geom->q[1][0], geom->q[2][0], geom->q[3][0]};
@@ -60,9 +61,11 @@ static void contact_coefficients(const scara_robot_t *robot, const scara_jgeom_t
     {
         const scara_real_t p1 = geom->q[1][0], p2 = geom->q[1][1];
         u[0][i] = col[0][0][i] * p1 + col[1][0][i] * p2;
-        u[1][i] = col[0][1][i] * p1 + col[0][0][i] * geom->q[2][0] + col[1][1][i] * p2 + col[1][0][i] * geom->q[2][1];
-        u[2][i] = col[0][2][i] * p1 + SCARA_R(2.0) * col[0][1][i] * geom->q[2][0] + col[0][0][i] * geom->q[3][0] +
-                  col[1][2][i] * p2 + SCARA_R(2.0) * col[1][1][i] * geom->q[2][1] + col[1][0][i] * geom->q[3][1];
+        u[1][i] = col[0][1][i] * p1 + col[0][0][i] * geom->q[2][0] + col[1][1][i] * p2 +
+                  col[1][0][i] * geom->q[2][1];
+        u[2][i] = col[0][2][i] * p1 + SCARA_R(2.0) * col[0][1][i] * geom->q[2][0] +
+                  col[0][0][i] * geom->q[3][0] + col[1][2][i] * p2 +
+                  SCARA_R(2.0) * col[1][1][i] * geom->q[2][1] + col[1][0][i] * geom->q[3][1];
     }
     for (int j = 0; j < 2; ++j)
     {
@@ -93,8 +96,10 @@ void scara_proj_from_geom(const scara_robot_t *robot, const scara_jgeom_t *geom,
         }
     }
     /* the planar arm: k = l1MX2 c2 - l1MY2 s2, h = l1MX2 s2 + l1MY2 c2, dk/dq2 = -h, dh/dq2 = k */
-    const scara_real_t *d1[5] = {&geom->q[0][0], &geom->q[1][0], &geom->q[2][0], &geom->q[3][0], &geom->q[4][0]};
-    const scara_real_t *d2[5] = {&geom->q[0][1], &geom->q[1][1], &geom->q[2][1], &geom->q[3][1], &geom->q[4][1]};
+    const scara_real_t *d1[5] = {&geom->q[0][0], &geom->q[1][0], &geom->q[2][0], &geom->q[3][0],
+                                 &geom->q[4][0]};
+    const scara_real_t *d2[5] = {&geom->q[0][1], &geom->q[1][1], &geom->q[2][1], &geom->q[3][1],
+                                 &geom->q[4][1]};
     const scara_real_t s2 = SCARA_SIN(*d2[0]), c2 = SCARA_COS(*d2[0]);
     const scara_real_t k0 = robot->l1mx2 * c2 - robot->l1my2 * s2, h0 = robot->l1mx2 * s2 + robot->l1my2 * c2;
     const scara_real_t w = *d2[1];
@@ -204,7 +209,8 @@ static void contact_values(const scara_proj_model_t *md, const scara_proj_point_
     {
         const scara_real_t gd2 = gd * gd, inv_s = SCARA_R(1.0) / SCARA_SQRT(pt->s[0] * gd2 + md->eps_t2);
         const scara_real_t phi = gd * inv_s;
-        const scara_real_t psi = (md->eps_t2 * gdd - SCARA_R(0.5) * pt->s[1] * gd2 * gd2) * inv_s * inv_s * inv_s;
+        const scara_real_t psi =
+            (md->eps_t2 * gdd - SCARA_R(0.5) * pt->s[1] * gd2 * gd2) * inv_s * inv_s * inv_s;
         for (int j = 0; j < 2; ++j)
         {
             tc[j] = md->p * pt->e[0][j] * phi;
@@ -239,10 +245,13 @@ static void contact_grad(const scara_proj_model_t *md, const scara_proj_point_t 
         const scara_real_t phi = gd * inv_s;
         const scara_real_t psi = (md->eps_t2 * gdd - SCARA_R(0.5) * pt->s[1] * gd2 * gd2) * inv_s3;
         const scara_real_t ds_dgd = pt->s[0] * gd * inv_s, ds_dg = SCARA_R(0.5) * pt->s[1] * gd2 * inv_s;
-        const scara_real_t dphi_dgd = md->eps_t2 * inv_s3, dphi_dg = -SCARA_R(0.5) * pt->s[1] * gd2 * gd * inv_s3;
+        const scara_real_t dphi_dgd = md->eps_t2 * inv_s3,
+                           dphi_dg = -SCARA_R(0.5) * pt->s[1] * gd2 * gd * inv_s3;
         const scara_real_t dpsi_dgdd = md->eps_t2 * inv_s3;
-        const scara_real_t dpsi_dgd = -SCARA_R(2.0) * pt->s[1] * gd2 * gd * inv_s3 - SCARA_R(3.0) * psi * ds_dgd * inv_s;
-        const scara_real_t dpsi_dg = -SCARA_R(0.5) * pt->s[2] * gd2 * gd2 * inv_s3 - SCARA_R(3.0) * psi * ds_dg * inv_s;
+        const scara_real_t dpsi_dgd =
+            -SCARA_R(2.0) * pt->s[1] * gd2 * gd * inv_s3 - SCARA_R(3.0) * psi * ds_dgd * inv_s;
+        const scara_real_t dpsi_dg =
+            -SCARA_R(0.5) * pt->s[2] * gd2 * gd2 * inv_s3 - SCARA_R(3.0) * psi * ds_dg * inv_s;
         for (int j = 0; j < 2; ++j)
         {
             const scara_real_t e0 = pt->e[0][j], e1 = pt->e[1][j], e2 = pt->e[2][j];
@@ -298,8 +307,10 @@ static void eval_values(const scara_proj_model_t *md, const scara_proj_point_t *
         const scara_real_t t = SCARA_TANH(qd * md->inv_eps_v);
         const scara_real_t gain = md->fv[j] + md->fs[j] * md->inv_eps_v * (SCARA_R(1.0) - t * t);
         const scara_real_t c = j < 2 ? tc[j] : SCARA_R(0.0), cd = j < 2 ? tcd[j] : SCARA_R(0.0);
-        const scara_real_t tau = pt->a[0][j] * gdd + pt->b[0][j] * gd2 + pt->g[j] + md->fv[j] * qd + md->fs[j] * t + c;
-        const scara_real_t tau_dot = pt->a[0][j] * gddd + (pt->a[1][j] + SCARA_R(2.0) * pt->b[0][j]) * gd * gdd +
+        const scara_real_t tau =
+            pt->a[0][j] * gdd + pt->b[0][j] * gd2 + pt->g[j] + md->fv[j] * qd + md->fs[j] * t + c;
+        const scara_real_t tau_dot = pt->a[0][j] * gddd +
+                                     (pt->a[1][j] + SCARA_R(2.0) * pt->b[0][j]) * gd * gdd +
                                      pt->b[1][j] * gd3 + gain * qdd + cd;
         out->q[j] = pt->q[0][j];
         out->qd[j] = qd;
@@ -313,7 +324,8 @@ static void eval_values(const scara_proj_model_t *md, const scara_proj_point_t *
     }
 }
 
-static void set4(scara_real_t d[SCARA_N_PARTIALS], scara_real_t a, scara_real_t b, scara_real_t c, scara_real_t e)
+static void set4(scara_real_t d[SCARA_N_PARTIALS], scara_real_t a, scara_real_t b, scara_real_t c,
+                 scara_real_t e)
 {
     d[0] = a;
     d[1] = b;
@@ -361,8 +373,8 @@ static void eval_grad(const scara_proj_model_t *md, const scara_proj_point_t *pt
         set4(grad->tau[j], a1 * gdd + b1 * gd2 + gain * dqd[0] + (planar ? dtc[j][0] : SCARA_R(0.0)),
              SCARA_R(2.0) * b0 * gd + gain * dqd[1] + (planar ? dtc[j][1] : SCARA_R(0.0)), a0, SCARA_R(0.0));
         set4(grad->tau_dot[j],
-             a1 * gddd + (a2 + SCARA_R(2.0) * b1) * gd * gdd + b2 * gd3 + dgain * dqd[0] * qdd + gain * dqdd[0] +
-                 (planar ? dtcd[j][0] : SCARA_R(0.0)),
+             a1 * gddd + (a2 + SCARA_R(2.0) * b1) * gd * gdd + b2 * gd3 + dgain * dqd[0] * qdd +
+                 gain * dqdd[0] + (planar ? dtcd[j][0] : SCARA_R(0.0)),
              ab * gdd + SCARA_R(3.0) * b1 * gd2 + dgain * dqd[1] * qdd + gain * dqdd[1] +
                  (planar ? dtcd[j][1] : SCARA_R(0.0)),
              ab * gd + gain * dqdd[2] + (planar ? dtcd[j][2] : SCARA_R(0.0)), a0);

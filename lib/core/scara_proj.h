@@ -48,8 +48,8 @@ typedef struct
 {
     unsigned n_joints;
     scara_contact_model_t contact;
-    scara_real_t p;       /* mu f_n */
-    scara_real_t eps_t2;  /* eps_t^2 */
+    scara_real_t p;      /* mu f_n */
+    scara_real_t eps_t2; /* eps_t^2 */
     scara_real_t inv_eps_v;
     scara_real_t fv[SCARA_MAX_JOINTS], fs[SCARA_MAX_JOINTS];
     scara_real_t k[SCARA_MAX_JOINTS];   /* 1 / (N Kt): current per unit torque */

@@ -29,8 +29,7 @@ static int nonneg_finite(scara_real_t x)
 }
 
 scara_status_t scara_robot_from_links(scara_robot_t *robot, const scara_link_t links[2],
-                                      const scara_real_t *rotor_inertia,
-                                      const scara_real_t *gears)
+                                      const scara_real_t *rotor_inertia, const scara_real_t *gears)
 {
     scara_real_t m1, a1, m2, a2, l1, l2;
     scara_real_t zz1r, zz2, l1mx2;
@@ -42,8 +41,7 @@ scara_status_t scara_robot_from_links(scara_robot_t *robot, const scara_link_t l
         return SCARA_E_ARG;
     }
     n = robot->model == SCARA_MODEL_RRP ? 3u : 2u;
-    if ((robot->model != SCARA_MODEL_2R && robot->model != SCARA_MODEL_RRP) ||
-        robot->n_joints != n)
+    if ((robot->model != SCARA_MODEL_2R && robot->model != SCARA_MODEL_RRP) || robot->n_joints != n)
     {
         return SCARA_E_ARG;
     }
@@ -55,8 +53,7 @@ scara_status_t scara_robot_from_links(scara_robot_t *robot, const scara_link_t l
     }
     for (i = 0; i < 2; ++i)
     {
-        if (!nonneg_finite(links[i].mass) || !nonneg_finite(links[i].com) ||
-            !nonneg_finite(links[i].izz))
+        if (!nonneg_finite(links[i].mass) || !nonneg_finite(links[i].com) || !nonneg_finite(links[i].izz))
         {
             return SCARA_E_ARG;
         }

@@ -12,8 +12,8 @@
 
 typedef enum
 {
-    SCARA_MODEL_2R = 0,  /* planar revolute-revolute, joints about vertical axes */
-    SCARA_MODEL_RRP = 1  /* plus joint 3: vertical prismatic d, positive downwards, z = -d */
+    SCARA_MODEL_2R = 0, /* planar revolute-revolute, joints about vertical axes */
+    SCARA_MODEL_RRP = 1 /* plus joint 3: vertical prismatic d, positive downwards, z = -d */
 } scara_model_t;
 
 typedef enum
@@ -26,22 +26,22 @@ typedef enum
 typedef struct
 {
     scara_model_t model;
-    unsigned n_joints;                   /* 2 (SCARA_MODEL_2R) or 3 (SCARA_MODEL_RRP) */
-    scara_real_t l1, l2;                 /* link lengths, m, > 0 */
+    unsigned n_joints;   /* 2 (SCARA_MODEL_2R) or 3 (SCARA_MODEL_RRP) */
+    scara_real_t l1, l2; /* link lengths, m, > 0 */
     /* Base parameters of the planar arm (model.md sec. 2), kg m^2. */
     scara_real_t zz1r, zz2, l1mx2, l1my2;
-    scara_real_t ia[SCARA_MAX_JOINTS];   /* actuator inertia on diag(M), kg m^2 (kg for d) */
-    scara_real_t m3;                     /* SCARA_MODEL_RRP: mass moved by joint 3, kg */
-    scara_real_t g;                      /* SCARA_MODEL_RRP: gravity, m/s^2 */
+    scara_real_t ia[SCARA_MAX_JOINTS]; /* actuator inertia on diag(M), kg m^2 (kg for d) */
+    scara_real_t m3;                   /* SCARA_MODEL_RRP: mass moved by joint 3, kg */
+    scara_real_t g;                    /* SCARA_MODEL_RRP: gravity, m/s^2 */
     /* Joint friction: tau_f = fv qd + fs tanh(qd / eps_v). */
-    scara_real_t fv[SCARA_MAX_JOINTS];   /* viscous, N m s/rad (N s/m), >= 0 */
-    scara_real_t fs[SCARA_MAX_JOINTS];   /* Coulomb, N m (N), >= 0 */
-    scara_real_t eps_v;                  /* smoothing, rad/s, > 0 */
+    scara_real_t fv[SCARA_MAX_JOINTS]; /* viscous, N m s/rad (N s/m), >= 0 */
+    scara_real_t fs[SCARA_MAX_JOINTS]; /* Coulomb, N m (N), >= 0 */
+    scara_real_t eps_v;                /* smoothing, rad/s, > 0 */
     /* Tip contact with the work plane (planar components only). */
     scara_contact_model_t contact;
-    scara_real_t mu;                     /* friction coefficient (s/m for VISCOUS) */
-    scara_real_t fn;                     /* normal force, N, >= 0 */
-    scara_real_t eps_t;                  /* smoothing of |v|, m/s, > 0 for COULOMB */
+    scara_real_t mu;    /* friction coefficient (s/m for VISCOUS) */
+    scara_real_t fn;    /* normal force, N, >= 0 */
+    scara_real_t eps_t; /* smoothing of |v|, m/s, > 0 for COULOMB */
 } scara_robot_t;
 
 /* One physical link (for scara_robot_from_links). */
@@ -84,7 +84,6 @@ void scara_limits_clear(scara_limits_t *limits);
  * Needs robot->model, n_joints, l1, l2 and (RRP) m3 set; gears has n_joints entries.
  * Returns SCARA_E_ARG for NULL pointers or negative/non-finite values. */
 scara_status_t scara_robot_from_links(scara_robot_t *robot, const scara_link_t links[2],
-                                      const scara_real_t *rotor_inertia,
-                                      const scara_real_t *gears);
+                                      const scara_real_t *rotor_inertia, const scara_real_t *gears);
 
 #endif /* SCARA_ROBOT_H */

@@ -5,8 +5,8 @@
 #include <stddef.h>
 #include <string.h>
 
-#define PI 3.14159265358979323846
-#define MAXN 4            /* plant states (3) + the input, for the augmented exponential */
+#define PI          3.14159265358979323846
+#define MAXN        4     /* plant states (3) + the input, for the augmented exponential */
 #define SCAN_POINTS 2000u /* log grid from w_c / 1000 to the Nyquist frequency */
 
 typedef struct
@@ -49,8 +49,8 @@ static double cabs2(cx_t a)
 
 typedef struct
 {
-    unsigned n;                 /* states: q, qd (, I) */
-    double phi[3][3], gam[3];   /* x+ = phi x + gam U over one period */
+    unsigned n;               /* states: q, qd (, I) */
+    double phi[3][3], gam[3]; /* x+ = phi x + gam U over one period */
 } dplant_t;
 
 /* e^M for an m x m matrix (m <= MAXN): scaling and squaring with a Taylor series of degree 16
@@ -127,10 +127,10 @@ static void expm(unsigned m, double a[MAXN][MAXN], double out[MAXN][MAXN])
 
 static int plant_ok(const scara_tune_plant_t *p)
 {
-    return p != NULL && isfinite(p->j) && p->j > 0 && isfinite(p->fv) && p->fv >= 0 &&
-           isfinite(p->r) && p->r > 0 && isfinite(p->l) && p->l >= 0 && isfinite(p->kt) &&
-           p->kt > 0 && isfinite(p->kb) && p->kb >= 0 && isfinite(p->gear) && p->gear > 0 &&
-           isfinite(p->period) && p->period > 0 && p->delay_ticks <= 4u;
+    return p != NULL && isfinite(p->j) && p->j > 0 && isfinite(p->fv) && p->fv >= 0 && isfinite(p->r) &&
+           p->r > 0 && isfinite(p->l) && p->l >= 0 && isfinite(p->kt) && p->kt > 0 && isfinite(p->kb) &&
+           p->kb >= 0 && isfinite(p->gear) && p->gear > 0 && isfinite(p->period) && p->period > 0 &&
+           p->delay_ticks <= 4u;
 }
 
 static void discretise(const scara_tune_plant_t *p, dplant_t *d)
@@ -258,8 +258,7 @@ static cx_t loop_at(const scara_tune_plant_t *p, const dplant_t *d, double kp, d
     return l;
 }
 
-scara_status_t scara_tune_plant_response(const scara_tune_plant_t *plant, double w, double *re,
-                                         double *im)
+scara_status_t scara_tune_plant_response(const scara_tune_plant_t *plant, double w, double *re, double *im)
 {
     if (!plant_ok(plant) || re == NULL || im == NULL || !(w > 0 && w < PI / plant->period))
     {
@@ -274,12 +273,11 @@ scara_status_t scara_tune_plant_response(const scara_tune_plant_t *plant, double
     return SCARA_OK;
 }
 
-scara_status_t scara_tune_loop_response(const scara_tune_plant_t *plant, double kp, double ki,
-                                        double kd, double tau_d, double w, double *re,
-                                        double *im)
+scara_status_t scara_tune_loop_response(const scara_tune_plant_t *plant, double kp, double ki, double kd,
+                                        double tau_d, double w, double *re, double *im)
 {
-    if (!plant_ok(plant) || re == NULL || im == NULL || !(w > 0 && w < PI / plant->period) ||
-        !isfinite(kp) || !isfinite(ki) || !isfinite(kd) || !(isfinite(tau_d) && tau_d >= 0))
+    if (!plant_ok(plant) || re == NULL || im == NULL || !(w > 0 && w < PI / plant->period) || !isfinite(kp) ||
+        !isfinite(ki) || !isfinite(kd) || !(isfinite(tau_d) && tau_d >= 0))
     {
         return SCARA_E_ARG;
     }
@@ -306,8 +304,8 @@ void scara_tune_spec_default(scara_tune_spec_t *spec)
 /* The closed loop's response to a reference pulse, simulated as the drive runs it (the output
  * computed at tick k is applied from tick k + d, held for a tick; the controller's difference
  * equations; no saturation): 1 if it decays to 1e-9 of its peak, 0 if it grows or lingers. */
-static int closed_loop_stable(const scara_tune_plant_t *p, const dplant_t *d, double kp, double ki,
-                              double kd, double tau)
+static int closed_loop_stable(const scara_tune_plant_t *p, const dplant_t *d, double kp, double ki, double kd,
+                              double tau)
 {
     const double t = p->period, a = tau / (tau + t), kd_t = kd * (1.0 - a) / t, ki_t = ki * t;
     const unsigned delay = p->delay_ticks;
@@ -449,8 +447,7 @@ scara_status_t scara_tune_design(const scara_tune_plant_t *plant, const scara_tu
         prev_mag = mag;
         prev_ph = ph;
     }
-    if (crossings != 1u || fabs(w_cross / wc - 1.0) > 0.01 ||
-        !closed_loop_stable(plant, &d, kp, ki, kd, tau))
+    if (crossings != 1u || fabs(w_cross / wc - 1.0) > 0.01 || !closed_loop_stable(plant, &d, kp, ki, kd, tau))
     {
         return SCARA_E_INFEASIBLE;
     }

@@ -35,12 +35,12 @@
 /* One joint's nominal plant (joint side: rad, or m for a prismatic joint). */
 typedef struct
 {
-    double j;            /* inertia seen at the joint, kg m^2 (kg), > 0 */
-    double fv;           /* viscous friction, N m s/rad (N s/m), >= 0 */
-    double r, l;         /* armature resistance (> 0) and inductance (>= 0; 0: no current state) */
-    double kt, kb;       /* torque and back-EMF constants, > 0 and >= 0 */
-    double gear;         /* N, > 0 */
-    double period;       /* T, s, > 0 */
+    double j;             /* inertia seen at the joint, kg m^2 (kg), > 0 */
+    double fv;            /* viscous friction, N m s/rad (N s/m), >= 0 */
+    double r, l;          /* armature resistance (> 0) and inductance (>= 0; 0: no current state) */
+    double kt, kb;        /* torque and back-EMF constants, > 0 and >= 0 */
+    double gear;          /* N, > 0 */
+    double period;        /* T, s, > 0 */
     unsigned delay_ticks; /* computation delay, 0..4; the drive has 1 */
 } scara_tune_plant_t;
 
@@ -54,11 +54,11 @@ typedef struct
 
 typedef struct
 {
-    double kp, ki, kd, tau_d;      /* V/rad, V/(rad s), V s/rad, s */
-    double crossover_hz;           /* checked: where |L| = 1 */
-    double phase_margin_deg;       /* checked, at that crossover */
-    double gain_margin_db;         /* 1/|L| where the phase of L crosses -180 deg (inf if never) */
-    double stiffness_v_per_rad;    /* |C| at 1 rad/s: how hard a slow load error is resisted */
+    double kp, ki, kd, tau_d;   /* V/rad, V/(rad s), V s/rad, s */
+    double crossover_hz;        /* checked: where |L| = 1 */
+    double phase_margin_deg;    /* checked, at that crossover */
+    double gain_margin_db;      /* 1/|L| where the phase of L crosses -180 deg (inf if never) */
+    double stiffness_v_per_rad; /* |C| at 1 rad/s: how hard a slow load error is resisted */
 } scara_tune_gains_t;
 
 /* Defaults: 30 Hz, 40 deg, integral_ratio 0.5, filter_ratio 12 (lib/plan/README.md says why). */
@@ -72,12 +72,10 @@ scara_status_t scara_tune_design(const scara_tune_plant_t *plant, const scara_tu
 
 /* The open loop L(e^{j w T}) = z^-d C(z) P(z) at w (rad/s, 0 < w < pi / T) for given gains:
  * re and im. For tests and reports; SCARA_E_ARG for bad arguments. */
-scara_status_t scara_tune_loop_response(const scara_tune_plant_t *plant, double kp, double ki,
-                                        double kd, double tau_d, double w, double *re,
-                                        double *im);
+scara_status_t scara_tune_loop_response(const scara_tune_plant_t *plant, double kp, double ki, double kd,
+                                        double tau_d, double w, double *re, double *im);
 
 /* The plant alone, P(e^{j w T}) (exact ZOH discretisation, no delay). */
-scara_status_t scara_tune_plant_response(const scara_tune_plant_t *plant, double w, double *re,
-                                         double *im);
+scara_status_t scara_tune_plant_response(const scara_tune_plant_t *plant, double w, double *re, double *im);
 
 #endif /* SCARA_TUNE_H */

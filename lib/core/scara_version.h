@@ -16,7 +16,7 @@
 #define SCARA_VERSION_MAJOR 0
 #define SCARA_VERSION_MINOR 1
 #define SCARA_VERSION_PATCH 0
-#define SCARA_VERSION "0.1.0"
+#define SCARA_VERSION       "0.1.0"
 
 /* "0.1.0+3f5c0e2a9b7d41c6": SCARA_VERSION, "+", the build identity (16 lower-case hex digits
  * of a SHA-256; "unknown" when compiled without the Makefile's SCARA_BUILD_ID). Static

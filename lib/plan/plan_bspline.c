@@ -32,7 +32,8 @@ unsigned plan_find_span(unsigned n_coef, unsigned p, const double *knots, double
 void plan_basis_ders(unsigned span, unsigned p, const double *knots, double s,
                      double ders[PLAN_ORDERS][PLAN_MAX_P + 1])
 {
-    double ndu[PLAN_MAX_P + 1][PLAN_MAX_P + 1], left[PLAN_MAX_P + 1], right[PLAN_MAX_P + 1], a[2][PLAN_MAX_P + 1];
+    double ndu[PLAN_MAX_P + 1][PLAN_MAX_P + 1], left[PLAN_MAX_P + 1], right[PLAN_MAX_P + 1],
+        a[2][PLAN_MAX_P + 1];
     ndu[0][0] = 1.0;
     for (unsigned j = 1; j <= p; ++j)
     {

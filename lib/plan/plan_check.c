@@ -42,8 +42,8 @@ scara_status_t scara_plan_point(const scara_plan_problem_t *pr, const scara_jpat
 }
 
 /* scara_plan_point at increasing times through a cursor. */
-static scara_status_t plan_point_at(const scara_plan_problem_t *pr, const scara_jpath_t *jpath, plan_cursor_t *cur,
-                                    double t, scara_plan_point_t *pt)
+static scara_status_t plan_point_at(const scara_plan_problem_t *pr, const scara_jpath_t *jpath,
+                                    plan_cursor_t *cur, double t, scara_plan_point_t *pt)
 {
     plan_cursor_eval(cur, t, pt->x);
     scara_real_t xr[4] = {pt->x[0], pt->x[1], pt->x[2], pt->x[3]};
@@ -54,7 +54,7 @@ static scara_status_t plan_point_at(const scara_plan_problem_t *pr, const scara_
 /* Peaks, worst violation and binding spans of a profile on a grid of n intervals. Returns the
  * worst violation (|v| / limit - 1) over all limits; per-kind worst in viol[][]. */
 double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
-                          double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS], int record)
+                        double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS], int record)
 {
     const scara_plan_problem_t *pr = pb->pr;
     scara_plan_result_t *res = pb->res;
@@ -102,7 +102,8 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
         if (prof->phase)
         {
             const double xi = xis[m];
-            const double dxi = 0.5 * ((m < n ? xis[m + 1] : xi) - (m > 0 ? xis[m - 1] : xi)) * (m == 0 || m == n ? 2.0 : 1.0);
+            const double dxi = 0.5 * ((m < n ? xis[m + 1] : xi) - (m > 0 ? xis[m - 1] : xi)) *
+                               (m == 0 || m == n ? 2.0 : 1.0);
             double pv[4], w[3];
             plan_p7(xi, pv);
             plan_cursor_w(&cur, xi, w);
@@ -163,7 +164,8 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
                     continue;
                 }
                 /* a one-sided joint range is held as |q - c| <= 1e6 with c far away: no span */
-                const int one_sided = k == SCARA_LIM_Q && !(isfinite(pr->limits.q_min[j]) && isfinite(pr->limits.q_max[j]));
+                const int one_sided =
+                    k == SCARA_LIM_Q && !(isfinite(pr->limits.q_min[j]) && isfinite(pr->limits.q_max[j]));
                 int binding = v >= PLAN_BINDING * b && !one_sided;
                 if (binding && !open[k][j])
                 {
@@ -175,7 +177,8 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
                     open[k][j] = 0;
                     if (res->n_spans < SCARA_PLAN_MAX_SPANS)
                     {
-                        res->spans[res->n_spans++] = (scara_plan_span_t){(scara_limit_kind_t)k, j, start[k][j], t};
+                        res->spans[res->n_spans++] =
+                            (scara_plan_span_t){(scara_limit_kind_t)k, j, start[k][j], t};
                     }
                 }
             }
@@ -421,7 +424,8 @@ void plan_cap_di(plan_t *pb, const double *x, const plan_hold_hits_t *hits, doub
         {
             continue;
         }
-        pb->caps[pb->n_caps++] = (plan_cap_t){j, xi0, xi1, fmax(0.2, fmin(peak, 1.0) / (1.0 + hits->excess[h] + 0.5 * tol))};
+        pb->caps[pb->n_caps++] =
+            (plan_cap_t){j, xi0, xi1, fmax(0.2, fmin(peak, 1.0) / (1.0 + hits->excess[h] + 0.5 * tol))};
     }
     plan_apply_caps(pb);
 }

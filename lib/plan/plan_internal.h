@@ -21,12 +21,12 @@
 #include "scara_plan.h"
 #include "scara_proj.h"
 
-#define PLAN_MAX_P 21u    /* highest B-spline degree (thesis degree up to 20) */
-#define PLAN_ORDERS 4u    /* gamma and three derivatives */
-#define PLAN_AUTO_DEGREE 5u
-#define PLAN_BINDING 0.99 /* a limit "binds" where |value| >= 99 % of it */
-#define PLAN_V_MIN 1e-6 /* phase: lower bound of v's coefficients (v > 0 on [0, 1]) */
-#define PLAN_SELECT_FRACTION 0.6 /* a block enters a solve when its value reaches 60 % of the limit */
+#define PLAN_MAX_P           21u /* highest B-spline degree (thesis degree up to 20) */
+#define PLAN_ORDERS          4u  /* gamma and three derivatives */
+#define PLAN_AUTO_DEGREE     5u
+#define PLAN_BINDING         0.99 /* a limit "binds" where |value| >= 99 % of it */
+#define PLAN_V_MIN           1e-6 /* phase: lower bound of v's coefficients (v > 0 on [0, 1]) */
+#define PLAN_SELECT_FRACTION 0.6  /* a block enters a solve when its value reaches 60 % of the limit */
 #ifndef PLAN_BLOCKS_PER_COEF
 #define PLAN_BLOCKS_PER_COEF 2u /* auto: constraint blocks per coefficient (the largest value of each) */
 #endif
@@ -36,34 +36,34 @@
  * first and last periods are); where something bounds the acceleration, also denser where
  * the fastest second-order motion bends (where the limit that decides switches: the spline
  * rounds those corners, at a cost of order h^2 each). */
-#define PLAN_KNOT_END_H0 0.25     /* h0 / h */
-#define PLAN_KNOT_BASE_MASS 1.17  /* integral of the graded density for K = 60 (1 + 2 h ln(1 / (2 h0))) */
-#define PLAN_KNOT_BEND_SHARE 0.5  /* share of the knots that go to the bends */
+#define PLAN_KNOT_END_H0      0.25  /* h0 / h */
+#define PLAN_KNOT_BASE_MASS   1.17  /* integral of the graded density for K = 60 (1 + 2 h ln(1 / (2 h0))) */
+#define PLAN_KNOT_BEND_SHARE  0.5   /* share of the knots that go to the bends */
 #define PLAN_TOPP_KNOT_POINTS 1200u /* points of the second-order motion the bends are found on */
 /* the blocks within this share of xi of either end are constrained from the first run on: the
  * start is least like the optimum there */
-#define PLAN_END_SELECT 0.03
+#define PLAN_END_SELECT       0.03
 /* SLSQP: its own stopping tests (relative change of x and of the objective) */
-#define PLAN_XTOL 1e-5
-#define PLAN_FTOL 1e-6
+#define PLAN_XTOL             1e-5
+#define PLAN_FTOL             1e-6
 /* a run that stops within this many evaluations is run once more from its best (early on,
  * SLSQP's test stops it when one shortened step gains little) */
-#define PLAN_MIN_EVALS 45u
+#define PLAN_MIN_EVALS        45u
 /* repair: lowering v locally, at most this many sweeps, each reduction spread over this many
  * coefficients on either side (fading) and at most halving v per sweep */
-#define PLAN_REPAIR_SWEEPS 12u
-#define PLAN_REPAIR_SPREAD 3
+#define PLAN_REPAIR_SWEEPS    12u
+#define PLAN_REPAIR_SPREAD    3
 /* a pass whose candidate the repair lowered by more than this share of tf is followed by
  * another pass; by more than PLAN_RESTART, the next pass starts again from this pass's start */
-#define PLAN_PASS_TOL 1e-3
-#define PLAN_RESTART 0.05
+#define PLAN_PASS_TOL         1e-3
+#define PLAN_RESTART          0.05
 /* after a failed check, a repair that costs at most this share of tf is taken instead of a
  * new solve */
-#define PLAN_REPAIR_ACCEPT 2e-3
+#define PLAN_REPAIR_ACCEPT    2e-3
 /* phase form: SLSQP starts its quasi-Newton matrix at the identity; with tf of a few seconds
  * and gradients of order tf / K per coefficient its first steps would be K times too short, so
  * its objective is tf scaled to this at each run's start */
-#define PLAN_F_SCALE 100.0
+#define PLAN_F_SCALE          100.0
 
 /* ---- B-splines (plan_bspline.c) ---- */
 
@@ -162,11 +162,11 @@ typedef struct
     double knots[SCARA_PLAN_MAX_KNOTS];
     double coef[SCARA_PLAN_MAX_COEF]; /* current coefficients in units of gamma_f */
     double gamma_f, t_scale;
-    double z_fixed;  /* phase: z during an SLSQP run, which sees the coefficients only */
-    double *x_full;  /* phase: the run's point with z appended (n_free + 1) */
+    double z_fixed;                      /* phase: z during an SLSQP run, which sees the coefficients only */
+    double *x_full;                      /* phase: the run's point with z appended (n_free + 1) */
     double x_scale[SCARA_PLAN_MAX_COEF]; /* phase: SLSQP sees coefficient i divided by this */
-    double *g_full;  /* phase: gradients with the z column, m x (n_free + 1) */
-    double f_scale;  /* phase: SLSQP's objective is tf * f_scale (PLAN_F_SCALE at a run's start) */
+    double *g_full;                      /* phase: gradients with the z column, m x (n_free + 1) */
+    double f_scale; /* phase: SLSQP's objective is tf * f_scale (PLAN_F_SCALE at a run's start) */
     /* grid: points xi[m], m = 0..grid (phase form: the same number in every knot interval, evenly
      * spaced within it; time form: m / grid), and their basis */
     unsigned grid, n_pts;
@@ -189,8 +189,8 @@ typedef struct
         scara_proj_point_t *pts;
     } proj_cache[2];
     /* per-point results of the last evaluation */
-    double *tm;                      /* time at each point (trapezoid on dt = tf dxi / w), s */
-    double *seg;                     /* tm[m + 1] - tm[m], s */
+    double *tm;                         /* time at each point (trapezoid on dt = tf dxi / w), s */
+    double *seg;                        /* tm[m + 1] - tm[m], s */
     double *hold_a[SCARA_MAX_JOINTS];   /* held-rate groups: the rate with a period starting at m, A/s */
     double *hold_b[SCARA_MAX_JOINTS];   /* ... and with a period ending at m */
     double hold_il[SCARA_MAX_JOINTS];   /* 1 / L */
@@ -212,12 +212,12 @@ typedef struct
     /* screening: the (group, block) pairs given to SLSQP, those within reach of their limit at
      * the start of a solve; all of them when select_all is set */
     unsigned *sel, n_sel, n_pairs;
-    uint32_t *blk_mask; /* aggregated: per block, the selected groups (bit gi) */
-    unsigned *sel_blk, n_sel_blk; /* aggregated: the blocks with any group selected */
+    uint32_t *blk_mask;                 /* aggregated: per block, the selected groups (bit gi) */
+    unsigned *sel_blk, n_sel_blk;       /* aggregated: the blocks with any group selected */
     double *di_local[SCARA_MAX_JOINTS]; /* per grid point: factor on the held rate's bound (caps) */
     unsigned n_caps;
-    plan_cap_t caps[PLAN_MAX_CAPS];     /* those caps in xi (every grid applies them) */
-    unsigned char *mask; /* pairs selected so far in this solve round (they stay selected) */
+    plan_cap_t caps[PLAN_MAX_CAPS]; /* those caps in xi (every grid applies them) */
+    unsigned char *mask;            /* pairs selected so far in this solve round (they stay selected) */
     int select_all;
 } plan_t;
 

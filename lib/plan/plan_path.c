@@ -138,9 +138,10 @@ scara_status_t scara_plan_static_check(const scara_plan_problem_t *pr, const sca
         const double first = info->first_move[j];
         if (hold > i_max || hold > pr->limits.i_rms_max[j])
         {
-            return infeasible(out, 0.0, "infeasible: joint %u needs %.4g A to hold against gravity, more than %s = %.4g A",
-                              j + 1, hold, hold > i_max ? "I_max" : "I_rms_max",
-                              hold > i_max ? i_max : pr->limits.i_rms_max[j]);
+            return infeasible(
+                out, 0.0, "infeasible: joint %u needs %.4g A to hold against gravity, more than %s = %.4g A",
+                j + 1, hold, hold > i_max ? "I_max" : "I_rms_max",
+                hold > i_max ? i_max : pr->limits.i_rms_max[j]);
         }
         if (isnan(first))
         {
@@ -148,17 +149,19 @@ scara_status_t scara_plan_static_check(const scara_plan_problem_t *pr, const sca
         }
         if (brk > i_max)
         {
-            return infeasible(out, first,
-                              "infeasible: joint %u must move (from gamma = %.4f) but Coulomb friction %.4g N m needs "
-                              "%.4g A, more than I_max = %.4g A",
-                              j + 1, first, (double)rb->fs[j], brk, i_max);
+            return infeasible(
+                out, first,
+                "infeasible: joint %u must move (from gamma = %.4f) but Coulomb friction %.4g N m needs "
+                "%.4g A, more than I_max = %.4g A",
+                j + 1, first, (double)rb->fs[j], brk, i_max);
         }
         if (pr->motors[j].r * brk > u_max)
         {
-            return infeasible(out, first,
-                              "infeasible: joint %u must move (from gamma = %.4f) but overcoming Coulomb friction takes "
-                              "R I = %.4g V, more than U_max = %.4g V",
-                              j + 1, first, pr->motors[j].r * brk, u_max);
+            return infeasible(
+                out, first,
+                "infeasible: joint %u must move (from gamma = %.4f) but overcoming Coulomb friction takes "
+                "R I = %.4g V, more than U_max = %.4g V",
+                j + 1, first, pr->motors[j].r * brk, u_max);
         }
     }
     return SCARA_OK;

@@ -15,14 +15,15 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define END_CAP_INTERVALS 2.0 /* the cap near the ends reaches this many knot intervals in */
-#define U_TOL 1e-4            /* relative resolution of the maximum-velocity curve */
-#define START_PASSES 4u       /* profile and fit, with the limits lowered where the fit exceeds them */
-#define START_DONE 0.02       /* a fit within 2 % of every limit is kept as it is */
+#define END_CAP_INTERVALS 2.0  /* the cap near the ends reaches this many knot intervals in */
+#define U_TOL             1e-4 /* relative resolution of the maximum-velocity curve */
+#define START_PASSES      4u   /* profile and fit, with the limits lowered where the fit exceeds them */
+#define START_DONE        0.02 /* a fit within 2 % of every limit is kept as it is */
 
 /* The interval [lo, hi] of gamma_dd that meets every limit, each scaled by f, at grid point m
  * moving at gd (gamma_ddd = 0; the joint range and the RMS are not in it). 0 if empty. */
-static int accel_bounds(const plan_t *pb, const scara_proj_point_t *pp, double gd, double f, double *lo, double *hi)
+static int accel_bounds(const plan_t *pb, const scara_proj_point_t *pp, double gd, double f, double *lo,
+                        double *hi)
 {
     scara_sample_t s0, s1;
     scara_proj_eval(&pb->pm, pp, gd, 0.0, 0.0, &s0, NULL);
@@ -98,8 +99,8 @@ static double max_velocity_sq(const plan_t *pb, const scara_proj_point_t *m, dou
 
 typedef struct
 {
-    unsigned n;            /* points of the pass: every stride-th grid point and the last */
-    unsigned *pt;          /* their grid indices */
+    unsigned n;                    /* points of the pass: every stride-th grid point and the last */
+    unsigned *pt;                  /* their grid indices */
     const scara_proj_point_t **pp; /* their projected coefficients */
     double *s, *xi, *u, *mvc, *target, *f, *r;
 } pass_t;
@@ -128,7 +129,8 @@ static void topp(const plan_t *pb, pass_t *ps)
     {
         double lo, hi;
         const double ds = ps->s[k + 1] - ps->s[k];
-        const double dec = accel_bounds(pb, ps->pp[k + 1], sqrt(ps->u[k + 1]), ps->f[k + 1], &lo, &hi) ? lo : 0.0;
+        const double dec =
+            accel_bounds(pb, ps->pp[k + 1], sqrt(ps->u[k + 1]), ps->f[k + 1], &lo, &hi) ? lo : 0.0;
         ps->u[k] = fmin(ps->u[k], fmax(0.0, ps->u[k + 1] - 2.0 * ds * dec));
     }
 }
@@ -202,7 +204,8 @@ static double ratios(plan_t *pb, pass_t *ps, const double *x)
             const unsigned j = pb->groups[g].joint;
             if (kind != SCARA_LIM_Q && !pb->groups[g].hold)
             {
-                ps->r[k] = fmax(ps->r[k], fabs(plan_limit_value(&smp, kind, j, 0.0)) / plan_point_bound(pb, &pb->groups[g], m));
+                ps->r[k] = fmax(ps->r[k], fabs(plan_limit_value(&smp, kind, j, 0.0)) /
+                                              plan_point_bound(pb, &pb->groups[g], m));
             }
         }
         worst = fmax(worst, ps->r[k]);
@@ -331,7 +334,8 @@ int plan_topp_knots(plan_t *pb, unsigned n)
             for (unsigned k = 0; k < ps.n; ++k)
             {
                 ps.r[k] = 0.0;
-                if (k > 0 && k + 1 < ps.n && isfinite(ps.target[k - 1]) && isfinite(ps.target[k]) && isfinite(ps.target[k + 1]))
+                if (k > 0 && k + 1 < ps.n && isfinite(ps.target[k - 1]) && isfinite(ps.target[k]) &&
+                    isfinite(ps.target[k + 1]))
                 {
                     ps.r[k] = fabs(ps.target[k + 1] - 2.0 * ps.target[k] + ps.target[k - 1]);
                 }
@@ -358,7 +362,8 @@ int plan_topp_knots(plan_t *pb, unsigned n)
                 const double base = 1.0 + h / (d + h0);
                 /* the bend part takes about `share` of the knots (the graded base integrates to
                  * about PLAN_KNOT_BASE_MASS) */
-                rho[k] = base + (msum > 0.0 ? share / (1.0 - share) * ps.mvc[k] / msum * PLAN_KNOT_BASE_MASS : 0.0);
+                rho[k] = base +
+                         (msum > 0.0 ? share / (1.0 - share) * ps.mvc[k] / msum * PLAN_KNOT_BASE_MASS : 0.0);
             }
             plan_knots_from_density(pb, ps.n, ps.xi, rho);
         }

@@ -212,7 +212,8 @@ static void hold_rates(plan_t *pb, double tf)
             const double u = pb->smp[m].u[j], di = pb->smp[m].di[j];
             const double kap = hold_kappa(pb, j, m);
             pb->hold_a[j][m] = di + kap * (window_int(pb, j, m, 1, 0.0, NULL) * inv_t - u) * pb->hold_il[j];
-            pb->hold_b[j][m] = di + (2.0 - kap) * (window_int(pb, j, m, -1, 0.0, NULL) * inv_t - u) * pb->hold_il[j];
+            pb->hold_b[j][m] =
+                di + (2.0 - kap) * (window_int(pb, j, m, -1, 0.0, NULL) * inv_t - u) * pb->hold_il[j];
         }
     }
 }
@@ -241,8 +242,8 @@ static void evaluate(plan_t *pb, const double *x, int want_grad)
         scara_real_t xr[4] = {pb->xs[m][0], pb->xs[m][1], pb->xs[m][2], pb->xs[m][3]};
         /* gamma may leave [0, gamma_f] by rounding at the ends or during a step */
         xr[0] = xr[0] < 0 ? 0 : (xr[0] > pb->gamma_f ? pb->gamma_f : xr[0]);
-        scara_status_t st = scara_eval_sample(&pb->jpath, pb->pr->motors, xr, &pb->smp[m],
-                                              want_grad ? &pb->grad[m] : NULL);
+        scara_status_t st =
+            scara_eval_sample(&pb->jpath, pb->pr->motors, xr, &pb->smp[m], want_grad ? &pb->grad[m] : NULL);
         if (st != SCARA_OK && pb->eval_status == SCARA_OK)
         {
             pb->eval_status = st;
@@ -337,8 +338,9 @@ double plan_point_bound(const plan_t *pb, const plan_group_t *g, unsigned m)
 /* |value| / bound of group g at grid point m (from the last evaluation). */
 static double ratio(const plan_t *pb, const plan_group_t *g, unsigned m)
 {
-    const double v = g->hold ? fmax(fabs(pb->hold_a[g->joint][m]), fabs(pb->hold_b[g->joint][m]))
-                             : fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint]));
+    const double v = g->hold
+                         ? fmax(fabs(pb->hold_a[g->joint][m]), fabs(pb->hold_b[g->joint][m]))
+                         : fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint]));
     return v / plan_point_bound(pb, g, m);
 }
 
@@ -480,13 +482,15 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
                 {
                     plan_phase_w(pb, m, w, NULL);
                 }
-                plan_chain(pb, m, pb->x_cached[pb->n_free] * pb->t_scale, pb->grad[m].i[j], 2.0 * pb->weight[m] * i / w[0] / bsum * inv, gr);
+                plan_chain(pb, m, pb->x_cached[pb->n_free] * pb->t_scale, pb->grad[m].i[j],
+                           2.0 * pb->weight[m] * i / w[0] / bsum * inv, gr);
                 if (pb->phase)
                 {
                     /* through 1/w in A and B: d(A/B) = (dA - (A/B) dB) / B, dw/dc = N / (2 w) */
                     const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
                     unsigned first = pb->span[m] - pb->p;
-                    double coeff = -pb->weight[m] / (2.0 * w[0] * w[0] * w[0]) * (i * i - acc / bsum) / bsum * inv;
+                    double coeff =
+                        -pb->weight[m] / (2.0 * w[0] * w[0] * w[0]) * (i * i - acc / bsum) / bsum * inv;
                     for (unsigned jj = 0; jj <= pb->p; ++jj)
                     {
                         unsigned ci = first + jj;
@@ -702,7 +706,8 @@ void plan_mark_blocks(plan_t *pb, const double *x)
         /* near the ends the start is least like the optimum (it rises there from a cap, and
          * the current's ramp decides): every limit applies from the start */
         const double end = PLAN_END_SELECT;
-        const int at_end = pb->phase && g->kind != SCARA_LIM_Q && (pb->xi[m0] < end || pb->xi[m1 - 1] > 1.0 - end);
+        const int at_end =
+            pb->phase && g->kind != SCARA_LIM_Q && (pb->xi[m0] < end || pb->xi[m1 - 1] > 1.0 - end);
         if (best >= PLAN_SELECT_FRACTION || (at_end && best > 0.0))
         {
             pb->mask[pair] = 1;

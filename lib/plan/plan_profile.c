@@ -19,7 +19,8 @@ void plan_p7(double xi, double out[4])
 
 /* Phase form: (gamma, gamma_d, gamma_dd, gamma_ddd) from P7 at xi and xi_dot = w, with w' and
  * w'' its xi-derivatives; d[k][i] = d x_k / d(w, w', w'')_i. */
-void plan_phase_x(double gamma_f, const double p[4], double w, double w1, double w2, double x[4], double d[4][3])
+void plan_phase_x(double gamma_f, const double p[4], double w, double w1, double w2, double x[4],
+                  double d[4][3])
 {
     x[0] = gamma_f * p[0];
     x[1] = gamma_f * p[1] * w;
@@ -77,9 +78,9 @@ static double phase_time(const scara_profile_t *prof, double a, double b)
 {
     static const double node = 0.7745966692414834, w_out = 5.0 / 9.0, w_mid = 8.0 / 9.0;
     const double mid = 0.5 * (a + b), half = 0.5 * (b - a);
-    return half * (w_mid / plan_profile_w0(prof, mid) +
-                   w_out * (1.0 / plan_profile_w0(prof, mid - half * node) +
-                            1.0 / plan_profile_w0(prof, mid + half * node)));
+    return half *
+           (w_mid / plan_profile_w0(prof, mid) + w_out * (1.0 / plan_profile_w0(prof, mid - half * node) +
+                                                          1.0 / plan_profile_w0(prof, mid + half * node)));
 }
 
 /* Times of a phase profile at SCARA_PLAN_SUB points per knot interval, and its tf. */
@@ -270,8 +271,9 @@ void plan_cursor_eval(plan_cursor_t *c, double t, double x[4])
     for (int it = 0; it < 20; ++it)
     {
         const double mid = 0.5 * (a + xi), half = 0.5 * (xi - a);
-        const double tt = half * (w_mid / pp_w0(c, q, ka, mid) + w_out * (1.0 / pp_w0(c, q, ka, mid - half * node) +
-                                                                      1.0 / pp_w0(c, q, ka, mid + half * node)));
+        const double tt =
+            half * (w_mid / pp_w0(c, q, ka, mid) + w_out * (1.0 / pp_w0(c, q, ka, mid - half * node) +
+                                                            1.0 / pp_w0(c, q, ka, mid + half * node)));
         const double next = fmin(fmax(xi - (tt - dt) * pp_w0(c, q, ka, xi), a), b);
         const int done = fabs(next - xi) <= 1e-9 * (b - a) || fabs(next - xi) <= 1e-15;
         xi = next;

@@ -60,7 +60,8 @@ static void grid_basis(plan_t *pb)
         plan_basis_ders(pb->span[m], pb->p, pb->knots, s, d);
         for (unsigned k = 0; k < PLAN_ORDERS; ++k)
         {
-            memcpy(&pb->ders[((size_t)m * PLAN_ORDERS + k) * (pb->p + 1)], d[k], sizeof(double) * (pb->p + 1));
+            memcpy(&pb->ders[((size_t)m * PLAN_ORDERS + k) * (pb->p + 1)], d[k],
+                   sizeof(double) * (pb->p + 1));
         }
     }
     pb->cache_valid = 0;
@@ -89,7 +90,8 @@ void plan_knots_from_density(plan_t *pb, unsigned n, const double *xi, const dou
         /* within [xi_k, xi_k+1] the density is linear: solve its quadratic cumulative, or take
          * the mean density where it is flat */
         const double h = xi[k + 1] - xi[k], need = target - acc, a = rho[k], b = (rho[k + 1] - rho[k]) / h;
-        double d = fabs(b) > 1e-12 * (a + 1.0) ? (-a + sqrt(fmax(a * a + 2.0 * b * need, 0.0))) / b : need / a;
+        double d =
+            fabs(b) > 1e-12 * (a + 1.0) ? (-a + sqrt(fmax(a * a + 2.0 * b * need, 0.0))) / b : need / a;
         d = fmin(fmax(d, 0.0), h);
         pb->knots[p + i] = xi[k] + d;
     }
@@ -354,7 +356,8 @@ void plan_grid_xi(unsigned n_coef, unsigned p, const double *knots, unsigned n, 
         {
             continue;
         }
-        const unsigned cnt = (unsigned)(((unsigned long)(k + 1) * n) / n_int - ((unsigned long)k * n) / n_int);
+        const unsigned cnt =
+            (unsigned)(((unsigned long)(k + 1) * n) / n_int - ((unsigned long)k * n) / n_int);
         for (unsigned j = 1; j <= cnt; ++j)
         {
             xi[m + j] = j == cnt ? b : a + (b - a) * (double)j / (double)cnt;
@@ -460,7 +463,8 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
     pb->grad = malloc(sizeof(scara_sample_grad_t) * pb->n_pts);
     pb->xs = malloc(sizeof(double[4]) * pb->n_pts);
     pb->pv = malloc(sizeof(double[4]) * pb->n_pts);
-    if (!pb->span || !pb->xi || !pb->seg || !pb->tm || !pb->ders || !pb->weight || !pb->smp || !pb->grad || !pb->xs || !pb->pv)
+    if (!pb->span || !pb->xi || !pb->seg || !pb->tm || !pb->ders || !pb->weight || !pb->smp || !pb->grad ||
+        !pb->xs || !pb->pv)
     {
         return SCARA_E_INTERNAL;
     }
@@ -501,7 +505,9 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
         }
     }
     plan_apply_caps(pb);
-    pb->block = pb->phase ? (pb->n_pts + PLAN_BLOCKS_PER_COEF * pb->n_coef - 1) / (PLAN_BLOCKS_PER_COEF * pb->n_coef) : 1u;
+    pb->block =
+        pb->phase ? (pb->n_pts + PLAN_BLOCKS_PER_COEF * pb->n_coef - 1) / (PLAN_BLOCKS_PER_COEF * pb->n_coef)
+                  : 1u;
     pb->block = pb->block == 0 ? 1 : pb->block;
     pb->n_blocks = (pb->n_pts + pb->block - 1) / pb->block;
     pb->n_pairs = pb->n_groups * pb->n_blocks;
@@ -563,7 +569,8 @@ scara_status_t plan_setup(plan_t *pb)
     }
     if (pb->n_coef > SCARA_PLAN_MAX_COEF || pb->p > PLAN_MAX_P || pb->n_coef < pb->lo + pb->hi + 1)
     {
-        plan_fail(pb->res, SCARA_E_ARG, NAN, "planner: %u coefficients of degree %u are not usable", pb->n_coef, pb->p);
+        plan_fail(pb->res, SCARA_E_ARG, NAN, "planner: %u coefficients of degree %u are not usable",
+                  pb->n_coef, pb->p);
         return SCARA_E_ARG;
     }
     pb->n_free = pb->n_coef - pb->lo - pb->hi;
@@ -588,7 +595,8 @@ scara_status_t plan_setup(plan_t *pb)
          * current at the period boundaries settles below the plan's by a fixed amount, so the
          * rate jumps by kappa U' T / (2 L) at a period's start and (2 - kappa) U' T / (2 L) at
          * its end, kappa = 2 / (1 - exp(-aT)) - 2 / (aT), a = R / L (1 + aT / 6 for small aT) */
-        const double at = pr->motors[j].l > 0.0 ? pr->motors[j].r / pr->motors[j].l * pr->settings.table_dt : 0.0;
+        const double at =
+            pr->motors[j].l > 0.0 ? pr->motors[j].r / pr->motors[j].l * pr->settings.table_dt : 0.0;
         pb->hold_k[j] = at > 1e-4 ? 2.0 / (-expm1(-at)) - 2.0 / at : 1.0 + at / 6.0;
         pb->hold_a_rl[j] = pr->motors[j].l > 0.0 ? pr->motors[j].r / pr->motors[j].l : 0.0;
         if (isfinite(pb->lim.bound[SCARA_LIM_DI][j]) && pb->hold_il[j] > 0.0)

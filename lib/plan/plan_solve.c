@@ -25,7 +25,8 @@ static double objective_phase(unsigned n, const double *y, double *grad, void *d
     return f * pb->f_scale;
 }
 
-static void constraints_phase(unsigned m_con, double *result, unsigned n, const double *y, double *grad, void *data)
+static void constraints_phase(unsigned m_con, double *result, unsigned n, const double *y, double *grad,
+                              void *data)
 {
     plan_t *pb = data;
     for (unsigned i = 0; i < n; ++i)
@@ -128,7 +129,8 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
     double f = 0.0;
     if (nlopt_set_lower_bounds(opt, lb) < 0 || nlopt_set_upper_bounds(opt, ub) < 0 ||
         nlopt_set_min_objective(opt, pb->phase ? objective_phase : plan_objective, pb) < 0 ||
-        nlopt_add_inequality_mconstraint(opt, m_con, pb->phase ? constraints_phase : plan_constraints, pb, tol) < 0 ||
+        nlopt_add_inequality_mconstraint(opt, m_con, pb->phase ? constraints_phase : plan_constraints, pb,
+                                         tol) < 0 ||
         nlopt_set_xtol_rel(opt, PLAN_XTOL) < 0 || nlopt_set_ftol_rel(opt, PLAN_FTOL) < 0 ||
         nlopt_set_maxeval(opt, (int)pb->opts->max_eval) < 0)
     {
@@ -155,7 +157,7 @@ done:
  * form: plan_repair; time form: stretched in time) replaces best if it is faster; again (up to
  * passes) while that fix shows that a block left out by the screening became binding. A round after a tightening starts near its
  * optimum: PLAN_PASSES_TIGHTEN passes (more gain little and cost as much as the first round). */
-#define PLAN_PASSES 6u
+#define PLAN_PASSES         6u
 #define PLAN_PASSES_TIGHTEN 4u
 static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned passes)
 {
@@ -236,14 +238,15 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
 typedef struct
 {
     plan_t pb;
-    double *x, *best; /* working point and best feasible point, n_free + 1 each */
-    unsigned coarse;  /* the optimisation grid */
+    double *x, *best;      /* working point and best feasible point, n_free + 1 each */
+    unsigned coarse;       /* the optimisation grid */
     plan_hold_hits_t hits; /* where the last held-table check failed */
 } solve_t;
 
 static scara_status_t check_settings(const scara_plan_settings_t *opts, scara_plan_result_t *res)
 {
-    if (!(opts->u_headroom >= 0.0 && opts->u_headroom < 0.5 && opts->i_headroom >= 0.0 && opts->i_headroom < 0.5))
+    if (!(opts->u_headroom >= 0.0 && opts->u_headroom < 0.5 && opts->i_headroom >= 0.0 &&
+          opts->i_headroom < 0.5))
     {
         plan_fail(res, SCARA_E_ARG, NAN, "planner settings: headroom must be in [0, 0.5)");
         return SCARA_E_ARG;
@@ -251,7 +254,8 @@ static scara_status_t check_settings(const scara_plan_settings_t *opts, scara_pl
     if (opts->dense_factor < 10 || opts->control_points < 10 || opts->control_points > SCARA_PLAN_MAX_COEF ||
         !(opts->tolerance > 0.0))
     {
-        plan_fail(res, SCARA_E_ARG, NAN, "planner options out of range (dense factor >= 10, 10..%u control points)",
+        plan_fail(res, SCARA_E_ARG, NAN,
+                  "planner options out of range (dense factor >= 10, 10..%u control points)",
                   SCARA_PLAN_MAX_COEF);
         return SCARA_E_ARG;
     }
@@ -296,7 +300,8 @@ static scara_status_t prepare(solve_t *s, double *t_velocity)
     }
     /* auto: optimise on a coarse grid first (ten points per coefficient), then check and
      * stretch on the task's grid */
-    s->coarse = pb->phase && 10 * pb->n_coef < pb->pr->settings.grid ? 10 * pb->n_coef : pb->pr->settings.grid;
+    s->coarse =
+        pb->phase && 10 * pb->n_coef < pb->pr->settings.grid ? 10 * pb->n_coef : pb->pr->settings.grid;
     return SCARA_OK;
 }
 
@@ -350,8 +355,9 @@ static scara_status_t start(solve_t *s, double t_velocity)
         s->x[pb->n_free] = 16777216.0;
         plan_profile_from(pb, s->x, &prof);
         (void)plan_check_dense(pb, &prof, pb->grid, viol, 1);
-        plan_fail(pb->res, SCARA_E_INFEASIBLE, NAN, "infeasible: even %.3g s is too fast for %s of joint %u (at t = %.4g s)",
-                  prof.tf, scara_limit_str(pb->res->worst_limit), pb->res->worst_joint + 1, pb->res->worst_t);
+        plan_fail(pb->res, SCARA_E_INFEASIBLE, NAN,
+                  "infeasible: even %.3g s is too fast for %s of joint %u (at t = %.4g s)", prof.tf,
+                  scara_limit_str(pb->res->worst_limit), pb->res->worst_joint + 1, pb->res->worst_t);
         return SCARA_E_INFEASIBLE;
     }
     s->x[pb->n_free] = z;
@@ -374,7 +380,8 @@ static scara_status_t optimise(solve_t *s)
             plan_adapt_knots(pb, s->x);
             if (!isfinite(plan_feasible_z(pb, s->x, s->best[pb->n_free] * 0.98)))
             {
-                plan_fail(pb->res, SCARA_E_NOT_CONVERGED, NAN, "not converged: refitting to new knots failed");
+                plan_fail(pb->res, SCARA_E_NOT_CONVERGED, NAN,
+                          "not converged: refitting to new knots failed");
                 return SCARA_E_NOT_CONVERGED;
             }
             memcpy(s->best, s->x, sizeof(double) * nx);
@@ -400,7 +407,8 @@ static int to_task_grid(solve_t *s)
             return 0;
         }
         memcpy(s->x, s->best, sizeof(double) * (pb->n_free + 1));
-        s->best[pb->n_free] = pb->phase ? plan_repair(pb, s->best) : plan_feasible_z(pb, s->best, s->best[pb->n_free]);
+        s->best[pb->n_free] =
+            pb->phase ? plan_repair(pb, s->best) : plan_feasible_z(pb, s->best, s->best[pb->n_free]);
     }
     return isfinite(s->best[pb->n_free]);
 }

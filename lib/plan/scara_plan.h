@@ -22,9 +22,9 @@
 #include "scara_path.h"
 #include "scara_robot.h"
 
-#define SCARA_PLAN_MAX_COEF 200u
+#define SCARA_PLAN_MAX_COEF  200u
 #define SCARA_PLAN_MAX_KNOTS (SCARA_PLAN_MAX_COEF + 32u)
-#define SCARA_PLAN_SUB 8u /* time table points per knot interval of a phase profile */
+#define SCARA_PLAN_SUB       8u /* time table points per knot interval of a phase profile */
 
 /* gamma(t) on [0, tf], in one of two forms (for t outside [0, tf] the motion is at rest at the
  * nearer end):
@@ -42,7 +42,7 @@ typedef struct
     unsigned n_coef;
     double knots[SCARA_PLAN_MAX_KNOTS]; /* n_coef + degree + 1 values on [0, 1] */
     double coef[SCARA_PLAN_MAX_COEF];
-    unsigned n_sub;                                     /* phase: table of t at xi_sub */
+    unsigned n_sub; /* phase: table of t at xi_sub */
     double xi_sub[SCARA_PLAN_MAX_COEF * SCARA_PLAN_SUB + 1];
     double t_sub[SCARA_PLAN_MAX_COEF * SCARA_PLAN_SUB + 1];
     double tf; /* s */
@@ -93,12 +93,12 @@ typedef enum
  * scara_plan_settings_default gives the values a task file gets when it says nothing. */
 typedef struct
 {
-    scara_method_t method;   /* default SCARA_METHOD_AUTO */
-    unsigned grid;           /* constraint intervals over the motion, 10..200000, default 5000 */
-    double table_dt;         /* voltage table period, s, (0, 0.1], default 0.001 */
-    unsigned degree;         /* thesis: highest power n, 5..20, default 10 */
-    unsigned min_power;      /* thesis: lowest power i0, 4 or 5, default 5, < degree - 3 */
-    double tf_init;          /* initial t_f guess, s; 0 = none */
+    scara_method_t method; /* default SCARA_METHOD_AUTO */
+    unsigned grid;         /* constraint intervals over the motion, 10..200000, default 5000 */
+    double table_dt;       /* voltage table period, s, (0, 0.1], default 0.001 */
+    unsigned degree;       /* thesis: highest power n, 5..20, default 10 */
+    unsigned min_power;    /* thesis: lowest power i0, 4 or 5, default 5, < degree - 3 */
+    double tf_init;        /* initial t_f guess, s; 0 = none */
     /* Share of u_max and i_max kept free for the drive's feedback loop, [0, 0.5): the plan
      * meets (1 - u_headroom) u_max and (1 - i_headroom) i_max. Default SCARA_PLAN_U_HEADROOM,
      * SCARA_PLAN_I_HEADROOM (the task fields planner.u_headroom, planner.i_headroom). */
@@ -110,12 +110,12 @@ typedef struct
     unsigned table_version;
     double loop_bandwidth_hz;     /* default SCARA_PLAN_LOOP_BANDWIDTH_HZ */
     double loop_phase_margin_deg; /* default SCARA_PLAN_LOOP_PHASE_MARGIN_DEG */
-    unsigned control_points; /* auto: number of B-spline coefficients, 10..SCARA_PLAN_MAX_COEF */
-    unsigned dense_factor;   /* the check grid is this many times finer (>= 10) */
-    double tolerance;        /* accepted violation, relative; default SCARA_PLAN_TOLERANCE */
-    unsigned max_eval;       /* objective evaluations per solve round */
-    unsigned max_rounds;     /* tightening restarts */
-    unsigned adapt_rounds;   /* auto: solves on knots moved to the last solution */
+    unsigned control_points;      /* auto: number of B-spline coefficients, 10..SCARA_PLAN_MAX_COEF */
+    unsigned dense_factor;        /* the check grid is this many times finer (>= 10) */
+    double tolerance;             /* accepted violation, relative; default SCARA_PLAN_TOLERANCE */
+    unsigned max_eval;            /* objective evaluations per solve round */
+    unsigned max_rounds;          /* tightening restarts */
+    unsigned adapt_rounds;        /* auto: solves on knots moved to the last solution */
     void (*progress)(void *ctx, const scara_plan_progress_t *p); /* may be NULL */
     void *progress_ctx;
 } scara_plan_settings_t;
@@ -124,9 +124,9 @@ void scara_plan_settings_default(scara_plan_settings_t *settings);
 
 /* Defaults of the closed-loop settings, chosen from the robustness figures (lib/plan/README.md,
  * "Closed-loop tables"). */
-#define SCARA_PLAN_U_HEADROOM 0.15
-#define SCARA_PLAN_I_HEADROOM 0.20
-#define SCARA_PLAN_LOOP_BANDWIDTH_HZ 30.0
+#define SCARA_PLAN_U_HEADROOM            0.15
+#define SCARA_PLAN_I_HEADROOM            0.20
+#define SCARA_PLAN_LOOP_BANDWIDTH_HZ     30.0
 #define SCARA_PLAN_LOOP_PHASE_MARGIN_DEG 40.0
 
 /* One planning problem: the arm, its motors, the limits, the path and how to plan. Filled by
@@ -165,11 +165,11 @@ typedef struct
 
 typedef struct
 {
-    scara_status_t status;     /* SCARA_OK or why not */
-    char message[320];         /* one line for people: what failed and where */
-    double fail_gamma;         /* refused path or infeasible limit: where (NAN if none) */
-    scara_profile_t profile;   /* the motion (valid when status is SCARA_OK) */
-    unsigned iterations;       /* objective evaluations over all rounds */
+    scara_status_t status;   /* SCARA_OK or why not */
+    char message[320];       /* one line for people: what failed and where */
+    double fail_gamma;       /* refused path or infeasible limit: where (NAN if none) */
+    scara_profile_t profile; /* the motion (valid when status is SCARA_OK) */
+    unsigned iterations;     /* objective evaluations over all rounds */
     unsigned rounds;
     double wall_s;
     unsigned grid, dense_grid; /* intervals of the optimisation and the check grid */
@@ -212,15 +212,15 @@ scara_status_t scara_plan_solve(const scara_plan_problem_t *problem, scara_plan_
 /* The path analysed on n_scan + 1 uniform gamma points (scara_plan_path_analyse). */
 typedef struct
 {
-    scara_status_t status;  /* SCARA_OK, or SCARA_E_UNREACHABLE / SCARA_E_SINGULAR / SCARA_E_PATH */
-    double fail_gamma;      /* the first refused gamma (NAN when status is SCARA_OK) */
-    char message[160];      /* "path refused at gamma = ...: ..." when refused */
+    scara_status_t status; /* SCARA_OK, or SCARA_E_UNREACHABLE / SCARA_E_SINGULAR / SCARA_E_PATH */
+    double fail_gamma;     /* the first refused gamma (NAN when status is SCARA_OK) */
+    char message[160];     /* "path refused at gamma = ...: ..." when refused */
     unsigned n_scan;
     double q_min[SCARA_MAX_JOINTS], q_max[SCARA_MAX_JOINTS]; /* joint range over the path */
-    double dq_max[SCARA_MAX_JOINTS];       /* peak |dq/dgamma| */
-    double first_move[SCARA_MAX_JOINTS];   /* first scanned gamma where |dq/dgamma| > 1e-6; NAN: never */
+    double dq_max[SCARA_MAX_JOINTS];                         /* peak |dq/dgamma| */
+    double first_move[SCARA_MAX_JOINTS];     /* first scanned gamma where |dq/dgamma| > 1e-6; NAN: never */
     double min_abs_sin_q2, gamma_min_sin_q2; /* distance from the singularities, and where */
-    double min_reach, max_reach;           /* planar distance of the tip from the base, m */
+    double min_reach, max_reach;             /* planar distance of the tip from the base, m */
     /* velocity limits alone: the integral of max_i |q_i'| / qd_max_i over gamma (trapezoid on the
      * scan), the shortest time any motion can take; 0 without velocity limits. s */
     double t_velocity;
@@ -238,9 +238,9 @@ scara_status_t scara_plan_path_analyse(const scara_plan_problem_t *problem, unsi
 /* At rest on the path (gravity: scara_rrp's axis 3), per joint. */
 typedef struct
 {
-    scara_status_t status;  /* SCARA_OK or SCARA_E_INFEASIBLE */
-    char message[200];      /* which joint, which limit, where */
-    double fail_gamma;      /* 0 for holding, the joint's first move for breakaway; NAN if feasible */
+    scara_status_t status; /* SCARA_OK or SCARA_E_INFEASIBLE */
+    char message[200];     /* which joint, which limit, where */
+    double fail_gamma;     /* 0 for holding, the joint's first move for breakaway; NAN if feasible */
     double hold_torque[SCARA_MAX_JOINTS];       /* G at the start, N m (N), signed */
     double hold_current[SCARA_MAX_JOINTS];      /* |G| / (N Kt), A */
     double breakaway_torque[SCARA_MAX_JOINTS];  /* |G| + Fs: to start moving, N m (N) */
@@ -263,16 +263,16 @@ scara_status_t scara_plan_static_check(const scara_plan_problem_t *problem, cons
  * through the three (p and tf_inf from the three equations). */
 typedef struct
 {
-    scara_status_t status;                 /* SCARA_OK, or the first level's failure */
+    scara_status_t status; /* SCARA_OK, or the first level's failure */
     char message[360];
-    unsigned k[SCARA_PLAN_GAP_LEVELS];     /* coefficients per level, the settings' first */
-    double tf[SCARA_PLAN_GAP_LEVELS];      /* s */
+    unsigned k[SCARA_PLAN_GAP_LEVELS]; /* coefficients per level, the settings' first */
+    double tf[SCARA_PLAN_GAP_LEVELS];  /* s */
     double wall_s[SCARA_PLAN_GAP_LEVELS];
-    int monotone;    /* tf decreases with K with an order p >= 1: the model fits; otherwise
+    int monotone;  /* tf decreases with K with an order p >= 1: the model fits; otherwise
                       * tf_inf is the smallest tf (the gap is then a lower bound) */
-    double tf_inf;   /* s */
+    double tf_inf; /* s */
     double p, c;
-    double gap;      /* tf[0] / tf_inf - 1 */
+    double gap; /* tf[0] / tf_inf - 1 */
 } scara_plan_gap_t;
 
 /* Plan the problem at the three levels and extrapolate. The settings' method must be
@@ -326,15 +326,15 @@ typedef struct
 /* What the render decided for the drive's loop, per joint (table version 2). */
 typedef struct
 {
-    double j;                  /* the inertia the rule used: mean of M_jj along the table, kg m^2 */
-    double bandwidth_hz;       /* the crossover designed (the setting, or lower if it failed) */
-    double kp, ki, kd, tau_d;  /* as written into the table (float32) */
+    double j;                 /* the inertia the rule used: mean of M_jj along the table, kg m^2 */
+    double bandwidth_hz;      /* the crossover designed (the setting, or lower if it failed) */
+    double kp, ki, kd, tau_d; /* as written into the table (float32) */
     double phase_margin_deg, gain_margin_db;
-    double u_sat;              /* V */
-    double u_hold;             /* V */
-    int safe_hold;             /* SCARA_VTAB_SAFE_HOLD */
-    double q_lsb;              /* rad (m) */
-    double q_quantisation;     /* largest |q_ref - q_plan|, rad (m) */
+    double u_sat;          /* V */
+    double u_hold;         /* V */
+    int safe_hold;         /* SCARA_VTAB_SAFE_HOLD */
+    double q_lsb;          /* rad (m) */
+    double q_quantisation; /* largest |q_ref - q_plan|, rad (m) */
 } scara_plan_loop_t;
 
 typedef struct

@@ -83,8 +83,8 @@ static scara_status_t emit_table(scara_plan_files_t *files, const scara_vtab_hea
                                  scara_vtab_header_t *hdr)
 {
     *hdr = *hdr_in;
-    const size_t cap = SCARA_VTAB_V2_HEADER_SIZE + 4u * hdr->n_joints * (size_t)hdr->n_samples +
-                       SCARA_VTAB_CRC_SIZE;
+    const size_t cap =
+        SCARA_VTAB_V2_HEADER_SIZE + 4u * hdr->n_joints * (size_t)hdr->n_samples + SCARA_VTAB_CRC_SIZE;
     size_t len = 0;
     uint8_t *buf = malloc(cap);
     if (buf == NULL)
@@ -108,14 +108,14 @@ static scara_status_t emit_table(scara_plan_files_t *files, const scara_vtab_hea
  * (to 1 Hz) where the rule refuses; u_sat = U_max; u_hold = the planned voltage at rest at the
  * end; hold as safe state where that voltage is not zero (a gravity load), coast elsewhere; a
  * following-error limit of 0.05 rad (0.02 m on a prismatic axis). */
-static scara_status_t design_loop(const scara_plan_problem_t *pr, unsigned j, double j_mean,
-                                  double u_end, uint32_t lsb_uv, int16_t max_abs,
-                                  scara_plan_loop_t *out, scara_vtab_loop_t *vl)
+static scara_status_t design_loop(const scara_plan_problem_t *pr, unsigned j, double j_mean, double u_end,
+                                  uint32_t lsb_uv, int16_t max_abs, scara_plan_loop_t *out,
+                                  scara_vtab_loop_t *vl)
 {
     const scara_motor_t *m = &pr->motors[j];
     const int prismatic = pr->robot.model == SCARA_MODEL_RRP && j == 2u;
-    const scara_tune_plant_t plant = {j_mean, pr->robot.fv[j], m->r, m->l, m->kt, m->kb, m->gear,
-                                      pr->settings.table_dt, 1u};
+    const scara_tune_plant_t plant = {j_mean,  pr->robot.fv[j],       m->r, m->l, m->kt, m->kb,
+                                      m->gear, pr->settings.table_dt, 1u};
     scara_tune_spec_t spec;
     scara_tune_spec_default(&spec);
     spec.phase_margin_deg = pr->settings.loop_phase_margin_deg;
@@ -185,8 +185,8 @@ static scara_status_t render_vtab(const scara_plan_problem_t *pr, const scara_jp
     for (unsigned j = 0; j < n; ++j)
     {
         h.lsb_uv[j] = volt_lsb(&volts[(size_t)j * ns], ns);
-        scara_status_t st = scara_vtab_quantize(&volts[(size_t)j * ns], ns, h.lsb_uv[j], &codes[(size_t)j * ns],
-                                                &files->quantisation_error[j]);
+        scara_status_t st = scara_vtab_quantize(&volts[(size_t)j * ns], ns, h.lsb_uv[j],
+                                                &codes[(size_t)j * ns], &files->quantisation_error[j]);
         if (st != SCARA_OK)
         {
             return st;
@@ -256,7 +256,8 @@ static scara_status_t render_vtab(const scara_plan_problem_t *pr, const scara_jp
         files->loop[j].q_lsb = h.loop[j].q_lsb_p * 1e-12;
         if (st == SCARA_OK)
         {
-            st = design_loop(pr, j, j_mean[j], u_end[j], h.lsb_uv[j], max_abs[j], &files->loop[j], &h.loop[j]);
+            st =
+                design_loop(pr, j, j_mean[j], u_end[j], h.lsb_uv[j], max_abs[j], &files->loop[j], &h.loop[j]);
         }
     }
     if (st == SCARA_OK)
@@ -323,7 +324,8 @@ static void render_trajectory_csv(FILE *f, const scara_plan_problem_t *pr, const
 /* The unit of a limit of joint j (scara_rrp's joint 3 is prismatic). */
 static const char *unit(const scara_plan_problem_t *pr, scara_limit_kind_t k, unsigned j)
 {
-    static const char *const rev[SCARA_LIM_COUNT] = {"V", "A", "A/s", "rad/s", "rad/s^2", "rad/s^3", "rad", "A"};
+    static const char *const rev[SCARA_LIM_COUNT] = {"V",       "A",       "A/s", "rad/s",
+                                                     "rad/s^2", "rad/s^3", "rad", "A"};
     static const char *const lin[SCARA_LIM_COUNT] = {"V", "A", "A/s", "m/s", "m/s^2", "m/s^3", "m", "A"};
     return pr->robot.model == SCARA_MODEL_RRP && j == 2 ? lin[k] : rev[k];
 }
@@ -345,18 +347,20 @@ static void tolerance_warnings(const scara_plan_problem_t *pr, const scara_plan_
             }
             if (k == SCARA_LIM_Q)
             {
-                snprintf(files->warnings[files->n_warnings++], sizeof files->warnings[0],
-                         "q of joint %u leaves [q_min, q_max] by %.3g %% of its half-width on the check grid, "
-                         "within the tolerance of %.3g %%",
-                         j + 1, 100.0 * e, 100.0 * tol);
+                snprintf(
+                    files->warnings[files->n_warnings++], sizeof files->warnings[0],
+                    "q of joint %u leaves [q_min, q_max] by %.3g %% of its half-width on the check grid, "
+                    "within the tolerance of %.3g %%",
+                    j + 1, 100.0 * e, 100.0 * tol);
                 continue;
             }
             const char *u = unit(pr, (scara_limit_kind_t)k, j);
             snprintf(files->warnings[files->n_warnings++], sizeof files->warnings[0],
-                     "%s of joint %u exceeds its limit by %.3g %% on the check grid (peak %.6g %s, limit %.6g %s), "
+                     "%s of joint %u exceeds its limit by %.3g %% on the check grid (peak %.6g %s, limit "
+                     "%.6g %s), "
                      "within the tolerance of %.3g %%",
-                     scara_limit_str((scara_limit_kind_t)k), j + 1, 100.0 * e, res->peak[k][j], u, res->limit[k][j],
-                     u, 100.0 * tol);
+                     scara_limit_str((scara_limit_kind_t)k), j + 1, 100.0 * e, res->peak[k][j], u,
+                     res->limit[k][j], u, 100.0 * tol);
         }
     }
     for (unsigned j = 0; j < pr->robot.n_joints && files->n_warnings < SCARA_PLAN_MAX_WARNINGS; ++j)
@@ -364,26 +368,27 @@ static void tolerance_warnings(const scara_plan_problem_t *pr, const scara_plan_
         const double b = res->limit[SCARA_LIM_DI][j];
         if (isfinite(b) && b > 0.0 && res->peak_di_hold[j] > b)
         {
-            snprintf(files->warnings[files->n_warnings++], sizeof files->warnings[0],
-                     "dI of joint %u exceeds its limit by %.3g %% on the held table (%.6g A/s, limit %.6g A/s), "
-                     "within the tolerance of %.3g %%",
-                     j + 1, 100.0 * (res->peak_di_hold[j] / b - 1.0), res->peak_di_hold[j], b, 100.0 * tol);
+            snprintf(
+                files->warnings[files->n_warnings++], sizeof files->warnings[0],
+                "dI of joint %u exceeds its limit by %.3g %% on the held table (%.6g A/s, limit %.6g A/s), "
+                "within the tolerance of %.3g %%",
+                j + 1, 100.0 * (res->peak_di_hold[j] / b - 1.0), res->peak_di_hold[j], b, 100.0 * tol);
         }
     }
 }
 
 /* A joint that needs voltage to stay put at the end (gravity on scara_rrp's axis 3) drops when
  * a version-1 drive falls to 0 V after the table: say so. (A version-2 drive holds it.) */
-static void find_warnings(const scara_plan_problem_t *pr, const scara_jpath_t *jp, const scara_plan_result_t *res,
-                          scara_plan_files_t *files)
+static void find_warnings(const scara_plan_problem_t *pr, const scara_jpath_t *jp,
+                          const scara_plan_result_t *res, scara_plan_files_t *files)
 {
     const scara_profile_t *prof = &res->profile;
     scara_plan_point_t end;
     scara_plan_point(pr, jp, prof, prof->tf, &end);
     files->n_warnings = 0;
     tolerance_warnings(pr, res, files);
-    for (unsigned j = 0; files->table_version == 1u && j < pr->robot.n_joints &&
-                         files->n_warnings < SCARA_PLAN_MAX_WARNINGS;
+    for (unsigned j = 0;
+         files->table_version == 1u && j < pr->robot.n_joints && files->n_warnings < SCARA_PLAN_MAX_WARNINGS;
          ++j)
     {
         if (fabs(end.sample.u[j]) > 1e-3)
@@ -407,8 +412,8 @@ static void render_plan_json(FILE *f, const char *name, const scara_plan_problem
     fprintf(f, ",\n  \"method\": \"%s\",\n", pr->settings.method == SCARA_METHOD_THESIS ? "thesis" : "auto");
     fprintf(f, "  \"status\": \"ok\",\n  \"tf\": %.9g,\n  \"tf_start\": %.9g,\n  \"iterations\": %u,\n",
             res->profile.tf, res->tf_start, res->iterations);
-    fprintf(f, "  \"rounds\": %u,\n  \"wall_s\": %.4f,\n  \"grid\": %u,\n  \"dense_grid\": %u,\n", res->rounds,
-            res->wall_s, res->grid, res->dense_grid);
+    fprintf(f, "  \"rounds\": %u,\n  \"wall_s\": %.4f,\n  \"grid\": %u,\n  \"dense_grid\": %u,\n",
+            res->rounds, res->wall_s, res->grid, res->dense_grid);
     fprintf(f, "  \"max_violation_grid\": %.6g,\n  \"max_violation_dense\": %.6g,\n", res->max_violation_grid,
             res->max_violation_dense);
     fprintf(f, "  \"max_violation_hold\": %.6g,\n  \"dI_hold_peak\": ",
@@ -427,8 +432,9 @@ static void render_plan_json(FILE *f, const char *name, const scara_plan_problem
     for (unsigned r = 0; r < n_rec; ++r)
     {
         const scara_plan_solve_record_t *rec = &res->solves[r];
-        fprintf(f, "%s\n    {\"round\": %u, \"grid\": %u, \"constraints\": %u, \"evaluations\": %u, "
-                   "\"result\": \"%s\", \"code\": %d, \"tf\": %.9g}",
+        fprintf(f,
+                "%s\n    {\"round\": %u, \"grid\": %u, \"constraints\": %u, \"evaluations\": %u, "
+                "\"result\": \"%s\", \"code\": %d, \"tf\": %.9g}",
                 r ? "," : "", rec->round, rec->grid, rec->constraints, rec->evaluations,
                 nlopt_result_to_string((nlopt_result)rec->nlopt_result), rec->nlopt_result, rec->tf);
     }
@@ -452,7 +458,8 @@ static void render_plan_json(FILE *f, const char *name, const scara_plan_problem
         fprintf(f, "%s\n    \"%s\": ", k ? "," : "", scara_limit_str((scara_limit_kind_t)k));
         json_array(f, res->limit[k], n);
     }
-    fprintf(f, "\n  },\n  \"table\": {\"period_s\": %.9g, \"samples\": %u, \"lsb_uV\": [", dt, hdr->n_samples);
+    fprintf(f, "\n  },\n  \"table\": {\"period_s\": %.9g, \"samples\": %u, \"lsb_uV\": [", dt,
+            hdr->n_samples);
     for (unsigned j = 0; j < n; ++j)
     {
         fprintf(f, "%s%u", j ? ", " : "", hdr->lsb_uv[j]);
@@ -471,19 +478,21 @@ static void render_plan_json(FILE *f, const char *name, const scara_plan_problem
         for (unsigned j = 0; j < n; ++j)
         {
             const scara_plan_loop_t *l = &files->loop[j];
-            fprintf(f,
-                    "%s\n    {\"joint\": %u, \"inertia\": %.6g, \"bandwidth_hz\": %.6g, \"kp\": %.9g, "
-                    "\"ki\": %.9g, \"kd\": %.9g, \"tau_d_s\": %.9g, \"phase_margin_deg\": %.4g, "
-                    "\"gain_margin_dB\": %.4g, \"u_sat_V\": %.6g, \"u_hold_V\": %.6g, \"safe_state\": \"%s\", "
-                    "\"q_lsb\": %.6g, \"q_quantisation\": %.3g}",
-                    j ? "," : "", j + 1, l->j, l->bandwidth_hz, l->kp, l->ki, l->kd, l->tau_d, l->phase_margin_deg,
-                    isfinite(l->gain_margin_db) ? l->gain_margin_db : 999.0, l->u_sat, l->u_hold,
-                    l->safe_hold ? "hold" : "coast", l->q_lsb, l->q_quantisation);
+            fprintf(
+                f,
+                "%s\n    {\"joint\": %u, \"inertia\": %.6g, \"bandwidth_hz\": %.6g, \"kp\": %.9g, "
+                "\"ki\": %.9g, \"kd\": %.9g, \"tau_d_s\": %.9g, \"phase_margin_deg\": %.4g, "
+                "\"gain_margin_dB\": %.4g, \"u_sat_V\": %.6g, \"u_hold_V\": %.6g, \"safe_state\": \"%s\", "
+                "\"q_lsb\": %.6g, \"q_quantisation\": %.3g}",
+                j ? "," : "", j + 1, l->j, l->bandwidth_hz, l->kp, l->ki, l->kd, l->tau_d,
+                l->phase_margin_deg, isfinite(l->gain_margin_db) ? l->gain_margin_db : 999.0, l->u_sat,
+                l->u_hold, l->safe_hold ? "hold" : "coast", l->q_lsb, l->q_quantisation);
         }
         fprintf(f, "\n  ]");
     }
-    fprintf(f, "},\n  \"headroom\": {\"u\": %.6g, \"i\": %.6g, \"why\": \"share of U_max and I_max "
-               "left to the drive's loop: the plan meets (1 - u) U_max and (1 - i) I_max\"}",
+    fprintf(f,
+            "},\n  \"headroom\": {\"u\": %.6g, \"i\": %.6g, \"why\": \"share of U_max and I_max "
+            "left to the drive's loop: the plan meets (1 - u) U_max and (1 - i) I_max\"}",
             pr->settings.u_headroom, pr->settings.i_headroom);
     fprintf(f, ",\n  \"profile\": {\"form\": \"%s\", \"gamma_f\": %.17g, \"degree\": %u, \"knots\": ",
             res->profile.phase ? "phase" : "time", res->profile.gamma_f, res->profile.degree);
@@ -493,8 +502,8 @@ static void render_plan_json(FILE *f, const char *name, const scara_plan_problem
     fprintf(f, "}\n}\n");
 }
 
-scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *pr, const scara_plan_result_t *res,
-                                 scara_plan_files_t *files)
+scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *pr,
+                                 const scara_plan_result_t *res, scara_plan_files_t *files)
 {
     static const char *const names[SCARA_PLAN_N_FILES] = {"plan.json", "table.vtab", "table.csv",
                                                           "trajectory.csv"};

@@ -37,11 +37,11 @@
 
 /* ---- constants ----------------------------------------------------------------------------- */
 
-#define N_ENERGY 3                                        /* e_in, e_friction, e_contact */
-#define MAX_STATES (3 * SCARA_MAX_JOINTS + N_ENERGY + SCARA_MAX_JOINTS)
-#define JAC_REL_INC 1.4901161193847656e-8                 /* sqrt(DBL_EPSILON) */
-#define JAC_MIN_SCALE 1e-2                                /* floor of |y_j| for the increment */
-#define TIME_EPS 1e-12                                    /* s: "the same time" for outputs */
+#define N_ENERGY      3 /* e_in, e_friction, e_contact */
+#define MAX_STATES    (3 * SCARA_MAX_JOINTS + N_ENERGY + SCARA_MAX_JOINTS)
+#define JAC_REL_INC   1.4901161193847656e-8 /* sqrt(DBL_EPSILON) */
+#define JAC_MIN_SCALE 1e-2                  /* floor of |y_j| for the increment */
+#define TIME_EPS      1e-12                 /* s: "the same time" for outputs */
 
 /* ---- plant ----------------------------------------------------------------------------- */
 
@@ -63,7 +63,7 @@ typedef struct
     unsigned n_dyn;                     /* 2n + nl */
     unsigned e_index;                   /* first energy integral */
     unsigned n_state;
-    segment_t seg;                      /* the segment being integrated */
+    segment_t seg; /* the segment being integrated */
     long jac_rhs_evals;
     char message[256];
 } sim_ctx_t;
@@ -78,8 +78,8 @@ typedef struct
 
 /* Solve M x = b for symmetric positive definite M (n <= 3; M is not modified), by Cholesky.
  * Returns 0, or -1 if M is not positive definite. */
-static int spd_solve(unsigned n, scara_real_t m[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS],
-                     const double b[], double x[])
+static int spd_solve(unsigned n, scara_real_t m[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS], const double b[],
+                     double x[])
 {
     double l[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS] = {{0}};
     for (unsigned r = 0; r < n; ++r)
@@ -128,8 +128,7 @@ static int spd_solve(unsigned n, scara_real_t m[SCARA_MAX_JOINTS][SCARA_MAX_JOIN
 }
 
 /* The plant at (t, y) under segment seg. Returns 0, or -1 if something is not finite. */
-static int plant_eval(const sim_ctx_t *c, const segment_t *seg, double t, const double *y,
-                      plant_t *o)
+static int plant_eval(const sim_ctx_t *c, const segment_t *seg, double t, const double *y, plant_t *o)
 {
     const unsigned n = c->n;
     const scara_robot_t *rb = c->robot;
@@ -220,8 +219,8 @@ static int rhs(sunrealtype t, N_Vector yv, N_Vector ydotv, void *user)
 }
 
 /* Dense Jacobian by forward differences over the plant states (see the file comment). */
-static int jacobian(sunrealtype t, N_Vector yv, N_Vector fy, SUNMatrix jac, void *user,
-                    N_Vector tmp1, N_Vector tmp2, N_Vector tmp3)
+static int jacobian(sunrealtype t, N_Vector yv, N_Vector fy, SUNMatrix jac, void *user, N_Vector tmp1,
+                    N_Vector tmp2, N_Vector tmp3)
 {
     (void)tmp3;
     sim_ctx_t *c = user;
@@ -250,8 +249,7 @@ static int jacobian(sunrealtype t, N_Vector yv, N_Vector fy, SUNMatrix jac, void
     return 0;
 }
 
-static void error_handler(int code, const char *module, const char *function, char *msg,
-                          void *user)
+static void error_handler(int code, const char *module, const char *function, char *msg, void *user)
 {
     (void)code;
     sim_ctx_t *c = user;
@@ -279,8 +277,8 @@ static double linear_knot(const scara_sim_drive_t *d, unsigned s)
     return ((double)s - 0.5) * d->period;
 }
 
-static void get_segment(const sim_ctx_t *c, const scara_sim_drive_t *d, const scara_sim_opts_t *o,
-                        unsigned s, segment_t *seg)
+static void get_segment(const sim_ctx_t *c, const scara_sim_drive_t *d, const scara_sim_opts_t *o, unsigned s,
+                        segment_t *seg)
 {
     const uint32_t nsamp = d->n_samples;
     const unsigned nm = motion_segments(d, o->hold);
@@ -471,8 +469,7 @@ static int positive_finite(double x)
 
 /* The plant, start state and integrator options (shared by scara_sim_run and the stepper). */
 static scara_status_t check_plant(const scara_robot_t *robot, const scara_motor_t motors[],
-                                  const scara_real_t q0[], const scara_real_t i0[],
-                                  const scara_sim_opts_t *o)
+                                  const scara_real_t q0[], const scara_real_t i0[], const scara_sim_opts_t *o)
 {
     if (robot == NULL || motors == NULL || q0 == NULL || i0 == NULL || o == NULL)
     {
@@ -524,8 +521,8 @@ static scara_status_t check_inputs(const scara_robot_t *robot, const scara_motor
         return SCARA_E_ARG;
     }
     if ((o->hold != SCARA_SIM_HOLD_ZOH && o->hold != SCARA_SIM_HOLD_LINEAR) ||
-        !(isfinite(o->settle_time) && o->settle_time >= 0) ||
-        !(isfinite(o->out_dt) && o->out_dt >= 0) || (o->n_extra > 0 && o->extra_times == NULL))
+        !(isfinite(o->settle_time) && o->settle_time >= 0) || !(isfinite(o->out_dt) && o->out_dt >= 0) ||
+        (o->n_extra > 0 && o->extra_times == NULL))
     {
         return SCARA_E_ARG;
     }
@@ -555,14 +552,13 @@ static scara_status_t check_inputs(const scara_robot_t *robot, const scara_motor
 }
 
 /* Record a failed SUNDIALS call in the result. */
-static scara_status_t fail(scara_sim_result_t *res, const sim_ctx_t *c, const char *call, int flag,
-                           double t, scara_status_t status)
+static scara_status_t fail(scara_sim_result_t *res, const sim_ctx_t *c, const char *call, int flag, double t,
+                           scara_status_t status)
 {
     (void)snprintf(res->failed_call, sizeof res->failed_call, "%s", call);
     res->cvode_flag = flag;
     char *name = CVodeGetReturnFlagName(flag);
-    (void)snprintf(res->cvode_flag_name, sizeof res->cvode_flag_name, "%s",
-                   name != NULL ? name : "?");
+    (void)snprintf(res->cvode_flag_name, sizeof res->cvode_flag_name, "%s", name != NULL ? name : "?");
     free(name);
     (void)snprintf(res->message, sizeof res->message, "%s", c->message);
     res->fail_time = t;
@@ -630,9 +626,8 @@ static void cvode_close(cvode_t *cv)
 
 /* CVODE at t = 0 from rest at q0 with currents i0, integrating ctx->seg (set by the caller). On
  * failure everything is freed and result names the call. */
-static scara_status_t cvode_open(sim_ctx_t *ctx, const scara_sim_opts_t *opts,
-                                 const scara_real_t q0[], const scara_real_t i0[], cvode_t *cv,
-                                 scara_sim_result_t *result)
+static scara_status_t cvode_open(sim_ctx_t *ctx, const scara_sim_opts_t *opts, const scara_real_t q0[],
+                                 const scara_real_t i0[], cvode_t *cv, scara_sim_result_t *result)
 {
     memset(cv, 0, sizeof *cv);
     const unsigned n = ctx->n;
@@ -675,16 +670,16 @@ static scara_status_t cvode_open(sim_ctx_t *ctx, const scara_sim_opts_t *opts,
     {
         ad[k] = opts->atol_energy; /* J, and A^2 s for the I^2 integrals: of the same order here */
     }
-#define OPEN_CHECK(call, expr)                                                                    \
-    do                                                                                            \
-    {                                                                                             \
-        flag = (expr);                                                                            \
-        if (flag < 0)                                                                             \
-        {                                                                                         \
-            st = fail(result, ctx, call, flag, 0.0, SCARA_E_INTERNAL);                            \
-            cvode_close(cv);                                                                      \
-            return st;                                                                            \
-        }                                                                                         \
+#define OPEN_CHECK(call, expr)                                                                               \
+    do                                                                                                       \
+    {                                                                                                        \
+        flag = (expr);                                                                                       \
+        if (flag < 0)                                                                                        \
+        {                                                                                                    \
+            st = fail(result, ctx, call, flag, 0.0, SCARA_E_INTERNAL);                                       \
+            cvode_close(cv);                                                                                 \
+            return st;                                                                                       \
+        }                                                                                                    \
     } while (0)
     OPEN_CHECK("CVodeInit", CVodeInit(cv->mem, rhs, 0.0, cv->y));
     OPEN_CHECK("CVodeSetUserData", CVodeSetUserData(cv->mem, ctx));
@@ -702,9 +697,8 @@ static scara_status_t cvode_open(sim_ctx_t *ctx, const scara_sim_opts_t *opts,
 }
 
 scara_status_t scara_sim_run(const scara_robot_t *robot, const scara_motor_t motors[],
-                             const scara_real_t q0[], const scara_real_t i0[],
-                             const scara_sim_drive_t *drive, const scara_sim_opts_t *opts,
-                             scara_sim_observer_t observer, void *user,
+                             const scara_real_t q0[], const scara_real_t i0[], const scara_sim_drive_t *drive,
+                             const scara_sim_opts_t *opts, scara_sim_observer_t observer, void *user,
                              scara_sim_result_t *result)
 {
     if (result == NULL)
@@ -736,15 +730,15 @@ scara_status_t scara_sim_run(const scara_robot_t *robot, const scara_motor_t mot
         goto done;
     }
     double *yd = N_VGetArrayPointer(cv.y);
-#define CHECK(call, expr)                                                                         \
-    do                                                                                            \
-    {                                                                                             \
-        flag = (expr);                                                                            \
-        if (flag < 0)                                                                             \
-        {                                                                                         \
-            st = fail(result, &ctx, call, flag, t, SCARA_E_INTERNAL);                             \
-            goto done;                                                                            \
-        }                                                                                         \
+#define CHECK(call, expr)                                                                                    \
+    do                                                                                                       \
+    {                                                                                                        \
+        flag = (expr);                                                                                       \
+        if (flag < 0)                                                                                        \
+        {                                                                                                    \
+            st = fail(result, &ctx, call, flag, t, SCARA_E_INTERNAL);                                        \
+            goto done;                                                                                       \
+        }                                                                                                    \
     } while (0)
 
     make_point(&ctx, 0.0, yd, NULL, &ctx.seg, 1, &result->start);
@@ -858,7 +852,7 @@ struct scara_sim_stepper
     scara_robot_t robot; /* copies: the caller's may go away */
     scara_motor_t motors[SCARA_MAX_JOINTS];
     double t;
-    int started;         /* a step has been taken since the last (re)initialisation */
+    int started;              /* a step has been taken since the last (re)initialisation */
     scara_sim_stats_t banked; /* statistics of closed integration spans (before ReInit) */
     scara_sim_result_t result;
     double wall0;
@@ -866,8 +860,7 @@ struct scara_sim_stepper
 
 scara_status_t scara_sim_stepper_create(const scara_robot_t *robot, const scara_motor_t motors[],
                                         const scara_real_t q0[], const scara_real_t i0[],
-                                        const scara_sim_opts_t *opts,
-                                        scara_sim_stepper_t **stepper)
+                                        const scara_sim_opts_t *opts, scara_sim_stepper_t **stepper)
 {
     if (stepper == NULL)
     {
@@ -918,8 +911,7 @@ double scara_sim_stepper_time(const scara_sim_stepper_t *s)
     return s != NULL ? s->t : 0.0;
 }
 
-scara_status_t scara_sim_stepper_point(scara_sim_stepper_t *s, const double u_next[],
-                                       scara_sim_point_t *p)
+scara_status_t scara_sim_stepper_point(scara_sim_stepper_t *s, const double u_next[], scara_sim_point_t *p)
 {
     if (s == NULL || u_next == NULL || p == NULL)
     {
@@ -936,8 +928,8 @@ scara_status_t scara_sim_stepper_point(scara_sim_stepper_t *s, const double u_ne
     stepper_segment(s, u_next, s->t, &right);
     segment_t left = s->ctx.seg; /* the voltage applied until now (0 V before the first step) */
     left.t1 = s->t;
-    make_point(&s->ctx, s->t, N_VGetArrayPointer(s->cv.y), s->started || s->t > 0 ? &left : NULL,
-               &right, 1, p);
+    make_point(&s->ctx, s->t, N_VGetArrayPointer(s->cv.y), s->started || s->t > 0 ? &left : NULL, &right, 1,
+               p);
     return SCARA_OK;
 }
 
@@ -1029,8 +1021,8 @@ void scara_sim_stepper_free(scara_sim_stepper_t *s)
 
 /* ---- helpers ------------------------------------------------------------------------------ */
 
-void scara_sim_rest_current(const scara_robot_t *robot, const scara_motor_t motors[],
-                            const scara_real_t q[], scara_real_t i0[])
+void scara_sim_rest_current(const scara_robot_t *robot, const scara_motor_t motors[], const scara_real_t q[],
+                            scara_real_t i0[])
 {
     scara_real_t zero[SCARA_MAX_JOINTS] = {0}, tau[SCARA_MAX_JOINTS], tau_dot[SCARA_MAX_JOINTS];
     scara_dyn_inverse(robot, q, zero, zero, zero, tau, tau_dot);
@@ -1044,12 +1036,11 @@ double scara_sim_energy_residual(const scara_sim_point_t *p0, const scara_sim_po
 {
     const double stored0 = p0->e_kin + p0->e_pot + p0->e_ind;
     const double stored = p->e_kin + p->e_pot + p->e_ind;
-    return (p->e_in - p0->e_in) - (p->e_copper - p0->e_copper) -
-           (p->e_friction - p0->e_friction) - (p->e_contact - p0->e_contact) - (stored - stored0);
+    return (p->e_in - p0->e_in) - (p->e_copper - p0->e_copper) - (p->e_friction - p0->e_friction) -
+           (p->e_contact - p0->e_contact) - (stored - stored0);
 }
 
-double scara_sim_path_nearest(const scara_path_t *path, int planar, const double p[3],
-                              double *gamma)
+double scara_sim_path_nearest(const scara_path_t *path, int planar, const double p[3], double *gamma)
 {
     const double gf = path->gamma_f;
     const unsigned dims = planar ? 2u : 3u;
@@ -1109,8 +1100,7 @@ scara_status_t scara_sim_perturb_parse(const char *spec, scara_sim_perturb_t *pe
     }
     scara_sim_perturb_t out;
     memset(&out, 0, sizeof out);
-    double *fields[] = {&out.inertia, &out.friction, &out.contact, &out.r,
-                        &out.l,       &out.kt,       &out.kb,      &out.km};
+    double *fields[] = {&out.inertia, &out.friction, &out.contact, &out.r, &out.l, &out.kt, &out.kb, &out.km};
     const char *s = spec;
     while (*s != '\0')
     {
@@ -1182,8 +1172,7 @@ scara_status_t scara_sim_perturb_parse(const char *spec, scara_sim_perturb_t *pe
     return SCARA_OK;
 }
 
-void scara_sim_perturb_apply(const scara_sim_perturb_t *perturb, scara_robot_t *robot,
-                             scara_motor_t motors[])
+void scara_sim_perturb_apply(const scara_sim_perturb_t *perturb, scara_robot_t *robot, scara_motor_t motors[])
 {
     const double fi = 1.0 + perturb->inertia, ff = 1.0 + perturb->friction;
     robot->zz1r *= fi;

@@ -65,23 +65,23 @@ typedef enum
 typedef struct
 {
     const double *volts[SCARA_MAX_JOINTS];
-    unsigned n_joints;   /* must equal robot->n_joints */
-    uint32_t n_samples;  /* >= 1 */
-    double period;       /* T, s, > 0 */
+    unsigned n_joints;  /* must equal robot->n_joints */
+    uint32_t n_samples; /* >= 1 */
+    double period;      /* T, s, > 0 */
 } scara_sim_drive_t;
 
 /* Integrator options; scara_sim_opts_default fills the documented defaults. */
 typedef struct
 {
-    scara_sim_hold_t hold;       /* default ZOH */
+    scara_sim_hold_t hold;                       /* default ZOH */
     scara_sim_settle_t settle[SCARA_MAX_JOINTS]; /* per joint, default ZERO */
-    double settle_time;          /* s, >= 0, default 0.5 */
+    double settle_time;                          /* s, >= 0, default 0.5 */
     /* CVODE tolerances: relative rtol for every state, absolute per kind of state. Defaults
      * 1e-9; q 1e-10 rad (m), qd 1e-9 rad/s (m/s), I 1e-9 A, energies 1e-9 J: the global
      * error of q stays below ~1e-8 rad on the shipped tasks (lib/sim/README.md). */
     double rtol, atol_q, atol_qd, atol_i, atol_energy;
-    long max_steps;              /* CVodeSetMaxNumSteps per segment, > 0, default 100000 */
-    double max_step;             /* CVodeSetMaxStep, s; 0 = none (default) */
+    long max_steps;  /* CVodeSetMaxNumSteps per segment, > 0, default 100000 */
+    double max_step; /* CVodeSetMaxStep, s; 0 = none (default) */
     /* Output points: every segment end, every extra time, and within a segment at most
      * out_dt apart (s; 0 = the table period, the default). extra_times (may be NULL) sorted
      * ascending, in [0, N T + settle_time]; times outside are ignored. */
@@ -101,8 +101,8 @@ enum
 typedef struct
 {
     double t;
-    int phase;       /* SCARA_SIM_PHASE_*; the point t = N T is MOTION */
-    int boundary;    /* 1 at a segment boundary (where U may jump), 0 otherwise */
+    int phase;    /* SCARA_SIM_PHASE_*; the point t = N T is MOTION */
+    int boundary; /* 1 at a segment boundary (where U may jump), 0 otherwise */
     double q[SCARA_MAX_JOINTS], qd[SCARA_MAX_JOINTS], qdd[SCARA_MAX_JOINTS];
     double i[SCARA_MAX_JOINTS], di[SCARA_MAX_JOINTS], di_left[SCARA_MAX_JOINTS];
     double u[SCARA_MAX_JOINTS], u_left[SCARA_MAX_JOINTS];
@@ -118,10 +118,10 @@ typedef int (*scara_sim_observer_t)(const scara_sim_point_t *point, void *user);
 typedef struct
 {
     long steps, rhs_evals, jac_evals, err_test_fails, nonlin_iters, nonlin_conv_fails;
-    long restarts;      /* CVodeReInit calls (one per voltage discontinuity) */
-    long segments;      /* stop times */
-    double wall_time;   /* s, monotonic clock, whole run */
-    double sim_time;    /* s of simulated time */
+    long restarts;    /* CVodeReInit calls (one per voltage discontinuity) */
+    long segments;    /* stop times */
+    double wall_time; /* s, monotonic clock, whole run */
+    double sim_time;  /* s of simulated time */
 } scara_sim_stats_t;
 
 typedef struct
@@ -136,7 +136,7 @@ typedef struct
     char failed_call[32];
     int cvode_flag;
     char cvode_flag_name[48];
-    char message[256];            /* CVODE's own error message, "" if none */
+    char message[256]; /* CVODE's own error message, "" if none */
     double fail_time;
 } scara_sim_result_t;
 
@@ -150,9 +150,8 @@ void scara_sim_opts_default(scara_sim_opts_t *opts);
  * SUNDIALS constructor fails. result is always filled as far as the run got.
  * Cost: per segment one CVODE restart and a few steps; the RHS is O(n^3) with n <= 3. */
 scara_status_t scara_sim_run(const scara_robot_t *robot, const scara_motor_t motors[],
-                             const scara_real_t q0[], const scara_real_t i0[],
-                             const scara_sim_drive_t *drive, const scara_sim_opts_t *opts,
-                             scara_sim_observer_t observer, void *user,
+                             const scara_real_t q0[], const scara_real_t i0[], const scara_sim_drive_t *drive,
+                             const scara_sim_opts_t *opts, scara_sim_observer_t observer, void *user,
                              scara_sim_result_t *result);
 
 /* ---- stepping: the plant advanced one interval at a time (co-simulation with a drive) ---- */
@@ -172,8 +171,7 @@ typedef struct scara_sim_stepper scara_sim_stepper_t;
  * and motors are copied. */
 scara_status_t scara_sim_stepper_create(const scara_robot_t *robot, const scara_motor_t motors[],
                                         const scara_real_t q0[], const scara_real_t i0[],
-                                        const scara_sim_opts_t *opts,
-                                        scara_sim_stepper_t **stepper);
+                                        const scara_sim_opts_t *opts, scara_sim_stepper_t **stepper);
 
 /* Integrate from the current time to t1 (> it) with u[j] volts on joint j; *end (may be NULL)
  * receives the state at t1 (u and u_left both the voltage of this step). SCARA_E_NOT_CONVERGED
@@ -195,8 +193,8 @@ void scara_sim_stepper_free(scara_sim_stepper_t *stepper);
 
 /* Armature currents that hold the arm at rest at q: I = G(q) / (N Kt) (friction and contact
  * vanish at rest). i0 has n_joints entries. */
-void scara_sim_rest_current(const scara_robot_t *robot, const scara_motor_t motors[],
-                            const scara_real_t q[], scara_real_t i0[]);
+void scara_sim_rest_current(const scara_robot_t *robot, const scara_motor_t motors[], const scara_real_t q[],
+                            scara_real_t i0[]);
 
 /* e_in - e_copper - e_friction - e_contact - (e_kin + e_pot + e_ind)(p) + (...)(p0), J. */
 double scara_sim_energy_residual(const scara_sim_point_t *p0, const scara_sim_point_t *p);
@@ -206,8 +204,7 @@ double scara_sim_energy_residual(const scara_sim_point_t *p0, const scara_sim_po
  * nearest gamma. planar != 0 measures in x, y only (scara2r, whose tip has no z). Returns the
  * distance, m. Finds the nearest point of the branch around *gamma; follow a moving tip by
  * passing the previous result. Cost: at most 50 path evaluations. */
-double scara_sim_path_nearest(const scara_path_t *path, int planar, const double p[3],
-                              double *gamma);
+double scara_sim_path_nearest(const scara_path_t *path, int planar, const double p[3], double *gamma);
 
 /* ---- model perturbations (robustness runs) ---- */
 

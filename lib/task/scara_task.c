@@ -21,7 +21,7 @@
 _Static_assert(sizeof(((scara_task_error_t *)0)->field) == FIELD_LEN, "field size");
 
 /* Deeper nesting is invalid JSON here (cJSON's own limit is 1000; a valid task needs 4). */
-#define JSON_MAX_DEPTH 512
+#define JSON_MAX_DEPTH        512
 /* cJSON parses number literals through a 64-byte buffer: longer ones would be misread. */
 #define JSON_MAX_NUMBER_CHARS 63
 
@@ -44,8 +44,7 @@ _Static_assert(sizeof(((scara_task_error_t *)0)->field) == FIELD_LEN, "field siz
 /* ------------------------------------------------------------------------------------ */
 /* Errors                                                                               */
 
-static void set_error(scara_task_error_t *err, const char *field, const char *fmt, ...)
-    PRINTF_LIKE(3, 4);
+static void set_error(scara_task_error_t *err, const char *field, const char *fmt, ...) PRINTF_LIKE(3, 4);
 
 static void set_error(scara_task_error_t *err, const char *field, const char *fmt, ...)
 {
@@ -60,8 +59,7 @@ static void set_error(scara_task_error_t *err, const char *field, const char *fm
     va_end(ap);
 }
 
-int scara_task_error_format(const scara_task_error_t *err, const char *file, char *buf,
-                            size_t len)
+int scara_task_error_format(const scara_task_error_t *err, const char *file, char *buf, size_t len)
 {
     if (err == NULL || (buf == NULL && len != 0))
     {
@@ -267,8 +265,7 @@ static int scan_string(json_scan_t *sc)
             if (cp >= 0xD800 && cp <= 0xDBFF)
             {
                 long lo;
-                if (sc->len - sc->pos < 2 || sc->s[sc->pos] != '\\' ||
-                    sc->s[sc->pos + 1] != 'u')
+                if (sc->len - sc->pos < 2 || sc->s[sc->pos] != '\\' || sc->s[sc->pos + 1] != 'u')
                 {
                     sc->pos = esc;
                     return scan_fail(sc, "unpaired surrogate escape");
@@ -469,8 +466,7 @@ static int scan_value(json_scan_t *sc, unsigned depth)
 }
 
 /* 1-based line, and column in characters (UTF-8 lead bytes), as Python's json reports. */
-static void text_position(const unsigned char *s, size_t pos, unsigned long *line,
-                          unsigned long *col)
+static void text_position(const unsigned char *s, size_t pos, unsigned long *line, unsigned long *col)
 {
     size_t i;
     *line = 1;
@@ -530,13 +526,13 @@ static int json_strict_check(const char *text, size_t len, scara_task_error_t *e
         unsigned char ch = sc.s[sc.pos];
         if (ch > 0x20 && ch < 0x7F)
         {
-            set_error(err, "$", "invalid JSON at line %lu, column %lu: unexpected character '%c'",
-                      line, col, (char)ch);
+            set_error(err, "$", "invalid JSON at line %lu, column %lu: unexpected character '%c'", line, col,
+                      (char)ch);
         }
         else
         {
-            set_error(err, "$", "invalid JSON at line %lu, column %lu: unexpected byte 0x%02X",
-                      line, col, (unsigned)ch);
+            set_error(err, "$", "invalid JSON at line %lu, column %lu: unexpected byte 0x%02X", line, col,
+                      (unsigned)ch);
         }
         return 0;
     }
@@ -646,8 +642,7 @@ static int in_list(const char *key, const char *const *list)
 }
 
 /* Every key of obj must be in allowed (a NULL-terminated list). */
-static scara_status_t check_keys(ctx_t *c, const cJSON *obj, const char *path,
-                                 const char *const *allowed)
+static scara_status_t check_keys(ctx_t *c, const cJSON *obj, const char *path, const char *const *allowed)
 {
     const cJSON *child;
     char sub[FIELD_LEN];
@@ -668,8 +663,8 @@ static const cJSON *member(const cJSON *obj, const char *key)
 }
 
 /* obj.key as an object; absent: "required" if required, else *out = NULL. */
-static scara_status_t get_object(ctx_t *c, const cJSON *obj, const char *parent,
-                                 const char *key, int required, const cJSON **out)
+static scara_status_t get_object(ctx_t *c, const cJSON *obj, const char *parent, const char *key,
+                                 int required, const cJSON **out)
 {
     char path[FIELD_LEN];
     const cJSON *v = member(obj, key);
@@ -689,9 +684,9 @@ static scara_status_t get_object(ctx_t *c, const cJSON *obj, const char *parent,
 
 /* obj.key as one of choices (NULL-terminated); absent: "required" if required, else
  * *index keeps its default. */
-static scara_status_t get_choice(ctx_t *c, const cJSON *obj, const char *parent,
-                                 const char *key, int required, const char *const *choices,
-                                 const char *expected, unsigned *index)
+static scara_status_t get_choice(ctx_t *c, const cJSON *obj, const char *parent, const char *key,
+                                 int required, const char *const *choices, const char *expected,
+                                 unsigned *index)
 {
     char path[FIELD_LEN];
     const cJSON *v = member(obj, key);
@@ -723,8 +718,7 @@ typedef enum
     NUM_GE0  /* >= 0 */
 } num_rule_t;
 
-static scara_status_t check_number(ctx_t *c, const cJSON *v, const char *path, num_rule_t rule,
-                                   double *out)
+static scara_status_t check_number(ctx_t *c, const cJSON *v, const char *path, num_rule_t rule, double *out)
 {
     double x;
     if (!cJSON_IsNumber(v)) /* false for true/false/null/strings: booleans are no numbers */
@@ -750,9 +744,8 @@ static scara_status_t check_number(ctx_t *c, const cJSON *v, const char *path, n
 }
 
 /* obj.key as a number; absent: "required" if required, else *present = 0, *out unchanged. */
-static scara_status_t get_number(ctx_t *c, const cJSON *obj, const char *parent,
-                                 const char *key, num_rule_t rule, int required,
-                                 scara_real_t *out, int *present)
+static scara_status_t get_number(ctx_t *c, const cJSON *obj, const char *parent, const char *key,
+                                 num_rule_t rule, int required, scara_real_t *out, int *present)
 {
     char path[FIELD_LEN];
     const cJSON *v = member(obj, key);
@@ -776,9 +769,8 @@ static scara_status_t get_number(ctx_t *c, const cJSON *obj, const char *parent,
 }
 
 /* obj.key as an integer in lo..hi (5000 and 5000.0 are both integers). */
-static scara_status_t get_integer(ctx_t *c, const cJSON *obj, const char *parent,
-                                  const char *key, unsigned lo, unsigned hi, unsigned *out,
-                                  int *present)
+static scara_status_t get_integer(ctx_t *c, const cJSON *obj, const char *parent, const char *key,
+                                  unsigned lo, unsigned hi, unsigned *out, int *present)
 {
     char path[FIELD_LEN];
     const cJSON *v = member(obj, key);
@@ -809,9 +801,9 @@ static scara_status_t get_integer(ctx_t *c, const cJSON *obj, const char *parent
 }
 
 /* obj.key as an array of exactly n numbers ("per joint"). */
-static scara_status_t get_joint_array(ctx_t *c, const cJSON *obj, const char *parent,
-                                      const char *key, num_rule_t rule, int required,
-                                      scara_real_t out[SCARA_MAX_JOINTS], int *present)
+static scara_status_t get_joint_array(ctx_t *c, const cJSON *obj, const char *parent, const char *key,
+                                      num_rule_t rule, int required, scara_real_t out[SCARA_MAX_JOINTS],
+                                      int *present)
 {
     char path[FIELD_LEN], sub[FIELD_LEN];
     const cJSON *v = member(obj, key);
@@ -859,14 +851,14 @@ static scara_status_t get_joint_array(ctx_t *c, const cJSON *obj, const char *pa
 /* ------------------------------------------------------------------------------------ */
 /* Sections                                                                             */
 
-#define TRY(expr)                                                                          \
-    do                                                                                     \
-    {                                                                                      \
-        scara_status_t try_st_ = (expr);                                                   \
-        if (try_st_ != SCARA_OK)                                                           \
-        {                                                                                  \
-            return try_st_;                                                                \
-        }                                                                                  \
+#define TRY(expr)                                                                                            \
+    do                                                                                                       \
+    {                                                                                                        \
+        scara_status_t try_st_ = (expr);                                                                     \
+        if (try_st_ != SCARA_OK)                                                                             \
+        {                                                                                                    \
+            return try_st_;                                                                                  \
+        }                                                                                                    \
     } while (0)
 
 /* What the robot section leaves for after the motors (links need the gears). */
@@ -934,19 +926,17 @@ static scara_status_t read_links(ctx_t *c, const cJSON *links, robot_extra_t *x)
     return SCARA_OK;
 }
 
-static scara_status_t read_robot(ctx_t *c, const cJSON *root, scara_robot_t *r,
-                                 robot_extra_t *x)
+static scara_status_t read_robot(ctx_t *c, const cJSON *root, scara_robot_t *r, robot_extra_t *x)
 {
-    static const char *const keys[] = {"model", "l1", "l2", "base_params", "links",
-                                       "friction", "rotor_inertia", "m3", "g", NULL};
+    static const char *const keys[] = {"model",         "l1", "l2", "base_params", "links", "friction",
+                                       "rotor_inertia", "m3", "g",  NULL};
     static const char *const models[] = {"scara2r", "scara_rrp", NULL};
     const cJSON *robot, *bp, *links;
     unsigned model = 0;
 
     TRY(get_object(c, root, "", "robot", 1, &robot));
     TRY(check_keys(c, robot, "robot", keys));
-    TRY(get_choice(c, robot, "robot", "model", 1, models, "\"scara2r\" or \"scara_rrp\"",
-                   &model));
+    TRY(get_choice(c, robot, "robot", "model", 1, models, "\"scara2r\" or \"scara_rrp\"", &model));
     c->model = model == 1 ? SCARA_MODEL_RRP : SCARA_MODEL_2R;
     c->n = model == 1 ? 3u : 2u;
     r->model = c->model;
@@ -1007,8 +997,8 @@ static scara_status_t read_robot(ctx_t *c, const cJSON *root, scara_robot_t *r,
 }
 
 /* A motor limit: absent or null means not enforced. */
-static scara_status_t get_motor_limit(ctx_t *c, const cJSON *m, const char *parent,
-                                      const char *key, scara_real_t *out)
+static scara_status_t get_motor_limit(ctx_t *c, const cJSON *m, const char *parent, const char *key,
+                                      scara_real_t *out)
 {
     const cJSON *v = member(m, key);
     if (v == NULL || cJSON_IsNull(v))
@@ -1021,8 +1011,8 @@ static scara_status_t get_motor_limit(ctx_t *c, const cJSON *m, const char *pare
 
 static scara_status_t read_motors(ctx_t *c, const cJSON *root, scara_task_t *t)
 {
-    static const char *const keys[] = {"R", "L", "Kt", "Kb", "gear", "U_max",
-                                       "I_max", "dI_max", "I_rms_max", NULL};
+    static const char *const keys[] = {"R",     "L",     "Kt",     "Kb",        "gear",
+                                       "U_max", "I_max", "dI_max", "I_rms_max", NULL};
     char path[FIELD_LEN];
     const cJSON *motors = member(root, "motors");
     const cJSON *e;
@@ -1118,8 +1108,7 @@ static scara_status_t read_contact(ctx_t *c, const cJSON *root, scara_robot_t *r
 }
 
 /* A point or vector: 2 or 3 finite numbers; a 2-vector has z = 0; scara2r needs z = 0. */
-static scara_status_t check_point(ctx_t *c, const cJSON *v, const char *path,
-                                  scara_real_t out[3], int *count)
+static scara_status_t check_point(ctx_t *c, const cJSON *v, const char *path, scara_real_t out[3], int *count)
 {
     char sub[FIELD_LEN];
     const cJSON *e;
@@ -1155,8 +1144,7 @@ static int same_point(const scara_real_t a[3], const scara_real_t b[3])
     return a[0] == b[0] && a[1] == b[1] && a[2] == b[2];
 }
 
-static scara_status_t get_point(ctx_t *c, const cJSON *obj, const char *key,
-                                scara_real_t out[3], int *count)
+static scara_status_t get_point(ctx_t *c, const cJSON *obj, const char *key, scara_real_t out[3], int *count)
 {
     char path[FIELD_LEN];
     const cJSON *v = member(obj, key);
@@ -1227,8 +1215,7 @@ static scara_status_t read_path_spline(ctx_t *c, const cJSON *p, scara_path_t *p
     size = cJSON_GetArraySize(v);
     if (size < 3 || size > (int)SCARA_TASK_SPLINE_MAX_POINTS)
     {
-        return fail(c, "path.points", "must have 3 to %u points, has %d",
-                    SCARA_TASK_SPLINE_MAX_POINTS, size);
+        return fail(c, "path.points", "must have 3 to %u points, has %d", SCARA_TASK_SPLINE_MAX_POINTS, size);
     }
     for (e = v->child; e != NULL; e = e->next, ++i)
     {
@@ -1256,8 +1243,7 @@ static scara_status_t read_path(ctx_t *c, const cJSON *root, scara_path_t *path)
     static const char *const types[] = {"spiral", "line", "arc", "spline", NULL};
     static const char *const keys_spiral[] = {"type", "gamma_f", "elbow", NULL};
     static const char *const keys_line[] = {"type", "p0", "p1", "gamma_f", "elbow", NULL};
-    static const char *const keys_arc[] = {"type",   "center", "radius", "theta0",
-                                           "theta1", "elbow",  NULL};
+    static const char *const keys_arc[] = {"type", "center", "radius", "theta0", "theta1", "elbow", NULL};
     static const char *const keys_spline[] = {"type", "points", "elbow", NULL};
     static const char *const *const keys[] = {keys_spiral, keys_line, keys_arc, keys_spline};
     static const char *const elbows[] = {"positive", "negative", NULL};
@@ -1266,8 +1252,7 @@ static scara_status_t read_path(ctx_t *c, const cJSON *root, scara_path_t *path)
     scara_status_t st;
 
     TRY(get_object(c, root, "", "path", 1, &p));
-    TRY(get_choice(c, p, "path", "type", 1, types,
-                   "\"spiral\", \"line\", \"arc\" or \"spline\"", &type));
+    TRY(get_choice(c, p, "path", "type", 1, types, "\"spiral\", \"line\", \"arc\" or \"spline\"", &type));
     TRY(check_keys(c, p, "path", keys[type]));
     TRY(get_choice(c, p, "path", "elbow", 0, elbows, "\"positive\" or \"negative\"", &elbow));
     switch (type)
@@ -1300,7 +1285,7 @@ static scara_status_t read_path(ctx_t *c, const cJSON *root, scara_path_t *path)
 
 static scara_status_t read_planner(ctx_t *c, const cJSON *root, scara_plan_settings_t *o)
 {
-    static const char *const keys[] = {"method", "grid", "table_dt", "degree", "min_power",
+    static const char *const keys[] = {"method",  "grid",       "table_dt",   "degree", "min_power",
                                        "tf_init", "u_headroom", "i_headroom", NULL};
     static const char *const methods[] = {"auto", "thesis", NULL};
     const cJSON *pl;
@@ -1331,8 +1316,7 @@ static scara_status_t read_planner(ctx_t *c, const cJSON *root, scara_plan_setti
         {
             return fail(c, "planner.min_power", "must be < degree - 3 (degree %u)", o->degree);
         }
-        return fail(c, "planner.degree", "must be > min_power + 3 (min_power %u)",
-                    o->min_power);
+        return fail(c, "planner.degree", "must be > min_power + 3 (min_power %u)", o->min_power);
     }
     TRY(get_number(c, pl, "planner", "tf_init", NUM_GT0, 0, &o->tf_init, NULL));
     /* the share of U_max and I_max left to the drive's loop */
@@ -1384,8 +1368,8 @@ static scara_status_t read_name(ctx_t *c, const cJSON *root, char name[SCARA_TAS
 
 static scara_status_t read_task(ctx_t *c, const cJSON *root, scara_task_t *t)
 {
-    static const char *const keys[] = {"format", "name",    "robot",   "motors",
-                                       "limits", "path",    "contact", "planner", NULL};
+    static const char *const keys[] = {"format", "name",    "robot",   "motors", "limits",
+                                       "path",   "contact", "planner", NULL};
     const cJSON *format;
     robot_extra_t extra;
     memset(&extra, 0, sizeof extra);
@@ -1421,8 +1405,7 @@ static scara_status_t read_task(ctx_t *c, const cJSON *root, scara_task_t *t)
                                     extra.has_rotor_inertia ? extra.rotor_inertia : NULL, gears);
         if (st != SCARA_OK)
         {
-            fail(c, "robot.links", "refused by scara_robot_from_links: %s",
-                 scara_status_str(st));
+            fail(c, "robot.links", "refused by scara_robot_from_links: %s", scara_status_str(st));
             return st;
         }
     }
@@ -1499,8 +1482,7 @@ scara_status_t scara_task_parse(const char *json_text, size_t len, scara_task_t 
     return st;
 }
 
-scara_status_t scara_task_load_file(const char *file, scara_task_t *task,
-                                    scara_task_error_t *err)
+scara_status_t scara_task_load_file(const char *file, scara_task_t *task, scara_task_error_t *err)
 {
     scara_task_error_t local;
     FILE *fp;

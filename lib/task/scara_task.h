@@ -30,9 +30,9 @@
 #include "scara_status.h"
 
 /* Longest task name in bytes (UTF-8), without the terminating NUL. */
-#define SCARA_TASK_NAME_MAX 63
+#define SCARA_TASK_NAME_MAX          63
 /* Largest file scara_task_load_file reads (bytes); larger files are rejected at "$". */
-#define SCARA_TASK_FILE_MAX (16u * 1024u * 1024u)
+#define SCARA_TASK_FILE_MAX          (16u * 1024u * 1024u)
 /* Most points of a spline path in a task file (task format, not a build option). */
 #define SCARA_TASK_SPLINE_MAX_POINTS 32u
 
@@ -64,8 +64,7 @@ typedef struct
 
 /* Read and validate the task file at path `file`. err may be NULL. The file is read whole
  * (at most SCARA_TASK_FILE_MAX bytes); nothing is kept open. */
-scara_status_t scara_task_load_file(const char *file, scara_task_t *task,
-                                    scara_task_error_t *err);
+scara_status_t scara_task_load_file(const char *file, scara_task_t *task, scara_task_error_t *err);
 
 /* Validate and read a task from json_text[0..len) (UTF-8; need not be NUL-terminated; a NUL
  * byte inside is invalid JSON). err may be NULL. */
@@ -76,7 +75,6 @@ scara_status_t scara_task_parse(const char *json_text, size_t len, scara_task_t 
  * is NULL) to buf[0..len), NUL-terminated and cut to fit. buf may be NULL if len is 0.
  * Returns the length of the whole message (as snprintf does: >= len means it was cut), or
  * -1 if err is NULL. */
-int scara_task_error_format(const scara_task_error_t *err, const char *file, char *buf,
-                            size_t len);
+int scara_task_error_format(const scara_task_error_t *err, const char *file, char *buf, size_t len);
 
 #endif /* SCARA_TASK_H */

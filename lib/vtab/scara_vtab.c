@@ -7,18 +7,18 @@
 #include "scara_crc32c.h"
 
 /* Byte offsets of the version-1 header (README.md, "Header"). Version 2 keeps 0 .. 19. */
-#define OFF_MAGIC 0u
-#define OFF_VERSION 4u
-#define OFF_HEADER_SIZE 6u
-#define OFF_N_JOINTS 8u
+#define OFF_MAGIC         0u
+#define OFF_VERSION       4u
+#define OFF_HEADER_SIZE   6u
+#define OFF_N_JOINTS      8u
 #define OFF_SAMPLE_FORMAT 9u
-#define OFF_FLAGS 10u
-#define OFF_N_SAMPLES 12u
-#define OFF_PERIOD_NS 16u
-#define OFF_LSB_UV 20u    /* u32[3] */
-#define OFF_JOINT_CRC 32u /* u32[3] */
-#define OFF_MAX_ABS 44u   /* i16[3] */
-#define OFF_RESERVED 50u  /* 14 zero bytes up to the end of the header */
+#define OFF_FLAGS         10u
+#define OFF_N_SAMPLES     12u
+#define OFF_PERIOD_NS     16u
+#define OFF_LSB_UV        20u /* u32[3] */
+#define OFF_JOINT_CRC     32u /* u32[3] */
+#define OFF_MAX_ABS       44u /* i16[3] */
+#define OFF_RESERVED      50u /* 14 zero bytes up to the end of the header */
 
 /* A table has a column for every joint a model can have, and the version-1 header has a slot
  * for each of them in every per-joint field. */
@@ -32,34 +32,34 @@ _Static_assert(OFF_JOINT_CRC - OFF_LSB_UV == 4u * SCARA_VTAB_MAX_JOINTS &&
 /* Version 2 (README.md, "Version 2"): reserved 20 .. 31, a 48-byte slot per joint from 32,
  * reserved 176 .. 187, the header CRC at 188. */
 #define V2_OFF_RESERVED_A 20u
-#define V2_OFF_SLOTS 32u
-#define V2_SLOT_SIZE 48u
+#define V2_OFF_SLOTS      32u
+#define V2_SLOT_SIZE      48u
 #define V2_OFF_RESERVED_B 176u
 #define V2_OFF_HEADER_CRC 188u
 /* within a slot */
-#define S_LSB_UV 0u
-#define S_JOINT_CRC 4u
-#define S_MAX_ABS 8u
-#define S_U_HOLD 10u
-#define S_U_SAT_UV 12u
-#define S_Q_LSB 16u
-#define S_Q0 20u
-#define S_KP 24u
-#define S_KI 28u
-#define S_KD 32u
-#define S_TAU_D 36u
-#define S_E_MAX 40u
-#define S_SAFE 44u
-#define S_RESERVED 45u /* 3 zero bytes */
+#define S_LSB_UV          0u
+#define S_JOINT_CRC       4u
+#define S_MAX_ABS         8u
+#define S_U_HOLD          10u
+#define S_U_SAT_UV        12u
+#define S_Q_LSB           16u
+#define S_Q0              20u
+#define S_KP              24u
+#define S_KI              28u
+#define S_KD              32u
+#define S_TAU_D           36u
+#define S_E_MAX           40u
+#define S_SAFE            44u
+#define S_RESERVED        45u /* 3 zero bytes */
 
-#define SAMPLE_FORMAT_INT16 1u      /* version 1: int16 voltage */
-#define SAMPLE_FORMAT_INT16_DQ 2u   /* version 2: int16 voltage, int16 position step */
+#define SAMPLE_FORMAT_INT16    1u /* version 1: int16 voltage */
+#define SAMPLE_FORMAT_INT16_DQ 2u /* version 2: int16 voltage, int16 position step */
 /* Samples are symmetric: -32768 is not a valid sample, so that every |sample| fits max_abs. */
-#define SAMPLE_MAX 32767
+#define SAMPLE_MAX             32767
 /* Positions are symmetric too: |q| <= 2^31 - 1. */
-#define POSITION_MAX 2147483647
+#define POSITION_MAX           2147483647
 /* check() reads the records in chunks of this many bytes (a multiple of 4: no record is split). */
-#define CHECK_CHUNK 64u
+#define CHECK_CHUNK            64u
 
 #if SCARA_VTAB_MAX_SAMPLES < 1 || SCARA_VTAB_MAX_SAMPLES > 357913940
 #error "SCARA_VTAB_MAX_SAMPLES must be in 1..357913940 (the file size must fit 32 bits)"
@@ -81,8 +81,7 @@ static uint16_t get_u16(const uint8_t *p)
 
 static uint32_t get_u32(const uint8_t *p)
 {
-    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) |
-           ((uint32_t)p[3] << 24);
+    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
 }
 
 static int16_t get_i16(const uint8_t *p)
@@ -200,8 +199,8 @@ size_t scara_vtab_file_size(const scara_vtab_header_t *header)
     {
         return 0;
     }
-    return scara_vtab_header_size_of(struct_version(header)) + scara_vtab_joint_bytes(header) *
-           header->n_joints + SCARA_VTAB_CRC_SIZE;
+    return scara_vtab_header_size_of(struct_version(header)) +
+           scara_vtab_joint_bytes(header) * header->n_joints + SCARA_VTAB_CRC_SIZE;
 }
 
 size_t scara_vtab_joint_bytes(const scara_vtab_header_t *header)
@@ -366,9 +365,8 @@ static int slot_v2_ok(const uint8_t *s)
     const int32_t hold = get_i16(s + S_U_HOLD);
     const uint64_t sat = get_u32(s + S_U_SAT_UV);
     const uint32_t e_max = get_u32(s + S_E_MAX);
-    int ok = lsb >= 1u && max_abs >= 0 && hold != -32768 && sat >= 1u &&
-             get_u32(s + S_Q_LSB) >= 1u && get_i32(s + S_Q0) != INT32_MIN &&
-             s[S_SAFE] <= SCARA_VTAB_SAFE_HOLD && s[S_RESERVED] == 0u &&
+    int ok = lsb >= 1u && max_abs >= 0 && hold != -32768 && sat >= 1u && get_u32(s + S_Q_LSB) >= 1u &&
+             get_i32(s + S_Q0) != INT32_MIN && s[S_SAFE] <= SCARA_VTAB_SAFE_HOLD && s[S_RESERVED] == 0u &&
              s[S_RESERVED + 1u] == 0u && s[S_RESERVED + 2u] == 0u;
     for (unsigned g = S_KP; g <= S_TAU_D; g += 4u)
     {
@@ -459,8 +457,7 @@ static scara_status_t decode_v2(const uint8_t *in, scara_vtab_header_t *h)
     return SCARA_OK;
 }
 
-scara_status_t scara_vtab_header_decode_len(const uint8_t *in, size_t len,
-                                            scara_vtab_header_t *header)
+scara_status_t scara_vtab_header_decode_len(const uint8_t *in, size_t len, scara_vtab_header_t *header)
 {
     if (in == NULL || header == NULL)
     {
@@ -514,8 +511,7 @@ scara_status_t scara_vtab_header_decode_len(const uint8_t *in, size_t len,
     return version == SCARA_VTAB_VERSION ? decode_v1(in, header) : decode_v2(in, header);
 }
 
-scara_status_t scara_vtab_header_decode(const uint8_t in[SCARA_VTAB_HEADER_SIZE],
-                                        scara_vtab_header_t *header)
+scara_status_t scara_vtab_header_decode(const uint8_t in[SCARA_VTAB_HEADER_SIZE], scara_vtab_header_t *header)
 {
     return scara_vtab_header_decode_len(in, SCARA_VTAB_HEADER_SIZE, header);
 }
@@ -607,11 +603,10 @@ scara_status_t scara_vtab_check(const uint8_t *buf, size_t len, scara_vtab_heade
 
 /* Byte offset of record k of joint j, or 0 if there is none. The range checks also keep the
  * offset from overflowing for a header that was never checked. */
-static size_t record_offset(const uint8_t *buf, const scara_vtab_header_t *header, unsigned joint,
-                            uint32_t k)
+static size_t record_offset(const uint8_t *buf, const scara_vtab_header_t *header, unsigned joint, uint32_t k)
 {
-    if (buf == NULL || header == NULL || !joints_ok(header->n_joints) ||
-        !samples_ok(header->n_samples) || joint >= header->n_joints || k >= header->n_samples ||
+    if (buf == NULL || header == NULL || !joints_ok(header->n_joints) || !samples_ok(header->n_samples) ||
+        joint >= header->n_joints || k >= header->n_samples ||
         scara_vtab_record_size(struct_version(header)) == 0u)
     {
         return 0;
@@ -619,16 +614,14 @@ static size_t record_offset(const uint8_t *buf, const scara_vtab_header_t *heade
     return scara_vtab_joint_offset(header, joint) + scara_vtab_record_size(struct_version(header)) * k;
 }
 
-int16_t scara_vtab_sample(const uint8_t *buf, const scara_vtab_header_t *header, unsigned joint,
-                          uint32_t k)
+int16_t scara_vtab_sample(const uint8_t *buf, const scara_vtab_header_t *header, unsigned joint, uint32_t k)
 {
     /* 0 V is the safe answer for anything outside the table. */
     const size_t off = record_offset(buf, header, joint, k);
     return off != 0u ? get_i16(buf + off) : 0;
 }
 
-int16_t scara_vtab_dq(const uint8_t *buf, const scara_vtab_header_t *header, unsigned joint,
-                      uint32_t k)
+int16_t scara_vtab_dq(const uint8_t *buf, const scara_vtab_header_t *header, unsigned joint, uint32_t k)
 {
     const size_t off = record_offset(buf, header, joint, k);
     return off != 0u && header->version == SCARA_VTAB_VERSION_2 ? get_i16(buf + off + 2u) : 0;
@@ -642,9 +635,8 @@ size_t scara_vtab_blob_size(const scara_vtab_header_t *header)
     return bytes == 0u ? 0u : scara_vtab_header_size_of(struct_version(header)) + bytes;
 }
 
-scara_status_t scara_vtab_blob(const uint8_t *table, size_t table_len, unsigned joint,
-                               uint8_t *out, size_t cap, size_t *len,
-                               scara_vtab_header_t *header)
+scara_status_t scara_vtab_blob(const uint8_t *table, size_t table_len, unsigned joint, uint8_t *out,
+                               size_t cap, size_t *len, scara_vtab_header_t *header)
 {
     if (len != NULL)
     {
@@ -684,8 +676,7 @@ scara_status_t scara_vtab_blob(const uint8_t *table, size_t table_len, unsigned 
 
 /* The quantisation of README.md "Quantisation": x = (v * scale) / lsb in IEEE double, rounded
  * to nearest with ties away from zero; |q| <= max. Returns the status for v, the step in *q. */
-static scara_status_t quantize_one(double v, double scale, double lsb, double max, double *x,
-                                   double *q)
+static scara_status_t quantize_one(double v, double scale, double lsb, double max, double *x, double *q)
 {
     *x = 0.0;
     *q = 0.0;
@@ -736,8 +727,8 @@ scara_status_t scara_vtab_quantize(const double *volts, uint32_t n, uint32_t lsb
     return SCARA_OK;
 }
 
-scara_status_t scara_vtab_quantize_position(const double *q_in, uint32_t n, uint32_t q_lsb_p,
-                                            int32_t *out, double *max_err)
+scara_status_t scara_vtab_quantize_position(const double *q_in, uint32_t n, uint32_t q_lsb_p, int32_t *out,
+                                            double *max_err)
 {
     if (q_in == NULL || out == NULL || q_lsb_p == 0u)
     {
@@ -774,8 +765,8 @@ scara_status_t scara_vtab_quantize_position(const double *q_in, uint32_t n, uint
 static scara_status_t check_write_args(const scara_vtab_header_t *header, const uint8_t *out,
                                        const size_t *len, int rows_given)
 {
-    if (header == NULL || !rows_given || out == NULL || len == NULL ||
-        !joints_ok(header->n_joints) || header->n_samples == 0u || header->period_ns == 0u)
+    if (header == NULL || !rows_given || out == NULL || len == NULL || !joints_ok(header->n_joints) ||
+        header->n_samples == 0u || header->period_ns == 0u)
     {
         return SCARA_E_ARG;
     }
@@ -808,8 +799,8 @@ static scara_status_t max_abs_of(const int16_t *u, uint32_t n, int16_t *max_abs)
     return SCARA_OK;
 }
 
-scara_status_t scara_vtab_write(scara_vtab_header_t *header, const int16_t *const samples[],
-                                uint8_t *out, size_t cap, size_t *len)
+scara_status_t scara_vtab_write(scara_vtab_header_t *header, const int16_t *const samples[], uint8_t *out,
+                                size_t cap, size_t *len)
 {
     if (len != NULL)
     {
@@ -860,8 +851,7 @@ scara_status_t scara_vtab_write(scara_vtab_header_t *header, const int16_t *cons
         h.joint_crc[j] = scara_crc32c(0u, p, joint_bytes);
     }
     scara_vtab_header_encode(&h, out);
-    put_u32(out + size - SCARA_VTAB_CRC_SIZE,
-            scara_crc32c(0u, out, size - SCARA_VTAB_CRC_SIZE));
+    put_u32(out + size - SCARA_VTAB_CRC_SIZE, scara_crc32c(0u, out, size - SCARA_VTAB_CRC_SIZE));
     *header = h;
     *len = size;
     return SCARA_OK;
@@ -870,14 +860,13 @@ scara_status_t scara_vtab_write(scara_vtab_header_t *header, const int16_t *cons
 static int loop_fields_ok(const scara_vtab_loop_t *l)
 {
     return l->q_lsb_p >= 1u && l->u_sat_uv >= 1u && l->q0 != INT32_MIN &&
-           l->safe_state <= SCARA_VTAB_SAFE_HOLD && f32_nonneg_finite(l->kp) &&
-           f32_nonneg_finite(l->ki) && f32_nonneg_finite(l->kd) && f32_nonneg_finite(l->tau_d) &&
-           f32_nonneg_finite(l->e_max) && l->e_max > 0.0f;
+           l->safe_state <= SCARA_VTAB_SAFE_HOLD && f32_nonneg_finite(l->kp) && f32_nonneg_finite(l->ki) &&
+           f32_nonneg_finite(l->kd) && f32_nonneg_finite(l->tau_d) && f32_nonneg_finite(l->e_max) &&
+           l->e_max > 0.0f;
 }
 
 scara_status_t scara_vtab_write_v2(scara_vtab_header_t *header, const int16_t *const u[],
-                                   const int32_t *const q[], uint8_t *out, size_t cap,
-                                   size_t *len)
+                                   const int32_t *const q[], uint8_t *out, size_t cap, size_t *len)
 {
     if (len != NULL)
     {
@@ -957,8 +946,7 @@ scara_status_t scara_vtab_write_v2(scara_vtab_header_t *header, const int16_t *c
     }
     scara_vtab_header_encode(&h, out);
     h.header_crc = get_u32(out + V2_OFF_HEADER_CRC);
-    put_u32(out + size - SCARA_VTAB_CRC_SIZE,
-            scara_crc32c(0u, out, size - SCARA_VTAB_CRC_SIZE));
+    put_u32(out + size - SCARA_VTAB_CRC_SIZE, scara_crc32c(0u, out, size - SCARA_VTAB_CRC_SIZE));
     *header = h;
     *len = size;
     return SCARA_OK;

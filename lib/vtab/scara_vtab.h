@@ -22,17 +22,17 @@
 
 #include "scara_status.h"
 
-#define SCARA_VTAB_MAGIC_0 'V'
-#define SCARA_VTAB_MAGIC_1 'T'
-#define SCARA_VTAB_MAGIC_2 'A'
-#define SCARA_VTAB_MAGIC_3 'B'
-#define SCARA_VTAB_VERSION 1u    /* open-loop voltages */
-#define SCARA_VTAB_VERSION_2 2u  /* feed-forward voltage + position reference, loop parameters */
-#define SCARA_VTAB_HEADER_SIZE 64u     /* version 1 */
-#define SCARA_VTAB_V2_HEADER_SIZE 192u /* version 2 */
+#define SCARA_VTAB_MAGIC_0         'V'
+#define SCARA_VTAB_MAGIC_1         'T'
+#define SCARA_VTAB_MAGIC_2         'A'
+#define SCARA_VTAB_MAGIC_3         'B'
+#define SCARA_VTAB_VERSION         1u   /* open-loop voltages */
+#define SCARA_VTAB_VERSION_2       2u   /* feed-forward voltage + position reference, loop parameters */
+#define SCARA_VTAB_HEADER_SIZE     64u  /* version 1 */
+#define SCARA_VTAB_V2_HEADER_SIZE  192u /* version 2 */
 #define SCARA_VTAB_MAX_HEADER_SIZE SCARA_VTAB_V2_HEADER_SIZE
-#define SCARA_VTAB_CRC_SIZE 4u
-#define SCARA_VTAB_MAX_JOINTS 3u
+#define SCARA_VTAB_CRC_SIZE        4u
+#define SCARA_VTAB_MAX_JOINTS      3u
 /* Largest sample count per joint a reader accepts (e.g. 1 kHz for 10 minutes). */
 #ifndef SCARA_VTAB_MAX_SAMPLES
 #define SCARA_VTAB_MAX_SAMPLES 600000u
@@ -40,7 +40,7 @@
 
 /* Safe state of a joint after a fault (version 2; version 1 always coasts). */
 #define SCARA_VTAB_SAFE_COAST 0u /* 0 V: the axis coasts (no load holds it) */
-#define SCARA_VTAB_SAFE_HOLD 1u  /* keep regulating the position of the fault instant (gravity) */
+#define SCARA_VTAB_SAFE_HOLD  1u /* keep regulating the position of the fault instant (gravity) */
 
 /* Version 2: what the drive's loop needs for one joint (README.md "Version 2"). Positions are
  * in joint units (rad, or m for a prismatic joint), voltages in V at the motor. */
@@ -54,7 +54,7 @@ typedef struct
     /* The controller (firmware/core/scara_ctrl.h): PID with a first-order derivative filter.
      * Finite, >= 0. kp V/rad, ki V/(rad s), kd V s/rad, tau_d s (0: unfiltered difference). */
     float kp, ki, kd, tau_d;
-    float e_max;        /* following-error limit, rad (or m), > 0: beyond it the drive faults */
+    float e_max; /* following-error limit, rad (or m), > 0: beyond it the drive faults */
 } scara_vtab_loop_t;
 
 typedef struct
@@ -67,7 +67,7 @@ typedef struct
     uint32_t joint_crc[SCARA_VTAB_MAX_JOINTS]; /* CRC-32C of each joint's sample bytes */
     int16_t max_abs[SCARA_VTAB_MAX_JOINTS];    /* largest |sample| of each joint */
     /* version 2 only (all zero for version 1) */
-    uint32_t header_crc;                       /* CRC-32C of header bytes 0 .. 187 */
+    uint32_t header_crc; /* CRC-32C of header bytes 0 .. 187 */
     scara_vtab_loop_t loop[SCARA_VTAB_MAX_JOINTS];
 } scara_vtab_header_t;
 
@@ -92,8 +92,7 @@ size_t scara_vtab_file_size(const scara_vtab_header_t *header);
  * success. scara_vtab_header_decode(in, h) is scara_vtab_header_decode_len(in, 64, h): enough
  * for version 1 only (a version-2 header then gives SCARA_E_TRUNCATED). */
 void scara_vtab_header_encode(const scara_vtab_header_t *header, uint8_t *out);
-scara_status_t scara_vtab_header_decode_len(const uint8_t *in, size_t len,
-                                            scara_vtab_header_t *header);
+scara_status_t scara_vtab_header_decode_len(const uint8_t *in, size_t len, scara_vtab_header_t *header);
 scara_status_t scara_vtab_header_decode(const uint8_t in[SCARA_VTAB_HEADER_SIZE],
                                         scara_vtab_header_t *header);
 
@@ -112,13 +111,11 @@ scara_status_t scara_vtab_check(const uint8_t *buf, size_t len, scara_vtab_heade
 /* Sample k of joint j of a checked table (the record's little-endian int16 voltage). 0 for
  * NULL arguments and for joint or k outside the table (0 V is also what a version-1 drive
  * plays after the last sample). */
-int16_t scara_vtab_sample(const uint8_t *buf, const scara_vtab_header_t *header, unsigned joint,
-                          uint32_t k);
+int16_t scara_vtab_sample(const uint8_t *buf, const scara_vtab_header_t *header, unsigned joint, uint32_t k);
 
 /* Version 2: the position step of record k of joint j (q_ref[k] = q_ref[k-1] + dq[k], in q_lsb
  * steps, q_ref[-1] = q0). 0 for a version-1 table, NULL arguments, joint or k outside. */
-int16_t scara_vtab_dq(const uint8_t *buf, const scara_vtab_header_t *header, unsigned joint,
-                      uint32_t k);
+int16_t scara_vtab_dq(const uint8_t *buf, const scara_vtab_header_t *header, unsigned joint, uint32_t k);
 
 /* Byte offset of joint j's block of records in the file (and the size of the block):
  * header_size + j record_size n_samples. 0 for a bad header or joint. */
@@ -133,9 +130,8 @@ size_t scara_vtab_joint_bytes(const scara_vtab_header_t *header);
  * table does not have or NULL pointers), then copies the blob into out (SCARA_E_CAPACITY if
  * cap is too small). *len is 0 on failure; *header (may be NULL) receives the checked header. */
 size_t scara_vtab_blob_size(const scara_vtab_header_t *header);
-scara_status_t scara_vtab_blob(const uint8_t *table, size_t table_len, unsigned joint,
-                               uint8_t *out, size_t cap, size_t *len,
-                               scara_vtab_header_t *header);
+scara_status_t scara_vtab_blob(const uint8_t *table, size_t table_len, unsigned joint, uint8_t *out,
+                               size_t cap, size_t *len, scara_vtab_header_t *header);
 
 /* Round volts[k] to the nearest LSB of lsb_uv microvolts (ties away from zero; README.md
  * "Quantisation"). SCARA_E_RANGE if a value does not fit -32767..32767, SCARA_E_NONFINITE for
@@ -150,16 +146,16 @@ scara_status_t scara_vtab_quantize(const double *volts, uint32_t n, uint32_t lsb
  * the size. SCARA_E_CAPACITY if cap is too small or n_samples > SCARA_VTAB_MAX_SAMPLES,
  * SCARA_E_ARG for NULL pointers and bad header fields (lsb_uv of unused joints must be 0),
  * SCARA_E_RANGE for a sample of -32768. On failure *len is 0, out and *header untouched. */
-scara_status_t scara_vtab_write(scara_vtab_header_t *header, const int16_t *const samples[],
-                                uint8_t *out, size_t cap, size_t *len);
+scara_status_t scara_vtab_write(scara_vtab_header_t *header, const int16_t *const samples[], uint8_t *out,
+                                size_t cap, size_t *len);
 
 /* Round positions q[k] (rad or m) to steps of q_lsb_p * 1e-12 (ties away from zero, as
  * scara_vtab_quantize): x = (q * 1e12) / q_lsb_p in IEEE double. SCARA_E_RANGE if a value does
  * not fit int32 (-2147483647 .. 2147483647), SCARA_E_NONFINITE, SCARA_E_ARG as quantize; on
  * failure nothing is written. *max_err (may be NULL): the largest |quantised - exact|, in rad
  * (or m), at most half an LSB. */
-scara_status_t scara_vtab_quantize_position(const double *q, uint32_t n, uint32_t q_lsb_p,
-                                            int32_t *out, double *max_err);
+scara_status_t scara_vtab_quantize_position(const double *q, uint32_t n, uint32_t q_lsb_p, int32_t *out,
+                                            double *max_err);
 
 /* Write a version-2 table: header supplies n_joints, n_samples, period_ns, lsb_uv and loop[j]
  * (q0, q_lsb_p, u_sat_uv, u_hold, safe_state, gains, e_max; unused slots must be zero);
@@ -171,7 +167,6 @@ scara_status_t scara_vtab_quantize_position(const double *q, uint32_t n, uint32_
  * of -32768, or max_abs lsb_uv or |u_hold| lsb_uv above u_sat_uv. On failure *len is 0, out
  * and *header untouched. u and q must not overlap out. */
 scara_status_t scara_vtab_write_v2(scara_vtab_header_t *header, const int16_t *const u[],
-                                   const int32_t *const q[], uint8_t *out, size_t cap,
-                                   size_t *len);
+                                   const int32_t *const q[], uint8_t *out, size_t cap, size_t *len);
 
 #endif /* SCARA_VTAB_H */

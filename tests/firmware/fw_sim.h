@@ -18,10 +18,16 @@
 #include "scara_host.h"
 
 #define SIM_MAX_DRIVES 4
-#define SIM_QCAP 256
-#define SIM_HOST (-1)
+#define SIM_QCAP       256
+#define SIM_HOST       (-1)
 
-typedef enum { SIM_DELIVER = 0, SIM_DROP, SIM_DUP, SIM_HOLD } sim_action_t;
+typedef enum
+{
+    SIM_DELIVER = 0,
+    SIM_DROP,
+    SIM_DUP,
+    SIM_HOLD
+} sim_action_t;
 
 struct sim;
 /* Called once per (frame, receiver); may modify *f (corruption). receiver is a drive index
@@ -43,17 +49,17 @@ typedef struct
     int64_t clock_offset_us; /* drive clock = sim time + offset */
     uint64_t next_tick_us;   /* sim time */
     bool tick_paused;
-    int skip_ticks;          /* > 0: the next n ticks are not delivered (missed-tick test) */
-    scara_frame_t held;      /* a frame held back for reordering */
+    int skip_ticks;     /* > 0: the next n ticks are not delivered (missed-tick test) */
+    scara_frame_t held; /* a frame held back for reordering */
     bool has_held;
     /* invariant bookkeeping */
-    int16_t *played;         /* played[k] as applied */
+    int16_t *played; /* played[k] as applied */
     uint32_t played_cap;
-    uint32_t played_n;       /* highest k + 1 applied */
-    uint32_t violations;     /* invariant violations seen */
+    uint32_t played_n;   /* highest k + 1 applied */
+    uint32_t violations; /* invariant violations seen */
     uint32_t nonzero_outputs;
     uint64_t last_nonzero_us;
-    uint64_t fault_us;       /* sim time of the first entry into FAULT */
+    uint64_t fault_us; /* sim time of the first entry into FAULT */
     int16_t last_sample;
 } sim_drive_t;
 
@@ -61,9 +67,9 @@ typedef struct sim
 {
     uint64_t t;
     scara_host_t host;
-    bool host_active;     /* polled and receiving (false = dead or stopped) */
+    bool host_active; /* polled and receiving (false = dead or stopped) */
     bool host_started;
-    bool host_bus_off;    /* the host's controller is bus-off: nothing it sends reaches the bus */
+    bool host_bus_off;          /* the host's controller is bus-off: nothing it sends reaches the bus */
     uint32_t host_tx_while_off; /* send attempts while bus-off */
     sim_queue_t host_txq;
     scara_frame_t host_held;
@@ -76,13 +82,13 @@ typedef struct sim
     void *fault_ctx;
     uint32_t rng;
     /* statistics */
-    uint64_t bus_bits;        /* worst-case bits of every frame put on the bus */
-    uint32_t frames;          /* frames put on the bus */
+    uint64_t bus_bits; /* worst-case bits of every frame put on the bus */
+    uint32_t frames;   /* frames put on the bus */
     uint32_t frames_by_fn[16];
-    uint32_t start_frames;    /* broadcast START frames put on the bus */
-    const uint8_t *table;     /* the .vtab being played (for the bit-exact check) */
+    uint32_t start_frames; /* broadcast START frames put on the bus */
+    const uint8_t *table;  /* the .vtab being played (for the bit-exact check) */
     uint32_t table_len;
-    uint32_t table_samples;   /* its n_samples (a version-2 drive keeps outputting after them) */
+    uint32_t table_samples; /* its n_samples (a version-2 drive keeps outputting after them) */
 } sim_t;
 
 /* A two-joint (or n-joint) table in a static buffer: sample k of joint j is a deterministic

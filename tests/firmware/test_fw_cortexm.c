@@ -16,23 +16,27 @@
 #include "scara_vtab.h"
 #include "unity.h"
 
-void setUp(void) {}
-void tearDown(void) {}
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
 
 /* ---- a cycle model of SysTick ------------------------------------------------------------ */
 
 #define CYC_PER_US 168u
-#define RELOAD (1000u * CYC_PER_US - 1u) /* board.h: 168 MHz, one interrupt per ms */
-#define PERIOD (RELOAD + 1u)
+#define RELOAD     (1000u * CYC_PER_US - 1u) /* board.h: 168 MHz, one interrupt per ms */
+#define PERIOD     (RELOAD + 1u)
 
 typedef struct
 {
-    uint64_t t;          /* cycles since the counter started; interrupt m is due at m PERIOD */
-    uint64_t serviced;   /* interrupts the handler has run for */
-    uint32_t ms0;        /* the handler's count before the first interrupt (to test its wrap) */
-    uint32_t access;     /* cycles per register access */
-    uint32_t latency;    /* cycles from the counter reaching 0 to the handler's increment */
-    bool masked;         /* the reader runs where SysTick cannot preempt it (an ISR) */
+    uint64_t t;           /* cycles since the counter started; interrupt m is due at m PERIOD */
+    uint64_t serviced;    /* interrupts the handler has run for */
+    uint32_t ms0;         /* the handler's count before the first interrupt (to test its wrap) */
+    uint32_t access;      /* cycles per register access */
+    uint32_t latency;     /* cycles from the counter reaching 0 to the handler's increment */
+    bool masked;          /* the reader runs where SysTick cannot preempt it (an ISR) */
     uint64_t first, last; /* time of the first and the last register access of one read */
     unsigned reads;
 } systick_t;
@@ -40,12 +44,14 @@ typedef struct
 static void advance(systick_t *m)
 {
     m->t += m->access;
-    if (m->reads++ == 0u) {
+    if (m->reads++ == 0u)
+    {
         m->first = m->t;
     }
     m->last = m->t;
     /* the handler preempts the reader once its entry latency has passed */
-    while (!m->masked && (m->serviced + 1u) * PERIOD + m->latency <= m->t) {
+    while (!m->masked && (m->serviced + 1u) * PERIOD + m->latency <= m->t)
+    {
         m->serviced++;
     }
 }
@@ -84,7 +90,8 @@ static uint32_t true_us(const systick_t *m, uint64_t t)
 static uint32_t old_clock_us(const cm_clock_hw_t *hw)
 {
     uint32_t ms, cvr;
-    do {
+    do
+    {
         ms = hw->ms(hw->user);
         cvr = hw->cvr(hw->user);
     } while (ms != hw->ms(hw->user));
@@ -94,8 +101,8 @@ static uint32_t old_clock_us(const cm_clock_hw_t *hw)
 /* The model at cycle t, about to read. A reader in thread mode (masked = false) has seen
  * every interrupt that was due. A reader inside an interrupt that SysTick cannot preempt
  * (masked = true) began isr_age cycles ago: the interrupts due since then are pending. */
-static systick_t model_at(uint64_t t, uint32_t access, uint32_t latency, bool masked,
-                          uint32_t isr_age, uint32_t ms0)
+static systick_t model_at(uint64_t t, uint32_t access, uint32_t latency, bool masked, uint32_t isr_age,
+                          uint32_t ms0)
 {
     systick_t m;
     memset(&m, 0, sizeof m);
@@ -105,7 +112,8 @@ static systick_t model_at(uint64_t t, uint32_t access, uint32_t latency, bool ma
     m.latency = latency;
     m.masked = masked;
     const uint64_t seen_until = masked ? (t > isr_age ? t - isr_age : 0u) : t;
-    while ((m.serviced + 1u) * PERIOD + latency <= seen_until) {
+    while ((m.serviced + 1u) * PERIOD + latency <= seen_until)
+    {
         m.serviced++;
     }
     return m;
@@ -121,21 +129,28 @@ static unsigned sweep(uint32_t (*read)(const cm_clock_hw_t *), uint32_t ms0, int
     const int64_t W = 400;
     unsigned bad = 0;
     *worst_err = 0;
-    for (uint64_t reload = 1; reload <= 3u; reload++) {
-        for (int64_t dt = -W; dt <= W; dt++) {
-            for (uint32_t access = 1; access <= 6u; access++) {
-                for (uint32_t latency = 0; latency <= 14u; latency += 2u) {
-                    for (unsigned ctx = 0; ctx <= 4u; ctx++) {
+    for (uint64_t reload = 1; reload <= 3u; reload++)
+    {
+        for (int64_t dt = -W; dt <= W; dt++)
+        {
+            for (uint32_t access = 1; access <= 6u; access++)
+            {
+                for (uint32_t latency = 0; latency <= 14u; latency += 2u)
+                {
+                    for (unsigned ctx = 0; ctx <= 4u; ctx++)
+                    {
                         const bool masked = ctx > 0u;
-                        systick_t m = model_at((uint64_t)((int64_t)(reload * PERIOD) + dt), access,
-                                               latency, masked, masked ? ages[ctx - 1u] : 0u, ms0);
+                        systick_t m = model_at((uint64_t)((int64_t)(reload * PERIOD) + dt), access, latency,
+                                               masked, masked ? ages[ctx - 1u] : 0u, ms0);
                         const cm_clock_hw_t hw = {&m, m_ms, m_cvr, m_pending};
                         const uint32_t got = read(&hw);
                         const uint32_t lo = true_us(&m, m.first), hi = true_us(&m, m.last);
-                        if ((uint32_t)(got - lo) > (uint32_t)(hi - lo)) {
+                        if ((uint32_t)(got - lo) > (uint32_t)(hi - lo))
+                        {
                             const int32_t err = (int32_t)(got - lo);
                             bad++;
-                            if (err < *worst_err) {
+                            if (err < *worst_err)
+                            {
                                 *worst_err = err;
                             }
                         }
@@ -187,8 +202,10 @@ static void test_race_model_ShouldMakeTheOldReadOneMillisecondEarly_WhenAnInterr
 static void test_cm_clock_ShouldNotCountAReloadTwice_WhenTheHandlerRunsDuringTheRead(void)
 {
     /* thread mode, the handler preempting between the reads at every possible point */
-    for (uint32_t latency = 0; latency <= 40u; latency++) {
-        for (int64_t dt = -60; dt <= 60; dt++) {
+    for (uint32_t latency = 0; latency <= 40u; latency++)
+    {
+        for (int64_t dt = -60; dt <= 60; dt++)
+        {
             systick_t m = model_at((uint64_t)((int64_t)PERIOD + dt), 5u, latency, false, 0u, 7u);
             const cm_clock_hw_t hw = {&m, m_ms, m_cvr, m_pending};
             const uint32_t got = cm_clock_us(&hw, RELOAD, CYC_PER_US);
@@ -212,10 +229,11 @@ static bool judge(cm_wdg_view_t before, cm_wdg_view_t after, uint32_t backlog)
 
 static void test_cm_wdg_ShouldFeed_WhenTheLoopKeepsUpOutsideRunning(void)
 {
-    const scara_drive_state_t states[] = {SCARA_DRV_BOOT, SCARA_DRV_IDLE, SCARA_DRV_LOADING,
+    const scara_drive_state_t states[] = {SCARA_DRV_BOOT,   SCARA_DRV_IDLE,  SCARA_DRV_LOADING,
                                           SCARA_DRV_LOADED, SCARA_DRV_ARMED, SCARA_DRV_DONE,
                                           SCARA_DRV_FAULT};
-    for (unsigned i = 0; i < sizeof states / sizeof states[0]; i++) {
+    for (unsigned i = 0; i < sizeof states / sizeof states[0]; i++)
+    {
         TEST_ASSERT_TRUE(judge(view(states[i], 17u, 100u), view(states[i], 17u, 100u), 0u));
         TEST_ASSERT_TRUE(judge(view(states[i], 17u, 100u), view(states[i], 17u, 100u), CM_WDG_MAX_BACKLOG));
     }
@@ -223,7 +241,8 @@ static void test_cm_wdg_ShouldFeed_WhenTheLoopKeepsUpOutsideRunning(void)
 
 static void test_cm_wdg_ShouldNotFeed_WhenTheLoopFallsBehind(void)
 {
-    TEST_ASSERT_FALSE(judge(view(SCARA_DRV_IDLE, 0u, 0u), view(SCARA_DRV_IDLE, 0u, 0u), CM_WDG_MAX_BACKLOG + 1u));
+    TEST_ASSERT_FALSE(
+        judge(view(SCARA_DRV_IDLE, 0u, 0u), view(SCARA_DRV_IDLE, 0u, 0u), CM_WDG_MAX_BACKLOG + 1u));
     TEST_ASSERT_FALSE(judge(view(SCARA_DRV_RUNNING, 5u, 100u), view(SCARA_DRV_RUNNING, 6u, 100u), 50u));
     TEST_ASSERT_TRUE(judge(view(SCARA_DRV_RUNNING, 6u, 100u), view(SCARA_DRV_RUNNING, 7u, 100u), 0u));
 }
@@ -315,7 +334,8 @@ static void start_playing(void)
     h.n_samples = N_SAMPLES;
     h.period_ns = 1000000u;
     h.lsb_uv[0] = h.lsb_uv[1] = 1000u;
-    for (uint32_t k = 0; k < N_SAMPLES; k++) {
+    for (uint32_t k = 0; k < N_SAMPLES; k++)
+    {
         col[0][k] = (int16_t)((int32_t)(k * 97u % 2001u) - 1000);
         col[1][k] = (int16_t)(-col[0][k]);
     }
@@ -324,8 +344,8 @@ static void start_playing(void)
     memcpy(blob + 64u, table + 64u, 2u * N_SAMPLES);
 
     scara_drive_config_t cfg;
-    const scara_drive_port_t port = {.user = NULL, .now_us = p_now, .send = p_send, .output = p_out,
-                                     .align_tick = NULL};
+    const scara_drive_port_t port = {
+        .user = NULL, .now_us = p_now, .send = p_send, .output = p_out, .align_tick = NULL};
     scara_drive_default_config(&cfg, 1u);
     clk = 1000000u;
     TEST_ASSERT_TRUE(scara_drive_init(&drv, &cfg, &port));
@@ -339,10 +359,12 @@ static void start_playing(void)
     c.begin_len = sizeof blob;
     c.begin_window = 64;
     ctrl(&c);
-    for (uint16_t s = 0; s < (sizeof blob + 5u) / 6u; s++) {
+    for (uint16_t s = 0; s < (sizeof blob + 5u) / 6u; s++)
+    {
         scara_proto_data_t m = {s, 3u, 0u};
         uint8_t b[8];
-        for (uint32_t i = 0; i < 6u && 6u * s + i < sizeof blob; i++) {
+        for (uint32_t i = 0; i < 6u && 6u * s + i < sizeof blob; i++)
+        {
             m.data |= (uint64_t)blob[6u * s + i] << (8u * i);
         }
         scara_proto_data_pack(b, &m, 8);
@@ -372,8 +394,10 @@ static void test_cm_wdg_ShouldFeedEveryTick_WhenTheCorePlaysATableToTheEnd(void)
 {
     start_playing();
     unsigned ticks = 0, unfed = 0;
-    for (uint8_t seq = 1; scara_drive_state(&drv) == SCARA_DRV_RUNNING && ticks < 2u * N_SAMPLES; ticks++) {
-        if (ticks % 20u == 0u) {
+    for (uint8_t seq = 1; scara_drive_state(&drv) == SCARA_DRV_RUNNING && ticks < 2u * N_SAMPLES; ticks++)
+    {
+        if (ticks % 20u == 0u)
+        {
             host_hb(seq++);
         }
         clk += 1000u;
@@ -400,8 +424,10 @@ static bool tick_and_judge(uint32_t advance_us, uint32_t backlog)
 static void test_cm_wdg_ShouldStopFeeding_WhenTheMainLoopStallsMidRun(void)
 {
     start_playing();
-    for (unsigned i = 0; i < 100u; i++) {
-        if (i % 20u == 0u) {
+    for (unsigned i = 0; i < 100u; i++)
+    {
+        if (i % 20u == 0u)
+        {
             host_hb((uint8_t)(1u + i / 20u));
         }
         TEST_ASSERT_TRUE(tick_and_judge(1000u, 0u));

@@ -4,9 +4,9 @@
 #include "fw_sim.h"
 #include "scara_crc32c.h"
 #include "scara_drive.h"
+#include "scara_host.h"
 #include "scara_proto.h"
 #include "scara_vtab.h"
-#include "scara_host.h"
 #include "unity.h"
 
 /* ---- fake port --------------------------------------------------------------------------- */
@@ -31,7 +31,8 @@ static uint32_t p_now(void *u)
 static bool p_send(void *u, const scara_frame_t *f)
 {
     (void)u;
-    if (ntx < 4096u) {
+    if (ntx < 4096u)
+    {
         txlog[ntx++] = *f;
     }
     return true;
@@ -40,11 +41,15 @@ static void p_out(void *u, int16_t s, int32_t uv)
 {
     (void)u;
     (void)uv;
-    if (scara_drive_state(&drv) == SCARA_DRV_RUNNING) {
-        if (nout < 40000u) {
+    if (scara_drive_state(&drv) == SCARA_DRV_RUNNING)
+    {
+        if (nout < 40000u)
+        {
             outs[nout++] = s;
         }
-    } else if (s != 0) {
+    }
+    else if (s != 0)
+    {
         nonzero_outside_running++;
     }
 }
@@ -52,7 +57,8 @@ static void p_out(void *u, int16_t s, int32_t uv)
 static void start_drive(uint8_t node)
 {
     scara_drive_config_t cfg;
-    scara_drive_port_t port = {.user = NULL, .now_us = p_now, .send = p_send, .output = p_out, .align_tick = NULL};
+    scara_drive_port_t port = {
+        .user = NULL, .now_us = p_now, .send = p_send, .output = p_out, .align_tick = NULL};
     scara_drive_default_config(&cfg, node);
     clk = 5000000u;
     ntx = 0;
@@ -63,7 +69,8 @@ static void start_drive(uint8_t node)
 
 static void tick(unsigned n)
 {
-    for (unsigned i = 0; i < n; i++) {
+    for (unsigned i = 0; i < n; i++)
+    {
         clk += 1000u;
         scara_drive_tick(&drv);
     }
@@ -139,7 +146,8 @@ static void data(uint8_t node, uint8_t sid, uint16_t seg, const uint8_t *src, ui
     m.seg = seg;
     m.tag = (uint8_t)(sid & 3u);
     m.data = 0;
-    for (uint32_t i = 0; i < 6u && 6u * seg + i < len; i++) {
+    for (uint32_t i = 0; i < 6u && 6u * seg + i < len; i++)
+    {
         m.data |= (uint64_t)src[6u * seg + i] << (8u * i);
     }
     scara_proto_data_pack(b, &m, 8);
@@ -158,18 +166,22 @@ static void make(uint32_t n)
 static void upload(uint8_t sid)
 {
     begin(1, sid, blob_len, 0);
-    for (uint16_t s = 0; s < (blob_len + 5) / 6 && scara_drive_state(&drv) == SCARA_DRV_LOADING; s++) {
+    for (uint16_t s = 0; s < (blob_len + 5) / 6 && scara_drive_state(&drv) == SCARA_DRV_LOADING; s++)
+    {
         data(1, sid, s, blob, blob_len);
     }
-    if (scara_drive_state(&drv) == SCARA_DRV_LOADING) {
+    if (scara_drive_state(&drv) == SCARA_DRV_LOADING)
+    {
         op(1, SCARA_OP_COMMIT, sid, scara_crc32c(0, blob, blob_len));
     }
 }
 
 static const scara_frame_t *last_status(uint8_t kind)
 {
-    for (unsigned i = ntx; i-- > 0;) {
-        if ((txlog[i].id & 0x780u) == SCARA_PROTO_FN_STATUS && txlog[i].data[0] == kind) {
+    for (unsigned i = ntx; i-- > 0;)
+    {
+        if ((txlog[i].id & 0x780u) == SCARA_PROTO_FN_STATUS && txlog[i].data[0] == kind)
+        {
             return &txlog[i];
         }
     }
@@ -192,8 +204,12 @@ static void to_loaded(uint32_t n)
     TEST_ASSERT_EQUAL(SCARA_DRV_LOADED, scara_drive_state(&drv));
 }
 
-void setUp(void) {}
-void tearDown(void) {}
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
 
 /* ---- tests ------------------------------------------------------------------------------- */
 
@@ -217,8 +233,10 @@ static void test_fw_drive_CleanRunPlaysTableBitForBit(void)
     TEST_ASSERT_EQUAL(SCARA_DRV_ARMED, scara_drive_state(&drv));
     op(0, SCARA_OP_START, 0, TOKEN);
     TEST_ASSERT_EQUAL(SCARA_DRV_RUNNING, scara_drive_state(&drv));
-    for (unsigned i = 0; i < 3010u; i++) {
-        if ((i % 20u) == 0u) {
+    for (unsigned i = 0; i < 3010u; i++)
+    {
+        if ((i % 20u) == 0u)
+        {
             host_hb((uint8_t)(1u + i / 20u));
         }
         tick(1);
@@ -226,7 +244,8 @@ static void test_fw_drive_CleanRunPlaysTableBitForBit(void)
     TEST_ASSERT_EQUAL(SCARA_DRV_DONE, scara_drive_state(&drv));
     TEST_ASSERT_EQUAL_UINT32(3000u, nout);
     TEST_ASSERT_EQUAL(SCARA_OK, scara_vtab_check(table, table_len, &h));
-    for (uint32_t k = 0; k < 3000u; k++) {
+    for (uint32_t k = 0; k < 3000u; k++)
+    {
         TEST_ASSERT_EQUAL_INT16(scara_vtab_sample(table, &h, 0, k), outs[k]);
     }
     const scara_frame_t *done = last_status(SCARA_KIND_DONE);
@@ -243,7 +262,8 @@ static void test_fw_drive_DuplicateBeginDoesNotReset(void)
     make(1000);
     tick(1);
     begin(1, 9, blob_len, 0);
-    for (uint16_t s = 0; s < 100; s++) {
+    for (uint16_t s = 0; s < 100; s++)
+    {
         data(1, 9, s, blob, blob_len);
     }
     begin(1, 9, blob_len, 0); /* U2: same sid and length */
@@ -259,7 +279,8 @@ static void test_fw_drive_RepeatedBeginForAnotherJointIsRefused(void)
     make(1000);
     tick(1);
     begin(1, 9, blob_len, 0);
-    for (uint16_t s = 0; s < 100; s++) {
+    for (uint16_t s = 0; s < 100; s++)
+    {
         data(1, 9, s, blob, blob_len);
     }
     begin(1, 9, blob_len, 1);
@@ -276,7 +297,8 @@ static void test_fw_drive_ConflictingDuplicateAbortsUpload(void)
     make(1000);
     tick(1);
     begin(1, 9, blob_len, 0);
-    for (uint16_t s = 0; s < 50; s++) {
+    for (uint16_t s = 0; s < 50; s++)
+    {
         data(1, 9, s, blob, blob_len);
     }
     data(1, 9, 20, blob, blob_len); /* same bytes: a plain duplicate */
@@ -317,11 +339,12 @@ static void test_fw_drive_OldSessionDataIsStale(void)
     host_hb(0);
     begin(1, 5, blob_len, 0);
     data(1, 5, 0, blob, blob_len);
-    begin(1, 6, blob_len, 0); /* new session */
+    begin(1, 6, blob_len, 0);      /* new session */
     data(1, 5, 0, blob, blob_len); /* R4: old tag */
     TEST_ASSERT_EQUAL_UINT32(1, scara_drive_counter(&drv, SCARA_CNT_SEG_STALE));
     TEST_ASSERT_EQUAL_UINT16(0, drv.next_seg);
-    for (uint16_t s = 0; s < (blob_len + 5) / 6; s++) {
+    for (uint16_t s = 0; s < (blob_len + 5) / 6; s++)
+    {
         data(1, 6, s, blob, blob_len);
     }
     op(1, SCARA_OP_COMMIT, 6, scara_crc32c(0, blob, blob_len));
@@ -376,9 +399,12 @@ static void test_fw_drive_WrongLengthFramesCountedNoStateChange(void)
     uint8_t b[8] = {SCARA_NMT_ABORT, 0, 0, 0, 0, 0, 0, 0};
     to_loaded(100);
     uint32_t bad = 0;
-    for (unsigned i = 0; i < 5; i++) {
-        for (uint8_t len = 0; len <= 8; len++) {
-            if (len == good[i]) {
+    for (unsigned i = 0; i < 5; i++)
+    {
+        for (uint8_t len = 0; len <= 8; len++)
+        {
+            if (len == good[i])
+            {
                 continue;
             }
             b[0] = i == 0 ? SCARA_NMT_ABORT : SCARA_OP_CANCEL;
@@ -450,7 +476,8 @@ static void test_fw_drive_CommitCrcMismatchDiscards(void)
     make(300);
     tick(1);
     begin(1, 4, blob_len, 0);
-    for (uint16_t s = 0; s < (blob_len + 5) / 6; s++) {
+    for (uint16_t s = 0; s < (blob_len + 5) / 6; s++)
+    {
         data(1, 4, s, blob, blob_len);
     }
     op(1, SCARA_OP_COMMIT, 4, 0xDEADBEEFu);
@@ -465,7 +492,8 @@ static void test_fw_drive_IncompleteCommitReportsFirstMissing(void)
     make(300);
     tick(1);
     begin(1, 4, blob_len, 0);
-    for (uint16_t s = 0; s < 40; s++) {
+    for (uint16_t s = 0; s < 40; s++)
+    {
         data(1, 4, s, blob, blob_len);
     }
     op(1, SCARA_OP_COMMIT, 4, scara_crc32c(0, blob, blob_len));
@@ -511,8 +539,10 @@ static void test_fw_drive_ArmTimeoutReturnsToLoaded(void)
 {
     to_loaded(100);
     op(1, SCARA_OP_ARM, 7, blob_crc_joint);
-    for (unsigned i = 0; i < 5100u; i++) {
-        if ((i % 20u) == 0u) {
+    for (unsigned i = 0; i < 5100u; i++)
+    {
+        if ((i % 20u) == 0u)
+        {
             host_hb((uint8_t)(1u + i / 20u));
         }
         tick(1);
@@ -528,7 +558,8 @@ static void test_fw_drive_HeartbeatLossFaultsWithinOneTick(void)
     op(0, SCARA_OP_START, 0, TOKEN);
     const uint32_t last_hb = clk;
     unsigned ticks = 0;
-    while (scara_drive_state(&drv) == SCARA_DRV_RUNNING && ticks < 1000u) {
+    while (scara_drive_state(&drv) == SCARA_DRV_RUNNING && ticks < 1000u)
+    {
         tick(1);
         ticks++;
     }
@@ -567,7 +598,8 @@ static void test_fw_drive_ForeignHostHeartbeatsDoNotKeepRunDrive(void)
     tick(5);
     host_hb(1);
     const uint32_t last = clk;
-    for (uint8_t i = 0; i < 20u && scara_drive_state(&drv) == SCARA_DRV_RUNNING; i++) {
+    for (uint8_t i = 0; i < 20u && scara_drive_state(&drv) == SCARA_DRV_RUNNING; i++)
+    {
         host_hb_tok((uint8_t)(2u + i), TOKEN + 1u); /* the next numbers, another host run */
         tick(10);
     }
@@ -664,8 +696,10 @@ static void test_fw_drive_ErrorPassiveReportedOnceNotAFault(void)
     TEST_ASSERT_EQUAL_UINT32(2, scara_drive_counter(&drv, SCARA_CNT_BUS_PASSIVE));
     tick(20); /* the heartbeat now carries FlagBusErr */
     scara_proto_hb_t hb;
-    for (unsigned i = ntx; i-- > 0;) {
-        if (txlog[i].id == (SCARA_PROTO_FN_HB | 1u)) {
+    for (unsigned i = ntx; i-- > 0;)
+    {
+        if (txlog[i].id == (SCARA_PROTO_FN_HB | 1u))
+        {
             scara_proto_hb_unpack(&hb, txlog[i].data, 8);
             break;
         }
@@ -741,10 +775,11 @@ static void test_fw_drive_OtherNodesFramesIgnored(void)
     tick(1);
     host_hb(0);
     begin(1, 4, blob_len, 0);
-    for (uint16_t s = 0; s < 10; s++) {
+    for (uint16_t s = 0; s < 10; s++)
+    {
         data(1, 4, s, blob, blob_len);
     }
-    begin(2, 4, blob_len, 1);   /* N1: node 2's traffic */
+    begin(2, 4, blob_len, 1); /* N1: node 2's traffic */
     data(2, 4, 10, blob, blob_len);
     op(2, SCARA_OP_CANCEL, 4, 0);
     TEST_ASSERT_EQUAL(SCARA_DRV_LOADING, scara_drive_state(&drv));

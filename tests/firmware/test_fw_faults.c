@@ -30,10 +30,22 @@ static unsigned fn_of(const scara_frame_t *f)
 {
     return (f->id >> 7) & 15u;
 }
-static bool is_data(const scara_frame_t *f) { return fn_of(f) == 5u; }
-static bool is_status(const scara_frame_t *f) { return fn_of(f) == 3u; }
-static bool is_ctrl(const scara_frame_t *f) { return fn_of(f) == 4u; }
-static bool is_host_frame(int sender) { return sender == SIM_HOST; }
+static bool is_data(const scara_frame_t *f)
+{
+    return fn_of(f) == 5u;
+}
+static bool is_status(const scara_frame_t *f)
+{
+    return fn_of(f) == 3u;
+}
+static bool is_ctrl(const scara_frame_t *f)
+{
+    return fn_of(f) == 4u;
+}
+static bool is_host_frame(int sender)
+{
+    return sender == SIM_HOST;
+}
 
 void setUp(void)
 {
@@ -64,27 +76,36 @@ static scara_host_result_t go(uint64_t budget_us)
 
 static void check(scara_host_result_t r)
 {
-    for (int i = 0; i < sim.n_drives; i++) {
+    for (int i = 0; i < sim.n_drives; i++)
+    {
         sim_drive_t *sd = &sim.d[i];
         TEST_ASSERT_EQUAL_UINT32_MESSAGE(0, sd->violations, "I1: output outside RUNNING");
-        if (r == SCARA_HOST_OK) {
+        if (r == SCARA_HOST_OK)
+        {
             TEST_ASSERT_TRUE_MESSAGE(sim_played_matches(&sim, i), "I2: played != table");
             TEST_ASSERT_EQUAL_HEX32(sim.host.node[i].cfg.table_crc, sim.host.node[i].played_crc);
-            if (sim_table_version == 2u) {
+            if (sim_table_version == 2u)
+            {
                 /* version 2: DONE sent, and the drive holds the last reference */
                 TEST_ASSERT_TRUE(scara_drive_holding(&sd->drv));
-            } else {
+            }
+            else
+            {
                 TEST_ASSERT_EQUAL(SCARA_DRV_DONE, scara_drive_state(&sd->drv));
             }
-        } else {
+        }
+        else
+        {
             TEST_ASSERT_NOT_EQUAL(SCARA_DRV_RUNNING, scara_drive_state(&sd->drv));
             TEST_ASSERT_TRUE_MESSAGE(sim_played_prefix_matches(&sim, i),
                                      "I2: a failed run played a sample that is not the table's");
-            if (sd->fault_us != 0u && sd->nonzero_outputs > 0u) {
+            if (sd->fault_us != 0u && sd->nonzero_outputs > 0u)
+            {
                 TEST_ASSERT_TRUE_MESSAGE(sd->last_nonzero_us <= sd->fault_us + 2000u,
                                          "I3: output not safe within 2 ticks");
             }
-            if (scara_drive_state(&sd->drv) == SCARA_DRV_FAULT) {
+            if (scara_drive_state(&sd->drv) == SCARA_DRV_FAULT)
+            {
                 TEST_ASSERT_TRUE(scara_drive_counter(&sd->drv, SCARA_CNT_FAULTS) >= 1u);
             }
         }
@@ -95,7 +116,8 @@ static void check(scara_host_result_t r)
 static scara_host_result_t run_until_index(uint32_t k)
 {
     scara_host_result_t r = SCARA_HOST_PENDING;
-    while (r == SCARA_HOST_PENDING && scara_drive_index(&sim.d[0].drv) < k) {
+    while (r == SCARA_HOST_PENDING && scara_drive_index(&sim.d[0].drv) < k)
+    {
         r = sim_run(&sim, sim.t + 1000u, true);
     }
     return r;
@@ -110,7 +132,8 @@ static sim_action_t watch_upload(sim_t *s, int sender, int receiver, scara_frame
 {
     (void)sender;
     (void)f;
-    if (receiver == SIM_HOST && s->host.phase != SCARA_HOST_PH_UPLOAD && upload_frames == 0u) {
+    if (receiver == SIM_HOST && s->host.phase != SCARA_HOST_PH_UPLOAD && upload_frames == 0u)
+    {
         upload_frames = s->frames;
         upload_bits = (uint32_t)s->bus_bits;
         upload_end_us = s->t;
@@ -138,9 +161,12 @@ static void test_fw_faults_CleanTwoJoints15000BitExact(void)
     /* a version-2 record is 4 bytes, twice version 1's: the same framing takes twice the time */
     TEST_ASSERT_TRUE(upload_bits <= 1500000u * sim_table_version);
     TEST_ASSERT_TRUE(sim.host.max_skew_seen <= 1u);
-    for (int i = 0; i < 2; i++) {
-        for (int c = SCARA_CNT_RX_BAD; c < SCARA_CNT_LAST; c++) {
-            if (c == SCARA_CNT_RX_FOREIGN || c == SCARA_CNT_CTRL_DUP) {
+    for (int i = 0; i < 2; i++)
+    {
+        for (int c = SCARA_CNT_RX_BAD; c < SCARA_CNT_LAST; c++)
+        {
+            if (c == SCARA_CNT_RX_FOREIGN || c == SCARA_CNT_CTRL_DUP)
+            {
                 continue;
             }
             TEST_ASSERT_EQUAL_UINT32_MESSAGE(0, scara_drive_counter(&sim.d[i].drv, c),
@@ -157,9 +183,11 @@ static void test_fw_faults_CleanTwoJoints15000BitExact(void)
 static sim_action_t drop_one_data(sim_t *s, int sender, int receiver, scara_frame_t *f)
 {
     (void)s;
-    if (is_host_frame(sender) && receiver == 0 && is_data(f) && (f->id & 0x7F) == 1u) {
+    if (is_host_frame(sender) && receiver == 0 && is_data(f) && (f->id & 0x7F) == 1u)
+    {
         const uint16_t seg = (uint16_t)(f->data[0] | ((f->data[1] & 0x3F) << 8));
-        if (seg == param && hits++ == 0u) {
+        if (seg == param && hits++ == 0u)
+        {
             return SIM_DROP;
         }
     }
@@ -191,12 +219,13 @@ static void test_fw_faults_D2_DropLastData(void)
 static sim_action_t drop_begin_and_ack(sim_t *s, int sender, int receiver, scara_frame_t *f)
 {
     (void)s;
-    if (is_host_frame(sender) && receiver == 0 && is_ctrl(f) && f->data[0] == SCARA_OP_BEGIN &&
-        hits == 0u) {
+    if (is_host_frame(sender) && receiver == 0 && is_ctrl(f) && f->data[0] == SCARA_OP_BEGIN && hits == 0u)
+    {
         hits++;
         return SIM_DROP;
     }
-    if (sender == 0 && is_status(f) && f->data[0] == SCARA_KIND_UPLOAD_ACK && hits == 1u) {
+    if (sender == 0 && is_status(f) && f->data[0] == SCARA_KIND_UPLOAD_ACK && hits == 1u)
+    {
         hits++;
         return SIM_DROP;
     }
@@ -218,7 +247,8 @@ static sim_action_t drop_acks(sim_t *s, int sender, int receiver, scara_frame_t 
     (void)s;
     (void)receiver;
     if (sender == 0 && is_status(f) && f->data[0] == SCARA_KIND_UPLOAD_ACK && hits < param &&
-        (f->data[2] | f->data[3]) != 0u) {
+        (f->data[2] | f->data[3]) != 0u)
+    {
         hits++;
         return SIM_DROP;
     }
@@ -250,7 +280,8 @@ static sim_action_t drop_loaded(sim_t *s, int sender, int receiver, scara_frame_
 {
     (void)s;
     (void)receiver;
-    if (sender == 1 && is_status(f) && f->data[0] == SCARA_KIND_LOADED && hits++ == 0u) {
+    if (sender == 1 && is_status(f) && f->data[0] == SCARA_KIND_LOADED && hits++ == 0u)
+    {
         return SIM_DROP;
     }
     return SIM_DELIVER;
@@ -278,7 +309,8 @@ static bool shared_drop;
 static sim_action_t drop_shared(sim_t *s, int sender, int receiver, scara_frame_t *f)
 {
     (void)f;
-    if (receiver == (sender == SIM_HOST ? 0 : SIM_HOST)) {
+    if (receiver == (sender == SIM_HOST ? 0 : SIM_HOST))
+    {
         shared_drop = sim_rand(s) < param; /* decided at the frame's first receiver */
     }
     return shared_drop ? SIM_DROP : SIM_DELIVER;
@@ -304,18 +336,22 @@ static scara_host_result_t random_loss_run(uint32_t ppm, uint32_t seed, uint32_t
 static void random_loss_seeds(uint32_t ppm, unsigned seeds, unsigned need)
 {
     unsigned ok = 0;
-    for (unsigned seed = 1; seed <= seeds; seed++) {
+    for (unsigned seed = 1; seed <= seeds; seed++)
+    {
         const scara_host_result_t r = random_loss_run(ppm, 1000u * ppm / 10000u + seed, 15000u);
-        if (r == SCARA_HOST_OK) {
+        if (r == SCARA_HOST_OK)
+        {
             ok++;
-        } else {
+        }
+        else
+        {
             printf("random loss %.0f %% seed %u: %s (%s, node %d)\n", ppm / 1e4, seed,
                    scara_host_result_str(r), sim.host.why ? sim.host.why : "", sim.host.why_node);
         }
         sim_free(&sim);
     }
-    printf("random loss %.0f %% (%s): %u of %u whole runs (2 x 15000 samples) succeeded\n",
-           ppm / 1e4, loss_model == drop_shared ? "at the sender" : "per receiver", ok, seeds);
+    printf("random loss %.0f %% (%s): %u of %u whole runs (2 x 15000 samples) succeeded\n", ppm / 1e4,
+           loss_model == drop_shared ? "at the sender" : "per receiver", ok, seeds);
     TEST_ASSERT_TRUE_MESSAGE(ok >= need, "too few whole runs succeeded");
 }
 
@@ -339,10 +375,11 @@ static void test_fw_faults_D6_WholeRunsSucceedAt10PercentLossAtTheSender(void)
 }
 static void test_fw_faults_D6_RandomLoss30PercentFailsCleanly(void)
 {
-    for (uint32_t seed = 1; seed <= 4u; seed++) {
+    for (uint32_t seed = 1; seed <= 4u; seed++)
+    {
         const scara_host_result_t r = random_loss_run(300000u, seed, 2000u);
-        TEST_ASSERT_TRUE(r == SCARA_HOST_OK || r == SCARA_HOST_E_TIMEOUT ||
-                         r == SCARA_HOST_E_FAULT || r == SCARA_HOST_E_UPLOAD);
+        TEST_ASSERT_TRUE(r == SCARA_HOST_OK || r == SCARA_HOST_E_TIMEOUT || r == SCARA_HOST_E_FAULT ||
+                         r == SCARA_HOST_E_UPLOAD);
         sim_free(&sim);
     }
 }
@@ -350,7 +387,8 @@ static void test_fw_faults_D6_RandomLoss30PercentFailsCleanly(void)
 static sim_action_t drop_start_to_1(sim_t *s, int sender, int receiver, scara_frame_t *f)
 {
     (void)s;
-    if (is_host_frame(sender) && receiver == 1 && is_ctrl(f) && f->data[0] == SCARA_OP_START) {
+    if (is_host_frame(sender) && receiver == 1 && is_ctrl(f) && f->data[0] == SCARA_OP_START)
+    {
         return SIM_DROP;
     }
     return SIM_DELIVER;
@@ -371,7 +409,8 @@ static sim_action_t partition_host(sim_t *s, int sender, int receiver, scara_fra
 {
     (void)receiver;
     (void)f;
-    if (param != 0u && is_host_frame(sender)) {
+    if (param != 0u && is_host_frame(sender))
+    {
         (void)s;
         return SIM_DROP;
     }
@@ -388,7 +427,8 @@ static void test_fw_faults_D8_PartitionDuringRun(void)
     scara_host_result_t r = sim_run(&sim, sim.t + 2000000u, true);
     TEST_ASSERT_NOT_EQUAL(SCARA_HOST_OK, r);
     check(r);
-    for (int i = 0; i < 2; i++) {
+    for (int i = 0; i < 2; i++)
+    {
         TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&sim.d[i].drv));
         TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_HB_LOST, scara_drive_fault(&sim.d[i].drv));
         /* the last host heartbeat came at most 20 ms before the cut */
@@ -401,7 +441,8 @@ static sim_action_t drop_drive_reports(sim_t *s, int sender, int receiver, scara
 {
     (void)s;
     (void)f;
-    if (param != 0u && sender == 1 && receiver == SIM_HOST) {
+    if (param != 0u && sender == 1 && receiver == SIM_HOST)
+    {
         return SIM_DROP;
     }
     return SIM_DELIVER;
@@ -443,8 +484,7 @@ static sim_action_t dup_start(sim_t *s, int sender, int receiver, scara_frame_t 
 {
     (void)s;
     (void)receiver;
-    return is_host_frame(sender) && is_ctrl(f) && f->data[0] == SCARA_OP_START ? SIM_DUP
-                                                                                 : SIM_DELIVER;
+    return is_host_frame(sender) && is_ctrl(f) && f->data[0] == SCARA_OP_START ? SIM_DUP : SIM_DELIVER;
 }
 
 static void test_fw_faults_U3_StartTwice(void)
@@ -461,9 +501,11 @@ static void test_fw_faults_U3_StartTwice(void)
 static sim_action_t swap_data(sim_t *s, int sender, int receiver, scara_frame_t *f)
 {
     (void)s;
-    if (is_host_frame(sender) && receiver == 0 && is_data(f) && (f->id & 0x7F) == 1u) {
+    if (is_host_frame(sender) && receiver == 0 && is_data(f) && (f->id & 0x7F) == 1u)
+    {
         const uint16_t seg = (uint16_t)(f->data[0] | ((f->data[1] & 0x3F) << 8));
-        if (seg % 100u == 50u && hits < 5u) {
+        if (seg % 100u == 50u && hits < 5u)
+        {
             hits++;
             return SIM_HOLD; /* delivered after the next frame: neighbours swapped */
         }
@@ -483,8 +525,9 @@ static void test_fw_faults_R1_SwapNeighbouringData(void)
 static sim_action_t late_ack(sim_t *s, int sender, int receiver, scara_frame_t *f)
 {
     (void)s;
-    if (sender == 0 && receiver == SIM_HOST && is_status(f) &&
-        f->data[0] == SCARA_KIND_UPLOAD_ACK && hits++ == 3u) {
+    if (sender == 0 && receiver == SIM_HOST && is_status(f) && f->data[0] == SCARA_KIND_UPLOAD_ACK &&
+        hits++ == 3u)
+    {
         return SIM_HOLD;
     }
     return SIM_DELIVER;
@@ -503,9 +546,11 @@ static void test_fw_faults_R2_StaleAckDeliveredLate(void)
 static sim_action_t flip_data(sim_t *s, int sender, int receiver, scara_frame_t *f)
 {
     (void)s;
-    if (is_host_frame(sender) && receiver == 1 && is_data(f) && (f->id & 0x7F) == 2u) {
+    if (is_host_frame(sender) && receiver == 1 && is_data(f) && (f->id & 0x7F) == 2u)
+    {
         const uint16_t seg = (uint16_t)(f->data[0] | ((f->data[1] & 0x3F) << 8));
-        if (seg == 200u && hits++ == 0u) {
+        if (seg == 200u && hits++ == 0u)
+        {
             f->data[5] ^= 0x08u; /* passes the CAN CRC: only the table CRC can catch it */
         }
     }
@@ -548,7 +593,8 @@ static void test_fw_faults_S1_HostPausesMidUpload(void)
 {
     setup(2, 3000u, NULL);
     sim_start_host(&sim, &opt);
-    while (sim.host.node[0].acked < 300u) {
+    while (sim.host.node[0].acked < 300u)
+    {
         sim_run(&sim, sim.t + 1000u, true);
     }
     sim.host_active = false; /* SIGSTOP */
@@ -571,7 +617,8 @@ static void test_fw_faults_S2_S3_HostDiesMidRunThenNewHostClears(void)
     sim.host_txq.count = 0;
     const uint64_t death = sim.t;
     sim_run(&sim, sim.t + 500000u, false);
-    for (int i = 0; i < 2; i++) {
+    for (int i = 0; i < 2; i++)
+    {
         sim_drive_t *sd = &sim.d[i];
         TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&sd->drv));
         TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_HB_LOST, scara_drive_fault(&sd->drv));
@@ -585,7 +632,8 @@ static void test_fw_faults_S2_S3_HostDiesMidRunThenNewHostClears(void)
     TEST_ASSERT_EQUAL(SCARA_HOST_E_FAULT, sim_run(&sim, sim.t + 2000000u, true));
     opt.clear_faults = true;
     opt.sid_seed = 0x50;
-    for (int i = 0; i < 2; i++) {
+    for (int i = 0; i < 2; i++)
+    {
         sim.d[i].played_n = 0;
         sim.d[i].fault_us = 0;
     }
@@ -645,7 +693,8 @@ static void test_fw_faults_B1_HostBusOffSendsNothingDrivesStopByTimeout(void)
     sim_run(&sim, sim.t + 100000u, false);
     check(r);
     TEST_ASSERT_EQUAL_UINT32_MESSAGE(0, sim.host_tx_while_off, "a bus-off host kept sending");
-    for (int i = 0; i < 2; i++) {
+    for (int i = 0; i < 2; i++)
+    {
         TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&sim.d[i].drv));
         TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_HB_LOST, scara_drive_fault(&sim.d[i].drv));
         /* the last heartbeat left at most one host period before the bus-off */
@@ -666,7 +715,8 @@ static void test_fw_faults_S4_ForeignHeartbeatsDoNotKeepDrivesRunning(void)
     sim.host_txq.count = 0;
     const uint64_t death = sim.t;
     uint8_t seq = sim.host.host_seq;
-    for (int n = 0; n < 200; n++) { /* 2 s of an impostor's heartbeats, every 10 ms */
+    for (int n = 0; n < 200; n++)
+    { /* 2 s of an impostor's heartbeats, every 10 ms */
         scara_proto_host_hb_t hb;
         scara_frame_t f;
         memset(&hb, 0, sizeof hb);
@@ -678,11 +728,11 @@ static void test_fw_faults_S4_ForeignHeartbeatsDoNotKeepDrivesRunning(void)
         sim_host_inject(&sim, &f);
         sim_run(&sim, sim.t + 10000u, false);
     }
-    for (int i = 0; i < 2; i++) {
+    for (int i = 0; i < 2; i++)
+    {
         sim_drive_t *sd = &sim.d[i];
         printf("S4 drive %d: %s, fault 0x%04x, played %u of 5000\n", i + 1,
-               scara_drive_state_str(scara_drive_state(&sd->drv)), scara_drive_fault(&sd->drv),
-               sd->played_n);
+               scara_drive_state_str(scara_drive_state(&sd->drv)), scara_drive_fault(&sd->drv), sd->played_n);
         TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&sd->drv));
         TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_HB_LOST, scara_drive_fault(&sd->drv));
         TEST_ASSERT_TRUE(sd->fault_us <= death + 60000u + 2000u);
@@ -695,7 +745,8 @@ static void test_fw_faults_P1_DriveRebootsMidUpload(void)
 {
     setup(2, 3000u, NULL);
     sim_start_host(&sim, &opt);
-    while (sim.host.node[1].acked < 400u) {
+    while (sim.host.node[1].acked < 400u)
+    {
         sim_run(&sim, sim.t + 1000u, true);
     }
     sim_reboot(&sim, 1);
@@ -727,7 +778,8 @@ static void test_fw_faults_N3_DuplicateNodeIdRefusedBeforeStart(void)
     printf("duplicate node id: %s (%s)\n", scara_host_result_str(r), sim.host.why ? sim.host.why : "");
     TEST_ASSERT_EQUAL(SCARA_HOST_E_NO_NODE, r);
     TEST_ASSERT_EQUAL_UINT32_MESSAGE(0, sim.start_frames, "START was sent");
-    for (int i = 0; i < 3; i++) {
+    for (int i = 0; i < 3; i++)
+    {
         TEST_ASSERT_EQUAL_UINT32(0, sim.d[i].violations);
         TEST_ASSERT_EQUAL_UINT32_MESSAGE(0, sim.d[i].nonzero_outputs, "a drive moved");
         TEST_ASSERT_EQUAL_UINT32(0, sim.d[i].played_n);
@@ -743,25 +795,28 @@ static uint64_t run_t0, run_t1;
 
 static sim_action_t watch_log(sim_t *s, int sender, int receiver, scara_frame_t *f)
 {
-    if (receiver != (sender == SIM_HOST ? 0 : SIM_HOST)) {
+    if (receiver != (sender == SIM_HOST ? 0 : SIM_HOST))
+    {
         return SIM_DELIVER; /* count each frame once, at its first receiver */
     }
-    if (s->host.phase == SCARA_HOST_PH_RUN) {
+    if (s->host.phase == SCARA_HOST_PH_RUN)
+    {
         run_t0 = run_frames == 0u ? s->t : run_t0;
         run_t1 = s->t;
         run_frames++;
         run_bits += 55u + 10u * f->len;
     }
-    if ((f->id & SCARA_PROTO_FN_MASK) == SCARA_PROTO_FN_LOG && sender >= 0 && sender < 2) {
+    if ((f->id & SCARA_PROTO_FN_MASK) == SCARA_PROTO_FN_LOG && sender >= 0 && sender < 2)
+    {
         scara_proto_log_t m;
         scara_vtab_header_t h;
         (void)scara_proto_log_unpack(&m, f->data, f->len);
         (void)scara_vtab_check(s->table, s->table_len, &h);
         const uint32_t k = log_count[sender] * log_dec; /* the n-th record is sample n * dec */
         const int16_t want = k < h.n_samples ? scara_vtab_sample(s->table, &h, (unsigned)sender, k) : 0;
-        if (log_dec == 0u || m.log_seq != (uint8_t)(k / log_dec) || m.log_volt != want ||
-            m.log_pos != 0 ||
-            m.log_curr != 0) {
+        if (log_dec == 0u || m.log_seq != (uint8_t)(k / log_dec) || m.log_volt != want || m.log_pos != 0 ||
+            m.log_curr != 0)
+        {
             log_bad[sender]++;
         }
         log_count[sender]++;
@@ -776,7 +831,8 @@ static sim_action_t watch_log(sim_t *s, int sender, int receiver, scara_frame_t 
 static void test_fw_faults_L1_LogRecordsOfTwoDrivesWithinTheBusBudget(void)
 {
     static const uint8_t decs[] = {0u, 1u, 2u, 5u};
-    for (unsigned i = 0; i < 4u; i++) {
+    for (unsigned i = 0; i < 4u; i++)
+    {
         const uint32_t n = 3000u;
         setup(2, n, watch_log);
         log_dec = decs[i];
@@ -786,9 +842,9 @@ static void test_fw_faults_L1_LogRecordsOfTwoDrivesWithinTheBusBudget(void)
         const scara_host_result_t r = go(30000000u);
         TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
         check(r);
-        for (int d = 0; d < 2; d++) {
-            TEST_ASSERT_EQUAL_UINT32(decs[i] == 0u ? 0u : (n + decs[i] - 1u) / decs[i],
-                                     log_count[d]);
+        for (int d = 0; d < 2; d++)
+        {
+            TEST_ASSERT_EQUAL_UINT32(decs[i] == 0u ? 0u : (n + decs[i] - 1u) / decs[i], log_count[d]);
             TEST_ASSERT_EQUAL_UINT32(0, log_bad[d]);
             TEST_ASSERT_EQUAL_UINT32(0, scara_drive_counter(&sim.d[d].drv, SCARA_CNT_TX_DROPPED));
         }
@@ -796,8 +852,8 @@ static void test_fw_faults_L1_LogRecordsOfTwoDrivesWithinTheBusBudget(void)
         const double secs = (double)(run_t1 - run_t0) * 1e-6;
         const double load = (double)run_bits / 1e6 / secs;
         printf("log budget, 2 drives, decimation %u: %.0f LOG frames/s, %.0f frames/s in all, "
-               "bus load %.1f %% at 1 Mbit/s (worst-case stuffing)\n", decs[i],
-               run_log_frames / secs, run_frames / secs, 100.0 * load);
+               "bus load %.1f %% at 1 Mbit/s (worst-case stuffing)\n",
+               decs[i], run_log_frames / secs, run_frames / secs, 100.0 * load);
         /* a budget with room for the upload of the next table and for faults to get through */
         TEST_ASSERT_TRUE(load < 0.40);
         sim_free(&sim);

@@ -19,21 +19,25 @@
 #include "scara_vtab.h"
 #include "unity.h"
 
-#define T_S 1e-3
+#define T_S       1e-3
 #define FLOAT_TOL 1e-5 /* relative: float arithmetic over a few hundred steps */
 
 void setUp(void);
 void tearDown(void);
-void setUp(void) {}
-void tearDown(void) {}
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
 
 /* ---- the controller alone ------------------------------------------------------------------- */
 
 static scara_ctrl_gains_t gains(double kp, double ki, double kd, double tau, double u_sat)
 {
     scara_ctrl_gains_t g;
-    TEST_ASSERT_TRUE(scara_ctrl_init(&g, (float)kp, (float)ki, (float)kd, (float)tau, (float)T_S,
-                                     (float)u_sat));
+    TEST_ASSERT_TRUE(
+        scara_ctrl_init(&g, (float)kp, (float)ki, (float)kd, (float)tau, (float)T_S, (float)u_sat));
     return g;
 }
 
@@ -73,8 +77,7 @@ static void test_ctrl_ramp_ShouldFollowTheTransferFunction(void)
     for (int k = 0; k < 300; k++)
     {
         /* ramp e_k = r k: P = Kp r k, I = Ki T r k (k + 1) / 2, D = Kd r (1 - a^k) / T */
-        const double want = kp * r * k + ki * T_S * r * k * (k + 1) / 2.0 +
-                            kd * r * (1.0 - pow(a, k)) / T_S;
+        const double want = kp * r * k + ki * T_S * r * k * (k + 1) / 2.0 + kd * r * (1.0 - pow(a, k)) / T_S;
         const float got = scara_ctrl_step(&g, &s, (float)(r * k), 0.0f, NULL);
         assert_close(want, got, fabs(want) + 1.0, "ramp");
     }
@@ -156,13 +159,13 @@ static void test_ctrl_init_ShouldRefuseBadValues(void)
  * with U held (ZOH), and an encoder of counts_per_rev counts per motor turn on a gear. */
 typedef struct
 {
-    double q, v;           /* rad, rad/s */
-    double g_acc;          /* rad/s^2 per V */
-    double u_dist;         /* V: a constant load (gravity), or 0 */
-    double u;              /* the voltage being applied */
-    double scale;          /* rad per count */
+    double q, v;   /* rad, rad/s */
+    double g_acc;  /* rad/s^2 per V */
+    double u_dist; /* V: a constant load (gravity), or 0 */
+    double u;      /* the voltage being applied */
+    double scale;  /* rad per count */
     bool encoder_broken;
-    bool frozen;           /* a plant that does not move (following error) */
+    bool frozen; /* a plant that does not move (following error) */
 } plant_t;
 
 static plant_t plant;
@@ -291,9 +294,14 @@ static void run_ticks(unsigned n)
 static void drive_up(bool with_encoder)
 {
     scara_drive_config_t cfg;
-    scara_drive_port_t port = {.user = NULL, .now_us = p_now, .send = p_send, .output = p_out,
-                               .align_tick = NULL, .encoder = with_encoder ? p_enc : NULL,
-                               .counts_per_rev = 1u << 20, .gear = 1000.0f};
+    scara_drive_port_t port = {.user = NULL,
+                               .now_us = p_now,
+                               .send = p_send,
+                               .output = p_out,
+                               .align_tick = NULL,
+                               .encoder = with_encoder ? p_enc : NULL,
+                               .counts_per_rev = 1u << 20,
+                               .gear = 1000.0f};
     scara_drive_default_config(&cfg, 1);
     clk = 3000000u;
     nonzero_outside = 0;
@@ -317,8 +325,8 @@ static scara_vtab_header_t th;
 
 /* A version-2 table of n samples: u_ff = u_hold, q_ref[k] = qr(k) in 0.1-urad LSB; gains as given. */
 #define Q_LSB 1e-7
-static void make_table(uint32_t n, double (*qr)(uint32_t), double kp, double ki, double kd,
-                       double tau, uint8_t safe, int16_t u_hold, double e_max)
+static void make_table(uint32_t n, double (*qr)(uint32_t), double kp, double ki, double kd, double tau,
+                       uint8_t safe, int16_t u_hold, double e_max)
 {
     for (uint32_t k = 0; k < n; k++)
     {
@@ -330,9 +338,15 @@ static void make_table(uint32_t n, double (*qr)(uint32_t), double kp, double ki,
     th.n_samples = n;
     th.period_ns = 1000000u;
     th.lsb_uv[0] = 1000u;
-    th.loop[0] = (scara_vtab_loop_t){.q_lsb_p = 100000u, .q0 = 0, .u_sat_uv = 20000000u,
-                                     .u_hold = u_hold, .safe_state = safe, .kp = (float)kp,
-                                     .ki = (float)ki, .kd = (float)kd, .tau_d = (float)tau,
+    th.loop[0] = (scara_vtab_loop_t){.q_lsb_p = 100000u,
+                                     .q0 = 0,
+                                     .u_sat_uv = 20000000u,
+                                     .u_hold = u_hold,
+                                     .safe_state = safe,
+                                     .kp = (float)kp,
+                                     .ki = (float)ki,
+                                     .kd = (float)kd,
+                                     .tau_d = (float)tau,
                                      .e_max = (float)e_max};
     const int16_t *const u[] = {u_ff};
     const int32_t *const q[] = {q_ref};
@@ -398,13 +412,11 @@ static poly_t p3(double c0, double c1, double c2)
 }
 
 /* Q/R = z^-1 C P / (1 + z^-1 C P), C = Cn/Cd, P = Pn/Pd: num = z^-1 Cn Pn, den = Cd Pd + num. */
-static void closed_loop(double kp, double ki, double kd, double tau, double g_acc, poly_t *num,
-                        poly_t *den)
+static void closed_loop(double kp, double ki, double kd, double tau, double g_acc, poly_t *num, poly_t *den)
 {
     const double a = tau / (tau + T_S), c = kd * (1.0 - a) / T_S;
     poly_t cd = pmul(p2(1.0, -1.0), p2(1.0, -a));
-    poly_t cn = padd(padd(pmul(p2(kp, -kp), p2(1.0, -a)), p2(ki * T_S, -ki * T_S * a)),
-                     p3(c, -2.0 * c, c));
+    poly_t cn = padd(padd(pmul(p2(kp, -kp), p2(1.0, -a)), p2(ki * T_S, -ki * T_S * a)), p3(c, -2.0 * c, c));
     /* exact ZOH double integrator: (g T^2 / 2) (z^-1 + z^-2) / (1 - z^-1)^2 */
     poly_t pn = p3(0.0, 0.5 * g_acc * T_S * T_S, 0.5 * g_acc * T_S * T_S);
     poly_t pd = p3(1.0, -2.0, 1.0);
@@ -706,8 +718,8 @@ static void test_upload_v2_ShouldLoadThroughFramesAndJudgeOnlyTheVoltages(void)
     th.lsb_uv[0] = th.lsb_uv[1] = 1000u;
     for (unsigned j = 0; j < 2u; j++)
     {
-        th.loop[j] = (scara_vtab_loop_t){.q_lsb_p = 1000u, .q0 = 0, .u_sat_uv = 20000000u,
-                                         .kp = 1.0f, .e_max = 100.0f};
+        th.loop[j] = (scara_vtab_loop_t){
+            .q_lsb_p = 1000u, .q0 = 0, .u_sat_uv = 20000000u, .kp = 1.0f, .e_max = 100.0f};
     }
     const int16_t *const u[] = {u_ff, u_ff};
     const int32_t *const q[] = {q_ref, q_ref};

@@ -27,25 +27,26 @@
 #include "scara_vtab.h"
 
 #define N_SAMPLES 48u /* 19 DATA frames a table: short uploads keep executions fast */
-#define TOKEN 0x4242u
-#define BLOB_LEN (SCARA_VTAB_HEADER_SIZE + 2u * N_SAMPLES)
+#define TOKEN     0x4242u
+#define BLOB_LEN  (SCARA_VTAB_HEADER_SIZE + 2u * N_SAMPLES)
 
 static scara_drive_t drv;
 static uint32_t clk;
-static int16_t col[N_SAMPLES];                           /* the table, as this harness built it */
+static int16_t col[N_SAMPLES]; /* the table, as this harness built it */
 static uint8_t table[BLOB_LEN + 4u];
 static uint8_t blob[BLOB_LEN];
 static uint32_t blob_crc, joint_crc;
 static uint8_t sid = 1;
 static uint8_t hb_seq;
 /* what the drive said */
-static uint32_t errs_seen;    /* bit n: an ERR with ErrCode n was sent */
+static uint32_t errs_seen; /* bit n: an ERR with ErrCode n was sent */
 static uint32_t done_crc;
 static int done_seen;
 
 static void check(int cond)
 {
-    if (!cond) {
+    if (!cond)
+    {
         abort();
     }
 }
@@ -60,15 +61,20 @@ static bool p_send(void *u, const scara_frame_t *f)
 {
     (void)u;
     check(f->len <= 8u);
-    if ((clk & 7u) == 0u) {
+    if ((clk & 7u) == 0u)
+    {
         return false; /* sometimes refuse, to exercise the TX queue */
     }
-    if ((f->id & SCARA_PROTO_FN_MASK) == SCARA_PROTO_FN_STATUS) {
+    if ((f->id & SCARA_PROTO_FN_MASK) == SCARA_PROTO_FN_STATUS)
+    {
         scara_proto_status_t st;
         (void)scara_proto_status_unpack(&st, f->data, f->len);
-        if (st.kind == SCARA_KIND_ERR && st.err_code < 32u) {
+        if (st.kind == SCARA_KIND_ERR && st.err_code < 32u)
+        {
             errs_seen |= 1u << st.err_code;
-        } else if (st.kind == SCARA_KIND_DONE) {
+        }
+        else if (st.kind == SCARA_KIND_DONE)
+        {
             done_crc = st.done_played_crc;
             done_seen = 1;
         }
@@ -80,13 +86,15 @@ static void p_out(void *u, int16_t s, int32_t uv)
 {
     (void)u;
     const scara_drive_state_t st = scara_drive_state(&drv);
-    if (st != SCARA_DRV_RUNNING) {
+    if (st != SCARA_DRV_RUNNING)
+    {
         check(s == 0 && uv == 0);
         return;
     }
     const uint32_t k = scara_drive_index(&drv);
     check(k < drv.n_samples);
-    if (drv.table_crc == joint_crc) {
+    if (drv.table_crc == joint_crc)
+    {
         /* the drive verified this harness's table: compare with the harness's own copy */
         check(k < N_SAMPLES && s == col[k]);
         check(uv == (int32_t)s * 1000);
@@ -122,8 +130,7 @@ static void host_hb(void)
     rx(SCARA_PROTO_ID_HOST_HB, b, SCARA_PROTO_LEN_HOST_HB, 0);
 }
 
-static void upload(const uint8_t *src, uint32_t len, uint8_t joint, uint32_t commit_crc,
-                   uint8_t upto)
+static void upload(const uint8_t *src, uint32_t len, uint8_t joint, uint32_t commit_crc, uint8_t upto)
 {
     scara_proto_ctrl_t c;
     memset(&c, 0, sizeof c);
@@ -137,13 +144,15 @@ static void upload(const uint8_t *src, uint32_t len, uint8_t joint, uint32_t com
     ctrl(&c);
     const uint16_t segs = (uint16_t)((len + 5u) / 6u);
     const uint16_t stop = upto < 200u ? (uint16_t)(segs * upto / 200u) : segs;
-    for (uint16_t s = 0; s < stop; s++) {
+    for (uint16_t s = 0; s < stop; s++)
+    {
         scara_proto_data_t m;
         uint8_t b[8];
         m.seg = s;
         m.tag = (uint8_t)(sid & 3u);
         m.data = 0;
-        for (uint32_t i = 0; i < 6u && 6u * s + i < len; i++) {
+        for (uint32_t i = 0; i < 6u && 6u * s + i < len; i++)
+        {
             m.data |= (uint64_t)src[6u * s + i] << (8u * i);
         }
         scara_proto_data_pack(b, &m, 8);
@@ -177,7 +186,8 @@ static void valid_run(uint8_t upto)
 
 static void put_u32(uint8_t *p, uint32_t v)
 {
-    for (unsigned i = 0; i < 4u; i++) {
+    for (unsigned i = 0; i < 4u; i++)
+    {
         p[i] = (uint8_t)(v >> (8u * i));
     }
 }
@@ -192,7 +202,8 @@ static void corrupt_run(uint8_t kind, uint8_t p)
     uint8_t joint = 0;
     uint8_t want = 0;
     const unsigned at = SCARA_VTAB_HEADER_SIZE + 2u * (p % N_SAMPLES); /* one sample */
-    switch (kind % 8u) {
+    switch (kind % 8u)
+    {
     case 0: /* period_ns (offset 16) is not the drive's tick */
         put_u32(&bad[16], 1000000u + 1u + p);
         want = SCARA_ERR_BAD_HEADER;
@@ -241,20 +252,26 @@ static void corrupt_run(uint8_t kind, uint8_t p)
                         drv.total_len == len && drv.cfg.joint == joint;
     upload(bad, len, joint, commit, 200u);
     const scara_drive_state_t after = scara_drive_state(&drv);
-    if (kind % 8u == 6u && before == SCARA_DRV_LOADING) {
+    if (kind % 8u == 6u && before == SCARA_DRV_LOADING)
+    {
         /* the BEGIN is refused for its joint, but its DATA (the good table: only the joint of
          * the BEGIN is wrong) go to the upload in progress when it has the same session tag
          * (2 bits): that upload then fails its checks, or, opened with this very session id
          * and length, completes with the good table */
         check(after == SCARA_DRV_LOADING || after == SCARA_DRV_IDLE ||
               (after == SCARA_DRV_LOADED && drv.table_crc == joint_crc));
-    } else if (!accepts_begin || kind % 8u == 6u) {
+    }
+    else if (!accepts_begin || kind % 8u == 6u)
+    {
         /* BEGIN refused (state, or joint): the drive is as it was, its table included */
         check(after == before && drv.table_crc == table_before);
-    } else {
+    }
+    else
+    {
         check(after == SCARA_DRV_IDLE && !drv.loaded); /* the upload was discarded */
     }
-    if (accepts_begin && (clk & 7u) != 0u) {
+    if (accepts_begin && (clk & 7u) != 0u)
+    {
         /* (when p_send refuses, the ERR waits in the TX queue) */
         check((errs_seen & (1u << want)) != 0u ||
               (repeat && (errs_seen & (1u << SCARA_ERR_CONFLICTING_DUP)) != 0u));
@@ -264,12 +281,14 @@ static void corrupt_run(uint8_t kind, uint8_t p)
 static void setup_once(void)
 {
     static int done;
-    if (done) {
+    if (done)
+    {
         return;
     }
     done = 1;
     const int16_t *cols[1] = {col};
-    for (uint32_t k = 0; k < N_SAMPLES; k++) {
+    for (uint32_t k = 0; k < N_SAMPLES; k++)
+    {
         col[k] = (int16_t)((int32_t)(k * 97u % 2001u) - 1000);
     }
     scara_vtab_header_t h;
@@ -279,7 +298,8 @@ static void setup_once(void)
     h.period_ns = 1000000u;
     h.lsb_uv[0] = 1000u;
     size_t len = 0;
-    if (scara_vtab_write(&h, cols, table, sizeof table, &len) != SCARA_OK) {
+    if (scara_vtab_write(&h, cols, table, sizeof table, &len) != SCARA_OK)
+    {
         abort();
     }
     memcpy(blob, table, sizeof blob);
@@ -290,13 +310,14 @@ static void setup_once(void)
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
-    static const uint32_t ids[] = {SCARA_PROTO_ID_NMT, SCARA_PROTO_ID_CTRL_ALL,
-                                   SCARA_PROTO_ID_HOST_HB, SCARA_PROTO_FN_CTRL | 1u,
+    static const uint32_t ids[] = {SCARA_PROTO_ID_NMT,       SCARA_PROTO_ID_CTRL_ALL,
+                                   SCARA_PROTO_ID_HOST_HB,   SCARA_PROTO_FN_CTRL | 1u,
                                    SCARA_PROTO_FN_DATA | 1u, SCARA_PROTO_FN_CTRL | 2u,
                                    SCARA_PROTO_FN_DATA | 2u, 0x181u};
     setup_once();
     scara_drive_config_t cfg;
-    scara_drive_port_t port = {.user = NULL, .now_us = p_now, .send = p_send, .output = p_out, .align_tick = NULL};
+    scara_drive_port_t port = {
+        .user = NULL, .now_us = p_now, .send = p_send, .output = p_out, .align_tick = NULL};
     scara_drive_default_config(&cfg, 1);
     clk = 0xFFFF0000u; /* near the wrap of the 32-bit clock */
     hb_seq = 0;
@@ -305,20 +326,31 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     check(scara_drive_init(&drv, &cfg, &port));
     uint32_t prev[SCARA_CNT_LAST] = {0};
     size_t i = 0;
-    while (i < size) {
+    while (i < size)
+    {
         const uint8_t op = data[i++];
-        switch (op & 15u) {
-        case 0: case 1: case 2: case 3: case 4: case 5: {
+        switch (op & 15u)
+        {
+        case 0:
+        case 1:
+        case 2:
+        case 3:
+        case 4:
+        case 5:
+        {
             uint8_t b[8] = {0};
             const uint8_t len = i < size ? (uint8_t)(data[i++] % 10u) : 8u;
-            for (unsigned j = 0; j < 8u && i < size; j++) {
+            for (unsigned j = 0; j < 8u && i < size; j++)
+            {
                 b[j] = data[i++];
             }
             const uint8_t flags = (op & 0x80u) != 0u ? (uint8_t)((op >> 4) & 7u) : 0u;
             rx(ids[(op >> 4) & 7u], b, len > 8u ? 8u : len, flags);
             break;
         }
-        case 6: case 7: case 8:
+        case 6:
+        case 7:
+        case 8:
             clk += 1000u;
             scara_drive_tick(&drv);
             break;
@@ -327,9 +359,12 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             scara_drive_tick(&drv);
             break;
         case 10:
-            if (((op >> 4) & 7u) == 4u) {
+            if (((op >> 4) & 7u) == 4u)
+            {
                 scara_drive_halt(&drv, op); /* the port stops the drive (a signal) */
-            } else {
+            }
+            else
+            {
                 scara_drive_bus_event(&drv, (scara_bus_event_t)((op >> 4) & 3u));
             }
             break;
@@ -340,15 +375,18 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             host_hb();
             break;
         case 13: /* many ticks with heartbeats: play a good part of the table */
-            for (unsigned t = 0; t < 40u; t++) {
+            for (unsigned t = 0; t < 40u; t++)
+            {
                 clk += 1000u;
-                if ((t % 10u) == 0u) {
+                if ((t % 10u) == 0u)
+                {
                     host_hb();
                 }
                 scara_drive_tick(&drv);
             }
             break;
-        case 14: {
+        case 14:
+        {
             const uint8_t kind = i < size ? data[i++] : 0u;
             const uint8_t p = i < size ? data[i++] : 0u;
             corrupt_run(kind, p);
@@ -364,12 +402,14 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         check((st == SCARA_DRV_FAULT) == (scara_drive_fault(&drv) != 0u));
         check(drv.txq.count <= SCARA_DRIVE_TXQ);
         check(scara_drive_index(&drv) <= drv.n_samples || st != SCARA_DRV_RUNNING);
-        if (done_seen) {
+        if (done_seen)
+        {
             /* DONE reports the CRC of what was played: the verified table's */
             check(done_crc == drv.table_crc);
             done_seen = 0;
         }
-        for (unsigned c = 0; c < (unsigned)SCARA_CNT_LAST; c++) {
+        for (unsigned c = 0; c < (unsigned)SCARA_CNT_LAST; c++)
+        {
             const uint32_t v = scara_drive_counter(&drv, (scara_drive_counter_t)c);
             check(v >= prev[c]);
             prev[c] = v;

@@ -32,21 +32,20 @@
 #include "scara_crc32c.h"
 #include "scara_vtab.h"
 
-#define REQUIRE(cond)                                                                          \
-    do                                                                                         \
-    {                                                                                          \
-        if (!(cond))                                                                           \
-        {                                                                                      \
-            __builtin_trap();                                                                  \
-        }                                                                                      \
+#define REQUIRE(cond)                                                                                        \
+    do                                                                                                       \
+    {                                                                                                        \
+        if (!(cond))                                                                                         \
+        {                                                                                                    \
+            __builtin_trap();                                                                                \
+        }                                                                                                    \
     } while (0)
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
 static uint32_t le32(const uint8_t *p)
 {
-    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) |
-           ((uint32_t)p[3] << 24);
+    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
 }
 
 static void put32(uint8_t *p, uint32_t v)
@@ -143,16 +142,14 @@ static void repair(uint8_t *b, size_t size, int fix_max_abs)
                     uint8_t *slot = b + 32u + 48u * j;
                     int32_t hold = (int16_t)le16(slot + 10);
                     const int32_t hold_abs = hold < 0 ? -hold : hold;
-                    uint64_t need = (uint64_t)(max > hold_abs ? max : hold_abs) *
-                                    le32(slot);
+                    uint64_t need = (uint64_t)(max > hold_abs ? max : hold_abs) * le32(slot);
                     if (need > le32(slot + 12) && need <= 0xFFFFFFFFu)
                     {
                         put32(slot + 12, (uint32_t)need);
                     }
                 }
             }
-            put32(b + off_field(&l, l.off_crc, 4u, j),
-                  scara_crc32c(0u, block, (size_t)(l.rec * n)));
+            put32(b + off_field(&l, l.off_crc, 4u, j), scara_crc32c(0u, block, (size_t)(l.rec * n)));
         }
     }
     reseal_outer(b, size);
@@ -160,14 +157,12 @@ static void repair(uint8_t *b, size_t size, int fix_max_abs)
 
 static int same_header(const scara_vtab_header_t *a, const scara_vtab_header_t *b)
 {
-    int same = a->version == b->version && a->n_joints == b->n_joints &&
-               a->n_samples == b->n_samples && a->period_ns == b->period_ns &&
-               a->header_crc == b->header_crc;
+    int same = a->version == b->version && a->n_joints == b->n_joints && a->n_samples == b->n_samples &&
+               a->period_ns == b->period_ns && a->header_crc == b->header_crc;
     for (unsigned j = 0; j < SCARA_VTAB_MAX_JOINTS; j++)
     {
         same = same && a->lsb_uv[j] == b->lsb_uv[j] && a->joint_crc[j] == b->joint_crc[j] &&
-               a->max_abs[j] == b->max_abs[j] &&
-               memcmp(&a->loop[j], &b->loop[j], sizeof a->loop[j]) == 0;
+               a->max_abs[j] == b->max_abs[j] && memcmp(&a->loop[j], &b->loop[j], sizeof a->loop[j]) == 0;
     }
     return same;
 }
@@ -243,8 +238,7 @@ static scara_status_t check_one(const uint8_t *b, size_t size)
         /* only max_abs (slot offset 8) and so the header CRC and file CRC may differ */
         for (size_t i = 0; i < 188u; i++)
         {
-            const int in_max_abs = i >= 32u && i < 176u && (i - 32u) % 48u >= 8u &&
-                                   (i - 32u) % 48u < 10u;
+            const int in_max_abs = i >= 32u && i < 176u && (i - 32u) % 48u >= 8u && (i - 32u) % 48u < 10u;
             REQUIRE(in_max_abs || again[i] == b[i]);
         }
         REQUIRE(memcmp(again + 192, b + 192, size - 196u) == 0);
@@ -257,8 +251,7 @@ static scara_status_t check_one(const uint8_t *b, size_t size)
     REQUIRE(blob != NULL);
     for (unsigned j = 0; j < h.n_joints; j++)
     {
-        REQUIRE(scara_vtab_blob(b, size, j, blob, blob_size, &len, NULL) == SCARA_OK &&
-                len == blob_size);
+        REQUIRE(scara_vtab_blob(b, size, j, blob, blob_size, &len, NULL) == SCARA_OK && len == blob_size);
         const size_t hs = scara_vtab_header_size_of(h.version);
         REQUIRE(memcmp(blob, b, hs) == 0);
         REQUIRE(memcmp(blob + hs, b + scara_vtab_joint_offset(&h, j), blob_size - hs) == 0);
@@ -281,8 +274,8 @@ static void check_joint_crc_gap(uint8_t *b, size_t size, uint32_t pick)
     layout_t l = layout_of(b, size);
     uint64_t n = 0;
     scara_vtab_header_t h;
-    if (!blocks_fit(b, size, &l, &n) ||
-        scara_vtab_header_decode_len(b, size, &h) != SCARA_OK || scara_vtab_file_size(&h) != size)
+    if (!blocks_fit(b, size, &l, &n) || scara_vtab_header_decode_len(b, size, &h) != SCARA_OK ||
+        scara_vtab_file_size(&h) != size)
     {
         return;
     }
@@ -295,7 +288,10 @@ static void check_joint_crc_gap(uint8_t *b, size_t size, uint32_t pick)
 
 static void fuzz_quantize(const uint8_t *data, size_t size)
 {
-    enum { MAX_VALUES = 256 };
+    enum
+    {
+        MAX_VALUES = 256
+    };
     if (size < 4u)
     {
         return;

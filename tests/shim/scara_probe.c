@@ -16,8 +16,8 @@
 #include "scara_eval.h"
 #include "scara_task.h"
 
-#define PROBE_EVAL 30
-#define PROBE_GEOM 30
+#define PROBE_EVAL  30
+#define PROBE_GEOM  30
 #define PROBE_JOINT 34
 
 typedef struct

@@ -83,12 +83,11 @@ void fixture_path(int index, int rrp, scara_path_t *path)
     }
     default:
     {
-        const scara_real_t pts[5 * 3] = {
-            k * SCARA_R(0.30), k * SCARA_R(-0.20), z,
-            k * SCARA_R(0.38), k * SCARA_R(0.00), rrp ? SCARA_R(-0.25) : z,
-            k * SCARA_R(0.25), k * SCARA_R(0.18), rrp ? SCARA_R(-0.35) : z,
-            k * SCARA_R(0.05), k * SCARA_R(0.30), rrp ? SCARA_R(-0.30) : z,
-            k * SCARA_R(-0.15), k * SCARA_R(0.25), z};
+        const scara_real_t pts[5 * 3] = {k * SCARA_R(0.30),  k * SCARA_R(-0.20), z,
+                                         k * SCARA_R(0.38),  k * SCARA_R(0.00),  rrp ? SCARA_R(-0.25) : z,
+                                         k * SCARA_R(0.25),  k * SCARA_R(0.18),  rrp ? SCARA_R(-0.35) : z,
+                                         k * SCARA_R(0.05),  k * SCARA_R(0.30),  rrp ? SCARA_R(-0.30) : z,
+                                         k * SCARA_R(-0.15), k * SCARA_R(0.25),  z};
         (void)scara_path_init_spline(path, pts, 5, 1);
         break;
     }

@@ -15,28 +15,28 @@
 #ifdef SCARA_USE_FLOAT
 /* Central differences in float: step 2e-2 balances truncation (h^2 f'''/6 ~ 1e-4) against
  * rounding (eps |f| / h ~ 1e-5); relative to the scale of the quantity. */
-#define TEST_FD_STEP 2e-2
-#define TEST_FD_TOL 2e-2
+#define TEST_FD_STEP       2e-2
+#define TEST_FD_TOL        2e-2
 /* Paths are polynomials and trigonometric terms evaluated with few roundings: a smaller step
  * keeps the truncation error at the spline knots (where r'''' has a kink) below tolerance. */
-#define TEST_FD_STEP_PATH 3e-3
+#define TEST_FD_STEP_PATH  3e-3
 #define TEST_FD_STEP_SHARP 3e-4 /* balances rounding (1e-7 |tau| / h) and truncation (h^2 1e5 / 6) */
 /* Closed-form identities (FK of IK, skew symmetry, U = R I + L dI + Kb N qd): a few
  * hundred float ulps of the largest term. */
-#define TEST_IDENTITY_TOL 5e-5
+#define TEST_IDENTITY_TOL  5e-5
 /* Agreement with the independent golden samples (computed in double). */
-#define TEST_GOLDEN_TOL 2e-4
+#define TEST_GOLDEN_TOL    2e-4
 #else
 /* Central differences in double: step 1e-5 gives truncation ~1e-10 and rounding ~1e-11. */
-#define TEST_FD_STEP 1e-5
-#define TEST_FD_TOL 1e-6
-#define TEST_FD_STEP_PATH 1e-5
+#define TEST_FD_STEP       1e-5
+#define TEST_FD_TOL        1e-6
+#define TEST_FD_STEP_PATH  1e-5
 /* Friction smoothed by tanh(qd / 0.02) has f''' ~ fs / eps^3 ~ 1e5 at a velocity reversal:
  * a smaller step keeps the truncation error h^2 f''' / 6 below 1e-7. */
 #define TEST_FD_STEP_SHARP 1e-6
-#define TEST_IDENTITY_TOL 1e-12
+#define TEST_IDENTITY_TOL  1e-12
 /* The golden samples promise agreement to ~1e-9 relative. */
-#define TEST_GOLDEN_TOL 1e-9
+#define TEST_GOLDEN_TOL    1e-9
 #endif
 
 /* The thesis arm and motors of model.md sec. 8 (thesis_spiral), set up without the task reader

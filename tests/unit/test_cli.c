@@ -110,8 +110,21 @@ void test_parse_long_ShouldAcceptWholeNumbersInRange(void)
 
 void test_parse_long_ShouldRefuse_WhenTextIsNotAWholeNumberInRange(void)
 {
-    static const char *const bad[] = {"abc", "0", "9", "200001", "12x", "1e3", "1.0", "", " 15", "15 ",
-                                      "0x10", "+", "-", "99999999999999999999999", "-99999999999999999999999"};
+    static const char *const bad[] = {"abc",
+                                      "0",
+                                      "9",
+                                      "200001",
+                                      "12x",
+                                      "1e3",
+                                      "1.0",
+                                      "",
+                                      " 15",
+                                      "15 ",
+                                      "0x10",
+                                      "+",
+                                      "-",
+                                      "99999999999999999999999",
+                                      "-99999999999999999999999"};
     for (size_t i = 0; i < sizeof bad / sizeof bad[0]; ++i)
     {
         long v = 42;
@@ -137,8 +150,9 @@ void test_parse_real_ShouldAcceptFiniteNumbersInRange(void)
 
 void test_parse_real_ShouldRefuse_WhenTextIsNotAFiniteNumberInRange(void)
 {
-    static const char *const bad[] = {"abc", "0", "1e999", "-1e999", "1e-999", "nan", "inf", "-inf", "1.5x",
-                                      "", " 1", "1 ", "0x1p3", "10.0001", "-0.1", ".", "1e", "--1"};
+    static const char *const bad[] = {"abc",   "0",       "1e999", "-1e999", "1e-999", "nan",
+                                      "inf",   "-inf",    "1.5x",  "",       " 1",     "1 ",
+                                      "0x1p3", "10.0001", "-0.1",  ".",      "1e",     "--1"};
     for (size_t i = 0; i < sizeof bad / sizeof bad[0]; ++i)
     {
         double v = 42;
@@ -169,8 +183,9 @@ static int parse(int argc, const char **argv, char ***ops, int *n)
         {"nodes", 0, CLI_ARG_LIST, "N,N", "nodes", &o_nodes, 1, 127, 0, NULL, 0, NULL},
         {"name", 0, CLI_ARG_STRING, "NAME", "name", &o_name, 0, 0, 0, NULL, 0, NULL},
     };
-    const cli_spec_t spec = {"test-cli", "TASK.json -o OUTDIR", "A test.", opts, sizeof opts / sizeof opts[0],
-                             operands, 1, 2, codes};
+    const cli_spec_t spec = {
+        "test-cli", "TASK.json -o OUTDIR", "A test.", opts, sizeof opts / sizeof opts[0], operands, 1, 2,
+        codes};
     o_out = o_name = NULL;
     o_grid = 0;
     o_slow = 0;
@@ -234,8 +249,8 @@ void test_cli_parse_ShouldBeAUsageError_WhenAnythingIsWrong(void)
     TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("t.json", "-o", "out", "-x"));
     TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("t.json", "-o", "out", "--grid", "abc"));
     TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("t.json", "-o", "out", "--grid", "0"));
-    TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("t.json", "-o", "out", "--grid"));      /* no value */
-    TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("t.json", "-o"));                       /* no value */
+    TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("t.json", "-o", "out", "--grid")); /* no value */
+    TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("t.json", "-o"));                  /* no value */
     TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("t.json", "-o", "out", "--slow", "1e999"));
     TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("t.json", "-o", "out", "--slow", "0")); /* min is open */
     TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("t.json", "-o", "out", "--quiet=1"));   /* a flag */
@@ -245,9 +260,9 @@ void test_cli_parse_ShouldBeAUsageError_WhenAnythingIsWrong(void)
     TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("t.json", "-o", "out", "--nodes", "1,,2"));
     TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("t.json", "-o", "out", "--nodes", "0"));
     TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("t.json", "-o", "out", "--name", ""));
-    TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("-o", "out"));                            /* no operand */
-    TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("a.json", "b", "c", "-o", "out"));        /* one too many */
-    TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("t.json"));                               /* -o required */
+    TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("-o", "out"));                     /* no operand */
+    TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("a.json", "b", "c", "-o", "out")); /* one too many */
+    TEST_ASSERT_EQUAL_INT(CLI_USAGE, PARSE("t.json"));                        /* -o required */
 }
 
 void test_cli_parse_ShouldPrintHelpAndReturnOk_WhenAskedForHelp(void)
@@ -274,7 +289,8 @@ void test_cli_exit_from_status_ShouldMapEveryStatusToItsCause(void)
     /* every status has a mapping that is not "unknown" */
     for (int st = 0; st > (int)SCARA_STATUS_LAST; --st)
     {
-        TEST_ASSERT_NOT_EQUAL(0, strcmp("unknown exit code", cli_exit_str(cli_exit_from_status((scara_status_t)st))));
+        TEST_ASSERT_NOT_EQUAL(
+            0, strcmp("unknown exit code", cli_exit_str(cli_exit_from_status((scara_status_t)st))));
     }
 }
 
@@ -459,7 +475,8 @@ static const char *device(const char *name, unsigned minor)
 static int is_device(const char *path, unsigned minor)
 {
     struct stat st;
-    return lstat(path, &st) == 0 && S_ISCHR(st.st_mode) && major(st.st_rdev) == 1 && minor(st.st_rdev) == minor;
+    return lstat(path, &st) == 0 && S_ISCHR(st.st_mode) && major(st.st_rdev) == 1 &&
+           minor(st.st_rdev) == minor;
 }
 
 void test_write_set_ShouldWriteIntoDevNull_AndNeverReplaceIt(void)

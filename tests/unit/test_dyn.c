@@ -7,8 +7,12 @@
 #include "support.h"
 #include "unity.h"
 
-void setUp(void) {}
-void tearDown(void) {}
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
 
 static void robots(scara_robot_t out[2])
 {
@@ -172,24 +176,26 @@ static void trajectory(double t, const double a[3], const double b[3], const dou
     }
 }
 
-#define CHECK_FD(fd, exact, scale, what)                                                       \
-    do                                                                                         \
-    {                                                                                          \
-        if (!test_close((fd), (exact), TEST_FD_TOL, (scale)))                                  \
-        {                                                                                      \
-            char msg_[160];                                                                    \
-            snprintf(msg_, sizeof msg_, "%s: robot %d contact %d t %.3f: difference %g, exact %g", \
-                     (what), ri, mi, t, (double)(fd), (double)(exact));                          \
-            TEST_FAIL_MESSAGE(msg_);                                                           \
-        }                                                                                      \
+#define CHECK_FD(fd, exact, scale, what)                                                                     \
+    do                                                                                                       \
+    {                                                                                                        \
+        if (!test_close((fd), (exact), TEST_FD_TOL, (scale)))                                                \
+        {                                                                                                    \
+            char msg_[160];                                                                                  \
+            snprintf(msg_, sizeof msg_, "%s: robot %d contact %d t %.3f: difference %g, exact %g", (what),   \
+                     ri, mi, t, (double)(fd), (double)(exact));                                              \
+            TEST_FAIL_MESSAGE(msg_);                                                                         \
+        }                                                                                                    \
     } while (0)
 
 static void test_dyn_inverse_RatesShouldMatchCentralDifferencesAlongATrajectory(void)
 {
     scara_robot_t rb[2];
     robots(rb);
-    const scara_contact_model_t models[3] = {SCARA_CONTACT_NONE, SCARA_CONTACT_COULOMB, SCARA_CONTACT_VISCOUS};
-    const double a[3] = {0.3, 1.2, 0.2}, b[3] = {1.0, 0.6, 0.1}, w[3] = {1.3, 2.1, 1.7}, p[3] = {0.1, 0.7, 0.4};
+    const scara_contact_model_t models[3] = {SCARA_CONTACT_NONE, SCARA_CONTACT_COULOMB,
+                                             SCARA_CONTACT_VISCOUS};
+    const double a[3] = {0.3, 1.2, 0.2}, b[3] = {1.0, 0.6, 0.1}, w[3] = {1.3, 2.1, 1.7},
+                 p[3] = {0.1, 0.7, 0.4};
     const double h = TEST_FD_STEP_SHARP;
     for (int ri = 0; ri < 2; ++ri)
     {
@@ -224,7 +230,8 @@ static void test_dyn_inverse_RatesShouldMatchCentralDifferencesAlongATrajectory(
                 {
                     CHECK_FD((tp[i] - tm[i]) / (2 * h), taud[i], 1.0, "tau_dot");
                     CHECK_FD((tfp[i] - tfm[i]) / (2 * h), tfd[i], 1.0, "tau_f_dot");
-                    CHECK_FD((tep[i] - tem[i]) / (2 * h), ted[i], f_scale * (rb[ri].l1 + rb[ri].l2), "tau_ext_dot");
+                    CHECK_FD((tep[i] - tem[i]) / (2 * h), ted[i], f_scale * (rb[ri].l1 + rb[ri].l2),
+                             "tau_ext_dot");
                     for (unsigned j = 0; j < n; ++j)
                     {
                         CHECK_FD((mp[i][j] - mm[i][j]) / (2 * h), md[i][j], 1.0, "mass_dot");

@@ -2,14 +2,18 @@
 #include <math.h>
 #include <stdio.h>
 
+#include "golden_thesis_spiral.h"
 #include "scara_dyn.h"
 #include "scara_eval.h"
-#include "golden_thesis_spiral.h"
 #include "support.h"
 #include "unity.h"
 
-void setUp(void) {}
-void tearDown(void) {}
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
 
 /* k_golden: the independent samples of tests/data/golden_thesis_spiral.json, generated into
  * golden_thesis_spiral.h by tests/unit/gen_golden.py (columns listed there). */
@@ -26,7 +30,8 @@ static void test_eval_ShouldMatchTheIndependentGoldenSamplesOnThesisSpiral(void)
     for (int s = 0; s < GOLDEN_N_SAMPLES; ++s)
     {
         const double *g = k_golden[s];
-        const scara_real_t x[4] = {(scara_real_t)g[0], (scara_real_t)g[1], (scara_real_t)g[2], (scara_real_t)g[3]};
+        const scara_real_t x[4] = {(scara_real_t)g[0], (scara_real_t)g[1], (scara_real_t)g[2],
+                                   (scara_real_t)g[3]};
         scara_sample_t out;
         TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_eval_sample(&jp, motors, x, &out, NULL));
         const scara_real_t *got[8] = {out.r, out.q, out.qd, out.qdd, out.tau, out.i, out.di, out.u};
@@ -84,11 +89,15 @@ static void test_eval_PartialsShouldMatchCentralDifferencesForEveryQuantity(void
                     xm[k] = (scara_real_t)(x[k] - steps[k]);
                     TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_eval_sample(&jp, motors[ri], xp, &op, NULL));
                     TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_eval_sample(&jp, motors[ri], xm, &om, NULL));
-                    const scara_real_t *vp[9] = {op.q, op.qd, op.qdd, op.qddd, op.tau, op.tau_dot, op.i, op.di, op.u};
-                    const scara_real_t *vm[9] = {om.q, om.qd, om.qdd, om.qddd, om.tau, om.tau_dot, om.i, om.di, om.u};
-                    const scara_real_t (*gr[9])[SCARA_N_PARTIALS] = {grad.q, grad.qd, grad.qdd, grad.qddd, grad.tau,
-                                                                      grad.tau_dot, grad.i, grad.di, grad.u};
-                    const scara_real_t *va[9] = {out.q, out.qd, out.qdd, out.qddd, out.tau, out.tau_dot, out.i, out.di, out.u};
+                    const scara_real_t *vp[9] = {op.q,       op.qd, op.qdd, op.qddd, op.tau,
+                                                 op.tau_dot, op.i,  op.di,  op.u};
+                    const scara_real_t *vm[9] = {om.q,       om.qd, om.qdd, om.qddd, om.tau,
+                                                 om.tau_dot, om.i,  om.di,  om.u};
+                    const scara_real_t(*gr[9])[SCARA_N_PARTIALS] = {grad.q,    grad.qd,  grad.qdd,
+                                                                    grad.qddd, grad.tau, grad.tau_dot,
+                                                                    grad.i,    grad.di,  grad.u};
+                    const scara_real_t *va[9] = {out.q,       out.qd, out.qdd, out.qddd, out.tau,
+                                                 out.tau_dot, out.i,  out.di,  out.u};
                     for (int f = 0; f < 9; ++f)
                     {
                         for (unsigned j = 0; j < n; ++j)
@@ -99,8 +108,9 @@ static void test_eval_PartialsShouldMatchCentralDifferencesForEveryQuantity(void
                             if (!test_close(fd, gr[f][j][k], TEST_FD_TOL * 10, scale))
                             {
                                 char msg[160];
-                                snprintf(msg, sizeof msg, "robot %d path %d field %d joint %u d/dx%d: %g vs %g", ri, pi,
-                                         f, j, k, fd, (double)gr[f][j][k]);
+                                snprintf(msg, sizeof msg,
+                                         "robot %d path %d field %d joint %u d/dx%d: %g vs %g", ri, pi, f, j,
+                                         k, fd, (double)gr[f][j][k]);
                                 TEST_FAIL_MESSAGE(msg);
                             }
                             ++checked;
@@ -130,8 +140,10 @@ static void test_eval_ShouldAgreeWithTheJointSpaceInverseModel(void)
     test_rng_t rng = {5};
     for (int t = 0; t < 100; ++t)
     {
-        scara_real_t x[4] = {(scara_real_t)test_rng_uniform(&rng, 0, 1) * path.gamma_f, (scara_real_t)test_rng_uniform(&rng, 0, 1),
-                             (scara_real_t)test_rng_uniform(&rng, -3, 3), (scara_real_t)test_rng_uniform(&rng, -30, 30)};
+        scara_real_t x[4] = {(scara_real_t)test_rng_uniform(&rng, 0, 1) * path.gamma_f,
+                             (scara_real_t)test_rng_uniform(&rng, 0, 1),
+                             (scara_real_t)test_rng_uniform(&rng, -3, 3),
+                             (scara_real_t)test_rng_uniform(&rng, -30, 30)};
         scara_sample_t out;
         scara_real_t tau[3], taud[3];
         TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_eval_sample(&jp, motors, x, &out, NULL));
@@ -141,7 +153,8 @@ static void test_eval_ShouldAgreeWithTheJointSpaceInverseModel(void)
             TEST_ASSERT_TRUE(test_close(tau[j], out.tau[j], TEST_IDENTITY_TOL * 10, 1.0));
             TEST_ASSERT_TRUE(test_close(taud[j], out.tau_dot[j], TEST_IDENTITY_TOL * 10, 1.0));
             /* I = tau / (N Kt) */
-            TEST_ASSERT_TRUE(test_close(out.tau[j] / (motors[j].gear * motors[j].kt), out.i[j], TEST_IDENTITY_TOL * 10, 1e-3));
+            TEST_ASSERT_TRUE(test_close(out.tau[j] / (motors[j].gear * motors[j].kt), out.i[j],
+                                        TEST_IDENTITY_TOL * 10, 1e-3));
         }
     }
 }

@@ -6,8 +6,12 @@
 #include "support.h"
 #include "unity.h"
 
-void setUp(void) {}
-void tearDown(void) {}
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
 
 static void test_kin_ik_ShouldRoundTripFkOverTheWorkspaceForBothElbows(void)
 {
@@ -19,7 +23,8 @@ static void test_kin_ik_ShouldRoundTripFkOverTheWorkspaceForBothElbows(void)
     {
         for (int k = 1; k < 36; ++k)
         {
-            scara_real_t q[3] = {(scara_real_t)(-3.1 + 6.2 * i / 35.0), (scara_real_t)(-3.1 + 6.2 * k / 35.0), 0};
+            scara_real_t q[3] = {(scara_real_t)(-3.1 + 6.2 * i / 35.0), (scara_real_t)(-3.1 + 6.2 * k / 35.0),
+                                 0};
             if (fabs(sin((double)q[1])) < 2.0 * SCARA_KIN_SINGULAR_TOL)
             {
                 continue;
@@ -138,7 +143,8 @@ static void test_kin_jacobian_ShouldMatchCentralDifferencesOfFkAndItsRate(void)
             {
                 for (unsigned c = 0; c < n; ++c)
                 {
-                    TEST_ASSERT_TRUE(test_close((jp[a][c] - jm[a][c]) / (2 * h), jdot[a][c], TEST_FD_TOL, 1.0));
+                    TEST_ASSERT_TRUE(
+                        test_close((jp[a][c] - jm[a][c]) / (2 * h), jdot[a][c], TEST_FD_TOL, 1.0));
                 }
             }
         }
@@ -186,8 +192,9 @@ static void test_jpath_eval_ShouldMatchCentralDifferencesOfEachOrder(void)
                             if (!test_close(fd, geo.q[k][j], TEST_FD_TOL, scale[k]))
                             {
                                 char msg[128];
-                                snprintf(msg, sizeof msg, "robot %d path %d order %d joint %u gamma %.4f: %g vs %g",
-                                         ri, pi, k, j, g, fd, (double)geo.q[k][j]);
+                                snprintf(msg, sizeof msg,
+                                         "robot %d path %d order %d joint %u gamma %.4f: %g vs %g", ri, pi, k,
+                                         j, g, fd, (double)geo.q[k][j]);
                                 TEST_FAIL_MESSAGE(msg);
                             }
                         }
@@ -207,13 +214,15 @@ static void test_jpath_ShouldKeepJoint1ContinuousAcrossTheBranchCut(void)
     const scara_real_t c[3] = {0, 0, 0};
     scara_path_t path;
     scara_jpath_t jp;
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_path_init_arc(&path, c, SCARA_R(0.35), SCARA_R(0.0), SCARA_R(3.0) * SCARA_PI, 1));
+    TEST_ASSERT_EQUAL_INT(
+        SCARA_OK, scara_path_init_arc(&path, c, SCARA_R(0.35), SCARA_R(0.0), SCARA_R(3.0) * SCARA_PI, 1));
     TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_init(&jp, &robot, &path, NULL));
     scara_jgeom_t prev, geo;
     TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_eval(&jp, 0, &prev));
     for (int s = 1; s <= 3000; ++s)
     {
-        TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_eval(&jp, path.gamma_f * (scara_real_t)s / SCARA_R(3000.0), &geo));
+        TEST_ASSERT_EQUAL_INT(SCARA_OK,
+                              scara_jpath_eval(&jp, path.gamma_f * (scara_real_t)s / SCARA_R(3000.0), &geo));
         TEST_ASSERT_DOUBLE_WITHIN(0.01, prev.q[0][0], geo.q[0][0]);
         prev = geo;
     }

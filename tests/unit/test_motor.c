@@ -5,8 +5,12 @@
 #include "support.h"
 #include "unity.h"
 
-void setUp(void) {}
-void tearDown(void) {}
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
 
 static void test_motor_ShouldSatisfyTheArmatureEquationUEqualsRIPlusLdIPlusKbNqd(void)
 {
@@ -25,7 +29,8 @@ static void test_motor_ShouldSatisfyTheArmatureEquationUEqualsRIPlusLdIPlusKbNqd
         TEST_ASSERT_TRUE(test_close(tau, m->gear * m->kt * s.i, TEST_IDENTITY_TOL, 1.0));
         TEST_ASSERT_TRUE(test_close(taud, m->gear * m->kt * s.di, TEST_IDENTITY_TOL, 1.0));
         /* the armature ODE L dI/dt = U - R I - Kb N qd gives back the same current rate */
-        TEST_ASSERT_TRUE(test_close(s.di, scara_motor_current_rate(m, s.u, s.i, qd), TEST_IDENTITY_TOL * 100, 1.0));
+        TEST_ASSERT_TRUE(
+            test_close(s.di, scara_motor_current_rate(m, s.u, s.i, qd), TEST_IDENTITY_TOL * 100, 1.0));
         double u = (double)m->r * s.i + (double)m->l * s.di + (double)m->kb * m->gear * qd;
         TEST_ASSERT_TRUE(test_close(u, s.u, TEST_IDENTITY_TOL * 10, 1.0));
     }

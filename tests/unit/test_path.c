@@ -6,8 +6,12 @@
 #include "support.h"
 #include "unity.h"
 
-void setUp(void) {}
-void tearDown(void) {}
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
 
 /* Each derivative order against central differences of the order below it, at points
  * spread over the path and just beyond its ends. The step follows the path's own length
@@ -15,7 +19,10 @@ void tearDown(void) {}
  * magnitude of that order along the path. */
 static void check_derivatives(const scara_path_t *path)
 {
-    enum { N = 41 };
+    enum
+    {
+        N = 41
+    };
     double seg = path->kind == SCARA_PATH_SPLINE ? path->gamma_f / (path->n_points - 1) : 1.0;
 #ifdef SCARA_USE_FLOAT
     (void)seg; /* float: rounding, not truncation, limits the step */
@@ -46,8 +53,8 @@ static void check_derivatives(const scara_path_t *path)
                     if (!test_close(fd, r[k][a], TEST_FD_TOL, scale[k]))
                     {
                         char msg[128];
-                        snprintf(msg, sizeof msg, "kind %d order %d axis %d gamma %.4f: %g vs %g",
-                                 path->kind, k, a, gamma, fd, (double)r[k][a]);
+                        snprintf(msg, sizeof msg, "kind %d order %d axis %d gamma %.4f: %g vs %g", path->kind,
+                                 k, a, gamma, fd, (double)r[k][a]);
                         TEST_FAIL_MESSAGE(msg);
                     }
                 }
@@ -106,11 +113,10 @@ static void test_path_line_and_arc_ShouldBeParametrisedByArcLength(void)
     TEST_ASSERT_DOUBLE_WITHIN(1e-6, 0.15, r[0][1]);
 }
 
-static const scara_real_t k_points[5 * 3] = {SCARA_R(0.30), SCARA_R(-0.20), SCARA_R(0.0),
-                                             SCARA_R(0.38), SCARA_R(0.00), SCARA_R(-0.1),
-                                             SCARA_R(0.25), SCARA_R(0.18), SCARA_R(0.0),
-                                             SCARA_R(0.05), SCARA_R(0.30), SCARA_R(0.05),
-                                             SCARA_R(-0.15), SCARA_R(0.25), SCARA_R(0.0)};
+static const scara_real_t k_points[5 * 3] = {SCARA_R(0.30),  SCARA_R(-0.20), SCARA_R(0.0),  SCARA_R(0.38),
+                                             SCARA_R(0.00),  SCARA_R(-0.1),  SCARA_R(0.25), SCARA_R(0.18),
+                                             SCARA_R(0.0),   SCARA_R(0.05),  SCARA_R(0.30), SCARA_R(0.05),
+                                             SCARA_R(-0.15), SCARA_R(0.25),  SCARA_R(0.0)};
 
 static void test_path_spline_ShouldInterpolateEveryPointAtItsChordLengthKnot(void)
 {
@@ -171,8 +177,9 @@ static void test_path_spline_ShouldBeNaturalAtBothEndsAndC4AtInnerKnots(void)
 
 static void test_path_spline_ShouldBeTheStraightLineForEvenlySpacedCollinearPoints(void)
 {
-    const scara_real_t pts[4 * 3] = {SCARA_R(0.1), SCARA_R(0.2), SCARA_R(0.0), SCARA_R(0.2), SCARA_R(0.25), SCARA_R(0.0),
-                                     SCARA_R(0.3), SCARA_R(0.3), SCARA_R(0.0), SCARA_R(0.4), SCARA_R(0.35), SCARA_R(0.0)};
+    const scara_real_t pts[4 * 3] = {SCARA_R(0.1),  SCARA_R(0.2), SCARA_R(0.0),  SCARA_R(0.2),
+                                     SCARA_R(0.25), SCARA_R(0.0), SCARA_R(0.3),  SCARA_R(0.3),
+                                     SCARA_R(0.0),  SCARA_R(0.4), SCARA_R(0.35), SCARA_R(0.0)};
     scara_path_t path;
     TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_path_init_spline(&path, pts, 4, 1));
     for (int s = 0; s <= 10; ++s)
@@ -194,15 +201,19 @@ static void test_path_init_ShouldRejectDegenerateOrInvalidInput(void)
     TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_path_init_line(&path, p, nan_p, 1));
     TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_path_init_line(NULL, p, p, 1));
     TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_path_init_line(&path, p, p, 0));
-    TEST_ASSERT_EQUAL_INT(SCARA_E_PATH, scara_path_init_arc(&path, p, SCARA_R(0.0), SCARA_R(0.0), SCARA_R(1.0), 1));
-    TEST_ASSERT_EQUAL_INT(SCARA_E_PATH, scara_path_init_arc(&path, p, SCARA_R(0.1), SCARA_R(1.0), SCARA_R(1.0), 1));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_PATH,
+                          scara_path_init_arc(&path, p, SCARA_R(0.0), SCARA_R(0.0), SCARA_R(1.0), 1));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_PATH,
+                          scara_path_init_arc(&path, p, SCARA_R(0.1), SCARA_R(1.0), SCARA_R(1.0), 1));
     TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_path_init_spiral(&path, SCARA_R(-1.0), 1));
     TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_path_init_spiral(&path, (scara_real_t)INFINITY, 1));
     TEST_ASSERT_EQUAL_INT(SCARA_E_PATH, scara_path_init_spline(&path, k_points, 2, 1));
-    const scara_real_t repeated[3 * 3] = {SCARA_R(0.3), SCARA_R(0.1), SCARA_R(0.0), SCARA_R(0.3), SCARA_R(0.1), SCARA_R(0.0),
+    const scara_real_t repeated[3 * 3] = {SCARA_R(0.3), SCARA_R(0.1), SCARA_R(0.0),
+                                          SCARA_R(0.3), SCARA_R(0.1), SCARA_R(0.0),
                                           SCARA_R(0.2), SCARA_R(0.1), SCARA_R(0.0)};
     TEST_ASSERT_EQUAL_INT(SCARA_E_PATH, scara_path_init_spline(&path, repeated, 3, 1));
-    TEST_ASSERT_EQUAL_INT(SCARA_E_CAPACITY, scara_path_init_spline(&path, k_points, SCARA_SPLINE_MAX_POINTS + 1, 1));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_CAPACITY,
+                          scara_path_init_spline(&path, k_points, SCARA_SPLINE_MAX_POINTS + 1, 1));
 }
 
 static void test_path_spline_ShouldHandleTheMaximumNumberOfPoints(void)

@@ -8,8 +8,12 @@
 #include "scara_task.h"
 #include "unity.h"
 
-void setUp(void) {}
-void tearDown(void) {}
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
 
 static scara_task_t g_task;
 
@@ -162,7 +166,6 @@ static void test_plan_profile_ShouldBeAtRestAtBothEndsAndMonotone(void)
     TEST_ASSERT_TRUE(fabs(x[1]) < 1e-9 && fabs(x[2]) < 1e-5);
 }
 
-
 /* The table walks the profile forward (a cursor on the Taylor form of v, each xi from the last);
  * it must give what the stateless evaluation gives at the same Simpson points. */
 static void test_plan_table_ShouldBeTheSimpsonMeanOfTheStatelessEvaluation(void)
@@ -267,7 +270,8 @@ static void test_plan_path_analyse_ShouldGiveTheHoldCurrentOfTheVerticalAxis(voi
     const scara_motor_t *m3 = &g_task.problem.motors[2];
     TEST_ASSERT_DOUBLE_WITHIN(1e-12, rb->m3 * rb->g / (m3->gear * m3->kt), rest.hold_current[2]);
     TEST_ASSERT_DOUBLE_WITHIN(1e-12, 0.0, rest.hold_current[0]);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-12, (rb->m3 * rb->g + rb->fs[2]) / (m3->gear * m3->kt), rest.breakaway_current[2]);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-12, (rb->m3 * rb->g + rb->fs[2]) / (m3->gear * m3->kt),
+                              rest.breakaway_current[2]);
     /* the velocity-only time converges with the scan: 2000 and 20000 intervals agree to 1e-5 */
     scara_plan_path_info_t fine;
     TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_path_analyse(&g_task.problem, 20000, &jp, &fine));
@@ -300,8 +304,8 @@ static void test_plan_gap_ShouldExtrapolateBelowEveryLevel(void)
         TEST_ASSERT_TRUE(gap.tf_inf <= gap.tf[l] * (1.0 + 1e-12));
     }
     TEST_ASSERT_DOUBLE_WITHIN(1e-12, gap.tf[0] / gap.tf_inf - 1.0, gap.gap);
-    printf("thesis_spiral_torque: gap %+.3f %% (t_f %.6f %.6f %.6f s, monotone %d)\n", 100.0 * gap.gap, gap.tf[0],
-           gap.tf[1], gap.tf[2], gap.monotone);
+    printf("thesis_spiral_torque: gap %+.3f %% (t_f %.6f %.6f %.6f s, monotone %d)\n", 100.0 * gap.gap,
+           gap.tf[0], gap.tf[1], gap.tf[2], gap.monotone);
     g_task.problem.settings.method = SCARA_METHOD_THESIS;
     TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_plan_gap(&g_task.problem, &gap));
 }

@@ -17,8 +17,12 @@
 #include "scara_task.h"
 #endif
 
-void setUp(void) {}
-void tearDown(void) {}
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
 
 /* Agreement with scara_eval_sample. The two evaluate the same formulas in a different order
  * (coefficients first, then the motion), so they differ by rounding: a few ulps of the largest
@@ -31,21 +35,23 @@ void tearDown(void) {}
 #define PROJ_TOL 1e-12
 #endif
 #define FLOOR_SHARE 1e-3
-#define N_FIELDS 10 /* r, q, qd, qdd, qddd, tau, tau_dot, i, di, u */
-#define N_COLS 5    /* the value and its four partials */
+#define N_FIELDS    10 /* r, q, qd, qdd, qddd, tau, tau_dot, i, di, u */
+#define N_COLS      5  /* the value and its four partials */
 
-static const char *const k_field[N_FIELDS] = {"r", "q", "qd", "qdd", "qddd", "tau", "tau_dot", "I", "dI", "U"};
+static const char *const k_field[N_FIELDS] = {"r",   "q",       "qd", "qdd", "qddd",
+                                              "tau", "tau_dot", "I",  "dI",  "U"};
 
 static const scara_real_t *field(const scara_sample_t *s, int f)
 {
-    const scara_real_t *v[N_FIELDS] = {s->r, s->q, s->qd, s->qdd, s->qddd, s->tau, s->tau_dot, s->i, s->di, s->u};
+    const scara_real_t *v[N_FIELDS] = {s->r,   s->q,       s->qd, s->qdd, s->qddd,
+                                       s->tau, s->tau_dot, s->i,  s->di,  s->u};
     return v[f];
 }
 
 static const scara_real_t (*gfield(const scara_sample_grad_t *g, int f))[SCARA_N_PARTIALS]
 {
     const scara_real_t(*v[N_FIELDS])[SCARA_N_PARTIALS] = {g->r,   g->q,       g->qd, g->qdd, g->qddd,
-                                                           g->tau, g->tau_dot, g->i,  g->di,  g->u};
+                                                          g->tau, g->tau_dot, g->i,  g->di,  g->u};
     return v[f];
 }
 
@@ -56,7 +62,7 @@ static void random_state(test_rng_t *rng, double gamma_f, scara_real_t x[4])
 {
     x[0] = (scara_real_t)test_rng_uniform(rng, 0.0, gamma_f);
     x[1] = (scara_real_t)(test_rng_uniform(rng, 0.0, 1.0) < 0.25 ? test_rng_uniform(rng, -0.05, 0.05)
-                                                                  : test_rng_uniform(rng, -0.5, 3.0));
+                                                                 : test_rng_uniform(rng, -0.5, 3.0));
     x[2] = (scara_real_t)test_rng_uniform(rng, -20.0, 20.0);
     x[3] = (scara_real_t)test_rng_uniform(rng, -300.0, 300.0);
 }
@@ -127,10 +133,11 @@ static double compare_with_kernel(const scara_jpath_t *jp, const scara_motor_t *
                         {
                             char msg[800];
                             snprintf(msg, sizeof msg,
-                                     "%s: %s of joint %u, column %d at x = (%.6g, %.6g, %.6g, %.6g): kernel %.17g, "
+                                     "%s: %s of joint %u, column %d at x = (%.6g, %.6g, %.6g, %.6g): kernel "
+                                     "%.17g, "
                                      "projected %.17g (relative %.3g)",
-                                     what, k_field[f], j + 1, c, (double)x[0], (double)x[1], (double)x[2], (double)x[3],
-                                     e, p, rel);
+                                     what, k_field[f], j + 1, c, (double)x[0], (double)x[1], (double)x[2],
+                                     (double)x[3], e, p, rel);
                             TEST_FAIL_MESSAGE(msg);
                         }
                     }
@@ -153,7 +160,8 @@ static void test_proj_ShouldMatchTheKernelOnTheFixtureArmsAndEveryContactModel(v
     scara_motor_t motors[2][SCARA_MAX_JOINTS];
     fixture_thesis_robot(&robots[0], motors[0]);
     fixture_rrp_robot(&robots[1], motors[1]);
-    const scara_contact_model_t models[3] = {SCARA_CONTACT_COULOMB, SCARA_CONTACT_VISCOUS, SCARA_CONTACT_NONE};
+    const scara_contact_model_t models[3] = {SCARA_CONTACT_COULOMB, SCARA_CONTACT_VISCOUS,
+                                             SCARA_CONTACT_NONE};
     double worst = 0.0;
     for (int ri = 0; ri < 2; ++ri)
     {
@@ -169,11 +177,13 @@ static void test_proj_ShouldMatchTheKernelOnTheFixtureArmsAndEveryContactModel(v
                 TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_init(&jp, &rb, &path, NULL));
                 char what[64];
                 snprintf(what, sizeof what, "arm %d contact %d path %d", ri, ci, pi);
-                worst = fmax(worst, compare_with_kernel(&jp, motors[ri], 2000, 77u + (uint64_t)(10 * ri + pi), what));
+                worst = fmax(
+                    worst, compare_with_kernel(&jp, motors[ri], 2000, 77u + (uint64_t)(10 * ri + pi), what));
             }
         }
     }
-    printf("projected vs kernel, fixture arms: worst relative difference %.3g (tolerance %.0e)\n", worst, PROJ_TOL);
+    printf("projected vs kernel, fixture arms: worst relative difference %.3g (tolerance %.0e)\n", worst,
+           PROJ_TOL);
 }
 
 /* The partials against central differences of scara_proj_eval itself; in gamma the point is
@@ -223,14 +233,15 @@ static void test_proj_PartialsShouldMatchCentralDifferences(void)
                         const unsigned nj = f == 0 ? 3 : robots[ri].n_joints;
                         for (unsigned j = 0; j < nj; ++j)
                         {
-                            const double fd = ((double)field(&op, f)[j] - (double)field(&om, f)[j]) / (2 * steps[k]);
+                            const double fd =
+                                ((double)field(&op, f)[j] - (double)field(&om, f)[j]) / (2 * steps[k]);
                             /* scale: the quantity's own size per unit of x[k] */
                             const double scale = fmax(1.0, fabs((double)field(&out, f)[j]));
                             if (!test_close(fd, gfield(&grad, f)[j][k], TEST_FD_TOL * 10, scale))
                             {
                                 char msg[160];
-                                snprintf(msg, sizeof msg, "arm %d path %d %s of joint %u d/dx%d: %g vs %g", ri, pi,
-                                         k_field[f], j + 1, k, fd, (double)gfield(&grad, f)[j][k]);
+                                snprintf(msg, sizeof msg, "arm %d path %d %s of joint %u d/dx%d: %g vs %g",
+                                         ri, pi, k_field[f], j + 1, k, fd, (double)gfield(&grad, f)[j][k]);
                                 TEST_FAIL_MESSAGE(msg);
                             }
                             ++checked;
@@ -285,8 +296,8 @@ static double compare_folder(const char *dir, unsigned *n_tasks)
         scara_task_error_t err;
         TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_task_load_file(file, &task, &err), file);
         scara_jpath_t jp;
-        TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_jpath_init(&jp, &task.problem.robot, &task.problem.path, NULL),
-                                      file);
+        TEST_ASSERT_EQUAL_INT_MESSAGE(
+            SCARA_OK, scara_jpath_init(&jp, &task.problem.robot, &task.problem.path, NULL), file);
         worst = fmax(worst, compare_with_kernel(&jp, task.problem.motors, 10000, 9001, file));
         ++*n_tasks;
     }
@@ -302,9 +313,10 @@ static void test_proj_ShouldMatchTheKernelOnEveryShippedAndCorpusTask(void)
     const double w2 = compare_folder("tests/data/tasks/good", &corpus);
     TEST_ASSERT_GREATER_OR_EQUAL_UINT(5, shipped);
     TEST_ASSERT_GREATER_OR_EQUAL_UINT(20, corpus);
-    printf("projected vs kernel, 10000 states per task: worst relative difference %.3g over %u shipped tasks, "
-           "%.3g over %u corpus tasks (tolerance %.0e, floor %.0e of the largest |value|)\n",
-           w1, shipped, w2, corpus, PROJ_TOL, FLOOR_SHARE);
+    printf(
+        "projected vs kernel, 10000 states per task: worst relative difference %.3g over %u shipped tasks, "
+        "%.3g over %u corpus tasks (tolerance %.0e, floor %.0e of the largest |value|)\n",
+        w1, shipped, w2, corpus, PROJ_TOL, FLOOR_SHARE);
 }
 #endif
 

@@ -11,8 +11,12 @@
 #define TOL 1e-14
 #endif
 
-void setUp(void) {}
-void tearDown(void) {}
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
 
 static void robot_init(scara_robot_t *r, scara_model_t model)
 {

@@ -20,11 +20,15 @@
 #include "unity.h"
 
 #define SIM_ENERGY_REL 1e-6
-#define SIM_REST_TOL 1e-12
-#define SIM_HOLD_TOL 1e-9
+#define SIM_REST_TOL   1e-12
+#define SIM_HOLD_TOL   1e-9
 
-void setUp(void) {}
-void tearDown(void) {}
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
 
 #define N_SAMP 400
 #define PERIOD 1e-3
@@ -58,8 +62,8 @@ static void start_q(const scara_robot_t *rb, scara_real_t q[3])
 
 static double energy_scale(const scara_sim_point_t *p)
 {
-    return fabs(p->e_in) + fabs(p->e_copper) + fabs(p->e_friction) + fabs(p->e_contact) +
-           fabs(p->e_kin) + fabs(p->e_pot) + fabs(p->e_ind);
+    return fabs(p->e_in) + fabs(p->e_copper) + fabs(p->e_friction) + fabs(p->e_contact) + fabs(p->e_kin) +
+           fabs(p->e_pot) + fabs(p->e_ind);
 }
 
 static void test_sim_ShouldBalanceEnergyForTheThesisArm(void)
@@ -301,7 +305,8 @@ static void test_sim_ShouldParseAndApplyPerturbations(void)
 {
     scara_sim_perturb_t p;
     char err[200];
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_sim_perturb_parse("inertia=+10%,friction=-20%,R=+5%,Kt=-5%", &p, err, sizeof err));
+    TEST_ASSERT_EQUAL_INT(
+        SCARA_OK, scara_sim_perturb_parse("inertia=+10%,friction=-20%,R=+5%,Kt=-5%", &p, err, sizeof err));
     TEST_ASSERT_DOUBLE_WITHIN(1e-15, 0.1, p.inertia);
     TEST_ASSERT_DOUBLE_WITHIN(1e-15, -0.2, p.friction);
     TEST_ASSERT_DOUBLE_WITHIN(1e-15, 0.05, p.r);
@@ -318,14 +323,14 @@ static void test_sim_ShouldParseAndApplyPerturbations(void)
     scara_motor_t m[3];
     fixture_thesis_robot(&rb, m);
     double zz1r = rb.zz1r, fs = rb.fs[0], kb = m[1].kb, kt = m[1].kt;
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_sim_perturb_parse("inertia=+10%,friction=-20%,Km=+5%", &p, err, sizeof err));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK,
+                          scara_sim_perturb_parse("inertia=+10%,friction=-20%,Km=+5%", &p, err, sizeof err));
     scara_sim_perturb_apply(&p, &rb, m);
     TEST_ASSERT_DOUBLE_WITHIN(1e-12, 1.1 * zz1r, rb.zz1r);
     TEST_ASSERT_DOUBLE_WITHIN(1e-12, 0.8 * fs, rb.fs[0]);
     TEST_ASSERT_DOUBLE_WITHIN(1e-12, 1.05 * kb, m[1].kb);
     TEST_ASSERT_DOUBLE_WITHIN(1e-12, 1.05 * kt, m[1].kt);
 }
-
 
 /* The stepping API, one sample a step, is the same integration as scara_sim_run (same restarts,
  * same stop times): the two agree to rounding, far below the integrator's tolerance. */

@@ -21,8 +21,12 @@
 static const char *g_root = SCARA_TEST_ROOT;
 static scara_task_t g_task; /* static: a task holds a spline table of a few kB */
 
-void setUp(void) {}
-void tearDown(void) {}
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
 
 static const char *in_root(const char *rel)
 {
@@ -156,8 +160,10 @@ static void test_task_load_ShouldGiveTheTorqueVariantOnlyCurrentLimitsOfTwentyAn
     load_ok("tools/tasks/thesis_spiral_torque.json");
     TEST_ASSERT_EQUAL_STRING("thesis_spiral_torque", t->name);
     /* tau_max = N Kt I_max: 60 * 0.08 * I = 20 N m, 30 * 0.06 * I = 7.5 N m */
-    TEST_ASSERT_DOUBLE_WITHIN(1e-12, 20.0, t->problem.motors[0].gear * t->problem.motors[0].kt * t->problem.limits.i_max[0]);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-12, 7.5, t->problem.motors[1].gear * t->problem.motors[1].kt * t->problem.limits.i_max[1]);
+    TEST_ASSERT_DOUBLE_WITHIN(
+        1e-12, 20.0, t->problem.motors[0].gear * t->problem.motors[0].kt * t->problem.limits.i_max[0]);
+    TEST_ASSERT_DOUBLE_WITHIN(
+        1e-12, 7.5, t->problem.motors[1].gear * t->problem.motors[1].kt * t->problem.limits.i_max[1]);
     TEST_ASSERT_EQUAL_DOUBLE(20.0 / 4.8, t->problem.limits.i_max[0]);
     TEST_ASSERT_EQUAL_DOUBLE(7.5 / 1.8, t->problem.limits.i_max[1]);
     for (int i = 0; i < 2; ++i)
@@ -294,8 +300,8 @@ static void free_names(char **names, int n)
 
 static void test_task_load_ShouldAcceptEveryShippedTaskAndEveryGoodCorpusFile(void)
 {
-    static const char *const shipped[] = {"thesis_spiral", "thesis_spiral_torque", "thesis_rrp",
-                                          "line", "arc"};
+    static const char *const shipped[] = {"thesis_spiral", "thesis_spiral_torque", "thesis_rrp", "line",
+                                          "arc"};
     char **names;
     int n, bad = 0;
     char rel[512];
@@ -468,7 +474,7 @@ static void test_task_parse_ShouldAcceptIntegralFloatsForIntegerOptions(void)
     TEST_ASSERT_EQUAL_DOUBLE(17.0, t->problem.settings.tf_init);
     load_ok("tests/data/tasks/good/number_forms.json");
     TEST_ASSERT_EQUAL_UINT(5000, t->problem.settings.grid); /* 5e3 */
-    TEST_ASSERT_EQUAL_DOUBLE(0.21, t->problem.robot.l1);   /* 2.1e-1 */
+    TEST_ASSERT_EQUAL_DOUBLE(0.21, t->problem.robot.l1);    /* 2.1e-1 */
 }
 
 static void test_task_parse_ShouldTreatTwoCoordinatePointsAsZeroHeight(void)
@@ -514,10 +520,21 @@ static void test_task_parse_ShouldReportLineAndColumnOfInvalidJson(void)
 static void test_task_parse_ShouldBeStrictWhereCjsonIsLenient(void)
 {
     static const char *const cases[] = {
-        "{\"a\": 01}",       "{\"a\": 1.}",        "\xef\xbb\xbf{}",     "{}\f",
-        "{\x01}",            "{\"a\": \"\x01\"}", "{\"a\": \"\xff\"}",  "{} x",
-        "{}{}",              "{\"a\": 1e5.}",      "{\"a\": \"\xed\xa0\x80\"}", /* UTF-8 surrogate */
-        "{\"a\": \"\\ud800\"}", "{\"\\u0000\": 1}", "{\"a\": -}",         "{\"a\": tru}",
+        "{\"a\": 01}",
+        "{\"a\": 1.}",
+        "\xef\xbb\xbf{}",
+        "{}\f",
+        "{\x01}",
+        "{\"a\": \"\x01\"}",
+        "{\"a\": \"\xff\"}",
+        "{} x",
+        "{}{}",
+        "{\"a\": 1e5.}",
+        "{\"a\": \"\xed\xa0\x80\"}", /* UTF-8 surrogate */
+        "{\"a\": \"\\ud800\"}",
+        "{\"\\u0000\": 1}",
+        "{\"a\": -}",
+        "{\"a\": tru}",
     };
     for (size_t i = 0; i < sizeof cases / sizeof cases[0]; ++i)
     {

@@ -8,8 +8,12 @@
 
 void setUp(void);
 void tearDown(void);
-void setUp(void) {}
-void tearDown(void) {}
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
 
 #define PI 3.14159265358979323846
 
@@ -36,9 +40,11 @@ static void check_design(const scara_tune_plant_t *p, double bw)
     TEST_ASSERT_DOUBLE_WITHIN(1e-12, 1.0 / (s.filter_ratio * wc), g.tau_d);
     TEST_ASSERT_TRUE(g.gain_margin_db > 6.0); /* at least a factor 2 of gain to spare */
     /* below w_c the loop gain is above 1, above it below 1 */
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_tune_loop_response(p, g.kp, g.ki, g.kd, g.tau_d, 0.8 * wc, &re, &im));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK,
+                          scara_tune_loop_response(p, g.kp, g.ki, g.kd, g.tau_d, 0.8 * wc, &re, &im));
     TEST_ASSERT_TRUE(hypot(re, im) > 1.0);
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_tune_loop_response(p, g.kp, g.ki, g.kd, g.tau_d, 1.25 * wc, &re, &im));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK,
+                          scara_tune_loop_response(p, g.kp, g.ki, g.kd, g.tau_d, 1.25 * wc, &re, &im));
     TEST_ASSERT_TRUE(hypot(re, im) < 1.0);
 }
 
@@ -73,7 +79,7 @@ static void test_tune_design_ShouldRefuseWhatThePidCannotDo(void)
     s.bandwidth_hz = 60.0;
     TEST_ASSERT_EQUAL_INT(SCARA_E_INFEASIBLE, scara_tune_design(&spiral_j1, &s, &g));
     TEST_ASSERT_EQUAL_DOUBLE(1.0, g.kp); /* untouched */
-    s.bandwidth_hz = 150.0; /* above a fifth of Nyquist (100 Hz) */
+    s.bandwidth_hz = 150.0;              /* above a fifth of Nyquist (100 Hz) */
     TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_tune_design(&spiral_j1, &s, &g));
     scara_tune_spec_default(&s);
     s.phase_margin_deg = 95.0;

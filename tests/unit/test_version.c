@@ -5,8 +5,12 @@
 #include "scara_version.h"
 #include "unity.h"
 
-void setUp(void) {}
-void tearDown(void) {}
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
 
 static int is_lower_hex(char c)
 {
@@ -32,7 +36,8 @@ static void test_version_str_ShouldBeTheReleasePlusSixteenHexDigitsOfTheBuild(vo
 static void test_version_macros_ShouldSpellTheReleaseString(void)
 {
     char buf[32];
-    (void)snprintf(buf, sizeof buf, "%d.%d.%d", SCARA_VERSION_MAJOR, SCARA_VERSION_MINOR, SCARA_VERSION_PATCH);
+    (void)snprintf(buf, sizeof buf, "%d.%d.%d", SCARA_VERSION_MAJOR, SCARA_VERSION_MINOR,
+                   SCARA_VERSION_PATCH);
     TEST_ASSERT_EQUAL_STRING(SCARA_VERSION, buf);
 }
 

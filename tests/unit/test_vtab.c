@@ -12,13 +12,16 @@
 #include "unity.h"
 
 /* This Unity has no size_t assertion; every table size here is below 2^32. */
-#define ASSERT_EQUAL_SIZE(expected, actual) \
-    TEST_ASSERT_EQUAL_UINT32((uint32_t)(expected), (uint32_t)(actual))
+#define ASSERT_EQUAL_SIZE(expected, actual) TEST_ASSERT_EQUAL_UINT32((uint32_t)(expected), (uint32_t)(actual))
 
 void setUp(void);
 void tearDown(void);
-void setUp(void) {}
-void tearDown(void) {}
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
 
 /* ---- fixtures ---------------------------------------------------------------------------- */
 
@@ -200,8 +203,7 @@ static void test_vtab_file_size_ShouldFollowTheFormula(void)
     ASSERT_EQUAL_SIZE(80, scara_vtab_file_size(&h));
     h.n_joints = 3;
     h.n_samples = SCARA_VTAB_MAX_SAMPLES;
-    ASSERT_EQUAL_SIZE(64u + 6u * (size_t)SCARA_VTAB_MAX_SAMPLES + 4u,
-                             scara_vtab_file_size(&h));
+    ASSERT_EQUAL_SIZE(64u + 6u * (size_t)SCARA_VTAB_MAX_SAMPLES + 4u, scara_vtab_file_size(&h));
 }
 
 static void test_vtab_file_size_ShouldBeZeroForAnInvalidHeader(void)
@@ -334,8 +336,7 @@ static void test_vtab_write_ThenCheck_ShouldRoundTripEverySample(void)
             }
             const int16_t *const samples[] = {big_samples[0], big_samples[1], big_samples[2]};
             size_t len = 0;
-            TEST_ASSERT_EQUAL_INT(SCARA_OK,
-                                  scara_vtab_write(&h, samples, big_table, sizeof big_table, &len));
+            TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_write(&h, samples, big_table, sizeof big_table, &len));
             ASSERT_EQUAL_SIZE(scara_vtab_file_size(&h), len);
             scara_vtab_header_t d;
             TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_check(big_table, len, &d));
@@ -350,8 +351,7 @@ static void test_vtab_write_ThenCheck_ShouldRoundTripEverySample(void)
                 TEST_ASSERT_EQUAL_INT16(32767, d.max_abs[j]);
                 for (uint32_t k = 0; k < n; k++)
                 {
-                    TEST_ASSERT_EQUAL_INT16(big_samples[j][k],
-                                            scara_vtab_sample(big_table, &d, j, k));
+                    TEST_ASSERT_EQUAL_INT16(big_samples[j][k], scara_vtab_sample(big_table, &d, j, k));
                 }
             }
         }
@@ -376,8 +376,7 @@ static void test_vtab_write_ShouldWriteTheLargestTableAndNoLarger(void)
     }
     const int16_t *const samples[] = {big_samples[0], big_samples[1], big_samples[2]};
     size_t len = 0;
-    TEST_ASSERT_EQUAL_INT(SCARA_OK,
-                          scara_vtab_write(&h, samples, big_table, sizeof big_table, &len));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_write(&h, samples, big_table, sizeof big_table, &len));
     scara_vtab_header_t d;
     TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_check(big_table, len, &d));
     TEST_ASSERT_EQUAL_INT16(1000, d.max_abs[2]);
@@ -385,12 +384,10 @@ static void test_vtab_write_ShouldWriteTheLargestTableAndNoLarger(void)
                             scara_vtab_sample(big_table, &d, 2, SCARA_VTAB_MAX_SAMPLES - 1u));
 
     h.n_samples = SCARA_VTAB_MAX_SAMPLES + 1u;
-    TEST_ASSERT_EQUAL_INT(SCARA_E_CAPACITY,
-                          scara_vtab_write(&h, samples, big_table, sizeof big_table, &len));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_CAPACITY, scara_vtab_write(&h, samples, big_table, sizeof big_table, &len));
     ASSERT_EQUAL_SIZE(0, len);
     /* a reader built with the same maximum calls such a table too large, not malformed */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_CAPACITY,
-                          check_with_field(12, SCARA_VTAB_MAX_SAMPLES + 1u, 4));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_CAPACITY, check_with_field(12, SCARA_VTAB_MAX_SAMPLES + 1u, 4));
 }
 
 /* ---- check: corruption ------------------------------------------------------------------- */
@@ -571,7 +568,10 @@ static void test_vtab_sample_ShouldReturnZeroOutsideTheTable(void)
 
 static void test_vtab_quantize_ShouldBoundErrorByHalfAnLsb(void)
 {
-    enum { N = 4000 };
+    enum
+    {
+        N = 4000
+    };
     static double volts[N];
     static int16_t q[N];
     const uint32_t lsbs[] = {1u, 7u, 500u, 1000u, 1234567u};
@@ -623,8 +623,7 @@ static void test_vtab_quantize_ShouldReportOutOfRange(void)
     const double bad[] = {32767.5, -32767.5, 32768.0, -32768.0, 1e300, -1e300};
     for (int i = 0; i < 6; i++)
     {
-        TEST_ASSERT_EQUAL_INT(SCARA_E_RANGE,
-                              scara_vtab_quantize(&bad[i], 1, 1000000u, q, &max_err));
+        TEST_ASSERT_EQUAL_INT(SCARA_E_RANGE, scara_vtab_quantize(&bad[i], 1, 1000000u, q, &max_err));
         TEST_ASSERT_EQUAL_INT16(123, q[0]); /* nothing written on failure */
         TEST_ASSERT_EQUAL_DOUBLE(-1.0, max_err);
     }
@@ -672,8 +671,7 @@ static void test_vtab_write_ShouldRefuseTooSmallBuffer(void)
     uint8_t out[sizeof golden];
     memset(out, 0xEE, sizeof out);
     size_t len = 99;
-    TEST_ASSERT_EQUAL_INT(SCARA_E_CAPACITY,
-                          scara_vtab_write(&h, samples, out, sizeof golden - 1u, &len));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_CAPACITY, scara_vtab_write(&h, samples, out, sizeof golden - 1u, &len));
     ASSERT_EQUAL_SIZE(0, len);
     for (size_t i = 0; i < sizeof out; i++)
     {
@@ -722,31 +720,24 @@ static void test_vtab_write_ShouldRejectBadArgumentsOneAtATime(void)
     TEST_ASSERT_EQUAL_MEMORY(&before, &h, sizeof h); /* header untouched on failure */
 }
 
-
 /* ---- version 2 ----------------------------------------------------------------------------- */
 
 /* README "Version 2, worked example": 2 joints, 3 samples, 1 ms. Written byte by byte from the
  * spec by an independent script (struct packing, bitwise CRC-32C), not by this library. */
 static const uint8_t golden2[220] = {
-    0x56, 0x54, 0x41, 0x42, 0x02, 0x00, 0xC0, 0x00, 0x02, 0x02, 0x00, 0x00,
-    0x03, 0x00, 0x00, 0x00, 0x40, 0x42, 0x0F, 0x00, 0x00, 0x00, 0x00, 0x00,
-    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0xE8, 0x03, 0x00, 0x00,
-    0x9E, 0x24, 0xF0, 0xA9, 0xDC, 0x05, 0x00, 0x00, 0x00, 0x2D, 0x31, 0x01,
-    0xE8, 0x03, 0x00, 0x00, 0x20, 0xA1, 0x07, 0x00, 0x00, 0x00, 0x7A, 0x44,
-    0x00, 0x40, 0x9C, 0x45, 0x00, 0x00, 0xA0, 0x41, 0x6F, 0x12, 0x03, 0x3A,
-    0x0A, 0xD7, 0x23, 0x3C, 0x00, 0x00, 0x00, 0x00, 0xF4, 0x01, 0x00, 0x00,
-    0xB6, 0x3B, 0xC1, 0x20, 0xFF, 0x7F, 0x10, 0x04, 0x00, 0x36, 0x6E, 0x01,
-    0x40, 0x42, 0x0F, 0x00, 0xC0, 0xF2, 0xFC, 0xFF, 0x00, 0x50, 0xC3, 0x46,
-    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x16, 0x43, 0x6F, 0x12, 0x83, 0x39,
-    0x0A, 0xD7, 0xA3, 0x3B, 0x01, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
-    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
-    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
-    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
-    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
-    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0xC0, 0xE4, 0xD6, 0x55,
-    0xDC, 0x05, 0x64, 0x00, 0x06, 0xFF, 0xC8, 0x00, 0x00, 0x00, 0x00, 0x00,
-    0xC0, 0x5D, 0x00, 0x80, 0x01, 0x80, 0xFF, 0x7F, 0x01, 0x00, 0x05, 0x00,
-    0xB6, 0xBB, 0xFC, 0x93,
+    0x56, 0x54, 0x41, 0x42, 0x02, 0x00, 0xC0, 0x00, 0x02, 0x02, 0x00, 0x00, 0x03, 0x00, 0x00, 0x00, 0x40,
+    0x42, 0x0F, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0xE8, 0x03,
+    0x00, 0x00, 0x9E, 0x24, 0xF0, 0xA9, 0xDC, 0x05, 0x00, 0x00, 0x00, 0x2D, 0x31, 0x01, 0xE8, 0x03, 0x00,
+    0x00, 0x20, 0xA1, 0x07, 0x00, 0x00, 0x00, 0x7A, 0x44, 0x00, 0x40, 0x9C, 0x45, 0x00, 0x00, 0xA0, 0x41,
+    0x6F, 0x12, 0x03, 0x3A, 0x0A, 0xD7, 0x23, 0x3C, 0x00, 0x00, 0x00, 0x00, 0xF4, 0x01, 0x00, 0x00, 0xB6,
+    0x3B, 0xC1, 0x20, 0xFF, 0x7F, 0x10, 0x04, 0x00, 0x36, 0x6E, 0x01, 0x40, 0x42, 0x0F, 0x00, 0xC0, 0xF2,
+    0xFC, 0xFF, 0x00, 0x50, 0xC3, 0x46, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x16, 0x43, 0x6F, 0x12, 0x83,
+    0x39, 0x0A, 0xD7, 0xA3, 0x3B, 0x01, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
+    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
+    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
+    0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00,
+    0x00, 0xC0, 0xE4, 0xD6, 0x55, 0xDC, 0x05, 0x64, 0x00, 0x06, 0xFF, 0xC8, 0x00, 0x00, 0x00, 0x00, 0x00,
+    0xC0, 0x5D, 0x00, 0x80, 0x01, 0x80, 0xFF, 0x7F, 0x01, 0x00, 0x05, 0x00, 0xB6, 0xBB, 0xFC, 0x93,
 };
 static const int16_t g2_u0[3] = {1500, -250, 0};
 static const int16_t g2_u1[3] = {24000, -32767, 1};
@@ -764,13 +755,25 @@ static scara_vtab_header_t golden2_header(void)
     h.period_ns = 1000000u;
     h.lsb_uv[0] = 1000u;
     h.lsb_uv[1] = 500u;
-    h.loop[0] = (scara_vtab_loop_t){.q_lsb_p = 1000u, .q0 = 500000, .u_sat_uv = 20000000u,
-                                    .u_hold = 0, .safe_state = SCARA_VTAB_SAFE_COAST,
-                                    .kp = 1000.0f, .ki = 5000.0f, .kd = 20.0f, .tau_d = 0.0005f,
+    h.loop[0] = (scara_vtab_loop_t){.q_lsb_p = 1000u,
+                                    .q0 = 500000,
+                                    .u_sat_uv = 20000000u,
+                                    .u_hold = 0,
+                                    .safe_state = SCARA_VTAB_SAFE_COAST,
+                                    .kp = 1000.0f,
+                                    .ki = 5000.0f,
+                                    .kd = 20.0f,
+                                    .tau_d = 0.0005f,
                                     .e_max = 0.01f};
-    h.loop[1] = (scara_vtab_loop_t){.q_lsb_p = 1000000u, .q0 = -200000, .u_sat_uv = 24000000u,
-                                    .u_hold = 1040, .safe_state = SCARA_VTAB_SAFE_HOLD,
-                                    .kp = 25000.0f, .ki = 0.0f, .kd = 150.0f, .tau_d = 0.00025f,
+    h.loop[1] = (scara_vtab_loop_t){.q_lsb_p = 1000000u,
+                                    .q0 = -200000,
+                                    .u_sat_uv = 24000000u,
+                                    .u_hold = 1040,
+                                    .safe_state = SCARA_VTAB_SAFE_HOLD,
+                                    .kp = 25000.0f,
+                                    .ki = 0.0f,
+                                    .kd = 150.0f,
+                                    .tau_d = 0.00025f,
                                     .e_max = 0.005f};
     return h;
 }
@@ -924,35 +927,35 @@ static void test_vtab_check_v2_ShouldRejectAWrongJointCrcUnderARightFileCrc(void
 static void test_vtab_check_v2_ShouldRejectEachBadField(void)
 {
     const unsigned s0 = 32u, s1 = 32u + 48u, s2 = 32u + 96u;
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, check2_with_field(s0 + 44u, 0u, 1));   /* reseal is clean */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(6u, 64u, 2));  /* header_size */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(9u, 1u, 1));   /* sample_format */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(10u, 1u, 2));  /* flags */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(8u, 4u, 1));   /* n_joints */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(12u, 0u, 4));  /* n_samples */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(16u, 0u, 4));  /* period_ns */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(20u, 1u, 1));  /* reserved A */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(180u, 1u, 1)); /* reserved B */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s2 + 20u, 1u, 1)); /* unused slot */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 0u, 0u, 4));  /* lsb_uv 0 */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 8u, 0x8000u, 2)); /* max_abs < 0 */
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, check2_with_field(s0 + 44u, 0u, 1));            /* reseal is clean */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(6u, 64u, 2));           /* header_size */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(9u, 1u, 1));            /* sample_format */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(10u, 1u, 2));           /* flags */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(8u, 4u, 1));            /* n_joints */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(12u, 0u, 4));           /* n_samples */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(16u, 0u, 4));           /* period_ns */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(20u, 1u, 1));           /* reserved A */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(180u, 1u, 1));          /* reserved B */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s2 + 20u, 1u, 1));      /* unused slot */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 0u, 0u, 4));       /* lsb_uv 0 */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 8u, 0x8000u, 2));  /* max_abs < 0 */
     TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 10u, 0x8000u, 2)); /* hold -32768 */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 12u, 0u, 4)); /* u_sat 0 */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 12u, 0u, 4));      /* u_sat 0 */
     /* the feed-forward must fit the loop's limit: 1500 mV > 1.499 V */
     TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 12u, 1499999u, 4));
     TEST_ASSERT_EQUAL_INT(SCARA_OK, check2_with_field(s0 + 12u, 1500000u, 4));
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s1 + 12u, 519999u, 4)); /* hold 0.52 V */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 16u, 0u, 4)); /* q_lsb 0 */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 20u, 0x80000000u, 4)); /* q0 */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s1 + 12u, 519999u, 4));         /* hold 0.52 V */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 16u, 0u, 4));              /* q_lsb 0 */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 20u, 0x80000000u, 4));     /* q0 */
     TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 24u, f32_bits(-1.0f), 4)); /* kp */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 28u, 0x7FC00000u, 4)); /* ki NaN */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 32u, 0x7F800000u, 4)); /* kd inf */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 28u, 0x7FC00000u, 4));     /* ki NaN */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 32u, 0x7F800000u, 4));     /* kd inf */
     TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 36u, f32_bits(-1e-3f), 4));
     TEST_ASSERT_EQUAL_INT(SCARA_OK, check2_with_field(s0 + 24u, 0x80000000u, 4)); /* kp -0 ok */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 40u, 0u, 4));  /* e_max 0 */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 40u, 0u, 4));    /* e_max 0 */
     TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 40u, 0x80000000u, 4));
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 44u, 2u, 1));  /* safe_state */
-    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 45u, 1u, 1));  /* slot reserved */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 44u, 2u, 1)); /* safe_state */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_FORMAT, check2_with_field(s0 + 45u, 1u, 1)); /* slot reserved */
     TEST_ASSERT_EQUAL_INT(SCARA_E_CAPACITY, check2_with_field(12u, SCARA_VTAB_MAX_SAMPLES + 1u, 4));
 }
 
@@ -1003,24 +1006,22 @@ static void test_vtab_blob_ShouldBeTheHeaderAndOneJointsRecords(void)
     uint8_t out[256];
     size_t len = 7;
     scara_vtab_header_t h;
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_blob(golden2, sizeof golden2, 1, out, sizeof out,
-                                                    &len, &h));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_blob(golden2, sizeof golden2, 1, out, sizeof out, &len, &h));
     ASSERT_EQUAL_SIZE(192u + 12u, len);
     ASSERT_EQUAL_SIZE(len, scara_vtab_blob_size(&h));
     TEST_ASSERT_EQUAL_HEX8_ARRAY(golden2, out, 192);
     TEST_ASSERT_EQUAL_HEX8_ARRAY(golden2 + 204, out + 192, 12);
     TEST_ASSERT_EQUAL_HEX32(h.joint_crc[1], scara_crc32c(0u, out + 192, 12));
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_blob(golden, sizeof golden, 0, out, sizeof out,
-                                                    &len, NULL));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_blob(golden, sizeof golden, 0, out, sizeof out, &len, NULL));
     ASSERT_EQUAL_SIZE(70, len);
     TEST_ASSERT_EQUAL_HEX8_ARRAY(golden, out, 70);
-    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_vtab_blob(golden, sizeof golden, 2, out, sizeof out,
-                                                       &len, NULL));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG,
+                          scara_vtab_blob(golden, sizeof golden, 2, out, sizeof out, &len, NULL));
     ASSERT_EQUAL_SIZE(0, len);
-    TEST_ASSERT_EQUAL_INT(SCARA_E_CAPACITY, scara_vtab_blob(golden2, sizeof golden2, 0, out, 203u,
-                                                            &len, NULL));
-    TEST_ASSERT_EQUAL_INT(SCARA_E_TRUNCATED, scara_vtab_blob(golden2, sizeof golden2 - 1u, 0, out,
-                                                             sizeof out, &len, NULL));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_CAPACITY,
+                          scara_vtab_blob(golden2, sizeof golden2, 0, out, 203u, &len, NULL));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_TRUNCATED,
+                          scara_vtab_blob(golden2, sizeof golden2 - 1u, 0, out, sizeof out, &len, NULL));
 }
 
 static void test_vtab_quantize_position_ShouldRoundToTheLsbAndRefuseOverflow(void)
@@ -1030,12 +1031,12 @@ static void test_vtab_quantize_position_ShouldRoundToTheLsbAndRefuseOverflow(voi
     double err = -1.0;
     TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_quantize_position(q, 5, 1000u, out, &err));
     TEST_ASSERT_EQUAL_INT32(0, out[0]);
-    TEST_ASSERT_EQUAL_INT32(2, out[1]);  /* 1.5 LSB: ties away from zero */
+    TEST_ASSERT_EQUAL_INT32(2, out[1]); /* 1.5 LSB: ties away from zero */
     TEST_ASSERT_EQUAL_INT32(-2, out[2]);
     TEST_ASSERT_EQUAL_INT32(2, out[3]);
     TEST_ASSERT_EQUAL_INT32(-123456789, out[4]);
     TEST_ASSERT_TRUE(err >= 0.0 && err <= 0.5e-9 * (1.0 + 1e-9));
-    const double big[1] = {2.2};                 /* 2.2e9 LSB of 1 nrad: beyond int32 */
+    const double big[1] = {2.2}; /* 2.2e9 LSB of 1 nrad: beyond int32 */
     int32_t keep[1] = {7};
     TEST_ASSERT_EQUAL_INT(SCARA_E_RANGE, scara_vtab_quantize_position(big, 1, 1000u, keep, NULL));
     TEST_ASSERT_EQUAL_INT32(7, keep[0]);

@@ -82,8 +82,9 @@ int main(int argc, char **argv)
     scara_proj_model_t md;
     scara_proj_model(&task.problem.robot, task.problem.motors, &md);
     double sink = 0;
-    const char *names[6] = {"c_values", "c_values_and_partials", "c_partials_from_geometry",
-                            "c_projected_values", "c_projected_values_and_partials", "c_projected_tabulation"};
+    const char *names[6] = {
+        "c_values",           "c_values_and_partials",           "c_partials_from_geometry",
+        "c_projected_values", "c_projected_values_and_partials", "c_projected_tabulation"};
     for (int variant = 0; variant < 6; ++variant)
     {
         double best = 1e30;
@@ -107,7 +108,8 @@ int main(int argc, char **argv)
                 }
                 else if (variant == 2)
                 {
-                    scara_eval_from_geom(&task.problem.robot, task.problem.motors, &geo[s], &x[4 * s], &out, &grad);
+                    scara_eval_from_geom(&task.problem.robot, task.problem.motors, &geo[s], &x[4 * s], &out,
+                                         &grad);
                 }
                 else
                 {
@@ -118,7 +120,8 @@ int main(int argc, char **argv)
             double dt = now() - t0;
             best = dt < best ? dt : best;
         }
-        printf("%s samples_per_s %.0f ns_per_sample %.1f\n", names[variant], (double)n / best, 1e9 * best / (double)n);
+        printf("%s samples_per_s %.0f ns_per_sample %.1f\n", names[variant], (double)n / best,
+               1e9 * best / (double)n);
     }
     fprintf(stderr, "(checksum %g)\n", sink);
     free(x);

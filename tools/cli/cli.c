@@ -11,8 +11,8 @@
 #include <limits.h>
 #include <math.h>
 #include <signal.h>
-#include <stdint.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
@@ -163,7 +163,7 @@ int cli_parse_real(const char *text, double min, double max, int min_open, doubl
 
 /* ---- arguments --------------------------------------------------------------------------- */
 
-#define MAX_OPTS 48
+#define MAX_OPTS    48
 #define HELP_COLUMN 28
 
 static void opt_label(const cli_opt_t *o, char *buf, size_t n)
@@ -221,8 +221,8 @@ static void print_help(const cli_spec_t *s, FILE *f)
     fputs("\noptions:\n", f);
     for (unsigned i = 0; i <= s->n_opts; ++i)
     {
-        static const cli_opt_t help = {"help", 'h', CLI_ARG_FLAG, NULL, "print this help and exit",
-                                       NULL, 0, 0, 0, NULL, 0, NULL};
+        static const cli_opt_t help = {
+            "help", 'h', CLI_ARG_FLAG, NULL, "print this help and exit", NULL, 0, 0, 0, NULL, 0, NULL};
         const cli_opt_t *o = i < s->n_opts ? &s->opts[i] : &help;
         char left[96], extra[160] = "";
         int k = snprintf(left, sizeof left, "  %s%c%s%s%s%s%s", o->short_name ? "-" : " ",
@@ -469,7 +469,8 @@ int cli_parse(const cli_spec_t *s, int argc, char **argv, char ***operands, int 
             if (c == ':')
             {
                 const char *mv = idx >= 0 ? s->opts[idx].metavar : NULL;
-                return usage_error(s, "%s needs a value%s%s", idx >= 0 ? label : here, mv ? " " : "", mv ? mv : "");
+                return usage_error(s, "%s needs a value%s%s", idx >= 0 ? label : here, mv ? " " : "",
+                                   mv ? mv : "");
             }
             if (idx >= 0) /* a flag given a value: "--quiet=1" */
             {
@@ -532,7 +533,8 @@ int cli_parse(const cli_spec_t *s, int argc, char **argv, char ***operands, int 
             {
                 opt_label(o, label, sizeof label);
             }
-            return usage_error(s, "missing %s%s%s", label, o->metavar ? " " : "", o->metavar ? o->metavar : "");
+            return usage_error(s, "missing %s%s%s", label, o->metavar ? " " : "",
+                               o->metavar ? o->metavar : "");
         }
     }
     *operands = argv + optind;
@@ -829,7 +831,8 @@ static int stage_one(cli_set_t *s, cli_set_slot_t *sl, mode_t mode, const struct
         int e = errno;
         free(sl->tmp);
         sl->tmp = NULL;
-        return set_fail(s, CLI_IO, "%s: cannot create a temporary file beside it: %s", sl->given, strerror(e));
+        return set_fail(s, CLI_IO, "%s: cannot create a temporary file beside it: %s", sl->given,
+                        strerror(e));
     }
     const char *what = NULL;
     if (write_all(fd, sl->data, sl->len) != 0)
@@ -903,8 +906,9 @@ int cli_set_stage(cli_set_t *s, const cli_file_t *files, unsigned n)
         sl->existed = exists[i] && S_ISREG(st[i].st_mode);
         for (unsigned k = 0; k < i; ++k)
         {
-            int same = strcmp(s->slot[k].target, sl->target) == 0 ||
-                       (exists[i] && exists[k] && st[i].st_dev == st[k].st_dev && st[i].st_ino == st[k].st_ino);
+            int same =
+                strcmp(s->slot[k].target, sl->target) == 0 ||
+                (exists[i] && exists[k] && st[i].st_dev == st[k].st_dev && st[i].st_ino == st[k].st_ino);
             /* two special targets may be the same device: /dev/null twice is fine */
             if (same && !(sl->special && s->slot[k].special))
             {
@@ -1052,7 +1056,8 @@ int cli_set_commit(cli_set_t *s)
             int e = errno;
             free(sl->bak);
             sl->bak = NULL;
-            failed = set_fail(s, CLI_IO, "%s: cannot keep a backup of the old file: %s", sl->given, strerror(e));
+            failed =
+                set_fail(s, CLI_IO, "%s: cannot keep a backup of the old file: %s", sl->given, strerror(e));
         }
     }
     /* 3. the swap */

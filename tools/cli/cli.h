@@ -78,41 +78,41 @@ typedef enum
 typedef struct
 {
     long v[CLI_LIST_MAX];
-    unsigned n;        /* out: how many were given */
-    unsigned max_n;    /* in: at most this many (1..CLI_LIST_MAX) */
-    int unique;        /* in: refuse a value given twice */
+    unsigned n;     /* out: how many were given */
+    unsigned max_n; /* in: at most this many (1..CLI_LIST_MAX) */
+    int unique;     /* in: refuse a value given twice */
 } cli_list_t;
 
 typedef struct
 {
-    const char *name;      /* long name without "--", e.g. "grid" */
-    char short_name;       /* e.g. 'o', or 0 */
+    const char *name; /* long name without "--", e.g. "grid" */
+    char short_name;  /* e.g. 'o', or 0 */
     cli_arg_kind_t kind;
-    const char *metavar;   /* the value's name in --help and messages ("M", "OUTDIR"); NULL for flags */
-    const char *help;      /* what it does; may span lines with '\n' */
-    void *value;           /* where the parsed value goes (type by kind, above); untouched if absent */
-    double min, max;       /* INT, REAL, LIST: the accepted range */
-    int min_open;          /* REAL: min itself is refused (e.g. "a positive number") */
+    const char *metavar;        /* the value's name in --help and messages ("M", "OUTDIR"); NULL for flags */
+    const char *help;           /* what it does; may span lines with '\n' */
+    void *value;                /* where the parsed value goes (type by kind, above); untouched if absent */
+    double min, max;            /* INT, REAL, LIST: the accepted range */
+    int min_open;               /* REAL: min itself is refused (e.g. "a positive number") */
     const char *const *choices; /* CHOICE: NULL-terminated list of the accepted words */
-    int required;          /* leaving it out is a usage error: "missing -o OUTDIR" */
-    int *given;            /* optional: set to 1 when the option appears */
+    int required;               /* leaving it out is a usage error: "missing -o OUTDIR" */
+    int *given;                 /* optional: set to 1 when the option appears */
 } cli_opt_t;
 
 typedef struct
 {
-    const char *prog;           /* "scara-plan": the prefix of every message */
-    const char *synopsis;       /* after "usage: PROG ", e.g. "TASK.json -o OUTDIR [options]";
+    const char *prog;        /* "scara-plan": the prefix of every message */
+    const char *synopsis;    /* after "usage: PROG ", e.g. "TASK.json -o OUTDIR [options]";
                                    more forms on further lines, each starting with PROG */
-    const char *description;    /* a paragraph or two for --help */
-    const cli_opt_t *opts;      /* the options; --help/-h is added */
+    const char *description; /* a paragraph or two for --help */
+    const cli_opt_t *opts;   /* the options; --help/-h is added */
     unsigned n_opts;
-    const char *const *operands; /* names of the operands in order, e.g. {"TASK.json"}; the
+    const char *const *operands;             /* names of the operands in order, e.g. {"TASK.json"}; the
                                     last one is repeated for extra operands when variadic */
     unsigned n_operands_min, n_operands_max; /* how many operands; max may be CLI_MANY */
-    const int *exit_codes;      /* the codes this program returns, ending with -1 */
+    const int *exit_codes;                   /* the codes this program returns, ending with -1 */
 } cli_spec_t;
 
-#define CLI_MANY 100000u
+#define CLI_MANY     100000u
 #define CLI_CONTINUE (-1) /* cli_parse: go on, the arguments are good */
 
 /* Parse argv by spec. Operands are left in *operands / *n_operands (pointers into argv).
@@ -138,8 +138,8 @@ void cli_print_exit_codes(FILE *f, const int *codes);
 
 typedef struct
 {
-    const char *path;  /* the target ("-" only through cli_write_file) */
-    const void *data;  /* may be NULL when len is 0 */
+    const char *path; /* the target ("-" only through cli_write_file) */
+    const void *data; /* may be NULL when len is 0 */
     size_t len;
 } cli_file_t;
 
@@ -165,16 +165,16 @@ int cli_write_file(const char *prog, const char *path, const void *data, size_t 
 typedef struct
 {
     /* private: one target */
-    const char *given;     /* the path as the caller gave it (for messages) */
-    char *target;          /* the file that is written: the given path, links followed */
-    char *tmp;             /* the temporary beside it, or NULL (special targets) */
-    char *bak;             /* the backup of the old file while swapping, or NULL */
+    const char *given; /* the path as the caller gave it (for messages) */
+    char *target;      /* the file that is written: the given path, links followed */
+    char *tmp;         /* the temporary beside it, or NULL (special targets) */
+    char *bak;         /* the backup of the old file while swapping, or NULL */
     const void *data;
     size_t len;
-    int special;           /* exists and is not a regular file: written into */
-    int existed;           /* a regular file was there before */
-    int bak_renamed;       /* the backup is the old file renamed, not a hard link */
-    int swapped;           /* tmp has been renamed over target */
+    int special;     /* exists and is not a regular file: written into */
+    int existed;     /* a regular file was there before */
+    int bak_renamed; /* the backup is the old file renamed, not a hard link */
+    int swapped;     /* tmp has been renamed over target */
 } cli_set_slot_t;
 
 typedef struct
@@ -183,7 +183,7 @@ typedef struct
     cli_set_slot_t slot[CLI_SET_MAX];
     char *made_dir[4 * CLI_SET_MAX]; /* parents this set created (removed again on failure) */
     unsigned n_made_dirs;
-    int code;                        /* CLI_IO or CLI_USAGE after a failure */
+    int code; /* CLI_IO or CLI_USAGE after a failure */
     char err[1024];
 } cli_set_t;
 
@@ -195,13 +195,16 @@ void cli_set_abandon(cli_set_t *s);
 
 typedef struct
 {
-    char *p;     /* NUL-terminated when len > 0 */
+    char *p; /* NUL-terminated when len > 0 */
     size_t len;
     size_t cap;
-    int failed;  /* out of memory (or a format error): later appends do nothing */
+    int failed; /* out of memory (or a format error): later appends do nothing */
 } cli_buf_t;
 
-#define CLI_BUF_INIT {NULL, 0, 0, 0}
+#define CLI_BUF_INIT                                                                                         \
+    {                                                                                                        \
+        NULL, 0, 0, 0                                                                                        \
+    }
 
 /* Append like printf; on failure sets b->failed and keeps what was there. */
 void cli_buf_printf(cli_buf_t *b, const char *fmt, ...) __attribute__((format(printf, 2, 3)));

@@ -14,23 +14,23 @@
 
 typedef enum
 {
-    CLI_OK = 0,             /* done */
-    CLI_USAGE = 1,          /* bad command line: unknown option, missing or malformed argument */
-    CLI_INVALID_INPUT = 2,  /* an input file is invalid: task (missing field, wrong type, out of
+    CLI_OK = 0,            /* done */
+    CLI_USAGE = 1,         /* bad command line: unknown option, missing or malformed argument */
+    CLI_INVALID_INPUT = 2, /* an input file is invalid: task (missing field, wrong type, out of
                                range, bad JSON) or voltage table (bad header, CRC, truncated) */
-    CLI_REFUSED_PATH = 3,   /* path unreachable or too close to a singularity */
-    CLI_INFEASIBLE = 4,     /* no motion along the path satisfies the limits */
-    CLI_NOT_CONVERGED = 5,  /* the optimiser or integrator stopped without a result that passes */
-    CLI_IO = 6,             /* a file could not be read or written (missing, permission, disk full) */
-    CLI_CHECK_FAILED = 7,   /* the result was computed and written, but fails its check (FAIL) */
-    CLI_NO_NODE = 8,        /* a CAN node never answered, or speaks another protocol version */
-    CLI_TIMEOUT = 9,        /* a protocol step timed out */
-    CLI_BUS = 10,           /* CAN interface or bus error (no interface, bus-off, TX failure) */
-    CLI_REJECTED = 11,      /* a drive rejected the table or a run step */
-    CLI_FAULT = 12,         /* a drive reported a fault, or the run was aborted */
-    CLI_MISMATCH = 13,      /* what was played differs from the table (CRC mismatch) */
-    CLI_INTERNAL = 14,      /* internal error: out of memory, a library failed unexpectedly */
-    CLI_INTERRUPTED = 130   /* stopped by SIGINT or SIGTERM (128 + 2, the shell's convention) */
+    CLI_REFUSED_PATH = 3,  /* path unreachable or too close to a singularity */
+    CLI_INFEASIBLE = 4,    /* no motion along the path satisfies the limits */
+    CLI_NOT_CONVERGED = 5, /* the optimiser or integrator stopped without a result that passes */
+    CLI_IO = 6,            /* a file could not be read or written (missing, permission, disk full) */
+    CLI_CHECK_FAILED = 7,  /* the result was computed and written, but fails its check (FAIL) */
+    CLI_NO_NODE = 8,       /* a CAN node never answered, or speaks another protocol version */
+    CLI_TIMEOUT = 9,       /* a protocol step timed out */
+    CLI_BUS = 10,          /* CAN interface or bus error (no interface, bus-off, TX failure) */
+    CLI_REJECTED = 11,     /* a drive rejected the table or a run step */
+    CLI_FAULT = 12,        /* a drive reported a fault, or the run was aborted */
+    CLI_MISMATCH = 13,     /* what was played differs from the table (CRC mismatch) */
+    CLI_INTERNAL = 14,     /* internal error: out of memory, a library failed unexpectedly */
+    CLI_INTERRUPTED = 130  /* stopped by SIGINT or SIGTERM (128 + 2, the shell's convention) */
 } cli_exit_t;
 
 /* The name these codes had before the scheme covered tables too. */

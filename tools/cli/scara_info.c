@@ -33,7 +33,8 @@ static const char *path_kind_str(scara_path_kind_t kind)
 }
 
 /* "FILE: path refused at gamma = G: reason: the measure and its bound" on stderr. */
-static int refuse(const char *file, const scara_robot_t *rb, const scara_path_t *path, double gamma, scara_status_t st)
+static int refuse(const char *file, const scara_robot_t *rb, const scara_path_t *path, double gamma,
+                  scara_status_t st)
 {
     scara_real_t r[SCARA_PATH_ORDERS][3], q[SCARA_MAX_JOINTS] = {0, 0, 0};
     scara_path_eval(path, (scara_real_t)gamma, r);
@@ -42,8 +43,8 @@ static int refuse(const char *file, const scara_robot_t *rb, const scara_path_t 
     if (st == SCARA_E_SINGULAR)
     {
         (void)scara_kin_ik(rb, r[0], path->elbow, q);
-        snprintf(why, sizeof why, ": |sin q2| = %.4f, refused below %.2f (SCARA_KIN_SINGULAR_TOL)", fabs(sin(q[1])),
-                 (double)SCARA_KIN_SINGULAR_TOL);
+        snprintf(why, sizeof why, ": |sin q2| = %.4f, refused below %.2f (SCARA_KIN_SINGULAR_TOL)",
+                 fabs(sin(q[1])), (double)SCARA_KIN_SINGULAR_TOL);
     }
     else if (st == SCARA_E_UNREACHABLE)
     {
@@ -60,12 +61,18 @@ static const int exit_codes[] = {CLI_OK, CLI_USAGE, CLI_INVALID_INPUT, CLI_REFUS
 int main(int argc, char **argv)
 {
     const cli_spec_t spec = {
-        "scara-info", "TASK.json",
+        "scara-info",
+        "TASK.json",
         "Loads a scara-task/1 file, maps the path to joint space and prints a summary on stdout:\n"
         "reach margins, the distance from singularities (|sin q2|), joint ranges, the\n"
         "velocity-only minimum time and the currents needed at rest. A path the planner would\n"
         "refuse (unreachable or near-singular) is refused here too, with the measure and its bound.\n",
-        NULL, 0, operands, 1, 1, exit_codes};
+        NULL,
+        0,
+        operands,
+        1,
+        1,
+        exit_codes};
     char **ops = NULL;
     int n_ops = 0;
     int parsed = cli_parse(&spec, argc, argv, &ops, &n_ops);
@@ -105,14 +112,15 @@ int main(int argc, char **argv)
     double inner = fabs(rb->l1 - rb->l2), outer = rb->l1 + rb->l2;
     printf("reach: tip %.3f .. %.3f m from the base, workspace %.3f .. %.3f m (margins %.3f, %.3f m)\n",
            info.min_reach, info.max_reach, inner, outer, info.min_reach - inner, outer - info.max_reach);
-    printf("  min |sin q2| = %.3f at gamma = %.4f (refused below %.2f)\n", info.min_abs_sin_q2, info.gamma_min_sin_q2,
-           (double)SCARA_KIN_SINGULAR_TOL);
+    printf("  min |sin q2| = %.3f at gamma = %.4f (refused below %.2f)\n", info.min_abs_sin_q2,
+           info.gamma_min_sin_q2, (double)SCARA_KIN_SINGULAR_TOL);
     for (unsigned j = 0; j < n; ++j)
     {
         int prismatic = rb->model == SCARA_MODEL_RRP && j == 2;
         double k = prismatic ? 1.0 : 180.0 / 3.14159265358979;
         printf("joint %u: q %.3f .. %.3f %s, peak |dq/dgamma| %.4f %s per unit of gamma\n", j + 1,
-               info.q_min[j] * k, info.q_max[j] * k, prismatic ? "m" : "deg", info.dq_max[j], prismatic ? "m" : "rad");
+               info.q_min[j] * k, info.q_max[j] * k, prismatic ? "m" : "deg", info.dq_max[j],
+               prismatic ? "m" : "rad");
     }
     printf("velocity limits alone: minimum time %.4f s (integral of max_i |q_i'| / qd_max_i dgamma)\n",
            info.t_velocity);
@@ -122,9 +130,11 @@ int main(int argc, char **argv)
     (void)scara_plan_static_check(&task.problem, &jp, &info, &rest);
     for (unsigned j = 0; j < n; ++j)
     {
-        printf("joint %u at rest: hold %.4f N m (%.3f A), breakaway %.4f N m (%.3f A, I_max %s%.3g A)\n", j + 1,
-               rest.hold_torque[j], rest.hold_torque[j] / (task.problem.motors[j].gear * task.problem.motors[j].kt),
-               rest.breakaway_torque[j], rest.breakaway_current[j], isfinite(task.problem.limits.i_max[j]) ? "" : "none ",
+        printf("joint %u at rest: hold %.4f N m (%.3f A), breakaway %.4f N m (%.3f A, I_max %s%.3g A)\n",
+               j + 1, rest.hold_torque[j],
+               rest.hold_torque[j] / (task.problem.motors[j].gear * task.problem.motors[j].kt),
+               rest.breakaway_torque[j], rest.breakaway_current[j],
+               isfinite(task.problem.limits.i_max[j]) ? "" : "none ",
                isfinite(task.problem.limits.i_max[j]) ? task.problem.limits.i_max[j] : 0.0);
     }
     return CLI_OK;

@@ -34,8 +34,9 @@ static void progress(void *ctx, const scara_plan_progress_t *p)
 
 static const char *const methods[] = {"auto", "thesis", NULL};
 static const char *const operands[] = {"TASK.json"};
-static const int exit_codes[] = {CLI_OK, CLI_USAGE, CLI_INVALID_INPUT, CLI_REFUSED_PATH, CLI_INFEASIBLE,
-                                 CLI_NOT_CONVERGED, CLI_IO, CLI_INTERNAL, -1};
+static const int exit_codes[] = {CLI_OK,           CLI_USAGE,      CLI_INVALID_INPUT,
+                                 CLI_REFUSED_PATH, CLI_INFEASIBLE, CLI_NOT_CONVERGED,
+                                 CLI_IO,           CLI_INTERNAL,   -1};
 
 int main(int argc, char **argv)
 {
@@ -44,19 +45,21 @@ int main(int argc, char **argv)
     double loop_bw = SCARA_PLAN_LOOP_BANDWIDTH_HZ;
     int method = -1, quiet = 0, cp_given = 0, bw_given = 0, want_gap = 0;
     const cli_opt_t opts[] = {
-        {"output", 'o', CLI_ARG_STRING, "OUTDIR", "the folder for the four files (created if missing)", &out_dir,
-         0, 0, 0, NULL, 1, NULL},
-        {"method", 0, CLI_ARG_CHOICE, "METHOD", "overrides the task's planner.method", &method, 0, 0, 0, methods,
-         0, NULL},
-        {"grid", 0, CLI_ARG_INT, "M", "overrides the task's planner.grid", &grid, 10, 200000, 0, NULL, 0, NULL},
-        {"control-points", 0, CLI_ARG_INT, "K", "B-spline size of the auto method (default 60)", &control_points,
-         10, SCARA_PLAN_MAX_COEF, 0, NULL, 0, &cp_given},
+        {"output", 'o', CLI_ARG_STRING, "OUTDIR", "the folder for the four files (created if missing)",
+         &out_dir, 0, 0, 0, NULL, 1, NULL},
+        {"method", 0, CLI_ARG_CHOICE, "METHOD", "overrides the task's planner.method", &method, 0, 0, 0,
+         methods, 0, NULL},
+        {"grid", 0, CLI_ARG_INT, "M", "overrides the task's planner.grid", &grid, 10, 200000, 0, NULL, 0,
+         NULL},
+        {"control-points", 0, CLI_ARG_INT, "K", "B-spline size of the auto method (default 60)",
+         &control_points, 10, SCARA_PLAN_MAX_COEF, 0, NULL, 0, &cp_given},
         {"table-version", 0, CLI_ARG_INT, "V",
          "2 (default): feed-forward and position reference for the drive's loop;\n"
          "1: the voltages alone, for drives without an encoder (lib/vtab/README.md)",
          &table_version, 1, 2, 0, NULL, 0, NULL},
-        {"loop-bandwidth", 0, CLI_ARG_REAL, "HZ", "version 2: the loop's crossover (default 30 Hz, lib/plan/README.md)",
-         &loop_bw, 0.5, 100.0, 0, NULL, 0, &bw_given},
+        {"loop-bandwidth", 0, CLI_ARG_REAL, "HZ",
+         "version 2: the loop's crossover (default 30 Hz, lib/plan/README.md)", &loop_bw, 0.5, 100.0, 0, NULL,
+         0, &bw_given},
         {"quiet", 'q', CLI_ARG_FLAG, NULL, "print nothing but errors", &quiet, 0, 0, 0, NULL, 0, NULL},
         {"gap", 0, CLI_ARG_FLAG, NULL,
          "also plan with 4/3 and 5/3 of the coefficients and print the plan's gap to its own K -> infinity "
@@ -64,12 +67,18 @@ int main(int argc, char **argv)
          &want_gap, 0, 0, 0, NULL, 0, NULL},
     };
     const cli_spec_t spec = {
-        "scara-plan", "TASK.json -o OUTDIR [options]",
+        "scara-plan",
+        "TASK.json -o OUTDIR [options]",
         "Plans the minimum-time motion along the task's path under its limits and writes\n"
         "OUTDIR/plan.json, table.vtab (voltage table, lib/vtab/README.md), table.csv and\n"
         "trajectory.csv: all four replaced together or, on any failure, none (tools/cli/cli.h).\n"
         "Progress goes to stderr, the summary line to stdout.\n",
-        opts, sizeof opts / sizeof opts[0], operands, 1, 1, exit_codes};
+        opts,
+        sizeof opts / sizeof opts[0],
+        operands,
+        1,
+        1,
+        exit_codes};
     char **ops = NULL;
     int n_ops = 0;
     int parsed = cli_parse(&spec, argc, argv, &ops, &n_ops);
@@ -109,8 +118,8 @@ int main(int argc, char **argv)
     const char *method_name = opt->method == SCARA_METHOD_THESIS ? "thesis" : "auto";
     if (!quiet)
     {
-        fprintf(stderr, "scara-plan: %s: method %s, grid %u, check grid x%u\n", task.name, method_name, opt->grid,
-                opt->dense_factor);
+        fprintf(stderr, "scara-plan: %s: method %s, grid %u, check grid x%u\n", task.name, method_name,
+                opt->grid, opt->dense_factor);
     }
     static scara_plan_result_t res;
     scara_status_t st = scara_plan_solve(pr, &res);
@@ -155,8 +164,8 @@ int main(int argc, char **argv)
     {
         printf("%s: %s: tf = %.4f s (start %.4f s), %u iterations, %.3f s; check grid %u: worst %+.3f %%; "
                "table %u x %u samples at %.4g s\n",
-               task.name, method_name, res.profile.tf, res.tf_start, res.iterations, res.wall_s, res.dense_grid,
-               100.0 * res.max_violation_dense, pr->robot.n_joints, n_samples, opt->table_dt);
+               task.name, method_name, res.profile.tf, res.tf_start, res.iterations, res.wall_s,
+               res.dense_grid, 100.0 * res.max_violation_dense, pr->robot.n_joints, n_samples, opt->table_dt);
     }
     if (code == CLI_OK && want_gap)
     {
@@ -167,9 +176,9 @@ int main(int argc, char **argv)
             cli_error("scara-plan", "--gap: %s", gap.message);
             return cli_exit_from_status(gap.status);
         }
-        printf("%s: gap %+.3f %% to t_f(K -> inf) = %.6f s (K = %u, %u, %u: t_f = %.6f, %.6f, %.6f s; %s)\n", task.name,
-               100.0 * gap.gap, gap.tf_inf, gap.k[0], gap.k[1], gap.k[2], gap.tf[0], gap.tf[1], gap.tf[2],
-               gap.monotone ? "power law" : "not a power law in K: the shortest level");
+        printf("%s: gap %+.3f %% to t_f(K -> inf) = %.6f s (K = %u, %u, %u: t_f = %.6f, %.6f, %.6f s; %s)\n",
+               task.name, 100.0 * gap.gap, gap.tf_inf, gap.k[0], gap.k[1], gap.k[2], gap.tf[0], gap.tf[1],
+               gap.tf[2], gap.monotone ? "power law" : "not a power law in K: the shortest level");
     }
     return code;
 }

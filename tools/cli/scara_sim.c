@@ -43,10 +43,12 @@
 #include "scara_task.h"
 #include "scara_vtab.h"
 
-#define TABLE_FILE_MAX (SCARA_VTAB_V2_HEADER_SIZE + 4u * SCARA_VTAB_MAX_JOINTS * SCARA_VTAB_MAX_SAMPLES + SCARA_VTAB_CRC_SIZE)
+#define TABLE_FILE_MAX                                                                                       \
+    (SCARA_VTAB_V2_HEADER_SIZE + 4u * SCARA_VTAB_MAX_JOINTS * SCARA_VTAB_MAX_SAMPLES + SCARA_VTAB_CRC_SIZE)
 #define PLAN_FILE_MAX (512u * 1024u * 1024u)
-#define MATCH_EPS 1e-9       /* s: a plan row and an output point at the same time */
-#define SETTLE_ROWS_MAX 5000u /* output points of the open-loop settle phase: bounds the work
+#define MATCH_EPS     1e-9 /* s: a plan row and an output point at the same time */
+#define SETTLE_ROWS_MAX                                                                                      \
+    5000u /* output points of the open-loop settle phase: bounds the work
                                  whatever the table's period (a 1 ns period once meant 5e8) */
 
 /* Read a whole file (at most max bytes; more is an error). Returns 0, -1 (i/o, errno), -2 (too big). */
@@ -155,7 +157,8 @@ static int plan_parse(char *text, size_t len, unsigned n, plan_t *plan, char *er
         snprintf(err, errlen, "no header line");
         return -1;
     }
-    int col_t = -1, col_g = -1, col_q[SCARA_MAX_JOINTS] = {-1, -1, -1}, col_q0[SCARA_MAX_JOINTS] = {-1, -1, -1};
+    int col_t = -1, col_g = -1, col_q[SCARA_MAX_JOINTS] = {-1, -1, -1},
+        col_q0[SCARA_MAX_JOINTS] = {-1, -1, -1};
     int ncol = 0;
     for (char *c = line; c <= nl; ++ncol)
     {
@@ -315,8 +318,8 @@ typedef struct
     unsigned n;
     int planar;
     double tf;
-    double target[3];                  /* r(gamma_f) */
-    double q_end[SCARA_MAX_JOINTS];    /* IK of r(gamma_f) */
+    double target[3];               /* r(gamma_f) */
+    double q_end[SCARA_MAX_JOINTS]; /* IK of r(gamma_f) */
     /* path distance */
     double gamma_near, dist_max, dist_t_max, dist_sq_int, dist_prev, t_prev, dist_at_tf;
     double gamma_at_tf;
@@ -411,9 +414,11 @@ static int observe(const scara_sim_point_t *p, void *user)
         }
         for (unsigned j = 0; j < n; ++j)
         {
-            o->pk_u[j] = fmax(o->pk_u[j], fmax(fabs(p->u_left[j]), p->t < o->tf - MATCH_EPS ? fabs(p->u[j]) : 0));
+            o->pk_u[j] =
+                fmax(o->pk_u[j], fmax(fabs(p->u_left[j]), p->t < o->tf - MATCH_EPS ? fabs(p->u[j]) : 0));
             o->pk_i[j] = fmax(o->pk_i[j], fabs(p->i[j]));
-            o->pk_di[j] = fmax(o->pk_di[j], fmax(fabs(p->di_left[j]), p->t < o->tf - MATCH_EPS ? fabs(p->di[j]) : 0));
+            o->pk_di[j] =
+                fmax(o->pk_di[j], fmax(fabs(p->di_left[j]), p->t < o->tf - MATCH_EPS ? fabs(p->di[j]) : 0));
             o->pk_qd[j] = fmax(o->pk_qd[j], fabs(p->qd[j]));
             o->q_lo[j] = fmin(o->q_lo[j], p->q[j]);
             o->q_hi[j] = fmax(o->q_hi[j], p->q[j]);
@@ -534,51 +539,66 @@ static int parse_args(int argc, char **argv, args_t *a)
     static const char *const holds[] = {"zoh", "linear", NULL};
     static const char *const settles[] = {"auto", "zero", "last", NULL};
     static const char *const operands[] = {"TASK.json", "TABLE.vtab"};
-    static const int codes[] = {CLI_OK, CLI_USAGE, CLI_INVALID_INPUT, CLI_REFUSED_PATH, CLI_NOT_CONVERGED, CLI_IO,
-                                CLI_CHECK_FAILED, CLI_INTERNAL, -1};
+    static const int codes[] = {CLI_OK,           CLI_USAGE,         CLI_INVALID_INPUT,
+                                CLI_REFUSED_PATH, CLI_NOT_CONVERGED, CLI_IO,
+                                CLI_CHECK_FAILED, CLI_INTERNAL,      -1};
     int hold = 0, settle = 0;
     long max_steps = 100000, csv_every = 1, cpr = SCARA_COSIM_DEFAULT_CPR;
     double settle_time = 0.5, rtol = 1e-9, tol_mm = 0.1;
     memset(a, 0, sizeof *a);
     a->perturb_spec = "";
     const cli_opt_t opts[] = {
-        {"out", 'o', CLI_ARG_STRING, "OUTDIR", "the folder for sim.json and sim.csv (created)", &a->outdir, 0, 0, 0,
-         NULL, 1, NULL},
-        {"plan", 0, CLI_ARG_STRING, "TRAJECTORY.csv", "the planner's trajectory.csv: adds the time-aligned error",
-         &a->plan_file, 0, 0, 0, NULL, 0, NULL},
+        {"out", 'o', CLI_ARG_STRING, "OUTDIR", "the folder for sim.json and sim.csv (created)", &a->outdir, 0,
+         0, 0, NULL, 1, NULL},
+        {"plan", 0, CLI_ARG_STRING, "TRAJECTORY.csv",
+         "the planner's trajectory.csv: adds the time-aligned error", &a->plan_file, 0, 0, 0, NULL, 0, NULL},
         {"perturb", 0, CLI_ARG_STRING, "SPEC",
          "model errors, e.g. inertia=+10%,friction=-20%,R=+5%,Kt=-5% (keys inertia\n"
-         "friction contact R L Kt Kb Km; Km = Kt and Kb together), or combined =\n" SCARA_SIM_PERTURB_COMBINED,
+         "friction contact R L Kt Kb Km; Km = Kt and Kb together), or combined "
+         "=\n" SCARA_SIM_PERTURB_COMBINED,
          &a->perturb_spec, 0, 0, 0, NULL, 0, NULL},
-        {"hold", 0, CLI_ARG_CHOICE, "MODE", "open loop: zoh as the drive (default), or linear between midpoints",
-         &hold, 0, 0, 0, holds, 0, NULL},
-        {"settle", 0, CLI_ARG_REAL, "SECONDS", "simulated after the table (default 0.5; closed loop: the hold)",
-         &settle_time, 0, 1e4, 0, NULL, 0, NULL},
+        {"hold", 0, CLI_ARG_CHOICE, "MODE",
+         "open loop: zoh as the drive (default), or linear between midpoints", &hold, 0, 0, 0, holds, 0,
+         NULL},
+        {"settle", 0, CLI_ARG_REAL, "SECONDS",
+         "simulated after the table (default 0.5; closed loop: the hold)", &settle_time, 0, 1e4, 0, NULL, 0,
+         NULL},
         {"settle-voltage", 0, CLI_ARG_CHOICE, "WHICH",
-         "open loop: auto (default: 0 V, but the last sample on scara_rrp's\ngravity joint 3), zero, or last on every "
+         "open loop: auto (default: 0 V, but the last sample on scara_rrp's\ngravity joint 3), zero, or last "
+         "on every "
          "joint",
          &settle, 0, 0, 0, settles, 0, NULL},
-        {"open-loop", 0, CLI_ARG_FLAG, NULL, "play a version-2 table's feed-forward open loop (for comparison)",
-         &a->open_loop, 0, 0, 0, NULL, 0, NULL},
-        {"encoder-cpr", 0, CLI_ARG_INT, "N", "closed loop: encoder counts per motor revolution (default 16384)", &cpr, 1,
-         2147483647.0, 0, NULL, 0, NULL},
-        {"rtol", 0, CLI_ARG_REAL, "X", "CVODE relative tolerance (default 1e-9; the absolute ones scale with it)",
-         &rtol, 0, 1e-2, 1, NULL, 0, NULL},
-        {"max-steps", 0, CLI_ARG_INT, "N", "CVODE steps allowed per segment (default 100000)", &max_steps, 1, 1e9, 0,
-         NULL, 0, NULL},
-        {"tol-mm", 0, CLI_ARG_REAL, "X", "verdict tolerance, mm (default 0.1)", &tol_mm, 0, 1e6, 1, NULL, 0, NULL},
-        {"csv-every", 0, CLI_ARG_INT, "K", "write every K-th output point to sim.csv (default 1)", &csv_every, 1,
+        {"open-loop", 0, CLI_ARG_FLAG, NULL,
+         "play a version-2 table's feed-forward open loop (for comparison)", &a->open_loop, 0, 0, 0, NULL, 0,
+         NULL},
+        {"encoder-cpr", 0, CLI_ARG_INT, "N",
+         "closed loop: encoder counts per motor revolution (default 16384)", &cpr, 1, 2147483647.0, 0, NULL,
+         0, NULL},
+        {"rtol", 0, CLI_ARG_REAL, "X",
+         "CVODE relative tolerance (default 1e-9; the absolute ones scale with it)", &rtol, 0, 1e-2, 1, NULL,
+         0, NULL},
+        {"max-steps", 0, CLI_ARG_INT, "N", "CVODE steps allowed per segment (default 100000)", &max_steps, 1,
          1e9, 0, NULL, 0, NULL},
+        {"tol-mm", 0, CLI_ARG_REAL, "X", "verdict tolerance, mm (default 0.1)", &tol_mm, 0, 1e6, 1, NULL, 0,
+         NULL},
+        {"csv-every", 0, CLI_ARG_INT, "K", "write every K-th output point to sim.csv (default 1)", &csv_every,
+         1, 1e9, 0, NULL, 0, NULL},
         {"check", 0, CLI_ARG_FLAG, NULL, "exit 7 when the verdict is FAIL (the outputs are written anyway)",
          &a->check, 0, 0, 0, NULL, 0, NULL},
     };
     const cli_spec_t spec = {
-        "scara-sim", "TASK.json TABLE.vtab -o OUTDIR [options]",
+        "scara-sim",
+        "TASK.json TABLE.vtab -o OUTDIR [options]",
         "Simulates the arm of TASK.json playing TABLE.vtab (SUNDIALS CVODE, BDF) and writes\n"
         "OUTDIR/sim.json and OUTDIR/sim.csv as one set; prints a one-line verdict. A version-1\n"
         "table plays open loop as the drive plays it; a version-2 table plays in closed loop\n"
         "through the drive cores themselves, tick by tick, against the plant (lib/sim/README.md).\n",
-        opts, (unsigned)(sizeof opts / sizeof opts[0]), operands, 2, 2, codes};
+        opts,
+        (unsigned)(sizeof opts / sizeof opts[0]),
+        operands,
+        2,
+        2,
+        codes};
     char **ops = NULL;
     int n_ops = 0;
     int rc = cli_parse(&spec, argc, argv, &ops, &n_ops);
@@ -614,7 +634,7 @@ typedef struct
     unsigned n;
     int planar, closed;
     scara_sim_perturb_t perturb;
-    scara_jgeom_t g0, g1;            /* path start and end in joint space */
+    scara_jgeom_t g0, g1; /* path start and end in joint space */
     unsigned char *tbytes;
     size_t tlen;
     scara_vtab_header_t hdr;
@@ -624,11 +644,11 @@ typedef struct
     scara_robot_t plant;
     scara_motor_t motors[SCARA_MAX_JOINTS];
     scara_real_t i0[SCARA_MAX_JOINTS];
-    int held;                        /* open loop: joints holding their last sample */
+    int held; /* open loop: joints holding their last sample */
     cli_buf_t csv;
     obs_t obs;
-    scara_sim_result_t res;          /* start, end_motion, end_settle, stats, failure */
-    scara_cosim_report_t drives;     /* closed loop: the drives' summary */
+    scara_sim_result_t res;      /* start, end_motion, end_settle, stats, failure */
+    scara_cosim_report_t drives; /* closed loop: the drives' summary */
 } run_t;
 
 static int load_task_and_path(run_t *r)
@@ -679,8 +699,8 @@ static int load_table(run_t *r)
     }
     if (r->hdr.n_joints != r->n)
     {
-        fprintf(stderr, "%s: %u joints, but task %s has %u\n", r->a.table_file,
-                (unsigned)r->hdr.n_joints, r->task->name, r->n);
+        fprintf(stderr, "%s: %u joints, but task %s has %u\n", r->a.table_file, (unsigned)r->hdr.n_joints,
+                r->task->name, r->n);
         return CLI_INVALID_INPUT;
     }
     r->closed = r->hdr.version == SCARA_VTAB_VERSION_2 && !r->a.open_loop;
@@ -700,7 +720,8 @@ static int load_table(run_t *r)
         }
         for (uint32_t k = 0; k < r->hdr.n_samples; ++k)
         {
-            r->volts[j][k] = (double)scara_vtab_sample(r->tbytes, &r->hdr, j, k) * (double)r->hdr.lsb_uv[j] * 1e-6;
+            r->volts[j][k] =
+                (double)scara_vtab_sample(r->tbytes, &r->hdr, j, k) * (double)r->hdr.lsb_uv[j] * 1e-6;
         }
     }
     return CLI_OK;
@@ -794,17 +815,17 @@ static void setup_observer(run_t *r)
 
 static int report_integrator_failure(const scara_sim_result_t *res)
 {
-    fprintf(stderr, "scara-sim: integrator failure at t = %.9g s: %s returned %s (%d)%s%s\n",
-            res->fail_time, res->failed_call, res->cvode_flag_name, res->cvode_flag,
-            res->message[0] != '\0' ? "; " : "", res->message);
+    fprintf(stderr, "scara-sim: integrator failure at t = %.9g s: %s returned %s (%d)%s%s\n", res->fail_time,
+            res->failed_call, res->cvode_flag_name, res->cvode_flag, res->message[0] != '\0' ? "; " : "",
+            res->message);
     return CLI_NOT_CONVERGED;
 }
 
 static int run_open_loop(run_t *r)
 {
     scara_sim_drive_t drive = {{r->volts[0], r->volts[1], r->volts[2]}, r->n, r->hdr.n_samples, r->period};
-    scara_status_t st = scara_sim_run(&r->plant, r->motors, r->g0.q[0], r->i0, &drive, &r->a.opts, observe,
-                                      &r->obs, &r->res);
+    scara_status_t st =
+        scara_sim_run(&r->plant, r->motors, r->g0.q[0], r->i0, &drive, &r->a.opts, observe, &r->obs, &r->res);
     if (st == SCARA_E_NOT_CONVERGED || st == SCARA_E_INTERNAL)
     {
         return report_integrator_failure(&r->res);
@@ -820,9 +841,9 @@ static int run_open_loop(run_t *r)
 static int run_closed_loop(run_t *r)
 {
     r->obs.loop_e = r->drives.e; /* the drives' errors at each point, for the CSV */
-    scara_status_t st = scara_cosim_run(r->tbytes, r->tlen, &r->plant, r->motors, r->task->problem.motors,
-                                        r->g0.q[0], r->i0, (uint32_t)r->a.encoder_cpr, &r->a.opts, observe,
-                                        &r->obs, &r->res, &r->drives);
+    scara_status_t st =
+        scara_cosim_run(r->tbytes, r->tlen, &r->plant, r->motors, r->task->problem.motors, r->g0.q[0], r->i0,
+                        (uint32_t)r->a.encoder_cpr, &r->a.opts, observe, &r->obs, &r->res, &r->drives);
     if (st == SCARA_E_NOT_CONVERGED)
     {
         return report_integrator_failure(&r->res);
@@ -949,7 +970,7 @@ static char *render_json(const run_t *r, const summary_t *s)
     {
         cJSON_AddItemToArray(js, cJSON_CreateString(r->closed ? "drive hold"
                                                     : r->a.opts.settle[j] == SCARA_SIM_SETTLE_ZERO ? "zero"
-                                                                                                  : "last"));
+                                                                                                   : "last"));
     }
     cJSON_AddStringToObject(jo, "perturb", r->a.perturb_spec);
     add_num(jo, "rtol", r->a.opts.rtol);
@@ -979,11 +1000,12 @@ static char *render_json(const run_t *r, const summary_t *s)
     add_num(jf, "error_after_settle_m", s->err_end);
     add_num(jf, "settle_time_s", r->res.end_settle.t - r->res.end_motion.t);
     cJSON_AddStringToObject(jf, "settle_voltage",
-                            r->closed ? "the drives hold the last reference under the loop"
+                            r->closed      ? "the drives hold the last reference under the loop"
                             : r->held == 0 ? "0 V on every joint (as the drive after the table)"
-                            : r->held == (int)n ? "last sample held on every joint (not the drive's behaviour)"
-                                                : "0 V, but the last sample held on joint 3 (not the drive's "
-                                                  "behaviour: with 0 V the gravity axis falls)");
+                            : r->held == (int)n
+                                ? "last sample held on every joint (not the drive's behaviour)"
+                                : "0 V, but the last sample held on joint 3 (not the drive's "
+                                  "behaviour: with 0 V the gravity axis falls)");
     add_vec(jf, "qd_at_tf", r->res.end_motion.qd, n);
     add_vec(jf, "qd_after_settle", r->res.end_settle.qd, n);
 
@@ -1012,7 +1034,8 @@ static char *render_json(const run_t *r, const summary_t *s)
     }
 
     cJSON *jk = cJSON_AddObjectToObject(root, "peaks");
-    cJSON_AddStringToObject(jk, "over", "[0, t_f]; U and dI include both one-sided limits at every sample boundary");
+    cJSON_AddStringToObject(jk, "over",
+                            "[0, t_f]; U and dI include both one-sided limits at every sample boundary");
     const scara_limits_t *lim = &r->task->problem.limits;
     int ok = add_peak(jk, "U", o->pk_u, lim->u_max, n);
     ok = add_peak(jk, "I", o->pk_i, lim->i_max, n) && ok;
@@ -1096,7 +1119,8 @@ int main(int argc, char **argv)
         return code;
     }
     char err[512];
-    const char *spec = strcmp(r.a.perturb_spec, "combined") == 0 ? SCARA_SIM_PERTURB_COMBINED : r.a.perturb_spec;
+    const char *spec =
+        strcmp(r.a.perturb_spec, "combined") == 0 ? SCARA_SIM_PERTURB_COMBINED : r.a.perturb_spec;
     if (scara_sim_perturb_parse(spec, &r.perturb, err, sizeof err) != SCARA_OK)
     {
         fprintf(stderr, "scara-sim: --perturb: %s\n", err);

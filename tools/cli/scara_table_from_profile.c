@@ -28,9 +28,9 @@
 #include "scara_task.h"
 #include "scara_vtab.h"
 
-#define SCAN 10000          /* gamma samples for the velocity-only bound */
-#define CHECK_PER_SAMPLE 10 /* limit check points per table period */
-#define QD_MARGIN 0.8       /* default duration: peak |qd| at most this fraction of qd_max */
+#define SCAN             10000 /* gamma samples for the velocity-only bound */
+#define CHECK_PER_SAMPLE 10    /* limit check points per table period */
+#define QD_MARGIN        0.8   /* default duration: peak |qd| at most this fraction of qd_max */
 
 static void p7(double s, double d[4])
 {
@@ -119,8 +119,8 @@ static double check_limits(const profile_t *pr, const scara_limits_t *lim, unsig
 
 static const char *const samplings[] = {"mean", "start", "mid", NULL};
 static const char *const operands[] = {"TASK.json"};
-static const int exit_codes[] = {CLI_OK,  CLI_USAGE,        CLI_INVALID_INPUT, CLI_REFUSED_PATH,
-                                 CLI_IO,  CLI_CHECK_FAILED, CLI_INTERNAL,      -1};
+static const int exit_codes[] = {CLI_OK, CLI_USAGE,        CLI_INVALID_INPUT, CLI_REFUSED_PATH,
+                                 CLI_IO, CLI_CHECK_FAILED, CLI_INTERNAL,      -1};
 
 #define PROG "scara-table-from-profile"
 
@@ -163,31 +163,38 @@ int main(int argc, char **argv)
     int sampling = 0, quiet = 0, slow_given = 0, duration_given = 0;
     const cli_opt_t opts[] = {
         {"output", 'o', CLI_ARG_STRING, "OUT.vtab", "the table to write", &out_file, 0, 0, 0, NULL, 1, NULL},
-        {"slow", 0, CLI_ARG_REAL, "F", "T = F x the velocity-only minimum time (default 3)", &slow, 0, 1e6, 1, NULL,
-         0, &slow_given},
-        {"duration", 0, CLI_ARG_REAL, "T", "the motion's duration in seconds instead", &duration, 0, 1e6, 1, NULL, 0,
-         &duration_given},
-        {"sampling", 0, CLI_ARG_CHOICE, "HOW", "sample k: interval mean (Simpson), U at its start, U at its middle",
-         &sampling, 0, 0, 0, samplings, 0, NULL},
-        {"plan", 0, CLI_ARG_STRING, "PLAN.csv", "also write the nominal motion (trajectory.csv layout)", &plan_file,
-         0, 0, 0, NULL, 0, NULL},
-        {"scale", 0, CLI_ARG_REAL, "S", "multiply every voltage by S (a wrong table on purpose)", &scale, 0, 1e3, 1,
-         NULL, 0, NULL},
-        {"shift", 0, CLI_ARG_INT, "K", "delay (K > 0) or advance (K < 0) the table by |K| samples", &shift, -1000000,
-         1000000, 0, NULL, 0, NULL},
-        {"lsb-uv", 0, CLI_ARG_INT, "L", "microvolts per table step (default 1000, or coarser to fit)", &lsb_opt, 1,
-         1000000, 0, NULL, 0, NULL},
+        {"slow", 0, CLI_ARG_REAL, "F", "T = F x the velocity-only minimum time (default 3)", &slow, 0, 1e6, 1,
+         NULL, 0, &slow_given},
+        {"duration", 0, CLI_ARG_REAL, "T", "the motion's duration in seconds instead", &duration, 0, 1e6, 1,
+         NULL, 0, &duration_given},
+        {"sampling", 0, CLI_ARG_CHOICE, "HOW",
+         "sample k: interval mean (Simpson), U at its start, U at its middle", &sampling, 0, 0, 0, samplings,
+         0, NULL},
+        {"plan", 0, CLI_ARG_STRING, "PLAN.csv", "also write the nominal motion (trajectory.csv layout)",
+         &plan_file, 0, 0, 0, NULL, 0, NULL},
+        {"scale", 0, CLI_ARG_REAL, "S", "multiply every voltage by S (a wrong table on purpose)", &scale, 0,
+         1e3, 1, NULL, 0, NULL},
+        {"shift", 0, CLI_ARG_INT, "K", "delay (K > 0) or advance (K < 0) the table by |K| samples", &shift,
+         -1000000, 1000000, 0, NULL, 0, NULL},
+        {"lsb-uv", 0, CLI_ARG_INT, "L", "microvolts per table step (default 1000, or coarser to fit)",
+         &lsb_opt, 1, 1000000, 0, NULL, 0, NULL},
         {"quiet", 'q', CLI_ARG_FLAG, NULL, "print nothing but errors", &quiet, 0, 0, 0, NULL, 0, NULL},
     };
     const cli_spec_t spec = {
-        PROG, "TASK.json -o OUT.vtab [options]",
+        PROG,
+        "TASK.json -o OUT.vtab [options]",
         "A test fixture: a table for gamma(t) = gamma_f P7(t/T) (a septic rest-to-rest profile) along\n"
         "the task's path, at the task's table period. T = F x the velocity-only minimum time, or T\n"
         "given; rounded up to a whole number of periods, and lengthened with the default so that the\n"
         "peak joint speed is at most 80 % of its limit. Prints T and the worst limit ratio. The table\n"
         "and --plan are written as one set (tools/cli/cli.h); exit 7 when the profile exceeds a limit\n"
         "(both are still written).\n",
-        opts, sizeof opts / sizeof opts[0], operands, 1, 1, exit_codes};
+        opts,
+        sizeof opts / sizeof opts[0],
+        operands,
+        1,
+        1,
+        exit_codes};
     char **ops = NULL;
     int n_ops = 0;
     int parsed = cli_parse(&spec, argc, argv, &ops, &n_ops);
@@ -229,7 +236,8 @@ int main(int argc, char **argv)
     unsigned long n_samp = (unsigned long)ceil(want / dt - 1e-9);
     if (n_samp < 2 || n_samp + (unsigned long)labs(shift) > SCARA_VTAB_MAX_SAMPLES)
     {
-        cli_error(PROG, "%lu samples (with --shift %ld): a table holds 2..%u", n_samp, shift, SCARA_VTAB_MAX_SAMPLES);
+        cli_error(PROG, "%lu samples (with --shift %ld): a table holds 2..%u", n_samp, shift,
+                  SCARA_VTAB_MAX_SAMPLES);
         return CLI_USAGE;
     }
     profile_t pr = {&jp, task.problem.motors, gf, (double)n_samp * dt};
@@ -253,7 +261,8 @@ int main(int argc, char **argv)
     }
     if (n_samp + (unsigned long)labs(shift) > SCARA_VTAB_MAX_SAMPLES)
     {
-        cli_error(PROG, "%lu samples (with --shift %ld): a table holds 2..%u", n_samp, shift, SCARA_VTAB_MAX_SAMPLES);
+        cli_error(PROG, "%lu samples (with --shift %ld): a table holds 2..%u", n_samp, shift,
+                  SCARA_VTAB_MAX_SAMPLES);
         return CLI_USAGE;
     }
     if (shift < 0 && (unsigned long)(-shift) >= n_samp)
@@ -298,7 +307,9 @@ int main(int argc, char **argv)
         }
         for (unsigned j = 0; j < n; ++j)
         {
-            volts[j][k] = sampling == 0 ? (a.u[j] + 4 * b.u[j] + c.u[j]) / 6 : sampling == 1 ? a.u[j] : b.u[j];
+            volts[j][k] = sampling == 0   ? (a.u[j] + 4 * b.u[j] + c.u[j]) / 6
+                          : sampling == 1 ? a.u[j]
+                                          : b.u[j];
         }
     }
 
@@ -327,7 +338,8 @@ int main(int argc, char **argv)
         double qerr = 0;
         if (scara_vtab_quantize(shifted, (uint32_t)n_out, lsb, samples[j], &qerr) != SCARA_OK)
         {
-            cli_error(PROG, "joint %u: %.6g V does not fit the table at %u uV per step (--lsb-uv)", j + 1, vmax, lsb);
+            cli_error(PROG, "joint %u: %.6g V does not fit the table at %u uV per step (--lsb-uv)", j + 1,
+                      vmax, lsb);
             code = CLI_USAGE;
             goto done;
         }
@@ -374,7 +386,8 @@ int main(int argc, char **argv)
     code = CLI_OK;
     if (worst > 1)
     {
-        cli_error(PROG, "the profile exceeds a limit: %s of joint %u reaches %.4f x its limit (written anyway)",
+        cli_error(PROG,
+                  "the profile exceeds a limit: %s of joint %u reaches %.4f x its limit (written anyway)",
                   worst_what, worst_joint + 1, worst);
         code = CLI_CHECK_FAILED;
     }

@@ -14,7 +14,8 @@ static const int exit_codes[] = {CLI_OK, CLI_USAGE, CLI_INVALID_INPUT, CLI_IO, -
 int main(int argc, char **argv)
 {
     const cli_spec_t spec = {
-        "scara-task-check", "FILE...",
+        "scara-task-check",
+        "FILE...",
         "Reads each task file (format scara-task/1, see tools/tasks/README.md) and prints\n"
         "one line per file on stdout:\n"
         "  FILE: ok                 the file is a valid task\n"
@@ -23,7 +24,12 @@ int main(int argc, char **argv)
         "                           the whole file (unreadable, empty, invalid JSON)\n"
         "Exit status: 6 if a file could not be read, else 2 if a file is invalid, else 0.\n"
         "A FILE that starts with '-' goes after \"--\".\n",
-        NULL, 0, operands, 1, CLI_MANY, exit_codes};
+        NULL,
+        0,
+        operands,
+        1,
+        CLI_MANY,
+        exit_codes};
     char **files = NULL;
     int n = 0;
     int parsed = cli_parse(&spec, argc, argv, &files, &n);

@@ -41,8 +41,8 @@ static void format_fixed(char *out, size_t n, int64_t value, unsigned decimals)
         scale *= 10u;
     }
     uint64_t mag = value < 0 ? (uint64_t)(-(value + 1)) + 1u : (uint64_t)value;
-    (void)snprintf(out, n, "%s%" PRIu64 ".%0*" PRIu64, value < 0 ? "-" : "", mag / scale,
-                   (int)decimals, mag % scale);
+    (void)snprintf(out, n, "%s%" PRIu64 ".%0*" PRIu64, value < 0 ? "-" : "", mag / scale, (int)decimals,
+                   mag % scale);
 }
 
 /* Sample s of a joint with lsb_uv microvolts per LSB, in volts with 6 decimals. */
@@ -62,8 +62,7 @@ typedef struct
 
 static uint32_t le32(const uint8_t *p)
 {
-    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) |
-           ((uint32_t)p[3] << 24);
+    return (uint32_t)p[0] | ((uint32_t)p[1] << 8) | ((uint32_t)p[2] << 16) | ((uint32_t)p[3] << 24);
 }
 
 static unsigned le16(const uint8_t *p)
@@ -117,8 +116,7 @@ static void header_fault(const uint8_t *b, char *out, size_t n)
             return;
         }
     }
-    (void)snprintf(out, n, "malformed header: %s",
-                   why != NULL ? why : "reserved bytes 50..63 are not zero");
+    (void)snprintf(out, n, "malformed header: %s", why != NULL ? why : "reserved bytes 50..63 are not zero");
 }
 
 /* Name the first fault the reader found, in the order scara_vtab_check looks for it. */
@@ -142,8 +140,8 @@ static void explain(const uint8_t *b, size_t len, scara_status_t status, char *o
         }
         return;
     case SCARA_E_VERSION:
-        (void)snprintf(out, n, "unsupported version %u (this reader knows versions %u and %u)",
-                       le16(b + 4), SCARA_VTAB_VERSION, SCARA_VTAB_VERSION_2);
+        (void)snprintf(out, n, "unsupported version %u (this reader knows versions %u and %u)", le16(b + 4),
+                       SCARA_VTAB_VERSION, SCARA_VTAB_VERSION_2);
         return;
     case SCARA_E_CAPACITY:
         (void)snprintf(out, n, "%" PRIu32 " samples per joint, more than this build's maximum %u",
@@ -168,15 +166,13 @@ static void explain(const uint8_t *b, size_t len, scara_status_t status, char *o
         if (stored != computed)
         {
             (void)snprintf(out, n,
-                           "checksum mismatch: file CRC-32C is 0x%08" PRIX32
-                           ", the table says 0x%08" PRIX32,
+                           "checksum mismatch: file CRC-32C is 0x%08" PRIX32 ", the table says 0x%08" PRIX32,
                            computed, stored);
             return;
         }
         for (unsigned j = 0; j < h.n_joints; j++)
         {
-            computed = scara_crc32c(0u, b + scara_vtab_joint_offset(&h, j),
-                                    scara_vtab_joint_bytes(&h));
+            computed = scara_crc32c(0u, b + scara_vtab_joint_offset(&h, j), scara_vtab_joint_bytes(&h));
             if (computed != h.joint_crc[j])
             {
                 (void)snprintf(out, n,
@@ -207,8 +203,8 @@ static void explain(const uint8_t *b, size_t len, scara_status_t status, char *o
         }
         if (len > size)
         {
-            (void)snprintf(out, n, "%zu extra byte%s after the end of the table (%zu bytes)",
-                           len - size, len - size == 1u ? "" : "s", size);
+            (void)snprintf(out, n, "%zu extra byte%s after the end of the table (%zu bytes)", len - size,
+                           len - size == 1u ? "" : "s", size);
             return;
         }
         for (unsigned j = 0; j < h.n_joints; j++)
@@ -218,9 +214,7 @@ static void explain(const uint8_t *b, size_t len, scara_status_t status, char *o
                 int32_t s = scara_vtab_sample(b, &h, j, k);
                 if ((s < 0 ? -s : s) > h.max_abs[j])
                 {
-                    (void)snprintf(out, n,
-                                   "joint %u sample %" PRIu32 " is %" PRId32
-                                   ", beyond max_abs %d",
+                    (void)snprintf(out, n, "joint %u sample %" PRIu32 " is %" PRId32 ", beyond max_abs %d",
                                    j + 1u, k, s, h.max_abs[j]);
                     return;
                 }
@@ -340,8 +334,7 @@ static int cmd_info(const char *path)
     }
     const scara_vtab_header_t *h = &t.h;
     char duration[FIXED_LEN];
-    format_fixed(duration, sizeof duration, (int64_t)((uint64_t)h->n_samples * h->period_ns),
-                 9);
+    format_fixed(duration, sizeof duration, (int64_t)((uint64_t)h->n_samples * h->period_ns), 9);
     printf("%s: voltage table version %u, %zu bytes\n", path, (unsigned)h->version, t.len);
     printf("  joints     %u\n", (unsigned)h->n_joints);
     printf("  samples    %" PRIu32 " per joint\n", h->n_samples);
@@ -381,9 +374,8 @@ static int cmd_info(const char *path)
             format_volts(hold, sizeof hold, l->u_hold, h->lsb_uv[j]);
             printf("  %-5u  %-10" PRIu32 "  %-11" PRId32 "  %-10.6g  %-10.6g  %-10.6g  %-10.6g  "
                    "%-10.6g  %-10s  %-10s  %s\n",
-                   j + 1u, l->q_lsb_p, l->q0, (double)l->kp, (double)l->ki, (double)l->kd,
-                   (double)l->tau_d, (double)l->e_max, sat, hold,
-                   l->safe_state == SCARA_VTAB_SAFE_HOLD ? "hold" : "coast");
+                   j + 1u, l->q_lsb_p, l->q0, (double)l->kp, (double)l->ki, (double)l->kd, (double)l->tau_d,
+                   (double)l->e_max, sat, hold, l->safe_state == SCARA_VTAB_SAFE_HOLD ? "hold" : "coast");
         }
     }
     free(t.buf);
@@ -392,11 +384,12 @@ static int cmd_info(const char *path)
 
 /* The C keywords of C11 and C23: a table name must not be one. */
 static const char *const c_keywords[] = {
-    "alignas", "alignof", "auto", "bool", "break", "case", "char", "const", "constexpr", "continue",
-    "default", "do", "double", "else", "enum", "extern", "false", "float", "for", "goto", "if", "inline",
-    "int", "long", "nullptr", "register", "restrict", "return", "short", "signed", "sizeof", "static",
-    "static_assert", "struct", "switch", "thread_local", "true", "typedef", "typeof", "typeof_unqual",
-    "union", "unsigned", "void", "volatile", "while", NULL};
+    "alignas",       "alignof",  "auto",     "bool",         "break",  "case",    "char",   "const",
+    "constexpr",     "continue", "default",  "do",           "double", "else",    "enum",   "extern",
+    "false",         "float",    "for",      "goto",         "if",     "inline",  "int",    "long",
+    "nullptr",       "register", "restrict", "return",       "short",  "signed",  "sizeof", "static",
+    "static_assert", "struct",   "switch",   "thread_local", "true",   "typedef", "typeof", "typeof_unqual",
+    "union",         "unsigned", "void",     "volatile",     "while",  NULL};
 
 /* NULL if name can be the table's array in the generated header, else why not. Besides the
  * keywords this refuses what the header's own context reserves: a leading underscore (the
@@ -472,23 +465,22 @@ static int cmd_export_c(const char *path, const char *out, const char *name)
     upper(macro, name);
     cli_buf_t s = CLI_BUF_INIT;
     cli_buf_printf(&s,
-                "/* %s.h: generated by scara-vtab-tool export-c; do not edit.\n"
-                " * The voltage table %s: ",
-                name, path);
-    cli_buf_printf(&s,
-                "%u joint(s) x %" PRIu32 " samples, period %" PRIu32
-                " ns, file CRC-32C 0x%08" PRIX32 ".\n",
-                (unsigned)h->n_joints, h->n_samples, h->period_ns, le32(t.buf + t.len - 4u));
+                   "/* %s.h: generated by scara-vtab-tool export-c; do not edit.\n"
+                   " * The voltage table %s: ",
+                   name, path);
+    cli_buf_printf(
+        &s, "%u joint(s) x %" PRIu32 " samples, period %" PRIu32 " ns, file CRC-32C 0x%08" PRIX32 ".\n",
+        (unsigned)h->n_joints, h->n_samples, h->period_ns, le32(t.buf + t.len - 4u));
     cli_buf_printf(&s, " * Format: lib/vtab/README.md. Check it with scara_vtab_check() before use.\n"
-                    " * Defines a static array: include this header in one .c file only.\n"
-                    " */\n");
+                       " * Defines a static array: include this header in one .c file only.\n"
+                       " */\n");
     cli_buf_printf(&s, "#ifndef %s_H\n#define %s_H\n\n#include <stdint.h>\n\n", macro, macro);
     cli_buf_printf(&s, "#define %s_SIZE %zuu\n\n", macro, t.len);
     cli_buf_printf(&s, "static const uint8_t %s[%s_SIZE] = {\n", name, macro);
     for (size_t i = 0; i < t.len; i++)
     {
         cli_buf_printf(&s, "%s0x%02X,%s", i % 12u == 0 ? "    " : "", t.buf[i],
-                    (i % 12u == 11u || i + 1u == t.len) ? "\n" : " ");
+                       (i % 12u == 11u || i + 1u == t.len) ? "\n" : " ");
     }
     cli_buf_printf(&s, "};\n\n#endif /* %s_H */\n", macro);
     free(t.buf);
@@ -554,10 +546,10 @@ int main(int argc, char **argv)
 {
     const char *out = NULL, *name = NULL;
     const cli_opt_t opts[] = {
-        {"output", 'o', CLI_ARG_STRING, "OUT", "export-c, csv: the file to write (- for stdout)", &out, 0, 0, 0,
+        {"output", 'o', CLI_ARG_STRING, "OUT", "export-c, csv: the file to write (- for stdout)", &out, 0, 0,
+         0, NULL, 0, NULL},
+        {"name", 0, CLI_ARG_STRING, "NAME", "export-c: the array's name (a C identifier)", &name, 0, 0, 0,
          NULL, 0, NULL},
-        {"name", 0, CLI_ARG_STRING, "NAME", "export-c: the array's name (a C identifier)", &name, 0, 0, 0, NULL, 0,
-         NULL},
     };
     const cli_spec_t spec = {
         PROG,
@@ -568,7 +560,12 @@ int main(int argc, char **argv)
         "export-c  a C header with the file's bytes as static const uint8_t NAME[NAME_SIZE]\n"
         "csv       one row per sample: t_s,U1_V,U2_V,... (exact decimal renderings)\n"
         "Outputs are replaced whole or not at all (tools/cli/cli.h). Format: lib/vtab/README.md.\n",
-        opts, sizeof opts / sizeof opts[0], operands, 2, 2, exit_codes};
+        opts,
+        sizeof opts / sizeof opts[0],
+        operands,
+        2,
+        2,
+        exit_codes};
     char **ops = NULL;
     int n_ops = 0;
     int parsed = cli_parse(&spec, argc, argv, &ops, &n_ops);

@@ -27,16 +27,16 @@ struct cosim
     port_user_t users[SCARA_MAX_JOINTS]; /* the ports' user pointers */
     unsigned n;
     uint32_t period_us;
-    uint32_t t0_us;            /* drive clock at tick 0 */
-    uint32_t clock_us;         /* the drives' clock now */
-    uint32_t tick;             /* ticks done */
+    uint32_t t0_us;    /* drive clock at tick 0 */
+    uint32_t clock_us; /* the drives' clock now */
+    uint32_t tick;     /* ticks done */
     uint8_t host_seq;
     double scale[SCARA_MAX_JOINTS];   /* rad (m) per count */
     int32_t counts[SCARA_MAX_JOINTS]; /* what the encoder reads at this tick */
     double u[SCARA_MAX_JOINTS];       /* V, the last output of each drive */
     int done[SCARA_MAX_JOINTS];       /* DONE seen */
     uint32_t done_crc[SCARA_MAX_JOINTS];
-    uint16_t emcy[SCARA_MAX_JOINTS];  /* last non-zero EMCY code sent */
+    uint16_t emcy[SCARA_MAX_JOINTS]; /* last non-zero EMCY code sent */
 };
 
 static uint32_t p_now(void *user)
@@ -132,8 +132,8 @@ static scara_status_t refuse(char *err, size_t errlen, scara_status_t st, const 
 /* Set up n drives (node j + 1, joint j) on the checked table h, load it, arm and start them so
  * that the next cosim_tick is tick 0. */
 static scara_status_t cosim_init(cosim_t *c, const uint8_t *table, size_t len, const scara_vtab_header_t *hdr,
-                                 const scara_motor_t motors[], unsigned n, uint32_t counts_per_rev,
-                                 char *err, size_t errlen)
+                                 const scara_motor_t motors[], unsigned n, uint32_t counts_per_rev, char *err,
+                                 size_t errlen)
 {
     const scara_vtab_header_t h = *hdr;
     memset(c, 0, sizeof *c);
@@ -151,10 +151,13 @@ static scara_status_t cosim_init(cosim_t *c, const uint8_t *table, size_t len, c
         cfg.joint = (uint8_t)j;
         cfg.period_us = c->period_us;
         cfg.late_us = c->period_us / 2u;
-        cfg.v_limit_uv = (int32_t)(h.loop[j].u_sat_uv > 0x7FFFFFFFu ? 0x7FFFFFFFu
-                                                                     : h.loop[j].u_sat_uv);
-        const scara_drive_port_t port = {.user = &c->users[j], .now_us = p_now, .send = p_send,
-                                         .output = p_out, .align_tick = NULL, .encoder = p_enc,
+        cfg.v_limit_uv = (int32_t)(h.loop[j].u_sat_uv > 0x7FFFFFFFu ? 0x7FFFFFFFu : h.loop[j].u_sat_uv);
+        const scara_drive_port_t port = {.user = &c->users[j],
+                                         .now_us = p_now,
+                                         .send = p_send,
+                                         .output = p_out,
+                                         .align_tick = NULL,
+                                         .encoder = p_enc,
                                          .counts_per_rev = counts_per_rev,
                                          .gear = (float)motors[j].gear};
         if (!scara_drive_init(&c->drv[j], &cfg, &port))
@@ -223,7 +226,8 @@ static void copy_failure(scara_sim_result_t *result, const scara_sim_result_t *f
     result->fail_time = f->fail_time;
 }
 
-static void summarise(const cosim_t *c, const scara_vtab_header_t *h, double period, scara_cosim_report_t *rep)
+static void summarise(const cosim_t *c, const scara_vtab_header_t *h, double period,
+                      scara_cosim_report_t *rep)
 {
     rep->drives_ok = 1;
     for (unsigned j = 0; j < c->n; ++j)
@@ -352,8 +356,9 @@ scara_status_t scara_cosim_run(const uint8_t *table, size_t len, const scara_rob
         if (st != SCARA_OK)
         {
             copy_failure(result, scara_sim_stepper_failure(sp));
-            (void)snprintf(msg, msglen, "integrator failure at t = %.9g s: %s returned %s (%d)", result->fail_time,
-                           result->failed_call, result->cvode_flag_name, result->cvode_flag);
+            (void)snprintf(msg, msglen, "integrator failure at t = %.9g s: %s returned %s (%d)",
+                           result->fail_time, result->failed_call, result->cvode_flag_name,
+                           result->cvode_flag);
             break;
         }
     }

@@ -27,21 +27,21 @@
 #include "scara_sim.h"
 #include "scara_status.h"
 
-#define SCARA_COSIM_DEFAULT_CPR 16384u /* 4096-line encoder, 4 edges a line */
-#define SCARA_COSIM_MAX_TICKS 10000000u /* bound on the hold's ticks (settle_time / T) */
+#define SCARA_COSIM_DEFAULT_CPR 16384u    /* 4096-line encoder, 4 edges a line */
+#define SCARA_COSIM_MAX_TICKS   10000000u /* bound on the hold's ticks (settle_time / T) */
 
 /* One joint's drive at the end of a run. */
 typedef struct
 {
-    double saturated_s;   /* time its output was clipped at u_sat (ticks x T), s */
-    double error_peak;    /* largest |q_ref - q| its loop saw, rad (m) */
-    char state[12];       /* its state (scara_drive_state_str): "RUNNING" while holding */
-    int running;          /* state RUNNING */
-    uint16_t fault;       /* scara_drive_fault (0: none) */
-    uint16_t emcy;        /* last non-zero EMCY code it sent (0: none) */
-    int done;             /* it sent DONE */
-    uint32_t done_crc;    /* the played CRC of its DONE */
-    int done_crc_ok;      /* DONE sent with the table's joint CRC */
+    double saturated_s; /* time its output was clipped at u_sat (ticks x T), s */
+    double error_peak;  /* largest |q_ref - q| its loop saw, rad (m) */
+    char state[12];     /* its state (scara_drive_state_str): "RUNNING" while holding */
+    int running;        /* state RUNNING */
+    uint16_t fault;     /* scara_drive_fault (0: none) */
+    uint16_t emcy;      /* last non-zero EMCY code it sent (0: none) */
+    int done;           /* it sent DONE */
+    uint32_t done_crc;  /* the played CRC of its DONE */
+    int done_crc_ok;    /* DONE sent with the table's joint CRC */
 } scara_cosim_joint_t;
 
 typedef struct
@@ -49,12 +49,12 @@ typedef struct
     /* During the run, at every observer call: each drive's position error (q_ref - q, rad or
      * m, the loop's e_last) computed at that tick; NaN for a joint without a loop. */
     double e[SCARA_MAX_JOINTS];
-    uint32_t n_samples;   /* the table's */
-    uint64_t hold_ticks;  /* ticks after the table */
-    uint64_t ticks;       /* ticks run */
+    uint32_t n_samples;  /* the table's */
+    uint64_t hold_ticks; /* ticks after the table */
+    uint64_t ticks;      /* ticks run */
     scara_cosim_joint_t joint[SCARA_MAX_JOINTS];
-    int drives_ok;        /* every drive sent DONE with its CRC and is RUNNING (holding) */
-    char message[256];    /* on a status other than SCARA_OK: why */
+    int drives_ok;     /* every drive sent DONE with its CRC and is RUNNING (holding) */
+    char message[256]; /* on a status other than SCARA_OK: why */
 } scara_cosim_report_t;
 
 /* Play the version-2 table (len bytes) on the plant (robot, plant_motors: perturbed as the

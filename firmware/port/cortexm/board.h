@@ -21,17 +21,17 @@
 
 #include "scara_drive.h"
 
-#define BOARD_CORE_HZ 168000000u
-#define BOARD_SYSTICK_RELOAD (BOARD_CORE_HZ / 1000u - 1u) /* one interrupt per millisecond */
-#define BOARD_PWM_TOP 4199u                               /* 40 kHz at 168 MHz */
-#define BOARD_VBUS_MV 24000u /* bridge supply: 100 % duty */
+#define BOARD_CORE_HZ             168000000u
+#define BOARD_SYSTICK_RELOAD      (BOARD_CORE_HZ / 1000u - 1u) /* one interrupt per millisecond */
+#define BOARD_PWM_TOP             4199u                        /* 40 kHz at 168 MHz */
+#define BOARD_VBUS_MV             24000u                       /* bridge supply: 100 % duty */
 /* board_output: PWM duty CCR1 = min(floor(floor(|uV| / 1000) * PWM_TOP / VBUS_MV), PWM_TOP),
  * PB0 high for a negative voltage. */
 /* IWDG: LSI / 4, reload 39: 160 LSI periods, 5 ms at 32 kHz (3.4 ms .. 9.4 ms over the
  * LSI's 17-47 kHz): more than three 1 ms ticks, less than a tenth of the host heartbeat
  * timeout, so a hung main loop is reset to 0 V well before the host would notice. */
 #define BOARD_IWDG_PRESCALER_CODE 0u /* /4 */
-#define BOARD_IWDG_RELOAD 39u
+#define BOARD_IWDG_RELOAD         39u
 
 /* Reset handler, first thing: PA8 and PB0 driven low as plain outputs (0 V) before .data,
  * .bss, the clocks or the timers are set up. Uses no RAM. */

@@ -21,10 +21,10 @@
 
 typedef struct
 {
-    void *user;                   /* passed back to each callback */
-    uint32_t (*ms)(void *user);   /* the millisecond count, incremented by the SysTick handler */
-    uint32_t (*cvr)(void *user);  /* SYST_CVR: reload, reload-1, ..., 1, 0 (interrupt), reload */
-    bool (*pending)(void *user);  /* ICSR.PENDSTSET: a SysTick interrupt is pending */
+    void *user;                  /* passed back to each callback */
+    uint32_t (*ms)(void *user);  /* the millisecond count, incremented by the SysTick handler */
+    uint32_t (*cvr)(void *user); /* SYST_CVR: reload, reload-1, ..., 1, 0 (interrupt), reload */
+    bool (*pending)(void *user); /* ICSR.PENDSTSET: a SysTick interrupt is pending */
 } cm_clock_hw_t;
 
 /* Microseconds since the count was 0: ms * 1000 + the cycles since the last interrupt

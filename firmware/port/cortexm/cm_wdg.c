@@ -9,8 +9,8 @@ cm_wdg_view_t cm_wdg_view(const scara_drive_t *d)
 
 bool cm_wdg_healthy_tick(const cm_wdg_view_t *before, const cm_wdg_view_t *after, uint32_t backlog)
 {
-    const bool due = before->state == SCARA_DRV_RUNNING && before->index > 0u &&
-                     before->index < before->n_samples;
+    const bool due =
+        before->state == SCARA_DRV_RUNNING && before->index > 0u && before->index < before->n_samples;
     const bool played = after->state != SCARA_DRV_RUNNING || after->index == before->index + 1u;
     return (!due || played) && backlog <= CM_WDG_MAX_BACKLOG;
 }

@@ -19,10 +19,10 @@
 #include "scara_drive.h"
 #if defined(SCARA_FW_SELFTEST)
 #include "selftest.h"
-#define PORT_SEND selftest_send
+#define PORT_SEND   selftest_send
 #define PORT_OUTPUT selftest_output
 #else
-#define PORT_SEND board_can_send
+#define PORT_SEND   board_can_send
 #define PORT_OUTPUT board_output
 #endif
 
@@ -43,37 +43,44 @@ int main(void)
 #if defined(SCARA_FW_SELFTEST)
     selftest_begin(&drive, can_ok);
 #else
-    if (!can_ok) {
+    if (!can_ok)
+    {
         scara_drive_bus_event(&drive, SCARA_BUS_OFF); /* no bus: latched fault, 0 V */
     }
 #endif
     uint32_t seen_overflow = 0;
     bool bus_off = false;
-    for (;;) {
+    for (;;)
+    {
         scara_frame_t f;
-        while (board_can_rx(&f)) {
+        while (board_can_rx(&f))
+        {
             scara_drive_rx(&drive, &f);
         }
 #if defined(SCARA_FW_SELFTEST)
         selftest_poll(&drive);
 #endif
         const uint32_t overflow = board_can_rx_overflows();
-        if (overflow != seen_overflow) {
+        if (overflow != seen_overflow)
+        {
             seen_overflow = overflow;
             scara_drive_bus_event(&drive, SCARA_BUS_RX_OVERFLOW);
         }
         const bool boff = can_ok && board_can_bus_off();
-        if (boff != bus_off) {
+        if (boff != bus_off)
+        {
             bus_off = boff;
             scara_drive_bus_event(&drive, boff ? SCARA_BUS_OFF : SCARA_BUS_ACTIVE);
         }
         uint32_t backlog;
-        while (board_take_tick(&backlog)) {
+        while (board_take_tick(&backlog))
+        {
             const cm_wdg_view_t before = cm_wdg_view(&drive);
             scara_drive_tick(&drive);
             const cm_wdg_view_t after = cm_wdg_view(&drive);
             const bool healthy = cm_wdg_healthy_tick(&before, &after, backlog);
-            if (healthy) {
+            if (healthy)
+            {
                 board_wdg_feed();
             }
 #if defined(SCARA_FW_SELFTEST)

@@ -9,13 +9,13 @@
 #include "scara_vtab.h"
 #include "selftest_table.h"
 
-#define FRAMES_PER_POLL 8u  /* a 1 Mbit/s bus carries ~8 DATA frames per millisecond */
-#define HOST_HB_US SCARA_PROTO_HOST_HB_PERIOD_US /* the host heartbeat period (the DBC's) */
-#define START_DELAY 2u      /* periods between START and sample 0 */
-#define SID 1u
-#define TOKEN 0x5A17u
-#define STACK_PAINT 0xA5A5A5A5u
-#define BOOT_MAGIC 0x5E1F7E57u
+#define FRAMES_PER_POLL 8u /* a 1 Mbit/s bus carries ~8 DATA frames per millisecond */
+#define HOST_HB_US      SCARA_PROTO_HOST_HB_PERIOD_US /* the host heartbeat period (the DBC's) */
+#define START_DELAY     2u                            /* periods between START and sample 0 */
+#define SID             1u
+#define TOKEN           0x5A17u
+#define STACK_PAINT     0xA5A5A5A5u
+#define BOOT_MAGIC      0x5E1F7E57u
 
 typedef enum
 {
@@ -59,7 +59,8 @@ static void semihost_exit(bool ok)
     register uint32_t r0 __asm("r0") = 0x18u;
     register uint32_t r1 __asm("r1") = ok ? 0x20026u : 0x20024u;
     __asm volatile("bkpt 0xAB" : : "r"(r0), "r"(r1) : "memory");
-    for (;;) {
+    for (;;)
+    {
     }
 }
 
@@ -112,7 +113,8 @@ static void host_hb(scara_drive_t *d)
 /* Byte i of the blob of this drive: the file's header, then its joint's samples. */
 static uint8_t blob_byte(uint32_t i)
 {
-    if (i < SCARA_VTAB_HEADER_SIZE) {
+    if (i < SCARA_VTAB_HEADER_SIZE)
+    {
         return selftest_table[i];
     }
     return selftest_table[SCARA_VTAB_HEADER_SIZE + 2u * st.hdr.n_samples * st.joint +
@@ -124,17 +126,18 @@ static void send_data(scara_drive_t *d)
     scara_proto_data_t m;
     uint8_t seg[SCARA_PROTO_SEG_BYTES], b[8];
     const uint32_t off = (uint32_t)st.seg * SCARA_PROTO_SEG_BYTES;
-    const uint32_t nb = st.blob_len - off < SCARA_PROTO_SEG_BYTES ? st.blob_len - off
-                                                                   : SCARA_PROTO_SEG_BYTES;
+    const uint32_t nb = st.blob_len - off < SCARA_PROTO_SEG_BYTES ? st.blob_len - off : SCARA_PROTO_SEG_BYTES;
     memset(seg, 0, sizeof seg);
-    for (uint32_t i = 0; i < nb; i++) {
+    for (uint32_t i = 0; i < nb; i++)
+    {
         seg[i] = blob_byte(off + i);
     }
     st.blob_crc = scara_crc32c(st.blob_crc, seg, nb);
     m.seg = st.seg;
     m.tag = (uint8_t)(SID & 3u);
     m.data = 0u;
-    for (uint32_t i = 0; i < SCARA_PROTO_SEG_BYTES; i++) {
+    for (uint32_t i = 0; i < SCARA_PROTO_SEG_BYTES; i++)
+    {
         m.data |= (uint64_t)seg[i] << (8u * i);
     }
     (void)scara_proto_data_pack(b, &m, sizeof b);
@@ -145,7 +148,8 @@ static void send_data(scara_drive_t *d)
 static uint32_t stack_used(void)
 {
     const uint32_t *p = &_sstack;
-    while (p < &_estack && *p == STACK_PAINT) {
+    while (p < &_estack && *p == STACK_PAINT)
+    {
         p++;
     }
     return (uint32_t)((uintptr_t)&_estack - (uintptr_t)p);
@@ -155,7 +159,8 @@ static void paint_stack(void)
 {
     uint32_t here;
     __asm volatile("mov %0, sp" : "=r"(here));
-    for (uint32_t *p = &_sstack; (uintptr_t)p < here - 64u; p++) {
+    for (uint32_t *p = &_sstack; (uintptr_t)p < here - 64u; p++)
+    {
         *p = STACK_PAINT;
     }
 }
@@ -183,17 +188,19 @@ void selftest_begin(scara_drive_t *d, bool can_ok)
     board_uart_puts(" joint=");
     board_uart_dec(st.joint);
     board_uart_puts("\n");
-    if (!data_ok || !bss_ok) {
+    if (!data_ok || !bss_ok)
+    {
         finish(false, "reset handler did not initialise .data/.bss");
     }
-    if (boot_count >= 2u) {
+    if (boot_count >= 2u)
+    {
         finish(true, "");
     }
     /* the header only: the drive checks its joint's samples against the header's CRC as they
      * arrive, and a whole-file CRC here (200 KB: ~10 ms) would outlast the IWDG */
     if (SELFTEST_TABLE_SIZE < SCARA_VTAB_HEADER_SIZE ||
-        scara_vtab_header_decode(selftest_table, &st.hdr) != SCARA_OK ||
-        st.joint >= st.hdr.n_joints) {
+        scara_vtab_header_decode(selftest_table, &st.hdr) != SCARA_OK || st.joint >= st.hdr.n_joints)
+    {
         finish(false, "embedded table: bad header or no such joint");
     }
     st.blob_len = SCARA_VTAB_HEADER_SIZE + 2u * st.hdr.n_samples;
@@ -231,12 +238,15 @@ static void report_done(void)
 void selftest_poll(scara_drive_t *d)
 {
     const uint32_t now = board_now_us(NULL);
-    if (st.hb_started && st.phase != P_FINISHED && (uint32_t)(now - st.last_hb_us) >= HOST_HB_US) {
+    if (st.hb_started && st.phase != P_FINISHED && (uint32_t)(now - st.last_hb_us) >= HOST_HB_US)
+    {
         host_hb(d);
     }
-    switch (st.phase) {
+    switch (st.phase)
+    {
     case P_WAIT_IDLE:
-        if (scara_drive_state(d) == SCARA_DRV_IDLE) {
+        if (scara_drive_state(d) == SCARA_DRV_IDLE)
+        {
             scara_proto_ctrl_t c;
             host_hb(d);
             memset(&c, 0, sizeof c);
@@ -246,24 +256,28 @@ void selftest_poll(scara_drive_t *d)
             c.begin_window = (uint8_t)SCARA_DRIVE_MAX_WINDOW;
             c.begin_joint = (uint8_t)st.joint;
             ctrl(d, &c);
-            if (scara_drive_state(d) != SCARA_DRV_LOADING) {
+            if (scara_drive_state(d) != SCARA_DRV_LOADING)
+            {
                 finish(false, "BEGIN refused");
             }
             st.phase = P_UPLOAD;
         }
         break;
     case P_UPLOAD:
-        for (unsigned i = 0; i < FRAMES_PER_POLL && st.seg < st.n_segs; i++) {
+        for (unsigned i = 0; i < FRAMES_PER_POLL && st.seg < st.n_segs; i++)
+        {
             send_data(d);
         }
-        if (st.seg == st.n_segs) {
+        if (st.seg == st.n_segs)
+        {
             scara_proto_ctrl_t c;
             memset(&c, 0, sizeof c);
             c.opcode = SCARA_OP_COMMIT;
             c.sid = SID;
             c.commit_crc = st.blob_crc;
             ctrl(d, &c);
-            if (scara_drive_state(d) != SCARA_DRV_LOADED || !st.got_loaded) {
+            if (scara_drive_state(d) != SCARA_DRV_LOADED || !st.got_loaded)
+            {
                 finish(false, "COMMIT did not load the table");
             }
             line("loaded crc=");
@@ -275,7 +289,8 @@ void selftest_poll(scara_drive_t *d)
             c.arm_crc = st.hdr.joint_crc[st.joint];
             c.arm_token = TOKEN;
             ctrl(d, &c);
-            if (scara_drive_state(d) != SCARA_DRV_ARMED) {
+            if (scara_drive_state(d) != SCARA_DRV_ARMED)
+            {
                 finish(false, "ARM refused");
             }
             memset(&c, 0, sizeof c);
@@ -283,24 +298,29 @@ void selftest_poll(scara_drive_t *d)
             c.start_token = TOKEN;
             c.start_delay_us = START_DELAY * st.drive->cfg.period_us;
             ctrl(d, &c);
-            if (scara_drive_state(d) != SCARA_DRV_RUNNING) {
+            if (scara_drive_state(d) != SCARA_DRV_RUNNING)
+            {
                 finish(false, "START refused");
             }
             st.start_us = now;
             st.phase = P_RUN;
         }
         break;
-    case P_RUN: {
+    case P_RUN:
+    {
         const scara_drive_state_t s = scara_drive_state(d);
-        if (s == SCARA_DRV_DONE || s == SCARA_DRV_FAULT) {
+        if (s == SCARA_DRV_DONE || s == SCARA_DRV_FAULT)
+        {
             report_done();
-            if (s != SCARA_DRV_DONE) {
+            if (s != SCARA_DRV_DONE)
+            {
                 finish(false, "the drive faulted");
             }
             line("reset\n");
             board_system_reset(); /* boot 2 checks what the reset handler re-initialised */
         }
-        if ((uint32_t)(now - st.start_us) / 1000u > st.hdr.n_samples + 1000u) {
+        if ((uint32_t)(now - st.start_us) / 1000u > st.hdr.n_samples + 1000u)
+        {
             report_done();
             finish(false, "playback did not end");
         }
@@ -322,13 +342,17 @@ bool selftest_send(void *user, const scara_frame_t *f)
 {
     (void)user;
     st.n_tx++;
-    if ((f->id & SCARA_PROTO_FN_MASK) == SCARA_PROTO_FN_STATUS) {
+    if ((f->id & SCARA_PROTO_FN_MASK) == SCARA_PROTO_FN_STATUS)
+    {
         scara_proto_status_t s;
         (void)scara_proto_status_unpack(&s, f->data, f->len);
-        if (s.kind == SCARA_KIND_LOADED) {
+        if (s.kind == SCARA_KIND_LOADED)
+        {
             st.got_loaded = true;
             st.loaded_crc = s.ld_crc;
-        } else if (s.kind == SCARA_KIND_DONE) {
+        }
+        else if (s.kind == SCARA_KIND_DONE)
+        {
             st.got_done = true;
             st.done_crc = s.done_played_crc;
         }
@@ -338,11 +362,14 @@ bool selftest_send(void *user, const scara_frame_t *f)
 
 void selftest_output(void *user, int16_t sample, int32_t uv)
 {
-    if (st.drive != NULL && scara_drive_state(st.drive) == SCARA_DRV_RUNNING) {
+    if (st.drive != NULL && scara_drive_state(st.drive) == SCARA_DRV_RUNNING)
+    {
         const uint8_t le[2] = {(uint8_t)((uint16_t)sample & 0xFFu), (uint8_t)((uint16_t)sample >> 8)};
         st.port_crc = scara_crc32c(st.port_crc, le, 2u);
         st.n_played++;
-    } else if (sample != 0 || uv != 0) {
+    }
+    else if (sample != 0 || uv != 0)
+    {
         st.outside_running++;
     }
     board_output(user, sample, uv);

@@ -24,22 +24,37 @@ void reset_handler(void)
     *(volatile uint32_t *)0xE000ED88u |= (0xFu << 20);
     __asm volatile("dsb\n\tisb" ::: "memory");
     (void)main();
-    for (;;) {
+    for (;;)
+    {
     }
 }
 
 void default_handler(void)
 {
     board_safe_output(); /* any unexpected exception: 0 V, then the watchdog resets */
-    for (;;) {
+    for (;;)
+    {
     }
 }
 
 typedef void (*vector_t)(void);
 /* 16 system vectors + the peripheral IRQs up to CAN1_RX0 (IRQ 20) */
 __attribute__((section(".isr_vector"), used)) static const vector_t vectors[16 + 21] = {
-    (vector_t)(uintptr_t)&_estack, reset_handler, default_handler, default_handler,
-    default_handler, default_handler, default_handler, 0, 0, 0, 0,
-    default_handler, default_handler, 0, default_handler, systick_handler,
+    (vector_t)(uintptr_t)&_estack,
+    reset_handler,
+    default_handler,
+    default_handler,
+    default_handler,
+    default_handler,
+    default_handler,
+    0,
+    0,
+    0,
+    0,
+    default_handler,
+    default_handler,
+    0,
+    default_handler,
+    systick_handler,
     [16 + 20] = can1_rx0_handler,
 };

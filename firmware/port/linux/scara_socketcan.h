@@ -23,9 +23,9 @@
 
 typedef struct
 {
-    int fd;               /* -1 when closed */
-    uint32_t rx_drops;    /* SO_RXQ_OVFL: frames the kernel dropped for this socket, cumulative */
-    uint64_t err_frames;  /* error frames received */
+    int fd;              /* -1 when closed */
+    uint32_t rx_drops;   /* SO_RXQ_OVFL: frames the kernel dropped for this socket, cumulative */
+    uint64_t err_frames; /* error frames received */
 } scara_socketcan_t;
 
 /* One receive filter on 11-bit identifiers: a frame passes if (id & mask) == (f.id & mask).
@@ -38,21 +38,20 @@ typedef struct
 
 /* Controller events, decoded from an error frame (or, for RX_OVERFLOW, from a rise of the
  * socket's drop counter, which can come with any frame). */
-#define SCARA_SOCKETCAN_EV_BUS_OFF 0x01u     /* the controller went bus-off */
-#define SCARA_SOCKETCAN_EV_RESTARTED 0x02u   /* it restarted after bus-off */
+#define SCARA_SOCKETCAN_EV_BUS_OFF     0x01u /* the controller went bus-off */
+#define SCARA_SOCKETCAN_EV_RESTARTED   0x02u /* it restarted after bus-off */
 #define SCARA_SOCKETCAN_EV_RX_OVERFLOW 0x04u /* frames were lost on the way in */
-#define SCARA_SOCKETCAN_EV_PASSIVE 0x08u     /* error passive (RX or TX) */
-#define SCARA_SOCKETCAN_EV_ACTIVE 0x10u      /* back to error active */
-#define SCARA_SOCKETCAN_EV_WARNING 0x20u     /* error warning level or other controller report */
-#define SCARA_SOCKETCAN_EV_NO_ACK 0x40u      /* nobody acknowledged a frame we sent */
-#define SCARA_SOCKETCAN_EV_TX_TIMEOUT 0x80u  /* the driver timed out a transmission */
+#define SCARA_SOCKETCAN_EV_PASSIVE     0x08u /* error passive (RX or TX) */
+#define SCARA_SOCKETCAN_EV_ACTIVE      0x10u /* back to error active */
+#define SCARA_SOCKETCAN_EV_WARNING     0x20u /* error warning level or other controller report */
+#define SCARA_SOCKETCAN_EV_NO_ACK      0x40u /* nobody acknowledged a frame we sent */
+#define SCARA_SOCKETCAN_EV_TX_TIMEOUT  0x80u /* the driver timed out a transmission */
 
 /* Open and bind a raw CAN socket on ifname with n_filters filters (n_filters == 0: receive
  * every standard data frame). nonblock makes writes return EAGAIN instead of waiting for
  * socket buffer space. Returns 0, or -1 with "ifname: what failed: reason" in err. */
-int scara_socketcan_open(scara_socketcan_t *s, const char *ifname,
-                         const scara_socketcan_filter_t *filters, unsigned n_filters, bool nonblock,
-                         char *err, size_t errlen);
+int scara_socketcan_open(scara_socketcan_t *s, const char *ifname, const scara_socketcan_filter_t *filters,
+                         unsigned n_filters, bool nonblock, char *err, size_t errlen);
 
 /* Receive one frame without waiting. Returns 1 with *f filled (an error frame has
  * SCARA_FRAME_ERR set, its class bits in f->id and the controller bytes in f->data), 0 if

@@ -25,8 +25,7 @@ typedef struct
 /* "J=4.05,Fv=0.07,Fs=0.62,eps=0.02,R=3,L=0.005,Kt=0.08,Kb=0.08,N=60,G=0": J, R, Kt, N required
  * (> 0), the others default to 0 (eps 0.02; L 0 is refused: the current is a state here).
  * Returns 0, or -1 with a reason in err. */
-int sim_plant_parse(const char *spec, uint32_t counts_per_rev, sim_plant_t *p, char *err,
-                    size_t errlen);
+int sim_plant_parse(const char *spec, uint32_t counts_per_rev, sim_plant_t *p, char *err, size_t errlen);
 
 /* Rest at q with the current that holds G, from now on. */
 void sim_plant_start(sim_plant_t *p, double q);

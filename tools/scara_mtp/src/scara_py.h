@@ -34,10 +34,10 @@ typedef struct
     double gamma_near;
     size_t n, cap;
     scara_sim_point_t *points;
-    double *tip;  /* 3 per point */
-    double *dist; /* m */
+    double *tip;          /* 3 per point */
+    double *dist;         /* m */
     const double *loop_e; /* SCARA_MAX_JOINTS errors to copy at each point, or NULL */
-    double *e;    /* SCARA_MAX_JOINTS per point (when loop_e) */
+    double *e;            /* SCARA_MAX_JOINTS per point (when loop_e) */
     int out_of_memory;
 } scara_py_collect_t;
 
