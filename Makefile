@@ -107,10 +107,18 @@ help:
 	@echo "make asan-tools    the programs built with ASan + UBSan in build/asan/bin (make test runs them)"
 	@echo "make install       libraries, headers, programs, pkg-config files, the Python reference"
 	@echo "                   (PREFIX=/usr/local, DESTDIR= for a staging folder)"
+	@echo "make format        rewrite the C sources in the house style (.clang-format; make test checks it)"
 	@echo "make clean         remove build/"
 
 deps:
 	@bash tools/setup/deps.sh
+
+# The generated sources (firmware/protocol/generated, tests/unit/golden_*) keep their generators'
+# layout; tests/checks/c_format.sh checks the rest.
+.PHONY: format
+format:
+	@git ls-files -co --exclude-standard '*.c' '*.h' '*.inc' | grep -v -e '/generated/' \
+	    -e '^tests/unit/golden_' -e '^build/' | xargs clang-format -i
 
 all: lib tools fw-bins
 

@@ -21,7 +21,7 @@ APT_PACKAGES=(
     libnlopt-dev libsundials-dev libcjson-dev
     gcc-arm-none-eabi libnewlib-arm-none-eabi
     python3 python3-venv python3-dev
-    clang libclang-rt-14-dev valgrind
+    clang clang-format libclang-rt-14-dev valgrind
     can-utils qemu-system-x86 qemu-system-arm linux-image-amd64 busybox-static kmod iproute2
 )
 # pip name -> import name: numpy pytest python-can(can) cantools matplotlib scipy wheel (make install;
