@@ -15,7 +15,7 @@ Q := $(if $(filter 1,$(V)),,@)
 BUILD     := build
 # The release, from lib/core/scara_version.h; for 0.x every minor release may change the ABI
 # (the shared libraries' soname is MAJOR.MINOR).
-SCARA_VERSION   := $(shell sed -n 's/^\#define SCARA_VERSION "\(.*\)"$$/\1/p' lib/core/scara_version.h)
+SCARA_VERSION   := $(shell sed -n 's/^\#define SCARA_VERSION[[:space:]]*"\(.*\)"$$/\1/p' lib/core/scara_version.h)
 SCARA_SOVERSION := $(basename $(SCARA_VERSION))
 comma := ,
 UNITY_DIR ?= $(BUILD)/deps/unity

@@ -122,7 +122,7 @@ def test_can_dbc_every_emergency_code_is_the_drives_and_the_readmes():
             DB.get_message_by_name("EMCY_N1").get_signal_by_name("Code").choices.items()}
     assert code[0x8611] == "FOLLOWING" and code[0x7305] == "ENCODER"  # the closed loop's
     proto = (REPO / "firmware/protocol/scara_proto.h").read_text()
-    alias = re.findall(r"#define SCARA_EMCY_(\w+) SCARA_CAN_EMCY_N1_CODE_(\w+)_CHOICE"
+    alias = re.findall(r"#define SCARA_EMCY_(\w+)[ \t]+SCARA_CAN_EMCY_N1_CODE_(\w+)_CHOICE"
                        r"[ \t]*(?:/\* (0x[0-9A-Fa-f]{4}))?", proto)
     assert all(a == c for a, c, _ in alias), alias
     assert sorted(a for a, _, _ in alias) == sorted(code.values())

@@ -141,7 +141,7 @@ def test_path_leaving_the_workspace_is_refused(tmp_path, p0, p1):
     ref, step = reference_failure(task)
     assert m.group(2) == ref.reason
     # the C scans the path at SCARA_JPATH_SCAN + 1 points and names the first failing one
-    scan = int(re.search(r"#define SCARA_JPATH_SCAN (\d+)",
+    scan = int(re.search(r"#define SCARA_JPATH_SCAN[ \t]+(\d+)",
                          (ROOT / "lib" / "core" / "scara_config.h").read_text()).group(1))
     c_step = load_task(task).path.gamma_f / scan
     assert -step - 1e-6 <= float(m.group(1)) - ref.gamma <= c_step + 1e-6, (m.group(1), ref.gamma, c_step)
