@@ -226,7 +226,7 @@ def test_progress_callback_sees_the_solve_and_its_exception_is_raised():
 def test_plan_releases_the_gil_two_plans_overlap_in_threads():
     """Two plans in two threads: their C solves (Plan.solve_interval, taken right around the
     call) overlap, and a third Python thread keeps running meanwhile. Were the GIL held in C,
-    the ticker would stall for a whole solve (~1 s) and the solves would be disjoint."""
+    the ticker would stall for a whole solve (~0.5 s) and the solves would be disjoint."""
     ticks = []
     stop = threading.Event()
 
@@ -240,7 +240,7 @@ def test_plan_releases_the_gil_two_plans_overlap_in_threads():
 
     def run(k):
         barrier.wait()
-        plans[k] = sm.plan(LINE)
+        plans[k] = sm.plan(RRP)  # ~0.5 s a solve (line's is down to ~0.15 s)
 
     th = [threading.Thread(target=run, args=(k,)) for k in range(2)]
     tt = threading.Thread(target=ticker)
