@@ -693,6 +693,40 @@ static scara_status_t quantize_one(double v, double scale, double lsb, double ma
     return SCARA_OK;
 }
 
+/* Both quantisers: every value validated first, so that a failure leaves the output untouched;
+ * then written to out16 (voltage steps) or out32 (position steps), whichever is given. *worst is
+ * the largest |q - x| in steps. */
+static scara_status_t quantize_all(const double *in, uint32_t n, double scale, double lsb, double max,
+                                   int16_t *out16, int32_t *out32, double *worst)
+{
+    double x = 0.0;
+    double q = 0.0;
+    for (uint32_t k = 0; k < n; k++)
+    {
+        scara_status_t status = quantize_one(in[k], scale, lsb, max, &x, &q);
+        if (status != SCARA_OK)
+        {
+            return status;
+        }
+    }
+    *worst = 0.0;
+    for (uint32_t k = 0; k < n; k++)
+    {
+        (void)quantize_one(in[k], scale, lsb, max, &x, &q);
+        if (out16 != NULL)
+        {
+            out16[k] = (int16_t)q;
+        }
+        else
+        {
+            out32[k] = (int32_t)q;
+        }
+        double err = fabs(q - x);
+        *worst = err > *worst ? err : *worst;
+    }
+    return SCARA_OK;
+}
+
 scara_status_t scara_vtab_quantize(const double *volts, uint32_t n, uint32_t lsb_uv, int16_t *out,
                                    double *max_err_v)
 {
@@ -700,31 +734,14 @@ scara_status_t scara_vtab_quantize(const double *volts, uint32_t n, uint32_t lsb
     {
         return SCARA_E_ARG;
     }
-    const double lsb = (double)lsb_uv;
-    double x = 0.0;
-    double q = 0.0;
-    /* Validate everything first, so that a failure leaves out[] untouched. */
-    for (uint32_t k = 0; k < n; k++)
-    {
-        scara_status_t status = quantize_one(volts[k], 1.0e6, lsb, (double)SAMPLE_MAX, &x, &q);
-        if (status != SCARA_OK)
-        {
-            return status;
-        }
-    }
     double worst = 0.0;
-    for (uint32_t k = 0; k < n; k++)
+    scara_status_t status =
+        quantize_all(volts, n, 1.0e6, (double)lsb_uv, (double)SAMPLE_MAX, out, NULL, &worst);
+    if (status == SCARA_OK && max_err_v != NULL)
     {
-        (void)quantize_one(volts[k], 1.0e6, lsb, (double)SAMPLE_MAX, &x, &q);
-        out[k] = (int16_t)q;
-        double err = fabs(q - x);
-        worst = err > worst ? err : worst;
+        *max_err_v = worst * (double)lsb_uv * 1.0e-6;
     }
-    if (max_err_v != NULL)
-    {
-        *max_err_v = worst * lsb * 1.0e-6;
-    }
-    return SCARA_OK;
+    return status;
 }
 
 scara_status_t scara_vtab_quantize_position(const double *q_in, uint32_t n, uint32_t q_lsb_p, int32_t *out,
@@ -734,30 +751,14 @@ scara_status_t scara_vtab_quantize_position(const double *q_in, uint32_t n, uint
     {
         return SCARA_E_ARG;
     }
-    const double lsb = (double)q_lsb_p;
-    double x = 0.0;
-    double q = 0.0;
-    for (uint32_t k = 0; k < n; k++)
-    {
-        scara_status_t status = quantize_one(q_in[k], 1.0e12, lsb, (double)POSITION_MAX, &x, &q);
-        if (status != SCARA_OK)
-        {
-            return status;
-        }
-    }
     double worst = 0.0;
-    for (uint32_t k = 0; k < n; k++)
+    scara_status_t status =
+        quantize_all(q_in, n, 1.0e12, (double)q_lsb_p, (double)POSITION_MAX, NULL, out, &worst);
+    if (status == SCARA_OK && max_err != NULL)
     {
-        (void)quantize_one(q_in[k], 1.0e12, lsb, (double)POSITION_MAX, &x, &q);
-        out[k] = (int32_t)q;
-        double err = fabs(q - x);
-        worst = err > worst ? err : worst;
+        *max_err = worst * (double)q_lsb_p * 1.0e-12;
     }
-    if (max_err != NULL)
-    {
-        *max_err = worst * lsb * 1.0e-12;
-    }
-    return SCARA_OK;
+    return status;
 }
 
 /* Arguments shared by both writers: pointers, joint count, sample count, period, LSBs; rows[j]
