@@ -195,6 +195,30 @@ def encode_vtab(samples, period_ns, lsb_uv):
     return data + struct.pack("<I", crc32c(data))
 
 
+def _check_size_and_crcs(data, n, header_size, record_bytes, n_joints, n_samples, joint_crc, noun, fail):
+    """Both versions after their headers: the length the header implies, the file CRC, then
+    each joint's CRC over its block of records (record_bytes each). Returns the file's size and CRC."""
+    size = header_size + record_bytes * n_joints * n_samples + CRC_SIZE
+    if n < size:
+        fail("truncated", f"truncated: {n} bytes, the header says {size}")
+    if n > size:
+        extra = n - size
+        fail("format", f"{extra} extra byte{'s' * (extra != 1)} after the end of the table "
+             f"({size} bytes)")
+    stored = struct.unpack_from("<I", data, size - CRC_SIZE)[0]
+    computed = crc32c(data[: size - CRC_SIZE])
+    if computed != stored:
+        fail("crc", f"checksum mismatch: file CRC-32C is 0x{computed:08X}, "
+             f"the table says 0x{stored:08X}")
+    block = record_bytes * n_samples
+    for j in range(n_joints):
+        c = crc32c(data[header_size + block * j : header_size + block * (j + 1)])
+        if c != joint_crc[j]:
+            fail("crc", f"checksum mismatch: joint {j} {noun} have CRC-32C 0x{c:08X}, "
+                 f"the header says 0x{joint_crc[j]:08X}")
+    return size, stored
+
+
 def decode_vtab(data, name="<bytes>"):
     """Check a whole table in memory, as scara_vtab_check does, and return (header, samples).
 
@@ -243,24 +267,8 @@ def decode_vtab(data, name="<bytes>"):
     if n_samples > MAX_SAMPLES:
         fail("capacity", f"{n_samples} samples per joint, more than the maximum {MAX_SAMPLES}")
 
-    size = HEADER_SIZE + 2 * n_joints * n_samples + CRC_SIZE
-    if n < size:
-        fail("truncated", f"truncated: {n} bytes, the header says {size}")
-    if n > size:
-        extra = n - size
-        fail("format", f"{extra} extra byte{'s' * (extra != 1)} after the end of the table "
-             f"({size} bytes)")
-    stored = struct.unpack_from("<I", data, size - CRC_SIZE)[0]
-    computed = crc32c(data[: size - CRC_SIZE])
-    if computed != stored:
-        fail("crc", f"checksum mismatch: file CRC-32C is 0x{computed:08X}, "
-             f"the table says 0x{stored:08X}")
-    block = 2 * n_samples
-    for j in range(n_joints):
-        c = crc32c(data[HEADER_SIZE + block * j : HEADER_SIZE + block * (j + 1)])
-        if c != joint_crc[j]:
-            fail("crc", f"checksum mismatch: joint {j} samples have CRC-32C 0x{c:08X}, "
-                 f"the header says 0x{joint_crc[j]:08X}")
+    size, stored = _check_size_and_crcs(data, n, HEADER_SIZE, 2, n_joints, n_samples, joint_crc,
+                                        "samples", fail)
     samples = (
         np.frombuffer(data, dtype="<i2", count=n_joints * n_samples, offset=HEADER_SIZE)
         .reshape(n_joints, n_samples)
@@ -346,24 +354,8 @@ def _decode_v2(data, name, fail):
     if n_samples > MAX_SAMPLES:
         fail("capacity", f"{n_samples} samples per joint, more than the maximum {MAX_SAMPLES}")
 
-    size = HEADER_SIZE_2 + 4 * n_joints * n_samples + CRC_SIZE
-    if n < size:
-        fail("truncated", f"truncated: {n} bytes, the header says {size}")
-    if n > size:
-        extra = n - size
-        fail("format", f"{extra} extra byte{'s' * (extra != 1)} after the end of the table "
-             f"({size} bytes)")
-    stored = struct.unpack_from("<I", data, size - CRC_SIZE)[0]
-    computed = crc32c(data[: size - CRC_SIZE])
-    if computed != stored:
-        fail("crc", f"checksum mismatch: file CRC-32C is 0x{computed:08X}, "
-             f"the table says 0x{stored:08X}")
-    block = 4 * n_samples
-    for j in range(n_joints):
-        c = crc32c(data[HEADER_SIZE_2 + block * j : HEADER_SIZE_2 + block * (j + 1)])
-        if c != slots[j][1]:
-            fail("crc", f"checksum mismatch: joint {j} records have CRC-32C 0x{c:08X}, "
-                 f"the header says 0x{slots[j][1]:08X}")
+    size, stored = _check_size_and_crcs(data, n, HEADER_SIZE_2, 4, n_joints, n_samples,
+                                        [sl[1] for sl in slots], "records", fail)
     rec = (np.frombuffer(data, dtype="<i2", count=2 * n_joints * n_samples, offset=HEADER_SIZE_2)
            .reshape(n_joints, n_samples, 2).astype(np.int16))
     samples, dq = rec[:, :, 0].copy(), rec[:, :, 1].copy()
