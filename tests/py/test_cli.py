@@ -27,7 +27,7 @@ import threading
 
 import pytest
 
-from conftest import BUILD, TASK_DIR
+from conftest import BUILD, TASK_DIR, is_device
 
 BIN = {"host": os.environ.get("SCARA_CLI_BIN", str(BUILD / "bin")),
        "asan": os.environ.get("SCARA_CLI_ASAN_BIN", str(BUILD / "asan" / "bin"))}
@@ -75,27 +75,6 @@ def file_limit(nbytes):
         resource.setrlimit(resource.RLIMIT_FSIZE, (nbytes, nbytes))
 
     return limit
-
-
-@pytest.fixture()
-def dev(tmp_path):
-    """Character devices to write into: as root, private nodes made with mknod (a program that
-    renamed over its target would then break only this test's node, never the system's
-    /dev/null); otherwise the system's /dev/null and /dev/full, which a user cannot replace."""
-    if os.geteuid() != 0:
-        return {"null": "/dev/null", "full": "/dev/full"}
-    d = tmp_path / "dev"
-    d.mkdir()
-    nodes = {}
-    for name, minor in (("null", 3), ("full", 7)):
-        os.mknod(d / name, 0o666 | stat.S_IFCHR, os.makedev(1, minor))
-        nodes[name] = str(d / name)
-    return nodes
-
-
-def is_device(path, minor):
-    st = os.lstat(path)
-    return stat.S_ISCHR(st.st_mode) and os.major(st.st_rdev) == 1 and os.minor(st.st_rdev) == minor
 
 
 @pytest.fixture(scope="module")

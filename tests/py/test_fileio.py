@@ -15,7 +15,7 @@ import threading
 import numpy as np
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, is_device
 
 sys.path.insert(0, str(ROOT / "tools" / "identify"))
 from scara_ref import fileio, vtab  # noqa: E402
@@ -25,24 +25,6 @@ from scara_identify.taskio import read_doc, write_task  # noqa: E402
 from scara_can import drivelog as scara_canlog  # noqa: E402  (tools/can, installed)
 
 NOMINAL = ROOT / "tools" / "tasks" / "thesis_spiral.json"
-
-
-@pytest.fixture()
-def dev(tmp_path):
-    if os.geteuid() != 0:
-        return {"null": "/dev/null", "full": "/dev/full"}
-    d = tmp_path / "dev"
-    d.mkdir()
-    nodes = {}
-    for name, minor in (("null", 3), ("full", 7)):
-        os.mknod(d / name, 0o666 | stat.S_IFCHR, os.makedev(1, minor))
-        nodes[name] = str(d / name)
-    return nodes
-
-
-def is_device(path, minor):
-    st = os.lstat(path)
-    return stat.S_ISCHR(st.st_mode) and os.major(st.st_rdev) == 1 and os.minor(st.st_rdev) == minor
 
 
 class FifoReader:
