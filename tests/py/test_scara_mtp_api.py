@@ -223,24 +223,21 @@ def test_progress_callback_sees_the_solve_and_its_exception_is_raised():
         sm.plan(LINE, grid=500, control_points=15, progress=boom)
 
 
-def test_plan_releases_the_gil_two_plans_overlap_in_threads():
-    """Two plans in two threads: their C solves (Plan.solve_interval, taken right around the
-    call) overlap, and a third Python thread keeps running meanwhile. Were the GIL held in C,
-    the ticker would stall for a whole solve (~0.5 s) and the solves would be disjoint."""
-    ticks = []
+def _two_threads_beside_a_ticker(call):
+    """call(0) and call(1) in two threads released together, while a third thread records
+    time.monotonic() every ~1 ms; returns ([call(0), call(1)], ticks)."""
+    ticks, out = [], [None, None]
     stop = threading.Event()
+    barrier = threading.Barrier(2)
 
     def ticker():
         while not stop.is_set():
             ticks.append(time.monotonic())
             time.sleep(0.001)
 
-    barrier = threading.Barrier(2)
-    plans = [None, None]
-
     def run(k):
         barrier.wait()
-        plans[k] = sm.plan(RRP)  # ~0.5 s a solve (line's is down to ~0.15 s)
+        out[k] = call(k)
 
     th = [threading.Thread(target=run, args=(k,)) for k in range(2)]
     tt = threading.Thread(target=ticker)
@@ -251,6 +248,14 @@ def test_plan_releases_the_gil_two_plans_overlap_in_threads():
         t.join()
     stop.set()
     tt.join()
+    return out, ticks
+
+
+def test_plan_releases_the_gil_two_plans_overlap_in_threads():
+    """Two plans in two threads: their C solves (Plan.solve_interval, taken right around the
+    call) overlap, and a third Python thread keeps running meanwhile. Were the GIL held in C,
+    the ticker would stall for a whole solve (~0.5 s) and the solves would be disjoint."""
+    plans, ticks = _two_threads_beside_a_ticker(lambda k: sm.plan(RRP))  # ~0.5 s a solve
     (a0, a1), (b0, b1) = plans[0].solve_interval, plans[1].solve_interval
     shortest = min(a1 - a0, b1 - b0)
     overlap = min(a1, b1) - max(a0, b0)
@@ -410,31 +415,15 @@ def test_closed_loop_simulations_release_the_gil_and_run_independently_in_thread
     spiral = TASKS[[t.stem for t in TASKS].index("thesis_spiral")]
     jobs = [(spiral, py_plans[spiral], "inertia=+10%"), (RRP, py_plans[RRP], "")]
     alone = [sm.simulate(t, p, perturb=x) for t, p, x in jobs]
-    ticks, out, spans = [], [None, None], [None, None]
-    stop = threading.Event()
-
-    def ticker():
-        while not stop.is_set():
-            ticks.append(time.monotonic())
-            time.sleep(0.001)
-
-    barrier = threading.Barrier(2)
+    spans = [None, None]
 
     def run(k):
-        barrier.wait()
         t0 = time.monotonic()
-        out[k] = sm.simulate(jobs[k][0], jobs[k][1], perturb=jobs[k][2])
+        r = sm.simulate(jobs[k][0], jobs[k][1], perturb=jobs[k][2])
         spans[k] = (t0, time.monotonic())
+        return r
 
-    th = [threading.Thread(target=run, args=(k,)) for k in range(2)]
-    tt = threading.Thread(target=ticker)
-    tt.start()
-    for t in th:
-        t.start()
-    for t in th:
-        t.join()
-    stop.set()
-    tt.join()
+    out, ticks = _two_threads_beside_a_ticker(run)
     for a, b in zip(alone, out):
         assert b.loop == "closed"
         assert np.array_equal(a.q, b.q) and np.array_equal(a.u, b.u) and np.array_equal(a.loop_error, b.loop_error)
