@@ -11,11 +11,13 @@
  *   plan_path.c      the path analysis and the static check (public, shared with the CLIs)
  *   plan_gap.c       the gap to the K -> infinity extrapolation
  *   plan_solve.c     SLSQP rounds and scara_plan_solve
+ *   plan_fmt.c       numbers as text for the output files
  */
 #ifndef PLAN_INTERNAL_H
 #define PLAN_INTERNAL_H
 
 #include <nlopt.h>
+#include <stddef.h>
 #include <stdint.h>
 
 #include "scara_plan.h"
@@ -321,5 +323,15 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
 void plan_cap_di(plan_t *pb, const double *x, const plan_hold_hits_t *hits, double dt);
 /* Fill di_local of the current grid from the caps. */
 void plan_apply_caps(plan_t *pb);
+
+/* ---- numbers as text (plan_fmt.c) ---- */
+
+/* x as printf "%.<prec>g" (prec 1..17) and "%.<decimals>f" (0..9) write it in the C locale,
+ * byte for byte, whatever the process's locale; out receives the text and a NUL, the return
+ * is its length. */
+#define PLAN_FMT_G_MAX 32u
+#define PLAN_FMT_F_MAX 352u
+size_t plan_fmt_g(char out[PLAN_FMT_G_MAX], double x, int prec);
+size_t plan_fmt_f(char out[PLAN_FMT_F_MAX], double x, int decimals);
 
 #endif /* PLAN_INTERNAL_H */
