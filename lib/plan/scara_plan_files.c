@@ -1,49 +1,155 @@
 /* scara_plan_files.c: a finished plan as the files scara-plan writes (lib/plan/README.md,
  * "Outputs"), rendered in memory so that every caller (the CLI, the Python binding) writes the
  * same bytes. */
-#define _POSIX_C_SOURCE 200809L
 #include <math.h>
 #include <nlopt.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "plan_internal.h"
 #include "scara_dyn.h"
-#include "scara_plan.h"
 #include "scara_tune.h"
 #include "scara_vtab.h"
 
+/* ---- text in a growing buffer; the numbers by plan_fmt (printf's bytes, any locale) ---- */
+
+typedef struct
+{
+    char *p;
+    size_t len, cap;
+    int failed; /* out of memory: the rest is dropped */
+} sbuf_t;
+
+static char *sb_room(sbuf_t *b, size_t n)
+{
+    if (b->failed)
+    {
+        return NULL;
+    }
+    if (b->len + n + 1 > b->cap)
+    {
+        size_t cap = b->cap ? b->cap : 4096;
+        while (b->len + n + 1 > cap)
+        {
+            cap *= 2;
+        }
+        char *p = realloc(b->p, cap);
+        if (p == NULL)
+        {
+            b->failed = 1;
+            return NULL;
+        }
+        b->p = p;
+        b->cap = cap;
+    }
+    return b->p + b->len;
+}
+
+static void sb_mem(sbuf_t *b, const char *s, size_t n)
+{
+    char *at = sb_room(b, n);
+    if (at != NULL)
+    {
+        memcpy(at, s, n);
+        b->len += n;
+    }
+}
+
+static void sb_str(sbuf_t *b, const char *s)
+{
+    sb_mem(b, s, strlen(s));
+}
+
+static void sb_char(sbuf_t *b, char c)
+{
+    sb_mem(b, &c, 1);
+}
+
+static void sb_g(sbuf_t *b, double x, int prec)
+{
+    char *at = sb_room(b, PLAN_FMT_G_MAX);
+    if (at != NULL)
+    {
+        b->len += plan_fmt_g(at, x, prec);
+    }
+}
+
+static void sb_f(sbuf_t *b, double x, int decimals)
+{
+    char *at = sb_room(b, PLAN_FMT_F_MAX);
+    if (at != NULL)
+    {
+        b->len += plan_fmt_f(at, x, decimals);
+    }
+}
+
+static void sb_u(sbuf_t *b, unsigned long long v)
+{
+    char d[24];
+    unsigned n = 0;
+    do
+    {
+        d[n++] = (char)('0' + (int)(v % 10u));
+        v /= 10u;
+    } while (v > 0);
+    char *at = sb_room(b, n);
+    if (at != NULL)
+    {
+        for (unsigned i = 0; i < n; ++i)
+        {
+            at[i] = d[n - 1 - i];
+        }
+        b->len += n;
+    }
+}
+
+static void sb_i(sbuf_t *b, long long v)
+{
+    if (v < 0)
+    {
+        sb_char(b, '-');
+        sb_u(b, 0ull - (unsigned long long)v);
+        return;
+    }
+    sb_u(b, (unsigned long long)v);
+}
+
 /* A JSON string: task names may hold quotes and backslashes (control characters are refused
  * by the task reader). */
-static void json_string(FILE *f, const char *str)
+static void json_string(sbuf_t *f, const char *str)
 {
-    fputc('"', f);
+    sb_char(f, '"');
     for (const char *c = str; *c != '\0'; ++c)
     {
         if (*c == '"' || *c == '\\')
         {
-            fputc('\\', f);
+            sb_char(f, '\\');
         }
-        fputc(*c, f);
+        sb_char(f, *c);
     }
-    fputc('"', f);
+    sb_char(f, '"');
 }
 
-static void json_array(FILE *f, const double *v, unsigned n)
+static void json_array(sbuf_t *f, const double *v, unsigned n)
 {
-    fputc('[', f);
+    sb_char(f, '[');
     for (unsigned j = 0; j < n; ++j)
     {
+        if (j)
+        {
+            sb_str(f, ", ");
+        }
         if (isfinite(v[j]))
         {
-            fprintf(f, "%s%.9g", j ? ", " : "", v[j]);
+            sb_g(f, v[j], 9);
         }
         else
         {
-            fprintf(f, "%snull", j ? ", " : "");
+            sb_str(f, "null");
         }
     }
-    fputc(']', f);
+    sb_char(f, ']');
 }
 
 void scara_plan_files_free(scara_plan_files_t *files)
@@ -168,10 +274,11 @@ static scara_status_t design_loop(const scara_plan_problem_t *pr, unsigned j, do
 
 /* The table of the plan: voltages quantised per joint, and in version 2 the position references
  * q_ref[k] = q_plan((k + 1) T) (the reference for the drive's reading at the end of sample k,
- * lib/vtab/README.md "Version 2") with the loop of design_loop. codes receives the samples. */
-static scara_status_t render_vtab(const scara_plan_problem_t *pr, const scara_jpath_t *jp,
-                                  const scara_profile_t *prof, const double *volts, uint32_t ns,
-                                  scara_plan_files_t *files, int16_t *codes, scara_vtab_header_t *hdr)
+ * lib/vtab/README.md "Version 2") with the loop of design_loop. pts[k] is the plan at k T,
+ * k = 0..ns; codes receives the samples. */
+static scara_status_t render_vtab(const scara_plan_problem_t *pr, const scara_plan_point_t *pts,
+                                  const double *volts, uint32_t ns, scara_plan_files_t *files, int16_t *codes,
+                                  scara_vtab_header_t *hdr)
 {
     const unsigned n = pr->robot.n_joints;
     const double dt = pr->settings.table_dt;
@@ -214,29 +321,28 @@ static scara_status_t render_vtab(const scara_plan_problem_t *pr, const scara_jp
     }
     double q_start[SCARA_MAX_JOINTS], j_mean[SCARA_MAX_JOINTS] = {0, 0, 0};
     double step_max[SCARA_MAX_JOINTS] = {0, 0, 0}, q_abs_max[SCARA_MAX_JOINTS] = {0, 0, 0};
-    scara_plan_point_t pt;
-    scara_status_t st = scara_plan_point(pr, jp, prof, 0.0, &pt);
+    scara_status_t st = SCARA_OK;
     for (unsigned j = 0; j < n; ++j)
     {
-        q_start[j] = pt.sample.q[j];
+        q_start[j] = pts[0].sample.q[j];
         q_abs_max[j] = fabs(q_start[j]);
     }
-    for (uint32_t k = 0; k < ns && st == SCARA_OK; ++k)
+    for (uint32_t k = 0; k < ns; ++k)
     {
-        st = scara_plan_point(pr, jp, prof, (double)(k + 1u) * dt, &pt);
+        const scara_plan_point_t *pt = &pts[k + 1u];
         scara_real_t mass[SCARA_MAX_JOINTS][SCARA_MAX_JOINTS];
-        scara_dyn_mass(&pr->robot, pt.sample.q, mass);
+        scara_dyn_mass(&pr->robot, pt->sample.q, mass);
         for (unsigned j = 0; j < n; ++j)
         {
             const double prev = k == 0 ? q_start[j] : q[(size_t)j * ns + k - 1u];
-            q[(size_t)j * ns + k] = pt.sample.q[j];
-            step_max[j] = fmax(step_max[j], fabs(pt.sample.q[j] - prev));
-            q_abs_max[j] = fmax(q_abs_max[j], fabs(pt.sample.q[j]));
+            q[(size_t)j * ns + k] = pt->sample.q[j];
+            step_max[j] = fmax(step_max[j], fabs(pt->sample.q[j] - prev));
+            q_abs_max[j] = fmax(q_abs_max[j], fabs(pt->sample.q[j]));
             j_mean[j] += mass[j][j] / ns;
         }
     }
     /* the last point, at ns dt >= tf: the motion is at rest at its end */
-    const double *u_end = pt.sample.u;
+    const double *u_end = pts[ns].sample.u;
     const int32_t *qcols[SCARA_MAX_JOINTS];
     for (unsigned j = 0; j < n && st == SCARA_OK; ++j)
     {
@@ -269,55 +375,65 @@ static scara_status_t render_vtab(const scara_plan_problem_t *pr, const scara_jp
     return st;
 }
 
-static void render_table_csv(FILE *f, unsigned n, uint32_t ns, double dt, const int16_t *codes,
+static void render_table_csv(sbuf_t *f, unsigned n, uint32_t ns, double dt, const int16_t *codes,
                              const scara_vtab_header_t *hdr)
 {
-    fprintf(f, "t");
+    sb_char(f, 't');
     for (unsigned j = 0; j < n; ++j)
     {
-        fprintf(f, ",U%u", j + 1);
+        sb_str(f, ",U");
+        sb_u(f, j + 1);
     }
-    fputc('\n', f);
+    sb_char(f, '\n');
     for (uint32_t k = 0; k < ns; ++k)
     {
-        fprintf(f, "%.6f", k * dt);
+        sb_f(f, k * dt, 6);
         for (unsigned j = 0; j < n; ++j)
         {
-            fprintf(f, ",%.6f", codes[(size_t)j * ns + k] * (hdr->lsb_uv[j] * 1e-6));
+            sb_char(f, ',');
+            sb_f(f, codes[(size_t)j * ns + k] * (hdr->lsb_uv[j] * 1e-6), 6);
         }
-        fputc('\n', f);
+        sb_char(f, '\n');
     }
 }
 
-static void render_trajectory_csv(FILE *f, const scara_plan_problem_t *pr, const scara_jpath_t *jp,
-                                  const scara_profile_t *prof, uint32_t ns)
+/* pts[k]: the plan at k dt, k = 0..ns */
+static void render_trajectory_csv(sbuf_t *f, const scara_plan_problem_t *pr, const scara_plan_point_t *pts,
+                                  uint32_t ns)
 {
     const unsigned n = pr->robot.n_joints;
     const double dt = pr->settings.table_dt;
     static const char *const names[5] = {"q", "qd", "qdd", "U", "I"};
-    fprintf(f, "t,gamma,gamma_d,gamma_dd,gamma_ddd");
+    sb_str(f, "t,gamma,gamma_d,gamma_dd,gamma_ddd");
     for (unsigned c = 0; c < 5; ++c)
     {
         for (unsigned j = 0; j < n; ++j)
         {
-            fprintf(f, ",%s%u", names[c], j + 1);
+            sb_char(f, ',');
+            sb_str(f, names[c]);
+            sb_u(f, j + 1);
         }
     }
-    fputc('\n', f);
+    sb_char(f, '\n');
     for (uint32_t k = 0; k <= ns; ++k)
     {
-        scara_plan_point_t p;
-        scara_plan_point(pr, jp, prof, k * dt, &p);
-        fprintf(f, "%.6f,%.17g,%.17g,%.17g,%.17g", k * dt, p.x[0], p.x[1], p.x[2], p.x[3]);
-        const scara_real_t *vals[5] = {p.sample.q, p.sample.qd, p.sample.qdd, p.sample.u, p.sample.i};
+        const scara_plan_point_t *p = &pts[k];
+        sb_f(f, k * dt, 6);
+        for (unsigned c = 0; c < 4; ++c)
+        {
+            sb_char(f, ',');
+            sb_g(f, p->x[c], 17);
+        }
+        const scara_real_t *vals[5] = {p->sample.q, p->sample.qd, p->sample.qdd, p->sample.u, p->sample.i};
         for (unsigned c = 0; c < 5; ++c)
         {
             for (unsigned j = 0; j < n; ++j)
             {
-                fprintf(f, ",%.12g", vals[c][j]);
+                sb_char(f, ',');
+                sb_g(f, vals[c][j], 12);
             }
         }
-        fputc('\n', f);
+        sb_char(f, '\n');
     }
 }
 
@@ -401,105 +517,160 @@ static void find_warnings(const scara_plan_problem_t *pr, const scara_jpath_t *j
     }
 }
 
-static void render_plan_json(FILE *f, const char *name, const scara_plan_problem_t *pr,
+/* "key": number with printf's %.<prec>g */
+static void json_g(sbuf_t *f, const char *key, double v, int prec)
+{
+    sb_str(f, key);
+    sb_g(f, v, prec);
+}
+
+static void render_plan_json(sbuf_t *f, const char *name, const scara_plan_problem_t *pr,
                              const scara_plan_result_t *res, const scara_plan_files_t *files,
                              const scara_vtab_header_t *hdr)
 {
     const unsigned n = pr->robot.n_joints;
     const double dt = pr->settings.table_dt;
-    fprintf(f, "{\n  \"format\": \"scara-plan/1\",\n  \"task\": ");
+    sb_str(f, "{\n  \"format\": \"scara-plan/1\",\n  \"task\": ");
     json_string(f, name);
-    fprintf(f, ",\n  \"method\": \"%s\",\n", pr->settings.method == SCARA_METHOD_THESIS ? "thesis" : "auto");
-    fprintf(f, "  \"status\": \"ok\",\n  \"tf\": %.9g,\n  \"tf_start\": %.9g,\n  \"iterations\": %u,\n",
-            res->profile.tf, res->tf_start, res->iterations);
-    fprintf(f, "  \"rounds\": %u,\n  \"wall_s\": %.4f,\n  \"grid\": %u,\n  \"dense_grid\": %u,\n",
-            res->rounds, res->wall_s, res->grid, res->dense_grid);
-    fprintf(f, "  \"max_violation_grid\": %.6g,\n  \"max_violation_dense\": %.6g,\n", res->max_violation_grid,
-            res->max_violation_dense);
-    fprintf(f, "  \"max_violation_hold\": %.6g,\n  \"dI_hold_peak\": ",
-            isfinite(res->max_violation_hold) ? res->max_violation_hold : -1.0);
+    sb_str(f, ",\n  \"method\": \"");
+    sb_str(f, pr->settings.method == SCARA_METHOD_THESIS ? "thesis" : "auto");
+    sb_str(f, "\",\n");
+    json_g(f, "  \"status\": \"ok\",\n  \"tf\": ", res->profile.tf, 9);
+    json_g(f, ",\n  \"tf_start\": ", res->tf_start, 9);
+    sb_str(f, ",\n  \"iterations\": ");
+    sb_u(f, res->iterations);
+    sb_str(f, ",\n  \"rounds\": ");
+    sb_u(f, res->rounds);
+    sb_str(f, ",\n  \"wall_s\": ");
+    sb_f(f, res->wall_s, 4);
+    sb_str(f, ",\n  \"grid\": ");
+    sb_u(f, res->grid);
+    sb_str(f, ",\n  \"dense_grid\": ");
+    sb_u(f, res->dense_grid);
+    json_g(f, ",\n  \"max_violation_grid\": ", res->max_violation_grid, 6);
+    json_g(f, ",\n  \"max_violation_dense\": ", res->max_violation_dense, 6);
+    json_g(f, ",\n  \"max_violation_hold\": ", isfinite(res->max_violation_hold) ? res->max_violation_hold : -1.0,
+           6);
+    sb_str(f, ",\n  \"dI_hold_peak\": ");
     json_array(f, res->peak_di_hold, n);
-    fprintf(f, ",\n  \"warnings\": [");
+    sb_str(f, ",\n  \"warnings\": [");
     for (unsigned w = 0; w < files->n_warnings; ++w)
     {
-        fprintf(f, "%s\n    ", w ? "," : "");
+        sb_str(f, w ? ",\n    " : "\n    ");
         json_string(f, files->warnings[w]);
     }
-    fprintf(f, "%s],\n", files->n_warnings ? "\n  " : "");
+    sb_str(f, files->n_warnings ? "\n  ],\n" : "],\n");
     /* NLopt's own account of every SLSQP run */
-    fprintf(f, "  \"nlopt\": {\"algorithm\": \"%s\", \"runs\": [", nlopt_algorithm_name(NLOPT_LD_SLSQP));
+    sb_str(f, "  \"nlopt\": {\"algorithm\": \"");
+    sb_str(f, nlopt_algorithm_name(NLOPT_LD_SLSQP));
+    sb_str(f, "\", \"runs\": [");
     const unsigned n_rec = res->n_solves < SCARA_PLAN_MAX_SOLVES ? res->n_solves : SCARA_PLAN_MAX_SOLVES;
     for (unsigned r = 0; r < n_rec; ++r)
     {
         const scara_plan_solve_record_t *rec = &res->solves[r];
-        fprintf(f,
-                "%s\n    {\"round\": %u, \"grid\": %u, \"constraints\": %u, \"evaluations\": %u, "
-                "\"result\": \"%s\", \"code\": %d, \"tf\": %.9g}",
-                r ? "," : "", rec->round, rec->grid, rec->constraints, rec->evaluations,
-                nlopt_result_to_string((nlopt_result)rec->nlopt_result), rec->nlopt_result, rec->tf);
+        sb_str(f, r ? ",\n    {\"round\": " : "\n    {\"round\": ");
+        sb_u(f, rec->round);
+        sb_str(f, ", \"grid\": ");
+        sb_u(f, rec->grid);
+        sb_str(f, ", \"constraints\": ");
+        sb_u(f, rec->constraints);
+        sb_str(f, ", \"evaluations\": ");
+        sb_u(f, rec->evaluations);
+        sb_str(f, ", \"result\": \"");
+        sb_str(f, nlopt_result_to_string((nlopt_result)rec->nlopt_result));
+        sb_str(f, "\", \"code\": ");
+        sb_i(f, rec->nlopt_result);
+        json_g(f, ", \"tf\": ", rec->tf, 9);
+        sb_char(f, '}');
     }
-    fprintf(f, "%s], \"runs_total\": %u},\n", n_rec ? "\n  " : "", res->n_solves);
-    fprintf(f, "  \"active\": [");
+    sb_str(f, n_rec ? "\n  ], \"runs_total\": " : "], \"runs_total\": ");
+    sb_u(f, res->n_solves);
+    sb_str(f, "},\n  \"active\": [");
     for (unsigned s = 0; s < res->n_spans; ++s)
     {
-        fprintf(f, "%s\n    {\"limit\": \"%s\", \"joint\": %u, \"t0\": %.6g, \"t1\": %.6g}", s ? "," : "",
-                scara_limit_str(res->spans[s].limit), res->spans[s].joint + 1, res->spans[s].t0,
-                res->spans[s].t1);
+        sb_str(f, s ? ",\n    {\"limit\": \"" : "\n    {\"limit\": \"");
+        sb_str(f, scara_limit_str(res->spans[s].limit));
+        sb_str(f, "\", \"joint\": ");
+        sb_u(f, res->spans[s].joint + 1);
+        json_g(f, ", \"t0\": ", res->spans[s].t0, 6);
+        json_g(f, ", \"t1\": ", res->spans[s].t1, 6);
+        sb_char(f, '}');
     }
-    fprintf(f, "%s],\n  \"peaks\": {", res->n_spans ? "\n  " : "");
+    sb_str(f, res->n_spans ? "\n  ],\n  \"peaks\": {" : "],\n  \"peaks\": {");
     for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
     {
-        fprintf(f, "%s\n    \"%s\": ", k ? "," : "", scara_limit_str((scara_limit_kind_t)k));
+        sb_str(f, k ? ",\n    \"" : "\n    \"");
+        sb_str(f, scara_limit_str((scara_limit_kind_t)k));
+        sb_str(f, "\": ");
         json_array(f, res->peak[k], n);
     }
-    fprintf(f, "\n  },\n  \"limits\": {");
+    sb_str(f, "\n  },\n  \"limits\": {");
     for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
     {
-        fprintf(f, "%s\n    \"%s\": ", k ? "," : "", scara_limit_str((scara_limit_kind_t)k));
+        sb_str(f, k ? ",\n    \"" : "\n    \"");
+        sb_str(f, scara_limit_str((scara_limit_kind_t)k));
+        sb_str(f, "\": ");
         json_array(f, res->limit[k], n);
     }
-    fprintf(f, "\n  },\n  \"table\": {\"period_s\": %.9g, \"samples\": %u, \"lsb_uV\": [", dt,
-            hdr->n_samples);
+    json_g(f, "\n  },\n  \"table\": {\"period_s\": ", dt, 9);
+    sb_str(f, ", \"samples\": ");
+    sb_u(f, hdr->n_samples);
+    sb_str(f, ", \"lsb_uV\": [");
     for (unsigned j = 0; j < n; ++j)
     {
-        fprintf(f, "%s%u", j ? ", " : "", hdr->lsb_uv[j]);
+        sb_str(f, j ? ", " : "");
+        sb_u(f, hdr->lsb_uv[j]);
     }
-    fprintf(f, "], \"quantisation_error_V\": ");
+    sb_str(f, "], \"quantisation_error_V\": ");
     json_array(f, files->quantisation_error, n);
-    fprintf(f, ", \"crc32c\": [");
+    sb_str(f, ", \"crc32c\": [");
     for (unsigned j = 0; j < n; ++j)
     {
-        fprintf(f, "%s%u", j ? ", " : "", hdr->joint_crc[j]);
+        sb_str(f, j ? ", " : "");
+        sb_u(f, hdr->joint_crc[j]);
     }
-    fprintf(f, "], \"version\": %u", files->table_version);
+    sb_str(f, "], \"version\": ");
+    sb_u(f, files->table_version);
     if (files->table_version == 2u)
     {
-        fprintf(f, ", \"loop\": [");
+        sb_str(f, ", \"loop\": [");
         for (unsigned j = 0; j < n; ++j)
         {
             const scara_plan_loop_t *l = &files->loop[j];
-            fprintf(
-                f,
-                "%s\n    {\"joint\": %u, \"inertia\": %.6g, \"bandwidth_hz\": %.6g, \"kp\": %.9g, "
-                "\"ki\": %.9g, \"kd\": %.9g, \"tau_d_s\": %.9g, \"phase_margin_deg\": %.4g, "
-                "\"gain_margin_dB\": %.4g, \"u_sat_V\": %.6g, \"u_hold_V\": %.6g, \"safe_state\": \"%s\", "
-                "\"q_lsb\": %.6g, \"q_quantisation\": %.3g}",
-                j ? "," : "", j + 1, l->j, l->bandwidth_hz, l->kp, l->ki, l->kd, l->tau_d,
-                l->phase_margin_deg, isfinite(l->gain_margin_db) ? l->gain_margin_db : 999.0, l->u_sat,
-                l->u_hold, l->safe_hold ? "hold" : "coast", l->q_lsb, l->q_quantisation);
+            sb_str(f, j ? ",\n    {\"joint\": " : "\n    {\"joint\": ");
+            sb_u(f, j + 1);
+            json_g(f, ", \"inertia\": ", l->j, 6);
+            json_g(f, ", \"bandwidth_hz\": ", l->bandwidth_hz, 6);
+            json_g(f, ", \"kp\": ", l->kp, 9);
+            json_g(f, ", \"ki\": ", l->ki, 9);
+            json_g(f, ", \"kd\": ", l->kd, 9);
+            json_g(f, ", \"tau_d_s\": ", l->tau_d, 9);
+            json_g(f, ", \"phase_margin_deg\": ", l->phase_margin_deg, 4);
+            json_g(f, ", \"gain_margin_dB\": ", isfinite(l->gain_margin_db) ? l->gain_margin_db : 999.0, 4);
+            json_g(f, ", \"u_sat_V\": ", l->u_sat, 6);
+            json_g(f, ", \"u_hold_V\": ", l->u_hold, 6);
+            sb_str(f, ", \"safe_state\": \"");
+            sb_str(f, l->safe_hold ? "hold" : "coast");
+            json_g(f, "\", \"q_lsb\": ", l->q_lsb, 6);
+            json_g(f, ", \"q_quantisation\": ", l->q_quantisation, 3);
+            sb_char(f, '}');
         }
-        fprintf(f, "\n  ]");
+        sb_str(f, "\n  ]");
     }
-    fprintf(f,
-            "},\n  \"headroom\": {\"u\": %.6g, \"i\": %.6g, \"why\": \"share of U_max and I_max "
-            "left to the drive's loop: the plan meets (1 - u) U_max and (1 - i) I_max\"}",
-            pr->settings.u_headroom, pr->settings.i_headroom);
-    fprintf(f, ",\n  \"profile\": {\"form\": \"%s\", \"gamma_f\": %.17g, \"degree\": %u, \"knots\": ",
-            res->profile.phase ? "phase" : "time", res->profile.gamma_f, res->profile.degree);
+    json_g(f, "},\n  \"headroom\": {\"u\": ", pr->settings.u_headroom, 6);
+    json_g(f, ", \"i\": ", pr->settings.i_headroom, 6);
+    sb_str(f, ", \"why\": \"share of U_max and I_max left to the drive's loop: the plan meets (1 - u) U_max "
+              "and (1 - i) I_max\"}");
+    sb_str(f, ",\n  \"profile\": {\"form\": \"");
+    sb_str(f, res->profile.phase ? "phase" : "time");
+    json_g(f, "\", \"gamma_f\": ", res->profile.gamma_f, 17);
+    sb_str(f, ", \"degree\": ");
+    sb_u(f, res->profile.degree);
+    sb_str(f, ", \"knots\": ");
     json_array(f, res->profile.knots, res->profile.n_coef + res->profile.degree + 1);
-    fprintf(f, ", \"coef\": ");
+    sb_str(f, ", \"coef\": ");
     json_array(f, res->profile.coef, res->profile.n_coef);
-    fprintf(f, "}\n}\n");
+    sb_str(f, "}\n}\n");
 }
 
 scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *pr,
@@ -536,25 +707,38 @@ scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *p
     }
     double *volts = malloc(sizeof(double) * ns * n);
     int16_t *codes = malloc(sizeof(int16_t) * ns * n);
-    if (volts == NULL || codes == NULL)
+    /* the plan at every table boundary k dt, k = 0..ns: the position references and the
+     * trajectory's rows */
+    scara_plan_point_t *pts = malloc(sizeof(scara_plan_point_t) * ((size_t)ns + 1u));
+    if (volts == NULL || codes == NULL || pts == NULL)
     {
         free(volts);
         free(codes);
+        free(pts);
         return fail(files, SCARA_E_INTERNAL, "out of memory");
     }
+    for (uint32_t k = 0; k <= ns && st == SCARA_OK; ++k)
+    {
+        st = scara_plan_point(pr, &jp, &res->profile, k * dt, &pts[k]);
+    }
     scara_vtab_header_t hdr;
-    st = scara_plan_table(pr, &jp, &res->profile, dt, ns, volts);
+    if (st == SCARA_OK)
+    {
+        st = scara_plan_table(pr, &jp, &res->profile, dt, ns, volts);
+    }
     if (st != SCARA_OK)
     {
         free(volts);
         free(codes);
+        free(pts);
         return fail(files, st, "sampling the voltage table");
     }
-    st = render_vtab(pr, &jp, &res->profile, volts, ns, files, codes, &hdr);
+    st = render_vtab(pr, pts, volts, ns, files, codes, &hdr);
     free(volts);
     if (st != SCARA_OK)
     {
         free(codes);
+        free(pts);
         return fail(files, st, "encoding the voltage table");
     }
     find_warnings(pr, &jp, res, files);
@@ -565,31 +749,31 @@ scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *p
         {
             continue;
         }
-        scara_plan_file_t *o = &files->file[i];
-        FILE *f = open_memstream(&o->data, &o->len);
-        if (f == NULL)
-        {
-            free(codes);
-            return fail(files, SCARA_E_INTERNAL, "out of memory");
-        }
+        sbuf_t f = {NULL, 0, 0, 0};
         if (i == SCARA_PLAN_FILE_JSON)
         {
-            render_plan_json(f, name, pr, res, files, &hdr);
+            render_plan_json(&f, name, pr, res, files, &hdr);
         }
         else if (i == SCARA_PLAN_FILE_TABLE_CSV)
         {
-            render_table_csv(f, n, ns, dt, codes, &hdr);
+            render_table_csv(&f, n, ns, dt, codes, &hdr);
         }
         else
         {
-            render_trajectory_csv(f, pr, &jp, &res->profile, ns);
+            render_trajectory_csv(&f, pr, pts, ns);
         }
-        if (fclose(f) != 0 || o->data == NULL)
+        if (f.failed || f.p == NULL)
         {
+            free(f.p);
             free(codes);
+            free(pts);
             return fail(files, SCARA_E_INTERNAL, "out of memory");
         }
+        f.p[f.len] = '\0';
+        files->file[i].data = f.p;
+        files->file[i].len = f.len;
     }
     free(codes);
+    free(pts);
     return SCARA_OK;
 }
