@@ -36,7 +36,7 @@ static scara_real_t dot2(const scara_real_t a[2], const scara_real_t b[2])
 /* Contact coefficients: the Jacobian's columns and their gamma-derivatives from the elbow
  * vector A = l1 (c1, s1) and the forearm B = l2 (c12, s12): col1 = rot(A + B), col2 = rot(B)
  * with rot(x, y) = (-y, x); then u = J q' and e = J^T u. */
-static void contact_coefficients(const scara_robot_t *robot, const scara_jgeom_t *geom,
+static void contact_coefficients(const scara_robot_t *robot, const scara_jgeom_t *geom, int full,
                                  scara_proj_point_t *pt)
 {
     const scara_real_t q1 = geom->q[0][0], q12 = geom->q[0][0] + geom->q[0][1];
@@ -53,8 +53,9 @@ static void contact_coefficients(const scara_robot_t *robot, const scara_jgeom_t
         col[1][0][i] = rb[i];
         col[0][1][i] = -t1[0] * a[i] - t12[0] * b[i];
         col[1][1][i] = -t12[0] * b[i];
-        col[0][2][i] = -t1[1] * a[i] - t1[0] * t1[0] * ra[i] - t12[1] * b[i] - t12[0] * t12[0] * rb[i];
-        col[1][2][i] = -t12[1] * b[i] - t12[0] * t12[0] * rb[i];
+        col[0][2][i] = full ? -t1[1] * a[i] - t1[0] * t1[0] * ra[i] - t12[1] * b[i] - t12[0] * t12[0] * rb[i]
+                            : SCARA_R(0.0);
+        col[1][2][i] = full ? -t12[1] * b[i] - t12[0] * t12[0] * rb[i] : SCARA_R(0.0);
     }
     scara_real_t u[3][2];
     for (int i = 0; i < 2; ++i)
@@ -63,23 +64,29 @@ static void contact_coefficients(const scara_robot_t *robot, const scara_jgeom_t
         u[0][i] = col[0][0][i] * p1 + col[1][0][i] * p2;
         u[1][i] = col[0][1][i] * p1 + col[0][0][i] * geom->q[2][0] + col[1][1][i] * p2 +
                   col[1][0][i] * geom->q[2][1];
-        u[2][i] = col[0][2][i] * p1 + SCARA_R(2.0) * col[0][1][i] * geom->q[2][0] +
-                  col[0][0][i] * geom->q[3][0] + col[1][2][i] * p2 +
-                  SCARA_R(2.0) * col[1][1][i] * geom->q[2][1] + col[1][0][i] * geom->q[3][1];
+        if (full)
+        {
+            u[2][i] = col[0][2][i] * p1 + SCARA_R(2.0) * col[0][1][i] * geom->q[2][0] +
+                      col[0][0][i] * geom->q[3][0] + col[1][2][i] * p2 +
+                      SCARA_R(2.0) * col[1][1][i] * geom->q[2][1] + col[1][0][i] * geom->q[3][1];
+        }
     }
     for (int j = 0; j < 2; ++j)
     {
         pt->e[0][j] = dot2(col[j][0], u[0]);
         pt->e[1][j] = dot2(col[j][1], u[0]) + dot2(col[j][0], u[1]);
-        pt->e[2][j] = dot2(col[j][2], u[0]) + SCARA_R(2.0) * dot2(col[j][1], u[1]) + dot2(col[j][0], u[2]);
+        pt->e[2][j] = full ? dot2(col[j][2], u[0]) + SCARA_R(2.0) * dot2(col[j][1], u[1]) + dot2(col[j][0], u[2])
+                           : (scara_real_t)NAN;
     }
     pt->s[0] = dot2(u[0], u[0]);
     pt->s[1] = SCARA_R(2.0) * dot2(u[0], u[1]);
-    pt->s[2] = SCARA_R(2.0) * (dot2(u[1], u[1]) + dot2(u[0], u[2]));
+    pt->s[2] = full ? SCARA_R(2.0) * (dot2(u[1], u[1]) + dot2(u[0], u[2])) : (scara_real_t)NAN;
 }
 
-void scara_proj_from_geom(const scara_robot_t *robot, const scara_jgeom_t *geom, scara_real_t gamma,
-                          scara_proj_point_t *pt)
+/* full = 0: the coefficients an evaluation without partials reads (the second gamma-derivatives
+ * of a, b, e, s are NaN), each computed exactly as with full = 1. */
+static void from_geom(const scara_robot_t *robot, const scara_jgeom_t *geom, scara_real_t gamma, int full,
+                      scara_proj_point_t *pt)
 {
     const unsigned n = robot->n_joints;
     pt->gamma = gamma;
@@ -104,7 +111,8 @@ void scara_proj_from_geom(const scara_robot_t *robot, const scara_jgeom_t *geom,
     const scara_real_t k0 = robot->l1mx2 * c2 - robot->l1my2 * s2, h0 = robot->l1mx2 * s2 + robot->l1my2 * c2;
     const scara_real_t w = *d2[1];
     const scara_real_t k1 = -h0 * w, h1 = k0 * w;
-    const scara_real_t k2 = -k0 * w * w - h0 * *d2[2], h2 = -h0 * w * w + k0 * *d2[2];
+    const scara_real_t k2 = full ? -k0 * w * w - h0 * *d2[2] : SCARA_R(0.0);
+    const scara_real_t h2 = full ? -h0 * w * w + k0 * *d2[2] : SCARA_R(0.0);
     const scara_real_t m0[3] = {robot->zz1r + robot->zz2 + robot->ia[0] + SCARA_R(2.0) * k0, robot->zz2 + k0,
                                 robot->zz2 + robot->ia[1]};
     const scara_real_t m1[3] = {SCARA_R(2.0) * k1, k1, SCARA_R(0.0)};
@@ -118,23 +126,26 @@ void scara_proj_from_geom(const scara_robot_t *robot, const scara_jgeom_t *geom,
     mv(m0, *d1[2], *d2[2], t1);
     pt->a[1][0] = t0[0] + t1[0];
     pt->a[1][1] = t0[1] + t1[1];
-    mv(m2, *d1[1], *d2[1], t0);
-    mv(m1, *d1[2], *d2[2], t1);
-    mv(m0, *d1[3], *d2[3], t2);
-    pt->a[2][0] = t0[0] + SCARA_R(2.0) * t1[0] + t2[0];
-    pt->a[2][1] = t0[1] + SCARA_R(2.0) * t1[1] + t2[1];
+    if (full)
+    {
+        mv(m2, *d1[1], *d2[1], t0);
+        mv(m1, *d1[2], *d2[2], t1);
+        mv(m0, *d1[3], *d2[3], t2);
+        pt->a[2][0] = t0[0] + SCARA_R(2.0) * t1[0] + t2[0];
+        pt->a[2][1] = t0[1] + SCARA_R(2.0) * t1[1] + t2[1];
+    }
     /* c(q, q') = [-h w, h v] with w = 2 q1' q2' + q2'^2, v = q1'^2, and their derivatives */
     const scara_real_t p1 = *d1[1], p2 = *d2[1];
     const scara_real_t wv[3] = {p2 * (p2 + SCARA_R(2.0) * p1),
                                 SCARA_R(2.0) * (*d1[2] * p2 + p1 * *d2[2] + p2 * *d2[2]),
-                                SCARA_R(2.0) * (*d1[3] * p2 + SCARA_R(2.0) * *d1[2] * *d2[2] + p1 * *d2[3] +
-                                                *d2[2] * *d2[2] + p2 * *d2[3])};
+                                full ? SCARA_R(2.0) * (*d1[3] * p2 + SCARA_R(2.0) * *d1[2] * *d2[2] + p1 * *d2[3] +
+                                                       *d2[2] * *d2[2] + p2 * *d2[3])
+                                     : SCARA_R(0.0)};
     const scara_real_t vv[3] = {p1 * p1, SCARA_R(2.0) * p1 * *d1[2],
-                                SCARA_R(2.0) * (*d1[2] * *d1[2] + p1 * *d1[3])};
+                                full ? SCARA_R(2.0) * (*d1[2] * *d1[2] + p1 * *d1[3]) : SCARA_R(0.0)};
     const scara_real_t c0[2] = {-h0 * wv[0], h0 * vv[0]};
     const scara_real_t c1[2] = {-(h1 * wv[0] + h0 * wv[1]), h1 * vv[0] + h0 * vv[1]};
-    const scara_real_t c2v[2] = {-(h2 * wv[0] + SCARA_R(2.0) * h1 * wv[1] + h0 * wv[2]),
-                                 h2 * vv[0] + SCARA_R(2.0) * h1 * vv[1] + h0 * vv[2]};
+
     /* b = M q'' + c, b' = M' q'' + M q''' + c', b'' = M'' q'' + 2 M' q''' + M q'''' + c'' */
     mv(m0, *d1[2], *d2[2], t0);
     pt->b[0][0] = t0[0] + c0[0];
@@ -143,11 +154,20 @@ void scara_proj_from_geom(const scara_robot_t *robot, const scara_jgeom_t *geom,
     mv(m0, *d1[3], *d2[3], t1);
     pt->b[1][0] = t0[0] + t1[0] + c1[0];
     pt->b[1][1] = t0[1] + t1[1] + c1[1];
-    mv(m2, *d1[2], *d2[2], t0);
-    mv(m1, *d1[3], *d2[3], t1);
-    mv(m0, *d1[4], *d2[4], t2);
-    pt->b[2][0] = t0[0] + SCARA_R(2.0) * t1[0] + t2[0] + c2v[0];
-    pt->b[2][1] = t0[1] + SCARA_R(2.0) * t1[1] + t2[1] + c2v[1];
+    if (full)
+    {
+        const scara_real_t c2v[2] = {-(h2 * wv[0] + SCARA_R(2.0) * h1 * wv[1] + h0 * wv[2]),
+                                     h2 * vv[0] + SCARA_R(2.0) * h1 * vv[1] + h0 * vv[2]};
+        mv(m2, *d1[2], *d2[2], t0);
+        mv(m1, *d1[3], *d2[3], t1);
+        mv(m0, *d1[4], *d2[4], t2);
+        pt->b[2][0] = t0[0] + SCARA_R(2.0) * t1[0] + t2[0] + c2v[0];
+        pt->b[2][1] = t0[1] + SCARA_R(2.0) * t1[1] + t2[1] + c2v[1];
+    }
+    else
+    {
+        pt->a[2][0] = pt->a[2][1] = pt->b[2][0] = pt->b[2][1] = (scara_real_t)NAN;
+    }
     pt->g[0] = pt->g[1] = pt->g[2] = SCARA_R(0.0);
     for (unsigned k = 0; k < 3; ++k)
     {
@@ -173,12 +193,18 @@ void scara_proj_from_geom(const scara_robot_t *robot, const scara_jgeom_t *geom,
     }
     else
     {
-        contact_coefficients(robot, geom, pt);
+        contact_coefficients(robot, geom, full, pt);
     }
 }
 
-scara_status_t scara_proj_points(const scara_jpath_t *jpath, const scara_real_t gamma[], unsigned n,
-                                 scara_proj_point_t pts[], unsigned *fail_index)
+void scara_proj_from_geom(const scara_robot_t *robot, const scara_jgeom_t *geom, scara_real_t gamma,
+                          scara_proj_point_t *pt)
+{
+    from_geom(robot, geom, gamma, 1, pt);
+}
+
+static scara_status_t points(const scara_jpath_t *jpath, const scara_real_t gamma[], unsigned n, int full,
+                             scara_proj_point_t pts[], unsigned *fail_index)
 {
     if (jpath == NULL || (n > 0 && (gamma == NULL || pts == NULL)))
     {
@@ -196,9 +222,21 @@ scara_status_t scara_proj_points(const scara_jpath_t *jpath, const scara_real_t 
             }
             return st;
         }
-        scara_proj_from_geom(jpath->robot, &geom, gamma[m], &pts[m]);
+        from_geom(jpath->robot, &geom, gamma[m], full, &pts[m]);
     }
     return SCARA_OK;
+}
+
+scara_status_t scara_proj_points(const scara_jpath_t *jpath, const scara_real_t gamma[], unsigned n,
+                                 scara_proj_point_t pts[], unsigned *fail_index)
+{
+    return points(jpath, gamma, n, 1, pts, fail_index);
+}
+
+scara_status_t scara_proj_points_values(const scara_jpath_t *jpath, const scara_real_t gamma[], unsigned n,
+                                        scara_proj_point_t pts[], unsigned *fail_index)
+{
+    return points(jpath, gamma, n, 0, pts, fail_index);
 }
 
 /* The contact's share of tau and tau_dot per planar joint (-J^T F and its rate). */

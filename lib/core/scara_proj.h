@@ -72,6 +72,14 @@ void scara_proj_from_geom(const scara_robot_t *robot, const scara_jgeom_t *geom,
 scara_status_t scara_proj_points(const scara_jpath_t *jpath, const scara_real_t gamma[], unsigned n,
                                  scara_proj_point_t pts[], unsigned *fail_index);
 
+/* The same for evaluations without partials (scara_proj_eval with grad NULL): every field
+ * those read is computed exactly as scara_proj_points computes it, bit for bit; the second
+ * gamma-derivatives of a, b, e and s, which only the partials read, are NaN (so that partials
+ * from such a point are NaN, never silently wrong). Most of either's cost is scara_jpath_eval:
+ * this one saves about a tenth (callgrind, thesis_spiral: 1920 instructions a point, 2140). */
+scara_status_t scara_proj_points_values(const scara_jpath_t *jpath, const scara_real_t gamma[], unsigned n,
+                                        scara_proj_point_t pts[], unsigned *fail_index);
+
 /* Every constrained quantity at (pt->gamma, gd, gdd, gddd), as scara_eval_sample gives it, and
  * (grad not NULL) its partials d/d(gamma, gamma_d, gamma_dd, gamma_ddd) in the layout of
  * scara_sample_grad_t. Cannot fail; non-finite input gives non-finite output. */

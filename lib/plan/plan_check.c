@@ -62,6 +62,10 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
     double rms[SCARA_MAX_JOINTS] = {0}, worst = -INFINITY;
     int open[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
     double start[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
+    /* per limit (k < SCARA_LIM_I_RMS) and joint: its bound, whether it is enforced, and whether
+     * it can bind (a one-sided joint range is held as |q - c| <= 1e6 with c far away: no span) */
+    double bound[SCARA_LIM_I_RMS][SCARA_MAX_JOINTS], bind_at[SCARA_LIM_I_RMS][SCARA_MAX_JOINTS];
+    int enforced[SCARA_LIM_I_RMS][SCARA_MAX_JOINTS], can_bind[SCARA_LIM_I_RMS][SCARA_MAX_JOINTS];
     for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
     {
         for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
@@ -73,6 +77,13 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             {
                 res->peak[k][j] = 0.0;
                 res->limit[k][j] = j < nj ? pb->lim.bound[k][j] : SCARA_NO_LIMIT;
+            }
+            if (k < SCARA_LIM_I_RMS && j < nj)
+            {
+                bound[k][j] = pb->lim.bound[k][j];
+                bind_at[k][j] = PLAN_BINDING * bound[k][j];
+                enforced[k][j] = isfinite(bound[k][j]);
+                can_bind[k][j] = !(k == SCARA_LIM_Q && !(isfinite(pr->limits.q_min[j]) && isfinite(pr->limits.q_max[j])));
             }
         }
     }
@@ -113,7 +124,7 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             share = dxi / (w[0] * prof->tf);
             scara_real_t gamma = pt.x[0] < 0 ? 0 : (pt.x[0] > pb->gamma_f ? pb->gamma_f : pt.x[0]);
             scara_proj_point_t pp;
-            if (scara_proj_points(&pb->jpath, &gamma, 1, &pp, NULL) != SCARA_OK)
+            if (scara_proj_points_values(&pb->jpath, &gamma, 1, &pp, NULL) != SCARA_OK)
             {
                 free(xis);
                 plan_cursor_free(&cur);
@@ -131,23 +142,27 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
                 return INFINITY;
             }
         }
+        /* the values in the order of scara_limit_kind_t */
+        const scara_real_t *value[SCARA_LIM_I_RMS] = {pt.sample.u,   pt.sample.i,    pt.sample.di, pt.sample.qd,
+                                                      pt.sample.qdd, pt.sample.qddd, pt.sample.q};
         for (unsigned j = 0; j < nj; ++j)
         {
             double w = (m == 0 || m == n ? 0.5 : 1.0) * share;
             rms[j] += w * pt.sample.i[j] * pt.sample.i[j];
             for (unsigned k = 0; k < SCARA_LIM_I_RMS; ++k)
             {
-                double v = fabs(plan_limit_value(&pt.sample, (scara_limit_kind_t)k, j, pb->lim.centre[j]));
-                double b = pb->lim.bound[k][j];
+                const double v = fabs(k == SCARA_LIM_Q ? value[k][j] - pb->lim.centre[j] : value[k][j]);
                 if (record)
                 {
-                    res->peak[k][j] = fmax(res->peak[k][j], k == SCARA_LIM_Q ? fabs(pt.sample.q[j]) : v);
+                    const double pk = k == SCARA_LIM_Q ? fabs(value[k][j]) : v;
+                    /* fmax: a NaN value leaves the peak */
+                    res->peak[k][j] = pk > res->peak[k][j] ? pk : res->peak[k][j];
                 }
-                if (!isfinite(b))
+                if (!enforced[k][j])
                 {
                     continue;
                 }
-                double r = v / b - 1.0;
+                const double r = v / bound[k][j] - 1.0;
                 if (r > viol[k][j])
                 {
                     viol[k][j] = r;
@@ -158,15 +173,12 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
                         res->worst_t = t;
                     }
                 }
-                worst = fmax(worst, r);
+                worst = r > worst ? r : worst;
                 if (!record)
                 {
                     continue;
                 }
-                /* a one-sided joint range is held as |q - c| <= 1e6 with c far away: no span */
-                const int one_sided =
-                    k == SCARA_LIM_Q && !(isfinite(pr->limits.q_min[j]) && isfinite(pr->limits.q_max[j]));
-                int binding = v >= PLAN_BINDING * b && !one_sided;
+                const int binding = v >= bind_at[k][j] && can_bind[k][j];
                 if (binding && !open[k][j])
                 {
                     open[k][j] = 1;

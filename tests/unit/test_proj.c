@@ -254,6 +254,68 @@ static void test_proj_PartialsShouldMatchCentralDifferences(void)
     TEST_ASSERT_GREATER_THAN(10000, checked);
 }
 
+/* scara_proj_points_values fills every coefficient a values-only evaluation reads with the
+ * same bits as scara_proj_points (so its samples are identical, not merely close), and the
+ * second gamma-derivatives, which only the partials read, with NaN. Both arms, every fixture
+ * path and contact model. */
+static void test_proj_points_values_ShouldEqualTheFullPointsBitForBit_WhenEvaluatedWithoutPartials(void)
+{
+    scara_robot_t robots[2];
+    scara_motor_t motors[2][SCARA_MAX_JOINTS];
+    fixture_thesis_robot(&robots[0], motors[0]);
+    fixture_rrp_robot(&robots[1], motors[1]);
+    test_rng_t rng = {777};
+    int checked = 0;
+    for (int ri = 0; ri < 2; ++ri)
+    {
+        for (int contact = 0; contact < 3; ++contact)
+        {
+            scara_robot_t robot = robots[ri];
+            robot.contact = contact == 0 ? SCARA_CONTACT_NONE
+                                         : (contact == 1 ? SCARA_CONTACT_COULOMB : SCARA_CONTACT_VISCOUS);
+            if (contact > 0)
+            {
+                robot.mu = SCARA_R(0.3);
+                robot.fn = SCARA_R(5.0);
+            }
+            scara_proj_model_t md;
+            scara_proj_model(&robot, motors[ri], &md);
+            for (int pi = 0; pi < FIXTURE_N_PATHS; ++pi)
+            {
+                scara_path_t path;
+                scara_jpath_t jp;
+                fixture_path(pi, ri, &path);
+                TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_init(&jp, &robot, &path, NULL));
+                for (int t = 0; t < 200; ++t)
+                {
+                    scara_real_t x[4];
+                    random_state(&rng, path.gamma_f, x);
+                    scara_proj_point_t full, vals;
+                    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points(&jp, &x[0], 1, &full, NULL));
+                    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points_values(&jp, &x[0], 1, &vals, NULL));
+                    scara_sample_t a, b;
+                    memset(&a, 0, sizeof a); /* a 2-joint arm leaves the third entries */
+                    memset(&b, 0, sizeof b);
+                    scara_proj_eval(&md, &full, x[1], x[2], x[3], &a, NULL);
+                    scara_proj_eval(&md, &vals, x[1], x[2], x[3], &b, NULL);
+                    TEST_ASSERT_EQUAL_MEMORY(&a, &b, sizeof a);
+                    for (unsigned j = 0; j < 2; ++j)
+                    {
+                        TEST_ASSERT_TRUE(isnan((double)vals.a[2][j]) && isnan((double)vals.b[2][j]));
+                        TEST_ASSERT_TRUE(contact == 0 || isnan((double)vals.e[2][j]));
+                        TEST_ASSERT_EQUAL_MEMORY(full.a[1], vals.a[1], sizeof full.a[1]);
+                        TEST_ASSERT_EQUAL_MEMORY(full.b[1], vals.b[1], sizeof full.b[1]);
+                        TEST_ASSERT_EQUAL_MEMORY(full.e[1], vals.e[1], sizeof full.e[1]);
+                    }
+                    TEST_ASSERT_TRUE(contact == 0 || isnan((double)vals.s[2]));
+                    ++checked;
+                }
+            }
+        }
+    }
+    TEST_ASSERT_GREATER_THAN(1000, checked);
+}
+
 static void test_proj_points_ShouldNameTheFirstPointOffTheWorkspace(void)
 {
     scara_robot_t robot;
@@ -325,6 +387,7 @@ int main(void)
     UNITY_BEGIN();
     RUN_TEST(test_proj_ShouldMatchTheKernelOnTheFixtureArmsAndEveryContactModel);
     RUN_TEST(test_proj_PartialsShouldMatchCentralDifferences);
+    RUN_TEST(test_proj_points_values_ShouldEqualTheFullPointsBitForBit_WhenEvaluatedWithoutPartials);
     RUN_TEST(test_proj_points_ShouldNameTheFirstPointOffTheWorkspace);
 #ifndef SCARA_USE_FLOAT
     RUN_TEST(test_proj_ShouldMatchTheKernelOnEveryShippedAndCorpusTask);
