@@ -94,13 +94,24 @@ static size_t fallback(char *out, size_t cap, const char *fmt, int prec, double 
     return (size_t)len;
 }
 
-/* the n decimal digits of v (leading zeros kept) into d */
+/* the n decimal digits of v (leading zeros kept) into d, two at a time */
 static void digits(uint64_t v, int n, char *d)
 {
-    for (int i = n - 1; i >= 0; --i)
+    static const char pairs[201] = "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
+                                   "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
+                                   "8081828384858687888990919293949596979899";
+    int i = n;
+    while (i >= 2)
     {
-        d[i] = (char)('0' + (int)(v % 10u));
-        v /= 10u;
+        const unsigned r = (unsigned)(v % 100u);
+        v /= 100u;
+        i -= 2;
+        d[i] = pairs[2 * r];
+        d[i + 1] = pairs[2 * r + 1];
+    }
+    if (i == 1)
+    {
+        d[0] = (char)('0' + (int)(v % 10u));
     }
 }
 
