@@ -94,8 +94,8 @@ static size_t fallback(char *out, size_t cap, const char *fmt, int prec, double 
     return (size_t)len;
 }
 
-/* the n decimal digits of v (leading zeros kept) into d, two at a time */
-static void digits(uint64_t v, int n, char *d)
+/* the n <= 9 decimal digits of v (leading zeros kept) into d, two at a time */
+static void digits32(uint32_t v, int n, char *d)
 {
     static const char pairs[201] = "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
                                    "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
@@ -103,7 +103,7 @@ static void digits(uint64_t v, int n, char *d)
     int i = n;
     while (i >= 2)
     {
-        const unsigned r = (unsigned)(v % 100u);
+        const uint32_t r = v % 100u;
         v /= 100u;
         i -= 2;
         d[i] = pairs[2 * r];
@@ -113,6 +113,18 @@ static void digits(uint64_t v, int n, char *d)
     {
         d[0] = (char)('0' + (int)(v % 10u));
     }
+}
+
+/* the n <= 18 decimal digits of v (leading zeros kept) into d: 32-bit arithmetic on halves */
+static void digits(uint64_t v, int n, char *d)
+{
+    if (n <= 9)
+    {
+        digits32((uint32_t)v, n, d);
+        return;
+    }
+    digits32((uint32_t)(v / 1000000000u), n - 9, d);
+    digits32((uint32_t)(v % 1000000000u), 9, d + n - 9);
 }
 
 size_t plan_fmt_g(char out[PLAN_FMT_G_MAX], double x, int prec)
