@@ -113,7 +113,9 @@ scara_status_t scara_eval_sample(const scara_jpath_t *jpath, const scara_motor_t
         }
     }
     scara_jgeom_t geom;
-    scara_status_t st = scara_jpath_eval(jpath, x[0], &geom);
+    /* values need the jet up to q''' only */
+    scara_status_t st =
+        grad != NULL ? scara_jpath_eval(jpath, x[0], &geom) : scara_jpath_eval_values(jpath, x[0], &geom);
     if (st != SCARA_OK)
     {
         return st;

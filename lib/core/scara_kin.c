@@ -131,10 +131,11 @@ static void planar_deriv(const scara_robot_t *robot, const planar_trig_t *tr, in
     out[1] = robot->l1 * (re1 * tr->s1 + im1 * tr->c1) + robot->l2 * (re12 * tr->s12 + im12 * tr->c12);
 }
 
-/* The derivative jet q', q'', q''', q'''' at one point whose q (and q1 branch) is known. */
+/* The derivative jet q', q'', ... up to order n_orders - 1 (at most q'''') at one point whose q
+ * (and q1 branch) is known; each order from the lower ones only. */
 static void joint_jet(const scara_robot_t *robot, const planar_trig_t tr,
                       scara_real_t r[SCARA_PATH_ORDERS][3],
-                      scara_real_t q[SCARA_PATH_ORDERS][SCARA_MAX_JOINTS], scara_real_t *sin_q2)
+                      scara_real_t q[SCARA_PATH_ORDERS][SCARA_MAX_JOINTS], scara_real_t *sin_q2, int n_orders)
 {
     /* J (model.md sec. 1) from the same cosines and sines */
     const scara_real_t j00 = -robot->l1 * tr.s1 - robot->l2 * tr.s12, j01 = -robot->l2 * tr.s12;
@@ -143,6 +144,11 @@ static void joint_jet(const scara_robot_t *robot, const planar_trig_t tr,
     *sin_q2 = det / (robot->l1 * robot->l2);
     for (int k = 1; k < SCARA_PATH_ORDERS; ++k)
     {
+        if (k >= n_orders)
+        {
+            q[k][0] = q[k][1] = q[k][2] = (scara_real_t)NAN; /* not asked for */
+            continue;
+        }
         /* r^(k) = J q^(k) + (terms in lower derivatives): solve with q^(k) = 0 first */
         q[k][0] = q[k][1] = SCARA_R(0.0);
         scara_real_t rest[2];
@@ -212,7 +218,8 @@ scara_status_t scara_jpath_init(scara_jpath_t *jpath, const scara_robot_t *robot
     return SCARA_OK;
 }
 
-scara_status_t scara_jpath_eval(const scara_jpath_t *jpath, scara_real_t gamma, scara_jgeom_t *geom)
+static scara_status_t jpath_eval(const scara_jpath_t *jpath, scara_real_t gamma, int n_orders,
+                                 scara_jgeom_t *geom)
 {
     const scara_path_t *path = jpath->path;
     if (!isfinite(gamma))
@@ -232,6 +239,16 @@ scara_status_t scara_jpath_eval(const scara_jpath_t *jpath, scara_real_t gamma, 
     scara_real_t ref = jpath->q1_scan[(unsigned)(pos + SCARA_R(0.5))];
     scara_real_t two_pi = SCARA_R(2.0) * SCARA_PI;
     geom->q[0][0] += two_pi * SCARA_FLOOR((ref - geom->q[0][0]) / two_pi + SCARA_R(0.5));
-    joint_jet(jpath->robot, tr, geom->r, geom->q, &geom->sin_q2);
+    joint_jet(jpath->robot, tr, geom->r, geom->q, &geom->sin_q2, n_orders);
     return SCARA_OK;
+}
+
+scara_status_t scara_jpath_eval(const scara_jpath_t *jpath, scara_real_t gamma, scara_jgeom_t *geom)
+{
+    return jpath_eval(jpath, gamma, SCARA_PATH_ORDERS, geom);
+}
+
+scara_status_t scara_jpath_eval_values(const scara_jpath_t *jpath, scara_real_t gamma, scara_jgeom_t *geom)
+{
+    return jpath_eval(jpath, gamma, SCARA_PATH_ORDERS - 1, geom);
 }

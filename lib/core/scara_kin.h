@@ -62,4 +62,8 @@ scara_status_t scara_jpath_init(scara_jpath_t *jpath, const scara_robot_t *robot
  * nearest table sample, clamped to [0, gamma_f]). Same failure statuses as scara_kin_ik. */
 scara_status_t scara_jpath_eval(const scara_jpath_t *jpath, scara_real_t gamma, scara_jgeom_t *geom);
 
+/* The same up to q''' (what values without partials need): q .. q''' are those of
+ * scara_jpath_eval bit for bit, q'''' is NaN. */
+scara_status_t scara_jpath_eval_values(const scara_jpath_t *jpath, scara_real_t gamma, scara_jgeom_t *geom);
+
 #endif /* SCARA_KIN_H */

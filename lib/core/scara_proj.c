@@ -213,7 +213,8 @@ static scara_status_t points(const scara_jpath_t *jpath, const scara_real_t gamm
     for (unsigned m = 0; m < n; ++m)
     {
         scara_jgeom_t geom;
-        scara_status_t st = scara_jpath_eval(jpath, gamma[m], &geom);
+        scara_status_t st =
+            full ? scara_jpath_eval(jpath, gamma[m], &geom) : scara_jpath_eval_values(jpath, gamma[m], &geom);
         if (st != SCARA_OK)
         {
             if (fail_index != NULL)
