@@ -62,10 +62,16 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
     double rms[SCARA_MAX_JOINTS] = {0}, worst = -INFINITY;
     int open[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
     double start[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
-    /* per limit (k < SCARA_LIM_I_RMS) and joint: its bound, whether it is enforced, and whether
-     * it can bind (a one-sided joint range is held as |q - c| <= 1e6 with c far away: no span) */
-    double bound[SCARA_LIM_I_RMS][SCARA_MAX_JOINTS], bind_at[SCARA_LIM_I_RMS][SCARA_MAX_JOINTS];
-    int enforced[SCARA_LIM_I_RMS][SCARA_MAX_JOINTS], can_bind[SCARA_LIM_I_RMS][SCARA_MAX_JOINTS];
+    /* the enforced limits (k < SCARA_LIM_I_RMS) in the loop's order, joint by joint: bound, the
+     * value from which it binds, and whether it can bind (a one-sided joint range is held as
+     * |q - c| <= 1e6 with c far away: no span) */
+    struct
+    {
+        unsigned k, j;
+        double bound, bind_at;
+        int can_bind;
+    } lims[SCARA_LIM_I_RMS * SCARA_MAX_JOINTS];
+    unsigned n_lims = 0;
     for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
     {
         for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
@@ -78,12 +84,22 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
                 res->peak[k][j] = 0.0;
                 res->limit[k][j] = j < nj ? pb->lim.bound[k][j] : SCARA_NO_LIMIT;
             }
-            if (k < SCARA_LIM_I_RMS && j < nj)
+        }
+    }
+    for (unsigned j = 0; j < nj; ++j)
+    {
+        for (unsigned k = 0; k < SCARA_LIM_I_RMS; ++k)
+        {
+            const double b = pb->lim.bound[k][j];
+            if (isfinite(b))
             {
-                bound[k][j] = pb->lim.bound[k][j];
-                bind_at[k][j] = PLAN_BINDING * bound[k][j];
-                enforced[k][j] = isfinite(bound[k][j]);
-                can_bind[k][j] = !(k == SCARA_LIM_Q && !(isfinite(pr->limits.q_min[j]) && isfinite(pr->limits.q_max[j])));
+                lims[n_lims].k = k;
+                lims[n_lims].j = j;
+                lims[n_lims].bound = b;
+                lims[n_lims].bind_at = PLAN_BINDING * b;
+                lims[n_lims].can_bind =
+                    !(k == SCARA_LIM_Q && !(isfinite(pr->limits.q_min[j]) && isfinite(pr->limits.q_max[j])));
+                ++n_lims;
             }
         }
     }
@@ -142,56 +158,57 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
                 return INFINITY;
             }
         }
-        /* the values in the order of scara_limit_kind_t */
+        /* |value| per joint in the order of scara_limit_kind_t (q from the range's centre) */
         const scara_real_t *value[SCARA_LIM_I_RMS] = {pt.sample.u,   pt.sample.i,    pt.sample.di, pt.sample.qd,
                                                       pt.sample.qdd, pt.sample.qddd, pt.sample.q};
+        double av[SCARA_LIM_I_RMS][SCARA_MAX_JOINTS];
         for (unsigned j = 0; j < nj; ++j)
         {
             double w = (m == 0 || m == n ? 0.5 : 1.0) * share;
             rms[j] += w * pt.sample.i[j] * pt.sample.i[j];
             for (unsigned k = 0; k < SCARA_LIM_I_RMS; ++k)
             {
-                const double v = fabs(k == SCARA_LIM_Q ? value[k][j] - pb->lim.centre[j] : value[k][j]);
+                av[k][j] = fabs(k == SCARA_LIM_Q ? value[k][j] - pb->lim.centre[j] : value[k][j]);
                 if (record)
                 {
-                    const double pk = k == SCARA_LIM_Q ? fabs(value[k][j]) : v;
-                    /* fmax: a NaN value leaves the peak */
+                    const double pk = k == SCARA_LIM_Q ? fabs(value[k][j]) : av[k][j];
+                    /* as fmax: a NaN value leaves the peak */
                     res->peak[k][j] = pk > res->peak[k][j] ? pk : res->peak[k][j];
                 }
-                if (!enforced[k][j])
+            }
+        }
+        for (unsigned l = 0; l < n_lims; ++l)
+        {
+            const unsigned k = lims[l].k, j = lims[l].j;
+            const double v = av[k][j];
+            const double r = v / lims[l].bound - 1.0;
+            if (r > viol[k][j])
+            {
+                viol[k][j] = r;
+                if (record && r > worst)
                 {
-                    continue;
+                    res->worst_limit = (scara_limit_kind_t)k;
+                    res->worst_joint = j;
+                    res->worst_t = t;
                 }
-                const double r = v / bound[k][j] - 1.0;
-                if (r > viol[k][j])
+            }
+            worst = r > worst ? r : worst;
+            if (!record)
+            {
+                continue;
+            }
+            const int binding = v >= lims[l].bind_at && lims[l].can_bind;
+            if (binding && !open[k][j])
+            {
+                open[k][j] = 1;
+                start[k][j] = t;
+            }
+            if (open[k][j] && (!binding || m == n))
+            {
+                open[k][j] = 0;
+                if (res->n_spans < SCARA_PLAN_MAX_SPANS)
                 {
-                    viol[k][j] = r;
-                    if (record && r > worst)
-                    {
-                        res->worst_limit = (scara_limit_kind_t)k;
-                        res->worst_joint = j;
-                        res->worst_t = t;
-                    }
-                }
-                worst = r > worst ? r : worst;
-                if (!record)
-                {
-                    continue;
-                }
-                const int binding = v >= bind_at[k][j] && can_bind[k][j];
-                if (binding && !open[k][j])
-                {
-                    open[k][j] = 1;
-                    start[k][j] = t;
-                }
-                if (open[k][j] && (!binding || m == n))
-                {
-                    open[k][j] = 0;
-                    if (res->n_spans < SCARA_PLAN_MAX_SPANS)
-                    {
-                        res->spans[res->n_spans++] =
-                            (scara_plan_span_t){(scara_limit_kind_t)k, j, start[k][j], t};
-                    }
+                    res->spans[res->n_spans++] = (scara_plan_span_t){(scara_limit_kind_t)k, j, start[k][j], t};
                 }
             }
         }
