@@ -75,8 +75,9 @@ static void contact_coefficients(const scara_robot_t *robot, const scara_jgeom_t
     {
         pt->e[0][j] = dot2(col[j][0], u[0]);
         pt->e[1][j] = dot2(col[j][1], u[0]) + dot2(col[j][0], u[1]);
-        pt->e[2][j] = full ? dot2(col[j][2], u[0]) + SCARA_R(2.0) * dot2(col[j][1], u[1]) + dot2(col[j][0], u[2])
-                           : (scara_real_t)NAN;
+        pt->e[2][j] =
+            full ? dot2(col[j][2], u[0]) + SCARA_R(2.0) * dot2(col[j][1], u[1]) + dot2(col[j][0], u[2])
+                 : (scara_real_t)NAN;
     }
     pt->s[0] = dot2(u[0], u[0]);
     pt->s[1] = SCARA_R(2.0) * dot2(u[0], u[1]);
@@ -138,8 +139,8 @@ static void from_geom(const scara_robot_t *robot, const scara_jgeom_t *geom, sca
     const scara_real_t p1 = *d1[1], p2 = *d2[1];
     const scara_real_t wv[3] = {p2 * (p2 + SCARA_R(2.0) * p1),
                                 SCARA_R(2.0) * (*d1[2] * p2 + p1 * *d2[2] + p2 * *d2[2]),
-                                full ? SCARA_R(2.0) * (*d1[3] * p2 + SCARA_R(2.0) * *d1[2] * *d2[2] + p1 * *d2[3] +
-                                                       *d2[2] * *d2[2] + p2 * *d2[3])
+                                full ? SCARA_R(2.0) * (*d1[3] * p2 + SCARA_R(2.0) * *d1[2] * *d2[2] +
+                                                       p1 * *d2[3] + *d2[2] * *d2[2] + p2 * *d2[3])
                                      : SCARA_R(0.0)};
     const scara_real_t vv[3] = {p1 * p1, SCARA_R(2.0) * p1 * *d1[2],
                                 full ? SCARA_R(2.0) * (*d1[2] * *d1[2] + p1 * *d1[3]) : SCARA_R(0.0)};

@@ -159,8 +159,8 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             }
         }
         /* |value| per joint in the order of scara_limit_kind_t (q from the range's centre) */
-        const scara_real_t *value[SCARA_LIM_I_RMS] = {pt.sample.u,   pt.sample.i,    pt.sample.di, pt.sample.qd,
-                                                      pt.sample.qdd, pt.sample.qddd, pt.sample.q};
+        const scara_real_t *value[SCARA_LIM_I_RMS] = {
+            pt.sample.u, pt.sample.i, pt.sample.di, pt.sample.qd, pt.sample.qdd, pt.sample.qddd, pt.sample.q};
         double av[SCARA_LIM_I_RMS][SCARA_MAX_JOINTS];
         for (unsigned j = 0; j < nj; ++j)
         {
@@ -208,7 +208,8 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
                 open[k][j] = 0;
                 if (res->n_spans < SCARA_PLAN_MAX_SPANS)
                 {
-                    res->spans[res->n_spans++] = (scara_plan_span_t){(scara_limit_kind_t)k, j, start[k][j], t};
+                    res->spans[res->n_spans++] =
+                        (scara_plan_span_t){(scara_limit_kind_t)k, j, start[k][j], t};
                 }
             }
         }

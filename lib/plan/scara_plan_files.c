@@ -549,8 +549,8 @@ static void render_plan_json(sbuf_t *f, const char *name, const scara_plan_probl
     sb_u(f, res->dense_grid);
     json_g(f, ",\n  \"max_violation_grid\": ", res->max_violation_grid, 6);
     json_g(f, ",\n  \"max_violation_dense\": ", res->max_violation_dense, 6);
-    json_g(f, ",\n  \"max_violation_hold\": ", isfinite(res->max_violation_hold) ? res->max_violation_hold : -1.0,
-           6);
+    json_g(f, ",\n  \"max_violation_hold\": ",
+           isfinite(res->max_violation_hold) ? res->max_violation_hold : -1.0, 6);
     sb_str(f, ",\n  \"dI_hold_peak\": ");
     json_array(f, res->peak_di_hold, n);
     sb_str(f, ",\n  \"warnings\": [");

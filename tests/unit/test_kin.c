@@ -1,7 +1,7 @@
 /* Kinematics: FK, IK, Jacobians, and the joint-space path q(gamma). */
 #include <math.h>
-#include <string.h>
 #include <stdio.h>
+#include <string.h>
 
 #include "scara_kin.h"
 #include "support.h"
