@@ -65,14 +65,19 @@ HOST_LIBS := $(NLOPT_LIBS) $(SUNDIALS_LIBS) $(CJSON_LIBS) -lm
 INC += $(DEP_CFLAGS)
 
 # The build identity compiled into scara_version_str() (lib/core/scara_version.h,
-# tools/setup/build_id.sh): the sources and headers of lib/, the compiler, the host flags and
-# the external libraries' versions. build/gen/build_id changes only when the identity does, and
-# scara_version.o is rebuilt then.
-BUILD_ID_FILES := $(sort $(wildcard lib/*/*.c lib/*/*.h lib/*/*.inc))
-BUILD_ID := $(shell { $(CC) --version | head -n1; echo '$(CFLAGS_host)'; \
+# tools/setup/build_id.sh): the sources and headers of everything linked into the shipped
+# libraries and programs (lib/; tools/cli; tools/cosim and the drive cores in libscara_cosim.so;
+# the CAN protocol, the host engine and the Linux port in scara-stream and scara-drive), the
+# compiler, the flags (host and firmware/firmware.mk's) and the external libraries' versions.
+# Computed once, when first used (after firmware/firmware.mk has set FW_CFLAGS).
+# build/gen/build_id changes only when the identity does, and scara_version.o is rebuilt then.
+BUILD_ID_DIRS := lib/* tools/cli tools/cosim firmware/core firmware/host firmware/protocol \
+                 firmware/protocol/generated firmware/port/linux
+BUILD_ID_FILES := $(sort $(foreach d,$(BUILD_ID_DIRS),$(wildcard $(d)/*.c $(d)/*.h $(d)/*.inc)))
+BUILD_ID = $(eval BUILD_ID := $(shell { $(CC) --version | head -n1; echo '$(CFLAGS_host)'; echo '$(FW_CFLAGS)'; \
     $(PKG_CONFIG) --modversion nlopt libcjson 2>/dev/null; \
     printf '\#include <sundials/sundials_config.h>\n' | $(CC) -E -dM -x c - 2>/dev/null | grep '^\#define SUNDIALS_VERSION '; \
-    } | bash tools/setup/build_id.sh $(BUILD_ID_FILES))
+    } | bash tools/setup/build_id.sh $(BUILD_ID_FILES)))$(BUILD_ID)
 BUILD_ID_FILE := $(BUILD)/gen/build_id
 $(BUILD_ID_FILE): FORCE
 	@mkdir -p $(@D)
@@ -83,7 +88,7 @@ print-build-id:
 	@echo $(SCARA_VERSION)+$(BUILD_ID)
 VERSION_OBJS := $(foreach v,host float asan,$(BUILD)/obj/$(v)/lib/core/scara_version.o) $(BUILD)/cortexm/lib/core/scara_version.o
 $(VERSION_OBJS): $(BUILD_ID_FILE)
-$(VERSION_OBJS): EXTRA_DEFS := -DSCARA_BUILD_ID='"$(BUILD_ID)"'
+$(VERSION_OBJS): EXTRA_DEFS = -DSCARA_BUILD_ID='"$(BUILD_ID)"'
 
 # Unity suites: every tests/unit/test_*.c; the core ones also run in float.
 UNIT_TESTS  := $(notdir $(basename $(wildcard tests/unit/test_*.c)))
