@@ -273,6 +273,55 @@ void test_cli_parse_ShouldPrintHelpAndReturnOk_WhenAskedForHelp(void)
     TEST_ASSERT_EQUAL_INT(CLI_OK, PARSE("t.json", "-h", "--bogus")); /* help wins where it stands */
 }
 
+/* cli_main: what its run callback saw */
+typedef struct
+{
+    const char *out; /* -o, written by the parser */
+    int calls;
+    int n_ops;
+    const char *first;
+} main_ctx_t;
+
+static int main_run(void *ctx, char **ops, int n_ops)
+{
+    main_ctx_t *c = ctx;
+    c->calls++;
+    c->n_ops = n_ops;
+    c->first = n_ops > 0 ? ops[0] : NULL;
+    return 42; /* the body's own status, returned as it is */
+}
+
+static int run_main(main_ctx_t *c, int argc, const char **argv)
+{
+    const cli_opt_t opts[] = {
+        {"output", 'o', CLI_ARG_STRING, "OUT", "where", &c->out, 0, 0, 0, NULL, 1, NULL}};
+    const cli_spec_t spec = {"test-cli", "TASK.json -o OUT", "A test.", opts, 1, operands, 1, 2, codes};
+    memset(c, 0, sizeof *c);
+    memcpy(argv_keep, argv, (size_t)(argc + 1) * sizeof *argv);
+    return cli_main(&spec, argc, (char **)argv_keep, main_run, c);
+}
+
+void test_cli_main_ShouldRunTheBodyWithItsOperands_OnlyWhenTheArgumentsAreGood(void)
+{
+    main_ctx_t c;
+    const char *good[] = {"test-cli", "t.json", "-o", "out", "more", NULL};
+    TEST_ASSERT_EQUAL_INT(42, run_main(&c, 5, good));
+    TEST_ASSERT_EQUAL_INT(1, c.calls);
+    TEST_ASSERT_EQUAL_INT(2, c.n_ops);
+    TEST_ASSERT_EQUAL_STRING("t.json", c.first);
+    TEST_ASSERT_EQUAL_STRING("out", c.out); /* the options are parsed before the body runs */
+
+    const char *bad[] = {"test-cli", "t.json", "-o", "out", "--bogus", NULL};
+    TEST_ASSERT_EQUAL_INT(CLI_USAGE, run_main(&c, 5, bad));
+    TEST_ASSERT_EQUAL_INT(0, c.calls);
+    const char *missing[] = {"test-cli", "t.json", NULL}; /* -o is required */
+    TEST_ASSERT_EQUAL_INT(CLI_USAGE, run_main(&c, 2, missing));
+    TEST_ASSERT_EQUAL_INT(0, c.calls);
+    const char *help[] = {"test-cli", "--help", NULL};
+    TEST_ASSERT_EQUAL_INT(CLI_OK, run_main(&c, 2, help));
+    TEST_ASSERT_EQUAL_INT(0, c.calls);
+}
+
 void test_cli_exit_from_status_ShouldMapEveryStatusToItsCause(void)
 {
     TEST_ASSERT_EQUAL_INT(CLI_OK, cli_exit_from_status(SCARA_OK));
@@ -626,6 +675,7 @@ int main(void)
     RUN_TEST(test_cli_parse_ShouldTakeDashOperands_AfterDoubleDash);
     RUN_TEST(test_cli_parse_ShouldBeAUsageError_WhenAnythingIsWrong);
     RUN_TEST(test_cli_parse_ShouldPrintHelpAndReturnOk_WhenAskedForHelp);
+    RUN_TEST(test_cli_main_ShouldRunTheBodyWithItsOperands_OnlyWhenTheArgumentsAreGood);
     RUN_TEST(test_cli_exit_from_status_ShouldMapEveryStatusToItsCause);
     RUN_TEST(test_write_set_ShouldCreateTheFilesAndTheirFolders_WhenNothingExists);
     RUN_TEST(test_write_set_ShouldReplaceEveryFileAndKeepItsMode_WhenTheSetExists);

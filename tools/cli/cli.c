@@ -542,6 +542,14 @@ int cli_parse(const cli_spec_t *s, int argc, char **argv, char ***operands, int 
     return CLI_CONTINUE;
 }
 
+int cli_main(const cli_spec_t *spec, int argc, char **argv, cli_run_fn run, void *ctx)
+{
+    char **operands = NULL;
+    int n_operands = 0;
+    const int parsed = cli_parse(spec, argc, argv, &operands, &n_operands);
+    return parsed != CLI_CONTINUE ? parsed : run(ctx, operands, n_operands);
+}
+
 /* ---- text -------------------------------------------------------------------------------- */
 
 static int buf_reserve(cli_buf_t *b, size_t more)

@@ -122,6 +122,16 @@ typedef struct
  * "-" is an operand. Options may follow operands (GNU order); later occurrences win. */
 int cli_parse(const cli_spec_t *spec, int argc, char **argv, char ***operands, int *n_operands);
 
+/* The body of a program: what main does once the arguments are good. ctx is the program's
+ * own (the struct its options write into, or NULL); operands as cli_parse leaves them. Returns
+ * the exit status. */
+typedef int (*cli_run_fn)(void *ctx, char **operands, int n_operands);
+
+/* A program's main in one call: cli_parse(spec, argc, argv) and, when it says CLI_CONTINUE,
+ * run(ctx, operands, n_operands) and its status; otherwise cli_parse's status (CLI_OK after
+ * --help, CLI_USAGE after its message) without calling run. */
+int cli_main(const cli_spec_t *spec, int argc, char **argv, cli_run_fn run, void *ctx);
+
 /* The checks cli_parse applies, for values found elsewhere: 0 if text is a whole number
  * (decimal, optional sign, nothing else) in [min, max], a finite number in the range
  * ((min, max] when min_open), -1 otherwise. *out is written only on success. */

@@ -58,28 +58,10 @@ static int refuse(const char *file, const scara_robot_t *rb, const scara_path_t 
 static const char *const operands[] = {"TASK.json"};
 static const int exit_codes[] = {CLI_OK, CLI_USAGE, CLI_INVALID_INPUT, CLI_REFUSED_PATH, CLI_IO, -1};
 
-int main(int argc, char **argv)
+static int run(void *ctx, char **ops, int n_ops)
 {
-    const cli_spec_t spec = {
-        "scara-info",
-        "TASK.json",
-        "Loads a scara-task/1 file, maps the path to joint space and prints a summary on stdout:\n"
-        "reach margins, the distance from singularities (|sin q2|), joint ranges, the\n"
-        "velocity-only minimum time and the currents needed at rest. A path the planner would\n"
-        "refuse (unreachable or near-singular) is refused here too, with the measure and its bound.\n",
-        NULL,
-        0,
-        operands,
-        1,
-        1,
-        exit_codes};
-    char **ops = NULL;
-    int n_ops = 0;
-    int parsed = cli_parse(&spec, argc, argv, &ops, &n_ops);
-    if (parsed != CLI_CONTINUE)
-    {
-        return parsed;
-    }
+    (void)ctx;   /* no options */
+    (void)n_ops; /* one: the spec says so */
     const char *file = ops[0];
     static scara_task_t task;
     int loaded = cli_load_task(file, &task);
@@ -138,4 +120,22 @@ int main(int argc, char **argv)
                isfinite(task.problem.limits.i_max[j]) ? task.problem.limits.i_max[j] : 0.0);
     }
     return CLI_OK;
+}
+
+int main(int argc, char **argv)
+{
+    const cli_spec_t spec = {
+        "scara-info",
+        "TASK.json",
+        "Loads a scara-task/1 file, maps the path to joint space and prints a summary on stdout:\n"
+        "reach margins, the distance from singularities (|sin q2|), joint ranges, the\n"
+        "velocity-only minimum time and the currents needed at rest. A path the planner would\n"
+        "refuse (unreachable or near-singular) is refused here too, with the measure and its bound.\n",
+        NULL,
+        0,
+        operands,
+        1,
+        1,
+        exit_codes};
+    return cli_main(&spec, argc, argv, run, NULL);
 }

@@ -38,56 +38,20 @@ static const int exit_codes[] = {CLI_OK,           CLI_USAGE,      CLI_INVALID_I
                                  CLI_REFUSED_PATH, CLI_INFEASIBLE, CLI_NOT_CONVERGED,
                                  CLI_IO,           CLI_INTERNAL,   -1};
 
-int main(int argc, char **argv)
+typedef struct
 {
-    const char *out_dir = NULL;
-    long grid = 0, control_points = 0, table_version = 2;
-    double loop_bw = SCARA_PLAN_LOOP_BANDWIDTH_HZ;
-    int method = -1, quiet = 0, cp_given = 0, bw_given = 0, want_gap = 0;
-    const cli_opt_t opts[] = {
-        {"output", 'o', CLI_ARG_STRING, "OUTDIR", "the folder for the four files (created if missing)",
-         &out_dir, 0, 0, 0, NULL, 1, NULL},
-        {"method", 0, CLI_ARG_CHOICE, "METHOD", "overrides the task's planner.method", &method, 0, 0, 0,
-         methods, 0, NULL},
-        {"grid", 0, CLI_ARG_INT, "M", "overrides the task's planner.grid", &grid, 10, 200000, 0, NULL, 0,
-         NULL},
-        {"control-points", 0, CLI_ARG_INT, "K", "B-spline size of the auto method (default 60)",
-         &control_points, 10, SCARA_PLAN_MAX_COEF, 0, NULL, 0, &cp_given},
-        {"table-version", 0, CLI_ARG_INT, "V",
-         "2 (default): feed-forward and position reference for the drive's loop;\n"
-         "1: the voltages alone, for drives without an encoder (lib/vtab/README.md)",
-         &table_version, 1, 2, 0, NULL, 0, NULL},
-        {"loop-bandwidth", 0, CLI_ARG_REAL, "HZ",
-         "version 2: the loop's crossover (default 30 Hz, lib/plan/README.md)", &loop_bw, 0.5, 100.0, 0, NULL,
-         0, &bw_given},
-        {"quiet", 'q', CLI_ARG_FLAG, NULL, "print nothing but errors", &quiet, 0, 0, 0, NULL, 0, NULL},
-        {"gap", 0, CLI_ARG_FLAG, NULL,
-         "also plan with 4/3 and 5/3 of the coefficients and print the plan's gap to its own K -> infinity "
-         "extrapolation on stdout (auto method; three more plans)",
-         &want_gap, 0, 0, 0, NULL, 0, NULL},
-    };
-    const cli_spec_t spec = {
-        "scara-plan",
-        "TASK.json -o OUTDIR [options]",
-        "Plans the minimum-time motion along the task's path under its limits and writes\n"
-        "OUTDIR/plan.json, table.vtab (voltage table, lib/vtab/README.md), table.csv and\n"
-        "trajectory.csv: all four replaced together or, on any failure, none (tools/cli/cli.h).\n"
-        "Progress goes to stderr, the summary line to stdout.\n",
-        opts,
-        sizeof opts / sizeof opts[0],
-        operands,
-        1,
-        1,
-        exit_codes};
-    char **ops = NULL;
-    int n_ops = 0;
-    int parsed = cli_parse(&spec, argc, argv, &ops, &n_ops);
-    if (parsed != CLI_CONTINUE)
-    {
-        return parsed;
-    }
+    const char *out_dir;
+    long grid, control_points, table_version;
+    double loop_bw;
+    int method, quiet, cp_given, bw_given, want_gap;
+} args_t;
+
+static int run(void *ctx, char **ops, int n_ops)
+{
+    (void)n_ops; /* one: the spec says so */
+    const args_t *arg = ctx;
     const char *task_file = ops[0];
-    progress_ctx_t pctx = {quiet, 0};
+    progress_ctx_t pctx = {arg->quiet, 0};
     static scara_task_t task;
     int loaded = cli_load_task(task_file, &task);
     if (loaded != CLI_OK)
@@ -96,27 +60,27 @@ int main(int argc, char **argv)
     }
     scara_plan_problem_t *pr = &task.problem;
     scara_plan_settings_t *opt = &pr->settings;
-    if (cp_given)
+    if (arg->cp_given)
     {
-        opt->control_points = (unsigned)control_points;
+        opt->control_points = (unsigned)arg->control_points;
     }
-    if (method >= 0)
+    if (arg->method >= 0)
     {
-        opt->method = method == 1 ? SCARA_METHOD_THESIS : SCARA_METHOD_AUTO;
+        opt->method = arg->method == 1 ? SCARA_METHOD_THESIS : SCARA_METHOD_AUTO;
     }
-    if (grid != 0)
+    if (arg->grid != 0)
     {
-        opt->grid = (unsigned)grid;
+        opt->grid = (unsigned)arg->grid;
     }
-    opt->table_version = (unsigned)table_version;
-    if (bw_given)
+    opt->table_version = (unsigned)arg->table_version;
+    if (arg->bw_given)
     {
-        opt->loop_bandwidth_hz = loop_bw;
+        opt->loop_bandwidth_hz = arg->loop_bw;
     }
     opt->progress = progress;
     opt->progress_ctx = &pctx;
     const char *method_name = opt->method == SCARA_METHOD_THESIS ? "thesis" : "auto";
-    if (!quiet)
+    if (!arg->quiet)
     {
         fprintf(stderr, "scara-plan: %s: method %s, grid %u, check grid x%u\n", task.name, method_name,
                 opt->grid, opt->dense_factor);
@@ -137,7 +101,7 @@ int main(int argc, char **argv)
         scara_plan_files_free(&files);
         return cli_exit_from_status(st);
     }
-    for (unsigned w = 0; w < files.n_warnings && !quiet; ++w)
+    for (unsigned w = 0; w < files.n_warnings && !arg->quiet; ++w)
     {
         fprintf(stderr, "scara-plan: warning: %s\n", files.warnings[w]);
     }
@@ -147,9 +111,10 @@ int main(int argc, char **argv)
     int code = CLI_OK;
     for (unsigned i = 0; i < SCARA_PLAN_N_FILES && code == CLI_OK; ++i)
     {
-        if (snprintf(paths[i], sizeof paths[i], "%s/%s", out_dir, files.file[i].name) >= (int)sizeof paths[i])
+        if (snprintf(paths[i], sizeof paths[i], "%s/%s", arg->out_dir, files.file[i].name) >=
+            (int)sizeof paths[i])
         {
-            cli_error("scara-plan", "%s: path too long", out_dir);
+            cli_error("scara-plan", "%s: path too long", arg->out_dir);
             code = CLI_IO;
         }
         set[i] = (cli_file_t){paths[i], files.file[i].data, files.file[i].len};
@@ -160,14 +125,14 @@ int main(int argc, char **argv)
     }
     const uint32_t n_samples = files.n_samples;
     scara_plan_files_free(&files);
-    if (code == CLI_OK && !quiet)
+    if (code == CLI_OK && !arg->quiet)
     {
         printf("%s: %s: tf = %.4f s (start %.4f s), %u iterations, %.3f s; check grid %u: worst %+.3f %%; "
                "table %u x %u samples at %.4g s\n",
                task.name, method_name, res.profile.tf, res.tf_start, res.iterations, res.wall_s,
                res.dense_grid, 100.0 * res.max_violation_dense, pr->robot.n_joints, n_samples, opt->table_dt);
     }
-    if (code == CLI_OK && want_gap)
+    if (code == CLI_OK && arg->want_gap)
     {
         static scara_plan_gap_t gap;
         opt->progress = NULL;
@@ -181,4 +146,45 @@ int main(int argc, char **argv)
                gap.tf[2], gap.monotone ? "power law" : "not a power law in K: the shortest level");
     }
     return code;
+}
+
+int main(int argc, char **argv)
+{
+    args_t arg = {NULL, 0, 0, 2, SCARA_PLAN_LOOP_BANDWIDTH_HZ, -1, 0, 0, 0, 0};
+    const cli_opt_t opts[] = {
+        {"output", 'o', CLI_ARG_STRING, "OUTDIR", "the folder for the four files (created if missing)",
+         &arg.out_dir, 0, 0, 0, NULL, 1, NULL},
+        {"method", 0, CLI_ARG_CHOICE, "METHOD", "overrides the task's planner.method", &arg.method, 0, 0, 0,
+         methods, 0, NULL},
+        {"grid", 0, CLI_ARG_INT, "M", "overrides the task's planner.grid", &arg.grid, 10, 200000, 0, NULL, 0,
+         NULL},
+        {"control-points", 0, CLI_ARG_INT, "K", "B-spline size of the auto method (default 60)",
+         &arg.control_points, 10, SCARA_PLAN_MAX_COEF, 0, NULL, 0, &arg.cp_given},
+        {"table-version", 0, CLI_ARG_INT, "V",
+         "2 (default): feed-forward and position reference for the drive's loop;\n"
+         "1: the voltages alone, for drives without an encoder (lib/vtab/README.md)",
+         &arg.table_version, 1, 2, 0, NULL, 0, NULL},
+        {"loop-bandwidth", 0, CLI_ARG_REAL, "HZ",
+         "version 2: the loop's crossover (default 30 Hz, lib/plan/README.md)", &arg.loop_bw, 0.5, 100.0, 0,
+         NULL, 0, &arg.bw_given},
+        {"quiet", 'q', CLI_ARG_FLAG, NULL, "print nothing but errors", &arg.quiet, 0, 0, 0, NULL, 0, NULL},
+        {"gap", 0, CLI_ARG_FLAG, NULL,
+         "also plan with 4/3 and 5/3 of the coefficients and print the plan's gap to its own K -> infinity "
+         "extrapolation on stdout (auto method; three more plans)",
+         &arg.want_gap, 0, 0, 0, NULL, 0, NULL},
+    };
+    const cli_spec_t spec = {
+        "scara-plan",
+        "TASK.json -o OUTDIR [options]",
+        "Plans the minimum-time motion along the task's path under its limits and writes\n"
+        "OUTDIR/plan.json, table.vtab (voltage table, lib/vtab/README.md), table.csv and\n"
+        "trajectory.csv: all four replaced together or, on any failure, none (tools/cli/cli.h).\n"
+        "Progress goes to stderr, the summary line to stdout.\n",
+        opts,
+        sizeof opts / sizeof opts[0],
+        operands,
+        1,
+        1,
+        exit_codes};
+    return cli_main(&spec, argc, argv, run, &arg);
 }

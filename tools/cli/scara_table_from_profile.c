@@ -155,54 +155,19 @@ static void render_plan(cli_buf_t *b, const profile_t *pr, unsigned n, double dt
     }
 }
 
-int main(int argc, char **argv)
+typedef struct
 {
-    const char *out_file = NULL, *plan_file = NULL;
-    double slow = 3.0, duration = 0, scale = 1.0;
-    long shift = 0, lsb_opt = 0;
-    int sampling = 0, quiet = 0, slow_given = 0, duration_given = 0;
-    const cli_opt_t opts[] = {
-        {"output", 'o', CLI_ARG_STRING, "OUT.vtab", "the table to write", &out_file, 0, 0, 0, NULL, 1, NULL},
-        {"slow", 0, CLI_ARG_REAL, "F", "T = F x the velocity-only minimum time (default 3)", &slow, 0, 1e6, 1,
-         NULL, 0, &slow_given},
-        {"duration", 0, CLI_ARG_REAL, "T", "the motion's duration in seconds instead", &duration, 0, 1e6, 1,
-         NULL, 0, &duration_given},
-        {"sampling", 0, CLI_ARG_CHOICE, "HOW",
-         "sample k: interval mean (Simpson), U at its start, U at its middle", &sampling, 0, 0, 0, samplings,
-         0, NULL},
-        {"plan", 0, CLI_ARG_STRING, "PLAN.csv", "also write the nominal motion (trajectory.csv layout)",
-         &plan_file, 0, 0, 0, NULL, 0, NULL},
-        {"scale", 0, CLI_ARG_REAL, "S", "multiply every voltage by S (a wrong table on purpose)", &scale, 0,
-         1e3, 1, NULL, 0, NULL},
-        {"shift", 0, CLI_ARG_INT, "K", "delay (K > 0) or advance (K < 0) the table by |K| samples", &shift,
-         -1000000, 1000000, 0, NULL, 0, NULL},
-        {"lsb-uv", 0, CLI_ARG_INT, "L", "microvolts per table step (default 1000, or coarser to fit)",
-         &lsb_opt, 1, 1000000, 0, NULL, 0, NULL},
-        {"quiet", 'q', CLI_ARG_FLAG, NULL, "print nothing but errors", &quiet, 0, 0, 0, NULL, 0, NULL},
-    };
-    const cli_spec_t spec = {
-        PROG,
-        "TASK.json -o OUT.vtab [options]",
-        "A test fixture: a table for gamma(t) = gamma_f P7(t/T) (a septic rest-to-rest profile) along\n"
-        "the task's path, at the task's table period. T = F x the velocity-only minimum time, or T\n"
-        "given; rounded up to a whole number of periods, and lengthened with the default so that the\n"
-        "peak joint speed is at most 80 % of its limit. Prints T and the worst limit ratio. The table\n"
-        "and --plan are written as one set (tools/cli/cli.h); exit 7 when the profile exceeds a limit\n"
-        "(both are still written).\n",
-        opts,
-        sizeof opts / sizeof opts[0],
-        operands,
-        1,
-        1,
-        exit_codes};
-    char **ops = NULL;
-    int n_ops = 0;
-    int parsed = cli_parse(&spec, argc, argv, &ops, &n_ops);
-    if (parsed != CLI_CONTINUE)
-    {
-        return parsed;
-    }
-    if (slow_given && duration_given)
+    const char *out_file, *plan_file;
+    double slow, duration, scale;
+    long shift, lsb_opt;
+    int sampling, quiet, slow_given, duration_given;
+} args_t;
+
+static int run(void *ctx, char **ops, int n_ops)
+{
+    (void)n_ops; /* one: the spec says so */
+    const args_t *arg = ctx;
+    if (arg->slow_given && arg->duration_given)
     {
         cli_error(PROG, "give --slow or --duration, not both");
         return CLI_USAGE;
@@ -227,16 +192,16 @@ int main(int argc, char **argv)
     }
     const double gf = task.problem.path.gamma_f, dt = task.problem.settings.table_dt;
     const double t_vel = info.t_velocity; /* velocity-only minimum time */
-    double want = duration_given ? duration : slow * t_vel;
+    double want = arg->duration_given ? arg->duration : arg->slow * t_vel;
     if (!(want > 0))
     {
         cli_error(PROG, "the task has no joint-speed limit: give --duration");
         return CLI_USAGE;
     }
     unsigned long n_samp = (unsigned long)ceil(want / dt - 1e-9);
-    if (n_samp < 2 || n_samp + (unsigned long)labs(shift) > SCARA_VTAB_MAX_SAMPLES)
+    if (n_samp < 2 || n_samp + (unsigned long)labs(arg->shift) > SCARA_VTAB_MAX_SAMPLES)
     {
-        cli_error(PROG, "%lu samples (with --shift %ld): a table holds 2..%u", n_samp, shift,
+        cli_error(PROG, "%lu samples (with --shift %ld): a table holds 2..%u", n_samp, arg->shift,
                   SCARA_VTAB_MAX_SAMPLES);
         return CLI_USAGE;
     }
@@ -248,7 +213,7 @@ int main(int argc, char **argv)
     unsigned worst_joint = 0;
     double qd_ratio = 0;
     double worst = check_limits(&pr, lim, n, dt, n_samp, &worst_what, &worst_joint, &qd_ratio);
-    if (!duration_given && worst >= 0 && qd_ratio > QD_MARGIN)
+    if (!arg->duration_given && worst >= 0 && qd_ratio > QD_MARGIN)
     {
         n_samp = (unsigned long)ceil(pr.duration * qd_ratio / QD_MARGIN / dt - 1e-9);
         pr.duration = (double)n_samp * dt;
@@ -259,18 +224,19 @@ int main(int argc, char **argv)
         cli_error(PROG, "the model cannot be evaluated along the profile");
         return CLI_REFUSED_PATH;
     }
-    if (n_samp + (unsigned long)labs(shift) > SCARA_VTAB_MAX_SAMPLES)
+    if (n_samp + (unsigned long)labs(arg->shift) > SCARA_VTAB_MAX_SAMPLES)
     {
-        cli_error(PROG, "%lu samples (with --shift %ld): a table holds 2..%u", n_samp, shift,
+        cli_error(PROG, "%lu samples (with --shift %ld): a table holds 2..%u", n_samp, arg->shift,
                   SCARA_VTAB_MAX_SAMPLES);
         return CLI_USAGE;
     }
-    if (shift < 0 && (unsigned long)(-shift) >= n_samp)
+    if (arg->shift < 0 && (unsigned long)(-arg->shift) >= n_samp)
     {
-        cli_error(PROG, "--shift %ld drops every one of the %lu samples", shift, n_samp);
+        cli_error(PROG, "--shift %ld drops every one of the %lu samples", arg->shift, n_samp);
         return CLI_USAGE;
     }
-    const unsigned long n_out = shift >= 0 ? n_samp + (unsigned long)shift : n_samp - (unsigned long)(-shift);
+    const unsigned long n_out =
+        arg->shift >= 0 ? n_samp + (unsigned long)arg->shift : n_samp - (unsigned long)(-arg->shift);
 
     /* from here on every exit goes through done: nothing leaks on an error path */
     int code = CLI_OK;
@@ -307,9 +273,9 @@ int main(int argc, char **argv)
         }
         for (unsigned j = 0; j < n; ++j)
         {
-            volts[j][k] = sampling == 0   ? (a.u[j] + 4 * b.u[j] + c.u[j]) / 6
-                          : sampling == 1 ? a.u[j]
-                                          : b.u[j];
+            volts[j][k] = arg->sampling == 0   ? (a.u[j] + 4 * b.u[j] + c.u[j]) / 6
+                          : arg->sampling == 1 ? a.u[j]
+                                               : b.u[j];
         }
     }
 
@@ -324,13 +290,13 @@ int main(int argc, char **argv)
         double vmax = 0;
         for (unsigned long k = 0; k < n_out; ++k)
         {
-            long src = (long)k - shift;
+            long src = (long)k - arg->shift;
             src = src < 0 ? 0 : src;
-            shifted[k] = scale * volts[j][src];
+            shifted[k] = arg->scale * volts[j][src];
             vmax = fmax(vmax, fabs(shifted[k]));
         }
-        uint32_t lsb = lsb_opt > 0 ? (uint32_t)lsb_opt : 1000u;
-        if (lsb_opt == 0 && vmax * 1e6 / lsb > 32767.0)
+        uint32_t lsb = arg->lsb_opt > 0 ? (uint32_t)arg->lsb_opt : 1000u;
+        if (arg->lsb_opt == 0 && vmax * 1e6 / lsb > 32767.0)
         {
             lsb = (uint32_t)ceil(vmax * 1e6 / 32767.0);
         }
@@ -358,8 +324,8 @@ int main(int argc, char **argv)
         code = CLI_INTERNAL;
         goto done;
     }
-    cli_file_t set[2] = {{out_file, bytes, len}, {plan_file, NULL, 0}};
-    if (plan_file != NULL)
+    cli_file_t set[2] = {{arg->out_file, bytes, len}, {arg->plan_file, NULL, 0}};
+    if (arg->plan_file != NULL)
     {
         render_plan(&plan, &pr, n, dt, n_samp);
         if (plan.failed)
@@ -370,16 +336,17 @@ int main(int argc, char **argv)
         set[1].data = plan.p;
         set[1].len = plan.len;
     }
-    code = cli_write_set(PROG, set, plan_file != NULL ? 2u : 1u);
+    code = cli_write_set(PROG, set, arg->plan_file != NULL ? 2u : 1u);
     if (code != CLI_OK)
     {
         goto done;
     }
-    if (!quiet)
+    if (!arg->quiet)
     {
         printf("profile: P7, T = %.6f s (%lu samples of %.6g s; velocity-only bound %.6f s), sampling %s\n",
-               pr.duration, n_samp, dt, t_vel, samplings[sampling]);
-        printf("table: %s, %lu samples, scale %.6g, shift %ld\n", out_file, n_out, scale, shift);
+               pr.duration, n_samp, dt, t_vel, samplings[arg->sampling]);
+        printf("table: %s, %lu samples, scale %.6g, shift %ld\n", arg->out_file, n_out, arg->scale,
+               arg->shift);
         printf("limits: worst ratio %.4f (%s, joint %u)%s\n", worst, worst_what, worst_joint + 1,
                worst > 1 ? ": EXCEEDED" : "");
     }
@@ -405,4 +372,45 @@ done:
     free(bytes);
     cli_buf_free(&plan);
     return code;
+}
+
+int main(int argc, char **argv)
+{
+    args_t arg = {NULL, NULL, 3.0, 0, 1.0, 0, 0, 0, 0, 0, 0};
+    const cli_opt_t opts[] = {
+        {"output", 'o', CLI_ARG_STRING, "OUT.vtab", "the table to write", &arg.out_file, 0, 0, 0, NULL, 1,
+         NULL},
+        {"slow", 0, CLI_ARG_REAL, "F", "T = F x the velocity-only minimum time (default 3)", &arg.slow, 0,
+         1e6, 1, NULL, 0, &arg.slow_given},
+        {"duration", 0, CLI_ARG_REAL, "T", "the motion's duration in seconds instead", &arg.duration, 0, 1e6,
+         1, NULL, 0, &arg.duration_given},
+        {"sampling", 0, CLI_ARG_CHOICE, "HOW",
+         "sample k: interval mean (Simpson), U at its start, U at its middle", &arg.sampling, 0, 0, 0,
+         samplings, 0, NULL},
+        {"plan", 0, CLI_ARG_STRING, "PLAN.csv", "also write the nominal motion (trajectory.csv layout)",
+         &arg.plan_file, 0, 0, 0, NULL, 0, NULL},
+        {"scale", 0, CLI_ARG_REAL, "S", "multiply every voltage by S (a wrong table on purpose)", &arg.scale,
+         0, 1e3, 1, NULL, 0, NULL},
+        {"shift", 0, CLI_ARG_INT, "K", "delay (K > 0) or advance (K < 0) the table by |K| samples",
+         &arg.shift, -1000000, 1000000, 0, NULL, 0, NULL},
+        {"lsb-uv", 0, CLI_ARG_INT, "L", "microvolts per table step (default 1000, or coarser to fit)",
+         &arg.lsb_opt, 1, 1000000, 0, NULL, 0, NULL},
+        {"quiet", 'q', CLI_ARG_FLAG, NULL, "print nothing but errors", &arg.quiet, 0, 0, 0, NULL, 0, NULL},
+    };
+    const cli_spec_t spec = {
+        PROG,
+        "TASK.json -o OUT.vtab [options]",
+        "A test fixture: a table for gamma(t) = gamma_f P7(t/T) (a septic rest-to-rest profile) along\n"
+        "the task's path, at the task's table period. T = F x the velocity-only minimum time, or T\n"
+        "given; rounded up to a whole number of periods, and lengthened with the default so that the\n"
+        "peak joint speed is at most 80 % of its limit. Prints T and the worst limit ratio. The table\n"
+        "and --plan are written as one set (tools/cli/cli.h); exit 7 when the profile exceeds a limit\n"
+        "(both are still written).\n",
+        opts,
+        sizeof opts / sizeof opts[0],
+        operands,
+        1,
+        1,
+        exit_codes};
+    return cli_main(&spec, argc, argv, run, &arg);
 }

@@ -11,32 +11,9 @@
 static const char *const operands[] = {"FILE"};
 static const int exit_codes[] = {CLI_OK, CLI_USAGE, CLI_INVALID_INPUT, CLI_IO, -1};
 
-int main(int argc, char **argv)
+static int run(void *ctx, char **files, int n)
 {
-    const cli_spec_t spec = {
-        "scara-task-check",
-        "FILE...",
-        "Reads each task file (format scara-task/1, see tools/tasks/README.md) and prints\n"
-        "one line per file on stdout:\n"
-        "  FILE: ok                 the file is a valid task\n"
-        "  FILE: FIELD: reason      the first error found; FIELD is the JSON path of the\n"
-        "                           offending value (e.g. motors[1].R), or $ for errors of\n"
-        "                           the whole file (unreadable, empty, invalid JSON)\n"
-        "Exit status: 6 if a file could not be read, else 2 if a file is invalid, else 0.\n"
-        "A FILE that starts with '-' goes after \"--\".\n",
-        NULL,
-        0,
-        operands,
-        1,
-        CLI_MANY,
-        exit_codes};
-    char **files = NULL;
-    int n = 0;
-    int parsed = cli_parse(&spec, argc, argv, &files, &n);
-    if (parsed != CLI_CONTINUE)
-    {
-        return parsed;
-    }
+    (void)ctx; /* no options */
     /* Static: scara_task_t holds a spline's coefficient table (a few kB). */
     static scara_task_t task;
     int invalid = 0, unreadable = 0;
@@ -68,4 +45,26 @@ int main(int argc, char **argv)
         return CLI_IO;
     }
     return unreadable ? CLI_IO : invalid ? CLI_INVALID_INPUT : CLI_OK;
+}
+
+int main(int argc, char **argv)
+{
+    const cli_spec_t spec = {
+        "scara-task-check",
+        "FILE...",
+        "Reads each task file (format scara-task/1, see tools/tasks/README.md) and prints\n"
+        "one line per file on stdout:\n"
+        "  FILE: ok                 the file is a valid task\n"
+        "  FILE: FIELD: reason      the first error found; FIELD is the JSON path of the\n"
+        "                           offending value (e.g. motors[1].R), or $ for errors of\n"
+        "                           the whole file (unreadable, empty, invalid JSON)\n"
+        "Exit status: 6 if a file could not be read, else 2 if a file is invalid, else 0.\n"
+        "A FILE that starts with '-' goes after \"--\".\n",
+        NULL,
+        0,
+        operands,
+        1,
+        CLI_MANY,
+        exit_codes};
+    return cli_main(&spec, argc, argv, run, NULL);
 }

@@ -542,37 +542,16 @@ static int cmd_csv(const char *path, const char *out)
 static const char *const operands[] = {"COMMAND", "TABLE.vtab"};
 static const int exit_codes[] = {CLI_OK, CLI_USAGE, CLI_INVALID_INPUT, CLI_IO, CLI_INTERNAL, -1};
 
-int main(int argc, char **argv)
+typedef struct
 {
-    const char *out = NULL, *name = NULL;
-    const cli_opt_t opts[] = {
-        {"output", 'o', CLI_ARG_STRING, "OUT", "export-c, csv: the file to write (- for stdout)", &out, 0, 0,
-         0, NULL, 0, NULL},
-        {"name", 0, CLI_ARG_STRING, "NAME", "export-c: the array's name (a C identifier)", &name, 0, 0, 0,
-         NULL, 0, NULL},
-    };
-    const cli_spec_t spec = {
-        PROG,
-        "info TABLE.vtab\n"
-        "       " PROG " export-c TABLE.vtab -o OUT.h --name NAME\n"
-        "       " PROG " csv TABLE.vtab -o OUT.csv",
-        "info      the header, per-joint volts and CRCs on stdout\n"
-        "export-c  a C header with the file's bytes as static const uint8_t NAME[NAME_SIZE]\n"
-        "csv       one row per sample: t_s,U1_V,U2_V,... (exact decimal renderings)\n"
-        "Outputs are replaced whole or not at all (tools/cli/cli.h). Format: lib/vtab/README.md.\n",
-        opts,
-        sizeof opts / sizeof opts[0],
-        operands,
-        2,
-        2,
-        exit_codes};
-    char **ops = NULL;
-    int n_ops = 0;
-    int parsed = cli_parse(&spec, argc, argv, &ops, &n_ops);
-    if (parsed != CLI_CONTINUE)
-    {
-        return parsed;
-    }
+    const char *out, *name; /* -o, --name */
+} args_t;
+
+static int run(void *ctx, char **ops, int n_ops)
+{
+    (void)n_ops; /* two: the spec says so */
+    const args_t *arg = ctx;
+    const char *out = arg->out, *name = arg->name;
     const char *cmd = ops[0], *table = ops[1];
     if (strcmp(cmd, "info") == 0)
     {
@@ -609,4 +588,31 @@ int main(int argc, char **argv)
     }
     cli_error(PROG, "unknown command '%s' (info, export-c or csv)", cmd);
     return CLI_USAGE;
+}
+
+int main(int argc, char **argv)
+{
+    args_t arg = {NULL, NULL};
+    const cli_opt_t opts[] = {
+        {"output", 'o', CLI_ARG_STRING, "OUT", "export-c, csv: the file to write (- for stdout)", &arg.out, 0,
+         0, 0, NULL, 0, NULL},
+        {"name", 0, CLI_ARG_STRING, "NAME", "export-c: the array's name (a C identifier)", &arg.name, 0, 0, 0,
+         NULL, 0, NULL},
+    };
+    const cli_spec_t spec = {
+        PROG,
+        "info TABLE.vtab\n"
+        "       " PROG " export-c TABLE.vtab -o OUT.h --name NAME\n"
+        "       " PROG " csv TABLE.vtab -o OUT.csv",
+        "info      the header, per-joint volts and CRCs on stdout\n"
+        "export-c  a C header with the file's bytes as static const uint8_t NAME[NAME_SIZE]\n"
+        "csv       one row per sample: t_s,U1_V,U2_V,... (exact decimal renderings)\n"
+        "Outputs are replaced whole or not at all (tools/cli/cli.h). Format: lib/vtab/README.md.\n",
+        opts,
+        sizeof opts / sizeof opts[0],
+        operands,
+        2,
+        2,
+        exit_codes};
+    return cli_main(&spec, argc, argv, run, &arg);
 }
