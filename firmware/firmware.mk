@@ -100,8 +100,11 @@ $(foreach v,host asan,$(BUILD)/obj/$(v)/tools/cli/scara_sim.o $(call sim_extra_o
 
 # ---- Unity suites -----------------------------------------------------------------------
 
-FW_TEST_SUPPORT := $(BUILD)/obj/fwunity/tests/firmware/fw_sim.o $(FW_HOST_OBJS) $(FW_CORE_OBJS) \
-                   $(BUILD)/obj/host/unity.o
+# the fake port (tests/firmware/fw_fake_port.c: a clock, frames into one drive) of the fixtures
+# and of the tick benchmark
+FW_FAKE_PORT_OBJ := $(BUILD)/obj/fwunity/tests/firmware/fw_fake_port.o
+FW_TEST_SUPPORT := $(BUILD)/obj/fwunity/tests/firmware/fw_sim.o $(FW_FAKE_PORT_OBJ) $(FW_HOST_OBJS) \
+                   $(FW_CORE_OBJS) $(BUILD)/obj/host/unity.o
 
 $(BUILD)/tests/firmware/test_fw_%: $(BUILD)/obj/fwunity/tests/firmware/test_fw_%.o $(FW_TEST_SUPPORT)
 	@mkdir -p $(@D)
@@ -113,7 +116,7 @@ FW_PORT_HOST_OBJS := $(BUILD)/obj/fw/firmware/port/cortexm/cm_clock.o \
 $(BUILD)/obj/fwunity/tests/firmware/test_fw_cortexm.o: FW_CFLAGS += -Ifirmware/port/cortexm
 $(BUILD)/obj/fw/firmware/port/cortexm/%.o: FW_CFLAGS += -Ifirmware/port/cortexm
 $(BUILD)/tests/firmware/test_fw_cortexm: $(BUILD)/obj/fwunity/tests/firmware/test_fw_cortexm.o \
-        $(FW_PORT_HOST_OBJS) $(FW_CORE_OBJS) $(BUILD)/obj/host/unity.o
+        $(FW_PORT_HOST_OBJS) $(FW_FAKE_PORT_OBJ) $(FW_CORE_OBJS) $(BUILD)/obj/host/unity.o
 	@mkdir -p $(@D)
 	$(CC) -o $@ $^ -lm
 
@@ -121,7 +124,8 @@ FW_TEST_BINS += $(patsubst tests/firmware/%.c,$(BUILD)/tests/firmware/%,$(wildca
 
 # ---- callgrind bench build (host, -O2, no sanitizers) ------------------------------------
 
-$(BUILD)/fwbench/tick_bench: $(BUILD)/obj/fw/firmware/bench/tick_bench.o $(FW_CORE_OBJS)
+$(BUILD)/obj/fw/firmware/bench/tick_bench.o: FW_CFLAGS += -Itests/firmware
+$(BUILD)/fwbench/tick_bench: $(BUILD)/obj/fw/firmware/bench/tick_bench.o $(FW_FAKE_PORT_OBJ) $(FW_CORE_OBJS)
 	@mkdir -p $(@D)
 	$(CC) -o $@ $^ -lm
 

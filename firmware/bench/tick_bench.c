@@ -9,6 +9,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "fw_fake_port.h"
 #include "scara_crc32c.h"
 #include "scara_drive.h"
 #include "scara_proto.h"
@@ -20,11 +21,6 @@ static uint8_t blob[192u + 4u * N];
 static volatile int32_t sink;
 
 static int32_t enc_counts;
-static uint32_t p_now(void *u)
-{
-    (void)u;
-    return clk;
-}
 static bool p_enc(void *u, int32_t *c)
 {
     (void)u;
@@ -43,21 +39,9 @@ static void p_out(void *u, int16_t s, int32_t uv)
     sink += s + uv;
 }
 
-static void rx(uint32_t id, const uint8_t *b, uint8_t len)
+static void ctrl(const scara_proto_ctrl_t *c)
 {
-    scara_frame_t f;
-    memset(&f, 0, sizeof f);
-    f.id = id;
-    f.len = len;
-    memcpy(f.data, b, len);
-    scara_drive_rx(&drv, &f);
-}
-
-static void ctrl(scara_proto_ctrl_t *c)
-{
-    uint8_t b[8];
-    scara_proto_ctrl_pack(b, c, 8);
-    rx(c->opcode == SCARA_OP_START ? SCARA_PROTO_ID_CTRL_ALL : SCARA_PROTO_FN_CTRL | 1u, b, 8);
+    fake_ctrl(&drv, c->opcode == SCARA_OP_START ? SCARA_PROTO_ID_CTRL_ALL : SCARA_PROTO_FN_CTRL | 1u, c);
 }
 
 int main(int argc, char **argv)
@@ -98,8 +82,8 @@ int main(int argc, char **argv)
     const size_t blob_len = scara_vtab_blob_size(&h);
     memcpy(blob, table, blob_len);
     scara_drive_config_t cfg;
-    scara_drive_port_t port = {.user = NULL,
-                               .now_us = p_now,
+    scara_drive_port_t port = {.user = &clk,
+                               .now_us = fake_now_us,
                                .send = p_send,
                                .output = p_out,
                                .align_tick = NULL,
@@ -110,7 +94,7 @@ int main(int argc, char **argv)
     scara_drive_init(&drv, &cfg, &port);
     scara_drive_tick(&drv);
     uint8_t hb[SCARA_PROTO_LEN_HOST_HB] = {0, 0, 1, 0}; /* HostToken 1 */
-    rx(SCARA_PROTO_ID_HOST_HB, hb, SCARA_PROTO_LEN_HOST_HB);
+    fake_rx(&drv, SCARA_PROTO_ID_HOST_HB, hb, SCARA_PROTO_LEN_HOST_HB);
     scara_proto_ctrl_t c;
     memset(&c, 0, sizeof c);
     c.opcode = SCARA_OP_BEGIN;
@@ -120,17 +104,7 @@ int main(int argc, char **argv)
     ctrl(&c);
     for (uint16_t s = 0; s < (blob_len + 5u) / 6u; s++)
     {
-        scara_proto_data_t m;
-        uint8_t b[8];
-        m.seg = s;
-        m.tag = 1;
-        m.data = 0;
-        for (uint32_t i = 0; i < 6u && 6u * s + i < blob_len; i++)
-        {
-            m.data |= (uint64_t)blob[6u * s + i] << (8u * i);
-        }
-        scara_proto_data_pack(b, &m, 8);
-        rx(SCARA_PROTO_FN_DATA | 1u, b, 8);
+        fake_data(&drv, 1u, s, 1u, blob, (uint32_t)blob_len);
     }
     c.opcode = SCARA_OP_COMMIT;
     c.commit_crc = scara_crc32c(0, blob, blob_len);
@@ -152,7 +126,7 @@ int main(int argc, char **argv)
         if ((ticks % 20u) == 0u)
         {
             hb[1]++;
-            rx(SCARA_PROTO_ID_HOST_HB, hb, SCARA_PROTO_LEN_HOST_HB);
+            fake_rx(&drv, SCARA_PROTO_ID_HOST_HB, hb, SCARA_PROTO_LEN_HOST_HB);
         }
         /* an encoder a few counts off the reference */
         const uint32_t k = scara_drive_index(&drv);

@@ -10,6 +10,7 @@
 
 #include "cm_clock.h"
 #include "cm_wdg.h"
+#include "fw_fake_port.h"
 #include "scara_crc32c.h"
 #include "scara_drive.h"
 #include "scara_proto.h"
@@ -274,11 +275,6 @@ static scara_drive_t drv;
 static uint8_t table[64u + 2u * 2u * N_SAMPLES + 4u];
 static uint8_t blob[64u + 2u * N_SAMPLES];
 
-static uint32_t p_now(void *u)
-{
-    (void)u;
-    return clk;
-}
 static bool p_send(void *u, const scara_frame_t *f)
 {
     (void)u;
@@ -292,34 +288,16 @@ static void p_out(void *u, int16_t s, int32_t uv)
     (void)uv;
 }
 
-static void rx(uint32_t id, const uint8_t *b, uint8_t len)
+static void ctrl(const scara_proto_ctrl_t *c)
 {
-    scara_frame_t f;
-    memset(&f, 0, sizeof f);
-    f.id = id;
-    f.len = len;
-    memcpy(f.data, b, len);
-    scara_drive_rx(&drv, &f);
-}
-
-static void ctrl(scara_proto_ctrl_t *c)
-{
-    uint8_t b[8];
-    scara_proto_ctrl_pack(b, c, 8);
-    rx(SCARA_PROTO_FN_CTRL | 1u, b, 8);
+    fake_ctrl(&drv, SCARA_PROTO_FN_CTRL | 1u, c);
 }
 
 #define RUN_TOKEN 9u /* the host run of these tests (HOST_HB, ARM, START) */
 
 static void host_hb(uint8_t seq)
 {
-    scara_proto_host_hb_t hb;
-    uint8_t b[8];
-    memset(&hb, 0, sizeof hb);
-    hb.host_seq = seq;
-    hb.host_token = RUN_TOKEN;
-    scara_proto_host_hb_pack(b, &hb, 8);
-    rx(SCARA_PROTO_ID_HOST_HB, b, SCARA_PROTO_LEN_HOST_HB);
+    fake_host_hb(&drv, seq, RUN_TOKEN);
 }
 
 /* A drive with a 2-joint, N_SAMPLES table loaded, armed and started (joint 0). */
@@ -345,7 +323,7 @@ static void start_playing(void)
 
     scara_drive_config_t cfg;
     const scara_drive_port_t port = {
-        .user = NULL, .now_us = p_now, .send = p_send, .output = p_out, .align_tick = NULL};
+        .user = &clk, .now_us = fake_now_us, .send = p_send, .output = p_out, .align_tick = NULL};
     scara_drive_default_config(&cfg, 1u);
     clk = 1000000u;
     TEST_ASSERT_TRUE(scara_drive_init(&drv, &cfg, &port));
@@ -361,14 +339,7 @@ static void start_playing(void)
     ctrl(&c);
     for (uint16_t s = 0; s < (sizeof blob + 5u) / 6u; s++)
     {
-        scara_proto_data_t m = {s, 3u, 0u};
-        uint8_t b[8];
-        for (uint32_t i = 0; i < 6u && 6u * s + i < sizeof blob; i++)
-        {
-            m.data |= (uint64_t)blob[6u * s + i] << (8u * i);
-        }
-        scara_proto_data_pack(b, &m, 8);
-        rx(SCARA_PROTO_FN_DATA | 1u, b, 8);
+        fake_data(&drv, 1u, s, 3u, blob, sizeof blob);
     }
     memset(&c, 0, sizeof c);
     c.opcode = SCARA_OP_COMMIT;

@@ -1,6 +1,7 @@
 /* test_fw_drive.c: the drive core on its own, with an injected clock, frames and output. */
 #include <string.h>
 
+#include "fw_fake_port.h"
 #include "fw_sim.h"
 #include "scara_crc32c.h"
 #include "scara_drive.h"
@@ -23,11 +24,6 @@ static uint32_t table_len;
 static uint8_t blob[SCARA_DRIVE_BLOB_MAX];
 static uint32_t blob_len, blob_crc_joint, n_samp;
 
-static uint32_t p_now(void *u)
-{
-    (void)u;
-    return clk;
-}
 static bool p_send(void *u, const scara_frame_t *f)
 {
     (void)u;
@@ -58,7 +54,7 @@ static void start_drive(uint8_t node)
 {
     scara_drive_config_t cfg;
     scara_drive_port_t port = {
-        .user = NULL, .now_us = p_now, .send = p_send, .output = p_out, .align_tick = NULL};
+        .user = &clk, .now_us = fake_now_us, .send = p_send, .output = p_out, .align_tick = NULL};
     scara_drive_default_config(&cfg, node);
     clk = 5000000u;
     ntx = 0;
@@ -76,40 +72,17 @@ static void tick(unsigned n)
     }
 }
 
-static void rx(uint32_t id, const uint8_t *b, uint8_t len)
-{
-    scara_frame_t f;
-    memset(&f, 0, sizeof f);
-    f.id = id;
-    f.len = len;
-    memcpy(f.data, b, len);
-    scara_drive_rx(&drv, &f);
-}
-
 /* the token of "our" host run in these tests */
 #define TOKEN 0x4242u
 
-static void host_hb_tok(uint8_t seq, uint16_t token)
-{
-    scara_proto_host_hb_t hb;
-    uint8_t b[8];
-    memset(&hb, 0, sizeof hb);
-    hb.host_seq = seq;
-    hb.host_token = token;
-    scara_proto_host_hb_pack(b, &hb, 8);
-    rx(SCARA_PROTO_ID_HOST_HB, b, SCARA_PROTO_LEN_HOST_HB);
-}
-
 static void host_hb(uint8_t seq)
 {
-    host_hb_tok(seq, TOKEN);
+    fake_host_hb(&drv, seq, TOKEN);
 }
 
-static void ctrl(uint8_t node, scara_proto_ctrl_t *c)
+static void ctrl(uint8_t node, const scara_proto_ctrl_t *c)
 {
-    uint8_t b[8];
-    scara_proto_ctrl_pack(b, c, 8);
-    rx(node == 0 ? SCARA_PROTO_ID_CTRL_ALL : SCARA_PROTO_FN_CTRL | node, b, 8);
+    fake_ctrl(&drv, node == 0 ? SCARA_PROTO_ID_CTRL_ALL : SCARA_PROTO_FN_CTRL | node, c);
 }
 
 static void op(uint8_t node, uint8_t opcode, uint8_t sid, uint32_t arg32)
@@ -141,17 +114,7 @@ static void begin(uint8_t node, uint8_t sid, uint32_t len, uint8_t joint)
 
 static void data(uint8_t node, uint8_t sid, uint16_t seg, const uint8_t *src, uint32_t len)
 {
-    scara_proto_data_t m;
-    uint8_t b[8];
-    m.seg = seg;
-    m.tag = (uint8_t)(sid & 3u);
-    m.data = 0;
-    for (uint32_t i = 0; i < 6u && 6u * seg + i < len; i++)
-    {
-        m.data |= (uint64_t)src[6u * seg + i] << (8u * i);
-    }
-    scara_proto_data_pack(b, &m, 8);
-    rx(SCARA_PROTO_FN_DATA | node, b, 8);
+    fake_data(&drv, node, seg, (uint8_t)(sid & 3u), src, len);
 }
 
 static void make(uint32_t n)
@@ -377,8 +340,8 @@ static void test_fw_drive_RepeatedCommandsAreIdempotent(void)
     tick(1);
     TEST_ASSERT_EQUAL_UINT32(k + 1u, scara_drive_index(&drv));
     uint8_t nmt[2] = {SCARA_NMT_ABORT, 0};
-    rx(SCARA_PROTO_ID_NMT, nmt, 2);
-    rx(SCARA_PROTO_ID_NMT, nmt, 2);
+    fake_rx(&drv, SCARA_PROTO_ID_NMT, nmt, 2);
+    fake_rx(&drv, SCARA_PROTO_ID_NMT, nmt, 2);
     TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&drv));
     TEST_ASSERT_EQUAL_UINT32(1, scara_drive_counter(&drv, SCARA_CNT_FAULTS));
     TEST_ASSERT_EQUAL_UINT32(2, scara_drive_counter(&drv, SCARA_CNT_ABORTS));
@@ -408,7 +371,7 @@ static void test_fw_drive_WrongLengthFramesCountedNoStateChange(void)
                 continue;
             }
             b[0] = i == 0 ? SCARA_NMT_ABORT : SCARA_OP_CANCEL;
-            rx(ids[i], b, len);
+            fake_rx(&drv, ids[i], b, len);
             bad++;
         }
     }
@@ -600,7 +563,7 @@ static void test_fw_drive_ForeignHostHeartbeatsDoNotKeepRunDrive(void)
     const uint32_t last = clk;
     for (uint8_t i = 0; i < 20u && scara_drive_state(&drv) == SCARA_DRV_RUNNING; i++)
     {
-        host_hb_tok((uint8_t)(2u + i), TOKEN + 1u); /* the next numbers, another host run */
+        fake_host_hb(&drv, (uint8_t)(2u + i), TOKEN + 1u); /* the next numbers, another host run */
         tick(10);
     }
     TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&drv));
@@ -613,7 +576,7 @@ static void test_fw_drive_ForeignHostHeartbeatsDoNotKeepRunDrive(void)
 static void test_fw_drive_ArmRequiresTheArmingHostsHeartbeat(void)
 {
     to_loaded(100);
-    host_hb_tok(3, TOKEN + 7u); /* the last heartbeat heard is another host's */
+    fake_host_hb(&drv, 3, TOKEN + 7u); /* the last heartbeat heard is another host's */
     op(1, SCARA_OP_ARM, 7, blob_crc_joint);
     TEST_ASSERT_EQUAL(SCARA_DRV_LOADED, scara_drive_state(&drv));
     TEST_ASSERT_EQUAL_UINT8(SCARA_ERR_NOT_ALIVE, last_err_code());
@@ -793,10 +756,10 @@ static void test_fw_drive_AbortDuringUploadLatches(void)
     make(300);
     tick(1);
     uint8_t nmt[2] = {SCARA_NMT_ABORT, 1}; /* addressed to node 1: not us */
-    rx(SCARA_PROTO_ID_NMT, nmt, 2);
+    fake_rx(&drv, SCARA_PROTO_ID_NMT, nmt, 2);
     TEST_ASSERT_EQUAL(SCARA_DRV_IDLE, scara_drive_state(&drv));
     nmt[1] = 0; /* N5: broadcast */
-    rx(SCARA_PROTO_ID_NMT, nmt, 2);
+    fake_rx(&drv, SCARA_PROTO_ID_NMT, nmt, 2);
     TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&drv));
     begin(2, 4, blob_len, 1);
     TEST_ASSERT_EQUAL_UINT8(SCARA_ERR_FAULTED, last_err_code());
@@ -820,7 +783,7 @@ static void test_fw_drive_QueryCountersAndResetKeepsThem(void)
     start_drive(1);
     tick(1);
     uint8_t junk[3] = {1, 2, 3};
-    rx(SCARA_PROTO_ID_HOST_HB, junk, 3);
+    fake_rx(&drv, SCARA_PROTO_ID_HOST_HB, junk, 3);
     ntx = 0;
     op(1, SCARA_OP_QUERY, 0, SCARA_QUERY_COUNTERS);
     TEST_ASSERT_EQUAL_UINT((unsigned)SCARA_CNT_LAST, ntx);
@@ -829,7 +792,7 @@ static void test_fw_drive_QueryCountersAndResetKeepsThem(void)
     TEST_ASSERT_EQUAL_UINT8(SCARA_KIND_COUNTER, st.kind);
     TEST_ASSERT_EQUAL_UINT32(1, st.cnt_value);
     uint8_t nmt[2] = {SCARA_NMT_RESET, 1};
-    rx(SCARA_PROTO_ID_NMT, nmt, 2);
+    fake_rx(&drv, SCARA_PROTO_ID_NMT, nmt, 2);
     TEST_ASSERT_EQUAL(SCARA_DRV_BOOT, scara_drive_state(&drv));
     TEST_ASSERT_EQUAL_UINT32(1, scara_drive_counter(&drv, SCARA_CNT_RX_BAD));
     TEST_ASSERT_TRUE(scara_drive_counter(&drv, SCARA_CNT_RX_FRAMES) >= 3u);

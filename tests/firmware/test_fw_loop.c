@@ -12,6 +12,7 @@
 #include <math.h>
 #include <string.h>
 
+#include "fw_fake_port.h"
 #include "scara_crc32c.h"
 #include "scara_ctrl.h"
 #include "scara_drive.h"
@@ -176,12 +177,6 @@ static scara_frame_t last_done;
 static bool done_seen;
 static uint16_t emcy_code;
 
-static uint32_t p_now(void *u)
-{
-    (void)u;
-    return clk;
-}
-
 static bool p_send(void *u, const scara_frame_t *f)
 {
     (void)u;
@@ -233,42 +228,24 @@ static void plant_step(void)
 
 static uint8_t host_seq;
 
-static void rx(uint32_t id, const uint8_t *b, uint8_t len)
-{
-    scara_frame_t f;
-    memset(&f, 0, sizeof f);
-    f.id = id;
-    f.len = len;
-    memcpy(f.data, b, len);
-    scara_drive_rx(&drv, &f);
-}
-
 /* The host run token: heartbeats, ARM and START carry it (protocol README, "ARM"). */
 #define RUN_TOKEN 0x2A01u
 
 static void host_hb(void)
 {
-    scara_proto_host_hb_t hb;
-    uint8_t b[8];
-    memset(&hb, 0, sizeof hb);
-    hb.host_seq = host_seq++;
-    hb.host_token = RUN_TOKEN;
-    scara_proto_host_hb_pack(b, &hb, 8);
-    rx(SCARA_PROTO_ID_HOST_HB, b, SCARA_PROTO_LEN_HOST_HB);
+    fake_host_hb(&drv, host_seq++, RUN_TOKEN);
 }
 
 static void ctrl_op(uint8_t opcode, uint32_t arg)
 {
     scara_proto_ctrl_t c;
-    uint8_t b[8];
     memset(&c, 0, sizeof c);
     c.opcode = opcode;
     c.arm_crc = arg;
     c.arm_token = RUN_TOKEN;
     c.start_token = RUN_TOKEN; /* START's arg is unused: the token is the run's */
     c.start_delay_us = 1000u;  /* one tick */
-    scara_proto_ctrl_pack(b, &c, 8);
-    rx(opcode == SCARA_OP_START ? SCARA_PROTO_ID_CTRL_ALL : SCARA_PROTO_FN_CTRL | 1u, b, 8);
+    fake_ctrl(&drv, opcode == SCARA_OP_START ? SCARA_PROTO_ID_CTRL_ALL : SCARA_PROTO_FN_CTRL | 1u, &c);
 }
 
 /* One tick at the drive, then the plant over the tick; the host heartbeat every 20 ticks while
@@ -294,8 +271,8 @@ static void run_ticks(unsigned n)
 static void drive_up(bool with_encoder)
 {
     scara_drive_config_t cfg;
-    scara_drive_port_t port = {.user = NULL,
-                               .now_us = p_now,
+    scara_drive_port_t port = {.user = &clk,
+                               .now_us = fake_now_us,
                                .send = p_send,
                                .output = p_out,
                                .align_tick = NULL,
@@ -729,34 +706,22 @@ static void test_upload_v2_ShouldLoadThroughFramesAndJudgeOnlyTheVoltages(void)
     TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_vtab_blob(table, table_len, 0, blob, sizeof blob, &blen, NULL));
     host_hb();
     scara_proto_ctrl_t c;
-    uint8_t b[8];
     memset(&c, 0, sizeof c);
     c.opcode = SCARA_OP_BEGIN;
     c.sid = 5;
     c.begin_len = (uint32_t)blen;
     c.begin_window = 128;
-    scara_proto_ctrl_pack(b, &c, 8);
-    rx(SCARA_PROTO_FN_CTRL | 1u, b, 8);
+    fake_ctrl(&drv, SCARA_PROTO_FN_CTRL | 1u, &c);
     TEST_ASSERT_EQUAL(SCARA_DRV_LOADING, scara_drive_state(&drv));
     for (uint16_t s = 0; s < (blen + 5u) / 6u; s++)
     {
-        scara_proto_data_t m;
-        m.seg = s;
-        m.tag = 5u & 3u;
-        m.data = 0;
-        for (uint32_t i = 0; i < 6u && 6u * s + i < blen; i++)
-        {
-            m.data |= (uint64_t)blob[6u * s + i] << (8u * i);
-        }
-        scara_proto_data_pack(b, &m, 8);
-        rx(SCARA_PROTO_FN_DATA | 1u, b, 8);
+        fake_data(&drv, 1u, s, 5u & 3u, blob, (uint32_t)blen);
     }
     memset(&c, 0, sizeof c);
     c.opcode = SCARA_OP_COMMIT;
     c.sid = 5;
     c.commit_crc = scara_crc32c(0u, blob, blen);
-    scara_proto_ctrl_pack(b, &c, 8);
-    rx(SCARA_PROTO_FN_CTRL | 1u, b, 8);
+    fake_ctrl(&drv, SCARA_PROTO_FN_CTRL | 1u, &c);
     TEST_ASSERT_EQUAL(SCARA_DRV_LOADED, scara_drive_state(&drv));
     TEST_ASSERT_NOT_NULL(scara_drive_loop(&drv));
     ctrl_op(SCARA_OP_ARM, th.joint_crc[0]);
