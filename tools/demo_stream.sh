@@ -3,7 +3,7 @@
 # a real vcan0 and print their DONE reports. Runs inside tests/vm/vcan_run.sh (real SocketCAN).
 # A version-2 table plays in closed loop, so each drive needs an encoder: with TASK (and the
 # plan.json beside TABLE) each drive reads a simulated joint (scara-drive --plant, the spec of
-# tests/can/plant_args.py, as the CAN end-to-end test does); a drive without one refuses it.
+# python -m scara_can.plant, as the CAN end-to-end test does); a drive without one refuses it.
 set -u
 cd "$(dirname "$0")/.."
 table=$1
@@ -13,8 +13,8 @@ mkdir -p "$out"
 plant=(); plant2=()
 if [ -n "$task" ] && build/bin/scara-vtab-tool info "$table" | grep -q "voltage table version 2"; then
     plan=$(dirname "$table")/plan.json
-    plant=(--plant "$(.venv/bin/python tests/can/plant_args.py "$task" "$plan" 1)") || exit 1
-    plant2=(--plant "$(.venv/bin/python tests/can/plant_args.py "$task" "$plan" 2)") || exit 1
+    plant=(--plant "$(.venv/bin/python -m scara_can.plant "$task" "$plan" 1)") || exit 1
+    plant2=(--plant "$(.venv/bin/python -m scara_can.plant "$task" "$plan" 2)") || exit 1
 fi
 # the emulated VM can stall processes, for over a second when other VMs share the cores:
 # generous tick slack and heartbeat timeouts (the real-time limits: tests/firmware)

@@ -44,8 +44,8 @@ $PY tests/can/make_table.py "$OUT/table.vtab" --joints 2 --samples 15000
 $PY tests/can/make_table.py "$OUT/small.vtab" --joints 1 --samples 2000
 # the closed-loop table, planned on the host before anything runs on the bus
 build/bin/scara-plan tools/tasks/thesis_spiral.json -o "$OUT/v2plan" --quiet >"$OUT/v2plan.out" 2>&1
-PLANT1=$($PY tests/can/plant_args.py tools/tasks/thesis_spiral.json "$OUT/v2plan/plan.json" 1)
-PLANT2=$($PY tests/can/plant_args.py tools/tasks/thesis_spiral.json "$OUT/v2plan/plan.json" 2)
+PLANT1=$($PY -m scara_can.plant tools/tasks/thesis_spiral.json "$OUT/v2plan/plan.json" 1)
+PLANT2=$($PY -m scara_can.plant tools/tasks/thesis_spiral.json "$OUT/v2plan/plan.json" 2)
 # the joint behind the logged run (step 5); tests/py/test_can_e2e.py integrates it again
 LOG_PLANT="J=0.01,Fv=0.01,R=2,L=0.002,Kt=0.05,Kb=0.05,N=10"
 

@@ -360,3 +360,46 @@ def test_python_streamer_refuses_a_table_one_upload_cannot_carry(tmp_path, make,
 def test_python_monitor_missing_log_is_one_line(tmp_path):
     r = pytool("scara-can-monitor", "--log", str(tmp_path / "none.log"))
     assert r.returncode == CLI["CLI_IO"] and "Traceback" not in r.stderr, r.stderr
+
+
+# ---- the drive plant of a planned joint (scara_can.plant: tools/demo_stream.sh, the e2e run) --
+
+def _plan_json(tmp_path, inertias):
+    """plan.json as far as the plant reads it: the loop's inertia of each joint."""
+    p = tmp_path / "plan.json"
+    p.write_text(json.dumps({"table": {"loop": [{"inertia": x} for x in inertias]}}))
+    return p
+
+
+def _spec(text):
+    return {k: float(v) for k, v in (kv.split("=") for kv in text.split(","))}
+
+
+def test_plant_spec_is_the_joints_task_model_with_the_plans_inertia_and_rrps_gravity(tmp_path):
+    from scara_can.plant import plant_spec
+    task_file = REPO / "tools" / "tasks" / "thesis_rrp.json"
+    task = json.loads(task_file.read_text())
+    plan = _plan_json(tmp_path, [0.25, 0.125, 0.0625])
+    for joint in (1, 2, 3):
+        j, mot, fr = joint - 1, task["motors"][joint - 1], task["robot"]["friction"]
+        got = _spec(plant_spec(task_file, plan, joint))
+        assert got == {"J": [0.25, 0.125, 0.0625][j], "Fv": fr["viscous"][j], "Fs": fr["coulomb"][j],
+                       "eps": fr["smoothing"], "R": mot["R"], "L": mot["L"], "Kt": mot["Kt"], "Kb": mot["Kb"],
+                       "N": mot["gear"],
+                       # the vertical axis carries m3 g, pulling towards growing d; the others none
+                       "G": -task["robot"]["m3"] * task["robot"]["g"] if joint == 3 else 0.0}
+
+
+def test_plant_spec_is_accepted_by_scara_drive_and_a_joint_the_task_lacks_is_refused(tmp_path):
+    task_file = REPO / "tools" / "tasks" / "thesis_spiral.json"
+    plan = _plan_json(tmp_path, [0.5, 0.25])
+    cmd = [sys.executable, "-m", "scara_can.plant", str(task_file), str(plan)]
+    good = run(cmd + ["2"])
+    assert good.returncode == 0, good.stderr
+    # the drive parses the spec before it opens the bus: past the spec, it fails on the interface
+    drive = run([prog("scara-drive", False), "--node", "1", "--if", NO_IF, "--plant", good.stdout.strip()])
+    assert drive.returncode == 10, drive.stderr
+    assert "--plant" not in drive.stderr
+    bad = run(cmd + ["3"])
+    assert bad.returncode == 1 and "joint 3: the task has joints 1..2" in bad.stderr, bad.stderr
+    assert "Traceback" not in bad.stderr

@@ -261,7 +261,7 @@ def test_can_e2e_python_can_logger_writes_asc_and_logconvert_blf(run, ext):
 
 # ---- version 2: closed loop against simulated joints (scenario step 4) -----------------------
 
-# 1 mrad: the drives' plants are decoupled single joints (tests/can/plant_args.py) while the
+# 1 mrad: the drives' plants are decoupled single joints (scara_can.plant) while the
 # feed-forward carries the arm's coupling torques, a model error the loop has to correct;
 # measured 1.5e-4 (joint 1) and 3.5e-4 rad (joint 2) under QEMU. Open loop the same table
 # leaves such a plant centimetres off within a second.
