@@ -405,6 +405,57 @@ static void test_fw_faults_D7_StartLostToOneNode(void)
     TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_ABORT, scara_drive_fault(&sim.d[0].drv));
 }
 
+/* D10: drive 2 takes START param microseconds later than drive 1 (as if its receipt had been
+ * time-stamped that much later): both play their table correctly, param / 1000 samples apart. */
+static sim_action_t late_start_to_1(sim_t *s, int sender, int receiver, scara_frame_t *f)
+{
+    (void)s;
+    if (is_host_frame(sender) && receiver == 1 && is_ctrl(f) && f->data[0] == SCARA_OP_START)
+    {
+        scara_proto_ctrl_t c;
+        TEST_ASSERT_EQUAL_INT(0, scara_proto_ctrl_unpack(&c, f->data, f->len));
+        c.start_delay_us += param;
+        TEST_ASSERT_TRUE(scara_proto_ctrl_pack(f->data, &c, sizeof f->data) > 0);
+    }
+    return SIM_DELIVER;
+}
+
+static void test_fw_faults_D10_HostAbortsWhenTheDrivesStartTooFarApart(void)
+{
+    /* 8 samples apart, twice the default limit of 4: the host ABORTs both drives as soon as it
+     * has a RUN index from each (they report every 10 ms), long before the 2000-sample end */
+    setup(2, 2000u, late_start_to_1);
+    param = 8000u;
+    TEST_ASSERT_EQUAL_UINT32(4u, opt.max_skew);
+    scara_host_result_t r = go(10000000u);
+    TEST_ASSERT_EQUAL(SCARA_HOST_E_FAULT, r);
+    TEST_ASSERT_EQUAL_STRING("drives drifted apart", sim.host.why);
+    check(r);
+    /* the skew the host saw: 8 samples, give or take the one its extrapolation between two
+     * RUN reports can be off by */
+    TEST_ASSERT_UINT32_WITHIN(1u, 8u, sim.host.max_skew_seen);
+    for (int i = 0; i < 2; i++)
+    {
+        /* neither drive failed on its own: both were stopped by the host's ABORT */
+        TEST_ASSERT_EQUAL(SCARA_DRV_FAULT, scara_drive_state(&sim.d[i].drv));
+        TEST_ASSERT_EQUAL_HEX16(SCARA_EMCY_ABORT, scara_drive_fault(&sim.d[i].drv));
+        TEST_ASSERT_TRUE(sim.d[i].played_n < 100u);
+    }
+    TEST_ASSERT_UINT32_WITHIN(1u, 8u, sim.d[0].played_n - sim.d[1].played_n);
+}
+
+static void test_fw_faults_D10_HostPlaysOnWhenTheStartSkewIsWithinTheLimit(void)
+{
+    /* the same with 3 samples: within the limit of 4, the run completes */
+    setup(2, 2000u, late_start_to_1);
+    param = 3000u;
+    scara_host_result_t r = go(10000000u);
+    TEST_ASSERT_EQUAL(SCARA_HOST_OK, r);
+    check(r);
+    TEST_ASSERT_UINT32_WITHIN(1u, 3u, sim.host.max_skew_seen);
+    TEST_ASSERT_TRUE(sim.host.max_skew_seen <= opt.max_skew);
+}
+
 static sim_action_t partition_host(sim_t *s, int sender, int receiver, scara_frame_t *f)
 {
     (void)receiver;
@@ -879,6 +930,8 @@ static void run_matrix(void)
     RUN_TEST(test_fw_faults_D7_StartLostToOneNode);
     RUN_TEST(test_fw_faults_D8_PartitionDuringRun);
     RUN_TEST(test_fw_faults_D9_DriveReportsLost);
+    RUN_TEST(test_fw_faults_D10_HostAbortsWhenTheDrivesStartTooFarApart);
+    RUN_TEST(test_fw_faults_D10_HostPlaysOnWhenTheStartSkewIsWithinTheLimit);
     RUN_TEST(test_fw_faults_U1_EveryDataTwice);
     RUN_TEST(test_fw_faults_U3_StartTwice);
     RUN_TEST(test_fw_faults_R1_SwapNeighbouringData);
