@@ -138,3 +138,65 @@ def test_can_dbc_every_emergency_code_is_the_drives_and_the_readmes():
     rows = re.findall(r"\| (0x[0-9A-F]{4}) (\w+)", table)
     assert sorted((int(h, 16), n) for h, n in rows) == sorted(
         (v, n) for v, n in code.items() if v != 0)
+
+
+# The numbers the Python host (scara_can.protocol, scara_can.stream) shares with the C side,
+# printed by a program compiled against firmware/protocol and the C host engine
+# (scara_host_default_opts) and against the kernel's SocketCAN header.
+C_CONSTANTS = r"""
+#include <linux/can/error.h>
+#include <stdio.h>
+#include "scara_host.h"
+#include "scara_proto.h"
+int main(void)
+{
+    scara_host_opts_t o;
+    scara_host_default_opts(&o);
+    printf("SEG_BYTES %u\nMAX_SEGS %u\nNODE_MASK %u\nFN_MASK %u\nPROTO_VERSION %u\n",
+           SCARA_PROTO_SEG_BYTES, SCARA_PROTO_MAX_SEGS, SCARA_PROTO_NODE_MASK, SCARA_PROTO_FN_MASK,
+           SCARA_PROTO_VERSION);
+    printf("start_copies %u\nstart_copy_gap_us %u\nstart_delay_us %u\nctrl_retry_us %u\n"
+           "max_ctrl_tries %u\nCAN_ERR_BUSOFF %u\n", o.start_copies, o.start_copy_gap_us,
+           o.start_delay_us, o.ctrl_retry_us, o.max_ctrl_tries, (unsigned)CAN_ERR_BUSOFF);
+    return 0;
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def c_constants(tmp_path_factory):
+    d = tmp_path_factory.mktemp("c_constants")
+    (d / "main.c").write_text(C_CONSTANTS)
+    srcs = ["firmware/host/scara_host.c", "firmware/protocol/generated/scara_can.c", "lib/vtab/scara_vtab.c",
+            "lib/vtab/scara_crc32c.c", "lib/core/scara_status.c"]
+    inc = [f"-I{REPO / p}" for p in ("firmware/host", "firmware/protocol", "firmware/protocol/generated",
+                                     "lib/core", "lib/vtab")]
+    cc = subprocess.run(["gcc", "-std=c11", "-O1", *inc, str(d / "main.c"), *(str(REPO / s) for s in srcs),
+                         "-lm", "-o", str(d / "consts")], capture_output=True, text=True)
+    assert cc.returncode == 0, cc.stderr
+    out = subprocess.run([str(d / "consts")], capture_output=True, text=True, check=True).stdout
+    return {k: int(v) for k, v in (line.split() for line in out.splitlines())}
+
+
+def test_can_python_protocol_numbers_are_the_c_protocols_and_the_dbcs(c_constants):
+    from scara_can import protocol
+    assert protocol.SEG_BYTES == c_constants["SEG_BYTES"] == 6  # Data:48
+    assert protocol.seg_bytes(DB) == protocol.SEG_BYTES
+    assert protocol.upload_max_bytes(DB) == c_constants["MAX_SEGS"] * c_constants["SEG_BYTES"] == 98304
+    assert protocol.NODE_MASK == c_constants["NODE_MASK"]
+    assert protocol.FN_MASK == c_constants["FN_MASK"]
+    assert protocol.PROTO_VERSION == c_constants["PROTO_VERSION"]
+    # the masks split every identifier of the DBC into function and node without overlap
+    assert protocol.NODE_MASK & protocol.FN_MASK == 0
+    for m in DB.messages:
+        assert m.frame_id & (protocol.NODE_MASK | protocol.FN_MASK) == m.frame_id
+
+
+def test_can_python_streamer_defaults_are_the_c_hosts(c_constants):
+    from scara_can import stream
+    assert stream.START_COPIES == c_constants["start_copies"]
+    assert round(stream.START_COPY_GAP_S * 1e6) == c_constants["start_copy_gap_us"]
+    assert round(stream.START_DELAY_S * 1e6) == c_constants["start_delay_us"]
+    assert round(stream.CTRL_RETRY_S * 1e6) == c_constants["ctrl_retry_us"]
+    assert stream.MAX_CTRL_TRIES == c_constants["max_ctrl_tries"]
+    assert stream.CAN_ERR_BUSOFF == c_constants["CAN_ERR_BUSOFF"]

@@ -15,8 +15,13 @@ import cantools
 from scara_ref import vtab
 
 DBC_PATH = Path(__file__).resolve().with_name("scara_can.dbc")
-SEG_BYTES = 6  # Data:48 of DATA_Nn
-NODE_MASK = 0x7F
+
+# What the DBC cannot say (firmware/protocol/scara_proto.h has the same; tests/py/test_can_dbc.py
+# compares them): an identifier is function << 7 | node, and the protocol version a drive's INFO
+# report names.
+NODE_MASK = 0x7F   # SCARA_PROTO_NODE_MASK
+FN_MASK = 0x780    # SCARA_PROTO_FN_MASK
+PROTO_VERSION = 1  # SCARA_PROTO_VERSION
 
 
 @functools.cache
@@ -27,6 +32,20 @@ def _load(path: str):
 def load_dbc(path: Path | str = DBC_PATH):
     """The protocol database (cantools, strict), loaded once per path."""
     return _load(str(path))
+
+
+def seg_bytes(db) -> int:
+    """Bytes of upload blob per DATA frame: the DBC's Data signal of DATA_N1 (48 bits: 6)."""
+    return db.get_message_by_name("DATA_N1").get_signal_by_name("Data").length // 8
+
+
+def signal_max(db, message: str, signal: str) -> int:
+    """The largest raw value of an unsigned signal: signal_max(db, 'HOST_HB', 'HostSeq') == 255."""
+    return (1 << db.get_message_by_name(message).get_signal_by_name(signal).length) - 1
+
+
+# SCARA_PROTO_SEG_BYTES, from the DBC
+SEG_BYTES = seg_bytes(load_dbc())
 
 
 def node_of(frame_id: int) -> int:
@@ -73,8 +92,7 @@ def cycle_time_s(db, message: str) -> float:
 def upload_max_bytes(db) -> int:
     """The largest blob one upload carries, header included: 2^Seg segments of Data bytes
     (the DBC's DATA_N1 layout: 16384 x 6 = 98304)."""
-    m = db.get_message_by_name("DATA_N1")
-    return (1 << m.get_signal_by_name("Seg").length) * (m.get_signal_by_name("Data").length // 8)
+    return (signal_max(db, "DATA_N1", "Seg") + 1) * seg_bytes(db)
 
 
 def joint_blob(table, joint: int):

@@ -27,13 +27,24 @@ from scara_ref.vtab import VtabError
 from . import cli
 from .cli import (EXIT_BUS, EXIT_FAULT, EXIT_INTERRUPTED, EXIT_INVALID_INPUT, EXIT_IO,
                   EXIT_MISMATCH, EXIT_NO_NODE, EXIT_REJECTED, EXIT_TIMEOUT, Fail)
-from .protocol import (SEG_BYTES, crc32c, cycle_time_s, joint_blob, kind_of, load_dbc, node_of,
-                       upload_max_bytes)
+from .protocol import (FN_MASK, PROTO_VERSION, SEG_BYTES, crc32c, cycle_time_s, joint_blob, kind_of,
+                       load_dbc, node_of, signal_max, upload_max_bytes)
 
 PROG = "scara-can-stream"
-START_COPIES = 5  # as scara_host_default_opts
-START_COPY_GAP_S = 0.002
-START_DELAY_S = 0.05
+# The C host's defaults (scara_host_default_opts, firmware/host/scara_host.c; tests/py/test_can_dbc.py
+# compares them): START copies naming one instant, and how often ARM is tried.
+START_COPIES = 5          # start_copies
+START_COPY_GAP_S = 0.002  # start_copy_gap_us
+START_DELAY_S = 0.05      # start_delay_us
+CTRL_RETRY_S = 0.1        # ctrl_retry_us: ARM again after this long without ARMED ...
+MAX_CTRL_TRIES = 20       # max_ctrl_tries: ... this many times
+# This streamer's own waits, longer than the C engine's (Python and python-can answer slower).
+BEGIN_ACK_TIMEOUT_S = 0.5  # BEGIN -> its UPLOAD_ACK
+REPLY_TIMEOUT_S = 1.0      # QUERY -> INFO, COMMIT -> LOADED
+ACK_SILENCE_S = 0.05       # no upload progress this long -> ACK_REQ (C: ack_timeout_us, 30 ms)
+DONE_MARGIN_S = 10.0       # DONE is awaited the table's duration and this much more
+ENOBUFS_WAIT_S = 1.0       # a full transmit queue is waited out this long, then the bus failed
+CAN_ERR_BUSOFF = 0x40      # linux/can/error.h: the bus-off bit of an error frame's identifier
 FINAL_ERRORS = {"BAD_HEADER": EXIT_REJECTED, "WRONG_JOINT": EXIT_REJECTED, "LIMIT": EXIT_REJECTED,
                 "TOO_BIG": EXIT_REJECTED, "BAD_CRC": EXIT_MISMATCH}
 
@@ -41,11 +52,16 @@ FINAL_ERRORS = {"BAD_HEADER": EXIT_REJECTED, "WRONG_JOINT": EXIT_REJECTED, "LIMI
 class Streamer:
     def __init__(self, bus, db, nodes, joints, table, window=32, log_decimation=0):
         self.bus, self.db, self.window, self.log_decimation = bus, db, window, log_decimation
-        self.token = (os.getpid() * 7919 + int(time.monotonic() * 1e6)) % 0xFFFF + 1
+        # the run token: non-zero, any value of HostToken
+        token_max = signal_max(db, "HOST_HB", "HostToken")
+        self.token = (os.getpid() * 7919 + int(time.monotonic() * 1e6)) % token_max + 1
+        self.seq_mod = signal_max(db, "HOST_HB", "HostSeq") + 1
+        self.tag_mask = signal_max(db, "DATA_N1", "Tag")  # DATA's Tag: the session id's low bits
         self.nodes = []
         for n, j in zip(nodes, joints):
             blob, crc, hdr = joint_blob(table, j)
             self.nodes.append(dict(node=n, joint=j, blob=blob, crc=crc, n=hdr["n_samples"],
+                                   # the session id: non-zero, and another for each node
                                    segs=-(-len(blob) // SEG_BYTES), sid=(self.token + n) % 200 + 1,
                                    acked=0, next=0, credits=2, state=None, played=None,
                                    data_frames=0, resent=0))
@@ -61,7 +77,7 @@ class Streamer:
         m = self.db.get_message_by_name(name)
         data = m.encode(sig, strict=True, padding=True)
         msg = can.Message(arbitration_id=m.frame_id, data=data, is_extended_id=False)
-        deadline = time.monotonic() + 1.0
+        deadline = time.monotonic() + ENOBUFS_WAIT_S
         while True:
             try:
                 self.bus.send(msg, timeout=0.01)
@@ -80,7 +96,7 @@ class Streamer:
     def heartbeat(self, force=False):
         now = time.monotonic()
         if force or now - self.last_hb >= self.hb_period:
-            self.send("HOST_HB", HostState=self.host_state, HostSeq=self.seq & 0xFF,
+            self.send("HOST_HB", HostState=self.host_state, HostSeq=self.seq % self.seq_mod,
                       HostToken=self.token)
             self.seq += 1
             self.last_hb = now
@@ -94,7 +110,7 @@ class Streamer:
         msg = self.bus.recv(timeout)
         while msg is not None:
             if msg.is_error_frame:
-                if msg.arbitration_id & 0x40:  # CAN_ERR_BUSOFF
+                if msg.arbitration_id & CAN_ERR_BUSOFF:
                     raise Fail(EXIT_BUS, "bus-off")
             elif not (msg.is_remote_frame or msg.is_extended_id):
                 try:
@@ -138,14 +154,14 @@ class Streamer:
         self.ctrl(nd, "BEGIN", BeginLen=len(nd["blob"]), BeginWindow=self.window,
                   BeginJoint=nd["joint"])
         _, sig = self.wait(lambda x, k, s: self.status(nd, "UPLOAD_ACK")(x, k, s)
-                           and s["AckSid"] == nd["sid"], 0.5, "BEGIN ack")
+                           and s["AckSid"] == nd["sid"], BEGIN_ACK_TIMEOUT_S, "BEGIN ack")
         nd["credits"] = max(2, sig["AckCredits"])
         last_progress, high = time.monotonic(), 0
         while nd["acked"] < nd["segs"]:
             while nd["next"] < nd["segs"] and nd["next"] - nd["acked"] < nd["credits"]:
                 s = nd["next"]
                 chunk = nd["blob"][SEG_BYTES * s:SEG_BYTES * (s + 1)].ljust(SEG_BYTES, b"\0")
-                self.send(f"DATA_N{nd['node']}", Seg=s, Tag=nd["sid"] & 3,
+                self.send(f"DATA_N{nd['node']}", Seg=s, Tag=nd["sid"] & self.tag_mask,
                           Data=int.from_bytes(chunk, "little"))
                 nd["data_frames"] += 1
                 nd["resent"] += s < high
@@ -163,22 +179,22 @@ class Streamer:
                 nd["acked"] = seg
                 if sig["AckNack"] or sig["AckReply"] or nd["next"] < seg:
                     nd["next"] = seg  # go-back-N
-            if time.monotonic() - last_progress > 0.05:
+            if time.monotonic() - last_progress > ACK_SILENCE_S:
                 self.ctrl(nd, "ACK_REQ")
                 last_progress = time.monotonic()
         self.ctrl(nd, "COMMIT", CommitCrc=crc32c(nd["blob"]))
-        _, sig = self.wait(self.status(nd, "LOADED"), 1.0, "LOADED")
+        _, sig = self.wait(self.status(nd, "LOADED"), REPLY_TIMEOUT_S, "LOADED")
         if sig["LdCrc"] != nd["crc"]:
             raise Fail(EXIT_MISMATCH, f"node {nd['node']}: LOADED crc differs")
 
     def arm(self, nd):
-        for _ in range(20):
+        for _ in range(MAX_CTRL_TRIES):
             if self.log_decimation:
                 self.ctrl(nd, "LOG", LogDecimation=self.log_decimation, LogAlways=0)
             self.ctrl(nd, "ARM", ArmCrc=nd["crc"], ArmToken=self.token)
             try:
                 self.wait(lambda x, k, s: self.status(nd, "RUN")(x, k, s)
-                          and s["RunState"] == "ARMED", 0.1, "ARMED")
+                          and s["RunState"] == "ARMED", CTRL_RETRY_S, "ARMED")
                 return
             except Fail as f:
                 if f.code != EXIT_TIMEOUT:
@@ -202,8 +218,8 @@ class Streamer:
         self.heartbeat(force=True)
         for nd in self.nodes:
             self.ctrl(nd, "QUERY", QueryWhat=0)
-            _, sig = self.wait(self.status(nd, "INFO"), 1.0, "info", code=EXIT_NO_NODE)
-            if sig["InfoProto"] != 1 or sig["InfoJoint"] != nd["joint"]:
+            _, sig = self.wait(self.status(nd, "INFO"), REPLY_TIMEOUT_S, "info", code=EXIT_NO_NODE)
+            if sig["InfoProto"] != PROTO_VERSION or sig["InfoJoint"] != nd["joint"]:
                 raise Fail(EXIT_NO_NODE, f"node {nd['node']}: protocol {sig['InfoProto']} "
                                          f"joint {sig['InfoJoint'] + 1}")
             if sig["InfoState"] == "FAULT":
@@ -218,7 +234,7 @@ class Streamer:
         self.host_state = "RUN"
         self.start()
         left = {nd["node"] for nd in self.nodes}
-        end = time.monotonic() + 10 + self.nodes[0]["n"] * self.period
+        end = time.monotonic() + DONE_MARGIN_S + self.nodes[0]["n"] * self.period
         while left and time.monotonic() < end:
             nd, sig = self.wait(lambda x, k, s: k == "STATUS" and s["Kind"] == "DONE",
                                 end - time.monotonic(), "DONE")
@@ -269,7 +285,7 @@ def main(argv=None):
         if len(blobs[0]) > upload_max_bytes(db):  # every joint's blob has one size
             raise Fail(EXIT_INVALID_INPUT, f"{a.table}: a {len(blobs[0])}-byte upload (one "
                                            f"upload carries at most {upload_max_bytes(db)} bytes)")
-        flt = [{"can_id": (db.get_message_by_name(f"{k}_N1").frame_id - 1), "can_mask": 0x780}
+        flt = [{"can_id": (db.get_message_by_name(f"{k}_N1").frame_id - 1), "can_mask": FN_MASK}
                for k in ("EMCY", "STATUS", "HB")]
         code, why, t_up = 0, "ok", 0.0
         with cli.open_bus(PROG, a, can_filters=flt) as bus:
