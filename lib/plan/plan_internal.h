@@ -57,6 +57,15 @@
  * another pass; by more than PLAN_RESTART, the next pass starts again from this pass's start */
 #define PLAN_PASS_TOL         1e-3
 #define PLAN_RESTART          0.05
+/* a first run whose iterate exceeds a limit the run does not see by this factor is stopped
+ * there (plan_mark_runaway) and the pass starts again with what it ran into, instead of
+ * spending a whole run on an optimum the repair would then lower by more than PLAN_RESTART;
+ * only where every limit is of first or second order (see solve_round) */
+#define PLAN_RUNAWAY          1.2
+/* ... at most this many times (each stop comes within a few evaluations; measured on
+ * thesis_spiral_torque: 1 stop, 138 -> 79 evaluations without headroom; with the task's
+ * headroom 3 stops, 223 -> 187, where 1 stop made it 265) */
+#define PLAN_RUNAWAY_STOPS    3u
 /* after a failed check, a repair that costs at most this share of tf is taken instead of a
  * new solve */
 #define PLAN_REPAIR_ACCEPT    2e-3
@@ -219,6 +228,10 @@ typedef struct
     plan_cap_t caps[PLAN_MAX_CAPS]; /* those caps in xi (every grid applies them) */
     unsigned char *mask;            /* pairs selected so far in this solve round (they stay selected) */
     int select_all;
+    /* phase form: the SLSQP run to stop when an iterate runs over a limit it does not see
+     * (NULL: not watched), and whether it was stopped so */
+    nlopt_opt run_opt;
+    int runaway;
 } plan_t;
 
 /* w = sqrt(v), w', w'' from v, v', v'' (phase form); jac (may be NULL): d(w, w', w'') / d(v, v', v''). */
@@ -248,6 +261,9 @@ double plan_grid_violation(plan_t *pb, const double *x);
 void plan_point_worst(plan_t *pb, const double *x, double *r, double *alpha);
 /* Add to the selection the blocks whose value at x reaches PLAN_SELECT_FRACTION of the limit. */
 void plan_mark_blocks(plan_t *pb, const double *x);
+/* At the point last evaluated: mark the pairs the run under way does not see whose value
+ * exceeds `above` times their limit; returns how many. */
+unsigned plan_mark_runaway(plan_t *pb, double above);
 /* The blocks for the next solve; returns the constraint count SLSQP will see. */
 unsigned plan_select_blocks(plan_t *pb, const double *x);
 

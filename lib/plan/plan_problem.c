@@ -715,6 +715,31 @@ void plan_mark_blocks(plan_t *pb, const double *x)
     }
 }
 
+unsigned plan_mark_runaway(plan_t *pb, double above)
+{
+    unsigned n = 0;
+    for (unsigned pair = 0; pair < pb->n_pairs; ++pair)
+    {
+        const unsigned gi = pair / pb->n_blocks, b = pair % pb->n_blocks;
+        if (pb->mask[pair] || (pb->blk_mask != NULL && (pb->blk_mask[b] >> gi & 1u)))
+        {
+            continue; /* seen by the run */
+        }
+        const plan_group_t *g = &pb->groups[gi];
+        const unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
+        for (unsigned m = m0; m < m1; ++m)
+        {
+            if (ratio(pb, g, m) > above)
+            {
+                pb->mask[pair] = 1;
+                ++n;
+                break;
+            }
+        }
+    }
+    return n;
+}
+
 /* The blocks for the next solve: those marked at x or before in this round. Returns the
  * constraint count SLSQP will see. */
 unsigned plan_select_blocks(plan_t *pb, const double *x)

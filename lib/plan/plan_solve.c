@@ -35,6 +35,11 @@ static void constraints_phase(unsigned m_con, double *result, unsigned n, const 
     }
     pb->x_full[n] = pb->z_fixed;
     plan_constraints(m_con, result, n + 1, pb->x_full, grad != NULL ? pb->g_full : NULL, data);
+    if (pb->run_opt != NULL && plan_mark_runaway(pb, PLAN_RUNAWAY) > 0)
+    {
+        pb->runaway = 1;
+        nlopt_force_stop(pb->run_opt);
+    }
     for (unsigned c = 0; grad != NULL && c < m_con; ++c)
     {
         for (unsigned i = 0; i < n; ++i)
@@ -80,8 +85,10 @@ static double coef_scale(plan_t *pb, const double *x, unsigned i)
     return h > 0.0 ? 1.0 / sqrt(h) : 1.0;
 }
 
-/* One SLSQP run from x (overwritten with NLopt's result); recorded in res->solves. */
-static scara_status_t run_slsqp(plan_t *pb, double *x)
+/* One SLSQP run from x (overwritten with NLopt's result); recorded in res->solves. watch
+ * (phase form): stop it as soon as an iterate exceeds a limit it does not see by PLAN_RUNAWAY
+ * (pb->runaway is then set). */
+static scara_status_t run_slsqp(plan_t *pb, double *x, int watch)
 {
     /* the phase form's coefficients carry the time scale (z held); the time form's z is free */
     const unsigned n = pb->phase ? pb->n_free : pb->n_free + 1;
@@ -139,7 +146,10 @@ static scara_status_t run_slsqp(plan_t *pb, double *x)
     }
     pb->cache_valid = 0;
     pb->cand_score = INFINITY;
+    pb->runaway = 0;
+    pb->run_opt = pb->phase && watch ? opt : NULL;
     nlopt_result how = nlopt_optimize(opt, x, &f);
+    pb->run_opt = NULL;
     for (unsigned i = 0; pb->phase && i < pb->n_free; ++i)
     {
         x[i] *= pb->x_scale[i];
@@ -151,6 +161,24 @@ done:
     free(tol);
     nlopt_destroy(opt);
     return st;
+}
+
+/* Whether every limit the phase form sees is of first or second order in the motion (joint
+ * ranges and speeds, accelerations, currents; no jerk, voltage or current rate) and something
+ * bounds the acceleration: then the phase-plane start is the fastest motion of those very
+ * limits (up to the C3 ends), and stopping the first run early left t_f as it was (every
+ * shipped and corpus task without headroom: thesis_spiral_torque equal, null_motor_limits
+ * +0.005 %); with third-order limits the first run's path decides which local optimum SLSQP
+ * reaches (on the RRP tasks, stopping it early moved t_f by -0.3 .. +0.2 %). */
+static int second_order_only(const plan_t *pb)
+{
+    int ok = pb->phase && pb->bounded;
+    for (unsigned g = 0; g < pb->n_groups; ++g)
+    {
+        const scara_limit_kind_t k = pb->groups[g].kind;
+        ok &= !pb->groups[g].hold && k != SCARA_LIM_QDDD && k != SCARA_LIM_DI && k != SCARA_LIM_U;
+    }
+    return ok;
 }
 
 /* One solve round from best: SLSQP, then its best iterate made to hold on the grid (phase
@@ -169,11 +197,24 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
         return SCARA_E_INTERNAL;
     }
     memcpy(from, best, sizeof(double) * nx);
+    /* the first round's first run (from the phase-plane start, its blocks screened at
+     * PLAN_SELECT_FRACTION) is watched: an iterate far over a block it does not see means its
+     * optimum would need a large repair and a second pass from the start anyway; it is stopped
+     * there and the pass begins again with those blocks (up to PLAN_RUNAWAY_STOPS times) */
+    int watch = pb->round == 0 && second_order_only(pb);
+    unsigned stops = 0;
     for (unsigned pass = 0; pass < passes; ++pass)
     {
         memcpy(x, from, sizeof(double) * nx);
         const unsigned ev0 = pb->evals;
-        scara_status_t st = run_slsqp(pb, x);
+        scara_status_t st = run_slsqp(pb, x, watch);
+        if (st == SCARA_OK && watch && pb->runaway)
+        {
+            watch = ++stops < PLAN_RUNAWAY_STOPS;
+            --pass; /* not a pass (unsigned wrap, then ++): the same start, with what it ran into */
+            continue;
+        }
+        watch = 0;
         if (st == SCARA_OK && pb->phase && pb->evals - ev0 < PLAN_MIN_EVALS && isfinite(pb->cand_score))
         {
             /* SLSQP's own test stops it when one step gains little, which early on is often
@@ -186,7 +227,7 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
             {
                 memcpy(kept, pb->cand, sizeof(double) * nx);
             }
-            st = run_slsqp(pb, x);
+            st = run_slsqp(pb, x, 0);
             if (kept != NULL && !(pb->cand_score < keep))
             {
                 memcpy(pb->cand, kept, sizeof(double) * nx);

@@ -153,7 +153,9 @@ typedef struct
 /* One SLSQP run as NLopt reported it. */
 typedef struct
 {
-    int nlopt_result;     /* nlopt_optimize's return code (nlopt_result: > 0 success, < 0 failure) */
+    int nlopt_result;     /* nlopt_optimize's return code (nlopt_result: > 0 success, < 0 failure;
+                           * NLOPT_FORCED_STOP: a first-round run the planner stopped early, where
+                           * it ran far over a limit it did not see; the next run sees it) */
     unsigned evaluations; /* nlopt_get_numevals: objective evaluations of this run */
     unsigned round;       /* solve round (scara_plan_progress_t.round) */
     unsigned grid;        /* intervals of the grid it optimised on */

@@ -1,5 +1,6 @@
 /* The planner: the thesis method reaches the optimum of its own family; the refusals. */
 #include <math.h>
+#include <nlopt.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <string.h>
@@ -216,8 +217,12 @@ static void test_plan_ShouldRecordEveryNloptRunAndItsEvaluations(void)
     unsigned sum = 0;
     for (unsigned r = 0; r < res.n_solves; ++r)
     {
-        /* NLopt's own codes: > 0 is a success of some kind (a stop on ftol, xtol or maxeval) */
-        TEST_ASSERT_TRUE(res.solves[r].nlopt_result > 0);
+        /* NLopt's own codes: > 0 is a success of some kind (a stop on ftol, xtol or maxeval);
+         * NLOPT_FORCED_STOP only for a first-round run the planner stopped (it ran over a limit
+         * it did not see), followed by one that sees more */
+        TEST_ASSERT_TRUE(res.solves[r].nlopt_result > 0 ||
+                         (res.solves[r].nlopt_result == NLOPT_FORCED_STOP && res.solves[r].round == 0 &&
+                          r + 1 < res.n_solves && res.solves[r + 1].constraints > res.solves[r].constraints));
         TEST_ASSERT_TRUE(res.solves[r].evaluations > 0 && res.solves[r].constraints > 0);
         sum += res.solves[r].evaluations;
     }
@@ -228,6 +233,35 @@ static void test_plan_ShouldRecordEveryNloptRunAndItsEvaluations(void)
     TEST_ASSERT_NOT_NULL(strstr(files.file[SCARA_PLAN_FILE_JSON].data, "\"nlopt\": {\"algorithm\""));
     TEST_ASSERT_NOT_NULL(strstr(files.file[SCARA_PLAN_FILE_JSON].data, "\"evaluations\": "));
     scara_plan_files_free(&files);
+}
+
+/* Where every limit is of first or second order (thesis_spiral_torque: currents and joint
+ * speeds), the first run from the phase-plane start is stopped as soon as an iterate runs far
+ * over a block it does not see, and begins again seeing it; with third-order limits
+ * (thesis_spiral: jerks, voltages, current rates) it is not. */
+static void test_plan_ShouldStopTheFirstRunEarly_WhenItRunsOverALimitItDoesNotSee(void)
+{
+    static scara_plan_result_t res;
+    load("thesis_spiral_torque");
+    g_task.problem.settings.u_headroom = g_task.problem.settings.i_headroom = 0.0;
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
+    TEST_ASSERT_TRUE(res.n_solves >= 2);
+    TEST_ASSERT_EQUAL_INT(NLOPT_FORCED_STOP, res.solves[0].nlopt_result);
+    /* stopped within the first few iterates (the whole run took 61 evaluations) */
+    TEST_ASSERT_TRUE(res.solves[0].evaluations <= 10);
+    TEST_ASSERT_TRUE(res.solves[1].constraints > res.solves[0].constraints);
+    TEST_ASSERT_TRUE(res.solves[1].nlopt_result > 0);
+    /* the plan it reaches is the one the unstopped passes reached: 2.93189 s (round 2, b47dea8)
+     * within the check's tolerance */
+    TEST_ASSERT_TRUE(res.profile.tf <= 2.93189 * (1.0 + SCARA_PLAN_TOLERANCE));
+
+    load("thesis_spiral");
+    g_task.problem.settings.u_headroom = g_task.problem.settings.i_headroom = 0.0;
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
+    for (unsigned r = 0; r < res.n_solves && r < SCARA_PLAN_MAX_SOLVES; ++r)
+    {
+        TEST_ASSERT_TRUE(res.solves[r].nlopt_result > 0);
+    }
 }
 
 static void test_plan_render_ShouldWarnWhenAnAcceptedPlanExceedsALimitWithinTheTolerance(void)
@@ -319,6 +353,7 @@ int main(void)
     RUN_TEST(test_plan_profile_ShouldBeAtRestAtBothEndsAndMonotone);
     RUN_TEST(test_plan_table_ShouldBeTheSimpsonMeanOfTheStatelessEvaluation);
     RUN_TEST(test_plan_ShouldRecordEveryNloptRunAndItsEvaluations);
+    RUN_TEST(test_plan_ShouldStopTheFirstRunEarly_WhenItRunsOverALimitItDoesNotSee);
     RUN_TEST(test_plan_render_ShouldWarnWhenAnAcceptedPlanExceedsALimitWithinTheTolerance);
     RUN_TEST(test_plan_path_analyse_ShouldGiveTheHoldCurrentOfTheVerticalAxis);
     RUN_TEST(test_plan_path_analyse_ShouldRefuseAnUnreachablePathNamingGamma);
