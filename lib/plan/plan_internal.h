@@ -73,6 +73,7 @@
  * and gradients of order tf / K per coefficient its first steps would be K times too short, so
  * its objective is tf scaled to this at each run's start */
 #define PLAN_F_SCALE          100.0
+#define PLAN_WJ               (3u + PLAN_ORDERS * 3u)
 
 /* ---- B-splines (plan_bspline.c) ---- */
 
@@ -207,6 +208,10 @@ typedef struct
     double hold_a_rl[SCARA_MAX_JOINTS]; /* R / L, 1/s */
     scara_sample_t *smp;
     scara_sample_grad_t *grad;
+    /* phase form, per grid point of the last evaluation: w, w', w'' and (with partials)
+     * d(gamma_d, gamma_dd, gamma_ddd rows of x) / d(v, v', v''), PLAN_WJ values each: the
+     * chain rule of every constraint at that point reads them */
+    double *wj;
     double (*xs)[4];
     scara_status_t eval_status;
     double eval_fail_gamma;
@@ -238,6 +243,8 @@ typedef struct
 void plan_w_from_v(const double v[3], double w[3], double jac[3][3]);
 /* Phase form: w, w', w'' at grid point m from the current coefficients (jac as plan_w_from_v). */
 void plan_phase_w(const plan_t *pb, unsigned m, double w[3], double jac[3][3]);
+/* ... w alone (the same value as plan_phase_w's w[0]). */
+double plan_phase_w0(const plan_t *pb, unsigned m);
 /* (gamma, gamma_d, gamma_dd, gamma_ddd) at grid point m for the current coefficients and tf. */
 void plan_point_x(const plan_t *pb, unsigned m, double tf, double out[4]);
 /* out += w * d(quantity)/dx, from its partials g by (gamma, gamma_d, gamma_dd, gamma_ddd) at grid

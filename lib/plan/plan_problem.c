@@ -61,6 +61,18 @@ void plan_phase_w(const plan_t *pb, unsigned m, double w[3], double jac[3][3])
     plan_w_from_v(v, w, jac);
 }
 
+double plan_phase_w0(const plan_t *pb, unsigned m)
+{
+    const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
+    const double *c = &pb->coef[pb->span[m] - pb->p];
+    double acc = 0.0;
+    for (unsigned j = 0; j <= pb->p; ++j)
+    {
+        acc += d[j] * c[j];
+    }
+    return sqrt(acc);
+}
+
 /* Motion at grid point m for decision x: fills out = (gamma, gamma_d, gamma_dd, gamma_ddd). In
  * both forms the time scale tf = z t_scale divides the k-th derivative by tf^k. */
 void plan_point_x(const plan_t *pb, unsigned m, double tf, double out[4])
@@ -97,8 +109,7 @@ static void seg_grad(const plan_t *pb, unsigned i, double tf, double f, double *
     const double h = 0.5 * tf * (pb->xi[i + 1] - pb->xi[i]) * f;
     for (unsigned k = i; k <= i + 1; ++k)
     {
-        double w[3];
-        plan_phase_w(pb, k, w, NULL);
+        const double *w = &pb->wj[(size_t)k * PLAN_WJ];
         const double fac = -0.5 * h / (w[0] * w[0] * w[0]);
         const double *d = &pb->ders[(size_t)k * PLAN_ORDERS * (pb->p + 1)];
         const unsigned first = pb->span[k] - pb->p;
@@ -184,9 +195,7 @@ static void hold_rates(plan_t *pb, double tf)
     double inv_prev = 0.0;
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
-        double w[3];
-        plan_phase_w(pb, m, w, NULL);
-        const double inv = 1.0 / w[0];
+        const double inv = 1.0 / pb->wj[(size_t)m * PLAN_WJ];
         if (m > 0)
         {
             pb->seg[m - 1] = 0.5 * tf * (pb->xi[m] - pb->xi[m - 1]) * (inv + inv_prev);
@@ -231,7 +240,27 @@ static void evaluate(plan_t *pb, const double *x, int want_grad)
     pb->eval_status = SCARA_OK;
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
-        plan_point_x(pb, m, tf, pb->xs[m]);
+        if (pb->phase)
+        {
+            /* w and, with partials, the chain d x / d(v, v', v'') at this point, once per x */
+            double *wj = &pb->wj[(size_t)m * PLAN_WJ], jac[3][3], dxw[4][3], *xs = pb->xs[m];
+            plan_phase_w(pb, m, wj, want_grad ? jac : NULL);
+            plan_phase_x(pb->gamma_f, pb->pv[m], wj[0], wj[1], wj[2], xs, want_grad ? dxw : NULL);
+            xs[1] /= tf;
+            xs[2] /= tf * tf;
+            xs[3] /= tf * tf * tf;
+            for (unsigned k = 0; want_grad && k < PLAN_ORDERS; ++k)
+            {
+                for (unsigned l = 0; l < 3; ++l)
+                {
+                    wj[3 + 3 * k + l] = dxw[k][0] * jac[0][l] + dxw[k][1] * jac[1][l] + dxw[k][2] * jac[2][l];
+                }
+            }
+        }
+        else
+        {
+            plan_point_x(pb, m, tf, pb->xs[m]);
+        }
         if (pb->phase)
         {
             /* gamma is fixed per grid point: the projected model */
@@ -266,20 +295,8 @@ void plan_chain(const plan_t *pb, unsigned m, double tf, const scara_real_t g[4]
     const double z = tf / pb->t_scale;
     const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
     unsigned first = pb->span[m] - pb->p;
-    double dxv[4][3] = {{0}}; /* phase: d x_k / d(v, v', v'') */
-    if (pb->phase)
-    {
-        double ww[3], xx[4], dxw[4][3], jac[3][3];
-        plan_phase_w(pb, m, ww, jac);
-        plan_phase_x(pb->gamma_f, pb->pv[m], ww[0], ww[1], ww[2], xx, dxw);
-        for (unsigned k = 0; k < PLAN_ORDERS; ++k)
-        {
-            for (unsigned l = 0; l < 3; ++l)
-            {
-                dxv[k][l] = dxw[k][0] * jac[0][l] + dxw[k][1] * jac[1][l] + dxw[k][2] * jac[2][l];
-            }
-        }
-    }
+    /* phase: d x_k / d(v, v', v''), from the evaluation with partials at this x */
+    const double *dxv = pb->phase ? &pb->wj[(size_t)m * PLAN_WJ + 3] : NULL;
     for (unsigned j = 0; j <= pb->p; ++j)
     {
         unsigned c = first + j;
@@ -295,7 +312,7 @@ void plan_chain(const plan_t *pb, unsigned m, double tf, const scara_real_t g[4]
                 double dk = 0.0;
                 for (unsigned i = 0; i < 3; ++i)
                 {
-                    dk += dxv[k][i] * d[i * (pb->p + 1) + j];
+                    dk += dxv[3 * k + i] * d[i * (pb->p + 1) + j];
                 }
                 acc += g[k] * dk * scale;
                 scale /= tf;
@@ -466,7 +483,7 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
             double i = pb->smp[m].i[j], w[3] = {1.0, 0.0, 0.0};
             if (pb->phase)
             {
-                plan_phase_w(pb, m, w, NULL);
+                w[0] = pb->wj[(size_t)m * PLAN_WJ];
             }
             acc += pb->weight[m] * i * i / w[0];
             bsum += pb->weight[m] / w[0];
@@ -480,7 +497,7 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
                 double i = pb->smp[m].i[j], w[3] = {1.0, 0.0, 0.0};
                 if (pb->phase)
                 {
-                    plan_phase_w(pb, m, w, NULL);
+                    w[0] = pb->wj[(size_t)m * PLAN_WJ];
                 }
                 plan_chain(pb, m, pb->x_cached[pb->n_free] * pb->t_scale, pb->grad[m].i[j],
                            2.0 * pb->weight[m] * i / w[0] / bsum * inv, gr);
@@ -571,8 +588,7 @@ static double phase_b(plan_t *pb, const double *x, double *grad)
     double b = 0.0;
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
-        double w[3];
-        plan_phase_w(pb, m, w, NULL);
+        const double w[1] = {plan_phase_w0(pb, m)};
         b += pb->weight[m] / w[0];
         if (grad != NULL)
         {

@@ -333,6 +333,8 @@ static void problem_free_grid(plan_t *pb)
     free(pb->grad);
     free(pb->xs);
     free(pb->pv);
+    free(pb->wj);
+    pb->wj = NULL;
     pb->span = NULL;
     pb->ders = pb->weight = pb->xi = NULL;
     pb->smp = NULL;
@@ -463,7 +465,8 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
     pb->grad = malloc(sizeof(scara_sample_grad_t) * pb->n_pts);
     pb->xs = malloc(sizeof(double[4]) * pb->n_pts);
     pb->pv = malloc(sizeof(double[4]) * pb->n_pts);
-    if (!pb->span || !pb->xi || !pb->seg || !pb->tm || !pb->ders || !pb->weight || !pb->smp || !pb->grad ||
+    pb->wj = pb->phase ? malloc(sizeof(double) * PLAN_WJ * pb->n_pts) : NULL;
+    if ((pb->phase && pb->wj == NULL) || !pb->span || !pb->xi || !pb->seg || !pb->tm || !pb->ders || !pb->weight || !pb->smp || !pb->grad ||
         !pb->xs || !pb->pv)
     {
         return SCARA_E_INTERNAL;

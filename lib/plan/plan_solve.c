@@ -75,8 +75,7 @@ static double coef_scale(plan_t *pb, const double *x, unsigned i)
         {
             continue;
         }
-        double w[3];
-        plan_phase_w(pb, m, w, NULL);
+        const double w[1] = {plan_phase_w0(pb, m)};
         /* t = z int 1 / sqrt(v): d2t / dc_i^2 = 3/4 z int N_i^2 v^(-5/2) */
         const double nb = pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1) + (i - first)];
         h += 0.75 * pb->weight[m] * nb * nb / (w[0] * w[0] * w[0] * w[0] * w[0]);
