@@ -172,6 +172,53 @@ static double window_int(const plan_t *pb, unsigned j, unsigned m, int dir, doub
     return acc;
 }
 
+/* window_int's values (no gradient) from every grid point, forward into fw and backward into
+ * bw, by prefix sums of the trapezoids (pre, n_pts) and the far end of each window found by a
+ * pointer that only moves forward. */
+static void window_all(const plan_t *pb, unsigned j, double *pre, double *fw, double *bw)
+{
+    const unsigned last = pb->n_pts - 1;
+    const double T = pb->opts->table_dt;
+    pre[0] = 0.0;
+    for (unsigned i = 0; i < last; ++i)
+    {
+        pre[i + 1] = pre[i] + 0.5 * pb->seg[i] * (pb->smp[i].u[j] + pb->smp[i + 1].u[j]);
+    }
+    unsigned k = 0;
+    for (unsigned m = 0; m <= last; ++m)
+    {
+        /* forward: whole segments while they fit */
+        k = k < m ? m : k;
+        while (k < last && pb->tm[k + 1] - pb->tm[m] <= T)
+        {
+            ++k;
+        }
+        double tau = T - (pb->tm[k] - pb->tm[m]);
+        const int inside = k < last;
+        const unsigned kn = inside ? k + 1 : k;
+        const double s = inside ? pb->seg[k] : 1.0;
+        const double uk = pb->smp[k].u[j], un = pb->smp[kn].u[j];
+        const double frac = inside ? tau / s : 0.0;
+        fw[m] = pre[k] - pre[m] + tau * uk + 0.5 * tau * frac * (un - uk);
+    }
+    k = 0;
+    for (unsigned m = 0; m <= last; ++m)
+    {
+        /* backward: the first point whose whole segments up to m fit */
+        while (k < m && pb->tm[m] - pb->tm[k] > T)
+        {
+            ++k;
+        }
+        double tau = T - (pb->tm[m] - pb->tm[k]);
+        const int inside = k > 0;
+        const unsigned kn = inside ? k - 1 : k;
+        const double s = inside ? pb->seg[k - 1] : 1.0;
+        const double uk = pb->smp[k].u[j], un = pb->smp[kn].u[j];
+        const double frac = inside ? tau / s : 0.0;
+        bw[m] = pre[m] - pre[k] + tau * uk + 0.5 * tau * frac * (un - uk);
+    }
+}
+
 /* kappa at grid point m: the table starts at rest with the current on the plan, and the lag
  * that makes kappa builds up like 1 - exp(-R t / L). */
 static double hold_kappa(const plan_t *pb, unsigned j, unsigned m)
@@ -209,6 +256,9 @@ static void hold_rates(plan_t *pb, double tf)
      * tried: 0.05 % shorter at most, but a start so abrupt within the first period that the
      * independent check of the table's first sample no longer holds.) */
     const double inv_t = 1.0 / pb->opts->table_dt;
+    /* the windows' integrals by prefix sums (window_int walks each window: the same values up
+     * to rounding, and its gradient) */
+    double *pre = malloc(sizeof(double) * pb->n_pts);
     for (unsigned g = 0; g < pb->n_groups; ++g)
     {
         if (!pb->groups[g].hold)
@@ -216,15 +266,21 @@ static void hold_rates(plan_t *pb, double tf)
             continue;
         }
         const unsigned j = pb->groups[g].joint;
+        if (pre != NULL)
+        {
+            window_all(pb, j, pre, pb->hold_a[j], pb->hold_b[j]);
+        }
         for (unsigned m = 0; m < pb->n_pts; ++m)
         {
             const double u = pb->smp[m].u[j], di = pb->smp[m].di[j];
             const double kap = hold_kappa(pb, j, m);
-            pb->hold_a[j][m] = di + kap * (window_int(pb, j, m, 1, 0.0, NULL) * inv_t - u) * pb->hold_il[j];
-            pb->hold_b[j][m] =
-                di + (2.0 - kap) * (window_int(pb, j, m, -1, 0.0, NULL) * inv_t - u) * pb->hold_il[j];
+            const double fw = pre != NULL ? pb->hold_a[j][m] : window_int(pb, j, m, 1, 0.0, NULL);
+            const double bw = pre != NULL ? pb->hold_b[j][m] : window_int(pb, j, m, -1, 0.0, NULL);
+            pb->hold_a[j][m] = di + kap * (fw * inv_t - u) * pb->hold_il[j];
+            pb->hold_b[j][m] = di + (2.0 - kap) * (bw * inv_t - u) * pb->hold_il[j];
         }
     }
+    free(pre);
 }
 
 /* Evaluate every grid point at x (values and, if want_grad, partials). */
