@@ -466,8 +466,8 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
     pb->xs = malloc(sizeof(double[4]) * pb->n_pts);
     pb->pv = malloc(sizeof(double[4]) * pb->n_pts);
     pb->wj = pb->phase ? malloc(sizeof(double) * PLAN_WJ * pb->n_pts) : NULL;
-    if ((pb->phase && pb->wj == NULL) || !pb->span || !pb->xi || !pb->seg || !pb->tm || !pb->ders || !pb->weight || !pb->smp || !pb->grad ||
-        !pb->xs || !pb->pv)
+    if ((pb->phase && pb->wj == NULL) || !pb->span || !pb->xi || !pb->seg || !pb->tm || !pb->ders ||
+        !pb->weight || !pb->smp || !pb->grad || !pb->xs || !pb->pv)
     {
         return SCARA_E_INTERNAL;
     }
