@@ -59,6 +59,15 @@
  * another pass; by more than PLAN_RESTART, the next pass starts again from this pass's start */
 #define PLAN_PASS_TOL         1e-3
 #define PLAN_RESTART          0.05
+/* a first run whose iterate exceeds a limit the run does not see by this factor is stopped
+ * there (plan_mark_runaway) and the pass starts again with what it ran into, instead of
+ * spending a whole run on an optimum the repair would then lower by more than PLAN_RESTART;
+ * only where every limit is of first or second order (see solve_round) */
+#define PLAN_RUNAWAY          1.2
+/* ... at most this many times (each stop comes within a few evaluations; measured on
+ * thesis_spiral_torque: 1 stop, 138 -> 79 evaluations without headroom; with the task's
+ * headroom 3 stops, 223 -> 187, where 1 stop made it 265) */
+#define PLAN_RUNAWAY_STOPS    3u
 /* after a failed check, a repair that costs at most this share of tf is taken instead of a
  * new solve */
 #define PLAN_REPAIR_ACCEPT    2e-3
@@ -66,6 +75,7 @@
  * and gradients of order tf / K per coefficient its first steps would be K times too short, so
  * its objective is tf scaled to this at each run's start */
 #define PLAN_F_SCALE          100.0
+#define PLAN_WJ               (3u + PLAN_ORDERS * 3u)
 
 /* ---- B-splines (plan_bspline.c) ---- */
 
@@ -200,6 +210,10 @@ typedef struct
     double hold_a_rl[SCARA_MAX_JOINTS]; /* R / L, 1/s */
     scara_sample_t *smp;
     scara_sample_grad_t *grad;
+    /* phase form, per grid point of the last evaluation: w, w', w'' and (with partials)
+     * d(gamma_d, gamma_dd, gamma_ddd rows of x) / d(v, v', v''), PLAN_WJ values each: the
+     * chain rule of every constraint at that point reads them */
+    double *wj;
     double (*xs)[4];
     scara_status_t eval_status;
     double eval_fail_gamma;
@@ -221,12 +235,18 @@ typedef struct
     plan_cap_t caps[PLAN_MAX_CAPS]; /* those caps in xi (every grid applies them) */
     unsigned char *mask;            /* pairs selected so far in this solve round (they stay selected) */
     int select_all;
+    /* phase form: the SLSQP run to stop when an iterate runs over a limit it does not see
+     * (NULL: not watched), and whether it was stopped so */
+    nlopt_opt run_opt;
+    int runaway;
 } plan_t;
 
 /* w = sqrt(v), w', w'' from v, v', v'' (phase form); jac (may be NULL): d(w, w', w'') / d(v, v', v''). */
 void plan_w_from_v(const double v[3], double w[3], double jac[3][3]);
 /* Phase form: w, w', w'' at grid point m from the current coefficients (jac as plan_w_from_v). */
 void plan_phase_w(const plan_t *pb, unsigned m, double w[3], double jac[3][3]);
+/* ... w alone (the same value as plan_phase_w's w[0]). */
+double plan_phase_w0(const plan_t *pb, unsigned m);
 /* (gamma, gamma_d, gamma_dd, gamma_ddd) at grid point m for the current coefficients and tf. */
 void plan_point_x(const plan_t *pb, unsigned m, double tf, double out[4]);
 /* out += w * d(quantity)/dx, from its partials g by (gamma, gamma_d, gamma_dd, gamma_ddd) at grid
@@ -250,6 +270,9 @@ double plan_grid_violation(plan_t *pb, const double *x);
 void plan_point_worst(plan_t *pb, const double *x, double *r, double *alpha);
 /* Add to the selection the blocks whose value at x reaches PLAN_SELECT_FRACTION of the limit. */
 void plan_mark_blocks(plan_t *pb, const double *x);
+/* At the point last evaluated: mark the pairs the run under way does not see whose value
+ * exceeds `above` times their limit; returns how many. */
+unsigned plan_mark_runaway(plan_t *pb, double above);
 /* The blocks for the next solve; returns the constraint count SLSQP will see. */
 unsigned plan_select_blocks(plan_t *pb, const double *x);
 
