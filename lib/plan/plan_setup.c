@@ -139,6 +139,7 @@ static void grade_knots(plan_t *pb)
  * gamma^(6) estimated from the jumps of the piecewise-constant fifth derivative, plus a floor
  * so that smooth stretches keep some knots. Then refit the solution to the new basis (least
  * squares, w(0) fixed, w kept positive) so the next solve starts from it. */
+#define PLAN_ADAPT_SAMPLES 8u /* refit samples per new knot interval (> degree + 1: every interval is seen) */
 void plan_adapt_knots(plan_t *pb, double *x)
 {
     const unsigned p = pb->p, n = pb->n_coef, inner = n - p - 1;
@@ -194,18 +195,25 @@ void plan_adapt_knots(plan_t *pb, double *x)
             return;
         }
     }
-    /* refit: min sum (new(s) - old(s))^2 over the free coefficients */
-    const unsigned ns = 8 * n;
-    double *sx = malloc(sizeof(double) * 2 * (ns + 1)), coef[SCARA_PLAN_MAX_COEF];
+    /* refit: min of the integral of ((new - old) / old)^2 over the free coefficients, by
+     * PLAN_ADAPT_SAMPLES points in every new knot interval weighted by their share of it. The
+     * samples follow the new knots: uniform samples (8 per coefficient) left the adapted end
+     * intervals, narrower than their spacing, without any, the normal equations singular and
+     * the refit either rejected (no adaptation) or alternating by 1e287 (t_f of 496 s). The
+     * error is relative because t_f = z int v^(-1/2) weighs it so, and v spans four decades. */
+    const unsigned ns = (inner + 1) * PLAN_ADAPT_SAMPLES;
+    double *sx = malloc(sizeof(double) * 3 * ns), coef[SCARA_PLAN_MAX_COEF];
     if (sx == NULL)
     {
         memcpy(pb->knots, old_knots, sizeof(double) * (n + p + 1));
         return;
     }
-    double *sy = sx + ns + 1;
-    for (unsigned m = 0; m <= ns; ++m)
+    double *sy = sx + ns, *sw = sy + ns;
+    for (unsigned m = 0; m < ns; ++m)
     {
-        double sv = (double)m / ns, bo[PLAN_MAX_P + 1];
+        const unsigned jn = m / PLAN_ADAPT_SAMPLES, q = m % PLAN_ADAPT_SAMPLES;
+        const double a = pb->knots[p + jn], h = pb->knots[p + jn + 1] - a;
+        double sv = a + h * ((double)q + 0.5) / PLAN_ADAPT_SAMPLES, bo[PLAN_MAX_P + 1];
         unsigned so = plan_find_span(n, p, old_knots, sv);
         plan_basis_vals(so, p, old_knots, sv, bo);
         sx[m] = sv;
@@ -214,8 +222,10 @@ void plan_adapt_knots(plan_t *pb, double *x)
         {
             sy[m] += bo[i] * c[so - p + i];
         }
+        const double y = fmax(sy[m], PLAN_V_MIN);
+        sw[m] = h / (PLAN_ADAPT_SAMPLES * y * y);
     }
-    if (!plan_fit_spline(pb, ns + 1, sx, sy, NULL, pb->lo, coef))
+    if (!plan_fit_spline(pb, ns, sx, sy, sw, pb->lo, coef))
     {
         free(sx);
         memcpy(pb->knots, old_knots, sizeof(double) * (n + p + 1));
