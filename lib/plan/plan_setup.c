@@ -135,10 +135,14 @@ static void grade_knots(plan_t *pb)
 }
 
 /* Move the inner knots of the auto method to where the last solution needs resolution: the
- * knots equidistribute |gamma^(6)|^(1/6) (de Boor's criterion for splines of order 6), with
- * gamma^(6) estimated from the jumps of the piecewise-constant fifth derivative, plus a floor
- * so that smooth stretches keep some knots. Then refit the solution to the new basis (least
- * squares, w(0) fixed, w kept positive) so the next solve starts from it. */
+ * knots equidistribute (|v^(6)| / v)^(1/6) (de Boor's criterion for splines of order 6, on the
+ * relative error of v: t_f = z int v^(-1/2) and the limits weigh an error of v against v itself,
+ * which spans four decades, largest near the ends), with v^(6) estimated from the jumps of the
+ * piecewise-constant fifth derivative, plus the criterion's mean as a floor, so that half of the
+ * knots are spread evenly (with half the mean, the spiral tasks lost 0.05 .. 0.1 % of t_f: the
+ * knots left the stretches the criterion sees as smooth, where the limits still switch). Then
+ * refit the solution to the new basis (least squares, v kept positive) so the next solve
+ * starts from it. */
 #define PLAN_ADAPT_SAMPLES 8u /* refit samples per new knot interval (> degree + 1: every interval is seen) */
 void plan_adapt_knots(plan_t *pb, double *x)
 {
@@ -158,19 +162,27 @@ void plan_adapt_knots(plan_t *pb, double *x)
             d[i] = w > 0.0 ? (double)(p - k) * (d[i + 1] - d[i]) / w : 0.0;
         }
     }
-    /* interval j = [knots[p + j], knots[p + j + 1]], j = 0..inner; fifth derivative d[j] */
+    /* interval j = [knots[p + j], knots[p + j + 1]], j = 0..inner; fifth derivative d[j]; v at
+     * its middle */
     double rho[SCARA_PLAN_MAX_COEF], mean = 0.0;
     for (unsigned j = 0; j <= inner; ++j)
     {
-        double h = old_knots[p + j + 1] - old_knots[p + j];
+        const double h = old_knots[p + j + 1] - old_knots[p + j], mid = old_knots[p + j] + 0.5 * h;
         double jl = j > 0 ? fabs(d[j] - d[j - 1]) : 0.0, jr = j < inner ? fabs(d[j + 1] - d[j]) : 0.0;
-        rho[j] = pow(0.5 * (jl + jr) / h, 1.0 / 6.0);
+        double bo[PLAN_MAX_P + 1], v = 0.0;
+        const unsigned so = plan_find_span(n, p, old_knots, mid);
+        plan_basis_vals(so, p, old_knots, mid, bo);
+        for (unsigned i = 0; i <= p; ++i)
+        {
+            v += bo[i] * c[so - p + i];
+        }
+        rho[j] = pow(0.5 * (jl + jr) / (h * fmax(v, PLAN_V_MIN)), 1.0 / 6.0);
         mean += rho[j] * h;
     }
     double total = 0.0;
     for (unsigned j = 0; j <= inner; ++j)
     {
-        rho[j] += 0.5 * mean; /* floor: half the average density */
+        rho[j] += mean; /* floor: the average density, half of the knots spread evenly */
         total += rho[j] * (old_knots[p + j + 1] - old_knots[p + j]);
     }
     /* invert the cumulative density at equal steps */
