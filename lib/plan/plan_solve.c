@@ -406,25 +406,45 @@ static scara_status_t start(solve_t *s, double t_velocity)
     return SCARA_OK;
 }
 
-/* auto: solve, move the knots to where that solution needs them, solve again; thesis: solve. */
+/* auto: solve, move the knots to where that solution needs them (adapt_rounds times), solve
+ * again, and keep the faster plan: a move is a guess of where resolution pays (on the shipped
+ * tasks the first one changed t_f by -0.30 .. +0.002 % at headroom 0 and by -0.25 .. +0.9 % at
+ * the default headroom), so a round that is not faster, or whose refit cannot be made feasible,
+ * goes back to the knots and plan before it and ends the adaptation. thesis: solve. */
 static scara_status_t optimise(solve_t *s)
 {
     plan_t *pb = &s->pb;
-    const unsigned nx = pb->n_free + 1;
+    const unsigned nx = pb->n_free + 1, nk = pb->n_coef + pb->p + 1;
     const unsigned n_adapt = pb->phase ? pb->opts->adapt_rounds : 0;
+    double prev[SCARA_PLAN_MAX_COEF + 1], prev_knots[SCARA_PLAN_MAX_KNOTS];
     for (unsigned a = 0; a <= n_adapt; ++a, ++pb->round)
     {
+        const unsigned prev_gen = pb->knot_gen;
+        const double t_prev = plan_motion_time(pb, s->best);
         if (a > 0)
         {
+            memcpy(prev, s->best, sizeof(double) * nx);
+            memcpy(prev_knots, pb->knots, sizeof(double) * nk);
             memcpy(s->x, s->best, sizeof(double) * nx);
             plan_adapt_knots(pb, s->x);
-            if (!isfinite(plan_feasible_z(pb, s->x, s->best[pb->n_free] * 0.98)))
+            if (isfinite(plan_feasible_z(pb, s->x, s->best[pb->n_free] * 0.98)))
             {
-                plan_fail(pb->res, SCARA_E_NOT_CONVERGED, NAN,
-                          "not converged: refitting to new knots failed");
-                return SCARA_E_NOT_CONVERGED;
+                memcpy(s->best, s->x, sizeof(double) * nx);
+                scara_status_t st = solve_round(pb, s->x, s->best, PLAN_PASSES);
+                if (st != SCARA_OK)
+                {
+                    return st;
+                }
             }
-            memcpy(s->best, s->x, sizeof(double) * nx);
+            if (plan_motion_time(pb, s->best) < t_prev)
+            {
+                continue;
+            }
+            /* back to the knots before (their projected tables are still cached by generation) */
+            memcpy(s->best, prev, sizeof(double) * nx);
+            memcpy(pb->knots, prev_knots, sizeof(double) * nk);
+            pb->knot_gen = prev_gen;
+            return plan_set_grid(pb, pb->grid) == SCARA_OK ? SCARA_OK : out_of_memory(pb);
         }
         scara_status_t st = solve_round(pb, s->x, s->best, PLAN_PASSES);
         if (st != SCARA_OK)
