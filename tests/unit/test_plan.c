@@ -264,6 +264,47 @@ static void test_plan_ShouldStopTheFirstRunEarly_WhenItRunsOverALimitItDoesNotSe
     }
 }
 
+/* adapt_rounds: the plan on knots moved to the last solution passes both checks and is not
+ * longer than the plan on the task's own knots. An adapted round is kept only if it is faster
+ * on the optimisation grid; the plan then moves to the task's grid and is checked there, which
+ * may tighten it by up to the check's tolerance: so not longer by more than that. Before the
+ * refit followed the new knots, thesis_spiral failed ("refitting to new knots failed", default
+ * headroom) or kept its knots unmoved (headroom 0), and a refit alternating by 1e287 gave
+ * t_f = 496 s; and on thesis_rrp (default headroom) two adapted rounds taken whatever they gave
+ * were 1.3 % longer (1.58746 against 1.56702 s). On line (default headroom) the adapted round is faster (1.35929 against
+ * 1.36053 s, c3be189), so its knots are the profile's: the adaptation is not silently skipped. */
+#define ADAPT_TF_TOL SCARA_PLAN_TOLERANCE
+static void plan_adapted(const char *name, double headroom, scara_plan_result_t *plain, scara_plan_result_t *adapted)
+{
+    load(name);
+    if (headroom >= 0.0)
+    {
+        g_task.problem.settings.u_headroom = g_task.problem.settings.i_headroom = headroom;
+    }
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, plain), plain->message);
+    g_task.problem.settings.adapt_rounds = 2;
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, adapted), adapted->message);
+    TEST_ASSERT_TRUE_MESSAGE(adapted->max_violation_dense <= SCARA_PLAN_TOLERANCE, name);
+    TEST_ASSERT_TRUE_MESSAGE(adapted->max_violation_hold <= SCARA_PLAN_TOLERANCE, name);
+    TEST_ASSERT_TRUE_MESSAGE(adapted->profile.tf <= plain->profile.tf * (1.0 + ADAPT_TF_TOL), name);
+}
+
+static void test_plan_adapt_ShouldPassTheChecksAndNotBeLonger_WhenTheKnotsMove(void)
+{
+    static scara_plan_result_t plain, adapted;
+    plan_adapted("thesis_spiral", -1.0, &plain, &adapted);
+    plan_adapted("thesis_spiral", 0.0, &plain, &adapted);
+    plan_adapted("thesis_rrp", -1.0, &plain, &adapted);
+    plan_adapted("line", -1.0, &plain, &adapted);
+    TEST_ASSERT_TRUE(adapted.profile.tf < plain.profile.tf);
+    unsigned moved = 0;
+    for (unsigned i = 0; i < adapted.profile.n_coef + adapted.profile.degree + 1; ++i)
+    {
+        moved += adapted.profile.knots[i] != plain.profile.knots[i];
+    }
+    TEST_ASSERT_TRUE(moved > 0);
+}
+
 static void test_plan_render_ShouldWarnWhenAnAcceptedPlanExceedsALimitWithinTheTolerance(void)
 {
     load("thesis_spiral_torque");
@@ -358,5 +399,6 @@ int main(void)
     RUN_TEST(test_plan_path_analyse_ShouldGiveTheHoldCurrentOfTheVerticalAxis);
     RUN_TEST(test_plan_path_analyse_ShouldRefuseAnUnreachablePathNamingGamma);
     RUN_TEST(test_plan_gap_ShouldExtrapolateBelowEveryLevel);
+    RUN_TEST(test_plan_adapt_ShouldPassTheChecksAndNotBeLonger_WhenTheKnotsMove);
     return UNITY_END();
 }
