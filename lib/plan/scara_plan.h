@@ -115,7 +115,8 @@ typedef struct
     double tolerance;             /* accepted violation, relative; default SCARA_PLAN_TOLERANCE */
     unsigned max_eval;            /* objective evaluations per solve round */
     unsigned max_rounds;          /* tightening restarts */
-    unsigned adapt_rounds;        /* auto: solves on knots moved to the last solution */
+    unsigned adapt_rounds;        /* auto: re-solves on knots moved to the last solution; one
+                                   * that is not faster is undone and ends them (default 0) */
     void (*progress)(void *ctx, const scara_plan_progress_t *p); /* may be NULL */
     void *progress_ctx;
 } scara_plan_settings_t;
