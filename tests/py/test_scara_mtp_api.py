@@ -268,6 +268,18 @@ def test_plan_releases_the_gil_two_plans_overlap_in_threads():
     assert np.max(np.diff(inside)) < 0.25 * shortest
 
 
+def test_plan_reports_the_cpu_time_of_its_solve_on_the_calling_thread():
+    """Plan.solve_cpu is this thread's CPU time inside scara_plan_solve: more than nothing, no
+    more than the whole plan() call took of this thread, and no more than the solve's wall time
+    (one thread cannot use more CPU than time passes)."""
+    c0 = time.thread_time()
+    p = sm.plan(LINE)
+    whole = time.thread_time() - c0
+    a0, a1 = p.solve_interval
+    assert 0 < p.solve_cpu <= whole
+    assert p.solve_cpu <= (a1 - a0) + 1e-3  # 1 ms: the two clocks are read a few calls apart
+
+
 @pytest.fixture(scope="module")
 def py_plans():
     """sm.plan of a shipped task, made once per module: plans[task]."""

@@ -8,6 +8,7 @@ manifest exactly once with its status; a re-run skips what is done; an interrupt
 """
 
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -128,6 +129,52 @@ def test_batch_folders_hold_the_clis_files(mixed, tmp_path):
                                                   if r["status"] == "ok" else set())
         assert {p.name for p in folder.iterdir()} == expected
     assert not list(out.glob(".*.tmp"))
+
+
+def test_results_record_their_run_and_the_solves_cpu_time(mixed):
+    """Every result.json a batch writes names its run (one token for the batch, what the client
+    checks before it takes a folder's result as the task's) and, when it planned, the CPU time
+    of its C solve, part of the worker's CPU time for the task."""
+    _, out, res, _ = mixed
+    recs = [json.loads((out / r["folder"] / "result.json").read_text()) for r in res.rows]
+    runs = {x["run"] for x in recs}
+    assert len(runs) == 1 and len(runs.pop()) == 8
+    for x in recs:
+        if x["status"] == "ok":
+            assert 0 < x["solve_cpu"] <= x["cpu"]
+        else:
+            assert x["solve_cpu"] is None
+
+
+def test_a_result_the_clients_folder_does_not_show_comes_from_the_worker(cell_files, tmp_path, monkeypatch):
+    """The client takes a finished task's record from its folder only when the folder holds this
+    run's result; else (a shared file system not yet up to date where the client runs) from the
+    worker. Both halves on a real cluster: the folder check, and a batch that never trusts a folder
+    (its records then all come from the workers) counting and reporting every task."""
+    from distributed import Client
+
+    over = {"control_points": K}
+    job = dataclasses.replace(batch.make_jobs([cell_files[0]], over)[0], run="run-a")
+    records = []
+    with batch.local_cluster(1) as cluster, Client(cluster) as client:
+        fut = client.submit(batch._plan_job_task, job, str(tmp_path), over, pure=False)
+        worker_rec = batch._parse_result(fut.result())
+        assert worker_rec["status"] == "ok" and worker_rec["run"] == "run-a"
+        assert batch._finished_record(fut, job, tmp_path) == batch.read_result(tmp_path / job.folder)
+        stale = dict(worker_rec, run="run-b")  # another run's result with the same task hash
+        (tmp_path / job.folder / "result.json").write_bytes(batch._dump(stale))
+        assert batch._finished_record(fut, job, tmp_path) is None
+        (tmp_path / job.folder / "result.json").unlink()
+        assert batch._finished_record(fut, job, tmp_path) is None
+
+        monkeypatch.setattr(batch, "_finished_record", lambda fut, job, out: None)
+        out = tmp_path / "out"
+        res = batch.run_batch(cell_files[:3], out, client=client, progress=False, log=None,
+                              on_result=records.append, **over)
+    assert res.planned == 3 and res.ok
+    assert sorted(r["folder"] for r in records) == sorted(r["folder"] for r in res.rows)
+    for r in records:
+        assert r == batch.read_result(out / r["folder"])
 
 
 def test_manifest_csv_and_parquet_agree(mixed):

@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Batch benchmark (prints only; not a test). Run by `make bench`, or directly:
 
-    .venv/bin/python tools/bench/bench_batch.py [--overhead-tasks 30] [--tasks 200]
-                                                [--grid 2000] [--control-points 30]
+    .venv/bin/python tools/bench/bench_batch.py [--overhead-tasks 30] [--overhead-reps 3]
+                                                [--tasks 200] [--grid 2000] [--control-points 30]
                                                 [--dask-defaults]
 
 (the throughput part alone, 200 tasks: --overhead-tasks 0; the overhead part alone: --tasks 0)
@@ -11,13 +11,41 @@ The tasks are moves of the example workcell (tools/cells/pallet.json), taken eve
 lines and arcs.
 
 1. Per-task overhead, side by side, with the tasks' own planner settings (grid 5000, 60
-   control points: what a cell really runs, ~1.5 s a plan): in chunks of 10 tasks, the bare
-   CLI (build/bin/scara-plan as a process: start, read, plan, write), the Python path
-   (scara_mtp.plan(...).save(...) in this process) and a Dask batch of the chunk on a
-   running 1-worker LocalCluster (scara_mtp.batch.run_batch with client=: wall from the first
-   submit to the manifest written, so each chunk pays the batch's fixed costs once), the order
-   rotating from chunk to chunk so that the three share whatever else the machine is doing.
-   Overhead = mean per-task time minus the CLI's, relative to the CLI's.
+   control points: what a cell really runs, ~0.15-0.4 s a plan): --overhead-tasks tasks in
+   chunks of CHUNK = 10, every chunk through the three paths, --overhead-reps times, the order
+   rotating from chunk round to chunk round so that the three share whatever else the machine
+   is doing:
+     - bare CLI: build/bin/scara-plan as a process per task (start, read, plan, render, write);
+     - Python path: scara_mtp.plan(...).save(...) in this process;
+     - Dask: a batch of the chunk (scara_mtp.batch.run_batch with client=) on a running
+       1-worker LocalCluster, the only cluster while this part runs; each chunk is a batch, so
+       it pays a batch's fixed costs (jobs, hashes, resume check, manifest) once per 10 tasks.
+   Each path's CPU time and the part of it spent inside scara_plan_solve are measured in the
+   same run:
+     - CLI: the process's CPU from wait4; its solve's CPU by tools/bench/clock_cpu_preload.c
+       (LD_PRELOAD: notes the process's CPU time at the solve's two CLOCK_MONOTONIC reads; the
+       observer's own cost, measured on `scara-plan --help` with and without it, is taken off);
+     - Python: this thread's CPU around plan + save, and Plan.solve_cpu (thread CPU around the
+       scara_plan_solve call);
+     - Dask: the worker process's CPU (/proc, clock ticks) plus this process's (getrusage: the
+       scheduler, the nanny and the client run here, and run_batch itself), and the solves' CPU
+       from each result.json's "solve_cpu".
+   The rest of a path = its CPU minus its solves'. It holds all that differs between the paths
+   (process start, the Python layer, render's conversions, writing, Dask's scheduler, client,
+   worker, their messages and their periodic work during the batch) and the render, the same C
+   in all three.
+   **Dask overhead, CPU reading** (the figure for "Dask overhead <= 5 % of the bare CLI's per-task
+   time"): (rest of Dask per task - rest of the CLI per task) / the CLI's CPU per task. The
+   solves are the same code on the same tasks (the tables are byte-identical, counted), so the
+   two paths' true costs differ by their rests alone; taking the difference of the rests, not of
+   the totals, leaves out the solves' CPU, which varies +-25 % on this shared machine (printed as
+   "planning noise") while the rests are a few per cent of it. It is printed over all tasks and
+   per chunk round (median, min .. max). On an idle machine a path's CPU and its wall agree
+   within the waits for I/O, so the CLI's CPU per task is its per-task time there.
+   **Wall reading**: per chunk round, Dask's wall per task / the CLI's - 1 (median, min .. max),
+   and over all: the direct figure, as noisy as the machine.
+   The same two readings for the Python path. Printed apart: Dask's CPU split (worker processes,
+   the client's process, a batch's fixed cost: the chunk run again with every task skipped).
 2. Throughput: a --tasks batch with --grid / --control-points (coarser than the tasks' own,
    ~0.2 s a plan, so that the batches stay within minutes), run three ways side by side in
    the order serial, 1, 2, 2, 1, serial (a linear drift of the machine's load cancels):
@@ -47,6 +75,7 @@ processes), so rerun when the load is high.
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -57,6 +86,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 PLAN = ROOT / "build" / "bin" / "scara-plan"
 CELL = ROOT / "tools" / "cells" / "pallet.json"
+PRELOAD_SRC = ROOT / "tools" / "bench" / "clock_cpu_preload.c"
+PRELOAD = ROOT / "build" / "bench" / "libclock-cpu-preload.so"
+CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 import scara_mtp as sm  # noqa: E402
 from scara_mtp import batch, cell  # noqa: E402
@@ -78,49 +110,178 @@ def pick(items, n):
     return items if n >= len(items) else [items[(k * len(items)) // n] for k in range(n)]
 
 
-def overhead(files, tmp, client):
-    """Part 1: the tasks' own settings; per-task wall and CPU (ms) of cli, py, dask."""
-    tot = {"cli": 0.0, "py": 0.0, "dask": 0.0}
-    cpu = {"cli": 0.0, "py": 0.0, "dask": 0.0, "dask-main": 0.0}
+def build_preload():
+    """build/bench/libclock-cpu-preload.so from tools/bench/clock_cpu_preload.c (when older)."""
+    if not PRELOAD.exists() or PRELOAD.stat().st_mtime < PRELOAD_SRC.stat().st_mtime:
+        PRELOAD.parent.mkdir(parents=True, exist_ok=True)
+        subprocess.run(["cc", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC", "-o", str(PRELOAD),
+                        str(PRELOAD_SRC), "-ldl"], check=True)
+    return PRELOAD
 
-    def run_cli(chunk):
-        t, c = time.perf_counter(), cpu_s(resource.RUSAGE_CHILDREN)
-        for f in chunk:
-            subprocess.run([str(PLAN), str(f), "-o", str(tmp / "cli" / f.stem), "--quiet"], capture_output=True)
-        cpu["cli"] += cpu_s(resource.RUSAGE_CHILDREN) - c
-        return time.perf_counter() - t
 
-    def run_py(chunk):
-        t, c = time.perf_counter(), time.thread_time()  # the plans run on this thread
+def run_process(cmd, log=None):
+    """Run cmd (LD_PRELOAD = the clock observer when log is given); (status, wall s, CPU s of the
+    process from wait4, and with log its scara_plan_solve's CPU s)."""
+    env = None
+    if log is not None:
+        env = {**os.environ, "LD_PRELOAD": str(PRELOAD), "SCARA_BENCH_CLOCK_LOG": str(log)}
+        log.unlink(missing_ok=True)
+    t = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    _, status, ru = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    solve = None
+    if log is not None:
+        calls, first, last = map(int, log.read_text().split())
+        if calls != 2:
+            raise RuntimeError(f"{cmd[0]}: CLOCK_MONOTONIC read {calls} times, not the solve's 2: the "
+                               f"observer (tools/bench/clock_cpu_preload.c) cannot bracket the solve")
+        solve = (last - first) * 1e-9
+    return proc.returncode, wall, ru.ru_utime + ru.ru_stime, solve
+
+
+def proc_cpu(pid):
+    """CPU s of a process (every thread, also exited ones), from /proc (clock ticks)."""
+    f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(f[11]) + int(f[12])) / CLK_TCK
+
+
+def preload_cost(n=21):
+    """The CPU the observer adds to a process: `scara-plan --help` without and with it,
+    interleaved n times; the median difference (s)."""
+    log = Path(tempfile.gettempdir()) / f"bench-batch-clock-{os.getpid()}"
+    on = {**os.environ, "LD_PRELOAD": str(PRELOAD), "SCARA_BENCH_CLOCK_LOG": str(log)}
+    d = []
+    for _ in range(n):
+        cpu = []
+        for env in (None, on):
+            proc = subprocess.Popen([str(PLAN), "--help"], stdout=subprocess.DEVNULL, env=env)
+            ru = os.wait4(proc.pid, 0)[2]
+            cpu.append(ru.ru_utime + ru.ru_stime)
+        d.append(cpu[1] - cpu[0])
+    log.unlink(missing_ok=True)
+    return _q(d)[0]
+
+
+def overhead(files, tmp, client, reps):
+    """Part 1 (module doc): every chunk of CHUNK tasks through the three paths, the order rotating,
+    `reps` times. Returns the per-chunk measurements {path: [dict(wall, cpu, solve, n)]}, the
+    chunk-rounds aligned, and how many tables were byte-identical in all three paths."""
+    log = tmp / "clock.log"
+    worker_pids = list(client.run(os.getpid).values())
+    meas = {"cli": [], "py": [], "dask": []}
+    same = 0
+    rnd = 0
+
+    def run_cli(chunk, out):
+        m = {"wall": 0.0, "cpu": 0.0, "solve": 0.0, "n": 0}
         for f in chunk:
+            code, wall, cpu, solve = run_process([str(PLAN), str(f), "-o", str(out / f.stem), "--quiet"], log)
+            m["wall"] += wall
+            m["cpu"] += cpu
+            m["solve"] += solve
+            m["n"] += code == 0
+        return m
+
+    def run_py(chunk, out):
+        m = {"wall": 0.0, "cpu": 0.0, "solve": 0.0, "n": 0}
+        for f in chunk:
+            t, c = time.perf_counter(), time.thread_time()  # the plan runs on this thread
             try:
-                sm.plan(f).save(tmp / "py" / f.stem)
+                p = sm.plan(f)
+                p.save(out / f.stem)
+                m["n"] += 1
+                m["solve"] += p.solve_cpu
             except sm.ScaraError:
                 pass
-        cpu["py"] += time.thread_time() - c
-        return time.perf_counter() - t
+            m["cpu"] += time.thread_time() - c
+            m["wall"] += time.perf_counter() - t
+        return m
 
-    def run_dask(chunk):
-        w0, m0 = client.run(cpu_s), cpu_s()
-        wall = batch.run_batch(chunk, tmp / "dask-overhead", client=client, progress=False, log=None).wall
-        w1, m1 = client.run(cpu_s), cpu_s()
-        cpu["dask"] += sum(w1[a] - w0[a] for a in w1)
-        cpu["dask-main"] += m1 - m0  # scheduler and client (and the idle 2-worker cluster's scheduler)
-        return wall
+    def run_dask(chunk, out):
+        w0, m0 = [proc_cpu(p) for p in worker_pids], cpu_s()
+        r = batch.run_batch(chunk, out, client=client, progress=False, log=None)
+        w1, m1 = [proc_cpu(p) for p in worker_pids], cpu_s()
+        recs = [json.loads((out / row["folder"] / "result.json").read_text()) for row in r.rows]
+        ok = [x for x in recs if x["status"] == "ok"]
+        # the same batch again, every task skipped: its fixed cost without Dask (jobs, hashes, resume, manifest)
+        f0 = cpu_s()
+        batch.run_batch(chunk, out, client=client, progress=False, log=None)
+        return {"wall": r.wall, "cpu": sum(w1) - sum(w0) + m1 - m0, "solve": sum(x["solve_cpu"] for x in ok),
+                "n": len(ok), "workers": sum(w1) - sum(w0), "client": m1 - m0, "fixed": cpu_s() - f0}
 
     runs = {"cli": run_cli, "py": run_py, "dask": run_dask}
     order = list(runs)
-    same = 0
-    for k in range(0, len(files), CHUNK):
-        chunk = files[k:k + CHUNK]
-        r = (k // CHUNK) % len(order)
-        for name in order[r:] + order[:r]:
-            tot[name] += runs[name](chunk)
-        for f in chunk:
-            tabs = [tmp / d / f.stem / "table.vtab" for d in ("cli", "py", "dask-overhead")]
-            same += all(t.exists() for t in tabs) and len({t.read_bytes() for t in tabs}) == 1
-    n = len(files)
-    return {k: 1e3 * v / n for k, v in tot.items()}, {k: 1e3 * v / n for k, v in cpu.items()}, same
+    for rep in range(reps):
+        for k in range(0, len(files), CHUNK):
+            chunk = files[k:k + CHUNK]
+            for name in order[rnd % 3:] + order[:rnd % 3]:
+                out = tmp / f"overhead-{name}-{rep}"
+                m = runs[name](chunk, out)
+                if m["n"] != len(chunk):
+                    raise RuntimeError(f"{name}: {len(chunk) - m['n']} of {len(chunk)} tasks did not plan")
+                meas[name].append(m)
+            rnd += 1
+            for f in chunk:
+                tabs = [tmp / f"overhead-{d}-{rep}" / f.stem / "table.vtab" for d in order]
+                same += all(t.exists() for t in tabs) and len({t.read_bytes() for t in tabs}) == 1
+    return meas, same
+
+
+def _q(xs):
+    """median, min, max"""
+    xs = sorted(xs)
+    n = len(xs)
+    med = xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2])
+    return med, xs[0], xs[-1]
+
+
+def report_overhead(meas, same, ntasks, reps, preload_s):
+    """Print part 1's figures (module doc) and return the CPU reading's median (a fraction)."""
+    n = sum(m["n"] for m in meas["cli"])
+
+    def per_task(name, key):
+        return 1e3 * sum(m[key] for m in meas[name]) / n
+
+    def rest(m, name):  # CPU per task that is not the solve, s; the CLI's without the observer's own cost
+        return (m["cpu"] - m["solve"]) / m["n"] - (preload_s if name == "cli" else 0.0)
+
+    print(f"per task, side by side: {ntasks} tasks x {reps} repetitions in chunks of {CHUNK} "
+          f"({len(meas['cli'])} chunk rounds, the order of the three rotating), their own planner settings; "
+          f"identical tables {same}/{n}; load average {loadavg()}")
+    print(f"  {'ms per task':24s} {'bare CLI':>9s} {'Python':>9s} {'Dask':>9s}")
+    for key, label in (("wall", "wall"), ("cpu", "CPU, all of the path"), ("solve", "  of it scara_plan_solve")):
+        print(f"  {label:24s} {per_task('cli', key):9.1f} {per_task('py', key):9.1f} {per_task('dask', key):9.1f}")
+    r = {k: 1e3 * sum(rest(m, k) * m["n"] for m in meas[k]) / n for k in meas}
+    print(f"  {'  the rest (not solve)':24s} {r['cli']:9.1f} {r['py']:9.1f} {r['dask']:9.1f}")
+    dw, dc, df = (per_task("dask", k) for k in ("workers", "client", "fixed"))
+    print(f"  Dask's CPU: worker processes {dw:.1f} ms per task (the solves {per_task('dask', 'solve'):.1f} of it), "
+          f"the client's process (scheduler, nanny, client, run_batch) {dc:.1f}, of which the batch's fixed "
+          f"cost (a rerun with every task skipped) {1e3 * sum(m['fixed'] for m in meas['dask']) / len(meas['dask']):.0f} ms "
+          f"per batch of {CHUNK} = {df:.1f} ms per task; the observer's own cost, taken off the CLI's rest: "
+          f"{1e3 * preload_s:.2f} ms")
+    noise = [m["solve"] / c["solve"] - 1 for m, c in zip(meas["dask"] + meas["py"], meas["cli"] + meas["cli"])]
+    med, lo, hi = _q(noise)
+    print(f"  planning noise: the same solves' CPU in the Python or Dask path against the CLI's, chunk by chunk: "
+          f"median {100 * med:+.1f} %, {100 * lo:+.1f} .. {100 * hi:+.1f} % (what a ratio of totals would carry)")
+    out = None
+    for name, label in (("py", "Python path"), ("dask", "Dask (1 worker)")):
+        cpu = [(rest(m, name) - rest(c, "cli")) / (c["cpu"] / c["n"]) for m, c in zip(meas[name], meas["cli"])]
+        wall = [(m["wall"] / m["n"]) / (c["wall"] / c["n"]) - 1 for m, c in zip(meas[name], meas["cli"])]
+        (cm, cl, ch), (wm, wl, wh) = _q(cpu), _q(wall)
+        tot = (r[name] - r["cli"]) / per_task("cli", "cpu")
+        print(f"{label} overhead against the bare CLI, CPU reading (rest - CLI's rest) / CLI's CPU: "
+              f"{r[name] - r['cli']:+.1f} ms per task, {100 * tot:+.2f} % over all; per chunk round median "
+              f"{100 * cm:+.2f} %, {100 * cl:+.2f} .. {100 * ch:+.2f} %")
+        print(f"{label} overhead against the bare CLI, wall reading (wall / CLI's wall - 1): per chunk round "
+              f"median {100 * wm:+.1f} %, {100 * wl:+.1f} .. {100 * wh:+.1f} %; over all "
+              f"{100 * (per_task(name, 'wall') / per_task('cli', 'wall') - 1):+.1f} %")
+        if name == "dask":
+            out = cm
+    print(f"Dask overhead target <= 5 % of the bare CLI's per-task time (CPU reading, median): "
+          f"{'met' if out <= 0.05 else 'NOT met'}")
+    return out
 
 
 def run_serial(files, out, over):
@@ -212,6 +373,7 @@ def main() -> int:
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--overhead-tasks", type=int, default=30, help="tasks of part 1 (own settings); 0 skips it")
+    ap.add_argument("--overhead-reps", type=int, default=3, help="part 1: times every chunk runs through each path")
     ap.add_argument("--tasks", type=int, default=200, help="tasks of the throughput batch; 0 skips it")
     ap.add_argument("--grid", type=int, default=2000, help="throughput batch: planner grid")
     ap.add_argument("--control-points", type=int, default=30, help="throughput batch: B-spline size")
@@ -230,39 +392,32 @@ def main() -> int:
                 return LocalCluster(n_workers=w, threads_per_worker=1, processes=True, dashboard_address=":0")
         else:
             start = batch.local_cluster  # what run_batch starts
-        t0 = time.perf_counter()
-        c1 = start(1)
-        t1 = time.perf_counter()
-        c2 = start(2)
-        t2 = time.perf_counter()
-        clients = {1: Client(c1), 2: Client(c2)}
-        print(f"LocalCluster start-up: {t1 - t0:.1f} s (1 worker), {t2 - t1:.1f} s (2 workers)")
+        clusters, clients = {}, {}
+
+        def cluster(w):
+            if w in clients:
+                return clients[w]
+            t0 = time.perf_counter()
+            clusters[w] = start(w)
+            clients[w] = Client(clusters[w])
+            print(f"LocalCluster of {w} worker{'s' if w > 1 else ''}: started in {time.perf_counter() - t0:.1f} s")
+            return clients[w]
+
         try:
             sub = pick(files, args.overhead_tasks) if args.overhead_tasks > 0 else []
-            ms, cpu, same = overhead(sub, tmp, clients[1]) if sub else ({}, {}, 0)
             if sub:
-                cli, py, d1 = ms["cli"], ms["py"], ms["dask"]
-                m = len(sub)
-                print(f"per task, side by side over {m} tasks, their own planner settings (load average {loadavg()}): "
-                      f"bare CLI {cli:.1f} ms, Python path {py:.1f} ms, Dask 1 worker {d1:.1f} ms; "
-                      f"identical tables {same}/{m}")
-                dc = cpu["dask"] + cpu["dask-main"]
-                print(f"CPU per task (what the load does not change): bare CLI {cpu['cli']:.1f} ms, Python path "
-                      f"{cpu['py']:.1f} ms, Dask {dc:.1f} ms (worker {cpu['dask']:.1f}, scheduler and client "
-                      f"{cpu['dask-main']:.1f}): Dask {100 * (dc - cpu['cli']) / cpu['cli']:+.1f} % of the CLI's CPU")
-                print(f"Python path overhead against the bare CLI: {py - cli:+.1f} ms per task, {100 * (py - cli) / cli:+.1f} %")
-                ovh = (d1 - cli) / cli
-                print(f"Dask overhead against the bare CLI: {d1 - cli:+.1f} ms per task, {100 * ovh:+.1f} % "
-                      f"(target <= 5 %: {'met' if ovh <= 0.05 else 'NOT met'}); against the Python path a worker "
-                      f"runs: {d1 - py:+.1f} ms, {100 * (d1 - py) / py:+.1f} %")
-
+                build_preload()
+                pre = preload_cost()
+                client = cluster(1)  # alone: another, idle, cluster would charge its ticking to this one
+                batch.run_batch(sub[:2], tmp / "warm-up", client=client, progress=False, log=None)  # imports
+                meas, same = overhead(sub, tmp, client, args.overhead_reps)
+                report_overhead(meas, same, len(sub), args.overhead_reps, pre)
             if args.tasks > 0:
-                throughput(files, tmp, clients, {"grid": args.grid, "control_points": args.control_points})
+                throughput(files, tmp, {1: cluster(1), 2: cluster(2)}, {"grid": args.grid, "control_points": args.control_points})
         finally:
-            for c in clients.values():
-                c.close()
-            c1.close()
-            c2.close()
+            for c in list(clients):
+                clients.pop(c).close()
+                clusters.pop(c).close()
     return 0
 
 

@@ -28,6 +28,7 @@ The workers write OUTDIR themselves: on a cluster it must be the same path on ev
 from __future__ import annotations
 
 import csv
+import dataclasses
 import datetime as _dt
 import fcntl
 import hashlib
@@ -64,6 +65,7 @@ MANIFEST_COLUMNS = ("task", "name", "folder", "hash", "planner", "status", "tf",
 C library's build that planned it (library_version(); empty if no worker ran it); tf (s),
 worst_violation (plan's worst |value| / limit - 1 on the check grid), both NaN unless ok;
 wall (s, on the worker: read, plan, render, write); finished (UTC, ISO 8601)."""
+_FLOATS = ("tf", "wall", "worst_violation", "cpu", "solve_cpu")  # NaN in a record, null in result.json
 _SAFE = re.compile(r"[^A-Za-z0-9._-]")
 LOCAL_CLUSTER_CONFIG = {
     # The LocalCluster run_batch starts runs long CPU-bound tasks: Dask's defaults for
@@ -87,6 +89,7 @@ class Job:
     hash: str
     planner: str   # the client's library_version(), part of the hash
     read_error: str = ""
+    run: str = ""  # the batch run that submits it (run_batch's token), written into result.json
 
 
 @dataclass
@@ -191,6 +194,7 @@ def plan_job(job: Job, outdir: str, overrides: Mapping[str, Any]) -> dict[str, A
     c0 = time.thread_time()
     files: dict[str, bytes] = {"task.json": job.text}
     name = ""
+    solve_cpu = math.nan
     mine = planner_identity()
     if mine != job.planner:  # its plan would not be what the hash says
         rec = _record(job, "error", f"{job.task}: this worker's C library is build {mine}, the client's "
@@ -202,6 +206,7 @@ def plan_job(job: Job, outdir: str, overrides: Mapping[str, Any]) -> dict[str, A
             task = load_task_text(job.text, job.task)
             name = task.name
             p = plan(task, **overrides)
+            solve_cpu = p.solve_cpu
             files.update(p.files)
             rec = _record(job, "ok", "", name=name, tf=p.tf, worst=p.max_violation_dense)
         except TaskError as exc:
@@ -216,22 +221,37 @@ def plan_job(job: Job, outdir: str, overrides: Mapping[str, Any]) -> dict[str, A
             rec = _record(job, "error", f"{job.task}: {type(exc).__name__}: {exc}", name=name)
     rec["planner"] = mine
     rec["worker"] = _worker_name()
+    rec["run"] = job.run
     rec["wall"] = time.monotonic() - t0  # written into the folder below, so measured first
     rec["cpu"] = time.thread_time() - c0
+    rec["solve_cpu"] = solve_cpu
     files[RESULT] = _dump(rec)
     write_file_set(Path(outdir) / job.folder, files, keep_others=False)
     return rec
 
 
-def read_result(folder: Path) -> dict[str, Any] | None:
-    """A folder's result.json, or None if it has none (or an unreadable one)."""
+def _plan_job_task(job: Job, outdir: str, overrides: Mapping[str, Any]) -> bytes:
+    """What run_batch submits: plan_job, its record returned as result.json's bytes (Dask sizes
+    a task's result by walking it: a dict's every entry, bytes at once)."""
+    return _dump(plan_job(job, outdir, overrides))
+
+
+def _parse_result(text: str | bytes) -> dict[str, Any] | None:
     try:
-        rec = json.loads((folder / RESULT).read_text())
-    except (OSError, ValueError):
+        rec = json.loads(text)
+    except ValueError:
         return None
     if not isinstance(rec, dict) or rec.get("format") != RESULT_FORMAT:
         return None
-    return {k: (math.nan if v is None and k in ("tf", "wall", "worst_violation") else v) for k, v in rec.items()}
+    return {k: (math.nan if v is None and k in _FLOATS else v) for k, v in rec.items()}
+
+
+def read_result(folder: Path) -> dict[str, Any] | None:
+    """A folder's result.json, or None if it has none (or an unreadable one)."""
+    try:
+        return _parse_result((folder / RESULT).read_bytes())
+    except OSError:
+        return None
 
 
 @contextmanager
@@ -308,6 +328,19 @@ def local_cluster(workers: int, **kwargs: Any) -> Any:
                             **kwargs)
 
 
+def _finished_record(fut: Any, job: Job, out: Path) -> dict[str, Any] | None:
+    """The record of a task that finished, read from the folder its worker wrote before
+    returning (a small file read instead of a gather: a round trip client - scheduler - worker
+    per task); None when the task did not finish or the folder does not show this run's result
+    (a shared file system that is not up to date here yet): then the caller asks Dask."""
+    if fut.status != "finished":
+        return None
+    rec = read_result(out / job.folder)
+    if rec is None or rec.get("hash") != job.hash or rec.get("run") != job.run:
+        return None
+    return rec
+
+
 def _validate_overrides(overrides: Mapping[str, Any]) -> None:
     m = overrides.get("method")
     if m is not None and m not in METHODS:
@@ -367,19 +400,26 @@ def run_batch(tasks: Iterable[str | os.PathLike[str] | Mapping[str, Any]], outdi
                 say(f"scara-batch: {len(jobs)} tasks, {len(jobs) - len(todo)} already done; "
                     f"{n_workers} workers; dashboard {dashboard or '(none: install bokeh)'}")
                 run = uuid.uuid4().hex[:8]
-                futures = {client.submit(plan_job, j, str(out), overrides, key=f"scara-plan-{j.folder}-{run}",
-                                         pure=False): j for j in todo}
+                todo = [dataclasses.replace(j, run=run) for j in todo]
+                # one graph for the batch (client.map), not one update-graph message per task
+                futures = dict(zip(client.map(_plan_job_task, todo, outdir=str(out), overrides=overrides,
+                                              key=[f"scara-plan-{j.folder}-{run}" for j in todo], pure=False),
+                                   todo))
                 bar = tqdm(total=len(todo), file=log, disable=not progress or log is None, unit="task",
                            desc="scara-batch", dynamic_ncols=True)
                 try:
                     for fut in as_completed(futures):
                         job = futures.pop(fut)
-                        try:
-                            rec = fut.result()
-                        except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: recorded
-                            rec = _record(job, "error", f"{job.task}: {type(exc).__name__}: {exc}")
-                            write_file_set(out / job.folder, {"task.json": job.text, RESULT: _dump(rec)},
-                                           keep_others=False)
+                        rec = _finished_record(fut, job, out)
+                        if rec is None:
+                            try:
+                                rec = _parse_result(fut.result())
+                                if rec is None:
+                                    raise ValueError("the worker's record is not a result")
+                            except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: recorded
+                                rec = _record(job, "error", f"{job.task}: {type(exc).__name__}: {exc}")
+                                write_file_set(out / job.folder, {"task.json": job.text, RESULT: _dump(rec)},
+                                               keep_others=False)
                         counts[rec["status"]] += 1
                         bar.update(1)
                         bar.set_postfix({k: v for k, v in counts.items()}, refresh=False)
