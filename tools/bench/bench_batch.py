@@ -46,6 +46,10 @@ lines and arcs.
    and over all: the direct figure, as noisy as the machine.
    The same two readings for the Python path. Printed apart: Dask's CPU split (worker processes,
    the client's process, a batch's fixed cost: the chunk run again with every task skipped).
+   And Dask's periodic work (heartbeats, monitors, timers: the idle cluster's CPU a second,
+   measured for 10 s before the runs), which the CPU reading charges to each task for its wall
+   time: under load a task's wall grows and so does that part; the estimate with a task's wall
+   on an idle machine (the CLI's CPU per task) is printed beside it, as a model.
 2. Throughput: a --tasks batch with --grid / --control-points (coarser than the tasks' own,
    ~0.2 s a plan, so that the batches stay within minutes), run three ways side by side in
    the order serial, 1, 2, 2, 1, serial (a linear drift of the machine's load cancels):
@@ -164,6 +168,14 @@ def preload_cost(n=21):
     return _q(d)[0]
 
 
+def idle_rate(client, seconds=10.0):
+    """CPU s per s of the idle cluster: (this process: scheduler, nanny, client; the workers)."""
+    pids = list(client.run(os.getpid).values())
+    w0, m0 = sum(proc_cpu(p) for p in pids), cpu_s()
+    time.sleep(seconds)
+    return (cpu_s() - m0) / seconds, (sum(proc_cpu(p) for p in pids) - w0) / seconds
+
+
 def overhead(files, tmp, client, reps):
     """Part 1 (module doc): every chunk of CHUNK tasks through the three paths, the order rotating,
     `reps` times. Returns the per-chunk measurements {path: [dict(wall, cpu, solve, n)]}, the
@@ -237,7 +249,7 @@ def _q(xs):
     return med, xs[0], xs[-1]
 
 
-def report_overhead(meas, same, ntasks, reps, preload_s):
+def report_overhead(meas, same, ntasks, reps, preload_s, idle):
     """Print part 1's figures (module doc) and return the CPU reading's median (a fraction)."""
     n = sum(m["n"] for m in meas["cli"])
 
@@ -261,6 +273,14 @@ def report_overhead(meas, same, ntasks, reps, preload_s):
           f"cost (a rerun with every task skipped) {1e3 * sum(m['fixed'] for m in meas['dask']) / len(meas['dask']):.0f} ms "
           f"per batch of {CHUNK} = {df:.1f} ms per task; the observer's own cost, taken off the CLI's rest: "
           f"{1e3 * preload_s:.2f} ms")
+    rate = idle[0] + idle[1]
+    periodic = 1e3 * rate * per_task("dask", "wall") * 1e-3
+    periodic_idle = 1e3 * rate * per_task("cli", "cpu") * 1e-3
+    model = (r["dask"] - periodic + periodic_idle - r["cli"]) / per_task("cli", "cpu")
+    print(f"  Dask's periodic work: the idle cluster used {1e3 * idle[0]:.1f} ms a second in the client's process and "
+          f"{1e3 * idle[1]:.1f} in the worker (measured before), charged to every task for its wall: ~{periodic:.1f} ms "
+          f"of Dask's rest here; with the wall of a task on an idle machine (the CLI's CPU, a model): ~{periodic_idle:.1f} ms, "
+          f"Dask overhead {100 * model:+.2f} %")
     noise = [m["solve"] / c["solve"] - 1 for m, c in zip(meas["dask"] + meas["py"], meas["cli"] + meas["cli"])]
     med, lo, hi = _q(noise)
     print(f"  planning noise: the same solves' CPU in the Python or Dask path against the CLI's, chunk by chunk: "
@@ -390,8 +410,9 @@ def main() -> int:
 
             def start(w):
                 return LocalCluster(n_workers=w, threads_per_worker=1, processes=True, dashboard_address=":0")
+            connect = Client
         else:
-            start = batch.local_cluster  # what run_batch starts
+            start, connect = batch.local_cluster, batch.local_client  # what run_batch starts
         clusters, clients = {}, {}
 
         def cluster(w):
@@ -399,7 +420,7 @@ def main() -> int:
                 return clients[w]
             t0 = time.perf_counter()
             clusters[w] = start(w)
-            clients[w] = Client(clusters[w])
+            clients[w] = connect(clusters[w])
             print(f"LocalCluster of {w} worker{'s' if w > 1 else ''}: started in {time.perf_counter() - t0:.1f} s")
             return clients[w]
 
@@ -410,8 +431,9 @@ def main() -> int:
                 pre = preload_cost()
                 client = cluster(1)  # alone: another, idle, cluster would charge its ticking to this one
                 batch.run_batch(sub[:2], tmp / "warm-up", client=client, progress=False, log=None)  # imports
+                idle = idle_rate(client)
                 meas, same = overhead(sub, tmp, client, args.overhead_reps)
-                report_overhead(meas, same, len(sub), args.overhead_reps, pre)
+                report_overhead(meas, same, len(sub), args.overhead_reps, pre, idle)
             if args.tasks > 0:
                 throughput(files, tmp, {1: cluster(1), 2: cluster(2)}, {"grid": args.grid, "control_points": args.control_points})
         finally:

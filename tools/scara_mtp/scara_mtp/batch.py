@@ -76,6 +76,16 @@ LOCAL_CLUSTER_CONFIG = {
     "distributed.admin.tick.interval": "1s",  # the event-loop watchdog, every 20 ms
     "distributed.admin.system-monitor.interval": "2s",
     "distributed.worker.memory.monitor-interval": "1s",
+    # and the periodic work a batch of small results does not need (idle, the client's process
+    # then used 6.9-7.7 ms of CPU a second instead of 8.2; bench_batch.py's part 1 charges that
+    # rate to every task for its wall time):
+    "distributed.admin.system-monitor.disk": False,  # host-wide disk I/O counters, for a dashboard plot
+    "distributed.scheduler.active-memory-manager.start": False,  # replicas: a result is held once, briefly
+    "distributed.client.scheduler-info-interval": "10s",  # run_batch's client asks the scheduler when it needs
+}
+LOCAL_CLUSTER_KWARGS = {
+    "scheduler_sync_interval": 10,  # s: the cluster's name and type to the scheduler, for a notebook widget
+    "heartbeat_interval": "5s",  # each worker's metrics to the scheduler (a death is seen at once: the comm closes)
 }
 
 
@@ -319,13 +329,23 @@ def write_manifest(rows: Sequence[Mapping[str, Any]], outdir: Path) -> tuple[Pat
 
 def local_cluster(workers: int, **kwargs: Any) -> Any:
     """The LocalCluster run_batch starts: ``workers`` processes of one thread each, the
-    dashboard on a free port, LOCAL_CLUSTER_CONFIG (the workers get it when they start)."""
+    dashboard on a free port, LOCAL_CLUSTER_CONFIG (the workers get it when they start) and
+    LOCAL_CLUSTER_KWARGS (kwargs override them). Its client: local_client(cluster)."""
     import dask
     from distributed import LocalCluster
 
     with dask.config.set(LOCAL_CLUSTER_CONFIG):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                            **kwargs)
+                            **{**LOCAL_CLUSTER_KWARGS, **kwargs})
+
+
+def local_client(cluster: Any) -> Any:
+    """A distributed.Client of a local_cluster() with LOCAL_CLUSTER_CONFIG (what run_batch uses)."""
+    import dask
+    from distributed import Client
+
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        return Client(cluster)
 
 
 def _finished_record(fut: Any, job: Job, out: Path) -> dict[str, Any] | None:
@@ -393,7 +413,7 @@ def run_batch(tasks: Iterable[str | os.PathLike[str] | Mapping[str, Any]], outdi
                         client = own_client = Client(scheduler)
                     else:
                         own_cluster = local_cluster(workers or os.cpu_count() or 1)
-                        client = own_client = Client(own_cluster)
+                        client = own_client = local_client(own_cluster)
                 n_workers = len(client.scheduler_info().get("workers", {}))
                 t_ready = time.monotonic()
                 dashboard = client.dashboard_link or ""
