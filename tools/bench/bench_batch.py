@@ -3,9 +3,11 @@
 
     .venv/bin/python tools/bench/bench_batch.py [--overhead-tasks 30] [--overhead-reps 3]
                                                 [--tasks 200] [--grid 2000] [--control-points 30]
-                                                [--dask-defaults]
+                                                [--dask-defaults] [--idle ROUNDS]
 
-(the throughput part alone, 200 tasks: --overhead-tasks 0; the overhead part alone: --tasks 0)
+(the throughput part alone, 200 tasks: --overhead-tasks 0; the overhead part alone: --tasks 0;
+--idle ROUNDS: only the idle cluster's CPU a second with run_batch's settings, without the five
+that drop periodic work, and with Dask's defaults)
 
 The tasks are moves of the example workcell (tools/cells/pallet.json), taken evenly over its
 lines and arcs.
@@ -174,6 +176,35 @@ def idle_rate(client, seconds=10.0):
     w0, m0 = sum(proc_cpu(p) for p in pids), cpu_s()
     time.sleep(seconds)
     return (cpu_s() - m0) / seconds, (sum(proc_cpu(p) for p in pids) - w0) / seconds
+
+
+def idle_configs(rounds, seconds=20.0):
+    """--idle: the idle 1-worker cluster's CPU a second under three configurations, interleaved:
+    run_batch's (batch.LOCAL_CLUSTER_CONFIG and LOCAL_CLUSTER_KWARGS), the same without the
+    settings that drop periodic work (the five after the monitors' intervals), Dask's defaults."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    cut = ("distributed.admin.system-monitor.disk", "distributed.scheduler.active-memory-manager.start",
+           "distributed.client.scheduler-info-interval")
+    configs = {
+        "run_batch's": (batch.LOCAL_CLUSTER_CONFIG, batch.LOCAL_CLUSTER_KWARGS),
+        "without the five": ({k: v for k, v in batch.LOCAL_CLUSTER_CONFIG.items() if k not in cut}, {}),
+        "Dask's defaults": ({}, {}),
+    }
+    got = {k: [] for k in configs}
+    for _ in range(rounds):
+        for name, (conf, kw) in configs.items():
+            with dask.config.set(conf):
+                with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                  **kw) as c, Client(c) as client:
+                    time.sleep(2)  # past the start
+                    got[name].append(idle_rate(client, seconds))
+    print(f"idle 1-worker LocalCluster, CPU ms a second ({rounds} rounds of {seconds:.0f} s, interleaved; "
+          f"load average {loadavg()}):")
+    for name, xs in got.items():
+        print(f"  {name:18s} client's process (scheduler, nanny, client) "
+              + ", ".join(f"{1e3 * m:.1f}" for m, _ in xs) + "; worker " + ", ".join(f"{1e3 * w:.1f}" for _, w in xs))
 
 
 def overhead(files, tmp, client, reps):
@@ -398,7 +429,12 @@ def main() -> int:
     ap.add_argument("--grid", type=int, default=2000, help="throughput batch: planner grid")
     ap.add_argument("--control-points", type=int, default=30, help="throughput batch: B-spline size")
     ap.add_argument("--dask-defaults", action="store_true", help="clusters with Dask's default configuration")
+    ap.add_argument("--idle", type=int, default=0, metavar="ROUNDS",
+                    help="only the idle cluster's CPU a second under three configurations, ROUNDS times")
     args = ap.parse_args()
+    if args.idle:
+        idle_configs(args.idle)
+        return 0
     moves = cell.generate(CELL)
     print(f"{len(moves)} moves in {CELL.relative_to(ROOT)}; load average {loadavg()}")
     with tempfile.TemporaryDirectory(prefix="bench-batch-") as tmp:

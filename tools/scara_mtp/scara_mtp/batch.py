@@ -6,8 +6,11 @@
 Every task gets one folder, OUTDIR/NAME/ (NAME: the file's stem, or the dict's "name"), which
 a worker writes as one set (scara_mtp.files): the plan's four files (plan.json, table.vtab,
 table.csv, trajectory.csv) when it planned, and always task.json (the text planned) and
-result.json (task, hash, status, t_f, wall, worst violation, message, worker). A task that
-fails is a folder with its status and message; it never stops the batch.
+result.json (task, hash, status, t_f, wall, cpu, solve_cpu, worst violation, message,
+worker, run). A task that fails is a folder with its status and message; it never stops the
+batch. The batch is submitted as one graph (client.map); as a task finishes, the client reads
+its record from the folder when that holds this run's result (else it asks Dask for the
+worker's copy), so a task's result makes no round trip client - scheduler - worker.
 
 The manifest (OUTDIR/manifest.csv and manifest.parquet, one row per task in the order given)
 is made from the folders at the end, not from messages, so that a worker that dies mid-task
@@ -69,16 +72,16 @@ _FLOATS = ("tf", "wall", "worst_violation", "cpu", "solve_cpu")  # NaN in a reco
 _SAFE = re.compile(r"[^A-Za-z0-9._-]")
 LOCAL_CLUSTER_CONFIG = {
     # The LocalCluster run_batch starts runs long CPU-bound tasks: Dask's defaults for
-    # interactive work cost CPU that the plans then lack (tools/bench/bench_batch.py
-    # --dask-defaults: the scheduler and client process 0.06 CPU-s per second of batch, 0.03-0.04
-    # with these; the workers besides their plans 14-23 ms a task, 9-13 ms with these).
+    # interactive work cost CPU that the plans then lack (tools/bench/bench_batch.py --idle: the
+    # idle 1-worker cluster 22-29 ms of CPU a second in the client's process and 20-29 in the
+    # worker with Dask's defaults; 5.5 and 3.0-3.5 with all of these).
     "distributed.worker.profile.enabled": False,  # a sampling profiler every 10 ms
     "distributed.admin.tick.interval": "1s",  # the event-loop watchdog, every 20 ms
     "distributed.admin.system-monitor.interval": "2s",
     "distributed.worker.memory.monitor-interval": "1s",
-    # and the periodic work a batch of small results does not need (idle, the client's process
-    # then used 6.9-7.7 ms of CPU a second instead of 8.2; bench_batch.py's part 1 charges that
-    # rate to every task for its wall time):
+    # and the periodic work a batch of small results does not need (with LOCAL_CLUSTER_KWARGS:
+    # the idle client's process 5.5 ms of CPU a second instead of 6.9-7.6, bench_batch.py --idle;
+    # its part 1 charges that rate to every task for its wall time):
     "distributed.admin.system-monitor.disk": False,  # host-wide disk I/O counters, for a dashboard plot
     "distributed.scheduler.active-memory-manager.start": False,  # replicas: a result is held once, briefly
     "distributed.client.scheduler-info-interval": "10s",  # run_batch's client asks the scheduler when it needs
