@@ -15,8 +15,8 @@ lines and arcs.
 1. Per-task overhead, side by side, with the tasks' own planner settings (grid 5000, 60
    control points: what a cell really runs, ~0.15-0.4 s a plan): --overhead-tasks tasks in
    chunks of CHUNK = 10, every chunk through the three paths, --overhead-reps times, the order
-   rotating from chunk round to chunk round so that the three share whatever else the machine
-   is doing:
+   rotating from chunk round to chunk round (and each chunk's from repetition to repetition) so
+   that the three share whatever else the machine is doing:
      - bare CLI: build/bin/scara-plan as a process per task (start, read, plan, render, write);
      - Python path: scara_mtp.plan(...).save(...) in this process;
      - Dask: a batch of the chunk (scara_mtp.batch.run_batch with client=) on a running
@@ -215,7 +215,6 @@ def overhead(files, tmp, client, reps):
     worker_pids = list(client.run(os.getpid).values())
     meas = {"cli": [], "py": [], "dask": []}
     same = 0
-    rnd = 0
 
     def run_cli(chunk, out):
         m = {"wall": 0.0, "cpu": 0.0, "solve": 0.0, "n": 0}
@@ -259,13 +258,13 @@ def overhead(files, tmp, client, reps):
     for rep in range(reps):
         for k in range(0, len(files), CHUNK):
             chunk = files[k:k + CHUNK]
-            for name in order[rnd % 3:] + order[:rnd % 3]:
+            r = (rep + k // CHUNK) % len(order)  # each chunk in every order over the repetitions
+            for name in order[r:] + order[:r]:
                 out = tmp / f"overhead-{name}-{rep}"
                 m = runs[name](chunk, out)
                 if m["n"] != len(chunk):
                     raise RuntimeError(f"{name}: {len(chunk) - m['n']} of {len(chunk)} tasks did not plan")
                 meas[name].append(m)
-            rnd += 1
             for f in chunk:
                 tabs = [tmp / f"overhead-{d}-{rep}" / f.stem / "table.vtab" for d in order]
                 same += all(t.exists() for t in tabs) and len({t.read_bytes() for t in tabs}) == 1
