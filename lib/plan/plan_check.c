@@ -62,6 +62,16 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
     double rms[SCARA_MAX_JOINTS] = {0}, worst = -INFINITY;
     int open[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
     double start[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
+    /* the enforced limits (k < SCARA_LIM_I_RMS) in the loop's order, joint by joint: bound, the
+     * value from which it binds, and whether it can bind (a one-sided joint range is held as
+     * |q - c| <= 1e6 with c far away: no span) */
+    struct
+    {
+        unsigned k, j;
+        double bound, bind_at;
+        int can_bind;
+    } lims[SCARA_LIM_I_RMS * SCARA_MAX_JOINTS];
+    unsigned n_lims = 0;
     for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
     {
         for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
@@ -73,6 +83,23 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             {
                 res->peak[k][j] = 0.0;
                 res->limit[k][j] = j < nj ? pb->lim.bound[k][j] : SCARA_NO_LIMIT;
+            }
+        }
+    }
+    for (unsigned j = 0; j < nj; ++j)
+    {
+        for (unsigned k = 0; k < SCARA_LIM_I_RMS; ++k)
+        {
+            const double b = pb->lim.bound[k][j];
+            if (isfinite(b))
+            {
+                lims[n_lims].k = k;
+                lims[n_lims].j = j;
+                lims[n_lims].bound = b;
+                lims[n_lims].bind_at = PLAN_BINDING * b;
+                lims[n_lims].can_bind =
+                    !(k == SCARA_LIM_Q && !(isfinite(pr->limits.q_min[j]) && isfinite(pr->limits.q_max[j])));
+                ++n_lims;
             }
         }
     }
@@ -113,7 +140,7 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             share = dxi / (w[0] * prof->tf);
             scara_real_t gamma = pt.x[0] < 0 ? 0 : (pt.x[0] > pb->gamma_f ? pb->gamma_f : pt.x[0]);
             scara_proj_point_t pp;
-            if (scara_proj_points(&pb->jpath, &gamma, 1, &pp, NULL) != SCARA_OK)
+            if (scara_proj_points_values(&pb->jpath, &gamma, 1, &pp, NULL) != SCARA_OK)
             {
                 free(xis);
                 plan_cursor_free(&cur);
@@ -131,55 +158,58 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
                 return INFINITY;
             }
         }
+        /* |value| per joint in the order of scara_limit_kind_t (q from the range's centre) */
+        const scara_real_t *value[SCARA_LIM_I_RMS] = {
+            pt.sample.u, pt.sample.i, pt.sample.di, pt.sample.qd, pt.sample.qdd, pt.sample.qddd, pt.sample.q};
+        double av[SCARA_LIM_I_RMS][SCARA_MAX_JOINTS];
         for (unsigned j = 0; j < nj; ++j)
         {
             double w = (m == 0 || m == n ? 0.5 : 1.0) * share;
             rms[j] += w * pt.sample.i[j] * pt.sample.i[j];
             for (unsigned k = 0; k < SCARA_LIM_I_RMS; ++k)
             {
-                double v = fabs(plan_limit_value(&pt.sample, (scara_limit_kind_t)k, j, pb->lim.centre[j]));
-                double b = pb->lim.bound[k][j];
+                av[k][j] = fabs(k == SCARA_LIM_Q ? value[k][j] - pb->lim.centre[j] : value[k][j]);
                 if (record)
                 {
-                    res->peak[k][j] = fmax(res->peak[k][j], k == SCARA_LIM_Q ? fabs(pt.sample.q[j]) : v);
+                    const double pk = k == SCARA_LIM_Q ? fabs(value[k][j]) : av[k][j];
+                    /* as fmax: a NaN value leaves the peak */
+                    res->peak[k][j] = pk > res->peak[k][j] ? pk : res->peak[k][j];
                 }
-                if (!isfinite(b))
+            }
+        }
+        for (unsigned l = 0; l < n_lims; ++l)
+        {
+            const unsigned k = lims[l].k, j = lims[l].j;
+            const double v = av[k][j];
+            const double r = v / lims[l].bound - 1.0;
+            if (r > viol[k][j])
+            {
+                viol[k][j] = r;
+                if (record && r > worst)
                 {
-                    continue;
+                    res->worst_limit = (scara_limit_kind_t)k;
+                    res->worst_joint = j;
+                    res->worst_t = t;
                 }
-                double r = v / b - 1.0;
-                if (r > viol[k][j])
+            }
+            worst = r > worst ? r : worst;
+            if (!record)
+            {
+                continue;
+            }
+            const int binding = v >= lims[l].bind_at && lims[l].can_bind;
+            if (binding && !open[k][j])
+            {
+                open[k][j] = 1;
+                start[k][j] = t;
+            }
+            if (open[k][j] && (!binding || m == n))
+            {
+                open[k][j] = 0;
+                if (res->n_spans < SCARA_PLAN_MAX_SPANS)
                 {
-                    viol[k][j] = r;
-                    if (record && r > worst)
-                    {
-                        res->worst_limit = (scara_limit_kind_t)k;
-                        res->worst_joint = j;
-                        res->worst_t = t;
-                    }
-                }
-                worst = fmax(worst, r);
-                if (!record)
-                {
-                    continue;
-                }
-                /* a one-sided joint range is held as |q - c| <= 1e6 with c far away: no span */
-                const int one_sided =
-                    k == SCARA_LIM_Q && !(isfinite(pr->limits.q_min[j]) && isfinite(pr->limits.q_max[j]));
-                int binding = v >= PLAN_BINDING * b && !one_sided;
-                if (binding && !open[k][j])
-                {
-                    open[k][j] = 1;
-                    start[k][j] = t;
-                }
-                if (open[k][j] && (!binding || m == n))
-                {
-                    open[k][j] = 0;
-                    if (res->n_spans < SCARA_PLAN_MAX_SPANS)
-                    {
-                        res->spans[res->n_spans++] =
-                            (scara_plan_span_t){(scara_limit_kind_t)k, j, start[k][j], t};
-                    }
+                    res->spans[res->n_spans++] =
+                        (scara_plan_span_t){(scara_limit_kind_t)k, j, start[k][j], t};
                 }
             }
         }
