@@ -58,15 +58,20 @@ NOT_SHIPPED = ["tests/unit/support.c", "tests/firmware/fw_sim.c", "firmware/benc
                "firmware/port/cortexm/main.c", "README.md"]
 
 
+def _build_id_with_one_more_line(tree, path):
+    """The identity while path has one more line (a comment); path is restored after."""
+    text = path.read_bytes()
+    try:
+        path.write_bytes(text + b"\n/* one more line */\n")
+        return _build_id(tree)
+    finally:
+        path.write_bytes(text)
+
+
 @pytest.mark.parametrize("folder", SHIPPED)
 def test_build_id_changes_when_a_file_of_a_shipped_folder_changes(tree, folder):
     path = _one_file(tree, folder)
-    before, text = _build_id(tree), path.read_bytes()
-    try:
-        path.write_bytes(text + b"\n/* one more line */\n")
-        changed = _build_id(tree)
-    finally:
-        path.write_bytes(text)
+    before, changed = _build_id(tree), _build_id_with_one_more_line(tree, path)
     assert changed != before, f"{path.relative_to(tree)} changed and the identity did not"
     assert _build_id(tree) == before  # the same sources again, the same identity
 
@@ -74,12 +79,7 @@ def test_build_id_changes_when_a_file_of_a_shipped_folder_changes(tree, folder):
 @pytest.mark.parametrize("rel", NOT_SHIPPED)
 def test_build_id_stays_when_a_file_outside_the_shipped_build_changes(tree, rel):
     path = tree / rel
-    before, text = _build_id(tree), path.read_bytes()
-    try:
-        path.write_bytes(text + b"\n/* one more line */\n")
-        after = _build_id(tree)
-    finally:
-        path.write_bytes(text)
+    before, after = _build_id(tree), _build_id_with_one_more_line(tree, path)
     assert after == before
 
 
