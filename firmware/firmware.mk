@@ -14,9 +14,9 @@
 FW_CORE_INC := -Ifirmware/core -Ifirmware/protocol -Ifirmware/protocol/generated -Ilib/core \
                -Ilib/vtab
 FW_HOST_INC := $(FW_CORE_INC) -Ifirmware/host -Ifirmware/port/linux
-FW_TEST_INC := $(FW_HOST_INC) -Itests/firmware -I$(UNITY_DIR)/src
+FW_TEST_INC := $(FW_HOST_INC) -Ifirmware/port/fake -Itests/firmware -I$(UNITY_DIR)/src
 FW_HDRS  := $(wildcard firmware/core/*.h firmware/protocol/*.h firmware/protocol/generated/*.h \
-              firmware/host/*.h firmware/port/linux/*.h tests/firmware/*.h lib/vtab/*.h \
+              firmware/host/*.h firmware/port/linux/*.h firmware/port/fake/*.h tests/firmware/*.h lib/vtab/*.h \
               lib/core/scara_status.h)
 FW_CFLAGS := $(CSTD) $(WARN) -O2 -g
 
@@ -100,9 +100,9 @@ $(foreach v,host asan,$(BUILD)/obj/$(v)/tools/cli/scara_sim.o $(call sim_extra_o
 
 # ---- Unity suites -----------------------------------------------------------------------
 
-# the fake port (tests/firmware/fw_fake_port.c: a clock, frames into one drive) of the fixtures
-# and of the tick benchmark
-FW_FAKE_PORT_OBJ := $(BUILD)/obj/fwunity/tests/firmware/fw_fake_port.o
+# the fake port (firmware/port/fake: a clock the caller sets, frames into one drive) of the
+# fixtures and of the tick benchmark; built like the core, without Unity
+FW_FAKE_PORT_OBJ := $(BUILD)/obj/fw/firmware/port/fake/fw_fake_port.o
 FW_TEST_SUPPORT := $(BUILD)/obj/fwunity/tests/firmware/fw_sim.o $(FW_FAKE_PORT_OBJ) $(FW_HOST_OBJS) \
                    $(FW_CORE_OBJS) $(BUILD)/obj/host/unity.o
 
@@ -124,7 +124,7 @@ FW_TEST_BINS += $(patsubst tests/firmware/%.c,$(BUILD)/tests/firmware/%,$(wildca
 
 # ---- callgrind bench build (host, -O2, no sanitizers) ------------------------------------
 
-$(BUILD)/obj/fw/firmware/bench/tick_bench.o: FW_CFLAGS += -Itests/firmware
+$(BUILD)/obj/fw/firmware/bench/tick_bench.o: FW_CFLAGS += -Ifirmware/port/fake
 $(BUILD)/fwbench/tick_bench: $(BUILD)/obj/fw/firmware/bench/tick_bench.o $(FW_FAKE_PORT_OBJ) $(FW_CORE_OBJS)
 	@mkdir -p $(@D)
 	$(CC) -o $@ $^ -lm

@@ -52,9 +52,10 @@ def _one_file(tree, folder):
 # the Makefile's shared libraries and programs).
 SHIPPED = ["lib/core", "lib/vtab", "lib/task", "lib/plan", "lib/sim", "tools/cli", "tools/cosim", "firmware/core",
            "firmware/host", "firmware/protocol", "firmware/protocol/generated", "firmware/port/linux"]
-# Built, but not into anything shipped: the test suites, the benchmark of the drive tick, the
+# Built, but not into anything shipped: the test suites, the benchmark of the drive tick and its fake port, the
 # Cortex-M image (which has no scara_version_str), and prose.
 NOT_SHIPPED = ["tests/unit/support.c", "tests/firmware/fw_sim.c", "firmware/bench/tick_bench.c",
+               "firmware/port/fake/fw_fake_port.c",
                "firmware/port/cortexm/main.c", "README.md"]
 
 

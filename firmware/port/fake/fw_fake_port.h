@@ -1,4 +1,4 @@
-/* fw_fake_port.h: the fake port of the drive-core fixtures (test_fw_drive, test_fw_loop,
+/* fw_fake_port.h: the fake port of the drive-core fixtures (tests/firmware: test_fw_drive, test_fw_loop,
  * test_fw_cortexm) and of the tick benchmark (firmware/bench/tick_bench.c): a clock the test
  * sets, and frames handed to one drive as its CAN controller would hand them. What a fixture
  * records of the drive's frames and outputs (its send and output callbacks) stays its own.
