@@ -274,7 +274,8 @@ static void test_plan_ShouldStopTheFirstRunEarly_WhenItRunsOverALimitItDoesNotSe
  * were 1.3 % longer (1.58746 against 1.56702 s). On line (default headroom) the adapted round is faster (1.35929 against
  * 1.36053 s, c3be189), so its knots are the profile's: the adaptation is not silently skipped. */
 #define ADAPT_TF_TOL SCARA_PLAN_TOLERANCE
-static void plan_adapted(const char *name, double headroom, scara_plan_result_t *plain, scara_plan_result_t *adapted)
+static void plan_adapted(const char *name, double headroom, scara_plan_result_t *plain,
+                         scara_plan_result_t *adapted)
 {
     load(name);
     if (headroom >= 0.0)
