@@ -281,7 +281,8 @@ void plan_record_run(plan_t *pb, int code, unsigned evaluations, unsigned constr
 
 /* ---- set-up (plan_setup.c) ---- */
 
-double plan_now_s(void);
+double plan_now_s(void); /* monotonic clock, s */
+double plan_cpu_s(void); /* this thread's CPU time, s (0 without the clock) */
 void plan_fail(scara_plan_result_t *res, scara_status_t st, double gamma, const char *fmt, ...)
     __attribute__((format(printf, 4, 5)));
 scara_status_t plan_setup(plan_t *pb);

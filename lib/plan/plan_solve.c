@@ -699,7 +699,7 @@ scara_status_t scara_plan_solve(const scara_plan_problem_t *pr, scara_plan_resul
     {
         return st;
     }
-    const double t0 = plan_now_s();
+    const double t0 = plan_now_s(), c0 = plan_cpu_s();
     solve_t s;
     memset(&s, 0, sizeof s);
     s.pb.pr = pr;
@@ -708,6 +708,7 @@ scara_status_t scara_plan_solve(const scara_plan_problem_t *pr, scara_plan_resul
     s.pb.gamma_f = pr->path.gamma_f;
     st = solve_steps(&s);
     res->wall_s = plan_now_s() - t0;
+    res->cpu_s = plan_cpu_s() - c0;
     free(s.x);
     free(s.best);
     free(s.pb.cand);

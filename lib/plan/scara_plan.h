@@ -173,7 +173,10 @@ typedef struct
     scara_profile_t profile; /* the motion (valid when status is SCARA_OK) */
     unsigned iterations;     /* objective evaluations over all rounds */
     unsigned rounds;
-    double wall_s;
+    double wall_s; /* monotonic clock across scara_plan_solve */
+    /* CPU time of the calling thread in scara_plan_solve (CLOCK_THREAD_CPUTIME_ID): what the
+     * plan cost, whatever else the machine runs; 0 where the clock is not available */
+    double cpu_s;
     unsigned grid, dense_grid; /* intervals of the optimisation and the check grid */
     double tf_start;           /* tf of the feasible start (the scaled initial shape) */
     double max_violation_grid, max_violation_dense;

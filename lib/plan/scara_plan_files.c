@@ -543,6 +543,8 @@ static void render_plan_json(sbuf_t *f, const char *name, const scara_plan_probl
     sb_u(f, res->rounds);
     sb_str(f, ",\n  \"wall_s\": ");
     sb_f(f, res->wall_s, 4);
+    sb_str(f, ",\n  \"cpu_s\": ");
+    sb_f(f, res->cpu_s, 4);
     sb_str(f, ",\n  \"grid\": ");
     sb_u(f, res->grid);
     sb_str(f, ",\n  \"dense_grid\": ");

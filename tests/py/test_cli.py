@@ -290,6 +290,15 @@ def test_plan_quiet_prints_nothing(tmp_path):
     assert sorted(os.listdir(tmp_path / "out")) == ["plan.json", "table.csv", "table.vtab", "trajectory.csv"]
 
 
+def test_plan_json_gives_the_solves_wall_and_cpu_time(tmp_path):
+    """cpu_s is the planning thread's CPU time in scara_plan_solve: more than nothing, and no
+    more than the solve's wall time (one thread; 1 ms for the two clocks' reads apart)."""
+    proc = run("scara-plan", task("line"), "-o", tmp_path / "out", "--quiet")
+    assert proc.returncode == OK, proc.stderr
+    plan = json.loads((tmp_path / "out" / "plan.json").read_text())
+    assert 0 < plan["cpu_s"] <= plan["wall_s"] + 1e-3, (plan["cpu_s"], plan["wall_s"])
+
+
 def test_plan_without_quiet_reports_progress_and_the_summary(tmp_path):
     proc = run("scara-plan", task("line"), "-o", tmp_path / "out")
     assert proc.returncode == OK, proc.stderr

@@ -5,7 +5,7 @@ The CLIs are the oracle: scara-plan and scara-sim call the same library through 
 code, so equal results mean the binding passes the task, the settings and the table through
 unchanged. Comparisons are exact (file bytes; sim.json's numbers within cJSON's printing, see
 CJSON_REL) because both sides run the same double arithmetic on the same inputs; plan.json
-differs only in its wall_s line (the planner's own timing).
+differs only in its wall_s and cpu_s lines (the planner's own timing).
 """
 
 import json
@@ -47,7 +47,8 @@ def cli_plan(task, outdir, *args):
 
 
 def without_wall(text: bytes) -> list[bytes]:
-    return [line for line in text.splitlines() if not line.lstrip().startswith(b'"wall_s"')]
+    timing = (b'"wall_s"', b'"cpu_s"')
+    return [line for line in text.splitlines() if not line.lstrip().startswith(timing)]
 
 
 @pytest.fixture(scope="module")

@@ -24,9 +24,8 @@ lines and arcs.
        it pays a batch's fixed costs (jobs, hashes, resume check, manifest) once per 10 tasks.
    Each path's CPU time and the part of it spent inside scara_plan_solve are measured in the
    same run:
-     - CLI: the process's CPU from wait4; its solve's CPU by tools/bench/clock_cpu_preload.c
-       (LD_PRELOAD: notes the process's CPU time at the solve's two CLOCK_MONOTONIC reads; the
-       observer's own cost, measured on `scara-plan --help` with and without it, is taken off);
+     - CLI: the process's CPU from wait4; its solve's CPU from plan.json "cpu_s" (the planning
+       thread's CPU time inside scara_plan_solve, which the library measures itself);
      - Python: this thread's CPU around plan + save, and Plan.solve_cpu (thread CPU around the
        scara_plan_solve call);
      - Dask: the worker process's CPU (/proc, clock ticks) plus this process's (getrusage: the
@@ -92,8 +91,6 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 PLAN = ROOT / "build" / "bin" / "scara-plan"
 CELL = ROOT / "tools" / "cells" / "pallet.json"
-PRELOAD_SRC = ROOT / "tools" / "bench" / "clock_cpu_preload.c"
-PRELOAD = ROOT / "build" / "bench" / "libclock-cpu-preload.so"
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 import scara_mtp as sm  # noqa: E402
@@ -116,34 +113,17 @@ def pick(items, n):
     return items if n >= len(items) else [items[(k * len(items)) // n] for k in range(n)]
 
 
-def build_preload():
-    """build/bench/libclock-cpu-preload.so from tools/bench/clock_cpu_preload.c (when older)."""
-    if not PRELOAD.exists() or PRELOAD.stat().st_mtime < PRELOAD_SRC.stat().st_mtime:
-        PRELOAD.parent.mkdir(parents=True, exist_ok=True)
-        subprocess.run(["cc", "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC", "-o", str(PRELOAD),
-                        str(PRELOAD_SRC), "-ldl"], check=True)
-    return PRELOAD
-
-
-def run_process(cmd, log=None):
-    """Run cmd (LD_PRELOAD = the clock observer when log is given); (status, wall s, CPU s of the
-    process from wait4, and with log its scara_plan_solve's CPU s)."""
-    env = None
-    if log is not None:
-        env = {**os.environ, "LD_PRELOAD": str(PRELOAD), "SCARA_BENCH_CLOCK_LOG": str(log)}
-        log.unlink(missing_ok=True)
+def run_process(cmd, plan_json=None):
+    """Run cmd; (status, wall s, CPU s of the process from wait4, and with plan_json the solve's
+    CPU s that the plan records, "cpu_s")."""
     t = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     _, status, ru = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t
     proc.returncode = os.waitstatus_to_exitcode(status)
     solve = None
-    if log is not None:
-        calls, first, last = map(int, log.read_text().split())
-        if calls != 2:
-            raise RuntimeError(f"{cmd[0]}: CLOCK_MONOTONIC read {calls} times, not the solve's 2: the "
-                               f"observer (tools/bench/clock_cpu_preload.c) cannot bracket the solve")
-        solve = (last - first) * 1e-9
+    if plan_json is not None and proc.returncode == 0:
+        solve = json.loads(plan_json.read_text())["cpu_s"]
     return proc.returncode, wall, ru.ru_utime + ru.ru_stime, solve
 
 
@@ -151,23 +131,6 @@ def proc_cpu(pid):
     """CPU s of a process (every thread, also exited ones), from /proc (clock ticks)."""
     f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     return (int(f[11]) + int(f[12])) / CLK_TCK
-
-
-def preload_cost(n=21):
-    """The CPU the observer adds to a process: `scara-plan --help` without and with it,
-    interleaved n times; the median difference (s)."""
-    log = Path(tempfile.gettempdir()) / f"bench-batch-clock-{os.getpid()}"
-    on = {**os.environ, "LD_PRELOAD": str(PRELOAD), "SCARA_BENCH_CLOCK_LOG": str(log)}
-    d = []
-    for _ in range(n):
-        cpu = []
-        for env in (None, on):
-            proc = subprocess.Popen([str(PLAN), "--help"], stdout=subprocess.DEVNULL, env=env)
-            ru = os.wait4(proc.pid, 0)[2]
-            cpu.append(ru.ru_utime + ru.ru_stime)
-        d.append(cpu[1] - cpu[0])
-    log.unlink(missing_ok=True)
-    return _q(d)[0]
 
 
 def idle_rate(client, seconds=10.0):
@@ -211,7 +174,6 @@ def overhead(files, tmp, client, reps):
     """Part 1 (module doc): every chunk of CHUNK tasks through the three paths, the order rotating,
     `reps` times. Returns the per-chunk measurements {path: [dict(wall, cpu, solve, n)]}, the
     chunk-rounds aligned, and how many tables were byte-identical in all three paths."""
-    log = tmp / "clock.log"
     worker_pids = list(client.run(os.getpid).values())
     meas = {"cli": [], "py": [], "dask": []}
     same = 0
@@ -219,10 +181,11 @@ def overhead(files, tmp, client, reps):
     def run_cli(chunk, out):
         m = {"wall": 0.0, "cpu": 0.0, "solve": 0.0, "n": 0}
         for f in chunk:
-            code, wall, cpu, solve = run_process([str(PLAN), str(f), "-o", str(out / f.stem), "--quiet"], log)
+            code, wall, cpu, solve = run_process([str(PLAN), str(f), "-o", str(out / f.stem), "--quiet"],
+                                                 out / f.stem / "plan.json")
             m["wall"] += wall
             m["cpu"] += cpu
-            m["solve"] += solve
+            m["solve"] += solve or 0.0
             m["n"] += code == 0
         return m
 
@@ -279,15 +242,15 @@ def _q(xs):
     return med, xs[0], xs[-1]
 
 
-def report_overhead(meas, same, ntasks, reps, preload_s, idle):
+def report_overhead(meas, same, ntasks, reps, idle):
     """Print part 1's figures (module doc) and return the CPU reading's median (a fraction)."""
     n = sum(m["n"] for m in meas["cli"])
 
     def per_task(name, key):
         return 1e3 * sum(m[key] for m in meas[name]) / n
 
-    def rest(m, name):  # CPU per task that is not the solve, s; the CLI's without the observer's own cost
-        return (m["cpu"] - m["solve"]) / m["n"] - (preload_s if name == "cli" else 0.0)
+    def rest(m, name):  # CPU per task that is not the solve, s
+        return (m["cpu"] - m["solve"]) / m["n"]
 
     print(f"per task, side by side: {ntasks} tasks x {reps} repetitions in chunks of {CHUNK} "
           f"({len(meas['cli'])} chunk rounds, the order of the three rotating), their own planner settings; "
@@ -301,8 +264,7 @@ def report_overhead(meas, same, ntasks, reps, preload_s, idle):
     print(f"  Dask's CPU: worker processes {dw:.1f} ms per task (the solves {per_task('dask', 'solve'):.1f} of it), "
           f"the client's process (scheduler, nanny, client, run_batch) {dc:.1f}, of which the batch's fixed "
           f"cost (a rerun with every task skipped) {1e3 * sum(m['fixed'] for m in meas['dask']) / len(meas['dask']):.0f} ms "
-          f"per batch of {CHUNK} = {df:.1f} ms per task; the observer's own cost, taken off the CLI's rest: "
-          f"{1e3 * preload_s:.2f} ms")
+          f"per batch of {CHUNK} = {df:.1f} ms per task")
     rate = idle[0] + idle[1]
     periodic = 1e3 * rate * per_task("dask", "wall") * 1e-3
     periodic_idle = 1e3 * rate * per_task("cli", "cpu") * 1e-3
@@ -462,13 +424,11 @@ def main() -> int:
         try:
             sub = pick(files, args.overhead_tasks) if args.overhead_tasks > 0 else []
             if sub:
-                build_preload()
-                pre = preload_cost()
                 client = cluster(1)  # alone: another, idle, cluster would charge its ticking to this one
                 batch.run_batch(sub[:2], tmp / "warm-up", client=client, progress=False, log=None)  # imports
                 idle = idle_rate(client)
                 meas, same = overhead(sub, tmp, client, args.overhead_reps)
-                report_overhead(meas, same, len(sub), args.overhead_reps, pre, idle)
+                report_overhead(meas, same, len(sub), args.overhead_reps, idle)
             if args.tasks > 0:
                 throughput(files, tmp, {1: cluster(1), 2: cluster(2)}, {"grid": args.grid, "control_points": args.control_points})
         finally:

@@ -174,6 +174,7 @@ typedef struct {
     unsigned iterations;
     unsigned rounds;
     double wall_s;
+    double cpu_s;
     unsigned grid, dense_grid;
     double tf_start;
     double max_violation_grid, max_violation_dense;

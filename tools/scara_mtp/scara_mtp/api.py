@@ -235,9 +235,9 @@ def plan(task: TaskLike, method: str | None = None, *, grid: int | None = None,
         s.progress = lib._scara_py_progress
         s.progress_ctx = handle
     res = ffi.new("scara_plan_result_t *")
-    t0, c0 = time.monotonic(), time.thread_time()
+    t0 = time.monotonic()
     st = lib.scara_plan_solve(ffi.addressof(c, "problem"), res)
-    t1, c1 = time.monotonic(), time.thread_time()  # the solve runs on this thread
+    t1 = time.monotonic()
     s.progress = ffi.NULL
     s.progress_ctx = ffi.NULL
     if holder is not None and holder.error is not None:
@@ -262,7 +262,6 @@ def plan(task: TaskLike, method: str | None = None, *, grid: int | None = None,
     finally:
         lib.scara_plan_files_free(fs)
     p = Plan(Task(c, t.source, t.path, t._text), res, data, warnings, qerr, (t0, t1))
-    p.solve_cpu = c1 - c0
     p.table_version = table_version
     p.loop = loop
     return p
@@ -284,8 +283,9 @@ class Plan:
     joint the drive loop the render designed: j, bandwidth_hz, kp, ki, kd, tau_d,
     phase_margin_deg, gain_margin_db, u_sat, u_hold, safe_hold, q_lsb, q_quantisation), files
     (name -> bytes), solve_interval (time.monotonic() at entry to and return
-    from scara_plan_solve), solve_cpu (s: the CPU time of this thread in scara_plan_solve,
-    time.thread_time(); with a progress callback it includes the callback's).
+    from scara_plan_solve), solve_cpu (s: the CPU time of the calling thread in
+    scara_plan_solve, the result's cpu_s, plan.json "cpu_s"; with a progress callback it
+    includes the callback's).
     """
 
     def __init__(self, task: Task, res: Any, data: dict[str, bytes], warnings: list[str],
@@ -324,7 +324,7 @@ class Plan:
         self.warnings = warnings
         self.quantisation_error = quantisation_error
         self.solve_interval = solve_interval
-        self.solve_cpu = math.nan  # set by plan()
+        self.solve_cpu = float(res.cpu_s)
 
     @cached_property
     def table_period(self) -> float:
