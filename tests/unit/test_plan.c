@@ -270,8 +270,8 @@ static void test_plan_ShouldStopTheFirstRunEarly_WhenItRunsOverALimitItDoesNotSe
  * may tighten it by up to the check's tolerance: so not longer by more than that. Before the
  * refit followed the new knots, thesis_spiral failed ("refitting to new knots failed", default
  * headroom: a refit alternating by 1e287) or kept its knots unmoved (headroom 0; reported
- * elsewhere: t_f = 496 s); and on thesis_rrp (default headroom) two adapted rounds taken whatever they gave
- * were 1.3 % longer (1.58746 against 1.56702 s, de95abe). On line (default headroom) the
+ * elsewhere: t_f = 496 s); and on thesis_rrp (default headroom) two adapted rounds taken
+ * whatever they gave were 1.3 % longer (1.58746 against 1.56702 s, de95abe). On line (default headroom) the
  * adapted round is faster (1.35929 against 1.36053 s, c3be189), so its knots are the
  * profile's: the adaptation is not silently skipped. */
 #define ADAPT_TF_TOL SCARA_PLAN_TOLERANCE
