@@ -145,10 +145,15 @@ static void grade_knots(plan_t *pb)
 }
 
 /* Move the inner knots of the auto method to where the last solution needs resolution: the
- * knots equidistribute |gamma^(6)|^(1/6) (de Boor's criterion for splines of order 6), with
- * gamma^(6) estimated from the jumps of the piecewise-constant fifth derivative, plus a floor
- * so that smooth stretches keep some knots. Then refit the solution to the new basis (least
- * squares, w(0) fixed, w kept positive) so the next solve starts from it. */
+ * knots equidistribute (|v^(6)| / v)^(1/6) (de Boor's criterion for splines of order 6, on the
+ * relative error of v: t_f = z int v^(-1/2) and the limits weigh an error of v against v itself,
+ * which spans four decades, largest near the ends), with v^(6) estimated from the jumps of the
+ * piecewise-constant fifth derivative, plus the criterion's mean as a floor, so that half of the
+ * knots are spread evenly (with half the mean, the spiral tasks lost 0.05 .. 0.1 % of t_f: the
+ * knots left the stretches the criterion sees as smooth, where the limits still switch). Then
+ * refit the solution to the new basis (least squares, v kept positive) so the next solve
+ * starts from it. */
+#define PLAN_ADAPT_SAMPLES 8u /* refit samples per new knot interval (> degree + 1: every interval is seen) */
 void plan_adapt_knots(plan_t *pb, double *x)
 {
     const unsigned p = pb->p, n = pb->n_coef, inner = n - p - 1;
@@ -167,19 +172,27 @@ void plan_adapt_knots(plan_t *pb, double *x)
             d[i] = w > 0.0 ? (double)(p - k) * (d[i + 1] - d[i]) / w : 0.0;
         }
     }
-    /* interval j = [knots[p + j], knots[p + j + 1]], j = 0..inner; fifth derivative d[j] */
+    /* interval j = [knots[p + j], knots[p + j + 1]], j = 0..inner; fifth derivative d[j]; v at
+     * its middle */
     double rho[SCARA_PLAN_MAX_COEF], mean = 0.0;
     for (unsigned j = 0; j <= inner; ++j)
     {
-        double h = old_knots[p + j + 1] - old_knots[p + j];
+        const double h = old_knots[p + j + 1] - old_knots[p + j], mid = old_knots[p + j] + 0.5 * h;
         double jl = j > 0 ? fabs(d[j] - d[j - 1]) : 0.0, jr = j < inner ? fabs(d[j + 1] - d[j]) : 0.0;
-        rho[j] = pow(0.5 * (jl + jr) / h, 1.0 / 6.0);
+        double bo[PLAN_MAX_P + 1], v = 0.0;
+        const unsigned so = plan_find_span(n, p, old_knots, mid);
+        plan_basis_vals(so, p, old_knots, mid, bo);
+        for (unsigned i = 0; i <= p; ++i)
+        {
+            v += bo[i] * c[so - p + i];
+        }
+        rho[j] = pow(0.5 * (jl + jr) / (h * fmax(v, PLAN_V_MIN)), 1.0 / 6.0);
         mean += rho[j] * h;
     }
     double total = 0.0;
     for (unsigned j = 0; j <= inner; ++j)
     {
-        rho[j] += 0.5 * mean; /* floor: half the average density */
+        rho[j] += mean; /* floor: the average density, half of the knots spread evenly */
         total += rho[j] * (old_knots[p + j + 1] - old_knots[p + j]);
     }
     /* invert the cumulative density at equal steps */
@@ -204,18 +217,25 @@ void plan_adapt_knots(plan_t *pb, double *x)
             return;
         }
     }
-    /* refit: min sum (new(s) - old(s))^2 over the free coefficients */
-    const unsigned ns = 8 * n;
-    double *sx = malloc(sizeof(double) * 2 * (ns + 1)), coef[SCARA_PLAN_MAX_COEF];
+    /* refit: min of the integral of ((new - old) / old)^2 over the free coefficients, by
+     * PLAN_ADAPT_SAMPLES points in every new knot interval weighted by their share of it. The
+     * samples follow the new knots: uniform samples (8 per coefficient) left the adapted end
+     * intervals, narrower than their spacing, without any, the normal equations singular and
+     * the refit either rejected (no adaptation) or alternating by 1e287 (t_f of 496 s). The
+     * error is relative because t_f = z int v^(-1/2) weighs it so, and v spans four decades. */
+    const unsigned ns = (inner + 1) * PLAN_ADAPT_SAMPLES;
+    double *sx = malloc(sizeof(double) * 3 * ns), coef[SCARA_PLAN_MAX_COEF];
     if (sx == NULL)
     {
         memcpy(pb->knots, old_knots, sizeof(double) * (n + p + 1));
         return;
     }
-    double *sy = sx + ns + 1;
-    for (unsigned m = 0; m <= ns; ++m)
+    double *sy = sx + ns, *sw = sy + ns;
+    for (unsigned m = 0; m < ns; ++m)
     {
-        double sv = (double)m / ns, bo[PLAN_MAX_P + 1];
+        const unsigned jn = m / PLAN_ADAPT_SAMPLES, q = m % PLAN_ADAPT_SAMPLES;
+        const double a = pb->knots[p + jn], h = pb->knots[p + jn + 1] - a;
+        double sv = a + h * ((double)q + 0.5) / PLAN_ADAPT_SAMPLES, bo[PLAN_MAX_P + 1];
         unsigned so = plan_find_span(n, p, old_knots, sv);
         plan_basis_vals(so, p, old_knots, sv, bo);
         sx[m] = sv;
@@ -224,8 +244,10 @@ void plan_adapt_knots(plan_t *pb, double *x)
         {
             sy[m] += bo[i] * c[so - p + i];
         }
+        const double y = fmax(sy[m], PLAN_V_MIN);
+        sw[m] = h / (PLAN_ADAPT_SAMPLES * y * y);
     }
-    if (!plan_fit_spline(pb, ns + 1, sx, sy, NULL, pb->lo, coef))
+    if (!plan_fit_spline(pb, ns, sx, sy, sw, pb->lo, coef))
     {
         free(sx);
         memcpy(pb->knots, old_knots, sizeof(double) * (n + p + 1));
