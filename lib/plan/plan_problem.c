@@ -437,7 +437,16 @@ static void ratio_grad(const plan_t *pb, const plan_group_t *g, unsigned m, doub
     const double kap = fwd ? hold_kappa(pb, j, m) : 2.0 - hold_kappa(pb, j, m);
     plan_chain(pb, m, tf, pb->grad[m].di[j], sg, out);
     plan_chain(pb, m, tf, pb->grad[m].u[j], -sg * kap * pb->hold_il[j], out);
-    (void)window_int(pb, j, m, fwd ? 1 : -1, sg * kap * pb->hold_il[j] / pb->opts->table_dt, out);
+    const double win =
+        window_int(pb, j, m, fwd ? 1 : -1, sg * kap * pb->hold_il[j] / pb->opts->table_dt, out);
+    /* kappa moves with the point's time tm[m] = sum of the segments before it (the period-end
+     * rate's factor 2 - kappa the other way) */
+    const double dkap = (pb->hold_k[j] - 1.0) * pb->hold_a_rl[j] * exp(-pb->hold_a_rl[j] * pb->tm[m]);
+    const double ft = sg * (fwd ? dkap : -dkap) * (win / pb->opts->table_dt - pb->smp[m].u[j]) * pb->hold_il[j];
+    for (unsigned i = 0; ft != 0.0 && i < m; ++i)
+    {
+        seg_grad(pb, i, tf, ft, out);
+    }
 }
 
 /* The peak of group g's ratio in block b: its largest point arg and (phase form) the parabola

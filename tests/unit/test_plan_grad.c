@@ -1,0 +1,396 @@
+/* The planner's NLP (plan_objective, plan_constraints: what SLSQP sees) against central finite
+ * differences, on the shipped tasks, at the start shapes the solver builds and at a perturbed
+ * one. The problem is set up by the solver's own path (scara_plan_path_analyse, plan_setup,
+ * the coarse grid, plan_initial_shape, plan_feasible_z, plan_phase_start). */
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "plan_internal.h"
+#include "scara_task.h"
+#include "unity.h"
+
+void setUp(void)
+{
+}
+void tearDown(void)
+{
+}
+
+/* Tolerance on |analytic - FD| of one gradient component, relative to the largest component
+ * of the same function's gradient, every component taken per unit relative change of its
+ * coefficient (g_i |x_i|: v's coefficients span four decades, and SLSQP sees them scaled).
+ * What the FD contributes below it: the central difference's truncation error, estimated by
+ * the difference of two steps (h and h/2: D(h) - D(h/2) = 3/4 c h^2, so D(h/2) is off by a third
+ * of it) and required to be below a quarter of the tolerance where a component is judged
+ * (otherwise the step is refined); rounding, eps |f| / h with h = 1e-4 .. 1e-6 relative, is
+ * below 1e-11 of |f|. The gradients are computed in double from exact partials, so any
+ * agreement worse than 1e-7 is a missing or wrong term, not noise (the errors this test was
+ * written to find were 1e-5). */
+#define GRAD_TOL 1e-7
+/* relative steps tried per coefficient: the first that resolves the truncation error */
+static const double g_steps[] = {1e-4, 2.5e-5, 6e-6};
+#define N_STEPS (sizeof g_steps / sizeof g_steps[0])
+
+static scara_task_t g_task;
+static scara_plan_result_t g_res;
+static plan_t g_pb;
+
+/* The NLP of a shipped task as scara_plan_solve sets it up: the coarse grid and its start
+ * shapes. x0: the smoothstep stretched until feasible; x1 (phase form, when the phase-plane
+ * start is had): that start stretched until feasible. Returns whether x1 was had. */
+static int setup(const char *name, scara_method_t method, double *x0, double *x1)
+{
+    char path[256];
+    snprintf(path, sizeof path, "tools/tasks/%s.json", name);
+    scara_task_error_t err;
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_task_load_file(path, &g_task, &err), err.field);
+    g_task.problem.settings.method = method;
+    g_task.problem.settings.progress = NULL;
+    memset(&g_pb, 0, sizeof g_pb);
+    memset(&g_res, 0, sizeof g_res);
+    plan_t *pb = &g_pb;
+    pb->pr = &g_task.problem;
+    pb->opts = &g_task.problem.settings;
+    pb->res = &g_res;
+    pb->gamma_f = g_task.problem.path.gamma_f;
+    scara_plan_path_info_t info;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_path_analyse(pb->pr, SCARA_PLAN_PATH_SCAN, &pb->jpath, &info));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, plan_setup(pb));
+    const unsigned coarse = pb->phase && 10 * pb->n_coef < pb->pr->settings.grid ? 10 * pb->n_coef
+                                                                                : pb->pr->settings.grid;
+    if (coarse != pb->grid)
+    {
+        TEST_ASSERT_EQUAL_INT(SCARA_OK, plan_set_grid(pb, coarse));
+    }
+    plan_initial_shape(pb);
+    for (unsigned i = 0; i < pb->n_free; ++i)
+    {
+        x0[i] = pb->coef[pb->lo + i];
+    }
+    pb->t_scale = info.t_velocity > 1e-3 ? info.t_velocity : 1e-3;
+    x0[pb->n_free] = 1.0;
+    x0[pb->n_free] = plan_feasible_z(pb, x0, 1.0);
+    TEST_ASSERT_TRUE(isfinite(x0[pb->n_free]));
+    int have1 = 0;
+    if (pb->phase && pb->bounded)
+    {
+        memcpy(x1, x0, sizeof(double) * (pb->n_free + 1));
+        if (plan_phase_start(pb, x1, 8))
+        {
+            x1[pb->n_free] = plan_feasible_z(pb, x1, 0.98 * x1[pb->n_free]);
+            have1 = isfinite(x1[pb->n_free]);
+        }
+    }
+    /* every (limit, block) pair selected: one constraint per block as SLSQP sees them (phase
+     * form), per (limit, point) in the time form, then the RMS currents */
+    memset(pb->mask, 1, pb->n_pairs);
+    return have1;
+}
+
+/* |value| / bound of group g at grid point m, as plan_problem.c's ratio */
+static double ratio(const plan_t *pb, const plan_group_t *g, unsigned m)
+{
+    const double v = g->hold ? fmax(fabs(pb->hold_a[g->joint][m]), fabs(pb->hold_b[g->joint][m]))
+                             : fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint]));
+    return v / plan_point_bound(pb, g, m);
+}
+
+/* What decides the smooth piece a constraint is on, after an evaluation: per block (phase form)
+ * the group whose peak is largest, its largest point, whether the parabola's vertex is used,
+ * and at the three points the sign of the value and (held rates) which of the two rates is
+ * larger and where each window's far end falls. Two points with the same signature are on the
+ * same smooth piece of every constraint. */
+#define SIG_W 16u
+static void signature(const plan_t *pb, unsigned m_con, int32_t *sig)
+{
+    memset(sig, 0, sizeof(int32_t) * SIG_W * m_con);
+    const unsigned n_peak = pb->phase ? pb->n_sel_blk : pb->n_sel;
+    const double T = pb->opts->table_dt;
+    for (unsigned q = 0; q < n_peak; ++q)
+    {
+        int32_t *s = &sig[(size_t)q * SIG_W];
+        const unsigned b = pb->phase ? pb->sel_blk[q] : pb->sel[q] % pb->n_blocks;
+        const unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
+        double best_all = -INFINITY;
+        for (unsigned gi = 0; gi < pb->n_groups; ++gi)
+        {
+            if (pb->phase ? !(pb->blk_mask[b] >> gi & 1u) : gi != pb->sel[q] / pb->n_blocks)
+            {
+                continue;
+            }
+            const plan_group_t *g = &pb->groups[gi];
+            unsigned arg = m0;
+            double best = -INFINITY;
+            for (unsigned m = m0; m < m1; ++m)
+            {
+                if (ratio(pb, g, m) > best)
+                {
+                    best = ratio(pb, g, m);
+                    arg = m;
+                }
+            }
+            int par = 0;
+            double peak = best;
+            if (pb->phase && arg > 0 && arg + 1 < pb->n_pts)
+            {
+                const double rm = ratio(pb, g, arg - 1), rp = ratio(pb, g, arg + 1);
+                const double b1 = 0.5 * (rp - rm), c2 = 0.5 * (rp + rm) - best;
+                par = c2 < 0.0 && rm <= best && rp <= best;
+                peak = par ? best - b1 * b1 / (4.0 * c2) : best;
+            }
+            if (!(peak > best_all))
+            {
+                continue;
+            }
+            best_all = peak;
+            s[0] = (int32_t)gi;
+            s[1] = (int32_t)arg;
+            s[2] = par;
+            for (unsigned k = 0; k < 3; ++k)
+            {
+                const unsigned m = arg + k - 1;
+                if (m >= pb->n_pts)
+                {
+                    continue;
+                }
+                if (!g->hold)
+                {
+                    s[3 + k] = plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint]) < 0;
+                    continue;
+                }
+                const unsigned j = g->joint, last = pb->n_pts - 1;
+                const int fwd = fabs(pb->hold_a[j][m]) >= fabs(pb->hold_b[j][m]);
+                s[3 + k] = (fwd ? pb->hold_a[j][m] : pb->hold_b[j][m]) < 0;
+                s[6 + k] = fwd;
+                unsigned kf = m, kb = m;
+                while (kf < last && pb->tm[kf + 1] - pb->tm[m] <= T)
+                {
+                    ++kf;
+                }
+                while (kb > 0 && pb->tm[m] - pb->tm[kb - 1] <= T)
+                {
+                    --kb;
+                }
+                s[9 + k] = (int32_t)kf;
+                s[12 + k] = (int32_t)kb;
+            }
+        }
+    }
+}
+
+typedef struct
+{
+    unsigned checked, excluded, unresolved, failed;
+    double worst; /* largest |analytic - FD| / (the function's largest component), judged ones */
+    unsigned worst_c, worst_i;
+} grad_stats_t;
+
+/* f(x) for the objective (c = m_con) and every constraint, and the signature */
+static void values(plan_t *pb, unsigned m_con, const double *x, double *f, int32_t *sig)
+{
+    const unsigned nx = pb->n_free + 1;
+    plan_constraints(m_con, f, nx, x, NULL, pb);
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, pb->eval_status);
+    signature(pb, m_con, sig);
+    f[m_con] = plan_objective(nx, x, NULL, pb);
+}
+
+/* Compare every gradient component of the objective and the constraints at x with central
+ * differences. */
+static grad_stats_t check_point(plan_t *pb, const double *x_in, const char *what)
+{
+    const unsigned nx = pb->n_free + 1;
+    /* the phase form's constraints have no z column (its runs hold z): coefficients only */
+    const unsigned n_var = pb->phase ? pb->n_free : nx;
+    const unsigned m_con = plan_select_blocks(pb, x_in);
+    const unsigned nf = m_con + 1;
+    double *x = malloc(sizeof(double) * nx), *g = calloc((size_t)nf * nx, sizeof(double));
+    double *f0 = malloc(sizeof(double) * nf), *fp = malloc(sizeof(double) * nf * 4 * N_STEPS);
+    double *ref = calloc(nf, sizeof(double));
+    int32_t *s0 = malloc(sizeof(int32_t) * SIG_W * nf), *sp = malloc(sizeof(int32_t) * SIG_W * nf * 4 * N_STEPS);
+    TEST_ASSERT_NOT_NULL(x);
+    TEST_ASSERT_NOT_NULL(g);
+    TEST_ASSERT_NOT_NULL(f0);
+    TEST_ASSERT_NOT_NULL(fp);
+    TEST_ASSERT_NOT_NULL(ref);
+    TEST_ASSERT_NOT_NULL(s0);
+    TEST_ASSERT_NOT_NULL(sp);
+    memcpy(x, x_in, sizeof(double) * nx);
+    pb->cache_valid = 0;
+    plan_constraints(m_con, f0, nx, x, g, pb);
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, pb->eval_status);
+    signature(pb, m_con, s0);
+    f0[m_con] = plan_objective(nx, x, &g[(size_t)m_con * nx], pb);
+    double xmax = 0.0;
+    for (unsigned i = 0; i < nx; ++i)
+    {
+        xmax = fmax(xmax, fabs(x[i]));
+    }
+    for (unsigned c = 0; c < nf; ++c)
+    {
+        for (unsigned i = 0; i < n_var; ++i)
+        {
+            const double xs = fabs(x[i]) > 0.0 ? fabs(x[i]) : xmax;
+            ref[c] = fmax(ref[c], fabs(g[(size_t)c * nx + i]) * xs);
+        }
+    }
+    grad_stats_t st = {0, 0, 0, 0, 0.0, 0, 0};
+    for (unsigned i = 0; i < n_var; ++i)
+    {
+        const double xs = fabs(x[i]) > 0.0 ? fabs(x[i]) : xmax;
+        /* f at x +- h for every step h of g_steps and its half */
+        for (unsigned k = 0; k < 2 * N_STEPS; ++k)
+        {
+            /* steps: g_steps[k / 2] for even k, its half for odd k; each at + and - */
+            const double h = g_steps[k / 2] * (k % 2 ? 0.5 : 1.0) * xs;
+            for (int sgn = 0; sgn < 2; ++sgn)
+            {
+                memcpy(x, x_in, sizeof(double) * nx);
+                x[i] += sgn ? -h : h;
+                values(pb, m_con, x, &fp[(size_t)(k * 2 + (unsigned)sgn) * nf],
+                       &sp[(size_t)(k * 2 + (unsigned)sgn) * nf * SIG_W]);
+            }
+        }
+        memcpy(x, x_in, sizeof(double) * nx);
+        for (unsigned c = 0; c < nf; ++c)
+        {
+            /* a max whose piece changes within the largest step is not differentiable there */
+            int same = 1;
+            for (unsigned k = 0; k < 4 * N_STEPS && same; ++k)
+            {
+                same = memcmp(&s0[(size_t)c * SIG_W], &sp[((size_t)k * nf + c) * SIG_W], sizeof(int32_t) * SIG_W) == 0;
+            }
+            const double ga = g[(size_t)c * nx + i];
+            if (!same)
+            {
+                st.excluded++;
+                continue;
+            }
+            int judged = 0;
+            for (unsigned k = 0; k < N_STEPS && !judged; ++k)
+            {
+                const double h = g_steps[k] * xs;
+                const double d1 = (fp[(size_t)(4 * k) * nf + c] - fp[(size_t)(4 * k + 1) * nf + c]) / (2.0 * h);
+                const double d2 = (fp[(size_t)(4 * k + 2) * nf + c] - fp[(size_t)(4 * k + 3) * nf + c]) / h;
+                const double trunc = fabs(d1 - d2) / 3.0 * xs, tol = GRAD_TOL * ref[c];
+                if (trunc > 0.25 * tol && k + 1 < N_STEPS)
+                {
+                    continue;
+                }
+                judged = 1;
+                if (trunc > 0.25 * tol)
+                {
+                    st.unresolved++;
+                    break;
+                }
+                st.checked++;
+                const double e = fabs(ga - d2) * xs / (ref[c] > 0.0 ? ref[c] : 1.0);
+                if (e > st.worst)
+                {
+                    st.worst = e;
+                    st.worst_c = c;
+                    st.worst_i = i;
+                }
+                if (fabs(ga - d2) * xs > tol)
+                {
+                    st.failed++;
+                    if (getenv("PLAN_GRAD_VERBOSE") != NULL)
+                    {
+                        printf("%s c %u/%u i %u: analytic %.10g fd %.10g rel %.3g (trunc %.3g)\n", what, c,
+                               m_con, i, ga, d2, e, trunc / ref[c]);
+                    }
+                }
+            }
+        }
+    }
+    printf("%s: %u constraints + objective, %u variables: %u components checked, %u excluded (the max's "
+           "piece changes), %u unresolved; worst %.3g (function %u, variable %u); %u over %.0e\n",
+           what, m_con, n_var, st.checked, st.excluded, st.unresolved, st.worst, st.worst_c, st.worst_i,
+           st.failed, GRAD_TOL);
+    free(x);
+    free(g);
+    free(f0);
+    free(fp);
+    free(ref);
+    free(s0);
+    free(sp);
+    return st;
+}
+
+/* x perturbed deterministically: each coefficient by up to +-10 %, tf 3 % shorter (an iterate
+ * that runs over some limits, as SLSQP's do) */
+static void perturb(const plan_t *pb, const double *x, double *y)
+{
+    for (unsigned i = 0; i < pb->n_free; ++i)
+    {
+        y[i] = x[i] * (1.0 + 0.1 * sin(1.7 * (double)i + 0.3));
+    }
+    y[pb->n_free] = x[pb->n_free] * 0.97;
+}
+
+static void check_task(const char *name, scara_method_t method)
+{
+    double x0[SCARA_PLAN_MAX_COEF + 1], x1[SCARA_PLAN_MAX_COEF + 1], y[SCARA_PLAN_MAX_COEF + 1];
+    const int have1 = setup(name, method, x0, x1);
+    char what[128];
+    grad_stats_t st[3];
+    unsigned n = 0;
+    snprintf(what, sizeof what, "%s %s smoothstep start", name, method == SCARA_METHOD_THESIS ? "thesis" : "auto");
+    st[n++] = check_point(&g_pb, x0, what);
+    const double *base = have1 ? x1 : x0;
+    if (have1)
+    {
+        snprintf(what, sizeof what, "%s phase-plane start", name);
+        st[n++] = check_point(&g_pb, x1, what);
+    }
+    perturb(&g_pb, base, y);
+    snprintf(what, sizeof what, "%s %s perturbed", name, method == SCARA_METHOD_THESIS ? "thesis" : "auto");
+    st[n++] = check_point(&g_pb, y, what);
+    plan_free(&g_pb);
+    for (unsigned k = 0; k < n; ++k)
+    {
+        TEST_ASSERT_EQUAL_UINT_MESSAGE(0, st[k].failed, "gradient components off their finite differences");
+        TEST_ASSERT_EQUAL_UINT_MESSAGE(0, st[k].unresolved, "finite differences not resolved");
+        TEST_ASSERT_TRUE_MESSAGE(st[k].checked > 0, "nothing checked");
+    }
+}
+
+static void test_plan_grad_ShouldMatchCentralDifferences_OnArc(void)
+{
+    check_task("arc", SCARA_METHOD_AUTO);
+}
+static void test_plan_grad_ShouldMatchCentralDifferences_OnLine(void)
+{
+    check_task("line", SCARA_METHOD_AUTO);
+}
+static void test_plan_grad_ShouldMatchCentralDifferences_OnThesisSpiral(void)
+{
+    check_task("thesis_spiral", SCARA_METHOD_AUTO);
+}
+static void test_plan_grad_ShouldMatchCentralDifferences_OnThesisSpiralTorque(void)
+{
+    check_task("thesis_spiral_torque", SCARA_METHOD_AUTO);
+}
+static void test_plan_grad_ShouldMatchCentralDifferences_OnThesisRrp(void)
+{
+    check_task("thesis_rrp", SCARA_METHOD_AUTO);
+}
+static void test_plan_grad_ShouldMatchCentralDifferences_OnThesisSpiralTimeForm(void)
+{
+    check_task("thesis_spiral", SCARA_METHOD_THESIS);
+}
+
+int main(void)
+{
+    UNITY_BEGIN();
+    RUN_TEST(test_plan_grad_ShouldMatchCentralDifferences_OnArc);
+    RUN_TEST(test_plan_grad_ShouldMatchCentralDifferences_OnLine);
+    RUN_TEST(test_plan_grad_ShouldMatchCentralDifferences_OnThesisSpiral);
+    RUN_TEST(test_plan_grad_ShouldMatchCentralDifferences_OnThesisSpiralTorque);
+    RUN_TEST(test_plan_grad_ShouldMatchCentralDifferences_OnThesisRrp);
+    RUN_TEST(test_plan_grad_ShouldMatchCentralDifferences_OnThesisSpiralTimeForm);
+    return UNITY_END();
+}
