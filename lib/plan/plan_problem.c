@@ -442,7 +442,8 @@ static void ratio_grad(const plan_t *pb, const plan_group_t *g, unsigned m, doub
     /* kappa moves with the point's time tm[m] = sum of the segments before it (the period-end
      * rate's factor 2 - kappa the other way) */
     const double dkap = (pb->hold_k[j] - 1.0) * pb->hold_a_rl[j] * exp(-pb->hold_a_rl[j] * pb->tm[m]);
-    const double ft = sg * (fwd ? dkap : -dkap) * (win / pb->opts->table_dt - pb->smp[m].u[j]) * pb->hold_il[j];
+    const double ft =
+        sg * (fwd ? dkap : -dkap) * (win / pb->opts->table_dt - pb->smp[m].u[j]) * pb->hold_il[j];
     for (unsigned i = 0; ft != 0.0 && i < m; ++i)
     {
         seg_grad(pb, i, tf, ft, out);

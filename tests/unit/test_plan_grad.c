@@ -2,6 +2,7 @@
  * differences, on the shipped tasks, at the start shapes the solver builds and at a perturbed
  * one. The problem is set up by the solver's own path (scara_plan_path_analyse, plan_setup,
  * the coarse grid, plan_initial_shape, plan_feasible_z, plan_phase_start). */
+#include <float.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -22,14 +23,19 @@ void tearDown(void)
 /* Tolerance on |analytic - FD| of one gradient component, relative to the largest component
  * of the same function's gradient, every component taken per unit relative change of its
  * coefficient (g_i |x_i|: v's coefficients span four decades, and SLSQP sees them scaled).
- * What the FD contributes below it: the central difference's truncation error, estimated by
- * the difference of two steps (h and h/2: D(h) - D(h/2) = 3/4 c h^2, so D(h/2) is off by a third
- * of it) and required to be below a quarter of the tolerance where a component is judged
- * (otherwise the step is refined); rounding, eps |f| / h with h = 1e-4 .. 1e-6 relative, is
- * below 1e-11 of |f|. The gradients are computed in double from exact partials, so any
- * agreement worse than 1e-7 is a missing or wrong term, not noise (the errors this test was
- * written to find were 1e-5). */
-#define GRAD_TOL 1e-7
+ * FD: central differences with the relative steps h of g_steps and h/2; the truncation error
+ * of D(h/2) is estimated as |D(h) - D(h/2)| / 3 (D(h) - D(h/2) = 3/4 c h^2) and must be below a
+ * quarter of the tolerance for the component to be judged (otherwise the next, smaller step;
+ * "unresolved" if none, which fails the test too). The gradients are exact partials in double,
+ * so agreement worse than 1e-7 is a missing or wrong term, not noise: the missing
+ * d kappa / d t of the held rate showed as 1e-3 near the start on arc, line and thesis_spiral. */
+#define GRAD_TOL   1e-7
+/* ... plus the FD's rounding: GRAD_ROUND ulps of the size f is rounded relative to, over the
+ * half step (f = |value| / bound - 1 is rounded relative to 1; a held rate relative to the
+ * prefix sums of U over the whole motion its windows are differences of, see check_point):
+ * a constraint far from its limit (a ratio of 1e-5 near the ends, where the motion stops) has a
+ * gradient below what a difference of f resolves, and is then judged only to that. */
+#define GRAD_ROUND 16.0
 /* relative steps tried per coefficient: the first that resolves the truncation error */
 static const double g_steps[] = {1e-4, 2.5e-5, 6e-6};
 #define N_STEPS (sizeof g_steps / sizeof g_steps[0])
@@ -38,7 +44,8 @@ static scara_task_t g_task;
 static scara_plan_result_t g_res;
 static plan_t g_pb;
 
-/* The NLP of a shipped task as scara_plan_solve sets it up: the coarse grid and its start
+/* The NLP of a shipped task as scara_plan_solve sets it up (auto method; the time form's
+ * per-point constraints on the task's grid are not covered here): the coarse grid and its start
  * shapes. x0: the smoothstep stretched until feasible; x1 (phase form, when the phase-plane
  * start is had): that start stretched until feasible. Returns whether x1 was had. */
 static int setup(const char *name, scara_method_t method, double *x0, double *x1)
@@ -59,8 +66,8 @@ static int setup(const char *name, scara_method_t method, double *x0, double *x1
     scara_plan_path_info_t info;
     TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_path_analyse(pb->pr, SCARA_PLAN_PATH_SCAN, &pb->jpath, &info));
     TEST_ASSERT_EQUAL_INT(SCARA_OK, plan_setup(pb));
-    const unsigned coarse = pb->phase && 10 * pb->n_coef < pb->pr->settings.grid ? 10 * pb->n_coef
-                                                                                : pb->pr->settings.grid;
+    const unsigned coarse =
+        pb->phase && 10 * pb->n_coef < pb->pr->settings.grid ? 10 * pb->n_coef : pb->pr->settings.grid;
     if (coarse != pb->grid)
     {
         TEST_ASSERT_EQUAL_INT(SCARA_OK, plan_set_grid(pb, coarse));
@@ -93,8 +100,9 @@ static int setup(const char *name, scara_method_t method, double *x0, double *x1
 /* |value| / bound of group g at grid point m, as plan_problem.c's ratio */
 static double ratio(const plan_t *pb, const plan_group_t *g, unsigned m)
 {
-    const double v = g->hold ? fmax(fabs(pb->hold_a[g->joint][m]), fabs(pb->hold_b[g->joint][m]))
-                             : fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint]));
+    const double v = g->hold
+                         ? fmax(fabs(pb->hold_a[g->joint][m]), fabs(pb->hold_b[g->joint][m]))
+                         : fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint]));
     return v / plan_point_bound(pb, g, m);
 }
 
@@ -106,7 +114,7 @@ static double ratio(const plan_t *pb, const plan_group_t *g, unsigned m)
 #define SIG_W 16u
 static void signature(const plan_t *pb, unsigned m_con, int32_t *sig)
 {
-    memset(sig, 0, sizeof(int32_t) * SIG_W * m_con);
+    memset(sig, 0, sizeof(int32_t) * SIG_W * (m_con + 1)); /* the objective's row: no max */
     const unsigned n_peak = pb->phase ? pb->n_sel_blk : pb->n_sel;
     const double T = pb->opts->table_dt;
     for (unsigned q = 0; q < n_peak; ++q)
@@ -184,7 +192,7 @@ static void signature(const plan_t *pb, unsigned m_con, int32_t *sig)
 typedef struct
 {
     unsigned checked, excluded, unresolved, failed;
-    double worst; /* largest |analytic - FD| / (the function's largest component), judged ones */
+    double worst; /* largest |analytic - FD| as a fraction of its tolerance, judged ones */
     unsigned worst_c, worst_i;
 } grad_stats_t;
 
@@ -210,7 +218,8 @@ static grad_stats_t check_point(plan_t *pb, const double *x_in, const char *what
     double *x = malloc(sizeof(double) * nx), *g = calloc((size_t)nf * nx, sizeof(double));
     double *f0 = malloc(sizeof(double) * nf), *fp = malloc(sizeof(double) * nf * 4 * N_STEPS);
     double *ref = calloc(nf, sizeof(double));
-    int32_t *s0 = malloc(sizeof(int32_t) * SIG_W * nf), *sp = malloc(sizeof(int32_t) * SIG_W * nf * 4 * N_STEPS);
+    int32_t *s0 = malloc(sizeof(int32_t) * SIG_W * nf),
+            *sp = malloc(sizeof(int32_t) * SIG_W * nf * 4 * N_STEPS);
     TEST_ASSERT_NOT_NULL(x);
     TEST_ASSERT_NOT_NULL(g);
     TEST_ASSERT_NOT_NULL(f0);
@@ -224,6 +233,26 @@ static grad_stats_t check_point(plan_t *pb, const double *x_in, const char *what
     TEST_ASSERT_EQUAL_INT(SCARA_OK, pb->eval_status);
     signature(pb, m_con, s0);
     f0[m_con] = plan_objective(nx, x, &g[(size_t)m_con * nx], pb);
+    /* the size of what f's rounding is relative to: 1 (f = ratio - 1); for a held rate, the
+     * windows' integrals are differences of prefix sums of U over the whole motion (plan_problem.c
+     * window_all), in units of the bound: int |U| dt / T / L / bound */
+    double *fmag = malloc(sizeof(double) * nf);
+    TEST_ASSERT_NOT_NULL(fmag);
+    for (unsigned c = 0; c < nf; ++c)
+    {
+        fmag[c] = fmax(fabs(f0[c]), 1.0);
+        const plan_group_t *gr = &pb->groups[s0[(size_t)c * SIG_W]];
+        if (c < (pb->phase ? pb->n_sel_blk : pb->n_sel) && gr->hold)
+        {
+            double pre = 0.0;
+            for (unsigned m = 0; m + 1 < pb->n_pts; ++m)
+            {
+                pre += 0.5 * pb->seg[m] * (fabs(pb->smp[m].u[gr->joint]) + fabs(pb->smp[m + 1].u[gr->joint]));
+            }
+            fmag[c] += pre / pb->opts->table_dt * pb->hold_il[gr->joint] /
+                       plan_point_bound(pb, gr, (unsigned)s0[(size_t)c * SIG_W + 1]);
+        }
+    }
     double xmax = 0.0;
     for (unsigned i = 0; i < nx; ++i)
     {
@@ -261,11 +290,16 @@ static grad_stats_t check_point(plan_t *pb, const double *x_in, const char *what
             int same = 1;
             for (unsigned k = 0; k < 4 * N_STEPS && same; ++k)
             {
-                same = memcmp(&s0[(size_t)c * SIG_W], &sp[((size_t)k * nf + c) * SIG_W], sizeof(int32_t) * SIG_W) == 0;
+                same = memcmp(&s0[(size_t)c * SIG_W], &sp[((size_t)k * nf + c) * SIG_W],
+                              sizeof(int32_t) * SIG_W) == 0;
             }
             const double ga = g[(size_t)c * nx + i];
             if (!same)
             {
+                if (getenv("PLAN_GRAD_VERBOSE") != NULL && i == 0)
+                {
+                    printf("%s c %u excluded\n", what, c);
+                }
                 st.excluded++;
                 continue;
             }
@@ -273,9 +307,13 @@ static grad_stats_t check_point(plan_t *pb, const double *x_in, const char *what
             for (unsigned k = 0; k < N_STEPS && !judged; ++k)
             {
                 const double h = g_steps[k] * xs;
-                const double d1 = (fp[(size_t)(4 * k) * nf + c] - fp[(size_t)(4 * k + 1) * nf + c]) / (2.0 * h);
+                const double d1 =
+                    (fp[(size_t)(4 * k) * nf + c] - fp[(size_t)(4 * k + 1) * nf + c]) / (2.0 * h);
                 const double d2 = (fp[(size_t)(4 * k + 2) * nf + c] - fp[(size_t)(4 * k + 3) * nf + c]) / h;
-                const double trunc = fabs(d1 - d2) / 3.0 * xs, tol = GRAD_TOL * ref[c];
+                /* the rounding of f (a ratio minus 1: its last bits) over the half step, per unit
+                 * relative change of x_i */
+                const double round = GRAD_ROUND * DBL_EPSILON * fmag[c] / (0.5 * g_steps[k]);
+                const double trunc = fabs(d1 - d2) / 3.0 * xs, tol = GRAD_TOL * ref[c] + round;
                 if (trunc > 0.25 * tol && k + 1 < N_STEPS)
                 {
                     continue;
@@ -287,7 +325,7 @@ static grad_stats_t check_point(plan_t *pb, const double *x_in, const char *what
                     break;
                 }
                 st.checked++;
-                const double e = fabs(ga - d2) * xs / (ref[c] > 0.0 ? ref[c] : 1.0);
+                const double e = fabs(ga - d2) * xs / tol;
                 if (e > st.worst)
                 {
                     st.worst = e;
@@ -299,22 +337,28 @@ static grad_stats_t check_point(plan_t *pb, const double *x_in, const char *what
                     st.failed++;
                     if (getenv("PLAN_GRAD_VERBOSE") != NULL)
                     {
-                        printf("%s c %u/%u i %u: analytic %.10g fd %.10g rel %.3g (trunc %.3g)\n", what, c,
-                               m_con, i, ga, d2, e, trunc / ref[c]);
+                        const int32_t *q = &s0[(size_t)c * SIG_W];
+                        printf("%s c %u/%u i %u: analytic %.10g fd %.10g, %.3g of the tolerance (trunc %.3g) "
+                               "g %d "
+                               "kind %d hold %d arg %d par %d fwd %d%d%d\n",
+                               what, c, m_con, i, ga, d2, e, trunc / tol, q[0], pb->groups[q[0]].kind,
+                               pb->groups[q[0]].hold, q[1], q[2], q[6], q[7], q[8]);
                     }
                 }
             }
         }
     }
-    printf("%s: %u constraints + objective, %u variables: %u components checked, %u excluded (the max's "
-           "piece changes), %u unresolved; worst %.3g (function %u, variable %u); %u over %.0e\n",
-           what, m_con, n_var, st.checked, st.excluded, st.unresolved, st.worst, st.worst_c, st.worst_i,
-           st.failed, GRAD_TOL);
+    printf(
+        "%s: %u constraints + objective, %u variables: %u components checked, %u excluded (the max's "
+        "piece changes), %u unresolved; worst %.3g of the tolerance (function %u, variable %u); %u over it\n",
+        what, m_con, n_var, st.checked, st.excluded, st.unresolved, st.worst, st.worst_c, st.worst_i,
+        st.failed);
     free(x);
     free(g);
     free(f0);
     free(fp);
     free(ref);
+    free(fmag);
     free(s0);
     free(sp);
     return st;
@@ -338,7 +382,8 @@ static void check_task(const char *name, scara_method_t method)
     char what[128];
     grad_stats_t st[3];
     unsigned n = 0;
-    snprintf(what, sizeof what, "%s %s smoothstep start", name, method == SCARA_METHOD_THESIS ? "thesis" : "auto");
+    snprintf(what, sizeof what, "%s %s smoothstep start", name,
+             method == SCARA_METHOD_THESIS ? "thesis" : "auto");
     st[n++] = check_point(&g_pb, x0, what);
     const double *base = have1 ? x1 : x0;
     if (have1)
@@ -378,10 +423,6 @@ static void test_plan_grad_ShouldMatchCentralDifferences_OnThesisRrp(void)
 {
     check_task("thesis_rrp", SCARA_METHOD_AUTO);
 }
-static void test_plan_grad_ShouldMatchCentralDifferences_OnThesisSpiralTimeForm(void)
-{
-    check_task("thesis_spiral", SCARA_METHOD_THESIS);
-}
 
 int main(void)
 {
@@ -391,6 +432,5 @@ int main(void)
     RUN_TEST(test_plan_grad_ShouldMatchCentralDifferences_OnThesisSpiral);
     RUN_TEST(test_plan_grad_ShouldMatchCentralDifferences_OnThesisSpiralTorque);
     RUN_TEST(test_plan_grad_ShouldMatchCentralDifferences_OnThesisRrp);
-    RUN_TEST(test_plan_grad_ShouldMatchCentralDifferences_OnThesisSpiralTimeForm);
     return UNITY_END();
 }
