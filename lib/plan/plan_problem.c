@@ -441,7 +441,10 @@ static void ratio_grad(const plan_t *pb, const plan_group_t *g, unsigned m, doub
         window_int(pb, j, m, fwd ? 1 : -1, sg * kap * pb->hold_il[j] / pb->opts->table_dt, out);
     /* kappa moves with the point's time tm[m] = sum of the segments before it (the period-end
      * rate's factor 2 - kappa the other way) */
-    const double dkap = (pb->hold_k[j] - 1.0) * pb->hold_a_rl[j] * exp(-pb->hold_a_rl[j] * pb->tm[m]);
+    /* (once R t / L > 40, exp(-R t / L) < 5e-18: kappa is settled to the last bit, and the loop
+     * over the segments before the point would add nothing) */
+    const double at = pb->hold_a_rl[j] * pb->tm[m];
+    const double dkap = at < 40.0 ? (pb->hold_k[j] - 1.0) * pb->hold_a_rl[j] * exp(-at) : 0.0;
     const double ft =
         sg * (fwd ? dkap : -dkap) * (win / pb->opts->table_dt - pb->smp[m].u[j]) * pb->hold_il[j];
     for (unsigned i = 0; ft != 0.0 && i < m; ++i)
