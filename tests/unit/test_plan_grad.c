@@ -192,7 +192,8 @@ static void signature(const plan_t *pb, unsigned m_con, int32_t *sig)
 typedef struct
 {
     unsigned checked, excluded, unresolved, failed;
-    double worst; /* largest |analytic - FD| as a fraction of its tolerance, judged ones */
+    unsigned moved; /* (constraint, coefficient) pairs whose piece a 10 % step changes */
+    double worst;   /* largest |analytic - FD| as a fraction of its tolerance, judged ones */
     unsigned worst_c, worst_i;
 } grad_stats_t;
 
@@ -266,7 +267,7 @@ static grad_stats_t check_point(plan_t *pb, const double *x_in, const char *what
             ref[c] = fmax(ref[c], fabs(g[(size_t)c * nx + i]) * xs);
         }
     }
-    grad_stats_t st = {0, 0, 0, 0, 0.0, 0, 0};
+    grad_stats_t st = {0, 0, 0, 0, 0, 0.0, 0, 0};
     for (unsigned i = 0; i < n_var; ++i)
     {
         const double xs = fabs(x[i]) > 0.0 ? fabs(x[i]) : xmax;
@@ -348,11 +349,23 @@ static grad_stats_t check_point(plan_t *pb, const double *x_in, const char *what
             }
         }
     }
+    /* the detector itself: with 10 % steps some block's largest point or group does move */
+    for (unsigned i = 0; i < n_var; ++i)
+    {
+        memcpy(x, x_in, sizeof(double) * nx);
+        x[i] *= 1.1;
+        values(pb, m_con, x, fp, sp);
+        for (unsigned c = 0; c < m_con; ++c)
+        {
+            st.moved += memcmp(&s0[(size_t)c * SIG_W], &sp[(size_t)c * SIG_W], sizeof(int32_t) * SIG_W) != 0;
+        }
+    }
     printf(
         "%s: %u constraints + objective, %u variables: %u components checked, %u excluded (the max's "
-        "piece changes), %u unresolved; worst %.3g of the tolerance (function %u, variable %u); %u over it\n",
+        "piece changes), %u unresolved; worst %.3g of the tolerance (function %u, variable %u); %u over it; "
+        "%u pieces moved by 10 %% steps\n",
         what, m_con, n_var, st.checked, st.excluded, st.unresolved, st.worst, st.worst_c, st.worst_i,
-        st.failed);
+        st.failed, st.moved);
     free(x);
     free(g);
     free(f0);
@@ -400,6 +413,7 @@ static void check_task(const char *name, scara_method_t method)
         TEST_ASSERT_EQUAL_UINT_MESSAGE(0, st[k].failed, "gradient components off their finite differences");
         TEST_ASSERT_EQUAL_UINT_MESSAGE(0, st[k].unresolved, "finite differences not resolved");
         TEST_ASSERT_TRUE_MESSAGE(st[k].checked > 0, "nothing checked");
+        TEST_ASSERT_TRUE_MESSAGE(st[k].moved > 0, "the piece detector never sees a change");
     }
 }
 
