@@ -5,7 +5,7 @@ The CLIs are the oracle: scara-plan and scara-sim call the same library through 
 code, so equal results mean the binding passes the task, the settings and the table through
 unchanged. Comparisons are exact (file bytes; sim.json's numbers within cJSON's printing, see
 CJSON_REL) because both sides run the same double arithmetic on the same inputs; plan.json
-differs only in its wall_s line (the planner's own timing).
+differs only in its wall_s and cpu_s lines (the planner's own timing).
 """
 
 import json
@@ -47,7 +47,8 @@ def cli_plan(task, outdir, *args):
 
 
 def without_wall(text: bytes) -> list[bytes]:
-    return [line for line in text.splitlines() if not line.lstrip().startswith(b'"wall_s"')]
+    timing = (b'"wall_s"', b'"cpu_s"')
+    return [line for line in text.splitlines() if not line.lstrip().startswith(timing)]
 
 
 @pytest.fixture(scope="module")
@@ -266,6 +267,18 @@ def test_plan_releases_the_gil_two_plans_overlap_in_threads():
     # scheduler slices, never a solve's length
     assert len(inside) > 10
     assert np.max(np.diff(inside)) < 0.25 * shortest
+
+
+def test_plan_reports_the_cpu_time_of_its_solve_on_the_calling_thread():
+    """Plan.solve_cpu is this thread's CPU time inside scara_plan_solve: more than nothing, no
+    more than the whole plan() call took of this thread, and no more than the solve's wall time
+    (one thread cannot use more CPU than time passes)."""
+    c0 = time.thread_time()
+    p = sm.plan(LINE)
+    whole = time.thread_time() - c0
+    a0, a1 = p.solve_interval
+    assert 0 < p.solve_cpu <= whole
+    assert p.solve_cpu <= (a1 - a0) + 1e-3  # 1 ms: the two clocks are read a few calls apart
 
 
 @pytest.fixture(scope="module")

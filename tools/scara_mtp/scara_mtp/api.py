@@ -283,7 +283,9 @@ class Plan:
     joint the drive loop the render designed: j, bandwidth_hz, kp, ki, kd, tau_d,
     phase_margin_deg, gain_margin_db, u_sat, u_hold, safe_hold, q_lsb, q_quantisation), files
     (name -> bytes), solve_interval (time.monotonic() at entry to and return
-    from scara_plan_solve).
+    from scara_plan_solve), solve_cpu (s: the CPU time of the calling thread in
+    scara_plan_solve, the result's cpu_s, plan.json "cpu_s"; with a progress callback it
+    includes the callback's).
     """
 
     def __init__(self, task: Task, res: Any, data: dict[str, bytes], warnings: list[str],
@@ -322,6 +324,7 @@ class Plan:
         self.warnings = warnings
         self.quantisation_error = quantisation_error
         self.solve_interval = solve_interval
+        self.solve_cpu = float(res.cpu_s)
 
     @cached_property
     def table_period(self) -> float:

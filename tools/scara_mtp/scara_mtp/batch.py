@@ -6,8 +6,11 @@
 Every task gets one folder, OUTDIR/NAME/ (NAME: the file's stem, or the dict's "name"), which
 a worker writes as one set (scara_mtp.files): the plan's four files (plan.json, table.vtab,
 table.csv, trajectory.csv) when it planned, and always task.json (the text planned) and
-result.json (task, hash, status, t_f, wall, worst violation, message, worker). A task that
-fails is a folder with its status and message; it never stops the batch.
+result.json (task, hash, status, t_f, wall, cpu, solve_cpu, worst violation, message,
+worker, run). A task that fails is a folder with its status and message; it never stops the
+batch. The batch is submitted as one graph (client.map); as a task finishes, the client reads
+its record from the folder when that holds this run's result (else it asks Dask for the
+worker's copy), so a task's result makes no round trip client - scheduler - worker.
 
 The manifest (OUTDIR/manifest.csv and manifest.parquet, one row per task in the order given)
 is made from the folders at the end, not from messages, so that a worker that dies mid-task
@@ -28,6 +31,7 @@ The workers write OUTDIR themselves: on a cluster it must be the same path on ev
 from __future__ import annotations
 
 import csv
+import dataclasses
 import datetime as _dt
 import fcntl
 import hashlib
@@ -64,16 +68,27 @@ MANIFEST_COLUMNS = ("task", "name", "folder", "hash", "planner", "status", "tf",
 C library's build that planned it (library_version(); empty if no worker ran it); tf (s),
 worst_violation (plan's worst |value| / limit - 1 on the check grid), both NaN unless ok;
 wall (s, on the worker: read, plan, render, write); finished (UTC, ISO 8601)."""
+_FLOATS = ("tf", "wall", "worst_violation", "cpu", "solve_cpu")  # NaN in a record, null in result.json
 _SAFE = re.compile(r"[^A-Za-z0-9._-]")
 LOCAL_CLUSTER_CONFIG = {
     # The LocalCluster run_batch starts runs long CPU-bound tasks: Dask's defaults for
-    # interactive work cost CPU that the plans then lack (tools/bench/bench_batch.py
-    # --dask-defaults: the scheduler and client process 0.06 CPU-s per second of batch, 0.03-0.04
-    # with these; the workers besides their plans 14-23 ms a task, 9-13 ms with these).
+    # interactive work cost CPU that the plans then lack (tools/bench/bench_batch.py --idle: the
+    # idle 1-worker cluster 22-29 ms of CPU a second in the client's process and 20-29 in the
+    # worker with Dask's defaults; 5.5 and 3.0-3.5 with all of these).
     "distributed.worker.profile.enabled": False,  # a sampling profiler every 10 ms
     "distributed.admin.tick.interval": "1s",  # the event-loop watchdog, every 20 ms
     "distributed.admin.system-monitor.interval": "2s",
     "distributed.worker.memory.monitor-interval": "1s",
+    # and the periodic work a batch of small results does not need (with LOCAL_CLUSTER_KWARGS:
+    # the idle client's process 5.5 ms of CPU a second instead of 6.9-7.6, bench_batch.py --idle;
+    # its part 1 charges that rate to every task for its wall time):
+    "distributed.admin.system-monitor.disk": False,  # host-wide disk I/O counters, for a dashboard plot
+    "distributed.scheduler.active-memory-manager.start": False,  # replicas: a result is held once, briefly
+    "distributed.client.scheduler-info-interval": "10s",  # run_batch's client asks the scheduler when it needs
+}
+LOCAL_CLUSTER_KWARGS = {
+    "scheduler_sync_interval": 10,  # s: the cluster's name and type to the scheduler, for a notebook widget
+    "heartbeat_interval": "5s",  # each worker's metrics to the scheduler (a death is seen at once: the comm closes)
 }
 
 
@@ -87,6 +102,7 @@ class Job:
     hash: str
     planner: str   # the client's library_version(), part of the hash
     read_error: str = ""
+    run: str = ""  # the batch run that submits it (run_batch's token), written into result.json
 
 
 @dataclass
@@ -191,6 +207,7 @@ def plan_job(job: Job, outdir: str, overrides: Mapping[str, Any]) -> dict[str, A
     c0 = time.thread_time()
     files: dict[str, bytes] = {"task.json": job.text}
     name = ""
+    solve_cpu = math.nan
     mine = planner_identity()
     if mine != job.planner:  # its plan would not be what the hash says
         rec = _record(job, "error", f"{job.task}: this worker's C library is build {mine}, the client's "
@@ -202,6 +219,7 @@ def plan_job(job: Job, outdir: str, overrides: Mapping[str, Any]) -> dict[str, A
             task = load_task_text(job.text, job.task)
             name = task.name
             p = plan(task, **overrides)
+            solve_cpu = p.solve_cpu
             files.update(p.files)
             rec = _record(job, "ok", "", name=name, tf=p.tf, worst=p.max_violation_dense)
         except TaskError as exc:
@@ -216,22 +234,37 @@ def plan_job(job: Job, outdir: str, overrides: Mapping[str, Any]) -> dict[str, A
             rec = _record(job, "error", f"{job.task}: {type(exc).__name__}: {exc}", name=name)
     rec["planner"] = mine
     rec["worker"] = _worker_name()
+    rec["run"] = job.run
     rec["wall"] = time.monotonic() - t0  # written into the folder below, so measured first
     rec["cpu"] = time.thread_time() - c0
+    rec["solve_cpu"] = solve_cpu
     files[RESULT] = _dump(rec)
     write_file_set(Path(outdir) / job.folder, files, keep_others=False)
     return rec
 
 
-def read_result(folder: Path) -> dict[str, Any] | None:
-    """A folder's result.json, or None if it has none (or an unreadable one)."""
+def _plan_job_task(job: Job, outdir: str, overrides: Mapping[str, Any]) -> bytes:
+    """What run_batch submits: plan_job, its record returned as result.json's bytes (Dask sizes
+    a task's result by walking it: a dict's every entry, bytes at once)."""
+    return _dump(plan_job(job, outdir, overrides))
+
+
+def _parse_result(text: str | bytes) -> dict[str, Any] | None:
     try:
-        rec = json.loads((folder / RESULT).read_text())
-    except (OSError, ValueError):
+        rec = json.loads(text)
+    except ValueError:
         return None
     if not isinstance(rec, dict) or rec.get("format") != RESULT_FORMAT:
         return None
-    return {k: (math.nan if v is None and k in ("tf", "wall", "worst_violation") else v) for k, v in rec.items()}
+    return {k: (math.nan if v is None and k in _FLOATS else v) for k, v in rec.items()}
+
+
+def read_result(folder: Path) -> dict[str, Any] | None:
+    """A folder's result.json, or None if it has none (or an unreadable one)."""
+    try:
+        return _parse_result((folder / RESULT).read_bytes())
+    except OSError:
+        return None
 
 
 @contextmanager
@@ -299,13 +332,36 @@ def write_manifest(rows: Sequence[Mapping[str, Any]], outdir: Path) -> tuple[Pat
 
 def local_cluster(workers: int, **kwargs: Any) -> Any:
     """The LocalCluster run_batch starts: ``workers`` processes of one thread each, the
-    dashboard on a free port, LOCAL_CLUSTER_CONFIG (the workers get it when they start)."""
+    dashboard on a free port, LOCAL_CLUSTER_CONFIG (the workers get it when they start) and
+    LOCAL_CLUSTER_KWARGS (kwargs override them). Its client: local_client(cluster)."""
     import dask
     from distributed import LocalCluster
 
     with dask.config.set(LOCAL_CLUSTER_CONFIG):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                            **kwargs)
+                            **{**LOCAL_CLUSTER_KWARGS, **kwargs})
+
+
+def local_client(cluster: Any) -> Any:
+    """A distributed.Client of a local_cluster() with LOCAL_CLUSTER_CONFIG (what run_batch uses)."""
+    import dask
+    from distributed import Client
+
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        return Client(cluster)
+
+
+def _finished_record(fut: Any, job: Job, out: Path) -> dict[str, Any] | None:
+    """The record of a task that finished, read from the folder its worker wrote before
+    returning (a small file read instead of a gather: a round trip client - scheduler - worker
+    per task); None when the task did not finish or the folder does not show this run's result
+    (a shared file system that is not up to date here yet): then the caller asks Dask."""
+    if fut.status != "finished":
+        return None
+    rec = read_result(out / job.folder)
+    if rec is None or rec.get("hash") != job.hash or rec.get("run") != job.run:
+        return None
+    return rec
 
 
 def _validate_overrides(overrides: Mapping[str, Any]) -> None:
@@ -360,26 +416,33 @@ def run_batch(tasks: Iterable[str | os.PathLike[str] | Mapping[str, Any]], outdi
                         client = own_client = Client(scheduler)
                     else:
                         own_cluster = local_cluster(workers or os.cpu_count() or 1)
-                        client = own_client = Client(own_cluster)
+                        client = own_client = local_client(own_cluster)
                 n_workers = len(client.scheduler_info().get("workers", {}))
                 t_ready = time.monotonic()
                 dashboard = client.dashboard_link or ""
                 say(f"scara-batch: {len(jobs)} tasks, {len(jobs) - len(todo)} already done; "
                     f"{n_workers} workers; dashboard {dashboard or '(none: install bokeh)'}")
                 run = uuid.uuid4().hex[:8]
-                futures = {client.submit(plan_job, j, str(out), overrides, key=f"scara-plan-{j.folder}-{run}",
-                                         pure=False): j for j in todo}
+                todo = [dataclasses.replace(j, run=run) for j in todo]
+                # one graph for the batch (client.map), not one update-graph message per task
+                futures = dict(zip(client.map(_plan_job_task, todo, outdir=str(out), overrides=overrides,
+                                              key=[f"scara-plan-{j.folder}-{run}" for j in todo], pure=False),
+                                   todo))
                 bar = tqdm(total=len(todo), file=log, disable=not progress or log is None, unit="task",
                            desc="scara-batch", dynamic_ncols=True)
                 try:
                     for fut in as_completed(futures):
                         job = futures.pop(fut)
-                        try:
-                            rec = fut.result()
-                        except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: recorded
-                            rec = _record(job, "error", f"{job.task}: {type(exc).__name__}: {exc}")
-                            write_file_set(out / job.folder, {"task.json": job.text, RESULT: _dump(rec)},
-                                           keep_others=False)
+                        rec = _finished_record(fut, job, out)
+                        if rec is None:
+                            try:
+                                rec = _parse_result(fut.result())
+                                if rec is None:
+                                    raise ValueError("the worker's record is not a result")
+                            except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: recorded
+                                rec = _record(job, "error", f"{job.task}: {type(exc).__name__}: {exc}")
+                                write_file_set(out / job.folder, {"task.json": job.text, RESULT: _dump(rec)},
+                                               keep_others=False)
                         counts[rec["status"]] += 1
                         bar.update(1)
                         bar.set_postfix({k: v for k, v in counts.items()}, refresh=False)
