@@ -19,6 +19,21 @@ PLAN = BUILD / "bin" / "scara-plan"
 PLAN_TIMEOUT = 600  # s per planning: a hung optimiser fails the test instead of the session
 
 
+def fail_on_call(monkeypatch, owner, name, n):
+    """Patch owner.name so that its n-th call raises ENOSPC (a full disk) and the others run the
+    real function; returns the list of every call's arguments, which grows as it is called."""
+    real, calls = getattr(owner, name), []
+
+    def failing(*args):
+        calls.append(args)
+        if len(calls) == n:
+            raise OSError(28, "No space left on device")
+        return real(*args)
+
+    monkeypatch.setattr(owner, name, failing)
+    return calls
+
+
 def run_plan(task_file, outdir, *args):
     """scara-plan TASK -o OUTDIR --quiet ARGS..., as a CompletedProcess."""
     if not PLAN.exists():

@@ -15,7 +15,7 @@ import threading
 import numpy as np
 import pytest
 
-from conftest import ROOT, is_device
+from conftest import ROOT, fail_on_call, is_device
 
 sys.path.insert(0, str(ROOT / "tools" / "identify"))
 from scara_ref import fileio, vtab  # noqa: E402
@@ -108,18 +108,10 @@ def test_write_file_refuses_a_directory(tmp_path):
 def test_write_set_keeps_the_old_set_when_a_rename_fails(tmp_path, monkeypatch):
     for k in "abc":
         (tmp_path / f"{k}.txt").write_text(f"old {k}")
-    real_replace, calls = os.replace, []
-
-    def failing_third(src, dst):
-        calls.append(dst)
-        if len(calls) == 3:
-            raise OSError(28, "No space left on device")
-        return real_replace(src, dst)
-
-    monkeypatch.setattr(os, "replace", failing_third)
+    calls = fail_on_call(monkeypatch, os, "replace", 3)
     with pytest.raises(OSError):
         fileio.write_set([(tmp_path / f"{k}.txt", f"new {k}") for k in "abcd"])
-    monkeypatch.setattr(os, "replace", real_replace)
+    monkeypatch.undo()
     assert len(calls) >= 3  # two files had been swapped in before the failure
     assert {k: (tmp_path / f"{k}.txt").read_text() for k in "abc"} == {k: f"old {k}" for k in "abc"}
     assert names(tmp_path) == ["a.txt", "b.txt", "c.txt"]  # d.txt (new) removed, no temporaries

@@ -23,7 +23,7 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, fail_on_call
 from scara_ref.task import load_task
 from scara_ref.vtab import read_vtab
 
@@ -134,18 +134,10 @@ def test_plot_plan_figures_are_one_set_when_a_write_fails(drawn, tmp_path, monke
     _, _, figs = drawn["thesis_spiral"]
     for name in FIGURES:
         (tmp_path / name).write_text("old")
-    real, calls = os.replace, []
-
-    def fail_fourth(src, dst):
-        calls.append(dst)
-        if len(calls) == 4:
-            raise OSError(28, "No space left on device")
-        return real(src, dst)
-
-    monkeypatch.setattr(os, "replace", fail_fourth)
+    fail_on_call(monkeypatch, os, "replace", 4)
     with pytest.raises(OSError):
         plot_plan.save_all({tmp_path / name: figs[name] for name in FIGURES})
-    monkeypatch.setattr(os, "replace", real)
+    monkeypatch.undo()
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(FIGURES)
     assert all((tmp_path / name).read_text() == "old" for name in FIGURES)
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import BUILD, ROOT, TASKS
+from conftest import BUILD, ROOT, TASKS, fail_on_call
 
 import scara_mtp as sm
 from scara_mtp import files as sm_files
@@ -489,16 +489,7 @@ def test_save_that_fails_midway_leaves_the_old_set(line_plan, tmp_path, monkeypa
     out.mkdir()
     for n in FILES:
         (out / n).write_text("old")
-    real = sm_files._write_new
-    calls = []
-
-    def failing(path, data):
-        calls.append(path)
-        if len(calls) == 3:
-            raise OSError(28, "No space left on device")
-        real(path, data)
-
-    monkeypatch.setattr(sm_files, "_write_new", failing)
+    calls = fail_on_call(monkeypatch, sm_files, "_write_new", 3)
     with pytest.raises(OSError):
         line_plan.save(out)
     assert len(calls) == 3
