@@ -353,6 +353,10 @@ void plan_chain(const plan_t *pb, unsigned m, double tf, const scara_real_t g[4]
     unsigned first = pb->span[m] - pb->p;
     /* phase: d x_k / d(v, v', v''), from the evaluation with partials at this x */
     const double *dxv = pb->phase ? &pb->wj[(size_t)m * PLAN_WJ + 3] : NULL;
+    /* time form: where gamma has left [0, gamma_f] (an iterate that overshoots the end, with
+     * gamma_d < 0 after it) the sample was taken at the clamped gamma, which does not move with
+     * x: the value's partial by gamma is not in its derivative */
+    const unsigned k0 = !pb->phase && (pb->xs[m][0] < 0.0 || pb->xs[m][0] > pb->gamma_f) ? 1u : 0u;
     for (unsigned j = 0; j <= pb->p; ++j)
     {
         unsigned c = first + j;
@@ -379,7 +383,7 @@ void plan_chain(const plan_t *pb, unsigned m, double tf, const scara_real_t g[4]
         double scale = pb->gamma_f, acc = 0.0;
         for (unsigned k = 0; k < PLAN_ORDERS; ++k)
         {
-            acc += g[k] * d[k * (pb->p + 1) + j] * scale;
+            acc += k >= k0 ? g[k] * d[k * (pb->p + 1) + j] * scale : 0.0;
             scale /= tf;
         }
         out[c - pb->lo] += w * acc;

@@ -1,7 +1,10 @@
 /* The planner's NLP (plan_objective, plan_constraints: what SLSQP sees) against central finite
- * differences, on the shipped tasks, at the start shapes the solver builds and at a perturbed
- * one. The problem is set up by the solver's own path (scara_plan_path_analyse, plan_setup,
- * the coarse grid, plan_initial_shape, plan_feasible_z, plan_phase_start). */
+ * differences, for both methods: auto (phase form, on the coarse grid) and thesis (time form,
+ * on the task's grid, every (limit, point) its own constraint, then RMS, then gamma_d >= 0), on
+ * the shipped tasks (and, for thesis, the corpus's two thesis-method tasks), at the start shapes
+ * the solver builds and at a perturbed one. The problem is set up by the solver's own path
+ * (scara_plan_path_analyse, plan_setup, the coarse grid, plan_initial_shape, plan_feasible_z,
+ * plan_phase_start). */
 #include <float.h>
 #include <math.h>
 #include <stdint.h>
@@ -26,9 +29,12 @@ void tearDown(void)
  * FD: central differences with the relative steps h of g_steps and h/2; the truncation error
  * of D(h/2) is estimated as |D(h) - D(h/2)| / 3 (D(h) - D(h/2) = 3/4 c h^2) and must be below a
  * quarter of the tolerance for the component to be judged (otherwise the next, smaller step;
- * "unresolved" if none, which fails the test too). The gradients are exact partials in double,
- * so agreement worse than 1e-7 is a missing or wrong term, not noise: the missing
- * d kappa / d t of the held rate showed as 1e-3 near the start on arc, line and thesis_spiral. */
+ * "unresolved" if none, which fails the test too). The gradients are exact partials in double
+ * in both methods (the time form's through scara_eval_sample's partials and the Bernstein
+ * basis, 3 to 13 unknowns), so agreement worse than 1e-7 is a missing or wrong term, not noise:
+ * the missing d kappa / d t of the held rate showed as 1e-3 near the start on arc, line and
+ * thesis_spiral; the time form's partial by gamma where the sample is taken at a gamma clamped
+ * to gamma_f (an iterate that overshoots the end) as up to 5e5 times this on thesis_spiral. */
 #define GRAD_TOL   1e-7
 /* ... plus the FD's rounding: GRAD_ROUND ulps of the size f is rounded relative to, over the
  * half step (f = |value| / bound - 1 is rounded relative to 1; a held rate relative to the
@@ -36,22 +42,34 @@ void tearDown(void)
  * a constraint far from its limit (a ratio of 1e-5 near the ends, where the motion stops) has a
  * gradient below what a difference of f resolves, and is then judged only to that. */
 #define GRAD_ROUND 16.0
-/* relative steps tried per coefficient: the first that resolves the truncation error */
-static const double g_steps[] = {1e-4, 2.5e-5, 6e-6};
+/* relative steps tried per coefficient: the first that resolves the truncation error. The
+ * fourth is for the Coulomb friction's smoothing (tanh of qd over 0.02 rad/s on thesis_spiral):
+ * where a joint's velocity reverses, U, I and dI have large third derivatives, and in the time
+ * form, whose unknowns move every point, 6e-6 leaves the truncation at up to 0.9 of the
+ * tolerance (125 components of thesis_spiral at the smoothstep start, around the two reversals
+ * of joint 2; none with the smoothing ten times wider). */
+static const double g_steps[] = {1e-4, 2.5e-5, 6e-6, 1.5e-6};
 #define N_STEPS (sizeof g_steps / sizeof g_steps[0])
 
 static scara_task_t g_task;
 static scara_plan_result_t g_res;
 static plan_t g_pb;
 
-/* The NLP of a shipped task as scara_plan_solve sets it up (auto method; the time form's
- * per-point constraints on the task's grid are not covered here): the coarse grid and its start
- * shapes. x0: the smoothstep stretched until feasible; x1 (phase form, when the phase-plane
- * start is had): that start stretched until feasible. Returns whether x1 was had. */
+/* The NLP of a task as scara_plan_solve sets it up for method: the grid SLSQP runs on (auto:
+ * the coarse grid; thesis: the task's) and its start shapes. name: a shipped task's name, or a
+ * path. x0: the smoothstep stretched until feasible; x1 (phase form, when the phase-plane start
+ * is had): that start stretched until feasible. Returns whether x1 was had. */
 static int setup(const char *name, scara_method_t method, double *x0, double *x1)
 {
     char path[256];
-    snprintf(path, sizeof path, "tools/tasks/%s.json", name);
+    if (strchr(name, '/') != NULL)
+    {
+        snprintf(path, sizeof path, "%s", name);
+    }
+    else
+    {
+        snprintf(path, sizeof path, "tools/tasks/%s.json", name);
+    }
     scara_task_error_t err;
     TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_task_load_file(path, &g_task, &err), err.field);
     g_task.problem.settings.method = method;
@@ -109,8 +127,9 @@ static double ratio(const plan_t *pb, const plan_group_t *g, unsigned m)
 /* What decides the smooth piece a constraint is on, after an evaluation: per block (phase form)
  * the group whose peak is largest, its largest point, whether the parabola's vertex is used,
  * and at the three points the sign of the value and (held rates) which of the two rates is
- * larger and where each window's far end falls. Two points with the same signature are on the
- * same smooth piece of every constraint. */
+ * larger and where each window's far end falls; in the time form (blocks of one point) the
+ * signs, and whether the point's gamma is clamped to [0, gamma_f]. Two points with the same
+ * signature are on the same smooth piece of every constraint. */
 #define SIG_W 16u
 static void signature(const plan_t *pb, unsigned m_con, int32_t *sig)
 {
@@ -185,6 +204,8 @@ static void signature(const plan_t *pb, unsigned m_con, int32_t *sig)
                 s[9 + k] = (int32_t)kf;
                 s[12 + k] = (int32_t)kb;
             }
+            /* the time form samples at gamma clamped to [0, gamma_f]: a kink where it leaves */
+            s[15] = !pb->phase && (pb->xs[arg][0] < 0.0 || pb->xs[arg][0] > pb->gamma_f);
         }
     }
 }
@@ -192,7 +213,8 @@ static void signature(const plan_t *pb, unsigned m_con, int32_t *sig)
 typedef struct
 {
     unsigned checked, excluded, unresolved, failed;
-    unsigned moved; /* (constraint, coefficient) pairs whose piece a 10 % step changes */
+    unsigned moved;   /* (constraint, coefficient) pairs whose piece a 10 % step changes */
+    unsigned clamped; /* time form: grid points whose gamma is outside [0, gamma_f] at x */
     double worst;   /* largest |analytic - FD| as a fraction of its tolerance, judged ones */
     unsigned worst_c, worst_i;
 } grad_stats_t;
@@ -267,7 +289,11 @@ static grad_stats_t check_point(plan_t *pb, const double *x_in, const char *what
             ref[c] = fmax(ref[c], fabs(g[(size_t)c * nx + i]) * xs);
         }
     }
-    grad_stats_t st = {0, 0, 0, 0, 0, 0.0, 0, 0};
+    grad_stats_t st = {0, 0, 0, 0, 0, 0, 0.0, 0, 0};
+    for (unsigned m = 0; !pb->phase && m < pb->n_pts; ++m)
+    {
+        st.clamped += pb->xs[m][0] < 0.0 || pb->xs[m][0] > pb->gamma_f;
+    }
     for (unsigned i = 0; i < n_var; ++i)
     {
         const double xs = fabs(x[i]) > 0.0 ? fabs(x[i]) : xmax;
@@ -322,6 +348,13 @@ static grad_stats_t check_point(plan_t *pb, const double *x_in, const char *what
                 judged = 1;
                 if (trunc > 0.25 * tol)
                 {
+                    if (getenv("PLAN_GRAD_VERBOSE") != NULL)
+                    {
+                        const int32_t *q = &s0[(size_t)c * SIG_W];
+                        printf("%s c %u/%u i %u unresolved: analytic %.10g fd %.10g (h) %.10g (h/2), "
+                               "truncation %.3g of the tolerance, g %d kind %d arg %d\n",
+                               what, c, m_con, i, ga, d1, d2, trunc / tol, q[0], pb->groups[q[0]].kind, q[1]);
+                    }
                     st.unresolved++;
                     break;
                 }
@@ -363,9 +396,9 @@ static grad_stats_t check_point(plan_t *pb, const double *x_in, const char *what
     printf(
         "%s: %u constraints + objective, %u variables: %u components checked, %u excluded (the max's "
         "piece changes), %u unresolved; worst %.3g of the tolerance (function %u, variable %u); %u over it; "
-        "%u pieces moved by 10 %% steps\n",
+        "%u pieces moved by 10 %% steps; %u points with gamma outside [0, gamma_f]\n",
         what, m_con, n_var, st.checked, st.excluded, st.unresolved, st.worst, st.worst_c, st.worst_i,
-        st.failed, st.moved);
+        st.failed, st.moved, st.clamped);
     free(x);
     free(g);
     free(f0);
@@ -388,7 +421,9 @@ static void perturb(const plan_t *pb, const double *x, double *y)
     y[pb->n_free] = x[pb->n_free] * 0.97;
 }
 
-static void check_task(const char *name, scara_method_t method)
+/* Every point of one task for method; returns how many grid points had gamma outside
+ * [0, gamma_f], summed over the points checked (time form). */
+static unsigned check_task(const char *name, scara_method_t method)
 {
     double x0[SCARA_PLAN_MAX_COEF + 1], x1[SCARA_PLAN_MAX_COEF + 1], y[SCARA_PLAN_MAX_COEF + 1];
     const int have1 = setup(name, method, x0, x1);
@@ -408,13 +443,16 @@ static void check_task(const char *name, scara_method_t method)
     snprintf(what, sizeof what, "%s %s perturbed", name, method == SCARA_METHOD_THESIS ? "thesis" : "auto");
     st[n++] = check_point(&g_pb, y, what);
     plan_free(&g_pb);
+    unsigned clamped = 0;
     for (unsigned k = 0; k < n; ++k)
     {
+        clamped += st[k].clamped;
         TEST_ASSERT_EQUAL_UINT_MESSAGE(0, st[k].failed, "gradient components off their finite differences");
         TEST_ASSERT_EQUAL_UINT_MESSAGE(0, st[k].unresolved, "finite differences not resolved");
         TEST_ASSERT_TRUE_MESSAGE(st[k].checked > 0, "nothing checked");
         TEST_ASSERT_TRUE_MESSAGE(st[k].moved > 0, "the piece detector never sees a change");
     }
+    return clamped;
 }
 
 static void test_plan_grad_ShouldMatchCentralDifferences_OnArc(void)
@@ -438,6 +476,41 @@ static void test_plan_grad_ShouldMatchCentralDifferences_OnThesisRrp(void)
     check_task("thesis_rrp", SCARA_METHOD_AUTO);
 }
 
+/* The thesis method (time form): the same check on the task's grid. On thesis_spiral the
+ * perturbed point overshoots gamma_f before the end (its free Bernstein coefficients +3 % and
+ * +9 %, the second then above 1): the clamped samples' gradients are checked there. */
+static void test_plan_grad_ThesisMethod_ShouldMatchCentralDifferences_OnThesisSpiral(void)
+{
+    TEST_ASSERT_TRUE_MESSAGE(check_task("thesis_spiral", SCARA_METHOD_THESIS) > 0,
+                             "the perturbed point no longer leaves [0, gamma_f]: the clamp is not covered");
+}
+static void test_plan_grad_ThesisMethod_ShouldMatchCentralDifferences_OnThesisSpiralTorque(void)
+{
+    (void)check_task("thesis_spiral_torque", SCARA_METHOD_THESIS);
+}
+static void test_plan_grad_ThesisMethod_ShouldMatchCentralDifferences_OnThesisRrp(void)
+{
+    (void)check_task("thesis_rrp", SCARA_METHOD_THESIS);
+}
+static void test_plan_grad_ThesisMethod_ShouldMatchCentralDifferences_OnArc(void)
+{
+    (void)check_task("arc", SCARA_METHOD_THESIS);
+}
+static void test_plan_grad_ThesisMethod_ShouldMatchCentralDifferences_OnLine(void)
+{
+    (void)check_task("line", SCARA_METHOD_THESIS);
+}
+/* the corpus's thesis-method tasks: degree 12 with powers 4...12 (5 free coefficients), and
+ * degree 20 on a grid of 10 intervals (12 free coefficients, 11 points) */
+static void test_plan_grad_ThesisMethod_ShouldMatchCentralDifferences_OnIntegralFloats(void)
+{
+    (void)check_task("tests/data/tasks/good/integral_floats.json", SCARA_METHOD_THESIS);
+}
+static void test_plan_grad_ThesisMethod_ShouldMatchCentralDifferences_OnPlannerBounds(void)
+{
+    (void)check_task("tests/data/tasks/good/planner_bounds.json", SCARA_METHOD_THESIS);
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -446,5 +519,12 @@ int main(void)
     RUN_TEST(test_plan_grad_ShouldMatchCentralDifferences_OnThesisSpiral);
     RUN_TEST(test_plan_grad_ShouldMatchCentralDifferences_OnThesisSpiralTorque);
     RUN_TEST(test_plan_grad_ShouldMatchCentralDifferences_OnThesisRrp);
+    RUN_TEST(test_plan_grad_ThesisMethod_ShouldMatchCentralDifferences_OnThesisSpiral);
+    RUN_TEST(test_plan_grad_ThesisMethod_ShouldMatchCentralDifferences_OnThesisSpiralTorque);
+    RUN_TEST(test_plan_grad_ThesisMethod_ShouldMatchCentralDifferences_OnThesisRrp);
+    RUN_TEST(test_plan_grad_ThesisMethod_ShouldMatchCentralDifferences_OnArc);
+    RUN_TEST(test_plan_grad_ThesisMethod_ShouldMatchCentralDifferences_OnLine);
+    RUN_TEST(test_plan_grad_ThesisMethod_ShouldMatchCentralDifferences_OnIntegralFloats);
+    RUN_TEST(test_plan_grad_ThesisMethod_ShouldMatchCentralDifferences_OnPlannerBounds);
     return UNITY_END();
 }
