@@ -215,7 +215,7 @@ typedef struct
     unsigned checked, excluded, unresolved, failed;
     unsigned moved;   /* (constraint, coefficient) pairs whose piece a 10 % step changes */
     unsigned clamped; /* time form: grid points whose gamma is outside [0, gamma_f] at x */
-    double worst;   /* largest |analytic - FD| as a fraction of its tolerance, judged ones */
+    double worst;     /* largest |analytic - FD| as a fraction of its tolerance, judged ones */
     unsigned worst_c, worst_i;
 } grad_stats_t;
 
