@@ -22,4 +22,4 @@ echo "== simulate the table on the plant (SUNDIALS CVODE)"
 build/bin/scara-sim "$task" "$out/table.vtab" -o "$out/sim" --plan "$out/trajectory.csv"
 echo
 echo "== stream the table to two drives over SocketCAN (real vcan; QEMU if this kernel lacks CAN)"
-tests/vm/vcan_run.sh --timeout 300 --out "$out/can" -- tools/demo_stream.sh "$out/table.vtab" "$out/can" "$task"
+tools/vcan/vcan_run.sh --timeout 300 --out "$out/can" -- tools/demo_stream.sh "$out/table.vtab" "$out/can" "$task"

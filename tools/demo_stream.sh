@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # demo_stream.sh TABLE.vtab OUTDIR [TASK.json]: stream a planned table to two drive processes over
-# a real vcan0 and print their DONE reports. Runs inside tests/vm/vcan_run.sh (real SocketCAN).
+# a real vcan0 and print their DONE reports. Runs inside tools/vcan/vcan_run.sh (real SocketCAN).
 # A version-2 table plays in closed loop, so each drive needs an encoder: with TASK (and the
 # plan.json beside TABLE) each drive reads a simulated joint (scara-drive --plant, the spec of
 # python -m scara_can.plant, as the CAN end-to-end test does); a drive without one refuses it.

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# e2e_scenario.sh: the end-to-end CAN run. Runs INSIDE tests/vm/vcan_run.sh (real vcan0).
+# e2e_scenario.sh: the end-to-end CAN run. Runs INSIDE tools/vcan/vcan_run.sh (real vcan0).
 #
 #   1. scara-stream uploads a 2 x 15000-sample table to two scara-drive processes and plays
 #      it; candump -L logs the whole bus (decoded later with the DBC).

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # loss_runs.sh PERCENT RUNS [SAMPLES]: whole runs under random frame loss on a real vcan.
-# Runs INSIDE tests/vm/vcan_run.sh (root, vcan0). vcan is reloaded with echo=1, so that every
+# Runs INSIDE tools/vcan/vcan_run.sh (root, vcan0). vcan is reloaded with echo=1, so that every
 # frame goes through the interface's queue (with echo=0 the CAN core hands a frame to the
 # other sockets before the queue, and a qdisc drops nothing), and netem drops PERCENT % of the
 # frames at the sender: a lost frame is lost for every receiver. Each run: two scara-drive

@@ -1,4 +1,4 @@
-"""End to end over a real Linux vcan (tests/vm/vcan_run.sh, one boot for the whole module):
+"""End to end over a real Linux vcan (tools/vcan/vcan_run.sh, one boot for the whole module):
 scara-stream -> two scara-drive processes, python-can streamer -> C drive (a version-1 and a
 version-2 table), host killed mid-run while an impostor keeps beating, a drive stopped by
 SIGTERM, a logged run recorded by python-can, a version-2 table in closed loop against
@@ -24,13 +24,13 @@ CLI = {name: int(v) for name, v in re.findall(r"\b(CLI_[A-Z_]+) = (\d+)",
                                               (REPO / "tools/cli/cli_exit.h").read_text())}
 
 OUT = REPO / "build" / "can-e2e"
-HARNESS = REPO / "tests" / "vm" / "vcan_run.sh"
+HARNESS = REPO / "tools" / "vcan" / "vcan_run.sh"
 
 
 @pytest.fixture(scope="module")
 def run():
     if not HARNESS.exists():
-        pytest.skip("tests/vm/vcan_run.sh not present")
+        pytest.skip("tools/vcan/vcan_run.sh not present")
     for b in ("scara-drive", "scara-stream"):
         if not (REPO / "build" / "bin" / b).exists():
             pytest.fail(f"build/bin/{b} missing (make all)")

@@ -1,4 +1,4 @@
-"""Self-test of tests/vm/vcan_run.sh, the real-SocketCAN (vcan) test harness.
+"""Self-test of tools/vcan/vcan_run.sh, the real-SocketCAN (vcan) test harness.
 
 Three runs of the harness (on a host without AF_CAN each is a QEMU boot of about
 7-10 s; the last two run concurrently):
@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
-HARNESS = REPO / "tests" / "vm" / "vcan_run.sh"
+HARNESS = REPO / "tools" / "vcan" / "vcan_run.sh"
 RUN_TIMEOUT = 300  # seconds, per harness run (a boot takes about 10 s)
 
 # Runs inside the harness. Prints "CHECK <name> ok" for each check that passed and
@@ -169,7 +169,7 @@ def exit_and_timeout_runs():
     # vcan, so it runs directly, in a network namespace). Run 3 concurrently: timeout.
     inner = 'echo "inner $VCAN_MODE $VCAN_IFACES"; ip link show dev vcan0 >/dev/null && exit 3'
     outer = ('echo "outer $VCAN_MODE"; echo to-stderr >&2; '
-             f'exec tests/vm/vcan_run.sh -- sh -c {inner!r}')
+             f'exec tools/vcan/vcan_run.sh -- sh -c {inner!r}')
     exit_proc = run_harness(["--", "bash", "-c", outer])
     t0 = time.monotonic()
     timeout_proc = run_harness(["--timeout", "3", "--", "sleep", "100"])

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """bench_can.py: CAN-side benchmarks (print only, no pass/fail).
 
-  1. upload of a 2 x 15000-sample table over a real vcan (tests/vm/vcan_run.sh): wall time
+  1. upload of a 2 x 15000-sample table over a real vcan (tools/vcan/vcan_run.sh): wall time
      and DATA frames/s, from scara-stream's report;
   2. the same upload's bus time at 1 Mbit/s classic CAN with worst-case bit stuffing
      (55 + 10 n bits per 11-bit frame, can-utils canframelen), computed from the candump
@@ -56,7 +56,7 @@ def main():
     out = Path(a.reuse) if a.reuse else REPO / "build" / "can-bench"
     if not a.reuse:
         sh(["make", "--no-print-directory", "build/bin/scara-drive", "build/bin/scara-stream"])
-        r = sh(["tests/vm/vcan_run.sh", "--timeout", "300", "--out", str(out), "--",
+        r = sh(["tools/vcan/vcan_run.sh", "--timeout", "300", "--out", str(out), "--",
                 "bash", "tests/can/e2e_scenario.sh", "--bench"])
         if r.returncode != 0:
             print("vcan run failed:", r.stderr[-1500:])
@@ -103,7 +103,7 @@ def main():
     runs = int(os.environ.get("BENCH_LOSS_RUNS", "5"))
     for pct in (5, 10):
         out = REPO / "build" / f"can-loss-{pct}"
-        r = sh(["tests/vm/vcan_run.sh", "--timeout", str(120 + 90 * runs), "--out", str(out), "--",
+        r = sh(["tools/vcan/vcan_run.sh", "--timeout", str(120 + 90 * runs), "--out", str(out), "--",
                 "bash", "tests/can/loss_runs.sh", str(pct), str(runs)])
         last = [ln for ln in r.stdout.splitlines() if ln.startswith("netem loss")]
         print("[loss] " + (last[0] if last else f"vcan run failed: {r.stderr[-800:]}"))
