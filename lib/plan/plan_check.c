@@ -301,10 +301,15 @@ scara_status_t scara_plan_table(const scara_plan_problem_t *pr, const scara_jpat
  * e = Kb N qd, is integrated exactly across the table (U held, e linear in each period, from
  * the planned joint speeds), and |dI/dt| at both ends of every period must stay within dI_max
  * too. Returns the worst |dI/dt| / dI_max - 1 (-INFINITY if nothing to check); per joint in
- * viol[], the peak rate in peak[] (may be NULL). */
+ * viol[], the peak rate in peak[] (may be NULL). table (may be NULL): receives the table it
+ * checked (scara_plan_table's, heap, the caller frees it; NULL when the check failed to run). */
 double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCARA_MAX_JOINTS],
-                       double peak[SCARA_MAX_JOINTS], plan_hold_hits_t *hits)
+                       double peak[SCARA_MAX_JOINTS], plan_hold_hits_t *hits, double **table)
 {
+    if (table != NULL)
+    {
+        *table = NULL;
+    }
     if (hits != NULL)
     {
         hits->n = 0;
@@ -389,6 +394,11 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
             viol[j] = rate_max / b - 1.0;
             worst = fmax(worst, viol[j]);
         }
+    }
+    if (table != NULL)
+    {
+        *table = volts;
+        volts = NULL;
     }
     free(volts);
     free(emf);

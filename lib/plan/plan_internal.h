@@ -339,14 +339,20 @@ void plan_profile_from(const plan_t *pb, const double *x, scara_profile_t *prof)
 /* Peaks, worst violation and binding spans of a profile on a grid of n intervals. */
 double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
                         double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS], int record);
-/* The held-table current-rate check. */
+/* The held-table current-rate check; table (may be NULL) receives the table it checked (heap,
+ * n_joints x samples as scara_plan_table writes it; the caller frees it). */
 double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCARA_MAX_JOINTS],
-                       double peak[SCARA_MAX_JOINTS], plan_hold_hits_t *hits);
+                       double peak[SCARA_MAX_JOINTS], plan_hold_hits_t *hits, double **table);
 /* Phase form: cap dI's bound locally (di_local) at the grid points near each hit, below the
  * value x has there. */
 void plan_cap_di(plan_t *pb, const double *x, const plan_hold_hits_t *hits, double dt);
 /* Fill di_local of the current grid from the caps. */
 void plan_apply_caps(plan_t *pb);
+
+/* scara_plan_solve that also hands out, when table is not NULL and the plan succeeded, the table
+ * its accepted held-table check sampled from res->profile (heap, volts[j * n_samples + k] as
+ * scara_plan_table writes it; the caller frees it); *table is NULL otherwise. */
+scara_status_t plan_solve_keep(const scara_plan_problem_t *pr, scara_plan_result_t *res, double **table);
 
 /* ---- numbers as text (plan_fmt.c) ---- */
 

@@ -281,6 +281,11 @@ typedef struct
     double *x, *best;      /* working point and best feasible point, n_free + 1 each */
     unsigned coarse;       /* the optimisation grid */
     plan_hold_hits_t hits; /* where the last held-table check failed */
+    /* the table of the last accepted held-table check and the profile it was sampled from
+     * (kept only when the caller wants the table: scara_plan_solve_render) */
+    int keep_table;
+    double *table;
+    scara_profile_t *table_prof;
 } solve_t;
 
 static scara_status_t check_settings(const scara_plan_settings_t *opts, scara_plan_result_t *res)
@@ -482,9 +487,9 @@ static int check_best(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS]
     scara_plan_result_t *res = pb->res;
     const double tol = pb->opts->tolerance;
     scara_profile_t prof;
-    double hold[SCARA_MAX_JOINTS];
+    double hold[SCARA_MAX_JOINTS], *table = NULL;
     plan_profile_from(pb, s->best, &prof);
-    double worst_hold = plan_check_hold(pb, &prof, hold, res->peak_di_hold, &s->hits);
+    double worst_hold = plan_check_hold(pb, &prof, hold, res->peak_di_hold, &s->hits, s->keep_table ? &table : NULL);
     double worst = -INFINITY;
     for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
     {
@@ -501,8 +506,19 @@ static int check_best(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS]
     res->max_violation_hold = worst_hold;
     if (worst <= tol && worst_hold <= tol)
     {
+        free(s->table);
+        s->table = table;
+        if (table != NULL && s->table_prof == NULL)
+        {
+            s->table_prof = malloc(sizeof *s->table_prof);
+        }
+        if (s->table_prof != NULL)
+        {
+            memcpy(s->table_prof, &prof, sizeof prof); /* padding too: compared by memcmp */
+        }
         return 1;
     }
+    free(table);
     if (pb->phase && s->hits.n > 0)
     {
         /* a held-table excess of dI follows the smooth dI near it: cap that there */
@@ -601,7 +617,7 @@ static int checks_pass(solve_t *s, scara_profile_t *prof)
     plan_t *pb = &s->pb;
     double hold[SCARA_MAX_JOINTS], viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
     plan_profile_from(pb, s->best, prof);
-    return plan_check_hold(pb, prof, hold, NULL, NULL) <= 0.5 * pb->opts->tolerance &&
+    return plan_check_hold(pb, prof, hold, NULL, NULL, NULL) <= 0.5 * pb->opts->tolerance &&
            plan_check_dense(pb, prof, pb->res->dense_grid, viol, 0) <= 0.5 * pb->opts->tolerance;
 }
 
@@ -701,8 +717,12 @@ static scara_status_t solve_steps(solve_t *s)
     return SCARA_OK;
 }
 
-scara_status_t scara_plan_solve(const scara_plan_problem_t *pr, scara_plan_result_t *res)
+scara_status_t plan_solve_keep(const scara_plan_problem_t *pr, scara_plan_result_t *res, double **table)
 {
+    if (table != NULL)
+    {
+        *table = NULL;
+    }
     if (res == NULL)
     {
         return SCARA_E_ARG;
@@ -726,12 +746,27 @@ scara_status_t scara_plan_solve(const scara_plan_problem_t *pr, scara_plan_resul
     s.pb.opts = &pr->settings;
     s.pb.res = res;
     s.pb.gamma_f = pr->path.gamma_f;
+    s.keep_table = table != NULL;
     st = solve_steps(&s);
     res->wall_s = plan_now_s() - t0;
     res->cpu_s = plan_cpu_s() - c0;
+    /* the accepted check's table is the plan's only if it was sampled from this very profile */
+    if (st == SCARA_OK && table != NULL && s.table != NULL && s.table_prof != NULL &&
+        memcmp(s.table_prof, &res->profile, sizeof res->profile) == 0)
+    {
+        *table = s.table;
+        s.table = NULL;
+    }
+    free(s.table);
+    free(s.table_prof);
     free(s.x);
     free(s.best);
     free(s.pb.cand);
     plan_free(&s.pb);
     return st;
+}
+
+scara_status_t scara_plan_solve(const scara_plan_problem_t *pr, scara_plan_result_t *res)
+{
+    return plan_solve_keep(pr, res, NULL);
 }

@@ -364,4 +364,13 @@ scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *p
                                  const scara_plan_result_t *res, scara_plan_files_t *files);
 void scara_plan_files_free(scara_plan_files_t *files);
 
+/* scara_plan_solve, then on success scara_plan_render of its plan: the same result and the same
+ * bytes as the two calls, with the table sampled once (the accepted held-table check's table is
+ * the table rendered; the two calls sample it twice). Returns the solve's status if it failed
+ * (res says why; files is then empty, as after a failed scara_plan_render, and safe to free),
+ * else the render's (files->message says why). res->wall_s and cpu_s cover the solve only.
+ * Release files with scara_plan_files_free in either case. */
+scara_status_t scara_plan_solve_render(const char *name, const scara_plan_problem_t *problem,
+                                       scara_plan_result_t *res, scara_plan_files_t *files);
+
 #endif /* SCARA_PLAN_H */

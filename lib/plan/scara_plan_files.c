@@ -675,8 +675,10 @@ static void render_plan_json(sbuf_t *f, const char *name, const scara_plan_probl
     sb_str(f, "}\n}\n");
 }
 
-scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *pr,
-                                 const scara_plan_result_t *res, scara_plan_files_t *files)
+/* scara_plan_render; table: the plan's table as scara_plan_table samples it (NULL: sample it
+ * here). */
+static scara_status_t render(const char *name, const scara_plan_problem_t *pr, const scara_plan_result_t *res,
+                             const double *table, scara_plan_files_t *files)
 {
     static const char *const names[SCARA_PLAN_N_FILES] = {"plan.json", "table.vtab", "table.csv",
                                                           "trajectory.csv"};
@@ -707,12 +709,12 @@ scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *p
     {
         return fail(files, st, "path set-up");
     }
-    double *volts = malloc(sizeof(double) * ns * n);
+    double *volts = table != NULL ? NULL : malloc(sizeof(double) * ns * n);
     int16_t *codes = malloc(sizeof(int16_t) * ns * n);
     /* the plan at every table boundary k dt, k = 0..ns: the position references and the
      * trajectory's rows */
     scara_plan_point_t *pts = malloc(sizeof(scara_plan_point_t) * ((size_t)ns + 1u));
-    if (volts == NULL || codes == NULL || pts == NULL)
+    if ((volts == NULL && table == NULL) || codes == NULL || pts == NULL)
     {
         free(volts);
         free(codes);
@@ -724,7 +726,7 @@ scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *p
         st = scara_plan_point(pr, &jp, &res->profile, k * dt, &pts[k]);
     }
     scara_vtab_header_t hdr;
-    if (st == SCARA_OK)
+    if (st == SCARA_OK && table == NULL)
     {
         st = scara_plan_table(pr, &jp, &res->profile, dt, ns, volts);
     }
@@ -735,7 +737,7 @@ scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *p
         free(pts);
         return fail(files, st, "sampling the voltage table");
     }
-    st = render_vtab(pr, pts, volts, ns, files, codes, &hdr);
+    st = render_vtab(pr, pts, table != NULL ? table : volts, ns, files, codes, &hdr);
     free(volts);
     if (st != SCARA_OK)
     {
@@ -778,4 +780,25 @@ scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *p
     free(codes);
     free(pts);
     return SCARA_OK;
+}
+
+scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *pr,
+                                 const scara_plan_result_t *res, scara_plan_files_t *files)
+{
+    return render(name, pr, res, NULL, files);
+}
+
+scara_status_t scara_plan_solve_render(const char *name, const scara_plan_problem_t *pr, scara_plan_result_t *res,
+                                       scara_plan_files_t *files)
+{
+    if (files == NULL)
+    {
+        return SCARA_E_ARG;
+    }
+    double *table = NULL;
+    const scara_status_t st = plan_solve_keep(pr, res, &table);
+    /* after a failed solve this leaves files empty with its message, as scara_plan_render does */
+    const scara_status_t rst = render(name, pr, res, table, files);
+    free(table);
+    return st != SCARA_OK ? st : rst;
 }

@@ -86,18 +86,12 @@ static int run(void *ctx, char **ops, int n_ops)
                 opt->grid, opt->dense_factor);
     }
     static scara_plan_result_t res;
-    scara_status_t st = scara_plan_solve(pr, &res);
-    if (st != SCARA_OK)
-    {
-        fprintf(stderr, "%s: %s\n", task_file, res.message);
-        return cli_exit_from_status(st);
-    }
-
     static scara_plan_files_t files;
-    st = scara_plan_render(task.name, pr, &res, &files);
+    /* solve and render in one call: the held-table check's table is the one written */
+    scara_status_t st = scara_plan_solve_render(task.name, pr, &res, &files);
     if (st != SCARA_OK)
     {
-        fprintf(stderr, "%s: %s\n", task_file, files.message);
+        fprintf(stderr, "%s: %s\n", task_file, res.status != SCARA_OK ? res.message : files.message);
         scara_plan_files_free(&files);
         return cli_exit_from_status(st);
     }
