@@ -334,6 +334,84 @@ static void test_plan_render_ShouldWarnWhenAnAcceptedPlanExceedsALimitWithinTheT
     scara_plan_files_free(&files);
 }
 
+/* plan.json without its two clock lines ("wall_s", "cpu_s"): what a plan's bytes are. */
+static size_t without_clocks(const char *json, size_t len, char *out, size_t cap)
+{
+    size_t n = 0;
+    for (size_t a = 0; a < len;)
+    {
+        const char *nl = memchr(json + a, '\n', len - a);
+        const size_t b = nl != NULL ? (size_t)(nl - json) + 1 : len;
+        const int clock = (b - a > 10 && strncmp(json + a, "  \"wall_s\"", 10) == 0) ||
+                          (b - a > 9 && strncmp(json + a, "  \"cpu_s\"", 9) == 0);
+        if (!clock && n + (b - a) <= cap)
+        {
+            memcpy(out + n, json + a, b - a);
+            n += b - a;
+        }
+        a = b;
+    }
+    return n;
+}
+
+/* scara_plan_solve_render renders the accepted held-table check's table instead of sampling it
+ * again: the same result and the same four files, byte for byte, as scara_plan_solve and then
+ * scara_plan_render (phase form, and the thesis method's time form); after a failed solve the
+ * solve's status and message, and no files. */
+static void solve_render_same(const char *name, scara_method_t method)
+{
+    static scara_plan_result_t res2, res1;
+    static scara_plan_files_t files2, files1;
+    static char a[1 << 16], b[1 << 16];
+    load(name);
+    g_task.problem.settings.method = method;
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res2), res2.message);
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_render("t", &g_task.problem, &res2, &files2), files2.message);
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve_render("t", &g_task.problem, &res1, &files1),
+                                  res1.message);
+    TEST_ASSERT_EQUAL_INT(0, memcmp(&res1.profile, &res2.profile, sizeof res1.profile));
+    TEST_ASSERT_EQUAL_DOUBLE(res2.max_violation_hold, res1.max_violation_hold);
+    TEST_ASSERT_EQUAL_DOUBLE(res2.max_violation_dense, res1.max_violation_dense);
+    for (unsigned i = 0; i < SCARA_PLAN_N_FILES; ++i)
+    {
+        TEST_ASSERT_NOT_NULL(files1.file[i].data);
+        if (i == SCARA_PLAN_FILE_JSON)
+        {
+            const size_t na = without_clocks(files1.file[i].data, files1.file[i].len, a, sizeof a);
+            const size_t nb = without_clocks(files2.file[i].data, files2.file[i].len, b, sizeof b);
+            TEST_ASSERT_TRUE(na > 1000 && na < sizeof a);
+            TEST_ASSERT_EQUAL_UINT64((uint64_t)nb, (uint64_t)na);
+            TEST_ASSERT_EQUAL_INT_MESSAGE(0, memcmp(a, b, na), name);
+            continue;
+        }
+        TEST_ASSERT_EQUAL_UINT64((uint64_t)files2.file[i].len, (uint64_t)files1.file[i].len);
+        TEST_ASSERT_EQUAL_INT_MESSAGE(0, memcmp(files1.file[i].data, files2.file[i].data, files1.file[i].len),
+                                      files1.file[i].name);
+    }
+    TEST_ASSERT_EQUAL_UINT(files2.n_warnings, files1.n_warnings);
+    scara_plan_files_free(&files1);
+    scara_plan_files_free(&files2);
+}
+
+static void test_plan_solve_render_ShouldWriteTheBytesOfSolveThenRender(void)
+{
+    solve_render_same("thesis_spiral", SCARA_METHOD_AUTO);
+    solve_render_same("arc", SCARA_METHOD_THESIS);
+    static scara_plan_result_t res;
+    static scara_plan_files_t files;
+    load("thesis_spiral");
+    g_task.problem.limits.i_max[0] = SCARA_R(0.1); /* infeasible, as in the test above */
+    TEST_ASSERT_EQUAL_INT(SCARA_E_INFEASIBLE, scara_plan_solve_render("t", &g_task.problem, &res, &files));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_INFEASIBLE, res.status);
+    TEST_ASSERT_NOT_NULL(strstr(res.message, "I_max"));
+    for (unsigned i = 0; i < SCARA_PLAN_N_FILES; ++i)
+    {
+        TEST_ASSERT_NULL(files.file[i].data);
+    }
+    TEST_ASSERT_TRUE(files.message[0] != '\0');
+    scara_plan_files_free(&files);
+}
+
 static void test_plan_path_analyse_ShouldGiveTheHoldCurrentOfTheVerticalAxis(void)
 {
     load("thesis_rrp");
@@ -398,6 +476,7 @@ int main(void)
     RUN_TEST(test_plan_ShouldRecordEveryNloptRunAndItsEvaluations);
     RUN_TEST(test_plan_ShouldStopTheFirstRunEarly_WhenItRunsOverALimitItDoesNotSee);
     RUN_TEST(test_plan_render_ShouldWarnWhenAnAcceptedPlanExceedsALimitWithinTheTolerance);
+    RUN_TEST(test_plan_solve_render_ShouldWriteTheBytesOfSolveThenRender);
     RUN_TEST(test_plan_path_analyse_ShouldGiveTheHoldCurrentOfTheVerticalAxis);
     RUN_TEST(test_plan_path_analyse_ShouldRefuseAnUnreachablePathNamingGamma);
     RUN_TEST(test_plan_gap_ShouldExtrapolateBelowEveryLevel);
