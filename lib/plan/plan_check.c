@@ -60,16 +60,21 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
     scara_plan_result_t *res = pb->res;
     const unsigned nj = pr->robot.n_joints;
     double rms[SCARA_MAX_JOINTS] = {0}, worst = -INFINITY;
-    int open[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
-    double start[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
-    /* the enforced limits (k < SCARA_LIM_I_RMS) in the loop's order, joint by joint: bound, the
-     * value from which it binds, and whether it can bind (a one-sided joint range is held as
-     * |q - c| <= 1e6 with c far away: no span) */
+    scara_plan_point_t pt;
+    /* |value| per joint in the order of scara_limit_kind_t (q from the range's centre) */
+    const scara_real_t *const value[SCARA_LIM_I_RMS] = {
+        pt.sample.u, pt.sample.i, pt.sample.di, pt.sample.qd, pt.sample.qdd, pt.sample.qddd, pt.sample.q};
+    /* the enforced limits (k < SCARA_LIM_I_RMS) in the loop's order, joint by joint: where the
+     * value is, the centre it is measured from, the bound, the value from which it binds and
+     * whether it can (a one-sided joint range is held as |q - c| <= 1e6 with c far away: no
+     * span); the largest |value| / bound - 1 so far and where it was first reached; the open
+     * span */
     struct
     {
-        unsigned k, j;
-        double bound, bind_at;
-        int can_bind;
+        const scara_real_t *val;
+        double centre, bound, bind_at, r_max, t_max, start;
+        unsigned k, j, m_max;
+        int can_bind, open;
     } lims[SCARA_LIM_I_RMS * SCARA_MAX_JOINTS];
     unsigned n_lims = 0;
     for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
@@ -77,8 +82,6 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
         for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
         {
             viol[k][j] = -INFINITY;
-            open[k][j] = 0;
-            start[k][j] = 0.0;
             if (record)
             {
                 res->peak[k][j] = 0.0;
@@ -93,12 +96,20 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             const double b = pb->lim.bound[k][j];
             if (isfinite(b))
             {
-                lims[n_lims].k = k;
-                lims[n_lims].j = j;
+                lims[n_lims].val = &value[k][j];
+                /* |v - 0| is |v| bit for bit (NaN stays NaN) */
+                lims[n_lims].centre = k == SCARA_LIM_Q ? pb->lim.centre[j] : 0.0;
                 lims[n_lims].bound = b;
                 lims[n_lims].bind_at = PLAN_BINDING * b;
+                lims[n_lims].r_max = -INFINITY;
+                lims[n_lims].t_max = 0.0;
+                lims[n_lims].start = 0.0;
+                lims[n_lims].k = k;
+                lims[n_lims].j = j;
+                lims[n_lims].m_max = 0;
                 lims[n_lims].can_bind =
                     !(k == SCARA_LIM_Q && !(isfinite(pr->limits.q_min[j]) && isfinite(pr->limits.q_max[j])));
+                lims[n_lims].open = 0;
                 ++n_lims;
             }
         }
@@ -125,7 +136,6 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
     for (unsigned m = 0; m <= n; ++m)
     {
         double share = 1.0 / n; /* of [0, tf], before the trapezoid's half at the ends */
-        scara_plan_point_t pt;
         if (prof->phase)
         {
             const double xi = xis[m];
@@ -158,64 +168,78 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
                 return INFINITY;
             }
         }
-        /* |value| per joint in the order of scara_limit_kind_t (q from the range's centre) */
-        const scara_real_t *value[SCARA_LIM_I_RMS] = {
-            pt.sample.u, pt.sample.i, pt.sample.di, pt.sample.qd, pt.sample.qdd, pt.sample.qddd, pt.sample.q};
-        double av[SCARA_LIM_I_RMS][SCARA_MAX_JOINTS];
+        const double w_end = (m == 0 || m == n ? 0.5 : 1.0) * share;
         for (unsigned j = 0; j < nj; ++j)
         {
-            double w = (m == 0 || m == n ? 0.5 : 1.0) * share;
-            rms[j] += w * pt.sample.i[j] * pt.sample.i[j];
+            rms[j] += w_end * pt.sample.i[j] * pt.sample.i[j];
+        }
+        if (record)
+        {
             for (unsigned k = 0; k < SCARA_LIM_I_RMS; ++k)
             {
-                av[k][j] = fabs(k == SCARA_LIM_Q ? value[k][j] - pb->lim.centre[j] : value[k][j]);
-                if (record)
+                for (unsigned j = 0; j < nj; ++j)
                 {
-                    const double pk = k == SCARA_LIM_Q ? fabs(value[k][j]) : av[k][j];
                     /* as fmax: a NaN value leaves the peak */
+                    const double pk = fabs(value[k][j]);
                     res->peak[k][j] = pk > res->peak[k][j] ? pk : res->peak[k][j];
                 }
             }
         }
         for (unsigned l = 0; l < n_lims; ++l)
         {
-            const unsigned k = lims[l].k, j = lims[l].j;
-            const double v = av[k][j];
+            const double v = fabs(*lims[l].val - lims[l].centre);
             const double r = v / lims[l].bound - 1.0;
-            if (r > viol[k][j])
+            if (r > lims[l].r_max)
             {
-                viol[k][j] = r;
-                if (record && r > worst)
-                {
-                    res->worst_limit = (scara_limit_kind_t)k;
-                    res->worst_joint = j;
-                    res->worst_t = t;
-                }
+                lims[l].r_max = r;
+                lims[l].m_max = m;
+                lims[l].t_max = t;
             }
-            worst = r > worst ? r : worst;
-            if (!record)
+            if (!record || !lims[l].can_bind)
             {
                 continue;
             }
-            const int binding = v >= lims[l].bind_at && lims[l].can_bind;
-            if (binding && !open[k][j])
+            const int binding = v >= lims[l].bind_at;
+            if (binding && !lims[l].open)
             {
-                open[k][j] = 1;
-                start[k][j] = t;
+                lims[l].open = 1;
+                lims[l].start = t;
             }
-            if (open[k][j] && (!binding || m == n))
+            if (lims[l].open && (!binding || m == n))
             {
-                open[k][j] = 0;
+                lims[l].open = 0;
                 if (res->n_spans < SCARA_PLAN_MAX_SPANS)
                 {
-                    res->spans[res->n_spans++] =
-                        (scara_plan_span_t){(scara_limit_kind_t)k, j, start[k][j], t};
+                    res->spans[res->n_spans++] = (scara_plan_span_t){(scara_limit_kind_t)lims[l].k, lims[l].j,
+                                                                     lims[l].start, t};
                 }
             }
         }
     }
     free(xis);
     plan_cursor_free(&cur);
+    /* the worst: the largest excess, where it is first reached (the first point, then the first
+     * limit in the loop's order), as a running maximum over points and limits would leave it */
+    unsigned l_worst = n_lims;
+    for (unsigned l = 0; l < n_lims; ++l)
+    {
+        viol[lims[l].k][lims[l].j] = lims[l].r_max;
+        if (lims[l].r_max > worst)
+        {
+            worst = lims[l].r_max;
+            l_worst = l;
+        }
+        else if (l_worst < n_lims && lims[l].r_max == worst && lims[l].m_max < lims[l_worst].m_max)
+        {
+            l_worst = l;
+        }
+    }
+    if (record && l_worst < n_lims)
+    {
+        res->worst_limit = (scara_limit_kind_t)lims[l_worst].k;
+        res->worst_joint = lims[l_worst].j;
+        res->worst_t = lims[l_worst].t_max;
+    }
     for (unsigned k = 0; record && k < SCARA_LIM_COUNT; ++k)
     {
         for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
@@ -339,8 +363,14 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
     plan_cursor_init(&cur, prof);
     for (uint32_t k = 0; k <= ns + 1; ++k)
     {
-        scara_plan_point_t pt;
-        if (plan_point_at(pr, &pb->jpath, &cur, k * dt, &pt) != SCARA_OK)
+        /* the joint speeds only: qd = q' gamma_d, as scara_eval_sample computes them (the same
+         * point as plan_point_at, its refusals included), without the dynamics */
+        double x[4];
+        plan_cursor_eval(&cur, k * dt, x);
+        const scara_real_t g = x[0] < 0 ? 0 : (x[0] > pr->path.gamma_f ? pr->path.gamma_f : x[0]);
+        scara_jgeom_t geom;
+        if (!(isfinite(x[0]) && isfinite(x[1]) && isfinite(x[2]) && isfinite(x[3])) ||
+            scara_jpath_eval_values(&pb->jpath, g, &geom) != SCARA_OK)
         {
             plan_cursor_free(&cur);
             free(volts);
@@ -349,7 +379,8 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
         }
         for (unsigned j = 0; j < n; ++j)
         {
-            emf[(size_t)j * (ns + 2) + k] = pr->motors[j].kb * pr->motors[j].gear * pt.sample.qd[j];
+            const scara_real_t qd = geom.q[1][j] * (scara_real_t)x[1];
+            emf[(size_t)j * (ns + 2) + k] = pr->motors[j].kb * pr->motors[j].gear * qd;
         }
     }
     plan_cursor_free(&cur);

@@ -267,6 +267,8 @@ typedef struct {
 scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *problem,
                                  const scara_plan_result_t *res, scara_plan_files_t *files);
 void scara_plan_files_free(scara_plan_files_t *files);
+scara_status_t scara_plan_solve_render(const char *name, const scara_plan_problem_t *problem,
+                                       scara_plan_result_t *res, scara_plan_files_t *files);
 
 /* lib/task */
 typedef struct {

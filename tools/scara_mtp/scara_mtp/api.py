@@ -208,8 +208,8 @@ def _apply_settings(s: Any, method: str | None, grid: int | None, control_points
 def plan(task: TaskLike, method: str | None = None, *, grid: int | None = None,
          control_points: int | None = None, progress: Callable[[Progress], Any] | None = None,
          **settings: Any) -> "Plan":
-    """Plan the minimum-time motion along the task's path (scara_plan_solve) and render its
-    files (scara_plan_render).
+    """Plan the minimum-time motion along the task's path and render its files, in one C call
+    (scara_plan_solve_render: scara_plan_solve then scara_plan_render, the table sampled once).
 
     method ("auto" or "thesis"), grid and control_points override the task as scara-plan's
     --method, --grid and --control-points do (same ranges); further keywords set the
@@ -235,18 +235,19 @@ def plan(task: TaskLike, method: str | None = None, *, grid: int | None = None,
         s.progress = lib._scara_py_progress
         s.progress_ctx = handle
     res = ffi.new("scara_plan_result_t *")
+    fs = ffi.new("scara_plan_files_t *")
     t0 = time.monotonic()
-    st = lib.scara_plan_solve(ffi.addressof(c, "problem"), res)
+    st = lib.scara_plan_solve_render(c.name, ffi.addressof(c, "problem"), res, fs)
     t1 = time.monotonic()
     s.progress = ffi.NULL
     s.progress_ctx = ffi.NULL
     if holder is not None and holder.error is not None:
+        lib.scara_plan_files_free(fs)
         raise holder.error
-    if st != lib.SCARA_OK:
+    if res.status != lib.SCARA_OK:
+        lib.scara_plan_files_free(fs)
         cls = _PLAN_ERRORS.get(st, PlanError)
         raise cls(status_name(st), st, cstr(res.message), fail_gamma=float(res.fail_gamma))
-    fs = ffi.new("scara_plan_files_t *")
-    st = lib.scara_plan_render(c.name, ffi.addressof(c, "problem"), res, fs)
     try:
         if st != lib.SCARA_OK:
             raise ScaraError(status_name(st), st, cstr(fs.message))
@@ -283,7 +284,7 @@ class Plan:
     joint the drive loop the render designed: j, bandwidth_hz, kp, ki, kd, tau_d,
     phase_margin_deg, gain_margin_db, u_sat, u_hold, safe_hold, q_lsb, q_quantisation), files
     (name -> bytes), solve_interval (time.monotonic() at entry to and return
-    from scara_plan_solve), solve_cpu (s: the CPU time of the calling thread in
+    from scara_plan_solve_render, the C call that solves and renders), solve_cpu (s: the CPU time of the calling thread in
     scara_plan_solve, the result's cpu_s, plan.json "cpu_s"; with a progress callback it
     includes the callback's).
     """
