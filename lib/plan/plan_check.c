@@ -60,6 +60,7 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
     scara_plan_result_t *res = pb->res;
     const unsigned nj = pr->robot.n_joints;
     double rms[SCARA_MAX_JOINTS] = {0}, worst = -INFINITY;
+    double peak[SCARA_LIM_I_RMS][SCARA_MAX_JOINTS] = {{0}}; /* res->peak, kept here while it runs */
     scara_plan_point_t pt;
     /* |value| per joint in the order of scara_limit_kind_t (q from the range's centre) */
     const scara_real_t *const value[SCARA_LIM_I_RMS] = {
@@ -173,16 +174,13 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
         {
             rms[j] += w_end * pt.sample.i[j] * pt.sample.i[j];
         }
-        if (record)
+        for (unsigned k = 0; record && k < SCARA_LIM_I_RMS; ++k)
         {
-            for (unsigned k = 0; k < SCARA_LIM_I_RMS; ++k)
+            for (unsigned j = 0; j < nj; ++j)
             {
-                for (unsigned j = 0; j < nj; ++j)
-                {
-                    /* as fmax: a NaN value leaves the peak */
-                    const double pk = fabs(value[k][j]);
-                    res->peak[k][j] = pk > res->peak[k][j] ? pk : res->peak[k][j];
-                }
+                /* as fmax: a NaN value leaves the peak */
+                const double pk = fabs(value[k][j]);
+                peak[k][j] = pk > peak[k][j] ? pk : peak[k][j];
             }
         }
         for (unsigned l = 0; l < n_lims; ++l)
@@ -245,6 +243,7 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
         for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
         {
             res->excess[k][j] = viol[k][j];
+            res->peak[k][j] = k < SCARA_LIM_I_RMS ? peak[k][j] : res->peak[k][j];
         }
     }
     for (unsigned j = 0; j < nj; ++j)
