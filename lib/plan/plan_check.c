@@ -208,8 +208,8 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
                 lims[l].open = 0;
                 if (res->n_spans < SCARA_PLAN_MAX_SPANS)
                 {
-                    res->spans[res->n_spans++] = (scara_plan_span_t){(scara_limit_kind_t)lims[l].k, lims[l].j,
-                                                                     lims[l].start, t};
+                    res->spans[res->n_spans++] =
+                        (scara_plan_span_t){(scara_limit_kind_t)lims[l].k, lims[l].j, lims[l].start, t};
                 }
             }
         }

@@ -489,7 +489,8 @@ static int check_best(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS]
     scara_profile_t prof;
     double hold[SCARA_MAX_JOINTS], *table = NULL;
     plan_profile_from(pb, s->best, &prof);
-    double worst_hold = plan_check_hold(pb, &prof, hold, res->peak_di_hold, &s->hits, s->keep_table ? &table : NULL);
+    double worst_hold =
+        plan_check_hold(pb, &prof, hold, res->peak_di_hold, &s->hits, s->keep_table ? &table : NULL);
     double worst = -INFINITY;
     for (unsigned k = 0; k < SCARA_LIM_COUNT; ++k)
     {
@@ -748,6 +749,10 @@ scara_status_t plan_solve_keep(const scara_plan_problem_t *pr, scara_plan_result
     s.pb.gamma_f = pr->path.gamma_f;
     s.keep_table = table != NULL;
     st = solve_steps(&s);
+    if (st != SCARA_OK && res->status == SCARA_OK)
+    {
+        res->status = st; /* a failure never reads as a success (scara_plan_solve_render) */
+    }
     res->wall_s = plan_now_s() - t0;
     res->cpu_s = plan_cpu_s() - c0;
     /* the accepted check's table is the plan's only if it was sampled from this very profile */

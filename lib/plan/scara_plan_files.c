@@ -788,8 +788,8 @@ scara_status_t scara_plan_render(const char *name, const scara_plan_problem_t *p
     return render(name, pr, res, NULL, files);
 }
 
-scara_status_t scara_plan_solve_render(const char *name, const scara_plan_problem_t *pr, scara_plan_result_t *res,
-                                       scara_plan_files_t *files)
+scara_status_t scara_plan_solve_render(const char *name, const scara_plan_problem_t *pr,
+                                       scara_plan_result_t *res, scara_plan_files_t *files)
 {
     if (files == NULL)
     {
@@ -797,8 +797,8 @@ scara_status_t scara_plan_solve_render(const char *name, const scara_plan_proble
     }
     double *table = NULL;
     const scara_status_t st = plan_solve_keep(pr, res, &table);
-    /* after a failed solve this leaves files empty with its message, as scara_plan_render does */
-    const scara_status_t rst = render(name, pr, res, table, files);
+    /* after a failed solve files is left empty with the message of a render without a plan */
+    const scara_status_t rst = render(name, pr, st == SCARA_OK ? res : NULL, table, files);
     free(table);
     return st != SCARA_OK ? st : rst;
 }

@@ -366,7 +366,8 @@ static void solve_render_same(const char *name, scara_method_t method)
     load(name);
     g_task.problem.settings.method = method;
     TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res2), res2.message);
-    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_render("t", &g_task.problem, &res2, &files2), files2.message);
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_render("t", &g_task.problem, &res2, &files2),
+                                  files2.message);
     TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve_render("t", &g_task.problem, &res1, &files1),
                                   res1.message);
     TEST_ASSERT_EQUAL_INT(0, memcmp(&res1.profile, &res2.profile, sizeof res1.profile));
