@@ -57,6 +57,35 @@ void plan_profile_w(const scara_profile_t *prof, double xi, double w[3])
     plan_w_from_v(v, w, NULL);
 }
 
+/* plan_find_span's span of xi, without its search when *hint is it: inside (knots[p],
+ * knots[n_coef]) the span is the one index with knots[span] <= xi < knots[span + 1], which
+ * is what the search finds too. *hint receives the span. */
+static unsigned span_at(const scara_profile_t *prof, double xi, unsigned *hint)
+{
+    const unsigned p = prof->degree, h = *hint;
+    const double *k = prof->knots;
+    if (!(h >= p && h < prof->n_coef && xi > k[p] && xi < k[prof->n_coef] && k[h] <= xi && xi < k[h + 1]))
+    {
+        *hint = plan_find_span(prof->n_coef, p, k, xi);
+    }
+    return *hint;
+}
+
+/* w = sqrt(v) at xi; hint as span_at's. */
+static double w0_at(const scara_profile_t *prof, double xi, unsigned *hint)
+{
+    const unsigned p = prof->degree;
+    const unsigned span = span_at(prof, xi, hint);
+    double n[PLAN_MAX_P + 1];
+    plan_basis_vals(span, p, prof->knots, xi, n);
+    double v = 0.0;
+    for (unsigned j = 0; j <= p; ++j)
+    {
+        v += n[j] * prof->coef[span - p + j];
+    }
+    return sqrt(v);
+}
+
 double plan_profile_w0(const scara_profile_t *prof, double xi)
 {
     const unsigned p = prof->degree;
@@ -74,20 +103,21 @@ double plan_profile_w0(const scara_profile_t *prof, double xi)
 /* Time to go from xi = a to xi = b (within one table step of phase_times, at most an eighth
  * of a knot interval): 3-point Gauss-Legendre of 1 / w, whose error there is far below
  * rounding of t for the smooth w between knots. */
-static double phase_time(const scara_profile_t *prof, double a, double b)
+static double phase_time(const scara_profile_t *prof, double a, double b, unsigned *hint)
 {
     static const double node = 0.7745966692414834, w_out = 5.0 / 9.0, w_mid = 8.0 / 9.0;
     const double mid = 0.5 * (a + b), half = 0.5 * (b - a);
-    return half *
-           (w_mid / plan_profile_w0(prof, mid) + w_out * (1.0 / plan_profile_w0(prof, mid - half * node) +
-                                                          1.0 / plan_profile_w0(prof, mid + half * node)));
+    /* the same sums in the same order as with plan_profile_w0 */
+    const double w_m = w0_at(prof, mid, hint), w_l = w0_at(prof, mid - half * node, hint);
+    const double w_r = w0_at(prof, mid + half * node, hint);
+    return half * (w_mid / w_m + w_out * (1.0 / w_l + 1.0 / w_r));
 }
 
 /* Times of a phase profile at SCARA_PLAN_SUB points per knot interval, and its tf. */
 void plan_phase_times(scara_profile_t *prof)
 {
     const unsigned p = prof->degree;
-    unsigned k = 0;
+    unsigned k = 0, hint = p;
     prof->xi_sub[0] = 0.0;
     prof->t_sub[0] = 0.0;
     for (unsigned i = p; i < prof->n_coef; ++i)
@@ -101,7 +131,7 @@ void plan_phase_times(scara_profile_t *prof)
         {
             double x1 = j == SCARA_PLAN_SUB ? b : a + (b - a) * j / SCARA_PLAN_SUB;
             prof->xi_sub[k + 1] = x1;
-            prof->t_sub[k + 1] = prof->t_sub[k] + phase_time(prof, prof->xi_sub[k], x1);
+            prof->t_sub[k + 1] = prof->t_sub[k] + phase_time(prof, prof->xi_sub[k], x1, &hint);
         }
     }
     prof->n_sub = k;
@@ -115,9 +145,11 @@ static double xi_in_sub(const scara_profile_t *prof, unsigned lo, double t)
     const double span = prof->t_sub[lo + 1] - prof->t_sub[lo];
     double xi = span > 0.0 ? a + (b - a) * dt / span : a;
     xi = fmin(fmax(xi, a), b);
+    unsigned hint = prof->degree;
     for (int it = 0; it < 20; ++it)
     {
-        const double next = fmin(fmax(xi - (phase_time(prof, a, xi) - dt) * plan_profile_w0(prof, xi), a), b);
+        const double tt = phase_time(prof, a, xi, &hint);
+        const double next = fmin(fmax(xi - (tt - dt) * w0_at(prof, xi, &hint), a), b);
         /* Newton converges quadratically: after a step below 1e-9 of the sub-interval the next
          * would be below rounding */
         if (fabs(next - xi) <= 1e-9 * (b - a) || fabs(next - xi) <= 1e-15)
