@@ -327,15 +327,27 @@ int plan_topp_knots(plan_t *pb, unsigned n)
                 const double dp = pb->gamma_f * pv[1];
                 ps.target[k] = dp > 0.0 && ps.u[k] > 0.0 ? log(ps.u[k] / (dp * dp)) : (double)NAN;
             }
+            /* without a jerk limit the ends are a current's ramp of a few ms: the knots near
+             * them graded more finely (PLAN_KNOT_END_H0_BENDS), and the monitor blind within
+             * PLAN_KNOT_END_CUT knot intervals of either end, where log v of the profile is
+             * singular (u grows like gamma from rest, P7' like xi^3) and drew a third of the
+             * knots into the first and last 0.03 of xi; with one, the jerk holds the ends for
+             * a / j ~ 0.1 s and the knots stay as they were (see PLAN_KNOT_END_CUT) */
+            int jerk = 0;
+            for (unsigned g = 0; g < pb->n_groups; ++g)
+            {
+                jerk |= pb->groups[g].kind == SCARA_LIM_QDDD;
+            }
             const unsigned n_int = pb->n_coef - pb->p;
-            const double h = 1.0 / n_int, h0 = PLAN_KNOT_END_H0 * h;
+            const double h = 1.0 / n_int, h0 = (jerk ? PLAN_KNOT_END_H0 : PLAN_KNOT_END_H0_BENDS) * h;
+            const double cut = jerk ? 0.0 : PLAN_KNOT_END_CUT * h;
             /* the kink monitor: |second difference| of log v, spread over a knot interval */
             double msum = 0.0;
             for (unsigned k = 0; k < ps.n; ++k)
             {
                 ps.r[k] = 0.0;
                 if (k > 0 && k + 1 < ps.n && isfinite(ps.target[k - 1]) && isfinite(ps.target[k]) &&
-                    isfinite(ps.target[k + 1]))
+                    isfinite(ps.target[k + 1]) && ps.xi[k] >= cut && ps.xi[k] <= 1.0 - cut)
                 {
                     ps.r[k] = fabs(ps.target[k + 1] - 2.0 * ps.target[k] + ps.target[k - 1]);
                 }
