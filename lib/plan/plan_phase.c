@@ -330,8 +330,8 @@ int plan_topp_knots(plan_t *pb, unsigned n)
             /* without a jerk limit the ends are a current's ramp of a few ms: the knots near
              * them graded more finely (PLAN_KNOT_END_H0_BENDS), and the monitor blind within
              * PLAN_KNOT_END_CUT knot intervals of either end, where log v of the profile is
-             * singular (u grows like gamma from rest, P7' like xi^3) and drew a third of the
-             * knots into the first and last 0.03 of xi; with one, the jerk holds the ends for
+             * singular (u grows like gamma from rest, P7' like xi^3) and drew 16 of the 54
+             * inner knots of thesis_spiral within 2 h of the ends; with one, the jerk holds the ends for
              * a / j ~ 0.1 s and the knots stay as they were (see PLAN_KNOT_END_CUT) */
             int jerk = 0;
             for (unsigned g = 0; g < pb->n_groups; ++g)
