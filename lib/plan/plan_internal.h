@@ -43,11 +43,13 @@
 #define PLAN_KNOT_BEND_SHARE  0.5   /* share of the knots that go to the bends */
 /* where something bounds the acceleration and no joint has a jerk limit: h0 / h of the bend
  * knots, and the distance from either end (in knot intervals) within which the bend monitor is
- * not used. Measured at headroom 0 (lib/plan/README.md, "Knots and grids"): cut 0, 0.75, 1,
- * 1.5, 2 with h0 / h 0.25 or 0.1 moved thesis_spiral by 0 .. -0.33 %, but 1.5 and 2 cost
- * arc, line and line_with_gamma_f up to +0.7 % (the coarse first interval: repair passes of
- * +3 %); with a jerk limit, cut 1 .. 3 cost thesis_rrp, rrp_base_params_ia and
- * rrp_spline_2d_points +1 .. +13 % (those tasks keep h0 = PLAN_KNOT_END_H0 and no cut). */
+ * not used. Measured at headroom 0 on the distinct non-jerk tasks (lib/plan/README.md, "Knots
+ * and grids"): cut 0.75 .. 2 with h0 / h 0.1 .. 0.25 moved thesis_spiral by -0.17 .. -0.33 %,
+ * but 1.5 and 2 cost arc, line and line_with_gamma_f up to +0.7 % (a coarse first interval:
+ * repair passes of +3 %), 0.5 cost q_max_only +48 %, h0 / h 0.13 left thesis_spiral at
+ * 2.84853 s. With a jerk limit, cut 2 or 3 cost thesis_rrp, rrp_base_params_ia,
+ * rrp_spline_2d_points and rrp_arc_2d_points_mean_z0 +6 .. +47 % (cut 1: -0.3 .. +0.3 %), so
+ * those tasks keep h0 = PLAN_KNOT_END_H0 and no cut. */
 #define PLAN_KNOT_END_H0_BENDS 0.1
 #define PLAN_KNOT_END_CUT      1.0
 #define PLAN_TOPP_KNOT_POINTS 1200u /* points of the second-order motion the bends are found on */
