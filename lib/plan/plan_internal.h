@@ -38,9 +38,9 @@
  * first and last periods are); where something bounds the acceleration, also denser where
  * the fastest second-order motion bends (where the limit that decides switches: the spline
  * rounds those corners, at a cost of order h^2 each). */
-#define PLAN_KNOT_END_H0      0.25  /* h0 / h */
-#define PLAN_KNOT_BASE_MASS   1.17  /* integral of the graded density for K = 60 (1 + 2 h ln(1 / (2 h0))) */
-#define PLAN_KNOT_BEND_SHARE  0.5   /* share of the knots that go to the bends */
+#define PLAN_KNOT_END_H0      0.25 /* h0 / h */
+#define PLAN_KNOT_BASE_MASS   1.17 /* integral of the graded density for K = 60 (1 + 2 h ln(1 / (2 h0))) */
+#define PLAN_KNOT_BEND_SHARE  0.5  /* share of the knots that go to the bends */
 /* where something bounds the acceleration and no joint has a jerk limit: h0 / h of the bend
  * knots, and the distance from either end (in knot intervals) within which the bend monitor is
  * not used. Measured at headroom 0 on the distinct non-jerk tasks (lib/plan/README.md, "Knots
@@ -50,8 +50,8 @@
  * 2.84853 s. With a jerk limit, cut 2 or 3 cost thesis_rrp, rrp_base_params_ia,
  * rrp_spline_2d_points and rrp_arc_2d_points_mean_z0 +6 .. +47 % (cut 1: -0.3 .. +0.3 %), so
  * those tasks keep h0 = PLAN_KNOT_END_H0 and no cut. */
-#define PLAN_KNOT_END_H0_BENDS 0.1
-#define PLAN_KNOT_END_CUT      1.0
+#define PLAN_KNOT_BEND_H0     0.1
+#define PLAN_KNOT_END_CUT     1.0
 #define PLAN_TOPP_KNOT_POINTS 1200u /* points of the second-order motion the bends are found on */
 /* the blocks within this share of xi of either end are constrained from the first run on: the
  * start is least like the optimum there */

@@ -328,7 +328,7 @@ int plan_topp_knots(plan_t *pb, unsigned n)
                 ps.target[k] = dp > 0.0 && ps.u[k] > 0.0 ? log(ps.u[k] / (dp * dp)) : (double)NAN;
             }
             /* without a jerk limit the ends are a current's ramp of a few ms: the knots near
-             * them graded more finely (PLAN_KNOT_END_H0_BENDS), and the monitor blind within
+             * them graded more finely (PLAN_KNOT_BEND_H0), and the monitor blind within
              * PLAN_KNOT_END_CUT knot intervals of either end, where log v of the profile is
              * singular (u grows like gamma from rest, P7' like xi^3) and drew 16 of the 54
              * inner knots of thesis_spiral within 2 h of the ends; with one, the jerk holds the ends for
@@ -339,7 +339,7 @@ int plan_topp_knots(plan_t *pb, unsigned n)
                 jerk |= pb->groups[g].kind == SCARA_LIM_QDDD;
             }
             const unsigned n_int = pb->n_coef - pb->p;
-            const double h = 1.0 / n_int, h0 = (jerk ? PLAN_KNOT_END_H0 : PLAN_KNOT_END_H0_BENDS) * h;
+            const double h = 1.0 / n_int, h0 = (jerk ? PLAN_KNOT_END_H0 : PLAN_KNOT_BEND_H0) * h;
             const double cut = jerk ? 0.0 : PLAN_KNOT_END_CUT * h;
             /* the kink monitor: |second difference| of log v, spread over a knot interval */
             double msum = 0.0;
