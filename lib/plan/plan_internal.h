@@ -76,6 +76,7 @@
  * its objective is tf scaled to this at each run's start */
 #define PLAN_F_SCALE          100.0
 #define PLAN_WJ               (3u + PLAN_ORDERS * 3u)
+#define PLAN_GV               (3u + PLAN_ORDERS)
 
 /* ---- B-splines (plan_bspline.c) ---- */
 
@@ -219,6 +220,12 @@ typedef struct
     double eval_fail_gamma;
     double *x_cached;
     int cache_valid;
+    /* plan_grid_violation (phase form): w, w', w'' and the motion before the time scale at every
+     * grid point (PLAN_GV values each) for the coefficients gv_coef (gv_valid): a search in z
+     * alone then evaluates the model only. Freed with the grid. */
+    double *gv_raw;
+    double gv_coef[SCARA_PLAN_MAX_COEF];
+    int gv_valid;
     unsigned evals;
     unsigned round;
     /* the iterate with the smallest tf * (1 + violation) seen in this round: SLSQP's own best

@@ -5,6 +5,7 @@
 #include "plan_internal.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
@@ -710,9 +711,173 @@ double plan_objective(unsigned n, const double *x, double *grad, void *data)
     return x[n - 1] * b;
 }
 
+/* evaluate(pb, x, 0) of the phase form, the same bits: reuses the last evaluation when x is
+ * the point it was made at (as evaluate does), and keeps w, w', w'' and the motion before the
+ * time scale (x_k tf^k) of every point for the coefficients, so that a search in z alone
+ * (refine_z, tight_z) evaluates the model and the held rates only. */
+static void evaluate_values(plan_t *pb, const double *x)
+{
+    const unsigned nx = pb->n_free + 1;
+    /* (not an evaluation with partials: scara_proj_eval's contact terms take another path there) */
+    if (pb->cache_valid == 1 && memcmp(pb->x_cached, x, sizeof(double) * nx) == 0)
+    {
+        return;
+    }
+    plan_set_coef(pb, x);
+    if (pb->gv_raw == NULL)
+    {
+        pb->gv_raw = malloc(sizeof(double) * PLAN_GV * pb->n_pts);
+        pb->gv_valid = 0;
+        if (pb->gv_raw == NULL)
+        {
+            evaluate(pb, x, 0);
+            return;
+        }
+    }
+    const int keep = pb->gv_valid && memcmp(pb->gv_coef, pb->coef, sizeof(double) * pb->n_coef) == 0;
+    const double tf = x[pb->n_free] * pb->t_scale;
+    pb->eval_status = SCARA_OK;
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        double *wj = &pb->wj[(size_t)m * PLAN_WJ], *xs = pb->xs[m], *raw = &pb->gv_raw[(size_t)m * PLAN_GV];
+        if (!keep)
+        {
+            plan_phase_w(pb, m, raw, NULL);
+            plan_phase_x(pb->gamma_f, pb->pv[m], raw[0], raw[1], raw[2], raw + 3, NULL);
+        }
+        wj[0] = raw[0];
+        wj[1] = raw[1];
+        wj[2] = raw[2];
+        xs[0] = raw[3];
+        xs[1] = raw[4] / tf;
+        xs[2] = raw[5] / (tf * tf);
+        xs[3] = raw[6] / (tf * tf * tf);
+        scara_proj_eval(&pb->pm, &pb->proj[m], xs[1], xs[2], xs[3], &pb->smp[m], NULL);
+    }
+    memcpy(pb->gv_coef, pb->coef, sizeof(double) * pb->n_coef);
+    pb->gv_valid = 1;
+    hold_rates(pb, tf);
+    memcpy(pb->x_cached, x, sizeof(double) * nx);
+    pb->cache_valid = 1;
+}
+
+/* The value group g bounds at each point: a field of the samples (offset and stride in reals). */
+static size_t group_field(const plan_group_t *g)
+{
+    const size_t j = g->joint;
+    switch (g->kind)
+    {
+    case SCARA_LIM_U:
+        return offsetof(scara_sample_t, u) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_I:
+        return offsetof(scara_sample_t, i) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_DI:
+        return offsetof(scara_sample_t, di) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_QD:
+        return offsetof(scara_sample_t, qd) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_QDD:
+        return offsetof(scara_sample_t, qdd) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_QDDD:
+        return offsetof(scara_sample_t, qddd) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_Q:
+    case SCARA_LIM_I_RMS:
+    case SCARA_LIM_COUNT:
+        break;
+    }
+    return offsetof(scara_sample_t, q) / sizeof(scara_real_t) + j;
+}
+
+/* The largest of plan_constraints' results with every pair selected (phase form, the model
+ * evaluated at x): the same ratios, block peaks and RMS, in a loop per group with its bound and
+ * value looked up once (the same bits: max is exact). */
+static double grid_worst(const plan_t *pb)
+{
+    double worst = -INFINITY;
+    double *r = malloc(sizeof(double) * pb->n_pts);
+    if (r == NULL)
+    {
+        return INFINITY;
+    }
+    const size_t stride = sizeof(scara_sample_t) / sizeof(scara_real_t);
+    for (unsigned gi = 0; gi < pb->n_groups; ++gi)
+    {
+        const plan_group_t *g = &pb->groups[gi];
+        const unsigned j = g->joint;
+        const double b = plan_bound(pb, g->kind, j);
+        const double *dl = g->hold ? pb->di_local[j] : NULL;
+        if (g->hold)
+        {
+            const double *ha = pb->hold_a[j], *hb = pb->hold_b[j];
+            for (unsigned m = 0; m < pb->n_pts; ++m)
+            {
+                r[m] = fmax(fabs(ha[m]), fabs(hb[m])) / (dl != NULL ? b * dl[m] : b);
+            }
+        }
+        else
+        {
+            const scara_real_t *f = (const scara_real_t *)pb->smp + group_field(g);
+            const double c = g->kind == SCARA_LIM_Q ? pb->lim.centre[j] : 0.0;
+            for (unsigned m = 0; m < pb->n_pts; ++m)
+            {
+                const double v = f[m * stride];
+                r[m] = fabs(g->kind == SCARA_LIM_Q ? v - c : v) / b;
+            }
+        }
+        for (unsigned bl = 0; bl < pb->n_blocks; ++bl)
+        {
+            /* block_peak on r */
+            const unsigned m0 = bl * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
+            unsigned arg = m0;
+            double best = -INFINITY;
+            for (unsigned m = m0; m < m1; ++m)
+            {
+                if (r[m] > best)
+                {
+                    best = r[m];
+                    arg = m;
+                }
+            }
+            if (arg > 0 && arg + 1 < pb->n_pts)
+            {
+                const double rm = r[arg - 1], rp = r[arg + 1];
+                const double b1 = 0.5 * (rp - rm), c2 = 0.5 * (rp + rm) - best;
+                if (c2 < 0.0 && rm <= best && rp <= best)
+                {
+                    best = best - b1 * b1 / (4.0 * c2);
+                }
+            }
+            worst = best - 1.0 > worst ? best - 1.0 : worst;
+        }
+    }
+    free(r);
+    for (unsigned k = 0; k < pb->n_rms; ++k)
+    {
+        /* plan_constraints' RMS */
+        unsigned j = pb->rms_joint[k];
+        double b = plan_bound(pb, SCARA_LIM_I_RMS, j), inv = 1.0 / (b * b), acc = 0.0, bsum = 0.0;
+        for (unsigned m = 0; m < pb->n_pts; ++m)
+        {
+            double i = pb->smp[m].i[j], w[3] = {pb->wj[(size_t)m * PLAN_WJ], 0.0, 0.0};
+            acc += pb->weight[m] * i * i / w[0];
+            bsum += pb->weight[m] / w[0];
+        }
+        const double v = acc / bsum * inv - 1.0;
+        worst = v > worst ? v : worst;
+    }
+    return worst;
+}
+
 /* Largest violation on the optimisation grid (values only): max over groups, RMS. */
 double plan_grid_violation(plan_t *pb, const double *x)
 {
+    if (pb->phase)
+    {
+        evaluate_values(pb, x);
+        if (pb->eval_status == SCARA_OK)
+        {
+            return grid_worst(pb);
+        }
+    }
     double *res = malloc(sizeof(double) * pb->n_con);
     if (res == NULL)
     {

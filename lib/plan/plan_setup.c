@@ -367,6 +367,9 @@ static void problem_free_grid(plan_t *pb)
     free(pb->pv);
     free(pb->wj);
     pb->wj = NULL;
+    free(pb->gv_raw);
+    pb->gv_raw = NULL;
+    pb->gv_valid = 0;
     pb->span = NULL;
     pb->ders = pb->weight = pb->xi = NULL;
     pb->smp = NULL;
