@@ -711,19 +711,21 @@ double plan_objective(unsigned n, const double *x, double *grad, void *data)
     return x[n - 1] * b;
 }
 
-/* evaluate(pb, x, 0) of the phase form, the same bits: reuses the last evaluation when x is
- * the point it was made at (as evaluate does), and keeps w, w', w'' and the motion before the
- * time scale (x_k tf^k) of every point for the coefficients, so that a search in z alone
- * (refine_z, tight_z) evaluates the model and the held rates only. */
+/* evaluate(pb, x, 0) of the phase form, the same bits, doing less: the last evaluation is
+ * reused when x is the point it was made at (as evaluate does); a point whose coefficients
+ * and time scale are those of the last values evaluation keeps its samples (a repair sweep
+ * lowers some coefficients only); and w, w', w'' and the motion before the time scale (x_k
+ * tf^k) of every point are kept for the coefficients, so that a search in z alone (refine_z,
+ * tight_z) evaluates the model and the held rates only. */
 static void evaluate_values(plan_t *pb, const double *x)
 {
-    const unsigned nx = pb->n_free + 1;
-    /* (not an evaluation with partials: scara_proj_eval's contact terms take another path there) */
-    if (pb->cache_valid == 1 && memcmp(pb->x_cached, x, sizeof(double) * nx) == 0)
+    const unsigned nx = pb->n_free + 1, p = pb->p;
+    /* (not after an evaluation with partials: scara_proj_eval's contact terms take another path) */
+    const int prev = pb->cache_valid == 1;
+    if (prev && memcmp(pb->x_cached, x, sizeof(double) * nx) == 0)
     {
         return;
     }
-    plan_set_coef(pb, x);
     if (pb->gv_raw == NULL)
     {
         pb->gv_raw = malloc(sizeof(double) * PLAN_GV * pb->n_pts);
@@ -734,13 +736,34 @@ static void evaluate_values(plan_t *pb, const double *x)
             return;
         }
     }
-    const int keep = pb->gv_valid && memcmp(pb->gv_coef, pb->coef, sizeof(double) * pb->n_coef) == 0;
+    plan_set_coef(pb, x);
+    /* per coefficient, how many before it differ from the last evaluation (nc) and from the
+     * kept motion's (ng): the points on coefficients first..first + p with no difference */
+    unsigned nc[SCARA_PLAN_MAX_COEF + 1], ng[SCARA_PLAN_MAX_COEF + 1];
+    const int same_z = prev && memcmp(&pb->x_cached[pb->n_free], &x[pb->n_free], sizeof(double)) == 0;
+    nc[0] = ng[0] = 0;
+    for (unsigned i = 0; i < pb->n_coef; ++i)
+    {
+        const int free_i = i >= pb->lo && i < pb->lo + pb->n_free;
+        const int dc = !same_z || (free_i && memcmp(&pb->x_cached[i - pb->lo], &x[i - pb->lo], sizeof(double)) != 0);
+        const int dg = !pb->gv_valid || memcmp(&pb->gv_coef[i], &pb->coef[i], sizeof(double)) != 0;
+        nc[i + 1] = nc[i] + (unsigned)dc;
+        ng[i + 1] = ng[i] + (unsigned)dg;
+    }
     const double tf = x[pb->n_free] * pb->t_scale;
+    int gv_all = 1;
     pb->eval_status = SCARA_OK;
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
+        const unsigned first = pb->span[m] - p;
+        const int kept = ng[first + p + 1] == ng[first];
+        if (nc[first + p + 1] == nc[first])
+        {
+            gv_all &= kept; /* its samples, w and xs are the last evaluation's */
+            continue;
+        }
         double *wj = &pb->wj[(size_t)m * PLAN_WJ], *xs = pb->xs[m], *raw = &pb->gv_raw[(size_t)m * PLAN_GV];
-        if (!keep)
+        if (!kept)
         {
             plan_phase_w(pb, m, raw, NULL);
             plan_phase_x(pb->gamma_f, pb->pv[m], raw[0], raw[1], raw[2], raw + 3, NULL);
@@ -755,7 +778,7 @@ static void evaluate_values(plan_t *pb, const double *x)
         scara_proj_eval(&pb->pm, &pb->proj[m], xs[1], xs[2], xs[3], &pb->smp[m], NULL);
     }
     memcpy(pb->gv_coef, pb->coef, sizeof(double) * pb->n_coef);
-    pb->gv_valid = 1;
+    pb->gv_valid = gv_all;
     hold_rates(pb, tf);
     memcpy(pb->x_cached, x, sizeof(double) * nx);
     pb->cache_valid = 1;
@@ -787,6 +810,30 @@ static size_t group_field(const plan_group_t *g)
     return offsetof(scara_sample_t, q) / sizeof(scara_real_t) + j;
 }
 
+/* ratio(pb, g, m) at every point m into r (the same bits). */
+static void group_ratios(const plan_t *pb, const plan_group_t *g, double *r)
+{
+    const size_t stride = sizeof(scara_sample_t) / sizeof(scara_real_t);
+    const unsigned j = g->joint;
+    const double b = plan_bound(pb, g->kind, j);
+    if (g->hold)
+    {
+        const double *ha = pb->hold_a[j], *hb = pb->hold_b[j], *dl = pb->di_local[j];
+        for (unsigned m = 0; m < pb->n_pts; ++m)
+        {
+            r[m] = fmax(fabs(ha[m]), fabs(hb[m])) / (dl != NULL ? b * dl[m] : b);
+        }
+        return;
+    }
+    const scara_real_t *f = (const scara_real_t *)pb->smp + group_field(g);
+    const double c = g->kind == SCARA_LIM_Q ? pb->lim.centre[j] : 0.0;
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        const double v = f[m * stride];
+        r[m] = fabs(g->kind == SCARA_LIM_Q ? v - c : v) / b;
+    }
+}
+
 /* The largest of plan_constraints' results with every pair selected (phase form, the model
  * evaluated at x): the same ratios, block peaks and RMS, in a loop per group with its bound and
  * value looked up once (the same bits: max is exact). */
@@ -798,31 +845,9 @@ static double grid_worst(const plan_t *pb)
     {
         return INFINITY;
     }
-    const size_t stride = sizeof(scara_sample_t) / sizeof(scara_real_t);
     for (unsigned gi = 0; gi < pb->n_groups; ++gi)
     {
-        const plan_group_t *g = &pb->groups[gi];
-        const unsigned j = g->joint;
-        const double b = plan_bound(pb, g->kind, j);
-        const double *dl = g->hold ? pb->di_local[j] : NULL;
-        if (g->hold)
-        {
-            const double *ha = pb->hold_a[j], *hb = pb->hold_b[j];
-            for (unsigned m = 0; m < pb->n_pts; ++m)
-            {
-                r[m] = fmax(fabs(ha[m]), fabs(hb[m])) / (dl != NULL ? b * dl[m] : b);
-            }
-        }
-        else
-        {
-            const scara_real_t *f = (const scara_real_t *)pb->smp + group_field(g);
-            const double c = g->kind == SCARA_LIM_Q ? pb->lim.centre[j] : 0.0;
-            for (unsigned m = 0; m < pb->n_pts; ++m)
-            {
-                const double v = f[m * stride];
-                r[m] = fabs(g->kind == SCARA_LIM_Q ? v - c : v) / b;
-            }
-        }
+        group_ratios(pb, &pb->groups[gi], r);
         for (unsigned bl = 0; bl < pb->n_blocks; ++bl)
         {
             /* block_peak on r */
@@ -919,8 +944,45 @@ static double group_alpha(const plan_group_t *g)
     return 1.0;
 }
 
+/* plan_point_worst of the phase form (the same bits): evaluate_values, then each group's
+ * ratios in one loop, taken in the groups' order at every point as the loop below does. */
+static void point_worst_values(plan_t *pb, const double *x, double *r, double *alpha)
+{
+    evaluate_values(pb, x);
+    double *v = malloc(sizeof(double) * pb->n_pts);
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        r[m] = 0.0;
+        alpha[m] = 1.0;
+    }
+    for (unsigned gi = 0; gi < pb->n_groups; ++gi)
+    {
+        const plan_group_t *g = &pb->groups[gi];
+        const double a = group_alpha(g);
+        if (v != NULL)
+        {
+            group_ratios(pb, g, v);
+        }
+        for (unsigned m = 0; m < pb->n_pts; ++m)
+        {
+            const double q = v != NULL ? v[m] : ratio(pb, g, m);
+            if (q > r[m])
+            {
+                r[m] = q;
+                alpha[m] = a;
+            }
+        }
+    }
+    free(v);
+}
+
 void plan_point_worst(plan_t *pb, const double *x, double *r, double *alpha)
 {
+    if (pb->phase)
+    {
+        point_worst_values(pb, x, r, alpha);
+        return;
+    }
     pb->cache_valid = 0;
     evaluate(pb, x, 0);
     for (unsigned m = 0; m < pb->n_pts; ++m)
