@@ -224,7 +224,10 @@ static void window_all(const plan_t *pb, unsigned j, double *pre, double *fw, do
  * that makes kappa builds up like 1 - exp(-R t / L). */
 static double hold_kappa(const plan_t *pb, unsigned j, unsigned m)
 {
-    return 1.0 + (pb->hold_k[j] - 1.0) * -expm1(-pb->hold_a_rl[j] * pb->tm[m]);
+    const double at = pb->hold_a_rl[j] * pb->tm[m];
+    /* past R t / L = 40 the lag is settled: expm1 returns -1 below -56 ln 2 (fdlibm, glibc), so
+     * the same bits without the call */
+    return 1.0 + (pb->hold_k[j] - 1.0) * (at > 40.0 ? 1.0 : -expm1(-at));
 }
 
 /* Phase form, after the samples: the time of every point and, for the held-rate groups, the
