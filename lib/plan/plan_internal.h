@@ -157,6 +157,15 @@ typedef struct
 
 #define PLAN_MAX_GROUPS ((SCARA_LIM_COUNT + 1) * SCARA_MAX_JOINTS)
 
+/* A grid's points and basis (plan_set_grid keeps the task grid's while a coarser one is used). */
+typedef struct
+{
+    unsigned grid, knot_gen;
+    double *xi, *ders, *weight;
+    unsigned *span;
+    double (*pv)[4];
+} plan_grid_keep_t;
+
 typedef struct
 {
     const scara_plan_problem_t *pr;
@@ -185,6 +194,10 @@ typedef struct
     unsigned grid, n_pts;
     double *xi;
     unsigned knot_gen; /* bumped whenever the knots move (the projected tables follow the grid) */
+    unsigned grid_gen; /* knot_gen when this grid's points and basis were built */
+    /* phase form: the task grid's points and basis, kept while a coarser grid is used (taken
+     * back by plan_set_grid for the same knots) */
+    plan_grid_keep_t grid_keep;
     unsigned *span;
     double *ders;   /* n_pts x PLAN_ORDERS x (p + 1) */
     double *weight; /* trapezoid weights for the RMS integral, sum 1 */

@@ -375,6 +375,12 @@ static void problem_free_grid(plan_t *pb)
     pb->smp = NULL;
     pb->grad = NULL;
     pb->xs = pb->pv = NULL;
+    free(pb->grid_keep.xi);
+    free(pb->grid_keep.ders);
+    free(pb->grid_keep.weight);
+    free(pb->grid_keep.span);
+    free(pb->grid_keep.pv);
+    memset(&pb->grid_keep, 0, sizeof pb->grid_keep);
 }
 
 void plan_grid_xi(unsigned n_coef, unsigned p, const double *knots, unsigned n, double *xi)
@@ -468,44 +474,10 @@ static scara_status_t grid_proj(plan_t *pb)
     return SCARA_OK;
 }
 
-/* (Re)build the constraint grid of `grid` intervals: basis, weights, constraint layout. The
- * thesis method treats every grid point as its own constraint (as the thesis does); auto takes
- * the largest value per block of points, three blocks per coefficient, which keeps SLSQP's dense
- * subproblem small. */
-scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
+/* The points of the grid of pb->grid intervals, their basis, weights and P7. */
+static void grid_points(plan_t *pb)
 {
-    problem_free_grid(pb);
-    pb->grid = grid;
-    pb->n_pts = grid + 1;
-    pb->span = malloc(sizeof(unsigned) * pb->n_pts);
-    pb->xi = malloc(sizeof(double) * pb->n_pts);
-    pb->seg = malloc(sizeof(double) * pb->n_pts);
-    pb->tm = malloc(sizeof(double) * pb->n_pts);
-    for (unsigned g = 0; g < pb->n_groups; ++g)
-    {
-        const unsigned j = pb->groups[g].joint;
-        if (pb->groups[g].hold)
-        {
-            pb->hold_a[j] = malloc(sizeof(double) * pb->n_pts);
-            pb->hold_b[j] = malloc(sizeof(double) * pb->n_pts);
-            if (pb->hold_a[j] == NULL || pb->hold_b[j] == NULL)
-            {
-                return SCARA_E_INTERNAL;
-            }
-        }
-    }
-    pb->ders = malloc(sizeof(double) * pb->n_pts * PLAN_ORDERS * (pb->p + 1));
-    pb->weight = malloc(sizeof(double) * pb->n_pts);
-    pb->smp = malloc(sizeof(scara_sample_t) * pb->n_pts);
-    pb->grad = malloc(sizeof(scara_sample_grad_t) * pb->n_pts);
-    pb->xs = malloc(sizeof(double[4]) * pb->n_pts);
-    pb->pv = malloc(sizeof(double[4]) * pb->n_pts);
-    pb->wj = pb->phase ? malloc(sizeof(double) * PLAN_WJ * pb->n_pts) : NULL;
-    if ((pb->phase && pb->wj == NULL) || !pb->span || !pb->xi || !pb->seg || !pb->tm || !pb->ders ||
-        !pb->weight || !pb->smp || !pb->grad || !pb->xs || !pb->pv)
-    {
-        return SCARA_E_INTERNAL;
-    }
+    const unsigned grid = pb->grid;
     if (pb->phase)
     {
         plan_grid_xi(pb->n_coef, pb->p, pb->knots, grid, pb->xi);
@@ -524,6 +496,90 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
         const double lo = m > 0 ? pb->xi[m - 1] : pb->xi[0], hi = m < grid ? pb->xi[m + 1] : pb->xi[grid];
         pb->weight[m] = 0.5 * (hi - lo);
         plan_p7(pb->xi[m], pb->pv[m]);
+    }
+}
+
+/* (Re)build the constraint grid of `grid` intervals: basis, weights, constraint layout. The
+ * thesis method treats every grid point as its own constraint (as the thesis does); auto takes
+ * the largest value per block of points, three blocks per coefficient, which keeps SLSQP's dense
+ * subproblem small. */
+scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
+{
+    /* the task grid's points and basis outlive the coarse grid (the same knots give the same
+     * bits): taken out of pb before the grid is freed */
+    plan_grid_keep_t keep = pb->grid_keep;
+    memset(&pb->grid_keep, 0, sizeof pb->grid_keep);
+    if (pb->phase && pb->xi != NULL && pb->grid == pb->pr->settings.grid && grid != pb->grid)
+    {
+        free(keep.xi);
+        free(keep.ders);
+        free(keep.weight);
+        free(keep.span);
+        free(keep.pv);
+        keep.grid = pb->grid;
+        keep.knot_gen = pb->grid_gen;
+        keep.xi = pb->xi;
+        keep.ders = pb->ders;
+        keep.weight = pb->weight;
+        keep.span = pb->span;
+        keep.pv = pb->pv;
+        pb->xi = pb->ders = pb->weight = NULL;
+        pb->span = NULL;
+        pb->pv = NULL;
+    }
+    problem_free_grid(pb);
+    const int reuse = keep.xi != NULL && keep.grid == grid && keep.knot_gen == pb->knot_gen;
+    pb->grid = grid;
+    pb->grid_gen = pb->knot_gen;
+    pb->n_pts = grid + 1;
+    if (reuse)
+    {
+        pb->span = keep.span;
+        pb->xi = keep.xi;
+        pb->ders = keep.ders;
+        pb->weight = keep.weight;
+        pb->pv = keep.pv;
+        memset(&keep, 0, sizeof keep);
+    }
+    else
+    {
+        pb->span = malloc(sizeof(unsigned) * pb->n_pts);
+        pb->xi = malloc(sizeof(double) * pb->n_pts);
+    }
+    pb->grid_keep = keep;
+    pb->seg = malloc(sizeof(double) * pb->n_pts);
+    pb->tm = malloc(sizeof(double) * pb->n_pts);
+    for (unsigned g = 0; g < pb->n_groups; ++g)
+    {
+        const unsigned j = pb->groups[g].joint;
+        if (pb->groups[g].hold)
+        {
+            pb->hold_a[j] = malloc(sizeof(double) * pb->n_pts);
+            pb->hold_b[j] = malloc(sizeof(double) * pb->n_pts);
+            if (pb->hold_a[j] == NULL || pb->hold_b[j] == NULL)
+            {
+                return SCARA_E_INTERNAL;
+            }
+        }
+    }
+    if (!reuse)
+    {
+        pb->ders = malloc(sizeof(double) * pb->n_pts * PLAN_ORDERS * (pb->p + 1));
+        pb->weight = malloc(sizeof(double) * pb->n_pts);
+        pb->pv = malloc(sizeof(double[4]) * pb->n_pts);
+    }
+    pb->smp = malloc(sizeof(scara_sample_t) * pb->n_pts);
+    pb->grad = malloc(sizeof(scara_sample_grad_t) * pb->n_pts);
+    pb->xs = malloc(sizeof(double[4]) * pb->n_pts);
+    pb->wj = pb->phase ? malloc(sizeof(double) * PLAN_WJ * pb->n_pts) : NULL;
+    if ((pb->phase && pb->wj == NULL) || !pb->span || !pb->xi || !pb->seg || !pb->tm || !pb->ders ||
+        !pb->weight || !pb->smp || !pb->grad || !pb->xs || !pb->pv)
+    {
+        return SCARA_E_INTERNAL;
+    }
+    if (!reuse)
+    {
+        grid_points(pb);
     }
     if (pb->phase && grid_proj(pb) != SCARA_OK)
     {
