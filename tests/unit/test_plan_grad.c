@@ -1,7 +1,9 @@
 /* The planner's NLP (plan_objective, plan_constraints: what SLSQP sees) against central finite
  * differences, on the shipped tasks, at the start shapes the solver builds and at a perturbed
  * one. The problem is set up by the solver's own path (scara_plan_path_analyse, plan_setup,
- * the coarse grid, plan_initial_shape, plan_feasible_z, plan_phase_start). */
+ * the coarse grid, plan_initial_shape, plan_feasible_z, plan_phase_start). Also: the grid
+ * violation and per-point worst ratios the repair and the searches in z take from partial
+ * evaluations are the bits of a fresh evaluation, and the kept task grid's basis is a rebuild's. */
 #include <float.h>
 #include <math.h>
 #include <stdint.h>
@@ -438,6 +440,134 @@ static void test_plan_grad_ShouldMatchCentralDifferences_OnThesisRrp(void)
     check_task("thesis_rrp", SCARA_METHOD_AUTO);
 }
 
+/* plan_grid_violation as it was: plan_constraints with every pair selected on a fresh
+ * evaluation, the largest result */
+static double violation_ref(plan_t *pb, const double *x)
+{
+    double *res = malloc(sizeof(double) * pb->n_con);
+    TEST_ASSERT_NOT_NULL(res);
+    pb->cache_valid = 0;
+    pb->select_all = 1;
+    plan_constraints(pb->n_con, res, pb->n_free + 1, x, NULL, pb);
+    pb->select_all = 0;
+    double worst = -INFINITY;
+    for (unsigned k = 0; k < pb->n_con; ++k)
+    {
+        worst = res[k] > worst ? res[k] : worst;
+    }
+    free(res);
+    return worst;
+}
+
+/* The per-point worst ratio of x from a fresh evaluation (plan_point_worst's r); returns the
+ * violation of that evaluation (violation_ref's). */
+static double point_worst_ref(plan_t *pb, const double *x, double *r)
+{
+    const double v = violation_ref(pb, x);
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        r[m] = 0.0;
+        for (unsigned gi = 0; gi < pb->n_groups; ++gi)
+        {
+            r[m] = fmax(r[m], ratio(pb, &pb->groups[gi], m));
+        }
+    }
+    return v;
+}
+
+/* On the current grid, a sequence of points as the repair and refine_z visit them (z alone
+ * changing, then a few coefficients at the same z, then z again, then x again), each reached
+ * from the last either by plan_grid_violation or by plan_point_worst: the violation and the
+ * per-point worst ratios are the bits of a fresh evaluation. */
+static void check_violation_sequence(plan_t *pb, const double *x, const char *what)
+{
+    const unsigned nf = pb->n_free;
+    double y[SCARA_PLAN_MAX_COEF + 1], *r = malloc(sizeof(double) * 2 * pb->n_pts), *alpha = r + pb->n_pts;
+    double *rr = malloc(sizeof(double) * pb->n_pts);
+    TEST_ASSERT_NOT_NULL(r);
+    TEST_ASSERT_NOT_NULL(rr);
+    memcpy(y, x, sizeof(double) * (nf + 1));
+    for (unsigned step = 0; step < 10; ++step)
+    {
+        if (step == 1 || step == 2 || step == 7 || step == 8)
+        {
+            y[nf] *= step % 2 == 0 ? 0.985 : 1.01; /* z alone */
+        }
+        else if (step >= 3 && step <= 6)
+        {
+            for (unsigned i = nf / 3 + step; i < nf / 3 + step + 3 && i < nf; ++i)
+            {
+                y[i] *= 0.9; /* a few coefficients (a repair sweep) */
+            }
+        }
+        else if (step == 9)
+        {
+            memcpy(y, x, sizeof(double) * (nf + 1));
+        }
+        char msg[160];
+        snprintf(msg, sizeof msg, "%s: grid %u, step %u", what, pb->grid, step);
+        double v;
+        if (step % 2)
+        {
+            plan_point_worst(pb, y, r, alpha);
+            v = plan_grid_violation(pb, y);
+        }
+        else
+        {
+            v = plan_grid_violation(pb, y);
+            plan_point_worst(pb, y, r, alpha);
+        }
+        const double ref = point_worst_ref(pb, y, rr);
+        TEST_ASSERT_TRUE_MESSAGE(memcmp(&v, &ref, sizeof v) == 0, msg);
+        TEST_ASSERT_TRUE_MESSAGE(memcmp(r, rr, sizeof(double) * pb->n_pts) == 0, msg);
+        /* and from the fresh evaluation */
+        const double v2 = plan_grid_violation(pb, y);
+        TEST_ASSERT_TRUE_MESSAGE(memcmp(&v2, &ref, sizeof v) == 0, msg);
+    }
+    free(r);
+    free(rr);
+}
+
+static void check_violation_task(const char *name)
+{
+    double x0[SCARA_PLAN_MAX_COEF + 1], x1[SCARA_PLAN_MAX_COEF + 1];
+    const int have1 = setup(name, SCARA_METHOD_AUTO, x0, x1);
+    plan_t *pb = &g_pb;
+    const double *x = have1 ? x1 : x0;
+    const unsigned coarse = pb->grid, task = pb->pr->settings.grid;
+    check_violation_sequence(pb, x, name);
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, plan_set_grid(pb, task)); /* the kept task grid */
+    check_violation_sequence(pb, x, name);
+    /* the kept points and basis are those a rebuild makes */
+    const size_t nd = (size_t)pb->n_pts * PLAN_ORDERS * (pb->p + 1);
+    double *xi = malloc(sizeof(double) * pb->n_pts), *ders = malloc(sizeof(double) * nd);
+    TEST_ASSERT_NOT_NULL(xi);
+    TEST_ASSERT_NOT_NULL(ders);
+    memcpy(xi, pb->xi, sizeof(double) * pb->n_pts);
+    memcpy(ders, pb->ders, sizeof(double) * nd);
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, plan_set_grid(pb, coarse));
+    pb->knot_gen++; /* the same knots under a new generation: built again */
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, plan_set_grid(pb, task));
+    TEST_ASSERT_EQUAL_MEMORY(xi, pb->xi, sizeof(double) * pb->n_pts);
+    TEST_ASSERT_EQUAL_MEMORY(ders, pb->ders, sizeof(double) * nd);
+    free(xi);
+    free(ders);
+    plan_free(pb);
+}
+
+static void test_plan_grid_violation_ShouldBeTheBitsOfAFreshEvaluation_OnArc(void)
+{
+    check_violation_task("arc");
+}
+static void test_plan_grid_violation_ShouldBeTheBitsOfAFreshEvaluation_OnThesisSpiral(void)
+{
+    check_violation_task("thesis_spiral");
+}
+static void test_plan_grid_violation_ShouldBeTheBitsOfAFreshEvaluation_OnThesisRrp(void)
+{
+    check_violation_task("thesis_rrp");
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -446,5 +576,8 @@ int main(void)
     RUN_TEST(test_plan_grad_ShouldMatchCentralDifferences_OnThesisSpiral);
     RUN_TEST(test_plan_grad_ShouldMatchCentralDifferences_OnThesisSpiralTorque);
     RUN_TEST(test_plan_grad_ShouldMatchCentralDifferences_OnThesisRrp);
+    RUN_TEST(test_plan_grid_violation_ShouldBeTheBitsOfAFreshEvaluation_OnArc);
+    RUN_TEST(test_plan_grid_violation_ShouldBeTheBitsOfAFreshEvaluation_OnThesisSpiral);
+    RUN_TEST(test_plan_grid_violation_ShouldBeTheBitsOfAFreshEvaluation_OnThesisRrp);
     return UNITY_END();
 }
