@@ -748,7 +748,8 @@ static void evaluate_values(plan_t *pb, const double *x)
     for (unsigned i = 0; i < pb->n_coef; ++i)
     {
         const int free_i = i >= pb->lo && i < pb->lo + pb->n_free;
-        const int dc = !same_z || (free_i && memcmp(&pb->x_cached[i - pb->lo], &x[i - pb->lo], sizeof(double)) != 0);
+        const int dc =
+            !same_z || (free_i && memcmp(&pb->x_cached[i - pb->lo], &x[i - pb->lo], sizeof(double)) != 0);
         const int dg = !pb->gv_valid || memcmp(&pb->gv_coef[i], &pb->coef[i], sizeof(double)) != 0;
         nc[i + 1] = nc[i] + (unsigned)dc;
         ng[i + 1] = ng[i] + (unsigned)dg;
