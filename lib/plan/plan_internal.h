@@ -87,6 +87,7 @@
  * its objective is tf scaled to this at each run's start */
 #define PLAN_F_SCALE          100.0
 #define PLAN_WJ               (3u + PLAN_ORDERS * 3u)
+#define PLAN_GV               (3u + PLAN_ORDERS)
 
 /* ---- B-splines (plan_bspline.c) ---- */
 
@@ -167,6 +168,15 @@ typedef struct
 
 #define PLAN_MAX_GROUPS ((SCARA_LIM_COUNT + 1) * SCARA_MAX_JOINTS)
 
+/* A grid's points and basis (plan_set_grid keeps the task grid's while a coarser one is used). */
+typedef struct
+{
+    unsigned grid, knot_gen;
+    double *xi, *ders, *weight;
+    unsigned *span;
+    double (*pv)[4];
+} plan_grid_keep_t;
+
 typedef struct
 {
     const scara_plan_problem_t *pr;
@@ -195,6 +205,10 @@ typedef struct
     unsigned grid, n_pts;
     double *xi;
     unsigned knot_gen; /* bumped whenever the knots move (the projected tables follow the grid) */
+    unsigned grid_gen; /* knot_gen when this grid's points and basis were built */
+    /* phase form: the task grid's points and basis, kept while a coarser grid is used (taken
+     * back by plan_set_grid for the same knots) */
+    plan_grid_keep_t grid_keep;
     unsigned *span;
     double *ders;   /* n_pts x PLAN_ORDERS x (p + 1) */
     double *weight; /* trapezoid weights for the RMS integral, sum 1 */
@@ -230,6 +244,12 @@ typedef struct
     double eval_fail_gamma;
     double *x_cached;
     int cache_valid;
+    /* plan_grid_violation (phase form): w, w', w'' and the motion before the time scale at every
+     * grid point (PLAN_GV values each) for the coefficients gv_coef (gv_valid): a search in z
+     * alone then evaluates the model only. Freed with the grid. */
+    double *gv_raw;
+    double gv_coef[SCARA_PLAN_MAX_COEF];
+    int gv_valid;
     unsigned evals;
     unsigned round;
     /* the iterate with the smallest tf * (1 + violation) seen in this round: SLSQP's own best
