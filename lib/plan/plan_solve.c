@@ -109,10 +109,12 @@ static scara_status_t run_slsqp(plan_t *pb, double *x, int watch)
     }
     for (unsigned i = 0; i < pb->n_free; ++i)
     {
-        /* phase: v > 0; thesis: Bernstein coefficients may leave [0, 1] (the curve stays in
-         * [0, gamma_f] through gamma_d >= 0 on the grid), so only a loose box */
+        /* phase: v > 0 and no upper bound (NLopt's subproblem keeps a row for every bound, but
+         * an infinite one's is zero and costs less: the same plans in fewer instructions);
+         * thesis: Bernstein coefficients may leave [0, 1] (the curve stays in [0, gamma_f]
+         * through gamma_d >= 0 on the grid), so only a loose box */
         lb[i] = pb->phase ? PLAN_V_MIN : -5.0;
-        ub[i] = pb->phase ? 1e6 : 6.0;
+        ub[i] = pb->phase ? HUGE_VAL : 6.0;
     }
     if (!pb->phase)
     {
