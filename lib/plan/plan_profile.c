@@ -88,16 +88,8 @@ static double w0_at(const scara_profile_t *prof, double xi, unsigned *hint)
 
 double plan_profile_w0(const scara_profile_t *prof, double xi)
 {
-    const unsigned p = prof->degree;
-    const unsigned span = plan_find_span(prof->n_coef, p, prof->knots, xi);
-    double n[PLAN_MAX_P + 1];
-    plan_basis_vals(span, p, prof->knots, xi, n);
-    double v = 0.0;
-    for (unsigned j = 0; j <= p; ++j)
-    {
-        v += n[j] * prof->coef[span - p + j];
-    }
-    return sqrt(v);
+    unsigned hint = 0; /* below the degree: no hint, the span is searched */
+    return w0_at(prof, xi, &hint);
 }
 
 /* Time to go from xi = a to xi = b (within one table step of phase_times, at most an eighth
