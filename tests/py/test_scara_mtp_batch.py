@@ -260,6 +260,23 @@ def test_interrupted_batch_resumes_without_redoing_or_losing_tasks(cell_files, t
     assert not list(out.glob(".*.tmp"))
 
 
+def _folder(key):
+    """The task folder of a batch's Dask key (scara-plan-FOLDER-TOKEN)."""
+    return key.rsplit("-", 1)[0].removeprefix("scara-plan-")
+
+
+def _wait_dead(pid, timeout=10.0):
+    """Until pid has exited (gone, or a zombie its nanny has not reaped yet)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            if Path(f"/proc/{pid}/stat").read_text().split(") ", 1)[1].startswith("Z"):
+                return
+        except (FileNotFoundError, ProcessLookupError, IndexError):
+            return
+        time.sleep(0.01)
+
+
 def test_killed_worker_loses_and_duplicates_nothing(cell_files, tmp_path):
     from distributed import Client
 
@@ -269,20 +286,27 @@ def test_killed_worker_loses_and_duplicates_nothing(cell_files, tmp_path):
         def on_result(rec):
             if killed or len(_results(out)) < 3:
                 return
-            busy = {a: keys for a, keys in client.processing().items() if keys}
+            # a key the scheduler still lists may already have its result on disk (the worker
+            # wrote it, the scheduler has not heard yet): only keys without one can be lost
+            done = _results(out)
+            busy = {a: [k for k in keys if _folder(k) not in done]
+                    for a, keys in client.processing().items()}
+            busy = {a: keys for a, keys in busy.items() if keys}
             if not busy:
                 return
             victim, keys = next(iter(busy.items()))
             pid = client.run(os.getpid, workers=[victim])[victim]
-            killed.update(addr=victim, keys=list(keys))
             os.kill(pid, signal.SIGKILL)
+            _wait_dead(pid)
+            done = _results(out)  # what it finished between the look above and its death
+            killed.update(addr=victim, keys=[k for k in keys if _folder(k) not in done])
 
         res = batch.run_batch(cell_files, out, client=client, control_points=K, progress=False, log=None,
                               on_result=on_result)
     assert killed, "no worker was busy when the batch was three tasks in"
     assert [r["task"] for r in res.rows] == [str(f) for f in cell_files]
     assert not [r for r in res.rows if r["status"] in ("missing", "error")]
-    lost = {k.rsplit("-", 1)[0].removeprefix("scara-plan-") for k in killed["keys"]}
+    lost = {_folder(k) for k in killed["keys"]}
     moved = [r for r in res.rows if r["folder"] in lost]
     assert moved and all(r["worker"] != killed["addr"] for r in moved)  # redone elsewhere
     assert not list(out.glob(".*.tmp"))
