@@ -182,6 +182,9 @@ static void to_decision(plan_t *pb, const double *coef, double *x)
         x[i] = pb->coef[pb->lo + i];
     }
     x[pb->n_free] = 1.0 / (sqrt(c0) * pb->t_scale);
+    /* the fixed coefficients changed too, and the evaluation caches key on x alone */
+    pb->cache_valid = 0;
+    pb->gv_valid = 0;
 }
 
 /* Largest |value| / bound of x over the limits at each pass point, into ps->r; the maximum. */
