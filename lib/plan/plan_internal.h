@@ -296,6 +296,9 @@ double plan_objective(unsigned n, const double *x, double *grad, void *data);
 double plan_motion_time(plan_t *pb, const double *x);
 /* Largest violation on the current grid (values only, every block). */
 double plan_grid_violation(plan_t *pb, const double *x);
+/* The same from a fresh evaluation: the largest of plan_constraints with every pair selected
+ * (the time form's path, and the bits the phase form's cached path must give). */
+double plan_grid_violation_fresh(plan_t *pb, const double *x);
 /* Per grid point of x the largest |value| / bound over the groups (not the RMS) and how it
  * scales with v there (r / v^alpha is about constant). */
 void plan_point_worst(plan_t *pb, const double *x, double *r, double *alpha);

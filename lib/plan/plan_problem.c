@@ -911,6 +911,11 @@ double plan_grid_violation(plan_t *pb, const double *x)
             return grid_worst(pb);
         }
     }
+    return plan_grid_violation_fresh(pb, x);
+}
+
+double plan_grid_violation_fresh(plan_t *pb, const double *x)
+{
     double *res = malloc(sizeof(double) * pb->n_con);
     if (res == NULL)
     {

@@ -513,30 +513,11 @@ static void test_plan_grad_ThesisMethod_ShouldMatchCentralDifferences_OnPlannerB
     (void)check_task("tests/data/tasks/good/planner_bounds.json", SCARA_METHOD_THESIS);
 }
 
-/* plan_grid_violation as it was: plan_constraints with every pair selected on a fresh
- * evaluation, the largest result */
-static double violation_ref(plan_t *pb, const double *x)
-{
-    double *res = malloc(sizeof(double) * pb->n_con);
-    TEST_ASSERT_NOT_NULL(res);
-    pb->cache_valid = 0;
-    pb->select_all = 1;
-    plan_constraints(pb->n_con, res, pb->n_free + 1, x, NULL, pb);
-    pb->select_all = 0;
-    double worst = -INFINITY;
-    for (unsigned k = 0; k < pb->n_con; ++k)
-    {
-        worst = res[k] > worst ? res[k] : worst;
-    }
-    free(res);
-    return worst;
-}
-
 /* The per-point worst ratio of x from a fresh evaluation (plan_point_worst's r); returns the
- * violation of that evaluation (violation_ref's). */
+ * violation of that evaluation (plan_grid_violation_fresh's). */
 static double point_worst_ref(plan_t *pb, const double *x, double *r)
 {
-    const double v = violation_ref(pb, x);
+    const double v = plan_grid_violation_fresh(pb, x);
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
         r[m] = 0.0;
