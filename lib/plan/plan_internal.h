@@ -67,12 +67,11 @@
 #define PLAN_REPAIR_SWEEPS    12u
 #define PLAN_REPAIR_SPREAD    3
 /* a pass whose candidate the repair lowered by more than this share of tf is followed by
- * another pass; by more than PLAN_RESTART, the next pass starts again from this pass's start */
+ * another pass, from the best so far */
 #define PLAN_PASS_TOL         1e-3
-#define PLAN_RESTART          0.05
 /* a first run whose iterate exceeds a limit the run does not see by this factor is stopped
  * there (plan_mark_runaway) and the pass starts again with what it ran into, instead of
- * spending a whole run on an optimum the repair would then lower by more than PLAN_RESTART;
+ * spending a whole run on an optimum the repair would then lower by more than 5 %;
  * only where every limit is of first or second order (see solve_round) */
 #define PLAN_RUNAWAY          1.2
 /* ... at most this many times (each stop comes within a few evaluations; measured on

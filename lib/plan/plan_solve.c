@@ -264,11 +264,12 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
         {
             break;
         }
-        if (ok && t_new <= t_opt * (1.0 + PLAN_RESTART))
+        if (ok)
         {
-            /* the next pass from the best so far; but not from a candidate the repair had to
-             * lower by much (its repaired shape is a poor start): then again from this
-             * pass's start, with those blocks selected */
+            /* the next pass from the best so far, also when the repair had to lower the
+             * candidate by much: SLSQP from that repaired shape, with the blocks it ran into
+             * selected, took fewer evaluations than again from this pass's start (thesis_spiral
+             * 64 -> 52, line 73 -> 51, thesis_rrp 139 -> 71, at the tasks' own headroom) */
             memcpy(from, best, sizeof(double) * nx);
         }
     }
