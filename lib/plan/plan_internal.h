@@ -67,11 +67,20 @@
 #define PLAN_REPAIR_SWEEPS    12u
 #define PLAN_REPAIR_SPREAD    3
 /* a pass whose candidate the repair lowered by more than this share of tf is followed by
- * another pass, from the best so far */
+ * another pass, from the best so far (time form: by more than PLAN_RESTART, again from this
+ * pass's start) */
 #define PLAN_PASS_TOL         1e-3
+#define PLAN_RESTART          0.05
+/* phase form: a phase-plane start that had to be stretched by more than this factor to meet
+ * every limit is far in shape from the optimum, where nearly every block binds (thesis_spiral:
+ * 80 of 101 blocks within 1 % of a limit); screening it at PLAN_SELECT_FRACTION left out
+ * blocks the first run then exceeded by up to 4x, and a second pass followed: every (limit,
+ * block) pair is given to SLSQP from the start instead (one pass: thesis_spiral 119 -> 64
+ * evaluations at its own headroom, stretch 1.25; line 123 -> 67, stretch 1.20) */
+#define PLAN_SELECT_ALL_STRETCH 1.15
 /* a first run whose iterate exceeds a limit the run does not see by this factor is stopped
  * there (plan_mark_runaway) and the pass starts again with what it ran into, instead of
- * spending a whole run on an optimum the repair would then lower by more than 5 %;
+ * spending a whole run on an optimum the repair would then lower by more than PLAN_RESTART;
  * only where every limit is of first or second order (see solve_round) */
 #define PLAN_RUNAWAY          1.2
 /* ... at most this many times (each stop comes within a few evaluations; measured on

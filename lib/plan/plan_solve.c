@@ -188,10 +188,10 @@ static int second_order_only(const plan_t *pb)
  * optimum: PLAN_PASSES_TIGHTEN passes (more gain little and cost as much as the first round). */
 #define PLAN_PASSES         6u
 #define PLAN_PASSES_TIGHTEN 4u
-static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned passes)
+static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned passes, int select_all)
 {
     const unsigned nx = pb->n_free + 1;
-    memset(pb->mask, 0, pb->n_pairs);
+    memset(pb->mask, select_all ? 1 : 0, pb->n_pairs);
     double *from = malloc(sizeof(double) * nx);
     if (from == NULL)
     {
@@ -202,7 +202,7 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
      * PLAN_SELECT_FRACTION) is watched: an iterate far over a block it does not see means its
      * optimum would need a large repair and a second pass from the start anyway; it is stopped
      * there and the pass begins again with those blocks (up to PLAN_RUNAWAY_STOPS times) */
-    int watch = pb->round == 0 && second_order_only(pb);
+    int watch = pb->round == 0 && second_order_only(pb) && !select_all;
     unsigned stops = 0;
     for (unsigned pass = 0; pass < passes; ++pass)
     {
@@ -264,12 +264,14 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
         {
             break;
         }
-        if (ok)
+        if (ok && (pb->phase || t_new <= t_opt * (1.0 + PLAN_RESTART)))
         {
-            /* the next pass from the best so far, also when the repair had to lower the
-             * candidate by much: SLSQP from that repaired shape, with the blocks it ran into
-             * selected, took fewer evaluations than again from this pass's start (thesis_spiral
-             * 64 -> 52, line 73 -> 51, thesis_rrp 139 -> 71, at the tasks' own headroom) */
+            /* the next pass from the best so far. Phase form: also when the repair had to lower
+             * the candidate by much: SLSQP from that repaired shape, with the blocks it ran into
+             * selected, took fewer evaluations than again from this pass's start (thesis_rrp
+             * 139 -> 71 at its own headroom, 119 -> 70 without). Time form: not from a
+             * candidate the stretch cost more than PLAN_RESTART (the corpus task
+             * integral_floats: 3.83777 -> 3.84125 s), again from this pass's start */
             memcpy(from, best, sizeof(double) * nx);
         }
     }
@@ -289,6 +291,7 @@ typedef struct
     int keep_table;
     double *table;
     scara_profile_t *table_prof;
+    int select_all; /* the first round gives SLSQP every (limit, block) pair (PLAN_SELECT_ALL_STRETCH) */
 } solve_t;
 
 static scara_status_t check_settings(const scara_plan_settings_t *opts, scara_plan_result_t *res)
@@ -386,10 +389,13 @@ static scara_status_t start(solve_t *s, double t_velocity)
         memcpy(y, s->x, sizeof(double) * (pb->n_free + 1));
         if (pb->bounded && plan_phase_start(pb, y, 8))
         {
+            const double t_fit = plan_motion_time(pb, y);
             const double zy = plan_feasible_z(pb, y, 0.98 * y[pb->n_free]);
             s->x[pb->n_free] = z;
             if (isfinite(zy) && (!isfinite(z) || plan_motion_time(pb, y) < plan_motion_time(pb, s->x)))
             {
+                /* (second-order limits only: the first run is watched instead) */
+                s->select_all = plan_motion_time(pb, y) >= PLAN_SELECT_ALL_STRETCH * t_fit && !second_order_only(pb);
                 memcpy(s->x, y, sizeof(double) * (pb->n_free + 1));
                 z = zy;
             }
@@ -438,7 +444,7 @@ static scara_status_t optimise(solve_t *s)
             if (isfinite(plan_feasible_z(pb, s->x, s->best[pb->n_free] * 0.98)))
             {
                 memcpy(s->best, s->x, sizeof(double) * nx);
-                scara_status_t st = solve_round(pb, s->x, s->best, PLAN_PASSES);
+                scara_status_t st = solve_round(pb, s->x, s->best, PLAN_PASSES, 0);
                 if (st != SCARA_OK)
                 {
                     return st;
@@ -454,7 +460,7 @@ static scara_status_t optimise(solve_t *s)
             pb->knot_gen = prev_gen;
             return plan_set_grid(pb, pb->grid) == SCARA_OK ? SCARA_OK : out_of_memory(pb);
         }
-        scara_status_t st = solve_round(pb, s->x, s->best, PLAN_PASSES);
+        scara_status_t st = solve_round(pb, s->x, s->best, PLAN_PASSES, s->select_all);
         if (st != SCARA_OK)
         {
             return st;
@@ -580,7 +586,7 @@ static int tighten_and_resolve(solve_t *s, double viol[SCARA_LIM_COUNT][SCARA_MA
     {
         return 0;
     }
-    *st = solve_round(pb, s->x, s->best, PLAN_PASSES_TIGHTEN);
+    *st = solve_round(pb, s->x, s->best, PLAN_PASSES_TIGHTEN, 0);
     return *st == SCARA_OK && to_task_grid(s);
 }
 
