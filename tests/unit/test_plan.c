@@ -267,6 +267,28 @@ static void test_plan_ShouldStopTheFirstRunEarly_WhenItRunsOverALimitItDoesNotSe
     }
 }
 
+/* A phase-plane start that had to be stretched by PLAN_SELECT_ALL_STRETCH or more to meet the
+ * limits (thesis_spiral at its own headroom: 1.25) is screened no more: its first run sees every
+ * block, as many constraints as any later run of the round (before: 84 constraints, then 103
+ * after the first optimum ran up to 4x over blocks left out). A start stretched less
+ * (thesis_spiral without headroom: 1.04) is still screened: a later run sees more. */
+static void test_plan_ShouldGiveEveryBlockToTheFirstRun_WhenTheStartWasStretchedFar(void)
+{
+    static scara_plan_result_t res;
+    load("thesis_spiral");
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
+    TEST_ASSERT_TRUE(res.n_solves >= 1);
+    for (unsigned r = 0; r < res.n_solves && r < SCARA_PLAN_MAX_SOLVES && res.solves[r].round == 0; ++r)
+    {
+        TEST_ASSERT_EQUAL_UINT(res.solves[0].constraints, res.solves[r].constraints);
+    }
+    load("thesis_spiral");
+    g_task.problem.settings.u_headroom = g_task.problem.settings.i_headroom = 0.0;
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
+    TEST_ASSERT_TRUE(res.n_solves >= 2 && res.solves[1].round == 0);
+    TEST_ASSERT_TRUE(res.solves[1].constraints > res.solves[0].constraints);
+}
+
 /* adapt_rounds: the plan on knots moved to the last solution passes both checks and is not
  * longer than the plan on the task's own knots. An adapted round is kept only if it is faster
  * on the optimisation grid; the plan then moves to the task's grid and is checked there, which
@@ -274,9 +296,10 @@ static void test_plan_ShouldStopTheFirstRunEarly_WhenItRunsOverALimitItDoesNotSe
  * refit followed the new knots, thesis_spiral failed ("refitting to new knots failed", default
  * headroom: a refit alternating by 1e287) or kept its knots unmoved (headroom 0; reported
  * elsewhere: t_f = 496 s); and on thesis_rrp (default headroom) two adapted rounds taken
- * whatever they gave were 1.3 % longer (1.58746 against 1.56702 s, de95abe). On line (default headroom) the
- * adapted round is faster (1.35929 against 1.36053 s, c3be189), so its knots are the
- * profile's: the adaptation is not silently skipped. */
+ * whatever they gave were 1.3 % longer (1.58746 against 1.56702 s, de95abe). On arc (default headroom) the
+ * adapted round is faster (1.294596 against 1.294868 s; line was the example until its first
+ * pass saw every block, which made it 1.357732 s, faster than its adapted rounds), so its knots
+ * are the profile's: the adaptation is not silently skipped. */
 #define ADAPT_TF_TOL SCARA_PLAN_TOLERANCE
 static void plan_adapted(const char *name, double headroom, scara_plan_result_t *plain,
                          scara_plan_result_t *adapted)
@@ -300,7 +323,7 @@ static void test_plan_adapt_ShouldPassTheChecksAndNotBeLonger_WhenTheKnotsMove(v
     plan_adapted("thesis_spiral", -1.0, &plain, &adapted);
     plan_adapted("thesis_spiral", 0.0, &plain, &adapted);
     plan_adapted("thesis_rrp", -1.0, &plain, &adapted);
-    plan_adapted("line", -1.0, &plain, &adapted);
+    plan_adapted("arc", -1.0, &plain, &adapted);
     TEST_ASSERT_TRUE(adapted.profile.tf < plain.profile.tf);
     unsigned moved = 0;
     for (unsigned i = 0; i < adapted.profile.n_coef + adapted.profile.degree + 1; ++i)
@@ -479,6 +502,7 @@ int main(void)
     RUN_TEST(test_plan_table_ShouldBeTheSimpsonMeanOfTheStatelessEvaluation);
     RUN_TEST(test_plan_ShouldRecordEveryNloptRunAndItsEvaluations);
     RUN_TEST(test_plan_ShouldStopTheFirstRunEarly_WhenItRunsOverALimitItDoesNotSee);
+    RUN_TEST(test_plan_ShouldGiveEveryBlockToTheFirstRun_WhenTheStartWasStretchedFar);
     RUN_TEST(test_plan_render_ShouldWarnWhenAnAcceptedPlanExceedsALimitWithinTheTolerance);
     RUN_TEST(test_plan_solve_render_ShouldWriteTheBytesOfSolveThenRender);
     RUN_TEST(test_plan_path_analyse_ShouldGiveTheHoldCurrentOfTheVerticalAxis);
