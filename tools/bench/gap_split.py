@@ -9,7 +9,7 @@ SLSQP's tolerances tightened) and OUTDIR the default plan. For each OUTDIR:
 
 - t_f and the time spent in the first and last knot interval of v;
 - the time lost against the reference, split into the ends (xi < 0.1, xi > 0.9) and the
-  interior: t(xi) = int_0^xi dxi' / sqrt(v(xi')) from plan.json's "profile" (knots,
+  interior, and the part of it in the first and the last knot interval: t(xi) = int_0^xi dxi' / sqrt(v(xi')) from plan.json's "profile" (knots,
   coefficients; v = xi_dot^2 in 1/s^2), differences of the two plans' t(xi);
 - with --bins N, that loss in N equal bins of xi, and the knots in each;
 - the coefficients of v whose support meets every limit with room: the largest |value| / limit
@@ -134,7 +134,8 @@ def main(argv=None):
         print(f"{d}: t_f {plan['tf']:.6f} s, K = {len(plan['profile']['coef'])}; first knot interval "
               f"[0, {inner[1]:.5f}] {1e3 * t[a]:.3f} ms, last [{inner[-2]:.5f}, 1] {1e3 * (t[-1] - t[b]):.3f} ms")
         print(f"   against the reference: {dt[-1]:+.3f} ms = xi < 0.1 {dt[i1]:+.3f} + interior "
-              f"{dt[i9] - dt[i1]:+.3f} + xi > 0.9 {dt[-1] - dt[i9]:+.3f} ms")
+              f"{dt[i9] - dt[i1]:+.3f} + xi > 0.9 {dt[-1] - dt[i9]:+.3f} ms; of it in the first knot interval "
+              f"{dt[a]:+.3f} ms, in the last {dt[-1] - dt[b]:+.3f} ms")
         if args.bins > 0:
             edges = np.linspace(0.0, 1.0, args.bins + 1)
             idx = np.minimum(np.searchsorted(xi, edges), len(xi) - 1)
