@@ -291,7 +291,7 @@ typedef struct
     int keep_table;
     double *table;
     scara_profile_t *table_prof;
-    int select_all; /* the first round gives SLSQP every (limit, block) pair (PLAN_SELECT_ALL_STRETCH) */
+    int select_all; /* the first round gives SLSQP every (limit, block) pair (PLAN_STRETCH_ALL) */
 } solve_t;
 
 static scara_status_t check_settings(const scara_plan_settings_t *opts, scara_plan_result_t *res)
@@ -395,7 +395,7 @@ static scara_status_t start(solve_t *s, double t_velocity)
             if (isfinite(zy) && (!isfinite(z) || plan_motion_time(pb, y) < plan_motion_time(pb, s->x)))
             {
                 /* (second-order limits only: the first run is watched instead) */
-                s->select_all = plan_motion_time(pb, y) >= PLAN_SELECT_ALL_STRETCH * t_fit && !second_order_only(pb);
+                s->select_all = plan_motion_time(pb, y) >= PLAN_STRETCH_ALL * t_fit && !second_order_only(pb);
                 memcpy(s->x, y, sizeof(double) * (pb->n_free + 1));
                 z = zy;
             }

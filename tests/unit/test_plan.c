@@ -267,7 +267,7 @@ static void test_plan_ShouldStopTheFirstRunEarly_WhenItRunsOverALimitItDoesNotSe
     }
 }
 
-/* A phase-plane start that had to be stretched by PLAN_SELECT_ALL_STRETCH or more to meet the
+/* A phase-plane start that had to be stretched by PLAN_STRETCH_ALL or more to meet the
  * limits (thesis_spiral at its own headroom: 1.25) is screened no more: its first run sees every
  * block, as many constraints as any later run of the round (before: 84 constraints, then 103
  * after the first optimum ran up to 4x over blocks left out). A start stretched less
