@@ -52,7 +52,8 @@ Tolerances, and why:
     bound a bound. A coarser grid cannot show more than the finer one otherwise: sampling
     only lowers a maximum.
   RMS: the trapezoid over the rows has an error estimated from the same trapezoid on every
-    second row, |T_h - T_2h|; RMS_SAFETY = 4 times that (in the RMS) is added to LIMIT_TOL.
+    second row, |T_h - T_2h|, the larger of the two halves of the rows (the even and the odd
+    ones); RMS_SAFETY = 4 times that (in the RMS) is added to LIMIT_TOL.
     Richardson's |T_h - T_2h| / 3 would hold in the asymptotic regime only, and a plan that
     starts or stops within a few periods is not in it at 1 ms (T_4h, T_2h, T_h then scatter
     by more than a factor 4 per halving: measured on the shipped arc task). (The planner's own
@@ -433,12 +434,19 @@ def check_plan(task_file, outdir):
     I2 = np.vstack([ref["I"][:N], ref["I"][-1:]]) ** 2
     tt2 = np.append(tt[:-1][::2], tf)
     I2_2 = np.vstack([I2[:-1][::2], I2[-1:]])
+    # ... and on the other half of the rows (with the rest state at both ends): one parity's T_2h
+    # can agree with T_h by chance (q_max_only at 1 ms: 4e-6 A apart, while the planner's RMS,
+    # which a 0.1 ms table of the same task reproduces to 1e-9, is 3.4e-5 A from T_h)
+    tt2o = np.concatenate([[0.0], tt[1:-1][::2], [tf]])
+    I2_2o = np.vstack([I2[:1], I2[1:-1][::2], I2[-1:]])
     irms_plan = peaks.get("I_rms", [None] * n)
     for j in range(n):
         ms_h = trapezoid(tt, I2[:, j]) / tf
         ms_2h = trapezoid(tt2, I2_2[:, j]) / tf
+        ms_2ho = trapezoid(tt2o, I2_2o[:, j]) / tf
         rms = math.sqrt(ms_h)
-        err = RMS_SAFETY * abs(ms_h - ms_2h) / (2 * max(rms, 1e-300))  # d sqrt(m) = dm / 2 sqrt(m)
+        dev = max(abs(ms_h - ms_2h), abs(ms_h - ms_2ho))
+        err = RMS_SAFETY * dev / (2 * max(rms, 1e-300))  # d sqrt(m) = dm / 2 sqrt(m)
         bound = task.motors.I_rms_max[j]
         if math.isfinite(bound):
             rep.add("limits", "I_rms", rms <= bound * (1 + LIMIT_TOL) + err, rms, bound, j + 1,
