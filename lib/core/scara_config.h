@@ -66,6 +66,15 @@ typedef double scara_real_t;
 
 #define SCARA_PI SCARA_R(3.14159265358979323846)
 
+/* tanh(x), without the call where it is +-1 to the last bit: fdlibm, glibc and newlib return
+ * exactly +-1 for |x| >= 22 (tanh(22) = 1 - 1.6e-19, far below half an ulp of 1 in double and
+ * in float), and so does this; NaN and everything below goes to SCARA_TANH. The friction's
+ * smoothing makes |qd / eps_v| > 22 on most of a motion (thesis_spiral: three tanh in four). */
+static inline scara_real_t scara_tanh(scara_real_t x)
+{
+    return x >= SCARA_R(22.0) ? SCARA_R(1.0) : (x <= SCARA_R(-22.0) ? SCARA_R(-1.0) : SCARA_TANH(x));
+}
+
 /* "No limit": a limit field holding this value is not enforced. */
 #define SCARA_NO_LIMIT ((scara_real_t)INFINITY)
 

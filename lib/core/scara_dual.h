@@ -114,7 +114,7 @@ static inline void dual_sincos(scara_dual_t a, scara_dual_t *s, scara_dual_t *c)
 
 static inline scara_dual_t dual_tanh(scara_dual_t a)
 {
-    scara_real_t t = SCARA_TANH(a.v);
+    scara_real_t t = scara_tanh(a.v);
     return dual_chain(a, t, SCARA_R(1.0) - t * t);
 }
 

@@ -344,7 +344,7 @@ static void eval_values(const scara_proj_model_t *md, const scara_proj_point_t *
     {
         const scara_real_t p1 = pt->q[1][j], p2 = pt->q[2][j], p3 = pt->q[3][j];
         const scara_real_t qd = p1 * gd, qdd = p1 * gdd + p2 * gd2;
-        const scara_real_t t = SCARA_TANH(qd * md->inv_eps_v);
+        const scara_real_t t = scara_tanh(qd * md->inv_eps_v);
         const scara_real_t gain = md->fv[j] + md->fs[j] * md->inv_eps_v * (SCARA_R(1.0) - t * t);
         const scara_real_t c = j < 2 ? tc[j] : SCARA_R(0.0), cd = j < 2 ? tcd[j] : SCARA_R(0.0);
         const scara_real_t tau =
@@ -392,7 +392,7 @@ static void eval_grad(const scara_proj_model_t *md, const scara_proj_point_t *pt
         const scara_real_t qd = p1 * gd, qdd = p1 * gdd + p2 * gd2;
         const scara_real_t dqd[2] = {p2 * gd, p1};
         const scara_real_t dqdd[3] = {p2 * gdd + p3 * gd2, SCARA_R(2.0) * p2 * gd, p1};
-        const scara_real_t t = SCARA_TANH(qd * md->inv_eps_v), sech2 = SCARA_R(1.0) - t * t;
+        const scara_real_t t = scara_tanh(qd * md->inv_eps_v), sech2 = SCARA_R(1.0) - t * t;
         const scara_real_t gain = md->fv[j] + md->fs[j] * md->inv_eps_v * sech2;
         const scara_real_t dgain = -SCARA_R(2.0) * md->fs[j] * md->inv_eps_v * md->inv_eps_v * t * sech2;
         const int planar = j < 2;

@@ -239,6 +239,11 @@ typedef struct
      * d(gamma_d, gamma_dd, gamma_ddd rows of x) / d(v, v', v''), PLAN_WJ values each: the
      * chain rule of every constraint at that point reads them */
     double *wj;
+    /* phase form, per grid point of the last evaluation with partials: d(x_k) / d(coefficient
+     * first + j) = sum_i wj[3 + 3 k + i] N_j^(i), PLAN_ORDERS x (p + 1) values (plan_chain's inner
+     * sums, the same bits, once per point instead of once per constraint that reads it; NULL:
+     * not allocated, plan_chain sums them itself). Valid while cache_valid == 2. */
+    double *dk;
     double (*xs)[4];
     scara_status_t eval_status;
     double eval_fail_gamma;

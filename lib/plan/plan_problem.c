@@ -287,6 +287,40 @@ static void hold_rates(plan_t *pb, double tf)
     free(pre);
 }
 
+/* Phase form: dk[k (p + 1) + j] = d x_k / d(coefficient first + j) at grid point m, from the
+ * chain d x_k / d(v, v', v'') in wj and the basis derivatives (plan_chain's sums, in its order;
+ * p1 = p + 1, a constant where inlined for the auto degree). */
+static inline void chain_dk_p(const double *dxv, const double *d, unsigned p1, double *dk)
+{
+    for (unsigned k = 0; k < PLAN_ORDERS; ++k)
+    {
+        const double a0 = dxv[3 * k], a1 = dxv[3 * k + 1], a2 = dxv[3 * k + 2];
+        for (unsigned j = 0; j < p1; ++j)
+        {
+            double acc = 0.0;
+            acc += a0 * d[j];
+            acc += a1 * d[p1 + j];
+            acc += a2 * d[2 * p1 + j];
+            dk[k * p1 + j] = acc;
+        }
+    }
+}
+
+static void chain_dk(const plan_t *pb, unsigned m, double *dk)
+{
+    const unsigned p1 = pb->p + 1;
+    const double *dxv = &pb->wj[(size_t)m * PLAN_WJ + 3];
+    const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * p1];
+    if (p1 == PLAN_AUTO_DEGREE + 1)
+    {
+        chain_dk_p(dxv, d, PLAN_AUTO_DEGREE + 1, dk);
+    }
+    else
+    {
+        chain_dk_p(dxv, d, p1, dk);
+    }
+}
+
 /* Evaluate every grid point at x (values and, if want_grad, partials). */
 static void evaluate(plan_t *pb, const double *x, int want_grad)
 {
@@ -298,6 +332,11 @@ static void evaluate(plan_t *pb, const double *x, int want_grad)
     plan_set_coef(pb, x);
     double tf = x[pb->n_free] * pb->t_scale;
     pb->eval_status = SCARA_OK;
+    if (pb->phase && want_grad && pb->dk == NULL)
+    {
+        pb->dk = malloc(sizeof(double) * pb->n_pts * PLAN_ORDERS * (pb->p + 1));
+    }
+    double *dk = pb->phase && want_grad ? pb->dk : NULL;
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
         if (pb->phase)
@@ -315,6 +354,10 @@ static void evaluate(plan_t *pb, const double *x, int want_grad)
                 {
                     wj[3 + 3 * k + l] = dxw[k][0] * jac[0][l] + dxw[k][1] * jac[1][l] + dxw[k][2] * jac[2][l];
                 }
+            }
+            if (want_grad && dk != NULL)
+            {
+                chain_dk(pb, m, &dk[(size_t)m * PLAN_ORDERS * (pb->p + 1)]);
             }
         }
         else
@@ -347,6 +390,21 @@ static void evaluate(plan_t *pb, const double *x, int want_grad)
     pb->cache_valid = want_grad ? 2 : 1;
 }
 
+/* out[j] += w sum_k g[k] dk[k p1 + j] s[k], j < p1 (plan_chain's phase-form sums). */
+static inline void chain_out(const double *dk, unsigned p1, const scara_real_t g[4], const double s[4], double w,
+                             double *out)
+{
+    for (unsigned j = 0; j < p1; ++j)
+    {
+        double acc = 0.0;
+        acc += g[0] * dk[j] * s[0];
+        acc += g[1] * dk[p1 + j] * s[1];
+        acc += g[2] * dk[2 * p1 + j] * s[2];
+        acc += g[3] * dk[3 * p1 + j] * s[3];
+        out[j] += w * acc;
+    }
+}
+
 /* d(quantity)/dx from its partials g[4] w.r.t. (gamma, gamma_d, gamma_dd, gamma_ddd) at grid
  * point m, added to out (length n_free + 1) times w. */
 void plan_chain(const plan_t *pb, unsigned m, double tf, const scara_real_t g[4], double w, double *out)
@@ -361,6 +419,16 @@ void plan_chain(const plan_t *pb, unsigned m, double tf, const scara_real_t g[4]
      * gamma_d < 0 after it) the sample was taken at the clamped gamma, which does not move with
      * x: the value's partial by gamma is not in its derivative */
     const unsigned k0 = !pb->phase && (pb->xs[m][0] < 0.0 || pb->xs[m][0] > pb->gamma_f) ? 1u : 0u;
+    if (pb->phase && pb->dk != NULL && pb->cache_valid == 2 && pb->p == PLAN_AUTO_DEGREE && pb->lo == 0 &&
+        n_free == pb->n_coef)
+    {
+        /* every coefficient free, and the inner sums from the evaluation (chain_dk): the same
+         * bits as the loop below, in a loop without branches */
+        const double s[4] = {1.0, 1.0 / tf, 1.0 / tf / tf, 1.0 / tf / tf / tf};
+        chain_out(&pb->dk[(size_t)m * PLAN_ORDERS * (PLAN_AUTO_DEGREE + 1)], PLAN_AUTO_DEGREE + 1, g, s, w,
+                  &out[first]);
+        return;
+    }
     for (unsigned j = 0; j <= pb->p; ++j)
     {
         unsigned c = first + j;

@@ -367,6 +367,8 @@ static void problem_free_grid(plan_t *pb)
     free(pb->pv);
     free(pb->wj);
     pb->wj = NULL;
+    free(pb->dk);
+    pb->dk = NULL;
     free(pb->gv_raw);
     pb->gv_raw = NULL;
     pb->gv_valid = 0;
