@@ -173,18 +173,20 @@ static double window_int(const plan_t *pb, unsigned j, unsigned m, int dir, doub
     return acc;
 }
 
-/* window_int's values (no gradient) from every grid point, forward into fw and backward into
- * bw, by prefix sums of the trapezoids (pre, n_pts) and the far end of each window found by a
- * pointer that only moves forward. */
-static void window_all(const plan_t *pb, unsigned j, double *pre, double *fw, double *bw)
+/* Where each grid point's table periods end, the same for every joint (they depend on the
+ * times alone): forward from m, the last point k whose whole segments fit in the period
+ * (found by a pointer that only moves forward) with the rest tau and its share frac of the
+ * next segment; backward, the first such point. */
+typedef struct
+{
+    unsigned k;
+    double tau, frac;
+} plan_window_t;
+
+static void window_ends(const plan_t *pb, plan_window_t *fwd, plan_window_t *bwd)
 {
     const unsigned last = pb->n_pts - 1;
     const double T = pb->opts->table_dt;
-    pre[0] = 0.0;
-    for (unsigned i = 0; i < last; ++i)
-    {
-        pre[i + 1] = pre[i] + 0.5 * pb->seg[i] * (pb->smp[i].u[j] + pb->smp[i + 1].u[j]);
-    }
     unsigned k = 0;
     for (unsigned m = 0; m <= last; ++m)
     {
@@ -194,13 +196,10 @@ static void window_all(const plan_t *pb, unsigned j, double *pre, double *fw, do
         {
             ++k;
         }
-        double tau = T - (pb->tm[k] - pb->tm[m]);
+        const double tau = T - (pb->tm[k] - pb->tm[m]);
         const int inside = k < last;
-        const unsigned kn = inside ? k + 1 : k;
         const double s = inside ? pb->seg[k] : 1.0;
-        const double uk = pb->smp[k].u[j], un = pb->smp[kn].u[j];
-        const double frac = inside ? tau / s : 0.0;
-        fw[m] = pre[k] - pre[m] + tau * uk + 0.5 * tau * frac * (un - uk);
+        fwd[m] = (plan_window_t){k, tau, inside ? tau / s : 0.0};
     }
     k = 0;
     for (unsigned m = 0; m <= last; ++m)
@@ -210,12 +209,36 @@ static void window_all(const plan_t *pb, unsigned j, double *pre, double *fw, do
         {
             ++k;
         }
-        double tau = T - (pb->tm[m] - pb->tm[k]);
+        const double tau = T - (pb->tm[m] - pb->tm[k]);
         const int inside = k > 0;
-        const unsigned kn = inside ? k - 1 : k;
         const double s = inside ? pb->seg[k - 1] : 1.0;
+        bwd[m] = (plan_window_t){k, tau, inside ? tau / s : 0.0};
+    }
+}
+
+/* window_int's values (no gradient) of joint j from every grid point, forward into fw and
+ * backward into bw, by prefix sums of the trapezoids (pre, n_pts) and the window ends. */
+static void window_all(const plan_t *pb, unsigned j, const plan_window_t *fwd, const plan_window_t *bwd,
+                       double *pre, double *fw, double *bw)
+{
+    const unsigned last = pb->n_pts - 1;
+    pre[0] = 0.0;
+    for (unsigned i = 0; i < last; ++i)
+    {
+        pre[i + 1] = pre[i] + 0.5 * pb->seg[i] * (pb->smp[i].u[j] + pb->smp[i + 1].u[j]);
+    }
+    for (unsigned m = 0; m <= last; ++m)
+    {
+        const unsigned k = fwd[m].k, kn = k < last ? k + 1 : k;
+        const double tau = fwd[m].tau, frac = fwd[m].frac;
         const double uk = pb->smp[k].u[j], un = pb->smp[kn].u[j];
-        const double frac = inside ? tau / s : 0.0;
+        fw[m] = pre[k] - pre[m] + tau * uk + 0.5 * tau * frac * (un - uk);
+    }
+    for (unsigned m = 0; m <= last; ++m)
+    {
+        const unsigned k = bwd[m].k, kn = k > 0 ? k - 1 : k;
+        const double tau = bwd[m].tau, frac = bwd[m].frac;
+        const double uk = pb->smp[k].u[j], un = pb->smp[kn].u[j];
         bw[m] = pre[m] - pre[k] + tau * uk + 0.5 * tau * frac * (un - uk);
     }
 }
@@ -263,6 +286,16 @@ static void hold_rates(plan_t *pb, double tf)
     /* the windows' integrals by prefix sums (window_int walks each window: the same values up
      * to rounding, and its gradient) */
     double *pre = malloc(sizeof(double) * pb->n_pts);
+    plan_window_t *ends = pre != NULL ? malloc(sizeof(plan_window_t) * 2 * pb->n_pts) : NULL;
+    if (ends == NULL)
+    {
+        free(pre);
+        pre = NULL;
+    }
+    else
+    {
+        window_ends(pb, ends, ends + pb->n_pts);
+    }
     for (unsigned g = 0; g < pb->n_groups; ++g)
     {
         if (!pb->groups[g].hold)
@@ -272,7 +305,7 @@ static void hold_rates(plan_t *pb, double tf)
         const unsigned j = pb->groups[g].joint;
         if (pre != NULL)
         {
-            window_all(pb, j, pre, pb->hold_a[j], pb->hold_b[j]);
+            window_all(pb, j, ends, ends + pb->n_pts, pre, pb->hold_a[j], pb->hold_b[j]);
         }
         for (unsigned m = 0; m < pb->n_pts; ++m)
         {
@@ -285,6 +318,7 @@ static void hold_rates(plan_t *pb, double tf)
         }
     }
     free(pre);
+    free(ends);
 }
 
 /* Phase form: dk[k (p + 1) + j] = d x_k / d(coefficient first + j) at grid point m, from the
