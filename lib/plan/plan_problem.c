@@ -43,35 +43,56 @@ void plan_w_from_v(const double v[3], double w[3], double jac[3][3])
     }
 }
 
+/* v, v', v'' at a point from its basis derivatives d (PLAN_ORDERS rows of p1) and the p1
+ * coefficients c under it (p1 a constant where inlined for the auto degree). */
+static inline void phase_v(const double *d, const double *c, unsigned p1, double v[3])
+{
+    for (unsigned k = 0; k < 3; ++k)
+    {
+        double acc = 0.0;
+        for (unsigned j = 0; j < p1; ++j)
+        {
+            acc += d[k * p1 + j] * c[j];
+        }
+        v[k] = acc;
+    }
+}
+
+static inline double phase_v0(const double *d, const double *c, unsigned p1)
+{
+    double acc = 0.0;
+    for (unsigned j = 0; j < p1; ++j)
+    {
+        acc += d[j] * c[j];
+    }
+    return acc;
+}
+
 /* w, w', w'' of the current coefficients at grid point m (phase form, before the time scale),
  * and (jac not NULL) their derivatives by v, v', v''. */
 void plan_phase_w(const plan_t *pb, unsigned m, double w[3], double jac[3][3])
 {
-    const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
-    unsigned first = pb->span[m] - pb->p;
+    const unsigned p1 = pb->p + 1;
+    const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * p1];
+    const double *c = &pb->coef[pb->span[m] - pb->p];
     double v[3];
-    for (unsigned k = 0; k < 3; ++k)
+    if (p1 == PLAN_AUTO_DEGREE + 1)
     {
-        double acc = 0.0;
-        for (unsigned j = 0; j <= pb->p; ++j)
-        {
-            acc += d[k * (pb->p + 1) + j] * pb->coef[first + j];
-        }
-        v[k] = acc;
+        phase_v(d, c, PLAN_AUTO_DEGREE + 1, v);
+    }
+    else
+    {
+        phase_v(d, c, p1, v);
     }
     plan_w_from_v(v, w, jac);
 }
 
 double plan_phase_w0(const plan_t *pb, unsigned m)
 {
-    const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
+    const unsigned p1 = pb->p + 1;
+    const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * p1];
     const double *c = &pb->coef[pb->span[m] - pb->p];
-    double acc = 0.0;
-    for (unsigned j = 0; j <= pb->p; ++j)
-    {
-        acc += d[j] * c[j];
-    }
-    return sqrt(acc);
+    return sqrt(p1 == PLAN_AUTO_DEGREE + 1 ? phase_v0(d, c, PLAN_AUTO_DEGREE + 1) : phase_v0(d, c, p1));
 }
 
 /* Motion at grid point m for decision x: fills out = (gamma, gamma_d, gamma_dd, gamma_ddd). In
@@ -602,6 +623,18 @@ static double block_peak(const plan_t *pb, const plan_group_t *g, unsigned b, un
     return best;
 }
 
+/* Phase form: phase_b of the point last evaluated, from its w (plan_phase_w's w[0] is
+ * plan_phase_w0's value bit for bit: the same sum, then sqrt). */
+static double evaluated_b(const plan_t *pb)
+{
+    double b = 0.0;
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        b += pb->weight[m] / pb->wj[(size_t)m * PLAN_WJ];
+    }
+    return b;
+}
+
 /* c(x) <= 0: per group and block the largest |v| / bound - 1, then RMS, then (time form)
  * gamma_d >= 0. */
 void plan_constraints(unsigned m_con, double *result, unsigned n, const double *x, double *grad, void *data)
@@ -743,9 +776,15 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
             result[k] = fmax(result[k], 1.0);
         }
     }
+    /* tf of x: phase_b's sum from the evaluation's w (the same bits as plan_phase_w0's) */
+    double t_x = NAN;
+    if (grad != NULL && (pb->cand != NULL || pb->opts->progress != NULL))
+    {
+        t_x = pb->phase ? x[pb->n_free] * evaluated_b(pb) : plan_motion_time(pb, x);
+    }
     if (grad != NULL && pb->cand != NULL && pb->eval_status == SCARA_OK)
     {
-        double score = plan_motion_time(pb, x) * (1.0 + (worst > 0.0 ? worst : 0.0));
+        double score = t_x * (1.0 + (worst > 0.0 ? worst : 0.0));
         if (worst < 0.05 && score < pb->cand_score)
         {
             pb->cand_score = score;
@@ -754,7 +793,7 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
     }
     if (pb->opts->progress != NULL && grad != NULL)
     {
-        scara_plan_progress_t pr = {pb->evals, pb->round, plan_motion_time(pb, x) * pb->t_scale, worst};
+        scara_plan_progress_t pr = {pb->evals, pb->round, t_x * pb->t_scale, worst};
         pb->opts->progress(pb->opts->progress_ctx, &pr);
     }
 }
