@@ -43,6 +43,13 @@ void plan_w_from_v(const double v[3], double w[3], double jac[3][3])
     }
 }
 
+/* The auto method's basis (degree PLAN_AUTO_DEGREE) with every coefficient free: loops over
+ * the coefficients under a point then need neither a bound nor a test that is not a constant. */
+static inline int all_free_auto(const plan_t *pb)
+{
+    return pb->p == PLAN_AUTO_DEGREE && pb->lo == 0 && pb->n_free == pb->n_coef;
+}
+
 /* v, v', v'' at a point from its basis derivatives d (PLAN_ORDERS rows of p1) and the p1
  * coefficients c under it (p1 a constant where inlined for the auto degree). */
 static inline void phase_v(const double *d, const double *c, unsigned p1, double v[3])
@@ -474,8 +481,7 @@ void plan_chain(const plan_t *pb, unsigned m, double tf, const scara_real_t g[4]
      * gamma_d < 0 after it) the sample was taken at the clamped gamma, which does not move with
      * x: the value's partial by gamma is not in its derivative */
     const unsigned k0 = !pb->phase && (pb->xs[m][0] < 0.0 || pb->xs[m][0] > pb->gamma_f) ? 1u : 0u;
-    if (pb->phase && pb->dk != NULL && pb->cache_valid == 2 && pb->p == PLAN_AUTO_DEGREE && pb->lo == 0 &&
-        n_free == pb->n_coef)
+    if (pb->phase && pb->dk != NULL && pb->cache_valid == 2 && all_free_auto(pb))
     {
         /* every coefficient free, and the inner sums from the evaluation (chain_dk): the same
          * bits as the loop below, in a loop without branches */
@@ -720,6 +726,14 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
                     unsigned first = pb->span[m] - pb->p;
                     double coeff =
                         -pb->weight[m] / (2.0 * w[0] * w[0] * w[0]) * (i * i - acc / bsum) / bsum * inv;
+                    if (all_free_auto(pb))
+                    {
+                        for (unsigned jj = 0; jj <= PLAN_AUTO_DEGREE; ++jj)
+                        {
+                            gr[first + jj] += coeff * d[jj];
+                        }
+                        continue;
+                    }
                     for (unsigned jj = 0; jj <= pb->p; ++jj)
                     {
                         unsigned ci = first + jj;
@@ -812,6 +826,17 @@ static double phase_b(plan_t *pb, const double *x, double *grad)
         {
             const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
             unsigned first = pb->span[m] - pb->p;
+            if (all_free_auto(pb))
+            {
+                /* the loop below without its branches, the same bits */
+                double *gr = &grad[first];
+                const double h = 0.5 * pb->weight[m], w3 = w[0] * w[0] * w[0];
+                for (unsigned j = 0; j <= PLAN_AUTO_DEGREE; ++j)
+                {
+                    gr[j] -= h * d[j] / w3;
+                }
+                continue;
+            }
             for (unsigned j = 0; j <= pb->p; ++j)
             {
                 unsigned c = first + j;
