@@ -545,6 +545,70 @@ double plan_point_bound(const plan_t *pb, const plan_group_t *g, unsigned m)
     return g->hold && pb->di_local[g->joint] != NULL ? b * pb->di_local[g->joint][m] : b;
 }
 
+/* The value group g bounds at each point: a field of the samples (offset and stride in reals). */
+static size_t group_field(const plan_group_t *g)
+{
+    const size_t j = g->joint;
+    switch (g->kind)
+    {
+    case SCARA_LIM_U:
+        return offsetof(scara_sample_t, u) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_I:
+        return offsetof(scara_sample_t, i) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_DI:
+        return offsetof(scara_sample_t, di) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_QD:
+        return offsetof(scara_sample_t, qd) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_QDD:
+        return offsetof(scara_sample_t, qdd) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_QDDD:
+        return offsetof(scara_sample_t, qddd) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_Q:
+    case SCARA_LIM_I_RMS:
+    case SCARA_LIM_COUNT:
+        break;
+    }
+    return offsetof(scara_sample_t, q) / sizeof(scara_real_t) + j;
+}
+
+/* What ratio reads of group g, looked up once for a loop over points. */
+typedef struct
+{
+    const scara_real_t *f; /* the sample field (non-held groups), stride in reals */
+    size_t stride;
+    double c, b;              /* the centre (q only) and plan_bound */
+    const double *ha, *hb, *dl; /* held rates and local factors (held groups) */
+    int hold, q;
+} ratio_src_t;
+
+static ratio_src_t ratio_src(const plan_t *pb, const plan_group_t *g)
+{
+    const unsigned j = g->joint;
+    ratio_src_t r;
+    r.f = (const scara_real_t *)pb->smp + group_field(g);
+    r.stride = sizeof(scara_sample_t) / sizeof(scara_real_t);
+    r.c = pb->lim.centre[j];
+    r.b = plan_bound(pb, g->kind, j);
+    r.ha = pb->hold_a[j];
+    r.hb = pb->hold_b[j];
+    r.dl = pb->di_local[j];
+    r.hold = g->hold;
+    r.q = g->kind == SCARA_LIM_Q;
+    return r;
+}
+
+/* ratio(pb, g, m) from its source (the same bits: plan_limit_value's field, less the centre for
+ * the joint range, and plan_point_bound). */
+static inline double ratio_at(const ratio_src_t *r, unsigned m)
+{
+    if (r->hold)
+    {
+        return fmax(fabs(r->ha[m]), fabs(r->hb[m])) / (r->dl != NULL ? r->b * r->dl[m] : r->b);
+    }
+    const double v = r->f[m * r->stride];
+    return fabs(r->q ? v - r->c : v) / r->b;
+}
+
 /* |value| / bound of group g at grid point m (from the last evaluation). */
 static double ratio(const plan_t *pb, const plan_group_t *g, unsigned m)
 {
@@ -600,9 +664,10 @@ static double block_peak(const plan_t *pb, const plan_group_t *g, unsigned b, un
     const unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
     unsigned arg = m0;
     double best = -INFINITY;
+    const ratio_src_t src = ratio_src(pb, g);
     for (unsigned m = m0; m < m1; ++m)
     {
-        const double v = ratio(pb, g, m);
+        const double v = ratio_at(&src, m);
         if (v > best)
         {
             best = v;
@@ -616,7 +681,7 @@ static double block_peak(const plan_t *pb, const plan_group_t *g, unsigned b, un
     {
         return best;
     }
-    const double rm = ratio(pb, g, arg - 1), rp = ratio(pb, g, arg + 1);
+    const double rm = ratio_at(&src, arg - 1), rp = ratio_at(&src, arg + 1);
     const double b1 = 0.5 * (rp - rm), c2 = 0.5 * (rp + rm) - best;
     if (c2 < 0.0 && rm <= best && rp <= best)
     {
@@ -958,32 +1023,6 @@ static void evaluate_values(plan_t *pb, const double *x)
     pb->cache_valid = 1;
 }
 
-/* The value group g bounds at each point: a field of the samples (offset and stride in reals). */
-static size_t group_field(const plan_group_t *g)
-{
-    const size_t j = g->joint;
-    switch (g->kind)
-    {
-    case SCARA_LIM_U:
-        return offsetof(scara_sample_t, u) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_I:
-        return offsetof(scara_sample_t, i) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_DI:
-        return offsetof(scara_sample_t, di) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_QD:
-        return offsetof(scara_sample_t, qd) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_QDD:
-        return offsetof(scara_sample_t, qdd) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_QDDD:
-        return offsetof(scara_sample_t, qddd) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_Q:
-    case SCARA_LIM_I_RMS:
-    case SCARA_LIM_COUNT:
-        break;
-    }
-    return offsetof(scara_sample_t, q) / sizeof(scara_real_t) + j;
-}
-
 /* ratio(pb, g, m) at every point m into r (the same bits). */
 static void group_ratios(const plan_t *pb, const plan_group_t *g, double *r)
 {
@@ -1190,9 +1229,10 @@ void plan_mark_blocks(plan_t *pb, const double *x)
         const plan_group_t *g = &pb->groups[gi];
         unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
         double best = -INFINITY;
+        const ratio_src_t src = ratio_src(pb, g);
         for (unsigned m = m0; m < m1; ++m)
         {
-            best = fmax(best, ratio(pb, g, m));
+            best = fmax(best, ratio_at(&src, m));
         }
         /* near the ends the start is least like the optimum (it rises there from a cap, and
          * the current's ramp decides): every limit applies from the start */
@@ -1218,9 +1258,10 @@ unsigned plan_mark_runaway(plan_t *pb, double above)
         }
         const plan_group_t *g = &pb->groups[gi];
         const unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
+        const ratio_src_t src = ratio_src(pb, g);
         for (unsigned m = m0; m < m1; ++m)
         {
-            if (ratio(pb, g, m) > above)
+            if (ratio_at(&src, m) > above)
             {
                 pb->mask[pair] = 1;
                 ++n;
