@@ -241,36 +241,6 @@ scara_status_t scara_proj_points_values(const scara_jpath_t *jpath, const scara_
     return points(jpath, gamma, n, 0, pts, fail_index);
 }
 
-/* The contact's share of tau and tau_dot per planar joint (-J^T F and its rate). */
-static void contact_values(const scara_proj_model_t *md, const scara_proj_point_t *pt, scara_real_t gd,
-                           scara_real_t gdd, scara_real_t tc[2], scara_real_t tcd[2])
-{
-    if (md->contact == SCARA_CONTACT_COULOMB)
-    {
-        const scara_real_t gd2 = gd * gd, inv_s = SCARA_R(1.0) / SCARA_SQRT(pt->s[0] * gd2 + md->eps_t2);
-        const scara_real_t phi = gd * inv_s;
-        const scara_real_t psi =
-            (md->eps_t2 * gdd - SCARA_R(0.5) * pt->s[1] * gd2 * gd2) * inv_s * inv_s * inv_s;
-        for (int j = 0; j < 2; ++j)
-        {
-            tc[j] = md->p * pt->e[0][j] * phi;
-            tcd[j] = md->p * (pt->e[1][j] * gd * phi + pt->e[0][j] * psi);
-        }
-    }
-    else if (md->contact == SCARA_CONTACT_VISCOUS)
-    {
-        for (int j = 0; j < 2; ++j)
-        {
-            tc[j] = md->p * pt->e[0][j] * gd;
-            tcd[j] = md->p * (pt->e[1][j] * gd * gd + pt->e[0][j] * gdd);
-        }
-    }
-    else
-    {
-        tc[0] = tc[1] = tcd[0] = tcd[1] = SCARA_R(0.0);
-    }
-}
-
 /* The same with partials d/d(gamma, gd, gdd) (d/dgddd is 0). */
 static void contact_grad(const scara_proj_model_t *md, const scara_proj_point_t *pt, scara_real_t gd,
                          scara_real_t gdd, scara_real_t tc[2], scara_real_t tcd[2], scara_real_t dtc[2][3],
@@ -330,12 +300,62 @@ static void contact_grad(const scara_proj_model_t *md, const scara_proj_point_t 
     }
 }
 
-static void eval_values(const scara_proj_model_t *md, const scara_proj_point_t *pt, scara_real_t gd,
-                        scara_real_t gdd, scara_real_t gddd, scara_sample_t *out)
+/* What evaluations at one speed gd share, whatever the accelerations: the contact's 1 / S
+ * and phi (coulomb), the friction's tanh and gain per joint. */
+typedef struct
 {
-    const scara_real_t gd2 = gd * gd, gd3 = gd2 * gd;
+    scara_real_t gd2, gd3, inv_s, phi;
+    scara_real_t qd[SCARA_MAX_JOINTS], t[SCARA_MAX_JOINTS], gain[SCARA_MAX_JOINTS];
+} speed_terms_t;
+
+static inline void at_speed(const scara_proj_model_t *md, const scara_proj_point_t *pt, scara_real_t gd,
+                     speed_terms_t *sp)
+{
+    sp->gd2 = gd * gd;
+    sp->gd3 = sp->gd2 * gd;
+    if (md->contact == SCARA_CONTACT_COULOMB)
+    {
+        sp->inv_s = SCARA_R(1.0) / SCARA_SQRT(pt->s[0] * sp->gd2 + md->eps_t2);
+        sp->phi = gd * sp->inv_s;
+    }
+    for (unsigned j = 0; j < md->n_joints; ++j)
+    {
+        sp->qd[j] = pt->q[1][j] * gd;
+        sp->t[j] = scara_tanh(sp->qd[j] * md->inv_eps_v);
+        sp->gain[j] = md->fv[j] + md->fs[j] * md->inv_eps_v * (SCARA_R(1.0) - sp->t[j] * sp->t[j]);
+    }
+}
+
+/* The values at (gd, gdd, gddd) from the speed's terms: the expressions of contact_values and
+ * of the per-joint loop, term for term. */
+static inline void at_accel(const scara_proj_model_t *md, const scara_proj_point_t *pt, const speed_terms_t *sp,
+                     scara_real_t gd, scara_real_t gdd, scara_real_t gddd, scara_sample_t *out)
+{
+    const scara_real_t gd2 = sp->gd2, gd3 = sp->gd3;
     scara_real_t tc[2], tcd[2];
-    contact_values(md, pt, gd, gdd, tc, tcd);
+    if (md->contact == SCARA_CONTACT_COULOMB)
+    {
+        const scara_real_t inv_s = sp->inv_s, phi = sp->phi;
+        const scara_real_t psi =
+            (md->eps_t2 * gdd - SCARA_R(0.5) * pt->s[1] * gd2 * gd2) * inv_s * inv_s * inv_s;
+        for (int j = 0; j < 2; ++j)
+        {
+            tc[j] = md->p * pt->e[0][j] * phi;
+            tcd[j] = md->p * (pt->e[1][j] * gd * phi + pt->e[0][j] * psi);
+        }
+    }
+    else if (md->contact == SCARA_CONTACT_VISCOUS)
+    {
+        for (int j = 0; j < 2; ++j)
+        {
+            tc[j] = md->p * pt->e[0][j] * gd;
+            tcd[j] = md->p * (pt->e[1][j] * gd * gd + pt->e[0][j] * gdd);
+        }
+    }
+    else
+    {
+        tc[0] = tc[1] = tcd[0] = tcd[1] = SCARA_R(0.0);
+    }
     for (unsigned a = 0; a < 3; ++a)
     {
         out->r[a] = pt->r[0][a];
@@ -343,9 +363,9 @@ static void eval_values(const scara_proj_model_t *md, const scara_proj_point_t *
     for (unsigned j = 0; j < md->n_joints; ++j)
     {
         const scara_real_t p1 = pt->q[1][j], p2 = pt->q[2][j], p3 = pt->q[3][j];
-        const scara_real_t qd = p1 * gd, qdd = p1 * gdd + p2 * gd2;
-        const scara_real_t t = scara_tanh(qd * md->inv_eps_v);
-        const scara_real_t gain = md->fv[j] + md->fs[j] * md->inv_eps_v * (SCARA_R(1.0) - t * t);
+        const scara_real_t qd = sp->qd[j], qdd = p1 * gdd + p2 * gd2;
+        const scara_real_t t = sp->t[j];
+        const scara_real_t gain = sp->gain[j];
         const scara_real_t c = j < 2 ? tc[j] : SCARA_R(0.0), cd = j < 2 ? tcd[j] : SCARA_R(0.0);
         const scara_real_t tau =
             pt->a[0][j] * gdd + pt->b[0][j] * gd2 + pt->g[j] + md->fv[j] * qd + md->fs[j] * t + c;
@@ -362,6 +382,24 @@ static void eval_values(const scara_proj_model_t *md, const scara_proj_point_t *
         out->di[j] = md->k[j] * tau_dot;
         out->u[j] = md->r[j] * out->i[j] + md->l[j] * out->di[j] + md->kbn[j] * qd;
     }
+}
+
+static void eval_values(const scara_proj_model_t *md, const scara_proj_point_t *pt, scara_real_t gd,
+                        scara_real_t gdd, scara_real_t gddd, scara_sample_t *out)
+{
+    speed_terms_t sp;
+    at_speed(md, pt, gd, &sp);
+    at_accel(md, pt, &sp, gd, gdd, gddd, out);
+}
+
+void scara_proj_eval_pair(const scara_proj_model_t *model, const scara_proj_point_t *pt, scara_real_t gd,
+                          scara_real_t gdd0, scara_real_t gdd1, scara_real_t gddd, scara_sample_t *out0,
+                          scara_sample_t *out1)
+{
+    speed_terms_t sp;
+    at_speed(model, pt, gd, &sp);
+    at_accel(model, pt, &sp, gd, gdd0, gddd, out0);
+    at_accel(model, pt, &sp, gd, gdd1, gddd, out1);
 }
 
 static void set4(scara_real_t d[SCARA_N_PARTIALS], scara_real_t a, scara_real_t b, scara_real_t c,

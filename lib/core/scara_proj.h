@@ -86,4 +86,12 @@ scara_status_t scara_proj_points_values(const scara_jpath_t *jpath, const scara_
 void scara_proj_eval(const scara_proj_model_t *model, const scara_proj_point_t *pt, scara_real_t gd,
                      scara_real_t gdd, scara_real_t gddd, scara_sample_t *out, scara_sample_grad_t *grad);
 
+/* scara_proj_eval without partials at two accelerations of one speed: out0 at (gd, gdd0, gddd),
+ * out1 at (gd, gdd1, gddd), each bit for bit what scara_proj_eval gives there, with what the two
+ * share (the friction's tanh, the contact's square root) computed once. (The phase-plane start
+ * takes every limit's slope in gamma_dd from such a pair.) */
+void scara_proj_eval_pair(const scara_proj_model_t *model, const scara_proj_point_t *pt, scara_real_t gd,
+                          scara_real_t gdd0, scara_real_t gdd1, scara_real_t gddd, scara_sample_t *out0,
+                          scara_sample_t *out1);
+
 #endif /* SCARA_PROJ_H */

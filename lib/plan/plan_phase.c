@@ -26,8 +26,7 @@ static int accel_bounds(const plan_t *pb, const scara_proj_point_t *pp, double g
                         double *hi)
 {
     scara_sample_t s0, s1;
-    scara_proj_eval(&pb->pm, pp, gd, 0.0, 0.0, &s0, NULL);
-    scara_proj_eval(&pb->pm, pp, gd, 1.0, 0.0, &s1, NULL);
+    scara_proj_eval_pair(&pb->pm, pp, gd, 0.0, 1.0, 0.0, &s0, &s1);
     double l = -INFINITY, h = INFINITY;
     for (unsigned g = 0; g < pb->n_groups; ++g)
     {

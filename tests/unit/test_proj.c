@@ -316,6 +316,97 @@ static void test_proj_points_values_ShouldEqualTheFullPointsBitForBit_WhenEvalua
     TEST_ASSERT_GREATER_THAN(1000, checked);
 }
 
+/* scara_proj_eval_pair gives each of its two samples with the bits of its own
+ * scara_proj_eval (the phase-plane start's slopes in gamma_dd are differences of the two, so
+ * close is not enough). Both arms, every fixture path and contact model, speeds in the friction's
+ * transition and beyond the tanh's saturation, the accelerations the start uses (0 and 1) and
+ * random ones. */
+static void test_proj_eval_pair_ShouldGiveTheBitsOfTwoEvaluations(void)
+{
+    scara_robot_t robots[2];
+    scara_motor_t motors[2][SCARA_MAX_JOINTS];
+    fixture_thesis_robot(&robots[0], motors[0]);
+    fixture_rrp_robot(&robots[1], motors[1]);
+    test_rng_t rng = {4242};
+    int checked = 0;
+    for (int ri = 0; ri < 2; ++ri)
+    {
+        for (int contact = 0; contact < 3; ++contact)
+        {
+            scara_robot_t robot = robots[ri];
+            robot.contact = contact == 0 ? SCARA_CONTACT_NONE
+                                         : (contact == 1 ? SCARA_CONTACT_COULOMB : SCARA_CONTACT_VISCOUS);
+            if (contact > 0)
+            {
+                robot.mu = SCARA_R(0.3);
+                robot.fn = SCARA_R(5.0);
+            }
+            scara_proj_model_t md;
+            scara_proj_model(&robot, motors[ri], &md);
+            for (int pi = 0; pi < FIXTURE_N_PATHS; ++pi)
+            {
+                scara_path_t path;
+                scara_jpath_t jp;
+                fixture_path(pi, ri, &path);
+                TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_init(&jp, &robot, &path, NULL));
+                for (int t = 0; t < 200; ++t)
+                {
+                    scara_real_t x[4];
+                    random_state(&rng, path.gamma_f, x);
+                    scara_proj_point_t pt;
+                    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points_values(&jp, &x[0], 1, &pt, NULL));
+                    const int fixed = t % 2 == 0; /* the start's pair, or two random accelerations */
+                    const scara_real_t gdd0 = fixed ? SCARA_R(0.0) : x[2];
+                    const scara_real_t gdd1 =
+                        fixed ? SCARA_R(1.0) : (scara_real_t)test_rng_uniform(&rng, -20.0, 20.0);
+                    const scara_real_t gddd = fixed ? SCARA_R(0.0) : x[3];
+                    scara_sample_t a0, a1, b0, b1;
+                    memset(&a0, 0, sizeof a0); /* a 2-joint arm leaves the third entries */
+                    memset(&a1, 0, sizeof a1);
+                    memset(&b0, 0, sizeof b0);
+                    memset(&b1, 0, sizeof b1);
+                    scara_proj_eval(&md, &pt, x[1], gdd0, gddd, &a0, NULL);
+                    scara_proj_eval(&md, &pt, x[1], gdd1, gddd, &a1, NULL);
+                    scara_proj_eval_pair(&md, &pt, x[1], gdd0, gdd1, gddd, &b0, &b1);
+                    TEST_ASSERT_EQUAL_MEMORY(&a0, &b0, sizeof a0);
+                    TEST_ASSERT_EQUAL_MEMORY(&a1, &b1, sizeof a1);
+                    ++checked;
+                }
+            }
+        }
+    }
+    TEST_ASSERT_GREATER_THAN(1000, checked);
+}
+
+/* scara_tanh is tanh bit for bit: beyond |x| = 22, where it skips the call, and across the
+ * threshold (both signs, the infinities, NaN, and a sweep through the transition). */
+static void test_tanh_ShouldEqualTheLibraryTanhBitForBit(void)
+{
+    test_rng_t rng = {99};
+    int checked = 0;
+    for (int k = 0; k < 20000; ++k)
+    {
+        /* |x| log-uniform over [1e-3, 1e6], half of them within 1 of the threshold */
+        double a = k % 2 == 0 ? 22.0 + test_rng_uniform(&rng, -1.0, 1.0)
+                              : pow(10.0, test_rng_uniform(&rng, -3.0, 6.0));
+        for (int sgn = -1; sgn <= 1; sgn += 2)
+        {
+            const scara_real_t x = (scara_real_t)(sgn * a), want = SCARA_TANH(x), got = scara_tanh(x);
+            TEST_ASSERT_EQUAL_MEMORY(&want, &got, sizeof want);
+            ++checked;
+        }
+    }
+    const scara_real_t edge[] = {SCARA_R(22.0), SCARA_R(-22.0), (scara_real_t)INFINITY, (scara_real_t)-INFINITY,
+                                 SCARA_R(0.0), SCARA_R(-0.0), nextafter(22.0, 0.0), -nextafter(22.0, 0.0)};
+    for (unsigned k = 0; k < sizeof edge / sizeof edge[0]; ++k)
+    {
+        const scara_real_t want = SCARA_TANH(edge[k]), got = scara_tanh(edge[k]);
+        TEST_ASSERT_EQUAL_MEMORY(&want, &got, sizeof want);
+    }
+    TEST_ASSERT_TRUE(isnan((double)scara_tanh((scara_real_t)NAN)));
+    TEST_ASSERT_GREATER_THAN(10000, checked);
+}
+
 static void test_proj_points_ShouldNameTheFirstPointOffTheWorkspace(void)
 {
     scara_robot_t robot;
@@ -388,6 +479,8 @@ int main(void)
     RUN_TEST(test_proj_ShouldMatchTheKernelOnTheFixtureArmsAndEveryContactModel);
     RUN_TEST(test_proj_PartialsShouldMatchCentralDifferences);
     RUN_TEST(test_proj_points_values_ShouldEqualTheFullPointsBitForBit_WhenEvaluatedWithoutPartials);
+    RUN_TEST(test_proj_eval_pair_ShouldGiveTheBitsOfTwoEvaluations);
+    RUN_TEST(test_tanh_ShouldEqualTheLibraryTanhBitForBit);
     RUN_TEST(test_proj_points_ShouldNameTheFirstPointOffTheWorkspace);
 #ifndef SCARA_USE_FLOAT
     RUN_TEST(test_proj_ShouldMatchTheKernelOnEveryShippedAndCorpusTask);
