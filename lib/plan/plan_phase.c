@@ -12,6 +12,7 @@
 #include "plan_internal.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -20,14 +21,42 @@
 #define START_PASSES      4u   /* profile and fit, with the limits lowered where the fit exceeds them */
 #define START_DONE        0.02 /* a fit within 2 % of every limit is kept as it is */
 
-/* The interval [lo, hi] of gamma_dd that meets every limit, each scaled by f, at grid point m
- * moving at gd (gamma_ddd = 0; the joint range and the RMS are not in it). 0 if empty. */
-static int accel_bounds(const plan_t *pb, const scara_proj_point_t *pp, double gd, double f, double *lo,
-                        double *hi)
+/* The limits accel_bounds applies (not the joint range, not the held rate): where each value
+ * is in a sample (in reals) and its bound, looked up once per pass. */
+typedef struct
 {
-    scara_sample_t s0, s1;
-    scara_proj_eval_pair(&pb->pm, pp, gd, 0.0, 1.0, 0.0, &s0, &s1);
-    double l = -INFINITY, h = INFINITY;
+    unsigned n;
+    size_t off[PLAN_MAX_GROUPS];
+    double bound[PLAN_MAX_GROUPS];
+} accel_limits_t;
+
+static size_t sample_field(scara_limit_kind_t kind, unsigned j)
+{
+    switch (kind)
+    {
+    case SCARA_LIM_U:
+        return offsetof(scara_sample_t, u) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_I:
+        return offsetof(scara_sample_t, i) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_DI:
+        return offsetof(scara_sample_t, di) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_QD:
+        return offsetof(scara_sample_t, qd) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_QDD:
+        return offsetof(scara_sample_t, qdd) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_QDDD:
+        return offsetof(scara_sample_t, qddd) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_Q:
+    case SCARA_LIM_I_RMS:
+    case SCARA_LIM_COUNT:
+        break;
+    }
+    return offsetof(scara_sample_t, q) / sizeof(scara_real_t) + j;
+}
+
+static void accel_limits(const plan_t *pb, accel_limits_t *al)
+{
+    al->n = 0;
     for (unsigned g = 0; g < pb->n_groups; ++g)
     {
         const scara_limit_kind_t kind = pb->groups[g].kind;
@@ -36,9 +65,26 @@ static int accel_bounds(const plan_t *pb, const scara_proj_point_t *pp, double g
         {
             continue;
         }
-        const double b = f * plan_bound(pb, kind, j);
-        const double v0 = plan_limit_value(&s0, kind, j, 0.0);
-        const double a = plan_limit_value(&s1, kind, j, 0.0) - v0;
+        al->off[al->n] = sample_field(kind, j);
+        al->bound[al->n++] = plan_bound(pb, kind, j);
+    }
+}
+
+/* The interval [lo, hi] of gamma_dd that meets every limit, each scaled by f, at grid point m
+ * moving at gd (gamma_ddd = 0; the joint range and the RMS are not in it). 0 if empty. The
+ * values are plan_limit_value's (centre 0: the range is not among them). */
+static int accel_bounds(const plan_t *pb, const accel_limits_t *al, const scara_proj_point_t *pp, double gd,
+                        double f, double *lo, double *hi)
+{
+    scara_sample_t s0, s1;
+    scara_proj_eval_pair(&pb->pm, pp, gd, 0.0, 1.0, 0.0, &s0, &s1);
+    const scara_real_t *r0 = (const scara_real_t *)&s0, *r1 = (const scara_real_t *)&s1;
+    double l = -INFINITY, h = INFINITY;
+    for (unsigned g = 0; g < al->n; ++g)
+    {
+        const double b = f * al->bound[g];
+        const double v0 = r0[al->off[g]];
+        const double a = r1[al->off[g]] - v0;
         if (fabs(a) <= 1e-12 * (fabs(v0) + b))
         {
             if (fabs(v0) > b)
@@ -64,15 +110,16 @@ static int accel_bounds(const plan_t *pb, const scara_proj_point_t *pp, double g
 
 /* The largest u = gamma_d^2 at grid point m for which some gamma_dd meets every limit
  * (bisection; the feasible speeds are taken to be an interval from rest). */
-static double max_velocity_sq(const plan_t *pb, const scara_proj_point_t *m, double f, double u_guess)
+static double max_velocity_sq(const plan_t *pb, const accel_limits_t *al, const scara_proj_point_t *m, double f,
+                              double u_guess)
 {
     double lo, hi;
-    if (!accel_bounds(pb, m, 0.0, f, &lo, &hi))
+    if (!accel_bounds(pb, al, m, 0.0, f, &lo, &hi))
     {
         return 0.0;
     }
     double u_lo = 0.0, u_hi = u_guess > 0.0 ? u_guess : 1.0;
-    while (accel_bounds(pb, m, sqrt(u_hi), f, &lo, &hi))
+    while (accel_bounds(pb, al, m, sqrt(u_hi), f, &lo, &hi))
     {
         u_lo = u_hi;
         u_hi *= 4.0;
@@ -84,7 +131,7 @@ static double max_velocity_sq(const plan_t *pb, const scara_proj_point_t *m, dou
     while (u_hi - u_lo > U_TOL * u_hi)
     {
         const double mid = 0.5 * (u_lo + u_hi);
-        if (accel_bounds(pb, m, sqrt(mid), f, &lo, &hi))
+        if (accel_bounds(pb, al, m, sqrt(mid), f, &lo, &hi))
         {
             u_lo = mid;
         }
@@ -109,10 +156,12 @@ typedef struct
 static void topp(const plan_t *pb, pass_t *ps)
 {
     const unsigned n = ps->n;
+    accel_limits_t al;
+    accel_limits(pb, &al);
     double guess = 1.0;
     for (unsigned k = 0; k < n; ++k)
     {
-        ps->mvc[k] = max_velocity_sq(pb, ps->pp[k], ps->f[k], guess);
+        ps->mvc[k] = max_velocity_sq(pb, &al, ps->pp[k], ps->f[k], guess);
         guess = ps->mvc[k] > 0.0 ? ps->mvc[k] : guess;
     }
     ps->u[0] = 0.0;
@@ -120,7 +169,7 @@ static void topp(const plan_t *pb, pass_t *ps)
     {
         double lo, hi;
         const double ds = ps->s[k + 1] - ps->s[k];
-        const double acc = accel_bounds(pb, ps->pp[k], sqrt(ps->u[k]), ps->f[k], &lo, &hi) ? hi : 0.0;
+        const double acc = accel_bounds(pb, &al, ps->pp[k], sqrt(ps->u[k]), ps->f[k], &lo, &hi) ? hi : 0.0;
         ps->u[k + 1] = fmin(ps->mvc[k + 1], fmax(0.0, ps->u[k] + 2.0 * ds * acc));
     }
     ps->u[n - 1] = 0.0;
@@ -129,7 +178,7 @@ static void topp(const plan_t *pb, pass_t *ps)
         double lo, hi;
         const double ds = ps->s[k + 1] - ps->s[k];
         const double dec =
-            accel_bounds(pb, ps->pp[k + 1], sqrt(ps->u[k + 1]), ps->f[k + 1], &lo, &hi) ? lo : 0.0;
+            accel_bounds(pb, &al, ps->pp[k + 1], sqrt(ps->u[k + 1]), ps->f[k + 1], &lo, &hi) ? lo : 0.0;
         ps->u[k] = fmin(ps->u[k], fmax(0.0, ps->u[k + 1] - 2.0 * ds * dec));
     }
 }
