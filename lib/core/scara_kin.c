@@ -252,3 +252,8 @@ scara_status_t scara_jpath_eval_values(const scara_jpath_t *jpath, scara_real_t 
 {
     return jpath_eval(jpath, gamma, SCARA_PATH_ORDERS - 1, geom);
 }
+
+scara_status_t scara_jpath_eval_speed(const scara_jpath_t *jpath, scara_real_t gamma, scara_jgeom_t *geom)
+{
+    return jpath_eval(jpath, gamma, 2, geom);
+}

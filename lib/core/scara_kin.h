@@ -66,4 +66,8 @@ scara_status_t scara_jpath_eval(const scara_jpath_t *jpath, scara_real_t gamma, 
  * scara_jpath_eval bit for bit, q'''' is NaN. */
 scara_status_t scara_jpath_eval_values(const scara_jpath_t *jpath, scara_real_t gamma, scara_jgeom_t *geom);
 
+/* The same up to q' (what a scan of positions and joint speeds needs): r, q, q' and sin_q2
+ * bit for bit, q'' .. q'''' NaN. */
+scara_status_t scara_jpath_eval_speed(const scara_jpath_t *jpath, scara_real_t gamma, scara_jgeom_t *geom);
+
 #endif /* SCARA_KIN_H */

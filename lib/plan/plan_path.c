@@ -44,7 +44,7 @@ scara_status_t scara_plan_path_analyse(const scara_plan_problem_t *pr, unsigned 
     {
         gamma = gf * k / n_scan;
         scara_jgeom_t geo;
-        st = scara_jpath_eval_values(jpath, gamma, &geo); /* reads q, q' and sin q2 only */
+        st = scara_jpath_eval_speed(jpath, gamma, &geo); /* reads q, q' and sin q2 only */
         if (st != SCARA_OK)
         {
             break;
