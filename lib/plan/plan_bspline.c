@@ -27,10 +27,12 @@ unsigned plan_find_span(unsigned n_coef, unsigned p, const double *knots, double
     return lo;
 }
 
-/* Non-zero basis functions N_{span-p..span} and their first three derivatives at s
- * (The NURBS Book, algorithm A2.3). ders[k][j] = d^k N_{span-p+j} / ds^k. */
-void plan_basis_ders(unsigned span, unsigned p, const double *knots, double s,
-                     double ders[PLAN_ORDERS][PLAN_MAX_P + 1])
+/* Non-zero basis functions N_{span-p..span} and their derivatives below n_ord at s (The NURBS
+ * Book, algorithm A2.3). ders[k][j] = d^k N_{span-p+j} / ds^k, k < n_ord; each order is
+ * computed from the lower ones only, so the orders below n_ord have the same bits whatever
+ * n_ord. Inlined with constant p and n_ord where the auto degree asks (the same operations). */
+static inline void basis_ders(unsigned span, unsigned p, const double *knots, double s, unsigned n_ord,
+                              double ders[PLAN_ORDERS][PLAN_MAX_P + 1])
 {
     double ndu[PLAN_MAX_P + 1][PLAN_MAX_P + 1], left[PLAN_MAX_P + 1], right[PLAN_MAX_P + 1],
         a[2][PLAN_MAX_P + 1];
@@ -53,7 +55,7 @@ void plan_basis_ders(unsigned span, unsigned p, const double *knots, double s,
     {
         ders[0][j] = ndu[j][p];
     }
-    for (unsigned k = 1; k < PLAN_ORDERS; ++k)
+    for (unsigned k = 1; k < n_ord; ++k)
     {
         for (unsigned j = 0; j <= p; ++j)
         {
@@ -64,7 +66,7 @@ void plan_basis_ders(unsigned span, unsigned p, const double *knots, double s,
     {
         int s1 = 0, s2 = 1;
         a[0][0] = 1.0;
-        for (int k = 1; k < (int)PLAN_ORDERS && k <= (int)p; ++k)
+        for (int k = 1; k < (int)n_ord && k <= (int)p; ++k)
         {
             double d = 0.0;
             int rk = r - k, pk = (int)p - k;
@@ -92,7 +94,7 @@ void plan_basis_ders(unsigned span, unsigned p, const double *knots, double s,
         }
     }
     double f = (double)p;
-    for (unsigned k = 1; k < PLAN_ORDERS; ++k)
+    for (unsigned k = 1; k < n_ord; ++k)
     {
         for (unsigned j = 0; j <= p; ++j)
         {
@@ -102,7 +104,33 @@ void plan_basis_ders(unsigned span, unsigned p, const double *knots, double s,
     }
 }
 
-void plan_basis_vals(unsigned span, unsigned p, const double *knots, double s, double n[PLAN_MAX_P + 1])
+void plan_basis_ders(unsigned span, unsigned p, const double *knots, double s,
+                     double ders[PLAN_ORDERS][PLAN_MAX_P + 1])
+{
+    if (p == PLAN_AUTO_DEGREE)
+    {
+        basis_ders(span, PLAN_AUTO_DEGREE, knots, s, PLAN_ORDERS, ders);
+    }
+    else
+    {
+        basis_ders(span, p, knots, s, PLAN_ORDERS, ders);
+    }
+}
+
+void plan_basis_ders3(unsigned span, unsigned p, const double *knots, double s,
+                      double ders[PLAN_ORDERS][PLAN_MAX_P + 1])
+{
+    if (p == PLAN_AUTO_DEGREE)
+    {
+        basis_ders(span, PLAN_AUTO_DEGREE, knots, s, 3, ders);
+    }
+    else
+    {
+        basis_ders(span, p, knots, s, 3, ders);
+    }
+}
+
+static inline void basis_vals(unsigned span, unsigned p, const double *knots, double s, double n[PLAN_MAX_P + 1])
 {
     double left[PLAN_MAX_P + 1], right[PLAN_MAX_P + 1];
     n[0] = 1.0;
@@ -118,6 +146,18 @@ void plan_basis_vals(unsigned span, unsigned p, const double *knots, double s, d
             saved = left[j - r] * temp;
         }
         n[j] = saved;
+    }
+}
+
+void plan_basis_vals(unsigned span, unsigned p, const double *knots, double s, double n[PLAN_MAX_P + 1])
+{
+    if (p == PLAN_AUTO_DEGREE)
+    {
+        basis_vals(span, PLAN_AUTO_DEGREE, knots, s, n);
+    }
+    else
+    {
+        basis_vals(span, p, knots, s, n);
     }
 }
 

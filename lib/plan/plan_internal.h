@@ -95,6 +95,9 @@ unsigned plan_find_span(unsigned n_coef, unsigned p, const double *knots, double
 /* ders[k][j] = d^k N_{span-p+j} / ds^k, k < PLAN_ORDERS (The NURBS Book, A2.3). */
 void plan_basis_ders(unsigned span, unsigned p, const double *knots, double s,
                      double ders[PLAN_ORDERS][PLAN_MAX_P + 1]);
+/* The same for k < 3 (ders[3] is left as it was): the bits plan_basis_ders gives those. */
+void plan_basis_ders3(unsigned span, unsigned p, const double *knots, double s,
+                      double ders[PLAN_ORDERS][PLAN_MAX_P + 1]);
 /* Values only (A2.2). */
 void plan_basis_vals(unsigned span, unsigned p, const double *knots, double s, double n[PLAN_MAX_P + 1]);
 

@@ -44,7 +44,7 @@ void plan_profile_w(const scara_profile_t *prof, double xi, double w[3])
 {
     double ders[PLAN_ORDERS][PLAN_MAX_P + 1], v[3];
     unsigned span = plan_find_span(prof->n_coef, prof->degree, prof->knots, xi);
-    plan_basis_ders(span, prof->degree, prof->knots, xi, ders);
+    plan_basis_ders3(span, prof->degree, prof->knots, xi, ders); /* v, v', v'' only */
     for (unsigned k = 0; k < 3; ++k)
     {
         double acc = 0.0;

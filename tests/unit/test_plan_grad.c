@@ -622,6 +622,113 @@ static void test_plan_grid_violation_ShouldBeTheBitsOfAFreshEvaluation_OnThesisR
     check_violation_task("thesis_rrp");
 }
 
+/* The sums the phase form's plan_chain reads from the evaluation (chain_dk, once per point,
+ * in a loop without branches) give the bits of its own sums, at every point of the coarse
+ * grid, for partials of every sign and size; and the tf plan_constraints reports (taken from
+ * the evaluation's w) is plan_motion_time's to the bit. */
+static double g_progress_tf;
+static void record_progress(void *ctx, const scara_plan_progress_t *p)
+{
+    (void)ctx;
+    g_progress_tf = p->tf;
+}
+
+static void check_chain_task(const char *name)
+{
+    double x0[SCARA_PLAN_MAX_COEF + 1], x1[SCARA_PLAN_MAX_COEF + 1];
+    const int have1 = setup(name, SCARA_METHOD_AUTO, x0, x1);
+    plan_t *pb = &g_pb;
+    const double *x = have1 ? x1 : x0;
+    const unsigned n = pb->n_free + 1, m_con = pb->n_pairs + pb->n_rms;
+    double *res = malloc(sizeof(double) * m_con), *grad = malloc(sizeof(double) * m_con * n);
+    TEST_ASSERT_NOT_NULL(res);
+    TEST_ASSERT_NOT_NULL(grad);
+    g_task.problem.settings.progress = record_progress;
+    pb->select_all = 1;
+    g_progress_tf = NAN;
+    plan_constraints(m_con, res, n, x, grad, pb);
+    pb->select_all = 0;
+    g_task.problem.settings.progress = NULL;
+    const double tf = plan_motion_time(pb, x) * pb->t_scale;
+    TEST_ASSERT_TRUE_MESSAGE(memcmp(&tf, &g_progress_tf, sizeof tf) == 0, name);
+    TEST_ASSERT_EQUAL_INT(2, pb->cache_valid);
+    TEST_ASSERT_NOT_NULL(pb->dk);
+    uint64_t s = 12345;
+    double a[SCARA_PLAN_MAX_COEF + 1], b[SCARA_PLAN_MAX_COEF + 1];
+    const double t = x[pb->n_free] * pb->t_scale;
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        scara_real_t g[4];
+        for (unsigned k = 0; k < 4; ++k)
+        {
+            s = s * 6364136223846793005ull + 1442695040888963407ull;
+            g[k] = (double)(int64_t)(s >> 11) * 0x1p-40 * (k == 3 ? 1e-3 : 1.0);
+        }
+        memset(a, 0, sizeof a);
+        memset(b, 0, sizeof b);
+        plan_chain(pb, m, t, g, 0.37, a); /* from the evaluation's sums */
+        pb->cache_valid = 1;              /* ... and plan_chain's own */
+        plan_chain(pb, m, t, g, 0.37, b);
+        pb->cache_valid = 2;
+        char msg[96];
+        snprintf(msg, sizeof msg, "%s: point %u", name, m);
+        TEST_ASSERT_EQUAL_MEMORY_MESSAGE(b, a, sizeof a, msg);
+    }
+    free(res);
+    free(grad);
+    plan_free(pb);
+}
+
+static void test_plan_chain_ShouldGiveTheBitsOfItsOwnSums_OnThesisSpiral(void)
+{
+    check_chain_task("thesis_spiral");
+}
+static void test_plan_chain_ShouldGiveTheBitsOfItsOwnSums_OnThesisRrp(void)
+{
+    check_chain_task("thesis_rrp");
+}
+
+/* plan_basis_ders3 gives the first three orders of plan_basis_ders bit for bit and leaves the
+ * fourth alone, and the zeroth order is plan_basis_vals' (the same recurrence), for the auto
+ * degree and another, on graded knots at random points. */
+static void test_plan_basis_ders3_ShouldGiveTheBitsOfTheFullBasis(void)
+{
+    uint64_t s = 777;
+    for (unsigned p = 3; p <= PLAN_AUTO_DEGREE; p += PLAN_AUTO_DEGREE - 3)
+    {
+        const unsigned n_coef = 40;
+        double knots[SCARA_PLAN_MAX_KNOTS];
+        for (unsigned i = 0; i <= p; ++i)
+        {
+            knots[i] = 0.0;
+            knots[n_coef + i] = 1.0;
+        }
+        for (unsigned i = p + 1; i < n_coef; ++i)
+        {
+            const double u = (double)(i - p) / (double)(n_coef - p);
+            knots[i] = u * u * (3.0 - 2.0 * u); /* graded towards both ends */
+        }
+        for (unsigned k = 0; k < 2000; ++k)
+        {
+            s = s * 6364136223846793005ull + 1442695040888963407ull;
+            const double xi = (double)(s >> 11) * 0x1p-53;
+            const unsigned span = plan_find_span(n_coef, p, knots, xi);
+            double full[PLAN_ORDERS][PLAN_MAX_P + 1], part[PLAN_ORDERS][PLAN_MAX_P + 1], vals[PLAN_MAX_P + 1];
+            memset(part, 0, sizeof part);
+            part[3][0] = 42.0;
+            plan_basis_ders(span, p, knots, xi, full);
+            plan_basis_ders3(span, p, knots, xi, part);
+            plan_basis_vals(span, p, knots, xi, vals);
+            for (unsigned o = 0; o < 3; ++o)
+            {
+                TEST_ASSERT_EQUAL_MEMORY(full[o], part[o], sizeof(double) * (p + 1));
+            }
+            TEST_ASSERT_EQUAL_MEMORY(full[0], vals, sizeof(double) * (p + 1));
+            TEST_ASSERT_EQUAL_DOUBLE(42.0, part[3][0]);
+        }
+    }
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -640,5 +747,8 @@ int main(void)
     RUN_TEST(test_plan_grid_violation_ShouldBeTheBitsOfAFreshEvaluation_OnArc);
     RUN_TEST(test_plan_grid_violation_ShouldBeTheBitsOfAFreshEvaluation_OnThesisSpiral);
     RUN_TEST(test_plan_grid_violation_ShouldBeTheBitsOfAFreshEvaluation_OnThesisRrp);
+    RUN_TEST(test_plan_chain_ShouldGiveTheBitsOfItsOwnSums_OnThesisSpiral);
+    RUN_TEST(test_plan_chain_ShouldGiveTheBitsOfItsOwnSums_OnThesisRrp);
+    RUN_TEST(test_plan_basis_ders3_ShouldGiveTheBitsOfTheFullBasis);
     return UNITY_END();
 }
