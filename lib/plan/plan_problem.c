@@ -352,7 +352,8 @@ static void hold_rates(plan_t *pb, double tf)
 /* Phase form: dk[k (p + 1) + j] = d x_k / d(coefficient first + j) at grid point m, from the
  * chain d x_k / d(v, v', v'') in wj and the basis derivatives (plan_chain's sums, in its order;
  * p1 = p + 1, a constant where inlined for the auto degree). */
-static inline void chain_dk_p(const double *dxv, const double *d, unsigned p1, double *dk)
+static inline void chain_dk_p(const double *restrict dxv, const double *restrict d, unsigned p1,
+                              double *restrict dk)
 {
     for (unsigned k = 0; k < PLAN_ORDERS; ++k)
     {
@@ -453,8 +454,8 @@ static void evaluate(plan_t *pb, const double *x, int want_grad)
 }
 
 /* out[j] += w sum_k g[k] dk[k p1 + j] s[k], j < p1 (plan_chain's phase-form sums). */
-static inline void chain_out(const double *dk, unsigned p1, const scara_real_t g[4], const double s[4], double w,
-                             double *out)
+static inline void chain_out(const double *restrict dk, unsigned p1, const scara_real_t g[4], const double s[4],
+                             double w, double *restrict out)
 {
     for (unsigned j = 0; j < p1; ++j)
     {
