@@ -50,9 +50,18 @@ static inline int all_free_auto(const plan_t *pb)
     return pb->p == PLAN_AUTO_DEGREE && pb->lo == 0 && pb->n_free == pb->n_coef;
 }
 
+/* out[j] += f * d[j] (or -=), j < p1: the basis loops of the objective's and the RMS gradients. */
+static inline void axpy_p(double *restrict out, double f, const double *restrict d, unsigned p1)
+{
+    for (unsigned j = 0; j < p1; ++j)
+    {
+        out[j] += f * d[j];
+    }
+}
+
 /* v, v', v'' at a point from its basis derivatives d (PLAN_ORDERS rows of p1) and the p1
  * coefficients c under it (p1 a constant where inlined for the auto degree). */
-static inline void phase_v(const double *d, const double *c, unsigned p1, double v[3])
+static inline void phase_v(const double *restrict d, const double *restrict c, unsigned p1, double *restrict v)
 {
     for (unsigned k = 0; k < 3; ++k)
     {
@@ -794,10 +803,7 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
                         -pb->weight[m] / (2.0 * w[0] * w[0] * w[0]) * (i * i - acc / bsum) / bsum * inv;
                     if (all_free_auto(pb))
                     {
-                        for (unsigned jj = 0; jj <= PLAN_AUTO_DEGREE; ++jj)
-                        {
-                            gr[first + jj] += coeff * d[jj];
-                        }
+                        axpy_p(&gr[first], coeff, d, PLAN_AUTO_DEGREE + 1);
                         continue;
                     }
                     for (unsigned jj = 0; jj <= pb->p; ++jj)
