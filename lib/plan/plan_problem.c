@@ -253,30 +253,22 @@ static void window_ends(const plan_t *pb, plan_window_t *fwd, plan_window_t *bwd
     }
 }
 
-/* window_int's values (no gradient) of joint j from every grid point, forward into fw and
- * backward into bw, by prefix sums of the trapezoids (pre, n_pts) and the window ends. */
-static void window_all(const plan_t *pb, unsigned j, const plan_window_t *fwd, const plan_window_t *bwd,
-                       double *pre, double *fw, double *bw)
+/* The prefix sums of joint j's trapezoids of U (pre, n_pts): window_int's values (no
+ * gradient) are differences of them plus the partial segments at the window ends; and U of
+ * joint j at every point into u (n_pts, read at the window ends). */
+static void window_prefix(const plan_t *pb, unsigned j, double *restrict pre, double *restrict u)
 {
     const unsigned last = pb->n_pts - 1;
+    const scara_sample_t *restrict smp = pb->smp;
+    const double *restrict seg = pb->seg;
+    for (unsigned i = 0; i <= last; ++i)
+    {
+        u[i] = smp[i].u[j];
+    }
     pre[0] = 0.0;
     for (unsigned i = 0; i < last; ++i)
     {
-        pre[i + 1] = pre[i] + 0.5 * pb->seg[i] * (pb->smp[i].u[j] + pb->smp[i + 1].u[j]);
-    }
-    for (unsigned m = 0; m <= last; ++m)
-    {
-        const unsigned k = fwd[m].k, kn = k < last ? k + 1 : k;
-        const double tau = fwd[m].tau, frac = fwd[m].frac;
-        const double uk = pb->smp[k].u[j], un = pb->smp[kn].u[j];
-        fw[m] = pre[k] - pre[m] + tau * uk + 0.5 * tau * frac * (un - uk);
-    }
-    for (unsigned m = 0; m <= last; ++m)
-    {
-        const unsigned k = bwd[m].k, kn = k > 0 ? k - 1 : k;
-        const double tau = bwd[m].tau, frac = bwd[m].frac;
-        const double uk = pb->smp[k].u[j], un = pb->smp[kn].u[j];
-        bw[m] = pre[m] - pre[k] + tau * uk + 0.5 * tau * frac * (un - uk);
+        pre[i + 1] = pre[i] + 0.5 * seg[i] * (u[i] + u[i + 1]);
     }
 }
 
@@ -322,7 +314,7 @@ static void hold_rates(plan_t *pb, double tf)
     const double inv_t = 1.0 / pb->opts->table_dt;
     /* the windows' integrals by prefix sums (window_int walks each window: the same values up
      * to rounding, and its gradient) */
-    double *pre = malloc(sizeof(double) * pb->n_pts);
+    double *pre = malloc(sizeof(double) * 2 * pb->n_pts), *uj = pre != NULL ? pre + pb->n_pts : NULL;
     plan_window_t *ends = pre != NULL ? malloc(sizeof(plan_window_t) * 2 * pb->n_pts) : NULL;
     if (ends == NULL)
     {
@@ -333,6 +325,7 @@ static void hold_rates(plan_t *pb, double tf)
     {
         window_ends(pb, ends, ends + pb->n_pts);
     }
+    const unsigned last = pb->n_pts - 1;
     for (unsigned g = 0; g < pb->n_groups; ++g)
     {
         if (!pb->groups[g].hold)
@@ -340,18 +333,43 @@ static void hold_rates(plan_t *pb, double tf)
             continue;
         }
         const unsigned j = pb->groups[g].joint;
-        if (pre != NULL)
+        double *ha = pb->hold_a[j], *hb = pb->hold_b[j];
+        if (pre == NULL)
         {
-            window_all(pb, j, ends, ends + pb->n_pts, pre, pb->hold_a[j], pb->hold_b[j]);
+            for (unsigned m = 0; m < pb->n_pts; ++m)
+            {
+                const double u = pb->smp[m].u[j], di = pb->smp[m].di[j];
+                const double kap = hold_kappa(pb, j, m);
+                const double fw = window_int(pb, j, m, 1, 0.0, NULL), bw = window_int(pb, j, m, -1, 0.0, NULL);
+                ha[m] = di + kap * (fw * inv_t - u) * pb->hold_il[j];
+                hb[m] = di + (2.0 - kap) * (bw * inv_t - u) * pb->hold_il[j];
+            }
+            continue;
         }
-        for (unsigned m = 0; m < pb->n_pts; ++m)
+        window_prefix(pb, j, pre, uj);
+        /* locals, so that the stores to the rates need not reload them */
+        const plan_window_t *restrict fwd = ends, *restrict bwd = ends + pb->n_pts;
+        const scara_sample_t *restrict smp = pb->smp;
+        const double *restrict pr = pre, *restrict tm = pb->tm, *restrict uu = uj;
+        double *restrict oa = ha, *restrict ob = hb;
+        const double il = pb->hold_il[j], hk = pb->hold_k[j], rl = pb->hold_a_rl[j];
+        for (unsigned m = 0; m <= last; ++m)
         {
-            const double u = pb->smp[m].u[j], di = pb->smp[m].di[j];
-            const double kap = hold_kappa(pb, j, m);
-            const double fw = pre != NULL ? pb->hold_a[j][m] : window_int(pb, j, m, 1, 0.0, NULL);
-            const double bw = pre != NULL ? pb->hold_b[j][m] : window_int(pb, j, m, -1, 0.0, NULL);
-            pb->hold_a[j][m] = di + kap * (fw * inv_t - u) * pb->hold_il[j];
-            pb->hold_b[j][m] = di + (2.0 - kap) * (bw * inv_t - u) * pb->hold_il[j];
+            /* the windows from the prefix sums and the ends (window_int's values), then the rates */
+            const unsigned kf = fwd[m].k, kfn = kf < last ? kf + 1 : kf;
+            const double tf_ = fwd[m].tau, ff = fwd[m].frac;
+            const double ufk = uu[kf], ufn = uu[kfn];
+            const double fw = pr[kf] - pr[m] + tf_ * ufk + 0.5 * tf_ * ff * (ufn - ufk);
+            const unsigned kb = bwd[m].k, kbn = kb > 0 ? kb - 1 : kb;
+            const double tb = bwd[m].tau, fb = bwd[m].frac;
+            const double ubk = uu[kb], ubn = uu[kbn];
+            const double bw = pr[m] - pr[kb] + tb * ubk + 0.5 * tb * fb * (ubn - ubk);
+            const double u = uu[m], di = smp[m].di[j];
+            /* hold_kappa */
+            const double at = rl * tm[m];
+            const double kap = 1.0 + (hk - 1.0) * (at > 40.0 ? 1.0 : -expm1(-at));
+            oa[m] = di + kap * (fw * inv_t - u) * il;
+            ob[m] = di + (2.0 - kap) * (bw * inv_t - u) * il;
         }
     }
     free(pre);
