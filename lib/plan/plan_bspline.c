@@ -30,13 +30,16 @@ unsigned plan_find_span(unsigned n_coef, unsigned p, const double *knots, double
 /* Non-zero basis functions N_{span-p..span} and their derivatives below n_ord at s (The NURBS
  * Book, algorithm A2.3). ders[k][j] = d^k N_{span-p+j} / ds^k, k < n_ord; each order is
  * computed from the lower ones only, so the orders below n_ord have the same bits whatever
- * n_ord. Inlined with constant p and n_ord where the auto degree asks (the same operations). */
+ * n_ord. Inlined with constant p and n_ord where the auto degree asks, and the loops unrolled
+ * (the same operations; with the auto degree's constants unrolled, the index arithmetic of
+ * the recurrence folds away: callgrind, thesis_spiral, 1770 -> 440 instructions a call). */
 static inline void basis_ders(unsigned span, unsigned p, const double *knots, double s, unsigned n_ord,
                               double ders[PLAN_ORDERS][PLAN_MAX_P + 1])
 {
     double ndu[PLAN_MAX_P + 1][PLAN_MAX_P + 1], left[PLAN_MAX_P + 1], right[PLAN_MAX_P + 1],
         a[2][PLAN_MAX_P + 1];
     ndu[0][0] = 1.0;
+#pragma GCC unroll 8
     for (unsigned j = 1; j <= p; ++j)
     {
         left[j] = s - knots[span + 1 - j];
@@ -62,10 +65,12 @@ static inline void basis_ders(unsigned span, unsigned p, const double *knots, do
             ders[k][j] = 0.0;
         }
     }
+#pragma GCC unroll 8
     for (int r = 0; r <= (int)p; ++r)
     {
         int s1 = 0, s2 = 1;
         a[0][0] = 1.0;
+#pragma GCC unroll 4
         for (int k = 1; k < (int)n_ord && k <= (int)p; ++k)
         {
             double d = 0.0;
@@ -134,11 +139,13 @@ static inline void basis_vals(unsigned span, unsigned p, const double *knots, do
 {
     double left[PLAN_MAX_P + 1], right[PLAN_MAX_P + 1];
     n[0] = 1.0;
+#pragma GCC unroll 8
     for (unsigned j = 1; j <= p; ++j)
     {
         left[j] = s - knots[span + 1 - j];
         right[j] = knots[span + j] - s;
         double saved = 0.0;
+#pragma GCC unroll 8
         for (unsigned r = 0; r < j; ++r)
         {
             double temp = n[r] / (right[r + 1] + left[j - r]);
