@@ -142,6 +142,9 @@ static void joint_jet(const scara_robot_t *robot, const planar_trig_t tr,
     const scara_real_t j10 = robot->l1 * tr.c1 + robot->l2 * tr.c12, j11 = robot->l2 * tr.c12;
     const scara_real_t det = j00 * j11 - j01 * j10; /* l1 l2 sin q2 */
     *sin_q2 = det / (robot->l1 * robot->l2);
+    /* unrolled: with k a constant in each copy, phase_deriv's switch and planar_deriv's jet
+     * fold (the same operations) */
+#pragma GCC unroll 4
     for (int k = 1; k < SCARA_PATH_ORDERS; ++k)
     {
         if (k >= n_orders)
