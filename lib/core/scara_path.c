@@ -309,9 +309,12 @@ static void eval_spiral(scara_real_t g, scara_real_t r[SCARA_PATH_ORDERS][3])
     {
         rho[k] = SCARA_R(-0.1) * (g * cd[k] + (scara_real_t)k * cd[k - 1]);
     }
+    /* unrolled: the binomials become constants (the same operations) */
+#pragma GCC unroll 5
     for (int k = 0; k < SCARA_PATH_ORDERS; ++k)
     {
         scara_real_t x = SCARA_R(0.0), y = SCARA_R(0.0);
+#pragma GCC unroll 5
         for (int j = 0; j <= k; ++j)
         {
             x += binom[k][j] * rho[j] * sd[k - j];
