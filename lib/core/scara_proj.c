@@ -309,7 +309,7 @@ typedef struct
 } speed_terms_t;
 
 static inline void at_speed(const scara_proj_model_t *md, const scara_proj_point_t *pt, scara_real_t gd,
-                     speed_terms_t *sp)
+                            unsigned nj, speed_terms_t *sp)
 {
     sp->gd2 = gd * gd;
     sp->gd3 = sp->gd2 * gd;
@@ -318,7 +318,7 @@ static inline void at_speed(const scara_proj_model_t *md, const scara_proj_point
         sp->inv_s = SCARA_R(1.0) / SCARA_SQRT(pt->s[0] * sp->gd2 + md->eps_t2);
         sp->phi = gd * sp->inv_s;
     }
-    for (unsigned j = 0; j < md->n_joints; ++j)
+    for (unsigned j = 0; j < nj; ++j)
     {
         sp->qd[j] = pt->q[1][j] * gd;
         sp->t[j] = scara_tanh(sp->qd[j] * md->inv_eps_v);
@@ -329,7 +329,7 @@ static inline void at_speed(const scara_proj_model_t *md, const scara_proj_point
 /* The values at (gd, gdd, gddd) from the speed's terms: the expressions of contact_values and
  * of the per-joint loop, term for term. */
 static inline void at_accel(const scara_proj_model_t *md, const scara_proj_point_t *pt, const speed_terms_t *sp,
-                     scara_real_t gd, scara_real_t gdd, scara_real_t gddd, scara_sample_t *out)
+                            unsigned nj, scara_real_t gd, scara_real_t gdd, scara_real_t gddd, scara_sample_t *out)
 {
     const scara_real_t gd2 = sp->gd2, gd3 = sp->gd3;
     scara_real_t tc[2], tcd[2];
@@ -360,7 +360,7 @@ static inline void at_accel(const scara_proj_model_t *md, const scara_proj_point
     {
         out->r[a] = pt->r[0][a];
     }
-    for (unsigned j = 0; j < md->n_joints; ++j)
+    for (unsigned j = 0; j < nj; ++j)
     {
         const scara_real_t p1 = pt->q[1][j], p2 = pt->q[2][j], p3 = pt->q[3][j];
         const scara_real_t qd = sp->qd[j], qdd = p1 * gdd + p2 * gd2;
@@ -384,22 +384,37 @@ static inline void at_accel(const scara_proj_model_t *md, const scara_proj_point
     }
 }
 
-static void eval_values(const scara_proj_model_t *md, const scara_proj_point_t *pt, scara_real_t gd,
-                        scara_real_t gdd, scara_real_t gddd, scara_sample_t *out)
+static inline void eval_values(const scara_proj_model_t *md, const scara_proj_point_t *pt, unsigned nj,
+                               scara_real_t gd, scara_real_t gdd, scara_real_t gddd, scara_sample_t *out)
 {
     speed_terms_t sp;
-    at_speed(md, pt, gd, &sp);
-    at_accel(md, pt, &sp, gd, gdd, gddd, out);
+    at_speed(md, pt, gd, nj, &sp);
+    at_accel(md, pt, &sp, nj, gd, gdd, gddd, out);
+}
+
+static inline void eval_pair(const scara_proj_model_t *model, const scara_proj_point_t *pt, unsigned nj,
+                             scara_real_t gd, scara_real_t gdd0, scara_real_t gdd1, scara_real_t gddd,
+                             scara_sample_t *out0, scara_sample_t *out1)
+{
+    speed_terms_t sp;
+    at_speed(model, pt, gd, nj, &sp);
+    at_accel(model, pt, &sp, nj, gd, gdd0, gddd, out0);
+    at_accel(model, pt, &sp, nj, gd, gdd1, gddd, out1);
 }
 
 void scara_proj_eval_pair(const scara_proj_model_t *model, const scara_proj_point_t *pt, scara_real_t gd,
                           scara_real_t gdd0, scara_real_t gdd1, scara_real_t gddd, scara_sample_t *out0,
                           scara_sample_t *out1)
 {
-    speed_terms_t sp;
-    at_speed(model, pt, gd, &sp);
-    at_accel(model, pt, &sp, gd, gdd0, gddd, out0);
-    at_accel(model, pt, &sp, gd, gdd1, gddd, out1);
+    /* the planar arm's two joints as a constant (its loops unrolled), the same operations */
+    if (model->n_joints == 2)
+    {
+        eval_pair(model, pt, 2, gd, gdd0, gdd1, gddd, out0, out1);
+    }
+    else
+    {
+        eval_pair(model, pt, model->n_joints, gd, gdd0, gdd1, gddd, out0, out1);
+    }
 }
 
 static void set4(scara_real_t d[SCARA_N_PARTIALS], scara_real_t a, scara_real_t b, scara_real_t c,
@@ -411,8 +426,9 @@ static void set4(scara_real_t d[SCARA_N_PARTIALS], scara_real_t a, scara_real_t 
     d[3] = e;
 }
 
-static void eval_grad(const scara_proj_model_t *md, const scara_proj_point_t *pt, scara_real_t gd,
-                      scara_real_t gdd, scara_real_t gddd, scara_sample_t *out, scara_sample_grad_t *grad)
+static inline void eval_grad(const scara_proj_model_t *md, const scara_proj_point_t *pt, unsigned nj,
+                             scara_real_t gd, scara_real_t gdd, scara_real_t gddd, scara_sample_t *out,
+                             scara_sample_grad_t *grad)
 {
     const scara_real_t gd2 = gd * gd, gd3 = gd2 * gd;
     scara_real_t tc[2], tcd[2], dtc[2][3], dtcd[2][3];
@@ -422,7 +438,7 @@ static void eval_grad(const scara_proj_model_t *md, const scara_proj_point_t *pt
         out->r[a] = pt->r[0][a];
         set4(grad->r[a], pt->r[1][a], SCARA_R(0.0), SCARA_R(0.0), SCARA_R(0.0));
     }
-    for (unsigned j = 0; j < md->n_joints; ++j)
+    for (unsigned j = 0; j < nj; ++j)
     {
         const scara_real_t p1 = pt->q[1][j], p2 = pt->q[2][j], p3 = pt->q[3][j], p4 = pt->q[4][j];
         const scara_real_t a0 = pt->a[0][j], a1 = pt->a[1][j], a2 = pt->a[2][j];
@@ -473,12 +489,25 @@ static void eval_grad(const scara_proj_model_t *md, const scara_proj_point_t *pt
 void scara_proj_eval(const scara_proj_model_t *model, const scara_proj_point_t *pt, scara_real_t gd,
                      scara_real_t gdd, scara_real_t gddd, scara_sample_t *out, scara_sample_grad_t *grad)
 {
+    /* the planar arm's two joints as a constant (its loops unrolled), the same operations */
+    const unsigned nj = model->n_joints;
     if (grad == NULL)
     {
-        eval_values(model, pt, gd, gdd, gddd, out);
+        if (nj == 2)
+        {
+            eval_values(model, pt, 2, gd, gdd, gddd, out);
+        }
+        else
+        {
+            eval_values(model, pt, nj, gd, gdd, gddd, out);
+        }
+    }
+    else if (nj == 2)
+    {
+        eval_grad(model, pt, 2, gd, gdd, gddd, out, grad);
     }
     else
     {
-        eval_grad(model, pt, gd, gdd, gddd, out, grad);
+        eval_grad(model, pt, nj, gd, gdd, gddd, out, grad);
     }
 }
