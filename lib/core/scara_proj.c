@@ -313,6 +313,7 @@ static inline void at_speed(const scara_proj_model_t *md, const scara_proj_point
 {
     sp->gd2 = gd * gd;
     sp->gd3 = sp->gd2 * gd;
+    sp->inv_s = sp->phi = SCARA_R(0.0); /* read by the coulomb contact alone */
     if (md->contact == SCARA_CONTACT_COULOMB)
     {
         sp->inv_s = SCARA_R(1.0) / SCARA_SQRT(pt->s[0] * sp->gd2 + md->eps_t2);
