@@ -193,11 +193,10 @@ void plan_cursor_free(plan_cursor_t *c)
     c->pp = NULL;
 }
 
-/* v, v', v'' at xi in knot interval q (its left end a) from the Taylor form. */
-static void pp_v(const plan_cursor_t *c, unsigned q, double a, double xi, double v[3])
+/* v, v', v'' at xi in knot interval q (its left end a) from the Taylor form (Horner; p a
+ * constant where inlined for the auto degree, the same operations). */
+static inline void pp_v_p(const double *t, unsigned p, double h, double v[3])
 {
-    const unsigned p = c->prof->degree;
-    const double *t = &c->pp[q * (p + 1)], h = xi - a;
     double v0 = t[p], v1 = 0.0, v2 = 0.0;
     for (unsigned k = p; k-- > 0;)
     {
@@ -210,16 +209,35 @@ static void pp_v(const plan_cursor_t *c, unsigned q, double a, double xi, double
     v[2] = v2;
 }
 
-static double pp_w0(const plan_cursor_t *c, unsigned q, double a, double xi)
+static void pp_v(const plan_cursor_t *c, unsigned q, double a, double xi, double v[3])
 {
     const unsigned p = c->prof->degree;
     const double *t = &c->pp[q * (p + 1)], h = xi - a;
+    if (p == PLAN_AUTO_DEGREE)
+    {
+        pp_v_p(t, PLAN_AUTO_DEGREE, h, v);
+    }
+    else
+    {
+        pp_v_p(t, p, h, v);
+    }
+}
+
+static inline double pp_w0_p(const double *t, unsigned p, double h)
+{
     double v = t[p];
     for (unsigned k = p; k-- > 0;)
     {
         v = v * h + t[k];
     }
     return sqrt(v);
+}
+
+static inline double pp_w0(const plan_cursor_t *c, unsigned q, double a, double xi)
+{
+    const unsigned p = c->prof->degree;
+    const double *t = &c->pp[q * (p + 1)], h = xi - a;
+    return p == PLAN_AUTO_DEGREE ? pp_w0_p(t, PLAN_AUTO_DEGREE, h) : pp_w0_p(t, p, h);
 }
 
 void plan_cursor_w(plan_cursor_t *c, double xi, double w[3])
