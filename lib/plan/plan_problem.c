@@ -800,7 +800,24 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
             bsum += pb->weight[m] / w[0];
         }
         result[c] = acc / bsum * inv - 1.0;
-        if (grad != NULL)
+        if (grad != NULL && pb->phase && pb->dk != NULL && pb->cache_valid == 2 && all_free_auto(pb))
+        {
+            /* the loop below with plan_chain's fast path inlined (the same bits) */
+            double *gr = &grad[(size_t)c * n];
+            const double tf = pb->x_cached[pb->n_free] * pb->t_scale;
+            const double s4[4] = {1.0, 1.0 / tf, 1.0 / tf / tf, 1.0 / tf / tf / tf};
+            const unsigned p1 = PLAN_AUTO_DEGREE + 1;
+            for (unsigned m = 0; m < pb->n_pts; ++m)
+            {
+                const double i = pb->smp[m].i[j], w0 = pb->wj[(size_t)m * PLAN_WJ];
+                const unsigned first = pb->span[m] - PLAN_AUTO_DEGREE;
+                chain_out(&pb->dk[(size_t)m * PLAN_ORDERS * p1], p1, pb->grad[m].i[j], s4,
+                          2.0 * pb->weight[m] * i / w0 / bsum * inv, &gr[first]);
+                const double coeff = -pb->weight[m] / (2.0 * w0 * w0 * w0) * (i * i - acc / bsum) / bsum * inv;
+                axpy_p(&gr[first], coeff, &pb->ders[(size_t)m * PLAN_ORDERS * p1], p1);
+            }
+        }
+        else if (grad != NULL)
         {
             double *gr = &grad[(size_t)c * n];
             for (unsigned m = 0; m < pb->n_pts; ++m)

@@ -653,6 +653,24 @@ static void check_chain_task(const char *name)
     TEST_ASSERT_TRUE_MESSAGE(memcmp(&tf, &g_progress_tf, sizeof tf) == 0, name);
     TEST_ASSERT_EQUAL_INT(2, pb->cache_valid);
     TEST_ASSERT_NOT_NULL(pb->dk);
+    {
+        /* the whole NLP's gradient without the evaluation's sums (dk dropped: the cached
+         * evaluation is reused, and every chain sums for itself) is the same bits */
+        double *res2 = malloc(sizeof(double) * m_con), *grad2 = malloc(sizeof(double) * m_con * n);
+        TEST_ASSERT_NOT_NULL(res2);
+        TEST_ASSERT_NOT_NULL(grad2);
+        double *keep = pb->dk;
+        pb->dk = NULL;
+        pb->select_all = 1;
+        plan_constraints(m_con, res2, n, x, grad2, pb);
+        pb->select_all = 0;
+        TEST_ASSERT_NULL_MESSAGE(pb->dk, "the evaluation was made again");
+        pb->dk = keep;
+        TEST_ASSERT_EQUAL_MEMORY_MESSAGE(res, res2, sizeof(double) * m_con, name);
+        TEST_ASSERT_EQUAL_MEMORY_MESSAGE(grad, grad2, sizeof(double) * m_con * n, name);
+        free(res2);
+        free(grad2);
+    }
     uint64_t s = 12345;
     double a[SCARA_PLAN_MAX_COEF + 1], b[SCARA_PLAN_MAX_COEF + 1];
     const double t = x[pb->n_free] * pb->t_scale;
