@@ -16,6 +16,7 @@
 #ifndef PLAN_INTERNAL_H
 #define PLAN_INTERNAL_H
 
+#include <math.h>
 #include <nlopt.h>
 #include <stddef.h>
 #include <stdint.h>
@@ -103,12 +104,41 @@ void plan_basis_vals(unsigned span, unsigned p, const double *knots, double s, d
 
 /* ---- profiles (plan_profile.c) ---- */
 
-/* The 7th-order smoothstep P7 and its three derivatives. */
-void plan_p7(double xi, double out[4]);
-/* (gamma, gamma_d, gamma_dd, gamma_ddd) from P7 at xi and xi_dot = w with w', w''; d (may be
- * NULL) receives d x_k / d(w, w', w'')_i. */
-void plan_phase_x(double gamma_f, const double p[4], double w, double w1, double w2, double x[4],
-                  double d[4][3]);
+/* (plan_p7, plan_phase_x and plan_w_from_v are defined here, inline: they run at every point of
+ * every grid and check, from several files, and a call cost as much as their arithmetic.) */
+/* The 7th-order smoothstep P7 and its derivatives: P7' = P7'' = P7''' = 0 at both ends, which
+ * is what makes gamma_d, gamma_dd, gamma_ddd vanish at rest whatever w is. */
+static inline void plan_p7(double xi, double out[4])
+{
+    double x2 = xi * xi, x3 = x2 * xi;
+    out[0] = x2 * x2 * (35.0 - 84.0 * xi + 70.0 * x2 - 20.0 * x3);
+    out[1] = 140.0 * x3 * (1.0 - xi) * (1.0 - xi) * (1.0 - xi);
+    out[2] = 420.0 * x2 - 1680.0 * x3 + 2100.0 * x2 * x2 - 840.0 * x2 * x3;
+    out[3] = 840.0 * xi - 5040.0 * x2 + 8400.0 * x3 - 4200.0 * x2 * x2;
+}
+
+/* Phase form: (gamma, gamma_d, gamma_dd, gamma_ddd) from P7 at xi and xi_dot = w, with w' and
+ * w'' its xi-derivatives; d[k][i] = d x_k / d(w, w', w'')_i. */
+static inline void plan_phase_x(double gamma_f, const double p[4], double w, double w1, double w2,
+                                double x[4], double d[4][3])
+{
+    x[0] = gamma_f * p[0];
+    x[1] = gamma_f * p[1] * w;
+    x[2] = gamma_f * (p[2] * w * w + p[1] * w * w1);
+    x[3] = gamma_f * (p[3] * w * w * w + 3.0 * p[2] * w * w * w1 + p[1] * (w * w * w2 + w * w1 * w1));
+    if (d != NULL)
+    {
+        d[0][0] = d[0][1] = d[0][2] = 0.0;
+        d[1][0] = gamma_f * p[1];
+        d[1][1] = d[1][2] = 0.0;
+        d[2][0] = gamma_f * (2.0 * p[2] * w + p[1] * w1);
+        d[2][1] = gamma_f * p[1] * w;
+        d[2][2] = 0.0;
+        d[3][0] = gamma_f * (3.0 * p[3] * w * w + 6.0 * p[2] * w * w1 + p[1] * (2.0 * w * w2 + w1 * w1));
+        d[3][1] = gamma_f * (3.0 * p[2] * w * w + 2.0 * p[1] * w * w1);
+        d[3][2] = gamma_f * p[1] * w * w;
+    }
+}
 /* w, w', w'' of a phase profile at xi; w alone. */
 void plan_profile_w(const scara_profile_t *prof, double xi, double w[3]);
 double plan_profile_w0(const scara_profile_t *prof, double xi);
@@ -280,8 +310,29 @@ typedef struct
     int runaway;
 } plan_t;
 
-/* w = sqrt(v), w', w'' from v, v', v'' (phase form); jac (may be NULL): d(w, w', w'') / d(v, v', v''). */
-void plan_w_from_v(const double v[3], double w[3], double jac[3][3]);
+/* The phase form's speed: the B-spline is v = xi_dot^2 (before the time scale), so that
+ * gamma_d^2 and gamma_dd are linear in its coefficients (gamma_d^2 = (gamma_f P7')^2 v,
+ * gamma_dd = gamma_f (P7'' v + P7' v' / 2)) and the second-order limits nearly so.
+ * w = sqrt(v) and its xi-derivatives from v, v', v''; jac (may be NULL) receives
+ * d(w, w', w'') / d(v, v', v''). */
+static inline void plan_w_from_v(const double v[3], double w[3], double jac[3][3])
+{
+    const double r = sqrt(v[0]), inv = 1.0 / r, inv3 = inv * inv * inv;
+    w[0] = r;
+    w[1] = 0.5 * v[1] * inv;
+    w[2] = 0.5 * v[2] * inv - 0.25 * v[1] * v[1] * inv3;
+    if (jac != NULL)
+    {
+        jac[0][0] = 0.5 * inv;
+        jac[0][1] = jac[0][2] = 0.0;
+        jac[1][0] = -0.25 * v[1] * inv3;
+        jac[1][1] = 0.5 * inv;
+        jac[1][2] = 0.0;
+        jac[2][0] = -0.25 * v[2] * inv3 + 0.375 * v[1] * v[1] * inv3 * inv * inv;
+        jac[2][1] = -0.5 * v[1] * inv3;
+        jac[2][2] = 0.5 * inv;
+    }
+}
 /* Phase form: w, w', w'' at grid point m from the current coefficients (jac as plan_w_from_v). */
 void plan_phase_w(const plan_t *pb, unsigned m, double w[3], double jac[3][3]);
 /* ... w alone (the same value as plan_phase_w's w[0]). */

@@ -19,29 +19,6 @@ void plan_set_coef(plan_t *pb, const double *x)
     }
 }
 
-/* The phase form's speed: the B-spline is v = xi_dot^2 (before the time scale), so that
- * gamma_d^2 and gamma_dd are linear in its coefficients (gamma_d^2 = (gamma_f P7')^2 v,
- * gamma_dd = gamma_f (P7'' v + P7' v' / 2)) and the second-order limits nearly so.
- * w = sqrt(v) and its xi-derivatives from v, v', v''; jac (may be NULL) receives
- * d(w, w', w'') / d(v, v', v''). */
-void plan_w_from_v(const double v[3], double w[3], double jac[3][3])
-{
-    const double r = sqrt(v[0]), inv = 1.0 / r, inv3 = inv * inv * inv;
-    w[0] = r;
-    w[1] = 0.5 * v[1] * inv;
-    w[2] = 0.5 * v[2] * inv - 0.25 * v[1] * v[1] * inv3;
-    if (jac != NULL)
-    {
-        jac[0][0] = 0.5 * inv;
-        jac[0][1] = jac[0][2] = 0.0;
-        jac[1][0] = -0.25 * v[1] * inv3;
-        jac[1][1] = 0.5 * inv;
-        jac[1][2] = 0.0;
-        jac[2][0] = -0.25 * v[2] * inv3 + 0.375 * v[1] * v[1] * inv3 * inv * inv;
-        jac[2][1] = -0.5 * v[1] * inv3;
-        jac[2][2] = 0.5 * inv;
-    }
-}
 
 /* The auto method's basis (degree PLAN_AUTO_DEGREE) with every coefficient free: loops over
  * the coefficients under a point then need neither a bound nor a test that is not a constant. */

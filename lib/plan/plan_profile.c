@@ -6,39 +6,7 @@
 #include <math.h>
 #include <stdlib.h>
 
-/* The 7th-order smoothstep P7 and its derivatives: P7' = P7'' = P7''' = 0 at both ends, which
- * is what makes gamma_d, gamma_dd, gamma_ddd vanish at rest whatever w is. */
-void plan_p7(double xi, double out[4])
-{
-    double x2 = xi * xi, x3 = x2 * xi;
-    out[0] = x2 * x2 * (35.0 - 84.0 * xi + 70.0 * x2 - 20.0 * x3);
-    out[1] = 140.0 * x3 * (1.0 - xi) * (1.0 - xi) * (1.0 - xi);
-    out[2] = 420.0 * x2 - 1680.0 * x3 + 2100.0 * x2 * x2 - 840.0 * x2 * x3;
-    out[3] = 840.0 * xi - 5040.0 * x2 + 8400.0 * x3 - 4200.0 * x2 * x2;
-}
 
-/* Phase form: (gamma, gamma_d, gamma_dd, gamma_ddd) from P7 at xi and xi_dot = w, with w' and
- * w'' its xi-derivatives; d[k][i] = d x_k / d(w, w', w'')_i. */
-void plan_phase_x(double gamma_f, const double p[4], double w, double w1, double w2, double x[4],
-                  double d[4][3])
-{
-    x[0] = gamma_f * p[0];
-    x[1] = gamma_f * p[1] * w;
-    x[2] = gamma_f * (p[2] * w * w + p[1] * w * w1);
-    x[3] = gamma_f * (p[3] * w * w * w + 3.0 * p[2] * w * w * w1 + p[1] * (w * w * w2 + w * w1 * w1));
-    if (d != NULL)
-    {
-        d[0][0] = d[0][1] = d[0][2] = 0.0;
-        d[1][0] = gamma_f * p[1];
-        d[1][1] = d[1][2] = 0.0;
-        d[2][0] = gamma_f * (2.0 * p[2] * w + p[1] * w1);
-        d[2][1] = gamma_f * p[1] * w;
-        d[2][2] = 0.0;
-        d[3][0] = gamma_f * (3.0 * p[3] * w * w + 6.0 * p[2] * w * w1 + p[1] * (2.0 * w * w2 + w1 * w1));
-        d[3][1] = gamma_f * (3.0 * p[2] * w * w + 2.0 * p[1] * w * w1);
-        d[3][2] = gamma_f * p[1] * w * w;
-    }
-}
 
 void plan_profile_w(const scara_profile_t *prof, double xi, double w[3])
 {
