@@ -363,13 +363,14 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
     for (uint32_t k = 0; k <= ns + 1; ++k)
     {
         /* the joint speeds only: qd = q' gamma_d, as scara_eval_sample computes them (the same
-         * point as plan_point_at, its refusals included), without the dynamics */
+         * point as plan_point_at, its refusals included), without the dynamics and without the
+         * jet beyond q' (scara_jpath_eval_speed: q' has the bits of the full jet's) */
         double x[4];
         plan_cursor_eval(&cur, k * dt, x);
         const scara_real_t g = x[0] < 0 ? 0 : (x[0] > pr->path.gamma_f ? pr->path.gamma_f : x[0]);
         scara_jgeom_t geom;
         if (!(isfinite(x[0]) && isfinite(x[1]) && isfinite(x[2]) && isfinite(x[3])) ||
-            scara_jpath_eval_values(&pb->jpath, g, &geom) != SCARA_OK)
+            scara_jpath_eval_speed(&pb->jpath, g, &geom) != SCARA_OK)
         {
             plan_cursor_free(&cur);
             free(volts);

@@ -363,7 +363,8 @@ int plan_topp_knots(plan_t *pb, unsigned n)
             ps.s[k] = pb->gamma_f * pv[0];
             ps.f[k] = 1.0;
             scara_real_t g = fmin(fmax(ps.s[k], 0.0), pb->gamma_f);
-            ok = scara_proj_points(&pb->jpath, &g, 1, &proj[k], NULL) == SCARA_OK;
+            /* values only: the passes evaluate without partials */
+            ok = scara_proj_points_values(&pb->jpath, &g, 1, &proj[k], NULL) == SCARA_OK;
             ps.pp[k] = &proj[k];
         }
         if (ok)
