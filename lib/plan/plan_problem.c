@@ -898,13 +898,14 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
 
 /* Phase form: B = integral of dxi / w over [0, 1] on the grid (trapezoid), so tf = z t_scale B,
  * and, if grad is not NULL, dB / dx for the free coefficients. */
-static double phase_b(plan_t *pb, const double *x, double *grad)
+static double phase_b(plan_t *pb, const double *x, double *grad, const double *wj)
 {
     plan_set_coef(pb, x);
     double b = 0.0;
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
-        const double w[1] = {plan_phase_w0(pb, m)};
+        /* w from the evaluation at x when there is one (plan_phase_w's w is plan_phase_w0's) */
+        const double w[1] = {wj != NULL ? wj[(size_t)m * PLAN_WJ] : plan_phase_w0(pb, m)};
         b += pb->weight[m] / w[0];
         if (grad != NULL)
         {
@@ -937,7 +938,7 @@ static double phase_b(plan_t *pb, const double *x, double *grad)
 /* tf in units of t_scale. */
 double plan_motion_time(plan_t *pb, const double *x)
 {
-    return pb->phase ? x[pb->n_free] * phase_b(pb, x, NULL) : x[pb->n_free];
+    return pb->phase ? x[pb->n_free] * phase_b(pb, x, NULL, NULL) : x[pb->n_free];
 }
 
 double plan_objective(unsigned n, const double *x, double *grad, void *data)
@@ -956,7 +957,10 @@ double plan_objective(unsigned n, const double *x, double *grad, void *data)
         }
         return x[n - 1];
     }
-    double b = phase_b(pb, x, grad);
+    /* SLSQP asks for the constraints at the same point right after (with partials iff it asks
+     * for them here): evaluate it now, and take w from it */
+    evaluate(pb, x, grad != NULL);
+    double b = phase_b(pb, x, grad, pb->wj);
     if (grad != NULL)
     {
         for (unsigned i = 0; i + 1 < n; ++i)

@@ -651,6 +651,18 @@ static void check_chain_task(const char *name)
     g_task.problem.settings.progress = NULL;
     const double tf = plan_motion_time(pb, x) * pb->t_scale;
     TEST_ASSERT_TRUE_MESSAGE(memcmp(&tf, &g_progress_tf, sizeof tf) == 0, name);
+    {
+        /* the objective (its w from the evaluation it makes) is plan_motion_time's value, with or
+         * without partials, from a fresh point and from the cached one */
+        double go[SCARA_PLAN_MAX_COEF + 1];
+        const double t0 = plan_motion_time(pb, x);
+        pb->cache_valid = 0;
+        const double f1 = plan_objective(n, x, NULL, pb), f2 = plan_objective(n, x, go, pb);
+        TEST_ASSERT_TRUE_MESSAGE(memcmp(&t0, &f1, sizeof t0) == 0 && memcmp(&t0, &f2, sizeof t0) == 0, name);
+        pb->select_all = 1; /* as before, for what follows */
+        plan_constraints(m_con, res, n, x, grad, pb);
+        pb->select_all = 0;
+    }
     TEST_ASSERT_EQUAL_INT(2, pb->cache_valid);
     TEST_ASSERT_NOT_NULL(pb->dk);
     {
