@@ -188,45 +188,50 @@ static double window_int(const plan_t *pb, unsigned j, unsigned m, int dir, doub
 }
 
 /* Where each grid point's table periods end, the same for every joint (they depend on the
- * times alone): forward from m, the last point k whose whole segments fit in the period
- * (found by a pointer that only moves forward) with the rest tau and its share frac of the
- * next segment; backward, the first such point. */
+ * times alone): forward from m, the last point kf[m] whose whole segments fit in the period
+ * (found by a pointer that only moves forward) with the rest tf[m] and its share ff[m] of the
+ * next segment; backward, the first such point kb[m] (tb, fb). One array per field. */
 typedef struct
 {
-    unsigned k;
-    double tau, frac;
+    unsigned *kf, *kb;
+    double *tf, *ff, *tb, *fb;
 } plan_window_t;
 
-static void window_ends(const plan_t *pb, plan_window_t *fwd, plan_window_t *bwd)
+static void window_ends(const plan_t *pb, const plan_window_t *e)
 {
     const unsigned last = pb->n_pts - 1;
     const double T = pb->opts->table_dt;
+    const double *restrict tm = pb->tm, *restrict seg = pb->seg;
     unsigned k = 0;
     for (unsigned m = 0; m <= last; ++m)
     {
         /* forward: whole segments while they fit */
         k = k < m ? m : k;
-        while (k < last && pb->tm[k + 1] - pb->tm[m] <= T)
+        while (k < last && tm[k + 1] - tm[m] <= T)
         {
             ++k;
         }
-        const double tau = T - (pb->tm[k] - pb->tm[m]);
+        const double tau = T - (tm[k] - tm[m]);
         const int inside = k < last;
-        const double s = inside ? pb->seg[k] : 1.0;
-        fwd[m] = (plan_window_t){k, tau, inside ? tau / s : 0.0};
+        const double s = inside ? seg[k] : 1.0;
+        e->kf[m] = k;
+        e->tf[m] = tau;
+        e->ff[m] = inside ? tau / s : 0.0;
     }
     k = 0;
     for (unsigned m = 0; m <= last; ++m)
     {
         /* backward: the first point whose whole segments up to m fit */
-        while (k < m && pb->tm[m] - pb->tm[k] > T)
+        while (k < m && tm[m] - tm[k] > T)
         {
             ++k;
         }
-        const double tau = T - (pb->tm[m] - pb->tm[k]);
+        const double tau = T - (tm[m] - tm[k]);
         const int inside = k > 0;
-        const double s = inside ? pb->seg[k - 1] : 1.0;
-        bwd[m] = (plan_window_t){k, tau, inside ? tau / s : 0.0};
+        const double s = inside ? seg[k - 1] : 1.0;
+        e->kb[m] = k;
+        e->tb[m] = tau;
+        e->fb[m] = inside ? tau / s : 0.0;
     }
 }
 
@@ -291,16 +296,20 @@ static void hold_rates(plan_t *pb, double tf)
     const double inv_t = 1.0 / pb->opts->table_dt;
     /* the windows' integrals by prefix sums (window_int walks each window: the same values up
      * to rounding, and its gradient) */
-    double *pre = malloc(sizeof(double) * 2 * pb->n_pts), *uj = pre != NULL ? pre + pb->n_pts : NULL;
-    plan_window_t *ends = pre != NULL ? malloc(sizeof(plan_window_t) * 2 * pb->n_pts) : NULL;
-    if (ends == NULL)
+    /* scratch: the prefix sums, U of a joint, the window ends (6 arrays, two of them indices) */
+    const size_t np = pb->n_pts;
+    double *pre = malloc(sizeof(double) * 6 * np + sizeof(unsigned) * 2 * np), *uj = NULL;
+    plan_window_t ends = {NULL, NULL, NULL, NULL, NULL, NULL};
+    if (pre != NULL)
     {
-        free(pre);
-        pre = NULL;
-    }
-    else
-    {
-        window_ends(pb, ends, ends + pb->n_pts);
+        uj = pre + np;
+        ends.tf = pre + 2 * np;
+        ends.ff = pre + 3 * np;
+        ends.tb = pre + 4 * np;
+        ends.fb = pre + 5 * np;
+        ends.kf = (unsigned *)(pre + 6 * np);
+        ends.kb = ends.kf + np;
+        window_ends(pb, &ends);
     }
     const unsigned last = pb->n_pts - 1;
     for (unsigned g = 0; g < pb->n_groups; ++g)
@@ -325,7 +334,9 @@ static void hold_rates(plan_t *pb, double tf)
         }
         window_prefix(pb, j, pre, uj);
         /* locals, so that the stores to the rates need not reload them */
-        const plan_window_t *restrict fwd = ends, *restrict bwd = ends + pb->n_pts;
+        const unsigned *restrict ekf = ends.kf, *restrict ekb = ends.kb;
+        const double *restrict etf = ends.tf, *restrict eff = ends.ff, *restrict etb = ends.tb,
+                                *restrict efb = ends.fb;
         const scara_sample_t *restrict smp = pb->smp;
         const double *restrict pr = pre, *restrict tm = pb->tm, *restrict uu = uj;
         double *restrict oa = ha, *restrict ob = hb;
@@ -333,12 +344,12 @@ static void hold_rates(plan_t *pb, double tf)
         for (unsigned m = 0; m <= last; ++m)
         {
             /* the windows from the prefix sums and the ends (window_int's values), then the rates */
-            const unsigned kf = fwd[m].k, kfn = kf < last ? kf + 1 : kf;
-            const double tf_ = fwd[m].tau, ff = fwd[m].frac;
+            const unsigned kf = ekf[m], kfn = kf < last ? kf + 1 : kf;
+            const double tf_ = etf[m], ff = eff[m];
             const double ufk = uu[kf], ufn = uu[kfn];
             const double fw = pr[kf] - pr[m] + tf_ * ufk + 0.5 * tf_ * ff * (ufn - ufk);
-            const unsigned kb = bwd[m].k, kbn = kb > 0 ? kb - 1 : kb;
-            const double tb = bwd[m].tau, fb = bwd[m].frac;
+            const unsigned kb = ekb[m], kbn = kb > 0 ? kb - 1 : kb;
+            const double tb = etb[m], fb = efb[m];
             const double ubk = uu[kb], ubn = uu[kbn];
             const double bw = pr[m] - pr[kb] + tb * ubk + 0.5 * tb * fb * (ubn - ubk);
             const double u = uu[m], di = smp[m].di[j];
@@ -350,7 +361,6 @@ static void hold_rates(plan_t *pb, double tf)
         }
     }
     free(pre);
-    free(ends);
 }
 
 /* Phase form: dk[k (p + 1) + j] = d x_k / d(coefficient first + j) at grid point m, from the
