@@ -1262,10 +1262,9 @@ void plan_mark_blocks(plan_t *pb, const double *x)
         const plan_group_t *g = &pb->groups[gi];
         unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
         double best = -INFINITY;
-        const ratio_src_t src = ratio_src(pb, g);
         for (unsigned m = m0; m < m1; ++m)
         {
-            best = fmax(best, ratio_at(&src, m));
+            best = fmax(best, ratio(pb, g, m));
         }
         /* near the ends the start is least like the optimum (it rises there from a cap, and
          * the current's ramp decides): every limit applies from the start */
@@ -1291,10 +1290,9 @@ unsigned plan_mark_runaway(plan_t *pb, double above)
         }
         const plan_group_t *g = &pb->groups[gi];
         const unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
-        const ratio_src_t src = ratio_src(pb, g);
         for (unsigned m = m0; m < m1; ++m)
         {
-            if (ratio_at(&src, m) > above)
+            if (ratio(pb, g, m) > above)
             {
                 pb->mask[pair] = 1;
                 ++n;
