@@ -329,8 +329,9 @@ static inline void at_speed(const scara_proj_model_t *md, const scara_proj_point
 
 /* The values at (gd, gdd, gddd) from the speed's terms: the expressions of contact_values and
  * of the per-joint loop, term for term. */
-static inline void at_accel(const scara_proj_model_t *md, const scara_proj_point_t *pt, const speed_terms_t *sp,
-                            unsigned nj, scara_real_t gd, scara_real_t gdd, scara_real_t gddd, scara_sample_t *out)
+static inline void at_accel(const scara_proj_model_t *md, const scara_proj_point_t *pt,
+                            const speed_terms_t *sp, unsigned nj, scara_real_t gd, scara_real_t gdd,
+                            scara_real_t gddd, scara_sample_t *out)
 {
     const scara_real_t gd2 = sp->gd2, gd3 = sp->gd3;
     scara_real_t tc[2], tcd[2];

@@ -135,7 +135,8 @@ void plan_basis_ders3(unsigned span, unsigned p, const double *knots, double s,
     }
 }
 
-static inline void basis_vals(unsigned span, unsigned p, const double *knots, double s, double n[PLAN_MAX_P + 1])
+static inline void basis_vals(unsigned span, unsigned p, const double *knots, double s,
+                              double n[PLAN_MAX_P + 1])
 {
     double left[PLAN_MAX_P + 1], right[PLAN_MAX_P + 1];
     n[0] = 1.0;

@@ -110,8 +110,8 @@ static int accel_bounds(const plan_t *pb, const accel_limits_t *al, const scara_
 
 /* The largest u = gamma_d^2 at grid point m for which some gamma_dd meets every limit
  * (bisection; the feasible speeds are taken to be an interval from rest). */
-static double max_velocity_sq(const plan_t *pb, const accel_limits_t *al, const scara_proj_point_t *m, double f,
-                              double u_guess)
+static double max_velocity_sq(const plan_t *pb, const accel_limits_t *al, const scara_proj_point_t *m,
+                              double f, double u_guess)
 {
     double lo, hi;
     if (!accel_bounds(pb, al, m, 0.0, f, &lo, &hi))

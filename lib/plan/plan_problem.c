@@ -19,7 +19,6 @@ void plan_set_coef(plan_t *pb, const double *x)
     }
 }
 
-
 /* The auto method's basis (degree PLAN_AUTO_DEGREE) with every coefficient free: loops over
  * the coefficients under a point then need neither a bound nor a test that is not a constant. */
 static inline int all_free_auto(const plan_t *pb)
@@ -38,7 +37,8 @@ static inline void axpy_p(double *restrict out, double f, const double *restrict
 
 /* v, v', v'' at a point from its basis derivatives d (PLAN_ORDERS rows of p1) and the p1
  * coefficients c under it (p1 a constant where inlined for the auto degree). */
-static inline void phase_v(const double *restrict d, const double *restrict c, unsigned p1, double *restrict v)
+static inline void phase_v(const double *restrict d, const double *restrict c, unsigned p1,
+                           double *restrict v)
 {
     for (unsigned k = 0; k < 3; ++k)
     {
@@ -326,7 +326,8 @@ static void hold_rates(plan_t *pb, double tf)
             {
                 const double u = pb->smp[m].u[j], di = pb->smp[m].di[j];
                 const double kap = hold_kappa(pb, j, m);
-                const double fw = window_int(pb, j, m, 1, 0.0, NULL), bw = window_int(pb, j, m, -1, 0.0, NULL);
+                const double fw = window_int(pb, j, m, 1, 0.0, NULL),
+                             bw = window_int(pb, j, m, -1, 0.0, NULL);
                 ha[m] = di + kap * (fw * inv_t - u) * pb->hold_il[j];
                 hb[m] = di + (2.0 - kap) * (bw * inv_t - u) * pb->hold_il[j];
             }
@@ -336,7 +337,7 @@ static void hold_rates(plan_t *pb, double tf)
         /* locals, so that the stores to the rates need not reload them */
         const unsigned *restrict ekf = ends.kf, *restrict ekb = ends.kb;
         const double *restrict etf = ends.tf, *restrict eff = ends.ff, *restrict etb = ends.tb,
-                                *restrict efb = ends.fb;
+                               *restrict efb = ends.fb;
         const scara_sample_t *restrict smp = pb->smp;
         const double *restrict pr = pre, *restrict tm = pb->tm, *restrict uu = uj;
         double *restrict oa = ha, *restrict ob = hb;
@@ -468,8 +469,8 @@ static void evaluate(plan_t *pb, const double *x, int want_grad)
 }
 
 /* out[j] += w sum_k g[k] dk[k p1 + j] s[k], j < p1 (plan_chain's phase-form sums). */
-static inline void chain_out(const double *restrict dk, unsigned p1, const scara_real_t g[4], const double s[4],
-                             double w, double *restrict out)
+static inline void chain_out(const double *restrict dk, unsigned p1, const scara_real_t g[4],
+                             const double s[4], double w, double *restrict out)
 {
     for (unsigned j = 0; j < p1; ++j)
     {
@@ -591,7 +592,7 @@ typedef struct
 {
     const scara_real_t *f; /* the sample field (non-held groups), stride in reals */
     size_t stride;
-    double c, b;              /* the centre (q only) and plan_bound */
+    double c, b;                /* the centre (q only) and plan_bound */
     const double *ha, *hb, *dl; /* held rates and local factors (held groups) */
     int hold, q;
 } ratio_src_t;
@@ -800,7 +801,8 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
                 const unsigned first = pb->span[m] - PLAN_AUTO_DEGREE;
                 chain_out(&pb->dk[(size_t)m * PLAN_ORDERS * p1], p1, pb->grad[m].i[j], s4,
                           2.0 * pb->weight[m] * i / w0 / bsum * inv, &gr[first]);
-                const double coeff = -pb->weight[m] / (2.0 * w0 * w0 * w0) * (i * i - acc / bsum) / bsum * inv;
+                const double coeff =
+                    -pb->weight[m] / (2.0 * w0 * w0 * w0) * (i * i - acc / bsum) / bsum * inv;
                 axpy_p(&gr[first], coeff, &pb->ders[(size_t)m * PLAN_ORDERS * p1], p1);
             }
         }

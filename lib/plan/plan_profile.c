@@ -6,8 +6,6 @@
 #include <math.h>
 #include <stdlib.h>
 
-
-
 void plan_profile_w(const scara_profile_t *prof, double xi, double w[3])
 {
     double ders[PLAN_ORDERS][PLAN_MAX_P + 1], v[3];

@@ -396,8 +396,9 @@ static void test_tanh_ShouldEqualTheLibraryTanhBitForBit(void)
             ++checked;
         }
     }
-    const scara_real_t edge[] = {SCARA_R(22.0), SCARA_R(-22.0), (scara_real_t)INFINITY, (scara_real_t)-INFINITY,
-                                 SCARA_R(0.0), SCARA_R(-0.0), nextafter(22.0, 0.0), -nextafter(22.0, 0.0)};
+    const scara_real_t edge[] = {SCARA_R(22.0),           SCARA_R(-22.0),       (scara_real_t)INFINITY,
+                                 (scara_real_t)-INFINITY, SCARA_R(0.0),         SCARA_R(-0.0),
+                                 nextafter(22.0, 0.0),    -nextafter(22.0, 0.0)};
     for (unsigned k = 0; k < sizeof edge / sizeof edge[0]; ++k)
     {
         const scara_real_t want = SCARA_TANH(edge[k]), got = scara_tanh(edge[k]);
