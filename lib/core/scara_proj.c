@@ -241,36 +241,6 @@ scara_status_t scara_proj_points_values(const scara_jpath_t *jpath, const scara_
     return points(jpath, gamma, n, 0, pts, fail_index);
 }
 
-/* The contact's share of tau and tau_dot per planar joint (-J^T F and its rate). */
-static void contact_values(const scara_proj_model_t *md, const scara_proj_point_t *pt, scara_real_t gd,
-                           scara_real_t gdd, scara_real_t tc[2], scara_real_t tcd[2])
-{
-    if (md->contact == SCARA_CONTACT_COULOMB)
-    {
-        const scara_real_t gd2 = gd * gd, inv_s = SCARA_R(1.0) / SCARA_SQRT(pt->s[0] * gd2 + md->eps_t2);
-        const scara_real_t phi = gd * inv_s;
-        const scara_real_t psi =
-            (md->eps_t2 * gdd - SCARA_R(0.5) * pt->s[1] * gd2 * gd2) * inv_s * inv_s * inv_s;
-        for (int j = 0; j < 2; ++j)
-        {
-            tc[j] = md->p * pt->e[0][j] * phi;
-            tcd[j] = md->p * (pt->e[1][j] * gd * phi + pt->e[0][j] * psi);
-        }
-    }
-    else if (md->contact == SCARA_CONTACT_VISCOUS)
-    {
-        for (int j = 0; j < 2; ++j)
-        {
-            tc[j] = md->p * pt->e[0][j] * gd;
-            tcd[j] = md->p * (pt->e[1][j] * gd * gd + pt->e[0][j] * gdd);
-        }
-    }
-    else
-    {
-        tc[0] = tc[1] = tcd[0] = tcd[1] = SCARA_R(0.0);
-    }
-}
-
 /* The same with partials d/d(gamma, gd, gdd) (d/dgddd is 0). */
 static void contact_grad(const scara_proj_model_t *md, const scara_proj_point_t *pt, scara_real_t gd,
                          scara_real_t gdd, scara_real_t tc[2], scara_real_t tcd[2], scara_real_t dtc[2][3],
@@ -330,22 +300,74 @@ static void contact_grad(const scara_proj_model_t *md, const scara_proj_point_t 
     }
 }
 
-static void eval_values(const scara_proj_model_t *md, const scara_proj_point_t *pt, scara_real_t gd,
-                        scara_real_t gdd, scara_real_t gddd, scara_sample_t *out)
+/* What evaluations at one speed gd share, whatever the accelerations: the contact's 1 / S
+ * and phi (coulomb), the friction's tanh and gain per joint. */
+typedef struct
 {
-    const scara_real_t gd2 = gd * gd, gd3 = gd2 * gd;
+    scara_real_t gd2, gd3, inv_s, phi;
+    scara_real_t qd[SCARA_MAX_JOINTS], t[SCARA_MAX_JOINTS], gain[SCARA_MAX_JOINTS];
+} speed_terms_t;
+
+static inline void at_speed(const scara_proj_model_t *md, const scara_proj_point_t *pt, scara_real_t gd,
+                            unsigned nj, speed_terms_t *sp)
+{
+    sp->gd2 = gd * gd;
+    sp->gd3 = sp->gd2 * gd;
+    sp->inv_s = sp->phi = SCARA_R(0.0); /* read by the coulomb contact alone */
+    if (md->contact == SCARA_CONTACT_COULOMB)
+    {
+        sp->inv_s = SCARA_R(1.0) / SCARA_SQRT(pt->s[0] * sp->gd2 + md->eps_t2);
+        sp->phi = gd * sp->inv_s;
+    }
+    for (unsigned j = 0; j < nj; ++j)
+    {
+        sp->qd[j] = pt->q[1][j] * gd;
+        sp->t[j] = scara_tanh(sp->qd[j] * md->inv_eps_v);
+        sp->gain[j] = md->fv[j] + md->fs[j] * md->inv_eps_v * (SCARA_R(1.0) - sp->t[j] * sp->t[j]);
+    }
+}
+
+/* The values at (gd, gdd, gddd) from the speed's terms: the expressions of contact_values and
+ * of the per-joint loop, term for term. */
+static inline void at_accel(const scara_proj_model_t *md, const scara_proj_point_t *pt,
+                            const speed_terms_t *sp, unsigned nj, scara_real_t gd, scara_real_t gdd,
+                            scara_real_t gddd, scara_sample_t *out)
+{
+    const scara_real_t gd2 = sp->gd2, gd3 = sp->gd3;
     scara_real_t tc[2], tcd[2];
-    contact_values(md, pt, gd, gdd, tc, tcd);
+    if (md->contact == SCARA_CONTACT_COULOMB)
+    {
+        const scara_real_t inv_s = sp->inv_s, phi = sp->phi;
+        const scara_real_t psi =
+            (md->eps_t2 * gdd - SCARA_R(0.5) * pt->s[1] * gd2 * gd2) * inv_s * inv_s * inv_s;
+        for (int j = 0; j < 2; ++j)
+        {
+            tc[j] = md->p * pt->e[0][j] * phi;
+            tcd[j] = md->p * (pt->e[1][j] * gd * phi + pt->e[0][j] * psi);
+        }
+    }
+    else if (md->contact == SCARA_CONTACT_VISCOUS)
+    {
+        for (int j = 0; j < 2; ++j)
+        {
+            tc[j] = md->p * pt->e[0][j] * gd;
+            tcd[j] = md->p * (pt->e[1][j] * gd * gd + pt->e[0][j] * gdd);
+        }
+    }
+    else
+    {
+        tc[0] = tc[1] = tcd[0] = tcd[1] = SCARA_R(0.0);
+    }
     for (unsigned a = 0; a < 3; ++a)
     {
         out->r[a] = pt->r[0][a];
     }
-    for (unsigned j = 0; j < md->n_joints; ++j)
+    for (unsigned j = 0; j < nj; ++j)
     {
         const scara_real_t p1 = pt->q[1][j], p2 = pt->q[2][j], p3 = pt->q[3][j];
-        const scara_real_t qd = p1 * gd, qdd = p1 * gdd + p2 * gd2;
-        const scara_real_t t = SCARA_TANH(qd * md->inv_eps_v);
-        const scara_real_t gain = md->fv[j] + md->fs[j] * md->inv_eps_v * (SCARA_R(1.0) - t * t);
+        const scara_real_t qd = sp->qd[j], qdd = p1 * gdd + p2 * gd2;
+        const scara_real_t t = sp->t[j];
+        const scara_real_t gain = sp->gain[j];
         const scara_real_t c = j < 2 ? tc[j] : SCARA_R(0.0), cd = j < 2 ? tcd[j] : SCARA_R(0.0);
         const scara_real_t tau =
             pt->a[0][j] * gdd + pt->b[0][j] * gd2 + pt->g[j] + md->fv[j] * qd + md->fs[j] * t + c;
@@ -364,6 +386,39 @@ static void eval_values(const scara_proj_model_t *md, const scara_proj_point_t *
     }
 }
 
+static inline void eval_values(const scara_proj_model_t *md, const scara_proj_point_t *pt, unsigned nj,
+                               scara_real_t gd, scara_real_t gdd, scara_real_t gddd, scara_sample_t *out)
+{
+    speed_terms_t sp;
+    at_speed(md, pt, gd, nj, &sp);
+    at_accel(md, pt, &sp, nj, gd, gdd, gddd, out);
+}
+
+static inline void eval_pair(const scara_proj_model_t *model, const scara_proj_point_t *pt, unsigned nj,
+                             scara_real_t gd, scara_real_t gdd0, scara_real_t gdd1, scara_real_t gddd,
+                             scara_sample_t *out0, scara_sample_t *out1)
+{
+    speed_terms_t sp;
+    at_speed(model, pt, gd, nj, &sp);
+    at_accel(model, pt, &sp, nj, gd, gdd0, gddd, out0);
+    at_accel(model, pt, &sp, nj, gd, gdd1, gddd, out1);
+}
+
+void scara_proj_eval_pair(const scara_proj_model_t *model, const scara_proj_point_t *pt, scara_real_t gd,
+                          scara_real_t gdd0, scara_real_t gdd1, scara_real_t gddd, scara_sample_t *out0,
+                          scara_sample_t *out1)
+{
+    /* the planar arm's two joints as a constant (its loops unrolled), the same operations */
+    if (model->n_joints == 2)
+    {
+        eval_pair(model, pt, 2, gd, gdd0, gdd1, gddd, out0, out1);
+    }
+    else
+    {
+        eval_pair(model, pt, model->n_joints, gd, gdd0, gdd1, gddd, out0, out1);
+    }
+}
+
 static void set4(scara_real_t d[SCARA_N_PARTIALS], scara_real_t a, scara_real_t b, scara_real_t c,
                  scara_real_t e)
 {
@@ -373,8 +428,9 @@ static void set4(scara_real_t d[SCARA_N_PARTIALS], scara_real_t a, scara_real_t 
     d[3] = e;
 }
 
-static void eval_grad(const scara_proj_model_t *md, const scara_proj_point_t *pt, scara_real_t gd,
-                      scara_real_t gdd, scara_real_t gddd, scara_sample_t *out, scara_sample_grad_t *grad)
+static inline void eval_grad(const scara_proj_model_t *md, const scara_proj_point_t *pt, unsigned nj,
+                             scara_real_t gd, scara_real_t gdd, scara_real_t gddd, scara_sample_t *out,
+                             scara_sample_grad_t *grad)
 {
     const scara_real_t gd2 = gd * gd, gd3 = gd2 * gd;
     scara_real_t tc[2], tcd[2], dtc[2][3], dtcd[2][3];
@@ -384,7 +440,7 @@ static void eval_grad(const scara_proj_model_t *md, const scara_proj_point_t *pt
         out->r[a] = pt->r[0][a];
         set4(grad->r[a], pt->r[1][a], SCARA_R(0.0), SCARA_R(0.0), SCARA_R(0.0));
     }
-    for (unsigned j = 0; j < md->n_joints; ++j)
+    for (unsigned j = 0; j < nj; ++j)
     {
         const scara_real_t p1 = pt->q[1][j], p2 = pt->q[2][j], p3 = pt->q[3][j], p4 = pt->q[4][j];
         const scara_real_t a0 = pt->a[0][j], a1 = pt->a[1][j], a2 = pt->a[2][j];
@@ -392,7 +448,7 @@ static void eval_grad(const scara_proj_model_t *md, const scara_proj_point_t *pt
         const scara_real_t qd = p1 * gd, qdd = p1 * gdd + p2 * gd2;
         const scara_real_t dqd[2] = {p2 * gd, p1};
         const scara_real_t dqdd[3] = {p2 * gdd + p3 * gd2, SCARA_R(2.0) * p2 * gd, p1};
-        const scara_real_t t = SCARA_TANH(qd * md->inv_eps_v), sech2 = SCARA_R(1.0) - t * t;
+        const scara_real_t t = scara_tanh(qd * md->inv_eps_v), sech2 = SCARA_R(1.0) - t * t;
         const scara_real_t gain = md->fv[j] + md->fs[j] * md->inv_eps_v * sech2;
         const scara_real_t dgain = -SCARA_R(2.0) * md->fs[j] * md->inv_eps_v * md->inv_eps_v * t * sech2;
         const int planar = j < 2;
@@ -435,12 +491,25 @@ static void eval_grad(const scara_proj_model_t *md, const scara_proj_point_t *pt
 void scara_proj_eval(const scara_proj_model_t *model, const scara_proj_point_t *pt, scara_real_t gd,
                      scara_real_t gdd, scara_real_t gddd, scara_sample_t *out, scara_sample_grad_t *grad)
 {
+    /* the planar arm's two joints as a constant (its loops unrolled), the same operations */
+    const unsigned nj = model->n_joints;
     if (grad == NULL)
     {
-        eval_values(model, pt, gd, gdd, gddd, out);
+        if (nj == 2)
+        {
+            eval_values(model, pt, 2, gd, gdd, gddd, out);
+        }
+        else
+        {
+            eval_values(model, pt, nj, gd, gdd, gddd, out);
+        }
+    }
+    else if (nj == 2)
+    {
+        eval_grad(model, pt, 2, gd, gdd, gddd, out, grad);
     }
     else
     {
-        eval_grad(model, pt, gd, gdd, gddd, out, grad);
+        eval_grad(model, pt, nj, gd, gdd, gddd, out, grad);
     }
 }

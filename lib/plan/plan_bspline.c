@@ -27,14 +27,19 @@ unsigned plan_find_span(unsigned n_coef, unsigned p, const double *knots, double
     return lo;
 }
 
-/* Non-zero basis functions N_{span-p..span} and their first three derivatives at s
- * (The NURBS Book, algorithm A2.3). ders[k][j] = d^k N_{span-p+j} / ds^k. */
-void plan_basis_ders(unsigned span, unsigned p, const double *knots, double s,
-                     double ders[PLAN_ORDERS][PLAN_MAX_P + 1])
+/* Non-zero basis functions N_{span-p..span} and their derivatives below n_ord at s (The NURBS
+ * Book, algorithm A2.3). ders[k][j] = d^k N_{span-p+j} / ds^k, k < n_ord; each order is
+ * computed from the lower ones only, so the orders below n_ord have the same bits whatever
+ * n_ord. Inlined with constant p and n_ord where the auto degree asks, and the loops unrolled
+ * (the same operations; with the auto degree's constants unrolled, the index arithmetic of
+ * the recurrence folds away: callgrind, thesis_spiral, 1770 -> 440 instructions a call). */
+static inline void basis_ders(unsigned span, unsigned p, const double *knots, double s, unsigned n_ord,
+                              double ders[PLAN_ORDERS][PLAN_MAX_P + 1])
 {
     double ndu[PLAN_MAX_P + 1][PLAN_MAX_P + 1], left[PLAN_MAX_P + 1], right[PLAN_MAX_P + 1],
         a[2][PLAN_MAX_P + 1];
     ndu[0][0] = 1.0;
+#pragma GCC unroll 8
     for (unsigned j = 1; j <= p; ++j)
     {
         left[j] = s - knots[span + 1 - j];
@@ -53,18 +58,20 @@ void plan_basis_ders(unsigned span, unsigned p, const double *knots, double s,
     {
         ders[0][j] = ndu[j][p];
     }
-    for (unsigned k = 1; k < PLAN_ORDERS; ++k)
+    for (unsigned k = 1; k < n_ord; ++k)
     {
         for (unsigned j = 0; j <= p; ++j)
         {
             ders[k][j] = 0.0;
         }
     }
+#pragma GCC unroll 8
     for (int r = 0; r <= (int)p; ++r)
     {
         int s1 = 0, s2 = 1;
         a[0][0] = 1.0;
-        for (int k = 1; k < (int)PLAN_ORDERS && k <= (int)p; ++k)
+#pragma GCC unroll 4
+        for (int k = 1; k < (int)n_ord && k <= (int)p; ++k)
         {
             double d = 0.0;
             int rk = r - k, pk = (int)p - k;
@@ -92,7 +99,7 @@ void plan_basis_ders(unsigned span, unsigned p, const double *knots, double s,
         }
     }
     double f = (double)p;
-    for (unsigned k = 1; k < PLAN_ORDERS; ++k)
+    for (unsigned k = 1; k < n_ord; ++k)
     {
         for (unsigned j = 0; j <= p; ++j)
         {
@@ -102,15 +109,44 @@ void plan_basis_ders(unsigned span, unsigned p, const double *knots, double s,
     }
 }
 
-void plan_basis_vals(unsigned span, unsigned p, const double *knots, double s, double n[PLAN_MAX_P + 1])
+void plan_basis_ders(unsigned span, unsigned p, const double *knots, double s,
+                     double ders[PLAN_ORDERS][PLAN_MAX_P + 1])
+{
+    if (p == PLAN_AUTO_DEGREE)
+    {
+        basis_ders(span, PLAN_AUTO_DEGREE, knots, s, PLAN_ORDERS, ders);
+    }
+    else
+    {
+        basis_ders(span, p, knots, s, PLAN_ORDERS, ders);
+    }
+}
+
+void plan_basis_ders3(unsigned span, unsigned p, const double *knots, double s,
+                      double ders[PLAN_ORDERS][PLAN_MAX_P + 1])
+{
+    if (p == PLAN_AUTO_DEGREE)
+    {
+        basis_ders(span, PLAN_AUTO_DEGREE, knots, s, 3, ders);
+    }
+    else
+    {
+        basis_ders(span, p, knots, s, 3, ders);
+    }
+}
+
+static inline void basis_vals(unsigned span, unsigned p, const double *knots, double s,
+                              double n[PLAN_MAX_P + 1])
 {
     double left[PLAN_MAX_P + 1], right[PLAN_MAX_P + 1];
     n[0] = 1.0;
+#pragma GCC unroll 8
     for (unsigned j = 1; j <= p; ++j)
     {
         left[j] = s - knots[span + 1 - j];
         right[j] = knots[span + j] - s;
         double saved = 0.0;
+#pragma GCC unroll 8
         for (unsigned r = 0; r < j; ++r)
         {
             double temp = n[r] / (right[r + 1] + left[j - r]);
@@ -118,6 +154,18 @@ void plan_basis_vals(unsigned span, unsigned p, const double *knots, double s, d
             saved = left[j - r] * temp;
         }
         n[j] = saved;
+    }
+}
+
+void plan_basis_vals(unsigned span, unsigned p, const double *knots, double s, double n[PLAN_MAX_P + 1])
+{
+    if (p == PLAN_AUTO_DEGREE)
+    {
+        basis_vals(span, PLAN_AUTO_DEGREE, knots, s, n);
+    }
+    else
+    {
+        basis_vals(span, p, knots, s, n);
     }
 }
 

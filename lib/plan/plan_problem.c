@@ -19,59 +19,73 @@ void plan_set_coef(plan_t *pb, const double *x)
     }
 }
 
-/* The phase form's speed: the B-spline is v = xi_dot^2 (before the time scale), so that
- * gamma_d^2 and gamma_dd are linear in its coefficients (gamma_d^2 = (gamma_f P7')^2 v,
- * gamma_dd = gamma_f (P7'' v + P7' v' / 2)) and the second-order limits nearly so.
- * w = sqrt(v) and its xi-derivatives from v, v', v''; jac (may be NULL) receives
- * d(w, w', w'') / d(v, v', v''). */
-void plan_w_from_v(const double v[3], double w[3], double jac[3][3])
+/* The auto method's basis (degree PLAN_AUTO_DEGREE) with every coefficient free: loops over
+ * the coefficients under a point then need neither a bound nor a test that is not a constant. */
+static inline int all_free_auto(const plan_t *pb)
 {
-    const double r = sqrt(v[0]), inv = 1.0 / r, inv3 = inv * inv * inv;
-    w[0] = r;
-    w[1] = 0.5 * v[1] * inv;
-    w[2] = 0.5 * v[2] * inv - 0.25 * v[1] * v[1] * inv3;
-    if (jac != NULL)
+    return pb->p == PLAN_AUTO_DEGREE && pb->lo == 0 && pb->n_free == pb->n_coef;
+}
+
+/* out[j] += f * d[j] (or -=), j < p1: the basis loops of the objective's and the RMS gradients. */
+static inline void axpy_p(double *restrict out, double f, const double *restrict d, unsigned p1)
+{
+    for (unsigned j = 0; j < p1; ++j)
     {
-        jac[0][0] = 0.5 * inv;
-        jac[0][1] = jac[0][2] = 0.0;
-        jac[1][0] = -0.25 * v[1] * inv3;
-        jac[1][1] = 0.5 * inv;
-        jac[1][2] = 0.0;
-        jac[2][0] = -0.25 * v[2] * inv3 + 0.375 * v[1] * v[1] * inv3 * inv * inv;
-        jac[2][1] = -0.5 * v[1] * inv3;
-        jac[2][2] = 0.5 * inv;
+        out[j] += f * d[j];
     }
+}
+
+/* v, v', v'' at a point from its basis derivatives d (PLAN_ORDERS rows of p1) and the p1
+ * coefficients c under it (p1 a constant where inlined for the auto degree). */
+static inline void phase_v(const double *restrict d, const double *restrict c, unsigned p1,
+                           double *restrict v)
+{
+    for (unsigned k = 0; k < 3; ++k)
+    {
+        double acc = 0.0;
+        for (unsigned j = 0; j < p1; ++j)
+        {
+            acc += d[k * p1 + j] * c[j];
+        }
+        v[k] = acc;
+    }
+}
+
+static inline double phase_v0(const double *d, const double *c, unsigned p1)
+{
+    double acc = 0.0;
+    for (unsigned j = 0; j < p1; ++j)
+    {
+        acc += d[j] * c[j];
+    }
+    return acc;
 }
 
 /* w, w', w'' of the current coefficients at grid point m (phase form, before the time scale),
  * and (jac not NULL) their derivatives by v, v', v''. */
 void plan_phase_w(const plan_t *pb, unsigned m, double w[3], double jac[3][3])
 {
-    const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
-    unsigned first = pb->span[m] - pb->p;
+    const unsigned p1 = pb->p + 1;
+    const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * p1];
+    const double *c = &pb->coef[pb->span[m] - pb->p];
     double v[3];
-    for (unsigned k = 0; k < 3; ++k)
+    if (p1 == PLAN_AUTO_DEGREE + 1)
     {
-        double acc = 0.0;
-        for (unsigned j = 0; j <= pb->p; ++j)
-        {
-            acc += d[k * (pb->p + 1) + j] * pb->coef[first + j];
-        }
-        v[k] = acc;
+        phase_v(d, c, PLAN_AUTO_DEGREE + 1, v);
+    }
+    else
+    {
+        phase_v(d, c, p1, v);
     }
     plan_w_from_v(v, w, jac);
 }
 
 double plan_phase_w0(const plan_t *pb, unsigned m)
 {
-    const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
+    const unsigned p1 = pb->p + 1;
+    const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * p1];
     const double *c = &pb->coef[pb->span[m] - pb->p];
-    double acc = 0.0;
-    for (unsigned j = 0; j <= pb->p; ++j)
-    {
-        acc += d[j] * c[j];
-    }
-    return sqrt(acc);
+    return sqrt(p1 == PLAN_AUTO_DEGREE + 1 ? phase_v0(d, c, PLAN_AUTO_DEGREE + 1) : phase_v0(d, c, p1));
 }
 
 /* Motion at grid point m for decision x: fills out = (gamma, gamma_d, gamma_dd, gamma_ddd). In
@@ -173,50 +187,70 @@ static double window_int(const plan_t *pb, unsigned j, unsigned m, int dir, doub
     return acc;
 }
 
-/* window_int's values (no gradient) from every grid point, forward into fw and backward into
- * bw, by prefix sums of the trapezoids (pre, n_pts) and the far end of each window found by a
- * pointer that only moves forward. */
-static void window_all(const plan_t *pb, unsigned j, double *pre, double *fw, double *bw)
+/* Where each grid point's table periods end, the same for every joint (they depend on the
+ * times alone): forward from m, the last point kf[m] whose whole segments fit in the period
+ * (found by a pointer that only moves forward) with the rest tf[m] and its share ff[m] of the
+ * next segment; backward, the first such point kb[m] (tb, fb). One array per field. */
+typedef struct
+{
+    unsigned *kf, *kb;
+    double *tf, *ff, *tb, *fb;
+} plan_window_t;
+
+static void window_ends(const plan_t *pb, const plan_window_t *e)
 {
     const unsigned last = pb->n_pts - 1;
     const double T = pb->opts->table_dt;
-    pre[0] = 0.0;
-    for (unsigned i = 0; i < last; ++i)
-    {
-        pre[i + 1] = pre[i] + 0.5 * pb->seg[i] * (pb->smp[i].u[j] + pb->smp[i + 1].u[j]);
-    }
+    const double *restrict tm = pb->tm, *restrict seg = pb->seg;
     unsigned k = 0;
     for (unsigned m = 0; m <= last; ++m)
     {
         /* forward: whole segments while they fit */
         k = k < m ? m : k;
-        while (k < last && pb->tm[k + 1] - pb->tm[m] <= T)
+        while (k < last && tm[k + 1] - tm[m] <= T)
         {
             ++k;
         }
-        double tau = T - (pb->tm[k] - pb->tm[m]);
+        const double tau = T - (tm[k] - tm[m]);
         const int inside = k < last;
-        const unsigned kn = inside ? k + 1 : k;
-        const double s = inside ? pb->seg[k] : 1.0;
-        const double uk = pb->smp[k].u[j], un = pb->smp[kn].u[j];
-        const double frac = inside ? tau / s : 0.0;
-        fw[m] = pre[k] - pre[m] + tau * uk + 0.5 * tau * frac * (un - uk);
+        const double s = inside ? seg[k] : 1.0;
+        e->kf[m] = k;
+        e->tf[m] = tau;
+        e->ff[m] = inside ? tau / s : 0.0;
     }
     k = 0;
     for (unsigned m = 0; m <= last; ++m)
     {
         /* backward: the first point whose whole segments up to m fit */
-        while (k < m && pb->tm[m] - pb->tm[k] > T)
+        while (k < m && tm[m] - tm[k] > T)
         {
             ++k;
         }
-        double tau = T - (pb->tm[m] - pb->tm[k]);
+        const double tau = T - (tm[m] - tm[k]);
         const int inside = k > 0;
-        const unsigned kn = inside ? k - 1 : k;
-        const double s = inside ? pb->seg[k - 1] : 1.0;
-        const double uk = pb->smp[k].u[j], un = pb->smp[kn].u[j];
-        const double frac = inside ? tau / s : 0.0;
-        bw[m] = pre[m] - pre[k] + tau * uk + 0.5 * tau * frac * (un - uk);
+        const double s = inside ? seg[k - 1] : 1.0;
+        e->kb[m] = k;
+        e->tb[m] = tau;
+        e->fb[m] = inside ? tau / s : 0.0;
+    }
+}
+
+/* The prefix sums of joint j's trapezoids of U (pre, n_pts): window_int's values (no
+ * gradient) are differences of them plus the partial segments at the window ends; and U of
+ * joint j at every point into u (n_pts, read at the window ends). */
+static void window_prefix(const plan_t *pb, unsigned j, double *restrict pre, double *restrict u)
+{
+    const unsigned last = pb->n_pts - 1;
+    const scara_sample_t *restrict smp = pb->smp;
+    const double *restrict seg = pb->seg;
+    for (unsigned i = 0; i <= last; ++i)
+    {
+        u[i] = smp[i].u[j];
+    }
+    pre[0] = 0.0;
+    for (unsigned i = 0; i < last; ++i)
+    {
+        pre[i + 1] = pre[i] + 0.5 * seg[i] * (u[i] + u[i + 1]);
     }
 }
 
@@ -262,7 +296,22 @@ static void hold_rates(plan_t *pb, double tf)
     const double inv_t = 1.0 / pb->opts->table_dt;
     /* the windows' integrals by prefix sums (window_int walks each window: the same values up
      * to rounding, and its gradient) */
-    double *pre = malloc(sizeof(double) * pb->n_pts);
+    /* scratch: the prefix sums, U of a joint, the window ends (6 arrays, two of them indices) */
+    const size_t np = pb->n_pts;
+    double *pre = malloc(sizeof(double) * 6 * np + sizeof(unsigned) * 2 * np), *uj = NULL;
+    plan_window_t ends = {NULL, NULL, NULL, NULL, NULL, NULL};
+    if (pre != NULL)
+    {
+        uj = pre + np;
+        ends.tf = pre + 2 * np;
+        ends.ff = pre + 3 * np;
+        ends.tb = pre + 4 * np;
+        ends.fb = pre + 5 * np;
+        ends.kf = (unsigned *)(pre + 6 * np);
+        ends.kb = ends.kf + np;
+        window_ends(pb, &ends);
+    }
+    const unsigned last = pb->n_pts - 1;
     for (unsigned g = 0; g < pb->n_groups; ++g)
     {
         if (!pb->groups[g].hold)
@@ -270,21 +319,84 @@ static void hold_rates(plan_t *pb, double tf)
             continue;
         }
         const unsigned j = pb->groups[g].joint;
-        if (pre != NULL)
+        double *ha = pb->hold_a[j], *hb = pb->hold_b[j];
+        if (pre == NULL)
         {
-            window_all(pb, j, pre, pb->hold_a[j], pb->hold_b[j]);
+            for (unsigned m = 0; m < pb->n_pts; ++m)
+            {
+                const double u = pb->smp[m].u[j], di = pb->smp[m].di[j];
+                const double kap = hold_kappa(pb, j, m);
+                const double fw = window_int(pb, j, m, 1, 0.0, NULL),
+                             bw = window_int(pb, j, m, -1, 0.0, NULL);
+                ha[m] = di + kap * (fw * inv_t - u) * pb->hold_il[j];
+                hb[m] = di + (2.0 - kap) * (bw * inv_t - u) * pb->hold_il[j];
+            }
+            continue;
         }
-        for (unsigned m = 0; m < pb->n_pts; ++m)
+        window_prefix(pb, j, pre, uj);
+        /* locals, so that the stores to the rates need not reload them */
+        const unsigned *restrict ekf = ends.kf, *restrict ekb = ends.kb;
+        const double *restrict etf = ends.tf, *restrict eff = ends.ff, *restrict etb = ends.tb,
+                               *restrict efb = ends.fb;
+        const scara_sample_t *restrict smp = pb->smp;
+        const double *restrict pr = pre, *restrict tm = pb->tm, *restrict uu = uj;
+        double *restrict oa = ha, *restrict ob = hb;
+        const double il = pb->hold_il[j], hk = pb->hold_k[j], rl = pb->hold_a_rl[j];
+        for (unsigned m = 0; m <= last; ++m)
         {
-            const double u = pb->smp[m].u[j], di = pb->smp[m].di[j];
-            const double kap = hold_kappa(pb, j, m);
-            const double fw = pre != NULL ? pb->hold_a[j][m] : window_int(pb, j, m, 1, 0.0, NULL);
-            const double bw = pre != NULL ? pb->hold_b[j][m] : window_int(pb, j, m, -1, 0.0, NULL);
-            pb->hold_a[j][m] = di + kap * (fw * inv_t - u) * pb->hold_il[j];
-            pb->hold_b[j][m] = di + (2.0 - kap) * (bw * inv_t - u) * pb->hold_il[j];
+            /* the windows from the prefix sums and the ends (window_int's values), then the rates */
+            const unsigned kf = ekf[m], kfn = kf < last ? kf + 1 : kf;
+            const double tf_ = etf[m], ff = eff[m];
+            const double ufk = uu[kf], ufn = uu[kfn];
+            const double fw = pr[kf] - pr[m] + tf_ * ufk + 0.5 * tf_ * ff * (ufn - ufk);
+            const unsigned kb = ekb[m], kbn = kb > 0 ? kb - 1 : kb;
+            const double tb = etb[m], fb = efb[m];
+            const double ubk = uu[kb], ubn = uu[kbn];
+            const double bw = pr[m] - pr[kb] + tb * ubk + 0.5 * tb * fb * (ubn - ubk);
+            const double u = uu[m], di = smp[m].di[j];
+            /* hold_kappa */
+            const double at = rl * tm[m];
+            const double kap = 1.0 + (hk - 1.0) * (at > 40.0 ? 1.0 : -expm1(-at));
+            oa[m] = di + kap * (fw * inv_t - u) * il;
+            ob[m] = di + (2.0 - kap) * (bw * inv_t - u) * il;
         }
     }
     free(pre);
+}
+
+/* Phase form: dk[k (p + 1) + j] = d x_k / d(coefficient first + j) at grid point m, from the
+ * chain d x_k / d(v, v', v'') in wj and the basis derivatives (plan_chain's sums, in its order;
+ * p1 = p + 1, a constant where inlined for the auto degree). */
+static inline void chain_dk_p(const double *restrict dxv, const double *restrict d, unsigned p1,
+                              double *restrict dk)
+{
+    for (unsigned k = 0; k < PLAN_ORDERS; ++k)
+    {
+        const double a0 = dxv[3 * k], a1 = dxv[3 * k + 1], a2 = dxv[3 * k + 2];
+        for (unsigned j = 0; j < p1; ++j)
+        {
+            double acc = 0.0;
+            acc += a0 * d[j];
+            acc += a1 * d[p1 + j];
+            acc += a2 * d[2 * p1 + j];
+            dk[k * p1 + j] = acc;
+        }
+    }
+}
+
+static void chain_dk(const plan_t *pb, unsigned m, double *dk)
+{
+    const unsigned p1 = pb->p + 1;
+    const double *dxv = &pb->wj[(size_t)m * PLAN_WJ + 3];
+    const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * p1];
+    if (p1 == PLAN_AUTO_DEGREE + 1)
+    {
+        chain_dk_p(dxv, d, PLAN_AUTO_DEGREE + 1, dk);
+    }
+    else
+    {
+        chain_dk_p(dxv, d, p1, dk);
+    }
 }
 
 /* Evaluate every grid point at x (values and, if want_grad, partials). */
@@ -298,6 +410,11 @@ static void evaluate(plan_t *pb, const double *x, int want_grad)
     plan_set_coef(pb, x);
     double tf = x[pb->n_free] * pb->t_scale;
     pb->eval_status = SCARA_OK;
+    if (pb->phase && want_grad && pb->dk == NULL)
+    {
+        pb->dk = malloc(sizeof(double) * pb->n_pts * PLAN_ORDERS * (pb->p + 1));
+    }
+    double *dk = pb->phase && want_grad ? pb->dk : NULL;
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
         if (pb->phase)
@@ -315,6 +432,10 @@ static void evaluate(plan_t *pb, const double *x, int want_grad)
                 {
                     wj[3 + 3 * k + l] = dxw[k][0] * jac[0][l] + dxw[k][1] * jac[1][l] + dxw[k][2] * jac[2][l];
                 }
+            }
+            if (want_grad && dk != NULL)
+            {
+                chain_dk(pb, m, &dk[(size_t)m * PLAN_ORDERS * (pb->p + 1)]);
             }
         }
         else
@@ -347,6 +468,21 @@ static void evaluate(plan_t *pb, const double *x, int want_grad)
     pb->cache_valid = want_grad ? 2 : 1;
 }
 
+/* out[j] += w sum_k g[k] dk[k p1 + j] s[k], j < p1 (plan_chain's phase-form sums). */
+static inline void chain_out(const double *restrict dk, unsigned p1, const scara_real_t g[4],
+                             const double s[4], double w, double *restrict out)
+{
+    for (unsigned j = 0; j < p1; ++j)
+    {
+        double acc = 0.0;
+        acc += g[0] * dk[j] * s[0];
+        acc += g[1] * dk[p1 + j] * s[1];
+        acc += g[2] * dk[2 * p1 + j] * s[2];
+        acc += g[3] * dk[3 * p1 + j] * s[3];
+        out[j] += w * acc;
+    }
+}
+
 /* d(quantity)/dx from its partials g[4] w.r.t. (gamma, gamma_d, gamma_dd, gamma_ddd) at grid
  * point m, added to out (length n_free + 1) times w. */
 void plan_chain(const plan_t *pb, unsigned m, double tf, const scara_real_t g[4], double w, double *out)
@@ -361,6 +497,15 @@ void plan_chain(const plan_t *pb, unsigned m, double tf, const scara_real_t g[4]
      * gamma_d < 0 after it) the sample was taken at the clamped gamma, which does not move with
      * x: the value's partial by gamma is not in its derivative */
     const unsigned k0 = !pb->phase && (pb->xs[m][0] < 0.0 || pb->xs[m][0] > pb->gamma_f) ? 1u : 0u;
+    if (pb->phase && pb->dk != NULL && pb->cache_valid == 2 && all_free_auto(pb))
+    {
+        /* every coefficient free, and the inner sums from the evaluation (chain_dk): the same
+         * bits as the loop below, in a loop without branches */
+        const double s[4] = {1.0, 1.0 / tf, 1.0 / tf / tf, 1.0 / tf / tf / tf};
+        chain_out(&pb->dk[(size_t)m * PLAN_ORDERS * (PLAN_AUTO_DEGREE + 1)], PLAN_AUTO_DEGREE + 1, g, s, w,
+                  &out[first]);
+        return;
+    }
     for (unsigned j = 0; j <= pb->p; ++j)
     {
         unsigned c = first + j;
@@ -414,6 +559,70 @@ double plan_point_bound(const plan_t *pb, const plan_group_t *g, unsigned m)
 {
     const double b = plan_bound(pb, g->kind, g->joint);
     return g->hold && pb->di_local[g->joint] != NULL ? b * pb->di_local[g->joint][m] : b;
+}
+
+/* The value group g bounds at each point: a field of the samples (offset and stride in reals). */
+static size_t group_field(const plan_group_t *g)
+{
+    const size_t j = g->joint;
+    switch (g->kind)
+    {
+    case SCARA_LIM_U:
+        return offsetof(scara_sample_t, u) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_I:
+        return offsetof(scara_sample_t, i) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_DI:
+        return offsetof(scara_sample_t, di) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_QD:
+        return offsetof(scara_sample_t, qd) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_QDD:
+        return offsetof(scara_sample_t, qdd) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_QDDD:
+        return offsetof(scara_sample_t, qddd) / sizeof(scara_real_t) + j;
+    case SCARA_LIM_Q:
+    case SCARA_LIM_I_RMS:
+    case SCARA_LIM_COUNT:
+        break;
+    }
+    return offsetof(scara_sample_t, q) / sizeof(scara_real_t) + j;
+}
+
+/* What ratio reads of group g, looked up once for a loop over points. */
+typedef struct
+{
+    const scara_real_t *f; /* the sample field (non-held groups), stride in reals */
+    size_t stride;
+    double c, b;                /* the centre (q only) and plan_bound */
+    const double *ha, *hb, *dl; /* held rates and local factors (held groups) */
+    int hold, q;
+} ratio_src_t;
+
+static ratio_src_t ratio_src(const plan_t *pb, const plan_group_t *g)
+{
+    const unsigned j = g->joint;
+    ratio_src_t r;
+    r.f = (const scara_real_t *)pb->smp + group_field(g);
+    r.stride = sizeof(scara_sample_t) / sizeof(scara_real_t);
+    r.c = pb->lim.centre[j];
+    r.b = plan_bound(pb, g->kind, j);
+    r.ha = pb->hold_a[j];
+    r.hb = pb->hold_b[j];
+    r.dl = pb->di_local[j];
+    r.hold = g->hold;
+    r.q = g->kind == SCARA_LIM_Q;
+    return r;
+}
+
+/* ratio(pb, g, m) from its source (the same bits: plan_limit_value's field, less the centre for
+ * the joint range, and plan_point_bound). */
+static inline double ratio_at(const ratio_src_t *r, unsigned m)
+{
+    if (r->hold)
+    {
+        return fmax(fabs(r->ha[m]), fabs(r->hb[m])) / (r->dl != NULL ? r->b * r->dl[m] : r->b);
+    }
+    const double v = r->f[m * r->stride];
+    return fabs(r->q ? v - r->c : v) / r->b;
 }
 
 /* |value| / bound of group g at grid point m (from the last evaluation). */
@@ -471,9 +680,10 @@ static double block_peak(const plan_t *pb, const plan_group_t *g, unsigned b, un
     const unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
     unsigned arg = m0;
     double best = -INFINITY;
+    const ratio_src_t src = ratio_src(pb, g);
     for (unsigned m = m0; m < m1; ++m)
     {
-        const double v = ratio(pb, g, m);
+        const double v = ratio_at(&src, m);
         if (v > best)
         {
             best = v;
@@ -487,7 +697,7 @@ static double block_peak(const plan_t *pb, const plan_group_t *g, unsigned b, un
     {
         return best;
     }
-    const double rm = ratio(pb, g, arg - 1), rp = ratio(pb, g, arg + 1);
+    const double rm = ratio_at(&src, arg - 1), rp = ratio_at(&src, arg + 1);
     const double b1 = 0.5 * (rp - rm), c2 = 0.5 * (rp + rm) - best;
     if (c2 < 0.0 && rm <= best && rp <= best)
     {
@@ -498,6 +708,18 @@ static double block_peak(const plan_t *pb, const plan_group_t *g, unsigned b, un
         return best - b1 * b1 / (4.0 * c2);
     }
     return best;
+}
+
+/* Phase form: phase_b of the point last evaluated, from its w (plan_phase_w's w[0] is
+ * plan_phase_w0's value bit for bit: the same sum, then sqrt). */
+static double evaluated_b(const plan_t *pb)
+{
+    double b = 0.0;
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        b += pb->weight[m] / pb->wj[(size_t)m * PLAN_WJ];
+    }
+    return b;
 }
 
 /* c(x) <= 0: per group and block the largest |v| / bound - 1, then RMS, then (time form)
@@ -566,7 +788,25 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
             bsum += pb->weight[m] / w[0];
         }
         result[c] = acc / bsum * inv - 1.0;
-        if (grad != NULL)
+        if (grad != NULL && pb->phase && pb->dk != NULL && pb->cache_valid == 2 && all_free_auto(pb))
+        {
+            /* the loop below with plan_chain's fast path inlined (the same bits) */
+            double *gr = &grad[(size_t)c * n];
+            const double tf = pb->x_cached[pb->n_free] * pb->t_scale;
+            const double s4[4] = {1.0, 1.0 / tf, 1.0 / tf / tf, 1.0 / tf / tf / tf};
+            const unsigned p1 = PLAN_AUTO_DEGREE + 1;
+            for (unsigned m = 0; m < pb->n_pts; ++m)
+            {
+                const double i = pb->smp[m].i[j], w0 = pb->wj[(size_t)m * PLAN_WJ];
+                const unsigned first = pb->span[m] - PLAN_AUTO_DEGREE;
+                chain_out(&pb->dk[(size_t)m * PLAN_ORDERS * p1], p1, pb->grad[m].i[j], s4,
+                          2.0 * pb->weight[m] * i / w0 / bsum * inv, &gr[first]);
+                const double coeff =
+                    -pb->weight[m] / (2.0 * w0 * w0 * w0) * (i * i - acc / bsum) / bsum * inv;
+                axpy_p(&gr[first], coeff, &pb->ders[(size_t)m * PLAN_ORDERS * p1], p1);
+            }
+        }
+        else if (grad != NULL)
         {
             double *gr = &grad[(size_t)c * n];
             for (unsigned m = 0; m < pb->n_pts; ++m)
@@ -585,6 +825,11 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
                     unsigned first = pb->span[m] - pb->p;
                     double coeff =
                         -pb->weight[m] / (2.0 * w[0] * w[0] * w[0]) * (i * i - acc / bsum) / bsum * inv;
+                    if (all_free_auto(pb))
+                    {
+                        axpy_p(&gr[first], coeff, d, PLAN_AUTO_DEGREE + 1);
+                        continue;
+                    }
                     for (unsigned jj = 0; jj <= pb->p; ++jj)
                     {
                         unsigned ci = first + jj;
@@ -641,9 +886,15 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
             result[k] = fmax(result[k], 1.0);
         }
     }
+    /* tf of x: phase_b's sum from the evaluation's w (the same bits as plan_phase_w0's) */
+    double t_x = NAN;
+    if (grad != NULL && (pb->cand != NULL || pb->opts->progress != NULL))
+    {
+        t_x = pb->phase ? x[pb->n_free] * evaluated_b(pb) : plan_motion_time(pb, x);
+    }
     if (grad != NULL && pb->cand != NULL && pb->eval_status == SCARA_OK)
     {
-        double score = plan_motion_time(pb, x) * (1.0 + (worst > 0.0 ? worst : 0.0));
+        double score = t_x * (1.0 + (worst > 0.0 ? worst : 0.0));
         if (worst < 0.05 && score < pb->cand_score)
         {
             pb->cand_score = score;
@@ -652,25 +903,37 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
     }
     if (pb->opts->progress != NULL && grad != NULL)
     {
-        scara_plan_progress_t pr = {pb->evals, pb->round, plan_motion_time(pb, x) * pb->t_scale, worst};
+        scara_plan_progress_t pr = {pb->evals, pb->round, t_x * pb->t_scale, worst};
         pb->opts->progress(pb->opts->progress_ctx, &pr);
     }
 }
 
 /* Phase form: B = integral of dxi / w over [0, 1] on the grid (trapezoid), so tf = z t_scale B,
  * and, if grad is not NULL, dB / dx for the free coefficients. */
-static double phase_b(plan_t *pb, const double *x, double *grad)
+static double phase_b(plan_t *pb, const double *x, double *grad, const double *wj)
 {
     plan_set_coef(pb, x);
     double b = 0.0;
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
-        const double w[1] = {plan_phase_w0(pb, m)};
+        /* w from the evaluation at x when there is one (plan_phase_w's w is plan_phase_w0's) */
+        const double w[1] = {wj != NULL ? wj[(size_t)m * PLAN_WJ] : plan_phase_w0(pb, m)};
         b += pb->weight[m] / w[0];
         if (grad != NULL)
         {
             const double *d = &pb->ders[(size_t)m * PLAN_ORDERS * (pb->p + 1)];
             unsigned first = pb->span[m] - pb->p;
+            if (all_free_auto(pb))
+            {
+                /* the loop below without its branches, the same bits */
+                double *gr = &grad[first];
+                const double h = 0.5 * pb->weight[m], w3 = w[0] * w[0] * w[0];
+                for (unsigned j = 0; j <= PLAN_AUTO_DEGREE; ++j)
+                {
+                    gr[j] -= h * d[j] / w3;
+                }
+                continue;
+            }
             for (unsigned j = 0; j <= pb->p; ++j)
             {
                 unsigned c = first + j;
@@ -687,7 +950,7 @@ static double phase_b(plan_t *pb, const double *x, double *grad)
 /* tf in units of t_scale. */
 double plan_motion_time(plan_t *pb, const double *x)
 {
-    return pb->phase ? x[pb->n_free] * phase_b(pb, x, NULL) : x[pb->n_free];
+    return pb->phase ? x[pb->n_free] * phase_b(pb, x, NULL, NULL) : x[pb->n_free];
 }
 
 double plan_objective(unsigned n, const double *x, double *grad, void *data)
@@ -706,7 +969,10 @@ double plan_objective(unsigned n, const double *x, double *grad, void *data)
         }
         return x[n - 1];
     }
-    double b = phase_b(pb, x, grad);
+    /* SLSQP asks for the constraints at the same point right after (with partials iff it asks
+     * for them here): evaluate it now, and take w from it */
+    evaluate(pb, x, grad != NULL);
+    double b = phase_b(pb, x, grad, pb->wj);
     if (grad != NULL)
     {
         for (unsigned i = 0; i + 1 < n; ++i)
@@ -790,32 +1056,6 @@ static void evaluate_values(plan_t *pb, const double *x)
     hold_rates(pb, tf);
     memcpy(pb->x_cached, x, sizeof(double) * nx);
     pb->cache_valid = 1;
-}
-
-/* The value group g bounds at each point: a field of the samples (offset and stride in reals). */
-static size_t group_field(const plan_group_t *g)
-{
-    const size_t j = g->joint;
-    switch (g->kind)
-    {
-    case SCARA_LIM_U:
-        return offsetof(scara_sample_t, u) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_I:
-        return offsetof(scara_sample_t, i) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_DI:
-        return offsetof(scara_sample_t, di) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_QD:
-        return offsetof(scara_sample_t, qd) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_QDD:
-        return offsetof(scara_sample_t, qdd) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_QDDD:
-        return offsetof(scara_sample_t, qddd) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_Q:
-    case SCARA_LIM_I_RMS:
-    case SCARA_LIM_COUNT:
-        break;
-    }
-    return offsetof(scara_sample_t, q) / sizeof(scara_real_t) + j;
 }
 
 /* ratio(pb, g, m) at every point m into r (the same bits). */
