@@ -358,6 +358,9 @@ void plan_chain(const plan_t *pb, unsigned m, double tf, const scara_real_t g[4]
 double plan_point_bound(const plan_t *pb, const plan_group_t *g, unsigned m);
 /* The bound a limit is held to now (with the tightening of earlier rounds). */
 double plan_bound(const plan_t *pb, scara_limit_kind_t kind, unsigned j);
+/* The field that a limit of this kind on joint bounds, as an offset in reals into scara_sample_t
+ * (joint ranges: q). */
+size_t plan_sample_field(scara_limit_kind_t kind, unsigned joint);
 /* Decision vector: free coefficients (in units of gamma_f), then z = tf / t_scale. */
 void plan_set_coef(plan_t *pb, const double *x);
 void plan_constraints(unsigned m_con, double *result, unsigned n, const double *x, double *grad, void *data);

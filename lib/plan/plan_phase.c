@@ -30,30 +30,6 @@ typedef struct
     double bound[PLAN_MAX_GROUPS];
 } accel_limits_t;
 
-static size_t sample_field(scara_limit_kind_t kind, unsigned j)
-{
-    switch (kind)
-    {
-    case SCARA_LIM_U:
-        return offsetof(scara_sample_t, u) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_I:
-        return offsetof(scara_sample_t, i) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_DI:
-        return offsetof(scara_sample_t, di) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_QD:
-        return offsetof(scara_sample_t, qd) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_QDD:
-        return offsetof(scara_sample_t, qdd) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_QDDD:
-        return offsetof(scara_sample_t, qddd) / sizeof(scara_real_t) + j;
-    case SCARA_LIM_Q:
-    case SCARA_LIM_I_RMS:
-    case SCARA_LIM_COUNT:
-        break;
-    }
-    return offsetof(scara_sample_t, q) / sizeof(scara_real_t) + j;
-}
-
 static void accel_limits(const plan_t *pb, accel_limits_t *al)
 {
     al->n = 0;
@@ -65,7 +41,7 @@ static void accel_limits(const plan_t *pb, accel_limits_t *al)
         {
             continue;
         }
-        al->off[al->n] = sample_field(kind, j);
+        al->off[al->n] = plan_sample_field(kind, j);
         al->bound[al->n++] = plan_bound(pb, kind, j);
     }
 }

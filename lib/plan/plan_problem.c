@@ -561,11 +561,10 @@ double plan_point_bound(const plan_t *pb, const plan_group_t *g, unsigned m)
     return g->hold && pb->di_local[g->joint] != NULL ? b * pb->di_local[g->joint][m] : b;
 }
 
-/* The value group g bounds at each point: a field of the samples (offset and stride in reals). */
-static size_t group_field(const plan_group_t *g)
+size_t plan_sample_field(scara_limit_kind_t kind, unsigned joint)
 {
-    const size_t j = g->joint;
-    switch (g->kind)
+    const size_t j = joint;
+    switch (kind)
     {
     case SCARA_LIM_U:
         return offsetof(scara_sample_t, u) / sizeof(scara_real_t) + j;
@@ -585,6 +584,12 @@ static size_t group_field(const plan_group_t *g)
         break;
     }
     return offsetof(scara_sample_t, q) / sizeof(scara_real_t) + j;
+}
+
+/* The value group g bounds at each point: a field of the samples (offset and stride in reals). */
+static size_t group_field(const plan_group_t *g)
+{
+    return plan_sample_field(g->kind, g->joint);
 }
 
 /* What ratio reads of group g, looked up once for a loop over points. */
