@@ -255,8 +255,10 @@ def _two_threads_beside_a_ticker(call):
 def test_plan_releases_the_gil_two_plans_overlap_in_threads():
     """Two plans in two threads: their C solves (Plan.solve_interval, taken right around the
     call) overlap, and a third Python thread keeps running meanwhile. Were the GIL held in C,
-    the ticker would stall for a whole solve (~0.5 s) and the solves would be disjoint."""
-    plans, ticks = _two_threads_beside_a_ticker(lambda k: sm.plan(RRP))  # ~0.5 s a solve
+    the ticker would stall for a whole solve and the solves would be disjoint. With 100
+    coefficients, so that a solve lasts ~2 s whatever the default plan costs (the default RRP
+    plan went 0.5 -> 0.19 s and made the first check below meaningless)."""
+    plans, ticks = _two_threads_beside_a_ticker(lambda k: sm.plan(RRP, control_points=100))
     (a0, a1), (b0, b1) = plans[0].solve_interval, plans[1].solve_interval
     shortest = min(a1 - a0, b1 - b0)
     overlap = min(a1, b1) - max(a0, b0)
