@@ -11,6 +11,7 @@
  *   plan_path.c      the path analysis and the static check (public, shared with the CLIs)
  *   plan_gap.c       the gap to the K -> infinity extrapolation
  *   plan_solve.c     SLSQP rounds and scara_plan_solve
+ *   plan_polish.c    the end polish: SLSQP over v's first and last coefficients alone
  *   plan_fmt.c       numbers as text for the output files
  */
 #ifndef PLAN_INTERNAL_H
@@ -356,6 +357,32 @@ int plan_phase_start(plan_t *pb, double *x, unsigned stride);
  * the ends, and denser where that profile bends (where the limit that decides switches). 0 if
  * the path could not be evaluated (the knots are kept). */
 int plan_topp_knots(plan_t *pb, unsigned n);
+
+/* ---- the end polish (plan_polish.c) ---- */
+
+/* the polish's own stopping tests; its size and length (measured at headroom 0 on the six tasks
+ * of lib/plan/README.md round 5 and the shipped ones, "Issue 9: the end polish (round 5)":
+ * 4, 6, 8, 10, 12, 14 coefficients at each end, 20 .. 60 evaluations; 10 and 30 the best
+ * balance, more evaluations gain < 0.015 % of tf) */
+#define PLAN_POLISH_XTOL   1e-7
+#define PLAN_POLISH_FTOL   1e-9
+#define PLAN_POLISH_COEFS  10u
+#define PLAN_POLISH_EVALS  30u
+/* SLSQP sees c^P of each polished coefficient c: the limits that decide the ends grow like
+ * v^(1/2) (speed), v (acceleration, current) and v^(3/2) (jerk), so in c^(3/2) none is convex
+ * and a linearised step does not run far over them (linear in c, the first step ran 60 .. 165 %
+ * over a jerk limit of the first block and SLSQP did not get back within its 30 evaluations) */
+#define PLAN_POLISH_POWER  1.5
+/* an iterate within this much of the limits it sees is a candidate by its tf alone (the
+ * repair lowers such an excess at a cost of order excess times the share of tf at the ends) */
+#define PLAN_POLISH_EXCESS 1e-2
+/* Phase form: one SLSQP run (at most max_eval evaluations, recorded in res->solves) over the
+ * first and last n_end free coefficients of best alone, the others and z held, constrained
+ * by every limit in the blocks those coefficients' support meets (and the RMS currents); its
+ * best iterate repaired on the current grid (plan_repair) replaces best only if it is faster.
+ * The selection of the solve (blk_mask, sel_blk) is replaced. No-op for the time form, where
+ * nothing bounds the acceleration (speed limits alone) or when 4 n_end > n_free. */
+scara_status_t plan_polish(plan_t *pb, double *best, unsigned n_end, unsigned max_eval);
 
 /* ---- checks (plan_check.c) ---- */
 

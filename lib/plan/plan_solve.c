@@ -680,6 +680,10 @@ static scara_status_t solve_steps(solve_t *s)
     {
         return st;
     }
+    if ((st = plan_polish(pb, s->best, PLAN_POLISH_COEFS, PLAN_POLISH_EVALS)) != SCARA_OK)
+    {
+        return out_of_memory(pb);
+    }
     if (!to_task_grid(s))
     {
         /* the coarse optimum, stretched in time until the task's grid holds (a further solve on
