@@ -243,6 +243,7 @@ typedef struct
     double (*xs)[4];
     scara_status_t eval_status;
     double eval_fail_gamma;
+    int eval_keep; /* the end polish: evaluate keeps the points whose coefficients did not move */
     double *x_cached;
     int cache_valid;
     /* plan_grid_violation (phase form): w, w', w'' and the motion before the time scale at every

@@ -237,7 +237,10 @@ static scara_status_t polish_set(plan_t *pb, double *best, const unsigned char *
     }
     pb->cache_valid = 0;
     pb->cand_score = INFINITY;
+    pb->eval_keep = 1;
     const nlopt_result how = nlopt_optimize(opt, y, &f);
+    pb->eval_keep = 0;
+    pb->cache_valid = 0;
     polish_point(&ps, y);
     plan_record_run(pb, (int)how, (unsigned)nlopt_get_numevals(opt), m_con, ps.x);
     /* three candidates: NLopt's result (its best point feasible to its tolerance), the best

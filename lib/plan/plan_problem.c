@@ -295,11 +295,28 @@ static void evaluate(plan_t *pb, const double *x, int want_grad)
     {
         return;
     }
+    /* eval_keep (the end polish, which moves a few coefficients only): always with partials,
+     * and a point whose coefficients and z are those of the last evaluation keeps its results */
+    const int keep = pb->eval_keep && pb->phase && pb->cache_valid == 2 &&
+                     memcmp(&pb->x_cached[pb->n_free], &x[pb->n_free], sizeof(double)) == 0;
+    want_grad |= pb->eval_keep;
+    unsigned nc[SCARA_PLAN_MAX_COEF + 1];
+    nc[0] = 0;
+    for (unsigned i = 0; keep && i < pb->n_coef; ++i)
+    {
+        const int free_i = i >= pb->lo && i < pb->lo + pb->n_free;
+        nc[i + 1] =
+            nc[i] + (unsigned)(free_i && memcmp(&pb->x_cached[i - pb->lo], &x[i - pb->lo], sizeof(double)) != 0);
+    }
     plan_set_coef(pb, x);
     double tf = x[pb->n_free] * pb->t_scale;
     pb->eval_status = SCARA_OK;
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
+        if (keep && nc[pb->span[m] + 1] == nc[pb->span[m] - pb->p])
+        {
+            continue;
+        }
         if (pb->phase)
         {
             /* w and, with partials, the chain d x / d(v, v', v'') at this point, once per x */
