@@ -381,10 +381,9 @@ int plan_topp_knots(plan_t *pb, unsigned n);
  * first and last n_end free coefficients of best alone, the others and z held, constrained
  * by every limit in the blocks those coefficients' support meets (and the RMS currents); its
  * best iterate repaired on the current grid (plan_repair) replaces best only if it is faster.
- * Without a jerk, voltage or current-rate limit the outermost coefficient at each end (v(0),
- * v(1)) is held too. The selection of the solve (blk_mask, sel_blk) is replaced. No-op for the
- * time form, where nothing bounds the acceleration (speed limits alone) or when
- * 4 n_end > n_free. */
+ * The selection of the solve (blk_mask, sel_blk) is replaced. No-op for the time form, where
+ * nothing bounds the acceleration (speed limits alone), where no jerk, voltage or current-rate
+ * limit applies, or when 4 n_end > n_free. */
 scara_status_t plan_polish(plan_t *pb, double *best, unsigned n_end, unsigned max_eval);
 
 /* ---- checks (plan_check.c) ---- */

@@ -145,14 +145,19 @@ scara_status_t plan_polish(plan_t *pb, double *best, unsigned n_end, unsigned ma
 {
     /* speed limits alone (nothing bounds the acceleration): the ends' optimum is an infinite
      * acceleration, and the polish drove the corpus task minimal's voltage out of the table's
-     * range (exit 2) */
+     * range (exit 2). Without a jerk, voltage or current-rate limit nothing the planner sees
+     * bounds how fast the motion leaves and reaches rest (the drive's held table does):
+     * polished, thesis_spiral_torque's table replayed open loop 0.136 mm off its path (main
+     * 0.0057 mm); with v(0), v(1) held it replayed within 0.0013 mm, but the RMS current of it
+     * and of null_motor_limits then differed from the trapezoid over their trajectory rows by
+     * more than the independent check allows (tests/py/test_plan_check.py): not polished. */
     int third = 0;
     for (unsigned g = 0; g < pb->n_groups; ++g)
     {
         const scara_limit_kind_t k = pb->groups[g].kind;
         third |= pb->groups[g].hold || k == SCARA_LIM_QDDD || k == SCARA_LIM_DI || k == SCARA_LIM_U;
     }
-    if (!pb->phase || !pb->bounded || n_end == 0 || 4 * n_end > pb->n_free)
+    if (!pb->phase || !pb->bounded || !third || n_end == 0 || 4 * n_end > pb->n_free)
     {
         return SCARA_OK;
     }
@@ -160,15 +165,6 @@ scara_status_t plan_polish(plan_t *pb, double *best, unsigned n_end, unsigned ma
     for (unsigned k = 0; k < n_end; ++k)
     {
         in[k] = in[pb->n_free - 1 - k] = 1;
-    }
-    if (!third)
-    {
-        /* no jerk, voltage or current-rate limit: nothing the planner sees bounds how fast the
-         * motion leaves and reaches rest, the drive's held table does (a current that rises
-         * within a period or two is played late); v(0) and v(1), the outermost coefficients,
-         * stay as the solve left them (polished too, thesis_spiral_torque's table replayed
-         * open loop 0.136 mm off its path, against 0.0057 mm unpolished; held, 0.0013 mm) */
-        in[0] = in[pb->n_free - 1] = 0;
     }
     return polish_set(pb, best, in, max_eval);
 }

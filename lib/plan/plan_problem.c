@@ -305,8 +305,8 @@ static void evaluate(plan_t *pb, const double *x, int want_grad)
     for (unsigned i = 0; keep && i < pb->n_coef; ++i)
     {
         const int free_i = i >= pb->lo && i < pb->lo + pb->n_free;
-        nc[i + 1] =
-            nc[i] + (unsigned)(free_i && memcmp(&pb->x_cached[i - pb->lo], &x[i - pb->lo], sizeof(double)) != 0);
+        nc[i + 1] = nc[i] + (unsigned)(free_i && memcmp(&pb->x_cached[i - pb->lo], &x[i - pb->lo],
+                                                        sizeof(double)) != 0);
     }
     plan_set_coef(pb, x);
     double tf = x[pb->n_free] * pb->t_scale;

@@ -273,7 +273,9 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
         }
     }
     free(from);
-    return SCARA_OK;
+    /* the end polish after each round of optimise (so that an adapted round is judged
+     * polished), not after the rounds that follow a tightening */
+    return passes == PLAN_PASSES ? plan_polish(pb, best, PLAN_POLISH_COEFS, PLAN_POLISH_EVALS) : SCARA_OK;
 }
 
 /* The state of one scara_plan_solve call. */
@@ -679,10 +681,6 @@ static scara_status_t solve_steps(solve_t *s)
     if ((st = start(s, t_velocity)) != SCARA_OK || (st = optimise(s)) != SCARA_OK)
     {
         return st;
-    }
-    if ((st = plan_polish(pb, s->best, PLAN_POLISH_COEFS, PLAN_POLISH_EVALS)) != SCARA_OK)
-    {
-        return out_of_memory(pb);
     }
     if (!to_task_grid(s))
     {
