@@ -6,45 +6,11 @@
 #include <math.h>
 #include <stdlib.h>
 
-/* The 7th-order smoothstep P7 and its derivatives: P7' = P7'' = P7''' = 0 at both ends, which
- * is what makes gamma_d, gamma_dd, gamma_ddd vanish at rest whatever w is. */
-void plan_p7(double xi, double out[4])
-{
-    double x2 = xi * xi, x3 = x2 * xi;
-    out[0] = x2 * x2 * (35.0 - 84.0 * xi + 70.0 * x2 - 20.0 * x3);
-    out[1] = 140.0 * x3 * (1.0 - xi) * (1.0 - xi) * (1.0 - xi);
-    out[2] = 420.0 * x2 - 1680.0 * x3 + 2100.0 * x2 * x2 - 840.0 * x2 * x3;
-    out[3] = 840.0 * xi - 5040.0 * x2 + 8400.0 * x3 - 4200.0 * x2 * x2;
-}
-
-/* Phase form: (gamma, gamma_d, gamma_dd, gamma_ddd) from P7 at xi and xi_dot = w, with w' and
- * w'' its xi-derivatives; d[k][i] = d x_k / d(w, w', w'')_i. */
-void plan_phase_x(double gamma_f, const double p[4], double w, double w1, double w2, double x[4],
-                  double d[4][3])
-{
-    x[0] = gamma_f * p[0];
-    x[1] = gamma_f * p[1] * w;
-    x[2] = gamma_f * (p[2] * w * w + p[1] * w * w1);
-    x[3] = gamma_f * (p[3] * w * w * w + 3.0 * p[2] * w * w * w1 + p[1] * (w * w * w2 + w * w1 * w1));
-    if (d != NULL)
-    {
-        d[0][0] = d[0][1] = d[0][2] = 0.0;
-        d[1][0] = gamma_f * p[1];
-        d[1][1] = d[1][2] = 0.0;
-        d[2][0] = gamma_f * (2.0 * p[2] * w + p[1] * w1);
-        d[2][1] = gamma_f * p[1] * w;
-        d[2][2] = 0.0;
-        d[3][0] = gamma_f * (3.0 * p[3] * w * w + 6.0 * p[2] * w * w1 + p[1] * (2.0 * w * w2 + w1 * w1));
-        d[3][1] = gamma_f * (3.0 * p[2] * w * w + 2.0 * p[1] * w * w1);
-        d[3][2] = gamma_f * p[1] * w * w;
-    }
-}
-
 void plan_profile_w(const scara_profile_t *prof, double xi, double w[3])
 {
     double ders[PLAN_ORDERS][PLAN_MAX_P + 1], v[3];
     unsigned span = plan_find_span(prof->n_coef, prof->degree, prof->knots, xi);
-    plan_basis_ders(span, prof->degree, prof->knots, xi, ders);
+    plan_basis_ders3(span, prof->degree, prof->knots, xi, ders); /* v, v', v'' only */
     for (unsigned k = 0; k < 3; ++k)
     {
         double acc = 0.0;
@@ -193,11 +159,10 @@ void plan_cursor_free(plan_cursor_t *c)
     c->pp = NULL;
 }
 
-/* v, v', v'' at xi in knot interval q (its left end a) from the Taylor form. */
-static void pp_v(const plan_cursor_t *c, unsigned q, double a, double xi, double v[3])
+/* v, v', v'' at xi in knot interval q (its left end a) from the Taylor form (Horner; p a
+ * constant where inlined for the auto degree, the same operations). */
+static inline void pp_v_p(const double *t, unsigned p, double h, double v[3])
 {
-    const unsigned p = c->prof->degree;
-    const double *t = &c->pp[q * (p + 1)], h = xi - a;
     double v0 = t[p], v1 = 0.0, v2 = 0.0;
     for (unsigned k = p; k-- > 0;)
     {
@@ -210,16 +175,35 @@ static void pp_v(const plan_cursor_t *c, unsigned q, double a, double xi, double
     v[2] = v2;
 }
 
-static double pp_w0(const plan_cursor_t *c, unsigned q, double a, double xi)
+static void pp_v(const plan_cursor_t *c, unsigned q, double a, double xi, double v[3])
 {
     const unsigned p = c->prof->degree;
     const double *t = &c->pp[q * (p + 1)], h = xi - a;
+    if (p == PLAN_AUTO_DEGREE)
+    {
+        pp_v_p(t, PLAN_AUTO_DEGREE, h, v);
+    }
+    else
+    {
+        pp_v_p(t, p, h, v);
+    }
+}
+
+static inline double pp_w0_p(const double *t, unsigned p, double h)
+{
     double v = t[p];
     for (unsigned k = p; k-- > 0;)
     {
         v = v * h + t[k];
     }
     return sqrt(v);
+}
+
+static inline double pp_w0(const plan_cursor_t *c, unsigned q, double a, double xi)
+{
+    const unsigned p = c->prof->degree;
+    const double *t = &c->pp[q * (p + 1)], h = xi - a;
+    return p == PLAN_AUTO_DEGREE ? pp_w0_p(t, PLAN_AUTO_DEGREE, h) : pp_w0_p(t, p, h);
 }
 
 void plan_cursor_w(plan_cursor_t *c, double xi, double w[3])
