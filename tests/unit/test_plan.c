@@ -274,9 +274,10 @@ static void test_plan_ShouldStopTheFirstRunEarly_WhenItRunsOverALimitItDoesNotSe
  * refit followed the new knots, thesis_spiral failed ("refitting to new knots failed", default
  * headroom: a refit alternating by 1e287) or kept its knots unmoved (headroom 0; reported
  * elsewhere: t_f = 496 s); and on thesis_rrp (default headroom) two adapted rounds taken
- * whatever they gave were 1.3 % longer (1.58746 against 1.56702 s, de95abe). On line (default headroom) the
- * adapted round is faster (1.35929 against 1.36053 s, c3be189), so its knots are the
- * profile's: the adaptation is not silently skipped. */
+ * whatever they gave were 1.3 % longer (1.58746 against 1.56702 s, de95abe). On arc (default headroom) the
+ * adapted round is faster, so its knots are the profile's: the adaptation is not silently
+ * skipped (line's was, 1.35929 against 1.36053 s at c3be189, until the end polish, which gains
+ * more on line's own knots). */
 #define ADAPT_TF_TOL SCARA_PLAN_TOLERANCE
 static void plan_adapted(const char *name, double headroom, scara_plan_result_t *plain,
                          scara_plan_result_t *adapted)
@@ -300,7 +301,7 @@ static void test_plan_adapt_ShouldPassTheChecksAndNotBeLonger_WhenTheKnotsMove(v
     plan_adapted("thesis_spiral", -1.0, &plain, &adapted);
     plan_adapted("thesis_spiral", 0.0, &plain, &adapted);
     plan_adapted("thesis_rrp", -1.0, &plain, &adapted);
-    plan_adapted("line", -1.0, &plain, &adapted);
+    plan_adapted("arc", -1.0, &plain, &adapted);
     TEST_ASSERT_TRUE(adapted.profile.tf < plain.profile.tf);
     unsigned moved = 0;
     for (unsigned i = 0; i < adapted.profile.n_coef + adapted.profile.degree + 1; ++i)

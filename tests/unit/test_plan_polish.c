@@ -117,9 +117,9 @@ static void check_task(const char *name)
     plan_free(pb);
 }
 
-static void test_plan_polish_ShouldNotBeSlowerAndHoldOnTheGrid_OnThesisSpiralTorque(void)
+static void test_plan_polish_ShouldNotBeSlowerAndHoldOnTheGrid_OnThesisSpiral(void)
 {
-    check_task("thesis_spiral_torque"); /* no jerk limit: currents and speeds at the ends */
+    check_task("thesis_spiral");
 }
 static void test_plan_polish_ShouldNotBeSlowerAndHoldOnTheGrid_OnThesisRrp(void)
 {
@@ -128,6 +128,20 @@ static void test_plan_polish_ShouldNotBeSlowerAndHoldOnTheGrid_OnThesisRrp(void)
 static void test_plan_polish_ShouldNotBeSlowerAndHoldOnTheGrid_OnArc(void)
 {
     check_task("arc");
+}
+
+/* thesis_spiral_torque: currents and speeds only, nothing bounds how fast its ends go but the
+ * held table (plan_polish.c) */
+static void test_plan_polish_ShouldLeaveATaskWithoutThirdOrderLimitsAlone(void)
+{
+    double x0[SCARA_PLAN_MAX_COEF + 1], x1[SCARA_PLAN_MAX_COEF + 1], in[SCARA_PLAN_MAX_COEF + 1];
+    TEST_ASSERT_TRUE(setup("thesis_spiral_torque", SCARA_METHOD_AUTO, x0, x1));
+    plan_t *pb = &g_pb;
+    memcpy(in, x1, sizeof(double) * (pb->n_free + 1));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, plan_polish(pb, x1, 6, 40));
+    TEST_ASSERT_EQUAL_MEMORY(in, x1, sizeof(double) * (pb->n_free + 1));
+    TEST_ASSERT_EQUAL_UINT(0, g_res.n_solves);
+    plan_free(pb);
 }
 
 static void test_plan_polish_ShouldLeaveTheTimeFormAlone(void)
@@ -145,7 +159,8 @@ static void test_plan_polish_ShouldLeaveTheTimeFormAlone(void)
 int main(void)
 {
     UNITY_BEGIN();
-    RUN_TEST(test_plan_polish_ShouldNotBeSlowerAndHoldOnTheGrid_OnThesisSpiralTorque);
+    RUN_TEST(test_plan_polish_ShouldNotBeSlowerAndHoldOnTheGrid_OnThesisSpiral);
+    RUN_TEST(test_plan_polish_ShouldLeaveATaskWithoutThirdOrderLimitsAlone);
     RUN_TEST(test_plan_polish_ShouldNotBeSlowerAndHoldOnTheGrid_OnThesisRrp);
     RUN_TEST(test_plan_polish_ShouldNotBeSlowerAndHoldOnTheGrid_OnArc);
     RUN_TEST(test_plan_polish_ShouldLeaveTheTimeFormAlone);
