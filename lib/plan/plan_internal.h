@@ -434,14 +434,29 @@ int plan_topp_knots(plan_t *pb, unsigned n);
 
 /* ---- the end polish (plan_polish.c) ---- */
 
-/* the polish's own stopping tests; its size and length (measured at headroom 0 on the six tasks
- * of lib/plan/README.md round 5 and the shipped ones, "Issue 9: the end polish (round 5)":
- * 4, 6, 8, 10, 12, 14 coefficients at each end, 20 .. 60 evaluations; 10 and 30 the best
- * balance, more evaluations gain < 0.015 % of tf) */
+/* the polish's own stopping tests; its size and length (round 5: 4 .. 14 coefficients at each
+ * end, 20 .. 60 evaluations, 10 and 30 the best balance of gain and evaluations; round 6,
+ * lib/plan/README.md "Issue 9: the end polish (round 6)": 6, 8, 10 coefficients at 5 .. 10
+ * evaluations, 8 and 8 the largest gain over the shipped and corpus tasks at which thesis_spiral's
+ * default plan costs no more instructions than without the polish) */
 #define PLAN_POLISH_XTOL   1e-7
 #define PLAN_POLISH_FTOL   1e-9
-#define PLAN_POLISH_COEFS  10u
-#define PLAN_POLISH_EVALS  30u
+#define PLAN_POLISH_COEFS  8u
+#define PLAN_POLISH_EVALS  8u
+/* the gate, at SLSQP's first step (the linearised problem's optimum): the run goes on only if
+ * that step is faster than the input by PLAN_POLISH_GAIN and runs at most PLAN_POLISH_RUNAWAY
+ * over a limit it sees (a relative excess). Over the shipped and corpus tasks no run it stops
+ * would have gained anything in its 8 evaluations (first steps 0.003 .. 0.007 % faster on the
+ * RRP tasks; 51 .. 124 % over a limit on arc and line at their own headroom, thesis_spiral and
+ * all_joint_limits without) */
+#define PLAN_POLISH_GAIN    1e-4
+#define PLAN_POLISH_RUNAWAY 0.5
+/* without a third-order limit, the coefficients whose whole support lies within this many
+ * table periods of an end are held: nothing the planner sees bounds how fast the motion leaves
+ * rest there, and a start or stop sharpened within a period or two is not what the drive's held
+ * table plays (thesis_spiral_torque with 0, 1, 2 periods: replayed open loop 0.136 mm off its
+ * path, 0.134 mm, 0.105 mm final error after the settle; 3: 0.026 mm, main 0.017 mm) */
+#define PLAN_POLISH_HOLD_PERIODS 3.0
 /* SLSQP sees c^P of each polished coefficient c: the limits that decide the ends grow like
  * v^(1/2) (speed), v (acceleration, current) and v^(3/2) (jerk), so in c^(3/2) none is convex
  * and a linearised step does not run far over them (linear in c, the first step ran 60 .. 165 %
@@ -450,13 +465,14 @@ int plan_topp_knots(plan_t *pb, unsigned n);
 /* an iterate within this much of the limits it sees is a candidate by its tf alone (the
  * repair lowers such an excess at a cost of order excess times the share of tf at the ends) */
 #define PLAN_POLISH_EXCESS 1e-2
-/* Phase form: one SLSQP run (at most max_eval evaluations, recorded in res->solves) over the
- * first and last n_end free coefficients of best alone, the others and z held, constrained
- * by every limit in the blocks those coefficients' support meets (and the RMS currents); its
- * best iterate repaired on the current grid (plan_repair) replaces best only if it is faster.
- * The selection of the solve (blk_mask, sel_blk) is replaced. No-op for the time form, where
- * nothing bounds the acceleration (speed limits alone), where no jerk, voltage or current-rate
- * limit applies, or when 4 n_end > n_free. */
+/* Phase form: one SLSQP run (at most max_eval evaluations, recorded in res->solves; stopped
+ * with NLOPT_FORCED_STOP after its first step by the gate above) over the first and last n_end
+ * free coefficients of best alone, the others and z held (and, where no jerk, voltage or
+ * current-rate limit applies, those within PLAN_POLISH_HOLD_PERIODS table periods of an end),
+ * constrained by every limit in the blocks those coefficients' support meets (and the RMS
+ * currents); its best iterates repaired on the current grid (plan_repair) replace best only if
+ * faster. The selection of the solve (blk_mask, sel_blk) is replaced. No-op for the time form,
+ * where nothing bounds the acceleration (speed limits alone), or when 4 n_end > n_free. */
 scara_status_t plan_polish(plan_t *pb, double *best, unsigned n_end, unsigned max_eval);
 
 /* ---- checks (plan_check.c) ---- */

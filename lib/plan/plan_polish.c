@@ -3,8 +3,10 @@
  * rises steeply towards the ends, like xi^-2/3 .. xi^-6, where an error costs little per
  * coefficient, so the objective's relative change is below PLAN_FTOL long before they
  * converge). A short SLSQP run over those coefficients alone, the others held, with only the
- * blocks their support meets, converges them at the price of a few small QPs; the result is
- * repaired on the grid (plan_repair) and kept only if it is faster. */
+ * blocks their support meets, moves them at the price of a few small QPs; the result is
+ * repaired on the grid (plan_repair) and kept only if it is faster. It pays for itself only
+ * where its first step predicts a gain (PLAN_POLISH_GAIN, PLAN_POLISH_RUNAWAY), and it is
+ * short (PLAN_POLISH_EVALS): lib/plan/README.md, "Issue 9: the end polish (round 6)". */
 #include "plan_internal.h"
 
 #include <math.h>
@@ -18,18 +20,24 @@ typedef struct
     unsigned idx[SCARA_PLAN_MAX_COEF]; /* their indices in x (free coefficients) */
     double sig[SCARA_PLAN_MAX_COEF];   /* x[idx[k]] = (sig[k] y[k])^(1 / PLAN_POLISH_POWER) */
     double dxy[SCARA_PLAN_MAX_COEF];   /* d x[idx[k]] / d y[k] at the last point */
+    /* the start in y and its coefficients: y0 maps back to c0 bit for bit (pow does not), so
+     * that a candidate that did not move is recognised as the input and not repaired */
+    double y0[SCARA_PLAN_MAX_COEF], c0[SCARA_PLAN_MAX_COEF];
     double *x;                         /* the full point: the held coefficients and z */
     double *gx;                        /* plan_objective's gradient, n_free + 1 */
     double *gc;                        /* plan_constraints' gradients, m_con x (n_free + 1) */
     double *alt;                       /* the fastest iterate within PLAN_POLISH_EXCESS of the limits */
     double alt_t;
+    double t0;      /* the input's motion time */
+    unsigned n_eval; /* constraint evaluations so far */
+    nlopt_opt opt;  /* the run, stopped by the gate after its first step */
 } polish_t;
 
 static void polish_point(polish_t *ps, const double *y)
 {
     for (unsigned k = 0; k < ps->n; ++k)
     {
-        const double c = pow(fmax(ps->sig[k] * y[k], 0.0), 1.0 / PLAN_POLISH_POWER);
+        const double c = y[k] == ps->y0[k] ? ps->c0[k] : pow(fmax(ps->sig[k] * y[k], 0.0), 1.0 / PLAN_POLISH_POWER);
         ps->x[ps->idx[k]] = c;
         ps->dxy[k] = ps->sig[k] / (PLAN_POLISH_POWER * pow(c, PLAN_POLISH_POWER - 1.0));
     }
@@ -60,6 +68,15 @@ static void polish_constraints(unsigned m_con, double *result, unsigned n, const
     for (unsigned c = 0; c < m_con; ++c)
     {
         worst = fmax(worst, result[c]);
+    }
+    /* the gate: SLSQP's first step (the second evaluation) is the linearised problem's
+     * optimum; where it gains less than PLAN_POLISH_GAIN or runs more than PLAN_POLISH_RUNAWAY
+     * over a limit, the short run does not get a faster plan out of the ends (measured over
+     * the shipped and corpus tasks, README round 6): stop there */
+    if (++ps->n_eval == 2 && (plan_motion_time(pb, ps->x) > ps->t0 * (1.0 - PLAN_POLISH_GAIN) ||
+                              worst > PLAN_POLISH_RUNAWAY))
+    {
+        nlopt_force_stop(ps->opt);
     }
     if (worst <= PLAN_POLISH_EXCESS && pb->eval_status == SCARA_OK)
     {
@@ -141,30 +158,79 @@ static unsigned polish_blocks(plan_t *pb, const unsigned char *in)
 
 static scara_status_t polish_set(plan_t *pb, double *best, const unsigned char *in, unsigned max_eval);
 
+/* Without a third-order limit (jerk, voltage, current rate, held rate) nothing the planner
+ * sees bounds how fast the motion leaves and reaches rest; the drive's held table does: a
+ * coefficient whose whole support lies within PLAN_POLISH_HOLD_PERIODS table periods of an
+ * end is not moved (in[i] cleared). The time of each grid point from the start, t = z t_scale
+ * int dxi / w, by the grid's own trapezoid weights. */
+static scara_status_t polish_hold_ends(plan_t *pb, const double *best, unsigned char *in)
+{
+    double *tc = malloc(sizeof(double) * pb->n_pts);
+    if (tc == NULL)
+    {
+        return SCARA_E_INTERNAL;
+    }
+    plan_set_coef(pb, best);
+    double acc = 0.0;
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        acc += pb->weight[m] / plan_phase_w0(pb, m);
+        tc[m] = acc;
+    }
+    const double ts = best[pb->n_free] * pb->t_scale, hold_t = PLAN_POLISH_HOLD_PERIODS * pb->opts->table_dt;
+    /* the latest time of each free coefficient's support from the start and from the end */
+    double far_s[SCARA_PLAN_MAX_COEF] = {0}, far_e[SCARA_PLAN_MAX_COEF] = {0};
+    for (unsigned m = 0; m < pb->n_pts; ++m)
+    {
+        for (unsigned c = pb->span[m] - pb->p; c <= pb->span[m]; ++c)
+        {
+            if (c >= pb->lo && c < pb->lo + pb->n_free)
+            {
+                far_s[c - pb->lo] = fmax(far_s[c - pb->lo], tc[m] * ts);
+                far_e[c - pb->lo] = fmax(far_e[c - pb->lo], (acc - tc[m]) * ts);
+            }
+        }
+    }
+    free(tc);
+    for (unsigned i = 0; i < pb->n_free; ++i)
+    {
+        if ((2 * i < pb->n_free ? far_s[i] : far_e[i]) < hold_t)
+        {
+            in[i] = 0;
+        }
+    }
+    return SCARA_OK;
+}
+
 scara_status_t plan_polish(plan_t *pb, double *best, unsigned n_end, unsigned max_eval)
 {
     /* speed limits alone (nothing bounds the acceleration): the ends' optimum is an infinite
      * acceleration, and the polish drove the corpus task minimal's voltage out of the table's
-     * range (exit 2). Without a jerk, voltage or current-rate limit nothing the planner sees
-     * bounds how fast the motion leaves and reaches rest (the drive's held table does):
-     * polished, thesis_spiral_torque's table replayed open loop 0.136 mm off its path (main
-     * 0.0057 mm); with v(0), v(1) held it replayed within 0.0013 mm, but the RMS current of it
-     * and of null_motor_limits then differed from the trapezoid over their trajectory rows by
-     * more than the independent check allows (tests/py/test_plan_check.py): not polished. */
+     * range (exit 2) */
+    if (!pb->phase || !pb->bounded || n_end == 0 || 4 * n_end > pb->n_free)
+    {
+        return SCARA_OK;
+    }
     int third = 0;
     for (unsigned g = 0; g < pb->n_groups; ++g)
     {
         const scara_limit_kind_t k = pb->groups[g].kind;
         third |= pb->groups[g].hold || k == SCARA_LIM_QDDD || k == SCARA_LIM_DI || k == SCARA_LIM_U;
     }
-    if (!pb->phase || !pb->bounded || !third || n_end == 0 || 4 * n_end > pb->n_free)
-    {
-        return SCARA_OK;
-    }
     unsigned char in[SCARA_PLAN_MAX_COEF] = {0};
     for (unsigned k = 0; k < n_end; ++k)
     {
         in[k] = in[pb->n_free - 1 - k] = 1;
+    }
+    if (!third)
+    {
+        /* (polished with nothing held, thesis_spiral_torque's table replayed open loop 0.136 mm
+         * off its path: its first period's held voltage set a speed error the motion kept) */
+        const scara_status_t st = polish_hold_ends(pb, best, in);
+        if (st != SCARA_OK)
+        {
+            return st;
+        }
     }
     return polish_set(pb, best, in, max_eval);
 }
@@ -214,6 +280,8 @@ static scara_status_t polish_set(plan_t *pb, double *best, const unsigned char *
         const double c = best[ps.idx[k]];
         ps.sig[k] = PLAN_POLISH_POWER * pow(c, PLAN_POLISH_POWER - 1.0) * polish_scale(pb, best, ps.idx[k]);
         y[k] = pow(c, PLAN_POLISH_POWER) / ps.sig[k];
+        ps.y0[k] = y[k];
+        ps.c0[k] = c;
         lb[k] = pow(PLAN_V_MIN, PLAN_POLISH_POWER) / ps.sig[k];
         ub[k] = HUGE_VAL;
     }
@@ -234,6 +302,8 @@ static scara_status_t polish_set(plan_t *pb, double *best, const unsigned char *
     pb->cache_valid = 0;
     pb->cand_score = INFINITY;
     pb->eval_keep = 1;
+    ps.t0 = t0;
+    ps.opt = opt;
     const nlopt_result how = nlopt_optimize(opt, y, &f);
     pb->eval_keep = 0;
     pb->cache_valid = 0;
@@ -257,6 +327,10 @@ static scara_status_t polish_set(plan_t *pb, double *best, const unsigned char *
         else
         {
             memcpy(ps.x, k == 1 ? pb->cand : ps.alt, sizeof(double) * nx);
+        }
+        if (memcmp(ps.x, best, sizeof(double) * nx) == 0)
+        {
+            continue; /* the input itself (NLopt found nothing feasible to its tolerance) */
         }
         const double zr = plan_repair(pb, ps.x);
         if (isfinite(zr) && plan_motion_time(pb, ps.x) < plan_motion_time(pb, best))

@@ -221,11 +221,13 @@ static void test_plan_ShouldRecordEveryNloptRunAndItsEvaluations(void)
          * NLOPT_FORCED_STOP only for a first-round run the planner stopped (it ran over a limit
          * it did not see), followed by one that sees more: more (limit, block) pairs, so at
          * least as many constraints (one per block; the new pair may be in a block that
-         * already had one: thesis_spiral_torque 86, 93, 93, 96 since the knots of 4b139a5) */
+         * already had one: thesis_spiral_torque 86, 93, 93, 96 since the knots of 4b139a5),
+         * or for an end polish its gate stopped after the first step (two evaluations) */
         TEST_ASSERT_TRUE(res.solves[r].nlopt_result > 0 ||
                          (res.solves[r].nlopt_result == NLOPT_FORCED_STOP && res.solves[r].round == 0 &&
                           r + 1 < res.n_solves &&
-                          res.solves[r + 1].constraints >= res.solves[r].constraints));
+                          res.solves[r + 1].constraints >= res.solves[r].constraints) ||
+                         (res.solves[r].nlopt_result == NLOPT_FORCED_STOP && res.solves[r].evaluations == 2));
         TEST_ASSERT_TRUE(res.solves[r].evaluations > 0 && res.solves[r].constraints > 0);
         sum += res.solves[r].evaluations;
     }
