@@ -265,7 +265,9 @@ static void test_plan_ShouldStopTheFirstRunEarly_WhenItRunsOverALimitItDoesNotSe
     TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
     for (unsigned r = 0; r < res.n_solves && r < SCARA_PLAN_MAX_SOLVES; ++r)
     {
-        TEST_ASSERT_TRUE(res.solves[r].nlopt_result > 0);
+        /* (or the end polish, stopped by its gate after its first step: two evaluations) */
+        TEST_ASSERT_TRUE(res.solves[r].nlopt_result > 0 ||
+                         (res.solves[r].nlopt_result == NLOPT_FORCED_STOP && res.solves[r].evaluations == 2));
     }
 }
 
@@ -279,8 +281,16 @@ static void test_plan_ShouldGiveEveryBlockToTheFirstRun_WhenTheStartWasStretched
     static scara_plan_result_t res;
     load("thesis_spiral");
     TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
-    TEST_ASSERT_TRUE(res.n_solves >= 1);
-    for (unsigned r = 0; r < res.n_solves && r < SCARA_PLAN_MAX_SOLVES && res.solves[r].round == 0; ++r)
+    TEST_ASSERT_TRUE(res.n_solves >= 2);
+    /* the last run of round 0 is the end polish, which sees only the blocks its coefficients
+     * meet (plan_polish.c): the passes before it */
+    unsigned n0 = 0;
+    while (n0 < res.n_solves && n0 < SCARA_PLAN_MAX_SOLVES && res.solves[n0].round == 0)
+    {
+        ++n0;
+    }
+    TEST_ASSERT_TRUE(n0 >= 2 && res.solves[n0 - 1].constraints < res.solves[0].constraints);
+    for (unsigned r = 0; r + 1 < n0; ++r)
     {
         TEST_ASSERT_EQUAL_UINT(res.solves[0].constraints, res.solves[r].constraints);
     }
