@@ -453,9 +453,13 @@ int plan_topp_knots(plan_t *pb, unsigned n);
 #define PLAN_POLISH_RUNAWAY 0.5
 /* without a third-order limit, the coefficients whose whole support lies within this many
  * table periods of an end are held: nothing the planner sees bounds how fast the motion leaves
- * rest there, and a start or stop sharpened within a period or two is not what the drive's held
- * table plays (thesis_spiral_torque with 0, 1, 2 periods: replayed open loop 0.136 mm off its
- * path, 0.134 mm, 0.105 mm final error after the settle; 3: 0.026 mm, main 0.017 mm) */
+ * rest there, and what the motion does within a period is played as that period's mean. Not a
+ * bound derived from the drive: thesis_spiral_torque's table replayed open loop (scara-sim
+ * --open-loop, final error after the 0.5 s settle at 0 V, tolerance 0.1 mm) at 0, 1, 2, 3
+ * periods held 0.075, 0.012, 0.105, 0.026 mm (main 0.017 mm); polished over 10 coefficients
+ * for 30 evaluations, 0 and 1 period held 0.136 and 0.134 mm off its path, 2 and 3 within
+ * 0.0013 mm. The error scatters with the shape of the first and last milliseconds; 3 is the
+ * smallest that passed with both polishes */
 #define PLAN_POLISH_HOLD_PERIODS 3.0
 /* SLSQP sees c^P of each polished coefficient c: the limits that decide the ends grow like
  * v^(1/2) (speed), v (acceleration, current) and v^(3/2) (jerk), so in c^(3/2) none is convex
