@@ -206,10 +206,11 @@ static void test_jpath_eval_ShouldMatchCentralDifferencesOfEachOrder(void)
     }
 }
 
-/* scara_jpath_eval_values gives r and q .. q''' with the same bits as scara_jpath_eval (so a
- * values-only evaluation on it is identical), and q'''' as NaN. Both arms, every fixture
- * path, gammas beyond both ends included. */
-static void test_jpath_eval_values_ShouldEqualTheFullJetBitForBit_WhenUpToTheThirdDerivative(void)
+/* eval gives r, q .. q^(orders - 1) and sin q2 with the same bits as scara_jpath_eval, and
+ * the higher orders of q as NaN. Both arms, every fixture path, gammas beyond both ends
+ * included. */
+static void check_jet_prefix(scara_status_t (*eval)(const scara_jpath_t *, scara_real_t, scara_jgeom_t *),
+                             unsigned orders)
 {
     scara_robot_t robots[2];
     scara_motor_t motors[SCARA_MAX_JOINTS];
@@ -227,20 +228,24 @@ static void test_jpath_eval_values_ShouldEqualTheFullJetBitForBit_WhenUpToTheThi
             for (int k = -5; k <= 505; ++k)
             {
                 const scara_real_t gamma = path.gamma_f * (scara_real_t)k / (scara_real_t)500;
-                scara_jgeom_t full, vals;
+                scara_jgeom_t full, part;
                 memset(&full, 0, sizeof full); /* a planar path may leave z alone */
-                memset(&vals, 0, sizeof vals);
+                memset(&part, 0, sizeof part);
                 const scara_status_t st = scara_jpath_eval(&jp, gamma, &full);
-                TEST_ASSERT_EQUAL_INT(st, scara_jpath_eval_values(&jp, gamma, &vals));
+                TEST_ASSERT_EQUAL_INT(st, eval(&jp, gamma, &part));
                 if (st != SCARA_OK)
                 {
                     continue;
                 }
-                TEST_ASSERT_EQUAL_MEMORY(full.r, vals.r, sizeof full.r);
-                TEST_ASSERT_EQUAL_MEMORY(full.q, vals.q, 4 * sizeof full.q[0]);
-                for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
+                TEST_ASSERT_EQUAL_MEMORY(full.r, part.r, sizeof full.r);
+                TEST_ASSERT_EQUAL_MEMORY(full.q, part.q, orders * sizeof full.q[0]);
+                TEST_ASSERT_EQUAL_MEMORY(&full.sin_q2, &part.sin_q2, sizeof full.sin_q2);
+                for (unsigned o = orders; o < SCARA_PATH_ORDERS; ++o)
                 {
-                    TEST_ASSERT_TRUE(isnan((double)vals.q[4][j]));
+                    for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
+                    {
+                        TEST_ASSERT_TRUE(isnan((double)part.q[o][j]));
+                    }
                 }
                 ++checked;
             }
@@ -249,51 +254,16 @@ static void test_jpath_eval_values_ShouldEqualTheFullJetBitForBit_WhenUpToTheThi
     TEST_ASSERT_GREATER_THAN(1000, checked);
 }
 
-/* scara_jpath_eval_speed gives r, q, q' and sin q2 with the same bits as scara_jpath_eval (the
- * planner's path scan reads only those), and q'' .. q'''' as NaN. Both arms, every fixture
- * path, gammas beyond both ends included. */
+/* scara_jpath_eval_values: up to q''' (so a values-only evaluation on it is identical). */
+static void test_jpath_eval_values_ShouldEqualTheFullJetBitForBit_WhenUpToTheThirdDerivative(void)
+{
+    check_jet_prefix(scara_jpath_eval_values, 4);
+}
+
+/* scara_jpath_eval_speed: up to q' (the planner's path scan reads only r, q, q' and sin q2). */
 static void test_jpath_eval_speed_ShouldEqualTheFullJetBitForBit_WhenUpToTheFirstDerivative(void)
 {
-    scara_robot_t robots[2];
-    scara_motor_t motors[SCARA_MAX_JOINTS];
-    fixture_thesis_robot(&robots[0], motors);
-    fixture_rrp_robot(&robots[1], motors);
-    int checked = 0;
-    for (int ri = 0; ri < 2; ++ri)
-    {
-        for (int pi = 0; pi < FIXTURE_N_PATHS; ++pi)
-        {
-            scara_path_t path;
-            scara_jpath_t jp;
-            fixture_path(pi, ri, &path);
-            TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_init(&jp, &robots[ri], &path, NULL));
-            for (int k = -5; k <= 505; ++k)
-            {
-                const scara_real_t gamma = path.gamma_f * (scara_real_t)k / (scara_real_t)500;
-                scara_jgeom_t full, fast;
-                memset(&full, 0, sizeof full);
-                memset(&fast, 0, sizeof fast);
-                const scara_status_t st = scara_jpath_eval(&jp, gamma, &full);
-                TEST_ASSERT_EQUAL_INT(st, scara_jpath_eval_speed(&jp, gamma, &fast));
-                if (st != SCARA_OK)
-                {
-                    continue;
-                }
-                TEST_ASSERT_EQUAL_MEMORY(full.r, fast.r, sizeof full.r);
-                TEST_ASSERT_EQUAL_MEMORY(full.q, fast.q, 2 * sizeof full.q[0]);
-                TEST_ASSERT_EQUAL_MEMORY(&full.sin_q2, &fast.sin_q2, sizeof full.sin_q2);
-                for (unsigned o = 2; o < SCARA_PATH_ORDERS; ++o)
-                {
-                    for (unsigned j = 0; j < SCARA_MAX_JOINTS; ++j)
-                    {
-                        TEST_ASSERT_TRUE(isnan((double)fast.q[o][j]));
-                    }
-                }
-                ++checked;
-            }
-        }
-    }
-    TEST_ASSERT_GREATER_THAN(1000, checked);
+    check_jet_prefix(scara_jpath_eval_speed, 2);
 }
 
 static void test_jpath_ShouldKeepJoint1ContinuousAcrossTheBranchCut(void)

@@ -254,63 +254,79 @@ static void test_proj_PartialsShouldMatchCentralDifferences(void)
     TEST_ASSERT_GREATER_THAN(10000, checked);
 }
 
+/* One case of the bit-for-bit tests: an arm, a contact model on it, its projected model and
+ * a fixture path. Filled in place, since the jpath points into it. */
+typedef struct
+{
+    scara_robot_t robot;
+    scara_motor_t motors[SCARA_MAX_JOINTS];
+    scara_proj_model_t md;
+    scara_path_t path;
+    scara_jpath_t jp;
+    int contact; /* 0 none, 1 Coulomb, 2 viscous */
+} proj_case_t;
+
+#define N_CASES (2 * 3 * FIXTURE_N_PATHS) /* both arms, three contact models, every fixture path */
+
+static void proj_case(int c, proj_case_t *pc)
+{
+    const int ri = c / (3 * FIXTURE_N_PATHS), pi = c % FIXTURE_N_PATHS;
+    pc->contact = c / FIXTURE_N_PATHS % 3;
+    if (ri == 0)
+    {
+        fixture_thesis_robot(&pc->robot, pc->motors);
+    }
+    else
+    {
+        fixture_rrp_robot(&pc->robot, pc->motors);
+    }
+    pc->robot.contact = pc->contact == 0 ? SCARA_CONTACT_NONE
+                                         : (pc->contact == 1 ? SCARA_CONTACT_COULOMB : SCARA_CONTACT_VISCOUS);
+    if (pc->contact > 0)
+    {
+        pc->robot.mu = SCARA_R(0.3);
+        pc->robot.fn = SCARA_R(5.0);
+    }
+    scara_proj_model(&pc->robot, pc->motors, &pc->md);
+    fixture_path(pi, ri, &pc->path);
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_init(&pc->jp, &pc->robot, &pc->path, NULL));
+}
+
 /* scara_proj_points_values fills every coefficient a values-only evaluation reads with the
  * same bits as scara_proj_points (so its samples are identical, not merely close), and the
  * second gamma-derivatives, which only the partials read, with NaN. Both arms, every fixture
  * path and contact model. */
 static void test_proj_points_values_ShouldEqualTheFullPointsBitForBit_WhenEvaluatedWithoutPartials(void)
 {
-    scara_robot_t robots[2];
-    scara_motor_t motors[2][SCARA_MAX_JOINTS];
-    fixture_thesis_robot(&robots[0], motors[0]);
-    fixture_rrp_robot(&robots[1], motors[1]);
     test_rng_t rng = {777};
     int checked = 0;
-    for (int ri = 0; ri < 2; ++ri)
+    for (int c = 0; c < N_CASES; ++c)
     {
-        for (int contact = 0; contact < 3; ++contact)
+        proj_case_t pc;
+        proj_case(c, &pc);
+        for (int t = 0; t < 200; ++t)
         {
-            scara_robot_t robot = robots[ri];
-            robot.contact = contact == 0 ? SCARA_CONTACT_NONE
-                                         : (contact == 1 ? SCARA_CONTACT_COULOMB : SCARA_CONTACT_VISCOUS);
-            if (contact > 0)
+            scara_real_t x[4];
+            random_state(&rng, pc.path.gamma_f, x);
+            scara_proj_point_t full, vals;
+            TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points(&pc.jp, &x[0], 1, &full, NULL));
+            TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points_values(&pc.jp, &x[0], 1, &vals, NULL));
+            scara_sample_t a, b;
+            memset(&a, 0, sizeof a); /* a 2-joint arm leaves the third entries */
+            memset(&b, 0, sizeof b);
+            scara_proj_eval(&pc.md, &full, x[1], x[2], x[3], &a, NULL);
+            scara_proj_eval(&pc.md, &vals, x[1], x[2], x[3], &b, NULL);
+            TEST_ASSERT_EQUAL_MEMORY(&a, &b, sizeof a);
+            for (unsigned j = 0; j < 2; ++j)
             {
-                robot.mu = SCARA_R(0.3);
-                robot.fn = SCARA_R(5.0);
+                TEST_ASSERT_TRUE(isnan((double)vals.a[2][j]) && isnan((double)vals.b[2][j]));
+                TEST_ASSERT_TRUE(pc.contact == 0 || isnan((double)vals.e[2][j]));
+                TEST_ASSERT_EQUAL_MEMORY(full.a[1], vals.a[1], sizeof full.a[1]);
+                TEST_ASSERT_EQUAL_MEMORY(full.b[1], vals.b[1], sizeof full.b[1]);
+                TEST_ASSERT_EQUAL_MEMORY(full.e[1], vals.e[1], sizeof full.e[1]);
             }
-            scara_proj_model_t md;
-            scara_proj_model(&robot, motors[ri], &md);
-            for (int pi = 0; pi < FIXTURE_N_PATHS; ++pi)
-            {
-                scara_path_t path;
-                scara_jpath_t jp;
-                fixture_path(pi, ri, &path);
-                TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_init(&jp, &robot, &path, NULL));
-                for (int t = 0; t < 200; ++t)
-                {
-                    scara_real_t x[4];
-                    random_state(&rng, path.gamma_f, x);
-                    scara_proj_point_t full, vals;
-                    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points(&jp, &x[0], 1, &full, NULL));
-                    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points_values(&jp, &x[0], 1, &vals, NULL));
-                    scara_sample_t a, b;
-                    memset(&a, 0, sizeof a); /* a 2-joint arm leaves the third entries */
-                    memset(&b, 0, sizeof b);
-                    scara_proj_eval(&md, &full, x[1], x[2], x[3], &a, NULL);
-                    scara_proj_eval(&md, &vals, x[1], x[2], x[3], &b, NULL);
-                    TEST_ASSERT_EQUAL_MEMORY(&a, &b, sizeof a);
-                    for (unsigned j = 0; j < 2; ++j)
-                    {
-                        TEST_ASSERT_TRUE(isnan((double)vals.a[2][j]) && isnan((double)vals.b[2][j]));
-                        TEST_ASSERT_TRUE(contact == 0 || isnan((double)vals.e[2][j]));
-                        TEST_ASSERT_EQUAL_MEMORY(full.a[1], vals.a[1], sizeof full.a[1]);
-                        TEST_ASSERT_EQUAL_MEMORY(full.b[1], vals.b[1], sizeof full.b[1]);
-                        TEST_ASSERT_EQUAL_MEMORY(full.e[1], vals.e[1], sizeof full.e[1]);
-                    }
-                    TEST_ASSERT_TRUE(contact == 0 || isnan((double)vals.s[2]));
-                    ++checked;
-                }
-            }
+            TEST_ASSERT_TRUE(pc.contact == 0 || isnan((double)vals.s[2]));
+            ++checked;
         }
     }
     TEST_ASSERT_GREATER_THAN(1000, checked);
@@ -323,56 +339,33 @@ static void test_proj_points_values_ShouldEqualTheFullPointsBitForBit_WhenEvalua
  * random ones. */
 static void test_proj_eval_pair_ShouldGiveTheBitsOfTwoEvaluations(void)
 {
-    scara_robot_t robots[2];
-    scara_motor_t motors[2][SCARA_MAX_JOINTS];
-    fixture_thesis_robot(&robots[0], motors[0]);
-    fixture_rrp_robot(&robots[1], motors[1]);
     test_rng_t rng = {4242};
     int checked = 0;
-    for (int ri = 0; ri < 2; ++ri)
+    for (int c = 0; c < N_CASES; ++c)
     {
-        for (int contact = 0; contact < 3; ++contact)
+        proj_case_t pc;
+        proj_case(c, &pc);
+        for (int t = 0; t < 200; ++t)
         {
-            scara_robot_t robot = robots[ri];
-            robot.contact = contact == 0 ? SCARA_CONTACT_NONE
-                                         : (contact == 1 ? SCARA_CONTACT_COULOMB : SCARA_CONTACT_VISCOUS);
-            if (contact > 0)
-            {
-                robot.mu = SCARA_R(0.3);
-                robot.fn = SCARA_R(5.0);
-            }
-            scara_proj_model_t md;
-            scara_proj_model(&robot, motors[ri], &md);
-            for (int pi = 0; pi < FIXTURE_N_PATHS; ++pi)
-            {
-                scara_path_t path;
-                scara_jpath_t jp;
-                fixture_path(pi, ri, &path);
-                TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_init(&jp, &robot, &path, NULL));
-                for (int t = 0; t < 200; ++t)
-                {
-                    scara_real_t x[4];
-                    random_state(&rng, path.gamma_f, x);
-                    scara_proj_point_t pt;
-                    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points_values(&jp, &x[0], 1, &pt, NULL));
-                    const int fixed = t % 2 == 0; /* the start's pair, or two random accelerations */
-                    const scara_real_t gdd0 = fixed ? SCARA_R(0.0) : x[2];
-                    const scara_real_t gdd1 =
-                        fixed ? SCARA_R(1.0) : (scara_real_t)test_rng_uniform(&rng, -20.0, 20.0);
-                    const scara_real_t gddd = fixed ? SCARA_R(0.0) : x[3];
-                    scara_sample_t a0, a1, b0, b1;
-                    memset(&a0, 0, sizeof a0); /* a 2-joint arm leaves the third entries */
-                    memset(&a1, 0, sizeof a1);
-                    memset(&b0, 0, sizeof b0);
-                    memset(&b1, 0, sizeof b1);
-                    scara_proj_eval(&md, &pt, x[1], gdd0, gddd, &a0, NULL);
-                    scara_proj_eval(&md, &pt, x[1], gdd1, gddd, &a1, NULL);
-                    scara_proj_eval_pair(&md, &pt, x[1], gdd0, gdd1, gddd, &b0, &b1);
-                    TEST_ASSERT_EQUAL_MEMORY(&a0, &b0, sizeof a0);
-                    TEST_ASSERT_EQUAL_MEMORY(&a1, &b1, sizeof a1);
-                    ++checked;
-                }
-            }
+            scara_real_t x[4];
+            random_state(&rng, pc.path.gamma_f, x);
+            scara_proj_point_t pt;
+            TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points_values(&pc.jp, &x[0], 1, &pt, NULL));
+            const int fixed = t % 2 == 0; /* the start's pair, or two random accelerations */
+            const scara_real_t gdd0 = fixed ? SCARA_R(0.0) : x[2];
+            const scara_real_t gdd1 = fixed ? SCARA_R(1.0) : (scara_real_t)test_rng_uniform(&rng, -20.0, 20.0);
+            const scara_real_t gddd = fixed ? SCARA_R(0.0) : x[3];
+            scara_sample_t a0, a1, b0, b1;
+            memset(&a0, 0, sizeof a0); /* a 2-joint arm leaves the third entries */
+            memset(&a1, 0, sizeof a1);
+            memset(&b0, 0, sizeof b0);
+            memset(&b1, 0, sizeof b1);
+            scara_proj_eval(&pc.md, &pt, x[1], gdd0, gddd, &a0, NULL);
+            scara_proj_eval(&pc.md, &pt, x[1], gdd1, gddd, &a1, NULL);
+            scara_proj_eval_pair(&pc.md, &pt, x[1], gdd0, gdd1, gddd, &b0, &b1);
+            TEST_ASSERT_EQUAL_MEMORY(&a0, &b0, sizeof a0);
+            TEST_ASSERT_EQUAL_MEMORY(&a1, &b1, sizeof a1);
+            ++checked;
         }
     }
     TEST_ASSERT_GREATER_THAN(1000, checked);
