@@ -447,8 +447,9 @@ int plan_topp_knots(plan_t *pb, unsigned n);
  * that step is faster than the input by PLAN_POLISH_GAIN and runs at most PLAN_POLISH_RUNAWAY
  * over a limit it sees (a relative excess). Over the shipped and corpus tasks no run it stops
  * would have gained anything in its 8 evaluations (first steps 0.003 .. 0.007 % faster on the
- * RRP tasks; 51 .. 124 % over a limit on arc and line at their own headroom, thesis_spiral and
- * all_joint_limits without) */
+ * RRP tasks, 51 .. 138 % over a limit on arc and line at their own headroom, thesis_spiral and
+ * all_joint_limits without, ...); every run that gains had a first step 0.023 .. 0.099 % faster
+ * and 2.5 .. 13 % over */
 #define PLAN_POLISH_GAIN    1e-4
 #define PLAN_POLISH_RUNAWAY 0.5
 /* without a third-order limit, the coefficients whose whole support lies within this many

@@ -310,7 +310,7 @@ static void test_plan_ShouldGiveEveryBlockToTheFirstRun_WhenTheStartWasStretched
  * elsewhere: t_f = 496 s); and on thesis_rrp (default headroom) two adapted rounds taken
  * whatever they gave were 1.3 % longer (1.58746 against 1.56702 s, de95abe). On arc (default headroom) the
  * adapted round is faster (1.294596 against 1.294868 s; line was the example until its first
- * pass saw every block, which made it 1.357732 s, faster than its adapted rounds; the end polish gains more on line's own knots too), so its knots
+ * pass saw every block, which made it 1.357732 s, faster than its adapted rounds), so its knots
  * are the profile's: the adaptation is not silently skipped. */
 #define ADAPT_TF_TOL SCARA_PLAN_TOLERANCE
 static void plan_adapted(const char *name, double headroom, scara_plan_result_t *plain,
