@@ -23,21 +23,22 @@ typedef struct
     /* the start in y and its coefficients: y0 maps back to c0 bit for bit (pow does not), so
      * that a candidate that did not move is recognised as the input and not repaired */
     double y0[SCARA_PLAN_MAX_COEF], c0[SCARA_PLAN_MAX_COEF];
-    double *x;                         /* the full point: the held coefficients and z */
-    double *gx;                        /* plan_objective's gradient, n_free + 1 */
-    double *gc;                        /* plan_constraints' gradients, m_con x (n_free + 1) */
-    double *alt;                       /* the fastest iterate within PLAN_POLISH_EXCESS of the limits */
+    double *x;   /* the full point: the held coefficients and z */
+    double *gx;  /* plan_objective's gradient, n_free + 1 */
+    double *gc;  /* plan_constraints' gradients, m_con x (n_free + 1) */
+    double *alt; /* the fastest iterate within PLAN_POLISH_EXCESS of the limits */
     double alt_t;
-    double t0;      /* the input's motion time */
+    double t0;       /* the input's motion time */
     unsigned n_eval; /* constraint evaluations so far */
-    nlopt_opt opt;  /* the run, stopped by the gate after its first step */
+    nlopt_opt opt;   /* the run, stopped by the gate after its first step */
 } polish_t;
 
 static void polish_point(polish_t *ps, const double *y)
 {
     for (unsigned k = 0; k < ps->n; ++k)
     {
-        const double c = y[k] == ps->y0[k] ? ps->c0[k] : pow(fmax(ps->sig[k] * y[k], 0.0), 1.0 / PLAN_POLISH_POWER);
+        const double c =
+            y[k] == ps->y0[k] ? ps->c0[k] : pow(fmax(ps->sig[k] * y[k], 0.0), 1.0 / PLAN_POLISH_POWER);
         ps->x[ps->idx[k]] = c;
         ps->dxy[k] = ps->sig[k] / (PLAN_POLISH_POWER * pow(c, PLAN_POLISH_POWER - 1.0));
     }
@@ -73,8 +74,8 @@ static void polish_constraints(unsigned m_con, double *result, unsigned n, const
      * optimum; where it gains less than PLAN_POLISH_GAIN or runs more than PLAN_POLISH_RUNAWAY
      * over a limit, the short run does not get a faster plan out of the ends (measured over
      * the shipped and corpus tasks, README round 6): stop there */
-    if (++ps->n_eval == 2 && (plan_motion_time(pb, ps->x) > ps->t0 * (1.0 - PLAN_POLISH_GAIN) ||
-                              worst > PLAN_POLISH_RUNAWAY))
+    if (++ps->n_eval == 2 &&
+        (plan_motion_time(pb, ps->x) > ps->t0 * (1.0 - PLAN_POLISH_GAIN) || worst > PLAN_POLISH_RUNAWAY))
     {
         nlopt_force_stop(ps->opt);
     }
@@ -232,7 +233,12 @@ scara_status_t plan_polish(plan_t *pb, double *best, unsigned n_end, unsigned ma
             return st;
         }
     }
-    return polish_set(pb, best, in, max_eval);
+    unsigned n_in = 0;
+    for (unsigned i = 0; i < pb->n_free; ++i)
+    {
+        n_in += in[i];
+    }
+    return n_in > 0 ? polish_set(pb, best, in, max_eval) : SCARA_OK;
 }
 
 static scara_status_t polish_set(plan_t *pb, double *best, const unsigned char *in, unsigned max_eval)

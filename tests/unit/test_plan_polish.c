@@ -163,7 +163,8 @@ static void test_plan_polish_ShouldHoldTheCoefficientsOfTheFirstPeriods_WhenNoTh
         acc += pb->weight[m] / plan_phase_w0(pb, m);
         tc[m] = acc;
     }
-    const double ts = x1[nf] * pb->t_scale, hold_t = PLAN_POLISH_HOLD_PERIODS * g_task.problem.settings.table_dt;
+    const double ts = x1[nf] * pb->t_scale,
+                 hold_t = PLAN_POLISH_HOLD_PERIODS * g_task.problem.settings.table_dt;
     unsigned char held[SCARA_PLAN_MAX_COEF];
     unsigned n_held_start = 0, n_held_end = 0;
     for (unsigned i = 0; i < nf; ++i)
