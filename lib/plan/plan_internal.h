@@ -439,10 +439,10 @@ int plan_topp_knots(plan_t *pb, unsigned n);
  * lib/plan/README.md "Issue 9: the end polish (round 6)": 6, 8, 10 coefficients at 5 .. 10
  * evaluations, 8 and 8 the largest gain over the shipped and corpus tasks at which thesis_spiral's
  * default plan costs no more instructions than without the polish) */
-#define PLAN_POLISH_XTOL   1e-7
-#define PLAN_POLISH_FTOL   1e-9
-#define PLAN_POLISH_COEFS  8u
-#define PLAN_POLISH_EVALS  8u
+#define PLAN_POLISH_XTOL         1e-7
+#define PLAN_POLISH_FTOL         1e-9
+#define PLAN_POLISH_COEFS        8u
+#define PLAN_POLISH_EVALS        8u
 /* the gate, at SLSQP's first step (the linearised problem's optimum): the run goes on only if
  * that step is faster than the input by PLAN_POLISH_GAIN and runs at most PLAN_POLISH_RUNAWAY
  * over a limit it sees (a relative excess). Over the shipped and corpus tasks no run it stops
@@ -450,8 +450,8 @@ int plan_topp_knots(plan_t *pb, unsigned n);
  * RRP tasks, 51 .. 138 % over a limit on arc and line at their own headroom, thesis_spiral and
  * all_joint_limits without, ...); every run that gains had a first step 0.023 .. 0.099 % faster
  * and 2.5 .. 13 % over */
-#define PLAN_POLISH_GAIN    1e-4
-#define PLAN_POLISH_RUNAWAY 0.5
+#define PLAN_POLISH_GAIN         1e-4
+#define PLAN_POLISH_RUNAWAY      0.5
 /* without a third-order limit, the coefficients whose whole support lies within this many
  * table periods of an end are held: nothing the planner sees bounds how fast the motion leaves
  * rest there, and what the motion does within a period is played as that period's mean. Not a
@@ -466,10 +466,10 @@ int plan_topp_knots(plan_t *pb, unsigned n);
  * v^(1/2) (speed), v (acceleration, current) and v^(3/2) (jerk), so in c^(3/2) none is convex
  * and a linearised step does not run far over them (linear in c, the first step ran 60 .. 165 %
  * over a jerk limit of the first block and SLSQP did not get back within its 30 evaluations) */
-#define PLAN_POLISH_POWER  1.5
+#define PLAN_POLISH_POWER        1.5
 /* an iterate within this much of the limits it sees is a candidate by its tf alone (the
  * repair lowers such an excess at a cost of order excess times the share of tf at the ends) */
-#define PLAN_POLISH_EXCESS 1e-2
+#define PLAN_POLISH_EXCESS       1e-2
 /* Phase form: one SLSQP run (at most max_eval evaluations, recorded in res->solves; stopped
  * with NLOPT_FORCED_STOP after its first step by the gate above) over the first and last n_end
  * free coefficients of best alone, the others and z held (and, where no jerk, voltage or
