@@ -22,7 +22,7 @@ scara_status_t scara_plan_gap(const scara_plan_problem_t *problem, scara_plan_ga
         return SCARA_E_ARG;
     }
     memset(gap, 0, sizeof *gap);
-    gap->tf_inf = gap->p = gap->c = gap->gap = NAN;
+    gap->tf_inf = gap->tf_fit = gap->p = gap->c = gap->gap = NAN;
     if (problem == NULL || problem->settings.method != SCARA_METHOD_AUTO)
     {
         gap->status = SCARA_E_ARG;
@@ -38,6 +38,27 @@ scara_status_t scara_plan_gap(const scara_plan_problem_t *problem, scara_plan_ga
         gap->status = SCARA_E_INTERNAL;
         snprintf(gap->message, sizeof gap->message, "out of memory");
         return gap->status;
+    }
+    /* joint speeds and ranges alone: the infimum in closed form, from the planner's path scan */
+    gap->infimum = plan_first_order_only(problem);
+    double infimum = NAN;
+    if (gap->infimum)
+    {
+        scara_jpath_t *jp = malloc(sizeof *jp);
+        scara_plan_path_info_t info;
+        snprintf(info.message, sizeof info.message, "out of memory");
+        const scara_status_t st = jp != NULL ? scara_plan_path_analyse(problem, SCARA_PLAN_PATH_SCAN, jp, &info)
+                                             : SCARA_E_INTERNAL;
+        free(jp);
+        if (st != SCARA_OK)
+        {
+            free(pr);
+            free(res);
+            gap->status = st;
+            snprintf(gap->message, sizeof gap->message, "%s", info.message);
+            return st;
+        }
+        infimum = info.t_velocity;
     }
     const unsigned k0 = problem->settings.control_points;
     const unsigned levels[SCARA_PLAN_GAP_LEVELS] = {k0, (4 * k0 + 1) / 3, (5 * k0 + 1) / 3};
@@ -102,8 +123,16 @@ scara_status_t scara_plan_gap(const scara_plan_problem_t *problem, scara_plan_ga
          * bound of the true one) */
         gap->tf_inf = fmin(gap->tf[0], fmin(gap->tf[1], gap->tf[2]));
     }
+    gap->tf_fit = gap->tf_inf;
+    if (gap->infimum)
+    {
+        gap->tf_inf = infimum;
+    }
     gap->gap = gap->tf[0] / gap->tf_inf - 1.0;
     snprintf(gap->message, sizeof gap->message, "gap %+.3f %% to t_f(K -> inf) = %.6f s%s", 100.0 * gap->gap,
-             gap->tf_inf, gap->monotone ? "" : " (not a power law in K: the shortest level)");
+             gap->tf_inf,
+             gap->infimum   ? " (joint speeds alone: the infimum, int max_j |q_j'| / qd_max_j dgamma)"
+             : gap->monotone ? ""
+                             : " (not a power law in K: the shortest level)");
     return SCARA_OK;
 }

@@ -430,6 +430,17 @@ int plan_phase_start(plan_t *pb, double *x, unsigned stride);
  * the path could not be evaluated (the knots are kept). */
 int plan_topp_knots(plan_t *pb, unsigned n);
 
+/* ---- joint speeds (and ranges) alone (plan_speed.c) ---- */
+
+/* 1 when the problem's only limits are joint speeds and ranges, with a speed limit (no limit
+ * above first order: scara_plan_gap's closed-form infimum). */
+int plan_first_order_only(const scara_plan_problem_t *pr);
+/* ... and the planner is the auto method on it. */
+int plan_speed_only(const plan_t *pb);
+/* That case solved as the convex problem it is, on its own knots: x (coefficients, z = 1) the
+ * optimum, the grid rebuilt on the knots. x is left as it was if the path cannot be evaluated. */
+scara_status_t plan_speed_solve(plan_t *pb, double *x);
+
 /* ---- checks (plan_check.c) ---- */
 
 /* The table boundaries where the held-table check found dI over its limit. */

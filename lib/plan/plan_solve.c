@@ -683,7 +683,9 @@ static scara_status_t solve_steps(solve_t *s)
     }
     res->grid = opts->grid;
     res->dense_grid = opts->grid * opts->dense_factor;
-    if ((st = start(s, t_velocity)) != SCARA_OK || (st = optimise(s)) != SCARA_OK)
+    /* joint speeds alone: a convex problem, solved as such (plan_speed.c) */
+    if ((st = start(s, t_velocity)) != SCARA_OK ||
+        (st = plan_speed_only(pb) ? plan_speed_solve(pb, s->best) : optimise(s)) != SCARA_OK)
     {
         return st;
     }

@@ -265,8 +265,17 @@ scara_status_t scara_plan_static_check(const scara_plan_problem_t *problem, cons
 #define SCARA_PLAN_GAP_LEVELS 3u
 
 /* A plan's gap to its own K -> infinity extrapolation (auto method): the problem planned with
- * K = control_points and with 4/3 and 5/3 of it coefficients, and t_f(K) = tf_inf + C K^-p
- * through the three (p and tf_inf from the three equations). */
+ * K = control_points and with 4/3 and 5/3 of it coefficients, and t_f(K) = tf_fit + C K^-p
+ * through the three (p and tf_fit from the three equations).
+ *
+ * Where no limit is above first order (joint speeds and ranges alone: no U, I, dI, I_rms, qdd
+ * or qddd limit on any joint) the limit K -> infinity is known in
+ * closed form: the infimum of t_f over every motion, tf_inf = int max_j |dq_j / dgamma| /
+ * qd_max_j dgamma (each point at the speed limit of the joint that binds there, trapezoid on the
+ * SCARA_PLAN_PATH_SCAN scan: scara_plan_path_info_t.t_velocity). It needs an infinite
+ * acceleration at both ends, so no plan with the C3 start and stop reaches it, but the optimum
+ * over the basis approaches it as K grows and the end intervals shrink; the gap is then taken
+ * to it (infimum = 1), whatever the three levels look like. */
 typedef struct
 {
     scara_status_t status; /* SCARA_OK, or the first level's failure */
@@ -275,8 +284,10 @@ typedef struct
     double tf[SCARA_PLAN_GAP_LEVELS];  /* s */
     double wall_s[SCARA_PLAN_GAP_LEVELS];
     int monotone;  /* tf decreases with K with an order p >= 1: the model fits; otherwise
-                      * tf_inf is the smallest tf (the gap is then a lower bound) */
-    double tf_inf; /* s */
+                      * tf_fit is the smallest tf (the gap to it is then a lower bound) */
+    double tf_fit; /* s: the levels' extrapolation (or their smallest tf) */
+    int infimum;   /* 1: joint speeds and ranges alone, tf_inf is the closed-form infimum */
+    double tf_inf; /* s: the infimum where infimum is 1, otherwise tf_fit */
     double p, c;
     double gap; /* tf[0] / tf_inf - 1 */
 } scara_plan_gap_t;

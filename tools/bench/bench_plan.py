@@ -382,7 +382,8 @@ def bench_gap_sweep(tmp):
             continue
         m = GAP_LINE.search(line)
         gap, tf_inf, tfs = float(m.group(1)), float(m.group(2)), [float(m.group(k)) for k in (6, 7, 8)]
-        fit = "power law" if m.group(9) == "power law" else "shortest level"
+        fit = ("power law" if m.group(9) == "power law" else
+               "infimum (joint speeds alone)" if m.group(9).startswith("joint speeds alone") else "shortest level")
         print(f"{src.stem:32s} {tfs[0]:9.5f} {tfs[1]:9.5f} {tfs[2]:9.5f} {tf_inf:9.5f} {gap:+7.3f}%  {fit}")
         if gap > worst[1]:
             worst = (src.stem, gap)

@@ -227,6 +227,8 @@ typedef struct {
     double tf[...];
     double wall_s[...];
     int monotone;
+    double tf_fit;
+    int infimum;
     double tf_inf;
     double p, c;
     double gap;

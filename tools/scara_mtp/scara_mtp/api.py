@@ -419,8 +419,10 @@ def path_margins(task: TaskLike, n_scan: int | None = None) -> dict[str, Any]:
 def plan_gap(task: TaskLike, *, control_points: int | None = None, **settings: Any) -> dict[str, Any]:
     """How far a plan (auto method) is from its own K -> infinity extrapolation
     (scara_plan_gap: plans with K, 4/3 K and 5/3 K coefficients, t_f(K) = tf_inf + C K^-p):
-    k, tf, wall_s per level, tf_inf, p, c, monotone (the model fits) and gap = tf[0] / tf_inf - 1.
-    Costs three plans. Raises as plan() does."""
+    k, tf, wall_s per level, tf_fit, p, c, monotone (the model fits), infimum (joint speeds and
+    ranges alone: tf_inf is then the closed-form infimum, int max_j |q_j'| / qd_max_j dgamma;
+    otherwise tf_inf = tf_fit) and gap = tf[0] / tf_inf - 1. Costs three plans. Raises as plan()
+    does."""
     t = load_task(task)
     c = t._copy()
     _apply_settings(c.problem.settings, None, settings.pop("grid", None), control_points, settings)
@@ -432,6 +434,7 @@ def plan_gap(task: TaskLike, *, control_points: int | None = None, **settings: A
     levels = range(lib.SCARA_PLAN_GAP_LEVELS)
     return {"k": [int(g.k[i]) for i in levels], "tf": [float(g.tf[i]) for i in levels],
             "wall_s": [float(g.wall_s[i]) for i in levels], "monotone": bool(g.monotone),
+            "tf_fit": float(g.tf_fit), "infimum": bool(g.infimum),
             "tf_inf": float(g.tf_inf), "p": float(g.p), "c": float(g.c), "gap": float(g.gap)}
 
 
