@@ -101,12 +101,12 @@ static double v_bound(const plan_t *pb, double xi, int *ok)
 /* The knots: the density 1 + h / (d + h0) (d the distance to the nearer end, h the uniform
  * spacing) plus PLAN_SPEED_KINK_WEIGHT h / (|xi - xi_k| + hk) at each switch xi_k of the joint that
  * binds, found on SPEED_SCAN + 1 uniform points. At each switch V has a corner (the lower
- * envelope of two smooth bounds) that the spline rounds, at a time cost of order h^2: with the
- * graded knots alone (weight 0) the optimum on minimal was 2.5830 s, 0.37 % over the infimum,
- * 5.1 ms of it in the two knot intervals at the switch at xi = 0.538 (weight 0.5, hk = 0.1 h;
- * 4 and 0.03 h: 2.5744 s). Measured on minimal (lib/plan/README.md, "Issue 9: speed limits
- * alone (round 6)"): weights 2 .. 8 and hk 0.01 .. 0.1 h within 0.05 % of each other, h0 = h/4
- * or h within 0.01 %. */
+ * envelope of two smooth bounds) that the spline rounds, at a time cost of order h^2: with
+ * weight 0.5 and hk = 0.1 h the optimum on minimal (ends capped within h/2 only) was 2.5830 s,
+ * 0.37 % over the infimum, 5.1 ms of it in the two knot intervals at the switch at xi = 0.538;
+ * with 4 and 0.03 h, 2.5744 s. With the ends of plan_speed_solve: weights 2 .. 8 and hk
+ * 0.01 .. 0.1 h within 0.05 % of each other (hk 0.1 h at weight 2: +0.1 %), h0 = h/4 or h
+ * within 0.01 % (lib/plan/README.md, "Issue 9: speed limits alone (round 6)"). */
 #define SPEED_SCAN              4000u
 #define SPEED_MAX_KINKS         64u
 #define PLAN_SPEED_KINK_WEIGHT  4.0
@@ -610,7 +610,7 @@ scara_status_t plan_speed_solve(plan_t *pb, double *x)
     const unsigned n_q = n_int * SCARA_PLAN_SUB * 3;
     const unsigned n_c_max = (n_int * SPEED_CON_PER_INTERVAL + 1) * (1 + 2 * SCARA_MAX_JOINTS);
     speed_pt_t *q = malloc(sizeof(speed_pt_t) * (n_q + n_c_max));
-    double *sigma = malloc(sizeof(double) * 3 * n);
+    double *sigma = malloc(sizeof(double) * (3 * n + 1)); /* sigma, y, and x with z */
     if (q == NULL || sigma == NULL)
     {
         free(q);

@@ -486,6 +486,9 @@ static void test_plan_gap_ShouldExtrapolateBelowEveryLevel(void)
         TEST_ASSERT_TRUE(gap.tf_inf <= gap.tf[l] * (1.0 + 1e-12));
     }
     TEST_ASSERT_DOUBLE_WITHIN(1e-12, gap.tf[0] / gap.tf_inf - 1.0, gap.gap);
+    /* current and voltage limits: no closed form, the levels' own extrapolation */
+    TEST_ASSERT_FALSE(gap.infimum);
+    TEST_ASSERT_EQUAL_DOUBLE(gap.tf_fit, gap.tf_inf);
     printf("thesis_spiral_torque: gap %+.3f %% (t_f %.6f %.6f %.6f s, monotone %d)\n", 100.0 * gap.gap,
            gap.tf[0], gap.tf[1], gap.tf[2], gap.monotone);
     g_task.problem.settings.method = SCARA_METHOD_THESIS;
