@@ -105,8 +105,8 @@ static double v_bound(const plan_t *pb, double xi, int *ok)
  * weight 0.5 and hk = 0.1 h the optimum on minimal (ends capped within h/2 only) was 2.5830 s,
  * 0.37 % over the infimum, 5.1 ms of it in the two knot intervals at the switch at xi = 0.538;
  * with 4 and 0.03 h, 2.5744 s. With the ends of plan_speed_solve: weights 2 .. 8 and hk
- * 0.01 .. 0.1 h within 0.05 % of each other (hk 0.1 h at weight 2: +0.1 %), h0 = h/4 or h
- * within 0.01 % (lib/plan/README.md, "Issue 9: speed limits alone (round 6)"). */
+ * 0.01 .. 0.1 h within 0.04 % of the kept setting (but weight 2 with 0.1 h: +0.1 %), h0 = h/4
+ * instead of h +0.01 % (lib/plan/README.md, "Issue 9: speed limits alone (round 6)"). */
 #define SPEED_SCAN              4000u
 #define SPEED_MAX_KINKS         64u
 #define PLAN_SPEED_KINK_WEIGHT  4.0
@@ -169,7 +169,7 @@ typedef struct
     unsigned n;         /* coefficients */
     unsigned n_q, n_c;  /* objective and constraint points */
     speed_pt_t *q, *c;
-    const double *sigma; /* c = sigma y */
+    double *sigma;      /* c = sigma y (rescaled between barrier steps) */
 } speed_nlp_t;
 
 static double dot_pt(const speed_pt_t *pt, const double *sigma, const double *y)
@@ -396,7 +396,7 @@ static unsigned barrier_newton(const speed_nlp_t *nl, double *y, double tol, uns
          * and the end coefficients move by decades from the start) */
         for (unsigned i = 0; i < n; ++i)
         {
-            ((double *)nl->sigma)[i] *= y[i];
+            nl->sigma[i] *= y[i];
             y[i] = 1.0;
         }
     }
