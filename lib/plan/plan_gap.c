@@ -47,8 +47,8 @@ scara_status_t scara_plan_gap(const scara_plan_problem_t *problem, scara_plan_ga
         scara_jpath_t *jp = malloc(sizeof *jp);
         scara_plan_path_info_t info;
         snprintf(info.message, sizeof info.message, "out of memory");
-        const scara_status_t st = jp != NULL ? scara_plan_path_analyse(problem, SCARA_PLAN_PATH_SCAN, jp, &info)
-                                             : SCARA_E_INTERNAL;
+        const scara_status_t st =
+            jp != NULL ? scara_plan_path_analyse(problem, SCARA_PLAN_PATH_SCAN, jp, &info) : SCARA_E_INTERNAL;
         free(jp);
         if (st != SCARA_OK)
         {
@@ -131,7 +131,7 @@ scara_status_t scara_plan_gap(const scara_plan_problem_t *problem, scara_plan_ga
     gap->gap = gap->tf[0] / gap->tf_inf - 1.0;
     snprintf(gap->message, sizeof gap->message, "gap %+.3f %% to t_f(K -> inf) = %.6f s%s", 100.0 * gap->gap,
              gap->tf_inf,
-             gap->infimum   ? " (joint speeds alone: the infimum, int max_j |q_j'| / qd_max_j dgamma)"
+             gap->infimum    ? " (joint speeds alone: the infimum, int max_j |q_j'| / qd_max_j dgamma)"
              : gap->monotone ? ""
                              : " (not a power law in K: the shortest level)");
     return SCARA_OK;

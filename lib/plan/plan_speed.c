@@ -107,11 +107,11 @@ static double v_bound(const plan_t *pb, double xi, int *ok)
  * with 4 and 0.03 h, 2.5744 s. With the ends of plan_speed_solve: weights 2 .. 8 and hk
  * 0.01 .. 0.1 h within 0.04 % of the kept setting (but weight 2 with 0.1 h: +0.1 %), h0 = h/4
  * instead of h +0.01 % (lib/plan/README.md, "Issue 9: speed limits alone (round 6)"). */
-#define SPEED_SCAN              4000u
-#define SPEED_MAX_KINKS         64u
-#define PLAN_SPEED_KINK_WEIGHT  4.0
-#define PLAN_SPEED_KINK_H       0.03 /* hk / h */
-#define PLAN_SPEED_END_H0       1.0  /* h0 / h */
+#define SPEED_SCAN             4000u
+#define SPEED_MAX_KINKS        64u
+#define PLAN_SPEED_KINK_WEIGHT 4.0
+#define PLAN_SPEED_KINK_H      0.03 /* hk / h */
+#define PLAN_SPEED_END_H0      1.0  /* h0 / h */
 static int speed_knots(plan_t *pb)
 {
     double *xi = malloc(sizeof(double) * 2 * (SPEED_SCAN + 1));
@@ -166,10 +166,10 @@ typedef struct
 
 typedef struct
 {
-    unsigned n;         /* coefficients */
-    unsigned n_q, n_c;  /* objective and constraint points */
+    unsigned n;        /* coefficients */
+    unsigned n_q, n_c; /* objective and constraint points */
     speed_pt_t *q, *c;
-    double *sigma;      /* c = sigma y (rescaled between barrier steps) */
+    double *sigma; /* c = sigma y (rescaled between barrier steps) */
 } speed_nlp_t;
 
 static double dot_pt(const speed_pt_t *pt, const double *sigma, const double *y)

@@ -353,7 +353,8 @@ static void test_proj_eval_pair_ShouldGiveTheBitsOfTwoEvaluations(void)
             TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points_values(&pc.jp, &x[0], 1, &pt, NULL));
             const int fixed = t % 2 == 0; /* the start's pair, or two random accelerations */
             const scara_real_t gdd0 = fixed ? SCARA_R(0.0) : x[2];
-            const scara_real_t gdd1 = fixed ? SCARA_R(1.0) : (scara_real_t)test_rng_uniform(&rng, -20.0, 20.0);
+            const scara_real_t gdd1 =
+                fixed ? SCARA_R(1.0) : (scara_real_t)test_rng_uniform(&rng, -20.0, 20.0);
             const scara_real_t gddd = fixed ? SCARA_R(0.0) : x[3];
             scara_sample_t a0, a1, b0, b1;
             memset(&a0, 0, sizeof a0); /* a 2-joint arm leaves the third entries */

@@ -138,8 +138,9 @@ static int run(void *ctx, char **ops, int n_ops)
         printf("%s: gap %+.3f %% to t_f(K -> inf) = %.6f s (K = %u, %u, %u: t_f = %.6f, %.6f, %.6f s; %s)\n",
                task.name, 100.0 * gap.gap, gap.tf_inf, gap.k[0], gap.k[1], gap.k[2], gap.tf[0], gap.tf[1],
                gap.tf[2],
-               gap.infimum    ? "joint speeds alone: the infimum, int max_j |q_j'| / qd_max_j dgamma, which no C3 "
-                                "plan reaches"
+               gap.infimum
+                   ? "joint speeds alone: the infimum, int max_j |q_j'| / qd_max_j dgamma, which no C3 "
+                     "plan reaches"
                : gap.monotone ? "power law"
                               : "not a power law in K: the shortest level");
     }
