@@ -630,7 +630,7 @@ scara_status_t plan_speed_solve(plan_t *pb, double *x)
         }
         feasible_start(n, c, n_c, sigma, y);
         speed_nlp_t nl = {n, n_q, n_c, q, c, sigma};
-        (void)barrier_newton(&nl, y, PLAN_SPEED_GAP, &evals);
+        pb->res->newton_steps += barrier_newton(&nl, y, PLAN_SPEED_GAP, &evals);
         pb->evals += evals;
         for (unsigned i = 0; i < n; ++i)
         {

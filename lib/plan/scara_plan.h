@@ -198,6 +198,9 @@ typedef struct
     double excess[SCARA_LIM_COUNT][SCARA_MAX_JOINTS];
     unsigned n_spans;
     scara_plan_span_t spans[SCARA_PLAN_MAX_SPANS];
+    /* Newton steps of the log-barrier solve that replaces SLSQP when joint speeds (and ranges)
+     * are the only limits (a convex problem, plan_speed.c); 0 when SLSQP solved the plan */
+    unsigned newton_steps;
     unsigned n_solves; /* SLSQP runs, in order (the first SCARA_PLAN_MAX_SOLVES are recorded) */
     scara_plan_solve_record_t solves[SCARA_PLAN_MAX_SOLVES];
 } scara_plan_result_t;

@@ -562,6 +562,12 @@ static void render_plan_json(sbuf_t *f, const char *name, const scara_plan_probl
         json_string(f, files->warnings[w]);
     }
     sb_str(f, files->n_warnings ? "\n  ],\n" : "],\n");
+    /* which solver planned it: SLSQP (NLopt), or the speed-only case's barrier method */
+    sb_str(f, res->newton_steps
+                  ? "  \"solver\": \"log-barrier Newton (joint speeds alone)\", \"newton_steps\": "
+                  : "  \"solver\": \"SLSQP (NLopt)\", \"newton_steps\": ");
+    sb_u(f, res->newton_steps);
+    sb_str(f, ",\n");
     /* NLopt's own account of every SLSQP run */
     sb_str(f, "  \"nlopt\": {\"algorithm\": \"");
     sb_str(f, nlopt_algorithm_name(NLOPT_LD_SLSQP));

@@ -65,6 +65,18 @@ def test_default_plan_of_joint_speeds_alone_comes_within_issue_9s_target_of_the_
     assert p.max_violation_dense <= 1e-3  # SCARA_PLAN_TOLERANCE
     # solved without SLSQP: the convex solve, then the repair and the checks
     assert p.solves == []
+    assert p.newton_steps > 0
+
+
+def test_plan_json_names_the_solver_that_planned_it(tmp_path):
+    for task, solver in ((MINIMAL, "log-barrier Newton (joint speeds alone)"),
+                         (ROOT / "tools" / "tasks" / "arc.json", "SLSQP (NLopt)")):
+        proc = run_plan(task, tmp_path / task.stem)
+        assert proc.returncode == 0, proc.stderr
+        plan = json.loads((tmp_path / task.stem / "plan.json").read_text())
+        assert plan["solver"] == solver
+        assert (plan["newton_steps"] > 0) == (solver != "SLSQP (NLopt)")
+        assert (plan["nlopt"]["runs_total"] == 0) == (solver != "SLSQP (NLopt)")
 
 
 def test_gap_with_a_limit_above_first_order_is_the_extrapolation():

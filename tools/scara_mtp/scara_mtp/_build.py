@@ -188,6 +188,7 @@ typedef struct {
     unsigned n_spans;
     scara_plan_span_t spans[...];
     double excess[8][3];
+    unsigned newton_steps;
     unsigned n_solves;
     scara_plan_solve_record_t solves[...];
     ...;

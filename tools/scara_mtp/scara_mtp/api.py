@@ -279,7 +279,8 @@ class Plan:
     worst (limit, joint from 1, t), peaks and limits (limit name -> per-joint array, as in
     plan.json), excess (limit name -> per-joint worst |value| / limit - 1 on the check grid,
     -inf when not enforced), solves (NLopt's record of every SLSQP run: nlopt_result,
-    evaluations, round, grid, constraints, tf), peak_di_hold, spans (binding limits),
+    evaluations, round, grid, constraints, tf), newton_steps (the log-barrier solve's Newton
+    steps where joint speeds are the only limits and it replaces SLSQP; 0 otherwise), peak_di_hold, spans (binding limits),
     warnings, quantisation_error (V per joint), table_version (1 or 2), loop (version 2: per
     joint the drive loop the render designed: j, bandwidth_hz, kp, ki, kd, tau_d,
     phase_margin_deg, gain_margin_db, u_sat, u_hold, safe_hold, q_lsb, q_quantisation), files
@@ -319,6 +320,7 @@ class Plan:
                         "round": int(r.round), "grid": int(r.grid), "constraints": int(r.constraints),
                         "tf": float(r.tf)}
                        for r in (res.solves[i] for i in range(min(res.n_solves, lib.SCARA_PLAN_MAX_SOLVES)))]
+        self.newton_steps = int(res.newton_steps)
         self.spans = [{"limit": LIMIT_NAMES[sp.limit], "joint": int(sp.joint) + 1,
                        "t0": float(sp.t0), "t1": float(sp.t1)}
                       for sp in (res.spans[i] for i in range(res.n_spans))]
