@@ -188,6 +188,7 @@ typedef struct {
     unsigned n_spans;
     scara_plan_span_t spans[...];
     double excess[8][3];
+    unsigned newton_steps;
     unsigned n_solves;
     scara_plan_solve_record_t solves[...];
     ...;
@@ -227,6 +228,8 @@ typedef struct {
     double tf[...];
     double wall_s[...];
     int monotone;
+    double tf_fit;
+    int infimum;
     double tf_inf;
     double p, c;
     double gap;

@@ -279,7 +279,8 @@ class Plan:
     worst (limit, joint from 1, t), peaks and limits (limit name -> per-joint array, as in
     plan.json), excess (limit name -> per-joint worst |value| / limit - 1 on the check grid,
     -inf when not enforced), solves (NLopt's record of every SLSQP run: nlopt_result,
-    evaluations, round, grid, constraints, tf), peak_di_hold, spans (binding limits),
+    evaluations, round, grid, constraints, tf), newton_steps (the log-barrier solve's Newton
+    steps where joint speeds are the only limits and it replaces SLSQP; 0 otherwise), peak_di_hold, spans (binding limits),
     warnings, quantisation_error (V per joint), table_version (1 or 2), loop (version 2: per
     joint the drive loop the render designed: j, bandwidth_hz, kp, ki, kd, tau_d,
     phase_margin_deg, gain_margin_db, u_sat, u_hold, safe_hold, q_lsb, q_quantisation), files
@@ -319,6 +320,7 @@ class Plan:
                         "round": int(r.round), "grid": int(r.grid), "constraints": int(r.constraints),
                         "tf": float(r.tf)}
                        for r in (res.solves[i] for i in range(min(res.n_solves, lib.SCARA_PLAN_MAX_SOLVES)))]
+        self.newton_steps = int(res.newton_steps)
         self.spans = [{"limit": LIMIT_NAMES[sp.limit], "joint": int(sp.joint) + 1,
                        "t0": float(sp.t0), "t1": float(sp.t1)}
                       for sp in (res.spans[i] for i in range(res.n_spans))]
@@ -419,8 +421,10 @@ def path_margins(task: TaskLike, n_scan: int | None = None) -> dict[str, Any]:
 def plan_gap(task: TaskLike, *, control_points: int | None = None, **settings: Any) -> dict[str, Any]:
     """How far a plan (auto method) is from its own K -> infinity extrapolation
     (scara_plan_gap: plans with K, 4/3 K and 5/3 K coefficients, t_f(K) = tf_inf + C K^-p):
-    k, tf, wall_s per level, tf_inf, p, c, monotone (the model fits) and gap = tf[0] / tf_inf - 1.
-    Costs three plans. Raises as plan() does."""
+    k, tf, wall_s per level, tf_fit, p, c, monotone (the model fits), infimum (joint speeds and
+    ranges alone: tf_inf is then the closed-form infimum, int max_j |q_j'| / qd_max_j dgamma;
+    otherwise tf_inf = tf_fit) and gap = tf[0] / tf_inf - 1. Costs three plans. Raises as plan()
+    does."""
     t = load_task(task)
     c = t._copy()
     _apply_settings(c.problem.settings, None, settings.pop("grid", None), control_points, settings)
@@ -432,6 +436,7 @@ def plan_gap(task: TaskLike, *, control_points: int | None = None, **settings: A
     levels = range(lib.SCARA_PLAN_GAP_LEVELS)
     return {"k": [int(g.k[i]) for i in levels], "tf": [float(g.tf[i]) for i in levels],
             "wall_s": [float(g.wall_s[i]) for i in levels], "monotone": bool(g.monotone),
+            "tf_fit": float(g.tf_fit), "infimum": bool(g.infimum),
             "tf_inf": float(g.tf_inf), "p": float(g.p), "c": float(g.c), "gap": float(g.gap)}
 
 
