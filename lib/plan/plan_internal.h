@@ -54,6 +54,14 @@
 #define PLAN_KNOT_BEND_H0     0.1
 #define PLAN_KNOT_END_CUT     1.0
 #define PLAN_TOPP_KNOT_POINTS 1200u /* points of the second-order motion the bends are found on */
+/* Automatic coefficient count (settings.control_points_fixed = 0): where the knots of
+ * control_points coefficients are predicted to lose more than PLAN_COEF_LOSS of the interior's
+ * time (plan_topp_knots' loss, xi in [PLAN_COEF_LOSS_END, 1 - PLAN_COEF_LOSS_END]), the plan
+ * uses 4/3 of them, or 5/3 if 4/3 still loses more (README.md, round 6: the threshold sits
+ * between all_joint_limits, 0.41 % at headroom 0, and thesis_spiral_torque, 0.37 % at its own
+ * headroom, whose plan at K = 80 costs 2.7x the instructions) */
+#define PLAN_COEF_LOSS     0.004
+#define PLAN_COEF_LOSS_END 0.1
 /* the blocks within this share of xi of either end are constrained from the first run on: the
  * start is least like the optimum there */
 #define PLAN_END_SELECT       0.03
@@ -427,8 +435,11 @@ double plan_repair(plan_t *pb, double *x);
 int plan_phase_start(plan_t *pb, double *x, unsigned stride);
 /* The knots from the fastest second-order motion on n + 1 uniform xi points: graded towards
  * the ends, and denser where that profile bends (where the limit that decides switches). 0 if
- * the path could not be evaluated (the knots are kept). */
-int plan_topp_knots(plan_t *pb, unsigned n);
+ * the path could not be evaluated (the knots are kept). loss (may be NULL; NaN if the fit
+ * failed): the share of t_f those knots are predicted to lose in the interior, from that
+ * motion's v fitted on them (plan_phase.c, basis_loss; "Issue 9: the coefficients and knots
+ * per task (round 6)" in README.md). */
+int plan_topp_knots(plan_t *pb, unsigned n, double *loss);
 
 /* ---- checks (plan_check.c) ---- */
 

@@ -620,7 +620,20 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
     return pb->sel != NULL && pb->mask != NULL ? SCARA_OK : SCARA_E_INTERNAL;
 }
 
-scara_status_t plan_setup(plan_t *pb)
+/* The auto method's end knots and graded inner knots for pb->n_coef coefficients. */
+static void set_auto_knots(plan_t *pb)
+{
+    for (unsigned i = 0; i <= pb->p; ++i)
+    {
+        pb->knots[i] = 0.0;
+        pb->knots[pb->n_coef + i] = 1.0;
+    }
+    grade_knots(pb);
+}
+
+/* The basis, the limits and the constraint groups: everything of plan_setup before the grids
+ * (no allocation that outlives it). */
+static scara_status_t setup_basis(plan_t *pb)
 {
     const scara_plan_problem_t *pr = pb->pr;
     const int thesis = pr->settings.method == SCARA_METHOD_THESIS;
@@ -656,12 +669,7 @@ scara_status_t plan_setup(plan_t *pb)
         pb->lo = 0; /* every coefficient of v free: they carry the scale during a solve */
         pb->hi = 0;
         pb->phase = 1;
-        for (unsigned i = 0; i <= pb->p; ++i)
-        {
-            pb->knots[i] = 0.0;
-            pb->knots[pb->n_coef + i] = 1.0;
-        }
-        grade_knots(pb);
+        set_auto_knots(pb);
     }
     if (pb->n_coef > SCARA_PLAN_MAX_COEF || pb->p > PLAN_MAX_P || pb->n_coef < pb->lo + pb->hi + 1)
     {
@@ -717,8 +725,32 @@ scara_status_t plan_setup(plan_t *pb)
     }
     if (!thesis && pb->bounded)
     {
-        (void)plan_topp_knots(pb, PLAN_TOPP_KNOT_POINTS);
+        double loss = NAN;
+        const int fixed = pr->settings.control_points_fixed;
+        (void)plan_topp_knots(pb, PLAN_TOPP_KNOT_POINTS, fixed ? NULL : &loss);
+        /* automatic count: more coefficients where these knots are predicted to lose more than
+         * PLAN_COEF_LOSS of t_f (4/3, then 5/3 of them: the levels scara_plan_gap compares) */
+        const unsigned k0 = pb->n_coef;
+        for (unsigned step = 4; !fixed && loss > PLAN_COEF_LOSS && step <= 5; ++step)
+        {
+            const unsigned k = (step * k0 + 1) / 3;
+            pb->n_coef = k < SCARA_PLAN_MAX_COEF ? k : SCARA_PLAN_MAX_COEF;
+            set_auto_knots(pb);
+            (void)plan_topp_knots(pb, PLAN_TOPP_KNOT_POINTS, &loss);
+        }
+        pb->n_free = pb->n_coef - pb->lo - pb->hi;
     }
+    return SCARA_OK;
+}
+
+scara_status_t plan_setup(plan_t *pb)
+{
+    const scara_status_t st = setup_basis(pb);
+    if (st != SCARA_OK)
+    {
+        return st;
+    }
+    const scara_plan_problem_t *pr = pb->pr;
     pb->x_cached = calloc(pb->n_free + 1, sizeof(double));
     pb->x_full = calloc(pb->n_free + 1, sizeof(double));
     if (pb->x_cached == NULL || pb->x_full == NULL || plan_set_grid(pb, pr->settings.grid) != SCARA_OK)
@@ -728,6 +760,35 @@ scara_status_t plan_setup(plan_t *pb)
     }
 
     return SCARA_OK;
+}
+
+scara_status_t scara_plan_control_points(const scara_plan_problem_t *problem, unsigned *k)
+{
+    if (problem == NULL || k == NULL)
+    {
+        return SCARA_E_ARG;
+    }
+    *k = problem->settings.control_points;
+    if (problem->settings.method != SCARA_METHOD_AUTO || problem->settings.control_points_fixed)
+    {
+        return SCARA_OK;
+    }
+    plan_t *pb = calloc(1, sizeof *pb);
+    scara_plan_result_t *res = malloc(sizeof *res);
+    scara_status_t st = pb != NULL && res != NULL ? SCARA_OK : SCARA_E_INTERNAL;
+    if (st == SCARA_OK)
+    {
+        scara_plan_path_info_t info;
+        pb->pr = problem;
+        pb->opts = &problem->settings;
+        pb->res = res;
+        st = scara_plan_path_analyse(problem, SCARA_PLAN_PATH_SCAN, &pb->jpath, &info);
+        st = st == SCARA_OK ? setup_basis(pb) : st;
+        *k = st == SCARA_OK ? pb->n_coef : *k;
+    }
+    free(pb);
+    free(res);
+    return st;
 }
 
 void plan_free(plan_t *pb)

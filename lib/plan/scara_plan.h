@@ -110,7 +110,15 @@ typedef struct
     unsigned table_version;
     double loop_bandwidth_hz;     /* default SCARA_PLAN_LOOP_BANDWIDTH_HZ */
     double loop_phase_margin_deg; /* default SCARA_PLAN_LOOP_PHASE_MARGIN_DEG */
-    unsigned control_points;      /* auto: number of B-spline coefficients, 10..SCARA_PLAN_MAX_COEF */
+    unsigned control_points;      /* auto: number of B-spline coefficients, 10..SCARA_PLAN_MAX_COEF
+                                   * (default 60); see control_points_fixed */
+    /* auto, 0 (the default): control_points is where the count starts: before optimising, the
+     * fastest second-order motion is fitted on the knots, and where that fit is predicted to
+     * lose more than 0.4 % of the interior's time the plan uses 4/3 of control_points
+     * coefficients (5/3 if 4/3 still loses more; lib/plan/README.md, "Issue 9: the coefficients
+     * and knots per task (round 6)"); the count used is the result's profile.n_coef. 1: exactly
+     * control_points (scara-plan --control-points K, control_points= of the Python plan). */
+    int control_points_fixed;
     unsigned dense_factor;        /* the check grid is this many times finer (>= 10) */
     double tolerance;             /* accepted violation, relative; default SCARA_PLAN_TOLERANCE */
     unsigned max_eval;            /* objective evaluations per solve round */
@@ -280,6 +288,15 @@ typedef struct
     double p, c;
     double gap; /* tf[0] / tf_inf - 1 */
 } scara_plan_gap_t;
+
+/* The number of coefficients scara_plan_solve uses for the problem: settings.control_points,
+ * or, for the auto method with control_points_fixed 0, the automatic count (scara_plan_settings_t)
+ * from the path analysis and the second-order motion alone (a few ms; no optimisation). For
+ * scara_plan_gap, whose levels are 4/3 and 5/3 of the settings' control_points, each planned as
+ * the settings say: set control_points to this count and control_points_fixed to 1 first (as
+ * scara-plan --gap and the Python plan_gap do). SCARA_E_ARG for NULL arguments; a path that
+ * cannot be analysed gives its status. */
+scara_status_t scara_plan_control_points(const scara_plan_problem_t *problem, unsigned *k);
 
 /* Plan the problem at the three levels and extrapolate. The settings' method must be
  * SCARA_METHOD_AUTO (else SCARA_E_ARG). Costs three plans (the finer ones slower); work arrays

@@ -63,6 +63,7 @@ static int run(void *ctx, char **ops, int n_ops)
     if (arg->cp_given)
     {
         opt->control_points = (unsigned)arg->control_points;
+        opt->control_points_fixed = 1;
     }
     if (arg->method >= 0)
     {
@@ -130,6 +131,9 @@ static int run(void *ctx, char **ops, int n_ops)
     {
         static scara_plan_gap_t gap;
         opt->progress = NULL;
+        /* the levels from the count the plan used (the automatic one unless --control-points) */
+        opt->control_points = res.profile.n_coef;
+        opt->control_points_fixed = 1;
         if (scara_plan_gap(pr, &gap) != SCARA_OK)
         {
             cli_error("scara-plan", "--gap: %s", gap.message);
@@ -152,7 +156,8 @@ int main(int argc, char **argv)
          methods, 0, NULL},
         {"grid", 0, CLI_ARG_INT, "M", "overrides the task's planner.grid", &arg.grid, 10, 200000, 0, NULL, 0,
          NULL},
-        {"control-points", 0, CLI_ARG_INT, "K", "B-spline size of the auto method (default 60)",
+        {"control-points", 0, CLI_ARG_INT, "K", "B-spline size of the auto method, exactly (default: 60, or 80 or 100 where the knots of 60 are "
+         "predicted to lose more than 0.4 % of t_f)",
          &arg.control_points, 10, SCARA_PLAN_MAX_COEF, 0, NULL, 0, &arg.cp_given},
         {"table-version", 0, CLI_ARG_INT, "V",
          "2 (default): feed-forward and position reference for the drive's loop;\n"

@@ -135,6 +135,7 @@ typedef struct {
     double loop_bandwidth_hz;
     double loop_phase_margin_deg;
     unsigned control_points;
+    int control_points_fixed;
     unsigned dense_factor;
     double tolerance;
     unsigned max_eval;
@@ -233,6 +234,7 @@ typedef struct {
     ...;
 } scara_plan_gap_t;
 scara_status_t scara_plan_gap(const scara_plan_problem_t *problem, scara_plan_gap_t *gap);
+scara_status_t scara_plan_control_points(const scara_plan_problem_t *problem, unsigned *k);
 typedef enum {
     SCARA_PLAN_FILE_JSON, SCARA_PLAN_FILE_VTAB, SCARA_PLAN_FILE_TABLE_CSV,
     SCARA_PLAN_FILE_TRAJECTORY_CSV, SCARA_PLAN_N_FILES, ...

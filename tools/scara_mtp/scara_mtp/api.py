@@ -198,6 +198,7 @@ def _apply_settings(s: Any, method: str | None, grid: int | None, control_points
         if not (isinstance(control_points, int) and 10 <= control_points <= lib.SCARA_PLAN_MAX_COEF):
             raise ValueError(f"control_points must be an integer in 10..{lib.SCARA_PLAN_MAX_COEF}")
         s.control_points = control_points
+        s.control_points_fixed = 1  # exactly this many (scara_plan_settings_t; else the automatic count)
     for key, value in extra.items():
         if key not in _SETTINGS:
             raise TypeError(f"plan() got an unexpected keyword argument {key!r}")
@@ -418,12 +419,22 @@ def path_margins(task: TaskLike, n_scan: int | None = None) -> dict[str, Any]:
 
 def plan_gap(task: TaskLike, *, control_points: int | None = None, **settings: Any) -> dict[str, Any]:
     """How far a plan (auto method) is from its own K -> infinity extrapolation
-    (scara_plan_gap: plans with K, 4/3 K and 5/3 K coefficients, t_f(K) = tf_inf + C K^-p):
+    (scara_plan_gap: plans with K, 4/3 K and 5/3 K coefficients, t_f(K) = tf_inf + C K^-p;
+    K = control_points, or the count plan() would choose: scara_plan_control_points):
     k, tf, wall_s per level, tf_inf, p, c, monotone (the model fits) and gap = tf[0] / tf_inf - 1.
     Costs three plans. Raises as plan() does."""
     t = load_task(task)
     c = t._copy()
-    _apply_settings(c.problem.settings, None, settings.pop("grid", None), control_points, settings)
+    s = c.problem.settings
+    _apply_settings(s, None, settings.pop("grid", None), control_points, settings)
+    if not s.control_points_fixed:
+        # the levels from the automatic count, as scara-plan --gap takes them from its plan
+        k = ffi.new("unsigned *")
+        st = lib.scara_plan_control_points(ffi.addressof(c, "problem"), k)
+        if st != lib.SCARA_OK:
+            cls = _PLAN_ERRORS.get(st, PlanError)
+            raise cls(status_name(st), st, f"the automatic number of coefficients: {status_name(st)}")
+        s.control_points, s.control_points_fixed = k[0], 1
     g = ffi.new("scara_plan_gap_t *")
     st = lib.scara_plan_gap(ffi.addressof(c, "problem"), g)
     if st != lib.SCARA_OK:
