@@ -492,6 +492,44 @@ static void test_plan_gap_ShouldExtrapolateBelowEveryLevel(void)
     TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_plan_gap(&g_task.problem, &gap));
 }
 
+/* The automatic number of coefficients: all_joint_limits, whose knots of 60 the second-order
+ * motion's fit predicts to lose 0.49 % of the interior's time (README, round 6), is planned with
+ * 4/3 of them, and that plan passes its checks and is shorter than the one with 60 (2.9683 against
+ * 2.9781 s when written); thesis_spiral (0.23 %) keeps 60; a fixed count and the thesis method
+ * are taken as given. */
+static void test_plan_control_points_ShouldRaiseTheCount_WhenTheKnotsArePredictedToLoseMuch(void)
+{
+    scara_task_error_t err;
+    TEST_ASSERT_EQUAL_INT_MESSAGE(
+        SCARA_OK, scara_task_load_file("tests/data/tasks/good/all_joint_limits.json", &g_task, &err), err.field);
+    TEST_ASSERT_EQUAL_UINT(60, g_task.problem.settings.control_points);
+    TEST_ASSERT_EQUAL_INT(0, g_task.problem.settings.control_points_fixed);
+    unsigned k = 0;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_control_points(&g_task.problem, &k));
+    TEST_ASSERT_EQUAL_UINT(80, k);
+    static scara_plan_result_t raised, fixed;
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &raised), raised.message);
+    TEST_ASSERT_EQUAL_UINT(80, raised.profile.n_coef);
+    g_task.problem.settings.control_points_fixed = 1;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_control_points(&g_task.problem, &k));
+    TEST_ASSERT_EQUAL_UINT(60, k);
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &fixed), fixed.message);
+    TEST_ASSERT_EQUAL_UINT(60, fixed.profile.n_coef);
+    TEST_ASSERT_TRUE(raised.profile.tf < fixed.profile.tf);
+    printf("all_joint_limits: t_f %.6f s with %u coefficients, %.6f s with %u\n", raised.profile.tf,
+           raised.profile.n_coef, fixed.profile.tf, fixed.profile.n_coef);
+
+    load("thesis_spiral");
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_control_points(&g_task.problem, &k));
+    TEST_ASSERT_EQUAL_UINT(60, k);
+    g_task.problem.settings.control_points = 70;
+    g_task.problem.settings.method = SCARA_METHOD_THESIS;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_control_points(&g_task.problem, &k));
+    TEST_ASSERT_EQUAL_UINT(70, k);
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_plan_control_points(NULL, &k));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_plan_control_points(&g_task.problem, NULL));
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -509,5 +547,6 @@ int main(void)
     RUN_TEST(test_plan_path_analyse_ShouldRefuseAnUnreachablePathNamingGamma);
     RUN_TEST(test_plan_gap_ShouldExtrapolateBelowEveryLevel);
     RUN_TEST(test_plan_adapt_ShouldPassTheChecksAndNotBeLonger_WhenTheKnotsMove);
+    RUN_TEST(test_plan_control_points_ShouldRaiseTheCount_WhenTheKnotsArePredictedToLoseMuch);
     return UNITY_END();
 }

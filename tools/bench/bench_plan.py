@@ -27,7 +27,8 @@
    plan alternately, best of BEST_OF wall times each, t_f and the ratio, and the largest t_f
    increase; with --callgrind also the instruction counts of both on every shipped task
    (valgrind --tool=callgrind, the figure that does not depend on the machine's load).
-5. The gap sweep: `scara-plan --gap` (t_f at K = 60, 80, 100 and t_f(K) = t_f_inf + C K^-p)
+5. The gap sweep: `scara-plan --gap` (t_f at the default's K, 4/3 K and 5/3 K, K = 60 or the
+   automatic count, and t_f(K) = t_f_inf + C K^-p)
    on every shipped and corpus task (tests/data/tasks/good), the gap of the default to its own
    extrapolation, and the worst.
 
@@ -368,10 +369,11 @@ def bench_old_new(tmp, rev, callgrind, corpus):
 
 
 def bench_gap_sweep(tmp):
-    section("gap of the default (K = 60) to its own K -> infinity extrapolation, every shipped and corpus task")
+    section("gap of the default (K coefficients, 60 or the automatic count) to its own K -> infinity "
+            "extrapolation, every shipped and corpus task")
     files = sorted(TASKS.glob("*.json")) + sorted(CORPUS.glob("*.json"))
     worst = (None, -np.inf)
-    print(f"{'task':32s} {'t_f(60)':>9s} {'t_f(80)':>9s} {'t_f(100)':>9s} {'t_f inf':>9s} {'gap':>8s}  fit")
+    print(f"{'task':32s} {'K':>4s} {'t_f(K)':>9s} {'t_f(4K/3)':>9s} {'t_f(5K/3)':>9s} {'t_f inf':>9s} {'gap':>8s}  fit")
     for src in files:
         proc = subprocess.run([str(PLAN), str(task_file(src)), "-o", str(tmp / "gap"), "--quiet", "--gap"],
                               capture_output=True, text=True, timeout=3 * PLAN_TIMEOUT)
@@ -383,7 +385,8 @@ def bench_gap_sweep(tmp):
         m = GAP_LINE.search(line)
         gap, tf_inf, tfs = float(m.group(1)), float(m.group(2)), [float(m.group(k)) for k in (6, 7, 8)]
         fit = "power law" if m.group(9) == "power law" else "shortest level"
-        print(f"{src.stem:32s} {tfs[0]:9.5f} {tfs[1]:9.5f} {tfs[2]:9.5f} {tf_inf:9.5f} {gap:+7.3f}%  {fit}")
+        print(f"{src.stem:32s} {int(m.group(3)):4d} {tfs[0]:9.5f} {tfs[1]:9.5f} {tfs[2]:9.5f} {tf_inf:9.5f} "
+              f"{gap:+7.3f}%  {fit}")
         if gap > worst[1]:
             worst = (src.stem, gap)
     print(f"worst gap: {worst[1]:+.3f} % ({worst[0]})")
