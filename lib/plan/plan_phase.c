@@ -314,26 +314,26 @@ int plan_phase_start(plan_t *pb, double *x, unsigned stride)
 
 /* The share of the time over xi in [PLAN_COEF_LOSS_END, 1 - PLAN_COEF_LOSS_END] that the knots
  * are predicted to lose: v of the second-order motion (log v in ps->target; near the ends, where
- * it is singular, held at its value xc in, as the start's fit does) fitted in relative least
- * squares by the B-spline on pb's knots, and its relative error r = v_fit / v - 1 weighed by
- * the time it acts on, sum |r| / (2 sqrt v) over sum 1 / sqrt v (dt = dxi / sqrt v, and a spline
- * kept under the limits must stay under the profile by about its error on either side). NaN if
- * the fit fails. */
+ * it is singular, held at its value xc in, as the start's fit does), on every other point of the
+ * pass (10 or more per knot interval at K <= 60), fitted in relative least squares by the
+ * B-spline on pb's knots, and its relative error r = v_fit / v - 1 weighed by the time it acts
+ * on, sum |r| / (2 sqrt v) over sum 1 / sqrt v (dt = dxi / sqrt v, and a spline kept under the
+ * limits must stay under the profile by about its error on either side). NaN if the fit fails. */
 static double basis_loss(const plan_t *pb, const pass_t *ps, double xc)
 {
-    const unsigned n = ps->n;
-    double *v = malloc(sizeof(double) * 2 * n), coef[SCARA_PLAN_MAX_COEF];
-    if (v == NULL)
+    const unsigned n = (ps->n + 1) / 2;
+    double *xi = malloc(sizeof(double) * 3 * n), coef[SCARA_PLAN_MAX_COEF];
+    if (xi == NULL)
     {
         return NAN;
     }
-    double *w = v + n;
+    double *v = xi + n, *w = v + n;
     unsigned kc = 0;
-    while (kc + 1 < n && !(ps->xi[kc] >= xc && isfinite(ps->target[kc])))
+    while (kc + 1 < ps->n && !(ps->xi[kc] >= xc && isfinite(ps->target[kc])))
     {
         ++kc;
     }
-    unsigned ke = n - 1;
+    unsigned ke = ps->n - 1;
     while (ke > kc && !(ps->xi[ke] <= 1.0 - xc && isfinite(ps->target[ke])))
     {
         --ke;
@@ -341,30 +341,32 @@ static double basis_loss(const plan_t *pb, const pass_t *ps, double xc)
     int ok = ke > kc;
     for (unsigned k = 0; ok && k < n; ++k)
     {
-        const unsigned q = k < kc ? kc : (k > ke ? ke : k);
+        const unsigned q = 2 * k < kc ? kc : (2 * k > ke ? ke : 2 * k);
+        xi[k] = ps->xi[2 * k];
         v[k] = exp(ps->target[q]);
         ok = isfinite(v[k]) && v[k] > 0.0;
         w[k] = ok ? 1.0 / (v[k] * v[k]) : 0.0;
     }
     double lost = 0.0, total = 0.0;
-    ok = ok && plan_fit_spline(pb, n, ps->xi, v, w, 0, coef);
+    ok = ok && plan_fit_spline(pb, n, xi, v, w, 0, coef);
     for (unsigned k = 0; ok && k < n; ++k)
     {
-        if (ps->xi[k] < PLAN_COEF_LOSS_END || ps->xi[k] > 1.0 - PLAN_COEF_LOSS_END)
+        if (xi[k] < PLAN_COEF_LOSS_END || xi[k] > 1.0 - PLAN_COEF_LOSS_END)
         {
             continue;
         }
         double b[PLAN_MAX_P + 1], fit = 0.0;
-        const unsigned span = plan_find_span(pb->n_coef, pb->p, pb->knots, ps->xi[k]);
-        plan_basis_vals(span, pb->p, pb->knots, ps->xi[k], b);
+        const unsigned span = plan_find_span(pb->n_coef, pb->p, pb->knots, xi[k]);
+        plan_basis_vals(span, pb->p, pb->knots, xi[k], b);
         for (unsigned i = 0; i <= pb->p; ++i)
         {
             fit += b[i] * coef[span - pb->p + i];
         }
-        lost += 0.5 * fabs(fit / v[k] - 1.0) / sqrt(v[k]);
-        total += 1.0 / sqrt(v[k]);
+        const double sv = sqrt(v[k]);
+        lost += 0.5 * fabs(fit / v[k] - 1.0) / sv;
+        total += 1.0 / sv;
     }
-    free(v);
+    free(xi);
     return ok && total > 0.0 ? lost / total : (double)NAN;
 }
 

@@ -60,13 +60,31 @@ void plan_fail(scara_plan_result_t *res, scara_status_t st, double gamma, const 
     res->fail_gamma = gamma;
 }
 
+/* plan_find_span's span for s, found from prev, the span of a point at or before s (the
+ * grid's points are in order; the inner knots strictly increase): the largest span whose knot
+ * is at or below s, the same index the bisection gives. */
+static unsigned next_span(unsigned n_coef, unsigned p, const double *knots, double s, unsigned prev)
+{
+    if (s >= knots[n_coef] || s <= knots[p] || prev < p || prev >= n_coef || !(knots[prev] <= s))
+    {
+        return plan_find_span(n_coef, p, knots, s);
+    }
+    unsigned i = prev;
+    while (i + 1 < n_coef && knots[i + 1] <= s)
+    {
+        ++i;
+    }
+    return i;
+}
+
 /* The basis functions and their derivatives at every grid point, for the current knots. */
 static void grid_basis(plan_t *pb)
 {
     for (unsigned m = 0; m < pb->n_pts; ++m)
     {
         double s = pb->xi[m], d[PLAN_ORDERS][PLAN_MAX_P + 1];
-        pb->span[m] = plan_find_span(pb->n_coef, pb->p, pb->knots, s);
+        pb->span[m] = m > 0 ? next_span(pb->n_coef, pb->p, pb->knots, s, pb->span[m - 1])
+                            : plan_find_span(pb->n_coef, pb->p, pb->knots, s);
         plan_basis_ders(pb->span[m], pb->p, pb->knots, s, d);
         for (unsigned k = 0; k < PLAN_ORDERS; ++k)
         {
@@ -273,10 +291,11 @@ int plan_fit_spline(const plan_t *pb, unsigned n_samples, const double *xi, cons
     }
     double *atb = ata + (size_t)nf * nf;
     memcpy(coef, pb->coef, sizeof(double) * n);
+    unsigned sn = p;
     for (unsigned m = 0; m < n_samples; ++m)
     {
         double bn[PLAN_MAX_P + 1];
-        const unsigned sn = plan_find_span(n, p, pb->knots, xi[m]);
+        sn = m > 0 ? next_span(n, p, pb->knots, xi[m], sn) : plan_find_span(n, p, pb->knots, xi[m]);
         plan_basis_vals(sn, p, pb->knots, xi[m], bn);
         const double wt = weight != NULL ? weight[m] : 1.0;
         double y = target[m];
@@ -305,13 +324,16 @@ int plan_fit_spline(const plan_t *pb, unsigned n_samples, const double *xi, cons
             }
         }
     }
-    /* Cholesky (the Gram matrix of a B-spline basis is positive definite) */
+    /* Cholesky (the Gram matrix of a B-spline basis is positive definite), within its band:
+     * coefficients more than p apart share no sample, and their factor entries stay exactly 0,
+     * so the band alone gives the same sums in the same order */
     for (unsigned i = 0; i < nf; ++i)
     {
-        for (unsigned k = 0; k <= i; ++k)
+        const unsigned k0 = i > p ? i - p : 0;
+        for (unsigned k = k0; k <= i; ++k)
         {
             double sum = ata[(size_t)i * nf + k];
-            for (unsigned l = 0; l < k; ++l)
+            for (unsigned l = k0; l < k; ++l)
             {
                 sum -= ata[(size_t)i * nf + l] * ata[(size_t)k * nf + l];
             }
@@ -321,7 +343,7 @@ int plan_fit_spline(const plan_t *pb, unsigned n_samples, const double *xi, cons
     for (unsigned i = 0; i < nf; ++i)
     {
         double sum = atb[i];
-        for (unsigned l = 0; l < i; ++l)
+        for (unsigned l = i > p ? i - p : 0; l < i; ++l)
         {
             sum -= ata[(size_t)i * nf + l] * atb[l];
         }
@@ -330,7 +352,7 @@ int plan_fit_spline(const plan_t *pb, unsigned n_samples, const double *xi, cons
     for (unsigned i = nf; i-- > 0;)
     {
         double sum = atb[i];
-        for (unsigned l = i + 1; l < nf; ++l)
+        for (unsigned l = i + 1; l < nf && l <= i + p; ++l)
         {
             sum -= ata[(size_t)l * nf + i] * atb[l];
         }
@@ -620,20 +642,25 @@ scara_status_t plan_set_grid(plan_t *pb, unsigned grid)
     return pb->sel != NULL && pb->mask != NULL ? SCARA_OK : SCARA_E_INTERNAL;
 }
 
-/* The auto method's end knots and graded inner knots for pb->n_coef coefficients. */
-static void set_auto_knots(plan_t *pb)
+/* The auto method's knots for pb->n_coef coefficients: at the bends of the fastest
+ * second-order motion where something bounds the acceleration (plan_topp_knots; its predicted
+ * loss into loss if not NULL), else graded towards the ends. */
+static void set_auto_knots(plan_t *pb, double *loss)
 {
     for (unsigned i = 0; i <= pb->p; ++i)
     {
         pb->knots[i] = 0.0;
         pb->knots[pb->n_coef + i] = 1.0;
     }
-    grade_knots(pb);
+    if (!pb->bounded || !plan_topp_knots(pb, PLAN_TOPP_KNOT_POINTS, loss))
+    {
+        grade_knots(pb);
+    }
 }
 
 /* The basis, the limits and the constraint groups: everything of plan_setup before the grids
  * (no allocation that outlives it). */
-static scara_status_t setup_basis(plan_t *pb)
+static scara_status_t setup_basis(plan_t *pb, double *loss_first)
 {
     const scara_plan_problem_t *pr = pb->pr;
     const int thesis = pr->settings.method == SCARA_METHOD_THESIS;
@@ -669,7 +696,6 @@ static scara_status_t setup_basis(plan_t *pb)
         pb->lo = 0; /* every coefficient of v free: they carry the scale during a solve */
         pb->hi = 0;
         pb->phase = 1;
-        set_auto_knots(pb);
     }
     if (pb->n_coef > SCARA_PLAN_MAX_COEF || pb->p > PLAN_MAX_P || pb->n_coef < pb->lo + pb->hi + 1)
     {
@@ -723,11 +749,15 @@ static scara_status_t setup_basis(plan_t *pb)
     {
         pb->bounded |= pb->groups[g].kind != SCARA_LIM_QD && pb->groups[g].kind != SCARA_LIM_Q;
     }
-    if (!thesis && pb->bounded)
+    if (!thesis)
     {
         double loss = NAN;
         const int fixed = pr->settings.control_points_fixed;
-        (void)plan_topp_knots(pb, PLAN_TOPP_KNOT_POINTS, fixed ? NULL : &loss);
+        set_auto_knots(pb, fixed && loss_first == NULL ? NULL : &loss);
+        if (loss_first != NULL)
+        {
+            *loss_first = loss;
+        }
         /* automatic count: more coefficients where these knots are predicted to lose more than
          * PLAN_COEF_LOSS of t_f (4/3, then 5/3 of them: the levels scara_plan_gap compares) */
         const unsigned k0 = pb->n_coef;
@@ -735,8 +765,7 @@ static scara_status_t setup_basis(plan_t *pb)
         {
             const unsigned k = (step * k0 + 1) / 3;
             pb->n_coef = k < SCARA_PLAN_MAX_COEF ? k : SCARA_PLAN_MAX_COEF;
-            set_auto_knots(pb);
-            (void)plan_topp_knots(pb, PLAN_TOPP_KNOT_POINTS, &loss);
+            set_auto_knots(pb, &loss);
         }
         pb->n_free = pb->n_coef - pb->lo - pb->hi;
     }
@@ -745,7 +774,7 @@ static scara_status_t setup_basis(plan_t *pb)
 
 scara_status_t plan_setup(plan_t *pb)
 {
-    const scara_status_t st = setup_basis(pb);
+    const scara_status_t st = setup_basis(pb, NULL);
     if (st != SCARA_OK)
     {
         return st;
@@ -762,14 +791,18 @@ scara_status_t plan_setup(plan_t *pb)
     return SCARA_OK;
 }
 
-scara_status_t scara_plan_control_points(const scara_plan_problem_t *problem, unsigned *k)
+scara_status_t scara_plan_control_points(const scara_plan_problem_t *problem, unsigned *k, double *loss)
 {
+    if (loss != NULL)
+    {
+        *loss = NAN;
+    }
     if (problem == NULL || k == NULL)
     {
         return SCARA_E_ARG;
     }
     *k = problem->settings.control_points;
-    if (problem->settings.method != SCARA_METHOD_AUTO || problem->settings.control_points_fixed)
+    if (problem->settings.method != SCARA_METHOD_AUTO || (problem->settings.control_points_fixed && loss == NULL))
     {
         return SCARA_OK;
     }
@@ -783,7 +816,7 @@ scara_status_t scara_plan_control_points(const scara_plan_problem_t *problem, un
         pb->opts = &problem->settings;
         pb->res = res;
         st = scara_plan_path_analyse(problem, SCARA_PLAN_PATH_SCAN, &pb->jpath, &info);
-        st = st == SCARA_OK ? setup_basis(pb) : st;
+        st = st == SCARA_OK ? setup_basis(pb, loss) : st;
         *k = st == SCARA_OK ? pb->n_coef : *k;
     }
     free(pb);

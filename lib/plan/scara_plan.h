@@ -291,12 +291,15 @@ typedef struct
 
 /* The number of coefficients scara_plan_solve uses for the problem: settings.control_points,
  * or, for the auto method with control_points_fixed 0, the automatic count (scara_plan_settings_t)
- * from the path analysis and the second-order motion alone (a few ms; no optimisation). For
+ * from the path analysis and the second-order motion alone (a few ms; no optimisation). loss (may
+ * be NULL): the share of the interior's time the knots of settings.control_points coefficients
+ * are predicted to lose, the figure the automatic count compares with 0.4 % (NaN for the thesis
+ * method, and where nothing bounds the acceleration: those keep control_points). For
  * scara_plan_gap, whose levels are 4/3 and 5/3 of the settings' control_points, each planned as
  * the settings say: set control_points to this count and control_points_fixed to 1 first (as
- * scara-plan --gap and the Python plan_gap do). SCARA_E_ARG for NULL arguments; a path that
+ * scara-plan --gap and the Python plan_gap do). SCARA_E_ARG for NULL problem or k; a path that
  * cannot be analysed gives its status. */
-scara_status_t scara_plan_control_points(const scara_plan_problem_t *problem, unsigned *k);
+scara_status_t scara_plan_control_points(const scara_plan_problem_t *problem, unsigned *k, double *loss);
 
 /* Plan the problem at the three levels and extrapolate. The settings' method must be
  * SCARA_METHOD_AUTO (else SCARA_E_ARG). Costs three plans (the finer ones slower); work arrays

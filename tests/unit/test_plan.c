@@ -505,13 +505,13 @@ static void test_plan_control_points_ShouldRaiseTheCount_WhenTheKnotsArePredicte
     TEST_ASSERT_EQUAL_UINT(60, g_task.problem.settings.control_points);
     TEST_ASSERT_EQUAL_INT(0, g_task.problem.settings.control_points_fixed);
     unsigned k = 0;
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_control_points(&g_task.problem, &k));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_control_points(&g_task.problem, &k, NULL));
     TEST_ASSERT_EQUAL_UINT(80, k);
     static scara_plan_result_t raised, fixed;
     TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &raised), raised.message);
     TEST_ASSERT_EQUAL_UINT(80, raised.profile.n_coef);
     g_task.problem.settings.control_points_fixed = 1;
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_control_points(&g_task.problem, &k));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_control_points(&g_task.problem, &k, NULL));
     TEST_ASSERT_EQUAL_UINT(60, k);
     TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &fixed), fixed.message);
     TEST_ASSERT_EQUAL_UINT(60, fixed.profile.n_coef);
@@ -520,14 +520,14 @@ static void test_plan_control_points_ShouldRaiseTheCount_WhenTheKnotsArePredicte
            raised.profile.n_coef, fixed.profile.tf, fixed.profile.n_coef);
 
     load("thesis_spiral");
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_control_points(&g_task.problem, &k));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_control_points(&g_task.problem, &k, NULL));
     TEST_ASSERT_EQUAL_UINT(60, k);
     g_task.problem.settings.control_points = 70;
     g_task.problem.settings.method = SCARA_METHOD_THESIS;
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_control_points(&g_task.problem, &k));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_control_points(&g_task.problem, &k, NULL));
     TEST_ASSERT_EQUAL_UINT(70, k);
-    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_plan_control_points(NULL, &k));
-    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_plan_control_points(&g_task.problem, NULL));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_plan_control_points(NULL, &k, NULL));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_plan_control_points(&g_task.problem, NULL, NULL));
 }
 
 int main(void)

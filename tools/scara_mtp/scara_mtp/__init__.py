@@ -12,13 +12,14 @@ scara_mtp.cell (the `scara-cell` program).
 """
 
 from .api import (METHODS, Plan, Progress, Simulation, Task, TaskLike, check, library_version, load_task,
-                  load_task_text, path_margins, plan, plan_gap, simulate, task_json, vtab_volts)
+                  load_task_text, path_margins, plan, plan_control_points, plan_gap, simulate, task_json,
+                  vtab_volts)
 from .errors import (InfeasibleError, NotConvergedError, PathRefusedError, PlanError, ScaraError,
                      SimulationError, TaskError)
 
 __version__ = "0.1.0"
 
 __all__ = ["METHODS", "Plan", "Progress", "Simulation", "Task", "TaskLike", "check", "library_version", "load_task",
-           "load_task_text", "path_margins", "plan", "plan_gap", "simulate", "task_json", "vtab_volts", "InfeasibleError",
+           "load_task_text", "path_margins", "plan", "plan_control_points", "plan_gap", "simulate", "task_json", "vtab_volts", "InfeasibleError",
            "NotConvergedError", "PathRefusedError", "PlanError", "ScaraError", "SimulationError",
            "TaskError", "__version__"]

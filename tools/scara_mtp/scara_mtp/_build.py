@@ -234,7 +234,7 @@ typedef struct {
     ...;
 } scara_plan_gap_t;
 scara_status_t scara_plan_gap(const scara_plan_problem_t *problem, scara_plan_gap_t *gap);
-scara_status_t scara_plan_control_points(const scara_plan_problem_t *problem, unsigned *k);
+scara_status_t scara_plan_control_points(const scara_plan_problem_t *problem, unsigned *k, double *loss);
 typedef enum {
     SCARA_PLAN_FILE_JSON, SCARA_PLAN_FILE_VTAB, SCARA_PLAN_FILE_TABLE_CSV,
     SCARA_PLAN_FILE_TRAJECTORY_CSV, SCARA_PLAN_N_FILES, ...

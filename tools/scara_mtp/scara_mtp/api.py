@@ -417,6 +417,28 @@ def path_margins(task: TaskLike, n_scan: int | None = None) -> dict[str, Any]:
     return out
 
 
+def _control_points(c: Any) -> tuple[int, float]:
+    k, loss = ffi.new("unsigned *"), ffi.new("double *")
+    st = lib.scara_plan_control_points(ffi.addressof(c, "problem"), k, loss)
+    if st != lib.SCARA_OK:
+        cls = _PLAN_ERRORS.get(st, PlanError)
+        raise cls(status_name(st), st, f"the number of coefficients: {status_name(st)}")
+    return int(k[0]), float(loss[0])
+
+
+def plan_control_points(task: TaskLike, *, control_points: int | None = None, **settings: Any) -> dict[str, Any]:
+    """The number of coefficients plan() uses for the task (scara_plan_control_points): "k", and
+    "loss", the share of the interior's time the knots of control_points (default 60)
+    coefficients are predicted to lose (NaN where nothing bounds the acceleration, or for the
+    thesis method). Raises as plan() does."""
+    t = load_task(task)
+    c = t._copy()
+    _apply_settings(c.problem.settings, settings.pop("method", None), settings.pop("grid", None), control_points,
+                    settings)
+    k, loss = _control_points(c)
+    return {"k": k, "loss": loss}
+
+
 def plan_gap(task: TaskLike, *, control_points: int | None = None, **settings: Any) -> dict[str, Any]:
     """How far a plan (auto method) is from its own K -> infinity extrapolation
     (scara_plan_gap: plans with K, 4/3 K and 5/3 K coefficients, t_f(K) = tf_inf + C K^-p;
@@ -429,12 +451,7 @@ def plan_gap(task: TaskLike, *, control_points: int | None = None, **settings: A
     _apply_settings(s, None, settings.pop("grid", None), control_points, settings)
     if not s.control_points_fixed:
         # the levels from the automatic count, as scara-plan --gap takes them from its plan
-        k = ffi.new("unsigned *")
-        st = lib.scara_plan_control_points(ffi.addressof(c, "problem"), k)
-        if st != lib.SCARA_OK:
-            cls = _PLAN_ERRORS.get(st, PlanError)
-            raise cls(status_name(st), st, f"the automatic number of coefficients: {status_name(st)}")
-        s.control_points, s.control_points_fixed = k[0], 1
+        s.control_points, s.control_points_fixed = _control_points(c)[0], 1
     g = ffi.new("scara_plan_gap_t *")
     st = lib.scara_plan_gap(ffi.addressof(c, "problem"), g)
     if st != lib.SCARA_OK:
