@@ -313,58 +313,70 @@ int plan_phase_start(plan_t *pb, double *x, unsigned stride)
 }
 
 /* The share of the time over xi in [PLAN_COEF_LOSS_END, 1 - PLAN_COEF_LOSS_END] that the knots
- * are predicted to lose: v of the second-order motion (log v in ps->target; near the ends, where
- * it is singular, held at its value xc in, as the start's fit does), on every other point of the
- * pass (10 or more per knot interval at K <= 60), fitted in relative least squares by the
- * B-spline on pb's knots, and its relative error r = v_fit / v - 1 weighed by the time it acts
- * on, sum |r| / (2 sqrt v) over sum 1 / sqrt v (dt = dxi / sqrt v, and a spline kept under the
- * limits must stay under the profile by about its error on either side). NaN if the fit fails. */
+ * are predicted to lose: v of the second-order motion (log v in ps->target on the uniform points
+ * ps->xi, interpolated linearly; near the ends, where it is singular, held at its value xc in, as
+ * the start's fit does) at LOSS_SAMPLES points within every knot interval, fitted there in
+ * relative least squares by the B-spline on pb's knots, and its relative error r = v_fit / v - 1
+ * weighed by the time it acts on, the integral of |r| / (2 sqrt v) over that of 1 / sqrt v
+ * (dt = dxi / sqrt v, and a spline kept under the limits must stay under the profile by about
+ * its error on either side). NaN if the fit fails. */
+#define LOSS_SAMPLES 8u
 static double basis_loss(const plan_t *pb, const pass_t *ps, double xc)
 {
-    const unsigned n = (ps->n + 1) / 2;
-    double *xi = malloc(sizeof(double) * 3 * n), coef[SCARA_PLAN_MAX_COEF];
+    const unsigned p = pb->p, n_int = pb->n_coef - p, n = LOSS_SAMPLES * n_int, last = ps->n - 1;
+    double *xi = malloc(sizeof(double) * 4 * n), coef[SCARA_PLAN_MAX_COEF];
     if (xi == NULL)
     {
         return NAN;
     }
-    double *v = xi + n, *w = v + n;
+    double *v = xi + n, *w = v + n, *dx = w + n;
     unsigned kc = 0;
-    while (kc + 1 < ps->n && !(ps->xi[kc] >= xc && isfinite(ps->target[kc])))
+    while (kc < last && !(ps->xi[kc] >= xc && isfinite(ps->target[kc])))
     {
         ++kc;
     }
-    unsigned ke = ps->n - 1;
+    unsigned ke = last;
     while (ke > kc && !(ps->xi[ke] <= 1.0 - xc && isfinite(ps->target[ke])))
     {
         --ke;
     }
     int ok = ke > kc;
-    for (unsigned k = 0; ok && k < n; ++k)
+    for (unsigned j = 0; ok && j < n_int; ++j)
     {
-        const unsigned q = 2 * k < kc ? kc : (2 * k > ke ? ke : 2 * k);
-        xi[k] = ps->xi[2 * k];
-        v[k] = exp(ps->target[q]);
-        ok = isfinite(v[k]) && v[k] > 0.0;
-        w[k] = ok ? 1.0 / (v[k] * v[k]) : 0.0;
+        const double k0 = pb->knots[p + j], width = pb->knots[p + j + 1] - k0;
+        for (unsigned i = 0; ok && i < LOSS_SAMPLES; ++i)
+        {
+            const unsigned m = j * LOSS_SAMPLES + i;
+            xi[m] = k0 + ((double)i + 0.5) / LOSS_SAMPLES * width;
+            dx[m] = width / LOSS_SAMPLES;
+            /* ps->xi[k] = k / last */
+            const double at = fmin(fmax(xi[m] * last, (double)kc), (double)ke);
+            const unsigned k = at >= (double)ke ? ke - 1 : (unsigned)at;
+            const double f = at - (double)k;
+            const double t1 = k + 1 <= ke ? ps->target[k + 1] : ps->target[k];
+            v[m] = exp((1.0 - f) * ps->target[k] + f * t1);
+            ok = isfinite(v[m]) && v[m] > 0.0;
+            w[m] = ok ? 1.0 / (v[m] * v[m]) : 0.0;
+        }
     }
     double lost = 0.0, total = 0.0;
     ok = ok && plan_fit_spline(pb, n, xi, v, w, 0, coef);
-    for (unsigned k = 0; ok && k < n; ++k)
+    for (unsigned m = 0; ok && m < n; ++m)
     {
-        if (xi[k] < PLAN_COEF_LOSS_END || xi[k] > 1.0 - PLAN_COEF_LOSS_END)
+        if (xi[m] < PLAN_COEF_LOSS_END || xi[m] > 1.0 - PLAN_COEF_LOSS_END)
         {
             continue;
         }
         double b[PLAN_MAX_P + 1], fit = 0.0;
-        const unsigned span = plan_find_span(pb->n_coef, pb->p, pb->knots, xi[k]);
-        plan_basis_vals(span, pb->p, pb->knots, xi[k], b);
-        for (unsigned i = 0; i <= pb->p; ++i)
+        const unsigned span = p + m / LOSS_SAMPLES;
+        plan_basis_vals(span, p, pb->knots, xi[m], b);
+        for (unsigned i = 0; i <= p; ++i)
         {
-            fit += b[i] * coef[span - pb->p + i];
+            fit += b[i] * coef[span - p + i];
         }
-        const double sv = sqrt(v[k]);
-        lost += 0.5 * fabs(fit / v[k] - 1.0) / sv;
-        total += 1.0 / sv;
+        const double sv = sqrt(v[m]);
+        lost += 0.5 * fabs(fit / v[m] - 1.0) * dx[m] / sv;
+        total += dx[m] / sv;
     }
     free(xi);
     return ok && total > 0.0 ? lost / total : (double)NAN;

@@ -114,7 +114,7 @@ typedef struct
                                    * (default 60); see control_points_fixed */
     /* auto, 0 (the default): control_points is where the count starts: before optimising, the
      * fastest second-order motion is fitted on the knots, and where that fit is predicted to
-     * lose more than 0.4 % of the interior's time the plan uses 4/3 of control_points
+     * lose more than 0.44 % of the interior's time the plan uses 4/3 of control_points
      * coefficients (5/3 if 4/3 still loses more; lib/plan/README.md, "Issue 9: the coefficients
      * and knots per task (round 6)"); the count used is the result's profile.n_coef. 1: exactly
      * control_points (scara-plan --control-points K, control_points= of the Python plan). */
@@ -293,7 +293,7 @@ typedef struct
  * or, for the auto method with control_points_fixed 0, the automatic count (scara_plan_settings_t)
  * from the path analysis and the second-order motion alone (a few ms; no optimisation). loss (may
  * be NULL): the share of the interior's time the knots of settings.control_points coefficients
- * are predicted to lose, the figure the automatic count compares with 0.4 % (NaN for the thesis
+ * are predicted to lose, the figure the automatic count compares with 0.44 % (NaN for the thesis
  * method, and where nothing bounds the acceleration: those keep control_points). For
  * scara_plan_gap, whose levels are 4/3 and 5/3 of the settings' control_points, each planned as
  * the settings say: set control_points to this count and control_points_fixed to 1 first (as

@@ -493,9 +493,9 @@ static void test_plan_gap_ShouldExtrapolateBelowEveryLevel(void)
 }
 
 /* The automatic number of coefficients: all_joint_limits, whose knots of 60 the second-order
- * motion's fit predicts to lose 0.49 % of the interior's time (README, round 6), is planned with
+ * motion's fit predicts to lose 0.57 % of the interior's time (README, round 6), is planned with
  * 4/3 of them, and that plan passes its checks and is shorter than the one with 60 (2.9683 against
- * 2.9781 s when written); thesis_spiral (0.23 %) keeps 60; a fixed count and the thesis method
+ * 2.9781 s when written); thesis_spiral (0.28 %) keeps 60; a fixed count and the thesis method
  * are taken as given. */
 static void test_plan_control_points_ShouldRaiseTheCount_WhenTheKnotsArePredictedToLoseMuch(void)
 {

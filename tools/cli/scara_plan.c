@@ -157,7 +157,7 @@ int main(int argc, char **argv)
         {"grid", 0, CLI_ARG_INT, "M", "overrides the task's planner.grid", &arg.grid, 10, 200000, 0, NULL, 0,
          NULL},
         {"control-points", 0, CLI_ARG_INT, "K", "B-spline size of the auto method, exactly (default: 60, or 80 or 100 where the knots of 60 are "
-         "predicted to lose more than 0.4 % of t_f)",
+         "predicted to lose more than 0.44 % of t_f)",
          &arg.control_points, 10, SCARA_PLAN_MAX_COEF, 0, NULL, 0, &arg.cp_given},
         {"table-version", 0, CLI_ARG_INT, "V",
          "2 (default): feed-forward and position reference for the drive's loop;\n"
