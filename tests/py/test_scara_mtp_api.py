@@ -182,6 +182,20 @@ def task_gamma_f(task):
     return math.dist(task["path"]["p0"], task["path"]["p1"])
 
 
+def test_plan_control_points_raises_the_count_only_where_the_knots_are_predicted_to_lose_much():
+    """The automatic number of coefficients (scara_plan_control_points): all_joint_limits, whose
+    knots of 60 the planner predicts to lose 0.57 % of the interior's time (over its 0.44 %),
+    gets 4/3 of them, line (0.09 %) keeps 60; a given count is taken as it is, and more
+    coefficients are predicted to lose less."""
+    ajl = ROOT / "tests" / "data" / "tasks" / "good" / "all_joint_limits.json"
+    auto = sm.plan_control_points(ajl)
+    assert auto["k"] == 80 and auto["loss"] > 0.0044
+    fixed = sm.plan_control_points(ajl, control_points=70)
+    assert fixed["k"] == 70 and fixed["loss"] < auto["loss"]
+    line = sm.plan_control_points(LINE)
+    assert line["k"] == 60 and line["loss"] < 0.0044
+
+
 def test_path_margins_and_plan_gap_say_what_scara_info_and_scara_plan_gap_print(tmp_path):
     """The planner's path analysis, static check and gap (lib/plan), through the binding, as
     the CLIs print them (they print 3 to 6 digits: compared at that precision)."""
