@@ -60,8 +60,8 @@
  * uses 4/3 of them, or 5/3 if 4/3 still loses more (README.md, round 6: the threshold sits
  * between all_joint_limits, 0.47 % at headroom 0, and thesis_spiral_torque, 0.41 % at its own
  * headroom, whose plan at K = 80 costs 2.7x the instructions) */
-#define PLAN_COEF_LOSS     0.0044
-#define PLAN_COEF_LOSS_END 0.1
+#define PLAN_COEF_LOSS        0.0044
+#define PLAN_COEF_LOSS_END    0.1
 /* the blocks within this share of xi of either end are constrained from the first run on: the
  * start is least like the optimum there */
 #define PLAN_END_SELECT       0.03

@@ -802,7 +802,8 @@ scara_status_t scara_plan_control_points(const scara_plan_problem_t *problem, un
         return SCARA_E_ARG;
     }
     *k = problem->settings.control_points;
-    if (problem->settings.method != SCARA_METHOD_AUTO || (problem->settings.control_points_fixed && loss == NULL))
+    if (problem->settings.method != SCARA_METHOD_AUTO ||
+        (problem->settings.control_points_fixed && loss == NULL))
     {
         return SCARA_OK;
     }

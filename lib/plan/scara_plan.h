@@ -119,12 +119,12 @@ typedef struct
      * and knots per task (round 6)"); the count used is the result's profile.n_coef. 1: exactly
      * control_points (scara-plan --control-points K, control_points= of the Python plan). */
     int control_points_fixed;
-    unsigned dense_factor;        /* the check grid is this many times finer (>= 10) */
-    double tolerance;             /* accepted violation, relative; default SCARA_PLAN_TOLERANCE */
-    unsigned max_eval;            /* objective evaluations per solve round */
-    unsigned max_rounds;          /* tightening restarts */
-    unsigned adapt_rounds;        /* auto: re-solves on knots moved to the last solution; one
-                                   * that is not faster is undone and ends them (default 0) */
+    unsigned dense_factor; /* the check grid is this many times finer (>= 10) */
+    double tolerance;      /* accepted violation, relative; default SCARA_PLAN_TOLERANCE */
+    unsigned max_eval;     /* objective evaluations per solve round */
+    unsigned max_rounds;   /* tightening restarts */
+    unsigned adapt_rounds; /* auto: re-solves on knots moved to the last solution; one
+                            * that is not faster is undone and ends them (default 0) */
     void (*progress)(void *ctx, const scara_plan_progress_t *p); /* may be NULL */
     void *progress_ctx;
 } scara_plan_settings_t;
@@ -291,7 +291,7 @@ typedef struct
 
 /* The number of coefficients scara_plan_solve uses for the problem: settings.control_points,
  * or, for the auto method with control_points_fixed 0, the automatic count (scara_plan_settings_t)
- * from the path analysis and the second-order motion alone (a few ms; no optimisation). loss (may
+ * from the path analysis and the second-order motion alone (no optimisation). loss (may
  * be NULL): the share of the interior's time the knots of settings.control_points coefficients
  * are predicted to lose, the figure the automatic count compares with 0.44 % (NaN for the thesis
  * method, and where nothing bounds the acceleration: those keep control_points). For

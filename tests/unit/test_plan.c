@@ -501,7 +501,8 @@ static void test_plan_control_points_ShouldRaiseTheCount_WhenTheKnotsArePredicte
 {
     scara_task_error_t err;
     TEST_ASSERT_EQUAL_INT_MESSAGE(
-        SCARA_OK, scara_task_load_file("tests/data/tasks/good/all_joint_limits.json", &g_task, &err), err.field);
+        SCARA_OK, scara_task_load_file("tests/data/tasks/good/all_joint_limits.json", &g_task, &err),
+        err.field);
     TEST_ASSERT_EQUAL_UINT(60, g_task.problem.settings.control_points);
     TEST_ASSERT_EQUAL_INT(0, g_task.problem.settings.control_points_fixed);
     unsigned k = 0;

@@ -156,7 +156,8 @@ int main(int argc, char **argv)
          methods, 0, NULL},
         {"grid", 0, CLI_ARG_INT, "M", "overrides the task's planner.grid", &arg.grid, 10, 200000, 0, NULL, 0,
          NULL},
-        {"control-points", 0, CLI_ARG_INT, "K", "B-spline size of the auto method, exactly (default: 60, or 80 or 100 where the knots of 60 are "
+        {"control-points", 0, CLI_ARG_INT, "K",
+         "B-spline size of the auto method, exactly (default: 60, or 80 or 100 where the knots of 60 are "
          "predicted to lose more than 0.44 % of t_f)",
          &arg.control_points, 10, SCARA_PLAN_MAX_COEF, 0, NULL, 0, &arg.cp_given},
         {"table-version", 0, CLI_ARG_INT, "V",
