@@ -60,13 +60,28 @@ scara_status_t scara_plan_gap(const scara_plan_problem_t *problem, scara_plan_ga
         }
         infimum = info.t_velocity;
     }
-    const unsigned k0 = problem->settings.control_points;
+    /* the levels start from the count the default plan uses, each planned with exactly its own */
+    unsigned k0 = problem->settings.control_points;
+    if (!problem->settings.control_points_fixed)
+    {
+        const scara_status_t st = scara_plan_control_points(problem, &k0, NULL);
+        if (st != SCARA_OK)
+        {
+            free(pr);
+            free(res);
+            gap->status = st;
+            snprintf(gap->message, sizeof gap->message, "the number of coefficients: %s",
+                     scara_status_str(st));
+            return st;
+        }
+    }
     const unsigned levels[SCARA_PLAN_GAP_LEVELS] = {k0, (4 * k0 + 1) / 3, (5 * k0 + 1) / 3};
     gap->status = SCARA_OK;
     for (unsigned l = 0; l < SCARA_PLAN_GAP_LEVELS; ++l)
     {
         *pr = *problem;
         pr->settings.control_points = levels[l] < SCARA_PLAN_MAX_COEF ? levels[l] : SCARA_PLAN_MAX_COEF;
+        pr->settings.control_points_fixed = 1;
         pr->settings.progress = NULL;
         gap->k[l] = pr->settings.control_points;
         scara_status_t st = scara_plan_solve(pr, res);

@@ -308,14 +308,13 @@ typedef struct
  * from the path analysis and the second-order motion alone (no optimisation). loss (may
  * be NULL): the share of the interior's time the knots of settings.control_points coefficients
  * are predicted to lose, the figure the automatic count compares with 0.44 % (NaN for the thesis
- * method, and where nothing bounds the acceleration: those keep control_points). For
- * scara_plan_gap, whose levels are 4/3 and 5/3 of the settings' control_points, each planned as
- * the settings say: set control_points to this count and control_points_fixed to 1 first (as
- * scara-plan --gap and the Python plan_gap do). SCARA_E_ARG for NULL problem or k; a path that
- * cannot be analysed gives its status. */
+ * method, and where nothing bounds the acceleration: those keep control_points). SCARA_E_ARG for
+ * NULL problem or k; a path that cannot be analysed gives its status. */
 scara_status_t scara_plan_control_points(const scara_plan_problem_t *problem, unsigned *k, double *loss);
 
-/* Plan the problem at the three levels and extrapolate. The settings' method must be
+/* Plan the problem at the three levels and extrapolate: K = the count the default plan uses
+ * (scara_plan_control_points; settings.control_points when control_points_fixed is 1), 4/3 and
+ * 5/3 of it, each with exactly that many coefficients. The settings' method must be
  * SCARA_METHOD_AUTO (else SCARA_E_ARG). Costs three plans (the finer ones slower); work arrays
  * as scara_plan_solve, plus one result (about 30 KB) on the heap. */
 scara_status_t scara_plan_gap(const scara_plan_problem_t *problem, scara_plan_gap_t *gap);

@@ -196,6 +196,15 @@ def test_plan_control_points_raises_the_count_only_where_the_knots_are_predicted
     assert line["k"] == 60 and line["loss"] < 0.0044
 
 
+def test_plan_gap_starts_its_levels_at_the_count_the_default_plan_uses():
+    """scara_plan_gap resolves the automatic count itself (a library caller gets the CLI's levels)
+    and plans each level with exactly its count; its first level is the default plan."""
+    ajl = ROOT / "tests" / "data" / "tasks" / "good" / "all_joint_limits.json"
+    g = sm.plan_gap(ajl, grid=1000)
+    assert g["k"] == [80, 107, 133]
+    assert g["tf"][0] == sm.plan(ajl, grid=1000).tf
+
+
 def test_path_margins_and_plan_gap_say_what_scara_info_and_scara_plan_gap_print(tmp_path):
     """The planner's path analysis, static check and gap (lib/plan), through the binding, as
     the CLIs print them (they print 3 to 6 digits: compared at that precision)."""

@@ -453,9 +453,6 @@ def plan_gap(task: TaskLike, *, control_points: int | None = None, **settings: A
     c = t._copy()
     s = c.problem.settings
     _apply_settings(s, None, settings.pop("grid", None), control_points, settings)
-    if not s.control_points_fixed:
-        # the levels from the automatic count, as scara-plan --gap takes them from its plan
-        s.control_points, s.control_points_fixed = _control_points(c)[0], 1
     g = ffi.new("scara_plan_gap_t *")
     st = lib.scara_plan_gap(ffi.addressof(c, "problem"), g)
     if st != lib.SCARA_OK:
