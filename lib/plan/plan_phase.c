@@ -312,7 +312,77 @@ int plan_phase_start(plan_t *pb, double *x, unsigned stride)
     return ok;
 }
 
-int plan_topp_knots(plan_t *pb, unsigned n)
+/* The share of the time over xi in [PLAN_COEF_LOSS_END, 1 - PLAN_COEF_LOSS_END] that the knots
+ * are predicted to lose: v of the second-order motion (log v in ps->target on the uniform points
+ * ps->xi, interpolated linearly; near the ends, where it is singular, held at its value xc in, as
+ * the start's fit does) at LOSS_SAMPLES points within every knot interval, fitted there in
+ * relative least squares by the B-spline on pb's knots, and its relative error r = v_fit / v - 1
+ * weighed by the time it acts on, the integral of |r| / (2 sqrt v) over that of 1 / sqrt v
+ * (dt = dxi / sqrt v, and a spline kept under the limits must stay under the profile by about
+ * its error on either side). NaN if the fit fails. */
+#define LOSS_SAMPLES 8u
+static double basis_loss(const plan_t *pb, const pass_t *ps, double xc)
+{
+    const unsigned p = pb->p, n_int = pb->n_coef - p, n = LOSS_SAMPLES * n_int, last = ps->n - 1;
+    double *xi = malloc(sizeof(double) * 4 * n), coef[SCARA_PLAN_MAX_COEF];
+    if (xi == NULL)
+    {
+        return NAN;
+    }
+    double *v = xi + n, *w = v + n, *dx = w + n;
+    unsigned kc = 0;
+    while (kc < last && !(ps->xi[kc] >= xc && isfinite(ps->target[kc])))
+    {
+        ++kc;
+    }
+    unsigned ke = last;
+    while (ke > kc && !(ps->xi[ke] <= 1.0 - xc && isfinite(ps->target[ke])))
+    {
+        --ke;
+    }
+    int ok = ke > kc;
+    for (unsigned j = 0; ok && j < n_int; ++j)
+    {
+        const double k0 = pb->knots[p + j], width = pb->knots[p + j + 1] - k0;
+        for (unsigned i = 0; ok && i < LOSS_SAMPLES; ++i)
+        {
+            const unsigned m = j * LOSS_SAMPLES + i;
+            xi[m] = k0 + ((double)i + 0.5) / LOSS_SAMPLES * width;
+            dx[m] = width / LOSS_SAMPLES;
+            /* ps->xi[k] = k / last */
+            const double at = fmin(fmax(xi[m] * last, (double)kc), (double)ke);
+            const unsigned k = at >= (double)ke ? ke - 1 : (unsigned)at;
+            const double f = at - (double)k;
+            const double t1 = k + 1 <= ke ? ps->target[k + 1] : ps->target[k];
+            v[m] = exp((1.0 - f) * ps->target[k] + f * t1);
+            ok = isfinite(v[m]) && v[m] > 0.0;
+            w[m] = ok ? 1.0 / (v[m] * v[m]) : 0.0;
+        }
+    }
+    double lost = 0.0, total = 0.0;
+    ok = ok && plan_fit_spline(pb, n, xi, v, w, 0, coef);
+    for (unsigned m = 0; ok && m < n; ++m)
+    {
+        if (xi[m] < PLAN_COEF_LOSS_END || xi[m] > 1.0 - PLAN_COEF_LOSS_END)
+        {
+            continue;
+        }
+        double b[PLAN_MAX_P + 1], fit = 0.0;
+        const unsigned span = p + m / LOSS_SAMPLES;
+        plan_basis_vals(span, p, pb->knots, xi[m], b);
+        for (unsigned i = 0; i <= p; ++i)
+        {
+            fit += b[i] * coef[span - p + i];
+        }
+        const double sv = sqrt(v[m]);
+        lost += 0.5 * fabs(fit / v[m] - 1.0) * dx[m] / sv;
+        total += dx[m] / sv;
+    }
+    free(xi);
+    return ok && total > 0.0 ? lost / total : (double)NAN;
+}
+
+int plan_topp_knots(plan_t *pb, unsigned n, double *loss)
 {
     pass_t ps;
     ps.n = n + 1;
@@ -406,6 +476,10 @@ int plan_topp_knots(plan_t *pb, unsigned n)
                          (msum > 0.0 ? share / (1.0 - share) * ps.mvc[k] / msum * PLAN_KNOT_BASE_MASS : 0.0);
             }
             plan_knots_from_density(pb, ps.n, ps.xi, rho);
+            if (loss != NULL)
+            {
+                *loss = basis_loss(pb, &ps, END_CAP_INTERVALS * h);
+            }
         }
     }
     free(mem);

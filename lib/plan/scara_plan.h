@@ -110,13 +110,21 @@ typedef struct
     unsigned table_version;
     double loop_bandwidth_hz;     /* default SCARA_PLAN_LOOP_BANDWIDTH_HZ */
     double loop_phase_margin_deg; /* default SCARA_PLAN_LOOP_PHASE_MARGIN_DEG */
-    unsigned control_points;      /* auto: number of B-spline coefficients, 10..SCARA_PLAN_MAX_COEF */
-    unsigned dense_factor;        /* the check grid is this many times finer (>= 10) */
-    double tolerance;             /* accepted violation, relative; default SCARA_PLAN_TOLERANCE */
-    unsigned max_eval;            /* objective evaluations per solve round */
-    unsigned max_rounds;          /* tightening restarts */
-    unsigned adapt_rounds;        /* auto: re-solves on knots moved to the last solution; one
-                                   * that is not faster is undone and ends them (default 0) */
+    unsigned control_points;      /* auto: number of B-spline coefficients, 10..SCARA_PLAN_MAX_COEF
+                                   * (default 60); see control_points_fixed */
+    /* auto, 0 (the default): control_points is where the count starts: before optimising, the
+     * fastest second-order motion is fitted on the knots, and where that fit is predicted to
+     * lose more than 0.44 % of the interior's time the plan uses 4/3 of control_points
+     * coefficients (5/3 if 4/3 still loses more; lib/plan/README.md, "Issue 9: the coefficients
+     * and knots per task (round 6)"); the count used is the result's profile.n_coef. 1: exactly
+     * control_points (scara-plan --control-points K, control_points= of the Python plan). */
+    int control_points_fixed;
+    unsigned dense_factor; /* the check grid is this many times finer (>= 10) */
+    double tolerance;      /* accepted violation, relative; default SCARA_PLAN_TOLERANCE */
+    unsigned max_eval;     /* objective evaluations per solve round */
+    unsigned max_rounds;   /* tightening restarts */
+    unsigned adapt_rounds; /* auto: re-solves on knots moved to the last solution; one
+                            * that is not faster is undone and ends them (default 0) */
     void (*progress)(void *ctx, const scara_plan_progress_t *p); /* may be NULL */
     void *progress_ctx;
 } scara_plan_settings_t;
@@ -295,7 +303,18 @@ typedef struct
     double gap; /* tf[0] / tf_inf - 1 */
 } scara_plan_gap_t;
 
-/* Plan the problem at the three levels and extrapolate. The settings' method must be
+/* The number of coefficients scara_plan_solve uses for the problem: settings.control_points,
+ * or, for the auto method with control_points_fixed 0, the automatic count (scara_plan_settings_t)
+ * from the path analysis and the second-order motion alone (no optimisation). loss (may
+ * be NULL): the share of the interior's time the knots of settings.control_points coefficients
+ * are predicted to lose, the figure the automatic count compares with 0.44 % (NaN for the thesis
+ * method, and where nothing bounds the acceleration: those keep control_points). SCARA_E_ARG for
+ * NULL problem or k; a path that cannot be analysed gives its status. */
+scara_status_t scara_plan_control_points(const scara_plan_problem_t *problem, unsigned *k, double *loss);
+
+/* Plan the problem at the three levels and extrapolate: K = the count the default plan uses
+ * (scara_plan_control_points; settings.control_points when control_points_fixed is 1), 4/3 and
+ * 5/3 of it, each with exactly that many coefficients. The settings' method must be
  * SCARA_METHOD_AUTO (else SCARA_E_ARG). Costs three plans (the finer ones slower); work arrays
  * as scara_plan_solve, plus one result (about 30 KB) on the heap. */
 scara_status_t scara_plan_gap(const scara_plan_problem_t *problem, scara_plan_gap_t *gap);
