@@ -321,10 +321,14 @@ def dask_cluster(tmp_path, nworkers, env=None):
                                "--dashboard-address", "127.0.0.1:0", "--scheduler-file", str(sched_file)],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)]
     try:
-        deadline = time.monotonic() + 120
-        while not sched_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        addr = json.loads(sched_file.read_text())["address"]
+        # the scheduler creates the file before it has written it: wait for a whole document
+        deadline, addr = time.monotonic() + 120, None
+        while addr is None and time.monotonic() < deadline:
+            try:
+                addr = json.loads(sched_file.read_text())["address"]
+            except (FileNotFoundError, json.JSONDecodeError, KeyError):
+                time.sleep(0.1)
+        assert addr is not None, "dask scheduler wrote no scheduler file within 120 s"
         procs.append(subprocess.Popen([str(VENV_BIN / "dask"), "worker", addr, "--nworkers", str(nworkers),
                                        "--nthreads", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                       start_new_session=True, env={**os.environ, **(env or {})}))
