@@ -14,9 +14,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "plan_internal.h"
-#include "scara_task.h"
-#include "unity.h"
+#include "plan_fixture.h"
 
 void setUp(void)
 {
@@ -63,54 +61,8 @@ static plan_t g_pb;
  * is had): that start stretched until feasible. Returns whether x1 was had. */
 static int setup(const char *name, scara_method_t method, double *x0, double *x1)
 {
-    char path[256];
-    if (strchr(name, '/') != NULL)
-    {
-        snprintf(path, sizeof path, "%s", name);
-    }
-    else
-    {
-        snprintf(path, sizeof path, "tools/tasks/%s.json", name);
-    }
-    scara_task_error_t err;
-    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_task_load_file(path, &g_task, &err), err.field);
-    g_task.problem.settings.method = method;
-    g_task.problem.settings.progress = NULL;
-    memset(&g_pb, 0, sizeof g_pb);
-    memset(&g_res, 0, sizeof g_res);
+    const int have1 = plan_fixture_setup(name, method, 0.0, &g_task, &g_pb, &g_res, x0, x1);
     plan_t *pb = &g_pb;
-    pb->pr = &g_task.problem;
-    pb->opts = &g_task.problem.settings;
-    pb->res = &g_res;
-    pb->gamma_f = g_task.problem.path.gamma_f;
-    scara_plan_path_info_t info;
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_path_analyse(pb->pr, SCARA_PLAN_PATH_SCAN, &pb->jpath, &info));
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, plan_setup(pb));
-    const unsigned coarse =
-        pb->phase && 10 * pb->n_coef < pb->pr->settings.grid ? 10 * pb->n_coef : pb->pr->settings.grid;
-    if (coarse != pb->grid)
-    {
-        TEST_ASSERT_EQUAL_INT(SCARA_OK, plan_set_grid(pb, coarse));
-    }
-    plan_initial_shape(pb);
-    for (unsigned i = 0; i < pb->n_free; ++i)
-    {
-        x0[i] = pb->coef[pb->lo + i];
-    }
-    pb->t_scale = info.t_velocity > 1e-3 ? info.t_velocity : 1e-3;
-    x0[pb->n_free] = 1.0;
-    x0[pb->n_free] = plan_feasible_z(pb, x0, 1.0);
-    TEST_ASSERT_TRUE(isfinite(x0[pb->n_free]));
-    int have1 = 0;
-    if (pb->phase && pb->bounded)
-    {
-        memcpy(x1, x0, sizeof(double) * (pb->n_free + 1));
-        if (plan_phase_start(pb, x1, 8))
-        {
-            x1[pb->n_free] = plan_feasible_z(pb, x1, 0.98 * x1[pb->n_free]);
-            have1 = isfinite(x1[pb->n_free]);
-        }
-    }
     /* every (limit, block) pair selected: one constraint per block as SLSQP sees them (phase
      * form), per (limit, point) in the time form, then the RMS currents */
     memset(pb->mask, 1, pb->n_pairs);
