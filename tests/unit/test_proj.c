@@ -292,13 +292,13 @@ static void proj_case(int c, proj_case_t *pc)
     TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_init(&pc->jp, &pc->robot, &pc->path, NULL));
 }
 
-/* scara_proj_points_values fills every coefficient a values-only evaluation reads with the
- * same bits as scara_proj_points (so its samples are identical, not merely close), and the
- * second gamma-derivatives, which only the partials read, with NaN. Both arms, every fixture
- * path and contact model. */
-static void test_proj_points_values_ShouldEqualTheFullPointsBitForBit_WhenEvaluatedWithoutPartials(void)
+/* check at 200 random states of every case, in order, from one generator seeded seed (the
+ * check may draw from it too); asserts that more than 1000 states were checked. */
+typedef void (*state_check_t)(const proj_case_t *pc, const scara_real_t x[4], int t, test_rng_t *rng);
+
+static void check_states(uint64_t seed, state_check_t check)
 {
-    test_rng_t rng = {777};
+    test_rng_t rng = {seed};
     int checked = 0;
     for (int c = 0; c < N_CASES; ++c)
     {
@@ -308,28 +308,64 @@ static void test_proj_points_values_ShouldEqualTheFullPointsBitForBit_WhenEvalua
         {
             scara_real_t x[4];
             random_state(&rng, pc.path.gamma_f, x);
-            scara_proj_point_t full, vals;
-            TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points(&pc.jp, &x[0], 1, &full, NULL));
-            TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points_values(&pc.jp, &x[0], 1, &vals, NULL));
-            scara_sample_t a, b;
-            memset(&a, 0, sizeof a); /* a 2-joint arm leaves the third entries */
-            memset(&b, 0, sizeof b);
-            scara_proj_eval(&pc.md, &full, x[1], x[2], x[3], &a, NULL);
-            scara_proj_eval(&pc.md, &vals, x[1], x[2], x[3], &b, NULL);
-            TEST_ASSERT_EQUAL_MEMORY(&a, &b, sizeof a);
-            for (unsigned j = 0; j < 2; ++j)
-            {
-                TEST_ASSERT_TRUE(isnan((double)vals.a[2][j]) && isnan((double)vals.b[2][j]));
-                TEST_ASSERT_TRUE(pc.contact == 0 || isnan((double)vals.e[2][j]));
-                TEST_ASSERT_EQUAL_MEMORY(full.a[1], vals.a[1], sizeof full.a[1]);
-                TEST_ASSERT_EQUAL_MEMORY(full.b[1], vals.b[1], sizeof full.b[1]);
-                TEST_ASSERT_EQUAL_MEMORY(full.e[1], vals.e[1], sizeof full.e[1]);
-            }
-            TEST_ASSERT_TRUE(pc.contact == 0 || isnan((double)vals.s[2]));
+            check(&pc, x, t, &rng);
             ++checked;
         }
     }
     TEST_ASSERT_GREATER_THAN(1000, checked);
+}
+
+static void values_state(const proj_case_t *pc, const scara_real_t x[4], int t, test_rng_t *rng)
+{
+    (void)t;
+    (void)rng;
+    scara_proj_point_t full, vals;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points(&pc->jp, &x[0], 1, &full, NULL));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points_values(&pc->jp, &x[0], 1, &vals, NULL));
+    scara_sample_t a, b;
+    memset(&a, 0, sizeof a); /* a 2-joint arm leaves the third entries */
+    memset(&b, 0, sizeof b);
+    scara_proj_eval(&pc->md, &full, x[1], x[2], x[3], &a, NULL);
+    scara_proj_eval(&pc->md, &vals, x[1], x[2], x[3], &b, NULL);
+    TEST_ASSERT_EQUAL_MEMORY(&a, &b, sizeof a);
+    for (unsigned j = 0; j < 2; ++j)
+    {
+        TEST_ASSERT_TRUE(isnan((double)vals.a[2][j]) && isnan((double)vals.b[2][j]));
+        TEST_ASSERT_TRUE(pc->contact == 0 || isnan((double)vals.e[2][j]));
+        TEST_ASSERT_EQUAL_MEMORY(full.a[1], vals.a[1], sizeof full.a[1]);
+        TEST_ASSERT_EQUAL_MEMORY(full.b[1], vals.b[1], sizeof full.b[1]);
+        TEST_ASSERT_EQUAL_MEMORY(full.e[1], vals.e[1], sizeof full.e[1]);
+    }
+    TEST_ASSERT_TRUE(pc->contact == 0 || isnan((double)vals.s[2]));
+}
+
+/* scara_proj_points_values fills every coefficient a values-only evaluation reads with the
+ * same bits as scara_proj_points (so its samples are identical, not merely close), and the
+ * second gamma-derivatives, which only the partials read, with NaN. Both arms, every fixture
+ * path and contact model. */
+static void test_proj_points_values_ShouldEqualTheFullPointsBitForBit_WhenEvaluatedWithoutPartials(void)
+{
+    check_states(777, values_state);
+}
+
+static void pair_state(const proj_case_t *pc, const scara_real_t x[4], int t, test_rng_t *rng)
+{
+    scara_proj_point_t pt;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points_values(&pc->jp, &x[0], 1, &pt, NULL));
+    const int fixed = t % 2 == 0; /* the start's pair, or two random accelerations */
+    const scara_real_t gdd0 = fixed ? SCARA_R(0.0) : x[2];
+    const scara_real_t gdd1 = fixed ? SCARA_R(1.0) : (scara_real_t)test_rng_uniform(rng, -20.0, 20.0);
+    const scara_real_t gddd = fixed ? SCARA_R(0.0) : x[3];
+    scara_sample_t a0, a1, b0, b1;
+    memset(&a0, 0, sizeof a0); /* a 2-joint arm leaves the third entries */
+    memset(&a1, 0, sizeof a1);
+    memset(&b0, 0, sizeof b0);
+    memset(&b1, 0, sizeof b1);
+    scara_proj_eval(&pc->md, &pt, x[1], gdd0, gddd, &a0, NULL);
+    scara_proj_eval(&pc->md, &pt, x[1], gdd1, gddd, &a1, NULL);
+    scara_proj_eval_pair(&pc->md, &pt, x[1], gdd0, gdd1, gddd, &b0, &b1);
+    TEST_ASSERT_EQUAL_MEMORY(&a0, &b0, sizeof a0);
+    TEST_ASSERT_EQUAL_MEMORY(&a1, &b1, sizeof a1);
 }
 
 /* scara_proj_eval_pair gives each of its two samples with the bits of its own
@@ -339,37 +375,7 @@ static void test_proj_points_values_ShouldEqualTheFullPointsBitForBit_WhenEvalua
  * random ones. */
 static void test_proj_eval_pair_ShouldGiveTheBitsOfTwoEvaluations(void)
 {
-    test_rng_t rng = {4242};
-    int checked = 0;
-    for (int c = 0; c < N_CASES; ++c)
-    {
-        proj_case_t pc;
-        proj_case(c, &pc);
-        for (int t = 0; t < 200; ++t)
-        {
-            scara_real_t x[4];
-            random_state(&rng, pc.path.gamma_f, x);
-            scara_proj_point_t pt;
-            TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points_values(&pc.jp, &x[0], 1, &pt, NULL));
-            const int fixed = t % 2 == 0; /* the start's pair, or two random accelerations */
-            const scara_real_t gdd0 = fixed ? SCARA_R(0.0) : x[2];
-            const scara_real_t gdd1 =
-                fixed ? SCARA_R(1.0) : (scara_real_t)test_rng_uniform(&rng, -20.0, 20.0);
-            const scara_real_t gddd = fixed ? SCARA_R(0.0) : x[3];
-            scara_sample_t a0, a1, b0, b1;
-            memset(&a0, 0, sizeof a0); /* a 2-joint arm leaves the third entries */
-            memset(&a1, 0, sizeof a1);
-            memset(&b0, 0, sizeof b0);
-            memset(&b1, 0, sizeof b1);
-            scara_proj_eval(&pc.md, &pt, x[1], gdd0, gddd, &a0, NULL);
-            scara_proj_eval(&pc.md, &pt, x[1], gdd1, gddd, &a1, NULL);
-            scara_proj_eval_pair(&pc.md, &pt, x[1], gdd0, gdd1, gddd, &b0, &b1);
-            TEST_ASSERT_EQUAL_MEMORY(&a0, &b0, sizeof a0);
-            TEST_ASSERT_EQUAL_MEMORY(&a1, &b1, sizeof a1);
-            ++checked;
-        }
-    }
-    TEST_ASSERT_GREATER_THAN(1000, checked);
+    check_states(4242, pair_state);
 }
 
 /* scara_tanh is tanh bit for bit: beyond |x| = 22, where it skips the call, and across the
