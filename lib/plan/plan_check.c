@@ -319,6 +319,20 @@ scara_status_t scara_plan_table(const scara_plan_problem_t *pr, const scara_jpat
     return SCARA_OK;
 }
 
+double *plan_table_of(const plan_t *pb, const scara_profile_t *prof, uint32_t *ns)
+{
+    const double dt = pb->pr->settings.table_dt;
+    *ns = (uint32_t)ceil(prof->tf / dt - 1e-9);
+    const unsigned n = pb->pr->robot.n_joints;
+    double *volts = malloc(sizeof(double) * n * (*ns > 0 ? *ns : 1));
+    if (volts != NULL && scara_plan_table(pb->pr, &pb->jpath, prof, dt, *ns, volts) != SCARA_OK)
+    {
+        free(volts);
+        volts = NULL;
+    }
+    return volts;
+}
+
 /* A drive holds each sample for a period, so the voltage steps at every sample boundary and
  * the current rate jumps by the step over L. The armature circuit L dI/dt = U - R I - e(t),
  * e = Kb N qd, is integrated exactly across the table (U held, e linear in each period, from
@@ -340,7 +354,7 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
     const scara_plan_problem_t *pr = pb->pr;
     const unsigned n = pr->robot.n_joints;
     const double dt = pr->settings.table_dt;
-    const uint32_t ns = (uint32_t)ceil(prof->tf / dt - 1e-9);
+    uint32_t ns;
     double worst = -INFINITY;
     for (unsigned j = 0; j < n; ++j)
     {
@@ -350,9 +364,9 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
             peak[j] = 0.0;
         }
     }
-    double *volts = malloc(sizeof(double) * n * (ns > 0 ? ns : 1));
-    double *emf = malloc(sizeof(double) * n * (ns + 2));
-    if (volts == NULL || emf == NULL || scara_plan_table(pr, &pb->jpath, prof, dt, ns, volts) != SCARA_OK)
+    double *volts = plan_table_of(pb, prof, &ns);
+    double *emf = volts != NULL ? malloc(sizeof(double) * n * (ns + 2)) : NULL;
+    if (volts == NULL || emf == NULL)
     {
         free(volts);
         free(emf);

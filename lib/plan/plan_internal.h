@@ -518,6 +518,9 @@ void plan_profile_from(const plan_t *pb, const double *x, scara_profile_t *prof)
 /* Peaks, worst violation and binding spans of a profile on a grid of n intervals. */
 double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
                         double viol[SCARA_LIM_COUNT][SCARA_MAX_JOINTS], int record);
+/* The table a drive plays for prof at the task's table_dt: heap, n_joints x *ns as
+ * scara_plan_table writes it (the caller frees it); NULL on failure. */
+double *plan_table_of(const plan_t *pb, const scara_profile_t *prof, uint32_t *ns);
 /* The held-table current-rate check; table (may be NULL) receives the table it checked (heap,
  * n_joints x samples as scara_plan_table writes it; the caller frees it). */
 double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCARA_MAX_JOINTS],

@@ -582,15 +582,13 @@ static double table_peak(plan_t *pb, const double *x)
         return INFINITY;
     }
     plan_profile_from(pb, x, prof);
-    const double dt = pb->opts->table_dt;
-    const uint32_t ns = (uint32_t)ceil(prof->tf / dt - 1e-9);
-    const unsigned nj = pb->pr->robot.n_joints;
-    double *volts = malloc(sizeof(double) * nj * (ns > 0 ? ns : 1));
+    uint32_t ns;
+    double *volts = plan_table_of(pb, prof, &ns);
     double peak = INFINITY;
-    if (volts != NULL && scara_plan_table(pb->pr, &pb->jpath, prof, dt, ns, volts) == SCARA_OK)
+    if (volts != NULL)
     {
         peak = 0.0;
-        for (size_t k = 0; k < (size_t)nj * ns; ++k)
+        for (size_t k = 0; k < (size_t)pb->pr->robot.n_joints * ns; ++k)
         {
             peak = fmax(peak, fabs(volts[k]));
         }
