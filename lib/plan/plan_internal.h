@@ -12,6 +12,7 @@
  *   plan_gap.c       the gap to the K -> infinity extrapolation
  *   plan_solve.c     SLSQP rounds and scara_plan_solve
  *   plan_polish.c    the end polish: SLSQP over v's first and last coefficients alone
+ *   plan_warm.c      the move of a plan to a finer basis (knot insertion)
  *   plan_fmt.c       numbers as text for the output files
  */
 #ifndef PLAN_INTERNAL_H
@@ -329,6 +330,9 @@ typedef struct
      * (NULL: not watched), and whether it was stopped so */
     nlopt_opt run_opt;
     int runaway;
+    /* phase form: the predicted loss of the knots in use (plan_topp_knots; NaN or 0: none) */
+    double coef_loss;
+    double loss_int[SCARA_PLAN_MAX_COEF]; /* ... its share from each knot interval (sum coef_loss) */
 } plan_t;
 
 /* The phase form's speed: the B-spline is v = xi_dot^2 (before the time scale), so that
@@ -443,6 +447,38 @@ int plan_phase_start(plan_t *pb, double *x, unsigned stride);
  * per task (round 6)" in README.md). */
 int plan_topp_knots(plan_t *pb, unsigned n, double *loss);
 
+/* ---- the move to a finer basis (plan_warm.c) ---- */
+
+/* The move to a finer basis after the solve rounds (scara_plan_solve, warm_finer): where the
+ * knots in use are predicted to lose more than PLAN_WARM_LOSS of the interior's time (coef_loss;
+ * between thesis_spiral at its own headroom, 0.278 %, whose default plan has no time to spare,
+ * and thesis_spiral_torque without headroom, 0.308 %), (K + 1) / 3 more knots are inserted;
+ * SLSQP moves the new coefficients and PLAN_WARM_MARGIN on either side of them for at most
+ * PLAN_WARM_EVALS evaluations (plan_polish_set, ungated, in c^PLAN_POLISH_POWER). README.md,
+ * "Issue 9: warm starts at finer knots (round 7)": on thesis_spiral_torque without headroom 8,
+ * 12, 16 evaluations gave 2.91592, 2.91475, 2.91475 s (K = 80 from the start: 2.91531 s in 3.7x
+ * the instructions); margin 2, a split share of 1/2, 10 or 27 more knots, c^1: no better. */
+#define PLAN_WARM_LOSS   0.003
+#define PLAN_WARM_MARGIN 1u
+#define PLAN_WARM_EVALS  12u
+#define PLAN_WARM_SPLIT  0.125 /* a split interval's halves each keep this share of its loss (h^2 over half the width) */
+/* Knots for n_new > n_coef coefficients that contain the current ones, and the current
+ * coefficients (pb->coef) on them: the same v exactly (Boehm's knot insertion). One knot at a
+ * time goes to the middle of the knot interval with the largest predicted loss (loss_int, of
+ * the interior only), whose halves then keep PLAN_WARM_SPLIT of it each. 0 where no interval
+ * is predicted to lose anything; pb is left as it was. */
+int plan_warm_knots(plan_t *pb, unsigned n_new, double *knots, double *coef);
+/* Make (knots, coef) of n_new coefficients pb's basis: x (free coefficients, then z, which is
+ * kept; room for n_new + 1) receives the coefficients; the per-point caches are dropped and the
+ * knot generation bumped. The caller rebuilds the grid. */
+scara_status_t plan_warm_basis(plan_t *pb, unsigned n_new, const double *knots, const double *coef,
+                               double *x);
+
+/* in[i] (n_new entries) = 1 where coefficient i of knots has no counterpart in old_knots (its
+ * support's knots are not the knots of an old coefficient), and within margin of one. */
+void plan_warm_changed(unsigned p, unsigned n_old, const double *old_knots, unsigned n_new, const double *knots,
+                       unsigned margin, unsigned char *in);
+
 /* ---- the end polish (plan_polish.c) ---- */
 
 /* the polish's own stopping tests; its size and length (round 5: 4 .. 14 coefficients at each
@@ -490,6 +526,11 @@ int plan_topp_knots(plan_t *pb, unsigned n, double *loss);
  * faster. The selection of the solve (blk_mask, sel_blk) is replaced. No-op for the time form,
  * where nothing bounds the acceleration (speed limits alone), or when 4 n_end > n_free. */
 scara_status_t plan_polish(plan_t *pb, double *best, unsigned n_end, unsigned max_eval);
+/* The same run over the free coefficients i with in[i] set (plan_polish's are the ends): gated
+ * (1) as plan_polish's, or not (0); SLSQP sees each coefficient c as c^power (scaled by its
+ * curvature). */
+scara_status_t plan_polish_set(plan_t *pb, double *best, const unsigned char *in, unsigned max_eval, int gated,
+                               double power);
 
 /* ---- joint speeds (and ranges) alone (plan_speed.c) ---- */
 

@@ -321,7 +321,7 @@ int plan_phase_start(plan_t *pb, double *x, unsigned stride)
  * (dt = dxi / sqrt v, and a spline kept under the limits must stay under the profile by about
  * its error on either side). NaN if the fit fails. */
 #define LOSS_SAMPLES 8u
-static double basis_loss(const plan_t *pb, const pass_t *ps, double xc)
+static double basis_loss(const plan_t *pb, const pass_t *ps, double xc, double *per_int)
 {
     const unsigned p = pb->p, n_int = pb->n_coef - p, n = LOSS_SAMPLES * n_int, last = ps->n - 1;
     double *xi = malloc(sizeof(double) * 4 * n), coef[SCARA_PLAN_MAX_COEF];
@@ -377,6 +377,14 @@ static double basis_loss(const plan_t *pb, const pass_t *ps, double xc)
         const double sv = sqrt(v[m]);
         lost += 0.5 * fabs(fit / v[m] - 1.0) * dx[m] / sv;
         total += dx[m] / sv;
+        if (per_int != NULL)
+        {
+            per_int[m / LOSS_SAMPLES] += 0.5 * fabs(fit / v[m] - 1.0) * dx[m] / sv;
+        }
+    }
+    for (unsigned j = 0; per_int != NULL && j < n_int; ++j)
+    {
+        per_int[j] = ok && total > 0.0 ? per_int[j] / total : 0.0;
     }
     free(xi);
     return ok && total > 0.0 ? lost / total : (double)NAN;
@@ -478,7 +486,8 @@ int plan_topp_knots(plan_t *pb, unsigned n, double *loss)
             plan_knots_from_density(pb, ps.n, ps.xi, rho);
             if (loss != NULL)
             {
-                *loss = basis_loss(pb, &ps, END_CAP_INTERVALS * h);
+                memset(pb->loss_int, 0, sizeof pb->loss_int);
+                *loss = basis_loss(pb, &ps, END_CAP_INTERVALS * h, pb->loss_int);
             }
         }
     }

@@ -31,6 +31,8 @@ typedef struct
     double t0;       /* the input's motion time */
     unsigned n_eval; /* constraint evaluations so far */
     nlopt_opt opt;   /* the run, stopped by the gate after its first step */
+    int gated;       /* the gate applies */
+    double power;    /* SLSQP sees c^power / sig */
 } polish_t;
 
 static void polish_point(polish_t *ps, const double *y)
@@ -38,9 +40,9 @@ static void polish_point(polish_t *ps, const double *y)
     for (unsigned k = 0; k < ps->n; ++k)
     {
         const double c =
-            y[k] == ps->y0[k] ? ps->c0[k] : pow(fmax(ps->sig[k] * y[k], 0.0), 1.0 / PLAN_POLISH_POWER);
+            y[k] == ps->y0[k] ? ps->c0[k] : pow(fmax(ps->sig[k] * y[k], 0.0), 1.0 / ps->power);
         ps->x[ps->idx[k]] = c;
-        ps->dxy[k] = ps->sig[k] / (PLAN_POLISH_POWER * pow(c, PLAN_POLISH_POWER - 1.0));
+        ps->dxy[k] = ps->sig[k] / (ps->power * pow(c, ps->power - 1.0));
     }
 }
 
@@ -74,7 +76,7 @@ static void polish_constraints(unsigned m_con, double *result, unsigned n, const
      * optimum; where it gains less than PLAN_POLISH_GAIN or runs more than PLAN_POLISH_RUNAWAY
      * over a limit, the short run does not get a faster plan out of the ends (measured over
      * the shipped and corpus tasks, README round 6): stop there */
-    if (++ps->n_eval == 2 &&
+    if (++ps->n_eval == 2 && ps->gated &&
         (plan_motion_time(pb, ps->x) > ps->t0 * (1.0 - PLAN_POLISH_GAIN) || worst > PLAN_POLISH_RUNAWAY))
     {
         nlopt_force_stop(ps->opt);
@@ -157,7 +159,6 @@ static unsigned polish_blocks(plan_t *pb, const unsigned char *in)
     return pb->n_sel_blk;
 }
 
-static scara_status_t polish_set(plan_t *pb, double *best, const unsigned char *in, unsigned max_eval);
 
 /* Without a third-order limit (jerk, voltage, current rate, held rate) nothing the planner
  * sees bounds how fast the motion leaves and reaches rest; the drive's held table does: a
@@ -238,15 +239,18 @@ scara_status_t plan_polish(plan_t *pb, double *best, unsigned n_end, unsigned ma
     {
         n_in += in[i];
     }
-    return n_in > 0 ? polish_set(pb, best, in, max_eval) : SCARA_OK;
+    return n_in > 0 ? plan_polish_set(pb, best, in, max_eval, 1, PLAN_POLISH_POWER) : SCARA_OK;
 }
 
-static scara_status_t polish_set(plan_t *pb, double *best, const unsigned char *in, unsigned max_eval)
+scara_status_t plan_polish_set(plan_t *pb, double *best, const unsigned char *in, unsigned max_eval, int gated,
+                               double power)
 {
     const unsigned nx = pb->n_free + 1;
     polish_t ps;
     memset(&ps, 0, sizeof ps);
     ps.pb = pb;
+    ps.gated = gated;
+    ps.power = power;
     for (unsigned i = 0; i < pb->n_free; ++i)
     {
         if (in[i])
@@ -284,11 +288,11 @@ static scara_status_t polish_set(plan_t *pb, double *best, const unsigned char *
         /* y = c^P / sig with sig = P c^(P-1) s: dy = dc / s at the start, s the coefficient's
          * own curvature scale (polish_scale) */
         const double c = best[ps.idx[k]];
-        ps.sig[k] = PLAN_POLISH_POWER * pow(c, PLAN_POLISH_POWER - 1.0) * polish_scale(pb, best, ps.idx[k]);
-        y[k] = pow(c, PLAN_POLISH_POWER) / ps.sig[k];
+        ps.sig[k] = power * pow(c, power - 1.0) * polish_scale(pb, best, ps.idx[k]);
+        y[k] = pow(c, power) / ps.sig[k];
         ps.y0[k] = y[k];
         ps.c0[k] = c;
-        lb[k] = pow(PLAN_V_MIN, PLAN_POLISH_POWER) / ps.sig[k];
+        lb[k] = pow(PLAN_V_MIN, power) / ps.sig[k];
         ub[k] = HUGE_VAL;
     }
     for (unsigned c = 0; c < m_con; ++c)

@@ -753,7 +753,8 @@ static scara_status_t setup_basis(plan_t *pb, double *loss_first)
     {
         double loss = NAN;
         const int fixed = pr->settings.control_points_fixed;
-        set_auto_knots(pb, fixed && loss_first == NULL ? NULL : &loss);
+        /* the loss also where the count is fixed: the move to a finer basis is gated by it */
+        set_auto_knots(pb, &loss);
         if (loss_first != NULL)
         {
             *loss_first = loss;
@@ -768,6 +769,7 @@ static scara_status_t setup_basis(plan_t *pb, double *loss_first)
             set_auto_knots(pb, &loss);
         }
         pb->n_free = pb->n_coef - pb->lo - pb->hi;
+        pb->coef_loss = loss;
     }
     return SCARA_OK;
 }

@@ -672,6 +672,75 @@ static int stretch_for_hold(solve_t *s)
     return ok;
 }
 
+/* Phase form, after the solve rounds: the plan carried to (K + 1) / 3 more coefficients by knot
+ * insertion where the K knots are predicted to lose much (plan_warm.c; PLAN_WARM_LOSS), and the
+ * new coefficients and their neighbours moved by a short SLSQP run from there (plan_polish_set);
+ * the result, on the task's grid, replaces best only if it is faster there. Otherwise the K plan
+ * stands, with its basis and grids back. */
+static scara_status_t warm_finer(solve_t *s)
+{
+    plan_t *pb = &s->pb;
+    if (!pb->phase || !pb->bounded || plan_speed_only(pb) || !(pb->coef_loss > PLAN_WARM_LOSS))
+    {
+        return SCARA_OK;
+    }
+    const unsigned n_old = pb->n_coef, nx_old = pb->n_free + 1, n_new = n_old + (n_old + 1) / 3;
+    double knots[SCARA_PLAN_MAX_KNOTS], coef[SCARA_PLAN_MAX_COEF], old_knots[SCARA_PLAN_MAX_KNOTS];
+    double old_best[SCARA_PLAN_MAX_COEF + 1];
+    plan_set_coef(pb, s->best);
+    if (n_new > SCARA_PLAN_MAX_COEF || !plan_warm_knots(pb, n_new, knots, coef))
+    {
+        return SCARA_OK;
+    }
+    memcpy(old_knots, pb->knots, sizeof(double) * (n_old + pb->p + 1));
+    memcpy(old_best, s->best, sizeof(double) * nx_old);
+    const double t_old = plan_motion_time(pb, s->best);
+    const unsigned old_gen = pb->knot_gen, old_coarse = s->coarse;
+    const unsigned nx = n_new - pb->lo - pb->hi + 1;
+    double *bx = realloc(s->x, sizeof(double) * nx);
+    s->x = bx != NULL ? bx : s->x;
+    double *bb = bx != NULL ? realloc(s->best, sizeof(double) * nx) : NULL;
+    s->best = bb != NULL ? bb : s->best;
+    double *bc = bb != NULL ? realloc(pb->cand, sizeof(double) * nx) : NULL;
+    pb->cand = bc != NULL ? bc : pb->cand;
+    if (bc == NULL || plan_warm_basis(pb, n_new, knots, coef, s->best) != SCARA_OK)
+    {
+        return out_of_memory(pb); /* (plan_warm_basis has set the new count: pb is freed whole) */
+    }
+    /* the optimisation grid of K' coefficients, as prepare makes it */
+    s->coarse = 10 * n_new < pb->pr->settings.grid ? 10 * n_new : pb->pr->settings.grid;
+    if (plan_set_grid(pb, s->coarse) != SCARA_OK)
+    {
+        return out_of_memory(pb);
+    }
+    scara_status_t st = SCARA_OK;
+    /* the same v on other grid points: made to hold there first */
+    if (isfinite(plan_repair(pb, s->best)))
+    {
+        unsigned char in[SCARA_PLAN_MAX_COEF];
+        plan_warm_changed(pb->p, n_old, old_knots, n_new, knots, PLAN_WARM_MARGIN, in);
+        st = plan_polish_set(pb, s->best, in, PLAN_WARM_EVALS, 0, PLAN_POLISH_POWER);
+    }
+    if (st == SCARA_OK && to_task_grid(s) && plan_motion_time(pb, s->best) < t_old)
+    {
+        return SCARA_OK;
+    }
+    /* the K plan stands: its basis back (its projected tables are rebuilt for its generation) */
+    pb->n_coef = n_old;
+    pb->n_free = nx_old - 1;
+    memcpy(pb->knots, old_knots, sizeof(double) * (n_old + pb->p + 1));
+    memcpy(s->best, old_best, sizeof(double) * nx_old);
+    pb->knot_gen = old_gen;
+    s->coarse = old_coarse;
+    pb->cache_valid = 0;
+    pb->gv_valid = 0;
+    if (st != SCARA_OK || plan_set_grid(pb, pb->pr->settings.grid) != SCARA_OK)
+    {
+        return st != SCARA_OK ? st : out_of_memory(pb);
+    }
+    return SCARA_OK;
+}
+
 static scara_status_t solve_steps(solve_t *s)
 {
     plan_t *pb = &s->pb;
@@ -697,6 +766,10 @@ static scara_status_t solve_steps(solve_t *s)
          * the full grid gains < 0.1 % of tf here and costs more than the rest together) */
         plan_fail(res, SCARA_E_NOT_CONVERGED, NAN, "not converged: no feasible stretch on the task's grid");
         return SCARA_E_NOT_CONVERGED;
+    }
+    if ((st = warm_finer(s)) != SCARA_OK)
+    {
+        return st;
     }
     int accepted = 0;
     for (unsigned r = 0; r < opts->max_rounds && !accepted; ++r, ++pb->round)

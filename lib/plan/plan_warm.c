@@ -1,0 +1,130 @@
+/* plan_warm.c: the phase form's move to a finer basis. The plan at K coefficients is carried
+ * to K' > K coefficients on knots that contain the old ones (B-spline knot insertion, Boehm's
+ * algorithm: the same v, exactly), the new knots placed in the knot intervals where the
+ * predicted loss of the basis is largest (plan_topp_knots' per-interval share, loss_int);
+ * SLSQP then moves the new coefficients and their neighbours from a point that is already the
+ * K plan (scara_plan_solve's warm_finer). lib/plan/README.md, "Issue 9: warm starts at finer
+ * knots (round 7)". */
+#include "plan_internal.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Insert knot u into (knots, coef) of degree p with *n coefficients: Boehm's algorithm (The
+ * NURBS Book, A5.1 with r = 1): the curve is unchanged, one coefficient more. */
+static void insert_knot(unsigned *n, unsigned p, double *knots, double *coef, double u)
+{
+    const unsigned nc = *n;
+    unsigned k = p;
+    while (k + 1 < nc && knots[k + 1] <= u)
+    {
+        ++k;
+    }
+    /* coefficients k - p + 1 .. k become blends; those after shift by one */
+    double q[SCARA_PLAN_MAX_COEF + 1];
+    for (unsigned i = 0; i + p <= k; ++i)
+    {
+        q[i] = coef[i];
+    }
+    for (unsigned i = k - p + 1; i <= k; ++i)
+    {
+        const double a = (u - knots[i]) / (knots[i + p] - knots[i]);
+        q[i] = a * coef[i] + (1.0 - a) * coef[i - 1];
+    }
+    for (unsigned i = k + 1; i <= nc; ++i)
+    {
+        q[i] = coef[i - 1];
+    }
+    memcpy(coef, q, sizeof(double) * (nc + 1));
+    memmove(&knots[k + 2], &knots[k + 1], sizeof(double) * (nc + p - k));
+    knots[k + 1] = u;
+    *n = nc + 1;
+}
+
+int plan_warm_knots(plan_t *pb, unsigned n_new, double *knots, double *coef)
+{
+    const unsigned p = pb->p, n_old = pb->n_coef;
+    if (!pb->phase || n_new <= n_old || n_new > SCARA_PLAN_MAX_COEF)
+    {
+        return 0;
+    }
+    double li[SCARA_PLAN_MAX_COEF + 1];
+    unsigned n = n_old;
+    memcpy(knots, pb->knots, sizeof(double) * (n_old + p + 1));
+    memcpy(coef, pb->coef, sizeof(double) * n_old);
+    memcpy(li, pb->loss_int, sizeof(double) * (n_old - p));
+    while (n < n_new)
+    {
+        unsigned bj = 0;
+        for (unsigned j = 1; j < n - p; ++j)
+        {
+            bj = li[j] > li[bj] ? j : bj;
+        }
+        if (!(li[bj] > 0.0))
+        {
+            return 0; /* no interval is predicted to lose anything */
+        }
+        /* interval bj = [knots[p + bj], knots[p + bj + 1]] split at its middle; each half keeps
+         * PLAN_WARM_SPLIT of its loss */
+        const double u = 0.5 * (knots[p + bj] + knots[p + bj + 1]);
+        memmove(&li[bj + 1], &li[bj], sizeof(double) * (n - p - bj));
+        li[bj] *= PLAN_WARM_SPLIT;
+        li[bj + 1] *= PLAN_WARM_SPLIT;
+        insert_knot(&n, p, knots, coef, u);
+    }
+    return 1;
+}
+
+scara_status_t plan_warm_basis(plan_t *pb, unsigned n_new, const double *knots, const double *coef,
+                               double *x)
+{
+    const double z = x[pb->n_free];
+    pb->n_coef = n_new;
+    pb->n_free = n_new - pb->lo - pb->hi;
+    memcpy(pb->knots, knots, sizeof(double) * (n_new + pb->p + 1));
+    memcpy(pb->coef, coef, sizeof(double) * n_new);
+    for (unsigned i = 0; i < pb->n_free; ++i)
+    {
+        x[i] = coef[pb->lo + i];
+    }
+    x[pb->n_free] = z;
+    free(pb->x_cached);
+    free(pb->x_full);
+    pb->x_cached = calloc(pb->n_free + 1, sizeof(double));
+    pb->x_full = calloc(pb->n_free + 1, sizeof(double));
+    pb->cache_valid = 0;
+    pb->gv_valid = 0;
+    pb->knot_gen++;
+    return pb->x_cached != NULL && pb->x_full != NULL ? SCARA_OK : SCARA_E_INTERNAL;
+}
+
+void plan_warm_changed(unsigned p, unsigned n_old, const double *old_knots, unsigned n_new, const double *knots,
+                       unsigned margin, unsigned char *in)
+{
+    unsigned o = 0;
+    for (unsigned i = 0; i < n_new; ++i)
+    {
+        /* the old coefficients' knot runs are in order: advance o to the first that could match */
+        while (o < n_old && old_knots[o] < knots[i])
+        {
+            ++o;
+        }
+        int same = 0;
+        for (unsigned c = o; c < n_old && old_knots[c] == knots[i] && !same; ++c)
+        {
+            same = memcmp(&old_knots[c], &knots[i], sizeof(double) * (p + 2)) == 0;
+        }
+        in[i] = !same;
+    }
+    unsigned char d[SCARA_PLAN_MAX_COEF];
+    memcpy(d, in, n_new);
+    for (unsigned i = 0; i < n_new; ++i)
+    {
+        for (unsigned k = 1; k <= margin && d[i]; ++k)
+        {
+            in[i >= k ? i - k : 0] = 1;
+            in[i + k < n_new ? i + k : n_new - 1] = 1;
+        }
+    }
+}
