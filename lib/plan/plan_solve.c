@@ -721,8 +721,11 @@ static scara_status_t warm_finer(solve_t *s)
         plan_warm_changed(pb->p, n_old, old_knots, n_new, knots, PLAN_WARM_MARGIN, in);
         st = plan_polish_set(pb, s->best, in, PLAN_WARM_EVALS, 0, PLAN_POLISH_POWER);
     }
+    pb->res->warm_from = n_old;
+    pb->res->warm_tf_from = t_old * pb->t_scale;
     if (st == SCARA_OK && to_task_grid(s) && plan_motion_time(pb, s->best) < t_old)
     {
+        pb->res->warm_kept = 1;
         return SCARA_OK;
     }
     /* the K plan stands: its basis back (its projected tables are rebuilt for its generation) */

@@ -211,6 +211,13 @@ typedef struct
     unsigned newton_steps;
     unsigned n_solves; /* SLSQP runs, in order (the first SCARA_PLAN_MAX_SOLVES are recorded) */
     scara_plan_solve_record_t solves[SCARA_PLAN_MAX_SOLVES];
+    /* auto: the move to a finer basis after the solve rounds (lib/plan/README.md, "Issue 9: warm
+     * starts at finer knots (round 7)"): the coefficients of the plan it started from (0: it did
+     * not run: that plan's knots were not predicted to lose enough), that plan's tf on the
+     * task's grid before the checks, s, and whether the finer plan replaced it (1) or it stood (0) */
+    unsigned warm_from;
+    double warm_tf_from;
+    int warm_kept;
 } scara_plan_result_t;
 
 /* Plan the problem. Statuses: SCARA_E_UNREACHABLE / SCARA_E_SINGULAR (path refused before any

@@ -593,7 +593,16 @@ static void render_plan_json(sbuf_t *f, const char *name, const scara_plan_probl
     }
     sb_str(f, n_rec ? "\n  ], \"runs_total\": " : "], \"runs_total\": ");
     sb_u(f, res->n_solves);
-    sb_str(f, "},\n  \"active\": [");
+    sb_str(f, "},\n");
+    if (res->warm_from > 0)
+    {
+        /* the move to a finer basis, where it ran */
+        sb_str(f, "  \"warm\": {\"from_coefficients\": ");
+        sb_u(f, res->warm_from);
+        json_g(f, ", \"tf_from\": ", res->warm_tf_from, 9);
+        sb_str(f, res->warm_kept ? ", \"kept\": true},\n" : ", \"kept\": false},\n");
+    }
+    sb_str(f, "  \"active\": [");
     for (unsigned s = 0; s < res->n_spans; ++s)
     {
         sb_str(f, s ? ",\n    {\"limit\": \"" : "\n    {\"limit\": \"");
