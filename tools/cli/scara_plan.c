@@ -131,8 +131,10 @@ static int run(void *ctx, char **ops, int n_ops)
     {
         static scara_plan_gap_t gap;
         opt->progress = NULL;
-        /* the levels from the count the plan used (the automatic one unless --control-points) */
-        opt->control_points = res.profile.n_coef;
+        /* the levels from the count the plan used (the automatic one unless --control-points);
+         * where it moved to a finer basis at the end, the count it started from, so that the
+         * first level is this very plan (scara_plan_result_t.warm_from) */
+        opt->control_points = res.warm_from > 0 ? res.warm_from : res.profile.n_coef;
         opt->control_points_fixed = 1;
         if (scara_plan_gap(pr, &gap) != SCARA_OK)
         {
