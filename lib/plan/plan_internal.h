@@ -449,16 +449,21 @@ int plan_topp_knots(plan_t *pb, unsigned n, double *loss);
 
 /* ---- the move to a finer basis (plan_warm.c) ---- */
 
-/* The move to a finer basis after the solve rounds (scara_plan_solve, warm_finer): where the
- * knots in use are predicted to lose more than PLAN_WARM_LOSS of the interior's time (coef_loss;
- * between thesis_spiral at its own headroom, 0.278 %, whose default plan has no time to spare,
- * and thesis_spiral_torque without headroom, 0.308 %), (K + 1) / 3 more knots are inserted;
- * SLSQP moves the new coefficients and PLAN_WARM_MARGIN on either side of them for at most
- * PLAN_WARM_EVALS evaluations (plan_polish_set, ungated, in c^PLAN_POLISH_POWER). README.md,
- * "Issue 9: warm starts at finer knots (round 7)": on thesis_spiral_torque without headroom 8,
- * 12, 16 evaluations gave 2.91592, 2.91475, 2.91475 s (K = 80 from the start: 2.91531 s in 3.7x
- * the instructions); margin 2, a split share of 1/2, 10 or 27 more knots, c^1: no better. */
-#define PLAN_WARM_LOSS   0.003
+/* The move to a finer basis after the solve rounds (scara_plan_solve, warm_finer): where no joint
+ * has a jerk limit and the knots in use are predicted to lose more than PLAN_WARM_LOSS of the
+ * interior's time (coef_loss; between arc, 0.150 %, the highest of the tasks without a jerk limit
+ * below it, where the step gained nothing, and the thesis_spiral tasks without headroom, 0.225 %),
+ * (K + 1) / 3 more knots are inserted; SLSQP moves the new coefficients and PLAN_WARM_MARGIN on
+ * either side of them for at most PLAN_WARM_EVALS evaluations (plan_polish_set, ungated, in
+ * c^PLAN_POLISH_POWER). The SLSQP runs of the rounds before it stop at PLAN_WARM_FTOL instead of
+ * PLAN_FTOL: the warm run goes on from there, and that pays for it (thesis_spiral at its own
+ * headroom: 1.223 -> 1.129 G instructions; at PLAN_FTOL 1.372 G; 1e-5: null_motor_limits without
+ * headroom +0.012 % instead of -0.187 %). README.md, "Issue 9: warm starts at finer knots (round
+ * 7)": on thesis_spiral_torque without headroom 8, 12, 16 evaluations gave 2.91592, 2.91475,
+ * 2.91475 s (K = 80 from the start: 2.91531 s in 3.7x the instructions); margin 2, a split
+ * share of 1/2, 10 or 27 more knots, c^1: no better. */
+#define PLAN_WARM_LOSS   0.002
+#define PLAN_WARM_FTOL   5e-6
 #define PLAN_WARM_MARGIN 1u
 #define PLAN_WARM_EVALS  12u
 #define PLAN_WARM_SPLIT  0.125 /* a split interval's halves each keep this share of its loss (h^2 over half the width) */

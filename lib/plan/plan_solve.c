@@ -84,6 +84,21 @@ static double coef_scale(plan_t *pb, const double *x, unsigned i)
     return h > 0.0 ? 1.0 / sqrt(h) : 1.0;
 }
 
+/* Whether the move to a finer basis applies (warm_finer): the phase form where something bounds
+ * the acceleration, not speed limits alone, no joint with a jerk limit (there it gained nothing:
+ * thesis_rrp, rrp_base_params_ia without headroom -0.0007 %, 0; and the looser stop before it
+ * cost thesis_rrp +24 % at its own headroom, a local optimum), and the knots predicted to lose
+ * more than PLAN_WARM_LOSS. */
+static int warm_applies(const plan_t *pb)
+{
+    int jerk = 0;
+    for (unsigned g = 0; g < pb->n_groups; ++g)
+    {
+        jerk |= pb->groups[g].kind == SCARA_LIM_QDDD;
+    }
+    return pb->phase && pb->bounded && !jerk && !plan_speed_only(pb) && pb->coef_loss > PLAN_WARM_LOSS;
+}
+
 /* One SLSQP run from x (overwritten with NLopt's result); recorded in res->solves. watch
  * (phase form): stop it as soon as an iterate exceeds a limit it does not see by PLAN_RUNAWAY
  * (pb->runaway is then set). */
@@ -139,7 +154,9 @@ static scara_status_t run_slsqp(plan_t *pb, double *x, int watch)
         nlopt_set_min_objective(opt, pb->phase ? objective_phase : plan_objective, pb) < 0 ||
         nlopt_add_inequality_mconstraint(opt, m_con, pb->phase ? constraints_phase : plan_constraints, pb,
                                          tol) < 0 ||
-        nlopt_set_xtol_rel(opt, PLAN_XTOL) < 0 || nlopt_set_ftol_rel(opt, PLAN_FTOL) < 0 ||
+        nlopt_set_xtol_rel(opt, PLAN_XTOL) < 0 ||
+        /* the rounds before the move to a finer basis stop sooner: the warm run goes on from them */
+        nlopt_set_ftol_rel(opt, warm_applies(pb) && pb->res->warm_from == 0 ? PLAN_WARM_FTOL : PLAN_FTOL) < 0 ||
         nlopt_set_maxeval(opt, (int)pb->opts->max_eval) < 0)
     {
         st = SCARA_E_INTERNAL;
@@ -673,14 +690,14 @@ static int stretch_for_hold(solve_t *s)
 }
 
 /* Phase form, after the solve rounds: the plan carried to (K + 1) / 3 more coefficients by knot
- * insertion where the K knots are predicted to lose much (plan_warm.c; PLAN_WARM_LOSS), and the
- * new coefficients and their neighbours moved by a short SLSQP run from there (plan_polish_set);
- * the result, on the task's grid, replaces best only if it is faster there. Otherwise the K plan
- * stands, with its basis and grids back. */
+ * insertion where warm_applies (plan_warm.c; PLAN_WARM_LOSS), and the new coefficients and their
+ * neighbours moved by a short SLSQP run from there (plan_polish_set); the result, on the task's
+ * grid, replaces best only if it is faster there. Otherwise the K plan stands, with its basis and
+ * grids back. Recorded in res (warm_from, warm_tf_from, warm_kept). */
 static scara_status_t warm_finer(solve_t *s)
 {
     plan_t *pb = &s->pb;
-    if (!pb->phase || !pb->bounded || plan_speed_only(pb) || !(pb->coef_loss > PLAN_WARM_LOSS))
+    if (!warm_applies(pb))
     {
         return SCARA_OK;
     }

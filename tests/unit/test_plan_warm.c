@@ -121,8 +121,8 @@ static void load(const char *path, double headroom)
 
 /* thesis_spiral_torque without headroom, whose knots of 60 are predicted to lose 0.31 % of the
  * interior's time: planned at 60, moved to 80 and kept; the plan passes its checks and is
- * shorter than the plan at 60 by more than 0.1 % (0.21 % when written: 2.92104 -> 2.91475 s; the
- * 0.1 % is half of that, well above the t_f noise of one check round, 1e-5 relative). */
+ * shorter than the plan at 60 it started from by more than 0.1 % (0.19 % when written: 2.92122
+ * -> 2.91575 s; the 0.1 % is well above the t_f noise of one check round, 1e-5 relative). */
 static void test_plan_warm_ShouldShortenThePlan_OnThesisSpiralTorqueWithoutHeadroom(void)
 {
     static scara_plan_result_t res;
@@ -143,12 +143,13 @@ static void test_plan_warm_ShouldShortenThePlan_OnThesisSpiralTorqueWithoutHeadr
 }
 
 /* Every shipped or corpus task the step runs on at its own headroom (the predicted loss over
- * PLAN_WARM_LOSS) ends no longer than the plan it started from; arc (0.15 %) and thesis_spiral
- * (0.28 %) do not run it and keep 60 coefficients. */
+ * PLAN_WARM_LOSS, no jerk limit) ends no longer than the plan it started from; arc (0.15 %) and
+ * thesis_rrp (0.23 %, but a jerk limit) do not run it and keep 60 coefficients. */
 static void test_plan_warm_ShouldNeverLengthenThePlan_AndRunOnlyWhereTheLossIsPredictedLarge(void)
 {
     static scara_plan_result_t res;
-    const char *gated[] = {"tools/tasks/thesis_spiral_torque.json", "tests/data/tasks/good/headroom_bounds.json",
+    const char *gated[] = {"tools/tasks/thesis_spiral_torque.json", "tools/tasks/thesis_spiral.json",
+                           "tests/data/tasks/good/null_motor_limits.json", "tests/data/tasks/good/headroom_bounds.json",
                            "tests/data/tasks/good/links_with_rotor_inertia.json",
                            "tests/data/tasks/good/links_instead_of_base_params.json"};
     for (unsigned t = 0; t < sizeof gated / sizeof gated[0]; ++t)
@@ -161,7 +162,7 @@ static void test_plan_warm_ShouldNeverLengthenThePlan_AndRunOnlyWhereTheLossIsPr
         TEST_ASSERT_TRUE_MESSAGE(res.profile.tf <= res.warm_tf_from, gated[t]);
         TEST_ASSERT_EQUAL_UINT_MESSAGE(res.warm_kept ? 80 : 60, res.profile.n_coef, gated[t]);
     }
-    const char *plain[] = {"tools/tasks/arc.json", "tools/tasks/thesis_spiral.json"};
+    const char *plain[] = {"tools/tasks/arc.json", "tools/tasks/thesis_rrp.json"};
     for (unsigned t = 0; t < sizeof plain / sizeof plain[0]; ++t)
     {
         load(plain[t], -1.0);
