@@ -117,7 +117,10 @@ typedef struct
      * lose more than 0.44 % of the interior's time the plan uses 4/3 of control_points
      * coefficients (5/3 if 4/3 still loses more; lib/plan/README.md, "Issue 9: the coefficients
      * and knots per task (round 6)"); the count used is the result's profile.n_coef. 1: exactly
-     * control_points (scara-plan --control-points K, control_points= of the Python plan). */
+     * control_points (scara-plan --control-points K, control_points= of the Python plan). Either
+     * way the solve rounds' plan may end on a finer basis, (K + 1) / 3 more coefficients, where
+     * that is shorter (the result's warm_from, warm_kept; README.md, "Issue 9: warm starts at
+     * finer knots (round 7)"). */
     int control_points_fixed;
     unsigned dense_factor; /* the check grid is this many times finer (>= 10) */
     double tolerance;      /* accepted violation, relative; default SCARA_PLAN_TOLERANCE */
