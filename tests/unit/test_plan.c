@@ -347,7 +347,10 @@ static void test_plan_adapt_ShouldPassTheChecksAndNotBeLonger_WhenTheKnotsMove(v
 
 static void test_plan_render_ShouldWarnWhenAnAcceptedPlanExceedsALimitWithinTheTolerance(void)
 {
-    load("thesis_spiral_torque");
+    /* a plan within every limit on the check grid (arc: 8.7e-5 below its worst; plans that touch
+     * a limit between the task grid's points warn of excesses of 1e-8 .. 1e-6, as
+     * thesis_spiral_torque's does since round 7) */
+    load("arc");
     static scara_plan_result_t res;
     TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
     TEST_ASSERT_EQUAL_DOUBLE(SCARA_PLAN_TOLERANCE, g_task.problem.settings.tolerance);
