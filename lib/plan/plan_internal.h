@@ -466,7 +466,8 @@ int plan_topp_knots(plan_t *pb, unsigned n, double *loss);
 #define PLAN_WARM_FTOL   5e-6
 #define PLAN_WARM_MARGIN 1u
 #define PLAN_WARM_EVALS  12u
-#define PLAN_WARM_SPLIT  0.125 /* a split interval's halves each keep this share of its loss (h^2 over half the width) */
+#define PLAN_WARM_SPLIT                                                                                      \
+    0.125 /* a split interval's halves each keep this share of its loss (h^2 over half the width) */
 /* Knots for n_new > n_coef coefficients that contain the current ones, and the current
  * coefficients (pb->coef) on them: the same v exactly (Boehm's knot insertion). One knot at a
  * time goes to the middle of the knot interval with the largest predicted loss (loss_int, of
@@ -481,8 +482,8 @@ scara_status_t plan_warm_basis(plan_t *pb, unsigned n_new, const double *knots, 
 
 /* in[i] (n_new entries) = 1 where coefficient i of knots has no counterpart in old_knots (its
  * support's knots are not the knots of an old coefficient), and within margin of one. */
-void plan_warm_changed(unsigned p, unsigned n_old, const double *old_knots, unsigned n_new, const double *knots,
-                       unsigned margin, unsigned char *in);
+void plan_warm_changed(unsigned p, unsigned n_old, const double *old_knots, unsigned n_new,
+                       const double *knots, unsigned margin, unsigned char *in);
 
 /* ---- the end polish (plan_polish.c) ---- */
 
@@ -534,8 +535,8 @@ scara_status_t plan_polish(plan_t *pb, double *best, unsigned n_end, unsigned ma
 /* The same run over the free coefficients i with in[i] set (plan_polish's are the ends): gated
  * (1) as plan_polish's, or not (0); SLSQP sees each coefficient c as c^power (scaled by its
  * curvature). */
-scara_status_t plan_polish_set(plan_t *pb, double *best, const unsigned char *in, unsigned max_eval, int gated,
-                               double power);
+scara_status_t plan_polish_set(plan_t *pb, double *best, const unsigned char *in, unsigned max_eval,
+                               int gated, double power);
 
 /* ---- joint speeds (and ranges) alone (plan_speed.c) ---- */
 

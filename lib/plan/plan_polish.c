@@ -39,8 +39,7 @@ static void polish_point(polish_t *ps, const double *y)
 {
     for (unsigned k = 0; k < ps->n; ++k)
     {
-        const double c =
-            y[k] == ps->y0[k] ? ps->c0[k] : pow(fmax(ps->sig[k] * y[k], 0.0), 1.0 / ps->power);
+        const double c = y[k] == ps->y0[k] ? ps->c0[k] : pow(fmax(ps->sig[k] * y[k], 0.0), 1.0 / ps->power);
         ps->x[ps->idx[k]] = c;
         ps->dxy[k] = ps->sig[k] / (ps->power * pow(c, ps->power - 1.0));
     }
@@ -159,7 +158,6 @@ static unsigned polish_blocks(plan_t *pb, const unsigned char *in)
     return pb->n_sel_blk;
 }
 
-
 /* Without a third-order limit (jerk, voltage, current rate, held rate) nothing the planner
  * sees bounds how fast the motion leaves and reaches rest; the drive's held table does: a
  * coefficient whose whole support lies within PLAN_POLISH_HOLD_PERIODS table periods of an
@@ -242,8 +240,8 @@ scara_status_t plan_polish(plan_t *pb, double *best, unsigned n_end, unsigned ma
     return n_in > 0 ? plan_polish_set(pb, best, in, max_eval, 1, PLAN_POLISH_POWER) : SCARA_OK;
 }
 
-scara_status_t plan_polish_set(plan_t *pb, double *best, const unsigned char *in, unsigned max_eval, int gated,
-                               double power)
+scara_status_t plan_polish_set(plan_t *pb, double *best, const unsigned char *in, unsigned max_eval,
+                               int gated, double power)
 {
     const unsigned nx = pb->n_free + 1;
     polish_t ps;

@@ -76,8 +76,7 @@ int plan_warm_knots(plan_t *pb, unsigned n_new, double *knots, double *coef)
     return 1;
 }
 
-scara_status_t plan_warm_basis(plan_t *pb, unsigned n_new, const double *knots, const double *coef,
-                               double *x)
+scara_status_t plan_warm_basis(plan_t *pb, unsigned n_new, const double *knots, const double *coef, double *x)
 {
     const double z = x[pb->n_free];
     pb->n_coef = n_new;
@@ -99,8 +98,8 @@ scara_status_t plan_warm_basis(plan_t *pb, unsigned n_new, const double *knots, 
     return pb->x_cached != NULL && pb->x_full != NULL ? SCARA_OK : SCARA_E_INTERNAL;
 }
 
-void plan_warm_changed(unsigned p, unsigned n_old, const double *old_knots, unsigned n_new, const double *knots,
-                       unsigned margin, unsigned char *in)
+void plan_warm_changed(unsigned p, unsigned n_old, const double *old_knots, unsigned n_new,
+                       const double *knots, unsigned margin, unsigned char *in)
 {
     unsigned o = 0;
     for (unsigned i = 0; i < n_new; ++i)

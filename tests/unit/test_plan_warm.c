@@ -39,8 +39,8 @@ static double v_at(unsigned n, unsigned p, const double *knots, const double *co
 static void test_plan_warm_knots_ShouldKeepVAndTheOldKnots_WhenKnotsAreInserted(void)
 {
     static double x0[SCARA_PLAN_MAX_COEF + 1], x1[SCARA_PLAN_MAX_COEF + 1];
-    TEST_ASSERT_TRUE(plan_fixture_setup("thesis_spiral_torque", SCARA_METHOD_AUTO, 0.0, &g_task, &g_pb, &g_res,
-                                        x0, x1));
+    TEST_ASSERT_TRUE(
+        plan_fixture_setup("thesis_spiral_torque", SCARA_METHOD_AUTO, 0.0, &g_task, &g_pb, &g_res, x0, x1));
     plan_t *pb = &g_pb;
     const unsigned p = pb->p, n = pb->n_coef, n_new = n + (n + 1) / 3;
     plan_set_coef(pb, x1);
@@ -77,7 +77,8 @@ static void test_plan_warm_knots_ShouldKeepVAndTheOldKnots_WhenKnotsAreInserted(
         const double a = v_at(n, p, before, pb->coef, xi), b = v_at(n_new, p, knots, coef, xi);
         worst = fmax(worst, fabs(b - a) / fabs(a));
     }
-    printf("thesis_spiral_torque: %u -> %u coefficients, largest relative change of v %.3g\n", n, n_new, worst);
+    printf("thesis_spiral_torque: %u -> %u coefficients, largest relative change of v %.3g\n", n, n_new,
+           worst);
     TEST_ASSERT_TRUE(worst <= 1e-12);
 
     /* the coefficients plan_warm_changed leaves out (margin 0) are the old ones bit for bit, on
@@ -148,8 +149,10 @@ static void test_plan_warm_ShouldShortenThePlan_OnThesisSpiralTorqueWithoutHeadr
 static void test_plan_warm_ShouldNeverLengthenThePlan_AndRunOnlyWhereTheLossIsPredictedLarge(void)
 {
     static scara_plan_result_t res;
-    const char *gated[] = {"tools/tasks/thesis_spiral_torque.json", "tools/tasks/thesis_spiral.json",
-                           "tests/data/tasks/good/null_motor_limits.json", "tests/data/tasks/good/headroom_bounds.json",
+    const char *gated[] = {"tools/tasks/thesis_spiral_torque.json",
+                           "tools/tasks/thesis_spiral.json",
+                           "tests/data/tasks/good/null_motor_limits.json",
+                           "tests/data/tasks/good/headroom_bounds.json",
                            "tests/data/tasks/good/links_with_rotor_inertia.json",
                            "tests/data/tasks/good/links_instead_of_base_params.json"};
     for (unsigned t = 0; t < sizeof gated / sizeof gated[0]; ++t)
