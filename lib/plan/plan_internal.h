@@ -332,7 +332,9 @@ typedef struct
     int runaway;
     /* phase form: the predicted loss of the knots in use (plan_topp_knots; NaN or 0: none) */
     double coef_loss;
-    double loss_int[SCARA_PLAN_MAX_COEF]; /* ... its share from each knot interval (sum coef_loss) */
+    double loss_int[SCARA_PLAN_MAX_COEF];    /* ... its share from each knot interval (sum coef_loss) */
+    double loss_knots[SCARA_PLAN_MAX_KNOTS]; /* ... of these knots (plan_setup's: adapt_rounds moves them) */
+    unsigned loss_n;                         /* ... for this many coefficients (0: none) */
 } plan_t;
 
 /* The phase form's speed: the B-spline is v = xi_dot^2 (before the time scale), so that
@@ -471,7 +473,8 @@ int plan_topp_knots(plan_t *pb, unsigned n, double *loss);
 /* Knots for n_new > n_coef coefficients that contain the current ones, and the current
  * coefficients (pb->coef) on them: the same v exactly (Boehm's knot insertion). One knot at a
  * time goes to the middle of the knot interval with the largest predicted loss (loss_int, of
- * the interior only), whose halves then keep PLAN_WARM_SPLIT of it each. 0 where no interval
+ * the interior only, spread evenly over each of loss_knots' intervals where the knots have moved
+ * since), whose halves then keep PLAN_WARM_SPLIT of it each. 0 where no interval
  * is predicted to lose anything; pb is left as it was. */
 int plan_warm_knots(plan_t *pb, unsigned n_new, double *knots, double *coef);
 /* Make (knots, coef) of n_new coefficients pb's basis: x (free coefficients, then z, which is

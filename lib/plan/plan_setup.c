@@ -770,6 +770,8 @@ static scara_status_t setup_basis(plan_t *pb, double *loss_first)
         }
         pb->n_free = pb->n_coef - pb->lo - pb->hi;
         pb->coef_loss = loss;
+        pb->loss_n = pb->n_coef;
+        memcpy(pb->loss_knots, pb->knots, sizeof(double) * (pb->n_coef + pb->p + 1));
     }
     return SCARA_OK;
 }

@@ -85,8 +85,7 @@ static double coef_scale(plan_t *pb, const double *x, unsigned i)
 }
 
 /* Whether the move to a finer basis applies (warm_finer): the phase form where something bounds
- * the acceleration, not speed limits alone, the knots of plan_setup (adapt_rounds 0: the
- * predicted loss per knot interval is theirs), no joint with a jerk limit (there it gained nothing:
+ * the acceleration, not speed limits alone, no joint with a jerk limit (there it gained nothing:
  * thesis_rrp, rrp_base_params_ia without headroom -0.0007 %, 0; and the looser stop before it
  * cost thesis_rrp +24 % at its own headroom, a local optimum), and the knots predicted to lose
  * more than PLAN_WARM_LOSS. */
@@ -97,8 +96,7 @@ static int warm_applies(const plan_t *pb)
     {
         jerk |= pb->groups[g].kind == SCARA_LIM_QDDD;
     }
-    return pb->phase && pb->bounded && !jerk && pb->opts->adapt_rounds == 0 && !plan_speed_only(pb) &&
-           pb->coef_loss > PLAN_WARM_LOSS;
+    return pb->phase && pb->bounded && !jerk && !plan_speed_only(pb) && pb->coef_loss > PLAN_WARM_LOSS;
 }
 
 /* One SLSQP run from x (overwritten with NLopt's result); recorded in res->solves. watch

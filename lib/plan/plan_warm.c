@@ -53,7 +53,19 @@ int plan_warm_knots(plan_t *pb, unsigned n_new, double *knots, double *coef)
     unsigned n = n_old;
     memcpy(knots, pb->knots, sizeof(double) * (n_old + p + 1));
     memcpy(coef, pb->coef, sizeof(double) * n_old);
-    memcpy(li, pb->loss_int, sizeof(double) * (n_old - p));
+    /* each current interval's share of the predicted loss: loss_int spread evenly over the
+     * intervals of the knots it was predicted for (the same where the knots did not move) */
+    for (unsigned j = 0; j < n_old - p; ++j)
+    {
+        const double a = knots[p + j], b = knots[p + j + 1];
+        li[j] = 0.0;
+        for (unsigned k = 0; pb->loss_n > p && k < pb->loss_n - p; ++k)
+        {
+            const double c = pb->loss_knots[p + k], d = pb->loss_knots[p + k + 1];
+            const double over = fmin(b, d) - fmax(a, c);
+            li[j] += over > 0.0 && d > c ? pb->loss_int[k] * (over == d - c ? 1.0 : over / (d - c)) : 0.0;
+        }
+    }
     while (n < n_new)
     {
         unsigned bj = 0;
