@@ -241,7 +241,12 @@ static scara_status_t jpath_eval(const scara_jpath_t *jpath, scara_real_t gamma,
     pos = pos > (scara_real_t)SCARA_JPATH_SCAN ? (scara_real_t)SCARA_JPATH_SCAN : pos;
     scara_real_t ref = jpath->q1_scan[(unsigned)(pos + SCARA_R(0.5))];
     scara_real_t two_pi = SCARA_R(2.0) * SCARA_PI;
-    geom->q[0][0] += two_pi * SCARA_FLOOR((ref - geom->q[0][0]) / two_pi + SCARA_R(0.5));
+    /* within 3 rad of the table's branch the floor below is of a number in (0.02, 0.98), so 0:
+     * the same bits (q + 2 pi 0, -0 included) without the division and the floor */
+    const scara_real_t d = ref - geom->q[0][0];
+    const scara_real_t turns =
+        SCARA_FABS(d) < SCARA_R(3.0) ? SCARA_R(0.0) : SCARA_FLOOR(d / two_pi + SCARA_R(0.5));
+    geom->q[0][0] += two_pi * turns;
     joint_jet(jpath->robot, tr, geom->r, geom->q, &geom->sin_q2, n_orders);
     return SCARA_OK;
 }

@@ -2,6 +2,14 @@
  * differentiated along the path once so that an evaluation only combines coefficients. */
 #include "scara_proj.h"
 
+/* from_geom inlined into its callers, where full is a constant (and in
+ * scara_proj_sample_values its point a local whose unread fields are never stored) */
+#if defined(__GNUC__)
+#define PROJ_INLINE static inline __attribute__((always_inline))
+#else
+#define PROJ_INLINE static inline
+#endif
+
 void scara_proj_model(const scara_robot_t *robot, const scara_motor_t motors[], scara_proj_model_t *model)
 {
     model->n_joints = robot->n_joints;
@@ -86,8 +94,8 @@ static void contact_coefficients(const scara_robot_t *robot, const scara_jgeom_t
 
 /* full = 0: the coefficients an evaluation without partials reads (the second gamma-derivatives
  * of a, b, e, s are NaN), each computed exactly as with full = 1. */
-static void from_geom(const scara_robot_t *robot, const scara_jgeom_t *geom, scara_real_t gamma, int full,
-                      scara_proj_point_t *pt)
+PROJ_INLINE void from_geom(const scara_robot_t *robot, const scara_jgeom_t *geom, scara_real_t gamma,
+                           int full, scara_proj_point_t *pt)
 {
     const unsigned n = robot->n_joints;
     pt->gamma = gamma;
@@ -512,4 +520,33 @@ void scara_proj_eval(const scara_proj_model_t *model, const scara_proj_point_t *
     {
         eval_grad(model, pt, nj, gd, gdd, gddd, out, grad);
     }
+}
+
+scara_status_t scara_proj_sample_values(const scara_jpath_t *jpath, const scara_proj_model_t *model,
+                                        scara_real_t gamma, scara_real_t gd, scara_real_t gdd,
+                                        scara_real_t gddd, scara_sample_t *out)
+{
+    if (jpath == NULL || model == NULL || out == NULL)
+    {
+        return SCARA_E_ARG;
+    }
+    scara_jgeom_t geom;
+    const scara_status_t st = scara_jpath_eval_values(jpath, gamma, &geom);
+    if (st != SCARA_OK)
+    {
+        return st;
+    }
+    /* the coefficients in a local the evaluation reads in place (inlined: what it does not read
+     * is not stored) */
+    scara_proj_point_t pt;
+    from_geom(jpath->robot, &geom, gamma, 0, &pt);
+    if (model->n_joints == 2)
+    {
+        eval_values(model, &pt, 2, gd, gdd, gddd, out);
+    }
+    else
+    {
+        eval_values(model, &pt, model->n_joints, gd, gdd, gddd, out);
+    }
+    return SCARA_OK;
 }

@@ -86,6 +86,13 @@ scara_status_t scara_proj_points_values(const scara_jpath_t *jpath, const scara_
 void scara_proj_eval(const scara_proj_model_t *model, const scara_proj_point_t *pt, scara_real_t gd,
                      scara_real_t gdd, scara_real_t gddd, scara_sample_t *out, scara_sample_grad_t *grad);
 
+/* scara_proj_points_values at one gamma, then scara_proj_eval without partials there: out bit
+ * for bit what the two give, without the table point between them (a check that visits every
+ * gamma once). Statuses: those of scara_jpath_eval, SCARA_E_ARG for NULL pointers. */
+scara_status_t scara_proj_sample_values(const scara_jpath_t *jpath, const scara_proj_model_t *model,
+                                        scara_real_t gamma, scara_real_t gd, scara_real_t gdd,
+                                        scara_real_t gddd, scara_sample_t *out);
+
 /* scara_proj_eval without partials at two accelerations of one speed: out0 at (gd, gdd0, gddd),
  * out1 at (gd, gdd1, gddd), each bit for bit what scara_proj_eval gives there, with what the two
  * share (the friction's tanh, the contact's square root) computed once. (The phase-plane start

@@ -7,6 +7,19 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* fmax and fmin inline, with glibc's results bit for bit (a call cost as much as the loops
+ * around them): the larger (smaller) number, the second when they compare equal (+0 and -0),
+ * the number when the other is NaN. */
+static inline double exact_max(double a, double b)
+{
+    return a > b ? a : (b == b ? b : a);
+}
+
+static inline double exact_min(double a, double b)
+{
+    return a < b ? a : (b == b ? b : a);
+}
+
 void plan_profile_from(const plan_t *pb, const double *x, scara_profile_t *prof)
 {
     memset(prof, 0, sizeof *prof);
@@ -150,14 +163,13 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             w_prev = w[0];
             share = dxi / (w[0] * prof->tf);
             scara_real_t gamma = pt.x[0] < 0 ? 0 : (pt.x[0] > pb->gamma_f ? pb->gamma_f : pt.x[0]);
-            scara_proj_point_t pp;
-            if (scara_proj_points_values(&pb->jpath, &gamma, 1, &pp, NULL) != SCARA_OK)
+            if (scara_proj_sample_values(&pb->jpath, &pb->pm, gamma, pt.x[1], pt.x[2], pt.x[3], &pt.sample) !=
+                SCARA_OK)
             {
                 free(xis);
                 plan_cursor_free(&cur);
                 return INFINITY;
             }
-            scara_proj_eval(&pb->pm, &pp, pt.x[1], pt.x[2], pt.x[3], &pt.sample, NULL);
         }
         else
         {
@@ -420,14 +432,14 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
             const double rate0 = (u - e0 - m->r * i0) / m->l;
             const double i1 = ip1 + (i0 - ip0) * decay;
             const double rate1 = -slope / m->r - a * (i0 - ip0) * decay;
-            const double rate = fmax(fabs(rate0), fabs(rate1));
+            const double rate = exact_max(fabs(rate0), fabs(rate1));
             if (hits != NULL && rate > b && hits->n < PLAN_MAX_HOLD_HITS)
             {
                 hits->t[hits->n] = k * dt;
                 hits->joint[hits->n] = j;
                 hits->excess[hits->n++] = rate / b - 1.0;
             }
-            rate_max = fmax(rate_max, rate);
+            rate_max = exact_max(rate_max, rate);
             i0 = i1;
         }
         if (peak != NULL)

@@ -10,6 +10,19 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* fmax and fmin inline, with glibc's results bit for bit (a call cost as much as the loops
+ * around them): the larger (smaller) number, the second when they compare equal (+0 and -0),
+ * the number when the other is NaN. */
+static inline double exact_max(double a, double b)
+{
+    return a > b ? a : (b == b ? b : a);
+}
+
+static inline double exact_min(double a, double b)
+{
+    return a < b ? a : (b == b ? b : a);
+}
+
 /* Decision vector: free coefficients (in units of gamma_f), then z = tf / t_scale. */
 void plan_set_coef(plan_t *pb, const double *x)
 {
@@ -641,7 +654,7 @@ static inline double ratio_at(const ratio_src_t *r, unsigned m)
 {
     if (r->hold)
     {
-        return fmax(fabs(r->ha[m]), fabs(r->hb[m])) / (r->dl != NULL ? r->b * r->dl[m] : r->b);
+        return exact_max(fabs(r->ha[m]), fabs(r->hb[m])) / (r->dl != NULL ? r->b * r->dl[m] : r->b);
     }
     const double v = r->f[m * r->stride];
     return fabs(r->q ? v - r->c : v) / r->b;
@@ -651,7 +664,7 @@ static inline double ratio_at(const ratio_src_t *r, unsigned m)
 static double ratio(const plan_t *pb, const plan_group_t *g, unsigned m)
 {
     const double v = g->hold
-                         ? fmax(fabs(pb->hold_a[g->joint][m]), fabs(pb->hold_b[g->joint][m]))
+                         ? exact_max(fabs(pb->hold_a[g->joint][m]), fabs(pb->hold_b[g->joint][m]))
                          : fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint]));
     return v / plan_point_bound(pb, g, m);
 }
@@ -697,15 +710,15 @@ static void ratio_grad(const plan_t *pb, const plan_group_t *g, unsigned m, doub
  * grid points and changes smoothly when the largest point moves to a neighbour; lw receives
  * the parabola's (Lagrange) weights at the vertex on the points arg - 1, arg, arg + 1, whose
  * gradients so combined are the peak's (at the vertex the parabola's slope is zero). */
-static double block_peak(const plan_t *pb, const plan_group_t *g, unsigned b, unsigned *arg_out, double lw[3])
+static double block_peak(const plan_t *pb, const ratio_src_t *src, unsigned b, unsigned *arg_out,
+                         double lw[3])
 {
     const unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;
     unsigned arg = m0;
     double best = -INFINITY;
-    const ratio_src_t src = ratio_src(pb, g);
     for (unsigned m = m0; m < m1; ++m)
     {
-        const double v = ratio_at(&src, m);
+        const double v = ratio_at(src, m);
         if (v > best)
         {
             best = v;
@@ -719,7 +732,7 @@ static double block_peak(const plan_t *pb, const plan_group_t *g, unsigned b, un
     {
         return best;
     }
-    const double rm = ratio_at(&src, arg - 1), rp = ratio_at(&src, arg + 1);
+    const double rm = ratio_at(src, arg - 1), rp = ratio_at(src, arg + 1);
     const double b1 = 0.5 * (rp - rm), c2 = 0.5 * (rp + rm) - best;
     if (c2 < 0.0 && rm <= best && rp <= best)
     {
@@ -758,6 +771,12 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
     double worst = -INFINITY;
     const int agg = pb->phase && !pb->select_all && pb->blk_mask != NULL;
     const unsigned n_use = agg ? pb->n_sel_blk : pb->select_all ? pb->n_pairs : pb->n_sel;
+    /* each group's source, looked up once for every block */
+    ratio_src_t src[PLAN_MAX_GROUPS];
+    for (unsigned gi = 0; gi < pb->n_groups; ++gi)
+    {
+        src[gi] = ratio_src(pb, &pb->groups[gi]);
+    }
     for (unsigned q = 0; q < n_use; ++q, ++c)
     {
         /* one (group, block) pair, or (aggregated) the largest of the selected groups' peaks
@@ -771,10 +790,9 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
             {
                 continue;
             }
-            const plan_group_t *g = &pb->groups[gi];
             unsigned arg;
             double lw[3];
-            const double v = block_peak(pb, g, b, &arg, lw);
+            const double v = block_peak(pb, &src[gi], b, &arg, lw);
             if (v > best)
             {
                 best = v;
@@ -784,7 +802,7 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
             }
         }
         result[c] = best - 1.0;
-        worst = fmax(worst, best - 1.0);
+        worst = exact_max(worst, best - 1.0);
         for (unsigned k = 0; grad != NULL && k < 3; ++k)
         {
             if (lw_best[k] != 0.0)
@@ -1091,7 +1109,7 @@ static void group_ratios(const plan_t *pb, const plan_group_t *g, double *r)
         const double *ha = pb->hold_a[j], *hb = pb->hold_b[j], *dl = pb->di_local[j];
         for (unsigned m = 0; m < pb->n_pts; ++m)
         {
-            r[m] = fmax(fabs(ha[m]), fabs(hb[m])) / (dl != NULL ? b * dl[m] : b);
+            r[m] = exact_max(fabs(ha[m]), fabs(hb[m])) / (dl != NULL ? b * dl[m] : b);
         }
         return;
     }
@@ -1288,7 +1306,7 @@ void plan_mark_blocks(plan_t *pb, const double *x)
         double best = -INFINITY;
         for (unsigned m = m0; m < m1; ++m)
         {
-            best = fmax(best, ratio(pb, g, m));
+            best = exact_max(best, ratio(pb, g, m));
         }
         /* near the ends the start is least like the optimum (it rises there from a cap, and
          * the current's ramp decides): every limit applies from the start */
