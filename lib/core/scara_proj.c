@@ -44,8 +44,8 @@ static scara_real_t dot2(const scara_real_t a[2], const scara_real_t b[2])
 /* Contact coefficients: the Jacobian's columns and their gamma-derivatives from the elbow
  * vector A = l1 (c1, s1) and the forearm B = l2 (c12, s12): col1 = rot(A + B), col2 = rot(B)
  * with rot(x, y) = (-y, x); then u = J q' and e = J^T u. */
-static void contact_coefficients(const scara_robot_t *robot, const scara_jgeom_t *geom, int full,
-                                 scara_proj_point_t *pt)
+PROJ_INLINE void contact_coefficients(const scara_robot_t *robot, const scara_jgeom_t *geom, int full,
+                                      scara_proj_point_t *pt)
 {
     const scara_real_t q1 = geom->q[0][0], q12 = geom->q[0][0] + geom->q[0][1];
     const scara_real_t t1[3] = {geom->q[1][0], geom->q[2][0], geom->q[3][0]};

@@ -309,9 +309,10 @@ static void hold_rates(plan_t *pb, double tf)
     const double inv_t = 1.0 / pb->opts->table_dt;
     /* the windows' integrals by prefix sums (window_int walks each window: the same values up
      * to rounding, and its gradient) */
-    /* scratch: the prefix sums, U of a joint, the window ends (6 arrays, two of them indices) */
+    /* scratch: the prefix sums, U of a joint, the window ends, kappa of a joint (7 arrays, two
+     * of them indices) */
     const size_t np = pb->n_pts;
-    double *pre = malloc(sizeof(double) * 6 * np + sizeof(unsigned) * 2 * np), *uj = NULL;
+    double *pre = malloc(sizeof(double) * 7 * np + sizeof(unsigned) * 2 * np), *uj = NULL, *kj = NULL;
     plan_window_t ends = {NULL, NULL, NULL, NULL, NULL, NULL};
     if (pre != NULL)
     {
@@ -320,7 +321,8 @@ static void hold_rates(plan_t *pb, double tf)
         ends.ff = pre + 3 * np;
         ends.tb = pre + 4 * np;
         ends.fb = pre + 5 * np;
-        ends.kf = (unsigned *)(pre + 6 * np);
+        kj = pre + 6 * np;
+        ends.kf = (unsigned *)(pre + 7 * np);
         ends.kb = ends.kf + np;
         window_ends(pb, &ends);
     }
@@ -355,6 +357,14 @@ static void hold_rates(plan_t *pb, double tf)
         const double *restrict pr = pre, *restrict tm = pb->tm, *restrict uu = uj;
         double *restrict oa = ha, *restrict ob = hb;
         const double il = pb->hold_il[j], hk = pb->hold_k[j], rl = pb->hold_a_rl[j];
+        /* hold_kappa at every point first: the loop below then calls nothing (a call in it
+         * spilled its every value, for the few points within 40 L / R of the start) */
+        double *restrict kap_j = kj;
+        for (unsigned m = 0; m <= last; ++m)
+        {
+            const double at = rl * tm[m];
+            kap_j[m] = 1.0 + (hk - 1.0) * (at > 40.0 ? 1.0 : -expm1(-at));
+        }
         for (unsigned m = 0; m <= last; ++m)
         {
             /* the windows from the prefix sums and the ends (window_int's values), then the rates */
@@ -366,10 +376,7 @@ static void hold_rates(plan_t *pb, double tf)
             const double tb = etb[m], fb = efb[m];
             const double ubk = uu[kb], ubn = uu[kbn];
             const double bw = pr[m] - pr[kb] + tb * ubk + 0.5 * tb * fb * (ubn - ubk);
-            const double u = uu[m], di = smp[m].di[j];
-            /* hold_kappa */
-            const double at = rl * tm[m];
-            const double kap = 1.0 + (hk - 1.0) * (at > 40.0 ? 1.0 : -expm1(-at));
+            const double u = uu[m], di = smp[m].di[j], kap = kap_j[m];
             oa[m] = di + kap * (fw * inv_t - u) * il;
             ob[m] = di + (2.0 - kap) * (bw * inv_t - u) * il;
         }
