@@ -294,6 +294,38 @@ static void test_jpath_ShouldKeepJoint1ContinuousAcrossTheBranchCut(void)
     TEST_ASSERT_TRUE(start.q[0][0] > -3.1415927 && start.q[0][0] <= 3.1415927);
 }
 
+/* The unwrapping only adds whole turns: joint 1 is the IK's angle plus 2 pi k bit for bit, on
+ * the branch (k = 0) and past the cut (k = 1), on a path of 1.5 turns about the base. */
+static void test_jpath_ShouldUnwrapJoint1ByWholeTurnsOfTheIkAngleBitForBit(void)
+{
+    scara_robot_t robot;
+    scara_motor_t motors[SCARA_MAX_JOINTS];
+    fixture_thesis_robot(&robot, motors);
+    const scara_real_t c[3] = {0, 0, 0};
+    scara_path_t path;
+    scara_jpath_t jp;
+    TEST_ASSERT_EQUAL_INT(
+        SCARA_OK, scara_path_init_arc(&path, c, SCARA_R(0.35), SCARA_R(0.0), SCARA_R(3.0) * SCARA_PI, 1));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_init(&jp, &robot, &path, NULL));
+    const scara_real_t two_pi = SCARA_R(2.0) * SCARA_PI;
+    int turns_seen[2] = {0, 0};
+    for (int s = 0; s <= 3000; ++s)
+    {
+        const scara_real_t gamma = path.gamma_f * (scara_real_t)s / SCARA_R(3000.0);
+        scara_jgeom_t geo;
+        TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_eval_values(&jp, gamma, &geo));
+        scara_real_t r[SCARA_PATH_ORDERS][3], q[SCARA_MAX_JOINTS];
+        scara_path_eval(&path, gamma, r);
+        TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_kin_ik(&robot, r[0], 1, q));
+        const double k = round((double)(geo.q[0][0] - q[0]) / (double)two_pi);
+        TEST_ASSERT_TRUE(k == 0.0 || k == 1.0);
+        const scara_real_t want = q[0] + two_pi * (scara_real_t)k;
+        TEST_ASSERT_EQUAL_MEMORY(&want, &geo.q[0][0], sizeof want);
+        turns_seen[(int)k] = 1;
+    }
+    TEST_ASSERT_TRUE(turns_seen[0] && turns_seen[1]);
+}
+
 static void test_jpath_init_ShouldRefuseUnreachableAndNearSingularPathsNamingGamma(void)
 {
     scara_robot_t robot;
@@ -341,6 +373,7 @@ int main(void)
     RUN_TEST(test_jpath_eval_values_ShouldEqualTheFullJetBitForBit_WhenUpToTheThirdDerivative);
     RUN_TEST(test_jpath_eval_speed_ShouldEqualTheFullJetBitForBit_WhenUpToTheFirstDerivative);
     RUN_TEST(test_jpath_ShouldKeepJoint1ContinuousAcrossTheBranchCut);
+    RUN_TEST(test_jpath_ShouldUnwrapJoint1ByWholeTurnsOfTheIkAngleBitForBit);
     RUN_TEST(test_jpath_init_ShouldRefuseUnreachableAndNearSingularPathsNamingGamma);
     RUN_TEST(test_jpath_ShouldReportDistanceFromSingularityOfTheThesisSpiral);
     return UNITY_END();

@@ -348,6 +348,54 @@ static void test_proj_points_values_ShouldEqualTheFullPointsBitForBit_WhenEvalua
     check_states(777, values_state);
 }
 
+static void sample_state(const proj_case_t *pc, const scara_real_t x[4], int t, test_rng_t *rng)
+{
+    (void)t;
+    (void)rng;
+    scara_proj_point_t pt;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_points_values(&pc->jp, &x[0], 1, &pt, NULL));
+    scara_sample_t a, b;
+    memset(&a, 0, sizeof a); /* a 2-joint arm leaves the third entries */
+    memset(&b, 0, sizeof b);
+    scara_proj_eval(&pc->md, &pt, x[1], x[2], x[3], &a, NULL);
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_sample_values(&pc->jp, &pc->md, x[0], x[1], x[2], x[3], &b));
+    TEST_ASSERT_EQUAL_MEMORY(&a, &b, sizeof a);
+}
+
+/* scara_proj_sample_values (the dense check's evaluation) gives the bits of
+ * scara_proj_points_values then scara_proj_eval at that gamma: the check's peaks and spans are
+ * the same numbers, not merely close. Both arms, every fixture path and contact model. */
+static void test_proj_sample_values_ShouldGiveTheBitsOfThePointThenTheEvaluation(void)
+{
+    check_states(2718, sample_state);
+}
+
+/* ... and the statuses of scara_jpath_eval where the path leaves the workspace, SCARA_E_ARG
+ * for NULL pointers. */
+static void test_proj_sample_values_ShouldRefuseWhatThePointsRefuse(void)
+{
+    scara_robot_t robot;
+    scara_motor_t motors[SCARA_MAX_JOINTS];
+    fixture_thesis_robot(&robot, motors);
+    scara_proj_model_t md;
+    scara_proj_model(&robot, motors, &md);
+    /* a line from 0.3 m to 0.6 m along x: the arm (0.51 m) leaves it at gamma = 0.21 */
+    const scara_real_t p0[3] = {SCARA_R(0.3), 0, 0}, p1[3] = {SCARA_R(0.6), 0, 0};
+    scara_path_t path;
+    scara_jpath_t jp;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_path_init_line(&path, p0, p1, 1));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_UNREACHABLE, scara_jpath_init(&jp, &robot, &path, NULL));
+    scara_sample_t out;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_proj_sample_values(&jp, &md, SCARA_R(0.05), 1, 0, 0, &out));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_UNREACHABLE,
+                          scara_proj_sample_values(&jp, &md, SCARA_R(0.25), 1, 0, 0, &out));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_NONFINITE,
+                          scara_proj_sample_values(&jp, &md, (scara_real_t)NAN, 1, 0, 0, &out));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_proj_sample_values(NULL, &md, SCARA_R(0.05), 1, 0, 0, &out));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_proj_sample_values(&jp, NULL, SCARA_R(0.05), 1, 0, 0, &out));
+    TEST_ASSERT_EQUAL_INT(SCARA_E_ARG, scara_proj_sample_values(&jp, &md, SCARA_R(0.05), 1, 0, 0, NULL));
+}
+
 static void pair_state(const proj_case_t *pc, const scara_real_t x[4], int t, test_rng_t *rng)
 {
     scara_proj_point_t pt;
@@ -481,6 +529,8 @@ int main(void)
     RUN_TEST(test_proj_PartialsShouldMatchCentralDifferences);
     RUN_TEST(test_proj_points_values_ShouldEqualTheFullPointsBitForBit_WhenEvaluatedWithoutPartials);
     RUN_TEST(test_proj_eval_pair_ShouldGiveTheBitsOfTwoEvaluations);
+    RUN_TEST(test_proj_sample_values_ShouldGiveTheBitsOfThePointThenTheEvaluation);
+    RUN_TEST(test_proj_sample_values_ShouldRefuseWhatThePointsRefuse);
     RUN_TEST(test_tanh_ShouldEqualTheLibraryTanhBitForBit);
     RUN_TEST(test_proj_points_ShouldNameTheFirstPointOffTheWorkspace);
 #ifndef SCARA_USE_FLOAT
