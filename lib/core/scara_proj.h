@@ -76,7 +76,9 @@ scara_status_t scara_proj_points(const scara_jpath_t *jpath, const scara_real_t 
  * those read is computed exactly as scara_proj_points computes it, bit for bit; the second
  * gamma-derivatives of a, b, e and s, which only the partials read, are NaN (so that partials
  * from such a point are NaN, never silently wrong). Most of either's cost is scara_jpath_eval:
- * this one saves about a tenth (callgrind, thesis_spiral: 1920 instructions a point, 2140). */
+ * this one saves about a sixth (callgrind, thesis_spiral, the calls of one point with n = 1: 1666
+ * instructions a point, 2007; `valgrind --tool=callgrind build/bin/scara-plan
+ * tools/tasks/thesis_spiral.json -o OUT -q`, callgrind_annotate --inclusive=yes). */
 scara_status_t scara_proj_points_values(const scara_jpath_t *jpath, const scara_real_t gamma[], unsigned n,
                                         scara_proj_point_t pts[], unsigned *fail_index);
 
@@ -88,7 +90,9 @@ void scara_proj_eval(const scara_proj_model_t *model, const scara_proj_point_t *
 
 /* scara_proj_points_values at one gamma, then scara_proj_eval without partials there: out bit
  * for bit what the two give, without the table point between them (a check that visits every
- * gamma once). Statuses: those of scara_jpath_eval, SCARA_E_ARG for NULL pointers. */
+ * gamma once: thesis_spiral's dense check, 1985 instructions a point against 2088 for the two
+ * calls, measured as above). Statuses: those of scara_jpath_eval, SCARA_E_ARG for NULL
+ * pointers. */
 scara_status_t scara_proj_sample_values(const scara_jpath_t *jpath, const scara_proj_model_t *model,
                                         scara_real_t gamma, scara_real_t gd, scara_real_t gdd,
                                         scara_real_t gddd, scara_sample_t *out);
