@@ -7,9 +7,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* fmax and fmin inline, with glibc's results bit for bit (a call cost as much as the loops
- * around them): the larger (smaller) number, the second when they compare equal (+0 and -0),
- * the number when the other is NaN. */
+/* fmax and fmin inline (a call cost as much as the loops around them): the larger (smaller)
+ * number, the number when the other is NaN; of +0 and -0 the second, as glibc's x86-64 fmax and
+ * fmin return (other libraries may differ there; no caller compares zeros of both signs). */
 static inline double exact_max(double a, double b)
 {
     return a > b ? a : (b == b ? b : a);
