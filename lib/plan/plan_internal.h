@@ -301,6 +301,7 @@ typedef struct
     scara_status_t eval_status;
     double eval_fail_gamma;
     int eval_keep; /* the end polish: evaluate keeps the points whose coefficients did not move */
+    int point_rows; /* the refine: plan_constraints' block peaks are the grid points' values (no parabola) */
     double *x_cached;
     int cache_valid;
     /* plan_grid_violation (phase form): w, w', w'' and the motion before the time scale at every
@@ -501,6 +502,18 @@ int plan_speed_only(const plan_t *pb);
 /* That case solved as the convex problem it is, on its own knots: x (coefficients, z = 1) the
  * optimum, the grid rebuilt on the knots. x is left as it was if the path cannot be evaluated. */
 scara_status_t plan_speed_solve(plan_t *pb, double *x);
+
+/* ---- the refine after SLSQP (plan_refine.c) ---- */
+
+/* 1 where the refine applies: the auto method with something bounding the acceleration (not
+ * the speed-only case, which plan_speed.c solves to its optimum). */
+int plan_refine_wanted(const plan_t *pb);
+/* Put best (n_free + 1, coefficients then z; feasible on the current grid) on knots with
+ * n_insert more inserted in the interior (the same v), then shorten it by sequential convex
+ * steps, each repaired on the grid and kept only if faster. best, work, pb->cand and the
+ * evaluation buffers are grown to the new size. If no step was kept, the knots, count and best
+ * are as they were. SCARA_E_INTERNAL on allocation failure. */
+scara_status_t plan_refine(plan_t *pb, double **best, double **work, unsigned n_insert);
 
 /* ---- checks (plan_check.c) ---- */
 

@@ -715,7 +715,7 @@ static double block_peak(const plan_t *pb, const plan_group_t *g, unsigned b, un
     lw[0] = lw[2] = 0.0;
     lw[1] = 1.0;
     *arg_out = arg;
-    if (!pb->phase || arg == 0 || arg + 1 >= pb->n_pts)
+    if (!pb->phase || arg == 0 || arg + 1 >= pb->n_pts || pb->point_rows)
     {
         return best;
     }

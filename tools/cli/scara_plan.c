@@ -131,9 +131,9 @@ static int run(void *ctx, char **ops, int n_ops)
     {
         static scara_plan_gap_t gap;
         opt->progress = NULL;
-        /* the levels from the count the plan used (the automatic one unless --control-points) */
-        opt->control_points = res.profile.n_coef;
-        opt->control_points_fixed = 1;
+        /* the levels from the count the plan started from (the automatic one unless
+         * --control-points; scara_plan_gap finds it): the refine after SLSQP inserts knots, so
+         * res.profile.n_coef may be larger than that count, and each level is refined likewise */
         if (scara_plan_gap(pr, &gap) != SCARA_OK)
         {
             cli_error("scara-plan", "--gap: %s", gap.message);
