@@ -302,6 +302,7 @@ typedef struct
     double eval_fail_gamma;
     int eval_keep; /* the end polish: evaluate keeps the points whose coefficients did not move */
     int point_rows; /* the refine: plan_constraints' block peaks are the grid points' values (no parabola) */
+    double coef_loss; /* auto: plan_topp_knots' predicted loss of the knots used (NaN: none) */
     double *x_cached;
     int cache_valid;
     /* plan_grid_violation (phase form): w, w', w'' and the motion before the time scale at every
@@ -505,8 +506,16 @@ scara_status_t plan_speed_solve(plan_t *pb, double *x);
 
 /* ---- the refine after SLSQP (plan_refine.c) ---- */
 
+/* The refine runs where the knots' predicted loss (coef_loss) reaches this (README.md, "Issue 9:
+ * the refine (round 7)": fitted between thesis_spiral at its own headroom, 0.2781 %, whose
+ * default plan has no time to spare, and thesis_rrp and rrp_base_params_ia without headroom,
+ * 0.2823 and 0.2849 %) */
+#ifndef PLAN_REFINE_LOSS
+#define PLAN_REFINE_LOSS 0.0028
+#endif
 /* 1 where the refine applies: the auto method with something bounding the acceleration (not
- * the speed-only case, which plan_speed.c solves to its optimum). */
+ * the speed-only case, which plan_speed.c solves to its optimum), knots predicted to lose at
+ * least PLAN_REFINE_LOSS. */
 int plan_refine_wanted(const plan_t *pb);
 /* Put best (n_free + 1, coefficients then z; feasible on the current grid) on knots with
  * n_insert more inserted in the interior (the same v), then shorten it by sequential convex

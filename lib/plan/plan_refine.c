@@ -29,8 +29,8 @@
 #define REFINE_BOX_MAX     0.2
 #define REFINE_ITERS       (getenv("RF_IT") ? (unsigned)atoi(getenv("RF_IT")) : 2u)
 #define REFINE_GAIN        2e-5 /* stop once a kept step gains less than this share of tf */
-#define REFINE_NEWTON_GAP  3e-5 /* barrier: relative duality gap of a subproblem */
-#define REFINE_T_STEP      30.0 /* barrier: t's factor per centring */
+#define REFINE_NEWTON_GAP  (getenv("RF_GAP") ? atof(getenv("RF_GAP")) : 3e-5) /* barrier: relative duality gap of a subproblem */
+#define REFINE_T_STEP      (getenv("RF_TS") ? atof(getenv("RF_TS")) : 30.0) /* barrier: t's factor per centring */
 #define REFINE_LOG_CHUNK   8u
 
 typedef struct
@@ -199,7 +199,7 @@ static unsigned sub_solve(const refine_sub_t *s, double *d)
     double *h = g + n, *dn = h + (size_t)n * n, *dt = dn + n;
     const double T0 = sub_obj(s, d, 0.0, NULL, NULL);
     const double m_all = (double)(s->n_rows + 2 * n);
-    double t = m_all / fmax(T0, 1e-300) * 1e2;
+    double t = m_all / fmax(T0, 1e-300) * (getenv("RF_T0") ? atof(getenv("RF_T0")) : 1e2);
     /* the Hessian's half bandwidth: the objective's p, and each row's width */
     unsigned bw = s->pb->p;
     for (unsigned k = 0; k < s->n_rows; ++k)
@@ -325,7 +325,7 @@ static void insert_knot(unsigned *n_coef, unsigned p, double *knots, double *coe
  * (block_peak's parabola), and not only the points (a linearised optimum rides its limits at the
  * points and overshoots between them). Rows whose points all stay below REFINE_ROW_FLOOR of the
  * limit are left out (reach: each row's largest linearised value in the box). Returns the row count (UINT32_MAX: out of memory). */
-#define REFINE_NS (getenv("RF_NS") ? (unsigned)atoi(getenv("RF_NS")) : 3u)
+#define REFINE_NS (getenv("RF_NS") ? (unsigned)atoi(getenv("RF_NS")) : 2u)
 static unsigned build_rows(const plan_t *pb, const double *reach, unsigned m_con, unsigned nx, const double *val, const double *gr,
                            const unsigned *rlo, const unsigned *rhi, refine_row_t **rows, double **pool)
 {
@@ -386,7 +386,7 @@ static unsigned build_rows(const plan_t *pb, const double *reach, unsigned m_con
                         ++nrow;
                         continue;
                     }
-                    const double sv = ns == 1 ? 0.0 : q == REFINE_NS ? s_v : -0.5 + (double)q / (REFINE_NS - 1);
+                    const double sv = ns == 1 ? 0.0 : q == REFINE_NS ? s_v : REFINE_NS == 1 ? 0.0 : -0.5 + (double)q / (REFINE_NS - 1);
                     const double lw[3] = {0.5 * sv * (sv - 1.0), 1.0 - sv * sv, 0.5 * sv * (sv + 1.0)};
                     const unsigned ks[3] = {k0, k, k2};
                     double *a = *pool + at, v = 0.0;
@@ -499,7 +499,7 @@ static void layout_back(plan_t *pb, const refine_layout_t *keep)
 int plan_refine_wanted(const plan_t *pb)
 {
     return pb->phase && pb->bounded && pb->p == PLAN_AUTO_DEGREE && pb->lo == 0 && pb->hi == 0 &&
-           !plan_speed_only(pb);
+           !plan_speed_only(pb) && (getenv("RF_NOGATE") || pb->coef_loss >= PLAN_REFINE_LOSS);
 }
 
 scara_status_t plan_refine(plan_t *pb, double **best, double **work, unsigned n_insert)
@@ -554,7 +554,12 @@ scara_status_t plan_refine(plan_t *pb, double **best, double **work, unsigned n_
     }
     pb->n_coef = pb->n_free = n;
     pb->knot_gen++;
-    scara_status_t st = plan_set_grid(pb, pb->grid);
+    /* the grid: as many points in each knot interval as before (plan_grid_xi spreads the
+     * points evenly over the intervals: with the same count the end intervals, which no knot
+     * joins, would hold fewer, and a limit of third order there peaks between them; the
+     * corpus task rrp_base_params_ia's jerk at its first points ran 10 % over) */
+    const unsigned grid0 = pb->grid;
+    scara_status_t st = plan_set_grid(pb, (unsigned)((double)pb->grid * (n - p) / (n0 - p) + 0.5));
     memcpy(*best, coef, sizeof(double) * n);
     (*best)[n] = z;
     pb->cache_valid = 0;
@@ -737,7 +742,7 @@ out:
         memcpy(pb->knots, keep->knots, sizeof(double) * (keep->n_coef + p + 1));
         pb->knot_gen = keep->knot_gen;
         memcpy(*best, b0, sizeof(double) * (keep->n_coef + 1));
-        const scara_status_t s2 = plan_set_grid(pb, pb->grid);
+        const scara_status_t s2 = plan_set_grid(pb, grid0);
         st = st != SCARA_OK ? st : s2;
     }
     pb->cache_valid = 0;

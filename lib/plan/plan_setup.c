@@ -753,7 +753,7 @@ static scara_status_t setup_basis(plan_t *pb, double *loss_first)
     {
         double loss = NAN;
         const int fixed = pr->settings.control_points_fixed;
-        set_auto_knots(pb, fixed && loss_first == NULL ? NULL : &loss);
+        set_auto_knots(pb, &loss); /* (the loss also gates the refine, plan_refine.c) */
         if (loss_first != NULL)
         {
             *loss_first = loss;
@@ -768,6 +768,7 @@ static scara_status_t setup_basis(plan_t *pb, double *loss_first)
             set_auto_knots(pb, &loss);
         }
         pb->n_free = pb->n_coef - pb->lo - pb->hi;
+        pb->coef_loss = loss; /* (of the knots kept; NaN without the prediction) */
     }
     return SCARA_OK;
 }
