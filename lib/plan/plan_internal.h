@@ -12,6 +12,7 @@
  *   plan_gap.c       the gap to the K -> infinity extrapolation
  *   plan_solve.c     SLSQP rounds and scara_plan_solve
  *   plan_polish.c    the end polish: SLSQP over v's first and last coefficients alone
+ *   plan_refine.c    the refine: finer knots, sequential convex steps by barrier Newton
  *   plan_fmt.c       numbers as text for the output files
  */
 #ifndef PLAN_INTERNAL_H
@@ -513,15 +514,22 @@ scara_status_t plan_speed_solve(plan_t *pb, double *x);
 #ifndef PLAN_REFINE_LOSS
 #define PLAN_REFINE_LOSS 0.0028
 #endif
-/* 1 where the refine applies: the auto method with something bounding the acceleration (not
- * the speed-only case, which plan_speed.c solves to its optimum), knots predicted to lose at
- * least PLAN_REFINE_LOSS. */
+/* knots the refine inserts into a basis of k coefficients (README.md, round 7: k / 3 left
+ * thesis_spiral_torque 2.91680 s, 2k / 3 2.91419 s, in about the same instructions) */
+#define PLAN_REFINE_INSERT(k) (2u * (k) / 3u)
+/* 1 where the refine can run: the auto method with something bounding the acceleration (not
+ * the speed-only case, which plan_speed.c solves to its optimum); ... and where it is wanted:
+ * knots predicted to lose at least PLAN_REFINE_LOSS. */
+int plan_refine_applies(const plan_t *pb);
 int plan_refine_wanted(const plan_t *pb);
 /* Put best (n_free + 1, coefficients then z; feasible on the current grid) on knots with
  * n_insert more inserted in the interior (the same v), then shorten it by sequential convex
  * steps, each repaired on the grid and kept only if faster. best, work, pb->cand and the
- * evaluation buffers are grown to the new size. If no step was kept, the knots, count and best
- * are as they were. SCARA_E_INTERNAL on allocation failure. */
+ * evaluation buffers are grown to the new size; the grid keeps its points per knot interval.
+ * If no step was kept, the knots, count, grid and best are as they were. Newton steps are
+ * counted in res->refine_steps, t_f in res->tf_refine_in / tf_refine_out. No-op where
+ * plan_refine_applies is 0 or the count would exceed SCARA_PLAN_MAX_COEF. SCARA_E_INTERNAL on
+ * allocation failure. */
 scara_status_t plan_refine(plan_t *pb, double **best, double **work, unsigned n_insert);
 
 /* ---- checks (plan_check.c) ---- */

@@ -13,7 +13,6 @@
  * plan before the refine are restored exactly. */
 #include "plan_internal.h"
 
-#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -24,13 +23,13 @@
 /* a linearised row may exceed its limit by this much (relative) in the subproblem, so that a
  * point on its limit is strictly inside; the repair takes the excess back */
 #define REFINE_ROW_SLACK   1e-6
-#define REFINE_BOX0        (getenv("RF_BOX") ? atof(getenv("RF_BOX")) : 0.03) /* the trust region: |dc_i| <= box c_i */
+#define REFINE_BOX0        0.03 /* the trust region: |dc_i| <= box c_i */
 #define REFINE_BOX_MIN     2e-3
 #define REFINE_BOX_MAX     0.2
-#define REFINE_ITERS       (getenv("RF_IT") ? (unsigned)atoi(getenv("RF_IT")) : 2u)
+#define REFINE_ITERS       2u
 #define REFINE_GAIN        2e-5 /* stop once a kept step gains less than this share of tf */
-#define REFINE_NEWTON_GAP  (getenv("RF_GAP") ? atof(getenv("RF_GAP")) : 3e-5) /* barrier: relative duality gap of a subproblem */
-#define REFINE_T_STEP      (getenv("RF_TS") ? atof(getenv("RF_TS")) : 30.0) /* barrier: t's factor per centring */
+#define REFINE_NEWTON_GAP  3e-5 /* barrier: relative duality gap of a subproblem */
+#define REFINE_T_STEP      30.0 /* barrier: t's factor per centring */
 #define REFINE_LOG_CHUNK   8u
 
 typedef struct
@@ -199,7 +198,7 @@ static unsigned sub_solve(const refine_sub_t *s, double *d)
     double *h = g + n, *dn = h + (size_t)n * n, *dt = dn + n;
     const double T0 = sub_obj(s, d, 0.0, NULL, NULL);
     const double m_all = (double)(s->n_rows + 2 * n);
-    double t = m_all / fmax(T0, 1e-300) * (getenv("RF_T0") ? atof(getenv("RF_T0")) : 1e2);
+    double t = m_all / fmax(T0, 1e-300) * 1e2;
     /* the Hessian's half bandwidth: the objective's p, and each row's width */
     unsigned bw = s->pb->p;
     for (unsigned k = 0; k < s->n_rows; ++k)
@@ -275,10 +274,6 @@ static unsigned sub_solve(const refine_sub_t *s, double *d)
             }
         }
         const double T = sub_obj(s, d, 0.0, NULL, NULL);
-        if (getenv("REFINE_DEBUG"))
-        {
-            fprintf(stderr, "    outer %u t %.3g steps %u T %.9f\n", outer, t, steps, T);
-        }
         if (m_all / t < REFINE_NEWTON_GAP * T)
         {
             break;
@@ -325,7 +320,7 @@ static void insert_knot(unsigned *n_coef, unsigned p, double *knots, double *coe
  * (block_peak's parabola), and not only the points (a linearised optimum rides its limits at the
  * points and overshoots between them). Rows whose points all stay below REFINE_ROW_FLOOR of the
  * limit are left out (reach: each row's largest linearised value in the box). Returns the row count (UINT32_MAX: out of memory). */
-#define REFINE_NS (getenv("RF_NS") ? (unsigned)atoi(getenv("RF_NS")) : 2u)
+#define REFINE_NS 2u
 static unsigned build_rows(const plan_t *pb, const double *reach, unsigned m_con, unsigned nx, const double *val, const double *gr,
                            const unsigned *rlo, const unsigned *rhi, refine_row_t **rows, double **pool)
 {
@@ -496,15 +491,20 @@ static void layout_back(plan_t *pb, const refine_layout_t *keep)
     pb->cache_valid = 0;
 }
 
-int plan_refine_wanted(const plan_t *pb)
+int plan_refine_applies(const plan_t *pb)
 {
     return pb->phase && pb->bounded && pb->p == PLAN_AUTO_DEGREE && pb->lo == 0 && pb->hi == 0 &&
-           !plan_speed_only(pb) && (getenv("RF_NOGATE") || pb->coef_loss >= PLAN_REFINE_LOSS);
+           !plan_speed_only(pb);
+}
+
+int plan_refine_wanted(const plan_t *pb)
+{
+    return plan_refine_applies(pb) && pb->coef_loss >= PLAN_REFINE_LOSS;
 }
 
 scara_status_t plan_refine(plan_t *pb, double **best, double **work, unsigned n_insert)
 {
-    if (!plan_refine_wanted(pb) || n_insert == 0 || pb->n_coef + n_insert > SCARA_PLAN_MAX_COEF)
+    if (!plan_refine_applies(pb) || n_insert == 0 || pb->n_coef + n_insert > SCARA_PLAN_MAX_COEF)
     {
         return SCARA_OK;
     }
@@ -576,7 +576,8 @@ scara_status_t plan_refine(plan_t *pb, double **best, double **work, unsigned n_
     double *reach = malloc(sizeof(double) * m_con);
     double *box = malloc(sizeof(double) * 2 * n), *d = box + n;
     double *x = *work;
-    double delta = REFINE_BOX0, t_best = plan_motion_time(pb, *best);
+    /* the bar is the plan before (on its own grid: on the new one it may exceed a limit) */
+    double delta = REFINE_BOX0, t_best = t_start;
     unsigned kept = 0;
     if (st != SCARA_OK || val == NULL || gr == NULL || rlo == NULL || reach == NULL || box == NULL)
     {
@@ -661,60 +662,19 @@ scara_status_t plan_refine(plan_t *pb, double **best, double **work, unsigned n_
                 rows[k].r = at0 + REFINE_ROW_SLACK;
             }
         }
-        pb->res->newton_steps += sub_solve(&sub, d);
+        pb->res->refine_steps += sub_solve(&sub, d);
         for (unsigned i = 0; i < n; ++i)
         {
             x[i] = fmax((*best)[i] + d[i], PLAN_V_MIN);
         }
         x[n] = z;
-        if (getenv("REFINE_DEBUG"))
-        {
-            double *v2 = malloc(sizeof(double) * m_con);
-            plan_constraints(m_con, v2, nx, x, NULL, pb);
-            fprintf(stderr, "  after pts %.6g %.6g %.6g\n", v2[2404], v2[2405], v2[2406]);
-            double worst = -1, wl = 0, wv = 0; unsigned wk = 0;
-            for (unsigned k = 0; k < m_con; ++k)
-            {
-                const double *a = &gr[(size_t)k * nx];
-                double lin = val[k];
-                for (unsigned i = 0; i < n; ++i) lin += a[i] * (x[i] - (*best)[i]);
-                if (v2[k] > worst) { worst = v2[k]; wl = lin; wv = val[k]; wk = k; }
-            }
-            const unsigned gq = wk / pb->n_pts;
-            fprintf(stderr, "  worst true %.3g at row %u (group %u kind %d j %u hold %d pt %u xi %.4f) lin %.3g at0 %.3g\n", worst, wk,
-                    gq, gq < pb->n_groups ? (int)pb->groups[gq].kind : -1, gq < pb->n_groups ? pb->groups[gq].joint : 99,
-                    gq < pb->n_groups ? pb->groups[gq].hold : -1, wk % pb->n_pts, pb->xi[wk % pb->n_pts], wl, wv);
-            pb->point_rows = 0;
-            pb->cache_valid = 0;
-            plan_constraints(m_con, v2, nx, x, NULL, pb);
-            worst = -1; wk = 0;
-            for (unsigned k = 0; k < m_con; ++k) if (v2[k] > worst) { worst = v2[k]; wk = k; }
-            const unsigned gq2 = wk / pb->n_pts;
-            fprintf(stderr, "  at0 pts %.6g %.6g %.6g\n", val[wk - 1], val[wk], val[wk + 1]);
-            fprintf(stderr, "  with parabola: worst %.3g row %u group %u kind %d hold %d pt %u\n", worst, wk, gq2,
-                    gq2 < pb->n_groups ? (int)pb->groups[gq2].kind : -1, gq2 < pb->n_groups ? pb->groups[gq2].hold : -1, wk % pb->n_pts);
-            pb->point_rows = 1;
-            pb->cache_valid = 0;
-            free(v2);
-        }
         layout_back(pb, &lay);
-        const double viol_pre = getenv("REFINE_DEBUG") ? plan_grid_violation(pb, x) : 0.0;
-        const double t_pre = plan_motion_time(pb, x);
-        /* a small excess left by the linearisation costs least as a uniform stretch (a limit
-         * scales like z^-1 .. z^-3); plan_repair's local lowering cost 5 .. 10x as much here */
-        double zr = plan_feasible_z(pb, x, x[n]);
-        if (getenv("REFINE_REPAIR"))
-        {
-            zr = plan_repair(pb, x);
-        }
+        /* what the linearisation leaves over the limits (its second-order terms) costs least
+         * as a uniform stretch (a limit scales like z^-1 .. z^-3): plan_repair's local lowering
+         * lost 5 .. 10 times as much of the step's gain on thesis_spiral_torque */
+        const double zr = plan_feasible_z(pb, x, x[n]);
         const double t_new = isfinite(zr) ? plan_motion_time(pb, x) : (double)INFINITY;
         layout_points(pb, &lay);
-        if (getenv("REFINE_DEBUG"))
-        {
-            fprintf(stderr, "refine it %u rows %u box %.3g t %.9f -> %.9f (pre %.9f viol %.3g)\n", it, nr, delta,
-                    t_best * pb->t_scale, t_new * pb->t_scale,
-                    t_pre * pb->t_scale, viol_pre);
-        }
         if (t_new < t_best)
         {
             const double gain = 1.0 - t_new / t_best;
@@ -747,6 +707,8 @@ out:
     }
     pb->cache_valid = 0;
     pb->gv_valid = 0;
+    pb->res->tf_refine_in = t_start * pb->t_scale;
+    pb->res->tf_refine_out = plan_motion_time(pb, *best) * pb->t_scale;
     free(val);
     free(gr);
     free(rows);

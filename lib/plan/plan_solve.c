@@ -672,13 +672,6 @@ static int stretch_for_hold(solve_t *s)
     return ok;
 }
 
-/* knots the refine inserts (REFINE_INSERT: an experiment's override) */
-static unsigned refine_count(const plan_t *pb)
-{
-    const char *e = getenv("REFINE_INSERT");
-    return e != NULL ? (unsigned)atoi(e) : 2 * pb->n_coef / 3;
-}
-
 static scara_status_t solve_steps(solve_t *s)
 {
     plan_t *pb = &s->pb;
@@ -698,8 +691,8 @@ static scara_status_t solve_steps(solve_t *s)
     {
         return st;
     }
-    /* the refine at finer knots (plan_refine.c) */
-    if (plan_refine_wanted(pb) && (st = plan_refine(pb, &s->best, &s->x, refine_count(pb))) != SCARA_OK)
+    /* the refine at finer knots, where the knots are predicted to lose time (plan_refine.c) */
+    if (plan_refine_wanted(pb) && plan_refine(pb, &s->best, &s->x, PLAN_REFINE_INSERT(pb->n_coef)) != SCARA_OK)
     {
         return out_of_memory(pb);
     }

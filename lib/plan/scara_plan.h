@@ -209,6 +209,12 @@ typedef struct
     /* Newton steps of the log-barrier solve that replaces SLSQP when joint speeds (and ranges)
      * are the only limits (a convex problem, plan_speed.c); 0 when SLSQP solved the plan */
     unsigned newton_steps;
+    /* The refine after SLSQP (plan_refine.c; where the knots are predicted to lose time): the
+     * Newton steps of its convex subproblems (0: it did not run) and t_f on the optimisation
+     * grid before and after it, s (0 when it did not run; equal when it kept no step, and the
+     * plan is then SLSQP's, on its knots) */
+    unsigned refine_steps;
+    double tf_refine_in, tf_refine_out;
     unsigned n_solves; /* SLSQP runs, in order (the first SCARA_PLAN_MAX_SOLVES are recorded) */
     scara_plan_solve_record_t solves[SCARA_PLAN_MAX_SOLVES];
 } scara_plan_result_t;

@@ -567,6 +567,11 @@ static void render_plan_json(sbuf_t *f, const char *name, const scara_plan_probl
                   ? "  \"solver\": \"log-barrier Newton (joint speeds alone)\", \"newton_steps\": "
                   : "  \"solver\": \"SLSQP (NLopt)\", \"newton_steps\": ");
     sb_u(f, res->newton_steps);
+    /* the refine after SLSQP (plan_refine.c): its Newton steps, t_f before and after it */
+    sb_str(f, ", \"refine_steps\": ");
+    sb_u(f, res->refine_steps);
+    json_g(f, ", \"tf_refine_in\": ", res->tf_refine_in, 9);
+    json_g(f, ", \"tf_refine_out\": ", res->tf_refine_out, 9);
     sb_str(f, ",\n");
     /* NLopt's own account of every SLSQP run */
     sb_str(f, "  \"nlopt\": {\"algorithm\": \"");
