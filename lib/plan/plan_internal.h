@@ -521,6 +521,10 @@ scara_status_t plan_speed_solve(plan_t *pb, double *x);
  * the speed-only case, which plan_speed.c solves to its optimum); ... and where it is wanted:
  * knots predicted to lose at least PLAN_REFINE_LOSS. */
 int plan_refine_applies(const plan_t *pb);
+/* Insert knot u (strictly inside (0, 1)) once, Boehm's algorithm (The NURBS Book, A5.1): *n_coef
+ * grows by one; knots (n_coef + p + 1 values) and coef (n_coef values) need room for one more;
+ * the spline represented is the same (each new coefficient a convex combination of two old). */
+void plan_insert_knot(unsigned *n_coef, unsigned p, double *knots, double *coef, double u);
 int plan_refine_wanted(const plan_t *pb);
 /* Put best (n_free + 1, coefficients then z; feasible on the current grid) on knots with
  * n_insert more inserted in the interior (the same v), then shorten it by sequential convex

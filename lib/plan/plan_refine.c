@@ -284,9 +284,7 @@ static unsigned sub_solve(const refine_sub_t *s, double *d)
     return steps;
 }
 
-/* Insert knot u once (Boehm): n_coef grows by one; coef holds n_coef (old) values and room for
- * one more; the represented spline is unchanged. */
-static void insert_knot(unsigned *n_coef, unsigned p, double *knots, double *coef, double u)
+void plan_insert_knot(unsigned *n_coef, unsigned p, double *knots, double *coef, double u)
 {
     const unsigned n = *n_coef, k = plan_find_span(n, p, knots, u);
     double q[SCARA_PLAN_MAX_COEF + 1];
@@ -550,7 +548,7 @@ scara_status_t plan_refine(plan_t *pb, double **best, double **work, unsigned n_
         {
             break;
         }
-        insert_knot(&n, p, pb->knots, coef, u);
+        plan_insert_knot(&n, p, pb->knots, coef, u);
     }
     pb->n_coef = pb->n_free = n;
     pb->knot_gen++;

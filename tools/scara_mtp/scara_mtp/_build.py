@@ -190,6 +190,8 @@ typedef struct {
     scara_plan_span_t spans[...];
     double excess[8][3];
     unsigned newton_steps;
+    unsigned refine_steps;
+    double tf_refine_in, tf_refine_out;
     unsigned n_solves;
     scara_plan_solve_record_t solves[...];
     ...;

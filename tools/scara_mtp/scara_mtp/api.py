@@ -281,7 +281,10 @@ class Plan:
     plan.json), excess (limit name -> per-joint worst |value| / limit - 1 on the check grid,
     -inf when not enforced), solves (NLopt's record of every SLSQP run: nlopt_result,
     evaluations, round, grid, constraints, tf), newton_steps (the log-barrier solve's Newton
-    steps where joint speeds are the only limits and it replaces SLSQP; 0 otherwise), peak_di_hold, spans (binding limits),
+    steps where joint speeds are the only limits and it replaces SLSQP; 0 otherwise),
+    refine_steps, tf_refine_in, tf_refine_out (the refine after SLSQP, lib/plan/plan_refine.c:
+    its Newton steps, t_f on the optimisation grid before and after it; 0 where it did not run),
+    peak_di_hold, spans (binding limits),
     warnings, quantisation_error (V per joint), table_version (1 or 2), loop (version 2: per
     joint the drive loop the render designed: j, bandwidth_hz, kp, ki, kd, tau_d,
     phase_margin_deg, gain_margin_db, u_sat, u_hold, safe_hold, q_lsb, q_quantisation), files
@@ -322,6 +325,9 @@ class Plan:
                         "tf": float(r.tf)}
                        for r in (res.solves[i] for i in range(min(res.n_solves, lib.SCARA_PLAN_MAX_SOLVES)))]
         self.newton_steps = int(res.newton_steps)
+        self.refine_steps = int(res.refine_steps)
+        self.tf_refine_in = float(res.tf_refine_in)
+        self.tf_refine_out = float(res.tf_refine_out)
         self.spans = [{"limit": LIMIT_NAMES[sp.limit], "joint": int(sp.joint) + 1,
                        "t0": float(sp.t0), "t1": float(sp.t1)}
                       for sp in (res.spans[i] for i in range(res.n_spans))]
