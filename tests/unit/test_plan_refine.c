@@ -28,6 +28,14 @@ static plan_t g_pb;
  * 40 insertions stay far below this */
 #define BOEHM_RTOL 1e-13
 
+/* plan_free, and the candidate buffer plan_refine grows (scara_plan_solve frees it itself) */
+static void done(plan_t *pb)
+{
+    free(pb->cand);
+    pb->cand = NULL;
+    plan_free(pb);
+}
+
 static double spline_at(unsigned n, unsigned p, const double *knots, const double *coef, double s)
 {
     const unsigned span = plan_find_span(n, p, knots, s);
@@ -80,7 +88,7 @@ static void test_plan_insert_knot_ShouldRepresentTheSameSpline_WhenKnotsAreInser
     {
         TEST_ASSERT_DOUBLE_WITHIN(BOEHM_RTOL * vmax, before[k], spline_at(n, p, knots, coef, k / 2000.0));
     }
-    plan_free(pb);
+    done(pb);
 }
 
 /* One refine of x (heap copies, as plan_refine grows them): not slower, and either faster on
@@ -129,7 +137,7 @@ static void check_task(const char *name, int must_gain)
     {
         TEST_ASSERT_TRUE_MESSAGE(gain < 0.0, name);
     }
-    plan_free(&g_pb);
+    done(&g_pb);
 }
 
 /* from the phase-plane start (stretched until it holds: far from the optimum, so each has work) */
@@ -157,7 +165,7 @@ static void test_plan_refine_ShouldLeaveThePlanAlone_WhenTheCountWouldExceedTheM
     const unsigned n0 = g_pb.n_coef;
     (void)refine_once(&g_pb, x0, SCARA_PLAN_MAX_COEF - n0 + 1, "over the maximum");
     TEST_ASSERT_EQUAL_UINT(0, g_res.refine_steps);
-    plan_free(&g_pb);
+    done(&g_pb);
 }
 
 static void test_plan_refine_ShouldLeaveTheTimeFormAlone(void)
@@ -167,7 +175,7 @@ static void test_plan_refine_ShouldLeaveTheTimeFormAlone(void)
     TEST_ASSERT_FALSE(plan_refine_applies(&g_pb));
     (void)refine_once(&g_pb, x0, 10, "time form");
     TEST_ASSERT_EQUAL_UINT(0, g_res.refine_steps);
-    plan_free(&g_pb);
+    done(&g_pb);
 }
 
 /* the issue's t_f target for thesis_spiral_torque (issue 9: t_f <= 2.93 s, headroom 0) */
