@@ -585,7 +585,6 @@ scara_status_t plan_refine(plan_t *pb, double **best, double **work, unsigned n_
     for (unsigned it = 0; it < REFINE_ITERS && delta >= REFINE_BOX_MIN; ++it)
     {
         plan_constraints(m_con, val, nx, *best, gr, pb);
-        pb->evals++;
         /* the RMS rows (mean I^2 / bound^2 - 1) as I_rms / bound - 1: nearly linear in v along
          * the path, where the square's linearisation ran over by 16 box^2 (line, headroom 0) */
         for (unsigned k = pb->n_groups * pb->n_pts; k < m_con; ++k)

@@ -116,8 +116,11 @@ typedef struct
      * fastest second-order motion is fitted on the knots, and where that fit is predicted to
      * lose more than 0.44 % of the interior's time the plan uses 4/3 of control_points
      * coefficients (5/3 if 4/3 still loses more; lib/plan/README.md, "Issue 9: the coefficients
-     * and knots per task (round 6)"); the count used is the result's profile.n_coef. 1: exactly
-     * control_points (scara-plan --control-points K, control_points= of the Python plan). */
+     * and knots per task (round 6)"). 1: exactly control_points (scara-plan --control-points K,
+     * control_points= of the Python plan). Either way that is the count SLSQP optimises; where
+     * its knots are predicted to lose at least 0.28 %, the refine after it inserts 2/3 as many
+     * knots again ("Issue 9: the refine (round 7)"), so the plan's count is the result's
+     * profile.n_coef. */
     int control_points_fixed;
     unsigned dense_factor; /* the check grid is this many times finer (>= 10) */
     double tolerance;      /* accepted violation, relative; default SCARA_PLAN_TOLERANCE */
