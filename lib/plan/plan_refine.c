@@ -26,7 +26,7 @@
 #define REFINE_BOX0        0.03 /* the trust region: |dc_i| <= box c_i */
 #define REFINE_BOX_MIN     2e-3
 #define REFINE_BOX_MAX     0.2
-#define REFINE_ITERS       2u
+#define REFINE_ITERS       1u
 #define REFINE_GAIN        2e-5 /* stop once a kept step gains less than this share of tf */
 #define REFINE_NEWTON_GAP  3e-5 /* barrier: relative duality gap of a subproblem */
 #define REFINE_T_STEP      30.0 /* barrier: t's factor per centring */
