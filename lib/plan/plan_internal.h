@@ -301,7 +301,7 @@ typedef struct
     double (*xs)[4];
     scara_status_t eval_status;
     double eval_fail_gamma;
-    int eval_keep; /* the end polish: evaluate keeps the points whose coefficients did not move */
+    int eval_keep;  /* the end polish: evaluate keeps the points whose coefficients did not move */
     int point_rows; /* the refine: plan_constraints' block peaks are the grid points' values (no parabola) */
     double coef_loss; /* auto: plan_topp_knots' predicted loss of the knots used (NaN: none) */
     double *x_cached;

@@ -3,14 +3,14 @@
  *
  * SLSQP's plan at K coefficients is put on a finer basis (knots inserted by Boehm's algorithm,
  * The NURBS Book A5.1: the same v exactly, so the start is the SLSQP plan itself), then improved
- * by sequential convex steps: every (limit, grid point) constraint and the RMS currents
- * linearised at the current point (each point's row depends on the p + 1 coefficients under it,
- * the held rates' and RMS rows on more), the exact convex objective tf = z t_scale int dxi /
- * sqrt(v) kept, a relative box around the point as trust region; that subproblem is solved by a
- * log-barrier Newton method (as plan_speed.c's, the Hessian dense here: n <= 200, and the rows
- * that are not local make it so anyway). A step's point is repaired on the grid (plan_repair)
- * and kept only if faster; otherwise the box shrinks. If nothing was kept, the knots and the
- * plan before the refine are restored exactly. */
+ * by sequential convex steps (REFINE_ITERS of them): every (limit, grid point) constraint and
+ * the RMS currents linearised at the current point (each point's row depends on the p + 1
+ * coefficients under it, the held rates' and RMS rows on more), the exact convex objective
+ * tf = z t_scale int dxi / sqrt(v) kept, a relative box around the point as trust region; that
+ * subproblem is solved by a log-barrier Newton method (as plan_speed.c's; the Hessian stored
+ * dense, n <= 200, and factored within its band). A step's point is stretched in time until the
+ * grid holds (plan_feasible_z) and kept only if faster than the plan before; otherwise the box
+ * shrinks. If nothing was kept, the knots and the plan before the refine are restored exactly. */
 #include "plan_internal.h"
 
 #include <stdlib.h>
@@ -19,18 +19,22 @@
 /* a row is left out of the subproblem when its linearisation cannot come within this of its
  * limit anywhere in the box (value - 1 + sum_i |a_i| box_i < -REFINE_ROW_REACH; rows of
  * third order in the motion move by far more than the box: v'' of neighbouring coefficients) */
-#define REFINE_ROW_REACH   0.05
+#define REFINE_ROW_REACH  0.05
 /* a linearised row may exceed its limit by this much (relative) in the subproblem, so that a
- * point on its limit is strictly inside; the repair takes the excess back */
-#define REFINE_ROW_SLACK   1e-6
-#define REFINE_BOX0        0.03 /* the trust region: |dc_i| <= box c_i */
-#define REFINE_BOX_MIN     2e-3
-#define REFINE_BOX_MAX     0.2
-#define REFINE_ITERS       1u
-#define REFINE_GAIN        2e-5 /* stop once a kept step gains less than this share of tf */
-#define REFINE_NEWTON_GAP  3e-5 /* barrier: relative duality gap of a subproblem */
-#define REFINE_T_STEP      30.0 /* barrier: t's factor per centring */
-#define REFINE_LOG_CHUNK   8u
+ * point on its limit is strictly inside; the stretch in time takes the excess back */
+#define REFINE_ROW_SLACK  1e-6
+#define REFINE_BOX0       0.03 /* the trust region: |dc_i| <= box c_i */
+/* one step: a second gained 0.026 % on thesis_spiral_torque for +11 % of its instructions
+ * (README, round 7); with more, the box grows x1.5 after a kept step up to REFINE_BOX_MAX and
+ * shrinks x0.3 after a refused one down to REFINE_BOX_MIN, and they stop once a kept step gains
+ * less than REFINE_GAIN of tf */
+#define REFINE_ITERS      1u
+#define REFINE_BOX_MIN    2e-3
+#define REFINE_BOX_MAX    0.2
+#define REFINE_GAIN       2e-5
+#define REFINE_NEWTON_GAP 3e-5 /* barrier: relative duality gap of a subproblem */
+#define REFINE_T_STEP     30.0 /* barrier: t's factor per centring */
+#define REFINE_LOG_CHUNK  8u   /* barrier: logarithms taken of products of this many slacks */
 
 typedef struct
 {
@@ -43,11 +47,9 @@ typedef struct
 {
     plan_t *pb;
     unsigned n, n_rows;
-    const double *c0; /* linearisation point */
-    double z;
+    const double *c0;  /* linearisation point (the objective's points are the grid's) */
     const double *box; /* half widths */
     refine_row_t *rows;
-    /* objective points: the grid's weight and basis */
 } refine_sub_t;
 
 /* T(c0 + d) / (z t_scale) on the grid (trapezoid, as phase_b), INFINITY where v <= 0;
@@ -312,15 +314,18 @@ void plan_insert_knot(unsigned *n_coef, unsigned p, double *knots, double *coef,
 
 /* The subproblem's rows from the point values val (ratio - 1, per (group, point) pair, then
  * the RMS rows) and their gradients gr (rows of nx, nonzero in [rlo, rhi)). Per group and grid
- * point: the parabola through the point and its neighbours at REFINE_NS offsets in
- * [-1/2, 1/2] of a grid interval (a linear combination of the three points' values), so that
- * the rows bound the continuous maximum between the points the way the grid's check reads it
- * (block_peak's parabola), and not only the points (a linearised optimum rides its limits at the
- * points and overshoots between them). Rows whose points all stay below REFINE_ROW_FLOOR of the
- * limit are left out (reach: each row's largest linearised value in the box). Returns the row count (UINT32_MAX: out of memory). */
+ * point: the parabola through the point and its neighbours at REFINE_NS (>= 2) offsets evenly in
+ * [-1/2, 1/2] of a grid interval and at its vertex at the linearisation point (each a linear
+ * combination of the three points' values), so that the rows bound the continuous maximum
+ * between the points the way the grid's check reads it (block_peak's parabola), and not only the
+ * points (a linearised optimum rides its limits at the points and overshoots between them).
+ * Rows that cannot come within REFINE_ROW_REACH of their limit in the box are left out (reach:
+ * each row's largest linearised value in the box). Returns the row count (UINT32_MAX: out of
+ * memory). */
 #define REFINE_NS 2u
-static unsigned build_rows(const plan_t *pb, const double *reach, unsigned m_con, unsigned nx, const double *val, const double *gr,
-                           const unsigned *rlo, const unsigned *rhi, refine_row_t **rows, double **pool)
+static unsigned build_rows(const plan_t *pb, const double *reach, unsigned m_con, unsigned nx,
+                           const double *val, const double *gr, const unsigned *rlo, const unsigned *rhi,
+                           refine_row_t **rows, double **pool)
 {
     const unsigned np = pb->n_pts;
     size_t need = 0, nrow = 0;
@@ -339,8 +344,8 @@ static unsigned build_rows(const plan_t *pb, const double *reach, unsigned m_con
                  * by the most any of the three can move (its weights sum to at most 1.25) */
                 const double pb1 = 0.5 * (val[k2] - val[k0]), pc2 = 0.5 * (val[k2] + val[k0]) - val[k];
                 const double ps = pc2 < 0.0 ? -pb1 / (2.0 * pc2) : 2.0;
-                const double par = fabs(ps) < 0.5 ? val[k] - pb1 * pb1 / (4.0 * pc2)
-                                                  : val[k] + 0.5 * fabs(pb1) + 0.25 * pc2;
+                const double par =
+                    fabs(ps) < 0.5 ? val[k] - pb1 * pb1 / (4.0 * pc2) : val[k] + 0.5 * fabs(pb1) + 0.25 * pc2;
                 const double mv = fmax(reach[k] - val[k], fmax(reach[k0] - val[k0], reach[k2] - val[k2]));
                 const double top = fmax(fmax(reach[k], fmax(reach[k0], reach[k2])), par + 1.25 * mv);
                 if (!(top >= -REFINE_ROW_REACH))
@@ -379,7 +384,9 @@ static unsigned build_rows(const plan_t *pb, const double *reach, unsigned m_con
                         ++nrow;
                         continue;
                     }
-                    const double sv = ns == 1 ? 0.0 : q == REFINE_NS ? s_v : REFINE_NS == 1 ? 0.0 : -0.5 + (double)q / (REFINE_NS - 1);
+                    const double sv = ns == 1          ? 0.0
+                                      : q == REFINE_NS ? s_v
+                                                       : -0.5 + (double)q / (REFINE_NS - 1);
                     const double lw[3] = {0.5 * sv * (sv - 1.0), 1.0 - sv * sv, 0.5 * sv * (sv + 1.0)};
                     const unsigned ks[3] = {k0, k, k2};
                     double *a = *pool + at, v = 0.0;
@@ -631,7 +638,7 @@ scara_status_t plan_refine(plan_t *pb, double **best, double **work, unsigned n_
             st = SCARA_E_INTERNAL;
             break;
         }
-        refine_sub_t sub = {pb, n, nr, *best, z, box, rows};
+        refine_sub_t sub = {pb, n, nr, *best, box, rows};
         /* the start: v scaled down by eps, enough for every row to hold strictly (the grid's
          * points follow the knots, plan_grid_xi: on the new grid the plan may exceed a limit
          * between the old points; a row's change along the scaling is a . c, of the order of its

@@ -692,7 +692,8 @@ static scara_status_t solve_steps(solve_t *s)
         return st;
     }
     /* the refine at finer knots, where the knots are predicted to lose time (plan_refine.c) */
-    if (plan_refine_wanted(pb) && plan_refine(pb, &s->best, &s->x, PLAN_REFINE_INSERT(pb->n_coef)) != SCARA_OK)
+    if (plan_refine_wanted(pb) &&
+        plan_refine(pb, &s->best, &s->x, PLAN_REFINE_INSERT(pb->n_coef)) != SCARA_OK)
     {
         return out_of_memory(pb);
     }

@@ -532,12 +532,12 @@ static void test_plan_control_points_ShouldRaiseTheCount_WhenTheKnotsArePredicte
     TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &fixed), fixed.message);
     /* SLSQP's count; the refine after it (plan_refine.c: its knots of 60 are predicted to lose
      * more than PLAN_REFINE_LOSS) inserts PLAN_REFINE_INSERT(60) = 40 knots where it keeps a step */
-    TEST_ASSERT_EQUAL_UINT(fixed.tf_refine_out < fixed.tf_refine_in ? 100 : 60,
-                           fixed.profile.n_coef);
+    TEST_ASSERT_EQUAL_UINT(fixed.tf_refine_out < fixed.tf_refine_in ? 100 : 60, fixed.profile.n_coef);
     TEST_ASSERT_TRUE(fixed.refine_steps > 0);
     printf("all_joint_limits: t_f %.6f s with %u coefficients, %.6f s with %u (SLSQP's at 60: %.6f s on "
            "its grid)\n",
-           raised.profile.tf, raised.profile.n_coef, fixed.profile.tf, fixed.profile.n_coef, fixed.tf_refine_in);
+           raised.profile.tf, raised.profile.n_coef, fixed.profile.tf, fixed.profile.n_coef,
+           fixed.tf_refine_in);
     /* against SLSQP's plan at 60 (before the refine, which then made 100 of them 2.96565 s when
      * written, shorter than the raised count's 2.96725 s: README.md, round 7) */
     TEST_ASSERT_TRUE(raised.profile.tf < fixed.tf_refine_in);

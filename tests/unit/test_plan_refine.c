@@ -72,7 +72,8 @@ static void test_plan_insert_knot_ShouldRepresentTheSameSpline_WhenKnotsAreInser
     for (unsigned r = 0; r < 40; ++r)
     {
         /* anywhere inside, also onto an existing knot (a double knot) now and then */
-        const double u = r % 7 == 3 ? knots[p + 1 + r % (n - p - 1)] : 0.01 + 0.98 * (double)rand() / RAND_MAX;
+        const double u =
+            r % 7 == 3 ? knots[p + 1 + r % (n - p - 1)] : 0.01 + 0.98 * (double)rand() / RAND_MAX;
         plan_insert_knot(&n, p, knots, coef, u);
     }
     TEST_ASSERT_EQUAL_UINT(pb->n_coef + 40, n);
