@@ -2,6 +2,14 @@
  * differentiated along the path once so that an evaluation only combines coefficients. */
 #include "scara_proj.h"
 
+/* from_geom inlined into its callers, where full is a constant (and in
+ * scara_proj_sample_values its point a local whose unread fields are never stored) */
+#if defined(__GNUC__)
+#define PROJ_INLINE static inline __attribute__((always_inline))
+#else
+#define PROJ_INLINE static inline
+#endif
+
 void scara_proj_model(const scara_robot_t *robot, const scara_motor_t motors[], scara_proj_model_t *model)
 {
     model->n_joints = robot->n_joints;
@@ -36,8 +44,8 @@ static scara_real_t dot2(const scara_real_t a[2], const scara_real_t b[2])
 /* Contact coefficients: the Jacobian's columns and their gamma-derivatives from the elbow
  * vector A = l1 (c1, s1) and the forearm B = l2 (c12, s12): col1 = rot(A + B), col2 = rot(B)
  * with rot(x, y) = (-y, x); then u = J q' and e = J^T u. */
-static void contact_coefficients(const scara_robot_t *robot, const scara_jgeom_t *geom, int full,
-                                 scara_proj_point_t *pt)
+PROJ_INLINE void contact_coefficients(const scara_robot_t *robot, const scara_jgeom_t *geom, int full,
+                                      scara_proj_point_t *pt)
 {
     const scara_real_t q1 = geom->q[0][0], q12 = geom->q[0][0] + geom->q[0][1];
     const scara_real_t t1[3] = {geom->q[1][0], geom->q[2][0], geom->q[3][0]};
@@ -86,8 +94,8 @@ static void contact_coefficients(const scara_robot_t *robot, const scara_jgeom_t
 
 /* full = 0: the coefficients an evaluation without partials reads (the second gamma-derivatives
  * of a, b, e, s are NaN), each computed exactly as with full = 1. */
-static void from_geom(const scara_robot_t *robot, const scara_jgeom_t *geom, scara_real_t gamma, int full,
-                      scara_proj_point_t *pt)
+PROJ_INLINE void from_geom(const scara_robot_t *robot, const scara_jgeom_t *geom, scara_real_t gamma,
+                           int full, scara_proj_point_t *pt)
 {
     const unsigned n = robot->n_joints;
     pt->gamma = gamma;
@@ -512,4 +520,33 @@ void scara_proj_eval(const scara_proj_model_t *model, const scara_proj_point_t *
     {
         eval_grad(model, pt, nj, gd, gdd, gddd, out, grad);
     }
+}
+
+scara_status_t scara_proj_sample_values(const scara_jpath_t *jpath, const scara_proj_model_t *model,
+                                        scara_real_t gamma, scara_real_t gd, scara_real_t gdd,
+                                        scara_real_t gddd, scara_sample_t *out)
+{
+    if (jpath == NULL || model == NULL || out == NULL)
+    {
+        return SCARA_E_ARG;
+    }
+    scara_jgeom_t geom;
+    const scara_status_t st = scara_jpath_eval_values(jpath, gamma, &geom);
+    if (st != SCARA_OK)
+    {
+        return st;
+    }
+    /* the coefficients in a local the evaluation reads in place (inlined: what it does not read
+     * is not stored) */
+    scara_proj_point_t pt;
+    from_geom(jpath->robot, &geom, gamma, 0, &pt);
+    if (model->n_joints == 2)
+    {
+        eval_values(model, &pt, 2, gd, gdd, gddd, out);
+    }
+    else
+    {
+        eval_values(model, &pt, model->n_joints, gd, gdd, gddd, out);
+    }
+    return SCARA_OK;
 }
