@@ -1,6 +1,8 @@
 /* plan_bspline.c: B-spline spans and basis functions (The NURBS Book, A2.1-A2.3). */
 #include "plan_internal.h"
 
+#include <string.h>
+
 unsigned plan_find_span(unsigned n_coef, unsigned p, const double *knots, double s)
 {
     if (s >= knots[n_coef])
@@ -215,4 +217,30 @@ void plan_pp_form(unsigned n_coef, unsigned p, const double *knots, const double
         }
         ++q;
     }
+}
+
+void plan_insert_knot(unsigned *n_coef, unsigned p, double *knots, double *coef, double u)
+{
+    const unsigned n = *n_coef, k = plan_find_span(n, p, knots, u);
+    double q[SCARA_PLAN_MAX_COEF + 1];
+    for (unsigned i = 0; i <= n; ++i)
+    {
+        if (i + p <= k)
+        {
+            q[i] = coef[i];
+        }
+        else if (i > k)
+        {
+            q[i] = coef[i - 1];
+        }
+        else
+        {
+            const double al = (u - knots[i]) / (knots[i + p] - knots[i]);
+            q[i] = al * coef[i] + (1.0 - al) * coef[i - 1];
+        }
+    }
+    memmove(&knots[k + 2], &knots[k + 1], sizeof(double) * (n + p - k));
+    knots[k + 1] = u;
+    memcpy(coef, q, sizeof(double) * (n + 1));
+    *n_coef = n + 1;
 }

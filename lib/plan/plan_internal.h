@@ -13,6 +13,7 @@
  *   plan_solve.c     SLSQP rounds and scara_plan_solve
  *   plan_polish.c    the end polish: SLSQP over v's first and last coefficients alone
  *   plan_warm.c      the move of a plan to a finer basis (knot insertion)
+ *   plan_refine.c    the refine: finer knots, sequential convex steps by barrier Newton
  *   plan_fmt.c       numbers as text for the output files
  */
 #ifndef PLAN_INTERNAL_H
@@ -122,6 +123,10 @@ void plan_basis_ders3(unsigned span, unsigned p, const double *knots, double s,
                       double ders[PLAN_ORDERS][PLAN_MAX_P + 1]);
 /* Values only (A2.2). */
 void plan_basis_vals(unsigned span, unsigned p, const double *knots, double s, double n[PLAN_MAX_P + 1]);
+/* Insert knot u (strictly inside (0, 1)) once, Boehm's algorithm (The NURBS Book, A5.1): *n_coef
+ * grows by one; knots (n_coef + p + 1 values) and coef (n_coef values) need room for one more;
+ * the spline represented is the same (each new coefficient a convex combination of two old). */
+void plan_insert_knot(unsigned *n_coef, unsigned p, double *knots, double *coef, double u);
 
 /* ---- profiles (plan_profile.c) ---- */
 
@@ -301,7 +306,8 @@ typedef struct
     double (*xs)[4];
     scara_status_t eval_status;
     double eval_fail_gamma;
-    int eval_keep; /* the end polish: evaluate keeps the points whose coefficients did not move */
+    int eval_keep;  /* the end polish: evaluate keeps the points whose coefficients did not move */
+    int point_rows; /* the refine: plan_constraints' block peaks are the grid points' values (no parabola) */
     double *x_cached;
     int cache_valid;
     /* plan_grid_violation (phase form): w, w', w'' and the motion before the time scale at every
@@ -551,6 +557,36 @@ int plan_speed_only(const plan_t *pb);
 /* That case solved as the convex problem it is, on its own knots: x (coefficients, z = 1) the
  * optimum, the grid rebuilt on the knots. x is left as it was if the path cannot be evaluated. */
 scara_status_t plan_speed_solve(plan_t *pb, double *x);
+
+/* ---- the refine after SLSQP (plan_refine.c) ---- */
+
+/* The refine runs where the knots' predicted loss (coef_loss) reaches this (README.md, "Issue 9:
+ * the refine (round 7)": fitted between thesis_spiral at its own headroom, 0.2781 %, whose
+ * default plan has no time to spare, and thesis_rrp and rrp_base_params_ia without headroom,
+ * 0.2823 and 0.2849 %) */
+#ifndef PLAN_REFINE_LOSS
+#define PLAN_REFINE_LOSS 0.0028
+#endif
+/* knots the refine inserts into a basis of k coefficients (README.md, round 7: k / 3 left
+ * thesis_spiral_torque 2.91680 s, 2k / 3 2.91419 s, in about the same instructions) */
+#define PLAN_REFINE_INSERT(k) (2u * (k) / 3u)
+/* 1 where the refine can run: the auto method with something bounding the acceleration (not
+ * the speed-only case, which plan_speed.c solves to its optimum); ... and where it is wanted:
+ * knots predicted to lose at least PLAN_REFINE_LOSS. */
+int plan_refine_applies(const plan_t *pb);
+/* 1 where some joint has a jerk limit (the refine runs there, the move to a finer basis,
+ * plan_solve.c's warm_finer, elsewhere: README.md, round 7) */
+int plan_jerk_limited(const plan_t *pb);
+int plan_refine_wanted(const plan_t *pb);
+/* Put best (n_free + 1, coefficients then z; feasible on the current grid) on knots with
+ * n_insert more inserted in the interior (the same v), then shorten it by sequential convex
+ * steps, each repaired on the grid and kept only if faster. best, work, pb->cand and the
+ * evaluation buffers are grown to the new size; the grid keeps its points per knot interval.
+ * If no step was kept, the knots, count, grid and best are as they were. Newton steps are
+ * counted in res->refine_steps, t_f in res->tf_refine_in / tf_refine_out. No-op where
+ * plan_refine_applies is 0 or the count would exceed SCARA_PLAN_MAX_COEF. SCARA_E_INTERNAL on
+ * allocation failure. */
+scara_status_t plan_refine(plan_t *pb, double **best, double **work, unsigned n_insert);
 
 /* ---- checks (plan_check.c) ---- */
 

@@ -735,7 +735,7 @@ static double block_peak(const plan_t *pb, const ratio_src_t *src, unsigned b, u
     lw[0] = lw[2] = 0.0;
     lw[1] = 1.0;
     *arg_out = arg;
-    if (!pb->phase || arg == 0 || arg + 1 >= pb->n_pts)
+    if (!pb->phase || arg == 0 || arg + 1 >= pb->n_pts || pb->point_rows)
     {
         return best;
     }

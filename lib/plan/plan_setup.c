@@ -753,7 +753,8 @@ static scara_status_t setup_basis(plan_t *pb, double *loss_first)
     {
         double loss = NAN;
         const int fixed = pr->settings.control_points_fixed;
-        /* the loss also where the count is fixed: the move to a finer basis is gated by it */
+        /* the loss also where the count is fixed: it gates the move to a finer basis
+         * (plan_warm.c) and the refine (plan_refine.c) */
         set_auto_knots(pb, &loss);
         if (loss_first != NULL)
         {

@@ -91,12 +91,8 @@ static double coef_scale(plan_t *pb, const double *x, unsigned i)
  * more than PLAN_WARM_LOSS. */
 static int warm_applies(const plan_t *pb)
 {
-    int jerk = 0;
-    for (unsigned g = 0; g < pb->n_groups; ++g)
-    {
-        jerk |= pb->groups[g].kind == SCARA_LIM_QDDD;
-    }
-    return pb->phase && pb->bounded && !jerk && !plan_speed_only(pb) && pb->coef_loss > PLAN_WARM_LOSS;
+    return pb->phase && pb->bounded && !plan_jerk_limited(pb) && !plan_speed_only(pb) &&
+           pb->coef_loss > PLAN_WARM_LOSS;
 }
 
 /* One SLSQP run from x (overwritten with NLopt's result); recorded in res->solves. watch
@@ -780,6 +776,12 @@ static scara_status_t solve_steps(solve_t *s)
         (st = plan_speed_only(pb) ? plan_speed_solve(pb, s->best) : optimise(s)) != SCARA_OK)
     {
         return st;
+    }
+    /* the refine at finer knots, where the knots are predicted to lose time (plan_refine.c) */
+    if (plan_refine_wanted(pb) &&
+        plan_refine(pb, &s->best, &s->x, PLAN_REFINE_INSERT(pb->n_coef)) != SCARA_OK)
+    {
+        return out_of_memory(pb);
     }
     if (!to_task_grid(s))
     {

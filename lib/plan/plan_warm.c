@@ -11,37 +11,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* Insert knot u into (knots, coef) of degree p with *n coefficients: Boehm's algorithm (The
- * NURBS Book, A5.1 with r = 1): the curve is unchanged, one coefficient more. */
-static void insert_knot(unsigned *n, unsigned p, double *knots, double *coef, double u)
-{
-    const unsigned nc = *n;
-    unsigned k = p;
-    while (k + 1 < nc && knots[k + 1] <= u)
-    {
-        ++k;
-    }
-    /* coefficients k - p + 1 .. k become blends; those after shift by one */
-    double q[SCARA_PLAN_MAX_COEF + 1];
-    for (unsigned i = 0; i + p <= k; ++i)
-    {
-        q[i] = coef[i];
-    }
-    for (unsigned i = k - p + 1; i <= k; ++i)
-    {
-        const double a = (u - knots[i]) / (knots[i + p] - knots[i]);
-        q[i] = a * coef[i] + (1.0 - a) * coef[i - 1];
-    }
-    for (unsigned i = k + 1; i <= nc; ++i)
-    {
-        q[i] = coef[i - 1];
-    }
-    memcpy(coef, q, sizeof(double) * (nc + 1));
-    memmove(&knots[k + 2], &knots[k + 1], sizeof(double) * (nc + p - k));
-    knots[k + 1] = u;
-    *n = nc + 1;
-}
-
 int plan_warm_knots(plan_t *pb, unsigned n_new, double *knots, double *coef)
 {
     const unsigned p = pb->p, n_old = pb->n_coef;
@@ -83,7 +52,7 @@ int plan_warm_knots(plan_t *pb, unsigned n_new, double *knots, double *coef)
         memmove(&li[bj + 1], &li[bj], sizeof(double) * (n - p - bj));
         li[bj] *= PLAN_WARM_SPLIT;
         li[bj + 1] *= PLAN_WARM_SPLIT;
-        insert_knot(&n, p, knots, coef, u);
+        plan_insert_knot(&n, p, knots, coef, u);
     }
     return 1;
 }

@@ -116,11 +116,13 @@ typedef struct
      * fastest second-order motion is fitted on the knots, and where that fit is predicted to
      * lose more than 0.44 % of the interior's time the plan uses 4/3 of control_points
      * coefficients (5/3 if 4/3 still loses more; lib/plan/README.md, "Issue 9: the coefficients
-     * and knots per task (round 6)"); the count used is the result's profile.n_coef. 1: exactly
-     * control_points (scara-plan --control-points K, control_points= of the Python plan). Either
-     * way the solve rounds' plan may end on a finer basis, (K + 1) / 3 more coefficients, where
-     * that is shorter (the result's warm_from, warm_kept; README.md, "Issue 9: warm starts at
-     * finer knots (round 7)"). */
+     * and knots per task (round 6)"). 1: exactly control_points (scara-plan --control-points K,
+     * control_points= of the Python plan). Either way that is the count the solve rounds
+     * optimise; the plan may then end on a finer basis where that is shorter: without a jerk
+     * limit the move to (K + 1) / 3 more coefficients (the result's warm_from, warm_kept;
+     * README.md, "Issue 9: warm starts at finer knots (round 7)"), with one the refine, 2/3 as
+     * many knots again ("Issue 9: the refine (round 7)"). The plan's count is the result's
+     * profile.n_coef. */
     int control_points_fixed;
     unsigned dense_factor; /* the check grid is this many times finer (>= 10) */
     double tolerance;      /* accepted violation, relative; default SCARA_PLAN_TOLERANCE */
@@ -212,6 +214,12 @@ typedef struct
     /* Newton steps of the log-barrier solve that replaces SLSQP when joint speeds (and ranges)
      * are the only limits (a convex problem, plan_speed.c); 0 when SLSQP solved the plan */
     unsigned newton_steps;
+    /* The refine after SLSQP (plan_refine.c; where the knots are predicted to lose time): the
+     * Newton steps of its convex subproblems (0: it did not run) and t_f on the optimisation
+     * grid before and after it, s (0 when it did not run; equal when it kept no step, and the
+     * plan is then SLSQP's, on its knots) */
+    unsigned refine_steps;
+    double tf_refine_in, tf_refine_out;
     unsigned n_solves; /* SLSQP runs, in order (the first SCARA_PLAN_MAX_SOLVES are recorded) */
     scara_plan_solve_record_t solves[SCARA_PLAN_MAX_SOLVES];
     /* auto: the move to a finer basis after the solve rounds (lib/plan/README.md, "Issue 9: warm

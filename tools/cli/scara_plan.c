@@ -131,11 +131,10 @@ static int run(void *ctx, char **ops, int n_ops)
     {
         static scara_plan_gap_t gap;
         opt->progress = NULL;
-        /* the levels from the count the plan used (the automatic one unless --control-points);
-         * where it moved to a finer basis at the end, the count it started from, so that the
-         * first level is this very plan (scara_plan_result_t.warm_from) */
-        opt->control_points = res.warm_from > 0 ? res.warm_from : res.profile.n_coef;
-        opt->control_points_fixed = 1;
+        /* the levels from the count the solve rounds started from (the automatic one unless
+         * --control-points; scara_plan_gap finds it): the move to a finer basis and the refine
+         * after them insert knots, so res.profile.n_coef may be larger than that count, and each
+         * level goes through them likewise */
         if (scara_plan_gap(pr, &gap) != SCARA_OK)
         {
             cli_error("scara-plan", "--gap: %s", gap.message);
