@@ -86,7 +86,7 @@ static double coef_scale(plan_t *pb, const double *x, unsigned i)
 
 /* Whether the move to a finer basis applies (warm_finer): the phase form where something bounds
  * the acceleration, not speed limits alone, no joint with a jerk limit (there it gained nothing:
- * thesis_rrp, rrp_base_params_ia without headroom -0.0007 %, 0; and the looser stop before it
+ * thesis_rrp, rrp_base_params_ia without headroom -0.0007 %, -0.0003 %; and the looser stop before it
  * cost thesis_rrp +24 % at its own headroom, a local optimum), and the knots predicted to lose
  * more than PLAN_WARM_LOSS. */
 static int warm_applies(const plan_t *pb)
