@@ -1,9 +1,10 @@
 /* The refine after SLSQP (plan_refine.c): knot insertion represents the same spline; the refine
  * never returns a plan slower than its input, what it returns meets every limit on the grid it
  * ran on, an input it cannot improve comes back bit for bit on its own knots, and it leaves the
- * time form alone. End to end (scara_plan_solve): on thesis_spiral_torque without headroom it
- * runs, shortens t_f and the plan passes the dense and held-table checks; on thesis_spiral at its
- * own headroom (knots predicted to lose less than PLAN_REFINE_LOSS) it does not run. The white-box
+ * time form alone. End to end (scara_plan_solve): on thesis_rrp (a jerk limit) without headroom
+ * it runs, shortens t_f and the plan passes the dense and held-table checks; at thesis_rrp's own
+ * headroom (knots predicted to lose less than PLAN_REFINE_LOSS) and on thesis_spiral_torque (no
+ * jerk limit: the move to a finer basis runs there instead) it does not run. The white-box
  * cases start from the solver's phase-plane start (plan_fixture.h), on the coarse grid. */
 #include <math.h>
 #include <stdio.h>
@@ -196,25 +197,35 @@ static void solve_task(const char *name, double headroom, scara_plan_result_t *r
     TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, res), res->message);
 }
 
-static void test_plan_solve_ShouldRefineAndShortenTf_OnThesisSpiralTorqueWithoutHeadroom(void)
+static void test_plan_solve_ShouldRefineAndShortenTf_OnThesisRrpWithoutHeadroom(void)
 {
     static scara_plan_result_t res;
-    solve_task("thesis_spiral_torque", 0.0, &res);
+    solve_task("thesis_rrp", 0.0, &res); /* a jerk limit; predicted loss 0.282 % */
     TEST_ASSERT_TRUE(res.refine_steps > 0);
     TEST_ASSERT_TRUE(res.tf_refine_out < res.tf_refine_in);
     TEST_ASSERT_EQUAL_UINT(60 + PLAN_REFINE_INSERT(60), res.profile.n_coef);
     /* the checks the plan was accepted by (scara_plan_settings_t.tolerance) */
     TEST_ASSERT_TRUE(res.max_violation_dense <= g_task.problem.settings.tolerance);
     TEST_ASSERT_TRUE(res.max_violation_hold <= g_task.problem.settings.tolerance);
-    TEST_ASSERT_TRUE(res.profile.tf <= TORQUE_TF_TARGET);
+    TEST_ASSERT_EQUAL_UINT(0, res.warm_from); /* the move to a finer basis: not with a jerk limit */
 }
 
 static void test_plan_solve_ShouldNotRefine_WhenTheKnotsArePredictedToLoseLittle(void)
 {
     static scara_plan_result_t res;
-    solve_task("thesis_spiral", -1.0, &res); /* its own headroom: predicted loss 0.278 % */
+    solve_task("thesis_rrp", -1.0, &res); /* its own headroom: predicted loss 0.233 % */
     TEST_ASSERT_EQUAL_UINT(0, res.refine_steps);
     TEST_ASSERT_EQUAL_UINT(60, res.profile.n_coef);
+}
+
+static void test_plan_solve_ShouldNotRefine_WhenNoJointHasAJerkLimit(void)
+{
+    static scara_plan_result_t res;
+    /* predicted loss 0.308 %, over PLAN_REFINE_LOSS: the move to a finer basis runs instead */
+    solve_task("thesis_spiral_torque", 0.0, &res);
+    TEST_ASSERT_EQUAL_UINT(0, res.refine_steps);
+    TEST_ASSERT_EQUAL_UINT(60, res.warm_from);
+    TEST_ASSERT_TRUE(res.profile.tf <= TORQUE_TF_TARGET);
 }
 
 int main(void)
@@ -227,7 +238,8 @@ int main(void)
     RUN_TEST(test_plan_refine_ShouldNotBeSlowerAndHoldOnItsGrid_OnArc);
     RUN_TEST(test_plan_refine_ShouldLeaveThePlanAlone_WhenTheCountWouldExceedTheMaximum);
     RUN_TEST(test_plan_refine_ShouldLeaveTheTimeFormAlone);
-    RUN_TEST(test_plan_solve_ShouldRefineAndShortenTf_OnThesisSpiralTorqueWithoutHeadroom);
+    RUN_TEST(test_plan_solve_ShouldRefineAndShortenTf_OnThesisRrpWithoutHeadroom);
     RUN_TEST(test_plan_solve_ShouldNotRefine_WhenTheKnotsArePredictedToLoseLittle);
+    RUN_TEST(test_plan_solve_ShouldNotRefine_WhenNoJointHasAJerkLimit);
     return UNITY_END();
 }
