@@ -336,6 +336,7 @@ typedef struct
      * (NULL: not watched), and whether it was stopped so */
     nlopt_opt run_opt;
     int runaway;
+    unsigned pass_no; /* solve_round's pass under way (0: the first) */
     /* phase form: the predicted loss of the knots in use (plan_topp_knots; NaN or 0: none) */
     double coef_loss;
     double loss_int[SCARA_PLAN_MAX_COEF];    /* ... its share from each knot interval (sum coef_loss) */

@@ -151,9 +151,13 @@ static scara_status_t run_slsqp(plan_t *pb, double *x, int watch)
         nlopt_add_inequality_mconstraint(opt, m_con, pb->phase ? constraints_phase : plan_constraints, pb,
                                          tol) < 0 ||
         nlopt_set_xtol_rel(opt, PLAN_XTOL) < 0 ||
-        /* the rounds before the move to a finer basis stop sooner: the warm run goes on from them */
-        nlopt_set_ftol_rel(opt, warm_applies(pb) && pb->res->warm_from == 0 ? PLAN_WARM_FTOL : PLAN_FTOL) <
-            0 ||
+        /* the first pass of the rounds before the move to a finer basis stops sooner: the warm
+         * run goes on from it. A later pass (after a repair that cost more than PLAN_PASS_TOL)
+         * stops as usual: stopped sooner too, the corpus task q_max_only without headroom took a
+         * third pass (154, 159, 141 evaluations instead of 154, 196) */
+        nlopt_set_ftol_rel(opt, warm_applies(pb) && pb->res->warm_from == 0 && pb->pass_no == 0
+                                    ? PLAN_WARM_FTOL
+                                    : PLAN_FTOL) < 0 ||
         nlopt_set_maxeval(opt, (int)pb->opts->max_eval) < 0)
     {
         st = SCARA_E_INTERNAL;
@@ -221,6 +225,7 @@ static scara_status_t solve_round(plan_t *pb, double *x, double *best, unsigned 
     for (unsigned pass = 0; pass < passes; ++pass)
     {
         memcpy(x, from, sizeof(double) * nx);
+        pb->pass_no = pass;
         const unsigned ev0 = pb->evals;
         scara_status_t st = run_slsqp(pb, x, watch);
         if (st == SCARA_OK && watch && pb->runaway)
