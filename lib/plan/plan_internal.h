@@ -1,7 +1,7 @@
 /* plan_internal.h (private to lib/plan): the planner's working state and the functions its
  * files share. The public contract is scara_plan.h; nothing here is installed.
  *
- *   plan_bspline.c   B-spline spans and basis functions
+ *   plan_bspline.c   B-spline spans, basis functions, knot insertion
  *   plan_profile.c   the two profile forms: P7, the phase map, time tables, evaluation
  *   plan_limits.c    limit kinds, bounds, values
  *   plan_problem.c   the NLP SLSQP sees: evaluation, constraints, objective, screening
@@ -12,8 +12,8 @@
  *   plan_gap.c       the gap to the K -> infinity extrapolation
  *   plan_solve.c     SLSQP rounds and scara_plan_solve
  *   plan_polish.c    the end polish: SLSQP over v's first and last coefficients alone
- *   plan_warm.c      the move of a plan to a finer basis (knot insertion)
- *   plan_refine.c    the refine: finer knots, sequential convex steps by barrier Newton
+ *   plan_warm.c      the move to a finer basis where no joint has a jerk limit
+ *   plan_refine.c    the refine at finer knots where one has: a convex step by barrier Newton
  *   plan_fmt.c       numbers as text for the output files
  */
 #ifndef PLAN_INTERNAL_H

@@ -205,6 +205,20 @@ def test_plan_gap_starts_its_levels_at_the_count_the_default_plan_uses():
     assert g["tf"][0] == sm.plan(ajl, grid=1000).tf
 
 
+def test_plan_ends_on_finer_knots_by_the_warm_start_without_a_jerk_limit_and_the_refine_with_one():
+    """Round 7 (lib/plan/README.md): thesis_spiral_torque (no jerk limit, knots of 60 predicted
+    to lose 0.31 % without headroom) moves to a finer basis by the warm start and keeps it;
+    thesis_rrp (jerk limits, 0.28 %) takes the refine instead; line (0.09 %) neither."""
+    tst = sm.plan(ROOT / "tools" / "tasks" / "thesis_spiral_torque.json", u_headroom=0.0, i_headroom=0.0)
+    assert (tst.warm_from, tst.warm_kept, tst.refine_steps) == (60, True, 0)
+    assert tst.warm_tf_from > 0.0
+    rrp = sm.plan(RRP, u_headroom=0.0, i_headroom=0.0)
+    assert rrp.warm_from == 0 and rrp.refine_steps > 0
+    assert rrp.tf_refine_out < rrp.tf_refine_in
+    line = sm.plan(LINE)
+    assert (line.warm_from, line.refine_steps) == (0, 0)
+
+
 def test_path_margins_and_plan_gap_say_what_scara_info_and_scara_plan_gap_print(tmp_path):
     """The planner's path analysis, static check and gap (lib/plan), through the binding, as
     the CLIs print them (they print 3 to 6 digits: compared at that precision)."""

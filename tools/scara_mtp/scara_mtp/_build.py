@@ -194,6 +194,9 @@ typedef struct {
     double tf_refine_in, tf_refine_out;
     unsigned n_solves;
     scara_plan_solve_record_t solves[...];
+    unsigned warm_from;
+    double warm_tf_from;
+    int warm_kept;
     ...;
 } scara_plan_result_t;
 scara_status_t scara_plan_solve(const scara_plan_problem_t *problem, scara_plan_result_t *res);

@@ -284,6 +284,9 @@ class Plan:
     steps where joint speeds are the only limits and it replaces SLSQP; 0 otherwise),
     refine_steps, tf_refine_in, tf_refine_out (the refine after SLSQP, lib/plan/plan_refine.c:
     its Newton steps, t_f on the optimisation grid before and after it; 0 where it did not run),
+    warm_from, warm_tf_from, warm_kept (the warm start at finer knots, lib/plan/plan_warm.c:
+    the coefficients it started from, that plan's t_f on the task's grid, whether the finer
+    plan replaced it; 0, 0.0, False where it did not run),
     peak_di_hold, spans (binding limits),
     warnings, quantisation_error (V per joint), table_version (1 or 2), loop (version 2: per
     joint the drive loop the render designed: j, bandwidth_hz, kp, ki, kd, tau_d,
@@ -328,6 +331,9 @@ class Plan:
         self.refine_steps = int(res.refine_steps)
         self.tf_refine_in = float(res.tf_refine_in)
         self.tf_refine_out = float(res.tf_refine_out)
+        self.warm_from = int(res.warm_from)
+        self.warm_tf_from = float(res.warm_tf_from)
+        self.warm_kept = bool(res.warm_kept)
         self.spans = [{"limit": LIMIT_NAMES[sp.limit], "joint": int(sp.joint) + 1,
                        "t0": float(sp.t0), "t1": float(sp.t1)}
                       for sp in (res.spans[i] for i in range(res.n_spans))]
