@@ -266,18 +266,23 @@ static void test_jpath_eval_speed_ShouldEqualTheFullJetBitForBit_WhenUpToTheFirs
     check_jet_prefix(scara_jpath_eval_speed, 2);
 }
 
+/* The thesis arm on a circle about its base, one and a half turns: atan2 wraps three times. */
+static void arc_about_base(scara_robot_t *robot, scara_path_t *path, scara_jpath_t *jp)
+{
+    scara_motor_t motors[SCARA_MAX_JOINTS];
+    fixture_thesis_robot(robot, motors);
+    const scara_real_t c[3] = {0, 0, 0};
+    TEST_ASSERT_EQUAL_INT(
+        SCARA_OK, scara_path_init_arc(path, c, SCARA_R(0.35), SCARA_R(0.0), SCARA_R(3.0) * SCARA_PI, 1));
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_init(jp, robot, path, NULL));
+}
+
 static void test_jpath_ShouldKeepJoint1ContinuousAcrossTheBranchCut(void)
 {
-    /* a circle about the base, one and a half turns: atan2 wraps three times */
     scara_robot_t robot;
-    scara_motor_t motors[SCARA_MAX_JOINTS];
-    fixture_thesis_robot(&robot, motors);
-    const scara_real_t c[3] = {0, 0, 0};
     scara_path_t path;
     scara_jpath_t jp;
-    TEST_ASSERT_EQUAL_INT(
-        SCARA_OK, scara_path_init_arc(&path, c, SCARA_R(0.35), SCARA_R(0.0), SCARA_R(3.0) * SCARA_PI, 1));
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_init(&jp, &robot, &path, NULL));
+    arc_about_base(&robot, &path, &jp);
     scara_jgeom_t prev, geo;
     TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_eval(&jp, 0, &prev));
     for (int s = 1; s <= 3000; ++s)
@@ -299,14 +304,9 @@ static void test_jpath_ShouldKeepJoint1ContinuousAcrossTheBranchCut(void)
 static void test_jpath_ShouldUnwrapJoint1ByWholeTurnsOfTheIkAngleBitForBit(void)
 {
     scara_robot_t robot;
-    scara_motor_t motors[SCARA_MAX_JOINTS];
-    fixture_thesis_robot(&robot, motors);
-    const scara_real_t c[3] = {0, 0, 0};
     scara_path_t path;
     scara_jpath_t jp;
-    TEST_ASSERT_EQUAL_INT(
-        SCARA_OK, scara_path_init_arc(&path, c, SCARA_R(0.35), SCARA_R(0.0), SCARA_R(3.0) * SCARA_PI, 1));
-    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_init(&jp, &robot, &path, NULL));
+    arc_about_base(&robot, &path, &jp);
     const scara_real_t two_pi = SCARA_R(2.0) * SCARA_PI;
     int turns_seen[2] = {0, 0};
     for (int s = 0; s <= 3000; ++s)
