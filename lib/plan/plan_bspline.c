@@ -244,3 +244,51 @@ void plan_insert_knot(unsigned *n_coef, unsigned p, double *knots, double *coef,
     memcpy(coef, q, sizeof(double) * (n + 1));
     *n_coef = n + 1;
 }
+
+int plan_band_solve(unsigned n, unsigned bw, double *h, double *b)
+{
+    for (unsigned j = 0; j < n; ++j)
+    {
+        const unsigned k0 = j > bw ? j - bw : 0;
+        double s = h[(size_t)j * n + j];
+        for (unsigned k = k0; k < j; ++k)
+        {
+            s -= h[(size_t)j * n + k] * h[(size_t)j * n + k];
+        }
+        if (!(s > 0.0))
+        {
+            return 0;
+        }
+        const double l = sqrt(s);
+        h[(size_t)j * n + j] = l;
+        for (unsigned i = j + 1; i < n && i <= j + bw; ++i)
+        {
+            const unsigned ki = i > bw ? i - bw : 0;
+            double u = h[(size_t)i * n + j];
+            for (unsigned k = ki > k0 ? ki : k0; k < j; ++k)
+            {
+                u -= h[(size_t)i * n + k] * h[(size_t)j * n + k];
+            }
+            h[(size_t)i * n + j] = u / l;
+        }
+    }
+    for (unsigned i = 0; i < n; ++i)
+    {
+        double s = b[i];
+        for (unsigned k = i > bw ? i - bw : 0; k < i; ++k)
+        {
+            s -= h[(size_t)i * n + k] * b[k];
+        }
+        b[i] = s / h[(size_t)i * n + i];
+    }
+    for (unsigned i = n; i-- > 0;)
+    {
+        double s = b[i];
+        for (unsigned k = i + 1; k < n && k <= i + bw; ++k)
+        {
+            s -= h[(size_t)k * n + i] * b[k];
+        }
+        b[i] = s / h[(size_t)i * n + i];
+    }
+    return 1;
+}

@@ -127,6 +127,12 @@ void plan_basis_vals(unsigned span, unsigned p, const double *knots, double s, d
  * grows by one; knots (n_coef + p + 1 values) and coef (n_coef values) need room for one more;
  * the spline represented is the same (each new coefficient a convex combination of two old). */
 void plan_insert_knot(unsigned *n_coef, unsigned p, double *knots, double *coef, double u);
+/* Solve h x = b by Cholesky, h symmetric positive definite, n x n row-major, zero outside the
+ * band of half width bw (a B-spline Gram matrix: coefficients more than p apart share no sample;
+ * a Hessian of rows that each span a few coefficients). The lower triangle is factored in place
+ * within the band (the factor keeps the band: its entries outside are exactly 0, so the band
+ * alone gives the same sums in the same order), x overwrites b. 0 if h is not positive definite. */
+int plan_band_solve(unsigned n, unsigned bw, double *h, double *b);
 
 /* ---- profiles (plan_profile.c) ---- */
 

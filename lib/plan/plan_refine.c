@@ -136,57 +136,6 @@ static double sub_phi(const refine_sub_t *s, const double *d, double t)
     return isfinite(T) ? t * T + bar : (double)INFINITY;
 }
 
-/* Cholesky of the lower triangle of h (n x n, row-major, zero outside the band of half width
- * bw) in place, within the band (the factor of a banded matrix keeps its band), then h x = b
- * (x overwrites b). 0 if not positive definite. */
-static int chol_solve(unsigned n, unsigned bw, double *h, double *b)
-{
-    for (unsigned j = 0; j < n; ++j)
-    {
-        const unsigned k0 = j > bw ? j - bw : 0;
-        double s = h[(size_t)j * n + j];
-        for (unsigned k = k0; k < j; ++k)
-        {
-            s -= h[(size_t)j * n + k] * h[(size_t)j * n + k];
-        }
-        if (!(s > 0.0))
-        {
-            return 0;
-        }
-        const double l = sqrt(s);
-        h[(size_t)j * n + j] = l;
-        for (unsigned i = j + 1; i < n && i <= j + bw; ++i)
-        {
-            const unsigned ki = i > bw ? i - bw : 0;
-            double u = h[(size_t)i * n + j];
-            for (unsigned k = ki > k0 ? ki : k0; k < j; ++k)
-            {
-                u -= h[(size_t)i * n + k] * h[(size_t)j * n + k];
-            }
-            h[(size_t)i * n + j] = u / l;
-        }
-    }
-    for (unsigned i = 0; i < n; ++i)
-    {
-        double s = b[i];
-        for (unsigned k = i > bw ? i - bw : 0; k < i; ++k)
-        {
-            s -= h[(size_t)i * n + k] * b[k];
-        }
-        b[i] = s / h[(size_t)i * n + i];
-    }
-    for (unsigned i = n; i-- > 0;)
-    {
-        double s = b[i];
-        for (unsigned k = i + 1; k < n && k <= i + bw; ++k)
-        {
-            s -= h[(size_t)k * n + i] * b[k];
-        }
-        b[i] = s / h[(size_t)i * n + i];
-    }
-    return 1;
-}
-
 /* The subproblem by barrier Newton from d (strictly inside); d receives the step. Returns the
  * Newton steps taken. */
 static unsigned sub_solve(const refine_sub_t *s, double *d)
@@ -240,7 +189,7 @@ static unsigned sub_solve(const refine_sub_t *s, double *d)
             {
                 dn[i] = -g[i];
             }
-            if (!chol_solve(n, bw, h, dn))
+            if (!plan_band_solve(n, bw, h, dn))
             {
                 break;
             }

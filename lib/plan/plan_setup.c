@@ -324,41 +324,8 @@ int plan_fit_spline(const plan_t *pb, unsigned n_samples, const double *xi, cons
             }
         }
     }
-    /* Cholesky (the Gram matrix of a B-spline basis is positive definite), within its band:
-     * coefficients more than p apart share no sample, and their factor entries stay exactly 0,
-     * so the band alone gives the same sums in the same order */
-    for (unsigned i = 0; i < nf; ++i)
-    {
-        const unsigned k0 = i > p ? i - p : 0;
-        for (unsigned k = k0; k <= i; ++k)
-        {
-            double sum = ata[(size_t)i * nf + k];
-            for (unsigned l = k0; l < k; ++l)
-            {
-                sum -= ata[(size_t)i * nf + l] * ata[(size_t)k * nf + l];
-            }
-            ata[(size_t)i * nf + k] = i == k ? sqrt(fmax(sum, 1e-300)) : sum / ata[(size_t)k * nf + k];
-        }
-    }
-    for (unsigned i = 0; i < nf; ++i)
-    {
-        double sum = atb[i];
-        for (unsigned l = i > p ? i - p : 0; l < i; ++l)
-        {
-            sum -= ata[(size_t)i * nf + l] * atb[l];
-        }
-        atb[i] = sum / ata[(size_t)i * nf + i];
-    }
-    for (unsigned i = nf; i-- > 0;)
-    {
-        double sum = atb[i];
-        for (unsigned l = i + 1; l < nf && l <= i + p; ++l)
-        {
-            sum -= ata[(size_t)l * nf + i] * atb[l];
-        }
-        atb[i] = sum / ata[(size_t)i * nf + i];
-    }
-    int ok = 1;
+    /* (the Gram matrix of a B-spline basis is positive definite) */
+    int ok = plan_band_solve(nf, p, ata, atb);
     for (unsigned i = 0; i < nf; ++i)
     {
         coef[first + i] = atb[i];
