@@ -101,6 +101,44 @@ static scara_status_t infeasible(scara_plan_static_t *out, double gamma, const c
     return out->status;
 }
 
+/* Joint j's range against the path's (info, on its scan): the time law cannot change where the
+ * path goes. The excess allowed is the one tolerance of the half-width of a two-sided range (as
+ * the checks read it) or of the joint's travel along the path for a one-sided one. Where it is
+ * exceeded, the first scan point over it is named. */
+static scara_status_t out_of_range(const scara_plan_problem_t *pr, const scara_jpath_t *jpath,
+                                   const scara_plan_path_info_t *info, unsigned j, scara_plan_static_t *out)
+{
+    const double lo = pr->limits.q_min[j], hi = pr->limits.q_max[j];
+    const double scale = isfinite(lo) && isfinite(hi) ? 0.5 * (hi - lo) : info->q_max[j] - info->q_min[j];
+    const double slack = pr->settings.tolerance * scale;
+    if (!(info->q_max[j] > hi + slack || info->q_min[j] < lo - slack))
+    {
+        return SCARA_OK;
+    }
+    for (unsigned k = 0; k <= info->n_scan; ++k)
+    {
+        const double gamma = pr->path.gamma_f * k / info->n_scan;
+        scara_jgeom_t geo;
+        if (scara_jpath_eval_speed(jpath, gamma, &geo) != SCARA_OK)
+        {
+            break;
+        }
+        const double q = geo.q[0][j];
+        if (q > hi + slack || q < lo - slack)
+        {
+            const int rev = !(pr->robot.model == SCARA_MODEL_RRP && j == 2);
+            return infeasible(
+                out, gamma,
+                "infeasible: the path leaves the range of joint %u: q = %.6g %s at gamma = %.4f, "
+                "%s %s = %.6g %s (the range holds whatever the timing)",
+                j + 1, q, rev ? "rad" : "m", gamma, q > hi ? "over" : "under", q > hi ? "q_max" : "q_min",
+                q > hi ? hi : lo, rev ? "rad" : "m");
+        }
+    }
+    return infeasible(out, NAN, "infeasible: the path leaves the range of joint %u (q from %.6g to %.6g)",
+                      j + 1, info->q_min[j], info->q_max[j]);
+}
+
 scara_status_t scara_plan_static_check(const scara_plan_problem_t *pr, const scara_jpath_t *jpath,
                                        const scara_plan_path_info_t *info, scara_plan_static_t *out)
 {
@@ -130,6 +168,13 @@ scara_status_t scara_plan_static_check(const scara_plan_problem_t *pr, const sca
         out->breakaway_current[j] = out->breakaway_torque[j] / nkt;
     }
     out->status = SCARA_OK;
+    for (unsigned j = 0; j < rb->n_joints; ++j)
+    {
+        if (out_of_range(pr, jpath, info, j, out) != SCARA_OK)
+        {
+            return out->status;
+        }
+    }
     for (unsigned j = 0; j < rb->n_joints; ++j)
     {
         const double hold = out->hold_current[j], brk = out->breakaway_current[j];

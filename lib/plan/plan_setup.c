@@ -672,13 +672,18 @@ static scara_status_t setup_basis(plan_t *pb, double *loss_first)
     }
     pb->n_free = pb->n_coef - pb->lo - pb->hi;
 
-    /* constraint groups: every enforced limit of every joint, RMS per joint */
+    /* constraint groups: every enforced limit of every joint, RMS per joint. Not the joint range
+     * in the phase form: on its grid in gamma q does not depend on the time law (the static
+     * check has refused a path that leaves the range, the dense check still reads it), and a
+     * constant row only misleads SLSQP (a one-sided range reads |q - c| / b = 1 - 1e-6 on every
+     * point: the corpus task q_max_only without headroom took 154 + 196 evaluations, 75 + 45
+     * without it) */
     pb->n_groups = pb->n_rms = 0;
     for (unsigned k = 0; k < SCARA_LIM_I_RMS; ++k)
     {
         for (unsigned j = 0; j < pr->robot.n_joints; ++j)
         {
-            if (isfinite(pb->lim.bound[k][j]))
+            if (isfinite(pb->lim.bound[k][j]) && !(pb->phase && k == SCARA_LIM_Q))
             {
                 pb->groups[pb->n_groups++] = (plan_group_t){(scara_limit_kind_t)k, j, 0};
             }

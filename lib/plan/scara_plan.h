@@ -282,10 +282,13 @@ typedef struct
     double breakaway_current[SCARA_MAX_JOINTS]; /* A */
 } scara_plan_static_t;
 
-/* Limits no motion can meet, before any optimisation: a joint that must hold against gravity
- * beyond I_max or I_rms_max, or that must move (info->first_move) but whose Coulomb friction
- * needs more than I_max, or more than U_max through R (I_max and U_max less the settings'
- * headroom). jpath and info from scara_plan_path_analyse. Returns out->status. */
+/* Limits no motion can meet, before any optimisation: a path that leaves a joint's range
+ * [q_min, q_max] on the scan by more than the settings' tolerance of its half-width (of the
+ * joint's travel along the path for a one-sided range; out->fail_gamma the first scan point
+ * over it), a joint that must hold against gravity beyond I_max or I_rms_max, or that must move
+ * (info->first_move) but whose Coulomb friction needs more than I_max, or more than U_max
+ * through R (I_max and U_max less the settings' headroom). jpath and info from
+ * scara_plan_path_analyse. Returns out->status. */
 scara_status_t scara_plan_static_check(const scara_plan_problem_t *problem, const scara_jpath_t *jpath,
                                        const scara_plan_path_info_t *info, scara_plan_static_t *out);
 

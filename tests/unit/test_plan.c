@@ -488,6 +488,85 @@ static void test_plan_path_analyse_ShouldRefuseAnUnreachablePathNamingGamma(void
     TEST_ASSERT_NOT_NULL(strstr(info.message, "gamma"));
 }
 
+/* The joint range is the path's alone: a range the path leaves by more than the tolerance is
+ * refused before any optimisation, under either method, naming the joint, the bound and the first
+ * scan point over it; the path's own extremes pass, one-sided and two-sided. */
+static void test_plan_static_check_ShouldRefuseAPathThatLeavesTheJointRange_NamingJointAndGamma(void)
+{
+    load("thesis_spiral");
+    scara_jpath_t jp;
+    scara_plan_path_info_t info;
+    scara_plan_static_t rest;
+    const unsigned n_scan = 2000;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_path_analyse(&g_task.problem, n_scan, &jp, &info));
+    scara_limits_t *l = &g_task.problem.limits;
+    l->q_max[1] = (scara_real_t)info.q_max[1]; /* one-sided, at the path's peak */
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_static_check(&g_task.problem, &jp, &info, &rest),
+                                  rest.message);
+    l->q_min[1] = (scara_real_t)info.q_min[1]; /* two-sided, the path's own range */
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_static_check(&g_task.problem, &jp, &info, &rest),
+                                  rest.message);
+    /* 1 % of the travel under the peak: far over the tolerance (0.1 % of the half-width) */
+    const double travel = info.q_max[1] - info.q_min[1];
+    l->q_max[1] = (scara_real_t)(info.q_max[1] - 0.01 * travel);
+    TEST_ASSERT_EQUAL_INT(SCARA_E_INFEASIBLE, scara_plan_static_check(&g_task.problem, &jp, &info, &rest));
+    TEST_ASSERT_NOT_NULL(strstr(rest.message, "range of joint 2"));
+    TEST_ASSERT_NOT_NULL(strstr(rest.message, "q_max"));
+    scara_jgeom_t at, before;
+    const double step = g_task.problem.path.gamma_f / n_scan;
+    TEST_ASSERT_TRUE(rest.fail_gamma >= 0.0);
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_jpath_eval(&jp, (scara_real_t)rest.fail_gamma, &at));
+    TEST_ASSERT_TRUE(at.q[0][1] > l->q_max[1]);
+    if (rest.fail_gamma >= step)
+    {
+        TEST_ASSERT_EQUAL_INT(SCARA_OK,
+                              scara_jpath_eval(&jp, (scara_real_t)(rest.fail_gamma - step), &before));
+        TEST_ASSERT_TRUE(before.q[0][1] <= l->q_max[1] + 1e-3 * 0.5 * (l->q_max[1] - l->q_min[1]));
+    }
+    /* the planner refuses it as infeasible with that message, under both methods */
+    static scara_plan_result_t res;
+    for (unsigned m = 0; m < 2; ++m)
+    {
+        g_task.problem.settings.method = m == 0 ? SCARA_METHOD_AUTO : SCARA_METHOD_THESIS;
+        TEST_ASSERT_EQUAL_INT(SCARA_E_INFEASIBLE, scara_plan_solve(&g_task.problem, &res));
+        TEST_ASSERT_NOT_NULL_MESSAGE(strstr(res.message, "range of joint 2"), res.message);
+    }
+    /* under q_min by as much: named as such */
+    g_task.problem.settings.method = SCARA_METHOD_AUTO;
+    l->q_max[1] = SCARA_NO_LIMIT;
+    l->q_min[1] = (scara_real_t)(info.q_min[1] + 0.01 * travel);
+    TEST_ASSERT_EQUAL_INT(SCARA_E_INFEASIBLE, scara_plan_static_check(&g_task.problem, &jp, &info, &rest));
+    TEST_ASSERT_NOT_NULL(strstr(rest.message, "q_min"));
+}
+
+/* Auto method: on its grid in gamma the joint range does not depend on the time law, so a range
+ * the path stays within leaves the plan as it is, bit for bit (one-sided and two-sided). */
+static void test_plan_ShouldPlanTheSameMotion_WhenThePathStaysWithinTheJointRange(void)
+{
+    static scara_plan_result_t free_res, ranged;
+    load("thesis_spiral");
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &free_res), free_res.message);
+    scara_jpath_t jp;
+    scara_plan_path_info_t info;
+    TEST_ASSERT_EQUAL_INT(SCARA_OK, scara_plan_path_analyse(&g_task.problem, 2000, &jp, &info));
+    for (unsigned sides = 1; sides <= 2; ++sides)
+    {
+        for (unsigned j = 0; j < g_task.problem.robot.n_joints; ++j)
+        {
+            /* a hair over the path's peak (as in the corpus task q_max_only) */
+            g_task.problem.limits.q_max[j] = (scara_real_t)(info.q_max[j] + 1e-3);
+            g_task.problem.limits.q_min[j] =
+                sides == 2 ? (scara_real_t)(info.q_min[j] - 1e-3) : -SCARA_NO_LIMIT;
+        }
+        TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &ranged), ranged.message);
+        TEST_ASSERT_EQUAL_DOUBLE(free_res.profile.tf, ranged.profile.tf);
+        TEST_ASSERT_EQUAL_INT(0, memcmp(&free_res.profile, &ranged.profile, sizeof ranged.profile));
+        TEST_ASSERT_EQUAL_UINT(free_res.iterations, ranged.iterations);
+        /* the dense check still reads the range, and finds it held */
+        TEST_ASSERT_TRUE(isfinite(ranged.excess[SCARA_LIM_Q][1]) && ranged.excess[SCARA_LIM_Q][1] <= 0.0);
+    }
+}
+
 static void test_plan_gap_ShouldExtrapolateBelowEveryLevel(void)
 {
     load("thesis_spiral_torque");
@@ -571,6 +650,8 @@ int main(void)
     RUN_TEST(test_plan_solve_render_ShouldWriteTheBytesOfSolveThenRender);
     RUN_TEST(test_plan_path_analyse_ShouldGiveTheHoldCurrentOfTheVerticalAxis);
     RUN_TEST(test_plan_path_analyse_ShouldRefuseAnUnreachablePathNamingGamma);
+    RUN_TEST(test_plan_static_check_ShouldRefuseAPathThatLeavesTheJointRange_NamingJointAndGamma);
+    RUN_TEST(test_plan_ShouldPlanTheSameMotion_WhenThePathStaysWithinTheJointRange);
     RUN_TEST(test_plan_gap_ShouldExtrapolateBelowEveryLevel);
     RUN_TEST(test_plan_adapt_ShouldPassTheChecksAndNotBeLonger_WhenTheKnotsMove);
     RUN_TEST(test_plan_control_points_ShouldRaiseTheCount_WhenTheKnotsArePredictedToLoseMuch);
