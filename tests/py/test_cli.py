@@ -280,6 +280,25 @@ def test_info_unreachable_refusal_gives_the_reach(tmp_path):
                      r"0\.0900 \.\. 0\.5100 m", proc.stderr), proc.stderr
 
 
+def test_a_path_out_of_the_joint_range_is_infeasible_in_plan_and_said_by_info(tmp_path):
+    """The joint range holds whatever the timing: scara-plan refuses a path that leaves it before
+    any optimisation (exit 4, joint, value, bound and gamma named, no output), and scara-info
+    says so on its static-check line."""
+    def edit(d):
+        d["limits"]["q_min"], d["limits"]["q_max"] = [-3.2, -3.0], [3.2, 2.0]  # joint 2 reaches 2.4 rad
+
+    bad = variant_task(tmp_path, "thesis_spiral", edit)
+    proc = run("scara-plan", bad, "-o", tmp_path / "out")
+    assert proc.returncode == INFEASIBLE, proc.stderr
+    assert re.search(r"infeasible: the path leaves the range of joint 2: q = 2\.4\d* rad at gamma = [0-9.]+, "
+                     r"over q_max = 2 rad", proc.stderr), proc.stderr
+    assert not (tmp_path / "out").exists()
+    info = run("scara-info", bad)
+    assert info.returncode == OK, info.stderr
+    assert "static check: infeasible: the path leaves the range of joint 2" in info.stdout, info.stdout
+    assert "static check: ok" in run("scara-info", task("thesis_spiral")).stdout
+
+
 # ---- --quiet -------------------------------------------------------------------------------
 
 

@@ -119,6 +119,8 @@ static int run(void *ctx, char **ops, int n_ops)
                isfinite(task.problem.limits.i_max[j]) ? "" : "none ",
                isfinite(task.problem.limits.i_max[j]) ? task.problem.limits.i_max[j] : 0.0);
     }
+    /* what no timing can meet (the planner refuses it as infeasible, exit 4): said, not refused */
+    printf("static check: %s\n", rest.status == SCARA_OK ? "ok" : rest.message);
     return CLI_OK;
 }
 
