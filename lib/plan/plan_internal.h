@@ -83,16 +83,6 @@
  * pass's start) */
 #define PLAN_PASS_TOL         1e-3
 #define PLAN_RESTART          0.05
-/* phase form: a phase-plane start that had to be stretched by more than this factor to meet
- * every limit is far in shape from the optimum, where nearly every block binds (thesis_spiral:
- * 76 of 101 blocks within 1 % of a limit at its optimum); screening it at PLAN_SELECT_FRACTION
- * left out blocks the first run then exceeded by up to 4x, and a second pass followed: every (limit,
- * block) pair is given to SLSQP from the start instead (one pass: thesis_spiral 119 -> 64
- * evaluations at its own headroom, stretch 1.25; line 123 -> 67, stretch 1.20). Below, the
- * screening pays: line without headroom (stretch 1.145) took 86 evaluations screened, 83
- * unscreened but in 1.358 G instructions instead of 1.167 G. The shipped and corpus starts
- * are stretched by at most 1.151 or at least 1.197: the threshold sits between */
-#define PLAN_STRETCH_ALL      1.17
 /* a first run whose iterate exceeds a limit the run does not see by this factor is stopped
  * there (plan_mark_runaway) and the pass starts again with what it ran into, instead of
  * spending a whole run on an optimum the repair would then lower by more than PLAN_RESTART;

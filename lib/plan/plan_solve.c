@@ -312,7 +312,7 @@ typedef struct
     int keep_table;
     double *table;
     scara_profile_t *table_prof;
-    int select_all; /* the first round gives SLSQP every (limit, block) pair (PLAN_STRETCH_ALL) */
+    int select_all; /* the first round gives SLSQP every (limit, block) pair (start) */
 } solve_t;
 
 static scara_status_t check_settings(const scara_plan_settings_t *opts, scara_plan_result_t *res)
@@ -410,13 +410,20 @@ static scara_status_t start(solve_t *s, double t_velocity)
         memcpy(y, s->x, sizeof(double) * (pb->n_free + 1));
         if (pb->bounded && plan_phase_start(pb, y, 8))
         {
-            const double t_fit = plan_motion_time(pb, y);
             const double zy = plan_feasible_z(pb, y, 0.98 * y[pb->n_free]);
             s->x[pb->n_free] = z;
             if (isfinite(zy) && (!isfinite(z) || plan_motion_time(pb, y) < plan_motion_time(pb, s->x)))
             {
-                /* (second-order limits only: the first run is watched instead) */
-                s->select_all = plan_motion_time(pb, y) >= PLAN_STRETCH_ALL * t_fit && !second_order_only(pb);
+                /* the first round's first run sees every (limit, block) pair (but with
+                 * second-order limits only, whose first run is watched instead: solve_round).
+                 * The start is far in shape from the optimum, where nearly every block binds;
+                 * screened, its first optimum ran over blocks left out and a second pass
+                 * followed. Measured on every shipped and corpus task at both headrooms against
+                 * screening below a stretch of 1.17 (round 8): SLSQP evaluations 8656 -> 7761,
+                 * thesis_spiral without headroom 140 -> 73 (1.80 -> 1.11 G instructions); the
+                 * screening had paid on arc and line without headroom (1.24 -> 1.66 G,
+                 * 1.05 -> 1.20 G): no measure of the start told the two kinds apart */
+                s->select_all = !second_order_only(pb);
                 memcpy(s->x, y, sizeof(double) * (pb->n_free + 1));
                 z = zy;
             }

@@ -271,34 +271,45 @@ static void test_plan_ShouldStopTheFirstRunEarly_WhenItRunsOverALimitItDoesNotSe
     }
 }
 
-/* A phase-plane start that had to be stretched by PLAN_STRETCH_ALL or more to meet the
- * limits (thesis_spiral at its own headroom: 1.25) is screened no more: its first run sees every
- * block, as many constraints as any later run of the round (before: 84 constraints, then 103
- * after the first optimum ran up to 4x over blocks left out). A start stretched less
- * (thesis_spiral without headroom: 1.04) is still screened: a later run sees more. */
-static void test_plan_ShouldGiveEveryBlockToTheFirstRun_WhenTheStartWasStretchedFar(void)
+/* The first round's passes from a phase-plane start see every block from its first run, as
+ * many constraints as any later run of the round (thesis_spiral at both headrooms; before, its
+ * first optimum without headroom ran over blocks left out and a second pass followed). With
+ * second-order limits only the first run is screened and watched instead: it sees fewer
+ * (thesis_spiral_torque). */
+static unsigned round0_runs(const scara_plan_result_t *res)
 {
-    static scara_plan_result_t res;
-    load("thesis_spiral");
-    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
-    TEST_ASSERT_TRUE(res.n_solves >= 2);
     /* the last run of round 0 is the end polish, which sees only the blocks its coefficients
      * meet (plan_polish.c): the passes before it */
     unsigned n0 = 0;
-    while (n0 < res.n_solves && n0 < SCARA_PLAN_MAX_SOLVES && res.solves[n0].round == 0)
+    while (n0 < res->n_solves && n0 < SCARA_PLAN_MAX_SOLVES && res->solves[n0].round == 0)
     {
         ++n0;
     }
-    TEST_ASSERT_TRUE(n0 >= 2 && res.solves[n0 - 1].constraints < res.solves[0].constraints);
-    for (unsigned r = 0; r + 1 < n0; ++r)
+    TEST_ASSERT_TRUE(n0 >= 2 && res->solves[n0 - 1].constraints < res->solves[0].constraints);
+    return n0 - 1;
+}
+
+static void test_plan_ShouldGiveEveryBlockToTheFirstRun_UnlessItIsWatched(void)
+{
+    static scara_plan_result_t res;
+    for (unsigned h = 0; h < 2; ++h)
     {
-        TEST_ASSERT_EQUAL_UINT(res.solves[0].constraints, res.solves[r].constraints);
+        load("thesis_spiral");
+        if (h == 1)
+        {
+            g_task.problem.settings.u_headroom = g_task.problem.settings.i_headroom = 0.0;
+        }
+        TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
+        const unsigned n = round0_runs(&res);
+        for (unsigned r = 0; r < n; ++r)
+        {
+            TEST_ASSERT_EQUAL_UINT(res.solves[0].constraints, res.solves[r].constraints);
+        }
     }
-    load("thesis_spiral");
-    g_task.problem.settings.u_headroom = g_task.problem.settings.i_headroom = 0.0;
+    load("thesis_spiral_torque");
     TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
-    TEST_ASSERT_TRUE(res.n_solves >= 2 && res.solves[1].round == 0);
-    TEST_ASSERT_TRUE(res.solves[1].constraints > res.solves[0].constraints);
+    const unsigned n = round0_runs(&res);
+    TEST_ASSERT_TRUE(n >= 2 && res.solves[n - 1].constraints > res.solves[0].constraints);
 }
 
 /* adapt_rounds: the plan on knots moved to the last solution passes both checks and is not
@@ -308,10 +319,10 @@ static void test_plan_ShouldGiveEveryBlockToTheFirstRun_WhenTheStartWasStretched
  * refit followed the new knots, thesis_spiral failed ("refitting to new knots failed", default
  * headroom: a refit alternating by 1e287) or kept its knots unmoved (headroom 0; reported
  * elsewhere: t_f = 496 s); and on thesis_rrp (default headroom) two adapted rounds taken
- * whatever they gave were 1.3 % longer (1.58746 against 1.56702 s, de95abe). On arc (default headroom) the
- * adapted round is faster (1.294596 against 1.294868 s; line was the example until its first
- * pass saw every block, which made it 1.357732 s, faster than its adapted rounds), so its knots
- * are the profile's: the adaptation is not silently skipped. */
+ * whatever they gave were 1.3 % longer (1.58746 against 1.56702 s, de95abe). On arc without
+ * headroom the adapted round is faster (1.251181 against 1.251637 s; arc at its own headroom and
+ * line were the examples until their first passes saw every block), so its knots are the
+ * profile's: the adaptation is not silently skipped. */
 #define ADAPT_TF_TOL SCARA_PLAN_TOLERANCE
 static void plan_adapted(const char *name, double headroom, scara_plan_result_t *plain,
                          scara_plan_result_t *adapted)
@@ -335,7 +346,7 @@ static void test_plan_adapt_ShouldPassTheChecksAndNotBeLonger_WhenTheKnotsMove(v
     plan_adapted("thesis_spiral", -1.0, &plain, &adapted);
     plan_adapted("thesis_spiral", 0.0, &plain, &adapted);
     plan_adapted("thesis_rrp", -1.0, &plain, &adapted);
-    plan_adapted("arc", -1.0, &plain, &adapted);
+    plan_adapted("arc", 0.0, &plain, &adapted);
     TEST_ASSERT_TRUE(adapted.profile.tf < plain.profile.tf);
     unsigned moved = 0;
     for (unsigned i = 0; i < adapted.profile.n_coef + adapted.profile.degree + 1; ++i)
@@ -645,7 +656,7 @@ int main(void)
     RUN_TEST(test_plan_table_ShouldBeTheSimpsonMeanOfTheStatelessEvaluation);
     RUN_TEST(test_plan_ShouldRecordEveryNloptRunAndItsEvaluations);
     RUN_TEST(test_plan_ShouldStopTheFirstRunEarly_WhenItRunsOverALimitItDoesNotSee);
-    RUN_TEST(test_plan_ShouldGiveEveryBlockToTheFirstRun_WhenTheStartWasStretchedFar);
+    RUN_TEST(test_plan_ShouldGiveEveryBlockToTheFirstRun_UnlessItIsWatched);
     RUN_TEST(test_plan_render_ShouldWarnWhenAnAcceptedPlanExceedsALimitWithinTheTolerance);
     RUN_TEST(test_plan_solve_render_ShouldWriteTheBytesOfSolveThenRender);
     RUN_TEST(test_plan_path_analyse_ShouldGiveTheHoldCurrentOfTheVerticalAxis);
