@@ -337,6 +337,7 @@ def bench_old_new(tmp, rev, callgrind, corpus):
           f"{'old/new':>8s} {'planner old/new':>16s}")
     files = sorted(TASKS.glob("*.json")) + (sorted(CORPUS.glob("*.json")) if corpus else [])
     worst = (None, -np.inf)
+    evals = {"old": 0, "new": 0}
     for src in files:
         path = task_file(src)
         best = {"old": (None, np.inf, np.inf), "new": (None, np.inf, np.inf)}
@@ -349,6 +350,8 @@ def bench_old_new(tmp, rev, callgrind, corpus):
         if po is None or pn is None:
             print(f"{src.stem:32s} {'FAILED' if po is None else po['tf']:>9} {'FAILED' if pn is None else pn['tf']:>9}")
             continue
+        for name, plan in (("old", po), ("new", pn)):
+            evals[name] += sum(r["evaluations"] for r in plan.get("nlopt", {}).get("runs", []))
         d_tf = 100 * (pn["tf"] / po["tf"] - 1)
         if d_tf > worst[1]:
             worst = (src.stem, d_tf)
@@ -356,6 +359,7 @@ def bench_old_new(tmp, rev, callgrind, corpus):
               f"{best['old'][1]:9.3f} {best['new'][1]:9.3f} {best['old'][1] / best['new'][1]:8.2f} "
               f"{best['old'][2] / best['new'][2]:16.2f}")
     print(f"largest t_f increase new vs old: {worst[1]:+.3f} % ({worst[0]})")
+    print(f"SLSQP evaluations over these tasks (plan.json nlopt runs): old {evals['old']}, new {evals['new']}")
     if callgrind:
         for task in sorted(f.stem for f in TASKS.glob("*.json")):
             path = task_file(task)
