@@ -21,7 +21,7 @@
 #define START_PASSES      4u   /* profile and fit, with the limits lowered where the fit exceeds them */
 #define START_DONE        0.02 /* a fit within 2 % of every limit is kept as it is */
 
-/* The limits accel_bounds applies (not the joint range, not the held rate): where each value
+/* The limits accel_bounds applies (not the held rate; the phase form has no joint range): where each value
  * is in a sample (in reals) and its bound, looked up once per pass. */
 typedef struct
 {
@@ -37,7 +37,7 @@ static void accel_limits(const plan_t *pb, accel_limits_t *al)
     {
         const scara_limit_kind_t kind = pb->groups[g].kind;
         const unsigned j = pb->groups[g].joint;
-        if (kind == SCARA_LIM_Q || pb->groups[g].hold)
+        if (pb->groups[g].hold)
         {
             continue;
         }
@@ -229,7 +229,7 @@ static double ratios(plan_t *pb, pass_t *ps, const double *x)
         {
             const scara_limit_kind_t kind = pb->groups[g].kind;
             const unsigned j = pb->groups[g].joint;
-            if (kind != SCARA_LIM_Q && !pb->groups[g].hold)
+            if (!pb->groups[g].hold)
             {
                 ps->r[k] = fmax(ps->r[k], fabs(plan_limit_value(&smp, kind, j, 0.0)) /
                                               plan_point_bound(pb, &pb->groups[g], m));

@@ -120,7 +120,7 @@ static double polish_scale(plan_t *pb, const double *x, unsigned i)
 }
 
 /* The blocks any of whose points lies in the support of a polished coefficient, each with
- * every group but the joint range (constant along the fixed path): the selection of the run. */
+ * every group: the selection of the run. */
 static unsigned polish_blocks(plan_t *pb, const unsigned char *in)
 {
     free(pb->blk_mask);
@@ -132,11 +132,7 @@ static unsigned polish_blocks(plan_t *pb, const unsigned char *in)
     {
         return 0;
     }
-    uint32_t groups = 0;
-    for (unsigned gi = 0; gi < pb->n_groups; ++gi)
-    {
-        groups |= pb->groups[gi].kind != SCARA_LIM_Q ? 1u << gi : 0u;
-    }
+    const uint32_t groups = pb->n_groups < 32 ? (1u << pb->n_groups) - 1u : ~0u;
     for (unsigned b = 0; b < pb->n_blocks; ++b)
     {
         const unsigned m0 = b * pb->block, m1 = m0 + pb->block < pb->n_pts ? m0 + pb->block : pb->n_pts;

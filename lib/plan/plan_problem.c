@@ -1318,8 +1318,7 @@ void plan_mark_blocks(plan_t *pb, const double *x)
         /* near the ends the start is least like the optimum (it rises there from a cap, and
          * the current's ramp decides): every limit applies from the start */
         const double end = PLAN_END_SELECT;
-        const int at_end =
-            pb->phase && g->kind != SCARA_LIM_Q && (pb->xi[m0] < end || pb->xi[m1 - 1] > 1.0 - end);
+        const int at_end = pb->phase && (pb->xi[m0] < end || pb->xi[m1 - 1] > 1.0 - end);
         if (best >= PLAN_SELECT_FRACTION || (at_end && best > 0.0))
         {
             pb->mask[pair] = 1;
