@@ -86,7 +86,7 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
     struct
     {
         const scara_real_t *val;
-        double centre, bound, bind_at, r_max, t_max, start;
+        double centre, bound, bind_at, r_max, t_max, start, last;
         unsigned k, j, m_max;
         int can_bind, open;
     } lims[SCARA_LIM_I_RMS * SCARA_MAX_JOINTS];
@@ -118,6 +118,7 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
                 lims[n_lims].r_max = -INFINITY;
                 lims[n_lims].t_max = 0.0;
                 lims[n_lims].start = 0.0;
+                lims[n_lims].last = 0.0;
                 lims[n_lims].k = k;
                 lims[n_lims].j = j;
                 lims[n_lims].m_max = 0;
@@ -135,7 +136,7 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
     /* time form: uniform in t; phase form: uniform in its own coordinate xi (the optimisation
      * grid is too), t accumulated by the trapezoid rule on dt = dxi / w, and each point's share
      * of the RMS weighted by its dt / tf */
-    double t = 0.0, w_prev = 1.0;
+    double t = 0.0, w_prev = 1.0, dt_max = 0.0;
     double *xis = prof->phase ? malloc(sizeof(double) * (n + 1)) : NULL;
     if (prof->phase && xis == NULL)
     {
@@ -159,7 +160,9 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             plan_p7(xi, pv);
             plan_cursor_w(&cur, xi, w);
             plan_phase_x(prof->gamma_f, pv, w[0], w[1], w[2], pt.x, NULL);
+            const double t_prev = t;
             t = m == 0 ? 0.0 : t + 0.5 * (1.0 / w[0] + 1.0 / w_prev) * (xi - xis[m - 1]);
+            dt_max = t - t_prev > dt_max ? t - t_prev : dt_max;
             w_prev = w[0];
             share = dxi / (w[0] * prof->tf);
             scara_real_t gamma = pt.x[0] < 0 ? 0 : (pt.x[0] > pb->gamma_f ? pb->gamma_f : pt.x[0]);
@@ -174,6 +177,7 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
         else
         {
             t = prof->tf * m / n;
+            dt_max = prof->tf / n;
             if (scara_plan_point(pr, &pb->jpath, prof, t, &pt) != SCARA_OK)
             {
                 free(xis);
@@ -215,13 +219,17 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
                 lims[l].open = 1;
                 lims[l].start = t;
             }
+            lims[l].last = binding ? t : lims[l].last;
             if (lims[l].open && (!binding || m == n))
             {
+                /* from the first to the last binding point: the rows between lie between
+                 * binding points whatever the grid's spacing in t (the phase form's is not
+                 * uniform) */
                 lims[l].open = 0;
                 if (res->n_spans < SCARA_PLAN_MAX_SPANS)
                 {
-                    res->spans[res->n_spans++] =
-                        (scara_plan_span_t){(scara_limit_kind_t)lims[l].k, lims[l].j, lims[l].start, t};
+                    res->spans[res->n_spans++] = (scara_plan_span_t){(scara_limit_kind_t)lims[l].k, lims[l].j,
+                                                                     lims[l].start, lims[l].last};
                 }
             }
         }
@@ -243,6 +251,10 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
         {
             l_worst = l;
         }
+    }
+    if (record)
+    {
+        res->dense_dt_max = dt_max;
     }
     if (record && l_worst < n_lims)
     {

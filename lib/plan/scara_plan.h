@@ -156,7 +156,8 @@ typedef struct
 
 #define SCARA_PLAN_MAX_SPANS 64u
 
-/* A time span in which a limit binds (value within 1 % of it) on the check grid. */
+/* A time span in which a limit binds (value within 1 % of it) on the check grid: t0 and t1
+ * its first and last binding point. */
 typedef struct
 {
     scara_limit_kind_t limit;
@@ -192,7 +193,10 @@ typedef struct
      * plan cost, whatever else the machine runs; 0 where the clock is not available */
     double cpu_s;
     unsigned grid, dense_grid; /* intervals of the optimisation and the check grid */
-    double tf_start;           /* tf of the feasible start (the scaled initial shape) */
+    /* the check grid's largest spacing in t, s (tf / dense_grid in the time form; the phase
+     * form's grid is graded in its own coordinate, not uniform in t) */
+    double dense_dt_max;
+    double tf_start; /* tf of the feasible start (the scaled initial shape) */
     double max_violation_grid, max_violation_dense;
     /* |dI/dt| / dI_max - 1 at the table's sample boundaries as a drive plays it (each sample
      * held for a period, so the voltage steps); -INFINITY when no joint has dI_max and L > 0 */

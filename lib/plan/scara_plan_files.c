@@ -549,6 +549,7 @@ static void render_plan_json(sbuf_t *f, const char *name, const scara_plan_probl
     sb_u(f, res->grid);
     sb_str(f, ",\n  \"dense_grid\": ");
     sb_u(f, res->dense_grid);
+    json_g(f, ",\n  \"dense_dt_max\": ", res->dense_dt_max, 6);
     json_g(f, ",\n  \"max_violation_grid\": ", res->max_violation_grid, 6);
     json_g(f, ",\n  \"max_violation_dense\": ", res->max_violation_dense, 6);
     json_g(f, ",\n  \"max_violation_hold\": ",

@@ -40,8 +40,10 @@ What is checked (each entry of report["checks"] names one, with its value, bound
 Tolerances, and why:
 
   LIMIT_TOL = 1e-3 (relative to the limit). The planner accepts a plan only if its worst
-    violation on a grid 10x finer than its optimisation grid (uniform in t, spacing
-    h = tf / dense_grid) is <= 0.1 % (scara_plan_opts_t.tolerance). The rows at t = k T are in
+    violation on a grid 10x finer than its optimisation grid (spacing in t at most
+    h = plan.json "dense_dt_max": tf / dense_grid in the thesis method's time form; the auto
+    method's grid is graded in its own coordinate, up to ~4 tf / dense_grid apart near the
+    ends) is <= 0.1 % (scara_plan_opts_t.tolerance). The rows at t = k T are in
     general not points of that grid. Between two grid points t_j < t < t_j+1 a C2 function
     exceeds the larger end value by at most h^2/8 max|f''| (linear-interpolation error), so a
     row may show at most
@@ -400,7 +402,8 @@ def check_plan(task_file, outdir):
 
     # -- limits at the rows ------------------------------------------------------------------
     dense = int(plan.get("dense_grid") or 0)
-    h_dense = tf / dense if dense > 0 else dt
+    # the check grid's largest spacing in t (graded in the auto method's own coordinate)
+    h_dense = float(plan.get("dense_dt_max") or 0) or (tf / dense if dense > 0 else dt)
     between = CURVATURE_SAFETY * h_dense**2 / 8  # times |f''|
     peaks = plan.get("peaks", {})
     plan_limits = plan.get("limits", {})
@@ -467,7 +470,7 @@ def check_plan(task_file, outdir):
     viol = plan.get("max_violation_dense")
     rep.add("plan.json", "max_violation_dense <= LIMIT_TOL", viol is not None and viol <= LIMIT_TOL,
             viol, LIMIT_TOL)
-    _check_spans(rep, plan, task, ref, t, dt, between, h_dense)
+    _check_spans(rep, plan, task, ref, t, dt, between)
 
     # -- table against the Simpson mean of the reference's U ----------------------------------
     if vsamples is not None:
@@ -502,11 +505,11 @@ def _print_err(v):
     return 0.5 * 10.0 ** (math.floor(math.log10(abs(v))) - 5) if v else 0.0
 
 
-def _check_spans(rep, plan, task, ref, t, dt, between, h_dense):
-    """Every plan.json "active" span [t0, t1]: t0 is the first point of the planner's check
-    grid at >= 99 % of the limit, t1 the first one below again (or tf), so the rows in
-    (t0, t1 - h) lie between binding grid points: at >= 99 % of the limit, less the
-    between-points bound. The times are printed with 6 digits: the window is shrunk by that."""
+def _check_spans(rep, plan, task, ref, t, dt, between):
+    """Every plan.json "active" span [t0, t1]: the first and the last point of the planner's
+    check grid at >= 99 % of the limit, so the rows in (t0, t1) lie between binding grid points
+    (whatever the grid's spacing in t): at >= 99 % of the limit, less the between-points bound.
+    The times are printed with 6 digits: the window is shrunk by that."""
     bounds = {name: _bound(task, name, s, a) for name, _, (s, a) in POINT_LIMITS}
     lo, hi = task.limits.q_min, task.limits.q_max
     keys = {name: key for name, key, _ in POINT_LIMITS}
@@ -515,7 +518,7 @@ def _check_spans(rep, plan, task, ref, t, dt, between, h_dense):
     for s in spans:
         name, j = s.get("limit"), int(s.get("joint", 0)) - 1
         t0, t1 = float(s.get("t0", 0)), float(s.get("t1", 0))
-        inside = (t > t0 + _print_err(t0)) & (t < t1 - h_dense - _print_err(t1))
+        inside = (t > t0 + _print_err(t0)) & (t < t1 - _print_err(t1))
         if not 0 <= j < task.robot.n:
             bad.append(f"span of {name} names joint {j + 1}")
             continue

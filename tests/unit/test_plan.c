@@ -208,6 +208,69 @@ static void test_plan_table_ShouldBeTheSimpsonMeanOfTheStatelessEvaluation(void)
     TEST_ASSERT_TRUE_MESSAGE(worst <= tol_v, "table differs from the stateless Simpson mean");
 }
 
+/* |value| / limit of kind k, joint j at a point (q from the range's centre), as the check reads it. */
+static double point_ratio(const scara_plan_result_t *res, const scara_plan_point_t *pt, scara_limit_kind_t k,
+                          unsigned j)
+{
+    const scara_limits_t *l = &g_task.problem.limits;
+    const scara_real_t *v[SCARA_LIM_I_RMS] = {pt->sample.u,   pt->sample.i,    pt->sample.di, pt->sample.qd,
+                                              pt->sample.qdd, pt->sample.qddd, pt->sample.q};
+    const double c = k == SCARA_LIM_Q ? 0.5 * (l->q_min[j] + l->q_max[j]) : 0.0;
+    return fabs(v[k][j] - c) / res->limit[k][j];
+}
+
+/* Each "active" span runs from its first to its last binding point of the check grid (>= 99 %
+ * of the limit, PLAN_BINDING): both ends bind, re-evaluated at their times (before, t1 was the
+ * first point below). Not within SPAN_END_MARGIN of the motion's ends: the check grid's clock
+ * is a trapezoid sum of dxi / w, which near the ends, where w -> 0, drifts from the plan's own
+ * (thesis_spiral's grid ends 1.96 us after tf, and its current rate falls through 99 % of dI_max
+ * in microseconds there). And the check grid's largest spacing in t is recorded: tf / dense_grid
+ * in the thesis method's time form, more in the auto method's grid, graded in its own coordinate
+ * (the reference re-check bounds what lies between the grid's points by it). */
+#define SPAN_END_BINDING (0.99 * (1.0 - 1e-9)) /* the end's time, re-evaluated: rounding only */
+#define SPAN_END_MARGIN  1e-3                  /* s */
+static void test_plan_ShouldBindAtBothEndsOfEverySpan_AndRecordTheCheckGridsSpacing(void)
+{
+    static scara_plan_result_t res;
+    const char *names[] = {"thesis_spiral", "thesis_rrp"};
+    for (unsigned t = 0; t < 2; ++t)
+    {
+        load(names[t]);
+        TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
+        const double mean = res.profile.tf / res.dense_grid;
+        TEST_ASSERT_TRUE_MESSAGE(res.dense_dt_max > 1.5 * mean && res.dense_dt_max < 0.01 * res.profile.tf,
+                                 names[t]);
+        scara_jpath_t jp;
+        TEST_ASSERT_EQUAL_INT(SCARA_OK,
+                              scara_jpath_init(&jp, &g_task.problem.robot, &g_task.problem.path, NULL));
+        unsigned ends = 0;
+        for (unsigned s = 0; s < res.n_spans; ++s)
+        {
+            const scara_plan_span_t *sp = &res.spans[s];
+            TEST_ASSERT_TRUE(sp->t0 <= sp->t1);
+            for (unsigned e = 0; e < 2; ++e)
+            {
+                const double at = e ? sp->t1 : sp->t0;
+                if (at < SPAN_END_MARGIN || at > res.profile.tf - SPAN_END_MARGIN)
+                {
+                    continue;
+                }
+                scara_plan_point_t pt;
+                TEST_ASSERT_EQUAL_INT(SCARA_OK,
+                                      scara_plan_point(&g_task.problem, &jp, &res.profile, at, &pt));
+                TEST_ASSERT_TRUE_MESSAGE(point_ratio(&res, &pt, sp->limit, sp->joint) >= SPAN_END_BINDING,
+                                         names[t]);
+                ++ends;
+            }
+        }
+        TEST_ASSERT_TRUE_MESSAGE(ends >= 10, names[t]);
+    }
+    load("arc");
+    g_task.problem.settings.method = SCARA_METHOD_THESIS;
+    TEST_ASSERT_EQUAL_INT_MESSAGE(SCARA_OK, scara_plan_solve(&g_task.problem, &res), res.message);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-12 * res.profile.tf, res.profile.tf / res.dense_grid, res.dense_dt_max);
+}
+
 static void test_plan_ShouldRecordEveryNloptRunAndItsEvaluations(void)
 {
     load("thesis_spiral_torque");
@@ -655,6 +718,7 @@ int main(void)
     RUN_TEST(test_plan_profile_ShouldBeAtRestAtBothEndsAndMonotone);
     RUN_TEST(test_plan_table_ShouldBeTheSimpsonMeanOfTheStatelessEvaluation);
     RUN_TEST(test_plan_ShouldRecordEveryNloptRunAndItsEvaluations);
+    RUN_TEST(test_plan_ShouldBindAtBothEndsOfEverySpan_AndRecordTheCheckGridsSpacing);
     RUN_TEST(test_plan_ShouldStopTheFirstRunEarly_WhenItRunsOverALimitItDoesNotSee);
     RUN_TEST(test_plan_ShouldGiveEveryBlockToTheFirstRun_UnlessItIsWatched);
     RUN_TEST(test_plan_render_ShouldWarnWhenAnAcceptedPlanExceedsALimitWithinTheTolerance);
