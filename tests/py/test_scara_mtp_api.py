@@ -63,6 +63,8 @@ def test_plan_gives_the_clis_tf_and_bytes_on_every_shipped_task(task, tmp_path):
     p = sm.plan(task)
     cli_json = json.loads((tmp_path / "cli" / "plan.json").read_text())
     assert f"{p.tf:.9g}" == f"{cli_json['tf']:.9g}"  # plan.json prints %.9g
+    assert f"{p.dense_dt_max:.6g}" == f"{cli_json['dense_dt_max']:.6g}"  # and this %.6g
+    assert p.dense_dt_max >= p.tf / p.dense_grid * (1 - 1e-12)  # the largest spacing, not less than the mean
     p.save(tmp_path / "py")
     for name in ("table.vtab", "table.csv", "trajectory.csv"):
         assert (tmp_path / "py" / name).read_bytes() == (tmp_path / "cli" / name).read_bytes(), name

@@ -177,6 +177,7 @@ typedef struct {
     double wall_s;
     double cpu_s;
     unsigned grid, dense_grid;
+    double dense_dt_max;
     double tf_start;
     double max_violation_grid, max_violation_dense;
     double max_violation_hold;

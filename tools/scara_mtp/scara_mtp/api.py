@@ -275,7 +275,7 @@ class Plan:
 
     Attributes (SI units): tf, tf_start, method, status ("ok"), iterations, rounds, wall_s
     (the planner's own), grid and dense_grid (intervals of the optimisation and the check
-    grid), max_violation_grid / max_violation_dense / max_violation_hold (|value| / limit - 1,
+    grid), dense_dt_max (the check grid's largest spacing in t, s), max_violation_grid / max_violation_dense / max_violation_hold (|value| / limit - 1,
     worst over the grid, the check grid and the held table; -inf when nothing is limited),
     worst (limit, joint from 1, t), peaks and limits (limit name -> per-joint array, as in
     plan.json), excess (limit name -> per-joint worst |value| / limit - 1 on the check grid,
@@ -287,7 +287,7 @@ class Plan:
     warm_from, warm_tf_from, warm_kept (the warm start at finer knots, lib/plan/plan_warm.c:
     the coefficients it started from, that plan's t_f on the task's grid, whether the finer
     plan replaced it; 0, 0.0, False where it did not run),
-    peak_di_hold, spans (binding limits),
+    peak_di_hold, spans (binding limits: t0 and t1 their first and last binding point),
     warnings, quantisation_error (V per joint), table_version (1 or 2), loop (version 2: per
     joint the drive loop the render designed: j, bandwidth_hz, kp, ki, kd, tau_d,
     phase_margin_deg, gain_margin_db, u_sat, u_hold, safe_hold, q_lsb, q_quantisation), files
@@ -311,6 +311,7 @@ class Plan:
         self.wall_s = float(res.wall_s)
         self.grid = int(res.grid)
         self.dense_grid = int(res.dense_grid)
+        self.dense_dt_max = float(res.dense_dt_max)
         self.max_violation_grid = float(res.max_violation_grid)
         self.max_violation_dense = float(res.max_violation_dense)
         self.max_violation_hold = float(res.max_violation_hold)
