@@ -131,8 +131,10 @@ int main(int argc, char **argv)
         "TASK.json",
         "Loads a scara-task/1 file, maps the path to joint space and prints a summary on stdout:\n"
         "reach margins, the distance from singularities (|sin q2|), joint ranges, the\n"
-        "velocity-only minimum time and the currents needed at rest. A path the planner would\n"
-        "refuse (unreachable or near-singular) is refused here too, with the measure and its bound.\n",
+        "velocity-only minimum time, the currents needed at rest and the static check (limits no\n"
+        "timing can meet: the joint range, holding and breakaway currents; the planner's exit 4).\n"
+        "A path the planner would refuse (unreachable or near-singular) is refused here too, with\n"
+        "the measure and its bound.\n",
         NULL,
         0,
         operands,
