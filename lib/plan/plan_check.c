@@ -133,10 +133,13 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
     {
         res->n_spans = 0;
     }
-    /* time form: uniform in t; phase form: uniform in its own coordinate xi (the optimisation
-     * grid is too), t accumulated by the trapezoid rule on dt = dxi / w, and each point's share
-     * of the RMS weighted by its dt / tf */
+    /* time form: uniform in t; phase form: graded in its own coordinate xi (the optimisation
+     * grid is too), t by the trapezoid rule on dt = dxi / w from the last point or from the
+     * profile's own time at a node of its sub-table passed since (t_sub, the clock of tf and of
+     * scara_plan_point: accumulated over the whole grid, the trapezoid drifted from it by 2 us
+     * on thesis_spiral by the stop), and each point's share of the RMS weighted by its dt / tf */
     double t = 0.0, w_prev = 1.0, dt_max = 0.0;
+    unsigned node = 0;
     double *xis = prof->phase ? malloc(sizeof(double) * (n + 1)) : NULL;
     if (prof->phase && xis == NULL)
     {
@@ -161,7 +164,15 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
             plan_cursor_w(&cur, xi, w);
             plan_phase_x(prof->gamma_f, pv, w[0], w[1], w[2], pt.x, NULL);
             const double t_prev = t;
-            t = m == 0 ? 0.0 : t + 0.5 * (1.0 / w[0] + 1.0 / w_prev) * (xi - xis[m - 1]);
+            double xi_from = m > 0 ? xis[m - 1] : 0.0, t_from = t;
+            while (node < prof->n_sub && prof->xi_sub[node + 1] <= xi)
+            {
+                ++node;
+                xi_from = prof->xi_sub[node];
+                t_from = prof->t_sub[node];
+                w_prev = plan_profile_w0(prof, xi_from);
+            }
+            t = m == 0 ? 0.0 : t_from + 0.5 * (1.0 / w[0] + 1.0 / w_prev) * (xi - xi_from);
             dt_max = t - t_prev > dt_max ? t - t_prev : dt_max;
             w_prev = w[0];
             share = dxi / (w[0] * prof->tf);

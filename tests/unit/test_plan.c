@@ -220,15 +220,14 @@ static double point_ratio(const scara_plan_result_t *res, const scara_plan_point
 }
 
 /* Each "active" span runs from its first to its last binding point of the check grid (>= 99 %
- * of the limit, PLAN_BINDING): both ends bind, re-evaluated at their times (before, t1 was the
- * first point below). Not within SPAN_END_MARGIN of the motion's ends: the check grid's clock
- * is a trapezoid sum of dxi / w, which near the ends, where w -> 0, drifts from the plan's own
- * (thesis_spiral's grid ends 1.96 us after tf, and its current rate falls through 99 % of dI_max
- * in microseconds there). And the check grid's largest spacing in t is recorded: tf / dense_grid
- * in the thesis method's time form, more in the auto method's grid, graded in its own coordinate
- * (the reference re-check bounds what lies between the grid's points by it). */
+ * of the limit, PLAN_BINDING): both ends bind, re-evaluated at their times by the plan's own
+ * clock (before, t1 was the first point below; and the check grid's clock, a trapezoid sum of
+ * dxi / w over the whole grid, had drifted 1.96 us from the plan's by thesis_spiral's stop, where
+ * its current rate falls through 99 % of dI_max within microseconds: that end read 98.994 %).
+ * And the check grid's largest spacing in t is recorded: tf / dense_grid in the thesis method's
+ * time form, more in the auto method's grid, graded in its own coordinate (the reference
+ * re-check bounds what lies between the grid's points by it). */
 #define SPAN_END_BINDING (0.99 * (1.0 - 1e-9)) /* the end's time, re-evaluated: rounding only */
-#define SPAN_END_MARGIN  1e-3                  /* s */
 static void test_plan_ShouldBindAtBothEndsOfEverySpan_AndRecordTheCheckGridsSpacing(void)
 {
     static scara_plan_result_t res;
@@ -251,10 +250,6 @@ static void test_plan_ShouldBindAtBothEndsOfEverySpan_AndRecordTheCheckGridsSpac
             for (unsigned e = 0; e < 2; ++e)
             {
                 const double at = e ? sp->t1 : sp->t0;
-                if (at < SPAN_END_MARGIN || at > res.profile.tf - SPAN_END_MARGIN)
-                {
-                    continue;
-                }
                 scara_plan_point_t pt;
                 TEST_ASSERT_EQUAL_INT(SCARA_OK,
                                       scara_plan_point(&g_task.problem, &jp, &res.profile, at, &pt));
