@@ -25,8 +25,11 @@
    and the phase-plane start): REV's scara-plan is built from `git archive` into
    build/bench/old-COMMIT, then per shipped task (with --corpus also every corpus task) both
    plan alternately, best of BEST_OF wall times each, t_f and the ratio, and the largest t_f
-   increase; with --callgrind also the instruction counts of both on every shipped task
-   (valgrind --tool=callgrind, the figure that does not depend on the machine's load).
+   increase, and the SLSQP evaluations of each; with --callgrind also the instruction counts of
+   both on every shipped task (valgrind --tool=callgrind, the figure that does not depend on the
+   machine's load). An old planner from before the tasks' headroom fields (OLD_REV is one) plans
+   the tasks as they are, with the full limits, and the new one their copies with both
+   headrooms 0: like for like.
 5. The gap sweep: `scara-plan --gap` (t_f at the default's K, 4/3 K and 5/3 K, K = 60 or the
    automatic count, and t_f(K) = t_f_inf + C K^-p)
    on every shipped and corpus task (tests/data/tasks/good), the gap of the default to its own
@@ -333,17 +336,33 @@ def bench_old_new(tmp, rev, callgrind, corpus):
     old = build_old(rev)
     if old is None:
         return
+    probe, _ = plan_with(old, TASKS / "arc.json", tmp / "probe")
+    # an old planner from before the tasks' headroom fields plans with the full limits (and
+    # refuses the fields): the new one then plans the copies with both headrooms 0, like for like
+    before_headroom = HEADROOM is None and probe is not None and "headroom" not in probe
+    if before_headroom:
+        print(f"{rev} predates planner.u_headroom / i_headroom: new planned with both 0, old on the tasks as they are")
     print(f"{'task':32s} {'t_f old':>9s} {'t_f new':>9s} {'d t_f':>8s} {'wall old':>9s} {'wall new':>9s} "
           f"{'old/new':>8s} {'planner old/new':>16s}")
     files = sorted(TASKS.glob("*.json")) + (sorted(CORPUS.glob("*.json")) if corpus else [])
     worst = (None, -np.inf)
     evals = {"old": 0, "new": 0}
+    def paths_of(src):
+        """{"old": file, "new": file} of one task."""
+        global HEADROOM
+        if not before_headroom:
+            return {"old": task_file(src), "new": task_file(src)}
+        HEADROOM = 0.0
+        new = task_file(src)
+        HEADROOM = None
+        return {"old": src, "new": new}
+
     for src in files:
-        path = task_file(src)
+        paths = paths_of(src)
         best = {"old": (None, np.inf, np.inf), "new": (None, np.inf, np.inf)}
         for _ in range(BEST_OF):
             for name, binary in (("old", old), ("new", PLAN)):
-                plan, wall = plan_with(binary, path, tmp / f"on_{name}")
+                plan, wall = plan_with(binary, paths[name], tmp / f"on_{name}")
                 if plan is not None and wall < best[name][1]:
                     best[name] = (plan, wall, min(best[name][2], plan["wall_s"]))
         po, pn = best["old"][0], best["new"][0]
@@ -361,11 +380,11 @@ def bench_old_new(tmp, rev, callgrind, corpus):
     print(f"largest t_f increase new vs old: {worst[1]:+.3f} % ({worst[0]})")
     print(f"SLSQP evaluations over these tasks (plan.json nlopt runs): old {evals['old']}, new {evals['new']}")
     if callgrind:
-        for task in sorted(f.stem for f in TASKS.glob("*.json")):
-            path = task_file(task)
-            io, inew = instructions(old, path, tmp / "cg_old"), instructions(PLAN, path, tmp / "cg_new")
+        for task in sorted(TASKS.glob("*.json")):
+            paths = paths_of(task)
+            io, inew = instructions(old, paths["old"], tmp / "cg_old"), instructions(PLAN, paths["new"], tmp / "cg_new")
             if io and inew:
-                print(f"{task} instructions (callgrind, the whole scara-plan process): old {io / 1e9:.3f} G, "
+                print(f"{task.stem} instructions (callgrind, the whole scara-plan process): old {io / 1e9:.3f} G, "
                       f"new {inew / 1e9:.3f} G, ratio {io / inew:.2f}")
 
 
