@@ -234,6 +234,12 @@ def test_path_margins_and_plan_gap_say_what_scara_info_and_scara_plan_gap_print(
     assert f"({m['static']['breakaway_current'][0]:.3f} A, I_max" in info
     far = _variant(**{"path.p1": [0.7, 0.0]})
     assert not sm.path_margins(far)["ok"] and "gamma" in sm.path_margins(far)["message"]
+    # a joint range the path leaves: followable, but no timing meets it (scara-info says the same)
+    q_max = [m["q_max"][0] + 1.0, m["q_max"][1] - 0.1]
+    narrow = _variant(**{"limits.q_min": [m["q_min"][0] - 1.0, m["q_min"][1] - 1.0], "limits.q_max": q_max})
+    s = sm.path_margins(narrow)
+    assert s["ok"] and not s["static"]["ok"]
+    assert s["static"]["message"].startswith("infeasible: the path leaves the range of joint 2")
     proc = cli_plan(LINE, tmp_path / "g", "--gap", "--grid", "500", "--control-points", "15")
     assert proc.returncode == 0, proc.stderr
     g = sm.plan_gap(LINE, grid=500, control_points=15)

@@ -408,8 +408,9 @@ def path_margins(task: TaskLike, n_scan: int | None = None) -> dict[str, Any]:
     (where and why it is refused), min_abs_sin_q2 (distance from the singularity; the planner
     refuses < 0.05), min_reach / max_reach (planar distance of the tip from the base, m),
     q_min / q_max (joint ranges over the path), t_velocity (the shortest time the velocity
-    limits allow, s), and static (whether holding and breakaway fit the current and voltage
-    limits: ok, message, hold_current, breakaway_current in A)."""
+    limits allow, s), and static (whether the path stays within the joint ranges and holding
+    and breakaway fit the current and voltage limits: ok, message, hold_current,
+    breakaway_current in A)."""
     t = load_task(task)
     pr = ffi.addressof(t._c, "problem")
     n = t.n_joints
