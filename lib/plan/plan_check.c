@@ -134,10 +134,10 @@ double plan_check_dense(plan_t *pb, const scara_profile_t *prof, unsigned n,
         res->n_spans = 0;
     }
     /* time form: uniform in t; phase form: graded in its own coordinate xi (the optimisation
-     * grid is too), t by the trapezoid rule on dt = dxi / w from the last point or from the
-     * profile's own time at a node of its sub-table passed since (t_sub, the clock of tf and of
-     * scara_plan_point: accumulated over the whole grid, the trapezoid drifted from it by 2 us
-     * on thesis_spiral by the stop), and each point's share of the RMS weighted by its dt / tf */
+     * grid is too), t by the trapezoid rule on dt = dxi / w, restarted at each node of the
+     * profile's sub-table from the profile's own time there (t_sub: the clock of tf and of
+     * scara_plan_point; over the whole grid the trapezoid drifted 2 us from it on thesis_spiral),
+     * and each point's share of the RMS weighted by its dt / tf */
     double t = 0.0, w_prev = 1.0, dt_max = 0.0;
     unsigned node = 0;
     double *xis = prof->phase ? malloc(sizeof(double) * (n + 1)) : NULL;
