@@ -485,6 +485,18 @@ int plan_warm_knots(plan_t *pb, unsigned n_new, double *knots, double *coef);
  * knot generation bumped. The caller rebuilds the grid. */
 scara_status_t plan_warm_basis(plan_t *pb, unsigned n_new, const double *knots, const double *coef,
                                double *x);
+/* The basis a move to finer knots changes (the warm start, the refine), kept to be put back. */
+typedef struct
+{
+    unsigned n_coef, knot_gen;
+    double knots[SCARA_PLAN_MAX_KNOTS];
+} plan_basis_keep_t;
+void plan_basis_keep(const plan_t *pb, plan_basis_keep_t *keep);
+/* The kept basis back: count, knots and generation (its projected tables are cached by it), the
+ * per-point caches dropped. The grid and the coefficients are the caller's. */
+void plan_basis_back(plan_t *pb, const plan_basis_keep_t *keep);
+/* *a grown to n doubles, its values kept; 1 if it was, 0 (and *a as it was) if not. */
+int plan_grow(double **a, unsigned n);
 
 /* in[i] (n_new entries) = 1 where coefficient i of knots has no counterpart in old_knots (its
  * support's knots are not the knots of an old coefficient), and within margin of one. */

@@ -369,24 +369,6 @@ static unsigned build_rows(const plan_t *pb, const double *reach, unsigned m_con
     return 0;
 }
 
-/* The state the refine changes, kept to be put back. */
-typedef struct
-{
-    unsigned n_coef, knot_gen;
-    double knots[SCARA_PLAN_MAX_KNOTS];
-} refine_keep_t;
-
-static int grow(double **a, unsigned n)
-{
-    double *b = realloc(*a, sizeof(double) * n);
-    if (b == NULL)
-    {
-        return 0;
-    }
-    *a = b;
-    return 1;
-}
-
 /* The constraint layout of one (group, point) pair per row with every pair given, and back. */
 typedef struct
 {
@@ -446,19 +428,17 @@ scara_status_t plan_refine(plan_t *pb, double **best, double **work, unsigned n_
     {
         return SCARA_OK;
     }
-    refine_keep_t *keep = malloc(sizeof *keep);
+    plan_basis_keep_t *keep = malloc(sizeof *keep);
     if (keep == NULL)
     {
         return SCARA_E_INTERNAL;
     }
     const unsigned n0 = pb->n_coef, p = pb->p;
-    keep->n_coef = n0;
-    keep->knot_gen = pb->knot_gen;
-    memcpy(keep->knots, pb->knots, sizeof(double) * (n0 + p + 1));
+    plan_basis_keep(pb, keep);
     double *b0 = malloc(sizeof(double) * (n0 + 1));
     const unsigned n1 = n0 + n_insert;
-    if (b0 == NULL || !grow(best, n1 + 1) || !grow(work, n1 + 1) || !grow(&pb->cand, n1 + 1) ||
-        !grow(&pb->x_cached, n1 + 1) || !grow(&pb->x_full, n1 + 1))
+    if (b0 == NULL || !plan_grow(best, n1 + 1) || !plan_grow(work, n1 + 1) || !plan_grow(&pb->cand, n1 + 1) ||
+        !plan_grow(&pb->x_cached, n1 + 1) || !plan_grow(&pb->x_full, n1 + 1))
     {
         free(b0);
         free(keep);
@@ -635,9 +615,7 @@ out:
     if (st != SCARA_OK || kept == 0 || !(t_best < t_start))
     {
         /* the plan before the refine, on its own knots (their tables cached by generation) */
-        pb->n_coef = pb->n_free = keep->n_coef;
-        memcpy(pb->knots, keep->knots, sizeof(double) * (keep->n_coef + p + 1));
-        pb->knot_gen = keep->knot_gen;
+        plan_basis_back(pb, keep);
         memcpy(*best, b0, sizeof(double) * (keep->n_coef + 1));
         const scara_status_t s2 = plan_set_grid(pb, grid0);
         st = st != SCARA_OK ? st : s2;

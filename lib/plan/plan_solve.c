@@ -711,25 +711,21 @@ static scara_status_t warm_finer(solve_t *s)
         return SCARA_OK;
     }
     const unsigned n_old = pb->n_coef, nx_old = pb->n_free + 1, n_new = n_old + (n_old + 1) / 3;
-    double knots[SCARA_PLAN_MAX_KNOTS], coef[SCARA_PLAN_MAX_COEF], old_knots[SCARA_PLAN_MAX_KNOTS];
+    double knots[SCARA_PLAN_MAX_KNOTS], coef[SCARA_PLAN_MAX_COEF];
     double old_best[SCARA_PLAN_MAX_COEF + 1];
     plan_set_coef(pb, s->best);
     if (n_new > SCARA_PLAN_MAX_COEF || !plan_warm_knots(pb, n_new, knots, coef))
     {
         return SCARA_OK;
     }
-    memcpy(old_knots, pb->knots, sizeof(double) * (n_old + pb->p + 1));
+    plan_basis_keep_t old;
+    plan_basis_keep(pb, &old);
     memcpy(old_best, s->best, sizeof(double) * nx_old);
     const double t_old = plan_motion_time(pb, s->best);
-    const unsigned old_gen = pb->knot_gen, old_coarse = s->coarse;
+    const unsigned old_coarse = s->coarse;
     const unsigned nx = n_new - pb->lo - pb->hi + 1;
-    double *bx = realloc(s->x, sizeof(double) * nx);
-    s->x = bx != NULL ? bx : s->x;
-    double *bb = bx != NULL ? realloc(s->best, sizeof(double) * nx) : NULL;
-    s->best = bb != NULL ? bb : s->best;
-    double *bc = bb != NULL ? realloc(pb->cand, sizeof(double) * nx) : NULL;
-    pb->cand = bc != NULL ? bc : pb->cand;
-    if (bc == NULL || plan_warm_basis(pb, n_new, knots, coef, s->best) != SCARA_OK)
+    if (!plan_grow(&s->x, nx) || !plan_grow(&s->best, nx) || !plan_grow(&pb->cand, nx) ||
+        plan_warm_basis(pb, n_new, knots, coef, s->best) != SCARA_OK)
     {
         return out_of_memory(pb); /* (plan_warm_basis has set the new count: pb is freed whole) */
     }
@@ -744,7 +740,7 @@ static scara_status_t warm_finer(solve_t *s)
     if (isfinite(plan_repair(pb, s->best)))
     {
         unsigned char in[SCARA_PLAN_MAX_COEF];
-        plan_warm_changed(pb->p, n_old, old_knots, n_new, knots, PLAN_WARM_MARGIN, in);
+        plan_warm_changed(pb->p, n_old, old.knots, n_new, knots, PLAN_WARM_MARGIN, in);
         st = plan_polish_set(pb, s->best, in, PLAN_WARM_EVALS, 0, PLAN_POLISH_POWER);
     }
     pb->res->warm_from = n_old;
@@ -755,14 +751,9 @@ static scara_status_t warm_finer(solve_t *s)
         return SCARA_OK;
     }
     /* the K plan stands: its basis back (its projected tables are rebuilt for its generation) */
-    pb->n_coef = n_old;
-    pb->n_free = nx_old - 1;
-    memcpy(pb->knots, old_knots, sizeof(double) * (n_old + pb->p + 1));
+    plan_basis_back(pb, &old);
     memcpy(s->best, old_best, sizeof(double) * nx_old);
-    pb->knot_gen = old_gen;
     s->coarse = old_coarse;
-    pb->cache_valid = 0;
-    pb->gv_valid = 0;
     if (st != SCARA_OK || plan_set_grid(pb, pb->pr->settings.grid) != SCARA_OK)
     {
         return st != SCARA_OK ? st : out_of_memory(pb);

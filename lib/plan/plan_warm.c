@@ -69,14 +69,40 @@ scara_status_t plan_warm_basis(plan_t *pb, unsigned n_new, const double *knots, 
         x[i] = coef[pb->lo + i];
     }
     x[pb->n_free] = z;
-    free(pb->x_cached);
-    free(pb->x_full);
-    pb->x_cached = calloc(pb->n_free + 1, sizeof(double));
-    pb->x_full = calloc(pb->n_free + 1, sizeof(double));
     pb->cache_valid = 0;
     pb->gv_valid = 0;
     pb->knot_gen++;
-    return pb->x_cached != NULL && pb->x_full != NULL ? SCARA_OK : SCARA_E_INTERNAL;
+    return plan_grow(&pb->x_cached, pb->n_free + 1) && plan_grow(&pb->x_full, pb->n_free + 1)
+               ? SCARA_OK
+               : SCARA_E_INTERNAL;
+}
+
+void plan_basis_keep(const plan_t *pb, plan_basis_keep_t *keep)
+{
+    keep->n_coef = pb->n_coef;
+    keep->knot_gen = pb->knot_gen;
+    memcpy(keep->knots, pb->knots, sizeof(double) * (pb->n_coef + pb->p + 1));
+}
+
+void plan_basis_back(plan_t *pb, const plan_basis_keep_t *keep)
+{
+    pb->n_coef = keep->n_coef;
+    pb->n_free = keep->n_coef - pb->lo - pb->hi;
+    memcpy(pb->knots, keep->knots, sizeof(double) * (keep->n_coef + pb->p + 1));
+    pb->knot_gen = keep->knot_gen;
+    pb->cache_valid = 0;
+    pb->gv_valid = 0;
+}
+
+int plan_grow(double **a, unsigned n)
+{
+    double *b = realloc(*a, sizeof(double) * n);
+    if (b == NULL)
+    {
+        return 0;
+    }
+    *a = b;
+    return 1;
 }
 
 void plan_warm_changed(unsigned p, unsigned n_old, const double *old_knots, unsigned n_new,
