@@ -7,19 +7,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* fmax and fmin inline (a call cost as much as the loops around them): the larger (smaller)
- * number, the number when the other is NaN; of +0 and -0 the second, as glibc's x86-64 fmax and
- * fmin return (other libraries may differ there; no caller compares zeros of both signs). */
-static inline double exact_max(double a, double b)
-{
-    return a > b ? a : (b == b ? b : a);
-}
-
-static inline double exact_min(double a, double b)
-{
-    return a < b ? a : (b == b ? b : a);
-}
-
 void plan_profile_from(const plan_t *pb, const double *x, scara_profile_t *prof)
 {
     memset(prof, 0, sizeof *prof);
@@ -455,14 +442,14 @@ double plan_check_hold(plan_t *pb, const scara_profile_t *prof, double viol[SCAR
             const double rate0 = (u - e0 - m->r * i0) / m->l;
             const double i1 = ip1 + (i0 - ip0) * decay;
             const double rate1 = -slope / m->r - a * (i0 - ip0) * decay;
-            const double rate = exact_max(fabs(rate0), fabs(rate1));
+            const double rate = plan_fmax(fabs(rate0), fabs(rate1));
             if (hits != NULL && rate > b && hits->n < PLAN_MAX_HOLD_HITS)
             {
                 hits->t[hits->n] = k * dt;
                 hits->joint[hits->n] = j;
                 hits->excess[hits->n++] = rate / b - 1.0;
             }
-            rate_max = exact_max(rate_max, rate);
+            rate_max = plan_fmax(rate_max, rate);
             i0 = i1;
         }
         if (peak != NULL)

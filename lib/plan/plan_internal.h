@@ -126,8 +126,22 @@ int plan_band_solve(unsigned n, unsigned bw, double *h, double *b);
 
 /* ---- profiles (plan_profile.c) ---- */
 
-/* (plan_p7, plan_phase_x and plan_w_from_v are defined here, inline: they run at every point of
- * every grid and check, from several files, and a call cost as much as their arithmetic.) */
+/* (plan_fmax, plan_fmin, plan_p7, plan_phase_x and plan_w_from_v are defined here, inline: they
+ * run at every point of every grid and check, from several files, and a call cost as much as
+ * their arithmetic.) */
+/* fmax and fmin: the larger (smaller) number, the number when the other is NaN; of +0 and -0 the
+ * second, as glibc's x86-64 fmax and fmin return (other libraries may differ there; no caller
+ * compares zeros of both signs). */
+static inline double plan_fmax(double a, double b)
+{
+    return a > b ? a : (b == b ? b : a);
+}
+
+static inline double plan_fmin(double a, double b)
+{
+    return a < b ? a : (b == b ? b : a);
+}
+
 /* The 7th-order smoothstep P7 and its derivatives: P7' = P7'' = P7''' = 0 at both ends, which
  * is what makes gamma_d, gamma_dd, gamma_ddd vanish at rest whatever w is. */
 static inline void plan_p7(double xi, double out[4])

@@ -10,19 +10,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* fmax and fmin inline (a call cost as much as the loops around them): the larger (smaller)
- * number, the number when the other is NaN; of +0 and -0 the second, as glibc's x86-64 fmax and
- * fmin return (other libraries may differ there; no caller compares zeros of both signs). */
-static inline double exact_max(double a, double b)
-{
-    return a > b ? a : (b == b ? b : a);
-}
-
-static inline double exact_min(double a, double b)
-{
-    return a < b ? a : (b == b ? b : a);
-}
-
 /* Decision vector: free coefficients (in units of gamma_f), then z = tf / t_scale. */
 void plan_set_coef(plan_t *pb, const double *x)
 {
@@ -661,7 +648,7 @@ static inline double ratio_at(const ratio_src_t *r, unsigned m)
 {
     if (r->hold)
     {
-        return exact_max(fabs(r->ha[m]), fabs(r->hb[m])) / (r->dl != NULL ? r->b * r->dl[m] : r->b);
+        return plan_fmax(fabs(r->ha[m]), fabs(r->hb[m])) / (r->dl != NULL ? r->b * r->dl[m] : r->b);
     }
     const double v = r->f[m * r->stride];
     return fabs(r->q ? v - r->c : v) / r->b;
@@ -671,7 +658,7 @@ static inline double ratio_at(const ratio_src_t *r, unsigned m)
 static double ratio(const plan_t *pb, const plan_group_t *g, unsigned m)
 {
     const double v = g->hold
-                         ? exact_max(fabs(pb->hold_a[g->joint][m]), fabs(pb->hold_b[g->joint][m]))
+                         ? plan_fmax(fabs(pb->hold_a[g->joint][m]), fabs(pb->hold_b[g->joint][m]))
                          : fabs(plan_limit_value(&pb->smp[m], g->kind, g->joint, pb->lim.centre[g->joint]));
     return v / plan_point_bound(pb, g, m);
 }
@@ -809,7 +796,7 @@ void plan_constraints(unsigned m_con, double *result, unsigned n, const double *
             }
         }
         result[c] = best - 1.0;
-        worst = exact_max(worst, best - 1.0);
+        worst = plan_fmax(worst, best - 1.0);
         for (unsigned k = 0; grad != NULL && k < 3; ++k)
         {
             if (lw_best[k] != 0.0)
@@ -1116,7 +1103,7 @@ static void group_ratios(const plan_t *pb, const plan_group_t *g, double *r)
         const double *ha = pb->hold_a[j], *hb = pb->hold_b[j], *dl = pb->di_local[j];
         for (unsigned m = 0; m < pb->n_pts; ++m)
         {
-            r[m] = exact_max(fabs(ha[m]), fabs(hb[m])) / (dl != NULL ? b * dl[m] : b);
+            r[m] = plan_fmax(fabs(ha[m]), fabs(hb[m])) / (dl != NULL ? b * dl[m] : b);
         }
         return;
     }
@@ -1313,7 +1300,7 @@ void plan_mark_blocks(plan_t *pb, const double *x)
         double best = -INFINITY;
         for (unsigned m = m0; m < m1; ++m)
         {
-            best = exact_max(best, ratio(pb, g, m));
+            best = plan_fmax(best, ratio(pb, g, m));
         }
         /* near the ends the start is least like the optimum (it rises there from a cap, and
          * the current's ramp decides): every limit applies from the start */

@@ -6,19 +6,6 @@
 #include <math.h>
 #include <stdlib.h>
 
-/* fmax and fmin inline (a call cost as much as the loops around them): the larger (smaller)
- * number, the number when the other is NaN; of +0 and -0 the second, as glibc's x86-64 fmax and
- * fmin return (other libraries may differ there; no caller compares zeros of both signs). */
-static inline double exact_max(double a, double b)
-{
-    return a > b ? a : (b == b ? b : a);
-}
-
-static inline double exact_min(double a, double b)
-{
-    return a < b ? a : (b == b ? b : a);
-}
-
 void plan_profile_w(const scara_profile_t *prof, double xi, double w[3])
 {
     double ders[PLAN_ORDERS][PLAN_MAX_P + 1], v[3];
@@ -115,12 +102,12 @@ static double xi_in_sub(const scara_profile_t *prof, unsigned lo, double t)
     const double a = prof->xi_sub[lo], b = prof->xi_sub[lo + 1], dt = t - prof->t_sub[lo];
     const double span = prof->t_sub[lo + 1] - prof->t_sub[lo];
     double xi = span > 0.0 ? a + (b - a) * dt / span : a;
-    xi = exact_min(exact_max(xi, a), b);
+    xi = plan_fmin(plan_fmax(xi, a), b);
     unsigned hint = prof->degree;
     for (int it = 0; it < 20; ++it)
     {
         const double tt = phase_time(prof, a, xi, &hint);
-        const double next = exact_min(exact_max(xi - (tt - dt) * w0_at(prof, xi, &hint), a), b);
+        const double next = plan_fmin(plan_fmax(xi - (tt - dt) * w0_at(prof, xi, &hint), a), b);
         /* Newton converges quadratically: after a step below 1e-9 of the sub-interval the next
          * would be below rounding */
         if (fabs(next - xi) <= 1e-9 * (b - a) || fabs(next - xi) <= 1e-15)
@@ -287,7 +274,7 @@ void plan_cursor_eval(plan_cursor_t *c, double t, double x[4])
      * steps on the time from a (3-point Gauss-Legendre, as plan_phase_times) reach rounding */
     double xi = c->w_prev > 0.0 && c->xi_prev >= a ? c->xi_prev + c->w_prev * (t - c->t_prev)
                                                    : (span > 0.0 ? a + (b - a) * dt / span : a);
-    xi = exact_min(exact_max(xi, a), b);
+    xi = plan_fmin(plan_fmax(xi, a), b);
     static const double node = 0.7745966692414834, w_out = 5.0 / 9.0, w_mid = 8.0 / 9.0;
     for (int it = 0; it < 20; ++it)
     {
@@ -295,7 +282,7 @@ void plan_cursor_eval(plan_cursor_t *c, double t, double x[4])
         const double tt =
             half * (w_mid / pp_w0(c, q, ka, mid) + w_out * (1.0 / pp_w0(c, q, ka, mid - half * node) +
                                                             1.0 / pp_w0(c, q, ka, mid + half * node)));
-        const double next = exact_min(exact_max(xi - (tt - dt) * pp_w0(c, q, ka, xi), a), b);
+        const double next = plan_fmin(plan_fmax(xi - (tt - dt) * pp_w0(c, q, ka, xi), a), b);
         const int done = fabs(next - xi) <= 1e-9 * (b - a) || fabs(next - xi) <= 1e-15;
         xi = next;
         if (done)
