@@ -540,6 +540,7 @@ scara_status_t scara_proj_sample_values(const scara_jpath_t *jpath, const scara_
      * is not stored) */
     scara_proj_point_t pt;
     from_geom(jpath->robot, &geom, gamma, 0, &pt);
+    /* (the planar arm's two joints as a constant, as in scara_proj_eval_pair) */
     if (model->n_joints == 2)
     {
         eval_values(model, &pt, 2, gd, gdd, gddd, out);
